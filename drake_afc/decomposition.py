@@ -1,0 +1,164 @@
+"""Task/null-space decomposition of a 7-DOF arm with one degree of redundancy (equations.md §2).
+
+Plain numpy functions on arrays (no Drake types). Conventions:
+  * J is the 6x7 geometric Jacobian of the tool point E in the world frame, rows [v; w]
+    (``permute_drake_jacobian`` converts Drake's [w; v] rows);
+  * M is the 7x7 joint inertia of the (nominal) model;
+  * Z is the 1x7 null-space basis (J Z^T = 0), Zbar = Lambda_v^-1 Z M its dynamically consistent dual,
+    v = Zbar qdot the null-space velocity, and tau = J^T F_x + Zbar^T F_n the torque map.
+
+Near singularities the task inertia is damped (``task_inertia``):
+    Lambda_x = (J M^-1 J^T + lambda^2 I)^-1,   lambda^2 = lambda_max^2 (1 - (w / w_0)^2)  for w < w_0, else 0,
+with w = |z| = sqrt(det(J J^T)) the manipulability, so the inverse is exact away from singularities and
+finite at them (Nakamura-Hanafusa / Chiaverini damped least squares with a manipulability schedule).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+# Drake's spatial rows are [w; v]; task rows here are [v; w].
+_TASK_ROWS_FROM_DRAKE = np.array([3, 4, 5, 0, 1, 2])
+_COFACTOR_SIGNS = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
+# For each deleted column i, the indices of the 6 remaining columns.
+_MINOR_COLUMNS = np.array([[j for j in range(7) if j != i] for i in range(7)])
+
+
+def permute_drake_jacobian(J_drake: np.ndarray) -> np.ndarray:
+    """Rows [w; v] (Drake's SpatialVelocity order) -> [v; w] (task order). Also for 6-vectors."""
+    return np.asarray(J_drake)[_TASK_ROWS_FROM_DRAKE]
+
+
+def cofactor_null_vector(J: np.ndarray) -> np.ndarray:
+    """The generalised cross product z of the six rows of J (6x7): z_i = (-1)^i det(J without column i)
+    (0-based i). J z = 0 exactly, |z|^2 = det(J J^T), and z is a polynomial in J (smooth, never flips)."""
+    minors = np.asarray(J)[:, _MINOR_COLUMNS].transpose(1, 0, 2)  # (7, 6, 6)
+    return _COFACTOR_SIGNS * np.linalg.det(minors)
+
+
+def singular_null_vector(J: np.ndarray) -> np.ndarray:
+    """A unit vector of the null space of J from its SVD, for configurations where z vanishes (J rank < 6).
+
+    Sign fixed so the largest-magnitude entry is positive (deterministic; continuity is not guaranteed
+    there, which is why the cofactor vector is used everywhere else)."""
+    _, _, Vt = np.linalg.svd(J)
+    z = Vt[-1]
+    return z if z[np.argmax(np.abs(z))] > 0 else -z
+
+
+def damping_for_manipulability(manipulability: float, threshold: float, max_damping: float) -> float:
+    """lambda^2 of the damped inverse: 0 above ``threshold``, rising to ``max_damping`` at w = 0."""
+    if manipulability >= threshold or threshold <= 0.0:
+        return 0.0
+    ratio = manipulability / threshold
+    return max_damping * (1.0 - ratio * ratio)
+
+
+def task_inertia(J: np.ndarray, M_inv_JT: np.ndarray, damping: float = 0.0) -> np.ndarray:
+    """Lambda_x = (J M^-1 J^T + damping I)^-1, symmetrised, given M^-1 J^T."""
+    A = J @ M_inv_JT
+    if damping > 0.0:
+        A = A + damping * np.eye(6)
+    A = 0.5 * (A + A.T)
+    return scipy.linalg.cho_solve(scipy.linalg.cho_factor(A, check_finite=False), np.eye(6), check_finite=False)
+
+
+def mass_normalised_null_basis(z: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, float]:
+    """Z = z^T / sqrt(z^T M z) (so Lambda_v = Z M Z^T = 1, equations.md §2.3 D2) and the scale kappa."""
+    kappa = float(np.sqrt(z @ M @ z))
+    return z / kappa, kappa
+
+
+def unit_null_basis(z: np.ndarray) -> tuple[np.ndarray, float]:
+    """Z = z^T / |z| and the scale kappa = |z|."""
+    kappa = float(np.linalg.norm(z))
+    return z / kappa, kappa
+
+
+def null_dual(Z: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, float]:
+    """(Zbar, Lambda_v): Lambda_v = Z M Z^T and Zbar = Lambda_v^-1 Z M (1x7, as a flat array)."""
+    ZM = Z @ M
+    Lambda_v = float(ZM @ Z)
+    return ZM / Lambda_v, Lambda_v
+
+
+def extended_jacobian(J: np.ndarray, Zbar: np.ndarray) -> np.ndarray:
+    """J_E = [J; Zbar] (7x7): [xdot; v] = J_E qdot."""
+    return np.vstack([J, Zbar])
+
+
+def extended_jacobian_inverse(J_bar: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """J_E^-1 = [Jbar  Z^T] (7x7): qdot = Jbar xdot + Z^T v."""
+    return np.column_stack([J_bar, Z])
+
+
+def torque_from_task_force(J: np.ndarray, Zbar: np.ndarray, task_force: np.ndarray) -> np.ndarray:
+    """tau = J^T F_x + Zbar^T F_n for task_force = [F_x (6); F_n (1)]."""
+    return J.T @ task_force[:6] + Zbar * task_force[6]
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """Everything the controllers need about one configuration, computed once per state.
+
+    Frames: world W, tool point E. Task rows [v; w]. ``gravity`` is g(q) (the torque that holds the arm
+    against gravity, N m); ``bias`` is C(q, qdot) qdot (N m); ``Jdot_qdot`` is Jdot qdot (m/s^2; rad/s^2).
+    """
+
+    q: np.ndarray
+    qdot: np.ndarray
+    position: np.ndarray  # p_WE (m)
+    rotation: np.ndarray  # R_WE
+    J: np.ndarray  # 6x7
+    Jdot_qdot: np.ndarray  # 6
+    M: np.ndarray  # 7x7 nominal inertia
+    M_inv: np.ndarray  # 7x7
+    bias: np.ndarray  # 7
+    gravity: np.ndarray  # 7
+    Lambda_x: np.ndarray  # 6x6
+    J_bar: np.ndarray  # 7x6, M^-1 J^T Lambda_x
+    z: np.ndarray  # 7, cofactor vector (unscaled)
+    Z: np.ndarray  # 7, null basis (row as a flat array)
+    Z_bar: np.ndarray  # 7
+    Lambda_v: float
+    task_velocity: np.ndarray  # 6, J qdot
+    null_velocity: float  # Zbar qdot
+    manipulability: float  # |z| = sqrt(det J J^T)
+    damping: float  # lambda^2 used in Lambda_x (0 away from singularities)
+
+    @property
+    def is_damped(self) -> bool:
+        return self.damping > 0.0
+
+    def torque(self, task_force: np.ndarray) -> np.ndarray:
+        return torque_from_task_force(self.J, self.Z_bar, task_force)
+
+
+def decompose(q, qdot, position, rotation, J, Jdot_qdot, M, bias, gravity, *, null_scaling: str = "mass",
+              singular_threshold: float = 1e-3, max_damping: float = 1e-4) -> Decomposition:
+    """Builds the Decomposition from the model quantities at one state (equations.md §2.2–2.4)."""
+    cho = scipy.linalg.cho_factor(M, check_finite=False)
+    M_inv = scipy.linalg.cho_solve(cho, np.eye(7), check_finite=False)
+    M_inv_JT = M_inv @ J.T
+    z = cofactor_null_vector(J)
+    manipulability = float(np.linalg.norm(z))
+    damping = damping_for_manipulability(manipulability, singular_threshold, max_damping)
+    Lambda_x = task_inertia(J, M_inv_JT, damping)
+    J_bar = M_inv_JT @ Lambda_x
+    if manipulability < 1e-12:
+        z = singular_null_vector(J)
+    if null_scaling == "mass":
+        Z, _ = mass_normalised_null_basis(z, M)
+    elif null_scaling == "unit":
+        Z, _ = unit_null_basis(z)
+    else:
+        raise ValueError(f"null_scaling must be 'mass' or 'unit', got {null_scaling!r}")
+    Z_bar, Lambda_v = null_dual(Z, M)
+    return Decomposition(
+        q=q, qdot=qdot, position=position, rotation=rotation, J=J, Jdot_qdot=Jdot_qdot, M=M, M_inv=M_inv,
+        bias=bias, gravity=gravity, Lambda_x=Lambda_x, J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar, Lambda_v=Lambda_v,
+        task_velocity=J @ qdot, null_velocity=float(Z_bar @ qdot), manipulability=manipulability,
+        damping=damping)

@@ -1,0 +1,235 @@
+"""Force outer loop: configuration and pure math (equations.md section 7).
+
+The force loop turns a desired contact force ``F_d`` into a modified desired trajectory along
+the contact normal, in three pieces:
+
+1. a discrete gradient-descent estimate of the environment stiffness (P34)-(P37), checked
+   against the Theorem-2 bound (P38) -- wrapped by :class:`drake_afc.stiffness_estimator.StiffnessEstimator`;
+2. the ideal normal position ``x_hat* = x_e + F_d / K_hat_e`` (P33), smoothed by a critically
+   damped second-order filter into the commanded reference ``x_c``;
+3. a target impedance on the deviation ``E = x_d - x_c`` driven by the force error (P39), and
+   the replacement of the normal component of the nominal plan by ``x_d = x_c + E`` (P40) --
+   both wrapped by :class:`drake_afc.trajectory_adapter.TrajectoryAdapter`.
+
+Conventions (equations.md 7.1): everything is in the world frame W and refers to the tool point
+E. ``n`` is the unit surface normal pointing INTO the environment (the direction in which the
+robot pushes), ``p_e`` a point of the plane on which E lies at first touch, ``x := n^T p``,
+``x_e := n^T p_e`` and the penetration is ``Delta = n^T (p - p_e)`` (m, positive inside).
+The measured force magnitude ``f >= 0`` (N) is :func:`drake_afc.task_state.normal_force`.
+
+Everything here is a plain function of numpy arrays / floats, with no Drake dependency, so that
+it can be unit-tested alone.
+"""
+
+# NOTE: no ``from __future__ import annotations`` here: pydrake's yaml_load_typed reads the
+# dataclass field types from ``dataclasses.fields`` and does not resolve string annotations.
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_afc.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
+
+BOUND_POLICIES = ("warn", "strict")
+
+
+@dataclass
+class ForceLoopConfig:
+    """Parameters of the force outer loop (equations.md 7.3-7.5 and 8.3).
+
+    Plain, defaulted fields so that ``pydrake.common.yaml.yaml_load_typed`` can load it.
+    Call :meth:`validate` after loading.
+    """
+
+    enabled: bool = True
+    """If False the estimator never updates and the adapter never activates (pass-through)."""
+    desired_force: float = 5.0
+    """F_d, desired normal contact force (N)."""
+    eta: float = 360.0
+    """eta, update parameter of the stiffness estimate (m^-2); Theorem 2 needs eta < 2/Delta^2."""
+    update_period: float = 0.01
+    """T_u, period of the stiffness update (s)."""
+    initial_stiffness: float = 500.0
+    """K_hat_e(0), initial stiffness estimate (N/m)."""
+    contact_threshold: float = 0.05
+    """f_on, contact-detection threshold on the normal force (N)."""
+    stiffness_min: float = 10.0
+    """Lower clamp of K_hat_e (N/m)."""
+    stiffness_max: float = 1e4
+    """Upper clamp of K_hat_e (N/m)."""
+    bound_policy: str = "warn"
+    """What to do when eta >= 2/Delta^2 at an update: "warn" (count, log once) or "strict" (raise)."""
+    target_inertia: float = 1.0
+    """M_m, target-impedance inertia (kg)."""
+    target_damping: float = 775.0
+    """B_m, target-impedance damping (N s/m)."""
+    target_stiffness: float = 1.5e5
+    """K_m, target-impedance stiffness (N/m)."""
+    filter_frequency: float = 30.0
+    """omega_f, natural frequency of the critically damped reference filter (rad/s)."""
+
+    def validate(self, prefix: str = "force_loop") -> None:
+        """Raises ValueError naming the offending field as ``<prefix>.<field>``."""
+
+        def name(field: str) -> str:
+            return f"{prefix}.{field}" if prefix else field
+
+        def finite(field: str) -> float:
+            value = getattr(self, field)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{name(field)} must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name(field)} must be finite, got {value}")
+            return float(value)
+
+        for field in ("eta", "update_period", "initial_stiffness", "stiffness_min",
+                      "stiffness_max", "target_inertia", "target_stiffness", "filter_frequency"):
+            if finite(field) <= 0.0:
+                raise ValueError(f"{name(field)} must be > 0, got {getattr(self, field)}")
+        for field in ("target_damping", "contact_threshold"):
+            if finite(field) < 0.0:
+                raise ValueError(f"{name(field)} must be >= 0, got {getattr(self, field)}")
+        finite("desired_force")
+        if self.stiffness_min >= self.stiffness_max:
+            raise ValueError(
+                f"{name('stiffness_min')} must be < {name('stiffness_max')}, "
+                f"got {self.stiffness_min} >= {self.stiffness_max}")
+        if not self.stiffness_min <= self.initial_stiffness <= self.stiffness_max:
+            raise ValueError(
+                f"{name('initial_stiffness')} must lie in [{name('stiffness_min')}, "
+                f"{name('stiffness_max')}] = [{self.stiffness_min}, {self.stiffness_max}], "
+                f"got {self.initial_stiffness}")
+        if self.bound_policy not in BOUND_POLICIES:
+            raise ValueError(
+                f"{name('bound_policy')} must be one of {BOUND_POLICIES}, got {self.bound_policy!r}")
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"{name('enabled')} must be a bool, got {self.enabled!r}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry helpers.
+
+
+def validate_surface(surface_normal, surface_point) -> tuple[np.ndarray, np.ndarray]:
+    """Checks and returns ``(n, p_e)`` as float arrays of shape (3,).
+
+    ``n`` must be a finite unit vector (|n| = 1 within 1e-6; it is not silently normalised,
+    since a wrong length would scale every penetration); ``p_e`` must be finite.
+    """
+    n = np.asarray(surface_normal, dtype=float).reshape(-1)
+    p_e = np.asarray(surface_point, dtype=float).reshape(-1)
+    if n.shape != (3,) or not np.all(np.isfinite(n)):
+        raise ValueError(f"surface_normal must be a finite 3-vector, got {surface_normal!r}")
+    if abs(np.linalg.norm(n) - 1.0) > 1e-6:
+        raise ValueError(
+            f"surface_normal must be a unit vector (pointing into the environment), "
+            f"got {surface_normal!r} with norm {np.linalg.norm(n)}")
+    if p_e.shape != (3,) or not np.all(np.isfinite(p_e)):
+        raise ValueError(f"surface_point must be a finite 3-vector, got {surface_point!r}")
+    return n, p_e
+
+
+def penetration(p, surface_point, normal) -> float:
+    """Delta = n^T (p - p_e) (m); positive when E is inside the environment."""
+    return float(np.dot(normal, np.asarray(p, dtype=float) - np.asarray(surface_point, dtype=float)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Stiffness estimation (P34)-(P38).
+
+
+def stiffness_update(K_hat: float, f: float, delta: float, eta: float) -> float:
+    """One gradient-descent step (P37): K_hat + eta (f - K_hat Delta) Delta (N/m).
+
+    K_hat (N/m), f (N), delta (m), eta (m^-2). For a static spring f = K_e Delta the error
+    K_e - K_hat is multiplied by exactly (1 - eta Delta^2). No clamping here.
+    """
+    return K_hat + eta * (f - K_hat * delta) * delta
+
+
+def stability_bound(delta: float) -> float:
+    """Theorem-2 bound 2/Delta^2 (m^-2) on eta at one update; inf for Delta = 0."""
+    d2 = float(delta) * float(delta)
+    return math.inf if d2 == 0.0 else 2.0 / d2
+
+
+def clamp_stiffness(K_hat: float, stiffness_min: float, stiffness_max: float) -> float:
+    """K_hat clamped to [stiffness_min, stiffness_max] (N/m)."""
+    return float(min(max(K_hat, stiffness_min), stiffness_max))
+
+
+def ideal_normal_position(x_e: float, F_d: float, K_hat: float) -> float:
+    """x_hat* = x_e + F_d / K_hat (P33), in m along n."""
+    return x_e + F_d / K_hat
+
+
+# ---------------------------------------------------------------------------------------------
+# Reference filter and target impedance (P39).
+
+
+def reference_filter_derivatives(x_c: float, xdot_c: float, x_star: float,
+                                 omega_f: float) -> tuple[float, float]:
+    """Time derivative of the critically damped filter state (x_c, xdot_c).
+
+    xddot_c = omega_f^2 (x_star - x_c) - 2 omega_f xdot_c. Returns (xdot_c, xddot_c) in
+    (m/s, m/s^2).
+    """
+    return xdot_c, omega_f * omega_f * (x_star - x_c) - 2.0 * omega_f * xdot_c
+
+
+def target_impedance_derivatives(E: float, Edot: float, F_d: float, f: float, M_m: float,
+                                 B_m: float, K_m: float) -> tuple[float, float]:
+    """Time derivative of the target-impedance state (E, Edot) of (P39).
+
+    M_m Eddot + B_m Edot + K_m E = F_d - f. Returns (Edot, Eddot) in (m/s, m/s^2).
+    """
+    return Edot, (F_d - f - B_m * Edot - K_m * E) / M_m
+
+
+# ---------------------------------------------------------------------------------------------
+# Replacement of the normal component (P40).
+
+
+def replace_normal_component(p0, x_n: float, n) -> np.ndarray:
+    """(I - n n^T) p0 + x_n n (P40): keeps the tangential part of p0, sets n^T p = x_n.
+
+    Works the same for positions, velocities and accelerations.
+    """
+    p0 = np.asarray(p0, dtype=float)
+    n = np.asarray(n, dtype=float)
+    return p0 + (x_n - float(np.dot(n, p0))) * n
+
+
+def _translational_slots() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices of (p_d, pdot_d, pddot_d) in ``desired_task_state``, read from task_state's unpack."""
+    probe = DesiredTaskState.unpack(np.arange(DESIRED_TASK_STATE_SIZE, dtype=float))
+    return (probe.position.astype(int), probe.linear_velocity.astype(int),
+            probe.linear_acceleration.astype(int))
+
+
+_P_SLOT, _V_SLOT, _A_SLOT = _translational_slots()
+
+
+def normal_components(desired_task_state, n) -> tuple[float, float, float]:
+    """(n^T p_d, n^T pdot_d, n^T pddot_d) of a ``desired_task_state`` vector (m, m/s, m/s^2)."""
+    x = np.asarray(desired_task_state, dtype=float)
+    return (float(np.dot(n, x[_P_SLOT])), float(np.dot(n, x[_V_SLOT])),
+            float(np.dot(n, x[_A_SLOT])))
+
+
+def adapt_desired_task_state(nominal, n, x_d: float, xdot_d: float,
+                             xddot_d: float) -> np.ndarray:
+    """The nominal ``desired_task_state`` (19) with its normal components replaced (P40).
+
+    Position, linear velocity and linear acceleration get normal components x_d, xdot_d,
+    xddot_d; their tangential parts and the whole rotational part (quaternion, angular
+    velocity and acceleration) are copied bit-for-bit from ``nominal``.
+    """
+    out = np.array(nominal, dtype=float)
+    if out.shape != (DESIRED_TASK_STATE_SIZE,):
+        raise ValueError(
+            f"desired_task_state must have {DESIRED_TASK_STATE_SIZE} entries, got {out.shape}")
+    out[_P_SLOT] = replace_normal_component(out[_P_SLOT], x_d, n)
+    out[_V_SLOT] = replace_normal_component(out[_V_SLOT], xdot_d, n)
+    out[_A_SLOT] = replace_normal_component(out[_A_SLOT], xddot_d, n)
+    return out

@@ -1,0 +1,112 @@
+"""The wrench sensor at the tool tip, computed from the plant's contact results."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_afc.task_state import CONTACT_WRENCH_SIZE
+
+
+def tip_wrench_from_contacts(contacts, tip_body_index, p_WE: np.ndarray) -> np.ndarray:
+    """Sum of point-contact forces on the tip body, as [force (N); moment about E (N m)] in the world frame.
+
+    ``contacts`` is an iterable of (bodyA_index, bodyB_index, force_on_B_W, contact_point_W); a pair whose
+    body A is the tip contributes the opposite force.
+    """
+    wrench = np.zeros(CONTACT_WRENCH_SIZE)
+    for body_a, body_b, force_on_b, point in contacts:
+        if body_b == tip_body_index:
+            force = np.asarray(force_on_b)
+        elif body_a == tip_body_index:
+            force = -np.asarray(force_on_b)
+        else:
+            continue
+        wrench[:3] += force
+        wrench[3:] += np.cross(np.asarray(point) - p_WE, force)
+    return wrench
+
+
+def sensor_noise_sample(seed: int, sample_index: int, force_std: float) -> np.ndarray:
+    """Deterministic Gaussian noise of one sample: the same (seed, index) always gives the same draw, so
+    the noise is a pure function of the context (re-running or re-integrating a step reproduces it).
+    Moments get force_std times a 1 cm lever."""
+    rng = np.random.default_rng([int(seed), int(sample_index)])
+    return rng.standard_normal(CONTACT_WRENCH_SIZE) * np.repeat([force_std, 0.01 * force_std], 3)
+
+
+class ForceSensor(LeafSystem):
+    """Measured contact wrench on the tool tip, world frame, sampled like a wrist force/torque sensor.
+
+    .. pydrake_system::
+
+        name: ForceSensor
+        input_ports:
+        - contact_results
+        - body_poses
+        output_ports:
+        - contact_wrench
+
+    ``contact_results``: the plant's ContactResults; ``body_poses``: the plant's body poses (to place E).
+    ``contact_wrench`` (6): [force (N); moment about E (N m)] that the environment applies to the robot,
+    plus a constant bias and, when ``noise_std`` > 0, Gaussian noise, sampled and held every
+    ``sample_period`` seconds (and at initialisation).
+
+    Why sampled: the plant reports its contact results as depending on the actuation input, so a
+    continuous sensor would close an algebraic loop through the controller; a real sensor is sampled too
+    (1 kHz by default, one sample of delay).
+    """
+
+    def __init__(self, tip_body_index, p_BE: np.ndarray, noise_std: float = 0.0, bias=None, seed: int = 0,
+                 sample_period: float = 1e-3):
+        super().__init__()
+        if noise_std < 0 or not np.isfinite(noise_std):
+            raise ValueError(f"noise_std must be >= 0, got {noise_std}")
+        if not sample_period > 0:
+            raise ValueError(f"sample_period must be > 0, got {sample_period}")
+        self._tip = tip_body_index
+        self._p_BE = np.asarray(p_BE, dtype=float)
+        self._bias = np.zeros(CONTACT_WRENCH_SIZE) if bias is None else np.asarray(bias, dtype=float)
+        self._noise_std = float(noise_std)
+        self._seed = int(seed)
+        self._contact_results = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
+        self._body_poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()]))
+        # [sample index; held wrench (6)]
+        self._sample = self.DeclareDiscreteState(np.zeros(1 + CONTACT_WRENCH_SIZE))
+        self.DeclareInitializationDiscreteUpdateEvent(self._take_sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period, sample_period, self._take_sample)
+        self.DeclareVectorOutputPort("contact_wrench", BasicVector(CONTACT_WRENCH_SIZE), self._calc_wrench,
+                                     prerequisites_of_calc={self.discrete_state_ticket(self._sample)})
+
+    def get_contact_results_input_port(self):
+        return self._contact_results
+
+    def get_body_poses_input_port(self):
+        return self._body_poses
+
+    def measure(self, context) -> np.ndarray:
+        """The noiseless, unbiased contact wrench at the current inputs."""
+        results = self._contact_results.Eval(context)
+        X_WB = self._body_poses.Eval(context)[int(self._tip)]
+        p_WE = X_WB.multiply(self._p_BE)
+        contacts = []
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            contacts.append((info.bodyA_index(), info.bodyB_index(), info.contact_force(), info.contact_point()))
+        return tip_wrench_from_contacts(contacts, self._tip, p_WE)
+
+    def _take_sample(self, context, discrete_state):
+        held = context.get_discrete_state(self._sample).get_value()
+        index = held[0] + 1.0 if context.get_time() > 0.0 else 0.0
+        wrench = self.measure(context) + self._bias
+        if self._noise_std > 0:
+            wrench = wrench + sensor_noise_sample(self._seed, int(index), self._noise_std)
+        discrete_state.get_mutable_vector(self._sample).SetFromVector(np.concatenate([[index], wrench]))
+
+    def _calc_wrench(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._sample).get_value()[1:])

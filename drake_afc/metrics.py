@@ -1,0 +1,113 @@
+"""The figures a run is judged by, computed from its logged signals (SI units)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drake_afc.pose_error import orientation_error_angle
+from drake_afc.task_state import rotation_from_quaternion_wxyz
+
+
+def value_at(times: np.ndarray, values: np.ndarray, t: float):
+    """The logged sample at or just after ``t`` (the last one if ``t`` is past the end)."""
+    index = min(int(np.searchsorted(times, t - 1e-12)), len(times) - 1)
+    return values[index]
+
+
+def tracking_errors(task_pose: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample position error norm (m) and orientation error angle (rad) between two logs
+    (rows: samples; task_pose 7 columns, desired 19 columns)."""
+    position = np.linalg.norm(task_pose[:, :3] - desired[:, :3], axis=1)
+    angle = np.array([orientation_error_angle(rotation_from_quaternion_wxyz(a[3:7]), rotation_from_quaternion_wxyz(b[3:7]))
+                      for a, b in zip(task_pose, desired)])
+    return position, angle
+
+
+def first_time_above(times: np.ndarray, values: np.ndarray, threshold: float) -> float | None:
+    above = np.nonzero(values > threshold)[0]
+    return float(times[above[0]]) if len(above) else None
+
+
+def settling_time(times: np.ndarray, values: np.ndarray, target: float, tolerance: float, start: float) -> float | None:
+    """Time after ``start`` from which |value - target| <= tolerance holds to the end; None if never."""
+    mask = times >= start
+    t, v = times[mask], values[mask]
+    if len(t) == 0:
+        return None
+    outside = np.nonzero(np.abs(v - target) > tolerance)[0]
+    if len(outside) == 0:
+        return 0.0
+    if outside[-1] == len(t) - 1:
+        return None
+    return float(t[outside[-1] + 1] - start)
+
+
+def _finite_or_none(x):
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def compute_metrics(scenario, handles, ts: dict) -> dict:
+    """metrics.json of a run (keys end in their unit)."""
+    n = handles.surface_normal
+    desired_force = scenario.force_loop.desired_force
+    t_wrench = ts["contact_wrench/t"]
+    force = -ts["contact_wrench"][:, :3] @ n  # f >= 0 pushes the robot back along -n
+    t_pose = ts["task_pose/t"]
+    position_error, orientation_error = tracking_errors(ts["task_pose"], ts["desired_task_state"])
+    contact_time = first_time_above(t_wrench, force, scenario.force_loop.contact_threshold)
+    end = scenario.simulation_duration
+    last_second = t_wrench >= end - 1.0
+    final_window = t_wrench >= end - 0.1
+
+    plant = handles.sim.plant
+    velocity_limits = plant.GetVelocityUpperLimits()[:7]
+    effort_limits = plant.GetEffortUpperLimits()[:7]
+    qdot = ts["state"][:, 7:14]
+    t_state = ts["state/t"]
+    commanded = ts["commanded_torque"]
+    free = t_pose <= scenario.trajectory.contact_time
+    metrics = {
+        "scenario": scenario.name,
+        "controller": type(scenario.controller).__name__,
+        "true_stiffness_n_per_m": scenario.surface.stiffness,
+        "desired_force_n": desired_force,
+        "simulation_duration_s": end,
+        "first_contact_time_s": contact_time,
+        "contact_force_final_n": float(np.mean(force[final_window])),
+        "force_error_final_n": float(np.mean(force[final_window]) - desired_force),
+        "force_max_abs_error_last_second_n": float(np.max(np.abs(force[last_second] - desired_force))),
+        "position_error_at_1s_m": float(value_at(t_pose, position_error, 1.0)),
+        "orientation_error_at_1s_rad": float(value_at(t_pose, orientation_error, 1.0)),
+        "position_error_max_m": float(np.max(position_error)),
+        "position_error_max_after_1s_free_motion_m": float(np.max(position_error[free & (t_pose >= 1.0)]))
+        if np.any(free & (t_pose >= 1.0)) else None,
+        "position_error_final_m": float(position_error[-1]),
+        "orientation_error_final_rad": float(orientation_error[-1]),
+        "joint2_velocity_max_after_1s_rad_per_s": float(np.max(np.abs(qdot[t_state >= 1.0, 1])))
+        if np.any(t_state >= 1.0) else None,
+        "max_joint_velocity_ratio": float(np.max(np.abs(qdot) / velocity_limits)),
+        "max_torque_ratio": float(np.max(np.abs(commanded) / effort_limits)),
+        "torque_saturated_fraction": float(np.mean(np.any(np.abs(commanded) > effort_limits, axis=1))),
+    }
+    if contact_time is not None:
+        after = t_wrench >= contact_time
+        metrics["force_settling_time_s"] = settling_time(t_wrench, force, desired_force, 0.05 * desired_force,
+                                                         contact_time)
+        metrics["force_overshoot_n"] = float(max(0.0, np.max(force[after]) - desired_force))
+    else:
+        metrics["force_settling_time_s"] = None
+        metrics["force_overshoot_n"] = None
+    if "stiffness_estimate" in ts:
+        k_hat = ts["stiffness_estimate"][:, 0]
+        status = ts["estimator_status"][-1]
+        metrics["stiffness_estimate_final_n_per_m"] = float(k_hat[-1])
+        metrics["stiffness_error_final_n_per_m"] = float(k_hat[-1] - scenario.surface.stiffness)
+        metrics["stiffness_settling_time_s"] = settling_time(
+            ts["stiffness_estimate/t"], k_hat, scenario.surface.stiffness, 0.01 * scenario.surface.stiffness,
+            contact_time) if contact_time is not None else None
+        metrics["stiffness_updates"] = int(status[0])
+        metrics["theorem2_bound_violations"] = int(status[1])
+        metrics["stability_bound_final_per_m2"] = _finite_or_none(ts["stability_bound"][-1, 0])
+    return metrics

@@ -1,0 +1,147 @@
+"""The simulated plant (arm + probe + payload + compliant surface) and the controllers' nominal plant.
+
+Both load the project's own models from ``models/`` (no ``package://drake_models``, no network). The
+simulated plant may carry mass errors and a payload; the nominal plant never does, and it never holds the
+surface: no controller can read K_e.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import (AddContactMaterial, CollisionFilterDeclaration, ProximityProperties,
+                              RoleAssign)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction,
+                                     MultibodyPlant, MultibodyPlantConfig)
+from pydrake.multibody.tree import SpatialInertia, UnitInertia
+
+MODELS_DIR = Path(os.environ.get("DRAKE_AFC_MODELS", Path(__file__).resolve().parents[1] / "models"))
+ARM_SDF = MODELS_DIR / "iiwa14.sdf"
+TOOL_SDF = MODELS_DIR / "probe_tool.sdf"
+SURFACE_SDF = MODELS_DIR / "surface.sdf"
+
+ARM_LINKS = [f"iiwa_link_{i}" for i in range(8)]
+FLANGE_FRAME = "iiwa_flange"
+TOOL_BODY = "probe"
+TOOL_FRAME = "tool_tip"  # the tool point E: the centre of the tip sphere
+TIP_RADIUS = 0.005  # m, radius of the tip sphere in probe_tool.sdf
+TIP_POINT_STIFFNESS = 1e7  # N/m: stiff, so the surface's stiffness is the effective one (series springs)
+
+
+def scaled_arm_sdf(link_mass_scale) -> str:
+    """The arm SDF text with the mass and rotational inertia of iiwa_link_1..7 scaled by the factors."""
+    scale = np.asarray(link_mass_scale, dtype=float)
+    if scale.shape != (7,) or np.any(scale <= 0) or not np.all(np.isfinite(scale)):
+        raise ValueError(f"link_mass_scale must be 7 positive factors, got {link_mass_scale}")
+    tree = ET.parse(ARM_SDF)
+    for link in tree.getroot().iter("link"):
+        name = link.get("name")
+        if name == "iiwa_link_0":
+            continue
+        factor = scale[int(name.rsplit("_", 1)[1]) - 1]
+        inertial = link.find("inertial")
+        mass = inertial.find("mass")
+        mass.text = repr(float(mass.text) * float(factor))
+        for element in inertial.find("inertia"):
+            element.text = repr(float(element.text) * float(factor))
+    return ET.tostring(tree.getroot(), encoding="unicode")
+
+
+@dataclass(frozen=True)
+class ArmInstances:
+    arm: object  # ModelInstanceIndex
+    tool: object
+
+
+def add_arm_with_tool(plant: MultibodyPlant, link_mass_scale=None) -> ArmInstances:
+    """Adds the iiwa14 welded to the world at its base and the probe welded to its flange."""
+    parser = Parser(plant)
+    if link_mass_scale is None or np.allclose(link_mass_scale, 1.0):
+        (arm,) = parser.AddModels(str(ARM_SDF))
+    else:
+        (arm,) = parser.AddModelsFromString(scaled_arm_sdf(link_mass_scale), "sdf")
+    (tool,) = parser.AddModels(str(TOOL_SDF))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", arm))
+    plant.WeldFrames(plant.GetFrameByName(FLANGE_FRAME, arm), plant.GetBodyByName(TOOL_BODY, tool).body_frame())
+    return ArmInstances(arm=arm, tool=tool)
+
+
+def build_nominal_plant() -> MultibodyPlant:
+    """The controllers' model: the arm and the probe as the SDF describes them, finalised, no geometry
+    roles used, no surface, no payload, no mass errors."""
+    plant = MultibodyPlant(time_step=0.0)
+    add_arm_with_tool(plant)
+    plant.Finalize()
+    return plant
+
+
+def surface_pose(position, normal) -> RigidTransform:
+    """Pose of the surface frame: origin on the top face at ``position``, +z the outward normal (-normal)."""
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    return RigidTransform(RotationMatrix.MakeFromOneVector(-n, 2), np.asarray(position, dtype=float))
+
+
+@dataclass
+class SimulationPlant:
+    plant: MultibodyPlant
+    scene_graph: object
+    arm: object
+    tool: object
+    tool_frame: object
+    tip_body: object
+    surface_body: object
+
+
+def _contact_properties(stiffness: float, dissipation: float, mu_static: float, mu_dynamic: float,
+                        ) -> ProximityProperties:
+    props = ProximityProperties()
+    AddContactMaterial(dissipation=dissipation, point_stiffness=stiffness,
+                       friction=CoulombFriction(mu_static, mu_dynamic), properties=props)
+    return props
+
+
+def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, surface, surface_position) -> SimulationPlant:
+    """Adds the simulated plant to ``builder``: arm (with the scenario's mass errors), probe, optional payload
+    at the tool point, and the surface (a half-space bounded by the plane through ``surface_position`` with
+    unit normal -surface.normal pointing out of it) with point stiffness K_e."""
+    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+    instances = add_arm_with_tool(plant, robot.link_mass_scale)
+    tip_body = plant.GetBodyByName(TOOL_BODY, instances.tool)
+    tool_frame = plant.GetFrameByName(TOOL_FRAME, instances.tool)
+    if robot.payload_mass > 0:
+        payload = plant.AddRigidBody(
+            "payload", instances.tool,
+            SpatialInertia(robot.payload_mass, np.zeros(3), UnitInertia.SolidSphere(0.01)))
+        plant.WeldFrames(tool_frame, payload.body_frame())
+    (surface_instance,) = Parser(plant).AddModels(str(SURFACE_SDF))
+    surface_body = plant.GetBodyByName("surface", surface_instance)
+    plant.WeldFrames(plant.world_frame(), surface_body.body_frame(), surface_pose(surface_position, surface.normal))
+
+    source_id = plant.get_source_id()
+    for geometry_id in plant.GetCollisionGeometriesForBody(surface_body):
+        scene_graph.AssignRole(source_id, geometry_id, _contact_properties(
+            surface.stiffness, surface.hunt_crossley_dissipation, surface.static_friction,
+            surface.dynamic_friction), RoleAssign.kReplace)
+    for geometry_id in plant.GetCollisionGeometriesForBody(tip_body):
+        # The same friction on both sides, so the combined coefficient is the scenario's.
+        scene_graph.AssignRole(source_id, geometry_id, _contact_properties(
+            TIP_POINT_STIFFNESS, 0.0, surface.static_friction, surface.dynamic_friction), RoleAssign.kReplace)
+
+    # Only the probe tip touches the environment, and the robot does not collide with itself: the paper's
+    # environment is a spring acting on the tool point. (At the paper's q(0) the iiwa's probe points 58 deg
+    # above the horizontal, so its wrist lies below the contact plane.)
+    arm_bodies = [plant.GetBodyByName(name, instances.arm) for name in ARM_LINKS]
+    manager = scene_graph.collision_filter_manager()
+    manager.Apply(CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(arm_bodies + [tip_body])))
+    manager.Apply(CollisionFilterDeclaration().ExcludeBetween(
+        plant.CollectRegisteredGeometries(arm_bodies), plant.CollectRegisteredGeometries([surface_body])))
+    plant.Finalize()
+    return SimulationPlant(plant=plant, scene_graph=scene_graph, arm=instances.arm, tool=instances.tool,
+                           tool_frame=tool_frame, tip_body=tip_body, surface_body=surface_body)

@@ -1,0 +1,146 @@
+"""TaskNullSpaceProjector: the task (6-D) + null-space (1-D) decomposition of the arm as a LeafSystem."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from drake_afc.decomposition import Decomposition, decompose, permute_drake_jacobian
+from drake_afc.task_state import TASK_POSE_SIZE, pack_task_pose
+
+_log = logging.getLogger(__name__)
+
+
+class TaskNullSpaceProjector(LeafSystem):
+    """Maps the joint state to task/null-space quantities and task/null forces back to joint torques.
+
+    .. pydrake_system::
+
+        name: TaskNullSpaceProjector
+        input_ports:
+        - estimated_state
+        - task_force
+        output_ports:
+        - task_pose
+        - task_velocity
+        - null_velocity
+        - kinematics
+        - manipulability
+        - singularity_damping
+        - generalized_force
+
+    Built on the controllers' *nominal* plant (never the simulated one) and a named frame E.
+
+    * ``estimated_state`` (14): [q (rad); qdot (rad/s)].
+    * ``task_force`` (7): [F_x (force N, moment N m, world frame, at E); F_n].
+    * ``task_pose`` (7): [p_WE (m); quaternion wxyz of R_WE].  ``task_velocity`` (6): J qdot = [v; w].
+    * ``null_velocity`` (1): v = Zbar qdot.  ``kinematics``: a Decomposition (abstract) with J, Jbar,
+      Lambda_x, Z, Zbar, Lambda_v, M, g, C qdot, Jdot qdot and the manipulability, for the controllers.
+    * ``manipulability`` (1): |z| = sqrt(det J J^T).  ``singularity_damping`` (1): lambda^2 > 0 while the
+      inverse is damped (below ``singular_threshold``; see drake_afc.decomposition).
+    * ``generalized_force`` (7): tau = J^T F_x + Zbar^T F_n (N m).
+
+    One cache entry computes the plant-context update and the decomposition once per state; every output
+    reads it.
+    """
+
+    def __init__(self, nominal_plant, frame_name: str = "tool_tip", null_scaling: str = "mass",
+                 singular_threshold: float = 1e-3, max_damping: float = 1e-4):
+        super().__init__()
+        if nominal_plant.num_positions() != 7 or nominal_plant.num_velocities() != 7:
+            raise ValueError("the projector expects a 7-DOF nominal plant")
+        self._plant = nominal_plant
+        # One scratch context reused for every evaluation: creating one per call costs ~60-110 us.
+        self._plant_context = nominal_plant.CreateDefaultContext()
+        self._frame = nominal_plant.GetFrameByName(frame_name)
+        self._world = nominal_plant.world_frame()
+        self._options = dict(null_scaling=null_scaling, singular_threshold=singular_threshold,
+                             max_damping=max_damping)
+        self._was_damped = False
+
+        self._state_port = self.DeclareVectorInputPort("estimated_state", 14)
+        self._task_force_port = self.DeclareVectorInputPort("task_force", 7)
+        state_ticket = {self._state_port.ticket()}
+        self._cache = self.DeclareCacheEntry(
+            "decomposition",
+            ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=self._calc_decomposition),
+            prerequisites_of_calc=state_ticket)
+        cache_ticket = {self._cache.ticket()}
+        self.DeclareVectorOutputPort("task_pose", BasicVector(TASK_POSE_SIZE), self._calc_task_pose,
+                                     prerequisites_of_calc=cache_ticket)
+        self.DeclareVectorOutputPort("task_velocity", BasicVector(6), self._calc_task_velocity,
+                                     prerequisites_of_calc=cache_ticket)
+        self.DeclareVectorOutputPort("null_velocity", BasicVector(1), self._calc_null_velocity,
+                                     prerequisites_of_calc=cache_ticket)
+        self.DeclareAbstractOutputPort("kinematics", lambda: AbstractValue.Make(None), self._calc_kinematics,
+                                       prerequisites_of_calc=cache_ticket)
+        self.DeclareVectorOutputPort("manipulability", BasicVector(1), self._calc_manipulability,
+                                     prerequisites_of_calc=cache_ticket)
+        self.DeclareVectorOutputPort("singularity_damping", BasicVector(1), self._calc_damping,
+                                     prerequisites_of_calc=cache_ticket)
+        self.DeclareVectorOutputPort("generalized_force", BasicVector(7), self._calc_generalized_force,
+                                     prerequisites_of_calc=cache_ticket | {self._task_force_port.ticket()})
+
+    @property
+    def nominal_plant(self):
+        return self._plant
+
+    def compute(self, q: np.ndarray, qdot: np.ndarray) -> Decomposition:
+        """The decomposition at (q, qdot), outside a diagram (tests, pre-passes)."""
+        x = np.concatenate([q, qdot])
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"TaskNullSpaceProjector: non-finite estimated_state {x}")
+        plant, ctx = self._plant, self._plant_context
+        plant.SetPositionsAndVelocities(ctx, x)
+        X_WE = plant.CalcRelativeTransform(ctx, self._world, self._frame)
+        J = permute_drake_jacobian(plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), self._world, self._world))
+        A = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3),
+                                              self._world, self._world)
+        Jdot_qdot = np.concatenate([A.translational(), A.rotational()])
+        M = plant.CalcMassMatrix(ctx)
+        bias = plant.CalcBiasTerm(ctx)
+        gravity = -plant.CalcGravityGeneralizedForces(ctx)  # Drake returns -g(q)
+        return decompose(np.array(q, dtype=float), np.array(qdot, dtype=float), X_WE.translation(),
+                         X_WE.rotation().matrix(), J, Jdot_qdot, M, bias, gravity, **self._options)
+
+    def _calc_decomposition(self, context, value):
+        x = self._state_port.Eval(context)
+        result = self.compute(x[:7], x[7:])
+        if result.is_damped != self._was_damped:
+            self._was_damped = result.is_damped
+            _log.debug("projector: %s damped inverse at t=%.3f s (manipulability %.3g)",
+                      "entering" if result.is_damped else "leaving", context.get_time(), result.manipulability)
+        value.set_value(result)
+
+    def _decomposition(self, context) -> Decomposition:
+        return self._cache.Eval(context)
+
+    def _calc_task_pose(self, context, output):
+        d = self._decomposition(context)
+        output.SetFromVector(pack_task_pose(d.position, d.rotation))
+
+    def _calc_task_velocity(self, context, output):
+        output.SetFromVector(self._decomposition(context).task_velocity)
+
+    def _calc_null_velocity(self, context, output):
+        output.SetAtIndex(0, self._decomposition(context).null_velocity)
+
+    def _calc_kinematics(self, context, output):
+        output.set_value(self._decomposition(context))
+
+    def _calc_manipulability(self, context, output):
+        output.SetAtIndex(0, self._decomposition(context).manipulability)
+
+    def _calc_damping(self, context, output):
+        output.SetAtIndex(0, self._decomposition(context).damping)
+
+    def _calc_generalized_force(self, context, output):
+        force = self._task_force_port.Eval(context)
+        if not np.all(np.isfinite(force)):
+            raise ValueError(f"TaskNullSpaceProjector: non-finite task_force {force} at t={context.get_time()}")
+        output.SetFromVector(self._decomposition(context).torque(force))

@@ -1,0 +1,108 @@
+"""The baseline: operational-space impedance control with the exact nominal model (Khatib 1987)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_afc.decomposition import Decomposition
+from drake_afc.pose_error import orientation_error
+from drake_afc.task_state import CONTACT_WRENCH_SIZE, DESIRED_TASK_STATE_SIZE, DesiredTaskState
+from drake_afc.trajectory import rest_to_rest_profile
+
+
+def operational_space_task_force(d: Decomposition, desired: DesiredTaskState, *, kp_position: float,
+                                 kp_orientation: float, kd_position: float, kd_orientation: float,
+                                 q_ref: np.ndarray, null_stiffness: float, null_damping: float,
+                                 normal: np.ndarray, press_weight: float, press_force: float,
+                                 normal_damping: float, contact_wrench: np.ndarray | None) -> np.ndarray:
+    """[F_x; F_n] of Khatib's operational-space controller with a null-space posture task.
+
+    Task: F_x = Lambda_x (a* - Jdot qdot) + Jbar^T (C qdot + g), with the commanded acceleration
+    a* = xddot_d - K_d (xdot - xdot_d) - K_p e  (e = [p - p_d; 2 e_o], e_o the quaternion error).
+    Hybrid pressing (``press_weight`` w in [0, 1]): along the normal n the motion command is replaced by
+    w * (-normal_damping * n.pdot) and a force w * press_force * n is added (the robot pushes along n).
+    ``contact_wrench`` (the measured wrench on the robot), when given, is cancelled: F_x -= F_ext.
+    Null space: F_n = Z (M a0 + C qdot + g), a0 = -null_stiffness (q - q_ref) - null_damping qdot, i.e. the
+    null-space part of a joint posture controller with full gravity and Coriolis compensation.
+    """
+    e_p = d.position - desired.position
+    e_o, _, R_e = orientation_error(d.rotation, desired.rotation)
+    v, w = d.task_velocity[:3], d.task_velocity[3:]
+    a_lin = desired.linear_acceleration - kd_position * (v - desired.linear_velocity) - kp_position * e_p
+    w_d = R_e @ desired.angular_velocity
+    a_rot = desired.angular_acceleration - kd_orientation * (w - w_d) - kp_orientation * 2.0 * e_o
+    force_ff = np.zeros(6)
+    if press_weight > 0.0:
+        along_n = np.outer(normal, normal)
+        a_lin = a_lin - press_weight * (along_n @ a_lin) - press_weight * normal_damping * (along_n @ v)
+        force_ff[:3] = press_weight * press_force * normal
+    a = np.concatenate([a_lin, a_rot])
+    nonlinear = d.bias + d.gravity
+    F_x = d.Lambda_x @ (a - d.Jdot_qdot) + d.J_bar.T @ nonlinear + force_ff
+    if contact_wrench is not None:
+        F_x = F_x - contact_wrench
+    a0 = -null_stiffness * (d.q - q_ref) - null_damping * d.qdot
+    F_n = d.Z @ (d.M @ a0 + nonlinear)
+    return np.concatenate([F_x, [F_n]])
+
+
+class ReferenceImpedanceController(LeafSystem):
+    """Operational-space impedance control with the exact nominal model, pressing by force feed-forward.
+
+    .. pydrake_system::
+
+        name: ReferenceImpedanceController
+        input_ports:
+        - kinematics
+        - desired_task_state
+        - contact_wrench
+        output_ports:
+        - task_force
+
+    ``kinematics``: the projector's Decomposition (nominal model); ``desired_task_state`` (19) and
+    ``contact_wrench`` (6) as in drake_afc.task_state; ``task_force`` (7) = [F_x; F_n] for the projector.
+
+    ``force_mode="feedforward"``: from ``contact_time`` on, blended over ``blend_time``, the normal
+    direction n becomes force controlled (F_d along n plus damping, no stiffness), the others stay
+    motion controlled. ``force_mode="track"``: the full desired state is tracked and the measured contact
+    wrench is cancelled (use with the force loop, which shapes the normal reference).
+    """
+
+    def __init__(self, config, q_ref: np.ndarray, normal: np.ndarray, desired_force: float,
+                 contact_time: float):
+        super().__init__()
+        self._config = config
+        self._q_ref = np.asarray(q_ref, dtype=float)
+        self._normal = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+        self._desired_force = float(desired_force)
+        self._contact_time = float(contact_time)
+        kp_p, kp_o = config.position_stiffness, config.orientation_stiffness
+        self._gains = dict(
+            kp_position=kp_p, kp_orientation=kp_o,
+            kd_position=2.0 * config.damping_ratio * np.sqrt(kp_p),
+            kd_orientation=2.0 * config.damping_ratio * np.sqrt(kp_o),
+            null_stiffness=config.null_stiffness, null_damping=config.null_damping,
+            normal_damping=config.contact_normal_damping)
+        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+        self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
+        self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+        self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force)
+
+    def press_weight(self, t: float) -> float:
+        """0 before the contact time, 1 after contact_time + blend_time, C2-smooth in between."""
+        if self._config.force_mode != "feedforward":
+            return 0.0
+        if self._config.blend_time <= 0.0:
+            return 1.0 if t >= self._contact_time else 0.0
+        return rest_to_rest_profile(t - self._contact_time, self._config.blend_time)[0]
+
+    def _calc_task_force(self, context, output):
+        d = self._kinematics.Eval(context)
+        desired = DesiredTaskState.unpack(self._desired.Eval(context))
+        track = self._config.force_mode == "track"
+        wrench = self._wrench.Eval(context) if track else None
+        output.SetFromVector(operational_space_task_force(
+            d, desired, q_ref=self._q_ref, normal=self._normal, press_weight=self.press_weight(context.get_time()),
+            press_force=self._desired_force, contact_wrench=wrench, **self._gains))

@@ -1,0 +1,169 @@
+"""Runs a scenario: builds the diagram, simulates, computes the metrics and writes the run's outputs."""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import EventStatus
+
+from drake_afc.diagram import DiagramHandles, build_diagram
+from drake_afc.metrics import compute_metrics
+from drake_afc.scenario import Scenario
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass
+class Result:
+    """The outcome of one run: ``metrics`` (JSON-ready dict, SI units) and ``timeseries`` (name -> array;
+    each signal ``name`` has its sample times in ``name + "/t"``)."""
+
+    scenario: Scenario
+    metrics: dict
+    timeseries: dict
+    handles: DiagramHandles | None = None
+    diagram: object = None
+    replay_html: str | None = None
+    out_dir: Path | None = None
+    files: dict = field(default_factory=dict)
+
+
+class _Progress:
+    """Prints simulated time and real-time factor about once a second (wall) on stderr."""
+
+    def __init__(self, duration: float, stream=sys.stderr):
+        self._duration = duration
+        self._stream = stream
+        self._start = time.perf_counter()
+        self._last = self._start
+
+    def __call__(self, context):
+        now = time.perf_counter()
+        if now - self._last >= 1.0:
+            self._last = now
+            t = context.get_time()
+            self._stream.write(f"\r  t = {t:6.3f} / {self._duration:.3f} s   real-time factor {t / (now - self._start):.2f}")
+            self._stream.flush()
+        return EventStatus.Succeeded()
+
+    def close(self):
+        self._stream.write("\n")
+
+
+def _collect_timeseries(handles: DiagramHandles, root_context) -> dict:
+    series = {}
+    for name, logger in handles.loggers.items():
+        log = logger.FindLog(root_context)
+        series[name] = log.data().T.copy()
+        series[f"{name}/t"] = log.sample_times().copy()
+    return series
+
+
+def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bool = True,
+             record_replay: bool | None = None) -> Result:
+    """Simulates ``scenario`` for ``scenario.simulation_duration`` seconds.
+
+    With ``out_dir`` it writes metrics.json, timeseries.npz, figures/*.png, replay.html (when recording),
+    scenario.yaml and diagram.svg (or diagram.dot without Graphviz) there. A run that fails inside the
+    simulator (e.g. the strict Theorem-2 policy) raises; nothing half-written is left without an error.
+    """
+    scenario.validate()
+    record = scenario.output.record_replay if record_replay is None else record_replay
+    meshcat = Meshcat() if record else None
+    diagram, handles = build_diagram(scenario, meshcat=meshcat)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    progress = None if quiet else _Progress(scenario.simulation_duration)
+    if progress is not None:
+        simulator.set_monitor(progress)
+    if meshcat is not None:
+        # Record at the Meshcat level so the contact-force arrows are recorded with the bodies.
+        meshcat.StartRecording(scenario.output.replay_frames_per_second, False)
+
+    wall_start = time.perf_counter()
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(scenario.simulation_duration)
+    finally:
+        if progress is not None:
+            progress.close()
+    wall_time = time.perf_counter() - wall_start
+
+    root_context = simulator.get_context()
+    timeseries = _collect_timeseries(handles, root_context)
+    integrator = simulator.get_integrator()
+    integrator_stats = {
+        "scheme": scenario.simulator.integration_scheme,
+        "accuracy": scenario.simulator.accuracy,
+        "max_step_size_s": scenario.simulator.max_step_size,
+        "steps": int(integrator.get_num_steps_taken()),
+        "derivative_evaluations": int(integrator.get_num_derivative_evaluations()),
+        "step_shrinkages_from_error_control": int(integrator.get_num_step_shrinkages_from_error_control()),
+        "step_shrinkages_from_substep_failures": int(integrator.get_num_step_shrinkages_from_substep_failures()),
+        "smallest_adapted_step_s": float(integrator.get_smallest_adapted_step_size_taken()),
+        "largest_step_s": float(integrator.get_largest_step_size_taken()),
+    }
+    metrics = compute_metrics(scenario, handles, timeseries)
+    metrics["wall_time_s"] = wall_time
+    metrics["realtime_factor"] = scenario.simulation_duration / wall_time
+    metrics["integrator"] = integrator_stats
+
+    replay_html = None
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        replay_html = meshcat.StaticHtml()
+
+    result = Result(scenario=scenario, metrics=metrics, timeseries=timeseries, handles=handles, diagram=diagram,
+                    replay_html=replay_html)
+    if out_dir is not None:
+        write_outputs(result, Path(out_dir))
+    return result
+
+
+def write_outputs(result: Result, out_dir: Path) -> None:
+    """Writes the run's files into ``out_dir`` (created if needed)."""
+    from drake_afc.plotting import write_run_figures
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = {}
+    files["metrics"] = out_dir / "metrics.json"
+    files["metrics"].write_text(json.dumps(result.metrics, indent=2, sort_keys=True) + "\n")
+    files["timeseries"] = out_dir / "timeseries.npz"
+    np.savez_compressed(files["timeseries"], **result.timeseries)
+    files["scenario"] = out_dir / "scenario.yaml"
+    files["scenario"].write_text(yaml_dump_typed(result.scenario))
+    if result.replay_html is not None:
+        files["replay"] = out_dir / "replay.html"
+        files["replay"].write_text(result.replay_html)
+    files.update(write_diagram_drawing(result.diagram, out_dir))
+    files.update(write_run_figures(result, out_dir / "figures"))
+    result.out_dir = out_dir
+    result.files = files
+
+
+def write_diagram_drawing(diagram, out_dir: Path) -> dict:
+    """diagram.svg when Graphviz's ``dot`` is installed, else diagram.dot (render it with ``dot -Tsvg``)."""
+    dot_text = diagram.GetGraphvizString(max_depth=1)
+    dot = shutil.which("dot")
+    if dot is not None:
+        svg = subprocess.run([dot, "-Tsvg"], input=dot_text.encode(), capture_output=True, check=False)
+        if svg.returncode == 0:
+            path = out_dir / "diagram.svg"
+            path.write_bytes(svg.stdout)
+            return {"diagram": path}
+        _log.warning("dot failed (%s); writing diagram.dot instead", svg.stderr.decode(errors="replace")[:200])
+    path = out_dir / "diagram.dot"
+    path.write_text(dot_text)
+    return {"diagram": path}

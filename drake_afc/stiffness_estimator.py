@@ -1,0 +1,161 @@
+"""Discrete gradient-descent estimate of the environment stiffness (Theorem 2, equations.md 7.3)."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+from drake_afc.force_loop import (
+    ForceLoopConfig,
+    clamp_stiffness,
+    penetration,
+    stability_bound,
+    stiffness_update,
+    validate_surface,
+)
+from drake_afc.task_state import CONTACT_WRENCH_SIZE, TASK_POSE_SIZE, normal_force, unpack_task_pose
+
+logger = logging.getLogger(__name__)
+
+
+class StiffnessEstimator(LeafSystem):
+    r"""Periodic estimate K_hat_e of the environment stiffness from the measured contact force.
+
+    @system
+    name: StiffnessEstimator
+    input_ports:
+    - contact_wrench
+    - task_pose
+    output_ports:
+    - stiffness_estimate
+    - stability_bound
+    - estimator_status
+    @endsystem
+
+    Every ``config.update_period`` seconds (T_u, first update at t = 0) it reads
+
+    - ``contact_wrench`` (6): wrench the environment applies to the robot at E, world frame,
+      [force (N); moment (N m)]; only f = -n^T force is used (:func:`normal_force`);
+    - ``task_pose`` (7): [p (m); quaternion (w, x, y, z)] of E in W; only p is used,
+
+    and, only if f > f_on (``config.contact_threshold``), applies (P37)
+    ``K_hat <- clamp(K_hat + eta (f - K_hat Delta) Delta, [K_min, K_max])`` with the penetration
+    Delta = n^T (p - p_e). At each such update it also checks Theorem 2, eta < 2/Delta^2 (P38):
+    ``bound_policy == "strict"`` raises RuntimeError (which stops a Simulator with the message);
+    ``"warn"`` counts the violation and logs one warning (at the first violation of a run,
+    decided from the state, so there is no hidden member state). A non-finite input raises
+    RuntimeError instead of producing a NaN estimate.
+
+    Discrete state (three groups): [K_hat_e] (N/m); [2/Delta^2 at the last update] (m^-2,
+    inf before any); [number of updates, number of bound violations].
+
+    Outputs (all state outputs, so no direct feedthrough):
+
+    - ``stiffness_estimate`` (1): K_hat_e (N/m);
+    - ``stability_bound`` (1): 2/Delta^2 at the last update (m^-2), inf before any update;
+    - ``estimator_status`` (2): [num_updates, num_violations].
+
+    With ``config.enabled == False`` no update event is declared and the estimate stays at
+    ``config.initial_stiffness``.
+
+    Args:
+        config: the force-loop parameters (validated here).
+        surface_normal: unit normal n of the contact plane, pointing INTO the environment (W).
+        surface_point: a point p_e (m, W) of the plane on which E lies at first touch (i.e.
+            already offset by the tip radius).
+    """
+
+    def __init__(self, config: ForceLoopConfig, surface_normal, surface_point):
+        super().__init__()
+        config.validate()
+        self._config = config
+        self._n, self._p_e = validate_surface(surface_normal, surface_point)
+
+        self._wrench_port = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+        self._pose_port = self.DeclareVectorInputPort("task_pose", TASK_POSE_SIZE)
+
+        self._k_index = self.DeclareDiscreteState(np.array([config.initial_stiffness]))
+        self._bound_index = self.DeclareDiscreteState(np.array([np.inf]))
+        self._status_index = self.DeclareDiscreteState(np.zeros(2))
+
+        if config.enabled:
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=config.update_period, offset_sec=0.0, update=self._update)
+            # The same handler as a forced event, so tests and tools can trigger one update.
+            self.DeclareForcedDiscreteUpdateEvent(self._update)
+
+        self._estimate_port = self.DeclareStateOutputPort("stiffness_estimate", self._k_index)
+        self._bound_port = self.DeclareStateOutputPort("stability_bound", self._bound_index)
+        self._status_port = self.DeclareStateOutputPort("estimator_status", self._status_index)
+
+    # Port accessors ------------------------------------------------------------------------
+    def get_contact_wrench_input_port(self):
+        return self._wrench_port
+
+    def get_task_pose_input_port(self):
+        return self._pose_port
+
+    def get_stiffness_estimate_output_port(self):
+        return self._estimate_port
+
+    def get_stability_bound_output_port(self):
+        return self._bound_port
+
+    def get_estimator_status_output_port(self):
+        return self._status_port
+
+    @property
+    def config(self) -> ForceLoopConfig:
+        return self._config
+
+    # Context helpers ----------------------------------------------------------------------
+    def get_stiffness_estimate(self, context: Context) -> float:
+        return float(context.get_discrete_state(self._k_index).GetAtIndex(0))
+
+    def set_stiffness_estimate(self, context: Context, K_hat: float) -> None:
+        context.get_mutable_discrete_state(self._k_index).SetAtIndex(0, float(K_hat))
+
+    # Event handler ------------------------------------------------------------------------
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        cfg = self._config
+        wrench = self._wrench_port.Eval(context)
+        pose = self._pose_port.Eval(context)
+        t = context.get_time()
+        if not np.all(np.isfinite(wrench)):
+            raise RuntimeError(
+                f"StiffnessEstimator: non-finite contact_wrench {wrench} at t = {t} s")
+        with np.errstate(all="ignore"):  # only p is used; the rotation may be degenerate
+            p, _ = unpack_task_pose(pose)
+        if not np.all(np.isfinite(p)):
+            raise RuntimeError(f"StiffnessEstimator: non-finite task_pose position {p} at t = {t} s")
+
+        f = normal_force(wrench, self._n)
+        if not f > cfg.contact_threshold:
+            return  # E5: no update without contact; the state is left unchanged.
+
+        K_hat = float(context.get_discrete_state(self._k_index).GetAtIndex(0))
+        num_updates, num_violations = context.get_discrete_state(self._status_index).value()
+        delta = penetration(p, self._p_e, self._n)
+        bound = stability_bound(delta)
+        if not cfg.eta < bound:
+            message = (
+                f"StiffnessEstimator: Theorem-2 bound violated at t = {t:.6g} s: "
+                f"eta = {cfg.eta:.6g} m^-2 >= 2/Delta^2 = {bound:.6g} m^-2 "
+                f"(Delta = {delta:.6g} m, eta*Delta^2 = {cfg.eta * delta * delta:.4g} >= 2)")
+            if cfg.bound_policy == "strict":
+                raise RuntimeError(message + "; bound_policy is 'strict'")
+            if num_violations == 0:
+                logger.warning("%s; bound_policy is 'warn', the estimate may diverge "
+                               "(further violations are only counted)", message)
+            num_violations += 1
+
+        K_new = clamp_stiffness(stiffness_update(K_hat, f, delta, cfg.eta),
+                                cfg.stiffness_min, cfg.stiffness_max)
+        if not np.isfinite(K_new):  # Cannot happen with finite inputs; never emit a NaN.
+            raise RuntimeError(f"StiffnessEstimator: non-finite estimate at t = {t} s")
+        discrete_state.get_mutable_vector(self._k_index).SetAtIndex(0, K_new)
+        discrete_state.get_mutable_vector(self._bound_index).SetAtIndex(0, bound)
+        discrete_state.get_mutable_vector(self._status_index).SetFromVector(
+            [num_updates + 1, num_violations])

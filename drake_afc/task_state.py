@@ -1,0 +1,112 @@
+"""Fixed vector layouts of the signals that cross system boundaries.
+
+All quantities are expressed in the world frame W and refer to the tool point E
+(the centre of the probe's tip sphere). Task ordering is [translational; rotational].
+
+``task_pose`` (7)              : [p (m); quaternion of R_WE as (w, x, y, z)]
+``desired_task_state`` (19)    : [p_d (3, m); quat_d (4); pdot_d (3, m/s); w_d (3, rad/s);
+                                  pddot_d (3, m/s^2); wdot_d (3, rad/s^2)]
+``contact_wrench`` (6)         : the wrench the environment applies to the robot at E,
+                                  [force (3, N); moment about E (3, N m)]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+TASK_POSE_SIZE = 7
+DESIRED_TASK_STATE_SIZE = 19
+CONTACT_WRENCH_SIZE = 6
+
+
+def quaternion_wxyz_from_rotation(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (Shepperd's method)."""
+    R = np.asarray(R, dtype=float)
+    trace = R[0, 0] + R[1, 1] + R[2, 2]
+    diag = (trace, R[0, 0], R[1, 1], R[2, 2])
+    k = int(np.argmax(diag))
+    if k == 0:
+        w = 0.5 * np.sqrt(1.0 + trace)
+        f = 0.25 / w
+        q = np.array([w, (R[2, 1] - R[1, 2]) * f, (R[0, 2] - R[2, 0]) * f, (R[1, 0] - R[0, 1]) * f])
+    elif k == 1:
+        x = 0.5 * np.sqrt(1.0 + 2.0 * R[0, 0] - trace)
+        f = 0.25 / x
+        q = np.array([(R[2, 1] - R[1, 2]) * f, x, (R[0, 1] + R[1, 0]) * f, (R[0, 2] + R[2, 0]) * f])
+    elif k == 2:
+        y = 0.5 * np.sqrt(1.0 + 2.0 * R[1, 1] - trace)
+        f = 0.25 / y
+        q = np.array([(R[0, 2] - R[2, 0]) * f, (R[0, 1] + R[1, 0]) * f, y, (R[1, 2] + R[2, 1]) * f])
+    else:
+        z = 0.5 * np.sqrt(1.0 + 2.0 * R[2, 2] - trace)
+        f = 0.25 / z
+        q = np.array([(R[1, 0] - R[0, 1]) * f, (R[0, 2] + R[2, 0]) * f, (R[1, 2] + R[2, 1]) * f, z])
+    return q if q[0] >= 0.0 else -q
+
+
+def rotation_from_quaternion_wxyz(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a (not necessarily unit) quaternion (w, x, y, z)."""
+    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def pack_task_pose(p: np.ndarray, R: np.ndarray) -> np.ndarray:
+    return np.concatenate([p, quaternion_wxyz_from_rotation(R)])
+
+
+def unpack_task_pose(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (p, R) of a ``task_pose`` vector."""
+    x = np.asarray(x)
+    return x[:3], rotation_from_quaternion_wxyz(x[3:7])
+
+
+@dataclass(frozen=True)
+class DesiredTaskState:
+    """The desired motion of E, world frame: pose, twist and its time derivative."""
+
+    position: np.ndarray  # (3,) m
+    rotation: np.ndarray  # (3, 3) R_WEd
+    linear_velocity: np.ndarray  # (3,) m/s
+    angular_velocity: np.ndarray  # (3,) rad/s
+    linear_acceleration: np.ndarray  # (3,) m/s^2
+    angular_acceleration: np.ndarray  # (3,) rad/s^2
+
+    def pack(self) -> np.ndarray:
+        return np.concatenate([
+            self.position, quaternion_wxyz_from_rotation(self.rotation),
+            self.linear_velocity, self.angular_velocity,
+            self.linear_acceleration, self.angular_acceleration])
+
+    @staticmethod
+    def unpack(x: np.ndarray) -> "DesiredTaskState":
+        x = np.asarray(x, dtype=float)
+        if x.shape != (DESIRED_TASK_STATE_SIZE,):
+            raise ValueError(f"desired_task_state must have {DESIRED_TASK_STATE_SIZE} entries, got {x.shape}")
+        return DesiredTaskState(
+            position=x[0:3], rotation=rotation_from_quaternion_wxyz(x[3:7]),
+            linear_velocity=x[7:10], angular_velocity=x[10:13],
+            linear_acceleration=x[13:16], angular_acceleration=x[16:19])
+
+    @property
+    def twist(self) -> np.ndarray:
+        """[pdot; w] (6)."""
+        return np.concatenate([self.linear_velocity, self.angular_velocity])
+
+    @property
+    def acceleration(self) -> np.ndarray:
+        """[pddot; wdot] (6)."""
+        return np.concatenate([self.linear_acceleration, self.angular_acceleration])
+
+
+def normal_force(contact_wrench: np.ndarray, normal: np.ndarray) -> float:
+    """Contact-force magnitude f >= 0 pushing back against a robot that presses along ``normal``.
+
+    ``normal`` points into the environment; the environment pushes the robot along -normal.
+    """
+    return float(-np.dot(normal, np.asarray(contact_wrench)[:3]))

@@ -1,0 +1,116 @@
+"""The nominal task-space plan (equations.md §4.3, §8.2) and the LeafSystem that plays it.
+
+A rest-to-rest descent of the tool point E along the surface normal n by ``descent`` metres, reaching the
+surface at ``contact_time`` and held afterwards, with constant orientation. The paper's initial error is
+reproduced by shifting the whole plan: p_d(t) = p_path(t) - p_off and R_d = Exp(-phi_off) R_path, so that
+the robot, at rest at q(0), starts with e_p(0) = p_off and a rotation error of |phi_off|.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_afc.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
+
+
+def rest_to_rest_profile(t: float, duration: float, kind: str = "quintic") -> tuple[float, float, float]:
+    """(sigma, sigma_dot, sigma_ddot) of a rest-to-rest profile from 0 to 1 over [0, duration].
+
+    ``quintic``: 10 tau^3 - 15 tau^4 + 6 tau^5 (velocity and acceleration zero at both ends, C2).
+    ``cubic``: 3 tau^2 - 2 tau^3 (the paper's spline; its acceleration jumps at the ends).
+    Constant (1, 0, 0) after ``duration`` and (0, 0, 0) before 0.
+    """
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    if t >= duration:
+        return 1.0, 0.0, 0.0
+    tau = t / duration
+    if kind == "quintic":
+        sigma = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+        sigma_dot = 30.0 * tau * tau * (1.0 - tau) ** 2 / duration
+        sigma_ddot = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau * tau) / duration**2
+    elif kind == "cubic":
+        sigma = tau * tau * (3.0 - 2.0 * tau)
+        sigma_dot = 6.0 * tau * (1.0 - tau) / duration
+        sigma_ddot = (6.0 - 12.0 * tau) / duration**2
+    else:
+        raise ValueError(f"unknown profile {kind!r} (choose 'quintic' or 'cubic')")
+    return sigma, sigma_dot, sigma_ddot
+
+
+def rotation_from_rotation_vector(phi: np.ndarray) -> np.ndarray:
+    """Exp(phi): the rotation by |phi| rad about phi/|phi| (Rodrigues)."""
+    phi = np.asarray(phi, dtype=float)
+    angle = float(np.linalg.norm(phi))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = phi / angle
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+@dataclass(frozen=True)
+class NominalPlan:
+    """Straight-line rest-to-rest motion of E from ``start_position`` by ``descent`` along ``direction``."""
+
+    start_position: np.ndarray  # p_d(0), world (m)
+    rotation: np.ndarray  # R_d, constant
+    direction: np.ndarray  # unit vector of the motion (the surface normal, into the environment)
+    descent: float  # m
+    contact_time: float  # s
+    profile: str = "quintic"
+
+    @property
+    def end_position(self) -> np.ndarray:
+        return self.start_position + self.descent * self.direction
+
+    def evaluate(self, t: float) -> DesiredTaskState:
+        sigma, sigma_dot, sigma_ddot = rest_to_rest_profile(t, self.contact_time, self.profile)
+        step = self.descent * self.direction
+        zero = np.zeros(3)
+        return DesiredTaskState(
+            position=self.start_position + sigma * step, rotation=self.rotation,
+            linear_velocity=sigma_dot * step, angular_velocity=zero,
+            linear_acceleration=sigma_ddot * step, angular_acceleration=zero)
+
+
+def make_nominal_plan(tool_position: np.ndarray, tool_rotation: np.ndarray, direction: np.ndarray,
+                      descent: float, contact_time: float, profile: str,
+                      position_offset=(0.0, 0.0, 0.0), rotation_offset=(0.0, 0.0, 0.0)) -> NominalPlan:
+    """The plan that starts at the tool pose at q(0) shifted by the initial error (x(0) - x_d(0))."""
+    direction = np.asarray(direction, dtype=float)
+    direction = direction / np.linalg.norm(direction)
+    return NominalPlan(
+        start_position=np.asarray(tool_position, dtype=float) - np.asarray(position_offset, dtype=float),
+        rotation=rotation_from_rotation_vector(-np.asarray(rotation_offset, dtype=float)) @ tool_rotation,
+        direction=direction, descent=float(descent), contact_time=float(contact_time), profile=profile)
+
+
+class NominalTrajectorySource(LeafSystem):
+    """Plays a NominalPlan: the desired pose, twist and acceleration of E as a function of time.
+
+    .. pydrake_system::
+
+        name: NominalTrajectorySource
+        output_ports:
+        - desired_task_state
+
+    ``desired_task_state`` (19): see drake_afc.task_state (world frame, SI units).
+    """
+
+    def __init__(self, plan: NominalPlan):
+        super().__init__()
+        self._plan = plan
+        self.DeclareVectorOutputPort(
+            "desired_task_state", BasicVector(DESIRED_TASK_STATE_SIZE), self._calc_output,
+            prerequisites_of_calc={self.time_ticket()})
+
+    @property
+    def plan(self) -> NominalPlan:
+        return self._plan
+
+    def _calc_output(self, context, output):
+        output.SetFromVector(self._plan.evaluate(context.get_time()).pack())

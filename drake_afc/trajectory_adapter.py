@@ -1,0 +1,225 @@
+"""Modification of the nominal trajectory along the contact normal (equations.md 7.4-7.5)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import Context, EventStatus, LeafSystem, State
+
+from drake_afc.force_loop import (
+    ForceLoopConfig,
+    adapt_desired_task_state,
+    ideal_normal_position,
+    normal_components,
+    reference_filter_derivatives,
+    target_impedance_derivatives,
+    validate_surface,
+)
+from drake_afc.task_state import CONTACT_WRENCH_SIZE, DESIRED_TASK_STATE_SIZE, normal_force
+
+FORCE_LOOP_STATE_SIZE = 5
+"""``force_loop_state`` layout: [active (0/1), x_hat* (m), x_c (m), E (m), f (N)]."""
+
+
+class TrajectoryAdapter(LeafSystem):
+    r"""Replaces the normal component of the nominal plan by x_d = x_c + E once the force loop is active.
+
+    @system
+    name: TrajectoryAdapter
+    input_ports:
+    - nominal_task_state
+    - stiffness_estimate
+    - contact_wrench
+    output_ports:
+    - desired_task_state
+    - force_loop_state
+    @endsystem
+
+    Inputs:
+
+    - ``nominal_task_state`` (19, ``desired_task_state`` layout of :mod:`drake_afc.task_state`):
+      the nominal plan p_d0, quat_d, pdot_d0, w_d, pddot_d0, wdot_d of E in W;
+    - ``stiffness_estimate`` (1): K_hat_e (N/m), e.g. from StiffnessEstimator (must be > 0);
+    - ``contact_wrench`` (6): wrench of the environment on the robot at E, W, [force (N); moment (N m)];
+      only f = -n^T force is used.
+
+    Continuous state (4): [x_c (m), xdot_c (m/s), E (m), Edot (m/s)], all along n. Once active,
+
+        x_hat* = x_e + F_d / K_hat_e                                  (P33), x_e = n^T p_e
+        xddot_c = omega_f^2 (x_hat* - x_c) - 2 omega_f xdot_c        (critically damped filter)
+        M_m Eddot + B_m Edot + K_m E = F_d - f                        (P39)
+
+    and before activation all derivatives are zero.
+
+    Activation (7.5) is checked by a periodic unrestricted update of period ``check_period``
+    (first check at t = 0): at the first check where f > f_on or t >= ``activation_time``, it
+    latches the discrete state [active, t_a] = [1, t] and initialises the continuous state
+    bumplessly, x_c = n^T p_d0(t_a), xdot_c = n^T pdot_d0(t_a), E = Edot = 0. It never
+    deactivates. With ``config.enabled == False`` the event is not declared (pass-through).
+
+    Outputs:
+
+    - ``desired_task_state`` (19): before activation, the nominal input unchanged; after, the
+      nominal with the normal components of p, pdot, pddot replaced (P40) by x_d = x_c + E,
+      xdot_d = xdot_c + Edot, xddot_d = xddot_c + Eddot. Tangential components and the whole
+      rotational part are the nominal ones. Position and velocity are continuous across the
+      activation; the acceleration is not (it jumps to the filter's xddot_c + Eddot).
+      Direct feedthrough from all three inputs (xddot_c uses K_hat_e, Eddot uses f).
+    - ``force_loop_state`` (5): [active, x_hat*, x_c, E, f] for logging. Before activation
+      x_c is reported as n^T p_d0 (the value it would be initialised to) and E as 0.
+
+    Args:
+        config: the force-loop parameters (validated here).
+        surface_normal: unit normal n pointing INTO the environment (W).
+        surface_point: a point p_e (m, W) of the plane on which E lies at first touch.
+        activation_time: t_c (s); the loop activates at the latest at the first check at or
+            after it. ``math.inf`` means "on contact only".
+        check_period: period (s) of the activation check.
+    """
+
+    def __init__(self, config: ForceLoopConfig, surface_normal, surface_point,
+                 activation_time: float, check_period: float = 1e-3):
+        super().__init__()
+        config.validate()
+        self._config = config
+        self._n, p_e = validate_surface(surface_normal, surface_point)
+        self._x_e = float(np.dot(self._n, p_e))
+        activation_time = float(activation_time)
+        if math.isnan(activation_time):
+            raise ValueError("activation_time must be a time in s (or inf), got nan")
+        check_period = float(check_period)
+        if not (math.isfinite(check_period) and check_period > 0.0):
+            raise ValueError(f"check_period must be finite and > 0, got {check_period}")
+        self._activation_time = activation_time
+        # Periodic event times k*h are not exact in floating point; accept a check that lands
+        # a hair before activation_time.
+        self._time_tolerance = 1e-9 * max(1.0, abs(activation_time)) if math.isfinite(
+            activation_time) else 0.0
+
+        self._nominal_port = self.DeclareVectorInputPort("nominal_task_state",
+                                                         DESIRED_TASK_STATE_SIZE)
+        self._stiffness_port = self.DeclareVectorInputPort("stiffness_estimate", 1)
+        self._wrench_port = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+
+        self.DeclareContinuousState(4)
+        self._activation_index = self.DeclareDiscreteState(np.array([0.0, np.inf]))
+
+        if config.enabled:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                period_sec=check_period, offset_sec=0.0, update=self._check_activation)
+            # Same handler as a forced event, so tests and tools can trigger one check.
+            self.DeclareForcedUnrestrictedUpdateEvent(self._check_activation)
+
+        prerequisites = {
+            self.input_port_ticket(self._nominal_port.get_index()),
+            self.input_port_ticket(self._stiffness_port.get_index()),
+            self.input_port_ticket(self._wrench_port.get_index()),
+            self.xc_ticket(),
+            self.discrete_state_ticket(self._activation_index),
+        }
+        self._desired_port = self.DeclareVectorOutputPort(
+            "desired_task_state", DESIRED_TASK_STATE_SIZE, self._calc_desired_task_state,
+            prerequisites_of_calc=prerequisites)
+        self._force_loop_state_port = self.DeclareVectorOutputPort(
+            "force_loop_state", FORCE_LOOP_STATE_SIZE, self._calc_force_loop_state,
+            prerequisites_of_calc=prerequisites)
+
+    # Port accessors ------------------------------------------------------------------------
+    def get_nominal_task_state_input_port(self):
+        return self._nominal_port
+
+    def get_stiffness_estimate_input_port(self):
+        return self._stiffness_port
+
+    def get_contact_wrench_input_port(self):
+        return self._wrench_port
+
+    def get_desired_task_state_output_port(self):
+        return self._desired_port
+
+    def get_force_loop_state_output_port(self):
+        return self._force_loop_state_port
+
+    @property
+    def config(self) -> ForceLoopConfig:
+        return self._config
+
+    @property
+    def x_e(self) -> float:
+        """n^T p_e (m)."""
+        return self._x_e
+
+    # Context helpers ----------------------------------------------------------------------
+    def is_active(self, context: Context) -> bool:
+        return bool(context.get_discrete_state(self._activation_index).GetAtIndex(0) > 0.5)
+
+    def get_activation_time(self, context: Context) -> float:
+        """t_a (s), inf while inactive."""
+        return float(context.get_discrete_state(self._activation_index).GetAtIndex(1))
+
+    # Internals ----------------------------------------------------------------------------
+    def _force(self, context: Context) -> float:
+        wrench = self._wrench_port.Eval(context)
+        f = normal_force(wrench, self._n)
+        if not math.isfinite(f):
+            raise RuntimeError(
+                f"TrajectoryAdapter: non-finite contact_wrench {wrench} at t = {context.get_time()} s")
+        return f
+
+    def _x_star(self, context: Context) -> float:
+        K_hat = float(self._stiffness_port.Eval(context)[0])
+        if not (math.isfinite(K_hat) and K_hat > 0.0):
+            raise RuntimeError(
+                f"TrajectoryAdapter: stiffness_estimate must be finite and > 0, got {K_hat} "
+                f"at t = {context.get_time()} s")
+        return ideal_normal_position(self._x_e, self._config.desired_force, K_hat)
+
+    def _normal_motion(self, context: Context):
+        """(x_star, f, [x_c, xdot_c, E, Edot], [xdot_c, xddot_c, Edot, Eddot]) while active."""
+        cfg = self._config
+        x_c, xdot_c, E, Edot = context.get_continuous_state_vector().CopyToVector()
+        x_star = self._x_star(context)
+        f = self._force(context)
+        _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency)
+        _, Eddot = target_impedance_derivatives(E, Edot, cfg.desired_force, f, cfg.target_inertia,
+                                                cfg.target_damping, cfg.target_stiffness)
+        return x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot)
+
+    def _check_activation(self, context: Context, state: State):
+        if self.is_active(context):
+            return EventStatus.DidNothing()
+        t = context.get_time()
+        by_force = self._force(context) > self._config.contact_threshold
+        by_time = t >= self._activation_time - self._time_tolerance
+        if not (by_force or by_time):
+            return EventStatus.DidNothing()
+        x0, xdot0, _ = normal_components(self._nominal_port.Eval(context), self._n)
+        state.get_mutable_discrete_state(self._activation_index).SetFromVector([1.0, t])
+        state.get_mutable_continuous_state().SetFromVector([x0, xdot0, 0.0, 0.0])
+        return EventStatus.Succeeded()
+
+    def DoCalcTimeDerivatives(self, context: Context, derivatives) -> None:
+        if not self.is_active(context):
+            derivatives.get_mutable_vector().SetZero()
+            return
+        derivatives.get_mutable_vector().SetFromVector(self._normal_motion(context)[3])
+
+    def _calc_desired_task_state(self, context: Context, output) -> None:
+        nominal = self._nominal_port.Eval(context)
+        if not self.is_active(context):
+            output.SetFromVector(nominal)
+            return
+        _, _, (x_c, xdot_c, E, Edot), (_, xddot_c, _, Eddot) = self._normal_motion(context)
+        output.SetFromVector(adapt_desired_task_state(
+            nominal, self._n, x_c + E, xdot_c + Edot, xddot_c + Eddot))
+
+    def _calc_force_loop_state(self, context: Context, output) -> None:
+        x_star = self._x_star(context)
+        f = self._force(context)
+        if self.is_active(context):
+            x_c, _, E, _ = context.get_continuous_state_vector().CopyToVector()
+            output.SetFromVector([1.0, x_star, x_c, E, f])
+        else:
+            x0, _, _ = normal_components(self._nominal_port.Eval(context), self._n)
+            output.SetFromVector([0.0, x_star, x0, 0.0, f])
