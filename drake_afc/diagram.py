@@ -15,6 +15,7 @@ from drake_afc.plant_builder import (TIP_RADIUS, TOOL_FRAME, SimulationPlant, ad
                                      build_nominal_plant)
 from drake_afc.projector import TaskNullSpaceProjector
 from drake_afc.reference_controller import ReferenceImpedanceController
+from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.scenario import JointInverseDynamics, ReferenceImpedance, Scenario
 from drake_afc.stiffness_estimator import StiffnessEstimator
 from drake_afc.trajectory import NominalPlan, NominalTrajectorySource, make_nominal_plan
@@ -60,7 +61,9 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     n = scenario.surface.unit_normal()
 
     nominal_plant = build_nominal_plant()
-    projector = builder.AddNamedSystem("projector", TaskNullSpaceProjector(nominal_plant, TOOL_FRAME))
+    pc = scenario.projector
+    projector = builder.AddNamedSystem("projector", TaskNullSpaceProjector(
+        nominal_plant, TOOL_FRAME, pc.null_scaling, pc.singular_threshold, pc.max_damping))
     plan = nominal_plan_for(scenario, projector, q0)
     top_face = (np.asarray(scenario.surface.position, dtype=float) if scenario.surface.position is not None
                 else plan.end_position + TIP_RADIUS * n)
@@ -148,6 +151,9 @@ def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desire
         builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
         builder.Connect(controller.GetOutputPort("task_force"), handles.projector.GetInputPort("task_force"))
         return controller, handles.projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
+    if isinstance(config, (AdaptiveFuzzy, Oracle)):
+        from drake_afc.fuzzy_adaptive_controller import add_fuzzy_adaptive_controller
+        return add_fuzzy_adaptive_controller(builder, scenario, handles, desired_port, wrench_port)
     if isinstance(config, JointInverseDynamics):
         from drake_afc.joint_inverse_dynamics import add_joint_inverse_dynamics
         return add_joint_inverse_dynamics(builder, scenario, handles)

@@ -20,6 +20,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
+from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.force_loop import ForceLoopConfig
 
 PAPER_INITIAL_JOINT_POSITIONS_DEG = [10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0]
@@ -192,7 +193,24 @@ class JointInverseDynamics:
             _require(math.isfinite(value) and value >= 0, f"{path}.{name}", f"must be >= 0, got {value}")
 
 
-ControllerConfig = typing.Union[ReferenceImpedance, JointInverseDynamics]
+ControllerConfig = typing.Union[ReferenceImpedance, JointInverseDynamics, AdaptiveFuzzy, Oracle]
+
+
+@dataclass
+class ProjectorConfig:
+    """The task/null-space decomposition shared by the controllers (drake_afc.decomposition)."""
+
+    null_scaling: str = "mass"  # "mass" (Lambda_v = 1, equations.md D2) or "unit" (|Z| = 1)
+    singular_threshold: float = 1e-3  # manipulability below which the task inverse is damped
+    max_damping: float = 1e-4  # lambda^2 at zero manipulability
+
+    def validate(self, path: str = "projector") -> None:
+        _require(self.null_scaling in ("mass", "unit"), f"{path}.null_scaling",
+                 f"must be 'mass' or 'unit', got {self.null_scaling!r}")
+        _require(math.isfinite(self.singular_threshold) and self.singular_threshold >= 0, f"{path}.singular_threshold",
+                 f"must be >= 0, got {self.singular_threshold}")
+        _require(math.isfinite(self.max_damping) and self.max_damping >= 0, f"{path}.max_damping",
+                 f"must be >= 0, got {self.max_damping}")
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
@@ -235,6 +253,7 @@ class Scenario:
     force_sensor: ForceSensorConfig = field(default_factory=ForceSensorConfig)
     force_loop: ForceLoopConfig = field(default_factory=ForceLoopConfig)
     controller: ControllerConfig = field(default_factory=ReferenceImpedance)
+    projector: ProjectorConfig = field(default_factory=ProjectorConfig)
     plant: MultibodyPlantConfig = field(default_factory=_default_plant_config)
     simulator: SimulatorConfig = field(default_factory=_default_simulator_config)
     output: OutputConfig = field(default_factory=OutputConfig)
@@ -250,7 +269,11 @@ class Scenario:
             self.force_loop.validate("force_loop")
         except ValueError as error:
             raise ScenarioError(str(error)) from None
-        self.controller.validate()
+        try:
+            self.controller.validate()
+        except ValueError as error:
+            raise ScenarioError(str(error)) from None
+        self.projector.validate()
         self.output.validate()
         _require(self.plant.time_step == 0.0, "plant.time_step",
                  f"must be 0 (a continuous plant; the controllers' states are continuous), got {self.plant.time_step}")
