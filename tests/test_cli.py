@@ -1,0 +1,66 @@
+"""`drake-afc run` on a short horizon writes every output file, and the replay holds the recording."""
+
+import base64
+import json
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from drake_afc.cli import main
+
+REQUIRED_METRICS = ["first_contact_time_s", "contact_force_final_n", "position_error_max_m", "wall_time_s",
+                    "realtime_factor", "integrator"]
+
+
+def recording_commands(html: str) -> bytes:
+    """The msgpack commands embedded in a Meshcat StaticHtml page (base64 data URLs), concatenated."""
+    return b"".join(base64.b64decode(blob) for blob in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    status = main(["run", "diagrams/paper_fig3.yaml", "--out", str(out), "--set", "simulation_duration=0.3",
+                   "--quiet"])
+    assert status == 0
+    return out
+
+
+def test_every_output_file_is_written(short_run):
+    for name in ["metrics.json", "timeseries.npz", "replay.html", "scenario.yaml",
+                 "figures/task_tracking.png", "figures/contact_force.png", "figures/joint_torques.png"]:
+        path = short_run / name
+        assert path.is_file() and path.stat().st_size > 0, name
+    assert (short_run / "diagram.svg").is_file() or (short_run / "diagram.dot").is_file()
+
+
+def test_metrics_and_timeseries_content(short_run):
+    metrics = json.loads((short_run / "metrics.json").read_text())
+    for key in REQUIRED_METRICS:
+        assert key in metrics, key
+    assert metrics["first_contact_time_s"] is None  # contact happens at 3 s, after this horizon
+    assert metrics["integrator"]["steps"] > 0 and metrics["integrator"]["scheme"] == "runge_kutta3"
+    assert metrics["simulation_duration_s"] == 0.3
+    data = np.load(short_run / "timeseries.npz")
+    assert data["state"].shape[1] == 14
+    assert data["state/t"][-1] == pytest.approx(0.3, abs=0.003)
+    assert data["contact_wrench"].shape == (len(data["contact_wrench/t"]), 6)
+
+
+def test_replay_is_self_contained_and_holds_the_animation(short_run):
+    html = (short_run / "replay.html").read_text()
+    assert "<script src=" not in html  # the viewer's code is inline: it plays offline
+    commands = recording_commands(html)
+    assert b"set_animation" in commands
+    for path in [b"iiwa_link_7", b"probe", b"surface"]:
+        assert path in commands
+
+
+def test_the_console_script_reports_a_bad_scenario(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "drake_afc.cli", "run", "diagrams/paper_fig3.yaml", "--out",
+                             str(tmp_path), "--set", "surface.stiffness=-5"], capture_output=True, text=True)
+    assert result.returncode == 2
+    assert "surface.stiffness must be > 0" in result.stderr
