@@ -89,6 +89,33 @@ class TaskNullSpaceProjector(LeafSystem):
     def nominal_plant(self):
         return self._plant
 
+    @property
+    def null_scaling(self) -> str:
+        """"mass" (Lambda_v = 1) or "unit" (|Z| = 1): the scaling of Z this projector uses."""
+        return self._options["null_scaling"]
+
+    def jacobian_and_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J, M) of the nominal plant at an arbitrary q: J 6x7 with rows [v; w] (tool point E in W), M 7x7.
+
+        Uses the scratch context (only its positions are set), for finite differences outside the cache
+        entry (drake_afc.task_space_dynamics)."""
+        plant, ctx = self._plant, self._plant_context
+        plant.SetPositions(ctx, q)
+        J = permute_drake_jacobian(plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), self._world, self._world))
+        return J, plant.CalcMassMatrix(ctx)
+
+    def bias_terms(self, q: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+        """C(q, w) w of the nominal plant for each row w of ``velocities`` (k x 7), at one q: k x 7."""
+        plant, ctx = self._plant, self._plant_context
+        plant.SetPositions(ctx, q)
+        velocities = np.atleast_2d(velocities)
+        out = np.empty(velocities.shape)
+        for k, w in enumerate(velocities):
+            plant.SetVelocities(ctx, w)
+            out[k] = plant.CalcBiasTerm(ctx)
+        return out
+
     def compute(self, q: np.ndarray, qdot: np.ndarray) -> Decomposition:
         """The decomposition at (q, qdot), outside a diagram (tests, pre-passes)."""
         x = np.concatenate([q, qdot])

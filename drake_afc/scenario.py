@@ -106,9 +106,13 @@ class TrajectoryConfig:
     contact_time: float = 3.0  # t_c (s)
     descent: float = 0.10  # h (m), travelled along surface.normal
     profile: str = "quintic"  # "quintic" (C2) or "cubic" (the paper's literal spline)
-    # The paper's initial error x(0) - x_d(0): position (m) and a world-frame rotation vector (rad).
-    initial_position_offset: list[float] = field(default_factory=lambda: [0.0024, 0.0113, 0.0072])
-    initial_rotation_offset: list[float] = field(default_factory=lambda: [0.2363, 0.0105, -0.2043])
+    # The initial error x(0) - x_d(0): position (m) and a world-frame rotation vector (rad). The defaults are
+    # the paper's difference with the opposite sign: read as in equations.md §8.2 it rotates the iiwa's tool
+    # toward the stretched-elbow singularity (every controller then drives q4 through 0 within 0.1 s,
+    # reaching 25 rad/s and 6x the torque limits); the same magnitudes (1.4 cm, 0.31 rad) with this sign
+    # keep the arm away from it.
+    initial_position_offset: list[float] = field(default_factory=lambda: [-0.0024, -0.0113, -0.0072])
+    initial_rotation_offset: list[float] = field(default_factory=lambda: [-0.2363, -0.0105, 0.2043])
 
     def validate(self, path: str = "trajectory") -> None:
         _require(math.isfinite(self.contact_time) and self.contact_time > 0, f"{path}.contact_time",

@@ -8,15 +8,18 @@ from pathlib import Path
 import math
 
 PI = math.pi
-# joint: (parent pose xyz, rpy), lower/upper (rad), effort (N m), velocity (rad/s), viscous damping (N m s/rad)
+# joint: (parent pose xyz, rpy), lower/upper (rad), effort (N m), velocity (rad/s), viscous damping (N m s/rad).
+# No joint damping: the paper's model (P1) has none, the controllers' nominal dynamics (M, C, g) cannot see
+# it, and on the light wrist (task rotational inertia ~1e-3 kg m^2 at q(0)) even 0.05 N m s/rad of unmodelled
+# damping swamps the commanded moments (measured: a 0.14 rad orientation error that would not converge).
 JOINTS = [
-    ((0, 0, 0.1575), (0, 0, 0), 2.96706, 320, 1.48353, 0.5),
-    ((0, 0, 0.2025), (PI / 2, 0, PI), 2.09440, 320, 1.48353, 0.5),
-    ((0, 0.2045, 0), (PI / 2, 0, PI), 2.96706, 176, 1.74533, 0.5),
-    ((0, 0, 0.2155), (PI / 2, 0, 0), 2.09440, 176, 1.30900, 0.5),
-    ((0, 0.1845, 0), (-PI / 2, PI, 0), 2.96706, 110, 2.26893, 0.2),
-    ((0, 0, 0.2155), (PI / 2, 0, 0), 2.09440, 40, 2.35619, 0.05),
-    ((0, 0.081, 0), (-PI / 2, PI, 0), 3.05433, 40, 2.35619, 0.05),
+    ((0, 0, 0.1575), (0, 0, 0), 2.96706, 320, 1.48353, 0.0),
+    ((0, 0, 0.2025), (PI / 2, 0, PI), 2.09440, 320, 1.48353, 0.0),
+    ((0, 0.2045, 0), (PI / 2, 0, PI), 2.96706, 176, 1.74533, 0.0),
+    ((0, 0, 0.2155), (PI / 2, 0, 0), 2.09440, 176, 1.30900, 0.0),
+    ((0, 0.1845, 0), (-PI / 2, PI, 0), 2.96706, 110, 2.26893, 0.0),
+    ((0, 0, 0.2155), (PI / 2, 0, 0), 2.09440, 40, 2.35619, 0.0),
+    ((0, 0.081, 0), (-PI / 2, PI, 0), 3.05433, 40, 2.35619, 0.0),
 ]
 # link: mass (kg), CoM in link frame (m), (Ixx, Iyy, Izz) about the CoM (kg m^2)
 LINKS = [
