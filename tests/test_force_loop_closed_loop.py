@@ -1,0 +1,66 @@
+"""The force loop (Theorem 2) closed with the reference controller on the simulated iiwa14 (issue 5,
+equations.md §9 E2–E4)."""
+
+import functools
+
+import numpy as np
+import pytest
+
+from drake_afc.scenario import load_scenario
+from drake_afc.simulation import simulate
+
+PAPER = "diagrams/paper_fig3.yaml"
+
+
+@functools.lru_cache(maxsize=None)
+def run(stiffness: float, desired_force: float, eta_delta2: float, duration: float = 6.0, policy: str = "warn"):
+    """The paper scenario with the force loop on and the reference controller tracking its trajectory;
+    eta is set from eta * Delta*^2 with Delta* = F_d / K_e."""
+    delta_star = desired_force / stiffness
+    scenario = load_scenario(PAPER, [
+        "controller=!ReferenceImpedance {force_mode: track}", "force_loop.enabled=true",
+        f"surface.stiffness={stiffness}", f"force_loop.desired_force={desired_force}",
+        f"force_loop.eta={eta_delta2 / delta_star**2}", f"force_loop.bound_policy={policy}",
+        f"simulation_duration={duration}", "output.record_replay=false"])
+    return simulate(scenario)
+
+
+@pytest.mark.parametrize("stiffness, desired_force", [(300.0, 5.0), (1000.0, 8.0)])
+def test_force_and_stiffness_converge(stiffness, desired_force):
+    """Issue 5: K_e(0) = 500 N/m, eta Delta*^2 = 1.5: |f - F_d| < 5 % F_d within 0.5 s of first contact,
+    |K_hat - K_e| < 1 % K_e at the end."""
+    m = run(stiffness, desired_force, 1.5).metrics
+    assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
+    assert m["force_settling_time_s"] is not None and m["force_settling_time_s"] < 0.5
+    assert abs(m["stiffness_estimate_final_n_per_m"] - stiffness) < 0.01 * stiffness
+    assert m["theorem2_bound_violations"] == 0
+
+
+def test_e2_stiffness_within_one_percent_within_one_second_of_contact():
+    for eta_delta2 in (0.1, 1.5):
+        m = run(300.0, 5.0, eta_delta2, 4.5).metrics
+        assert m["stiffness_settling_time_s"] is not None and m["stiffness_settling_time_s"] < 1.0, eta_delta2
+
+
+def test_e3_settling_time_decreases_with_eta_and_diverges_above_the_bound():
+    times = [run(300.0, 5.0, x, 4.5).metrics["stiffness_settling_time_s"] for x in (0.02, 0.1, 0.5)]
+    times = [np.inf if t is None else t for t in times]
+    assert times[0] > times[1] > times[2]
+    unstable = run(300.0, 5.0, 2.5, 4.5).metrics
+    assert unstable["stiffness_settling_time_s"] is None  # never settles: oscillates / hits the clamp
+    assert unstable["theorem2_bound_violations"] > 0
+
+
+def test_e3_strict_policy_stops_the_run_above_the_bound():
+    with pytest.raises(RuntimeError, match="2/"):
+        run(300.0, 5.0, 2.5, 4.5, "strict")
+
+
+def test_e4_steady_state_penetration_and_impedance_deviation():
+    result = run(300.0, 5.0, 1.5)
+    ts, handles = result.timeseries, result.handles
+    depth = (ts["task_pose"][-1, :3] - handles.surface_point) @ handles.surface_normal
+    assert depth == pytest.approx(5.0 / 300.0, rel=1e-3)
+    active, x_star, x_c, E, f = ts["force_loop_state"][-1]
+    assert active == 1.0 and abs(E) < 1e-6
+    assert x_star == pytest.approx(handles.surface_normal @ handles.surface_point + 5.0 / 300.0, rel=1e-4)
