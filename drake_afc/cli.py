@@ -1,6 +1,7 @@
 """``drake-afc``: run a scenario file and write its outputs.
 
     drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3 [--set a.b=value ...] [--quiet]
+    drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/fig4 [--workers N] [--scheduler ADDRESS]
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import logging
 import sys
 
 from drake_afc.scenario import ScenarioError, load_scenario
+from drake_afc.sweep import SweepError
 
 
 def _summary(metrics: dict) -> str:
@@ -38,6 +40,22 @@ def _run(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from drake_afc.sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep)
+    if not args.quiet:
+        print(f"drake-afc: sweep of {len(sweep.cases)} cases on {args.scheduler or f'{args.workers} local workers'}"
+              f" -> {args.out}", file=sys.stderr)
+    rows = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
+    failed = [row for row in rows if row["status"] != "ok"]
+    if not args.quiet:
+        print(f"  {len(rows) - len(failed)} ok, {len(failed)} failed; table in {args.out}/results.csv")
+        for row in failed:
+            print(f"  FAILED {row['case']}: {row['error']}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="drake-afc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -47,13 +65,26 @@ def main(argv=None) -> int:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario field, e.g. --set surface.stiffness=1000 (repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress or summary output")
+    sweep = sub.add_parser("sweep", help="run a sweep file's cases in parallel (Dask) and tabulate them")
+    sweep.add_argument("sweep", help="sweep YAML file (e.g. diagrams/paper_fig4_eta_sweep.yaml)")
+    sweep.add_argument("--out", required=True, help="output directory (re-running resumes: finished cases are skipped)")
+    sweep.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="address of an existing Dask scheduler (e.g. tcp://host:8786) instead of a local cluster")
+    sweep.add_argument("--quiet", action="store_true", help="no progress output")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("distributed").setLevel(logging.WARNING)
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "sweep":
+            return _sweep(args)
     except ScenarioError as error:
         print(f"drake-afc: invalid scenario: {error}", file=sys.stderr)
+        return 2
+    except SweepError as error:
+        print(f"drake-afc: invalid sweep: {error}", file=sys.stderr)
         return 2
     return 1
 

@@ -91,3 +91,73 @@ def write_run_figures(result, fig_dir: Path) -> dict:
         files["stiffness_estimate"] = plot_stiffness_estimate(ts, result.scenario.surface.stiffness,
                                                               fig_dir / "stiffness_estimate.png")
     return files
+
+
+def _case_series(out_dir: Path, rows: list[dict]):
+    """(row, timeseries) of the cases that finished, in order."""
+    for row in rows:
+        path = out_dir / "cases" / row["case"] / "timeseries.npz"
+        if row["status"] == "ok" and path.is_file():
+            with np.load(path) as data:
+                yield row, {key: data[key] for key in data.files}
+
+
+def write_sweep_figures(sweep, rows: list[dict], out_dir: Path) -> dict:
+    """Comparison figures of a sweep: per-case overlays of the force, the stiffness estimate, joint and
+    null-space velocities (Figure 4 (a)-(d) of the paper for the eta sweep), and a table figure of metrics."""
+    fig_dir = out_dir / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    series = list(_case_series(out_dir, rows))
+    files = {}
+    if not series:
+        return files
+    prefix = "fig4" if sweep.figures == "paper_fig4" else "sweep"
+    normal = np.asarray([0.0, 0.0, -1.0])
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    have_estimate = False
+    for row, ts in series:
+        if "stiffness_estimate" in ts:
+            have_estimate = True
+            ax.plot(ts["stiffness_estimate/t"], ts["stiffness_estimate"][:, 0], label=row["case"])
+    if have_estimate:
+        true_values = {row.get("true_stiffness_n_per_m") for row, _ in series}
+        for value in true_values:
+            if value is not None:
+                ax.axhline(float(value), color="k", linestyle="--", linewidth=0.8)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("K_e estimate (N/m)")
+        ax.legend(loc="best", fontsize="small")
+        files["stiffness"] = _save(fig, fig_dir / f"{prefix}_a_stiffness_estimate.png")
+    else:
+        plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for row, ts in series:
+        force = -ts["contact_wrench"][:, :3] @ normal
+        ax.plot(ts["contact_wrench/t"], force, label=row["case"])
+    for value in {row.get("desired_force_n") for row, _ in series}:
+        if value is not None:
+            ax.axhline(float(value), color="k", linestyle="--", linewidth=0.8)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("normal contact force (N)")
+    ax.legend(loc="best", fontsize="small")
+    files["force"] = _save(fig, fig_dir / f"{prefix}_b_contact_force.png")
+
+    fig, axes = plt.subplots(len(series), 1, figsize=(8, 1.8 * len(series) + 1), sharex=True, squeeze=False)
+    for ax, (row, ts) in zip(axes[:, 0], series):
+        ax.plot(ts["state/t"], ts["state"][:, 7:14])
+        ax.set_ylabel("qdot (rad/s)", fontsize="small")
+        ax.set_title(row["case"], fontsize="small")
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[0, 0].legend([f"joint {i + 1}" for i in range(7)], ncol=7, fontsize="x-small", loc="upper right")
+    files["joint_velocities"] = _save(fig, fig_dir / f"{prefix}_c_joint_velocities.png")
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for row, ts in series:
+        ax.plot(ts["null_velocity/t"], ts["null_velocity"][:, 0], label=row["case"])
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("null-space velocity v")
+    ax.legend(loc="best", fontsize="small")
+    files["null_velocity"] = _save(fig, fig_dir / f"{prefix}_d_null_velocity.png")
+    return files

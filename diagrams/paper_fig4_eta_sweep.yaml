@@ -1,0 +1,21 @@
+# Figure 4 of the paper: the stiffness update parameter eta swept over eta * Delta*^2 in
+# {0.02, 0.1, 0.5, 1.5} (Delta* = F_d / K_e = 1/60 m, so eta in {72, 360, 1800, 5400} m^-2) plus one case above
+# Theorem 2's bound 2 / Delta*^2 = 7200 m^-2 (eta * Delta*^2 = 2.5).
+#   drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/paper_fig4
+base: paper_fig3.yaml
+overrides:
+  - "output.record_replay=false"
+  - "force_loop.enabled=true"
+  - "controller=!ReferenceImpedance {force_mode: track}"
+cases:
+  - name: eta_0.02
+    set: ["force_loop.eta=72"]
+  - name: eta_0.1
+    set: ["force_loop.eta=360"]
+  - name: eta_0.5
+    set: ["force_loop.eta=1800"]
+  - name: eta_1.5
+    set: ["force_loop.eta=5400"]
+  - name: eta_2.5_above_bound
+    set: ["force_loop.eta=9000"]
+figures: paper_fig4

@@ -1,0 +1,271 @@
+"""Parameter sweeps: a base scenario plus a grid, a seeded random sample or a list of override cases,
+run in parallel on Dask distributed (a LocalCluster of processes by default, or an existing scheduler).
+
+A sweep file (YAML):
+
+    base: paper_fig3.yaml            # the base scenario, relative to the sweep file
+    overrides: ["output.record_replay=false"]   # applied to every case
+    grid:                            # Cartesian product of field values
+      force_loop.eta: [72, 360, 1800]
+      surface.stiffness: [300, 1000]
+    random:                          # and/or a seeded random sample
+      samples: 8
+      seed: 0
+      fields:
+        robot.payload_mass: {uniform: [0.0, 3.0]}
+        surface.stiffness: {choice: [100, 300, 1000]}
+    cases:                           # and/or explicit named cases
+      - name: soft
+        set: ["surface.stiffness=100"]
+    figures: generic                 # or paper_fig4
+
+Every case writes its own run directory under ``OUT/cases/<name>``; a failed case is recorded with its error
+and the sweep goes on; re-running with the same ``--out`` skips the finished cases. ``OUT/results.csv`` has
+one row per case: its name, status, error, the swept fields, and the metrics.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import logging
+import math
+import re
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from drake_afc.scenario import ScenarioError, load_scenario
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    overrides: tuple[str, ...]  # applied after the sweep's common overrides
+    fields: tuple[tuple[str, str], ...] = ()  # (field, value) pairs that define the case, for the table
+
+
+@dataclass
+class Sweep:
+    base: Path
+    overrides: list[str]
+    cases: list[Case]
+    figures: str = "generic"
+    source: Path | None = None
+
+
+class SweepError(ValueError):
+    """A malformed sweep file."""
+
+
+def _format_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_format_value(v) for v in value) + "]"
+    return str(value)
+
+
+def _case_name(pairs) -> str:
+    text = "__".join(f"{key.split('.')[-1]}={value}" for key, value in pairs)
+    return re.sub(r"[^A-Za-z0-9_.=+-]", "", text.replace(" ", "")) or "case"
+
+
+def _random_value(spec, rng, where: str):
+    if not isinstance(spec, dict) or len(spec) != 1:
+        raise SweepError(f"{where} must be {{uniform: [lo, hi]}}, {{loguniform: [lo, hi]}} or {{choice: [...]}}")
+    (kind, arg), = spec.items()
+    if kind == "uniform":
+        return float(rng.uniform(*arg))
+    if kind == "loguniform":
+        return float(math.exp(rng.uniform(math.log(arg[0]), math.log(arg[1]))))
+    if kind == "choice":
+        return arg[int(rng.integers(len(arg)))]
+    raise SweepError(f"{where}: unknown distribution {kind!r} (uniform, loguniform, choice)")
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Reads a sweep file and expands it into cases (validated: every case's scenario must load)."""
+    path = Path(path)
+    if not path.is_file():
+        raise SweepError(f"sweep file {path} does not exist")
+    data = yaml.safe_load(path.read_text()) or {}
+    known = {"base", "overrides", "grid", "random", "cases", "figures"}
+    unknown = set(data) - known
+    if unknown:
+        raise SweepError(f"{path}: unknown keys {sorted(unknown)} (known: {sorted(known)})")
+    if "base" not in data:
+        raise SweepError(f"{path}: 'base' (the base scenario file) is required")
+    base = (path.parent / data["base"]).resolve()
+    common = [str(o) for o in data.get("overrides", [])]
+    cases: list[Case] = []
+    grid = data.get("grid") or {}
+    if grid:
+        keys = list(grid)
+        for values in itertools.product(*(grid[k] for k in keys)):
+            pairs = tuple((k, _format_value(v)) for k, v in zip(keys, values))
+            cases.append(Case(_case_name(pairs), tuple(f"{k}={v}" for k, v in pairs), pairs))
+    sample = data.get("random")
+    if sample:
+        rng = np.random.default_rng(int(sample.get("seed", 0)))
+        for index in range(int(sample["samples"])):
+            pairs = tuple((k, _format_value(_random_value(spec, rng, f"random.fields.{k}")))
+                          for k, spec in sample["fields"].items())
+            cases.append(Case(f"random_{index:03d}", tuple(f"{k}={v}" for k, v in pairs), pairs))
+    for entry in data.get("cases") or []:
+        if "name" not in entry:
+            raise SweepError(f"{path}: every entry of 'cases' needs a name")
+        overrides = tuple(str(o) for o in entry.get("set", []))
+        pairs = tuple(tuple(o.split("=", 1)) for o in overrides)
+        cases.append(Case(str(entry["name"]), overrides, pairs))
+    if not cases:
+        raise SweepError(f"{path}: no cases (give a grid, a random sample or cases)")
+    names = [c.name for c in cases]
+    if len(set(names)) != len(names):
+        raise SweepError(f"{path}: duplicate case names {sorted({n for n in names if names.count(n) > 1})}")
+    for case in cases:  # fail fast, before any worker starts
+        try:
+            load_scenario(base, common + list(case.overrides))
+        except ScenarioError as error:
+            raise SweepError(f"{path}: case {case.name}: {error}") from None
+    return Sweep(base=base, overrides=common, cases=cases, figures=str(data.get("figures", "generic")), source=path)
+
+
+def _flatten(metrics: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in metrics.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{name}."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
+    """Runs one case in the calling process and writes its outputs; never raises (errors are returned)."""
+    from drake_afc.simulation import simulate
+
+    case_dir = Path(case_dir)
+    case_dir.mkdir(parents=True, exist_ok=True)
+    (case_dir / "case.json").write_text(json.dumps({"base": base, "overrides": overrides}, indent=2))
+    start = time.perf_counter()
+    try:
+        scenario = load_scenario(base, overrides)
+        result = simulate(scenario, case_dir, quiet=True)
+        return {"status": "ok", "error": "", "metrics": result.metrics}
+    except Exception as error:  # a failed case is data, not a crash of the sweep
+        message = f"{type(error).__name__}: {error}"
+        (case_dir / "error.txt").write_text(message + "\n\n" + traceback.format_exc())
+        return {"status": "failed", "error": message, "metrics": {"wall_time_s": time.perf_counter() - start}}
+
+
+def _finished(case_dir: Path, base: str, overrides: list[str]):
+    """The stored outcome of a case already run with the same inputs, else None."""
+    record = case_dir / "case.json"
+    if not record.is_file():
+        return None
+    stored = json.loads(record.read_text())
+    if stored != {"base": base, "overrides": overrides}:
+        return None
+    if (case_dir / "metrics.json").is_file():
+        return {"status": "ok", "error": "", "metrics": json.loads((case_dir / "metrics.json").read_text())}
+    return None  # failed or interrupted cases are retried
+
+
+class _ProgressBar:
+    def __init__(self, total: int, stream=sys.stderr, quiet: bool = False):
+        self.total, self.done, self.stream, self.quiet = total, 0, stream, quiet
+
+    def step(self, label: str):
+        self.done += 1
+        if self.quiet:
+            return
+        width = 30
+        filled = int(width * self.done / self.total)
+        self.stream.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} {label[:40]:40s}")
+        if self.done == self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def run_sweep(sweep: Sweep, out_dir: str | Path, workers: int = 2, scheduler: str | None = None,
+              quiet: bool = False) -> list[dict]:
+    """Runs every case not finished yet on Dask; writes results.csv and the comparison figures.
+
+    Returns one row (dict) per case, in the sweep's order.
+    """
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    out_dir = Path(out_dir)
+    (out_dir / "cases").mkdir(parents=True, exist_ok=True)
+    base = str(sweep.base)
+    outcomes: dict[str, dict] = {}
+    pending = []
+    for case in sweep.cases:
+        overrides = sweep.overrides + list(case.overrides)
+        case_dir = out_dir / "cases" / case.name
+        done = _finished(case_dir, base, overrides)
+        if done is not None:
+            outcomes[case.name] = {**done, "skipped": True}
+        else:
+            pending.append((case, overrides, case_dir))
+    progress = _ProgressBar(len(sweep.cases), quiet=quiet)
+    for name in outcomes:
+        progress.step(f"{name} (done before)")
+    if pending:
+        cluster = None
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler)
+        try:
+            futures = {client.submit(run_case, base, overrides, str(case_dir), key=f"case-{case.name}",
+                                     pure=False): case for case, overrides, case_dir in pending}
+            for future in as_completed(futures):
+                case = futures[future]
+                try:
+                    outcomes[case.name] = future.result()
+                except Exception as error:  # the worker itself died
+                    outcomes[case.name] = {"status": "failed", "error": f"{type(error).__name__}: {error}",
+                                           "metrics": {}}
+                progress.step(f"{case.name} {outcomes[case.name]['status']}")
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    rows = []
+    for case in sweep.cases:
+        outcome = outcomes[case.name]
+        row = {"case": case.name, "status": outcome["status"], "error": outcome["error"]}
+        row.update({key: value for key, value in case.fields})
+        row.update(_flatten(outcome["metrics"]))
+        rows.append(row)
+    write_results_csv(rows, out_dir / "results.csv")
+    from drake_afc.plotting import write_sweep_figures
+
+    write_sweep_figures(sweep, rows, out_dir)
+    return rows
+
+
+def write_results_csv(rows: list[dict], path: Path) -> None:
+    columns: list[str] = []
+    for row in rows:
+        for key in row:
+            if key not in columns:
+                columns.append(key)
+    with path.open("w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=columns)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in columns})

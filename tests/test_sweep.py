@@ -1,0 +1,77 @@
+"""The sweep engine on a real Dask LocalCluster: tidy table, failures recorded, resumable."""
+
+import csv
+
+import pytest
+
+from drake_afc.sweep import SweepError, load_sweep, run_sweep
+
+SWEEP = """
+base: {base}
+overrides: ["output.record_replay=false", "simulation_duration=0.05"]
+grid:
+  surface.stiffness: [300, 1000]
+  robot.payload_mass: [0.0]
+random:
+  samples: 1
+  seed: 3
+  fields:
+    robot.payload_mass: {{uniform: [0.0, 3.0]}}
+cases:
+  - name: broken_integrator
+    set: ["simulator.integration_scheme=no_such_scheme"]
+"""
+
+
+@pytest.fixture()
+def sweep_file(tmp_path):
+    path = tmp_path / "sweep.yaml"
+    path.write_text(SWEEP.format(base="/".join([str(__import__("pathlib").Path.cwd()), "diagrams/paper_fig3.yaml"])))
+    return path
+
+
+def _read(path):
+    with path.open() as stream:
+        return list(csv.DictReader(stream))
+
+
+def test_four_cases_on_two_workers_failure_recorded_and_resume(sweep_file, tmp_path):
+    sweep = load_sweep(sweep_file)
+    assert [c.name for c in sweep.cases][:2] == ["stiffness=300__payload_mass=0.0", "stiffness=1000__payload_mass=0.0"]
+    assert len(sweep.cases) == 4
+    out = tmp_path / "out"
+    rows = run_sweep(sweep, out, workers=2, quiet=True)
+    table = _read(out / "results.csv")
+    assert len(table) == 4 and [r["case"] for r in table] == [c.name for c in sweep.cases]
+    status = {r["case"]: r["status"] for r in table}
+    assert status["broken_integrator"] == "failed"
+    assert "no_such_scheme" in {r["case"]: r["error"] for r in table}["broken_integrator"]
+    assert (out / "cases" / "broken_integrator" / "error.txt").is_file()
+    ok = [r for r in table if r["status"] == "ok"]
+    assert len(ok) == 3 and all(float(r["simulation_duration_s"]) == 0.05 for r in ok)
+    assert {r["surface.stiffness"] for r in ok} >= {"300", "1000"}
+    assert 0.0 <= float(table[2]["robot.payload_mass"]) <= 3.0
+    first_walls = {r["case"]: r["wall_time_s"] for r in rows}
+
+    # Re-run: finished cases are skipped (same metrics, untouched files); the failed one is retried.
+    metrics_file = out / "cases" / sweep.cases[0].name / "metrics.json"
+    stamp = metrics_file.stat().st_mtime_ns
+    again = run_sweep(sweep, out, workers=2, quiet=True)
+    assert metrics_file.stat().st_mtime_ns == stamp
+    for row in again:
+        if row["status"] == "ok":
+            assert row["wall_time_s"] == first_walls[row["case"]]
+    assert len(_read(out / "results.csv")) == 4
+
+
+def test_malformed_sweeps_are_rejected(tmp_path, sweep_file):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("base: nothere.yaml\ngrid: {surface.stiffness: [1]}\n")
+    with pytest.raises(SweepError):
+        load_sweep(bad)
+    bad.write_text(sweep_file.read_text().replace("surface.stiffness: [300, 1000]", "surface.stiffness: [-3]"))
+    with pytest.raises(SweepError, match="surface.stiffness"):
+        load_sweep(bad)
+    bad.write_text(sweep_file.read_text() + "\nextra: 1\n")
+    with pytest.raises(SweepError, match="unknown keys"):
+        load_sweep(bad)
