@@ -125,8 +125,14 @@ def write_sweep_figures(sweep, rows: list[dict], out_dir: Path) -> dict:
         for value in true_values:
             if value is not None:
                 ax.axhline(float(value), color="k", linestyle="--", linewidth=0.8)
+        # A diverging case (above Theorem 2's bound) would flatten the others: clip the axis and say so.
+        typical = max(float(v) for v in true_values if v is not None) if true_values - {None} else 1.0
+        ax.set_ylim(0.0, 3.0 * typical)
+        contacts = [float(row["first_contact_time_s"]) for row, _ in series if row.get("first_contact_time_s")]
+        if contacts:
+            ax.set_xlim(min(contacts) - 0.2, max(ts["stiffness_estimate/t"][-1] for _, ts in series))
         ax.set_xlabel("t (s)")
-        ax.set_ylabel("K_e estimate (N/m)")
+        ax.set_ylabel("K_e estimate (N/m), axis clipped at 3 K_e")
         ax.legend(loc="best", fontsize="small")
         files["stiffness"] = _save(fig, fig_dir / f"{prefix}_a_stiffness_estimate.png")
     else:

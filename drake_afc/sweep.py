@@ -205,6 +205,9 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, workers: int = 2, scheduler: st
     """
     from dask.distributed import Client, LocalCluster, as_completed
 
+    # Dask configures its loggers at import time at INFO; keep the sweep's own progress readable.
+    logging.getLogger("distributed").setLevel(logging.WARNING)
+
     out_dir = Path(out_dir)
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
     base = str(sweep.base)
