@@ -43,6 +43,8 @@ class ForceLoopConfig:
 
     enabled: bool = True
     """If False the estimator never updates and the adapter never activates (pass-through)."""
+    estimate_stiffness: bool = True
+    """If False the estimate stays at ``initial_stiffness``: a fixed stiffness guess (a baseline)."""
     desired_force: float = 5.0
     """F_d, desired normal contact force (N)."""
     eta: float = 360.0

@@ -107,6 +107,18 @@ def _contact_properties(stiffness: float, dissipation: float, mu_static: float, 
     return props
 
 
+def set_surface_stiffness(sim: "SimulationPlant", root_context, surface, stiffness: float) -> None:
+    """Replaces the surface's point stiffness in a running simulation's SceneGraph context (a second material).
+
+    The plant reads contact properties from the SceneGraph context, so the change acts from the next step on.
+    """
+    scene_graph_context = sim.scene_graph.GetMyMutableContextFromRoot(root_context)
+    for geometry_id in sim.plant.GetCollisionGeometriesForBody(sim.surface_body):
+        sim.scene_graph.AssignRole(scene_graph_context, sim.plant.get_source_id(), geometry_id, _contact_properties(
+            stiffness, surface.hunt_crossley_dissipation, surface.static_friction, surface.dynamic_friction),
+            RoleAssign.kReplace)
+
+
 def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, surface, surface_position) -> SimulationPlant:
     """Adds the simulated plant to ``builder``: arm (with the scenario's mass errors), probe, optional payload
     at the tool point, and the surface (a half-space bounded by the plane through ``surface_position`` with

@@ -79,6 +79,10 @@ class SurfaceConfig:
     # Coulomb friction of the tip-surface pair. Near zero, as in the paper's frictionless model.
     static_friction: float = 0.05
     dynamic_friction: float = 0.05
+    # A step change of the material during the run (a second surface material): from
+    # ``stiffness_step_time`` (s) on, the point stiffness is ``stiffness_after_step`` (N/m). None: no step.
+    stiffness_step_time: typing.Optional[float] = None
+    stiffness_after_step: typing.Optional[float] = None
 
     def validate(self, path: str = "surface") -> None:
         n = _require_finite_vector(self.normal, 3, f"{path}.normal")
@@ -92,6 +96,13 @@ class SurfaceConfig:
         _require(self.dynamic_friction >= 0, f"{path}.dynamic_friction", f"must be >= 0, got {self.dynamic_friction}")
         _require(self.static_friction >= self.dynamic_friction, f"{path}.static_friction",
                  f"must be >= dynamic_friction ({self.dynamic_friction}), got {self.static_friction}")
+        _require((self.stiffness_step_time is None) == (self.stiffness_after_step is None), f"{path}.stiffness_step_time",
+                 "and stiffness_after_step must be given together")
+        if self.stiffness_step_time is not None:
+            _require(math.isfinite(self.stiffness_step_time) and self.stiffness_step_time > 0,
+                     f"{path}.stiffness_step_time", f"must be > 0 s, got {self.stiffness_step_time}")
+            _require(math.isfinite(self.stiffness_after_step) and self.stiffness_after_step > 0,
+                     f"{path}.stiffness_after_step", f"must be > 0 N/m, got {self.stiffness_after_step}")
 
     def unit_normal(self) -> np.ndarray:
         n = np.asarray(self.normal, dtype=float)

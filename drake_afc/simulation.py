@@ -19,6 +19,7 @@ from pydrake.systems.framework import EventStatus
 
 from drake_afc.diagram import DiagramHandles, build_diagram
 from drake_afc.metrics import compute_metrics
+from drake_afc.plant_builder import set_surface_stiffness
 from drake_afc.scenario import Scenario
 
 _log = logging.getLogger(__name__)
@@ -94,6 +95,10 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     wall_start = time.perf_counter()
     try:
         simulator.Initialize()
+        surface = scenario.surface
+        if surface.stiffness_step_time is not None and surface.stiffness_step_time < scenario.simulation_duration:
+            simulator.AdvanceTo(surface.stiffness_step_time)
+            set_surface_stiffness(handles.sim, simulator.get_mutable_context(), surface, surface.stiffness_after_step)
         simulator.AdvanceTo(scenario.simulation_duration)
     finally:
         if progress is not None:

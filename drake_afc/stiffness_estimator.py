@@ -57,8 +57,8 @@ class StiffnessEstimator(LeafSystem):
     - ``stability_bound`` (1): 2/Delta^2 at the last update (m^-2), inf before any update;
     - ``estimator_status`` (2): [num_updates, num_violations].
 
-    With ``config.enabled == False`` no update event is declared and the estimate stays at
-    ``config.initial_stiffness``.
+    With ``config.enabled == False`` or ``config.estimate_stiffness == False`` no update event is
+    declared and the estimate stays at ``config.initial_stiffness`` (a fixed stiffness guess).
 
     Args:
         config: the force-loop parameters (validated here).
@@ -80,7 +80,7 @@ class StiffnessEstimator(LeafSystem):
         self._bound_index = self.DeclareDiscreteState(np.array([np.inf]))
         self._status_index = self.DeclareDiscreteState(np.zeros(2))
 
-        if config.enabled:
+        if config.enabled and config.estimate_stiffness:
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=config.update_period, offset_sec=0.0, update=self._update)
             # The same handler as a forced event, so tests and tools can trigger one update.

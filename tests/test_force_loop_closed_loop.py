@@ -64,3 +64,37 @@ def test_e4_steady_state_penetration_and_impedance_deviation():
     active, x_star, x_c, E, f = ts["force_loop_state"][-1]
     assert active == 1.0 and abs(E) < 1e-6
     assert x_star == pytest.approx(handles.surface_normal @ handles.surface_point + 5.0 / 300.0, rel=1e-4)
+
+
+def _scenario_run(*overrides):
+    return simulate(load_scenario(PAPER, [
+        "controller=!ReferenceImpedance {force_mode: track}", "force_loop.enabled=true",
+        "force_loop.eta=5400", "output.record_replay=false", *overrides]))
+
+
+def test_a_second_material_is_re_estimated():
+    """A step of K_e from 300 to 1000 N/m during contact: the loop re-converges to the new stiffness."""
+    result = _scenario_run("surface.stiffness_step_time=4.5", "surface.stiffness_after_step=1000",
+                           "force_loop.eta=5400")
+    ts = result.timeseries
+    k_hat = ts["stiffness_estimate"][:, 0]
+    t = ts["stiffness_estimate/t"]
+    assert abs(k_hat[np.searchsorted(t, 4.45)] - 300.0) < 3.0
+    assert abs(k_hat[-1] - 1000.0) < 10.0
+    assert abs(result.metrics["contact_force_final_n"] - 5.0) < 0.05
+
+
+def test_a_fixed_stiffness_guess_misses_the_force_by_the_stiffness_ratio():
+    """No estimation, K_e guessed 500 N/m against a true 300 N/m: the steady force is F_d * 300 / 500."""
+    m = _scenario_run("force_loop.estimate_stiffness=false").metrics
+    assert m["stiffness_estimate_final_n_per_m"] == 500.0 and m["stiffness_updates"] == 0
+    assert m["contact_force_final_n"] == pytest.approx(5.0 * 300.0 / 500.0, rel=0.01)
+
+
+def test_force_control_along_a_tilted_surface_normal():
+    """A surface tilted 15 deg from horizontal: the plan descends along its normal and the loop holds F_d."""
+    tilt = np.deg2rad(15.0)
+    m = _scenario_run(f"surface.normal=[0, {np.sin(tilt)}, {-np.cos(tilt)}]").metrics
+    assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
+    assert abs(m["contact_force_final_n"] - 5.0) < 0.05
+    assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0
