@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
+from scipy.linalg import lapack
 
 # Drake's spatial rows are [w; v]; task rows here are [v; w].
 _TASK_ROWS_FROM_DRAKE = np.array([3, 4, 5, 0, 1, 2])
@@ -57,13 +57,31 @@ def damping_for_manipulability(manipulability: float, threshold: float, max_damp
     return max_damping * (1.0 - ratio * ratio)
 
 
+_LOWER = {n: np.tril_indices(n, -1) for n in (6, 7)}
+
+
+def spd_inverse(A: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive-definite matrix by Cholesky (LAPACK potrf/potri).
+
+    Direct LAPACK: for 6x6/7x7 matrices the wrappers of scipy.linalg.cho_factor/cho_solve cost several times
+    more than the factorisation itself. Raises numpy.linalg.LinAlgError if A is not positive definite."""
+    factor, info = lapack.dpotrf(A, lower=False, clean=True)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"matrix is not positive definite (potrf info {info})")
+    inverse, info = lapack.dpotri(factor, lower=False, overwrite_c=True)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"inversion failed (potri info {info})")
+    lower = _LOWER.get(A.shape[0]) or np.tril_indices(A.shape[0], -1)
+    inverse[lower] = inverse.T[lower]  # potri fills the upper triangle only
+    return inverse
+
+
 def task_inertia(J: np.ndarray, M_inv_JT: np.ndarray, damping: float = 0.0) -> np.ndarray:
-    """Lambda_x = (J M^-1 J^T + damping I)^-1, symmetrised, given M^-1 J^T."""
+    """Lambda_x = (J M^-1 J^T + damping I)^-1, given M^-1 J^T."""
     A = J @ M_inv_JT
     if damping > 0.0:
-        A = A + damping * np.eye(6)
-    A = 0.5 * (A + A.T)
-    return scipy.linalg.cho_solve(scipy.linalg.cho_factor(A, check_finite=False), np.eye(6), check_finite=False)
+        A[np.diag_indices(6)] += damping
+    return spd_inverse(A)
 
 
 def mass_normalised_null_basis(z: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, float]:
@@ -140,8 +158,7 @@ class Decomposition:
 def decompose(q, qdot, position, rotation, J, Jdot_qdot, M, bias, gravity, *, null_scaling: str = "mass",
               singular_threshold: float = 1e-3, max_damping: float = 1e-4) -> Decomposition:
     """Builds the Decomposition from the model quantities at one state (equations.md §2.2–2.4)."""
-    cho = scipy.linalg.cho_factor(M, check_finite=False)
-    M_inv = scipy.linalg.cho_solve(cho, np.eye(7), check_finite=False)
+    M_inv = spd_inverse(M)
     M_inv_JT = M_inv @ J.T
     z = cofactor_null_vector(J)
     manipulability = float(np.linalg.norm(z))
