@@ -31,7 +31,8 @@ def short_run(tmp_path_factory):
 
 def test_every_output_file_is_written(short_run):
     for name in ["metrics.json", "timeseries.npz", "replay.html", "scenario.yaml",
-                 "figures/task_tracking.png", "figures/contact_force.png", "figures/joint_torques.png"]:
+                 "figures/fig3_a_task_trajectory.png", "figures/fig3_b_tracking_errors.png",
+                 "figures/fig3_c_joints.png", "figures/fig3_d_contact_force.png", "figures/fig3_combined.png"]:
         path = short_run / name
         assert path.is_file() and path.stat().st_size > 0, name
     assert (short_run / "diagram.svg").is_file() or (short_run / "diagram.dot").is_file()
