@@ -156,5 +156,6 @@ def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desire
         return add_fuzzy_adaptive_controller(builder, scenario, handles, desired_port, wrench_port)
     if isinstance(config, JointInverseDynamics):
         from drake_afc.joint_inverse_dynamics import add_joint_inverse_dynamics
-        return add_joint_inverse_dynamics(builder, scenario, handles)
+        return add_joint_inverse_dynamics(builder, config, scenario.simulation_duration, handles.projector,
+                                          handles.plan, handles.q0, handles.sim)
     raise TypeError(f"unknown controller config {type(config).__name__}")

@@ -52,13 +52,14 @@ def resolve_joint_trajectory(projector, plan: NominalPlan, q0: np.ndarray, durat
     return times, samples
 
 
-def add_joint_inverse_dynamics(builder, scenario, handles):
-    """Adds the resolved trajectory and Drake's InverseDynamicsController. Returns
+def add_joint_inverse_dynamics(builder, config, duration: float, projector, plan: NominalPlan, q0: np.ndarray, sim):
+    """Adds the resolved trajectory and Drake's InverseDynamicsController driving ``sim`` (a SimulationPlant).
+
+    ``projector`` is used only here, at construction, for the IK pre-pass; it need not be in the diagram,
+    so plant + trajectory sources + controller form a C++-only closed loop. Returns
     (controller, joint-torque port, None)."""
-    config = scenario.controller
-    times, samples = resolve_joint_trajectory(
-        handles.projector, handles.plan, handles.q0, scenario.simulation_duration, config.press_depth,
-        config.ik_gain, config.ik_step)
+    times, samples = resolve_joint_trajectory(projector, plan, q0, duration, config.press_depth, config.ik_gain,
+                                              config.ik_step)
     zero = np.zeros((7, 1))
     spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(times, samples.T, zero, zero)
     state_source = builder.AddNamedSystem("joint_plan", TrajectorySource(spline, output_derivative_order=1))
@@ -66,7 +67,6 @@ def add_joint_inverse_dynamics(builder, scenario, handles):
     gains = [np.full(7, value) for value in (config.kp, config.ki, config.kd)]
     controller = builder.AddNamedSystem("controller", InverseDynamicsController(
         build_nominal_plant(), *gains, has_reference_acceleration=True))
-    sim = handles.sim
     builder.Connect(sim.plant.get_state_output_port(sim.arm), controller.get_input_port_estimated_state())
     builder.Connect(state_source.get_output_port(), controller.get_input_port_desired_state())
     builder.Connect(acceleration_source.get_output_port(), controller.get_input_port_desired_acceleration())

@@ -1,0 +1,129 @@
+"""Closed-loop speed: the project's diagrams against a C++-only reference, in the same process.
+
+The reference is the same simulated plant (`add_simulation_plant`), the same integrator settings, and Drake's
+C++ `InverseDynamicsController` tracking the same motion (the nominal plan resolved to joints by IK at
+construction); it has no Python system and no logger. Every variant runs `--repeats` times, interleaved, and
+the medians are reported, with the ratio of each variant's wall time to the reference's.
+
+    .venv/bin/python benchmarks/bench_closed_loop.py [--duration 6] [--repeats 3] [--variants reference,adaptive]
+
+Writes benchmarks/results/closed_loop.json and .md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_afc.diagram import build_diagram, nominal_plan_for
+from drake_afc.joint_inverse_dynamics import add_joint_inverse_dynamics
+from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant, build_nominal_plant
+from drake_afc.projector import TaskNullSpaceProjector
+from drake_afc.scenario import JointInverseDynamics, load_scenario
+
+RESULTS = Path(__file__).resolve().parent / "results"
+PAPER = Path(__file__).resolve().parents[1] / "diagrams" / "paper_fig3.yaml"
+
+VARIANTS = {
+    # name: overrides on diagrams/paper_fig3.yaml
+    "paper_fig3": [],
+    "reference_impedance": ["controller=!ReferenceImpedance {force_mode: track}"],
+    "joint_idc_in_project_diagram": ["controller=!JointInverseDynamics {}"],
+}
+
+
+def cpp_reference(scenario):
+    """Plant + C++ InverseDynamicsController + C++ trajectory sources; nothing else."""
+    builder = DiagramBuilder()
+    q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
+    projector = TaskNullSpaceProjector(build_nominal_plant())  # IK pre-pass only, not in the diagram
+    plan = nominal_plan_for(scenario, projector, q0)
+    top_face = plan.end_position + TIP_RADIUS * scenario.surface.unit_normal()
+    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face)
+    sim.plant.SetDefaultPositions(sim.arm, q0)
+    _, torque, _ = add_joint_inverse_dynamics(builder, JointInverseDynamics(), scenario.simulation_duration,
+                                              projector, plan, q0, sim)
+    builder.Connect(torque, sim.plant.get_actuation_input_port(sim.arm))
+    return builder.Build()
+
+
+def timed_run(diagram, scenario) -> dict:
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(scenario.simulation_duration)
+    wall = time.perf_counter() - start
+    integrator = simulator.get_integrator()
+    return {"wall_time_s": wall, "realtime_factor": scenario.simulation_duration / wall,
+            "steps": integrator.get_num_steps_taken(),
+            "derivative_evaluations": integrator.get_num_derivative_evaluations(),
+            "step_shrinkages": integrator.get_num_step_shrinkages_from_error_control()}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=6.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--variants", default=",".join(VARIANTS))
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+    names = [v for v in args.variants.split(",") if v]
+    common = ["output.record_replay=false", f"simulation_duration={args.duration}"]
+    scenarios = {name: load_scenario(PAPER, common + VARIANTS[name]) for name in names}
+    cpp_scenario = load_scenario(PAPER, common)
+
+    runs = {"cpp_reference": []} | {name: [] for name in names}
+    for _ in range(args.repeats):  # interleaved, so machine-load drifts hit every variant alike
+        runs["cpp_reference"].append(timed_run(cpp_reference(cpp_scenario), cpp_scenario))
+        for name in names:
+            diagram, _ = build_diagram(scenarios[name])
+            runs[name].append(timed_run(diagram, scenarios[name]))
+
+    def median(values):
+        return statistics.median(values)
+
+    reference_wall = median([r["wall_time_s"] for r in runs["cpp_reference"]])
+    summary = {}
+    for name, results in runs.items():
+        wall = median([r["wall_time_s"] for r in results])
+        summary[name] = {
+            "controller": "InverseDynamicsController (C++ only)" if name == "cpp_reference"
+            else type(scenarios[name].controller).__name__,
+            "wall_time_s_median": wall,
+            "realtime_factor_median": args.duration / wall,
+            "ratio_to_cpp_reference": wall / reference_wall,
+            "steps": results[0]["steps"], "derivative_evaluations": results[0]["derivative_evaluations"],
+            "step_shrinkages": results[0]["step_shrinkages"],
+            "us_per_derivative_evaluation": 1e6 * wall / results[0]["derivative_evaluations"],
+            "wall_times_s": [r["wall_time_s"] for r in results],
+        }
+    report = {"duration_s": args.duration, "repeats": args.repeats, "machine": platform.processor() or platform.machine(),
+              "integrator": {"scheme": cpp_scenario.simulator.integration_scheme,
+                             "accuracy": cpp_scenario.simulator.accuracy,
+                             "max_step_size_s": cpp_scenario.simulator.max_step_size},
+              "variants": summary}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "closed_loop.json").write_text(json.dumps(report, indent=2) + "\n")
+    lines = [f"# Closed-loop speed ({args.duration} s simulated, median of {args.repeats})", "",
+             f"Integrator: {report['integrator']}", "",
+             "| variant | controller | wall (s) | real-time factor | ratio to C++ reference | steps | derivative evals | µs / eval |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for name, s in summary.items():
+        lines.append(f"| {name} | {s['controller']} | {s['wall_time_s_median']:.2f} | {s['realtime_factor_median']:.2f} | "
+                     f"{s['ratio_to_cpp_reference']:.2f} | {s['steps']} | {s['derivative_evaluations']} | "
+                     f"{s['us_per_derivative_evaluation']:.0f} |")
+    (args.out / "closed_loop.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
