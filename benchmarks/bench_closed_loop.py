@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
@@ -58,10 +59,11 @@ def cpp_reference(scenario):
 def timed_run(diagram, scenario) -> dict:
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
-    simulator.Initialize()
-    start = time.perf_counter()
-    simulator.AdvanceTo(scenario.simulation_duration)
-    wall = time.perf_counter() - start
+    with threadpool_limits(limits=1, user_api="blas"):
+        simulator.Initialize()
+        start = time.perf_counter()
+        simulator.AdvanceTo(scenario.simulation_duration)
+        wall = time.perf_counter() - start
     integrator = simulator.get_integrator()
     return {"wall_time_s": wall, "realtime_factor": scenario.simulation_duration / wall,
             "steps": integrator.get_num_steps_taken(),

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -93,16 +94,19 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
         meshcat.StartRecording(scenario.output.replay_frames_per_second, False)
 
     wall_start = time.perf_counter()
-    try:
-        simulator.Initialize()
-        surface = scenario.surface
-        if surface.stiffness_step_time is not None and surface.stiffness_step_time < scenario.simulation_duration:
-            simulator.AdvanceTo(surface.stiffness_step_time)
-            set_surface_stiffness(handles.sim, simulator.get_mutable_context(), surface, surface.stiffness_after_step)
-        simulator.AdvanceTo(scenario.simulation_duration)
-    finally:
-        if progress is not None:
-            progress.close()
+    # Small matrices: one BLAS thread (multithreaded BLAS only spins and contends here).
+    with threadpool_limits(limits=1, user_api="blas"):
+        try:
+            simulator.Initialize()
+            surface = scenario.surface
+            if surface.stiffness_step_time is not None and surface.stiffness_step_time < scenario.simulation_duration:
+                simulator.AdvanceTo(surface.stiffness_step_time)
+                set_surface_stiffness(handles.sim, simulator.get_mutable_context(), surface,
+                                      surface.stiffness_after_step)
+            simulator.AdvanceTo(scenario.simulation_duration)
+        finally:
+            if progress is not None:
+                progress.close()
     wall_time = time.perf_counter() - wall_start
 
     root_context = simulator.get_context()
