@@ -17,6 +17,13 @@ A sweep file (YAML):
     cases:                           # and/or explicit named cases
       - name: soft
         set: ["surface.stiffness=100"]
+    matrix:                          # and/or the product of named groups of overrides
+      controller:
+        adaptive: ["controller=!AdaptiveFuzzy {}"]
+        reference: ["controller=!ReferenceImpedance {force_mode: track}"]
+      condition:
+        nominal: []
+        payload_2kg: ["robot.payload_mass=2"]
     figures: generic                 # or paper_fig4
 
 Every case writes its own run directory under ``OUT/cases/<name>``; a failed case is recorded with its error
@@ -98,7 +105,7 @@ def load_sweep(path: str | Path) -> Sweep:
     if not path.is_file():
         raise SweepError(f"sweep file {path} does not exist")
     data = yaml.safe_load(path.read_text()) or {}
-    known = {"base", "overrides", "grid", "random", "cases", "figures"}
+    known = {"base", "overrides", "grid", "random", "cases", "matrix", "figures"}
     unknown = set(data) - known
     if unknown:
         raise SweepError(f"{path}: unknown keys {sorted(unknown)} (known: {sorted(known)})")
@@ -126,8 +133,18 @@ def load_sweep(path: str | Path) -> Sweep:
         overrides = tuple(str(o) for o in entry.get("set", []))
         pairs = tuple(tuple(o.split("=", 1)) for o in overrides)
         cases.append(Case(str(entry["name"]), overrides, pairs))
+    matrix = data.get("matrix") or {}
+    if matrix:
+        groups = list(matrix)
+        for group in groups:
+            if not isinstance(matrix[group], dict) or not matrix[group]:
+                raise SweepError(f"{path}: matrix.{group} must map option names to lists of overrides")
+        for choice in itertools.product(*(list(matrix[g].items()) for g in groups)):
+            overrides = tuple(str(o) for _, group_overrides in choice for o in (group_overrides or []))
+            pairs = tuple((group, name) for group, (name, _) in zip(groups, choice))
+            cases.append(Case("__".join(name for name, _ in choice), overrides, pairs))
     if not cases:
-        raise SweepError(f"{path}: no cases (give a grid, a random sample or cases)")
+        raise SweepError(f"{path}: no cases (give a grid, a random sample, cases or a matrix)")
     names = [c.name for c in cases]
     if len(set(names)) != len(names):
         raise SweepError(f"{path}: duplicate case names {sorted({n for n in names if names.count(n) > 1})}")

@@ -75,3 +75,23 @@ def test_malformed_sweeps_are_rejected(tmp_path, sweep_file):
     bad.write_text(sweep_file.read_text() + "\nextra: 1\n")
     with pytest.raises(SweepError, match="unknown keys"):
         load_sweep(bad)
+
+
+def test_matrix_is_the_product_of_named_groups(tmp_path):
+    path = tmp_path / "matrix.yaml"
+    path.write_text(f"""
+base: {__import__("pathlib").Path.cwd()}/diagrams/paper_fig3.yaml
+matrix:
+  controller:
+    reference: ["controller=!ReferenceImpedance {{force_mode: track}}"]
+    idc: ["controller=!JointInverseDynamics {{}}"]
+  condition:
+    nominal: []
+    payload_2kg: ["robot.payload_mass=2"]
+""")
+    sweep = load_sweep(path)
+    assert [c.name for c in sweep.cases] == ["reference__nominal", "reference__payload_2kg", "idc__nominal",
+                                             "idc__payload_2kg"]
+    case = sweep.cases[3]
+    assert case.overrides == ("controller=!JointInverseDynamics {}", "robot.payload_mass=2")
+    assert dict(case.fields) == {"controller": "idc", "condition": "payload_2kg"}
