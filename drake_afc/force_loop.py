@@ -24,6 +24,7 @@ it can be unit-tested alone.
 # NOTE: no ``from __future__ import annotations`` here: pydrake's yaml_load_typed reads the
 # dataclass field types from ``dataclasses.fields`` and does not resolve string annotations.
 import math
+import typing
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +50,12 @@ class ForceLoopConfig:
     """F_d, desired normal contact force (N)."""
     eta: float = 360.0
     """eta, update parameter of the stiffness estimate (m^-2); Theorem 2 needs eta < 2/Delta^2."""
+    normalized_step: typing.Optional[float] = None
+    """If set (0 < value < 2), a normalised update replaces the fixed eta: eta(k) = normalized_step / Delta(k)^2,
+    so eta(k) Delta(k)^2 = normalized_step satisfies Theorem 2 at every update whatever K_e is (normalised
+    gradient descent, not in the paper). Updates with Delta below ``min_penetration`` are skipped."""
+    min_penetration: float = 1e-4
+    """Smallest penetration (m) at which the normalised update runs (it divides by Delta^2)."""
     update_period: float = 0.01
     """T_u, period of the stiffness update (s)."""
     initial_stiffness: float = 500.0
@@ -101,6 +108,12 @@ class ForceLoopConfig:
                 f"{name('initial_stiffness')} must lie in [{name('stiffness_min')}, "
                 f"{name('stiffness_max')}] = [{self.stiffness_min}, {self.stiffness_max}], "
                 f"got {self.initial_stiffness}")
+        if self.normalized_step is not None:
+            step = self.normalized_step
+            if isinstance(step, bool) or not isinstance(step, (int, float)) or not 0.0 < step < 2.0:
+                raise ValueError(f"{name('normalized_step')} must lie in (0, 2) (Theorem 2), got {step!r}")
+        if finite("min_penetration") <= 0.0:
+            raise ValueError(f"{name('min_penetration')} must be > 0, got {self.min_penetration}")
         if self.bound_policy not in BOUND_POLICIES:
             raise ValueError(
                 f"{name('bound_policy')} must be one of {BOUND_POLICIES}, got {self.bound_policy!r}")
@@ -138,6 +151,14 @@ def penetration(p, surface_point, normal) -> float:
 
 # ---------------------------------------------------------------------------------------------
 # Stiffness estimation (P34)-(P38).
+
+
+def update_parameter(config: "ForceLoopConfig", delta: float) -> float:
+    """eta (m^-2) of an update at penetration ``delta``: the fixed ``eta``, or the normalised
+    ``normalized_step / delta^2``."""
+    if config.normalized_step is None:
+        return config.eta
+    return config.normalized_step / (delta * delta)
 
 
 def stiffness_update(K_hat: float, f: float, delta: float, eta: float) -> float:

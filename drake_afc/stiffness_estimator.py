@@ -11,6 +11,7 @@ from drake_afc.force_loop import (
     ForceLoopConfig,
     clamp_stiffness,
     penetration,
+    update_parameter,
     stability_bound,
     stiffness_update,
     validate_surface,
@@ -138,12 +139,15 @@ class StiffnessEstimator(LeafSystem):
         K_hat = float(context.get_discrete_state(self._k_index).GetAtIndex(0))
         num_updates, num_violations = context.get_discrete_state(self._status_index).value()
         delta = penetration(p, self._p_e, self._n)
+        if cfg.normalized_step is not None and not abs(delta) >= cfg.min_penetration:
+            return  # the normalised step divides by Delta^2
+        eta = update_parameter(cfg, delta)
         bound = stability_bound(delta)
-        if not cfg.eta < bound:
+        if not eta < bound:
             message = (
                 f"StiffnessEstimator: Theorem-2 bound violated at t = {t:.6g} s: "
-                f"eta = {cfg.eta:.6g} m^-2 >= 2/Delta^2 = {bound:.6g} m^-2 "
-                f"(Delta = {delta:.6g} m, eta*Delta^2 = {cfg.eta * delta * delta:.4g} >= 2)")
+                f"eta = {eta:.6g} m^-2 >= 2/Delta^2 = {bound:.6g} m^-2 "
+                f"(Delta = {delta:.6g} m, eta*Delta^2 = {eta * delta * delta:.4g} >= 2)")
             if cfg.bound_policy == "strict":
                 raise RuntimeError(message + "; bound_policy is 'strict'")
             if num_violations == 0:
@@ -151,7 +155,7 @@ class StiffnessEstimator(LeafSystem):
                                "(further violations are only counted)", message)
             num_violations += 1
 
-        K_new = clamp_stiffness(stiffness_update(K_hat, f, delta, cfg.eta),
+        K_new = clamp_stiffness(stiffness_update(K_hat, f, delta, eta),
                                 cfg.stiffness_min, cfg.stiffness_max)
         if not np.isfinite(K_new):  # Cannot happen with finite inputs; never emit a NaN.
             raise RuntimeError(f"StiffnessEstimator: non-finite estimate at t = {t} s")

@@ -534,3 +534,24 @@ def test_disabled_adapter_passes_through():
 def test_normal_force_sign_convention_used_by_the_helpers():
     # Guards the test helper itself: the environment pushes back along -n.
     assert normal_force(wrench_for_force(3.0, N_TILTED), N_TILTED) == pytest.approx(3.0)
+
+
+class TestNormalizedUpdate:
+    """The optional normalised step eta(k) = c / Delta(k)^2 (not in the paper): contraction 1 - c always."""
+
+    def test_contraction_is_one_minus_the_step_whatever_the_penetration(self):
+        from drake_afc.force_loop import ForceLoopConfig, stiffness_update, update_parameter
+
+        config = ForceLoopConfig(normalized_step=0.5)
+        for delta in (1e-3, 1.7e-2, 5e-2):
+            K_e, K_hat = 300.0, 500.0
+            K_new = stiffness_update(K_hat, K_e * delta, delta, update_parameter(config, delta))
+            assert (K_e - K_new) / (K_e - K_hat) == pytest.approx(0.5, abs=1e-12)
+        assert update_parameter(ForceLoopConfig(eta=360.0), 0.02) == 360.0
+
+    @pytest.mark.parametrize("step", [0.0, 2.0, -0.1, 3.0])
+    def test_step_outside_the_theorem_2_range_is_rejected(self, step):
+        from drake_afc.force_loop import ForceLoopConfig
+
+        with pytest.raises(ValueError, match="normalized_step"):
+            ForceLoopConfig(normalized_step=step).validate()

@@ -98,3 +98,13 @@ def test_force_control_along_a_tilted_surface_normal():
     assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
     assert abs(m["contact_force_final_n"] - 5.0) < 0.05
     assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0
+
+
+def test_normalized_update_converges_on_a_soft_surface_where_the_fixed_eta_breaks_the_bound():
+    """K_e = 100 N/m: Delta* = 5 cm, so eta = 5400 m^-2 gives eta Delta*^2 = 13.5 > 2; the normalised step holds."""
+    fixed = _scenario_run("surface.stiffness=100").metrics
+    assert fixed["theorem2_bound_violations"] > 0
+    normalized = _scenario_run("surface.stiffness=100", "force_loop.normalized_step=0.5").metrics
+    assert normalized["theorem2_bound_violations"] == 0
+    assert abs(normalized["stiffness_estimate_final_n_per_m"] - 100.0) < 1.0
+    assert abs(normalized["contact_force_final_n"] - 5.0) < 0.05
