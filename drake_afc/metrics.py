@@ -44,6 +44,11 @@ def settling_time(times: np.ndarray, values: np.ndarray, target: float, toleranc
     return float(t[outside[-1] + 1] - start)
 
 
+def _rms_in(times: np.ndarray, values: np.ndarray, start: float, end: float):
+    mask = (times >= start) & (times <= end)
+    return float(np.sqrt(np.mean(values[mask] ** 2))) if np.any(mask) else None
+
+
 def _finite_or_none(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
@@ -83,6 +88,8 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "position_error_max_m": float(np.max(position_error)),
         "position_error_max_after_1s_free_motion_m": float(np.max(position_error[free & (t_pose >= 1.0)]))
         if np.any(free & (t_pose >= 1.0)) else None,
+        "position_error_rms_last_second_before_contact_m": _rms_in(
+            t_pose, position_error, scenario.trajectory.contact_time - 1.0, scenario.trajectory.contact_time),
         "position_error_final_m": float(position_error[-1]),
         "orientation_error_final_rad": float(orientation_error[-1]),
         "joint2_velocity_max_after_1s_rad_per_s": float(np.max(np.abs(qdot[t_state >= 1.0, 1])))

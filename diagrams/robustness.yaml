@@ -1,0 +1,27 @@
+# Robustness study (issue 8): four controllers x thirteen conditions on the paper scenario with the force loop.
+#   drake-afc sweep diagrams/robustness.yaml --out results/robustness --workers 2
+#   .venv/bin/python tools/robustness_report.py results/robustness --out docs/robustness.md
+base: paper_fig3.yaml
+overrides:
+  - "output.record_replay=false"
+  - "force_loop.enabled=true"
+matrix:
+  controller:
+    adaptive_fuzzy: ["controller=!AdaptiveFuzzy {}"]
+    oracle: ["controller=!Oracle {}"]
+    reference_fixed_guess: ["controller=!ReferenceImpedance {force_mode: track}", "force_loop.estimate_stiffness=false"]
+    joint_idc: ["controller=!JointInverseDynamics {}"]
+  condition:
+    nominal: []
+    payload_1kg: ["robot.payload_mass=1"]
+    payload_3kg: ["robot.payload_mass=3"]
+    link_mass_x0.7: ["robot.link_mass_scale=[0.7, 0.7, 0.7, 0.7, 0.7, 0.7, 0.7]"]
+    link_mass_x1.3: ["robot.link_mass_scale=[1.3, 1.3, 1.3, 1.3, 1.3, 1.3, 1.3]"]
+    Ke_100: ["surface.stiffness=100"]
+    Ke_1000: ["surface.stiffness=1000"]
+    Ke_3000: ["surface.stiffness=3000"]
+    Ke_10000: ["surface.stiffness=10000"]
+    noise_0.1N: ["force_sensor.noise_std=0.1"]
+    noise_0.5N: ["force_sensor.noise_std=0.5"]
+    Ke_step_300_to_1000: ["surface.stiffness_step_time=4.5", "surface.stiffness_after_step=1000"]
+    tilted_15deg: ["surface.normal=[0, 0.25881904510252074, -0.9659258262890683]"]
