@@ -99,6 +99,7 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "torque_saturated_fraction": float(np.mean(np.any(np.abs(commanded) > effort_limits, axis=1))),
     }
     if contact_time is not None:
+        metrics["position_error_max_after_contact_m"] = float(np.max(position_error[t_pose >= contact_time]))
         after = t_wrench >= contact_time
         metrics["force_settling_time_s"] = settling_time(t_wrench, force, desired_force, 0.05 * desired_force,
                                                          contact_time)
@@ -106,6 +107,7 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
     else:
         metrics["force_settling_time_s"] = None
         metrics["force_overshoot_n"] = None
+        metrics["position_error_max_after_contact_m"] = None
     if "stiffness_estimate" in ts:
         k_hat = ts["stiffness_estimate"][:, 0]
         status = ts["estimator_status"][-1]
