@@ -2,10 +2,38 @@
 
 Read by ``yaml_load_typed`` (no ``from __future__ import annotations``: the field types are read at run time).
 Gains follow equations.md §6.7 (the paper's numbers) and §6.8 (the deviations a working set needs).
+
+Two gain sets matter (equations.md §6.8):
+
+* the dataclass defaults are the project's WORKING set (tuned on the iiwa14 at the paper's q(0); see the
+  issue note for what it achieves);
+* :func:`paper_literal_adaptive_fuzzy` (and ``diagrams/adaptive_paper_literal.yaml``) is the paper's LITERAL
+  set: k_d,rot = 1e-5/1e-4/1e-4, U[0,1] initial consequents. It is expected not to work (D3, D5).
+
+Units: Lambda in 1/s; k_d in N s/m (translation) and N m s/rad (rotation); k_n in 1/s with the mass-normalised
+Z (projector.null_scaling = "mass"); adaptation gains gamma_A are in [A]/([s][b] s) per unit row scale.
 """
 
 import math
+import typing
 from dataclasses import dataclass, field
+
+PREMISES = ("trajectory_tube", "time")
+WEIGHT_INITS = ("zero", "scaled_uniform", "literal_uniform")
+NULL_REFERENCES = ("N0", "N1", "N2")
+ROBUST_SHAPES = ("tanh", "sat", "sign")
+NULL_RATE_SCHEMES = ("central", "forward")
+
+PAPER_SLIDING_SLOPE = [25.0, 25.0, 45.0, 30.0, 140.0, 40.0]
+PAPER_TASK_DAMPING = [80.0, 80.0, 80.0, 1e-5, 1e-4, 1e-4]
+PAPER_NULL_DAMPING = 25.0
+
+# The working set (see the module docstring): a gentler sliding slope and damping sized so that the
+# initial error does not command more than the effort limits at t = 0 (the binding joint is joint 6, 40 N m:
+# tau(0) = -J^T K Lambda e(0)), and rotational damping above the paper's 1e-4 (D3).
+WORKING_SLIDING_SLOPE = [20.0, 20.0, 20.0, 15.0, 15.0, 15.0]
+WORKING_TASK_DAMPING = [300.0, 300.0, 600.0, 10.0, 3.0, 5.0]
+WORKING_NULL_DAMPING = 20.0
 
 
 def _check(condition: bool, path: str, message: str) -> None:
@@ -13,30 +41,175 @@ def _check(condition: bool, path: str, message: str) -> None:
         raise ValueError(f"{path} {message}")
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _positive_list(obj, name: str, size: int, path: str, allow_zero: bool = False) -> None:
+    values = getattr(obj, name)
+    ok = (isinstance(values, (list, tuple)) and len(values) == size and all(_is_number(v) for v in values)
+          and all((v >= 0) if allow_zero else (v > 0) for v in values))
+    _check(ok, f"{path}.{name}", f"must be {size} {'non-negative' if allow_zero else 'positive'} finite numbers, "
+                                 f"got {values}")
+
+
+def _number(obj, name: str, path: str, minimum: float = 0.0, strict: bool = False) -> None:
+    value = getattr(obj, name)
+    ok = _is_number(value) and (value > minimum if strict else value >= minimum)
+    _check(ok, f"{path}.{name}", f"must be a finite number {'>' if strict else '>='} {minimum}, got {value!r}")
+
+
+def _choice(obj, name: str, choices, path: str) -> None:
+    value = getattr(obj, name)
+    _check(value in choices, f"{path}.{name}", f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
+
+
+def _validate_law_fields(obj, path: str) -> None:
+    """Fields shared by AdaptiveFuzzy and Oracle: sliding slope, damping, null reference, wrench feed-forward."""
+    _positive_list(obj, "sliding_slope", 6, path)
+    _positive_list(obj, "task_damping", 6, path)
+    _number(obj, "null_damping", path, strict=True)
+    _choice(obj, "null_reference", NULL_REFERENCES, path)
+    _positive_list(obj, "null_posture_gain", 7, path, allow_zero=True)
+    _number(obj, "null_joint2_gain", path)
+    _number(obj, "null_joint2_min_abs_z", path, strict=True)
+    _choice(obj, "null_rate_scheme", NULL_RATE_SCHEMES, path)
+    _number(obj, "null_rate_step", path, strict=True)
+    _check(isinstance(obj.compensate_contact_wrench, bool), f"{path}.compensate_contact_wrench",
+           f"must be true or false, got {obj.compensate_contact_wrench!r}")
+
+
 @dataclass
 class AdaptiveFuzzy:
-    """Regressor-free adaptive fuzzy task/null-space controller (equations.md §5–6)."""
+    """Regressor-free adaptive fuzzy task/null-space controller (equations.md §5–6, Theorem 1).
 
-    sliding_slope: list[float] = field(default_factory=lambda: [25.0, 25.0, 45.0, 30.0, 140.0, 40.0])  # Lambda (1/s)
-    task_damping: list[float] = field(default_factory=lambda: [80.0, 80.0, 80.0, 0.1, 0.1, 0.1])  # k_d
-    null_damping: float = 25.0  # k_n (1/s with the mass-normalised Z)
+    The defaults are the project's working gain set; see :func:`paper_literal_adaptive_fuzzy` for the
+    paper's literal one.
+    """
+
+    # --- sliding vector and damping (§6.1, §6.2, §6.7) -------------------------------------------------------
+    sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))  # Lambda (1/s)
+    task_damping: list[float] = field(default_factory=lambda: list(WORKING_TASK_DAMPING))  # k_d
+    null_damping: float = WORKING_NULL_DAMPING  # k_n (1/s with the mass-normalised Z)
+
+    # --- null-space reference (§6.1) -------------------------------------------------------------------------
+    null_reference: str = "N1"  # "N0" (v_r = 0), "N1" (projected posture hold), "N2" (joint-2 velocity zero)
+    null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)  # lambda_q per joint (1/s), N1
+    null_joint2_gain: float = 5.0  # lambda_2 (1/s), N2
+    null_joint2_min_abs_z: float = 0.1  # N2 divides by Z_2; |Z_2| is clamped from below at this value
+    # Finite difference for Zbar_dot (and Jbar_dot, Z_dot for N2) along qdot: "forward" reuses the projector's
+    # values at q (one extra Jacobian + mass-matrix evaluation, ~20 us), "central" needs two.
+    null_rate_scheme: str = "forward"
+    null_rate_step: float = 1e-6  # rad, length of the finite-difference step in joint space
+
+    # --- fuzzy premises and rules (§5.3) ---------------------------------------------------------------------
+    premise: str = "trajectory_tube"  # "trajectory_tube" (A: q and [q; qdot]) or "time" (C: u = t)
+    num_rules: int = 9
+    premise_min_width_position: float = 0.05  # sigma_min for joint positions (rad), trajectory tube
+    premise_min_width_velocity: float = 0.1  # sigma_min for joint velocities (rad/s), trajectory tube
+    # Factor on every width of §5.3 (1 = the note's rule). With p inputs, neighbouring tube centres one width
+    # apart per input are sqrt(p) widths apart in the rule's metric, so the rules hardly overlap and each one
+    # must relearn gravity as the arm reaches it; 3 (working set) makes neighbouring rules share what they learn.
+    premise_width_scale: float = 3.0
+    # Time basis horizon T (s): centres (j-1) T/(R-1). None: the scenario's simulation_duration.
+    time_basis_horizon: typing.Optional[float] = None
+    ik_gain: float = 20.0  # K_ik (1/s) of the closed-loop IK pre-pass that places the tube's centres
+    ik_step: float = 1e-3  # s, explicit-Euler step of that pre-pass
+
+    # --- initial consequents (§5.6, D5) ----------------------------------------------------------------------
+    weight_init: str = "zero"  # "zero", "scaled_uniform" (U[0,1] * row scale), "literal_uniform" (U[0,1])
+    weight_init_seed: int = 0
+    weight_init_row_scale: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1e-3, 1e-3, 1e-3, 1e-3])
+
+    # --- adaptation gains (P20) with row scaling (D4): gamma_ijl = gain_A * adaptation_row_scale[i] ----------
+    # Working set: rho = 2 k_d (translation), 10 k_d (rotation), k_n (null): the G-laws then act like an
+    # integral term on s in proportion to the damping (Gamma_G ~ alpha K, a PI on s), which the ill-conditioned
+    # task inertia near q(0) tolerates; the note's D4 values (rho = 1, 1.7e-3, 1/3) learn gravity far too slowly
+    # on the iiwa14 (G_x,z = 183 N at q(0)).
+    gain_A_t: float = 1.0
+    gain_B_tx: float = 1.0
+    gain_B_tv: float = 1.0
+    gain_G_x: float = 160.0
+    gain_G_v: float = 160.0
+    adaptation_row_scale: list[float] = field(default_factory=lambda: [600.0, 600.0, 1200.0, 100.0, 30.0, 50.0, 20.0])
+    sigma_modification: float = 0.0  # sigma of "-sigma W_hat" in the weight laws (D1); 0 = off
+
+    # --- robust terms (P18)-(P19) with boundary layer and dead zone (D1) -------------------------------------
+    robust_gain_rate: float = 0.02  # gamma of (P19); row i uses gamma * adaptation_row_scale[i]
+    robust_initial_gain: float = 0.0  # delta_hat_i(0) >= 0 (units of F_i)
+    boundary_layer: float = 0.05  # phi: tanh(s/phi) or sat(s/phi) replaces sgn(s)
+    robust_shape: str = "tanh"  # "tanh", "sat" or "sign" (the paper's discontinuous law)
+    dead_zone: float = 0.02  # delta_hat_i grows only while |s_i| > dead_zone
+    robust_leakage: float = 0.0  # sigma-modification of the robust gains: - leakage * delta_hat (1/s)
+
+    # --- misc ------------------------------------------------------------------------------------------------
+    compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (P16) (measured wrench)
+    adapt: bool = True  # false: Theta and delta_hat are held at their initial values
 
     def validate(self, path: str = "controller") -> None:
-        _check(len(self.sliding_slope) == 6 and all(math.isfinite(v) and v > 0 for v in self.sliding_slope),
-               f"{path}.sliding_slope", f"must be 6 positive numbers, got {self.sliding_slope}")
-        _check(len(self.task_damping) == 6 and all(math.isfinite(v) and v > 0 for v in self.task_damping),
-               f"{path}.task_damping", f"must be 6 positive numbers, got {self.task_damping}")
-        _check(math.isfinite(self.null_damping) and self.null_damping > 0, f"{path}.null_damping",
-               f"must be > 0, got {self.null_damping}")
+        _validate_law_fields(self, path)
+        _choice(self, "premise", PREMISES, path)
+        _check(isinstance(self.num_rules, int) and not isinstance(self.num_rules, bool) and self.num_rules >= 2,
+               f"{path}.num_rules", f"must be an integer >= 2, got {self.num_rules!r}")
+        _number(self, "premise_min_width_position", path, strict=True)
+        _number(self, "premise_min_width_velocity", path, strict=True)
+        _number(self, "premise_width_scale", path, strict=True)
+        if self.time_basis_horizon is not None:
+            _number(self, "time_basis_horizon", path, strict=True)
+        _number(self, "ik_gain", path, strict=True)
+        _number(self, "ik_step", path, strict=True)
+        _choice(self, "weight_init", WEIGHT_INITS, path)
+        _check(isinstance(self.weight_init_seed, int) and not isinstance(self.weight_init_seed, bool)
+               and self.weight_init_seed >= 0, f"{path}.weight_init_seed",
+               f"must be a non-negative integer, got {self.weight_init_seed!r}")
+        _positive_list(self, "weight_init_row_scale", 7, path, allow_zero=True)
+        for name in ("gain_A_t", "gain_B_tx", "gain_B_tv", "gain_G_x", "gain_G_v"):
+            _number(self, name, path)
+        _positive_list(self, "adaptation_row_scale", 7, path)
+        _number(self, "sigma_modification", path)
+        _number(self, "robust_gain_rate", path)
+        _number(self, "robust_initial_gain", path)
+        _number(self, "boundary_layer", path, strict=True)
+        _choice(self, "robust_shape", ROBUST_SHAPES, path)
+        _number(self, "dead_zone", path)
+        _number(self, "robust_leakage", path)
+        _check(isinstance(self.adapt, bool), f"{path}.adapt", f"must be true or false, got {self.adapt!r}")
 
 
 @dataclass
 class Oracle:
-    """The same control law with the exact nominal model in place of the fuzzy estimates (no adaptation)."""
+    """The same control law with the exact nominal model (A_t, B_t, G of equations.md §3) in place of the
+    fuzzy estimates: no adaptation, no robust term. A baseline and a test instrument."""
 
-    sliding_slope: list[float] = field(default_factory=lambda: [25.0, 25.0, 45.0, 30.0, 140.0, 40.0])
-    task_damping: list[float] = field(default_factory=lambda: [80.0, 80.0, 80.0, 0.1, 0.1, 0.1])
-    null_damping: float = 25.0
+    sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))
+    task_damping: list[float] = field(default_factory=lambda: list(WORKING_TASK_DAMPING))
+    null_damping: float = WORKING_NULL_DAMPING
+    null_reference: str = "N1"
+    null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)
+    null_joint2_gain: float = 5.0
+    null_joint2_min_abs_z: float = 0.1
+    null_rate_scheme: str = "forward"
+    null_rate_step: float = 1e-6
+    compensate_contact_wrench: bool = True
 
     def validate(self, path: str = "controller") -> None:
-        AdaptiveFuzzy.validate(self, path)
+        _validate_law_fields(self, path)
+
+
+def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
+    """The paper's literal gain set (equations.md §6.7): Lambda = diag(25,25,45,30,140,40),
+    k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1] (D5). The stripped update-law gains are
+    the §6.8 D4 prototype values (gamma_A = 5 for A_t, B_tx, B_tv, 1000 for G_x, G_v, gamma = 5, phi = 0.01,
+    rho = 1 (translation), 1.7e-3 (rotation), 1/3 (null row, mass-normalised Z)), the note's premise widths
+    (scale 1). ``overrides`` set further fields."""
+    config = AdaptiveFuzzy(
+        sliding_slope=list(PAPER_SLIDING_SLOPE), task_damping=list(PAPER_TASK_DAMPING),
+        null_damping=PAPER_NULL_DAMPING, weight_init="literal_uniform", premise_width_scale=1.0,
+        gain_A_t=5.0, gain_B_tx=5.0, gain_B_tv=5.0, gain_G_x=1000.0, gain_G_v=1000.0,
+        adaptation_row_scale=[1.0, 1.0, 1.0, 1.7e-3, 1.7e-3, 1.7e-3, 1.0 / 3.0],
+        robust_gain_rate=5.0, boundary_layer=0.01, dead_zone=0.01)
+    for key, value in overrides.items():
+        if not hasattr(config, key):
+            raise ValueError(f"controller.{key} is not a field of AdaptiveFuzzy")
+        setattr(config, key, value)
+    return config

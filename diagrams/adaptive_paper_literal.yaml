@@ -1,0 +1,35 @@
+# The paper's LITERAL gain set (equations.md §6.7) in the free-space run of adaptive_free_space.yaml:
+# Lambda = diag(25,25,45,30,140,40), k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1].
+# The update-law gains the paper does not give are the §6.8 D4 prototype values (same as
+# drake_afc.adaptive_config.paper_literal_adaptive_fuzzy()). Expected not to converge in orientation (D3).
+name: adaptive_paper_literal
+simulation_duration: 3.0
+robot:
+  initial_joint_positions_deg: [10, 20, 30, 10, 50, 60, 70]
+surface:
+  normal: [0, 0, -1]
+  position: [0.25, 0.16, 1.09]
+trajectory:
+  contact_time: 3.0
+  descent: 0.10
+  profile: quintic
+force_loop:
+  enabled: false
+output:
+  record_replay: false
+controller: !AdaptiveFuzzy
+  sliding_slope: [25, 25, 45, 30, 140, 40]
+  task_damping: [80, 80, 80, 1.0e-5, 1.0e-4, 1.0e-4]
+  null_damping: 25.0
+  weight_init: literal_uniform
+  weight_init_seed: 0
+  premise_width_scale: 1.0
+  gain_A_t: 5.0
+  gain_B_tx: 5.0
+  gain_B_tv: 5.0
+  gain_G_x: 1000.0
+  gain_G_v: 1000.0
+  adaptation_row_scale: [1.0, 1.0, 1.0, 1.7e-3, 1.7e-3, 1.7e-3, 0.3333333333333333]
+  robust_gain_rate: 5.0
+  boundary_layer: 0.01
+  dead_zone: 0.01

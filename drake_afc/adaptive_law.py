@@ -1,0 +1,293 @@
+"""Theorem 1 as plain numpy: reference signals, sliding vector, control law and update laws (equations.md §6).
+
+Conventions (equations.md §0.2, drake_afc.decomposition): world frame W, tool point E, task rows
+[translational; rotational]; ``nu = [xdot; v]`` (7) stacks the task twist and the null-space velocity
+v = Zbar qdot; every 7-vector of forces is ``[F_x (6); F_n (1)]``.
+
+Pieces (each a pure function, tested alone):
+
+* :func:`task_reference` — e = [e_p; e_o] (quaternion error, eta_e >= 0), xdot_r, xddot_r and s_x (§6.1);
+* :func:`null_reference_n0`, :func:`null_reference_n1`, :func:`null_reference_n2` — v_r and vdot_r (§6.1);
+* :func:`fuzzy_estimates` — A_t, B_tx, B_tv, G_x, G_v from the consequents and the firing strengths (§5.4);
+* :func:`robust_term`, :func:`control_force` — (P16)–(P18) with the boundary layer of D1;
+* :func:`weight_rates`, :func:`robust_gain_rate` — the update laws (P20) (element form, via
+  :func:`drake_afc.fuzzy.weight_rate`, optional sigma-modification) and (P19) with D1's dead zone;
+* :class:`AdaptiveStateLayout` — the controller's continuous state [Theta_A_t, Theta_B_tx, Theta_B_tv,
+  Theta_G_x, Theta_G_v (each raveled in C order, shape (p, q, R)); delta_hat (7)]: 945 + 7 with R = 9.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_afc.fuzzy import ESTIMATOR_SPECS, weight_rate
+from drake_afc.pose_error import orientation_error
+from drake_afc.task_state import DesiredTaskState
+
+__all__ = [
+    "TaskReference",
+    "NullReference",
+    "task_reference",
+    "null_reference_n0",
+    "null_reference_n1",
+    "null_reference_n2",
+    "sliding_vector",
+    "fuzzy_estimates",
+    "model_feedforward",
+    "robust_term",
+    "control_force",
+    "weight_rates",
+    "robust_gain_rate",
+    "row_gains",
+    "AdaptiveStateLayout",
+]
+
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (np.cross costs ~40 us per call through its axis handling)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Reference signals and sliding vector (§6.1)
+# ---------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TaskReference:
+    """Task part of §6.1 at one state (world frame, task rows [lin; rot]).
+
+    ``e`` = [e_p (m); e_o (quaternion vector part, dimensionless)], ``e_dot`` = [pdot - pdot_d; edot_o],
+    ``eta`` the quaternion scalar part (>= 0), ``R_e`` = R R_d^T, ``xdot_r`` and ``xddot_r`` the reference
+    twist and its time derivative, ``s_x`` = xdot - xdot_r.
+    """
+
+    e: np.ndarray
+    e_dot: np.ndarray
+    eta: float
+    R_e: np.ndarray
+    xdot_r: np.ndarray
+    xddot_r: np.ndarray
+    s_x: np.ndarray
+
+
+@dataclass(frozen=True)
+class NullReference:
+    """v_r and its time derivative vdot_r (units of v, i.e. (kg m^2)^1/2 rad/s with the mass-normalised Z)."""
+
+    v_r: float
+    vdot_r: float
+
+
+def task_reference(position: np.ndarray, rotation: np.ndarray, task_velocity: np.ndarray,
+                   desired: DesiredTaskState, sliding_slope: np.ndarray) -> TaskReference:
+    """Reference signals of §6.1 from the measured pose (p, R), the measured twist xdot = J qdot and the
+    desired state. ``sliding_slope`` is Lambda = diag(Lambda_p, Lambda_o) as 6 numbers (1/s).
+
+        xdot_r  = [pdot_d - Lp e_p;  R_e w_d - Lo e_o]
+        xddot_r = [pddot_d - Lp edot_p;  w x (R_e w_d) + R_e wdot_d - Lo edot_o]
+        edot_o  = 1/2 (eta I - S(e_o)) w_e,   w_e = w - R_e w_d
+
+    Only measured q, qdot enter (never qddot).
+    """
+    lam_p, lam_o = sliding_slope[:3], sliding_slope[3:]
+    e_p = position - desired.position
+    e_o, eta, R_e = orientation_error(rotation, desired.rotation)
+    pdot, w = task_velocity[:3], task_velocity[3:]
+    w_d = R_e @ desired.angular_velocity
+    edot_p = pdot - desired.linear_velocity
+    w_e = w - w_d
+    edot_o = 0.5 * (eta * w_e - _cross(e_o, w_e))
+    xdot_r = np.concatenate([desired.linear_velocity - lam_p * e_p, w_d - lam_o * e_o])
+    xddot_r = np.concatenate([desired.linear_acceleration - lam_p * edot_p,
+                              _cross(w, w_d) + R_e @ desired.angular_acceleration - lam_o * edot_o])
+    return TaskReference(e=np.concatenate([e_p, e_o]), e_dot=np.concatenate([edot_p, edot_o]), eta=eta, R_e=R_e,
+                         xdot_r=xdot_r, xddot_r=xddot_r, s_x=task_velocity - xdot_r)
+
+
+def null_reference_n0() -> NullReference:
+    """N0: v_r = 0, vdot_r = 0 (pure self-motion damping)."""
+    return NullReference(0.0, 0.0)
+
+
+def null_reference_n1(Z_bar: np.ndarray, Z_bar_dot: np.ndarray, q: np.ndarray, qdot: np.ndarray,
+                      q_ref: np.ndarray, gain, qdot_ref=None, qddot_ref=None) -> NullReference:
+    """N1, projected posture hold: v_r = Zbar [qdot_ref - lambda_q (q - q_ref)] and
+    vdot_r = Zbar_dot [qdot_ref - lambda_q (q - q_ref)] + Zbar [qddot_ref - lambda_q (qdot - qdot_ref)].
+
+    ``gain`` is lambda_q (scalar or 7 per-joint values, 1/s; e.g. only joint 2 nonzero). ``Z_bar_dot`` is the
+    time derivative of Zbar along qdot (e.g. a finite difference). ``qdot_ref``/``qddot_ref`` default to 0
+    (q_ref = q(0) for path S1).
+    """
+    dq = q - q_ref
+    dqdot = qdot if qdot_ref is None else qdot - qdot_ref
+    w = -gain * dq if qdot_ref is None else qdot_ref - gain * dq
+    wdot = -gain * dqdot if qddot_ref is None else qddot_ref - gain * dqdot
+    return NullReference(float(Z_bar @ w), float(Z_bar_dot @ w + Z_bar @ wdot))
+
+
+def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: float, Z_j_dot: float,
+                      xdot_r: np.ndarray, xddot_r: np.ndarray, q_j: float, qdot_j: float, q_j_ref: float,
+                      gain: float, min_abs_z: float) -> NullReference:
+    """N2, exact "joint-j velocity zero" (j = joint 2 in the paper): with qdot = Jbar xdot + Z^T v, s = 0 gives
+    qdot_j = -gain (q_j - q_j_ref) for
+
+        v_r = -(Jbar[j] xdot_r + gain (q_j - q_j_ref)) / Z_j,
+        vdot_r = -(Jbar_dot[j] xdot_r + Jbar[j] xddot_r + gain qdot_j) / Z_j + (numerator) Z_j_dot / Z_j^2.
+
+    Ill-conditioned for small |Z_j| (equations.md §6.1): |Z_j| is clamped from below at ``min_abs_z``
+    (keeping its sign; the clamped denominator has zero rate), so the reference stays finite.
+    """
+    numerator = float(J_bar_row @ xdot_r) + gain * (q_j - q_j_ref)
+    numerator_dot = float(J_bar_row_dot @ xdot_r + J_bar_row @ xddot_r) + gain * qdot_j
+    if abs(Z_j) < min_abs_z:
+        Z_j, Z_j_dot = (min_abs_z if Z_j >= 0.0 else -min_abs_z), 0.0
+    return NullReference(-numerator / Z_j, -numerator_dot / Z_j + numerator * Z_j_dot / (Z_j * Z_j))
+
+
+def sliding_vector(task_velocity: np.ndarray, null_velocity: float, xdot_r: np.ndarray, v_r: float) -> np.ndarray:
+    """s = nu - nu_r = [xdot - xdot_r; v - v_r] (7)."""
+    s = np.empty(7)
+    np.subtract(task_velocity, xdot_r, out=s[:6])
+    s[6] = null_velocity - v_r
+    return s
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Control law (P16)–(P18)
+# ---------------------------------------------------------------------------------------------------------
+def fuzzy_estimates(thetas, phis):
+    """(A_t, B_tx, B_tv, G_x, G_v) estimates Theta_A @ phi_A (shapes 7x7, 7x6, 7x1, 6x1, 1x1; §5.4).
+
+    ``thetas`` and ``phis`` are 5-sequences in the order of :data:`drake_afc.fuzzy.ESTIMATOR_SPECS`.
+    """
+    return tuple(theta @ phi for theta, phi in zip(thetas, phis))
+
+
+def model_feedforward(A_t, B_tx, B_tv, G_x, G_v, nu_r: np.ndarray, nudot_r: np.ndarray) -> np.ndarray:
+    """A_t nudot_r + B_tx xdot_r + B_tv v_r + [G_x; G_v] (7): the model part of (P16)–(P17).
+
+    Works with the fuzzy estimates (B_tv 7x1, G_x 6x1, G_v 1x1 arrays) and with the exact model
+    (B_tv, G_x, G_v as flat arrays or scalars)."""
+    u = A_t @ nudot_r + B_tx @ nu_r[:6] + np.reshape(B_tv, 7) * nu_r[6]
+    u[:6] += np.reshape(G_x, 6)
+    u[6] += float(np.reshape(G_v, -1)[0])
+    return u
+
+
+def robust_term(delta_hat: np.ndarray, s: np.ndarray, boundary_layer: float, shape: str = "tanh") -> np.ndarray:
+    """[F_x,robust; F_n,robust] = -delta_hat * sgn(s) with D1's boundary layer (7).
+
+    ``shape``: "tanh" -> tanh(s/phi), "sat" -> clip(s/phi, -1, 1), "sign" -> sgn(s) (the literal law).
+    """
+    if shape == "tanh":
+        switching = np.tanh(s / boundary_layer)
+    elif shape == "sat":
+        switching = np.clip(s / boundary_layer, -1.0, 1.0)
+    elif shape == "sign":
+        switching = np.sign(s)
+    else:
+        raise ValueError(f"robust shape must be 'tanh', 'sat' or 'sign', got {shape!r}")
+    return -delta_hat * switching
+
+
+def control_force(feedforward: np.ndarray, s: np.ndarray, damping: np.ndarray, contact_wrench=None,
+                  robust=None) -> np.ndarray:
+    """[F_x; F_n] of (P16)–(P17): feedforward - K s - [F_ext; 0] + robust (7).
+
+    ``feedforward`` from :func:`model_feedforward`; ``damping`` K = diag(k_d, k_n) as 7 numbers;
+    ``contact_wrench`` the measured wrench of the environment on the robot [force; moment] (6) or None.
+    """
+    u = feedforward - damping * s
+    if contact_wrench is not None:
+        u[:6] -= contact_wrench
+    if robust is not None:
+        u += robust
+    return u
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Update laws (P19), (P20)
+# ---------------------------------------------------------------------------------------------------------
+def row_gains(gains, row_scale: np.ndarray, specs=ESTIMATOR_SPECS) -> tuple[np.ndarray, ...]:
+    """Per-row adaptation gains gamma_A * rho[rows of A] shaped (p, 1, 1) for :func:`fuzzy.weight_rate` (D4)."""
+    row_scale = np.asarray(row_scale, dtype=float)
+    return tuple((float(g) * row_scale[list(spec.rows)]).reshape(-1, 1, 1) for g, spec in zip(gains, specs))
+
+
+def weight_rates(thetas, phis, s: np.ndarray, nudot_r: np.ndarray, xdot_r: np.ndarray, v_r: float,
+                 gains, sigma: float = 0.0) -> tuple[np.ndarray, ...]:
+    """dTheta/dt of the five estimators, element form of (P20) (§6.4):
+
+        dtheta_ijl/dt = -gamma_ijl (s_i b_j phi_l + sigma theta_ijl)
+
+    with regressors b = nudot_r (A_t), xdot_r (B_tx), v_r (B_tv), 1 (G_x on s_x, G_v on s_v).
+    ``gains`` are 5 per-row arrays of shape (p, 1, 1) (:func:`row_gains`) or scalars.
+    """
+    g_at, g_btx, g_btv, g_gx, g_gv = gains
+    th_at, th_btx, th_btv, th_gx, th_gv = thetas
+    ph_at, ph_btx, ph_btv, ph_gx, ph_gv = phis
+    return (
+        weight_rate(g_at, s, nudot_r, ph_at, th_at, sigma),
+        weight_rate(g_btx, s, xdot_r, ph_btx, th_btx, sigma),
+        weight_rate(g_btv, s, np.array([v_r]), ph_btv, th_btv, sigma),
+        weight_rate(g_gx, s[:6], 1.0, ph_gx, th_gx, sigma),
+        weight_rate(g_gv, s[6:], 1.0, ph_gv, th_gv, sigma),
+    )
+
+
+def robust_gain_rate(s: np.ndarray, delta_hat: np.ndarray, gamma_rows: np.ndarray, dead_zone: float,
+                     leakage: float = 0.0) -> np.ndarray:
+    """d delta_hat/dt of (P19) with D1's dead zone: gamma_i |s_i| where |s_i| > dead_zone, else 0; minus the
+    optional leakage * delta_hat (7)."""
+    a = np.abs(s)
+    rate = gamma_rows * a
+    rate[a <= dead_zone] = 0.0
+    if leakage:
+        rate -= leakage * delta_hat
+    return rate
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The controller's continuous state
+# ---------------------------------------------------------------------------------------------------------
+class AdaptiveStateLayout:
+    """Layout of the adaptive controller's continuous state: the five Theta's (ESTIMATOR_SPECS order, each
+    raveled in C order from shape (p, q, R)) followed by delta_hat (7). Size 105 R + 7 (952 for R = 9)."""
+
+    def __init__(self, num_rules: int = 9, specs=ESTIMATOR_SPECS):
+        self.num_rules = int(num_rules)
+        self.specs = tuple(specs)
+        self.theta_shapes = tuple(spec.theta_shape(self.num_rules) for spec in self.specs)
+        sizes = [int(np.prod(shape)) for shape in self.theta_shapes]
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.theta_slices = tuple(slice(int(a), int(b)) for a, b in zip(offsets[:-1], offsets[1:]))
+        self.num_consequents = int(offsets[-1])
+        self.robust_slice = slice(self.num_consequents, self.num_consequents + 7)
+        self.size = self.num_consequents + 7
+
+    def thetas(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Views (p, q, R) of the consequents inside the state vector ``x`` (no copy for a contiguous x)."""
+        return tuple(x[sl].reshape(shape) for sl, shape in zip(self.theta_slices, self.theta_shapes))
+
+    def robust_gains(self, x: np.ndarray) -> np.ndarray:
+        """View of delta_hat (7) inside ``x``."""
+        return x[self.robust_slice]
+
+    def pack(self, thetas, delta_hat, out: np.ndarray | None = None) -> np.ndarray:
+        """The state vector from the five Theta's and delta_hat (into ``out`` if given)."""
+        x = np.empty(self.size) if out is None else out
+        for sl, shape, theta in zip(self.theta_slices, self.theta_shapes, thetas):
+            if np.shape(theta) != shape:
+                raise ValueError(f"Theta has shape {np.shape(theta)}, expected {shape}")
+            x[sl] = np.ravel(theta)
+        x[self.robust_slice] = delta_hat
+        return x
+
+    def unpack(self, x: np.ndarray) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        """(thetas, delta_hat) views of ``x``."""
+        x = np.asarray(x)
+        if x.shape != (self.size,):
+            raise ValueError(f"adaptive state must have {self.size} entries, got shape {x.shape}")
+        return self.thetas(x), self.robust_gains(x)

@@ -1,0 +1,565 @@
+"""The paper's Theorem-1 controller as LeafSystems: the fuzzy adaptive controller and its oracle variant.
+
+Both implement the same task/null-space law (equations.md §6.1–6.3, drake_afc.adaptive_law):
+
+    [F_x; F_n] = A nudot_r + B_tx xdot_r + B_tv v_r + [G_x; G_v] - K s - [F_ext; 0] + robust,
+
+``FuzzyAdaptiveController`` with the fuzzy estimates (§5) whose consequents Theta and robust gains delta_hat are
+its continuous state (integrated with the plant by the error-controlled integrator; the update laws (P19)–(P20)
+are its time derivatives); ``OracleController`` with the exact nominal model of
+:func:`drake_afc.task_space_dynamics.combined_model` and no adaptation (and no robust term).
+
+The null reference N1 (and N2) needs the time derivative of Zbar (and Jbar, Z) along qdot. It is a finite
+difference of the nominal model along qdot (:class:`NullSpaceRates`), step h with h |qdot| = ``null_rate_step``
+(1e-6 rad): by default "forward", [f(q + h qdot) - f(q)] / h reusing the projector's f(q) (one extra Jacobian +
+mass-matrix + cofactor evaluation of the nominal plant, ~15-20 us); "central", [f(q + h qdot) - f(q - h qdot)] / 2h,
+costs two. Truncation error O(h |qdot|) relative (forward, ~1e-6) or O((h |qdot|)^2) (central), rounding ~1e-10:
+both far below the model error the controller tolerates.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import scipy.linalg
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
+from drake_afc.adaptive_law import (AdaptiveStateLayout, control_force, fuzzy_estimates, model_feedforward,
+                                    null_reference_n0, null_reference_n1, null_reference_n2, robust_gain_rate,
+                                    robust_term, row_gains, sliding_vector, task_reference, weight_rates)
+from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, null_dual,
+                                     permute_drake_jacobian, singular_null_vector, task_inertia, unit_null_basis)
+from drake_afc.fuzzy import (ESTIMATOR_SPECS, GaussianRuleBase, initial_weights, time_basis_rule_base,
+                             trajectory_tube_rule_base)
+from drake_afc.plant_builder import TOOL_FRAME
+from drake_afc.pose_error import orientation_error
+from drake_afc.task_state import CONTACT_WRENCH_SIZE, DESIRED_TASK_STATE_SIZE, DesiredTaskState
+
+__all__ = [
+    "NullSpaceRates",
+    "TimePremise",
+    "TrajectoryTubePremise",
+    "plan_joint_motion",
+    "make_premise",
+    "initial_adaptive_state",
+    "ControlLaw",
+    "LawEvaluation",
+    "FuzzyAdaptiveController",
+    "OracleController",
+    "add_fuzzy_adaptive_controller",
+]
+
+_log = logging.getLogger(__name__)
+_JOINT2 = 1  # 0-based index of the paper's joint 2 (the N2 reference holds its velocity at zero)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Directional derivatives of the null-space objects along qdot
+# ---------------------------------------------------------------------------------------------------------
+class NullSpaceRates:
+    """Z, Zbar (and Jbar) of the nominal model at displaced configurations, and their rates along qdot.
+
+    Uses its own scratch context of ``plant`` (the controllers' nominal plant) and the same formulas and
+    options as drake_afc.decomposition (cofactor null vector, ``null_scaling``, damped task inertia), so its
+    values at q equal the projector's Decomposition.
+    """
+
+    def __init__(self, plant, frame_name: str = TOOL_FRAME, null_scaling: str = "mass",
+                 singular_threshold: float = 1e-3, max_damping: float = 1e-4, step: float = 1e-6,
+                 scheme: str = "central"):
+        if scheme not in ("central", "forward"):
+            raise ValueError(f"scheme must be 'central' or 'forward', got {scheme!r}")
+        if null_scaling not in ("mass", "unit"):
+            raise ValueError(f"null_scaling must be 'mass' or 'unit', got {null_scaling!r}")
+        if not (step > 0.0 and math.isfinite(step)):
+            raise ValueError(f"step must be > 0, got {step!r}")
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._frame = plant.GetFrameByName(frame_name)
+        self._world = plant.world_frame()
+        self._null_scaling = null_scaling
+        self._singular_threshold = singular_threshold
+        self._max_damping = max_damping
+        self._zero3 = np.zeros(3)
+        self.step = float(step)
+        self.scheme = scheme
+
+    def evaluate(self, q: np.ndarray, with_jbar: bool = False):
+        """(Z, Zbar, Jbar or None) at q (flat 7-vectors; Jbar 7x6)."""
+        plant, ctx = self._plant, self._context
+        plant.SetPositions(ctx, q)
+        J = permute_drake_jacobian(plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, self._frame, self._zero3, self._world, self._world))
+        M = plant.CalcMassMatrix(ctx)
+        z = cofactor_null_vector(J)
+        w = float(np.linalg.norm(z))
+        if w < 1e-12:
+            z = singular_null_vector(J)
+        if self._null_scaling == "mass":  # Z = z/kappa, kappa^2 = z^T M z, Lambda_v = 1, Zbar = Z M
+            zM = z @ M
+            kappa = math.sqrt(float(zM @ z))
+            Z, Z_bar = z / kappa, zM / kappa
+        else:
+            Z = unit_null_basis(z)[0]
+            Z_bar = null_dual(Z, M)[0]
+        J_bar = None
+        if with_jbar:
+            cho = scipy.linalg.cho_factor(M, check_finite=False)
+            M_inv_JT = scipy.linalg.cho_solve(cho, J.T, check_finite=False)
+            damping = damping_for_manipulability(w, self._singular_threshold, self._max_damping)
+            J_bar = M_inv_JT @ task_inertia(J, M_inv_JT, damping)
+        return Z, Z_bar, J_bar
+
+    def rates(self, q: np.ndarray, qdot: np.ndarray, with_jbar: bool = False, at_q=None):
+        """(Zdot, Zbar_dot, Jbar_dot or None): time derivatives along qdot by finite differences.
+
+        ``at_q`` = (Z, Zbar, Jbar) at q (e.g. from the projector's Decomposition) is needed by the forward
+        scheme and ignored by the central one.
+        """
+        speed = float(np.linalg.norm(qdot))
+        if speed < 1e-12:
+            return np.zeros(7), np.zeros(7), (np.zeros((7, 6)) if with_jbar else None)
+        h = self.step / speed
+        plus = self.evaluate(q + h * qdot, with_jbar)
+        if self.scheme == "central":
+            minus = self.evaluate(q - h * qdot, with_jbar)
+            scale = 0.5 / h
+        else:
+            if at_q is None:
+                raise ValueError("the forward scheme needs the values at q (at_q)")
+            minus = at_q
+            scale = 1.0 / h
+        Z_dot = (plus[0] - minus[0]) * scale
+        Z_bar_dot = (plus[1] - minus[1]) * scale
+        J_bar_dot = (plus[2] - minus[2]) * scale if with_jbar else None
+        return Z_dot, Z_bar_dot, J_bar_dot
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Premises (§5.3)
+# ---------------------------------------------------------------------------------------------------------
+def _scaled(rule_base: GaussianRuleBase, width_scale: float) -> GaussianRuleBase:
+    if width_scale == 1.0:
+        return rule_base
+    return GaussianRuleBase(rule_base.centres, width_scale * rule_base.widths)
+
+
+class TimePremise:
+    """Option (C): one rule base on u = t shared by all five estimators (centres (j-1) T/(R-1), width
+    ``width_scale`` T/(R-1))."""
+
+    kind = "time"
+
+    def __init__(self, horizon: float, num_rules: int = 9, width_scale: float = 1.0):
+        self.rule_base = _scaled(time_basis_rule_base(horizon, num_rules), width_scale)
+
+    def strengths(self, t: float, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, ...]:
+        phi = self.rule_base.firing_strengths(np.array([t]))
+        return (phi, phi, phi, phi, phi)
+
+
+class TrajectoryTubePremise:
+    """Option (A): u = q for A_t, G_x, G_v and u = [q; qdot] for B_tx, B_tv, with the rules centred on samples
+    of the planned joint motion (:func:`plan_joint_motion`); widths of §5.3 times ``width_scale``."""
+
+    kind = "trajectory_tube"
+
+    def __init__(self, q_samples: np.ndarray, qdot_samples: np.ndarray, min_width_position: float = 0.05,
+                 min_width_velocity: float = 0.1, width_scale: float = 1.0):
+        q_samples = np.asarray(q_samples, dtype=float)
+        qdot_samples = np.asarray(qdot_samples, dtype=float)
+        n = q_samples.shape[1]
+        self.q_samples, self.qdot_samples = q_samples, qdot_samples
+        self.position_rules = _scaled(trajectory_tube_rule_base(q_samples, min_width_position), width_scale)
+        self.state_rules = _scaled(trajectory_tube_rule_base(
+            np.hstack([q_samples, qdot_samples]),
+            np.concatenate([np.full(n, min_width_position), np.full(n, min_width_velocity)])), width_scale)
+        self._u = np.empty(2 * n)
+        self._n = n
+
+    def strengths(self, t: float, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, ...]:
+        u = self._u
+        u[:self._n] = q
+        u[self._n:] = qdot
+        phi_q = self.position_rules.firing_strengths(q)
+        phi_x = self.state_rules.firing_strengths(u)
+        return (phi_q, phi_x, phi_x, phi_q, phi_q)
+
+
+def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain: float = 20.0, step: float = 1e-3,
+                      posture_gain=5.0) -> tuple[np.ndarray, np.ndarray]:
+    """Kinematic pre-pass of §5.3: closed-loop IK along ``plan`` from q(0) with the nominal model,
+
+        qdot = Jbar (xdot_d + K_ik e_ik) + Z^T v_r,   e_ik = -[p - p_d; e_o],   v_r = Zbar (-lambda_q (q - q0))
+
+    (explicit Euler, ``step``), sampled at ``sample_times`` (increasing, from 0). Returns (q, qdot) at the
+    samples, shapes (R, 7). ``projector.compute`` supplies the kinematics; ``plan.evaluate(t)`` the desired
+    state.
+    """
+    times = np.asarray(sample_times, dtype=float)
+    if times.ndim != 1 or len(times) < 1 or times[0] < 0 or np.any(np.diff(times) < 0):
+        raise ValueError(f"sample_times must be non-negative and increasing, got {sample_times}")
+    q = np.array(q0, dtype=float)
+    zero = np.zeros(7)
+    q_samples, qdot_samples = [], []
+
+    def velocity(t, q):
+        d = projector.compute(q, zero)
+        desired = plan.evaluate(t)
+        e_o, _, R_e = orientation_error(d.rotation, desired.rotation)
+        xdot = np.concatenate([desired.linear_velocity - gain * (d.position - desired.position),
+                               R_e @ desired.angular_velocity - gain * e_o])
+        v_r = float(d.Z_bar @ (-posture_gain * (q - q0)))
+        return d.J_bar @ xdot + d.Z * v_r
+
+    t = 0.0
+    for t_sample in times:
+        n_steps = int(math.ceil((t_sample - t) / step - 1e-9))
+        if n_steps > 0:
+            h = (t_sample - t) / n_steps
+            for _ in range(n_steps):
+                q = q + h * velocity(t, q)
+                t += h
+        t = float(t_sample)
+        q_samples.append(q.copy())
+        qdot_samples.append(velocity(t, q))
+    return np.array(q_samples), np.array(qdot_samples)
+
+
+def make_premise(config: AdaptiveFuzzy, projector=None, plan=None, q0=None, contact_time: float | None = None,
+                 horizon: float | None = None):
+    """The premise of ``config``: the time basis over ``config.time_basis_horizon`` (or ``horizon``), or the
+    trajectory tube from a pre-pass over ``plan`` on [0, contact_time] (R samples)."""
+    if config.premise == "time":
+        T = config.time_basis_horizon if config.time_basis_horizon is not None else horizon
+        if T is None:
+            raise ValueError("the time premise needs a horizon (controller.time_basis_horizon or the duration)")
+        return TimePremise(T, config.num_rules, config.premise_width_scale)
+    if config.premise == "trajectory_tube":
+        if projector is None or plan is None or q0 is None or contact_time is None:
+            raise ValueError("the trajectory-tube premise needs the projector, the plan, q(0) and the contact time")
+        times = np.linspace(0.0, contact_time, config.num_rules)
+        q_s, qdot_s = plan_joint_motion(projector, plan, q0, times, config.ik_gain, config.ik_step,
+                                        np.asarray(config.null_posture_gain, dtype=float))
+        return TrajectoryTubePremise(q_s, qdot_s, config.premise_min_width_position,
+                                     config.premise_min_width_velocity, config.premise_width_scale)
+    raise ValueError(f"controller.premise must be 'trajectory_tube' or 'time', got {config.premise!r}")
+
+
+def initial_adaptive_state(config: AdaptiveFuzzy, layout: AdaptiveStateLayout | None = None) -> np.ndarray:
+    """Theta(0) (config.weight_init, seeded, per-row scale of each estimator's rows) and delta_hat(0)."""
+    layout = layout or AdaptiveStateLayout(config.num_rules)
+    rng = np.random.default_rng(config.weight_init_seed)
+    scale = np.asarray(config.weight_init_row_scale, dtype=float)
+    thetas = [initial_weights(shape, config.weight_init, scale[list(spec.rows)], rng)
+              for spec, shape in zip(layout.specs, layout.theta_shapes)]
+    return layout.pack(thetas, np.full(7, float(config.robust_initial_gain)))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The shared law: reference signals and sliding vector
+# ---------------------------------------------------------------------------------------------------------
+class LawEvaluation:
+    """Everything one evaluation of the law computes (what the output and the update laws share)."""
+
+    __slots__ = ("task", "null", "nu_r", "nudot_r", "s", "task_force", "phis", "thetas", "delta_hat", "estimates")
+
+    def __init__(self, task, null, nu_r, nudot_r, s, task_force, phis=None, thetas=None, delta_hat=None,
+                 estimates=None):
+        self.task, self.null, self.nu_r, self.nudot_r, self.s = task, null, nu_r, nudot_r, s
+        self.task_force, self.phis, self.thetas, self.delta_hat, self.estimates = (
+            task_force, phis, thetas, delta_hat, estimates)
+
+
+class ControlLaw:
+    """Sliding slope, damping and null reference of the law (the part shared by both controllers)."""
+
+    def __init__(self, config, q_ref: np.ndarray, null_rates: NullSpaceRates | None):
+        self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
+        self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [float(config.null_damping)]])
+        self.null_reference = config.null_reference
+        self.posture_gain = np.asarray(config.null_posture_gain, dtype=float)
+        self.joint2_gain = float(config.null_joint2_gain)
+        self.joint2_min_abs_z = float(config.null_joint2_min_abs_z)
+        self.compensate_contact_wrench = bool(config.compensate_contact_wrench)
+        self.q_ref = np.array(q_ref, dtype=float)
+        self.null_rates = null_rates
+        if self.null_reference in ("N1", "N2") and null_rates is None:
+            raise ValueError(f"null reference {self.null_reference} needs a NullSpaceRates")
+        self._n1_static = self.null_reference == "N1" and not np.any(self.posture_gain)
+
+    def references(self, d, desired: DesiredTaskState):
+        """(task reference, null reference, nu_r, nudot_r, s) at the Decomposition ``d``."""
+        task = task_reference(d.position, d.rotation, d.task_velocity, desired, self.sliding_slope)
+        kind = self.null_reference
+        if kind == "N0" or self._n1_static:
+            null = null_reference_n0()
+        elif kind == "N1":
+            _, Z_bar_dot, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
+            null = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
+        else:
+            Z_dot, _, J_bar_dot = self.null_rates.rates(d.q, d.qdot, with_jbar=True, at_q=(d.Z, d.Z_bar, d.J_bar))
+            j = _JOINT2
+            null = null_reference_n2(d.J_bar[j], J_bar_dot[j], float(d.Z[j]), float(Z_dot[j]), task.xdot_r,
+                                     task.xddot_r, float(d.q[j]), float(d.qdot[j]), float(self.q_ref[j]),
+                                     self.joint2_gain, self.joint2_min_abs_z)
+        nu_r = np.empty(7)
+        nu_r[:6] = task.xdot_r
+        nu_r[6] = null.v_r
+        nudot_r = np.empty(7)
+        nudot_r[:6] = task.xddot_r
+        nudot_r[6] = null.vdot_r
+        s = sliding_vector(d.task_velocity, d.null_velocity, task.xdot_r, null.v_r)
+        return task, null, nu_r, nudot_r, s
+
+
+# ---------------------------------------------------------------------------------------------------------
+# LeafSystems
+# ---------------------------------------------------------------------------------------------------------
+class FuzzyAdaptiveController(LeafSystem):
+    """Theorem 1: fuzzy estimates of the task/null-space model, robust terms and their update laws.
+
+    .. pydrake_system::
+
+        name: FuzzyAdaptiveController
+        input_ports:
+        - kinematics
+        - desired_task_state
+        - contact_wrench
+        output_ports:
+        - task_force
+        - sliding_vector
+
+    * ``kinematics`` (abstract): the projector's Decomposition (nominal model).
+    * ``desired_task_state`` (19), ``contact_wrench`` (6): as in drake_afc.task_state.
+    * ``task_force`` (7): [F_x; F_n] of (P16)–(P17), for the projector.
+    * ``sliding_vector`` (7): s = nu - nu_r (diagnostics).
+
+    Continuous state (:class:`drake_afc.adaptive_law.AdaptiveStateLayout`): Theta of A_t, B_tx, B_tv, G_x,
+    G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (P20) (element form, optional
+    sigma-modification) and (P19) (dead zone); zero when ``config.adapt`` is false.
+
+    One cache entry ("law") computes the references, firing strengths, estimates and the force once per
+    context; the output and the derivatives both read it.
+    """
+
+    def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
+                 initial_state: np.ndarray | None = None):
+        super().__init__()
+        config.validate()
+        self._config = config
+        self._premise = premise
+        self._law = ControlLaw(config, q_ref, null_rates)
+        self._layout = AdaptiveStateLayout(config.num_rules)
+        x0 = initial_adaptive_state(config, self._layout) if initial_state is None else np.array(
+            initial_state, dtype=float)
+        if x0.shape != (self._layout.size,):
+            raise ValueError(f"initial_state must have {self._layout.size} entries, got {x0.shape}")
+        self._x0 = x0
+        rho = np.asarray(config.adaptation_row_scale, dtype=float)
+        self._gains = row_gains([config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x,
+                                 config.gain_G_v], rho)
+        self._robust_rate_gains = float(config.robust_gain_rate) * rho
+        self._rates = np.zeros(self._layout.size)  # reused derivative buffer
+
+        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+        self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
+        self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+        self.DeclareContinuousState(BasicVector(x0))
+        self._cache = self.DeclareCacheEntry(
+            "law", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=self._calc_law),
+            prerequisites_of_calc={self.all_sources_ticket()})
+        ticket = {self._cache.ticket()}
+        self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("sliding_vector", BasicVector(7), self._calc_sliding_vector,
+                                     prerequisites_of_calc=ticket)
+
+    # --- accessors ---------------------------------------------------------------------------------------
+    @property
+    def config(self) -> AdaptiveFuzzy:
+        return self._config
+
+    @property
+    def layout(self) -> AdaptiveStateLayout:
+        return self._layout
+
+    @property
+    def premise(self):
+        return self._premise
+
+    @property
+    def law(self) -> ControlLaw:
+        return self._law
+
+    @property
+    def adaptation_gains(self) -> tuple[np.ndarray, ...]:
+        """The five per-row gains gamma_A * rho (shape (p, 1, 1))."""
+        return self._gains
+
+    @property
+    def robust_rate_gains(self) -> np.ndarray:
+        """gamma * rho (7)."""
+        return self._robust_rate_gains
+
+    def initial_state(self) -> np.ndarray:
+        return self._x0.copy()
+
+    def get_input_port_kinematics(self):
+        return self._kinematics
+
+    def get_input_port_desired_task_state(self):
+        return self._desired
+
+    def get_input_port_contact_wrench(self):
+        return self._wrench
+
+    def evaluate_law(self, context) -> LawEvaluation:
+        """The cached evaluation at ``context`` (this system's context)."""
+        return self._cache.Eval(context)
+
+    # --- calculations ------------------------------------------------------------------------------------
+    def _calc_law(self, context, value):
+        d = self._kinematics.Eval(context)
+        desired = DesiredTaskState.unpack(self._desired.Eval(context))
+        task, null, nu_r, nudot_r, s = self._law.references(d, desired)
+        x = context.get_continuous_state_vector().CopyToVector()
+        thetas, delta_hat = self._layout.unpack(x)
+        phis = self._premise.strengths(context.get_time(), d.q, d.qdot)
+        estimates = fuzzy_estimates(thetas, phis)
+        cfg = self._config
+        u = control_force(model_feedforward(*estimates, nu_r, nudot_r), s, self._law.damping,
+                          self._wrench.Eval(context) if self._law.compensate_contact_wrench else None,
+                          robust_term(delta_hat, s, cfg.boundary_layer, cfg.robust_shape))
+        value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, thetas, delta_hat, estimates))
+
+    def _calc_task_force(self, context, output):
+        u = self._cache.Eval(context).task_force
+        if not np.all(np.isfinite(u)):
+            raise RuntimeError(f"FuzzyAdaptiveController: non-finite task_force {u} at t={context.get_time()}")
+        output.SetFromVector(u)
+
+    def _calc_sliding_vector(self, context, output):
+        output.SetFromVector(self._cache.Eval(context).s)
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        rates = self._rates
+        if self._config.adapt:
+            ev = self._cache.Eval(context)
+            cfg = self._config
+            for sl, rate in zip(self._layout.theta_slices, weight_rates(
+                    ev.thetas, ev.phis, ev.s, ev.nudot_r, ev.nu_r[:6], float(ev.nu_r[6]), self._gains,
+                    cfg.sigma_modification)):
+                rates[sl] = rate.ravel()
+            rates[self._layout.robust_slice] = robust_gain_rate(ev.s, ev.delta_hat, self._robust_rate_gains,
+                                                                cfg.dead_zone, cfg.robust_leakage)
+        derivatives.get_mutable_vector().SetFromVector(rates)
+
+
+class OracleController(LeafSystem):
+    """The Theorem-1 law with the exact nominal model in place of the fuzzy estimates (no adaptation, no
+    robust term): a baseline and a test instrument.
+
+    .. pydrake_system::
+
+        name: OracleController
+        input_ports:
+        - kinematics
+        - desired_task_state
+        - contact_wrench
+        output_ports:
+        - task_force
+        - sliding_vector
+
+    Ports as for :class:`FuzzyAdaptiveController`. ``model(projector, q, qdot, decomposition)`` returns the
+    combined model (A_t, B_tx, B_tv, G_x, G_v) of the nominal plant at the measured state; by default
+    :func:`drake_afc.task_space_dynamics.combined_model` (exact closed forms, Christoffel C by polarisation).
+    """
+
+    def __init__(self, config: Oracle, projector, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
+                 model=None):
+        super().__init__()
+        config.validate()
+        if model is None:
+            from drake_afc.task_space_dynamics import combined_model as model
+        self._config = config
+        self._projector = projector
+        self._model = model
+        self._law = ControlLaw(config, q_ref, null_rates)
+        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+        self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
+        self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+        self._cache = self.DeclareCacheEntry(
+            "law", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=self._calc_law),
+            prerequisites_of_calc={self.all_sources_ticket()})
+        ticket = {self._cache.ticket()}
+        self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("sliding_vector", BasicVector(7), self._calc_sliding_vector,
+                                     prerequisites_of_calc=ticket)
+
+    @property
+    def config(self) -> Oracle:
+        return self._config
+
+    @property
+    def law(self) -> ControlLaw:
+        return self._law
+
+    def evaluate_law(self, context) -> LawEvaluation:
+        return self._cache.Eval(context)
+
+    def _calc_law(self, context, value):
+        d = self._kinematics.Eval(context)
+        desired = DesiredTaskState.unpack(self._desired.Eval(context))
+        task, null, nu_r, nudot_r, s = self._law.references(d, desired)
+        m = self._model(self._projector, d.q, d.qdot, d)
+        u = control_force(model_feedforward(m.A_t, m.B_tx, m.B_tv, m.G_x, m.G_v, nu_r, nudot_r), s,
+                          self._law.damping,
+                          self._wrench.Eval(context) if self._law.compensate_contact_wrench else None)
+        value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, estimates=m))
+
+    def _calc_task_force(self, context, output):
+        u = self._cache.Eval(context).task_force
+        if not np.all(np.isfinite(u)):
+            raise RuntimeError(f"OracleController: non-finite task_force {u} at t={context.get_time()}")
+        output.SetFromVector(u)
+
+    def _calc_sliding_vector(self, context, output):
+        output.SetFromVector(self._cache.Eval(context).s)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Diagram hook (drake_afc.diagram._add_controller)
+# ---------------------------------------------------------------------------------------------------------
+def null_space_rates_for(scenario, projector) -> NullSpaceRates:
+    """The NullSpaceRates matching the scenario's projector options and the controller's rate settings."""
+    pc, config = scenario.projector, scenario.controller
+    return NullSpaceRates(projector.nominal_plant, TOOL_FRAME, pc.null_scaling, pc.singular_threshold,
+                          pc.max_damping, config.null_rate_step, config.null_rate_scheme)
+
+
+def add_fuzzy_adaptive_controller(builder, scenario, handles, desired_port, wrench_port):
+    """Adds the scenario's AdaptiveFuzzy or Oracle controller as "controller" and wires it to the projector.
+
+    Returns (controller, the projector's generalized_force port, the controller's task_force port).
+    """
+    config = scenario.controller
+    null_rates = null_space_rates_for(scenario, handles.projector)
+    if isinstance(config, AdaptiveFuzzy):
+        premise = make_premise(config, handles.projector, handles.plan, handles.q0,
+                               scenario.trajectory.contact_time, scenario.simulation_duration)
+        controller = FuzzyAdaptiveController(config, premise, null_rates, handles.q0)
+    elif isinstance(config, Oracle):
+        controller = OracleController(config, handles.projector, null_rates, handles.q0)
+    else:
+        raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
+    builder.AddNamedSystem("controller", controller)
+    builder.Connect(handles.projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
+    builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
+    builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
+    builder.Connect(controller.GetOutputPort("task_force"), handles.projector.GetInputPort("task_force"))
+    return controller, handles.projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")

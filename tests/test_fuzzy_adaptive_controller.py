@@ -1,0 +1,576 @@
+"""Tests of FuzzyAdaptiveController / OracleController (equations.md §5–6, acceptance §9 D1–D5, issue 4).
+
+Unit tests fix the input ports and the state of a lone controller and compare outputs and time derivatives
+with hand-computed values (independent formulas: pydrake quaternions, the literal product-of-Gaussians (P15),
+central differences of the projector's decomposition). Closed-loop runs longer than ~20 s wall are ``slow``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RotationMatrix
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
+
+from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle, paper_literal_adaptive_fuzzy
+from drake_afc.adaptive_law import AdaptiveStateLayout
+from drake_afc.diagram import build_diagram, nominal_plan_for
+from drake_afc.fuzzy import ESTIMATOR_SPECS
+from drake_afc.fuzzy_adaptive_controller import (FuzzyAdaptiveController, NullSpaceRates, OracleController,
+                                                 TimePremise, TrajectoryTubePremise, initial_adaptive_state,
+                                                 make_premise, plan_joint_motion)
+from drake_afc.metrics import tracking_errors
+from drake_afc.plant_builder import TOOL_FRAME, add_simulation_plant, build_nominal_plant
+from drake_afc.projector import TaskNullSpaceProjector
+from drake_afc.scenario import load_scenario
+from drake_afc.task_space_dynamics import combined_model
+from drake_afc.task_state import DesiredTaskState
+from drake_afc.trajectory import NominalTrajectorySource
+
+FREE_SPACE = "diagrams/adaptive_free_space.yaml"
+PAPER_LITERAL = "diagrams/adaptive_paper_literal.yaml"
+FIG3 = "diagrams/adaptive_fig3.yaml"
+EFFORT_LIMITS = np.array([320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0])  # iiwa14, N m
+MODEL_ERROR = ["robot.payload_mass=2", "robot.link_mass_scale=[1.2,1.2,1.2,1.2,1.2,1.2,1.2]"]
+Q0 = np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Fixtures and hand-computed references
+# ---------------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def projector():
+    return TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME)
+
+
+@pytest.fixture(scope="module")
+def plan(projector):
+    return nominal_plan_for(load_scenario(FREE_SPACE), projector, Q0)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(11)
+
+
+def _state(rng):
+    q = Q0 + np.array([0.05, 0.3, -0.4, 0.4, 0.05, -0.2, 0.3]) + 0.02 * rng.normal(size=7)
+    return q, 0.3 * rng.normal(size=7)
+
+
+def _desired(plan, t, rng):
+    """The plan at t with a nonzero angular velocity and acceleration added (exercises every term)."""
+    d = plan.evaluate(t)
+    return dataclasses.replace(d, angular_velocity=np.array([0.1, -0.2, 0.15]),
+                               angular_acceleration=np.array([0.3, 0.1, -0.2]),
+                               linear_acceleration=d.linear_acceleration + 0.1 * rng.normal(size=3))
+
+
+def _quaternion_error(R, R_d):
+    quat = RotationMatrix(R @ R_d.T).ToQuaternion()
+    w, v = quat.w(), np.array([quat.x(), quat.y(), quat.z()])
+    return (v, w) if w >= 0 else (-v, -w)
+
+
+def _direct_strengths(rule_base, u):
+    """(P15) literally: product of Gaussian memberships over their sum."""
+    mu = np.exp(-(((np.atleast_1d(u) - rule_base.centres) / rule_base.widths) ** 2))
+    prod = np.prod(mu, axis=1)
+    return prod / prod.sum()
+
+
+def _hand_law(projector, d, desired, wrench, config, q_ref):
+    """References, s and the model-free part of the law (equations.md §6.1) written out independently."""
+    lam = np.asarray(config.sliding_slope)
+    e_p = d.position - desired.position
+    e_o, eta = _quaternion_error(d.rotation, desired.rotation)
+    R_e = d.rotation @ desired.rotation.T
+    pdot, w = d.task_velocity[:3], d.task_velocity[3:]
+    w_d = R_e @ desired.angular_velocity
+    w_e = w - w_d
+    edot_o = 0.5 * (eta * w_e - np.cross(e_o, w_e))
+    xdot_r = np.concatenate([desired.linear_velocity - lam[:3] * e_p, w_d - lam[3:] * e_o])
+    xddot_r = np.concatenate([desired.linear_acceleration - lam[:3] * (pdot - desired.linear_velocity),
+                              np.cross(w, w_d) + R_e @ desired.angular_acceleration - lam[3:] * edot_o])
+    # N1 with Zbar_dot by a central difference of the projector's full decomposition along qdot.
+    h = 1e-6 / np.linalg.norm(d.qdot)
+    Z_bar_dot = (projector.compute(d.q + h * d.qdot, d.qdot).Z_bar
+                 - projector.compute(d.q - h * d.qdot, d.qdot).Z_bar) / (2 * h)
+    gain = np.asarray(config.null_posture_gain)
+    v_r = d.Z_bar @ (-gain * (d.q - q_ref))
+    vdot_r = Z_bar_dot @ (-gain * (d.q - q_ref)) + d.Z_bar @ (-gain * d.qdot)
+    nu_r = np.concatenate([xdot_r, [v_r]])
+    nudot_r = np.concatenate([xddot_r, [vdot_r]])
+    s = np.concatenate([d.task_velocity, [d.null_velocity]]) - nu_r
+    K = np.concatenate([config.task_damping, [config.null_damping]])
+    return nu_r, nudot_r, s, K
+
+
+def _fixed_context(controller, d, desired, wrench):
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(d))
+    controller.GetInputPort("desired_task_state").FixValue(context, desired.pack())
+    controller.GetInputPort("contact_wrench").FixValue(context, wrench)
+    return context
+
+
+def _tube_premise(rng, width_scale=1.0):
+    q_s = Q0 + np.cumsum(0.08 * rng.normal(size=(9, 7)), axis=0)
+    qdot_s = 0.3 * rng.normal(size=(9, 7))
+    return TrajectoryTubePremise(q_s, qdot_s, 0.05, 0.1, width_scale)
+
+
+def _null_rates(projector, scheme="forward"):
+    return NullSpaceRates(projector.nominal_plant, TOOL_FRAME, step=1e-6, scheme=scheme)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Construction, state and ports
+# ---------------------------------------------------------------------------------------------------------
+def test_ports_and_state_size(projector, rng):
+    config = AdaptiveFuzzy()
+    controller = FuzzyAdaptiveController(config, _tube_premise(rng), _null_rates(projector), Q0)
+    assert [controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())] == [
+        "kinematics", "desired_task_state", "contact_wrench"]
+    assert controller.GetOutputPort("task_force").size() == 7
+    assert controller.GetOutputPort("sliding_vector").size() == 7
+    context = controller.CreateDefaultContext()
+    assert context.num_continuous_states() == 945 + 7
+    np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(), np.zeros(952))
+    small = dataclasses.replace(config, num_rules=4, premise="time")
+    controller4 = FuzzyAdaptiveController(small, TimePremise(3.0, 4), _null_rates(projector), Q0)
+    assert controller4.CreateDefaultContext().num_continuous_states() == 105 * 4 + 7
+
+
+def test_initial_weights_modes():
+    layout = AdaptiveStateLayout(9)
+    literal = initial_adaptive_state(paper_literal_adaptive_fuzzy(weight_init_seed=3), layout)
+    thetas, delta = layout.unpack(literal)
+    assert all(np.all((t >= 0) & (t < 1)) for t in thetas) and np.all(delta == 0)
+    np.testing.assert_array_equal(literal, initial_adaptive_state(paper_literal_adaptive_fuzzy(weight_init_seed=3)))
+    assert not np.array_equal(literal, initial_adaptive_state(paper_literal_adaptive_fuzzy(weight_init_seed=4)))
+    scale = [1.0, 2.0, 3.0, 1e-3, 1e-3, 1e-3, 5e-3]
+    scaled = initial_adaptive_state(AdaptiveFuzzy(weight_init="scaled_uniform", weight_init_row_scale=scale,
+                                                  robust_initial_gain=0.5), layout)
+    thetas, delta = layout.unpack(scaled)
+    np.testing.assert_array_equal(delta, np.full(7, 0.5))
+    for spec, theta in zip(ESTIMATOR_SPECS, thetas):
+        bound = np.asarray(scale)[list(spec.rows)].reshape(-1, 1, 1)
+        assert np.all(theta >= 0) and np.all(theta <= bound)
+        assert np.all(theta.max(axis=(1, 2)) > 0.5 * bound[:, 0, 0])
+
+
+def test_null_space_rates_match_the_projector(projector, rng):
+    q, qdot = _state(rng)
+    d = projector.compute(q, qdot)
+    rates = _null_rates(projector, "central")
+    Z, Z_bar, J_bar = rates.evaluate(q, with_jbar=True)
+    np.testing.assert_allclose(Z, d.Z, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Z_bar, d.Z_bar, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(J_bar, d.J_bar, rtol=1e-10, atol=1e-12)
+    h = 1e-6
+    plus, minus = projector.compute(q + h * qdot, qdot), projector.compute(q - h * qdot, qdot)
+    ref = [(getattr(plus, n) - getattr(minus, n)) / (2 * h) for n in ("Z", "Z_bar", "J_bar")]
+    for scheme in ("central", "forward"):
+        got = _null_rates(projector, scheme).rates(q, qdot, with_jbar=True, at_q=(d.Z, d.Z_bar, d.J_bar))
+        for a, b in zip(got, ref):
+            np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6 * np.abs(b).max())
+    zero = rates.rates(q, np.zeros(7))
+    assert all(np.all(z == 0) for z in zero[:2])
+    with pytest.raises(ValueError):
+        _null_rates(projector, "forward").rates(q, qdot)
+
+
+def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
+    config = AdaptiveFuzzy()
+    times = np.linspace(0.0, 3.0, 9)
+    q_s, qdot_s = plan_joint_motion(projector, plan, Q0, times, config.ik_gain, config.ik_step)
+    np.testing.assert_array_equal(q_s[0], Q0)
+    for t, q in zip(times[2:], q_s[2:]):  # after the IK has absorbed the initial error
+        d = projector.compute(q, np.zeros(7))
+        desired = plan.evaluate(t)
+        assert np.linalg.norm(d.position - desired.position) < 1e-3
+        assert np.linalg.norm(_quaternion_error(d.rotation, desired.rotation)[0]) < 2e-3
+    premise = make_premise(config, projector, plan, Q0, 3.0)
+    assert isinstance(premise, TrajectoryTubePremise)
+    np.testing.assert_allclose(premise.q_samples, q_s)
+    spread = (q_s.max(0) - q_s.min(0)) / 8
+    np.testing.assert_allclose(premise.position_rules.widths, config.premise_width_scale * np.maximum(spread, 0.05))
+    phis = premise.strengths(0.0, Q0, np.zeros(7))
+    assert len(phis) == 5 and phis[0] is phis[3] and phis[1] is phis[2]
+    time_premise = make_premise(dataclasses.replace(config, premise="time"), horizon=6.0)
+    np.testing.assert_allclose(time_premise.rule_base.centres[:, 0], np.linspace(0, 6, 9))
+    np.testing.assert_allclose(time_premise.rule_base.widths, [config.premise_width_scale * 0.75])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Output and EvalTimeDerivatives against hand-computed values
+# ---------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("premise_kind", ["trajectory_tube", "time"])
+def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan, rng, premise_kind):
+    config = AdaptiveFuzzy(premise=premise_kind, sigma_modification=0.05, robust_gain_rate=0.7,
+                           dead_zone=0.05, boundary_layer=0.03, robust_leakage=0.2)
+    premise = _tube_premise(rng, 2.0) if premise_kind == "trajectory_tube" else TimePremise(3.0, 9, 2.0)
+    controller = FuzzyAdaptiveController(config, premise, _null_rates(projector), Q0)
+    q, qdot = _state(rng)
+    d = projector.compute(q, qdot)
+    t = 0.8
+    desired = _desired(plan, t, rng)
+    wrench = rng.normal(size=6)
+    context = _fixed_context(controller, d, desired, wrench)
+    context.SetTime(t)
+    layout = controller.layout
+    x = rng.normal(size=layout.size)
+    x[layout.robust_slice] = rng.uniform(0.0, 2.0, 7)
+    context.SetContinuousState(x)
+
+    nu_r, nudot_r, s, K = _hand_law(projector, d, desired, wrench, config, Q0)
+    if premise_kind == "time":
+        phi = _direct_strengths(premise.rule_base, t)
+        phis = [phi] * 5
+    else:
+        phi_q = _direct_strengths(premise.position_rules, q)
+        phi_x = _direct_strengths(premise.state_rules, np.concatenate([q, qdot]))
+        phis = [phi_q, phi_x, phi_x, phi_q, phi_q]
+    thetas, delta = layout.unpack(x)
+    A, Btx, Btv, Gx, Gv = (np.einsum("ijl,l->ij", th, ph) for th, ph in zip(thetas, phis))
+    u = A @ nudot_r + Btx @ nu_r[:6] + Btv[:, 0] * nu_r[6] + np.concatenate([Gx[:, 0], Gv[0]]) - K * s
+    u[:6] -= wrench
+    u -= delta * np.tanh(s / config.boundary_layer)
+    np.testing.assert_allclose(controller.GetOutputPort("task_force").Eval(context), u, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(controller.GetOutputPort("sliding_vector").Eval(context), s, rtol=1e-9, atol=1e-12)
+
+    rho = np.asarray(config.adaptation_row_scale)
+    gains = [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v]
+    regressors = [nudot_r, nu_r[:6], nu_r[6:], np.ones(1), np.ones(1)]
+    expected = np.empty(layout.size)
+    for spec, g, theta, ph, b, sl in zip(ESTIMATOR_SPECS, gains, thetas, phis, regressors, layout.theta_slices):
+        rows = list(spec.rows)
+        gamma = (g * rho[rows])[:, None, None]
+        rate = -gamma * (np.einsum("i,j,l->ijl", s[rows], b, ph) + config.sigma_modification * theta)
+        expected[sl] = rate.ravel()
+    delta_rate = config.robust_gain_rate * rho * np.abs(s) * (np.abs(s) > config.dead_zone) \
+        - config.robust_leakage * delta
+    expected[layout.robust_slice] = delta_rate
+    derivatives = controller.EvalTimeDerivatives(context).CopyToVector()
+    # The controller's Zbar_dot is a forward difference (~1e-6 relative), the hand one a central difference.
+    np.testing.assert_allclose(derivatives, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
+
+
+def test_output_and_derivatives_share_one_evaluation(projector, plan, rng):
+    premise = _tube_premise(rng)
+    calls = []
+    original = premise.strengths
+
+    def counting(*args):
+        calls.append(1)
+        return original(*args)
+
+    premise.strengths = counting
+    controller = FuzzyAdaptiveController(AdaptiveFuzzy(), premise, _null_rates(projector), Q0)
+    q, qdot = _state(rng)
+    context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
+    controller.GetOutputPort("task_force").Eval(context)
+    controller.EvalTimeDerivatives(context)
+    controller.GetOutputPort("sliding_vector").Eval(context)
+    assert len(calls) == 1
+    context.SetContinuousState(rng.normal(size=952))
+    controller.EvalTimeDerivatives(context)
+    controller.GetOutputPort("task_force").Eval(context)
+    assert len(calls) == 2
+
+
+def test_frozen_adaptation_has_zero_derivatives(projector, plan, rng):
+    controller = FuzzyAdaptiveController(AdaptiveFuzzy(adapt=False), _tube_premise(rng), _null_rates(projector), Q0)
+    q, qdot = _state(rng)
+    context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
+    context.SetContinuousState(rng.normal(size=952))
+    np.testing.assert_array_equal(controller.EvalTimeDerivatives(context).CopyToVector(), np.zeros(952))
+    assert np.any(controller.GetOutputPort("task_force").Eval(context) != 0)
+
+
+@pytest.mark.parametrize("null_reference", ["N0", "N1", "N2"])
+def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, null_reference):
+    config = Oracle(null_reference=null_reference)
+    controller = OracleController(config, projector, _null_rates(projector, "central"), Q0)
+    q, qdot = _state(rng)
+    d = projector.compute(q, qdot)
+    desired = _desired(plan, 1.2, rng)
+    wrench = rng.normal(size=6)
+    context = _fixed_context(controller, d, desired, wrench)
+    m = combined_model(projector, q, qdot)
+    law = controller.law
+    task, null, nu_r, nudot_r, s = law.references(d, desired)
+    if null_reference == "N1":
+        hand_nu_r, hand_nudot_r, hand_s, _ = _hand_law(projector, d, desired, wrench, config, Q0)
+        np.testing.assert_allclose(nu_r, hand_nu_r, rtol=1e-9)
+        np.testing.assert_allclose(nudot_r, hand_nudot_r, rtol=1e-6, atol=1e-9)
+    if null_reference == "N0":
+        assert null.v_r == 0 and null.vdot_r == 0
+    if null_reference == "N2":  # s = 0 would give qdot_2 = -lambda_2 (q_2 - q_2(0))
+        qdot_ideal = d.J_bar @ nu_r[:6] + d.Z * nu_r[6]
+        np.testing.assert_allclose(qdot_ideal[1], -config.null_joint2_gain * (q[1] - Q0[1]), rtol=1e-9)
+    K = np.concatenate([config.task_damping, [config.null_damping]])
+    u = m.A_t @ nudot_r + m.B_t @ nu_r + m.G - K * s
+    u[:6] -= wrench
+    np.testing.assert_allclose(controller.GetOutputPort("task_force").Eval(context), u, rtol=1e-9, atol=1e-9)
+    assert controller.num_continuous_states() == 0
+
+
+def test_config_validation_names_the_field():
+    with pytest.raises(ValueError, match=r"controller\.premise"):
+        AdaptiveFuzzy(premise="grid").validate()
+    with pytest.raises(ValueError, match=r"controller\.task_damping"):
+        AdaptiveFuzzy(task_damping=[1.0] * 5).validate()
+    with pytest.raises(ValueError, match=r"controller\.weight_init"):
+        AdaptiveFuzzy(weight_init="ones").validate()
+    with pytest.raises(ValueError, match=r"controller\.null_reference"):
+        Oracle(null_reference="N3").validate()
+    with pytest.raises(ValueError, match=r"controller\.boundary_layer"):
+        AdaptiveFuzzy(boundary_layer=0.0).validate()
+    scenario = load_scenario(FREE_SPACE, ["controller.gain_G_x=12", "controller.premise=time"])
+    assert scenario.controller.gain_G_x == 12 and scenario.controller.premise == "time"
+    assert load_scenario(PAPER_LITERAL).controller == paper_literal_adaptive_fuzzy()
+
+
+@pytest.mark.parametrize("controller_tag", ["AdaptiveFuzzy", "Oracle"])
+def test_build_diagram_wires_the_controller(controller_tag):
+    scenario = load_scenario(FREE_SPACE, [f"controller=!{controller_tag} {{}}", "simulation_duration=0.01"])
+    diagram, handles = build_diagram(scenario)
+    assert handles.controller.get_name() == "controller"
+    assert isinstance(handles.controller, FuzzyAdaptiveController if controller_tag == "AdaptiveFuzzy"
+                      else OracleController)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator.AdvanceTo(0.01)
+    log = handles.loggers["task_force"].FindLog(simulator.get_context())
+    assert log.data().shape[0] == 7 and np.all(np.isfinite(log.data()))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Closed loop
+# ---------------------------------------------------------------------------------------------------------
+def _run(path, overrides=(), duration=None, watch_state=False):
+    """Builds and simulates a scenario; returns (scenario, handles, timeseries, max |controller state|)."""
+    scenario = load_scenario(path, list(overrides))
+    if duration is not None:
+        scenario.simulation_duration = duration
+    diagram, handles = build_diagram(scenario)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    peak = np.zeros(2)
+    if watch_state:
+        layout = handles.controller.layout
+
+        def monitor(root):
+            x = handles.controller.GetMyContextFromRoot(root).get_continuous_state_vector().CopyToVector()
+            peak[0] = max(peak[0], np.abs(x[:layout.num_consequents]).max())
+            peak[1] = max(peak[1], np.abs(x[layout.robust_slice]).max())
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
+    simulator.AdvanceTo(scenario.simulation_duration)
+    context = simulator.get_context()
+    ts = {}
+    for name, logger in handles.loggers.items():
+        log = logger.FindLog(context)
+        ts[name], ts[name + "/t"] = log.data().T.copy(), log.sample_times().copy()
+    return scenario, handles, ts, peak
+
+
+def _errors(ts):
+    position, angle = tracking_errors(ts["task_pose"], ts["desired_task_state"])
+    return ts["task_pose/t"], position, angle
+
+
+def _at(times, values, t):
+    return values[min(int(np.searchsorted(times, t - 1e-12)), len(times) - 1)]
+
+
+def _lyapunov(handles, ts):
+    """V = 1/2 s^T A_t s and -s^T K s at every logged sample (nominal model, the controller's own s)."""
+    law, projector = handles.controller.law, handles.projector
+    V, P = [], []
+    for x, desired in zip(ts["state"], ts["desired_task_state"]):
+        d = projector.compute(x[:7], x[7:14])
+        s = law.references(d, DesiredTaskState.unpack(desired))[4]
+        V.append(0.5 * (s[:6] @ d.Lambda_x @ s[:6] + d.Lambda_v * s[6] ** 2))
+        P.append(-s @ (law.damping * s))
+    return np.array(V), np.array(P)
+
+
+@pytest.mark.slow
+def test_free_space_working_set_converges_within_one_second():
+    """Issue 4: from the initial error, ||e_p|| < 1 mm and ||e_o|| < 0.01 rad by t = 1 s, commanded torques
+    within the iiwa14 effort limits (working gain set)."""
+    scenario, handles, ts, _ = _run(FREE_SPACE)
+    t, e_p, e_o = _errors(ts)
+    assert e_p[0] > 0.01 and e_o[0] > 0.3  # the initial error is there
+    assert _at(t, e_p, 1.0) < 1e-3, f"||e_p(1 s)|| = {_at(t, e_p, 1.0)} m"
+    assert _at(t, e_o, 1.0) < 0.01, f"||e_o(1 s)|| = {_at(t, e_o, 1.0)} rad"
+    assert np.max(e_p[t >= 1.0]) < 1e-3 and np.max(e_o[t >= 1.0]) < 0.01
+    torque_ratio = np.max(np.abs(ts["commanded_torque"]) / EFFORT_LIMITS)
+    assert torque_ratio < 1.0, f"max |tau_i| / limit_i = {torque_ratio}"
+    assert np.max(ts["contact_wrench"]) == 0.0  # free space
+
+
+@pytest.mark.slow
+def test_model_error_adaptive_beats_the_oracle_by_three():
+    """Issue 4: simulated payload +2 kg and link masses x1.2 (nominal model unchanged): RMS ||e_p|| over the
+    last second before contact, adaptive vs oracle (wrong nominal model) vs adaptation frozen."""
+    rms = {}
+    for name, extra in [("adaptive", []), ("oracle", ["controller=!Oracle {}"]), ("frozen", ["controller.adapt=false"])]:
+        _, _, ts, _ = _run(FREE_SPACE, MODEL_ERROR + extra)
+        t, e_p, _ = _errors(ts)
+        last = (t >= 2.0) & (t <= 3.0)
+        rms[name] = float(np.sqrt(np.mean(e_p[last] ** 2)))
+    print(f"RMS ||e_p|| over [2, 3] s under model error: {rms}")
+    assert rms["oracle"] >= 3.0 * rms["adaptive"], rms
+    assert rms["frozen"] > rms["adaptive"], rms
+
+
+@pytest.mark.slow
+def test_paper_literal_gain_set_runs_and_does_not_converge_in_orientation():
+    """Issue 4 / D3, D5: the literal set (k_d,rot = 1e-4, U[0,1] consequents) runs to the contact time; its
+    orientation error does not reach the paper's 0.01 rad (measured values in the issue note)."""
+    _, _, ts, _ = _run(PAPER_LITERAL)
+    t, e_p, e_o = _errors(ts)
+    assert t[-1] == pytest.approx(3.0)
+    print(f"literal set: e_p(1 s) = {_at(t, e_p, 1.0)} m, e_o(1 s) = {_at(t, e_o, 1.0)} rad, "
+          f"e_o(3 s) = {e_o[-1]} rad, max torque ratio {np.max(np.abs(ts['commanded_torque']) / EFFORT_LIMITS)}")
+    assert np.all(np.isfinite(ts["state"]))
+    assert _at(t, e_o, 1.0) > 0.01 and e_o[-1] > 0.01
+
+
+@pytest.mark.slow
+def test_d1_oracle_lyapunov_function_decreases_at_the_rate_s_k_s():
+    """D1: exact model, no robust term, continuous control (error-controlled RK3): V = 1/2 s^T A_t s is
+    non-increasing and dV/dt = -s^T K s within 1 %."""
+    overrides = ["controller=!Oracle {}", "controller.sliding_slope=[25,25,45,30,140,40]",
+                 "controller.task_damping=[80,80,80,0.05,0.05,0.05]", "controller.null_damping=25",
+                 "output.log_period=0.001"]
+    _, handles, ts, _ = _run(FREE_SPACE, overrides, duration=1.0)
+    V, P = _lyapunov(handles, ts)
+    t = ts["state/t"]
+    assert np.all(V[1:] <= V[:-1] * (1 + 1e-6))
+    dV = (V[2:] - V[:-2]) / (t[2:] - t[:-2])
+    np.testing.assert_allclose(dV, P[1:-1], rtol=0.01)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rotational_damping", [0.5, 0.05, 1e-4])
+def test_d2_oracle_full_scenario(rotational_damping):
+    """D2: oracle with the paper's Lambda, k_d,trans = 80, k_n = 25 over the full scenario (contact, force loop).
+
+    The note's k_d,rot = 0.05 was sized for the LWR's placeholder wrist (rotational task inertia ~0.01-0.05
+    kg m^2); the iiwa14's is ~0.1-0.3 kg m^2 along the plan, so it needs ~10x: with 0.5, V falls by more than
+    two orders of magnitude and ||e_p(6 s)|| < 0.5 mm, ||e_o(6 s)|| < 0.02 rad. With 0.05 the orientation is still
+    converging at 6 s (measured 0.28 rad, V only /4); with the literal 1e-4 it does not converge at all (D3)."""
+    kr = rotational_damping
+    overrides = ["controller=!Oracle {}", "controller.sliding_slope=[25,25,45,30,140,40]",
+                 f"controller.task_damping=[80,80,80,{kr},{kr},{kr}]", "controller.null_damping=25"]
+    _, handles, ts, _ = _run(FIG3, overrides)
+    t, e_p, e_o = _errors(ts)
+    V, _ = _lyapunov(handles, {k: ts[k][[0, -1]] for k in ("state", "desired_task_state")})
+    print(f"k_d,rot = {kr}: V(0) = {V[0]}, V(6) = {V[1]}, e_p(6) = {e_p[-1]} m, e_o(6) = {e_o[-1]} rad")
+    if kr == 0.5:
+        assert V[1] < 1e-2 * V[0]
+        assert e_p[-1] < 5e-4 and e_o[-1] < 0.02
+    elif kr == 0.05:
+        assert V[1] < V[0] and e_o[-1] < np.max(e_o)  # decreasing, but slowly
+    else:
+        assert V[1] > 0.5 * V[0] and e_o[-1] > 0.3  # V stays almost constant, e_o grows (D3)
+
+
+def _zoh_oracle_run(null_scaling, null_damping, duration=0.3):
+    """Oracle at a 1 kHz zero-order hold on the nominal arm (free space, plant clamps at the effort limits).
+
+    Returns (max |s_v| overall, max |s_v| over the last 0.1 s) of the null row."""
+    scenario = load_scenario(FREE_SPACE, [f"projector.null_scaling={null_scaling}"])
+    config = Oracle(sliding_slope=[25.0, 25.0, 45.0, 30.0, 140.0, 40.0],
+                    task_damping=[80.0, 80.0, 80.0, 0.05, 0.05, 0.05], null_damping=null_damping)
+    builder = DiagramBuilder()
+    projector = builder.AddSystem(TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, null_scaling))
+    plan = nominal_plan_for(scenario, projector, Q0)
+    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface,
+                               np.array([0.25, 0.16, 1.09]))
+    sim.plant.SetDefaultPositions(sim.arm, Q0)
+    rates = NullSpaceRates(projector.nominal_plant, TOOL_FRAME, null_scaling)
+    oracle = builder.AddSystem(OracleController(config, projector, rates, Q0))
+    source = builder.AddSystem(NominalTrajectorySource(plan))
+    hold = builder.AddSystem(ZeroOrderHold(1e-3, 7))
+    zero = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
+    builder.Connect(sim.plant.get_state_output_port(sim.arm), projector.GetInputPort("estimated_state"))
+    builder.Connect(projector.GetOutputPort("kinematics"), oracle.GetInputPort("kinematics"))
+    builder.Connect(source.get_output_port(), oracle.GetInputPort("desired_task_state"))
+    builder.Connect(zero.get_output_port(), oracle.GetInputPort("contact_wrench"))
+    builder.Connect(oracle.GetOutputPort("task_force"), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), projector.GetInputPort("task_force"))
+    builder.Connect(projector.GetOutputPort("generalized_force"), sim.plant.get_actuation_input_port(sim.arm))
+    logger = LogVectorOutput(oracle.GetOutputPort("sliding_vector"), builder, 1e-3)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator.AdvanceTo(duration)
+    log = logger.FindLog(simulator.get_context())
+    s_v, t = np.abs(log.data()[6]), log.sample_times()
+    return float(s_v.max()), float(s_v[t >= duration - 0.1].max())
+
+
+@pytest.mark.slow
+def test_d3_null_row_bandwidth_under_a_1khz_zero_order_hold():
+    """D2/D3 of the note: at a 1 kHz zero-order hold the null row's discrete pole is 1 - T k_n / Lambda_v.
+
+    On the iiwa14 the unit-norm Z gives Lambda_v = 0.025 at q(0) (the note's LWR: 0.01), rising to 0.24 along the
+    plan, so the note's k_n = 25 (T k_n / Lambda_v = 1 at q(0)) stays inside the bound 2 and is stable. With
+    k_n = 2.5 Lambda_v(q0) / T the unit-norm Z null row blows up near q(0) (bounded only by the plant's torque
+    clamp and by the arm leaving q(0), where Lambda_v grows), while the mass-normalised Z (Lambda_v = 1,
+    T k_n = 0.06) with the same k_n stays quiet."""
+    lambda_v_unit = TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, "unit").compute(Q0, np.zeros(7)).Lambda_v
+    k_unstable = 2.5 * lambda_v_unit / 1e-3
+    unit = _zoh_oracle_run("unit", k_unstable)
+    mass = _zoh_oracle_run("mass", k_unstable)
+    unit_25 = _zoh_oracle_run("unit", 25.0)
+    print(f"Lambda_v(q0), unit Z: {lambda_v_unit}; k_n = {k_unstable}: max |s_v| (all, last 0.1 s) unit {unit}, "
+          f"mass {mass}; unit Z with k_n = 25: {unit_25}")
+    assert unit[0] > 1.0 and unit[0] > 20 * mass[0]
+    assert mass[0] < 0.1 and mass[1] < 0.05
+    assert unit_25[0] < 0.1
+
+
+@pytest.mark.slow
+def test_d4_adaptive_full_scenario_bounded_within_effort_limits():
+    """D4: the adaptive controller (default options) over the full 6 s scenario with contact and force loop:
+    Theta, delta_hat and tau stay bounded, max |tau_i| within the iiwa14 effort limits."""
+    scenario, handles, ts, peak = _run(FIG3, watch_state=True)
+    torque_ratio = np.max(np.abs(ts["commanded_torque"]) / EFFORT_LIMITS)
+    t, e_p, e_o = _errors(ts)
+    force = -ts["contact_wrench"][:, :3] @ handles.surface_normal
+    print(f"max |Theta| = {peak[0]}, max delta_hat = {peak[1]}, torque ratio {torque_ratio}, "
+          f"e_p(6) = {e_p[-1]}, e_o(6) = {e_o[-1]}, f(6) = {force[-1]}")
+    assert np.isfinite(peak).all() and peak[0] < 1e4 and peak[1] < 1e3
+    assert torque_ratio < 1.0
+    assert abs(force[-1] - scenario.force_loop.desired_force) < 0.25
+
+
+@pytest.mark.slow
+def test_d5_null_space_references():
+    """D5: with N1, |q_2 - q_2(0)| and |qdot_2| are reported; with N2 (|Z_2| >= 0.1 along the path),
+    |qdot_2| < 0.01 rad/s after the transient."""
+    results = {}
+    for ref in ("N1", "N2"):
+        _, handles, ts, _ = _run(FREE_SPACE, [f"controller.null_reference={ref}"])
+        t = ts["state/t"]
+        q2, qdot2 = ts["state"][:, 1], ts["state"][:, 8]
+        z2 = np.array([handles.projector.compute(x[:7], x[7:14]).Z[1] for x in ts["state"][::50]])
+        after = t >= 1.0
+        results[ref] = dict(q2_drift=float(np.max(np.abs(q2 - q2[0]))),
+                            qdot2_max_after_1s=float(np.max(np.abs(qdot2[after]))), min_abs_z2=float(np.min(np.abs(z2))))
+    print(results)
+    assert results["N2"]["min_abs_z2"] >= 0.1
+    assert results["N2"]["qdot2_max_after_1s"] < 0.01
