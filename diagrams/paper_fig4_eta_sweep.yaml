@@ -3,10 +3,9 @@
 # Theorem 2's bound 2 / Delta*^2 = 7200 m^-2 (eta * Delta*^2 = 2.5).
 #   drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/paper_fig4
 base: paper_fig3.yaml
+# The full paper diagram (fuzzy adaptive controller, working set); only eta changes.
 overrides:
   - "output.record_replay=false"
-  - "force_loop.enabled=true"
-  - "controller=!ReferenceImpedance {force_mode: track}"
 cases:
   - name: eta_0.02
     set: ["force_loop.eta=72"]

@@ -30,9 +30,10 @@ def test_overrides_reach_nested_fields_and_keep_the_rest():
 
 
 def test_override_inside_variant_keeps_its_type_and_other_fields():
-    base = load_scenario(PAPER)
+    base = load_scenario(PAPER, ["controller=!ReferenceImpedance {position_stiffness: 50}"])
     assert isinstance(base.controller, ReferenceImpedance)
-    scenario = load_scenario(PAPER, ["controller.null_damping=3"])
+    scenario = load_scenario(PAPER, ["controller=!ReferenceImpedance {position_stiffness: 50}",
+                                     "controller.null_damping=3"])
     assert isinstance(scenario.controller, ReferenceImpedance)
     assert scenario.controller.null_damping == 3.0
     assert scenario.controller.position_stiffness == base.controller.position_stiffness

@@ -1,0 +1,42 @@
+# The paper's numbers taken literally (equations.md §6.7): Lambda = diag(25,25,45,30,140,40),
+# k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, U[0,1] initial consequents, and the prototype adaptation gains
+# of §6.8 D4; otherwise the same scenario as paper_fig3.yaml. Expected NOT to work (§6.8 D3, D5); run it to see.
+#   drake-afc run diagrams/paper_fig3_literal.yaml --out results/paper_fig3_literal
+name: paper_fig3_literal
+simulation_duration: 6.0
+robot:
+  initial_joint_positions_deg: [10, 20, 30, 10, 50, 60, 70]
+surface:
+  normal: [0, 0, -1]
+  stiffness: 300.0
+trajectory:
+  contact_time: 3.0
+  descent: 0.10
+  profile: quintic
+  # x(0) - x_d(0): the paper's initial error (1.4 cm, 0.31 rad) with the sign that keeps the iiwa14 away from
+  # its stretched-elbow singularity (the other sign drives joint 4 through 0; see README, "Initial error").
+  initial_position_offset: [-0.0024, -0.0113, -0.0072]
+  initial_rotation_offset: [-0.2363, -0.0105, 0.2043]
+force_loop:
+  enabled: true
+  desired_force: 5.0
+  initial_stiffness: 500.0
+  # eta * Delta*^2 = 0.5 with Delta* = F_d / K_e = 1/60 m: the middle of the paper's Figure 4 sweep.
+  eta: 1800.0
+  update_period: 0.01
+controller: !AdaptiveFuzzy
+  sliding_slope: [25, 25, 45, 30, 140, 40]
+  task_damping: [80, 80, 80, 1.0e-5, 1.0e-4, 1.0e-4]
+  null_damping: 25.0
+  weight_init: literal_uniform
+  weight_init_seed: 0
+  premise_width_scale: 1.0
+  gain_A_t: 5.0
+  gain_B_tx: 5.0
+  gain_B_tv: 5.0
+  gain_G_x: 1000.0
+  gain_G_v: 1000.0
+  adaptation_row_scale: [1.0, 1.0, 1.0, 1.7e-3, 1.7e-3, 1.7e-3, 0.3333333333333333]
+  robust_gain_rate: 5.0
+  boundary_layer: 0.01
+  dead_zone: 0.01
