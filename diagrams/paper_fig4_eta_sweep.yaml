@@ -15,6 +15,8 @@ cases:
     set: ["force_loop.eta=1800"]
   - name: eta_1.5
     set: ["force_loop.eta=5400"]
+  # Above the bound the estimate oscillates between the clamps (10 and 1e4 N/m), the ideal position jumps by
+  # up to 0.5 m and the integrator's steps shrink; 0.6 s of contact show the divergence.
   - name: eta_2.5_above_bound
-    set: ["force_loop.eta=9000"]
+    set: ["force_loop.eta=9000", "simulation_duration=3.6"]
 figures: paper_fig4

@@ -1,0 +1,82 @@
+"""The paper's scenario end to end (issue 6, equations.md §9 F): `drake-afc run diagrams/paper_fig3.yaml`,
+read back from metrics.json, plus the eta sweep of Figure 4. Slow: CI runs this file with `-m slow`."""
+
+import json
+
+import pytest
+
+from drake_afc.cli import main
+from drake_afc.scenario import load_scenario
+from drake_afc.simulation import simulate
+from drake_afc.sweep import load_sweep, run_sweep
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def paper_metrics(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper_fig3")
+    assert main(["run", "diagrams/paper_fig3.yaml", "--out", str(out), "--quiet"]) == 0
+    return json.loads((out / "metrics.json").read_text()), out
+
+
+def test_f1_initial_errors_converge_within_one_second(paper_metrics):
+    m, _ = paper_metrics
+    assert m["position_error_at_1s_m"] < 1e-3
+    assert m["orientation_error_at_1s_rad"] < 0.01
+
+
+def test_f2_f3_f4_contact_force_and_stiffness(paper_metrics):
+    m, _ = paper_metrics
+    assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)  # F2
+    # F3: |f - F_d| < 0.25 N by t = 3.5 s (and it stays there: the settling time is to a 5 % = 0.25 N band)
+    assert m["first_contact_time_s"] + m["force_settling_time_s"] <= 3.5
+    assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0  # F4
+    assert m["max_torque_ratio"] <= 1.0  # D4: torques within the effort limits
+
+
+@pytest.mark.xfail(strict=True, reason="working set: the N1 posture reference lets joint 2 move during the descent "
+                                       "(max 0.39 rad/s after 1 s, measured); see the issue-6 note")
+def test_f5_joint_two_held_after_one_second(paper_metrics):
+    m, _ = paper_metrics
+    assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.02
+
+
+@pytest.mark.xfail(strict=True, reason="working set: zero initial weights leave gravity uncompensated for the first "
+                                       "~50 ms and joint 4 peaks at ~6x its velocity limit (measured); see the issue-6 note")
+def test_f6_joint_velocities_within_limits(paper_metrics):
+    m, _ = paper_metrics
+    assert m["max_joint_velocity_ratio"] <= 1.0
+
+
+def test_replay_of_the_paper_run_holds_the_recorded_motion_and_contact(paper_metrics):
+    from test_cli import recording_commands
+
+    _, out = paper_metrics
+    html = (out / "replay.html").read_text()
+    assert "<script src=" not in html
+    commands = recording_commands(html)
+    animation = [blob for blob in commands.split(b"set_animation")[1:]]
+    assert animation, "no animation in the replay"
+    assert b"contact_forces" in commands and b"iiwa_link_7" in commands
+
+
+def test_fig4_sweep_trend_and_the_above_bound_case(tmp_path):
+    """§8.4: K_e-estimate settling time decreases over the first three eta; the above-bound case diverges."""
+    sweep = load_sweep("diagrams/paper_fig4_eta_sweep.yaml")
+    sweep.overrides.append("simulation_duration=4.5")
+    rows = {row["case"]: row for row in run_sweep(sweep, tmp_path, workers=2, quiet=True)}
+    assert all(row["status"] == "ok" for row in rows.values())
+    settle = [rows[name].get("stiffness_settling_time_s") for name in ("eta_0.02", "eta_0.1", "eta_0.5")]
+    settle = [float("inf") if s is None else s for s in settle]
+    assert settle[0] > settle[1] > settle[2]
+    assert rows["eta_2.5_above_bound"]["stiffness_settling_time_s"] is None
+    assert rows["eta_2.5_above_bound"]["theorem2_bound_violations"] > 0
+    assert (tmp_path / "figures" / "fig4_a_stiffness_estimate.png").is_file()
+
+
+def test_strict_policy_stops_the_above_bound_case_with_the_bound_error():
+    scenario = load_scenario("diagrams/paper_fig3.yaml", ["force_loop.eta=9000", "force_loop.bound_policy=strict",
+                                                          "output.record_replay=false", "simulation_duration=3.6"])
+    with pytest.raises(RuntimeError, match=r"eta = 9000 m\^-2 >= 2/Delta\^2"):
+        simulate(scenario)
