@@ -12,13 +12,14 @@ Pieces (each a pure function, tested alone):
 * :func:`robust_term`, :func:`control_force` — (P16)–(P18) with the boundary layer of D1;
 * :func:`weight_rates`, :func:`robust_gain_rate` — the update laws (P20) (element form, via
   :func:`drake_afc.fuzzy.weight_rate`, optional sigma-modification) and (P19) with D1's dead zone;
+  :class:`UpdateLaw` — the same into a reused buffer (the controller's hot path);
 * :class:`AdaptiveStateLayout` — the controller's continuous state [Theta_A_t, Theta_B_tx, Theta_B_tv,
   Theta_G_x, Theta_G_v (each raveled in C order, shape (p, q, R)); delta_hat (7)]: 945 + 7 with R = 9.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -41,6 +42,7 @@ __all__ = [
     "weight_rates",
     "robust_gain_rate",
     "row_gains",
+    "UpdateLaw",
     "AdaptiveStateLayout",
 ]
 
@@ -54,8 +56,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------------------
 # Reference signals and sliding vector (§6.1)
 # ---------------------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class TaskReference:
+class TaskReference(NamedTuple):
     """Task part of §6.1 at one state (world frame, task rows [lin; rot]).
 
     ``e`` = [e_p (m); e_o (quaternion vector part, dimensionless)], ``e_dot`` = [pdot - pdot_d; edot_o],
@@ -72,8 +73,7 @@ class TaskReference:
     s_x: np.ndarray
 
 
-@dataclass(frozen=True)
-class NullReference:
+class NullReference(NamedTuple):
     """v_r and its time derivative vdot_r (units of v, i.e. (kg m^2)^1/2 rad/s with the mass-normalised Z)."""
 
     v_r: float
@@ -169,10 +169,12 @@ def model_feedforward(A_t, B_tx, B_tv, G_x, G_v, nu_r: np.ndarray, nudot_r: np.n
     """A_t nudot_r + B_tx xdot_r + B_tv v_r + [G_x; G_v] (7): the model part of (P16)–(P17).
 
     Works with the fuzzy estimates (B_tv 7x1, G_x 6x1, G_v 1x1 arrays) and with the exact model
-    (B_tv, G_x, G_v as flat arrays or scalars)."""
-    u = A_t @ nudot_r + B_tx @ nu_r[:6] + np.reshape(B_tv, 7) * nu_r[6]
-    u[:6] += np.reshape(G_x, 6)
-    u[6] += float(np.reshape(G_v, -1)[0])
+    (B_tv, G_x as flat arrays, G_v a scalar or a (1,) array)."""
+    u = A_t @ nudot_r
+    u += B_tx @ nu_r[:6]
+    u += B_tv.reshape(7) * nu_r[6]
+    u[:6] += G_x.reshape(6)
+    u[6] += G_v.reshape(-1)[0] if isinstance(G_v, np.ndarray) else G_v
     return u
 
 
@@ -235,6 +237,62 @@ def weight_rates(thetas, phis, s: np.ndarray, nudot_r: np.ndarray, xdot_r: np.nd
         weight_rate(g_gx, s[:6], 1.0, ph_gx, th_gx, sigma),
         weight_rate(g_gv, s[6:], 1.0, ph_gv, th_gv, sigma),
     )
+
+
+class UpdateLaw:
+    """The update laws (P19)–(P20) for a fixed set of gains, writing d/dt of the controller's state into a
+    caller-owned buffer (the hot path of the controller; equal to :func:`weight_rates` +
+    :func:`robust_gain_rate`).
+
+    When B_tx, B_tv share their firing strengths (and G_x, G_v theirs) — true for both premises of §5.3 — the
+    pairs are updated as one estimator each: B = [B_tx B_tv] (7x7, regressor nu_r) and G = [G_x; G_v] (7x1),
+    with per-(row, column) gains, i.e. three :func:`drake_afc.fuzzy.weight_rate` calls instead of five.
+    """
+
+    def __init__(self, layout: "AdaptiveStateLayout", gains, row_scale, sigma: float = 0.0,
+                 robust_rate: float = 0.0, dead_zone: float = 0.0, robust_leakage: float = 0.0):
+        self.layout = layout
+        self.row_gains = row_gains(gains, row_scale, layout.specs)
+        g_at, g_btx, g_btv, g_gx, g_gv = self.row_gains
+        self.gain_A = g_at
+        self.gain_B = np.concatenate([np.repeat(g_btx, 6, axis=1), g_btv], axis=1)  # (7, 7, 1)
+        self.gain_G = np.concatenate([g_gx, g_gv], axis=0)  # (7, 1, 1)
+        self.sigma = float(sigma)
+        self.robust_rates = float(robust_rate) * np.asarray(row_scale, dtype=float)
+        self.dead_zone = float(dead_zone)
+        self.robust_leakage = float(robust_leakage)
+        sl = layout.theta_slices
+        if not (sl[1].stop == sl[2].start and sl[3].stop == sl[4].start):
+            raise ValueError("UpdateLaw expects the ESTIMATOR_SPECS layout (A_t, B_tx, B_tv, G_x, G_v)")
+        R = layout.num_rules
+        self._shape_btx, self._shape_btv = (7, 6, R), (7, 1, R)
+        self._g_slice = slice(sl[3].start, sl[4].stop)
+        self._b_regressor = np.empty(7)
+
+    def rates(self, x: np.ndarray, phis, s: np.ndarray, nudot_r: np.ndarray, nu_r: np.ndarray,
+              out: np.ndarray) -> np.ndarray:
+        """d/dt of the state ``x`` (consequents and delta_hat, :class:`AdaptiveStateLayout`) into ``out``."""
+        layout, sigma = self.layout, self.sigma
+        sl = layout.theta_slices
+        thetas = layout.thetas(x) if sigma else (None,) * 5
+        ph_at, ph_btx, ph_btv, ph_gx, ph_gv = phis
+        out[sl[0]] = weight_rate(self.gain_A, s, nudot_r, ph_at, thetas[0], sigma).ravel()
+        if ph_btx is ph_btv and ph_gx is ph_gv:
+            theta_b = np.concatenate([thetas[1], thetas[2]], axis=1) if sigma else None
+            rate_b = weight_rate(self.gain_B, s, nu_r, ph_btx, theta_b, sigma)
+            out[sl[1]].reshape(self._shape_btx)[...] = rate_b[:, :6]
+            out[sl[2]].reshape(self._shape_btv)[...] = rate_b[:, 6:]
+            theta_g = x[self._g_slice].reshape(7, 1, -1) if sigma else None
+            out[self._g_slice] = weight_rate(self.gain_G, s, 1.0, ph_gx, theta_g, sigma).ravel()
+        else:
+            _, g_btx, g_btv, g_gx, g_gv = self.row_gains
+            out[sl[1]] = weight_rate(g_btx, s, nu_r[:6], ph_btx, thetas[1], sigma).ravel()
+            out[sl[2]] = weight_rate(g_btv, s, nu_r[6:], ph_btv, thetas[2], sigma).ravel()
+            out[sl[3]] = weight_rate(g_gx, s[:6], 1.0, ph_gx, thetas[3], sigma).ravel()
+            out[sl[4]] = weight_rate(g_gv, s[6:], 1.0, ph_gv, thetas[4], sigma).ravel()
+        out[layout.robust_slice] = robust_gain_rate(s, x[layout.robust_slice], self.robust_rates, self.dead_zone,
+                                                    self.robust_leakage)
+        return out
 
 
 def robust_gain_rate(s: np.ndarray, delta_hat: np.ndarray, gamma_rows: np.ndarray, dead_zone: float,

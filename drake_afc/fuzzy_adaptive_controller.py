@@ -29,12 +29,12 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
-from drake_afc.adaptive_law import (AdaptiveStateLayout, control_force, fuzzy_estimates, model_feedforward,
-                                    null_reference_n0, null_reference_n1, null_reference_n2, robust_gain_rate,
-                                    robust_term, row_gains, sliding_vector, task_reference, weight_rates)
+from drake_afc.adaptive_law import (AdaptiveStateLayout, UpdateLaw, control_force, fuzzy_estimates,
+                                    model_feedforward, null_reference_n0, null_reference_n1, null_reference_n2,
+                                    robust_term, sliding_vector, task_reference)
 from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, null_dual,
                                      permute_drake_jacobian, singular_null_vector, task_inertia, unit_null_basis)
-from drake_afc.fuzzy import (ESTIMATOR_SPECS, GaussianRuleBase, initial_weights, time_basis_rule_base,
+from drake_afc.fuzzy import (GaussianRuleBase, initial_weights, time_basis_rule_base,
                              trajectory_tube_rule_base)
 from drake_afc.plant_builder import TOOL_FRAME
 from drake_afc.pose_error import orientation_error
@@ -71,7 +71,7 @@ class NullSpaceRates:
 
     def __init__(self, plant, frame_name: str = TOOL_FRAME, null_scaling: str = "mass",
                  singular_threshold: float = 1e-3, max_damping: float = 1e-4, step: float = 1e-6,
-                 scheme: str = "central"):
+                 scheme: str = "forward"):
         if scheme not in ("central", "forward"):
             raise ValueError(f"scheme must be 'central' or 'forward', got {scheme!r}")
         if null_scaling not in ("mass", "unit"):
@@ -267,13 +267,13 @@ def initial_adaptive_state(config: AdaptiveFuzzy, layout: AdaptiveStateLayout | 
 class LawEvaluation:
     """Everything one evaluation of the law computes (what the output and the update laws share)."""
 
-    __slots__ = ("task", "null", "nu_r", "nudot_r", "s", "task_force", "phis", "thetas", "delta_hat", "estimates")
+    __slots__ = ("task", "null", "nu_r", "nudot_r", "s", "task_force", "phis", "state", "delta_hat", "estimates")
 
-    def __init__(self, task, null, nu_r, nudot_r, s, task_force, phis=None, thetas=None, delta_hat=None,
+    def __init__(self, task, null, nu_r, nudot_r, s, task_force, phis=None, state=None, delta_hat=None,
                  estimates=None):
         self.task, self.null, self.nu_r, self.nudot_r, self.s = task, null, nu_r, nudot_r, s
-        self.task_force, self.phis, self.thetas, self.delta_hat, self.estimates = (
-            task_force, phis, thetas, delta_hat, estimates)
+        self.task_force, self.phis, self.state, self.delta_hat, self.estimates = (
+            task_force, phis, state, delta_hat, estimates)
 
 
 class ControlLaw:
@@ -361,10 +361,10 @@ class FuzzyAdaptiveController(LeafSystem):
         if x0.shape != (self._layout.size,):
             raise ValueError(f"initial_state must have {self._layout.size} entries, got {x0.shape}")
         self._x0 = x0
-        rho = np.asarray(config.adaptation_row_scale, dtype=float)
-        self._gains = row_gains([config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x,
-                                 config.gain_G_v], rho)
-        self._robust_rate_gains = float(config.robust_gain_rate) * rho
+        self._update = UpdateLaw(
+            self._layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
+            config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
+            config.robust_leakage)
         self._rates = np.zeros(self._layout.size)  # reused derivative buffer
 
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
@@ -397,14 +397,9 @@ class FuzzyAdaptiveController(LeafSystem):
         return self._law
 
     @property
-    def adaptation_gains(self) -> tuple[np.ndarray, ...]:
-        """The five per-row gains gamma_A * rho (shape (p, 1, 1))."""
-        return self._gains
-
-    @property
-    def robust_rate_gains(self) -> np.ndarray:
-        """gamma * rho (7)."""
-        return self._robust_rate_gains
+    def update_law(self) -> UpdateLaw:
+        """The update laws (gains gamma_A rho_i, gamma rho_i, sigma, dead zone)."""
+        return self._update
 
     def initial_state(self) -> np.ndarray:
         return self._x0.copy()
@@ -428,14 +423,14 @@ class FuzzyAdaptiveController(LeafSystem):
         desired = DesiredTaskState.unpack(self._desired.Eval(context))
         task, null, nu_r, nudot_r, s = self._law.references(d, desired)
         x = context.get_continuous_state_vector().CopyToVector()
-        thetas, delta_hat = self._layout.unpack(x)
+        thetas, delta_hat = self._layout.thetas(x), x[self._layout.robust_slice]
         phis = self._premise.strengths(context.get_time(), d.q, d.qdot)
         estimates = fuzzy_estimates(thetas, phis)
         cfg = self._config
         u = control_force(model_feedforward(*estimates, nu_r, nudot_r), s, self._law.damping,
                           self._wrench.Eval(context) if self._law.compensate_contact_wrench else None,
                           robust_term(delta_hat, s, cfg.boundary_layer, cfg.robust_shape))
-        value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, thetas, delta_hat, estimates))
+        value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates))
 
     def _calc_task_force(self, context, output):
         u = self._cache.Eval(context).task_force
@@ -450,13 +445,7 @@ class FuzzyAdaptiveController(LeafSystem):
         rates = self._rates
         if self._config.adapt:
             ev = self._cache.Eval(context)
-            cfg = self._config
-            for sl, rate in zip(self._layout.theta_slices, weight_rates(
-                    ev.thetas, ev.phis, ev.s, ev.nudot_r, ev.nu_r[:6], float(ev.nu_r[6]), self._gains,
-                    cfg.sigma_modification)):
-                rates[sl] = rate.ravel()
-            rates[self._layout.robust_slice] = robust_gain_rate(ev.s, ev.delta_hat, self._robust_rate_gains,
-                                                                cfg.dead_zone, cfg.robust_leakage)
+            self._update.rates(ev.state, ev.phis, ev.s, ev.nudot_r, ev.nu_r, rates)
         derivatives.get_mutable_vector().SetFromVector(rates)
 
 
@@ -553,6 +542,8 @@ def add_fuzzy_adaptive_controller(builder, scenario, handles, desired_port, wren
         premise = make_premise(config, handles.projector, handles.plan, handles.q0,
                                scenario.trajectory.contact_time, scenario.simulation_duration)
         controller = FuzzyAdaptiveController(config, premise, null_rates, handles.q0)
+        _log.debug("adaptive fuzzy controller: %s premise, R = %d, %d continuous states, adapt = %s",
+                   premise.kind, config.num_rules, controller.layout.size, config.adapt)
     elif isinstance(config, Oracle):
         controller = OracleController(config, handles.projector, null_rates, handles.q0)
     else:

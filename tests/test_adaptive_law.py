@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_afc.adaptive_law import (AdaptiveStateLayout, control_force, fuzzy_estimates, model_feedforward,
-                                    null_reference_n0, null_reference_n1, null_reference_n2, robust_gain_rate,
-                                    robust_term, row_gains, sliding_vector, task_reference, weight_rates)
+from drake_afc.adaptive_law import (AdaptiveStateLayout, UpdateLaw, control_force, fuzzy_estimates,
+                                    model_feedforward, null_reference_n0, null_reference_n1, null_reference_n2,
+                                    robust_gain_rate, robust_term, row_gains, sliding_vector, task_reference,
+                                    weight_rates)
 from drake_afc.fuzzy import ESTIMATOR_SPECS
 from drake_afc.pose_error import orientation_error
 from drake_afc.task_state import DesiredTaskState
@@ -298,3 +299,29 @@ def test_lyapunov_derivative_of_the_assembled_law(rng):
                     + np.sum(np.where(np.abs(s) > dz, delta_hat * np.abs(s), 0.0)))
         expected += sigma * sum(np.sum((ts - t) * t) for ts, t in zip(star, thetas))
         np.testing.assert_allclose(V_dot, expected, rtol=1e-9)
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.2])
+@pytest.mark.parametrize("shared", [True, False])
+def test_update_law_buffer_equals_the_reference_functions(rng, sigma, shared):
+    """UpdateLaw (the controller's hot path, B_tx|B_tv and G_x|G_v fused) equals weight_rates + robust_gain_rate."""
+    R = 9
+    layout = AdaptiveStateLayout(R)
+    x = rng.normal(size=layout.size)
+    x[layout.robust_slice] = rng.uniform(0, 1, 7)
+    phis = _random_phis(rng, R)
+    if shared:
+        phis[2], phis[4] = phis[1], phis[3]
+    s, nudot_r, nu_r = rng.normal(size=7), rng.normal(size=7), rng.normal(size=7)
+    s[3] = 0.001
+    base, rho = [1.0, 2.0, 3.0, 40.0, 50.0], rng.uniform(0.1, 3.0, 7)
+    law = UpdateLaw(layout, base, rho, sigma, robust_rate=0.5, dead_zone=0.01, robust_leakage=0.1)
+    out = np.full(layout.size, np.nan)
+    law.rates(x, phis, s, nudot_r, nu_r, out)
+    thetas, delta = layout.unpack(x)
+    expected = np.empty(layout.size)
+    for sl, rate in zip(layout.theta_slices, weight_rates(thetas, phis, s, nudot_r, nu_r[:6], float(nu_r[6]),
+                                                           row_gains(base, rho), sigma)):
+        expected[sl] = rate.ravel()
+    expected[layout.robust_slice] = robust_gain_rate(s, delta, 0.5 * rho, 0.01, 0.1)
+    np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-15)
