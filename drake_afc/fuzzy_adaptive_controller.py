@@ -321,6 +321,24 @@ class ControlLaw:
 # ---------------------------------------------------------------------------------------------------------
 # LeafSystems
 # ---------------------------------------------------------------------------------------------------------
+def _declare_law_ports(system) -> None:
+    """The ports and the per-state "law" cache entry shared by the adaptive and the oracle controller.
+
+    ``system`` provides _calc_law, _calc_task_force and _calc_sliding_vector; the cache entry depends on all
+    sources (inputs, time, state), and both outputs read it, so the law is evaluated once per context."""
+    system._kinematics = system.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+    system._desired = system.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
+    system._wrench = system.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+    system._cache = system.DeclareCacheEntry(
+        "law", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=system._calc_law),
+        prerequisites_of_calc={system.all_sources_ticket()})
+    ticket = {system._cache.ticket()}
+    system.DeclareVectorOutputPort("task_force", BasicVector(7), system._calc_task_force,
+                                   prerequisites_of_calc=ticket)
+    system.DeclareVectorOutputPort("sliding_vector", BasicVector(7), system._calc_sliding_vector,
+                                   prerequisites_of_calc=ticket)
+
+
 class FuzzyAdaptiveController(LeafSystem):
     """Theorem 1: fuzzy estimates of the task/null-space model, robust terms and their update laws.
 
@@ -367,17 +385,8 @@ class FuzzyAdaptiveController(LeafSystem):
             config.robust_leakage)
         self._rates = np.zeros(self._layout.size)  # reused derivative buffer
 
-        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
-        self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
-        self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
         self.DeclareContinuousState(BasicVector(x0))
-        self._cache = self.DeclareCacheEntry(
-            "law", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=self._calc_law),
-            prerequisites_of_calc={self.all_sources_ticket()})
-        ticket = {self._cache.ticket()}
-        self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force, prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort("sliding_vector", BasicVector(7), self._calc_sliding_vector,
-                                     prerequisites_of_calc=ticket)
+        _declare_law_ports(self)
 
     # --- accessors ---------------------------------------------------------------------------------------
     @property
@@ -479,16 +488,7 @@ class OracleController(LeafSystem):
         self._projector = projector
         self._model = model
         self._law = ControlLaw(config, q_ref, null_rates)
-        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
-        self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
-        self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
-        self._cache = self.DeclareCacheEntry(
-            "law", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=self._calc_law),
-            prerequisites_of_calc={self.all_sources_ticket()})
-        ticket = {self._cache.ticket()}
-        self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force, prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort("sliding_vector", BasicVector(7), self._calc_sliding_vector,
-                                     prerequisites_of_calc=ticket)
+        _declare_law_ports(self)
 
     @property
     def config(self) -> Oracle:
