@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from drake_afc.force_loop import (
     ForceLoopConfig,
