@@ -40,3 +40,9 @@ controller: !AdaptiveFuzzy
   robust_gain_rate: 5.0
   boundary_layer: 0.01
   dead_zone: 0.01
+  # the paper's structure without the working set's additions (see paper_literal_adaptive_fuzzy)
+  null_reference: N1
+  null_joint2_activation: [0.0, 0.0]
+  null_joint2_reference: initial
+  adaptation_ramp: [0.0, 0.0]
+  ik_gain: 20.0

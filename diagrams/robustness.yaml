@@ -1,13 +1,16 @@
-# Robustness study (issue 8): four controllers x thirteen conditions on the paper scenario with the force loop.
+# Robustness study (issue 8): five controllers x thirteen conditions on the paper scenario with the force loop.
 #   drake-afc sweep diagrams/robustness.yaml --out results/robustness --workers 2
 #   .venv/bin/python tools/robustness_report.py results/robustness --out docs/robustness.md
 base: paper_fig3.yaml
 overrides:
   - "output.record_replay=false"
   - "force_loop.enabled=true"
+  - "max_wall_time=900"  # a case that crawls (stiff or diverging) is recorded as failed instead of stalling the study
 matrix:
   controller:
     adaptive_fuzzy: ["controller=!AdaptiveFuzzy {}"]
+    # the working set with the N1 posture hold instead of N2's joint-2 hold: what the second task costs
+    adaptive_fuzzy_n1: ["controller=!AdaptiveFuzzy {null_reference: N1}"]
     oracle: ["controller=!Oracle {}"]
     reference_fixed_guess: ["controller=!ReferenceImpedance {force_mode: track}", "force_loop.estimate_stiffness=false"]
     joint_idc: ["controller=!JointInverseDynamics {}"]

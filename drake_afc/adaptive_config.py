@@ -19,10 +19,11 @@ import typing
 from dataclasses import dataclass, field
 
 PREMISES = ("trajectory_tube", "time")
-WEIGHT_INITS = ("zero", "scaled_uniform", "literal_uniform")
+WEIGHT_INITS = ("zero", "scaled_uniform", "literal_uniform", "nominal_prior")
 NULL_REFERENCES = ("N0", "N1", "N2")
 ROBUST_SHAPES = ("tanh", "sat", "sign")
 NULL_RATE_SCHEMES = ("central", "forward")
+JOINT2_REFERENCES = ("initial", "ideal_at_activation")
 
 PAPER_SLIDING_SLOPE = [25.0, 25.0, 45.0, 30.0, 140.0, 40.0]
 PAPER_TASK_DAMPING = [80.0, 80.0, 80.0, 1e-5, 1e-4, 1e-4]
@@ -31,9 +32,14 @@ PAPER_NULL_DAMPING = 25.0
 # The working set (see the module docstring): a gentler sliding slope and damping sized so that the
 # initial error does not command more than the effort limits at t = 0 (the binding joint is joint 6, 40 N m:
 # tau(0) = -J^T K Lambda e(0)), and rotational damping above the paper's 1e-4 (D3).
-WORKING_SLIDING_SLOPE = [20.0, 20.0, 20.0, 15.0, 15.0, 15.0]
+WORKING_SLIDING_SLOPE = [12.0, 12.0, 12.0, 8.0, 8.0, 8.0]
 WORKING_TASK_DAMPING = [300.0, 300.0, 600.0, 10.0, 3.0, 5.0]
 WORKING_NULL_DAMPING = 20.0
+# The paper's second task, "hold joint 2 still" (N2), switched on once the initial error is corrected: N1 for
+# t < 0.2 s, blended into N2 by 0.6 s, holding joint 2 where the ideal motion leaves it (F5 of equations.md §9).
+WORKING_NULL_REFERENCE = "N2"
+WORKING_JOINT2_ACTIVATION = [0.2, 0.6]
+WORKING_JOINT2_REFERENCE = "ideal_at_activation"
 
 
 def _check(condition: bool, path: str, message: str) -> None:
@@ -73,6 +79,11 @@ def _validate_law_fields(obj, path: str) -> None:
     _positive_list(obj, "null_posture_gain", 7, path, allow_zero=True)
     _number(obj, "null_joint2_gain", path)
     _number(obj, "null_joint2_min_abs_z", path, strict=True)
+    window = obj.null_joint2_activation
+    _check(isinstance(window, (list, tuple)) and len(window) == 2 and all(_is_number(v) for v in window)
+           and 0.0 <= window[0] <= window[1], f"{path}.null_joint2_activation",
+           f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {window}")
+    _choice(obj, "null_joint2_reference", JOINT2_REFERENCES, path)
     _choice(obj, "null_rate_scheme", NULL_RATE_SCHEMES, path)
     _number(obj, "null_rate_step", path, strict=True)
     _check(isinstance(obj.compensate_contact_wrench, bool), f"{path}.compensate_contact_wrench",
@@ -93,10 +104,19 @@ class AdaptiveFuzzy:
     null_damping: float = WORKING_NULL_DAMPING  # k_n (1/s with the mass-normalised Z)
 
     # --- null-space reference (§6.1) -------------------------------------------------------------------------
-    null_reference: str = "N1"  # "N0" (v_r = 0), "N1" (projected posture hold), "N2" (joint-2 velocity zero)
+    # "N0" (v_r = 0), "N1" (projected posture hold), "N2" (joint-2 velocity zero, the paper's second task)
+    null_reference: str = WORKING_NULL_REFERENCE
     null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)  # lambda_q per joint (1/s), N1
     null_joint2_gain: float = 5.0  # lambda_2 (1/s), N2
     null_joint2_min_abs_z: float = 0.1  # N2 divides by Z_2; |Z_2| is clamped from below at this value
+    # N2 activation window [t_on, t_full] (s): N1 before t_on, N2 after t_full, a smoothstep blend of the two
+    # references between. N2 from t = 0 asks for huge null velocities while the initial error is corrected
+    # (v_r ~ -9 at t = 0 on the paper's scenario); [0, 0] = N2 throughout.
+    null_joint2_activation: list[float] = field(default_factory=lambda: list(WORKING_JOINT2_ACTIVATION))
+    # The joint-2 position N2 holds: "initial" (q_2(0)) or "ideal_at_activation" (q_2 of the ideal closed-loop
+    # motion, s = 0 from t = 0, at the end of the activation window: where N1 leaves joint 2 after correcting
+    # the initial error, so that N2 holds it there instead of driving it back).
+    null_joint2_reference: str = WORKING_JOINT2_REFERENCE
     # Finite difference for Zbar_dot (and Jbar_dot, Z_dot for N2) along qdot: "forward" reuses the projector's
     # values at q (one extra Jacobian + mass-matrix evaluation, ~20 us), "central" needs two.
     null_rate_scheme: str = "forward"
@@ -113,11 +133,17 @@ class AdaptiveFuzzy:
     premise_width_scale: float = 3.0
     # Time basis horizon T (s): centres (j-1) T/(R-1). None: the scenario's simulation_duration.
     time_basis_horizon: typing.Optional[float] = None
-    ik_gain: float = 20.0  # K_ik (1/s) of the closed-loop IK pre-pass that places the tube's centres
+    # K_ik (1/s) of the closed-loop IK pre-pass that places the tube's centres. None: the sliding slope Lambda
+    # (per task row), so that the pre-pass is the ideal closed-loop motion (s = 0 from t = 0).
+    ik_gain: typing.Optional[float] = None
     ik_step: float = 1e-3  # s, explicit-Euler step of that pre-pass
 
     # --- initial consequents (§5.6, D5) ----------------------------------------------------------------------
-    weight_init: str = "zero"  # "zero", "scaled_uniform" (U[0,1] * row scale), "literal_uniform" (U[0,1])
+    # "zero", "scaled_uniform" (U[0,1] * row scale), "literal_uniform" (U[0,1]), or "nominal_prior": rule l's
+    # consequents = the nominal model (A_t, B_tx, B_tv, G_x, G_v) at the rule's centre (q_l, qdot_l) of the
+    # planned joint motion (R model evaluations of prior knowledge before the run), so that gravity and
+    # inertia are compensated from t = 0 and adaptation learns only the model error.
+    weight_init: str = "nominal_prior"
     weight_init_seed: int = 0
     weight_init_row_scale: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1e-3, 1e-3, 1e-3, 1e-3])
 
@@ -133,6 +159,11 @@ class AdaptiveFuzzy:
     gain_G_v: float = 160.0
     adaptation_row_scale: list[float] = field(default_factory=lambda: [600.0, 600.0, 1200.0, 100.0, 30.0, 50.0, 20.0])
     sigma_modification: float = 0.0  # sigma of "-sigma W_hat" in the weight laws (D1); 0 = off
+    # Adaptation ramp [t_on, t_full] (s): every adaptation gain is scaled by a smoothstep from 0 (before t_on)
+    # to 1 (from t_full on). While the initial error is corrected, s is large and full-gain adaptation acts
+    # like a large integral term on it (joint velocities beyond the limits); gains that never decrease keep
+    # Theorem 1's argument (d/dt Gamma^-1 <= 0 only adds a non-positive term to dV/dt). [0, 0] = off.
+    adaptation_ramp: list[float] = field(default_factory=lambda: [0.2, 1.0])
 
     # --- robust terms (P18)-(P19) with boundary layer and dead zone (D1) -------------------------------------
     robust_gain_rate: float = 0.02  # gamma of (P19); row i uses gamma * adaptation_row_scale[i]
@@ -156,7 +187,8 @@ class AdaptiveFuzzy:
         _number(self, "premise_width_scale", path, strict=True)
         if self.time_basis_horizon is not None:
             _number(self, "time_basis_horizon", path, strict=True)
-        _number(self, "ik_gain", path, strict=True)
+        if self.ik_gain is not None:
+            _number(self, "ik_gain", path, strict=True)
         _number(self, "ik_step", path, strict=True)
         _choice(self, "weight_init", WEIGHT_INITS, path)
         _check(isinstance(self.weight_init_seed, int) and not isinstance(self.weight_init_seed, bool)
@@ -167,6 +199,10 @@ class AdaptiveFuzzy:
             _number(self, name, path)
         _positive_list(self, "adaptation_row_scale", 7, path)
         _number(self, "sigma_modification", path)
+        ramp = self.adaptation_ramp
+        _check(isinstance(ramp, (list, tuple)) and len(ramp) == 2 and all(_is_number(v) for v in ramp)
+               and 0.0 <= ramp[0] <= ramp[1], f"{path}.adaptation_ramp",
+               f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {ramp}")
         _number(self, "robust_gain_rate", path)
         _number(self, "robust_initial_gain", path)
         _number(self, "boundary_layer", path, strict=True)
@@ -184,10 +220,12 @@ class Oracle:
     sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))
     task_damping: list[float] = field(default_factory=lambda: list(WORKING_TASK_DAMPING))
     null_damping: float = WORKING_NULL_DAMPING
-    null_reference: str = "N1"
+    null_reference: str = WORKING_NULL_REFERENCE
     null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)
     null_joint2_gain: float = 5.0
     null_joint2_min_abs_z: float = 0.1
+    null_joint2_activation: list[float] = field(default_factory=lambda: list(WORKING_JOINT2_ACTIVATION))
+    null_joint2_reference: str = WORKING_JOINT2_REFERENCE
     null_rate_scheme: str = "forward"
     null_rate_step: float = 1e-6
     compensate_contact_wrench: bool = True
@@ -198,7 +236,7 @@ class Oracle:
 
 def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
     """The paper's literal gain set (equations.md §6.7): Lambda = diag(25,25,45,30,140,40),
-    k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1] (D5). The stripped update-law gains are
+    k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1] (D5), N1, no adaptation ramp. The stripped update-law gains are
     the §6.8 D4 prototype values (gamma_A = 5 for A_t, B_tx, B_tv, 1000 for G_x, G_v, gamma = 5, phi = 0.01,
     rho = 1 (translation), 1.7e-3 (rotation), 1/3 (null row, mass-normalised Z)), the note's premise widths
     (scale 1). ``overrides`` set further fields."""
@@ -207,7 +245,10 @@ def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
         null_damping=PAPER_NULL_DAMPING, weight_init="literal_uniform", premise_width_scale=1.0,
         gain_A_t=5.0, gain_B_tx=5.0, gain_B_tv=5.0, gain_G_x=1000.0, gain_G_v=1000.0,
         adaptation_row_scale=[1.0, 1.0, 1.0, 1.7e-3, 1.7e-3, 1.7e-3, 1.0 / 3.0],
-        robust_gain_rate=5.0, boundary_layer=0.01, dead_zone=0.01)
+        robust_gain_rate=5.0, boundary_layer=0.01, dead_zone=0.01,
+        # the paper's structure without the working set's additions: N1 posture hold, adaptation from t = 0
+        null_reference="N1", null_joint2_activation=[0.0, 0.0], null_joint2_reference="initial",
+        adaptation_ramp=[0.0, 0.0], ik_gain=20.0)
     for key, value in overrides.items():
         if not hasattr(config, key):
             raise ValueError(f"controller.{key} is not a field of AdaptiveFuzzy")

@@ -34,6 +34,8 @@ __all__ = [
     "null_reference_n0",
     "null_reference_n1",
     "null_reference_n2",
+    "activation_ramp",
+    "blend_null_references",
     "sliding_vector",
     "fuzzy_estimates",
     "model_feedforward",
@@ -144,6 +146,26 @@ def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: flo
     if abs(Z_j) < min_abs_z:
         Z_j, Z_j_dot = (min_abs_z if Z_j >= 0.0 else -min_abs_z), 0.0
     return NullReference(-numerator / Z_j, -numerator_dot / Z_j + numerator * Z_j_dot / (Z_j * Z_j))
+
+
+def activation_ramp(t: float, t_on: float, t_full: float) -> tuple[float, float]:
+    """(beta, beta_dot): a C^1 smoothstep 3 x^2 - 2 x^3 of x = (t - t_on)/(t_full - t_on), 0 before t_on and 1
+    from t_full on (a step at t_on when t_full == t_on). Units: beta 1, beta_dot 1/s."""
+    if t >= t_full:
+        return 1.0, 0.0
+    if t < t_on:
+        return 0.0, 0.0
+    width = t_full - t_on
+    x = (t - t_on) / width
+    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x) / width
+
+
+def blend_null_references(first: NullReference, second: NullReference, beta: float,
+                          beta_dot: float) -> NullReference:
+    """(1 - beta) first + beta second, with the derivative of the blend (beta_dot (v2 - v1) included)."""
+    v_r = (1.0 - beta) * first.v_r + beta * second.v_r
+    vdot_r = (1.0 - beta) * first.vdot_r + beta * second.vdot_r + beta_dot * (second.v_r - first.v_r)
+    return NullReference(v_r, vdot_r)
 
 
 def sliding_vector(task_velocity: np.ndarray, null_velocity: float, xdot_r: np.ndarray, v_r: float) -> np.ndarray:

@@ -23,17 +23,18 @@ import logging
 import math
 
 import numpy as np
-import scipy.linalg
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
-from drake_afc.adaptive_law import (AdaptiveStateLayout, UpdateLaw, control_force, fuzzy_estimates,
-                                    model_feedforward, null_reference_n0, null_reference_n1, null_reference_n2,
-                                    robust_term, sliding_vector, task_reference)
+from drake_afc.adaptive_law import (AdaptiveStateLayout, UpdateLaw, activation_ramp, blend_null_references,
+                                    control_force, fuzzy_estimates, model_feedforward, null_reference_n0,
+                                    null_reference_n1, null_reference_n2, robust_term, sliding_vector,
+                                    task_reference)
 from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, null_dual,
-                                     permute_drake_jacobian, singular_null_vector, task_inertia, unit_null_basis)
+                                     permute_drake_jacobian, singular_null_vector, spd_inverse, task_inertia,
+                                     unit_null_basis)
 from drake_afc.fuzzy import (GaussianRuleBase, initial_weights, time_basis_rule_base,
                              trajectory_tube_rule_base)
 from drake_afc.plant_builder import TOOL_FRAME
@@ -47,6 +48,7 @@ __all__ = [
     "plan_joint_motion",
     "make_premise",
     "initial_adaptive_state",
+    "nominal_prior_models",
     "ControlLaw",
     "LawEvaluation",
     "FuzzyAdaptiveController",
@@ -109,8 +111,7 @@ class NullSpaceRates:
             Z_bar = null_dual(Z, M)[0]
         J_bar = None
         if with_jbar:
-            cho = scipy.linalg.cho_factor(M, check_finite=False)
-            M_inv_JT = scipy.linalg.cho_solve(cho, J.T, check_finite=False)
+            M_inv_JT = spd_inverse(M) @ J.T  # direct LAPACK: scipy's cho_* wrappers cost more than the solve
             damping = damping_for_manipulability(w, self._singular_threshold, self._max_damping)
             J_bar = M_inv_JT @ task_inertia(J, M_inv_JT, damping)
         return Z, Z_bar, J_bar
@@ -191,15 +192,21 @@ class TrajectoryTubePremise:
         return (phi_q, phi_x, phi_x, phi_q, phi_q)
 
 
-def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain: float = 20.0, step: float = 1e-3,
-                      posture_gain=5.0) -> tuple[np.ndarray, np.ndarray]:
+def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, step: float = 1e-3,
+                      posture_gain=5.0, null_reference: str = "N1", joint2_gain: float = 0.0,
+                      joint2_activation=(0.0, 0.0), joint2_min_abs_z: float = 0.1,
+                      joint2_reference: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Kinematic pre-pass of §5.3: closed-loop IK along ``plan`` from q(0) with the nominal model,
 
         qdot = Jbar (xdot_d + K_ik e_ik) + Z^T v_r,   e_ik = -[p - p_d; e_o],   v_r = Zbar (-lambda_q (q - q0))
 
-    (explicit Euler, ``step``), sampled at ``sample_times`` (increasing, from 0). Returns (q, qdot) at the
-    samples, shapes (R, 7). ``projector.compute`` supplies the kinematics; ``plan.evaluate(t)`` the desired
-    state.
+    (explicit Euler, ``step``), sampled at ``sample_times`` (increasing, from 0). ``gain`` K_ik (1/s) is a
+    scalar or 6 values per task row (the sliding slope: the ideal closed-loop motion). Returns (q, qdot) at
+    the samples, shapes (R, 7). ``projector.compute`` supplies the kinematics; ``plan.evaluate(t)`` the desired
+    state. With ``null_reference = "N2"`` the null velocity follows the controller's N2 reference (blended in
+    over ``joint2_activation``): v_r = -(Jbar[2] xdot + lambda_2 (q_2 - q_2,ref)) / Z_2, i.e. qdot_2 -> 0, so
+    that the rules sit on the motion the controller will produce (q_2,ref = ``joint2_reference``, default
+    q_2(0)).
     """
     times = np.asarray(sample_times, dtype=float)
     if times.ndim != 1 or len(times) < 1 or times[0] < 0 or np.any(np.diff(times) < 0):
@@ -207,14 +214,28 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain: float
     q = np.array(q0, dtype=float)
     zero = np.zeros(7)
     q_samples, qdot_samples = [], []
+    gain = np.broadcast_to(np.asarray(gain, dtype=float), (6,))
+    gain_p, gain_o = gain[:3], gain[3:]
+    posture_gain = np.asarray(posture_gain, dtype=float)
+    q2_ref = float(q[_JOINT2]) if joint2_reference is None else float(joint2_reference)
 
     def velocity(t, q):
         d = projector.compute(q, zero)
         desired = plan.evaluate(t)
         e_o, _, R_e = orientation_error(d.rotation, desired.rotation)
-        xdot = np.concatenate([desired.linear_velocity - gain * (d.position - desired.position),
-                               R_e @ desired.angular_velocity - gain * e_o])
+        xdot = np.concatenate([desired.linear_velocity - gain_p * (d.position - desired.position),
+                               R_e @ desired.angular_velocity - gain_o * e_o])
         v_r = float(d.Z_bar @ (-posture_gain * (q - q0)))
+        if null_reference == "N2":
+            beta, _ = activation_ramp(t, *joint2_activation)
+            if beta > 0.0:
+                z2 = float(d.Z[_JOINT2])
+                if abs(z2) < joint2_min_abs_z:
+                    z2 = joint2_min_abs_z if z2 >= 0.0 else -joint2_min_abs_z
+                v_hold = -(float(d.J_bar[_JOINT2] @ xdot) + joint2_gain * (q[_JOINT2] - q2_ref)) / z2
+                v_r = (1.0 - beta) * v_r + beta * v_hold
+        elif null_reference == "N0":
+            v_r = 0.0
         return d.J_bar @ xdot + d.Z * v_r
 
     t = 0.0
@@ -231,8 +252,32 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain: float
     return np.array(q_samples), np.array(qdot_samples)
 
 
+def _pre_pass_options(config, joint2_reference: float | None = None) -> dict:
+    """plan_joint_motion's options from a controller config's IK and null-reference fields (the Oracle config
+    has no IK fields: K_ik = Lambda, 1 ms)."""
+    ik_gain = getattr(config, "ik_gain", None)
+    gain = np.asarray(config.sliding_slope, dtype=float) if ik_gain is None else ik_gain
+    return dict(gain=gain, step=getattr(config, "ik_step", 1e-3),
+                posture_gain=np.asarray(config.null_posture_gain, dtype=float),
+                null_reference=config.null_reference, joint2_gain=config.null_joint2_gain,
+                joint2_activation=tuple(config.null_joint2_activation),
+                joint2_min_abs_z=config.null_joint2_min_abs_z, joint2_reference=joint2_reference)
+
+
+def joint2_hold_position(config, projector, plan, q0: np.ndarray) -> float:
+    """The joint-2 position (rad) the N2 reference holds: q_2(0) for ``null_joint2_reference = "initial"``;
+    for "ideal_at_activation" q_2 at the end of the activation window of the ideal closed-loop motion under
+    N1 (the pre-pass with K_ik = Lambda), i.e. where correcting the initial error leaves joint 2."""
+    if config.null_joint2_reference == "initial":
+        return float(q0[_JOINT2])
+    options = _pre_pass_options(config)
+    options["null_reference"] = "N1"
+    q_s, _ = plan_joint_motion(projector, plan, q0, [float(config.null_joint2_activation[1])], **options)
+    return float(q_s[0][_JOINT2])
+
+
 def make_premise(config: AdaptiveFuzzy, projector=None, plan=None, q0=None, contact_time: float | None = None,
-                 horizon: float | None = None):
+                 horizon: float | None = None, joint2_reference: float | None = None):
     """The premise of ``config``: the time basis over ``config.time_basis_horizon`` (or ``horizon``), or the
     trajectory tube from a pre-pass over ``plan`` on [0, contact_time] (R samples)."""
     if config.premise == "time":
@@ -244,21 +289,51 @@ def make_premise(config: AdaptiveFuzzy, projector=None, plan=None, q0=None, cont
         if projector is None or plan is None or q0 is None or contact_time is None:
             raise ValueError("the trajectory-tube premise needs the projector, the plan, q(0) and the contact time")
         times = np.linspace(0.0, contact_time, config.num_rules)
-        q_s, qdot_s = plan_joint_motion(projector, plan, q0, times, config.ik_gain, config.ik_step,
-                                        np.asarray(config.null_posture_gain, dtype=float))
+        q_s, qdot_s = plan_joint_motion(projector, plan, q0, times, **_pre_pass_options(config, joint2_reference))
         return TrajectoryTubePremise(q_s, qdot_s, config.premise_min_width_position,
                                      config.premise_min_width_velocity, config.premise_width_scale)
     raise ValueError(f"controller.premise must be 'trajectory_tube' or 'time', got {config.premise!r}")
 
 
-def initial_adaptive_state(config: AdaptiveFuzzy, layout: AdaptiveStateLayout | None = None) -> np.ndarray:
-    """Theta(0) (config.weight_init, seeded, per-row scale of each estimator's rows) and delta_hat(0)."""
+def initial_adaptive_state(config: AdaptiveFuzzy, layout: AdaptiveStateLayout | None = None,
+                           nominal_models=None) -> np.ndarray:
+    """Theta(0) (config.weight_init, seeded, per-row scale of each estimator's rows) and delta_hat(0).
+
+    ``weight_init = "nominal_prior"`` needs ``nominal_models``: R CombinedModels (A_t, B_tx, B_tv, G_x, G_v),
+    model l evaluated at rule l's centre (:func:`nominal_prior_models`); rule l's consequents are set to it.
+    """
     layout = layout or AdaptiveStateLayout(config.num_rules)
+    delta0 = np.full(7, float(config.robust_initial_gain))
+    if config.weight_init == "nominal_prior":
+        if nominal_models is None or len(nominal_models) != layout.num_rules:
+            raise ValueError(f"weight_init 'nominal_prior' needs {layout.num_rules} nominal models, one per rule "
+                             "(nominal_prior_models(premise, projector, plan, q0, config)); build the controller "
+                             "with add_fuzzy_adaptive_controller or pass its initial_state")
+        thetas = []
+        for spec, shape in zip(layout.specs, layout.theta_shapes):
+            thetas.append(np.stack([np.asarray(getattr(m, spec.name), dtype=float).reshape(shape[:2])
+                                    for m in nominal_models], axis=2))
+        return layout.pack(thetas, delta0)
     rng = np.random.default_rng(config.weight_init_seed)
     scale = np.asarray(config.weight_init_row_scale, dtype=float)
     thetas = [initial_weights(shape, config.weight_init, scale[list(spec.rows)], rng)
               for spec, shape in zip(layout.specs, layout.theta_shapes)]
-    return layout.pack(thetas, np.full(7, float(config.robust_initial_gain)))
+    return layout.pack(thetas, delta0)
+
+
+def nominal_prior_models(premise, projector, plan=None, q0=None, config: AdaptiveFuzzy | None = None,
+                         joint2_reference: float | None = None):
+    """The nominal model (:func:`drake_afc.task_space_dynamics.combined_model`) at each rule's centre: the tube
+    premise's samples (q_l, qdot_l), or for the time premise the planned joint motion at the rule times
+    (the same kinematic pre-pass, from ``q0`` along ``plan``)."""
+    from drake_afc.task_space_dynamics import combined_model
+
+    if premise.kind == "trajectory_tube":
+        q_s, qdot_s = premise.q_samples, premise.qdot_samples
+    else:
+        q_s, qdot_s = plan_joint_motion(projector, plan, q0, premise.rule_base.centres[:, 0],
+                                        **_pre_pass_options(config, joint2_reference))
+    return [combined_model(projector, q, qdot) for q, qdot in zip(q_s, qdot_s)]
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -279,22 +354,27 @@ class LawEvaluation:
 class ControlLaw:
     """Sliding slope, damping and null reference of the law (the part shared by both controllers)."""
 
-    def __init__(self, config, q_ref: np.ndarray, null_rates: NullSpaceRates | None):
+    def __init__(self, config, q_ref: np.ndarray, null_rates: NullSpaceRates | None,
+                 joint2_reference: float | None = None):
         self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
         self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [float(config.null_damping)]])
         self.null_reference = config.null_reference
         self.posture_gain = np.asarray(config.null_posture_gain, dtype=float)
         self.joint2_gain = float(config.null_joint2_gain)
         self.joint2_min_abs_z = float(config.null_joint2_min_abs_z)
+        self.joint2_activation = tuple(float(v) for v in config.null_joint2_activation)
         self.compensate_contact_wrench = bool(config.compensate_contact_wrench)
         self.q_ref = np.array(q_ref, dtype=float)
+        # the joint-2 position N2 holds (rad); default q_ref[2] (joint2_hold_position computes the others)
+        self.joint2_reference = float(self.q_ref[_JOINT2] if joint2_reference is None else joint2_reference)
         self.null_rates = null_rates
         if self.null_reference in ("N1", "N2") and null_rates is None:
             raise ValueError(f"null reference {self.null_reference} needs a NullSpaceRates")
         self._n1_static = self.null_reference == "N1" and not np.any(self.posture_gain)
 
-    def references(self, d, desired: DesiredTaskState):
-        """(task reference, null reference, nu_r, nudot_r, s) at the Decomposition ``d``."""
+    def references(self, d, desired: DesiredTaskState, t: float = math.inf):
+        """(task reference, null reference, nu_r, nudot_r, s) at the Decomposition ``d`` and time ``t`` (s; it
+        only matters inside the N2 activation window)."""
         task = task_reference(d.position, d.rotation, d.task_velocity, desired, self.sliding_slope)
         kind = self.null_reference
         if kind == "N0" or self._n1_static:
@@ -303,11 +383,24 @@ class ControlLaw:
             _, Z_bar_dot, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
             null = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
         else:
-            Z_dot, _, J_bar_dot = self.null_rates.rates(d.q, d.qdot, with_jbar=True, at_q=(d.Z, d.Z_bar, d.J_bar))
+            beta, beta_dot = activation_ramp(t, *self.joint2_activation)
+            if beta == 0.0:  # before the window: N1 only
+                _, Z_bar_dot, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
+                return self._stack(task, null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref,
+                                                           self.posture_gain), d)
+            Z_dot, Z_bar_dot, J_bar_dot = self.null_rates.rates(d.q, d.qdot, with_jbar=True,
+                                                                at_q=(d.Z, d.Z_bar, d.J_bar))
             j = _JOINT2
             null = null_reference_n2(d.J_bar[j], J_bar_dot[j], float(d.Z[j]), float(Z_dot[j]), task.xdot_r,
-                                     task.xddot_r, float(d.q[j]), float(d.qdot[j]), float(self.q_ref[j]),
+                                     task.xddot_r, float(d.q[j]), float(d.qdot[j]), self.joint2_reference,
                                      self.joint2_gain, self.joint2_min_abs_z)
+            if beta < 1.0:
+                posture = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
+                null = blend_null_references(posture, null, beta, beta_dot)
+        return self._stack(task, null, d)
+
+    @staticmethod
+    def _stack(task, null, d):
         nu_r = np.empty(7)
         nu_r[:6] = task.xdot_r
         nu_r[6] = null.v_r
@@ -367,12 +460,12 @@ class FuzzyAdaptiveController(LeafSystem):
     """
 
     def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
-                 initial_state: np.ndarray | None = None):
+                 initial_state: np.ndarray | None = None, joint2_reference: float | None = None):
         super().__init__()
         config.validate()
         self._config = config
         self._premise = premise
-        self._law = ControlLaw(config, q_ref, null_rates)
+        self._law = ControlLaw(config, q_ref, null_rates, joint2_reference)
         self._layout = AdaptiveStateLayout(config.num_rules)
         x0 = initial_adaptive_state(config, self._layout) if initial_state is None else np.array(
             initial_state, dtype=float)
@@ -430,7 +523,7 @@ class FuzzyAdaptiveController(LeafSystem):
     def _calc_law(self, context, value):
         d = self._kinematics.Eval(context)
         desired = DesiredTaskState.unpack(self._desired.Eval(context))
-        task, null, nu_r, nudot_r, s = self._law.references(d, desired)
+        task, null, nu_r, nudot_r, s = self._law.references(d, desired, context.get_time())
         x = context.get_continuous_state_vector().CopyToVector()
         thetas, delta_hat = self._layout.thetas(x), x[self._layout.robust_slice]
         phis = self._premise.strengths(context.get_time(), d.q, d.qdot)
@@ -455,6 +548,9 @@ class FuzzyAdaptiveController(LeafSystem):
         if self._config.adapt:
             ev = self._cache.Eval(context)
             self._update.rates(ev.state, ev.phis, ev.s, ev.nudot_r, ev.nu_r, rates)
+            ramp, _ = activation_ramp(context.get_time(), *self._config.adaptation_ramp)
+            if ramp < 1.0:
+                rates *= ramp
         derivatives.get_mutable_vector().SetFromVector(rates)
 
 
@@ -479,7 +575,7 @@ class OracleController(LeafSystem):
     """
 
     def __init__(self, config: Oracle, projector, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
-                 model=None):
+                 model=None, joint2_reference: float | None = None):
         super().__init__()
         config.validate()
         if model is None:
@@ -487,7 +583,7 @@ class OracleController(LeafSystem):
         self._config = config
         self._projector = projector
         self._model = model
-        self._law = ControlLaw(config, q_ref, null_rates)
+        self._law = ControlLaw(config, q_ref, null_rates, joint2_reference)
         _declare_law_ports(self)
 
     @property
@@ -504,7 +600,7 @@ class OracleController(LeafSystem):
     def _calc_law(self, context, value):
         d = self._kinematics.Eval(context)
         desired = DesiredTaskState.unpack(self._desired.Eval(context))
-        task, null, nu_r, nudot_r, s = self._law.references(d, desired)
+        task, null, nu_r, nudot_r, s = self._law.references(d, desired, context.get_time())
         m = self._model(self._projector, d.q, d.qdot, d)
         u = control_force(model_feedforward(m.A_t, m.B_tx, m.B_tv, m.G_x, m.G_v, nu_r, nudot_r), s,
                           self._law.damping,
@@ -538,14 +634,24 @@ def add_fuzzy_adaptive_controller(builder, scenario, handles, desired_port, wren
     """
     config = scenario.controller
     null_rates = null_space_rates_for(scenario, handles.projector)
+    joint2_reference = None
+    if config.null_reference == "N2":
+        joint2_reference = joint2_hold_position(config, handles.projector, handles.plan, handles.q0)
     if isinstance(config, AdaptiveFuzzy):
         premise = make_premise(config, handles.projector, handles.plan, handles.q0,
-                               scenario.trajectory.contact_time, scenario.simulation_duration)
-        controller = FuzzyAdaptiveController(config, premise, null_rates, handles.q0)
+                               scenario.trajectory.contact_time, scenario.simulation_duration, joint2_reference)
+        initial_state = None
+        if config.weight_init == "nominal_prior":
+            models = nominal_prior_models(premise, handles.projector, handles.plan, handles.q0, config,
+                                          joint2_reference)
+            initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
+        controller = FuzzyAdaptiveController(config, premise, null_rates, handles.q0, initial_state,
+                                             joint2_reference)
         _log.debug("adaptive fuzzy controller: %s premise, R = %d, %d continuous states, adapt = %s",
                    premise.kind, config.num_rules, controller.layout.size, config.adapt)
     elif isinstance(config, Oracle):
-        controller = OracleController(config, handles.projector, null_rates, handles.q0)
+        controller = OracleController(config, handles.projector, null_rates, handles.q0,
+                                      joint2_reference=joint2_reference)
     else:
         raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
     builder.AddNamedSystem("controller", controller)

@@ -262,6 +262,9 @@ class Scenario:
 
     name: str = "unnamed"
     simulation_duration: float = 6.0  # s
+    # Wall-clock budget of one run (s): a run still going after this long stops with an error naming the
+    # simulated time it reached (a sweep records it as a failed case and goes on). None: no limit.
+    max_wall_time: typing.Optional[float] = None
     robot: RobotConfig = field(default_factory=RobotConfig)
     surface: SurfaceConfig = field(default_factory=SurfaceConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
@@ -276,6 +279,9 @@ class Scenario:
     def validate(self) -> "Scenario":
         _require(math.isfinite(self.simulation_duration) and self.simulation_duration > 0,
                  "simulation_duration", f"must be > 0 s, got {self.simulation_duration}")
+        _require(self.max_wall_time is None or (isinstance(self.max_wall_time, (int, float))
+                                                 and math.isfinite(self.max_wall_time) and self.max_wall_time > 0),
+                 "max_wall_time", f"must be > 0 s or null, got {self.max_wall_time}")
         self.robot.validate()
         self.surface.validate()
         self.trajectory.validate()

@@ -41,18 +41,25 @@ class Result:
     files: dict = field(default_factory=dict)
 
 
-class _Progress:
-    """Prints simulated time and real-time factor about once a second (wall) on stderr."""
+class _Monitor:
+    """Simulator monitor: prints simulated time and real-time factor about once a second (wall) on
+    ``stream`` (None: silent) and stops the run once ``max_wall_time`` seconds of wall time have passed."""
 
-    def __init__(self, duration: float, stream=sys.stderr):
+    def __init__(self, system, duration: float, stream=sys.stderr, max_wall_time: float | None = None):
+        self._system = system
         self._duration = duration
         self._stream = stream
+        self._max_wall_time = max_wall_time
         self._start = time.perf_counter()
         self._last = self._start
 
     def __call__(self, context):
         now = time.perf_counter()
-        if now - self._last >= 1.0:
+        if self._max_wall_time is not None and now - self._start > self._max_wall_time:
+            return EventStatus.Failed(self._system, f"wall-time budget max_wall_time = {self._max_wall_time} s "
+                                                    f"exceeded at t = {context.get_time():.4f} s of "
+                                                    f"{self._duration} s")
+        if self._stream is not None and now - self._last >= 1.0:
             self._last = now
             t = context.get_time()
             self._stream.write(f"\r  t = {t:6.3f} / {self._duration:.3f} s   real-time factor {t / (now - self._start):.2f}")
@@ -60,7 +67,8 @@ class _Progress:
         return EventStatus.Succeeded()
 
     def close(self):
-        self._stream.write("\n")
+        if self._stream is not None:
+            self._stream.write("\n")
 
 
 def _collect_timeseries(handles: DiagramHandles, root_context) -> dict:
@@ -86,8 +94,10 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     diagram, handles = build_diagram(scenario, meshcat=meshcat)
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
-    progress = None if quiet else _Progress(scenario.simulation_duration)
-    if progress is not None:
+    progress = None
+    if not quiet or scenario.max_wall_time is not None:
+        progress = _Monitor(diagram, scenario.simulation_duration, None if quiet else sys.stderr,
+                            scenario.max_wall_time)
         simulator.set_monitor(progress)
     if meshcat is not None:
         # Record at the Meshcat level so the contact-force arrows are recorded with the bodies.

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_afc.adaptive_law import (AdaptiveStateLayout, UpdateLaw, control_force, fuzzy_estimates,
+from drake_afc.adaptive_law import (AdaptiveStateLayout, NullReference, UpdateLaw, activation_ramp,
+                                    blend_null_references, control_force, fuzzy_estimates,
                                     model_feedforward, null_reference_n0, null_reference_n1, null_reference_n2,
                                     robust_gain_rate, robust_term, row_gains, sliding_vector, task_reference,
                                     weight_rates)
@@ -157,6 +158,35 @@ def test_null_reference_n2_holds_joint_two_and_is_differentiated_exactly(rng):
     tiny = null_reference_n2(J_bar[1], J_bar_dot[1], -1e-9, 1.0, xdot_r, xddot_r, q2, 0.0, q20, gain, 0.1)
     numerator = J_bar[1] @ xdot_r + gain * (q2 - q20)
     np.testing.assert_allclose(tiny.v_r, numerator / 0.1, rtol=1e-12)
+
+
+def test_activation_ramp_is_a_c1_smoothstep():
+    assert activation_ramp(0.1, 0.2, 0.6) == (0.0, 0.0)
+    assert activation_ramp(0.6, 0.2, 0.6) == (1.0, 0.0) and activation_ramp(5.0, 0.2, 0.6) == (1.0, 0.0)
+    assert activation_ramp(0.4, 0.2, 0.6) == pytest.approx((0.5, 1.5 / 0.4))
+    assert activation_ramp(0.3, 0.3, 0.3) == (1.0, 0.0)  # empty window: a step at t_on
+    ts = np.linspace(0.2, 0.6, 4001)
+    beta = np.array([activation_ramp(t, 0.2, 0.6)[0] for t in ts])
+    beta_dot = np.array([activation_ramp(t, 0.2, 0.6)[1] for t in ts])
+    assert np.all(np.diff(beta) >= 0)  # monotone: the adaptation-gain ramp keeps Theorem 1's argument
+    np.testing.assert_allclose(np.gradient(beta, ts)[1:-1], beta_dot[1:-1], atol=1e-5)
+    assert beta_dot[0] == pytest.approx(0.0) and beta_dot[-1] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_blended_null_reference_rate_is_the_time_derivative():
+    """(1 - beta) v1 + beta v2 with v1, v2, beta smooth functions of t: vdot_r of the blend equals its FD."""
+    v1, v2 = (lambda t: np.sin(3 * t)), (lambda t: 2 + t**2)
+    dv1, dv2 = (lambda t: 3 * np.cos(3 * t)), (lambda t: 2 * t)
+
+    def blended(t):
+        beta, beta_dot = activation_ramp(t, 0.2, 0.6)
+        return blend_null_references(NullReference(v1(t), dv1(t)), NullReference(v2(t), dv2(t)), beta, beta_dot)
+
+    for t in (0.1, 0.25, 0.4, 0.55, 0.8):
+        h = 1e-6
+        fd = (blended(t + h).v_r - blended(t - h).v_r) / (2 * h)
+        assert blended(t).vdot_r == pytest.approx(fd, rel=1e-6, abs=1e-8)
+    assert blended(0.1) == NullReference(v1(0.1), dv1(0.1)) and blended(0.7) == NullReference(v2(0.7), dv2(0.7))
 
 
 def test_sliding_vector():

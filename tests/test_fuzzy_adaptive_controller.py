@@ -23,6 +23,7 @@ from drake_afc.diagram import build_diagram, nominal_plan_for
 from drake_afc.fuzzy import ESTIMATOR_SPECS
 from drake_afc.fuzzy_adaptive_controller import (FuzzyAdaptiveController, NullSpaceRates, OracleController,
                                                  TimePremise, TrajectoryTubePremise, initial_adaptive_state,
+                                                 joint2_hold_position, nominal_prior_models,
                                                  make_premise, plan_joint_motion)
 from drake_afc.metrics import tracking_errors
 from drake_afc.plant_builder import TOOL_FRAME, add_simulation_plant, build_nominal_plant
@@ -84,8 +85,18 @@ def _direct_strengths(rule_base, u):
     return prod / prod.sum()
 
 
-def _hand_law(projector, d, desired, wrench, config, q_ref):
-    """References, s and the model-free part of the law (equations.md §6.1) written out independently."""
+def _smoothstep(t, t_on, t_full):
+    if t >= t_full:
+        return 1.0, 0.0
+    if t < t_on:
+        return 0.0, 0.0
+    x = (t - t_on) / (t_full - t_on)
+    return 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / (t_full - t_on)
+
+
+def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_reference=None):
+    """References, s and the model-free part of the law (equations.md §6.1) written out independently.
+    The null reference: N1, N2 or (inside config.null_joint2_activation) their smoothstep blend."""
     lam = np.asarray(config.sliding_slope)
     e_p = d.position - desired.position
     e_o, eta = _quaternion_error(d.rotation, desired.rotation)
@@ -97,13 +108,28 @@ def _hand_law(projector, d, desired, wrench, config, q_ref):
     xdot_r = np.concatenate([desired.linear_velocity - lam[:3] * e_p, w_d - lam[3:] * e_o])
     xddot_r = np.concatenate([desired.linear_acceleration - lam[:3] * (pdot - desired.linear_velocity),
                               np.cross(w, w_d) + R_e @ desired.angular_acceleration - lam[3:] * edot_o])
-    # N1 with Zbar_dot by a central difference of the projector's full decomposition along qdot.
+    # Rates of Zbar, Z, Jbar by a central difference of the projector's full decomposition along qdot.
     h = 1e-6 / np.linalg.norm(d.qdot)
-    Z_bar_dot = (projector.compute(d.q + h * d.qdot, d.qdot).Z_bar
-                 - projector.compute(d.q - h * d.qdot, d.qdot).Z_bar) / (2 * h)
+    plus, minus = projector.compute(d.q + h * d.qdot, d.qdot), projector.compute(d.q - h * d.qdot, d.qdot)
+    Z_bar_dot = (plus.Z_bar - minus.Z_bar) / (2 * h)
+    Z_dot = (plus.Z - minus.Z) / (2 * h)
+    J_bar_dot = (plus.J_bar - minus.J_bar) / (2 * h)
     gain = np.asarray(config.null_posture_gain)
-    v_r = d.Z_bar @ (-gain * (d.q - q_ref))
-    vdot_r = Z_bar_dot @ (-gain * (d.q - q_ref)) + d.Z_bar @ (-gain * d.qdot)
+    v1 = d.Z_bar @ (-gain * (d.q - q_ref))
+    vdot1 = Z_bar_dot @ (-gain * (d.q - q_ref)) + d.Z_bar @ (-gain * d.qdot)
+    if config.null_reference == "N1":
+        v_r, vdot_r = v1, vdot1
+    else:
+        q2_ref = q_ref[1] if joint2_reference is None else joint2_reference
+        lam2, z2, z2dot = config.null_joint2_gain, d.Z[1], Z_dot[1]
+        if abs(z2) < config.null_joint2_min_abs_z:
+            z2, z2dot = np.copysign(config.null_joint2_min_abs_z, z2), 0.0
+        num = d.J_bar[1] @ xdot_r + lam2 * (d.q[1] - q2_ref)
+        numdot = J_bar_dot[1] @ xdot_r + d.J_bar[1] @ xddot_r + lam2 * d.qdot[1]
+        v2, vdot2 = -num / z2, -numdot / z2 + num * z2dot / z2**2
+        beta, beta_dot = _smoothstep(t, *config.null_joint2_activation)
+        v_r = (1 - beta) * v1 + beta * v2
+        vdot_r = (1 - beta) * vdot1 + beta * vdot2 + beta_dot * (v2 - v1)
     nu_r = np.concatenate([xdot_r, [v_r]])
     nudot_r = np.concatenate([xddot_r, [vdot_r]])
     s = np.concatenate([d.task_velocity, [d.null_velocity]]) - nu_r
@@ -133,7 +159,7 @@ def _null_rates(projector, scheme="forward"):
 # Construction, state and ports
 # ---------------------------------------------------------------------------------------------------------
 def test_ports_and_state_size(projector, rng):
-    config = AdaptiveFuzzy()
+    config = AdaptiveFuzzy(weight_init="zero")
     controller = FuzzyAdaptiveController(config, _tube_premise(rng), _null_rates(projector), Q0)
     assert [controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())] == [
         "kinematics", "desired_task_state", "contact_wrench"]
@@ -165,6 +191,33 @@ def test_initial_weights_modes():
         assert np.all(theta.max(axis=(1, 2)) > 0.5 * bound[:, 0, 0])
 
 
+def test_nominal_prior_sets_every_rule_to_the_nominal_model_at_its_centre(projector, plan):
+    config = AdaptiveFuzzy()
+    assert config.weight_init == "nominal_prior"  # the working set
+    hold = joint2_hold_position(config, projector, plan, Q0)
+    premise = make_premise(config, projector, plan, Q0, 3.0, joint2_reference=hold)
+    models = nominal_prior_models(premise, projector, plan, Q0, config, hold)
+    layout = AdaptiveStateLayout(9)
+    thetas, delta = layout.unpack(initial_adaptive_state(config, layout, models))
+    assert np.all(delta == 0)
+    for l in (0, 4, 8):
+        exact = combined_model(projector, premise.q_samples[l], premise.qdot_samples[l])
+        for spec, theta in zip(ESTIMATOR_SPECS, thetas):
+            np.testing.assert_array_equal(theta[:, :, l], np.asarray(getattr(exact, spec.name)).reshape(theta.shape[:2]))
+    # at q(0), at rest, the estimates are the nominal model there up to the rules' interpolation
+    phis = premise.strengths(0.0, Q0, np.zeros(7))
+    exact0 = combined_model(projector, Q0, np.zeros(7))
+    G = np.concatenate([(thetas[3] @ phis[3])[:, 0], (thetas[4] @ phis[4])[:, 0]])
+    np.testing.assert_allclose(G, np.concatenate([exact0.G_x, exact0.G_v]), rtol=0.05, atol=0.5)
+    time_config = dataclasses.replace(config, premise="time", null_reference="N1")
+    time_premise = make_premise(time_config, horizon=6.0)
+    assert len(nominal_prior_models(time_premise, projector, plan, Q0, time_config)) == 9
+    with pytest.raises(ValueError, match="nominal models"):
+        initial_adaptive_state(config, layout)
+    with pytest.raises(ValueError, match="nominal models"):
+        FuzzyAdaptiveController(config, premise, _null_rates(projector), Q0)
+
+
 def test_null_space_rates_match_the_projector(projector, rng):
     q, qdot = _state(rng)
     d = projector.compute(q, qdot)
@@ -189,14 +242,23 @@ def test_null_space_rates_match_the_projector(projector, rng):
 def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
     config = AdaptiveFuzzy()
     times = np.linspace(0.0, 3.0, 9)
-    q_s, qdot_s = plan_joint_motion(projector, plan, Q0, times, config.ik_gain, config.ik_step)
+    q_n1, _ = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.ik_step)
+    hold = joint2_hold_position(config, projector, plan, Q0)
+    q_s, qdot_s = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.ik_step,
+                                    config.null_posture_gain, "N2", config.null_joint2_gain,
+                                    config.null_joint2_activation, config.null_joint2_min_abs_z, hold)
     np.testing.assert_array_equal(q_s[0], Q0)
-    for t, q in zip(times[2:], q_s[2:]):  # after the IK has absorbed the initial error
-        d = projector.compute(q, np.zeros(7))
-        desired = plan.evaluate(t)
-        assert np.linalg.norm(d.position - desired.position) < 1e-3
-        assert np.linalg.norm(_quaternion_error(d.rotation, desired.rotation)[0]) < 2e-3
-    premise = make_premise(config, projector, plan, Q0, 3.0)
+    for samples in (q_n1, q_s):
+        for t, q in zip(times[4:], samples[4:]):  # after the ideal motion has absorbed the initial error
+            d = projector.compute(q, np.zeros(7))
+            desired = plan.evaluate(t)
+            assert np.linalg.norm(d.position - desired.position) < 1e-3
+            assert np.linalg.norm(_quaternion_error(d.rotation, desired.rotation)[0]) < 2e-3
+    # N1 moves joint 2 while correcting the initial error; N2 (the working set) then holds it near there
+    assert abs(hold - Q0[1]) > 0.05
+    assert np.all(np.abs(qdot_s[times >= 1.0, 1]) < 0.01) and abs(q_s[-1, 1] - hold) < 0.02
+    assert np.max(np.abs(q_n1[4:, 1] - q_n1[4, 1])) > 0.02  # N1 does not hold it
+    premise = make_premise(config, projector, plan, Q0, 3.0, joint2_reference=hold)
     assert isinstance(premise, TrajectoryTubePremise)
     np.testing.assert_allclose(premise.q_samples, q_s)
     spread = (q_s.max(0) - q_s.min(0)) / 8
@@ -211,15 +273,22 @@ def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
 # ---------------------------------------------------------------------------------------------------------
 # Output and EvalTimeDerivatives against hand-computed values
 # ---------------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("premise_kind", ["trajectory_tube", "time"])
-def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan, rng, premise_kind):
+@pytest.mark.parametrize("premise_kind, null_reference, t", [
+    ("trajectory_tube", "N1", 0.8), ("time", "N1", 0.8),
+    # working set: N1 -> N2 over [0.2, 0.6] s, adaptation ramped in over [0.2, 1.0] s
+    ("trajectory_tube", "N2", 0.1), ("trajectory_tube", "N2", 0.4), ("trajectory_tube", "N2", 0.8),
+    ("time", "N2", 1.5)])
+def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan, rng, premise_kind,
+                                                                null_reference, t):
     config = AdaptiveFuzzy(premise=premise_kind, sigma_modification=0.05, robust_gain_rate=0.7,
-                           dead_zone=0.05, boundary_layer=0.03, robust_leakage=0.2)
+                           dead_zone=0.05, boundary_layer=0.03, robust_leakage=0.2, null_reference=null_reference,
+                           weight_init="zero")
     premise = _tube_premise(rng, 2.0) if premise_kind == "trajectory_tube" else TimePremise(3.0, 9, 2.0)
-    controller = FuzzyAdaptiveController(config, premise, _null_rates(projector), Q0)
+    joint2_reference = Q0[1] + 0.05
+    controller = FuzzyAdaptiveController(config, premise, _null_rates(projector), Q0,
+                                         joint2_reference=joint2_reference)
     q, qdot = _state(rng)
     d = projector.compute(q, qdot)
-    t = 0.8
     desired = _desired(plan, t, rng)
     wrench = rng.normal(size=6)
     context = _fixed_context(controller, d, desired, wrench)
@@ -229,7 +298,7 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
     x[layout.robust_slice] = rng.uniform(0.0, 2.0, 7)
     context.SetContinuousState(x)
 
-    nu_r, nudot_r, s, K = _hand_law(projector, d, desired, wrench, config, Q0)
+    nu_r, nudot_r, s, K = _hand_law(projector, d, desired, wrench, config, Q0, t, joint2_reference)
     if premise_kind == "time":
         phi = _direct_strengths(premise.rule_base, t)
         phis = [phi] * 5
@@ -242,7 +311,8 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
     u = A @ nudot_r + Btx @ nu_r[:6] + Btv[:, 0] * nu_r[6] + np.concatenate([Gx[:, 0], Gv[0]]) - K * s
     u[:6] -= wrench
     u -= delta * np.tanh(s / config.boundary_layer)
-    np.testing.assert_allclose(controller.GetOutputPort("task_force").Eval(context), u, rtol=1e-6, atol=1e-8)
+    # (the controller's Zbar_dot, Jbar_dot are forward differences, ~1e-6 relative; the hand ones central)
+    np.testing.assert_allclose(controller.GetOutputPort("task_force").Eval(context), u, rtol=1e-5, atol=1e-8)
     np.testing.assert_allclose(controller.GetOutputPort("sliding_vector").Eval(context), s, rtol=1e-9, atol=1e-12)
 
     rho = np.asarray(config.adaptation_row_scale)
@@ -257,6 +327,7 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
     delta_rate = config.robust_gain_rate * rho * np.abs(s) * (np.abs(s) > config.dead_zone) \
         - config.robust_leakage * delta
     expected[layout.robust_slice] = delta_rate
+    expected *= _smoothstep(t, *config.adaptation_ramp)[0]
     derivatives = controller.EvalTimeDerivatives(context).CopyToVector()
     # The controller's Zbar_dot is a forward difference (~1e-6 relative), the hand one a central difference.
     np.testing.assert_allclose(derivatives, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
@@ -272,7 +343,7 @@ def test_output_and_derivatives_share_one_evaluation(projector, plan, rng):
         return original(*args)
 
     premise.strengths = counting
-    controller = FuzzyAdaptiveController(AdaptiveFuzzy(), premise, _null_rates(projector), Q0)
+    controller = FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero"), premise, _null_rates(projector), Q0)
     q, qdot = _state(rng)
     context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
     controller.GetOutputPort("task_force").Eval(context)
@@ -286,7 +357,7 @@ def test_output_and_derivatives_share_one_evaluation(projector, plan, rng):
 
 
 def test_frozen_adaptation_has_zero_derivatives(projector, plan, rng):
-    controller = FuzzyAdaptiveController(AdaptiveFuzzy(adapt=False), _tube_premise(rng), _null_rates(projector), Q0)
+    controller = FuzzyAdaptiveController(AdaptiveFuzzy(adapt=False, weight_init="zero"), _tube_premise(rng), _null_rates(projector), Q0)
     q, qdot = _state(rng)
     context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
     context.SetContinuousState(rng.normal(size=952))
@@ -303,9 +374,10 @@ def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, nul
     desired = _desired(plan, 1.2, rng)
     wrench = rng.normal(size=6)
     context = _fixed_context(controller, d, desired, wrench)
+    context.SetTime(1.2)  # after the N2 activation window of the working set
     m = combined_model(projector, q, qdot)
     law = controller.law
-    task, null, nu_r, nudot_r, s = law.references(d, desired)
+    task, null, nu_r, nudot_r, s = law.references(d, desired, 1.2)
     if null_reference == "N1":
         hand_nu_r, hand_nudot_r, hand_s, _ = _hand_law(projector, d, desired, wrench, config, Q0)
         np.testing.assert_allclose(nu_r, hand_nu_r, rtol=1e-9)
@@ -333,6 +405,12 @@ def test_config_validation_names_the_field():
         Oracle(null_reference="N3").validate()
     with pytest.raises(ValueError, match=r"controller\.boundary_layer"):
         AdaptiveFuzzy(boundary_layer=0.0).validate()
+    for field_name, bad in [("adaptation_ramp", [0.5, 0.2]), ("adaptation_ramp", [-1.0, 0.0]),
+                            ("null_joint2_activation", [0.6]), ("null_joint2_activation", [0.3, float("nan")])]:
+        with pytest.raises(ValueError, match=rf"controller\.{field_name}"):
+            AdaptiveFuzzy(**{field_name: bad}).validate()
+    with pytest.raises(ValueError, match=r"controller\.null_joint2_reference"):
+        Oracle(null_joint2_reference="final").validate()
     scenario = load_scenario(FREE_SPACE, ["controller.gain_G_x=12", "controller.premise=time"])
     assert scenario.controller.gain_G_x == 12 and scenario.controller.premise == "time"
     assert load_scenario(PAPER_LITERAL).controller == paper_literal_adaptive_fuzzy()
@@ -396,9 +474,9 @@ def _lyapunov(handles, ts):
     """V = 1/2 s^T A_t s and -s^T K s at every logged sample (nominal model, the controller's own s)."""
     law, projector = handles.controller.law, handles.projector
     V, P = [], []
-    for x, desired in zip(ts["state"], ts["desired_task_state"]):
+    for t, x, desired in zip(ts["state/t"], ts["state"], ts["desired_task_state"]):
         d = projector.compute(x[:7], x[7:14])
-        s = law.references(d, DesiredTaskState.unpack(desired))[4]
+        s = law.references(d, DesiredTaskState.unpack(desired), t)[4]
         V.append(0.5 * (s[:6] @ d.Lambda_x @ s[:6] + d.Lambda_v * s[6] ** 2))
         P.append(-s @ (law.damping * s))
     return np.array(V), np.array(P)
@@ -475,7 +553,7 @@ def test_d2_oracle_full_scenario(rotational_damping):
                  f"controller.task_damping=[80,80,80,{kr},{kr},{kr}]", "controller.null_damping=25"]
     _, handles, ts, _ = _run(FIG3, overrides)
     t, e_p, e_o = _errors(ts)
-    V, _ = _lyapunov(handles, {k: ts[k][[0, -1]] for k in ("state", "desired_task_state")})
+    V, _ = _lyapunov(handles, {k: ts[k][[0, -1]] for k in ("state", "state/t", "desired_task_state")})
     print(f"k_d,rot = {kr}: V(0) = {V[0]}, V(6) = {V[1]}, e_p(6) = {e_p[-1]} m, e_o(6) = {e_o[-1]} rad")
     if kr == 0.5:
         assert V[1] < 1e-2 * V[0]
@@ -492,7 +570,7 @@ def _zoh_oracle_run(null_scaling, null_damping, duration=0.3):
     Returns (max |s_v| overall, max |s_v| over the last 0.1 s) of the null row."""
     scenario = load_scenario(FREE_SPACE, [f"projector.null_scaling={null_scaling}"])
     config = Oracle(sliding_slope=[25.0, 25.0, 45.0, 30.0, 140.0, 40.0],
-                    task_damping=[80.0, 80.0, 80.0, 0.05, 0.05, 0.05], null_damping=null_damping)
+                    task_damping=[80.0, 80.0, 80.0, 0.05, 0.05, 0.05], null_damping=null_damping, null_reference="N1")
     builder = DiagramBuilder()
     projector = builder.AddSystem(TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, null_scaling))
     plan = nominal_plan_for(scenario, projector, Q0)
@@ -589,7 +667,8 @@ def test_evaluation_cost_is_reported(projector, plan, rng):
     rewriting the state), default working set with the trajectory tube. Reported, loosely bounded."""
     import time
 
-    controller = FuzzyAdaptiveController(AdaptiveFuzzy(), _tube_premise(rng, 3.0), _null_rates(projector), Q0)
+    controller = FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero"), _tube_premise(rng, 3.0),
+                                         _null_rates(projector), Q0)
     q, qdot = _state(rng)
     context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
     x = rng.normal(size=952)

@@ -35,15 +35,11 @@ def test_f2_f3_f4_contact_force_and_stiffness(paper_metrics):
     assert m["max_torque_ratio"] <= 1.0  # D4: torques within the effort limits
 
 
-@pytest.mark.xfail(strict=True, reason="working set: the N1 posture reference lets joint 2 move during the descent "
-                                       "(max 0.39 rad/s after 1 s, measured); see the issue-6 note")
 def test_f5_joint_two_held_after_one_second(paper_metrics):
     m, _ = paper_metrics
     assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.02
 
 
-@pytest.mark.xfail(strict=True, reason="working set: zero initial weights leave gravity uncompensated for the first "
-                                       "~50 ms and joint 4 peaks at ~6x its velocity limit (measured); see the issue-6 note")
 def test_f6_joint_velocities_within_limits(paper_metrics):
     m, _ = paper_metrics
     assert m["max_joint_velocity_ratio"] <= 1.0

@@ -90,3 +90,14 @@ def test_wrong_type_and_malformed_yaml(tmp_path):
 
 def test_defaults_are_valid():
     Scenario().validate()
+
+
+def test_wall_time_budget_stops_a_run_with_an_error_naming_the_budget():
+    from drake_afc.simulation import simulate
+
+    with pytest.raises(ScenarioError, match="max_wall_time"):
+        load_scenario(PAPER, ["max_wall_time=-1"]).validate()
+    scenario = load_scenario(PAPER, ["controller=!ReferenceImpedance {}", "output.record_replay=false",
+                                     "max_wall_time=0.3"])
+    with pytest.raises(RuntimeError, match=r"wall-time budget max_wall_time = 0.3 s exceeded at t = "):
+        simulate(scenario)

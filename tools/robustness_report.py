@@ -24,6 +24,9 @@ METRICS = [
     ("position_error_rms_last_second_before_contact_m", "RMS position error, last second before contact (mm)", "{:.3f}"),
     ("stiffness_estimate_final_n_per_m", "final K_e estimate (N/m)", "{:.0f}"),
     ("max_torque_ratio", "peak commanded torque / effort limit", "{:.2f}"),
+    ("max_joint_velocity_ratio", "peak joint velocity / velocity limit", "{:.2f}"),
+    ("joint2_velocity_max_after_1s_rad_per_s", "max |joint-2 velocity| after 1 s (rad/s), the null-space task", "{:.3f}"),
+    ("wall_time_s", "wall time of the 6 s run (s)", "{:.0f}"),
 ]
 SCALE = {"position_error_rms_last_second_before_contact_m": 1e3}
 
