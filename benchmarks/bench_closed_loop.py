@@ -6,8 +6,11 @@ construction); it has no Python system and no logger. Every variant runs `--repe
 the medians are reported, with the ratio of each variant's wall time to the reference's.
 
     .venv/bin/python benchmarks/bench_closed_loop.py [--duration 6] [--repeats 3] [--variants reference,adaptive]
+    .venv/bin/python benchmarks/bench_closed_loop.py --scaling [--rules 9,25,49,81] [--horizons 3,6,12]
 
-Writes benchmarks/results/closed_loop.json and .md.
+Writes benchmarks/results/closed_loop.json and .md; with ``--scaling``, closed_loop_scaling.json and .md: the
+adaptive paper_fig3 diagram for every rule count R and horizon (one run each, the C++ reference of the same
+horizon next to it).
 """
 
 from __future__ import annotations
@@ -71,13 +74,52 @@ def timed_run(diagram, scenario) -> dict:
             "step_shrinkages": integrator.get_num_step_shrinkages_from_error_control()}
 
 
+def scaling(rules: list[int], horizons: list[float], out: Path) -> dict:
+    """Wall time of the adaptive paper_fig3 loop for each R and horizon, against the C++ reference."""
+    rows = []
+    for horizon in horizons:
+        common = ["output.record_replay=false", f"simulation_duration={horizon}"]
+        cpp_scenario = load_scenario(PAPER, common)
+        reference = timed_run(cpp_reference(cpp_scenario), cpp_scenario)
+        for r in rules:
+            scenario = load_scenario(PAPER, common + [f"controller.num_rules={r}"])
+            diagram, handles = build_diagram(scenario)
+            run = timed_run(diagram, scenario)
+            rows.append({"rules": r, "horizon_s": horizon, "continuous_states": handles.controller.num_continuous_states(),
+                         "cpp_reference_wall_time_s": reference["wall_time_s"],
+                         "ratio_to_cpp_reference": run["wall_time_s"] / reference["wall_time_s"],
+                         "us_per_derivative_evaluation": 1e6 * run["wall_time_s"] / run["derivative_evaluations"],
+                         **run})
+            print(f"R = {r:3d}, T = {horizon:4.1f} s: {run['wall_time_s']:7.1f} s wall "
+                  f"({rows[-1]['ratio_to_cpp_reference']:.0f}x the C++ reference), {run['steps']} steps")
+    out.mkdir(parents=True, exist_ok=True)
+    report = {"machine": platform.processor() or platform.machine(), "runs": rows}
+    (out / "closed_loop_scaling.json").write_text(json.dumps(report, indent=2) + "\n")
+    lines = ["# Closed-loop scaling: adaptive paper_fig3 by rule count R and horizon (one run each)", "",
+             "| R | states | horizon (s) | wall (s) | real-time factor | ratio to C++ reference | steps | "
+             "derivative evals | µs / eval |", "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for row in rows:
+        lines.append(f"| {row['rules']} | {row['continuous_states']} | {row['horizon_s']:g} | {row['wall_time_s']:.1f} | "
+                     f"{row['realtime_factor']:.3f} | {row['ratio_to_cpp_reference']:.0f} | {row['steps']} | "
+                     f"{row['derivative_evaluations']} | {row['us_per_derivative_evaluation']:.0f} |")
+    (out / "closed_loop_scaling.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return report
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=6.0)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--scaling", action="store_true", help="the R x horizon scaling study instead")
+    parser.add_argument("--rules", default="9,25,49,81")
+    parser.add_argument("--horizons", default="3,6,12")
     args = parser.parse_args(argv)
+    if args.scaling:
+        scaling([int(r) for r in args.rules.split(",")], [float(h) for h in args.horizons.split(",")], args.out)
+        return
     names = [v for v in args.variants.split(",") if v]
     common = ["output.record_replay=false", f"simulation_duration={args.duration}"]
     scenarios = {name: load_scenario(PAPER, common + VARIANTS[name]) for name in names}

@@ -39,6 +39,7 @@ def sample_states(handles, count: int, rng) -> list[np.ndarray]:
 def controller_step_times(controller, handles, calls: int, rng) -> np.ndarray:
     """Per-call wall times (us) of task_force + derivatives with fixed inputs and a perturbed state."""
     context = controller.CreateDefaultContext()
+    context.SetTime(1.5)  # after the working set's N2 activation and adaptation ramp: the steady-state law
     states = sample_states(handles, 50, rng)
     kinematics = [handles.projector.compute(x[:7], x[7:]) for x in states]
     desired = [handles.plan.evaluate(t).pack() for t in np.linspace(0.0, 3.0, 50)]
