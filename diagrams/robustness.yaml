@@ -1,11 +1,14 @@
-# Robustness study (issue 8): five controllers x thirteen conditions on the paper scenario with the force loop.
+# Robustness study (issue 8): five controllers x fourteen conditions on the paper scenario with the force loop.
 #   drake-afc sweep diagrams/robustness.yaml --out results/robustness --workers 2
 #   .venv/bin/python tools/robustness_report.py results/robustness --out docs/robustness.md
 base: paper_fig3.yaml
 overrides:
   - "output.record_replay=false"
   - "force_loop.enabled=true"
-  - "max_wall_time=900"  # a case that crawls (stiff or diverging) is recorded as failed instead of stalling the study
+  - "max_wall_time=600"  # a case that crawls (stiff or diverging) is recorded as failed instead of stalling the study
+  # eta = 1800 m^-2 is tuned for K_e = 300 (eta Delta*^2 = 0.5); for K_e = 100 it is above Theorem 2's bound
+  # (4.5 > 2) and the estimate diverges: stop such a case with the bound error instead of integrating the divergence
+  - "force_loop.bound_policy=strict"
 matrix:
   controller:
     adaptive_fuzzy: ["controller=!AdaptiveFuzzy {}"]
@@ -21,6 +24,8 @@ matrix:
     link_mass_x0.7: ["robot.link_mass_scale=[0.7, 0.7, 0.7, 0.7, 0.7, 0.7, 0.7]"]
     link_mass_x1.3: ["robot.link_mass_scale=[1.3, 1.3, 1.3, 1.3, 1.3, 1.3, 1.3]"]
     Ke_100: ["surface.stiffness=100"]
+    # the same surface with the normalised step eta(k) = 0.5 / Delta(k)^2, inside the bound for any K_e
+    Ke_100_normalized_step: ["surface.stiffness=100", "force_loop.normalized_step=0.5"]
     Ke_1000: ["surface.stiffness=1000"]
     Ke_3000: ["surface.stiffness=3000"]
     Ke_10000: ["surface.stiffness=10000"]

@@ -39,6 +39,51 @@ def _value(row, key):
     return value if math.isfinite(value) else None
 
 
+# Lower is better for these (absolute values); the comparison section ranks the subject against the rest.
+COMPARED = [("position_error_rms_last_second_before_contact_m", "RMS e_p before contact", "{:.3f} mm"),
+            ("force_settling_time_s", "force settling", "{:.2f} s"),
+            ("force_error_final_n", "final force error", "{:.3f} N"),
+            ("max_joint_velocity_ratio", "peak joint velocity / limit", "{:.2f}")]
+
+
+def comparison(table, controllers, conditions, subject="adaptive_fuzzy") -> list[str]:
+    """Per condition: the subject's value of each COMPARED metric, the best other controller's, and a win/loss
+    mark (win: the subject is best or within 5 % of the best; a failed or missing case counts as a loss)."""
+    if subject not in controllers:
+        return []
+    others = [c for c in controllers if c != subject]
+    lines = [f"## Where `{subject}` wins and loses", "",
+             f"Each cell: `{subject}`'s value / the best of {', '.join(f'`{c}`' for c in others)} (which one); "
+             "✔ = best or within 5 % of the best, ✘ = worse, — = not available.", "",
+             "| condition | " + " | ".join(title for _, title, _ in COMPARED) + " |",
+             "|---|" + "---|" * len(COMPARED)]
+    tally = {"win": 0, "loss": 0}
+    for condition in conditions:
+        cells = []
+        for key, _, fmt in COMPARED:
+            mine = _value(table.get((subject, condition), {}), key)
+            rivals = [(abs(v), c) for c in others
+                      if (v := _value(table.get((c, condition), {}), key)) is not None]
+            best = min(rivals) if rivals else None
+            if mine is None and best is None:
+                cells.append("—")
+                continue
+            if mine is None:
+                cells.append(f"— / {fmt.format(best[0])} ({best[1]}) ✘")
+                tally["loss"] += 1
+                continue
+            if best is None:
+                cells.append(f"{fmt.format(abs(mine))} / — ✔")
+                tally["win"] += 1
+                continue
+            win = abs(mine) <= 1.05 * best[0] + 1e-12
+            tally["win" if win else "loss"] += 1
+            cells.append(f"{fmt.format(abs(mine))} / {fmt.format(best[0])} ({best[1]}) {'✔' if win else '✘'}")
+        lines.append(f"| {condition} | " + " | ".join(cells) + " |")
+    lines += ["", f"Tally: {tally['win']} ✔, {tally['loss']} ✘.", ""]
+    return lines
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("results", type=Path, help="the sweep's --out directory")
@@ -62,6 +107,7 @@ def main(argv=None):
     failed = [r for r in rows if r["status"] != "ok"]
     if failed:
         lines += ["Failed cases:", ""] + [f"- `{r['case']}`: {r['error']}" for r in failed] + [""]
+    lines += comparison(table, controllers, conditions)
     for key, title, fmt in METRICS:
         lines += [f"## {title}", "", "| condition | " + " | ".join(controllers) + " |",
                   "|---|" + "---:|" * len(controllers)]

@@ -1,0 +1,68 @@
+"""The report generators in tools/: robustness comparison (docs/robustness.md) on a small synthetic sweep."""
+
+import csv
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+TOOLS = Path(__file__).resolve().parents[1] / "tools"
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def report():
+    return _load("robustness_report")
+
+
+def _row(controller, condition, status="ok", **metrics):
+    return {"case": f"{controller}__{condition}", "controller": controller, "condition": condition,
+            "status": status, "error": "" if status == "ok" else "RuntimeError: boom", **metrics}
+
+
+def test_comparison_marks_wins_losses_and_failures(report):
+    rows = [
+        _row("adaptive_fuzzy", "nominal", position_error_rms_last_second_before_contact_m="1e-5",
+             force_settling_time_s="0.30", force_error_final_n="-0.001", max_joint_velocity_ratio="0.9"),
+        _row("oracle", "nominal", position_error_rms_last_second_before_contact_m="2e-5",
+             force_settling_time_s="0.20", force_error_final_n="0.002", max_joint_velocity_ratio="0.95"),
+        _row("adaptive_fuzzy", "payload", status="failed"),
+        _row("oracle", "payload", position_error_rms_last_second_before_contact_m="3e-3",
+             force_settling_time_s="0.5", force_error_final_n="0.1", max_joint_velocity_ratio="1.0"),
+    ]
+    table = {(r["controller"], r["condition"]): r for r in rows}
+    lines = report.comparison(table, ["adaptive_fuzzy", "oracle"], ["nominal", "payload"])
+    nominal = next(line for line in lines if line.startswith("| nominal"))
+    cells = [c.strip() for c in nominal.strip("|").split("|")][1:]
+    assert cells[0].startswith("0.010 mm / 0.020 mm (oracle) ✔")  # RMS e_p: adaptive best
+    assert cells[1].endswith("✘")  # settling: oracle faster by more than 5 %
+    assert cells[2].endswith("✔") and cells[3].endswith("✔")
+    payload = next(line for line in lines if line.startswith("| payload"))
+    assert payload.count("✘") == 4  # a failed case loses everywhere
+    assert "Tally: 3 ✔, 5 ✘." in lines
+
+
+def test_report_main_writes_tables_and_plots(report, tmp_path):
+    rows = [_row(c, k, position_error_rms_last_second_before_contact_m="1e-4", force_settling_time_s="0.3",
+                 force_error_final_n="0.01", max_joint_velocity_ratio="0.5", max_torque_ratio="0.4",
+                 force_overshoot_n="0.0", stiffness_estimate_final_n_per_m="300",
+                 joint2_velocity_max_after_1s_rad_per_s="0.01", wall_time_s="40")
+            for c in ("adaptive_fuzzy", "oracle") for k in ("nominal", "Ke_1000")]
+    rows.append(_row("oracle", "Ke_100", status="failed"))
+    (tmp_path / "sweep").mkdir()
+    with (tmp_path / "sweep" / "results.csv").open("w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=sorted({k for r in rows for k in r}))
+        writer.writeheader()
+        writer.writerows(rows)
+    out = tmp_path / "docs" / "robustness.md"
+    out.parent.mkdir()
+    report.main([str(tmp_path / "sweep"), "--out", str(out)])
+    text = out.read_text()
+    assert "Where `adaptive_fuzzy` wins and loses" in text and "`oracle__Ke_100`: RuntimeError: boom" in text
+    assert (out.parent / "robustness" / "max_torque_ratio.png").is_file()
