@@ -39,6 +39,8 @@ PAPER = Path(__file__).resolve().parents[1] / "diagrams" / "paper_fig3.yaml"
 VARIANTS = {
     # name: overrides on diagrams/paper_fig3.yaml
     "paper_fig3": [],
+    # the same diagram with a looser error tolerance: fewer steps (the metrics barely move, see the note)
+    "paper_fig3_accuracy_1e-4": ["simulator.accuracy=1e-4"],
     "reference_impedance": ["controller=!ReferenceImpedance {force_mode: track}"],
     "joint_idc_in_project_diagram": ["controller=!JointInverseDynamics {}"],
 }

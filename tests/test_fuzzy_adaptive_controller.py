@@ -550,7 +550,8 @@ def test_d2_oracle_full_scenario(rotational_damping):
     converging at 6 s (measured 0.28 rad, V only /4); with the literal 1e-4 it does not converge at all (D3)."""
     kr = rotational_damping
     overrides = ["controller=!Oracle {}", "controller.sliding_slope=[25,25,45,30,140,40]",
-                 f"controller.task_damping=[80,80,80,{kr},{kr},{kr}]", "controller.null_damping=25"]
+                 f"controller.task_damping=[80,80,80,{kr},{kr},{kr}]", "controller.null_damping=25",
+                 "controller.null_reference=N1"]  # the note's D2 setting (measured numbers above)
     _, handles, ts, _ = _run(FIG3, overrides)
     t, e_p, e_o = _errors(ts)
     V, _ = _lyapunov(handles, {k: ts[k][[0, -1]] for k in ("state", "state/t", "desired_task_state")})
@@ -640,11 +641,14 @@ def test_d5_null_space_references():
     |Z_2| >= 0.1 along the path) |qdot_2| < 0.01 rad/s after the transient (t >= 2 s: until s_x has decayed,
     qdot_2 + lambda_2 (q_2 - q_2(0)) = Jbar[2] s_x + Z_2 s_v is not small near the singularity).
 
-    N2 with the adaptive controller is not used: at t = 0 it asks for v_r = -Jbar[2] xdot_r / Z_2 = -9.2
-    (the initial error's xdot_r), and the resulting nudot_r drives the A_t laws to ~1e4 N within 6 ms."""
+    N2 from t = 0 with the adaptive controller is unusable: at t = 0 it asks for v_r = -Jbar[2] xdot_r / Z_2 = -9.2
+    (the initial error's xdot_r), and the resulting nudot_r drives the A_t laws to ~1e4 N within 6 ms; the working
+    set therefore blends N2 in over [0.2, 0.6] s (tests/test_paper_scenario.py checks F5 with it)."""
     results = {}
-    for name, overrides in [("N1 adaptive", []),
-                            ("N2 oracle", ["controller=!Oracle {}", "controller.null_reference=N2"])]:
+    n2_from_start = ["controller.null_reference=N2", "controller.null_joint2_activation=[0, 0]",
+                     "controller.null_joint2_reference=initial"]
+    for name, overrides in [("N1 adaptive", ["controller.null_reference=N1"]),
+                            ("N2 oracle", ["controller=!Oracle {}"] + n2_from_start)]:
         _, handles, ts, _ = _run(FREE_SPACE, overrides)
         t = ts["state/t"]
         q2, qdot2 = ts["state"][:, 1], ts["state"][:, 8]
