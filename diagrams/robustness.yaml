@@ -29,7 +29,8 @@ matrix:
     Ke_1000: ["surface.stiffness=1000"]
     Ke_3000: ["surface.stiffness=3000"]
     Ke_10000: ["surface.stiffness=10000"]
-    noise_0.1N: ["force_sensor.noise_std=0.1"]
-    noise_0.5N: ["force_sensor.noise_std=0.5"]
+    # contact detection f_on above 5 sigma of the noise (the scenario check requires it)
+    noise_0.1N: ["force_sensor.noise_std=0.1", "force_loop.contact_threshold=0.55"]
+    noise_0.5N: ["force_sensor.noise_std=0.5", "force_loop.contact_threshold=2.55"]
     Ke_step_300_to_1000: ["surface.stiffness_step_time=4.5", "surface.stiffness_after_step=1000"]
     tilted_15deg: ["surface.normal=[0, 0.25881904510252074, -0.9659258262890683]"]

@@ -296,6 +296,15 @@ class Scenario:
             raise ScenarioError(str(error)) from None
         self.projector.validate()
         self.output.validate()
+        if self.force_loop.enabled:
+            # Contact is detected by f > f_on: a threshold inside the sensor's noise (or below its bias) "detects"
+            # contact in free space, switching the force loop on at t = 0. 5 sigma: ~3e-7 false triggers/sample.
+            sensor = self.force_sensor
+            floor = float(np.linalg.norm(sensor.bias[:3])) + 5.0 * sensor.noise_std
+            _require(sensor.noise_std == 0.0 and not any(sensor.bias[:3]) or self.force_loop.contact_threshold > floor,
+                     "force_loop.contact_threshold",
+                     f"must exceed |force_sensor.bias force| + 5 force_sensor.noise_std = {floor:.4g} N (else noise or "
+                     f"bias trigger the contact detection in free space), got {self.force_loop.contact_threshold}")
         _require(self.plant.time_step == 0.0, "plant.time_step",
                  f"must be 0 (a continuous plant; the controllers' states are continuous), got {self.plant.time_step}")
         _require(self.plant.contact_model == "point", "plant.contact_model",

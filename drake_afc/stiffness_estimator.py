@@ -136,9 +136,11 @@ class StiffnessEstimator(LeafSystem):
         if not f > cfg.contact_threshold:
             return  # E5: no update without contact; the state is left unchanged.
 
+        delta = penetration(p, self._p_e, self._n)
+        if not delta > 0.0:
+            return  # the tool is not below the surface plane: the measured force is noise or bias, not contact
         K_hat = float(context.get_discrete_state(self._k_index).GetAtIndex(0))
         num_updates, num_violations = context.get_discrete_state(self._status_index).value()
-        delta = penetration(p, self._p_e, self._n)
         if cfg.normalized_step is not None and not abs(delta) >= cfg.min_penetration:
             return  # the normalised step divides by Delta^2
         eta = update_parameter(cfg, delta)

@@ -289,6 +289,17 @@ def test_e5_no_update_while_force_at_or_below_threshold(f):
     assert K == 500.0 and bound == math.inf and list(status) == [0.0, 0.0]
 
 
+@pytest.mark.parametrize("delta", [0.0, -0.0928])
+def test_no_update_while_the_tool_is_not_below_the_surface(delta):
+    """A force above f_on with the tool at or above the plane (sensor noise or bias in free space) is not
+    contact: no update, no Theorem-2 check (measured before the fix: K_hat clamped to 10 N/m at t = 0 with
+    0.1 N noise, and the strict policy stopped the run at t = 0)."""
+    system, context = make_estimator(0.3, delta, bound_policy="strict")
+    Simulator(system, context).AdvanceTo(0.2)
+    K, bound, status = estimator_outputs(system, context)
+    assert K == 500.0 and bound == math.inf and list(status) == [0.0, 0.0]
+
+
 def test_e5_update_starts_just_above_threshold():
     system, context = make_estimator(0.0500001, 0.01)
     Simulator(system, context).AdvanceTo(0.095)

@@ -101,3 +101,12 @@ def test_wall_time_budget_stops_a_run_with_an_error_naming_the_budget():
                                      "max_wall_time=0.3"])
     with pytest.raises(RuntimeError, match=r"wall-time budget max_wall_time = 0.3 s exceeded at t = "):
         simulate(scenario)
+
+
+def test_contact_threshold_must_clear_sensor_noise_and_bias():
+    with pytest.raises(ScenarioError, match=r"force_loop\.contact_threshold must exceed .* = 0\.5 N"):
+        load_scenario(PAPER, ["force_sensor.noise_std=0.1"]).validate()
+    with pytest.raises(ScenarioError, match=r"force_loop\.contact_threshold"):
+        load_scenario(PAPER, ["force_sensor.bias=[0, 0, 0.2, 0, 0, 0]"]).validate()
+    load_scenario(PAPER, ["force_sensor.noise_std=0.1", "force_loop.contact_threshold=0.55"]).validate()
+    load_scenario(PAPER, ["force_sensor.noise_std=0.1", "force_loop.enabled=false"]).validate()
