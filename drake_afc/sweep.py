@@ -264,18 +264,24 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, workers: int = 2, scheduler: st
             client.close()
             if cluster is not None:
                 cluster.close()
-    rows = []
-    for case in sweep.cases:
-        outcome = outcomes[case.name]
-        row = {"case": case.name, "status": outcome["status"], "error": outcome["error"]}
-        row.update({key: value for key, value in case.fields})
-        row.update(_flatten(outcome["metrics"]))
-        rows.append(row)
+    rows = [result_row(case, outcomes[case.name]) for case in sweep.cases]
     write_results_csv(rows, out_dir / "results.csv")
     from drake_afc.plotting import write_sweep_figures
 
     write_sweep_figures(sweep, rows, out_dir)
     return rows
+
+
+def result_row(case, outcome: dict) -> dict:
+    """One results.csv row: case name, status, error, the swept fields, then the flattened metrics.
+
+    A swept field's label wins over a metric of the same name (the matrix axis "controller" vs the metric
+    "controller", the class name); that metric is kept as "<name>_metric"."""
+    fields = dict(case.fields)
+    row = {"case": case.name, "status": outcome["status"], "error": outcome["error"], **fields}
+    for key, value in _flatten(outcome["metrics"]).items():
+        row[f"{key}_metric" if key in fields else key] = value
+    return row
 
 
 def write_results_csv(rows: list[dict], path: Path) -> None:

@@ -95,3 +95,15 @@ matrix:
     case = sweep.cases[3]
     assert case.overrides == ("controller=!JointInverseDynamics {}", "robot.payload_mass=2")
     assert dict(case.fields) == {"controller": "idc", "condition": "payload_2kg"}
+
+
+def test_result_row_keeps_the_matrix_labels_over_metrics_of_the_same_name():
+    from types import SimpleNamespace
+
+    from drake_afc.sweep import result_row
+
+    case = SimpleNamespace(name="adaptive__nominal", fields=(("controller", "adaptive"), ("condition", "nominal")))
+    row = result_row(case, {"status": "ok", "error": "", "metrics": {"controller": "AdaptiveFuzzy",
+                                                                      "integrator": {"steps": 5}}})
+    assert row["controller"] == "adaptive" and row["controller_metric"] == "AdaptiveFuzzy"
+    assert row["condition"] == "nominal" and row["integrator.steps"] == 5

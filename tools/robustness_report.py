@@ -40,27 +40,30 @@ def _value(row, key):
 
 
 # Lower is better for these (absolute values); the comparison section ranks the subject against the rest.
-COMPARED = [("position_error_rms_last_second_before_contact_m", "RMS e_p before contact", "{:.3f} mm"),
-            ("force_settling_time_s", "force settling", "{:.2f} s"),
-            ("force_error_final_n", "final force error", "{:.3f} N"),
-            ("max_joint_velocity_ratio", "peak joint velocity / limit", "{:.2f}")]
+# (key, title, format, absolute tolerance: differences below it are ties, in the reported unit)
+COMPARED = [("position_error_rms_last_second_before_contact_m", "RMS e_p before contact", "{:.3f} mm", 1e-3),
+            ("force_settling_time_s", "force settling", "{:.2f} s", 0.01),
+            ("force_error_final_n", "final force error", "{:.3f} N", 0.005),
+            ("max_joint_velocity_ratio", "peak joint velocity / limit", "{:.2f}", 0.01)]
 
 
 def comparison(table, controllers, conditions, subject="adaptive_fuzzy") -> list[str]:
     """Per condition: the subject's value of each COMPARED metric, the best other controller's, and a win/loss
-    mark (win: the subject is best or within 5 % of the best; a failed or missing case counts as a loss)."""
+    mark (win: the subject is best or within 5 % plus the metric's tie tolerance of the best; a failed or
+    missing case counts as a loss)."""
     if subject not in controllers:
         return []
     others = [c for c in controllers if c != subject]
     lines = [f"## Where `{subject}` wins and loses", "",
              f"Each cell: `{subject}`'s value / the best of {', '.join(f'`{c}`' for c in others)} (which one); "
-             "✔ = best or within 5 % of the best, ✘ = worse, — = not available.", "",
-             "| condition | " + " | ".join(title for _, title, _ in COMPARED) + " |",
+             "✔ = best or within 5 % (plus a small absolute tie: 1 µm, 0.01 s, 5 mN, 0.01) of the best, ✘ = worse, "
+             "— = not available.", "",
+             "| condition | " + " | ".join(title for _, title, _, _ in COMPARED) + " |",
              "|---|" + "---|" * len(COMPARED)]
     tally = {"win": 0, "loss": 0}
     for condition in conditions:
         cells = []
-        for key, _, fmt in COMPARED:
+        for key, _, fmt, tolerance in COMPARED:
             mine = _value(table.get((subject, condition), {}), key)
             rivals = [(abs(v), c) for c in others
                       if (v := _value(table.get((c, condition), {}), key)) is not None]
@@ -76,7 +79,7 @@ def comparison(table, controllers, conditions, subject="adaptive_fuzzy") -> list
                 cells.append(f"{fmt.format(abs(mine))} / — ✔")
                 tally["win"] += 1
                 continue
-            win = abs(mine) <= 1.05 * best[0] + 1e-12
+            win = abs(mine) <= 1.05 * best[0] + tolerance
             tally["win" if win else "loss"] += 1
             cells.append(f"{fmt.format(abs(mine))} / {fmt.format(best[0])} ({best[1]}) {'✔' if win else '✘'}")
         lines.append(f"| {condition} | " + " | ".join(cells) + " |")
