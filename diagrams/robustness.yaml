@@ -1,4 +1,4 @@
-# Robustness study (issue 8): five controllers x fourteen conditions on the paper scenario with the force loop.
+# Robustness study (issue 8): five controllers x fifteen conditions on the paper scenario with the force loop.
 #   drake-afc sweep diagrams/robustness.yaml --out results/robustness --workers 2
 #   .venv/bin/python tools/robustness_report.py results/robustness --out docs/robustness.md
 base: paper_fig3.yaml
@@ -29,6 +29,8 @@ matrix:
     Ke_1000: ["surface.stiffness=1000"]
     Ke_3000: ["surface.stiffness=3000"]
     Ke_10000: ["surface.stiffness=10000"]
+    # stiff surfaces: the fixed eta gives eta Delta*^2 = 0.0045 (K_hat far too slow); the normalised step does not
+    Ke_10000_normalized_step: ["surface.stiffness=10000", "force_loop.normalized_step=0.5"]
     # contact detection f_on above 5 sigma of the noise (the scenario check requires it)
     noise_0.1N: ["force_sensor.noise_std=0.1", "force_loop.contact_threshold=0.55"]
     noise_0.5N: ["force_sensor.noise_std=0.5", "force_loop.contact_threshold=2.55"]
