@@ -218,6 +218,7 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     gain_p, gain_o = gain[:3], gain[3:]
     posture_gain = np.asarray(posture_gain, dtype=float)
     q2_ref = float(q[_JOINT2]) if joint2_reference is None else float(joint2_reference)
+    zero6 = np.zeros(6)
 
     def velocity(t, q):
         d = projector.compute(q, zero)
@@ -225,15 +226,15 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
         e_o, _, R_e = orientation_error(d.rotation, desired.rotation)
         xdot = np.concatenate([desired.linear_velocity - gain_p * (d.position - desired.position),
                                R_e @ desired.angular_velocity - gain_o * e_o])
+        # the controller's null references at s = 0 (only v_r is used: rates are passed as zero)
         v_r = float(d.Z_bar @ (-posture_gain * (q - q0)))
         if null_reference == "N2":
             beta, _ = activation_ramp(t, *joint2_activation)
             if beta > 0.0:
-                z2 = float(d.Z[_JOINT2])
-                if abs(z2) < joint2_min_abs_z:
-                    z2 = joint2_min_abs_z if z2 >= 0.0 else -joint2_min_abs_z
-                v_hold = -(float(d.J_bar[_JOINT2] @ xdot) + joint2_gain * (q[_JOINT2] - q2_ref)) / z2
-                v_r = (1.0 - beta) * v_r + beta * v_hold
+                j = _JOINT2
+                hold = null_reference_n2(d.J_bar[j], zero6, float(d.Z[j]), 0.0, xdot, zero6, float(q[j]), 0.0,
+                                         q2_ref, joint2_gain, joint2_min_abs_z)
+                v_r = (1.0 - beta) * v_r + beta * hold.v_r
         elif null_reference == "N0":
             v_r = 0.0
         return d.J_bar @ xdot + d.Z * v_r
