@@ -301,7 +301,8 @@ class Scenario:
             # contact in free space, switching the force loop on at t = 0. 5 sigma: ~3e-7 false triggers/sample.
             sensor = self.force_sensor
             floor = float(np.linalg.norm(sensor.bias[:3])) + 5.0 * sensor.noise_std
-            _require(sensor.noise_std == 0.0 and not any(sensor.bias[:3]) or self.force_loop.contact_threshold > floor,
+            ideal_sensor = sensor.noise_std == 0.0 and not any(sensor.bias[:3])
+            _require(ideal_sensor or self.force_loop.contact_threshold > floor,
                      "force_loop.contact_threshold",
                      f"must exceed |force_sensor.bias force| + 5 force_sensor.noise_std = {floor:.4g} N (else noise or "
                      f"bias trigger the contact detection in free space), got {self.force_loop.contact_threshold}")

@@ -94,11 +94,11 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     diagram, handles = build_diagram(scenario, meshcat=meshcat)
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
-    progress = None
+    monitor = None
     if not quiet or scenario.max_wall_time is not None:
-        progress = _Monitor(diagram, scenario.simulation_duration, None if quiet else sys.stderr,
-                            scenario.max_wall_time)
-        simulator.set_monitor(progress)
+        monitor = _Monitor(diagram, scenario.simulation_duration, None if quiet else sys.stderr,
+                           scenario.max_wall_time)
+        simulator.set_monitor(monitor)
     if meshcat is not None:
         # Record at the Meshcat level so the contact-force arrows are recorded with the bodies.
         meshcat.StartRecording(scenario.output.replay_frames_per_second, False)
@@ -115,8 +115,8 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
                                       surface.stiffness_after_step)
             simulator.AdvanceTo(scenario.simulation_duration)
         finally:
-            if progress is not None:
-                progress.close()
+            if monitor is not None:
+                monitor.close()
     wall_time = time.perf_counter() - wall_start
 
     root_context = simulator.get_context()

@@ -141,7 +141,7 @@ class StiffnessEstimator(LeafSystem):
             return  # the tool is not below the surface plane: the measured force is noise or bias, not contact
         K_hat = float(context.get_discrete_state(self._k_index).GetAtIndex(0))
         num_updates, num_violations = context.get_discrete_state(self._status_index).value()
-        if cfg.normalized_step is not None and not abs(delta) >= cfg.min_penetration:
+        if cfg.normalized_step is not None and not delta >= cfg.min_penetration:
             return  # the normalised step divides by Delta^2
         eta = update_parameter(cfg, delta)
         bound = stability_bound(delta)
