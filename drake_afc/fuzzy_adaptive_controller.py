@@ -378,17 +378,13 @@ class ControlLaw:
         only matters inside the N2 activation window)."""
         task = task_reference(d.position, d.rotation, d.task_velocity, desired, self.sliding_slope)
         kind = self.null_reference
+        beta, beta_dot = activation_ramp(t, *self.joint2_activation) if kind == "N2" else (0.0, 0.0)
         if kind == "N0" or self._n1_static:
             null = null_reference_n0()
-        elif kind == "N1":
+        elif beta == 0.0:  # N1, or N2 before its activation window
             _, Z_bar_dot, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
             null = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
         else:
-            beta, beta_dot = activation_ramp(t, *self.joint2_activation)
-            if beta == 0.0:  # before the window: N1 only
-                _, Z_bar_dot, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
-                return self._stack(task, null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref,
-                                                           self.posture_gain), d)
             Z_dot, Z_bar_dot, J_bar_dot = self.null_rates.rates(d.q, d.qdot, with_jbar=True,
                                                                 at_q=(d.Z, d.Z_bar, d.J_bar))
             j = _JOINT2
@@ -398,10 +394,6 @@ class ControlLaw:
             if beta < 1.0:
                 posture = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
                 null = blend_null_references(posture, null, beta, beta_dot)
-        return self._stack(task, null, d)
-
-    @staticmethod
-    def _stack(task, null, d):
         nu_r = np.empty(7)
         nu_r[:6] = task.xdot_r
         nu_r[6] = null.v_r
@@ -415,25 +407,64 @@ class ControlLaw:
 # ---------------------------------------------------------------------------------------------------------
 # LeafSystems
 # ---------------------------------------------------------------------------------------------------------
-def _declare_law_ports(system) -> None:
-    """The ports and the per-state "law" cache entry shared by the adaptive and the oracle controller.
+class _TaskNullLawSystem(LeafSystem):
+    """What the adaptive and the oracle controller share: the ports, the per-context "law" cache entry that
+    both outputs read (the law is evaluated once per context; it depends on all sources: inputs, time,
+    state), the references at the inputs, and the outputs. Subclasses set ``_law`` (a ControlLaw) and
+    implement ``_calc_law(context, value)``."""
 
-    ``system`` provides _calc_law, _calc_task_force and _calc_sliding_vector; the cache entry depends on all
-    sources (inputs, time, state), and both outputs read it, so the law is evaluated once per context."""
-    system._kinematics = system.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
-    system._desired = system.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
-    system._wrench = system.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
-    system._cache = system.DeclareCacheEntry(
-        "law", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=system._calc_law),
-        prerequisites_of_calc={system.all_sources_ticket()})
-    ticket = {system._cache.ticket()}
-    system.DeclareVectorOutputPort("task_force", BasicVector(7), system._calc_task_force,
-                                   prerequisites_of_calc=ticket)
-    system.DeclareVectorOutputPort("sliding_vector", BasicVector(7), system._calc_sliding_vector,
-                                   prerequisites_of_calc=ticket)
+    def __init__(self):
+        super().__init__()
+        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+        self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
+        self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+        self._cache = self.DeclareCacheEntry(
+            "law", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=self._calc_law),
+            prerequisites_of_calc={self.all_sources_ticket()})
+        ticket = {self._cache.ticket()}
+        self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force,
+                                     prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("sliding_vector", BasicVector(7), self._calc_sliding_vector,
+                                     prerequisites_of_calc=ticket)
+
+    @property
+    def law(self) -> ControlLaw:
+        return self._law
+
+    def get_input_port_kinematics(self):
+        return self._kinematics
+
+    def get_input_port_desired_task_state(self):
+        return self._desired
+
+    def get_input_port_contact_wrench(self):
+        return self._wrench
+
+    def evaluate_law(self, context) -> LawEvaluation:
+        """The cached evaluation at ``context`` (this system's context)."""
+        return self._cache.Eval(context)
+
+    def _references(self, context):
+        """(Decomposition, task reference, null reference, nu_r, nudot_r, s) at the inputs of ``context``."""
+        d = self._kinematics.Eval(context)
+        desired = DesiredTaskState.unpack(self._desired.Eval(context))
+        return (d, *self._law.references(d, desired, context.get_time()))
+
+    def _measured_wrench(self, context):
+        """The contact wrench for the -F_ext feed-forward of (P16), or None when it is off."""
+        return self._wrench.Eval(context) if self._law.compensate_contact_wrench else None
+
+    def _calc_task_force(self, context, output):
+        u = self._cache.Eval(context).task_force
+        if not np.all(np.isfinite(u)):
+            raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
+        output.SetFromVector(u)
+
+    def _calc_sliding_vector(self, context, output):
+        output.SetFromVector(self._cache.Eval(context).s)
 
 
-class FuzzyAdaptiveController(LeafSystem):
+class FuzzyAdaptiveController(_TaskNullLawSystem):
     """Theorem 1: fuzzy estimates of the task/null-space model, robust terms and their update laws.
 
     .. pydrake_system::
@@ -478,9 +509,7 @@ class FuzzyAdaptiveController(LeafSystem):
             config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
             config.robust_leakage)
         self._rates = np.zeros(self._layout.size)  # reused derivative buffer
-
         self.DeclareContinuousState(BasicVector(x0))
-        _declare_law_ports(self)
 
     # --- accessors ---------------------------------------------------------------------------------------
     @property
@@ -496,10 +525,6 @@ class FuzzyAdaptiveController(LeafSystem):
         return self._premise
 
     @property
-    def law(self) -> ControlLaw:
-        return self._law
-
-    @property
     def update_law(self) -> UpdateLaw:
         """The update laws (gains gamma_A rho_i, gamma rho_i, sigma, dead zone)."""
         return self._update
@@ -507,55 +532,33 @@ class FuzzyAdaptiveController(LeafSystem):
     def initial_state(self) -> np.ndarray:
         return self._x0.copy()
 
-    def get_input_port_kinematics(self):
-        return self._kinematics
-
-    def get_input_port_desired_task_state(self):
-        return self._desired
-
-    def get_input_port_contact_wrench(self):
-        return self._wrench
-
-    def evaluate_law(self, context) -> LawEvaluation:
-        """The cached evaluation at ``context`` (this system's context)."""
-        return self._cache.Eval(context)
-
     # --- calculations ------------------------------------------------------------------------------------
     def _calc_law(self, context, value):
-        d = self._kinematics.Eval(context)
-        desired = DesiredTaskState.unpack(self._desired.Eval(context))
-        task, null, nu_r, nudot_r, s = self._law.references(d, desired, context.get_time())
+        d, task, null, nu_r, nudot_r, s = self._references(context)
         x = context.get_continuous_state_vector().CopyToVector()
         thetas, delta_hat = self._layout.thetas(x), x[self._layout.robust_slice]
         phis = self._premise.strengths(context.get_time(), d.q, d.qdot)
         estimates = fuzzy_estimates(thetas, phis)
         cfg = self._config
         u = control_force(model_feedforward(*estimates, nu_r, nudot_r), s, self._law.damping,
-                          self._wrench.Eval(context) if self._law.compensate_contact_wrench else None,
+                          self._measured_wrench(context),
                           robust_term(delta_hat, s, cfg.boundary_layer, cfg.robust_shape))
         value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates))
 
-    def _calc_task_force(self, context, output):
-        u = self._cache.Eval(context).task_force
-        if not np.all(np.isfinite(u)):
-            raise RuntimeError(f"FuzzyAdaptiveController: non-finite task_force {u} at t={context.get_time()}")
-        output.SetFromVector(u)
-
-    def _calc_sliding_vector(self, context, output):
-        output.SetFromVector(self._cache.Eval(context).s)
-
     def DoCalcTimeDerivatives(self, context, derivatives):
         rates = self._rates
-        if self._config.adapt:
+        ramp = activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
+        if ramp > 0.0:
             ev = self._cache.Eval(context)
             self._update.rates(ev.state, ev.phis, ev.s, ev.nudot_r, ev.nu_r, rates)
-            ramp, _ = activation_ramp(context.get_time(), *self._config.adaptation_ramp)
             if ramp < 1.0:
                 rates *= ramp
+        else:
+            rates[:] = 0.0  # adaptation off, or not yet ramped in
         derivatives.get_mutable_vector().SetFromVector(rates)
 
 
-class OracleController(LeafSystem):
+class OracleController(_TaskNullLawSystem):
     """The Theorem-1 law with the exact nominal model in place of the fuzzy estimates (no adaptation, no
     robust term): a baseline and a test instrument.
 
@@ -585,37 +588,17 @@ class OracleController(LeafSystem):
         self._projector = projector
         self._model = model
         self._law = ControlLaw(config, q_ref, null_rates, joint2_reference)
-        _declare_law_ports(self)
 
     @property
     def config(self) -> Oracle:
         return self._config
 
-    @property
-    def law(self) -> ControlLaw:
-        return self._law
-
-    def evaluate_law(self, context) -> LawEvaluation:
-        return self._cache.Eval(context)
-
     def _calc_law(self, context, value):
-        d = self._kinematics.Eval(context)
-        desired = DesiredTaskState.unpack(self._desired.Eval(context))
-        task, null, nu_r, nudot_r, s = self._law.references(d, desired, context.get_time())
+        d, task, null, nu_r, nudot_r, s = self._references(context)
         m = self._model(self._projector, d.q, d.qdot, d)
         u = control_force(model_feedforward(m.A_t, m.B_tx, m.B_tv, m.G_x, m.G_v, nu_r, nudot_r), s,
-                          self._law.damping,
-                          self._wrench.Eval(context) if self._law.compensate_contact_wrench else None)
+                          self._law.damping, self._measured_wrench(context))
         value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, estimates=m))
-
-    def _calc_task_force(self, context, output):
-        u = self._cache.Eval(context).task_force
-        if not np.all(np.isfinite(u)):
-            raise RuntimeError(f"OracleController: non-finite task_force {u} at t={context.get_time()}")
-        output.SetFromVector(u)
-
-    def _calc_sliding_vector(self, context, output):
-        output.SetFromVector(self._cache.Eval(context).s)
 
 
 # ---------------------------------------------------------------------------------------------------------
