@@ -51,13 +51,13 @@ def cpp_reference(scenario):
     builder = DiagramBuilder()
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
     projector = TaskNullSpaceProjector(build_nominal_plant())  # IK pre-pass only, not in the diagram
-    plan = nominal_plan_for(scenario, projector, q0)
+    plan = nominal_plan_for(scenario, projector.nominal_plant, q0)
     top_face = plan.end_position + TIP_RADIUS * scenario.surface.unit_normal()
     sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face)
     sim.plant.SetDefaultPositions(sim.arm, q0)
-    _, torque, _ = add_joint_inverse_dynamics(builder, JointInverseDynamics(), scenario.simulation_duration,
-                                              projector, plan, q0, sim)
-    builder.Connect(torque, sim.plant.get_actuation_input_port(sim.arm))
+    controller = add_joint_inverse_dynamics(builder, JointInverseDynamics(), projector, plan, q0, sim,
+                                            duration=scenario.simulation_duration)
+    builder.Connect(controller.get_output_port_control(), sim.plant.get_actuation_input_port(sim.arm))
     return builder.Build()
 
 

@@ -2,6 +2,7 @@
 
     drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3 [--set a.b=value ...] [--quiet]
     drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/fig4 [--workers N] [--scheduler ADDRESS]
+    drake-afc replay results/paper_fig3 [--html replay.html] [--fps 30] [--duration S]
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import logging
 import sys
 
 from drake_afc.scenario import ScenarioError, load_scenario
+from drake_afc.replay import ReplayError
 from drake_afc.sweep import SweepError
 
 
@@ -55,6 +57,18 @@ def _sweep(args) -> int:
     return 0
 
 
+def _replay(args) -> int:
+    from drake_afc.replay import serve_replay, write_replay_html
+
+    options = {"frames_per_second": args.fps} if args.fps is not None else {}
+    if args.html is not None:
+        path = write_replay_html(args.run_dir, args.html, **options)
+        print(f"drake-afc: wrote {path}", file=sys.stderr)
+        return 0
+    serve_replay(args.run_dir, duration=args.duration, stream=sys.stderr, **options)
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="drake-afc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -71,6 +85,15 @@ def main(argv=None) -> int:
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="address of an existing Dask scheduler (e.g. tcp://host:8786) instead of a local cluster")
     sweep.add_argument("--quiet", action="store_true", help="no progress output")
+    replay = sub.add_parser("replay", help="replay a saved run folder in Meshcat, without simulating again")
+    replay.add_argument("run_dir", help="a run's output folder (holding scenario.yaml and timeseries.npz)")
+    replay.add_argument("--html", default=None, metavar="FILE",
+                        help="write a self-contained replay file instead of serving a live Meshcat")
+    replay.add_argument("--fps", type=float, default=None,
+                        help="animation frames per simulated second (default: the run's output.replay_frames_per_second)")
+    replay.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="serve for S seconds of wall time, then exit (default: until Ctrl-C)")
+    replay.add_argument("--quiet", action="store_true", help="no progress output")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("distributed").setLevel(logging.WARNING)
@@ -79,11 +102,16 @@ def main(argv=None) -> int:
             return _run(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "replay":
+            return _replay(args)
     except ScenarioError as error:
         print(f"drake-afc: invalid scenario: {error}", file=sys.stderr)
         return 2
     except SweepError as error:
         print(f"drake-afc: invalid sweep: {error}", file=sys.stderr)
+        return 2
+    except ReplayError as error:
+        print(f"drake-afc: cannot replay: {error}", file=sys.stderr)
         return 2
     return 1
 

@@ -1,4 +1,19 @@
-"""Composes the closed-loop diagram of a scenario: plant, sensor, projector, plan, force loop, controller."""
+"""The composition API: one function per block that adds it to a ``DiagramBuilder`` and wires it, and
+:func:`build_diagram`, which composes a scenario's closed loop with exactly these functions.
+
+A user's own diagram uses the same calls (README "Compose your own diagram", ``examples/compose_tilted_surface.py``):
+
+    sim = add_simulation_plant(builder, plant_config, robot, surface, top_face)      # drake_afc.plant_builder
+    projector = add_projector(builder, build_nominal_plant(), sim.plant.get_state_output_port(sim.arm))
+    sensor = add_force_sensor(builder, sim)
+    source = add_nominal_trajectory(builder, plan)
+    estimator, adapter = add_force_loop(builder, force_loop, normal, surface_point, contact_time, ...)
+    controller = add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, ...)  # or the others
+    add_torque_saturation(builder, sim.plant, sim.arm, projector.GetOutputPort("generalized_force"))
+
+Ports are connected by name; each function returns the systems it added. Units are SI, vectors in the world
+frame W unless a docstring says otherwise.
+"""
 
 from __future__ import annotations
 
@@ -8,18 +23,33 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Saturation
 
+from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
+from drake_afc.force_loop import ForceLoopConfig
 from drake_afc.force_sensor import ForceSensor
 from drake_afc.plant_builder import (TIP_RADIUS, TOOL_FRAME, SimulationPlant, add_simulation_plant,
                                      build_nominal_plant)
 from drake_afc.projector import TaskNullSpaceProjector
 from drake_afc.reference_controller import ReferenceImpedanceController
-from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.scenario import JointInverseDynamics, ReferenceImpedance, Scenario
 from drake_afc.stiffness_estimator import StiffnessEstimator
 from drake_afc.trajectory import NominalPlan, NominalTrajectorySource, make_nominal_plan
 from drake_afc.trajectory_adapter import TrajectoryAdapter
+
+__all__ = [
+    "DiagramHandles",
+    "add_projector",
+    "add_force_sensor",
+    "add_nominal_trajectory",
+    "add_force_loop",
+    "add_reference_impedance_controller",
+    "add_torque_saturation",
+    "add_signal_loggers",
+    "add_meshcat_visualization",
+    "plan_from_initial_pose",
+    "build_diagram",
+]
 
 
 @dataclass
@@ -37,17 +67,155 @@ class DiagramHandles:
     surface_point: np.ndarray  # a point of the plane the tool point E touches (top face offset by the tip radius)
     estimator: StiffnessEstimator | None = None
     adapter: TrajectoryAdapter | None = None
+    saturation: Saturation | None = None
     meshcat: Meshcat | None = None
     visualizer: MeshcatVisualizer | None = None
     loggers: dict = field(default_factory=dict)
 
 
-def nominal_plan_for(scenario: Scenario, nominal_projector: TaskNullSpaceProjector, q0: np.ndarray) -> NominalPlan:
+# ---------------------------------------------------------------------------------------------------------
+# One function per block
+
+
+def add_projector(builder: DiagramBuilder, nominal_plant, state_port, frame_name: str = TOOL_FRAME, *,
+                  null_scaling: str = "mass", singular_threshold: float = 1e-3, max_damping: float = 1e-4,
+                  name: str = "projector") -> TaskNullSpaceProjector:
+    """Adds the task/null-space projector for the frame ``frame_name`` of ``nominal_plant`` (the controllers'
+    model, e.g. :func:`drake_afc.plant_builder.build_nominal_plant`) and connects ``state_port`` (the arm's
+    14-vector [q; qdot], rad and rad/s) to its ``estimated_state``. Raises ValueError if the plant has no such
+    frame. Its ``task_force`` input is left for a controller; ``generalized_force`` (N m) is the joint torque.
+    """
+    projector = builder.AddNamedSystem(name, TaskNullSpaceProjector(
+        nominal_plant, frame_name, null_scaling, singular_threshold, max_damping))
+    builder.Connect(state_port, projector.GetInputPort("estimated_state"))
+    return projector
+
+
+def add_force_sensor(builder: DiagramBuilder, sim: SimulationPlant, *, noise_std: float = 0.0, bias=None,
+                     seed: int = 0, sample_period: float = 1e-3, name: str = "force_sensor") -> ForceSensor:
+    """Adds a wrist force/torque sensor measuring the contact wrench on the probe tip of ``sim`` (at the tool
+    point E, world frame, N and N m), sampled every ``sample_period`` s with Gaussian noise ``noise_std`` (N)
+    and a constant ``bias`` (6). Wired to the plant's contact results and body poses."""
+    sensor = builder.AddNamedSystem(name, ForceSensor(
+        sim.tip_body.index(), sim.tool_frame.GetFixedPoseInBodyFrame().translation(), noise_std, bias, seed,
+        sample_period))
+    builder.Connect(sim.plant.get_contact_results_output_port(), sensor.get_contact_results_input_port())
+    builder.Connect(sim.plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+    return sensor
+
+
+def add_nominal_trajectory(builder: DiagramBuilder, plan: NominalPlan,
+                           name: str = "nominal_trajectory") -> NominalTrajectorySource:
+    """Adds the source playing ``plan`` (desired pose, twist and acceleration of E; see
+    :func:`plan_from_initial_pose`). Its output is ``desired_task_state``."""
+    return builder.AddNamedSystem(name, NominalTrajectorySource(plan))
+
+
+def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_normal, surface_point,
+                   contact_time: float, wrench_port, task_pose_port, nominal_task_state_port,
+                   ) -> tuple[StiffnessEstimator, TrajectoryAdapter]:
+    """Adds the stiffness estimator and the trajectory adapter (the outer force loop, equations.md §7).
+
+    ``surface_normal`` (unit, into the surface) and ``surface_point`` (m, world; on the plane the tool point
+    touches) describe the contact plane; ``wrench_port`` is the measured wrench, ``task_pose_port`` the
+    projector's ``task_pose`` and ``nominal_task_state_port`` the trajectory to shift. The controller's desired
+    input is then ``adapter.get_desired_task_state_output_port()``. Returns (estimator, adapter).
+    """
+    config.validate("force_loop")
+    estimator = builder.AddNamedSystem("stiffness_estimator", StiffnessEstimator(config, surface_normal,
+                                                                                 surface_point))
+    adapter = builder.AddNamedSystem("trajectory_adapter", TrajectoryAdapter(
+        config, surface_normal, surface_point, contact_time))
+    builder.Connect(wrench_port, estimator.get_contact_wrench_input_port())
+    builder.Connect(task_pose_port, estimator.get_task_pose_input_port())
+    builder.Connect(nominal_task_state_port, adapter.get_nominal_task_state_input_port())
+    builder.Connect(estimator.get_stiffness_estimate_output_port(), adapter.get_stiffness_estimate_input_port())
+    builder.Connect(wrench_port, adapter.get_contact_wrench_input_port())
+    return estimator, adapter
+
+
+def add_reference_impedance_controller(builder: DiagramBuilder, config: ReferenceImpedance,
+                                       projector: TaskNullSpaceProjector, q0, desired_port, wrench_port, *,
+                                       surface_normal, desired_force: float, contact_time: float,
+                                       name: str = "controller") -> ReferenceImpedanceController:
+    """Adds the exact-model operational-space impedance controller (the baseline) in a loop with
+    ``projector`` (kinematics in, task_force out) pressing with ``desired_force`` (N) along ``surface_normal``
+    from ``contact_time`` (s) on; ``q0`` (rad) is its posture reference. Joint torques: the projector's
+    ``generalized_force``. Returns the controller."""
+    controller = builder.AddNamedSystem(name, ReferenceImpedanceController(
+        config, q0, surface_normal, desired_force, contact_time))
+    builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
+    builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
+    builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
+    builder.Connect(controller.GetOutputPort("task_force"), projector.GetInputPort("task_force"))
+    return controller
+
+
+def add_torque_saturation(builder: DiagramBuilder, plant, model_instance, torque_port,
+                          name: str = "torque_saturation") -> Saturation:
+    """Adds a Saturation at the effort limits of ``model_instance``'s actuators (N m, from the model file)
+    between ``torque_port`` and the plant's actuation input, so the commanded torque reaching the arm never
+    exceeds them whatever the plant does with limits. Returns the Saturation."""
+    limits = np.array([plant.get_joint_actuator(index).effort_limit()
+                       for index in plant.GetJointActuatorIndices(model_instance)])
+    if not np.all(np.isfinite(limits)) or np.any(limits <= 0):
+        raise ValueError(f"the actuators of {plant.GetModelInstanceName(model_instance)} need finite positive "
+                         f"effort limits to saturate at, got {limits}")
+    saturation = builder.AddNamedSystem(name, Saturation(-limits, limits))
+    builder.Connect(torque_port, saturation.get_input_port())
+    builder.Connect(saturation.get_output_port(), plant.get_actuation_input_port(model_instance))
+    return saturation
+
+
+def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float) -> dict:
+    """Adds a VectorLogSink sampling every ``period`` s to each output port of ``ports`` (name -> port).
+    Returns name -> logger (read them with ``logger.FindLog(root_context)``)."""
+    return {name: LogVectorOutput(port, builder, period) for name, port in ports.items()}
+
+
+def add_meshcat_visualization(builder: DiagramBuilder, sim: SimulationPlant, meshcat: Meshcat,
+                              frames_per_second: float = 30.0) -> MeshcatVisualizer:
+    """Draws ``sim``'s scene (illustration geometry) and its contact forces (50 N per metre of arrow) in
+    ``meshcat`` at ``frames_per_second``. Returns the MeshcatVisualizer."""
+    period = 1.0 / frames_per_second
+    visualizer = MeshcatVisualizer.AddToBuilder(
+        builder, sim.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=period, role=Role.kIllustration))
+    ContactVisualizer.AddToBuilder(builder, sim.plant, meshcat, ContactVisualizerParams(
+        publish_period=period, newtons_per_meter=50.0, radius=0.004))
+    return visualizer
+
+
+def plan_from_initial_pose(nominal_plant, q0, surface_normal, descent: float, contact_time: float,
+                           profile: str = "quintic", position_offset=(0.0, 0.0, 0.0),
+                           rotation_offset=(0.0, 0.0, 0.0), frame_name: str = TOOL_FRAME) -> NominalPlan:
+    """The plan from the pose of ``frame_name`` at ``q0`` (rad; the nominal kinematics), shifted by the initial
+    error (``position_offset`` m, ``rotation_offset`` rad as a rotation vector: x(0) - x_d(0)), moving
+    ``descent`` m along ``surface_normal`` to reach the surface at ``contact_time`` s."""
+    context = nominal_plant.CreateDefaultContext()
+    nominal_plant.SetPositions(context, np.asarray(q0, dtype=float))
+    X_WE = nominal_plant.CalcRelativeTransform(context, nominal_plant.world_frame(),
+                                               nominal_plant.GetFrameByName(frame_name))
+    return make_nominal_plan(X_WE.translation(), X_WE.rotation().matrix(), surface_normal, descent, contact_time,
+                             profile, position_offset, rotation_offset)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# A scenario's closed loop, composed with the functions above
+
+
+def nominal_plan_for(scenario: Scenario, nominal_plant, q0: np.ndarray) -> NominalPlan:
     """The scenario's plan, starting from the tool pose at q(0) (nominal kinematics) with the initial error."""
-    start = nominal_projector.compute(q0, np.zeros(7))
     t = scenario.trajectory
-    return make_nominal_plan(start.position, start.rotation, scenario.surface.unit_normal(), t.descent,
-                             t.contact_time, t.profile, t.initial_position_offset, t.initial_rotation_offset)
+    return plan_from_initial_pose(nominal_plant, q0, scenario.surface.unit_normal(), t.descent, t.contact_time,
+                                  t.profile, t.initial_position_offset, t.initial_rotation_offset)
+
+
+def surface_top_face(scenario: Scenario, plan: NominalPlan) -> np.ndarray:
+    """A point (m, world) of the surface's top face: ``surface.position``, or else where the plan's end point
+    puts the tip sphere just touching it (the tool point E is a tip radius above the face)."""
+    if scenario.surface.position is not None:
+        return np.asarray(scenario.surface.position, dtype=float)
+    return plan.end_position + TIP_RADIUS * scenario.surface.unit_normal()
 
 
 def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
@@ -59,52 +227,40 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     builder = DiagramBuilder()
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
     n = scenario.surface.unit_normal()
+    tool_length = scenario.robot.tool_length
 
-    nominal_plant = build_nominal_plant()
     pc = scenario.projector
-    projector = builder.AddNamedSystem("projector", TaskNullSpaceProjector(
-        nominal_plant, TOOL_FRAME, pc.null_scaling, pc.singular_threshold, pc.max_damping))
-    plan = nominal_plan_for(scenario, projector, q0)
-    top_face = (np.asarray(scenario.surface.position, dtype=float) if scenario.surface.position is not None
-                else plan.end_position + TIP_RADIUS * n)
+    nominal_plant = build_nominal_plant(tool_length)
+    # The plan (and so the surface position) comes from the nominal kinematics, before the plant exists.
+    plan = nominal_plan_for(scenario, nominal_plant, q0)
+    top_face = surface_top_face(scenario, plan)
     surface_point = top_face - TIP_RADIUS * n
 
-    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face)
+    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face, tool_length)
     plant = sim.plant
     plant.SetDefaultPositions(sim.arm, q0)
-    builder.Connect(plant.get_state_output_port(sim.arm), projector.GetInputPort("estimated_state"))
-
+    projector = add_projector(builder, nominal_plant, plant.get_state_output_port(sim.arm), TOOL_FRAME,
+                              null_scaling=pc.null_scaling, singular_threshold=pc.singular_threshold,
+                              max_damping=pc.max_damping)
     fs = scenario.force_sensor
-    sensor = builder.AddNamedSystem("force_sensor", ForceSensor(
-        sim.tip_body.index(), sim.tool_frame.GetFixedPoseInBodyFrame().translation(), fs.noise_std, fs.bias,
-        fs.seed, fs.sample_period))
-    builder.Connect(plant.get_contact_results_output_port(), sensor.get_contact_results_input_port())
-    builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+    sensor = add_force_sensor(builder, sim, noise_std=fs.noise_std, bias=fs.bias, seed=fs.seed,
+                              sample_period=fs.sample_period)
     wrench_port = sensor.GetOutputPort("contact_wrench")
-
-    trajectory = builder.AddNamedSystem("nominal_trajectory", NominalTrajectorySource(plan))
+    trajectory = add_nominal_trajectory(builder, plan)
     desired_port = trajectory.GetOutputPort("desired_task_state")
     handles = DiagramHandles(sim=sim, projector=projector, sensor=sensor, trajectory=trajectory,
                              controller=None, plan=plan, q0=q0, surface_normal=n, surface_point=surface_point)
 
-    force_loop = scenario.force_loop
-    if force_loop.enabled:
-        estimator = builder.AddNamedSystem("stiffness_estimator", StiffnessEstimator(force_loop, n, surface_point))
-        adapter = builder.AddNamedSystem("trajectory_adapter", TrajectoryAdapter(
-            force_loop, n, surface_point, scenario.trajectory.contact_time))
-        builder.Connect(wrench_port, estimator.get_contact_wrench_input_port())
-        builder.Connect(projector.GetOutputPort("task_pose"), estimator.get_task_pose_input_port())
-        builder.Connect(desired_port, adapter.get_nominal_task_state_input_port())
-        builder.Connect(estimator.get_stiffness_estimate_output_port(), adapter.get_stiffness_estimate_input_port())
-        builder.Connect(wrench_port, adapter.get_contact_wrench_input_port())
-        desired_port = adapter.get_desired_task_state_output_port()
-        handles.estimator, handles.adapter = estimator, adapter
+    if scenario.force_loop.enabled:
+        handles.estimator, handles.adapter = add_force_loop(
+            builder, scenario.force_loop, n, surface_point, scenario.trajectory.contact_time, wrench_port,
+            projector.GetOutputPort("task_pose"), desired_port)
+        desired_port = handles.adapter.get_desired_task_state_output_port()
 
     handles.controller, torque_port, task_force_port = _add_controller(
         builder, scenario, handles, desired_port, wrench_port)
-    builder.Connect(torque_port, plant.get_actuation_input_port(sim.arm))
+    handles.saturation = add_torque_saturation(builder, plant, sim.arm, torque_port)
 
-    log = scenario.output.log_period
     loggers = {
         "state": plant.get_state_output_port(sim.arm),
         "commanded_torque": torque_port,
@@ -124,16 +280,11 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         loggers["stability_bound"] = handles.estimator.get_stability_bound_output_port()
         loggers["estimator_status"] = handles.estimator.get_estimator_status_output_port()
         loggers["force_loop_state"] = handles.adapter.get_force_loop_state_output_port()
-    for name, port in loggers.items():
-        handles.loggers[name] = LogVectorOutput(port, builder, log)
+    handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
 
     if meshcat is not None:
-        period = 1.0 / scenario.output.replay_frames_per_second
         handles.meshcat = meshcat
-        handles.visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, sim.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=period, role=Role.kIllustration))
-        ContactVisualizer.AddToBuilder(builder, plant, meshcat, ContactVisualizerParams(
-            publish_period=period, newtons_per_meter=50.0, radius=0.004))
+        handles.visualizer = add_meshcat_visualization(builder, sim, meshcat, scenario.output.replay_frames_per_second)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
     return diagram, handles
@@ -142,20 +293,23 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
 def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desired_port, wrench_port):
     """Adds the scenario's controller. Returns (controller, joint-torque port, task-force port or None)."""
     config = scenario.controller
+    projector = handles.projector
     if isinstance(config, ReferenceImpedance):
-        controller = builder.AddNamedSystem("controller", ReferenceImpedanceController(
-            config, handles.q0, handles.surface_normal, scenario.force_loop.desired_force,
-            scenario.trajectory.contact_time))
-        builder.Connect(handles.projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
-        builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
-        builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
-        builder.Connect(controller.GetOutputPort("task_force"), handles.projector.GetInputPort("task_force"))
-        return controller, handles.projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
+        controller = add_reference_impedance_controller(
+            builder, config, projector, handles.q0, desired_port, wrench_port, surface_normal=handles.surface_normal,
+            desired_force=scenario.force_loop.desired_force, contact_time=scenario.trajectory.contact_time)
+        return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, (AdaptiveFuzzy, Oracle)):
         from drake_afc.fuzzy_adaptive_controller import add_fuzzy_adaptive_controller
-        return add_fuzzy_adaptive_controller(builder, scenario, handles, desired_port, wrench_port)
+
+        controller = add_fuzzy_adaptive_controller(
+            builder, config, projector, handles.plan, handles.q0, desired_port, wrench_port,
+            contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration)
+        return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, JointInverseDynamics):
         from drake_afc.joint_inverse_dynamics import add_joint_inverse_dynamics
-        return add_joint_inverse_dynamics(builder, config, scenario.simulation_duration, handles.projector,
-                                          handles.plan, handles.q0, handles.sim)
+
+        controller = add_joint_inverse_dynamics(builder, config, projector, handles.plan, handles.q0, handles.sim,
+                                                duration=scenario.simulation_duration)
+        return controller, controller.get_output_port_control(), None
     raise TypeError(f"unknown controller config {type(config).__name__}")

@@ -478,10 +478,14 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
         - task_force
         - sliding_vector
 
-    * ``kinematics`` (abstract): the projector's Decomposition (nominal model).
-    * ``desired_task_state`` (19), ``contact_wrench`` (6): as in drake_afc.task_state.
-    * ``task_force`` (7): [F_x; F_n] of (P16)–(P17), for the projector.
-    * ``sliding_vector`` (7): s = nu - nu_r (diagnostics).
+    * ``kinematics`` (abstract): the projector's Decomposition (nominal model at the measured state).
+    * ``desired_task_state`` (19): pose, twist and acceleration of E in the world frame W
+      (m, quaternion wxyz, m/s, rad/s, m/s^2, rad/s^2; layout in drake_afc.task_state).
+    * ``contact_wrench`` (6): the environment's wrench on the robot at E, W, [force (N); moment (N m)].
+    * ``task_force`` (7): [F_x; F_n] of (P16)–(P17): F_x = [force (N); moment (N m)] at E in W and the
+      null-space force F_n, for the projector's ``task_force`` input.
+    * ``sliding_vector`` (7): s = nu - nu_r = [v - v_r (m/s); w - w_r (rad/s); null velocity error]
+      (diagnostics).
 
     Continuous state (:class:`drake_afc.adaptive_law.AdaptiveStateLayout`): Theta of A_t, B_tx, B_tv, G_x,
     G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (P20) (element form, optional
@@ -604,43 +608,47 @@ class OracleController(_TaskNullLawSystem):
 # ---------------------------------------------------------------------------------------------------------
 # Diagram hook (drake_afc.diagram._add_controller)
 # ---------------------------------------------------------------------------------------------------------
-def null_space_rates_for(scenario, projector) -> NullSpaceRates:
-    """The NullSpaceRates matching the scenario's projector options and the controller's rate settings."""
-    pc, config = scenario.projector, scenario.controller
-    return NullSpaceRates(projector.nominal_plant, TOOL_FRAME, pc.null_scaling, pc.singular_threshold,
-                          pc.max_damping, config.null_rate_step, config.null_rate_scheme)
+def null_space_rates_for(config, projector) -> NullSpaceRates:
+    """The NullSpaceRates matching ``projector``'s frame and options and the controller's rate settings."""
+    return NullSpaceRates(projector.nominal_plant, projector.frame_name, projector.null_scaling,
+                          projector.singular_threshold, projector.max_damping, config.null_rate_step,
+                          config.null_rate_scheme)
 
 
-def add_fuzzy_adaptive_controller(builder, scenario, handles, desired_port, wrench_port):
-    """Adds the scenario's AdaptiveFuzzy or Oracle controller as "controller" and wires it to the projector.
+def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_port, wrench_port, *,
+                                  contact_time: float, duration: float, name: str = "controller"):
+    """Adds the paper's controller (an ``AdaptiveFuzzy`` config) or its exact-model variant (an ``Oracle``
+    config) to ``builder`` as ``name`` and wires it in a loop with ``projector``:
 
-    Returns (controller, the projector's generalized_force port, the controller's task_force port).
+    projector.kinematics -> controller.kinematics, ``desired_port`` (a DesiredTaskState vector, e.g. the
+    nominal trajectory or the force loop's adapter) -> desired_task_state, ``wrench_port`` (the measured
+    contact wrench) -> contact_wrench, controller.task_force -> projector.task_force.
+
+    ``plan`` (a NominalPlan) and ``q0`` (rad) feed the pre-pass that places the rule centres and the nominal
+    prior; ``contact_time`` (s) ends the trajectory-tube premise, ``duration`` (s) is the time premise's default
+    horizon. The joint torques are the projector's ``generalized_force`` output: connect it to the plant (or
+    through :func:`drake_afc.diagram.add_torque_saturation`). Returns the controller.
     """
-    config = scenario.controller
-    null_rates = null_space_rates_for(scenario, handles.projector)
+    null_rates = null_space_rates_for(config, projector)
     joint2_reference = None
     if config.null_reference == "N2":
-        joint2_reference = joint2_hold_position(config, handles.projector, handles.plan, handles.q0)
+        joint2_reference = joint2_hold_position(config, projector, plan, q0)
     if isinstance(config, AdaptiveFuzzy):
-        premise = make_premise(config, handles.projector, handles.plan, handles.q0,
-                               scenario.trajectory.contact_time, scenario.simulation_duration, joint2_reference)
+        premise = make_premise(config, projector, plan, q0, contact_time, duration, joint2_reference)
         initial_state = None
         if config.weight_init == "nominal_prior":
-            models = nominal_prior_models(premise, handles.projector, handles.plan, handles.q0, config,
-                                          joint2_reference)
+            models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
             initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
-        controller = FuzzyAdaptiveController(config, premise, null_rates, handles.q0, initial_state,
-                                             joint2_reference)
+        controller = FuzzyAdaptiveController(config, premise, null_rates, q0, initial_state, joint2_reference)
         _log.debug("adaptive fuzzy controller: %s premise, R = %d, %d continuous states, adapt = %s",
                    premise.kind, config.num_rules, controller.layout.size, config.adapt)
     elif isinstance(config, Oracle):
-        controller = OracleController(config, handles.projector, null_rates, handles.q0,
-                                      joint2_reference=joint2_reference)
+        controller = OracleController(config, projector, null_rates, q0, joint2_reference=joint2_reference)
     else:
         raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
-    builder.AddNamedSystem("controller", controller)
-    builder.Connect(handles.projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
+    builder.AddNamedSystem(name, controller)
+    builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
     builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
     builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
-    builder.Connect(controller.GetOutputPort("task_force"), handles.projector.GetInputPort("task_force"))
-    return controller, handles.projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
+    builder.Connect(controller.GetOutputPort("task_force"), projector.GetInputPort("task_force"))
+    return controller

@@ -52,12 +52,13 @@ def resolve_joint_trajectory(projector, plan: NominalPlan, q0: np.ndarray, durat
     return times, samples
 
 
-def add_joint_inverse_dynamics(builder, config, duration: float, projector, plan: NominalPlan, q0: np.ndarray, sim):
-    """Adds the resolved trajectory and Drake's InverseDynamicsController driving ``sim`` (a SimulationPlant).
+def add_joint_inverse_dynamics(builder, config, projector, plan: NominalPlan, q0: np.ndarray, sim, *,
+                               duration: float, name: str = "controller"):
+    """Adds the resolved joint trajectory (``duration`` s) and Drake's InverseDynamicsController reading the
+    state of ``sim`` (a SimulationPlant). Its ``get_output_port_control()`` is the joint torque (N m).
 
     ``projector`` is used only here, at construction, for the IK pre-pass; it need not be in the diagram,
-    so plant + trajectory sources + controller form a C++-only closed loop. Returns
-    (controller, joint-torque port, None)."""
+    so plant + trajectory sources + controller form a C++-only closed loop. Returns the controller."""
     times, samples = resolve_joint_trajectory(projector, plan, q0, duration, config.press_depth, config.ik_gain,
                                               config.ik_step)
     zero = np.zeros((7, 1))
@@ -65,9 +66,9 @@ def add_joint_inverse_dynamics(builder, config, duration: float, projector, plan
     state_source = builder.AddNamedSystem("joint_plan", TrajectorySource(spline, output_derivative_order=1))
     acceleration_source = builder.AddNamedSystem("joint_plan_acceleration", TrajectorySource(spline.derivative(2)))
     gains = [np.full(7, value) for value in (config.kp, config.ki, config.kd)]
-    controller = builder.AddNamedSystem("controller", InverseDynamicsController(
-        build_nominal_plant(), *gains, has_reference_acceleration=True))
+    controller = builder.AddNamedSystem(name, InverseDynamicsController(
+        projector.nominal_plant, *gains, has_reference_acceleration=True))
     builder.Connect(sim.plant.get_state_output_port(sim.arm), controller.get_input_port_estimated_state())
     builder.Connect(state_source.get_output_port(), controller.get_input_port_desired_state())
     builder.Connect(acceleration_source.get_output_port(), controller.get_input_port_desired_acceleration())
-    return controller, controller.get_output_port_control(), None
+    return controller

@@ -53,6 +53,13 @@ def _finite_or_none(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+def time_at_limit(times: np.ndarray, values: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """Per column, the time (s) during which abs(value) >= limit: each sample counts for the interval up to
+    the next one (zero-order hold of the logged signal; the last sample counts for nothing)."""
+    at_limit = np.abs(values[:-1]) >= limits
+    return np.diff(times) @ at_limit if len(times) > 1 else np.zeros(values.shape[1])
+
+
 def compute_metrics(scenario, handles, ts: dict) -> dict:
     """metrics.json of a run (keys end in their unit)."""
     n = handles.surface_normal
@@ -96,7 +103,10 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         if np.any(t_state >= 1.0) else None,
         "max_joint_velocity_ratio": float(np.max(np.abs(qdot) / velocity_limits)),
         "max_torque_ratio": float(np.max(np.abs(commanded) / effort_limits)),
-        "torque_saturated_fraction": float(np.mean(np.any(np.abs(commanded) > effort_limits, axis=1))),
+        "torque_saturated_fraction": float(np.mean(np.any(np.abs(commanded) >= effort_limits, axis=1))),
+        # The commanded torque is saturated at the effort limits before the plant (diagram.add_torque_saturation).
+        "torque_saturation_time_per_joint_s": [float(x) for x in time_at_limit(
+            ts["commanded_torque/t"], commanded, effort_limits)],
     }
     if contact_time is not None:
         metrics["position_error_max_after_contact_m"] = float(np.max(position_error[t_pose >= contact_time]))

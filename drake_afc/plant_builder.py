@@ -7,6 +7,7 @@ surface: no controller can read K_e.
 
 from __future__ import annotations
 
+import math
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -31,6 +32,8 @@ FLANGE_FRAME = "iiwa_flange"
 TOOL_BODY = "probe"
 TOOL_FRAME = "tool_tip"  # the tool point E: the centre of the tip sphere
 TIP_RADIUS = 0.005  # m, radius of the tip sphere in probe_tool.sdf
+PROBE_LENGTH = 0.05  # m, flange face to the tip-sphere centre in probe_tool.sdf
+_PROBE_MOUNT = 0.01  # m, thickness of the mount disc; the rod spans [mount, length]
 TIP_POINT_STIFFNESS = 1e7  # N/m: stiff, so the surface's stiffness is the effective one (series springs)
 
 
@@ -53,30 +56,70 @@ def scaled_arm_sdf(link_mass_scale) -> str:
     return ET.tostring(tree.getroot(), encoding="unicode")
 
 
+def probe_sdf(length: float = PROBE_LENGTH) -> str:
+    """The probe model text with the tip sphere (and the ``tool_tip`` frame) ``length`` m from the flange face.
+
+    The rod between the mount disc and the tip is stretched to fit; its mass (and the inertial pose) scale with
+    the rod length, a 50 mm probe is probe_tool.sdf unchanged.
+    """
+    length = float(length)
+    if not (math.isfinite(length) and 2 * _PROBE_MOUNT <= length <= 1.0):
+        raise ValueError(f"tool length must be in [{2 * _PROBE_MOUNT}, 1.0] m, got {length}")
+    if length == PROBE_LENGTH:
+        return TOOL_SDF.read_text()
+    ET.register_namespace("drake", "http://drake.mit.edu")  # keep the drake: prefix Drake's parser reads
+    tree = ET.parse(TOOL_SDF)
+    link = tree.getroot().find("model/link")
+    stretch = (length - _PROBE_MOUNT) / (PROBE_LENGTH - _PROBE_MOUNT)
+
+    def set_z(element, z):
+        pose = element.find("pose")
+        values = pose.text.split()
+        values[2] = repr(z)
+        pose.text = " ".join(values)
+
+    for name in ("tip_visual", "tip_collision"):
+        set_z(link.find(f"*[@name='{name}']"), length)
+    rod = link.find("visual[@name='rod_visual']")
+    set_z(rod, 0.5 * (_PROBE_MOUNT + length))
+    rod.find("geometry/cylinder/length").text = repr(length - _PROBE_MOUNT)
+    inertial = link.find("inertial")
+    set_z(inertial, 0.4 * length)
+    inertial.find("mass").text = repr(float(inertial.find("mass").text) * stretch)
+    for element in inertial.find("inertia"):
+        element.text = repr(float(element.text) * stretch ** (3 if element.tag in ("ixx", "iyy") else 1))
+    set_z(tree.getroot().find("model/frame[@name='tool_tip']"), length)
+    return ET.tostring(tree.getroot(), encoding="unicode")
+
+
 @dataclass(frozen=True)
 class ArmInstances:
     arm: object  # ModelInstanceIndex
     tool: object
 
 
-def add_arm_with_tool(plant: MultibodyPlant, link_mass_scale=None) -> ArmInstances:
-    """Adds the iiwa14 welded to the world at its base and the probe welded to its flange."""
+def add_arm_with_tool(plant: MultibodyPlant, link_mass_scale=None, tool_length: float = PROBE_LENGTH) -> ArmInstances:
+    """Adds the iiwa14 welded to the world at its base and the probe (tip ``tool_length`` m from the flange
+    face) welded to its flange."""
     parser = Parser(plant)
     if link_mass_scale is None or np.allclose(link_mass_scale, 1.0):
         (arm,) = parser.AddModels(str(ARM_SDF))
     else:
         (arm,) = parser.AddModelsFromString(scaled_arm_sdf(link_mass_scale), "sdf")
-    (tool,) = parser.AddModels(str(TOOL_SDF))
+    if tool_length == PROBE_LENGTH:
+        (tool,) = parser.AddModels(str(TOOL_SDF))
+    else:
+        (tool,) = parser.AddModelsFromString(probe_sdf(tool_length), "sdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", arm))
     plant.WeldFrames(plant.GetFrameByName(FLANGE_FRAME, arm), plant.GetBodyByName(TOOL_BODY, tool).body_frame())
     return ArmInstances(arm=arm, tool=tool)
 
 
-def build_nominal_plant() -> MultibodyPlant:
-    """The controllers' model: the arm and the probe as the SDF describes them, finalised, no geometry
-    roles used, no surface, no payload, no mass errors."""
+def build_nominal_plant(tool_length: float = PROBE_LENGTH) -> MultibodyPlant:
+    """The controllers' model: the arm and the probe (tip ``tool_length`` m from the flange) as the SDF
+    describes them, finalised, no geometry roles used, no surface, no payload, no mass errors."""
     plant = MultibodyPlant(time_step=0.0)
-    add_arm_with_tool(plant)
+    add_arm_with_tool(plant, tool_length=tool_length)
     plant.Finalize()
     return plant
 
@@ -119,12 +162,20 @@ def set_surface_stiffness(sim: "SimulationPlant", root_context, surface, stiffne
             RoleAssign.kReplace)
 
 
-def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, surface, surface_position) -> SimulationPlant:
-    """Adds the simulated plant to ``builder``: arm (with the scenario's mass errors), probe, optional payload
-    at the tool point, and the surface (a half-space bounded by the plane through ``surface_position`` with
-    unit normal -surface.normal pointing out of it) with point stiffness K_e."""
+def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, surface, surface_position,
+                         tool_length: float = PROBE_LENGTH) -> SimulationPlant:
+    """Adds the simulated plant to ``builder``: arm (with the scenario's mass errors), probe (tip
+    ``tool_length`` m from the flange), optional payload at the tool point, and the surface (a half-space
+    bounded by the plane through ``surface_position`` (m, world) with unit normal -surface.normal pointing out
+    of it) with point stiffness K_e. ``robot`` is a RobotConfig, ``surface`` a SurfaceConfig."""
+    # The controllers' states are continuous and K_e is a point-contact stiffness: MultibodyPlantConfig's own
+    # defaults (a 1 ms discrete plant, hydroelastic-with-fallback) would silently change the problem.
+    if plant_config.time_step != 0.0:
+        raise ValueError(f"plant_config.time_step must be 0 (a continuous plant), got {plant_config.time_step}")
+    if plant_config.contact_model != "point":
+        raise ValueError(f"plant_config.contact_model must be 'point', got {plant_config.contact_model!r}")
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-    instances = add_arm_with_tool(plant, robot.link_mass_scale)
+    instances = add_arm_with_tool(plant, robot.link_mass_scale, tool_length)
     tip_body = plant.GetBodyByName(TOOL_BODY, instances.tool)
     tool_frame = plant.GetFrameByName(TOOL_FRAME, instances.tool)
     if robot.payload_mass > 0:

@@ -6,7 +6,7 @@ import logging
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import FrameIndex, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_afc.decomposition import Decomposition, decompose, permute_drake_jacobian
@@ -56,7 +56,11 @@ class TaskNullSpaceProjector(LeafSystem):
         self._plant = nominal_plant
         # One scratch context reused for every evaluation: creating one per call costs ~60-110 us.
         self._plant_context = nominal_plant.CreateDefaultContext()
+        if not nominal_plant.HasFrameNamed(frame_name):
+            frames = sorted({nominal_plant.get_frame(FrameIndex(i)).name() for i in range(nominal_plant.num_frames())})
+            raise ValueError(f"the nominal plant has no frame named {frame_name!r} (its frames: {', '.join(frames)})")
         self._frame = nominal_plant.GetFrameByName(frame_name)
+        self._frame_name = frame_name
         self._world = nominal_plant.world_frame()
         self._options = dict(null_scaling=null_scaling, singular_threshold=singular_threshold,
                              max_damping=max_damping)
@@ -88,6 +92,19 @@ class TaskNullSpaceProjector(LeafSystem):
     @property
     def nominal_plant(self):
         return self._plant
+
+    @property
+    def frame_name(self) -> str:
+        """The name of the task frame E in the nominal plant."""
+        return self._frame_name
+
+    @property
+    def singular_threshold(self) -> float:
+        return self._options["singular_threshold"]
+
+    @property
+    def max_damping(self) -> float:
+        return self._options["max_damping"]
 
     @property
     def null_scaling(self) -> str:

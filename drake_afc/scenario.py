@@ -53,6 +53,8 @@ class RobotConfig:
     link_mass_scale: list[float] = field(default_factory=lambda: [1.0] * 7)
     # An extra point-like mass (kg) rigidly attached at the tool point.
     payload_mass: float = 0.0
+    # Flange face to the probe's tip centre (m), in [0.02, 1.0]; known to the controllers (their kinematics).
+    tool_length: float = 0.05
 
     def validate(self, path: str = "robot") -> None:
         _require_finite_vector(self.initial_joint_positions_deg, 7, f"{path}.initial_joint_positions_deg")
@@ -60,6 +62,8 @@ class RobotConfig:
         _require(bool(np.all(scale > 0)), f"{path}.link_mass_scale", f"entries must be > 0, got {self.link_mass_scale}")
         _require(math.isfinite(self.payload_mass) and self.payload_mass >= 0, f"{path}.payload_mass",
                  f"must be >= 0 kg, got {self.payload_mass}")
+        _require(math.isfinite(self.tool_length) and 0.02 <= self.tool_length <= 1.0, f"{path}.tool_length",
+                 f"must be in [0.02, 1.0] m, got {self.tool_length}")
 
 
 @dataclass

@@ -24,16 +24,16 @@ logger = logging.getLogger(__name__)
 class StiffnessEstimator(LeafSystem):
     r"""Periodic estimate K_hat_e of the environment stiffness from the measured contact force.
 
-    @system
-    name: StiffnessEstimator
-    input_ports:
-    - contact_wrench
-    - task_pose
-    output_ports:
-    - stiffness_estimate
-    - stability_bound
-    - estimator_status
-    @endsystem
+    .. pydrake_system::
+
+        name: StiffnessEstimator
+        input_ports:
+        - contact_wrench
+        - task_pose
+        output_ports:
+        - stiffness_estimate
+        - stability_bound
+        - estimator_status
 
     Every ``config.update_period`` seconds (T_u, first update at t = 0) it reads
 

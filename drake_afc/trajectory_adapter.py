@@ -25,16 +25,16 @@ FORCE_LOOP_STATE_SIZE = 5
 class TrajectoryAdapter(LeafSystem):
     r"""Replaces the normal component of the nominal plan by x_d = x_c + E once the force loop is active.
 
-    @system
-    name: TrajectoryAdapter
-    input_ports:
-    - nominal_task_state
-    - stiffness_estimate
-    - contact_wrench
-    output_ports:
-    - desired_task_state
-    - force_loop_state
-    @endsystem
+    .. pydrake_system::
+
+        name: TrajectoryAdapter
+        input_ports:
+        - nominal_task_state
+        - stiffness_estimate
+        - contact_wrench
+        output_ports:
+        - desired_task_state
+        - force_loop_state
 
     Inputs:
 

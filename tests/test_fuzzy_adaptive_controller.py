@@ -51,7 +51,7 @@ def projector():
 
 @pytest.fixture(scope="module")
 def plan(projector):
-    return nominal_plan_for(load_scenario(FREE_SPACE), projector, Q0)
+    return nominal_plan_for(load_scenario(FREE_SPACE), projector.nominal_plant, Q0)
 
 
 @pytest.fixture
@@ -574,7 +574,7 @@ def _zoh_oracle_run(null_scaling, null_damping, duration=0.3):
                     task_damping=[80.0, 80.0, 80.0, 0.05, 0.05, 0.05], null_damping=null_damping, null_reference="N1")
     builder = DiagramBuilder()
     projector = builder.AddSystem(TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, null_scaling))
-    plan = nominal_plan_for(scenario, projector, Q0)
+    plan = nominal_plan_for(scenario, projector.nominal_plant, Q0)
     sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface,
                                np.array([0.25, 0.16, 1.09]))
     sim.plant.SetDefaultPositions(sim.arm, Q0)

@@ -1,0 +1,64 @@
+"""Compose your own diagram: the adaptive fuzzy force controller pressing F_d = 5 N on a surface tilted 15 deg,
+with a 15 cm probe, built block by block in Python (no scenario file). Writes tilted_surface_force.png.
+
+    .venv/bin/python examples/compose_tilted_surface.py
+"""
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from pydrake.all import (ApplySimulatorConfig, DiagramBuilder, LogVectorOutput, MultibodyPlantConfig,  # noqa: E402
+                         Simulator, SimulatorConfig)
+
+from drake_afc.adaptive_config import AdaptiveFuzzy  # noqa: E402
+from drake_afc.diagram import (add_force_loop, add_force_sensor, add_nominal_trajectory, add_projector,  # noqa: E402
+                               add_torque_saturation, plan_from_initial_pose)
+from drake_afc.force_loop import ForceLoopConfig  # noqa: E402
+from drake_afc.fuzzy_adaptive_controller import add_fuzzy_adaptive_controller  # noqa: E402
+from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant, build_nominal_plant  # noqa: E402
+from drake_afc.scenario import RobotConfig, SurfaceConfig  # noqa: E402
+
+
+def run(duration=4.0, contact_time=2.0, tilt_deg=15.0, tool_length=0.15, stiffness=300.0):
+    """Simulates the composed diagram for ``duration`` s. Returns (times s, normal contact force N)."""
+    tilt = np.deg2rad(tilt_deg)
+    normal = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])  # into the surface: "down", tilted about y
+    q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
+    nominal = build_nominal_plant(tool_length)  # the controllers' model: kinematics and nominal dynamics
+    plan = plan_from_initial_pose(nominal, q0, normal, descent=0.06, contact_time=contact_time)
+
+    builder = DiagramBuilder()
+    plant_config = MultibodyPlantConfig(time_step=0.0, contact_model="point", stiction_tolerance=1e-2)
+    sim = add_simulation_plant(builder, plant_config,
+                               RobotConfig(tool_length=tool_length), SurfaceConfig(normal=list(normal),
+                               stiffness=stiffness), plan.end_position + TIP_RADIUS * normal, tool_length)
+    sim.plant.SetDefaultPositions(sim.arm, q0)
+    projector = add_projector(builder, nominal, sim.plant.get_state_output_port(sim.arm))
+    wrench = add_force_sensor(builder, sim).GetOutputPort("contact_wrench")
+    source = add_nominal_trajectory(builder, plan)
+    _, adapter = add_force_loop(builder, ForceLoopConfig(desired_force=5.0, eta=1800.0), normal, plan.end_position,
+                                contact_time, wrench, projector.GetOutputPort("task_pose"),
+                                source.GetOutputPort("desired_task_state"))
+    add_fuzzy_adaptive_controller(builder, AdaptiveFuzzy(), projector, plan, q0,
+                                  adapter.get_desired_task_state_output_port(), wrench,
+                                  contact_time=contact_time, duration=duration)
+    add_torque_saturation(builder, sim.plant, sim.arm, projector.GetOutputPort("generalized_force"))
+    force_log = LogVectorOutput(wrench, builder, 1e-3)
+
+    simulator = Simulator(builder.Build())
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=2e-3, accuracy=1e-5),
+                         simulator)
+    simulator.AdvanceTo(duration)
+    log = force_log.FindLog(simulator.get_context())
+    return log.sample_times(), -log.data()[:3].T @ normal  # the surface pushes back along -normal
+
+
+if __name__ == "__main__":
+    t, force = run()
+    plt.plot(t, force, label="normal contact force")
+    plt.axhline(5.0, color="k", linestyle="--", label="F_d")
+    plt.xlabel("t (s)"), plt.ylabel("force (N)"), plt.legend()
+    plt.savefig("tilted_surface_force.png", dpi=120)
+    print(f"final force {force[-1]:.3f} N (F_d = 5 N); figure: tilted_surface_force.png")

@@ -1,0 +1,174 @@
+"""The composition API: the example composes and runs, the API and a scenario file give the same closed
+loop, bad arguments fail clearly, torques are saturated, and every LeafSystem documents its ports."""
+
+import importlib.util
+import inspect
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from drake_afc.diagram import (add_force_loop, add_force_sensor, add_nominal_trajectory, add_projector,
+                               add_reference_impedance_controller, add_torque_saturation, build_diagram,
+                               nominal_plan_for, surface_top_face)
+from drake_afc.metrics import time_at_limit
+from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant, build_nominal_plant, probe_sdf
+from drake_afc.scenario import load_scenario
+from drake_afc.simulation import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT_CONTACT = ["controller=!ReferenceImpedance {}", "trajectory.contact_time=0.3", "trajectory.descent=0.01",
+                 "simulation_duration=0.5", "output.record_replay=false"]
+
+
+def _load_example():
+    spec = importlib.util.spec_from_file_location("compose_tilted_surface",
+                                                  ROOT / "examples" / "compose_tilted_surface.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_readme_example_is_the_examples_file():
+    readme = (ROOT / "README.md").read_text()
+    example = (ROOT / "examples" / "compose_tilted_surface.py").read_text()
+    body = example[example.index("def run("):example.index('if __name__ == "__main__":')].strip()
+    assert body in readme, "README 'Compose your own diagram' must show examples/compose_tilted_surface.py's run()"
+
+
+def test_the_example_composes_and_runs_on_a_short_horizon():
+    example = _load_example()
+    # Contact at 0.2 s on the tilted surface, 0.4 s of pressing: the force rises towards F_d = 5 N.
+    t, force = example.run(duration=0.6, contact_time=0.2)
+    assert t[-1] == pytest.approx(0.6, abs=2e-3)
+    assert np.all(force[t < 0.19] == 0.0)  # free space before the plan reaches the surface
+    assert 1.0 < force[-1] < 6.0
+
+
+def _composed_reference_loop(scenario):
+    """The scenario's closed loop written with the composition API by hand (no build_diagram)."""
+    builder = DiagramBuilder()
+    q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
+    n = scenario.surface.unit_normal()
+    nominal = build_nominal_plant()
+    plan = nominal_plan_for(scenario, nominal, q0)
+    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface,
+                               surface_top_face(scenario, plan))
+    sim.plant.SetDefaultPositions(sim.arm, q0)
+    projector = add_projector(builder, nominal, sim.plant.get_state_output_port(sim.arm))
+    wrench = add_force_sensor(builder, sim).GetOutputPort("contact_wrench")
+    source = add_nominal_trajectory(builder, plan)
+    _, adapter = add_force_loop(builder, scenario.force_loop, n, plan.end_position, scenario.trajectory.contact_time,
+                                wrench, projector.GetOutputPort("task_pose"), source.GetOutputPort("desired_task_state"))
+    add_reference_impedance_controller(builder, scenario.controller, projector, q0,
+                                       adapter.get_desired_task_state_output_port(), wrench, surface_normal=n,
+                                       desired_force=scenario.force_loop.desired_force,
+                                       contact_time=scenario.trajectory.contact_time)
+    add_torque_saturation(builder, sim.plant, sim.arm, projector.GetOutputPort("generalized_force"))
+    state_log = LogVectorOutput(sim.plant.get_state_output_port(sim.arm), builder, scenario.output.log_period)
+    return builder.Build(), state_log
+
+
+def test_the_composition_api_and_the_scenario_file_give_the_same_trajectory():
+    scenario = load_scenario("diagrams/paper_fig3.yaml", SHORT_CONTACT)
+    from_file = simulate(scenario)
+    diagram, state_log = _composed_reference_loop(scenario)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator.AdvanceTo(scenario.simulation_duration)
+    log = state_log.FindLog(simulator.get_context())
+    composed = log.data().T
+    by_file = from_file.timeseries["state"]
+    assert composed.shape == by_file.shape
+    assert from_file.metrics["first_contact_time_s"] is not None  # the window includes contact
+    # Same systems and parameters; the diagrams differ only by the scenario's extra loggers (publish events
+    # end integrator steps at other times), so they agree to the integrator's tolerance.
+    assert np.max(np.abs(composed[:, :7] - by_file[:, :7])) < 1e-5
+    assert np.max(np.abs(composed[:, 7:] - by_file[:, 7:])) < 1e-3
+
+
+def test_a_frame_the_plant_lacks_fails_clearly():
+    builder = DiagramBuilder()
+    state = builder.AddSystem(ConstantVectorSource(np.zeros(14)))
+    with pytest.raises(ValueError, match=r"no frame named 'gripper_tip'.*tool_tip"):
+        add_projector(builder, build_nominal_plant(), state.get_output_port(), "gripper_tip")
+
+
+def test_a_discrete_or_hydroelastic_plant_config_fails_clearly():
+    scenario = load_scenario("diagrams/paper_fig3.yaml")
+    for field, value, message in [("time_step", 1e-3, "time_step must be 0"),
+                                  ("contact_model", "hydroelastic_with_fallback", "contact_model must be 'point'")]:
+        setattr(scenario.plant, field, value)
+        with pytest.raises(ValueError, match=message):
+            add_simulation_plant(DiagramBuilder(), scenario.plant, scenario.robot, scenario.surface, np.zeros(3))
+        scenario = load_scenario("diagrams/paper_fig3.yaml")
+
+
+def test_a_longer_probe_moves_the_tool_frame_and_rejects_bad_lengths():
+    for length in (0.05, 0.2):
+        plant = build_nominal_plant(length)
+        context = plant.CreateDefaultContext()
+        X_FT = plant.CalcRelativeTransform(context, plant.GetFrameByName("iiwa_flange"), plant.GetFrameByName("tool_tip"))
+        assert np.allclose(X_FT.translation(), [0, 0, length])
+    assert probe_sdf(0.05) == (ROOT / "models" / "probe_tool.sdf").read_text()
+    with pytest.raises(ValueError, match="tool length must be in"):
+        probe_sdf(0.005)
+
+
+def test_torque_saturation_clamps_at_the_effort_limits():
+    scenario = load_scenario("diagrams/paper_fig3.yaml")
+    builder = DiagramBuilder()
+    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, [0.5, 0.0, 0.0])
+    command = np.array([1e3, -1e3, 10.0, 0.0, -5.0, 1e3, -1e3])
+    source = builder.AddSystem(ConstantVectorSource(command))
+    saturation = add_torque_saturation(builder, sim.plant, sim.arm, source.get_output_port())
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    limits = sim.plant.GetEffortUpperLimits()
+    out = saturation.get_output_port().Eval(saturation.GetMyContextFromRoot(context))
+    assert np.allclose(out, np.clip(command, -limits, limits))
+    assert np.allclose(np.abs(out[[0, 1, 5, 6]]), limits[[0, 1, 5, 6]])
+    # The plant's actuation input is the saturated signal, not the raw command.
+    actuation = sim.plant.get_actuation_input_port(sim.arm).Eval(sim.plant.GetMyContextFromRoot(context))
+    assert np.allclose(actuation, out)
+
+
+def test_time_at_limit_counts_each_sample_until_the_next():
+    t = np.array([0.0, 0.1, 0.3, 0.6])
+    values = np.array([[1.0, 0.0], [2.0, -3.0], [0.5, -3.0], [2.0, 0.0]])
+    assert np.allclose(time_at_limit(t, values, np.array([2.0, 3.0])), [0.2, 0.5])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Every LeafSystem draws its ports (Drake's pydrake_system block) and they are its real ports.
+
+
+def _docstring_ports(system_class) -> tuple[list[str], list[str]]:
+    doc = inspect.getdoc(system_class) or ""
+    match = re.search(r"\.\. pydrake_system::\n\n((?:    .*\n?|\s*\n)+)", doc)
+    assert match, f"{system_class.__name__}: no '.. pydrake_system::' block in its docstring"
+    block = yaml.safe_load(match.group(1).replace("\n    ", "\n").strip())
+    assert block["name"] == system_class.__name__
+    return block.get("input_ports", []) or [], block.get("output_ports", []) or []
+
+
+@pytest.mark.parametrize("controller", ["!AdaptiveFuzzy {}", "!Oracle {}", "!ReferenceImpedance {}"])
+def test_every_leaf_system_documents_exactly_its_ports(controller):
+    scenario = load_scenario("diagrams/paper_fig3.yaml", [f"controller={controller}", "simulation_duration=0.1"])
+    diagram, _ = build_diagram(scenario)
+    checked = set()
+    for system in diagram.GetSystems():
+        cls = type(system)
+        if not (isinstance(system, LeafSystem) and cls.__module__.startswith("drake_afc")):
+            continue
+        inputs, outputs = _docstring_ports(cls)
+        assert inputs == [system.get_input_port(i).get_name() for i in range(system.num_input_ports())], cls
+        assert outputs == [system.get_output_port(i).get_name() for i in range(system.num_output_ports())], cls
+        checked.add(cls.__name__)
+    assert {"TaskNullSpaceProjector", "ForceSensor", "NominalTrajectorySource", "StiffnessEstimator",
+            "TrajectoryAdapter"} <= checked
