@@ -50,7 +50,8 @@ class ForceSensor(LeafSystem):
         output_ports:
         - contact_wrench
 
-    ``contact_results``: the plant's ContactResults; ``body_poses``: the plant's body poses (to place E).
+    ``contact_results`` (abstract): the plant's ContactResults; ``body_poses`` (abstract): the plant's body
+    poses in W (to place the tool point E on the tip body).
     ``contact_wrench`` (6): [force (N); moment about E (N m)] that the environment applies to the robot,
     plus a constant bias and, when ``noise_std`` > 0, Gaussian noise, sampled and held every
     ``sample_period`` seconds (and at initialisation).

@@ -34,6 +34,7 @@ TOOL_FRAME = "tool_tip"  # the tool point E: the centre of the tip sphere
 TIP_RADIUS = 0.005  # m, radius of the tip sphere in probe_tool.sdf
 PROBE_LENGTH = 0.05  # m, flange face to the tip-sphere centre in probe_tool.sdf
 _PROBE_MOUNT = 0.01  # m, thickness of the mount disc; the rod spans [mount, length]
+_DRAKE_XMLNS = "http://drake.mit.edu"
 TIP_POINT_STIFFNESS = 1e7  # N/m: stiff, so the surface's stiffness is the effective one (series springs)
 
 
@@ -67,8 +68,10 @@ def probe_sdf(length: float = PROBE_LENGTH) -> str:
         raise ValueError(f"tool length must be in [{2 * _PROBE_MOUNT}, 1.0] m, got {length}")
     if length == PROBE_LENGTH:
         return TOOL_SDF.read_text()
-    ET.register_namespace("drake", "http://drake.mit.edu")  # keep the drake: prefix Drake's parser reads
-    tree = ET.parse(TOOL_SDF)
+    # The file uses the drake: prefix without declaring it (Drake's parser accepts that; ElementTree does not).
+    ET.register_namespace("drake", _DRAKE_XMLNS)
+    root = ET.fromstring(TOOL_SDF.read_text().replace("<sdf ", f'<sdf xmlns:drake="{_DRAKE_XMLNS}" ', 1))
+    tree = ET.ElementTree(root)
     link = tree.getroot().find("model/link")
     stretch = (length - _PROBE_MOUNT) / (PROBE_LENGTH - _PROBE_MOUNT)
 

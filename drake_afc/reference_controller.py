@@ -61,8 +61,12 @@ class ReferenceImpedanceController(LeafSystem):
         output_ports:
         - task_force
 
-    ``kinematics``: the projector's Decomposition (nominal model); ``desired_task_state`` (19) and
-    ``contact_wrench`` (6) as in drake_afc.task_state; ``task_force`` (7) = [F_x; F_n] for the projector.
+    * ``kinematics`` (abstract): the projector's Decomposition (nominal model at the measured state).
+    * ``desired_task_state`` (19): pose, twist and acceleration of E in the world frame W (m, quaternion wxyz,
+      m/s, rad/s, m/s^2, rad/s^2; layout in drake_afc.task_state).
+    * ``contact_wrench`` (6): the environment's wrench on the robot at E, W, [force (N); moment (N m)].
+    * ``task_force`` (7): [F_x; F_n], F_x = [force (N); moment (N m)] at E in W and the null-space force F_n,
+      for the projector's ``task_force`` input.
 
     ``force_mode="feedforward"``: from ``contact_time`` on, blended over ``blend_time``, the normal
     direction n becomes force controlled (F_d along n plus damping, no stiffness), the others stay

@@ -82,6 +82,30 @@ def arrow_pose(origin: np.ndarray, force: np.ndarray) -> RigidTransform:
     return RigidTransform(RotationMatrix.MakeFromOneVector(force, 2), origin)
 
 
+@dataclass
+class ReplayFrames:
+    """What each animation frame shows: times (s), joint positions q (rad, 7 per frame), and the contact-force
+    arrow: ``force`` (N, world) on the tool at ``tool_point`` (m, world), drawn where ``arrow_visible``."""
+
+    times: np.ndarray
+    positions: np.ndarray
+    force: np.ndarray
+    tool_point: np.ndarray
+    arrow_visible: np.ndarray
+
+
+def replay_frames(run: SavedRun, frames_per_second: float) -> ReplayFrames:
+    """Samples ``run``'s logs at ``frames_per_second`` from t = 0 to the end of the log (linear interpolation)."""
+    if not (np.isfinite(frames_per_second) and frames_per_second > 0):
+        raise ReplayError(f"frames per second must be > 0, got {frames_per_second}")
+    ts = run.timeseries
+    times = np.arange(0.0, run.duration + 0.5 / frames_per_second, 1.0 / frames_per_second)
+    force = sample_signal(ts["contact_wrench/t"], ts["contact_wrench"][:, :3], times)
+    return ReplayFrames(times=times, positions=sample_signal(ts["state/t"], ts["state"][:, :7], times),
+                        force=force, tool_point=sample_signal(ts["task_pose/t"], ts["task_pose"][:, :3], times),
+                        arrow_visible=np.linalg.norm(force, axis=1) > _MIN_DRAWN_FORCE)
+
+
 def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | None = None,
                newtons_per_meter: float = 50.0, loop: bool = True) -> int:
     """Records ``run`` as a Meshcat animation (and publishes it). Returns the number of frames.
@@ -89,10 +113,9 @@ def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | No
     The arrow is the measured contact wrench's force on the tool (N), drawn from the tool point, one metre
     per ``newtons_per_meter`` N (as the live ContactVisualizer of a run).
     """
-    scenario, ts = run.scenario, run.timeseries
+    scenario = run.scenario
     fps = frames_per_second or scenario.output.replay_frames_per_second
-    if not fps > 0:
-        raise ReplayError(f"frames per second must be > 0, got {fps}")
+    frames = replay_frames(run, fps)
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
     plan = nominal_plan_for(scenario, build_nominal_plant(scenario.robot.tool_length), q0)
     builder = DiagramBuilder()
@@ -104,10 +127,6 @@ def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | No
     context = diagram.CreateDefaultContext()
     plant_context = sim.plant.GetMyMutableContextFromRoot(context)
 
-    frame_times = np.arange(0.0, run.duration + 0.5 / fps, 1.0 / fps)
-    positions = sample_signal(ts["state/t"], ts["state"][:, :7], frame_times)
-    forces = sample_signal(ts["contact_wrench/t"], ts["contact_wrench"][:, :3], frame_times)
-    tool_points = sample_signal(ts["task_pose/t"], ts["task_pose"][:, :3], frame_times)
 
     meshcat.Delete(FORCE_ARROW_PATH)
     meshcat.SetObject(f"{FORCE_ARROW_PATH}/shaft", Cylinder(_SHAFT_RADIUS, 1.0), _ARROW_RGBA)
@@ -115,16 +134,15 @@ def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | No
     meshcat.SetObject(f"{FORCE_ARROW_PATH}_head", MeshcatCone(_HEAD_LENGTH, 2 * _SHAFT_RADIUS, 2 * _SHAFT_RADIUS),
                       _ARROW_RGBA)
     meshcat.StartRecording(fps, False)
-    for t, q, force, point in zip(frame_times, positions, forces, tool_points):
+    for t, q, force, point, visible in zip(frames.times, frames.positions, frames.force, frames.tool_point,
+                                           frames.arrow_visible):
         context.SetTime(float(t))
         sim.plant.SetPositions(plant_context, sim.arm, q)
         diagram.ForcedPublish(context)
-        magnitude = float(np.linalg.norm(force))
-        visible = magnitude > _MIN_DRAWN_FORCE
         for path in (FORCE_ARROW_PATH, f"{FORCE_ARROW_PATH}_head"):
-            meshcat.SetProperty(path, "visible", visible, float(t))
+            meshcat.SetProperty(path, "visible", bool(visible), float(t))
         if visible:
-            length = magnitude / newtons_per_meter
+            length = float(np.linalg.norm(force)) / newtons_per_meter
             X_WA = arrow_pose(point, force)
             meshcat.SetTransform(FORCE_ARROW_PATH, X_WA, float(t))
             meshcat.SetProperty(FORCE_ARROW_PATH, "scale", [1.0, 1.0, length], float(t))
@@ -138,7 +156,7 @@ def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | No
         animation.set_loop_mode(MeshcatAnimation.LoopMode.kLoopRepeat)
         animation.set_repetitions(1_000_000)
     meshcat.PublishRecording()
-    return len(frame_times)
+    return len(frames.times)
 
 
 def write_replay_html(run_dir, html_path, **options) -> Path:
