@@ -18,7 +18,6 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.pose_error import orientation_error
 from drake_afc.trajectory import NominalPlan, rest_to_rest_profile
 

@@ -17,7 +17,7 @@ from drake_afc.diagram import (add_force_loop, add_force_sensor, add_nominal_tra
                                add_reference_impedance_controller, add_torque_saturation, build_diagram,
                                nominal_plan_for, surface_top_face)
 from drake_afc.metrics import time_at_limit
-from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant, build_nominal_plant, probe_sdf
+from drake_afc.plant_builder import add_simulation_plant, build_nominal_plant, probe_sdf
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
 

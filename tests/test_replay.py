@@ -1,25 +1,18 @@
 """`drake-afc replay`: a saved run is redrawn in Meshcat (live or as a self-contained file) without simulating."""
 
-import base64
 import io
-import re
 
 import numpy as np
 import pytest
+from pydrake.geometry import Meshcat
+from test_cli import recording_commands
 
 from drake_afc.cli import main
-from pydrake.geometry import Meshcat
-
 from drake_afc.replay import (FORCE_ARROW_PATH, ReplayError, arrow_pose, load_run, record_run, replay_frames,
                               sample_signal, serve_replay)
 
 SHORT_CONTACT = ["controller=!ReferenceImpedance {}", "trajectory.contact_time=0.3", "trajectory.descent=0.01",
                  "simulation_duration=0.5", "output.record_replay=false"]
-
-
-def recording_commands(html: str) -> bytes:
-    """The msgpack commands embedded in a Meshcat StaticHtml page (base64 data URLs), concatenated."""
-    return b"".join(base64.b64decode(blob) for blob in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))
 
 
 @pytest.fixture(scope="module")
