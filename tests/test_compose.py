@@ -172,3 +172,16 @@ def test_every_leaf_system_documents_exactly_its_ports(controller):
         checked.add(cls.__name__)
     assert {"TaskNullSpaceProjector", "ForceSensor", "NominalTrajectorySource", "StiffnessEstimator",
             "TrajectoryAdapter"} <= checked
+
+
+def test_a_saturating_run_reports_the_time_at_the_limit_per_joint():
+    # Stiff gains on the paper's initial error (1.4 cm, 0.31 rad) demand more than the effort limits at first.
+    scenario = load_scenario("diagrams/paper_fig3.yaml", [
+        "controller=!ReferenceImpedance {position_stiffness: 20000, orientation_stiffness: 20000}",
+        "force_loop.enabled=false", "simulation_duration=0.05", "output.record_replay=false"])
+    result = simulate(scenario)
+    saturated = np.array(result.metrics["torque_saturation_time_per_joint_s"])
+    assert saturated.shape == (7,) and np.all((saturated >= 0) & (saturated <= 0.05))
+    assert saturated.max() > 0.004 and result.metrics["max_torque_ratio"] > 1.0
+    limits = result.handles.sim.plant.GetEffortUpperLimits()
+    assert np.all(np.abs(result.timeseries["applied_torque"]) <= limits + 1e-9)
