@@ -23,7 +23,7 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Saturation
+from pydrake.systems.primitives import LogVectorOutput, Saturation, ZeroOrderHold
 
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.force_loop import ForceLoopConfig
@@ -45,6 +45,7 @@ __all__ = [
     "add_force_loop",
     "add_reference_impedance_controller",
     "add_torque_saturation",
+    "add_zero_order_hold",
     "add_signal_loggers",
     "add_meshcat_visualization",
     "plan_from_initial_pose",
@@ -167,6 +168,17 @@ def add_torque_saturation(builder: DiagramBuilder, plant, model_instance, torque
     return saturation
 
 
+def add_zero_order_hold(builder: DiagramBuilder, signal_port, period: float,
+                        name: str = "control_sampler") -> ZeroOrderHold:
+    """Adds a ZeroOrderHold sampling ``signal_port`` every ``period`` s (first sample at t = 0) and holding it:
+    a sampled controller's torque between ticks. Connect its output where ``signal_port`` went. Returns it."""
+    if not (np.isfinite(period) and period > 0):
+        raise ValueError(f"the sampling period must be > 0 s, got {period}")
+    hold = builder.AddNamedSystem(name, ZeroOrderHold(period, signal_port.size()))
+    builder.Connect(signal_port, hold.get_input_port())
+    return hold
+
+
 def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float) -> dict:
     """Adds a VectorLogSink sampling every ``period`` s to each output port of ``ports`` (name -> port).
     Returns name -> logger (read them with ``logger.FindLog(root_context)``)."""
@@ -259,6 +271,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
 
     handles.controller, torque_port, task_force_port = _add_controller(
         builder, scenario, handles, desired_port, wrench_port)
+    if scenario.control_period is not None:
+        torque_port = add_zero_order_hold(builder, torque_port, scenario.control_period).get_output_port()
     handles.saturation = add_torque_saturation(builder, plant, sim.arm, torque_port)
 
     loggers = {
@@ -304,7 +318,8 @@ def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desire
 
         controller = add_fuzzy_adaptive_controller(
             builder, config, projector, handles.plan, handles.q0, desired_port, wrench_port,
-            contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration)
+            contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration,
+            sample_period=scenario.control_period)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, JointInverseDynamics):
         from drake_afc.joint_inverse_dynamics import add_joint_inverse_dynamics

@@ -496,8 +496,11 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
     """
 
     def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
-                 initial_state: np.ndarray | None = None, joint2_reference: float | None = None):
+                 initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
+                 sample_period: float | None = None):
         super().__init__()
+        if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
+            raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
         config.validate()
         self._config = config
         self._premise = premise
@@ -513,7 +516,14 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
             config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
             config.robust_leakage)
         self._rates = np.zeros(self._layout.size)  # reused derivative buffer
-        self.DeclareContinuousState(BasicVector(x0))
+        self._sample_period = sample_period
+        if sample_period is None:
+            self.DeclareContinuousState(BasicVector(x0))
+        else:
+            # A sampled controller (a real robot's 1 kHz loop): the weights are discrete state, advanced by one
+            # forward-Euler step of the same update laws at each tick; nothing is integrated between ticks.
+            self._state_index = self.DeclareDiscreteState(x0)
+            self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._advance_weights)
 
     # --- accessors ---------------------------------------------------------------------------------------
     @property
@@ -533,13 +543,24 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
         """The update laws (gains gamma_A rho_i, gamma rho_i, sigma, dead zone)."""
         return self._update
 
+    @property
+    def sample_period(self) -> float | None:
+        """None for the continuous-time law; else the tick (s) of the sampled law's discrete weights."""
+        return self._sample_period
+
     def initial_state(self) -> np.ndarray:
         return self._x0.copy()
+
+    def adaptive_state(self, context) -> np.ndarray:
+        """[Theta; delta_hat] in ``context`` (continuous or, when sampled, discrete state)."""
+        if self._sample_period is None:
+            return context.get_continuous_state_vector().CopyToVector()
+        return context.get_discrete_state(self._state_index).CopyToVector()
 
     # --- calculations ------------------------------------------------------------------------------------
     def _calc_law(self, context, value):
         d, task, null, nu_r, nudot_r, s = self._references(context)
-        x = context.get_continuous_state_vector().CopyToVector()
+        x = self.adaptive_state(context)
         thetas, delta_hat = self._layout.thetas(x), x[self._layout.robust_slice]
         phis = self._premise.strengths(context.get_time(), d.q, d.qdot)
         estimates = fuzzy_estimates(thetas, phis)
@@ -549,7 +570,8 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
                           robust_term(delta_hat, s, cfg.boundary_layer, cfg.robust_shape))
         value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates))
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
+    def _weight_rates(self, context) -> np.ndarray:
+        """d/dt [Theta; delta_hat] at ``context``: the update laws, scaled by the adaptation ramp."""
         rates = self._rates
         ramp = activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
         if ramp > 0.0:
@@ -559,7 +581,17 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
                 rates *= ramp
         else:
             rates[:] = 0.0  # adaptation off, or not yet ramped in
-        derivatives.get_mutable_vector().SetFromVector(rates)
+        return rates
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if self._sample_period is not None:
+            return  # no continuous state
+        derivatives.get_mutable_vector().SetFromVector(self._weight_rates(context))
+
+    def _advance_weights(self, context, discrete_state):
+        x = context.get_discrete_state(self._state_index).get_value()
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
+            x + self._sample_period * self._weight_rates(context))
 
 
 class OracleController(_TaskNullLawSystem):
@@ -616,7 +648,8 @@ def null_space_rates_for(config, projector) -> NullSpaceRates:
 
 
 def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_port, wrench_port, *,
-                                  contact_time: float, duration: float, name: str = "controller"):
+                                  contact_time: float, duration: float, name: str = "controller",
+                                  sample_period: float | None = None):
     """Adds the paper's controller (an ``AdaptiveFuzzy`` config) or its exact-model variant (an ``Oracle``
     config) to ``builder`` as ``name`` and wires it in a loop with ``projector``:
 
@@ -627,7 +660,9 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     ``plan`` (a NominalPlan) and ``q0`` (rad) feed the pre-pass that places the rule centres and the nominal
     prior; ``contact_time`` (s) ends the trajectory-tube premise, ``duration`` (s) is the time premise's default
     horizon. The joint torques are the projector's ``generalized_force`` output: connect it to the plant (or
-    through :func:`drake_afc.diagram.add_torque_saturation`). Returns the controller.
+    through :func:`drake_afc.diagram.add_torque_saturation`). ``sample_period`` (s): the adaptive weights are
+    discrete state advanced at that tick (pair it with a zero-order hold on the torque,
+    :func:`drake_afc.diagram.add_zero_order_hold`); None: continuous. Returns the controller.
     """
     null_rates = null_space_rates_for(config, projector)
     joint2_reference = None
@@ -639,7 +674,8 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
         if config.weight_init == "nominal_prior":
             models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
             initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
-        controller = FuzzyAdaptiveController(config, premise, null_rates, q0, initial_state, joint2_reference)
+        controller = FuzzyAdaptiveController(config, premise, null_rates, q0, initial_state, joint2_reference,
+                                             sample_period)
         _log.debug("adaptive fuzzy controller: %s premise, R = %d, %d continuous states, adapt = %s",
                    premise.kind, config.num_rules, controller.layout.size, config.adapt)
     elif isinstance(config, Oracle):

@@ -269,6 +269,10 @@ class Scenario:
     # Wall-clock budget of one run (s): a run still going after this long stops with an error naming the
     # simulated time it reached (a sweep records it as a failed case and goes on). None: no limit.
     max_wall_time: typing.Optional[float] = None
+    # Sampled control (s), e.g. 0.001 for a robot's 1 kHz loop: the joint torque is computed at each tick and
+    # held (zero-order hold), and the adaptive weights are discrete state advanced by forward Euler at the
+    # ticks. None: continuous-time control (the controller is evaluated at every integrator stage).
+    control_period: typing.Optional[float] = None
     robot: RobotConfig = field(default_factory=RobotConfig)
     surface: SurfaceConfig = field(default_factory=SurfaceConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
@@ -286,6 +290,10 @@ class Scenario:
         _require(self.max_wall_time is None or (isinstance(self.max_wall_time, (int, float))
                                                  and math.isfinite(self.max_wall_time) and self.max_wall_time > 0),
                  "max_wall_time", f"must be > 0 s or null, got {self.max_wall_time}")
+        _require(self.control_period is None or (isinstance(self.control_period, (int, float))
+                                                  and math.isfinite(self.control_period)
+                                                  and 0 < self.control_period <= 0.01),
+                 "control_period", f"must be in (0, 0.01] s or null, got {self.control_period}")
         self.robot.validate()
         self.surface.validate()
         self.trajectory.validate()

@@ -1,0 +1,52 @@
+"""Sampled control (scenario ``control_period``): the torque is held between ticks and the adaptive weights are
+discrete state advanced by one forward-Euler step of the same update laws per tick."""
+
+import numpy as np
+import pytest
+from pydrake.systems.primitives import ZeroOrderHold
+
+from drake_afc.diagram import build_diagram
+from drake_afc.scenario import ScenarioError, load_scenario
+from drake_afc.simulation import simulate
+
+PAPER = "diagrams/paper_fig3.yaml"
+
+
+def test_the_sampled_weights_take_one_euler_step_of_the_continuous_update_law():
+    h = 2e-4
+    continuous, c_handles = build_diagram(load_scenario(PAPER))
+    sampled, s_handles = build_diagram(load_scenario(PAPER, [f"control_period={h}"]))
+    assert any(isinstance(system, ZeroOrderHold) for system in sampled.GetSystems())
+    c_root, s_root = continuous.CreateDefaultContext(), sampled.CreateDefaultContext()
+    controller_c, controller_s = c_handles.controller, s_handles.controller
+    assert controller_s.sample_period == h
+    assert controller_s.CreateDefaultContext().num_continuous_states() == 0
+    assert controller_s.CreateDefaultContext().num_discrete_state_groups() == 1
+    # The same state at t = 1.5 s (adaptation fully on): the Euler step is h times the continuous rates.
+    for root in (c_root, s_root):
+        root.SetTime(1.5)
+    x0 = controller_c.initial_state()
+    c_context = controller_c.GetMyContextFromRoot(c_root)
+    s_context = controller_s.GetMyMutableContextFromRoot(s_root)
+    rates = controller_c.EvalTimeDerivatives(c_context).CopyToVector()
+    assert np.max(np.abs(rates)) > 0
+    next_state = controller_s.EvalUniquePeriodicDiscreteUpdate(s_context).get_vector(0).CopyToVector()
+    np.testing.assert_allclose(next_state, x0 + h * rates, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(controller_s.adaptive_state(s_context), x0)
+
+
+def test_a_fast_sampled_loop_follows_the_continuous_one():
+    overrides = ["simulation_duration=0.4", "output.record_replay=false"]
+    continuous = simulate(load_scenario(PAPER, overrides))
+    sampled = simulate(load_scenario(PAPER, overrides + ["control_period=0.0002"]))
+    q_c, q_s = continuous.timeseries["state"][:, :7], sampled.timeseries["state"][:, :7]
+    assert q_c.shape == q_s.shape
+    # 0.2 ms of hold and Euler adaptation against the continuous law: the same motion to ~1e-4 rad.
+    assert np.max(np.abs(q_c - q_s)) < 2e-4
+    assert np.max(np.abs(q_c - q_s)) > 0  # really a different (sampled) loop
+
+
+@pytest.mark.parametrize("value", ["0", "-0.001", "0.5", ".nan"])
+def test_an_out_of_range_control_period_is_rejected(value):
+    with pytest.raises(ScenarioError, match="control_period"):
+        load_scenario(PAPER, [f"control_period={value}"]).validate()
