@@ -41,7 +41,11 @@ VARIANTS = {
     "paper_fig3": [],
     # the same diagram with a looser error tolerance: fewer steps (the metrics barely move, see the note)
     "paper_fig3_accuracy_1e-4": ["simulator.accuracy=1e-4"],
+    # sampled control: the torque held between ticks, the weights advanced per tick (a robot's control loop);
+    # 5 kHz is the slowest rate at which the working gains stay stable on this model (see README, Speed)
+    "paper_fig3_sampled_5khz": ["control_period=0.0002"],
     "reference_impedance": ["controller=!ReferenceImpedance {force_mode: track}"],
+    "reference_impedance_sampled_1khz": ["controller=!ReferenceImpedance {force_mode: track}", "control_period=0.001"],
     "joint_idc_in_project_diagram": ["controller=!JointInverseDynamics {}"],
 }
 

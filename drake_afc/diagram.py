@@ -46,6 +46,7 @@ __all__ = [
     "add_reference_impedance_controller",
     "add_torque_saturation",
     "add_zero_order_hold",
+    "latch_initial_sample",
     "add_signal_loggers",
     "add_meshcat_visualization",
     "plan_from_initial_pose",
@@ -69,6 +70,7 @@ class DiagramHandles:
     estimator: StiffnessEstimator | None = None
     adapter: TrajectoryAdapter | None = None
     saturation: Saturation | None = None
+    control_hold: ZeroOrderHold | None = None  # the torque's zero-order hold of a sampled controller
     meshcat: Meshcat | None = None
     visualizer: MeshcatVisualizer | None = None
     loggers: dict = field(default_factory=dict)
@@ -179,6 +181,13 @@ def add_zero_order_hold(builder: DiagramBuilder, signal_port, period: float,
     return hold
 
 
+def latch_initial_sample(hold: ZeroOrderHold, root_context) -> None:
+    """Sets ``hold``'s state to its input at ``root_context``: the tick at t = 0, taken before the simulator's
+    first publish, so that loggers see the torque the arm gets from t = 0 on (instead of the hold's zeros)."""
+    context = hold.GetMyMutableContextFromRoot(root_context)
+    hold.SetVectorState(context, hold.get_input_port().Eval(context))
+
+
 def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float) -> dict:
     """Adds a VectorLogSink sampling every ``period`` s to each output port of ``ports`` (name -> port).
     Returns name -> logger (read them with ``logger.FindLog(root_context)``)."""
@@ -272,7 +281,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     handles.controller, torque_port, task_force_port = _add_controller(
         builder, scenario, handles, desired_port, wrench_port)
     if scenario.control_period is not None:
-        torque_port = add_zero_order_hold(builder, torque_port, scenario.control_period).get_output_port()
+        handles.control_hold = add_zero_order_hold(builder, torque_port, scenario.control_period)
+        torque_port = handles.control_hold.get_output_port()
     handles.saturation = add_torque_saturation(builder, plant, sim.arm, torque_port)
 
     loggers = {

@@ -18,7 +18,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
-from drake_afc.diagram import DiagramHandles, build_diagram
+from drake_afc.diagram import DiagramHandles, build_diagram, latch_initial_sample
 from drake_afc.metrics import compute_metrics
 from drake_afc.plant_builder import set_surface_stiffness
 from drake_afc.scenario import Scenario
@@ -107,6 +107,8 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     # Small matrices: one BLAS thread (multithreaded BLAS only spins and contends here).
     with threadpool_limits(limits=1, user_api="blas"):
         try:
+            if handles.control_hold is not None:
+                latch_initial_sample(handles.control_hold, simulator.get_mutable_context())
             simulator.Initialize()
             surface = scenario.surface
             if surface.stiffness_step_time is not None and surface.stiffness_step_time < scenario.simulation_duration:

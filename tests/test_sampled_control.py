@@ -44,6 +44,11 @@ def test_a_fast_sampled_loop_follows_the_continuous_one():
     # 0.2 ms of hold and Euler adaptation against the continuous law: the same motion to ~1e-4 rad.
     assert np.max(np.abs(q_c - q_s)) < 2e-4
     assert np.max(np.abs(q_c - q_s)) > 0  # really a different (sampled) loop
+    # The log at t = 0 holds the first tick's torque (the hold is latched before the first publish), so the
+    # torque metrics see the initial-error correction as the continuous run does.
+    tau_c, tau_s = continuous.timeseries["commanded_torque"], sampled.timeseries["commanded_torque"]
+    np.testing.assert_allclose(tau_s[0], tau_c[0], rtol=1e-9)
+    assert sampled.metrics["max_torque_ratio"] == pytest.approx(continuous.metrics["max_torque_ratio"], rel=1e-6)
 
 
 @pytest.mark.parametrize("value", ["0", "-0.001", "0.5", ".nan"])
