@@ -63,9 +63,10 @@ def _replay(args) -> int:
     options = {"frames_per_second": args.fps} if args.fps is not None else {}
     if args.html is not None:
         path = write_replay_html(args.run_dir, args.html, **options)
-        print(f"drake-afc: wrote {path}", file=sys.stderr)
+        if not args.quiet:
+            print(f"drake-afc: wrote {path}", file=sys.stderr)
         return 0
-    serve_replay(args.run_dir, duration=args.duration, stream=sys.stderr, **options)
+    serve_replay(args.run_dir, duration=args.duration, stream=None if args.quiet else sys.stderr, **options)
     return 0
 
 
