@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from drake_afc.faults import finite_wrench
 from drake_afc.fuzzy import ESTIMATOR_SPECS, weight_rate
 from drake_afc.pose_error import orientation_error
 from drake_afc.task_state import DesiredTaskState
@@ -222,10 +223,13 @@ def control_force(feedforward: np.ndarray, s: np.ndarray, damping: np.ndarray, c
 
     ``feedforward`` from :func:`model_feedforward`; ``damping`` K = diag(k_d, k_n) as 7 numbers;
     ``contact_wrench`` the measured wrench of the environment on the robot [force; moment] (6) or None.
+    A non-finite wrench (sensor dropout) is no measurement: the -F_ext term is dropped for that instant (the
+    sliding-mode loop it wraps stays), never a NaN torque.
     """
     u = feedforward - damping * s
-    if contact_wrench is not None:
-        u[:6] -= contact_wrench
+    wrench = None if contact_wrench is None else finite_wrench(contact_wrench)
+    if wrench is not None:
+        u[:6] -= wrench
     if robust is not None:
         u += robust
     return u

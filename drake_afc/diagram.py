@@ -77,7 +77,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     fs = scenario.force_sensor
     sensor = builder.AddNamedSystem("force_sensor", ForceSensor(
         sim.tip_body.index(), sim.tool_frame.GetFixedPoseInBodyFrame().translation(), fs.noise_std, fs.bias,
-        fs.seed, fs.sample_period))
+        fs.seed, fs.sample_period, scenario.faults.sensor_dropout))
     builder.Connect(plant.get_contact_results_output_port(), sensor.get_contact_results_input_port())
     builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
     wrench_port = sensor.GetOutputPort("contact_wrench")
@@ -123,6 +123,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         loggers["stiffness_estimate"] = handles.estimator.get_stiffness_estimate_output_port()
         loggers["stability_bound"] = handles.estimator.get_stability_bound_output_port()
         loggers["estimator_status"] = handles.estimator.get_estimator_status_output_port()
+        loggers["measurement_status"] = handles.estimator.get_measurement_status_output_port()
         loggers["force_loop_state"] = handles.adapter.get_force_loop_state_output_port()
     for name, port in loggers.items():
         handles.loggers[name] = LogVectorOutput(port, builder, log)

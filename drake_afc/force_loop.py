@@ -200,6 +200,16 @@ def reference_filter_derivatives(x_c: float, xdot_c: float, x_star: float,
     return xdot_c, omega_f * omega_f * (x_star - x_c) - 2.0 * omega_f * xdot_c
 
 
+def impedance_force(f: typing.Optional[float], F_d: float) -> float:
+    """The force (N) that drives the target impedance (P39): the measurement f, or F_d when there is none.
+
+    Why F_d: without a measurement there is no force error, so E relaxes to 0 and x_d to the
+    estimate-based position x_c -> x_hat* = x_e + F_d / K_hat_e, the open-loop target that gives F_d on the
+    estimated surface (never a NaN reference, and no wind-up of E during a dropout).
+    """
+    return F_d if f is None else float(f)
+
+
 def target_impedance_derivatives(E: float, Edot: float, F_d: float, f: float, M_m: float,
                                  B_m: float, K_m: float) -> tuple[float, float]:
     """Time derivative of the target-impedance state (E, Edot) of (P39).

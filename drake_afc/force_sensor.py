@@ -8,6 +8,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from drake_afc.faults import SensorDropout, dropout_sample
 from drake_afc.task_state import CONTACT_WRENCH_SIZE
 
 
@@ -55,14 +56,19 @@ class ForceSensor(LeafSystem):
     plus a constant bias and, when ``noise_std`` > 0, Gaussian noise, sampled and held every
     ``sample_period`` seconds (and at initialisation).
 
+    ``dropout`` (a :class:`drake_afc.faults.SensorDropout` or None): for the samples taken in its window the
+    output is NaN (``mode="nan"``) or the last sample before the window, repeated (``mode="freeze"``).
+
     Why sampled: the plant reports its contact results as depending on the actuation input, so a
     continuous sensor would close an algebraic loop through the controller; a real sensor is sampled too
     (1 kHz by default, one sample of delay).
     """
 
     def __init__(self, tip_body_index, p_BE: np.ndarray, noise_std: float = 0.0, bias=None, seed: int = 0,
-                 sample_period: float = 1e-3):
+                 sample_period: float = 1e-3, dropout: SensorDropout | None = None):
         super().__init__()
+        if dropout is not None:
+            dropout.validate("dropout")
         if noise_std < 0 or not np.isfinite(noise_std):
             raise ValueError(f"noise_std must be >= 0, got {noise_std}")
         if not sample_period > 0:
@@ -72,6 +78,7 @@ class ForceSensor(LeafSystem):
         self._bias = np.zeros(CONTACT_WRENCH_SIZE) if bias is None else np.asarray(bias, dtype=float)
         self._noise_std = float(noise_std)
         self._seed = int(seed)
+        self._dropout = dropout
         self._contact_results = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(ContactResults()))
         self._body_poses = self.DeclareAbstractInputPort(
@@ -106,6 +113,7 @@ class ForceSensor(LeafSystem):
         wrench = self.measure(context) + self._bias
         if self._noise_std > 0:
             wrench = wrench + sensor_noise_sample(self._seed, int(index), self._noise_std)
+        wrench = dropout_sample(wrench, held[1:], context.get_time(), self._dropout)
         discrete_state.get_mutable_vector(self._sample).SetFromVector(np.concatenate([[index], wrench]))
 
     def _calc_wrench(self, context, output):

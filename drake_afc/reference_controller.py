@@ -7,6 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_afc.decomposition import Decomposition
+from drake_afc.faults import finite_wrench
 from drake_afc.pose_error import orientation_error
 from drake_afc.task_state import CONTACT_WRENCH_SIZE, DESIRED_TASK_STATE_SIZE, DesiredTaskState
 from drake_afc.trajectory import rest_to_rest_profile
@@ -23,7 +24,8 @@ def operational_space_task_force(d: Decomposition, desired: DesiredTaskState, *,
     a* = xddot_d - K_d (xdot - xdot_d) - K_p e  (e = [p - p_d; 2 e_o], e_o the quaternion error).
     Hybrid pressing (``press_weight`` w in [0, 1]): along the normal n the motion command is replaced by
     w * (-normal_damping * n.pdot) and a force w * press_force * n is added (the robot pushes along n).
-    ``contact_wrench`` (the measured wrench on the robot), when given, is cancelled: F_x -= F_ext.
+    ``contact_wrench`` (the measured wrench on the robot), when given, is cancelled: F_x -= F_ext; a
+    non-finite one (sensor dropout) is no measurement and is not cancelled (never a NaN torque).
     Null space: F_n = Z (M a0 + C qdot + g), a0 = -null_stiffness (q - q_ref) - null_damping qdot, i.e. the
     null-space part of a joint posture controller with full gravity and Coriolis compensation.
     """
@@ -41,8 +43,9 @@ def operational_space_task_force(d: Decomposition, desired: DesiredTaskState, *,
     a = np.concatenate([a_lin, a_rot])
     nonlinear = d.bias + d.gravity
     F_x = d.Lambda_x @ (a - d.Jdot_qdot) + d.J_bar.T @ nonlinear + force_ff
-    if contact_wrench is not None:
-        F_x = F_x - contact_wrench
+    wrench = None if contact_wrench is None else finite_wrench(contact_wrench)
+    if wrench is not None:
+        F_x = F_x - wrench
     a0 = -null_stiffness * (d.q - q_ref) - null_damping * d.qdot
     F_n = d.Z @ (d.M @ a0 + nonlinear)
     return np.concatenate([F_x, [F_n]])

@@ -21,6 +21,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
+from drake_afc.faults import FaultsConfig
 from drake_afc.force_loop import ForceLoopConfig
 
 PAPER_INITIAL_JOINT_POSITIONS_DEG = [10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0]
@@ -275,6 +276,7 @@ class Scenario:
     plant: MultibodyPlantConfig = field(default_factory=_default_plant_config)
     simulator: SimulatorConfig = field(default_factory=_default_simulator_config)
     output: OutputConfig = field(default_factory=OutputConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
 
     def validate(self) -> "Scenario":
         _require(math.isfinite(self.simulation_duration) and self.simulation_duration > 0,
@@ -296,6 +298,10 @@ class Scenario:
             raise ScenarioError(str(error)) from None
         self.projector.validate()
         self.output.validate()
+        try:
+            self.faults.validate("faults")
+        except ValueError as error:
+            raise ScenarioError(str(error)) from None
         if self.force_loop.enabled:
             # Contact is detected by f > f_on: a threshold inside the sensor's noise (or below its bias) "detects"
             # contact in free space, switching the force loop on at t = 0. 5 sigma: ~3e-7 false triggers/sample.

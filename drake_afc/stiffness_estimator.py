@@ -7,6 +7,7 @@ import logging
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from drake_afc.faults import finite_wrench
 from drake_afc.force_loop import (
     ForceLoopConfig,
     clamp_stiffness,
@@ -33,6 +34,7 @@ class StiffnessEstimator(LeafSystem):
     - stiffness_estimate
     - stability_bound
     - estimator_status
+    - measurement_status
     @endsystem
 
     Every ``config.update_period`` seconds (T_u, first update at t = 0) it reads
@@ -46,17 +48,23 @@ class StiffnessEstimator(LeafSystem):
     Delta = n^T (p - p_e). At each such update it also checks Theorem 2, eta < 2/Delta^2 (P38):
     ``bound_policy == "strict"`` raises RuntimeError (which stops a Simulator with the message);
     ``"warn"`` counts the violation and logs one warning (at the first violation of a run,
-    decided from the state, so there is no hidden member state). A non-finite input raises
-    RuntimeError instead of producing a NaN estimate.
+    decided from the state, so there is no hidden member state).
 
-    Discrete state (three groups): [K_hat_e] (N/m); [2/Delta^2 at the last update] (m^-2,
-    inf before any); [number of updates, number of bound violations].
+    A non-finite ``contact_wrench`` (a sensor dropout) is "no measurement": the update is skipped, K_hat_e
+    holds its last value and ``measurement_status`` says so. A non-finite ``task_pose`` position (a
+    diverged plant state, not a sensor fault) raises RuntimeError instead of producing a NaN estimate.
+
+    Discrete state (four groups): [K_hat_e] (N/m); [2/Delta^2 at the last update] (m^-2,
+    inf before any); [number of updates, number of bound violations]; [holding, number of updates
+    skipped for a non-finite wrench].
 
     Outputs (all state outputs, so no direct feedthrough):
 
     - ``stiffness_estimate`` (1): K_hat_e (N/m);
     - ``stability_bound`` (1): 2/Delta^2 at the last update (m^-2), inf before any update;
-    - ``estimator_status`` (2): [num_updates, num_violations].
+    - ``estimator_status`` (2): [num_updates, num_violations];
+    - ``measurement_status`` (2): [holding (1 while the last update found no finite wrench, else 0),
+      number of such skipped updates].
 
     With ``config.enabled == False`` or ``config.estimate_stiffness == False`` no update event is
     declared and the estimate stays at ``config.initial_stiffness`` (a fixed stiffness guess).
@@ -80,6 +88,7 @@ class StiffnessEstimator(LeafSystem):
         self._k_index = self.DeclareDiscreteState(np.array([config.initial_stiffness]))
         self._bound_index = self.DeclareDiscreteState(np.array([np.inf]))
         self._status_index = self.DeclareDiscreteState(np.zeros(2))
+        self._measurement_index = self.DeclareDiscreteState(np.zeros(2))
 
         if config.enabled and config.estimate_stiffness:
             self.DeclarePeriodicDiscreteUpdateEvent(
@@ -90,6 +99,7 @@ class StiffnessEstimator(LeafSystem):
         self._estimate_port = self.DeclareStateOutputPort("stiffness_estimate", self._k_index)
         self._bound_port = self.DeclareStateOutputPort("stability_bound", self._bound_index)
         self._status_port = self.DeclareStateOutputPort("estimator_status", self._status_index)
+        self._measurement_port = self.DeclareStateOutputPort("measurement_status", self._measurement_index)
 
     # Port accessors ------------------------------------------------------------------------
     def get_contact_wrench_input_port(self):
@@ -106,6 +116,9 @@ class StiffnessEstimator(LeafSystem):
 
     def get_estimator_status_output_port(self):
         return self._status_port
+
+    def get_measurement_status_output_port(self):
+        return self._measurement_port
 
     @property
     def config(self) -> ForceLoopConfig:
@@ -124,9 +137,13 @@ class StiffnessEstimator(LeafSystem):
         wrench = self._wrench_port.Eval(context)
         pose = self._pose_port.Eval(context)
         t = context.get_time()
-        if not np.all(np.isfinite(wrench)):
-            raise RuntimeError(
-                f"StiffnessEstimator: non-finite contact_wrench {wrench} at t = {t} s")
+        holding, num_skipped = context.get_discrete_state(self._measurement_index).value()
+        if finite_wrench(wrench) is None:
+            # Sensor dropout: no measurement, so no gradient step; K_hat_e holds its last value.
+            discrete_state.get_mutable_vector(self._measurement_index).SetFromVector([1.0, num_skipped + 1])
+            return
+        if holding:
+            discrete_state.get_mutable_vector(self._measurement_index).SetFromVector([0.0, num_skipped])
         with np.errstate(all="ignore"):  # only p is used; the rotation may be degenerate
             p, _ = unpack_task_pose(pose)
         if not np.all(np.isfinite(p)):

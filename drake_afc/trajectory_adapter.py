@@ -7,9 +7,11 @@ import math
 import numpy as np
 from pydrake.systems.framework import Context, EventStatus, LeafSystem, State
 
+from drake_afc.faults import finite_wrench
 from drake_afc.force_loop import (
     ForceLoopConfig,
     adapt_desired_task_state,
+    impedance_force,
     ideal_normal_position,
     normal_components,
     reference_filter_derivatives,
@@ -42,7 +44,9 @@ class TrajectoryAdapter(LeafSystem):
       the nominal plan p_d0, quat_d, pdot_d0, w_d, pddot_d0, wdot_d of E in W;
     - ``stiffness_estimate`` (1): K_hat_e (N/m), e.g. from StiffnessEstimator (must be > 0);
     - ``contact_wrench`` (6): wrench of the environment on the robot at E, W, [force (N); moment (N m)];
-      only f = -n^T force is used.
+      only f = -n^T force is used. A non-finite wrench (sensor dropout) is "no measurement": it never
+      triggers the activation, and while active the impedance is driven by f = F_d (no force error,
+      :func:`drake_afc.force_loop.impedance_force`), so E relaxes and x_d tends to x_hat*.
 
     Continuous state (4): [x_c (m), xdot_c (m/s), E (m), Edot (m/s)], all along n. Once active,
 
@@ -66,7 +70,7 @@ class TrajectoryAdapter(LeafSystem):
       rotational part are the nominal ones. Position and velocity are continuous across the
       activation; the acceleration is not (it jumps to the filter's xddot_c + Eddot).
       Direct feedthrough from all three inputs (xddot_c uses K_hat_e, Eddot uses f).
-    - ``force_loop_state`` (5): [active, x_hat*, x_c, E, f] for logging. Before activation
+    - ``force_loop_state`` (5): [active, x_hat*, x_c, E, f] for logging (f NaN without a measurement). Before activation
       x_c is reported as n^T p_d0 (the value it would be initialised to) and E as 0.
 
     Args:
@@ -159,13 +163,10 @@ class TrajectoryAdapter(LeafSystem):
         return float(context.get_discrete_state(self._activation_index).GetAtIndex(1))
 
     # Internals ----------------------------------------------------------------------------
-    def _force(self, context: Context) -> float:
-        wrench = self._wrench_port.Eval(context)
-        f = normal_force(wrench, self._n)
-        if not math.isfinite(f):
-            raise RuntimeError(
-                f"TrajectoryAdapter: non-finite contact_wrench {wrench} at t = {context.get_time()} s")
-        return f
+    def _force(self, context: Context) -> float | None:
+        """The measured normal force f (N), or None without a finite measurement (sensor dropout)."""
+        wrench = finite_wrench(self._wrench_port.Eval(context))
+        return None if wrench is None else normal_force(wrench, self._n)
 
     def _x_star(self, context: Context) -> float:
         K_hat = float(self._stiffness_port.Eval(context)[0])
@@ -182,7 +183,8 @@ class TrajectoryAdapter(LeafSystem):
         x_star = self._x_star(context)
         f = self._force(context)
         _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency)
-        _, Eddot = target_impedance_derivatives(E, Edot, cfg.desired_force, f, cfg.target_inertia,
+        _, Eddot = target_impedance_derivatives(E, Edot, cfg.desired_force,
+                                                impedance_force(f, cfg.desired_force), cfg.target_inertia,
                                                 cfg.target_damping, cfg.target_stiffness)
         return x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot)
 
@@ -190,7 +192,8 @@ class TrajectoryAdapter(LeafSystem):
         if self.is_active(context):
             return EventStatus.DidNothing()
         t = context.get_time()
-        by_force = self._force(context) > self._config.contact_threshold
+        f = self._force(context)
+        by_force = f is not None and f > self._config.contact_threshold  # no measurement: no switch
         by_time = t >= self._activation_time - self._time_tolerance
         if not (by_force or by_time):
             return EventStatus.DidNothing()
@@ -217,6 +220,7 @@ class TrajectoryAdapter(LeafSystem):
     def _calc_force_loop_state(self, context: Context, output) -> None:
         x_star = self._x_star(context)
         f = self._force(context)
+        f = math.nan if f is None else f  # logged as is: NaN while there is no measurement
         if self.is_active(context):
             x_c, _, E, _ = context.get_continuous_state_vector().CopyToVector()
             output.SetFromVector([1.0, x_star, x_c, E, f])

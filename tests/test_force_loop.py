@@ -242,7 +242,8 @@ def test_estimator_ports_and_initial_outputs():
     assert system.get_input_port(1).get_name() == "task_pose" and system.get_input_port(1).size() == 7
     sizes = {system.get_output_port(i).get_name(): system.get_output_port(i).size()
              for i in range(system.num_output_ports())}
-    assert sizes == {"stiffness_estimate": 1, "stability_bound": 1, "estimator_status": 2}
+    assert sizes == {"stiffness_estimate": 1, "stability_bound": 1, "estimator_status": 2,
+                     "measurement_status": 2}
     K, bound, status = estimator_outputs(system, context)
     assert K == 500.0 and bound == math.inf and list(status) == [0.0, 0.0]
     assert not system.HasAnyDirectFeedthrough()
@@ -350,12 +351,11 @@ def test_warn_policy_does_not_count_within_the_bound():
     assert list(estimator_outputs(system, context)[2]) == [5.0, 0.0]
 
 
-@pytest.mark.parametrize("port", ["contact_wrench", "task_pose"])
-def test_nan_input_raises(port):
+def test_nan_task_pose_raises():
+    # A NaN wrench is a sensor dropout (held, tests/test_faults.py); a NaN pose is a diverged state.
     system, context = make_estimator(4.0, 0.01)
-    bad = np.full(system.GetInputPort(port).size(), np.nan)
-    system.GetInputPort(port).FixValue(context, bad)
-    with pytest.raises(RuntimeError, match=f"non-finite {port}"):
+    system.GetInputPort("task_pose").FixValue(context, np.full(7, np.nan))
+    with pytest.raises(RuntimeError, match="non-finite task_pose"):
         system.EvalUniquePeriodicDiscreteUpdate(context)
 
 
