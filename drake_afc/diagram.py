@@ -69,7 +69,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
                 else plan.end_position + TIP_RADIUS * n)
     surface_point = top_face - TIP_RADIUS * n
 
-    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face)
+    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face,
+                               movable_surface=scenario.faults.surface_retraction is not None)
     plant = sim.plant
     plant.SetDefaultPositions(sim.arm, q0)
     builder.Connect(plant.get_state_output_port(sim.arm), projector.GetInputPort("estimated_state"))

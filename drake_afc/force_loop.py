@@ -56,6 +56,14 @@ class ForceLoopConfig:
     gradient descent, not in the paper). Updates with Delta below ``min_penetration`` are skipped."""
     min_penetration: float = 1e-4
     """Smallest penetration (m) at which the normalised update runs (it divides by Delta^2)."""
+    contact_loss_rollback: float = 0.05
+    """On a loss of contact (f drops to <= f_on after an in-contact update), K_hat_e is restored to its value
+    this long (s, >= 0, rounded up to whole T_u) before the loss: the last updates saw the force collapse while
+    the penetration (measured from the fixed p_e) did not, i.e. a surface moving away, not a softer one."""
+    recontact_delay: float = 0.1
+    """After a loss of contact, updates resume only once f > f_on has held this long (s, >= 0): while the
+    surface is coming back the penetration from the fixed p_e overstates the real one. Not applied at the
+    first contact, so a run without a contact loss is unchanged."""
     update_period: float = 0.01
     """T_u, period of the stiffness update (s)."""
     initial_stiffness: float = 500.0
@@ -112,6 +120,9 @@ class ForceLoopConfig:
             step = self.normalized_step
             if isinstance(step, bool) or not isinstance(step, (int, float)) or not 0.0 < step < 2.0:
                 raise ValueError(f"{name('normalized_step')} must lie in (0, 2) (Theorem 2), got {step!r}")
+        for field in ("contact_loss_rollback", "recontact_delay"):
+            if finite(field) < 0.0:
+                raise ValueError(f"{name(field)} must be >= 0 s, got {getattr(self, field)}")
         if finite("min_penetration") <= 0.0:
             raise ValueError(f"{name('min_penetration')} must be > 0, got {self.min_penetration}")
         if self.bound_policy not in BOUND_POLICIES:
@@ -159,6 +170,38 @@ def update_parameter(config: "ForceLoopConfig", delta: float) -> float:
     if config.normalized_step is None:
         return config.eta
     return config.normalized_step / (delta * delta)
+
+
+def rollback_length(config: "ForceLoopConfig") -> int:
+    """Number of past estimates kept for the contact-loss rollback: ceil(contact_loss_rollback / T_u)."""
+    return int(math.ceil(config.contact_loss_rollback / config.update_period - 1e-9))
+
+
+class ContactSupervision(typing.NamedTuple):
+    """Result of :func:`supervise_contact` at one update."""
+
+    in_contact: bool  # f > f_on now
+    lost: bool  # contact was lost and updates have not resumed yet
+    contact_since: float  # s, start of the current in-contact stretch (inf out of contact)
+    update: bool  # whether the gradient step may run
+    rollback: bool  # whether K_hat_e is restored to its value before the loss (true at the loss only)
+
+
+def supervise_contact(f: float, t: float, f_on: float, was_in_contact: bool, lost: bool,
+                      contact_since: float, recontact_delay: float) -> ContactSupervision:
+    """Contact state machine of the estimator at an update at time t (s) with the measured force f (N).
+
+    A loss (in contact at the previous update, f <= f_on now) asks for a rollback and marks the contact
+    lost; after a loss the update resumes once f > f_on has held for ``recontact_delay`` (s). The first
+    contact of a run updates at once, as in the paper.
+    """
+    in_contact = bool(f > f_on)
+    if not in_contact:
+        return ContactSupervision(False, lost or was_in_contact, math.inf, False, was_in_contact)
+    since = contact_since if was_in_contact else t
+    settled = t - since >= recontact_delay - 1e-9
+    update = not lost or settled
+    return ContactSupervision(True, lost and not update, since, update, False)
 
 
 def stiffness_update(K_hat: float, f: float, delta: float, eta: float) -> float:

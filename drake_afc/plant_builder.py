@@ -19,7 +19,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction,
                                      MultibodyPlant, MultibodyPlantConfig)
-from pydrake.multibody.tree import SpatialInertia, UnitInertia
+from pydrake.multibody.tree import (FixedOffsetFrame, LinearBushingRollPitchYaw, PrismaticJoint, SpatialInertia,
+                                    UnitInertia)
 
 MODELS_DIR = Path(os.environ.get("DRAKE_AFC_MODELS", Path(__file__).resolve().parents[1] / "models"))
 ARM_SDF = MODELS_DIR / "iiwa14.sdf"
@@ -32,6 +33,10 @@ TOOL_BODY = "probe"
 TOOL_FRAME = "tool_tip"  # the tool point E: the centre of the tip sphere
 TIP_RADIUS = 0.005  # m, radius of the tip sphere in probe_tool.sdf
 TIP_POINT_STIFFNESS = 1e7  # N/m: stiff, so the surface's stiffness is the effective one (series springs)
+# A movable surface (faults.surface_retraction) hangs on a spring this stiff along its normal: in series with
+# K_e = 300 N/m the effective stiffness is 0.3 % lower, and with the surface's 10 kg the mount's natural
+# frequency is 100 rad/s (critically damped), so a moved rest position is reached in ~50 ms.
+SURFACE_MOUNT_STIFFNESS = 1e5  # N/m
 
 
 def scaled_arm_sdf(link_mass_scale) -> str:
@@ -97,6 +102,10 @@ class SimulationPlant:
     tool_frame: object
     tip_body: object
     surface_body: object
+    # Movable surface only (else None): the world-fixed frame holding the mount spring's rest pose (a context
+    # parameter, see set_surface_offset) and that rest pose at the start.
+    surface_anchor: object = None
+    surface_rest_pose: object = None
 
 
 def _contact_properties(stiffness: float, dissipation: float, mu_static: float, mu_dynamic: float,
@@ -119,10 +128,39 @@ def set_surface_stiffness(sim: "SimulationPlant", root_context, surface, stiffne
             RoleAssign.kReplace)
 
 
-def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, surface, surface_position) -> SimulationPlant:
+def set_surface_offset(sim: "SimulationPlant", root_context, offset: float) -> None:
+    """Moves the rest position of a movable surface ``offset`` metres along surface.normal (into the
+    environment, away from the tool) from where it started; the surface follows on its spring mount (a real
+    motion, not a jump)."""
+    if sim.surface_anchor is None:
+        raise ValueError("the surface is welded; build the plant with movable_surface=True to move it")
+    plant_context = sim.plant.GetMyMutableContextFromRoot(root_context)
+    sim.surface_anchor.SetPoseInParentFrame(
+        plant_context, sim.surface_rest_pose @ RigidTransform([0.0, 0.0, -float(offset)]))  # S's +z is -normal
+
+
+def _add_surface_mount(plant: MultibodyPlant, surface_instance, surface_body, X_WS: RigidTransform):
+    """A prismatic joint along the surface's normal and a stiff, critically damped spring (a bushing) to a
+    world-fixed anchor frame whose pose is a context parameter. Returns the anchor frame."""
+    plant.set_gravity_enabled(surface_instance, False)  # else the mount would sag by m g / k
+    rail = plant.AddFrame(FixedOffsetFrame("surface_rail", plant.world_frame(), X_WS))
+    anchor = plant.AddFrame(FixedOffsetFrame("surface_anchor", plant.world_frame(), X_WS))
+    plant.AddJoint(PrismaticJoint("surface_slide", rail, surface_body.body_frame(), [0.0, 0.0, 1.0]))
+    damping = 2.0 * np.sqrt(SURFACE_MOUNT_STIFFNESS * surface_body.default_mass())
+    plant.AddForceElement(LinearBushingRollPitchYaw(
+        anchor, surface_body.body_frame(), np.zeros(3), np.zeros(3),
+        np.full(3, SURFACE_MOUNT_STIFFNESS), np.full(3, damping)))
+    return anchor
+
+
+def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, surface, surface_position,
+                         movable_surface: bool = False) -> SimulationPlant:
     """Adds the simulated plant to ``builder``: arm (with the scenario's mass errors), probe, optional payload
     at the tool point, and the surface (a half-space bounded by the plane through ``surface_position`` with
-    unit normal -surface.normal pointing out of it) with point stiffness K_e."""
+    unit normal -surface.normal pointing out of it) with point stiffness K_e.
+
+    The surface is welded to the world, or with ``movable_surface`` it slides along its normal on a stiff
+    spring mount (2 more states) so that :func:`set_surface_offset` can move it during a run."""
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
     instances = add_arm_with_tool(plant, robot.link_mass_scale)
     tip_body = plant.GetBodyByName(TOOL_BODY, instances.tool)
@@ -134,7 +172,12 @@ def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, sur
         plant.WeldFrames(tool_frame, payload.body_frame())
     (surface_instance,) = Parser(plant).AddModels(str(SURFACE_SDF))
     surface_body = plant.GetBodyByName("surface", surface_instance)
-    plant.WeldFrames(plant.world_frame(), surface_body.body_frame(), surface_pose(surface_position, surface.normal))
+    X_WS = surface_pose(surface_position, surface.normal)
+    anchor = None
+    if movable_surface:
+        anchor = _add_surface_mount(plant, surface_instance, surface_body, X_WS)
+    else:
+        plant.WeldFrames(plant.world_frame(), surface_body.body_frame(), X_WS)
 
     source_id = plant.get_source_id()
     for geometry_id in plant.GetCollisionGeometriesForBody(surface_body):
@@ -156,4 +199,5 @@ def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, sur
         plant.CollectRegisteredGeometries(arm_bodies), plant.CollectRegisteredGeometries([surface_body])))
     plant.Finalize()
     return SimulationPlant(plant=plant, scene_graph=scene_graph, arm=instances.arm, tool=instances.tool,
-                           tool_frame=tool_frame, tip_body=tip_body, surface_body=surface_body)
+                           tool_frame=tool_frame, tip_body=tip_body, surface_body=surface_body,
+                           surface_anchor=anchor, surface_rest_pose=X_WS if movable_surface else None)

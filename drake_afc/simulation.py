@@ -20,7 +20,7 @@ from pydrake.systems.framework import EventStatus
 
 from drake_afc.diagram import DiagramHandles, build_diagram
 from drake_afc.metrics import compute_metrics
-from drake_afc.plant_builder import set_surface_stiffness
+from drake_afc.plant_builder import set_surface_offset, set_surface_stiffness
 from drake_afc.scenario import Scenario
 
 _log = logging.getLogger(__name__)
@@ -80,6 +80,22 @@ def _collect_timeseries(handles: DiagramHandles, root_context) -> dict:
     return series
 
 
+def timed_context_edits(scenario: Scenario, handles: DiagramHandles) -> list:
+    """The scenario's mid-run events as (time (s), edit(root_context)) pairs, in time order, before the end:
+    the surface-stiffness step and the surface retraction and return (faults.surface_retraction)."""
+    edits = []
+    surface = scenario.surface
+    if surface.stiffness_step_time is not None:
+        edits.append((surface.stiffness_step_time, lambda context: set_surface_stiffness(
+            handles.sim, context, surface, surface.stiffness_after_step)))
+    retraction = scenario.faults.surface_retraction
+    if retraction is not None:
+        edits.append((retraction.start_time,
+                      lambda context: set_surface_offset(handles.sim, context, retraction.distance)))
+        edits.append((retraction.return_time(), lambda context: set_surface_offset(handles.sim, context, 0.0)))
+    return sorted((e for e in edits if e[0] < scenario.simulation_duration), key=lambda e: e[0])
+
+
 def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bool = True,
              record_replay: bool | None = None) -> Result:
     """Simulates ``scenario`` for ``scenario.simulation_duration`` seconds.
@@ -108,11 +124,9 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     with threadpool_limits(limits=1, user_api="blas"):
         try:
             simulator.Initialize()
-            surface = scenario.surface
-            if surface.stiffness_step_time is not None and surface.stiffness_step_time < scenario.simulation_duration:
-                simulator.AdvanceTo(surface.stiffness_step_time)
-                set_surface_stiffness(handles.sim, simulator.get_mutable_context(), surface,
-                                      surface.stiffness_after_step)
+            for edit_time, edit in timed_context_edits(scenario, handles):
+                simulator.AdvanceTo(edit_time)
+                edit(simulator.get_mutable_context())
             simulator.AdvanceTo(scenario.simulation_duration)
         finally:
             if monitor is not None:

@@ -12,6 +12,8 @@ from drake_afc.force_loop import (
     ForceLoopConfig,
     clamp_stiffness,
     penetration,
+    rollback_length,
+    supervise_contact,
     update_parameter,
     stability_bound,
     stiffness_update,
@@ -54,9 +56,17 @@ class StiffnessEstimator(LeafSystem):
     holds its last value and ``measurement_status`` says so. A non-finite ``task_pose`` position (a
     diverged plant state, not a sensor fault) raises RuntimeError instead of producing a NaN estimate.
 
-    Discrete state (four groups): [K_hat_e] (N/m); [2/Delta^2 at the last update] (m^-2,
+    Loss of contact (the surface moves away, :func:`drake_afc.force_loop.supervise_contact`): at the first
+    update with f <= f_on after one in contact, K_hat_e is restored to its value ``contact_loss_rollback``
+    seconds earlier (the last updates saw the force collapse at an unchanged penetration from the fixed
+    p_e, which a gradient step reads as a softer surface), then held; after such a loss the updates resume
+    once f > f_on has held for ``recontact_delay`` seconds (while the surface comes back the penetration
+    from p_e overstates the real one). The first contact of a run is not delayed.
+
+    Discrete state (five groups): [K_hat_e] (N/m); [2/Delta^2 at the last update] (m^-2,
     inf before any); [number of updates, number of bound violations]; [holding, number of updates
-    skipped for a non-finite wrench].
+    skipped for a non-finite wrench]; [in contact, lost, start of the current contact (s, inf if
+    none), the last R estimates (N/m, oldest first; R = :func:`rollback_length`)].
 
     Outputs (all state outputs, so no direct feedthrough):
 
@@ -89,6 +99,9 @@ class StiffnessEstimator(LeafSystem):
         self._bound_index = self.DeclareDiscreteState(np.array([np.inf]))
         self._status_index = self.DeclareDiscreteState(np.zeros(2))
         self._measurement_index = self.DeclareDiscreteState(np.zeros(2))
+        self._rollback = rollback_length(config)
+        self._contact_index = self.DeclareDiscreteState(np.concatenate(
+            [[0.0, 0.0, np.inf], np.full(self._rollback, config.initial_stiffness)]))
 
         if config.enabled and config.estimate_stiffness:
             self.DeclarePeriodicDiscreteUpdateEvent(
@@ -150,13 +163,24 @@ class StiffnessEstimator(LeafSystem):
             raise RuntimeError(f"StiffnessEstimator: non-finite task_pose position {p} at t = {t} s")
 
         f = normal_force(wrench, self._n)
-        if not f > cfg.contact_threshold:
-            return  # E5: no update without contact; the state is left unchanged.
+        K_hat = float(context.get_discrete_state(self._k_index).GetAtIndex(0))
+        contact = context.get_discrete_state(self._contact_index).value()
+        history = contact[3:]
+        sup = supervise_contact(f, t, cfg.contact_threshold, bool(contact[0]), bool(contact[1]), contact[2],
+                                cfg.recontact_delay)
+        if sup.rollback and self._rollback > 0:
+            K_hat = float(history[0])
+            discrete_state.get_mutable_vector(self._k_index).SetAtIndex(0, K_hat)
+        if self._rollback > 0:  # the estimate before this update joins the history (held ones too)
+            history = np.append(history[1:], K_hat)
+        discrete_state.get_mutable_vector(self._contact_index).SetFromVector(
+            np.concatenate([[sup.in_contact, sup.lost, sup.contact_since], history]))
+        if not sup.update:
+            return  # E5: no update without contact (or before a re-contact has settled); K_hat is held.
 
         delta = penetration(p, self._p_e, self._n)
         if not delta > 0.0:
             return  # the tool is not below the surface plane: the measured force is noise or bias, not contact
-        K_hat = float(context.get_discrete_state(self._k_index).GetAtIndex(0))
         num_updates, num_violations = context.get_discrete_state(self._status_index).value()
         if cfg.normalized_step is not None and not delta >= cfg.min_penetration:
             return  # the normalised step divides by Delta^2
