@@ -155,6 +155,25 @@ class Decomposition:
         return torque_from_task_force(self.J, self.Z_bar, task_force)
 
 
+def residual_velocity(d: Decomposition) -> np.ndarray:
+    """(I - Jbar J - Z^T Zbar) qdot (rad/s): the joint velocity that neither the task nor the null-space
+    coordinates see. Exactly 0 (round-off) away from singularities, where [Jbar Z^T] inverts [J; Zbar];
+    with a damped inverse it holds the motion along the lost task directions (and, at a multiple
+    singularity such as the stretched-up arm q = 0, the extra internal motions of the aligned joints)."""
+    return d.qdot - d.J_bar @ (d.J @ d.qdot) - d.Z * float(d.Z_bar @ d.qdot)
+
+
+def singularity_damping_torque(d: Decomposition, gain: float) -> np.ndarray:
+    """-gain M (residual velocity) (N m) while the inverse is damped, else 0 (``gain`` in 1/s).
+
+    Why: a damped inverse leaves the residual motion uncontrolled (no controller term reaches it), so near a
+    singularity joints can spin up in it; mass-weighted damping of exactly that motion brakes them and
+    vanishes once the decomposition is exact again (so a run away from singularities is unchanged)."""
+    if not d.is_damped or gain <= 0.0:
+        return np.zeros(len(d.qdot))
+    return -gain * (d.M @ residual_velocity(d))
+
+
 def decompose(q, qdot, position, rotation, J, Jdot_qdot, M, bias, gravity, *, null_scaling: str = "mass",
               singular_threshold: float = 1e-3, max_damping: float = 1e-4) -> Decomposition:
     """Builds the Decomposition from the model quantities at one state (equations.md §2.2–2.4)."""

@@ -9,7 +9,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from drake_afc.decomposition import Decomposition, decompose, permute_drake_jacobian
+from drake_afc.decomposition import Decomposition, decompose, permute_drake_jacobian, singularity_damping_torque
 from drake_afc.task_state import TASK_POSE_SIZE, pack_task_pose
 
 _log = logging.getLogger(__name__)
@@ -42,14 +42,16 @@ class TaskNullSpaceProjector(LeafSystem):
       Lambda_x, Z, Zbar, Lambda_v, M, g, C qdot, Jdot qdot and the manipulability, for the controllers.
     * ``manipulability`` (1): |z| = sqrt(det J J^T).  ``singularity_damping`` (1): lambda^2 > 0 while the
       inverse is damped (below ``singular_threshold``; see drake_afc.decomposition).
-    * ``generalized_force`` (7): tau = J^T F_x + Zbar^T F_n (N m).
+    * ``generalized_force`` (7): tau = J^T F_x + Zbar^T F_n (N m), plus, only while the inverse is damped,
+      -``residual_damping`` M (I - Jbar J - Z^T Zbar) qdot: the joint motion no controller term reaches
+      near a singularity is braked (drake_afc.decomposition.singularity_damping_torque).
 
     One cache entry computes the plant-context update and the decomposition once per state; every output
     reads it.
     """
 
     def __init__(self, nominal_plant, frame_name: str = "tool_tip", null_scaling: str = "mass",
-                 singular_threshold: float = 1e-3, max_damping: float = 1e-4):
+                 singular_threshold: float = 1e-3, max_damping: float = 1e-4, residual_damping: float = 20):
         super().__init__()
         if nominal_plant.num_positions() != 7 or nominal_plant.num_velocities() != 7:
             raise ValueError("the projector expects a 7-DOF nominal plant")
@@ -61,6 +63,9 @@ class TaskNullSpaceProjector(LeafSystem):
         self._options = dict(null_scaling=null_scaling, singular_threshold=singular_threshold,
                              max_damping=max_damping)
         self._was_damped = False
+        if not (np.isfinite(residual_damping) and residual_damping >= 0.0):
+            raise ValueError(f"residual_damping must be >= 0 1/s, got {residual_damping}")
+        self._residual_damping = float(residual_damping)
 
         self._state_port = self.DeclareVectorInputPort("estimated_state", 14)
         self._task_force_port = self.DeclareVectorInputPort("task_force", 7)
@@ -170,4 +175,5 @@ class TaskNullSpaceProjector(LeafSystem):
         force = self._task_force_port.Eval(context)
         if not np.all(np.isfinite(force)):
             raise ValueError(f"TaskNullSpaceProjector: non-finite task_force {force} at t={context.get_time()}")
-        output.SetFromVector(self._decomposition(context).torque(force))
+        d = self._decomposition(context)
+        output.SetFromVector(d.torque(force) + singularity_damping_torque(d, self._residual_damping))
