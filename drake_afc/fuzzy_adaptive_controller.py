@@ -192,10 +192,17 @@ class TrajectoryTubePremise:
         return (phi_q, phi_x, phi_x, phi_q, phi_q)
 
 
+def velocity_limit_scale(qdot: np.ndarray, limits: np.ndarray) -> float:
+    """The factor in (0, 1] that brings qdot (rad/s) within |qdot_i| <= limits_i, keeping its direction."""
+    ratio = float(np.max(np.abs(qdot) / limits))
+    return 1.0 / ratio if ratio > 1.0 else 1.0
+
+
 def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, step: float = 1e-3,
                       posture_gain=5.0, null_reference: str = "N1", joint2_gain: float = 0.0,
                       joint2_activation=(0.0, 0.0), joint2_min_abs_z: float = 0.1,
-                      joint2_reference: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                      joint2_reference: float | None = None, limit_velocity: bool = True,
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Kinematic pre-pass of §5.3: closed-loop IK along ``plan`` from q(0) with the nominal model,
 
         qdot = Jbar (xdot_d + K_ik e_ik) + Z^T v_r,   e_ik = -[p - p_d; e_o],   v_r = Zbar (-lambda_q (q - q0))
@@ -207,6 +214,11 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     over ``joint2_activation``): v_r = -(Jbar[2] xdot + lambda_2 (q_2 - q_2,ref)) / Z_2, i.e. qdot_2 -> 0, so
     that the rules sit on the motion the controller will produce (q_2,ref = ``joint2_reference``, default
     q_2(0)).
+
+    With ``limit_velocity``, while the projector's inverse is damped (near a singularity, e.g. the stretched
+    arm q = 0, where the damped inverse asks for tens of rad/s and rule centres on such a motion are
+    meaningless), qdot is scaled down uniformly (direction kept) to the nominal plant's joint velocity limits.
+    Away from singularities (the whole paper scenario) it changes nothing.
     """
     times = np.asarray(sample_times, dtype=float)
     if times.ndim != 1 or len(times) < 1 or times[0] < 0 or np.any(np.diff(times) < 0):
@@ -219,6 +231,7 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     posture_gain = np.asarray(posture_gain, dtype=float)
     q2_ref = float(q[_JOINT2]) if joint2_reference is None else float(joint2_reference)
     zero6 = np.zeros(6)
+    limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float) if limit_velocity else None
 
     def velocity(t, q):
         d = projector.compute(q, zero)
@@ -237,7 +250,8 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
                 v_r = (1.0 - beta) * v_r + beta * hold.v_r
         elif null_reference == "N0":
             v_r = 0.0
-        return d.J_bar @ xdot + d.Z * v_r
+        qdot = d.J_bar @ xdot + d.Z * v_r
+        return qdot * velocity_limit_scale(qdot, limits) if limits is not None and d.is_damped else qdot
 
     t = 0.0
     for t_sample in times:
@@ -548,6 +562,11 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
     def DoCalcTimeDerivatives(self, context, derivatives):
         rates = self._rates
         ramp = activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
+        if ramp > 0.0 and self._kinematics.Eval(context).is_damped:
+            # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
+            # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
+            # The weights are held until the decomposition is exact again.
+            ramp = 0.0
         if ramp > 0.0:
             ev = self._cache.Eval(context)
             self._update.rates(ev.state, ev.phis, ev.s, ev.nudot_r, ev.nu_r, rates)

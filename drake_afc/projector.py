@@ -51,7 +51,7 @@ class TaskNullSpaceProjector(LeafSystem):
     """
 
     def __init__(self, nominal_plant, frame_name: str = "tool_tip", null_scaling: str = "mass",
-                 singular_threshold: float = 1e-3, max_damping: float = 1e-4, residual_damping: float = 20):
+                 singular_threshold: float = 1e-3, max_damping: float = 1e-4, residual_damping: float = 20.0):
         super().__init__()
         if nominal_plant.num_positions() != 7 or nominal_plant.num_velocities() != 7:
             raise ValueError("the projector expects a 7-DOF nominal plant")

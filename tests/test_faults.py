@@ -15,11 +15,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_afc.adaptive_law import control_force
-from drake_afc.diagram import build_diagram
+from drake_afc.decomposition import residual_velocity, singularity_damping_torque
+from drake_afc.diagram import build_diagram, nominal_plan_for
 from drake_afc.faults import (FaultsConfig, SensorDropout, SurfaceRetraction, dropout_sample, finite_wrench,
                               in_window)
 from drake_afc.force_loop import ForceLoopConfig, impedance_force, rollback_length, supervise_contact
 from drake_afc.force_sensor import ForceSensor
+from drake_afc.fuzzy_adaptive_controller import _pre_pass_options, plan_joint_motion, velocity_limit_scale
 from drake_afc.plant_builder import (TIP_RADIUS, add_simulation_plant, build_nominal_plant, set_surface_offset,
                                      TOOL_FRAME)
 from drake_afc.projector import TaskNullSpaceProjector
@@ -367,3 +369,68 @@ def test_contact_loss_deactivates_the_estimate_and_reengages_on_recontact():
     assert np.all(ts["force_loop_state"][ts["force_loop_state/t"] >= 1.1, 0] == 1.0)
     assert np.max(np.abs(ts["commanded_torque"])) < 200.0
     assert np.max(np.abs(ts["state"][:, 7:])) < 3.0
+
+
+# =========================================================================================================
+# Singular start (q = 0: the arm stretched straight up, J of rank 3)
+
+
+def test_residual_velocity_vanishes_away_from_singularities_and_is_damped_near_them():
+    projector = TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME)
+    qdot = np.array([0.3, -0.2, 0.5, 0.1, -0.4, 0.2, 0.6])
+    exact = projector.compute(Q_PAPER, qdot)
+    assert not exact.is_damped
+    np.testing.assert_allclose(residual_velocity(exact), 0.0, atol=1e-9)
+    np.testing.assert_array_equal(singularity_damping_torque(exact, 20.0), np.zeros(7))
+    singular = projector.compute(np.zeros(7), qdot)
+    assert singular.is_damped
+    r = residual_velocity(singular)
+    assert np.linalg.norm(r) > 0.1 * np.linalg.norm(qdot)  # the motion the decomposition cannot see
+    tau = singularity_damping_torque(singular, 20.0)
+    np.testing.assert_allclose(tau, -20.0 * singular.M @ r)
+    assert float(tau @ r) < 0.0  # it brakes that motion
+
+
+def test_velocity_limit_scale_keeps_the_direction():
+    limits = np.array([1.0, 2.0])
+    assert velocity_limit_scale(np.array([0.5, -1.0]), limits) == 1.0
+    qdot = np.array([3.0, -2.0])
+    scaled = qdot * velocity_limit_scale(qdot, limits)
+    np.testing.assert_allclose(scaled, [1.0, -2.0 / 3.0])
+
+
+def test_pre_pass_at_the_singular_start_stays_within_the_velocity_limits():
+    scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false"] + SINGULAR_START)
+    projector = TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, **_projector_options(scenario))
+    plan = nominal_plan_for(scenario, projector, np.zeros(7))
+    limits = projector.nominal_plant.GetVelocityUpperLimits()
+    times = np.linspace(0.0, 1.0, 11)
+    options = _pre_pass_options(scenario.controller)
+    _, qdot = plan_joint_motion(projector, plan, np.zeros(7), times, **options)
+    assert np.all(np.abs(qdot) <= limits * (1 + 1e-9))
+    _, unlimited = plan_joint_motion(projector, plan, np.zeros(7), times, limit_velocity=False, **options)
+    assert np.max(np.abs(unlimited) / limits) > 5.0  # what the damped inverse alone asks for
+
+
+def _projector_options(scenario):
+    pc = scenario.projector
+    return dict(null_scaling=pc.null_scaling, singular_threshold=pc.singular_threshold, max_damping=pc.max_damping)
+
+
+# The arm at rest at q = 0 with no initial error, so the start is singular and nothing else: the plan descends
+# along z, a direction the stretched arm has lost.
+SINGULAR_START = ["robot.initial_joint_positions_deg=[0, 0, 0, 0, 0, 0, 0]", "trajectory.initial_position_offset=[0, 0, 0]",
+                  "trajectory.initial_rotation_offset=[0, 0, 0]", "simulation_duration=0.5"]
+
+
+@pytest.mark.parametrize("controller", ["!AdaptiveFuzzy {}", "!ReferenceImpedance {}"])
+def test_singular_start_gives_finite_torques_and_damped_motion(controller):
+    scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false", f"controller={controller}"] + SINGULAR_START)
+    result = simulate(scenario)
+    ts = result.timeseries
+    assert ts["manipulability"][0, 0] < 1e-12 < scenario.projector.singular_threshold  # the damped inverse is on
+    plant = result.handles.sim.plant
+    tau, qdot = ts["commanded_torque"], ts["state"][:, 7:]
+    assert np.all(np.isfinite(tau)) and np.all(np.isfinite(qdot))
+    assert np.all(np.max(np.abs(tau), axis=0) < plant.GetEffortUpperLimits()[:7])
+    assert np.all(np.max(np.abs(qdot), axis=0) < plant.GetVelocityUpperLimits()[:7])
