@@ -59,6 +59,7 @@ def test_defaults_have_no_fault_and_load_from_yaml():
         "sensor_dropout: {start_time: 1.5, duration: 0.2, mode: freeze}\n"
         "surface_retraction: {start_time: 1.6, distance: 0.03, duration: 0.4}\n"))
     assert config.sensor_dropout == SensorDropout(1.5, 0.2, "freeze")
+    assert config.surface_retraction == SurfaceRetraction(start_time=1.6, distance=0.03, duration=0.4)
     assert config.surface_retraction.return_time() == pytest.approx(2.0)
     scenario = load_scenario(PAPER_FIG3, ["faults.sensor_dropout={start_time: 2.0, duration: 0.1}"])
     assert scenario.faults.sensor_dropout == SensorDropout(2.0, 0.1, "nan")
