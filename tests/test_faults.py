@@ -364,7 +364,10 @@ def test_contact_loss_deactivates_the_estimate_and_reengages_on_recontact():
     out = k_hat[(tk > 1.7) & (tk < 2.0)]
     assert np.all(out == out[0])  # no drift while out of contact
     assert abs(out[0] - before) < 0.5  # and none from the transient of the loss
-    assert abs(k_hat[-1] - before) < 0.5
+    # Re-contact (~2.02 s): no update until the surface is back, so no dip of K_hat and no force overshoot
+    # (without the re-contact delay: K_hat down to 185 N/m, a 5.8 N peak).
+    assert np.max(np.abs(k_hat[tk >= 2.0] - before)) < 0.5
+    assert np.max(f[t >= 2.0]) < 1.02 * scenario.force_loop.desired_force
     final = t >= 2.3
     assert np.max(np.abs(f[final] - 5.0)) < 0.05  # re-engaged at F_d
     assert np.all(ts["force_loop_state"][ts["force_loop_state/t"] >= 1.1, 0] == 1.0)
