@@ -326,8 +326,9 @@ def test_surface_follows_its_moved_rest_position():
 # Closed loop (paper_fig3, AdaptiveFuzzy, contact at 1 s)
 
 
-def _normal_force_series(result):
-    return result.timeseries["contact_wrench/t"], -result.timeseries["contact_wrench"][:, :3] @ N_DOWN
+def _normal_force_series(ts):
+    """(sample times (s), normal force f = -n^T force (N)) of a run's logged contact wrench."""
+    return ts["contact_wrench/t"], -ts["contact_wrench"][:, :3] @ N_DOWN
 
 
 def test_nan_dropout_in_contact_holds_the_estimate_and_the_loop_stays_stable():
@@ -335,7 +336,7 @@ def test_nan_dropout_in_contact_holds_the_estimate_and_the_loop_stays_stable():
         "simulation_duration=2.0", "faults.sensor_dropout={start_time: 1.5, duration: 0.2, mode: nan}"])
     result = simulate(scenario)
     ts = result.timeseries
-    t, f = _normal_force_series(result)
+    t, f = _normal_force_series(ts)
     window = (t >= 1.502) & (t < 1.698)
     assert np.all(np.isnan(f[window])) and np.all(np.isfinite(f[(t < 1.499) | (t > 1.701)]))
     assert np.all(np.isfinite(ts["commanded_torque"]))
@@ -352,12 +353,27 @@ def test_nan_dropout_in_contact_holds_the_estimate_and_the_loop_stays_stable():
     assert np.max(np.abs(ts["state"][:, 7:])) < 3.0
 
 
+def test_frozen_sensor_in_contact_keeps_the_loop_stable():
+    # A stuck sensor repeats a finite value: nothing can tell it from a steady contact, so the estimator keeps
+    # updating on stale forces; held for 0.2 s in steady contact this must stay harmless.
+    scenario = load_scenario(PAPER_FIG3, EARLY_CONTACT + [
+        "simulation_duration=2.0", "faults.sensor_dropout={start_time: 1.5, duration: 0.2, mode: freeze}"])
+    ts = simulate(scenario).timeseries
+    t, f = _normal_force_series(ts)
+    frozen = ts["contact_wrench"][(t >= 1.502) & (t < 1.698)]
+    assert np.all(frozen == frozen[0]) and abs(normal_force(frozen[0], N_DOWN) - 5.0) < 0.05
+    tk, k_hat = ts["stiffness_estimate/t"], ts["stiffness_estimate"][:, 0]
+    assert np.max(np.abs(k_hat[tk >= 1.5] - 300.0)) < 3.0
+    assert np.max(np.abs(f[t >= 1.8] - 5.0)) < 0.05
+    assert np.max(np.abs(ts["state"][:, 7:])) < 3.0
+
+
 def test_contact_loss_deactivates_the_estimate_and_reengages_on_recontact():
     scenario = load_scenario(PAPER_FIG3, EARLY_CONTACT + [
         "simulation_duration=2.5", "faults.surface_retraction={start_time: 1.6, distance: 0.03, duration: 0.4}"])
     result = simulate(scenario)
     ts = result.timeseries
-    t, f = _normal_force_series(result)
+    t, f = _normal_force_series(ts)
     assert np.all(f[(t > 1.7) & (t < 2.0)] < scenario.force_loop.contact_threshold)  # really out of contact
     tk, k_hat = ts["stiffness_estimate/t"], ts["stiffness_estimate"][:, 0]
     before = k_hat[np.searchsorted(tk, 1.59)]
