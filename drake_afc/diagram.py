@@ -82,26 +82,28 @@ class DiagramHandles:
 
 def add_projector(builder: DiagramBuilder, nominal_plant, state_port, frame_name: str = TOOL_FRAME, *,
                   null_scaling: str = "mass", singular_threshold: float = 1e-3, max_damping: float = 1e-4,
-                  name: str = "projector") -> TaskNullSpaceProjector:
+                  residual_damping: float = 20.0, name: str = "projector") -> TaskNullSpaceProjector:
     """Adds the task/null-space projector for the frame ``frame_name`` of ``nominal_plant`` (the controllers'
     model, e.g. :func:`drake_afc.plant_builder.build_nominal_plant`) and connects ``state_port`` (the arm's
     14-vector [q; qdot], rad and rad/s) to its ``estimated_state``. Raises ValueError if the plant has no such
     frame. Its ``task_force`` input is left for a controller; ``generalized_force`` (N m) is the joint torque.
     """
     projector = builder.AddNamedSystem(name, TaskNullSpaceProjector(
-        nominal_plant, frame_name, null_scaling, singular_threshold, max_damping))
+        nominal_plant, frame_name, null_scaling, singular_threshold, max_damping, residual_damping))
     builder.Connect(state_port, projector.GetInputPort("estimated_state"))
     return projector
 
 
 def add_force_sensor(builder: DiagramBuilder, sim: SimulationPlant, *, noise_std: float = 0.0, bias=None,
-                     seed: int = 0, sample_period: float = 1e-3, name: str = "force_sensor") -> ForceSensor:
+                     seed: int = 0, sample_period: float = 1e-3, dropout=None,
+                     name: str = "force_sensor") -> ForceSensor:
     """Adds a wrist force/torque sensor measuring the contact wrench on the probe tip of ``sim`` (at the tool
     point E, world frame, N and N m), sampled every ``sample_period`` s with Gaussian noise ``noise_std`` (N)
-    and a constant ``bias`` (6). Wired to the plant's contact results and body poses."""
+    and a constant ``bias`` (6); ``dropout`` (a drake_afc.faults.SensorDropout) injects a NaN or frozen window.
+    Wired to the plant's contact results and body poses."""
     sensor = builder.AddNamedSystem(name, ForceSensor(
         sim.tip_body.index(), sim.tool_frame.GetFixedPoseInBodyFrame().translation(), noise_std, bias, seed,
-        sample_period))
+        sample_period, dropout))
     builder.Connect(sim.plant.get_contact_results_output_port(), sensor.get_contact_results_input_port())
     builder.Connect(sim.plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
     return sensor
@@ -211,7 +213,9 @@ def plan_from_initial_pose(nominal_plant, q0, surface_normal, descent: float, co
                            rotation_offset=(0.0, 0.0, 0.0), frame_name: str = TOOL_FRAME) -> NominalPlan:
     """The plan from the pose of ``frame_name`` at ``q0`` (rad; the nominal kinematics), shifted by the initial
     error (``position_offset`` m, ``rotation_offset`` rad as a rotation vector: x(0) - x_d(0)), moving
-    ``descent`` m along ``surface_normal`` to reach the surface at ``contact_time`` s."""
+    ``descent`` m along ``surface_normal`` to reach the surface at ``contact_time`` s. ``nominal_plant`` may
+    also be a TaskNullSpaceProjector (its nominal plant is used)."""
+    nominal_plant = getattr(nominal_plant, "nominal_plant", nominal_plant)
     context = nominal_plant.CreateDefaultContext()
     nominal_plant.SetPositions(context, np.asarray(q0, dtype=float))
     X_WE = nominal_plant.CalcRelativeTransform(context, nominal_plant.world_frame(),
@@ -257,7 +261,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     top_face = surface_top_face(scenario, plan)
     surface_point = top_face - TIP_RADIUS * n
 
-    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face, tool_length)
+    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face, tool_length,
+                               movable_surface=scenario.faults.surface_retraction is not None)
     plant = sim.plant
     plant.SetDefaultPositions(sim.arm, q0)
     projector = add_projector(builder, nominal_plant, plant.get_state_output_port(sim.arm), TOOL_FRAME,
@@ -265,7 +270,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
                               max_damping=pc.max_damping)
     fs = scenario.force_sensor
     sensor = add_force_sensor(builder, sim, noise_std=fs.noise_std, bias=fs.bias, seed=fs.seed,
-                              sample_period=fs.sample_period)
+                              sample_period=fs.sample_period, dropout=scenario.faults.sensor_dropout)
     wrench_port = sensor.GetOutputPort("contact_wrench")
     trajectory = add_nominal_trajectory(builder, plan)
     desired_port = trajectory.GetOutputPort("desired_task_state")
@@ -303,6 +308,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         loggers["stiffness_estimate"] = handles.estimator.get_stiffness_estimate_output_port()
         loggers["stability_bound"] = handles.estimator.get_stability_bound_output_port()
         loggers["estimator_status"] = handles.estimator.get_estimator_status_output_port()
+        loggers["measurement_status"] = handles.estimator.get_measurement_status_output_port()
         loggers["force_loop_state"] = handles.adapter.get_force_loop_state_output_port()
     handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
 

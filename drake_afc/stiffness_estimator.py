@@ -7,10 +7,13 @@ import logging
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from drake_afc.faults import finite_wrench
 from drake_afc.force_loop import (
     ForceLoopConfig,
     clamp_stiffness,
     penetration,
+    rollback_length,
+    supervise_contact,
     update_parameter,
     stability_bound,
     stiffness_update,
@@ -34,6 +37,7 @@ class StiffnessEstimator(LeafSystem):
         - stiffness_estimate
         - stability_bound
         - estimator_status
+        - measurement_status
 
     Every ``config.update_period`` seconds (T_u, first update at t = 0) it reads
 
@@ -46,17 +50,31 @@ class StiffnessEstimator(LeafSystem):
     Delta = n^T (p - p_e). At each such update it also checks Theorem 2, eta < 2/Delta^2 (P38):
     ``bound_policy == "strict"`` raises RuntimeError (which stops a Simulator with the message);
     ``"warn"`` counts the violation and logs one warning (at the first violation of a run,
-    decided from the state, so there is no hidden member state). A non-finite input raises
-    RuntimeError instead of producing a NaN estimate.
+    decided from the state, so there is no hidden member state).
 
-    Discrete state (three groups): [K_hat_e] (N/m); [2/Delta^2 at the last update] (m^-2,
-    inf before any); [number of updates, number of bound violations].
+    A non-finite ``contact_wrench`` (a sensor dropout) is "no measurement": the update is skipped, K_hat_e
+    holds its last value and ``measurement_status`` says so. A non-finite ``task_pose`` position (a
+    diverged plant state, not a sensor fault) raises RuntimeError instead of producing a NaN estimate.
+
+    Loss of contact (the surface moves away, :func:`drake_afc.force_loop.supervise_contact`): at the first
+    update with f <= f_on after one in contact, K_hat_e is restored to its value ``contact_loss_rollback``
+    seconds earlier (the last updates saw the force collapse at an unchanged penetration from the fixed
+    p_e, which a gradient step reads as a softer surface), then held; after such a loss the updates resume
+    once f > f_on has held for ``recontact_delay`` seconds (while the surface comes back the penetration
+    from p_e overstates the real one). The first contact of a run is not delayed.
+
+    Discrete state (five groups): [K_hat_e] (N/m); [2/Delta^2 at the last update] (m^-2,
+    inf before any); [number of updates, number of bound violations]; [holding, number of updates
+    skipped for a non-finite wrench]; [in contact, lost, start of the current contact (s, inf if
+    none), the last R estimates (N/m, oldest first; R = :func:`rollback_length`)].
 
     Outputs (all state outputs, so no direct feedthrough):
 
     - ``stiffness_estimate`` (1): K_hat_e (N/m);
     - ``stability_bound`` (1): 2/Delta^2 at the last update (m^-2), inf before any update;
-    - ``estimator_status`` (2): [num_updates, num_violations].
+    - ``estimator_status`` (2): [num_updates, num_violations];
+    - ``measurement_status`` (2): [holding (1 while the last update found no finite wrench, else 0),
+      number of such skipped updates].
 
     With ``config.enabled == False`` or ``config.estimate_stiffness == False`` no update event is
     declared and the estimate stays at ``config.initial_stiffness`` (a fixed stiffness guess).
@@ -80,6 +98,10 @@ class StiffnessEstimator(LeafSystem):
         self._k_index = self.DeclareDiscreteState(np.array([config.initial_stiffness]))
         self._bound_index = self.DeclareDiscreteState(np.array([np.inf]))
         self._status_index = self.DeclareDiscreteState(np.zeros(2))
+        self._measurement_index = self.DeclareDiscreteState(np.zeros(2))
+        self._rollback = rollback_length(config)
+        self._contact_index = self.DeclareDiscreteState(np.concatenate(
+            [[0.0, 0.0, np.inf], np.full(self._rollback, config.initial_stiffness)]))
 
         if config.enabled and config.estimate_stiffness:
             self.DeclarePeriodicDiscreteUpdateEvent(
@@ -90,6 +112,7 @@ class StiffnessEstimator(LeafSystem):
         self._estimate_port = self.DeclareStateOutputPort("stiffness_estimate", self._k_index)
         self._bound_port = self.DeclareStateOutputPort("stability_bound", self._bound_index)
         self._status_port = self.DeclareStateOutputPort("estimator_status", self._status_index)
+        self._measurement_port = self.DeclareStateOutputPort("measurement_status", self._measurement_index)
 
     # Port accessors ------------------------------------------------------------------------
     def get_contact_wrench_input_port(self):
@@ -106,6 +129,9 @@ class StiffnessEstimator(LeafSystem):
 
     def get_estimator_status_output_port(self):
         return self._status_port
+
+    def get_measurement_status_output_port(self):
+        return self._measurement_port
 
     @property
     def config(self) -> ForceLoopConfig:
@@ -124,22 +150,37 @@ class StiffnessEstimator(LeafSystem):
         wrench = self._wrench_port.Eval(context)
         pose = self._pose_port.Eval(context)
         t = context.get_time()
-        if not np.all(np.isfinite(wrench)):
-            raise RuntimeError(
-                f"StiffnessEstimator: non-finite contact_wrench {wrench} at t = {t} s")
+        holding, num_skipped = context.get_discrete_state(self._measurement_index).value()
+        if finite_wrench(wrench) is None:
+            # Sensor dropout: no measurement, so no gradient step; K_hat_e holds its last value.
+            discrete_state.get_mutable_vector(self._measurement_index).SetFromVector([1.0, num_skipped + 1])
+            return
+        if holding:
+            discrete_state.get_mutable_vector(self._measurement_index).SetFromVector([0.0, num_skipped])
         with np.errstate(all="ignore"):  # only p is used; the rotation may be degenerate
             p, _ = unpack_task_pose(pose)
         if not np.all(np.isfinite(p)):
             raise RuntimeError(f"StiffnessEstimator: non-finite task_pose position {p} at t = {t} s")
 
         f = normal_force(wrench, self._n)
-        if not f > cfg.contact_threshold:
-            return  # E5: no update without contact; the state is left unchanged.
+        K_hat = float(context.get_discrete_state(self._k_index).GetAtIndex(0))
+        contact = context.get_discrete_state(self._contact_index).value()
+        history = contact[3:]
+        sup = supervise_contact(f, t, cfg.contact_threshold, bool(contact[0]), bool(contact[1]), contact[2],
+                                cfg.recontact_delay)
+        if sup.rollback and self._rollback > 0:
+            K_hat = float(history[0])
+            discrete_state.get_mutable_vector(self._k_index).SetAtIndex(0, K_hat)
+        if self._rollback > 0:  # the estimate before this update joins the history (held ones too)
+            history = np.append(history[1:], K_hat)
+        discrete_state.get_mutable_vector(self._contact_index).SetFromVector(
+            np.concatenate([[sup.in_contact, sup.lost, sup.contact_since], history]))
+        if not sup.update:
+            return  # E5: no update without contact (or before a re-contact has settled); K_hat is held.
 
         delta = penetration(p, self._p_e, self._n)
         if not delta > 0.0:
             return  # the tool is not below the surface plane: the measured force is noise or bias, not contact
-        K_hat = float(context.get_discrete_state(self._k_index).GetAtIndex(0))
         num_updates, num_violations = context.get_discrete_state(self._status_index).value()
         if cfg.normalized_step is not None and not delta >= cfg.min_penetration:
             return  # the normalised step divides by Delta^2
