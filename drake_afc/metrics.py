@@ -49,6 +49,11 @@ def _rms_in(times: np.ndarray, values: np.ndarray, start: float, end: float):
     return float(np.sqrt(np.mean(values[mask] ** 2))) if np.any(mask) else None
 
 
+def _nan_reduce(reduce, values: np.ndarray):
+    """``reduce`` (np.nanmean, np.nanmax) over the finite samples; None when there is none."""
+    return float(reduce(values)) if np.any(np.isfinite(values)) else None
+
+
 def _finite_or_none(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
@@ -87,9 +92,11 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "desired_force_n": desired_force,
         "simulation_duration_s": end,
         "first_contact_time_s": contact_time,
-        "contact_force_final_n": float(np.mean(force[final_window])),
-        "force_error_final_n": float(np.mean(force[final_window]) - desired_force),
-        "force_max_abs_error_last_second_n": float(np.max(np.abs(force[last_second] - desired_force))),
+        # nan-aware: a sensor dropout (faults.sensor_dropout, mode "nan") logs NaN samples, which carry no force.
+        "contact_force_final_n": _nan_reduce(np.nanmean, force[final_window]),
+        "force_error_final_n": _nan_reduce(np.nanmean, force[final_window] - desired_force),
+        "force_max_abs_error_last_second_n": _nan_reduce(np.nanmax, np.abs(force[last_second] - desired_force)),
+        "force_samples_missing": int(np.count_nonzero(~np.isfinite(force))),
         "position_error_at_1s_m": float(value_at(t_pose, position_error, 1.0)),
         "orientation_error_at_1s_rad": float(value_at(t_pose, orientation_error, 1.0)),
         "position_error_max_m": float(np.max(position_error)),
@@ -113,7 +120,7 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         after = t_wrench >= contact_time
         metrics["force_settling_time_s"] = settling_time(t_wrench, force, desired_force, 0.05 * desired_force,
                                                          contact_time)
-        metrics["force_overshoot_n"] = float(max(0.0, np.max(force[after]) - desired_force))
+        metrics["force_overshoot_n"] = float(max(0.0, np.nanmax(force[after]) - desired_force))
     else:
         metrics["force_settling_time_s"] = None
         metrics["force_overshoot_n"] = None

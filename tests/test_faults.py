@@ -6,6 +6,7 @@ contact moved to t_c = 1 s (a 3 cm descent) so that a fault can happen in contac
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -454,3 +455,14 @@ def test_singular_start_gives_finite_torques_and_damped_motion(controller):
     assert np.all(np.isfinite(tau)) and np.all(np.isfinite(qdot))
     assert np.all(np.max(np.abs(tau), axis=0) < plant.GetEffortUpperLimits()[:7])
     assert np.all(np.max(np.abs(qdot), axis=0) < plant.GetVelocityUpperLimits()[:7])
+
+
+def test_metrics_skip_the_nan_samples_of_a_dropout_in_the_final_window():
+    scenario = load_scenario(PAPER_FIG3, ["controller=!ReferenceImpedance {}", "simulation_duration=0.3",
+                                          "output.record_replay=false",
+                                          "faults.sensor_dropout={start_time: 0.15, duration: 0.2}"])
+    metrics = simulate(scenario).metrics
+    assert metrics["force_samples_missing"] > 0
+    assert metrics["contact_force_final_n"] is None  # every sample of the last 0.1 s is missing
+    assert metrics["force_max_abs_error_last_second_n"] == pytest.approx(5.0)  # free space before 0.15 s
+    json.dumps(metrics, allow_nan=False)  # valid JSON: no NaN in the file
