@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 PREMISES = ("trajectory_tube", "time")
 WEIGHT_INITS = ("zero", "scaled_uniform", "literal_uniform", "nominal_prior")
-NULL_REFERENCES = ("N0", "N1", "N2")
+NULL_REFERENCES = ("N0", "N1", "N2", "joint_limits")
 ROBUST_SHAPES = ("tanh", "sat", "sign")
 NULL_RATE_SCHEMES = ("central", "forward")
 JOINT2_REFERENCES = ("initial", "ideal_at_activation")
@@ -79,6 +79,7 @@ def _validate_law_fields(obj, path: str) -> None:
     _positive_list(obj, "null_posture_gain", 7, path, allow_zero=True)
     _number(obj, "null_joint2_gain", path)
     _number(obj, "null_joint2_min_abs_z", path, strict=True)
+    _number(obj, "joint_limit_gain", path, strict=True)
     window = obj.null_joint2_activation
     _check(isinstance(window, (list, tuple)) and len(window) == 2 and all(_is_number(v) for v in window)
            and 0.0 <= window[0] <= window[1], f"{path}.null_joint2_activation",
@@ -99,16 +100,20 @@ class AdaptiveFuzzy:
     """
 
     # --- sliding vector and damping (§6.1, §6.2, §6.7) -------------------------------------------------------
-    sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))  # Lambda (1/s)
-    task_damping: list[float] = field(default_factory=lambda: list(WORKING_TASK_DAMPING))  # k_d
-    null_damping: float = WORKING_NULL_DAMPING  # k_n (1/s with the mass-normalised Z)
+    sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))  # Lambda (1/s), 6 > 0
+    task_damping: list[float] = field(default_factory=lambda: list(WORKING_TASK_DAMPING))  # k_d, 6 > 0
+    null_damping: float = WORKING_NULL_DAMPING  # k_n (1/s with the mass-normalised Z), > 0
 
     # --- null-space reference (§6.1) -------------------------------------------------------------------------
-    # "N0" (v_r = 0), "N1" (projected posture hold), "N2" (joint-2 velocity zero, the paper's second task)
+    # "N0" (v_r = 0), "N1" (projected posture hold), "N2" (joint-2 velocity zero, the paper's second task),
+    # "joint_limits" (descend the joint-limit cost H(q) in the null space: the paper's motivation for redundancy)
     null_reference: str = WORKING_NULL_REFERENCE
-    null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)  # lambda_q per joint (1/s), N1
-    null_joint2_gain: float = 5.0  # lambda_2 (1/s), N2
-    null_joint2_min_abs_z: float = 0.1  # N2 divides by Z_2; |Z_2| is clamped from below at this value
+    null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)  # lambda_q per joint (1/s, >= 0), N1
+    null_joint2_gain: float = 5.0  # lambda_2 (1/s, >= 0), N2
+    null_joint2_min_abs_z: float = 0.1  # > 0: N2 divides by Z_2; |Z_2| is clamped from below at this value
+    # k_jl (> 0) of "joint_limits": v_r = -k_jl Zbar grad H, H = 1/(2n) sum((q_i - qbar_i)/(qmax_i - qmin_i))^2
+    # (dimensionless), so k_jl has units of (kg m^2) rad^2/s with the mass-normalised Z (adaptive_law.py)
+    joint_limit_gain: float = 50.0
     # N2 activation window [t_on, t_full] (s): N1 before t_on, N2 after t_full, a smoothstep blend of the two
     # references between. N2 from t = 0 asks for huge null velocities while the initial error is corrected
     # (v_r ~ -9 at t = 0 on the paper's scenario); [0, 0] = N2 throughout.
@@ -120,23 +125,23 @@ class AdaptiveFuzzy:
     # Finite difference for Zbar_dot (and Jbar_dot, Z_dot for N2) along qdot: "forward" reuses the projector's
     # values at q (one extra Jacobian + mass-matrix evaluation, ~20 us), "central" needs two.
     null_rate_scheme: str = "forward"
-    null_rate_step: float = 1e-6  # rad, length of the finite-difference step in joint space
+    null_rate_step: float = 1e-6  # rad (> 0), length of the finite-difference step in joint space
 
     # --- fuzzy premises and rules (§5.3) ---------------------------------------------------------------------
     premise: str = "trajectory_tube"  # "trajectory_tube" (A: q and [q; qdot]) or "time" (C: u = t)
-    num_rules: int = 9
-    premise_min_width_position: float = 0.05  # sigma_min for joint positions (rad), trajectory tube
-    premise_min_width_velocity: float = 0.1  # sigma_min for joint velocities (rad/s), trajectory tube
+    num_rules: int = 9  # R, an integer >= 2 (the time basis spaces its centres T/(R-1) apart)
+    premise_min_width_position: float = 0.05  # sigma_min for joint positions (rad, > 0), trajectory tube
+    premise_min_width_velocity: float = 0.1  # sigma_min for joint velocities (rad/s, > 0), trajectory tube
     # Factor on every width of §5.3 (1 = the note's rule). With p inputs, neighbouring tube centres one width
     # apart per input are sqrt(p) widths apart in the rule's metric, so the rules hardly overlap and each one
     # must relearn gravity as the arm reaches it; 3 (working set) makes neighbouring rules share what they learn.
-    premise_width_scale: float = 3.0
-    # Time basis horizon T (s): centres (j-1) T/(R-1). None: the scenario's simulation_duration.
+    premise_width_scale: float = 3.0  # > 0
+    # Time basis horizon T (s, > 0): centres (j-1) T/(R-1). None: the scenario's simulation_duration.
     time_basis_horizon: typing.Optional[float] = None
-    # K_ik (1/s) of the closed-loop IK pre-pass that places the tube's centres. None: the sliding slope Lambda
+    # K_ik (1/s, > 0) of the closed-loop IK pre-pass that places the tube's centres. None: the sliding slope Lambda
     # (per task row), so that the pre-pass is the ideal closed-loop motion (s = 0 from t = 0).
     ik_gain: typing.Optional[float] = None
-    ik_step: float = 1e-3  # s, explicit-Euler step of that pre-pass
+    ik_step: float = 1e-3  # s (> 0), explicit-Euler step of that pre-pass
 
     # --- initial consequents (§5.6, D5) ----------------------------------------------------------------------
     # "zero", "scaled_uniform" (U[0,1] * row scale), "literal_uniform" (U[0,1]), or "nominal_prior": rule l's
@@ -144,34 +149,35 @@ class AdaptiveFuzzy:
     # planned joint motion (R model evaluations of prior knowledge before the run), so that gravity and
     # inertia are compensated from t = 0 and adaptation learns only the model error.
     weight_init: str = "nominal_prior"
-    weight_init_seed: int = 0
-    weight_init_row_scale: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1e-3, 1e-3, 1e-3, 1e-3])
+    weight_init_seed: int = 0  # an integer >= 0
+    weight_init_row_scale: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1e-3, 1e-3, 1e-3, 1e-3])  # 7 >= 0
 
     # --- adaptation gains (P20) with row scaling (D4): gamma_ijl = gain_A * adaptation_row_scale[i] ----------
     # Working set: rho = 2 k_d (translation), 10 k_d (rotation), k_n (null): the G-laws then act like an
     # integral term on s in proportion to the damping (Gamma_G ~ alpha K, a PI on s), which the ill-conditioned
     # task inertia near q(0) tolerates; the note's D4 values (rho = 1, 1.7e-3, 1/3) learn gravity far too slowly
     # on the iiwa14 (G_x,z = 183 N at q(0)).
-    gain_A_t: float = 1.0
+    gain_A_t: float = 1.0  # every gain_*: >= 0 (0 = that estimator does not adapt)
     gain_B_tx: float = 1.0
     gain_B_tv: float = 1.0
     gain_G_x: float = 160.0
     gain_G_v: float = 160.0
-    adaptation_row_scale: list[float] = field(default_factory=lambda: [600.0, 600.0, 1200.0, 100.0, 30.0, 50.0, 20.0])
-    sigma_modification: float = 0.0  # sigma of "-sigma W_hat" in the weight laws (D1); 0 = off
+    adaptation_row_scale: list[float] = field(default_factory=lambda: [600.0, 600.0, 1200.0, 100.0, 30.0, 50.0, 20.0])  # 7 > 0
+    sigma_modification: float = 0.0  # sigma (>= 0) of "-sigma W_hat" in the weight laws (D1); 0 = off
     # Adaptation ramp [t_on, t_full] (s): every adaptation gain is scaled by a smoothstep from 0 (before t_on)
     # to 1 (from t_full on). While the initial error is corrected, s is large and full-gain adaptation acts
     # like a large integral term on it (joint velocities beyond the limits); gains that never decrease keep
     # Theorem 1's argument (d/dt Gamma^-1 <= 0 only adds a non-positive term to dV/dt). [0, 0] = off.
+    # Range: 0 <= t_on <= t_full.
     adaptation_ramp: list[float] = field(default_factory=lambda: [0.2, 1.0])
 
     # --- robust terms (P18)-(P19) with boundary layer and dead zone (D1) -------------------------------------
-    robust_gain_rate: float = 0.02  # gamma of (P19); row i uses gamma * adaptation_row_scale[i]
+    robust_gain_rate: float = 0.02  # gamma (>= 0) of (P19); row i uses gamma * adaptation_row_scale[i]
     robust_initial_gain: float = 0.0  # delta_hat_i(0) >= 0 (units of F_i)
-    boundary_layer: float = 0.05  # phi: tanh(s/phi) or sat(s/phi) replaces sgn(s)
+    boundary_layer: float = 0.05  # phi (> 0): tanh(s/phi) or sat(s/phi) replaces sgn(s)
     robust_shape: str = "tanh"  # "tanh", "sat" or "sign" (the paper's discontinuous law)
-    dead_zone: float = 0.02  # delta_hat_i grows only while |s_i| > dead_zone
-    robust_leakage: float = 0.0  # sigma-modification of the robust gains: - leakage * delta_hat (1/s)
+    dead_zone: float = 0.02  # >= 0: delta_hat_i grows only while |s_i| > dead_zone
+    robust_leakage: float = 0.0  # >= 0: sigma-modification of the robust gains: - leakage * delta_hat (1/s)
 
     # --- misc ------------------------------------------------------------------------------------------------
     compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (P16) (measured wrench)
@@ -215,7 +221,8 @@ class AdaptiveFuzzy:
 @dataclass
 class Oracle:
     """The same control law with the exact nominal model (A_t, B_t, G of equations.md §3) in place of the
-    fuzzy estimates: no adaptation, no robust term. A baseline and a test instrument."""
+    fuzzy estimates: no adaptation, no robust term. A baseline and a test instrument. The fields and their ranges
+    are AdaptiveFuzzy's of the same name."""
 
     sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))
     task_damping: list[float] = field(default_factory=lambda: list(WORKING_TASK_DAMPING))
@@ -228,6 +235,7 @@ class Oracle:
     null_joint2_reference: str = WORKING_JOINT2_REFERENCE
     null_rate_scheme: str = "forward"
     null_rate_step: float = 1e-6
+    joint_limit_gain: float = 50.0
     compensate_contact_wrench: bool = True
 
     def validate(self, path: str = "controller") -> None:

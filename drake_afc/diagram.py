@@ -60,7 +60,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
     n = scenario.surface.unit_normal()
 
-    nominal_plant = build_nominal_plant()
+    nominal_plant = build_nominal_plant(scenario.robot.model)
     pc = scenario.projector
     projector = builder.AddNamedSystem("projector", TaskNullSpaceProjector(
         nominal_plant, TOOL_FRAME, pc.null_scaling, pc.singular_threshold, pc.max_damping))

@@ -47,35 +47,35 @@ class ForceLoopConfig:
     estimate_stiffness: bool = True
     """If False the estimate stays at ``initial_stiffness``: a fixed stiffness guess (a baseline)."""
     desired_force: float = 5.0
-    """F_d, desired normal contact force (N)."""
+    """F_d, desired normal contact force (N), >= 0 (the contact is unilateral: the robot can only press)."""
     eta: float = 360.0
-    """eta, update parameter of the stiffness estimate (m^-2); Theorem 2 needs eta < 2/Delta^2."""
+    """eta, update parameter of the stiffness estimate (m^-2), > 0; Theorem 2 needs eta < 2/Delta^2."""
     normalized_step: typing.Optional[float] = None
     """If set (0 < value < 2), a normalised update replaces the fixed eta: eta(k) = normalized_step / Delta(k)^2,
     so eta(k) Delta(k)^2 = normalized_step satisfies Theorem 2 at every update whatever K_e is (normalised
     gradient descent, not in the paper). Updates with Delta below ``min_penetration`` are skipped."""
     min_penetration: float = 1e-4
-    """Smallest penetration (m) at which the normalised update runs (it divides by Delta^2)."""
+    """Smallest penetration (m, > 0) at which the normalised update runs (it divides by Delta^2)."""
     update_period: float = 0.01
-    """T_u, period of the stiffness update (s)."""
+    """T_u, period of the stiffness update (s), > 0."""
     initial_stiffness: float = 500.0
-    """K_hat_e(0), initial stiffness estimate (N/m)."""
+    """K_hat_e(0), initial stiffness estimate (N/m), in [stiffness_min, stiffness_max]."""
     contact_threshold: float = 0.05
-    """f_on, contact-detection threshold on the normal force (N)."""
+    """f_on, contact-detection threshold on the normal force (N), >= 0."""
     stiffness_min: float = 10.0
-    """Lower clamp of K_hat_e (N/m)."""
+    """Lower clamp of K_hat_e (N/m), > 0 and < stiffness_max."""
     stiffness_max: float = 1e4
-    """Upper clamp of K_hat_e (N/m)."""
+    """Upper clamp of K_hat_e (N/m), finite."""
     bound_policy: str = "warn"
     """What to do when eta >= 2/Delta^2 at an update: "warn" (count, log once) or "strict" (raise)."""
     target_inertia: float = 1.0
-    """M_m, target-impedance inertia (kg)."""
+    """M_m, target-impedance inertia (kg), > 0."""
     target_damping: float = 775.0
-    """B_m, target-impedance damping (N s/m)."""
+    """B_m, target-impedance damping (N s/m), >= 0."""
     target_stiffness: float = 1.5e5
-    """K_m, target-impedance stiffness (N/m)."""
+    """K_m, target-impedance stiffness (N/m), > 0."""
     filter_frequency: float = 30.0
-    """omega_f, natural frequency of the critically damped reference filter (rad/s)."""
+    """omega_f, natural frequency of the critically damped reference filter (rad/s), > 0."""
 
     def validate(self, prefix: str = "force_loop") -> None:
         """Raises ValueError naming the offending field as ``<prefix>.<field>``."""
@@ -95,10 +95,9 @@ class ForceLoopConfig:
                       "stiffness_max", "target_inertia", "target_stiffness", "filter_frequency"):
             if finite(field) <= 0.0:
                 raise ValueError(f"{name(field)} must be > 0, got {getattr(self, field)}")
-        for field in ("target_damping", "contact_threshold"):
+        for field in ("target_damping", "contact_threshold", "desired_force"):
             if finite(field) < 0.0:
                 raise ValueError(f"{name(field)} must be >= 0, got {getattr(self, field)}")
-        finite("desired_force")
         if self.stiffness_min >= self.stiffness_max:
             raise ValueError(
                 f"{name('stiffness_min')} must be < {name('stiffness_max')}, "
@@ -117,8 +116,9 @@ class ForceLoopConfig:
         if self.bound_policy not in BOUND_POLICIES:
             raise ValueError(
                 f"{name('bound_policy')} must be one of {BOUND_POLICIES}, got {self.bound_policy!r}")
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"{name('enabled')} must be a bool, got {self.enabled!r}")
+        for field in ("enabled", "estimate_stiffness"):
+            if not isinstance(getattr(self, field), bool):
+                raise ValueError(f"{name(field)} must be true or false, got {getattr(self, field)!r}")
 
 
 # ---------------------------------------------------------------------------------------------

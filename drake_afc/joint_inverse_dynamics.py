@@ -66,7 +66,7 @@ def add_joint_inverse_dynamics(builder, config, duration: float, projector, plan
     acceleration_source = builder.AddNamedSystem("joint_plan_acceleration", TrajectorySource(spline.derivative(2)))
     gains = [np.full(7, value) for value in (config.kp, config.ki, config.kd)]
     controller = builder.AddNamedSystem("controller", InverseDynamicsController(
-        build_nominal_plant(), *gains, has_reference_acceleration=True))
+        build_nominal_plant(sim.model), *gains, has_reference_acceleration=True))
     builder.Connect(sim.plant.get_state_output_port(sim.arm), controller.get_input_port_estimated_state())
     builder.Connect(state_source.get_output_port(), controller.get_input_port_desired_state())
     builder.Connect(acceleration_source.get_output_port(), controller.get_input_port_desired_acceleration())

@@ -25,6 +25,8 @@ MODELS_DIR = Path(os.environ.get("DRAKE_AFC_MODELS", Path(__file__).resolve().pa
 ARM_SDF = MODELS_DIR / "iiwa14.sdf"
 TOOL_SDF = MODELS_DIR / "probe_tool.sdf"
 SURFACE_SDF = MODELS_DIR / "surface.sdf"
+# robot.model -> the arm's SDF file in MODELS_DIR (the scenario's allowed set).
+ROBOT_MODELS = {"iiwa14": "iiwa14.sdf"}
 
 ARM_LINKS = [f"iiwa_link_{i}" for i in range(8)]
 FLANGE_FRAME = "iiwa_flange"
@@ -34,12 +36,24 @@ TIP_RADIUS = 0.005  # m, radius of the tip sphere in probe_tool.sdf
 TIP_POINT_STIFFNESS = 1e7  # N/m: stiff, so the surface's stiffness is the effective one (series springs)
 
 
-def scaled_arm_sdf(link_mass_scale) -> str:
+def arm_sdf(model: str = "iiwa14") -> Path:
+    """The arm SDF of ``model`` (a key of ROBOT_MODELS), in MODELS_DIR (read at call time)."""
+    if model not in ROBOT_MODELS:
+        raise ValueError(f"unknown robot model {model!r} (known: {', '.join(ROBOT_MODELS)})")
+    return MODELS_DIR / ROBOT_MODELS[model]
+
+
+def model_files(model: str = "iiwa14") -> list[Path]:
+    """Every model file a run with robot ``model`` reads: the arm, the probe and the surface."""
+    return [arm_sdf(model), MODELS_DIR / TOOL_SDF.name, MODELS_DIR / SURFACE_SDF.name]
+
+
+def scaled_arm_sdf(link_mass_scale, model: str = "iiwa14") -> str:
     """The arm SDF text with the mass and rotational inertia of iiwa_link_1..7 scaled by the factors."""
     scale = np.asarray(link_mass_scale, dtype=float)
     if scale.shape != (7,) or np.any(scale <= 0) or not np.all(np.isfinite(scale)):
         raise ValueError(f"link_mass_scale must be 7 positive factors, got {link_mass_scale}")
-    tree = ET.parse(ARM_SDF)
+    tree = ET.parse(arm_sdf(model))
     for link in tree.getroot().iter("link"):
         name = link.get("name")
         if name == "iiwa_link_0":
@@ -59,24 +73,24 @@ class ArmInstances:
     tool: object
 
 
-def add_arm_with_tool(plant: MultibodyPlant, link_mass_scale=None) -> ArmInstances:
-    """Adds the iiwa14 welded to the world at its base and the probe welded to its flange."""
+def add_arm_with_tool(plant: MultibodyPlant, link_mass_scale=None, model: str = "iiwa14") -> ArmInstances:
+    """Adds the arm ``model`` (the iiwa14) welded to the world at its base and the probe welded to its flange."""
     parser = Parser(plant)
     if link_mass_scale is None or np.allclose(link_mass_scale, 1.0):
-        (arm,) = parser.AddModels(str(ARM_SDF))
+        (arm,) = parser.AddModels(str(arm_sdf(model)))
     else:
-        (arm,) = parser.AddModelsFromString(scaled_arm_sdf(link_mass_scale), "sdf")
-    (tool,) = parser.AddModels(str(TOOL_SDF))
+        (arm,) = parser.AddModelsFromString(scaled_arm_sdf(link_mass_scale, model), "sdf")
+    (tool,) = parser.AddModels(str(MODELS_DIR / TOOL_SDF.name))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", arm))
     plant.WeldFrames(plant.GetFrameByName(FLANGE_FRAME, arm), plant.GetBodyByName(TOOL_BODY, tool).body_frame())
     return ArmInstances(arm=arm, tool=tool)
 
 
-def build_nominal_plant() -> MultibodyPlant:
+def build_nominal_plant(model: str = "iiwa14") -> MultibodyPlant:
     """The controllers' model: the arm and the probe as the SDF describes them, finalised, no geometry
     roles used, no surface, no payload, no mass errors."""
     plant = MultibodyPlant(time_step=0.0)
-    add_arm_with_tool(plant)
+    add_arm_with_tool(plant, model=model)
     plant.Finalize()
     return plant
 
@@ -97,6 +111,7 @@ class SimulationPlant:
     tool_frame: object
     tip_body: object
     surface_body: object
+    model: str = "iiwa14"  # robot.model
 
 
 def _contact_properties(stiffness: float, dissipation: float, mu_static: float, mu_dynamic: float,
@@ -124,7 +139,7 @@ def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, sur
     at the tool point, and the surface (a half-space bounded by the plane through ``surface_position`` with
     unit normal -surface.normal pointing out of it) with point stiffness K_e."""
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-    instances = add_arm_with_tool(plant, robot.link_mass_scale)
+    instances = add_arm_with_tool(plant, robot.link_mass_scale, robot.model)
     tip_body = plant.GetBodyByName(TOOL_BODY, instances.tool)
     tool_frame = plant.GetFrameByName(TOOL_FRAME, instances.tool)
     if robot.payload_mass > 0:
@@ -132,7 +147,7 @@ def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, sur
             "payload", instances.tool,
             SpatialInertia(robot.payload_mass, np.zeros(3), UnitInertia.SolidSphere(0.01)))
         plant.WeldFrames(tool_frame, payload.body_frame())
-    (surface_instance,) = Parser(plant).AddModels(str(SURFACE_SDF))
+    (surface_instance,) = Parser(plant).AddModels(str(MODELS_DIR / SURFACE_SDF.name))
     surface_body = plant.GetBodyByName("surface", surface_instance)
     plant.WeldFrames(plant.world_frame(), surface_body.body_frame(), surface_pose(surface_position, surface.normal))
 
@@ -156,4 +171,4 @@ def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, sur
         plant.CollectRegisteredGeometries(arm_bodies), plant.CollectRegisteredGeometries([surface_body])))
     plant.Finalize()
     return SimulationPlant(plant=plant, scene_graph=scene_graph, arm=instances.arm, tool=instances.tool,
-                           tool_frame=tool_frame, tip_body=tip_body, surface_body=surface_body)
+                           tool_frame=tool_frame, tip_body=tip_body, surface_body=surface_body, model=robot.model)

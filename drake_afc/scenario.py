@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.force_loop import ForceLoopConfig
@@ -27,7 +27,13 @@ PAPER_INITIAL_JOINT_POSITIONS_DEG = [10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0]
 
 
 class ScenarioError(ValueError):
-    """A scenario file or override is malformed or out of range; the message names the field."""
+    """A scenario file or override is malformed or out of range; the message names the field.
+
+    The message is one line (whitespace runs, e.g. PyYAML's multi-line marks, are collapsed): the CLI prints it
+    as ``drake-afc: invalid scenario: <message>``."""
+
+    def __init__(self, message: str):
+        super().__init__(" ".join(str(message).split()))
 
 
 def _require(condition: bool, path: str, message: str) -> None:
@@ -35,11 +41,40 @@ def _require(condition: bool, path: str, message: str) -> None:
         raise ScenarioError(f"{path} {message}")
 
 
+def _is_real(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _require_range(value, path: str, low: float = -math.inf, high: float = math.inf, *, open_low: bool = False,
+                   unit: str = "") -> float:
+    """Checks a finite number in [low, high] ((low, high] with ``open_low``); the message names the range."""
+    if low == -math.inf and high == math.inf:
+        text = "a finite number"
+    elif high == math.inf:
+        text = f"{'>' if open_low else '>='} {low:g}"
+    else:
+        text = f"in {'(' if open_low else '['}{low:g}, {high:g}]"
+    ok = _is_real(value) and (value > low if open_low else value >= low) and value <= high
+    _require(ok, path, f"must be {text}{' ' + unit if unit else ''}, got {value!r}")
+    return float(value)
+
+
+def _require_positive(value, path: str, unit: str = "") -> float:
+    return _require_range(value, path, 0.0, open_low=True, unit=unit)
+
+
+def _require_non_negative(value, path: str, unit: str = "") -> float:
+    return _require_range(value, path, 0.0, unit=unit)
+
+
+def _require_choice(value, choices, path: str) -> None:
+    _require(value in choices, path, f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
+
+
 def _require_finite_vector(values, size: int, path: str) -> np.ndarray:
-    array = np.asarray(values, dtype=float)
-    _require(array.shape == (size,), path, f"must have {size} entries, got {len(values)}")
-    _require(bool(np.all(np.isfinite(array))), path, f"must be finite, got {list(values)}")
-    return array
+    ok = isinstance(values, (list, tuple)) and len(values) == size and all(_is_real(v) for v in values)
+    _require(ok, path, f"must be {size} finite numbers, got {values!r}")
+    return np.asarray(values, dtype=float)
 
 
 @dataclass
@@ -47,19 +82,26 @@ class RobotConfig:
     """The simulated arm. Mass errors and the payload apply to the simulated plant only, never to the
     nominal model the controllers know."""
 
+    # The arm model: one of plant_builder.ROBOT_MODELS ("iiwa14": models/iiwa14.sdf).
+    model: str = "iiwa14"
+    # q(0) (deg), 7 finite numbers.
     initial_joint_positions_deg: list[float] = field(
         default_factory=lambda: list(PAPER_INITIAL_JOINT_POSITIONS_DEG))
-    # Factors on the mass and rotational inertia of iiwa_link_1 .. iiwa_link_7.
+    # Factors on the mass and rotational inertia of iiwa_link_1 .. iiwa_link_7: 7 numbers > 0.
     link_mass_scale: list[float] = field(default_factory=lambda: [1.0] * 7)
-    # An extra point-like mass (kg) rigidly attached at the tool point.
+    # An extra point-like mass (kg, >= 0) rigidly attached at the tool point.
     payload_mass: float = 0.0
 
     def validate(self, path: str = "robot") -> None:
+        from drake_afc.plant_builder import ROBOT_MODELS, model_files
+
+        _require_choice(self.model, tuple(ROBOT_MODELS), f"{path}.model")
+        for model_file in model_files(self.model):
+            _require(model_file.is_file(), f"{path}.model", f"{self.model!r}: model file {model_file} does not exist")
         _require_finite_vector(self.initial_joint_positions_deg, 7, f"{path}.initial_joint_positions_deg")
         scale = _require_finite_vector(self.link_mass_scale, 7, f"{path}.link_mass_scale")
         _require(bool(np.all(scale > 0)), f"{path}.link_mass_scale", f"entries must be > 0, got {self.link_mass_scale}")
-        _require(math.isfinite(self.payload_mass) and self.payload_mass >= 0, f"{path}.payload_mass",
-                 f"must be >= 0 kg, got {self.payload_mass}")
+        _require_non_negative(self.payload_mass, f"{path}.payload_mass", "kg")
 
 
 @dataclass
@@ -67,42 +109,40 @@ class SurfaceConfig:
     """The flat compliant environment and its contact parameters (unknown to the controllers except the
     geometry)."""
 
-    # Unit normal pointing into the environment (the direction the robot presses), world frame.
+    # Normal pointing into the environment (the direction the robot presses), world frame: 3 finite numbers of
+    # nonzero length (normalised on use).
     normal: list[float] = field(default_factory=lambda: [0.0, 0.0, -1.0])
-    # A point of the top face, world frame (m). None: placed where the nominal plan ends, so that the tool
-    # tip touches it exactly at trajectory.contact_time.
+    # A point of the top face, world frame (m, 3 finite numbers). None: placed where the nominal plan ends, so
+    # that the tool tip touches it exactly at trajectory.contact_time.
     position: typing.Optional[list[float]] = None
-    # Point-contact stiffness K_e (N/m): the environment stiffness the force loop estimates.
+    # Point-contact stiffness K_e (N/m, > 0): the environment stiffness the force loop estimates.
     stiffness: float = 300.0
-    # Hunt-Crossley dissipation d (s/m): force = K_e * depth * (1 + d * depth_rate). Small, to damp impacts.
+    # Hunt-Crossley dissipation d (s/m, >= 0): force = K_e * depth * (1 + d * depth_rate). Small, to damp impacts.
     hunt_crossley_dissipation: float = 0.1
-    # Coulomb friction of the tip-surface pair. Near zero, as in the paper's frictionless model.
+    # Coulomb friction of the tip-surface pair (>= 0, static >= dynamic). Near zero, as in the paper's
+    # frictionless model.
     static_friction: float = 0.05
     dynamic_friction: float = 0.05
     # A step change of the material during the run (a second surface material): from
-    # ``stiffness_step_time`` (s) on, the point stiffness is ``stiffness_after_step`` (N/m). None: no step.
+    # ``stiffness_step_time`` (s, > 0) on, the point stiffness is ``stiffness_after_step`` (N/m, > 0). None: no step.
     stiffness_step_time: typing.Optional[float] = None
     stiffness_after_step: typing.Optional[float] = None
 
     def validate(self, path: str = "surface") -> None:
         n = _require_finite_vector(self.normal, 3, f"{path}.normal")
-        _require(np.linalg.norm(n) > 1e-9, f"{path}.normal", "must be nonzero")
+        _require(np.linalg.norm(n) > 1e-9, f"{path}.normal", f"must have a nonzero length, got {self.normal}")
         if self.position is not None:
             _require_finite_vector(self.position, 3, f"{path}.position")
-        _require(math.isfinite(self.stiffness) and self.stiffness > 0, f"{path}.stiffness",
-                 f"must be > 0 N/m, got {self.stiffness}")
-        _require(math.isfinite(self.hunt_crossley_dissipation) and self.hunt_crossley_dissipation >= 0,
-                 f"{path}.hunt_crossley_dissipation", f"must be >= 0 s/m, got {self.hunt_crossley_dissipation}")
-        _require(self.dynamic_friction >= 0, f"{path}.dynamic_friction", f"must be >= 0, got {self.dynamic_friction}")
-        _require(self.static_friction >= self.dynamic_friction, f"{path}.static_friction",
-                 f"must be >= dynamic_friction ({self.dynamic_friction}), got {self.static_friction}")
+        _require_positive(self.stiffness, f"{path}.stiffness", "N/m")
+        _require_non_negative(self.hunt_crossley_dissipation, f"{path}.hunt_crossley_dissipation", "s/m")
+        _require_non_negative(self.dynamic_friction, f"{path}.dynamic_friction")
+        _require_range(self.static_friction, f"{path}.static_friction", self.dynamic_friction,
+                       unit=f"(dynamic_friction = {self.dynamic_friction})")
         _require((self.stiffness_step_time is None) == (self.stiffness_after_step is None), f"{path}.stiffness_step_time",
                  "and stiffness_after_step must be given together")
         if self.stiffness_step_time is not None:
-            _require(math.isfinite(self.stiffness_step_time) and self.stiffness_step_time > 0,
-                     f"{path}.stiffness_step_time", f"must be > 0 s, got {self.stiffness_step_time}")
-            _require(math.isfinite(self.stiffness_after_step) and self.stiffness_after_step > 0,
-                     f"{path}.stiffness_after_step", f"must be > 0 N/m, got {self.stiffness_after_step}")
+            _require_positive(self.stiffness_step_time, f"{path}.stiffness_step_time", "s")
+            _require_positive(self.stiffness_after_step, f"{path}.stiffness_after_step", "N/m")
 
     def unit_normal(self) -> np.ndarray:
         n = np.asarray(self.normal, dtype=float)
@@ -114,10 +154,11 @@ class TrajectoryConfig:
     """The nominal task-space plan (equations.md §4.3, §8.2): a rest-to-rest descent along the surface
     normal that reaches the surface at ``contact_time``, shifted by the paper's initial error."""
 
-    contact_time: float = 3.0  # t_c (s)
-    descent: float = 0.10  # h (m), travelled along surface.normal
+    contact_time: float = 3.0  # t_c (s), > 0
+    descent: float = 0.10  # h (m, >= 0), travelled along surface.normal
     profile: str = "quintic"  # "quintic" (C2) or "cubic" (the paper's literal spline)
-    # The initial error x(0) - x_d(0): position (m) and a world-frame rotation vector (rad). The defaults are
+    # The initial error x(0) - x_d(0): position (m, 3 finite numbers) and a world-frame rotation vector (rad,
+    # 3 finite numbers, length < pi). The defaults are
     # the paper's difference with the opposite sign: read as in equations.md §8.2 it rotates the iiwa's tool
     # toward the stretched-elbow singularity (every controller then drives q4 through 0 within 0.1 s,
     # reaching 25 rad/s and 6x the torque limits); the same magnitudes (1.4 cm, 0.31 rad) with this sign
@@ -126,32 +167,30 @@ class TrajectoryConfig:
     initial_rotation_offset: list[float] = field(default_factory=lambda: [-0.2363, -0.0105, 0.2043])
 
     def validate(self, path: str = "trajectory") -> None:
-        _require(math.isfinite(self.contact_time) and self.contact_time > 0, f"{path}.contact_time",
-                 f"must be > 0 s, got {self.contact_time}")
-        _require(math.isfinite(self.descent) and self.descent >= 0, f"{path}.descent",
-                 f"must be >= 0 m, got {self.descent}")
-        _require(self.profile in ("quintic", "cubic"), f"{path}.profile",
-                 f"must be 'quintic' or 'cubic', got {self.profile!r}")
+        _require_positive(self.contact_time, f"{path}.contact_time", "s")
+        _require_non_negative(self.descent, f"{path}.descent", "m")
+        _require_choice(self.profile, ("quintic", "cubic"), f"{path}.profile")
         _require_finite_vector(self.initial_position_offset, 3, f"{path}.initial_position_offset")
         rot = _require_finite_vector(self.initial_rotation_offset, 3, f"{path}.initial_rotation_offset")
-        _require(np.linalg.norm(rot) < math.pi, f"{path}.initial_rotation_offset", "must be shorter than pi rad")
+        _require(np.linalg.norm(rot) < math.pi, f"{path}.initial_rotation_offset",
+                 f"must be shorter than pi rad, got {self.initial_rotation_offset}")
 
 
 @dataclass
 class ForceSensorConfig:
     """The wrench sensor at the tool tip: contact results plus optional seeded Gaussian noise and bias."""
 
-    noise_std: float = 0.0  # standard deviation of each force component (N); moments get noise_std * 0.01 m
-    bias: list[float] = field(default_factory=lambda: [0.0] * 6)  # constant [force (N); moment (N m)]
-    seed: int = 0
-    sample_period: float = 1e-3  # the noise is redrawn every sample_period (s), held in between
+    noise_std: float = 0.0  # >= 0: standard deviation of each force component (N); moments get noise_std * 0.01 m
+    bias: list[float] = field(default_factory=lambda: [0.0] * 6)  # constant [force (N); moment (N m)], 6 finite
+    seed: int = 0  # >= 0
+    sample_period: float = 1e-3  # > 0 s: the noise is redrawn every sample_period, held in between
 
     def validate(self, path: str = "force_sensor") -> None:
-        _require(math.isfinite(self.noise_std) and self.noise_std >= 0, f"{path}.noise_std",
-                 f"must be >= 0 N, got {self.noise_std}")
+        _require_non_negative(self.noise_std, f"{path}.noise_std", "N")
         _require_finite_vector(self.bias, 6, f"{path}.bias")
-        _require(math.isfinite(self.sample_period) and self.sample_period > 0, f"{path}.sample_period",
-                 f"must be > 0 s, got {self.sample_period}")
+        _require(isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0, f"{path}.seed",
+                 f"must be an integer >= 0, got {self.seed!r}")
+        _require_positive(self.sample_period, f"{path}.sample_period", "s")
 
 
 @dataclass
@@ -166,24 +205,21 @@ class ReferenceImpedance:
     contact wrench.
     """
 
-    position_stiffness: float = 100.0  # 1/s^2
-    orientation_stiffness: float = 100.0  # 1/s^2
-    damping_ratio: float = 1.0
-    null_stiffness: float = 20.0  # 1/s^2, joint posture toward the initial configuration, null space only
-    null_damping: float = 10.0  # 1/s
+    position_stiffness: float = 100.0  # 1/s^2, > 0
+    orientation_stiffness: float = 100.0  # 1/s^2, > 0
+    damping_ratio: float = 1.0  # > 0
+    null_stiffness: float = 20.0  # 1/s^2 (>= 0), joint posture toward the initial configuration, null space only
+    null_damping: float = 10.0  # 1/s, >= 0
     force_mode: str = "feedforward"  # "feedforward" or "track"
-    contact_normal_damping: float = 20.0  # 1/s, along the normal while pressing in feedforward mode
-    blend_time: float = 0.1  # s
+    contact_normal_damping: float = 20.0  # 1/s (>= 0), along the normal while pressing in feedforward mode
+    blend_time: float = 0.1  # s, >= 0
 
     def validate(self, path: str = "controller") -> None:
         for name in ("position_stiffness", "orientation_stiffness", "damping_ratio"):
-            value = getattr(self, name)
-            _require(math.isfinite(value) and value > 0, f"{path}.{name}", f"must be > 0, got {value}")
+            _require_positive(getattr(self, name), f"{path}.{name}")
         for name in ("null_stiffness", "null_damping", "contact_normal_damping", "blend_time"):
-            value = getattr(self, name)
-            _require(math.isfinite(value) and value >= 0, f"{path}.{name}", f"must be >= 0, got {value}")
-        _require(self.force_mode in ("feedforward", "track"), f"{path}.force_mode",
-                 f"must be 'feedforward' or 'track', got {self.force_mode!r}")
+            _require_non_negative(getattr(self, name), f"{path}.{name}")
+        _require_choice(self.force_mode, ("feedforward", "track"), f"{path}.force_mode")
 
 
 @dataclass
@@ -192,20 +228,18 @@ class JointInverseDynamics:
     the nominal plan resolved to joints by closed-loop inverse kinematics. It has no force loop: after the
     contact time the resolved plan continues along the normal to ``press_depth`` below the surface."""
 
-    kp: float = 400.0  # 1/s^2
-    kd: float = 40.0  # 1/s
-    ki: float = 0.0  # 1/s^3
-    press_depth: float = 0.01  # m beyond the surface plane after contact time (a stiffness guess: F_d/K_guess)
-    ik_gain: float = 20.0  # 1/s, closed-loop IK pre-pass
-    ik_step: float = 1e-3  # s
+    kp: float = 400.0  # 1/s^2, > 0
+    kd: float = 40.0  # 1/s, > 0
+    ki: float = 0.0  # 1/s^3, >= 0
+    press_depth: float = 0.01  # m (>= 0) beyond the surface plane after contact time (a stiffness guess: F_d/K_guess)
+    ik_gain: float = 20.0  # 1/s (> 0), closed-loop IK pre-pass
+    ik_step: float = 1e-3  # s, > 0
 
     def validate(self, path: str = "controller") -> None:
         for name in ("kp", "kd", "ik_gain", "ik_step"):
-            value = getattr(self, name)
-            _require(math.isfinite(value) and value > 0, f"{path}.{name}", f"must be > 0, got {value}")
+            _require_positive(getattr(self, name), f"{path}.{name}")
         for name in ("ki", "press_depth"):
-            value = getattr(self, name)
-            _require(math.isfinite(value) and value >= 0, f"{path}.{name}", f"must be >= 0, got {value}")
+            _require_non_negative(getattr(self, name), f"{path}.{name}")
 
 
 ControllerConfig = typing.Union[ReferenceImpedance, JointInverseDynamics, AdaptiveFuzzy, Oracle]
@@ -216,16 +250,18 @@ class ProjectorConfig:
     """The task/null-space decomposition shared by the controllers (drake_afc.decomposition)."""
 
     null_scaling: str = "mass"  # "mass" (Lambda_v = 1, equations.md D2) or "unit" (|Z| = 1)
-    singular_threshold: float = 1e-3  # manipulability below which the task inverse is damped
-    max_damping: float = 1e-4  # lambda^2 at zero manipulability
+    singular_threshold: float = 1e-3  # >= 0: manipulability below which the task inverse is damped
+    max_damping: float = 1e-4  # >= 0: lambda^2 at zero manipulability
 
     def validate(self, path: str = "projector") -> None:
-        _require(self.null_scaling in ("mass", "unit"), f"{path}.null_scaling",
-                 f"must be 'mass' or 'unit', got {self.null_scaling!r}")
-        _require(math.isfinite(self.singular_threshold) and self.singular_threshold >= 0, f"{path}.singular_threshold",
-                 f"must be >= 0, got {self.singular_threshold}")
-        _require(math.isfinite(self.max_damping) and self.max_damping >= 0, f"{path}.max_damping",
-                 f"must be >= 0, got {self.max_damping}")
+        _require_choice(self.null_scaling, ("mass", "unit"), f"{path}.null_scaling")
+        _require_non_negative(self.singular_threshold, f"{path}.singular_threshold")
+        _require_non_negative(self.max_damping, f"{path}.max_damping")
+
+
+# Allowed values of the embedded Drake configs' string fields (checked here so that a typo fails at load time).
+DISCRETE_CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
+CONTACT_SURFACE_REPRESENTATIONS = ("triangle", "polygon")
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
@@ -241,19 +277,44 @@ def _default_simulator_config() -> SimulatorConfig:
                            use_error_control=True, target_realtime_rate=0.0, publish_every_time_step=False)
 
 
+def _validate_plant_config(plant: MultibodyPlantConfig, path: str = "plant") -> None:
+    """Ranges: time_step = 0, contact_model "point", stiction_tolerance > 0 m/s, penetration_allowance > 0 m,
+    sap_near_rigid_threshold >= 0, the string fields from the tuples above."""
+    _require(plant.time_step == 0.0, f"{path}.time_step",
+             f"must be 0 (a continuous plant; the controllers' states are continuous), got {plant.time_step}")
+    _require(plant.contact_model == "point", f"{path}.contact_model",
+             f"must be 'point' (K_e is a point-contact stiffness), got {plant.contact_model!r}")
+    _require_positive(plant.stiction_tolerance, f"{path}.stiction_tolerance", "m/s")
+    _require_positive(plant.penetration_allowance, f"{path}.penetration_allowance", "m")
+    _require_non_negative(plant.sap_near_rigid_threshold, f"{path}.sap_near_rigid_threshold")
+    _require_choice(plant.discrete_contact_approximation, DISCRETE_CONTACT_APPROXIMATIONS,
+                    f"{path}.discrete_contact_approximation")
+    _require_choice(plant.contact_surface_representation, CONTACT_SURFACE_REPRESENTATIONS,
+                    f"{path}.contact_surface_representation")
+
+
+def _validate_simulator_config(simulator: SimulatorConfig, path: str = "simulator") -> None:
+    """Ranges: integration_scheme one of Drake's GetIntegrationSchemes(), max_step_size > 0 s, accuracy in (0, 1],
+    start_time = 0 (the scenario's times count from 0), target_realtime_rate >= 0."""
+    _require_choice(simulator.integration_scheme, tuple(GetIntegrationSchemes()), f"{path}.integration_scheme")
+    _require_positive(simulator.max_step_size, f"{path}.max_step_size", "s")
+    _require_range(simulator.accuracy, f"{path}.accuracy", 0.0, 1.0, open_low=True)
+    _require(simulator.start_time == 0.0, f"{path}.start_time",
+             f"must be 0 s (the scenario's times count from 0), got {simulator.start_time}")
+    _require_non_negative(simulator.target_realtime_rate, f"{path}.target_realtime_rate")
+
+
 @dataclass
 class OutputConfig:
     """What a run records."""
 
-    log_period: float = 2e-3  # s, sampling of timeseries.npz
+    log_period: float = 2e-3  # s (> 0), sampling of timeseries.npz
     record_replay: bool = True  # a Meshcat recording saved as replay.html
-    replay_frames_per_second: float = 30.0
+    replay_frames_per_second: float = 30.0  # > 0
 
     def validate(self, path: str = "output") -> None:
-        _require(math.isfinite(self.log_period) and self.log_period > 0, f"{path}.log_period",
-                 f"must be > 0 s, got {self.log_period}")
-        _require(self.replay_frames_per_second > 0, f"{path}.replay_frames_per_second",
-                 f"must be > 0, got {self.replay_frames_per_second}")
+        _require_positive(self.log_period, f"{path}.log_period", "s")
+        _require_positive(self.replay_frames_per_second, f"{path}.replay_frames_per_second")
 
 
 @dataclass
@@ -261,8 +322,8 @@ class Scenario:
     """One closed-loop run."""
 
     name: str = "unnamed"
-    simulation_duration: float = 6.0  # s
-    # Wall-clock budget of one run (s): a run still going after this long stops with an error naming the
+    simulation_duration: float = 6.0  # s, > 0
+    # Wall-clock budget of one run (s, > 0): a run still going after this long stops with an error naming the
     # simulated time it reached (a sweep records it as a failed case and goes on). None: no limit.
     max_wall_time: typing.Optional[float] = None
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -277,22 +338,23 @@ class Scenario:
     output: OutputConfig = field(default_factory=OutputConfig)
 
     def validate(self) -> "Scenario":
-        _require(math.isfinite(self.simulation_duration) and self.simulation_duration > 0,
-                 "simulation_duration", f"must be > 0 s, got {self.simulation_duration}")
-        _require(self.max_wall_time is None or (isinstance(self.max_wall_time, (int, float))
-                                                 and math.isfinite(self.max_wall_time) and self.max_wall_time > 0),
-                 "max_wall_time", f"must be > 0 s or null, got {self.max_wall_time}")
+        """Checks every field's range; raises ScenarioError "<dotted.field> must be <range>, got <value>"."""
+        _require_positive(self.simulation_duration, "simulation_duration", "s")
+        if self.max_wall_time is not None:
+            _require_range(self.max_wall_time, "max_wall_time", 0.0, open_low=True, unit="s or null")
         self.robot.validate()
         self.surface.validate()
         self.trajectory.validate()
         self.force_sensor.validate()
         try:
             self.force_loop.validate("force_loop")
-        except ValueError as error:
-            raise ScenarioError(str(error)) from None
-        try:
+            _require(isinstance(self.controller, typing.get_args(ControllerConfig)), "controller",
+                     f"must be one of {', '.join('!' + c.__name__ for c in typing.get_args(ControllerConfig))}, "
+                     f"got {type(self.controller).__name__}")
             self.controller.validate()
-        except ValueError as error:
+        except ScenarioError:
+            raise
+        except ValueError as error:  # the config modules raise ValueError (no dependency on this module)
             raise ScenarioError(str(error)) from None
         self.projector.validate()
         self.output.validate()
@@ -306,15 +368,8 @@ class Scenario:
                      "force_loop.contact_threshold",
                      f"must exceed |force_sensor.bias force| + 5 force_sensor.noise_std = {floor:.4g} N (else noise or "
                      f"bias trigger the contact detection in free space), got {self.force_loop.contact_threshold}")
-        _require(self.plant.time_step == 0.0, "plant.time_step",
-                 f"must be 0 (a continuous plant; the controllers' states are continuous), got {self.plant.time_step}")
-        _require(self.plant.contact_model == "point", "plant.contact_model",
-                 f"must be 'point' (K_e is a point-contact stiffness), got {self.plant.contact_model!r}")
-        _require(self.plant.stiction_tolerance > 0, "plant.stiction_tolerance",
-                 f"must be > 0 m/s, got {self.plant.stiction_tolerance}")
-        _require(self.simulator.max_step_size > 0, "simulator.max_step_size",
-                 f"must be > 0 s, got {self.simulator.max_step_size}")
-        _require(self.simulator.accuracy > 0, "simulator.accuracy", f"must be > 0, got {self.simulator.accuracy}")
+        _validate_plant_config(self.plant)
+        _validate_simulator_config(self.simulator)
         return self
 
 
@@ -334,40 +389,87 @@ def _construct_tagged(loader, tag_suffix, node):
 _TagTolerantLoader.add_multi_constructor("!", _construct_tagged)
 
 
-def _dataclass_for(annotation, tag: typing.Optional[str]):
-    """The dataclass a field annotation (a dataclass, Optional or Union of dataclasses) holds for ``tag``."""
-    if dataclasses.is_dataclass(annotation):
-        return annotation
-    options = [a for a in typing.get_args(annotation) if dataclasses.is_dataclass(a)]
-    if tag is not None:
-        for option in options:
-            if option.__name__ == tag:
-                return option
-        return None
-    return options[0] if len(options) == 1 else None
+def _schema_fields(annotation) -> typing.Optional[dict]:
+    """Field name -> type of a scenario dataclass or of an embedded Drake config (pybind ``__fields__``); None for
+    anything else."""
+    if isinstance(annotation, type) and dataclasses.is_dataclass(annotation):
+        return typing.get_type_hints(annotation)
+    fields = getattr(annotation, "__fields__", None) if isinstance(annotation, type) else None
+    if fields and all(hasattr(f, "name") and hasattr(f, "type") for f in fields):
+        return {f.name: f.type for f in fields}
+    return None
 
 
-def _check_keys(schema, data, path: str) -> None:
-    """Rejects unknown keys and unknown variant tags with the full dotted path of the offending field."""
-    if not isinstance(data, dict):
+def _type_name(annotation) -> str:
+    if annotation is float:
+        return "a number"
+    if annotation is int:
+        return "an integer"
+    if annotation is bool:
+        return "true or false"
+    if annotation is str:
+        return "a string"
+    if typing.get_origin(annotation) is list:
+        return f"a list of {_type_name(typing.get_args(annotation)[0]).split(' ', 1)[1]}s"
+    return "a mapping of fields"
+
+
+def _check_value(annotation, value, where: str) -> None:
+    """Checks a parsed YAML value against a field annotation before ``yaml_load_typed`` sees it, so that a wrong
+    type is reported with the field's dotted path and the expected type (Drake's own errors name neither)."""
+    if typing.get_origin(annotation) is typing.Union:
+        options = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if value is None and len(options) < len(typing.get_args(annotation)):
+            return  # Optional: null is allowed
+        variants = [a for a in options if _schema_fields(a) is not None]
+        if variants:
+            _check_variant(variants, value, where)
+            return
+        annotation = options[0]
+    fields = _schema_fields(annotation)
+    if fields is not None:
+        _check_variant([annotation], value, where)
         return
-    hints = typing.get_type_hints(schema)
+    if typing.get_origin(annotation) is list:
+        _require(isinstance(value, list), where, f"must be {_type_name(annotation)}, got {value!r}")
+        (item,) = typing.get_args(annotation)
+        for i, entry in enumerate(value):
+            _check_value(item, entry, f"{where}[{i}]")
+        return
+    ok = {float: lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+          int: lambda v: isinstance(v, int) and not isinstance(v, bool),
+          bool: lambda v: isinstance(v, bool),
+          str: lambda v: isinstance(v, str)}.get(annotation)
+    if ok is not None:
+        _require(ok(value), where, f"must be {_type_name(annotation)}, got {value!r}")
+
+
+def _check_variant(schemas: list, value, where: str) -> None:
+    """A mapping for one of ``schemas``: chosen by its ``!Tag``, or untagged the first one (Drake's rule)."""
+    names = [s.__name__ for s in schemas]
+    _require(isinstance(value, dict), where, f"must be a mapping of fields{' (!' + ', !'.join(names) + ')' if len(names) > 1 else ''}, got {value!r}")
+    tag = value.get("_tag")
+    if tag is None:
+        schema = schemas[0]
+    elif tag in names:
+        schema = schemas[names.index(tag)]
+    elif len(schemas) > 1:
+        raise ScenarioError(f"{where} has unknown type !{tag} (choose one of: {', '.join('!' + n for n in names)})")
+    else:
+        raise ScenarioError(f"{where} takes no !{tag} tag (it is a {names[0]})")
+    _check_document(schema, value, where)
+
+
+def _check_document(schema, data: dict, path: str) -> None:
+    """Rejects unknown keys, unknown variant tags and wrong types with the full dotted path of the field."""
+    hints = _schema_fields(schema)
     for key, value in data.items():
         if key == "_tag":
             continue
-        where = f"{path}.{key}" if path else key
+        where = f"{path}.{key}" if path else str(key)
         if key not in hints:
-            known = ", ".join(f.name for f in dataclasses.fields(schema))
-            raise ScenarioError(f"{where} is not a known field (known fields here: {known})")
-        annotation = hints[key]
-        if isinstance(value, dict):
-            tag = value.get("_tag")
-            sub = _dataclass_for(annotation, tag)
-            if sub is None and tag is not None:
-                names = [a.__name__ for a in typing.get_args(annotation) if dataclasses.is_dataclass(a)]
-                raise ScenarioError(f"{where} has unknown type !{tag} (choose one of: {', '.join('!' + n for n in names)})")
-            if sub is not None:
-                _check_keys(sub, value, where)
+            raise ScenarioError(f"{where} is not a known field (known fields here: {', '.join(hints)})")
+        _check_value(hints[key], value, where)
 
 
 def _parse_yaml_text(text: str, origin: str) -> dict:
@@ -383,7 +485,7 @@ def _parse_yaml_text(text: str, origin: str) -> dict:
 
 
 def _load_typed(text: str, origin: str, defaults: Scenario) -> Scenario:
-    _check_keys(Scenario, _parse_yaml_text(text, origin), "")
+    _check_document(Scenario, _parse_yaml_text(text, origin), "")
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
     except (RuntimeError, ValueError, TypeError) as error:

@@ -104,7 +104,12 @@ def load_sweep(path: str | Path) -> Sweep:
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"sweep file {path} does not exist")
-    data = yaml.safe_load(path.read_text()) or {}
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise SweepError(" ".join(f"{path}: not valid YAML: {error}".split())) from None
+    if not isinstance(data, dict):
+        raise SweepError(f"{path}: a sweep file must be a YAML mapping, got {type(data).__name__}")
     known = {"base", "overrides", "grid", "random", "cases", "matrix", "figures"}
     unknown = set(data) - known
     if unknown:

@@ -1,9 +1,12 @@
 """The scenario schema: files, overrides, and clear errors naming the field."""
 
+from pathlib import Path
+
 import pytest
 
-from drake_afc.scenario import (JointInverseDynamics, ReferenceImpedance, Scenario, ScenarioError,
+from drake_afc.scenario import (JointInverseDynamics, Oracle, ReferenceImpedance, Scenario, ScenarioError,
                                 load_scenario)
+from drake_afc.sweep import load_sweep
 
 PAPER = "diagrams/paper_fig3.yaml"
 
@@ -110,3 +113,83 @@ def test_contact_threshold_must_clear_sensor_noise_and_bias():
         load_scenario(PAPER, ["force_sensor.bias=[0, 0, 0.2, 0, 0, 0]"]).validate()
     load_scenario(PAPER, ["force_sensor.noise_std=0.1", "force_loop.contact_threshold=0.55"]).validate()
     load_scenario(PAPER, ["force_sensor.noise_std=0.1", "force_loop.enabled=false"]).validate()
+
+
+SCENARIO_FILES = sorted(p for p in Path("diagrams").glob("*.yaml") if "base:" not in p.read_text())
+SWEEP_FILES = sorted(p for p in Path("diagrams").glob("*.yaml") if "base:" in p.read_text())
+
+
+@pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.name)
+def test_every_shipped_scenario_loads(path):
+    load_scenario(path).validate()
+
+
+@pytest.mark.parametrize("path", SWEEP_FILES, ids=lambda p: p.name)
+def test_every_case_of_every_shipped_sweep_loads(path):
+    assert load_sweep(path).cases  # load_sweep loads (and validates) every case's scenario
+
+
+@pytest.mark.parametrize("override, message", [
+    # wrong types: the field and what it takes
+    ("surface.stiffness='300'", r"surface\.stiffness must be a number, got '300'"),
+    ("robot=null", r"robot must be a mapping of fields, got None"),
+    ("robot.link_mass_scale=[1, 1, a, 1, 1, 1, 1]", r"robot\.link_mass_scale\[2\] must be a number, got 'a'"),
+    ("name=5", r"name must be a string, got 5"),
+    ("output.record_replay=1", r"output\.record_replay must be true or false, got 1"),
+    ("controller=!AdaptiveFuzzy {num_rules: 2.5}", r"controller\.num_rules must be an integer, got 2\.5"),
+    ("force_sensor.seed=1.0", r"force_sensor\.seed must be an integer"),
+    ("robot=!Foo {}", r"robot takes no !Foo tag"),
+    # non-finite and out-of-range values: the field and its range
+    ("surface.static_friction=.inf", r"surface\.static_friction must be >= 0\.05"),
+    ("output.replay_frames_per_second=.inf", r"output\.replay_frames_per_second must be > 0, got inf"),
+    ("surface.stiffness=-300", r"surface\.stiffness must be > 0 N/m, got -300"),
+    ("robot.payload_mass=-1", r"robot\.payload_mass must be >= 0 kg, got -1"),
+    ("robot.payload_mass=.nan", r"robot\.payload_mass must be >= 0 kg, got nan"),
+    ("force_loop.eta=0", r"force_loop\.eta must be > 0, got 0"),
+    ("force_loop.desired_force=-5", r"force_loop\.desired_force must be >= 0, got -5"),
+    ("force_loop.estimate_stiffness=1", r"force_loop\.estimate_stiffness must be true or false"),
+    ("controller=!AdaptiveFuzzy {num_rules: 1}", r"controller\.num_rules must be an integer >= 2, got 1"),
+    ("controller=!AdaptiveFuzzy {joint_limit_gain: 0}", r"controller\.joint_limit_gain must be a finite number > 0"),
+    ("surface.normal=[0, 0, 0]", r"surface\.normal must have a nonzero length, got \[0\.0, 0\.0, 0\.0\]"),
+    ("surface.normal=[0, 0]", r"surface\.normal must be 3 finite numbers"),
+    ("force_sensor.seed=-1", r"force_sensor\.seed must be an integer >= 0, got -1"),
+    ("plant.penetration_allowance=0", r"plant\.penetration_allowance must be > 0 m"),
+    ("plant.discrete_contact_approximation=foo", r"plant\.discrete_contact_approximation must be one of"),
+    ("simulator.integration_scheme=rk99", r"simulator\.integration_scheme must be one of .*'runge_kutta3'"),
+    ("simulator.accuracy=2", r"simulator\.accuracy must be in \(0, 1\], got 2"),
+    ("simulator.start_time=1", r"simulator\.start_time must be 0 s"),
+    ("simulator.max_step_size=.inf", r"simulator\.max_step_size must be > 0 s, got inf"),
+    # unknown names
+    ("controller=!NoSuchController {}", r"controller has unknown type !NoSuchController \(choose one of: "
+                                        r"!ReferenceImpedance, !JointInverseDynamics, !AdaptiveFuzzy, !Oracle\)"),
+    ("robot.model=ur5", r"robot\.model must be one of 'iiwa14', got 'ur5'"),
+])
+def test_each_bad_field_gets_a_one_line_message_with_its_range(override, message):
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario(PAPER, [override])
+    assert "\n" not in str(info.value)
+
+
+def test_a_missing_model_file_is_named(monkeypatch, tmp_path):
+    import drake_afc.plant_builder as plant_builder
+
+    load_scenario(PAPER)  # the shipped files are there
+    monkeypatch.setattr(plant_builder, "MODELS_DIR", tmp_path)
+    with pytest.raises(ScenarioError, match=r"robot\.model 'iiwa14': model file .*iiwa14\.sdf does not exist"):
+        load_scenario(PAPER)
+
+
+def test_integers_nulls_and_tags_keep_loading():
+    scenario = load_scenario(PAPER, ["surface.stiffness=1000", "surface.position=null", "max_wall_time=null",
+                                     "controller=!Oracle {null_damping: 3}", "robot.model=iiwa14"])
+    assert scenario.surface.stiffness == 1000.0 and isinstance(scenario.surface.stiffness, float)
+    assert scenario.surface.position is None and scenario.max_wall_time is None
+    assert isinstance(scenario.controller, Oracle) and scenario.controller.null_damping == 3.0
+
+
+def test_a_malformed_yaml_message_is_one_line(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("surface:\n  stiffness: [1,\n  normal: {\n")
+    with pytest.raises(ScenarioError, match="not valid YAML") as info:
+        load_scenario(path)
+    assert "\n" not in str(info.value)
