@@ -2,6 +2,9 @@
 
     drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3 [--set a.b=value ...] [--quiet]
     drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/fig4 [--workers N] [--scheduler ADDRESS]
+
+An error prints one line ``drake-afc: <what>: <message>`` on stderr and exits with 2 (bad input: scenario, sweep,
+missing file) or 1 (the run failed); ``drake-afc --debug ...`` shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -55,8 +58,32 @@ def _sweep(args) -> int:
     return 0
 
 
+def _one_line(message) -> str:
+    """``message`` on one line, printable whatever the terminal's encoding can hold."""
+    text = " ".join(str(message).split())
+    encoding = getattr(sys.stderr, "encoding", None) or "utf-8"
+    return text.encode(encoding, "backslashreplace").decode(encoding, "replace")
+
+
+# (exception type, what it is called on stderr, exit status): bad input 2, a failed run 1; the first match wins.
+_ERRORS = ((ScenarioError, "invalid scenario", 2), (SweepError, "invalid sweep", 2),
+           (FileNotFoundError, "file not found", 2), (RuntimeError, "run failed", 1), (OSError, "I/O error", 1))
+
+
+def _report(error: BaseException) -> int:
+    """Prints ``drake-afc: <what>: <message>`` (one line) and returns the exit status."""
+    for kind, what, status in _ERRORS:
+        if isinstance(error, kind):
+            print(f"drake-afc: {what}: {_one_line(error)}", file=sys.stderr)
+            return status
+    print(f"drake-afc: internal error: {type(error).__name__}: {_one_line(error)} (--debug shows the traceback)",
+          file=sys.stderr)
+    return 1
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="drake-afc", description=__doc__.splitlines()[0])
+    parser.add_argument("--debug", action="store_true", help="on an error, show the traceback instead of one line")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="simulate one scenario and write metrics, timeseries, figures and replay")
     run.add_argument("scenario", help="scenario YAML file (e.g. diagrams/paper_fig3.yaml)")
@@ -71,6 +98,8 @@ def main(argv=None) -> int:
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="address of an existing Dask scheduler (e.g. tcp://host:8786) instead of a local cluster")
     sweep.add_argument("--quiet", action="store_true", help="no progress output")
+    for command in sub.choices.values():  # --debug also after the subcommand, without overriding the global one
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("distributed").setLevel(logging.WARNING)
@@ -79,12 +108,15 @@ def main(argv=None) -> int:
             return _run(args)
         if args.command == "sweep":
             return _sweep(args)
-    except ScenarioError as error:
-        print(f"drake-afc: invalid scenario: {error}", file=sys.stderr)
-        return 2
-    except SweepError as error:
-        print(f"drake-afc: invalid sweep: {error}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print("drake-afc: interrupted", file=sys.stderr)
+        return 130
+    except Exception as error:  # noqa: BLE001 -- the CLI's one place that turns every error into one line
+        if args.debug:
+            raise
+        return _report(error)
     return 1
 
 

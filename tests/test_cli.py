@@ -65,3 +65,61 @@ def test_the_console_script_reports_a_bad_scenario(tmp_path):
                              str(tmp_path), "--set", "surface.stiffness=-5"], capture_output=True, text=True)
     assert result.returncode == 2
     assert "surface.stiffness must be > 0" in result.stderr
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("drake-afc:")]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_a_bad_scenario_is_one_line_and_status_2(capsys, tmp_path):
+    assert main(["run", "diagrams/paper_fig3.yaml", "--out", str(tmp_path), "--set", "surface.stiffness=-5"]) == 2
+    assert _one_error_line(capsys).startswith("drake-afc: invalid scenario: surface.stiffness must be > 0 N/m")
+    assert main(["run", str(tmp_path / "missing.yaml"), "--out", str(tmp_path)]) == 2
+    assert "does not exist" in _one_error_line(capsys)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("surface: {stiffness: [1,\n")
+    assert main(["run", str(bad), "--out", str(tmp_path)]) == 2
+    assert _one_error_line(capsys).startswith("drake-afc: invalid scenario: ")
+
+
+def test_a_bad_sweep_is_one_line_and_status_2(capsys, tmp_path):
+    bad = tmp_path / "sweep.yaml"
+    bad.write_text("base: [unclosed\n")
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "out")]) == 2
+    assert _one_error_line(capsys).startswith("drake-afc: invalid sweep: ")
+    bad.write_text("- a list\n")
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "out")]) == 2
+    assert "must be a YAML mapping" in _one_error_line(capsys)
+
+
+def test_a_failed_run_is_one_line_and_status_1(capsys, tmp_path):
+    # A real simulation failure: the wall-time budget stops the run inside the simulator (a RuntimeError).
+    status = main(["run", "diagrams/paper_fig3.yaml", "--out", str(tmp_path), "--quiet", "--set",
+                   "controller=!ReferenceImpedance {}", "--set", "output.record_replay=false", "--set",
+                   "max_wall_time=0.05"])
+    assert status == 1
+    assert _one_error_line(capsys).startswith("drake-afc: run failed: ")
+
+
+@pytest.mark.parametrize("error, status, what", [
+    (RuntimeError("Simulator stopped\n  at t = 0.1 s"), 1, "run failed: Simulator stopped at t = 0.1 s"),
+    (FileNotFoundError(2, "No such file or directory", "models/x.sdf"), 2, "file not found: "),
+    (ZeroDivisionError("division by zero"), 1, "internal error: ZeroDivisionError: division by zero"),
+])
+def test_every_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, capsys, tmp_path, error, status, what):
+    import drake_afc.simulation
+
+    def fail(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(drake_afc.simulation, "simulate", fail)
+    argv = ["run", "diagrams/paper_fig3.yaml", "--out", str(tmp_path), "--quiet"]
+    assert main(argv) == status
+    assert _one_error_line(capsys).startswith(f"drake-afc: {what}")
+    with pytest.raises(type(error)):
+        main(["--debug"] + argv)
+    with pytest.raises(type(error)):
+        main(argv + ["--debug"])
