@@ -20,6 +20,7 @@ from pydrake.systems.framework import EventStatus
 
 from drake_afc.diagram import DiagramHandles, build_diagram
 from drake_afc.metrics import compute_metrics
+from drake_afc.nonfinite import NonFiniteCheck
 from drake_afc.plant_builder import set_surface_stiffness
 from drake_afc.scenario import Scenario
 
@@ -42,18 +43,28 @@ class Result:
 
 
 class _Monitor:
-    """Simulator monitor: prints simulated time and real-time factor about once a second (wall) on
-    ``stream`` (None: silent) and stops the run once ``max_wall_time`` seconds of wall time have passed."""
+    """Simulator monitor, called after every step: stops the run with a failed status at the first non-finite
+    state, watched input or output (``check``, a :class:`drake_afc.nonfinite.NonFiniteCheck`; Drake's integrators
+    accept NaN derivatives), or once ``max_wall_time`` seconds of wall time have passed; prints simulated time
+    and real-time factor about once a second (wall) on ``stream`` (None: silent)."""
 
-    def __init__(self, system, duration: float, stream=sys.stderr, max_wall_time: float | None = None):
+    def __init__(self, system, duration: float, stream=sys.stderr, max_wall_time: float | None = None,
+                 check: NonFiniteCheck | None = None):
         self._system = system
         self._duration = duration
         self._stream = stream
         self._max_wall_time = max_wall_time
+        self._check = check
         self._start = time.perf_counter()
         self._last = self._start
 
     def __call__(self, context):
+        if self._check is not None:
+            failure = self._check(context)
+            if failure is not None:
+                # Reported as the diagram's failure (the message names the subsystem): a subsystem of a
+                # Python-built diagram as the failing system crashed pydrake 1.51 here (segfault).
+                return EventStatus.Failed(self._system, failure[1])
         now = time.perf_counter()
         if self._max_wall_time is not None and now - self._start > self._max_wall_time:
             return EventStatus.Failed(self._system, f"wall-time budget max_wall_time = {self._max_wall_time} s "
@@ -69,6 +80,22 @@ class _Monitor:
     def close(self):
         if self._stream is not None:
             self._stream.write("\n")
+
+
+def advance_to(simulator, t_final: float, check: NonFiniteCheck) -> None:
+    """``simulator.AdvanceTo(t_final)``; when the simulator throws before the monitor saw a non-finite value (e.g.
+    MultibodyPlant: "Actuation input port for model instance iiwa14 contains NaN."), the error (a RuntimeError)
+    names the time and the system from the context it stopped at; any other error is re-raised unchanged."""
+    try:
+        simulator.AdvanceTo(t_final)
+    except Exception as error:  # noqa: BLE001 -- re-raised unchanged unless a non-finite value explains it
+        try:
+            failure = check.explain(simulator.get_context()) if check.failure is None else None
+        except Exception:  # noqa: BLE001 -- the check met the simulator's own error: report that one
+            failure = None
+        if failure is None:
+            raise
+        raise RuntimeError(f"{failure[1]} (the simulator stopped with: {' '.join(str(error).split())})") from error
 
 
 def _collect_timeseries(handles: DiagramHandles, root_context) -> dict:
@@ -94,11 +121,13 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     diagram, handles = build_diagram(scenario, meshcat=meshcat)
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
-    monitor = None
-    if not quiet or scenario.max_wall_time is not None:
-        monitor = _Monitor(diagram, scenario.simulation_duration, None if quiet else sys.stderr,
-                           scenario.max_wall_time)
-        simulator.set_monitor(monitor)
+    # Always monitored: a NaN/inf in a state stops the run naming the time and the system that produced it (a NaN
+    # torque makes the plant throw; advance_to names its origin then). Not watching the actuation every step: it
+    # would recompute the controller (~470 us/step, +20 % run time, benchmarks/bench_monitor.py).
+    check = NonFiniteCheck(diagram)
+    monitor = _Monitor(diagram, scenario.simulation_duration, None if quiet else sys.stderr,
+                       scenario.max_wall_time, check)
+    simulator.set_monitor(monitor)
     if meshcat is not None:
         # Record at the Meshcat level so the contact-force arrows are recorded with the bodies.
         meshcat.StartRecording(scenario.output.replay_frames_per_second, False)
@@ -110,13 +139,12 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
             simulator.Initialize()
             surface = scenario.surface
             if surface.stiffness_step_time is not None and surface.stiffness_step_time < scenario.simulation_duration:
-                simulator.AdvanceTo(surface.stiffness_step_time)
+                advance_to(simulator, surface.stiffness_step_time, check)
                 set_surface_stiffness(handles.sim, simulator.get_mutable_context(), surface,
                                       surface.stiffness_after_step)
-            simulator.AdvanceTo(scenario.simulation_duration)
+            advance_to(simulator, scenario.simulation_duration, check)
         finally:
-            if monitor is not None:
-                monitor.close()
+            monitor.close()
     wall_time = time.perf_counter() - wall_start
 
     root_context = simulator.get_context()

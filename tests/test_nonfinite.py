@@ -1,0 +1,141 @@
+"""The non-finite monitor: a NaN anywhere stops the run naming the time and the system that produced it."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+from drake_afc.nonfinite import NonFiniteCheck, PortCheck, first_non_finite, producing_port
+from drake_afc.simulation import _Monitor, advance_to
+
+T_BAD = 0.05  # s, when the test source turns to NaN
+_CHECKS = []
+
+
+def test_first_non_finite_names_the_vector_and_the_entry():
+    assert first_non_finite([("a", [1.0, 2.0]), ("b", np.zeros(3))]) is None
+    assert first_non_finite([("a", [1.0, 2.0]), ("b", [0.0, math.inf, math.nan])]) == ("b", 1, math.inf)
+    name, index, value = first_non_finite([("a", [math.nan])])
+    assert (name, index) == ("a", 0) and math.isnan(value)
+    assert first_non_finite([]) is None
+
+
+def test_producing_port_is_the_first_non_finite_output_with_finite_inputs_and_state():
+    downstream = PortCheck("controller", "u", False, False, True)  # NaN because its input is NaN
+    source = PortCheck("sensor", "y", False, True, True)  # NaN from finite inputs and state: the producer
+    from_state = PortCheck("plant", "state", False, True, False)  # NaN because its own state is NaN
+    fine = PortCheck("logger", "x", True, True, True)
+    assert producing_port([fine, downstream, from_state, source]) is source
+    assert producing_port([fine, downstream, from_state]) is None
+    assert producing_port([]) is None
+
+
+class _TurnsNaN(LeafSystem):
+    """A sampled source (like the force sensor): y = 1, held, sampled every 10 ms; from the sample at T_BAD on it
+    holds NaN (a faulty sensor)."""
+
+    def __init__(self):
+        super().__init__()
+        state = self.DeclareDiscreteState(np.ones(1))
+        self.DeclarePeriodicDiscreteUpdateEvent(0.01, 0.0, self._sample)
+        self.DeclareStateOutputPort("y", state)
+
+    def _sample(self, context, discrete_state):
+        discrete_state.get_mutable_vector().SetFromVector([1.0 if context.get_time() < T_BAD - 1e-9 else math.nan])
+
+
+class _Integrator(LeafSystem):
+    """xdot = u, y = x (a stateful consumer, like the plant). Like MultibodyPlant with its actuation input, it
+    throws on a NaN input when ``strict``: the error-controlled integrator would otherwise shrink its step on the
+    NaN error estimate forever, without returning to the simulator (and its monitor)."""
+
+    def __init__(self, strict: bool):
+        super().__init__()
+        self._strict = strict
+        self.DeclareVectorInputPort("u", 1)
+        state = self.DeclareContinuousState(1)
+        self.DeclareStateOutputPort("y", state)
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        u = self.get_input_port(0).Eval(context)
+        if self._strict and np.isnan(u).any():
+            raise RuntimeError("input port u contains NaN")
+        derivatives.get_mutable_vector().SetFromVector(u)
+
+
+def _tiny_simulator(monitored: bool, error_control: bool):
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem("bad_source", _TurnsNaN())
+    integrator = builder.AddNamedSystem("integrator", _Integrator(strict=error_control))
+    builder.Connect(source.get_output_port(), integrator.get_input_port(0))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    # The project's integrator (error-controlled RK3, 2 ms, 1e-5), or the same in fixed-step mode.
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=2e-3, accuracy=1e-5,
+                                         use_error_control=error_control), simulator)
+    if monitored:
+        check = NonFiniteCheck(diagram, [(integrator, integrator.get_input_port(0))])
+        _CHECKS.append(check)
+        simulator.set_monitor(_Monitor(diagram, 0.2, None, None, check))
+    return simulator
+
+
+def test_without_the_monitor_drake_integrates_nan_silently():
+    # Fixed step: no error. (With error control the same NaN stalls the integrator instead: it shrinks its step
+    # on the NaN error estimate without end, so that case cannot be shown in a test.)
+    simulator = _tiny_simulator(monitored=False, error_control=False)
+    simulator.AdvanceTo(0.2)
+    assert simulator.get_context().get_time() == pytest.approx(0.2)
+    assert math.isnan(simulator.get_context().get_continuous_state_vector().GetAtIndex(0))
+
+
+@pytest.mark.parametrize("error_control", [False, True])
+def test_the_monitor_stops_at_the_first_nan_naming_the_time_and_the_producer(error_control):
+    simulator = _tiny_simulator(monitored=True, error_control=error_control)
+    # Fixed step: the monitor sees the NaN state after the step; error-controlled: the integrator's input check
+    # throws inside the step and advance_to names the origin from the context it stopped at.
+    with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.05\d* s in bad_source: the discrete state group "
+                                           r"0 of bad_source is non-finite \(entry 0 = nan\)") as info:
+        advance_to(simulator, 0.2, _CHECKS[-1])
+    t = simulator.get_context().get_time()
+    assert T_BAD <= t <= T_BAD + 2e-3  # the step that integrated the NaN, not the end of the run
+    assert "\n" not in str(info.value).strip()
+
+
+def test_a_nan_in_the_closed_loop_is_reported_with_its_system(monkeypatch):
+    """The full paper diagram: a force sensor that turns NaN at 10 ms stops the run there, naming it."""
+    from drake_afc.force_sensor import ForceSensor
+    from drake_afc.scenario import load_scenario
+    from drake_afc.simulation import simulate
+
+    measure = ForceSensor.measure
+    monkeypatch.setattr(ForceSensor, "measure", lambda self, context: (
+        np.full(6, math.nan) if context.get_time() > 0.01 else measure(self, context)))
+    scenario = load_scenario("diagrams/paper_fig3.yaml", ["controller=!ReferenceImpedance {}",
+                                                         "output.record_replay=false", "simulation_duration=0.1"])
+    with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.011? s in force_sensor: the discrete state "
+                                           r"group \d of force_sensor is non-finite"):
+        simulate(scenario)
+
+
+def test_a_nan_torque_is_traced_to_the_system_that_computed_it(monkeypatch):
+    """MultibodyPlant throws on a NaN actuation before it reaches a state; advance_to names the producer."""
+    from drake_afc.projector import TaskNullSpaceProjector
+    from drake_afc.scenario import load_scenario
+    from drake_afc.simulation import simulate
+
+    calc = TaskNullSpaceProjector._calc_generalized_force
+
+    def nan_after_20_ms(self, context, output):
+        calc(self, context, output)
+        if context.get_time() > 0.02:
+            output.SetAtIndex(3, math.nan)
+
+    monkeypatch.setattr(TaskNullSpaceProjector, "_calc_generalized_force", nan_after_20_ms)
+    scenario = load_scenario("diagrams/paper_fig3.yaml", ["output.record_replay=false", "simulation_duration=0.1"])
+    with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.02\d* s in projector: output "
+                                           r"projector\.generalized_force is non-finite while the inputs and the state "
+                                           r"of projector are finite \(the simulator stopped with: Actuation input port"):
+        simulate(scenario)
