@@ -111,9 +111,11 @@ class AdaptiveFuzzy:
     null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)  # lambda_q per joint (1/s, >= 0), N1
     null_joint2_gain: float = 5.0  # lambda_2 (1/s, >= 0), N2
     null_joint2_min_abs_z: float = 0.1  # > 0: N2 divides by Z_2; |Z_2| is clamped from below at this value
-    # k_jl (> 0) of "joint_limits": v_r = -k_jl Zbar grad H, H = 1/(2n) sum((q_i - qbar_i)/(qmax_i - qmin_i))^2
-    # (dimensionless), so k_jl has units of (kg m^2) rad^2/s with the mass-normalised Z (adaptive_law.py)
-    joint_limit_gain: float = 50.0
+    # k_jl (kg m^2 rad^2/s, > 0) of "joint_limits": v_r = -k_jl Zbar M^-1 grad H(q), H = 1/(2n) sum((q_i -
+    # qbar_i)/(qmax_i - qmin_i))^2, qbar the mid-range, limits from the nominal plant
+    # (adaptive_law.null_reference_joint_limits). 150: joint 7 started 8 deg from its limit stays >= 5.7 deg from
+    # it on the paper's descent (N1: 20 deg past it), peak joint speed 2.8 rad/s (tests/test_fuzzy_adaptive_controller).
+    joint_limit_gain: float = 150.0
     # N2 activation window [t_on, t_full] (s): N1 before t_on, N2 after t_full, a smoothstep blend of the two
     # references between. N2 from t = 0 asks for huge null velocities while the initial error is corrected
     # (v_r ~ -9 at t = 0 on the paper's scenario); [0, 0] = N2 throughout.
@@ -235,7 +237,7 @@ class Oracle:
     null_joint2_reference: str = WORKING_JOINT2_REFERENCE
     null_rate_scheme: str = "forward"
     null_rate_step: float = 1e-6
-    joint_limit_gain: float = 50.0
+    joint_limit_gain: float = 150.0
     compensate_contact_wrench: bool = True
 
     def validate(self, path: str = "controller") -> None:

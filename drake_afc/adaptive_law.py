@@ -8,6 +8,7 @@ Pieces (each a pure function, tested alone):
 
 * :func:`task_reference` — e = [e_p; e_o] (quaternion error, eta_e >= 0), xdot_r, xddot_r and s_x (§6.1);
 * :func:`null_reference_n0`, :func:`null_reference_n1`, :func:`null_reference_n2` — v_r and vdot_r (§6.1);
+  :func:`joint_limit_cost`, :func:`null_reference_joint_limits` — the joint-limit avoidance reference (Liégeois);
 * :func:`fuzzy_estimates` — A_t, B_tx, B_tv, G_x, G_v from the consequents and the firing strengths (§5.4);
 * :func:`robust_term`, :func:`control_force` — (P16)–(P18) with the boundary layer of D1;
 * :func:`weight_rates`, :func:`robust_gain_rate` — the update laws (P20) (element form, via
@@ -34,6 +35,8 @@ __all__ = [
     "null_reference_n0",
     "null_reference_n1",
     "null_reference_n2",
+    "joint_limit_cost",
+    "null_reference_joint_limits",
     "activation_ramp",
     "blend_null_references",
     "sliding_vector",
@@ -146,6 +149,39 @@ def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: flo
     if abs(Z_j) < min_abs_z:
         Z_j, Z_j_dot = (min_abs_z if Z_j >= 0.0 else -min_abs_z), 0.0
     return NullReference(-numerator / Z_j, -numerator_dot / Z_j + numerator * Z_j_dot / (Z_j * Z_j))
+
+
+def joint_limit_cost(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Liégeois' joint-limit cost H(q) = 1/(2n) sum_i ((q_i - qbar_i) / (q_max,i - q_min,i))^2 (dimensionless; qbar
+    the mid-range, n = len(q)), its gradient (1/rad) and its Hessian's diagonal (1/rad^2; H is separable, so the
+    Hessian is diagonal). H = 0 at mid-range and 1/(8n) per joint at a limit."""
+    q = np.asarray(q, dtype=float)
+    q_min = np.asarray(q_min, dtype=float)
+    q_max = np.asarray(q_max, dtype=float)
+    curvature = 1.0 / (len(q) * (q_max - q_min) ** 2)
+    offset = q - 0.5 * (q_min + q_max)
+    return 0.5 * float(curvature @ (offset * offset)), curvature * offset, curvature
+
+
+def null_reference_joint_limits(Z: np.ndarray, Z_dot: np.ndarray, q: np.ndarray, qdot: np.ndarray,
+                                q_min: np.ndarray, q_max: np.ndarray, gain: float,
+                                lambda_v: float = 1.0) -> NullReference:
+    """Joint-limit avoidance in the null space (Liégeois): the self-motion descends H of :func:`joint_limit_cost`,
+
+        v_r = -k_jl Zbar M^-1 grad H = -(k_jl / Lambda_v) Z grad H,
+        vdot_r = -(k_jl / Lambda_v) (Z_dot grad H + Z diag(hess H) qdot)   (grad H is linear in q),
+
+    i.e. the null component of the inertia-weighted gradient step qdot = -k_jl M^-1 grad H (Zbar =
+    Lambda_v^-1 Z M, drake_afc.decomposition). Once s = 0 the self-motion Z^T v_r changes H at the rate
+    -(k_jl / Lambda_v) (Z grad H)^2 <= 0. (The unweighted
+    Zbar grad H, N1's form, does not descend H: its sign differs from Z grad H at 37 % of random iiwa
+    configurations.) ``gain`` k_jl > 0 (kg m^2 rad^2/s: M^-1 grad H is a joint velocity); ``lambda_v`` the
+    null-space inertia (1 with the mass-normalised Z; taken constant in vdot_r, exact in that case).
+    """
+    _, gradient, curvature = joint_limit_cost(q, q_min, q_max)
+    scale = -gain / lambda_v
+    return NullReference(scale * float(Z @ gradient),
+                         scale * float(Z_dot @ gradient + Z @ (curvature * np.asarray(qdot, dtype=float))))
 
 
 def activation_ramp(t: float, t_on: float, t_full: float) -> tuple[float, float]:

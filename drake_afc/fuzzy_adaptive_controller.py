@@ -30,8 +30,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.adaptive_law import (AdaptiveStateLayout, UpdateLaw, activation_ramp, blend_null_references,
                                     control_force, fuzzy_estimates, model_feedforward, null_reference_n0,
-                                    null_reference_n1, null_reference_n2, robust_term, sliding_vector,
-                                    task_reference)
+                                    null_reference_joint_limits, null_reference_n1, null_reference_n2,
+                                    robust_term, sliding_vector, task_reference)
 from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, null_dual,
                                      permute_drake_jacobian, singular_null_vector, spd_inverse, task_inertia,
                                      unit_null_basis)
@@ -90,6 +90,10 @@ class NullSpaceRates:
         self._zero3 = np.zeros(3)
         self.step = float(step)
         self.scheme = scheme
+
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q_min, q_max) of the nominal plant (rad), for the joint-limit null reference."""
+        return self._plant.GetPositionLowerLimits(), self._plant.GetPositionUpperLimits()
 
     def evaluate(self, q: np.ndarray, with_jbar: bool = False):
         """(Z, Zbar, Jbar or None) at q (flat 7-vectors; Jbar 7x6)."""
@@ -195,7 +199,8 @@ class TrajectoryTubePremise:
 def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, step: float = 1e-3,
                       posture_gain=5.0, null_reference: str = "N1", joint2_gain: float = 0.0,
                       joint2_activation=(0.0, 0.0), joint2_min_abs_z: float = 0.1,
-                      joint2_reference: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                      joint2_reference: float | None = None, joint_limit_gain: float = 0.0,
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Kinematic pre-pass of §5.3: closed-loop IK along ``plan`` from q(0) with the nominal model,
 
         qdot = Jbar (xdot_d + K_ik e_ik) + Z^T v_r,   e_ik = -[p - p_d; e_o],   v_r = Zbar (-lambda_q (q - q0))
@@ -206,7 +211,8 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     state. With ``null_reference = "N2"`` the null velocity follows the controller's N2 reference (blended in
     over ``joint2_activation``): v_r = -(Jbar[2] xdot + lambda_2 (q_2 - q_2,ref)) / Z_2, i.e. qdot_2 -> 0, so
     that the rules sit on the motion the controller will produce (q_2,ref = ``joint2_reference``, default
-    q_2(0)).
+    q_2(0)). With ``null_reference = "joint_limits"``: v_r = -k_jl Zbar grad H(q) (``joint_limit_gain``, the
+    nominal plant's limits).
     """
     times = np.asarray(sample_times, dtype=float)
     if times.ndim != 1 or len(times) < 1 or times[0] < 0 or np.any(np.diff(times) < 0):
@@ -219,6 +225,9 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     posture_gain = np.asarray(posture_gain, dtype=float)
     q2_ref = float(q[_JOINT2]) if joint2_reference is None else float(joint2_reference)
     zero6 = np.zeros(6)
+    if null_reference == "joint_limits":
+        plant = projector.nominal_plant
+        q_min, q_max = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
 
     def velocity(t, q):
         d = projector.compute(q, zero)
@@ -237,6 +246,9 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
                 v_r = (1.0 - beta) * v_r + beta * hold.v_r
         elif null_reference == "N0":
             v_r = 0.0
+        elif null_reference == "joint_limits":
+            v_r = null_reference_joint_limits(d.Z, zero, q, zero, q_min, q_max, joint_limit_gain,
+                                              float(d.Lambda_v)).v_r
         return d.J_bar @ xdot + d.Z * v_r
 
     t = 0.0
@@ -262,7 +274,8 @@ def _pre_pass_options(config, joint2_reference: float | None = None) -> dict:
                 posture_gain=np.asarray(config.null_posture_gain, dtype=float),
                 null_reference=config.null_reference, joint2_gain=config.null_joint2_gain,
                 joint2_activation=tuple(config.null_joint2_activation),
-                joint2_min_abs_z=config.null_joint2_min_abs_z, joint2_reference=joint2_reference)
+                joint2_min_abs_z=config.null_joint2_min_abs_z, joint2_reference=joint2_reference,
+                joint_limit_gain=config.joint_limit_gain)
 
 
 def joint2_hold_position(config, projector, plan, q0: np.ndarray) -> float:
@@ -364,13 +377,16 @@ class ControlLaw:
         self.joint2_gain = float(config.null_joint2_gain)
         self.joint2_min_abs_z = float(config.null_joint2_min_abs_z)
         self.joint2_activation = tuple(float(v) for v in config.null_joint2_activation)
+        self.joint_limit_gain = float(config.joint_limit_gain)
         self.compensate_contact_wrench = bool(config.compensate_contact_wrench)
         self.q_ref = np.array(q_ref, dtype=float)
         # the joint-2 position N2 holds (rad); default q_ref[2] (joint2_hold_position computes the others)
         self.joint2_reference = float(self.q_ref[_JOINT2] if joint2_reference is None else joint2_reference)
         self.null_rates = null_rates
-        if self.null_reference in ("N1", "N2") and null_rates is None:
+        if self.null_reference in ("N1", "N2", "joint_limits") and null_rates is None:
             raise ValueError(f"null reference {self.null_reference} needs a NullSpaceRates")
+        if self.null_reference == "joint_limits":
+            self.q_min, self.q_max = null_rates.position_limits()
         self._n1_static = self.null_reference == "N1" and not np.any(self.posture_gain)
 
     def references(self, d, desired: DesiredTaskState, t: float = math.inf):
@@ -381,6 +397,10 @@ class ControlLaw:
         beta, beta_dot = activation_ramp(t, *self.joint2_activation) if kind == "N2" else (0.0, 0.0)
         if kind == "N0" or self._n1_static:
             null = null_reference_n0()
+        elif kind == "joint_limits":
+            Z_dot, _, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
+            null = null_reference_joint_limits(d.Z, Z_dot, d.q, d.qdot, self.q_min, self.q_max,
+                                               self.joint_limit_gain, float(d.Lambda_v))
         elif beta == 0.0:  # N1, or N2 before its activation window
             _, Z_bar_dot, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
             null = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)

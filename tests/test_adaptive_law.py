@@ -12,7 +12,8 @@ import pytest
 
 from drake_afc.adaptive_law import (AdaptiveStateLayout, NullReference, UpdateLaw, activation_ramp,
                                     blend_null_references, control_force, fuzzy_estimates,
-                                    model_feedforward, null_reference_n0, null_reference_n1, null_reference_n2,
+                                    joint_limit_cost, model_feedforward, null_reference_joint_limits, null_reference_n0,
+                                    null_reference_n1, null_reference_n2,
                                     robust_gain_rate, robust_term, row_gains, sliding_vector, task_reference,
                                     weight_rates)
 from drake_afc.fuzzy import ESTIMATOR_SPECS
@@ -355,3 +356,68 @@ def test_update_law_buffer_equals_the_reference_functions(rng, sigma, shared):
         expected[sl] = rate.ravel()
     expected[layout.robust_slice] = robust_gain_rate(s, delta, 0.5 * rho, 0.01, 0.1)
     np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-15)
+
+
+IIWA_LOWER = np.deg2rad([-170.0, -120.0, -170.0, -120.0, -170.0, -120.0, -175.0])
+IIWA_UPPER = -IIWA_LOWER
+
+
+def test_joint_limit_cost_hand_values():
+    # n = 2, ranges 2 and 4 rad, mid-range 0: offsets [0.5, 2] -> curvature 1/(n r^2) = [1/8, 1/32]
+    H, gradient, curvature = joint_limit_cost(np.array([0.5, 2.0]), np.array([-1.0, -2.0]), np.array([1.0, 2.0]))
+    assert H == pytest.approx(0.5 * (0.25 / 8 + 4.0 / 32))
+    np.testing.assert_allclose(gradient, [0.5 / 8, 2.0 / 32])
+    np.testing.assert_allclose(curvature, [1 / 8, 1 / 32])
+    H_mid, gradient_mid, _ = joint_limit_cost(np.zeros(2), np.array([-1.0, -2.0]), np.array([1.0, 2.0]))
+    assert H_mid == 0.0 and not np.any(gradient_mid)
+    H_limit, _, _ = joint_limit_cost(IIWA_UPPER, IIWA_LOWER, IIWA_UPPER)
+    assert H_limit == pytest.approx(7 / (8 * 7))  # 1/(8n) per joint at a limit
+
+
+def test_joint_limit_gradient_and_curvature_match_finite_differences(rng):
+    q = rng.uniform(IIWA_LOWER, IIWA_UPPER)
+    _, gradient, curvature = joint_limit_cost(q, IIWA_LOWER, IIWA_UPPER)
+    h = 1e-6
+    for i in range(7):
+        e = np.zeros(7)
+        e[i] = h
+        plus, g_plus, _ = joint_limit_cost(q + e, IIWA_LOWER, IIWA_UPPER)
+        minus, g_minus, _ = joint_limit_cost(q - e, IIWA_LOWER, IIWA_UPPER)
+        assert gradient[i] == pytest.approx((plus - minus) / (2 * h), rel=1e-6, abs=1e-12)
+        assert curvature[i] == pytest.approx((g_plus[i] - g_minus[i]) / (2 * h), rel=1e-6)
+
+
+def test_joint_limit_reference_moves_away_from_a_limit():
+    # Self-motion along joint 7 only (Z = e_7), joint 7 at 167 deg (8 deg from +175): v_r < 0, i.e. back.
+    Z = np.zeros(7)
+    Z[6] = 1.0
+    q = np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 167.0])
+    null = null_reference_joint_limits(Z, np.zeros(7), q, np.zeros(7), IIWA_LOWER, IIWA_UPPER, 150.0)
+    assert null.v_r < 0
+    q[6] = -q[6]  # near the lower limit: forward
+    assert null_reference_joint_limits(Z, np.zeros(7), q, np.zeros(7), IIWA_LOWER, IIWA_UPPER, 150.0).v_r > 0
+
+
+def test_joint_limit_self_motion_descends_the_cost(rng):
+    # The self-motion Z^T v_r changes H at the rate -(k / Lambda_v) (Z grad H)^2 <= 0, for any Z.
+    for _ in range(20):
+        q = rng.uniform(IIWA_LOWER, IIWA_UPPER)
+        Z, lambda_v = rng.normal(size=7), rng.uniform(0.5, 2.0)
+        _, gradient, _ = joint_limit_cost(q, IIWA_LOWER, IIWA_UPPER)
+        null = null_reference_joint_limits(Z, np.zeros(7), q, np.zeros(7), IIWA_LOWER, IIWA_UPPER, 150.0, lambda_v)
+        rate = gradient @ (Z * null.v_r)
+        assert rate == pytest.approx(-150.0 / lambda_v * (Z @ gradient) ** 2, rel=1e-12)
+        assert rate <= 0
+
+
+def test_joint_limit_reference_rate_is_the_time_derivative(rng):
+    q, qdot = rng.uniform(IIWA_LOWER, IIWA_UPPER), rng.normal(size=7)
+    Z, Z_dot = rng.normal(size=7), rng.normal(size=7)
+    null = null_reference_joint_limits(Z, Z_dot, q, qdot, IIWA_LOWER, IIWA_UPPER, 150.0, 1.3)
+    h = 1e-6
+
+    def v_at(t):
+        return null_reference_joint_limits(Z + t * Z_dot, Z_dot, q + t * qdot, qdot, IIWA_LOWER, IIWA_UPPER, 150.0,
+                                           1.3).v_r
+
+    assert null.vdot_r == pytest.approx((v_at(h) - v_at(-h)) / (2 * h), rel=1e-6)

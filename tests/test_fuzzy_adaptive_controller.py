@@ -365,7 +365,7 @@ def test_frozen_adaptation_has_zero_derivatives(projector, plan, rng):
     assert np.any(controller.GetOutputPort("task_force").Eval(context) != 0)
 
 
-@pytest.mark.parametrize("null_reference", ["N0", "N1", "N2"])
+@pytest.mark.parametrize("null_reference", ["N0", "N1", "N2", "joint_limits"])
 def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, null_reference):
     config = Oracle(null_reference=null_reference)
     controller = OracleController(config, projector, _null_rates(projector, "central"), Q0)
@@ -387,6 +387,18 @@ def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, nul
     if null_reference == "N2":  # s = 0 would give qdot_2 = -lambda_2 (q_2 - q_2(0))
         qdot_ideal = d.J_bar @ nu_r[:6] + d.Z * nu_r[6]
         np.testing.assert_allclose(qdot_ideal[1], -config.null_joint2_gain * (q[1] - Q0[1]), rtol=1e-9)
+    if null_reference == "joint_limits":  # v_r = -(k / Lambda_v) Z grad H; vdot_r its rate along qdot
+        plant = projector.nominal_plant
+        lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+
+        def v_r_at(q_):
+            d_ = projector.compute(q_, qdot)
+            gradient = (q_ - 0.5 * (lower + upper)) / (7 * (upper - lower) ** 2)
+            return -config.joint_limit_gain / d_.Lambda_v * float(d_.Z @ gradient)
+
+        h = 1e-6 / np.linalg.norm(qdot)
+        assert null.v_r == pytest.approx(v_r_at(q), rel=1e-9)
+        assert null.vdot_r == pytest.approx((v_r_at(q + h * qdot) - v_r_at(q - h * qdot)) / (2 * h), rel=1e-5)
     K = np.concatenate([config.task_damping, [config.null_damping]])
     u = m.A_t @ nudot_r + m.B_t @ nu_r + m.G - K * s
     u[:6] -= wrench
@@ -688,3 +700,29 @@ def test_evaluation_cost_is_reported(projector, plan, rng):
     median_us = 1e6 * float(np.median(samples[50:]))
     print(f"FuzzyAdaptiveController output + derivatives: median {median_us:.0f} us per evaluation")
     assert median_us < 2000.0
+
+
+def _min_joint_limit_distance(null_reference: str) -> tuple[float, float]:
+    """(min over the run and the joints of the distance to the nominal plant's limits (deg), final position
+    error (m)) on the paper's descent in free space from q(0) with joint 7 at 167 deg, 8 deg from its limit."""
+    scenario = load_scenario("diagrams/paper_fig3.yaml", [
+        "robot.initial_joint_positions_deg=[10, 20, 30, 10, 50, 60, 167]", "force_loop.enabled=false",
+        f"controller=!Oracle {{null_reference: {null_reference}}}", "output.record_replay=false",
+        "simulation_duration=1.0"])
+    from drake_afc.simulation import simulate
+
+    result = simulate(scenario)
+    plant = build_nominal_plant()
+    q = result.timeseries["state"][:, :7]
+    distance = np.minimum(q - plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits() - q)
+    return float(np.rad2deg(distance.min())), result.metrics["position_error_final_m"]
+
+
+def test_joint_limit_null_task_keeps_a_joint_away_from_its_limit():
+    """With N1 (posture hold at q(0)) the task motion drives joint 7 past its +175 deg limit (the simulated arm
+    has no limit stops); the joint-limit null reference keeps it inside, with the same task tracking."""
+    n1_distance, n1_error = _min_joint_limit_distance("N1")
+    limits_distance, limits_error = _min_joint_limit_distance("joint_limits")
+    assert n1_distance < 0  # N1 crosses the limit
+    assert limits_distance > 3.0 and limits_distance > n1_distance + 10.0
+    assert limits_error < 1e-3 and n1_error < 1e-3  # the null task does not disturb the task
