@@ -10,6 +10,7 @@ Units are SI (m, s, N, kg, rad) unless a field name says otherwise (``_deg``).
 # No `from __future__ import annotations`: yaml_load_typed reads the field types at run time.
 import dataclasses
 import math
+import re
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -387,6 +388,11 @@ def _construct_tagged(loader, tag_suffix, node):
 
 
 _TagTolerantLoader.add_multi_constructor("!", _construct_tagged)
+# YAML 1.2 floats without a dot (1e-4, 2E5), which PyYAML's YAML 1.1 reads as strings but Drake's parser as numbers:
+# read them as numbers here too, so the type check below agrees with yaml_load_typed.
+_TagTolerantLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 def _schema_fields(annotation) -> typing.Optional[dict]:

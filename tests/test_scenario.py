@@ -180,6 +180,8 @@ def test_a_missing_model_file_is_named(monkeypatch, tmp_path):
 
 
 def test_integers_nulls_and_tags_keep_loading():
+    assert load_scenario(PAPER, ["max_wall_time=1e-4"]).max_wall_time == 1e-4  # YAML 1.2 float, no dot
+    assert load_scenario(PAPER, ["surface.stiffness=3E2"]).surface.stiffness == 300.0
     scenario = load_scenario(PAPER, ["surface.stiffness=1000", "surface.position=null", "max_wall_time=null",
                                      "controller=!Oracle {null_damping: 3}", "robot.model=iiwa14"])
     assert scenario.surface.stiffness == 1000.0 and isinstance(scenario.surface.stiffness, float)

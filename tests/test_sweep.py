@@ -19,7 +19,7 @@ random:
     robot.payload_mass: {{uniform: [0.0, 3.0]}}
 cases:
   - name: broken_integrator
-    set: ["simulator.integration_scheme=no_such_scheme"]
+    set: ["max_wall_time=1e-4"]
 """
 
 
@@ -45,7 +45,8 @@ def test_four_cases_on_two_workers_failure_recorded_and_resume(sweep_file, tmp_p
     assert len(table) == 4 and [r["case"] for r in table] == [c.name for c in sweep.cases]
     status = {r["case"]: r["status"] for r in table}
     assert status["broken_integrator"] == "failed"
-    assert "no_such_scheme" in {r["case"]: r["error"] for r in table}["broken_integrator"]
+    # a run-time failure (an unknown integrator name is now rejected when the sweep loads)
+    assert "wall-time budget" in {r["case"]: r["error"] for r in table}["broken_integrator"]
     assert (out / "cases" / "broken_integrator" / "error.txt").is_file()
     ok = [r for r in table if r["status"] == "ok"]
     assert len(ok) == 3 and all(float(r["simulation_duration_s"]) == 0.05 for r in ok)
