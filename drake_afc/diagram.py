@@ -255,7 +255,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     tool_length = scenario.robot.tool_length
 
     pc = scenario.projector
-    nominal_plant = build_nominal_plant(tool_length)
+    nominal_plant = build_nominal_plant(scenario.robot.model, tool_length=tool_length)
     # The plan (and so the surface position) comes from the nominal kinematics, before the plant exists.
     plan = nominal_plan_for(scenario, nominal_plant, q0)
     top_face = surface_top_face(scenario, plan)

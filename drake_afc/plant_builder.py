@@ -27,6 +27,8 @@ MODELS_DIR = Path(os.environ.get("DRAKE_AFC_MODELS", Path(__file__).resolve().pa
 ARM_SDF = MODELS_DIR / "iiwa14.sdf"
 TOOL_SDF = MODELS_DIR / "probe_tool.sdf"
 SURFACE_SDF = MODELS_DIR / "surface.sdf"
+# robot.model -> the arm's SDF file in MODELS_DIR (the scenario's allowed set).
+ROBOT_MODELS = {"iiwa14": "iiwa14.sdf"}
 
 ARM_LINKS = [f"iiwa_link_{i}" for i in range(8)]
 FLANGE_FRAME = "iiwa_flange"
@@ -43,12 +45,24 @@ TIP_POINT_STIFFNESS = 1e7  # N/m: stiff, so the surface's stiffness is the effec
 SURFACE_MOUNT_STIFFNESS = 1e5  # N/m
 
 
-def scaled_arm_sdf(link_mass_scale) -> str:
+def arm_sdf(model: str = "iiwa14") -> Path:
+    """The arm SDF of ``model`` (a key of ROBOT_MODELS), in MODELS_DIR (read at call time)."""
+    if model not in ROBOT_MODELS:
+        raise ValueError(f"unknown robot model {model!r} (known: {', '.join(ROBOT_MODELS)})")
+    return MODELS_DIR / ROBOT_MODELS[model]
+
+
+def model_files(model: str = "iiwa14") -> list[Path]:
+    """Every model file a run with robot ``model`` reads: the arm, the probe and the surface."""
+    return [arm_sdf(model), MODELS_DIR / TOOL_SDF.name, MODELS_DIR / SURFACE_SDF.name]
+
+
+def scaled_arm_sdf(link_mass_scale, model: str = "iiwa14") -> str:
     """The arm SDF text with the mass and rotational inertia of iiwa_link_1..7 scaled by the factors."""
     scale = np.asarray(link_mass_scale, dtype=float)
     if scale.shape != (7,) or np.any(scale <= 0) or not np.all(np.isfinite(scale)):
         raise ValueError(f"link_mass_scale must be 7 positive factors, got {link_mass_scale}")
-    tree = ET.parse(ARM_SDF)
+    tree = ET.parse(arm_sdf(model))
     for link in tree.getroot().iter("link"):
         name = link.get("name")
         if name == "iiwa_link_0":
@@ -72,10 +86,10 @@ def probe_sdf(length: float = PROBE_LENGTH) -> str:
     if not (math.isfinite(length) and 2 * _PROBE_MOUNT <= length <= 1.0):
         raise ValueError(f"tool length must be in [{2 * _PROBE_MOUNT}, 1.0] m, got {length}")
     if length == PROBE_LENGTH:
-        return TOOL_SDF.read_text()
+        return (MODELS_DIR / TOOL_SDF.name).read_text()
     # The file uses the drake: prefix without declaring it (Drake's parser accepts that; ElementTree does not).
     ET.register_namespace("drake", _DRAKE_XMLNS)
-    root = ET.fromstring(TOOL_SDF.read_text().replace("<sdf ", f'<sdf xmlns:drake="{_DRAKE_XMLNS}" ', 1))
+    root = ET.fromstring((MODELS_DIR / TOOL_SDF.name).read_text().replace("<sdf ", f'<sdf xmlns:drake="{_DRAKE_XMLNS}" ', 1))
     tree = ET.ElementTree(root)
     link = tree.getroot().find("model/link")
     stretch = (length - _PROBE_MOUNT) / (PROBE_LENGTH - _PROBE_MOUNT)
@@ -106,16 +120,17 @@ class ArmInstances:
     tool: object
 
 
-def add_arm_with_tool(plant: MultibodyPlant, link_mass_scale=None, tool_length: float = PROBE_LENGTH) -> ArmInstances:
-    """Adds the iiwa14 welded to the world at its base and the probe (tip ``tool_length`` m from the flange
-    face) welded to its flange."""
+def add_arm_with_tool(plant: MultibodyPlant, link_mass_scale=None, model: str = "iiwa14",
+                      tool_length: float = PROBE_LENGTH) -> ArmInstances:
+    """Adds the arm ``model`` (the iiwa14) welded to the world at its base and the probe (tip ``tool_length``
+    m from the flange face) welded to its flange."""
     parser = Parser(plant)
     if link_mass_scale is None or np.allclose(link_mass_scale, 1.0):
-        (arm,) = parser.AddModels(str(ARM_SDF))
+        (arm,) = parser.AddModels(str(arm_sdf(model)))
     else:
-        (arm,) = parser.AddModelsFromString(scaled_arm_sdf(link_mass_scale), "sdf")
+        (arm,) = parser.AddModelsFromString(scaled_arm_sdf(link_mass_scale, model), "sdf")
     if tool_length == PROBE_LENGTH:
-        (tool,) = parser.AddModels(str(TOOL_SDF))
+        (tool,) = parser.AddModels(str(MODELS_DIR / TOOL_SDF.name))
     else:
         (tool,) = parser.AddModelsFromString(probe_sdf(tool_length), "sdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", arm))
@@ -123,11 +138,11 @@ def add_arm_with_tool(plant: MultibodyPlant, link_mass_scale=None, tool_length: 
     return ArmInstances(arm=arm, tool=tool)
 
 
-def build_nominal_plant(tool_length: float = PROBE_LENGTH) -> MultibodyPlant:
-    """The controllers' model: the arm and the probe (tip ``tool_length`` m from the flange) as the SDF
-    describes them, finalised, no geometry roles used, no surface, no payload, no mass errors."""
+def build_nominal_plant(model: str = "iiwa14", tool_length: float = PROBE_LENGTH) -> MultibodyPlant:
+    """The controllers' model: the arm ``model`` and the probe (tip ``tool_length`` m from the flange) as the
+    SDF describes them, finalised, no geometry roles used, no surface, no payload, no mass errors."""
     plant = MultibodyPlant(time_step=0.0)
-    add_arm_with_tool(plant, tool_length=tool_length)
+    add_arm_with_tool(plant, model=model, tool_length=tool_length)
     plant.Finalize()
     return plant
 
@@ -152,6 +167,7 @@ class SimulationPlant:
     # parameter, see set_surface_offset) and that rest pose at the start.
     surface_anchor: object = None
     surface_rest_pose: object = None
+    model: str = "iiwa14"  # robot.model
 
 
 def _contact_properties(stiffness: float, dissipation: float, mu_static: float, mu_dynamic: float,
@@ -215,7 +231,7 @@ def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, sur
     if plant_config.contact_model != "point":
         raise ValueError(f"plant_config.contact_model must be 'point', got {plant_config.contact_model!r}")
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-    instances = add_arm_with_tool(plant, robot.link_mass_scale, tool_length)
+    instances = add_arm_with_tool(plant, robot.link_mass_scale, robot.model, tool_length)
     tip_body = plant.GetBodyByName(TOOL_BODY, instances.tool)
     tool_frame = plant.GetFrameByName(TOOL_FRAME, instances.tool)
     if robot.payload_mass > 0:
@@ -223,7 +239,7 @@ def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, sur
             "payload", instances.tool,
             SpatialInertia(robot.payload_mass, np.zeros(3), UnitInertia.SolidSphere(0.01)))
         plant.WeldFrames(tool_frame, payload.body_frame())
-    (surface_instance,) = Parser(plant).AddModels(str(SURFACE_SDF))
+    (surface_instance,) = Parser(plant).AddModels(str(MODELS_DIR / SURFACE_SDF.name))
     surface_body = plant.GetBodyByName("surface", surface_instance)
     X_WS = surface_pose(surface_position, surface.normal)
     anchor = None
@@ -253,4 +269,5 @@ def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, sur
     plant.Finalize()
     return SimulationPlant(plant=plant, scene_graph=scene_graph, arm=instances.arm, tool=instances.tool,
                            tool_frame=tool_frame, tip_body=tip_body, surface_body=surface_body,
-                           surface_anchor=anchor, surface_rest_pose=X_WS if movable_surface else None)
+                           surface_anchor=anchor, surface_rest_pose=X_WS if movable_surface else None,
+                           model=robot.model)

@@ -26,7 +26,7 @@ def run(duration=4.0, contact_time=2.0, tilt_deg=15.0, tool_length=0.15, stiffne
     tilt = np.deg2rad(tilt_deg)
     normal = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])  # into the surface: "down", tilted about y
     q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
-    nominal = build_nominal_plant(tool_length)  # the controllers' model: kinematics and nominal dynamics
+    nominal = build_nominal_plant(tool_length=tool_length)  # the controllers' model: kinematics and nominal dynamics
     plan = plan_from_initial_pose(nominal, q0, normal, descent=0.06, contact_time=contact_time)
 
     builder = DiagramBuilder()

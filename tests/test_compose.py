@@ -111,7 +111,7 @@ def test_a_discrete_or_hydroelastic_plant_config_fails_clearly():
 
 def test_a_longer_probe_moves_the_tool_frame_and_rejects_bad_lengths():
     for length in (0.05, 0.2):
-        plant = build_nominal_plant(length)
+        plant = build_nominal_plant(tool_length=length)
         context = plant.CreateDefaultContext()
         X_FT = plant.CalcRelativeTransform(context, plant.GetFrameByName("iiwa_flange"), plant.GetFrameByName("tool_tip"))
         assert np.allclose(X_FT.translation(), [0, 0, length])
