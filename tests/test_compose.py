@@ -37,8 +37,8 @@ def _load_example():
 def test_the_readme_example_is_the_examples_file():
     readme = (ROOT / "README.md").read_text()
     example = (ROOT / "examples" / "compose_tilted_surface.py").read_text()
-    body = example[example.index("def run("):example.index('if __name__ == "__main__":')].strip()
-    assert body in readme, "README 'Compose your own diagram' must show examples/compose_tilted_surface.py's run()"
+    body = example[example.index("def run("):].strip()
+    assert body in readme, "README 'Compose your own diagram' must show examples/compose_tilted_surface.py's code"
 
 
 def test_the_example_composes_and_runs_on_a_short_horizon():
