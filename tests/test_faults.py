@@ -332,11 +332,13 @@ def _normal_force_series(ts):
     return ts["contact_wrench/t"], -ts["contact_wrench"][:, :3] @ N_DOWN
 
 
+def _early_contact_run(duration: float, fault: str):
+    """The early-contact paper scenario for ``duration`` s with one ``faults.`` override; returns its timeseries."""
+    return simulate(load_scenario(PAPER_FIG3, EARLY_CONTACT + [f"simulation_duration={duration}", fault])).timeseries
+
+
 def test_nan_dropout_in_contact_holds_the_estimate_and_the_loop_stays_stable():
-    scenario = load_scenario(PAPER_FIG3, EARLY_CONTACT + [
-        "simulation_duration=2.0", "faults.sensor_dropout={start_time: 1.5, duration: 0.2, mode: nan}"])
-    result = simulate(scenario)
-    ts = result.timeseries
+    ts = _early_contact_run(2.0, "faults.sensor_dropout={start_time: 1.5, duration: 0.2, mode: nan}")
     t, f = _normal_force_series(ts)
     window = (t >= 1.502) & (t < 1.698)
     assert np.all(np.isnan(f[window])) and np.all(np.isfinite(f[(t < 1.499) | (t > 1.701)]))
@@ -357,9 +359,7 @@ def test_nan_dropout_in_contact_holds_the_estimate_and_the_loop_stays_stable():
 def test_frozen_sensor_in_contact_keeps_the_loop_stable():
     # A stuck sensor repeats a finite value: nothing can tell it from a steady contact, so the estimator keeps
     # updating on stale forces; held for 0.2 s in steady contact this must stay harmless.
-    scenario = load_scenario(PAPER_FIG3, EARLY_CONTACT + [
-        "simulation_duration=2.0", "faults.sensor_dropout={start_time: 1.5, duration: 0.2, mode: freeze}"])
-    ts = simulate(scenario).timeseries
+    ts = _early_contact_run(2.0, "faults.sensor_dropout={start_time: 1.5, duration: 0.2, mode: freeze}")
     t, f = _normal_force_series(ts)
     frozen = ts["contact_wrench"][(t >= 1.502) & (t < 1.698)]
     assert np.all(frozen == frozen[0]) and abs(normal_force(frozen[0], N_DOWN) - 5.0) < 0.05
