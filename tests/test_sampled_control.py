@@ -55,3 +55,11 @@ def test_a_fast_sampled_loop_follows_the_continuous_one():
 def test_an_out_of_range_control_period_is_rejected(value):
     with pytest.raises(ScenarioError, match="control_period"):
         load_scenario(PAPER, [f"control_period={value}"]).validate()
+
+
+def test_the_1khz_scenario_is_stable_where_the_working_gains_at_1khz_diverge():
+    overrides = ["simulation_duration=1.2", "output.record_replay=false"]
+    sampled = simulate(load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", overrides)).metrics
+    assert sampled["max_joint_velocity_ratio"] < 1.0 and sampled["position_error_at_1s_m"] < 1e-3
+    working_at_1khz = simulate(load_scenario(PAPER, overrides + ["control_period=0.001", "max_wall_time=120"]))
+    assert working_at_1khz.metrics["max_joint_velocity_ratio"] > 10.0  # the instability the file's gains avoid
