@@ -117,7 +117,8 @@ def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | No
     fps = frames_per_second or scenario.output.replay_frames_per_second
     frames = replay_frames(run, fps)
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
-    plan = nominal_plan_for(scenario, build_nominal_plant(scenario.robot.model, tool_length=scenario.robot.tool_length), q0)
+    nominal = build_nominal_plant(scenario.robot.model, tool_length=scenario.robot.tool_length)
+    plan = nominal_plan_for(scenario, nominal, q0)  # where the run placed the surface
     builder = DiagramBuilder()
     sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface,
                                surface_top_face(scenario, plan), scenario.robot.tool_length)
@@ -126,7 +127,6 @@ def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | No
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = sim.plant.GetMyMutableContextFromRoot(context)
-
 
     meshcat.Delete(FORCE_ARROW_PATH)
     meshcat.SetObject(f"{FORCE_ARROW_PATH}/shaft", Cylinder(_SHAFT_RADIUS, 1.0), _ARROW_RGBA)
