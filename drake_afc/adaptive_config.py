@@ -23,6 +23,7 @@ WEIGHT_INITS = ("zero", "scaled_uniform", "literal_uniform", "nominal_prior")
 NULL_REFERENCES = ("N0", "N1", "N2", "joint_limits")
 ROBUST_SHAPES = ("tanh", "sat", "sign")
 NULL_RATE_SCHEMES = ("central", "forward")
+MAX_RULES = 400
 JOINT2_REFERENCES = ("initial", "ideal_at_activation")
 
 PAPER_SLIDING_SLOPE = [25.0, 25.0, 45.0, 30.0, 140.0, 40.0]
@@ -131,7 +132,7 @@ class AdaptiveFuzzy:
 
     # --- fuzzy premises and rules (§5.3) ---------------------------------------------------------------------
     premise: str = "trajectory_tube"  # "trajectory_tube" (A: q and [q; qdot]) or "time" (C: u = t)
-    num_rules: int = 9  # R, an integer >= 2 (the time basis spaces its centres T/(R-1) apart)
+    num_rules: int = 9  # R, an integer in [2, MAX_RULES] (the time basis spaces its centres T/(R-1) apart)
     premise_min_width_position: float = 0.05  # sigma_min for joint positions (rad, > 0), trajectory tube
     premise_min_width_velocity: float = 0.1  # sigma_min for joint velocities (rad/s, > 0), trajectory tube
     # Factor on every width of §5.3 (1 = the note's rule). With p inputs, neighbouring tube centres one width
@@ -188,8 +189,11 @@ class AdaptiveFuzzy:
     def validate(self, path: str = "controller") -> None:
         _validate_law_fields(self, path)
         _choice(self, "premise", PREMISES, path)
-        _check(isinstance(self.num_rules, int) and not isinstance(self.num_rules, bool) and self.num_rules >= 2,
-               f"{path}.num_rules", f"must be an integer >= 2, got {self.num_rules!r}")
+        # Upper bound: 105 R + 7 continuous states and a pre-pass per rule; 400 rules (42 007 states) is far past
+        # any measured use (R <= 81 in benchmarks) and keeps a typo from allocating millions of states.
+        _check(isinstance(self.num_rules, int) and not isinstance(self.num_rules, bool)
+               and 2 <= self.num_rules <= MAX_RULES,
+               f"{path}.num_rules", f"must be an integer in [2, {MAX_RULES}], got {self.num_rules!r}")
         _number(self, "premise_min_width_position", path, strict=True)
         _number(self, "premise_min_width_velocity", path, strict=True)
         _number(self, "premise_width_scale", path, strict=True)

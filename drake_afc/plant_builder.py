@@ -7,6 +7,7 @@ surface: no controller can read K_e.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import xml.etree.ElementTree as ET
@@ -50,6 +51,16 @@ def arm_sdf(model: str = "iiwa14") -> Path:
     if model not in ROBOT_MODELS:
         raise ValueError(f"unknown robot model {model!r} (known: {', '.join(ROBOT_MODELS)})")
     return MODELS_DIR / ROBOT_MODELS[model]
+
+
+@functools.lru_cache(maxsize=None)
+def joint_position_limits_deg(model: str = "iiwa14") -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) joint position limits (deg) of the arm ``model``, from its SDF (read once per model)."""
+    plant = MultibodyPlant(time_step=0.0)
+    (arm,) = Parser(plant).AddModels(str(arm_sdf(model)))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", arm))
+    plant.Finalize()
+    return np.rad2deg(plant.GetPositionLowerLimits()), np.rad2deg(plant.GetPositionUpperLimits())
 
 
 def model_files(model: str = "iiwa14") -> list[Path]:

@@ -97,12 +97,19 @@ class RobotConfig:
     tool_length: float = 0.05
 
     def validate(self, path: str = "robot") -> None:
-        from drake_afc.plant_builder import ROBOT_MODELS, model_files
+        from drake_afc.plant_builder import ROBOT_MODELS, joint_position_limits_deg, model_files
 
         _require_choice(self.model, tuple(ROBOT_MODELS), f"{path}.model")
         for model_file in model_files(self.model):
             _require(model_file.is_file(), f"{path}.model", f"{self.model!r}: model file {model_file} does not exist")
-        _require_finite_vector(self.initial_joint_positions_deg, 7, f"{path}.initial_joint_positions_deg")
+        q0 = _require_finite_vector(self.initial_joint_positions_deg, 7, f"{path}.initial_joint_positions_deg")
+        # The continuous plant does not enforce joint limits: a start outside them would silently run an arm the
+        # real robot cannot be.
+        lower, upper = joint_position_limits_deg(self.model)
+        outside = np.flatnonzero((q0 < lower) | (q0 > upper))
+        _require(outside.size == 0, f"{path}.initial_joint_positions_deg",
+                 "must lie within the joint limits of " + self.model + ": " + ", ".join(
+                     f"joint {i + 1} in [{lower[i]:.1f}, {upper[i]:.1f}] deg, got {q0[i]:g}" for i in outside))
         scale = _require_finite_vector(self.link_mass_scale, 7, f"{path}.link_mass_scale")
         _require(bool(np.all(scale > 0)), f"{path}.link_mass_scale", f"entries must be > 0, got {self.link_mass_scale}")
         _require_non_negative(self.payload_mass, f"{path}.payload_mass", "kg")
