@@ -252,16 +252,15 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     builder = DiagramBuilder()
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
     n = scenario.surface.unit_normal()
-    tool_length = scenario.robot.tool_length
 
     pc = scenario.projector
-    nominal_plant = build_nominal_plant(scenario.robot.model, tool_length=tool_length)
+    nominal_plant = build_nominal_plant(scenario.robot.model, tool_length=scenario.robot.tool_length)
     # The plan (and so the surface position) comes from the nominal kinematics, before the plant exists.
     plan = nominal_plan_for(scenario, nominal_plant, q0)
     top_face = surface_top_face(scenario, plan)
     surface_point = top_face - TIP_RADIUS * n
 
-    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face, tool_length,
+    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face,
                                movable_surface=scenario.faults.surface_retraction is not None)
     plant = sim.plant
     plant.SetDefaultPositions(sim.arm, q0)

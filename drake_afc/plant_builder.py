@@ -56,10 +56,7 @@ def arm_sdf(model: str = "iiwa14") -> Path:
 @functools.lru_cache(maxsize=None)
 def joint_position_limits_deg(model: str = "iiwa14") -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) joint position limits (deg) of the arm ``model``, from its SDF (read once per model)."""
-    plant = MultibodyPlant(time_step=0.0)
-    (arm,) = Parser(plant).AddModels(str(arm_sdf(model)))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", arm))
-    plant.Finalize()
+    plant = build_nominal_plant(model)
     return np.rad2deg(plant.GetPositionLowerLimits()), np.rad2deg(plant.GetPositionUpperLimits())
 
 
@@ -227,11 +224,11 @@ def _add_surface_mount(plant: MultibodyPlant, surface_instance, surface_body, X_
 
 
 def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, surface, surface_position,
-                         tool_length: float = PROBE_LENGTH, movable_surface: bool = False) -> SimulationPlant:
-    """Adds the simulated plant to ``builder``: arm (with the scenario's mass errors), probe (tip
-    ``tool_length`` m from the flange), optional payload at the tool point, and the surface (a half-space
-    bounded by the plane through ``surface_position`` (m, world) with unit normal -surface.normal pointing out
-    of it) with point stiffness K_e. ``robot`` is a RobotConfig, ``surface`` a SurfaceConfig.
+                         movable_surface: bool = False) -> SimulationPlant:
+    """Adds the simulated plant to ``builder``: the arm ``robot.model`` (with the robot's mass errors), the probe
+    (tip ``robot.tool_length`` m from the flange), optional payload at the tool point, and the surface (a
+    half-space bounded by the plane through ``surface_position`` (m, world) with unit normal -surface.normal
+    pointing out of it) with point stiffness K_e. ``robot`` is a RobotConfig, ``surface`` a SurfaceConfig.
 
     The surface is welded to the world, or with ``movable_surface`` it slides along its normal on a stiff
     spring mount (2 more states) so that :func:`set_surface_offset` can move it during a run."""
@@ -242,7 +239,7 @@ def add_simulation_plant(builder, plant_config: MultibodyPlantConfig, robot, sur
     if plant_config.contact_model != "point":
         raise ValueError(f"plant_config.contact_model must be 'point', got {plant_config.contact_model!r}")
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-    instances = add_arm_with_tool(plant, robot.link_mass_scale, robot.model, tool_length)
+    instances = add_arm_with_tool(plant, robot.link_mass_scale, robot.model, robot.tool_length)
     tip_body = plant.GetBodyByName(TOOL_BODY, instances.tool)
     tool_frame = plant.GetFrameByName(TOOL_FRAME, instances.tool)
     if robot.payload_mass > 0:

@@ -121,7 +121,7 @@ def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | No
     plan = nominal_plan_for(scenario, nominal, q0)  # where the run placed the surface
     builder = DiagramBuilder()
     sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface,
-                               surface_top_face(scenario, plan), scenario.robot.tool_length)
+                               surface_top_face(scenario, plan))
     MeshcatVisualizer.AddToBuilder(builder, sim.scene_graph, meshcat,
                                    MeshcatVisualizerParams(role=Role.kIllustration))
     diagram = builder.Build()

@@ -33,8 +33,7 @@ def run(duration=4.0, contact_time=2.0, tilt_deg=15.0, tool_length=0.15, stiffne
     plant_config = MultibodyPlantConfig(time_step=0.0, contact_model="point", stiction_tolerance=1e-2)
     surface = SurfaceConfig(normal=list(normal), stiffness=stiffness)  # K_e: unknown to the controller
     top_face = plan.end_position + TIP_RADIUS * normal  # the tip touches it where the plan ends
-    sim = add_simulation_plant(builder, plant_config, RobotConfig(tool_length=tool_length), surface, top_face,
-                               tool_length)
+    sim = add_simulation_plant(builder, plant_config, RobotConfig(tool_length=tool_length), surface, top_face)
     sim.plant.SetDefaultPositions(sim.arm, q0)
     projector = add_projector(builder, nominal, sim.plant.get_state_output_port(sim.arm))
     wrench = add_force_sensor(builder, sim).GetOutputPort("contact_wrench")
