@@ -17,6 +17,9 @@ force_loop:
   enabled: false
 output:
   record_replay: false
+# The paper's law alone: no singularity fallback and no joint speed brake (drake_afc.singularity_guard).
+singularity_guard:
+  enabled: false
 controller: !AdaptiveFuzzy
   sliding_slope: [25, 25, 45, 30, 140, 40]
   task_damping: [80, 80, 80, 1.0e-5, 1.0e-4, 1.0e-4]
@@ -39,3 +42,4 @@ controller: !AdaptiveFuzzy
   null_joint2_reference: initial
   adaptation_ramp: [0.0, 0.0]
   ik_gain: 20.0
+  reference_speed_fraction: 0.0  # no reference speed governor (the paper has none)

@@ -24,6 +24,9 @@ force_loop:
   # eta * Delta*^2 = 0.5 with Delta* = F_d / K_e = 1/60 m: the middle of the paper's Figure 4 sweep.
   eta: 1800.0
   update_period: 0.01
+# The paper's law alone: no singularity fallback and no joint speed brake (drake_afc.singularity_guard).
+singularity_guard:
+  enabled: false
 controller: !AdaptiveFuzzy
   sliding_slope: [25, 25, 45, 30, 140, 40]
   task_damping: [80, 80, 80, 1.0e-5, 1.0e-4, 1.0e-4]
@@ -46,3 +49,4 @@ controller: !AdaptiveFuzzy
   null_joint2_reference: initial
   adaptation_ramp: [0.0, 0.0]
   ik_gain: 20.0
+  reference_speed_fraction: 0.0  # no reference speed governor (the paper has none)

@@ -88,6 +88,12 @@ def _validate_law_fields(obj, path: str) -> None:
     _choice(obj, "null_joint2_reference", JOINT2_REFERENCES, path)
     _choice(obj, "null_rate_scheme", NULL_RATE_SCHEMES, path)
     _number(obj, "null_rate_step", path, strict=True)
+    _check(_is_number(obj.reference_speed_fraction) and 0.0 <= obj.reference_speed_fraction <= 1.0,
+           f"{path}.reference_speed_fraction", f"must be in [0, 1] (0: off), got {obj.reference_speed_fraction!r}")
+    band = obj.reference_speed_band
+    _check(isinstance(band, (list, tuple)) and len(band) == 2 and all(_is_number(v) for v in band)
+           and 0.0 <= band[0] < band[1], f"{path}.reference_speed_band",
+           f"must be [w_full, w_off] with 0 <= w_full < w_off (manipulability), got {band}")
     _check(isinstance(obj.compensate_contact_wrench, bool), f"{path}.compensate_contact_wrench",
            f"must be true or false, got {obj.compensate_contact_wrench!r}")
 
@@ -129,6 +135,13 @@ class AdaptiveFuzzy:
     # values at q (one extra Jacobian + mass-matrix evaluation, ~20 us), "central" needs two.
     null_rate_scheme: str = "forward"
     null_rate_step: float = 1e-6  # rad (> 0), length of the finite-difference step in joint space
+    # Reference speed governor near singularities, where Jbar amplifies the pose correction: while the joint
+    # reference velocity Jbar xdot_r + Z^T v_r exceeds this fraction of the nominal plant's velocity limits,
+    # nu_r and nudot_r are scaled down (direction kept), fully below the manipulability band's lower end, not
+    # at all above its upper end (C1 blend between). In [0, 1]; 0: off (the paper's law). The band lies below
+    # the paper run's smallest manipulability (8.9e-3), so that run is untouched.
+    reference_speed_fraction: float = 1.0
+    reference_speed_band: list[float] = field(default_factory=lambda: [2e-3, 6e-3])
 
     # --- fuzzy premises and rules (§5.3) ---------------------------------------------------------------------
     premise: str = "trajectory_tube"  # "trajectory_tube" (A: q and [q; qdot]) or "time" (C: u = t)
@@ -242,6 +255,8 @@ class Oracle:
     null_rate_scheme: str = "forward"
     null_rate_step: float = 1e-6
     joint_limit_gain: float = 150.0
+    reference_speed_fraction: float = 1.0
+    reference_speed_band: list[float] = field(default_factory=lambda: [2e-3, 6e-3])
     compensate_contact_wrench: bool = True
 
     def validate(self, path: str = "controller") -> None:
@@ -262,7 +277,7 @@ def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
         robust_gain_rate=5.0, boundary_layer=0.01, dead_zone=0.01,
         # the paper's structure without the working set's additions: N1 posture hold, adaptation from t = 0
         null_reference="N1", null_joint2_activation=[0.0, 0.0], null_joint2_reference="initial",
-        adaptation_ramp=[0.0, 0.0], ik_gain=20.0)
+        adaptation_ramp=[0.0, 0.0], ik_gain=20.0, reference_speed_fraction=0.0)
     for key, value in overrides.items():
         if not hasattr(config, key):
             raise ValueError(f"controller.{key} is not a field of AdaptiveFuzzy")

@@ -142,14 +142,19 @@ def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: flo
         v_r = -(Jbar[j] xdot_r + gain (q_j - q_j_ref)) / Z_j,
         vdot_r = -(Jbar_dot[j] xdot_r + Jbar[j] xddot_r + gain qdot_j) / Z_j + (numerator) Z_j_dot / Z_j^2.
 
-    Ill-conditioned for small |Z_j| (equations.md §6.1): |Z_j| is clamped from below at ``min_abs_z``
-    (keeping its sign; the clamped denominator has zero rate), so the reference stays finite.
+    Ill-conditioned for small |Z_j| (equations.md §6.1): below ``min_abs_z`` the division by Z_j becomes the
+    damped one, 1/Z_j -> Z_j / min_abs_z^2, continuous in Z_j and zero at Z_j = 0: where the self-motion hardly
+    moves joint j the hold is released instead of amplified. (A clamp of |Z_j| keeping its sign jumps from
+    +1/min_abs_z to -1/min_abs_z when Z_j changes sign; from the stretched arm q = 0 that jump spun joint 1 to 10x
+    its velocity limit.) Unchanged wherever |Z_j| >= ``min_abs_z``.
     """
     numerator = float(J_bar_row @ xdot_r) + gain * (q_j - q_j_ref)
     numerator_dot = float(J_bar_row_dot @ xdot_r + J_bar_row @ xddot_r) + gain * qdot_j
-    if abs(Z_j) < min_abs_z:
-        Z_j, Z_j_dot = (min_abs_z if Z_j >= 0.0 else -min_abs_z), 0.0
-    return NullReference(-numerator / Z_j, -numerator_dot / Z_j + numerator * Z_j_dot / (Z_j * Z_j))
+    if abs(Z_j) >= min_abs_z:
+        inverse, inverse_rate = 1.0 / Z_j, -1.0 / (Z_j * Z_j)  # d(1/Z)/dZ
+    else:
+        inverse, inverse_rate = Z_j / (min_abs_z * min_abs_z), 1.0 / (min_abs_z * min_abs_z)
+    return NullReference(-numerator * inverse, -numerator_dot * inverse - numerator * inverse_rate * Z_j_dot)
 
 
 def joint_limit_cost(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

@@ -33,6 +33,7 @@ from drake_afc.plant_builder import (TIP_RADIUS, TOOL_FRAME, SimulationPlant, ad
 from drake_afc.projector import TaskNullSpaceProjector
 from drake_afc.reference_controller import ReferenceImpedanceController
 from drake_afc.scenario import JointInverseDynamics, ReferenceImpedance, Scenario
+from drake_afc.singularity_guard import SingularityGuard
 from drake_afc.stiffness_estimator import StiffnessEstimator
 from drake_afc.trajectory import NominalPlan, NominalTrajectorySource, make_nominal_plan
 from drake_afc.trajectory_adapter import TrajectoryAdapter
@@ -70,6 +71,7 @@ class DiagramHandles:
     estimator: StiffnessEstimator | None = None
     adapter: TrajectoryAdapter | None = None
     saturation: Saturation | None = None
+    singularity_guard: SingularityGuard | None = None  # the fallback after a task-space controller
     control_hold: ZeroOrderHold | None = None  # the torque's zero-order hold of a sampled controller
     meshcat: Meshcat | None = None
     visualizer: MeshcatVisualizer | None = None
@@ -170,6 +172,19 @@ def add_torque_saturation(builder: DiagramBuilder, plant, model_instance, torque
     builder.Connect(torque_port, saturation.get_input_port())
     builder.Connect(saturation.get_output_port(), plant.get_actuation_input_port(model_instance))
     return saturation
+
+
+def add_singularity_guard(builder: DiagramBuilder, config, projector, desired_port, torque_port,
+                          name: str = "singularity_guard"):
+    """Adds a :class:`drake_afc.singularity_guard.SingularityGuard` (``config``: a SingularityGuardConfig) after a
+    task-space controller's ``torque_port`` (e.g. ``projector``'s generalized_force): it reads the projector's
+    kinematics and ``desired_port`` (the controller's DesiredTaskState). Connect its ``generalized_force`` output
+    where ``torque_port`` went. Returns the guard."""
+    guard = builder.AddNamedSystem(name, SingularityGuard(config, projector.nominal_plant.GetVelocityUpperLimits()))
+    builder.Connect(projector.GetOutputPort("kinematics"), guard.GetInputPort("kinematics"))
+    builder.Connect(desired_port, guard.GetInputPort("desired_task_state"))
+    builder.Connect(torque_port, guard.GetInputPort("controller_torque"))
+    return guard
 
 
 def add_zero_order_hold(builder: DiagramBuilder, signal_port, period: float,
@@ -284,6 +299,10 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
 
     handles.controller, torque_port, task_force_port = _add_controller(
         builder, scenario, handles, desired_port, wrench_port)
+    if scenario.singularity_guard.enabled and task_force_port is not None:
+        handles.singularity_guard = add_singularity_guard(builder, scenario.singularity_guard, projector,
+                                                          desired_port, torque_port)
+        torque_port = handles.singularity_guard.GetOutputPort("generalized_force")
     if scenario.control_period is not None:
         handles.control_hold = add_zero_order_hold(builder, torque_port, scenario.control_period)
         torque_port = handles.control_hold.get_output_port()
@@ -301,6 +320,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         "null_velocity": projector.GetOutputPort("null_velocity"),
         "manipulability": projector.GetOutputPort("manipulability"),
     }
+    if handles.singularity_guard is not None:
+        loggers["singular_blend"] = handles.singularity_guard.GetOutputPort("singular_blend")
     if task_force_port is not None:
         loggers["task_force"] = task_force_port
     if handles.estimator is not None:

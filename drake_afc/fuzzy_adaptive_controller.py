@@ -39,6 +39,7 @@ from drake_afc.fuzzy import (GaussianRuleBase, initial_weights, time_basis_rule_
                              trajectory_tube_rule_base)
 from drake_afc.plant_builder import TOOL_FRAME
 from drake_afc.pose_error import orientation_error
+from drake_afc.singularity_guard import singular_blend
 from drake_afc.task_state import CONTACT_WRENCH_SIZE, DESIRED_TASK_STATE_SIZE, DesiredTaskState
 
 __all__ = [
@@ -90,6 +91,10 @@ class NullSpaceRates:
         self._zero3 = np.zeros(3)
         self.step = float(step)
         self.scheme = scheme
+
+    def velocity_limits(self) -> np.ndarray:
+        """The nominal plant's joint velocity limits (rad/s), for the reference speed governor."""
+        return np.asarray(self._plant.GetVelocityUpperLimits(), dtype=float)
 
     def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """(q_min, q_max) of the nominal plant (rad), for the joint-limit null reference."""
@@ -402,6 +407,20 @@ class ControlLaw:
         if self.null_reference == "joint_limits":
             self.q_min, self.q_max = null_rates.position_limits()
         self._n1_static = self.null_reference == "N1" and not np.any(self.posture_gain)
+        self.reference_speed_fraction = float(getattr(config, "reference_speed_fraction", 0.0))
+        self.speed_limits = None
+        if self.reference_speed_fraction > 0.0:
+            if null_rates is None:
+                raise ValueError("the reference speed governor needs a NullSpaceRates (for the velocity limits)")
+            self.speed_limits = self.reference_speed_fraction * null_rates.velocity_limits()
+            self.speed_band = tuple(float(v) for v in config.reference_speed_band)
+
+    def govern_throughout(self) -> None:
+        """Keeps the reference speed governor on at every manipulability (for a run that starts in the singular
+        region: leaving it, the law has a plan to catch up on, which it would do at many times the speed limits)."""
+        if self.speed_limits is None:
+            raise ValueError("the reference speed governor is off (reference_speed_fraction = 0)")
+        self.speed_band = (math.inf, math.inf)
 
     def references(self, d, desired: DesiredTaskState, t: float = math.inf):
         """(task reference, null reference, nu_r, nudot_r, s) at the Decomposition ``d`` and time ``t`` (s; it
@@ -434,7 +453,15 @@ class ControlLaw:
         nudot_r = np.empty(7)
         nudot_r[:6] = task.xddot_r
         nudot_r[6] = null.vdot_r
-        s = sliding_vector(d.task_velocity, d.null_velocity, task.xdot_r, null.v_r)
+        if self.speed_limits is not None and d.manipulability < self.speed_band[1]:
+            # Near a singularity Jbar turns the pose correction into joint speeds past the limits (q = 0 start:
+            # joint 1 at 6x); scaling the reference (direction kept) bounds what s = 0 asks of the joints.
+            scale = velocity_limit_scale(d.J_bar @ nu_r[:6] + d.Z * nu_r[6], self.speed_limits)
+            if scale < 1.0:
+                scale = 1.0 - singular_blend(d.manipulability, *self.speed_band) * (1.0 - scale)
+                nu_r *= scale
+                nudot_r *= scale
+        s = sliding_vector(d.task_velocity, d.null_velocity, nu_r[:6], nu_r[6])
         return task, null, nu_r, nudot_r, s
 
 
@@ -721,6 +748,13 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
         controller = OracleController(config, projector, null_rates, q0, joint2_reference=joint2_reference)
     else:
         raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
+    start = projector.compute(np.asarray(q0, dtype=float), np.zeros(7))
+    if controller.law.speed_limits is not None and start.manipulability < controller.law.speed_band[1]:
+        # A start inside the singular region (e.g. q = 0): measured from q = 0 with the paper's error, the adaptive
+        # law peaked at 10.7x the velocity limits with the governor on in the band only, 1.2x with it throughout.
+        controller.law.govern_throughout()
+        _log.info("%s: singular start (manipulability %.3g): reference speed governor on throughout", name,
+                  start.manipulability)
     builder.AddNamedSystem(name, controller)
     builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
     builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))

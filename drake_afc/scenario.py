@@ -23,6 +23,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.faults import FaultsConfig
+from drake_afc.singularity_guard import SingularityGuardConfig
 from drake_afc.force_loop import ForceLoopConfig
 
 PAPER_INITIAL_JOINT_POSITIONS_DEG = [10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0]
@@ -349,6 +350,9 @@ class Scenario:
     force_loop: ForceLoopConfig = field(default_factory=ForceLoopConfig)
     controller: ControllerConfig = field(default_factory=ReferenceImpedance)
     projector: ProjectorConfig = field(default_factory=ProjectorConfig)
+    # The Jacobian-transpose fallback blended in near singularities (drake_afc.singularity_guard); it acts on
+    # the task-space controllers (AdaptiveFuzzy, Oracle, ReferenceImpedance), not on JointInverseDynamics.
+    singularity_guard: SingularityGuardConfig = field(default_factory=SingularityGuardConfig)
     plant: MultibodyPlantConfig = field(default_factory=_default_plant_config)
     simulator: SimulatorConfig = field(default_factory=_default_simulator_config)
     output: OutputConfig = field(default_factory=OutputConfig)
@@ -378,6 +382,7 @@ class Scenario:
         self.projector.validate()
         self.output.validate()
         try:
+            self.singularity_guard.validate("singularity_guard")
             self.faults.validate("faults")
         except ValueError as error:
             raise ScenarioError(str(error)) from None

@@ -155,10 +155,26 @@ def test_null_reference_n2_holds_joint_two_and_is_differentiated_exactly(rng):
     qdot = J_bar @ xdot_r + Z * ref.v_r
     np.testing.assert_allclose(qdot[1], -gain * (q2 - q20), rtol=1e-12)
     np.testing.assert_allclose(ref.vdot_r, (v_r(t + H) - v_r(t - H)) / (2 * H), rtol=1e-6)
-    # Small |Z_2| is clamped at min_abs_z (sign kept): the reference stays finite.
-    tiny = null_reference_n2(J_bar[1], J_bar_dot[1], -1e-9, 1.0, xdot_r, xddot_r, q2, 0.0, q20, gain, 0.1)
+    # Below min_abs_z the division is damped (1/Z -> Z/min_abs_z^2): finite, zero at Z_2 = 0, continuous through a
+    # sign change of Z_2 (the former sign-keeping clamp jumped from -num/0.1 to +num/0.1), and still differentiated
+    # exactly.
     numerator = J_bar[1] @ xdot_r + gain * (q2 - q20)
-    np.testing.assert_allclose(tiny.v_r, numerator / 0.1, rtol=1e-12)
+    tiny = null_reference_n2(J_bar[1], J_bar_dot[1], -1e-9, 1.0, xdot_r, xddot_r, q2, 0.0, q20, gain, 0.1)
+    np.testing.assert_allclose(tiny.v_r, numerator * 1e-9 / 0.01, rtol=1e-9)
+    below = [null_reference_n2(J_bar[1], np.zeros(6), z, 0.0, xdot_r, np.zeros(6), q2, 0.0, q20, gain, 0.1).v_r
+             for z in (-0.1 - 1e-12, -0.1 + 1e-12, -1e-12, 1e-12, 0.1 - 1e-12, 0.1 + 1e-12)]
+    np.testing.assert_allclose(below[0], below[1], rtol=1e-9)
+    np.testing.assert_allclose(below[2], below[3], atol=1e-9)
+    np.testing.assert_allclose(below[4], below[5], rtol=1e-9)
+
+    def v_r_small(t):  # the same motion with Z_2 passing through 0 near t
+        J_bar, Z, xdot_r, q2 = state(t)
+        return null_reference_n2(J_bar[1], np.zeros(6), 0.05 * (t - 0.38), 0.0, xdot_r, np.zeros(6), q2, 0.0, q20,
+                                 gain, 0.1).v_r
+
+    small = null_reference_n2(J_bar[1], J_bar_dot[1], 0.05 * (t - 0.38), 0.05, xdot_r, xddot_r, q2, 0.4 * t, q20,
+                              gain, 0.1)
+    np.testing.assert_allclose(small.vdot_r, (v_r_small(t + H) - v_r_small(t - H)) / (2 * H), rtol=1e-6)
 
 
 def test_activation_ramp_is_a_c1_smoothstep():

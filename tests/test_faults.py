@@ -430,7 +430,8 @@ def test_pre_pass_at_the_singular_start_stays_within_the_velocity_limits():
     _, qdot = plan_joint_motion(projector, plan, np.zeros(7), times, **options)
     assert np.all(np.abs(qdot) <= limits * (1 + 1e-9))
     _, unlimited = plan_joint_motion(projector, plan, np.zeros(7), times, limit_velocity=False, **options)
-    assert np.max(np.abs(unlimited) / limits) > 5.0  # what the damped inverse alone asks for
+    # what the damped inverse alone asks for: measured 2.26x (> 5x before N2's damped division of Z_2)
+    assert np.max(np.abs(unlimited) / limits) > 2.0
 
 
 def _projector_options(scenario):
@@ -466,35 +467,3 @@ def test_metrics_skip_the_nan_samples_of_a_dropout_in_the_final_window():
     assert metrics["contact_force_final_n"] is None  # every sample of the last 0.1 s is missing
     assert metrics["force_max_abs_error_last_second_n"] == pytest.approx(5.0)  # free space before 0.15 s
     json.dumps(metrics, allow_nan=False)  # valid JSON: no NaN in the file
-
-
-# 2 s from q = 0 with the force loop off, with and without the paper's initial pose error. Targets: commanded torque
-# within the effort limits after the first 0.1 s, joint speed <= 1.5x the limits. Measured (2026-12, reference
-# controller): no error 0.059 / 0.62 (met); paper error 5.18 (0.058 after 0.1 s) / 5.83 (not met: the 0.31 rad
-# rotation error is corrected through the damped inverse within ~0.1 s; a damping schedule on sigma_min(J), tried,
-# brought it to 3.63 but raised the no-error case to 1.78). The adaptive controller at 2 s is not covered here: it
-# diverges after ~0.55 s and a 2 s run takes > 400 s of wall time.
-SINGULAR_2S = ["output.record_replay=false", "robot.initial_joint_positions_deg=[0, 0, 0, 0, 0, 0, 0]",
-               "simulation_duration=2.0", "force_loop.enabled=false", "controller=!ReferenceImpedance {}"]
-ZERO_ERROR = ["trajectory.initial_position_offset=[0, 0, 0]", "trajectory.initial_rotation_offset=[0, 0, 0]"]
-
-
-def _singular_start_ratios(overrides):
-    result = simulate(load_scenario(PAPER_FIG3, SINGULAR_2S + overrides))
-    ts, plant = result.timeseries, result.handles.sim.plant
-    tau, t_tau, qdot = ts["commanded_torque"], ts["commanded_torque/t"], ts["state"][:, 7:]
-    assert np.all(np.isfinite(tau)) and np.all(np.isfinite(qdot))
-    torque_ratio = float(np.max(np.abs(tau[t_tau >= 0.1]) / plant.GetEffortUpperLimits()[:7]))
-    return torque_ratio, result.metrics["max_joint_velocity_ratio"]
-
-
-def test_singular_start_2s_without_initial_error_stays_within_the_limits():
-    torque_ratio, velocity_ratio = _singular_start_ratios(ZERO_ERROR)
-    assert torque_ratio <= 1.0 and velocity_ratio <= 1.5
-
-
-@pytest.mark.xfail(strict=True, reason="issue #9: the paper's initial error at q = 0 spins joints to ~5.8x their "
-                                        "velocity limit within 0.1 s (reference controller)")
-def test_singular_start_2s_with_the_paper_initial_error_stays_within_the_limits():
-    torque_ratio, velocity_ratio = _singular_start_ratios([])
-    assert torque_ratio <= 1.0 and velocity_ratio <= 1.5

@@ -122,11 +122,13 @@ def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_ref
     else:
         q2_ref = q_ref[1] if joint2_reference is None else joint2_reference
         lam2, z2, z2dot = config.null_joint2_gain, d.Z[1], Z_dot[1]
-        if abs(z2) < config.null_joint2_min_abs_z:
-            z2, z2dot = np.copysign(config.null_joint2_min_abs_z, z2), 0.0
         num = d.J_bar[1] @ xdot_r + lam2 * (d.q[1] - q2_ref)
         numdot = J_bar_dot[1] @ xdot_r + d.J_bar[1] @ xddot_r + lam2 * d.qdot[1]
-        v2, vdot2 = -num / z2, -numdot / z2 + num * z2dot / z2**2
+        if abs(z2) < config.null_joint2_min_abs_z:  # damped division: v = -num z2 / z_min^2
+            z_min2 = config.null_joint2_min_abs_z**2
+            v2, vdot2 = -num * z2 / z_min2, -(numdot * z2 + num * z2dot) / z_min2
+        else:
+            v2, vdot2 = -num / z2, -numdot / z2 + num * z2dot / z2**2
         beta, beta_dot = _smoothstep(t, *config.null_joint2_activation)
         v_r = (1 - beta) * v1 + beta * v2
         vdot_r = (1 - beta) * vdot1 + beta * vdot2 + beta_dot * (v2 - v1)
@@ -282,7 +284,7 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
                                                                 null_reference, t):
     config = AdaptiveFuzzy(premise=premise_kind, sigma_modification=0.05, robust_gain_rate=0.7,
                            dead_zone=0.05, boundary_layer=0.03, robust_leakage=0.2, null_reference=null_reference,
-                           weight_init="zero")
+                           weight_init="zero", reference_speed_fraction=0.0)  # the paper's law (governor: below)
     premise = _tube_premise(rng, 2.0) if premise_kind == "trajectory_tube" else TimePremise(3.0, 9, 2.0)
     joint2_reference = Q0[1] + 0.05
     controller = FuzzyAdaptiveController(config, premise, _null_rates(projector), Q0,
@@ -367,7 +369,7 @@ def test_frozen_adaptation_has_zero_derivatives(projector, plan, rng):
 
 @pytest.mark.parametrize("null_reference", ["N0", "N1", "N2", "joint_limits"])
 def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, null_reference):
-    config = Oracle(null_reference=null_reference)
+    config = Oracle(null_reference=null_reference, reference_speed_fraction=0.0)  # the paper's law
     controller = OracleController(config, projector, _null_rates(projector, "central"), Q0)
     q, qdot = _state(rng)
     d = projector.compute(q, qdot)
@@ -542,7 +544,9 @@ def test_d1_oracle_lyapunov_function_decreases_at_the_rate_s_k_s():
     non-increasing and dV/dt = -s^T K s within 1 %."""
     overrides = ["controller=!Oracle {}", "controller.sliding_slope=[25,25,45,30,140,40]",
                  "controller.task_damping=[80,80,80,0.05,0.05,0.05]", "controller.null_damping=25",
-                 "output.log_period=0.001"]
+                 "output.log_period=0.001",
+                 # the theorem's law alone (the governor's scale and the guard's torques are outside it)
+                 "controller.reference_speed_fraction=0", "singularity_guard.enabled=false"]
     _, handles, ts, _ = _run(FREE_SPACE, overrides, duration=1.0)
     V, P = _lyapunov(handles, ts)
     t = ts["state/t"]

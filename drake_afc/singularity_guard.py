@@ -1,0 +1,187 @@
+"""SingularityGuard: a singularity-robust fallback blended in for the task-space controllers near singularities.
+
+Theorem 1 (and Khatib's operational-space law) needs J of full rank: near a singularity the task inertia
+Lambda_x and the inverse Jbar grow like 1/sigma, and the projector's damped inverse only bounds them. From the
+stretched-up arm q = 0 (J of rank 3) the plan's descent lies in a lost direction, and both task-space laws
+spun joints past their velocity limits (5.8x, and 18x with the adaptive law) once the damping faded out.
+
+In the singular region the guard replaces the controller's torque by a Jacobian-transpose impedance with
+joint damping and gravity compensation of the nominal model (no inverse of J, so it is defined at any q):
+
+    tau_guard = g(q) + J^T F - k_q M qdot,   F = -K_p [p - p_d; 2 e_o] - K_d (J qdot - xdot_d),  |F_lin| <= F_max,
+
+and blends the two with a C1 weight of the manipulability w = sqrt(det J J^T):
+
+    tau = (1 - beta) tau_controller + beta tau_guard,   beta = 1 for w <= w_enter, 0 for w >= w_leave.
+
+With the target at rest, V = 1/2 qdot^T M qdot + 1/2 e^T K_p e does not increase under tau_guard (the joint damping
+and K_d dissipate), so the motion in the region is damped; it moves the arm along the task directions J still
+has, and the joint damping brakes the rest. The task along the lost directions is not tracked until w rises
+past w_leave; the adaptive controller holds its weights meanwhile (drake_afc.fuzzy_adaptive_controller).
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads SingularityGuardConfig's field types at run time.
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_afc.decomposition import Decomposition
+from drake_afc.pose_error import orientation_error
+from drake_afc.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
+
+__all__ = ["SingularityGuardConfig", "singular_blend", "transpose_impedance_torque", "SingularityGuard"]
+
+
+@dataclass
+class SingularityGuardConfig:
+    """The scenario's ``singularity_guard``: where the fallback takes over and its gains (module docstring)."""
+
+    enabled: bool = True
+    # The controller is blended back in only where the projector's inverse is exact (w >= its singular_threshold,
+    # 1e-3): blending in 5 % of the adaptive law's torque at w = 3e-4 spun joint 6 to 2x its limit.
+    enter_manipulability: float = 1e-3  # w_enter >= 0: beta = 1 at or below
+    leave_manipulability: float = 2e-3  # w_leave > w_enter: beta = 0 at or above (the paper run stays >= 8.9e-3)
+    position_stiffness: float = 200.0  # K_p translational (N/m), >= 0
+    orientation_stiffness: float = 20.0  # K_p rotational (N m/rad), >= 0
+    position_damping: float = 40.0  # K_d translational (N s/m), >= 0
+    orientation_damping: float = 2.0  # K_d rotational (N m s/rad), >= 0
+    joint_damping: float = 10.0  # k_q (1/s), > 0: the joint damping k_q M qdot
+    max_force: float = 20.0  # |F_lin| cap (N), > 0
+    # Joint speed brake (any q, any controller behind the guard): above speed_fraction x the velocity limit the
+    # excess is braked, -speed_brake_gain M x (speed_brake_torque). 0 gain: off, the default: it changes every run
+    # that goes past the fraction (the reference controller's paper run peaks at 1.5x), so it is an opt-in.
+    speed_fraction: float = 0.9  # in (0, 1]
+    speed_brake_gain: float = 0.0  # 1/s, >= 0
+
+    def validate(self, path: str = "singularity_guard") -> None:
+        def check(name, ok, text):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and ok(value)):
+                raise ValueError(f"{path}.{name} must be {text}, got {value!r}")
+
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"{path}.enabled must be true or false, got {self.enabled!r}")
+        check("enter_manipulability", lambda v: v >= 0.0, ">= 0")
+        check("leave_manipulability", lambda v: v > self.enter_manipulability,
+              f"> enter_manipulability = {self.enter_manipulability:g}")
+        for name, unit in (("position_stiffness", "N/m"), ("orientation_stiffness", "N m/rad"),
+                           ("position_damping", "N s/m"), ("orientation_damping", "N m s/rad")):
+            check(name, lambda v: v >= 0.0, f">= 0 {unit}")
+        check("joint_damping", lambda v: v > 0.0, "> 0 1/s")
+        check("max_force", lambda v: v > 0.0, "> 0 N")
+        check("speed_fraction", lambda v: 0.0 < v <= 1.0, "in (0, 1]")
+        check("speed_brake_gain", lambda v: v >= 0.0, ">= 0 1/s")
+
+
+def singular_blend(manipulability: float, enter: float, leave: float) -> float:
+    """beta in [0, 1]: 1 at or below ``enter``, 0 at or above ``leave``, a C1 smoothstep in between
+    (manipulability dimensionless here: the product of J's singular values, m^3 rad^3 for task rows [v; w])."""
+    if manipulability <= enter:
+        return 1.0
+    if manipulability >= leave:
+        return 0.0
+    u = (leave - manipulability) / (leave - enter)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def transpose_impedance_torque(d: Decomposition, desired: DesiredTaskState, *, position_stiffness: float,
+                               orientation_stiffness: float, position_damping: float, orientation_damping: float,
+                               joint_damping: float, max_force: float) -> np.ndarray:
+    """tau_guard (N m) of the module docstring at the Decomposition ``d`` (nominal model) and the desired state.
+
+    Stiffness in N/m and N m/rad, damping in N s/m and N m s/rad, ``joint_damping`` k_q in 1/s (times M: every
+    joint's damping mode has the same rate, so the light wrist gets no fast mode), ``max_force`` (N) caps the
+    translational force so a large pose error gives a bounded pull."""
+    e_p = d.position - desired.position
+    e_o, _, R_e = orientation_error(d.rotation, desired.rotation)
+    v, w = d.task_velocity[:3], d.task_velocity[3:]
+    force = -position_stiffness * e_p - position_damping * (v - desired.linear_velocity)
+    size = float(np.linalg.norm(force))
+    if size > max_force:
+        force *= max_force / size
+    moment = -orientation_stiffness * 2.0 * e_o - orientation_damping * (w - R_e @ desired.angular_velocity)
+    return d.gravity + d.J[:3].T @ force + d.J[3:].T @ moment - joint_damping * (d.M @ d.qdot)
+
+
+def speed_brake_torque(qdot: np.ndarray, M: np.ndarray, speed_limits: np.ndarray, fraction: float,
+                       gain: float) -> np.ndarray:
+    """-gain M x (N m), x_i = (|qdot_i| - fraction v_max,i)^+ sign(qdot_i): zero while every joint is below ``fraction``
+    of its limit ``speed_limits`` (rad/s); above it a viscous brake on the excess x that decelerates it at the rate
+    ``gain`` (1/s) whatever the joint's inertia (M x, not diag(M) x: the arm's coupled inertia)."""
+    excess = np.abs(qdot) - fraction * speed_limits
+    if not np.any(excess > 0.0):
+        return np.zeros_like(qdot)
+    return -gain * (M @ np.where(excess > 0.0, excess * np.sign(qdot), 0.0))
+
+
+class SingularityGuard(LeafSystem):
+    """Blends a controller's joint torque with the Jacobian-transpose fallback near singularities.
+
+    .. pydrake_system::
+
+        name: SingularityGuard
+        input_ports:
+        - kinematics
+        - desired_task_state
+        - controller_torque
+        output_ports:
+        - generalized_force
+        - singular_blend
+
+    * ``kinematics`` (abstract): the projector's Decomposition (nominal model at the measured state).
+    * ``desired_task_state`` (19): pose, twist and acceleration of E in W (layout in drake_afc.task_state).
+    * ``controller_torque`` (7): the controller's joint torque (N m), e.g. the projector's generalized_force.
+    * ``generalized_force`` (7): (1 - beta) controller_torque + beta tau_guard (N m); exactly controller_torque
+      while beta = 0 (the controller's own inputs only are evaluated then).
+    * ``singular_blend`` (1): beta (0 away from singularities, 1 inside the region).
+
+    ``config``: a drake_afc.scenario.SingularityGuardConfig (band and gains).
+    """
+
+    def __init__(self, config, speed_limits: np.ndarray):
+        super().__init__()
+        config.validate()
+        self._speed_limits = np.asarray(speed_limits, dtype=float)
+        self._config = config
+        self._gains = dict(position_stiffness=config.position_stiffness,
+                           orientation_stiffness=config.orientation_stiffness,
+                           position_damping=config.position_damping, orientation_damping=config.orientation_damping,
+                           joint_damping=config.joint_damping, max_force=config.max_force)
+        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+        self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
+        self._torque = self.DeclareVectorInputPort("controller_torque", 7)
+        self.DeclareVectorOutputPort("generalized_force", BasicVector(7), self._calc_generalized_force)
+        self.DeclareVectorOutputPort("singular_blend", BasicVector(1), self._calc_blend,
+                                     prerequisites_of_calc={self._kinematics.ticket()})
+
+    @property
+    def config(self):
+        return self._config
+
+    def blend(self, d: Decomposition) -> float:
+        return singular_blend(d.manipulability, self._config.enter_manipulability, self._config.leave_manipulability)
+
+    def _calc_blend(self, context, output):
+        output.SetAtIndex(0, self.blend(self._kinematics.Eval(context)))
+
+    def _calc_generalized_force(self, context, output):
+        d = self._kinematics.Eval(context)
+        beta = self.blend(d)
+        cfg = self._config
+        if beta == 0.0:
+            tau = self._torque.Eval(context)
+        else:
+            tau = transpose_impedance_torque(d, DesiredTaskState.unpack(self._desired.Eval(context)), **self._gains)
+            if beta < 1.0:
+                law = self._torque.Eval(context)
+                if not np.all(np.isfinite(law)):
+                    raise ValueError(f"SingularityGuard: non-finite controller_torque {law} at t={context.get_time()}")
+                tau = (1.0 - beta) * law + beta * tau
+        if cfg.speed_brake_gain > 0.0:
+            tau = tau + speed_brake_torque(d.qdot, d.M, self._speed_limits, cfg.speed_fraction,
+                                           cfg.speed_brake_gain)
+        output.SetFromVector(tau)
+

@@ -1,0 +1,215 @@
+"""The singularity fallback (drake_afc/singularity_guard.py): pure functions, the system, the closed loop from q = 0."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+from drake_afc.projector import TaskNullSpaceProjector
+from drake_afc.scenario import ScenarioError, load_scenario
+from drake_afc.simulation import simulate
+from drake_afc.singularity_guard import (SingularityGuard, SingularityGuardConfig, singular_blend,
+                                         speed_brake_torque, transpose_impedance_torque)
+from drake_afc.task_state import DesiredTaskState
+
+PAPER_FIG3 = "diagrams/paper_fig3.yaml"
+Q_PAPER = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
+
+
+@pytest.fixture(scope="module")
+def projector():
+    return TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME)
+
+
+def _desired_at(d, offset=np.zeros(3)) -> DesiredTaskState:
+    zero = np.zeros(3)
+    return DesiredTaskState(d.position + offset, d.rotation, zero, zero, zero, zero)
+
+
+def _gains(config=SingularityGuardConfig()):
+    return dict(position_stiffness=config.position_stiffness, orientation_stiffness=config.orientation_stiffness,
+                position_damping=config.position_damping, orientation_damping=config.orientation_damping,
+                joint_damping=config.joint_damping, max_force=config.max_force)
+
+
+def test_singular_blend_is_one_inside_zero_outside_and_c1():
+    assert singular_blend(0.0, 2e-4, 1e-3) == 1.0
+    assert singular_blend(2e-4, 2e-4, 1e-3) == 1.0
+    assert singular_blend(1e-3, 2e-4, 1e-3) == 0.0
+    w = np.linspace(2e-4, 1e-3, 401)
+    beta = np.array([singular_blend(x, 2e-4, 1e-3) for x in w])
+    assert np.all(np.diff(beta) <= 0.0)
+    slope = np.diff(beta) / np.diff(w)
+    assert abs(slope[0]) < 0.02 * np.max(np.abs(slope)) and abs(slope[-1]) < 0.02 * np.max(np.abs(slope))
+
+
+def test_transpose_impedance_is_defined_at_q_zero_and_holds_gravity_at_the_target(projector):
+    d = projector.compute(np.zeros(7), np.zeros(7))
+    assert d.manipulability < 1e-12
+    tau = transpose_impedance_torque(d, _desired_at(d), **_gains())
+    np.testing.assert_allclose(tau, d.gravity, atol=1e-12)
+    # a target 10 cm below along the lost direction z: J^T has no z row at q = 0, so no pull (a saddle)
+    below = transpose_impedance_torque(d, _desired_at(d, np.array([0.0, 0.0, -0.1])), **_gains())
+    np.testing.assert_allclose(below, d.gravity, atol=1e-9)
+
+
+def test_transpose_impedance_caps_the_force_and_its_joint_damping_dissipates(projector):
+    d = projector.compute(Q_PAPER, np.zeros(7))
+    far = transpose_impedance_torque(d, _desired_at(d, np.array([1.0, 0.0, 0.0])), **_gains())
+    force = np.linalg.pinv(d.J[:3].T) @ (far - d.gravity)
+    np.testing.assert_allclose(np.linalg.norm(force), SingularityGuardConfig().max_force, rtol=1e-6)
+    qdot = np.array([0.3, -0.2, 0.5, 0.1, -0.4, 0.2, 0.6])
+    moving = projector.compute(Q_PAPER, qdot)
+    tau = transpose_impedance_torque(moving, _desired_at(moving), **_gains())
+    assert float(qdot @ (tau - moving.gravity)) < 0.0  # power into the arm is negative: damped
+
+
+def test_speed_brake_acts_only_above_the_fraction_and_opposes_the_excess():
+    limits = np.full(7, 2.0)
+    M = np.diag(np.arange(1.0, 8.0))
+    np.testing.assert_array_equal(speed_brake_torque(np.full(7, 1.7), M, limits, 0.9, 200.0), np.zeros(7))
+    qdot = np.array([2.0, -2.5, 0, 0, 0, 0, 0])
+    tau = speed_brake_torque(qdot, M, limits, 0.9, 200.0)
+    np.testing.assert_allclose(tau, -200.0 * M @ np.array([0.2, -0.7, 0, 0, 0, 0, 0]))
+
+
+@pytest.mark.parametrize("override, field", [
+    ("singularity_guard.leave_manipulability=0.0001", "singularity_guard.leave_manipulability"),
+    ("singularity_guard.joint_damping=0", "singularity_guard.joint_damping"),
+    ("singularity_guard.speed_fraction=1.5", "singularity_guard.speed_fraction"),
+    ("singularity_guard.position_stiffness=-1", "singularity_guard.position_stiffness"),
+    ("singularity_guard.enabled=3", "singularity_guard.enabled"),
+])
+def test_bad_guard_settings_are_rejected_naming_the_field(override, field):
+    with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
+        load_scenario(PAPER_FIG3, [override])
+
+
+def _guard_output(guard, d, desired, controller_torque):
+    context = guard.CreateDefaultContext()
+    guard.GetInputPort("kinematics").FixValue(context, d)
+    guard.GetInputPort("desired_task_state").FixValue(context, desired.pack())
+    guard.GetInputPort("controller_torque").FixValue(context, controller_torque)
+    return (guard.GetOutputPort("generalized_force").Eval(context),
+            guard.GetOutputPort("singular_blend").Eval(context)[0])
+
+
+def test_the_guard_passes_the_controller_through_away_from_singularities_and_replaces_it_at_q_zero(projector):
+    config = SingularityGuardConfig(speed_brake_gain=0.0)
+    guard = SingularityGuard(config, projector.nominal_plant.GetVelocityUpperLimits())
+    law = np.arange(1.0, 8.0)
+    d = projector.compute(Q_PAPER, np.full(7, 0.1))
+    tau, beta = _guard_output(guard, d, _desired_at(d), law)
+    assert beta == 0.0
+    np.testing.assert_array_equal(tau, law)
+    singular = projector.compute(np.zeros(7), np.full(7, 0.1))
+    tau, beta = _guard_output(guard, singular, _desired_at(singular), law)
+    assert beta == 1.0
+    np.testing.assert_allclose(tau, transpose_impedance_torque(singular, _desired_at(singular), **_gains(config)))
+    # in the band: the blend of the two
+    q = np.array([0.0, 0.1, 0.0, -0.2, 0.0, 0.1, 0.0])
+    for scale in np.linspace(0.3, 1.5, 25):
+        mid = projector.compute(scale * q, np.zeros(7))
+        if config.enter_manipulability < mid.manipulability < config.leave_manipulability:
+            break
+    else:
+        raise AssertionError("no configuration in the band")
+    tau, beta = _guard_output(guard, mid, _desired_at(mid), law)
+    assert 0.0 < beta < 1.0
+    fallback = transpose_impedance_torque(mid, _desired_at(mid), **_gains(config))
+    np.testing.assert_allclose(tau, (1 - beta) * law + beta * fallback)
+
+
+# 2 s from q = 0, force loop off. Targets: commanded torque within the effort limits after the first 0.1 s, joint
+# speed <= 1.5x the limits.
+SINGULAR_2S = ["output.record_replay=false", "robot.initial_joint_positions_deg=[0, 0, 0, 0, 0, 0, 0]",
+               "simulation_duration=2.0", "force_loop.enabled=false"]
+
+
+def _peak_ratios(overrides):
+    result = simulate(load_scenario(PAPER_FIG3, SINGULAR_2S + overrides))
+    ts, plant = result.timeseries, result.handles.sim.plant
+    tau, t_tau, qdot = ts["commanded_torque"], ts["commanded_torque/t"], ts["state"][:, 7:]
+    assert np.all(np.isfinite(tau)) and np.all(np.isfinite(qdot))
+    torque_ratio = float(np.max(np.abs(tau[t_tau >= 0.1]) / plant.GetEffortUpperLimits()[:7]))
+    return torque_ratio, result.metrics["max_joint_velocity_ratio"], ts
+
+
+def test_reference_controller_from_q_zero_with_the_paper_error_is_damped_only_with_the_guard():
+    torque_ratio, velocity_ratio, ts = _peak_ratios(["controller=!ReferenceImpedance {}"])
+    assert torque_ratio <= 1.0 and velocity_ratio <= 2.0  # measured 0.079 / 1.60
+    assert ts["singular_blend"][0, 0] == 1.0 and ts["singular_blend"][-1, 0] == 0.0  # it left the region
+    error = np.linalg.norm(ts["task_pose"][-1, :3] - ts["desired_task_state"][-1, :3])
+    assert error < 5e-3  # and tracks the plan once out (measured 1.2 mm at 2 s)
+    _, unguarded, _ = _peak_ratios(["controller=!ReferenceImpedance {}", "singularity_guard.enabled=false"])
+    assert unguarded > 3.0  # measured 5.8x the velocity limit
+    _, braked, _ = _peak_ratios(["controller=!ReferenceImpedance {}", "singularity_guard.speed_brake_gain=200"])
+    assert braked <= 1.5  # measured 1.04
+
+
+def test_theorem1_law_with_the_exact_model_from_q_zero_stays_within_the_limits():
+    torque_ratio, velocity_ratio, _ = _peak_ratios(["controller=!Oracle {}"])
+    assert torque_ratio <= 1.0 and velocity_ratio <= 1.5  # measured 0.025 / 1.07
+
+
+def test_adaptive_controller_from_q_zero_is_damped_and_within_the_limits_with_the_brake():
+    """Before the guard, the N2 fix and the governor it diverged (10-18x the velocity limits, torques ~1e6 N m,
+    > 400 s of wall time for 2 s)."""
+    torque_ratio, velocity_ratio, ts = _peak_ratios([])
+    assert torque_ratio <= 1.0 and velocity_ratio <= 2.5  # measured 0.030 / 1.93
+    assert ts["singular_blend"][-1, 0] == 0.0
+    torque_ratio, velocity_ratio, _ = _peak_ratios(["singularity_guard.speed_brake_gain=200"])
+    assert torque_ratio <= 1.0 and velocity_ratio <= 1.5  # measured 1.18
+
+
+def test_reference_controller_from_q_zero_without_initial_error_rests_there():
+    """The plan's descent lies in a direction J has lost at q = 0: a saddle of the Jacobian-transpose law, so the arm
+    rests (before the guard it moved within the limits too: 0.059 / 0.62, a regression guard)."""
+    zero_error = ["trajectory.initial_position_offset=[0, 0, 0]", "trajectory.initial_rotation_offset=[0, 0, 0]"]
+    torque_ratio, velocity_ratio, ts = _peak_ratios(["controller=!ReferenceImpedance {}"] + zero_error)
+    assert torque_ratio <= 1.0 and velocity_ratio <= 1.5
+    assert np.all(ts["singular_blend"][:, 0] == 1.0)
+
+
+def _law_references(projector, config, q, qdot, desired, q_ref):
+    from drake_afc.fuzzy_adaptive_controller import ControlLaw, null_space_rates_for
+
+    law = ControlLaw(config, q_ref, null_space_rates_for(config, projector))
+    return law, law.references(projector.compute(q, qdot), desired, 2.0)
+
+
+def test_reference_speed_governor_bounds_the_joint_reference_only_near_singularities(projector):
+    from drake_afc.adaptive_config import AdaptiveFuzzy
+
+    limits = projector.nominal_plant.GetVelocityUpperLimits()
+    q_near = np.array([0.0, 0.02, 0.0, -0.04, 0.0, 0.02, 0.0])  # bent 1-2 deg: w ~ 1e-6
+    for q, governed in ((q_near, True), (Q_PAPER, False)):
+        d = projector.compute(q, np.zeros(7))
+        desired = _desired_at(d, np.array([0.0, 0.0, -0.03]))  # 3 cm behind the plan
+        on_law, (_, _, nu_r, nudot_r, s) = _law_references(projector, AdaptiveFuzzy(), q, np.zeros(7), desired, q)
+        _, (_, _, raw_nu_r, raw_nudot_r, _) = _law_references(
+            projector, AdaptiveFuzzy(reference_speed_fraction=0.0), q, np.zeros(7), desired, q)
+        qdot_r = d.J_bar @ nu_r[:6] + d.Z * nu_r[6]
+        raw_qdot_r = d.J_bar @ raw_nu_r[:6] + d.Z * raw_nu_r[6]
+        if governed:
+            assert d.manipulability < on_law.speed_band[0]
+            assert np.max(np.abs(raw_qdot_r) / limits) > 2.0  # what the law asks for without it
+            np.testing.assert_allclose(np.max(np.abs(qdot_r) / limits), 1.0, rtol=1e-9)  # scaled onto the limits
+            scale = nu_r[2] / raw_nu_r[2]  # the z row (the error is along z)
+            np.testing.assert_allclose(nu_r, scale * raw_nu_r, rtol=1e-9)  # direction kept
+            np.testing.assert_allclose(nudot_r, scale * raw_nudot_r, rtol=1e-9)
+            np.testing.assert_allclose(s, -nu_r, atol=1e-12)  # s from the governed reference (qdot = 0)
+        else:
+            assert d.manipulability > on_law.speed_band[1]
+            np.testing.assert_array_equal(nu_r, raw_nu_r)
+
+
+def test_a_singular_start_keeps_the_governor_on_throughout():
+    from drake_afc.diagram import build_diagram
+
+    for q0, throughout in (("[0, 0, 0, 0, 0, 0, 0]", True), ("[10, 20, 30, 10, 50, 60, 70]", False)):
+        scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false", f"robot.initial_joint_positions_deg={q0}"])
+        _, handles = build_diagram(scenario)
+        assert (handles.controller.law.speed_band == (np.inf, np.inf)) == throughout
+        assert handles.singularity_guard is not None
