@@ -28,10 +28,10 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
-from drake_afc.adaptive_law import (AdaptiveStateLayout, UpdateLaw, activation_ramp, blend_null_references,
-                                    control_force, fuzzy_estimates, model_feedforward, null_reference_n0,
-                                    null_reference_joint_limits, null_reference_n1, null_reference_n2,
-                                    robust_term, sliding_vector, task_reference)
+from drake_afc.adaptive_law import (AdaptiveStateLayout, NullReference, TaskReference, UpdateLaw, activation_ramp,
+                                    blend_null_references, control_force, fuzzy_estimates, model_feedforward,
+                                    null_reference_n0, null_reference_joint_limits, null_reference_n1,
+                                    null_reference_n2, robust_term, sliding_vector, task_reference)
 from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, null_dual,
                                      permute_drake_jacobian, singular_null_vector, spd_inverse, task_inertia,
                                      unit_null_basis)
@@ -95,13 +95,30 @@ class NullSpaceRates:
         """(q_min, q_max) of the nominal plant (rad), for the joint-limit null reference."""
         return self._plant.GetPositionLowerLimits(), self._plant.GetPositionUpperLimits()
 
-    def evaluate(self, q: np.ndarray, with_jbar: bool = False):
-        """(Z, Zbar, Jbar or None) at q (flat 7-vectors; Jbar 7x6)."""
+    @property
+    def null_scaling(self) -> str:
+        return self._null_scaling
+
+    @property
+    def singular_threshold(self) -> float:
+        return self._singular_threshold
+
+    @property
+    def max_damping(self) -> float:
+        return self._max_damping
+
+    def drake_jacobian_and_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J in Drake's row order [w; v], 6x7; M, 7x7) of the nominal plant at q: E in W, scratch context."""
         plant, ctx = self._plant, self._context
         plant.SetPositions(ctx, q)
-        J = permute_drake_jacobian(plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kV, self._frame, self._zero3, self._world, self._world))
-        M = plant.CalcMassMatrix(ctx)
+        return (plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, self._zero3,
+                                                  self._world, self._world),
+                plant.CalcMassMatrix(ctx))
+
+    def evaluate(self, q: np.ndarray, with_jbar: bool = False):
+        """(Z, Zbar, Jbar or None) at q (flat 7-vectors; Jbar 7x6)."""
+        J_drake, M = self.drake_jacobian_and_mass(q)
+        J = permute_drake_jacobian(J_drake)
         z = cofactor_null_vector(J)
         w = float(np.linalg.norm(z))
         if w < 1e-12:
@@ -439,21 +456,188 @@ class ControlLaw:
 
 
 # ---------------------------------------------------------------------------------------------------------
+# The compiled hot path (drake_afc.compiled_law)
+# ---------------------------------------------------------------------------------------------------------
+BACKENDS = ("compiled", "numpy")
+_compile_seconds: float | None = None  # wall time of the first compile_kernels() in this process
+
+
+def _compiled_kernels():
+    """drake_afc.compiled_law, its kernels compiled (or loaded from numba's on-disk cache) once per process."""
+    global _compile_seconds
+    from drake_afc import compiled_law
+
+    if _compile_seconds is None:
+        _compile_seconds = compiled_law.compile_kernels()
+        _log.debug("compiled controller kernels in %.2f s", _compile_seconds)
+    return compiled_law
+
+
+def compiled_path_supports(premise, null_rates) -> bool:
+    """Whether the compiled kernels cover this premise and null-rate model (the built-in premises of §5.3 and
+    NullSpaceRates; any other premise object runs the numpy path)."""
+    premise_ok = type(premise) in (TimePremise, TrajectoryTubePremise)
+    if premise_ok and type(premise) is TrajectoryTubePremise:
+        premise_ok = premise.position_rules.num_inputs == 7 and premise.state_rules.num_inputs == 14
+    return premise_ok and (null_rates is None or type(null_rates) is NullSpaceRates)
+
+
+def _full_inverse_widths(rule_base: GaussianRuleBase) -> np.ndarray:
+    """1/sigma as an (R, p) array (the same division GaussianRuleBase does, so the same bits)."""
+    return np.ascontiguousarray(np.broadcast_to(1.0 / rule_base.widths, rule_base.centres.shape))
+
+
+class _LawWorkspace:
+    """Per-context buffers of the compiled law (the controller's cache value): the law's output and
+    intermediates (drake_afc.compiled_law.OUT_* layout), the firing strengths, the null-space values at the
+    displaced configurations, and whether the projector's inverse was damped."""
+
+    def __init__(self, num_rules: int, out_size: int, state_size: int):
+        self.out = np.zeros(out_size)
+        self.phis = np.zeros((2, num_rules))
+        self.Z_hi, self.Z_bar_hi, self.J_bar_hi = np.zeros(7), np.zeros(7), np.zeros((7, 6))
+        self.Z_lo, self.Z_bar_lo, self.J_bar_lo = np.zeros(7), np.zeros(7), np.zeros((7, 6))
+        self.rates = np.zeros(state_size)  # the sampled law's Euler step
+        self.status = 0
+        self.is_damped = False
+
+    def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers, same sizes
+        return _LawWorkspace(self.phis.shape[1], self.out.size, self.rates.size)
+
+
+class _CompiledLaw:
+    """The adaptive controller's law bound to the compiled kernels: the controller's constants packed once,
+    and the Python glue around the kernels (Drake's J and M at the finite-difference configurations)."""
+
+    def __init__(self, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
+                 layout: AdaptiveStateLayout):
+        k = _compiled_kernels()
+        self._k = k
+        self._law = law
+        self._premise = premise
+        self._layout = layout
+        if law.null_reference == "N0" or law._n1_static:
+            self._null_mode = k.NULL_MODES["N0"]
+        else:
+            self._null_mode = k.NULL_MODES[law.null_reference]
+        rates = law.null_rates
+        self._rates = rates
+        if rates is not None:
+            self._step, self._central = rates.step, rates.scheme == "central"
+            self._unit = rates.null_scaling == "unit"
+            self._threshold, self._max_damping = rates.singular_threshold, rates.max_damping
+        q_min = getattr(law, "q_min", np.zeros(7))
+        q_max = getattr(law, "q_max", np.ones(7))
+        self._params = k.pack_parameters(law.sliding_slope, law.damping, law.posture_gain, law.q_ref, q_min, q_max,
+                                         law.joint2_reference, law.joint2_gain, law.joint2_min_abs_z,
+                                         law.joint_limit_gain, config.boundary_layer)
+        self._robust_shape = k.ROBUST_SHAPES[config.robust_shape]
+        if isinstance(premise, TimePremise):
+            self._premise_kind = k.PREMISE_TIME
+            rules_a = rules_b = premise.rule_base
+        else:
+            self._premise_kind = k.PREMISE_TUBE
+            rules_a, rules_b = premise.position_rules, premise.state_rules
+        self._centres_a = np.ascontiguousarray(rules_a.centres)
+        self._inv_widths_a = _full_inverse_widths(rules_a)
+        self._centres_b = np.ascontiguousarray(rules_b.centres)
+        self._inv_widths_b = _full_inverse_widths(rules_b)
+        gains = np.zeros((5, 7))  # gamma_k rho_i per estimator row (UpdateLaw.row_gains)
+        for row, g in zip(gains, update.row_gains):
+            row[:g.shape[0]] = g[:, 0, 0]
+        self._gains = gains
+        self._sigma, self._robust_rates = update.sigma, update.robust_rates
+        self._dead_zone, self._leakage = update.dead_zone, update.robust_leakage
+        self._compensate = law.compensate_contact_wrench
+        self._no_wrench = np.zeros(6)
+
+    def new_workspace(self) -> _LawWorkspace:
+        return _LawWorkspace(self._layout.num_rules, self._k.OUT_SIZE, self._layout.size)
+
+    def _null_space_at(self, q, with_jbar, Z, Z_bar, J_bar):
+        """Z, Zbar (, Jbar) of the nominal model at q into the buffers (NullSpaceRates.evaluate)."""
+        J_drake, M = self._rates.drake_jacobian_and_mass(q)
+        w = self._k.null_space_values(J_drake, M, self._unit, self._threshold, self._max_damping, with_jbar,
+                                      Z, Z_bar, J_bar)
+        if w < 1e-12:  # singular J (SVD null vector) or a matrix that is not positive definite: the reference
+            values = self._rates.evaluate(q, with_jbar)  # raises numpy.linalg.LinAlgError for the latter
+            Z[:], Z_bar[:] = values[0], values[1]
+            if with_jbar:
+                J_bar[:] = values[2]
+
+    def evaluate(self, d, desired, wrench, t: float, x, ws: _LawWorkspace) -> None:
+        """The law at the decomposition ``d``, the desired 19-vector, the wrench (6, or None), time t (s) and
+        the adaptive state x, into ``ws``."""
+        law, mode = self._law, self._null_mode
+        beta = beta_dot = 0.0
+        if mode == 3:  # N2: blended in from N1 over the activation window
+            beta, beta_dot = activation_ramp(t, *law.joint2_activation)
+        Z_hi, Z_bar_hi, J_bar_hi = Z_lo, Z_bar_lo, J_bar_lo = d.Z, d.Z_bar, d.J_bar
+        scale = 0.0
+        if mode != 0:
+            speed = float(np.linalg.norm(d.qdot))  # the same h as NullSpaceRates.rates, to the bit
+            if speed >= 1e-12:
+                with_jbar = mode == 3 and beta > 0.0
+                h = self._step / speed
+                Z_hi, Z_bar_hi, J_bar_hi = ws.Z_hi, ws.Z_bar_hi, ws.J_bar_hi
+                self._null_space_at(d.q + h * d.qdot, with_jbar, Z_hi, Z_bar_hi, J_bar_hi)
+                if self._central:
+                    Z_lo, Z_bar_lo, J_bar_lo = ws.Z_lo, ws.Z_bar_lo, ws.J_bar_lo
+                    self._null_space_at(d.q - h * d.qdot, with_jbar, Z_lo, Z_bar_lo, J_bar_lo)
+                    scale = 0.5 / h
+                else:
+                    scale = 1.0 / h
+        use_wrench = self._compensate and wrench is not None
+        ws.status = self._k.law_step(
+            t, d.q, d.qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
+            wrench if use_wrench else self._no_wrench, use_wrench, x, d.Z, d.Z_bar, d.J_bar, d.Lambda_v,
+            Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, mode, beta, beta_dot, self._params,
+            self._robust_shape, self._premise_kind, self._centres_a, self._inv_widths_a, self._centres_b,
+            self._inv_widths_b, ws.phis, ws.out)
+        ws.is_damped = d.damping > 0.0
+        if ws.status == self._k.STATUS_PREMISE_NOT_FINITE:
+            self._premise.strengths(t, d.q, d.qdot)  # raises the reference's ValueError naming the input
+            raise ValueError(f"premise input not finite at t={t}")
+
+    def rates(self, ws: _LawWorkspace, x, ramp: float, out) -> None:
+        """d/dt of the adaptive state x times ``ramp`` (0 holds the weights) into ``out``."""
+        k, o = self._k, ws.out
+        k.weight_rates(x, ws.phis, o[k.OUT_S:k.OUT_S + 7], o[k.OUT_NU_R:k.OUT_NU_R + 7],
+                       o[k.OUT_NUDOT_R:k.OUT_NUDOT_R + 7], self._gains, self._sigma, self._robust_rates,
+                       self._dead_zone, self._leakage, ramp, out)
+
+    def law_evaluation(self, ws: _LawWorkspace, x) -> LawEvaluation:
+        """The workspace as a LawEvaluation (copies; diagnostics, not the hot path)."""
+        k, o = self._k, ws.out.copy()
+        nu_r, nudot_r, s = o[k.OUT_NU_R:k.OUT_NU_R + 7], o[k.OUT_NUDOT_R:k.OUT_NUDOT_R + 7], o[k.OUT_S:k.OUT_S + 7]
+        task = TaskReference(e=o[k.OUT_E:k.OUT_E + 6], e_dot=o[k.OUT_E_DOT:k.OUT_E_DOT + 6], eta=float(o[k.OUT_ETA]),
+                             R_e=o[k.OUT_R_E:k.OUT_R_E + 9].reshape(3, 3), xdot_r=nu_r[:6], xddot_r=nudot_r[:6],
+                             s_x=s[:6])
+        phi_a, phi_b = ws.phis[0].copy(), ws.phis[1].copy()
+        phis = (phi_a, phi_b, phi_b, phi_a, phi_a)
+        x = np.array(x)
+        return LawEvaluation(task, NullReference(float(nu_r[6]), float(nudot_r[6])), nu_r, nudot_r, s,
+                             o[k.OUT_U:k.OUT_U + 7], phis, x, x[self._layout.robust_slice],
+                             fuzzy_estimates(self._layout.thetas(x), phis))
+
+
+# ---------------------------------------------------------------------------------------------------------
 # LeafSystems
 # ---------------------------------------------------------------------------------------------------------
 class _TaskNullLawSystem(LeafSystem):
     """What the adaptive and the oracle controller share: the ports, the per-context "law" cache entry that
     both outputs read (the law is evaluated once per context; it depends on all sources: inputs, time,
     state), the references at the inputs, and the outputs. Subclasses set ``_law`` (a ControlLaw) and
-    implement ``_calc_law(context, value)``."""
+    implement ``_calc_law(context, value)``. ``cache_prototype``: the cache value each context clones (None:
+    ``_calc_law`` sets a new value each time)."""
 
-    def __init__(self):
+    def __init__(self, cache_prototype=None):
         super().__init__()
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
         self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
         self._cache = self.DeclareCacheEntry(
-            "law", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=self._calc_law),
+            "law", ValueProducer(allocate=AbstractValue.Make(cache_prototype).Clone, calc=self._calc_law),
             prerequisites_of_calc={self.all_sources_ticket()})
         ticket = {self._cache.ticket()}
         self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force,
@@ -527,28 +711,42 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
 
     One cache entry ("law") computes the references, firing strengths, estimates and the force once per
     context; the output and the derivatives both read it.
+
+    ``backend``: "compiled" (default) evaluates the law with the fused numba kernels of
+    drake_afc.compiled_law (~10x faster; a premise other than TimePremise/TrajectoryTubePremise runs the
+    numpy path); "numpy" with the reference functions of drake_afc.adaptive_law. Both give the same numbers
+    (tests/test_compiled_law.py).
     """
 
     def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
                  initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
-                 sample_period: float | None = None):
-        super().__init__()
+                 sample_period: float | None = None, backend: str = "compiled"):
         if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
             raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
         config.validate()
+        law = ControlLaw(config, q_ref, null_rates, joint2_reference)
+        layout = AdaptiveStateLayout(config.num_rules)
+        update = UpdateLaw(
+            layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
+            config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
+            config.robust_leakage)
+        compiled = None
+        if backend == "compiled" and compiled_path_supports(premise, null_rates):
+            compiled = _CompiledLaw(config, law, premise, update, layout)
+        super().__init__(compiled.new_workspace() if compiled is not None else None)
+        self._compiled = compiled
         self._config = config
         self._premise = premise
-        self._law = ControlLaw(config, q_ref, null_rates, joint2_reference)
-        self._layout = AdaptiveStateLayout(config.num_rules)
+        self._law = law
+        self._layout = layout
         x0 = initial_adaptive_state(config, self._layout) if initial_state is None else np.array(
             initial_state, dtype=float)
         if x0.shape != (self._layout.size,):
             raise ValueError(f"initial_state must have {self._layout.size} entries, got {x0.shape}")
         self._x0 = x0
-        self._update = UpdateLaw(
-            self._layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
-            config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
-            config.robust_leakage)
+        self._update = update
         self._rates = np.zeros(self._layout.size)  # reused derivative buffer
         self._sample_period = sample_period
         if sample_period is None:
@@ -582,6 +780,11 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
         """None for the continuous-time law; else the tick (s) of the sampled law's discrete weights."""
         return self._sample_period
 
+    @property
+    def backend(self) -> str:
+        """"compiled" when the numba kernels evaluate the law, else "numpy"."""
+        return "numpy" if self._compiled is None else "compiled"
+
     def initial_state(self) -> np.ndarray:
         return self._x0.copy()
 
@@ -591,8 +794,24 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
             return context.get_continuous_state_vector().CopyToVector()
         return context.get_discrete_state(self._state_index).CopyToVector()
 
+    def evaluate_law(self, context) -> LawEvaluation:
+        if self._compiled is None:
+            return super().evaluate_law(context)
+        return self._compiled.law_evaluation(self._cache.Eval(context), self.adaptive_state(context))
+
     # --- calculations ------------------------------------------------------------------------------------
+    def _state_view(self, context) -> np.ndarray:
+        """[Theta; delta_hat] in ``context`` without a copy (read only)."""
+        if self._sample_period is None:
+            return context.get_continuous_state_vector().get_value()
+        return context.get_discrete_state(self._state_index).get_value()
+
     def _calc_law(self, context, value):
+        if self._compiled is not None:
+            self._compiled.evaluate(self._kinematics.Eval(context), self._desired.Eval(context),
+                                    self._measured_wrench(context), context.get_time(), self._state_view(context),
+                                    value.get_mutable_value())
+            return
         d, task, null, nu_r, nudot_r, s = self._references(context)
         x = self.adaptive_state(context)
         thetas, delta_hat = self._layout.thetas(x), x[self._layout.robust_slice]
@@ -604,10 +823,39 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
                           robust_term(delta_hat, s, cfg.boundary_layer, cfg.robust_shape))
         value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates))
 
+    def _calc_task_force(self, context, output):
+        if self._compiled is None:
+            return super()._calc_task_force(context, output)
+        ws = self._cache.Eval(context)
+        u = ws.out[:7]
+        if ws.status != 0:
+            raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
+        output.SetFromVector(u)
+
+    def _calc_sliding_vector(self, context, output):
+        if self._compiled is None:
+            return super()._calc_sliding_vector(context, output)
+        output.SetFromVector(self._cache.Eval(context).out[7:14])
+
+    def _ramp(self, context) -> float:
+        """The adaptation ramp at ``context``'s time; 0 when adaptation is off."""
+        return activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
+
+    def _compiled_rates(self, context, out: np.ndarray) -> np.ndarray:
+        """The compiled _weight_rates, into ``out``."""
+        ws = self._cache.Eval(context)
+        ramp = self._ramp(context)
+        if ws.is_damped:  # see _weight_rates
+            ramp = 0.0
+        self._compiled.rates(ws, self._state_view(context), ramp, out)
+        return out
+
     def _weight_rates(self, context) -> np.ndarray:
         """d/dt [Theta; delta_hat] at ``context``: the update laws, scaled by the adaptation ramp."""
         rates = self._rates
-        ramp = activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
+        if self._compiled is not None:
+            return self._compiled_rates(context, rates)
+        ramp = self._ramp(context)
         if ramp > 0.0 and self._kinematics.Eval(context).is_damped:
             # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
             # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
@@ -625,6 +873,9 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
     def DoCalcTimeDerivatives(self, context, derivatives):
         if self._sample_period is not None:
             return  # no continuous state
+        if self._compiled is not None:  # straight into Drake's derivative buffer
+            self._compiled_rates(context, derivatives.get_mutable_vector().get_mutable_value())
+            return
         derivatives.get_mutable_vector().SetFromVector(self._weight_rates(context))
 
     def _advance_weights(self, context, discrete_state):

@@ -333,17 +333,21 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
     np.testing.assert_allclose(derivatives, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
 
 
-def test_output_and_derivatives_share_one_evaluation(projector, plan, rng):
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_output_and_derivatives_share_one_evaluation(projector, plan, rng, backend):
     premise = _tube_premise(rng)
+    controller = FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero"), premise, _null_rates(projector), Q0,
+                                         backend=backend)
     calls = []
-    original = premise.strengths
+    # the numpy law evaluates the premise once per evaluation, the compiled one calls its kernels once
+    owner, name = (premise, "strengths") if backend == "numpy" else (controller._compiled, "evaluate")
+    original = getattr(owner, name)
 
     def counting(*args):
         calls.append(1)
         return original(*args)
 
-    premise.strengths = counting
-    controller = FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero"), premise, _null_rates(projector), Q0)
+    setattr(owner, name, counting)
     q, qdot = _state(rng)
     context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
     controller.GetOutputPort("task_force").Eval(context)

@@ -1,0 +1,658 @@
+"""Compiled (numba) kernels of the adaptive controller's hot path: Theorem 1 fused into a few calls.
+
+The numpy functions of drake_afc.adaptive_law, drake_afc.fuzzy and drake_afc.decomposition are the reference
+(tested one by one against independent formulas); the kernels here compute the same numbers with the same
+formulas, fused so that one controller step (output + derivatives, R = 9) costs a few microseconds of
+arithmetic instead of ~200 us of numpy calls on 7-vectors. ``tests/test_compiled_law.py`` compares both paths.
+
+Kernels (all write into caller-owned buffers; none allocates more than small scratch):
+
+* :func:`null_space_values` — Z, Zbar (and Jbar) of the nominal model from Drake's J (rows [w; v]) and M at
+  one configuration (drake_afc.decomposition's cofactor vector, mass/unit scaling, damped task inertia);
+* :func:`law_step` — task reference and quaternion error (§6.1), the null reference (N0, N1, N2 with its
+  activation blend, joint limits) from finite-difference rates, s, the firing strengths of the premise (P15),
+  the fuzzy estimates, feed-forward, damping, -F_ext and the robust term: [F_x; F_n] of (P16)-(P18);
+* :func:`weight_rates` — the update laws (P19)-(P20) (sigma-modification, dead zone, leakage, ramp), written
+  straight into the derivative (or Euler-step) buffer.
+
+Frames and units as in drake_afc.adaptive_law: world frame W, tool point E, task rows [lin; rot], 7-vectors
+[F_x (6); F_n (1)]. The controller's state layout is :class:`drake_afc.adaptive_law.AdaptiveStateLayout`:
+Theta of A_t (7, 7, R), B_tx (7, 6, R), B_tv (7, 1, R), G_x (6, 1, R), G_v (1, 1, R), each C order, then
+delta_hat (7).
+
+Compiled on first use with ``cache=True`` (machine code in ``__pycache__``; a fresh environment compiles once,
+a few seconds, :func:`compile_kernels`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "OUT_SIZE", "OUT_U", "OUT_S", "OUT_NU_R", "OUT_NUDOT_R", "OUT_E", "OUT_E_DOT", "OUT_R_E", "OUT_ETA",
+    "PARAM_SIZE", "NULL_MODES", "ROBUST_SHAPES", "PREMISE_TIME", "PREMISE_TUBE",
+    "STATUS_OK", "STATUS_PREMISE_NOT_FINITE", "STATUS_FORCE_NOT_FINITE",
+    "pack_parameters", "null_space_values", "law_step", "weight_rates", "compile_kernels",
+]
+
+# ---------------------------------------------------------------------------------------------------------
+# Buffer layouts (offsets into flat float64 arrays, so that a call passes a few arrays, not dozens)
+# ---------------------------------------------------------------------------------------------------------
+# law_step's output buffer: [u (7); s (7); nu_r (7); nudot_r (7); e (6); e_dot (6); R_e (9, row-major); eta]
+OUT_U, OUT_S, OUT_NU_R, OUT_NUDOT_R, OUT_E, OUT_E_DOT, OUT_R_E, OUT_ETA = 0, 7, 14, 21, 28, 34, 40, 49
+OUT_SIZE = 50
+
+# the law's constant parameters: [Lambda (6); K (7); lambda_q (7); q_ref (7); q_min (7); q_max (7);
+#  q_2,ref; lambda_2; min |Z_2|; k_jl; boundary layer phi]
+_P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = 0, 6, 13, 20, 27, 34
+_P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI = 41, 42, 43, 44, 45
+PARAM_SIZE = 46
+
+NULL_MODES = {"N0": 0, "joint_limits": 1, "N1": 2, "N2": 3}
+ROBUST_SHAPES = {"tanh": 0, "sat": 1, "sign": 2}
+PREMISE_TIME, PREMISE_TUBE = 0, 1
+STATUS_OK, STATUS_PREMISE_NOT_FINITE, STATUS_FORCE_NOT_FINITE = 0, 1, 2
+_JOINT2 = 1  # 0-based index of the paper's joint 2
+_TASK_ROWS_FROM_DRAKE = (3, 4, 5, 0, 1, 2)  # Drake's spatial rows are [w; v], task rows [v; w]
+
+
+def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, joint2_reference: float,
+                    joint2_gain: float, joint2_min_abs_z: float, joint_limit_gain: float,
+                    boundary_layer: float) -> np.ndarray:
+    """The law's constants as law_step's parameter vector (units as in drake_afc.adaptive_config)."""
+    p = np.zeros(PARAM_SIZE)
+    p[_P_SLOPE:_P_SLOPE + 6] = sliding_slope
+    p[_P_DAMPING:_P_DAMPING + 7] = damping
+    p[_P_POSTURE:_P_POSTURE + 7] = posture_gain
+    p[_P_QREF:_P_QREF + 7] = q_ref
+    p[_P_QMIN:_P_QMIN + 7] = q_min
+    p[_P_QMAX:_P_QMAX + 7] = q_max
+    p[_P_J2REF], p[_P_J2GAIN], p[_P_MINZ] = joint2_reference, joint2_gain, joint2_min_abs_z
+    p[_P_JLGAIN], p[_P_PHI] = joint_limit_gain, boundary_layer
+    return p
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Small linear algebra (hand-written: LAPACK call overhead dominates at 6x6/7x7)
+# ---------------------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _det_lu(A):
+    """det(A) by LU with partial pivoting, destroying A (n x n scratch)."""
+    n = A.shape[0]
+    det = 1.0
+    for k in range(n):
+        p = k
+        best = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > best:
+                best = abs(A[i, k])
+                p = i
+        if best == 0.0:
+            return 0.0
+        if p != k:
+            for j in range(k, n):
+                A[k, j], A[p, j] = A[p, j], A[k, j]
+            det = -det
+        pivot = A[k, k]
+        det *= pivot
+        for i in range(k + 1, n):
+            f = A[i, k] / pivot
+            for j in range(k + 1, n):
+                A[i, j] -= f * A[k, j]
+    return det
+
+
+@njit(cache=True)
+def _cofactor_null_vector(J, z, scratch):
+    """z_i = (-1)^i det(J without column i) (6x7 J; drake_afc.decomposition.cofactor_null_vector)."""
+    for i in range(7):
+        for r in range(6):
+            c = 0
+            for j in range(7):
+                if j != i:
+                    scratch[r, c] = J[r, j]
+                    c += 1
+        d = _det_lu(scratch)
+        z[i] = d if i % 2 == 0 else -d
+
+
+@njit(cache=True)
+def _spd_inverse(A, out):
+    """out = A^-1 for a symmetric positive-definite A (Cholesky A = L L^T, then L^-T L^-1). False if A is not
+    positive definite. Reads the lower triangle of A only."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            v = A[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / L[j, j]
+    # W = L^-1 (lower triangular), by forward substitution column by column
+    W = np.zeros((n, n))
+    for j in range(n):
+        W[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            v = 0.0
+            for k in range(j, i):
+                v -= L[i, k] * W[k, j]
+            W[i, j] = v / L[i, i]
+    # A^-1 = W^T W (symmetric)
+    for i in range(n):
+        for j in range(i, n):
+            v = 0.0
+            for k in range(j, n):
+                v += W[k, i] * W[k, j]
+            out[i, j] = v
+            out[j, i] = v
+    return True
+
+
+@njit(cache=True)
+def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping, with_jbar, Z, Z_bar, J_bar):
+    """Z, Zbar (7) and, with ``with_jbar``, Jbar = M^-1 J^T Lambda_x (7x6) of the nominal model at one
+    configuration, into the given buffers (drake_afc.fuzzy_adaptive_controller.NullSpaceRates.evaluate).
+
+    ``J_drake`` (6x7): Drake's spatial-velocity Jacobian of E in W (rows [w; v]); ``M`` (7x7) the joint inertia.
+    ``unit_scaling``: |Z| = 1, else mass-normalised (Lambda_v = 1). Lambda_x is damped below
+    ``singular_threshold`` (drake_afc.decomposition.damping_for_manipulability).
+
+    Returns the manipulability w = |z| (>= 0); the buffers are unset when w < 1e-12 (the caller takes the SVD
+    null vector instead) and -1 when M or the task inertia is not positive definite.
+    """
+    J = np.empty((6, 7))
+    for r in range(6):
+        for j in range(7):
+            J[r, j] = J_drake[_TASK_ROWS_FROM_DRAKE[r], j]
+    z = np.empty(7)
+    _cofactor_null_vector(J, z, np.empty((6, 6)))
+    w2 = 0.0
+    for i in range(7):
+        w2 += z[i] * z[i]
+    w = math.sqrt(w2)
+    if w < 1e-12:
+        return w
+    if unit_scaling:  # Z = z/|z|, Zbar = Z M / (Z M Z^T)
+        for i in range(7):
+            Z[i] = z[i] / w
+        lam = 0.0
+        for j in range(7):
+            v = 0.0
+            for i in range(7):
+                v += Z[i] * M[i, j]
+            Z_bar[j] = v
+            lam += v * Z[j]
+        for j in range(7):
+            Z_bar[j] /= lam
+    else:  # Z = z/kappa, Zbar = z M/kappa, kappa^2 = z M z^T
+        kappa2 = 0.0
+        for j in range(7):
+            v = 0.0
+            for i in range(7):
+                v += z[i] * M[i, j]
+            Z_bar[j] = v
+            kappa2 += v * z[j]
+        kappa = math.sqrt(kappa2)
+        for i in range(7):
+            Z[i] = z[i] / kappa
+            Z_bar[i] /= kappa
+    if with_jbar:
+        M_inv = np.empty((7, 7))
+        if not _spd_inverse(M, M_inv):
+            return -1.0
+        M_inv_JT = np.empty((7, 6))
+        for i in range(7):
+            for c in range(6):
+                v = 0.0
+                for k in range(7):
+                    v += M_inv[i, k] * J[c, k]
+                M_inv_JT[i, c] = v
+        damping = 0.0
+        if w < singular_threshold and singular_threshold > 0.0:
+            ratio = w / singular_threshold
+            damping = max_damping * (1.0 - ratio * ratio)
+        A = np.empty((6, 6))
+        for r in range(6):
+            for c in range(6):
+                v = 0.0
+                for k in range(7):
+                    v += J[r, k] * M_inv_JT[k, c]
+                A[r, c] = v
+            if damping > 0.0:
+                A[r, r] += damping
+        Lambda_x = np.empty((6, 6))
+        if not _spd_inverse(A, Lambda_x):
+            return -1.0
+        for i in range(7):
+            for c in range(6):
+                v = 0.0
+                for k in range(6):
+                    v += M_inv_JT[i, k] * Lambda_x[k, c]
+                J_bar[i, c] = v
+    return w
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The law (§6.1, (P15)-(P18))
+# ---------------------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _quaternion_from_rotation(R, out):
+    """Unit quaternion (w, x, y, z), w >= 0, of R (Shepperd; drake_afc.task_state.quaternion_wxyz_from_rotation)."""
+    trace = R[0, 0] + R[1, 1] + R[2, 2]
+    k, best = 0, trace
+    if R[0, 0] > best:
+        k, best = 1, R[0, 0]
+    if R[1, 1] > best:
+        k, best = 2, R[1, 1]
+    if R[2, 2] > best:
+        k = 3
+    if k == 0:
+        w = 0.5 * math.sqrt(1.0 + trace)
+        f = 0.25 / w
+        out[0], out[1], out[2], out[3] = w, (R[2, 1] - R[1, 2]) * f, (R[0, 2] - R[2, 0]) * f, (R[1, 0] - R[0, 1]) * f
+    elif k == 1:
+        x = 0.5 * math.sqrt(1.0 + 2.0 * R[0, 0] - trace)
+        f = 0.25 / x
+        out[0], out[1], out[2], out[3] = (R[2, 1] - R[1, 2]) * f, x, (R[0, 1] + R[1, 0]) * f, (R[0, 2] + R[2, 0]) * f
+    elif k == 2:
+        y = 0.5 * math.sqrt(1.0 + 2.0 * R[1, 1] - trace)
+        f = 0.25 / y
+        out[0], out[1], out[2], out[3] = (R[0, 2] - R[2, 0]) * f, (R[0, 1] + R[1, 0]) * f, y, (R[1, 2] + R[2, 1]) * f
+    else:
+        z = 0.5 * math.sqrt(1.0 + 2.0 * R[2, 2] - trace)
+        f = 0.25 / z
+        out[0], out[1], out[2], out[3] = (R[1, 0] - R[0, 1]) * f, (R[0, 2] + R[2, 0]) * f, (R[1, 2] + R[2, 1]) * f, z
+    if out[0] < 0.0:
+        for i in range(4):
+            out[i] = -out[i]
+
+
+@njit(cache=True)
+def _rotation_from_quaternion(w, x, y, z, R):
+    """R of a (not necessarily unit) quaternion (drake_afc.task_state.rotation_from_quaternion_wxyz)."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+
+
+@njit(cache=True)
+def _task_reference(position, rotation, task_velocity, desired, params, out):
+    """adaptive_law.task_reference into ``out``: e, e_dot, R_e, eta, xdot_r (nu_r[:6]), xddot_r (nudot_r[:6]),
+    s_x (s[:6]). ``desired`` is the 19-vector of drake_afc.task_state."""
+    R_d = np.empty((3, 3))
+    _rotation_from_quaternion(desired[3], desired[4], desired[5], desired[6], R_d)
+    R_e = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            R_e[i, j] = rotation[i, 0] * R_d[j, 0] + rotation[i, 1] * R_d[j, 1] + rotation[i, 2] * R_d[j, 2]
+            out[OUT_R_E + 3 * i + j] = R_e[i, j]
+    quat = np.empty(4)
+    _quaternion_from_rotation(R_e, quat)
+    eta = quat[0]
+    out[OUT_ETA] = eta
+    w_d = np.empty(3)  # R_e w_d (the desired angular velocity in the current frame)
+    alpha_d = np.empty(3)  # R_e wdot_d
+    for i in range(3):
+        w_d[i] = R_e[i, 0] * desired[10] + R_e[i, 1] * desired[11] + R_e[i, 2] * desired[12]
+        alpha_d[i] = R_e[i, 0] * desired[16] + R_e[i, 1] * desired[17] + R_e[i, 2] * desired[18]
+    w_e = np.empty(3)
+    for i in range(3):
+        w_e[i] = task_velocity[3 + i] - w_d[i]
+    e_o = quat[1:]
+    w = task_velocity[3:]
+    for i in range(3):
+        a, b = (i + 1) % 3, (i + 2) % 3
+        lam_p, lam_o = params[_P_SLOPE + i], params[_P_SLOPE + 3 + i]
+        e_p = position[i] - desired[i]
+        edot_p = task_velocity[i] - desired[7 + i]
+        edot_o = 0.5 * (eta * w_e[i] - (e_o[a] * w_e[b] - e_o[b] * w_e[a]))
+        out[OUT_E + i], out[OUT_E + 3 + i] = e_p, e_o[i]
+        out[OUT_E_DOT + i], out[OUT_E_DOT + 3 + i] = edot_p, edot_o
+        out[OUT_NU_R + i] = desired[7 + i] - lam_p * e_p
+        out[OUT_NU_R + 3 + i] = w_d[i] - lam_o * e_o[i]
+        out[OUT_NUDOT_R + i] = desired[13 + i] - lam_p * edot_p
+        out[OUT_NUDOT_R + 3 + i] = (w[a] * w_d[b] - w[b] * w_d[a]) + alpha_d[i] - lam_o * edot_o
+    for i in range(6):
+        out[OUT_S + i] = task_velocity[i] - out[OUT_NU_R + i]
+
+
+@njit(cache=True)
+def _dot7(a, b):
+    v = 0.0
+    for i in range(a.shape[0]):
+        v += a[i] * b[i]
+    return v
+
+
+@njit(cache=True)
+def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_dot, lambda_v, beta, beta_dot,
+                    params, out):
+    """(v_r, vdot_r) of adaptive_law's N1, N2 (blended from N1 while beta < 1) or joint-limit reference; 0 for
+    N0. Reads xdot_r, xddot_r from ``out``."""
+    if mode == 0:
+        return 0.0, 0.0
+    if mode == 1:  # joint limits (Liegeois), adaptive_law.null_reference_joint_limits
+        scale = -params[_P_JLGAIN] / lambda_v
+        g_z = 0.0
+        g_zdot = 0.0
+        h_z = 0.0
+        for i in range(7):
+            q_min, q_max = params[_P_QMIN + i], params[_P_QMAX + i]
+            curvature = 1.0 / (7 * (q_max - q_min) ** 2)
+            gradient = curvature * (q[i] - 0.5 * (q_min + q_max))
+            g_z += Z[i] * gradient
+            g_zdot += Z_dot[i] * gradient
+            h_z += Z[i] * (curvature * qdot[i])
+        return scale * g_z, scale * (g_zdot + h_z)
+    # N1: v_r = Zbar w, vdot_r = Zbar_dot w + Zbar wdot, w = -lambda_q (q - q_ref), wdot = -lambda_q qdot
+    v1 = 0.0
+    a = 0.0
+    b = 0.0
+    for i in range(7):
+        gain = params[_P_POSTURE + i]
+        w = -gain * (q[i] - params[_P_QREF + i])
+        v1 += Z_bar[i] * w
+        a += Z_bar_dot[i] * w
+        b += Z_bar[i] * (-gain * qdot[i])
+    vdot1 = a + b
+    if mode == 2 or beta == 0.0:
+        return v1, vdot1
+    # N2: qdot_j -> -lambda_2 (q_j - q_j,ref) at s = 0, |Z_j| clamped from below
+    j = _JOINT2
+    num = 0.0
+    num_dot_a = 0.0
+    num_dot_b = 0.0
+    for c in range(6):
+        num += J_bar[j, c] * out[OUT_NU_R + c]
+        num_dot_a += J_bar_row_dot[c] * out[OUT_NU_R + c]
+        num_dot_b += J_bar[j, c] * out[OUT_NUDOT_R + c]
+    gain2 = params[_P_J2GAIN]
+    num += gain2 * (q[j] - params[_P_J2REF])
+    num_dot = (num_dot_a + num_dot_b) + gain2 * qdot[j]
+    Z_j, Z_j_dot = Z[j], Z_dot[j]
+    min_abs_z = params[_P_MINZ]
+    if abs(Z_j) < min_abs_z:
+        Z_j = min_abs_z if Z_j >= 0.0 else -min_abs_z
+        Z_j_dot = 0.0
+    v2 = -num / Z_j
+    vdot2 = -num_dot / Z_j + num * Z_j_dot / (Z_j * Z_j)
+    if beta >= 1.0:
+        return v2, vdot2
+    return ((1.0 - beta) * v1 + beta * v2,
+            (1.0 - beta) * vdot1 + beta * vdot2 + beta_dot * (v2 - v1))
+
+
+@njit(cache=True)
+def _numpy_sum(a, start, n):
+    """a[start] + ... + a[start + n - 1] (n >= 1) in the order of numpy's add.reduce (the first element, then
+    the pairwise sum of the rest, whose first block of 8 is summed as a tree), so that the firing strengths
+    match GaussianRuleBase's to the last bit for n <= 129."""
+    res = a[start]
+    m = n - 1
+    if m < 8:
+        for i in range(1, n):
+            res += a[start + i]
+        return res
+    b = start + 1
+    r = np.empty(8)
+    for k in range(8):
+        r[k] = a[b + k]
+    i = 8
+    while i < m - (m % 8):
+        for k in range(8):
+            r[k] += a[b + i + k]
+        i += 8
+    tail = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < m:
+        tail += a[b + i]
+        i += 1
+    return res + tail
+
+
+@njit(cache=True)
+def _firing_strengths(u, centres, inv_widths, phi, scratch):
+    """Normalised Gaussian firing strengths (P15) in the log domain (fuzzy.GaussianRuleBase.firing_strengths)
+    into ``phi``. Returns the smallest squared distance (not finite: u not finite, or too far from every
+    centre). ``scratch`` holds at least p entries."""
+    R, p = centres.shape
+    m = np.inf
+    for l in range(R):
+        for i in range(p):
+            d = (u[i] - centres[l, i]) * inv_widths[l, i]
+            scratch[i] = d * d
+        a = _numpy_sum(scratch, 0, p)
+        phi[l] = a
+        if a < m:
+            m = a
+    if not math.isfinite(m):
+        return m
+    for l in range(R):
+        phi[l] = math.exp(m - phi[l])
+    total = _numpy_sum(phi, 0, R)
+    for l in range(R):
+        phi[l] /= total
+    return m
+
+
+@njit(cache=True)
+def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desired, wrench, use_wrench, x,
+             Z, Z_bar, J_bar, lambda_v, Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, rate_scale, null_mode,
+             beta, beta_dot,
+             params, robust_shape, premise_kind, centres_a, inv_widths_a, centres_b, inv_widths_b, phis, out):
+    """One evaluation of the adaptive law into ``out`` (layout OUT_*) and ``phis`` (2 x R: the rule bases' firing
+    strengths; row 0 drives A_t, G_x, G_v; row 1 B_tx, B_tv). Returns a STATUS_* code.
+
+    Inputs: time t (s), the projector's decomposition at (q, qdot) (position (m), rotation R_WE, J qdot,
+    Zbar qdot, Z, Zbar, Jbar, Lambda_v), the desired state (19), the measured wrench [N; N m] (used when
+    ``use_wrench`` and finite), the adaptive state x. The null-space rates along qdot are finite differences
+    (Z_hi - Z_lo) * rate_scale, etc.: forward, hi at q + h qdot, lo at q, rate_scale = 1/h; central, hi/lo at
+    q +- h qdot, rate_scale = 1/2h (NullSpaceRates.rates); only the joint-2 rows of the Jbar's are read.
+    ``null_mode`` (NULL_MODES), ``beta``/``beta_dot`` the N2 activation; ``params`` (pack_parameters);
+    ``robust_shape`` (ROBUST_SHAPES); ``premise_kind`` PREMISE_TIME (rule base a on u = t) or PREMISE_TUBE
+    (a on q, b on [q; qdot]).
+    """
+    _task_reference(position, rotation, task_velocity, desired, params, out)
+    # null-space rates along qdot (finite differences, NullSpaceRates.rates)
+    Z_dot = np.empty(7)
+    Z_bar_dot = np.empty(7)
+    J_bar_row_dot = np.empty(6)
+    for i in range(7):
+        Z_dot[i] = (Z_hi[i] - Z_lo[i]) * rate_scale
+        Z_bar_dot[i] = (Z_bar_hi[i] - Z_bar_lo[i]) * rate_scale
+    for c in range(6):
+        J_bar_row_dot[c] = (J_bar_hi[_JOINT2, c] - J_bar_lo[_JOINT2, c]) * rate_scale
+    v_r, vdot_r = _null_reference(null_mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_dot, lambda_v,
+                                  beta, beta_dot, params, out)
+    out[OUT_NU_R + 6] = v_r
+    out[OUT_NUDOT_R + 6] = vdot_r
+    out[OUT_S + 6] = null_velocity - v_r
+
+    # firing strengths of the premise
+    R = phis.shape[1]
+    phi_a = phis[0]
+    phi_b = phis[1]
+    scratch = np.empty(max(centres_a.shape[1], centres_b.shape[1]))
+    if premise_kind == PREMISE_TIME:
+        u_t = np.empty(1)
+        u_t[0] = t
+        if not math.isfinite(_firing_strengths(u_t, centres_a, inv_widths_a, phi_a, scratch)):
+            return STATUS_PREMISE_NOT_FINITE
+        for l in range(R):
+            phi_b[l] = phi_a[l]
+    else:
+        if not math.isfinite(_firing_strengths(q, centres_a, inv_widths_a, phi_a, scratch)):
+            return STATUS_PREMISE_NOT_FINITE
+        u_x = np.empty(14)
+        for i in range(7):
+            u_x[i] = q[i]
+            u_x[7 + i] = qdot[i]
+        if not math.isfinite(_firing_strengths(u_x, centres_b, inv_widths_b, phi_b, scratch)):
+            return STATUS_PREMISE_NOT_FINITE
+
+    # fuzzy estimates times their regressors: A_t nudot_r + B_tx xdot_r + B_tv v_r + [G_x; G_v]
+    o_btx = 49 * R
+    o_btv = o_btx + 42 * R
+    o_gx = o_btv + 7 * R
+    o_gv = o_gx + 6 * R
+    o_delta = o_gv + R
+    finite = True
+    for i in range(7):
+        ff = 0.0
+        for j in range(7):
+            a_ij = 0.0
+            base = (i * 7 + j) * R
+            for l in range(R):
+                a_ij += x[base + l] * phi_a[l]
+            ff += a_ij * out[OUT_NUDOT_R + j]
+        bx = 0.0
+        for j in range(6):
+            b_ij = 0.0
+            base = o_btx + (i * 6 + j) * R
+            for l in range(R):
+                b_ij += x[base + l] * phi_b[l]
+            bx += b_ij * out[OUT_NU_R + j]
+        ff += bx
+        b_iv = 0.0
+        base = o_btv + i * R
+        for l in range(R):
+            b_iv += x[base + l] * phi_b[l]
+        ff += b_iv * v_r
+        g_i = 0.0
+        base = o_gx + i * R if i < 6 else o_gv
+        for l in range(R):
+            g_i += x[base + l] * phi_a[l]
+        ff += g_i
+        s_i = out[OUT_S + i]
+        u = ff - params[_P_DAMPING + i] * s_i
+        out[OUT_U + i] = u
+    if use_wrench:
+        ok = True
+        for i in range(6):
+            if not math.isfinite(wrench[i]):
+                ok = False  # a sensor dropout: no measurement, the -F_ext term is dropped (adaptive_law.control_force)
+        if ok:
+            for i in range(6):
+                out[OUT_U + i] -= wrench[i]
+    for i in range(7):
+        s_i = out[OUT_S + i]
+        if robust_shape == 0:
+            switching = math.tanh(s_i / params[_P_PHI])
+        elif robust_shape == 1:
+            switching = min(max(s_i / params[_P_PHI], -1.0), 1.0)
+        else:
+            switching = 1.0 if s_i > 0.0 else (-1.0 if s_i < 0.0 else 0.0)
+        out[OUT_U + i] += -x[o_delta + i] * switching
+        if not math.isfinite(out[OUT_U + i]):
+            finite = False
+    return STATUS_OK if finite else STATUS_FORCE_NOT_FINITE
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Update laws (P19)-(P20)
+# ---------------------------------------------------------------------------------------------------------
+@njit(cache=True)
+def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zone, leakage, ramp, out):
+    """d/dt [Theta; delta_hat] (adaptive_law.UpdateLaw.rates) times the adaptation ramp, into ``out``.
+
+    dtheta_ijl/dt = -gamma_i (s_i b_j phi_l + sigma theta_ijl) with b = nudot_r (A_t), xdot_r (B_tx), v_r
+    (B_tv), 1 (G_x, G_v); d delta_i/dt = rho_i gamma |s_i| outside the dead zone, minus leakage delta_i.
+    ``gains`` (5 x 7): row k holds gamma_k rho_i for estimator k's rows (G_v: entry 0). ``phis`` as law_step's.
+    ``ramp`` in [0, 1] scales every rate (0: all zero).
+    """
+    n = out.shape[0]
+    if ramp <= 0.0:
+        for k in range(n):
+            out[k] = 0.0
+        return
+    R = phis.shape[1]
+    phi_a = phis[0]
+    phi_b = phis[1]
+    scaled = ramp < 1.0
+    o_btx = 49 * R
+    o_btv = o_btx + 42 * R
+    o_gx = o_btv + 7 * R
+    o_gv = o_gx + 6 * R
+    o_delta = o_gv + R
+    for i in range(7):
+        # A_t (7x7): regressor nudot_r, strengths a
+        g = gains[0, i]
+        gs = -(g * s[i])
+        for j in range(7):
+            base = (i * 7 + j) * R
+            for l in range(R):
+                r = gs * (nudot_r[j] * phi_a[l])
+                if sigma:
+                    r -= (sigma * g) * x[base + l]
+                out[base + l] = r * ramp if scaled else r
+        # B_tx (7x6) and B_tv (7x1): regressor nu_r, strengths b
+        for j in range(7):
+            g = gains[1, i] if j < 6 else gains[2, i]
+            base = o_btx + (i * 6 + j) * R if j < 6 else o_btv + i * R
+            for l in range(R):
+                r = -s[i] * (nu_r[j] * phi_b[l])
+                if sigma:
+                    r -= sigma * x[base + l]
+                r *= g
+                out[base + l] = r * ramp if scaled else r
+        # G_x (6x1), G_v (1x1): regressor 1, strengths a
+        g = gains[3, i] if i < 6 else gains[4, 0]
+        gs = -(g * s[i])
+        base = o_gx + i * R if i < 6 else o_gv
+        for l in range(R):
+            r = gs * phi_a[l]
+            if sigma:
+                r -= (sigma * g) * x[base + l]
+            out[base + l] = r * ramp if scaled else r
+        # robust gain (P19) with the dead zone
+        a = abs(s[i])
+        r = robust_rates[i] * a if a > dead_zone else 0.0
+        if leakage:
+            r -= leakage * x[o_delta + i]
+        out[o_delta + i] = r * ramp if scaled else r
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Compilation
+# ---------------------------------------------------------------------------------------------------------
+def compile_kernels() -> float:
+    """Compiles (or loads from the on-disk cache) every kernel for the argument types the controller uses, and
+    returns the wall time (s). Raises RuntimeError naming the kernel on a compile failure (no silent fallback).
+    """
+    start = time.perf_counter()
+    R = 2
+    J = np.asfortranarray(np.eye(6, 7))
+    M = np.asfortranarray(np.eye(7))
+    Z, Z_bar, J_bar = np.zeros(7), np.zeros(7), np.zeros((7, 6))
+    rotation = np.asfortranarray(np.eye(3))
+    desired = np.zeros(19)
+    desired[3] = 1.0
+    x = np.zeros(105 * R + 7)
+    centres, inv_widths = np.zeros((R, 7)), np.ones((R, 7))
+    phis, out = np.zeros((2, R)), np.zeros(OUT_SIZE)
+    params = pack_parameters(np.ones(6), np.ones(7), np.ones(7), np.zeros(7), -np.ones(7), np.ones(7),
+                             0.0, 1.0, 0.1, 1.0, 0.05)
+    zeros7 = np.zeros(7)
+    try:
+        null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar)
+        law_step(0.0, zeros7, zeros7, np.zeros(3), rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
+                 Z, Z_bar, J_bar, 1.0, Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, params, 0, PREMISE_TUBE,
+                 centres, inv_widths, np.zeros((R, 14)), np.ones((R, 14)), phis, out)
+        weight_rates(x, phis, np.zeros(7), zeros7, zeros7, np.ones((5, 7)), 0.0, zeros7, 0.0, 0.0, 1.0,
+                     np.zeros(x.size))
+    except Exception as error:  # numba's TypingError/LoweringError: say what failed and how to avoid it
+        raise RuntimeError(
+            f"drake_afc.compiled_law: compiling the controller kernels failed ({type(error).__name__}: {error}); "
+            "construct the controller with backend='numpy' to run the numpy reference instead") from error
+    return time.perf_counter() - start

@@ -1,0 +1,307 @@
+"""The compiled hot path (drake_afc.compiled_law) against the numpy reference (drake_afc.adaptive_law & co).
+
+Two controllers with the same config, premise and inputs, one per backend, on random states and weights.
+The null references N1, N2 and joint_limits use finite-difference rates of Z, Zbar, Jbar along qdot over a
+step h |qdot| = 1e-6 rad: the compiled and the numpy values at the displaced configuration agree to ~1e-13
+(relative), and the difference quotient amplifies that by 1/(h |qdot|) = 1e6, i.e. to the reference's own
+rounding noise in those rates. So the law is compared on the same finite-difference ends (the numpy law is
+given the kernel's null-space values, :class:`_KernelNullRates`): every option at rtol 1e-10; the null-space
+values themselves are compared separately, and the two complete paths at the finite-difference noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+
+from drake_afc import compiled_law
+from drake_afc.adaptive_config import AdaptiveFuzzy
+from drake_afc.fuzzy_adaptive_controller import (FuzzyAdaptiveController, NullSpaceRates, TimePremise,
+                                                 TrajectoryTubePremise)
+from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+from drake_afc.projector import TaskNullSpaceProjector
+from drake_afc.task_state import DesiredTaskState, rotation_from_quaternion_wxyz
+
+Q0 = np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0])
+RTOL = 1e-10
+
+
+class _KernelNullRates(NullSpaceRates):
+    """NullSpaceRates whose values come from compiled_law.null_space_values: the numpy law on the same
+    finite-difference ends as the compiled one, so the two paths differ only by the law's own rounding."""
+
+    def evaluate(self, q, with_jbar=False):
+        J_drake, M = self.drake_jacobian_and_mass(q)
+        Z, Z_bar, J_bar = np.zeros(7), np.zeros(7), np.zeros((7, 6))
+        w = compiled_law.null_space_values(J_drake, M, self.null_scaling == "unit", self.singular_threshold,
+                                           self.max_damping, with_jbar, Z, Z_bar, J_bar)
+        assert w >= 1e-12
+        return Z, Z_bar, (J_bar if with_jbar else None)
+
+
+@pytest.fixture(scope="module")
+def projector():
+    return TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME)
+
+
+@pytest.fixture(scope="module")
+def unit_projector():
+    return TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, null_scaling="unit")
+
+
+def _premise(kind, rng):
+    if kind == "time":
+        return TimePremise(3.0, 9, 2.0)
+    q_s = Q0 + np.cumsum(0.08 * rng.normal(size=(9, 7)), axis=0)
+    return TrajectoryTubePremise(q_s, 0.3 * rng.normal(size=(9, 7)), 0.05, 0.1, 2.0)
+
+
+def _desired(d, rng) -> np.ndarray:
+    """A desired state near the measured pose, with every velocity and acceleration term nonzero."""
+    quat = np.array([1.0, *(0.1 * rng.normal(size=3))])
+    return DesiredTaskState(d.position + 0.02 * rng.normal(size=3), rotation_from_quaternion_wxyz(quat) @ d.rotation,
+                            0.1 * rng.normal(size=3), 0.2 * rng.normal(size=3), 0.3 * rng.normal(size=3),
+                            0.3 * rng.normal(size=3)).pack()
+
+
+def _evaluate(controller, d, desired, wrench, x, t):
+    """(task_force, sliding_vector, derivatives or the sampled update) of ``controller`` at the given inputs."""
+    context = controller.CreateDefaultContext()
+    context.SetTime(t)
+    controller.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(d))
+    controller.GetInputPort("desired_task_state").FixValue(context, desired)
+    controller.GetInputPort("contact_wrench").FixValue(context, wrench)
+    if controller.sample_period is None:
+        context.SetContinuousState(x)
+        rates = controller.EvalTimeDerivatives(context).CopyToVector()
+    else:
+        context.SetDiscreteState(0, x)
+        rates = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
+    return (controller.GetOutputPort("task_force").Eval(context).copy(),
+            controller.GetOutputPort("sliding_vector").Eval(context).copy(), rates, controller.evaluate_law(context))
+
+
+def _pair(config, premise, projector, scheme="forward", kernel_rates=True, sample_period=None):
+    """(numpy controller, compiled controller) with the same config and premise."""
+    rates_type = _KernelNullRates if kernel_rates else NullSpaceRates
+    make = dict(null_scaling=projector.null_scaling, step=config.null_rate_step, scheme=scheme)
+    numpy_controller = FuzzyAdaptiveController(
+        config, premise, rates_type(projector.nominal_plant, TOOL_FRAME, **make), Q0,
+        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, backend="numpy")
+    compiled_controller = FuzzyAdaptiveController(
+        config, premise, NullSpaceRates(projector.nominal_plant, TOOL_FRAME, **make), Q0,
+        joint2_reference=Q0[1] + 0.05, sample_period=sample_period)
+    assert numpy_controller.backend == "numpy" and compiled_controller.backend == "compiled"
+    return numpy_controller, compiled_controller
+
+
+def _random_inputs(projector, rng, layout, q=None, wrench=None):
+    """(decomposition, desired 19-vector, wrench, adaptive state); a random q is away from singularities."""
+    while True:
+        d = projector.compute(Q0 + 0.3 * rng.normal(size=7) if q is None else q, 0.5 * rng.normal(size=7))
+        if q is not None or not d.is_damped:
+            break
+    x = rng.normal(size=layout.size)
+    x[layout.robust_slice] = rng.uniform(0.0, 2.0, 7)
+    return d, _desired(d, rng), rng.normal(size=6) if wrench is None else wrench, x
+
+
+def _assert_same(reference, compiled, rtol=RTOL):
+    for name, a, b in zip(("task_force", "sliding_vector", "rates"), reference[:3], compiled[:3]):
+        np.testing.assert_allclose(b, a, rtol=rtol, atol=rtol * np.max(np.abs(a)), err_msg=name)
+
+
+# Every option of the controller that changes the law's arithmetic: (config overrides, premise, scheme, t)
+CASES = {
+    "working_set_tube_N2_blend": (dict(), "trajectory_tube", "forward", 0.4),
+    "N2_full_after_window": (dict(), "trajectory_tube", "forward", 1.5),
+    "N2_before_window_is_N1": (dict(), "trajectory_tube", "forward", 0.1),
+    "N2_from_t0_central": (dict(null_joint2_activation=[0.0, 0.0]), "trajectory_tube", "central", 0.3),
+    "N2_clamped_Z2": (dict(null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
+    "N1_time_premise": (dict(null_reference="N1"), "time", "forward", 0.8),
+    "N1_central": (dict(null_reference="N1"), "trajectory_tube", "central", 0.8),
+    "N1_static_posture": (dict(null_reference="N1", null_posture_gain=[0.0] * 7), "trajectory_tube", "forward", 0.8),
+    "N0": (dict(null_reference="N0"), "time", "forward", 0.8),
+    "joint_limits": (dict(null_reference="joint_limits"), "trajectory_tube", "forward", 0.8),
+    "joint_limits_central": (dict(null_reference="joint_limits"), "time", "central", 0.8),
+    "sigma_modification_leakage": (dict(sigma_modification=0.05, robust_leakage=0.2), "trajectory_tube", "forward",
+                                   1.5),
+    "dead_zone_wide": (dict(dead_zone=0.5, robust_gain_rate=0.7), "trajectory_tube", "forward", 1.5),
+    "robust_sat": (dict(robust_shape="sat", boundary_layer=0.3, robust_initial_gain=1.0), "time", "forward", 1.5),
+    "robust_sign": (dict(robust_shape="sign"), "trajectory_tube", "forward", 1.5),
+    "ramp_partial": (dict(adaptation_ramp=[0.2, 1.0]), "trajectory_tube", "forward", 0.5),
+    "ramp_not_started": (dict(adaptation_ramp=[0.2, 1.0]), "trajectory_tube", "forward", 0.1),
+    "ramp_off": (dict(adaptation_ramp=[0.0, 0.0]), "time", "forward", 0.05),
+    "adaptation_off": (dict(adapt=False), "trajectory_tube", "forward", 1.5),
+    "no_wrench_feedforward": (dict(compensate_contact_wrench=False), "trajectory_tube", "forward", 1.5),
+    "paper_literal_gains": (dict(sliding_slope=[25.0, 25.0, 45.0, 30.0, 140.0, 40.0], gain_G_x=1000.0,
+                                 premise_width_scale=1.0, boundary_layer=0.01), "trajectory_tube", "forward", 0.8),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_compiled_law_equals_the_numpy_reference(projector, case):
+    overrides, premise_kind, scheme, t = CASES[case]
+    rng = np.random.default_rng(sorted(CASES).index(case))
+    config = AdaptiveFuzzy(weight_init="zero", premise=premise_kind, null_rate_scheme=scheme, **overrides)
+    numpy_controller, compiled_controller = _pair(config, _premise(premise_kind, rng), projector, scheme)
+    for _ in range(4):
+        d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
+        reference = _evaluate(numpy_controller, d, desired, wrench, x, t)
+        compiled = _evaluate(compiled_controller, d, desired, wrench, x, t)
+        _assert_same(reference, compiled)
+        if config.adapt and t > config.adaptation_ramp[0]:
+            assert np.any(compiled[2] != 0.0)
+
+
+def test_unit_null_scaling_and_a_more_rules(unit_projector):
+    rng = np.random.default_rng(5)
+    config = AdaptiveFuzzy(weight_init="zero", premise="time", num_rules=25)
+    numpy_controller, compiled_controller = _pair(config, TimePremise(3.0, 25, 1.0), unit_projector)
+    d, desired, wrench, x = _random_inputs(unit_projector, rng, numpy_controller.layout)
+    _assert_same(_evaluate(numpy_controller, d, desired, wrench, x, 1.5),
+                 _evaluate(compiled_controller, d, desired, wrench, x, 1.5))
+
+
+def test_a_dropped_wrench_sample_drops_the_feedforward_in_both(projector):
+    rng = np.random.default_rng(6)
+    config = AdaptiveFuzzy(weight_init="zero")
+    numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector)
+    d, desired, _, x = _random_inputs(projector, rng, numpy_controller.layout)
+    wrench = np.full(6, np.nan)
+    compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
+    _assert_same(_evaluate(numpy_controller, d, desired, wrench, x, 1.5), compiled)
+    zero = _evaluate(compiled_controller, d, desired, np.zeros(6), x, 1.5)
+    np.testing.assert_array_equal(compiled[0], zero[0])
+
+
+def test_damped_inverse_holds_the_weights_in_both(projector):
+    rng = np.random.default_rng(7)
+    config = AdaptiveFuzzy(weight_init="zero")
+    numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector)
+    q = np.array([0.3, 0.1, 0.2, 0.1, 0.3, 0.1, 0.0])  # manipulability 1.4e-4 < 1e-3: the inverse is damped
+    d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout, q=q)
+    assert d.is_damped
+    reference = _evaluate(numpy_controller, d, desired, wrench, x, 1.5)
+    compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
+    _assert_same(reference, compiled)
+    np.testing.assert_array_equal(compiled[2], 0.0)
+
+
+def test_sampled_update_equals_the_numpy_reference(projector):
+    rng = np.random.default_rng(8)
+    config = AdaptiveFuzzy(weight_init="zero")
+    numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector,
+                                                  sample_period=1e-3)
+    d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
+    reference = _evaluate(numpy_controller, d, desired, wrench, x, 1.5)
+    compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
+    _assert_same(reference, compiled)
+    assert np.any(compiled[2] != x)
+
+
+def test_law_evaluation_diagnostics_agree(projector):
+    rng = np.random.default_rng(9)
+    numpy_controller, compiled_controller = _pair(AdaptiveFuzzy(weight_init="zero"), _premise("trajectory_tube", rng),
+                                                  projector)
+    d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
+    a = _evaluate(numpy_controller, d, desired, wrench, x, 1.5)[3]
+    b = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)[3]
+    for name in ("nu_r", "nudot_r", "s", "task_force", "state", "delta_hat"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=RTOL, atol=1e-12, err_msg=name)
+    for field in ("e", "e_dot", "R_e", "xdot_r", "xddot_r", "s_x"):
+        np.testing.assert_allclose(getattr(b.task, field), getattr(a.task, field), rtol=RTOL, atol=1e-14)
+    assert b.task.eta == pytest.approx(a.task.eta, rel=RTOL)
+    assert b.null.v_r == pytest.approx(a.null.v_r, rel=RTOL) and b.null.vdot_r == pytest.approx(a.null.vdot_r,
+                                                                                               rel=RTOL)
+    for phi_a, phi_b in zip(a.phis, b.phis):
+        np.testing.assert_allclose(phi_b, phi_a, rtol=RTOL, atol=1e-300)
+    for est_a, est_b in zip(a.estimates, b.estimates):
+        np.testing.assert_allclose(est_b, est_a, rtol=RTOL, atol=1e-12)
+
+
+@pytest.mark.parametrize("case", ["working_set_tube_N2_blend", "N1_central", "joint_limits"])
+def test_the_two_complete_paths_agree_to_the_finite_difference_noise(projector, case):
+    """With Drake's null-space values on both sides: equal to the rounding noise of the finite-difference
+    rates (see the module docstring), far below their truncation error (~1e-6 relative)."""
+    overrides, premise_kind, scheme, t = CASES[case]
+    rng = np.random.default_rng(10)
+    config = AdaptiveFuzzy(weight_init="zero", premise=premise_kind, null_rate_scheme=scheme, **overrides)
+    numpy_controller, compiled_controller = _pair(config, _premise(premise_kind, rng), projector, scheme,
+                                                  kernel_rates=False)
+    for _ in range(4):
+        d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
+        reference = _evaluate(numpy_controller, d, desired, wrench, x, t)
+        compiled = _evaluate(compiled_controller, d, desired, wrench, x, t)
+        for a, b in zip(reference[:3], compiled[:3]):
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-6 * np.max(np.abs(a)))
+
+
+@pytest.mark.parametrize("null_scaling", ["mass", "unit"])
+@pytest.mark.parametrize("q", [Q0, Q0 + 0.4, np.array([0.3, 0.1, 0.2, 0.1, 0.3, 0.1, 0.0])],
+                         ids=["q0", "offset", "damped"])
+def test_null_space_values_match_the_reference(q, null_scaling):
+    rates = NullSpaceRates(build_nominal_plant(), TOOL_FRAME, null_scaling)
+    Z_ref, Z_bar_ref, J_bar_ref = rates.evaluate(q, with_jbar=True)
+    Z, Z_bar, J_bar = np.zeros(7), np.zeros(7), np.zeros((7, 6))
+    J_drake, M = rates.drake_jacobian_and_mass(q)
+    w = compiled_law.null_space_values(J_drake, M, null_scaling == "unit", 1e-3, 1e-4, True, Z, Z_bar, J_bar)
+    assert w > 1e-12
+    for a, b in ((Z_ref, Z), (Z_bar_ref, Z_bar), (J_bar_ref, J_bar)):
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-11 * np.max(np.abs(a)))
+
+
+def test_singular_configuration_uses_the_reference_svd_vector(projector):
+    """At the stretched arm q = 0 the cofactor vector vanishes: the kernel says so and the controller takes the
+    reference's SVD null vector (NullSpaceRates.evaluate)."""
+    rates = NullSpaceRates(projector.nominal_plant, TOOL_FRAME)
+    J_drake, M = rates.drake_jacobian_and_mass(np.zeros(7))
+    buffers = np.zeros(7), np.zeros(7), np.zeros((7, 6))
+    assert compiled_law.null_space_values(J_drake, M, False, 1e-3, 1e-4, True, *buffers) < 1e-12
+    rng = np.random.default_rng(12)
+    config = AdaptiveFuzzy(weight_init="zero", null_reference="N1")
+    numpy_controller, compiled_controller = _pair(config, _premise("time", rng), projector, kernel_rates=False)
+    # q + h qdot lands within ~1e-6 rad of q = 0: the cofactor vector there is ~1e-36
+    d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout, q=np.full(7, 1e-12))
+    _assert_same(_evaluate(numpy_controller, d, desired, wrench, x, 1.5),
+                 _evaluate(compiled_controller, d, desired, wrench, x, 1.5), rtol=1e-8)
+
+
+def test_non_finite_inputs_raise_as_the_reference_does(projector):
+    rng = np.random.default_rng(13)
+    config = AdaptiveFuzzy(weight_init="zero", null_reference="N0")
+    numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector)
+    d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
+    bad_q = dataclasses.replace(d, q=np.full(7, np.nan))
+    for controller in (numpy_controller, compiled_controller):
+        with pytest.raises(ValueError, match="premise input u contains NaN"):
+            _evaluate(controller, bad_q, desired, wrench, x, 1.5)
+    x_inf = x.copy()
+    x_inf[0] = np.inf
+    for controller in (numpy_controller, compiled_controller):
+        with pytest.raises(RuntimeError, match="non-finite task_force"):
+            _evaluate(controller, d, desired, wrench, x_inf, 1.5)
+
+
+def test_other_premises_run_the_numpy_path(projector):
+    class ShiftedTime(TimePremise):
+        def strengths(self, t, q, qdot):
+            return super().strengths(t + 0.1, q, qdot)
+
+    controller = FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero", premise="time"), ShiftedTime(3.0),
+                                         NullSpaceRates(projector.nominal_plant, TOOL_FRAME), Q0)
+    assert controller.backend == "numpy"
+    with pytest.raises(ValueError, match="backend"):
+        FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero"), ShiftedTime(3.0), None, Q0, backend="fast")
+
+
+def test_a_compile_failure_is_an_error_naming_the_way_out(monkeypatch):
+    def broken(*args):
+        raise TypeError("no matching definition")
+
+    monkeypatch.setattr(compiled_law, "law_step", broken)
+    with pytest.raises(RuntimeError, match="compiling the controller kernels failed.*backend='numpy'"):
+        compiled_law.compile_kernels()
