@@ -79,7 +79,7 @@ def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, j
 # ---------------------------------------------------------------------------------------------------------
 # Small linear algebra (hand-written: LAPACK call overhead dominates at 6x6/7x7)
 # ---------------------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _det_lu(A):
     """det(A) by LU with partial pivoting, destroying A (n x n scratch)."""
     n = A.shape[0]
@@ -106,7 +106,7 @@ def _det_lu(A):
     return det
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cofactor_null_vector(J, z, scratch):
     """z_i = (-1)^i det(J without column i) (6x7 J; drake_afc.decomposition.cofactor_null_vector)."""
     for i in range(7):
@@ -120,7 +120,7 @@ def _cofactor_null_vector(J, z, scratch):
         z[i] = d if i % 2 == 0 else -d
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _spd_inverse(A, out):
     """out = A^-1 for a symmetric positive-definite A (Cholesky A = L L^T, then L^-T L^-1). False if A is not
     positive definite. Reads the lower triangle of A only."""
@@ -158,7 +158,7 @@ def _spd_inverse(A, out):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping, with_jbar, Z, Z_bar, J_bar):
     """Z, Zbar (7) and, with ``with_jbar``, Jbar = M^-1 J^T Lambda_x (7x6) of the nominal model at one
     configuration, into the given buffers (drake_afc.fuzzy_adaptive_controller.NullSpaceRates.evaluate).
@@ -207,8 +207,12 @@ def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping,
             Z[i] = z[i] / kappa
             Z_bar[i] /= kappa
     if with_jbar:
+        M_c = np.empty((7, 7))  # Drake's M is column-major: one C-order copy, one specialisation of _spd_inverse
+        for i in range(7):
+            for j in range(7):
+                M_c[i, j] = M[i, j]
         M_inv = np.empty((7, 7))
-        if not _spd_inverse(M, M_inv):
+        if not _spd_inverse(M_c, M_inv):
             return -1.0
         M_inv_JT = np.empty((7, 6))
         for i in range(7):
@@ -245,7 +249,7 @@ def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping,
 # ---------------------------------------------------------------------------------------------------------
 # The law (§6.1, (P15)-(P18))
 # ---------------------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _quaternion_from_rotation(R, out):
     """Unit quaternion (w, x, y, z), w >= 0, of R (Shepperd; drake_afc.task_state.quaternion_wxyz_from_rotation)."""
     trace = R[0, 0] + R[1, 1] + R[2, 2]
@@ -277,7 +281,7 @@ def _quaternion_from_rotation(R, out):
             out[i] = -out[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rotation_from_quaternion(w, x, y, z, R):
     """R of a (not necessarily unit) quaternion (drake_afc.task_state.rotation_from_quaternion_wxyz)."""
     n = math.sqrt(w * w + x * x + y * y + z * z)
@@ -287,7 +291,7 @@ def _rotation_from_quaternion(w, x, y, z, R):
     R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _task_reference(position, rotation, task_velocity, desired, params, out):
     """adaptive_law.task_reference into ``out``: e, e_dot, R_e, eta, xdot_r (nu_r[:6]), xddot_r (nudot_r[:6]),
     s_x (s[:6]). ``desired`` is the 19-vector of drake_afc.task_state."""
@@ -328,15 +332,7 @@ def _task_reference(position, rotation, task_velocity, desired, params, out):
         out[OUT_S + i] = task_velocity[i] - out[OUT_NU_R + i]
 
 
-@njit(cache=True)
-def _dot7(a, b):
-    v = 0.0
-    for i in range(a.shape[0]):
-        v += a[i] * b[i]
-    return v
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_dot, lambda_v, beta, beta_dot,
                     params, out):
     """(v_r, vdot_r) of adaptive_law's N1, N2 (blended from N1 while beta < 1) or joint-limit reference; 0 for
@@ -394,7 +390,7 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
             (1.0 - beta) * vdot1 + beta * vdot2 + beta_dot * (v2 - v1))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _numpy_sum(a, start, n):
     """a[start] + ... + a[start + n - 1] (n >= 1) in the order of numpy's add.reduce (the first element, then
     the pairwise sum of the rest, whose first block of 8 is summed as a tree), so that the firing strengths
@@ -421,7 +417,7 @@ def _numpy_sum(a, start, n):
     return res + tail
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _firing_strengths(u, centres, inv_widths, phi, scratch):
     """Normalised Gaussian firing strengths (P15) in the log domain (fuzzy.GaussianRuleBase.firing_strengths)
     into ``phi``. Returns the smallest squared distance (not finite: u not finite, or too far from every
@@ -446,7 +442,7 @@ def _firing_strengths(u, centres, inv_widths, phi, scratch):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desired, wrench, use_wrench, x,
              Z, Z_bar, J_bar, lambda_v, Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, rate_scale, null_mode,
              beta, beta_dot,
@@ -562,7 +558,7 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
 # ---------------------------------------------------------------------------------------------------------
 # Update laws (P19)-(P20)
 # ---------------------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zone, leakage, ramp, out):
     """d/dt [Theta; delta_hat] (adaptive_law.UpdateLaw.rates) times the adaptation ramp, into ``out``.
 

@@ -493,7 +493,12 @@ class _LawWorkspace:
     displaced configurations, and whether the projector's inverse was damped."""
 
     def __init__(self, num_rules: int, out_size: int, state_size: int):
+        from drake_afc.compiled_law import OUT_NU_R, OUT_NUDOT_R, OUT_S, OUT_U
+
         self.out = np.zeros(out_size)
+        # views (made once: slicing costs ~0.2 us a call)
+        self.u, self.s = self.out[OUT_U:OUT_U + 7], self.out[OUT_S:OUT_S + 7]
+        self.nu_r, self.nudot_r = self.out[OUT_NU_R:OUT_NU_R + 7], self.out[OUT_NUDOT_R:OUT_NUDOT_R + 7]
         self.phis = np.zeros((2, num_rules))
         self.Z_hi, self.Z_bar_hi, self.J_bar_hi = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.Z_lo, self.Z_bar_lo, self.J_bar_lo = np.zeros(7), np.zeros(7), np.zeros((7, 6))
@@ -572,25 +577,27 @@ class _CompiledLaw:
         beta = beta_dot = 0.0
         if mode == 3:  # N2: blended in from N1 over the activation window
             beta, beta_dot = activation_ramp(t, *law.joint2_activation)
-        Z_hi, Z_bar_hi, J_bar_hi = Z_lo, Z_bar_lo, J_bar_lo = d.Z, d.Z_bar, d.J_bar
+        q, qdot, Z, Z_bar, J_bar = d.q, d.qdot, d.Z, d.Z_bar, d.J_bar
+        Z_hi, Z_bar_hi, J_bar_hi = Z_lo, Z_bar_lo, J_bar_lo = Z, Z_bar, J_bar
         scale = 0.0
         if mode != 0:
-            speed = float(np.linalg.norm(d.qdot))  # the same h as NullSpaceRates.rates, to the bit
+            # |qdot| as np.linalg.norm computes it (sqrt of the dot product): the same h as NullSpaceRates.rates
+            speed = math.sqrt(qdot.dot(qdot))
             if speed >= 1e-12:
                 with_jbar = mode == 3 and beta > 0.0
                 h = self._step / speed
                 Z_hi, Z_bar_hi, J_bar_hi = ws.Z_hi, ws.Z_bar_hi, ws.J_bar_hi
-                self._null_space_at(d.q + h * d.qdot, with_jbar, Z_hi, Z_bar_hi, J_bar_hi)
+                self._null_space_at(q + h * qdot, with_jbar, Z_hi, Z_bar_hi, J_bar_hi)
                 if self._central:
                     Z_lo, Z_bar_lo, J_bar_lo = ws.Z_lo, ws.Z_bar_lo, ws.J_bar_lo
-                    self._null_space_at(d.q - h * d.qdot, with_jbar, Z_lo, Z_bar_lo, J_bar_lo)
+                    self._null_space_at(q - h * qdot, with_jbar, Z_lo, Z_bar_lo, J_bar_lo)
                     scale = 0.5 / h
                 else:
                     scale = 1.0 / h
         use_wrench = self._compensate and wrench is not None
         ws.status = self._k.law_step(
-            t, d.q, d.qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
-            wrench if use_wrench else self._no_wrench, use_wrench, x, d.Z, d.Z_bar, d.J_bar, d.Lambda_v,
+            t, q, qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
+            wrench if use_wrench else self._no_wrench, use_wrench, x, Z, Z_bar, J_bar, d.Lambda_v,
             Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, mode, beta, beta_dot, self._params,
             self._robust_shape, self._premise_kind, self._centres_a, self._inv_widths_a, self._centres_b,
             self._inv_widths_b, ws.phis, ws.out)
@@ -601,10 +608,8 @@ class _CompiledLaw:
 
     def rates(self, ws: _LawWorkspace, x, ramp: float, out) -> None:
         """d/dt of the adaptive state x times ``ramp`` (0 holds the weights) into ``out``."""
-        k, o = self._k, ws.out
-        k.weight_rates(x, ws.phis, o[k.OUT_S:k.OUT_S + 7], o[k.OUT_NU_R:k.OUT_NU_R + 7],
-                       o[k.OUT_NUDOT_R:k.OUT_NUDOT_R + 7], self._gains, self._sigma, self._robust_rates,
-                       self._dead_zone, self._leakage, ramp, out)
+        self._k.weight_rates(x, ws.phis, ws.s, ws.nu_r, ws.nudot_r, self._gains, self._sigma, self._robust_rates,
+                             self._dead_zone, self._leakage, ramp, out)
 
     def law_evaluation(self, ws: _LawWorkspace, x) -> LawEvaluation:
         """The workspace as a LawEvaluation (copies; diagnostics, not the hot path)."""
@@ -827,7 +832,7 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
         if self._compiled is None:
             return super()._calc_task_force(context, output)
         ws = self._cache.Eval(context)
-        u = ws.out[:7]
+        u = ws.u
         if ws.status != 0:
             raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
         output.SetFromVector(u)
@@ -835,7 +840,7 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
     def _calc_sliding_vector(self, context, output):
         if self._compiled is None:
             return super()._calc_sliding_vector(context, output)
-        output.SetFromVector(self._cache.Eval(context).out[7:14])
+        output.SetFromVector(self._cache.Eval(context).s)
 
     def _ramp(self, context) -> float:
         """The adaptation ramp at ``context``'s time; 0 when adaptation is off."""
