@@ -3,8 +3,11 @@
 For each rule count R, the controller of diagrams/paper_fig3.yaml is built, its inputs are fixed at
 states sampled along the paper scenario, and every call perturbs its continuous state (so no cache can be
 reused), then evaluates `task_force` and `EvalTimeDerivatives`, as the integrator does once per derivative
-evaluation. The projector (the decomposition the controller reads) is timed the same way. A cProfile run
-splits the step into Drake calls, numpy/scipy and the project's Python.
+evaluation. The adaptive controller runs its compiled law (drake_afc.compiled_law); at the first R it is also
+timed with ``backend="numpy"`` (the reference implementation), and the kernels' first-call JIT compile is
+measured in fresh processes with an empty numba cache (cold) and with the cache written (warm). The projector
+(the decomposition the controller reads) is timed the same way. A cProfile run splits the step into Drake
+calls, numpy/scipy and the project's Python (the compiled kernels count as drake_afc).
 
     .venv/bin/python benchmarks/bench_controller.py [--calls 10000] [--rules 9,25,49,81]
 
@@ -16,7 +19,11 @@ from __future__ import annotations
 import argparse
 import cProfile
 import json
+import os
 import pstats
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -103,6 +110,32 @@ def profile_breakdown(function) -> dict:
     return {key: {"us_per_call": 1e6 * value / calls, "share": value / total} for key, value in groups.items()}
 
 
+def numpy_backend_twin(controller):
+    """The same controller (config, premise, null rates, initial state) on the numpy reference path."""
+    from drake_afc.fuzzy_adaptive_controller import FuzzyAdaptiveController
+
+    law = controller.law
+    return FuzzyAdaptiveController(controller.config, controller.premise, law.null_rates, law.q_ref,
+                                   controller.initial_state(), law.joint2_reference, controller.sample_period,
+                                   backend="numpy")
+
+
+def jit_compile_seconds() -> dict:
+    """Wall time (s) of drake_afc.compiled_law.compile_kernels() in a fresh process with an empty numba cache
+    (cold: what a fresh CI venv pays once) and again with that cache (warm), plus the numba import."""
+    code = ("import time; t = time.perf_counter(); import numba; t_import = time.perf_counter() - t; "
+            "from drake_afc.compiled_law import compile_kernels; print(t_import, compile_kernels())")
+    result = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+        for key in ("cold", "warm"):
+            out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+            numba_import, seconds = (float(v) for v in out.stdout.split())
+            result[f"{key}_s"] = seconds
+            result["numba_import_s"] = numba_import
+    return result
+
+
 def summary(times: np.ndarray) -> dict:
     return {"median_us": float(np.median(times)), "p99_us": float(np.percentile(times, 99)),
             "mean_us": float(np.mean(times)), "calls": int(len(times))}
@@ -131,20 +164,39 @@ def main(argv=None):
             if rules == int(args.rules.split(",")[0]):
                 entry["profile"] = profile_breakdown(
                     lambda: (controller_step_times(handles.controller, handles, 2000, rng), 2000)[1])
+                if "AdaptiveFuzzy" in args.controller:
+                    twin = numpy_backend_twin(handles.controller)
+                    controller_step_times(twin, handles, 500, rng)
+                    entry["controller_step_numpy_backend"] = summary(
+                        controller_step_times(twin, handles, args.calls, rng))
+                    print(f"R = {rules:3d}: numpy backend median "
+                          f"{entry['controller_step_numpy_backend']['median_us']:.1f} us")
                 entry["projector_step"] = summary(projector_step_times(handles.projector, handles, args.calls, rng))
                 entry["projector_profile"] = profile_breakdown(
                     lambda: (projector_step_times(handles.projector, handles, 2000, rng), 2000)[1])
             report["by_rules"][rules] = entry
             print(f"R = {rules:3d}: controller step median {entry['controller_step']['median_us']:.1f} us, "
                   f"p99 {entry['controller_step']['p99_us']:.1f} us ({entry['continuous_states']} states)")
+    if "AdaptiveFuzzy" in args.controller:
+        report["jit_compile"] = jit_compile_seconds()
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "controller_step.json").write_text(json.dumps(report, indent=2) + "\n")
-    first = report["by_rules"][int(args.rules.split(",")[0])]
+    first_rules = int(args.rules.split(",")[0])
+    first = report["by_rules"][first_rules]
     lines = [f"# Controller step ({args.calls} calls each, `{args.controller}`)", "",
+             "Medians on a 2-core machine shared with other jobs: expect ±20 % between runs.", "",
              "| rules R | continuous states | median (µs) | p99 (µs) |", "|---:|---:|---:|---:|"]
     for rules, entry in report["by_rules"].items():
         lines.append(f"| {rules} | {entry['continuous_states']} | {entry['controller_step']['median_us']:.1f} | "
                      f"{entry['controller_step']['p99_us']:.1f} |")
+    if "controller_step_numpy_backend" in first:
+        reference = first["controller_step_numpy_backend"]
+        lines += ["", f"The same step on the numpy reference path (`backend=\"numpy\"`, R = {first_rules}): median "
+                  f"{reference['median_us']:.1f} µs, p99 {reference['p99_us']:.1f} µs."]
+    if "jit_compile" in report:
+        jit = report["jit_compile"]
+        lines += ["", f"JIT compile of the kernels (fresh process): {jit['cold_s']:.1f} s with an empty numba cache, "
+                  f"{jit['warm_s']:.2f} s loading the cache (numba import {jit['numba_import_s']:.2f} s)."]
     lines += ["", f"Projector (kinematics + generalized_force for a new state): median "
               f"{first['projector_step']['median_us']:.1f} µs, p99 {first['projector_step']['p99_us']:.1f} µs.", "",
               "Self-time breakdown (µs per call, cProfile adds overhead; shares are the useful part):", "",

@@ -565,7 +565,7 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
     dtheta_ijl/dt = -gamma_i (s_i b_j phi_l + sigma theta_ijl) with b = nudot_r (A_t), xdot_r (B_tx), v_r
     (B_tv), 1 (G_x, G_v); d delta_i/dt = rho_i gamma |s_i| outside the dead zone, minus leakage delta_i.
     ``gains`` (5 x 7): row k holds gamma_k rho_i for estimator k's rows (G_v: entry 0). ``phis`` as law_step's.
-    ``ramp`` in [0, 1] scales every rate (0: all zero).
+    ``ramp`` in [0, 1] scales every rate (0: all zero; the product with 1 is exact, as the reference's skip).
     """
     n = out.shape[0]
     if ramp <= 0.0:
@@ -575,7 +575,6 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
     R = phis.shape[1]
     phi_a = phis[0]
     phi_b = phis[1]
-    scaled = ramp < 1.0
     o_btx = 49 * R
     o_btv = o_btx + 42 * R
     o_gx = o_btv + 7 * R
@@ -591,7 +590,7 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
                 r = gs * (nudot_r[j] * phi_a[l])
                 if sigma:
                     r -= (sigma * g) * x[base + l]
-                out[base + l] = r * ramp if scaled else r
+                out[base + l] = r * ramp
         # B_tx (7x6) and B_tv (7x1): regressor nu_r, strengths b
         for j in range(7):
             g = gains[1, i] if j < 6 else gains[2, i]
@@ -601,7 +600,7 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
                 if sigma:
                     r -= sigma * x[base + l]
                 r *= g
-                out[base + l] = r * ramp if scaled else r
+                out[base + l] = r * ramp
         # G_x (6x1), G_v (1x1): regressor 1, strengths a
         g = gains[3, i] if i < 6 else gains[4, 0]
         gs = -(g * s[i])
@@ -610,13 +609,13 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
             r = gs * phi_a[l]
             if sigma:
                 r -= (sigma * g) * x[base + l]
-            out[base + l] = r * ramp if scaled else r
+            out[base + l] = r * ramp
         # robust gain (P19) with the dead zone
         a = abs(s[i])
         r = robust_rates[i] * a if a > dead_zone else 0.0
         if leakage:
             r -= leakage * x[o_delta + i]
-        out[o_delta + i] = r * ramp if scaled else r
+        out[o_delta + i] = r * ramp
 
 
 # ---------------------------------------------------------------------------------------------------------
