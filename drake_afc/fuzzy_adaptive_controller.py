@@ -15,6 +15,14 @@ difference of the nominal model along qdot (:class:`NullSpaceRates`), step h wit
 mass-matrix + cofactor evaluation of the nominal plant, ~15-20 us); "central", [f(q + h qdot) - f(q - h qdot)] / 2h,
 costs two. Truncation error O(h |qdot|) relative (forward, ~1e-6) or O((h |qdot|)^2) (central), rounding ~1e-10:
 both far below the model error the controller tolerates.
+
+``FuzzyAdaptiveController`` evaluates its law by default with the fused numba kernels of
+:mod:`drake_afc.compiled_law` (``backend="compiled"``, ~40 us per output + derivative evaluation with R = 9 instead
+of ~220 us): the kernels write the law into a per-context workspace (the "law" cache value) and the update-law
+rates straight into Drake's derivative buffer. ``backend="numpy"`` runs the reference functions of
+drake_afc.adaptive_law; a premise other than the two built-in ones runs it too. The two agree to rounding
+(tests/test_compiled_law.py). The kernels compile on the first controller of a process (~5-10 s in a fresh
+environment, then loaded from numba's cache in __pycache__ in ~0.3 s).
 """
 
 from __future__ import annotations
@@ -492,7 +500,7 @@ class _LawWorkspace:
     intermediates (drake_afc.compiled_law.OUT_* layout), the firing strengths, the null-space values at the
     displaced configurations, and whether the projector's inverse was damped."""
 
-    def __init__(self, num_rules: int, out_size: int, state_size: int):
+    def __init__(self, num_rules: int, out_size: int):
         from drake_afc.compiled_law import OUT_NU_R, OUT_NUDOT_R, OUT_S, OUT_U
 
         self.out = np.zeros(out_size)
@@ -502,12 +510,11 @@ class _LawWorkspace:
         self.phis = np.zeros((2, num_rules))
         self.Z_hi, self.Z_bar_hi, self.J_bar_hi = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.Z_lo, self.Z_bar_lo, self.J_bar_lo = np.zeros(7), np.zeros(7), np.zeros((7, 6))
-        self.rates = np.zeros(state_size)  # the sampled law's Euler step
-        self.status = 0
+        self.status = 0  # compiled_law.STATUS_*
         self.is_damped = False
 
     def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers, same sizes
-        return _LawWorkspace(self.phis.shape[1], self.out.size, self.rates.size)
+        return _LawWorkspace(self.phis.shape[1], self.out.size)
 
 
 class _CompiledLaw:
@@ -557,7 +564,7 @@ class _CompiledLaw:
         self._no_wrench = np.zeros(6)
 
     def new_workspace(self) -> _LawWorkspace:
-        return _LawWorkspace(self._layout.num_rules, self._k.OUT_SIZE, self._layout.size)
+        return _LawWorkspace(self._layout.num_rules, self._k.OUT_SIZE)
 
     def _null_space_at(self, q, with_jbar, Z, Z_bar, J_bar):
         """Z, Zbar (, Jbar) of the nominal model at q into the buffers (NullSpaceRates.evaluate)."""
