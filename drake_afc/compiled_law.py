@@ -365,7 +365,7 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
     vdot1 = a + b
     if mode == 2 or beta == 0.0:
         return v1, vdot1
-    # N2: qdot_j -> -lambda_2 (q_j - q_j,ref) at s = 0, |Z_j| clamped from below
+    # N2: qdot_j -> -lambda_2 (q_j - q_j,ref) at s = 0, damped division by Z_j below min |Z_j|
     j = _JOINT2
     num = 0.0
     num_dot_a = 0.0
@@ -379,11 +379,12 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
     num_dot = (num_dot_a + num_dot_b) + gain2 * qdot[j]
     Z_j, Z_j_dot = Z[j], Z_dot[j]
     min_abs_z = params[_P_MINZ]
-    if abs(Z_j) < min_abs_z:
-        Z_j = min_abs_z if Z_j >= 0.0 else -min_abs_z
-        Z_j_dot = 0.0
-    v2 = -num / Z_j
-    vdot2 = -num_dot / Z_j + num * Z_j_dot / (Z_j * Z_j)
+    if abs(Z_j) >= min_abs_z:
+        inverse, inverse_rate = 1.0 / Z_j, -1.0 / (Z_j * Z_j)
+    else:  # damped division below min |Z_j| (adaptive_law.null_reference_n2)
+        inverse, inverse_rate = Z_j / (min_abs_z * min_abs_z), 1.0 / (min_abs_z * min_abs_z)
+    v2 = -num * inverse
+    vdot2 = -num_dot * inverse - num * inverse_rate * Z_j_dot
     if beta >= 1.0:
         return v2, vdot2
     return ((1.0 - beta) * v1 + beta * v2,
@@ -445,7 +446,7 @@ def _firing_strengths(u, centres, inv_widths, phi, scratch):
 @njit(cache=True, error_model="numpy")
 def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desired, wrench, use_wrench, x,
              Z, Z_bar, J_bar, lambda_v, Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, rate_scale, null_mode,
-             beta, beta_dot,
+             beta, beta_dot, manipulability, speed_limits, band_full, band_off, governed,
              params, robust_shape, premise_kind, centres_a, inv_widths_a, centres_b, inv_widths_b, phis, out):
     """One evaluation of the adaptive law into ``out`` (layout OUT_*) and ``phis`` (2 x R: the rule bases' firing
     strengths; row 0 drives A_t, G_x, G_v; row 1 B_tx, B_tv). Returns a STATUS_* code.
@@ -455,7 +456,9 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
     ``use_wrench`` and finite), the adaptive state x. The null-space rates along qdot are finite differences
     (Z_hi - Z_lo) * rate_scale, etc.: forward, hi at q + h qdot, lo at q, rate_scale = 1/h; central, hi/lo at
     q +- h qdot, rate_scale = 1/2h (NullSpaceRates.rates); only the joint-2 rows of the Jbar's are read.
-    ``null_mode`` (NULL_MODES), ``beta``/``beta_dot`` the N2 activation; ``params`` (pack_parameters);
+    ``null_mode`` (NULL_MODES), ``beta``/``beta_dot`` the N2 activation; with ``governed``, the reference speed
+    governor (ControlLaw.references) at the ``manipulability``: ``speed_limits`` (rad/s, the fraction applied),
+    fully below ``band_full``, blended out up to ``band_off``; ``params`` (pack_parameters);
     ``robust_shape`` (ROBUST_SHAPES); ``premise_kind`` PREMISE_TIME (rule base a on u = t) or PREMISE_TUBE
     (a on q, b on [q; qdot]).
     """
@@ -473,6 +476,25 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
                                   beta, beta_dot, params, out)
     out[OUT_NU_R + 6] = v_r
     out[OUT_NUDOT_R + 6] = vdot_r
+    if governed and manipulability < band_off:  # the reference speed governor (ControlLaw.references)
+        ratio = 0.0
+        for i in range(7):
+            qdot_r = Z[i] * v_r
+            for c in range(6):
+                qdot_r += J_bar[i, c] * out[OUT_NU_R + c]
+            ratio = max(ratio, abs(qdot_r) / speed_limits[i])
+        if ratio > 1.0:
+            weight = 1.0
+            if manipulability > band_full:
+                u_band = (band_off - manipulability) / (band_off - band_full)
+                weight = u_band * u_band * (3.0 - 2.0 * u_band)
+            scale = 1.0 - weight * (1.0 - 1.0 / ratio)
+            for i in range(7):
+                out[OUT_NU_R + i] *= scale
+                out[OUT_NUDOT_R + i] *= scale
+            for i in range(6):
+                out[OUT_S + i] = task_velocity[i] - out[OUT_NU_R + i]
+            v_r = out[OUT_NU_R + 6]
     out[OUT_S + 6] = null_velocity - v_r
 
     # firing strengths of the premise
@@ -642,7 +664,8 @@ def compile_kernels() -> float:
     try:
         null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar)
         law_step(0.0, zeros7, zeros7, np.zeros(3), rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
-                 Z, Z_bar, J_bar, 1.0, Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, params, 0, PREMISE_TUBE,
+                 Z, Z_bar, J_bar, 1.0, Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7), 0.0, 0.0,
+                 False, params, 0, PREMISE_TUBE,
                  centres, inv_widths, np.zeros((R, 14)), np.ones((R, 14)), phis, out)
         weight_rates(x, phis, np.zeros(7), zeros7, zeros7, np.ones((5, 7)), 0.0, zeros7, 0.0, 0.0, 1.0,
                      np.zeros(x.size))

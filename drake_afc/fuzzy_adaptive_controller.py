@@ -433,7 +433,8 @@ class ControlLaw:
             self.q_min, self.q_max = null_rates.position_limits()
         self._n1_static = self.null_reference == "N1" and not np.any(self.posture_gain)
         self.reference_speed_fraction = float(getattr(config, "reference_speed_fraction", 0.0))
-        self.speed_limits = None
+        self.speed_limits = None  # the governor's limits (rad/s, the fraction applied); None: off
+        self.speed_band = (0.0, 0.0)  # manipulability: governed fully below [0], not at all above [1]
         if self.reference_speed_fraction > 0.0:
             if null_rates is None:
                 raise ValueError("the reference speed governor needs a NullSpaceRates (for the velocity limits)")
@@ -589,6 +590,7 @@ class _CompiledLaw:
         self._dead_zone, self._leakage = update.dead_zone, update.robust_leakage
         self._compensate = law.compensate_contact_wrench
         self._no_wrench = np.zeros(6)
+        self._speed_limits = law.speed_limits if law.speed_limits is not None else np.ones(7)
 
     def new_workspace(self) -> _LawWorkspace:
         return _LawWorkspace(self._layout.num_rules, self._k.OUT_SIZE)
@@ -632,7 +634,8 @@ class _CompiledLaw:
         ws.status = self._k.law_step(
             t, q, qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
             wrench if use_wrench else self._no_wrench, use_wrench, x, Z, Z_bar, J_bar, d.Lambda_v,
-            Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, mode, beta, beta_dot, self._params,
+            Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, mode, beta, beta_dot, d.manipulability,
+            self._speed_limits, law.speed_band[0], law.speed_band[1], law.speed_limits is not None, self._params,
             self._robust_shape, self._premise_kind, self._centres_a, self._inv_widths_a, self._centres_b,
             self._inv_widths_b, ws.phis, ws.out)
         ws.is_damped = d.damping > 0.0

@@ -122,6 +122,11 @@ CASES = {
     "N2_from_t0_central": (dict(null_joint2_activation=[0.0, 0.0]), "trajectory_tube", "central", 0.3),
     "N2_clamped_Z2": (dict(null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
     "N1_time_premise": (dict(null_reference="N1"), "time", "forward", 0.8),
+    # the reference speed governor: fully on (every random state has w < 1), and blended (0 < w < 0.05)
+    "speed_governor_on": (dict(reference_speed_fraction=0.05, reference_speed_band=[1.0, 2.0]), "trajectory_tube",
+                          "forward", 1.5),
+    "speed_governor_blend": (dict(reference_speed_fraction=0.05, reference_speed_band=[0.0, 0.05]), "time",
+                             "forward", 0.8),
     "N1_central": (dict(null_reference="N1"), "trajectory_tube", "central", 0.8),
     "N1_static_posture": (dict(null_reference="N1", null_posture_gain=[0.0] * 7), "trajectory_tube", "forward", 0.8),
     "N0": (dict(null_reference="N0"), "time", "forward", 0.8),
@@ -155,6 +160,10 @@ def test_compiled_law_equals_the_numpy_reference(projector, case):
         _assert_same(reference, compiled)
         if config.adapt and t > config.adaptation_ramp[0]:
             assert np.any(compiled[2] != 0.0)
+        if case == "speed_governor_on":  # it acted: the joint reference sits on 0.05 of the limits
+            nu_r = compiled[3].nu_r
+            ratio = np.abs(d.J_bar @ nu_r[:6] + d.Z * nu_r[6]) / projector.nominal_plant.GetVelocityUpperLimits()
+            np.testing.assert_allclose(np.max(ratio), 0.05, rtol=1e-9)
 
 
 def test_unit_null_scaling_and_a_more_rules(unit_projector):
