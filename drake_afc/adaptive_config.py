@@ -117,7 +117,7 @@ class AdaptiveFuzzy:
     null_reference: str = WORKING_NULL_REFERENCE
     null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)  # lambda_q per joint (1/s, >= 0), N1
     null_joint2_gain: float = 5.0  # lambda_2 (1/s, >= 0), N2
-    null_joint2_min_abs_z: float = 0.1  # > 0: N2 divides by Z_2; |Z_2| is clamped from below at this value
+    null_joint2_min_abs_z: float = 0.1  # > 0: N2 divides by Z_2; below this |Z_2| the division is damped (Z_2 / z_min^2)
     # k_jl (kg m^2 rad^2/s, > 0) of "joint_limits": v_r = -k_jl Zbar M^-1 grad H(q), H = 1/(2n) sum((q_i -
     # qbar_i)/(qmax_i - qmin_i))^2, qbar the mid-range, limits from the nominal plant
     # (adaptive_law.null_reference_joint_limits). 150: joint 7 started 8 deg from its limit stays >= 5.7 deg from

@@ -432,7 +432,7 @@ class ControlLaw:
         if self.null_reference == "joint_limits":
             self.q_min, self.q_max = null_rates.position_limits()
         self._n1_static = self.null_reference == "N1" and not np.any(self.posture_gain)
-        self.reference_speed_fraction = float(getattr(config, "reference_speed_fraction", 0.0))
+        self.reference_speed_fraction = float(config.reference_speed_fraction)
         self.speed_limits = None  # the governor's limits (rad/s, the fraction applied); None: off
         self.speed_band = (0.0, 0.0)  # manipulability: governed fully below [0], not at all above [1]
         if self.reference_speed_fraction > 0.0:

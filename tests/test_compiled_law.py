@@ -120,7 +120,7 @@ CASES = {
     "N2_full_after_window": (dict(), "trajectory_tube", "forward", 1.5),
     "N2_before_window_is_N1": (dict(), "trajectory_tube", "forward", 0.1),
     "N2_from_t0_central": (dict(null_joint2_activation=[0.0, 0.0]), "trajectory_tube", "central", 0.3),
-    "N2_clamped_Z2": (dict(null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
+    "N2_damped_Z2_division": (dict(null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
     "N1_time_premise": (dict(null_reference="N1"), "time", "forward", 0.8),
     # the reference speed governor: fully on (every random state has w < 1), and blended (0 < w < 0.05)
     "speed_governor_on": (dict(reference_speed_fraction=0.05, reference_speed_band=[1.0, 2.0]), "trajectory_tube",
