@@ -6,7 +6,7 @@
 # tick, far past the ~2 an explicit sampled loop tolerates. This file lowers the rotational damping to
 # 0.3 N m s/rad and the rotational adaptation rows to 1 (measured: stable, 0.95x the velocity limit; the
 # 6 s run takes ~7 s of wall time). It meets F1's position part, F2, F3, F4 and F6 but NOT F1's orientation part
-# (0.026 rad at 1 s, F1 wants 0.01) nor F5 (joint-2 speed 0.27 rad/s after 1 s, F5 wants 0.02): with so
+# (0.027 rad at 1 s, F1 wants 0.01) nor F5 (joint-2 speed 0.27 rad/s after 1 s, F5 wants 0.02): with so
 # little rotational damping the orientation settles slowly (README, Speed).
 #   drake-afc run diagrams/paper_fig3_sampled_1khz.yaml --out results/paper_fig3_sampled_1khz
 name: paper_fig3_sampled_1khz
