@@ -299,7 +299,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
 
     handles.controller, torque_port, task_force_port = _add_controller(
         builder, scenario, handles, desired_port, wrench_port)
-    if scenario.singularity_guard.enabled and task_force_port is not None:
+    if scenario.singularity_guard.enabled and not isinstance(scenario.controller, JointInverseDynamics):
+        # task-space controllers only: the joint-space one needs no inverse of J
         handles.singularity_guard = add_singularity_guard(builder, scenario.singularity_guard, projector,
                                                           desired_port, torque_port)
         torque_port = handles.singularity_guard.GetOutputPort("generalized_force")

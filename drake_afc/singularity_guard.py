@@ -2,8 +2,8 @@
 
 Theorem 1 (and Khatib's operational-space law) needs J of full rank: near a singularity the task inertia
 Lambda_x and the inverse Jbar grow like 1/sigma, and the projector's damped inverse only bounds them. From the
-stretched-up arm q = 0 (J of rank 3) the plan's descent lies in a lost direction, and both task-space laws
-spun joints past their velocity limits (5.8x, and 18x with the adaptive law) once the damping faded out.
+stretched-up arm q = 0 (J of rank 3) with the paper's initial error, the task-space laws spun joints past their
+velocity limits (reference 5.8x, Oracle 10x) and the adaptive one diverged, once the damping faded out.
 
 In the singular region the guard replaces the controller's torque by a Jacobian-transpose impedance with
 joint damping and gravity compensation of the nominal model (no inverse of J, so it is defined at any q):
@@ -17,7 +17,9 @@ and blends the two with a C1 weight of the manipulability w = sqrt(det J J^T):
 With the target at rest, V = 1/2 qdot^T M qdot + 1/2 e^T K_p e does not increase under tau_guard (the joint damping
 and K_d dissipate), so the motion in the region is damped; it moves the arm along the task directions J still
 has, and the joint damping brakes the rest. The task along the lost directions is not tracked until w rises
-past w_leave; the adaptive controller holds its weights meanwhile (drake_afc.fuzzy_adaptive_controller).
+past w_leave. The adaptive controller holds its weights while the projector's inverse is damped (w below its
+singular_threshold, 1e-3 = the default w_enter), and its reference speed governor bounds the catch-up after
+(drake_afc.fuzzy_adaptive_controller).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads SingularityGuardConfig's field types at run time.
