@@ -9,6 +9,7 @@ Kernels (all write into caller-owned buffers; none allocates more than small scr
 
 * :func:`null_space_values` — Z, Zbar (and Jbar) of the nominal model from Drake's J (rows [w; v]) and M at
   one configuration (drake_afc.decomposition's cofactor vector, mass/unit scaling, damped task inertia);
+* :func:`decomposition_values` — the projector's decomposition (drake_afc.decomposition.decompose) at one state;
 * :func:`law_step` — task reference and quaternion error (§6.1), the null reference (N0, N1, N2 with its
   activation blend, joint limits) from finite-difference rates, s, the firing strengths of the premise (P15),
   the fuzzy estimates, feed-forward, damping, -F_ext and the robust term: [F_x; F_n] of (P16)-(P18);
@@ -36,7 +37,9 @@ __all__ = [
     "OUT_SIZE", "OUT_U", "OUT_S", "OUT_NU_R", "OUT_NUDOT_R", "OUT_E", "OUT_E_DOT", "OUT_R_E", "OUT_ETA",
     "PARAM_SIZE", "NULL_MODES", "ROBUST_SHAPES", "PREMISE_TIME", "PREMISE_TUBE",
     "STATUS_OK", "STATUS_PREMISE_NOT_FINITE", "STATUS_FORCE_NOT_FINITE",
-    "pack_parameters", "null_space_values", "law_step", "weight_rates", "compile_kernels",
+    "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
+    "pack_parameters", "null_space_values", "decomposition_values", "law_step", "weight_rates", "compile_kernels",
+    "ensure_compiled",
 ]
 
 # ---------------------------------------------------------------------------------------------------------
@@ -244,6 +247,89 @@ def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping,
                     v += M_inv_JT[i, k] * Lambda_x[k, c]
                 J_bar[i, c] = v
     return w
+
+
+DECOMPOSITION_OK, DECOMPOSITION_SINGULAR, DECOMPOSITION_NOT_SPD = 0, 1, 2
+
+
+@njit(cache=True, error_model="numpy")
+def decomposition_values(J_drake, M, unit_scaling, singular_threshold, max_damping, J, M_inv, Lambda_x, J_bar, z,
+                         Z, Z_bar):
+    """drake_afc.decomposition.decompose's matrices into the given buffers, with its formulas: J (6x7, task rows
+    [v; w]) from Drake's ``J_drake`` (rows [w; v]), M^-1, Lambda_x = (J M^-1 J^T + lambda^2 I)^-1 (damped below
+    ``singular_threshold``), Jbar = M^-1 J^T Lambda_x, the cofactor vector z, Z (mass-normalised, or |Z| = 1 with
+    ``unit_scaling``) and Zbar = Z M / Lambda_v.
+
+    Returns (manipulability |z|, lambda^2, Lambda_v, status): DECOMPOSITION_SINGULAR when |z| < 1e-12 (the caller
+    takes decompose's SVD null vector) and DECOMPOSITION_NOT_SPD when M or the task inertia is not positive
+    definite (decompose raises then); the buffers are not all set in those cases.
+    """
+    for r in range(6):
+        for j in range(7):
+            J[r, j] = J_drake[_TASK_ROWS_FROM_DRAKE[r], j]
+    M_c = np.empty((7, 7))  # Drake's M is column-major: one C-order copy, one specialisation of _spd_inverse
+    for i in range(7):
+        for j in range(7):
+            M_c[i, j] = M[i, j]
+    if not _spd_inverse(M_c, M_inv):
+        return 0.0, 0.0, 0.0, DECOMPOSITION_NOT_SPD
+    M_inv_JT = np.empty((7, 6))
+    for i in range(7):
+        for c in range(6):
+            v = 0.0
+            for k in range(7):
+                v += M_inv[i, k] * J[c, k]
+            M_inv_JT[i, c] = v
+    _cofactor_null_vector(J, z, np.empty((6, 6)))
+    w2 = 0.0
+    for i in range(7):
+        w2 += z[i] * z[i]
+    w = math.sqrt(w2)
+    damping = 0.0
+    if w < singular_threshold and singular_threshold > 0.0:
+        ratio = w / singular_threshold
+        damping = max_damping * (1.0 - ratio * ratio)
+    A = np.empty((6, 6))
+    for r in range(6):
+        for c in range(6):
+            v = 0.0
+            for k in range(7):
+                v += J[r, k] * M_inv_JT[k, c]
+            A[r, c] = v
+        if damping > 0.0:
+            A[r, r] += damping
+    if not _spd_inverse(A, Lambda_x):
+        return w, damping, 0.0, DECOMPOSITION_NOT_SPD
+    for i in range(7):
+        for c in range(6):
+            v = 0.0
+            for k in range(6):
+                v += M_inv_JT[i, k] * Lambda_x[k, c]
+            J_bar[i, c] = v
+    if w < 1e-12:
+        return w, damping, 0.0, DECOMPOSITION_SINGULAR
+    if unit_scaling:
+        scale = w
+    else:  # kappa^2 = z M z^T
+        kappa2 = 0.0
+        for j in range(7):
+            v = 0.0
+            for i in range(7):
+                v += z[i] * M_c[i, j]
+            kappa2 += v * z[j]
+        scale = math.sqrt(kappa2)
+    for i in range(7):
+        Z[i] = z[i] / scale
+    lambda_v = 0.0  # Zbar = Z M / Lambda_v, Lambda_v = Z M Z^T (decomposition.null_dual)
+    for j in range(7):
+        v = 0.0
+        for i in range(7):
+            v += Z[i] * M_c[i, j]
+        Z_bar[j] = v
+        lambda_v += v * Z[j]
+    for j in range(7):
+        Z_bar[j] /= lambda_v
+    return w, damping, lambda_v, DECOMPOSITION_OK
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -663,6 +749,8 @@ def compile_kernels() -> float:
     zeros7 = np.zeros(7)
     try:
         null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar)
+        decomposition_values(J, M, False, 1e-3, 1e-4, np.zeros((6, 7)), np.zeros((7, 7)), np.zeros((6, 6)),
+                             np.zeros((7, 6)), np.zeros(7), np.zeros(7), np.zeros(7))
         law_step(0.0, zeros7, zeros7, np.zeros(3), rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
                  Z, Z_bar, J_bar, 1.0, Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7), 0.0, 0.0,
                  False, params, 0, PREMISE_TUBE,
@@ -674,3 +762,15 @@ def compile_kernels() -> float:
             f"drake_afc.compiled_law: compiling the controller kernels failed ({type(error).__name__}: {error}); "
             "construct the controller with backend='numpy' to run the numpy reference instead") from error
     return time.perf_counter() - start
+
+
+_compile_seconds = None  # wall time of this process's compile_kernels(), once it ran
+
+
+def ensure_compiled() -> float:
+    """compile_kernels() once per process (the controller and the projector share the kernels); returns the time
+    that first call took (s)."""
+    global _compile_seconds
+    if _compile_seconds is None:
+        _compile_seconds = compile_kernels()
+    return _compile_seconds

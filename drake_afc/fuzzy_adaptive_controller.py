@@ -495,17 +495,12 @@ class ControlLaw:
 # The compiled hot path (drake_afc.compiled_law)
 # ---------------------------------------------------------------------------------------------------------
 BACKENDS = ("compiled", "numpy")
-_compile_seconds: float | None = None  # wall time of the first compile_kernels() in this process
-
-
 def _compiled_kernels():
     """drake_afc.compiled_law, its kernels compiled (or loaded from numba's on-disk cache) once per process."""
-    global _compile_seconds
     from drake_afc import compiled_law
 
-    if _compile_seconds is None:
-        _compile_seconds = compiled_law.compile_kernels()
-        _log.debug("compiled controller kernels in %.2f s", _compile_seconds)
+    seconds = compiled_law.ensure_compiled()
+    _log.debug("controller kernels ready (first compile/load %.2f s)", seconds)
     return compiled_law
 
 

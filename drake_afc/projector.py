@@ -47,12 +47,28 @@ class TaskNullSpaceProjector(LeafSystem):
       near a singularity is braked (drake_afc.decomposition.singularity_damping_torque).
 
     One cache entry computes the plant-context update and the decomposition once per state; every output
-    reads it.
+    reads it. ``backend="compiled"`` (default) computes the decomposition's matrices with one numba kernel
+    (drake_afc.compiled_law.decomposition_values: ~35 instead of ~60 us per state), ``"numpy"`` with
+    drake_afc.decomposition.decompose, the reference; both use the same formulas (tests/test_compiled_law.py).
     """
 
     def __init__(self, nominal_plant, frame_name: str = "tool_tip", null_scaling: str = "mass",
-                 singular_threshold: float = 1e-3, max_damping: float = 1e-4, residual_damping: float = 20.0):
+                 singular_threshold: float = 1e-3, max_damping: float = 1e-4, residual_damping: float = 20.0,
+                 backend: str = "compiled"):
         super().__init__()
+        if backend not in ("compiled", "numpy"):
+            raise ValueError(f"backend must be 'compiled' or 'numpy', got {backend!r}")
+        if null_scaling not in ("mass", "unit"):
+            raise ValueError(f"null_scaling must be 'mass' or 'unit', got {null_scaling!r}")
+        # "compiled": decompose's matrices from one numba kernel (drake_afc.compiled_law.decomposition_values,
+        # ~50 us less per evaluation); "numpy": drake_afc.decomposition.decompose, the reference.
+        self._kernels = None
+        if backend == "compiled":
+            from drake_afc import compiled_law
+
+            compiled_law.ensure_compiled()
+            self._kernels = compiled_law
+        self._backend = backend
         if nominal_plant.num_positions() != 7 or nominal_plant.num_velocities() != 7:
             raise ValueError("the projector expects a 7-DOF nominal plant")
         self._plant = nominal_plant
@@ -93,6 +109,11 @@ class TaskNullSpaceProjector(LeafSystem):
                                      prerequisites_of_calc=cache_ticket)
         self.DeclareVectorOutputPort("generalized_force", BasicVector(7), self._calc_generalized_force,
                                      prerequisites_of_calc=cache_ticket | {self._task_force_port.ticket()})
+
+    @property
+    def backend(self) -> str:
+        """"compiled" or "numpy": how the decomposition's matrices are computed (the same formulas)."""
+        return self._backend
 
     @property
     def nominal_plant(self):
@@ -146,16 +167,39 @@ class TaskNullSpaceProjector(LeafSystem):
         plant, ctx = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(ctx, x)
         X_WE = plant.CalcRelativeTransform(ctx, self._world, self._frame)
-        J = permute_drake_jacobian(plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), self._world, self._world))
+        J_drake = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3),
+                                                    self._world, self._world)
         A = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3),
                                               self._world, self._world)
         Jdot_qdot = np.concatenate([A.translational(), A.rotational()])
         M = plant.CalcMassMatrix(ctx)
         bias = plant.CalcBiasTerm(ctx)
         gravity = -plant.CalcGravityGeneralizedForces(ctx)  # Drake returns -g(q)
-        return decompose(np.array(q, dtype=float), np.array(qdot, dtype=float), X_WE.translation(),
-                         X_WE.rotation().matrix(), J, Jdot_qdot, M, bias, gravity, **self._options)
+        q, qdot = np.array(q, dtype=float), np.array(qdot, dtype=float)
+        if self._kernels is not None:
+            d = self._compiled_decomposition(q, qdot, X_WE, J_drake, Jdot_qdot, M, bias, gravity)
+            if d is not None:
+                return d
+        return decompose(q, qdot, X_WE.translation(), X_WE.rotation().matrix(), permute_drake_jacobian(J_drake),
+                         Jdot_qdot, M, bias, gravity, **self._options)
+
+    def _compiled_decomposition(self, q, qdot, X_WE, J_drake, Jdot_qdot, M, bias, gravity) -> Decomposition | None:
+        """decompose() through the kernel; None at |z| < 1e-12 or a matrix that is not positive definite (then
+        decompose gives the SVD null vector, or raises)."""
+        k = self._kernels
+        J, M_inv, Lambda_x, J_bar = np.empty((6, 7)), np.empty((7, 7)), np.empty((6, 6)), np.empty((7, 6))
+        z, Z, Z_bar = np.empty(7), np.empty(7), np.empty(7)
+        options = self._options
+        w, damping, lambda_v, status = k.decomposition_values(
+            J_drake, M, options["null_scaling"] == "unit", options["singular_threshold"], options["max_damping"],
+            J, M_inv, Lambda_x, J_bar, z, Z, Z_bar)
+        if status != k.DECOMPOSITION_OK:
+            return None
+        return Decomposition(
+            q=q, qdot=qdot, position=X_WE.translation(), rotation=X_WE.rotation().matrix(), J=J, Jdot_qdot=Jdot_qdot,
+            M=M, M_inv=M_inv, bias=bias, gravity=gravity, Lambda_x=Lambda_x, J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar,
+            Lambda_v=lambda_v, task_velocity=J @ qdot, null_velocity=float(Z_bar @ qdot), manipulability=w,
+            damping=damping)
 
     def _calc_decomposition(self, context, value):
         x = self._state_port.Eval(context)

@@ -314,3 +314,40 @@ def test_a_compile_failure_is_an_error_naming_the_way_out(monkeypatch):
     monkeypatch.setattr(compiled_law, "law_step", broken)
     with pytest.raises(RuntimeError, match="compiling the controller kernels failed.*backend='numpy'"):
         compiled_law.compile_kernels()
+
+
+@pytest.mark.parametrize("null_scaling", ["mass", "unit"])
+def test_compiled_projector_equals_the_numpy_decomposition(null_scaling):
+    """The projector's kernel (compiled_law.decomposition_values) against decompose(): every field, on random states,
+    near the q = 0 singularity (damped inverse) and at it (|z| = 0: the kernel hands over to decompose)."""
+    from drake_afc.projector import TaskNullSpaceProjector
+
+    plant = build_nominal_plant()
+    compiled = TaskNullSpaceProjector(plant, TOOL_FRAME, null_scaling)
+    reference = TaskNullSpaceProjector(plant, TOOL_FRAME, null_scaling, backend="numpy")
+    assert compiled.backend == "compiled" and reference.backend == "numpy"
+    rng = np.random.default_rng(11)
+    states = [(Q0 + 0.3 * rng.normal(size=7), 0.5 * rng.normal(size=7)) for _ in range(20)]
+    near = np.array([0.0, 0.05, 0.0, -0.1, 0.0, 0.05, 0.0])
+    states += [(near, np.ones(7)), (np.zeros(7), np.ones(7))]
+    fields = ("J", "M_inv", "Lambda_x", "J_bar", "z", "Z", "Z_bar", "task_velocity", "position", "rotation", "M",
+              "bias", "gravity", "Jdot_qdot")
+    for q, qdot in states:
+        a, b = compiled.compute(q, qdot), reference.compute(q, qdot)
+        # near the singularity Lambda_x has a condition number ~1e6: rounding grows with it
+        rtol = 1e-9 if b.manipulability > 1e-3 else 1e-6
+        for name in fields:
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=rtol,
+                                       atol=rtol * np.max(np.abs(getattr(b, name))), err_msg=name)
+        for name in ("Lambda_v", "null_velocity", "manipulability", "damping"):
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=rtol, atol=1e-15, err_msg=name)
+    assert reference.compute(near, np.ones(7)).is_damped
+
+
+def test_projector_rejects_an_unknown_null_scaling_or_backend():
+    from drake_afc.projector import TaskNullSpaceProjector
+
+    with pytest.raises(ValueError, match="null_scaling"):
+        TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, "scaled")
+    with pytest.raises(ValueError, match="backend"):
+        TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, backend="cuda")

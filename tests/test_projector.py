@@ -16,7 +16,6 @@ from pydrake.systems.analysis import ApplySimulatorConfig, ResetIntegratorFromFl
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import Adder
 
-import drake_afc.projector as projector_module
 from drake_afc.decomposition import Decomposition, decompose, permute_drake_jacobian
 from drake_afc.diagram import build_diagram
 from drake_afc.plant_builder import TOOL_FRAME, add_arm_with_tool, build_nominal_plant
@@ -115,11 +114,13 @@ def test_generalized_force_is_the_torque_map(projector):
 def test_one_decomposition_per_state(projector, monkeypatch):
     calls = []
 
-    def counting_decompose(*args, **kwargs):
-        calls.append(args[0].copy())
-        return decompose(*args, **kwargs)
+    compute = projector.compute
 
-    monkeypatch.setattr(projector_module, "decompose", counting_decompose)
+    def counting_compute(q, qdot):  # the whole decomposition, whichever backend computes its matrices
+        calls.append(np.array(q, dtype=float))
+        return compute(q, qdot)
+
+    monkeypatch.setattr(projector, "compute", counting_compute)
     context = _context(projector, Q0, QDOT)
     for name in OUTPUTS:
         _eval(projector, context, name)
