@@ -162,6 +162,59 @@ def _spd_inverse(A, out):
 
 
 @njit(cache=True, error_model="numpy")
+def _task_jacobian_and_null_vector(J_drake, J, z):
+    """J (task rows [v; w]) from Drake's rows [w; v] and the cofactor vector z of J into the buffers; returns |z|."""
+    for r in range(6):
+        for j in range(7):
+            J[r, j] = J_drake[_TASK_ROWS_FROM_DRAKE[r], j]
+    _cofactor_null_vector(J, z, np.empty((6, 6)))
+    w2 = 0.0
+    for i in range(7):
+        w2 += z[i] * z[i]
+    w = math.sqrt(w2)
+    return w
+
+
+@njit(cache=True, error_model="numpy")
+def _damped_task_inverse(J, M_c, w, singular_threshold, max_damping, M_inv, Lambda_x, J_bar):
+    """M^-1, Lambda_x = (J M^-1 J^T + lambda^2 I)^-1 and Jbar = M^-1 J^T Lambda_x into the buffers (J 6x7 task rows,
+    M_c the C-order inertia, w the manipulability for the damping schedule of
+    drake_afc.decomposition.damping_for_manipulability). Returns lambda^2, or -1 if M or the task inertia is not
+    positive definite."""
+    if not _spd_inverse(M_c, M_inv):
+        return -1.0
+    M_inv_JT = np.empty((7, 6))
+    for i in range(7):
+        for c in range(6):
+            v = 0.0
+            for k in range(7):
+                v += M_inv[i, k] * J[c, k]
+            M_inv_JT[i, c] = v
+    damping = 0.0
+    if w < singular_threshold and singular_threshold > 0.0:
+        ratio = w / singular_threshold
+        damping = max_damping * (1.0 - ratio * ratio)
+    A = np.empty((6, 6))
+    for r in range(6):
+        for c in range(6):
+            v = 0.0
+            for k in range(7):
+                v += J[r, k] * M_inv_JT[k, c]
+            A[r, c] = v
+        if damping > 0.0:
+            A[r, r] += damping
+    if not _spd_inverse(A, Lambda_x):
+        return -1.0
+    for i in range(7):
+        for c in range(6):
+            v = 0.0
+            for k in range(6):
+                v += M_inv_JT[i, k] * Lambda_x[k, c]
+            J_bar[i, c] = v
+    return damping
+
+
+@njit(cache=True, error_model="numpy")
 def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping, with_jbar, Z, Z_bar, J_bar):
     """Z, Zbar (7) and, with ``with_jbar``, Jbar = M^-1 J^T Lambda_x (7x6) of the nominal model at one
     configuration, into the given buffers (drake_afc.fuzzy_adaptive_controller.NullSpaceRates.evaluate).
@@ -174,15 +227,8 @@ def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping,
     null vector instead) and -1 when M or the task inertia is not positive definite.
     """
     J = np.empty((6, 7))
-    for r in range(6):
-        for j in range(7):
-            J[r, j] = J_drake[_TASK_ROWS_FROM_DRAKE[r], j]
     z = np.empty(7)
-    _cofactor_null_vector(J, z, np.empty((6, 6)))
-    w2 = 0.0
-    for i in range(7):
-        w2 += z[i] * z[i]
-    w = math.sqrt(w2)
+    w = _task_jacobian_and_null_vector(J_drake, J, z)
     if w < 1e-12:
         return w
     if unit_scaling:  # Z = z/|z|, Zbar = Z M / (Z M Z^T)
@@ -214,38 +260,9 @@ def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping,
         for i in range(7):
             for j in range(7):
                 M_c[i, j] = M[i, j]
-        M_inv = np.empty((7, 7))
-        if not _spd_inverse(M_c, M_inv):
+        if _damped_task_inverse(J, M_c, w, singular_threshold, max_damping, np.empty((7, 7)), np.empty((6, 6)),
+                                J_bar) < 0.0:
             return -1.0
-        M_inv_JT = np.empty((7, 6))
-        for i in range(7):
-            for c in range(6):
-                v = 0.0
-                for k in range(7):
-                    v += M_inv[i, k] * J[c, k]
-                M_inv_JT[i, c] = v
-        damping = 0.0
-        if w < singular_threshold and singular_threshold > 0.0:
-            ratio = w / singular_threshold
-            damping = max_damping * (1.0 - ratio * ratio)
-        A = np.empty((6, 6))
-        for r in range(6):
-            for c in range(6):
-                v = 0.0
-                for k in range(7):
-                    v += J[r, k] * M_inv_JT[k, c]
-                A[r, c] = v
-            if damping > 0.0:
-                A[r, r] += damping
-        Lambda_x = np.empty((6, 6))
-        if not _spd_inverse(A, Lambda_x):
-            return -1.0
-        for i in range(7):
-            for c in range(6):
-                v = 0.0
-                for k in range(6):
-                    v += M_inv_JT[i, k] * Lambda_x[k, c]
-                J_bar[i, c] = v
     return w
 
 
@@ -264,48 +281,14 @@ def decomposition_values(J_drake, M, unit_scaling, singular_threshold, max_dampi
     takes decompose's SVD null vector) and DECOMPOSITION_NOT_SPD when M or the task inertia is not positive
     definite (decompose raises then); the buffers are not all set in those cases.
     """
-    for r in range(6):
-        for j in range(7):
-            J[r, j] = J_drake[_TASK_ROWS_FROM_DRAKE[r], j]
+    w = _task_jacobian_and_null_vector(J_drake, J, z)
     M_c = np.empty((7, 7))  # Drake's M is column-major: one C-order copy, one specialisation of _spd_inverse
     for i in range(7):
         for j in range(7):
             M_c[i, j] = M[i, j]
-    if not _spd_inverse(M_c, M_inv):
-        return 0.0, 0.0, 0.0, DECOMPOSITION_NOT_SPD
-    M_inv_JT = np.empty((7, 6))
-    for i in range(7):
-        for c in range(6):
-            v = 0.0
-            for k in range(7):
-                v += M_inv[i, k] * J[c, k]
-            M_inv_JT[i, c] = v
-    _cofactor_null_vector(J, z, np.empty((6, 6)))
-    w2 = 0.0
-    for i in range(7):
-        w2 += z[i] * z[i]
-    w = math.sqrt(w2)
-    damping = 0.0
-    if w < singular_threshold and singular_threshold > 0.0:
-        ratio = w / singular_threshold
-        damping = max_damping * (1.0 - ratio * ratio)
-    A = np.empty((6, 6))
-    for r in range(6):
-        for c in range(6):
-            v = 0.0
-            for k in range(7):
-                v += J[r, k] * M_inv_JT[k, c]
-            A[r, c] = v
-        if damping > 0.0:
-            A[r, r] += damping
-    if not _spd_inverse(A, Lambda_x):
-        return w, damping, 0.0, DECOMPOSITION_NOT_SPD
-    for i in range(7):
-        for c in range(6):
-            v = 0.0
-            for k in range(6):
-                v += M_inv_JT[i, k] * Lambda_x[k, c]
-            J_bar[i, c] = v
+    damping = _damped_task_inverse(J, M_c, w, singular_threshold, max_damping, M_inv, Lambda_x, J_bar)
+    if damping < 0.0:
+        return w, 0.0, 0.0, DECOMPOSITION_NOT_SPD
     if w < 1e-12:
         return w, damping, 0.0, DECOMPOSITION_SINGULAR
     if unit_scaling:
