@@ -4,7 +4,8 @@ One evaluation = what a controller step costs the projector: a new estimated_sta
 input's value is changed in place, which invalidates the cache entry), then Eval of the ``kinematics`` and
 ``generalized_force`` outputs (the decomposition is computed once, in the cache entry).
 
-Also reported: the breakdown of ``TaskNullSpaceProjector.compute`` into the Drake calls (each timed alone
+Timed for both backends (the compiled decomposition, the default, and ``backend="numpy"``). Also reported, for
+the numpy backend: the breakdown of ``TaskNullSpaceProjector.compute`` into the Drake calls (each timed alone
 on the nominal plant, in compute's order) and the numpy ``decompose``, and the cost of
 ``drake_afc.task_space_dynamics.combined_model`` (the oracle's ground-truth model).
 
@@ -162,7 +163,7 @@ def _cpu_name() -> str:
 
 
 def _markdown(result: dict) -> str:
-    e, b = result["evaluation"], result["compute_breakdown"]
+    e, n, b = result["evaluation"], result["evaluation_numpy"], result["compute_breakdown"]
     lines = [
         "# TaskNullSpaceProjector evaluation time",
         "",
@@ -174,7 +175,10 @@ def _markdown(result: dict) -> str:
         "",
         "| quantity | median µs | p99 µs | mean µs |",
         "|---|---:|---:|---:|",
-        f"| **projector evaluation** | **{e['median_us']:.1f}** | **{e['p99_us']:.1f}** | {e['mean_us']:.1f} |",
+        f"| **projector evaluation** (compiled decomposition, the default) | **{e['median_us']:.1f}** | "
+        f"**{e['p99_us']:.1f}** | {e['mean_us']:.1f} |",
+        f"| projector evaluation, `backend=\"numpy\"` | {n['median_us']:.1f} | {n['p99_us']:.1f} | {n['mean_us']:.1f} |",
+        "| *breakdown of the numpy backend:* | | | |",
         f"| `compute(q, qdot)` | {b['compute']['median_us']:.1f} | {b['compute']['p99_us']:.1f} | "
         f"{b['compute']['mean_us']:.1f} |",
         f"| ├ numpy `decompose` | {b['decompose_numpy']['median_us']:.1f} | {b['decompose_numpy']['p99_us']:.1f} | "
@@ -209,14 +213,17 @@ def main(argv=None) -> int:
     if args.calls < 1:
         parser.error("--calls must be >= 1")
 
-    projector = TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME)
+    projector = TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME)  # the compiled decomposition
+    # the breakdown times the numpy decompose() inside compute(): the numpy reference backend
+    reference = TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, backend="numpy")
     result = {
         "benchmark": "projector",
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "environment": {"python": platform.python_version(), "pydrake": _drake_version(),
                         "numpy": np.__version__, "cpu": _cpu_name(), "platform": platform.platform()},
         "evaluation": bench_evaluation(projector, _states(args.calls)),
-        "compute_breakdown": bench_compute_breakdown(projector, _states(args.breakdown_calls, seed=1)),
+        "evaluation_numpy": bench_evaluation(reference, _states(args.calls)),
+        "compute_breakdown": bench_compute_breakdown(reference, _states(args.breakdown_calls, seed=1)),
         "combined_model": bench_combined_model(projector, _states(args.model_calls, seed=2)),
     }
     args.out.mkdir(parents=True, exist_ok=True)
