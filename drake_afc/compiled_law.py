@@ -176,6 +176,35 @@ def _task_jacobian_and_null_vector(J_drake, J, z):
 
 
 @njit(cache=True, error_model="numpy")
+def _null_basis(z, w, M_c, unit_scaling, Z, Z_bar):
+    """Z (mass-normalised, or |Z| = 1 with ``unit_scaling``) and Zbar = Z M / Lambda_v into the buffers, from the
+    cofactor vector z (|z| = w > 0) and the C-order inertia M_c (decomposition.mass_normalised_null_basis or
+    unit_null_basis, then null_dual); returns Lambda_v = Z M Z^T."""
+    if unit_scaling:
+        scale = w
+    else:  # kappa^2 = z M z^T
+        kappa2 = 0.0
+        for j in range(7):
+            v = 0.0
+            for i in range(7):
+                v += z[i] * M_c[i, j]
+            kappa2 += v * z[j]
+        scale = math.sqrt(kappa2)
+    for i in range(7):
+        Z[i] = z[i] / scale
+    lambda_v = 0.0
+    for j in range(7):
+        v = 0.0
+        for i in range(7):
+            v += Z[i] * M_c[i, j]
+        Z_bar[j] = v
+        lambda_v += v * Z[j]
+    for j in range(7):
+        Z_bar[j] /= lambda_v
+    return lambda_v
+
+
+@njit(cache=True, error_model="numpy")
 def _damped_task_inverse(J, M_c, w, singular_threshold, max_damping, M_inv, Lambda_x, J_bar):
     """M^-1, Lambda_x = (J M^-1 J^T + lambda^2 I)^-1 and Jbar = M^-1 J^T Lambda_x into the buffers (J 6x7 task rows,
     M_c the C-order inertia, w the manipulability for the damping schedule of
@@ -231,35 +260,12 @@ def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping,
     w = _task_jacobian_and_null_vector(J_drake, J, z)
     if w < 1e-12:
         return w
-    if unit_scaling:  # Z = z/|z|, Zbar = Z M / (Z M Z^T)
-        for i in range(7):
-            Z[i] = z[i] / w
-        lam = 0.0
+    M_c = np.empty((7, 7))  # Drake's M is column-major: one C-order copy, one specialisation of the helpers
+    for i in range(7):
         for j in range(7):
-            v = 0.0
-            for i in range(7):
-                v += Z[i] * M[i, j]
-            Z_bar[j] = v
-            lam += v * Z[j]
-        for j in range(7):
-            Z_bar[j] /= lam
-    else:  # Z = z/kappa, Zbar = z M/kappa, kappa^2 = z M z^T
-        kappa2 = 0.0
-        for j in range(7):
-            v = 0.0
-            for i in range(7):
-                v += z[i] * M[i, j]
-            Z_bar[j] = v
-            kappa2 += v * z[j]
-        kappa = math.sqrt(kappa2)
-        for i in range(7):
-            Z[i] = z[i] / kappa
-            Z_bar[i] /= kappa
+            M_c[i, j] = M[i, j]
+    _null_basis(z, w, M_c, unit_scaling, Z, Z_bar)
     if with_jbar:
-        M_c = np.empty((7, 7))  # Drake's M is column-major: one C-order copy, one specialisation of _spd_inverse
-        for i in range(7):
-            for j in range(7):
-                M_c[i, j] = M[i, j]
         if _damped_task_inverse(J, M_c, w, singular_threshold, max_damping, np.empty((7, 7)), np.empty((6, 6)),
                                 J_bar) < 0.0:
             return -1.0
@@ -291,27 +297,7 @@ def decomposition_values(J_drake, M, unit_scaling, singular_threshold, max_dampi
         return w, 0.0, 0.0, DECOMPOSITION_NOT_SPD
     if w < 1e-12:
         return w, damping, 0.0, DECOMPOSITION_SINGULAR
-    if unit_scaling:
-        scale = w
-    else:  # kappa^2 = z M z^T
-        kappa2 = 0.0
-        for j in range(7):
-            v = 0.0
-            for i in range(7):
-                v += z[i] * M_c[i, j]
-            kappa2 += v * z[j]
-        scale = math.sqrt(kappa2)
-    for i in range(7):
-        Z[i] = z[i] / scale
-    lambda_v = 0.0  # Zbar = Z M / Lambda_v, Lambda_v = Z M Z^T (decomposition.null_dual)
-    for j in range(7):
-        v = 0.0
-        for i in range(7):
-            v += Z[i] * M_c[i, j]
-        Z_bar[j] = v
-        lambda_v += v * Z[j]
-    for j in range(7):
-        Z_bar[j] /= lambda_v
+    lambda_v = _null_basis(z, w, M_c, unit_scaling, Z, Z_bar)
     return w, damping, lambda_v, DECOMPOSITION_OK
 
 

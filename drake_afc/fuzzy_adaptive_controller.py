@@ -40,7 +40,8 @@ from drake_afc.adaptive_law import (AdaptiveStateLayout, NullReference, TaskRefe
                                     blend_null_references, control_force, fuzzy_estimates, model_feedforward,
                                     null_reference_n0, null_reference_joint_limits, null_reference_n1,
                                     null_reference_n2, robust_term, sliding_vector, task_reference)
-from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, null_dual,
+from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, mass_normalised_null_basis,
+                                     null_dual,
                                      permute_drake_jacobian, singular_null_vector, spd_inverse, task_inertia,
                                      unit_null_basis)
 from drake_afc.fuzzy import (GaussianRuleBase, initial_weights, time_basis_rule_base,
@@ -136,13 +137,9 @@ class NullSpaceRates:
         w = float(np.linalg.norm(z))
         if w < 1e-12:
             z = singular_null_vector(J)
-        if self._null_scaling == "mass":  # Z = z/kappa, kappa^2 = z^T M z, Lambda_v = 1, Zbar = Z M
-            zM = z @ M
-            kappa = math.sqrt(float(zM @ z))
-            Z, Z_bar = z / kappa, zM / kappa
-        else:
-            Z = unit_null_basis(z)[0]
-            Z_bar = null_dual(Z, M)[0]
+        # decompose's formulas, so that the forward difference against the projector's values at q is consistent
+        Z = (mass_normalised_null_basis(z, M) if self._null_scaling == "mass" else unit_null_basis(z))[0]
+        Z_bar = null_dual(Z, M)[0]
         J_bar = None
         if with_jbar:
             M_inv_JT = spd_inverse(M) @ J.T  # direct LAPACK: scipy's cho_* wrappers cost more than the solve
@@ -432,13 +429,13 @@ class ControlLaw:
         if self.null_reference == "joint_limits":
             self.q_min, self.q_max = null_rates.position_limits()
         self._n1_static = self.null_reference == "N1" and not np.any(self.posture_gain)
-        self.reference_speed_fraction = float(config.reference_speed_fraction)
+        fraction = float(config.reference_speed_fraction)
         self.speed_limits = None  # the governor's limits (rad/s, the fraction applied); None: off
         self.speed_band = (0.0, 0.0)  # manipulability: governed fully below [0], not at all above [1]
-        if self.reference_speed_fraction > 0.0:
+        if fraction > 0.0:
             if null_rates is None:
                 raise ValueError("the reference speed governor needs a NullSpaceRates (for the velocity limits)")
-            self.speed_limits = self.reference_speed_fraction * null_rates.velocity_limits()
+            self.speed_limits = fraction * null_rates.velocity_limits()
             self.speed_band = tuple(float(v) for v in config.reference_speed_band)
 
     def govern_throughout(self) -> None:
