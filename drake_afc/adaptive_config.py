@@ -41,6 +41,9 @@ WORKING_NULL_DAMPING = 20.0
 WORKING_NULL_REFERENCE = "N2"
 WORKING_JOINT2_ACTIVATION = [0.2, 0.6]
 WORKING_JOINT2_REFERENCE = "ideal_at_activation"
+# No damping mode faster than 1000 1/s (AdaptiveFuzzy.damping_rate_limit): RK3 then takes 1 ms steps (the sensor
+# period) instead of ~0.5 ms on paper_fig3, whose e_o(1 s) moves from 0.0081 to 0.0083 rad (500 1/s: 0.0096).
+WORKING_DAMPING_RATE_LIMIT = 1000.0
 
 
 def _check(condition: bool, path: str, message: str) -> None:
@@ -94,6 +97,7 @@ def _validate_law_fields(obj, path: str) -> None:
     _check(isinstance(band, (list, tuple)) and len(band) == 2 and all(_is_number(v) for v in band)
            and 0.0 <= band[0] < band[1], f"{path}.reference_speed_band",
            f"must be [w_full, w_off] with 0 <= w_full < w_off (manipulability), got {band}")
+    _number(obj, "damping_rate_limit", path)
     _check(isinstance(obj.compensate_contact_wrench, bool), f"{path}.compensate_contact_wrench",
            f"must be true or false, got {obj.compensate_contact_wrench!r}")
 
@@ -142,6 +146,12 @@ class AdaptiveFuzzy:
     # the paper run's smallest manipulability (8.9e-3), so that run is untouched.
     reference_speed_fraction: float = 1.0
     reference_speed_band: list[float] = field(default_factory=lambda: [2e-3, 6e-3])
+    # Damping rate limit d_max (1/s, >= 0; 0: off, the paper's constant K). The task damping becomes
+    # K_eff(q) = (K^-1 + (d_max Lambda_x(q))^-1)^-1 (adaptive_law.rate_limited_task_damping): SPD, <= K, and no
+    # damping mode of the closed loop (eigenvalue of M^-1 J^T K_eff J) is faster than d_max. Why: the constant
+    # rotational K acting on the iiwa's light wrist (link 7 ~3e-4 kg m^2) makes a ~4000 1/s mode, damping no
+    # actuator realises, which caps explicit integration at ~0.5 ms steps. K_eff = K wherever K / Lambda_x << d_max.
+    damping_rate_limit: float = WORKING_DAMPING_RATE_LIMIT
 
     # --- fuzzy premises and rules (§5.3) ---------------------------------------------------------------------
     premise: str = "trajectory_tube"  # "trajectory_tube" (A: q and [q; qdot]) or "time" (C: u = t)
@@ -198,6 +208,11 @@ class AdaptiveFuzzy:
     # --- misc ------------------------------------------------------------------------------------------------
     compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (P16) (measured wrench)
     adapt: bool = True  # false: Theta and delta_hat are held at their initial values
+    # The continuous state holds [Theta; delta_hat] / weight_state_scale (> 0). Drake's error control is absolute
+    # with unit weights (pydrake does not bind the weights), so this allows weight_state_scale x accuracy on the
+    # weights (magnitudes ~1-200): with 1, they alone held RK3 at ~0.6 ms steps on paper_fig3. A sampled
+    # controller's discrete weights are not scaled.
+    weight_state_scale: float = 10.0
 
     def validate(self, path: str = "controller") -> None:
         _validate_law_fields(self, path)
@@ -235,6 +250,7 @@ class AdaptiveFuzzy:
         _number(self, "dead_zone", path)
         _number(self, "robust_leakage", path)
         _check(isinstance(self.adapt, bool), f"{path}.adapt", f"must be true or false, got {self.adapt!r}")
+        _number(self, "weight_state_scale", path, strict=True)
 
 
 @dataclass
@@ -257,6 +273,7 @@ class Oracle:
     joint_limit_gain: float = 150.0
     reference_speed_fraction: float = 1.0
     reference_speed_band: list[float] = field(default_factory=lambda: [2e-3, 6e-3])
+    damping_rate_limit: float = WORKING_DAMPING_RATE_LIMIT
     compensate_contact_wrench: bool = True
 
     def validate(self, path: str = "controller") -> None:
@@ -277,7 +294,7 @@ def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
         robust_gain_rate=5.0, boundary_layer=0.01, dead_zone=0.01,
         # the paper's structure without the working set's additions: N1 posture hold, adaptation from t = 0
         null_reference="N1", null_joint2_activation=[0.0, 0.0], null_joint2_reference="initial",
-        adaptation_ramp=[0.0, 0.0], ik_gain=20.0, reference_speed_fraction=0.0)
+        adaptation_ramp=[0.0, 0.0], ik_gain=20.0, reference_speed_fraction=0.0, damping_rate_limit=0.0)
     for key, value in overrides.items():
         if not hasattr(config, key):
             raise ValueError(f"controller.{key} is not a field of AdaptiveFuzzy")

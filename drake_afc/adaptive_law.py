@@ -11,6 +11,7 @@ Pieces (each a pure function, tested alone):
   :func:`joint_limit_cost`, :func:`null_reference_joint_limits` — the joint-limit avoidance reference (Liégeois);
 * :func:`fuzzy_estimates` — A_t, B_tx, B_tv, G_x, G_v from the consequents and the firing strengths (§5.4);
 * :func:`robust_term`, :func:`control_force` — (P16)–(P18) with the boundary layer of D1;
+  :func:`rate_limited_task_damping` — the task damping K with its fastest modes capped (a working-set addition);
 * :func:`weight_rates`, :func:`robust_gain_rate` — the update laws (P20) (element form, via
   :func:`drake_afc.fuzzy.weight_rate`, optional sigma-modification) and (P19) with D1's dead zone;
   :class:`UpdateLaw` — the same into a reused buffer (the controller's hot path);
@@ -45,6 +46,7 @@ __all__ = [
     "model_feedforward",
     "robust_term",
     "control_force",
+    "rate_limited_task_damping",
     "weight_rates",
     "robust_gain_rate",
     "row_gains",
@@ -258,16 +260,34 @@ def robust_term(delta_hat: np.ndarray, s: np.ndarray, boundary_layer: float, sha
     return -delta_hat * switching
 
 
+def rate_limited_task_damping(task_damping: np.ndarray, Lambda_x: np.ndarray, rate_limit: float) -> np.ndarray:
+    """K_eff = (K^-1 + (d Lambda_x)^-1)^-1 (6x6; N s/m and N m s/rad) for K = diag(``task_damping``), the task
+    inertia ``Lambda_x`` (6x6 SPD; kg, kg m^2) and d = ``rate_limit`` (1/s, > 0).
+
+    The series combination of the damper K with the damper d Lambda_x: symmetric positive definite, K_eff <= K
+    and K_eff <= d Lambda_x, so the joint-space damping rates (eigenvalues of M^-1 J^T K_eff J, 1/s) stay below d
+    (M^-1 J^T Lambda_x J is a projection). Where K << d Lambda_x it is K. Computed as K (K + d Lambda_x)^-1 d
+    Lambda_x, which needs no inverse of the (ill-conditioned) Lambda_x.
+    """
+    k = np.asarray(task_damping, dtype=float)
+    scaled = rate_limit * np.asarray(Lambda_x, dtype=float)
+    K_eff = k[:, None] * np.linalg.solve(np.diag(k) + scaled, scaled)
+    return 0.5 * (K_eff + K_eff.T)
+
+
 def control_force(feedforward: np.ndarray, s: np.ndarray, damping: np.ndarray, contact_wrench=None,
-                  robust=None) -> np.ndarray:
+                  robust=None, task_damping_matrix=None) -> np.ndarray:
     """[F_x; F_n] of (P16)–(P17): feedforward - K s - [F_ext; 0] + robust (7).
 
     ``feedforward`` from :func:`model_feedforward`; ``damping`` K = diag(k_d, k_n) as 7 numbers;
+    ``task_damping_matrix`` (6x6 or None) replaces diag(k_d) on the task rows (:func:`rate_limited_task_damping`);
     ``contact_wrench`` the measured wrench of the environment on the robot [force; moment] (6) or None.
     A non-finite wrench (sensor dropout) is no measurement: the -F_ext term is dropped for that instant (the
     sliding-mode loop it wraps stays), never a NaN torque.
     """
     u = feedforward - damping * s
+    if task_damping_matrix is not None:
+        u[:6] = feedforward[:6] - task_damping_matrix @ s[:6]
     wrench = None if contact_wrench is None else finite_wrench(contact_wrench)
     if wrench is not None:
         u[:6] -= wrench

@@ -50,10 +50,10 @@ OUT_U, OUT_S, OUT_NU_R, OUT_NUDOT_R, OUT_E, OUT_E_DOT, OUT_R_E, OUT_ETA = 0, 7, 
 OUT_SIZE = 50
 
 # the law's constant parameters: [Lambda (6); K (7); lambda_q (7); q_ref (7); q_min (7); q_max (7);
-#  q_2,ref; lambda_2; min |Z_2|; k_jl; boundary layer phi]
+#  q_2,ref; lambda_2; min |Z_2|; k_jl; boundary layer phi; damping rate limit d_max (0: off)]
 _P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = 0, 6, 13, 20, 27, 34
-_P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI = 41, 42, 43, 44, 45
-PARAM_SIZE = 46
+_P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI, _P_RATE_LIMIT = 41, 42, 43, 44, 45, 46
+PARAM_SIZE = 47
 
 NULL_MODES = {"N0": 0, "joint_limits": 1, "N1": 2, "N2": 3}
 ROBUST_SHAPES = {"tanh": 0, "sat": 1, "sign": 2}
@@ -65,7 +65,7 @@ _TASK_ROWS_FROM_DRAKE = (3, 4, 5, 0, 1, 2)  # Drake's spatial rows are [w; v], t
 
 def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, joint2_reference: float,
                     joint2_gain: float, joint2_min_abs_z: float, joint_limit_gain: float,
-                    boundary_layer: float) -> np.ndarray:
+                    boundary_layer: float, damping_rate_limit: float) -> np.ndarray:
     """The law's constants as law_step's parameter vector (units as in drake_afc.adaptive_config)."""
     p = np.zeros(PARAM_SIZE)
     p[_P_SLOPE:_P_SLOPE + 6] = sliding_slope
@@ -75,7 +75,7 @@ def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, j
     p[_P_QMIN:_P_QMIN + 7] = q_min
     p[_P_QMAX:_P_QMAX + 7] = q_max
     p[_P_J2REF], p[_P_J2GAIN], p[_P_MINZ] = joint2_reference, joint2_gain, joint2_min_abs_z
-    p[_P_JLGAIN], p[_P_PHI] = joint_limit_gain, boundary_layer
+    p[_P_JLGAIN], p[_P_PHI], p[_P_RATE_LIMIT] = joint_limit_gain, boundary_layer, damping_rate_limit
     return p
 
 
@@ -124,11 +124,10 @@ def _cofactor_null_vector(J, z, scratch):
 
 
 @njit(cache=True, error_model="numpy")
-def _spd_inverse(A, out):
-    """out = A^-1 for a symmetric positive-definite A (Cholesky A = L L^T, then L^-T L^-1). False if A is not
-    positive definite. Reads the lower triangle of A only."""
+def _cholesky(A, L):
+    """A = L L^T into the lower triangle of L (zeros above), reading A's lower triangle. False if A is not
+    positive definite."""
     n = A.shape[0]
-    L = np.zeros((n, n))
     for j in range(n):
         d = A[j, j]
         for k in range(j):
@@ -141,6 +140,50 @@ def _spd_inverse(A, out):
             for k in range(j):
                 v -= L[i, k] * L[j, k]
             L[i, j] = v / L[j, j]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _rate_limited_damping_force(damping, rate_limit, Lambda_x, s, force):
+    """force = K_eff s on the 6 task rows, K_eff = K (K + d Lambda_x)^-1 d Lambda_x (the series combination of
+    adaptive_law.rate_limited_task_damping; K = diag(damping[:6]), d = rate_limit), by a Cholesky solve. False if
+    K + d Lambda_x is not positive definite."""
+    A = np.empty((6, 6))
+    b = np.empty(6)
+    for i in range(6):
+        v = 0.0
+        for j in range(6):
+            A[i, j] = rate_limit * Lambda_x[i, j]
+            v += Lambda_x[i, j] * s[j]
+        A[i, i] += damping[i]
+        b[i] = rate_limit * v
+    L = np.zeros((6, 6))
+    if not _cholesky(A, L):
+        return False
+    y = np.empty(6)
+    for i in range(6):  # L y = b
+        v = b[i]
+        for k in range(i):
+            v -= L[i, k] * y[k]
+        y[i] = v / L[i, i]
+    for i in range(5, -1, -1):  # L^T y = y
+        v = y[i]
+        for k in range(i + 1, 6):
+            v -= L[k, i] * y[k]
+        y[i] = v / L[i, i]
+    for i in range(6):
+        force[i] = damping[i] * y[i]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _spd_inverse(A, out):
+    """out = A^-1 for a symmetric positive-definite A (Cholesky A = L L^T, then L^-T L^-1). False if A is not
+    positive definite. Reads the lower triangle of A only."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    if not _cholesky(A, L):
+        return False
     # W = L^-1 (lower triangular), by forward substitution column by column
     W = np.zeros((n, n))
     for j in range(n):
@@ -500,14 +543,16 @@ def _firing_strengths(u, centres, inv_widths, phi, scratch):
 
 @njit(cache=True, error_model="numpy")
 def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desired, wrench, use_wrench, x,
-             Z, Z_bar, J_bar, lambda_v, Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, rate_scale, null_mode,
+             Z, Z_bar, J_bar, lambda_v, Lambda_x, Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, rate_scale,
+             null_mode,
              beta, beta_dot, manipulability, speed_limits, band_full, band_off, governed,
              params, robust_shape, premise_kind, centres_a, inv_widths_a, centres_b, inv_widths_b, phis, out):
     """One evaluation of the adaptive law into ``out`` (layout OUT_*) and ``phis`` (2 x R: the rule bases' firing
     strengths; row 0 drives A_t, G_x, G_v; row 1 B_tx, B_tv). Returns a STATUS_* code.
 
     Inputs: time t (s), the projector's decomposition at (q, qdot) (position (m), rotation R_WE, J qdot,
-    Zbar qdot, Z, Zbar, Jbar, Lambda_v), the desired state (19), the measured wrench [N; N m] (used when
+    Zbar qdot, Z, Zbar, Jbar, Lambda_v, Lambda_x (the task inertia the damping rate limit uses)), the desired
+    state (19), the measured wrench [N; N m] (used when
     ``use_wrench`` and finite), the adaptive state x. The null-space rates along qdot are finite differences
     (Z_hi - Z_lo) * rate_scale, etc.: forward, hi at q + h qdot, lo at q, rate_scale = 1/h; central, hi/lo at
     q +- h qdot, rate_scale = 1/2h (NullSpaceRates.rates); only the joint-2 rows of the Jbar's are read.
@@ -581,6 +626,7 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
     o_gv = o_gx + 6 * R
     o_delta = o_gv + R
     finite = True
+    rate_limit = params[_P_RATE_LIMIT]
     for i in range(7):
         ff = 0.0
         for j in range(7):
@@ -607,9 +653,17 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
         for l in range(R):
             g_i += x[base + l] * phi_a[l]
         ff += g_i
-        s_i = out[OUT_S + i]
-        u = ff - params[_P_DAMPING + i] * s_i
-        out[OUT_U + i] = u
+        if rate_limit > 0.0 and i < 6:
+            out[OUT_U + i] = ff  # the damping force follows, from all six rows of s
+        else:
+            out[OUT_U + i] = ff - params[_P_DAMPING + i] * out[OUT_S + i]
+    if rate_limit > 0.0:
+        force = np.empty(6)
+        if not _rate_limited_damping_force(params[_P_DAMPING:_P_DAMPING + 6], rate_limit, Lambda_x,
+                                           out[OUT_S:OUT_S + 6], force):
+            return STATUS_FORCE_NOT_FINITE
+        for i in range(6):
+            out[OUT_U + i] -= force[i]
     if use_wrench:
         ok = True
         for i in range(6):
@@ -714,14 +768,15 @@ def compile_kernels() -> float:
     centres, inv_widths = np.zeros((R, 7)), np.ones((R, 7))
     phis, out = np.zeros((2, R)), np.zeros(OUT_SIZE)
     params = pack_parameters(np.ones(6), np.ones(7), np.ones(7), np.zeros(7), -np.ones(7), np.ones(7),
-                             0.0, 1.0, 0.1, 1.0, 0.05)
+                             0.0, 1.0, 0.1, 1.0, 0.05, 1000.0)
     zeros7 = np.zeros(7)
     try:
         null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar)
         decomposition_values(J, M, False, 1e-3, 1e-4, np.zeros((6, 7)), np.zeros((7, 7)), np.zeros((6, 6)),
                              np.zeros((7, 6)), np.zeros(7), np.zeros(7), np.zeros(7))
         law_step(0.0, zeros7, zeros7, np.zeros(3), rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
-                 Z, Z_bar, J_bar, 1.0, Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7), 0.0, 0.0,
+                 Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7),
+                 0.0, 0.0,
                  False, params, 0, PREMISE_TUBE,
                  centres, inv_widths, np.zeros((R, 14)), np.ones((R, 14)), phis, out)
         weight_rates(x, phis, np.zeros(7), zeros7, zeros7, np.ones((5, 7)), 0.0, zeros7, 0.0, 0.0, 1.0,

@@ -39,7 +39,8 @@ from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.adaptive_law import (AdaptiveStateLayout, NullReference, TaskReference, UpdateLaw, activation_ramp,
                                     blend_null_references, control_force, fuzzy_estimates, model_feedforward,
                                     null_reference_n0, null_reference_joint_limits, null_reference_n1,
-                                    null_reference_n2, robust_term, sliding_vector, task_reference)
+                                    null_reference_n2, rate_limited_task_damping, robust_term, sliding_vector,
+                                    task_reference)
 from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, mass_normalised_null_basis,
                                      null_dual,
                                      permute_drake_jacobian, singular_null_vector, spd_inverse, task_inertia,
@@ -413,6 +414,7 @@ class ControlLaw:
                  joint2_reference: float | None = None):
         self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
         self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [float(config.null_damping)]])
+        self.damping_rate_limit = float(config.damping_rate_limit)  # 1/s; 0: the constant K
         self.null_reference = config.null_reference
         self.posture_gain = np.asarray(config.null_posture_gain, dtype=float)
         self.joint2_gain = float(config.null_joint2_gain)
@@ -437,6 +439,13 @@ class ControlLaw:
                 raise ValueError("the reference speed governor needs a NullSpaceRates (for the velocity limits)")
             self.speed_limits = fraction * null_rates.velocity_limits()
             self.speed_band = tuple(float(v) for v in config.reference_speed_band)
+
+    def task_damping_matrix(self, d) -> np.ndarray | None:
+        """K_eff of the task rows at the Decomposition ``d`` (adaptive_law.rate_limited_task_damping with the
+        nominal Lambda_x), or None when the rate limit is off (then diag(k_d) acts)."""
+        if self.damping_rate_limit <= 0.0:
+            return None
+        return rate_limited_task_damping(self.damping[:6], d.Lambda_x, self.damping_rate_limit)
 
     def govern_throughout(self) -> None:
         """Keeps the reference speed governor on at every manipulability (for a run that starts in the singular
@@ -562,7 +571,7 @@ class _CompiledLaw:
         q_max = getattr(law, "q_max", np.ones(7))
         self._params = k.pack_parameters(law.sliding_slope, law.damping, law.posture_gain, law.q_ref, q_min, q_max,
                                          law.joint2_reference, law.joint2_gain, law.joint2_min_abs_z,
-                                         law.joint_limit_gain, config.boundary_layer)
+                                         law.joint_limit_gain, config.boundary_layer, law.damping_rate_limit)
         self._robust_shape = k.ROBUST_SHAPES[config.robust_shape]
         if isinstance(premise, TimePremise):
             self._premise_kind = k.PREMISE_TIME
@@ -626,6 +635,7 @@ class _CompiledLaw:
         ws.status = self._k.law_step(
             t, q, qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
             wrench if use_wrench else self._no_wrench, use_wrench, x, Z, Z_bar, J_bar, d.Lambda_v,
+            np.ascontiguousarray(d.Lambda_x),
             Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, mode, beta, beta_dot, d.manipulability,
             self._speed_limits, law.speed_band[0], law.speed_band[1], law.speed_limits is not None, self._params,
             self._robust_shape, self._premise_kind, self._centres_a, self._inv_widths_a, self._centres_b,
@@ -783,8 +793,12 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
         self._update = update
         self._rates = np.zeros(self._layout.size)  # reused derivative buffer
         self._sample_period = sample_period
+        # The continuous state is x / scale, so that the integrator's absolute error control allows scale x its
+        # accuracy on the weights (AdaptiveFuzzy.weight_state_scale); the discrete state is x itself.
+        self._state_scale = float(config.weight_state_scale) if sample_period is None else 1.0
+        self._scaled_state = np.empty(x0.size)  # x = scale * (continuous state), reused
         if sample_period is None:
-            self.DeclareContinuousState(BasicVector(x0))
+            self.DeclareContinuousState(BasicVector(x0 / self._state_scale))
         else:
             # A sampled controller (a real robot's 1 kHz loop): the weights are discrete state, advanced by one
             # forward-Euler step of the same update laws at each tick; nothing is integrated between ticks.
@@ -822,11 +836,26 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
     def initial_state(self) -> np.ndarray:
         return self._x0.copy()
 
+    @property
+    def state_scale(self) -> float:
+        """The continuous state is [Theta; delta_hat] / state_scale (1 when sampled); see weight_state_scale."""
+        return self._state_scale
+
     def adaptive_state(self, context) -> np.ndarray:
-        """[Theta; delta_hat] in ``context`` (continuous or, when sampled, discrete state)."""
+        """[Theta; delta_hat] in ``context`` (continuous state times state_scale or, when sampled, discrete)."""
         if self._sample_period is None:
-            return context.get_continuous_state_vector().CopyToVector()
+            return self._state_scale * context.get_continuous_state_vector().CopyToVector()
         return context.get_discrete_state(self._state_index).CopyToVector()
+
+    def set_adaptive_state(self, context, x) -> None:
+        """Sets [Theta; delta_hat] = ``x`` in this system's ``context`` (the inverse of adaptive_state)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self._layout.size,):
+            raise ValueError(f"x must have {self._layout.size} entries, got {x.shape}")
+        if self._sample_period is None:
+            context.SetContinuousState(x / self._state_scale)
+        else:
+            context.SetDiscreteState(self._state_index, x)
 
     def evaluate_law(self, context) -> LawEvaluation:
         if self._compiled is None:
@@ -835,9 +864,12 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
 
     # --- calculations ------------------------------------------------------------------------------------
     def _state_view(self, context) -> np.ndarray:
-        """[Theta; delta_hat] in ``context`` without a copy (read only)."""
+        """[Theta; delta_hat] in ``context``, read only: a view of the state, or of a reused buffer when scaled."""
         if self._sample_period is None:
-            return context.get_continuous_state_vector().get_value()
+            stored = context.get_continuous_state_vector().get_value()
+            if self._state_scale == 1.0:
+                return stored
+            return np.multiply(stored, self._state_scale, out=self._scaled_state)
         return context.get_discrete_state(self._state_index).get_value()
 
     def _calc_law(self, context, value):
@@ -854,7 +886,8 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
         cfg = self._config
         u = control_force(model_feedforward(*estimates, nu_r, nudot_r), s, self._law.damping,
                           self._measured_wrench(context),
-                          robust_term(delta_hat, s, cfg.boundary_layer, cfg.robust_shape))
+                          robust_term(delta_hat, s, cfg.boundary_layer, cfg.robust_shape),
+                          self._law.task_damping_matrix(d))
         value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates))
 
     def _calc_task_force(self, context, output):
@@ -908,9 +941,12 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
         if self._sample_period is not None:
             return  # no continuous state
         if self._compiled is not None:  # straight into Drake's derivative buffer
-            self._compiled_rates(context, derivatives.get_mutable_vector().get_mutable_value())
+            out = derivatives.get_mutable_vector().get_mutable_value()
+            self._compiled_rates(context, out)
+            if self._state_scale != 1.0:
+                out /= self._state_scale
             return
-        derivatives.get_mutable_vector().SetFromVector(self._weight_rates(context))
+        derivatives.get_mutable_vector().SetFromVector(self._weight_rates(context) / self._state_scale)
 
     def _advance_weights(self, context, discrete_state):
         x = context.get_discrete_state(self._state_index).get_value()
@@ -957,7 +993,8 @@ class OracleController(_TaskNullLawSystem):
         d, task, null, nu_r, nudot_r, s = self._references(context)
         m = self._model(self._projector, d.q, d.qdot, d)
         u = control_force(model_feedforward(m.A_t, m.B_tx, m.B_tv, m.G_x, m.G_v, nu_r, nudot_r), s,
-                          self._law.damping, self._measured_wrench(context))
+                          self._law.damping, self._measured_wrench(context),
+                          task_damping_matrix=self._law.task_damping_matrix(d))
         value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, estimates=m))
 
 

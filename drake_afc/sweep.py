@@ -178,7 +178,7 @@ def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
 
     case_dir = Path(case_dir)
     case_dir.mkdir(parents=True, exist_ok=True)
-    (case_dir / "case.json").write_text(json.dumps({"base": base, "overrides": overrides}, indent=2))
+    (case_dir / "case.json").write_text(json.dumps(_case_record(base, overrides), indent=2))
     start = time.perf_counter()
     try:
         scenario = load_scenario(base, overrides)
@@ -190,13 +190,21 @@ def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
         return {"status": "failed", "error": message, "metrics": {"wall_time_s": time.perf_counter() - start}}
 
 
+def _case_record(base: str, overrides: list[str]) -> dict:
+    """What identifies a case's inputs: the base file, the overrides, and the resolved scenario with every
+    default filled in (so a changed default, e.g. a new controller field, is a new case, not a stale result)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    return {"base": base, "overrides": overrides, "scenario": yaml_dump_typed(load_scenario(base, overrides))}
+
+
 def _finished(case_dir: Path, base: str, overrides: list[str]):
-    """The stored outcome of a case already run with the same inputs, else None."""
+    """The stored outcome of a case already run with the same inputs (_case_record), else None."""
     record = case_dir / "case.json"
     if not record.is_file():
         return None
     stored = json.loads(record.read_text())
-    if stored != {"base": base, "overrides": overrides}:
+    if stored != _case_record(base, overrides):
         return None
     if (case_dir / "metrics.json").is_file():
         return {"status": "ok", "error": "", "metrics": json.loads((case_dir / "metrics.json").read_text())}

@@ -142,6 +142,10 @@ CASES = {
     "ramp_off": (dict(adaptation_ramp=[0.0, 0.0]), "time", "forward", 0.05),
     "adaptation_off": (dict(adapt=False), "trajectory_tube", "forward", 1.5),
     "no_wrench_feedforward": (dict(compensate_contact_wrench=False), "trajectory_tube", "forward", 1.5),
+    # the damping rate limit: off (constant K), and binding on most task rows (50 1/s)
+    "damping_rate_limit_off": (dict(damping_rate_limit=0.0), "trajectory_tube", "forward", 1.5),
+    "damping_rate_limit_binding": (dict(damping_rate_limit=50.0), "time", "forward", 0.8),
+    "weight_state_scale_one": (dict(weight_state_scale=1.0), "trajectory_tube", "forward", 1.5),
     "paper_literal_gains": (dict(sliding_slope=[25.0, 25.0, 45.0, 30.0, 140.0, 40.0], gain_G_x=1000.0,
                                  premise_width_scale=1.0, boundary_layer=0.01), "trajectory_tube", "forward", 0.8),
 }

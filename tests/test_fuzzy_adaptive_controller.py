@@ -135,8 +135,18 @@ def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_ref
     nu_r = np.concatenate([xdot_r, [v_r]])
     nudot_r = np.concatenate([xddot_r, [vdot_r]])
     s = np.concatenate([d.task_velocity, [d.null_velocity]]) - nu_r
-    K = np.concatenate([config.task_damping, [config.null_damping]])
-    return nu_r, nudot_r, s, K
+    return nu_r, nudot_r, s, _hand_damping(config, d)
+
+
+def _hand_damping(config, d):
+    """The law's K (7x7) at the Decomposition d: diag(k_d, k_n), with the task block the series combination
+    (K^-1 + (d_max Lambda_x)^-1)^-1 when config.damping_rate_limit d_max > 0 (the definition, not the code's
+    formula)."""
+    K = np.diag(np.concatenate([config.task_damping, [config.null_damping]]))
+    if config.damping_rate_limit > 0:
+        K[:6, :6] = np.linalg.inv(np.diag(1.0 / np.asarray(config.task_damping))
+                                  + np.linalg.inv(config.damping_rate_limit * d.Lambda_x))
+    return K
 
 
 def _fixed_context(controller, d, desired, wrench):
@@ -298,7 +308,9 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
     layout = controller.layout
     x = rng.normal(size=layout.size)
     x[layout.robust_slice] = rng.uniform(0.0, 2.0, 7)
-    context.SetContinuousState(x)
+    controller.set_adaptive_state(context, x)
+    np.testing.assert_allclose(context.get_continuous_state_vector().CopyToVector(), x / config.weight_state_scale,
+                               rtol=1e-15)
 
     nu_r, nudot_r, s, K = _hand_law(projector, d, desired, wrench, config, Q0, t, joint2_reference)
     if premise_kind == "time":
@@ -310,7 +322,7 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
         phis = [phi_q, phi_x, phi_x, phi_q, phi_q]
     thetas, delta = layout.unpack(x)
     A, Btx, Btv, Gx, Gv = (np.einsum("ijl,l->ij", th, ph) for th, ph in zip(thetas, phis))
-    u = A @ nudot_r + Btx @ nu_r[:6] + Btv[:, 0] * nu_r[6] + np.concatenate([Gx[:, 0], Gv[0]]) - K * s
+    u = A @ nudot_r + Btx @ nu_r[:6] + Btv[:, 0] * nu_r[6] + np.concatenate([Gx[:, 0], Gv[0]]) - K @ s
     u[:6] -= wrench
     u -= delta * np.tanh(s / config.boundary_layer)
     # (the controller's Zbar_dot, Jbar_dot are forward differences, ~1e-6 relative; the hand ones central)
@@ -330,7 +342,8 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
         - config.robust_leakage * delta
     expected[layout.robust_slice] = delta_rate
     expected *= _smoothstep(t, *config.adaptation_ramp)[0]
-    derivatives = controller.EvalTimeDerivatives(context).CopyToVector()
+    # the continuous state is x / weight_state_scale: so are its derivatives
+    derivatives = config.weight_state_scale * controller.EvalTimeDerivatives(context).CopyToVector()
     # The controller's Zbar_dot is a forward difference (~1e-6 relative), the hand one a central difference.
     np.testing.assert_allclose(derivatives, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
 
@@ -405,8 +418,7 @@ def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, nul
         h = 1e-6 / np.linalg.norm(qdot)
         assert null.v_r == pytest.approx(v_r_at(q), rel=1e-9)
         assert null.vdot_r == pytest.approx((v_r_at(q + h * qdot) - v_r_at(q - h * qdot)) / (2 * h), rel=1e-5)
-    K = np.concatenate([config.task_damping, [config.null_damping]])
-    u = m.A_t @ nudot_r + m.B_t @ nu_r + m.G - K * s
+    u = m.A_t @ nudot_r + m.B_t @ nu_r + m.G - _hand_damping(config, d) @ s
     u[:6] -= wrench
     np.testing.assert_allclose(controller.GetOutputPort("task_force").Eval(context), u, rtol=1e-9, atol=1e-9)
     assert controller.num_continuous_states() == 0
@@ -464,7 +476,7 @@ def _run(path, overrides=(), duration=None, watch_state=False):
         layout = handles.controller.layout
 
         def monitor(root):
-            x = handles.controller.GetMyContextFromRoot(root).get_continuous_state_vector().CopyToVector()
+            x = handles.controller.adaptive_state(handles.controller.GetMyContextFromRoot(root))
             peak[0] = max(peak[0], np.abs(x[:layout.num_consequents]).max())
             peak[1] = max(peak[1], np.abs(x[layout.robust_slice]).max())
             return EventStatus.Succeeded()
@@ -496,7 +508,7 @@ def _lyapunov(handles, ts):
         d = projector.compute(x[:7], x[7:14])
         s = law.references(d, DesiredTaskState.unpack(desired), t)[4]
         V.append(0.5 * (s[:6] @ d.Lambda_x @ s[:6] + d.Lambda_v * s[6] ** 2))
-        P.append(-s @ (law.damping * s))
+        P.append(-s @ (_hand_damping(handles.controller.config, d) @ s))
     return np.array(V), np.array(P)
 
 

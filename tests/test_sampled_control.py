@@ -28,7 +28,9 @@ def test_the_sampled_weights_take_one_euler_step_of_the_continuous_update_law():
     x0 = controller_c.initial_state()
     c_context = controller_c.GetMyContextFromRoot(c_root)
     s_context = controller_s.GetMyMutableContextFromRoot(s_root)
-    rates = controller_c.EvalTimeDerivatives(c_context).CopyToVector()
+    # the continuous state is x / state_scale (its rates too); the discrete state is x
+    assert controller_s.state_scale == 1.0 and controller_c.state_scale == 10.0
+    rates = controller_c.state_scale * controller_c.EvalTimeDerivatives(c_context).CopyToVector()
     assert np.max(np.abs(rates)) > 0
     next_state = controller_s.EvalUniquePeriodicDiscreteUpdate(s_context).get_vector(0).CopyToVector()
     np.testing.assert_allclose(next_state, x0 + h * rates, rtol=1e-12, atol=1e-15)

@@ -1,6 +1,7 @@
 """The sweep engine on a real Dask LocalCluster: tidy table, failures recorded, resumable."""
 
 import csv
+import json
 
 import pytest
 
@@ -63,6 +64,15 @@ def test_four_cases_on_two_workers_failure_recorded_and_resume(sweep_file, tmp_p
         if row["status"] == "ok":
             assert row["wall_time_s"] == first_walls[row["case"]]
     assert len(_read(out / "results.csv")) == 4
+
+    # A result from other defaults (here: a stored resolved scenario that differs) is re-run, not reused.
+    record_file = out / "cases" / sweep.cases[0].name / "case.json"
+    record = json.loads(record_file.read_text())
+    assert "surface:" in record["scenario"]
+    record["scenario"] = record["scenario"].replace("surface:", "surface:\n  # older defaults", 1)
+    record_file.write_text(json.dumps(record))
+    run_sweep(sweep, out, workers=2, quiet=True)
+    assert metrics_file.stat().st_mtime_ns != stamp
 
 
 def test_malformed_sweeps_are_rejected(tmp_path, sweep_file):

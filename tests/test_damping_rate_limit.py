@@ -1,0 +1,144 @@
+"""The damping rate limit (AdaptiveFuzzy/Oracle.damping_rate_limit) and the scaled weight state
+(AdaptiveFuzzy.weight_state_scale): what they compute, and that together they let RK3 take the sensor's 1 ms
+steps on the paper scenario instead of ~0.5 ms (benchmarks/results/closed_loop.md has the wall times)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+from drake_afc import compiled_law
+from drake_afc.adaptive_config import WORKING_TASK_DAMPING, AdaptiveFuzzy
+from drake_afc.adaptive_law import control_force, rate_limited_task_damping
+from drake_afc.diagram import build_diagram
+from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+from drake_afc.projector import TaskNullSpaceProjector
+from drake_afc.scenario import load_scenario
+
+PAPER = "diagrams/paper_fig3.yaml"
+Q0 = np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0])
+K_WORKING = np.asarray(WORKING_TASK_DAMPING)
+
+
+@pytest.fixture(scope="module")
+def projector():
+    return TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME)
+
+
+def _random_spd(rng, condition: float) -> np.ndarray:
+    Q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    return Q @ np.diag(np.geomspace(1.0, 1.0 / condition, 6) * rng.uniform(0.5, 2.0)) @ Q.T
+
+
+def _joint_space_damping_rates(d, K6):
+    """Eigenvalues (1/s) of M^-1 J^T K6 J: the decay rates the task damping alone gives the joints."""
+    return scipy.linalg.eigh(d.J.T @ K6 @ d.J, d.M, eigvals_only=True)
+
+
+def test_far_below_the_limit_it_is_the_constant_damping(projector):
+    d = projector.compute(Q0, np.zeros(7))
+    np.testing.assert_allclose(rate_limited_task_damping(K_WORKING, d.Lambda_x, 1e12), np.diag(K_WORKING),
+                               rtol=1e-5, atol=1e-6)
+
+
+def test_it_is_the_series_combination_spd_and_below_both_dampers():
+    rng = np.random.default_rng(4)
+    for condition in (1.0, 1e3, 1e6):
+        Lambda = _random_spd(rng, condition)
+        k, limit = rng.uniform(0.5, 600.0, 6), rng.uniform(10.0, 2000.0)
+        K_eff = rate_limited_task_damping(k, Lambda, limit)
+        np.testing.assert_array_equal(K_eff, K_eff.T)
+        np.testing.assert_allclose(K_eff, np.linalg.inv(np.diag(1 / k) + np.linalg.inv(limit * Lambda)),
+                                   rtol=1e-6 * condition, atol=1e-9 * k.max())
+        assert np.linalg.eigvalsh(K_eff).min() > 0
+        tol = 1e-9 * k.max()
+        assert np.linalg.eigvalsh(np.diag(k) - K_eff).min() > -tol  # K_eff <= K
+        assert np.linalg.eigvalsh(limit * Lambda - K_eff).min() > -tol  # K_eff <= d Lambda
+
+
+def test_no_joint_space_damping_mode_is_faster_than_the_limit(projector):
+    """At the paper's q(0), the constant working K gives joint 7 (link 7 ~3e-4 kg m^2) a ~4000 1/s mode."""
+    d = projector.compute(Q0, np.zeros(7))
+    constant = _joint_space_damping_rates(d, np.diag(K_WORKING))
+    assert constant.max() > 3000.0
+    for limit in (1000.0, 200.0):
+        limited = _joint_space_damping_rates(d, rate_limited_task_damping(K_WORKING, d.Lambda_x, limit))
+        assert limited.max() <= limit * (1 + 1e-9)
+        assert limited.min() > -1e-9
+    # where the constant damping is slow (the heavy directions) the limit leaves it almost unchanged
+    slow = _joint_space_damping_rates(d, rate_limited_task_damping(K_WORKING, d.Lambda_x, 1000.0))
+    np.testing.assert_allclose(np.sort(slow)[:4], np.sort(constant)[:4], rtol=0.2, atol=1e-6)
+
+
+def test_control_force_takes_the_task_damping_matrix():
+    rng = np.random.default_rng(1)
+    ff, s, k = rng.normal(size=7), rng.normal(size=7), rng.uniform(1, 10, 7)
+    np.testing.assert_array_equal(control_force(ff, s, k, task_damping_matrix=np.diag(k[:6])), ff - k * s)
+    K6 = _random_spd(rng, 10.0)
+    u = control_force(ff, s, k, task_damping_matrix=K6)
+    np.testing.assert_allclose(u[:6], ff[:6] - K6 @ s[:6], rtol=1e-14)
+    assert u[6] == ff[6] - k[6] * s[6]
+
+
+def test_the_kernel_solve_matches_and_refuses_an_indefinite_inertia():
+    rng = np.random.default_rng(2)
+    k, s = rng.uniform(1.0, 600.0, 6), rng.normal(size=6)
+    Lambda = _random_spd(rng, 1e4)
+    force = np.empty(6)
+    assert compiled_law._rate_limited_damping_force(k, 1000.0, Lambda, s, force)
+    np.testing.assert_allclose(force, rate_limited_task_damping(k, Lambda, 1000.0) @ s, rtol=1e-9,
+                               atol=1e-12 * np.abs(force).max())
+    indefinite = Lambda - 2.0 * np.linalg.eigvalsh(Lambda).max() * np.eye(6)
+    assert not compiled_law._rate_limited_damping_force(k, 1000.0, indefinite, s, force)
+
+
+def test_config_rejects_a_bad_limit_or_scale():
+    for field_name, bad in [("damping_rate_limit", -1.0), ("damping_rate_limit", float("nan")),
+                            ("weight_state_scale", 0.0), ("weight_state_scale", float("inf"))]:
+        with pytest.raises(ValueError, match=rf"controller\.{field_name}"):
+            AdaptiveFuzzy(**{field_name: bad}).validate()
+
+
+def test_the_continuous_state_holds_the_scaled_weights():
+    scenario = load_scenario(PAPER, ["output.record_replay=false"])
+    diagram, handles = build_diagram(scenario)
+    controller = handles.controller
+    assert controller.state_scale == scenario.controller.weight_state_scale == 10.0
+    context = controller.CreateDefaultContext()
+    x0 = controller.initial_state()
+    np.testing.assert_array_equal(controller.adaptive_state(context), 10.0 * (x0 / 10.0))
+    np.testing.assert_allclose(context.get_continuous_state_vector().CopyToVector(), x0 / 10.0, rtol=1e-15)
+    x = x0 + 1.0
+    controller.set_adaptive_state(context, x)
+    np.testing.assert_allclose(controller.adaptive_state(context), x, rtol=1e-15)
+    with pytest.raises(ValueError, match="entries"):
+        controller.set_adaptive_state(context, x[:-1])
+
+
+def _run(overrides, duration=1.0):
+    scenario = load_scenario(PAPER, ["output.record_replay=false", f"simulation_duration={duration}"] + overrides)
+    diagram, handles = build_diagram(scenario)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator.AdvanceTo(duration)
+    root = simulator.get_context()
+    plant = handles.sim.plant
+    plant_state = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(root))
+    weights = handles.controller.adaptive_state(handles.controller.GetMyContextFromRoot(root))
+    return simulator.get_integrator().get_num_steps_taken(), plant_state, weights
+
+
+def test_limit_and_scale_together_let_rk3_take_the_sensor_steps():
+    """Step counts, not timings: 1 s of paper_fig3 at accuracy 1e-5. Neither change alone gets past ~0.5 ms
+    steps (the wrist's mode, then the weights' absolute error); together ~1 ms, and the run is the same."""
+    baseline = _run(["controller.damping_rate_limit=0", "controller.weight_state_scale=1"])
+    limit_only = _run(["controller.weight_state_scale=1"])
+    both = _run([])
+    print(f"RK3 steps in 1 s: {baseline[0]} (neither), {limit_only[0]} (limit), {both[0]} (limit and scale)")
+    assert limit_only[0] > 0.8 * baseline[0]
+    assert both[0] < 0.7 * baseline[0], f"steps: {both[0]} vs {baseline[0]} without the limit and the scale"
+    # the scale changes the error control, not the run: joints to ~1e-5 rad, weights to ~1e-4 relative
+    np.testing.assert_allclose(both[1], limit_only[1], rtol=0, atol=1e-4)
+    np.testing.assert_allclose(both[2], limit_only[2], rtol=1e-3, atol=1e-3 * np.abs(limit_only[2]).max())
