@@ -110,4 +110,4 @@ def finite_wrench(wrench) -> typing.Optional[np.ndarray]:
     evaluate (e.g. the -F_ext feed-forward), which leaves the motion loop it wraps intact.
     """
     w = np.asarray(wrench, dtype=float)
-    return w if bool(np.all(np.isfinite(w))) else None
+    return w if np.isfinite(w).all() else None

@@ -718,7 +718,7 @@ class _TaskNullLawSystem(LeafSystem):
 
     def _calc_task_force(self, context, output):
         u = self._cache.Eval(context).task_force
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
         output.SetFromVector(u)
 

@@ -162,7 +162,7 @@ class TaskNullSpaceProjector(LeafSystem):
     def compute(self, q: np.ndarray, qdot: np.ndarray) -> Decomposition:
         """The decomposition at (q, qdot), outside a diagram (tests, pre-passes)."""
         x = np.concatenate([q, qdot])
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             raise ValueError(f"TaskNullSpaceProjector: non-finite estimated_state {x}")
         plant, ctx = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(ctx, x)
@@ -234,7 +234,7 @@ class TaskNullSpaceProjector(LeafSystem):
 
     def _calc_generalized_force(self, context, output):
         force = self._task_force_port.Eval(context)
-        if not np.all(np.isfinite(force)):
+        if not np.isfinite(force).all():
             raise ValueError(f"TaskNullSpaceProjector: non-finite task_force {force} at t={context.get_time()}")
         d = self._decomposition(context)
         output.SetFromVector(d.torque(force) + singularity_damping_torque(d, self._residual_damping))

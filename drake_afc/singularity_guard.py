@@ -179,7 +179,7 @@ class SingularityGuard(LeafSystem):
             tau = transpose_impedance_torque(d, DesiredTaskState.unpack(self._desired.Eval(context)), **self._gains)
             if beta < 1.0:
                 law = self._torque.Eval(context)
-                if not np.all(np.isfinite(law)):
+                if not np.isfinite(law).all():
                     raise ValueError(f"SingularityGuard: non-finite controller_torque {law} at t={context.get_time()}")
                 tau = (1.0 - beta) * law + beta * tau
         if cfg.speed_brake_gain > 0.0:

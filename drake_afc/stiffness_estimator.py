@@ -159,7 +159,7 @@ class StiffnessEstimator(LeafSystem):
             discrete_state.get_mutable_vector(self._measurement_index).SetFromVector([0.0, num_skipped])
         with np.errstate(all="ignore"):  # only p is used; the rotation may be degenerate
             p, _ = unpack_task_pose(pose)
-        if not np.all(np.isfinite(p)):
+        if not np.isfinite(p).all():
             raise RuntimeError(f"StiffnessEstimator: non-finite task_pose position {p} at t = {t} s")
 
         f = normal_force(wrench, self._n)

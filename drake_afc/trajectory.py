@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_afc.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
+from drake_afc.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState, quaternion_wxyz_from_rotation
 
 
 def rest_to_rest_profile(t: float, duration: float, kind: str = "quintic") -> tuple[float, float, float]:
@@ -67,6 +67,19 @@ class NominalPlan:
     def end_position(self) -> np.ndarray:
         return self.start_position + self.descent * self.direction
 
+    def packed(self, t: float, quaternion_wxyz: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """evaluate(t).pack() written into ``out`` (19), given R_d's quaternion (w, x, y, z): the source's hot
+        path, without the per-call rotation-to-quaternion conversion of a constant rotation."""
+        sigma, sigma_dot, sigma_ddot = rest_to_rest_profile(t, self.contact_time, self.profile)
+        step = self.descent * self.direction
+        out[0:3] = self.start_position + sigma * step
+        out[3:7] = quaternion_wxyz
+        out[7:10] = sigma_dot * step
+        out[10:13] = 0.0
+        out[13:16] = sigma_ddot * step
+        out[16:19] = 0.0
+        return out
+
     def evaluate(self, t: float) -> DesiredTaskState:
         sigma, sigma_dot, sigma_ddot = rest_to_rest_profile(t, self.contact_time, self.profile)
         step = self.descent * self.direction
@@ -104,6 +117,8 @@ class NominalTrajectorySource(LeafSystem):
     def __init__(self, plan: NominalPlan):
         super().__init__()
         self._plan = plan
+        self._quaternion = quaternion_wxyz_from_rotation(plan.rotation)  # R_d is constant
+        self._packed = np.empty(DESIRED_TASK_STATE_SIZE)
         self.DeclareVectorOutputPort(
             "desired_task_state", BasicVector(DESIRED_TASK_STATE_SIZE), self._calc_output,
             prerequisites_of_calc={self.time_ticket()})
@@ -113,4 +128,4 @@ class NominalTrajectorySource(LeafSystem):
         return self._plan
 
     def _calc_output(self, context, output):
-        output.SetFromVector(self._plan.evaluate(context.get_time()).pack())
+        output.SetFromVector(self._plan.packed(context.get_time(), self._quaternion, self._packed))

@@ -59,3 +59,14 @@ def test_source_outputs_the_plan_at_the_context_time():
     np.testing.assert_allclose(out.position, expected.position)
     np.testing.assert_allclose(out.linear_acceleration, expected.linear_acceleration)
     np.testing.assert_allclose(out.rotation, np.eye(3), atol=1e-15)
+
+
+def test_the_source_packs_exactly_what_the_plan_evaluates():
+    plan = make_nominal_plan([0.2, 0.1, 1.2], rotation_from_rotation_vector([0.3, -0.2, 1.0]), [0, 0, -1], 0.1, 3.0,
+                             "quintic", [0.0024, 0.0113, 0.0072], [0.2363, 0.0105, -0.2043])
+    source = NominalTrajectorySource(plan)
+    context = source.CreateDefaultContext()
+    for t in (0.0, 0.7, 1.5, 2.999, 3.0, 5.0):
+        context.SetTime(t)
+        np.testing.assert_array_equal(source.GetOutputPort("desired_task_state").Eval(context),
+                                      plan.evaluate(t).pack())
