@@ -87,7 +87,11 @@ class ForceSensor(LeafSystem):
         # [sample index; held wrench (6)]
         self._sample = self.DeclareDiscreteState(np.zeros(1 + CONTACT_WRENCH_SIZE))
         self.DeclareInitializationDiscreteUpdateEvent(self._take_sample)
-        self.DeclarePeriodicDiscreteUpdateEvent(sample_period, sample_period, self._take_sample)
+        # Offset 0, like every periodic event of the project's diagram: Drake times a periodic event at
+        # offset + k * period, and offset = period put the samples an ulp away from the 1 kHz activation checks
+        # at k * period in 1770 of 6000 ticks. Each such pair cost an extra integrator step of ~1e-18 s
+        # (3 derivative evaluations; 21 % of the paper run's steps). The sample at t = 0 repeats the initial one.
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._take_sample)
         self.DeclareVectorOutputPort("contact_wrench", BasicVector(CONTACT_WRENCH_SIZE), self._calc_wrench,
                                      prerequisites_of_calc={self.discrete_state_ticket(self._sample)})
 

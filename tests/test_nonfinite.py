@@ -115,7 +115,7 @@ def test_a_nan_in_the_closed_loop_is_reported_with_its_system(monkeypatch):
         np.full(6, math.nan) if context.get_time() > 0.01 else measure(self, context)))
     scenario = load_scenario("diagrams/paper_fig3.yaml", ["controller=!ReferenceImpedance {}",
                                                          "output.record_replay=false", "simulation_duration=0.1"])
-    with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.011? s in force_sensor: the discrete state "
+    with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.01[12] s in force_sensor: the discrete state "
                                            r"group \d of force_sensor is non-finite"):
         simulate(scenario)
 
