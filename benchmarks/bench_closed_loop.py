@@ -45,11 +45,10 @@ VARIANTS = {
     # the same diagram with a looser error tolerance: fewer steps (the metrics barely move, see the note)
     "paper_fig3_accuracy_1e-4": ["simulator.accuracy=1e-4"],
     # sampled control: the torque held between ticks, the weights advanced per tick (a robot's control loop);
-    # 5 kHz is the slowest rate at which the working gains stay stable on this model (see README, Speed)
+    # 5 kHz: the working gains as they are (at 2 kHz they hold until the contact, then diverge; README, Speed)
     "paper_fig3_sampled_5khz": ["control_period=0.0002"],
-    # 1 kHz with the rotational damping and adaptation lowered (diagrams/paper_fig3_sampled_1khz.yaml)
-    "paper_fig3_sampled_1khz": ["control_period=0.001", "controller.task_damping=[300,300,600,0.3,0.3,0.3]",
-                                "controller.adaptation_row_scale=[600,600,1200,1,1,1,20]"],
+    # 1 kHz with the rotational adaptation rows 5x lower (diagrams/paper_fig3_sampled_1khz.yaml)
+    "paper_fig3_sampled_1khz": ["control_period=0.001", "controller.adaptation_row_scale=[600,600,1200,20,6,10,20]"],
     "reference_impedance": ["controller=!ReferenceImpedance {force_mode: track}"],
     "reference_impedance_sampled_1khz": ["controller=!ReferenceImpedance {force_mode: track}", "control_period=0.001"],
     "joint_idc_in_project_diagram": ["controller=!JointInverseDynamics {}"],

@@ -1,13 +1,13 @@
 # The paper scenario (paper_fig3.yaml) with the controller sampled at 1 kHz, as on a robot's control loop:
 # the torque is held between ticks and the adaptive weights are advanced once per tick (control_period).
 #
-# The working gain set is unstable at 1 kHz: its rotational task damping (3-10 N m s/rad) on the iiwa's light
-# wrist (link 7 ~3e-4 kg m^2, no reflected rotor inertia in the published parameters) gives d h / I ~ 17 per
-# tick, far past the ~2 an explicit sampled loop tolerates. This file lowers the rotational damping to
-# 0.3 N m s/rad and the rotational adaptation rows to 1 (measured: stable, 0.95x the velocity limit; the
-# 6 s run takes ~7 s of wall time). It meets F1's position part, F2, F3, F4 and F6 but NOT F1's orientation part
-# (0.027 rad at 1 s, F1 wants 0.01) nor F5 (joint-2 speed 0.27 rad/s after 1 s, F5 wants 0.02): with so
-# little rotational damping the orientation settles slowly (README, Speed).
+# The working gain set with one change: the rotational adaptation rows 5x lower (20, 6, 10 instead of 100, 30,
+# 50). Measured over the 6 s (README, Speed): F1-F6 all hold, e_p(1 s) 0.026 mm, e_o(1 s) 0.0081 rad, peak
+# joint speed 0.90x the limit, contact at 3.008 s, force in the 5 % band 0.27 s after it, K_hat 299.99 N/m.
+# Both are needed at 1 kHz (benchmarks/results/closed_loop_modes.md). With the rows of paper_fig3 the rotational
+# G_x weights and joint 7 form a -441 +- 1229j 1/s mode: |1 + h lambda| = 1.35 > 1 for a 1 ms Euler step, so
+# the loop diverges; these rows make it -443 +- 386j (0.68). Without the damping rate limit
+# (controller.damping_rate_limit = 0) joint 7 alone is a -3957 1/s mode, and the loop diverges too.
 #   drake-afc run diagrams/paper_fig3_sampled_1khz.yaml --out results/paper_fig3_sampled_1khz
 name: paper_fig3_sampled_1khz
 simulation_duration: 6.0
@@ -30,5 +30,4 @@ force_loop:
   eta: 1800.0
   update_period: 0.01
 controller: !AdaptiveFuzzy
-  task_damping: [300, 300, 600, 0.3, 0.3, 0.3]
-  adaptation_row_scale: [600, 600, 1200, 1, 1, 1, 20]
+  adaptation_row_scale: [600, 600, 1200, 20, 6, 10, 20]

@@ -76,3 +76,15 @@ def test_strict_policy_stops_the_above_bound_case_with_the_bound_error():
                                                           "output.record_replay=false", "simulation_duration=3.6"])
     with pytest.raises(RuntimeError, match=r"eta = 9000 m\^-2 >= 2/Delta\^2"):
         simulate(scenario)
+
+
+def test_the_1khz_sampled_scenario_meets_f1_to_f6():
+    """diagrams/paper_fig3_sampled_1khz.yaml: the controller as a 1 kHz loop (torque held between ticks, the
+    weights advanced once per tick) meets the same claims as the continuous law."""
+    m = simulate(load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", ["output.record_replay=false"])).metrics
+    assert m["position_error_at_1s_m"] < 1e-3 and m["orientation_error_at_1s_rad"] < 0.01  # F1
+    assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)  # F2
+    assert m["first_contact_time_s"] + m["force_settling_time_s"] <= 3.5  # F3
+    assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0  # F4
+    assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.02  # F5
+    assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # F6, D4
