@@ -27,13 +27,17 @@ A sweep file (YAML):
     figures: generic                 # or paper_fig4
 
 Every case writes its own run directory under ``OUT/cases/<name>``; a failed case is recorded with its error
-and the sweep goes on; re-running with the same ``--out`` skips the finished cases. ``OUT/results.csv`` has
+and the sweep goes on; re-running with the same ``--out`` skips the finished cases whose inputs are unchanged: the
+resolved scenario (every default filled in) and a fingerprint of the code and models that ran it (the package's
+Python sources and ``models/``), so results from other code are re-run, never reused. ``OUT/results.csv`` has
 one row per case: its name, status, error, the swept fields, and the metrics.
 """
 
 from __future__ import annotations
 
 import csv
+import functools
+import hashlib
 import itertools
 import json
 import logging
@@ -190,12 +194,25 @@ def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
         return {"status": "failed", "error": message, "metrics": {"wall_time_s": time.perf_counter() - start}}
 
 
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """SHA-256 of the drake_afc sources and the model files (name and content): what a stored result ran with."""
+    from drake_afc.plant_builder import MODELS_DIR
+
+    package = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(package.glob("*.py")) + sorted(p for p in Path(MODELS_DIR).glob("**/*") if p.is_file()):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
 def _case_record(base: str, overrides: list[str]) -> dict:
-    """What identifies a case's inputs: the base file, the overrides, and the resolved scenario with every
-    default filled in (so a changed default, e.g. a new controller field, is a new case, not a stale result)."""
+    """What identifies a case's inputs: the base file, the overrides, the resolved scenario with every default
+    filled in (a changed default, e.g. a new controller field, is a new case) and the code fingerprint."""
     from pydrake.common.yaml import yaml_dump_typed
 
-    return {"base": base, "overrides": overrides, "scenario": yaml_dump_typed(load_scenario(base, overrides))}
+    return {"base": base, "overrides": overrides, "scenario": yaml_dump_typed(load_scenario(base, overrides)),
+            "code": code_fingerprint()}
 
 
 def _finished(case_dir: Path, base: str, overrides: list[str]):

@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from drake_afc.sweep import SweepError, load_sweep, run_sweep
+from drake_afc.sweep import SweepError, code_fingerprint, load_sweep, run_sweep
 
 SWEEP = """
 base: {base}
@@ -70,6 +70,14 @@ def test_four_cases_on_two_workers_failure_recorded_and_resume(sweep_file, tmp_p
     record = json.loads(record_file.read_text())
     assert "surface:" in record["scenario"]
     record["scenario"] = record["scenario"].replace("surface:", "surface:\n  # older defaults", 1)
+    record_file.write_text(json.dumps(record))
+    run_sweep(sweep, out, workers=2, quiet=True)
+    assert metrics_file.stat().st_mtime_ns != stamp
+    # ... and so is a result from other code (another fingerprint of the sources and models)
+    stamp = metrics_file.stat().st_mtime_ns
+    record = json.loads(record_file.read_text())
+    assert record["code"] == code_fingerprint() and len(record["code"]) == 64
+    record["code"] = "0" * 64
     record_file.write_text(json.dumps(record))
     run_sweep(sweep, out, workers=2, quiet=True)
     assert metrics_file.stat().st_mtime_ns != stamp
