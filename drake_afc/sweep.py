@@ -182,6 +182,10 @@ def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
 
     case_dir = Path(case_dir)
     case_dir.mkdir(parents=True, exist_ok=True)
+    # An earlier run's outcome must not outlive this one: interrupted after case.json, the case would otherwise
+    # count as finished with the old metrics.
+    for stale in ("metrics.json", "error.txt"):
+        (case_dir / stale).unlink(missing_ok=True)
     (case_dir / "case.json").write_text(json.dumps(_case_record(base, overrides), indent=2))
     start = time.perf_counter()
     try:

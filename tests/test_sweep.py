@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from drake_afc.sweep import SweepError, code_fingerprint, load_sweep, run_sweep
+from drake_afc.sweep import SweepError, code_fingerprint, load_sweep, run_case, run_sweep
 
 SWEEP = """
 base: {base}
@@ -126,3 +126,15 @@ def test_result_row_keeps_the_matrix_labels_over_metrics_of_the_same_name():
                                                                       "integrator": {"steps": 5}}})
     assert row["controller"] == "adaptive" and row["controller_metric"] == "AdaptiveFuzzy"
     assert row["condition"] == "nominal" and row["integrator.steps"] == 5
+
+
+def test_a_rerun_case_drops_the_outcome_of_the_run_before(tmp_path):
+    """An interrupted re-run (case.json rewritten, no new outcome yet) must not leave the old metrics.json, which
+    the resume check would take for this run's result."""
+    case_dir = tmp_path / "case"
+    case_dir.mkdir()
+    (case_dir / "metrics.json").write_text("{}")
+    outcome = run_case("diagrams/paper_fig3.yaml", ["simulation_duration=0.05", "output.record_replay=false",
+                                                    "max_wall_time=1e-4"], str(case_dir))  # fails at run time
+    assert outcome["status"] == "failed"
+    assert not (case_dir / "metrics.json").exists() and (case_dir / "error.txt").is_file()
