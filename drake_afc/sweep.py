@@ -186,9 +186,9 @@ def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
     # count as finished with the old metrics.
     for stale in ("metrics.json", "error.txt"):
         (case_dir / stale).unlink(missing_ok=True)
-    (case_dir / "case.json").write_text(json.dumps(_case_record(base, overrides), indent=2))
     start = time.perf_counter()
     try:
+        (case_dir / "case.json").write_text(json.dumps(_case_record(base, overrides), indent=2))
         scenario = load_scenario(base, overrides)
         result = simulate(scenario, case_dir, quiet=True)
         return {"status": "ok", "error": "", "metrics": result.metrics}
