@@ -514,6 +514,8 @@ def _parse_yaml_text(text: str, origin: str) -> dict:
         return {}
     if not isinstance(data, dict):
         raise ScenarioError(f"{origin}: a scenario must be a YAML mapping, got {type(data).__name__}")
+    if "_tag" in data:  # a tagged document ("!Tag ..."): the tag names no variant at the top level
+        raise ScenarioError(f"{origin}: a scenario must be an untagged YAML mapping, got the tag !{data['_tag']}")
     return data
 
 
@@ -521,8 +523,8 @@ def _load_typed(text: str, origin: str, defaults: Scenario) -> Scenario:
     _check_document(Scenario, _parse_yaml_text(text, origin), "")
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
-    except (RuntimeError, ValueError, TypeError) as error:
-        raise ScenarioError(f"{origin}: {error}") from None
+    except (RuntimeError, ValueError, TypeError, yaml.YAMLError) as error:
+        raise ScenarioError(f"{origin}: {' '.join(str(error).split())}") from None
 
 
 def _override_to_yaml(override: str, scenario: Scenario) -> str:

@@ -201,3 +201,10 @@ def test_a_malformed_yaml_message_is_one_line(tmp_path):
     with pytest.raises(ScenarioError, match="not valid YAML") as info:
         load_scenario(path)
     assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("text", ["!0", "!AdaptiveFuzzy {}", "!Tag [1, 2]"])
+def test_a_tagged_document_is_a_scenario_error(text):
+    """A top-level tag names no variant: a ScenarioError, not PyYAML's ConstructorError (found by hypothesis)."""
+    with pytest.raises(ScenarioError, match="untagged YAML mapping"):
+        load_scenario(text=text)
