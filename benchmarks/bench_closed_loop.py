@@ -35,6 +35,9 @@ from drake_afc.scenario import JointInverseDynamics, load_scenario
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PAPER = Path(__file__).resolve().parents[1] / "diagrams" / "paper_fig3.yaml"
+SAMPLED_1KHZ = PAPER.with_name("paper_fig3_sampled_1khz.yaml")
+# the 1 kHz file's adaptation rows, read from it (one source): the working set with the rotational rows 5x lower
+ROWS_1KHZ = "controller.adaptation_row_scale=" + str(list(load_scenario(SAMPLED_1KHZ).controller.adaptation_row_scale))
 
 VARIANTS = {
     # name: overrides on diagrams/paper_fig3.yaml
@@ -48,7 +51,7 @@ VARIANTS = {
     # 5 kHz: the working gains as they are (at 2 kHz they hold until the contact, then diverge; README, Speed)
     "paper_fig3_sampled_5khz": ["control_period=0.0002"],
     # 1 kHz with the rotational adaptation rows 5x lower (diagrams/paper_fig3_sampled_1khz.yaml)
-    "paper_fig3_sampled_1khz": ["control_period=0.001", "controller.adaptation_row_scale=[600,600,1200,20,6,10,20]"],
+    "paper_fig3_sampled_1khz": ["control_period=0.001", ROWS_1KHZ],
     "reference_impedance": ["controller=!ReferenceImpedance {force_mode: track}"],
     "reference_impedance_sampled_1khz": ["controller=!ReferenceImpedance {force_mode: track}", "control_period=0.001"],
     "joint_idc_in_project_diagram": ["controller=!JointInverseDynamics {}"],

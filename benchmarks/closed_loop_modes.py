@@ -22,15 +22,16 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
+from bench_closed_loop import PAPER, RESULTS, ROWS_1KHZ
+from bench_closed_loop import VARIANTS as CLOSED_LOOP_VARIANTS
 from drake_afc.diagram import build_diagram
 from drake_afc.scenario import load_scenario
 
-RESULTS = Path(__file__).resolve().parent / "results"
-PAPER = Path(__file__).resolve().parents[1] / "diagrams" / "paper_fig3.yaml"
+# the variants' overrides are bench_closed_loop's (same directory), so that both benchmarks study the same loops
 VARIANTS = {
-    "working": [],
-    "constant_damping": ["controller.damping_rate_limit=0", "controller.weight_state_scale=1"],
-    "rows_1khz": ["controller.adaptation_row_scale=[600,600,1200,20,6,10,20]"],
+    "working": CLOSED_LOOP_VARIANTS["paper_fig3"],
+    "constant_damping": CLOSED_LOOP_VARIANTS["paper_fig3_constant_damping"],
+    "rows_1khz": [ROWS_1KHZ],  # continuous, with the 1 kHz file's adaptation rows
 }
 
 

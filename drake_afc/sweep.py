@@ -188,8 +188,8 @@ def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
         (case_dir / stale).unlink(missing_ok=True)
     start = time.perf_counter()
     try:
-        (case_dir / "case.json").write_text(json.dumps(_case_record(base, overrides), indent=2))
         scenario = load_scenario(base, overrides)
+        (case_dir / "case.json").write_text(json.dumps(_case_record(base, overrides, scenario), indent=2))
         result = simulate(scenario, case_dir, quiet=True)
         return {"status": "ok", "error": "", "metrics": result.metrics}
     except Exception as error:  # a failed case is data, not a crash of the sweep
@@ -210,13 +210,14 @@ def code_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def _case_record(base: str, overrides: list[str]) -> dict:
+def _case_record(base: str, overrides: list[str], scenario=None) -> dict:
     """What identifies a case's inputs: the base file, the overrides, the resolved scenario with every default
-    filled in (a changed default, e.g. a new controller field, is a new case) and the code fingerprint."""
+    filled in (a changed default, e.g. a new controller field, is a new case) and the code fingerprint.
+    ``scenario``: the one already loaded from ``base`` and ``overrides`` (else it is loaded here)."""
     from pydrake.common.yaml import yaml_dump_typed
 
-    return {"base": base, "overrides": overrides, "scenario": yaml_dump_typed(load_scenario(base, overrides)),
-            "code": code_fingerprint()}
+    scenario = load_scenario(base, overrides) if scenario is None else scenario
+    return {"base": base, "overrides": overrides, "scenario": yaml_dump_typed(scenario), "code": code_fingerprint()}
 
 
 def _finished(case_dir: Path, base: str, overrides: list[str]):

@@ -67,27 +67,27 @@ class NominalPlan:
     def end_position(self) -> np.ndarray:
         return self.start_position + self.descent * self.direction
 
+    def translation(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p_d (m), pdot_d (m/s), pddot_d (m/s^2)) of E at time t (s); the rotation is constant."""
+        sigma, sigma_dot, sigma_ddot = rest_to_rest_profile(t, self.contact_time, self.profile)
+        step = self.descent * self.direction
+        return self.start_position + sigma * step, sigma_dot * step, sigma_ddot * step
+
     def packed(self, t: float, quaternion_wxyz: np.ndarray, out: np.ndarray) -> np.ndarray:
         """evaluate(t).pack() written into ``out`` (19), given R_d's quaternion (w, x, y, z): the source's hot
         path, without the per-call rotation-to-quaternion conversion of a constant rotation."""
-        sigma, sigma_dot, sigma_ddot = rest_to_rest_profile(t, self.contact_time, self.profile)
-        step = self.descent * self.direction
-        out[0:3] = self.start_position + sigma * step
+        out[0:3], out[7:10], out[13:16] = self.translation(t)
         out[3:7] = quaternion_wxyz
-        out[7:10] = sigma_dot * step
         out[10:13] = 0.0
-        out[13:16] = sigma_ddot * step
         out[16:19] = 0.0
         return out
 
     def evaluate(self, t: float) -> DesiredTaskState:
-        sigma, sigma_dot, sigma_ddot = rest_to_rest_profile(t, self.contact_time, self.profile)
-        step = self.descent * self.direction
+        position, velocity, acceleration = self.translation(t)
         zero = np.zeros(3)
         return DesiredTaskState(
-            position=self.start_position + sigma * step, rotation=self.rotation,
-            linear_velocity=sigma_dot * step, angular_velocity=zero,
-            linear_acceleration=sigma_ddot * step, angular_acceleration=zero)
+            position=position, rotation=self.rotation, linear_velocity=velocity, angular_velocity=zero,
+            linear_acceleration=acceleration, angular_acceleration=zero)
 
 
 def make_nominal_plan(tool_position: np.ndarray, tool_rotation: np.ndarray, direction: np.ndarray,

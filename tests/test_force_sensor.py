@@ -87,3 +87,23 @@ def test_sensor_rejects_bad_parameters():
         ForceSensor(1, np.zeros(3), noise_std=-1.0)
     with pytest.raises(ValueError):
         ForceSensor(1, np.zeros(3), sample_period=0.0)
+
+
+def test_the_paper_diagram_takes_no_sliver_steps():
+    """Every periodic event of the diagram lies on one grid (offset 0): the sensor at offset = period fell an ulp off
+    the trajectory adapter's 1 kHz checks in 1770 of 6000 ticks, each an extra RK3 step of ~1e-18 s."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import EventStatus
+
+    from drake_afc.diagram import build_diagram
+    from drake_afc.scenario import load_scenario
+
+    scenario = load_scenario("diagrams/paper_fig3.yaml", ["output.record_replay=false", "simulation_duration=0.3"])
+    diagram, _ = build_diagram(scenario)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    times = []
+    simulator.set_monitor(lambda context: (times.append(context.get_time()), EventStatus.Succeeded())[1])
+    simulator.AdvanceTo(scenario.simulation_duration)
+    steps = np.diff(times)
+    assert len(steps) > 300 and steps.min() > 1e-9, f"{int(np.sum(steps <= 1e-9))} steps shorter than 1 ns"
