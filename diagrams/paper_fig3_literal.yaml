@@ -17,6 +17,7 @@ trajectory:
   # its stretched-elbow singularity (the other sign drives joint 4 through 0; see README, "Initial error").
   initial_position_offset: [-0.0024, -0.0113, -0.0072]
   initial_rotation_offset: [-0.2363, -0.0105, 0.2043]
+  initial_error_correction: step  # the paper's law: the initial error enters the reference at once (s(0) = Lambda e(0))
 force_loop:
   enabled: true
   desired_force: 5.0

@@ -34,16 +34,23 @@ PAPER_NULL_DAMPING = 25.0
 # initial error does not command more than the effort limits at t = 0 (the binding joint is joint 6, 40 N m:
 # tau(0) = -J^T K Lambda e(0)), and rotational damping above the paper's 1e-4 (D3).
 WORKING_SLIDING_SLOPE = [12.0, 12.0, 12.0, 8.0, 8.0, 8.0]
-WORKING_TASK_DAMPING = [300.0, 300.0, 600.0, 10.0, 3.0, 5.0]
-WORKING_NULL_DAMPING = 20.0
+WORKING_TASK_DAMPING = [2400.0, 2400.0, 4800.0, 80.0, 24.0, 40.0]
+WORKING_NULL_DAMPING = 200.0
 # The paper's second task, "hold joint 2 still" (N2), switched on once the initial error is corrected: N1 for
 # t < 0.2 s, blended into N2 by 0.6 s, holding joint 2 where the ideal motion leaves it (F5 of equations.md §9).
 WORKING_NULL_REFERENCE = "N2"
-WORKING_JOINT2_ACTIVATION = [0.2, 0.6]
-WORKING_JOINT2_REFERENCE = "ideal_at_activation"
+WORKING_JOINT2_ACTIVATION = [0.0, 0.0]
+WORKING_JOINT2_REFERENCE = "initial"
 # No damping mode faster than 1000 1/s (AdaptiveFuzzy.damping_rate_limit): RK3 then takes 1 ms steps (the sensor
 # period) instead of ~0.5 ms on paper_fig3, whose e_o(1 s) moves from 0.0081 to 0.0083 rad (500 1/s: 0.0096).
 WORKING_DAMPING_RATE_LIMIT = 1000.0
+# N2 holds joint 2's velocity (lambda_2 = 0: no position target to return to after the initial correction, which
+# moves joint 2 where the limits force it to), and the reference speed governor and the limit-aware null
+# reference keep the joint reference within this fraction of the velocity limits at every manipulability
+# (the rest is headroom for the tracking error).
+WORKING_JOINT2_GAIN = 0.0
+WORKING_SPEED_FRACTION = 0.8
+WORKING_SPEED_BAND = [math.inf, math.inf]
 
 
 def _check(condition: bool, path: str, message: str) -> None:
@@ -94,9 +101,12 @@ def _validate_law_fields(obj, path: str) -> None:
     _check(_is_number(obj.reference_speed_fraction) and 0.0 <= obj.reference_speed_fraction <= 1.0,
            f"{path}.reference_speed_fraction", f"must be in [0, 1] (0: off), got {obj.reference_speed_fraction!r}")
     band = obj.reference_speed_band
-    _check(isinstance(band, (list, tuple)) and len(band) == 2 and all(_is_number(v) for v in band)
-           and 0.0 <= band[0] < band[1], f"{path}.reference_speed_band",
-           f"must be [w_full, w_off] with 0 <= w_full < w_off (manipulability), got {band}")
+    _check(isinstance(band, (list, tuple)) and len(band) == 2
+           and all(_is_number(v) or v == math.inf for v in band)
+           and 0.0 <= band[0] and (band[0] < band[1] or band[0] == band[1] == math.inf),
+           f"{path}.reference_speed_band",
+           f"must be [w_full, w_off] with 0 <= w_full < w_off (manipulability; [.inf, .inf]: at every "
+           f"manipulability), got {band}")
     _number(obj, "damping_rate_limit", path)
     _check(isinstance(obj.compensate_contact_wrench, bool), f"{path}.compensate_contact_wrench",
            f"must be true or false, got {obj.compensate_contact_wrench!r}")
@@ -120,7 +130,7 @@ class AdaptiveFuzzy:
     # "joint_limits" (descend the joint-limit cost H(q) in the null space: the paper's motivation for redundancy)
     null_reference: str = WORKING_NULL_REFERENCE
     null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)  # lambda_q per joint (1/s, >= 0), N1
-    null_joint2_gain: float = 5.0  # lambda_2 (1/s, >= 0), N2
+    null_joint2_gain: float = WORKING_JOINT2_GAIN  # lambda_2 (1/s, >= 0), N2
     null_joint2_min_abs_z: float = 0.1  # > 0: N2 divides by Z_2; below this |Z_2| the division is damped (Z_2 / z_min^2)
     # k_jl (kg m^2 rad^2/s, > 0) of "joint_limits": v_r = -k_jl Zbar M^-1 grad H(q), H = 1/(2n) sum((q_i -
     # qbar_i)/(qmax_i - qmin_i))^2, qbar the mid-range, limits from the nominal plant
@@ -144,8 +154,8 @@ class AdaptiveFuzzy:
     # nu_r and nudot_r are scaled down (direction kept), fully below the manipulability band's lower end, not
     # at all above its upper end (C1 blend between). In [0, 1]; 0: off (the paper's law). The band lies below
     # the paper run's smallest manipulability (8.9e-3), so that run is untouched.
-    reference_speed_fraction: float = 1.0
-    reference_speed_band: list[float] = field(default_factory=lambda: [2e-3, 6e-3])
+    reference_speed_fraction: float = WORKING_SPEED_FRACTION
+    reference_speed_band: list[float] = field(default_factory=lambda: list(WORKING_SPEED_BAND))
     # Damping rate limit d_max (1/s, >= 0; 0: off, the paper's constant K). The task damping becomes
     # K_eff(q) = (K^-1 + (d_max Lambda_x(q))^-1)^-1 (adaptive_law.rate_limited_task_damping): SPD, <= K, and no
     # damping mode of the closed loop (eigenvalue of M^-1 J^T K_eff J) is faster than d_max. Why: the constant
@@ -174,7 +184,7 @@ class AdaptiveFuzzy:
     # consequents = the nominal model (A_t, B_tx, B_tv, G_x, G_v) at the rule's centre (q_l, qdot_l) of the
     # planned joint motion (R model evaluations of prior knowledge before the run), so that gravity and
     # inertia are compensated from t = 0 and adaptation learns only the model error.
-    weight_init: str = "nominal_prior"
+    weight_init: str = "zero"
     weight_init_seed: int = 0  # an integer >= 0
     weight_init_row_scale: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1e-3, 1e-3, 1e-3, 1e-3])  # 7 >= 0
 
@@ -195,7 +205,7 @@ class AdaptiveFuzzy:
     # like a large integral term on it (joint velocities beyond the limits); gains that never decrease keep
     # Theorem 1's argument (d/dt Gamma^-1 <= 0 only adds a non-positive term to dV/dt). [0, 0] = off.
     # Range: 0 <= t_on <= t_full.
-    adaptation_ramp: list[float] = field(default_factory=lambda: [0.2, 1.0])
+    adaptation_ramp: list[float] = field(default_factory=lambda: [0.0, 0.0])
 
     # --- robust terms (P18)-(P19) with boundary layer and dead zone (D1) -------------------------------------
     robust_gain_rate: float = 0.02  # gamma (>= 0) of (P19); row i uses gamma * adaptation_row_scale[i]
@@ -264,15 +274,15 @@ class Oracle:
     null_damping: float = WORKING_NULL_DAMPING
     null_reference: str = WORKING_NULL_REFERENCE
     null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)
-    null_joint2_gain: float = 5.0
+    null_joint2_gain: float = WORKING_JOINT2_GAIN
     null_joint2_min_abs_z: float = 0.1
     null_joint2_activation: list[float] = field(default_factory=lambda: list(WORKING_JOINT2_ACTIVATION))
     null_joint2_reference: str = WORKING_JOINT2_REFERENCE
     null_rate_scheme: str = "forward"
     null_rate_step: float = 1e-6
     joint_limit_gain: float = 150.0
-    reference_speed_fraction: float = 1.0
-    reference_speed_band: list[float] = field(default_factory=lambda: [2e-3, 6e-3])
+    reference_speed_fraction: float = WORKING_SPEED_FRACTION
+    reference_speed_band: list[float] = field(default_factory=lambda: list(WORKING_SPEED_BAND))
     damping_rate_limit: float = WORKING_DAMPING_RATE_LIMIT
     compensate_contact_wrench: bool = True
 

@@ -21,6 +21,7 @@ Pieces (each a pure function, tested alone):
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -157,6 +158,39 @@ def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: flo
     else:
         inverse, inverse_rate = Z_j / (min_abs_z * min_abs_z), 1.0 / (min_abs_z * min_abs_z)
     return NullReference(-numerator * inverse, -numerator_dot * inverse - numerator * inverse_rate * Z_j_dot)
+
+
+def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
+                         limits: np.ndarray) -> NullReference:
+    """The null reference clamped so that the joint reference velocity qdot_r = a + Z^T v_r (rad/s; a = Jbar
+    xdot_r, the task part) stays within +-``limits`` on every joint, where the null space can do it.
+
+    Each joint i with Z_i != 0 bounds v_r to [(-L_i - a_i) / Z_i, (L_i - a_i) / Z_i] (ends swapped for Z_i < 0);
+    v_r is clamped into the intersection, or set to its midpoint if it is empty (the task part alone then
+    exceeds a limit, which the reference speed governor handles). Exact (unchanged) wherever no bound is active.
+    Why: holding joint 2 (N2) where |Z_2| is small next to the other Z_i turns a joint-2 speed of 0.1 rad/s into
+    null speeds of several rad/s on the other joints; clamped, joint 2 moves as little as the limits allow.
+    vdot_r follows the active bound: d/dt (c - a_i) / Z_i = -(a_dot_i + bound Z_dot_i) / Z_i.
+    """
+    lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
+    for i in range(len(Z)):
+        if abs(Z[i]) < 1e-9:
+            continue
+        b1, b2 = (-limits[i] - a[i]) / Z[i], (limits[i] - a[i]) / Z[i]
+        d1, d2 = -(a_dot[i] + b1 * Z_dot[i]) / Z[i], -(a_dot[i] + b2 * Z_dot[i]) / Z[i]
+        if Z[i] < 0.0:
+            b1, b2, d1, d2 = b2, b1, d2, d1
+        if b1 > lo:
+            lo, lo_dot = b1, d1
+        if b2 < hi:
+            hi, hi_dot = b2, d2
+    if lo > hi:
+        return NullReference(0.5 * (lo + hi), 0.5 * (lo_dot + hi_dot))
+    if null.v_r < lo:
+        return NullReference(lo, lo_dot)
+    if null.v_r > hi:
+        return NullReference(hi, hi_dot)
+    return null
 
 
 def joint_limit_cost(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

@@ -490,6 +490,40 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
 
 
 @njit(cache=True, error_model="numpy")
+def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale, limits, out):
+    """adaptive_law.limit_null_reference: (v_r, vdot_r) clamped so that Jbar xdot_r + Z v_r stays within
+    +-limits, with a = Jbar xdot_r and a_dot = Jbar_dot xdot_r + Jbar xddot_r (Jbar_dot a finite difference of
+    the Jbar's, as the null rates). Reads xdot_r, xddot_r from ``out``."""
+    lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
+    for i in range(7):
+        if abs(Z[i]) < 1e-9:
+            continue
+        a = 0.0
+        a_dot = 0.0
+        for c in range(6):
+            a += J_bar[i, c] * out[OUT_NU_R + c]
+            a_dot += ((J_bar_hi[i, c] - J_bar_lo[i, c]) * rate_scale * out[OUT_NU_R + c]
+                      + J_bar[i, c] * out[OUT_NUDOT_R + c])
+        b1 = (-limits[i] - a) / Z[i]
+        b2 = (limits[i] - a) / Z[i]
+        d1 = -(a_dot + b1 * Z_dot[i]) / Z[i]
+        d2 = -(a_dot + b2 * Z_dot[i]) / Z[i]
+        if Z[i] < 0.0:
+            b1, b2, d1, d2 = b2, b1, d2, d1
+        if b1 > lo:
+            lo, lo_dot = b1, d1
+        if b2 < hi:
+            hi, hi_dot = b2, d2
+    if lo > hi:
+        return 0.5 * (lo + hi), 0.5 * (lo_dot + hi_dot)
+    if v_r < lo:
+        return lo, lo_dot
+    if v_r > hi:
+        return hi, hi_dot
+    return v_r, vdot_r
+
+
+@njit(cache=True, error_model="numpy")
 def _numpy_sum(a, start, n):
     """a[start] + ... + a[start + n - 1] (n >= 1) in the order of numpy's add.reduce (the first element, then
     the pairwise sum of the rest, whose first block of 8 is summed as a tree), so that the firing strengths
@@ -574,6 +608,9 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
         J_bar_row_dot[c] = (J_bar_hi[_JOINT2, c] - J_bar_lo[_JOINT2, c]) * rate_scale
     v_r, vdot_r = _null_reference(null_mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_dot, lambda_v,
                                   beta, beta_dot, params, out)
+    if governed and null_mode == 3 and beta > 0.0:  # ControlLaw.references: the limit-aware N2
+        v_r, vdot_r = _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale,
+                                            speed_limits, out)
     out[OUT_NU_R + 6] = v_r
     out[OUT_NUDOT_R + 6] = vdot_r
     if governed and manipulability < band_off:  # the reference speed governor (ControlLaw.references)

@@ -17,9 +17,11 @@ frame W unless a docstring says otherwise.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.math import RotationMatrix
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.framework import DiagramBuilder
@@ -35,7 +37,7 @@ from drake_afc.reference_controller import ReferenceImpedanceController
 from drake_afc.scenario import JointInverseDynamics, ReferenceImpedance, Scenario
 from drake_afc.singularity_guard import SingularityGuard
 from drake_afc.stiffness_estimator import StiffnessEstimator
-from drake_afc.trajectory import NominalPlan, NominalTrajectorySource, make_nominal_plan
+from drake_afc.trajectory import InitialErrorCorrection, NominalPlan, NominalTrajectorySource, make_nominal_plan
 from drake_afc.trajectory_adapter import TrajectoryAdapter
 
 __all__ = [
@@ -51,6 +53,7 @@ __all__ = [
     "add_signal_loggers",
     "add_meshcat_visualization",
     "plan_from_initial_pose",
+    "plan_initial_error_correction",
     "build_diagram",
 ]
 
@@ -243,6 +246,38 @@ def plan_from_initial_pose(nominal_plant, q0, surface_normal, descent: float, co
 # A scenario's closed loop, composed with the functions above
 
 
+def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fraction: float = 0.9,
+                                  ramp: float = 0.1, steps: int = 50) -> NominalPlan:
+    """``plan`` with an InitialErrorCorrection from the tool pose at ``q0`` (rad) to the plan's start, timed so
+    that the correction alone asks at most ``speed_fraction`` of the nominal plant's joint velocity limits.
+
+    The duration follows from the motion: the correction's joint path is walked kinematically in ``steps``
+    steps (dq = Jbar dx, the projector's inertia-weighted inverse, no null motion). A smooth trapezoid of
+    duration T cruises at 1 / (T - ramp), so its joint speeds peak at the path's largest per-joint slope
+    max_i(|dq_i / dsigma| / v_i) over T - ramp, and T = ramp + slope / speed_fraction (at least 2 ramp).
+    Without an initial error (below 1e-9 m and rad) the plan is returned unchanged.
+    """
+    q = np.array(q0, dtype=float)
+    zero = np.zeros(7)
+    d = projector.compute(q, zero)
+    position = d.position - plan.start_position
+    angle_axis = RotationMatrix(d.rotation @ plan.rotation.T).ToAngleAxis()
+    rotation = angle_axis.angle() * angle_axis.axis()
+    if np.linalg.norm(position) < 1e-9 and np.linalg.norm(rotation) < 1e-9:
+        return plan
+    limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float)
+    rate = -np.concatenate([position, rotation])  # dx / dsigma: from the robot's pose toward the plan
+    slope = 0.0
+    for _ in range(steps):
+        dq = d.J_bar @ rate
+        slope = max(slope, float(np.max(np.abs(dq) / limits)))
+        q = q + dq / steps
+        d = projector.compute(q, zero)
+    slope = max(slope, float(np.max(np.abs(d.J_bar @ rate) / limits)))
+    duration = max(2.0 * ramp, ramp + slope / float(speed_fraction))
+    return dataclasses.replace(plan, correction=InitialErrorCorrection(position, rotation, duration, ramp))
+
+
 def nominal_plan_for(scenario: Scenario, nominal_plant, q0: np.ndarray) -> NominalPlan:
     """The scenario's plan, starting from the tool pose at q(0) (nominal kinematics) with the initial error."""
     t = scenario.trajectory
@@ -286,6 +321,10 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     sensor = add_force_sensor(builder, sim, noise_std=fs.noise_std, bias=fs.bias, seed=fs.seed,
                               sample_period=fs.sample_period, dropout=scenario.faults.sensor_dropout)
     wrench_port = sensor.GetOutputPort("contact_wrench")
+    st = scenario.trajectory
+    if st.initial_error_correction == "planned":
+        plan = plan_initial_error_correction(projector, plan, q0, st.correction_speed_fraction,
+                                             st.correction_ramp_time)
     trajectory = add_nominal_trajectory(builder, plan)
     desired_port = trajectory.GetOutputPort("desired_task_state")
     handles = DiagramHandles(sim=sim, projector=projector, sensor=sensor, trajectory=trajectory,

@@ -38,7 +38,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.adaptive_law import (AdaptiveStateLayout, NullReference, TaskReference, UpdateLaw, activation_ramp,
                                     blend_null_references, control_force, fuzzy_estimates, model_feedforward,
-                                    null_reference_n0, null_reference_joint_limits, null_reference_n1,
+                                    limit_null_reference, null_reference_n0, null_reference_joint_limits,
+                                    null_reference_n1,
                                     null_reference_n2, rate_limited_task_damping, robust_term, sliding_vector,
                                     task_reference)
 from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, mass_normalised_null_basis,
@@ -234,7 +235,7 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
                       posture_gain=5.0, null_reference: str = "N1", joint2_gain: float = 0.0,
                       joint2_activation=(0.0, 0.0), joint2_min_abs_z: float = 0.1,
                       joint2_reference: float | None = None, joint_limit_gain: float = 0.0,
-                      limit_velocity: bool = True,
+                      limit_velocity: bool = True, null_speed_fraction: float = 0.0,
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Kinematic pre-pass of §5.3: closed-loop IK along ``plan`` from q(0) with the nominal model,
 
@@ -248,6 +249,9 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     that the rules sit on the motion the controller will produce (q_2,ref = ``joint2_reference``, default
     q_2(0)). With ``null_reference = "joint_limits"``: v_r = -k_jl Zbar grad H(q) (``joint_limit_gain``, the
     nominal plant's limits).
+
+    With ``null_speed_fraction`` > 0 the N2 velocity is clamped as the controller's (limit_null_reference):
+    the joint speeds stay within that fraction of the velocity limits where the null space can do it.
 
     With ``limit_velocity``, while the projector's inverse is damped (near a singularity, e.g. the stretched
     arm q = 0, where the damped inverse asks for tens of rad/s and rule centres on such a motion are
@@ -265,7 +269,9 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     posture_gain = np.asarray(posture_gain, dtype=float)
     q2_ref = float(q[_JOINT2]) if joint2_reference is None else float(joint2_reference)
     zero6 = np.zeros(6)
-    limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float) if limit_velocity else None
+    velocity_limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float)
+    limits = velocity_limits if limit_velocity else None
+    null_limits = null_speed_fraction * velocity_limits
     if null_reference == "joint_limits":
         plant = projector.nominal_plant
         q_min, q_max = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
@@ -285,6 +291,9 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
                 hold = null_reference_n2(d.J_bar[j], zero6, float(d.Z[j]), 0.0, xdot, zero6, float(q[j]), 0.0,
                                          q2_ref, joint2_gain, joint2_min_abs_z)
                 v_r = (1.0 - beta) * v_r + beta * hold.v_r
+                if null_speed_fraction > 0.0:
+                    v_r = limit_null_reference(NullReference(v_r, 0.0), d.J_bar @ xdot, zero, d.Z, zero,
+                                               null_limits).v_r
         elif null_reference == "N0":
             v_r = 0.0
         elif null_reference == "joint_limits":
@@ -317,7 +326,7 @@ def _pre_pass_options(config, joint2_reference: float | None = None) -> dict:
                 null_reference=config.null_reference, joint2_gain=config.null_joint2_gain,
                 joint2_activation=tuple(config.null_joint2_activation),
                 joint2_min_abs_z=config.null_joint2_min_abs_z, joint2_reference=joint2_reference,
-                joint_limit_gain=config.joint_limit_gain)
+                joint_limit_gain=config.joint_limit_gain, null_speed_fraction=config.reference_speed_fraction)
 
 
 def joint2_hold_position(config, projector, plan, q0: np.ndarray) -> float:
@@ -479,6 +488,10 @@ class ControlLaw:
             if beta < 1.0:
                 posture = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
                 null = blend_null_references(posture, null, beta, beta_dot)
+            if self.speed_limits is not None:
+                null = limit_null_reference(null, d.J_bar @ task.xdot_r,
+                                            J_bar_dot @ task.xdot_r + d.J_bar @ task.xddot_r, d.Z, Z_dot,
+                                            self.speed_limits)
         nu_r = np.empty(7)
         nu_r[:6] = task.xdot_r
         nu_r[6] = null.v_r

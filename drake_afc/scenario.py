@@ -178,6 +178,14 @@ class TrajectoryConfig:
     # keep the arm away from it.
     initial_position_offset: list[float] = field(default_factory=lambda: [-0.0024, -0.0113, -0.0072])
     initial_rotation_offset: list[float] = field(default_factory=lambda: [-0.2363, -0.0105, 0.2043])
+    # How the initial error is removed: "planned" (the desired pose starts at the robot's pose and reaches the
+    # plan along a smooth trapezoid, drake_afc.trajectory.InitialErrorCorrection, whose duration follows from
+    # the joint motion the correction needs: it cruises at correction_speed_fraction of the velocity limits of
+    # the joint that needs most, with speed ramps of correction_ramp_time) or "step" (the paper's law: e(0) != 0,
+    # s(0) = Lambda e(0)).
+    initial_error_correction: str = "planned"
+    correction_speed_fraction: float = 0.9  # in (0, 1]
+    correction_ramp_time: float = 0.1  # s, > 0
 
     def validate(self, path: str = "trajectory") -> None:
         _require_positive(self.contact_time, f"{path}.contact_time", "s")
@@ -187,6 +195,9 @@ class TrajectoryConfig:
         rot = _require_finite_vector(self.initial_rotation_offset, 3, f"{path}.initial_rotation_offset")
         _require(np.linalg.norm(rot) < math.pi, f"{path}.initial_rotation_offset",
                  f"must be shorter than pi rad, got {self.initial_rotation_offset}")
+        _require_choice(self.initial_error_correction, ("planned", "step"), f"{path}.initial_error_correction")
+        _require_range(self.correction_speed_fraction, f"{path}.correction_speed_fraction", 0.0, 1.0, open_low=True)
+        _require_positive(self.correction_ramp_time, f"{path}.correction_ramp_time", "s")
 
 
 @dataclass

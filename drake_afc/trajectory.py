@@ -41,6 +41,31 @@ def rest_to_rest_profile(t: float, duration: float, kind: str = "quintic") -> tu
     return sigma, sigma_dot, sigma_ddot
 
 
+def smooth_trapezoid_profile(t: float, duration: float, ramp: float) -> tuple[float, float, float]:
+    """(sigma, sigma_dot, sigma_ddot) of a rest-to-rest motion from 0 to 1 over [0, duration] (s) whose speed
+    rises along a quintic smoothstep over ``ramp`` s, cruises, and falls over the last ``ramp`` s: the
+    time-optimal shape under a speed bound, made C2 (jerk continuous). Needs duration >= 2 ramp > 0. The cruise
+    speed is 1 / (duration - ramp) (1/s). Constant (1, 0, 0) after ``duration`` and (0, 0, 0) before 0.
+    """
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    if t >= duration:
+        return 1.0, 0.0, 0.0
+    cruise = 1.0 / (duration - ramp)
+
+    def ramp_up(u: float) -> tuple[float, float, float]:  # integral, value and slope of the smoothstep at u
+        return (u**4 * (2.5 - 3.0 * u + u * u), u**3 * (10.0 - 15.0 * u + 6.0 * u * u),
+                30.0 * u * u * (1.0 - u) ** 2)
+
+    if t < ramp:
+        area, value, slope = ramp_up(t / ramp)
+        return cruise * ramp * area, cruise * value, cruise * slope / ramp
+    if t <= duration - ramp:
+        return cruise * (t - 0.5 * ramp), cruise, 0.0
+    area, value, slope = ramp_up((duration - t) / ramp)
+    return 1.0 - cruise * ramp * area, cruise * value, -cruise * slope / ramp
+
+
 def rotation_from_rotation_vector(phi: np.ndarray) -> np.ndarray:
     """Exp(phi): the rotation by |phi| rad about phi/|phi| (Rodrigues)."""
     phi = np.asarray(phi, dtype=float)
@@ -53,6 +78,26 @@ def rotation_from_rotation_vector(phi: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class InitialErrorCorrection:
+    """A planned removal of the initial error x(0) - x_d(0): the desired pose starts at the robot's pose and
+    reaches the plan after ``duration`` s along a rest-to-rest smooth trapezoid (a cruise at constant speed
+    between two smoothstep ramps: the fastest motion under a joint-speed bound),
+
+        p_d'(t) = p_d(t) + (1 - sigma(t)) position,     R_d'(t) = Exp((1 - sigma(t)) rotation) R_d(t),
+
+    so the law starts with e(0) = 0 and s(0) = 0 instead of commanding Lambda e(0) at once (a step in the
+    reference velocity). ``position`` (m) and ``rotation`` (rad, a world-frame rotation vector) are the error
+    at t = 0. With a constant R_d the added twist is exact: w_d' = -sigma_dot rotation, wdot_d' =
+    -sigma_ddot rotation.
+    """
+
+    position: np.ndarray  # m, world
+    rotation: np.ndarray  # rad, world-frame rotation vector
+    duration: float  # s, >= 2 ramp
+    ramp: float  # s, > 0: the speed rises and falls over this time (smooth_trapezoid_profile)
+
+
+@dataclass(frozen=True)
 class NominalPlan:
     """Straight-line rest-to-rest motion of E from ``start_position`` by ``descent`` along ``direction``."""
 
@@ -62,6 +107,7 @@ class NominalPlan:
     descent: float  # m
     contact_time: float  # s
     profile: str = "quintic"
+    correction: InitialErrorCorrection | None = None  # None: the initial error is a step (the paper's law)
 
     @property
     def end_position(self) -> np.ndarray:
@@ -73,9 +119,21 @@ class NominalPlan:
         step = self.descent * self.direction
         return self.start_position + sigma * step, sigma_dot * step, sigma_ddot * step
 
+    def correction_profile(self, t: float) -> tuple[float, float, float]:
+        """(1 - sigma, -sigma_dot, -sigma_ddot) of the initial-error correction at t (s): the share of the
+        initial error still in the desired pose and its rates; (0, 0, 0) without a correction or after it."""
+        if self.correction is None:
+            return 0.0, 0.0, 0.0
+        sigma, sigma_dot, sigma_ddot = smooth_trapezoid_profile(t, self.correction.duration, self.correction.ramp)
+        return 1.0 - sigma, -sigma_dot, -sigma_ddot
+
     def packed(self, t: float, quaternion_wxyz: np.ndarray, out: np.ndarray) -> np.ndarray:
         """evaluate(t).pack() written into ``out`` (19), given R_d's quaternion (w, x, y, z): the source's hot
         path, without the per-call rotation-to-quaternion conversion of a constant rotation."""
+        share, rate, acceleration = self.correction_profile(t)
+        if share != 0.0 or rate != 0.0 or acceleration != 0.0:
+            out[:] = self.evaluate(t).pack()
+            return out
         out[0:3], out[7:10], out[13:16] = self.translation(t)
         out[3:7] = quaternion_wxyz
         out[10:13] = 0.0
@@ -84,10 +142,20 @@ class NominalPlan:
 
     def evaluate(self, t: float) -> DesiredTaskState:
         position, velocity, acceleration = self.translation(t)
-        zero = np.zeros(3)
+        rotation = self.rotation
+        angular_velocity, angular_acceleration = np.zeros(3), np.zeros(3)
+        share, rate, rate_dot = self.correction_profile(t)
+        if share != 0.0 or rate != 0.0 or rate_dot != 0.0:
+            c = self.correction
+            position = position + share * c.position
+            velocity = velocity + rate * c.position
+            acceleration = acceleration + rate_dot * c.position
+            rotation = rotation_from_rotation_vector(share * c.rotation) @ rotation
+            angular_velocity = rate * c.rotation
+            angular_acceleration = rate_dot * c.rotation
         return DesiredTaskState(
-            position=position, rotation=self.rotation, linear_velocity=velocity, angular_velocity=zero,
-            linear_acceleration=acceleration, angular_acceleration=zero)
+            position=position, rotation=rotation, linear_velocity=velocity, angular_velocity=angular_velocity,
+            linear_acceleration=acceleration, angular_acceleration=angular_acceleration)
 
 
 def make_nominal_plan(tool_position: np.ndarray, tool_rotation: np.ndarray, direction: np.ndarray,
