@@ -506,6 +506,10 @@ class ControlLaw:
                 scale = 1.0 - singular_blend(d.manipulability, *self.speed_band) * (1.0 - scale)
                 nu_r *= scale
                 nudot_r *= scale
+                # what the law uses, reported as its references (as the compiled law_evaluation does)
+                task = task._replace(xdot_r=nu_r[:6].copy(), xddot_r=nudot_r[:6].copy(),
+                                     s_x=d.task_velocity - nu_r[:6])
+                null = NullReference(float(nu_r[6]), float(nudot_r[6]))
         s = sliding_vector(d.task_velocity, d.null_velocity, nu_r[:6], nu_r[6])
         return task, null, nu_r, nudot_r, s
 
