@@ -165,16 +165,17 @@ def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, 
     """The null reference clamped so that the joint reference velocity qdot_r = a + Z^T v_r (rad/s; a = Jbar
     xdot_r, the task part) stays within +-``limits`` on every joint, where the null space can do it.
 
-    Each joint i with Z_i != 0 bounds v_r to [(-L_i - a_i) / Z_i, (L_i - a_i) / Z_i] (ends swapped for Z_i < 0);
-    v_r is clamped into the intersection, or set to its midpoint if it is empty (the task part alone then
-    exceeds a limit, which the reference speed governor handles). Exact (unchanged) wherever no bound is active.
+    Each joint i with Z_i != 0 and |a_i| <= L_i bounds v_r to [(-L_i - a_i) / Z_i, (L_i - a_i) / Z_i] (ends
+    swapped for Z_i < 0), an interval that holds 0; v_r is clamped into their intersection (which holds 0 too).
+    A joint whose task part alone exceeds its limit is left to the reference speed governor (the null space
+    cannot bring it back without turning every other joint fast). Exact (unchanged) wherever no bound is active.
     Why: holding joint 2 (N2) where |Z_2| is small next to the other Z_i turns a joint-2 speed of 0.1 rad/s into
     null speeds of several rad/s on the other joints; clamped, joint 2 moves as little as the limits allow.
     vdot_r follows the active bound: d/dt (c - a_i) / Z_i = -(a_dot_i + bound Z_dot_i) / Z_i.
     """
     lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
     for i in range(len(Z)):
-        if abs(Z[i]) < 1e-9:
+        if abs(Z[i]) < 1e-9 or abs(a[i]) > limits[i]:
             continue
         b1, b2 = (-limits[i] - a[i]) / Z[i], (limits[i] - a[i]) / Z[i]
         d1, d2 = -(a_dot[i] + b1 * Z_dot[i]) / Z[i], -(a_dot[i] + b2 * Z_dot[i]) / Z[i]
@@ -184,8 +185,6 @@ def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, 
             lo, lo_dot = b1, d1
         if b2 < hi:
             hi, hi_dot = b2, d2
-    if lo > hi:
-        return NullReference(0.5 * (lo + hi), 0.5 * (lo_dot + hi_dot))
     if null.v_r < lo:
         return NullReference(lo, lo_dot)
     if null.v_r > hi:

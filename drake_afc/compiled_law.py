@@ -504,6 +504,8 @@ def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate
             a += J_bar[i, c] * out[OUT_NU_R + c]
             a_dot += ((J_bar_hi[i, c] - J_bar_lo[i, c]) * rate_scale * out[OUT_NU_R + c]
                       + J_bar[i, c] * out[OUT_NUDOT_R + c])
+        if abs(a) > limits[i]:
+            continue  # left to the reference speed governor
         b1 = (-limits[i] - a) / Z[i]
         b2 = (limits[i] - a) / Z[i]
         d1 = -(a_dot + b1 * Z_dot[i]) / Z[i]
@@ -514,8 +516,6 @@ def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate
             lo, lo_dot = b1, d1
         if b2 < hi:
             hi, hi_dot = b2, d2
-    if lo > hi:
-        return 0.5 * (lo + hi), 0.5 * (lo_dot + hi_dot)
     if v_r < lo:
         return lo, lo_dot
     if v_r > hi:

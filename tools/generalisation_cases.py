@@ -1,0 +1,112 @@
+"""Writes diagrams/generalisation.yaml: the seeded random sample of tasks of the generalisation study.
+
+Each task is a start posture drawn uniformly from the joint ranges (rejected where the manipulability of the tool
+point is below 0.02 or the tool is lower than 0.3 m), a surface stiffness K_e log-uniform in [100, 10 000] N/m, a
+desired force F_d in [2, 20] N, a payload in [0, 3] kg, per-link mass errors x[0.7, 1.3] (unknown to the
+controllers) and a surface tilted up to 20 deg about a random horizontal axis, all with the force loop's
+normalised step. The paper's initial error is kept; contact at 2 s, 3.5 s horizon. Every controller runs every task (a sweep matrix).
+
+    .venv/bin/python tools/generalisation_cases.py                 # rewrites diagrams/generalisation.yaml
+    .venv/bin/drake-afc sweep diagrams/generalisation.yaml --out results/generalisation --workers 2
+    .venv/bin/python tools/generalisation_report.py results/generalisation --out docs/generalisation.md
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+
+MIN_MANIPULABILITY = 0.02
+MIN_TOOL_HEIGHT = 0.3  # m
+JOINT_RANGE_FRACTION = 0.9  # draw inside 90 % of each joint range (the continuous plant has no joint stops)
+
+CONTROLLERS = {
+    "model_free": "controller=!AdaptiveFuzzy {}",
+    "nominal_prior": "controller=!AdaptiveFuzzy {weight_init: nominal_prior}",
+    "oracle": "controller=!Oracle {}",
+    "reference": "controller=!ReferenceImpedance {force_mode: track}",
+}
+
+HEADER = """\
+# Generalisation study: {count} seeded random tasks x {controllers} controllers (written by
+# tools/generalisation_cases.py --seed {seed}; edit that tool, not this file).
+#   .venv/bin/drake-afc sweep diagrams/generalisation.yaml --out results/generalisation --workers 2
+#   .venv/bin/python tools/generalisation_report.py results/generalisation --out docs/generalisation.md
+"""
+
+
+def tool_kinematics(plant, context, q: np.ndarray) -> tuple[float, float]:
+    """(manipulability sqrt(det(J J^T)), tool height z (m)) of the tool point at q (rad)."""
+    plant.SetPositions(context, q)
+    frame = plant.GetFrameByName(TOOL_FRAME)
+    J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, np.zeros(3),
+                                          plant.world_frame(), plant.world_frame())
+    height = plant.CalcRelativeTransform(context, plant.world_frame(), frame).translation()[2]
+    return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0))), float(height)
+
+
+def draw_tasks(count: int, seed: int) -> list[dict]:
+    """``count`` tasks (overrides per task) from the seeded generator."""
+    plant = build_nominal_plant()
+    context = plant.CreateDefaultContext()
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    mid, half = 0.5 * (lower + upper), 0.5 * JOINT_RANGE_FRACTION * (upper - lower)
+    rng = np.random.default_rng(seed)
+    tasks = []
+    while len(tasks) < count:
+        q = rng.uniform(mid - half, mid + half)
+        manipulability, height = tool_kinematics(plant, context, q)
+        if manipulability < MIN_MANIPULABILITY or height < MIN_TOOL_HEIGHT:
+            continue
+        tilt = np.deg2rad(rng.uniform(0.0, 20.0))
+        azimuth = rng.uniform(0.0, 2.0 * np.pi)
+        normal = [float(np.sin(tilt) * np.cos(azimuth)), float(np.sin(tilt) * np.sin(azimuth)), float(-np.cos(tilt))]
+        tasks.append({
+            "robot.initial_joint_positions_deg": [round(float(v), 3) for v in np.rad2deg(q)],
+            "surface.stiffness": round(float(np.exp(rng.uniform(np.log(100.0), np.log(1e4)))), 1),
+            "force_loop.desired_force": round(float(rng.uniform(2.0, 20.0)), 2),
+            "robot.payload_mass": round(float(rng.uniform(0.0, 3.0)), 3),
+            "robot.link_mass_scale": [round(float(v), 3) for v in rng.uniform(0.7, 1.3, 7)],
+            "surface.normal": [round(v, 6) for v in normal],
+            "_manipulability": manipulability,
+        })
+    return tasks
+
+
+def sweep_yaml(tasks: list[dict], seed: int) -> str:
+    lines = [HEADER.format(count=len(tasks), controllers=len(CONTROLLERS), seed=seed),
+             "base: paper_fig3.yaml",
+             "overrides:",
+             '  - "output.record_replay=false"',
+             '  - "force_loop.normalized_step=0.5"',
+             '  - "trajectory.contact_time=2.0"',
+             '  - "simulation_duration=3.5"',
+             '  - "max_wall_time=900"',
+             "matrix:",
+             "  controller:"]
+    lines += [f'    {name}: ["{override}"]' for name, override in CONTROLLERS.items()]
+    lines.append("  task:")
+    for index, task in enumerate(tasks):
+        overrides = ", ".join(f'"{key}={value}"' for key, value in task.items() if not key.startswith("_"))
+        lines.append(f"    # manipulability at q(0): {task['_manipulability']:.4f}")
+        lines.append(f"    task_{index:02d}: [{overrides}]")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=24)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "diagrams" / "generalisation.yaml"))
+    args = parser.parse_args(argv)
+    Path(args.out).write_text(sweep_yaml(draw_tasks(args.count, args.seed), args.seed))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
