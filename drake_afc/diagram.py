@@ -22,19 +22,21 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+from pydrake.systems.framework import OutputPort
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Saturation, ZeroOrderHold
 
 from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
 from drake_afc.force_loop import ForceLoopConfig
 from drake_afc.force_sensor import ForceSensor
-from drake_afc.plant_builder import (TIP_RADIUS, TOOL_FRAME, SimulationPlant, add_simulation_plant,
+from drake_afc.plant_builder import (ARM_LINKS, TIP_RADIUS, TOOL_FRAME, SimulationPlant, add_simulation_plant,
                                      build_nominal_plant)
 from drake_afc.projector import TaskNullSpaceProjector
 from drake_afc.reference_controller import ReferenceImpedanceController
 from drake_afc.scenario import JointInverseDynamics, ReferenceImpedance, Scenario
 from drake_afc.singularity_guard import SingularityGuard
 from drake_afc.stiffness_estimator import StiffnessEstimator
+from drake_afc.task_view import ForceDisplay, ForceDisplaySystem, TaskView, TaskViewConfig, show_task, task_view
 from drake_afc.trajectory import NominalPlan, NominalTrajectorySource, make_nominal_plan
 from drake_afc.trajectory_adapter import TrajectoryAdapter
 
@@ -50,6 +52,7 @@ __all__ = [
     "latch_initial_sample",
     "add_signal_loggers",
     "add_meshcat_visualization",
+    "scenario_task_view",
     "plan_from_initial_pose",
     "build_diagram",
 ]
@@ -212,15 +215,46 @@ def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float) -> d
 
 
 def add_meshcat_visualization(builder: DiagramBuilder, sim: SimulationPlant, meshcat: Meshcat,
-                              frames_per_second: float = 30.0) -> MeshcatVisualizer:
-    """Draws ``sim``'s scene (illustration geometry) and its contact forces (50 N per metre of arrow) in
-    ``meshcat`` at ``frames_per_second``. Returns the MeshcatVisualizer."""
+                              frames_per_second: float = 30.0, *, view: TaskView | None = None,
+                              desired_force: float = 5.0, contact_wrench_port: OutputPort | None = None,
+                              task_pose_port: OutputPort | None = None) -> MeshcatVisualizer:
+    """Draws ``sim``'s scene (illustration geometry) in ``meshcat`` at ``frames_per_second``. Returns the
+    MeshcatVisualizer.
+
+    With a ``view`` (:func:`scenario_task_view`) the camera frames the task and the surface is drawn as a plate;
+    with ``contact_wrench_port`` (the force sensor's) and ``task_pose_port`` (the projector's) the measured
+    contact force is drawn at the tool point as the replay draws it (task_view.ForceDisplay: an arrow whose
+    length is 25 cm at ``desired_force`` N, and its magnitude in N); without them the plant's contact forces
+    are drawn by Drake's ContactVisualizer (50 N per metre)."""
     period = 1.0 / frames_per_second
     visualizer = MeshcatVisualizer.AddToBuilder(
         builder, sim.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=period, role=Role.kIllustration))
-    ContactVisualizer.AddToBuilder(builder, sim.plant, meshcat, ContactVisualizerParams(
-        publish_period=period, newtons_per_meter=50.0, radius=0.004))
+    if view is not None:
+        show_task(meshcat, view)
+    if contact_wrench_port is None or task_pose_port is None or view is None:
+        ContactVisualizer.AddToBuilder(builder, sim.plant, meshcat, ContactVisualizerParams(
+            publish_period=period, newtons_per_meter=50.0, radius=0.004))
+        return visualizer
+    display = builder.AddNamedSystem("force_display", ForceDisplaySystem(
+        ForceDisplay(meshcat, view, desired_force), period))
+    builder.Connect(contact_wrench_port, display.GetInputPort("contact_wrench"))
+    builder.Connect(task_pose_port, display.GetInputPort("task_pose"))
     return visualizer
+
+
+def scenario_task_view(scenario: Scenario, nominal_plant, plan: NominalPlan, q0) -> TaskView:
+    """The replay's camera and plate for ``scenario``: the contact point (the plan's end projected on the surface),
+    the tool's axis and the arm's link origins at ``q0`` (rad, the nominal kinematics), and room for the force
+    arrow at 1.5 times the desired force."""
+    context = nominal_plant.CreateDefaultContext()
+    nominal_plant.SetPositions(context, np.asarray(q0, dtype=float))
+    arm_points = [nominal_plant.GetBodyByName(name).EvalPoseInWorld(context).translation() for name in ARM_LINKS]
+    tool_axis = nominal_plant.GetFrameByName(TOOL_FRAME).CalcPoseInWorld(context).rotation().col(2)
+    outward = -scenario.surface.unit_normal()
+    end = np.asarray(plan.end_position, dtype=float)
+    contact_point = end - np.dot(end - surface_top_face(scenario, plan), outward) * outward  # on the plane
+    return task_view(contact_point, outward, tool_axis, arm_points,
+                     arrow_length=1.5 * TaskViewConfig().arrow_length_at_desired_force)
 
 
 def plan_from_initial_pose(nominal_plant, q0, surface_normal, descent: float, contact_time: float,
@@ -335,7 +369,11 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
 
     if meshcat is not None:
         handles.meshcat = meshcat
-        handles.visualizer = add_meshcat_visualization(builder, sim, meshcat, scenario.output.replay_frames_per_second)
+        handles.visualizer = add_meshcat_visualization(
+            builder, sim, meshcat, scenario.output.replay_frames_per_second,
+            view=scenario_task_view(scenario, nominal_plant, plan, q0),
+            desired_force=scenario.force_loop.desired_force, contact_wrench_port=wrench_port,
+            task_pose_port=projector.GetOutputPort("task_pose"))
     diagram = builder.Build()
     diagram.set_name(scenario.name)
     return diagram, handles

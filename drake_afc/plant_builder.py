@@ -65,12 +65,23 @@ def model_files(model: str = "iiwa14") -> list[Path]:
     return [arm_sdf(model), MODELS_DIR / TOOL_SDF.name, MODELS_DIR / SURFACE_SDF.name]
 
 
+def absolute_mesh_uris(root: ET.Element, base_dir: Path) -> None:
+    """Rewrites the relative mesh URIs under ``root`` (an SDF tree read from ``base_dir``) as absolute
+    ``file://`` URIs, so the text still finds its meshes when parsed from a string (Drake rejects relative URIs
+    there)."""
+    for uri in root.iter("uri"):
+        if "://" not in uri.text and not Path(uri.text).is_absolute():
+            uri.text = (Path(base_dir) / uri.text).resolve().as_uri()
+
+
 def scaled_arm_sdf(link_mass_scale, model: str = "iiwa14") -> str:
     """The arm SDF text with the mass and rotational inertia of iiwa_link_1..7 scaled by the factors."""
     scale = np.asarray(link_mass_scale, dtype=float)
     if scale.shape != (7,) or np.any(scale <= 0) or not np.all(np.isfinite(scale)):
         raise ValueError(f"link_mass_scale must be 7 positive factors, got {link_mass_scale}")
-    tree = ET.parse(arm_sdf(model))
+    path = arm_sdf(model)
+    tree = ET.parse(path)
+    absolute_mesh_uris(tree.getroot(), path.parent)
     for link in tree.getroot().iter("link"):
         name = link.get("name")
         if name == "iiwa_link_0":

@@ -2,36 +2,45 @@
 
 A run folder written by :func:`drake_afc.simulation.simulate` holds ``scenario.yaml`` (the scene: arm, tool
 and surface) and ``timeseries.npz`` (the logged arm state, contact wrench and tool pose). The replay poses a
-plant built from the scenario at the logged joint positions, one Meshcat animation frame per 1/fps s of
-simulated time (so it plays at real-time speed), draws the measured contact force as an arrow at the tool
-point, and loops.
+plant built from the scenario (the iiwa's visual meshes) at the logged joint positions, one Meshcat animation
+frame per 1/fps s of simulated time (so it plays at real-time speed), frames the task as a run's own replay does
+(drake_afc.task_view: the camera on the tool and the surface plate, the measured contact force as an arrow and
+a label in N), and loops.
+
+A folder that cannot be replayed faithfully is a :class:`ReplayError` (the CLI's "cannot replay", exit 2): a
+missing or damaged file, a logged state that is not finite, or a scenario.yaml whose q(0) or tool does not match
+the log (it would replay the wrong geometry).
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import (Cylinder, Meshcat, MeshcatAnimation, MeshcatCone, MeshcatVisualizer,
-                              MeshcatVisualizerParams, Rgba, Role)
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.geometry import Meshcat, MeshcatAnimation, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_afc.diagram import nominal_plan_for, surface_top_face
-from drake_afc.plant_builder import add_simulation_plant, build_nominal_plant
+from drake_afc.diagram import nominal_plan_for, scenario_task_view, surface_top_face
+from drake_afc.plant_builder import TOOL_FRAME, add_simulation_plant, build_nominal_plant
 from drake_afc.scenario import Scenario, ScenarioError, load_scenario
+from drake_afc.task_view import MIN_DRAWN_FORCE, ForceDisplay, show_task
 
-FORCE_ARROW_PATH = "contact_force"
-_ARROW_RGBA = Rgba(0.9, 0.2, 0.1, 1.0)
-_SHAFT_RADIUS = 0.004  # m
-_HEAD_LENGTH = 0.02  # m
-_MIN_DRAWN_FORCE = 1e-3  # N: below this the arrow is hidden
+MAX_FRAMES_PER_SECOND = 1000.0  # a replay's frames per simulated second are in (0, this]
+# How closely the log's first sample must match the scenario (it starts at rest at q(0)): rad, m.
+Q0_TOLERANCE = 1e-6
+TOOL_POINT_TOLERANCE = 1e-6
+# The files of a run folder a replay must never overwrite.
+RUN_INPUTS = ("scenario.yaml", "timeseries.npz", "metrics.json")
 
 
 class ReplayError(ValueError):
-    """A run folder that cannot be replayed (missing, or without the files a replay needs)."""
+    """A run folder that cannot be replayed (missing, damaged, or not matching its scenario), or a bad replay
+    argument."""
 
 
 @dataclass
@@ -48,11 +57,68 @@ class SavedRun:
         return float(self.timeseries["state/t"][-1])
 
 
-_REQUIRED_SIGNALS = ("state", "contact_wrench", "task_pose")
+# The signals a replay reads and the columns it needs: the arm state (q, v), the wrench (force first), the
+# tool pose (position first).
+_REQUIRED_SIGNALS = {"state": 14, "contact_wrench": 3, "task_pose": 3}
+
+
+def read_timeseries(path: Path) -> dict:
+    """The arrays of the npz file ``path``. Raises ReplayError for a file that is not a complete npz (truncated,
+    damaged, not a zip, or holding pickled objects)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError, KeyError) as error:
+        raise ReplayError(f"{path} is damaged or truncated ({type(error).__name__}: {error}); "
+                          f"re-run the scenario to write it again") from None
+
+
+def check_signals(timeseries: dict, path: Path) -> None:
+    """Raises ReplayError unless every signal a replay reads is there, numeric, with one increasing, finite
+    sample time per row, and (but for the contact wrench, NaN during a sensor dropout) finite."""
+    for name, columns in _REQUIRED_SIGNALS.items():
+        values, times = timeseries.get(name), timeseries.get(f"{name}/t")
+        if values is None or times is None or len(times) == 0:
+            raise ReplayError(f"{path} has no logged signal {name!r}")
+        if (values.dtype.kind not in "fiu" or times.dtype.kind not in "fiu" or values.ndim != 2
+                or times.ndim != 1 or values.shape[0] != times.shape[0] or values.shape[1] < columns):
+            raise ReplayError(f"{path}: signal {name!r} is not a table of {columns}+ columns, one row per sample "
+                              f"time (shape {values.shape}, times {times.shape})")
+        if not np.all(np.isfinite(times)) or np.any(np.diff(times) < 0):
+            raise ReplayError(f"{path}: the sample times of {name!r} are not finite and increasing")
+        if name != "contact_wrench":
+            bad = ~np.all(np.isfinite(values[:, :columns]), axis=1)
+            if np.any(bad):
+                raise ReplayError(f"{path}: signal {name!r} is not finite from t = {times[np.argmax(bad)]:.6g} s "
+                                  f"on (a diverged run cannot be replayed)")
+
+
+def check_matches_scenario(run: SavedRun) -> None:
+    """Raises ReplayError unless the log starts where the scenario puts the arm: the first logged joint
+    positions are q(0) (robot.initial_joint_positions_deg) and the first tool point is where the scenario's tool
+    (robot.tool_length) puts it at q(0) (the arm starts at rest at q(0))."""
+    robot = run.scenario.robot
+    yaml_path = run.directory / "scenario.yaml"
+    q0 = np.deg2rad(robot.initial_joint_positions_deg)
+    logged_q0 = run.timeseries["state"][0, :7]
+    if np.max(np.abs(logged_q0 - q0)) > Q0_TOLERANCE:
+        raise ReplayError(f"{yaml_path}: robot.initial_joint_positions_deg {np.round(np.rad2deg(q0), 4).tolist()} "
+                          f"does not match the log's q(0) = {np.round(np.rad2deg(logged_q0), 4).tolist()} deg: "
+                          f"not the scenario of this log")
+    nominal = build_nominal_plant(robot.model, tool_length=robot.tool_length)
+    context = nominal.CreateDefaultContext()
+    nominal.SetPositions(context, logged_q0)
+    p_WE = nominal.GetFrameByName(TOOL_FRAME).CalcPoseInWorld(context).translation()
+    logged_p_WE = run.timeseries["task_pose"][0, :3]
+    error = float(np.linalg.norm(p_WE - logged_p_WE))
+    if error > TOOL_POINT_TOLERANCE:
+        raise ReplayError(f"{yaml_path}: the tool of robot.tool_length = {robot.tool_length} m puts the tool point "
+                          f"{error * 1e3:.3g} mm from the log's at t = 0: not the scenario of this log")
 
 
 def load_run(directory) -> SavedRun:
-    """Reads ``directory``/scenario.yaml and timeseries.npz. Raises ReplayError naming what is missing."""
+    """Reads ``directory``/scenario.yaml and timeseries.npz and checks that they belong together. Raises
+    ReplayError naming what is missing, damaged or mismatched."""
     directory = Path(directory)
     if not directory.is_dir():
         raise ReplayError(f"run folder {directory} does not exist (write one with: drake-afc run SCENARIO --out "
@@ -64,22 +130,16 @@ def load_run(directory) -> SavedRun:
         scenario = load_scenario(directory / "scenario.yaml")
     except ScenarioError as error:
         raise ReplayError(f"{directory / 'scenario.yaml'}: {error}") from None
-    with np.load(directory / "timeseries.npz") as data:
-        timeseries = {key: data[key] for key in data.files}
-    for name in _REQUIRED_SIGNALS:
-        if name not in timeseries or f"{name}/t" not in timeseries or len(timeseries[f"{name}/t"]) == 0:
-            raise ReplayError(f"{directory / 'timeseries.npz'} has no logged signal {name!r}")
-    return SavedRun(directory=directory, scenario=scenario, timeseries=timeseries)
+    timeseries = read_timeseries(directory / "timeseries.npz")
+    check_signals(timeseries, directory / "timeseries.npz")
+    run = SavedRun(directory=directory, scenario=scenario, timeseries=timeseries)
+    check_matches_scenario(run)
+    return run
 
 
 def sample_signal(times: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
     """The logged ``values`` (rows at ``times``) linearly interpolated at the times ``t`` (held at the ends)."""
     return np.stack([np.interp(t, times, values[:, column]) for column in range(values.shape[1])], axis=1)
-
-
-def arrow_pose(origin: np.ndarray, force: np.ndarray) -> RigidTransform:
-    """The pose whose +z axis points along ``force`` with its origin at ``origin`` (world)."""
-    return RigidTransform(RotationMatrix.MakeFromOneVector(force, 2), origin)
 
 
 @dataclass
@@ -96,59 +156,58 @@ class ReplayFrames:
 
 def replay_frames(run: SavedRun, frames_per_second: float) -> ReplayFrames:
     """Samples ``run``'s logs at ``frames_per_second`` from t = 0 to the end of the log (linear interpolation)."""
-    if not (np.isfinite(frames_per_second) and frames_per_second > 0):
-        raise ReplayError(f"frames per second must be > 0, got {frames_per_second}")
+    if not (np.isfinite(frames_per_second) and 0 < frames_per_second <= MAX_FRAMES_PER_SECOND):
+        raise ReplayError(f"frames per second must be > 0 and <= {MAX_FRAMES_PER_SECOND:g}, got {frames_per_second}")
     ts = run.timeseries
     times = np.arange(0.0, run.duration + 0.5 / frames_per_second, 1.0 / frames_per_second)
     force = sample_signal(ts["contact_wrench/t"], ts["contact_wrench"][:, :3], times)
     return ReplayFrames(times=times, positions=sample_signal(ts["state/t"], ts["state"][:, :7], times),
                         force=force, tool_point=sample_signal(ts["task_pose/t"], ts["task_pose"][:, :3], times),
-                        arrow_visible=np.linalg.norm(force, axis=1) > _MIN_DRAWN_FORCE)
+                        arrow_visible=np.linalg.norm(force, axis=1) > MIN_DRAWN_FORCE)
+
+
+class ReplayScene:
+    """A plant built from a run's scenario, drawn in ``meshcat`` (illustration geometry), with the task framed
+    and the contact force drawn as in the run's own replay (drake_afc.task_view)."""
+
+    def __init__(self, run: SavedRun, meshcat: Meshcat):
+        scenario = run.scenario
+        q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
+        nominal = build_nominal_plant(scenario.robot.model, tool_length=scenario.robot.tool_length)
+        plan = nominal_plan_for(scenario, nominal, q0)  # where the run placed the surface
+        builder = DiagramBuilder()
+        self._sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface,
+                                         surface_top_face(scenario, plan))
+        MeshcatVisualizer.AddToBuilder(builder, self._sim.scene_graph, meshcat,
+                                       MeshcatVisualizerParams(role=Role.kIllustration))
+        self._diagram = builder.Build()
+        self._context = self._diagram.CreateDefaultContext()
+        self._plant_context = self._sim.plant.GetMyMutableContextFromRoot(self._context)
+        view = scenario_task_view(scenario, nominal, plan, q0)
+        show_task(meshcat, view)
+        self._display = ForceDisplay(meshcat, view, scenario.force_loop.desired_force)
+
+    def show(self, t: float, q, force, tool_point, recorded: bool = True) -> None:
+        """Poses the arm at ``q`` (rad) and draws ``force`` (N, W) at ``tool_point`` (m, W), at time ``t`` (s) of
+        the recording (or, unless ``recorded``, in the live scene)."""
+        self._context.SetTime(float(t))
+        self._sim.plant.SetPositions(self._plant_context, self._sim.arm, q)
+        self._diagram.ForcedPublish(self._context)
+        self._display.draw(force, tool_point, float(t) if recorded else None)
 
 
 def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | None = None,
-               newtons_per_meter: float = 50.0, loop: bool = True) -> int:
+               loop: bool = True) -> int:
     """Records ``run`` as a Meshcat animation (and publishes it). Returns the number of frames.
 
-    The arrow is the measured contact wrench's force on the tool (N), drawn from the tool point, one metre
-    per ``newtons_per_meter`` N (as the live ContactVisualizer of a run).
-    """
+    ``frames_per_second`` defaults to the run's output.replay_frames_per_second (and must be in (0, 1000])."""
     scenario = run.scenario
-    fps = frames_per_second or scenario.output.replay_frames_per_second
+    fps = scenario.output.replay_frames_per_second if frames_per_second is None else frames_per_second
     frames = replay_frames(run, fps)
-    q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
-    nominal = build_nominal_plant(scenario.robot.model, tool_length=scenario.robot.tool_length)
-    plan = nominal_plan_for(scenario, nominal, q0)  # where the run placed the surface
-    builder = DiagramBuilder()
-    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface,
-                               surface_top_face(scenario, plan))
-    MeshcatVisualizer.AddToBuilder(builder, sim.scene_graph, meshcat,
-                                   MeshcatVisualizerParams(role=Role.kIllustration))
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    plant_context = sim.plant.GetMyMutableContextFromRoot(context)
-
-    meshcat.Delete(FORCE_ARROW_PATH)
-    meshcat.SetObject(f"{FORCE_ARROW_PATH}/shaft", Cylinder(_SHAFT_RADIUS, 1.0), _ARROW_RGBA)
-    meshcat.SetTransform(f"{FORCE_ARROW_PATH}/shaft", RigidTransform([0.0, 0.0, 0.5]))
-    meshcat.SetObject(f"{FORCE_ARROW_PATH}_head", MeshcatCone(_HEAD_LENGTH, 2 * _SHAFT_RADIUS, 2 * _SHAFT_RADIUS),
-                      _ARROW_RGBA)
+    scene = ReplayScene(run, meshcat)
     meshcat.StartRecording(fps, False)
-    for t, q, force, point, visible in zip(frames.times, frames.positions, frames.force, frames.tool_point,
-                                           frames.arrow_visible):
-        context.SetTime(float(t))
-        sim.plant.SetPositions(plant_context, sim.arm, q)
-        diagram.ForcedPublish(context)
-        for path in (FORCE_ARROW_PATH, f"{FORCE_ARROW_PATH}_head"):
-            meshcat.SetProperty(path, "visible", bool(visible), float(t))
-        if visible:
-            length = float(np.linalg.norm(force)) / newtons_per_meter
-            X_WA = arrow_pose(point, force)
-            meshcat.SetTransform(FORCE_ARROW_PATH, X_WA, float(t))
-            meshcat.SetProperty(FORCE_ARROW_PATH, "scale", [1.0, 1.0, length], float(t))
-            # The cone's apex is its frame origin and it opens along +z: flip it so the apex is the arrow tip.
-            X_AH = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, length + _HEAD_LENGTH])
-            meshcat.SetTransform(f"{FORCE_ARROW_PATH}_head", X_WA @ X_AH, float(t))
+    for t, q, force, point in zip(frames.times, frames.positions, frames.force, frames.tool_point):
+        scene.show(t, q, force, point)
     meshcat.StopRecording()
     animation = meshcat.get_mutable_recording()
     animation.set_autoplay(True)
@@ -159,20 +218,60 @@ def record_run(run: SavedRun, meshcat: Meshcat, *, frames_per_second: float | No
     return len(frames.times)
 
 
-def write_replay_html(run_dir, html_path, **options) -> Path:
-    """Writes a self-contained HTML replay of the run in ``run_dir`` (opens offline in a browser)."""
-    run = load_run(run_dir)
-    html_path = Path(html_path)
+def show_still(run: SavedRun, meshcat: Meshcat, time_s: float) -> None:
+    """Draws ``run`` at ``time_s`` (s, clipped to the log) in ``meshcat``, without an animation (one still frame
+    of the replay, e.g. for a screenshot)."""
+    t = float(np.clip(time_s, 0.0, run.duration))
+    ts = run.timeseries
+    at = np.array([t])
+    scene = ReplayScene(run, meshcat)
+    scene.show(t, sample_signal(ts["state/t"], ts["state"][:, :7], at)[0],
+               sample_signal(ts["contact_wrench/t"], ts["contact_wrench"][:, :3], at)[0],
+               sample_signal(ts["task_pose/t"], ts["task_pose"][:, :3], at)[0], recorded=False)
+
+
+def check_html_target(run_dir: Path, html_path: Path) -> None:
+    """Raises ReplayError unless ``html_path`` may be written: its folder exists, and it is not a directory, not
+    one of the run's inputs (RUN_INPUTS) and, when it exists, an .html file (a previous replay)."""
     if not html_path.parent.is_dir():
         raise ReplayError(f"cannot write {html_path}: folder {html_path.parent} does not exist")
+    if html_path.is_dir():
+        raise ReplayError(f"cannot write {html_path}: it is a folder")
+    inputs = {(Path(run_dir) / name).resolve() for name in RUN_INPUTS}
+    if html_path.resolve() in inputs:
+        raise ReplayError(f"refusing to write the replay over {html_path}: it is an input of the run")
+    if html_path.exists() and html_path.suffix.lower() not in (".html", ".htm"):
+        raise ReplayError(f"refusing to overwrite {html_path}: not an .html file")
+
+
+def write_text_atomically(path: Path, text: str) -> None:
+    """Writes ``text`` to ``path`` through a temporary file beside it, renamed into place when complete."""
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as file:
+            file.write(text)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def write_replay_html(run_dir, html_path, **options) -> Path:
+    """Writes a self-contained HTML replay of the run in ``run_dir`` (opens offline in a browser)."""
+    html_path = Path(html_path)
+    check_html_target(Path(run_dir), html_path)
+    run = load_run(run_dir)
     meshcat = Meshcat()
     record_run(run, meshcat, **options)
-    html_path.write_text(meshcat.StaticHtml())
+    write_text_atomically(html_path, meshcat.StaticHtml())
     return html_path
 
 
 def serve_replay(run_dir, *, duration: float | None = None, stream=None, **options) -> None:
     """Serves the run in ``run_dir`` in a local Meshcat (looping) until interrupted, or for ``duration`` s."""
+    if duration is not None and not (np.isfinite(duration) and duration >= 0):
+        raise ReplayError(f"--duration must be a finite number of seconds >= 0, got {duration}")
     run = load_run(run_dir)
     meshcat = Meshcat()
     frames = record_run(run, meshcat, **options)

@@ -1,8 +1,9 @@
 """Writes models/iiwa14.sdf from the published iiwa14 parameter table.
 
 The table (joint poses, limits, masses, CoM, principal inertias) is transcribed once below; run this script
-to regenerate the SDF after editing it. Geometry is primitive (cylinders, spheres) so the model loads with no
-meshes and no network.
+to regenerate the SDF after editing it. The illustration geometry is the iiwa 14's visual meshes (glTF, in
+models/iiwa14_visual/, referenced by paths relative to the SDF: no package:// lookup, no network); the collision
+geometry is primitive (capsules) and unused (the plant lets only the probe tip touch).
 """
 from pathlib import Path
 import math
@@ -32,7 +33,12 @@ LINKS = [
     (1.80, (0, 0.0006, 0.0004), (0.0049, 0.0047, 0.0036)),
     (1.20, (0, 0, 0.02), (0.001, 0.001, 0.001)),
 ]
-RADII = [0.09, 0.075, 0.075, 0.07, 0.07, 0.065, 0.06, 0.045]
+RADII = [0.09, 0.075, 0.075, 0.07, 0.07, 0.065, 0.06, 0.045]  # collision capsules: 0.9 x these (m)
+MESH_DIR = "iiwa14_visual"  # beside the SDF; each mesh is expressed in its link's frame
+# link -> its visual meshes (as in Drake's iiwa14 description); the glTF files carry their own materials.
+LINK_MESHES = [["link_0"], ["link_1"], ["link_2_orange", "link_2_grey"], ["link_3", "band", "kuka"],
+               ["link_4_orange", "link_4_grey"], ["link_5", "band", "kuka"], ["link_6_orange", "link_6_grey"],
+               ["link_7"]]
 FLANGE_OFFSET = 0.045  # media flange beyond the link-7 frame (m)
 
 
@@ -40,8 +46,16 @@ def fmt(v):
     return " ".join(repr(float(x)) if x != int(x) else str(int(x)) for x in v)
 
 
-def segment_visual(name, start, end, radius):
-    """Visual cylinder + joint sphere and a collision capsule from `start` to `end` (link frame, axis-aligned)."""
+def mesh_visuals(name, meshes):
+    """The link's visual meshes, in the link frame (no pose)."""
+    return "".join(
+        f'    <visual name="{name}_visual_{mesh}">\n'
+        f"      <geometry><mesh><uri>{MESH_DIR}/{mesh}.gltf</uri></mesh></geometry>\n"
+        "    </visual>\n" for mesh in meshes)
+
+
+def segment_collision(name, start, end, radius):
+    """A collision capsule from `start` to `end` (link frame, axis-aligned)."""
     d = [e - s for s, e in zip(start, end)]
     length = math.sqrt(sum(x * x for x in d))
     mid = [(s + e) / 2 for s, e in zip(start, end)]
@@ -51,20 +65,9 @@ def segment_visual(name, start, end, radius):
         rpy = (PI / 2, 0, 0)
     else:
         rpy = (0, PI / 2, 0)
-    pose = f"<pose>{fmt(mid)} {fmt(rpy)}</pose>"
     return "\n".join([
-        f'    <visual name="{name}_visual">',
-        f"      {pose}",
-        f"      <geometry><cylinder><radius>{radius}</radius><length>{length:.12g}</length></cylinder></geometry>",
-        "      <material><diffuse>1 0.423 0.039 1</diffuse></material>",
-        "    </visual>",
-        f'    <visual name="{name}_joint_visual">',
-        f"      <pose>{fmt(start)} 0 0 0</pose>",
-        f"      <geometry><sphere><radius>{radius}</radius></sphere></geometry>",
-        "      <material><diffuse>0.6 0.6 0.6 1</diffuse></material>",
-        "    </visual>",
         f'    <collision name="{name}_collision">',
-        f"      {pose}",
+        f"      <pose>{fmt(mid)} {fmt(rpy)}</pose>",
         f"      <geometry><capsule><radius>{radius * 0.9:.4g}</radius><length>{length:.12g}</length></capsule></geometry>",
         "    </collision>",
         ""])
@@ -81,7 +84,8 @@ def main():
         body = (f'  <link name="{link}">\n{pose}    <inertial>\n      <pose>{fmt(com)} 0 0 0</pose>\n'
                 f"      <mass>{mass}</mass>\n      <inertia><ixx>{inertia[0]}</ixx><ixy>0</ixy><ixz>0</ixz>"
                 f"<iyy>{inertia[1]}</iyy><iyz>0</iyz><izz>{inertia[2]}</izz></inertia>\n    </inertial>\n")
-        body += segment_visual(link, (0, 0, 0), nxt, RADII[i])
+        body += mesh_visuals(link, LINK_MESHES[i])
+        body += segment_collision(link, (0, 0, 0), nxt, RADII[i])
         body += "  </link>"
         out.append(body)
         if i < 7:
