@@ -143,6 +143,12 @@ _DIGITS = {"0": "abcdef", "1": "bc", "2": "abdeg", "3": "abcdg", "4": "bcfg", "5
 _LABEL_DIGITS = 4  # up to 999.9 N: three before the decimal point, one after
 _CELL_PITCH = 0.85  # digit cells per digit height
 _STROKE = 0.12  # segment thickness per digit height
+_POINT_GAP = 0.3  # extra room for the decimal point before the last digit, per digit height
+
+
+def _cell_x(cell: int) -> float:
+    """The left edge of digit cell ``cell`` per digit height (the cells after the decimal point move right)."""
+    return cell * _CELL_PITCH + (_POINT_GAP if cell >= _LABEL_DIGITS - 1 else 0.0)
 
 
 def label_segments(force_newtons: float) -> dict:
@@ -188,16 +194,16 @@ class ForceDisplay:
         h = config.label_height
         label_rgba = _rgba(config.label_rgba)
         for cell in range(_LABEL_DIGITS):
-            x0 = cell * _CELL_PITCH * h
+            x0 = _cell_x(cell) * h
             for name, (x, y, horizontal) in _SEGMENTS.items():
                 path = self._segment_path(cell, name)
                 meshcat.SetObject(path, _segment_box(horizontal, h), label_rgba)
                 meshcat.SetTransform(path, RigidTransform([x0 + x * h, y * h, 0.0]))
         # The decimal point before the last digit, and an "N" after it.
-        x_point = (_LABEL_DIGITS - 1) * _CELL_PITCH * h - 0.12 * h
+        x_point = 0.5 * (_cell_x(_LABEL_DIGITS - 2) + 0.6 + _cell_x(_LABEL_DIGITS - 1)) * h  # between the cells
         meshcat.SetObject(f"{FORCE_LABEL_PATH}/point", Box(_STROKE * h, _STROKE * h, 0.02 * h), label_rgba)
         meshcat.SetTransform(f"{FORCE_LABEL_PATH}/point", RigidTransform([x_point, 0.0, 0.0]))
-        x_n = (_LABEL_DIGITS + 0.3) * _CELL_PITCH * h
+        x_n = (_cell_x(_LABEL_DIGITS) + 0.3) * h
         for name, x, angle in (("n_left", 0.0, 0.0), ("n_right", 0.6, 0.0), ("n_diagonal", 0.3, np.arctan(0.6))):
             length = h / np.cos(angle)
             meshcat.SetObject(f"{FORCE_LABEL_PATH}/{name}", Box(_STROKE * h, length, 0.02 * h), label_rgba)

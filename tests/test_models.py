@@ -1,12 +1,13 @@
 """The project's own models load offline and match the published iiwa14 parameters."""
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_afc.plant_builder import (ARM_SDF, MODELS_DIR, TIP_RADIUS, TOOL_FRAME, add_arm_with_tool,
+from drake_afc.plant_builder import (ARM_LINKS, ARM_SDF, MODELS_DIR, TIP_RADIUS, TOOL_FRAME, add_arm_with_tool,
                                      build_nominal_plant)
 
 # From shared/design/iiwa14_parameters.md
@@ -20,6 +21,50 @@ def test_models_reference_no_network_packages():
     for path in Path(MODELS_DIR).glob("*.sdf"):
         text = path.read_text()
         assert "package://" not in text and "http" not in text, path
+    for path in Path(MODELS_DIR).glob("*/*.gltf"):  # each mesh's buffer is a file beside it
+        (buffer,) = json.loads(path.read_text())["buffers"]
+        assert "/" not in buffer["uri"] and (path.parent / buffer["uri"]).is_file(), path
+
+
+def test_meshes_ship_with_their_licences():
+    folder = Path(MODELS_DIR) / "iiwa14_visual"
+    for name in ["LICENSE.TXT", "iiwa_stack.LICENSE.txt", "README.md"]:
+        assert (folder / name).is_file(), name
+
+
+def _illustration_and_collision(link_mass_scale=None):
+    from pydrake.geometry import Role, SceneGraph
+
+    plant = MultibodyPlant(0.0)
+    scene_graph = SceneGraph()
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    instances = add_arm_with_tool(plant, link_mass_scale)
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    shapes = {}
+    for name in ARM_LINKS:
+        frame = plant.GetBodyFrameIdOrThrow(plant.GetBodyByName(name, instances.arm).index())
+        shapes[name] = {role: [inspector.GetShape(g) for g in inspector.GetGeometries(frame, role)]
+                        for role in (Role.kIllustration, Role.kProximity)}
+    return shapes
+
+
+@pytest.mark.parametrize("link_mass_scale", [None, [1.2] * 7], ids=["file", "scaled (parsed from a string)"])
+def test_the_arm_is_drawn_with_its_meshes_and_collides_as_before(link_mass_scale):
+    """The plant builds offline with the glTF meshes from models/ (no package:// lookup), also when the SDF is
+    parsed from a string (scaled link masses); the collision geometry is one capsule per link."""
+    from pydrake.geometry import Capsule, Mesh, Role
+
+    shapes = _illustration_and_collision(link_mass_scale)
+    counts = [len(shapes[name][Role.kIllustration]) for name in ARM_LINKS]
+    assert counts == [1, 1, 2, 3, 2, 3, 2, 1]  # as Drake's iiwa14: grey/orange parts, band and decal
+    for name in ARM_LINKS:
+        for mesh in shapes[name][Role.kIllustration]:
+            assert isinstance(mesh, Mesh)
+            path = Path(mesh.source().path())
+            assert path.is_file() and path.parent == (Path(MODELS_DIR) / "iiwa14_visual").resolve(), path
+        (capsule,) = shapes[name][Role.kProximity]
+        assert isinstance(capsule, Capsule)
 
 
 @pytest.fixture(scope="module")
