@@ -28,7 +28,7 @@ from pydrake.systems.framework import DiagramBuilder
 from drake_afc.diagram import nominal_plan_for, scenario_task_view, surface_top_face
 from drake_afc.plant_builder import TOOL_FRAME, add_simulation_plant, build_nominal_plant
 from drake_afc.scenario import Scenario, ScenarioError, load_scenario
-from drake_afc.task_view import MIN_DRAWN_FORCE, ForceDisplay, show_task
+from drake_afc.task_view import ForceDisplay, force_drawn, show_task
 
 MAX_FRAMES_PER_SECOND = 1000.0  # a replay's frames per simulated second are in (0, this]
 # How closely the log's first sample must match the scenario (it starts at rest at q(0)): rad, m.
@@ -163,7 +163,7 @@ def replay_frames(run: SavedRun, frames_per_second: float) -> ReplayFrames:
     force = sample_signal(ts["contact_wrench/t"], ts["contact_wrench"][:, :3], times)
     return ReplayFrames(times=times, positions=sample_signal(ts["state/t"], ts["state"][:, :7], times),
                         force=force, tool_point=sample_signal(ts["task_pose/t"], ts["task_pose"][:, :3], times),
-                        arrow_visible=np.linalg.norm(force, axis=1) > MIN_DRAWN_FORCE)
+                        arrow_visible=force_drawn(force))
 
 
 class ReplayScene:

@@ -117,6 +117,13 @@ def task_view(contact_point, outward_normal, tool_axis, arm_points, arrow_length
                     X_WPlate=plate_pose(contact, outward_normal, tool_axis, config))
 
 
+def force_drawn(force) -> np.ndarray:
+    """Whether each force (N, rows of 3 or one vector) is drawn: finite (not a NaN sensor dropout) and at least
+    MIN_DRAWN_FORCE."""
+    magnitude = np.linalg.norm(np.asarray(force, dtype=float), axis=-1)
+    return np.isfinite(magnitude) & (magnitude > MIN_DRAWN_FORCE)
+
+
 def arrow_pose(origin, force) -> RigidTransform:
     """The pose whose +z axis points along ``force`` with its origin at ``origin`` (W)."""
     return RigidTransform(RotationMatrix.MakeFromOneVector(np.asarray(force, dtype=float), 2),
@@ -220,10 +227,10 @@ class ForceDisplay:
 
     def draw(self, force, tool_point, time: float | None = None) -> None:
         """Draws ``force`` (N, W, 3) from ``tool_point`` (m, W) at ``time`` (s; None: now, not recorded).
-        Hidden when the force is below MIN_DRAWN_FORCE."""
+        Hidden when it is not :func:`force_drawn`."""
         meshcat = self._meshcat
         force = np.asarray(force, dtype=float)
-        visible = bool(np.linalg.norm(force) > MIN_DRAWN_FORCE)  # False for NaN (a sensor dropout)
+        visible = bool(force_drawn(force))
         args = () if time is None else (float(time),)
         if visible != self._visible:
             for path in (FORCE_ARROW_PATH, f"{FORCE_ARROW_PATH}_head", FORCE_LABEL_PATH):

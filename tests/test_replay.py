@@ -212,11 +212,12 @@ def test_a_previous_replay_is_replaced(synthetic_run):
     assert [p.name for p in synthetic_run.iterdir() if p.name.startswith(".")] == []  # no temporary left
 
 
-def test_a_sensor_dropout_nan_hides_the_arrow(tmp_path):
+def test_a_force_that_is_not_finite_hides_the_arrow(tmp_path):
     run_dir = write_synthetic_run(tmp_path / "run")
     with np.load(run_dir / "timeseries.npz") as data:
         series = {key: data[key] for key in data.files}
-    series["contact_wrench"][2:, :] = np.nan  # a NaN-mode dropout from 0.1 s on: a reading that is not there
+    series["contact_wrench"][2, 0] = np.inf
+    series["contact_wrench"][3:, :] = np.nan  # a NaN-mode dropout from 0.15 s on: a reading that is not there
     np.savez_compressed(run_dir / "timeseries.npz", **series)
     frames = replay_frames(load_run(run_dir), 20.0)
     assert frames.arrow_visible[1] and not np.any(frames.arrow_visible[frames.times > 0.06])
