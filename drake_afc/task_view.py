@@ -3,7 +3,7 @@
 Used by both replays (the live recording of ``drake-afc run`` and ``drake-afc replay``), so they look the same:
 
 - :func:`task_view` chooses the camera (aimed between the contact point and the arm, the whole arm in view, seen
-  from the side and a little above) and the plate that draws the surface: a 40 cm square on the contact plane,
+  from the arm's side, turned towards the front of the tool, and from above) and the plate that draws the surface: a 40 cm square on the contact plane,
   reaching from just behind the contact point forward along the tool (away from the arm, which at the paper's
   q(0) passes through the plane a few centimetres behind the tool).
 - :class:`ForceDisplay` draws the contact force on the tool as an arrow from the tool point (its length scaled to
@@ -42,7 +42,7 @@ class TaskViewConfig:
     camera_azimuth_deg: float = 35.0  # from the arm's side towards the front of the tool
     camera_elevation_deg: float = 35.0  # above the horizontal
     camera_fov_deg: float = 75.0  # Meshcat's default vertical field of view
-    camera_fill: float = 0.95  # m per m: how much of the field of view (from its centre) the points may fill
+    camera_fill: float = 0.95  # the share of the half field of view (from its centre) the points may fill
     arrow_length_at_desired_force: float = 0.25  # m of arrow for the run's desired force
     arrow_radius: float = 0.008  # m, shaft radius (the head is 3 radii wide and 5 long)
     arrow_rgba: tuple = (0.9, 0.15, 0.1, 1.0)
