@@ -3,9 +3,10 @@
 Used by both replays (the live recording of ``drake-afc run`` and ``drake-afc replay``), so they look the same:
 
 - :func:`task_view` chooses the camera (aimed between the contact point and the arm, the whole arm in view, seen
-  from the arm's side, turned towards the front of the tool, and from above) and the plate that draws the surface: a 40 cm square on the contact plane,
-  reaching from just behind the contact point forward along the tool (away from the arm, which at the paper's
-  q(0) passes through the plane a few centimetres behind the tool).
+  from the arm's side, turned towards the front of the tool, and from above) and the plate that draws the
+  surface: a 40 cm square on the contact plane, reaching from just behind the contact point forward along the
+  tool (away from the arm, which at the paper's q(0) passes through the plane a few centimetres behind the
+  tool; the plate is translucent so that the wrist below it stays visible).
 - :class:`ForceDisplay` draws the contact force on the tool as an arrow from the tool point (its length scaled to
   the run's desired force) with a label of its magnitude in N (seven-segment digits, so that it is part of the
   scene and of the recording); :class:`ForceDisplaySystem` draws it from a diagram's ports while it simulates.

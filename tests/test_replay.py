@@ -1,8 +1,10 @@
 """`drake-afc replay`: a saved run is redrawn in Meshcat (live or as a self-contained file) without simulating,
 with the iiwa's meshes and the task framed; a folder that cannot be replayed faithfully is bad input (exit 2)."""
 
+import base64
 import io
 import math
+import re
 import struct
 from pathlib import Path
 
@@ -63,6 +65,11 @@ def synthetic_run(tmp_path):
     return write_synthetic_run(tmp_path / "run")
 
 
+def html_commands(html: str) -> list:
+    """The Meshcat commands embedded in a StaticHtml page, one bytes object each."""
+    return [base64.b64decode(blob) for blob in re.findall(r"base64,([A-Za-z0-9+/=]+)", html)]
+
+
 def _floats(command: bytes, key: bytes, count: int) -> list:
     """The ``count`` msgpack float64 values after ``key`` in one Meshcat command (0xcb-prefixed doubles)."""
     start = command.index(key) + len(key)
@@ -95,13 +102,6 @@ def test_replay_file_holds_the_meshes_the_camera_and_the_task_drawing(synthetic_
     target = np.array([target_threejs[0], -target_threejs[2], target_threejs[1]])
     assert 0.1 < np.linalg.norm(target - tool) < 0.6  # between the tool and the arm's middle
     assert b"/Cameras/default/rotated/<object>" in commands
-
-
-def html_commands(html: str) -> list:
-    import base64
-    import re
-
-    return [base64.b64decode(blob) for blob in re.findall(r"base64,([A-Za-z0-9+/=]+)", html)]
 
 
 def test_run_replay_is_framed_and_draws_the_measured_force_as_replay_does(tmp_path):
