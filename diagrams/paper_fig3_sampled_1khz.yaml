@@ -23,6 +23,7 @@ trajectory:
   profile: quintic
   initial_position_offset: [-0.0024, -0.0113, -0.0072]
   initial_rotation_offset: [-0.2363, -0.0105, 0.2043]
+  initial_error_correction: step
 force_loop:
   enabled: true
   desired_force: 5.0
@@ -31,3 +32,16 @@ force_loop:
   update_period: 0.01
 controller: !AdaptiveFuzzy
   adaptation_row_scale: [600, 600, 1200, 20, 6, 10, 20]
+  # The previous working set (nominal prior, constant damping, joint-2 hold blended in after the initial error,
+  # the error as a step, the governor only near singularities): the model-free defaults diverge at 1 kHz when
+  # N2 acts from the first tick (measured: 100x the velocity limits within 1.2 s; with N2 blended in over
+  # [0.2, 0.6] s they converge, e_o(1 s) 0.0064 rad, but joint 2 moves at 0.028 rad/s after 1 s).
+  weight_init: nominal_prior
+  task_damping: [300, 300, 600, 10, 3, 5]
+  null_damping: 20
+  null_joint2_activation: [0.2, 0.6]
+  null_joint2_gain: 5.0
+  null_joint2_reference: ideal_at_activation
+  adaptation_ramp: [0.2, 1.0]
+  reference_speed_fraction: 1.0
+  reference_speed_band: [2.0e-3, 6.0e-3]

@@ -10,7 +10,7 @@ import scipy.linalg
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_afc import compiled_law
-from drake_afc.adaptive_config import WORKING_TASK_DAMPING, AdaptiveFuzzy
+from drake_afc.adaptive_config import AdaptiveFuzzy
 from drake_afc.adaptive_law import control_force, rate_limited_task_damping
 from drake_afc.diagram import build_diagram
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
@@ -19,7 +19,10 @@ from drake_afc.scenario import load_scenario
 
 PAPER = "diagrams/paper_fig3.yaml"
 Q0 = np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0])
-K_WORKING = np.asarray(WORKING_TASK_DAMPING)
+# A constant task damping of the size whose wrist mode the limit exists for (the working set's K is 8x larger and
+# acts almost everywhere as d Lambda_x: the tests below show the limit on a K it leaves unchanged in heavy rows).
+K_WORKING = np.array([300.0, 300.0, 600.0, 10.0, 3.0, 5.0])
+CONSTANT_DAMPING = ["controller.task_damping=[300, 300, 600, 10, 3, 5]", "controller.null_damping=20"]
 
 
 @pytest.fixture(scope="module")
@@ -133,9 +136,9 @@ def _run(overrides, duration=1.0):
 def test_limit_and_scale_together_let_rk3_take_the_sensor_steps():
     """Step counts, not timings: 1 s of paper_fig3 at accuracy 1e-5. Neither change alone gets past ~0.5 ms
     steps (the wrist's mode, then the weights' absolute error); together ~1 ms, and the run is the same."""
-    baseline = _run(["controller.damping_rate_limit=0", "controller.weight_state_scale=1"])
-    limit_only = _run(["controller.weight_state_scale=1"])
-    both = _run([])
+    baseline = _run(CONSTANT_DAMPING + ["controller.damping_rate_limit=0", "controller.weight_state_scale=1"])
+    limit_only = _run(CONSTANT_DAMPING + ["controller.weight_state_scale=1"])
+    both = _run(CONSTANT_DAMPING)
     print(f"RK3 steps in 1 s: {baseline[0]} (neither), {limit_only[0]} (limit), {both[0]} (limit and scale)")
     assert limit_only[0] > 0.8 * baseline[0]
     assert both[0] < 0.7 * baseline[0], f"steps: {both[0]} vs {baseline[0]} without the limit and the scale"

@@ -204,8 +204,8 @@ def test_initial_weights_modes():
 
 
 def test_nominal_prior_sets_every_rule_to_the_nominal_model_at_its_centre(projector, plan):
-    config = AdaptiveFuzzy()
-    assert config.weight_init == "nominal_prior"  # the working set
+    assert AdaptiveFuzzy().weight_init == "zero"  # the working set starts without a model
+    config = AdaptiveFuzzy(weight_init="nominal_prior")
     hold = joint2_hold_position(config, projector, plan, Q0)
     premise = make_premise(config, projector, plan, Q0, 3.0, joint2_reference=hold)
     models = nominal_prior_models(premise, projector, plan, Q0, config, hold)
@@ -252,13 +252,16 @@ def test_null_space_rates_match_the_projector(projector, rng):
 
 
 def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
-    config = AdaptiveFuzzy()
+    # N2 blended in after the initial error (the pre-pass machinery of a scheduled joint-2 hold)
+    config = AdaptiveFuzzy(null_joint2_activation=[0.2, 0.6], null_joint2_reference="ideal_at_activation",
+                           null_joint2_gain=5.0)
     times = np.linspace(0.0, 3.0, 9)
     q_n1, _ = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.ik_step)
     hold = joint2_hold_position(config, projector, plan, Q0)
     q_s, qdot_s = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.ik_step,
                                     config.null_posture_gain, "N2", config.null_joint2_gain,
-                                    config.null_joint2_activation, config.null_joint2_min_abs_z, hold)
+                                    config.null_joint2_activation, config.null_joint2_min_abs_z, hold,
+                                    null_speed_fraction=config.reference_speed_fraction)
     np.testing.assert_array_equal(q_s[0], Q0)
     for samples in (q_n1, q_s):
         for t, q in zip(times[4:], samples[4:]):  # after the ideal motion has absorbed the initial error
@@ -562,7 +565,11 @@ def test_d1_oracle_lyapunov_function_decreases_at_the_rate_s_k_s():
                  "controller.task_damping=[80,80,80,0.05,0.05,0.05]", "controller.null_damping=25",
                  "output.log_period=0.001",
                  # the theorem's law alone (the governor's scale and the guard's torques are outside it)
-                 "controller.reference_speed_fraction=0", "singularity_guard.enabled=false"]
+                 "controller.reference_speed_fraction=0", "singularity_guard.enabled=false",
+                 "trajectory.initial_error_correction=step",  # s(0) = Lambda e(0): V(0) > 0
+                 # N2 blended in after the step's transient (from t = 0 it asks v_r ~ -9 and saturates the torque)
+                 "controller.null_joint2_activation=[0.2, 0.6]", "controller.null_joint2_gain=5",
+                 "controller.null_joint2_reference=ideal_at_activation"]
     _, handles, ts, _ = _run(FREE_SPACE, overrides, duration=1.0)
     V, P = _lyapunov(handles, ts)
     t = ts["state/t"]

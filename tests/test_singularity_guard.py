@@ -124,7 +124,8 @@ def test_the_guard_passes_the_controller_through_away_from_singularities_and_rep
 # 2 s from q = 0, force loop off. Targets: commanded torque within the effort limits after the first 0.1 s, joint
 # speed <= 1.5x the limits.
 SINGULAR_2S = ["output.record_replay=false", "robot.initial_joint_positions_deg=[0, 0, 0, 0, 0, 0, 0]",
-               "simulation_duration=2.0", "force_loop.enabled=false"]
+               "simulation_duration=2.0", "force_loop.enabled=false",
+               "trajectory.initial_error_correction=step"]  # the paper's error as a step, from the singular arm
 
 
 def _peak_ratios(overrides):
@@ -187,7 +188,8 @@ def test_reference_speed_governor_bounds_the_joint_reference_only_near_singulari
     for q, governed in ((q_near, True), (Q_PAPER, False)):
         d = projector.compute(q, np.zeros(7))
         desired = _desired_at(d, np.array([0.0, 0.0, -0.03]))  # 3 cm behind the plan
-        on_law, (_, _, nu_r, nudot_r, s) = _law_references(projector, AdaptiveFuzzy(), q, np.zeros(7), desired, q)
+        banded = AdaptiveFuzzy(reference_speed_fraction=1.0, reference_speed_band=[2e-3, 6e-3])
+        on_law, (_, _, nu_r, nudot_r, s) = _law_references(projector, banded, q, np.zeros(7), desired, q)
         _, (_, _, raw_nu_r, raw_nudot_r, _) = _law_references(
             projector, AdaptiveFuzzy(reference_speed_fraction=0.0), q, np.zeros(7), desired, q)
         qdot_r = d.J_bar @ nu_r[:6] + d.Z * nu_r[6]
@@ -202,14 +204,16 @@ def test_reference_speed_governor_bounds_the_joint_reference_only_near_singulari
             np.testing.assert_allclose(s, -nu_r, atol=1e-12)  # s from the governed reference (qdot = 0)
         else:
             assert d.manipulability > on_law.speed_band[1]
-            np.testing.assert_array_equal(nu_r, raw_nu_r)
+            np.testing.assert_array_equal(nu_r[:6], raw_nu_r[:6])  # (the null row is the limit-aware N2's)
 
 
 def test_a_singular_start_keeps_the_governor_on_throughout():
     from drake_afc.diagram import build_diagram
 
+    banded = "controller.reference_speed_band=[2e-3, 6e-3]"  # the default governs at every manipulability
     for q0, throughout in (("[0, 0, 0, 0, 0, 0, 0]", True), ("[10, 20, 30, 10, 50, 60, 70]", False)):
-        scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false", f"robot.initial_joint_positions_deg={q0}"])
+        scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false", f"robot.initial_joint_positions_deg={q0}",
+                                              banded])
         _, handles = build_diagram(scenario)
         assert (handles.controller.law.speed_band == (np.inf, np.inf)) == throughout
         assert handles.singularity_guard is not None
