@@ -11,6 +11,7 @@ Units are SI (m, s, N, kg, rad) unless a field name says otherwise (``_deg``).
 import dataclasses
 import math
 import re
+import reprlib
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +30,15 @@ from drake_afc.force_loop import ForceLoopConfig
 PAPER_INITIAL_JOINT_POSITIONS_DEG = [10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0]
 
 
+# At most this many characters of an offending value are shown in a message.
+MAX_SHOWN_VALUE = 200
+# A scenario or sweep file is read whole: larger ones are refused.
+MAX_INPUT_FILE_BYTES = 1 << 20
+_SHORT_REPR = reprlib.Repr()
+_SHORT_REPR.maxlevel, _SHORT_REPR.maxlist, _SHORT_REPR.maxdict = 3, 8, 4
+_SHORT_REPR.maxstring = _SHORT_REPR.maxother = _SHORT_REPR.maxlong = 80
+
+
 class ScenarioError(ValueError):
     """A scenario file or override is malformed or out of range; the message names the field.
 
@@ -39,12 +49,19 @@ class ScenarioError(ValueError):
         super().__init__(" ".join(str(message).split()))
 
 
+def shown(value) -> str:
+    """``repr(value)`` for a message, at most MAX_SHOWN_VALUE characters; built without the full repr (an anchor
+    bomb's value expands to gigabytes)."""
+    text = _SHORT_REPR.repr(value)
+    return text if len(text) <= MAX_SHOWN_VALUE else text[:MAX_SHOWN_VALUE - 3] + "..."
+
+
 def _require(condition: bool, path: str, message: str) -> None:
     if not condition:
         raise ScenarioError(f"{path} {message}")
 
 
-def _is_real(value) -> bool:
+def is_real(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
@@ -57,8 +74,8 @@ def _require_range(value, path: str, low: float = -math.inf, high: float = math.
         text = f"{'>' if open_low else '>='} {low:g}"
     else:
         text = f"in {'(' if open_low else '['}{low:g}, {high:g}]"
-    ok = _is_real(value) and (value > low if open_low else value >= low) and value <= high
-    _require(ok, path, f"must be {text}{' ' + unit if unit else ''}, got {value!r}")
+    ok = is_real(value) and (value > low if open_low else value >= low) and value <= high
+    _require(ok, path, f"must be {text}{' ' + unit if unit else ''}, got {shown(value)}")
     return float(value)
 
 
@@ -71,12 +88,15 @@ def _require_non_negative(value, path: str, unit: str = "") -> float:
 
 
 def _require_choice(value, choices, path: str) -> None:
-    _require(value in choices, path, f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    _require(value in choices, path, f"must be one of {', '.join(map(repr, choices))}, got {shown(value)}")
 
 
-def _require_finite_vector(values, size: int, path: str) -> np.ndarray:
-    ok = isinstance(values, (list, tuple)) and len(values) == size and all(_is_real(v) for v in values)
-    _require(ok, path, f"must be {size} finite numbers, got {values!r}")
+def _require_finite_vector(values, size: int, path: str, limit: float = math.inf, unit: str = "") -> np.ndarray:
+    """Checks ``size`` finite numbers, each in [-limit, limit]."""
+    ok = (isinstance(values, (list, tuple)) and len(values) == size
+          and all(is_real(v) and abs(v) <= limit for v in values))
+    bound = f" in [-{limit:g}, {limit:g}]{' ' + unit if unit else ''}" if limit < math.inf else ""
+    _require(ok, path, f"must be {size} finite numbers{bound}, got {shown(values)}")
     return np.asarray(values, dtype=float)
 
 
@@ -90,9 +110,9 @@ class RobotConfig:
     # q(0) (deg), 7 finite numbers.
     initial_joint_positions_deg: list[float] = field(
         default_factory=lambda: list(PAPER_INITIAL_JOINT_POSITIONS_DEG))
-    # Factors on the mass and rotational inertia of iiwa_link_1 .. iiwa_link_7: 7 numbers > 0.
+    # Factors on the mass and rotational inertia of iiwa_link_1 .. iiwa_link_7: 7 numbers in [1e-3, 1e3].
     link_mass_scale: list[float] = field(default_factory=lambda: [1.0] * 7)
-    # An extra point-like mass (kg, >= 0) rigidly attached at the tool point.
+    # An extra point-like mass (kg, in [0, 100]) rigidly attached at the tool point.
     payload_mass: float = 0.0
     # Flange face to the probe's tip centre (m), in [0.02, 1.0]; known to the controllers (their kinematics).
     tool_length: float = 0.05
@@ -111,9 +131,11 @@ class RobotConfig:
         _require(outside.size == 0, f"{path}.initial_joint_positions_deg",
                  "must lie within the joint limits of " + self.model + ": " + ", ".join(
                      f"joint {i + 1} in [{lower[i]:.1f}, {upper[i]:.1f}] deg, got {q0[i]:g}" for i in outside))
+        # Bounded so that the SDF parser and the plant accept every link (a factor of 1e-320 is a subnormal mass).
         scale = _require_finite_vector(self.link_mass_scale, 7, f"{path}.link_mass_scale")
-        _require(bool(np.all(scale > 0)), f"{path}.link_mass_scale", f"entries must be > 0, got {self.link_mass_scale}")
-        _require_non_negative(self.payload_mass, f"{path}.payload_mass", "kg")
+        _require(bool(np.all((scale >= 1e-3) & (scale <= 1e3))), f"{path}.link_mass_scale",
+                 f"entries must be in [0.001, 1000], got {shown(self.link_mass_scale)}")
+        _require_range(self.payload_mass, f"{path}.payload_mass", 0.0, 100.0, unit="kg")
         _require_range(self.tool_length, f"{path}.tool_length", 0.02, 1.0, unit="m")
 
 
@@ -122,11 +144,11 @@ class SurfaceConfig:
     """The flat compliant environment and its contact parameters (unknown to the controllers except the
     geometry)."""
 
-    # Normal pointing into the environment (the direction the robot presses), world frame: 3 finite numbers of
-    # nonzero length (normalised on use).
+    # Normal pointing into the environment (the direction the robot presses), world frame: 3 numbers in
+    # [-1000, 1000] of nonzero length (normalised on use).
     normal: list[float] = field(default_factory=lambda: [0.0, 0.0, -1.0])
-    # A point of the top face, world frame (m, 3 finite numbers). None: placed where the nominal plan ends, so
-    # that the tool tip touches it exactly at trajectory.contact_time.
+    # A point of the top face, world frame (m, 3 numbers in [-100, 100]). None: placed where the nominal plan
+    # ends, so that the tool tip touches it exactly at trajectory.contact_time.
     position: typing.Optional[list[float]] = None
     # Point-contact stiffness K_e (N/m, > 0): the environment stiffness the force loop estimates.
     stiffness: float = 300.0
@@ -142,10 +164,10 @@ class SurfaceConfig:
     stiffness_after_step: typing.Optional[float] = None
 
     def validate(self, path: str = "surface") -> None:
-        n = _require_finite_vector(self.normal, 3, f"{path}.normal")
+        n = _require_finite_vector(self.normal, 3, f"{path}.normal", 1e3)  # bounded: its squared length is finite
         _require(np.linalg.norm(n) > 1e-9, f"{path}.normal", f"must have a nonzero length, got {self.normal}")
         if self.position is not None:
-            _require_finite_vector(self.position, 3, f"{path}.position")
+            _require_finite_vector(self.position, 3, f"{path}.position", 100.0, "m")
         _require_positive(self.stiffness, f"{path}.stiffness", "N/m")
         _require_non_negative(self.hunt_crossley_dissipation, f"{path}.hunt_crossley_dissipation", "s/m")
         _require_non_negative(self.dynamic_friction, f"{path}.dynamic_friction")
@@ -167,10 +189,10 @@ class TrajectoryConfig:
     """The nominal task-space plan (equations.md §4.3, §8.2): a rest-to-rest descent along the surface
     normal that reaches the surface at ``contact_time``, shifted by the paper's initial error."""
 
-    contact_time: float = 3.0  # t_c (s), > 0
-    descent: float = 0.10  # h (m, >= 0), travelled along surface.normal
+    contact_time: float = 3.0  # t_c (s), in [0.001, 10000]
+    descent: float = 0.10  # h (m, in [0, 2]), travelled along surface.normal
     profile: str = "quintic"  # "quintic" (C2) or "cubic" (the paper's literal spline)
-    # The initial error x(0) - x_d(0): position (m, 3 finite numbers) and a world-frame rotation vector (rad,
+    # The initial error x(0) - x_d(0): position (m, 3 numbers in [-1, 1]) and a world-frame rotation vector (rad,
     # 3 finite numbers, length < pi). The defaults are
     # the paper's difference with the opposite sign: read as in equations.md §8.2 it rotates the iiwa's tool
     # toward the stretched-elbow singularity (every controller then drives q4 through 0 within 0.1 s,
@@ -180,10 +202,11 @@ class TrajectoryConfig:
     initial_rotation_offset: list[float] = field(default_factory=lambda: [-0.2363, -0.0105, 0.2043])
 
     def validate(self, path: str = "trajectory") -> None:
-        _require_positive(self.contact_time, f"{path}.contact_time", "s")
-        _require_non_negative(self.descent, f"{path}.descent", "m")
+        # Bounded so that the plan's polynomial coefficients (~ descent / contact_time^5) stay finite.
+        _require_range(self.contact_time, f"{path}.contact_time", 1e-3, 1e4, unit="s")
+        _require_range(self.descent, f"{path}.descent", 0.0, 2.0, unit="m")
         _require_choice(self.profile, ("quintic", "cubic"), f"{path}.profile")
-        _require_finite_vector(self.initial_position_offset, 3, f"{path}.initial_position_offset")
+        _require_finite_vector(self.initial_position_offset, 3, f"{path}.initial_position_offset", 1.0, "m")
         rot = _require_finite_vector(self.initial_rotation_offset, 3, f"{path}.initial_rotation_offset")
         _require(np.linalg.norm(rot) < math.pi, f"{path}.initial_rotation_offset",
                  f"must be shorter than pi rad, got {self.initial_rotation_offset}")
@@ -194,16 +217,17 @@ class ForceSensorConfig:
     """The wrench sensor at the tool tip: contact results plus optional seeded Gaussian noise and bias."""
 
     noise_std: float = 0.0  # >= 0: standard deviation of each force component (N); moments get noise_std * 0.01 m
-    bias: list[float] = field(default_factory=lambda: [0.0] * 6)  # constant [force (N); moment (N m)], 6 finite
+    bias: list[float] = field(default_factory=lambda: [0.0] * 6)  # constant [force (N); moment (N m)], 6 in +-1e4
     seed: int = 0  # >= 0
-    sample_period: float = 1e-3  # > 0 s: the noise is redrawn every sample_period, held in between
+    sample_period: float = 1e-3  # s, in [1e-5, 1]: the noise is redrawn every sample_period, held in between
 
     def validate(self, path: str = "force_sensor") -> None:
         _require_non_negative(self.noise_std, f"{path}.noise_std", "N")
-        _require_finite_vector(self.bias, 6, f"{path}.bias")
+        _require_finite_vector(self.bias, 6, f"{path}.bias", 1e4)
         _require(isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0, f"{path}.seed",
-                 f"must be an integer >= 0, got {self.seed!r}")
-        _require_positive(self.sample_period, f"{path}.sample_period", "s")
+                 f"must be an integer >= 0, got {shown(self.seed)}")
+        # Bounded below: the simulator stops at every sample (1e-300 s would never end).
+        _require_range(self.sample_period, f"{path}.sample_period", 1e-5, 1.0, unit="s")
 
 
 @dataclass
@@ -307,10 +331,10 @@ def _validate_plant_config(plant: MultibodyPlantConfig, path: str = "plant") -> 
 
 
 def _validate_simulator_config(simulator: SimulatorConfig, path: str = "simulator") -> None:
-    """Ranges: integration_scheme one of Drake's GetIntegrationSchemes(), max_step_size > 0 s, accuracy in (0, 1],
-    start_time = 0 (the scenario's times count from 0), target_realtime_rate >= 0."""
+    """Ranges: integration_scheme one of Drake's GetIntegrationSchemes(), max_step_size in [1e-6, 1] s, accuracy in
+    (0, 1], start_time = 0 (the scenario's times count from 0), target_realtime_rate >= 0."""
     _require_choice(simulator.integration_scheme, tuple(GetIntegrationSchemes()), f"{path}.integration_scheme")
-    _require_positive(simulator.max_step_size, f"{path}.max_step_size", "s")
+    _require_range(simulator.max_step_size, f"{path}.max_step_size", 1e-6, 1.0, unit="s")
     _require_range(simulator.accuracy, f"{path}.accuracy", 0.0, 1.0, open_low=True)
     _require(simulator.start_time == 0.0, f"{path}.start_time",
              f"must be 0 s (the scenario's times count from 0), got {simulator.start_time}")
@@ -321,27 +345,31 @@ def _validate_simulator_config(simulator: SimulatorConfig, path: str = "simulato
 class OutputConfig:
     """What a run records."""
 
-    log_period: float = 2e-3  # s (> 0), sampling of timeseries.npz
+    log_period: float = 2e-3  # s (in [1e-5, 10]), sampling of timeseries.npz
     record_replay: bool = True  # a Meshcat recording saved as replay.html
-    replay_frames_per_second: float = 30.0  # > 0
+    replay_frames_per_second: float = 30.0  # in (0, 1000]
 
     def validate(self, path: str = "output") -> None:
-        _require_positive(self.log_period, f"{path}.log_period", "s")
-        _require_positive(self.replay_frames_per_second, f"{path}.replay_frames_per_second")
+        _require_range(self.log_period, f"{path}.log_period", 1e-5, 10.0, unit="s")
+        _require_range(self.replay_frames_per_second, f"{path}.replay_frames_per_second", 0.0, 1e3, open_low=True)
+
+
+MAX_NAME_LENGTH = 100
 
 
 @dataclass
 class Scenario:
     """One closed-loop run."""
 
-    name: str = "unnamed"
-    simulation_duration: float = 6.0  # s, > 0
+    name: str = "unnamed"  # 1 to MAX_NAME_LENGTH printable characters (figure titles, metrics.json)
+    simulation_duration: float = 6.0  # s, in (0, 10000]
     # Wall-clock budget of one run (s, > 0): a run still going after this long stops with an error naming the
     # simulated time it reached (a sweep records it as a failed case and goes on). None: no limit.
     max_wall_time: typing.Optional[float] = None
     # Sampled control (s), e.g. 0.001 for a robot's 1 kHz loop: the joint torque is computed at each tick and
     # held (zero-order hold), and the adaptive weights are discrete state advanced by forward Euler at the
-    # ticks. None: continuous-time control (the controller is evaluated at every integrator stage).
+    # ticks, in [1e-5, 0.01] s. None: continuous-time control (the controller is evaluated at every integrator
+    # stage).
     control_period: typing.Optional[float] = None
     robot: RobotConfig = field(default_factory=RobotConfig)
     surface: SurfaceConfig = field(default_factory=SurfaceConfig)
@@ -360,11 +388,13 @@ class Scenario:
 
     def validate(self) -> "Scenario":
         """Checks every field's range; raises ScenarioError "<dotted.field> must be <range>, got <value>"."""
-        _require_positive(self.simulation_duration, "simulation_duration", "s")
+        _require(isinstance(self.name, str) and 0 < len(self.name) <= MAX_NAME_LENGTH and self.name.isprintable(),
+                 "name", f"must be 1 to {MAX_NAME_LENGTH} printable characters, got {shown(self.name)}")
+        _require_range(self.simulation_duration, "simulation_duration", 0.0, 1e4, open_low=True, unit="s")
         if self.max_wall_time is not None:
             _require_range(self.max_wall_time, "max_wall_time", 0.0, open_low=True, unit="s or null")
         if self.control_period is not None:
-            _require_range(self.control_period, "control_period", 0.0, 0.01, open_low=True, unit="s or null")
+            _require_range(self.control_period, "control_period", 1e-5, 0.01, unit="s or null")
         self.robot.validate()
         self.surface.validate()
         self.trajectory.validate()
@@ -405,7 +435,60 @@ class Scenario:
 # Loading
 
 
-class _TagTolerantLoader(yaml.SafeLoader):
+class StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader without two YAML 1.1 surprises, which it reports as errors: a mapping that repeats a
+    key (PyYAML keeps the last value silently) and a base-60 number (``1:30``, which YAML 1.1 reads as 90)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            if isinstance(key_node, yaml.ScalarNode) and key_node.tag != "tag:yaml.org,2002:merge":
+                if key_node.value in seen:
+                    raise yaml.constructor.ConstructorError(None, None, f"duplicate key {shown(key_node.value)}",
+                                                            key_node.start_mark)
+                seen.add(key_node.value)
+        return super().construct_mapping(node, deep)
+
+    def construct_yaml_int(self, node):
+        self._refuse_base_60(node)
+        return super().construct_yaml_int(node)
+
+    def construct_yaml_float(self, node):
+        self._refuse_base_60(node)
+        return super().construct_yaml_float(node)
+
+    @staticmethod
+    def _refuse_base_60(node):
+        if ":" in node.value:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"{shown(node.value)} is a YAML 1.1 base-60 number, which is not accepted (write the "
+                "value in plain decimal)", node.start_mark)
+
+
+StrictLoader.add_constructor("tag:yaml.org,2002:int", StrictLoader.construct_yaml_int)
+StrictLoader.add_constructor("tag:yaml.org,2002:float", StrictLoader.construct_yaml_float)
+
+
+def read_input_file(path, what: str) -> str:
+    """The text of the input file ``path`` (``what``: "scenario file", "sweep file"). Raises ScenarioError naming
+    it when it does not exist, is a folder, is larger than MAX_INPUT_FILE_BYTES or is not UTF-8 text."""
+    path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(f"{what} {path} is a folder, not a file")
+    if not path.is_file():
+        raise ScenarioError(f"{what} {path} does not exist")
+    if path.stat().st_size > MAX_INPUT_FILE_BYTES:
+        raise ScenarioError(f"{what} {path} is larger than {MAX_INPUT_FILE_BYTES} bytes")
+    data = path.read_bytes()
+    try:
+        if b"\0" in data:
+            raise UnicodeError
+        return data.decode("utf-8")
+    except UnicodeError:
+        raise ScenarioError(f"{what} {path} is not a text file (UTF-8 YAML)") from None
+
+
+class _TagTolerantLoader(StrictLoader):
     """Reads Drake's ``!Tag`` variant syntax into {"_tag": name, ...} so keys can be checked by path."""
 
 
@@ -461,10 +544,13 @@ def _check_value(annotation, value, where: str) -> None:
         annotation = options[0]
     fields = _schema_fields(annotation)
     if fields is not None:
+        if isinstance(value, dict) and "_tag" in value:  # a tag chooses a variant; this field has none
+            raise ScenarioError(f"{where} takes no !{str(value['_tag'])[:MAX_SHOWN_VALUE]} tag (it is a "
+                                f"{annotation.__name__}, not a choice of types)")
         _check_variant([annotation], value, where)
         return
     if typing.get_origin(annotation) is list:
-        _require(isinstance(value, list), where, f"must be {_type_name(annotation)}, got {value!r}")
+        _require(isinstance(value, list), where, f"must be {_type_name(annotation)}, got {shown(value)}")
         (item,) = typing.get_args(annotation)
         for i, entry in enumerate(value):
             _check_value(item, entry, f"{where}[{i}]")
@@ -474,13 +560,13 @@ def _check_value(annotation, value, where: str) -> None:
           bool: lambda v: isinstance(v, bool),
           str: lambda v: isinstance(v, str)}.get(annotation)
     if ok is not None:
-        _require(ok(value), where, f"must be {_type_name(annotation)}, got {value!r}")
+        _require(ok(value), where, f"must be {_type_name(annotation)}, got {shown(value)}")
 
 
 def _check_variant(schemas: list, value, where: str) -> None:
     """A mapping for one of ``schemas``: chosen by its ``!Tag``, or untagged the first one (Drake's rule)."""
     names = [s.__name__ for s in schemas]
-    _require(isinstance(value, dict), where, f"must be a mapping of fields{' (!' + ', !'.join(names) + ')' if len(names) > 1 else ''}, got {value!r}")
+    _require(isinstance(value, dict), where, f"must be a mapping of fields{' (!' + ', !'.join(names) + ')' if len(names) > 1 else ''}, got {shown(value)}")
     tag = value.get("_tag")
     if tag is None:
         schema = schemas[0]
@@ -500,6 +586,7 @@ def _check_document(schema, data: dict, path: str) -> None:
         if key == "_tag":
             continue
         where = f"{path}.{key}" if path else str(key)
+        where = where if len(where) <= MAX_SHOWN_VALUE else shown(where)
         if key not in hints:
             raise ScenarioError(f"{where} is not a known field (known fields here: {', '.join(hints)})")
         _check_value(hints[key], value, where)
@@ -511,7 +598,7 @@ def _parse_yaml_text(text: str, origin: str) -> dict:
     except yaml.YAMLError as error:
         raise ScenarioError(f"{origin}: not valid YAML: {error}") from None
     if data is None:
-        return {}
+        raise ScenarioError(f"{origin} is empty (a scenario is a YAML mapping of fields; {{}} keeps every default)")
     if not isinstance(data, dict):
         raise ScenarioError(f"{origin}: a scenario must be a YAML mapping, got {type(data).__name__}")
     if "_tag" in data:  # a tagged document ("!Tag ..."): the tag names no variant at the top level
@@ -530,16 +617,16 @@ def _load_typed(text: str, origin: str, defaults: Scenario) -> Scenario:
 def _override_to_yaml(override: str, scenario: Scenario) -> str:
     """``a.b.c=value`` -> nested YAML, keeping the current variant tag of any variant on the path."""
     if "=" not in override:
-        raise ScenarioError(f"override {override!r} must look like key.path=value")
+        raise ScenarioError(f"override {shown(override)} must look like key.path=value")
     key, value = override.split("=", 1)
     parts = key.strip().split(".")
     if not all(parts):
-        raise ScenarioError(f"override {override!r} has an empty key")
+        raise ScenarioError(f"override {shown(override)} has an empty key")
     node: object = scenario
     chain = []
     for part in parts[:-1]:
         if not dataclasses.is_dataclass(node) or part not in {f.name for f in dataclasses.fields(node)}:
-            raise ScenarioError(f"override {key}: {part} is not a known field")
+            raise ScenarioError(f"override {shown(key)}: {shown(part)} is not a known field")
         hint = typing.get_type_hints(type(node))[part]
         node = getattr(node, part)
         is_variant = typing.get_origin(hint) is typing.Union and dataclasses.is_dataclass(node)
@@ -558,12 +645,9 @@ def load_scenario(path: typing.Union[str, Path, None] = None, overrides: typing.
     """
     scenario = Scenario()
     if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise ScenarioError(f"scenario file {path} does not exist")
-        scenario = _load_typed(path.read_text(), str(path), scenario)
+        scenario = _load_typed(read_input_file(path, "scenario file"), str(path), scenario)
     if text is not None:
         scenario = _load_typed(text, "<text>", scenario)
     for override in overrides:
-        scenario = _load_typed(_override_to_yaml(override, scenario), f"override {override!r}", scenario)
+        scenario = _load_typed(_override_to_yaml(override, scenario), f"override {shown(override)}", scenario)
     return scenario.validate()

@@ -141,10 +141,10 @@ def test_every_case_of_every_shipped_sweep_loads(path):
     ("robot=!Foo {}", r"robot takes no !Foo tag"),
     # non-finite and out-of-range values: the field and its range
     ("surface.static_friction=.inf", r"surface\.static_friction must be >= 0\.05"),
-    ("output.replay_frames_per_second=.inf", r"output\.replay_frames_per_second must be > 0, got inf"),
+    ("output.replay_frames_per_second=.inf", r"output\.replay_frames_per_second must be in \(0, 1000\], got inf"),
     ("surface.stiffness=-300", r"surface\.stiffness must be > 0 N/m, got -300"),
-    ("robot.payload_mass=-1", r"robot\.payload_mass must be >= 0 kg, got -1"),
-    ("robot.payload_mass=.nan", r"robot\.payload_mass must be >= 0 kg, got nan"),
+    ("robot.payload_mass=-1", r"robot\.payload_mass must be in \[0, 100\] kg, got -1"),
+    ("robot.payload_mass=.nan", r"robot\.payload_mass must be in \[0, 100\] kg, got nan"),
     ("force_loop.eta=0", r"force_loop\.eta must be > 0, got 0"),
     ("force_loop.desired_force=-5", r"force_loop\.desired_force must be >= 0, got -5"),
     ("force_loop.estimate_stiffness=1", r"force_loop\.estimate_stiffness must be true or false"),
@@ -154,7 +154,7 @@ def test_every_case_of_every_shipped_sweep_loads(path):
      r"robot\.initial_joint_positions_deg must lie within the joint limits of iiwa14: joint 6 in \[-120\.0, 120\.0\] "
      r"deg, got 200"),
     ("robot.tool_length=0.001", r"robot\.tool_length must be in \[0\.02, 1\] m, got 0\.001"),
-    ("control_period=0", r"control_period must be in \(0, 0\.01\] s or null, got 0"),
+    ("control_period=0", r"control_period must be in \[1e-05, 0\.01\] s or null, got 0"),
     ("controller=!AdaptiveFuzzy {joint_limit_gain: 0}", r"controller\.joint_limit_gain must be a finite number > 0"),
     ("surface.normal=[0, 0, 0]", r"surface\.normal must have a nonzero length, got \[0\.0, 0\.0, 0\.0\]"),
     ("surface.normal=[0, 0]", r"surface\.normal must be 3 finite numbers"),
@@ -164,7 +164,7 @@ def test_every_case_of_every_shipped_sweep_loads(path):
     ("simulator.integration_scheme=rk99", r"simulator\.integration_scheme must be one of .*'runge_kutta3'"),
     ("simulator.accuracy=2", r"simulator\.accuracy must be in \(0, 1\], got 2"),
     ("simulator.start_time=1", r"simulator\.start_time must be 0 s"),
-    ("simulator.max_step_size=.inf", r"simulator\.max_step_size must be > 0 s, got inf"),
+    ("simulator.max_step_size=.inf", r"simulator\.max_step_size must be in \[1e-06, 1\] s, got inf"),
     # unknown names
     ("controller=!NoSuchController {}", r"controller has unknown type !NoSuchController \(choose one of: "
                                         r"!ReferenceImpedance, !JointInverseDynamics, !AdaptiveFuzzy, !Oracle\)"),
