@@ -58,6 +58,18 @@ def _finite_or_none(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+def json_ready(value):
+    """``value`` (nested dicts, lists, numbers) with every NaN and inf replaced by None: strict JSON has neither,
+    and a value that does not exist is null."""
+    if isinstance(value, dict):
+        return {key: json_ready(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(item) for item in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def time_at_limit(times: np.ndarray, values: np.ndarray, limits: np.ndarray) -> np.ndarray:
     """Per column, the time (s) during which abs(value) >= limit: each sample counts for the interval up to
     the next one (zero-order hold of the logged signal; the last sample counts for nothing)."""
@@ -66,7 +78,8 @@ def time_at_limit(times: np.ndarray, values: np.ndarray, limits: np.ndarray) -> 
 
 
 def compute_metrics(scenario, handles, ts: dict) -> dict:
-    """metrics.json of a run (keys end in their unit)."""
+    """metrics.json of a run (keys end in their unit; None where a value does not exist, e.g. the errors at 1 s of a
+    shorter run)."""
     n = handles.surface_normal
     desired_force = scenario.force_loop.desired_force
     t_wrench = ts["contact_wrench/t"]
@@ -85,6 +98,7 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
     t_state = ts["state/t"]
     commanded = ts["commanded_torque"]
     free = t_pose <= scenario.trajectory.contact_time
+    reaches_1s = t_pose[-1] >= 1.0 - 1e-9  # "at 1 s" does not exist for a shorter run
     metrics = {
         "scenario": scenario.name,
         "controller": type(scenario.controller).__name__,
@@ -97,8 +111,8 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "force_error_final_n": _nan_reduce(np.nanmean, force[final_window] - desired_force),
         "force_max_abs_error_last_second_n": _nan_reduce(np.nanmax, np.abs(force[last_second] - desired_force)),
         "force_samples_missing": int(np.count_nonzero(~np.isfinite(force))),
-        "position_error_at_1s_m": float(value_at(t_pose, position_error, 1.0)),
-        "orientation_error_at_1s_rad": float(value_at(t_pose, orientation_error, 1.0)),
+        "position_error_at_1s_m": float(value_at(t_pose, position_error, 1.0)) if reaches_1s else None,
+        "orientation_error_at_1s_rad": float(value_at(t_pose, orientation_error, 1.0)) if reaches_1s else None,
         "position_error_max_m": float(np.max(position_error)),
         "position_error_max_after_1s_free_motion_m": float(np.max(position_error[free & (t_pose >= 1.0)]))
         if np.any(free & (t_pose >= 1.0)) else None,

@@ -24,6 +24,10 @@ Only when the check fails does :func:`diagnose` walk the subsystems to find the 
 
 A system with a +-inf sentinel in its state is never named in step 1 or 2 (its state is not finite).
 
+A diverging state can also overflow inside an integration step, where a system's arithmetic raises (e.g.
+ZeroDivisionError) before any state is non-finite: :meth:`NonFiniteCheck.explain_arithmetic_error` names the
+system that raised it, so that this too is the non-finite stop.
+
 The pure selection logic is :func:`first_non_finite` and :func:`producing_port`.
 """
 
@@ -32,7 +36,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.systems.framework import Diagram, PortDataType
+from pydrake.systems.framework import Diagram, LeafSystem, PortDataType
 
 
 class PortCheck(NamedTuple):
@@ -204,6 +208,26 @@ class NonFiniteCheck:
         """(system, message) of the non-finite value at ``root_context`` (:func:`diagnose`), or None."""
         found = diagnose(self._diagram, root_context, self._last_finite, self._nan_allowed)
         return None if found is None else self._fail(root_context, *found)
+
+    def explain_arithmetic_error(self, root_context, error: BaseException):
+        """(system, message) for an ArithmeticError (ZeroDivisionError, OverflowError, FloatingPointError) that a
+        leaf system's calculation raised at ``root_context`` (found in the traceback): a diverging state overflows
+        inside an integration step, before the per-step check sees it (e.g. |qdot| = inf makes a finite-difference
+        step 0). None for any other error, or when no leaf system raised it."""
+        if not isinstance(error, ArithmeticError):
+            return None
+        system = None
+        frame = error.__traceback__
+        while frame is not None:  # the innermost system wins
+            owner = frame.tb_frame.f_locals.get("self")
+            system = owner if isinstance(owner, LeafSystem) else system
+            frame = frame.tb_next
+        if system is None:
+            return None
+        x = np.abs(root_context.get_continuous_state_vector().CopyToVector())
+        return self._fail(root_context, system, f"{system.get_name()} raised {type(error).__name__}: {error} (the "
+                                                f"largest state entry was {np.max(x, initial=0.0):.3g} at the step's "
+                                                "start: the run diverged)")
 
     def _fail(self, root_context, system, what: str):
         self.failure = (system, f"non-finite value at t = {root_context.get_time():.6g} s in {system.get_name()}: "

@@ -116,8 +116,13 @@ def probe_sdf(length: float = PROBE_LENGTH) -> str:
     inertial = link.find("inertial")
     set_z(inertial, 0.4 * length)
     inertial.find("mass").text = repr(float(inertial.find("mass").text) * stretch)
+    # As a solid cylinder of fixed radius: izz = m r^2 / 2 scales with the mass, ixx = iyy = m (3 r^2 + L^2) / 12
+    # has a part izz / 2 that does too and one in m L^2 (stretch^3), so izz <= ixx + iyy at any length.
+    radial = 0.5 * float(inertial.find("inertia/izz").text)
     for element in inertial.find("inertia"):
-        element.text = repr(float(element.text) * stretch ** (3 if element.tag in ("ixx", "iyy") else 1))
+        value = float(element.text)
+        element.text = repr(radial * stretch + (value - radial) * stretch ** 3 if element.tag in ("ixx", "iyy")
+                            else value * stretch)
     set_z(tree.getroot().find("model/frame[@name='tool_tip']"), length)
     return ET.tostring(tree.getroot(), encoding="unicode")
 
