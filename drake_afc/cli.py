@@ -4,18 +4,22 @@
     drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/fig4 [--workers N] [--scheduler ADDRESS]
     drake-afc replay results/paper_fig3 [--html replay.html] [--fps 30] [--duration S]
 
-An error prints one line ``drake-afc: <what>: <message>`` on stderr and exits with 2 (bad input: scenario, sweep,
-missing file) or 1 (the run failed); ``drake-afc --debug ...`` shows the traceback instead.
+An error prints one line ``drake-afc: <what>: <message>`` on stderr and exits with 2 (bad input: arguments,
+scenario, sweep, output folder, missing file) or 1 (the run failed); ``drake-afc --debug ...`` shows the traceback
+instead. SIGINT (Ctrl-C) and SIGTERM stop a run or a sweep with one line and exit 130 or 143, leaving no partial
+output (docs/reliability.md).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 
 from drake_afc.replay import ReplayError
 from drake_afc.scenario import ScenarioError, load_scenario
+from drake_afc.simulation import OutputError
 from drake_afc.sweep import SweepError
 
 
@@ -37,7 +41,7 @@ def _run(args) -> int:
     if not args.quiet:
         print(f"drake-afc: running {scenario.name} ({scenario.simulation_duration} s simulated) -> {args.out}",
               file=sys.stderr)
-    result = simulate(scenario, args.out, quiet=args.quiet)
+    result = simulate(scenario, args.out, quiet=args.quiet, inputs=[args.scenario])
     if not args.quiet:
         print(_summary(result.metrics))
         print(f"  outputs in {result.out_dir}")
@@ -82,7 +86,8 @@ def _one_line(message) -> str:
 
 # (exception type, what it is called on stderr, exit status): bad input 2, a failed run 1; the first match wins.
 _ERRORS = ((ScenarioError, "invalid scenario", 2), (SweepError, "invalid sweep", 2),
-           (ReplayError, "cannot replay", 2), (FileNotFoundError, "file not found", 2), (RuntimeError, "run failed", 1), (OSError, "I/O error", 1))
+           (OutputError, "invalid output folder", 2), (ReplayError, "cannot replay", 2),
+           (FileNotFoundError, "file not found", 2), (RuntimeError, "run failed", 1), (OSError, "I/O error", 1))
 
 
 def _report(error: BaseException) -> int:
@@ -96,10 +101,25 @@ def _report(error: BaseException) -> int:
     return 1
 
 
+class _Stopped(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that the same clean-up runs."""
+
+
+def _stop(signum, frame):
+    raise _Stopped()
+
+
+class _Parser(argparse.ArgumentParser):
+    """Reports a bad command line as one line, as every other error (exit status 2)."""
+
+    def error(self, message):
+        self.exit(2, f"drake-afc: invalid arguments: {_one_line(message)} (see {self.prog} --help)\n")
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="drake-afc", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="drake-afc", description=__doc__.splitlines()[0])
     parser.add_argument("--debug", action="store_true", help="on an error, show the traceback instead of one line")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="simulate one scenario and write metrics, timeseries, figures and replay")
     run.add_argument("scenario", help="scenario YAML file (e.g. diagrams/paper_fig3.yaml)")
     run.add_argument("--out", required=True, help="output directory")
@@ -125,8 +145,11 @@ def main(argv=None) -> int:
     for command in sub.choices.values():  # --debug also after the subcommand, without overriding the global one
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    level = logging.WARNING if args.quiet else logging.INFO
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("distributed").setLevel(logging.WARNING)
+    logging.getLogger("drake").setLevel(level)  # pydrake sets INFO on it (e.g. "Meshcat listening ...")
+    previous = signal.signal(signal.SIGTERM, _stop)
     try:
         if args.command == "run":
             return _run(args)
@@ -134,15 +157,18 @@ def main(argv=None) -> int:
             return _sweep(args)
         if args.command == "replay":
             return _replay(args)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         if args.debug:
             raise
-        print("drake-afc: interrupted", file=sys.stderr)
-        return 130
+        terminated = isinstance(interrupt, _Stopped)
+        print(f"drake-afc: {'terminated (SIGTERM)' if terminated else 'interrupted'}", file=sys.stderr)
+        return 128 + (signal.SIGTERM if terminated else signal.SIGINT)
     except Exception as error:  # noqa: BLE001 -- the CLI's one place that turns every error into one line
         if args.debug:
             raise
         return _report(error)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 1
 
 

@@ -1,10 +1,22 @@
-"""Runs a scenario: builds the diagram, simulates, computes the metrics and writes the run's outputs."""
+"""Runs a scenario: builds the diagram, simulates, computes the metrics and writes the run's outputs.
+
+A run folder is written atomically (:func:`run_folder`): into a hidden partial folder beside it, completed by the
+marker ``complete.json`` (every file's size and SHA-256, written last) and renamed into place, replacing an
+earlier run folder whole. A lock beside the folder refuses a second run into it; the folder is checked
+(:func:`check_out_dir`) before anything is simulated. docs/reliability.md describes the rules.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import glob
+import hashlib
 import json
 import logging
+import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -19,7 +31,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from drake_afc.diagram import DiagramHandles, build_diagram, latch_initial_sample
-from drake_afc.metrics import compute_metrics
+from drake_afc.metrics import compute_metrics, json_ready
 from drake_afc.nonfinite import NonFiniteCheck
 from drake_afc.plant_builder import set_surface_offset, set_surface_stiffness
 from drake_afc.scenario import Scenario
@@ -84,13 +96,16 @@ class _Monitor:
 
 def advance_to(simulator, t_final: float, check: NonFiniteCheck) -> None:
     """``simulator.AdvanceTo(t_final)``; when the simulator throws before the monitor saw a non-finite value (e.g.
-    MultibodyPlant: "Actuation input port for model instance iiwa14 contains NaN."), the error (a RuntimeError)
-    names the time and the system from the context it stopped at; any other error is re-raised unchanged."""
+    MultibodyPlant: "Actuation input port for model instance iiwa14 contains NaN.", or a system's
+    ZeroDivisionError on an overflowed state), the error (a RuntimeError) names the time and the system from the
+    context it stopped at; any other error is re-raised unchanged."""
     try:
         simulator.AdvanceTo(t_final)
     except Exception as error:  # noqa: BLE001 -- re-raised unchanged unless a non-finite value explains it
         try:
-            failure = check.explain(simulator.get_context()) if check.failure is None else None
+            context = simulator.get_context()
+            failure = None if check.failure is not None else (
+                check.explain(context) or check.explain_arithmetic_error(context, error))
         except Exception:  # noqa: BLE001 -- the check met the simulator's own error: report that one
             failure = None
         if failure is None:
@@ -123,15 +138,193 @@ def timed_context_edits(scenario: Scenario, handles: DiagramHandles) -> list:
     return sorted((e for e in edits if e[0] < scenario.simulation_duration), key=lambda e: e[0])
 
 
+COMPLETE_MARKER = "complete.json"
+# What an output folder of each kind may hold (name -> what it is): anything else is someone else's, and the
+# folder is refused rather than replaced. "figures" holds PNGs only, "cases" one run folder per case.
+RUN_ENTRIES = {"metrics.json": "file", "timeseries.npz": "file", "scenario.yaml": "file", "replay.html": "file",
+               "diagram.svg": "file", "diagram.dot": "file", "figures": "figures", "case.json": "file",
+               "error.txt": "file", COMPLETE_MARKER: "file"}
+SWEEP_ENTRIES = {"results.csv": "file", "cases": "cases", "figures": "figures"}
+# The partial folder's and the lock's names add up to 25 bytes to the folder's name (NAME_MAX is 255).
+MAX_FOLDER_NAME_BYTES = 200
+
+
+class OutputError(ValueError):
+    """An output folder that cannot be used (bad input: the CLI exits with 2); the message names it."""
+
+
+def _is_expected(entry: Path, what: str) -> bool:
+    if entry.is_symlink():
+        return False
+    if what == "file":
+        return entry.is_file()
+    if not entry.is_dir():
+        return False
+    if what == "figures":
+        return all(p.suffix == ".png" and p.is_file() for p in entry.iterdir())
+    # "cases": case folders, and the hidden locks and partial folders beside them
+    return all(p.is_dir() or p.name.startswith(".") for p in entry.iterdir())
+
+
+def check_out_dir(out_dir, kind: str = "run", inputs=()) -> Path:
+    """``out_dir`` as an absolute path, if a ``kind`` ("run" or "sweep") may write there; else raises OutputError:
+    for an empty path, the current directory or a folder above it, a folder holding one of ``inputs`` (the files
+    the run reads), a file or a path under one, a name longer than MAX_FOLDER_NAME_BYTES, or a folder holding
+    anything a ``kind`` folder does not (RUN_ENTRIES, SWEEP_ENTRIES)."""
+    text = os.fspath(out_dir)
+    if not text.strip():
+        raise OutputError("--out must name a folder, got an empty path")
+    out = Path(text).resolve()
+    if Path.cwd().resolve().is_relative_to(out):
+        raise OutputError(f"--out {text} is the current directory or holds it (its contents would be replaced)")
+    for source in inputs:
+        if Path(source).resolve().is_relative_to(out):
+            raise OutputError(f"--out {text} holds the input {source} (its contents would be replaced)")
+    if len(out.name.encode()) > MAX_FOLDER_NAME_BYTES:
+        raise OutputError(f"--out {text[:200]}: the folder name must be at most {MAX_FOLDER_NAME_BYTES} bytes, got "
+                          f"{len(out.name.encode())}")
+    above = next(p for p in out.parents if p.exists())
+    if not above.is_dir():
+        raise OutputError(f"--out {text}: {above} is a file, not a folder")
+    if out.exists():
+        if not out.is_dir():
+            raise OutputError(f"--out {text} is a file, not a folder")
+        allowed = RUN_ENTRIES if kind == "run" else SWEEP_ENTRIES
+        foreign = sorted(e.name for e in out.iterdir() if not _is_expected(e, allowed.get(e.name, "")))
+        if foreign:
+            raise OutputError(f"--out {text} holds files that are not a drake-afc {kind}'s ({', '.join(foreign[:5])}"
+                              f"{', ...' if len(foreign) > 5 else ''}): choose another folder")
+    return out
+
+
+@contextlib.contextmanager
+def folder_lock(out: Path):
+    """Holds an exclusive lock on the output folder ``out`` (absolute): a hidden ``.<name>.lock`` beside it, locked
+    with flock (the kernel releases it however the process ends). Raises OutputError when another process holds
+    it. While held, removes the partial folders that runs killed before left beside ``out``."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            path = out.parent / f".{out.name}.lock"
+            descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(descriptor)
+                raise OutputError(f"--out {out}: another drake-afc run is writing into it (it holds {path}); wait "
+                                  "for it to end or choose another folder") from None
+            with contextlib.suppress(FileNotFoundError):
+                if os.stat(path).st_ino == os.fstat(descriptor).st_ino:
+                    break
+            os.close(descriptor)  # the holder before unlinked the file between our open and flock: lock anew
+    except OSError as error:
+        raise OutputError(f"--out {out}: cannot create or lock it: {error.strerror or error}") from None
+    try:
+        for pattern in ("partial-*", "old-*"):
+            for stale in glob.glob(glob.escape(str(out.parent / f".{out.name}.")) + pattern):
+                shutil.rmtree(stale, ignore_errors=True)
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+        os.close(descriptor)
+
+
+@contextlib.contextmanager
+def claimed_folder(out_dir, kind: str = "run", inputs=()):
+    """Yields ``out_dir`` as an absolute path, checked (check_out_dir) and locked (folder_lock) while the block runs."""
+    out = check_out_dir(out_dir, kind, inputs)
+    with folder_lock(out):
+        yield check_out_dir(out_dir, kind, inputs)  # again: what it holds may have changed before we held the lock
+
+
+@contextlib.contextmanager
+def run_folder(out_dir, inputs=()):
+    """Claims the run folder ``out_dir`` (claimed_folder) and yields an empty partial folder beside
+    it to write into. On a normal exit the partial folder replaces ``out_dir`` whole; on an exception (or
+    KeyboardInterrupt) it is removed, and an earlier ``out_dir`` is left as it was."""
+    with claimed_folder(out_dir, "run", inputs) as out:
+        partial = out.parent / f".{out.name}.partial-{os.getpid()}"
+        try:
+            partial.mkdir()
+        except OSError as error:
+            raise OutputError(f"--out {out_dir}: cannot create {partial}: {error.strerror}") from None
+        try:
+            yield partial
+        except BaseException:
+            shutil.rmtree(partial, ignore_errors=True)
+            raise
+        _swap_into_place(partial, out)
+
+
+def _swap_into_place(partial: Path, out: Path) -> None:
+    """Renames ``partial`` to ``out``, moving an existing ``out`` aside first and removing it after. SIGINT and
+    SIGTERM wait meanwhile (a SIGKILL between the renames leaves both hidden beside ``out``, removed by the next
+    claim)."""
+    old = out.parent / f".{out.name}.old-{os.getpid()}"
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        if out.exists():
+            os.rename(out, old)
+        os.rename(partial, out)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def write_marker(folder: Path, status: str) -> Path:
+    """Writes ``folder``/complete.json, the completion marker, after everything else: ``status`` ("ok" or "failed")
+    and the size (bytes) and SHA-256 of every file in the folder."""
+    files = {str(p.relative_to(folder)): {"bytes": p.stat().st_size, "sha256": _sha256(p)}
+             for p in sorted(folder.rglob("*")) if p.is_file()}
+    path = folder / COMPLETE_MARKER
+    path.write_text(json.dumps({"status": status, "files": files}, indent=2) + "\n")
+    return path
+
+
+def verified_marker(folder: Path) -> dict | None:
+    """``folder``'s completion marker (status, files) when every file it lists has its recorded size and SHA-256;
+    None for a folder without one (interrupted, or written before markers existed) or with a damaged file."""
+    try:
+        marker = json.loads((folder / COMPLETE_MARKER).read_text())
+        for name, expected in marker["files"].items():
+            path = folder / name
+            if path.stat().st_size != expected["bytes"] or _sha256(path) != expected["sha256"]:
+                return None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    return marker
+
+
 def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bool = True,
-             record_replay: bool | None = None) -> Result:
+             record_replay: bool | None = None, inputs=()) -> Result:
     """Simulates ``scenario`` for ``scenario.simulation_duration`` seconds.
 
     With ``out_dir`` it writes metrics.json, timeseries.npz, figures/*.png, replay.html (when recording),
-    scenario.yaml and diagram.svg (or diagram.dot without Graphviz) there. A run that fails inside the
-    simulator (e.g. the strict Theorem-2 policy) raises; nothing half-written is left without an error.
+    scenario.yaml, diagram.svg (or diagram.dot without Graphviz) and last complete.json there, atomically
+    (:func:`run_folder`): the folder is checked and locked before the simulation starts, and ``inputs`` (the
+    files the run reads, e.g. its scenario file) must not lie in it. A run that fails (it raises) or is
+    interrupted leaves an earlier folder as it was and nothing new.
     """
     scenario.validate()
+    if out_dir is None:
+        return _simulate(scenario, quiet, record_replay)
+    with run_folder(out_dir, inputs) as partial:
+        result = _simulate(scenario, quiet, record_replay)
+        files = write_outputs(result, partial)
+    result.out_dir = Path(out_dir).resolve()
+    result.files = {key: result.out_dir / path.relative_to(partial) for key, path in files.items()}
+    return result
+
+
+def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Result:
     record = scenario.output.record_replay if record_replay is None else record_replay
     meshcat = Meshcat() if record else None
     diagram, handles = build_diagram(scenario, meshcat=meshcat)
@@ -183,6 +376,7 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     metrics["wall_time_s"] = wall_time
     metrics["realtime_factor"] = scenario.simulation_duration / wall_time
     metrics["integrator"] = integrator_stats
+    metrics = json_ready(metrics)  # strict JSON: e.g. the smallest adapted step is NaN without error control
 
     replay_html = None
     if meshcat is not None:
@@ -190,21 +384,18 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
         meshcat.PublishRecording()
         replay_html = meshcat.StaticHtml()
 
-    result = Result(scenario=scenario, metrics=metrics, timeseries=timeseries, handles=handles, diagram=diagram,
-                    replay_html=replay_html)
-    if out_dir is not None:
-        write_outputs(result, Path(out_dir))
-    return result
+    return Result(scenario=scenario, metrics=metrics, timeseries=timeseries, handles=handles, diagram=diagram,
+                  replay_html=replay_html)
 
 
-def write_outputs(result: Result, out_dir: Path) -> None:
-    """Writes the run's files into ``out_dir`` (created if needed)."""
+def write_outputs(result: Result, out_dir: Path) -> dict:
+    """Writes the run's files into the folder ``out_dir`` (which must exist), complete.json last (with status
+    "ok"); returns the written files by name (without the marker)."""
     from drake_afc.plotting import write_run_figures
 
-    out_dir.mkdir(parents=True, exist_ok=True)
     files = {}
     files["metrics"] = out_dir / "metrics.json"
-    files["metrics"].write_text(json.dumps(result.metrics, indent=2, sort_keys=True) + "\n")
+    files["metrics"].write_text(json.dumps(result.metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
     files["timeseries"] = out_dir / "timeseries.npz"
     np.savez_compressed(files["timeseries"], **result.timeseries)
     files["scenario"] = out_dir / "scenario.yaml"
@@ -214,8 +405,8 @@ def write_outputs(result: Result, out_dir: Path) -> None:
         files["replay"].write_text(result.replay_html)
     files.update(write_diagram_drawing(result.diagram, out_dir))
     files.update(write_run_figures(result, out_dir / "figures"))
-    result.out_dir = out_dir
-    result.files = files
+    write_marker(out_dir, "ok")
+    return files
 
 
 def write_diagram_drawing(diagram, out_dir: Path) -> dict:

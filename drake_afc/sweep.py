@@ -26,15 +26,19 @@ A sweep file (YAML):
         payload_2kg: ["robot.payload_mass=2"]
     figures: generic                 # or paper_fig4
 
-Every case writes its own run directory under ``OUT/cases/<name>``; a failed case is recorded with its error
-and the sweep goes on; re-running with the same ``--out`` skips the finished cases whose inputs are unchanged: the
-resolved scenario (every default filled in) and a fingerprint of the code and models that ran it (the package's
-Python sources and ``models/``), so results from other code are re-run, never reused. ``OUT/results.csv`` has
-one row per case: its name, status, error, the swept fields, and the metrics.
+Case names are folder names: letters, digits and ``_ . = + -`` (not first: ``. = + -``), at most 100 characters,
+unique ignoring case; a sweep expands to at most 10 000 cases. Every case writes its own run folder
+``OUT/cases/<name>`` atomically (complete.json last, see drake_afc.simulation); a failed case is recorded with
+its error and the sweep goes on; re-running with the same ``--out`` skips the finished cases whose folder is
+complete and intact and whose inputs are unchanged: the resolved scenario (every default filled in) and a
+fingerprint of the code and models that ran it (the package's Python sources and ``models/``), so results from
+other code are re-run, never reused. ``OUT/results.csv`` has one row per case: its name, status, error, the
+swept fields, and the metrics.
 """
 
 from __future__ import annotations
 
+import collections
 import csv
 import functools
 import hashlib
@@ -42,6 +46,7 @@ import itertools
 import json
 import logging
 import math
+import os
 import re
 import sys
 import time
@@ -52,7 +57,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from drake_afc.scenario import ScenarioError, load_scenario
+from drake_afc.scenario import ScenarioError, StrictLoader, is_real, load_scenario, read_input_file, shown
 
 _log = logging.getLogger(__name__)
 
@@ -77,6 +82,17 @@ class SweepError(ValueError):
     """A malformed sweep file."""
 
 
+# Bounds of a sweep: the cases it expands to, and a case name (also a folder name under OUT/cases).
+MAX_CASES = 10000
+MAX_CASE_NAME = 100
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.=+-]*")
+
+
+def _require(condition: bool, where: str, message: str) -> None:
+    if not condition:
+        raise SweepError(f"{where} {message}")
+
+
 def _format_value(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -86,30 +102,115 @@ def _format_value(value) -> str:
 
 
 def _case_name(pairs) -> str:
+    """A safe folder name from a case's (field, value) pairs; a long one is cut and ends in a hash of the whole."""
     text = "__".join(f"{key.split('.')[-1]}={value}" for key, value in pairs)
-    return re.sub(r"[^A-Za-z0-9_.=+-]", "", text.replace(" ", "")) or "case"
+    name = re.sub(r"[^A-Za-z0-9_.=+-]", "", text.replace(" ", "")).lstrip(".") or "case"
+    if len(name) > MAX_CASE_NAME:
+        name = name[:MAX_CASE_NAME - 9] + "-" + hashlib.sha256(text.encode()).hexdigest()[:8]
+    return name
+
+
+def _check_case_name(name, where: str) -> str:
+    """Case names are folder names: letters, digits and _ . = + - (not first: . = + -), at most MAX_CASE_NAME."""
+    _require(isinstance(name, str) and len(name) <= MAX_CASE_NAME and _SAFE_NAME.fullmatch(name) is not None, where,
+             f"must be 1 to {MAX_CASE_NAME} of A-Z a-z 0-9 _ . = + - (not starting with . = + -), got {shown(name)}")
+    return name
+
+
+def _check_strings(values, where: str) -> list[str]:
+    _require(isinstance(values, list) and all(isinstance(v, str) for v in values), where,
+             f"must be a list of key.path=value strings, got {shown(values)}")
+    return values
 
 
 def _random_value(spec, rng, where: str):
-    if not isinstance(spec, dict) or len(spec) != 1:
-        raise SweepError(f"{where} must be {{uniform: [lo, hi]}}, {{loguniform: [lo, hi]}} or {{choice: [...]}}")
+    _require(isinstance(spec, dict) and len(spec) == 1, where,
+             f"must be {{uniform: [lo, hi]}}, {{loguniform: [lo, hi]}} or {{choice: [...]}}, got {shown(spec)}")
     (kind, arg), = spec.items()
+    if kind == "choice":
+        _require(isinstance(arg, list) and len(arg) > 0, f"{where}.choice", f"must be a non-empty list, got {shown(arg)}")
+        return arg[int(rng.integers(len(arg)))]
+    _require(kind in ("uniform", "loguniform"), where, f"has an unknown distribution {shown(kind)} (uniform, "
+             "loguniform, choice)")
+    ok = isinstance(arg, list) and len(arg) == 2 and all(is_real(v) for v in arg) and arg[0] <= arg[1]
+    positive = kind == "loguniform"
+    _require(ok and (arg[0] > 0 or not positive), f"{where}.{kind}",
+             f"must be [lo, hi], finite numbers with {'0 < ' if positive else ''}lo <= hi, got {shown(arg)}")
     if kind == "uniform":
         return float(rng.uniform(*arg))
-    if kind == "loguniform":
-        return float(math.exp(rng.uniform(math.log(arg[0]), math.log(arg[1]))))
-    if kind == "choice":
-        return arg[int(rng.integers(len(arg)))]
-    raise SweepError(f"{where}: unknown distribution {kind!r} (uniform, loguniform, choice)")
+    return float(math.exp(rng.uniform(math.log(arg[0]), math.log(arg[1]))))
+
+
+def _grid_cases(grid, where: str) -> list[Case]:
+    _require(isinstance(grid, dict), where, f"must map field names to lists of values, got {shown(grid)}")
+    for key, values in grid.items():
+        _require(isinstance(values, list) and len(values) > 0, f"{where}.{key}",
+                 f"must be a non-empty list of values, got {shown(values)}")
+    count = math.prod(len(values) for values in grid.values())
+    _require(count <= MAX_CASES, where, f"expands to {count} cases, more than {MAX_CASES}")
+    cases = []
+    for values in itertools.product(*grid.values()):
+        pairs = tuple((k, _format_value(v)) for k, v in zip(grid, values))
+        cases.append(Case(_case_name(pairs), tuple(f"{k}={v}" for k, v in pairs), pairs))
+    return cases
+
+
+def _random_cases(sample, where: str) -> list[Case]:
+    _require(isinstance(sample, dict) and set(sample) <= {"samples", "seed", "fields"}, where,
+             f"must be a mapping of samples, seed and fields, got {shown(sample)}")
+    samples, seed, fields = sample.get("samples"), sample.get("seed", 0), sample.get("fields")
+    _require(isinstance(samples, int) and not isinstance(samples, bool) and 1 <= samples <= MAX_CASES,
+             f"{where}.samples", f"must be an integer in [1, {MAX_CASES}], got {shown(samples)}")
+    _require(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, f"{where}.seed",
+             f"must be an integer >= 0, got {shown(seed)}")
+    _require(isinstance(fields, dict) and len(fields) > 0, f"{where}.fields",
+             f"must map field names to distributions, got {shown(fields)}")
+    rng = np.random.default_rng(seed)
+    cases = []
+    for index in range(samples):
+        pairs = tuple((k, _format_value(_random_value(spec, rng, f"{where}.fields.{k}"))) for k, spec in fields.items())
+        cases.append(Case(f"random_{index:03d}", tuple(f"{k}={v}" for k, v in pairs), pairs))
+    return cases
+
+
+def _listed_cases(entries, where: str) -> list[Case]:
+    _require(isinstance(entries, list), where, f"must be a list of {{name, set}} mappings, got {shown(entries)}")
+    cases = []
+    for i, entry in enumerate(entries):
+        _require(isinstance(entry, dict) and "name" in entry and set(entry) <= {"name", "set"}, f"{where}[{i}]",
+                 f"must be a mapping with a name and an optional set (a list of overrides), got {shown(entry)}")
+        name = _check_case_name(entry["name"], f"{where}[{i}].name")
+        overrides = tuple(_check_strings(entry.get("set", []), f"{where}[{i}].set"))
+        cases.append(Case(name, overrides, tuple(tuple(o.split("=", 1)) for o in overrides)))
+    return cases
+
+
+def _matrix_cases(matrix, where: str) -> list[Case]:
+    _require(isinstance(matrix, dict), where, f"must map group names to options, got {shown(matrix)}")
+    for group, options in matrix.items():
+        _require(isinstance(options, dict) and len(options) > 0, f"{where}.{group}",
+                 f"must map option names to lists of overrides, got {shown(options)}")
+        for name, overrides in options.items():
+            _check_case_name(name, f"{where}.{group} option name")
+            _check_strings(overrides or [], f"{where}.{group}.{name}")
+    count = math.prod(len(options) for options in matrix.values())
+    _require(count <= MAX_CASES, where, f"expands to {count} cases, more than {MAX_CASES}")
+    cases = []
+    for choice in itertools.product(*(list(options.items()) for options in matrix.values())):
+        overrides = tuple(o for _, group_overrides in choice for o in (group_overrides or []))
+        pairs = tuple((group, name) for group, (name, _) in zip(matrix, choice))
+        cases.append(Case(_check_case_name("__".join(name for name, _ in choice), where), overrides, pairs))
+    return cases
 
 
 def load_sweep(path: str | Path) -> Sweep:
-    """Reads a sweep file and expands it into cases (validated: every case's scenario must load)."""
+    """Reads a sweep file and expands it into cases (validated: every case's scenario must load). Raises SweepError
+    naming the key for a malformed file (the module docstring shows the structure)."""
     path = Path(path)
-    if not path.is_file():
-        raise SweepError(f"sweep file {path} does not exist")
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yaml.load(read_input_file(path, "sweep file"), Loader=StrictLoader)
+    except ScenarioError as error:
+        raise SweepError(str(error)) from None
     except yaml.YAMLError as error:
         raise SweepError(" ".join(f"{path}: not valid YAML: {error}".split())) from None
     if not isinstance(data, dict):
@@ -117,46 +218,30 @@ def load_sweep(path: str | Path) -> Sweep:
     known = {"base", "overrides", "grid", "random", "cases", "matrix", "figures"}
     unknown = set(data) - known
     if unknown:
-        raise SweepError(f"{path}: unknown keys {sorted(unknown)} (known: {sorted(known)})")
+        raise SweepError(f"{path}: unknown keys {shown(sorted(map(str, unknown)))} (known: {sorted(known)})")
     if "base" not in data:
         raise SweepError(f"{path}: 'base' (the base scenario file) is required")
+    where = f"{path}:"
+    _require(isinstance(data["base"], str) and data["base"].strip(), f"{where} base",
+             f"must be the path of a scenario file, got {shown(data['base'])}")
+    _require(data.get("figures", "generic") in ("generic", "paper_fig4"), f"{where} figures",
+             f"must be 'generic' or 'paper_fig4', got {shown(data.get('figures'))}")
     base = (path.parent / data["base"]).resolve()
-    common = [str(o) for o in data.get("overrides", [])]
+    common = _check_strings(data.get("overrides") or [], f"{where} overrides")
     cases: list[Case] = []
-    grid = data.get("grid") or {}
-    if grid:
-        keys = list(grid)
-        for values in itertools.product(*(grid[k] for k in keys)):
-            pairs = tuple((k, _format_value(v)) for k, v in zip(keys, values))
-            cases.append(Case(_case_name(pairs), tuple(f"{k}={v}" for k, v in pairs), pairs))
-    sample = data.get("random")
-    if sample:
-        rng = np.random.default_rng(int(sample.get("seed", 0)))
-        for index in range(int(sample["samples"])):
-            pairs = tuple((k, _format_value(_random_value(spec, rng, f"random.fields.{k}")))
-                          for k, spec in sample["fields"].items())
-            cases.append(Case(f"random_{index:03d}", tuple(f"{k}={v}" for k, v in pairs), pairs))
-    for entry in data.get("cases") or []:
-        if "name" not in entry:
-            raise SweepError(f"{path}: every entry of 'cases' needs a name")
-        overrides = tuple(str(o) for o in entry.get("set", []))
-        pairs = tuple(tuple(o.split("=", 1)) for o in overrides)
-        cases.append(Case(str(entry["name"]), overrides, pairs))
-    matrix = data.get("matrix") or {}
-    if matrix:
-        groups = list(matrix)
-        for group in groups:
-            if not isinstance(matrix[group], dict) or not matrix[group]:
-                raise SweepError(f"{path}: matrix.{group} must map option names to lists of overrides")
-        for choice in itertools.product(*(list(matrix[g].items()) for g in groups)):
-            overrides = tuple(str(o) for _, group_overrides in choice for o in (group_overrides or []))
-            pairs = tuple((group, name) for group, (name, _) in zip(groups, choice))
-            cases.append(Case("__".join(name for name, _ in choice), overrides, pairs))
+    for key, expand in (("grid", _grid_cases), ("random", _random_cases), ("cases", _listed_cases),
+                        ("matrix", _matrix_cases)):
+        if data.get(key) is not None:
+            cases += expand(data[key], f"{where} {key}")
     if not cases:
         raise SweepError(f"{path}: no cases (give a grid, a random sample, cases or a matrix)")
-    names = [c.name for c in cases]
-    if len(set(names)) != len(names):
-        raise SweepError(f"{path}: duplicate case names {sorted({n for n in names if names.count(n) > 1})}")
+    if len(cases) > MAX_CASES:
+        raise SweepError(f"{path}: {len(cases)} cases, more than {MAX_CASES}")
+    # Folder names must differ on a case-insensitive file system too.
+    folded = collections.Counter(c.name.casefold() for c in cases)
+    if len(folded) != len(cases):
+        raise SweepError(f"{path}: duplicate case names (ignoring case) "
+                         f"{shown(sorted({c.name for c in cases if folded[c.name.casefold()] > 1}))}")
     for case in cases:  # fail fast, before any worker starts
         try:
             load_scenario(base, common + list(case.overrides))
@@ -177,25 +262,27 @@ def _flatten(metrics: dict, prefix: str = "") -> dict:
 
 
 def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
-    """Runs one case in the calling process and writes its outputs; never raises (errors are returned)."""
-    from drake_afc.simulation import simulate
+    """Runs one case in the calling process and writes its run folder atomically (simulation.run_folder): the
+    outputs, or for a failed case case.json (when it loaded) and error.txt, its complete.json saying "failed".
+    Never raises for a failed case: its error is returned."""
+    from drake_afc.simulation import OutputError, run_folder, simulate, write_marker, write_outputs
 
-    case_dir = Path(case_dir)
-    case_dir.mkdir(parents=True, exist_ok=True)
-    # An earlier run's outcome must not outlive this one: interrupted after case.json, the case would otherwise
-    # count as finished with the old metrics.
-    for stale in ("metrics.json", "error.txt"):
-        (case_dir / stale).unlink(missing_ok=True)
     start = time.perf_counter()
     try:
-        scenario = load_scenario(base, overrides)
-        (case_dir / "case.json").write_text(json.dumps(_case_record(base, overrides, scenario), indent=2))
-        result = simulate(scenario, case_dir, quiet=True)
-        return {"status": "ok", "error": "", "metrics": result.metrics}
-    except Exception as error:  # a failed case is data, not a crash of the sweep
-        message = f"{type(error).__name__}: {error}"
-        (case_dir / "error.txt").write_text(message + "\n\n" + traceback.format_exc())
-        return {"status": "failed", "error": message, "metrics": {"wall_time_s": time.perf_counter() - start}}
+        with run_folder(case_dir) as partial:
+            try:
+                scenario = load_scenario(base, overrides)
+                (partial / "case.json").write_text(json.dumps(_case_record(base, overrides, scenario), indent=2))
+                result = simulate(scenario, quiet=True)
+                write_outputs(result, partial)
+                return {"status": "ok", "error": "", "metrics": result.metrics}
+            except Exception as error:  # a failed case is data, not a crash of the sweep
+                message = f"{type(error).__name__}: {error}"
+                (partial / "error.txt").write_text(message + "\n\n" + traceback.format_exc())
+                write_marker(partial, "failed")
+    except OutputError as error:  # the case folder is locked by another sweep or holds foreign files
+        message = f"OutputError: {error}"
+    return {"status": "failed", "error": message, "metrics": {"wall_time_s": time.perf_counter() - start}}
 
 
 @functools.lru_cache(maxsize=1)
@@ -221,16 +308,21 @@ def _case_record(base: str, overrides: list[str], scenario=None) -> dict:
 
 
 def _finished(case_dir: Path, base: str, overrides: list[str]):
-    """The stored outcome of a case already run with the same inputs (_case_record), else None."""
-    record = case_dir / "case.json"
-    if not record.is_file():
+    """The stored outcome of a case run before with the same inputs (_case_record) whose folder is complete and
+    intact (simulation.verified_marker), else None: failed, interrupted and damaged cases are run again."""
+    from drake_afc.simulation import verified_marker
+
+    marker = verified_marker(case_dir)
+    if marker is None or marker["status"] != "ok":
         return None
-    stored = json.loads(record.read_text())
+    try:
+        stored = json.loads((case_dir / "case.json").read_text())
+        metrics = json.loads((case_dir / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return None
     if stored != _case_record(base, overrides):
         return None
-    if (case_dir / "metrics.json").is_file():
-        return {"status": "ok", "error": "", "metrics": json.loads((case_dir / "metrics.json").read_text())}
-    return None  # failed or interrupted cases are retried
+    return {"status": "ok", "error": "", "metrics": metrics}
 
 
 class _ProgressBar:
@@ -249,25 +341,58 @@ class _ProgressBar:
         self.stream.flush()
 
 
+MAX_WORKERS = 64
+
+
+def _check_cluster(workers: int, scheduler: str | None) -> None:
+    """Raises SweepError for a number of local workers outside [1, MAX_WORKERS] or a malformed scheduler address."""
+    from distributed.comm import parse_address
+
+    _require(isinstance(workers, int) and not isinstance(workers, bool) and 1 <= workers <= MAX_WORKERS, "--workers",
+             f"must be an integer in [1, {MAX_WORKERS}], got {shown(workers)}")
+    if scheduler is not None:
+        try:
+            ok = bool(parse_address(scheduler, strict=True)[1])
+        except (TypeError, ValueError):
+            ok = False
+        _require(ok, "--scheduler", f"must be a Dask scheduler address like tcp://host:8786, got {shown(scheduler)}")
+
+
 def run_sweep(sweep: Sweep, out_dir: str | Path, workers: int = 2, scheduler: str | None = None,
               quiet: bool = False) -> list[dict]:
     """Runs every case not finished yet on Dask; writes results.csv and the comparison figures.
 
-    Returns one row (dict) per case, in the sweep's order.
+    ``out_dir`` is checked and locked first (simulation.claimed_folder: a sweep folder holds results.csv, cases/
+    and figures/ only). Each case writes its folder OUT/cases/<name> atomically (run_case). On KeyboardInterrupt
+    the pending cases are cancelled and the workers stopped before it propagates. Returns one row (dict) per
+    case, in the sweep's order.
     """
+    from drake_afc.simulation import claimed_folder
+
+    _check_cluster(workers, scheduler)
+    with claimed_folder(out_dir, "sweep", [p for p in (sweep.source, sweep.base) if p is not None]) as out:
+        (out / "cases").mkdir(parents=True, exist_ok=True)
+        outcomes = _run_cases(sweep, out, workers, scheduler, quiet)
+        rows = [result_row(case, outcomes[case.name]) for case in sweep.cases]
+        write_results_csv(rows, out / "results.csv")
+        from drake_afc.plotting import write_sweep_figures
+
+        write_sweep_figures(sweep, rows, out)
+    return rows
+
+
+def _run_cases(sweep: Sweep, out: Path, workers: int, scheduler: str | None, quiet: bool) -> dict[str, dict]:
+    """The outcome of every case by name: the finished ones read back, the others run on Dask."""
     from dask.distributed import Client, LocalCluster, as_completed
 
     # Dask configures its loggers at import time at INFO; keep the sweep's own progress readable.
     logging.getLogger("distributed").setLevel(logging.WARNING)
-
-    out_dir = Path(out_dir)
-    (out_dir / "cases").mkdir(parents=True, exist_ok=True)
     base = str(sweep.base)
     outcomes: dict[str, dict] = {}
     pending = []
     for case in sweep.cases:
         overrides = sweep.overrides + list(case.overrides)
-        case_dir = out_dir / "cases" / case.name
+        case_dir = out / "cases" / case.name
         done = _finished(case_dir, base, overrides)
         if done is not None:
             outcomes[case.name] = {**done, "skipped": True}
@@ -276,35 +401,37 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, workers: int = 2, scheduler: st
     progress = _ProgressBar(len(sweep.cases), quiet=quiet)
     for name in outcomes:
         progress.step(f"{name} (done before)")
-    if pending:
-        cluster = None
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
-            client = Client(cluster)
-        else:
-            client = Client(scheduler)
-        try:
-            futures = {client.submit(run_case, base, overrides, str(case_dir), key=f"case-{case.name}",
-                                     pure=False): case for case, overrides, case_dir in pending}
-            for future in as_completed(futures):
-                case = futures[future]
-                try:
-                    outcomes[case.name] = future.result()
-                except Exception as error:  # the worker itself died
-                    outcomes[case.name] = {"status": "failed", "error": f"{type(error).__name__}: {error}",
-                                           "metrics": {}}
-                progress.step(f"{case.name} {outcomes[case.name]['status']}")
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    rows = [result_row(case, outcomes[case.name]) for case in sweep.cases]
-    write_results_csv(rows, out_dir / "results.csv")
-    from drake_afc.plotting import write_sweep_figures
-
-    write_sweep_figures(sweep, rows, out_dir)
-    return rows
+    if not pending:
+        return outcomes
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    futures = {}
+    try:
+        futures = {client.submit(run_case, base, overrides, str(case_dir), key=f"case-{case.name}", pure=False): case
+                   for case, overrides, case_dir in pending}
+        for future in as_completed(futures):
+            case = futures[future]
+            try:
+                outcomes[case.name] = future.result()
+            except Exception as error:  # the worker itself died
+                outcomes[case.name] = {"status": "failed", "error": f"{type(error).__name__}: {error}", "metrics": {}}
+            progress.step(f"{case.name} {outcomes[case.name]['status']}")
+    except BaseException:
+        # Interrupted: the cancelled futures and the workers shut down mid-case would log CancelledError
+        # tracebacks; a case a worker had begun leaves only a hidden partial folder (removed by the next run).
+        logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+        client.cancel(list(futures))
+        raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return outcomes
 
 
 def result_row(case, outcome: dict) -> dict:
@@ -320,13 +447,16 @@ def result_row(case, outcome: dict) -> dict:
 
 
 def write_results_csv(rows: list[dict], path: Path) -> None:
+    """Writes the table to ``path`` atomically (a hidden partial file renamed over it)."""
     columns: list[str] = []
     for row in rows:
         for key in row:
             if key not in columns:
                 columns.append(key)
-    with path.open("w", newline="") as stream:
+    partial = path.with_name(f".{path.name}.partial")
+    with partial.open("w", newline="") as stream:
         writer = csv.DictWriter(stream, fieldnames=columns)
         writer.writeheader()
         for row in rows:
             writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in columns})
+    os.replace(partial, path)

@@ -1,0 +1,145 @@
+"""Bad input, careless or hostile, is exit status 2 with one line naming the field (issue 21), before anything runs.
+
+One table: each row writes its files into a fresh folder and runs ``drake-afc`` in this process. No row
+simulates: every check comes before the diagram is built.
+"""
+
+import re
+import time
+from pathlib import Path
+
+import pytest
+
+from drake_afc.cli import main
+
+PAPER = str(Path("diagrams/paper_fig3.yaml").resolve())
+# A 9^7 = 4.8e6-leaf list in a few hundred bytes (YAML anchors): a message reproducing it would be ~50 MB.
+ANCHOR_BOMB = ("[&a [&b [&c [&d [&e [&f [&g [1,1,1,1,1,1,1,1,1], *g,*g,*g,*g,*g,*g,*g,*g], *f,*f,*f,*f,*f,*f,*f,*f],"
+               " *e,*e,*e,*e,*e,*e,*e,*e], *d,*d,*d,*d,*d,*d,*d,*d], *c,*c,*c,*c,*c,*c,*c,*c], *b,*b,*b,*b,*b,*b,*b,"
+               "*b], *a,*a,*a,*a,*a,*a,*a,*a]")
+SWEEP_BASE = f"base: {PAPER}\n"
+
+
+def _run(*overrides):
+    return ["run", PAPER, "--out", "{tmp}/out", *[a for o in overrides for a in ("--set", o)]]
+
+
+def _scenario_file(text, name="scenario.yaml"):
+    """A ``run`` of a scenario file holding ``text`` (bytes or str)."""
+    return {name: text}, ["run", "{tmp}/" + name, "--out", "{tmp}/out"]
+
+
+def _sweep_file(text):
+    return {"sweep.yaml": SWEEP_BASE + text}, ["sweep", "{tmp}/sweep.yaml", "--out", "{tmp}/out"]
+
+
+_GRID = "grid: {surface.stiffness: [300]}\n"
+
+# (id, files to write {name: content}, argv with {tmp}, a regex the one error line must match after "drake-afc: ")
+CASES = [
+    # files that are not scenarios
+    ("binary", *_scenario_file(bytes(range(256)) * 4), r"invalid scenario: scenario file .* is not a text file"),
+    ("empty", *_scenario_file(""), r"invalid scenario: .*scenario\.yaml is empty"),
+    ("directory", {"folder.yaml/x": "{}"}, ["run", "{tmp}/folder.yaml", "--out", "{tmp}/out"],
+     r"invalid scenario: scenario file .*folder\.yaml is a folder"),
+    ("tag on a plain field", *_scenario_file("surface: !SurfaceConfig {stiffness: 5}\n"),
+     r"invalid scenario: surface takes no !SurfaceConfig tag"),
+    ("duplicate key", *_scenario_file("surface:\n  stiffness: -5\nsurface:\n  stiffness: 5\n"),
+     r"invalid scenario: .*duplicate key 'surface' .* line 3"),
+    ("duplicate nested key", *_scenario_file("surface:\n  stiffness: -5\n  stiffness: 5\n"),
+     r"invalid scenario: .*duplicate key 'stiffness'"),
+    ("base-60 number", {}, _run("simulation_duration=1:30"), r"invalid scenario: .*'1:30' is a YAML 1\.1 base-60"),
+    # values: the field and its range, the value cut to 200 characters
+    ("anchor bomb", {}, _run(f"surface.stiffness={ANCHOR_BOMB}"), r"invalid scenario: surface\.stiffness must be a number"),
+    ("long name", {}, _run("name=" + "x" * 1_000_000), r"invalid scenario: name must be 1 to 100 printable"),
+    ("sample period", {}, _run("force_sensor.sample_period=1e-300"), r"force_sensor\.sample_period must be in \[1e-05"),
+    ("tiny contact time", {}, _run("trajectory.contact_time=1e-308"), r"trajectory\.contact_time must be in \[0\.001"),
+    ("huge contact time", {}, _run("trajectory.contact_time=1e308"), r"trajectory\.contact_time must be in"),
+    ("huge descent", {}, _run("trajectory.descent=1e308"), r"trajectory\.descent must be in \[0, 2\] m"),
+    ("huge normal", {}, _run("surface.normal=[0, 0, -1e308]"), r"surface\.normal must be 3 finite numbers in"),
+    ("subnormal mass", {}, _run("robot.link_mass_scale=[1e-320, 1, 1, 1, 1, 1, 1]"),
+     r"robot\.link_mass_scale entries must be in \[0\.001, 1000\]"),
+    ("huge payload", {}, _run("robot.payload_mass=1e308"), r"robot\.payload_mass must be in \[0, 100\] kg"),
+    # sweep files
+    ("sweep: binary", {"sweep.yaml": b"\x00\xff" * 50}, ["sweep", "{tmp}/sweep.yaml", "--out", "{tmp}/out"],
+     r"invalid sweep: sweep file .* is not a text file"),
+    ("sweep: empty", {"sweep.yaml": ""}, ["sweep", "{tmp}/sweep.yaml", "--out", "{tmp}/out"],
+     r"invalid sweep: .* must be a YAML mapping"),
+    ("sweep: base 5", {"sweep.yaml": "base: 5\n" + _GRID}, ["sweep", "{tmp}/sweep.yaml", "--out", "{tmp}/out"],
+     r"invalid sweep: .* base must be the path of a scenario file, got 5"),
+    ("sweep: scalar grid value", *_sweep_file("grid: {surface.stiffness: 300}\n"),
+     r"grid\.surface\.stiffness must be a non-empty list"),
+    ("sweep: random without samples", *_sweep_file("random: {fields: {robot.payload_mass: {uniform: [0, 1]}}}\n"),
+     r"random\.samples must be an integer in \[1, 10000\], got None"),
+    ("sweep: a billion samples", *_sweep_file("random: {samples: 1000000000, fields: {a: {choice: [1]}}}\n"),
+     r"random\.samples must be an integer in \[1, 10000\]"),
+    ("sweep: negative loguniform", *_sweep_file("random: {samples: 2, fields: {surface.stiffness: "
+                                                "{loguniform: [-1, 10]}}}\n"),
+     r"random\.fields\.surface\.stiffness\.loguniform must be \[lo, hi\], finite numbers with 0 < lo"),
+    ("sweep: huge grid", *_sweep_file("grid: {a: [" + ",".join("1" * 101) + "], b: [" + ",".join("1" * 101) + "]}\n"),
+     r"grid expands to 10201 cases, more than 10000"),
+    ("sweep: duplicate key", *_sweep_file(_GRID + "grid: {surface.stiffness: [1000]}\n"), r"duplicate key 'grid'"),
+    # case names are folder names
+    ("case name ../../escaped", *_sweep_file("cases: [{name: ../../escaped}]\n"), r"cases\[0\]\.name must be 1 to 100"),
+    ("case name absolute", *_sweep_file("cases: [{name: /tmp/abs}]\n"), r"cases\[0\]\.name must be"),
+    ("case name ..", *_sweep_file("cases: [{name: ..}]\n"), r"cases\[0\]\.name must be"),
+    ("case name ./soft", *_sweep_file("cases: [{name: soft}, {name: ./soft}]\n"), r"cases\[1\]\.name must be"),
+    ("case names Soft, soft", *_sweep_file("cases: [{name: soft}, {name: Soft}]\n"),
+     r"duplicate case names \(ignoring case\) \['Soft', 'soft'\]"),
+    ("matrix option ..", *_sweep_file("matrix: {controller: {'..': []}}\n"), r"matrix\.controller option name must"),
+    # command line
+    ("workers 0", *_sweep_file(_GRID), r"invalid sweep: --workers must be an integer in \[1, 64\], got 0",),
+    ("scheduler not a url", *_sweep_file(_GRID), r"invalid sweep: --scheduler must be a Dask scheduler address"),
+    ("workers not a number", *_sweep_file(_GRID), r"invalid arguments: argument --workers: invalid int value"),
+    # output folders, checked before anything runs
+    ("out empty", {}, ["run", PAPER, "--out", ""], r"invalid output folder: --out must name a folder"),
+    ("out is the cwd", {}, ["run", PAPER, "--out", "."], r"invalid output folder: --out \. is the current directory"),
+    ("out above the cwd", {}, ["run", PAPER, "--out", ".."], r"--out \.\. is the current directory or holds it"),
+    ("out holds the input", {"in/scenario.yaml": "name: mine  # a comment\n"},
+     ["run", "{tmp}/in/scenario.yaml", "--out", "{tmp}/in"], r"--out .*in holds the input .*scenario\.yaml"),
+    ("sweep out holds the sweep file", {"in/sweep.yaml": SWEEP_BASE + _GRID},
+     ["sweep", "{tmp}/in/sweep.yaml", "--out", "{tmp}/in"], r"--out .*in holds the input .*sweep\.yaml"),
+    ("out is a file", {"out": "data"}, ["run", PAPER, "--out", "{tmp}/out"], r"--out .*out is a file, not a folder"),
+    ("out under a file", {"file": "data"}, ["run", PAPER, "--out", "{tmp}/file/out"], r".*file is a file, not a folder"),
+    ("out name 300 bytes", {}, ["run", PAPER, "--out", "{tmp}/" + "n" * 300],
+     r"the folder name must be at most 200 bytes, got 300"),
+    ("out holds foreign files", {"out/notes.txt": "mine", "out/metrics.json": "{}"}, ["run", PAPER, "--out", "{tmp}/out"],
+     r"--out .*out holds files that are not a drake-afc run's \(notes\.txt\)"),
+    ("sweep out is a run folder", {"sweep.yaml": SWEEP_BASE + _GRID, "out/metrics.json": "{}"},
+     ["sweep", "{tmp}/sweep.yaml", "--out", "{tmp}/out"], r"holds files that are not a drake-afc sweep's \(metrics\.json"),
+]
+# Rows whose argv needs a command-line option added (the sweep-file rows share one argv builder).
+EXTRA_ARGS = {"workers 0": ["--workers", "0"], "scheduler not a url": ["--scheduler", "not a url"],
+              "workers not a number": ["--workers", "two"]}
+
+
+def _status(argv) -> int:
+    try:
+        return main(argv)
+    except SystemExit as exit:  # argparse exits on a bad command line
+        return exit.code
+
+
+def _snapshot(folder: Path) -> dict:
+    return {p: p.read_bytes() if p.is_file() else None for p in folder.rglob("*")}
+
+
+@pytest.mark.parametrize("files, argv, message", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_naming_the_field_and_status_2(request, tmp_path, monkeypatch, capsys, files, argv,
+                                                              message):
+    for name, content in files.items():
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(content) if isinstance(content, bytes) else path.write_text(content)
+    before = _snapshot(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv] + EXTRA_ARGS.get(request.node.callspec.id, [])
+    start = time.perf_counter()
+    status = _status(argv + ["--quiet"])
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert status == 2 and len(lines) == 1 and "Traceback" not in err, err[:2000]
+    assert len(lines[0]) < 700  # the offending value is cut to 200 characters
+    assert re.match("drake-afc: .*" + message, lines[0]), lines[0]
+    assert time.perf_counter() - start < 20.0  # refused before anything is simulated
+    assert _snapshot(tmp_path) == before  # nothing of the user's touched, nothing new left behind
