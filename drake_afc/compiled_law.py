@@ -22,12 +22,18 @@ Theta of A_t (7, 7, R), B_tx (7, 6, R), B_tv (7, 1, R), G_x (6, 1, R), G_v (1, 1
 delta_hat (7).
 
 Compiled on first use with ``cache=True`` (machine code in ``__pycache__``; a fresh environment compiles once,
-a few seconds, :func:`compile_kernels`).
+a few seconds, :func:`compile_kernels`). :func:`ensure_compiled` holds a file lock beside numba's cache while it
+compiles, so that processes starting together (pytest-xdist or Dask workers) compile one at a time and the others
+load the cache instead of writing the same cache files concurrently.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import tempfile
+import threading
 import time
 
 import numpy as np
@@ -755,6 +761,11 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
 def compile_kernels() -> float:
     """Compiles (or loads from the on-disk cache) every kernel for the argument types the controller uses, and
     returns the wall time (s). Raises RuntimeError naming the kernel on a compile failure (no silent fallback).
+
+    numba compiles one machine-code version per argument type, and a read-only array (a Drake output's view, the
+    premise's rule centres) is another type than a writable one: the arrays below are read-only where the
+    controller of the default scenario passes read-only ones, so that its run loads this version rather than
+    compiling law_step (the largest kernel, ~60 % of the compile time) a second time.
     """
     start = time.perf_counter()
     R = 2
@@ -770,15 +781,17 @@ def compile_kernels() -> float:
     params = pack_parameters(np.ones(6), np.ones(7), np.ones(7), np.zeros(7), -np.ones(7), np.ones(7),
                              0.0, 1.0, 0.1, 1.0, 0.05, 1000.0)
     zeros7 = np.zeros(7)
+    position, centres_b = _read_only(np.zeros(3)), _read_only(np.zeros((R, 14)))
+    centres = _read_only(centres)
     try:
         null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar)
         decomposition_values(J, M, False, 1e-3, 1e-4, np.zeros((6, 7)), np.zeros((7, 7)), np.zeros((6, 6)),
                              np.zeros((7, 6)), np.zeros(7), np.zeros(7), np.zeros(7))
-        law_step(0.0, zeros7, zeros7, np.zeros(3), rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
+        law_step(0.0, zeros7, zeros7, position, rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
                  Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7),
                  0.0, 0.0,
                  False, params, 0, PREMISE_TUBE,
-                 centres, inv_widths, np.zeros((R, 14)), np.ones((R, 14)), phis, out)
+                 centres, inv_widths, centres_b, np.ones((R, 14)), phis, out)
         weight_rates(x, phis, np.zeros(7), zeros7, zeros7, np.ones((5, 7)), 0.0, zeros7, 0.0, 0.0, 1.0,
                      np.zeros(x.size))
     except Exception as error:  # numba's TypingError/LoweringError: say what failed and how to avoid it
@@ -786,6 +799,66 @@ def compile_kernels() -> float:
             f"drake_afc.compiled_law: compiling the controller kernels failed ({type(error).__name__}: {error}); "
             "construct the controller with backend='numpy' to run the numpy reference instead") from error
     return time.perf_counter() - start
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+_lock_guard = threading.RLock()
+_lock_depth = 0
+
+
+@contextlib.contextmanager
+def _compile_lock():
+    """An exclusive lock, across processes, on a file in numba's cache directory for these kernels (fcntl.flock;
+    reentrant within the process; a no-op where fcntl is missing or the directory is not writable)."""
+    global _lock_depth
+    with _lock_guard:
+        if _lock_depth:
+            _lock_depth += 1
+            try:
+                yield
+            finally:
+                _lock_depth -= 1
+            return
+        try:
+            import fcntl
+
+            directory = getattr(getattr(law_step, "_cache", None), "cache_path", None) or tempfile.gettempdir()
+            os.makedirs(directory, exist_ok=True)
+            stream = open(os.path.join(directory, "drake_afc_compiled_law.lock"), "a")
+        except (ImportError, OSError):
+            stream = None
+        try:
+            if stream is not None:
+                fcntl.flock(stream, fcntl.LOCK_EX)
+            _lock_depth = 1
+            yield
+        finally:
+            _lock_depth = 0
+            if stream is not None:
+                stream.close()  # releases the lock
+
+
+def _locked(dispatcher):
+    """``dispatcher`` with its compile() (a new argument type: load the cached version or compile and write it)
+    under _compile_lock. numba numbers a function's cached versions by the index it reads: two processes adding
+    different versions at once would both write version 2, each index naming the other's machine code."""
+    compile_signature = dispatcher.compile
+
+    def compile(sig):
+        with _compile_lock():
+            return compile_signature(sig)
+
+    dispatcher.compile = compile
+    return dispatcher
+
+
+for _name, _value in list(globals().items()):
+    if hasattr(_value, "py_func") and hasattr(_value, "compile"):  # the @njit dispatchers above
+        _locked(_value)
 
 
 _compile_seconds = None  # wall time of this process's compile_kernels(), once it ran
@@ -796,5 +869,6 @@ def ensure_compiled() -> float:
     that first call took (s)."""
     global _compile_seconds
     if _compile_seconds is None:
-        _compile_seconds = compile_kernels()
+        with _compile_lock():
+            _compile_seconds = compile_kernels()
     return _compile_seconds

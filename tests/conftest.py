@@ -1,4 +1,12 @@
-"""Shared fixtures: the paper scenario run once per session with the reference controller."""
+"""Shared fixtures (the paper scenario run once per session with the reference controller) and the layout of the
+suite on pytest-xdist workers (``-n auto --dist loadgroup`` in pyproject.toml).
+
+xdist sends work in units ("groups"): a worker runs a whole group, so that what its tests share is built once.
+By default a group is a test module (its module- and session-scoped fixtures, its lru_caches of simulation
+runs). The long closed-loop tests below are groups of their own (or share one with the tests that read the same
+cached run), and the groups are handed out longest first, so that the two workers finish together. The seconds
+are measured wall times (``pytest --durations``); a renamed test falls back to its module's group.
+"""
 
 import pytest
 
@@ -15,3 +23,62 @@ def reference_paper_run():
     """The 6 s paper scenario with the reference controller pressing by force feed-forward."""
     scenario = load_scenario(PAPER_FIG3, REFERENCE_OVERRIDES)
     return simulate(scenario)
+
+
+_FORCE_LOOP = "tests/test_force_loop_closed_loop.py::"
+_GUARD = "tests/test_singularity_guard.py::"
+# (node id or its prefix, group, seconds): the tests of one group share cached runs (test_force_loop_closed_loop's
+# lru_cache ``run``); the seconds order the groups (a group's are the sum of its tests').
+_GROUPS = [
+    ("tests/test_sweep.py::test_four_cases_on_two_workers", "sweep_resume", 55),
+    (_FORCE_LOOP + "test_force_and_stiffness_converge[300.0-5.0]", "force_loop_eta", 8),
+    (_FORCE_LOOP + "test_e2_", "force_loop_eta", 16),
+    (_FORCE_LOOP + "test_e3_settling", "force_loop_eta", 25),
+    (_FORCE_LOOP + "test_e3_strict", "force_loop_eta", 4),
+    (_FORCE_LOOP + "test_e4_", "force_loop_eta", 0),
+    (_FORCE_LOOP + "test_normalized_update", "force_loop_soft_surface", 28),
+    (_FORCE_LOOP + "test_force_and_stiffness_converge[1000.0-8.0]", "force_loop_stiff", 7),
+    (_FORCE_LOOP + "test_force_control_along_a_tilted", "force_loop_tilted", 6),
+    (_FORCE_LOOP + "test_a_fixed_stiffness_guess", "force_loop_fixed_guess", 7),
+    (_FORCE_LOOP + "test_a_second_material", "force_loop_second_material", 9),
+    (_GUARD + "test_adaptive_controller_from_q_zero", "guard_adaptive", 14),
+    (_GUARD + "test_reference_controller_from_q_zero_with_the_paper_error", "guard_reference", 11),
+    (_GUARD + "test_theorem1_law_with_the_exact_model", "guard_oracle", 7),
+    (_GUARD + "test_reference_controller_from_q_zero_without", "guard_reference_rest", 4),
+    ("tests/test_fuzzy_adaptive_controller.py::test_joint_limit_null_task", "joint_limit_null_task", 11),
+    ("tests/test_fuzzy_adaptive_controller.py::test_d1_", "oracle_lyapunov", 3),
+    ("tests/test_fuzzy_adaptive_controller.py::test_d3_", "oracle_zoh", 3),
+    ("tests/test_sampled_control.py::test_the_1khz_scenario", "sampled_1khz", 8),
+    ("tests/test_faults.py::test_contact_loss", "faults_contact_loss", 4),
+    ("tests/test_faults.py::test_frozen_sensor", "faults_frozen_sensor", 3),
+    ("tests/test_faults.py::test_nan_dropout_in_contact", "faults_nan_dropout", 3),
+]
+# Modules (their own group) with a long shared fixture or long tests, seconds as above.
+_MODULE_SECONDS = {
+    "tests/test_reference_controller.py": 8, "tests/test_damping_rate_limit.py": 7, "tests/test_cli.py": 5,
+    "tests/test_replay.py": 4, "tests/test_scenario_property.py": 4, "tests/test_projector.py": 4,
+    "tests/test_faults.py": 6, "tests/test_compose.py": 4, "tests/test_sampled_control.py": 3,
+    "tests/test_dask_cluster.py": 10,
+}
+
+
+def _group(nodeid: str) -> tuple[str, float]:
+    for prefix, group, _ in _GROUPS:
+        if nodeid.startswith(prefix):
+            return group, sum(seconds for _, g, seconds in _GROUPS if g == group)
+    module = nodeid.split("::")[0]
+    return module, _MODULE_SECONDS.get(module, 0.0)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Marks every test with its xdist group and orders the groups longest first (stable: a group's tests keep
+    their order). Every worker collects in the same order, as xdist requires."""
+    groups = {}
+    for item in items:
+        group, seconds = _group(item.nodeid)
+        item.add_marker(pytest.mark.xdist_group(group))
+        groups[item.nodeid] = (group, seconds)
+    first_index = {}
+    for index, item in enumerate(items):
+        first_index.setdefault(groups[item.nodeid][0], index)
+    items.sort(key=lambda item: (-groups[item.nodeid][1], first_index[groups[item.nodeid][0]]))

@@ -29,7 +29,7 @@ def run(stiffness: float, desired_force: float, eta_delta2: float, duration: flo
 def test_force_and_stiffness_converge(stiffness, desired_force):
     """Issue 5: K_e(0) = 500 N/m, eta Delta*^2 = 1.5: |f - F_d| < 5 % F_d within 0.5 s of first contact,
     |K_hat - K_e| < 1 % K_e at the end."""
-    m = run(stiffness, desired_force, 1.5).metrics
+    m = run(stiffness, desired_force, 1.5, 4.5).metrics
     assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
     assert m["force_settling_time_s"] is not None and m["force_settling_time_s"] < 0.5
     assert abs(m["stiffness_estimate_final_n_per_m"] - stiffness) < 0.01 * stiffness
@@ -57,7 +57,7 @@ def test_e3_strict_policy_stops_the_run_above_the_bound():
 
 
 def test_e4_steady_state_penetration_and_impedance_deviation():
-    result = run(300.0, 5.0, 1.5)
+    result = run(300.0, 5.0, 1.5, 4.5)
     ts, handles = result.timeseries, result.handles
     depth = (ts["task_pose"][-1, :3] - handles.surface_point) @ handles.surface_normal
     assert depth == pytest.approx(5.0 / 300.0, rel=1e-3)
@@ -86,7 +86,7 @@ def test_a_second_material_is_re_estimated():
 
 def test_a_fixed_stiffness_guess_misses_the_force_by_the_stiffness_ratio():
     """No estimation, K_e guessed 500 N/m against a true 300 N/m: the steady force is F_d * 300 / 500."""
-    m = _scenario_run("force_loop.estimate_stiffness=false").metrics
+    m = _scenario_run("force_loop.estimate_stiffness=false", "simulation_duration=4.5").metrics
     assert m["stiffness_estimate_final_n_per_m"] == 500.0 and m["stiffness_updates"] == 0
     assert m["contact_force_final_n"] == pytest.approx(5.0 * 300.0 / 500.0, rel=0.01)
 
@@ -94,7 +94,7 @@ def test_a_fixed_stiffness_guess_misses_the_force_by_the_stiffness_ratio():
 def test_force_control_along_a_tilted_surface_normal():
     """A surface tilted 15 deg from horizontal: the plan descends along its normal and the loop holds F_d."""
     tilt = np.deg2rad(15.0)
-    m = _scenario_run(f"surface.normal=[0, {np.sin(tilt)}, {-np.cos(tilt)}]").metrics
+    m = _scenario_run(f"surface.normal=[0, {np.sin(tilt)}, {-np.cos(tilt)}]", "simulation_duration=4.5").metrics
     assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
     assert abs(m["contact_force_final_n"] - 5.0) < 0.05
     assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0
@@ -102,9 +102,10 @@ def test_force_control_along_a_tilted_surface_normal():
 
 def test_normalized_update_converges_on_a_soft_surface_where_the_fixed_eta_breaks_the_bound():
     """K_e = 100 N/m: Delta* = 5 cm, so eta = 5400 m^-2 gives eta Delta*^2 = 13.5 > 2; the normalised step holds."""
-    fixed = _scenario_run("surface.stiffness=100").metrics
+    fixed = _scenario_run("surface.stiffness=100", "simulation_duration=3.5").metrics
     assert fixed["theorem2_bound_violations"] > 0
-    normalized = _scenario_run("surface.stiffness=100", "force_loop.normalized_step=0.5").metrics
+    normalized = _scenario_run("surface.stiffness=100", "force_loop.normalized_step=0.5",
+                               "simulation_duration=4.0").metrics
     assert normalized["theorem2_bound_violations"] == 0
     assert abs(normalized["stiffness_estimate_final_n_per_m"] - 100.0) < 1.0
     assert abs(normalized["contact_force_final_n"] - 5.0) < 0.05
