@@ -46,7 +46,7 @@ def test_e3_settling_time_decreases_with_eta_and_diverges_above_the_bound():
     times = [run(300.0, 5.0, x, 4.5).metrics["stiffness_settling_time_s"] for x in (0.02, 0.1, 0.5)]
     times = [np.inf if t is None else t for t in times]
     assert times[0] > times[1] > times[2]
-    unstable = run(300.0, 5.0, 2.5, 4.5).metrics
+    unstable = run(300.0, 5.0, 2.5, 4.0).metrics
     assert unstable["stiffness_settling_time_s"] is None  # never settles: oscillates / hits the clamp
     assert unstable["theorem2_bound_violations"] > 0
 

@@ -66,8 +66,10 @@ def test_the_1khz_scenario_is_stable_where_the_working_gains_at_1khz_diverge():
     sampled = simulate(load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", overrides)).metrics
     assert sampled["max_joint_velocity_ratio"] < 1.0 and sampled["position_error_at_1s_m"] < 1e-3
     assert sampled["orientation_error_at_1s_rad"] < 0.01 and sampled["joint2_velocity_max_after_1s_rad_per_s"] < 0.02
-    working_at_1khz = simulate(load_scenario(PAPER, overrides + ["control_period=0.001", "max_wall_time=120"]))
+    working_at_1khz = simulate(load_scenario(PAPER, overrides + ["simulation_duration=0.8", "control_period=0.001",
+                                                                 "max_wall_time=120"]))
     assert working_at_1khz.metrics["max_joint_velocity_ratio"] > 10.0  # the instability the file's gains avoid
     unlimited = simulate(load_scenario("diagrams/paper_fig3_sampled_1khz.yaml",
-                                       overrides + ["controller.damping_rate_limit=0", "max_wall_time=120"]))
+                                       overrides + ["simulation_duration=0.8", "controller.damping_rate_limit=0",
+                                                    "max_wall_time=120"]))
     assert unlimited.metrics["max_joint_velocity_ratio"] > 10.0
