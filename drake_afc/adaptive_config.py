@@ -196,8 +196,8 @@ class AdaptiveFuzzy:
     gain_A_t: float = 1.0  # every gain_*: >= 0 (0 = that estimator does not adapt)
     gain_B_tx: float = 1.0
     gain_B_tv: float = 1.0
-    gain_G_x: float = 160.0
-    gain_G_v: float = 160.0
+    gain_G_x: float = 640.0
+    gain_G_v: float = 640.0
     adaptation_row_scale: list[float] = field(default_factory=lambda: [600.0, 600.0, 1200.0, 100.0, 30.0, 50.0, 20.0])  # 7 > 0
     sigma_modification: float = 0.0  # sigma (>= 0) of "-sigma W_hat" in the weight laws (D1); 0 = off
     # Adaptation ramp [t_on, t_full] (s): every adaptation gain is scaled by a smoothstep from 0 (before t_on)

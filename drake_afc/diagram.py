@@ -279,8 +279,8 @@ def plan_from_initial_pose(nominal_plant, q0, surface_normal, descent: float, co
 # A scenario's closed loop, composed with the functions above
 
 
-def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fraction: float = 0.9,
-                                  ramp: float = 0.1, steps: int = 50) -> NominalPlan:
+def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fraction: float = 0.8,
+                                  ramp: float = 0.2, steps: int = 50) -> NominalPlan:
     """``plan`` with an InitialErrorCorrection from the tool pose at ``q0`` (rad) to the plan's start, timed so
     that the correction alone asks at most ``speed_fraction`` of the nominal plant's joint velocity limits.
 

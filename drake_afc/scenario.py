@@ -206,8 +206,8 @@ class TrajectoryConfig:
     # the joint that needs most, with speed ramps of correction_ramp_time) or "step" (the paper's law: e(0) != 0,
     # s(0) = Lambda e(0)).
     initial_error_correction: str = "planned"
-    correction_speed_fraction: float = 0.9  # in (0, 1]
-    correction_ramp_time: float = 0.1  # s, > 0
+    correction_speed_fraction: float = 0.8  # in (0, 1]
+    correction_ramp_time: float = 0.2  # s, > 0
 
     def validate(self, path: str = "trajectory") -> None:
         # Bounded so that the plan's polynomial coefficients (~ descent / contact_time^5) stay finite.
