@@ -34,7 +34,7 @@ PAPER_NULL_DAMPING = 25.0
 # initial error does not command more than the effort limits at t = 0 (the binding joint is joint 6, 40 N m:
 # tau(0) = -J^T K Lambda e(0)), and rotational damping above the paper's 1e-4 (D3).
 WORKING_SLIDING_SLOPE = [12.0, 12.0, 12.0, 8.0, 8.0, 8.0]
-WORKING_TASK_DAMPING = [2400.0, 2400.0, 4800.0, 80.0, 24.0, 40.0]
+WORKING_TASK_DAMPING = [4800.0, 4800.0, 9600.0, 80.0, 24.0, 40.0]
 WORKING_NULL_DAMPING = 200.0
 # The paper's second task, "hold joint 2 still" (N2), switched on once the initial error is corrected: N1 for
 # t < 0.2 s, blended into N2 by 0.6 s, holding joint 2 where the ideal motion leaves it (F5 of equations.md §9).
