@@ -1,4 +1,4 @@
-# The paper's scenario (equations.md §8) with the paper's Theorem-1 adaptive fuzzy controller (working gain set)
+# The paper's scenario (docs/method.md (Claims)) with the paper's Theorem-1 adaptive fuzzy controller (working gain set)
 # and the force loop of Theorem 2: free motion from the initial error, contact at t = 3 s on the K_e = 300 N/m
 # plane, pressing with F_d = 5 N to t = 6 s.
 name: adaptive_fig3

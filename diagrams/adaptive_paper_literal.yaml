@@ -1,7 +1,7 @@
-# The paper's LITERAL gain set (equations.md §6.7) in the free-space run of adaptive_free_space.yaml:
+# The paper's LITERAL gain set (docs/method.md (Deviations)) in the free-space run of adaptive_free_space.yaml:
 # Lambda = diag(25,25,45,30,140,40), k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1].
-# The update-law gains the paper does not give are the §6.8 D4 prototype values (same as
-# drake_afc.adaptive_config.paper_literal_adaptive_fuzzy()). Expected not to converge in orientation (D3).
+# The update-law gains the paper does not give are the docs/method.md (Deviations) prototype values (same as
+# drake_afc.adaptive_config.paper_literal_adaptive_fuzzy()). Expected not to converge in orientation.
 name: adaptive_paper_literal
 simulation_duration: 3.0
 robot:

@@ -1,4 +1,4 @@
-# The paper's scenario (equations.md §8, Figure 3): the iiwa14 starts at rest at q(0) = [10 20 30 10 50 60 70] deg
+# The paper's scenario (docs/method.md (Claims), Figure 3): the iiwa14 starts at rest at q(0) = [10 20 30 10 50 60 70] deg
 # with the paper's initial error, descends 10 cm in 3 s onto a compliant plane (K_e = 300 N/m, unknown to the
 # controller) and presses with F_d = 5 N until t = 6 s.
 #

@@ -1,6 +1,6 @@
-# The paper's numbers taken literally (equations.md §6.7): Lambda = diag(25,25,45,30,140,40),
+# The paper's numbers taken literally (docs/method.md (Deviations)): Lambda = diag(25,25,45,30,140,40),
 # k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, U[0,1] initial consequents, and the prototype adaptation gains
-# of §6.8 D4; otherwise the same scenario as paper_fig3.yaml. Expected NOT to work (§6.8 D3, D5); run it to see.
+# of docs/method.md (Deviations); otherwise the same scenario as paper_fig3.yaml. Expected NOT to work (docs/method.md (Deviations)); run it to see.
 #   drake-afc run diagrams/paper_fig3_literal.yaml --out results/paper_fig3_literal
 name: paper_fig3_literal
 simulation_duration: 6.0

@@ -1,14 +1,14 @@
 """Scenario fields of the paper's adaptive fuzzy controller (Theorem 1) and of its oracle variant.
 
 Read by ``yaml_load_typed`` (no ``from __future__ import annotations``: the field types are read at run time).
-Gains follow equations.md §6.7 (the paper's numbers) and §6.8 (the deviations a working set needs).
+Gains follow the paper's numbers and the deviations a working set needs (docs/method.md, Deviations).
 
-Two gain sets matter (equations.md §6.8):
+Two gain sets matter:
 
-* the dataclass defaults are the project's WORKING set (tuned on the iiwa14 at the paper's q(0); see the
-  issue note for what it achieves);
+* the dataclass defaults are the project's WORKING set, which starts WITHOUT a model (zero initial weights) and
+  meets the paper's claims F1-F6 on diagrams/paper_fig3.yaml (tests/test_paper_scenario.py);
 * :func:`paper_literal_adaptive_fuzzy` (and ``diagrams/adaptive_paper_literal.yaml``) is the paper's LITERAL
-  set: k_d,rot = 1e-5/1e-4/1e-4, U[0,1] initial consequents. It is expected not to work (D3, D5).
+  set: k_d,rot = 1e-5/1e-4/1e-4, U[0,1] initial consequents. It is expected not to work.
 
 Units: Lambda in 1/s; k_d in N s/m (translation) and N m s/rad (rotation); k_n in 1/s with the mass-normalised
 Z (projector.null_scaling = "mass"); adaptation gains gamma_A are in [A]/([s][b] s) per unit row scale.
@@ -30,19 +30,21 @@ PAPER_SLIDING_SLOPE = [25.0, 25.0, 45.0, 30.0, 140.0, 40.0]
 PAPER_TASK_DAMPING = [80.0, 80.0, 80.0, 1e-5, 1e-4, 1e-4]
 PAPER_NULL_DAMPING = 25.0
 
-# The working set (see the module docstring): a gentler sliding slope and damping sized so that the
-# initial error does not command more than the effort limits at t = 0 (the binding joint is joint 6, 40 N m:
-# tau(0) = -J^T K Lambda e(0)), and rotational damping above the paper's 1e-4 (D3).
+# The working set (see the module docstring). The sliding slope sets the convergence rates once s = 0. The task
+# damping acts as d Lambda_x (the damping rate limit) in all but the heaviest rows: the larger it is, the less the
+# tracking error of the still-learning estimators moves the joints (k_d translation x2 took the model-free
+# contact transient on joint 2 from 0.021 to 0.015 rad/s on paper_fig3).
 WORKING_SLIDING_SLOPE = [12.0, 12.0, 12.0, 8.0, 8.0, 8.0]
 WORKING_TASK_DAMPING = [4800.0, 4800.0, 9600.0, 80.0, 24.0, 40.0]
 WORKING_NULL_DAMPING = 200.0
-# The paper's second task, "hold joint 2 still" (N2), switched on once the initial error is corrected: N1 for
-# t < 0.2 s, blended into N2 by 0.6 s, holding joint 2 where the ideal motion leaves it (F5 of equations.md §9).
+# The paper's second task, "hold joint 2 still" (N2), from t = 0: the initial error is removed by a planned
+# correction (trajectory.initial_error_correction) and the limit-aware clamp keeps the null motion within the
+# speed limits, so no activation window is needed.
 WORKING_NULL_REFERENCE = "N2"
 WORKING_JOINT2_ACTIVATION = [0.0, 0.0]
 WORKING_JOINT2_REFERENCE = "initial"
-# No damping mode faster than 1000 1/s (AdaptiveFuzzy.damping_rate_limit): RK3 then takes 1 ms steps (the sensor
-# period) instead of ~0.5 ms on paper_fig3, whose e_o(1 s) moves from 0.0081 to 0.0083 rad (500 1/s: 0.0096).
+# No damping mode faster than 1000 1/s (AdaptiveFuzzy.damping_rate_limit): the iiwa's light wrist under a constant
+# rotational damping makes a ~4000 1/s mode (tests/test_damping_rate_limit.py).
 WORKING_DAMPING_RATE_LIMIT = 1000.0
 # N2 holds joint 2's velocity (lambda_2 = 0: no position target to return to after the initial correction, which
 # moves joint 2 where the limits force it to), and the reference speed governor and the limit-aware null
@@ -114,18 +116,18 @@ def _validate_law_fields(obj, path: str) -> None:
 
 @dataclass
 class AdaptiveFuzzy:
-    """Regressor-free adaptive fuzzy task/null-space controller (equations.md §5–6, Theorem 1).
+    """Regressor-free adaptive fuzzy task/null-space controller (docs/method.md (Control law), Theorem 1).
 
     The defaults are the project's working gain set; see :func:`paper_literal_adaptive_fuzzy` for the
     paper's literal one.
     """
 
-    # --- sliding vector and damping (§6.1, §6.2, §6.7) -------------------------------------------------------
+    # --- sliding vector and damping (docs/method.md (References and sliding vector, Control law, Deviations)) ---------
     sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))  # Lambda (1/s), 6 > 0
     task_damping: list[float] = field(default_factory=lambda: list(WORKING_TASK_DAMPING))  # k_d, 6 > 0
     null_damping: float = WORKING_NULL_DAMPING  # k_n (1/s with the mass-normalised Z), > 0
 
-    # --- null-space reference (§6.1) -------------------------------------------------------------------------
+    # --- null-space reference (docs/method.md (References and sliding vector)) ----------------------------------------
     # "N0" (v_r = 0), "N1" (projected posture hold), "N2" (joint-2 velocity zero, the paper's second task),
     # "joint_limits" (descend the joint-limit cost H(q) in the null space: the paper's motivation for redundancy)
     null_reference: str = WORKING_NULL_REFERENCE
@@ -163,12 +165,12 @@ class AdaptiveFuzzy:
     # actuator realises, which caps explicit integration at ~0.5 ms steps. K_eff = K wherever K / Lambda_x << d_max.
     damping_rate_limit: float = WORKING_DAMPING_RATE_LIMIT
 
-    # --- fuzzy premises and rules (§5.3) ---------------------------------------------------------------------
+    # --- fuzzy premises and rules (docs/method.md (Control law)) ------------------------------------------------------
     premise: str = "trajectory_tube"  # "trajectory_tube" (A: q and [q; qdot]) or "time" (C: u = t)
     num_rules: int = 9  # R, an integer in [2, MAX_RULES] (the time basis spaces its centres T/(R-1) apart)
     premise_min_width_position: float = 0.05  # sigma_min for joint positions (rad, > 0), trajectory tube
     premise_min_width_velocity: float = 0.1  # sigma_min for joint velocities (rad/s, > 0), trajectory tube
-    # Factor on every width of §5.3 (1 = the note's rule). With p inputs, neighbouring tube centres one width
+    # Factor on every width of docs/method.md (Control law) (1 = the note's rule). With p inputs, neighbouring tube centres one width
     # apart per input are sqrt(p) widths apart in the rule's metric, so the rules hardly overlap and each one
     # must relearn gravity as the arm reaches it; 3 (working set) makes neighbouring rules share what they learn.
     premise_width_scale: float = 3.0  # > 0
@@ -179,7 +181,7 @@ class AdaptiveFuzzy:
     ik_gain: typing.Optional[float] = None
     ik_step: float = 1e-3  # s (> 0), explicit-Euler step of that pre-pass
 
-    # --- initial consequents (§5.6, D5) ----------------------------------------------------------------------
+    # --- initial consequents (docs/method.md (Control law)) -----------------------------------------------------------
     # "zero", "scaled_uniform" (U[0,1] * row scale), "literal_uniform" (U[0,1]), or "nominal_prior": rule l's
     # consequents = the nominal model (A_t, B_tx, B_tv, G_x, G_v) at the rule's centre (q_l, qdot_l) of the
     # planned joint motion (R model evaluations of prior knowledge before the run), so that gravity and
@@ -188,27 +190,25 @@ class AdaptiveFuzzy:
     weight_init_seed: int = 0  # an integer >= 0
     weight_init_row_scale: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1e-3, 1e-3, 1e-3, 1e-3])  # 7 >= 0
 
-    # --- adaptation gains (P20) with row scaling (D4): gamma_ijl = gain_A * adaptation_row_scale[i] ----------
-    # Working set: rho = 2 k_d (translation), 10 k_d (rotation), k_n (null): the G-laws then act like an
-    # integral term on s in proportion to the damping (Gamma_G ~ alpha K, a PI on s), which the ill-conditioned
-    # task inertia near q(0) tolerates; the note's D4 values (rho = 1, 1.7e-3, 1/3) learn gravity far too slowly
-    # on the iiwa14 (G_x,z = 183 N at q(0)).
+    # --- adaptation gains (paper 20) with row scaling: gamma_ijl = gain_A * adaptation_row_scale[i] ----------
+    # Working set: the G-laws act like an integral term on s (a PI on s); with gain_G = 640 and these rows a
+    # model-free start learns gravity (G_x,z = 183 N at q(0)) within the correction's first speed ramp (0.2 s).
     gain_A_t: float = 1.0  # every gain_*: >= 0 (0 = that estimator does not adapt)
     gain_B_tx: float = 1.0
     gain_B_tv: float = 1.0
     gain_G_x: float = 640.0
     gain_G_v: float = 640.0
     adaptation_row_scale: list[float] = field(default_factory=lambda: [600.0, 600.0, 1200.0, 100.0, 30.0, 50.0, 20.0])  # 7 > 0
-    sigma_modification: float = 0.0  # sigma (>= 0) of "-sigma W_hat" in the weight laws (D1); 0 = off
+    sigma_modification: float = 0.0  # sigma (>= 0) of "-sigma W_hat" in the weight laws; 0 = off
     # Adaptation ramp [t_on, t_full] (s): every adaptation gain is scaled by a smoothstep from 0 (before t_on)
-    # to 1 (from t_full on). While the initial error is corrected, s is large and full-gain adaptation acts
-    # like a large integral term on it (joint velocities beyond the limits); gains that never decrease keep
-    # Theorem 1's argument (d/dt Gamma^-1 <= 0 only adds a non-positive term to dV/dt). [0, 0] = off.
-    # Range: 0 <= t_on <= t_full.
+    # to 1 (from t_full on), for a run whose initial error enters as a step (trajectory.initial_error_correction:
+    # step), where s(0) is large and full-gain adaptation integrates it; gains that never decrease keep
+    # Theorem 1's argument (d/dt Gamma^-1 <= 0 only adds a non-positive term to dV/dt). [0, 0] = off (the
+    # working set: the planned correction starts at s = 0). Range: 0 <= t_on <= t_full.
     adaptation_ramp: list[float] = field(default_factory=lambda: [0.0, 0.0])
 
-    # --- robust terms (P18)-(P19) with boundary layer and dead zone (D1) -------------------------------------
-    robust_gain_rate: float = 0.02  # gamma (>= 0) of (P19); row i uses gamma * adaptation_row_scale[i]
+    # --- robust terms (paper 18)-(paper 19) with boundary layer and dead zone -------------------------------------
+    robust_gain_rate: float = 0.02  # gamma (>= 0) of (paper 19); row i uses gamma * adaptation_row_scale[i]
     robust_initial_gain: float = 0.0  # delta_hat_i(0) >= 0 (units of F_i)
     boundary_layer: float = 0.05  # phi (> 0): tanh(s/phi) or sat(s/phi) replaces sgn(s)
     robust_shape: str = "tanh"  # "tanh", "sat" or "sign" (the paper's discontinuous law)
@@ -216,7 +216,7 @@ class AdaptiveFuzzy:
     robust_leakage: float = 0.0  # >= 0: sigma-modification of the robust gains: - leakage * delta_hat (1/s)
 
     # --- misc ------------------------------------------------------------------------------------------------
-    compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (P16) (measured wrench)
+    compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (paper 16) (measured wrench)
     adapt: bool = True  # false: Theta and delta_hat are held at their initial values
     # The continuous state holds [Theta; delta_hat] / weight_state_scale (> 0). Drake's error control is absolute
     # with unit weights (pydrake does not bind the weights), so this allows weight_state_scale x accuracy on the
@@ -265,7 +265,7 @@ class AdaptiveFuzzy:
 
 @dataclass
 class Oracle:
-    """The same control law with the exact nominal model (A_t, B_t, G of equations.md §3) in place of the
+    """The same control law with the exact nominal model (A_t, B_t, G of docs/method.md (Robot model and decomposition)) in place of the
     fuzzy estimates: no adaptation, no robust term. A baseline and a test instrument. The fields and their ranges
     are AdaptiveFuzzy's of the same name."""
 
@@ -291,9 +291,9 @@ class Oracle:
 
 
 def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
-    """The paper's literal gain set (equations.md §6.7): Lambda = diag(25,25,45,30,140,40),
-    k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1] (D5), N1, no adaptation ramp. The stripped update-law gains are
-    the §6.8 D4 prototype values (gamma_A = 5 for A_t, B_tx, B_tv, 1000 for G_x, G_v, gamma = 5, phi = 0.01,
+    """The paper's literal gain set (docs/method.md (Deviations)): Lambda = diag(25,25,45,30,140,40),
+    k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1], N1, no adaptation ramp. The stripped update-law gains are
+    the docs/method.md (Deviations) prototype values (gamma_A = 5 for A_t, B_tx, B_tv, 1000 for G_x, G_v, gamma = 5, phi = 0.01,
     rho = 1 (translation), 1.7e-3 (rotation), 1/3 (null row, mass-normalised Z)), the note's premise widths
     (scale 1). ``overrides`` set further fields."""
     config = AdaptiveFuzzy(

@@ -1,19 +1,19 @@
-"""Theorem 1 as plain numpy: reference signals, sliding vector, control law and update laws (equations.md §6).
+"""Theorem 1 as plain numpy: reference signals, sliding vector, control law and update laws (docs/method.md (Control law)).
 
-Conventions (equations.md §0.2, drake_afc.decomposition): world frame W, tool point E, task rows
+Conventions (docs/method.md (Conventions), drake_afc.decomposition): world frame W, tool point E, task rows
 [translational; rotational]; ``nu = [xdot; v]`` (7) stacks the task twist and the null-space velocity
 v = Zbar qdot; every 7-vector of forces is ``[F_x (6); F_n (1)]``.
 
 Pieces (each a pure function, tested alone):
 
-* :func:`task_reference` — e = [e_p; e_o] (quaternion error, eta_e >= 0), xdot_r, xddot_r and s_x (§6.1);
-* :func:`null_reference_n0`, :func:`null_reference_n1`, :func:`null_reference_n2` — v_r and vdot_r (§6.1);
+* :func:`task_reference` — e = [e_p; e_o] (quaternion error, eta_e >= 0), xdot_r, xddot_r and s_x (docs/method.md (References and sliding vector));
+* :func:`null_reference_n0`, :func:`null_reference_n1`, :func:`null_reference_n2` — v_r and vdot_r (docs/method.md (References and sliding vector));
   :func:`joint_limit_cost`, :func:`null_reference_joint_limits` — the joint-limit avoidance reference (Liégeois);
-* :func:`fuzzy_estimates` — A_t, B_tx, B_tv, G_x, G_v from the consequents and the firing strengths (§5.4);
-* :func:`robust_term`, :func:`control_force` — (P16)–(P18) with the boundary layer of D1;
+* :func:`fuzzy_estimates` — A_t, B_tx, B_tv, G_x, G_v from the consequents and the firing strengths (docs/method.md (Control law));
+* :func:`robust_term`, :func:`control_force` — (paper 16)–(paper 18) with the boundary layer of D1;
   :func:`rate_limited_task_damping` — the task damping K with its fastest modes capped (a working-set addition);
-* :func:`weight_rates`, :func:`robust_gain_rate` — the update laws (P20) (element form, via
-  :func:`drake_afc.fuzzy.weight_rate`, optional sigma-modification) and (P19) with D1's dead zone;
+* :func:`weight_rates`, :func:`robust_gain_rate` — the update laws (paper 20) (element form, via
+  :func:`drake_afc.fuzzy.weight_rate`, optional sigma-modification) and (paper 19) with D1's dead zone;
   :class:`UpdateLaw` — the same into a reused buffer (the controller's hot path);
 * :class:`AdaptiveStateLayout` — the controller's continuous state [Theta_A_t, Theta_B_tx, Theta_B_tv,
   Theta_G_x, Theta_G_v (each raveled in C order, shape (p, q, R)); delta_hat (7)]: 945 + 7 with R = 9.
@@ -63,10 +63,10 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Reference signals and sliding vector (§6.1)
+# Reference signals and sliding vector (docs/method.md (References and sliding vector))
 # ---------------------------------------------------------------------------------------------------------
 class TaskReference(NamedTuple):
-    """Task part of §6.1 at one state (world frame, task rows [lin; rot]).
+    """Task part of docs/method.md (References and sliding vector) at one state (world frame, task rows [lin; rot]).
 
     ``e`` = [e_p (m); e_o (quaternion vector part, dimensionless)], ``e_dot`` = [pdot - pdot_d; edot_o],
     ``eta`` the quaternion scalar part (>= 0), ``R_e`` = R R_d^T, ``xdot_r`` and ``xddot_r`` the reference
@@ -91,7 +91,7 @@ class NullReference(NamedTuple):
 
 def task_reference(position: np.ndarray, rotation: np.ndarray, task_velocity: np.ndarray,
                    desired: DesiredTaskState, sliding_slope: np.ndarray) -> TaskReference:
-    """Reference signals of §6.1 from the measured pose (p, R), the measured twist xdot = J qdot and the
+    """Reference signals of docs/method.md (References and sliding vector) from the measured pose (p, R), the measured twist xdot = J qdot and the
     desired state. ``sliding_slope`` is Lambda = diag(Lambda_p, Lambda_o) as 6 numbers (1/s).
 
         xdot_r  = [pdot_d - Lp e_p;  R_e w_d - Lo e_o]
@@ -145,7 +145,7 @@ def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: flo
         v_r = -(Jbar[j] xdot_r + gain (q_j - q_j_ref)) / Z_j,
         vdot_r = -(Jbar_dot[j] xdot_r + Jbar[j] xddot_r + gain qdot_j) / Z_j + (numerator) Z_j_dot / Z_j^2.
 
-    Ill-conditioned for small |Z_j| (equations.md §6.1): below ``min_abs_z`` the division by Z_j becomes the
+    Ill-conditioned for small |Z_j| (docs/method.md (References and sliding vector)): below ``min_abs_z`` the division by Z_j becomes the
     damped one, 1/Z_j -> Z_j / min_abs_z^2, continuous in Z_j and zero at Z_j = 0: where the self-motion hardly
     moves joint j the hold is released instead of amplified. (A clamp of |Z_j| keeping its sign jumps from
     +1/min_abs_z to -1/min_abs_z when Z_j changes sign; from the stretched arm q = 0 that jump spun joint 1 to 10x
@@ -254,10 +254,10 @@ def sliding_vector(task_velocity: np.ndarray, null_velocity: float, xdot_r: np.n
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Control law (P16)–(P18)
+# Control law (paper 16)–(paper 18)
 # ---------------------------------------------------------------------------------------------------------
 def fuzzy_estimates(thetas, phis):
-    """(A_t, B_tx, B_tv, G_x, G_v) estimates Theta_A @ phi_A (shapes 7x7, 7x6, 7x1, 6x1, 1x1; §5.4).
+    """(A_t, B_tx, B_tv, G_x, G_v) estimates Theta_A @ phi_A (shapes 7x7, 7x6, 7x1, 6x1, 1x1; docs/method.md (Control law)).
 
     ``thetas`` and ``phis`` are 5-sequences in the order of :data:`drake_afc.fuzzy.ESTIMATOR_SPECS`.
     """
@@ -265,7 +265,7 @@ def fuzzy_estimates(thetas, phis):
 
 
 def model_feedforward(A_t, B_tx, B_tv, G_x, G_v, nu_r: np.ndarray, nudot_r: np.ndarray) -> np.ndarray:
-    """A_t nudot_r + B_tx xdot_r + B_tv v_r + [G_x; G_v] (7): the model part of (P16)–(P17).
+    """A_t nudot_r + B_tx xdot_r + B_tv v_r + [G_x; G_v] (7): the model part of (paper 16)–(paper 17).
 
     Works with the fuzzy estimates (B_tv 7x1, G_x 6x1, G_v 1x1 arrays) and with the exact model
     (B_tv, G_x as flat arrays, G_v a scalar or a (1,) array)."""
@@ -310,7 +310,7 @@ def rate_limited_task_damping(task_damping: np.ndarray, Lambda_x: np.ndarray, ra
 
 def control_force(feedforward: np.ndarray, s: np.ndarray, damping: np.ndarray, contact_wrench=None,
                   robust=None, task_damping_matrix=None) -> np.ndarray:
-    """[F_x; F_n] of (P16)–(P17): feedforward - K s - [F_ext; 0] + robust (7).
+    """[F_x; F_n] of (paper 16)–(paper 17): feedforward - K s - [F_ext; 0] + robust (7).
 
     ``feedforward`` from :func:`model_feedforward`; ``damping`` K = diag(k_d, k_n) as 7 numbers;
     ``task_damping_matrix`` (6x6 or None) replaces diag(k_d) on the task rows (:func:`rate_limited_task_damping`);
@@ -330,17 +330,17 @@ def control_force(feedforward: np.ndarray, s: np.ndarray, damping: np.ndarray, c
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Update laws (P19), (P20)
+# Update laws (paper 19), (paper 20)
 # ---------------------------------------------------------------------------------------------------------
 def row_gains(gains, row_scale: np.ndarray, specs=ESTIMATOR_SPECS) -> tuple[np.ndarray, ...]:
-    """Per-row adaptation gains gamma_A * rho[rows of A] shaped (p, 1, 1) for :func:`fuzzy.weight_rate` (D4)."""
+    """Per-row adaptation gains gamma_A * rho[rows of A] shaped (p, 1, 1) for :func:`fuzzy.weight_rate`."""
     row_scale = np.asarray(row_scale, dtype=float)
     return tuple((float(g) * row_scale[list(spec.rows)]).reshape(-1, 1, 1) for g, spec in zip(gains, specs))
 
 
 def weight_rates(thetas, phis, s: np.ndarray, nudot_r: np.ndarray, xdot_r: np.ndarray, v_r: float,
                  gains, sigma: float = 0.0) -> tuple[np.ndarray, ...]:
-    """dTheta/dt of the five estimators, element form of (P20) (§6.4):
+    """dTheta/dt of the five estimators, element form of (paper 20) (docs/method.md (Update laws)):
 
         dtheta_ijl/dt = -gamma_ijl (s_i b_j phi_l + sigma theta_ijl)
 
@@ -360,11 +360,11 @@ def weight_rates(thetas, phis, s: np.ndarray, nudot_r: np.ndarray, xdot_r: np.nd
 
 
 class UpdateLaw:
-    """The update laws (P19)–(P20) for a fixed set of gains, writing d/dt of the controller's state into a
+    """The update laws (paper 19)–(paper 20) for a fixed set of gains, writing d/dt of the controller's state into a
     caller-owned buffer (the hot path of the controller; equal to :func:`weight_rates` +
     :func:`robust_gain_rate`).
 
-    When B_tx, B_tv share their firing strengths (and G_x, G_v theirs) — true for both premises of §5.3 — the
+    When B_tx, B_tv share their firing strengths (and G_x, G_v theirs) — true for both premises of docs/method.md (Control law) — the
     pairs are updated as one estimator each: B = [B_tx B_tv] (7x7, regressor nu_r) and G = [G_x; G_v] (7x1),
     with per-(row, column) gains, i.e. three :func:`drake_afc.fuzzy.weight_rate` calls instead of five.
     """
@@ -417,7 +417,7 @@ class UpdateLaw:
 
 def robust_gain_rate(s: np.ndarray, delta_hat: np.ndarray, gamma_rows: np.ndarray, dead_zone: float,
                      leakage: float = 0.0) -> np.ndarray:
-    """d delta_hat/dt of (P19) with D1's dead zone: gamma_i |s_i| where |s_i| > dead_zone, else 0; minus the
+    """d delta_hat/dt of (paper 19) with D1's dead zone: gamma_i |s_i| where |s_i| > dead_zone, else 0; minus the
     optional leakage * delta_hat (7)."""
     a = np.abs(s)
     rate = gamma_rows * a

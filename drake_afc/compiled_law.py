@@ -10,10 +10,10 @@ Kernels (all write into caller-owned buffers; none allocates more than small scr
 * :func:`null_space_values` — Z, Zbar (and Jbar) of the nominal model from Drake's J (rows [w; v]) and M at
   one configuration (drake_afc.decomposition's cofactor vector, mass/unit scaling, damped task inertia);
 * :func:`decomposition_values` — the projector's decomposition (drake_afc.decomposition.decompose) at one state;
-* :func:`law_step` — task reference and quaternion error (§6.1), the null reference (N0, N1, N2 with its
-  activation blend, joint limits) from finite-difference rates, s, the firing strengths of the premise (P15),
-  the fuzzy estimates, feed-forward, damping, -F_ext and the robust term: [F_x; F_n] of (P16)-(P18);
-* :func:`weight_rates` — the update laws (P19)-(P20) (sigma-modification, dead zone, leakage, ramp), written
+* :func:`law_step` — task reference and quaternion error (docs/method.md (References and sliding vector)), the null reference (N0, N1, N2 with its
+  activation blend, joint limits) from finite-difference rates, s, the firing strengths of the premise (paper 15),
+  the fuzzy estimates, feed-forward, damping, -F_ext and the robust term: [F_x; F_n] of (paper 16)-(paper 18);
+* :func:`weight_rates` — the update laws (paper 19)-(paper 20) (sigma-modification, dead zone, leakage, ramp), written
   straight into the derivative (or Euler-step) buffer.
 
 Frames and units as in drake_afc.adaptive_law: world frame W, tool point E, task rows [lin; rot], 7-vectors
@@ -351,7 +351,7 @@ def decomposition_values(J_drake, M, unit_scaling, singular_threshold, max_dampi
 
 
 # ---------------------------------------------------------------------------------------------------------
-# The law (§6.1, (P15)-(P18))
+# The law (docs/method.md (References and sliding vector), (paper 15)-(paper 18))
 # ---------------------------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
 def _quaternion_from_rotation(R, out):
@@ -558,7 +558,7 @@ def _numpy_sum(a, start, n):
 
 @njit(cache=True, error_model="numpy")
 def _firing_strengths(u, centres, inv_widths, phi, scratch):
-    """Normalised Gaussian firing strengths (P15) in the log domain (fuzzy.GaussianRuleBase.firing_strengths)
+    """Normalised Gaussian firing strengths (paper 15) in the log domain (fuzzy.GaussianRuleBase.firing_strengths)
     into ``phi``. Returns the smallest squared distance (not finite: u not finite, or too far from every
     centre). ``scratch`` holds at least p entries."""
     R, p = centres.shape
@@ -730,7 +730,7 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Update laws (P19)-(P20)
+# Update laws (paper 19)-(paper 20)
 # ---------------------------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
 def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zone, leakage, ramp, out):
@@ -784,7 +784,7 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
             if sigma:
                 r -= (sigma * g) * x[base + l]
             out[base + l] = r * ramp
-        # robust gain (P19) with the dead zone
+        # robust gain (paper 19) with the dead zone
         a = abs(s[i])
         r = robust_rates[i] * a if a > dead_zone else 0.0
         if leakage:

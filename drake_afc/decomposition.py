@@ -1,4 +1,4 @@
-"""Task/null-space decomposition of a 7-DOF arm with one degree of redundancy (equations.md §2).
+"""Task/null-space decomposition of a 7-DOF arm with one degree of redundancy (docs/method.md (Robot model and decomposition)).
 
 Plain numpy functions on arrays (no Drake types). Conventions:
   * J is the 6x7 geometric Jacobian of the tool point E in the world frame, rows [v; w]
@@ -85,7 +85,7 @@ def task_inertia(J: np.ndarray, M_inv_JT: np.ndarray, damping: float = 0.0) -> n
 
 
 def mass_normalised_null_basis(z: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, float]:
-    """Z = z^T / sqrt(z^T M z) (so Lambda_v = Z M Z^T = 1, equations.md §2.3 D2) and the scale kappa."""
+    """Z = z^T / sqrt(z^T M z) (so Lambda_v = Z M Z^T = 1, docs/method.md (Robot model and decomposition)) and the scale kappa."""
     kappa = float(np.sqrt(z @ M @ z))
     return z / kappa, kappa
 
@@ -176,7 +176,7 @@ def singularity_damping_torque(d: Decomposition, gain: float) -> np.ndarray:
 
 def decompose(q, qdot, position, rotation, J, Jdot_qdot, M, bias, gravity, *, null_scaling: str = "mass",
               singular_threshold: float = 1e-3, max_damping: float = 1e-4) -> Decomposition:
-    """Builds the Decomposition from the model quantities at one state (equations.md §2.2–2.4)."""
+    """Builds the Decomposition from the model quantities at one state (docs/method.md (Robot model and decomposition))."""
     M_inv = spd_inverse(M)
     M_inv_JT = M_inv @ J.T
     z = cofactor_null_vector(J)

@@ -126,7 +126,7 @@ def add_nominal_trajectory(builder: DiagramBuilder, plan: NominalPlan,
 def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_normal, surface_point,
                    contact_time: float, wrench_port, task_pose_port, nominal_task_state_port,
                    ) -> tuple[StiffnessEstimator, TrajectoryAdapter]:
-    """Adds the stiffness estimator and the trajectory adapter (the outer force loop, equations.md §7).
+    """Adds the stiffness estimator and the trajectory adapter (the outer force loop, docs/method.md (Stiffness estimation and trajectory adaptation)).
 
     ``surface_normal`` (unit, into the surface) and ``surface_point`` (m, world; on the plane the tool point
     touches) describe the contact plane; ``wrench_port`` is the measured wrench, ``task_pose_port`` the

@@ -1,17 +1,17 @@
-"""Force outer loop: configuration and pure math (equations.md section 7).
+"""Force outer loop: configuration and pure math (docs/method.md section 7).
 
 The force loop turns a desired contact force ``F_d`` into a modified desired trajectory along
 the contact normal, in three pieces:
 
-1. a discrete gradient-descent estimate of the environment stiffness (P34)-(P37), checked
-   against the Theorem-2 bound (P38) -- wrapped by :class:`drake_afc.stiffness_estimator.StiffnessEstimator`;
-2. the ideal normal position ``x_hat* = x_e + F_d / K_hat_e`` (P33), smoothed by a critically
+1. a discrete gradient-descent estimate of the environment stiffness (paper 34)-(paper 37), checked
+   against the Theorem-2 bound (paper 38) -- wrapped by :class:`drake_afc.stiffness_estimator.StiffnessEstimator`;
+2. the ideal normal position ``x_hat* = x_e + F_d / K_hat_e`` (paper 33), smoothed by a critically
    damped second-order filter into the commanded reference ``x_c``;
-3. a target impedance on the deviation ``E = x_d - x_c`` driven by the force error (P39), and
-   the replacement of the normal component of the nominal plan by ``x_d = x_c + E`` (P40) --
+3. a target impedance on the deviation ``E = x_d - x_c`` driven by the force error (paper 39), and
+   the replacement of the normal component of the nominal plan by ``x_d = x_c + E`` (paper 40) --
    both wrapped by :class:`drake_afc.trajectory_adapter.TrajectoryAdapter`.
 
-Conventions (equations.md 7.1): everything is in the world frame W and refers to the tool point
+Conventions (docs/method.md 7.1): everything is in the world frame W and refers to the tool point
 E. ``n`` is the unit surface normal pointing INTO the environment (the direction in which the
 robot pushes), ``p_e`` a point of the plane on which E lies at first touch, ``x := n^T p``,
 ``x_e := n^T p_e`` and the penetration is ``Delta = n^T (p - p_e)`` (m, positive inside).
@@ -36,7 +36,7 @@ BOUND_POLICIES = ("warn", "strict")
 
 @dataclass
 class ForceLoopConfig:
-    """Parameters of the force outer loop (equations.md 7.3-7.5 and 8.3).
+    """Parameters of the force outer loop (docs/method.md 7.3-7.5 and 8.3).
 
     Plain, defaulted fields so that ``pydrake.common.yaml.yaml_load_typed`` can load it.
     Call :meth:`validate` after loading.
@@ -161,7 +161,7 @@ def penetration(p, surface_point, normal) -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-# Stiffness estimation (P34)-(P38).
+# Stiffness estimation (paper 34)-(paper 38).
 
 
 def update_parameter(config: "ForceLoopConfig", delta: float) -> float:
@@ -205,7 +205,7 @@ def supervise_contact(f: float, t: float, f_on: float, was_in_contact: bool, los
 
 
 def stiffness_update(K_hat: float, f: float, delta: float, eta: float) -> float:
-    """One gradient-descent step (P37): K_hat + eta (f - K_hat Delta) Delta (N/m).
+    """One gradient-descent step (paper 37): K_hat + eta (f - K_hat Delta) Delta (N/m).
 
     K_hat (N/m), f (N), delta (m), eta (m^-2). For a static spring f = K_e Delta the error
     K_e - K_hat is multiplied by exactly (1 - eta Delta^2). No clamping here.
@@ -225,12 +225,12 @@ def clamp_stiffness(K_hat: float, stiffness_min: float, stiffness_max: float) ->
 
 
 def ideal_normal_position(x_e: float, F_d: float, K_hat: float) -> float:
-    """x_hat* = x_e + F_d / K_hat (P33), in m along n."""
+    """x_hat* = x_e + F_d / K_hat (paper 33), in m along n."""
     return x_e + F_d / K_hat
 
 
 # ---------------------------------------------------------------------------------------------
-# Reference filter and target impedance (P39).
+# Reference filter and target impedance (paper 39).
 
 
 def reference_filter_derivatives(x_c: float, xdot_c: float, x_star: float,
@@ -244,7 +244,7 @@ def reference_filter_derivatives(x_c: float, xdot_c: float, x_star: float,
 
 
 def impedance_force(f: typing.Optional[float], F_d: float) -> float:
-    """The force (N) that drives the target impedance (P39): the measurement f, or F_d when there is none.
+    """The force (N) that drives the target impedance (paper 39): the measurement f, or F_d when there is none.
 
     Why F_d: without a measurement there is no force error, so E relaxes to 0 and x_d to the
     estimate-based position x_c -> x_hat* = x_e + F_d / K_hat_e, the open-loop target that gives F_d on the
@@ -255,7 +255,7 @@ def impedance_force(f: typing.Optional[float], F_d: float) -> float:
 
 def target_impedance_derivatives(E: float, Edot: float, F_d: float, f: float, M_m: float,
                                  B_m: float, K_m: float) -> tuple[float, float]:
-    """Time derivative of the target-impedance state (E, Edot) of (P39).
+    """Time derivative of the target-impedance state (E, Edot) of (paper 39).
 
     M_m Eddot + B_m Edot + K_m E = F_d - f. Returns (Edot, Eddot) in (m/s, m/s^2).
     """
@@ -263,11 +263,11 @@ def target_impedance_derivatives(E: float, Edot: float, F_d: float, f: float, M_
 
 
 # ---------------------------------------------------------------------------------------------
-# Replacement of the normal component (P40).
+# Replacement of the normal component (paper 40).
 
 
 def replace_normal_component(p0, x_n: float, n) -> np.ndarray:
-    """(I - n n^T) p0 + x_n n (P40): keeps the tangential part of p0, sets n^T p = x_n.
+    """(I - n n^T) p0 + x_n n (paper 40): keeps the tangential part of p0, sets n^T p = x_n.
 
     Works the same for positions, velocities and accelerations.
     """
@@ -295,7 +295,7 @@ def normal_components(desired_task_state, n) -> tuple[float, float, float]:
 
 def adapt_desired_task_state(nominal, n, x_d: float, xdot_d: float,
                              xddot_d: float) -> np.ndarray:
-    """The nominal ``desired_task_state`` (19) with its normal components replaced (P40).
+    """The nominal ``desired_task_state`` (19) with its normal components replaced (paper 40).
 
     Position, linear velocity and linear acceleration get normal components x_d, xdot_d,
     xddot_d; their tangential parts and the whole rotational part (quaternion, angular

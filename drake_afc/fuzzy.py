@@ -1,20 +1,20 @@
-"""Fuzzy systems and Huang–Chien matrix estimators (equations.md §5 and §6.4).
+"""Fuzzy systems and Huang–Chien matrix estimators (docs/method.md (Control law, Update laws)).
 
 Everything here is pure numpy and runs inside the controller at about 1 kHz, so the
 hot-path functions (:meth:`GaussianRuleBase.firing_strengths`, :func:`estimate_matrix`,
 :func:`estimate_matrix_times_vector`, :func:`weight_rate`) use a handful of vectorised
 numpy calls, with no Python loop over rules or matrix elements.
 
-Notation (equations.md §0.2, §5):
+Notation (docs/method.md (Conventions, Control law)):
 
 * ``R``  number of rules of a rule base (the paper uses 9);
-* ``p``  number of premise inputs of a rule base (§5.3), or the row count of an
-  estimated matrix (§5.4), depending on context;
+* ``p``  number of premise inputs of a rule base (docs/method.md (Control law)), or the row count of an
+  estimated matrix (docs/method.md (Control law)), depending on context;
 * ``q``  column count of an estimated matrix;
-* ``phi`` the normalised firing strengths φ ∈ R^R (the fuzzy basis functions of (P15)),
+* ``phi`` the normalised firing strengths φ ∈ R^R (the fuzzy basis functions of (paper 15)),
   dimensionless, φ_l > 0 and Σφ_l = 1;
 * ``theta`` the consequents Θ_A ∈ R^{p×q×R} of one matrix estimator,
-  Θ_A[i, j, :] = w_ij (§5.4 "vectorised storage"). Θ has the units of the estimated
+  Θ_A[i, j, :] = w_ij (docs/method.md (Control law) "vectorised storage"). Θ has the units of the estimated
   matrix A, because Â = Σ_l Θ[:, :, l] φ_l with dimensionless φ.
 """
 
@@ -47,15 +47,15 @@ _isfinite = math.isfinite
 
 
 # ---------------------------------------------------------------------------------------
-# Rule base (§5.1, (P14), (P15))
+# Rule base (docs/method.md (Control law), (paper 14), (paper 15))
 # ---------------------------------------------------------------------------------------
 class GaussianRuleBase:
     """R rules with Gaussian membership functions, product inference, singleton fuzzifier
-    and centroid defuzzifier (equations.md §5.1, (P14)–(P15)).
+    and centroid defuzzifier (docs/method.md (Control law), (paper 14)–(paper 15)).
 
     Rule j: IF u_1 is A_1j and ... and u_p is A_pj THEN y = θ_j, with
     μ_ij(u_i) = exp(-((u_i - c_ij)/σ_ij)^2). The normalised firing strengths
-    φ_j = Π_i μ_ij / Σ_l Π_i μ_il are computed in the log domain (§5.1):
+    φ_j = Π_i μ_ij / Σ_l Π_i μ_il are computed in the log domain (docs/method.md (Control law)):
     a_j = -Σ_i ((u_i - c_ij)/σ_ij)^2 and φ = softmax(a), with the maximum of a
     subtracted before exp, so inputs far from every centre never underflow to 0/0.
 
@@ -136,7 +136,7 @@ class GaussianRuleBase:
         return -_add_reduce(d * d, 1)
 
     def firing_strengths(self, u) -> np.ndarray:
-        """Normalised firing strengths φ(u) of (P15), shape (R,), dimensionless.
+        """Normalised firing strengths φ(u) of (paper 15), shape (R,), dimensionless.
 
         ``u`` has shape (p,) in the units of the centres (a scalar is accepted when p = 1).
         Returns a new array with φ_j ∈ (0, 1] — individual φ_j may round to 0 only
@@ -170,10 +170,10 @@ class GaussianRuleBase:
 
 
 # ---------------------------------------------------------------------------------------
-# Premise builders (§5.3)
+# Premise builders (docs/method.md (Control law))
 # ---------------------------------------------------------------------------------------
 def time_basis_rule_base(horizon_s: float, num_rules: int = 9) -> GaussianRuleBase:
-    """Option (C) of equations.md §5.3: a single premise input u = t (s).
+    """Option (C) of docs/method.md (Control law): a single premise input u = t (s).
 
     Centres t_j = (j-1)·T/(R-1), j = 1..R (so t_1 = 0, t_R = T), shared width T/(R-1), s.
     Requires T > 0 finite and R >= 2.
@@ -189,11 +189,11 @@ def time_basis_rule_base(horizon_s: float, num_rules: int = 9) -> GaussianRuleBa
 
 
 def trajectory_tube_rule_base(samples, min_widths) -> GaussianRuleBase:
-    """Option (A) of equations.md §5.3: rules centred on R samples of the planned motion.
+    """Option (A) of docs/method.md (Control law): rules centred on R samples of the planned motion.
 
     ``samples`` (R, p): row j is c_·j, e.g. q_plan(t_j) (rad) or [q_plan; qdot_plan](t_j).
     ``min_widths`` (p,) (or a scalar for all inputs): σ_min,i > 0 in the units of input i
-    (§5.3 suggests 0.05 rad for positions, 0.1 rad/s for velocities).
+    (docs/method.md (Control law) suggests 0.05 rad for positions, 0.1 rad/s for velocities).
 
     Shared width per input dimension: σ_i = max((max_j c_ij - min_j c_ij)/(R-1), σ_min,i).
     Requires R >= 2.
@@ -220,10 +220,10 @@ def trajectory_tube_rule_base(samples, min_widths) -> GaussianRuleBase:
 
 
 # ---------------------------------------------------------------------------------------
-# Matrix estimators (§5.4) and update laws (§6.4, (P20))
+# Matrix estimators (docs/method.md (Control law)) and update laws (docs/method.md (Update laws), (paper 20))
 # ---------------------------------------------------------------------------------------
 def estimate_matrix(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """Â = W_Aᵀ Φ_A of §5.4, i.e. Â_ij = Σ_l Θ_ijl φ_l = einsum('ijl,l->ij').
+    """Â = W_Aᵀ Φ_A of docs/method.md (Control law), i.e. Â_ij = Σ_l Θ_ijl φ_l = einsum('ijl,l->ij').
 
     ``theta`` (p, q, R) in the units of A; ``phi`` (R,) dimensionless. Returns (p, q),
     units of A.
@@ -232,11 +232,11 @@ def estimate_matrix(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
 
 
 def estimate_matrix_times_vector(theta: np.ndarray, phi: np.ndarray, b) -> np.ndarray:
-    """Â b of §5.4, i.e. Σ_jl Θ_ijl φ_l b_j = einsum('ijl,l,j->i'), shape (p,).
+    """Â b of docs/method.md (Control law), i.e. Σ_jl Θ_ijl φ_l b_j = einsum('ijl,l,j->i'), shape (p,).
 
     ``theta`` (p, q, R) units of A; ``phi`` (R,); ``b`` (q,) in the units of the
-    regressor (ν̇_r, ẋ_r, v_r of §6.2) or the scalar 1 for G estimators (q = 1).
-    Result units: [A]·[b] (a force/torque for the estimators of (P16)–(P17)).
+    regressor (ν̇_r, ẋ_r, v_r of docs/method.md (Control law)) or the scalar 1 for G estimators (q = 1).
+    Result units: [A]·[b] (a force/torque for the estimators of (paper 16)–(paper 17)).
     """
     # Two small BLAS matvecs beat einsum's generic path at these sizes.
     if np.ndim(b):
@@ -248,22 +248,22 @@ def estimate_matrix_times_vector(theta: np.ndarray, phi: np.ndarray, b) -> np.nd
 
 
 def weight_rate(gain, s_rows, b, phi, theta=None, sigma: float = 0.0) -> np.ndarray:
-    """Consequent rate dΘ/dt of the update laws (P20), element form of §6.4, shape (p, q, R).
+    """Consequent rate dΘ/dt of the update laws (paper 20), element form of docs/method.md (Update laws), shape (p, q, R).
 
         dθ_ijl/dt = -γ_ijl (s_i b_j φ_l + σ θ_ijl)
 
-    The σ θ term is the optional σ-modification of §6.8 D1 ("-σŴ inside the bracket");
+    The σ θ term is the optional σ-modification of docs/method.md (Deviations) ("-σŴ inside the bracket");
     it is omitted when ``sigma == 0``.
 
     Parameters
     ----------
     gain : float or array broadcastable to (p, q, R)
-        γ_ijl > 0, the diagonal of Q_A^{-1}: a scalar, per row (p, 1, 1) (§6.8 D4
+        γ_ijl > 0, the diagonal of Q_A^{-1}: a scalar, per row (p, 1, 1) (docs/method.md (Deviations)
         row scaling, e.g. ``(gbar * rho).reshape(-1, 1, 1)``) or full (p, q, R).
         1-D/2-D gains are rejected because a (p,) array would silently broadcast
         along the rule axis. Positivity is not checked (hot path).
     s_rows : (p,)
-        the entries of the sliding vector s (§6.1) that drive this estimator's rows
+        the entries of the sliding vector s (docs/method.md (References and sliding vector)) that drive this estimator's rows
         (all 7 for A_t, B_tx, B_tv; s_x for G_x; s_v for G_v).
     b : (q,) or scalar
         the estimator's regressor: ν̇_r (A_t), ẋ_r (B_tx), v_r (B_tv), 1 (G_x, G_v).
@@ -314,7 +314,7 @@ def _check_theta_shape(theta, shape):
 
 
 def huang_chien_matrices(theta: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The explicit Huang–Chien "representation 2" matrices of §5.4 (reference/test use).
+    """The explicit Huang–Chien "representation 2" matrices of docs/method.md (Control law) (reference/test use).
 
     Rows are indexed by the triple (i, j, l), flattened as r = (i·q + j)·R + l (the C
     order of Θ's (p, q, R) layout):
@@ -323,7 +323,7 @@ def huang_chien_matrices(theta: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray
         Φ_A ∈ R^{pqR×q}:  Φ_A[(i,j,l), j] = φ_ij,l,     zero elsewhere,
 
     so that W_Aᵀ Φ_A = Â (= :func:`estimate_matrix`). ``phi`` is (R,) (shared premise,
-    §5.2) or (p, q, R) (one premise per element). Returned as dense arrays.
+    docs/method.md (Control law)) or (p, q, R) (one premise per element). Returned as dense arrays.
     Applied to a Θ-shaped rate or weight error, W_A maps it into the same layout.
     """
     theta = np.asarray(theta, dtype=float)
@@ -344,14 +344,14 @@ INIT_MODES = ("zero", "scaled_uniform", "literal_uniform")
 
 
 def initial_weights(shape, mode: str, row_scale=None, rng=None) -> np.ndarray:
-    """Initial consequents Θ(0) of shape (p, q, R) (equations.md §5.6, §6.8 D5).
+    """Initial consequents Θ(0) of shape (p, q, R) (docs/method.md (Control law, Deviations)).
 
     mode:
-      * ``"zero"``            Θ(0) = 0 (the default of §5.6);
+      * ``"zero"``            Θ(0) = 0 (the default of docs/method.md (Control law));
       * ``"scaled_uniform"``  θ_ijl ~ U[0, 1] · row_scale[i] (per-row magnitude c_A,i,
         units of A; ``row_scale`` is required, shape (p,) or scalar, >= 0);
       * ``"literal_uniform"`` θ_ijl ~ U[0, 1], the paper's literal choice (diverges on
-        the LWR, §5.6); ``row_scale`` is ignored.
+        the LWR, docs/method.md (Control law)); ``row_scale`` is ignored.
 
     ``rng`` is a ``numpy.random.Generator`` (or an int seed) and is required by the two
     random modes so that runs are reproducible.
@@ -384,12 +384,12 @@ def initial_weights(shape, mode: str, row_scale=None, rng=None) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------
-# The paper's five estimators (§5.2, §6.4)
+# The paper's five estimators (docs/method.md (Control law, Update laws))
 # ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class EstimatorSpec:
     """One matrix estimator: its name, estimated-matrix shape (p, q) and the rows of the
-    7-vector sliding variable s (§6.1, 0-based) that drive its update law (P20)."""
+    7-vector sliding variable s (docs/method.md (References and sliding vector), 0-based) that drive its update law (paper 20)."""
 
     name: str
     rows: tuple[int, ...]
@@ -421,5 +421,5 @@ ESTIMATOR_SPECS: tuple[EstimatorSpec, ...] = (
 
 
 def total_consequents(num_rules: int = 9, specs=ESTIMATOR_SPECS) -> int:
-    """Σ p·q·R over the estimators (945 for the paper's five with R = 9, §5.2)."""
+    """Σ p·q·R over the estimators (945 for the paper's five with R = 9, docs/method.md (Control law))."""
     return sum(spec.num_consequents(num_rules) for spec in specs)

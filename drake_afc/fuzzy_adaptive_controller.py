@@ -1,11 +1,11 @@
 """The paper's Theorem-1 controller as LeafSystems: the fuzzy adaptive controller and its oracle variant.
 
-Both implement the same task/null-space law (equations.md §6.1–6.3, drake_afc.adaptive_law):
+Both implement the same task/null-space law (docs/method.md (References and sliding vector), drake_afc.adaptive_law):
 
     [F_x; F_n] = A nudot_r + B_tx xdot_r + B_tv v_r + [G_x; G_v] - K s - [F_ext; 0] + robust,
 
-``FuzzyAdaptiveController`` with the fuzzy estimates (§5) whose consequents Theta and robust gains delta_hat are
-its continuous state (integrated with the plant by the error-controlled integrator; the update laws (P19)–(P20)
+``FuzzyAdaptiveController`` with the fuzzy estimates (docs/method.md (Control law)) whose consequents Theta and robust gains delta_hat are
+its continuous state (integrated with the plant by the error-controlled integrator; the update laws (paper 19)–(paper 20)
 are its time derivatives); ``OracleController`` with the exact nominal model of
 :func:`drake_afc.task_space_dynamics.combined_model` and no adaptation (and no robust term).
 
@@ -175,7 +175,7 @@ class NullSpaceRates:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Premises (§5.3)
+# Premises (docs/method.md (Control law))
 # ---------------------------------------------------------------------------------------------------------
 def _scaled(rule_base: GaussianRuleBase, width_scale: float) -> GaussianRuleBase:
     if width_scale == 1.0:
@@ -199,7 +199,7 @@ class TimePremise:
 
 class TrajectoryTubePremise:
     """Option (A): u = q for A_t, G_x, G_v and u = [q; qdot] for B_tx, B_tv, with the rules centred on samples
-    of the planned joint motion (:func:`plan_joint_motion`); widths of §5.3 times ``width_scale``."""
+    of the planned joint motion (:func:`plan_joint_motion`); widths of docs/method.md (Control law) times ``width_scale``."""
 
     kind = "trajectory_tube"
 
@@ -237,7 +237,7 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
                       joint2_reference: float | None = None, joint_limit_gain: float = 0.0,
                       limit_velocity: bool = True, null_speed_fraction: float = 0.0,
                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Kinematic pre-pass of §5.3: closed-loop IK along ``plan`` from q(0) with the nominal model,
+    """Kinematic pre-pass of docs/method.md (Control law): closed-loop IK along ``plan`` from q(0) with the nominal model,
 
         qdot = Jbar (xdot_d + K_ik e_ik) + Z^T v_r,   e_ik = -[p - p_d; e_o],   v_r = Zbar (-lambda_q (q - q0))
 
@@ -528,7 +528,7 @@ def _compiled_kernels():
 
 
 def compiled_path_supports(premise, null_rates) -> bool:
-    """Whether the compiled kernels cover this premise and null-rate model (the built-in premises of §5.3 and
+    """Whether the compiled kernels cover this premise and null-rate model (the built-in premises of docs/method.md (Control law) and
     NullSpaceRates; any other premise object runs the numpy path)."""
     premise_ok = type(premise) in (TimePremise, TrajectoryTubePremise)
     if premise_ok and type(premise) is TrajectoryTubePremise:
@@ -730,7 +730,7 @@ class _TaskNullLawSystem(LeafSystem):
         return (d, *self._law.references(d, desired, context.get_time()))
 
     def _measured_wrench(self, context):
-        """The contact wrench for the -F_ext feed-forward of (P16), or None when it is off."""
+        """The contact wrench for the -F_ext feed-forward of (paper 16), or None when it is off."""
         return self._wrench.Eval(context) if self._law.compensate_contact_wrench else None
 
     def _calc_task_force(self, context, output):
@@ -761,14 +761,14 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
     * ``desired_task_state`` (19): pose, twist and acceleration of E in the world frame W
       (m, quaternion wxyz, m/s, rad/s, m/s^2, rad/s^2; layout in drake_afc.task_state).
     * ``contact_wrench`` (6): the environment's wrench on the robot at E, W, [force (N); moment (N m)].
-    * ``task_force`` (7): [F_x; F_n] of (P16)–(P17): F_x = [force (N); moment (N m)] at E in W and the
+    * ``task_force`` (7): [F_x; F_n] of (paper 16)–(paper 17): F_x = [force (N); moment (N m)] at E in W and the
       null-space force F_n, for the projector's ``task_force`` input.
     * ``sliding_vector`` (7): s = nu - nu_r = [v - v_r (m/s); w - w_r (rad/s); null velocity error]
       (diagnostics).
 
     Continuous state (:class:`drake_afc.adaptive_law.AdaptiveStateLayout`): Theta of A_t, B_tx, B_tv, G_x,
-    G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (P20) (element form, optional
-    sigma-modification) and (P19) (dead zone); zero when ``config.adapt`` is false.
+    G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (paper 20) (element form, optional
+    sigma-modification) and (paper 19) (dead zone); zero when ``config.adapt`` is false.
 
     One cache entry ("law") computes the references, firing strengths, estimates and the force once per
     context; the output and the derivatives both read it.

@@ -1,4 +1,4 @@
-"""Pose errors between the tool pose and a desired pose (equations.md §4.1), world frame."""
+"""Pose errors between the tool pose and a desired pose (docs/method.md (References and sliding vector)), world frame."""
 
 from __future__ import annotations
 

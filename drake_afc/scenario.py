@@ -186,7 +186,7 @@ class SurfaceConfig:
 
 @dataclass
 class TrajectoryConfig:
-    """The nominal task-space plan (equations.md §4.3, §8.2): a rest-to-rest descent along the surface
+    """The nominal task-space plan (docs/method.md (Initial error and its correction)): a rest-to-rest descent along the surface
     normal that reaches the surface at ``contact_time``, shifted by the paper's initial error."""
 
     contact_time: float = 3.0  # t_c (s), in [0.001, 10000]
@@ -194,7 +194,7 @@ class TrajectoryConfig:
     profile: str = "quintic"  # "quintic" (C2) or "cubic" (the paper's literal spline)
     # The initial error x(0) - x_d(0): position (m, 3 numbers in [-1, 1]) and a world-frame rotation vector (rad,
     # 3 finite numbers, length < pi). The defaults are
-    # the paper's difference with the opposite sign: read as in equations.md §8.2 it rotates the iiwa's tool
+    # the paper's difference with the opposite sign: read as in docs/method.md (Initial error and its correction) it rotates the iiwa's tool
     # toward the stretched-elbow singularity (every controller then drives q4 through 0 within 0.1 s,
     # reaching 25 rad/s and 6x the torque limits); the same magnitudes (1.4 cm, 0.31 rad) with this sign
     # keep the arm away from it.
@@ -297,7 +297,7 @@ ControllerConfig = typing.Union[ReferenceImpedance, JointInverseDynamics, Adapti
 class ProjectorConfig:
     """The task/null-space decomposition shared by the controllers (drake_afc.decomposition)."""
 
-    null_scaling: str = "mass"  # "mass" (Lambda_v = 1, equations.md D2) or "unit" (|Z| = 1)
+    null_scaling: str = "mass"  # "mass" (Lambda_v = 1, docs/method.md) or "unit" (|Z| = 1)
     singular_threshold: float = 1e-3  # >= 0: manipulability below which the task inverse is damped
     max_damping: float = 1e-4  # >= 0: lambda^2 at zero manipulability
 

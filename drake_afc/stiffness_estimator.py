@@ -1,4 +1,4 @@
-"""Discrete gradient-descent estimate of the environment stiffness (Theorem 2, equations.md 7.3)."""
+"""Discrete gradient-descent estimate of the environment stiffness (Theorem 2, docs/method.md 7.3)."""
 
 from __future__ import annotations
 
@@ -45,9 +45,9 @@ class StiffnessEstimator(LeafSystem):
       [force (N); moment (N m)]; only f = -n^T force is used (:func:`normal_force`);
     - ``task_pose`` (7): [p (m); quaternion (w, x, y, z)] of E in W; only p is used,
 
-    and, only if f > f_on (``config.contact_threshold``), applies (P37)
+    and, only if f > f_on (``config.contact_threshold``), applies (paper 37)
     ``K_hat <- clamp(K_hat + eta (f - K_hat Delta) Delta, [K_min, K_max])`` with the penetration
-    Delta = n^T (p - p_e). At each such update it also checks Theorem 2, eta < 2/Delta^2 (P38):
+    Delta = n^T (p - p_e). At each such update it also checks Theorem 2, eta < 2/Delta^2 (paper 38):
     ``bound_policy == "strict"`` raises RuntimeError (which stops a Simulator with the message);
     ``"warn"`` counts the violation and logs one warning (at the first violation of a run,
     decided from the state, so there is no hidden member state).

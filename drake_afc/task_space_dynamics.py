@@ -1,5 +1,5 @@
-"""Ground truth of the joint-space model (equations.md §1) and of the combined task + null-space
-dynamics (§3, the paper's eq. 13):
+"""Ground truth of the joint-space model (docs/method.md (Robot model and decomposition)) and of the combined task + null-space
+dynamics (docs/method.md (Robot model and decomposition), the paper's eq. 13):
 
     A_t [xddot; vdot] + B_tx xdot + B_tv v + [G_x; G_v] = [F_x; F_n] + [F_ext; 0].
 
@@ -11,7 +11,7 @@ Conventions as in drake_afc.decomposition: J is 6x7 with rows [v; w]; Z, Zbar ar
 T := J_E^-1 = [Jbar  Z^T] (7x7), so J_E^-T = T^T = [Jbar^T; Z]. ``bias`` means C(q, qdot) qdot
 (Drake's CalcBiasTerm), ``g`` the gravity torque g(q) (minus Drake's CalcGravityGeneralizedForces).
 
-Not part of the model of §1: joint viscous damping D qdot, if a model declares any (``joint_damping``
+Not part of the model of docs/method.md (Robot model and decomposition): joint viscous damping D qdot, if a model declares any (``joint_damping``
 returns D's diagonal; Drake applies -D qdot in forward dynamics, CalcBiasTerm does not include it).
 
 Validity: the closed forms use J Jbar = I, which holds only where the inverse is not damped
@@ -29,11 +29,11 @@ import numpy as np
 from drake_afc.decomposition import (Decomposition, cofactor_null_vector, mass_normalised_null_basis,
                                      singular_null_vector, unit_null_basis)
 
-DEFAULT_FD_STEP = 1e-6  # h of the central differences along qdot (equations.md §3, §9)
+DEFAULT_FD_STEP = 1e-6  # h of the central differences along qdot (docs/method.md (Robot model and decomposition, Claims))
 
 
 # --------------------------------------------------------------------------------------------------------
-# §1: the joint-space model
+# docs/method.md (Robot model and decomposition): the joint-space model
 # --------------------------------------------------------------------------------------------------------
 
 def christoffel_from_bias(bias: Callable[[np.ndarray], np.ndarray], qdot: np.ndarray) -> np.ndarray:
@@ -71,7 +71,7 @@ def null_basis(J: np.ndarray, M: np.ndarray, scaling: str = "mass") -> np.ndarra
 
 
 # --------------------------------------------------------------------------------------------------------
-# §3: the combined task + null-space model
+# docs/method.md (Robot model and decomposition): the combined task + null-space model
 # --------------------------------------------------------------------------------------------------------
 
 def total_inertia(Lambda_x: np.ndarray, Lambda_v: float) -> np.ndarray:
@@ -84,7 +84,7 @@ def total_inertia(Lambda_x: np.ndarray, Lambda_v: float) -> np.ndarray:
 
 def coupling_closed_form(Lambda_x: np.ndarray, J: np.ndarray, J_bar: np.ndarray, Jdot: np.ndarray,
                          M: np.ndarray, M_inv: np.ndarray, C: np.ndarray, Z: np.ndarray, Zdot: np.ndarray):
-    """(mu_x 6x6, mu_xv 6, mu_vx 6 (a row), mu_v float) of equations.md §3, closed forms (no Jbar-dot):
+    """(mu_x 6x6, mu_xv 6, mu_vx 6 (a row), mu_v float) of docs/method.md (Robot model and decomposition), closed forms (no Jbar-dot):
 
         mu_x  = Lambda_x (J M^-1 C - Jdot) Jbar,     mu_xv = Lambda_x (J M^-1 C - Jdot) Z^T,
         mu_vx = -mu_xv^T,                            mu_v  = Z (M Zdot^T + C Z^T)  (= Lambda_v-dot / 2).
@@ -112,7 +112,7 @@ def task_gravity(J_bar: np.ndarray, Z: np.ndarray, g: np.ndarray) -> tuple[np.nd
 
 @dataclass(frozen=True)
 class CombinedModel:
-    """The terms of (P13) at one state, with the nominal model. Rows [task (6); null (1)].
+    """The terms of (paper 13) at one state, with the nominal model. Rows [task (6); null (1)].
 
     A_t (7x7) = blkdiag(Lambda_x, Lambda_v); B_tx (7x6) = [mu_x; mu_vx]; B_tv (7x1) = [mu_xv; mu_v];
     G_x (6) = Jbar^T g; G_v (1,) = Z g.
@@ -168,7 +168,7 @@ def jacobian_and_null_basis_derivatives(projector, q: np.ndarray, qdot: np.ndarr
 
 def combined_model(projector, q: np.ndarray, qdot: np.ndarray, decomposition: Decomposition | None = None,
                    *, h: float = DEFAULT_FD_STEP) -> CombinedModel:
-    """A_t, B_tx, B_tv, G_x, G_v of (P13) at (q, qdot) with the projector's nominal plant (closed forms).
+    """A_t, B_tx, B_tv, G_x, G_v of (paper 13) at (q, qdot) with the projector's nominal plant (closed forms).
 
     ``decomposition``: the projector's Decomposition at the same (q, qdot) (e.g. its ``kinematics``
     output) to avoid recomputing it. Cost: 14 bias evaluations + 2 x (J, M) + small 7x7 algebra.

@@ -1,4 +1,4 @@
-"""The nominal task-space plan (equations.md §4.3, §8.2) and the LeafSystem that plays it.
+"""The nominal task-space plan (docs/method.md (Initial error and its correction)) and the LeafSystem that plays it.
 
 A rest-to-rest descent of the tool point E along the surface normal n by ``descent`` metres, reaching the
 surface at ``contact_time`` and held afterwards, with constant orientation. The paper's initial error is

@@ -1,4 +1,4 @@
-"""Modification of the nominal trajectory along the contact normal (equations.md 7.4-7.5)."""
+"""Modification of the nominal trajectory along the contact normal (docs/method.md 7.4-7.5)."""
 
 from __future__ import annotations
 
@@ -50,9 +50,9 @@ class TrajectoryAdapter(LeafSystem):
 
     Continuous state (4): [x_c (m), xdot_c (m/s), E (m), Edot (m/s)], all along n. Once active,
 
-        x_hat* = x_e + F_d / K_hat_e                                  (P33), x_e = n^T p_e
+        x_hat* = x_e + F_d / K_hat_e                                  (paper 33), x_e = n^T p_e
         xddot_c = omega_f^2 (x_hat* - x_c) - 2 omega_f xdot_c        (critically damped filter)
-        M_m Eddot + B_m Edot + K_m E = F_d - f                        (P39)
+        M_m Eddot + B_m Edot + K_m E = F_d - f                        (paper 39)
 
     and before activation all derivatives are zero.
 
@@ -65,7 +65,7 @@ class TrajectoryAdapter(LeafSystem):
     Outputs:
 
     - ``desired_task_state`` (19): before activation, the nominal input unchanged; after, the
-      nominal with the normal components of p, pdot, pddot replaced (P40) by x_d = x_c + E,
+      nominal with the normal components of p, pdot, pddot replaced (paper 40) by x_d = x_c + E,
       xdot_d = xdot_c + Edot, xddot_d = xddot_c + Eddot. Tangential components and the whole
       rotational part are the nominal ones. Position and velocity are continuous across the
       activation; the acceleration is not (it jumps to the filter's xddot_c + Eddot).

@@ -1,8 +1,8 @@
-"""Tests of the Theorem-1 law as plain numpy (drake_afc.adaptive_law; equations.md §6.1–6.6).
+"""Tests of the Theorem-1 law as plain numpy (drake_afc.adaptive_law; docs/method.md (References and sliding vector)).
 
 C1–C3 (the fuzzy layer) are in tests/test_fuzzy.py; here: the reference signals are exact time derivatives,
-the null references do what §6.1 says, the control law and update laws are assembled as (P16)–(P20) state, and
-together they give the Lyapunov derivative of (P24)–(P31).
+the null references do what docs/method.md (References and sliding vector) says, the control law and update laws are assembled as (paper 16)–(paper 20) state, and
+together they give the Lyapunov derivative of (paper 24)–(paper 31).
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def test_task_reference_definitions():
     np.testing.assert_allclose(ref.xdot_r[:3], desired.linear_velocity - LAMBDA[:3] * ref.e[:3], atol=1e-15)
     np.testing.assert_allclose(ref.xdot_r[3:], R_e @ desired.angular_velocity - LAMBDA[3:] * e_o, atol=1e-15)
     np.testing.assert_allclose(ref.s_x, xdot - ref.xdot_r, atol=1e-15)
-    # s_x = [edot_p + Lp e_p; w_e + Lo e_o] (§6.1)
+    # s_x = [edot_p + Lp e_p; w_e + Lo e_o] (docs/method.md (References and sliding vector))
     w_e = xdot[3:] - R_e @ desired.angular_velocity
     np.testing.assert_allclose(ref.s_x[3:], w_e + LAMBDA[3:] * e_o, atol=1e-14)
 
@@ -80,7 +80,7 @@ def test_error_rate_and_reference_acceleration_are_exact_time_derivatives():
 
 
 def test_orientation_error_decays_when_w_e_follows_the_reference():
-    """w_e = -Lo e_o gives d|e_o|^2/dt = -eta e_o^T Lo e_o <= 0 (§4.1)."""
+    """w_e = -Lo e_o gives d|e_o|^2/dt = -eta e_o^T Lo e_o <= 0 (docs/method.md (References and sliding vector))."""
     _, R, _, desired = _motion(0.2)
     e_o, eta, R_e = orientation_error(R, desired.rotation)
     w = R_e @ desired.angular_velocity - LAMBDA[3:] * e_o  # measured twist with s_rot = 0
@@ -268,7 +268,7 @@ def test_control_force_is_p16_p17(rng):
 
 
 def test_weight_rates_match_element_form_loops(rng):
-    """(P20) element form, written out with loops: dtheta_ijl = -gamma_i (s_row(i) b_j phi_l + sigma theta_ijl)."""
+    """(paper 20) element form, written out with loops: dtheta_ijl = -gamma_i (s_row(i) b_j phi_l + sigma theta_ijl)."""
     R = 4
     thetas, phis = _random_estimators(rng, R), _random_phis(rng, R)
     s, nudot_r, xdot_r, v_r = rng.normal(size=7), rng.normal(size=7), rng.normal(size=6), float(rng.normal())
@@ -307,7 +307,7 @@ def test_state_layout_sizes_views_and_round_trip(rng):
 
 
 def test_lyapunov_derivative_of_the_assembled_law(rng):
-    """(P24)–(P31) with the actual law and update laws: for a plant that the fuzzy systems represent exactly
+    """(paper 24)–(paper 31) with the actual law and update laws: for a plant that the fuzzy systems represent exactly
     (constant A* SPD, skew B* so A*dot - 2B* is skew, constant G*), the derivative of
     V = 1/2 s^T A* s + 1/2 sum (theta* - theta)^2 / gamma + 1/2 sum (delta_i - delta_hat_i)^2 / (gamma rho_i)
     (delta_i = 0) is -s^T K s - sum delta_hat s tanh(s/phi) + sum_{|s|>dz} delta_hat |s|: the cross terms
@@ -334,7 +334,7 @@ def test_lyapunov_derivative_of_the_assembled_law(rng):
     nu = s + nu_r
     u = control_force(model_feedforward(*fuzzy_estimates(thetas, phis), nu_r, nudot_r), s, K, None,
                       robust_term(delta_hat, s, phi_bl))
-    s_dot = np.linalg.solve(A_star, u - B_star @ nu - G_star - A_star @ nudot_r)  # plant (P13), F_ext = 0
+    s_dot = np.linalg.solve(A_star, u - B_star @ nu - G_star - A_star @ nudot_r)  # plant (paper 13), F_ext = 0
     for sigma in (0.0, 0.3):
         rates = weight_rates(thetas, phis, s, nudot_r, nu_r[:6], float(nu_r[6]), gains, sigma)
         delta_rate = robust_gain_rate(s, delta_hat, gamma_robust * rho, dz)

@@ -15,7 +15,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_afc.diagram import (add_force_loop, add_force_sensor, add_nominal_trajectory, add_projector,
                                add_reference_impedance_controller, add_torque_saturation, build_diagram,
-                               nominal_plan_for, surface_top_face)
+                               nominal_plan_for, plan_initial_error_correction, surface_top_face)
 from drake_afc.metrics import time_at_limit
 from drake_afc.plant_builder import add_simulation_plant, build_nominal_plant, probe_sdf
 from drake_afc.scenario import load_scenario
@@ -62,6 +62,8 @@ def _composed_reference_loop(scenario):
     sim.plant.SetDefaultPositions(sim.arm, q0)
     projector = add_projector(builder, nominal, sim.plant.get_state_output_port(sim.arm))
     wrench = add_force_sensor(builder, sim).GetOutputPort("contact_wrench")
+    t = scenario.trajectory
+    plan = plan_initial_error_correction(projector, plan, q0, t.correction_speed_fraction, t.correction_ramp_time)
     source = add_nominal_trajectory(builder, plan)
     _, adapter = add_force_loop(builder, scenario.force_loop, n, plan.end_position, scenario.trajectory.contact_time,
                                 wrench, projector.GetOutputPort("task_pose"), source.GetOutputPort("desired_task_state"))
@@ -178,7 +180,8 @@ def test_a_saturating_run_reports_the_time_at_the_limit_per_joint():
     # Stiff gains on the paper's initial error (1.4 cm, 0.31 rad) demand more than the effort limits at first.
     scenario = load_scenario("diagrams/paper_fig3.yaml", [
         "controller=!ReferenceImpedance {position_stiffness: 20000, orientation_stiffness: 20000}",
-        "force_loop.enabled=false", "simulation_duration=0.05", "output.record_replay=false"])
+        "force_loop.enabled=false", "simulation_duration=0.05", "output.record_replay=false",
+        "trajectory.initial_error_correction=step"])
     result = simulate(scenario)
     saturated = np.array(result.metrics["torque_saturation_time_per_joint_s"])
     assert saturated.shape == (7,) and np.all((saturated >= 0) & (saturated <= 0.05))

@@ -1,5 +1,5 @@
 """Task/null-space decomposition and the combined task + null-space dynamics on the iiwa14 nominal model:
-equations.md §9 A1, A2, A4 and B1-B6 (tolerances as stated there), the damped inverse near and at the
+docs/method.md (Claims), A2, A4 and B1-B6 (tolerances as stated there), the damped inverse near and at the
 singularity, the two scalings of Z, and the SRS property Z_4 = 0.
 
 Configurations: 20 seeded random regular ones (inside 90 % of the joint limits, manipulability >= 1e-3)
@@ -243,8 +243,8 @@ DYNAMICS_DAMPING = np.array([0.5, 0.5, 0.5, 0.5, 0.2, 0.05, 0.05])  # N m s/rad
 
 @functools.lru_cache(maxsize=None)
 def _dynamics_plant():
-    """The nominal model with joint viscous damping added, which (P1) does not contain: forward dynamics must
-    then match (P1) and (P13) with tau - D qdot (exercises tsd.joint_damping)."""
+    """The nominal model with joint viscous damping added, which (paper 1) does not contain: forward dynamics must
+    then match (paper 1) and (paper 13) with tau - D qdot (exercises tsd.joint_damping)."""
     plant = MultibodyPlant(time_step=0.0)
     add_arm_with_tool(plant)
     for k, damping in enumerate(DYNAMICS_DAMPING):
@@ -270,10 +270,10 @@ def test_B4_P13_against_forward_dynamics(i):
     tau = rng.normal(scale=5.0, size=7)
     F_ext = rng.normal(scale=[10, 10, 10, 1, 1, 1])
     qddot = _forward_dynamics(plant, context, q, qdot, tau, F_ext)
-    tau_net = tau - tsd.joint_damping(plant) * qdot  # joint damping is not part of (P1)
-    # (P1) itself
+    tau_net = tau - tsd.joint_damping(plant) * qdot  # joint damping is not part of (paper 1)
+    # (paper 1) itself
     np.testing.assert_allclose(d.M @ qddot + d.bias + d.gravity, tau_net + d.J.T @ F_ext, rtol=0, atol=1e-8)
-    # (P13)
+    # (paper 13)
     model = tsd.combined_model(projector, q, qdot, d)
     nu = np.concatenate([d.task_velocity, [d.null_velocity]])
     lhs = model.task_forces(_nu_dot(projector, d, qddot), nu)

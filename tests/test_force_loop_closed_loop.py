@@ -1,5 +1,5 @@
 """The force loop (Theorem 2) closed with the reference controller on the simulated iiwa14 (issue 5,
-equations.md §9 E2–E4)."""
+docs/method.md (Claims))."""
 
 import functools
 

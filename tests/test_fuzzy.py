@@ -1,4 +1,4 @@
-"""Tests of the fuzzy layer (equations.md §5, §6.4; acceptance checks C1–C3 of §9)."""
+"""Tests of the fuzzy layer (docs/method.md (Control law, Update laws); acceptance checks C1–C3 of docs/method.md (Claims))."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ MATRIX_SHAPES = [(7, 7), (7, 6), (7, 1), (6, 1), (1, 1)]
 
 
 def _direct_strengths(centres, widths, u):
-    """(P15) literally: product of Gaussians over normalisation, no log domain."""
+    """(paper 15) literally: product of Gaussians over normalisation, no log domain."""
     mu = np.exp(-(((u - centres) / widths) ** 2))  # (R, p) memberships
     prod = np.prod(mu, axis=1)
     return prod / prod.sum()
@@ -114,7 +114,7 @@ def test_c1_far_inputs_strictly_positive_when_representable(rng):
 
 
 def test_c1_common_offset_drops_out(rng):
-    """A dimension in which all centres coincide shifts every log-strength equally (§5.3),
+    """A dimension in which all centres coincide shifts every log-strength equally (docs/method.md (Control law)),
     so moving u 1e3·σ along it must leave φ unchanged and strictly positive."""
     p = 3
     centres = rng.normal(size=(R, p))
@@ -128,7 +128,7 @@ def test_c1_common_offset_drops_out(rng):
     assert np.all(phi > 0.0)
     assert abs(phi.sum() - 1.0) < 1e-12
     # Each a_j now carries a common ~1e6 term, so its O(1) differences keep only about
-    # eps·1e6 ≈ 1e-10 absolute accuracy: that is the conditioning of the §5.1 formula.
+    # eps·1e6 ≈ 1e-10 absolute accuracy: that is the conditioning of the docs/method.md (Control law) formula.
     np.testing.assert_allclose(phi, phi0, rtol=1e-9, atol=1e-15)
 
 
@@ -190,7 +190,7 @@ def test_wrong_input_shape_rejected(rng):
 
 
 # ---------------------------------------------------------------------------------------
-# Premise builders (§5.3)
+# Premise builders (docs/method.md (Control law))
 # ---------------------------------------------------------------------------------------
 def test_time_basis_rule_base():
     T = 6.0
@@ -280,7 +280,7 @@ def test_scalar_b_needs_single_column(rng):
 
 
 # ---------------------------------------------------------------------------------------
-# C3: the update law cancels the Lyapunov cross term (§6.6)
+# C3: the update law cancels the Lyapunov cross term (docs/method.md (Update laws))
 # ---------------------------------------------------------------------------------------
 def _gain_variants(rng, p, q):
     return {
@@ -325,7 +325,7 @@ def test_c3_update_cancels_cross_term(rng, shape, gain_kind):
 
 @pytest.mark.parametrize("shape", [(7, 7), (6, 1)])
 def test_element_form_is_structural_part_of_full_product(rng, shape):
-    """§6.4: the element form is -Q^{-1} Φ b sᵀ restricted to the sparsity pattern of W_A."""
+    """docs/method.md (Update laws): the element form is -Q^{-1} Φ b sᵀ restricted to the sparsity pattern of W_A."""
     p, q = shape
     gain = rng.uniform(0.1, 5.0, size=(p, q, R))
     s, b, phi = rng.normal(size=p), rng.normal(size=q), _random_phi(rng)
@@ -387,7 +387,7 @@ def test_per_row_gain_broadcasting(rng):
 
 
 # ---------------------------------------------------------------------------------------
-# Initial weights (§5.6)
+# Initial weights (docs/method.md (Control law))
 # ---------------------------------------------------------------------------------------
 def test_initial_weights_modes_shapes_ranges_and_seeding():
     shape = (7, 6, R)
@@ -432,7 +432,7 @@ def test_initial_weights_errors():
 
 
 # ---------------------------------------------------------------------------------------
-# The paper's five estimators (§5.2)
+# The paper's five estimators (docs/method.md (Control law))
 # ---------------------------------------------------------------------------------------
 def test_estimator_specs_and_945_consequents():
     specs = {spec.name: spec for spec in ESTIMATOR_SPECS}

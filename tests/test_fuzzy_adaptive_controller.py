@@ -1,7 +1,7 @@
-"""Tests of FuzzyAdaptiveController / OracleController (equations.md §5–6, acceptance §9 D1–D5, issue 4).
+"""Tests of FuzzyAdaptiveController / OracleController (docs/method.md (Control law), acceptance docs/method.md (Claims), issue 4).
 
 Unit tests fix the input ports and the state of a lone controller and compare outputs and time derivatives
-with hand-computed values (independent formulas: pydrake quaternions, the literal product-of-Gaussians (P15),
+with hand-computed values (independent formulas: pydrake quaternions, the literal product-of-Gaussians (paper 15),
 central differences of the projector's decomposition). Closed-loop runs longer than ~20 s wall are ``slow``.
 """
 
@@ -79,7 +79,7 @@ def _quaternion_error(R, R_d):
 
 
 def _direct_strengths(rule_base, u):
-    """(P15) literally: product of Gaussian memberships over their sum."""
+    """(paper 15) literally: product of Gaussian memberships over their sum."""
     mu = np.exp(-(((np.atleast_1d(u) - rule_base.centres) / rule_base.widths) ** 2))
     prod = np.prod(mu, axis=1)
     return prod / prod.sum()
@@ -95,7 +95,7 @@ def _smoothstep(t, t_on, t_full):
 
 
 def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_reference=None):
-    """References, s and the model-free part of the law (equations.md §6.1) written out independently.
+    """References, s and the model-free part of the law (docs/method.md (References and sliding vector)) written out independently.
     The null reference: N1, N2 or (inside config.null_joint2_activation) their smoothstep blend."""
     lam = np.asarray(config.sliding_slope)
     e_p = d.position - desired.position
@@ -547,7 +547,7 @@ def test_model_error_adaptive_beats_the_oracle_by_three():
 
 @pytest.mark.slow
 def test_paper_literal_gain_set_runs_and_does_not_converge_in_orientation():
-    """Issue 4 / D3, D5: the literal set (k_d,rot = 1e-4, U[0,1] consequents) runs to the contact time; its
+    """Issue 4 / D3: the literal set (k_d,rot = 1e-4, U[0,1] consequents) runs to the contact time; its
     orientation error does not reach the paper's 0.01 rad (measured values in the issue note)."""
     _, _, ts, _ = _run(PAPER_LITERAL)
     t, e_p, e_o = _errors(ts)
@@ -586,7 +586,7 @@ def test_d2_oracle_full_scenario(rotational_damping):
     The note's k_d,rot = 0.05 was sized for the LWR's placeholder wrist (rotational task inertia ~0.01-0.05
     kg m^2); the iiwa14's is ~0.1-0.3 kg m^2 along the plan, so it needs ~10x: with 0.5, V falls by more than
     two orders of magnitude and ||e_p(6 s)|| < 0.5 mm, ||e_o(6 s)|| < 0.02 rad. With 0.05 the orientation is still
-    converging at 6 s (measured 0.28 rad, V only /4); with the literal 1e-4 it does not converge at all (D3)."""
+    converging at 6 s (measured 0.28 rad, V only /4); with the literal 1e-4 it does not converge at all."""
     kr = rotational_damping
     overrides = ["controller=!Oracle {}", "controller.sliding_slope=[25,25,45,30,140,40]",
                  f"controller.task_damping=[80,80,80,{kr},{kr},{kr}]", "controller.null_damping=25",
@@ -601,7 +601,7 @@ def test_d2_oracle_full_scenario(rotational_damping):
     elif kr == 0.05:
         assert V[1] < V[0] and e_o[-1] < np.max(e_o)  # decreasing, but slowly
     else:
-        assert V[1] > 0.5 * V[0] and e_o[-1] > 0.3  # V stays almost constant, e_o grows (D3)
+        assert V[1] > 0.5 * V[0] and e_o[-1] > 0.3  # V stays almost constant, e_o grows
 
 
 def _zoh_oracle_run(null_scaling, null_damping, duration=0.3):

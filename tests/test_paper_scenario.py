@@ -1,4 +1,4 @@
-"""The paper's scenario end to end (issue 6, equations.md §9 F): `drake-afc run diagrams/paper_fig3.yaml`,
+"""The paper's scenario end to end (issue 6, docs/method.md (Claims)): `drake-afc run diagrams/paper_fig3.yaml`,
 read back from metrics.json, plus the eta sweep of Figure 4. Slow: CI runs this file with `-m slow`."""
 
 import json
@@ -58,7 +58,7 @@ def test_replay_of_the_paper_run_holds_the_recorded_motion_and_contact(paper_met
 
 
 def test_fig4_sweep_trend_and_the_above_bound_case(tmp_path):
-    """§8.4: K_e-estimate settling time decreases over the first three eta; the above-bound case diverges."""
+    """docs/method.md (Claims): K_e-estimate settling time decreases over the first three eta; the above-bound case diverges."""
     sweep = load_sweep("diagrams/paper_fig4_eta_sweep.yaml")
     sweep.overrides.append("simulation_duration=4.5")
     rows = {row["case"]: row for row in run_sweep(sweep, tmp_path, workers=2, quiet=True)}
@@ -87,4 +87,4 @@ def test_the_1khz_sampled_scenario_meets_f1_to_f6():
     assert m["first_contact_time_s"] + m["force_settling_time_s"] <= 3.5  # F3
     assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0  # F4
     assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.02  # F5
-    assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # F6, D4
+    assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # F6

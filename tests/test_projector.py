@@ -1,6 +1,6 @@
 """TaskNullSpaceProjector (LeafSystem): outputs against Drake and decompose(), one cache evaluation per
 state, the torque map, input checks, the singular configuration, and two closed loops: a pure null-space
-force leaves the tool point still, and Z keeps its sign along simulated trajectories (equations.md §9 A3).
+force leaves the tool point still, and Z keeps its sign along simulated trajectories (docs/method.md (Claims)).
 """
 
 from __future__ import annotations
@@ -196,7 +196,7 @@ def test_public_helpers_match_compute(projector):
 class _NullSpaceDrive(LeafSystem):
     """From the projector's kinematics: ``task_force`` = [F_x; F_n(t)] and ``compensation`` = g + C qdot + D qdot
     (gravity, Coriolis and the plant's joint damping, if its model has any). With ``task_bias`` F_x = -Lambda_x Jdot qdot, which cancels
-    the task-space velocity terms (mu_x xdot + mu_xv v - Jbar^T C qdot of (P13)), else F_x = 0."""
+    the task-space velocity terms (mu_x xdot + mu_xv v - Jbar^T C qdot of (paper 13)), else F_x = 0."""
 
     def __init__(self, damping: np.ndarray, null_force, task_bias: bool):
         super().__init__()

@@ -10,7 +10,7 @@ import math
 
 PI = math.pi
 # joint: (parent pose xyz, rpy), lower/upper (rad), effort (N m), velocity (rad/s), viscous damping (N m s/rad).
-# No joint damping: the paper's model (P1) has none, the controllers' nominal dynamics (M, C, g) cannot see
+# No joint damping: the paper's model (paper 1) has none, the controllers' nominal dynamics (M, C, g) cannot see
 # it, and on the light wrist (task rotational inertia ~1e-3 kg m^2 at q(0)) even 0.05 N m s/rad of unmodelled
 # damping swamps the commanded moments (measured: a 0.14 rad orientation error that would not converge).
 JOINTS = [
