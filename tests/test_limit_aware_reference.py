@@ -1,0 +1,139 @@
+"""The limit-aware reference: the planned initial-error correction (trajectory.InitialErrorCorrection, timed by
+diagram.plan_initial_error_correction) and the limit-aware N2 (adaptive_law.limit_null_reference and its numba
+twin). Never above the limits where they can act, exact where the limits are not active."""
+
+import numpy as np
+import pytest
+
+from drake_afc import compiled_law
+from drake_afc.adaptive_law import NullReference, limit_null_reference
+from drake_afc.diagram import plan_from_initial_pose, plan_initial_error_correction
+from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+from drake_afc.pose_error import orientation_error
+from drake_afc.projector import TaskNullSpaceProjector
+from drake_afc.trajectory import smooth_trapezoid_profile
+
+Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
+OFFSETS = dict(position_offset=[-0.0024, -0.0113, -0.0072], rotation_offset=[-0.2363, -0.0105, 0.2043])
+
+
+@pytest.fixture(scope="module")
+def projector():
+    return TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME)
+
+
+@pytest.mark.parametrize("duration, ramp", [(1.0, 0.2), (0.4, 0.2), (3.0, 0.05)])
+def test_smooth_trapezoid_is_rest_to_rest_and_cruises_at_its_bound(duration, ramp):
+    t = np.linspace(-0.1, duration + 0.1, 20001)
+    sigma, rate, acceleration = np.array([smooth_trapezoid_profile(x, duration, ramp) for x in t]).T
+    assert sigma[0] == 0.0 and sigma[-1] == 1.0 and rate[0] == rate[-1] == 0.0
+    cruise = 1.0 / (duration - ramp)
+    assert rate.max() == pytest.approx(cruise, rel=1e-12) and np.all(rate >= 0.0)
+    assert np.all(rate <= cruise * (1 + 1e-12))
+    np.testing.assert_allclose(np.gradient(sigma, t), rate, atol=1e-3 * cruise)  # the rates are the derivatives
+    np.testing.assert_allclose(np.gradient(rate, t), acceleration, atol=2e-3 * cruise / ramp)
+    jerk = 6.0 * cruise / ramp**2  # the smoothstep's largest second derivative is 5.77 / ramp^2
+    assert np.all(np.abs(np.diff(acceleration)) <= jerk * (t[1] - t[0]))  # no jumps: C2
+
+
+def _plans(projector, fraction=0.8, ramp=0.2):
+    plan = plan_from_initial_pose(projector, Q0, [0, 0, -1], 0.1, 3.0, **OFFSETS)
+    return plan, plan_initial_error_correction(projector, plan, Q0, fraction, ramp)
+
+
+def test_the_correction_starts_at_the_robot_and_ends_on_the_plan(projector):
+    plan, corrected = _plans(projector)
+    d = projector.compute(Q0, np.zeros(7))
+    start = corrected.evaluate(0.0)
+    np.testing.assert_allclose(start.position, d.position, atol=1e-12)
+    assert np.linalg.norm(orientation_error(d.rotation, start.rotation)[0]) < 1e-12  # e(0) = 0
+    assert np.all(start.twist == 0.0)
+    T = corrected.correction.duration
+    for t in (T, T + 0.5, 2.9):
+        a, b = corrected.evaluate(t), plan.evaluate(t)
+        np.testing.assert_allclose(a.position, b.position, atol=1e-12)
+        np.testing.assert_allclose(a.rotation, b.rotation, atol=1e-12)
+    # the desired twist is the derivative of the desired pose
+    h, t = 1e-5, 0.3 * T
+    lo, hi, mid = corrected.evaluate(t - h), corrected.evaluate(t + h), corrected.evaluate(t)
+    np.testing.assert_allclose((hi.position - lo.position) / (2 * h), mid.linear_velocity, rtol=1e-6, atol=1e-9)
+    R_dot = (hi.rotation - lo.rotation) / (2 * h)
+    w = R_dot @ mid.rotation.T
+    np.testing.assert_allclose([w[2, 1], w[0, 2], w[1, 0]], mid.angular_velocity, rtol=1e-5, atol=1e-8)
+    packed = np.empty(19)
+    np.testing.assert_array_equal(corrected.packed(t, None, packed), mid.pack())
+
+
+@pytest.mark.parametrize("fraction", [0.5, 0.8, 1.0])
+def test_the_correction_asks_at_most_its_fraction_of_the_speed_limits(projector, fraction):
+    """Walked with the kinematics (qdot = Jbar xdot_d, the minimum-inertia motion) the correction's joint speeds
+    stay within the fraction of the limits, and use most of it (the sizing takes the path's steepest point, which
+    the cruise need not cross: measured 0.67-0.78 of the fraction here)."""
+    plan = plan_from_initial_pose(projector, Q0, [0, 0, -1], 0.0, 3.0, **OFFSETS)  # no descent: the correction alone
+    corrected = plan_initial_error_correction(projector, plan, Q0, fraction, 0.2)
+    limits = projector.nominal_plant.GetVelocityUpperLimits()
+    q, h, peak = Q0.copy(), 1e-3, 0.0
+    for t in np.arange(0.0, corrected.correction.duration, h):
+        d = projector.compute(q, np.zeros(7))
+        qdot = d.J_bar @ corrected.evaluate(t + 0.5 * h).twist
+        peak = max(peak, float(np.max(np.abs(qdot) / limits)))
+        q = q + h * qdot
+    assert peak <= fraction * (1 + 0.02)
+    assert peak >= fraction * 0.6
+    # twice the speed, (about) half the time
+    slower = plan_initial_error_correction(projector, plan, Q0, fraction / 2, 0.2)
+    assert slower.correction.duration - 0.2 == pytest.approx(2 * (corrected.correction.duration - 0.2), rel=1e-9)
+
+
+def test_no_initial_error_no_correction(projector):
+    plan = plan_from_initial_pose(projector, Q0, [0, 0, -1], 0.1, 3.0)
+    assert plan_initial_error_correction(projector, plan, Q0) is plan
+
+
+def _random_case(rng):
+    return (rng.normal(size=7), rng.normal(size=7), rng.normal(size=7), rng.normal(size=7),
+            rng.uniform(0.5, 2.5, 7))
+
+
+def test_the_clamped_null_reference_keeps_every_joint_it_can_within_the_limits():
+    rng = np.random.default_rng(3)
+    clamped = 0
+    for _ in range(2000):
+        a, a_dot, Z, Z_dot, limits = _random_case(rng)
+        a *= 0.7  # most joints' task parts within their limits
+        null = NullReference(float(rng.normal(scale=3.0)), float(rng.normal()))
+        out = limit_null_reference(null, a, a_dot, Z, Z_dot, limits)
+        qdot = a + Z * out.v_r
+        helped = np.abs(a) <= limits
+        assert np.all(np.abs(qdot[helped]) <= limits[helped] * (1 + 1e-12))
+        if np.all(np.abs(a + Z * null.v_r)[helped] <= limits[helped]):
+            assert out == null  # exact where no bound is active
+        else:
+            clamped += 1
+            # on the bound of the joint that binds: |qdot_i| = L_i, and vdot_r is that bound's rate
+            binding = np.argmin(np.where(helped, limits - np.abs(qdot), np.inf))
+            assert abs(qdot[binding]) == pytest.approx(limits[binding], rel=1e-9)
+            sign = np.sign(qdot[binding])
+            rate = -(a_dot[binding] + out.v_r * Z_dot[binding]) / Z[binding]
+            assert out.vdot_r == pytest.approx(rate, rel=1e-9, abs=1e-12)
+            assert sign != 0
+    assert clamped > 100
+
+
+def test_the_compiled_clamp_equals_the_numpy_reference():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        J_bar, J_bar_hi = rng.normal(size=(7, 6)), rng.normal(size=(7, 6))
+        J_bar_lo = J_bar_hi - rng.normal(scale=1e-6, size=(7, 6))
+        Z, Z_dot, limits = rng.normal(size=7), rng.normal(size=7), rng.uniform(0.5, 2.5, 7)
+        out = np.zeros(compiled_law.OUT_SIZE)
+        xdot_r, xddot_r = rng.normal(scale=0.3, size=6), rng.normal(size=6)
+        out[compiled_law.OUT_NU_R:compiled_law.OUT_NU_R + 6] = xdot_r
+        out[compiled_law.OUT_NUDOT_R:compiled_law.OUT_NUDOT_R + 6] = xddot_r
+        scale = 1e6
+        v_r, vdot_r = float(rng.normal(scale=3.0)), float(rng.normal())
+        got = compiled_law._limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, scale, limits,
+                                                 out)
+        a_dot = (J_bar_hi - J_bar_lo) * scale @ xdot_r + J_bar @ xddot_r
+        want = limit_null_reference(NullReference(v_r, vdot_r), J_bar @ xdot_r, a_dot, Z, Z_dot, limits)
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
