@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from bench_closed_loop import PAPER, RESULTS, ROWS_1KHZ
+from bench_closed_loop import FILE_1KHZ, PAPER, RESULTS
 from bench_closed_loop import VARIANTS as CLOSED_LOOP_VARIANTS
 from drake_afc.diagram import build_diagram
 from drake_afc.scenario import load_scenario
@@ -31,7 +31,7 @@ from drake_afc.scenario import load_scenario
 VARIANTS = {
     "working": CLOSED_LOOP_VARIANTS["paper_fig3"],
     "constant_damping": CLOSED_LOOP_VARIANTS["paper_fig3_constant_damping"],
-    "rows_1khz": [ROWS_1KHZ],  # continuous, with the 1 kHz file's adaptation rows
+    "file_1khz": FILE_1KHZ,  # continuous, with the 1 kHz file's controller
 }
 
 

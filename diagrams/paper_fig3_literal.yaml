@@ -14,7 +14,7 @@ trajectory:
   descent: 0.10
   profile: quintic
   # x(0) - x_d(0): the paper's initial error (1.4 cm, 0.31 rad) with the sign that keeps the iiwa14 away from
-  # its stretched-elbow singularity (the other sign drives joint 4 through 0; see README, "Initial error").
+  # its stretched-elbow singularity (the other sign drives joint 4 through 0; see docs/paper.md, "Initial error").
   initial_position_offset: [-0.0024, -0.0113, -0.0072]
   initial_rotation_offset: [-0.2363, -0.0105, 0.2043]
   initial_error_correction: step  # the paper's law: the initial error enters the reference at once (s(0) = Lambda e(0))

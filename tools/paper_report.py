@@ -45,7 +45,7 @@ def path_deviation(run_dir: Path):
 
 
 def claims(m: dict) -> list[tuple[str, str]]:
-    """(criterion, measured) cells of one run, with a pass mark against the claims F1-F6 (docs/paper.md)."""
+    """(criterion, measured) cells of one run, with a pass mark against the claims F1-F6 (docs/method.md, Claims)."""
     def get(key):
         return m.get(key) if m else None
 
