@@ -44,5 +44,7 @@ controller: !AdaptiveFuzzy
   null_joint2_gain: 5.0
   null_joint2_reference: ideal_at_activation
   adaptation_ramp: [0.2, 1.0]
+  gain_G_x: 160.0
+  gain_G_v: 160.0
   reference_speed_fraction: 1.0
   reference_speed_band: [2.0e-3, 6.0e-3]

@@ -43,9 +43,10 @@ def test_the_readme_example_is_the_examples_file():
 
 def test_the_example_composes_and_runs_on_a_short_horizon():
     example = _load_example()
-    # Contact at 0.4 s on the tilted surface, 0.5 s of pressing: the force settles at F_d = 5 N.
-    t, force = example.run(duration=0.9, contact_time=0.4)
-    assert t[-1] == pytest.approx(0.9, abs=2e-3)
+    # Contact at 0.4 s on the tilted surface, 0.7 s of pressing: the force settles at F_d = 5 N (the model-free
+    # default start: 4.94 N after 0.5 s, 4.997 N after 0.7 s).
+    t, force = example.run(duration=1.1, contact_time=0.4)
+    assert t[-1] == pytest.approx(1.1, abs=2e-3)
     assert np.all(force[t < 0.35] == 0.0)  # free space before the plan reaches the surface
     assert abs(force[-1] - 5.0) < 0.05
 

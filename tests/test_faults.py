@@ -429,6 +429,7 @@ def test_pre_pass_at_the_singular_start_stays_within_the_velocity_limits():
     options = _pre_pass_options(scenario.controller)
     _, qdot = plan_joint_motion(projector, plan, np.zeros(7), times, **options)
     assert np.all(np.abs(qdot) <= limits * (1 + 1e-9))
+    options["null_speed_fraction"] = 0.0  # without the limit-aware N2 either
     _, unlimited = plan_joint_motion(projector, plan, np.zeros(7), times, limit_velocity=False, **options)
     # what the damped inverse alone asks for: measured 2.26x (> 5x before N2's damped division of Z_2)
     assert np.max(np.abs(unlimited) / limits) > 2.0
