@@ -153,8 +153,9 @@ class OutputError(ValueError):
     """An output folder that cannot be used (bad input: the CLI exits with 2); the message names it."""
 
 
-def _is_expected(entry: Path, what: str) -> bool:
-    if entry.is_symlink():
+def _is_expected(entry: Path, what: str | None) -> bool:
+    """Whether ``entry`` is ``what`` (a RUN_ENTRIES or SWEEP_ENTRIES value; None: a name neither has)."""
+    if what is None or entry.is_symlink():
         return False
     if what == "file":
         return entry.is_file()
@@ -190,7 +191,7 @@ def check_out_dir(out_dir, kind: str = "run", inputs=()) -> Path:
         if not out.is_dir():
             raise OutputError(f"--out {text} is a file, not a folder")
         allowed = RUN_ENTRIES if kind == "run" else SWEEP_ENTRIES
-        foreign = sorted(e.name for e in out.iterdir() if not _is_expected(e, allowed.get(e.name, "")))
+        foreign = sorted(e.name for e in out.iterdir() if not _is_expected(e, allowed.get(e.name)))
         if foreign:
             raise OutputError(f"--out {text} holds files that are not a drake-afc {kind}'s ({', '.join(foreign[:5])}"
                               f"{', ...' if len(foreign) > 5 else ''}): choose another folder")
@@ -239,8 +240,8 @@ def claimed_folder(out_dir, kind: str = "run", inputs=()):
 
 @contextlib.contextmanager
 def run_folder(out_dir, inputs=()):
-    """Claims the run folder ``out_dir`` (claimed_folder) and yields an empty partial folder beside
-    it to write into. On a normal exit the partial folder replaces ``out_dir`` whole; on an exception (or
+    """Claims the run folder ``out_dir`` (claimed_folder) and yields an empty partial folder beside it to write
+    into. On a normal exit the partial folder replaces ``out_dir`` whole; on an exception (or
     KeyboardInterrupt) it is removed, and an earlier ``out_dir`` is left as it was."""
     with claimed_folder(out_dir, "run", inputs) as out:
         partial = out.parent / f".{out.name}.partial-{os.getpid()}"
@@ -266,9 +267,9 @@ def _swap_into_place(partial: Path, out: Path) -> None:
         if out.exists():
             os.rename(out, old)
         os.rename(partial, out)
+        shutil.rmtree(old, ignore_errors=True)
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, held)
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def _sha256(path: Path) -> str:
