@@ -39,6 +39,7 @@ swept fields, and the metrics.
 from __future__ import annotations
 
 import collections
+import contextlib
 import csv
 import functools
 import hashlib
@@ -48,7 +49,9 @@ import logging
 import math
 import os
 import re
+import signal
 import sys
+import threading
 import time
 import traceback
 from dataclasses import dataclass
@@ -381,6 +384,21 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, workers: int = 2, scheduler: st
     return rows
 
 
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """SIGINT ignored while the local workers start, so that they inherit that (Python installs its KeyboardInterrupt
+    handler only where SIGINT is not ignored): Ctrl-C reaches the terminal's whole process group, and the sweep
+    process stops the workers itself (else each prints its KeyboardInterrupt traceback)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _run_cases(sweep: Sweep, out: Path, workers: int, scheduler: str | None, quiet: bool) -> dict[str, dict]:
     """The outcome of every case by name: the finished ones read back, the others run on Dask."""
     from dask.distributed import Client, LocalCluster, as_completed
@@ -405,8 +423,9 @@ def _run_cases(sweep: Sweep, out: Path, workers: int, scheduler: str | None, qui
         return outcomes
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+        with _workers_ignore_sigint():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
         client = Client(scheduler)

@@ -24,7 +24,8 @@ CLI = [sys.executable, "-m", "drake_afc.cli"]
 
 def _start(*args) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.Popen([*CLI, *args, "--quiet"], stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    return subprocess.Popen([*CLI, *args, "--quiet"], stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT,
+                            start_new_session=True)  # its own process group, as a terminal's foreground job
 
 
 def _run_argv(out: Path) -> list[str]:
@@ -44,8 +45,12 @@ def _wait_for(folder: Path, patterns, process, timeout: float = 120.0) -> None:
 
 
 def _stopped(process, signum) -> str:
-    """Sends ``signum``; returns stderr once the process has ended with the status the CLI promises."""
-    process.send_signal(signum)
+    """Sends ``signum`` (SIGINT to the process group, as Ctrl-C does: a sweep's workers get it too); returns stderr
+    once the process has ended with the status the CLI promises."""
+    if signum == signal.SIGINT:
+        os.killpg(process.pid, signum)
+    else:
+        process.send_signal(signum)
     _, err = process.communicate(timeout=120)
     if signum == signal.SIGKILL:
         assert process.returncode == -signal.SIGKILL
