@@ -230,6 +230,10 @@ class ForceSensorConfig:
         _require_range(self.sample_period, f"{path}.sample_period", 1e-5, 1.0, unit="s")
 
 
+# The largest gain of the baseline controllers (ReferenceImpedance, JointInverseDynamics), in their units.
+MAX_GAIN = 1e6
+
+
 @dataclass
 class ReferenceImpedance:
     """Operational-space impedance control with the exact nominal model (Khatib 1987): the baseline.
@@ -242,20 +246,25 @@ class ReferenceImpedance:
     contact wrench.
     """
 
-    position_stiffness: float = 100.0  # 1/s^2, > 0
-    orientation_stiffness: float = 100.0  # 1/s^2, > 0
-    damping_ratio: float = 1.0  # > 0
-    null_stiffness: float = 20.0  # 1/s^2 (>= 0), joint posture toward the initial configuration, null space only
-    null_damping: float = 10.0  # 1/s, >= 0
+    # Gains are bounded (MAX_GAIN) so that the loop's modes leave the integrator a step: at 1e308 an
+    # error-controlled run shrinks its step without end.
+    position_stiffness: float = 100.0  # 1/s^2, in (0, MAX_GAIN]
+    orientation_stiffness: float = 100.0  # 1/s^2, in (0, MAX_GAIN]
+    damping_ratio: float = 1.0  # in (0, 100]
+    # 1/s^2 (in [0, MAX_GAIN]), joint posture toward the initial configuration, null space only
+    null_stiffness: float = 20.0
+    null_damping: float = 10.0  # 1/s, in [0, MAX_GAIN]
     force_mode: str = "feedforward"  # "feedforward" or "track"
-    contact_normal_damping: float = 20.0  # 1/s (>= 0), along the normal while pressing in feedforward mode
+    contact_normal_damping: float = 20.0  # 1/s (in [0, MAX_GAIN]), along the normal while pressing in feedforward mode
     blend_time: float = 0.1  # s, >= 0
 
     def validate(self, path: str = "controller") -> None:
-        for name in ("position_stiffness", "orientation_stiffness", "damping_ratio"):
-            _require_positive(getattr(self, name), f"{path}.{name}")
-        for name in ("null_stiffness", "null_damping", "contact_normal_damping", "blend_time"):
-            _require_non_negative(getattr(self, name), f"{path}.{name}")
+        for name in ("position_stiffness", "orientation_stiffness"):
+            _require_range(getattr(self, name), f"{path}.{name}", 0.0, MAX_GAIN, open_low=True)
+        _require_range(self.damping_ratio, f"{path}.damping_ratio", 0.0, 100.0, open_low=True)
+        for name in ("null_stiffness", "null_damping", "contact_normal_damping"):
+            _require_range(getattr(self, name), f"{path}.{name}", 0.0, MAX_GAIN)
+        _require_non_negative(self.blend_time, f"{path}.blend_time")
         _require_choice(self.force_mode, ("feedforward", "track"), f"{path}.force_mode")
 
 
@@ -265,18 +274,20 @@ class JointInverseDynamics:
     the nominal plan resolved to joints by closed-loop inverse kinematics. It has no force loop: after the
     contact time the resolved plan continues along the normal to ``press_depth`` below the surface."""
 
-    kp: float = 400.0  # 1/s^2, > 0
-    kd: float = 40.0  # 1/s, > 0
-    ki: float = 0.0  # 1/s^3, >= 0
-    press_depth: float = 0.01  # m (>= 0) beyond the surface plane after contact time (a stiffness guess: F_d/K_guess)
-    ik_gain: float = 20.0  # 1/s (> 0), closed-loop IK pre-pass
-    ik_step: float = 1e-3  # s, > 0
+    kp: float = 400.0  # 1/s^2, in (0, MAX_GAIN]
+    kd: float = 40.0  # 1/s, in (0, MAX_GAIN]
+    ki: float = 0.0  # 1/s^3, in [0, MAX_GAIN]
+    # m (in [0, 1]) beyond the surface plane after contact time (a stiffness guess: F_d/K_guess)
+    press_depth: float = 0.01
+    ik_gain: float = 20.0  # 1/s (in (0, MAX_GAIN]), closed-loop IK pre-pass
+    ik_step: float = 1e-3  # s, in [1e-5, 0.1] (the pre-pass takes duration / ik_step steps)
 
     def validate(self, path: str = "controller") -> None:
-        for name in ("kp", "kd", "ik_gain", "ik_step"):
-            _require_positive(getattr(self, name), f"{path}.{name}")
-        for name in ("ki", "press_depth"):
-            _require_non_negative(getattr(self, name), f"{path}.{name}")
+        for name in ("kp", "kd", "ik_gain"):
+            _require_range(getattr(self, name), f"{path}.{name}", 0.0, MAX_GAIN, open_low=True)
+        _require_range(self.ki, f"{path}.ki", 0.0, MAX_GAIN)
+        _require_range(self.press_depth, f"{path}.press_depth", 0.0, 1.0, unit="m")
+        _require_range(self.ik_step, f"{path}.ik_step", 1e-5, 0.1, unit="s")
 
 
 ControllerConfig = typing.Union[ReferenceImpedance, JointInverseDynamics, AdaptiveFuzzy, Oracle]

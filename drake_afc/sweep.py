@@ -131,7 +131,8 @@ def _random_value(spec, rng, where: str):
              f"must be {{uniform: [lo, hi]}}, {{loguniform: [lo, hi]}} or {{choice: [...]}}, got {shown(spec)}")
     (kind, arg), = spec.items()
     if kind == "choice":
-        _require(isinstance(arg, list) and len(arg) > 0, f"{where}.choice", f"must be a non-empty list, got {shown(arg)}")
+        _require(isinstance(arg, list) and len(arg) > 0, f"{where}.choice",
+                 f"must be a non-empty list, got {shown(arg)}")
         return arg[int(rng.integers(len(arg)))]
     _require(kind in ("uniform", "loguniform"), where, f"has an unknown distribution {shown(kind)} (uniform, "
              "loguniform, choice)")
