@@ -22,9 +22,9 @@ Theta of A_t (7, 7, R), B_tx (7, 6, R), B_tv (7, 1, R), G_x (6, 1, R), G_v (1, 1
 delta_hat (7).
 
 Compiled on first use with ``cache=True`` (machine code in ``__pycache__``; a fresh environment compiles once,
-a few seconds, :func:`compile_kernels`). :func:`ensure_compiled` holds a file lock beside numba's cache while it
-compiles, so that processes starting together (pytest-xdist or Dask workers) compile one at a time and the others
-load the cache instead of writing the same cache files concurrently.
+a few seconds, :func:`compile_kernels`). Each kernel compiles under a file lock beside numba's cache, so that
+processes starting together (pytest-xdist or Dask workers) compile it once and the others load it, instead of
+writing the same cache files concurrently.
 """
 
 from __future__ import annotations
@@ -807,37 +807,38 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 
 _lock_guard = threading.RLock()
-_lock_depth = 0
+_lock_depth: dict = {}
 
 
 @contextlib.contextmanager
-def _compile_lock():
-    """An exclusive lock, across processes, on a file in numba's cache directory for these kernels (fcntl.flock;
-    reentrant within the process; a no-op where fcntl is missing or the directory is not writable)."""
-    global _lock_depth
+def _compile_lock(name: str):
+    """An exclusive lock, across processes, on the file ``drake_afc_compiled_law.NAME.lock`` in numba's cache
+    directory for these kernels (fcntl.flock; reentrant within the process; a no-op where fcntl is missing or the
+    directory is not writable). One lock per function: a kernel's compile takes its callees' locks inside its own
+    (the call graph orders them, so two processes cannot wait on each other)."""
     with _lock_guard:
-        if _lock_depth:
-            _lock_depth += 1
+        if _lock_depth.get(name):
+            _lock_depth[name] += 1
             try:
                 yield
             finally:
-                _lock_depth -= 1
+                _lock_depth[name] -= 1
             return
         try:
             import fcntl
 
             directory = getattr(getattr(law_step, "_cache", None), "cache_path", None) or tempfile.gettempdir()
             os.makedirs(directory, exist_ok=True)
-            stream = open(os.path.join(directory, "drake_afc_compiled_law.lock"), "a")
+            stream = open(os.path.join(directory, f"drake_afc_compiled_law.{name}.lock"), "a")
         except (ImportError, OSError):
             stream = None
         try:
             if stream is not None:
                 fcntl.flock(stream, fcntl.LOCK_EX)
-            _lock_depth = 1
+            _lock_depth[name] = 1
             yield
         finally:
-            _lock_depth = 0
+            _lock_depth[name] = 0
             if stream is not None:
                 stream.close()  # releases the lock
 
@@ -846,10 +847,10 @@ def _locked(dispatcher):
     """``dispatcher`` with its compile() (a new argument type: load the cached version or compile and write it)
     under _compile_lock. numba numbers a function's cached versions by the index it reads: two processes adding
     different versions at once would both write version 2, each index naming the other's machine code."""
-    compile_signature = dispatcher.compile
+    compile_signature, name = dispatcher.compile, dispatcher.py_func.__name__
 
     def compile(sig):
-        with _compile_lock():
+        with _compile_lock(name):
             return compile_signature(sig)
 
     dispatcher.compile = compile
@@ -869,6 +870,5 @@ def ensure_compiled() -> float:
     that first call took (s)."""
     global _compile_seconds
     if _compile_seconds is None:
-        with _compile_lock():
-            _compile_seconds = compile_kernels()
+        _compile_seconds = compile_kernels()
     return _compile_seconds
