@@ -58,12 +58,12 @@ with open(sys.argv[1], "w") as stream:
 """
 
 
-def fresh_install(where: Path) -> Path:
-    """A copy of the package, models and diagrams under ``where`` without any cache; returns its root."""
+def fresh_install(where: Path, source: Path = ROOT) -> Path:
+    """A copy of ``source``'s package, models and diagrams under ``where`` without any cache; returns its root."""
     root = where / "drake_afc_copy"
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
     for name in ("drake_afc", "models", "diagrams"):
-        shutil.copytree(ROOT / name, root / name, ignore=ignore)
+        shutil.copytree(source / name, root / name, ignore=ignore)
     return root
 
 
@@ -106,14 +106,17 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--scenario", default="diagrams/paper_fig3.yaml")
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--source", type=Path, default=ROOT,
+                        help="the checkout whose drake_afc/, models/, diagrams/ are timed (e.g. an older commit's "
+                             "`git archive` in a temporary directory); default this one")
     args = parser.parse_args(argv)
-    report = {"scenario": args.scenario, "repeats": args.repeats, "command": command()[-1],
+    report = {"scenario": args.scenario, "repeats": args.repeats, "command": command()[-1], "source": str(args.source),
               "load_before": load(), "cold": [], "warm": []}
     with tempfile.TemporaryDirectory(prefix="bench_cli_") as tmp:
         tmp = Path(tmp)
         for i in range(args.repeats + 1):  # the last pair is the instrumented one
             where = tmp / f"install_{i}"
-            root, caches = fresh_install(where), where / "caches"
+            root, caches = fresh_install(where, args.source), where / "caches"
             probe = where / "phases_cold.json" if i == args.repeats else None
             cold = timed_run(root, caches, args.scenario, where / "out_cold", probe)
             probe = where / "phases_warm.json" if i == args.repeats else None
@@ -130,10 +133,12 @@ def main(argv=None):
     for key in ("cold", "warm"):
         report[f"{key}_median_s"] = statistics.median(r["wall_s"] for r in report[key])
         report[f"{key}_simulation_median_s"] = statistics.median(r["simulation_s"] for r in report[key])
-    report["difference_s"] = report["cold_median_s"] - report["warm_median_s"]
+    # each cold run is followed by its warm run: their difference sees the same load, the medians may not
+    report["pair_differences_s"] = [c["wall_s"] - w["wall_s"] for c, w in zip(report["cold"], report["warm"])]
+    report["difference_s"] = statistics.median(report["pair_differences_s"])
     write_report(report, args.out)
     print(f"cold {report['cold_median_s']:.1f} s, warm {report['warm_median_s']:.1f} s "
-          f"(first run +{report['difference_s']:.1f} s)")
+          f"(first run +{report['difference_s']:.1f} s, median of the pairs)")
     return report
 
 
@@ -154,7 +159,9 @@ def write_report(report: dict, out: Path) -> None:
              f"{report['cold_simulation_median_s']:.1f} | {_each(cold)} |",
              f"| again (warm) | {report['warm_median_s']:.1f} | {report['warm_simulation_median_s']:.1f} | "
              f"{_each(warm)} |", "",
-             f"The first run takes {report['difference_s']:+.1f} s more than the second (target: at most 10 s)."]
+             f"The first run takes {report['difference_s']:.1f} s longer than the second (median of the differences "
+             f"within each cold-then-warm pair: {', '.join(f'{d:.1f}' for d in report['pair_differences_s'])} s; "
+             "target: at most 10 s)."]
     phases = report.get("phases")
     if phases:
         lines += ["", "One more cold and warm run, instrumented in the process (s):", "",

@@ -116,13 +116,15 @@ def write_report(report: dict, out: Path) -> None:
     for workers, entry in report["by_workers"].items():
         efficiency = f"{entry['efficiency']:.2f}" if "efficiency" in entry else "—"
         lines.append(f"| {workers} | {entry['wall_median_s']:.1f} | {entry['cases_per_hour']:.0f} | {efficiency} |")
-    lines += ["", "| run | workers | wall (s) | median case (s, in the worker) | load before | load after |",
+    lines += ["", "| run | workers | wall (s) | median simulation per case (s, metrics.json `wall_time_s`) | "
+              "load before | load after |",
               "|---:|---:|---:|---:|---|---|"]
     for i, run in enumerate(report["runs"]):
         lines.append(f"| {i} | {run['workers']} | {run['wall_s']:.1f} | {run['case_simulation_median_s']:.2f} | "
                      f"{run['load_before']} | {run['load_after']} |")
     lines += ["", "Scaling efficiency: throughput with N workers / (N × throughput with 1). The wall time includes "
-              "the local cluster's start and each worker's imports (numba's cache warm)."]
+              "the local cluster's start and each worker's imports (numba's cache warm); a case's time beyond its "
+              "simulation is building the diagram (nominal prior, rule centres) and writing its figures."]
     (out / "sweep.md").write_text("\n".join(lines) + "\n")
 
 

@@ -52,13 +52,18 @@ _GROUPS = [
     ("tests/test_faults.py::test_contact_loss", "faults_contact_loss", 4),
     ("tests/test_faults.py::test_frozen_sensor", "faults_frozen_sensor", 3),
     ("tests/test_faults.py::test_nan_dropout_in_contact", "faults_nan_dropout", 3),
+    # slow (CI's second step, `pytest -m slow tests/test_paper_scenario.py`): the Figure 4 sweep, the strict-policy
+    # run and the 1 kHz run beside the module's 6 s paper run (its fixture, the module's group)
+    ("tests/test_paper_scenario.py::test_fig4_sweep", "paper_fig4_sweep", 90),
+    ("tests/test_paper_scenario.py::test_the_1khz_sampled", "paper_sampled_1khz", 20),
+    ("tests/test_paper_scenario.py::test_strict_policy", "paper_strict_policy", 8),
 ]
 # Modules (their own group) with a long shared fixture or long tests, seconds as above.
 _MODULE_SECONDS = {
     "tests/test_reference_controller.py": 8, "tests/test_damping_rate_limit.py": 7, "tests/test_cli.py": 5,
     "tests/test_replay.py": 4, "tests/test_scenario_property.py": 4, "tests/test_projector.py": 4,
     "tests/test_faults.py": 6, "tests/test_compose.py": 4, "tests/test_sampled_control.py": 3,
-    "tests/test_dask_cluster.py": 10,
+    "tests/test_dask_cluster.py": 10, "tests/test_paper_scenario.py": 30,
 }
 
 
