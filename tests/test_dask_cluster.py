@@ -69,11 +69,14 @@ def dask_cluster(tmp_path):
         start("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                             "--scheduler-file", str(scheduler_file)])
         deadline = time.monotonic() + 60
-        while not scheduler_file.is_file() or not scheduler_file.read_text().strip():
+        address = None
+        while address is None:
             assert processes[0].poll() is None, (tmp_path / "scheduler.log").read_text()
             assert time.monotonic() < deadline, "the scheduler did not start in 60 s"
-            time.sleep(0.2)
-        address = json.loads(scheduler_file.read_text())["address"]
+            try:
+                address = json.loads(scheduler_file.read_text())["address"]
+            except (FileNotFoundError, ValueError, KeyError):  # not written yet, or half written
+                time.sleep(0.2)
         assert address.startswith("tcp://127.0.0.1:")
         start("worker", ["worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
                          "--host", "127.0.0.1", "--name", "loopback-worker"])
