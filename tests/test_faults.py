@@ -421,7 +421,9 @@ def test_velocity_limit_scale_keeps_the_direction():
 
 
 def test_pre_pass_at_the_singular_start_stays_within_the_velocity_limits():
-    scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false"] + SINGULAR_START)
+    # N2 blended in over [0.2, 0.6] s toward a joint-2 position: the null motion that asks most of the damped inverse
+    scheduled_n2 = ["controller.null_joint2_activation=[0.2, 0.6]", "controller.null_joint2_gain=5"]
+    scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false"] + SINGULAR_START + scheduled_n2)
     projector = TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, **_projector_options(scenario))
     plan = nominal_plan_for(scenario, projector, np.zeros(7))
     limits = projector.nominal_plant.GetVelocityUpperLimits()

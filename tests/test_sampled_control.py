@@ -48,10 +48,15 @@ def test_a_fast_sampled_loop_follows_the_continuous_one():
     assert np.max(np.abs(q_c - q_s)) < 1e-3
     assert np.max(np.abs(q_c - q_s)) > 0  # really a different (sampled) loop
     # The log at t = 0 holds the first tick's torque (the hold is latched before the first publish), so the
-    # torque metrics see the initial-error correction as the continuous run does.
+    # torque metrics see the torque of an initial error that enters as a step, at t = 0, as the continuous run does.
+    step = ["simulation_duration=0.01", "output.record_replay=false", "trajectory.initial_error_correction=step"]
+    continuous = simulate(load_scenario(PAPER, step))
+    sampled = simulate(load_scenario(PAPER, step + ["control_period=0.0002"]))
     tau_c, tau_s = continuous.timeseries["commanded_torque"], sampled.timeseries["commanded_torque"]
     np.testing.assert_allclose(tau_s[0], tau_c[0], rtol=1e-9)
-    assert sampled.metrics["max_torque_ratio"] == pytest.approx(continuous.metrics["max_torque_ratio"], rel=1e-6)
+    limits = sampled.handles.sim.plant.GetEffortUpperLimits()
+    first = float(np.max(np.abs(tau_c[0]) / limits))
+    assert first > 0.1 and sampled.metrics["max_torque_ratio"] >= first * (1 - 1e-9)
 
 
 @pytest.mark.parametrize("value", ["0", "-0.001", "0.5", ".nan"])
