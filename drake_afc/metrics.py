@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -23,6 +24,16 @@ def tracking_errors(task_pose: np.ndarray, desired: np.ndarray) -> tuple[np.ndar
     angle = np.array([orientation_error_angle(rotation_from_quaternion_wxyz(a[3:7]), rotation_from_quaternion_wxyz(b[3:7]))
                       for a, b in zip(task_pose, desired)])
     return position, angle
+
+
+def paper_errors_at(plan, times: np.ndarray, task_pose: np.ndarray, t: float) -> tuple[float, float]:
+    """(position error (m), orientation error angle (rad)) of the logged pose at ``t`` (s) against the plan WITHOUT
+    its initial-error correction: the paper's desired trajectory, against which the claim "the initial errors
+    converge in 1 s" is made (the corrected reference the controller tracks is not the yardstick)."""
+    index = min(int(np.searchsorted(times, t - 1e-12)), len(times) - 1)
+    paper_plan = dataclasses.replace(plan, correction=None)
+    position, angle = tracking_errors(task_pose[index:index + 1], paper_plan.evaluate(float(times[index])).pack()[None])
+    return float(position[0]), float(angle[0])
 
 
 def first_time_above(times: np.ndarray, values: np.ndarray, threshold: float) -> float | None:
@@ -99,6 +110,7 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
     commanded = ts["commanded_torque"]
     free = t_pose <= scenario.trajectory.contact_time
     reaches_1s = t_pose[-1] >= 1.0 - 1e-9  # "at 1 s" does not exist for a shorter run
+    errors_at_1s = paper_errors_at(handles.plan, t_pose, ts["task_pose"], 1.0) if reaches_1s else None
     metrics = {
         "scenario": scenario.name,
         "controller": type(scenario.controller).__name__,
@@ -111,8 +123,8 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "force_error_final_n": _nan_reduce(np.nanmean, force[final_window] - desired_force),
         "force_max_abs_error_last_second_n": _nan_reduce(np.nanmax, np.abs(force[last_second] - desired_force)),
         "force_samples_missing": int(np.count_nonzero(~np.isfinite(force))),
-        "position_error_at_1s_m": float(value_at(t_pose, position_error, 1.0)) if reaches_1s else None,
-        "orientation_error_at_1s_rad": float(value_at(t_pose, orientation_error, 1.0)) if reaches_1s else None,
+        "position_error_at_1s_m": float(errors_at_1s[0]) if reaches_1s else None,
+        "orientation_error_at_1s_rad": float(errors_at_1s[1]) if reaches_1s else None,
         "position_error_max_m": float(np.max(position_error)),
         "position_error_max_after_1s_free_motion_m": float(np.max(position_error[free & (t_pose >= 1.0)]))
         if np.any(free & (t_pose >= 1.0)) else None,
