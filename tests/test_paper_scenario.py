@@ -10,6 +10,7 @@ from drake_afc.cli import main
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
 from drake_afc.sweep import load_sweep, run_sweep
+from drake_afc.task_view import FORCE_ARROW_PATH, FORCE_LABEL_PATH
 
 pytestmark = pytest.mark.slow
 
@@ -55,7 +56,9 @@ def test_replay_of_the_paper_run_holds_the_recorded_motion_and_contact(paper_met
     commands = recording_commands(html)
     animation = [blob for blob in commands.split(b"set_animation")[1:]]
     assert animation, "no animation in the replay"
-    assert b"contact_forces" in commands and b"iiwa_link_7" in commands
+    # the measured force as drake_afc.task_view draws it (the arrow and its label), and the arm's meshes
+    assert FORCE_ARROW_PATH.encode() in commands and FORCE_LABEL_PATH.encode() in commands
+    assert b"iiwa_link_7" in commands
 
 
 def test_fig4_sweep_trend_and_the_above_bound_case(tmp_path):
