@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import resource
 import statistics
 import subprocess
 import sys
@@ -52,10 +53,14 @@ def load() -> str:
 
 def timed_sweep(sweep: Path, out: Path, workers: int) -> dict:
     before = load()
+    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run(command() + ["sweep", str(sweep), "--out", str(out), "--workers", str(workers),
                                        "--quiet"], cwd=ROOT, capture_output=True, text=True)
     wall = time.perf_counter() - start
+    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # CPU time of the command and its (reaped) workers: what the sweep cost, whatever else ran on the machine
+    cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
     if done.returncode != 0:
         raise RuntimeError(f"drake-afc sweep exited with {done.returncode}:\n{done.stderr[-3000:]}")
     with (out / "results.csv").open() as stream:
@@ -65,6 +70,7 @@ def timed_sweep(sweep: Path, out: Path, workers: int) -> dict:
         raise RuntimeError(f"cases failed: {failed}")
     case_walls = [float(r["wall_time_s"]) for r in rows]
     return {"workers": workers, "wall_s": wall, "cases": len(rows), "cases_per_hour": 3600.0 * len(rows) / wall,
+            "cpu_s": cpu, "cores_used": cpu / wall,
             "case_simulation_median_s": statistics.median(case_walls), "load_before": before, "load_after": load()}
 
 
@@ -89,13 +95,15 @@ def main(argv=None):
                 run = timed_sweep(sweep, Path(tmp) / f"out_{workers}_{repeat}", workers)
                 report["runs"].append(run)
                 print(f"{workers} worker(s): {run['wall_s']:.1f} s for {run['cases']} cases, "
-                      f"{run['cases_per_hour']:.0f} cases/h (load {run['load_before']} -> {run['load_after']})",
-                      flush=True)
+                      f"{run['cases_per_hour']:.0f} cases/h, {run['cpu_s']:.0f} CPU s ({run['cores_used']:.2f} cores; "
+                      f"load {run['load_before']} -> {run['load_after']})", flush=True)
     report["by_workers"] = {}
     for workers in counts:
         runs = [r for r in report["runs"] if r["workers"] == workers]
         report["by_workers"][workers] = {"wall_median_s": statistics.median(r["wall_s"] for r in runs),
-                                         "cases_per_hour": statistics.median(r["cases_per_hour"] for r in runs)}
+                                         "cases_per_hour": statistics.median(r["cases_per_hour"] for r in runs),
+                                         "cores_used": statistics.median(r["cores_used"] for r in runs),
+                                         "cpu_s_per_case": statistics.median(r["cpu_s"] / r["cases"] for r in runs)}
     if 1 in report["by_workers"]:
         single = report["by_workers"][1]["cases_per_hour"]
         for workers, entry in report["by_workers"].items():
@@ -112,17 +120,21 @@ def write_report(report: dict, out: Path) -> None:
              f"Each row: the whole command in a new process, start to exit, median of {report['repeats']} "
              "(`benchmarks/bench_sweep.py`). 2-core machine shared with other jobs: the load average is "
              "given per run.", "",
-             "| local workers | wall time (s) | cases per hour | scaling efficiency |", "|---:|---:|---:|---:|"]
+             "| local workers | wall time (s) | cases per hour | scaling efficiency | cores used (CPU time / wall) | "
+             "CPU s per case |", "|---:|---:|---:|---:|---:|---:|"]
     for workers, entry in report["by_workers"].items():
         efficiency = f"{entry['efficiency']:.2f}" if "efficiency" in entry else "—"
-        lines.append(f"| {workers} | {entry['wall_median_s']:.1f} | {entry['cases_per_hour']:.0f} | {efficiency} |")
-    lines += ["", "| run | workers | wall (s) | median simulation per case (s, metrics.json `wall_time_s`) | "
+        lines.append(f"| {workers} | {entry['wall_median_s']:.1f} | {entry['cases_per_hour']:.0f} | {efficiency} | "
+                     f"{entry['cores_used']:.2f} | {entry['cpu_s_per_case']:.1f} |")
+    lines += ["", "| run | workers | wall (s) | CPU (s) | median simulation per case (s, metrics.json `wall_time_s`) | "
               "load before | load after |",
-              "|---:|---:|---:|---:|---|---|"]
+              "|---:|---:|---:|---:|---:|---|---|"]
     for i, run in enumerate(report["runs"]):
-        lines.append(f"| {i} | {run['workers']} | {run['wall_s']:.1f} | {run['case_simulation_median_s']:.2f} | "
-                     f"{run['load_before']} | {run['load_after']} |")
-    lines += ["", "Scaling efficiency: throughput with N workers / (N × throughput with 1). The wall time includes "
+        lines.append(f"| {i} | {run['workers']} | {run['wall_s']:.1f} | {run['cpu_s']:.0f} | "
+                     f"{run['case_simulation_median_s']:.2f} | {run['load_before']} | {run['load_after']} |")
+    lines += ["", "Scaling efficiency: throughput with N workers / (N × throughput with 1). Cores used: the CPU time "
+              "of the command and its workers over its wall time; below N, the workers waited for cores that other "
+              "jobs held (the efficiency then measures the machine's load, not the sweep). The wall time includes "
               "the local cluster's start and each worker's imports (numba's cache warm); a case's time beyond its "
               "simulation is building the diagram (nominal prior, rule centres) and writing its figures."]
     (out / "sweep.md").write_text("\n".join(lines) + "\n")
