@@ -82,16 +82,21 @@ def test_strict_policy_stops_the_above_bound_case_with_the_bound_error():
         simulate(scenario)
 
 
-def test_the_1khz_sampled_scenario_meets_f1_to_f6():
-    """diagrams/paper_fig3_sampled_1khz.yaml: the controller as a 1 kHz loop (torque held between ticks, the
-    weights advanced once per tick) meets the same claims as the continuous law."""
-    m = simulate(load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", ["output.record_replay=false"])).metrics
+def _assert_f1_to_f6(m: dict) -> None:
+    """The claims F1-F6 of docs/method.md ("Claims") on a paper_fig3-like run's metrics (contact at 3 s, K_e 300)."""
     assert m["position_error_at_1s_m"] < 1e-3 and m["orientation_error_at_1s_rad"] < 0.01  # F1
     assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)  # F2
     assert m["first_contact_time_s"] + m["force_settling_time_s"] <= 3.5  # F3
     assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0  # F4
     assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.02  # F5
     assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # F6
+
+
+def test_the_1khz_sampled_scenario_meets_f1_to_f6():
+    """diagrams/paper_fig3_sampled_1khz.yaml: the controller as a 1 kHz loop (torque held between ticks, the
+    weights advanced once per tick) meets the same claims as the continuous law."""
+    m = simulate(load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", ["output.record_replay=false"])).metrics
+    _assert_f1_to_f6(m)
 
 
 # A start posture of the generalisation sample (task_03 of tools/generalisation_cases.py, manipulability 0.060),
@@ -104,9 +109,4 @@ def test_the_model_free_default_meets_f1_to_f6_from_another_start_posture():
     paper_fig3 (measured: e_o(1 s) 0.00047 rad, contact 3.010 s, force settled 0.27 s after it, K_hat 299.99 N/m,
     joint 2 at 0.012 rad/s after 1 s, peak joint speed 0.86x, peak torque 0.26x)."""
     m = simulate(load_scenario("diagrams/paper_fig3.yaml", ["output.record_replay=false", OTHER_POSTURE])).metrics
-    assert m["position_error_at_1s_m"] < 1e-3 and m["orientation_error_at_1s_rad"] < 0.01  # F1
-    assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)  # F2
-    assert m["first_contact_time_s"] + m["force_settling_time_s"] <= 3.5  # F3
-    assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0  # F4
-    assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.02  # F5
-    assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # F6
+    _assert_f1_to_f6(m)
