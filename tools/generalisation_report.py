@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 from pathlib import Path
+
+import numpy as np
+
+from drake_afc.scenario import load_scenario
 
 
 def _number(row: dict, key: str):
@@ -26,8 +29,7 @@ def _number(row: dict, key: str):
 
 def _contact_time(out_dir: Path, case: str) -> float:
     """The task's planned contact time t_c (s), from the case's resolved scenario."""
-    record = json.loads((out_dir / "cases" / case / "case.json").read_text())
-    return float(record["scenario"]["trajectory"]["contact_time"])
+    return float(load_scenario(out_dir / "cases" / case / "scenario.yaml").trajectory.contact_time)
 
 
 # (key, title, check(row, t_c) -> bool | None)
@@ -129,12 +131,61 @@ def report(out_dir: Path) -> str:
                 cells.append("—" if value is None else fmt.format(value))
             lines.append(f"| {t} | " + " | ".join(cells) + " |")
         lines.append("")
+    lines += explain(out_dir, controllers, tasks, table)
     failures = [(c, t, table[c, t][0]) for c in controllers for t in tasks
                 if (c, t) in table and table[c, t][0]["status"] != "ok"]
     if failures:
         lines += ["## Runs that stopped", ""]
         lines += [f"- `{c}__{t}`: {row.get('error', '')[:300]}" for c, t, row in failures]
     return "\n".join(lines) + "\n"
+
+
+def _case_signals(out_dir: Path, case: str):
+    """(t, |q̇₂|, manipulability, peak-speed time) of a case's log, or None without one."""
+    log = out_dir / "cases" / case / "timeseries.npz"
+    if not log.is_file():
+        return None
+    with np.load(log) as ts:
+        t, qdot, w = ts["state/t"], ts["state"][:, 7:], ts["manipulability"][:, 0]
+    return t, np.abs(qdot[:, 1]), w
+
+
+def explain(out_dir: Path, controllers, tasks, table) -> list[str]:
+    """Per failed F5 / F6 case, where it happened: the time of the largest |q̇₂| after 1 s relative to the first
+    contact, and the smallest manipulability of the run (singular passages)."""
+    lines = ["## Where F5 and F6 fail", "",
+             "Per case that misses F5 or F6: when the largest |q̇₂| after 1 s occurs, relative to the first contact "
+             "(negative: before it), and the smallest manipulability of the run (at q(0) every task has ≥ 0.02).", "",
+             "| case | misses | largest \\|q̇₂\\| after 1 s (rad/s) at t − t_contact (s) | smallest manipulability |",
+             "|---|---|---|---|"]
+    counts = {c: {"F5": 0, "contact": 0, "early": 0, "F6": 0, "singular": 0} for c in controllers}
+    for c in controllers:
+        for t_name in tasks:
+            if (c, t_name) not in table:
+                continue
+            row, checks = table[c, t_name]
+            missed = [k for k in ("F5", "F6") if checks.get(k) is False]
+            if row["status"] != "ok" or not missed:
+                continue
+            signals = _case_signals(out_dir, row["case"])
+            if signals is None:
+                continue
+            t, q2, w = signals
+            after = t >= 1.0
+            k = int(np.argmax(np.where(after, q2, -1.0)))
+            contact = _number(row, "first_contact_time_s")
+            when = "—" if contact is None else f"{t[k] - contact:+.2f}"
+            lines.append(f"| `{row['case']}` | {' '.join(missed)} | {q2[k]:.3f} at {when} | {w.min():.4f} |")
+            if "F5" in missed and contact is not None:
+                counts[c]["contact"] += 0.0 <= t[k] - contact <= 0.5
+                counts[c]["early"] += t[k] < contact
+            counts[c]["singular"] += "F6" in missed and w.min() < 5e-3
+            counts[c]["F6"] += "F6" in missed
+            counts[c]["F5"] += "F5" in missed
+    summary = [f"- `{c}`: {n['F5']} F5 misses, {n['contact']} of them within 0.5 s after the first contact and "
+               f"{n['early']} before it; {n['F6']} F6 misses, {n['singular']} of them in runs whose manipulability "
+               "fell below 0.005 (a singular passage)." for c, n in counts.items()]
+    return lines[:4] + summary + [""] + lines[4:] + [""]
 
 
 def main(argv=None) -> None:
