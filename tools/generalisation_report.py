@@ -16,6 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_afc.diagram import nominal_plan_for
+from drake_afc.metrics import paper_errors_at
+from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import load_scenario
 
 
@@ -32,9 +35,19 @@ def _contact_time(out_dir: Path, case: str) -> float:
     return float(load_scenario(out_dir / "cases" / case / "scenario.yaml").trajectory.contact_time)
 
 
+def paper_errors_at_1s(out_dir: Path, case: str) -> tuple[float, float]:
+    """(e_p (m), e_o (rad)) at 1 s against the task's plan without its initial-error correction (the yardstick of
+    F1, as drake_afc.metrics.paper_errors_at), from the case's log and scenario."""
+    scenario = load_scenario(out_dir / "cases" / case / "scenario.yaml")
+    q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
+    plan = nominal_plan_for(scenario, build_nominal_plant(scenario.robot.model, scenario.robot.tool_length), q0)
+    with np.load(out_dir / "cases" / case / "timeseries.npz") as ts:
+        return paper_errors_at(plan, ts["task_pose/t"], ts["task_pose"], 1.0)
+
+
 # (key, title, check(row, t_c) -> bool | None)
 CRITERIA = [
-    ("F1", "e_p < 1 mm and e_o < 0.01 rad at 1 s",
+    ("F1", "e_p < 1 mm and e_o < 0.01 rad at 1 s (against the plan without its correction)",
      lambda r, tc: _both(_number(r, "position_error_at_1s_m"), _number(r, "orientation_error_at_1s_rad"),
                          lambda p, o: p < 1e-3 and o < 0.01)),
     ("F2", "first contact within t_c ± 0.1 s",
@@ -76,6 +89,8 @@ def evaluate(out_dir: Path) -> tuple[list[str], list[str], dict]:
             table[controller, task] = (row, {key: False for key, _, _ in CRITERIA})
             continue
         tc = _contact_time(out_dir, row["case"])
+        row = dict(row)
+        row["position_error_at_1s_m"], row["orientation_error_at_1s_rad"] = paper_errors_at_1s(out_dir, row["case"])
         table[controller, task] = (row, {key: check(row, tc) for key, _, check in CRITERIA})
     return controllers, tasks, table
 
