@@ -425,7 +425,9 @@ def _run_cases(sweep: Sweep, out: Path, workers: int, scheduler: str | None, qui
     cluster = None
     if scheduler is None:
         with _workers_ignore_sigint():
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+            # ":0": the scheduler's HTTP server on a free port (with None it still tries 8787 and warns on stderr
+            # when another cluster holds it)
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                                    silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
