@@ -33,10 +33,9 @@ force_loop:
   update_period: 0.01
 controller: !AdaptiveFuzzy
   adaptation_row_scale: [600, 600, 1200, 20, 6, 10, 20]
-  # The previous working set (nominal prior, constant damping, joint-2 hold blended in after the initial error,
-  # the error as a step, the governor only near singularities): the model-free defaults diverge at 1 kHz when
-  # N2 acts from the first tick (measured: 100x the velocity limits within 1.2 s; with N2 blended in over
-  # [0.2, 0.6] s they converge, e_o(1 s) 0.0064 rad, but joint 2 moves at 0.028 rad/s after 1 s).
+  # The nominal-prior set with constant damping, the joint-2 hold blended in after the initial error, the error as a
+  # step and the governor only near singularities: the model-free defaults diverge at 1 kHz when N2 acts from the
+  # first tick (tests/test_sampled_control.py, docs/performance.md).
   weight_init: nominal_prior
   task_damping: [300, 300, 600, 10, 3, 5]
   null_damping: 20
