@@ -30,9 +30,9 @@ def paper_errors_at(plan, times: np.ndarray, task_pose: np.ndarray, t: float) ->
     """(position error (m), orientation error angle (rad)) of the logged pose at ``t`` (s) against the plan WITHOUT
     its initial-error correction: the paper's desired trajectory, against which the claim "the initial errors
     converge in 1 s" is made (the corrected reference the controller tracks is not the yardstick)."""
-    index = min(int(np.searchsorted(times, t - 1e-12)), len(times) - 1)
     paper_plan = dataclasses.replace(plan, correction=None)
-    position, angle = tracking_errors(task_pose[index:index + 1], paper_plan.evaluate(float(times[index])).pack()[None])
+    sample_time, pose = value_at(times, times, t), value_at(times, task_pose, t)
+    position, angle = tracking_errors(pose[None], paper_plan.evaluate(float(sample_time)).pack()[None])
     return float(position[0]), float(angle[0])
 
 

@@ -119,19 +119,14 @@ class NominalPlan:
         step = self.descent * self.direction
         return self.start_position + sigma * step, sigma_dot * step, sigma_ddot * step
 
-    def correction_profile(self, t: float) -> tuple[float, float, float]:
-        """(1 - sigma, -sigma_dot, -sigma_ddot) of the initial-error correction at t (s): the share of the
-        initial error still in the desired pose and its rates; (0, 0, 0) without a correction or after it."""
-        if self.correction is None:
-            return 0.0, 0.0, 0.0
-        sigma, sigma_dot, sigma_ddot = smooth_trapezoid_profile(t, self.correction.duration, self.correction.ramp)
-        return 1.0 - sigma, -sigma_dot, -sigma_ddot
+    def correcting(self, t: float) -> bool:
+        """Whether the desired pose at t (s) still holds part of the initial error (before the correction ends)."""
+        return self.correction is not None and t < self.correction.duration
 
     def packed(self, t: float, quaternion_wxyz: np.ndarray, out: np.ndarray) -> np.ndarray:
         """evaluate(t).pack() written into ``out`` (19), given R_d's quaternion (w, x, y, z): the source's hot
         path, without the per-call rotation-to-quaternion conversion of a constant rotation."""
-        share, rate, acceleration = self.correction_profile(t)
-        if share != 0.0 or rate != 0.0 or acceleration != 0.0:
+        if self.correcting(t):
             out[:] = self.evaluate(t).pack()
             return out
         out[0:3], out[7:10], out[13:16] = self.translation(t)
@@ -144,9 +139,11 @@ class NominalPlan:
         position, velocity, acceleration = self.translation(t)
         rotation = self.rotation
         angular_velocity, angular_acceleration = np.zeros(3), np.zeros(3)
-        share, rate, rate_dot = self.correction_profile(t)
-        if share != 0.0 or rate != 0.0 or rate_dot != 0.0:
+        if self.correcting(t):
             c = self.correction
+            # the share of the initial error still in the desired pose (1 - sigma) and its rates
+            sigma, sigma_dot, sigma_ddot = smooth_trapezoid_profile(t, c.duration, c.ramp)
+            share, rate, rate_dot = 1.0 - sigma, -sigma_dot, -sigma_ddot
             position = position + share * c.position
             velocity = velocity + rate * c.position
             acceleration = acceleration + rate_dot * c.position
