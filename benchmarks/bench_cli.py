@@ -11,7 +11,7 @@ other jobs on a shared machine), so the cold figure leaves out reading pydrake's
 Each run is the ``drake-afc`` console script next to this Python (``python -m drake_afc.cli`` without it), in a
 new process, timed from start to exit; the medians of ``--repeats`` runs each are reported. One more cold and
 warm run, instrumented in-process, splits the time into imports, kernel compilation
-(drake_afc.compiled_law.compile_kernels), the simulation (metrics.json's ``wall_time_s``) and the rest (building
+(drake_afc.math.compiled_law.compile_kernels), the simulation (metrics.json's ``wall_time_s``) and the rest (building
 the diagram, the nominal prior, writing the figures, replay and diagram).
 
     .venv/bin/python benchmarks/bench_cli.py [--repeats 3] [--scenario diagrams/paper_fig3.yaml]
@@ -43,7 +43,7 @@ t0 = time.perf_counter()
 import drake_afc.cli as cli
 import drake_afc.simulation
 t_import = time.perf_counter() - t0
-from drake_afc import compiled_law
+from drake_afc.math import compiled_law
 spent = {"kernels_s": 0.0}
 _compile = compiled_law.compile_kernels
 def _timed():

@@ -23,15 +23,22 @@ import time
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
+from threadpoolctl import threadpool_limits
 
-from drake_afc.diagram import build_diagram, nominal_plan_for
-from drake_afc.joint_inverse_dynamics import add_joint_inverse_dynamics
-from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant, build_nominal_plant
-from drake_afc.projector import TaskNullSpaceProjector
+from drake_afc.diagram import (
+    add_joint_inverse_dynamics,
+    build_diagram,
+    nominal_plan_for,
+)
+from drake_afc.plant_builder import (
+    TIP_RADIUS,
+    add_simulation_plant,
+    build_nominal_plant,
+)
 from drake_afc.scenario import JointInverseDynamics, load_scenario
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PAPER = Path(__file__).resolve().parents[1] / "diagrams" / "paper_fig3.yaml"

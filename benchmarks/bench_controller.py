@@ -3,7 +3,7 @@
 For each rule count R, the controller of diagrams/paper_fig3.yaml is built, its inputs are fixed at
 states sampled along the paper scenario, and every call perturbs its continuous state (so no cache can be
 reused), then evaluates `task_force` and `EvalTimeDerivatives`, as the integrator does once per derivative
-evaluation. The adaptive controller runs its compiled law (drake_afc.compiled_law); at the first R it is also
+evaluation. The adaptive controller runs its compiled law (drake_afc.math.compiled_law); at the first R it is also
 timed with ``backend="numpy"`` (the reference implementation), and the kernels' first-call JIT compile is
 measured in fresh processes with an empty numba cache (cold) and with the cache written (warm). The projector
 (the decomposition the controller reads) is timed the same way. A cProfile run splits the step into Drake
@@ -112,7 +112,7 @@ def profile_breakdown(function) -> dict:
 
 def numpy_backend_twin(controller):
     """The same controller (config, premise, null rates, initial state) on the numpy reference path."""
-    from drake_afc.fuzzy_adaptive_controller import FuzzyAdaptiveController
+    from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
 
     law = controller.law
     return FuzzyAdaptiveController(controller.config, controller.premise, law.null_rates, law.q_ref,
@@ -121,10 +121,10 @@ def numpy_backend_twin(controller):
 
 
 def jit_compile_seconds() -> dict:
-    """Wall time (s) of drake_afc.compiled_law.compile_kernels() in a fresh process with an empty numba cache
+    """Wall time (s) of drake_afc.math.compiled_law.compile_kernels() in a fresh process with an empty numba cache
     (cold: what a fresh CI venv pays once) and again with that cache (warm), plus the numba import."""
     code = ("import time; t = time.perf_counter(); import numba; t_import = time.perf_counter() - t; "
-            "from drake_afc.compiled_law import compile_kernels; print(t_import, compile_kernels())")
+            "from drake_afc.math.compiled_law import compile_kernels; print(t_import, compile_kernels())")
     result = {}
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(Path(__file__).resolve().parents[1]))

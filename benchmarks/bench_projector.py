@@ -7,7 +7,7 @@ input's value is changed in place, which invalidates the cache entry), then Eval
 Timed for both backends (the compiled decomposition, the default, and ``backend="numpy"``). Also reported, for
 the numpy backend: the breakdown of ``TaskNullSpaceProjector.compute`` into the Drake calls (each timed alone
 on the nominal plant, in compute's order) and the numpy ``decompose``, and the cost of
-``drake_afc.task_space_dynamics.combined_model`` (the oracle's ground-truth model).
+``drake_afc.math.task_space_dynamics.combined_model`` (the oracle's ground-truth model).
 
     .venv/bin/python benchmarks/bench_projector.py [--calls 10000] [--out benchmarks/results]
 
@@ -29,11 +29,11 @@ import numpy as np
 import pydrake
 from pydrake.multibody.tree import JacobianWrtVariable
 
-import drake_afc.projector as projector_module
-from drake_afc.decomposition import decompose, permute_drake_jacobian
+import drake_afc.systems.projector as projector_module
+from drake_afc.math.decomposition import decompose, permute_drake_jacobian
+from drake_afc.math.task_space_dynamics import combined_model
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
-from drake_afc.projector import TaskNullSpaceProjector
-from drake_afc.task_space_dynamics import combined_model
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
 

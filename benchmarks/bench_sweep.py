@@ -84,7 +84,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     counts = [int(w) for w in args.workers.split(",")]
     # Warm numba's kernel cache (and the bytecode) first: every sweep below loads it, as after any earlier run.
-    subprocess.run([sys.executable, "-c", "from drake_afc.compiled_law import compile_kernels; compile_kernels()"],
+    subprocess.run([sys.executable, "-c", "from drake_afc.math.compiled_law import compile_kernels; compile_kernels()"],
                    cwd=ROOT, check=True)
     report = {"cases": args.cases, "duration_s": args.duration, "repeats": args.repeats, "runs": []}
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:

@@ -20,10 +20,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-
 from bench_closed_loop import FILE_1KHZ, PAPER, RESULTS
 from bench_closed_loop import VARIANTS as CLOSED_LOOP_VARIANTS
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
 from drake_afc.diagram import build_diagram
 from drake_afc.scenario import load_scenario
 

@@ -1,5 +1,5 @@
 # Free-space tracking with the paper's Theorem-1 adaptive fuzzy controller (working gain set: the
-# AdaptiveFuzzy defaults, drake_afc/adaptive_config.py). The iiwa14 starts at rest at the paper's q(0) with
+# AdaptiveFuzzy defaults, drake_afc/systems/fuzzy_adaptive_controller_config.py). The iiwa14 starts at rest at the paper's q(0) with
 # the initial error of trajectory.initial_*_offset (1.4 cm, 0.31 rad) and follows the 10 cm descent to the
 # contact time; the surface is moved 5 cm below the end of the descent and the force loop is off, so nothing
 # touches. Swap in the oracle with --set 'controller=!Oracle {}', freeze adaptation with

@@ -1,7 +1,7 @@
 # The paper's LITERAL gain set (docs/method.md (Deviations)) in the free-space run of adaptive_free_space.yaml:
 # Lambda = diag(25,25,45,30,140,40), k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1].
 # The update-law gains the paper does not give are the docs/method.md (Deviations) prototype values (same as
-# drake_afc.adaptive_config.paper_literal_adaptive_fuzzy()). Expected not to converge in orientation.
+# drake_afc.systems.fuzzy_adaptive_controller_config.paper_literal_adaptive_fuzzy()). Expected not to converge in orientation.
 name: adaptive_paper_literal
 simulation_duration: 3.0
 robot:
@@ -17,7 +17,7 @@ force_loop:
   enabled: false
 output:
   record_replay: false
-# The paper's law alone: no singularity fallback and no joint speed brake (drake_afc.singularity_guard).
+# The paper's law alone: no singularity fallback and no joint speed brake (drake_afc.systems.singularity_guard).
 singularity_guard:
   enabled: false
 controller: !AdaptiveFuzzy

@@ -3,7 +3,7 @@
 # controller) and presses with F_d = 5 N until t = 6 s.
 #
 # The full diagram: plant, force sensor, task/null-space projector, the fuzzy adaptive controller (Theorem 1)
-# with the project's WORKING gain set (the AdaptiveFuzzy defaults, see drake_afc/adaptive_config.py), the
+# with the project's WORKING gain set (the AdaptiveFuzzy defaults, see drake_afc/systems/fuzzy_adaptive_controller_config.py), the
 # stiffness estimator (Theorem 2) and the trajectory adapter. paper_fig3_literal.yaml is the paper's numbers.
 #   drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3
 name: paper_fig3

@@ -25,7 +25,7 @@ force_loop:
   # eta * Delta*^2 = 0.5 with Delta* = F_d / K_e = 1/60 m: the middle of the paper's Figure 4 sweep.
   eta: 1800.0
   update_period: 0.01
-# The paper's law alone: no singularity fallback and no joint speed brake (drake_afc.singularity_guard).
+# The paper's law alone: no singularity fallback and no joint speed brake (drake_afc.systems.singularity_guard).
 singularity_guard:
   enabled: false
 controller: !AdaptiveFuzzy

@@ -18,28 +18,61 @@ frame W unless a docstring says otherwise.
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RotationMatrix
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.math import RotationMatrix
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder, OutputPort
-from pydrake.systems.primitives import LogVectorOutput, Saturation, ZeroOrderHold
+from pydrake.systems.primitives import (
+    LogVectorOutput,
+    Saturation,
+    TrajectorySource,
+    ZeroOrderHold,
+)
+from pydrake.trajectories import PiecewisePolynomial
 
-from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
-from drake_afc.force_loop import ForceLoopConfig
-from drake_afc.force_sensor import ForceSensor
-from drake_afc.plant_builder import (ARM_LINKS, TIP_RADIUS, TOOL_FRAME, SimulationPlant, add_simulation_plant,
-                                     build_nominal_plant)
-from drake_afc.projector import TaskNullSpaceProjector
-from drake_afc.reference_controller import ReferenceImpedanceController
+from drake_afc.math.adaptive_law import AdaptiveStateLayout
+from drake_afc.math.force_loop import ForceLoopConfig
+from drake_afc.math.joint_motion import joint2_hold_position, resolve_joint_trajectory
+from drake_afc.math.premises import make_premise
+from drake_afc.math.trajectory import (
+    InitialErrorCorrection,
+    NominalPlan,
+    make_nominal_plan,
+)
+from drake_afc.math.weight_init import initial_adaptive_state, nominal_prior_models
+from drake_afc.plant_builder import (
+    ARM_LINKS,
+    TIP_RADIUS,
+    TOOL_FRAME,
+    SimulationPlant,
+    add_simulation_plant,
+    build_nominal_plant,
+)
 from drake_afc.scenario import JointInverseDynamics, ReferenceImpedance, Scenario
-from drake_afc.singularity_guard import SingularityGuard
-from drake_afc.stiffness_estimator import StiffnessEstimator
-from drake_afc.task_view import ForceDisplay, ForceDisplaySystem, TaskView, TaskViewConfig, show_task, task_view
-from drake_afc.trajectory import InitialErrorCorrection, NominalPlan, NominalTrajectorySource, make_nominal_plan
-from drake_afc.trajectory_adapter import TrajectoryAdapter
+from drake_afc.systems.force_display import ForceDisplaySystem
+from drake_afc.systems.force_sensor import ForceSensor
+from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
+from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
+from drake_afc.systems.null_space_rates import null_space_rates_for
+from drake_afc.systems.oracle_controller import OracleController
+from drake_afc.systems.projector import TaskNullSpaceProjector
+from drake_afc.systems.reference_controller import ReferenceImpedanceController
+from drake_afc.systems.singularity_guard import SingularityGuard
+from drake_afc.systems.stiffness_estimator import StiffnessEstimator
+from drake_afc.systems.trajectory_adapter import TrajectoryAdapter
+from drake_afc.task_view import (
+    ForceDisplay,
+    TaskView,
+    TaskViewConfig,
+    show_task,
+    task_view,
+)
 
 __all__ = [
     "DiagramHandles",
@@ -47,7 +80,10 @@ __all__ = [
     "add_force_sensor",
     "add_nominal_trajectory",
     "add_force_loop",
+    "add_fuzzy_adaptive_controller",
+    "add_joint_inverse_dynamics",
     "add_reference_impedance_controller",
+    "add_singularity_guard",
     "add_torque_saturation",
     "add_zero_order_hold",
     "latch_initial_sample",
@@ -58,6 +94,9 @@ __all__ = [
     "plan_initial_error_correction",
     "build_diagram",
 ]
+
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -106,7 +145,7 @@ def add_force_sensor(builder: DiagramBuilder, sim: SimulationPlant, *, noise_std
                      name: str = "force_sensor") -> ForceSensor:
     """Adds a wrist force/torque sensor measuring the contact wrench on the probe tip of ``sim`` (at the tool
     point E, world frame, N and N m), sampled every ``sample_period`` s with Gaussian noise ``noise_std`` (N)
-    and a constant ``bias`` (6); ``dropout`` (a drake_afc.faults.SensorDropout) injects a NaN or frozen window.
+    and a constant ``bias`` (6); ``dropout`` (a drake_afc.math.faults.SensorDropout) injects a NaN or frozen window.
     Wired to the plant's contact results and body poses."""
     sensor = builder.AddNamedSystem(name, ForceSensor(
         sim.tip_body.index(), sim.tool_frame.GetFixedPoseInBodyFrame().translation(), noise_std, bias, seed,
@@ -163,6 +202,78 @@ def add_reference_impedance_controller(builder: DiagramBuilder, config: Referenc
     return controller
 
 
+def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_port, wrench_port, *,
+                                  contact_time: float, duration: float, name: str = "controller",
+                                  sample_period: float | None = None):
+    """Adds the paper's controller (an ``AdaptiveFuzzy`` config) or its exact-model variant (an ``Oracle``
+    config) to ``builder`` as ``name`` and wires it in a loop with ``projector``:
+
+    projector.kinematics -> controller.kinematics, ``desired_port`` (a DesiredTaskState vector, e.g. the
+    nominal trajectory or the force loop's adapter) -> desired_task_state, ``wrench_port`` (the measured
+    contact wrench) -> contact_wrench, controller.task_force -> projector.task_force.
+
+    ``plan`` (a NominalPlan) and ``q0`` (rad) feed the pre-pass that places the rule centres and the nominal
+    prior; ``contact_time`` (s) ends the trajectory-tube premise, ``duration`` (s) is the time premise's default
+    horizon. The joint torques are the projector's ``generalized_force`` output: connect it to the plant (or
+    through :func:`add_torque_saturation`). ``sample_period`` (s): the adaptive weights are
+    discrete state advanced at that tick (pair it with a zero-order hold on the torque,
+    :func:`add_zero_order_hold`); None: continuous. Returns the controller.
+    """
+    null_rates = null_space_rates_for(config, projector)
+    joint2_reference = None
+    if config.null_reference == "N2":
+        joint2_reference = joint2_hold_position(config, projector, plan, q0)
+    if isinstance(config, AdaptiveFuzzy):
+        premise = make_premise(config, projector, plan, q0, contact_time, duration, joint2_reference)
+        initial_state = None
+        if config.weight_init == "nominal_prior":
+            models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
+            initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
+        controller = FuzzyAdaptiveController(config, premise, null_rates, q0, initial_state, joint2_reference,
+                                             sample_period)
+        _log.debug("adaptive fuzzy controller: %s premise, R = %d, %d continuous states, adapt = %s",
+                   premise.kind, config.num_rules, controller.layout.size, config.adapt)
+    elif isinstance(config, Oracle):
+        controller = OracleController(config, projector, null_rates, q0, joint2_reference=joint2_reference)
+    else:
+        raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
+    start = projector.compute(np.asarray(q0, dtype=float), np.zeros(7))
+    if controller.law.speed_limits is not None and start.manipulability < controller.law.speed_band[1]:
+        # A start inside the singular region (e.g. q = 0): measured from q = 0 with the paper's error, the adaptive
+        # law peaked at 10.7x the velocity limits with the governor on in the band only, 1.2x with it throughout.
+        controller.law.govern_throughout()
+        _log.info("%s: singular start (manipulability %.3g): reference speed governor on throughout", name,
+                  start.manipulability)
+    builder.AddNamedSystem(name, controller)
+    builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
+    builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
+    builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
+    builder.Connect(controller.GetOutputPort("task_force"), projector.GetInputPort("task_force"))
+    return controller
+
+
+def add_joint_inverse_dynamics(builder, config, projector, plan: NominalPlan, q0: np.ndarray, sim, *,
+                               duration: float, name: str = "controller"):
+    """Adds the resolved joint trajectory (``duration`` s) and Drake's InverseDynamicsController reading the
+    state of ``sim`` (a SimulationPlant). Its ``get_output_port_control()`` is the joint torque (N m).
+
+    ``projector`` is used only here, at construction, for the IK pre-pass; it need not be in the diagram,
+    so plant + trajectory sources + controller form a C++-only closed loop. Returns the controller."""
+    times, samples = resolve_joint_trajectory(projector, plan, q0, duration, config.press_depth, config.ik_gain,
+                                              config.ik_step)
+    zero = np.zeros((7, 1))
+    spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(times, samples.T, zero, zero)
+    state_source = builder.AddNamedSystem("joint_plan", TrajectorySource(spline, output_derivative_order=1))
+    acceleration_source = builder.AddNamedSystem("joint_plan_acceleration", TrajectorySource(spline.derivative(2)))
+    gains = [np.full(7, value) for value in (config.kp, config.ki, config.kd)]
+    controller = builder.AddNamedSystem(name, InverseDynamicsController(
+        projector.nominal_plant, *gains, has_reference_acceleration=True))
+    builder.Connect(sim.plant.get_state_output_port(sim.arm), controller.get_input_port_estimated_state())
+    builder.Connect(state_source.get_output_port(), controller.get_input_port_desired_state())
+    builder.Connect(acceleration_source.get_output_port(), controller.get_input_port_desired_acceleration())
+    return controller
+
+
 def add_torque_saturation(builder: DiagramBuilder, plant, model_instance, torque_port,
                           name: str = "torque_saturation") -> Saturation:
     """Adds a Saturation at the effort limits of ``model_instance``'s actuators (N m, from the model file)
@@ -181,7 +292,7 @@ def add_torque_saturation(builder: DiagramBuilder, plant, model_instance, torque
 
 def add_singularity_guard(builder: DiagramBuilder, config, projector, desired_port, torque_port,
                           name: str = "singularity_guard"):
-    """Adds a :class:`drake_afc.singularity_guard.SingularityGuard` (``config``: a SingularityGuardConfig) after a
+    """Adds a :class:`drake_afc.systems.singularity_guard.SingularityGuard` (``config``: a SingularityGuardConfig) after a
     task-space controller's ``torque_port`` (e.g. ``projector``'s generalized_force): it reads the projector's
     kinematics and ``desired_port`` (the controller's DesiredTaskState). Connect its ``generalized_force`` output
     where ``torque_port`` went. Returns the guard."""
@@ -427,16 +538,12 @@ def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desire
             desired_force=scenario.force_loop.desired_force, contact_time=scenario.trajectory.contact_time)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, (AdaptiveFuzzy, Oracle)):
-        from drake_afc.fuzzy_adaptive_controller import add_fuzzy_adaptive_controller
-
         controller = add_fuzzy_adaptive_controller(
             builder, config, projector, handles.plan, handles.q0, desired_port, wrench_port,
             contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration,
             sample_period=scenario.control_period)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, JointInverseDynamics):
-        from drake_afc.joint_inverse_dynamics import add_joint_inverse_dynamics
-
         controller = add_joint_inverse_dynamics(builder, config, projector, handles.plan, handles.q0, handles.sim,
                                                 duration=scenario.simulation_duration)
         return controller, controller.get_output_port_control(), None

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 
-from drake_afc.pose_error import orientation_error_angle
-from drake_afc.task_state import rotation_from_quaternion_wxyz
+from drake_afc.math.pose_error import orientation_error_angle
+from drake_afc.math.task_state import rotation_from_quaternion_wxyz
 
 
 def value_at(times: np.ndarray, values: np.ndarray, t: float):

@@ -166,7 +166,7 @@ class NonFiniteCheck:
     ``watched_inputs`` are (system, input port) pairs also evaluated at every step (costly when the port depends
     on the state: it is recomputed each time). ``nan_allowed``: leaf systems whose discrete state may hold NaN by
     design (the force sensor during a "nan" sensor dropout: a NaN wrench means "no measurement" to every
-    consumer, drake_afc.faults); their discrete state is not checked, their continuous state still is."""
+    consumer, drake_afc.math.faults); their discrete state is not checked, their continuous state still is."""
 
     def __init__(self, diagram, watched_inputs=(), nan_allowed=()):
         self._diagram = diagram

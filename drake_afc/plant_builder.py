@@ -15,14 +15,27 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import (AddContactMaterial, CollisionFilterDeclaration, ProximityProperties,
-                              RoleAssign)
+from pydrake.geometry import (
+    AddContactMaterial,
+    CollisionFilterDeclaration,
+    ProximityProperties,
+    RoleAssign,
+)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction,
-                                     MultibodyPlant, MultibodyPlantConfig)
-from pydrake.multibody.tree import (FixedOffsetFrame, LinearBushingRollPitchYaw, PrismaticJoint, SpatialInertia,
-                                    UnitInertia)
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    LinearBushingRollPitchYaw,
+    PrismaticJoint,
+    SpatialInertia,
+    UnitInertia,
+)
 
 MODELS_DIR = Path(os.environ.get("DRAKE_AFC_MODELS", Path(__file__).resolve().parents[1] / "models"))
 ARM_SDF = MODELS_DIR / "iiwa14.sdf"

@@ -16,8 +16,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from pydrake.math import RollPitchYaw, RotationMatrix  # noqa: E402
 
-from drake_afc.pose_error import orientation_error  # noqa: E402
-from drake_afc.task_state import rotation_from_quaternion_wxyz  # noqa: E402
+from drake_afc.math.pose_error import orientation_error  # noqa: E402
+from drake_afc.math.task_state import rotation_from_quaternion_wxyz  # noqa: E402
 
 
 def _save(fig, path: Path) -> Path:

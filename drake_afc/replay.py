@@ -22,11 +22,21 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatAnimation, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.geometry import (
+    Meshcat,
+    MeshcatAnimation,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Role,
+)
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_afc.diagram import nominal_plan_for, scenario_task_view, surface_top_face
-from drake_afc.plant_builder import TOOL_FRAME, add_simulation_plant, build_nominal_plant
+from drake_afc.plant_builder import (
+    TOOL_FRAME,
+    add_simulation_plant,
+    build_nominal_plant,
+)
 from drake_afc.scenario import Scenario, ScenarioError, load_scenario
 from drake_afc.task_view import ForceDisplay, force_drawn, show_task
 

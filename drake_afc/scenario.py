@@ -22,10 +22,10 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle
-from drake_afc.faults import FaultsConfig
-from drake_afc.singularity_guard import SingularityGuardConfig
-from drake_afc.force_loop import ForceLoopConfig
+from drake_afc.math.faults import FaultsConfig
+from drake_afc.math.force_loop import ForceLoopConfig
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
+from drake_afc.systems.singularity_guard import SingularityGuardConfig
 
 PAPER_INITIAL_JOINT_POSITIONS_DEG = [10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0]
 
@@ -118,7 +118,11 @@ class RobotConfig:
     tool_length: float = 0.05
 
     def validate(self, path: str = "robot") -> None:
-        from drake_afc.plant_builder import ROBOT_MODELS, joint_position_limits_deg, model_files
+        from drake_afc.plant_builder import (
+            ROBOT_MODELS,
+            joint_position_limits_deg,
+            model_files,
+        )
 
         _require_choice(self.model, tuple(ROBOT_MODELS), f"{path}.model")
         for model_file in model_files(self.model):
@@ -201,7 +205,7 @@ class TrajectoryConfig:
     initial_position_offset: list[float] = field(default_factory=lambda: [-0.0024, -0.0113, -0.0072])
     initial_rotation_offset: list[float] = field(default_factory=lambda: [-0.2363, -0.0105, 0.2043])
     # How the initial error is removed: "planned" (the desired pose starts at the robot's pose and reaches the
-    # plan along a smooth trapezoid, drake_afc.trajectory.InitialErrorCorrection, whose duration follows from
+    # plan along a smooth trapezoid, drake_afc.math.trajectory.InitialErrorCorrection, whose duration follows from
     # the joint motion the correction needs: it cruises at correction_speed_fraction of the velocity limits of
     # the joint that needs most, with speed ramps of correction_ramp_time) or "step" (the paper's law: e(0) != 0,
     # s(0) = Lambda e(0)).
@@ -306,7 +310,7 @@ ControllerConfig = typing.Union[ReferenceImpedance, JointInverseDynamics, Adapti
 
 @dataclass
 class ProjectorConfig:
-    """The task/null-space decomposition shared by the controllers (drake_afc.decomposition)."""
+    """The task/null-space decomposition shared by the controllers (drake_afc.math.decomposition)."""
 
     null_scaling: str = "mass"  # "mass" (Lambda_v = 1, docs/method.md) or "unit" (|Z| = 1)
     singular_threshold: float = 1e-3  # >= 0: manipulability below which the task inverse is damped
@@ -400,7 +404,7 @@ class Scenario:
     force_loop: ForceLoopConfig = field(default_factory=ForceLoopConfig)
     controller: ControllerConfig = field(default_factory=ReferenceImpedance)
     projector: ProjectorConfig = field(default_factory=ProjectorConfig)
-    # The Jacobian-transpose fallback blended in near singularities (drake_afc.singularity_guard); it acts on
+    # The Jacobian-transpose fallback blended in near singularities (drake_afc.systems.singularity_guard); it acts on
     # the task-space controllers (AdaptiveFuzzy, Oracle, ReferenceImpedance), not on JointInverseDynamics.
     singularity_guard: SingularityGuardConfig = field(default_factory=SingularityGuardConfig)
     plant: MultibodyPlantConfig = field(default_factory=_default_plant_config)

@@ -24,11 +24,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
+from threadpoolctl import threadpool_limits
 
 from drake_afc.diagram import DiagramHandles, build_diagram, latch_initial_sample
 from drake_afc.metrics import compute_metrics, json_ready

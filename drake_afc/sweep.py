@@ -60,7 +60,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from drake_afc.scenario import ScenarioError, StrictLoader, is_real, load_scenario, read_input_file, shown
+from drake_afc.scenario import (
+    ScenarioError,
+    StrictLoader,
+    is_real,
+    load_scenario,
+    read_input_file,
+    shown,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -269,7 +276,13 @@ def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
     """Runs one case in the calling process and writes its run folder atomically (simulation.run_folder): the
     outputs, or for a failed case case.json (when it loaded) and error.txt, its complete.json saying "failed".
     Never raises for a failed case: its error is returned."""
-    from drake_afc.simulation import OutputError, run_folder, simulate, write_marker, write_outputs
+    from drake_afc.simulation import (
+        OutputError,
+        run_folder,
+        simulate,
+        write_marker,
+        write_outputs,
+    )
 
     start = time.perf_counter()
     try:
@@ -296,8 +309,10 @@ def code_fingerprint() -> str:
 
     package = Path(__file__).resolve().parent
     digest = hashlib.sha256()
-    for path in sorted(package.glob("*.py")) + sorted(p for p in Path(MODELS_DIR).glob("**/*") if p.is_file()):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    sources = [(p.relative_to(package).as_posix(), p) for p in sorted(package.glob("**/*.py"))]
+    models = [(p.name, p) for p in sorted(p for p in Path(MODELS_DIR).glob("**/*") if p.is_file())]
+    for name, path in sources + models:
+        digest.update(name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()
 
 

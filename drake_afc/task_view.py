@@ -9,7 +9,7 @@ Used by both replays (the live recording of ``drake-afc run`` and ``drake-afc re
   tool; the plate is translucent so that the wrist below it stays visible).
 - :class:`ForceDisplay` draws the contact force on the tool as an arrow from the tool point (its length scaled to
   the run's desired force) with a label of its magnitude in N (seven-segment digits, so that it is part of the
-  scene and of the recording); :class:`ForceDisplaySystem` draws it from a diagram's ports while it simulates.
+  scene and of the recording); :class:`drake_afc.systems.force_display.ForceDisplaySystem` draws it from a diagram's ports while it simulates.
 
 Positions are in metres and the world frame W (z up), forces in newtons.
 """
@@ -21,9 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.geometry import Box, Cylinder, Meshcat, MeshcatCone, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem
-
-from drake_afc.task_state import CONTACT_WRENCH_SIZE, TASK_POSE_SIZE
 
 TASK_VIEW_PATH = "task_view"  # Meshcat path of what this module draws (plate, force arrow, force label)
 PLATE_PATH = f"{TASK_VIEW_PATH}/surface_plate"
@@ -256,24 +253,3 @@ class ForceDisplay:
                 if self._lit.get((cell, name)) != on:
                     meshcat.SetProperty(self._segment_path(cell, name), "visible", on, *args)
                     self._lit[(cell, name)] = on
-
-
-class ForceDisplaySystem(LeafSystem):
-    """Draws a :class:`ForceDisplay` every ``period`` s (and at initialisation) while a diagram simulates.
-
-    Input ports: ``contact_wrench`` (6: force (N) the environment applies to the tool, then moment, W) and
-    ``task_pose`` (the tool point's position (m, W) first, then anything). The drawing is stamped with the
-    context's time, so a Meshcat recording holds it."""
-
-    def __init__(self, display: ForceDisplay, period: float):
-        super().__init__()
-        self._display = display
-        self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
-        self._pose = self.DeclareVectorInputPort("task_pose", TASK_POSE_SIZE)
-        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
-        self.DeclareInitializationPublishEvent(self._publish)
-
-    def _publish(self, context):
-        wrench = self._wrench.Eval(context)
-        pose = self._pose.Eval(context)
-        self._display.draw(wrench[:3], pose[:3], context.get_time())

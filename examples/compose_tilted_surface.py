@@ -9,16 +9,32 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from pydrake.all import (ApplySimulatorConfig, DiagramBuilder, LogVectorOutput, MultibodyPlantConfig,  # noqa: E402
-                         Simulator, SimulatorConfig)
+from pydrake.all import (  # noqa: E402
+    ApplySimulatorConfig,
+    DiagramBuilder,
+    LogVectorOutput,
+    MultibodyPlantConfig,
+    Simulator,
+    SimulatorConfig,
+)
 
-from drake_afc.adaptive_config import AdaptiveFuzzy  # noqa: E402
-from drake_afc.diagram import (add_force_loop, add_force_sensor, add_nominal_trajectory, add_projector,  # noqa: E402
-                               add_torque_saturation, plan_from_initial_pose)
-from drake_afc.force_loop import ForceLoopConfig  # noqa: E402
-from drake_afc.fuzzy_adaptive_controller import add_fuzzy_adaptive_controller  # noqa: E402
-from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant, build_nominal_plant  # noqa: E402
+from drake_afc.diagram import (  # noqa: E402
+    add_force_loop,
+    add_force_sensor,
+    add_fuzzy_adaptive_controller,
+    add_nominal_trajectory,  # noqa: E402
+    add_projector,
+    add_torque_saturation,
+    plan_from_initial_pose,
+)
+from drake_afc.math.force_loop import ForceLoopConfig  # noqa: E402
+from drake_afc.plant_builder import (  # noqa: E402
+    TIP_RADIUS,
+    add_simulation_plant,
+    build_nominal_plant,
+)
 from drake_afc.scenario import RobotConfig, SurfaceConfig  # noqa: E402
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy  # noqa: E402
 
 
 def run(duration=4.0, contact_time=2.0, tilt_deg=15.0, tool_length=0.15, stiffness=300.0):

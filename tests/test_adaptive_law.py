@@ -1,4 +1,4 @@
-"""Tests of the Theorem-1 law as plain numpy (drake_afc.adaptive_law; docs/method.md (References and sliding vector)).
+"""Tests of the Theorem-1 law as plain numpy (drake_afc.math.adaptive_law; docs/method.md (References and sliding vector)).
 
 C1–C3 (the fuzzy layer) are in tests/test_fuzzy.py; here: the reference signals are exact time derivatives,
 the null references do what docs/method.md (References and sliding vector) says, the control law and update laws are assembled as (paper 16)–(paper 20) state, and
@@ -10,16 +10,31 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_afc.adaptive_law import (AdaptiveStateLayout, NullReference, UpdateLaw, activation_ramp,
-                                    blend_null_references, control_force, fuzzy_estimates,
-                                    joint_limit_cost, model_feedforward, null_reference_joint_limits, null_reference_n0,
-                                    null_reference_n1, null_reference_n2,
-                                    robust_gain_rate, robust_term, row_gains, sliding_vector, task_reference,
-                                    weight_rates)
-from drake_afc.fuzzy import ESTIMATOR_SPECS
-from drake_afc.pose_error import orientation_error
-from drake_afc.task_state import DesiredTaskState
-from drake_afc.trajectory import rotation_from_rotation_vector
+from drake_afc.math.adaptive_law import (
+    AdaptiveStateLayout,
+    NullReference,
+    UpdateLaw,
+    activation_ramp,
+    blend_null_references,
+    control_force,
+    fuzzy_estimates,
+    joint_limit_cost,
+    model_feedforward,
+    null_reference_joint_limits,
+    null_reference_n0,
+    null_reference_n1,
+    null_reference_n2,
+    robust_gain_rate,
+    robust_term,
+    row_gains,
+    sliding_vector,
+    task_reference,
+    weight_rates,
+)
+from drake_afc.math.fuzzy import ESTIMATOR_SPECS
+from drake_afc.math.pose_error import orientation_error
+from drake_afc.math.task_state import DesiredTaskState
+from drake_afc.math.trajectory import rotation_from_rotation_vector
 
 LAMBDA = np.array([25.0, 25.0, 45.0, 30.0, 140.0, 40.0])
 H = 1e-6
@@ -259,7 +274,7 @@ def test_control_force_is_p16_p17(rng):
     F_n = A[6] @ nudot_r + Btx[6] @ nu_r[:6] + Btv[6, 0] * nu_r[6] + Gv[0, 0] - K[6] * s[6] \
         - delta[6] * np.tanh(s[6] / 0.01)
     np.testing.assert_allclose(u, np.concatenate([F_x, [F_n]]), rtol=1e-12, atol=1e-12)
-    # The exact-model form (flat B_tv, G_x and a (1,) G_v, as drake_afc.task_space_dynamics returns them).
+    # The exact-model form (flat B_tv, G_x and a (1,) G_v, as drake_afc.math.task_space_dynamics returns them).
     np.testing.assert_allclose(model_feedforward(A, Btx, Btv[:, 0], Gx[:, 0], Gv[0], nu_r, nudot_r),
                                model_feedforward(A, Btx, Btv, Gx, Gv, nu_r, nudot_r), rtol=1e-15)
     # No wrench feed-forward and no robust term: only feedforward - K s.

@@ -1,4 +1,4 @@
-"""The compiled hot path (drake_afc.compiled_law) against the numpy reference (drake_afc.adaptive_law & co).
+"""The compiled hot path (drake_afc.math.compiled_law) against the numpy reference (drake_afc.math.adaptive_law & co).
 
 Two controllers with the same config, premise and inputs, one per backend, on random states and weights.
 The null references N1, N2 and joint_limits use finite-difference rates of Z, Zbar, Jbar along qdot over a
@@ -17,13 +17,14 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 
-from drake_afc import compiled_law
-from drake_afc.adaptive_config import AdaptiveFuzzy
-from drake_afc.fuzzy_adaptive_controller import (FuzzyAdaptiveController, NullSpaceRates, TimePremise,
-                                                 TrajectoryTubePremise)
+from drake_afc.math import compiled_law
+from drake_afc.math.premises import TimePremise, TrajectoryTubePremise
+from drake_afc.math.task_state import DesiredTaskState, rotation_from_quaternion_wxyz
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
-from drake_afc.projector import TaskNullSpaceProjector
-from drake_afc.task_state import DesiredTaskState, rotation_from_quaternion_wxyz
+from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+from drake_afc.systems.null_space_rates import NullSpaceRates
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 Q0 = np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0])
 RTOL = 1e-10
@@ -324,7 +325,7 @@ def test_a_compile_failure_is_an_error_naming_the_way_out(monkeypatch):
 def test_compiled_projector_equals_the_numpy_decomposition(null_scaling):
     """The projector's kernel (compiled_law.decomposition_values) against decompose(): every field, on random states,
     near the q = 0 singularity (damped inverse) and at it (|z| = 0: the kernel hands over to decompose)."""
-    from drake_afc.projector import TaskNullSpaceProjector
+    from drake_afc.systems.projector import TaskNullSpaceProjector
 
     plant = build_nominal_plant()
     compiled = TaskNullSpaceProjector(plant, TOOL_FRAME, null_scaling)
@@ -349,7 +350,7 @@ def test_compiled_projector_equals_the_numpy_decomposition(null_scaling):
 
 
 def test_projector_rejects_an_unknown_null_scaling_or_backend():
-    from drake_afc.projector import TaskNullSpaceProjector
+    from drake_afc.systems.projector import TaskNullSpaceProjector
 
     with pytest.raises(ValueError, match="null_scaling"):
         TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, "scaled")

@@ -13,9 +13,18 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from drake_afc.diagram import (add_force_loop, add_force_sensor, add_nominal_trajectory, add_projector,
-                               add_reference_impedance_controller, add_torque_saturation, build_diagram,
-                               nominal_plan_for, plan_initial_error_correction, surface_top_face)
+from drake_afc.diagram import (
+    add_force_loop,
+    add_force_sensor,
+    add_nominal_trajectory,
+    add_projector,
+    add_reference_impedance_controller,
+    add_torque_saturation,
+    build_diagram,
+    nominal_plan_for,
+    plan_initial_error_correction,
+    surface_top_face,
+)
 from drake_afc.metrics import time_at_limit
 from drake_afc.plant_builder import add_simulation_plant, build_nominal_plant, probe_sdf
 from drake_afc.scenario import load_scenario

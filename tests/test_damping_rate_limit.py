@@ -9,13 +9,13 @@ import pytest
 import scipy.linalg
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from drake_afc import compiled_law
-from drake_afc.adaptive_config import AdaptiveFuzzy
-from drake_afc.adaptive_law import control_force, rate_limited_task_damping
 from drake_afc.diagram import build_diagram
+from drake_afc.math import compiled_law
+from drake_afc.math.adaptive_law import control_force, rate_limited_task_damping
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
-from drake_afc.projector import TaskNullSpaceProjector
 from drake_afc.scenario import load_scenario
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 PAPER = "diagrams/paper_fig3.yaml"
 Q0 = np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0])

@@ -15,11 +15,17 @@ import pytest
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 
-from drake_afc import task_space_dynamics as tsd
-from drake_afc.decomposition import (cofactor_null_vector, damping_for_manipulability, decompose,
-                                     extended_jacobian, extended_jacobian_inverse, permute_drake_jacobian)
+from drake_afc.math import task_space_dynamics as tsd
+from drake_afc.math.decomposition import (
+    cofactor_null_vector,
+    damping_for_manipulability,
+    decompose,
+    extended_jacobian,
+    extended_jacobian_inverse,
+    permute_drake_jacobian,
+)
 from drake_afc.plant_builder import TOOL_FRAME, add_arm_with_tool, build_nominal_plant
-from drake_afc.projector import TaskNullSpaceProjector
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
 N_RANDOM = 20

@@ -1,4 +1,4 @@
-"""Faults during a run (drake_afc/faults.py): sensor dropout, loss of contact, a singular start.
+"""Faults during a run (drake_afc/math/faults.py): sensor dropout, loss of contact, a singular start.
 
 Unit tests of the pure functions and of the systems, then short closed-loop runs of paper_fig3 with the
 contact moved to t_c = 1 s (a 3 cm descent) so that a fault can happen in contact within ~2 s.
@@ -15,23 +15,49 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_afc.adaptive_law import control_force
-from drake_afc.decomposition import residual_velocity, singularity_damping_torque
 from drake_afc.diagram import build_diagram, nominal_plan_for
-from drake_afc.faults import (FaultsConfig, SensorDropout, SurfaceRetraction, dropout_sample, finite_wrench,
-                              in_window)
-from drake_afc.force_loop import ForceLoopConfig, impedance_force, rollback_length, supervise_contact
-from drake_afc.force_sensor import ForceSensor
-from drake_afc.fuzzy_adaptive_controller import _pre_pass_options, plan_joint_motion, velocity_limit_scale
-from drake_afc.plant_builder import (TIP_RADIUS, add_simulation_plant, build_nominal_plant, set_surface_offset,
-                                     TOOL_FRAME)
-from drake_afc.projector import TaskNullSpaceProjector
-from drake_afc.reference_controller import operational_space_task_force
-from drake_afc.scenario import (RobotConfig, ScenarioError, SurfaceConfig, _default_plant_config, load_scenario)
+from drake_afc.math.adaptive_law import control_force
+from drake_afc.math.decomposition import residual_velocity, singularity_damping_torque
+from drake_afc.math.faults import (
+    FaultsConfig,
+    SensorDropout,
+    SurfaceRetraction,
+    dropout_sample,
+    finite_wrench,
+    in_window,
+)
+from drake_afc.math.force_loop import (
+    ForceLoopConfig,
+    impedance_force,
+    rollback_length,
+    supervise_contact,
+)
+from drake_afc.math.joint_motion import (
+    plan_joint_motion,
+    pre_pass_options,
+    velocity_limit_scale,
+)
+from drake_afc.math.task_state import DesiredTaskState, normal_force, pack_task_pose
+from drake_afc.plant_builder import (
+    TIP_RADIUS,
+    TOOL_FRAME,
+    add_simulation_plant,
+    build_nominal_plant,
+    set_surface_offset,
+)
+from drake_afc.scenario import (
+    RobotConfig,
+    ScenarioError,
+    SurfaceConfig,
+    _default_plant_config,
+    load_scenario,
+)
 from drake_afc.simulation import simulate, timed_context_edits
-from drake_afc.stiffness_estimator import StiffnessEstimator
-from drake_afc.task_state import DesiredTaskState, normal_force, pack_task_pose
-from drake_afc.trajectory_adapter import TrajectoryAdapter
+from drake_afc.systems.force_sensor import ForceSensor
+from drake_afc.systems.projector import TaskNullSpaceProjector
+from drake_afc.systems.reference_controller import operational_space_task_force
+from drake_afc.systems.stiffness_estimator import StiffnessEstimator
+from drake_afc.systems.trajectory_adapter import TrajectoryAdapter
 
 PAPER_FIG3 = "diagrams/paper_fig3.yaml"
 N_DOWN = np.array([0.0, 0.0, -1.0])
@@ -428,7 +454,7 @@ def test_pre_pass_at_the_singular_start_stays_within_the_velocity_limits():
     plan = nominal_plan_for(scenario, projector, np.zeros(7))
     limits = projector.nominal_plant.GetVelocityUpperLimits()
     times = np.linspace(0.0, 1.0, 11)
-    options = _pre_pass_options(scenario.controller)
+    options = pre_pass_options(scenario.controller)
     _, qdot = plan_joint_motion(projector, plan, np.zeros(7), times, **options)
     assert np.all(np.abs(qdot) <= limits * (1 + 1e-9))
     options["null_speed_fraction"] = 0.0  # without the limit-aware N2 either

@@ -11,7 +11,7 @@ import pytest
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 
-from drake_afc.force_loop import (
+from drake_afc.math.force_loop import (
     ForceLoopConfig,
     adapt_desired_task_state,
     clamp_stiffness,
@@ -24,9 +24,9 @@ from drake_afc.force_loop import (
     stiffness_update,
     target_impedance_derivatives,
 )
-from drake_afc.stiffness_estimator import StiffnessEstimator
-from drake_afc.task_state import DesiredTaskState, normal_force, pack_task_pose
-from drake_afc.trajectory_adapter import TrajectoryAdapter
+from drake_afc.math.task_state import DesiredTaskState, normal_force, pack_task_pose
+from drake_afc.systems.stiffness_estimator import StiffnessEstimator
+from drake_afc.systems.trajectory_adapter import TrajectoryAdapter
 
 K_E = 300.0  # true environment stiffness of the scenario (N/m)
 N_DOWN = np.array([0.0, 0.0, -1.0])  # default scenario: surface below the tool
@@ -334,7 +334,7 @@ def test_strict_policy_raises_naming_the_bound():
 
 def test_warn_policy_counts_violations_and_warns_once(caplog):
     system, context = make_estimator(4.0, 0.01, eta=3e4, bound_policy="warn")
-    with caplog.at_level(logging.WARNING, logger="drake_afc.stiffness_estimator"):
+    with caplog.at_level(logging.WARNING, logger="drake_afc.systems.stiffness_estimator"):
         Simulator(system, context).AdvanceTo(0.045)  # 5 updates, all violating
     K, bound, status = estimator_outputs(system, context)
     assert list(status) == [5.0, 5.0]
@@ -551,7 +551,11 @@ class TestNormalizedUpdate:
     """The optional normalised step eta(k) = c / Delta(k)^2 (not in the paper): contraction 1 - c always."""
 
     def test_contraction_is_one_minus_the_step_whatever_the_penetration(self):
-        from drake_afc.force_loop import ForceLoopConfig, stiffness_update, update_parameter
+        from drake_afc.math.force_loop import (
+            ForceLoopConfig,
+            stiffness_update,
+            update_parameter,
+        )
 
         config = ForceLoopConfig(normalized_step=0.5)
         for delta in (1e-3, 1.7e-2, 5e-2):
@@ -562,7 +566,7 @@ class TestNormalizedUpdate:
 
     @pytest.mark.parametrize("step", [0.0, 2.0, -0.1, 3.0])
     def test_step_outside_the_theorem_2_range_is_rejected(self, step):
-        from drake_afc.force_loop import ForceLoopConfig
+        from drake_afc.math.force_loop import ForceLoopConfig
 
         with pytest.raises(ValueError, match="normalized_step"):
             ForceLoopConfig(normalized_step=step).validate()

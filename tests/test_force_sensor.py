@@ -5,10 +5,14 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_afc.force_sensor import ForceSensor, sensor_noise_sample, tip_wrench_from_contacts
+from drake_afc.math.task_state import normal_force
 from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant
 from drake_afc.scenario import RobotConfig, SurfaceConfig, _default_plant_config
-from drake_afc.task_state import normal_force
+from drake_afc.systems.force_sensor import (
+    ForceSensor,
+    sensor_noise_sample,
+    tip_wrench_from_contacts,
+)
 
 TIP, OTHER = 7, 3
 

@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from drake_afc.fuzzy import (
+from drake_afc.math.fuzzy import (
     ESTIMATOR_SPECS,
     INIT_MODES,
     EstimatorSpec,

@@ -15,23 +15,37 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LogVectorOutput,
+    ZeroOrderHold,
+)
 
-from drake_afc.adaptive_config import AdaptiveFuzzy, Oracle, paper_literal_adaptive_fuzzy
-from drake_afc.adaptive_law import AdaptiveStateLayout
 from drake_afc.diagram import build_diagram, nominal_plan_for
-from drake_afc.fuzzy import ESTIMATOR_SPECS
-from drake_afc.fuzzy_adaptive_controller import (FuzzyAdaptiveController, NullSpaceRates, OracleController,
-                                                 TimePremise, TrajectoryTubePremise, initial_adaptive_state,
-                                                 joint2_hold_position, nominal_prior_models,
-                                                 make_premise, plan_joint_motion)
+from drake_afc.math.adaptive_law import AdaptiveStateLayout
+from drake_afc.math.fuzzy import ESTIMATOR_SPECS
+from drake_afc.math.joint_motion import joint2_hold_position, plan_joint_motion
+from drake_afc.math.premises import TimePremise, TrajectoryTubePremise, make_premise
+from drake_afc.math.task_space_dynamics import combined_model
+from drake_afc.math.task_state import DesiredTaskState
+from drake_afc.math.weight_init import initial_adaptive_state, nominal_prior_models
 from drake_afc.metrics import tracking_errors
-from drake_afc.plant_builder import TOOL_FRAME, add_simulation_plant, build_nominal_plant
-from drake_afc.projector import TaskNullSpaceProjector
+from drake_afc.plant_builder import (
+    TOOL_FRAME,
+    add_simulation_plant,
+    build_nominal_plant,
+)
 from drake_afc.scenario import load_scenario
-from drake_afc.task_space_dynamics import combined_model
-from drake_afc.task_state import DesiredTaskState
-from drake_afc.trajectory import NominalTrajectorySource
+from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
+from drake_afc.systems.fuzzy_adaptive_controller_config import (
+    AdaptiveFuzzy,
+    Oracle,
+    paper_literal_adaptive_fuzzy,
+)
+from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
+from drake_afc.systems.null_space_rates import NullSpaceRates
+from drake_afc.systems.oracle_controller import OracleController
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 FREE_SPACE = "diagrams/adaptive_free_space.yaml"
 PAPER_LITERAL = "diagrams/adaptive_paper_literal.yaml"

@@ -5,13 +5,13 @@ twin). Never above the limits where they can act, exact where the limits are not
 import numpy as np
 import pytest
 
-from drake_afc import compiled_law
-from drake_afc.adaptive_law import NullReference, limit_null_reference
 from drake_afc.diagram import plan_from_initial_pose, plan_initial_error_correction
+from drake_afc.math import compiled_law
+from drake_afc.math.adaptive_law import NullReference, limit_null_reference
+from drake_afc.math.pose_error import orientation_error
+from drake_afc.math.trajectory import smooth_trapezoid_profile
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
-from drake_afc.pose_error import orientation_error
-from drake_afc.projector import TaskNullSpaceProjector
-from drake_afc.trajectory import smooth_trapezoid_profile
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
 OFFSETS = dict(position_offset=[-0.0024, -0.0113, -0.0072], rotation_offset=[-0.2363, -0.0105, 0.2043])

@@ -7,8 +7,15 @@ import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_afc.plant_builder import (ARM_LINKS, ARM_SDF, MODELS_DIR, TIP_RADIUS, TOOL_FRAME, add_arm_with_tool,
-                                     build_nominal_plant)
+from drake_afc.plant_builder import (
+    ARM_LINKS,
+    ARM_SDF,
+    MODELS_DIR,
+    TIP_RADIUS,
+    TOOL_FRAME,
+    add_arm_with_tool,
+    build_nominal_plant,
+)
 
 # From shared/design/iiwa14_parameters.md
 LINK_MASSES = [5.00, 5.76, 6.35, 3.50, 3.50, 3.50, 1.80, 1.20]

@@ -7,7 +7,12 @@ import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from drake_afc.nonfinite import NonFiniteCheck, PortCheck, first_non_finite, producing_port
+from drake_afc.nonfinite import (
+    NonFiniteCheck,
+    PortCheck,
+    first_non_finite,
+    producing_port,
+)
 from drake_afc.simulation import _Monitor, advance_to
 
 T_BAD = 0.05  # s, when the test source turns to NaN
@@ -106,9 +111,9 @@ def test_the_monitor_stops_at_the_first_nan_naming_the_time_and_the_producer(err
 
 def test_a_nan_in_the_closed_loop_is_reported_with_its_system(monkeypatch):
     """The full paper diagram: a force sensor that turns NaN at 10 ms stops the run there, naming it."""
-    from drake_afc.force_sensor import ForceSensor
     from drake_afc.scenario import load_scenario
     from drake_afc.simulation import simulate
+    from drake_afc.systems.force_sensor import ForceSensor
 
     measure = ForceSensor.measure
     monkeypatch.setattr(ForceSensor, "measure", lambda self, context: (
@@ -122,9 +127,9 @@ def test_a_nan_in_the_closed_loop_is_reported_with_its_system(monkeypatch):
 
 def test_a_nan_torque_is_traced_to_the_system_that_computed_it(monkeypatch):
     """MultibodyPlant throws on a NaN actuation before it reaches a state; advance_to names the producer."""
-    from drake_afc.projector import TaskNullSpaceProjector
     from drake_afc.scenario import load_scenario
     from drake_afc.simulation import simulate
+    from drake_afc.systems.projector import TaskNullSpaceProjector
 
     calc = TaskNullSpaceProjector._calc_generalized_force
 

@@ -5,7 +5,11 @@ import pytest
 from pydrake.geometry import Role
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_afc.plant_builder import add_simulation_plant, build_nominal_plant, scaled_arm_sdf
+from drake_afc.plant_builder import (
+    add_simulation_plant,
+    build_nominal_plant,
+    scaled_arm_sdf,
+)
 from drake_afc.scenario import RobotConfig, SurfaceConfig, _default_plant_config
 
 ARM_MASS = 25.61  # links 1..7

@@ -12,17 +12,25 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.analysis import ApplySimulatorConfig, ResetIntegratorFromFlags, Simulator
+from pydrake.systems.analysis import (
+    ApplySimulatorConfig,
+    ResetIntegratorFromFlags,
+    Simulator,
+)
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import Adder
 
-from drake_afc.decomposition import Decomposition, decompose, permute_drake_jacobian
 from drake_afc.diagram import build_diagram
+from drake_afc.math.decomposition import (
+    Decomposition,
+    decompose,
+    permute_drake_jacobian,
+)
+from drake_afc.math.task_space_dynamics import joint_damping
+from drake_afc.math.task_state import pack_task_pose
 from drake_afc.plant_builder import TOOL_FRAME, add_arm_with_tool, build_nominal_plant
-from drake_afc.projector import TaskNullSpaceProjector
 from drake_afc.scenario import load_scenario
-from drake_afc.task_space_dynamics import joint_damping
-from drake_afc.task_state import pack_task_pose
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
 QDOT = np.array([0.3, -0.2, 0.5, 0.1, -0.4, 0.6, -0.7])

@@ -3,12 +3,15 @@
 import numpy as np
 import pytest
 
+from drake_afc.math.task_state import DesiredTaskState
+from drake_afc.math.trajectory import rotation_from_rotation_vector
 from drake_afc.plant_builder import build_nominal_plant
-from drake_afc.projector import TaskNullSpaceProjector
-from drake_afc.reference_controller import ReferenceImpedanceController, operational_space_task_force
 from drake_afc.scenario import ReferenceImpedance
-from drake_afc.task_state import DesiredTaskState
-from drake_afc.trajectory import rotation_from_rotation_vector
+from drake_afc.systems.projector import TaskNullSpaceProjector
+from drake_afc.systems.reference_controller import (
+    ReferenceImpedanceController,
+    operational_space_task_force,
+)
 
 Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
 NORMAL = np.array([0.0, 0.0, -1.0])
@@ -40,7 +43,7 @@ def test_commanded_task_acceleration_is_realised_with_the_exact_model(projector)
     desired = DesiredTaskState(d.position + [0.01, -0.02, 0.005], rotation_from_rotation_vector([0.05, 0, 0.1]) @ d.rotation,
                                np.array([0.1, 0, 0]), np.array([0, 0.2, 0]), np.array([0.5, 0, 0]), np.zeros(3))
     xddot, _ = _task_acceleration(d, _law(d, desired))
-    from drake_afc.pose_error import orientation_error
+    from drake_afc.math.pose_error import orientation_error
 
     e_o, _, R_e = orientation_error(d.rotation, desired.rotation)
     expected_lin = desired.linear_acceleration - 20 * (d.task_velocity[:3] - desired.linear_velocity) \

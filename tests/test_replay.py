@@ -16,10 +16,25 @@ from test_cli import recording_commands
 
 from drake_afc.cli import main
 from drake_afc.plant_builder import MODELS_DIR, TOOL_FRAME, build_nominal_plant
-from drake_afc.replay import ReplayError, load_run, record_run, replay_frames, sample_signal, serve_replay
+from drake_afc.replay import (
+    ReplayError,
+    load_run,
+    record_run,
+    replay_frames,
+    sample_signal,
+    serve_replay,
+)
 from drake_afc.scenario import load_scenario
-from drake_afc.task_view import (FORCE_ARROW_PATH, FORCE_LABEL_PATH, PLATE_PATH, TaskViewConfig, arrow_pose,
-                                 label_segments, plate_pose, task_view)
+from drake_afc.task_view import (
+    FORCE_ARROW_PATH,
+    FORCE_LABEL_PATH,
+    PLATE_PATH,
+    TaskViewConfig,
+    arrow_pose,
+    label_segments,
+    plate_pose,
+    task_view,
+)
 
 PAPER = "diagrams/paper_fig3.yaml"
 SHORT_CONTACT = ["controller=!ReferenceImpedance {}", "trajectory.contact_time=0.3", "trajectory.descent=0.01",

@@ -4,8 +4,14 @@ from pathlib import Path
 
 import pytest
 
-from drake_afc.scenario import (JointInverseDynamics, Oracle, ReferenceImpedance, Scenario, ScenarioError,
-                                load_scenario)
+from drake_afc.scenario import (
+    JointInverseDynamics,
+    Oracle,
+    ReferenceImpedance,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+)
 from drake_afc.sweep import load_sweep
 
 PAPER = "diagrams/paper_fig3.yaml"

@@ -1,17 +1,22 @@
-"""The singularity fallback (drake_afc/singularity_guard.py): pure functions, the system, the closed loop from q = 0."""
+"""The singularity fallback (drake_afc/systems/singularity_guard.py): pure functions, the system, the closed loop from q = 0."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from drake_afc.math.smoothstep import singular_blend
+from drake_afc.math.task_state import DesiredTaskState
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
-from drake_afc.projector import TaskNullSpaceProjector
 from drake_afc.scenario import ScenarioError, load_scenario
 from drake_afc.simulation import simulate
-from drake_afc.singularity_guard import (SingularityGuard, SingularityGuardConfig, singular_blend,
-                                         speed_brake_torque, transpose_impedance_torque)
-from drake_afc.task_state import DesiredTaskState
+from drake_afc.systems.projector import TaskNullSpaceProjector
+from drake_afc.systems.singularity_guard import (
+    SingularityGuard,
+    SingularityGuardConfig,
+    speed_brake_torque,
+    transpose_impedance_torque,
+)
 
 PAPER_FIG3 = "diagrams/paper_fig3.yaml"
 Q_PAPER = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
@@ -174,14 +179,15 @@ def test_reference_controller_from_q_zero_without_initial_error_rests_there():
 
 
 def _law_references(projector, config, q, qdot, desired, q_ref):
-    from drake_afc.fuzzy_adaptive_controller import ControlLaw, null_space_rates_for
+    from drake_afc.math.control_law import ControlLaw
+    from drake_afc.systems.null_space_rates import null_space_rates_for
 
     law = ControlLaw(config, q_ref, null_space_rates_for(config, projector))
     return law, law.references(projector.compute(q, qdot), desired, 2.0)
 
 
 def test_reference_speed_governor_bounds_the_joint_reference_only_near_singularities(projector):
-    from drake_afc.adaptive_config import AdaptiveFuzzy
+    from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 
     limits = projector.nominal_plant.GetVelocityUpperLimits()
     q_near = np.array([0.0, 0.02, 0.0, -0.04, 0.0, 0.02, 0.0])  # bent 1-2 deg: w ~ 1e-6

@@ -5,7 +5,13 @@ import json
 
 import pytest
 
-from drake_afc.sweep import SweepError, code_fingerprint, load_sweep, run_case, run_sweep
+from drake_afc.sweep import (
+    SweepError,
+    code_fingerprint,
+    load_sweep,
+    run_case,
+    run_sweep,
+)
 
 SWEEP = """
 base: {base}

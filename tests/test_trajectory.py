@@ -3,10 +3,14 @@
 import numpy as np
 import pytest
 
-from drake_afc.pose_error import orientation_error_angle
-from drake_afc.task_state import DesiredTaskState
-from drake_afc.trajectory import (NominalTrajectorySource, make_nominal_plan, rest_to_rest_profile,
-                                  rotation_from_rotation_vector)
+from drake_afc.math.pose_error import orientation_error_angle
+from drake_afc.math.task_state import DesiredTaskState
+from drake_afc.math.trajectory import (
+    make_nominal_plan,
+    rest_to_rest_profile,
+    rotation_from_rotation_vector,
+)
+from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 
 
 @pytest.mark.parametrize("kind", ["quintic", "cubic"])

@@ -5,8 +5,8 @@ to regenerate the SDF after editing it. The illustration geometry is the iiwa 14
 models/iiwa14_visual/, referenced by paths relative to the SDF: no package:// lookup, no network); the collision
 geometry is primitive (capsules) and unused (the plant lets only the probe tip touch).
 """
-from pathlib import Path
 import math
+from pathlib import Path
 
 PI = math.pi
 # joint: (parent pose xyz, rpy), lower/upper (rad), effort (N m), velocity (rad/s), viscous damping (N m s/rad).

@@ -8,8 +8,8 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_afc.faults import SensorDropout, dropout_sample
-from drake_afc.task_state import CONTACT_WRENCH_SIZE
+from drake_afc.math.faults import SensorDropout, dropout_sample
+from drake_afc.math.task_state import CONTACT_WRENCH_SIZE
 
 
 def tip_wrench_from_contacts(contacts, tip_body_index, p_WE: np.ndarray) -> np.ndarray:
@@ -57,7 +57,7 @@ class ForceSensor(LeafSystem):
     plus a constant bias and, when ``noise_std`` > 0, Gaussian noise, sampled and held every
     ``sample_period`` seconds (and at initialisation).
 
-    ``dropout`` (a :class:`drake_afc.faults.SensorDropout` or None): for the samples taken in its window the
+    ``dropout`` (a :class:`drake_afc.math.faults.SensorDropout` or None): for the samples taken in its window the
     output is NaN (``mode="nan"``) or the last sample before the window, repeated (``mode="freeze"``).
 
     Why sampled: the plant reports its contact results as depending on the actuation input, so a

@@ -7,18 +7,22 @@ import math
 import numpy as np
 from pydrake.systems.framework import Context, EventStatus, LeafSystem, State
 
-from drake_afc.faults import finite_wrench
-from drake_afc.force_loop import (
+from drake_afc.math.faults import finite_wrench
+from drake_afc.math.force_loop import (
     ForceLoopConfig,
     adapt_desired_task_state,
-    impedance_force,
     ideal_normal_position,
+    impedance_force,
     normal_components,
     reference_filter_derivatives,
     target_impedance_derivatives,
     validate_surface,
 )
-from drake_afc.task_state import CONTACT_WRENCH_SIZE, DESIRED_TASK_STATE_SIZE, normal_force
+from drake_afc.math.task_state import (
+    CONTACT_WRENCH_SIZE,
+    DESIRED_TASK_STATE_SIZE,
+    normal_force,
+)
 
 FORCE_LOOP_STATE_SIZE = 5
 """``force_loop_state`` layout: [active (0/1), x_hat* (m), x_c (m), E (m), f (N)]."""
@@ -40,13 +44,13 @@ class TrajectoryAdapter(LeafSystem):
 
     Inputs:
 
-    - ``nominal_task_state`` (19, ``desired_task_state`` layout of :mod:`drake_afc.task_state`):
+    - ``nominal_task_state`` (19, ``desired_task_state`` layout of :mod:`drake_afc.math.task_state`):
       the nominal plan p_d0, quat_d, pdot_d0, w_d, pddot_d0, wdot_d of E in W;
     - ``stiffness_estimate`` (1): K_hat_e (N/m), e.g. from StiffnessEstimator (must be > 0);
     - ``contact_wrench`` (6): wrench of the environment on the robot at E, W, [force (N); moment (N m)];
       only f = -n^T force is used. A non-finite wrench (sensor dropout) is "no measurement": it never
       triggers the activation, and while active the impedance is driven by f = F_d (no force error,
-      :func:`drake_afc.force_loop.impedance_force`), so E relaxes and x_d tends to x_hat*.
+      :func:`drake_afc.math.force_loop.impedance_force`), so E relaxes and x_d tends to x_hat*.
 
     Continuous state (4): [x_c (m), xdot_c (m/s), E (m), Edot (m/s)], all along n. Once active,
 

@@ -7,19 +7,24 @@ import logging
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from drake_afc.faults import finite_wrench
-from drake_afc.force_loop import (
+from drake_afc.math.faults import finite_wrench
+from drake_afc.math.force_loop import (
     ForceLoopConfig,
     clamp_stiffness,
     penetration,
     rollback_length,
-    supervise_contact,
-    update_parameter,
     stability_bound,
     stiffness_update,
+    supervise_contact,
+    update_parameter,
     validate_surface,
 )
-from drake_afc.task_state import CONTACT_WRENCH_SIZE, TASK_POSE_SIZE, normal_force, unpack_task_pose
+from drake_afc.math.task_state import (
+    CONTACT_WRENCH_SIZE,
+    TASK_POSE_SIZE,
+    normal_force,
+    unpack_task_pose,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -56,7 +61,7 @@ class StiffnessEstimator(LeafSystem):
     holds its last value and ``measurement_status`` says so. A non-finite ``task_pose`` position (a
     diverged plant state, not a sensor fault) raises RuntimeError instead of producing a NaN estimate.
 
-    Loss of contact (the surface moves away, :func:`drake_afc.force_loop.supervise_contact`): at the first
+    Loss of contact (the surface moves away, :func:`drake_afc.math.force_loop.supervise_contact`): at the first
     update with f <= f_on after one in contact, K_hat_e is restored to its value ``contact_loss_rollback``
     seconds earlier (the last updates saw the force collapse at an unchanged penetration from the fixed
     p_e, which a gradient step reads as a softer surface), then held; after such a loss the updates resume

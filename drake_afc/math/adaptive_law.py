@@ -1,6 +1,6 @@
 """Theorem 1 as plain numpy: reference signals, sliding vector, control law and update laws (docs/method.md (Control law)).
 
-Conventions (docs/method.md (Conventions), drake_afc.decomposition): world frame W, tool point E, task rows
+Conventions (docs/method.md (Conventions), drake_afc.math.decomposition): world frame W, tool point E, task rows
 [translational; rotational]; ``nu = [xdot; v]`` (7) stacks the task twist and the null-space velocity
 v = Zbar qdot; every 7-vector of forces is ``[F_x (6); F_n (1)]``.
 
@@ -13,7 +13,7 @@ Pieces (each a pure function, tested alone):
 * :func:`robust_term`, :func:`control_force` — (paper 16)–(paper 18) with the boundary layer of D1;
   :func:`rate_limited_task_damping` — the task damping K with its fastest modes capped (a working-set addition);
 * :func:`weight_rates`, :func:`robust_gain_rate` — the update laws (paper 20) (element form, via
-  :func:`drake_afc.fuzzy.weight_rate`, optional sigma-modification) and (paper 19) with D1's dead zone;
+  :func:`drake_afc.math.fuzzy.weight_rate`, optional sigma-modification) and (paper 19) with D1's dead zone;
   :class:`UpdateLaw` — the same into a reused buffer (the controller's hot path);
 * :class:`AdaptiveStateLayout` — the controller's continuous state [Theta_A_t, Theta_B_tx, Theta_B_tv,
   Theta_G_x, Theta_G_v (each raveled in C order, shape (p, q, R)); delta_hat (7)]: 945 + 7 with R = 9.
@@ -26,10 +26,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from drake_afc.faults import finite_wrench
-from drake_afc.fuzzy import ESTIMATOR_SPECS, weight_rate
-from drake_afc.pose_error import orientation_error
-from drake_afc.task_state import DesiredTaskState
+from drake_afc.math.faults import finite_wrench
+from drake_afc.math.fuzzy import ESTIMATOR_SPECS, weight_rate
+from drake_afc.math.pose_error import orientation_error
+from drake_afc.math.smoothstep import smoothstep, smoothstep_slope
+from drake_afc.math.task_state import DesiredTaskState
+
+JOINT2 = 1  # 0-based index of the paper's joint 2 (the N2 reference holds its velocity at zero)
 
 __all__ = [
     "TaskReference",
@@ -213,7 +216,7 @@ def null_reference_joint_limits(Z: np.ndarray, Z_dot: np.ndarray, q: np.ndarray,
         vdot_r = -(k_jl / Lambda_v) (Z_dot grad H + Z diag(hess H) qdot)   (grad H is linear in q),
 
     i.e. the null component of the inertia-weighted gradient step qdot = -k_jl M^-1 grad H (Zbar =
-    Lambda_v^-1 Z M, drake_afc.decomposition). Once s = 0 the self-motion Z^T v_r changes H at the rate
+    Lambda_v^-1 Z M, drake_afc.math.decomposition). Once s = 0 the self-motion Z^T v_r changes H at the rate
     -(k_jl / Lambda_v) (Z grad H)^2 <= 0. (The unweighted
     Zbar grad H, N1's form, does not descend H: its sign differs from Z grad H at 37 % of random iiwa
     configurations.) ``gain`` k_jl > 0 (kg m^2 rad^2/s: M^-1 grad H is a joint velocity); ``lambda_v`` the
@@ -234,7 +237,7 @@ def activation_ramp(t: float, t_on: float, t_full: float) -> tuple[float, float]
         return 0.0, 0.0
     width = t_full - t_on
     x = (t - t_on) / width
-    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x) / width
+    return smoothstep(x), smoothstep_slope(x) / width
 
 
 def blend_null_references(first: NullReference, second: NullReference, beta: float,
@@ -259,7 +262,7 @@ def sliding_vector(task_velocity: np.ndarray, null_velocity: float, xdot_r: np.n
 def fuzzy_estimates(thetas, phis):
     """(A_t, B_tx, B_tv, G_x, G_v) estimates Theta_A @ phi_A (shapes 7x7, 7x6, 7x1, 6x1, 1x1; docs/method.md (Control law)).
 
-    ``thetas`` and ``phis`` are 5-sequences in the order of :data:`drake_afc.fuzzy.ESTIMATOR_SPECS`.
+    ``thetas`` and ``phis`` are 5-sequences in the order of :data:`drake_afc.math.fuzzy.ESTIMATOR_SPECS`.
     """
     return tuple(theta @ phi for theta, phi in zip(thetas, phis))
 
@@ -366,7 +369,7 @@ class UpdateLaw:
 
     When B_tx, B_tv share their firing strengths (and G_x, G_v theirs) — true for both premises of docs/method.md (Control law) — the
     pairs are updated as one estimator each: B = [B_tx B_tv] (7x7, regressor nu_r) and G = [G_x; G_v] (7x1),
-    with per-(row, column) gains, i.e. three :func:`drake_afc.fuzzy.weight_rate` calls instead of five.
+    with per-(row, column) gains, i.e. three :func:`drake_afc.math.fuzzy.weight_rate` calls instead of five.
     """
 
     def __init__(self, layout: "AdaptiveStateLayout", gains, row_scale, sigma: float = 0.0,

@@ -6,11 +6,15 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_afc.decomposition import Decomposition
-from drake_afc.faults import finite_wrench
-from drake_afc.pose_error import orientation_error
-from drake_afc.task_state import CONTACT_WRENCH_SIZE, DESIRED_TASK_STATE_SIZE, DesiredTaskState
-from drake_afc.trajectory import rest_to_rest_profile
+from drake_afc.math.decomposition import Decomposition
+from drake_afc.math.faults import finite_wrench
+from drake_afc.math.pose_error import orientation_error
+from drake_afc.math.task_state import (
+    CONTACT_WRENCH_SIZE,
+    DESIRED_TASK_STATE_SIZE,
+    DesiredTaskState,
+)
+from drake_afc.math.trajectory import rest_to_rest_profile
 
 
 def operational_space_task_force(d: Decomposition, desired: DesiredTaskState, *, kp_position: float,
@@ -66,7 +70,7 @@ class ReferenceImpedanceController(LeafSystem):
 
     * ``kinematics`` (abstract): the projector's Decomposition (nominal model at the measured state).
     * ``desired_task_state`` (19): pose, twist and acceleration of E in the world frame W (m, quaternion wxyz,
-      m/s, rad/s, m/s^2, rad/s^2; layout in drake_afc.task_state).
+      m/s, rad/s, m/s^2, rad/s^2; layout in drake_afc.math.task_state).
     * ``contact_wrench`` (6): the environment's wrench on the robot at E, W, [force (N); moment (N m)].
     * ``task_force`` (7): [F_x; F_n], F_x = [force (N); moment (N m)] at E in W and the null-space force F_n,
       for the projector's ``task_force`` input.

@@ -9,8 +9,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import FrameIndex, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from drake_afc.decomposition import Decomposition, decompose, permute_drake_jacobian, singularity_damping_torque
-from drake_afc.task_state import TASK_POSE_SIZE, pack_task_pose
+from drake_afc.math.decomposition import (
+    Decomposition,
+    decompose,
+    permute_drake_jacobian,
+    singularity_damping_torque,
+)
+from drake_afc.math.task_state import TASK_POSE_SIZE, pack_task_pose
 
 _log = logging.getLogger(__name__)
 
@@ -41,15 +46,15 @@ class TaskNullSpaceProjector(LeafSystem):
     * ``null_velocity`` (1): v = Zbar qdot.  ``kinematics``: a Decomposition (abstract) with J, Jbar,
       Lambda_x, Z, Zbar, Lambda_v, M, g, C qdot, Jdot qdot and the manipulability, for the controllers.
     * ``manipulability`` (1): |z| = sqrt(det J J^T).  ``singularity_damping`` (1): lambda^2 > 0 while the
-      inverse is damped (below ``singular_threshold``; see drake_afc.decomposition).
+      inverse is damped (below ``singular_threshold``; see drake_afc.math.decomposition).
     * ``generalized_force`` (7): tau = J^T F_x + Zbar^T F_n (N m), plus, only while the inverse is damped,
       -``residual_damping`` M (I - Jbar J - Z^T Zbar) qdot: the joint motion no controller term reaches
-      near a singularity is braked (drake_afc.decomposition.singularity_damping_torque).
+      near a singularity is braked (drake_afc.math.decomposition.singularity_damping_torque).
 
     One cache entry computes the plant-context update and the decomposition once per state; every output
     reads it. ``backend="compiled"`` (default) computes the decomposition's matrices with one numba kernel
-    (drake_afc.compiled_law.decomposition_values: ~35 instead of ~60 us per state), ``"numpy"`` with
-    drake_afc.decomposition.decompose, the reference; both use the same formulas (tests/test_compiled_law.py).
+    (drake_afc.math.compiled_law.decomposition_values: ~35 instead of ~60 us per state), ``"numpy"`` with
+    drake_afc.math.decomposition.decompose, the reference; both use the same formulas (tests/test_compiled_law.py).
     """
 
     def __init__(self, nominal_plant, frame_name: str = "tool_tip", null_scaling: str = "mass",
@@ -60,11 +65,11 @@ class TaskNullSpaceProjector(LeafSystem):
             raise ValueError(f"backend must be 'compiled' or 'numpy', got {backend!r}")
         if null_scaling not in ("mass", "unit"):
             raise ValueError(f"null_scaling must be 'mass' or 'unit', got {null_scaling!r}")
-        # "compiled": decompose's matrices from one numba kernel (drake_afc.compiled_law.decomposition_values,
-        # ~50 us less per evaluation); "numpy": drake_afc.decomposition.decompose, the reference.
+        # "compiled": decompose's matrices from one numba kernel (drake_afc.math.compiled_law.decomposition_values,
+        # ~50 us less per evaluation); "numpy": drake_afc.math.decomposition.decompose, the reference.
         self._kernels = None
         if backend == "compiled":
-            from drake_afc import compiled_law
+            from drake_afc.math import compiled_law
 
             compiled_law.ensure_compiled()
             self._kernels = compiled_law
@@ -141,7 +146,7 @@ class TaskNullSpaceProjector(LeafSystem):
         """(J, M) of the nominal plant at an arbitrary q: J 6x7 with rows [v; w] (tool point E in W), M 7x7.
 
         Uses the scratch context (only its positions are set), for finite differences outside the cache
-        entry (drake_afc.task_space_dynamics)."""
+        entry (drake_afc.math.task_space_dynamics)."""
         plant, ctx = self._plant, self._plant_context
         plant.SetPositions(ctx, q)
         J = permute_drake_jacobian(plant.CalcJacobianSpatialVelocity(

@@ -19,7 +19,7 @@ and K_d dissipate), so the motion in the region is damped; it moves the arm alon
 has, and the joint damping brakes the rest. The task along the lost directions is not tracked until w rises
 past w_leave. The adaptive controller holds its weights while the projector's inverse is damped (w below its
 singular_threshold, 1e-3 = the default w_enter), and its reference speed governor bounds the catch-up after
-(drake_afc.fuzzy_adaptive_controller).
+(drake_afc.systems.fuzzy_adaptive_controller).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads SingularityGuardConfig's field types at run time.
@@ -30,11 +30,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_afc.decomposition import Decomposition
-from drake_afc.pose_error import orientation_error
-from drake_afc.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
+from drake_afc.math.decomposition import Decomposition
+from drake_afc.math.pose_error import orientation_error
+from drake_afc.math.smoothstep import singular_blend
+from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 
-__all__ = ["SingularityGuardConfig", "singular_blend", "transpose_impedance_torque", "SingularityGuard"]
+__all__ = ["SingularityGuardConfig", "transpose_impedance_torque", "SingularityGuard"]
 
 
 @dataclass
@@ -76,17 +77,6 @@ class SingularityGuardConfig:
         check("max_force", lambda v: v > 0.0, "> 0 N")
         check("speed_fraction", lambda v: 0.0 < v <= 1.0, "in (0, 1]")
         check("speed_brake_gain", lambda v: v >= 0.0, ">= 0 1/s")
-
-
-def singular_blend(manipulability: float, enter: float, leave: float) -> float:
-    """beta in [0, 1]: 1 at or below ``enter``, 0 at or above ``leave``, a C1 smoothstep in between
-    (manipulability dimensionless here: the product of J's singular values, m^3 rad^3 for task rows [v; w])."""
-    if manipulability <= enter:
-        return 1.0
-    if manipulability >= leave:
-        return 0.0
-    u = (leave - manipulability) / (leave - enter)
-    return u * u * (3.0 - 2.0 * u)
 
 
 def transpose_impedance_torque(d: Decomposition, desired: DesiredTaskState, *, position_stiffness: float,
@@ -134,7 +124,7 @@ class SingularityGuard(LeafSystem):
         - singular_blend
 
     * ``kinematics`` (abstract): the projector's Decomposition (nominal model at the measured state).
-    * ``desired_task_state`` (19): pose, twist and acceleration of E in W (layout in drake_afc.task_state).
+    * ``desired_task_state`` (19): pose, twist and acceleration of E in W (layout in drake_afc.math.task_state).
     * ``controller_torque`` (7): the controller's joint torque (N m), e.g. the projector's generalized_force.
     * ``generalized_force`` (7): (1 - beta) controller_torque + beta tau_guard (N m); exactly controller_torque
       while beta = 0 (the controller's own inputs only are evaluated then).

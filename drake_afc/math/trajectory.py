@@ -1,4 +1,6 @@
-"""The nominal task-space plan (docs/method.md (Initial error and its correction)) and the LeafSystem that plays it.
+"""The nominal task-space plan (docs/method.md (Initial error and its correction)).
+
+drake_afc.systems.nominal_trajectory_source plays it as a LeafSystem.
 
 A rest-to-rest descent of the tool point E along the surface normal n by ``descent`` metres, reaching the
 surface at ``contact_time`` and held afterwards, with constant orientation. The paper's initial error is
@@ -11,9 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_afc.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState, quaternion_wxyz_from_rotation
+from drake_afc.math.task_state import DesiredTaskState
 
 
 def rest_to_rest_profile(t: float, duration: float, kind: str = "quintic") -> tuple[float, float, float]:
@@ -165,32 +166,3 @@ def make_nominal_plan(tool_position: np.ndarray, tool_rotation: np.ndarray, dire
         start_position=np.asarray(tool_position, dtype=float) - np.asarray(position_offset, dtype=float),
         rotation=rotation_from_rotation_vector(-np.asarray(rotation_offset, dtype=float)) @ tool_rotation,
         direction=direction, descent=float(descent), contact_time=float(contact_time), profile=profile)
-
-
-class NominalTrajectorySource(LeafSystem):
-    """Plays a NominalPlan: the desired pose, twist and acceleration of E as a function of time.
-
-    .. pydrake_system::
-
-        name: NominalTrajectorySource
-        output_ports:
-        - desired_task_state
-
-    ``desired_task_state`` (19): see drake_afc.task_state (world frame, SI units).
-    """
-
-    def __init__(self, plan: NominalPlan):
-        super().__init__()
-        self._plan = plan
-        self._quaternion = quaternion_wxyz_from_rotation(plan.rotation)  # R_d is constant
-        self._packed = np.empty(DESIRED_TASK_STATE_SIZE)
-        self.DeclareVectorOutputPort(
-            "desired_task_state", BasicVector(DESIRED_TASK_STATE_SIZE), self._calc_output,
-            prerequisites_of_calc={self.time_ticket()})
-
-    @property
-    def plan(self) -> NominalPlan:
-        return self._plan
-
-    def _calc_output(self, context, output):
-        output.SetFromVector(self._plan.packed(context.get_time(), self._quaternion, self._packed))

@@ -1,6 +1,6 @@
 """Compiled (numba) kernels of the adaptive controller's hot path: Theorem 1 fused into a few calls.
 
-The numpy functions of drake_afc.adaptive_law, drake_afc.fuzzy and drake_afc.decomposition are the reference
+The numpy functions of drake_afc.math.adaptive_law, drake_afc.math.fuzzy and drake_afc.math.decomposition are the reference
 (tested one by one against independent formulas); the kernels here compute the same numbers with the same
 formulas, fused so that one controller step (output + derivatives, R = 9) costs a few microseconds of
 arithmetic instead of ~200 us of numpy calls on 7-vectors. ``tests/test_compiled_law.py`` compares both paths.
@@ -8,16 +8,16 @@ arithmetic instead of ~200 us of numpy calls on 7-vectors. ``tests/test_compiled
 Kernels (all write into caller-owned buffers; none allocates more than small scratch):
 
 * :func:`null_space_values` — Z, Zbar (and Jbar) of the nominal model from Drake's J (rows [w; v]) and M at
-  one configuration (drake_afc.decomposition's cofactor vector, mass/unit scaling, damped task inertia);
-* :func:`decomposition_values` — the projector's decomposition (drake_afc.decomposition.decompose) at one state;
+  one configuration (drake_afc.math.decomposition's cofactor vector, mass/unit scaling, damped task inertia);
+* :func:`decomposition_values` — the projector's decomposition (drake_afc.math.decomposition.decompose) at one state;
 * :func:`law_step` — task reference and quaternion error (docs/method.md (References and sliding vector)), the null reference (N0, N1, N2 with its
   activation blend, joint limits) from finite-difference rates, s, the firing strengths of the premise (paper 15),
   the fuzzy estimates, feed-forward, damping, -F_ext and the robust term: [F_x; F_n] of (paper 16)-(paper 18);
 * :func:`weight_rates` — the update laws (paper 19)-(paper 20) (sigma-modification, dead zone, leakage, ramp), written
   straight into the derivative (or Euler-step) buffer.
 
-Frames and units as in drake_afc.adaptive_law: world frame W, tool point E, task rows [lin; rot], 7-vectors
-[F_x (6); F_n (1)]. The controller's state layout is :class:`drake_afc.adaptive_law.AdaptiveStateLayout`:
+Frames and units as in drake_afc.math.adaptive_law: world frame W, tool point E, task rows [lin; rot], 7-vectors
+[F_x (6); F_n (1)]. The controller's state layout is :class:`drake_afc.math.adaptive_law.AdaptiveStateLayout`:
 Theta of A_t (7, 7, R), B_tx (7, 6, R), B_tv (7, 1, R), G_x (6, 1, R), G_v (1, 1, R), each C order, then
 delta_hat (7).
 
@@ -38,6 +38,8 @@ import time
 
 import numpy as np
 from numba import njit
+
+from drake_afc.math.adaptive_law import JOINT2
 
 __all__ = [
     "OUT_SIZE", "OUT_U", "OUT_S", "OUT_NU_R", "OUT_NUDOT_R", "OUT_E", "OUT_E_DOT", "OUT_R_E", "OUT_ETA",
@@ -65,14 +67,13 @@ NULL_MODES = {"N0": 0, "joint_limits": 1, "N1": 2, "N2": 3}
 ROBUST_SHAPES = {"tanh": 0, "sat": 1, "sign": 2}
 PREMISE_TIME, PREMISE_TUBE = 0, 1
 STATUS_OK, STATUS_PREMISE_NOT_FINITE, STATUS_FORCE_NOT_FINITE = 0, 1, 2
-_JOINT2 = 1  # 0-based index of the paper's joint 2
 _TASK_ROWS_FROM_DRAKE = (3, 4, 5, 0, 1, 2)  # Drake's spatial rows are [w; v], task rows [v; w]
 
 
 def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, joint2_reference: float,
                     joint2_gain: float, joint2_min_abs_z: float, joint_limit_gain: float,
                     boundary_layer: float, damping_rate_limit: float) -> np.ndarray:
-    """The law's constants as law_step's parameter vector (units as in drake_afc.adaptive_config)."""
+    """The law's constants as law_step's parameter vector (units as in drake_afc.systems.fuzzy_adaptive_controller_config)."""
     p = np.zeros(PARAM_SIZE)
     p[_P_SLOPE:_P_SLOPE + 6] = sliding_slope
     p[_P_DAMPING:_P_DAMPING + 7] = damping
@@ -117,7 +118,7 @@ def _det_lu(A):
 
 @njit(cache=True, error_model="numpy")
 def _cofactor_null_vector(J, z, scratch):
-    """z_i = (-1)^i det(J without column i) (6x7 J; drake_afc.decomposition.cofactor_null_vector)."""
+    """z_i = (-1)^i det(J without column i) (6x7 J; drake_afc.math.decomposition.cofactor_null_vector)."""
     for i in range(7):
         for r in range(6):
             c = 0
@@ -257,7 +258,7 @@ def _null_basis(z, w, M_c, unit_scaling, Z, Z_bar):
 def _damped_task_inverse(J, M_c, w, singular_threshold, max_damping, M_inv, Lambda_x, J_bar):
     """M^-1, Lambda_x = (J M^-1 J^T + lambda^2 I)^-1 and Jbar = M^-1 J^T Lambda_x into the buffers (J 6x7 task rows,
     M_c the C-order inertia, w the manipulability for the damping schedule of
-    drake_afc.decomposition.damping_for_manipulability). Returns lambda^2, or -1 if M or the task inertia is not
+    drake_afc.math.decomposition.damping_for_manipulability). Returns lambda^2, or -1 if M or the task inertia is not
     positive definite."""
     if not _spd_inverse(M_c, M_inv):
         return -1.0
@@ -295,11 +296,11 @@ def _damped_task_inverse(J, M_c, w, singular_threshold, max_damping, M_inv, Lamb
 @njit(cache=True, error_model="numpy")
 def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping, with_jbar, Z, Z_bar, J_bar):
     """Z, Zbar (7) and, with ``with_jbar``, Jbar = M^-1 J^T Lambda_x (7x6) of the nominal model at one
-    configuration, into the given buffers (drake_afc.fuzzy_adaptive_controller.NullSpaceRates.evaluate).
+    configuration, into the given buffers (drake_afc.systems.fuzzy_adaptive_controller.NullSpaceRates.evaluate).
 
     ``J_drake`` (6x7): Drake's spatial-velocity Jacobian of E in W (rows [w; v]); ``M`` (7x7) the joint inertia.
     ``unit_scaling``: |Z| = 1, else mass-normalised (Lambda_v = 1). Lambda_x is damped below
-    ``singular_threshold`` (drake_afc.decomposition.damping_for_manipulability).
+    ``singular_threshold`` (drake_afc.math.decomposition.damping_for_manipulability).
 
     Returns the manipulability w = |z| (>= 0); the buffers are unset when w < 1e-12 (the caller takes the SVD
     null vector instead) and -1 when M or the task inertia is not positive definite.
@@ -327,7 +328,7 @@ DECOMPOSITION_OK, DECOMPOSITION_SINGULAR, DECOMPOSITION_NOT_SPD = 0, 1, 2
 @njit(cache=True, error_model="numpy")
 def decomposition_values(J_drake, M, unit_scaling, singular_threshold, max_damping, J, M_inv, Lambda_x, J_bar, z,
                          Z, Z_bar):
-    """drake_afc.decomposition.decompose's matrices into the given buffers, with its formulas: J (6x7, task rows
+    """drake_afc.math.decomposition.decompose's matrices into the given buffers, with its formulas: J (6x7, task rows
     [v; w]) from Drake's ``J_drake`` (rows [w; v]), M^-1, Lambda_x = (J M^-1 J^T + lambda^2 I)^-1 (damped below
     ``singular_threshold``), Jbar = M^-1 J^T Lambda_x, the cofactor vector z, Z (mass-normalised, or |Z| = 1 with
     ``unit_scaling``) and Zbar = Z M / Lambda_v.
@@ -355,7 +356,7 @@ def decomposition_values(J_drake, M, unit_scaling, singular_threshold, max_dampi
 # ---------------------------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
 def _quaternion_from_rotation(R, out):
-    """Unit quaternion (w, x, y, z), w >= 0, of R (Shepperd; drake_afc.task_state.quaternion_wxyz_from_rotation)."""
+    """Unit quaternion (w, x, y, z), w >= 0, of R (Shepperd; drake_afc.math.task_state.quaternion_wxyz_from_rotation)."""
     trace = R[0, 0] + R[1, 1] + R[2, 2]
     k, best = 0, trace
     if R[0, 0] > best:
@@ -387,7 +388,7 @@ def _quaternion_from_rotation(R, out):
 
 @njit(cache=True, error_model="numpy")
 def _rotation_from_quaternion(w, x, y, z, R):
-    """R of a (not necessarily unit) quaternion (drake_afc.task_state.rotation_from_quaternion_wxyz)."""
+    """R of a (not necessarily unit) quaternion (drake_afc.math.task_state.rotation_from_quaternion_wxyz)."""
     n = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
     R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
@@ -398,7 +399,7 @@ def _rotation_from_quaternion(w, x, y, z, R):
 @njit(cache=True, error_model="numpy")
 def _task_reference(position, rotation, task_velocity, desired, params, out):
     """adaptive_law.task_reference into ``out``: e, e_dot, R_e, eta, xdot_r (nu_r[:6]), xddot_r (nudot_r[:6]),
-    s_x (s[:6]). ``desired`` is the 19-vector of drake_afc.task_state."""
+    s_x (s[:6]). ``desired`` is the 19-vector of drake_afc.math.task_state."""
     R_d = np.empty((3, 3))
     _rotation_from_quaternion(desired[3], desired[4], desired[5], desired[6], R_d)
     R_e = np.empty((3, 3))
@@ -470,7 +471,7 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
     if mode == 2 or beta == 0.0:
         return v1, vdot1
     # N2: qdot_j -> -lambda_2 (q_j - q_j,ref) at s = 0, damped division by Z_j below min |Z_j|
-    j = _JOINT2
+    j = JOINT2
     num = 0.0
     num_dot_a = 0.0
     num_dot_b = 0.0
@@ -611,7 +612,7 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
         Z_dot[i] = (Z_hi[i] - Z_lo[i]) * rate_scale
         Z_bar_dot[i] = (Z_bar_hi[i] - Z_bar_lo[i]) * rate_scale
     for c in range(6):
-        J_bar_row_dot[c] = (J_bar_hi[_JOINT2, c] - J_bar_lo[_JOINT2, c]) * rate_scale
+        J_bar_row_dot[c] = (J_bar_hi[JOINT2, c] - J_bar_lo[JOINT2, c]) * rate_scale
     v_r, vdot_r = _null_reference(null_mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_dot, lambda_v,
                                   beta, beta_dot, params, out)
     if governed and null_mode == 3 and beta > 0.0:  # ControlLaw.references: the limit-aware N2
@@ -833,7 +834,7 @@ def compile_kernels() -> float:
                      np.zeros(x.size))
     except Exception as error:  # numba's TypingError/LoweringError: say what failed and how to avoid it
         raise RuntimeError(
-            f"drake_afc.compiled_law: compiling the controller kernels failed ({type(error).__name__}: {error}); "
+            f"drake_afc.math.compiled_law: compiling the controller kernels failed ({type(error).__name__}: {error}); "
             "construct the controller with backend='numpy' to run the numpy reference instead") from error
     return time.perf_counter() - start
 

@@ -4,18 +4,18 @@ The force loop turns a desired contact force ``F_d`` into a modified desired tra
 the contact normal, in three pieces:
 
 1. a discrete gradient-descent estimate of the environment stiffness (paper 34)-(paper 37), checked
-   against the Theorem-2 bound (paper 38) -- wrapped by :class:`drake_afc.stiffness_estimator.StiffnessEstimator`;
+   against the Theorem-2 bound (paper 38) -- wrapped by :class:`drake_afc.systems.stiffness_estimator.StiffnessEstimator`;
 2. the ideal normal position ``x_hat* = x_e + F_d / K_hat_e`` (paper 33), smoothed by a critically
    damped second-order filter into the commanded reference ``x_c``;
 3. a target impedance on the deviation ``E = x_d - x_c`` driven by the force error (paper 39), and
    the replacement of the normal component of the nominal plan by ``x_d = x_c + E`` (paper 40) --
-   both wrapped by :class:`drake_afc.trajectory_adapter.TrajectoryAdapter`.
+   both wrapped by :class:`drake_afc.systems.trajectory_adapter.TrajectoryAdapter`.
 
 Conventions (docs/method.md 7.1): everything is in the world frame W and refers to the tool point
 E. ``n`` is the unit surface normal pointing INTO the environment (the direction in which the
 robot pushes), ``p_e`` a point of the plane on which E lies at first touch, ``x := n^T p``,
 ``x_e := n^T p_e`` and the penetration is ``Delta = n^T (p - p_e)`` (m, positive inside).
-The measured force magnitude ``f >= 0`` (N) is :func:`drake_afc.task_state.normal_force`.
+The measured force magnitude ``f >= 0`` (N) is :func:`drake_afc.math.task_state.normal_force`.
 
 Everything here is a plain function of numpy arrays / floats, with no Drake dependency, so that
 it can be unit-tested alone.
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_afc.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
+from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 
 BOUND_POLICIES = ("warn", "strict")
 

@@ -7,7 +7,7 @@ Small functions on numpy arrays, plus thin helpers that evaluate them with the n
 ``TaskNullSpaceProjector`` (``combined_model`` for oracle controllers, ``generic_combined_model`` and the
 derivative helpers for tests).
 
-Conventions as in drake_afc.decomposition: J is 6x7 with rows [v; w]; Z, Zbar are flat 7-vectors;
+Conventions as in drake_afc.math.decomposition: J is 6x7 with rows [v; w]; Z, Zbar are flat 7-vectors;
 T := J_E^-1 = [Jbar  Z^T] (7x7), so J_E^-T = T^T = [Jbar^T; Z]. ``bias`` means C(q, qdot) qdot
 (Drake's CalcBiasTerm), ``g`` the gravity torque g(q) (minus Drake's CalcGravityGeneralizedForces).
 
@@ -26,8 +26,13 @@ from typing import Callable
 
 import numpy as np
 
-from drake_afc.decomposition import (Decomposition, cofactor_null_vector, mass_normalised_null_basis,
-                                     singular_null_vector, unit_null_basis)
+from drake_afc.math.decomposition import (
+    Decomposition,
+    cofactor_null_vector,
+    mass_normalised_null_basis,
+    singular_null_vector,
+    unit_null_basis,
+)
 
 DEFAULT_FD_STEP = 1e-6  # h of the central differences along qdot (docs/method.md (Robot model and decomposition, Claims))
 
@@ -58,7 +63,7 @@ def directional_derivative(f: Callable[[np.ndarray], np.ndarray], q: np.ndarray,
 
 
 def null_basis(J: np.ndarray, M: np.ndarray, scaling: str = "mass") -> np.ndarray:
-    """Z (flat 7) of drake_afc.decomposition.decompose for (J, M): the cofactor vector scaled to
+    """Z (flat 7) of drake_afc.math.decomposition.decompose for (J, M): the cofactor vector scaled to
     Lambda_v = 1 ("mass") or |Z| = 1 ("unit"), the same sign convention (for finite differences of Z)."""
     z = cofactor_null_vector(J)
     if np.linalg.norm(z) < 1e-12:

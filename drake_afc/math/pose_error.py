@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_afc.task_state import quaternion_wxyz_from_rotation
+from drake_afc.math.task_state import quaternion_wxyz_from_rotation
 
 
 def orientation_error(R: np.ndarray, R_d: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:

@@ -1,0 +1,140 @@
+"""The Theorem-1 law's references (docs/method.md (References and sliding vector)): the part both controllers share.
+
+:class:`ControlLaw` holds the sliding slope, the damping and the null reference of a controller config and
+computes the task and null references, nu_r, nudot_r and the sliding vector s at a Decomposition;
+:class:`LawEvaluation` is everything one evaluation of the law computes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drake_afc.math.adaptive_law import (
+    JOINT2,
+    NullReference,
+    activation_ramp,
+    blend_null_references,
+    limit_null_reference,
+    null_reference_joint_limits,
+    null_reference_n0,
+    null_reference_n1,
+    null_reference_n2,
+    rate_limited_task_damping,
+    sliding_vector,
+    task_reference,
+)
+from drake_afc.math.joint_motion import velocity_limit_scale
+from drake_afc.math.smoothstep import singular_blend
+from drake_afc.math.task_state import DesiredTaskState
+
+
+class LawEvaluation:
+    """Everything one evaluation of the law computes (what the output and the update laws share)."""
+
+    __slots__ = ("task", "null", "nu_r", "nudot_r", "s", "task_force", "phis", "state", "delta_hat", "estimates")
+
+    def __init__(self, task, null, nu_r, nudot_r, s, task_force, phis=None, state=None, delta_hat=None,
+                 estimates=None):
+        self.task, self.null, self.nu_r, self.nudot_r, self.s = task, null, nu_r, nudot_r, s
+        self.task_force, self.phis, self.state, self.delta_hat, self.estimates = (
+            task_force, phis, state, delta_hat, estimates)
+
+
+class ControlLaw:
+    """Sliding slope, damping and null reference of the law (the part shared by both controllers)."""
+
+    def __init__(self, config, q_ref: np.ndarray, null_rates,
+                 joint2_reference: float | None = None):
+        self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
+        self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [float(config.null_damping)]])
+        self.damping_rate_limit = float(config.damping_rate_limit)  # 1/s; 0: the constant K
+        self.null_reference = config.null_reference
+        self.posture_gain = np.asarray(config.null_posture_gain, dtype=float)
+        self.joint2_gain = float(config.null_joint2_gain)
+        self.joint2_min_abs_z = float(config.null_joint2_min_abs_z)
+        self.joint2_activation = tuple(float(v) for v in config.null_joint2_activation)
+        self.joint_limit_gain = float(config.joint_limit_gain)
+        self.compensate_contact_wrench = bool(config.compensate_contact_wrench)
+        self.q_ref = np.array(q_ref, dtype=float)
+        # the joint-2 position N2 holds (rad); default q_ref[2] (joint2_hold_position computes the others)
+        self.joint2_reference = float(self.q_ref[JOINT2] if joint2_reference is None else joint2_reference)
+        self.null_rates = null_rates
+        if self.null_reference in ("N1", "N2", "joint_limits") and null_rates is None:
+            raise ValueError(f"null reference {self.null_reference} needs a NullSpaceRates")
+        if self.null_reference == "joint_limits":
+            self.q_min, self.q_max = null_rates.position_limits()
+        self._n1_static = self.null_reference == "N1" and not np.any(self.posture_gain)
+        fraction = float(config.reference_speed_fraction)
+        self.speed_limits = None  # the governor's limits (rad/s, the fraction applied); None: off
+        self.speed_band = (0.0, 0.0)  # manipulability: governed fully below [0], not at all above [1]
+        if fraction > 0.0:
+            if null_rates is None:
+                raise ValueError("the reference speed governor needs a NullSpaceRates (for the velocity limits)")
+            self.speed_limits = fraction * null_rates.velocity_limits()
+            self.speed_band = tuple(float(v) for v in config.reference_speed_band)
+
+    def task_damping_matrix(self, d) -> np.ndarray | None:
+        """K_eff of the task rows at the Decomposition ``d`` (adaptive_law.rate_limited_task_damping with the
+        nominal Lambda_x), or None when the rate limit is off (then diag(k_d) acts)."""
+        if self.damping_rate_limit <= 0.0:
+            return None
+        return rate_limited_task_damping(self.damping[:6], d.Lambda_x, self.damping_rate_limit)
+
+    def govern_throughout(self) -> None:
+        """Keeps the reference speed governor on at every manipulability (for a run that starts in the singular
+        region: leaving it, the law has a plan to catch up on, which it would do at many times the speed limits)."""
+        if self.speed_limits is None:
+            raise ValueError("the reference speed governor is off (reference_speed_fraction = 0)")
+        self.speed_band = (math.inf, math.inf)
+
+    def references(self, d, desired: DesiredTaskState, t: float = math.inf):
+        """(task reference, null reference, nu_r, nudot_r, s) at the Decomposition ``d`` and time ``t`` (s; it
+        only matters inside the N2 activation window)."""
+        task = task_reference(d.position, d.rotation, d.task_velocity, desired, self.sliding_slope)
+        kind = self.null_reference
+        beta, beta_dot = activation_ramp(t, *self.joint2_activation) if kind == "N2" else (0.0, 0.0)
+        if kind == "N0" or self._n1_static:
+            null = null_reference_n0()
+        elif kind == "joint_limits":
+            Z_dot, _, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
+            null = null_reference_joint_limits(d.Z, Z_dot, d.q, d.qdot, self.q_min, self.q_max,
+                                               self.joint_limit_gain, float(d.Lambda_v))
+        elif beta == 0.0:  # N1, or N2 before its activation window
+            _, Z_bar_dot, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
+            null = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
+        else:
+            Z_dot, Z_bar_dot, J_bar_dot = self.null_rates.rates(d.q, d.qdot, with_jbar=True,
+                                                                at_q=(d.Z, d.Z_bar, d.J_bar))
+            j = JOINT2
+            null = null_reference_n2(d.J_bar[j], J_bar_dot[j], float(d.Z[j]), float(Z_dot[j]), task.xdot_r,
+                                     task.xddot_r, float(d.q[j]), float(d.qdot[j]), self.joint2_reference,
+                                     self.joint2_gain, self.joint2_min_abs_z)
+            if beta < 1.0:
+                posture = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
+                null = blend_null_references(posture, null, beta, beta_dot)
+            if self.speed_limits is not None:
+                null = limit_null_reference(null, d.J_bar @ task.xdot_r,
+                                            J_bar_dot @ task.xdot_r + d.J_bar @ task.xddot_r, d.Z, Z_dot,
+                                            self.speed_limits)
+        nu_r = np.empty(7)
+        nu_r[:6] = task.xdot_r
+        nu_r[6] = null.v_r
+        nudot_r = np.empty(7)
+        nudot_r[:6] = task.xddot_r
+        nudot_r[6] = null.vdot_r
+        if self.speed_limits is not None and d.manipulability < self.speed_band[1]:
+            # Near a singularity Jbar turns the pose correction into joint speeds past the limits (q = 0 start:
+            # joint 1 at 6x); scaling the reference (direction kept) bounds what s = 0 asks of the joints.
+            scale = velocity_limit_scale(d.J_bar @ nu_r[:6] + d.Z * nu_r[6], self.speed_limits)
+            if scale < 1.0:
+                scale = 1.0 - singular_blend(d.manipulability, *self.speed_band) * (1.0 - scale)
+                nu_r *= scale
+                nudot_r *= scale
+                # what the law uses, reported as its references (as the compiled law_evaluation does)
+                task = task._replace(xdot_r=nu_r[:6].copy(), xddot_r=nudot_r[:6].copy(),
+                                     s_x=d.task_velocity - nu_r[:6])
+                null = NullReference(float(nu_r[6]), float(nudot_r[6]))
+        s = sliding_vector(d.task_velocity, d.null_velocity, nu_r[:6], nu_r[6])
+        return task, null, nu_r, nudot_r, s

@@ -1,0 +1,169 @@
+"""The kinematic pre-pass: the joint motion the nominal model makes along a task plan (closed-loop IK).
+
+It places the trajectory-tube rule centres and the nominal prior (drake_afc.math.premises,
+drake_afc.math.weight_init) and the joint-2 position the N2 reference holds. ``projector`` is anything with
+``compute(q, qdot)`` returning a drake_afc.math.decomposition.Decomposition and a ``nominal_plant`` (its joint
+limits), e.g. drake_afc.systems.projector.TaskNullSpaceProjector.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drake_afc.math.adaptive_law import (
+    JOINT2,
+    NullReference,
+    activation_ramp,
+    limit_null_reference,
+    null_reference_joint_limits,
+    null_reference_n2,
+)
+from drake_afc.math.pose_error import orientation_error
+from drake_afc.math.trajectory import NominalPlan, rest_to_rest_profile
+
+
+def velocity_limit_scale(qdot: np.ndarray, limits: np.ndarray) -> float:
+    """The factor in (0, 1] that brings qdot (rad/s) within |qdot_i| <= limits_i, keeping its direction."""
+    ratio = float(np.max(np.abs(qdot) / limits))
+    return 1.0 / ratio if ratio > 1.0 else 1.0
+
+
+def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, step: float = 1e-3,
+                      posture_gain=5.0, null_reference: str = "N1", joint2_gain: float = 0.0,
+                      joint2_activation=(0.0, 0.0), joint2_min_abs_z: float = 0.1,
+                      joint2_reference: float | None = None, joint_limit_gain: float = 0.0,
+                      limit_velocity: bool = True, null_speed_fraction: float = 0.0,
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Kinematic pre-pass of docs/method.md (Control law): closed-loop IK along ``plan`` from q(0) with the nominal model,
+
+        qdot = Jbar (xdot_d + K_ik e_ik) + Z^T v_r,   e_ik = -[p - p_d; e_o],   v_r = Zbar (-lambda_q (q - q0))
+
+    (explicit Euler, ``step``), sampled at ``sample_times`` (increasing, from 0). ``gain`` K_ik (1/s) is a
+    scalar or 6 values per task row (the sliding slope: the ideal closed-loop motion). Returns (q, qdot) at
+    the samples, shapes (R, 7). ``projector.compute`` supplies the kinematics; ``plan.evaluate(t)`` the desired
+    state. With ``null_reference = "N2"`` the null velocity follows the controller's N2 reference (blended in
+    over ``joint2_activation``): v_r = -(Jbar[2] xdot + lambda_2 (q_2 - q_2,ref)) / Z_2, i.e. qdot_2 -> 0, so
+    that the rules sit on the motion the controller will produce (q_2,ref = ``joint2_reference``, default
+    q_2(0)). With ``null_reference = "joint_limits"``: v_r = -k_jl Zbar grad H(q) (``joint_limit_gain``, the
+    nominal plant's limits).
+
+    With ``null_speed_fraction`` > 0 the N2 velocity is clamped as the controller's (limit_null_reference):
+    the joint speeds stay within that fraction of the velocity limits where the null space can do it.
+
+    With ``limit_velocity``, while the projector's inverse is damped (near a singularity, e.g. the stretched
+    arm q = 0, where the damped inverse asks for tens of rad/s and rule centres on such a motion are
+    meaningless), qdot is scaled down uniformly (direction kept) to the nominal plant's joint velocity limits.
+    Away from singularities (the whole paper scenario) it changes nothing.
+    """
+    times = np.asarray(sample_times, dtype=float)
+    if times.ndim != 1 or len(times) < 1 or times[0] < 0 or np.any(np.diff(times) < 0):
+        raise ValueError(f"sample_times must be non-negative and increasing, got {sample_times}")
+    q = np.array(q0, dtype=float)
+    zero = np.zeros(7)
+    q_samples, qdot_samples = [], []
+    gain = np.broadcast_to(np.asarray(gain, dtype=float), (6,))
+    gain_p, gain_o = gain[:3], gain[3:]
+    posture_gain = np.asarray(posture_gain, dtype=float)
+    q2_ref = float(q[JOINT2]) if joint2_reference is None else float(joint2_reference)
+    zero6 = np.zeros(6)
+    velocity_limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float)
+    limits = velocity_limits if limit_velocity else None
+    null_limits = null_speed_fraction * velocity_limits
+    if null_reference == "joint_limits":
+        plant = projector.nominal_plant
+        q_min, q_max = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+
+    def velocity(t, q):
+        d = projector.compute(q, zero)
+        desired = plan.evaluate(t)
+        e_o, _, R_e = orientation_error(d.rotation, desired.rotation)
+        xdot = np.concatenate([desired.linear_velocity - gain_p * (d.position - desired.position),
+                               R_e @ desired.angular_velocity - gain_o * e_o])
+        # the controller's null references at s = 0 (only v_r is used: rates are passed as zero)
+        v_r = float(d.Z_bar @ (-posture_gain * (q - q0)))
+        if null_reference == "N2":
+            beta, _ = activation_ramp(t, *joint2_activation)
+            if beta > 0.0:
+                j = JOINT2
+                hold = null_reference_n2(d.J_bar[j], zero6, float(d.Z[j]), 0.0, xdot, zero6, float(q[j]), 0.0,
+                                         q2_ref, joint2_gain, joint2_min_abs_z)
+                v_r = (1.0 - beta) * v_r + beta * hold.v_r
+                if null_speed_fraction > 0.0:
+                    v_r = limit_null_reference(NullReference(v_r, 0.0), d.J_bar @ xdot, zero, d.Z, zero,
+                                               null_limits).v_r
+        elif null_reference == "N0":
+            v_r = 0.0
+        elif null_reference == "joint_limits":
+            v_r = null_reference_joint_limits(d.Z, zero, q, zero, q_min, q_max, joint_limit_gain,
+                                              float(d.Lambda_v)).v_r
+        qdot = d.J_bar @ xdot + d.Z * v_r
+        return qdot * velocity_limit_scale(qdot, limits) if limits is not None and d.is_damped else qdot
+
+    t = 0.0
+    for t_sample in times:
+        n_steps = int(math.ceil((t_sample - t) / step - 1e-9))
+        if n_steps > 0:
+            h = (t_sample - t) / n_steps
+            for _ in range(n_steps):
+                q = q + h * velocity(t, q)
+                t += h
+        t = float(t_sample)
+        q_samples.append(q.copy())
+        qdot_samples.append(velocity(t, q))
+    return np.array(q_samples), np.array(qdot_samples)
+
+
+def pre_pass_options(config, joint2_reference: float | None = None) -> dict:
+    """plan_joint_motion's options from a controller config's IK and null-reference fields (the Oracle config
+    has no IK fields: K_ik = Lambda, 1 ms)."""
+    ik_gain = getattr(config, "ik_gain", None)
+    gain = np.asarray(config.sliding_slope, dtype=float) if ik_gain is None else ik_gain
+    return dict(gain=gain, step=getattr(config, "ik_step", 1e-3),
+                posture_gain=np.asarray(config.null_posture_gain, dtype=float),
+                null_reference=config.null_reference, joint2_gain=config.null_joint2_gain,
+                joint2_activation=tuple(config.null_joint2_activation),
+                joint2_min_abs_z=config.null_joint2_min_abs_z, joint2_reference=joint2_reference,
+                joint_limit_gain=config.joint_limit_gain, null_speed_fraction=config.reference_speed_fraction)
+
+
+def joint2_hold_position(config, projector, plan, q0: np.ndarray) -> float:
+    """The joint-2 position (rad) the N2 reference holds: q_2(0) for ``null_joint2_reference = "initial"``;
+    for "ideal_at_activation" q_2 at the end of the activation window of the ideal closed-loop motion under
+    N1 (the pre-pass with K_ik = Lambda), i.e. where correcting the initial error leaves joint 2."""
+    if config.null_joint2_reference == "initial":
+        return float(q0[JOINT2])
+    options = pre_pass_options(config)
+    options["null_reference"] = "N1"
+    q_s, _ = plan_joint_motion(projector, plan, q0, [float(config.null_joint2_activation[1])], **options)
+    return float(q_s[0][JOINT2])
+
+
+def pressing_offset(t: float, contact_time: float, press_depth: float, ramp: float = 0.5) -> tuple[float, float]:
+    """Extra travel (m) along the normal after the contact time, and its rate, rising smoothly over ``ramp``."""
+    sigma, sigma_dot, _ = rest_to_rest_profile(t - contact_time, ramp)
+    return press_depth * sigma, press_depth * sigma_dot
+
+
+def resolve_joint_trajectory(projector, plan: NominalPlan, q0: np.ndarray, duration: float, press_depth: float,
+                             gain: float, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-loop IK of the plan (plus the pressing offset). Returns (times (N,), q (N, 7))."""
+    times = np.arange(0.0, duration + 0.5 * step, step)
+    q = np.array(q0, dtype=float)
+    samples = np.empty((len(times), 7))
+    for k, t in enumerate(times):
+        samples[k] = q
+        desired = plan.evaluate(t)
+        offset, offset_rate = pressing_offset(t, plan.contact_time, press_depth)
+        p_d = desired.position + offset * plan.direction
+        v_d = desired.linear_velocity + offset_rate * plan.direction
+        d = projector.compute(q, np.zeros(7))
+        e_o, _, _ = orientation_error(d.rotation, desired.rotation)
+        # The IK gain rises smoothly over the first second, so the resolved plan starts at rest at q(0)
+        # and absorbs the initial error without a velocity jump.
+        k_ik = gain * rest_to_rest_profile(t, 1.0)[0]
+        task_rate = np.concatenate([v_d + k_ik * (p_d - d.position), desired.angular_velocity - 2.0 * k_ik * e_o])
+        null_rate = d.Z_bar @ (-gain * (q - q0))
+        q = q + step * (d.J_bar @ task_rate + d.Z * null_rate)
+    return times, samples

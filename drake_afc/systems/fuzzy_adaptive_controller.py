@@ -1,0 +1,344 @@
+"""The paper's Theorem-1 controller as LeafSystems: the fuzzy adaptive controller and its oracle variant.
+
+Both implement the same task/null-space law (docs/method.md (References and sliding vector), drake_afc.math.adaptive_law):
+
+    [F_x; F_n] = A nudot_r + B_tx xdot_r + B_tv v_r + [G_x; G_v] - K s - [F_ext; 0] + robust,
+
+``FuzzyAdaptiveController`` with the fuzzy estimates (docs/method.md (Control law)) whose consequents Theta and robust gains delta_hat are
+its continuous state (integrated with the plant by the error-controlled integrator; the update laws (paper 19)–(paper 20)
+are its time derivatives); ``OracleController`` with the exact nominal model of
+:func:`drake_afc.math.task_space_dynamics.combined_model` and no adaptation (and no robust term).
+
+The null reference N1 (and N2) needs the time derivative of Zbar (and Jbar, Z) along qdot. It is a finite
+difference of the nominal model along qdot (:class:`NullSpaceRates`), step h with h |qdot| = ``null_rate_step``
+(1e-6 rad): by default "forward", [f(q + h qdot) - f(q)] / h reusing the projector's f(q) (one extra Jacobian +
+mass-matrix + cofactor evaluation of the nominal plant, ~15-20 us); "central", [f(q + h qdot) - f(q - h qdot)] / 2h,
+costs two. Truncation error O(h |qdot|) relative (forward, ~1e-6) or O((h |qdot|)^2) (central), rounding ~1e-10:
+both far below the model error the controller tolerates.
+
+``FuzzyAdaptiveController`` evaluates its law by default with the fused numba kernels of
+:mod:`drake_afc.math.compiled_law` (``backend="compiled"``, ~40 us per output + derivative evaluation with R = 9 instead
+of ~220 us): the kernels write the law into a per-context workspace (the "law" cache value) and the update-law
+rates straight into Drake's derivative buffer. ``backend="numpy"`` runs the reference functions of
+drake_afc.math.adaptive_law; a premise other than the two built-in ones runs it too. The two agree to rounding
+(tests/test_compiled_law.py). The kernels compile on the first controller of a process (~5-10 s in a fresh
+environment, then loaded from numba's cache in __pycache__ in ~0.3 s).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from drake_afc.math.adaptive_law import (
+    AdaptiveStateLayout,
+    UpdateLaw,
+    activation_ramp,
+    control_force,
+    fuzzy_estimates,
+    model_feedforward,
+    robust_term,
+)
+from drake_afc.math.control_law import ControlLaw, LawEvaluation
+from drake_afc.math.task_state import (
+    CONTACT_WRENCH_SIZE,
+    DESIRED_TASK_STATE_SIZE,
+    DesiredTaskState,
+)
+from drake_afc.math.weight_init import initial_adaptive_state
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+from drake_afc.systems.law_backends import (
+    BACKENDS,
+    _CompiledLaw,
+    compiled_path_supports,
+)
+from drake_afc.systems.null_space_rates import NullSpaceRates
+
+
+class _TaskNullLawSystem(LeafSystem):
+    """What the adaptive and the oracle controller share: the ports, the per-context "law" cache entry that
+    both outputs read (the law is evaluated once per context; it depends on all sources: inputs, time,
+    state), the references at the inputs, and the outputs. Subclasses set ``_law`` (a ControlLaw) and
+    implement ``_calc_law(context, value)``. ``cache_prototype``: the cache value each context clones (None:
+    ``_calc_law`` sets a new value each time)."""
+
+    def __init__(self, cache_prototype=None):
+        super().__init__()
+        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+        self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
+        self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+        self._cache = self.DeclareCacheEntry(
+            "law", ValueProducer(allocate=AbstractValue.Make(cache_prototype).Clone, calc=self._calc_law),
+            prerequisites_of_calc={self.all_sources_ticket()})
+        ticket = {self._cache.ticket()}
+        self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force,
+                                     prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("sliding_vector", BasicVector(7), self._calc_sliding_vector,
+                                     prerequisites_of_calc=ticket)
+
+    @property
+    def law(self) -> ControlLaw:
+        return self._law
+
+    def get_input_port_kinematics(self):
+        return self._kinematics
+
+    def get_input_port_desired_task_state(self):
+        return self._desired
+
+    def get_input_port_contact_wrench(self):
+        return self._wrench
+
+    def evaluate_law(self, context) -> LawEvaluation:
+        """The cached evaluation at ``context`` (this system's context)."""
+        return self._cache.Eval(context)
+
+    def _references(self, context):
+        """(Decomposition, task reference, null reference, nu_r, nudot_r, s) at the inputs of ``context``."""
+        d = self._kinematics.Eval(context)
+        desired = DesiredTaskState.unpack(self._desired.Eval(context))
+        return (d, *self._law.references(d, desired, context.get_time()))
+
+    def _measured_wrench(self, context):
+        """The contact wrench for the -F_ext feed-forward of (paper 16), or None when it is off."""
+        return self._wrench.Eval(context) if self._law.compensate_contact_wrench else None
+
+    def _calc_task_force(self, context, output):
+        u = self._cache.Eval(context).task_force
+        if not np.isfinite(u).all():
+            raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
+        output.SetFromVector(u)
+
+    def _calc_sliding_vector(self, context, output):
+        output.SetFromVector(self._cache.Eval(context).s)
+
+
+class FuzzyAdaptiveController(_TaskNullLawSystem):
+    """Theorem 1: fuzzy estimates of the task/null-space model, robust terms and their update laws.
+
+    .. pydrake_system::
+
+        name: FuzzyAdaptiveController
+        input_ports:
+        - kinematics
+        - desired_task_state
+        - contact_wrench
+        output_ports:
+        - task_force
+        - sliding_vector
+
+    * ``kinematics`` (abstract): the projector's Decomposition (nominal model at the measured state).
+    * ``desired_task_state`` (19): pose, twist and acceleration of E in the world frame W
+      (m, quaternion wxyz, m/s, rad/s, m/s^2, rad/s^2; layout in drake_afc.math.task_state).
+    * ``contact_wrench`` (6): the environment's wrench on the robot at E, W, [force (N); moment (N m)].
+    * ``task_force`` (7): [F_x; F_n] of (paper 16)–(paper 17): F_x = [force (N); moment (N m)] at E in W and the
+      null-space force F_n, for the projector's ``task_force`` input.
+    * ``sliding_vector`` (7): s = nu - nu_r = [v - v_r (m/s); w - w_r (rad/s); null velocity error]
+      (diagnostics).
+
+    Continuous state (:class:`drake_afc.math.adaptive_law.AdaptiveStateLayout`): Theta of A_t, B_tx, B_tv, G_x,
+    G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (paper 20) (element form, optional
+    sigma-modification) and (paper 19) (dead zone); zero when ``config.adapt`` is false.
+
+    One cache entry ("law") computes the references, firing strengths, estimates and the force once per
+    context; the output and the derivatives both read it.
+
+    ``backend``: "compiled" (default) evaluates the law with the fused numba kernels of
+    drake_afc.math.compiled_law (~10x faster; a premise other than TimePremise/TrajectoryTubePremise runs the
+    numpy path); "numpy" with the reference functions of drake_afc.math.adaptive_law. Both give the same numbers
+    (tests/test_compiled_law.py).
+    """
+
+    def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
+                 initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
+                 sample_period: float | None = None, backend: str = "compiled"):
+        if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
+            raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
+        config.validate()
+        law = ControlLaw(config, q_ref, null_rates, joint2_reference)
+        layout = AdaptiveStateLayout(config.num_rules)
+        update = UpdateLaw(
+            layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
+            config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
+            config.robust_leakage)
+        compiled = None
+        if backend == "compiled" and compiled_path_supports(premise, null_rates):
+            compiled = _CompiledLaw(config, law, premise, update, layout)
+        super().__init__(compiled.new_workspace() if compiled is not None else None)
+        self._compiled = compiled
+        self._config = config
+        self._premise = premise
+        self._law = law
+        self._layout = layout
+        x0 = initial_adaptive_state(config, self._layout) if initial_state is None else np.array(
+            initial_state, dtype=float)
+        if x0.shape != (self._layout.size,):
+            raise ValueError(f"initial_state must have {self._layout.size} entries, got {x0.shape}")
+        self._x0 = x0
+        self._update = update
+        self._rates = np.zeros(self._layout.size)  # reused derivative buffer
+        self._sample_period = sample_period
+        # The continuous state is x / scale, so that the integrator's absolute error control allows scale x its
+        # accuracy on the weights (AdaptiveFuzzy.weight_state_scale); the discrete state is x itself.
+        self._state_scale = float(config.weight_state_scale) if sample_period is None else 1.0
+        self._scaled_state = np.empty(x0.size)  # x = scale * (continuous state), reused
+        if sample_period is None:
+            self.DeclareContinuousState(BasicVector(x0 / self._state_scale))
+        else:
+            # A sampled controller (a real robot's 1 kHz loop): the weights are discrete state, advanced by one
+            # forward-Euler step of the same update laws at each tick; nothing is integrated between ticks.
+            self._state_index = self.DeclareDiscreteState(x0)
+            self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._advance_weights)
+
+    # --- accessors ---------------------------------------------------------------------------------------
+    @property
+    def config(self) -> AdaptiveFuzzy:
+        return self._config
+
+    @property
+    def layout(self) -> AdaptiveStateLayout:
+        return self._layout
+
+    @property
+    def premise(self):
+        return self._premise
+
+    @property
+    def update_law(self) -> UpdateLaw:
+        """The update laws (gains gamma_A rho_i, gamma rho_i, sigma, dead zone)."""
+        return self._update
+
+    @property
+    def sample_period(self) -> float | None:
+        """None for the continuous-time law; else the tick (s) of the sampled law's discrete weights."""
+        return self._sample_period
+
+    @property
+    def backend(self) -> str:
+        """"compiled" when the numba kernels evaluate the law, else "numpy"."""
+        return "numpy" if self._compiled is None else "compiled"
+
+    def initial_state(self) -> np.ndarray:
+        return self._x0.copy()
+
+    @property
+    def state_scale(self) -> float:
+        """The continuous state is [Theta; delta_hat] / state_scale (1 when sampled); see weight_state_scale."""
+        return self._state_scale
+
+    def adaptive_state(self, context) -> np.ndarray:
+        """[Theta; delta_hat] in ``context`` (continuous state times state_scale or, when sampled, discrete)."""
+        if self._sample_period is None:
+            return self._state_scale * context.get_continuous_state_vector().CopyToVector()
+        return context.get_discrete_state(self._state_index).CopyToVector()
+
+    def set_adaptive_state(self, context, x) -> None:
+        """Sets [Theta; delta_hat] = ``x`` in this system's ``context`` (the inverse of adaptive_state)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self._layout.size,):
+            raise ValueError(f"x must have {self._layout.size} entries, got {x.shape}")
+        if self._sample_period is None:
+            context.SetContinuousState(x / self._state_scale)
+        else:
+            context.SetDiscreteState(self._state_index, x)
+
+    def evaluate_law(self, context) -> LawEvaluation:
+        if self._compiled is None:
+            return super().evaluate_law(context)
+        return self._compiled.law_evaluation(self._cache.Eval(context), self.adaptive_state(context))
+
+    # --- calculations ------------------------------------------------------------------------------------
+    def _state_view(self, context) -> np.ndarray:
+        """[Theta; delta_hat] in ``context``, read only: a view of the state, or of a reused buffer when scaled."""
+        if self._sample_period is None:
+            stored = context.get_continuous_state_vector().get_value()
+            if self._state_scale == 1.0:
+                return stored
+            return np.multiply(stored, self._state_scale, out=self._scaled_state)
+        return context.get_discrete_state(self._state_index).get_value()
+
+    def _calc_law(self, context, value):
+        if self._compiled is not None:
+            self._compiled.evaluate(self._kinematics.Eval(context), self._desired.Eval(context),
+                                    self._measured_wrench(context), context.get_time(), self._state_view(context),
+                                    value.get_mutable_value())
+            return
+        d, task, null, nu_r, nudot_r, s = self._references(context)
+        x = self.adaptive_state(context)
+        thetas, delta_hat = self._layout.thetas(x), x[self._layout.robust_slice]
+        phis = self._premise.strengths(context.get_time(), d.q, d.qdot)
+        estimates = fuzzy_estimates(thetas, phis)
+        cfg = self._config
+        u = control_force(model_feedforward(*estimates, nu_r, nudot_r), s, self._law.damping,
+                          self._measured_wrench(context),
+                          robust_term(delta_hat, s, cfg.boundary_layer, cfg.robust_shape),
+                          self._law.task_damping_matrix(d))
+        value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates))
+
+    def _calc_task_force(self, context, output):
+        if self._compiled is None:
+            return super()._calc_task_force(context, output)
+        ws = self._cache.Eval(context)
+        u = ws.u
+        if ws.status != 0:
+            raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
+        output.SetFromVector(u)
+
+    def _calc_sliding_vector(self, context, output):
+        if self._compiled is None:
+            return super()._calc_sliding_vector(context, output)
+        output.SetFromVector(self._cache.Eval(context).s)
+
+    def _ramp(self, context) -> float:
+        """The adaptation ramp at ``context``'s time; 0 when adaptation is off."""
+        return activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
+
+    def _compiled_rates(self, context, out: np.ndarray) -> np.ndarray:
+        """The compiled _weight_rates, into ``out``."""
+        ws = self._cache.Eval(context)
+        ramp = self._ramp(context)
+        if ws.is_damped:  # see _weight_rates
+            ramp = 0.0
+        self._compiled.rates(ws, self._state_view(context), ramp, out)
+        return out
+
+    def _weight_rates(self, context) -> np.ndarray:
+        """d/dt [Theta; delta_hat] at ``context``: the update laws, scaled by the adaptation ramp."""
+        rates = self._rates
+        if self._compiled is not None:
+            return self._compiled_rates(context, rates)
+        ramp = self._ramp(context)
+        if ramp > 0.0 and self._kinematics.Eval(context).is_damped:
+            # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
+            # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
+            # The weights are held until the decomposition is exact again.
+            ramp = 0.0
+        if ramp > 0.0:
+            ev = self._cache.Eval(context)
+            self._update.rates(ev.state, ev.phis, ev.s, ev.nudot_r, ev.nu_r, rates)
+            if ramp < 1.0:
+                rates *= ramp
+        else:
+            rates[:] = 0.0  # adaptation off, or not yet ramped in
+        return rates
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if self._sample_period is not None:
+            return  # no continuous state
+        if self._compiled is not None:  # straight into Drake's derivative buffer
+            out = derivatives.get_mutable_vector().get_mutable_value()
+            self._compiled_rates(context, out)
+            if self._state_scale != 1.0:
+                out /= self._state_scale
+            return
+        derivatives.get_mutable_vector().SetFromVector(self._weight_rates(context) / self._state_scale)
+
+    def _advance_weights(self, context, discrete_state):
+        x = context.get_discrete_state(self._state_index).get_value()
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
+            x + self._sample_period * self._weight_rates(context))

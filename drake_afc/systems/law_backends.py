@@ -1,0 +1,193 @@
+"""The compiled hot path of the adaptive controller (drake_afc.math.compiled_law): the law bound to the kernels.
+
+The controller's constants are packed once; the Python glue around the kernels computes Drake's J and M at the
+finite-difference configurations (through drake_afc.systems.null_space_rates.NullSpaceRates).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from drake_afc.math.adaptive_law import (
+    AdaptiveStateLayout,
+    NullReference,
+    TaskReference,
+    UpdateLaw,
+    activation_ramp,
+    fuzzy_estimates,
+)
+from drake_afc.math.control_law import ControlLaw, LawEvaluation
+from drake_afc.math.fuzzy import GaussianRuleBase
+from drake_afc.math.premises import TimePremise, TrajectoryTubePremise
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+from drake_afc.systems.null_space_rates import NullSpaceRates
+
+_log = logging.getLogger(__name__)
+
+
+BACKENDS = ("compiled", "numpy")
+def _compiled_kernels():
+    """drake_afc.math.compiled_law, its kernels compiled (or loaded from numba's on-disk cache) once per process."""
+    from drake_afc.math import compiled_law
+
+    seconds = compiled_law.ensure_compiled()
+    _log.debug("controller kernels ready (first compile/load %.2f s)", seconds)
+    return compiled_law
+
+
+def compiled_path_supports(premise, null_rates) -> bool:
+    """Whether the compiled kernels cover this premise and null-rate model (the built-in premises of docs/method.md (Control law) and
+    NullSpaceRates; any other premise object runs the numpy path)."""
+    premise_ok = type(premise) in (TimePremise, TrajectoryTubePremise)
+    if premise_ok and type(premise) is TrajectoryTubePremise:
+        premise_ok = premise.position_rules.num_inputs == 7 and premise.state_rules.num_inputs == 14
+    return premise_ok and (null_rates is None or type(null_rates) is NullSpaceRates)
+
+
+def _full_inverse_widths(rule_base: GaussianRuleBase) -> np.ndarray:
+    """1/sigma as an (R, p) array (the same division GaussianRuleBase does, so the same bits)."""
+    return np.ascontiguousarray(np.broadcast_to(1.0 / rule_base.widths, rule_base.centres.shape))
+
+
+class _LawWorkspace:
+    """Per-context buffers of the compiled law (the controller's cache value): the law's output and
+    intermediates (drake_afc.math.compiled_law.OUT_* layout), the firing strengths, the null-space values at the
+    displaced configurations, and whether the projector's inverse was damped."""
+
+    def __init__(self, num_rules: int, out_size: int):
+        from drake_afc.math.compiled_law import OUT_NU_R, OUT_NUDOT_R, OUT_S, OUT_U
+
+        self.out = np.zeros(out_size)
+        # views (made once: slicing costs ~0.2 us a call)
+        self.u, self.s = self.out[OUT_U:OUT_U + 7], self.out[OUT_S:OUT_S + 7]
+        self.nu_r, self.nudot_r = self.out[OUT_NU_R:OUT_NU_R + 7], self.out[OUT_NUDOT_R:OUT_NUDOT_R + 7]
+        self.phis = np.zeros((2, num_rules))
+        self.Z_hi, self.Z_bar_hi, self.J_bar_hi = np.zeros(7), np.zeros(7), np.zeros((7, 6))
+        self.Z_lo, self.Z_bar_lo, self.J_bar_lo = np.zeros(7), np.zeros(7), np.zeros((7, 6))
+        self.status = 0  # compiled_law.STATUS_*
+        self.is_damped = False
+
+    def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers, same sizes
+        return _LawWorkspace(self.phis.shape[1], self.out.size)
+
+
+class _CompiledLaw:
+    """The adaptive controller's law bound to the compiled kernels: the controller's constants packed once,
+    and the Python glue around the kernels (Drake's J and M at the finite-difference configurations)."""
+
+    def __init__(self, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
+                 layout: AdaptiveStateLayout):
+        k = _compiled_kernels()
+        self._k = k
+        self._law = law
+        self._premise = premise
+        self._layout = layout
+        if law.null_reference == "N0" or law._n1_static:
+            self._null_mode = k.NULL_MODES["N0"]
+        else:
+            self._null_mode = k.NULL_MODES[law.null_reference]
+        rates = law.null_rates
+        self._rates = rates
+        if rates is not None:
+            self._step, self._central = rates.step, rates.scheme == "central"
+            self._unit = rates.null_scaling == "unit"
+            self._threshold, self._max_damping = rates.singular_threshold, rates.max_damping
+        q_min = getattr(law, "q_min", np.zeros(7))
+        q_max = getattr(law, "q_max", np.ones(7))
+        self._params = k.pack_parameters(law.sliding_slope, law.damping, law.posture_gain, law.q_ref, q_min, q_max,
+                                         law.joint2_reference, law.joint2_gain, law.joint2_min_abs_z,
+                                         law.joint_limit_gain, config.boundary_layer, law.damping_rate_limit)
+        self._robust_shape = k.ROBUST_SHAPES[config.robust_shape]
+        if isinstance(premise, TimePremise):
+            self._premise_kind = k.PREMISE_TIME
+            rules_a = rules_b = premise.rule_base
+        else:
+            self._premise_kind = k.PREMISE_TUBE
+            rules_a, rules_b = premise.position_rules, premise.state_rules
+        self._centres_a = np.ascontiguousarray(rules_a.centres)
+        self._inv_widths_a = _full_inverse_widths(rules_a)
+        self._centres_b = np.ascontiguousarray(rules_b.centres)
+        self._inv_widths_b = _full_inverse_widths(rules_b)
+        gains = np.zeros((5, 7))  # gamma_k rho_i per estimator row (UpdateLaw.row_gains)
+        for row, g in zip(gains, update.row_gains):
+            row[:g.shape[0]] = g[:, 0, 0]
+        self._gains = gains
+        self._sigma, self._robust_rates = update.sigma, update.robust_rates
+        self._dead_zone, self._leakage = update.dead_zone, update.robust_leakage
+        self._compensate = law.compensate_contact_wrench
+        self._no_wrench = np.zeros(6)
+        self._speed_limits = law.speed_limits if law.speed_limits is not None else np.ones(7)
+
+    def new_workspace(self) -> _LawWorkspace:
+        return _LawWorkspace(self._layout.num_rules, self._k.OUT_SIZE)
+
+    def _null_space_at(self, q, with_jbar, Z, Z_bar, J_bar):
+        """Z, Zbar (, Jbar) of the nominal model at q into the buffers (NullSpaceRates.evaluate)."""
+        J_drake, M = self._rates.drake_jacobian_and_mass(q)
+        w = self._k.null_space_values(J_drake, M, self._unit, self._threshold, self._max_damping, with_jbar,
+                                      Z, Z_bar, J_bar)
+        if w < 1e-12:  # singular J (SVD null vector) or a matrix that is not positive definite: the reference
+            values = self._rates.evaluate(q, with_jbar)  # raises numpy.linalg.LinAlgError for the latter
+            Z[:], Z_bar[:] = values[0], values[1]
+            if with_jbar:
+                J_bar[:] = values[2]
+
+    def evaluate(self, d, desired, wrench, t: float, x, ws: _LawWorkspace) -> None:
+        """The law at the decomposition ``d``, the desired 19-vector, the wrench (6, or None), time t (s) and
+        the adaptive state x, into ``ws``."""
+        law, mode = self._law, self._null_mode
+        beta = beta_dot = 0.0
+        if mode == 3:  # N2: blended in from N1 over the activation window
+            beta, beta_dot = activation_ramp(t, *law.joint2_activation)
+        q, qdot, Z, Z_bar, J_bar = d.q, d.qdot, d.Z, d.Z_bar, d.J_bar
+        Z_hi, Z_bar_hi, J_bar_hi = Z_lo, Z_bar_lo, J_bar_lo = Z, Z_bar, J_bar
+        scale = 0.0
+        if mode != 0:
+            # |qdot| as np.linalg.norm computes it (sqrt of the dot product): the same h as NullSpaceRates.rates
+            speed = math.sqrt(qdot.dot(qdot))
+            if speed >= 1e-12:
+                with_jbar = mode == 3 and beta > 0.0
+                h = self._step / speed
+                Z_hi, Z_bar_hi, J_bar_hi = ws.Z_hi, ws.Z_bar_hi, ws.J_bar_hi
+                self._null_space_at(q + h * qdot, with_jbar, Z_hi, Z_bar_hi, J_bar_hi)
+                if self._central:
+                    Z_lo, Z_bar_lo, J_bar_lo = ws.Z_lo, ws.Z_bar_lo, ws.J_bar_lo
+                    self._null_space_at(q - h * qdot, with_jbar, Z_lo, Z_bar_lo, J_bar_lo)
+                    scale = 0.5 / h
+                else:
+                    scale = 1.0 / h
+        use_wrench = self._compensate and wrench is not None
+        ws.status = self._k.law_step(
+            t, q, qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
+            wrench if use_wrench else self._no_wrench, use_wrench, x, Z, Z_bar, J_bar, d.Lambda_v,
+            np.ascontiguousarray(d.Lambda_x),
+            Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, mode, beta, beta_dot, d.manipulability,
+            self._speed_limits, law.speed_band[0], law.speed_band[1], law.speed_limits is not None, self._params,
+            self._robust_shape, self._premise_kind, self._centres_a, self._inv_widths_a, self._centres_b,
+            self._inv_widths_b, ws.phis, ws.out)
+        ws.is_damped = d.damping > 0.0
+        if ws.status == self._k.STATUS_PREMISE_NOT_FINITE:
+            self._premise.strengths(t, d.q, d.qdot)  # raises the reference's ValueError naming the input
+            raise ValueError(f"premise input not finite at t={t}")
+
+    def rates(self, ws: _LawWorkspace, x, ramp: float, out) -> None:
+        """d/dt of the adaptive state x times ``ramp`` (0 holds the weights) into ``out``."""
+        self._k.weight_rates(x, ws.phis, ws.s, ws.nu_r, ws.nudot_r, self._gains, self._sigma, self._robust_rates,
+                             self._dead_zone, self._leakage, ramp, out)
+
+    def law_evaluation(self, ws: _LawWorkspace, x) -> LawEvaluation:
+        """The workspace as a LawEvaluation (copies; diagnostics, not the hot path)."""
+        k, o = self._k, ws.out.copy()
+        nu_r, nudot_r, s = o[k.OUT_NU_R:k.OUT_NU_R + 7], o[k.OUT_NUDOT_R:k.OUT_NUDOT_R + 7], o[k.OUT_S:k.OUT_S + 7]
+        task = TaskReference(e=o[k.OUT_E:k.OUT_E + 6], e_dot=o[k.OUT_E_DOT:k.OUT_E_DOT + 6], eta=float(o[k.OUT_ETA]),
+                             R_e=o[k.OUT_R_E:k.OUT_R_E + 9].reshape(3, 3), xdot_r=nu_r[:6], xddot_r=nudot_r[:6],
+                             s_x=s[:6])
+        phi_a, phi_b = ws.phis[0].copy(), ws.phis[1].copy()
+        phis = (phi_a, phi_b, phi_b, phi_a, phi_a)
+        x = np.array(x)
+        return LawEvaluation(task, NullReference(float(nu_r[6]), float(nudot_r[6])), nu_r, nudot_r, s,
+                             o[k.OUT_U:k.OUT_U + 7], phis, x, x[self._layout.robust_slice],
+                             fuzzy_estimates(self._layout.thetas(x), phis))

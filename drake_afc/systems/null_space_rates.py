@@ -1,0 +1,135 @@
+"""NullSpaceRates: the time derivatives of the null-space objects Z, Zbar (and Jbar) along qdot.
+
+The null reference N1 (and N2) needs the time derivative of Zbar (and Jbar, Z) along qdot. It is a finite
+difference of the nominal model along qdot, step h with h |qdot| = ``null_rate_step`` (1e-6 rad): by default
+"forward", [f(q + h qdot) - f(q)] / h reusing the projector's f(q) (one extra Jacobian + mass-matrix + cofactor
+evaluation of the nominal plant, ~15-20 us); "central", [f(q + h qdot) - f(q - h qdot)] / 2h, costs two.
+Truncation error O(h |qdot|) relative (forward, ~1e-6) or O((h |qdot|)^2) (central), rounding ~1e-10: both far
+below the model error the controller tolerates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from drake_afc.math.decomposition import (
+    cofactor_null_vector,
+    damping_for_manipulability,
+    mass_normalised_null_basis,
+    null_dual,
+    permute_drake_jacobian,
+    singular_null_vector,
+    spd_inverse,
+    task_inertia,
+    unit_null_basis,
+)
+
+
+class NullSpaceRates:
+    """Z, Zbar (and Jbar) of the nominal model at displaced configurations, and their rates along qdot.
+
+    Uses its own scratch context of ``plant`` (the controllers' nominal plant) and the same formulas and
+    options as drake_afc.math.decomposition (cofactor null vector, ``null_scaling``, damped task inertia), so its
+    values at q equal the projector's Decomposition.
+    """
+
+    def __init__(self, plant, frame_name: str = "tool_tip", null_scaling: str = "mass",
+                 singular_threshold: float = 1e-3, max_damping: float = 1e-4, step: float = 1e-6,
+                 scheme: str = "forward"):
+        if scheme not in ("central", "forward"):
+            raise ValueError(f"scheme must be 'central' or 'forward', got {scheme!r}")
+        if null_scaling not in ("mass", "unit"):
+            raise ValueError(f"null_scaling must be 'mass' or 'unit', got {null_scaling!r}")
+        if not (step > 0.0 and math.isfinite(step)):
+            raise ValueError(f"step must be > 0, got {step!r}")
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._frame = plant.GetFrameByName(frame_name)
+        self._world = plant.world_frame()
+        self._null_scaling = null_scaling
+        self._singular_threshold = singular_threshold
+        self._max_damping = max_damping
+        self._zero3 = np.zeros(3)
+        self.step = float(step)
+        self.scheme = scheme
+
+    def velocity_limits(self) -> np.ndarray:
+        """The nominal plant's joint velocity limits (rad/s), for the reference speed governor."""
+        return np.asarray(self._plant.GetVelocityUpperLimits(), dtype=float)
+
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q_min, q_max) of the nominal plant (rad), for the joint-limit null reference."""
+        return self._plant.GetPositionLowerLimits(), self._plant.GetPositionUpperLimits()
+
+    @property
+    def null_scaling(self) -> str:
+        return self._null_scaling
+
+    @property
+    def singular_threshold(self) -> float:
+        return self._singular_threshold
+
+    @property
+    def max_damping(self) -> float:
+        return self._max_damping
+
+    def drake_jacobian_and_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J in Drake's row order [w; v], 6x7; M, 7x7) of the nominal plant at q: E in W, scratch context."""
+        plant, ctx = self._plant, self._context
+        plant.SetPositions(ctx, q)
+        return (plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, self._zero3,
+                                                  self._world, self._world),
+                plant.CalcMassMatrix(ctx))
+
+    def evaluate(self, q: np.ndarray, with_jbar: bool = False):
+        """(Z, Zbar, Jbar or None) at q (flat 7-vectors; Jbar 7x6)."""
+        J_drake, M = self.drake_jacobian_and_mass(q)
+        J = permute_drake_jacobian(J_drake)
+        z = cofactor_null_vector(J)
+        w = float(np.linalg.norm(z))
+        if w < 1e-12:
+            z = singular_null_vector(J)
+        # decompose's formulas, so that the forward difference against the projector's values at q is consistent
+        Z = (mass_normalised_null_basis(z, M) if self._null_scaling == "mass" else unit_null_basis(z))[0]
+        Z_bar = null_dual(Z, M)[0]
+        J_bar = None
+        if with_jbar:
+            M_inv_JT = spd_inverse(M) @ J.T  # direct LAPACK: scipy's cho_* wrappers cost more than the solve
+            damping = damping_for_manipulability(w, self._singular_threshold, self._max_damping)
+            J_bar = M_inv_JT @ task_inertia(J, M_inv_JT, damping)
+        return Z, Z_bar, J_bar
+
+    def rates(self, q: np.ndarray, qdot: np.ndarray, with_jbar: bool = False, at_q=None):
+        """(Zdot, Zbar_dot, Jbar_dot or None): time derivatives along qdot by finite differences.
+
+        ``at_q`` = (Z, Zbar, Jbar) at q (e.g. from the projector's Decomposition) is needed by the forward
+        scheme and ignored by the central one.
+        """
+        speed = float(np.linalg.norm(qdot))
+        if speed < 1e-12:
+            return np.zeros(7), np.zeros(7), (np.zeros((7, 6)) if with_jbar else None)
+        h = self.step / speed
+        plus = self.evaluate(q + h * qdot, with_jbar)
+        if self.scheme == "central":
+            minus = self.evaluate(q - h * qdot, with_jbar)
+            scale = 0.5 / h
+        else:
+            if at_q is None:
+                raise ValueError("the forward scheme needs the values at q (at_q)")
+            minus = at_q
+            scale = 1.0 / h
+        Z_dot = (plus[0] - minus[0]) * scale
+        Z_bar_dot = (plus[1] - minus[1]) * scale
+        J_bar_dot = (plus[2] - minus[2]) * scale if with_jbar else None
+        return Z_dot, Z_bar_dot, J_bar_dot
+
+
+def null_space_rates_for(config, projector) -> NullSpaceRates:
+    """The NullSpaceRates matching ``projector``'s frame and options and a controller config's rate settings
+    (``null_rate_step``, ``null_rate_scheme``)."""
+    return NullSpaceRates(projector.nominal_plant, projector.frame_name, projector.null_scaling,
+                          projector.singular_threshold, projector.max_damping, config.null_rate_step,
+                          config.null_rate_scheme)
