@@ -83,7 +83,8 @@ def cpp_reference(scenario):
     top_face = plan.end_position + TIP_RADIUS * scenario.surface.unit_normal()
     sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face)
     sim.plant.SetDefaultPositions(sim.arm, q0)
-    controller = add_joint_inverse_dynamics(builder, JointInverseDynamics(), projector, plan, q0, sim,
+    controller = add_joint_inverse_dynamics(builder, JointInverseDynamics(), projector, plan, q0,
+                                            sim.plant.get_state_output_port(sim.arm),
                                             duration=scenario.simulation_duration)
     builder.Connect(controller.get_output_port_control(), sim.plant.get_actuation_input_port(sim.arm))
     return builder.Build()

@@ -25,6 +25,7 @@ from bench_closed_loop import VARIANTS as CLOSED_LOOP_VARIANTS
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_afc.diagram import build_diagram
+from drake_afc.nonfinite import leaf_systems
 from drake_afc.scenario import load_scenario
 
 # the variants' overrides are bench_closed_loop's (same directory), so that both benchmarks study the same loops
@@ -39,7 +40,7 @@ def state_names(diagram, handles) -> list[str]:
     """A name for every continuous state of the diagram, in the diagram's order."""
     names = []
     layout = handles.controller.layout
-    for system in diagram.GetSystems():
+    for system in leaf_systems(diagram):  # the station's plant too, in the diagram's state order
         n = system.num_continuous_states()
         if n == 0:
             continue

@@ -3,15 +3,16 @@
 
 A user's own diagram uses the same calls (README "Compose your own diagram", ``examples/compose_tilted_surface.py``):
 
-    sim = add_simulation_plant(builder, plant_config, robot, surface, top_face)      # drake_afc.plant_builder
-    projector = add_projector(builder, build_nominal_plant(), sim.plant.get_state_output_port(sim.arm))
-    sensor = add_force_sensor(builder, sim)
+    station = add_station(builder, plant_config, robot, surface, top_face)        # drake_afc.station
+    projector = add_projector(builder, build_nominal_plant(), station.GetOutputPort("state"))
+    wrench = station.GetOutputPort("contact_wrench")
     source = add_nominal_trajectory(builder, plan)
     estimator, adapter = add_force_loop(builder, force_loop, normal, surface_point, contact_time, ...)
     controller = add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, ...)  # or the others
-    add_torque_saturation(builder, sim.plant, sim.arm, projector.GetOutputPort("generalized_force"))
+    builder.Connect(projector.GetOutputPort("generalized_force"), station.GetInputPort("actuation"))
 
-Ports are connected by name; each function returns the systems it added. Units are SI, vectors in the world
+The station (plant, force sensor, faults, torque saturation) is one sub-diagram: controllers connect to its
+ports and never hold the plant. Ports are connected by name; each function returns the systems it added. Units are SI, vectors in the world
 frame W unless a docstring says otherwise.
 """
 
@@ -50,10 +51,10 @@ from drake_afc.plant_builder import (
     TIP_RADIUS,
     TOOL_FRAME,
     SimulationPlant,
-    add_simulation_plant,
     build_nominal_plant,
 )
 from drake_afc.scenario import JointInverseDynamics, ReferenceImpedance, Scenario
+from drake_afc.station import Station, add_station
 from drake_afc.systems.force_display import ForceDisplaySystem
 from drake_afc.systems.force_sensor import ForceSensor
 from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
@@ -77,14 +78,12 @@ from drake_afc.task_view import (
 __all__ = [
     "DiagramHandles",
     "add_projector",
-    "add_force_sensor",
     "add_nominal_trajectory",
     "add_force_loop",
     "add_fuzzy_adaptive_controller",
     "add_joint_inverse_dynamics",
     "add_reference_impedance_controller",
     "add_singularity_guard",
-    "add_torque_saturation",
     "add_zero_order_hold",
     "latch_initial_sample",
     "add_signal_loggers",
@@ -101,8 +100,10 @@ _log = logging.getLogger(__name__)
 
 @dataclass
 class DiagramHandles:
-    """What a caller needs to run, inspect and log the diagram. No controller holds ``sim``."""
+    """What a caller needs to run, inspect and log the diagram. No controller holds ``sim``: it is inside the
+    ``station`` sub-diagram (as are ``sensor`` and ``saturation``), which the controllers see through its ports."""
 
+    station: Station
     sim: SimulationPlant
     projector: TaskNullSpaceProjector
     sensor: ForceSensor
@@ -138,21 +139,6 @@ def add_projector(builder: DiagramBuilder, nominal_plant, state_port, frame_name
         nominal_plant, frame_name, null_scaling, singular_threshold, max_damping, residual_damping))
     builder.Connect(state_port, projector.GetInputPort("estimated_state"))
     return projector
-
-
-def add_force_sensor(builder: DiagramBuilder, sim: SimulationPlant, *, noise_std: float = 0.0, bias=None,
-                     seed: int = 0, sample_period: float = 1e-3, dropout=None,
-                     name: str = "force_sensor") -> ForceSensor:
-    """Adds a wrist force/torque sensor measuring the contact wrench on the probe tip of ``sim`` (at the tool
-    point E, world frame, N and N m), sampled every ``sample_period`` s with Gaussian noise ``noise_std`` (N)
-    and a constant ``bias`` (6); ``dropout`` (a drake_afc.math.faults.SensorDropout) injects a NaN or frozen window.
-    Wired to the plant's contact results and body poses."""
-    sensor = builder.AddNamedSystem(name, ForceSensor(
-        sim.tip_body.index(), sim.tool_frame.GetFixedPoseInBodyFrame().translation(), noise_std, bias, seed,
-        sample_period, dropout))
-    builder.Connect(sim.plant.get_contact_results_output_port(), sensor.get_contact_results_input_port())
-    builder.Connect(sim.plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
-    return sensor
 
 
 def add_nominal_trajectory(builder: DiagramBuilder, plan: NominalPlan,
@@ -252,10 +238,11 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     return controller
 
 
-def add_joint_inverse_dynamics(builder, config, projector, plan: NominalPlan, q0: np.ndarray, sim, *,
-                               duration: float, name: str = "controller"):
-    """Adds the resolved joint trajectory (``duration`` s) and Drake's InverseDynamicsController reading the
-    state of ``sim`` (a SimulationPlant). Its ``get_output_port_control()`` is the joint torque (N m).
+def add_joint_inverse_dynamics(builder, config: JointInverseDynamics, projector, plan: NominalPlan, q0: np.ndarray,
+                               state_port, *, duration: float, name: str = "controller"):
+    """Adds the resolved joint trajectory (``duration`` s) and Drake's InverseDynamicsController reading
+    ``state_port`` (the arm's [q; qdot], e.g. the station's ``state``). Its ``get_output_port_control()`` is the
+    joint torque (N m).
 
     ``projector`` is used only here, at construction, for the IK pre-pass; it need not be in the diagram,
     so plant + trajectory sources + controller form a C++-only closed loop. Returns the controller."""
@@ -268,26 +255,10 @@ def add_joint_inverse_dynamics(builder, config, projector, plan: NominalPlan, q0
     gains = [np.full(7, value) for value in (config.kp, config.ki, config.kd)]
     controller = builder.AddNamedSystem(name, InverseDynamicsController(
         projector.nominal_plant, *gains, has_reference_acceleration=True))
-    builder.Connect(sim.plant.get_state_output_port(sim.arm), controller.get_input_port_estimated_state())
+    builder.Connect(state_port, controller.get_input_port_estimated_state())
     builder.Connect(state_source.get_output_port(), controller.get_input_port_desired_state())
     builder.Connect(acceleration_source.get_output_port(), controller.get_input_port_desired_acceleration())
     return controller
-
-
-def add_torque_saturation(builder: DiagramBuilder, plant, model_instance, torque_port,
-                          name: str = "torque_saturation") -> Saturation:
-    """Adds a Saturation at the effort limits of ``model_instance``'s actuators (N m, from the model file)
-    between ``torque_port`` and the plant's actuation input, so the commanded torque reaching the arm never
-    exceeds them whatever the plant does with limits. Returns the Saturation."""
-    limits = np.array([plant.get_joint_actuator(index).effort_limit()
-                       for index in plant.GetJointActuatorIndices(model_instance)])
-    if not np.all(np.isfinite(limits)) or np.any(limits <= 0):
-        raise ValueError(f"the actuators of {plant.GetModelInstanceName(model_instance)} need finite positive "
-                         f"effort limits to saturate at, got {limits}")
-    saturation = builder.AddNamedSystem(name, Saturation(-limits, limits))
-    builder.Connect(torque_port, saturation.get_input_port())
-    builder.Connect(saturation.get_output_port(), plant.get_actuation_input_port(model_instance))
-    return saturation
 
 
 def add_singularity_guard(builder: DiagramBuilder, config, projector, desired_port, torque_port,
@@ -327,26 +298,28 @@ def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float) -> d
     return {name: LogVectorOutput(port, builder, period) for name, port in ports.items()}
 
 
-def add_meshcat_visualization(builder: DiagramBuilder, sim: SimulationPlant, meshcat: Meshcat,
+def add_meshcat_visualization(builder: DiagramBuilder, station: Station, meshcat: Meshcat,
                               frames_per_second: float = 30.0, *, view: TaskView | None = None,
                               desired_force: float = 5.0, contact_wrench_port: OutputPort | None = None,
                               task_pose_port: OutputPort | None = None) -> MeshcatVisualizer:
-    """Draws ``sim``'s scene (illustration geometry) in ``meshcat`` at ``frames_per_second``. Returns the
-    MeshcatVisualizer.
+    """Draws the ``station``'s scene (illustration geometry, its ``query_object``) in ``meshcat`` at
+    ``frames_per_second``. Returns the MeshcatVisualizer.
 
     With a ``view`` (:func:`scenario_task_view`) the camera frames the task and the surface is drawn as a plate;
     with ``contact_wrench_port`` (the force sensor's) and ``task_pose_port`` (the projector's) the measured
     contact force is drawn at the tool point as the replay draws it (task_view.ForceDisplay: an arrow whose
     length is 25 cm at ``desired_force`` N, and its magnitude in N); without them the plant's contact forces
-    are drawn by Drake's ContactVisualizer (50 N per metre)."""
+    are drawn by Drake's ContactVisualizer (50 N per metre, from the station's ``contact_results``)."""
     period = 1.0 / frames_per_second
     visualizer = MeshcatVisualizer.AddToBuilder(
-        builder, sim.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=period, role=Role.kIllustration))
+        builder, station.GetOutputPort("query_object"), meshcat,
+        MeshcatVisualizerParams(publish_period=period, role=Role.kIllustration))
     if view is not None:
         show_task(meshcat, view)
     if contact_wrench_port is None or task_pose_port is None or view is None:
-        ContactVisualizer.AddToBuilder(builder, sim.plant, meshcat, ContactVisualizerParams(
-            publish_period=period, newtons_per_meter=50.0, radius=0.004))
+        ContactVisualizer.AddToBuilder(
+            builder, station.GetOutputPort("contact_results"), station.GetOutputPort("query_object"), meshcat,
+            ContactVisualizerParams(publish_period=period, newtons_per_meter=50.0, radius=0.004))
         return visualizer
     display = builder.AddNamedSystem("force_display", ForceDisplaySystem(
         ForceDisplay(meshcat, view, desired_force), period))
@@ -454,24 +427,20 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     top_face = surface_top_face(scenario, plan)
     surface_point = top_face - TIP_RADIUS * n
 
-    sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face,
-                               movable_surface=scenario.faults.surface_retraction is not None)
-    plant = sim.plant
-    plant.SetDefaultPositions(sim.arm, q0)
-    projector = add_projector(builder, nominal_plant, plant.get_state_output_port(sim.arm), TOOL_FRAME,
+    station = add_station(builder, scenario.plant, scenario.robot, scenario.surface, top_face,
+                          scenario.force_sensor, scenario.faults)
+    projector = add_projector(builder, nominal_plant, station.GetOutputPort("state"), TOOL_FRAME,
                               null_scaling=pc.null_scaling, singular_threshold=pc.singular_threshold,
                               max_damping=pc.max_damping)
-    fs = scenario.force_sensor
-    sensor = add_force_sensor(builder, sim, noise_std=fs.noise_std, bias=fs.bias, seed=fs.seed,
-                              sample_period=fs.sample_period, dropout=scenario.faults.sensor_dropout)
-    wrench_port = sensor.GetOutputPort("contact_wrench")
+    wrench_port = station.GetOutputPort("contact_wrench")
     st = scenario.trajectory
     if st.initial_error_correction == "planned":
         plan = plan_initial_error_correction(projector, plan, q0, st.correction_speed_fraction,
                                              st.correction_ramp_time)
     trajectory = add_nominal_trajectory(builder, plan)
     desired_port = trajectory.GetOutputPort("desired_task_state")
-    handles = DiagramHandles(sim=sim, projector=projector, sensor=sensor, trajectory=trajectory,
+    handles = DiagramHandles(station=station, sim=station.sim, projector=projector, sensor=station.sensor,
+                             trajectory=trajectory,
                              controller=None, plan=plan, q0=q0, surface_normal=n, surface_point=surface_point)
 
     if scenario.force_loop.enabled:
@@ -490,12 +459,13 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     if scenario.control_period is not None:
         handles.control_hold = add_zero_order_hold(builder, torque_port, scenario.control_period)
         torque_port = handles.control_hold.get_output_port()
-    handles.saturation = add_torque_saturation(builder, plant, sim.arm, torque_port)
+    builder.Connect(torque_port, station.GetInputPort("actuation"))
+    handles.saturation = station.saturation
 
     loggers = {
-        "state": plant.get_state_output_port(sim.arm),
+        "state": station.GetOutputPort("state"),
         "commanded_torque": torque_port,
-        "applied_torque": plant.get_net_actuation_output_port(sim.arm),
+        "applied_torque": station.GetOutputPort("applied_torque"),
         "contact_wrench": wrench_port,
         "desired_task_state": desired_port,
         "nominal_task_state": trajectory.GetOutputPort("desired_task_state"),
@@ -519,7 +489,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     if meshcat is not None:
         handles.meshcat = meshcat
         handles.visualizer = add_meshcat_visualization(
-            builder, sim, meshcat, scenario.output.replay_frames_per_second,
+            builder, station, meshcat, scenario.output.replay_frames_per_second,
             view=scenario_task_view(scenario, nominal_plant, plan, q0),
             desired_force=scenario.force_loop.desired_force, contact_wrench_port=wrench_port,
             task_pose_port=projector.GetOutputPort("task_pose"))
@@ -544,7 +514,8 @@ def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desire
             sample_period=scenario.control_period)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, JointInverseDynamics):
-        controller = add_joint_inverse_dynamics(builder, config, projector, handles.plan, handles.q0, handles.sim,
+        controller = add_joint_inverse_dynamics(builder, config, projector, handles.plan, handles.q0,
+                                                handles.station.GetOutputPort("state"),
                                                 duration=scenario.simulation_duration)
         return controller, controller.get_output_port_control(), None
     raise TypeError(f"unknown controller config {type(config).__name__}")

@@ -20,20 +20,15 @@ from pydrake.all import (  # noqa: E402
 
 from drake_afc.diagram import (  # noqa: E402
     add_force_loop,
-    add_force_sensor,
     add_fuzzy_adaptive_controller,
-    add_nominal_trajectory,  # noqa: E402
+    add_nominal_trajectory,
     add_projector,
-    add_torque_saturation,
     plan_from_initial_pose,
 )
 from drake_afc.math.force_loop import ForceLoopConfig  # noqa: E402
-from drake_afc.plant_builder import (  # noqa: E402
-    TIP_RADIUS,
-    add_simulation_plant,
-    build_nominal_plant,
-)
+from drake_afc.plant_builder import TIP_RADIUS, build_nominal_plant  # noqa: E402
 from drake_afc.scenario import RobotConfig, SurfaceConfig  # noqa: E402
+from drake_afc.station import add_station  # noqa: E402
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy  # noqa: E402
 
 
@@ -41,7 +36,8 @@ def run(duration=4.0, contact_time=2.0, tilt_deg=15.0, tool_length=0.15, stiffne
     """Simulates the composed diagram for ``duration`` s. Returns (times s, normal contact force N)."""
     tilt = np.deg2rad(tilt_deg)
     normal = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])  # into the surface: "down", tilted about y
-    q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
+    robot = RobotConfig(tool_length=tool_length, initial_joint_positions_deg=[10, 20, 30, 10, 50, 60, 70])
+    q0 = np.deg2rad(robot.initial_joint_positions_deg)
     nominal = build_nominal_plant(tool_length=tool_length)  # the controllers' model: kinematics and nominal dynamics
     plan = plan_from_initial_pose(nominal, q0, normal, descent=0.06, contact_time=contact_time)
 
@@ -49,10 +45,9 @@ def run(duration=4.0, contact_time=2.0, tilt_deg=15.0, tool_length=0.15, stiffne
     plant_config = MultibodyPlantConfig(time_step=0.0, contact_model="point", stiction_tolerance=1e-2)
     surface = SurfaceConfig(normal=list(normal), stiffness=stiffness)  # K_e: unknown to the controller
     top_face = plan.end_position + TIP_RADIUS * normal  # the tip touches it where the plan ends
-    sim = add_simulation_plant(builder, plant_config, RobotConfig(tool_length=tool_length), surface, top_face)
-    sim.plant.SetDefaultPositions(sim.arm, q0)
-    projector = add_projector(builder, nominal, sim.plant.get_state_output_port(sim.arm))
-    wrench = add_force_sensor(builder, sim).GetOutputPort("contact_wrench")
+    station = add_station(builder, plant_config, robot, surface, top_face)  # plant, force sensor, torque limits
+    projector = add_projector(builder, nominal, station.GetOutputPort("state"))
+    wrench = station.GetOutputPort("contact_wrench")
     source = add_nominal_trajectory(builder, plan)
     _, adapter = add_force_loop(builder, ForceLoopConfig(desired_force=5.0, eta=1800.0), normal, plan.end_position,
                                 contact_time, wrench, projector.GetOutputPort("task_pose"),
@@ -60,7 +55,7 @@ def run(duration=4.0, contact_time=2.0, tilt_deg=15.0, tool_length=0.15, stiffne
     add_fuzzy_adaptive_controller(builder, AdaptiveFuzzy(), projector, plan, q0,
                                   adapter.get_desired_task_state_output_port(), wrench,
                                   contact_time=contact_time, duration=duration)
-    add_torque_saturation(builder, sim.plant, sim.arm, projector.GetOutputPort("generalized_force"))
+    builder.Connect(projector.GetOutputPort("generalized_force"), station.GetInputPort("actuation"))
     force_log = LogVectorOutput(wrench, builder, 1e-3)
 
     simulator = Simulator(builder.Build())

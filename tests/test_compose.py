@@ -15,20 +15,20 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_afc.diagram import (
     add_force_loop,
-    add_force_sensor,
     add_nominal_trajectory,
     add_projector,
     add_reference_impedance_controller,
-    add_torque_saturation,
     build_diagram,
     nominal_plan_for,
     plan_initial_error_correction,
     surface_top_face,
 )
 from drake_afc.metrics import time_at_limit
+from drake_afc.nonfinite import leaf_systems
 from drake_afc.plant_builder import add_simulation_plant, build_nominal_plant, probe_sdf
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
+from drake_afc.station import Station, add_force_sensor, add_torque_saturation
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT_CONTACT = ["controller=!ReferenceImpedance {}", "trajectory.contact_time=0.3", "trajectory.descent=0.01",
@@ -174,7 +174,7 @@ def test_every_leaf_system_documents_exactly_its_ports(controller):
     scenario = load_scenario("diagrams/paper_fig3.yaml", [f"controller={controller}", "simulation_duration=0.1"])
     diagram, _ = build_diagram(scenario)
     checked = set()
-    for system in diagram.GetSystems():
+    for system in leaf_systems(diagram):  # the station's too
         cls = type(system)
         if not (isinstance(system, LeafSystem) and cls.__module__.startswith("drake_afc")):
             continue
@@ -198,3 +198,16 @@ def test_a_saturating_run_reports_the_time_at_the_limit_per_joint():
     assert saturated.max() > 0.004 and result.metrics["max_torque_ratio"] > 1.0
     limits = result.handles.sim.plant.GetEffortUpperLimits()
     assert np.all(np.abs(result.timeseries["applied_torque"]) <= limits + 1e-9)
+
+
+def test_the_station_exports_exactly_its_documented_ports_and_holds_the_plant():
+    scenario = load_scenario("diagrams/paper_fig3.yaml", ["simulation_duration=0.1"])
+    diagram, handles = build_diagram(scenario)
+    station = handles.station
+    inputs, outputs = _docstring_ports(Station)
+    assert inputs == [station.get_input_port(i).get_name() for i in range(station.num_input_ports())]
+    assert outputs == [station.get_output_port(i).get_name() for i in range(station.num_output_ports())]
+    # No controller holds the plant: the plant, the sensor and the saturation are the station's, not the loop's.
+    top = diagram.GetSystems()
+    assert station in top and handles.sim.plant not in top and handles.sensor not in top
+    assert {s.get_name() for s in station.GetSystems()} == {"plant", "scene_graph", "force_sensor", "torque_saturation"}
