@@ -18,9 +18,10 @@ import signal
 import sys
 
 from drake_afc.replay import ReplayError
-from drake_afc.scenario import ScenarioError, load_scenario
+from drake_afc.scenario import load_scenario
 from drake_afc.simulation import OutputError
 from drake_afc.sweep import SweepError
+from drake_afc.validation import ScenarioError
 
 
 def _summary(metrics: dict) -> str:

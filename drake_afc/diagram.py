@@ -53,7 +53,7 @@ from drake_afc.plant_builder import (
     SimulationPlant,
     build_nominal_plant,
 )
-from drake_afc.scenario import JointInverseDynamics, ReferenceImpedance, Scenario
+from drake_afc.scenario import JointInverseDynamics, Scenario
 from drake_afc.station import Station, add_station
 from drake_afc.systems.force_display import ForceDisplaySystem
 from drake_afc.systems.force_sensor import ForceSensor
@@ -64,6 +64,7 @@ from drake_afc.systems.null_space_rates import null_space_rates_for
 from drake_afc.systems.oracle_controller import OracleController
 from drake_afc.systems.projector import TaskNullSpaceProjector
 from drake_afc.systems.reference_controller import ReferenceImpedanceController
+from drake_afc.systems.reference_controller_config import ReferenceImpedance
 from drake_afc.systems.singularity_guard import SingularityGuard
 from drake_afc.systems.stiffness_estimator import StiffnessEstimator
 from drake_afc.systems.trajectory_adapter import TrajectoryAdapter

@@ -37,8 +37,9 @@ from drake_afc.plant_builder import (
     add_simulation_plant,
     build_nominal_plant,
 )
-from drake_afc.scenario import Scenario, ScenarioError, load_scenario
+from drake_afc.scenario import Scenario, load_scenario
 from drake_afc.task_view import ForceDisplay, force_drawn, show_task
+from drake_afc.validation import ScenarioError
 
 MAX_FRAMES_PER_SECOND = 1000.0  # a replay's frames per simulated second are in (0, this]
 # How closely the log's first sample must match the scenario (it starts at rest at q(0)): rad, m.

@@ -11,7 +11,6 @@ Units are SI (m, s, N, kg, rad) unless a field name says otherwise (``_deg``).
 import dataclasses
 import math
 import re
-import reprlib
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,168 +23,27 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from drake_afc.math.faults import FaultsConfig
 from drake_afc.math.force_loop import ForceLoopConfig
+from drake_afc.station_config import RobotConfig, SurfaceConfig
+from drake_afc.systems.force_sensor_config import ForceSensorConfig
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
+from drake_afc.systems.projector_config import ProjectorConfig
+from drake_afc.systems.reference_controller_config import ReferenceImpedance
 from drake_afc.systems.singularity_guard import SingularityGuardConfig
+from drake_afc.validation import (
+    MAX_GAIN,
+    MAX_SHOWN_VALUE,
+    ScenarioError,
+    require,
+    require_choice,
+    require_finite_vector,
+    require_non_negative,
+    require_positive,
+    require_range,
+    shown,
+)
 
-PAPER_INITIAL_JOINT_POSITIONS_DEG = [10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0]
-
-
-# At most this many characters of an offending value are shown in a message.
-MAX_SHOWN_VALUE = 200
 # A scenario or sweep file is read whole: larger ones are refused.
 MAX_INPUT_FILE_BYTES = 1 << 20
-_SHORT_REPR = reprlib.Repr()
-_SHORT_REPR.maxlevel, _SHORT_REPR.maxlist, _SHORT_REPR.maxdict = 3, 8, 4
-_SHORT_REPR.maxstring = _SHORT_REPR.maxother = _SHORT_REPR.maxlong = 80
-
-
-class ScenarioError(ValueError):
-    """A scenario file or override is malformed or out of range; the message names the field.
-
-    The message is one line (whitespace runs, e.g. PyYAML's multi-line marks, are collapsed): the CLI prints it
-    as ``drake-afc: invalid scenario: <message>``."""
-
-    def __init__(self, message: str):
-        super().__init__(" ".join(str(message).split()))
-
-
-def shown(value) -> str:
-    """``repr(value)`` for a message, at most MAX_SHOWN_VALUE characters; built without the full repr (an anchor
-    bomb's value expands to gigabytes)."""
-    text = _SHORT_REPR.repr(value)
-    return text if len(text) <= MAX_SHOWN_VALUE else text[:MAX_SHOWN_VALUE - 3] + "..."
-
-
-def _require(condition: bool, path: str, message: str) -> None:
-    if not condition:
-        raise ScenarioError(f"{path} {message}")
-
-
-def is_real(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _require_range(value, path: str, low: float = -math.inf, high: float = math.inf, *, open_low: bool = False,
-                   unit: str = "") -> float:
-    """Checks a finite number in [low, high] ((low, high] with ``open_low``); the message names the range."""
-    if low == -math.inf and high == math.inf:
-        text = "a finite number"
-    elif high == math.inf:
-        text = f"{'>' if open_low else '>='} {low:g}"
-    else:
-        text = f"in {'(' if open_low else '['}{low:g}, {high:g}]"
-    ok = is_real(value) and (value > low if open_low else value >= low) and value <= high
-    _require(ok, path, f"must be {text}{' ' + unit if unit else ''}, got {shown(value)}")
-    return float(value)
-
-
-def _require_positive(value, path: str, unit: str = "") -> float:
-    return _require_range(value, path, 0.0, open_low=True, unit=unit)
-
-
-def _require_non_negative(value, path: str, unit: str = "") -> float:
-    return _require_range(value, path, 0.0, unit=unit)
-
-
-def _require_choice(value, choices, path: str) -> None:
-    _require(value in choices, path, f"must be one of {', '.join(map(repr, choices))}, got {shown(value)}")
-
-
-def _require_finite_vector(values, size: int, path: str, limit: float = math.inf, unit: str = "") -> np.ndarray:
-    """Checks ``size`` finite numbers, each in [-limit, limit]."""
-    ok = (isinstance(values, (list, tuple)) and len(values) == size
-          and all(is_real(v) and abs(v) <= limit for v in values))
-    bound = f" in [-{limit:g}, {limit:g}]{' ' + unit if unit else ''}" if limit < math.inf else ""
-    _require(ok, path, f"must be {size} finite numbers{bound}, got {shown(values)}")
-    return np.asarray(values, dtype=float)
-
-
-@dataclass
-class RobotConfig:
-    """The simulated arm. Mass errors and the payload apply to the simulated plant only, never to the
-    nominal model the controllers know."""
-
-    # The arm model: one of plant_builder.ROBOT_MODELS ("iiwa14": models/iiwa14.sdf).
-    model: str = "iiwa14"
-    # q(0) (deg), 7 finite numbers.
-    initial_joint_positions_deg: list[float] = field(
-        default_factory=lambda: list(PAPER_INITIAL_JOINT_POSITIONS_DEG))
-    # Factors on the mass and rotational inertia of iiwa_link_1 .. iiwa_link_7: 7 numbers in [1e-3, 1e3].
-    link_mass_scale: list[float] = field(default_factory=lambda: [1.0] * 7)
-    # An extra point-like mass (kg, in [0, 100]) rigidly attached at the tool point.
-    payload_mass: float = 0.0
-    # Flange face to the probe's tip centre (m), in [0.02, 1.0]; known to the controllers (their kinematics).
-    tool_length: float = 0.05
-
-    def validate(self, path: str = "robot") -> None:
-        from drake_afc.plant_builder import (
-            ROBOT_MODELS,
-            joint_position_limits_deg,
-            model_files,
-        )
-
-        _require_choice(self.model, tuple(ROBOT_MODELS), f"{path}.model")
-        for model_file in model_files(self.model):
-            _require(model_file.is_file(), f"{path}.model", f"{self.model!r}: model file {model_file} does not exist")
-        q0 = _require_finite_vector(self.initial_joint_positions_deg, 7, f"{path}.initial_joint_positions_deg")
-        # The continuous plant does not enforce joint limits: a start outside them would silently run an arm the
-        # real robot cannot be.
-        lower, upper = joint_position_limits_deg(self.model)
-        outside = np.flatnonzero((q0 < lower) | (q0 > upper))
-        _require(outside.size == 0, f"{path}.initial_joint_positions_deg",
-                 "must lie within the joint limits of " + self.model + ": " + ", ".join(
-                     f"joint {i + 1} in [{lower[i]:.1f}, {upper[i]:.1f}] deg, got {q0[i]:g}" for i in outside))
-        # Bounded so that the SDF parser and the plant accept every link (a factor of 1e-320 is a subnormal mass).
-        scale = _require_finite_vector(self.link_mass_scale, 7, f"{path}.link_mass_scale")
-        _require(bool(np.all((scale >= 1e-3) & (scale <= 1e3))), f"{path}.link_mass_scale",
-                 f"entries must be in [0.001, 1000], got {shown(self.link_mass_scale)}")
-        _require_range(self.payload_mass, f"{path}.payload_mass", 0.0, 100.0, unit="kg")
-        _require_range(self.tool_length, f"{path}.tool_length", 0.02, 1.0, unit="m")
-
-
-@dataclass
-class SurfaceConfig:
-    """The flat compliant environment and its contact parameters (unknown to the controllers except the
-    geometry)."""
-
-    # Normal pointing into the environment (the direction the robot presses), world frame: 3 numbers in
-    # [-1000, 1000] of nonzero length (normalised on use).
-    normal: list[float] = field(default_factory=lambda: [0.0, 0.0, -1.0])
-    # A point of the top face, world frame (m, 3 numbers in [-100, 100]). None: placed where the nominal plan
-    # ends, so that the tool tip touches it exactly at trajectory.contact_time.
-    position: typing.Optional[list[float]] = None
-    # Point-contact stiffness K_e (N/m, > 0): the environment stiffness the force loop estimates.
-    stiffness: float = 300.0
-    # Hunt-Crossley dissipation d (s/m, >= 0): force = K_e * depth * (1 + d * depth_rate). Small, to damp impacts.
-    hunt_crossley_dissipation: float = 0.1
-    # Coulomb friction of the tip-surface pair (>= 0, static >= dynamic). Near zero, as in the paper's
-    # frictionless model.
-    static_friction: float = 0.05
-    dynamic_friction: float = 0.05
-    # A step change of the material during the run (a second surface material): from
-    # ``stiffness_step_time`` (s, > 0) on, the point stiffness is ``stiffness_after_step`` (N/m, > 0). None: no step.
-    stiffness_step_time: typing.Optional[float] = None
-    stiffness_after_step: typing.Optional[float] = None
-
-    def validate(self, path: str = "surface") -> None:
-        n = _require_finite_vector(self.normal, 3, f"{path}.normal", 1e3)  # bounded: its squared length is finite
-        _require(np.linalg.norm(n) > 1e-9, f"{path}.normal", f"must have a nonzero length, got {self.normal}")
-        if self.position is not None:
-            _require_finite_vector(self.position, 3, f"{path}.position", 100.0, "m")
-        _require_positive(self.stiffness, f"{path}.stiffness", "N/m")
-        _require_non_negative(self.hunt_crossley_dissipation, f"{path}.hunt_crossley_dissipation", "s/m")
-        _require_non_negative(self.dynamic_friction, f"{path}.dynamic_friction")
-        _require_range(self.static_friction, f"{path}.static_friction", self.dynamic_friction,
-                       unit=f"(dynamic_friction = {self.dynamic_friction})")
-        _require((self.stiffness_step_time is None) == (self.stiffness_after_step is None), f"{path}.stiffness_step_time",
-                 "and stiffness_after_step must be given together")
-        if self.stiffness_step_time is not None:
-            _require_positive(self.stiffness_step_time, f"{path}.stiffness_step_time", "s")
-            _require_positive(self.stiffness_after_step, f"{path}.stiffness_after_step", "N/m")
-
-    def unit_normal(self) -> np.ndarray:
-        n = np.asarray(self.normal, dtype=float)
-        return n / np.linalg.norm(n)
 
 
 @dataclass
@@ -215,72 +73,16 @@ class TrajectoryConfig:
 
     def validate(self, path: str = "trajectory") -> None:
         # Bounded so that the plan's polynomial coefficients (~ descent / contact_time^5) stay finite.
-        _require_range(self.contact_time, f"{path}.contact_time", 1e-3, 1e4, unit="s")
-        _require_range(self.descent, f"{path}.descent", 0.0, 2.0, unit="m")
-        _require_choice(self.profile, ("quintic", "cubic"), f"{path}.profile")
-        _require_finite_vector(self.initial_position_offset, 3, f"{path}.initial_position_offset", 1.0, "m")
-        rot = _require_finite_vector(self.initial_rotation_offset, 3, f"{path}.initial_rotation_offset")
-        _require(np.linalg.norm(rot) < math.pi, f"{path}.initial_rotation_offset",
-                 f"must be shorter than pi rad, got {self.initial_rotation_offset}")
-        _require_choice(self.initial_error_correction, ("planned", "step"), f"{path}.initial_error_correction")
-        _require_range(self.correction_speed_fraction, f"{path}.correction_speed_fraction", 0.0, 1.0, open_low=True)
-        _require_positive(self.correction_ramp_time, f"{path}.correction_ramp_time", "s")
-
-
-@dataclass
-class ForceSensorConfig:
-    """The wrench sensor at the tool tip: contact results plus optional seeded Gaussian noise and bias."""
-
-    noise_std: float = 0.0  # >= 0: standard deviation of each force component (N); moments get noise_std * 0.01 m
-    bias: list[float] = field(default_factory=lambda: [0.0] * 6)  # constant [force (N); moment (N m)], 6 in +-1e4
-    seed: int = 0  # >= 0
-    sample_period: float = 1e-3  # s, in [1e-5, 1]: the noise is redrawn every sample_period, held in between
-
-    def validate(self, path: str = "force_sensor") -> None:
-        _require_non_negative(self.noise_std, f"{path}.noise_std", "N")
-        _require_finite_vector(self.bias, 6, f"{path}.bias", 1e4)
-        _require(isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0, f"{path}.seed",
-                 f"must be an integer >= 0, got {shown(self.seed)}")
-        # Bounded below: the simulator stops at every sample (1e-300 s would never end).
-        _require_range(self.sample_period, f"{path}.sample_period", 1e-5, 1.0, unit="s")
-
-
-# The largest gain of the baseline controllers (ReferenceImpedance, JointInverseDynamics), in their units.
-MAX_GAIN = 1e6
-
-
-@dataclass
-class ReferenceImpedance:
-    """Operational-space impedance control with the exact nominal model (Khatib 1987): the baseline.
-
-    Gains are accelerations per unit error (the task inertia Lambda_x multiplies them), so they are the
-    squared natural frequencies of the decoupled channels. In ``force_mode: feedforward`` the normal
-    direction is switched, smoothly over ``blend_time`` from the contact time on, to a pure force
-    feed-forward F_d along the normal plus damping (hybrid force/motion control). In ``force_mode: track``
-    the controller tracks the whole desired task state (e.g. the force loop's) and cancels the measured
-    contact wrench.
-    """
-
-    # Gains are bounded (MAX_GAIN) so that the loop's modes leave the integrator a step: at 1e308 an
-    # error-controlled run shrinks its step without end.
-    position_stiffness: float = 100.0  # 1/s^2, in (0, MAX_GAIN]
-    orientation_stiffness: float = 100.0  # 1/s^2, in (0, MAX_GAIN]
-    damping_ratio: float = 1.0  # in (0, 100]
-    # 1/s^2 (in [0, MAX_GAIN]), joint posture toward the initial configuration, null space only
-    null_stiffness: float = 20.0
-    null_damping: float = 10.0  # 1/s, in [0, MAX_GAIN]
-    force_mode: str = "feedforward"  # "feedforward" or "track"
-    contact_normal_damping: float = 20.0  # 1/s (in [0, MAX_GAIN]), along the normal while pressing in feedforward mode
-    blend_time: float = 0.1  # s, >= 0
-
-    def validate(self, path: str = "controller") -> None:
-        for name in ("position_stiffness", "orientation_stiffness"):
-            _require_range(getattr(self, name), f"{path}.{name}", 0.0, MAX_GAIN, open_low=True)
-        _require_range(self.damping_ratio, f"{path}.damping_ratio", 0.0, 100.0, open_low=True)
-        for name in ("null_stiffness", "null_damping", "contact_normal_damping"):
-            _require_range(getattr(self, name), f"{path}.{name}", 0.0, MAX_GAIN)
-        _require_non_negative(self.blend_time, f"{path}.blend_time")
-        _require_choice(self.force_mode, ("feedforward", "track"), f"{path}.force_mode")
+        require_range(self.contact_time, f"{path}.contact_time", 1e-3, 1e4, unit="s")
+        require_range(self.descent, f"{path}.descent", 0.0, 2.0, unit="m")
+        require_choice(self.profile, ("quintic", "cubic"), f"{path}.profile")
+        require_finite_vector(self.initial_position_offset, 3, f"{path}.initial_position_offset", 1.0, "m")
+        rot = require_finite_vector(self.initial_rotation_offset, 3, f"{path}.initial_rotation_offset")
+        require(np.linalg.norm(rot) < math.pi, f"{path}.initial_rotation_offset",
+                f"must be shorter than pi rad, got {self.initial_rotation_offset}")
+        require_choice(self.initial_error_correction, ("planned", "step"), f"{path}.initial_error_correction")
+        require_range(self.correction_speed_fraction, f"{path}.correction_speed_fraction", 0.0, 1.0, open_low=True)
+        require_positive(self.correction_ramp_time, f"{path}.correction_ramp_time", "s")
 
 
 @dataclass
@@ -299,30 +101,15 @@ class JointInverseDynamics:
 
     def validate(self, path: str = "controller") -> None:
         for name in ("kp", "kd", "ik_gain"):
-            _require_range(getattr(self, name), f"{path}.{name}", 0.0, MAX_GAIN, open_low=True)
-        _require_range(self.ki, f"{path}.ki", 0.0, MAX_GAIN)
-        _require_range(self.press_depth, f"{path}.press_depth", 0.0, 1.0, unit="m")
-        _require_range(self.ik_step, f"{path}.ik_step", 1e-5, 0.1, unit="s")
+            require_range(getattr(self, name), f"{path}.{name}", 0.0, MAX_GAIN, open_low=True)
+        require_range(self.ki, f"{path}.ki", 0.0, MAX_GAIN)
+        require_range(self.press_depth, f"{path}.press_depth", 0.0, 1.0, unit="m")
+        require_range(self.ik_step, f"{path}.ik_step", 1e-5, 0.1, unit="s")
 
 
 ControllerConfig = typing.Union[ReferenceImpedance, JointInverseDynamics, AdaptiveFuzzy, Oracle]
 
 
-@dataclass
-class ProjectorConfig:
-    """The task/null-space decomposition shared by the controllers (drake_afc.math.decomposition)."""
-
-    null_scaling: str = "mass"  # "mass" (Lambda_v = 1, docs/method.md) or "unit" (|Z| = 1)
-    singular_threshold: float = 1e-3  # >= 0: manipulability below which the task inverse is damped
-    max_damping: float = 1e-4  # >= 0: lambda^2 at zero manipulability
-
-    def validate(self, path: str = "projector") -> None:
-        _require_choice(self.null_scaling, ("mass", "unit"), f"{path}.null_scaling")
-        _require_non_negative(self.singular_threshold, f"{path}.singular_threshold")
-        _require_non_negative(self.max_damping, f"{path}.max_damping")
-
-
-# Allowed values of the embedded Drake configs' string fields (checked here so that a typo fails at load time).
 DISCRETE_CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
 CONTACT_SURFACE_REPRESENTATIONS = ("triangle", "polygon")
 
@@ -343,28 +130,28 @@ def _default_simulator_config() -> SimulatorConfig:
 def _validate_plant_config(plant: MultibodyPlantConfig, path: str = "plant") -> None:
     """Ranges: time_step = 0, contact_model "point", stiction_tolerance > 0 m/s, penetration_allowance > 0 m,
     sap_near_rigid_threshold >= 0, the string fields from the tuples above."""
-    _require(plant.time_step == 0.0, f"{path}.time_step",
-             f"must be 0 (a continuous plant; the controllers' states are continuous), got {plant.time_step}")
-    _require(plant.contact_model == "point", f"{path}.contact_model",
-             f"must be 'point' (K_e is a point-contact stiffness), got {plant.contact_model!r}")
-    _require_positive(plant.stiction_tolerance, f"{path}.stiction_tolerance", "m/s")
-    _require_positive(plant.penetration_allowance, f"{path}.penetration_allowance", "m")
-    _require_non_negative(plant.sap_near_rigid_threshold, f"{path}.sap_near_rigid_threshold")
-    _require_choice(plant.discrete_contact_approximation, DISCRETE_CONTACT_APPROXIMATIONS,
-                    f"{path}.discrete_contact_approximation")
-    _require_choice(plant.contact_surface_representation, CONTACT_SURFACE_REPRESENTATIONS,
-                    f"{path}.contact_surface_representation")
+    require(plant.time_step == 0.0, f"{path}.time_step",
+            f"must be 0 (a continuous plant; the controllers' states are continuous), got {plant.time_step}")
+    require(plant.contact_model == "point", f"{path}.contact_model",
+            f"must be 'point' (K_e is a point-contact stiffness), got {plant.contact_model!r}")
+    require_positive(plant.stiction_tolerance, f"{path}.stiction_tolerance", "m/s")
+    require_positive(plant.penetration_allowance, f"{path}.penetration_allowance", "m")
+    require_non_negative(plant.sap_near_rigid_threshold, f"{path}.sap_near_rigid_threshold")
+    require_choice(plant.discrete_contact_approximation, DISCRETE_CONTACT_APPROXIMATIONS,
+                   f"{path}.discrete_contact_approximation")
+    require_choice(plant.contact_surface_representation, CONTACT_SURFACE_REPRESENTATIONS,
+                   f"{path}.contact_surface_representation")
 
 
 def _validate_simulator_config(simulator: SimulatorConfig, path: str = "simulator") -> None:
     """Ranges: integration_scheme one of Drake's GetIntegrationSchemes(), max_step_size in [1e-6, 1] s, accuracy in
     (0, 1], start_time = 0 (the scenario's times count from 0), target_realtime_rate >= 0."""
-    _require_choice(simulator.integration_scheme, tuple(GetIntegrationSchemes()), f"{path}.integration_scheme")
-    _require_range(simulator.max_step_size, f"{path}.max_step_size", 1e-6, 1.0, unit="s")
-    _require_range(simulator.accuracy, f"{path}.accuracy", 0.0, 1.0, open_low=True)
-    _require(simulator.start_time == 0.0, f"{path}.start_time",
-             f"must be 0 s (the scenario's times count from 0), got {simulator.start_time}")
-    _require_non_negative(simulator.target_realtime_rate, f"{path}.target_realtime_rate")
+    require_choice(simulator.integration_scheme, tuple(GetIntegrationSchemes()), f"{path}.integration_scheme")
+    require_range(simulator.max_step_size, f"{path}.max_step_size", 1e-6, 1.0, unit="s")
+    require_range(simulator.accuracy, f"{path}.accuracy", 0.0, 1.0, open_low=True)
+    require(simulator.start_time == 0.0, f"{path}.start_time",
+            f"must be 0 s (the scenario's times count from 0), got {simulator.start_time}")
+    require_non_negative(simulator.target_realtime_rate, f"{path}.target_realtime_rate")
 
 
 @dataclass
@@ -376,8 +163,8 @@ class OutputConfig:
     replay_frames_per_second: float = 30.0  # in (0, 1000]
 
     def validate(self, path: str = "output") -> None:
-        _require_range(self.log_period, f"{path}.log_period", 1e-5, 10.0, unit="s")
-        _require_range(self.replay_frames_per_second, f"{path}.replay_frames_per_second", 0.0, 1e3, open_low=True)
+        require_range(self.log_period, f"{path}.log_period", 1e-5, 10.0, unit="s")
+        require_range(self.replay_frames_per_second, f"{path}.replay_frames_per_second", 0.0, 1e3, open_low=True)
 
 
 MAX_NAME_LENGTH = 100
@@ -414,44 +201,36 @@ class Scenario:
 
     def validate(self) -> "Scenario":
         """Checks every field's range; raises ScenarioError "<dotted.field> must be <range>, got <value>"."""
-        _require(isinstance(self.name, str) and 0 < len(self.name) <= MAX_NAME_LENGTH and self.name.isprintable(),
-                 "name", f"must be 1 to {MAX_NAME_LENGTH} printable characters, got {shown(self.name)}")
-        _require_range(self.simulation_duration, "simulation_duration", 0.0, 1e4, open_low=True, unit="s")
+        require(isinstance(self.name, str) and 0 < len(self.name) <= MAX_NAME_LENGTH and self.name.isprintable(),
+                "name", f"must be 1 to {MAX_NAME_LENGTH} printable characters, got {shown(self.name)}")
+        require_range(self.simulation_duration, "simulation_duration", 0.0, 1e4, open_low=True, unit="s")
         if self.max_wall_time is not None:
-            _require_range(self.max_wall_time, "max_wall_time", 0.0, open_low=True, unit="s or null")
+            require_range(self.max_wall_time, "max_wall_time", 0.0, open_low=True, unit="s or null")
         if self.control_period is not None:
-            _require_range(self.control_period, "control_period", 1e-5, 0.01, unit="s or null")
+            require_range(self.control_period, "control_period", 1e-5, 0.01, unit="s or null")
         self.robot.validate()
         self.surface.validate()
         self.trajectory.validate()
         self.force_sensor.validate()
-        try:
-            self.force_loop.validate("force_loop")
-            _require(isinstance(self.controller, typing.get_args(ControllerConfig)), "controller",
-                     f"must be one of {', '.join('!' + c.__name__ for c in typing.get_args(ControllerConfig))}, "
-                     f"got {type(self.controller).__name__}")
-            self.controller.validate()
-        except ScenarioError:
-            raise
-        except ValueError as error:  # the config modules raise ValueError (no dependency on this module)
-            raise ScenarioError(str(error)) from None
+        self.force_loop.validate("force_loop")
+        require(isinstance(self.controller, typing.get_args(ControllerConfig)), "controller",
+                f"must be one of {', '.join('!' + c.__name__ for c in typing.get_args(ControllerConfig))}, "
+                f"got {type(self.controller).__name__}")
+        self.controller.validate()
         self.projector.validate()
         self.output.validate()
-        try:
-            self.singularity_guard.validate("singularity_guard")
-            self.faults.validate("faults")
-        except ValueError as error:
-            raise ScenarioError(str(error)) from None
+        self.singularity_guard.validate("singularity_guard")
+        self.faults.validate("faults")
         if self.force_loop.enabled:
             # Contact is detected by f > f_on: a threshold inside the sensor's noise (or below its bias) "detects"
             # contact in free space, switching the force loop on at t = 0. 5 sigma: ~3e-7 false triggers/sample.
             sensor = self.force_sensor
             floor = float(np.linalg.norm(sensor.bias[:3])) + 5.0 * sensor.noise_std
             ideal_sensor = sensor.noise_std == 0.0 and not any(sensor.bias[:3])
-            _require(ideal_sensor or self.force_loop.contact_threshold > floor,
-                     "force_loop.contact_threshold",
-                     f"must exceed |force_sensor.bias force| + 5 force_sensor.noise_std = {floor:.4g} N (else noise or "
-                     f"bias trigger the contact detection in free space), got {self.force_loop.contact_threshold}")
+            require(ideal_sensor or self.force_loop.contact_threshold > floor,
+                    "force_loop.contact_threshold",
+                    f"must exceed |force_sensor.bias force| + 5 force_sensor.noise_std = {floor:.4g} N (else noise or "
+                    f"bias trigger the contact detection in free space), got {self.force_loop.contact_threshold}")
         _validate_plant_config(self.plant)
         _validate_simulator_config(self.simulator)
         return self
@@ -576,7 +355,7 @@ def _check_value(annotation, value, where: str) -> None:
         _check_variant([annotation], value, where)
         return
     if typing.get_origin(annotation) is list:
-        _require(isinstance(value, list), where, f"must be {_type_name(annotation)}, got {shown(value)}")
+        require(isinstance(value, list), where, f"must be {_type_name(annotation)}, got {shown(value)}")
         (item,) = typing.get_args(annotation)
         for i, entry in enumerate(value):
             _check_value(item, entry, f"{where}[{i}]")
@@ -586,13 +365,13 @@ def _check_value(annotation, value, where: str) -> None:
           bool: lambda v: isinstance(v, bool),
           str: lambda v: isinstance(v, str)}.get(annotation)
     if ok is not None:
-        _require(ok(value), where, f"must be {_type_name(annotation)}, got {shown(value)}")
+        require(ok(value), where, f"must be {_type_name(annotation)}, got {shown(value)}")
 
 
 def _check_variant(schemas: list, value, where: str) -> None:
     """A mapping for one of ``schemas``: chosen by its ``!Tag``, or untagged the first one (Drake's rule)."""
     names = [s.__name__ for s in schemas]
-    _require(isinstance(value, dict), where, f"must be a mapping of fields{' (!' + ', !'.join(names) + ')' if len(names) > 1 else ''}, got {shown(value)}")
+    require(isinstance(value, dict), where, f"must be a mapping of fields{' (!' + ', !'.join(names) + ')' if len(names) > 1 else ''}, got {shown(value)}")
     tag = value.get("_tag")
     if tag is None:
         schema = schemas[0]

@@ -25,8 +25,9 @@ from pydrake.systems.primitives import Saturation
 
 from drake_afc.math.faults import FaultsConfig, SensorDropout
 from drake_afc.plant_builder import SimulationPlant, add_simulation_plant
-from drake_afc.scenario import ForceSensorConfig, RobotConfig, SurfaceConfig
+from drake_afc.station_config import RobotConfig, SurfaceConfig
 from drake_afc.systems.force_sensor import ForceSensor
+from drake_afc.systems.force_sensor_config import ForceSensorConfig
 
 __all__ = ["Station", "add_force_sensor", "add_station", "add_torque_saturation"]
 

@@ -60,14 +60,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from drake_afc.scenario import (
-    ScenarioError,
-    StrictLoader,
-    is_real,
-    load_scenario,
-    read_input_file,
-    shown,
-)
+from drake_afc.scenario import StrictLoader, load_scenario, read_input_file
+from drake_afc.validation import ScenarioError, is_real, shown
 
 _log = logging.getLogger(__name__)
 

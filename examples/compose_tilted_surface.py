@@ -27,8 +27,8 @@ from drake_afc.diagram import (  # noqa: E402
 )
 from drake_afc.math.force_loop import ForceLoopConfig  # noqa: E402
 from drake_afc.plant_builder import TIP_RADIUS, build_nominal_plant  # noqa: E402
-from drake_afc.scenario import RobotConfig, SurfaceConfig  # noqa: E402
 from drake_afc.station import add_station  # noqa: E402
+from drake_afc.station_config import RobotConfig, SurfaceConfig  # noqa: E402
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy  # noqa: E402
 
 

@@ -45,19 +45,15 @@ from drake_afc.plant_builder import (
     build_nominal_plant,
     set_surface_offset,
 )
-from drake_afc.scenario import (
-    RobotConfig,
-    ScenarioError,
-    SurfaceConfig,
-    _default_plant_config,
-    load_scenario,
-)
+from drake_afc.scenario import _default_plant_config, load_scenario
 from drake_afc.simulation import simulate, timed_context_edits
+from drake_afc.station_config import RobotConfig, SurfaceConfig
 from drake_afc.systems.force_sensor import ForceSensor
 from drake_afc.systems.projector import TaskNullSpaceProjector
 from drake_afc.systems.reference_controller import operational_space_task_force
 from drake_afc.systems.stiffness_estimator import StiffnessEstimator
 from drake_afc.systems.trajectory_adapter import TrajectoryAdapter
+from drake_afc.validation import ScenarioError
 
 PAPER_FIG3 = "diagrams/paper_fig3.yaml"
 N_DOWN = np.array([0.0, 0.0, -1.0])

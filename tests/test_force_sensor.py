@@ -7,7 +7,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_afc.math.task_state import normal_force
 from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant
-from drake_afc.scenario import RobotConfig, SurfaceConfig, _default_plant_config
+from drake_afc.scenario import _default_plant_config
+from drake_afc.station_config import RobotConfig, SurfaceConfig
 from drake_afc.systems.force_sensor import (
     ForceSensor,
     sensor_noise_sample,

@@ -1,6 +1,6 @@
 """The package's layers: math (no pydrake) <- systems <- the application (composition, station, simulation, CLI).
 
-drake_afc/math/** imports neither
+drake_afc/validation.py is the bottom layer (imports nothing of the package); drake_afc/math/** imports neither
 pydrake nor drake_afc.systems nor the application; drake_afc/systems/** imports nothing of the application.
 Imports inside functions count too.
 """
@@ -37,7 +37,7 @@ def _application(name: str) -> bool:
 
 
 def test_the_layers_exist():
-    assert _modules("math") and _modules("systems") and "diagram" in APPLICATION
+    assert _modules("math") and _modules("systems") and {"diagram", "station"} <= set(APPLICATION)
 
 
 @pytest.mark.parametrize("path", _modules("math"), ids=lambda p: p.name)
@@ -52,3 +52,7 @@ def test_systems_import_no_application_module(path):
     bad = sorted(n for n in _imports(path) if _application(n))
     assert not bad, f"{path.name} imports {bad}"
 
+
+def test_validation_is_the_bottom_layer():
+    bad = sorted(n for n in _imports(PACKAGE / "validation.py") if n.split(".")[0] in ("drake_afc", "pydrake"))
+    assert not bad, f"validation.py imports {bad}"

@@ -10,7 +10,8 @@ from drake_afc.plant_builder import (
     build_nominal_plant,
     scaled_arm_sdf,
 )
-from drake_afc.scenario import RobotConfig, SurfaceConfig, _default_plant_config
+from drake_afc.scenario import _default_plant_config
+from drake_afc.station_config import RobotConfig, SurfaceConfig
 
 ARM_MASS = 25.61  # links 1..7
 TOOL_MASS = 0.15

@@ -6,12 +6,12 @@ import pytest
 from drake_afc.math.task_state import DesiredTaskState
 from drake_afc.math.trajectory import rotation_from_rotation_vector
 from drake_afc.plant_builder import build_nominal_plant
-from drake_afc.scenario import ReferenceImpedance
 from drake_afc.systems.projector import TaskNullSpaceProjector
 from drake_afc.systems.reference_controller import (
     ReferenceImpedanceController,
     operational_space_task_force,
 )
+from drake_afc.systems.reference_controller_config import ReferenceImpedance
 
 Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
 NORMAL = np.array([0.0, 0.0, -1.0])

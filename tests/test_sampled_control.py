@@ -6,8 +6,9 @@ import pytest
 from pydrake.systems.primitives import ZeroOrderHold
 
 from drake_afc.diagram import build_diagram
-from drake_afc.scenario import ScenarioError, load_scenario
+from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
+from drake_afc.validation import ScenarioError
 
 PAPER = "diagrams/paper_fig3.yaml"
 

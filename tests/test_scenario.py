@@ -4,15 +4,11 @@ from pathlib import Path
 
 import pytest
 
-from drake_afc.scenario import (
-    JointInverseDynamics,
-    Oracle,
-    ReferenceImpedance,
-    Scenario,
-    ScenarioError,
-    load_scenario,
-)
+from drake_afc.scenario import JointInverseDynamics, Scenario, load_scenario
 from drake_afc.sweep import load_sweep
+from drake_afc.systems.fuzzy_adaptive_controller_config import Oracle
+from drake_afc.systems.reference_controller_config import ReferenceImpedance
+from drake_afc.validation import ScenarioError
 
 PAPER = "diagrams/paper_fig3.yaml"
 

@@ -13,7 +13,8 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drake_afc.scenario import Scenario, ScenarioError, load_scenario
+from drake_afc.scenario import Scenario, load_scenario
+from drake_afc.validation import ScenarioError
 
 CONTROLLER_TAGS = ["ReferenceImpedance", "JointInverseDynamics", "AdaptiveFuzzy", "Oracle", "NoSuchController"]
 SETTINGS = settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -8,7 +8,7 @@ import pytest
 from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DesiredTaskState
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
-from drake_afc.scenario import ScenarioError, load_scenario
+from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
 from drake_afc.systems.projector import TaskNullSpaceProjector
 from drake_afc.systems.singularity_guard import (
@@ -17,6 +17,7 @@ from drake_afc.systems.singularity_guard import (
     speed_brake_torque,
     transpose_impedance_torque,
 )
+from drake_afc.validation import ScenarioError
 
 PAPER_FIG3 = "diagrams/paper_fig3.yaml"
 Q_PAPER = np.deg2rad([10, 20, 30, 10, 50, 60, 70])

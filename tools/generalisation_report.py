@@ -119,7 +119,7 @@ def report(out_dir: Path) -> str:
     for c in controllers:
         results = [all(v for v in table[c, t][1].values()) for t in tasks if (c, t) in table]
         cells.append(f"{sum(results)}/{len(results)}")
-    lines += [f"| **every criterion** | " + " | ".join(cells) + " |", ""]
+    lines += ["| **every criterion** | " + " | ".join(cells) + " |", ""]
     lines += ["## Per task", "", "Each cell: the criteria a case misses (✔: none; `failed`: the run stopped).", "",
               "| task | " + " | ".join(f"`{c}`" for c in controllers) + " |", "|---|" + "---|" * len(controllers)]
     for t in tasks:

@@ -13,18 +13,18 @@ functions here are what the consumers of the measured wrench use to treat a drop
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the field types at run time.
-import math
 import typing
 from dataclasses import dataclass
 
 import numpy as np
 
+from drake_afc.validation import is_real, require
+
 DROPOUT_MODES = ("nan", "freeze")
 
 
 def _number(value, path: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{path} must be a finite number, got {value!r}")
+    require(is_real(value), path, f"must be a finite number, got {value!r}")
     return float(value)
 
 
@@ -37,12 +37,11 @@ class SensorDropout:
     mode: str = "nan"  # "nan": the sensor outputs NaN; "freeze": it repeats the last sample before the window
 
     def validate(self, path: str = "faults.sensor_dropout") -> None:
-        if not _number(self.start_time, f"{path}.start_time") > 0.0:
-            raise ValueError(f"{path}.start_time must be > 0 s, got {self.start_time}")
-        if not _number(self.duration, f"{path}.duration") > 0.0:
-            raise ValueError(f"{path}.duration must be > 0 s, got {self.duration}")
-        if self.mode not in DROPOUT_MODES:
-            raise ValueError(f"{path}.mode must be one of {DROPOUT_MODES}, got {self.mode!r}")
+        require(_number(self.start_time, f"{path}.start_time") > 0.0, f"{path}.start_time",
+                f"must be > 0 s, got {self.start_time}")
+        require(_number(self.duration, f"{path}.duration") > 0.0, f"{path}.duration",
+                f"must be > 0 s, got {self.duration}")
+        require(self.mode in DROPOUT_MODES, f"{path}.mode", f"must be one of {DROPOUT_MODES}, got {self.mode!r}")
 
     def end_time(self) -> float:
         return self.start_time + self.duration
@@ -57,12 +56,12 @@ class SurfaceRetraction:
     duration: float = 0.3  # s the surface's rest position stays retracted, > 0
 
     def validate(self, path: str = "faults.surface_retraction") -> None:
-        if not _number(self.start_time, f"{path}.start_time") > 0.0:
-            raise ValueError(f"{path}.start_time must be > 0 s, got {self.start_time}")
-        if not 0.0 < _number(self.distance, f"{path}.distance") <= 1.0:
-            raise ValueError(f"{path}.distance must be in (0, 1] m, got {self.distance}")
-        if not _number(self.duration, f"{path}.duration") > 0.0:
-            raise ValueError(f"{path}.duration must be > 0 s, got {self.duration}")
+        require(_number(self.start_time, f"{path}.start_time") > 0.0, f"{path}.start_time",
+                f"must be > 0 s, got {self.start_time}")
+        require(0.0 < _number(self.distance, f"{path}.distance") <= 1.0, f"{path}.distance",
+                f"must be in (0, 1] m, got {self.distance}")
+        require(_number(self.duration, f"{path}.duration") > 0.0, f"{path}.duration",
+                f"must be > 0 s, got {self.duration}")
 
     def return_time(self) -> float:
         return self.start_time + self.duration
@@ -76,7 +75,7 @@ class FaultsConfig:
     surface_retraction: typing.Optional[SurfaceRetraction] = None
 
     def validate(self, path: str = "faults") -> None:
-        """Raises ValueError naming the offending field as ``<path>.<field>.<sub-field>``."""
+        """Raises ScenarioError naming the offending field as ``<path>.<field>.<sub-field>``."""
         if self.sensor_dropout is not None:
             self.sensor_dropout.validate(f"{path}.sensor_dropout")
         if self.surface_retraction is not None:

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
+from drake_afc.validation import require, require_bool
 
 BOUND_POLICIES = ("warn", "strict")
 
@@ -86,50 +87,40 @@ class ForceLoopConfig:
     """omega_f, natural frequency of the critically damped reference filter (rad/s), > 0."""
 
     def validate(self, prefix: str = "force_loop") -> None:
-        """Raises ValueError naming the offending field as ``<prefix>.<field>``."""
+        """Raises ScenarioError naming the offending field as ``<prefix>.<field>``."""
 
         def name(field: str) -> str:
             return f"{prefix}.{field}" if prefix else field
 
         def finite(field: str) -> float:
             value = getattr(self, field)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"{name(field)} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"{name(field)} must be finite, got {value}")
+            require(not isinstance(value, bool) and isinstance(value, (int, float)), name(field),
+                    f"must be a number, got {value!r}")
+            require(math.isfinite(value), name(field), f"must be finite, got {value}")
             return float(value)
 
         for field in ("eta", "update_period", "initial_stiffness", "stiffness_min",
                       "stiffness_max", "target_inertia", "target_stiffness", "filter_frequency"):
-            if finite(field) <= 0.0:
-                raise ValueError(f"{name(field)} must be > 0, got {getattr(self, field)}")
+            require(finite(field) > 0.0, name(field), f"must be > 0, got {getattr(self, field)}")
         for field in ("target_damping", "contact_threshold", "desired_force"):
-            if finite(field) < 0.0:
-                raise ValueError(f"{name(field)} must be >= 0, got {getattr(self, field)}")
-        if self.stiffness_min >= self.stiffness_max:
-            raise ValueError(
-                f"{name('stiffness_min')} must be < {name('stiffness_max')}, "
-                f"got {self.stiffness_min} >= {self.stiffness_max}")
-        if not self.stiffness_min <= self.initial_stiffness <= self.stiffness_max:
-            raise ValueError(
-                f"{name('initial_stiffness')} must lie in [{name('stiffness_min')}, "
-                f"{name('stiffness_max')}] = [{self.stiffness_min}, {self.stiffness_max}], "
-                f"got {self.initial_stiffness}")
+            require(finite(field) >= 0.0, name(field), f"must be >= 0, got {getattr(self, field)}")
+        require(self.stiffness_min < self.stiffness_max, name("stiffness_min"),
+                f"must be < {name('stiffness_max')}, got {self.stiffness_min} >= {self.stiffness_max}")
+        require(self.stiffness_min <= self.initial_stiffness <= self.stiffness_max, name("initial_stiffness"),
+                f"must lie in [{name('stiffness_min')}, {name('stiffness_max')}] = "
+                f"[{self.stiffness_min}, {self.stiffness_max}], got {self.initial_stiffness}")
         if self.normalized_step is not None:
             step = self.normalized_step
-            if isinstance(step, bool) or not isinstance(step, (int, float)) or not 0.0 < step < 2.0:
-                raise ValueError(f"{name('normalized_step')} must lie in (0, 2) (Theorem 2), got {step!r}")
+            require(not isinstance(step, bool) and isinstance(step, (int, float)) and 0.0 < step < 2.0,
+                    name("normalized_step"), f"must lie in (0, 2) (Theorem 2), got {step!r}")
         for field in ("contact_loss_rollback", "recontact_delay"):
-            if finite(field) < 0.0:
-                raise ValueError(f"{name(field)} must be >= 0 s, got {getattr(self, field)}")
-        if finite("min_penetration") <= 0.0:
-            raise ValueError(f"{name('min_penetration')} must be > 0, got {self.min_penetration}")
-        if self.bound_policy not in BOUND_POLICIES:
-            raise ValueError(
-                f"{name('bound_policy')} must be one of {BOUND_POLICIES}, got {self.bound_policy!r}")
+            require(finite(field) >= 0.0, name(field), f"must be >= 0 s, got {getattr(self, field)}")
+        require(finite("min_penetration") > 0.0, name("min_penetration"),
+                f"must be > 0, got {self.min_penetration}")
+        require(self.bound_policy in BOUND_POLICIES, name("bound_policy"),
+                f"must be one of {BOUND_POLICIES}, got {self.bound_policy!r}")
         for field in ("enabled", "estimate_stiffness"):
-            if not isinstance(getattr(self, field), bool):
-                raise ValueError(f"{name(field)} must be true or false, got {getattr(self, field)!r}")
+            require_bool(getattr(self, field), name(field))
 
 
 # ---------------------------------------------------------------------------------------------

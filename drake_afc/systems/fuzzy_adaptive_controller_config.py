@@ -18,6 +18,8 @@ import math
 import typing
 from dataclasses import dataclass, field
 
+from drake_afc.validation import is_real, require, require_bool
+
 PREMISES = ("trajectory_tube", "time")
 WEIGHT_INITS = ("zero", "scaled_uniform", "literal_uniform", "nominal_prior")
 NULL_REFERENCES = ("N0", "N1", "N2", "joint_limits")
@@ -55,72 +57,29 @@ WORKING_SPEED_FRACTION = 0.8
 WORKING_SPEED_BAND = [math.inf, math.inf]
 
 
-def _check(condition: bool, path: str, message: str) -> None:
-    if not condition:
-        raise ValueError(f"{path} {message}")
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _positive_list(obj, name: str, size: int, path: str, allow_zero: bool = False) -> None:
     values = getattr(obj, name)
-    ok = (isinstance(values, (list, tuple)) and len(values) == size and all(_is_number(v) for v in values)
+    ok = (isinstance(values, (list, tuple)) and len(values) == size and all(is_real(v) for v in values)
           and all((v >= 0) if allow_zero else (v > 0) for v in values))
-    _check(ok, f"{path}.{name}", f"must be {size} {'non-negative' if allow_zero else 'positive'} finite numbers, "
-                                 f"got {values}")
+    require(ok, f"{path}.{name}", f"must be {size} {'non-negative' if allow_zero else 'positive'} finite numbers, "
+                                  f"got {values}")
 
 
 def _number(obj, name: str, path: str, minimum: float = 0.0, strict: bool = False) -> None:
     value = getattr(obj, name)
-    ok = _is_number(value) and (value > minimum if strict else value >= minimum)
-    _check(ok, f"{path}.{name}", f"must be a finite number {'>' if strict else '>='} {minimum}, got {value!r}")
+    ok = is_real(value) and (value > minimum if strict else value >= minimum)
+    require(ok, f"{path}.{name}", f"must be a finite number {'>' if strict else '>='} {minimum}, got {value!r}")
 
 
 def _choice(obj, name: str, choices, path: str) -> None:
     value = getattr(obj, name)
-    _check(value in choices, f"{path}.{name}", f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
-
-
-def _validate_law_fields(obj, path: str) -> None:
-    """Fields shared by AdaptiveFuzzy and Oracle: sliding slope, damping, null reference, wrench feed-forward."""
-    _positive_list(obj, "sliding_slope", 6, path)
-    _positive_list(obj, "task_damping", 6, path)
-    _number(obj, "null_damping", path, strict=True)
-    _choice(obj, "null_reference", NULL_REFERENCES, path)
-    _positive_list(obj, "null_posture_gain", 7, path, allow_zero=True)
-    _number(obj, "null_joint2_gain", path)
-    _number(obj, "null_joint2_min_abs_z", path, strict=True)
-    _number(obj, "joint_limit_gain", path, strict=True)
-    window = obj.null_joint2_activation
-    _check(isinstance(window, (list, tuple)) and len(window) == 2 and all(_is_number(v) for v in window)
-           and 0.0 <= window[0] <= window[1], f"{path}.null_joint2_activation",
-           f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {window}")
-    _choice(obj, "null_joint2_reference", JOINT2_REFERENCES, path)
-    _choice(obj, "null_rate_scheme", NULL_RATE_SCHEMES, path)
-    _number(obj, "null_rate_step", path, strict=True)
-    _check(_is_number(obj.reference_speed_fraction) and 0.0 <= obj.reference_speed_fraction <= 1.0,
-           f"{path}.reference_speed_fraction", f"must be in [0, 1] (0: off), got {obj.reference_speed_fraction!r}")
-    band = obj.reference_speed_band
-    _check(isinstance(band, (list, tuple)) and len(band) == 2
-           and all(_is_number(v) or v == math.inf for v in band)
-           and 0.0 <= band[0] and (band[0] < band[1] or band[0] == band[1] == math.inf),
-           f"{path}.reference_speed_band",
-           f"must be [w_full, w_off] with 0 <= w_full < w_off (manipulability; [.inf, .inf]: at every "
-           f"manipulability), got {band}")
-    _number(obj, "damping_rate_limit", path)
-    _check(isinstance(obj.compensate_contact_wrench, bool), f"{path}.compensate_contact_wrench",
-           f"must be true or false, got {obj.compensate_contact_wrench!r}")
+    require(value in choices, f"{path}.{name}", f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
 
 
 @dataclass
-class AdaptiveFuzzy:
-    """Regressor-free adaptive fuzzy task/null-space controller (docs/method.md (Control law), Theorem 1).
-
-    The defaults are the project's working gain set; see :func:`paper_literal_adaptive_fuzzy` for the
-    paper's literal one.
-    """
+class TaskNullLawConfig:
+    """The fields of the Theorem-1 law that the adaptive controller and its oracle share (drake_afc.math.control_law):
+    sliding slope, damping, null reference, reference speed governor, wrench feed-forward."""
 
     # --- sliding vector and damping (docs/method.md (References and sliding vector, Control law, Deviations)) ---------
     sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))  # Lambda (1/s), 6 > 0
@@ -164,6 +123,44 @@ class AdaptiveFuzzy:
     # rotational K acting on the iiwa's light wrist (link 7 ~3e-4 kg m^2) makes a ~4000 1/s mode, damping no
     # actuator realises, which caps explicit integration at ~0.5 ms steps. K_eff = K wherever K / Lambda_x << d_max.
     damping_rate_limit: float = WORKING_DAMPING_RATE_LIMIT
+    compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (paper 16) (measured wrench)
+
+    def validate(self, path: str = "controller") -> None:
+        _positive_list(self, "sliding_slope", 6, path)
+        _positive_list(self, "task_damping", 6, path)
+        _number(self, "null_damping", path, strict=True)
+        _choice(self, "null_reference", NULL_REFERENCES, path)
+        _positive_list(self, "null_posture_gain", 7, path, allow_zero=True)
+        _number(self, "null_joint2_gain", path)
+        _number(self, "null_joint2_min_abs_z", path, strict=True)
+        _number(self, "joint_limit_gain", path, strict=True)
+        window = self.null_joint2_activation
+        require(isinstance(window, (list, tuple)) and len(window) == 2 and all(is_real(v) for v in window)
+                and 0.0 <= window[0] <= window[1], f"{path}.null_joint2_activation",
+                f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {window}")
+        _choice(self, "null_joint2_reference", JOINT2_REFERENCES, path)
+        _choice(self, "null_rate_scheme", NULL_RATE_SCHEMES, path)
+        _number(self, "null_rate_step", path, strict=True)
+        require(is_real(self.reference_speed_fraction) and 0.0 <= self.reference_speed_fraction <= 1.0,
+                f"{path}.reference_speed_fraction", f"must be in [0, 1] (0: off), got {self.reference_speed_fraction!r}")
+        band = self.reference_speed_band
+        require(isinstance(band, (list, tuple)) and len(band) == 2
+                and all(is_real(v) or v == math.inf for v in band)
+                and 0.0 <= band[0] and (band[0] < band[1] or band[0] == band[1] == math.inf),
+                f"{path}.reference_speed_band",
+                f"must be [w_full, w_off] with 0 <= w_full < w_off (manipulability; [.inf, .inf]: at every "
+                f"manipulability), got {band}")
+        _number(self, "damping_rate_limit", path)
+        require_bool(self.compensate_contact_wrench, f"{path}.compensate_contact_wrench")
+
+
+@dataclass
+class AdaptiveFuzzy(TaskNullLawConfig):
+    """Regressor-free adaptive fuzzy task/null-space controller (docs/method.md (Control law), Theorem 1).
+
+    The defaults are the project's working gain set; see :func:`paper_literal_adaptive_fuzzy` for the
+    paper's literal one.
+    """
 
     # --- fuzzy premises and rules (docs/method.md (Control law)) ------------------------------------------------------
     premise: str = "trajectory_tube"  # "trajectory_tube" (A: q and [q; qdot]) or "time" (C: u = t)
@@ -216,7 +213,6 @@ class AdaptiveFuzzy:
     robust_leakage: float = 0.0  # >= 0: sigma-modification of the robust gains: - leakage * delta_hat (1/s)
 
     # --- misc ------------------------------------------------------------------------------------------------
-    compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (paper 16) (measured wrench)
     adapt: bool = True  # false: Theta and delta_hat are held at their initial values
     # The continuous state holds [Theta; delta_hat] / weight_state_scale (> 0). Drake's error control is absolute
     # with unit weights (pydrake does not bind the weights), so this allows weight_state_scale x accuracy on the
@@ -225,13 +221,13 @@ class AdaptiveFuzzy:
     weight_state_scale: float = 10.0
 
     def validate(self, path: str = "controller") -> None:
-        _validate_law_fields(self, path)
+        super().validate(path)
         _choice(self, "premise", PREMISES, path)
         # Upper bound: 105 R + 7 continuous states and a pre-pass per rule; 400 rules (42 007 states) is far past
         # any measured use (R <= 81 in benchmarks) and keeps a typo from allocating millions of states.
-        _check(isinstance(self.num_rules, int) and not isinstance(self.num_rules, bool)
-               and 2 <= self.num_rules <= MAX_RULES,
-               f"{path}.num_rules", f"must be an integer in [2, {MAX_RULES}], got {self.num_rules!r}")
+        require(isinstance(self.num_rules, int) and not isinstance(self.num_rules, bool)
+                and 2 <= self.num_rules <= MAX_RULES,
+                f"{path}.num_rules", f"must be an integer in [2, {MAX_RULES}], got {self.num_rules!r}")
         _number(self, "premise_min_width_position", path, strict=True)
         _number(self, "premise_min_width_velocity", path, strict=True)
         _number(self, "premise_width_scale", path, strict=True)
@@ -241,53 +237,33 @@ class AdaptiveFuzzy:
             _number(self, "ik_gain", path, strict=True)
         _number(self, "ik_step", path, strict=True)
         _choice(self, "weight_init", WEIGHT_INITS, path)
-        _check(isinstance(self.weight_init_seed, int) and not isinstance(self.weight_init_seed, bool)
-               and self.weight_init_seed >= 0, f"{path}.weight_init_seed",
-               f"must be a non-negative integer, got {self.weight_init_seed!r}")
+        require(isinstance(self.weight_init_seed, int) and not isinstance(self.weight_init_seed, bool)
+                and self.weight_init_seed >= 0, f"{path}.weight_init_seed",
+                f"must be a non-negative integer, got {self.weight_init_seed!r}")
         _positive_list(self, "weight_init_row_scale", 7, path, allow_zero=True)
         for name in ("gain_A_t", "gain_B_tx", "gain_B_tv", "gain_G_x", "gain_G_v"):
             _number(self, name, path)
         _positive_list(self, "adaptation_row_scale", 7, path)
         _number(self, "sigma_modification", path)
         ramp = self.adaptation_ramp
-        _check(isinstance(ramp, (list, tuple)) and len(ramp) == 2 and all(_is_number(v) for v in ramp)
-               and 0.0 <= ramp[0] <= ramp[1], f"{path}.adaptation_ramp",
-               f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {ramp}")
+        require(isinstance(ramp, (list, tuple)) and len(ramp) == 2 and all(is_real(v) for v in ramp)
+                and 0.0 <= ramp[0] <= ramp[1], f"{path}.adaptation_ramp",
+                f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {ramp}")
         _number(self, "robust_gain_rate", path)
         _number(self, "robust_initial_gain", path)
         _number(self, "boundary_layer", path, strict=True)
         _choice(self, "robust_shape", ROBUST_SHAPES, path)
         _number(self, "dead_zone", path)
         _number(self, "robust_leakage", path)
-        _check(isinstance(self.adapt, bool), f"{path}.adapt", f"must be true or false, got {self.adapt!r}")
+        require_bool(self.adapt, f"{path}.adapt")
         _number(self, "weight_state_scale", path, strict=True)
 
 
 @dataclass
-class Oracle:
+class Oracle(TaskNullLawConfig):
     """The same control law with the exact nominal model (A_t, B_t, G of docs/method.md (Robot model and decomposition)) in place of the
-    fuzzy estimates: no adaptation, no robust term. A baseline and a test instrument. The fields and their ranges
-    are AdaptiveFuzzy's of the same name."""
-
-    sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))
-    task_damping: list[float] = field(default_factory=lambda: list(WORKING_TASK_DAMPING))
-    null_damping: float = WORKING_NULL_DAMPING
-    null_reference: str = WORKING_NULL_REFERENCE
-    null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)
-    null_joint2_gain: float = WORKING_JOINT2_GAIN
-    null_joint2_min_abs_z: float = 0.1
-    null_joint2_activation: list[float] = field(default_factory=lambda: list(WORKING_JOINT2_ACTIVATION))
-    null_joint2_reference: str = WORKING_JOINT2_REFERENCE
-    null_rate_scheme: str = "forward"
-    null_rate_step: float = 1e-6
-    joint_limit_gain: float = 150.0
-    reference_speed_fraction: float = WORKING_SPEED_FRACTION
-    reference_speed_band: list[float] = field(default_factory=lambda: list(WORKING_SPEED_BAND))
-    damping_rate_limit: float = WORKING_DAMPING_RATE_LIMIT
-    compensate_contact_wrench: bool = True
-
-    def validate(self, path: str = "controller") -> None:
-        _validate_law_fields(self, path)
+    fuzzy estimates: no adaptation, no robust term. A baseline and a test instrument. Its fields are the shared
+    law's (:class:`TaskNullLawConfig`, the same defaults and ranges as AdaptiveFuzzy's)."""
 
 
 def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:

@@ -23,7 +23,6 @@ singular_threshold, 1e-3 = the default w_enter), and its reference speed governo
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads SingularityGuardConfig's field types at run time.
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +33,7 @@ from drake_afc.math.decomposition import Decomposition
 from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
+from drake_afc.validation import is_real, require, require_bool
 
 __all__ = ["SingularityGuardConfig", "transpose_impedance_torque", "SingularityGuard"]
 
@@ -62,11 +62,9 @@ class SingularityGuardConfig:
     def validate(self, path: str = "singularity_guard") -> None:
         def check(name, ok, text):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and ok(value)):
-                raise ValueError(f"{path}.{name} must be {text}, got {value!r}")
+            require(is_real(value) and ok(value), f"{path}.{name}", f"must be {text}, got {value!r}")
 
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"{path}.enabled must be true or false, got {self.enabled!r}")
+        require_bool(self.enabled, f"{path}.enabled")
         check("enter_manipulability", lambda v: v >= 0.0, ">= 0")
         check("leave_manipulability", lambda v: v > self.enter_manipulability,
               f"> enter_manipulability = {self.enter_manipulability:g}")

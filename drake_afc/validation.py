@@ -1,0 +1,88 @@
+"""The one way configs are validated: ``require*`` helpers raising :class:`ScenarioError` naming the field.
+
+Every config of the package (the scenario's sections, the controllers', the force loop's, the faults', the
+singularity guard's) validates with these, so every bad value fails the same way: one line,
+``<dotted.field> must be <range>, got <value>``. The bottom layer of the package: it imports nothing of it.
+"""
+
+import math
+import reprlib
+
+import numpy as np
+
+# The largest gain a controller config accepts (ReferenceImpedance, JointInverseDynamics; in their units): gains are
+# bounded so that the loop's modes leave the integrator a step (at 1e308 an error-controlled run shrinks its step
+# without end).
+MAX_GAIN = 1e6
+# At most this many characters of an offending value are shown in a message.
+MAX_SHOWN_VALUE = 200
+_SHORT_REPR = reprlib.Repr()
+_SHORT_REPR.maxlevel, _SHORT_REPR.maxlist, _SHORT_REPR.maxdict = 3, 8, 4
+_SHORT_REPR.maxstring = _SHORT_REPR.maxother = _SHORT_REPR.maxlong = 80
+
+
+class ScenarioError(ValueError):
+    """A scenario, a config or an override is malformed or out of range; the message names the field.
+
+    The message is one line (whitespace runs, e.g. PyYAML's multi-line marks, are collapsed): the CLI prints it
+    as ``drake-afc: invalid scenario: <message>``."""
+
+    def __init__(self, message: str):
+        super().__init__(" ".join(str(message).split()))
+
+
+def shown(value) -> str:
+    """``repr(value)`` for a message, at most MAX_SHOWN_VALUE characters; built without the full repr (an anchor
+    bomb's value expands to gigabytes)."""
+    text = _SHORT_REPR.repr(value)
+    return text if len(text) <= MAX_SHOWN_VALUE else text[:MAX_SHOWN_VALUE - 3] + "..."
+
+
+def is_real(value) -> bool:
+    """A finite int or float (not a bool)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def require(condition: bool, path: str, message: str) -> None:
+    """Raises ScenarioError "<path> <message>" unless ``condition``."""
+    if not condition:
+        raise ScenarioError(f"{path} {message}")
+
+
+def require_range(value, path: str, low: float = -math.inf, high: float = math.inf, *, open_low: bool = False,
+                  unit: str = "") -> float:
+    """Checks a finite number in [low, high] ((low, high] with ``open_low``); the message names the range."""
+    if low == -math.inf and high == math.inf:
+        text = "a finite number"
+    elif high == math.inf:
+        text = f"{'>' if open_low else '>='} {low:g}"
+    else:
+        text = f"in {'(' if open_low else '['}{low:g}, {high:g}]"
+    ok = is_real(value) and (value > low if open_low else value >= low) and value <= high
+    require(ok, path, f"must be {text}{' ' + unit if unit else ''}, got {shown(value)}")
+    return float(value)
+
+
+def require_positive(value, path: str, unit: str = "") -> float:
+    return require_range(value, path, 0.0, open_low=True, unit=unit)
+
+
+def require_non_negative(value, path: str, unit: str = "") -> float:
+    return require_range(value, path, 0.0, unit=unit)
+
+
+def require_choice(value, choices, path: str) -> None:
+    require(value in choices, path, f"must be one of {', '.join(map(repr, choices))}, got {shown(value)}")
+
+
+def require_bool(value, path: str) -> None:
+    require(isinstance(value, bool), path, f"must be true or false, got {value!r}")
+
+
+def require_finite_vector(values, size: int, path: str, limit: float = math.inf, unit: str = "") -> np.ndarray:
+    """Checks ``size`` finite numbers, each in [-limit, limit]."""
+    ok = (isinstance(values, (list, tuple)) and len(values) == size
+          and all(is_real(v) and abs(v) <= limit for v in values))
+    bound = f" in [-{limit:g}, {limit:g}]{' ' + unit if unit else ''}" if limit < math.inf else ""
+    require(ok, path, f"must be {size} finite numbers{bound}, got {shown(values)}")
+    return np.asarray(values, dtype=float)
