@@ -315,11 +315,15 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     interrupted leaves an earlier folder as it was and nothing new.
     """
     scenario.validate()
-    if out_dir is None:
-        return _simulate(scenario, quiet, record_replay)
-    with run_folder(out_dir, inputs) as partial:
-        result = _simulate(scenario, quiet, record_replay)
-        files = write_outputs(result, partial)
+    # The controllers' linear algebra is on 6x6/7x7 matrices: multithreaded BLAS only spins and contends there (on
+    # a loaded 2-core machine OpenBLAS's threads made a 3 s closed-loop run take 4-28 s instead of 2.9 s). One BLAS
+    # thread while the diagram is built (the pre-passes) and simulated.
+    with threadpool_limits(limits=1, user_api="blas"):
+        if out_dir is None:
+            return _simulate(scenario, quiet, record_replay)
+        with run_folder(out_dir, inputs) as partial:
+            result = _simulate(scenario, quiet, record_replay)
+            files = write_outputs(result, partial)
     result.out_dir = Path(out_dir).resolve()
     result.files = {key: result.out_dir / path.relative_to(partial) for key, path in files.items()}
     return result
@@ -345,18 +349,16 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
         meshcat.StartRecording(scenario.output.replay_frames_per_second, False)
 
     wall_start = time.perf_counter()
-    # Small matrices: one BLAS thread (multithreaded BLAS only spins and contends here).
-    with threadpool_limits(limits=1, user_api="blas"):
-        try:
-            if handles.control_hold is not None:
-                latch_initial_sample(handles.control_hold, simulator.get_mutable_context())
-            simulator.Initialize()
-            for edit_time, edit in timed_context_edits(scenario, handles):
-                advance_to(simulator, edit_time, check)
-                edit(simulator.get_mutable_context())
-            advance_to(simulator, scenario.simulation_duration, check)
-        finally:
-            monitor.close()
+    try:
+        if handles.control_hold is not None:
+            latch_initial_sample(handles.control_hold, simulator.get_mutable_context())
+        simulator.Initialize()
+        for edit_time, edit in timed_context_edits(scenario, handles):
+            advance_to(simulator, edit_time, check)
+            edit(simulator.get_mutable_context())
+        advance_to(simulator, scenario.simulation_duration, check)
+    finally:
+        monitor.close()
     wall_time = time.perf_counter() - wall_start
 
     root_context = simulator.get_context()

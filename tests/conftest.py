@@ -9,9 +9,14 @@ are measured wall times (``pytest --durations``); a renamed test falls back to i
 """
 
 import pytest
+from threadpoolctl import threadpool_limits
 
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
+
+# One BLAS thread in every test process, for the whole session: simulate() limits the pools itself, and the tests
+# that drive a Simulator directly get the same (multithreaded BLAS only spins on the controllers' 7x7 matrices).
+threadpool_limits(limits=1, user_api="blas")
 
 PAPER_FIG3 = "diagrams/paper_fig3.yaml"
 REFERENCE_OVERRIDES = ["controller=!ReferenceImpedance {}", "force_loop.enabled=false",

@@ -43,9 +43,6 @@ class SensorDropout:
                 f"must be > 0 s, got {self.duration}")
         require(self.mode in DROPOUT_MODES, f"{path}.mode", f"must be one of {DROPOUT_MODES}, got {self.mode!r}")
 
-    def end_time(self) -> float:
-        return self.start_time + self.duration
-
 
 @dataclass
 class SurfaceRetraction:

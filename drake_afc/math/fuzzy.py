@@ -127,14 +127,6 @@ class GaussianRuleBase:
         """Read-only widths as given, (p,) or (R, p), units of u."""
         return self._widths
 
-    def log_strengths(self, u) -> np.ndarray:
-        """Unnormalised log firing strengths a_j = -Σ_i ((u_i - c_ij)/σ_ij)^2, shape (R,).
-
-        Diagnostic helper (not used on the hot path); no finiteness check.
-        """
-        d = (np.asarray(u, dtype=float) - self._centres) * self._inv_widths
-        return -_add_reduce(d * d, 1)
-
     def firing_strengths(self, u) -> np.ndarray:
         """Normalised firing strengths φ(u) of (paper 15), shape (R,), dimensionless.
 
