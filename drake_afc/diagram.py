@@ -37,6 +37,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_afc.math.adaptive_law import AdaptiveStateLayout
+from drake_afc.math.control_law import governs_throughout
 from drake_afc.math.force_loop import ForceLoopConfig
 from drake_afc.math.joint_motion import joint2_hold_position, resolve_joint_trajectory
 from drake_afc.math.premises import make_premise
@@ -206,10 +207,17 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     discrete state advanced at that tick (pair it with a zero-order hold on the torque,
     :func:`add_zero_order_hold`); None: continuous. Returns the controller.
     """
+    if not isinstance(config, (AdaptiveFuzzy, Oracle)):
+        raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
     null_rates = null_space_rates_for(config, projector)
     joint2_reference = None
     if config.null_reference == "N2":
         joint2_reference = joint2_hold_position(config, projector, plan, q0)
+    start = projector.compute(np.asarray(q0, dtype=float), np.zeros(7))
+    throughout = governs_throughout(config, start.manipulability)
+    if throughout:
+        _log.info("%s: singular start (manipulability %.3g): reference speed governor on throughout", name,
+                  start.manipulability)
     if isinstance(config, AdaptiveFuzzy):
         premise = make_premise(config, projector, plan, q0, contact_time, duration, joint2_reference)
         initial_state = None
@@ -217,20 +225,12 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
             models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
             initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
         controller = FuzzyAdaptiveController(config, premise, null_rates, q0, initial_state, joint2_reference,
-                                             sample_period)
+                                             sample_period, govern_throughout=throughout)
         _log.debug("adaptive fuzzy controller: %s premise, R = %d, %d continuous states, adapt = %s",
                    premise.kind, config.num_rules, controller.layout.size, config.adapt)
-    elif isinstance(config, Oracle):
-        controller = OracleController(config, projector, null_rates, q0, joint2_reference=joint2_reference)
     else:
-        raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
-    start = projector.compute(np.asarray(q0, dtype=float), np.zeros(7))
-    if controller.law.speed_limits is not None and start.manipulability < controller.law.speed_band[1]:
-        # A start inside the singular region (e.g. q = 0): measured from q = 0 with the paper's error, the adaptive
-        # law peaked at 10.7x the velocity limits with the governor on in the band only, 1.2x with it throughout.
-        controller.law.govern_throughout()
-        _log.info("%s: singular start (manipulability %.3g): reference speed governor on throughout", name,
-                  start.manipulability)
+        controller = OracleController(config, projector, null_rates, q0, joint2_reference=joint2_reference,
+                                      govern_throughout=throughout)
     builder.AddNamedSystem(name, controller)
     builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
     builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))

@@ -372,7 +372,7 @@ def test_output_and_derivatives_share_one_evaluation(projector, plan, rng, backe
                                          backend=backend)
     calls = []
     # the numpy law evaluates the premise once per evaluation, the compiled one calls its kernels once
-    owner, name = (premise, "strengths") if backend == "numpy" else (controller._compiled, "evaluate")
+    owner, name = (premise, "strengths") if backend == "numpy" else (controller._backend, "evaluate")
     original = getattr(owner, name)
 
     def counting(*args):

@@ -14,13 +14,14 @@ Pieces (each a pure function, tested alone):
   :func:`rate_limited_task_damping` — the task damping K with its fastest modes capped (a working-set addition);
 * :func:`weight_rates`, :func:`robust_gain_rate` — the update laws (paper 20) (element form, via
   :func:`drake_afc.math.fuzzy.weight_rate`, optional sigma-modification) and (paper 19) with D1's dead zone;
-  :class:`UpdateLaw` — the same into a reused buffer (the controller's hot path);
+  :class:`UpdateLaw` — the same into a caller-owned buffer (the numpy backend's);
 * :class:`AdaptiveStateLayout` — the controller's continuous state [Theta_A_t, Theta_B_tx, Theta_B_tv,
   Theta_G_x, Theta_G_v (each raveled in C order, shape (p, q, R)); delta_hat (7)]: 945 + 7 with R = 9.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from typing import NamedTuple
 
@@ -33,6 +34,28 @@ from drake_afc.math.smoothstep import smoothstep, smoothstep_slope
 from drake_afc.math.task_state import DesiredTaskState
 
 JOINT2 = 1  # 0-based index of the paper's joint 2 (the N2 reference holds its velocity at zero)
+
+
+class NullMode(enum.IntEnum):
+    """The null reference a law evaluates (the values are the compiled kernels' codes)."""
+
+    N0 = 0  # v_r = 0
+    JOINT_LIMITS = 1  # descend the joint-limit cost in the null space
+    N1 = 2  # projected posture hold
+    N2 = 3  # joint-2 velocity zero (blended in from N1 over the activation window)
+
+    @classmethod
+    def named(cls, name: str) -> "NullMode":
+        """The mode of a config's ``null_reference`` ("N0", "N1", "N2", "joint_limits")."""
+        return cls.JOINT_LIMITS if name == "joint_limits" else cls[name]
+
+
+class RobustShape(enum.IntEnum):
+    """The robust term's shape (AdaptiveFuzzy.robust_shape; the values are the compiled kernels' codes)."""
+
+    TANH = 0
+    SAT = 1
+    SIGN = 2
 
 __all__ = [
     "TaskReference",
@@ -364,55 +387,27 @@ def weight_rates(thetas, phis, s: np.ndarray, nudot_r: np.ndarray, xdot_r: np.nd
 
 class UpdateLaw:
     """The update laws (paper 19)–(paper 20) for a fixed set of gains, writing d/dt of the controller's state into a
-    caller-owned buffer (the hot path of the controller; equal to :func:`weight_rates` +
-    :func:`robust_gain_rate`).
-
-    When B_tx, B_tv share their firing strengths (and G_x, G_v theirs) — true for both premises of docs/method.md (Control law) — the
-    pairs are updated as one estimator each: B = [B_tx B_tv] (7x7, regressor nu_r) and G = [G_x; G_v] (7x1),
-    with per-(row, column) gains, i.e. three :func:`drake_afc.math.fuzzy.weight_rate` calls instead of five.
-    """
+    caller-owned buffer: :func:`weight_rates` (the one numpy reference of the weight laws, which the compiled
+    kernel drake_afc.math.compiled_law.weight_rates is tested against) and :func:`robust_gain_rate`, laid out as
+    :class:`AdaptiveStateLayout`."""
 
     def __init__(self, layout: "AdaptiveStateLayout", gains, row_scale, sigma: float = 0.0,
                  robust_rate: float = 0.0, dead_zone: float = 0.0, robust_leakage: float = 0.0):
         self.layout = layout
         self.row_gains = row_gains(gains, row_scale, layout.specs)
-        g_at, g_btx, g_btv, g_gx, g_gv = self.row_gains
-        self.gain_A = g_at
-        self.gain_B = np.concatenate([np.repeat(g_btx, 6, axis=1), g_btv], axis=1)  # (7, 7, 1)
-        self.gain_G = np.concatenate([g_gx, g_gv], axis=0)  # (7, 1, 1)
         self.sigma = float(sigma)
         self.robust_rates = float(robust_rate) * np.asarray(row_scale, dtype=float)
         self.dead_zone = float(dead_zone)
         self.robust_leakage = float(robust_leakage)
-        sl = layout.theta_slices
-        if not (sl[1].stop == sl[2].start and sl[3].stop == sl[4].start):
-            raise ValueError("UpdateLaw expects the ESTIMATOR_SPECS layout (A_t, B_tx, B_tv, G_x, G_v)")
-        R = layout.num_rules
-        self._shape_btx, self._shape_btv = (7, 6, R), (7, 1, R)
-        self._g_slice = slice(sl[3].start, sl[4].stop)
-        self._b_regressor = np.empty(7)
 
     def rates(self, x: np.ndarray, phis, s: np.ndarray, nudot_r: np.ndarray, nu_r: np.ndarray,
               out: np.ndarray) -> np.ndarray:
         """d/dt of the state ``x`` (consequents and delta_hat, :class:`AdaptiveStateLayout`) into ``out``."""
-        layout, sigma = self.layout, self.sigma
-        sl = layout.theta_slices
-        thetas = layout.thetas(x) if sigma else (None,) * 5
-        ph_at, ph_btx, ph_btv, ph_gx, ph_gv = phis
-        out[sl[0]] = weight_rate(self.gain_A, s, nudot_r, ph_at, thetas[0], sigma).ravel()
-        if ph_btx is ph_btv and ph_gx is ph_gv:
-            theta_b = np.concatenate([thetas[1], thetas[2]], axis=1) if sigma else None
-            rate_b = weight_rate(self.gain_B, s, nu_r, ph_btx, theta_b, sigma)
-            out[sl[1]].reshape(self._shape_btx)[...] = rate_b[:, :6]
-            out[sl[2]].reshape(self._shape_btv)[...] = rate_b[:, 6:]
-            theta_g = x[self._g_slice].reshape(7, 1, -1) if sigma else None
-            out[self._g_slice] = weight_rate(self.gain_G, s, 1.0, ph_gx, theta_g, sigma).ravel()
-        else:
-            _, g_btx, g_btv, g_gx, g_gv = self.row_gains
-            out[sl[1]] = weight_rate(g_btx, s, nu_r[:6], ph_btx, thetas[1], sigma).ravel()
-            out[sl[2]] = weight_rate(g_btv, s, nu_r[6:], ph_btv, thetas[2], sigma).ravel()
-            out[sl[3]] = weight_rate(g_gx, s[:6], 1.0, ph_gx, thetas[3], sigma).ravel()
-            out[sl[4]] = weight_rate(g_gv, s[6:], 1.0, ph_gv, thetas[4], sigma).ravel()
+        layout = self.layout
+        thetas = layout.thetas(x) if self.sigma else (None,) * 5
+        for sl, rate in zip(layout.theta_slices, weight_rates(thetas, phis, s, nudot_r, nu_r[:6], float(nu_r[6]),
+                                                              self.row_gains, self.sigma)):
+            out[sl] = rate.ravel()
         out[layout.robust_slice] = robust_gain_rate(s, x[layout.robust_slice], self.robust_rates, self.dead_zone,
                                                     self.robust_leakage)
         return out

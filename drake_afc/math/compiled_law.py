@@ -30,6 +30,7 @@ writing the same cache files concurrently.
 from __future__ import annotations
 
 import contextlib
+import enum
 import math
 import os
 import tempfile
@@ -39,11 +40,23 @@ import time
 import numpy as np
 from numba import njit
 
-from drake_afc.math.adaptive_law import JOINT2
+from drake_afc.math.adaptive_law import (
+    JOINT2,
+    AdaptiveStateLayout,
+    NullMode,
+    RobustShape,
+)
+from drake_afc.math.task_state import (
+    DESIRED_ANGULAR_ACCELERATION,
+    DESIRED_ANGULAR_VELOCITY,
+    DESIRED_LINEAR_ACCELERATION,
+    DESIRED_LINEAR_VELOCITY,
+    DESIRED_QUATERNION,
+)
 
 __all__ = [
     "OUT_SIZE", "OUT_U", "OUT_S", "OUT_NU_R", "OUT_NUDOT_R", "OUT_E", "OUT_E_DOT", "OUT_R_E", "OUT_ETA",
-    "PARAM_SIZE", "NULL_MODES", "ROBUST_SHAPES", "PREMISE_TIME", "PREMISE_TUBE",
+    "PARAM_SIZE", "PremiseKind",
     "STATUS_OK", "STATUS_PREMISE_NOT_FINITE", "STATUS_FORCE_NOT_FINITE",
     "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
     "pack_parameters", "null_space_values", "decomposition_values", "law_step", "weight_rates", "compile_kernels",
@@ -63,9 +76,27 @@ _P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = 0, 6, 13, 20, 27, 
 _P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI, _P_RATE_LIMIT = 41, 42, 43, 44, 45, 46
 PARAM_SIZE = 47
 
-NULL_MODES = {"N0": 0, "joint_limits": 1, "N1": 2, "N2": 3}
-ROBUST_SHAPES = {"tanh": 0, "sat": 1, "sign": 2}
-PREMISE_TIME, PREMISE_TUBE = 0, 1
+
+
+class PremiseKind(enum.IntEnum):
+    """The premise law_step evaluates: TIME, rule base a on u = t (b = a); TUBE, a on q and b on [q; qdot]."""
+
+    TIME = 0
+    TUBE = 1
+
+
+# The kernels compare plain ints (numba constants): the enums' values, named.
+_N0, _JOINT_LIMITS, _N2 = int(NullMode.N0), int(NullMode.JOINT_LIMITS), int(NullMode.N2)
+_TANH, _SAT = int(RobustShape.TANH), int(RobustShape.SAT)
+_PREMISE_TIME = int(PremiseKind.TIME)
+# The adaptive state's layout (adaptive_law.AdaptiveStateLayout): estimator k's consequents start at R times
+# their start with one rule (each block is (p, q, R) in C order), delta_hat after 105 R.
+_RULE1 = AdaptiveStateLayout(1)
+_O_A, _O_BTX, _O_BTV, _O_GX, _O_GV = (int(sl.start) for sl in _RULE1.theta_slices)
+_CONSEQUENTS_PER_RULE = int(_RULE1.num_consequents)
+# desired_task_state offsets (drake_afc.math.task_state)
+_D_QUAT, _D_V, _D_W, _D_A, _D_ALPHA = (DESIRED_QUATERNION, DESIRED_LINEAR_VELOCITY, DESIRED_ANGULAR_VELOCITY,
+                                      DESIRED_LINEAR_ACCELERATION, DESIRED_ANGULAR_ACCELERATION)
 STATUS_OK, STATUS_PREMISE_NOT_FINITE, STATUS_FORCE_NOT_FINITE = 0, 1, 2
 _TASK_ROWS_FROM_DRAKE = (3, 4, 5, 0, 1, 2)  # Drake's spatial rows are [w; v], task rows [v; w]
 
@@ -401,7 +432,8 @@ def _task_reference(position, rotation, task_velocity, desired, params, out):
     """adaptive_law.task_reference into ``out``: e, e_dot, R_e, eta, xdot_r (nu_r[:6]), xddot_r (nudot_r[:6]),
     s_x (s[:6]). ``desired`` is the 19-vector of drake_afc.math.task_state."""
     R_d = np.empty((3, 3))
-    _rotation_from_quaternion(desired[3], desired[4], desired[5], desired[6], R_d)
+    _rotation_from_quaternion(desired[_D_QUAT], desired[_D_QUAT + 1], desired[_D_QUAT + 2], desired[_D_QUAT + 3],
+                              R_d)
     R_e = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
@@ -414,8 +446,9 @@ def _task_reference(position, rotation, task_velocity, desired, params, out):
     w_d = np.empty(3)  # R_e w_d (the desired angular velocity in the current frame)
     alpha_d = np.empty(3)  # R_e wdot_d
     for i in range(3):
-        w_d[i] = R_e[i, 0] * desired[10] + R_e[i, 1] * desired[11] + R_e[i, 2] * desired[12]
-        alpha_d[i] = R_e[i, 0] * desired[16] + R_e[i, 1] * desired[17] + R_e[i, 2] * desired[18]
+        w_d[i] = R_e[i, 0] * desired[_D_W] + R_e[i, 1] * desired[_D_W + 1] + R_e[i, 2] * desired[_D_W + 2]
+        alpha_d[i] = (R_e[i, 0] * desired[_D_ALPHA] + R_e[i, 1] * desired[_D_ALPHA + 1]
+                      + R_e[i, 2] * desired[_D_ALPHA + 2])
     w_e = np.empty(3)
     for i in range(3):
         w_e[i] = task_velocity[3 + i] - w_d[i]
@@ -425,13 +458,13 @@ def _task_reference(position, rotation, task_velocity, desired, params, out):
         a, b = (i + 1) % 3, (i + 2) % 3
         lam_p, lam_o = params[_P_SLOPE + i], params[_P_SLOPE + 3 + i]
         e_p = position[i] - desired[i]
-        edot_p = task_velocity[i] - desired[7 + i]
+        edot_p = task_velocity[i] - desired[_D_V + i]
         edot_o = 0.5 * (eta * w_e[i] - (e_o[a] * w_e[b] - e_o[b] * w_e[a]))
         out[OUT_E + i], out[OUT_E + 3 + i] = e_p, e_o[i]
         out[OUT_E_DOT + i], out[OUT_E_DOT + 3 + i] = edot_p, edot_o
-        out[OUT_NU_R + i] = desired[7 + i] - lam_p * e_p
+        out[OUT_NU_R + i] = desired[_D_V + i] - lam_p * e_p
         out[OUT_NU_R + 3 + i] = w_d[i] - lam_o * e_o[i]
-        out[OUT_NUDOT_R + i] = desired[13 + i] - lam_p * edot_p
+        out[OUT_NUDOT_R + i] = desired[_D_A + i] - lam_p * edot_p
         out[OUT_NUDOT_R + 3 + i] = (w[a] * w_d[b] - w[b] * w_d[a]) + alpha_d[i] - lam_o * edot_o
     for i in range(6):
         out[OUT_S + i] = task_velocity[i] - out[OUT_NU_R + i]
@@ -442,9 +475,9 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
                     params, out):
     """(v_r, vdot_r) of adaptive_law's N1, N2 (blended from N1 while beta < 1) or joint-limit reference; 0 for
     N0. Reads xdot_r, xddot_r from ``out``."""
-    if mode == 0:
+    if mode == _N0:
         return 0.0, 0.0
-    if mode == 1:  # joint limits (Liegeois), adaptive_law.null_reference_joint_limits
+    if mode == _JOINT_LIMITS:  # joint limits (Liegeois), adaptive_law.null_reference_joint_limits
         scale = -params[_P_JLGAIN] / lambda_v
         g_z = 0.0
         g_zdot = 0.0
@@ -597,10 +630,10 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
     ``use_wrench`` and finite), the adaptive state x. The null-space rates along qdot are finite differences
     (Z_hi - Z_lo) * rate_scale, etc.: forward, hi at q + h qdot, lo at q, rate_scale = 1/h; central, hi/lo at
     q +- h qdot, rate_scale = 1/2h (NullSpaceRates.rates); only the joint-2 rows of the Jbar's are read.
-    ``null_mode`` (NULL_MODES), ``beta``/``beta_dot`` the N2 activation; with ``governed``, the reference speed
+    ``null_mode`` (adaptive_law.NullMode), ``beta``/``beta_dot`` the N2 activation; with ``governed``, the reference speed
     governor (ControlLaw.references) at the ``manipulability``: ``speed_limits`` (rad/s, the fraction applied),
     fully below ``band_full``, blended out up to ``band_off``; ``params`` (pack_parameters);
-    ``robust_shape`` (ROBUST_SHAPES); ``premise_kind`` PREMISE_TIME (rule base a on u = t) or PREMISE_TUBE
+    ``robust_shape`` (adaptive_law.RobustShape); ``premise_kind`` PremiseKind.TIME (rule base a on u = t) or .TUBE
     (a on q, b on [q; qdot]).
     """
     _task_reference(position, rotation, task_velocity, desired, params, out)
@@ -615,7 +648,7 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
         J_bar_row_dot[c] = (J_bar_hi[JOINT2, c] - J_bar_lo[JOINT2, c]) * rate_scale
     v_r, vdot_r = _null_reference(null_mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_dot, lambda_v,
                                   beta, beta_dot, params, out)
-    if governed and null_mode == 3 and beta > 0.0:  # ControlLaw.references: the limit-aware N2
+    if governed and null_mode == _N2 and beta > 0.0:  # ControlLaw.references: the limit-aware N2
         v_r, vdot_r = _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale,
                                             speed_limits, out)
     out[OUT_NU_R + 6] = v_r
@@ -646,7 +679,7 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
     phi_a = phis[0]
     phi_b = phis[1]
     scratch = np.empty(max(centres_a.shape[1], centres_b.shape[1]))
-    if premise_kind == PREMISE_TIME:
+    if premise_kind == _PREMISE_TIME:
         u_t = np.empty(1)
         u_t[0] = t
         if not math.isfinite(_firing_strengths(u_t, centres_a, inv_widths_a, phi_a, scratch)):
@@ -664,18 +697,19 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
             return STATUS_PREMISE_NOT_FINITE
 
     # fuzzy estimates times their regressors: A_t nudot_r + B_tx xdot_r + B_tv v_r + [G_x; G_v]
-    o_btx = 49 * R
-    o_btv = o_btx + 42 * R
-    o_gx = o_btv + 7 * R
-    o_gv = o_gx + 6 * R
-    o_delta = o_gv + R
+    o_btx = _O_BTX * R
+    o_btv = _O_BTV * R
+    o_gx = _O_GX * R
+    o_gv = _O_GV * R
+    o_a = _O_A * R
+    o_delta = _CONSEQUENTS_PER_RULE * R
     finite = True
     rate_limit = params[_P_RATE_LIMIT]
     for i in range(7):
         ff = 0.0
         for j in range(7):
             a_ij = 0.0
-            base = (i * 7 + j) * R
+            base = o_a + (i * 7 + j) * R
             for l in range(R):
                 a_ij += x[base + l] * phi_a[l]
             ff += a_ij * out[OUT_NUDOT_R + j]
@@ -718,9 +752,9 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
                 out[OUT_U + i] -= wrench[i]
     for i in range(7):
         s_i = out[OUT_S + i]
-        if robust_shape == 0:
+        if robust_shape == _TANH:
             switching = math.tanh(s_i / params[_P_PHI])
-        elif robust_shape == 1:
+        elif robust_shape == _SAT:
             switching = min(max(s_i / params[_P_PHI], -1.0), 1.0)
         else:
             switching = 1.0 if s_i > 0.0 else (-1.0 if s_i < 0.0 else 0.0)
@@ -750,17 +784,18 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
     R = phis.shape[1]
     phi_a = phis[0]
     phi_b = phis[1]
-    o_btx = 49 * R
-    o_btv = o_btx + 42 * R
-    o_gx = o_btv + 7 * R
-    o_gv = o_gx + 6 * R
-    o_delta = o_gv + R
+    o_btx = _O_BTX * R
+    o_btv = _O_BTV * R
+    o_gx = _O_GX * R
+    o_gv = _O_GV * R
+    o_a = _O_A * R
+    o_delta = _CONSEQUENTS_PER_RULE * R
     for i in range(7):
         # A_t (7x7): regressor nudot_r, strengths a
         g = gains[0, i]
         gs = -(g * s[i])
         for j in range(7):
-            base = (i * 7 + j) * R
+            base = o_a + (i * 7 + j) * R
             for l in range(R):
                 r = gs * (nudot_r[j] * phi_a[l])
                 if sigma:
@@ -813,7 +848,7 @@ def compile_kernels() -> float:
     rotation = np.asfortranarray(np.eye(3))
     desired = np.zeros(19)
     desired[3] = 1.0
-    x = np.zeros(105 * R + 7)
+    x = np.zeros(_CONSEQUENTS_PER_RULE * R + 7)
     centres, inv_widths = np.zeros((R, 7)), np.ones((R, 7))
     phis, out = np.zeros((2, R)), np.zeros(OUT_SIZE)
     params = pack_parameters(np.ones(6), np.ones(7), np.ones(7), np.zeros(7), -np.ones(7), np.ones(7),
@@ -828,7 +863,7 @@ def compile_kernels() -> float:
         law_step(0.0, zeros7, zeros7, position, rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
                  Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7),
                  0.0, 0.0,
-                 False, params, 0, PREMISE_TUBE,
+                 False, params, 0, int(PremiseKind.TUBE),
                  centres, inv_widths, centres_b, np.ones((R, 14)), phis, out)
         weight_rates(x, phis, np.zeros(7), zeros7, zeros7, np.ones((5, 7)), 0.0, zeros7, 0.0, 0.0, 1.0,
                      np.zeros(x.size))

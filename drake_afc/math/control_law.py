@@ -13,6 +13,7 @@ import numpy as np
 
 from drake_afc.math.adaptive_law import (
     JOINT2,
+    NullMode,
     NullReference,
     activation_ramp,
     blend_null_references,
@@ -45,8 +46,8 @@ class LawEvaluation:
 class ControlLaw:
     """Sliding slope, damping and null reference of the law (the part shared by both controllers)."""
 
-    def __init__(self, config, q_ref: np.ndarray, null_rates,
-                 joint2_reference: float | None = None):
+    def __init__(self, config, q_ref: np.ndarray, null_rates, joint2_reference: float | None = None,
+                 govern_throughout: bool = False):
         self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
         self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [float(config.null_damping)]])
         self.damping_rate_limit = float(config.damping_rate_limit)  # 1/s; 0: the constant K
@@ -63,9 +64,13 @@ class ControlLaw:
         self.null_rates = null_rates
         if self.null_reference in ("N1", "N2", "joint_limits") and null_rates is None:
             raise ValueError(f"null reference {self.null_reference} needs a NullSpaceRates")
+        self.q_min = self.q_max = None  # the nominal plant's joint limits (rad), for "joint_limits" only
         if self.null_reference == "joint_limits":
             self.q_min, self.q_max = null_rates.position_limits()
-        self._n1_static = self.null_reference == "N1" and not np.any(self.posture_gain)
+        # the null reference evaluated: N1 without a posture gain is N0 (v_r = 0, no null-space rates needed)
+        self.null_mode = NullMode.named(self.null_reference)
+        if self.null_mode == NullMode.N1 and not np.any(self.posture_gain):
+            self.null_mode = NullMode.N0
         fraction = float(config.reference_speed_fraction)
         self.speed_limits = None  # the governor's limits (rad/s, the fraction applied); None: off
         self.speed_band = (0.0, 0.0)  # manipulability: governed fully below [0], not at all above [1]
@@ -74,6 +79,12 @@ class ControlLaw:
                 raise ValueError("the reference speed governor needs a NullSpaceRates (for the velocity limits)")
             self.speed_limits = fraction * null_rates.velocity_limits()
             self.speed_band = tuple(float(v) for v in config.reference_speed_band)
+        if govern_throughout:
+            # For a run that starts in the singular region: leaving it, the law has a plan to catch up on, which it
+            # would do at many times the speed limits (see governs_throughout).
+            if self.speed_limits is None:
+                raise ValueError("the reference speed governor is off (reference_speed_fraction = 0)")
+            self.speed_band = (math.inf, math.inf)
 
     def task_damping_matrix(self, d) -> np.ndarray | None:
         """K_eff of the task rows at the Decomposition ``d`` (adaptive_law.rate_limited_task_damping with the
@@ -82,22 +93,15 @@ class ControlLaw:
             return None
         return rate_limited_task_damping(self.damping[:6], d.Lambda_x, self.damping_rate_limit)
 
-    def govern_throughout(self) -> None:
-        """Keeps the reference speed governor on at every manipulability (for a run that starts in the singular
-        region: leaving it, the law has a plan to catch up on, which it would do at many times the speed limits)."""
-        if self.speed_limits is None:
-            raise ValueError("the reference speed governor is off (reference_speed_fraction = 0)")
-        self.speed_band = (math.inf, math.inf)
-
     def references(self, d, desired: DesiredTaskState, t: float = math.inf):
         """(task reference, null reference, nu_r, nudot_r, s) at the Decomposition ``d`` and time ``t`` (s; it
         only matters inside the N2 activation window)."""
         task = task_reference(d.position, d.rotation, d.task_velocity, desired, self.sliding_slope)
-        kind = self.null_reference
-        beta, beta_dot = activation_ramp(t, *self.joint2_activation) if kind == "N2" else (0.0, 0.0)
-        if kind == "N0" or self._n1_static:
+        mode = self.null_mode
+        beta, beta_dot = activation_ramp(t, *self.joint2_activation) if mode == NullMode.N2 else (0.0, 0.0)
+        if mode == NullMode.N0:
             null = null_reference_n0()
-        elif kind == "joint_limits":
+        elif mode == NullMode.JOINT_LIMITS:
             Z_dot, _, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
             null = null_reference_joint_limits(d.Z, Z_dot, d.q, d.qdot, self.q_min, self.q_max,
                                                self.joint_limit_gain, float(d.Lambda_v))
@@ -138,3 +142,11 @@ class ControlLaw:
                 null = NullReference(float(nu_r[6]), float(nudot_r[6]))
         s = sliding_vector(d.task_velocity, d.null_velocity, nu_r[:6], nu_r[6])
         return task, null, nu_r, nudot_r, s
+
+
+def governs_throughout(config, start_manipulability: float) -> bool:
+    """Whether a controller starting at ``start_manipulability`` (the projector's at q(0)) keeps the reference speed
+    governor on at every manipulability (``govern_throughout`` of ControlLaw): a start inside the governed band
+    (e.g. q = 0). Measured from q = 0 with the paper's error, the adaptive law peaked at 10.7x the velocity limits
+    with the governor on in the band only, 1.2x with it throughout."""
+    return config.reference_speed_fraction > 0.0 and start_manipulability < config.reference_speed_band[1]

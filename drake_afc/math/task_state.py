@@ -19,6 +19,9 @@ import numpy as np
 TASK_POSE_SIZE = 7
 DESIRED_TASK_STATE_SIZE = 19
 CONTACT_WRENCH_SIZE = 6
+# Offsets of the desired_task_state's parts (each 3 long but the quaternion, 4).
+DESIRED_POSITION, DESIRED_QUATERNION, DESIRED_LINEAR_VELOCITY = 0, 3, 7
+DESIRED_ANGULAR_VELOCITY, DESIRED_LINEAR_ACCELERATION, DESIRED_ANGULAR_ACCELERATION = 10, 13, 16
 
 
 def quaternion_wxyz_from_rotation(R: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The paper's Theorem-1 controller as LeafSystems: the fuzzy adaptive controller and its oracle variant.
+"""FuzzyAdaptiveController: the paper's Theorem-1 controller as a LeafSystem (its oracle variant shares the base).
 
 Both implement the same task/null-space law (docs/method.md (References and sliding vector), drake_afc.math.adaptive_law):
 
@@ -9,20 +9,13 @@ its continuous state (integrated with the plant by the error-controlled integrat
 are its time derivatives); ``OracleController`` with the exact nominal model of
 :func:`drake_afc.math.task_space_dynamics.combined_model` and no adaptation (and no robust term).
 
-The null reference N1 (and N2) needs the time derivative of Zbar (and Jbar, Z) along qdot. It is a finite
-difference of the nominal model along qdot (:class:`NullSpaceRates`), step h with h |qdot| = ``null_rate_step``
-(1e-6 rad): by default "forward", [f(q + h qdot) - f(q)] / h reusing the projector's f(q) (one extra Jacobian +
-mass-matrix + cofactor evaluation of the nominal plant, ~15-20 us); "central", [f(q + h qdot) - f(q - h qdot)] / 2h,
-costs two. Truncation error O(h |qdot|) relative (forward, ~1e-6) or O((h |qdot|)^2) (central), rounding ~1e-10:
-both far below the model error the controller tolerates.
-
-``FuzzyAdaptiveController`` evaluates its law by default with the fused numba kernels of
-:mod:`drake_afc.math.compiled_law` (``backend="compiled"``, ~40 us per output + derivative evaluation with R = 9 instead
-of ~220 us): the kernels write the law into a per-context workspace (the "law" cache value) and the update-law
-rates straight into Drake's derivative buffer. ``backend="numpy"`` runs the reference functions of
-drake_afc.math.adaptive_law; a premise other than the two built-in ones runs it too. The two agree to rounding
-(tests/test_compiled_law.py). The kernels compile on the first controller of a process (~5-10 s in a fresh
-environment, then loaded from numba's cache in __pycache__ in ~0.3 s).
+The null reference's rates along qdot come from :class:`drake_afc.systems.null_space_rates.NullSpaceRates`.
+``FuzzyAdaptiveController`` evaluates its law through a backend chosen once at construction
+(drake_afc.systems.law_backends): by default the fused numba kernels of :mod:`drake_afc.math.compiled_law`
+(``backend="compiled"``); ``backend="numpy"`` runs the reference functions of drake_afc.math; a premise other than
+the two built-in ones runs them too. The two agree to rounding (tests/test_compiled_law.py). The kernels compile
+on the first controller of a process (~5-10 s in a fresh environment, then loaded from numba's cache in
+__pycache__ in ~0.3 s).
 """
 
 from __future__ import annotations
@@ -37,10 +30,6 @@ from drake_afc.math.adaptive_law import (
     AdaptiveStateLayout,
     UpdateLaw,
     activation_ramp,
-    control_force,
-    fuzzy_estimates,
-    model_feedforward,
-    robust_term,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.task_state import (
@@ -50,11 +39,7 @@ from drake_afc.math.task_state import (
 )
 from drake_afc.math.weight_init import initial_adaptive_state
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
-from drake_afc.systems.law_backends import (
-    BACKENDS,
-    _CompiledLaw,
-    compiled_path_supports,
-)
+from drake_afc.systems.law_backends import check_backend, make_law_backend
 from drake_afc.systems.null_space_rates import NullSpaceRates
 
 
@@ -150,27 +135,26 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
     drake_afc.math.compiled_law (~10x faster; a premise other than TimePremise/TrajectoryTubePremise runs the
     numpy path); "numpy" with the reference functions of drake_afc.math.adaptive_law. Both give the same numbers
     (tests/test_compiled_law.py).
+
+    ``govern_throughout``: the reference speed governor acts at every manipulability (for a start inside the
+    singular region, drake_afc.math.control_law.governs_throughout); fixed at construction, like every option.
     """
 
     def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
                  initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
-                 sample_period: float | None = None, backend: str = "compiled"):
+                 sample_period: float | None = None, backend: str = "compiled", govern_throughout: bool = False):
         if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
             raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
+        check_backend(backend)
         config.validate()
-        law = ControlLaw(config, q_ref, null_rates, joint2_reference)
+        law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout)
         layout = AdaptiveStateLayout(config.num_rules)
         update = UpdateLaw(
             layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
             config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
             config.robust_leakage)
-        compiled = None
-        if backend == "compiled" and compiled_path_supports(premise, null_rates):
-            compiled = _CompiledLaw(config, law, premise, update, layout)
-        super().__init__(compiled.new_workspace() if compiled is not None else None)
-        self._compiled = compiled
+        self._backend = make_law_backend(backend, config, law, premise, update, layout)
+        super().__init__(self._backend.new_workspace())
         self._config = config
         self._premise = premise
         self._law = law
@@ -221,7 +205,7 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
     @property
     def backend(self) -> str:
         """"compiled" when the numba kernels evaluate the law, else "numpy"."""
-        return "numpy" if self._compiled is None else "compiled"
+        return self._backend.name
 
     def initial_state(self) -> np.ndarray:
         return self._x0.copy()
@@ -248,9 +232,7 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
             context.SetDiscreteState(self._state_index, x)
 
     def evaluate_law(self, context) -> LawEvaluation:
-        if self._compiled is None:
-            return super().evaluate_law(context)
-        return self._compiled.law_evaluation(self._cache.Eval(context), self.adaptive_state(context))
+        return self._backend.law_evaluation(self._cache.Eval(context), self.adaptive_state(context))
 
     # --- calculations ------------------------------------------------------------------------------------
     def _state_view(self, context) -> np.ndarray:
@@ -263,82 +245,38 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
         return context.get_discrete_state(self._state_index).get_value()
 
     def _calc_law(self, context, value):
-        if self._compiled is not None:
-            self._compiled.evaluate(self._kinematics.Eval(context), self._desired.Eval(context),
-                                    self._measured_wrench(context), context.get_time(), self._state_view(context),
-                                    value.get_mutable_value())
-            return
-        d, task, null, nu_r, nudot_r, s = self._references(context)
-        x = self.adaptive_state(context)
-        thetas, delta_hat = self._layout.thetas(x), x[self._layout.robust_slice]
-        phis = self._premise.strengths(context.get_time(), d.q, d.qdot)
-        estimates = fuzzy_estimates(thetas, phis)
-        cfg = self._config
-        u = control_force(model_feedforward(*estimates, nu_r, nudot_r), s, self._law.damping,
-                          self._measured_wrench(context),
-                          robust_term(delta_hat, s, cfg.boundary_layer, cfg.robust_shape),
-                          self._law.task_damping_matrix(d))
-        value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates))
+        self._backend.evaluate(self._kinematics.Eval(context), self._desired.Eval(context),
+                               self._measured_wrench(context), context.get_time(), self._state_view(context), value)
 
     def _calc_task_force(self, context, output):
-        if self._compiled is None:
-            return super()._calc_task_force(context, output)
-        ws = self._cache.Eval(context)
-        u = ws.u
-        if ws.status != 0:
+        u, finite = self._backend.task_force(self._cache.Eval(context))
+        if not finite:
             raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
         output.SetFromVector(u)
 
     def _calc_sliding_vector(self, context, output):
-        if self._compiled is None:
-            return super()._calc_sliding_vector(context, output)
-        output.SetFromVector(self._cache.Eval(context).s)
+        output.SetFromVector(self._backend.sliding_vector(self._cache.Eval(context)))
 
-    def _ramp(self, context) -> float:
-        """The adaptation ramp at ``context``'s time; 0 when adaptation is off."""
-        return activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
-
-    def _compiled_rates(self, context, out: np.ndarray) -> np.ndarray:
-        """The compiled _weight_rates, into ``out``."""
-        ws = self._cache.Eval(context)
-        ramp = self._ramp(context)
-        if ws.is_damped:  # see _weight_rates
-            ramp = 0.0
-        self._compiled.rates(ws, self._state_view(context), ramp, out)
-        return out
-
-    def _weight_rates(self, context) -> np.ndarray:
-        """d/dt [Theta; delta_hat] at ``context``: the update laws, scaled by the adaptation ramp."""
-        rates = self._rates
-        if self._compiled is not None:
-            return self._compiled_rates(context, rates)
-        ramp = self._ramp(context)
+    def _weight_rates(self, context, out: np.ndarray) -> np.ndarray:
+        """d/dt [Theta; delta_hat] at ``context`` into ``out``: the update laws, scaled by the adaptation ramp."""
+        ramp = activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
         if ramp > 0.0 and self._kinematics.Eval(context).is_damped:
             # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
             # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
             # The weights are held until the decomposition is exact again.
             ramp = 0.0
-        if ramp > 0.0:
-            ev = self._cache.Eval(context)
-            self._update.rates(ev.state, ev.phis, ev.s, ev.nudot_r, ev.nu_r, rates)
-            if ramp < 1.0:
-                rates *= ramp
-        else:
-            rates[:] = 0.0  # adaptation off, or not yet ramped in
-        return rates
+        self._backend.rates(self._cache.Eval(context), self._state_view(context), ramp, out)
+        return out
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         if self._sample_period is not None:
             return  # no continuous state
-        if self._compiled is not None:  # straight into Drake's derivative buffer
-            out = derivatives.get_mutable_vector().get_mutable_value()
-            self._compiled_rates(context, out)
-            if self._state_scale != 1.0:
-                out /= self._state_scale
-            return
-        derivatives.get_mutable_vector().SetFromVector(self._weight_rates(context) / self._state_scale)
+        out = derivatives.get_mutable_vector().get_mutable_value()  # written in place
+        self._weight_rates(context, out)
+        if self._state_scale != 1.0:
+            out /= self._state_scale
 
     def _advance_weights(self, context, discrete_state):
         x = context.get_discrete_state(self._state_index).get_value()
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            x + self._sample_period * self._weight_rates(context))
+            x + self._sample_period * self._weight_rates(context, self._rates))

@@ -1,34 +1,136 @@
-"""The compiled hot path of the adaptive controller (drake_afc.math.compiled_law): the law bound to the kernels.
+"""How the adaptive controller evaluates its law: a backend, chosen once when the controller is built.
 
-The controller's constants are packed once; the Python glue around the kernels computes Drake's J and M at the
-finite-difference configurations (through drake_afc.systems.null_space_rates.NullSpaceRates).
+Both backends have one interface (:class:`LawBackend`): ``evaluate`` the law at the inputs into the cache value,
+read its ``task_force`` and ``sliding_vector``, write the update-law ``rates`` and give a ``law_evaluation``.
+
+* :class:`NumpyLaw`: the reference functions of drake_afc.math (control_law, adaptive_law, premises); any premise.
+* :class:`CompiledLaw`: the fused numba kernels of drake_afc.math.compiled_law (~40 instead of ~220 us per output +
+  derivative evaluation with R = 9), for the built-in premises and NullSpaceRates: the controller's constants
+  are packed once, the kernels write the law into a per-context workspace and the update-law rates straight into
+  Drake's derivative buffer; the Python glue computes Drake's J and M at the finite-difference configurations.
+
+The two agree to rounding (tests/test_compiled_law.py). :func:`make_law_backend` picks one.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from typing import Protocol
 
 import numpy as np
 
 from drake_afc.math.adaptive_law import (
     AdaptiveStateLayout,
+    NullMode,
     NullReference,
+    RobustShape,
     TaskReference,
     UpdateLaw,
     activation_ramp,
+    control_force,
     fuzzy_estimates,
+    model_feedforward,
+    robust_term,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.fuzzy import GaussianRuleBase
 from drake_afc.math.premises import TimePremise, TrajectoryTubePremise
+from drake_afc.math.task_state import DesiredTaskState
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 from drake_afc.systems.null_space_rates import NullSpaceRates
 
 _log = logging.getLogger(__name__)
 
-
 BACKENDS = ("compiled", "numpy")
+
+
+class LawBackend(Protocol):
+    """What the controller asks of a backend. ``cached`` is the controller's per-context "law" cache value (what
+    ``new_workspace`` returned, filled by ``evaluate``)."""
+
+    name: str
+
+    def new_workspace(self):
+        """The cache value each context clones (None: ``evaluate`` sets a new value each time)."""
+
+    def evaluate(self, d, desired, wrench, t: float, x, value) -> None:
+        """The law at the Decomposition ``d``, the desired 19-vector, the wrench (6, or None: not compensated),
+        time t (s) and the adaptive state x (read only), into the AbstractValue ``value``."""
+
+    def task_force(self, cached) -> tuple[np.ndarray, bool]:
+        """[F_x; F_n] (7) and whether it is finite."""
+
+    def sliding_vector(self, cached) -> np.ndarray:
+        """s (7)."""
+
+    def rates(self, cached, x, ramp: float, out: np.ndarray) -> None:
+        """d/dt of the adaptive state x times the adaptation ``ramp`` (0: the weights are held) into ``out``."""
+
+    def law_evaluation(self, cached, x) -> LawEvaluation:
+        """The evaluation as a LawEvaluation (diagnostics)."""
+
+
+def check_backend(name: str) -> None:
+    """Raises ValueError unless ``name`` is one of BACKENDS."""
+    if name not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {name!r}")
+
+
+def make_law_backend(name: str, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
+                     layout: AdaptiveStateLayout) -> LawBackend:
+    """The backend ``name`` ("compiled" or "numpy"); "compiled" falls back to numpy for a premise or null-rate model
+    the kernels do not cover (:func:`compiled_path_supports`)."""
+    check_backend(name)
+    if name == "compiled" and compiled_path_supports(premise, law.null_rates):
+        return CompiledLaw(config, law, premise, update, layout)
+    return NumpyLaw(config, law, premise, update, layout)
+
+
+class NumpyLaw:
+    """The law from the numpy reference functions (the cache value is a LawEvaluation)."""
+
+    name = "numpy"
+
+    def __init__(self, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
+                 layout: AdaptiveStateLayout):
+        self._law, self._premise, self._update, self._layout = law, premise, update, layout
+        self._boundary_layer, self._robust_shape = config.boundary_layer, config.robust_shape
+
+    def new_workspace(self):
+        return None
+
+    def evaluate(self, d, desired, wrench, t: float, x, value) -> None:
+        law, layout = self._law, self._layout
+        task, null, nu_r, nudot_r, s = law.references(d, DesiredTaskState.unpack(desired), t)
+        x = np.array(x, dtype=float)  # the evaluation keeps it: a copy of the state
+        thetas, delta_hat = layout.thetas(x), x[layout.robust_slice]
+        phis = self._premise.strengths(t, d.q, d.qdot)
+        estimates = fuzzy_estimates(thetas, phis)
+        u = control_force(model_feedforward(*estimates, nu_r, nudot_r), s, law.damping, wrench,
+                          robust_term(delta_hat, s, self._boundary_layer, self._robust_shape),
+                          law.task_damping_matrix(d))
+        value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates))
+
+    def task_force(self, cached: LawEvaluation) -> tuple[np.ndarray, bool]:
+        u = cached.task_force
+        return u, bool(np.isfinite(u).all())
+
+    def sliding_vector(self, cached: LawEvaluation) -> np.ndarray:
+        return cached.s
+
+    def rates(self, cached: LawEvaluation, x, ramp: float, out: np.ndarray) -> None:
+        if ramp > 0.0:
+            self._update.rates(cached.state, cached.phis, cached.s, cached.nudot_r, cached.nu_r, out)
+            if ramp < 1.0:
+                out *= ramp
+        else:
+            out[:] = 0.0
+
+    def law_evaluation(self, cached: LawEvaluation, x) -> LawEvaluation:
+        return cached
+
+
 def _compiled_kernels():
     """drake_afc.math.compiled_law, its kernels compiled (or loaded from numba's on-disk cache) once per process."""
     from drake_afc.math import compiled_law
@@ -39,8 +141,8 @@ def _compiled_kernels():
 
 
 def compiled_path_supports(premise, null_rates) -> bool:
-    """Whether the compiled kernels cover this premise and null-rate model (the built-in premises of docs/method.md (Control law) and
-    NullSpaceRates; any other premise object runs the numpy path)."""
+    """Whether the compiled kernels cover this premise and null-rate model (the built-in premises of
+    docs/method.md (Control law) and NullSpaceRates; any other premise object runs the numpy law)."""
     premise_ok = type(premise) in (TimePremise, TrajectoryTubePremise)
     if premise_ok and type(premise) is TrajectoryTubePremise:
         premise_ok = premise.position_rules.num_inputs == 7 and premise.state_rules.num_inputs == 14
@@ -55,7 +157,7 @@ def _full_inverse_widths(rule_base: GaussianRuleBase) -> np.ndarray:
 class _LawWorkspace:
     """Per-context buffers of the compiled law (the controller's cache value): the law's output and
     intermediates (drake_afc.math.compiled_law.OUT_* layout), the firing strengths, the null-space values at the
-    displaced configurations, and whether the projector's inverse was damped."""
+    displaced configurations."""
 
     def __init__(self, num_rules: int, out_size: int):
         from drake_afc.math.compiled_law import OUT_NU_R, OUT_NUDOT_R, OUT_S, OUT_U
@@ -68,15 +170,15 @@ class _LawWorkspace:
         self.Z_hi, self.Z_bar_hi, self.J_bar_hi = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.Z_lo, self.Z_bar_lo, self.J_bar_lo = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.status = 0  # compiled_law.STATUS_*
-        self.is_damped = False
 
     def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers, same sizes
         return _LawWorkspace(self.phis.shape[1], self.out.size)
 
 
-class _CompiledLaw:
-    """The adaptive controller's law bound to the compiled kernels: the controller's constants packed once,
-    and the Python glue around the kernels (Drake's J and M at the finite-difference configurations)."""
+class CompiledLaw:
+    """The law from the compiled kernels (the cache value is a _LawWorkspace)."""
+
+    name = "compiled"
 
     def __init__(self, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
                  layout: AdaptiveStateLayout):
@@ -85,27 +187,24 @@ class _CompiledLaw:
         self._law = law
         self._premise = premise
         self._layout = layout
-        if law.null_reference == "N0" or law._n1_static:
-            self._null_mode = k.NULL_MODES["N0"]
-        else:
-            self._null_mode = k.NULL_MODES[law.null_reference]
+        self._null_mode = law.null_mode
         rates = law.null_rates
         self._rates = rates
         if rates is not None:
             self._step, self._central = rates.step, rates.scheme == "central"
             self._unit = rates.null_scaling == "unit"
             self._threshold, self._max_damping = rates.singular_threshold, rates.max_damping
-        q_min = getattr(law, "q_min", np.zeros(7))
-        q_max = getattr(law, "q_max", np.ones(7))
+        q_min = law.q_min if law.q_min is not None else np.zeros(7)  # read by the joint-limit reference only
+        q_max = law.q_max if law.q_max is not None else np.ones(7)
         self._params = k.pack_parameters(law.sliding_slope, law.damping, law.posture_gain, law.q_ref, q_min, q_max,
                                          law.joint2_reference, law.joint2_gain, law.joint2_min_abs_z,
                                          law.joint_limit_gain, config.boundary_layer, law.damping_rate_limit)
-        self._robust_shape = k.ROBUST_SHAPES[config.robust_shape]
+        self._robust_shape = int(RobustShape[config.robust_shape.upper()])
         if isinstance(premise, TimePremise):
-            self._premise_kind = k.PREMISE_TIME
+            self._premise_kind = int(k.PremiseKind.TIME)
             rules_a = rules_b = premise.rule_base
         else:
-            self._premise_kind = k.PREMISE_TUBE
+            self._premise_kind = int(k.PremiseKind.TUBE)
             rules_a, rules_b = premise.position_rules, premise.state_rules
         self._centres_a = np.ascontiguousarray(rules_a.centres)
         self._inv_widths_a = _full_inverse_widths(rules_a)
@@ -135,21 +234,20 @@ class _CompiledLaw:
             if with_jbar:
                 J_bar[:] = values[2]
 
-    def evaluate(self, d, desired, wrench, t: float, x, ws: _LawWorkspace) -> None:
-        """The law at the decomposition ``d``, the desired 19-vector, the wrench (6, or None), time t (s) and
-        the adaptive state x, into ``ws``."""
+    def evaluate(self, d, desired, wrench, t: float, x, value) -> None:
+        ws = value.get_mutable_value()
         law, mode = self._law, self._null_mode
         beta = beta_dot = 0.0
-        if mode == 3:  # N2: blended in from N1 over the activation window
+        if mode == NullMode.N2:  # blended in from N1 over the activation window
             beta, beta_dot = activation_ramp(t, *law.joint2_activation)
         q, qdot, Z, Z_bar, J_bar = d.q, d.qdot, d.Z, d.Z_bar, d.J_bar
         Z_hi, Z_bar_hi, J_bar_hi = Z_lo, Z_bar_lo, J_bar_lo = Z, Z_bar, J_bar
         scale = 0.0
-        if mode != 0:
+        if mode != NullMode.N0:
             # |qdot| as np.linalg.norm computes it (sqrt of the dot product): the same h as NullSpaceRates.rates
             speed = math.sqrt(qdot.dot(qdot))
             if speed >= 1e-12:
-                with_jbar = mode == 3 and beta > 0.0
+                with_jbar = mode == NullMode.N2 and beta > 0.0
                 h = self._step / speed
                 Z_hi, Z_bar_hi, J_bar_hi = ws.Z_hi, ws.Z_bar_hi, ws.J_bar_hi
                 self._null_space_at(q + h * qdot, with_jbar, Z_hi, Z_bar_hi, J_bar_hi)
@@ -164,22 +262,26 @@ class _CompiledLaw:
             t, q, qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
             wrench if use_wrench else self._no_wrench, use_wrench, x, Z, Z_bar, J_bar, d.Lambda_v,
             np.ascontiguousarray(d.Lambda_x),
-            Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, mode, beta, beta_dot, d.manipulability,
+            Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, int(mode), beta, beta_dot, d.manipulability,
             self._speed_limits, law.speed_band[0], law.speed_band[1], law.speed_limits is not None, self._params,
             self._robust_shape, self._premise_kind, self._centres_a, self._inv_widths_a, self._centres_b,
             self._inv_widths_b, ws.phis, ws.out)
-        ws.is_damped = d.damping > 0.0
         if ws.status == self._k.STATUS_PREMISE_NOT_FINITE:
             self._premise.strengths(t, d.q, d.qdot)  # raises the reference's ValueError naming the input
             raise ValueError(f"premise input not finite at t={t}")
 
+    def task_force(self, ws: _LawWorkspace) -> tuple[np.ndarray, bool]:
+        return ws.u, ws.status == self._k.STATUS_OK
+
+    def sliding_vector(self, ws: _LawWorkspace) -> np.ndarray:
+        return ws.s
+
     def rates(self, ws: _LawWorkspace, x, ramp: float, out) -> None:
-        """d/dt of the adaptive state x times ``ramp`` (0 holds the weights) into ``out``."""
         self._k.weight_rates(x, ws.phis, ws.s, ws.nu_r, ws.nudot_r, self._gains, self._sigma, self._robust_rates,
                              self._dead_zone, self._leakage, ramp, out)
 
     def law_evaluation(self, ws: _LawWorkspace, x) -> LawEvaluation:
-        """The workspace as a LawEvaluation (copies; diagnostics, not the hot path)."""
+        """The workspace as a LawEvaluation (copies; not the hot path)."""
         k, o = self._k, ws.out.copy()
         nu_r, nudot_r, s = o[k.OUT_NU_R:k.OUT_NU_R + 7], o[k.OUT_NUDOT_R:k.OUT_NUDOT_R + 7], o[k.OUT_S:k.OUT_S + 7]
         task = TaskReference(e=o[k.OUT_E:k.OUT_E + 6], e_dot=o[k.OUT_E_DOT:k.OUT_E_DOT + 6], eta=float(o[k.OUT_ETA]),

@@ -33,15 +33,13 @@ class OracleController(_TaskNullLawSystem):
     """
 
     def __init__(self, config: Oracle, projector, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
-                 model=None, joint2_reference: float | None = None):
+                 model=None, joint2_reference: float | None = None, govern_throughout: bool = False):
         super().__init__()
         config.validate()
-        if model is None:
-            model = combined_model
         self._config = config
         self._projector = projector
-        self._model = model
-        self._law = ControlLaw(config, q_ref, null_rates, joint2_reference)
+        self._model = combined_model if model is None else model
+        self._law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout)
 
     @property
     def config(self) -> Oracle:
