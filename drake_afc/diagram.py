@@ -158,18 +158,18 @@ def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_nor
     ``surface_normal`` (unit, into the surface) and ``surface_point`` (m, world; on the plane the tool point
     touches) describe the contact plane; ``wrench_port`` is the measured wrench, ``task_pose_port`` the
     projector's ``task_pose`` and ``nominal_task_state_port`` the trajectory to shift. The controller's desired
-    input is then ``adapter.get_desired_task_state_output_port()``. Returns (estimator, adapter).
+    input is then ``adapter.GetOutputPort("desired_task_state")``. Returns (estimator, adapter).
     """
     config.validate("force_loop")
     estimator = builder.AddNamedSystem("stiffness_estimator", StiffnessEstimator(config, surface_normal,
                                                                                  surface_point))
     adapter = builder.AddNamedSystem("trajectory_adapter", TrajectoryAdapter(
         config, surface_normal, surface_point, contact_time))
-    builder.Connect(wrench_port, estimator.get_contact_wrench_input_port())
-    builder.Connect(task_pose_port, estimator.get_task_pose_input_port())
-    builder.Connect(nominal_task_state_port, adapter.get_nominal_task_state_input_port())
-    builder.Connect(estimator.get_stiffness_estimate_output_port(), adapter.get_stiffness_estimate_input_port())
-    builder.Connect(wrench_port, adapter.get_contact_wrench_input_port())
+    builder.Connect(wrench_port, estimator.GetInputPort("contact_wrench"))
+    builder.Connect(task_pose_port, estimator.GetInputPort("task_pose"))
+    builder.Connect(nominal_task_state_port, adapter.GetInputPort("nominal_task_state"))
+    builder.Connect(estimator.GetOutputPort("stiffness_estimate"), adapter.GetInputPort("stiffness_estimate"))
+    builder.Connect(wrench_port, adapter.GetInputPort("contact_wrench"))
     return estimator, adapter
 
 
@@ -448,7 +448,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         handles.estimator, handles.adapter = add_force_loop(
             builder, scenario.force_loop, n, surface_point, scenario.trajectory.contact_time, wrench_port,
             projector.GetOutputPort("task_pose"), desired_port)
-        desired_port = handles.adapter.get_desired_task_state_output_port()
+        desired_port = handles.adapter.GetOutputPort("desired_task_state")
 
     handles.controller, torque_port, task_force_port = _add_controller(
         builder, scenario, handles, desired_port, wrench_port)
@@ -480,11 +480,11 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     if task_force_port is not None:
         loggers["task_force"] = task_force_port
     if handles.estimator is not None:
-        loggers["stiffness_estimate"] = handles.estimator.get_stiffness_estimate_output_port()
-        loggers["stability_bound"] = handles.estimator.get_stability_bound_output_port()
-        loggers["estimator_status"] = handles.estimator.get_estimator_status_output_port()
-        loggers["measurement_status"] = handles.estimator.get_measurement_status_output_port()
-        loggers["force_loop_state"] = handles.adapter.get_force_loop_state_output_port()
+        loggers["stiffness_estimate"] = handles.estimator.GetOutputPort("stiffness_estimate")
+        loggers["stability_bound"] = handles.estimator.GetOutputPort("stability_bound")
+        loggers["estimator_status"] = handles.estimator.GetOutputPort("estimator_status")
+        loggers["measurement_status"] = handles.estimator.GetOutputPort("measurement_status")
+        loggers["force_loop_state"] = handles.adapter.GetOutputPort("force_loop_state")
     handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
 
     if meshcat is not None:

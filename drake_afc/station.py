@@ -77,8 +77,8 @@ def add_force_sensor(builder: DiagramBuilder, sim: SimulationPlant, config: Forc
     sensor = builder.AddNamedSystem(name, ForceSensor(
         sim.tip_body.index(), sim.tool_frame.GetFixedPoseInBodyFrame().translation(), config.noise_std,
         config.bias, config.seed, config.sample_period, dropout))
-    builder.Connect(sim.plant.get_contact_results_output_port(), sensor.get_contact_results_input_port())
-    builder.Connect(sim.plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+    builder.Connect(sim.plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
+    builder.Connect(sim.plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
     return sensor
 
 

@@ -53,7 +53,7 @@ def run(duration=4.0, contact_time=2.0, tilt_deg=15.0, tool_length=0.15, stiffne
                                 contact_time, wrench, projector.GetOutputPort("task_pose"),
                                 source.GetOutputPort("desired_task_state"))
     add_fuzzy_adaptive_controller(builder, AdaptiveFuzzy(), projector, plan, q0,
-                                  adapter.get_desired_task_state_output_port(), wrench,
+                                  adapter.GetOutputPort("desired_task_state"), wrench,
                                   contact_time=contact_time, duration=duration)
     builder.Connect(projector.GetOutputPort("generalized_force"), station.GetInputPort("actuation"))
     force_log = LogVectorOutput(wrench, builder, 1e-3)

@@ -78,7 +78,7 @@ def _composed_reference_loop(scenario):
     _, adapter = add_force_loop(builder, scenario.force_loop, n, plan.end_position, scenario.trajectory.contact_time,
                                 wrench, projector.GetOutputPort("task_pose"), source.GetOutputPort("desired_task_state"))
     add_reference_impedance_controller(builder, scenario.controller, projector, q0,
-                                       adapter.get_desired_task_state_output_port(), wrench, surface_normal=n,
+                                       adapter.GetOutputPort("desired_task_state"), wrench, surface_normal=n,
                                        desired_force=scenario.force_loop.desired_force,
                                        contact_time=scenario.trajectory.contact_time)
     add_torque_saturation(builder, sim.plant, sim.arm, projector.GetOutputPort("generalized_force"))

@@ -193,8 +193,8 @@ def _pressed_sensor(dropout):
     sim = add_simulation_plant(builder, _default_plant_config(), RobotConfig(), SurfaceConfig(), top)
     sensor = builder.AddSystem(ForceSensor(sim.tip_body.index(), sim.tool_frame.GetFixedPoseInBodyFrame().translation(),
                                            noise_std=0.2, seed=3, sample_period=1e-3, dropout=dropout))
-    builder.Connect(sim.plant.get_contact_results_output_port(), sensor.get_contact_results_input_port())
-    builder.Connect(sim.plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+    builder.Connect(sim.plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
+    builder.Connect(sim.plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     sim.plant.SetPositions(sim.plant.GetMyMutableContextFromRoot(context), sim.arm, Q_PAPER)
@@ -224,11 +224,11 @@ def test_sensor_dropout_window(mode):
 def _estimator_step(system, context, t, f, delta):
     """One update of the estimator at time t with the normal force f and penetration delta; K_hat after it."""
     context.SetTime(t)
-    system.get_contact_wrench_input_port().FixValue(context, wrench_for_force(f) if f is not None
+    system.GetInputPort("contact_wrench").FixValue(context, wrench_for_force(f) if f is not None
                                                     else np.full(6, np.nan))
-    system.get_task_pose_input_port().FixValue(context, pose_at_penetration(delta))
+    system.GetInputPort("task_pose").FixValue(context, pose_at_penetration(delta))
     context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
-    return system.get_stiffness_estimate_output_port().Eval(context)[0]
+    return system.GetOutputPort("stiffness_estimate").Eval(context)[0]
 
 
 def test_estimator_holds_the_estimate_over_a_nan_window_and_reports_it():
@@ -237,12 +237,12 @@ def test_estimator_holds_the_estimate_over_a_nan_window_and_reports_it():
     delta = 1.0 / 60.0
     estimates = [_estimator_step(system, context, 0.01 * k, 300.0 * delta, delta) for k in range(5)]
     assert estimates[-1] < estimates[0] < 500.0  # learning
-    status = system.get_measurement_status_output_port()
+    status = system.GetOutputPort("measurement_status")
     assert list(status.Eval(context)) == [0.0, 0.0]
     held = [_estimator_step(system, context, 0.05 + 0.01 * k, None, delta) for k in range(4)]
     assert held == [estimates[-1]] * 4
     assert list(status.Eval(context)) == [1.0, 4.0]
-    assert system.get_estimator_status_output_port().Eval(context)[0] == 5  # no update counted
+    assert system.GetOutputPort("estimator_status").Eval(context)[0] == 5  # no update counted
     after = _estimator_step(system, context, 0.09, 300.0 * delta, delta)
     assert after < estimates[-1] and list(status.Eval(context)) == [0.0, 4.0]
 
@@ -279,16 +279,16 @@ def test_adapter_does_not_switch_on_nan_and_stays_finite():
     nominal = DesiredTaskState(position=P_E - 0.01 * N_DOWN, rotation=np.eye(3), linear_velocity=np.zeros(3),
                                angular_velocity=np.zeros(3), linear_acceleration=np.zeros(3),
                                angular_acceleration=np.zeros(3)).pack()
-    adapter.get_nominal_task_state_input_port().FixValue(context, nominal)
-    adapter.get_stiffness_estimate_input_port().FixValue(context, [300.0])
-    adapter.get_contact_wrench_input_port().FixValue(context, np.full(6, np.nan))
+    adapter.GetInputPort("nominal_task_state").FixValue(context, nominal)
+    adapter.GetInputPort("stiffness_estimate").FixValue(context, [300.0])
+    adapter.GetInputPort("contact_wrench").FixValue(context, np.full(6, np.nan))
     context.SetTime(1.0)
     scratch = context.Clone()
     adapter.CalcForcedUnrestrictedUpdate(context, scratch.get_mutable_state())  # the activation check
     context.SetTimeStateAndParametersFrom(scratch)
     assert not adapter.is_active(context)
-    np.testing.assert_array_equal(adapter.get_desired_task_state_output_port().Eval(context), nominal)
-    loop = adapter.get_force_loop_state_output_port().Eval(context)
+    np.testing.assert_array_equal(adapter.GetOutputPort("desired_task_state").Eval(context), nominal)
+    loop = adapter.GetOutputPort("force_loop_state").Eval(context)
     assert loop[0] == 0.0 and math.isnan(loop[4])
 
     # Active, no measurement: the impedance sees no force error (f = F_d), so it relaxes; never a NaN.
@@ -296,8 +296,8 @@ def test_adapter_does_not_switch_on_nan_and_stays_finite():
     context.SetContinuousState([-0.29, 0.0, 2e-5, 0.0])
     derivatives = adapter.EvalTimeDerivatives(context).CopyToVector()
     assert np.all(np.isfinite(derivatives))
-    assert np.all(np.isfinite(adapter.get_desired_task_state_output_port().Eval(context)))
-    adapter.get_contact_wrench_input_port().FixValue(context, wrench_for_force(config.desired_force))
+    assert np.all(np.isfinite(adapter.GetOutputPort("desired_task_state").Eval(context)))
+    adapter.GetInputPort("contact_wrench").FixValue(context, wrench_for_force(config.desired_force))
     np.testing.assert_allclose(adapter.EvalTimeDerivatives(context).CopyToVector(), derivatives)
 
 

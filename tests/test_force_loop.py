@@ -225,15 +225,15 @@ def test_adapter_validates_its_times():
 def make_estimator(f: float, delta: float, n=N_DOWN, **config):
     system = StiffnessEstimator(ForceLoopConfig(**config), n, P_E)
     context = system.CreateDefaultContext()
-    system.get_contact_wrench_input_port().FixValue(context, wrench_for_force(f, n))
-    system.get_task_pose_input_port().FixValue(context, pose_at_penetration(delta, n))
+    system.GetInputPort("contact_wrench").FixValue(context, wrench_for_force(f, n))
+    system.GetInputPort("task_pose").FixValue(context, pose_at_penetration(delta, n))
     return system, context
 
 
 def estimator_outputs(system, context):
-    return (system.get_stiffness_estimate_output_port().Eval(context)[0],
-            system.get_stability_bound_output_port().Eval(context)[0],
-            system.get_estimator_status_output_port().Eval(context).copy())
+    return (system.GetOutputPort("stiffness_estimate").Eval(context)[0],
+            system.GetOutputPort("stability_bound").Eval(context)[0],
+            system.GetOutputPort("estimator_status").Eval(context).copy())
 
 
 def test_estimator_ports_and_initial_outputs():
@@ -373,14 +373,14 @@ def make_adapter(f=0.0, K_hat=K_E, activation_time=0.05, nominal=None, n=N_DOWN,
     system = TrajectoryAdapter(ForceLoopConfig(**config), n, P_E, activation_time=activation_time)
     context = system.CreateDefaultContext()
     nominal = nominal_task_state() if nominal is None else nominal
-    system.get_nominal_task_state_input_port().FixValue(context, nominal)
-    system.get_stiffness_estimate_input_port().FixValue(context, [K_hat])
-    system.get_contact_wrench_input_port().FixValue(context, wrench_for_force(f, n))
+    system.GetInputPort("nominal_task_state").FixValue(context, nominal)
+    system.GetInputPort("stiffness_estimate").FixValue(context, [K_hat])
+    system.GetInputPort("contact_wrench").FixValue(context, wrench_for_force(f, n))
     return system, context, nominal
 
 
 def desired(system, context):
-    return system.get_desired_task_state_output_port().Eval(context).copy()
+    return system.GetOutputPort("desired_task_state").Eval(context).copy()
 
 
 def test_adapter_ports():
@@ -400,7 +400,7 @@ def test_adapter_before_activation_passes_nominal_through():
     context.SetContinuousState([0.7, 0.2, 0.1, 0.3])  # arbitrary: must be ignored and frozen
     np.testing.assert_array_equal(desired(system, context), nominal)
     np.testing.assert_array_equal(system.EvalTimeDerivatives(context).CopyToVector(), np.zeros(4))
-    state = system.get_force_loop_state_output_port().Eval(context)
+    state = system.GetOutputPort("force_loop_state").Eval(context)
     np.testing.assert_allclose(state, [0.0, -0.3 + 5.0 / K_E, -0.35, 0.0, 0.0], atol=1e-15)
     simulator = Simulator(system, context)
     simulator.AdvanceTo(0.045)
@@ -425,13 +425,13 @@ def test_activation_by_force():
     simulator = Simulator(system, context)
     simulator.AdvanceTo(0.0045)
     assert not system.is_active(context)
-    system.get_contact_wrench_input_port().FixValue(context, wrench_for_force(0.051))
+    system.GetInputPort("contact_wrench").FixValue(context, wrench_for_force(0.051))
     simulator.AdvanceTo(0.0065)
     assert system.is_active(context)
     assert system.get_activation_time(context) == pytest.approx(0.005, abs=1e-12)
-    assert system.get_force_loop_state_output_port().Eval(context)[0] == 1.0
+    assert system.GetOutputPort("force_loop_state").Eval(context)[0] == 1.0
     # Latched: losing contact does not deactivate.
-    system.get_contact_wrench_input_port().FixValue(context, wrench_for_force(0.0))
+    system.GetInputPort("contact_wrench").FixValue(context, wrench_for_force(0.0))
     simulator.AdvanceTo(0.02)
     assert system.is_active(context)
 
@@ -492,7 +492,7 @@ def test_adapter_converges_to_ideal_position_and_keeps_tangential_plan(n):
     np.testing.assert_array_equal(out[3:7], nominal[3:7])
     np.testing.assert_array_equal(out[10:13], nominal[10:13])
     np.testing.assert_array_equal(out[16:19], nominal[16:19])
-    loop = system.get_force_loop_state_output_port().Eval(context)
+    loop = system.GetOutputPort("force_loop_state").Eval(context)
     np.testing.assert_allclose(loop, [1.0, x_star, x_star, 0.0, F_d], atol=1e-8)
 
 
@@ -503,7 +503,7 @@ def test_adapter_impedance_deviation_follows_force_error():
     Simulator(system, context).AdvanceTo(1.5)
     x_star = -0.3 + 5.0 / K_hat
     E_ss = (5.0 - f) / 1.5e5
-    loop = system.get_force_loop_state_output_port().Eval(context)
+    loop = system.GetOutputPort("force_loop_state").Eval(context)
     assert loop[3] == pytest.approx(E_ss, rel=1e-6)
     assert normal_components(desired(system, context), N_DOWN)[0] == pytest.approx(x_star + E_ss, abs=1e-9)
 
@@ -523,7 +523,7 @@ def test_adapter_time_derivatives_while_active():
 
 def test_adapter_feedthrough():
     system, _, _ = make_adapter()
-    desired_index = system.get_desired_task_state_output_port().get_index()
+    desired_index = system.GetOutputPort("desired_task_state").get_index()
     for port in ("nominal_task_state", "stiffness_estimate", "contact_wrench"):
         assert system.HasDirectFeedthrough(system.GetInputPort(port).get_index(), desired_index)
 

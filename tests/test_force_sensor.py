@@ -55,8 +55,8 @@ def _pressed_plant(depth: float, stiffness: float, noise_std=0.0, bias=None):
                                SurfaceConfig(stiffness=stiffness, hunt_crossley_dissipation=0.0), top)
     sensor = builder.AddSystem(ForceSensor(sim.tip_body.index(), sim.tool_frame.GetFixedPoseInBodyFrame().translation(),
                                            noise_std=noise_std, bias=bias, seed=7, sample_period=1e-3))
-    builder.Connect(sim.plant.get_contact_results_output_port(), sensor.get_contact_results_input_port())
-    builder.Connect(sim.plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+    builder.Connect(sim.plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
+    builder.Connect(sim.plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     sim.plant.SetPositions(sim.plant.GetMyMutableContextFromRoot(context), sim.arm, q0)

@@ -95,12 +95,6 @@ class ForceSensor(LeafSystem):
         self.DeclareVectorOutputPort("contact_wrench", BasicVector(CONTACT_WRENCH_SIZE), self._calc_wrench,
                                      prerequisites_of_calc={self.discrete_state_ticket(self._sample)})
 
-    def get_contact_results_input_port(self):
-        return self._contact_results
-
-    def get_body_poses_input_port(self):
-        return self._body_poses
-
     def measure(self, context) -> np.ndarray:
         """The noiseless, unbiased contact wrench at the current inputs."""
         results = self._contact_results.Eval(context)

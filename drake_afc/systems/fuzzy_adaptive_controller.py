@@ -68,15 +68,6 @@ class _TaskNullLawSystem(LeafSystem):
     def law(self) -> ControlLaw:
         return self._law
 
-    def get_input_port_kinematics(self):
-        return self._kinematics
-
-    def get_input_port_desired_task_state(self):
-        return self._desired
-
-    def get_input_port_contact_wrench(self):
-        return self._wrench
-
     def evaluate_law(self, context) -> LawEvaluation:
         """The cached evaluation at ``context`` (this system's context)."""
         return self._cache.Eval(context)

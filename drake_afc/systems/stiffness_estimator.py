@@ -119,25 +119,6 @@ class StiffnessEstimator(LeafSystem):
         self._status_port = self.DeclareStateOutputPort("estimator_status", self._status_index)
         self._measurement_port = self.DeclareStateOutputPort("measurement_status", self._measurement_index)
 
-    # Port accessors ------------------------------------------------------------------------
-    def get_contact_wrench_input_port(self):
-        return self._wrench_port
-
-    def get_task_pose_input_port(self):
-        return self._pose_port
-
-    def get_stiffness_estimate_output_port(self):
-        return self._estimate_port
-
-    def get_stability_bound_output_port(self):
-        return self._bound_port
-
-    def get_estimator_status_output_port(self):
-        return self._status_port
-
-    def get_measurement_status_output_port(self):
-        return self._measurement_port
-
     @property
     def config(self) -> ForceLoopConfig:
         return self._config

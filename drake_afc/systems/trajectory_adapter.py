@@ -133,22 +133,6 @@ class TrajectoryAdapter(LeafSystem):
             "force_loop_state", FORCE_LOOP_STATE_SIZE, self._calc_force_loop_state,
             prerequisites_of_calc=prerequisites)
 
-    # Port accessors ------------------------------------------------------------------------
-    def get_nominal_task_state_input_port(self):
-        return self._nominal_port
-
-    def get_stiffness_estimate_input_port(self):
-        return self._stiffness_port
-
-    def get_contact_wrench_input_port(self):
-        return self._wrench_port
-
-    def get_desired_task_state_output_port(self):
-        return self._desired_port
-
-    def get_force_loop_state_output_port(self):
-        return self._force_loop_state_port
-
     @property
     def config(self) -> ForceLoopConfig:
         return self._config
