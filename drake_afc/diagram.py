@@ -64,6 +64,7 @@ from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 from drake_afc.systems.null_space_rates import null_space_rates_for
 from drake_afc.systems.oracle_controller import OracleController
 from drake_afc.systems.projector import TaskNullSpaceProjector
+from drake_afc.systems.projector_config import ProjectorConfig
 from drake_afc.systems.reference_controller import ReferenceImpedanceController
 from drake_afc.systems.reference_controller_config import ReferenceImpedance
 from drake_afc.systems.singularity_guard import SingularityGuard
@@ -129,16 +130,17 @@ class DiagramHandles:
 # One function per block
 
 
-def add_projector(builder: DiagramBuilder, nominal_plant, state_port, frame_name: str = TOOL_FRAME, *,
-                  null_scaling: str = "mass", singular_threshold: float = 1e-3, max_damping: float = 1e-4,
-                  residual_damping: float = 20.0, name: str = "projector") -> TaskNullSpaceProjector:
+def add_projector(builder: DiagramBuilder, nominal_plant, state_port, frame_name: str = TOOL_FRAME,
+                  config: ProjectorConfig | None = None, *, name: str = "projector") -> TaskNullSpaceProjector:
     """Adds the task/null-space projector for the frame ``frame_name`` of ``nominal_plant`` (the controllers'
-    model, e.g. :func:`drake_afc.plant_builder.build_nominal_plant`) and connects ``state_port`` (the arm's
-    14-vector [q; qdot], rad and rad/s) to its ``estimated_state``. Raises ValueError if the plant has no such
-    frame. Its ``task_force`` input is left for a controller; ``generalized_force`` (N m) is the joint torque.
+    model, e.g. :func:`drake_afc.plant_builder.build_nominal_plant`) as ``config`` says (a ProjectorConfig: the
+    null-space scaling and the damped inverse; the default: ProjectorConfig()) and connects ``state_port`` (the
+    arm's 14-vector [q; qdot], rad and rad/s) to its ``estimated_state``. Raises ValueError if the plant has no
+    such frame. Its ``task_force`` input is left for a controller; ``generalized_force`` (N m) is the joint torque.
     """
+    config = ProjectorConfig() if config is None else config
     projector = builder.AddNamedSystem(name, TaskNullSpaceProjector(
-        nominal_plant, frame_name, null_scaling, singular_threshold, max_damping, residual_damping))
+        nominal_plant, frame_name, config.null_scaling, config.singular_threshold, config.max_damping))
     builder.Connect(state_port, projector.GetInputPort("estimated_state"))
     return projector
 
@@ -421,7 +423,6 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
     n = scenario.surface.unit_normal()
 
-    pc = scenario.projector
     nominal_plant = build_nominal_plant(scenario.robot.model, tool_length=scenario.robot.tool_length)
     # The plan (and so the surface position) comes from the nominal kinematics, before the plant exists.
     plan = nominal_plan_for(scenario, nominal_plant, q0)
@@ -430,9 +431,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
 
     station = add_station(builder, scenario.plant, scenario.robot, scenario.surface, top_face,
                           scenario.force_sensor, scenario.faults)
-    projector = add_projector(builder, nominal_plant, station.GetOutputPort("state"), TOOL_FRAME,
-                              null_scaling=pc.null_scaling, singular_threshold=pc.singular_threshold,
-                              max_damping=pc.max_damping)
+    projector = add_projector(builder, nominal_plant, station.GetOutputPort("state"), TOOL_FRAME, scenario.projector)
     wrench_port = station.GetOutputPort("contact_wrench")
     st = scenario.trajectory
     if st.initial_error_correction == "planned":

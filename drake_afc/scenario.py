@@ -110,6 +110,7 @@ class JointInverseDynamics:
 ControllerConfig = typing.Union[ReferenceImpedance, JointInverseDynamics, AdaptiveFuzzy, Oracle]
 
 
+# Allowed values of the embedded Drake configs' string fields (checked here so that a typo fails at load time).
 DISCRETE_CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
 CONTACT_SURFACE_REPRESENTATIONS = ("triangle", "polygon")
 

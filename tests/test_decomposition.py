@@ -20,8 +20,6 @@ from drake_afc.math.decomposition import (
     cofactor_null_vector,
     damping_for_manipulability,
     decompose,
-    extended_jacobian,
-    extended_jacobian_inverse,
     permute_drake_jacobian,
 )
 from drake_afc.plant_builder import TOOL_FRAME, add_arm_with_tool, build_nominal_plant
@@ -31,6 +29,16 @@ Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
 N_RANDOM = 20
 MIN_MANIPULABILITY = 1e-3
 FD = tsd.DEFAULT_FD_STEP
+
+
+def extended_jacobian(J: np.ndarray, Zbar: np.ndarray) -> np.ndarray:
+    """J_E = [J; Zbar] (7x7): [xdot; v] = J_E qdot."""
+    return np.vstack([J, Zbar])
+
+
+def task_forces(model, nu_dot: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """[F_x; F_n] + [F_ext; 0] = A_t nu_dot + B_t nu + G of a CombinedModel, nu = [xdot; v], nu_dot = [xddot; vdot]."""
+    return model.A_t @ nu_dot + model.B_t @ nu + model.G
 
 
 @functools.lru_cache(maxsize=None)
@@ -114,7 +122,7 @@ def test_permutation_of_drake_rows():
 def test_A2_extended_jacobian_and_projectors(i):
     _, _, _, d = _case(i)
     J_E = extended_jacobian(d.J, d.Z_bar)
-    T = extended_jacobian_inverse(d.J_bar, d.Z)
+    T = tsd.extended_inverse(d)  # [Jbar  Z^T]
     assert np.linalg.norm(J_E @ T - np.eye(7)) < 1e-10
     N = np.eye(7) - d.J_bar @ d.J
     assert np.linalg.norm(N - np.outer(d.Z, d.Z_bar)) < 1e-10
@@ -282,7 +290,7 @@ def test_B4_P13_against_forward_dynamics(i):
     # (paper 13)
     model = tsd.combined_model(projector, q, qdot, d)
     nu = np.concatenate([d.task_velocity, [d.null_velocity]])
-    lhs = model.task_forces(_nu_dot(projector, d, qddot), nu)
+    lhs = task_forces(model, _nu_dot(projector, d, qddot), nu)
     T = tsd.extended_inverse(d)
     rhs = T.T @ tau_net + np.concatenate([F_ext, [0.0]])
     scale = max(np.linalg.norm(rhs), np.linalg.norm(model.A_t @ _nu_dot(projector, d, qddot)), 1.0)

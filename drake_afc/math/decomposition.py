@@ -103,16 +103,6 @@ def null_dual(Z: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, float]:
     return ZM / Lambda_v, Lambda_v
 
 
-def extended_jacobian(J: np.ndarray, Zbar: np.ndarray) -> np.ndarray:
-    """J_E = [J; Zbar] (7x7): [xdot; v] = J_E qdot."""
-    return np.vstack([J, Zbar])
-
-
-def extended_jacobian_inverse(J_bar: np.ndarray, Z: np.ndarray) -> np.ndarray:
-    """J_E^-1 = [Jbar  Z^T] (7x7): qdot = Jbar xdot + Z^T v."""
-    return np.column_stack([J_bar, Z])
-
-
 def torque_from_task_force(J: np.ndarray, Zbar: np.ndarray, task_force: np.ndarray) -> np.ndarray:
     """tau = J^T F_x + Zbar^T F_n for task_force = [F_x (6); F_n (1)]."""
     return J.T @ task_force[:6] + Zbar * task_force[6]

@@ -139,10 +139,6 @@ class CombinedModel:
         """[G_x; G_v] (7)."""
         return np.concatenate([self.G_x, self.G_v])
 
-    def task_forces(self, nu_dot: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        """[F_x; F_n] + [F_ext; 0] = A_t nu_dot + B_t nu + G for nu = [xdot; v] (7), nu_dot = [xddot; vdot]."""
-        return self.A_t @ nu_dot + self.B_t @ nu + self.G
-
 
 def assemble_combined_model(A_t: np.ndarray, B_t: np.ndarray, G: np.ndarray) -> CombinedModel:
     """A CombinedModel from the 7x7 A_t, B_t and the 7-vector G."""

@@ -155,7 +155,6 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
         if x0.shape != (self._layout.size,):
             raise ValueError(f"initial_state must have {self._layout.size} entries, got {x0.shape}")
         self._x0 = x0
-        self._update = update
         self._rates = np.zeros(self._layout.size)  # reused derivative buffer
         self._sample_period = sample_period
         # The continuous state is x / scale, so that the integrator's absolute error control allows scale x its
@@ -182,11 +181,6 @@ class FuzzyAdaptiveController(_TaskNullLawSystem):
     @property
     def premise(self):
         return self._premise
-
-    @property
-    def update_law(self) -> UpdateLaw:
-        """The update laws (gains gamma_A rho_i, gamma rho_i, sigma, dead zone)."""
-        return self._update
 
     @property
     def sample_period(self) -> float | None:

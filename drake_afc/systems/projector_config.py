@@ -18,6 +18,3 @@ class ProjectorConfig:
         require_choice(self.null_scaling, ("mass", "unit"), f"{path}.null_scaling")
         require_non_negative(self.singular_threshold, f"{path}.singular_threshold")
         require_non_negative(self.max_damping, f"{path}.max_damping")
-
-
-# Allowed values of the embedded Drake configs' string fields (checked here so that a typo fails at load time).

@@ -124,12 +124,6 @@ class StiffnessEstimator(LeafSystem):
         return self._config
 
     # Context helpers ----------------------------------------------------------------------
-    def get_stiffness_estimate(self, context: Context) -> float:
-        return float(context.get_discrete_state(self._k_index).GetAtIndex(0))
-
-    def set_stiffness_estimate(self, context: Context, K_hat: float) -> None:
-        context.get_mutable_discrete_state(self._k_index).SetAtIndex(0, float(K_hat))
-
     # Event handler ------------------------------------------------------------------------
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         cfg = self._config
