@@ -16,6 +16,7 @@ finite at them (Nakamura-Hanafusa / Chiaverini damped least squares with a manip
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import lapack
@@ -164,16 +165,33 @@ def singularity_damping_torque(d: Decomposition, gain: float) -> np.ndarray:
     return -gain * (d.M @ residual_velocity(d))
 
 
-def decompose(q, qdot, position, rotation, J, Jdot_qdot, M, bias, gravity, *, null_scaling: str = "mass",
-              singular_threshold: float = 1e-3, max_damping: float = 1e-4) -> Decomposition:
-    """Builds the Decomposition from the model quantities at one state (docs/method.md (Robot model and decomposition))."""
-    M_inv = spd_inverse(M)
-    M_inv_JT = M_inv @ J.T
+class NullSpace(NamedTuple):
+    """The task/null split of J (6x7, rows [v; w]) and M at one configuration (:func:`null_space`)."""
+
+    z: np.ndarray  # the null vector (cofactor; the SVD one where J is singular)
+    manipulability: float  # |cofactor null vector| = sqrt(det J J^T)
+    damping: float  # lambda^2 of the damped task inverse (0: exact)
+    Z: np.ndarray  # null basis (7), scaled per null_scaling
+    Z_bar: np.ndarray  # its inertia-weighted dual (7)
+    Lambda_v: float  # null-space inertia
+    M_inv: np.ndarray | None  # 7x7; None without the task inverse
+    Lambda_x: np.ndarray | None  # task inertia 6x6 (damped); None without the task inverse
+    J_bar: np.ndarray | None  # dynamically consistent inverse 7x6; None without the task inverse
+
+
+def null_space(J: np.ndarray, M: np.ndarray, null_scaling: str = "mass", singular_threshold: float = 1e-3,
+               max_damping: float = 1e-4, with_task_inverse: bool = True) -> NullSpace:
+    """Z, Zbar (and M^-1, Lambda_x, Jbar with ``with_task_inverse``) of J and M: the formulas of docs/method.md
+    (Robot model and decomposition) that the projector (:func:`decompose`) and the null-space rates share."""
     z = cofactor_null_vector(J)
     manipulability = float(np.linalg.norm(z))
     damping = damping_for_manipulability(manipulability, singular_threshold, max_damping)
-    Lambda_x = task_inertia(J, M_inv_JT, damping)
-    J_bar = M_inv_JT @ Lambda_x
+    M_inv = Lambda_x = J_bar = None
+    if with_task_inverse:
+        M_inv = spd_inverse(M)
+        M_inv_JT = M_inv @ J.T
+        Lambda_x = task_inertia(J, M_inv_JT, damping)
+        J_bar = M_inv_JT @ Lambda_x
     if manipulability < 1e-12:
         z = singular_null_vector(J)
     if null_scaling == "mass":
@@ -183,6 +201,14 @@ def decompose(q, qdot, position, rotation, J, Jdot_qdot, M, bias, gravity, *, nu
     else:
         raise ValueError(f"null_scaling must be 'mass' or 'unit', got {null_scaling!r}")
     Z_bar, Lambda_v = null_dual(Z, M)
+    return NullSpace(z, manipulability, damping, Z, Z_bar, Lambda_v, M_inv, Lambda_x, J_bar)
+
+
+def decompose(q, qdot, position, rotation, J, Jdot_qdot, M, bias, gravity, *, null_scaling: str = "mass",
+              singular_threshold: float = 1e-3, max_damping: float = 1e-4) -> Decomposition:
+    """Builds the Decomposition from the model quantities at one state (docs/method.md (Robot model and decomposition))."""
+    z, manipulability, damping, Z, Z_bar, Lambda_v, M_inv, Lambda_x, J_bar = null_space(
+        J, M, null_scaling, singular_threshold, max_damping)
     return Decomposition(
         q=q, qdot=qdot, position=position, rotation=rotation, J=J, Jdot_qdot=Jdot_qdot, M=M, M_inv=M_inv,
         bias=bias, gravity=gravity, Lambda_x=Lambda_x, J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar, Lambda_v=Lambda_v,

@@ -13,19 +13,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.multibody.tree import JacobianWrtVariable
 
-from drake_afc.math.decomposition import (
-    cofactor_null_vector,
-    damping_for_manipulability,
-    mass_normalised_null_basis,
-    null_dual,
-    permute_drake_jacobian,
-    singular_null_vector,
-    spd_inverse,
-    task_inertia,
-    unit_null_basis,
-)
+from drake_afc.math.decomposition import null_space, permute_drake_jacobian
+from drake_afc.systems.projector import drake_jacobian_and_mass
 
 
 class NullSpaceRates:
@@ -48,11 +38,9 @@ class NullSpaceRates:
         self._plant = plant
         self._context = plant.CreateDefaultContext()
         self._frame = plant.GetFrameByName(frame_name)
-        self._world = plant.world_frame()
         self._null_scaling = null_scaling
         self._singular_threshold = singular_threshold
         self._max_damping = max_damping
-        self._zero3 = np.zeros(3)
         self.step = float(step)
         self.scheme = scheme
 
@@ -78,29 +66,15 @@ class NullSpaceRates:
 
     def drake_jacobian_and_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(J in Drake's row order [w; v], 6x7; M, 7x7) of the nominal plant at q: E in W, scratch context."""
-        plant, ctx = self._plant, self._context
-        plant.SetPositions(ctx, q)
-        return (plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, self._zero3,
-                                                  self._world, self._world),
-                plant.CalcMassMatrix(ctx))
+        return drake_jacobian_and_mass(self._plant, self._context, self._frame, q)
 
     def evaluate(self, q: np.ndarray, with_jbar: bool = False):
         """(Z, Zbar, Jbar or None) at q (flat 7-vectors; Jbar 7x6)."""
         J_drake, M = self.drake_jacobian_and_mass(q)
-        J = permute_drake_jacobian(J_drake)
-        z = cofactor_null_vector(J)
-        w = float(np.linalg.norm(z))
-        if w < 1e-12:
-            z = singular_null_vector(J)
         # decompose's formulas, so that the forward difference against the projector's values at q is consistent
-        Z = (mass_normalised_null_basis(z, M) if self._null_scaling == "mass" else unit_null_basis(z))[0]
-        Z_bar = null_dual(Z, M)[0]
-        J_bar = None
-        if with_jbar:
-            M_inv_JT = spd_inverse(M) @ J.T  # direct LAPACK: scipy's cho_* wrappers cost more than the solve
-            damping = damping_for_manipulability(w, self._singular_threshold, self._max_damping)
-            J_bar = M_inv_JT @ task_inertia(J, M_inv_JT, damping)
-        return Z, Z_bar, J_bar
+        split = null_space(permute_drake_jacobian(J_drake), M, self._null_scaling, self._singular_threshold,
+                           self._max_damping, with_task_inverse=with_jbar)
+        return split.Z, split.Z_bar, split.J_bar
 
     def rates(self, q: np.ndarray, qdot: np.ndarray, with_jbar: bool = False, at_q=None):
         """(Zdot, Zbar_dot, Jbar_dot or None): time derivatives along qdot by finite differences.

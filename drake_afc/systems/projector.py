@@ -20,6 +20,15 @@ from drake_afc.math.task_state import TASK_POSE_SIZE, pack_task_pose
 _log = logging.getLogger(__name__)
 
 
+def drake_jacobian_and_mass(plant, context, frame, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(J, M) of ``plant`` at the positions ``q`` set in its scratch ``context``: J 6x7 in Drake's row order [w; v]
+    (the point of ``frame`` at its origin, in W), M 7x7."""
+    plant.SetPositions(context, q)
+    world = plant.world_frame()
+    return (plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world),
+            plant.CalcMassMatrix(context))
+
+
 class TaskNullSpaceProjector(LeafSystem):
     """Maps the joint state to task/null-space quantities and task/null forces back to joint torques.
 
@@ -147,11 +156,8 @@ class TaskNullSpaceProjector(LeafSystem):
 
         Uses the scratch context (only its positions are set), for finite differences outside the cache
         entry (drake_afc.math.task_space_dynamics)."""
-        plant, ctx = self._plant, self._plant_context
-        plant.SetPositions(ctx, q)
-        J = permute_drake_jacobian(plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), self._world, self._world))
-        return J, plant.CalcMassMatrix(ctx)
+        J_drake, M = drake_jacobian_and_mass(self._plant, self._plant_context, self._frame, q)
+        return permute_drake_jacobian(J_drake), M
 
     def bias_terms(self, q: np.ndarray, velocities: np.ndarray) -> np.ndarray:
         """C(q, w) w of the nominal plant for each row w of ``velocities`` (k x 7), at one q: k x 7."""
