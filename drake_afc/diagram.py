@@ -80,21 +80,21 @@ from drake_afc.task_view import (
 
 __all__ = [
     "DiagramHandles",
-    "add_projector",
-    "add_nominal_trajectory",
     "add_force_loop",
     "add_fuzzy_adaptive_controller",
     "add_joint_inverse_dynamics",
+    "add_meshcat_visualization",
+    "add_nominal_trajectory",
+    "add_projector",
     "add_reference_impedance_controller",
+    "add_signal_loggers",
     "add_singularity_guard",
     "add_zero_order_hold",
+    "build_diagram",
     "latch_initial_sample",
-    "add_signal_loggers",
-    "add_meshcat_visualization",
-    "scenario_task_view",
     "plan_from_initial_pose",
     "plan_initial_error_correction",
-    "build_diagram",
+    "scenario_task_view",
 ]
 
 

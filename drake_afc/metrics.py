@@ -137,7 +137,7 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "max_joint_velocity_ratio": float(np.max(np.abs(qdot) / velocity_limits)),
         "max_torque_ratio": float(np.max(np.abs(commanded) / effort_limits)),
         "torque_saturated_fraction": float(np.mean(np.any(np.abs(commanded) >= effort_limits, axis=1))),
-        # The commanded torque is saturated at the effort limits before the plant (diagram.add_torque_saturation).
+        # The commanded torque is saturated at the effort limits before the plant (station.add_torque_saturation).
         "torque_saturation_time_per_joint_s": [float(x) for x in time_at_limit(
             ts["commanded_torque/t"], commanded, effort_limits)],
     }

@@ -327,7 +327,7 @@ def _damped_task_inverse(J, M_c, w, singular_threshold, max_damping, M_inv, Lamb
 @njit(cache=True, error_model="numpy")
 def null_space_values(J_drake, M, unit_scaling, singular_threshold, max_damping, with_jbar, Z, Z_bar, J_bar):
     """Z, Zbar (7) and, with ``with_jbar``, Jbar = M^-1 J^T Lambda_x (7x6) of the nominal model at one
-    configuration, into the given buffers (drake_afc.systems.fuzzy_adaptive_controller.NullSpaceRates.evaluate).
+    configuration, into the given buffers (drake_afc.systems.null_space_rates.NullSpaceRates.evaluate).
 
     ``J_drake`` (6x7): Drake's spatial-velocity Jacobian of E in W (rows [w; v]); ``M`` (7x7) the joint inertia.
     ``unit_scaling``: |Z| = 1, else mass-normalised (Lambda_v = 1). Lambda_x is damped below

@@ -34,7 +34,7 @@ from drake_afc.math.task_state import DesiredTaskState
 class LawEvaluation:
     """Everything one evaluation of the law computes (what the output and the update laws share)."""
 
-    __slots__ = ("task", "null", "nu_r", "nudot_r", "s", "task_force", "phis", "state", "delta_hat", "estimates")
+    __slots__ = ("delta_hat", "estimates", "nu_r", "nudot_r", "null", "phis", "s", "state", "task", "task_force")
 
     def __init__(self, task, null, nu_r, nudot_r, s, task_force, phis=None, state=None, delta_hat=None,
                  estimates=None):

@@ -103,7 +103,7 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
 
     t = 0.0
     for t_sample in times:
-        n_steps = int(math.ceil((t_sample - t) / step - 1e-9))
+        n_steps = math.ceil((t_sample - t) / step - 1e-9)
         if n_steps > 0:
             h = (t_sample - t) / n_steps
             for _ in range(n_steps):
@@ -120,12 +120,12 @@ def pre_pass_options(config, joint2_reference: float | None = None) -> dict:
     has no IK fields: K_ik = Lambda, 1 ms)."""
     ik_gain = getattr(config, "ik_gain", None)
     gain = np.asarray(config.sliding_slope, dtype=float) if ik_gain is None else ik_gain
-    return dict(gain=gain, step=getattr(config, "ik_step", 1e-3),
-                posture_gain=np.asarray(config.null_posture_gain, dtype=float),
-                null_reference=config.null_reference, joint2_gain=config.null_joint2_gain,
-                joint2_activation=tuple(config.null_joint2_activation),
-                joint2_min_abs_z=config.null_joint2_min_abs_z, joint2_reference=joint2_reference,
-                joint_limit_gain=config.joint_limit_gain, null_speed_fraction=config.reference_speed_fraction)
+    return {"gain": gain, "step": getattr(config, "ik_step", 1e-3),
+            "posture_gain": np.asarray(config.null_posture_gain, dtype=float),
+            "null_reference": config.null_reference, "joint2_gain": config.null_joint2_gain,
+            "joint2_activation": tuple(config.null_joint2_activation),
+            "joint2_min_abs_z": config.null_joint2_min_abs_z, "joint2_reference": joint2_reference,
+            "joint_limit_gain": config.joint_limit_gain, "null_speed_fraction": config.reference_speed_fraction}
 
 
 def joint2_hold_position(config, projector, plan, q0: np.ndarray) -> float:
