@@ -1,4 +1,4 @@
-"""FuzzyAdaptiveController: the paper's Theorem-1 controller as a LeafSystem (its oracle variant shares the base).
+"""FuzzyAdaptiveController: the paper's Theorem-1 controller as a LeafSystem (on drake_afc.systems.task_null_law_system).
 
 Both implement the same task/null-space law (docs/method.md (References and sliding vector), drake_afc.math.adaptive_law):
 
@@ -23,8 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector
 
 from drake_afc.math.adaptive_law import (
     AdaptiveStateLayout,
@@ -32,67 +31,14 @@ from drake_afc.math.adaptive_law import (
     activation_ramp,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
-from drake_afc.math.task_state import (
-    CONTACT_WRENCH_SIZE,
-    DESIRED_TASK_STATE_SIZE,
-    DesiredTaskState,
-)
 from drake_afc.math.weight_init import initial_adaptive_state
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 from drake_afc.systems.law_backends import check_backend, make_law_backend
 from drake_afc.systems.null_space_rates import NullSpaceRates
+from drake_afc.systems.task_null_law_system import TaskNullLawSystem
 
 
-class _TaskNullLawSystem(LeafSystem):
-    """What the adaptive and the oracle controller share: the ports, the per-context "law" cache entry that
-    both outputs read (the law is evaluated once per context; it depends on all sources: inputs, time,
-    state), the references at the inputs, and the outputs. Subclasses set ``_law`` (a ControlLaw) and
-    implement ``_calc_law(context, value)``. ``cache_prototype``: the cache value each context clones (None:
-    ``_calc_law`` sets a new value each time)."""
-
-    def __init__(self, cache_prototype=None):
-        super().__init__()
-        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
-        self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
-        self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
-        self._cache = self.DeclareCacheEntry(
-            "law", ValueProducer(allocate=AbstractValue.Make(cache_prototype).Clone, calc=self._calc_law),
-            prerequisites_of_calc={self.all_sources_ticket()})
-        ticket = {self._cache.ticket()}
-        self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force,
-                                     prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort("sliding_vector", BasicVector(7), self._calc_sliding_vector,
-                                     prerequisites_of_calc=ticket)
-
-    @property
-    def law(self) -> ControlLaw:
-        return self._law
-
-    def evaluate_law(self, context) -> LawEvaluation:
-        """The cached evaluation at ``context`` (this system's context)."""
-        return self._cache.Eval(context)
-
-    def _references(self, context):
-        """(Decomposition, task reference, null reference, nu_r, nudot_r, s) at the inputs of ``context``."""
-        d = self._kinematics.Eval(context)
-        desired = DesiredTaskState.unpack(self._desired.Eval(context))
-        return (d, *self._law.references(d, desired, context.get_time()))
-
-    def _measured_wrench(self, context):
-        """The contact wrench for the -F_ext feed-forward of (paper 16), or None when it is off."""
-        return self._wrench.Eval(context) if self._law.compensate_contact_wrench else None
-
-    def _calc_task_force(self, context, output):
-        u = self._cache.Eval(context).task_force
-        if not np.isfinite(u).all():
-            raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
-        output.SetFromVector(u)
-
-    def _calc_sliding_vector(self, context, output):
-        output.SetFromVector(self._cache.Eval(context).s)
-
-
-class FuzzyAdaptiveController(_TaskNullLawSystem):
+class FuzzyAdaptiveController(TaskNullLawSystem):
     """Theorem 1: fuzzy estimates of the task/null-space model, robust terms and their update laws.
 
     .. pydrake_system::

@@ -7,12 +7,12 @@ import numpy as np
 from drake_afc.math.adaptive_law import control_force, model_feedforward
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.task_space_dynamics import combined_model
-from drake_afc.systems.fuzzy_adaptive_controller import _TaskNullLawSystem
 from drake_afc.systems.fuzzy_adaptive_controller_config import Oracle
 from drake_afc.systems.null_space_rates import NullSpaceRates
+from drake_afc.systems.task_null_law_system import TaskNullLawSystem
 
 
-class OracleController(_TaskNullLawSystem):
+class OracleController(TaskNullLawSystem):
     """The Theorem-1 law with the exact nominal model in place of the fuzzy estimates (no adaptation, no
     robust term): a baseline and a test instrument.
 
