@@ -245,11 +245,16 @@ def run_folder(out_dir, inputs=()):
     KeyboardInterrupt) it is removed, and an earlier ``out_dir`` is left as it was."""
     with claimed_folder(out_dir, "run", inputs) as out:
         partial = out.parent / f".{out.name}.partial-{os.getpid()}"
+        # SIGINT and SIGTERM wait from before the folder exists until the clean-up below covers it: a Ctrl-C
+        # landing as mkdir returns would otherwise leave the partial folder behind (seen under load).
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
             partial.mkdir()
         except OSError as error:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
             raise OutputError(f"--out {out_dir}: cannot create {partial}: {error.strerror}") from None
         try:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
             yield partial
         except BaseException:
             shutil.rmtree(partial, ignore_errors=True)
