@@ -39,7 +39,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_afc.math.adaptive_law import AdaptiveStateLayout
 from drake_afc.math.control_law import governs_throughout
 from drake_afc.math.force_loop import ForceLoopConfig
-from drake_afc.math.joint_motion import joint2_hold_position, resolve_joint_trajectory
+from drake_afc.math.joint_motion import joint2_hold_position, plan_joint_motion
 from drake_afc.math.premises import make_premise
 from drake_afc.math.trajectory import (
     InitialErrorCorrection,
@@ -249,8 +249,14 @@ def add_joint_inverse_dynamics(builder, config: JointInverseDynamics, projector,
 
     ``projector`` is used only here, at construction, for the IK pre-pass; it need not be in the diagram,
     so plant + trajectory sources + controller form a C++-only closed loop. Returns the controller."""
-    times, samples = resolve_joint_trajectory(projector, plan, q0, duration, config.press_depth, config.ik_gain,
-                                              config.ik_step)
+    # The plan resolved to joints by the closed-loop IK pre-pass, sampled every IK step: K_ik = ik_gain on
+    # position and twice that on orientation (e = [p_d - p; -2 e_o]), rising over the first second, posture
+    # hold with the same gain in the null space, and the pressing depth past the contact time.
+    times = np.arange(0.0, duration + 0.5 * config.ik_step, config.ik_step)
+    gain = config.ik_gain * np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
+    samples, _ = plan_joint_motion(projector, plan, q0, times, gain, config.ik_step, posture_gain=config.ik_gain,
+                                   null_reference="N1", limit_velocity=False, press_depth=config.press_depth,
+                                   gain_ramp_time=1.0)
     zero = np.zeros((7, 1))
     spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(times, samples.T, zero, zero)
     state_source = builder.AddNamedSystem("joint_plan", TrajectorySource(spline, output_derivative_order=1))

@@ -21,7 +21,7 @@ from drake_afc.math.adaptive_law import (
     null_reference_n2,
 )
 from drake_afc.math.pose_error import orientation_error
-from drake_afc.math.trajectory import NominalPlan, rest_to_rest_profile
+from drake_afc.math.trajectory import rest_to_rest_profile
 
 
 def velocity_limit_scale(qdot: np.ndarray, limits: np.ndarray) -> float:
@@ -34,8 +34,8 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
                       posture_gain=5.0, null_reference: str = "N1", joint2_gain: float = 0.0,
                       joint2_activation=(0.0, 0.0), joint2_min_abs_z: float = 0.1,
                       joint2_reference: float | None = None, joint_limit_gain: float = 0.0,
-                      limit_velocity: bool = True, null_speed_fraction: float = 0.0,
-                      ) -> tuple[np.ndarray, np.ndarray]:
+                      limit_velocity: bool = True, null_speed_fraction: float = 0.0, press_depth: float = 0.0,
+                      gain_ramp_time: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Kinematic pre-pass of docs/method.md (Control law): closed-loop IK along ``plan`` from q(0) with the nominal model,
 
         qdot = Jbar (xdot_d + K_ik e_ik) + Z^T v_r,   e_ik = -[p - p_d; e_o],   v_r = Zbar (-lambda_q (q - q0))
@@ -56,6 +56,11 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     arm q = 0, where the damped inverse asks for tens of rad/s and rule centres on such a motion are
     meaningless), qdot is scaled down uniformly (direction kept) to the nominal plant's joint velocity limits.
     Away from singularities (the whole paper scenario) it changes nothing.
+
+    For the joint-space baseline (drake_afc.diagram.add_joint_inverse_dynamics, which has no force loop): with
+    ``press_depth`` > 0 (m) the plan continues along its direction past the contact time to that depth
+    (:func:`pressing_offset`), and with ``gain_ramp_time`` > 0 (s) K_ik rises from 0 along a quintic over that
+    time, so that the motion starts at rest at q(0) and absorbs the initial error without a velocity jump.
     """
     times = np.asarray(sample_times, dtype=float)
     if times.ndim != 1 or len(times) < 1 or times[0] < 0 or np.any(np.diff(times) < 0):
@@ -78,9 +83,16 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     def velocity(t, q):
         d = projector.compute(q, zero)
         desired = plan.evaluate(t)
+        p_d, v_d = desired.position, desired.linear_velocity
+        if press_depth > 0.0:
+            offset, offset_rate = pressing_offset(t, plan.contact_time, press_depth)
+            p_d, v_d = p_d + offset * plan.direction, v_d + offset_rate * plan.direction
+        k_p, k_o = gain_p, gain_o
+        if gain_ramp_time > 0.0:
+            ramp = rest_to_rest_profile(t, gain_ramp_time)[0]
+            k_p, k_o = gain_p * ramp, gain_o * ramp
         e_o, _, R_e = orientation_error(d.rotation, desired.rotation)
-        xdot = np.concatenate([desired.linear_velocity - gain_p * (d.position - desired.position),
-                               R_e @ desired.angular_velocity - gain_o * e_o])
+        xdot = np.concatenate([v_d - k_p * (d.position - p_d), R_e @ desired.angular_velocity - k_o * e_o])
         # the controller's null references at s = 0 (only v_r is used: rates are passed as zero)
         v_r = float(d.Z_bar @ (-posture_gain * (q - q0)))
         if null_reference == "N2":
@@ -144,26 +156,3 @@ def pressing_offset(t: float, contact_time: float, press_depth: float, ramp: flo
     """Extra travel (m) along the normal after the contact time, and its rate, rising smoothly over ``ramp``."""
     sigma, sigma_dot, _ = rest_to_rest_profile(t - contact_time, ramp)
     return press_depth * sigma, press_depth * sigma_dot
-
-
-def resolve_joint_trajectory(projector, plan: NominalPlan, q0: np.ndarray, duration: float, press_depth: float,
-                             gain: float, step: float) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-loop IK of the plan (plus the pressing offset). Returns (times (N,), q (N, 7))."""
-    times = np.arange(0.0, duration + 0.5 * step, step)
-    q = np.array(q0, dtype=float)
-    samples = np.empty((len(times), 7))
-    for k, t in enumerate(times):
-        samples[k] = q
-        desired = plan.evaluate(t)
-        offset, offset_rate = pressing_offset(t, plan.contact_time, press_depth)
-        p_d = desired.position + offset * plan.direction
-        v_d = desired.linear_velocity + offset_rate * plan.direction
-        d = projector.compute(q, np.zeros(7))
-        e_o, _, _ = orientation_error(d.rotation, desired.rotation)
-        # The IK gain rises smoothly over the first second, so the resolved plan starts at rest at q(0)
-        # and absorbs the initial error without a velocity jump.
-        k_ik = gain * rest_to_rest_profile(t, 1.0)[0]
-        task_rate = np.concatenate([v_d + k_ik * (p_d - d.position), desired.angular_velocity - 2.0 * k_ik * e_o])
-        null_rate = d.Z_bar @ (-gain * (q - q0))
-        q = q + step * (d.J_bar @ task_rate + d.Z * null_rate)
-    return times, samples
