@@ -34,13 +34,15 @@ from drake_afc.math.task_state import DesiredTaskState
 class LawEvaluation:
     """Everything one evaluation of the law computes (what the output and the update laws share)."""
 
-    __slots__ = ("delta_hat", "estimates", "nu_r", "nudot_r", "null", "phis", "s", "state", "task", "task_force")
+    __slots__ = ("damped", "delta_hat", "estimates", "nu_r", "nudot_r", "null", "phis", "s", "state", "task",
+                 "task_force")
 
     def __init__(self, task, null, nu_r, nudot_r, s, task_force, phis=None, state=None, delta_hat=None,
-                 estimates=None):
+                 estimates=None, damped: bool = False):
         self.task, self.null, self.nu_r, self.nudot_r, self.s = task, null, nu_r, nudot_r, s
         self.task_force, self.phis, self.state, self.delta_hat, self.estimates = (
             task_force, phis, state, delta_hat, estimates)
+        self.damped = damped  # whether the projector's inverse was damped at the evaluation
 
 
 class ControlLaw:

@@ -191,12 +191,13 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
     def _weight_rates(self, context, out: np.ndarray) -> np.ndarray:
         """d/dt [Theta; delta_hat] at ``context`` into ``out``: the update laws, scaled by the adaptation ramp."""
         ramp = activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
-        if ramp > 0.0 and self._kinematics.Eval(context).is_damped:
+        cached = self._cache.Eval(context)
+        if ramp > 0.0 and cached.damped:
             # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
             # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
             # The weights are held until the decomposition is exact again.
             ramp = 0.0
-        self._backend.rates(self._cache.Eval(context), self._state_view(context), ramp, out)
+        self._backend.rates(cached, self._state_view(context), ramp, out)
         return out
 
     def DoCalcTimeDerivatives(self, context, derivatives):

@@ -41,6 +41,7 @@ from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 from drake_afc.systems.null_space_rates import NullSpaceRates
 
 _log = logging.getLogger(__name__)
+_N0, _N2 = int(NullMode.N0), int(NullMode.N2)  # the compiled glue compares plain ints on the hot path
 
 BACKENDS = ("compiled", "numpy")
 
@@ -110,7 +111,7 @@ class NumpyLaw:
         u = control_force(model_feedforward(*estimates, nu_r, nudot_r), s, law.damping, wrench,
                           robust_term(delta_hat, s, self._boundary_layer, self._robust_shape),
                           law.task_damping_matrix(d))
-        value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates))
+        value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates, d.is_damped))
 
     def task_force(self, cached: LawEvaluation) -> tuple[np.ndarray, bool]:
         u = cached.task_force
@@ -157,7 +158,7 @@ def _full_inverse_widths(rule_base: GaussianRuleBase) -> np.ndarray:
 class _LawWorkspace:
     """Per-context buffers of the compiled law (the controller's cache value): the law's output and
     intermediates (drake_afc.math.compiled_law.OUT_* layout), the firing strengths, the null-space values at the
-    displaced configurations."""
+    displaced configurations, whether the inverse was damped."""
 
     def __init__(self, num_rules: int, out_size: int):
         from drake_afc.math.compiled_law import OUT_NU_R, OUT_NUDOT_R, OUT_S, OUT_U
@@ -170,6 +171,7 @@ class _LawWorkspace:
         self.Z_hi, self.Z_bar_hi, self.J_bar_hi = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.Z_lo, self.Z_bar_lo, self.J_bar_lo = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.status = 0  # compiled_law.STATUS_*
+        self.damped = False  # whether the projector's inverse was damped at the evaluation (LawEvaluation.damped)
 
     def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers, same sizes
         return _LawWorkspace(self.phis.shape[1], self.out.size)
@@ -187,7 +189,7 @@ class CompiledLaw:
         self._law = law
         self._premise = premise
         self._layout = layout
-        self._null_mode = law.null_mode
+        self._null_mode = int(law.null_mode)
         rates = law.null_rates
         self._rates = rates
         if rates is not None:
@@ -238,16 +240,16 @@ class CompiledLaw:
         ws = value.get_mutable_value()
         law, mode = self._law, self._null_mode
         beta = beta_dot = 0.0
-        if mode == NullMode.N2:  # blended in from N1 over the activation window
+        if mode == _N2:  # blended in from N1 over the activation window
             beta, beta_dot = activation_ramp(t, *law.joint2_activation)
         q, qdot, Z, Z_bar, J_bar = d.q, d.qdot, d.Z, d.Z_bar, d.J_bar
         Z_hi, Z_bar_hi, J_bar_hi = Z_lo, Z_bar_lo, J_bar_lo = Z, Z_bar, J_bar
         scale = 0.0
-        if mode != NullMode.N0:
+        if mode != _N0:
             # |qdot| as np.linalg.norm computes it (sqrt of the dot product): the same h as NullSpaceRates.rates
             speed = math.sqrt(qdot.dot(qdot))
             if speed >= 1e-12:
-                with_jbar = mode == NullMode.N2 and beta > 0.0
+                with_jbar = mode == _N2 and beta > 0.0
                 h = self._step / speed
                 Z_hi, Z_bar_hi, J_bar_hi = ws.Z_hi, ws.Z_bar_hi, ws.J_bar_hi
                 self._null_space_at(q + h * qdot, with_jbar, Z_hi, Z_bar_hi, J_bar_hi)
@@ -262,10 +264,11 @@ class CompiledLaw:
             t, q, qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
             wrench if use_wrench else self._no_wrench, use_wrench, x, Z, Z_bar, J_bar, d.Lambda_v,
             np.ascontiguousarray(d.Lambda_x),
-            Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, int(mode), beta, beta_dot, d.manipulability,
+            Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, mode, beta, beta_dot, d.manipulability,
             self._speed_limits, law.speed_band[0], law.speed_band[1], law.speed_limits is not None, self._params,
             self._robust_shape, self._premise_kind, self._centres_a, self._inv_widths_a, self._centres_b,
             self._inv_widths_b, ws.phis, ws.out)
+        ws.damped = d.damping > 0.0
         if ws.status == self._k.STATUS_PREMISE_NOT_FINITE:
             self._premise.strengths(t, d.q, d.qdot)  # raises the reference's ValueError naming the input
             raise ValueError(f"premise input not finite at t={t}")
@@ -292,4 +295,4 @@ class CompiledLaw:
         x = np.array(x)
         return LawEvaluation(task, NullReference(float(nu_r[6]), float(nudot_r[6])), nu_r, nudot_r, s,
                              o[k.OUT_U:k.OUT_U + 7], phis, x, x[self._layout.robust_slice],
-                             fuzzy_estimates(self._layout.thetas(x), phis))
+                             fuzzy_estimates(self._layout.thetas(x), phis), ws.damped)

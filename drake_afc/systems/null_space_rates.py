@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from drake_afc.math.decomposition import null_space, permute_drake_jacobian
-from drake_afc.systems.projector import drake_jacobian_and_mass
+from drake_afc.systems.projector import JacobianAndMass
 
 
 class NullSpaceRates:
@@ -36,8 +36,7 @@ class NullSpaceRates:
         if not (step > 0.0 and math.isfinite(step)):
             raise ValueError(f"step must be > 0, got {step!r}")
         self._plant = plant
-        self._context = plant.CreateDefaultContext()
-        self._frame = plant.GetFrameByName(frame_name)
+        self._jacobian_and_mass = JacobianAndMass(plant, frame_name)
         self._null_scaling = null_scaling
         self._singular_threshold = singular_threshold
         self._max_damping = max_damping
@@ -66,7 +65,7 @@ class NullSpaceRates:
 
     def drake_jacobian_and_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(J in Drake's row order [w; v], 6x7; M, 7x7) of the nominal plant at q: E in W, scratch context."""
-        return drake_jacobian_and_mass(self._plant, self._context, self._frame, q)
+        return self._jacobian_and_mass(q)
 
     def evaluate(self, q: np.ndarray, with_jbar: bool = False):
         """(Z, Zbar, Jbar or None) at q (flat 7-vectors; Jbar 7x6)."""

@@ -20,13 +20,25 @@ from drake_afc.math.task_state import TASK_POSE_SIZE, pack_task_pose
 _log = logging.getLogger(__name__)
 
 
-def drake_jacobian_and_mass(plant, context, frame, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(J, M) of ``plant`` at the positions ``q`` set in its scratch ``context``: J 6x7 in Drake's row order [w; v]
-    (the point of ``frame`` at its origin, in W), M 7x7."""
-    plant.SetPositions(context, q)
-    world = plant.world_frame()
-    return (plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world),
-            plant.CalcMassMatrix(context))
+class JacobianAndMass:
+    """J and M of ``plant`` at any q, for the point of the frame ``frame_name`` at its origin, in W, from a scratch
+    context of its own (only its positions are set): what the projector's out-of-cache evaluations and the
+    null-space rates' finite differences share."""
+
+    def __init__(self, plant, frame_name: str):
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._frame = plant.GetFrameByName(frame_name)
+        self._world = plant.world_frame()
+        self._zero3 = np.zeros(3)
+
+    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J 6x7 in Drake's row order [w; v], M 7x7) at q."""
+        plant, context = self._plant, self._context
+        plant.SetPositions(context, q)
+        return (plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, self._frame, self._zero3,
+                                                  self._world, self._world),
+                plant.CalcMassMatrix(context))
 
 
 class TaskNullSpaceProjector(LeafSystem):
@@ -92,6 +104,7 @@ class TaskNullSpaceProjector(LeafSystem):
             frames = sorted({nominal_plant.get_frame(FrameIndex(i)).name() for i in range(nominal_plant.num_frames())})
             raise ValueError(f"the nominal plant has no frame named {frame_name!r} (its frames: {', '.join(frames)})")
         self._frame = nominal_plant.GetFrameByName(frame_name)
+        self._jacobian_and_mass = JacobianAndMass(nominal_plant, frame_name)
         self._frame_name = frame_name
         self._world = nominal_plant.world_frame()
         self._options = dict(null_scaling=null_scaling, singular_threshold=singular_threshold,
@@ -154,9 +167,8 @@ class TaskNullSpaceProjector(LeafSystem):
     def jacobian_and_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(J, M) of the nominal plant at an arbitrary q: J 6x7 with rows [v; w] (tool point E in W), M 7x7.
 
-        Uses the scratch context (only its positions are set), for finite differences outside the cache
-        entry (drake_afc.math.task_space_dynamics)."""
-        J_drake, M = drake_jacobian_and_mass(self._plant, self._plant_context, self._frame, q)
+        For finite differences outside the cache entry (drake_afc.math.task_space_dynamics)."""
+        J_drake, M = self._jacobian_and_mass(q)
         return permute_drake_jacobian(J_drake), M
 
     def bias_terms(self, q: np.ndarray, velocities: np.ndarray) -> np.ndarray:
