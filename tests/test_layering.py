@@ -6,9 +6,12 @@ Imports inside functions count too.
 """
 
 import ast
+import importlib
+import inspect
 from pathlib import Path
 
 import pytest
+from pydrake.systems.framework import LeafSystem
 
 PACKAGE = Path(__file__).resolve().parents[1] / "drake_afc"
 APPLICATION = sorted(p.stem for p in PACKAGE.glob("*.py") if p.stem not in ("__init__", "validation"))
@@ -56,3 +59,11 @@ def test_systems_import_no_application_module(path):
 def test_validation_is_the_bottom_layer():
     bad = sorted(n for n in _imports(PACKAGE / "validation.py") if n.split(".")[0] in ("drake_afc", "pydrake"))
     assert not bad, f"validation.py imports {bad}"
+
+
+@pytest.mark.parametrize("path", _modules("systems"), ids=lambda p: p.name)
+def test_systems_define_at_most_one_leaf_system_per_module(path):
+    module = importlib.import_module(f"drake_afc.systems.{path.stem}")
+    defined = [name for name, obj in inspect.getmembers(module, inspect.isclass)
+               if issubclass(obj, LeafSystem) and obj.__module__ == module.__name__]
+    assert len(defined) <= 1, f"{path.name} defines {defined}"
