@@ -18,6 +18,7 @@ frame W unless a docstring says otherwise.
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -123,23 +124,36 @@ def add_nominal_trajectory(builder: DiagramBuilder, plan: NominalPlan,
     return builder.AddNamedSystem(name, NominalTrajectorySource(plan))
 
 
+def _held_joint(controller) -> tuple[int | None, float]:
+    """(the joint index the controller's null task holds still, its |Z_j| threshold): N2's joint 2, else None."""
+    if isinstance(controller, (AdaptiveFuzzy, Oracle)) and controller.null_reference == "N2":
+        return 1, controller.null_joint2_min_abs_z
+    return None, 0.1
+
+
 def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_normal, surface_point,
-                   contact_time: float, wrench_port, task_pose_port, nominal_task_state_port,
-                   ) -> tuple[StiffnessEstimator, TrajectoryAdapter]:
+                   contact_time: float, wrench_port, projector: TaskNullSpaceProjector, nominal_task_state_port,
+                   controller=None) -> tuple[StiffnessEstimator, TrajectoryAdapter]:
     """Adds the stiffness estimator and the trajectory adapter (the outer force loop, docs/method.md (Stiffness estimation and trajectory adaptation)).
 
     ``surface_normal`` (unit, into the surface) and ``surface_point`` (m, world; on the plane the tool point
-    touches) describe the contact plane; ``wrench_port`` is the measured wrench, ``task_pose_port`` the
-    projector's ``task_pose`` and ``nominal_task_state_port`` the trajectory to shift. The controller's desired
-    input is then ``adapter.get_desired_task_state_output_port()``. Returns (estimator, adapter).
+    touches) describe the contact plane; ``wrench_port`` is the measured wrench, ``projector`` gives the tool
+    pose and the kinematics, and ``nominal_task_state_port`` is the trajectory to shift. The adapter bounds its
+    approach speed by the robot's joint velocity limits (``config.approach_speed_fraction``), keeping still the
+    joint that the null task of ``controller`` (its config: AdaptiveFuzzy or Oracle with N2) holds. The
+    controller's desired input is then ``adapter.get_desired_task_state_output_port()``. Returns (estimator, adapter).
     """
     config.validate("force_loop")
+    held_joint, min_abs_z = _held_joint(controller)
     estimator = builder.AddNamedSystem("stiffness_estimator", StiffnessEstimator(config, surface_normal,
                                                                                  surface_point))
     adapter = builder.AddNamedSystem("trajectory_adapter", TrajectoryAdapter(
-        config, surface_normal, surface_point, contact_time))
+        config, surface_normal, surface_point, contact_time,
+        velocity_limits=projector.nominal_plant.GetVelocityUpperLimits(), held_joint=held_joint, min_abs_z=min_abs_z))
+    if config.approach_speed_fraction is not None:
+        builder.Connect(projector.GetOutputPort("kinematics"), adapter.get_kinematics_input_port())
     builder.Connect(wrench_port, estimator.get_contact_wrench_input_port())
-    builder.Connect(task_pose_port, estimator.get_task_pose_input_port())
+    builder.Connect(projector.GetOutputPort("task_pose"), estimator.get_task_pose_input_port())
     builder.Connect(nominal_task_state_port, adapter.get_nominal_task_state_input_port())
     builder.Connect(estimator.get_stiffness_estimate_output_port(), adapter.get_stiffness_estimate_input_port())
     builder.Connect(wrench_port, adapter.get_contact_wrench_input_port())
@@ -279,6 +293,10 @@ def plan_from_initial_pose(nominal_plant, q0, surface_normal, descent: float, co
 # A scenario's closed loop, composed with the functions above
 
 
+_log = logging.getLogger(__name__)
+LONG_CORRECTION = 5.0  # s: a correction this slow means a near-singular or unreachable path (logged)
+
+
 def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fraction: float = 0.8,
                                   ramp: float = 0.2, steps: int = 50) -> NominalPlan:
     """``plan`` with an InitialErrorCorrection from the tool pose at ``q0`` (rad) to the plan's start, timed so
@@ -308,6 +326,10 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
         d = projector.compute(q, zero)
     slope = max(slope, float(np.max(np.abs(d.J_bar @ rate) / limits)))
     duration = max(2.0 * ramp, ramp + slope / float(speed_fraction))
+    if duration > LONG_CORRECTION:
+        _log.warning("the initial error correction takes %.3g s at %g of the joint velocity limits: the straight "
+                     "path from the tool pose at q(0) to the plan's start passes near a singularity or out of the "
+                     "arm's reach", duration, speed_fraction)
     return dataclasses.replace(plan, correction=InitialErrorCorrection(position, rotation, duration, ramp))
 
 
@@ -366,7 +388,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     if scenario.force_loop.enabled:
         handles.estimator, handles.adapter = add_force_loop(
             builder, scenario.force_loop, n, surface_point, scenario.trajectory.contact_time, wrench_port,
-            projector.GetOutputPort("task_pose"), desired_port)
+            projector, desired_port, scenario.controller)
         desired_port = handles.adapter.get_desired_task_state_output_port()
 
     handles.controller, torque_port, task_force_port = _add_controller(

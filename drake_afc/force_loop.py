@@ -84,6 +84,16 @@ class ForceLoopConfig:
     """K_m, target-impedance stiffness (N/m), > 0."""
     filter_frequency: float = 30.0
     """omega_f, natural frequency of the critically damped reference filter (rad/s), > 0."""
+    approach_speed_fraction: typing.Optional[float] = 0.5
+    """The share, in (0, 1], of each joint's velocity limit that the filter's motion along n may ask: its speed is
+    bounded by :func:`approach_speed_bound` at the current configuration, with the null task's held joint kept still
+    (:func:`joint_rates_along_normal`). Why: on a soft surface x_hat* lies centimetres inside it and the linear
+    filter reaches 0.7 m/s there (K_e = 205 N/m, F_d = 14.8 N: 72 mm); that speed took the joints to their limits
+    and joint 2 to 0.4 rad/s. ``None``: no bound (the paper's linear filter)."""
+    approach_ramp_time: float = 0.1
+    """T_r (s, >= 0): after the activation the speed bound rises linearly from the filter's speed at the activation
+    to its full value over T_r, so the reference acceleration along n is continuous at the switch-on (a step in it
+    is what the null space cannot follow: joint 2 jumped to 0.02-0.03 rad/s within 30 ms)."""
 
     def validate(self, prefix: str = "force_loop") -> None:
         """Raises ValueError naming the offending field as ``<prefix>.<field>``."""
@@ -119,7 +129,11 @@ class ForceLoopConfig:
             step = self.normalized_step
             if isinstance(step, bool) or not isinstance(step, (int, float)) or not 0.0 < step < 2.0:
                 raise ValueError(f"{name('normalized_step')} must lie in (0, 2) (Theorem 2), got {step!r}")
-        for field in ("contact_loss_rollback", "recontact_delay"):
+        if self.approach_speed_fraction is not None:
+            if not 0.0 < finite("approach_speed_fraction") <= 1.0:
+                raise ValueError(f"{name('approach_speed_fraction')} must lie in (0, 1] (or be null), "
+                                 f"got {self.approach_speed_fraction}")
+        for field in ("contact_loss_rollback", "recontact_delay", "approach_ramp_time"):
             if finite(field) < 0.0:
                 raise ValueError(f"{name(field)} must be >= 0 s, got {getattr(self, field)}")
         if finite("min_penetration") <= 0.0:
@@ -233,14 +247,52 @@ def ideal_normal_position(x_e: float, F_d: float, K_hat: float) -> float:
 # Reference filter and target impedance (paper 39).
 
 
-def reference_filter_derivatives(x_c: float, xdot_c: float, x_star: float,
-                                 omega_f: float) -> tuple[float, float]:
-    """Time derivative of the critically damped filter state (x_c, xdot_c).
+def reference_filter_derivatives(x_c: float, xdot_c: float, x_star: float, omega_f: float,
+                                 speed_bound: float = math.inf) -> tuple[float, float]:
+    """Time derivative of the critically damped filter state (x_c, xdot_c), in (m/s, m/s^2).
 
-    xddot_c = omega_f^2 (x_star - x_c) - 2 omega_f xdot_c. Returns (xdot_c, xddot_c) in
-    (m/s, m/s^2).
+    Written as a velocity loop: xddot_c = 2 omega_f (v_c - xdot_c) with the speed command
+    v_c = omega_f / 2 (x_star - x_c) clipped to +-``speed_bound`` (m/s). Where the clip is not active this is
+    the linear filter xddot_c = omega_f^2 (x_star - x_c) - 2 omega_f xdot_c (computed as such, so an unbounded
+    filter gives the same bits); with it, x_c approaches x_star at most at ``speed_bound`` once the loop has
+    caught up, without overshoot.
     """
-    return xdot_c, omega_f * omega_f * (x_star - x_c) - 2.0 * omega_f * xdot_c
+    if 0.5 * omega_f * abs(x_star - x_c) <= speed_bound:
+        return xdot_c, omega_f * omega_f * (x_star - x_c) - 2.0 * omega_f * xdot_c
+    command = math.copysign(speed_bound, x_star - x_c)
+    return xdot_c, 2.0 * omega_f * (command - xdot_c)
+
+
+def joint_rates_along_normal(J_bar: np.ndarray, Z: np.ndarray, n: np.ndarray, held_joint: int | None = None,
+                             min_abs_z: float = 0.1) -> np.ndarray:
+    """Joint velocity (rad/s) per unit speed (m/s) of the tool point along n, as the task/null-space controllers
+    resolve it: Jbar [n; 0] (Jbar 7x6, rows [v; w]), plus with ``held_joint`` the null motion Z^T c that keeps
+    that joint still, c = -(Jbar n)_j / Z_j (N2's rule, :func:`drake_afc.adaptive_law.null_reference_n2`, with its
+    damped division below |Z_j| = ``min_abs_z``)."""
+    rates = J_bar[:, :3] @ n
+    if held_joint is None:
+        return rates
+    Z_j = float(Z[held_joint])
+    inverse = 1.0 / Z_j if abs(Z_j) >= min_abs_z else Z_j / (min_abs_z * min_abs_z)
+    return rates - Z * (rates[held_joint] * inverse)
+
+
+def approach_speed_bound(joint_rates: np.ndarray, velocity_limits: np.ndarray, fraction: float) -> float:
+    """The largest speed (m/s) along n at which no joint exceeds ``fraction`` of its velocity limit (rad/s), for
+    the joint velocity per unit speed ``joint_rates``: fraction min_i L_i / |r_i| (inf if no joint moves)."""
+    moving = np.abs(joint_rates) > 0.0
+    if not np.any(moving):
+        return math.inf
+    return float(fraction * np.min(velocity_limits[moving] / np.abs(joint_rates[moving])))
+
+
+def ramped_speed_bound(full_bound: float, initial_speed: float, elapsed: float, ramp_time: float) -> float:
+    """The speed bound (m/s) ``elapsed`` s after the activation: linear from ``initial_speed`` (the filter's speed
+    at the activation) to ``full_bound`` over ``ramp_time`` s, then ``full_bound``."""
+    if elapsed >= ramp_time or not math.isfinite(full_bound):
+        return full_bound
+    fraction = max(elapsed, 0.0) / ramp_time
+    return initial_speed + (full_bound - initial_speed) * fraction
 
 
 def impedance_force(f: typing.Optional[float], F_d: float) -> float:

@@ -5,12 +5,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, EventStatus, LeafSystem, State
 
 from drake_afc.faults import finite_wrench
 from drake_afc.force_loop import (
     ForceLoopConfig,
     adapt_desired_task_state,
+    approach_speed_bound,
+    joint_rates_along_normal,
+    ramped_speed_bound,
     impedance_force,
     ideal_normal_position,
     normal_components,
@@ -34,6 +38,7 @@ class TrajectoryAdapter(LeafSystem):
         - nominal_task_state
         - stiffness_estimate
         - contact_wrench
+        - kinematics
         output_ports:
         - desired_task_state
         - force_loop_state
@@ -47,14 +52,23 @@ class TrajectoryAdapter(LeafSystem):
       only f = -n^T force is used. A non-finite wrench (sensor dropout) is "no measurement": it never
       triggers the activation, and while active the impedance is driven by f = F_d (no force error,
       :func:`drake_afc.force_loop.impedance_force`), so E relaxes and x_d tends to x_hat*.
+    - ``kinematics`` (abstract :class:`drake_afc.decomposition.Decomposition`, the projector's), declared only
+      with ``velocity_limits``: Jbar and Z at the current state, for the speed bound below.
 
     Continuous state (4): [x_c (m), xdot_c (m/s), E (m), Edot (m/s)], all along n. Once active,
 
         x_hat* = x_e + F_d / K_hat_e                                  (paper 33), x_e = n^T p_e
         xddot_c = omega_f^2 (x_hat* - x_c) - 2 omega_f xdot_c        (critically damped filter)
+                  (its speed command clipped to the approach speed bound, see below)
         M_m Eddot + B_m Edot + K_m E = F_d - f                        (paper 39)
 
     and before activation all derivatives are zero.
+
+    Approach speed bound (with ``velocity_limits`` and ``config.approach_speed_fraction``): the filter moves x_c
+    at most at the speed along n at which no joint asks more than that fraction of its limit, the null task's
+    ``held_joint`` kept still (:func:`drake_afc.force_loop.approach_speed_bound`), evaluated at every state;
+    the bound ramps up from the activation speed over ``config.approach_ramp_time``. Without
+    ``velocity_limits`` (a standalone adapter that knows no robot) the filter is the linear one.
 
     Activation (7.5) is checked by a periodic unrestricted update of period ``check_period``
     (first check at t = 0): at the first check where f > f_on or t >= ``activation_time``, it
@@ -80,10 +94,15 @@ class TrajectoryAdapter(LeafSystem):
         activation_time: t_c (s); the loop activates at the latest at the first check at or
             after it. ``math.inf`` means "on contact only".
         check_period: period (s) of the activation check.
+        velocity_limits: the robot's joint velocity limits (rad/s, 7); with them the ``kinematics`` input is
+            declared and the approach speed is bounded.
+        held_joint: the joint index the controller's null task holds still (N2: 1), or None.
+        min_abs_z: the controller's N2 threshold on |Z_j| (its damped division below it).
     """
 
     def __init__(self, config: ForceLoopConfig, surface_normal, surface_point,
-                 activation_time: float, check_period: float = 1e-3):
+                 activation_time: float, check_period: float = 1e-3, velocity_limits=None,
+                 held_joint: int | None = None, min_abs_z: float = 0.1):
         super().__init__()
         config.validate()
         self._config = config
@@ -106,8 +125,18 @@ class TrajectoryAdapter(LeafSystem):
         self._stiffness_port = self.DeclareVectorInputPort("stiffness_estimate", 1)
         self._wrench_port = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
 
+        self._velocity_limits = None
+        if velocity_limits is not None and config.approach_speed_fraction is not None:
+            self._velocity_limits = np.asarray(velocity_limits, dtype=float)
+            if self._velocity_limits.shape != (7,) or not np.all(self._velocity_limits > 0.0):
+                raise ValueError(f"velocity_limits must be 7 values > 0 rad/s, got {velocity_limits!r}")
+            self._kinematics_port = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+        self._held_joint = held_joint
+        self._min_abs_z = float(min_abs_z)
+
         self.DeclareContinuousState(4)
-        self._activation_index = self.DeclareDiscreteState(np.array([0.0, np.inf]))
+        # [active (0/1), t_a (s), |xdot_c(t_a)| (m/s): where the speed bound's ramp starts]
+        self._activation_index = self.DeclareDiscreteState(np.array([0.0, np.inf, 0.0]))
 
         if config.enabled:
             self.DeclarePeriodicUnrestrictedUpdateEvent(
@@ -122,6 +151,8 @@ class TrajectoryAdapter(LeafSystem):
             self.xc_ticket(),
             self.discrete_state_ticket(self._activation_index),
         }
+        if self._velocity_limits is not None:
+            prerequisites.add(self.input_port_ticket(self._kinematics_port.get_index()))
         self._desired_port = self.DeclareVectorOutputPort(
             "desired_task_state", DESIRED_TASK_STATE_SIZE, self._calc_desired_task_state,
             prerequisites_of_calc=prerequisites)
@@ -138,6 +169,10 @@ class TrajectoryAdapter(LeafSystem):
 
     def get_contact_wrench_input_port(self):
         return self._wrench_port
+
+    def get_kinematics_input_port(self):
+        """The projector's ``kinematics`` (declared only with ``velocity_limits``)."""
+        return self._kinematics_port
 
     def get_desired_task_state_output_port(self):
         return self._desired_port
@@ -176,13 +211,24 @@ class TrajectoryAdapter(LeafSystem):
                 f"at t = {context.get_time()} s")
         return ideal_normal_position(self._x_e, self._config.desired_force, K_hat)
 
+    def approach_speed_bound(self, context: Context) -> float:
+        """The filter's speed bound (m/s) now: inf without velocity limits or before the activation."""
+        if self._velocity_limits is None or not self.is_active(context):
+            return math.inf
+        d = self._kinematics_port.Eval(context)
+        rates = joint_rates_along_normal(d.J_bar, d.Z, self._n, self._held_joint, self._min_abs_z)
+        full = approach_speed_bound(rates, self._velocity_limits, self._config.approach_speed_fraction)
+        _, t_a, initial_speed = context.get_discrete_state(self._activation_index).CopyToVector()
+        return ramped_speed_bound(full, initial_speed, context.get_time() - t_a, self._config.approach_ramp_time)
+
     def _normal_motion(self, context: Context):
         """(x_star, f, [x_c, xdot_c, E, Edot], [xdot_c, xddot_c, Edot, Eddot]) while active."""
         cfg = self._config
         x_c, xdot_c, E, Edot = context.get_continuous_state_vector().CopyToVector()
         x_star = self._x_star(context)
         f = self._force(context)
-        _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency)
+        _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency,
+                                                  self.approach_speed_bound(context))
         _, Eddot = target_impedance_derivatives(E, Edot, cfg.desired_force,
                                                 impedance_force(f, cfg.desired_force), cfg.target_inertia,
                                                 cfg.target_damping, cfg.target_stiffness)
@@ -198,7 +244,7 @@ class TrajectoryAdapter(LeafSystem):
         if not (by_force or by_time):
             return EventStatus.DidNothing()
         x0, xdot0, _ = normal_components(self._nominal_port.Eval(context), self._n)
-        state.get_mutable_discrete_state(self._activation_index).SetFromVector([1.0, t])
+        state.get_mutable_discrete_state(self._activation_index).SetFromVector([1.0, t, abs(xdot0)])
         state.get_mutable_continuous_state().SetFromVector([x0, xdot0, 0.0, 0.0])
         return EventStatus.Succeeded()
 

@@ -38,10 +38,11 @@ def run(duration=4.0, contact_time=2.0, tilt_deg=15.0, tool_length=0.15, stiffne
     projector = add_projector(builder, nominal, sim.plant.get_state_output_port(sim.arm))
     wrench = add_force_sensor(builder, sim).GetOutputPort("contact_wrench")
     source = add_nominal_trajectory(builder, plan)
+    controller_config = AdaptiveFuzzy()
     _, adapter = add_force_loop(builder, ForceLoopConfig(desired_force=5.0, eta=1800.0), normal, plan.end_position,
-                                contact_time, wrench, projector.GetOutputPort("task_pose"),
-                                source.GetOutputPort("desired_task_state"))
-    add_fuzzy_adaptive_controller(builder, AdaptiveFuzzy(), projector, plan, q0,
+                                contact_time, wrench, projector, source.GetOutputPort("desired_task_state"),
+                                controller_config)
+    add_fuzzy_adaptive_controller(builder, controller_config, projector, plan, q0,
                                   adapter.get_desired_task_state_output_port(), wrench,
                                   contact_time=contact_time, duration=duration)
     add_torque_saturation(builder, sim.plant, sim.arm, projector.GetOutputPort("generalized_force"))

@@ -67,7 +67,8 @@ def _composed_reference_loop(scenario):
     plan = plan_initial_error_correction(projector, plan, q0, t.correction_speed_fraction, t.correction_ramp_time)
     source = add_nominal_trajectory(builder, plan)
     _, adapter = add_force_loop(builder, scenario.force_loop, n, plan.end_position, scenario.trajectory.contact_time,
-                                wrench, projector.GetOutputPort("task_pose"), source.GetOutputPort("desired_task_state"))
+                                wrench, projector, source.GetOutputPort("desired_task_state"),
+                                scenario.controller)
     add_reference_impedance_controller(builder, scenario.controller, projector, q0,
                                        adapter.get_desired_task_state_output_port(), wrench, surface_normal=n,
                                        desired_force=scenario.force_loop.desired_force,

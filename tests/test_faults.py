@@ -270,7 +270,7 @@ def test_adapter_does_not_switch_on_nan_and_stays_finite():
     assert loop[0] == 0.0 and math.isnan(loop[4])
 
     # Active, no measurement: the impedance sees no force error (f = F_d), so it relaxes; never a NaN.
-    context.get_mutable_discrete_state(0).SetFromVector([1.0, 1.0])
+    context.get_mutable_discrete_state(0).SetFromVector([1.0, 1.0, 0.0])
     context.SetContinuousState([-0.29, 0.0, 2e-5, 0.0])
     derivatives = adapter.EvalTimeDerivatives(context).CopyToVector()
     assert np.all(np.isfinite(derivatives))

@@ -417,7 +417,7 @@ def test_forced_activation_check_initialises_bumplessly():
     system.CalcForcedUnrestrictedUpdate(context, state)
     x0, xdot0, _ = normal_components(nominal, N_TILTED)
     np.testing.assert_array_equal(state.get_continuous_state().CopyToVector(), [x0, xdot0, 0.0, 0.0])
-    np.testing.assert_array_equal(state.get_discrete_state().get_vector(0).value(), [1.0, 0.0])
+    np.testing.assert_array_equal(state.get_discrete_state().get_vector(0).value(), [1.0, 0.0, abs(xdot0)])  # [active, t_a, |xdot_c(t_a)|]
 
 
 def test_activation_by_force():
@@ -510,7 +510,7 @@ def test_adapter_impedance_deviation_follows_force_error():
 
 def test_adapter_time_derivatives_while_active():
     system, context, _ = make_adapter(f=3.0, K_hat=400.0, activation_time=0.0)
-    context.SetDiscreteState(0, [1.0, 0.0])
+    context.SetDiscreteState(0, [1.0, 0.0, 0.0])
     context.SetContinuousState([-0.29, 0.01, 2e-5, -1e-3])
     x_star = -0.3 + 5.0 / 400.0
     expected = [0.01, 900.0 * (x_star + 0.29) - 60.0 * 0.01,
@@ -530,7 +530,7 @@ def test_adapter_feedthrough():
 
 def test_adapter_rejects_bad_stiffness_input():
     system, context, _ = make_adapter(K_hat=0.0, activation_time=0.0)
-    context.SetDiscreteState(0, [1.0, 0.0])
+    context.SetDiscreteState(0, [1.0, 0.0, 0.0])
     with pytest.raises(RuntimeError, match="stiffness_estimate must be finite and > 0"):
         system.EvalTimeDerivatives(context)
 

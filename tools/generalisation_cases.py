@@ -1,7 +1,9 @@
 """Writes diagrams/generalisation.yaml: the seeded random sample of tasks of the generalisation study.
 
 Each task is a start posture drawn uniformly from the joint ranges (rejected where the manipulability of the tool
-point is below 0.02 or the tool is lower than 0.3 m), a surface stiffness K_e log-uniform in [100, 10 000] N/m, a
+point is below 0.02 or the tool is lower than 0.3 m, and where the plan is out of the arm's reach: no joint
+configuration puts the tool at the plan's start pose (q(0)'s pose shifted by the paper's initial error), at its end or
+at the pressed point F_d / K_e inside the surface, found by Drake's InverseKinematics from q(0)), a surface stiffness K_e log-uniform in [100, 10 000] N/m, a
 desired force F_d in [2, 20] N, a payload in [0, 3] kg, per-link mass errors x[0.7, 1.3] (unknown to the
 controllers) and a surface tilted up to 20 deg about a random horizontal axis, all with the force loop's
 normalised step. The paper's initial error is kept; contact at 2 s, 3.5 s horizon. Every controller runs every task (a sweep matrix).
@@ -17,9 +19,14 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.solvers import Solve
 
+from drake_afc.diagram import plan_from_initial_pose
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+from drake_afc.scenario import load_scenario
 
 MIN_MANIPULABILITY = 0.02
 MIN_TOOL_HEIGHT = 0.3  # m
@@ -50,23 +57,61 @@ def tool_kinematics(plant, context, q: np.ndarray) -> tuple[float, float]:
     return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0))), float(height)
 
 
-def draw_tasks(count: int, seed: int) -> list[dict]:
-    """``count`` tasks (overrides per task) from the seeded generator."""
+REACH_TOLERANCE = 1e-4  # m and rad: the pose an IK solution reaches
+
+
+def reachable(plant, q_start: np.ndarray, poses: list[RigidTransform]) -> bool:
+    """Whether the tool reaches every pose of ``poses`` (in order, each IK seeded with the last solution, the first
+    with ``q_start``) within REACH_TOLERANCE, inside the joint limits."""
+    frame = plant.GetFrameByName(TOOL_FRAME)
+    q = np.asarray(q_start, dtype=float)
+    for pose in poses:
+        ik = InverseKinematics(plant)
+        ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), pose.translation() - REACH_TOLERANCE,
+                                 pose.translation() + REACH_TOLERANCE)
+        ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(), pose.rotation(), REACH_TOLERANCE)
+        ik.prog().AddQuadraticErrorCost(np.eye(len(q)), q, ik.q())
+        result = Solve(ik.prog(), q)
+        if not result.is_success():
+            return False
+        q = result.GetSolution(ik.q())
+    return True
+
+
+def plan_poses(q: np.ndarray, task: dict, scenario) -> list[RigidTransform]:
+    """The plan's start and end poses and the pressed point F_d / K_e beyond the end, for start posture ``q``."""
+    normal = np.asarray(task["surface.normal"], dtype=float)
+    t = scenario.trajectory
+    plan = plan_from_initial_pose(build_nominal_plant(), q, normal, t.descent, t.contact_time, t.profile,
+                                  t.initial_position_offset, t.initial_rotation_offset)
+    depth = task["force_loop.desired_force"] / task["surface.stiffness"]
+    rotation = RotationMatrix(plan.rotation)
+    return [RigidTransform(rotation, plan.start_position), RigidTransform(rotation, plan.end_position),
+            RigidTransform(rotation, plan.end_position + depth * normal)]
+
+
+def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict]:
+    """``count`` tasks (overrides per task) from the seeded generator; ``rejected`` counts the draws rejected per
+    reason. A task out of reach is rejected after all its values are drawn, so the accepted tasks are those a
+    generator without that rule draws."""
     plant = build_nominal_plant()
     context = plant.CreateDefaultContext()
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     mid, half = 0.5 * (lower + upper), 0.5 * JOINT_RANGE_FRACTION * (upper - lower)
     rng = np.random.default_rng(seed)
+    scenario = load_scenario(Path(__file__).resolve().parents[1] / "diagrams" / "paper_fig3.yaml")
+    rejected = {} if rejected is None else rejected
     tasks = []
     while len(tasks) < count:
         q = rng.uniform(mid - half, mid + half)
         manipulability, height = tool_kinematics(plant, context, q)
         if manipulability < MIN_MANIPULABILITY or height < MIN_TOOL_HEIGHT:
+            rejected["posture"] = rejected.get("posture", 0) + 1
             continue
         tilt = np.deg2rad(rng.uniform(0.0, 20.0))
         azimuth = rng.uniform(0.0, 2.0 * np.pi)
         normal = [float(np.sin(tilt) * np.cos(azimuth)), float(np.sin(tilt) * np.sin(azimuth)), float(-np.cos(tilt))]
-        tasks.append({
+        task = {
             "robot.initial_joint_positions_deg": [round(float(v), 3) for v in np.rad2deg(q)],
             "surface.stiffness": round(float(np.exp(rng.uniform(np.log(100.0), np.log(1e4)))), 1),
             "force_loop.desired_force": round(float(rng.uniform(2.0, 20.0)), 2),
@@ -74,12 +119,17 @@ def draw_tasks(count: int, seed: int) -> list[dict]:
             "robot.link_mass_scale": [round(float(v), 3) for v in rng.uniform(0.7, 1.3, 7)],
             "surface.normal": [round(v, 6) for v in normal],
             "_manipulability": manipulability,
-        })
+        }
+        if not reachable(plant, q, plan_poses(q, task, scenario)):
+            rejected["out of reach"] = rejected.get("out of reach", 0) + 1
+            continue
+        tasks.append(task)
     return tasks
 
 
-def sweep_yaml(tasks: list[dict], seed: int) -> str:
-    lines = [HEADER.format(count=len(tasks), controllers=len(CONTROLLERS), seed=seed),
+def sweep_yaml(tasks: list[dict], seed: int, rejected: dict) -> str:
+    counts = ", ".join(f"{number} {reason}" for reason, number in rejected.items()) or "none"
+    lines = [HEADER.format(count=len(tasks), controllers=len(CONTROLLERS), seed=seed) + f"# draws rejected: {counts}",
              "base: paper_fig3.yaml",
              "overrides:",
              '  - "output.record_replay=false"',
@@ -104,7 +154,9 @@ def main(argv=None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "diagrams" / "generalisation.yaml"))
     args = parser.parse_args(argv)
-    Path(args.out).write_text(sweep_yaml(draw_tasks(args.count, args.seed), args.seed))
+    rejected = {}
+    tasks = draw_tasks(args.count, args.seed, rejected)
+    Path(args.out).write_text(sweep_yaml(tasks, args.seed, rejected))
     print(f"wrote {args.out}")
 
 

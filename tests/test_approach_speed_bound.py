@@ -1,0 +1,135 @@
+"""The force loop's approach speed bound (drake_afc.force_loop): the filter never asks more joint speed than the
+bound allows, and is the linear filter exactly where the bound is not active."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drake_afc.force_loop import (ForceLoopConfig, approach_speed_bound, joint_rates_along_normal, ramped_speed_bound,
+                                  reference_filter_derivatives)
+
+LIMITS = np.array([1.48, 1.48, 1.75, 1.31, 2.27, 2.36, 2.36])
+
+
+def _random_decomposition(rng):
+    J_bar = rng.normal(size=(7, 6))
+    Z = rng.normal(size=7)
+    n = rng.normal(size=3)
+    return J_bar, Z, n / np.linalg.norm(n)
+
+
+def test_linear_filter_where_the_bound_is_not_active():
+    for x_c, xdot_c, x_star in [(0.0, 0.0, 0.01), (0.3, -0.2, 0.29), (-1.0, 0.5, -1.0)]:
+        linear = (xdot_c, 30.0 ** 2 * (x_star - x_c) - 2.0 * 30.0 * xdot_c)
+        assert reference_filter_derivatives(x_c, xdot_c, x_star, 30.0) == linear
+        assert reference_filter_derivatives(x_c, xdot_c, x_star, 30.0, 10.0) == linear
+
+
+def test_bounded_filter_approaches_at_the_bound_without_overshoot():
+    x, v, bound, dt = 0.0, 0.0, 0.05, 1e-4
+    peak = 0.0
+    for _ in range(20000):  # 2 s
+        _, a = reference_filter_derivatives(x, v, 0.072, 30.0, bound)
+        v += a * dt
+        x += v * dt
+        peak = max(peak, abs(v))
+    assert peak <= bound * (1 + 1e-9)
+    assert x == pytest.approx(0.072, abs=1e-6)
+    assert x <= 0.072 + 1e-9
+
+
+def test_joint_rates_hold_the_held_joint_and_move_the_tool_along_n():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        J_bar, Z, n = _random_decomposition(rng)
+        Z[1] = math.copysign(max(abs(Z[1]), 0.2), Z[1])
+        rates = joint_rates_along_normal(J_bar, Z, n, held_joint=1, min_abs_z=0.1)
+        assert abs(rates[1]) < 1e-12
+        # the added motion is self-motion only: a multiple of Z
+        difference = rates - J_bar[:, :3] @ n
+        assert np.allclose(difference, Z * (difference @ Z) / (Z @ Z), atol=1e-12)
+    J_bar, Z, n = _random_decomposition(rng)
+    assert np.array_equal(joint_rates_along_normal(J_bar, Z, n), J_bar[:, :3] @ n)
+
+
+def test_joint_rates_release_the_hold_continuously_where_z_vanishes():
+    rng = np.random.default_rng(2)
+    J_bar, Z, n = _random_decomposition(rng)
+    Z[1] = 0.0
+    assert np.array_equal(joint_rates_along_normal(J_bar, Z, n, held_joint=1, min_abs_z=0.1), J_bar[:, :3] @ n)
+    Z[1] = 1e-6
+    assert np.allclose(joint_rates_along_normal(J_bar, Z, n, held_joint=1, min_abs_z=0.1), J_bar[:, :3] @ n,
+                       atol=1e-3)
+
+
+def test_speed_bound_never_lets_a_joint_pass_its_fraction_of_the_limit():
+    rng = np.random.default_rng(3)
+    for fraction in (0.2, 0.5, 1.0):
+        for _ in range(50):
+            rates = rng.normal(size=7) * rng.uniform(0.1, 20.0)
+            bound = approach_speed_bound(rates, LIMITS, fraction)
+            assert np.all(np.abs(rates) * bound <= fraction * LIMITS * (1 + 1e-12))
+            assert np.max(np.abs(rates) * bound / LIMITS) == pytest.approx(fraction)  # and uses it fully
+    assert approach_speed_bound(np.zeros(7), LIMITS, 0.5) == math.inf
+
+
+def test_ramp_starts_at_the_activation_speed_and_reaches_the_bound():
+    assert ramped_speed_bound(0.2, 0.0, 0.0, 0.1) == 0.0
+    assert ramped_speed_bound(0.2, 0.0, 0.05, 0.1) == pytest.approx(0.1)
+    assert ramped_speed_bound(0.2, 0.0, 0.1, 0.1) == 0.2
+    assert ramped_speed_bound(0.2, 0.3, 0.05, 0.1) == pytest.approx(0.25)
+    assert ramped_speed_bound(0.2, 0.0, 0.0, 0.0) == 0.2
+    assert ramped_speed_bound(math.inf, 0.0, 0.0, 0.1) == math.inf
+
+
+@pytest.mark.parametrize("value", [0.0, -0.1, 1.5, math.nan, math.inf])
+def test_config_rejects_a_fraction_outside_0_1(value):
+    with pytest.raises(ValueError, match="approach_speed_fraction"):
+        ForceLoopConfig(approach_speed_fraction=value).validate()
+
+
+def test_config_accepts_no_bound_and_rejects_a_negative_ramp():
+    ForceLoopConfig(approach_speed_fraction=None).validate()
+    with pytest.raises(ValueError, match="approach_ramp_time"):
+        ForceLoopConfig(approach_ramp_time=-0.1).validate()
+
+
+def test_adapter_bounds_its_filter_speed_by_the_joint_limits():
+    """An activated adapter far from x_hat* (a soft surface): the filter state's speed never passes the bound of
+    the kinematics it is given, and that bound keeps every joint within the fraction of its limit."""
+    from types import SimpleNamespace
+
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+
+    from drake_afc.trajectory_adapter import TrajectoryAdapter
+
+    rng = np.random.default_rng(4)
+    J_bar, Z, _ = _random_decomposition(rng)
+    n = np.array([0.0, 0.0, -1.0])
+    config = ForceLoopConfig(desired_force=20.0, initial_stiffness=100.0, approach_ramp_time=0.05)
+    builder = DiagramBuilder()
+    adapter = builder.AddSystem(TrajectoryAdapter(config, n, np.zeros(3), activation_time=0.0,
+                                                  velocity_limits=LIMITS, held_joint=1, min_abs_z=0.1))
+    nominal = np.zeros(19)
+    nominal[3] = 1.0  # identity quaternion
+    sources = [ConstantVectorSource(nominal), ConstantVectorSource([100.0]), ConstantVectorSource(np.zeros(6))]
+    for source, port in zip(sources, (adapter.get_nominal_task_state_input_port(),
+                                      adapter.get_stiffness_estimate_input_port(),
+                                      adapter.get_contact_wrench_input_port())):
+        builder.Connect(builder.AddSystem(source).get_output_port(), port)
+    kinematics = builder.AddSystem(ConstantValueSource(AbstractValue.Make(SimpleNamespace(J_bar=J_bar, Z=Z))))
+    builder.Connect(kinematics.get_output_port(), adapter.get_kinematics_input_port())
+    simulator = Simulator(builder.Build())
+    context = adapter.GetMyContextFromRoot(simulator.get_context())
+    bound = approach_speed_bound(joint_rates_along_normal(J_bar, Z, n, 1, 0.1), LIMITS, 0.5)
+    peak = 0.0
+    for t in np.linspace(0.01, 1.0, 100):
+        simulator.AdvanceTo(t)
+        peak = max(peak, abs(context.get_continuous_state_vector()[1]))
+        assert adapter.approach_speed_bound(context) <= bound * (1 + 1e-12)
+    assert peak <= bound * (1 + 1e-6)
+    assert peak >= 0.9 * bound  # the bound is used, not just respected (x_hat* is 0.2 m away)
