@@ -4,6 +4,8 @@ another posture. Slow: CI runs this file with `-m slow`."""
 
 import json
 
+import numpy as np
+
 import pytest
 
 from drake_afc.cli import main
@@ -110,3 +112,24 @@ def test_the_model_free_default_meets_f1_to_f6_from_another_start_posture():
     joint 2 at 0.012 rad/s after 1 s, peak joint speed 0.86x, peak torque 0.26x)."""
     m = simulate(load_scenario("diagrams/paper_fig3.yaml", ["output.record_replay=false", OTHER_POSTURE])).metrics
     _assert_f1_to_f6(m)
+
+
+# A soft surface pressed hard (task_16 of the generalisation sample: K_e = 205 N/m, F_d = 14.8 N, so x_hat* lies
+# 72 mm inside it; payload 2.5 kg and link-mass errors unknown to the controller).
+SOFT_SURFACE = ["robot.initial_joint_positions_deg=[59.888, -65.776, 144.382, 36.969, 9.552, 73.694, -4.246]",
+                "surface.stiffness=205.2", "force_loop.desired_force=14.81", "robot.payload_mass=2.532",
+                "robot.link_mass_scale=[1.107, 0.921, 1.045, 1.038, 1.262, 0.933, 0.799]",
+                "surface.normal=[-0.008594, 0.165149, -0.986231]", "force_loop.normalized_step=0.5",
+                "trajectory.contact_time=2.0", "simulation_duration=3.5", "output.record_replay=false"]
+
+
+def test_the_force_loop_dives_into_a_soft_surface_within_the_joint_limits():
+    """The approach speed bound: the filter moved x_d at 0.67 m/s into the surface without it (joints at 0.97 of
+    their limits, joint 2 at 0.40 rad/s); bounded at half the limits (measured: joint 2 at 0.033 rad/s, peak 0.82x,
+    the force settled 0.42 s after contact)."""
+    result = simulate(load_scenario("diagrams/paper_fig3.yaml", SOFT_SURFACE))
+    m, ts = result.metrics, result.timeseries
+    after_contact = ts["state/t"] >= m["first_contact_time_s"]
+    assert np.max(np.abs(ts["state"][after_contact, 8])) < 0.05  # joint 2
+    assert m["max_joint_velocity_ratio"] <= 0.9 and m["max_torque_ratio"] <= 1.0
+    assert m["force_settling_time_s"] <= 0.5 and abs(m["contact_force_final_n"] - 14.81) < 0.05
