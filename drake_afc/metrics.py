@@ -158,6 +158,8 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         status = ts["estimator_status"][-1]
         metrics["stiffness_estimate_final_n_per_m"] = float(k_hat[-1])
         metrics["stiffness_error_final_n_per_m"] = float(k_hat[-1] - scenario.surface.stiffness)
+        # below K_e the ideal position x_e + F_d / K_hat lies too deep: the force overshoots (Fig. 4's large eta)
+        metrics["stiffness_estimate_min_n_per_m"] = float(np.min(k_hat))
         metrics["stiffness_settling_time_s"] = settling_time(
             ts["stiffness_estimate/t"], k_hat, scenario.surface.stiffness, 0.01 * scenario.surface.stiffness,
             contact_time) if contact_time is not None else None

@@ -93,7 +93,9 @@ def eta_trend(results_csv: Path) -> str:
             if row["status"] != "ok":
                 cells.append(f"{row['case']}: failed ({row['error'][:60]})")
             elif settle:
-                cells.append(f"{row['case']}: K̂ settles in {float(settle):.2f} s, overshoot {float(over or 0):.2f} N")
+                low = row.get("stiffness_estimate_min_n_per_m") or ""
+                cells.append(f"{row['case']}: K̂ settles in {float(settle):.2f} s, overshoot {float(over or 0):.2f} N"
+                             + (f", K̂ ≥ {float(low):.1f} N/m" if low else ""))
             else:
                 cells.append(f"{row['case']}: K̂ does not settle (final {float(k):.0f} N/m)")
     return "; ".join(cells)
