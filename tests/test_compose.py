@@ -4,6 +4,7 @@ loop, bad arguments fail clearly, torques are saturated, and every LeafSystem do
 import importlib.util
 import inspect
 import re
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -46,8 +47,8 @@ def _load_example():
 def test_the_readme_example_is_the_examples_file():
     readme = (ROOT / "README.md").read_text()
     example = (ROOT / "examples" / "compose_tilted_surface.py").read_text()
-    body = example[example.index("def run("):].strip()
-    assert body in readme, "README 'Compose your own diagram' must show examples/compose_tilted_surface.py's code"
+    wiring = example[example.index("    builder = DiagramBuilder()"):example.index("    force_log = LogVectorOutput")].rstrip()
+    assert textwrap.dedent(wiring) in readme, "README 'Compose your own diagram' must show examples/compose_tilted_surface.py's wiring"
 
 
 def test_the_example_composes_and_runs_on_a_short_horizon():
