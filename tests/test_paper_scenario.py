@@ -108,7 +108,7 @@ OTHER_POSTURE = "robot.initial_joint_positions_deg=[90.675, -58.181, -137.081, -
 
 def test_the_model_free_default_meets_f1_to_f6_from_another_start_posture():
     """The defaults start without a model (zero weights); from another posture they meet the claims as on
-    paper_fig3 (measured: e_o(1 s) 0.00047 rad, contact 3.010 s, force settled 0.27 s after it, K_hat 299.99 N/m,
+    paper_fig3 (measured: e_o(1 s) 0.00047 rad, contact 3.020 s, force settled 0.27 s after it, K_hat 299.99 N/m,
     joint 2 at 0.012 rad/s after 1 s, peak joint speed 0.86x, peak torque 0.26x)."""
     m = simulate(load_scenario("diagrams/paper_fig3.yaml", ["output.record_replay=false", OTHER_POSTURE])).metrics
     _assert_f1_to_f6(m)
