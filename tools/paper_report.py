@@ -6,6 +6,7 @@
     .venv/bin/drake-afc run diagrams/paper_fig3_literal.yaml --out results/paper_fig3_literal
     .venv/bin/drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/paper_fig4
     .venv/bin/python tools/paper_report.py --readme README.md
+    cp results/paper_fig3/figures/fig3_combined.png docs/paper_fig3_combined.png   # the README's figure
 
 The table goes between the README's `<!-- paper-table:start -->` and `<!-- paper-table:end -->` markers.
 """
