@@ -1,4 +1,4 @@
-# Robustness study (issue 8): five controllers x fifteen conditions on the paper scenario with the force loop.
+# Robustness study: six controllers x fifteen conditions on the paper scenario with the force loop.
 #   drake-afc sweep diagrams/robustness.yaml --out results/robustness --workers 2
 #   .venv/bin/python tools/robustness_report.py results/robustness --out docs/robustness.md
 base: paper_fig3.yaml
@@ -12,6 +12,8 @@ overrides:
 matrix:
   controller:
     adaptive_fuzzy: ["controller=!AdaptiveFuzzy {}"]
+    # the same law started from the nominal model (weight_init: nominal_prior) instead of zero weights
+    adaptive_fuzzy_prior: ["controller=!AdaptiveFuzzy {weight_init: nominal_prior}"]
     # the working set with the N1 posture hold instead of N2's joint-2 hold: what the second task costs
     adaptive_fuzzy_n1: ["controller=!AdaptiveFuzzy {null_reference: N1}"]
     oracle: ["controller=!Oracle {}"]
