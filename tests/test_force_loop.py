@@ -1,4 +1,4 @@
-"""Tests of the force outer loop: pure math, StiffnessEstimator, TrajectoryAdapter (docs/method.md 7, 9.E)."""
+"""Tests of the force outer loop: pure math, StiffnessEstimator, TrajectoryAdapter (docs/method.md, "Stiffness estimation and trajectory adaptation")."""
 
 from __future__ import annotations
 
@@ -96,7 +96,7 @@ def test_stability_bound_and_clamp():
     assert stability_bound(0.01) == pytest.approx(2e4)
     assert stability_bound(-0.01) == pytest.approx(2e4)
     assert stability_bound(0.0) == math.inf
-    assert stability_bound(1.0 / 60.0) == pytest.approx(7200.0)  # docs/method.md 7.3
+    assert stability_bound(1.0 / 60.0) == pytest.approx(7200.0)  # Theorem 2 (docs/method.md)
     assert clamp_stiffness(-3.0, 10.0, 1e4) == 10.0
     assert clamp_stiffness(2e4, 10.0, 1e4) == 1e4
     assert clamp_stiffness(300.0, 10.0, 1e4) == 300.0

@@ -11,7 +11,7 @@ the contact normal, in three pieces:
    the replacement of the normal component of the nominal plan by ``x_d = x_c + E`` (paper 40) --
    both wrapped by :class:`drake_afc.systems.trajectory_adapter.TrajectoryAdapter`.
 
-Conventions (docs/method.md 7.1): everything is in the world frame W and refers to the tool point
+Conventions: everything is in the world frame W and refers to the tool point
 E. ``n`` is the unit surface normal pointing INTO the environment (the direction in which the
 robot pushes), ``p_e`` a point of the plane on which E lies at first touch, ``x := n^T p``,
 ``x_e := n^T p_e`` and the penetration is ``Delta = n^T (p - p_e)`` (m, positive inside).
@@ -37,7 +37,7 @@ BOUND_POLICIES = ("warn", "strict")
 
 @dataclass
 class ForceLoopConfig:
-    """Parameters of the force outer loop (docs/method.md 7.3-7.5 and 8.3).
+    """Parameters of the force outer loop (docs/method.md, "Stiffness estimation and trajectory adaptation").
 
     Plain, defaulted fields so that ``pydrake.common.yaml.yaml_load_typed`` can load it.
     Call :meth:`validate` after loading.

@@ -1,4 +1,7 @@
-"""Discrete gradient-descent estimate of the environment stiffness (Theorem 2, docs/method.md 7.3)."""
+"""Discrete gradient-descent estimate of the environment stiffness (Theorem 2).
+
+The method: docs/method.md, "Stiffness estimation and trajectory adaptation".
+"""
 
 from __future__ import annotations
 

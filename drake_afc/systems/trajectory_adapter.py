@@ -1,4 +1,7 @@
-"""Modification of the nominal trajectory along the contact normal (docs/method.md 7.4-7.5)."""
+"""Modification of the nominal trajectory along the contact normal.
+
+The method: docs/method.md, "Stiffness estimation and trajectory adaptation".
+"""
 
 from __future__ import annotations
 
