@@ -1,4 +1,6 @@
-"""Tests of the force outer loop: pure math, StiffnessEstimator, TrajectoryAdapter (docs/method.md, "Stiffness estimation and trajectory adaptation")."""
+"""Tests of the force outer loop: pure math, StiffnessEstimator, TrajectoryAdapter.
+
+The method: docs/method.md, "Stiffness estimation and trajectory adaptation"."""
 
 from __future__ import annotations
 
@@ -417,7 +419,8 @@ def test_forced_activation_check_initialises_bumplessly():
     system.CalcForcedUnrestrictedUpdate(context, state)
     x0, xdot0, _ = normal_components(nominal, N_TILTED)
     np.testing.assert_array_equal(state.get_continuous_state().CopyToVector(), [x0, xdot0, 0.0, 0.0])
-    np.testing.assert_array_equal(state.get_discrete_state().get_vector(0).value(), [1.0, 0.0, abs(xdot0)])  # [active, t_a, |xdot_c(t_a)|]
+    # [active, t_a, |xdot_c(t_a)|]
+    np.testing.assert_array_equal(state.get_discrete_state().get_vector(0).value(), [1.0, 0.0, abs(xdot0)])
 
 
 def test_activation_by_force():
