@@ -36,7 +36,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_afc.math.adaptive_law import AdaptiveStateLayout
+from drake_afc.math.adaptive_law import JOINT2, AdaptiveStateLayout
 from drake_afc.math.control_law import governs_throughout
 from drake_afc.math.force_loop import ForceLoopConfig
 from drake_afc.math.joint_motion import joint2_hold_position, plan_joint_motion
@@ -152,11 +152,12 @@ def add_nominal_trajectory(builder: DiagramBuilder, plan: NominalPlan,
     return builder.AddNamedSystem(name, NominalTrajectorySource(plan))
 
 
-def _held_joint(controller) -> tuple[int | None, float]:
-    """(the joint index the controller's null task holds still, its |Z_j| threshold): N2's joint 2, else None."""
+def _held_joint(controller) -> dict:
+    """The TrajectoryAdapter's ``held_joint`` and ``min_abs_z`` for ``controller`` (its config): N2 holds joint 2
+    still with its |Z_2| threshold; any other controller holds no joint (empty)."""
     if isinstance(controller, (AdaptiveFuzzy, Oracle)) and controller.null_reference == "N2":
-        return 1, controller.null_joint2_min_abs_z
-    return None, 0.1
+        return {"held_joint": JOINT2, "min_abs_z": controller.null_joint2_min_abs_z}
+    return {}
 
 
 def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_normal, surface_point,
@@ -172,12 +173,11 @@ def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_nor
     controller's desired input is then ``adapter.GetOutputPort("desired_task_state")``. Returns (estimator, adapter).
     """
     config.validate("force_loop")
-    held_joint, min_abs_z = _held_joint(controller)
     estimator = builder.AddNamedSystem("stiffness_estimator", StiffnessEstimator(config, surface_normal,
                                                                                  surface_point))
     adapter = builder.AddNamedSystem("trajectory_adapter", TrajectoryAdapter(
         config, surface_normal, surface_point, contact_time,
-        velocity_limits=projector.nominal_plant.GetVelocityUpperLimits(), held_joint=held_joint, min_abs_z=min_abs_z))
+        velocity_limits=projector.nominal_plant.GetVelocityUpperLimits(), **_held_joint(controller)))
     if config.approach_speed_fraction is not None:
         builder.Connect(projector.GetOutputPort("kinematics"), adapter.GetInputPort("kinematics"))
     builder.Connect(wrench_port, estimator.GetInputPort("contact_wrench"))

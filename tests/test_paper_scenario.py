@@ -5,7 +5,6 @@ another posture. Slow: CI runs this file with `-m slow`."""
 import json
 
 import numpy as np
-
 import pytest
 
 from drake_afc.cli import main
@@ -74,6 +73,11 @@ def test_fig4_sweep_trend_and_the_above_bound_case(tmp_path):
     assert settle[0] > settle[1] > settle[2]
     assert rows["eta_2.5_above_bound"]["stiffness_settling_time_s"] is None
     assert rows["eta_2.5_above_bound"]["theorem2_bound_violations"] > 0
+    # Why no force overshoot below the bound (docs/paper.md): K_hat approaches K_e = 300 N/m from above and never
+    # dips below it (measured: min 299.99 N/m at every eta below the bound), so x_hat* never lies too deep.
+    for name in ("eta_0.1", "eta_0.5", "eta_1.5"):
+        assert float(rows[name]["stiffness_estimate_min_n_per_m"]) > 299.5
+        assert float(rows[name]["force_overshoot_n"]) < 0.01
     assert (tmp_path / "figures" / "fig4_a_stiffness_estimate.png").is_file()
 
 

@@ -78,11 +78,12 @@ def reachable(plant, q_start: np.ndarray, poses: list[RigidTransform]) -> bool:
     return True
 
 
-def plan_poses(q: np.ndarray, task: dict, scenario) -> list[RigidTransform]:
-    """The plan's start and end poses and the pressed point F_d / K_e beyond the end, for start posture ``q``."""
+def plan_poses(plant, q: np.ndarray, task: dict, scenario) -> list[RigidTransform]:
+    """The plan's start and end poses and the pressed point F_d / K_e beyond the end, for start posture ``q`` of
+    the nominal ``plant``."""
     normal = np.asarray(task["surface.normal"], dtype=float)
     t = scenario.trajectory
-    plan = plan_from_initial_pose(build_nominal_plant(), q, normal, t.descent, t.contact_time, t.profile,
+    plan = plan_from_initial_pose(plant, q, normal, t.descent, t.contact_time, t.profile,
                                   t.initial_position_offset, t.initial_rotation_offset)
     depth = task["force_loop.desired_force"] / task["surface.stiffness"]
     rotation = RotationMatrix(plan.rotation)
@@ -120,7 +121,7 @@ def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict
             "surface.normal": [round(v, 6) for v in normal],
             "_manipulability": manipulability,
         }
-        if not reachable(plant, q, plan_poses(q, task, scenario)):
+        if not reachable(plant, q, plan_poses(plant, q, task, scenario)):
             rejected["out of reach"] = rejected.get("out of reach", 0) + 1
             continue
         tasks.append(task)

@@ -162,6 +162,14 @@ def null_reference_n1(Z_bar: np.ndarray, Z_bar_dot: np.ndarray, q: np.ndarray, q
     return NullReference(float(Z_bar @ w), float(Z_bar_dot @ w + Z_bar @ wdot))
 
 
+def damped_inverse(Z_j: float, min_abs_z: float) -> tuple[float, float]:
+    """(1/Z_j, its derivative d/dZ_j) with N2's damping: below |Z_j| = ``min_abs_z`` the division becomes
+    Z_j / min_abs_z^2, continuous in Z_j and zero at Z_j = 0 (see :func:`null_reference_n2`)."""
+    if abs(Z_j) >= min_abs_z:
+        return 1.0 / Z_j, -1.0 / (Z_j * Z_j)
+    return Z_j / (min_abs_z * min_abs_z), 1.0 / (min_abs_z * min_abs_z)
+
+
 def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: float, Z_j_dot: float,
                       xdot_r: np.ndarray, xddot_r: np.ndarray, q_j: float, qdot_j: float, q_j_ref: float,
                       gain: float, min_abs_z: float) -> NullReference:
@@ -179,10 +187,7 @@ def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: flo
     """
     numerator = float(J_bar_row @ xdot_r) + gain * (q_j - q_j_ref)
     numerator_dot = float(J_bar_row_dot @ xdot_r + J_bar_row @ xddot_r) + gain * qdot_j
-    if abs(Z_j) >= min_abs_z:
-        inverse, inverse_rate = 1.0 / Z_j, -1.0 / (Z_j * Z_j)  # d(1/Z)/dZ
-    else:
-        inverse, inverse_rate = Z_j / (min_abs_z * min_abs_z), 1.0 / (min_abs_z * min_abs_z)
+    inverse, inverse_rate = damped_inverse(Z_j, min_abs_z)
     return NullReference(-numerator * inverse, -numerator_dot * inverse - numerator * inverse_rate * Z_j_dot)
 
 

@@ -1,4 +1,4 @@
-"""Force outer loop: configuration and pure math (docs/method.md section 7).
+"""Force outer loop: configuration and pure math (docs/method.md, "Stiffness estimation and trajectory adaptation").
 
 The force loop turns a desired contact force ``F_d`` into a modified desired trajectory along
 the contact normal, in three pieces:
@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_afc.math.adaptive_law import damped_inverse
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 from drake_afc.validation import require, require_bool
 
@@ -257,13 +258,12 @@ def joint_rates_along_normal(J_bar: np.ndarray, Z: np.ndarray, n: np.ndarray, he
                              min_abs_z: float = 0.1) -> np.ndarray:
     """Joint velocity (rad/s) per unit speed (m/s) of the tool point along n, as the task/null-space controllers
     resolve it: Jbar [n; 0] (Jbar 7x6, rows [v; w]), plus with ``held_joint`` the null motion Z^T c that keeps
-    that joint still, c = -(Jbar n)_j / Z_j (N2's rule, :func:`drake_afc.adaptive_law.null_reference_n2`, with its
-    damped division below |Z_j| = ``min_abs_z``)."""
+    that joint still, c = -(Jbar n)_j / Z_j (N2's rule, :func:`drake_afc.math.adaptive_law.null_reference_n2`,
+    with its damped division :func:`drake_afc.math.adaptive_law.damped_inverse`)."""
     rates = J_bar[:, :3] @ n
     if held_joint is None:
         return rates
-    Z_j = float(Z[held_joint])
-    inverse = 1.0 / Z_j if abs(Z_j) >= min_abs_z else Z_j / (min_abs_z * min_abs_z)
+    inverse, _ = damped_inverse(float(Z[held_joint]), min_abs_z)
     return rates - Z * (rates[held_joint] * inverse)
 
 

@@ -9,7 +9,13 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, EventStatus, LeafSystem, State
+from pydrake.systems.framework import (
+    Context,
+    EventStatus,
+    LeafSystem,
+    State,
+    ValueProducer,
+)
 
 from drake_afc.math.faults import finite_wrench
 from drake_afc.math.force_loop import (
@@ -159,7 +165,12 @@ class TrajectoryAdapter(LeafSystem):
             self.discrete_state_ticket(self._activation_index),
         }
         if self._velocity_limits is not None:
-            prerequisites.add(self.input_port_ticket(self._kinematics_port.get_index()))
+            # the speed bound reads the kinematics, and its ramp the time
+            prerequisites |= {self.input_port_ticket(self._kinematics_port.get_index()), self.time_ticket()}
+        # The normal motion once per state: the derivatives and the desired_task_state output both need it.
+        self._motion_cache = self.DeclareCacheEntry(
+            "normal_motion", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=self._calc_normal_motion),
+            prerequisites_of_calc=prerequisites)
         self._desired_port = self.DeclareVectorOutputPort(
             "desired_task_state", DESIRED_TASK_STATE_SIZE, self._calc_desired_task_state,
             prerequisites_of_calc=prerequisites)
@@ -209,7 +220,10 @@ class TrajectoryAdapter(LeafSystem):
         return ramped_speed_bound(full, initial_speed, context.get_time() - t_a, self._config.approach_ramp_time)
 
     def _normal_motion(self, context: Context):
-        """(x_star, f, [x_c, xdot_c, E, Edot], [xdot_c, xddot_c, Edot, Eddot]) while active."""
+        """(x_star, f, [x_c, xdot_c, E, Edot], [xdot_c, xddot_c, Edot, Eddot]) while active (cached)."""
+        return self._motion_cache.Eval(context)
+
+    def _calc_normal_motion(self, context: Context, value) -> None:
         cfg = self._config
         x_c, xdot_c, E, Edot = context.get_continuous_state_vector().CopyToVector()
         x_star = self._x_star(context)
@@ -219,7 +233,7 @@ class TrajectoryAdapter(LeafSystem):
         _, Eddot = target_impedance_derivatives(E, Edot, cfg.desired_force,
                                                 impedance_force(f, cfg.desired_force), cfg.target_inertia,
                                                 cfg.target_damping, cfg.target_stiffness)
-        return x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot)
+        value.set_value((x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot)))
 
     def _check_activation(self, context: Context, state: State):
         if self.is_active(context):
