@@ -29,6 +29,8 @@ from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
+    DiscreteTimeIntegrator,
+    Integrator,
     LogVectorOutput,
     Saturation,
     TrajectorySource,
@@ -36,7 +38,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_afc.math.adaptive_law import JOINT2, AdaptiveStateLayout
+from drake_afc.math.adaptive_law import JOINT2, AdaptiveStateLayout, null_reference_speed_weighted
 from drake_afc.math.control_law import governs_throughout
 from drake_afc.math.force_loop import ForceLoopConfig
 from drake_afc.math.joint_motion import joint2_hold_position, plan_joint_motion
@@ -44,6 +46,7 @@ from drake_afc.math.premises import make_premise
 from drake_afc.math.trajectory import (
     InitialErrorCorrection,
     NominalPlan,
+    correction_timing,
     make_nominal_plan,
 )
 from drake_afc.math.weight_init import initial_adaptive_state, nominal_prior_models
@@ -225,6 +228,7 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     if not isinstance(config, (AdaptiveFuzzy, Oracle)):
         raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
     null_rates = null_space_rates_for(config, projector)
+    correction = correction_timing(plan)
     joint2_reference = None
     if config.null_reference == "N2":
         joint2_reference = joint2_hold_position(config, projector, plan, q0)
@@ -240,17 +244,23 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
             models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
             initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
         controller = FuzzyAdaptiveController(config, premise, null_rates, q0, initial_state, joint2_reference,
-                                             sample_period, govern_throughout=throughout)
+                                             sample_period, govern_throughout=throughout, correction=correction)
         _log.debug("adaptive fuzzy controller: %s premise, R = %d, %d continuous states, adapt = %s",
                    premise.kind, config.num_rules, controller.layout.size, config.adapt)
     else:
         controller = OracleController(config, projector, null_rates, q0, joint2_reference=joint2_reference,
-                                      govern_throughout=throughout)
+                                      govern_throughout=throughout, correction=correction)
     builder.AddNamedSystem(name, controller)
     builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
     builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
     builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
     builder.Connect(controller.GetOutputPort("task_force"), projector.GetInputPort("task_force"))
+    if controller.law.yields_hold:
+        # N2's hold target: joint2_reference + the integral of hold_offset_rate (adaptive_law.hold_target_rate)
+        hold = Integrator(1) if sample_period is None else DiscreteTimeIntegrator(1, sample_period)
+        builder.AddNamedSystem(f"{name}_hold_target", hold)
+        builder.Connect(controller.GetOutputPort("hold_offset_rate"), hold.get_input_port())
+        builder.Connect(hold.get_output_port(), controller.GetInputPort("hold_offset"))
     return controller
 
 
@@ -389,14 +399,15 @@ LONG_CORRECTION = 5.0  # s: a correction this slow means a near-singular or unre
 
 
 def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fraction: float = 0.8,
-                                  ramp: float = 0.2, steps: int = 50) -> NominalPlan:
+                                  ramp: float = 0.2, steps: int = 50, null_motion: str = "none") -> NominalPlan:
     """``plan`` with an InitialErrorCorrection from the tool pose at ``q0`` (rad) to the plan's start, timed so
     that the correction alone asks at most ``speed_fraction`` of the nominal plant's joint velocity limits.
 
     The duration follows from the motion: the correction's joint path is walked kinematically in ``steps``
-    steps (dq = Jbar dx, the projector's inertia-weighted inverse, no null motion). A smooth trapezoid of
-    duration T cruises at 1 / (T - ramp), so its joint speeds peak at the path's largest per-joint slope
-    max_i(|dq_i / dsigma| / v_i) over T - ramp, and T = ramp + slope / speed_fraction (at least 2 ramp).
+    steps (dq = Jbar dx, the projector's inertia-weighted inverse, plus for ``null_motion = "speed_weighted"``
+    the controller's limit-weighted self-motion, adaptive_law.null_reference_speed_weighted; "none": none). A smooth
+    trapezoid of duration T cruises at 1 / (T - ramp), so its joint speeds peak at the path's largest per-joint
+    slope max_i(|dq_i / dsigma| / v_i) over T - ramp, and T = ramp + slope / speed_fraction (at least 2 ramp).
     Without an initial error (below 1e-9 m and rad) the plan is returned unchanged.
     """
     q = np.array(q0, dtype=float)
@@ -409,19 +420,37 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
         return plan
     limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float)
     rate = -np.concatenate([position, rotation])  # dx / dsigma: from the robot's pose toward the plan
+    weights = 1.0 / limits ** 2
+
+    def joint_rate(d):
+        dq = d.J_bar @ rate
+        if null_motion == "speed_weighted":
+            dq = dq + d.Z * null_reference_speed_weighted(dq, zero, d.Z, zero, weights).v_r
+        return dq
+
     slope = 0.0
     for _ in range(steps):
-        dq = d.J_bar @ rate
+        dq = joint_rate(d)
         slope = max(slope, float(np.max(np.abs(dq) / limits)))
         q = q + dq / steps
         d = projector.compute(q, zero)
-    slope = max(slope, float(np.max(np.abs(d.J_bar @ rate) / limits)))
+    slope = max(slope, float(np.max(np.abs(joint_rate(d)) / limits)))
     duration = max(2.0 * ramp, ramp + slope / float(speed_fraction))
     if duration > LONG_CORRECTION:
         _log.warning("the initial error correction takes %.3g s at %g of the joint velocity limits: the straight "
                      "path from the tool pose at q(0) to the plan's start passes near a singularity or out of the "
                      "arm's reach", duration, speed_fraction)
     return dataclasses.replace(plan, correction=InitialErrorCorrection(position, rotation, duration, ramp))
+
+
+def correction_null_motion(scenario: Scenario) -> str:
+    """The self-motion the scenario's controller makes during a planned correction: "speed_weighted" for a
+    Theorem-1 controller (AdaptiveFuzzy, Oracle) holding joint 2 (N2) with that correction_null_motion, else
+    "none" (the correction is then timed on Jbar alone)."""
+    config = scenario.controller
+    if isinstance(config, (AdaptiveFuzzy, Oracle)) and config.null_reference == "N2":
+        return config.correction_null_motion
+    return "none"
 
 
 def nominal_plan_for(scenario: Scenario, nominal_plant, q0: np.ndarray) -> NominalPlan:
@@ -462,7 +491,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     st = scenario.trajectory
     if st.initial_error_correction == "planned":
         plan = plan_initial_error_correction(projector, plan, q0, st.correction_speed_fraction,
-                                             st.correction_ramp_time)
+                                             st.correction_ramp_time, null_motion=correction_null_motion(scenario))
     trajectory = add_nominal_trajectory(builder, plan)
     desired_port = trajectory.GetOutputPort("desired_task_state")
     handles = DiagramHandles(station=station, sim=station.sim, projector=projector, sensor=station.sensor,
@@ -504,6 +533,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         loggers["singular_blend"] = handles.singularity_guard.GetOutputPort("singular_blend")
     if task_force_port is not None:
         loggers["task_force"] = task_force_port
+    if getattr(handles.controller, "law", None) is not None and handles.controller.law.yields_hold:
+        loggers["hold_offset"] = builder.GetSubsystemByName("controller_hold_target").get_output_port()
     if handles.estimator is not None:
         loggers["stiffness_estimate"] = handles.estimator.GetOutputPort("stiffness_estimate")
         loggers["stability_bound"] = handles.estimator.GetOutputPort("stability_bound")

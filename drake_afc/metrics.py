@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from drake_afc.math.adaptive_law import JOINT2, unavoidable_joint_speed
 from drake_afc.math.pose_error import orientation_error_angle
 from drake_afc.math.task_state import rotation_from_quaternion_wxyz
 
@@ -88,6 +89,26 @@ def time_at_limit(times: np.ndarray, values: np.ndarray, limits: np.ndarray) -> 
     return np.diff(times) @ at_limit if len(times) > 1 else np.zeros(values.shape[1])
 
 
+def joint2_hold_metrics(projector, times: np.ndarray, state: np.ndarray, velocity_limits: np.ndarray,
+                        start: float = 1.0) -> dict:
+    """F5 where the null space cannot hold joint 2: after ``start`` (s), the largest joint-2 speed that no
+    self-motion within the velocity limits could have removed (adaptive_law.unavoidable_joint_speed of the
+    measured task velocity, nominal kinematics) and the largest excess of abs(qdot_2) over it (rad/s). Both
+    None for a run shorter than ``start``."""
+    after = times >= start
+    if not np.any(after):
+        return {"joint2_unavoidable_velocity_max_after_1s_rad_per_s": None,
+                "joint2_velocity_excess_max_after_1s_rad_per_s": None}
+    floor, excess = [], []
+    for x in state[after]:
+        d = projector.compute(x[:7], x[7:14])
+        speed = unavoidable_joint_speed(d.J_bar @ d.task_velocity, d.Z, JOINT2, velocity_limits)
+        floor.append(speed)
+        excess.append(abs(x[7 + JOINT2]) - speed)
+    return {"joint2_unavoidable_velocity_max_after_1s_rad_per_s": float(max(floor)),
+            "joint2_velocity_excess_max_after_1s_rad_per_s": float(max(excess))}
+
+
 def compute_metrics(scenario, handles, ts: dict) -> dict:
     """metrics.json of a run (keys end in their unit; None where a value does not exist, e.g. the errors at 1 s of a
     shorter run)."""
@@ -143,6 +164,7 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "torque_saturation_time_per_joint_s": [float(x) for x in time_at_limit(
             ts["commanded_torque/t"], commanded, effort_limits)],
     }
+    metrics.update(joint2_hold_metrics(handles.projector, t_state, ts["state"], velocity_limits))
     if contact_time is not None:
         metrics["position_error_max_after_contact_m"] = float(np.max(position_error[t_pose >= contact_time]))
         after = t_wrench >= contact_time

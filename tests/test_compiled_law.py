@@ -60,6 +60,9 @@ def _premise(kind, rng):
     return TrajectoryTubePremise(q_s, 0.3 * rng.normal(size=(9, 7)), 0.05, 0.1, 2.0)
 
 
+HOLD_OFFSET = 0.03  # rad: the N2 hold target's offset at every evaluation (unused where lambda_2 = 0)
+
+
 def _desired(d, rng) -> np.ndarray:
     """A desired state near the measured pose, with every velocity and acceleration term nonzero."""
     quat = np.array([1.0, *(0.1 * rng.normal(size=3))])
@@ -75,6 +78,7 @@ def _evaluate(controller, d, desired, wrench, x, t):
     controller.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(d))
     controller.GetInputPort("desired_task_state").FixValue(context, desired)
     controller.GetInputPort("contact_wrench").FixValue(context, wrench)
+    controller.GetInputPort("hold_offset").FixValue(context, [HOLD_OFFSET])
     if controller.sample_period is None:
         context.SetContinuousState(x)
         rates = controller.EvalTimeDerivatives(context).CopyToVector()
@@ -82,7 +86,8 @@ def _evaluate(controller, d, desired, wrench, x, t):
         context.SetDiscreteState(0, x)
         rates = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
     return (controller.GetOutputPort("task_force").Eval(context).copy(),
-            controller.GetOutputPort("sliding_vector").Eval(context).copy(), rates, controller.evaluate_law(context))
+            controller.GetOutputPort("sliding_vector").Eval(context).copy(), rates, controller.evaluate_law(context),
+            controller.GetOutputPort("hold_offset_rate").Eval(context).copy())
 
 
 def _pair(config, premise, projector, scheme="forward", kernel_rates=True, sample_period=None):
@@ -111,6 +116,7 @@ def _random_inputs(projector, rng, layout, q=None, wrench=None):
 
 
 def _assert_same(reference, compiled, rtol=RTOL):
+    np.testing.assert_allclose(compiled[4], reference[4], rtol=rtol, atol=1e-15, err_msg="hold_offset_rate")
     for name, a, b in zip(("task_force", "sliding_vector", "rates"), reference[:3], compiled[:3]):
         np.testing.assert_allclose(b, a, rtol=rtol, atol=rtol * np.max(np.abs(a)), err_msg=name)
 
@@ -122,6 +128,12 @@ CASES = {
     "N2_before_window_is_N1": (dict(), "trajectory_tube", "forward", 0.1),
     "N2_from_t0_central": (dict(null_joint2_activation=[0.0, 0.0]), "trajectory_tube", "central", 0.3),
     "N2_damped_Z2_division": (dict(null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
+    # the moving hold target (lambda_2 > 0): in the blend, clamped by the speed limits, and damped
+    "N2_moving_target_blend": (dict(null_joint2_gain=5.0, null_joint2_activation=[0.2, 0.6]), "trajectory_tube",
+                               "forward", 0.4),
+    "N2_moving_target_limited": (dict(null_joint2_gain=5.0, reference_speed_fraction=0.05), "trajectory_tube",
+                                 "central", 1.5),
+    "N2_moving_target_damped": (dict(null_joint2_gain=5.0, null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
     "N1_time_premise": (dict(null_reference="N1"), "time", "forward", 0.8),
     # the reference speed governor: fully on (every random state has w < 1), and blended (0 < w < 0.05)
     "speed_governor_on": (dict(reference_speed_fraction=0.05, reference_speed_band=[1.0, 2.0]), "trajectory_tube",
@@ -165,6 +177,8 @@ def test_compiled_law_equals_the_numpy_reference(projector, case):
         _assert_same(reference, compiled)
         if config.adapt and t > config.adaptation_ramp[0]:
             assert np.any(compiled[2] != 0.0)
+        if case.startswith("N2_moving_target"):  # the target moves where the hold is blended, clamped or damped
+            assert abs(compiled[4][0]) > 1e-6
         if case == "speed_governor_on":  # it acted: the joint reference sits on 0.05 of the limits
             nu_r = compiled[3].nu_r
             ratio = np.abs(d.J_bar @ nu_r[:6] + d.Z * nu_r[6]) / projector.nominal_plant.GetVelocityUpperLimits()

@@ -141,11 +141,16 @@ def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_ref
         if abs(z2) < config.null_joint2_min_abs_z:  # damped division: v = -num z2 / z_min^2
             z_min2 = config.null_joint2_min_abs_z**2
             v2, vdot2 = -num * z2 / z_min2, -(numdot * z2 + num * z2dot) / z_min2
+            inverse = z2 / z_min2
         else:
             v2, vdot2 = -num / z2, -numdot / z2 + num * z2dot / z2**2
+            inverse = 1.0 / z2
         beta, beta_dot = _smoothstep(t, *config.null_joint2_activation)
         v_r = (1 - beta) * v1 + beta * v2
         vdot_r = (1 - beta) * vdot1 + beta * vdot2 + beta_dot * (v2 - v1)
+        # the hold target moves at qdot_2,r + lambda_2 (q_2 - target) = num + z2 v_r; num's rate loses lambda_2
+        # times that
+        vdot_r += beta * lam2 * (num + z2 * v_r) * inverse
     nu_r = np.concatenate([xdot_r, [v_r]])
     nudot_r = np.concatenate([xddot_r, [vdot_r]])
     s = np.concatenate([d.task_velocity, [d.null_velocity]]) - nu_r
@@ -188,9 +193,10 @@ def test_ports_and_state_size(projector, rng):
     config = AdaptiveFuzzy(weight_init="zero")
     controller = FuzzyAdaptiveController(config, _tube_premise(rng), _null_rates(projector), Q0)
     assert [controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())] == [
-        "kinematics", "desired_task_state", "contact_wrench"]
+        "kinematics", "desired_task_state", "contact_wrench", "hold_offset"]
     assert controller.GetOutputPort("task_force").size() == 7
     assert controller.GetOutputPort("sliding_vector").size() == 7
+    assert controller.GetOutputPort("hold_offset_rate").size() == 1
     context = controller.CreateDefaultContext()
     assert context.num_continuous_states() == 945 + 7
     np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(), np.zeros(952))
@@ -458,6 +464,8 @@ def test_config_validation_names_the_field():
             AdaptiveFuzzy(**{field_name: bad}).validate()
     with pytest.raises(ValueError, match=r"controller\.null_joint2_reference"):
         Oracle(null_joint2_reference="final").validate()
+    with pytest.raises(ValueError, match=r"controller\.correction_null_motion"):
+        AdaptiveFuzzy(correction_null_motion="fastest").validate()
     scenario = load_scenario(FREE_SPACE, ["controller.gain_G_x=12", "controller.premise=time"])
     assert scenario.controller.gain_G_x == 12 and scenario.controller.premise == "time"
     assert load_scenario(PAPER_LITERAL).controller == paper_literal_adaptive_fuzzy()
@@ -521,9 +529,10 @@ def _lyapunov(handles, ts):
     """V = 1/2 s^T A_t s and -s^T K s at every logged sample (nominal model, the controller's own s)."""
     law, projector = handles.controller.law, handles.projector
     V, P = [], []
-    for t, x, desired in zip(ts["state/t"], ts["state"], ts["desired_task_state"]):
+    offsets = ts["hold_offset"][:, 0] if "hold_offset" in ts else np.zeros(len(ts["state/t"]))
+    for t, x, desired, offset in zip(ts["state/t"], ts["state"], ts["desired_task_state"], offsets):
         d = projector.compute(x[:7], x[7:14])
-        s = law.references(d, DesiredTaskState.unpack(desired), t)[4]
+        s = law.references(d, DesiredTaskState.unpack(desired), t, offset)[4]
         V.append(0.5 * (s[:6] @ d.Lambda_x @ s[:6] + d.Lambda_v * s[6] ** 2))
         P.append(-s @ (_hand_damping(handles.controller.config, d) @ s))
     return np.array(V), np.array(P)

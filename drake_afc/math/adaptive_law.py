@@ -162,6 +162,35 @@ def null_reference_n1(Z_bar: np.ndarray, Z_bar_dot: np.ndarray, q: np.ndarray, q
     return NullReference(float(Z_bar @ w), float(Z_bar_dot @ w + Z_bar @ wdot))
 
 
+def null_reference_speed_weighted(a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
+                                  weights: np.ndarray) -> NullReference:
+    """The self-motion that spreads a task motion's joint speeds over the velocity limits: v_r minimises
+    sum_i w_i (a_i + Z_i v)^2 with w_i = 1 / L_i^2 (``weights``, s^2/rad^2; L the velocity limits), where
+    a = Jbar xdot_r (rad/s) is the joint motion the task reference asks without self-motion:
+
+        v_r = -N / D,  N = sum_i w_i a_i Z_i,  D = sum_i w_i Z_i^2,
+        vdot_r = -(Ndot D - N Ddot) / D^2,  Ndot = sum_i w_i (adot_i Z_i + a_i Zdot_i),  Ddot = 2 sum_i w_i Z_i Zdot_i,
+
+    with a_dot = Jbar_dot xdot_r + Jbar xddot_r. Jbar alone (v = 0) minimises the kinetic energy: the heavy
+    shoulder joints move least and the light wrist joints, whose limits are no larger, most; weighting by the
+    limits instead lets every joint use its share, so a motion bounded by the limits can be faster."""
+    wz = weights * Z
+    denominator = float(wz @ Z)
+    numerator = float(wz @ a)
+    numerator_dot = float(wz @ a_dot + (weights * Z_dot) @ a)
+    denominator_dot = 2.0 * float(wz @ Z_dot)
+    return NullReference(-numerator / denominator,
+                         -(numerator_dot * denominator - numerator * denominator_dot) / (denominator * denominator))
+
+
+def hold_window_after_correction(duration: float, ramp: float) -> tuple[float, float]:
+    """N2's activation window (s) after a planned initial-error correction of ``duration`` T_c with speed ramps
+    of ``ramp`` (s): [T_c, T_c + ramp]. The hold blends in once the correction has come to rest, where the
+    references it blends between change slowly (inside the correction's deceleration the speed-weighted
+    self-motion and the hold's clamp bounds both move fast)."""
+    return float(duration), float(duration) + float(ramp)
+
+
 def damped_inverse(Z_j: float, min_abs_z: float) -> tuple[float, float]:
     """(1/Z_j, its derivative d/dZ_j) with N2's damping: below |Z_j| = ``min_abs_z`` the division becomes
     Z_j / min_abs_z^2, continuous in Z_j and zero at Z_j = 0 (see :func:`null_reference_n2`)."""
@@ -189,6 +218,32 @@ def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: flo
     numerator_dot = float(J_bar_row_dot @ xdot_r + J_bar_row @ xddot_r) + gain * qdot_j
     inverse, inverse_rate = damped_inverse(Z_j, min_abs_z)
     return NullReference(-numerator * inverse, -numerator_dot * inverse - numerator * inverse_rate * Z_j_dot)
+
+
+def hold_target_rate(joint_reference_velocity: float, q_j: float, target: float, gain: float) -> float:
+    """How fast (rad/s) the N2 hold target q_j,ref yields: the part of the joint's final reference velocity
+    (rad/s; Jbar[j] xdot_r + Z_j v_r after the damped inverse, the speed clamp, the activation blend and the
+    governor) that differs from the hold's own -``gain`` (q_j - ``target``).
+
+    Integrated, it moves the target wherever something other than the hold moves joint j: where the velocity
+    limits, a vanishing Z_j or the activation window keep the null space from holding the joint, the target
+    follows it, so that the position term never drives the joint back to where the limits forced it away
+    from (ideal tracking then gives d/dt (q_j - target) = -gain (q_j - target) in every case). Zero wherever
+    the hold acts unmodified, so the target then stays put and the position term rejects a slow drift of
+    the still-learning estimators.
+    """
+    return float(joint_reference_velocity) + gain * (q_j - target)
+
+
+def n2_moving_target_term(J_bar_row: np.ndarray, xdot_r: np.ndarray, Z_j: float, v_r: float, q_j: float,
+                          target: float, gain: float, min_abs_z: float) -> float:
+    """The term (1/s^2 in the null coordinate's units) that N2's vdot_r gains when its hold target moves at
+    :func:`hold_target_rate`: :func:`null_reference_n2` differentiates the target as a constant; with
+    d/dt target = Jbar[j] xdot_r + Z_j v_r + gain (q_j - target) (``v_r`` the final null reference, after the
+    activation blend) its numerator's rate loses gain * d/dt target, so vdot_r gains gain * (d/dt target) / Z_j
+    (the damped division below ``min_abs_z``). Zero where the hold acts unmodified (then d/dt target = 0)."""
+    target_rate = float(J_bar_row @ xdot_r) + Z_j * v_r + gain * (q_j - target)
+    return gain * target_rate * damped_inverse(Z_j, min_abs_z)[0]
 
 
 def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
@@ -221,6 +276,21 @@ def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, 
     if null.v_r > hi:
         return NullReference(hi, hi_dot)
     return null
+
+
+def unavoidable_joint_speed(a: np.ndarray, Z: np.ndarray, j: int, limits: np.ndarray) -> float:
+    """The smallest abs(qdot_j) (rad/s) that the self-motion can leave while every joint stays within
+    ``limits`` (rad/s): min over v of abs(a_j + Z_j v) subject to abs(a_i + Z_i v) <= limits_i, where
+    a = Jbar xdot (7, rad/s) is the joint motion a task velocity xdot asks without self-motion. The feasible
+    v form the interval of :func:`limit_null_reference` (a joint whose task part alone exceeds its limit
+    imposes nothing), so the optimum is v = -a_j / Z_j clamped into it. 0 where the null space can hold joint
+    j still; abs(a_j) where Z_j = 0 (it cannot move the joint at all)."""
+    if abs(Z[j]) < 1e-12:
+        return abs(float(a[j]))
+    hold = NullReference(-float(a[j]) / float(Z[j]), 0.0)
+    zero = np.zeros(len(Z))
+    v = limit_null_reference(hold, a, zero, Z, zero, limits).v_r
+    return abs(float(a[j]) + float(Z[j]) * v)
 
 
 def joint_limit_cost(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

@@ -59,7 +59,8 @@ __all__ = [
     "PARAM_SIZE", "PremiseKind",
     "STATUS_OK", "STATUS_PREMISE_NOT_FINITE", "STATUS_FORCE_NOT_FINITE",
     "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
-    "pack_parameters", "null_space_values", "decomposition_values", "law_step", "weight_rates", "compile_kernels",
+    "pack_parameters", "set_joint2_reference", "null_space_values", "decomposition_values", "law_step",
+    "weight_rates", "compile_kernels",
     "ensure_compiled",
 ]
 
@@ -74,7 +75,8 @@ OUT_SIZE = 50
 #  q_2,ref; lambda_2; min |Z_2|; k_jl; boundary layer phi; damping rate limit d_max (0: off)]
 _P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = 0, 6, 13, 20, 27, 34
 _P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI, _P_RATE_LIMIT = 41, 42, 43, 44, 45, 46
-PARAM_SIZE = 47
+_P_SPEED_WEIGHTS = 47  # 7 weights 1 / L^2 of the speed-weighted self-motion before N2; all 0: N1 before N2
+PARAM_SIZE = 54
 
 
 
@@ -103,7 +105,7 @@ _TASK_ROWS_FROM_DRAKE = (3, 4, 5, 0, 1, 2)  # Drake's spatial rows are [w; v], t
 
 def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, joint2_reference: float,
                     joint2_gain: float, joint2_min_abs_z: float, joint_limit_gain: float,
-                    boundary_layer: float, damping_rate_limit: float) -> np.ndarray:
+                    boundary_layer: float, damping_rate_limit: float, speed_weights=None) -> np.ndarray:
     """The law's constants as law_step's parameter vector (units as in drake_afc.systems.fuzzy_adaptive_controller_config)."""
     p = np.zeros(PARAM_SIZE)
     p[_P_SLOPE:_P_SLOPE + 6] = sliding_slope
@@ -114,7 +116,15 @@ def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, j
     p[_P_QMAX:_P_QMAX + 7] = q_max
     p[_P_J2REF], p[_P_J2GAIN], p[_P_MINZ] = joint2_reference, joint2_gain, joint2_min_abs_z
     p[_P_JLGAIN], p[_P_PHI], p[_P_RATE_LIMIT] = joint_limit_gain, boundary_layer, damping_rate_limit
+    if speed_weights is not None:
+        p[_P_SPEED_WEIGHTS:_P_SPEED_WEIGHTS + 7] = speed_weights
     return p
+
+
+def set_joint2_reference(params: np.ndarray, joint2_reference: float) -> None:
+    """Writes the joint-2 position N2 holds (rad) into law_step's parameter vector (the hold target moves:
+    adaptive_law.hold_target_rate)."""
+    params[_P_J2REF] = joint2_reference
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -472,9 +482,10 @@ def _task_reference(position, rotation, task_velocity, desired, params, out):
 
 @njit(cache=True, error_model="numpy")
 def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_dot, lambda_v, beta, beta_dot,
-                    params, out):
-    """(v_r, vdot_r) of adaptive_law's N1, N2 (blended from N1 while beta < 1) or joint-limit reference; 0 for
-    N0. Reads xdot_r, xddot_r from ``out``."""
+                    params, out, speed_weighted, v_sw, vdot_sw):
+    """(v_r, vdot_r) of adaptive_law's N1, N2 (blended from N1, or with ``speed_weighted`` from the
+    speed-weighted (v_sw, vdot_sw), while beta < 1) or joint-limit reference; 0 for N0. Reads xdot_r, xddot_r
+    from ``out``."""
     if mode == _N0:
         return 0.0, 0.0
     if mode == _JOINT_LIMITS:  # joint limits (Liegeois), adaptive_law.null_reference_joint_limits
@@ -501,6 +512,8 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
         a += Z_bar_dot[i] * w
         b += Z_bar[i] * (-gain * qdot[i])
     vdot1 = a + b
+    if speed_weighted:
+        v1, vdot1 = v_sw, vdot_sw
     if mode == 2 or beta == 0.0:
         return v1, vdot1
     # N2: qdot_j -> -lambda_2 (q_j - q_j,ref) at s = 0, damped division by Z_j below min |Z_j|
@@ -530,6 +543,52 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
 
 
 @njit(cache=True, error_model="numpy")
+def _task_part(i, J_bar, J_bar_hi, J_bar_lo, rate_scale, out):
+    """(a_i, a_dot_i): joint i's motion a = Jbar xdot_r and its rate Jbar_dot xdot_r + Jbar xddot_r (Jbar_dot a
+    finite difference of the Jbar's, as the null rates). Reads xdot_r, xddot_r from ``out``."""
+    a = 0.0
+    a_dot = 0.0
+    for c in range(6):
+        a += J_bar[i, c] * out[OUT_NU_R + c]
+        a_dot += ((J_bar_hi[i, c] - J_bar_lo[i, c]) * rate_scale * out[OUT_NU_R + c]
+                  + J_bar[i, c] * out[OUT_NUDOT_R + c])
+    return a, a_dot
+
+
+@njit(cache=True, error_model="numpy")
+def _speed_weighted_null_reference(Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale, params, out):
+    """adaptive_law.null_reference_speed_weighted with a = Jbar xdot_r, a_dot = Jbar_dot xdot_r + Jbar xddot_r
+    (Jbar_dot a finite difference, as the null rates). Reads xdot_r, xddot_r from ``out``."""
+    numerator = 0.0
+    numerator_dot = 0.0
+    denominator = 0.0
+    denominator_dot = 0.0
+    for i in range(7):
+        w = params[_P_SPEED_WEIGHTS + i]
+        a, a_dot = _task_part(i, J_bar, J_bar_hi, J_bar_lo, rate_scale, out)
+        numerator += w * Z[i] * a
+        numerator_dot += w * (a_dot * Z[i] + a * Z_dot[i])
+        denominator += w * Z[i] * Z[i]
+        denominator_dot += 2.0 * w * Z[i] * Z_dot[i]
+    return (-numerator / denominator,
+            -(numerator_dot * denominator - numerator * denominator_dot) / (denominator * denominator))
+
+
+@njit(cache=True, error_model="numpy")
+def _n2_moving_target_term(q, Z, J_bar, v_r, params, out):
+    """adaptive_law.n2_moving_target_term at the final null reference v_r (reads xdot_r from ``out``)."""
+    j = JOINT2
+    gain2 = params[_P_J2GAIN]
+    target_rate = Z[j] * v_r + gain2 * (q[j] - params[_P_J2REF])
+    for c in range(6):
+        target_rate += J_bar[j, c] * out[OUT_NU_R + c]
+    Z_j = Z[j]
+    min_abs_z = params[_P_MINZ]
+    inverse = 1.0 / Z_j if abs(Z_j) >= min_abs_z else Z_j / (min_abs_z * min_abs_z)
+    return gain2 * target_rate * inverse
+
+
+@njit(cache=True, error_model="numpy")
 def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale, limits, out):
     """adaptive_law.limit_null_reference: (v_r, vdot_r) clamped so that Jbar xdot_r + Z v_r stays within
     +-limits, with a = Jbar xdot_r and a_dot = Jbar_dot xdot_r + Jbar xddot_r (Jbar_dot a finite difference of
@@ -538,12 +597,7 @@ def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate
     for i in range(7):
         if abs(Z[i]) < 1e-9:
             continue
-        a = 0.0
-        a_dot = 0.0
-        for c in range(6):
-            a += J_bar[i, c] * out[OUT_NU_R + c]
-            a_dot += ((J_bar_hi[i, c] - J_bar_lo[i, c]) * rate_scale * out[OUT_NU_R + c]
-                      + J_bar[i, c] * out[OUT_NUDOT_R + c])
+        a, a_dot = _task_part(i, J_bar, J_bar_hi, J_bar_lo, rate_scale, out)
         if abs(a) > limits[i]:
             continue  # left to the reference speed governor
         b1 = (-limits[i] - a) / Z[i]
@@ -646,11 +700,20 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
         Z_bar_dot[i] = (Z_bar_hi[i] - Z_bar_lo[i]) * rate_scale
     for c in range(6):
         J_bar_row_dot[c] = (J_bar_hi[JOINT2, c] - J_bar_lo[JOINT2, c]) * rate_scale
+    speed_weighted = null_mode == _N2 and params[_P_SPEED_WEIGHTS] > 0.0 and beta < 1.0
+    v_sw = vdot_sw = 0.0
+    if speed_weighted:
+        v_sw, vdot_sw = _speed_weighted_null_reference(Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale, params, out)
     v_r, vdot_r = _null_reference(null_mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_dot, lambda_v,
-                                  beta, beta_dot, params, out)
-    if governed and null_mode == _N2 and beta > 0.0:  # ControlLaw.references: the limit-aware N2
+                                  beta, beta_dot, params, out, speed_weighted, v_sw, vdot_sw)
+    limited = False
+    if governed and null_mode == _N2 and (beta > 0.0 or speed_weighted):  # ControlLaw.references: limit-aware
+        v_unlimited = v_r
         v_r, vdot_r = _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale,
                                             speed_limits, out)
+        limited = v_r != v_unlimited
+    if null_mode == _N2 and beta > 0.0 and params[_P_J2GAIN] > 0.0 and not limited:
+        vdot_r += beta * _n2_moving_target_term(q, Z, J_bar, v_r, params, out)
     out[OUT_NU_R + 6] = v_r
     out[OUT_NUDOT_R + 6] = vdot_r
     if governed and manipulability < band_off:  # the reference speed governor (ControlLaw.references)

@@ -17,11 +17,15 @@ from drake_afc.math.adaptive_law import (
     NullReference,
     activation_ramp,
     blend_null_references,
+    hold_target_rate,
+    hold_window_after_correction,
     limit_null_reference,
+    n2_moving_target_term,
     null_reference_joint_limits,
     null_reference_n0,
     null_reference_n1,
     null_reference_n2,
+    null_reference_speed_weighted,
     rate_limited_task_damping,
     sliding_vector,
     task_reference,
@@ -49,7 +53,7 @@ class ControlLaw:
     """Sliding slope, damping and null reference of the law (the part shared by both controllers)."""
 
     def __init__(self, config, q_ref: np.ndarray, null_rates, joint2_reference: float | None = None,
-                 govern_throughout: bool = False):
+                 govern_throughout: bool = False, correction: tuple[float, float] | None = None):
         self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
         self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [float(config.null_damping)]])
         self.damping_rate_limit = float(config.damping_rate_limit)  # 1/s; 0: the constant K
@@ -73,6 +77,13 @@ class ControlLaw:
         self.null_mode = NullMode.named(self.null_reference)
         if self.null_mode == NullMode.N1 and not np.any(self.posture_gain):
             self.null_mode = NullMode.N0
+        # Before (and blended into) N2: N1, or with a planned correction ((T_c, ramp) in s) and
+        # correction_null_motion = "speed_weighted" the limit-weighted self-motion, N2 over the last ramp.
+        self.speed_weights = None  # 1 / L^2 (s^2/rad^2) of null_reference_speed_weighted; None: N1
+        if (self.null_mode == NullMode.N2 and correction is not None
+                and config.correction_null_motion == "speed_weighted"):
+            self.joint2_activation = hold_window_after_correction(*correction)
+            self.speed_weights = 1.0 / null_rates.velocity_limits() ** 2
         fraction = float(config.reference_speed_fraction)
         self.speed_limits = None  # the governor's limits (rad/s, the fraction applied); None: off
         self.speed_band = (0.0, 0.0)  # manipulability: governed fully below [0], not at all above [1]
@@ -95,9 +106,27 @@ class ControlLaw:
             return None
         return rate_limited_task_damping(self.damping[:6], d.Lambda_x, self.damping_rate_limit)
 
-    def references(self, d, desired: DesiredTaskState, t: float = math.inf):
+    @property
+    def yields_hold(self) -> bool:
+        """Whether N2's hold target moves (adaptive_law.hold_target_rate): N2 with a position gain lambda_2 > 0.
+        The target is then joint2_reference + an offset (rad) that the diagram integrates from
+        :meth:`hold_offset_rate`."""
+        return self.null_mode == NullMode.N2 and self.joint2_gain > 0.0
+
+    def hold_offset_rate(self, d, nu_r: np.ndarray, hold_offset: float) -> float:
+        """d/dt of the hold target's offset (rad/s) at the Decomposition ``d`` and the final reference ``nu_r``
+        (7, from :meth:`references` with the same ``hold_offset``); 0 unless :attr:`yields_hold`."""
+        if not self.yields_hold:
+            return 0.0
+        j = JOINT2
+        joint_reference_velocity = float(d.J_bar[j] @ nu_r[:6]) + float(d.Z[j]) * float(nu_r[6])
+        return hold_target_rate(joint_reference_velocity, float(d.q[j]), self.joint2_reference + hold_offset,
+                                self.joint2_gain)
+
+    def references(self, d, desired: DesiredTaskState, t: float = math.inf, hold_offset: float = 0.0):
         """(task reference, null reference, nu_r, nudot_r, s) at the Decomposition ``d`` and time ``t`` (s; it
-        only matters inside the N2 activation window)."""
+        only matters inside the N2 activation window); N2 holds joint 2 at joint2_reference + ``hold_offset``
+        (rad)."""
         task = task_reference(d.position, d.rotation, d.task_velocity, desired, self.sliding_slope)
         mode = self.null_mode
         beta, beta_dot = activation_ramp(t, *self.joint2_activation) if mode == NullMode.N2 else (0.0, 0.0)
@@ -107,23 +136,39 @@ class ControlLaw:
             Z_dot, _, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
             null = null_reference_joint_limits(d.Z, Z_dot, d.q, d.qdot, self.q_min, self.q_max,
                                                self.joint_limit_gain, float(d.Lambda_v))
-        elif beta == 0.0:  # N1, or N2 before its activation window
+        elif beta == 0.0 and self.speed_weights is None:  # N1, or N2 before its activation window
             _, Z_bar_dot, _ = self.null_rates.rates(d.q, d.qdot, at_q=(d.Z, d.Z_bar, None))
             null = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
         else:
             Z_dot, Z_bar_dot, J_bar_dot = self.null_rates.rates(d.q, d.qdot, with_jbar=True,
                                                                 at_q=(d.Z, d.Z_bar, d.J_bar))
             j = JOINT2
-            null = null_reference_n2(d.J_bar[j], J_bar_dot[j], float(d.Z[j]), float(Z_dot[j]), task.xdot_r,
-                                     task.xddot_r, float(d.q[j]), float(d.qdot[j]), self.joint2_reference,
-                                     self.joint2_gain, self.joint2_min_abs_z)
-            if beta < 1.0:
-                posture = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
-                null = blend_null_references(posture, null, beta, beta_dot)
+            before = None  # the reference N2 is blended in from
+            if beta < 1.0 and self.speed_weights is None:
+                before = null_reference_n1(d.Z_bar, Z_bar_dot, d.q, d.qdot, self.q_ref, self.posture_gain)
+            elif beta < 1.0:
+                before = null_reference_speed_weighted(d.J_bar @ task.xdot_r,
+                                                       J_bar_dot @ task.xdot_r + d.J_bar @ task.xddot_r, d.Z,
+                                                       Z_dot, self.speed_weights)
+            if beta == 0.0:
+                null = before
+            else:
+                null = null_reference_n2(d.J_bar[j], J_bar_dot[j], float(d.Z[j]), float(Z_dot[j]), task.xdot_r,
+                                         task.xddot_r, float(d.q[j]), float(d.qdot[j]),
+                                         self.joint2_reference + hold_offset, self.joint2_gain,
+                                         self.joint2_min_abs_z)
+                if before is not None:
+                    null = blend_null_references(before, null, beta, beta_dot)
+            unlimited = null
             if self.speed_limits is not None:
                 null = limit_null_reference(null, d.J_bar @ task.xdot_r,
                                             J_bar_dot @ task.xdot_r + d.J_bar @ task.xddot_r, d.Z, Z_dot,
                                             self.speed_limits)
+            if self.yields_hold and null is unlimited:  # (a clamped vdot_r follows its bound instead)
+                term = n2_moving_target_term(d.J_bar[j], task.xdot_r, float(d.Z[j]), null.v_r, float(d.q[j]),
+                                             self.joint2_reference + hold_offset, self.joint2_gain,
+                                             self.joint2_min_abs_z)
+                null = NullReference(null.v_r, null.vdot_r + beta * term)
         nu_r = np.empty(7)
         nu_r[:6] = task.xdot_r
         nu_r[6] = null.v_r

@@ -16,12 +16,15 @@ from drake_afc.math.adaptive_law import (
     JOINT2,
     NullReference,
     activation_ramp,
+    hold_target_rate,
+    hold_window_after_correction,
     limit_null_reference,
     null_reference_joint_limits,
     null_reference_n2,
+    null_reference_speed_weighted,
 )
 from drake_afc.math.pose_error import orientation_error
-from drake_afc.math.trajectory import rest_to_rest_profile
+from drake_afc.math.trajectory import correction_timing, rest_to_rest_profile
 
 
 def velocity_limit_scale(qdot: np.ndarray, limits: np.ndarray) -> float:
@@ -35,7 +38,8 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
                       joint2_activation=(0.0, 0.0), joint2_min_abs_z: float = 0.1,
                       joint2_reference: float | None = None, joint_limit_gain: float = 0.0,
                       limit_velocity: bool = True, null_speed_fraction: float = 0.0, press_depth: float = 0.0,
-                      gain_ramp_time: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                      gain_ramp_time: float = 0.0,
+                      correction_null_motion: str = "none") -> tuple[np.ndarray, np.ndarray]:
     """Kinematic pre-pass of docs/method.md (Control law): closed-loop IK along ``plan`` from q(0) with the nominal model,
 
         qdot = Jbar (xdot_d + K_ik e_ik) + Z^T v_r,   e_ik = -[p - p_d; e_o],   v_r = Zbar (-lambda_q (q - q0))
@@ -46,8 +50,13 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     state. With ``null_reference = "N2"`` the null velocity follows the controller's N2 reference (blended in
     over ``joint2_activation``): v_r = -(Jbar[2] xdot + lambda_2 (q_2 - q_2,ref)) / Z_2, i.e. qdot_2 -> 0, so
     that the rules sit on the motion the controller will produce (q_2,ref = ``joint2_reference``, default
-    q_2(0)). With ``null_reference = "joint_limits"``: v_r = -k_jl Zbar grad H(q) (``joint_limit_gain``, the
-    nominal plant's limits).
+    q_2(0)); with lambda_2 > 0 that target yields as the controller's does (adaptive_law.hold_target_rate,
+    integrated with the same Euler steps). With ``null_reference = "joint_limits"``: v_r = -k_jl Zbar grad H(q)
+    (``joint_limit_gain``, the nominal plant's limits).
+
+    With ``correction_null_motion = "speed_weighted"`` and a planned correction in ``plan``, the null velocity
+    before N2 is the controller's limit-weighted one (adaptive_law.null_reference_speed_weighted) and N2 blends
+    in over the correction's last ramp, as in ControlLaw.
 
     With ``null_speed_fraction`` > 0 the N2 velocity is clamped as the controller's (limit_null_reference):
     the joint speeds stay within that fraction of the velocity limits where the null space can do it.
@@ -80,7 +89,14 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
         plant = projector.nominal_plant
         q_min, q_max = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
 
-    def velocity(t, q):
+    yields = null_reference == "N2" and joint2_gain > 0.0
+    timing = correction_timing(plan)
+    speed_weights = None
+    if null_reference == "N2" and correction_null_motion == "speed_weighted" and timing is not None:
+        joint2_activation = hold_window_after_correction(*timing)
+        speed_weights = 1.0 / velocity_limits ** 2
+
+    def velocity(t, q, q2_ref):
         d = projector.compute(q, zero)
         desired = plan.evaluate(t)
         p_d, v_d = desired.position, desired.linear_velocity
@@ -97,7 +113,9 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
         v_r = float(d.Z_bar @ (-posture_gain * (q - q0)))
         if null_reference == "N2":
             beta, _ = activation_ramp(t, *joint2_activation)
-            if beta > 0.0:
+            if speed_weights is not None and beta < 1.0:
+                v_r = null_reference_speed_weighted(d.J_bar @ xdot, zero, d.Z, zero, speed_weights).v_r
+            if beta > 0.0 or speed_weights is not None:
                 j = JOINT2
                 hold = null_reference_n2(d.J_bar[j], zero6, float(d.Z[j]), 0.0, xdot, zero6, float(q[j]), 0.0,
                                          q2_ref, joint2_gain, joint2_min_abs_z)
@@ -119,11 +137,14 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
         if n_steps > 0:
             h = (t_sample - t) / n_steps
             for _ in range(n_steps):
-                q = q + h * velocity(t, q)
+                qdot = velocity(t, q, q2_ref)
+                if yields:
+                    q2_ref += h * hold_target_rate(qdot[JOINT2], q[JOINT2], q2_ref, joint2_gain)
+                q = q + h * qdot
                 t += h
         t = float(t_sample)
         q_samples.append(q.copy())
-        qdot_samples.append(velocity(t, q))
+        qdot_samples.append(velocity(t, q, q2_ref))
     return np.array(q_samples), np.array(qdot_samples)
 
 
@@ -137,7 +158,8 @@ def pre_pass_options(config, joint2_reference: float | None = None) -> dict:
             "null_reference": config.null_reference, "joint2_gain": config.null_joint2_gain,
             "joint2_activation": tuple(config.null_joint2_activation),
             "joint2_min_abs_z": config.null_joint2_min_abs_z, "joint2_reference": joint2_reference,
-            "joint_limit_gain": config.joint_limit_gain, "null_speed_fraction": config.reference_speed_fraction}
+            "joint_limit_gain": config.joint_limit_gain, "null_speed_fraction": config.reference_speed_fraction,
+            "correction_null_motion": config.correction_null_motion}
 
 
 def joint2_hold_position(config, projector, plan, q0: np.ndarray) -> float:

@@ -98,6 +98,12 @@ class InitialErrorCorrection:
     ramp: float  # s, > 0: the speed rises and falls over this time (smooth_trapezoid_profile)
 
 
+def correction_timing(plan) -> tuple[float, float] | None:
+    """(duration T_c, ramp) in s of ``plan``'s planned initial-error correction, or None without one."""
+    correction = getattr(plan, "correction", None)
+    return None if correction is None else (float(correction.duration), float(correction.ramp))
+
+
 @dataclass(frozen=True)
 class NominalPlan:
     """Straight-line rest-to-rest motion of E from ``start_position`` by ``descent`` along ``direction``."""

@@ -48,9 +48,11 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         - kinematics
         - desired_task_state
         - contact_wrench
+        - hold_offset
         output_ports:
         - task_force
         - sliding_vector
+        - hold_offset_rate
 
     * ``kinematics`` (abstract): the projector's Decomposition (nominal model at the measured state).
     * ``desired_task_state`` (19): pose, twist and acceleration of E in the world frame W
@@ -60,6 +62,8 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
       null-space force F_n, for the projector's ``task_force`` input.
     * ``sliding_vector`` (7): s = nu - nu_r = [v - v_r (m/s); w - w_r (rad/s); null velocity error]
       (diagnostics).
+    * ``hold_offset`` (1, rad) in and ``hold_offset_rate`` (1, rad/s) out: N2's moving hold target
+      (:class:`drake_afc.systems.task_null_law_system.TaskNullLawSystem`).
 
     Continuous state (:class:`drake_afc.math.adaptive_law.AdaptiveStateLayout`): Theta of A_t, B_tx, B_tv, G_x,
     G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (paper 20) (element form, optional
@@ -79,12 +83,13 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
 
     def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
                  initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
-                 sample_period: float | None = None, backend: str = "compiled", govern_throughout: bool = False):
+                 sample_period: float | None = None, backend: str = "compiled", govern_throughout: bool = False,
+                 correction: tuple[float, float] | None = None):
         if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
             raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
         check_backend(backend)
         config.validate()
-        law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout)
+        law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction)
         layout = AdaptiveStateLayout(config.num_rules)
         update = UpdateLaw(
             layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
@@ -177,7 +182,11 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
 
     def _calc_law(self, context, value):
         self._backend.evaluate(self._kinematics.Eval(context), self._desired.Eval(context),
-                               self._measured_wrench(context), context.get_time(), self._state_view(context), value)
+                               self._measured_wrench(context), context.get_time(), self._state_view(context), value,
+                               self.hold_offset(context))
+
+    def _reference_velocity(self, cached) -> np.ndarray:
+        return self._backend.reference_velocity(cached)
 
     def _calc_task_force(self, context, output):
         u, finite = self._backend.task_force(self._cache.Eval(context))

@@ -48,12 +48,20 @@ WORKING_JOINT2_REFERENCE = "initial"
 # No damping mode faster than 1000 1/s (AdaptiveFuzzy.damping_rate_limit): the iiwa's light wrist under a constant
 # rotational damping makes a ~4000 1/s mode (tests/test_damping_rate_limit.py).
 WORKING_DAMPING_RATE_LIMIT = 1000.0
-# N2 holds joint 2's velocity (lambda_2 = 0: no position target to return to after the initial correction, which
-# moves joint 2 where the limits force it to), and the reference speed governor and the limit-aware null
-# reference keep the joint reference within this fraction of the velocity limits at every manipulability
-# (the rest is headroom for the tracking error).
-WORKING_JOINT2_GAIN = 0.0
+# N2 returns joint 2 to its hold target at lambda_2: a slow drift of the still-learning null-space estimate
+# becomes a small position offset instead of a steady joint-2 speed. The target yields wherever something other
+# than the hold moves joint 2 (the speed limits, a vanishing Z_2, the correction; adaptive_law.hold_target_rate),
+# so the position term never drives the joint back where the limits forced it away from. 5 1/s lies below the
+# task rows' sliding slopes (8-12 1/s): the hold is the slower, secondary loop. The reference speed governor and
+# the limit-aware null reference keep the joint reference within this fraction of the velocity limits at every
+# manipulability (the rest is headroom for the tracking error).
+WORKING_JOINT2_GAIN = 5.0
 WORKING_SPEED_FRACTION = 0.8
+# During a planned initial-error correction N2 holds joint 2 as everywhere else ("none"). "speed_weighted" makes
+# the correction faster and avoids some singular passages, but it leaves joint 2 where the hold may be infeasible
+# later on: the generalisation study (docs/generalisation.md) compares the two.
+WORKING_CORRECTION_NULL_MOTION = "none"
+CORRECTION_NULL_MOTIONS = ("speed_weighted", "none")
 WORKING_SPEED_BAND = [math.inf, math.inf]
 
 
@@ -102,6 +110,12 @@ class TaskNullLawConfig:
     # references between. N2 from t = 0 asks for huge null velocities while the initial error is corrected
     # (v_r ~ -9 at t = 0 on the paper's scenario); [0, 0] = N2 throughout.
     null_joint2_activation: list[float] = field(default_factory=lambda: list(WORKING_JOINT2_ACTIVATION))
+    # The self-motion while a planned initial-error correction runs (trajectory.initial_error_correction =
+    # "planned"; without one this does nothing): "speed_weighted" spreads the joint speeds over the velocity
+    # limits (adaptive_law.null_reference_speed_weighted; the correction is timed for that motion) and N2 takes
+    # over during the correction's last speed ramp, [T_c - ramp, T_c], in place of null_joint2_activation (so the
+    # window follows from the run's own plan); "none": null_joint2_activation and N1 before it, as configured.
+    correction_null_motion: str = WORKING_CORRECTION_NULL_MOTION
     # The joint-2 position N2 holds: "initial" (q_2(0)) or "ideal_at_activation" (q_2 of the ideal closed-loop
     # motion, s = 0 from t = 0, at the end of the activation window: where N1 leaves joint 2 after correcting
     # the initial error, so that N2 holds it there instead of driving it back).
@@ -139,6 +153,7 @@ class TaskNullLawConfig:
                 and 0.0 <= window[0] <= window[1], f"{path}.null_joint2_activation",
                 f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {window}")
         _choice(self, "null_joint2_reference", JOINT2_REFERENCES, path)
+        _choice(self, "correction_null_motion", CORRECTION_NULL_MOTIONS, path)
         _choice(self, "null_rate_scheme", NULL_RATE_SCHEMES, path)
         _number(self, "null_rate_step", path, strict=True)
         require(is_real(self.reference_speed_fraction) and 0.0 <= self.reference_speed_fraction <= 1.0,
@@ -280,6 +295,7 @@ def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
         robust_gain_rate=5.0, boundary_layer=0.01, dead_zone=0.01,
         # the paper's structure without the working set's additions: N1 posture hold, adaptation from t = 0
         null_reference="N1", null_joint2_activation=[0.0, 0.0], null_joint2_reference="initial",
+        null_joint2_gain=0.0, correction_null_motion="none",
         adaptation_ramp=[0.0, 0.0], ik_gain=20.0, reference_speed_fraction=0.0, damping_rate_limit=0.0)
     for key, value in overrides.items():
         if not hasattr(config, key):

@@ -55,9 +55,13 @@ class LawBackend(Protocol):
     def new_workspace(self):
         """The cache value each context clones (None: ``evaluate`` sets a new value each time)."""
 
-    def evaluate(self, d, desired, wrench, t: float, x, value) -> None:
+    def evaluate(self, d, desired, wrench, t: float, x, value, hold_offset: float = 0.0) -> None:
         """The law at the Decomposition ``d``, the desired 19-vector, the wrench (6, or None: not compensated),
-        time t (s) and the adaptive state x (read only), into the AbstractValue ``value``."""
+        time t (s), the adaptive state x (read only) and the N2 hold target's offset (rad), into the
+        AbstractValue ``value``."""
+
+    def reference_velocity(self, cached) -> np.ndarray:
+        """nu_r (7): the final task and null reference velocity."""
 
     def task_force(self, cached) -> tuple[np.ndarray, bool]:
         """[F_x; F_n] (7) and whether it is finite."""
@@ -101,9 +105,9 @@ class NumpyLaw:
     def new_workspace(self):
         return None
 
-    def evaluate(self, d, desired, wrench, t: float, x, value) -> None:
+    def evaluate(self, d, desired, wrench, t: float, x, value, hold_offset: float = 0.0) -> None:
         law, layout = self._law, self._layout
-        task, null, nu_r, nudot_r, s = law.references(d, DesiredTaskState.unpack(desired), t)
+        task, null, nu_r, nudot_r, s = law.references(d, DesiredTaskState.unpack(desired), t, hold_offset)
         x = np.array(x, dtype=float)  # the evaluation keeps it: a copy of the state
         thetas, delta_hat = layout.thetas(x), x[layout.robust_slice]
         phis = self._premise.strengths(t, d.q, d.qdot)
@@ -119,6 +123,9 @@ class NumpyLaw:
 
     def sliding_vector(self, cached: LawEvaluation) -> np.ndarray:
         return cached.s
+
+    def reference_velocity(self, cached: LawEvaluation) -> np.ndarray:
+        return cached.nu_r
 
     def rates(self, cached: LawEvaluation, x, ramp: float, out: np.ndarray) -> None:
         if ramp > 0.0:
@@ -200,7 +207,8 @@ class CompiledLaw:
         q_max = law.q_max if law.q_max is not None else np.ones(7)
         self._params = k.pack_parameters(law.sliding_slope, law.damping, law.posture_gain, law.q_ref, q_min, q_max,
                                          law.joint2_reference, law.joint2_gain, law.joint2_min_abs_z,
-                                         law.joint_limit_gain, config.boundary_layer, law.damping_rate_limit)
+                                         law.joint_limit_gain, config.boundary_layer, law.damping_rate_limit,
+                                         law.speed_weights)
         self._robust_shape = int(RobustShape[config.robust_shape.upper()])
         if isinstance(premise, TimePremise):
             self._premise_kind = int(k.PremiseKind.TIME)
@@ -236,9 +244,11 @@ class CompiledLaw:
             if with_jbar:
                 J_bar[:] = values[2]
 
-    def evaluate(self, d, desired, wrench, t: float, x, value) -> None:
+    def evaluate(self, d, desired, wrench, t: float, x, value, hold_offset: float = 0.0) -> None:
         ws = value.get_mutable_value()
         law, mode = self._law, self._null_mode
+        if law.yields_hold:
+            self._k.set_joint2_reference(self._params, law.joint2_reference + hold_offset)
         beta = beta_dot = 0.0
         if mode == _N2:  # blended in from N1 over the activation window
             beta, beta_dot = activation_ramp(t, *law.joint2_activation)
@@ -249,7 +259,7 @@ class CompiledLaw:
             # |qdot| as np.linalg.norm computes it (sqrt of the dot product): the same h as NullSpaceRates.rates
             speed = math.sqrt(qdot.dot(qdot))
             if speed >= 1e-12:
-                with_jbar = mode == _N2 and beta > 0.0
+                with_jbar = mode == _N2 and (beta > 0.0 or law.speed_weights is not None)
                 h = self._step / speed
                 Z_hi, Z_bar_hi, J_bar_hi = ws.Z_hi, ws.Z_bar_hi, ws.J_bar_hi
                 self._null_space_at(q + h * qdot, with_jbar, Z_hi, Z_bar_hi, J_bar_hi)
@@ -278,6 +288,9 @@ class CompiledLaw:
 
     def sliding_vector(self, ws: _LawWorkspace) -> np.ndarray:
         return ws.s
+
+    def reference_velocity(self, ws: _LawWorkspace) -> np.ndarray:
+        return ws.nu_r
 
     def rates(self, ws: _LawWorkspace, x, ramp: float, out) -> None:
         self._k.weight_rates(x, ws.phis, ws.s, ws.nu_r, ws.nudot_r, self._gains, self._sigma, self._robust_rates,

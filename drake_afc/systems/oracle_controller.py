@@ -23,9 +23,11 @@ class OracleController(TaskNullLawSystem):
         - kinematics
         - desired_task_state
         - contact_wrench
+        - hold_offset
         output_ports:
         - task_force
         - sliding_vector
+        - hold_offset_rate
 
     Ports as for :class:`FuzzyAdaptiveController`. ``model(projector, q, qdot, decomposition)`` returns the
     combined model (A_t, B_tx, B_tv, G_x, G_v) of the nominal plant at the measured state; by default
@@ -33,13 +35,14 @@ class OracleController(TaskNullLawSystem):
     """
 
     def __init__(self, config: Oracle, projector, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
-                 model=None, joint2_reference: float | None = None, govern_throughout: bool = False):
+                 model=None, joint2_reference: float | None = None, govern_throughout: bool = False,
+                 correction: tuple[float, float] | None = None):
         super().__init__()
         config.validate()
         self._config = config
         self._projector = projector
         self._model = combined_model if model is None else model
-        self._law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout)
+        self._law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction)
 
     @property
     def config(self) -> Oracle:

@@ -19,13 +19,19 @@ class TaskNullLawSystem(LeafSystem):
     both outputs read (the law is evaluated once per context; it depends on all sources: inputs, time,
     state), the references at the inputs, and the outputs. Subclasses set ``_law`` (a ControlLaw) and
     implement ``_calc_law(context, value)``. ``cache_prototype``: the cache value each context clones (None:
-    ``_calc_law`` sets a new value each time)."""
+    ``_calc_law`` sets a new value each time).
+
+    The N2 hold target (ControlLaw.yields_hold): ``hold_offset`` (1, rad) in, the target's offset from
+    joint2_reference, and ``hold_offset_rate`` (1, rad/s) out, its time derivative
+    (adaptive_law.hold_target_rate); the diagram closes the pair through an integrator
+    (drake_afc.diagram.add_fuzzy_adaptive_controller). Unconnected, the offset is 0 (a fixed target)."""
 
     def __init__(self, cache_prototype=None):
         super().__init__()
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
         self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+        self._hold_offset = self.DeclareVectorInputPort("hold_offset", 1)
         self._cache = self.DeclareCacheEntry(
             "law", ValueProducer(allocate=AbstractValue.Make(cache_prototype).Clone, calc=self._calc_law),
             prerequisites_of_calc={self.all_sources_ticket()})
@@ -33,6 +39,8 @@ class TaskNullLawSystem(LeafSystem):
         self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force,
                                      prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("sliding_vector", BasicVector(7), self._calc_sliding_vector,
+                                     prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("hold_offset_rate", BasicVector(1), self._calc_hold_offset_rate,
                                      prerequisites_of_calc=ticket)
 
     @property
@@ -47,7 +55,20 @@ class TaskNullLawSystem(LeafSystem):
         """(Decomposition, task reference, null reference, nu_r, nudot_r, s) at the inputs of ``context``."""
         d = self._kinematics.Eval(context)
         desired = DesiredTaskState.unpack(self._desired.Eval(context))
-        return (d, *self._law.references(d, desired, context.get_time()))
+        return (d, *self._law.references(d, desired, context.get_time(), self.hold_offset(context)))
+
+    def hold_offset(self, context) -> float:
+        """The N2 hold target's offset (rad) at the ``hold_offset`` input; 0 when it is unconnected."""
+        return float(self._hold_offset.Eval(context)[0]) if self._hold_offset.HasValue(context) else 0.0
+
+    def _reference_velocity(self, cached) -> np.ndarray:
+        """nu_r (7) of the cached evaluation."""
+        return cached.nu_r
+
+    def _calc_hold_offset_rate(self, context, output):
+        cached = self._cache.Eval(context)
+        output.SetAtIndex(0, self._law.hold_offset_rate(self._kinematics.Eval(context),
+                                                        self._reference_velocity(cached), self.hold_offset(context)))
 
     def _measured_wrench(self, context):
         """The contact wrench for the -F_ext feed-forward of (paper 16), or None when it is off."""

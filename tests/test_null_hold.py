@@ -1,0 +1,127 @@
+"""The null task's hold of joint 2 and the self-motion during a planned correction (drake_afc.math.adaptive_law):
+the moving hold target, the speed-weighted self-motion, and the unavoidable joint-2 speed that F5 is judged by."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drake_afc.math.adaptive_law import (
+    JOINT2,
+    damped_inverse,
+    hold_target_rate,
+    hold_window_after_correction,
+    n2_moving_target_term,
+    null_reference_n2,
+    null_reference_speed_weighted,
+    unavoidable_joint_speed,
+)
+
+LIMITS = np.array([1.483, 1.483, 1.745, 1.309, 2.269, 2.356, 2.356])  # iiwa14 (rad/s)
+
+
+def _joint_motion(rng):
+    """A task part a = Jbar xdot_r (rad/s) and a null vector Z of plausible size, with their rates."""
+    return (0.5 * rng.normal(size=7), 0.3 * rng.normal(size=7), rng.normal(size=7), 0.2 * rng.normal(size=7))
+
+
+def test_the_hold_target_stays_put_where_the_hold_acts_unmodified():
+    # the reference velocity is the hold's own -gain (q - target): nothing moves the target
+    assert hold_target_rate(-5.0 * (0.3 - 0.25), 0.3, 0.25, 5.0) == pytest.approx(0.0, abs=1e-15)
+    # a clamp left joint 2 moving at 0.1 rad/s where the hold wanted -0.25: the target follows the difference
+    assert hold_target_rate(0.1, 0.3, 0.25, 5.0) == pytest.approx(0.1 + 0.25)
+
+
+def test_with_a_yielding_target_the_hold_error_decays_whatever_limits_the_joint():
+    """Ideal tracking of a reference that a clamp holds at a fixed speed: q - target decays at the gain."""
+    gain, h = 5.0, 1e-4
+    q, target = 0.4, 0.3
+    for _ in range(int(1.0 / h)):
+        qdot_r = float(np.clip(-gain * (q - target), -0.05, 0.05))  # the limits let joint 2 move at most 0.05
+        target += h * hold_target_rate(qdot_r, q, target, gain)
+        q += h * qdot_r
+    # each Euler step: e <- e + h (qdot_r - target_rate) = (1 - gain h) e, clamped or not
+    assert q - target == pytest.approx(0.1 * (1.0 - gain * h) ** int(1.0 / h), rel=1e-9)
+    assert q - target < 0.1 * np.exp(-gain * 1.0) * 1.01
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_moving_target_term_is_the_rate_of_the_hold_reference(seed):
+    """d/dt of N2's v_r along a motion whose target moves at hold_target_rate equals vdot_r plus the term."""
+    rng = np.random.default_rng(seed)
+    row, row_dot = rng.normal(size=6), 0.3 * rng.normal(size=6)
+    xdot, xddot = 0.2 * rng.normal(size=6), 0.5 * rng.normal(size=6)
+    Z_j, Z_j_dot, q, qdot = 0.4 + 0.1 * seed, 0.3, 0.2, -0.1
+    gain, min_abs_z, target, beta = 5.0, 0.1, 0.15, 0.7
+    posture = 0.3  # the reference blended with N2 (constant here)
+
+    def blended(dt, target_now):
+        hold = null_reference_n2(row + dt * row_dot, row_dot, Z_j + dt * Z_j_dot, Z_j_dot, xdot + dt * xddot, xddot,
+                                 q + dt * qdot, qdot, target_now, gain, min_abs_z)
+        return (1 - beta) * posture + beta * hold.v_r, hold
+
+    v_r, hold = blended(0.0, target)
+    target_rate = hold_target_rate(float(row @ xdot) + Z_j * v_r, q, target, gain)
+    dt = 1e-7
+    rate = (blended(dt, target + dt * target_rate)[0] - blended(-dt, target - dt * target_rate)[0]) / (2 * dt)
+    term = n2_moving_target_term(row, xdot, Z_j, v_r, q, target, gain, min_abs_z)
+    assert rate == pytest.approx(beta * (hold.vdot_r + term), rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_speed_weighted_self_motion_minimises_the_limit_weighted_speed(seed):
+    a, _, Z, _ = _joint_motion(np.random.default_rng(seed))
+    weights = 1.0 / LIMITS**2
+    v = null_reference_speed_weighted(a, np.zeros(7), Z, np.zeros(7), weights).v_r
+    grid = v + np.linspace(-1.0, 1.0, 2001)
+    costs = [np.sum(weights * (a + Z * g) ** 2) for g in grid]
+    assert np.argmin(costs) == 1000  # the grid's centre, v itself
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_speed_weighted_rate_is_the_time_derivative(seed):
+    a, a_dot, Z, Z_dot = _joint_motion(np.random.default_rng(seed))
+    weights = 1.0 / LIMITS**2
+    dt = 1e-7
+    ahead = null_reference_speed_weighted(a + dt * a_dot, a_dot, Z + dt * Z_dot, Z_dot, weights).v_r
+    behind = null_reference_speed_weighted(a - dt * a_dot, a_dot, Z - dt * Z_dot, Z_dot, weights).v_r
+    assert (ahead - behind) / (2 * dt) == pytest.approx(
+        null_reference_speed_weighted(a, a_dot, Z, Z_dot, weights).vdot_r, rel=1e-6)
+
+
+def test_the_hold_blends_in_after_the_correction_comes_to_rest():
+    assert hold_window_after_correction(0.64, 0.2) == (0.64, pytest.approx(0.84))
+
+
+def test_the_unavoidable_joint_speed_is_zero_where_the_null_space_can_hold_the_joint():
+    a = np.array([0.2, 0.1, -0.1, 0.0, 0.1, 0.0, 0.1])
+    Z = np.array([1.0, 0.5, 0.2, 0.0, -0.3, 0.1, 0.4])
+    assert unavoidable_joint_speed(a, Z, JOINT2, LIMITS) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_the_unavoidable_joint_speed_where_the_limits_stop_the_hold():
+    # holding joint 1 (index 1) needs v = -0.2 / 0.1 = -2, which would take joint 0 to 0.5 - 2 = -1.5 < -1:
+    # the limits allow v >= -1.5, leaving qdot_1 = 0.2 - 0.15
+    a, Z, limits = np.array([0.5, 0.2, 0.0]), np.array([1.0, 0.1, 0.0]), np.ones(3)
+    assert unavoidable_joint_speed(a, Z, 1, limits) == pytest.approx(0.05)
+    # where Z_j = 0 the self-motion does not move the joint at all
+    assert unavoidable_joint_speed(a, np.array([1.0, 0.0, 0.0]), 1, limits) == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_unavoidable_joint_speed_is_the_minimum_over_every_admissible_self_motion(seed):
+    a, _, Z, _ = _joint_motion(np.random.default_rng(seed))
+    grid = np.linspace(-10.0, 10.0, 200001)
+    speeds = a[None, :] + Z[None, :] * grid[:, None]
+    constrained = np.abs(a) <= LIMITS  # a joint already over its limit imposes nothing (as the clamp)
+    admissible = np.all(np.abs(speeds[:, constrained]) <= LIMITS[constrained], axis=1)
+    expected = np.min(np.abs(speeds[admissible, JOINT2]))
+    assert unavoidable_joint_speed(a, Z, JOINT2, LIMITS) == pytest.approx(expected, abs=2e-4)
+
+
+def test_the_damped_division_is_shared_by_the_moving_target_term():
+    """Below min |Z_j| the term divides as N2 does (damped_inverse): continuous and zero at Z_j = 0."""
+    row, xdot = np.ones(6), 0.1 * np.ones(6)
+    assert n2_moving_target_term(row, xdot, 0.0, 0.3, 0.0, 0.0, 5.0, 0.1) == 0.0
+    small = n2_moving_target_term(row, xdot, 0.05, 0.3, 0.0, 0.0, 5.0, 0.1)
+    assert small == pytest.approx(5.0 * (0.6 + 0.05 * 0.3) * damped_inverse(0.05, 0.1)[0])
