@@ -8,10 +8,13 @@ import pytest
 
 from drake_afc.math.force_loop import (
     ForceLoopConfig,
+    advance_normal_motion,
     approach_speed_bound,
+    force_loop_step,
     joint_rates_along_normal,
     ramped_speed_bound,
     reference_filter_derivatives,
+    target_impedance_derivatives,
 )
 
 LIMITS = np.array([1.48, 1.48, 1.75, 1.31, 2.27, 2.36, 2.36])
@@ -42,6 +45,55 @@ def test_bounded_filter_approaches_at_the_bound_without_overshoot():
     assert peak <= bound * (1 + 1e-9)
     assert x == pytest.approx(0.072, abs=1e-6)
     assert x <= 0.072 + 1e-9
+
+
+def _integrated(state, x_star, f, bound, config, h, substeps=20000):
+    """The continuous filter and impedance over h with the inputs held: RK4 in many substeps."""
+    def rates(y):
+        return np.array([*reference_filter_derivatives(y[0], y[1], x_star, config.filter_frequency, bound),
+                         *target_impedance_derivatives(y[2], y[3], config.desired_force, f, config.target_inertia,
+                                                       config.target_damping, config.target_stiffness)])
+    y, dt = np.array(state, dtype=float), h / substeps
+    for _ in range(substeps):
+        k1 = rates(y)
+        k2 = rates(y + 0.5 * dt * k1)
+        k3 = rates(y + 0.5 * dt * k2)
+        k4 = rates(y + dt * k3)
+        y = y + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return y
+
+
+@pytest.mark.parametrize("bound", [math.inf, 0.02])
+def test_the_sampled_step_is_the_exact_solution_for_inputs_held_over_the_tick(bound):
+    """One tick of advance_normal_motion = the continuous filter and impedance integrated over the tick with
+    x_hat*, f and the bound held (linear regime, and clipped: x_hat* 5 cm away, bound 2 cm/s)."""
+    config, h = ForceLoopConfig(), 1e-3
+    state = [0.01, 0.015, 1e-5, -2e-3]
+    stepped = advance_normal_motion(state, 0.06, 4.2, bound, config, force_loop_step(config, h))
+    np.testing.assert_allclose(stepped, _integrated(state, 0.06, 4.2, bound, config, h), rtol=1e-9, atol=1e-13)
+
+
+def test_the_sampled_filter_approaches_at_the_bound_without_overshoot():
+    config, h = ForceLoopConfig(), 1e-3
+    step = force_loop_step(config, h)
+    state, bound, peak = np.zeros(4), 0.05, 0.0
+    for _ in range(2000):  # 2 s of 1 ms ticks, x_hat* 72 mm away (a soft surface)
+        state = advance_normal_motion(state, 0.072, config.desired_force, bound, config, step)
+        peak = max(peak, abs(state[1]))
+    assert peak <= bound * (1 + 1e-9)
+    assert state[0] == pytest.approx(0.072, abs=1e-6) and state[0] <= 0.072 + 1e-9
+    assert state[2:] == pytest.approx([0.0, 0.0], abs=1e-15)  # no force error: E stays 0
+
+
+def test_the_sampled_impedance_is_stable_where_an_euler_step_is_not():
+    """The target impedance's modes (-375, -400 1/s with the defaults) at a 10 ms tick: the exact step decays to
+    the static deviation (F_d - f) / K_m where forward Euler (|1 + h lambda| = 3) would diverge."""
+    config = ForceLoopConfig()
+    step = force_loop_step(config, 1e-2)
+    state = np.zeros(4)
+    for _ in range(200):
+        state = advance_normal_motion(state, 0.0, config.desired_force - 3.0, math.inf, config, step)
+    assert state[2] == pytest.approx(3.0 / config.target_stiffness, rel=1e-9) and abs(state[3]) < 1e-12
 
 
 def test_joint_rates_hold_the_held_joint_and_move_the_tool_along_n():
@@ -100,9 +152,11 @@ def test_config_accepts_no_bound_and_rejects_a_negative_ramp():
         ForceLoopConfig(approach_ramp_time=-0.1).validate()
 
 
-def test_adapter_bounds_its_filter_speed_by_the_joint_limits():
+@pytest.mark.parametrize("sample_period", [None, 1e-3])
+def test_adapter_bounds_its_filter_speed_by_the_joint_limits(sample_period):
     """An activated adapter far from x_hat* (a soft surface): the filter state's speed never passes the bound of
-    the kinematics it is given, and that bound keeps every joint within the fraction of its limit."""
+    the kinematics it is given, and that bound keeps every joint within the fraction of its limit. Sampled (1 ms
+    ticks): the same, with the filter a discrete state and no continuous state left."""
     from types import SimpleNamespace
 
     from pydrake.common.value import AbstractValue
@@ -118,7 +172,8 @@ def test_adapter_bounds_its_filter_speed_by_the_joint_limits():
     config = ForceLoopConfig(desired_force=20.0, initial_stiffness=100.0, approach_ramp_time=0.05)
     builder = DiagramBuilder()
     adapter = builder.AddSystem(TrajectoryAdapter(config, n, np.zeros(3), activation_time=0.0,
-                                                  velocity_limits=LIMITS, held_joint=1, min_abs_z=0.1))
+                                                  velocity_limits=LIMITS, held_joint=1, min_abs_z=0.1,
+                                                  sample_period=sample_period))
     nominal = np.zeros(19)
     nominal[3] = 1.0  # identity quaternion
     sources = [ConstantVectorSource(nominal), ConstantVectorSource([100.0]), ConstantVectorSource(np.zeros(6))]
@@ -130,11 +185,18 @@ def test_adapter_bounds_its_filter_speed_by_the_joint_limits():
     builder.Connect(kinematics.get_output_port(), adapter.GetInputPort("kinematics"))
     simulator = Simulator(builder.Build())
     context = adapter.GetMyContextFromRoot(simulator.get_context())
+    assert context.num_continuous_states() == (4 if sample_period is None else 0)
+
+    def speed():
+        if sample_period is None:
+            return context.get_continuous_state_vector()[1]
+        return context.get_discrete_state(0).get_value()[1]
+
     bound = approach_speed_bound(joint_rates_along_normal(J_bar, Z, n, 1, 0.1), LIMITS, 0.5)
     peak = 0.0
     for t in np.linspace(0.01, 1.0, 100):
         simulator.AdvanceTo(t)
-        peak = max(peak, abs(context.get_continuous_state_vector()[1]))
+        peak = max(peak, abs(speed()))
         assert adapter.approach_speed_bound(context) <= bound * (1 + 1e-12)
     assert peak <= bound * (1 + 1e-6)
     assert peak >= 0.9 * bound  # the bound is used, not just respected (x_hat* is 0.2 m away)

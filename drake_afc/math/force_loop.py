@@ -28,6 +28,7 @@ import typing
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from drake_afc.math.adaptive_law import damped_inverse
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
@@ -302,6 +303,63 @@ def target_impedance_derivatives(E: float, Edot: float, F_d: float, f: float, M_
     M_m Eddot + B_m Edot + K_m E = F_d - f. Returns (Edot, Eddot) in (m/s, m/s^2).
     """
     return Edot, (F_d - f - B_m * Edot - K_m * E) / M_m
+
+
+# ---------------------------------------------------------------------------------------------
+# The same filter and impedance sampled: one exact step per tick (a sampled controller, control_period).
+
+
+def held_input_step(A, B, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi, Gamma) of the exact step of xdot = A x + B u over ``h`` s with u held constant (zero-order hold):
+    x(t + h) = Phi x(t) + Gamma u, Phi = e^(A h), Gamma = int_0^h e^(A s) ds B (from one matrix exponential)."""
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    n, m = B.shape
+    augmented = np.zeros((n + m, n + m))
+    augmented[:n, :n], augmented[:n, n:] = A, B
+    exponential = scipy.linalg.expm(h * augmented)
+    return exponential[:n, :n], exponential[:n, n:]
+
+
+class ForceLoopStep(typing.NamedTuple):
+    """The exact held-input steps of one tick h (:func:`force_loop_step`), each (Phi 2x2, Gamma 2x1)."""
+
+    filter_linear: tuple  # (x_c, xdot_c) <- x_hat* (m): xddot_c = omega_f^2 (x_hat* - x_c) - 2 omega_f xdot_c
+    filter_clipped: tuple  # (x_c, xdot_c) <- the clipped speed command (m/s): xddot_c = 2 omega_f (v_c - xdot_c)
+    impedance: tuple  # (E, Edot) <- F_d - f (N): M_m Eddot + B_m Edot + K_m E = F_d - f
+
+
+def force_loop_step(config: "ForceLoopConfig", h: float) -> ForceLoopStep:
+    """The steps of :func:`advance_normal_motion` for a tick of ``h`` s (> 0): the three linear systems of
+    :func:`reference_filter_derivatives` (each of its two regimes) and :func:`target_impedance_derivatives`,
+    discretised exactly for an input held over the tick."""
+    w = config.filter_frequency
+    M, B, K = config.target_inertia, config.target_damping, config.target_stiffness
+    return ForceLoopStep(
+        filter_linear=held_input_step([[0.0, 1.0], [-w * w, -2.0 * w]], [0.0, w * w], h),
+        filter_clipped=held_input_step([[0.0, 1.0], [0.0, -2.0 * w]], [0.0, 2.0 * w], h),
+        impedance=held_input_step([[0.0, 1.0], [-K / M, -B / M]], [0.0, 1.0 / M], h))
+
+
+def advance_normal_motion(state, x_star: float, f: float, speed_bound: float, config: "ForceLoopConfig",
+                          step: ForceLoopStep) -> np.ndarray:
+    """[x_c, xdot_c, E, Edot] (m, m/s, m, m/s) one tick after ``state``: the sampled force loop.
+
+    x_hat* (m), the impedance's force f (N, :func:`impedance_force`) and the speed bound (m/s) are held over the
+    tick, as the sampled controller holds its inputs; each linear part is then stepped exactly (``step``, from
+    :func:`force_loop_step` with the tick). The filter's regime (linear, or its speed command clipped to
+    +-``speed_bound``) is the one of :func:`reference_filter_derivatives` at the tick's start: clipped, x_c moves
+    toward x_hat* at most at the bound (the command is reached from below, without overshoot); the linear part
+    is the exact solution of the critically damped filter, stable for any tick."""
+    x_c, xdot_c, E, Edot = (float(value) for value in state)
+    if 0.5 * config.filter_frequency * abs(x_star - x_c) <= speed_bound:
+        (Phi, Gamma), u = step.filter_linear, x_star
+    else:
+        (Phi, Gamma), u = step.filter_clipped, math.copysign(speed_bound, x_star - x_c)
+    filtered = Phi @ np.array([x_c, xdot_c]) + Gamma[:, 0] * u
+    Phi_m, Gamma_m = step.impedance
+    deviation = Phi_m @ np.array([E, Edot]) + Gamma_m[:, 0] * (config.desired_force - f)
+    return np.concatenate([filtered, deviation])
 
 
 # ---------------------------------------------------------------------------------------------

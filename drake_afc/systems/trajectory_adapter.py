@@ -21,7 +21,9 @@ from drake_afc.math.faults import finite_wrench
 from drake_afc.math.force_loop import (
     ForceLoopConfig,
     adapt_desired_task_state,
+    advance_normal_motion,
     approach_speed_bound,
+    force_loop_step,
     ideal_normal_position,
     impedance_force,
     joint_rates_along_normal,
@@ -68,7 +70,8 @@ class TrajectoryAdapter(LeafSystem):
     - ``kinematics`` (abstract :class:`drake_afc.math.decomposition.Decomposition`, the projector's), declared
       only with ``velocity_limits``: Jbar and Z at the current state, for the speed bound below.
 
-    Continuous state (4): [x_c (m), xdot_c (m/s), E (m), Edot (m/s)], all along n. Once active,
+    Continuous state (4): [x_c (m), xdot_c (m/s), E (m), Edot (m/s)], all along n (discrete with
+    ``sample_period``, see below). Once active,
 
         x_hat* = x_e + F_d / K_hat_e                                  (paper 33), x_e = n^T p_e
         xddot_c = omega_f^2 (x_hat* - x_c) - 2 omega_f xdot_c        (critically damped filter)
@@ -88,6 +91,14 @@ class TrajectoryAdapter(LeafSystem):
     latches the discrete state [active, t_a] = [1, t] and initialises the continuous state
     bumplessly, x_c = n^T p_d0(t_a), xdot_c = n^T pdot_d0(t_a), E = Edot = 0. It never
     deactivates. With ``config.enabled == False`` the event is not declared (pass-through).
+
+    Sampled (``sample_period`` h, s, a sampled controller's tick): the four filter values are a discrete state
+    instead, advanced once per tick (offset 0, like every tick of the loop) by a periodic discrete update that also
+    checks the activation (``check_period`` is then h): x_hat*, f and the speed bound are held over the tick and
+    the filter and the impedance are stepped exactly for that held input
+    (:func:`drake_afc.math.force_loop.advance_normal_motion`); at the activating tick the state is initialised as
+    above and stepped once. The outputs are the same functions of that state, so between ticks the adapter is
+    never evaluated (no continuous state, no time derivatives).
 
     Outputs:
 
@@ -111,11 +122,12 @@ class TrajectoryAdapter(LeafSystem):
             declared and the approach speed is bounded.
         held_joint: the joint index the controller's null task holds still (N2: 1), or None.
         min_abs_z: the controller's N2 threshold on |Z_j| (its damped division below it).
+        sample_period: the tick (s, > 0) of a sampled force loop (discrete state, see above), or None: continuous.
     """
 
     def __init__(self, config: ForceLoopConfig, surface_normal, surface_point,
                  activation_time: float, check_period: float = 1e-3, velocity_limits=None,
-                 held_joint: int | None = None, min_abs_z: float = 0.1):
+                 held_joint: int | None = None, min_abs_z: float = 0.1, sample_period: float | None = None):
         super().__init__()
         config.validate()
         self._config = config
@@ -124,6 +136,12 @@ class TrajectoryAdapter(LeafSystem):
         activation_time = float(activation_time)
         if math.isnan(activation_time):
             raise ValueError("activation_time must be a time in s (or inf), got nan")
+        if sample_period is not None:
+            sample_period = float(sample_period)
+            if not (math.isfinite(sample_period) and sample_period > 0.0):
+                raise ValueError(f"sample_period must be finite and > 0 s or None, got {sample_period}")
+            check_period = sample_period  # one tick: the activation check is part of it
+        self._sample_period = sample_period
         check_period = float(check_period)
         if not (math.isfinite(check_period) and check_period > 0.0):
             raise ValueError(f"check_period must be finite and > 0, got {check_period}")
@@ -147,13 +165,24 @@ class TrajectoryAdapter(LeafSystem):
         self._held_joint = held_joint
         self._min_abs_z = float(min_abs_z)
 
-        self.DeclareContinuousState(4)
+        if sample_period is None:
+            self.DeclareContinuousState(4)
+            filter_ticket = self.xc_ticket()
+        else:
+            self._filter_index = self.DeclareDiscreteState(4)
+            self._step = force_loop_step(config, sample_period)
+            filter_ticket = self.discrete_state_ticket(self._filter_index)
         # [active (0/1), t_a (s), |xdot_c(t_a)| (m/s): where the speed bound's ramp starts]
         self._activation_index = self.DeclareDiscreteState(np.array([0.0, np.inf, 0.0]))
 
-        if config.enabled:
+        if config.enabled and sample_period is not None:
+            # A discrete update, so that the controller's tick at the same time reads the state before it
+            # (an unrestricted update would be applied first).
+            self.DeclarePeriodicDiscreteUpdateEvent(period_sec=sample_period, offset_sec=0.0, update=self._tick)
+        elif config.enabled:
             self.DeclarePeriodicUnrestrictedUpdateEvent(
                 period_sec=check_period, offset_sec=0.0, update=self._check_activation)
+        if config.enabled:
             # Same handler as a forced event, so tests and tools can trigger one check.
             self.DeclareForcedUnrestrictedUpdateEvent(self._check_activation)
 
@@ -161,7 +190,7 @@ class TrajectoryAdapter(LeafSystem):
             self.input_port_ticket(self._nominal_port.get_index()),
             self.input_port_ticket(self._stiffness_port.get_index()),
             self.input_port_ticket(self._wrench_port.get_index()),
-            self.xc_ticket(),
+            filter_ticket,
             self.discrete_state_ticket(self._activation_index),
         }
         if self._velocity_limits is not None:
@@ -181,6 +210,11 @@ class TrajectoryAdapter(LeafSystem):
     @property
     def config(self) -> ForceLoopConfig:
         return self._config
+
+    @property
+    def sample_period(self) -> float | None:
+        """The tick (s) of a sampled adapter (discrete filter state), or None (continuous)."""
+        return self._sample_period
 
     @property
     def x_e(self) -> float:
@@ -213,11 +247,21 @@ class TrajectoryAdapter(LeafSystem):
         """The filter's speed bound (m/s) now: inf without velocity limits or before the activation."""
         if self._velocity_limits is None or not self.is_active(context):
             return math.inf
+        _, t_a, initial_speed = context.get_discrete_state(self._activation_index).CopyToVector()
+        return self._speed_bound(context, t_a, initial_speed)
+
+    def _speed_bound(self, context: Context, t_a: float, initial_speed: float) -> float:
+        """The ramped speed bound (m/s) at ``context`` for an activation at t_a (s) at ``initial_speed`` (m/s)."""
         d = self._kinematics_port.Eval(context)
         rates = joint_rates_along_normal(d.J_bar, d.Z, self._n, self._held_joint, self._min_abs_z)
         full = approach_speed_bound(rates, self._velocity_limits, self._config.approach_speed_fraction)
-        _, t_a, initial_speed = context.get_discrete_state(self._activation_index).CopyToVector()
         return ramped_speed_bound(full, initial_speed, context.get_time() - t_a, self._config.approach_ramp_time)
+
+    def _filter_state(self, context: Context) -> np.ndarray:
+        """[x_c, xdot_c, E, Edot] (continuous state, or discrete when sampled)."""
+        if self._sample_period is None:
+            return context.get_continuous_state_vector().CopyToVector()
+        return context.get_discrete_state(self._filter_index).CopyToVector()
 
     def _normal_motion(self, context: Context):
         """(x_star, f, [x_c, xdot_c, E, Edot], [xdot_c, xddot_c, Edot, Eddot]) while active (cached)."""
@@ -225,7 +269,7 @@ class TrajectoryAdapter(LeafSystem):
 
     def _calc_normal_motion(self, context: Context, value) -> None:
         cfg = self._config
-        x_c, xdot_c, E, Edot = context.get_continuous_state_vector().CopyToVector()
+        x_c, xdot_c, E, Edot = self._filter_state(context)
         x_star = self._x_star(context)
         f = self._force(context)
         _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency,
@@ -235,21 +279,54 @@ class TrajectoryAdapter(LeafSystem):
                                                 cfg.target_damping, cfg.target_stiffness)
         value.set_value((x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot)))
 
-    def _check_activation(self, context: Context, state: State):
+    def _activation(self, context: Context) -> tuple[float, float, float] | None:
+        """(t, n^T p_d0(t), n^T pdot_d0(t)) if the loop activates at this check (inactive, and f > f_on or
+        t >= activation_time), else None."""
         if self.is_active(context):
-            return EventStatus.DidNothing()
+            return None
         t = context.get_time()
         f = self._force(context)
         by_force = f is not None and f > self._config.contact_threshold  # no measurement: no switch
         by_time = t >= self._activation_time - self._time_tolerance
         if not (by_force or by_time):
-            return EventStatus.DidNothing()
+            return None
         x0, xdot0, _ = normal_components(self._nominal_port.Eval(context), self._n)
+        return t, x0, xdot0
+
+    def _check_activation(self, context: Context, state: State):
+        activation = self._activation(context)
+        if activation is None:
+            return EventStatus.DidNothing()
+        t, x0, xdot0 = activation
         state.get_mutable_discrete_state(self._activation_index).SetFromVector([1.0, t, abs(xdot0)])
-        state.get_mutable_continuous_state().SetFromVector([x0, xdot0, 0.0, 0.0])
+        if self._sample_period is None:
+            state.get_mutable_continuous_state().SetFromVector([x0, xdot0, 0.0, 0.0])
+        else:
+            state.get_mutable_discrete_state(self._filter_index).SetFromVector([x0, xdot0, 0.0, 0.0])
+        return EventStatus.Succeeded()
+
+    def _tick(self, context: Context, discrete_state) -> EventStatus:
+        """The sampled loop's tick: the activation check, then (active) one step of the filter and the impedance."""
+        if self.is_active(context):
+            state = self._filter_state(context)
+            _, t_a, initial_speed = context.get_discrete_state(self._activation_index).CopyToVector()
+        else:
+            activation = self._activation(context)
+            if activation is None:
+                return EventStatus.DidNothing()
+            t_a, x0, xdot0 = activation
+            state, initial_speed = np.array([x0, xdot0, 0.0, 0.0]), abs(xdot0)
+            discrete_state.get_mutable_vector(self._activation_index).SetFromVector([1.0, t_a, initial_speed])
+        cfg = self._config
+        bound = math.inf if self._velocity_limits is None else self._speed_bound(context, t_a, initial_speed)
+        discrete_state.get_mutable_vector(self._filter_index).SetFromVector(advance_normal_motion(
+            state, self._x_star(context), impedance_force(self._force(context), cfg.desired_force), bound, cfg,
+            self._step))
         return EventStatus.Succeeded()
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives) -> None:
+        if self._sample_period is not None:
+            return  # no continuous state
         if not self.is_active(context):
             derivatives.get_mutable_vector().SetZero()
             return
@@ -269,7 +346,7 @@ class TrajectoryAdapter(LeafSystem):
         f = self._force(context)
         f = math.nan if f is None else f  # logged as is: NaN while there is no measurement
         if self.is_active(context):
-            x_c, _, E, _ = context.get_continuous_state_vector().CopyToVector()
+            x_c, _, E, _ = self._filter_state(context)
             output.SetFromVector([1.0, x_star, x_c, E, f])
         else:
             x0, _, _ = normal_components(self._nominal_port.Eval(context), self._n)
