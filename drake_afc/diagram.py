@@ -162,7 +162,8 @@ def _held_joint(controller) -> dict:
 
 def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_normal, surface_point,
                    contact_time: float, wrench_port, projector: TaskNullSpaceProjector, nominal_task_state_port,
-                   controller=None) -> tuple[StiffnessEstimator, TrajectoryAdapter]:
+                   controller=None, *,
+                   sample_period: float | None = None) -> tuple[StiffnessEstimator, TrajectoryAdapter]:
     """Adds the stiffness estimator and the trajectory adapter (the outer force loop, docs/method.md (Stiffness estimation and trajectory adaptation)).
 
     ``surface_normal`` (unit, into the surface) and ``surface_point`` (m, world; on the plane the tool point
@@ -170,14 +171,17 @@ def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_nor
     pose and the kinematics, and ``nominal_task_state_port`` is the trajectory to shift. The adapter bounds its
     approach speed by the robot's joint velocity limits (``config.approach_speed_fraction``), keeping still the
     joint that the null task of ``controller`` (its config: AdaptiveFuzzy or Oracle with N2) holds. The
-    controller's desired input is then ``adapter.GetOutputPort("desired_task_state")``. Returns (estimator, adapter).
+    controller's desired input is then ``adapter.GetOutputPort("desired_task_state")``. ``sample_period`` (s): the
+    adapter's filter is discrete state advanced at that tick (a sampled controller's, :func:`add_zero_order_hold`);
+    None: continuous. Returns (estimator, adapter).
     """
     config.validate("force_loop")
     estimator = builder.AddNamedSystem("stiffness_estimator", StiffnessEstimator(config, surface_normal,
                                                                                  surface_point))
     adapter = builder.AddNamedSystem("trajectory_adapter", TrajectoryAdapter(
         config, surface_normal, surface_point, contact_time,
-        velocity_limits=projector.nominal_plant.GetVelocityUpperLimits(), **_held_joint(controller)))
+        velocity_limits=projector.nominal_plant.GetVelocityUpperLimits(), sample_period=sample_period,
+        **_held_joint(controller)))
     if config.approach_speed_fraction is not None:
         builder.Connect(projector.GetOutputPort("kinematics"), adapter.GetInputPort("kinematics"))
     builder.Connect(wrench_port, estimator.GetInputPort("contact_wrench"))
@@ -323,7 +327,8 @@ def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float) -> d
 def add_meshcat_visualization(builder: DiagramBuilder, station: Station, meshcat: Meshcat,
                               frames_per_second: float = 30.0, *, view: TaskView | None = None,
                               desired_force: float = 5.0, contact_wrench_port: OutputPort | None = None,
-                              task_pose_port: OutputPort | None = None) -> MeshcatVisualizer:
+                              task_pose_port: OutputPort | None = None,
+                              tick: float | None = None) -> MeshcatVisualizer:
     """Draws the ``station``'s scene (illustration geometry, its ``query_object``) in ``meshcat`` at
     ``frames_per_second``. Returns the MeshcatVisualizer.
 
@@ -331,7 +336,8 @@ def add_meshcat_visualization(builder: DiagramBuilder, station: Station, meshcat
     with ``contact_wrench_port`` (the force sensor's) and ``task_pose_port`` (the projector's) the measured
     contact force is drawn at the tool point as the replay draws it (task_view.ForceDisplay: an arrow whose
     length is 25 cm at ``desired_force`` N, and its magnitude in N); without them the plant's contact forces
-    are drawn by Drake's ContactVisualizer (50 N per metre, from the station's ``contact_results``)."""
+    are drawn by Drake's ContactVisualizer (50 N per metre, from the station's ``contact_results``). ``tick`` (s):
+    a sampled loop's period; the force is then drawn at ticks only (ForceDisplaySystem)."""
     period = 1.0 / frames_per_second
     visualizer = MeshcatVisualizer.AddToBuilder(
         builder, station.GetOutputPort("query_object"), meshcat,
@@ -344,7 +350,7 @@ def add_meshcat_visualization(builder: DiagramBuilder, station: Station, meshcat
             ContactVisualizerParams(publish_period=period, newtons_per_meter=50.0, radius=0.004))
         return visualizer
     display = builder.AddNamedSystem("force_display", ForceDisplaySystem(
-        ForceDisplay(meshcat, view, desired_force), period))
+        ForceDisplay(meshcat, view, desired_force), period, tick))
     builder.Connect(contact_wrench_port, display.GetInputPort("contact_wrench"))
     builder.Connect(task_pose_port, display.GetInputPort("task_pose"))
     return visualizer
@@ -472,7 +478,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     if scenario.force_loop.enabled:
         handles.estimator, handles.adapter = add_force_loop(
             builder, scenario.force_loop, n, surface_point, scenario.trajectory.contact_time, wrench_port,
-            projector, desired_port, scenario.controller)
+            projector, desired_port, scenario.controller, sample_period=scenario.control_period)
         desired_port = handles.adapter.GetOutputPort("desired_task_state")
 
     handles.controller, torque_port, task_force_port = _add_controller(
@@ -518,7 +524,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
             builder, station, meshcat, scenario.output.replay_frames_per_second,
             view=scenario_task_view(scenario, nominal_plant, plan, q0),
             desired_force=scenario.force_loop.desired_force, contact_wrench_port=wrench_port,
-            task_pose_port=projector.GetOutputPort("task_pose"))
+            task_pose_port=projector.GetOutputPort("task_pose"), tick=scenario.control_period)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
     return diagram, handles
