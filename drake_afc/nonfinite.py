@@ -166,12 +166,22 @@ class NonFiniteCheck:
     ``watched_inputs`` are (system, input port) pairs also evaluated at every step (costly when the port depends
     on the state: it is recomputed each time). ``nan_allowed``: leaf systems whose discrete state may hold NaN by
     design (the force sensor during a "nan" sensor dropout: a NaN wrench means "no measurement" to every
-    consumer, drake_afc.math.faults); their discrete state is not checked, their continuous state still is."""
+    consumer, drake_afc.math.faults); their discrete state is not checked, their continuous state still is.
 
-    def __init__(self, diagram, watched_inputs=(), nan_allowed=()):
+    ``tick`` (s): the period of a sampled loop (scenario ``control_period``), whose Python systems compute only at
+    its ticks and hold their results in discrete states (the torque's hold among them). The continuous state (the
+    plant's) is checked after every step; the discrete states and ``watched_inputs`` only after a step that began
+    at a tick, the only steps that update them, so the check evaluates no Python system between ticks. None:
+    everything after every step."""
+
+    def __init__(self, diagram, watched_inputs=(), nan_allowed=(), tick: float | None = None):
         self._diagram = diagram
         self._watched = list(watched_inputs)
         self._nan_allowed = list(nan_allowed)
+        if tick is not None and not (np.isfinite(tick) and tick > 0):
+            raise ValueError(f"tick must be > 0 s or None, got {tick}")
+        self._tick = tick
+        self._step_start = None  # the time of the previous check: where the step just taken began
         allowed = {system.get_name() for system in self._nan_allowed}
         # With exclusions the discrete state is checked per subsystem (the others only); else one pass on the root.
         self._discrete_systems = None if not allowed else [
@@ -180,10 +190,21 @@ class NonFiniteCheck:
         self._last_finite = None
         self.failure = None  # (system, message) once the check has failed
 
+    def _began_at_tick(self, t: float) -> bool:
+        """Whether the step ending at ``t`` (s) began at a tick (or is the first checked): only such a step can
+        have changed a sampled loop's discrete states (its events are at k * tick, offset 0)."""
+        start, self._step_start = self._step_start, t
+        if start is None:
+            return True
+        return abs(start - round(start / self._tick) * self._tick) <= 1e-9 * max(self._tick, abs(start))
+
     def _finite(self, root_context) -> bool:
         x = root_context.get_continuous_state_vector().CopyToVector()
         if not np.isfinite(x).all():
             return False
+        if self._tick is not None and not self._began_at_tick(root_context.get_time()):
+            self._last_finite = x
+            return True
         if self._discrete_systems is None:
             contexts = [root_context]
         else:

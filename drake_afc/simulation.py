@@ -344,8 +344,10 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
     # torque makes the plant throw; advance_to names its origin then). Not watching the actuation every step: it
     # would recompute the controller (~470 us/step, +20 % run time, benchmarks/bench_monitor.py).
     dropout = scenario.faults.sensor_dropout
+    # Sampled (control_period): the discrete states (the held results of the Python systems) only after the steps
+    # that begin at a tick, the plant's continuous state after every step.
     check = NonFiniteCheck(diagram, nan_allowed=[handles.sensor] if dropout is not None and dropout.mode == "nan"
-                           else ())
+                           else (), tick=scenario.control_period)
     monitor = _Monitor(diagram, scenario.simulation_duration, None if quiet else sys.stderr,
                        scenario.max_wall_time, check)
     simulator.set_monitor(monitor)
