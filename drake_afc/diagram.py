@@ -121,6 +121,7 @@ class DiagramHandles:
     saturation: Saturation | None = None
     singularity_guard: SingularityGuard | None = None  # the fallback after a task-space controller
     control_hold: ZeroOrderHold | None = None  # the torque's zero-order hold of a sampled controller
+    log_holds: list = field(default_factory=list)  # sampled: the holds of logged outputs (latch them as control_hold)
     meshcat: Meshcat | None = None
     visualizer: MeshcatVisualizer | None = None
     loggers: dict = field(default_factory=dict)
@@ -516,6 +517,15 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         loggers["estimator_status"] = handles.estimator.GetOutputPort("estimator_status")
         loggers["measurement_status"] = handles.estimator.GetOutputPort("measurement_status")
         loggers["force_loop_state"] = handles.adapter.GetOutputPort("force_loop_state")
+    if scenario.control_period is not None:
+        # Sampled: the outputs of the discrete states that a tick advances (the weights, the adapter's filter) are
+        # logged as the tick computed them, through a hold sampling them with the torque, rather than recomputed
+        # after the tick's update for the loggers (a second evaluation of the controller and the adapter per log).
+        for name in ("desired_task_state", "task_force", "force_loop_state"):
+            if name in loggers:
+                hold = add_zero_order_hold(builder, loggers[name], scenario.control_period, name=f"{name}_sampler")
+                handles.log_holds.append(hold)
+                loggers[name] = hold.get_output_port()
     handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
 
     if meshcat is not None:
