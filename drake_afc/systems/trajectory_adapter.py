@@ -264,7 +264,8 @@ class TrajectoryAdapter(LeafSystem):
         return context.get_discrete_state(self._filter_index).CopyToVector()
 
     def _normal_motion(self, context: Context):
-        """(x_star, f, [x_c, xdot_c, E, Edot], [xdot_c, xddot_c, Edot, Eddot]) while active (cached)."""
+        """(x_star, f, [x_c, xdot_c, E, Edot], [xdot_c, xddot_c, Edot, Eddot], speed bound) while active
+        (cached)."""
         return self._motion_cache.Eval(context)
 
     def _calc_normal_motion(self, context: Context, value) -> None:
@@ -272,12 +273,12 @@ class TrajectoryAdapter(LeafSystem):
         x_c, xdot_c, E, Edot = self._filter_state(context)
         x_star = self._x_star(context)
         f = self._force(context)
-        _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency,
-                                                  self.approach_speed_bound(context))
+        bound = self.approach_speed_bound(context)
+        _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency, bound)
         _, Eddot = target_impedance_derivatives(E, Edot, cfg.desired_force,
                                                 impedance_force(f, cfg.desired_force), cfg.target_inertia,
                                                 cfg.target_damping, cfg.target_stiffness)
-        value.set_value((x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot)))
+        value.set_value((x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot), bound))
 
     def _activation(self, context: Context) -> tuple[float, float, float] | None:
         """(t, n^T p_d0(t), n^T pdot_d0(t)) if the loop activates at this check (inactive, and f > f_on or
@@ -308,20 +309,20 @@ class TrajectoryAdapter(LeafSystem):
     def _tick(self, context: Context, discrete_state) -> EventStatus:
         """The sampled loop's tick: the activation check, then (active) one step of the filter and the impedance."""
         if self.is_active(context):
-            state = self._filter_state(context)
-            _, t_a, initial_speed = context.get_discrete_state(self._activation_index).CopyToVector()
+            # what the outputs computed at this tick (the same context): no second evaluation
+            x_star, f, state, _, bound = self._normal_motion(context)
         else:
             activation = self._activation(context)
             if activation is None:
                 return EventStatus.DidNothing()
             t_a, x0, xdot0 = activation
-            state, initial_speed = np.array([x0, xdot0, 0.0, 0.0]), abs(xdot0)
+            state, initial_speed = (x0, xdot0, 0.0, 0.0), abs(xdot0)
             discrete_state.get_mutable_vector(self._activation_index).SetFromVector([1.0, t_a, initial_speed])
+            x_star, f = self._x_star(context), self._force(context)
+            bound = math.inf if self._velocity_limits is None else self._speed_bound(context, t_a, initial_speed)
         cfg = self._config
-        bound = math.inf if self._velocity_limits is None else self._speed_bound(context, t_a, initial_speed)
         discrete_state.get_mutable_vector(self._filter_index).SetFromVector(advance_normal_motion(
-            state, self._x_star(context), impedance_force(self._force(context), cfg.desired_force), bound, cfg,
-            self._step))
+            state, x_star, impedance_force(f, cfg.desired_force), bound, cfg, self._step))
         return EventStatus.Succeeded()
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives) -> None:
@@ -337,7 +338,7 @@ class TrajectoryAdapter(LeafSystem):
         if not self.is_active(context):
             output.SetFromVector(nominal)
             return
-        _, _, (x_c, xdot_c, E, Edot), (_, xddot_c, _, Eddot) = self._normal_motion(context)
+        _, _, (x_c, xdot_c, E, Edot), (_, xddot_c, _, Eddot), _ = self._normal_motion(context)
         output.SetFromVector(adapt_desired_task_state(
             nominal, self._n, x_c + E, xdot_c + Edot, xddot_c + Eddot))
 
