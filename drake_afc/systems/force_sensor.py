@@ -27,8 +27,14 @@ def tip_wrench_from_contacts(contacts, tip_body_index, p_WE: np.ndarray) -> np.n
         else:
             continue
         wrench[:3] += force
-        wrench[3:] += np.cross(np.asarray(point) - p_WE, force)
+        wrench[3:] += _cross(np.asarray(point) - p_WE, force)
     return wrench
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors, the same operations as np.cross (so the same bits) without its general-shape
+    overhead (~15 us a call, once per contact and sample)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def sensor_noise_sample(seed: int, sample_index: int, force_std: float) -> np.ndarray:
