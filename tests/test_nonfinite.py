@@ -109,8 +109,10 @@ def test_the_monitor_stops_at_the_first_nan_naming_the_time_and_the_producer(err
     assert "\n" not in str(info.value).strip()
 
 
-def test_a_nan_in_the_closed_loop_is_reported_with_its_system(monkeypatch):
-    """The full paper diagram: a force sensor that turns NaN at 10 ms stops the run there, naming it."""
+@pytest.mark.parametrize("sampled", [[], ["control_period=0.001"]], ids=["continuous", "sampled_1khz"])
+def test_a_nan_in_the_closed_loop_is_reported_with_its_system(monkeypatch, sampled):
+    """The full paper diagram: a force sensor that turns NaN at 10 ms stops the run there, naming it. Sampled, the
+    discrete states are checked after the steps that begin at a tick: the sample of 11 ms is seen at 12 ms."""
     from drake_afc.scenario import load_scenario
     from drake_afc.simulation import simulate
     from drake_afc.systems.force_sensor import ForceSensor
@@ -119,14 +121,17 @@ def test_a_nan_in_the_closed_loop_is_reported_with_its_system(monkeypatch):
     monkeypatch.setattr(ForceSensor, "measure", lambda self, context: (
         np.full(6, math.nan) if context.get_time() > 0.01 else measure(self, context)))
     scenario = load_scenario("diagrams/paper_fig3.yaml", ["controller=!ReferenceImpedance {}",
-                                                         "output.record_replay=false", "simulation_duration=0.1"])
+                                                         "output.record_replay=false", "simulation_duration=0.1",
+                                                         *sampled])
     with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.01[12] s in force_sensor: the discrete state "
                                            r"group \d of force_sensor is non-finite"):
         simulate(scenario)
 
 
-def test_a_nan_torque_is_traced_to_the_system_that_computed_it(monkeypatch):
-    """MultibodyPlant throws on a NaN actuation before it reaches a state; advance_to names the producer."""
+@pytest.mark.parametrize("path", ["diagrams/paper_fig3.yaml", "diagrams/paper_fig3_sampled_1khz.yaml"])
+def test_a_nan_torque_is_traced_to_the_system_that_computed_it(monkeypatch, path):
+    """MultibodyPlant throws on a NaN actuation before it reaches a state; advance_to names the producer (sampled:
+    the torque's hold took the NaN at the tick of 21 ms, and the plant throws in the step after it)."""
     from drake_afc.scenario import load_scenario
     from drake_afc.simulation import simulate
     from drake_afc.systems.projector import TaskNullSpaceProjector
@@ -139,7 +144,7 @@ def test_a_nan_torque_is_traced_to_the_system_that_computed_it(monkeypatch):
             output.SetAtIndex(3, math.nan)
 
     monkeypatch.setattr(TaskNullSpaceProjector, "_calc_generalized_force", nan_after_20_ms)
-    scenario = load_scenario("diagrams/paper_fig3.yaml", ["output.record_replay=false", "simulation_duration=0.1"])
+    scenario = load_scenario(path, ["output.record_replay=false", "simulation_duration=0.1"])
     with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.02\d* s in projector: output "
                                            r"projector\.generalized_force is non-finite while the inputs and the state "
                                            r"of projector are finite \(the simulator stopped with: Actuation input port"):
@@ -161,3 +166,37 @@ def test_a_system_allowed_to_hold_nan_is_skipped_but_its_consumers_still_are_che
     integrator.GetMyMutableContextFromRoot(context).SetContinuousState([math.nan])
     system, message = allowed(context)
     assert "integrator" in message and "dropout_sensor" not in message.split(":")[-1]
+
+
+def test_a_sampled_check_reads_the_discrete_states_after_the_steps_that_begin_at_a_tick():
+    """tick = 10 ms: a NaN that a tick put into a discrete state is found after the step that began at that tick;
+    after a step that began between ticks only the continuous state is read, and a NaN there is still found."""
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem("bad_source", _TurnsNaN())  # ticks every 10 ms
+    integrator = builder.AddNamedSystem("integrator", _Integrator(strict=False))
+    builder.Connect(source.get_output_port(), integrator.get_input_port(0))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    source_context = source.GetMyMutableContextFromRoot(context)
+    check = NonFiniteCheck(diagram, tick=0.01)
+    for t in (0.0, 0.004, 0.01):  # the first check, then steps that began at 0 (a tick) and at 4 ms
+        context.SetTime(t)
+        assert check(context) is None
+    source_context.get_mutable_discrete_state(0).SetFromVector([math.nan])  # as the tick at 10 ms would
+    context.SetTime(0.013)  # after the step that began at the tick of 10 ms
+    system, message = check(context)
+    assert system.get_name() == "bad_source" and message.startswith("non-finite value at t = 0.013 s in bad_source")
+
+    source_context.get_mutable_discrete_state(0).SetFromVector([1.0])
+    between = NonFiniteCheck(diagram, tick=0.01)
+    for t in (0.0, 0.002):
+        context.SetTime(t)
+        assert between(context) is None
+    source_context.get_mutable_discrete_state(0).SetFromVector([math.nan])  # no tick could have done this
+    context.SetTime(0.006)
+    assert between(context) is None  # the step began at 2 ms: the discrete states are not read
+    integrator.GetMyMutableContextFromRoot(context).SetContinuousState([math.nan])
+    context.SetTime(0.008)
+    assert between(context) is not None  # the continuous state is read after every step
+    with pytest.raises(ValueError, match="tick"):
+        NonFiniteCheck(diagram, tick=0.0)
