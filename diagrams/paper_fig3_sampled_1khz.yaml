@@ -1,10 +1,12 @@
 # The paper scenario (paper_fig3.yaml) with the controller sampled at 1 kHz, as on a robot's control loop:
-# the torque is held between ticks and the adaptive weights are advanced once per tick (control_period).
+# the torque is held between ticks, the adaptive weights and the force loop's filter are advanced once per tick
+# (control_period), and between ticks only the plant and Drake's C++ systems are evaluated.
 #
 # The nominal-prior gain set below (not the model-free defaults, which diverge at 1 kHz: see the controller
 # section) with the rotational adaptation rows 5x lower (20, 6, 10 instead of 100, 30, 50). Measured over the
-# 6 s (docs/performance.md): F1-F6 all hold, e_p(1 s) 0.026 mm, e_o(1 s) 0.0081 rad, peak
-# joint speed 0.90x the limit, contact at 3.008 s, force in the 5 % band 0.27 s after it, K_hat 299.99 N/m.
+# 6 s (docs/performance.md): F1-F6 all hold, e_p(1 s) 0.026 mm, e_o(1 s) 0.0081 rad, peak joint speed 0.90x
+# the limit, joint 2 at 0.012 rad/s after 1 s, contact at 3.030 s, force in the 5 % band 0.31 s after it,
+# K_hat 299.99 N/m.
 # Both are needed at 1 kHz (benchmarks/results/closed_loop_modes.md). With the rows of paper_fig3 the rotational
 # G_x weights and joint 7 form a -441 +- 1229j 1/s mode: |1 + h lambda| = 1.35 > 1 for a 1 ms Euler step, so
 # the loop diverges; these rows make it -443 +- 386j (0.68). Without the damping rate limit
