@@ -518,6 +518,11 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         loggers["measurement_status"] = handles.estimator.GetOutputPort("measurement_status")
         loggers["force_loop_state"] = handles.adapter.GetOutputPort("force_loop_state")
     if scenario.control_period is not None:
+        ticks = scenario.output.log_period / scenario.control_period
+        if abs(ticks - round(ticks)) > 1e-9 * ticks:
+            _log.warning("output.log_period = %g s is not a whole number of control periods (%g s): the loggers "
+                         "evaluate the Python systems between ticks", scenario.output.log_period,
+                         scenario.control_period)
         # Sampled: the outputs of the discrete states that a tick advances (the weights, the adapter's filter) are
         # logged as the tick computed them, through a hold sampling them with the torque, rather than recomputed
         # after the tick's update for the loggers (a second evaluation of the controller and the adapter per log).

@@ -171,8 +171,9 @@ class NonFiniteCheck:
     ``tick`` (s): the period of a sampled loop (scenario ``control_period``), whose Python systems compute only at
     its ticks and hold their results in discrete states (the torque's hold among them). The continuous state (the
     plant's) is checked after every step; the discrete states and ``watched_inputs`` only after a step that began
-    at a tick, the only steps that update them, so the check evaluates no Python system between ticks. None:
-    everything after every step."""
+    at a tick, where the loop's discrete states change (one that another period updates, e.g. a force sensor
+    sampling between the ticks, is seen at the next tick), so the check evaluates no Python system between ticks.
+    None: everything after every step."""
 
     def __init__(self, diagram, watched_inputs=(), nan_allowed=(), tick: float | None = None):
         self._diagram = diagram
