@@ -524,11 +524,13 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
                          "evaluate the Python systems between ticks", scenario.output.log_period,
                          scenario.control_period)
         # Sampled: the outputs of the discrete states that a tick advances (the weights, the adapter's filter) are
-        # logged as the tick computed them, through a hold sampling them with the torque, rather than recomputed
-        # after the tick's update for the loggers (a second evaluation of the controller and the adapter per log).
+        # logged as the tick computed them, through a hold sampling them at the log's ticks (before the tick's
+        # update, as the torque's hold does), rather than recomputed after the update for the loggers (a second
+        # evaluation of the controller and the adapter per log).
         for name in ("desired_task_state", "task_force", "force_loop_state"):
             if name in loggers:
-                hold = add_zero_order_hold(builder, loggers[name], scenario.control_period, name=f"{name}_sampler")
+                hold = add_zero_order_hold(builder, loggers[name], scenario.output.log_period,
+                                           name=f"{name}_sampler")
                 handles.log_holds.append(hold)
                 loggers[name] = hold.get_output_port()
     handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
