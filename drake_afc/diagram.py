@@ -121,7 +121,6 @@ class DiagramHandles:
     saturation: Saturation | None = None
     singularity_guard: SingularityGuard | None = None  # the fallback after a task-space controller
     control_hold: ZeroOrderHold | None = None  # the torque's zero-order hold of a sampled controller
-    log_holds: list = field(default_factory=list)  # sampled: the holds of logged outputs (latch them as control_hold)
     meshcat: Meshcat | None = None
     visualizer: MeshcatVisualizer | None = None
     loggers: dict = field(default_factory=dict)
@@ -523,16 +522,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
             _log.warning("output.log_period = %g s is not a whole number of control periods (%g s): the loggers "
                          "evaluate the Python systems between ticks", scenario.output.log_period,
                          scenario.control_period)
-        # Sampled: the outputs of the discrete states that a tick advances (the weights, the adapter's filter) are
-        # logged as the tick computed them, through a hold sampling them at the log's ticks (before the tick's
-        # update, as the torque's hold does), rather than recomputed after the update for the loggers (a second
-        # evaluation of the controller and the adapter per log).
-        for name in ("desired_task_state", "task_force", "force_loop_state"):
-            if name in loggers:
-                hold = add_zero_order_hold(builder, loggers[name], scenario.output.log_period,
-                                           name=f"{name}_sampler")
-                handles.log_holds.append(hold)
-                loggers[name] = hold.get_output_port()
+        # (At a tick the simulator publishes the loggers before it applies the tick's updates: they read what the
+        # tick's events compute, from the same cache, so every Python output is computed once per tick.)
     handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
 
     if meshcat is not None:

@@ -357,8 +357,8 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
 
     wall_start = time.perf_counter()
     try:
-        for hold in ([handles.control_hold] if handles.control_hold is not None else []) + handles.log_holds:
-            latch_initial_sample(hold, simulator.get_mutable_context())
+        if handles.control_hold is not None:
+            latch_initial_sample(handles.control_hold, simulator.get_mutable_context())
         simulator.Initialize()
         for edit_time, edit in timed_context_edits(scenario, handles):
             advance_to(simulator, edit_time, check)
