@@ -517,13 +517,13 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         loggers["measurement_status"] = handles.estimator.GetOutputPort("measurement_status")
         loggers["force_loop_state"] = handles.adapter.GetOutputPort("force_loop_state")
     if scenario.control_period is not None:
+        # At a tick the simulator publishes the loggers before it applies the tick's updates: they read what the
+        # tick's events compute (the same cache). Between ticks they would evaluate the Python systems again.
         ticks = scenario.output.log_period / scenario.control_period
         if abs(ticks - round(ticks)) > 1e-9 * ticks:
             _log.warning("output.log_period = %g s is not a whole number of control periods (%g s): the loggers "
                          "evaluate the Python systems between ticks", scenario.output.log_period,
                          scenario.control_period)
-        # (At a tick the simulator publishes the loggers before it applies the tick's updates: they read what the
-        # tick's events compute, from the same cache, so every Python output is computed once per tick.)
     handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
 
     if meshcat is not None:
