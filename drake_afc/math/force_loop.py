@@ -87,12 +87,14 @@ class ForceLoopConfig:
     """K_m, target-impedance stiffness (N/m), > 0."""
     filter_frequency: float = 30.0
     """omega_f, natural frequency of the critically damped reference filter (rad/s), > 0."""
-    approach_speed_fraction: typing.Optional[float] = 0.5
+    approach_speed_fraction: typing.Optional[float] = 0.7
     """The share, in (0, 1], of each joint's velocity limit that the filter's motion along n may ask: its speed is
     bounded by :func:`approach_speed_bound` at the current configuration, with the null task's held joint kept still
     (:func:`joint_rates_along_normal`). Why: on a soft surface x_hat* lies centimetres inside it and the linear
     filter reaches 0.7 m/s there (K_e = 205 N/m, F_d = 14.8 N: 72 mm); that speed took the joints to their limits
-    and joint 2 to 0.4 rad/s. ``None``: no bound (the paper's linear filter)."""
+    and joint 2 to 0.4 rad/s. 0.7 lets the approach use most of what the reference speed governor allows (0.8 of
+    the limits), the rest left for the tangential tracking and the hold. ``None``: no bound (the paper's linear
+    filter)."""
     approach_ramp_time: float = 0.1
     """T_r (s, >= 0): after the activation the speed bound rises linearly from the filter's speed at the activation
     to its full value over T_r, so the reference acceleration along n is continuous at the switch-on (a step in it
