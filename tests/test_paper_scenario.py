@@ -137,3 +137,24 @@ def test_the_force_loop_dives_into_a_soft_surface_within_the_joint_limits():
     assert np.max(np.abs(ts["state"][after_contact, 8])) < 0.05  # joint 2
     assert m["max_joint_velocity_ratio"] <= 0.9 and m["max_torque_ratio"] <= 1.0
     assert m["force_settling_time_s"] <= 0.5 and abs(m["contact_force_final_n"] - 14.81) < 0.05
+
+
+# A start posture where the model-free null-space estimate learns slowly (task_09 of the generalisation sample:
+# link-mass errors unknown to the controller, a stiff tilted surface).
+SLOW_NULL_LEARNING = ["robot.initial_joint_positions_deg=[-34.252, -94.415, 69.12, -89.042, -32.102, 80.681, -8.725]",
+                      "surface.stiffness=6770.9", "force_loop.desired_force=4.29", "robot.payload_mass=0.221",
+                      "robot.link_mass_scale=[0.742, 1.221, 1.08, 0.998, 0.798, 1.104, 0.891]",
+                      "surface.normal=[0.031271, -0.311639, -0.949686]", "force_loop.normalized_step=0.5",
+                      "trajectory.contact_time=2.0", "simulation_duration=3.5", "output.record_replay=false"]
+
+
+def test_the_yielding_hold_target_keeps_joint_2_still_while_the_null_estimate_learns():
+    """N2's position term (lambda_2 > 0, the target yielding to what the limits force): without it
+    (null_joint2_gain = 0, a velocity hold) joint 2 drifts during the descent above 0.02 rad/s while the
+    model-free estimate of the null-space dynamics learns; with it the drift becomes a small position offset."""
+    m = simulate(load_scenario("diagrams/paper_fig3.yaml", SLOW_NULL_LEARNING)).metrics
+    assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.015
+    assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0
+    velocity_hold = simulate(load_scenario("diagrams/paper_fig3.yaml",
+                                           [*SLOW_NULL_LEARNING, "controller.null_joint2_gain=0"])).metrics
+    assert velocity_hold["joint2_velocity_max_after_1s_rad_per_s"] > 0.02
