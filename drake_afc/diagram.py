@@ -41,7 +41,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_afc.math.adaptive_law import JOINT2, AdaptiveStateLayout, null_reference_speed_weighted
 from drake_afc.math.control_law import governs_throughout
 from drake_afc.math.force_loop import ForceLoopConfig
-from drake_afc.math.joint_motion import joint2_hold_position, plan_joint_motion
+from drake_afc.math.joint_motion import joint2_hold_position, least_peak_speed_ratio, plan_joint_motion
 from drake_afc.math.premises import make_premise
 from drake_afc.math.trajectory import (
     InitialErrorCorrection,
@@ -447,6 +447,30 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
                      "path from the tool pose at q(0) to the plan's start passes near a singularity or out of the "
                      "arm's reach", duration, speed_fraction)
     return dataclasses.replace(plan, correction=InitialErrorCorrection(position, rotation, duration, ramp))
+
+
+def fastest_correction_time(projector, plan: NominalPlan, q0, steps: int = 50) -> float:
+    """A yardstick for F1 (s): how long the straight correction from the tool pose at ``q0`` to ``plan``'s start
+    takes at least when every joint may run at its full velocity limit and, at each point of the path, the
+    self-motion makes the joints as slow as it can (joint_motion.least_peak_speed_ratio), with no speed ramps:
+    the largest peak speed ratio along the walked path, per unit of correction. 0 without an initial error."""
+    q = np.array(q0, dtype=float)
+    zero = np.zeros(7)
+    d = projector.compute(q, zero)
+    angle_axis = RotationMatrix(d.rotation @ plan.rotation.T).ToAngleAxis()
+    rate = -np.concatenate([d.position - plan.start_position, angle_axis.angle() * angle_axis.axis()])
+    if np.linalg.norm(rate) < 1e-9:
+        return 0.0
+    limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float)
+    slope = 0.0
+    for k in range(steps + 1):
+        a = d.J_bar @ rate
+        ratio, v = least_peak_speed_ratio(a, d.Z, limits)
+        slope = max(slope, ratio)
+        if k < steps:
+            q = q + (a + d.Z * v) / steps
+            d = projector.compute(q, zero)
+    return slope
 
 
 def correction_null_motion(scenario: Scenario) -> str:

@@ -18,6 +18,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 
 from drake_afc.math import compiled_law
+from drake_afc.math.adaptive_law import AdaptiveStateLayout
 from drake_afc.math.premises import TimePremise, TrajectoryTubePremise
 from drake_afc.math.task_state import DesiredTaskState, rotation_from_quaternion_wxyz
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
@@ -90,16 +91,17 @@ def _evaluate(controller, d, desired, wrench, x, t):
             controller.GetOutputPort("hold_offset_rate").Eval(context).copy())
 
 
-def _pair(config, premise, projector, scheme="forward", kernel_rates=True, sample_period=None):
-    """(numpy controller, compiled controller) with the same config and premise."""
+def _pair(config, premise, projector, scheme="forward", kernel_rates=True, sample_period=None, correction=None):
+    """(numpy controller, compiled controller) with the same config and premise (and planned correction
+    timing (T_c, ramp), for correction_null_motion)."""
     rates_type = _KernelNullRates if kernel_rates else NullSpaceRates
     make = dict(null_scaling=projector.null_scaling, step=config.null_rate_step, scheme=scheme)
     numpy_controller = FuzzyAdaptiveController(
         config, premise, rates_type(projector.nominal_plant, TOOL_FRAME, **make), Q0,
-        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, backend="numpy")
+        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, backend="numpy", correction=correction)
     compiled_controller = FuzzyAdaptiveController(
         config, premise, NullSpaceRates(projector.nominal_plant, TOOL_FRAME, **make), Q0,
-        joint2_reference=Q0[1] + 0.05, sample_period=sample_period)
+        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, correction=correction)
     assert numpy_controller.backend == "numpy" and compiled_controller.backend == "compiled"
     return numpy_controller, compiled_controller
 
@@ -134,6 +136,14 @@ CASES = {
     "N2_moving_target_limited": (dict(null_joint2_gain=5.0, reference_speed_fraction=0.05), "trajectory_tube",
                                  "central", 1.5),
     "N2_moving_target_damped": (dict(null_joint2_gain=5.0, null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
+    # the speed-weighted self-motion of a planned correction (T_c = 0.6 s, ramp 0.2 s: N2 over [0.6, 0.8] s):
+    # alone, clamped by the limits, and blended into N2
+    "speed_weighted_correction": (dict(correction_null_motion="speed_weighted", correction=(0.6, 0.2)),
+                                  "trajectory_tube", "forward", 0.3),
+    "speed_weighted_clamped": (dict(correction_null_motion="speed_weighted", correction=(0.6, 0.2),
+                                    reference_speed_fraction=0.05), "time", "central", 0.3),
+    "speed_weighted_blend": (dict(correction_null_motion="speed_weighted", correction=(0.6, 0.2)),
+                             "trajectory_tube", "central", 0.7),
     "N1_time_premise": (dict(null_reference="N1"), "time", "forward", 0.8),
     # the reference speed governor: fully on (every random state has w < 1), and blended (0 < w < 0.05)
     "speed_governor_on": (dict(reference_speed_fraction=0.05, reference_speed_band=[1.0, 2.0]), "trajectory_tube",
@@ -168,8 +178,13 @@ CASES = {
 def test_compiled_law_equals_the_numpy_reference(projector, case):
     overrides, premise_kind, scheme, t = CASES[case]
     rng = np.random.default_rng(sorted(CASES).index(case))
+    overrides = dict(overrides)
+    correction = overrides.pop("correction", None)
     config = AdaptiveFuzzy(weight_init="zero", premise=premise_kind, null_rate_scheme=scheme, **overrides)
-    numpy_controller, compiled_controller = _pair(config, _premise(premise_kind, rng), projector, scheme)
+    numpy_controller, compiled_controller = _pair(config, _premise(premise_kind, rng), projector, scheme,
+                                                  correction=correction)
+    if correction is not None:  # N2 takes over once the correction is at rest
+        assert numpy_controller.law.joint2_activation == (0.6, pytest.approx(0.8))
     for _ in range(4):
         d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
         reference = _evaluate(numpy_controller, d, desired, wrench, x, t)
@@ -370,3 +385,22 @@ def test_projector_rejects_an_unknown_null_scaling_or_backend():
         TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, "scaled")
     with pytest.raises(ValueError, match="backend"):
         TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, backend="cuda")
+
+
+def test_the_speed_weighted_correction_changes_the_null_reference_only_before_the_hold(projector):
+    """Before N2 takes over the reference is the speed-weighted self-motion (not N1), after it the same N2."""
+    rng = np.random.default_rng(11)
+    premise = _premise("trajectory_tube", rng)
+    d, desired, wrench, x = _random_inputs(projector, rng, AdaptiveStateLayout(9))
+    values = {}
+    for motion in ("speed_weighted", "none"):
+        config = AdaptiveFuzzy(weight_init="zero", correction_null_motion=motion, null_joint2_activation=[0.6, 0.8],
+                               reference_speed_fraction=0.0)
+        _, compiled = _pair(config, premise, projector, correction=(0.6, 0.2))
+        values[motion] = [_evaluate(compiled, d, desired, wrench, x, t)[3].nu_r[6] for t in (0.3, 1.0)]
+    a = d.J_bar @ _evaluate(compiled, d, desired, wrench, x, 0.3)[3].nu_r[:6]
+    weights = 1.0 / projector.nominal_plant.GetVelocityUpperLimits() ** 2
+    expected = -np.sum(weights * a * d.Z) / np.sum(weights * d.Z ** 2)
+    assert values["speed_weighted"][0] == pytest.approx(expected, rel=1e-9)
+    assert values["none"][0] != pytest.approx(expected, rel=1e-3)  # N1 there
+    assert values["speed_weighted"][1] == pytest.approx(values["none"][1], rel=1e-12)  # N2 in both

@@ -3,9 +3,13 @@ the moving hold target, the speed-weighted self-motion, and the unavoidable join
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+from pydrake.systems.primitives import DiscreteTimeIntegrator, Integrator
 
+from drake_afc.diagram import build_diagram, fastest_correction_time, nominal_plan_for
 from drake_afc.math.adaptive_law import (
     JOINT2,
     damped_inverse,
@@ -16,6 +20,8 @@ from drake_afc.math.adaptive_law import (
     null_reference_speed_weighted,
     unavoidable_joint_speed,
 )
+from drake_afc.math.joint_motion import least_peak_speed_ratio
+from drake_afc.scenario import load_scenario
 
 LIMITS = np.array([1.483, 1.483, 1.745, 1.309, 2.269, 2.356, 2.356])  # iiwa14 (rad/s)
 
@@ -125,3 +131,57 @@ def test_the_damped_division_is_shared_by_the_moving_target_term():
     assert n2_moving_target_term(row, xdot, 0.0, 0.3, 0.0, 0.0, 5.0, 0.1) == 0.0
     small = n2_moving_target_term(row, xdot, 0.05, 0.3, 0.0, 0.0, 5.0, 0.1)
     assert small == pytest.approx(5.0 * (0.6 + 0.05 * 0.3) * damped_inverse(0.05, 0.1)[0])
+
+
+# A posture whose initial-error correction is slow on Jbar alone: Jbar drives the light wrist hardest (task_12 of the
+# generalisation sample).
+WRIST_BOUND_POSTURE = ["robot.initial_joint_positions_deg=[44.69, 24.049, -130.443, -54.776, 22.76, -22.856, 154.988]",
+                       "trajectory.contact_time=2.0", "simulation_duration=0.01", "output.record_replay=false"]
+
+
+def _built(overrides):
+    return build_diagram(load_scenario("diagrams/paper_fig3.yaml", overrides))
+
+
+def test_the_speed_weighted_correction_is_timed_for_its_self_motion_and_the_hold_follows_it():
+    _, default = _built(WRIST_BOUND_POSTURE)
+    _, weighted = _built([*WRIST_BOUND_POSTURE, "controller.correction_null_motion=speed_weighted"])
+    t_default, t_weighted = default.plan.correction.duration, weighted.plan.correction.duration
+    assert t_weighted < 0.6 * t_default  # measured: 0.64 s against 1.45 s
+    assert default.controller.law.joint2_activation == (0.0, 0.0)  # N2 throughout
+    assert weighted.controller.law.joint2_activation == (t_weighted, pytest.approx(t_weighted + 0.2))
+
+
+def test_the_hold_target_is_a_drake_integrator_continuous_or_sampled():
+    diagram, handles = _built(WRIST_BOUND_POSTURE)
+    assert handles.controller.law.yields_hold
+    assert isinstance(diagram.GetSubsystemByName("controller_hold_target"), Integrator)
+    sampled, _ = _built([*WRIST_BOUND_POSTURE, "control_period=0.001"])
+    assert isinstance(sampled.GetSubsystemByName("controller_hold_target"), DiscreteTimeIntegrator)
+    fixed, handles = _built([*WRIST_BOUND_POSTURE, "controller.null_joint2_gain=0"])
+    assert not handles.controller.law.yields_hold and not fixed.HasSubsystemNamed("controller_hold_target")
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_least_peak_speed_ratio_is_the_minimum_over_every_self_motion(seed):
+    a, _, Z, _ = _joint_motion(np.random.default_rng(seed))
+    ratio, v = least_peak_speed_ratio(a, Z, LIMITS)
+    assert np.max(np.abs(a + Z * v) / LIMITS) == pytest.approx(ratio, rel=1e-12)
+    grid = np.linspace(v - 2.0, v + 2.0, 40001)
+    brute = np.min(np.max(np.abs(a[None, :] + Z[None, :] * grid[:, None]) / LIMITS, axis=1))
+    assert ratio <= brute + 1e-12 and ratio == pytest.approx(brute, abs=1e-4)
+
+
+def test_the_fastest_correction_bounds_the_planned_one_from_below():
+    """The yardstick of F1: full limits, the speed-optimal self-motion and no ramps cannot be slower than the
+    planned correction (0.8 of the limits, Jbar or the speed-weighted self-motion, ramps)."""
+    for overrides in (WRIST_BOUND_POSTURE, [*WRIST_BOUND_POSTURE, "controller.correction_null_motion=speed_weighted"]):
+        scenario = load_scenario("diagrams/paper_fig3.yaml", overrides)
+        _, handles = build_diagram(scenario)
+        plan = nominal_plan_for(scenario, handles.projector.nominal_plant, handles.q0)
+        fastest = fastest_correction_time(handles.projector, plan, handles.q0)
+        assert 0.0 < fastest < handles.plan.correction.duration
+    # without an initial error there is nothing to correct
+    start = dataclasses.replace(plan, start_position=handles.projector.compute(handles.q0, np.zeros(7)).position,
+                                rotation=handles.projector.compute(handles.q0, np.zeros(7)).rotation)
+    assert fastest_correction_time(handles.projector, start, handles.q0) == 0.0

@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_afc.diagram import nominal_plan_for
+from drake_afc.diagram import fastest_correction_time, nominal_plan_for
 from drake_afc.metrics import paper_errors_at
-from drake_afc.plant_builder import build_nominal_plant
+from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.scenario import load_scenario
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 
 def _number(row: dict, key: str):
@@ -33,6 +34,22 @@ def _number(row: dict, key: str):
 def _contact_time(out_dir: Path, case: str) -> float:
     """The task's planned contact time t_c (s), from the case's resolved scenario."""
     return float(load_scenario(out_dir / "cases" / case / "scenario.yaml").trajectory.contact_time)
+
+
+_FASTEST = {}  # task -> fastest_correction_time (s)
+
+
+def fastest_correction(out_dir: Path, case: str) -> float:
+    """drake_afc.diagram.fastest_correction_time of the case's task (s), once per task."""
+    task = case.split("__", 1)[1]
+    if task not in _FASTEST:
+        scenario = load_scenario(out_dir / "cases" / case / "scenario.yaml")
+        q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
+        plant = build_nominal_plant(scenario.robot.model, scenario.robot.tool_length)
+        c = scenario.projector
+        projector = TaskNullSpaceProjector(plant, TOOL_FRAME, c.null_scaling, c.singular_threshold, c.max_damping)
+        _FASTEST[task] = fastest_correction_time(projector, nominal_plan_for(scenario, plant, q0), q0)
+    return _FASTEST[task]
 
 
 def paper_errors_at_1s(out_dir: Path, case: str) -> tuple[float, float]:
@@ -76,7 +93,10 @@ REPORTED = [("force_overshoot_n", "force overshoot (N)", "{:.2f}"),
              "{:.3f}"),
             ("orientation_error_at_1s_rad", "e_o(1 s) (rad)", "{:.4f}"),
             ("initial_error_correction_s", "T_c, the planned initial-error correction (s; F1 at 1 s needs T_c ≤ 1 s)",
-             "{:.2f}")]
+             "{:.2f}"),
+            ("fastest_correction_s", "the fastest the straight correction can be: every joint at its full limit, the "
+             "self-motion as slow as it can make them, no ramps (s; `drake_afc.diagram.fastest_correction_time`; "
+             "above 1 s F1 is out of reach on this path)", "{:.2f}")]
 SWEEP_FILE = Path(__file__).resolve().parents[1] / "diagrams" / "generalisation.yaml"
 
 
@@ -108,6 +128,7 @@ def evaluate(out_dir: Path) -> tuple[list[str], list[str], dict]:
         tc = _contact_time(out_dir, row["case"])
         row = dict(row)
         row["position_error_at_1s_m"], row["orientation_error_at_1s_rad"] = paper_errors_at_1s(out_dir, row["case"])
+        row["fastest_correction_s"] = str(fastest_correction(out_dir, row["case"]))
         table[controller, task] = (row, {key: check(row, tc) for key, _, check in CRITERIA})
     return controllers, tasks, table
 

@@ -33,6 +33,28 @@ def velocity_limit_scale(qdot: np.ndarray, limits: np.ndarray) -> float:
     return 1.0 / ratio if ratio > 1.0 else 1.0
 
 
+def least_peak_speed_ratio(a: np.ndarray, Z: np.ndarray, limits: np.ndarray) -> tuple[float, float]:
+    """(min over v of max_i abs(a_i + Z_i v) / limits_i, the v that attains it): the self-motion v that makes the
+    joint motion a (rad/s) plus Z v slowest relative to the limits (rad/s). The function is convex and piecewise
+    linear in v, so its minimum lies at a kink of one term (a_i + Z_i v = 0) or where two terms cross; every such
+    candidate is evaluated (exact)."""
+    a, Z, limits = (np.asarray(x, dtype=float) for x in (a, Z, limits))
+    slopes, offsets = Z / limits, a / limits
+    candidates = [0.0]
+    for i in range(len(a)):
+        if slopes[i] != 0.0:
+            candidates.append(-offsets[i] / slopes[i])
+        for k in range(i):
+            for sign in (1.0, -1.0):  # (a_i + Z_i v)/L_i = +-(a_k + Z_k v)/L_k
+                denominator = slopes[i] - sign * slopes[k]
+                if denominator != 0.0:
+                    candidates.append((sign * offsets[k] - offsets[i]) / denominator)
+    values = np.asarray(candidates)
+    ratios = np.max(np.abs(offsets[None, :] + slopes[None, :] * values[:, None]), axis=1)
+    best = int(np.argmin(ratios))
+    return float(ratios[best]), float(values[best])
+
+
 def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, step: float = 1e-3,
                       posture_gain=5.0, null_reference: str = "N1", joint2_gain: float = 0.0,
                       joint2_activation=(0.0, 0.0), joint2_min_abs_z: float = 0.1,
