@@ -51,11 +51,13 @@ WORKING_DAMPING_RATE_LIMIT = 1000.0
 # N2 returns joint 2 to its hold target at lambda_2: a slow drift of the still-learning null-space estimate
 # becomes a small position offset instead of a steady joint-2 speed. The target yields wherever something other
 # than the hold moves joint 2 (the speed limits, a vanishing Z_2, the correction; adaptive_law.hold_target_rate),
-# so the position term never drives the joint back where the limits forced it away from. 5 1/s lies below the
-# task rows' sliding slopes (8-12 1/s): the hold is the slower, secondary loop. The reference speed governor and
+# so the position term never drives the joint back where the limits forced it away from. 2.5 1/s lies well below
+# the task rows' sliding slopes (8-12 1/s): the hold is the slower, secondary loop, and it answers the joint-2
+# deviation of the model-free start's first tenths of a second (gravity not yet learned) only weakly (a larger
+# lambda_2 adds null motion there: docs/robustness.md's peak joint speeds). The reference speed governor and
 # the limit-aware null reference keep the joint reference within this fraction of the velocity limits at every
 # manipulability (the rest is headroom for the tracking error).
-WORKING_JOINT2_GAIN = 5.0
+WORKING_JOINT2_GAIN = 2.5
 WORKING_SPEED_FRACTION = 0.8
 # During a planned initial-error correction N2 holds joint 2 as everywhere else ("none"). "speed_weighted" makes
 # the correction faster and avoids some singular passages, but it leaves joint 2 where the hold may be infeasible
