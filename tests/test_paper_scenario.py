@@ -112,8 +112,7 @@ OTHER_POSTURE = "robot.initial_joint_positions_deg=[90.675, -58.181, -137.081, -
 
 def test_the_model_free_default_meets_f1_to_f6_from_another_start_posture():
     """The defaults start without a model (zero weights); from another posture they meet the claims as on
-    paper_fig3 (measured: e_o(1 s) 0.00047 rad, contact 3.020 s, force settled 0.27 s after it, K_hat 299.99 N/m,
-    joint 2 at 0.012 rad/s after 1 s, peak joint speed 0.86x, peak torque 0.26x)."""
+    paper_fig3."""
     m = simulate(load_scenario("diagrams/paper_fig3.yaml", ["output.record_replay=false", OTHER_POSTURE])).metrics
     _assert_f1_to_f6(m)
 
@@ -129,8 +128,8 @@ SOFT_SURFACE = ["robot.initial_joint_positions_deg=[59.888, -65.776, 144.382, 36
 
 def test_the_force_loop_dives_into_a_soft_surface_within_the_joint_limits():
     """The approach speed bound: the filter moved x_d at 0.67 m/s into the surface without it (joints at 0.97 of
-    their limits, joint 2 at 0.40 rad/s); bounded at half the limits (measured: joint 2 at 0.033 rad/s, peak 0.82x,
-    the force settled 0.42 s after contact)."""
+    their limits, joint 2 at 0.40 rad/s); bounded, joint 2 stays below 0.05 rad/s after contact, the joints below
+    0.9 of their limits, and the force settles within 0.5 s."""
     result = simulate(load_scenario("diagrams/paper_fig3.yaml", SOFT_SURFACE))
     m, ts = result.metrics, result.timeseries
     after_contact = ts["state/t"] >= m["first_contact_time_s"]
