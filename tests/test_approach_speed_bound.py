@@ -192,7 +192,7 @@ def test_adapter_bounds_its_filter_speed_by_the_joint_limits(sample_period):
             return context.get_continuous_state_vector()[1]
         return context.get_discrete_state(0).get_value()[1]
 
-    bound = approach_speed_bound(joint_rates_along_normal(J_bar, Z, n, 1, 0.1), LIMITS, 0.5)
+    bound = approach_speed_bound(joint_rates_along_normal(J_bar, Z, n, 1, 0.1), LIMITS, config.approach_speed_fraction)
     peak = 0.0
     for t in np.linspace(0.01, 1.0, 100):
         simulator.AdvanceTo(t)
