@@ -4,9 +4,8 @@
 #
 # The nominal-prior gain set below (not the model-free defaults, which diverge at 1 kHz: see the controller
 # section) with the rotational adaptation rows 5x lower (20, 6, 10 instead of 100, 30, 50). Measured over the
-# 6 s (docs/performance.md): F1-F6 all hold, e_p(1 s) 0.026 mm, e_o(1 s) 0.0081 rad, peak joint speed 0.90x
-# the limit, joint 2 at 0.012 rad/s after 1 s, contact at 3.030 s, force in the 5 % band 0.31 s after it,
-# K_hat 299.99 N/m.
+# 6 s: F1-F6 all hold, e_p(1 s) 0.01 mm, e_o(1 s) 0.0079 rad, peak joint speed 0.90x the limit, joint 2 at
+# 0.003 rad/s after 1 s, contact at 3.026 s, force in the 5 % band 0.30 s after it, K_hat 299.99 N/m.
 # Both are needed at 1 kHz (benchmarks/results/closed_loop_modes.md). With the rows of paper_fig3 the rotational
 # G_x weights and joint 7 form a -441 +- 1229j 1/s mode: |1 + h lambda| = 1.35 > 1 for a 1 ms Euler step, so
 # the loop diverges; these rows make it -443 +- 386j (0.68). Without the damping rate limit
@@ -41,9 +40,10 @@ controller: !AdaptiveFuzzy
   weight_init: nominal_prior
   task_damping: [300, 300, 600, 10, 3, 5]
   null_damping: 20
+  # N2 holds joint 2's velocity (no position term: with lambda_2 = 2.5 or 5 and the target yielding, joint 2 and
+  # the peak joint speed reach 0.17 rad/s and 1.006x, or 0.020 rad/s and 0.999x, on this tick and gain set)
   null_joint2_activation: [0.2, 0.6]
-  null_joint2_gain: 5.0
-  null_joint2_reference: ideal_at_activation
+  null_joint2_gain: 0.0
   adaptation_ramp: [0.2, 1.0]
   gain_G_x: 160.0
   gain_G_v: 160.0
