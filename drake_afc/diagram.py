@@ -416,31 +416,20 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
     slope max_i(|dq_i / dsigma| / v_i) over T - ramp, and T = ramp + slope / speed_fraction (at least 2 ramp).
     Without an initial error (below 1e-9 m and rad) the plan is returned unchanged.
     """
-    q = np.array(q0, dtype=float)
-    zero = np.zeros(7)
-    d = projector.compute(q, zero)
-    position = d.position - plan.start_position
-    angle_axis = RotationMatrix(d.rotation @ plan.rotation.T).ToAngleAxis()
-    rotation = angle_axis.angle() * angle_axis.axis()
+    position, rotation = correction_error(projector, plan, q0)
     if np.linalg.norm(position) < 1e-9 and np.linalg.norm(rotation) < 1e-9:
         return plan
     limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float)
-    rate = -np.concatenate([position, rotation])  # dx / dsigma: from the robot's pose toward the plan
     weights = 1.0 / limits ** 2
+    zero = np.zeros(7)
 
-    def joint_rate(d):
-        dq = d.J_bar @ rate
+    def joint_rate(d, a):
         if null_motion == "speed_weighted":
-            dq = dq + d.Z * null_reference_speed_weighted(dq, zero, d.Z, zero, weights).v_r
-        return dq
+            return a + d.Z * null_reference_speed_weighted(a, zero, d.Z, zero, weights).v_r
+        return a
 
-    slope = 0.0
-    for _ in range(steps):
-        dq = joint_rate(d)
-        slope = max(slope, float(np.max(np.abs(dq) / limits)))
-        q = q + dq / steps
-        d = projector.compute(q, zero)
-    slope = max(slope, float(np.max(np.abs(joint_rate(d)) / limits)))
+    slope = peak_speed_ratio_along_correction(projector, -np.concatenate([position, rotation]), q0, joint_rate,
+                                              steps)
     duration = max(2.0 * ramp, ramp + slope / float(speed_fraction))
     if duration > LONG_CORRECTION:
         _log.warning("the initial error correction takes %.3g s at %g of the joint velocity limits: the straight "
@@ -449,28 +438,47 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
     return dataclasses.replace(plan, correction=InitialErrorCorrection(position, rotation, duration, ramp))
 
 
+def correction_error(projector, plan: NominalPlan, q0) -> tuple[np.ndarray, np.ndarray]:
+    """(position (m), rotation vector (rad)) of the tool pose at ``q0`` (nominal kinematics) relative to ``plan``'s
+    start, world frame: what an initial-error correction removes."""
+    d = projector.compute(np.asarray(q0, dtype=float), np.zeros(7))
+    angle_axis = RotationMatrix(d.rotation @ plan.rotation.T).ToAngleAxis()
+    return d.position - plan.start_position, angle_axis.angle() * angle_axis.axis()
+
+
+def peak_speed_ratio_along_correction(projector, rate: np.ndarray, q0, joint_rate, steps: int = 50) -> float:
+    """The largest max_i |dq_i / dsigma| / v_max,i along the straight correction walked kinematically from ``q0``
+    in ``steps`` steps, where ``rate`` = dx / dsigma (6, task rows) and ``joint_rate(d, a)`` turns the task part
+    a = Jbar rate at the Decomposition d into the joint rate dq / dsigma (the self-motion added)."""
+    limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float)
+    q = np.array(q0, dtype=float)
+    zero = np.zeros(7)
+    d = projector.compute(q, zero)
+    slope = 0.0
+    for k in range(steps + 1):
+        dq = joint_rate(d, d.J_bar @ rate)
+        slope = max(slope, float(np.max(np.abs(dq) / limits)))
+        if k < steps:
+            q = q + dq / steps
+            d = projector.compute(q, zero)
+    return slope
+
+
 def fastest_correction_time(projector, plan: NominalPlan, q0, steps: int = 50) -> float:
     """A yardstick for F1 (s): how long the straight correction from the tool pose at ``q0`` to ``plan``'s start
     takes at least when every joint may run at its full velocity limit and, at each point of the path, the
     self-motion makes the joints as slow as it can (joint_motion.least_peak_speed_ratio), with no speed ramps:
     the largest peak speed ratio along the walked path, per unit of correction. 0 without an initial error."""
-    q = np.array(q0, dtype=float)
-    zero = np.zeros(7)
-    d = projector.compute(q, zero)
-    angle_axis = RotationMatrix(d.rotation @ plan.rotation.T).ToAngleAxis()
-    rate = -np.concatenate([d.position - plan.start_position, angle_axis.angle() * angle_axis.axis()])
+    position, rotation = correction_error(projector, plan, q0)
+    rate = -np.concatenate([position, rotation])
     if np.linalg.norm(rate) < 1e-9:
         return 0.0
     limits = np.asarray(projector.nominal_plant.GetVelocityUpperLimits(), dtype=float)
-    slope = 0.0
-    for k in range(steps + 1):
-        a = d.J_bar @ rate
-        ratio, v = least_peak_speed_ratio(a, d.Z, limits)
-        slope = max(slope, ratio)
-        if k < steps:
-            q = q + (a + d.Z * v) / steps
-            d = projector.compute(q, zero)
-    return slope
+
+    def joint_rate(d, a):
+        return a + d.Z * least_peak_speed_ratio(a, d.Z, limits)[1]
+
+    return peak_speed_ratio_along_correction(projector, rate, q0, joint_rate, steps)
 
 
 def correction_null_motion(scenario: Scenario) -> str:
