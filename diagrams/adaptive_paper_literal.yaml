@@ -46,3 +46,4 @@ controller: !AdaptiveFuzzy
   ik_gain: 20.0
   reference_speed_fraction: 0.0  # no reference speed governor (the paper has none)
   damping_rate_limit: 0.0  # the constant damping K of the paper (no rate limit)
+  damping_rate_floor: 0.0  # and no rate floor

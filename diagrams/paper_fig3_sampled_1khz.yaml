@@ -40,6 +40,9 @@ controller: !AdaptiveFuzzy
   weight_init: nominal_prior
   task_damping: [300, 300, 600, 10, 3, 5]
   null_damping: 20
+  # No damping rate floor: with the error as a step, s(0) = Lambda e(0), and the floor's d_min Lambda_x s(0) pushes
+  # joint 3 to 1.21x its limit at 36 ms (d_min = 30 1/s; 1.60x with the default 100)
+  damping_rate_floor: 0.0
   # N2 holds joint 2's velocity (no position term: with lambda_2 = 2.5 or 5 and the target yielding, joint 2 and
   # the peak joint speed reach 0.17 rad/s and 1.006x, or 0.020 rad/s and 0.999x, on this tick and gain set)
   null_joint2_activation: [0.2, 0.6]

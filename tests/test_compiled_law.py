@@ -168,6 +168,10 @@ CASES = {
     # the damping rate limit: off (constant K), and binding on most task rows (50 1/s)
     "damping_rate_limit_off": (dict(damping_rate_limit=0.0), "trajectory_tube", "forward", 1.5),
     "damping_rate_limit_binding": (dict(damping_rate_limit=50.0), "time", "forward", 0.8),
+    # the damping rate floor on its own and with the limit
+    "damping_rate_floor": (dict(damping_rate_floor=150.0), "trajectory_tube", "forward", 1.5),
+    "damping_rate_floor_without_limit": (dict(damping_rate_floor=40.0, damping_rate_limit=0.0), "time", "forward",
+                                         0.8),
     "weight_state_scale_one": (dict(weight_state_scale=1.0), "trajectory_tube", "forward", 1.5),
     "paper_literal_gains": (dict(sliding_slope=[25.0, 25.0, 45.0, 30.0, 140.0, 40.0], gain_G_x=1000.0,
                                  premise_width_scale=1.0, boundary_layer=0.01), "trajectory_tube", "forward", 0.8),

@@ -11,7 +11,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_afc.diagram import build_diagram
 from drake_afc.math import compiled_law
-from drake_afc.math.adaptive_law import control_force, rate_limited_task_damping
+from drake_afc.math.adaptive_law import bounded_rate_task_damping, control_force, rate_limited_task_damping
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.scenario import load_scenario
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
@@ -90,11 +90,14 @@ def test_the_kernel_solve_matches_and_refuses_an_indefinite_inertia():
     k, s = rng.uniform(1.0, 600.0, 6), rng.normal(size=6)
     Lambda = _random_spd(rng, 1e4)
     force = np.empty(6)
-    assert compiled_law._rate_limited_damping_force(k, 1000.0, Lambda, s, force)
+    assert compiled_law._rate_limited_damping_force(k, 1000.0, 0.0, Lambda, s, force)
     np.testing.assert_allclose(force, rate_limited_task_damping(k, Lambda, 1000.0) @ s, rtol=1e-9,
                                atol=1e-12 * np.abs(force).max())
+    assert compiled_law._rate_limited_damping_force(k, 1000.0, 100.0, Lambda, s, force)  # with the floor
+    np.testing.assert_allclose(force, bounded_rate_task_damping(k, Lambda, 1000.0, 100.0) @ s, rtol=1e-9,
+                               atol=1e-12 * np.abs(force).max())
     indefinite = Lambda - 2.0 * np.linalg.eigvalsh(Lambda).max() * np.eye(6)
-    assert not compiled_law._rate_limited_damping_force(k, 1000.0, indefinite, s, force)
+    assert not compiled_law._rate_limited_damping_force(k, 1000.0, 0.0, indefinite, s, force)
 
 
 def test_config_rejects_a_bad_limit_or_scale():
@@ -145,3 +148,52 @@ def test_limit_and_scale_together_let_rk3_take_the_sensor_steps():
     # the scale changes the error control, not the run: joints to ~1e-5 rad, weights to ~1e-4 relative
     np.testing.assert_allclose(both[1], limit_only[1], rtol=0, atol=1e-4)
     np.testing.assert_allclose(both[2], limit_only[2], rtol=1e-3, atol=1e-3 * np.abs(limit_only[2]).max())
+
+
+def _closed_loop_damping_rates(d, K6, null_damping):
+    """Eigenvalues (1/s) of M^-1 (J^T K6 J + Zbar^T k_n Zbar): every joint mode's decay rate under the task and
+    null damping (mass-normalised Z, Lambda_v = 1)."""
+    D = d.J.T @ K6 @ d.J + null_damping * np.outer(d.Z_bar, d.Z_bar)
+    return scipy.linalg.eigh(0.5 * (D + D.T), d.M, eigvals_only=True)
+
+
+def test_the_floor_off_is_the_rate_limited_damping(projector):
+    d = projector.compute(Q0, np.zeros(7))
+    np.testing.assert_allclose(bounded_rate_task_damping(K_WORKING, d.Lambda_x, 1000.0, 0.0),
+                               rate_limited_task_damping(K_WORKING, d.Lambda_x, 1000.0), rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(bounded_rate_task_damping(K_WORKING, d.Lambda_x, 0.0, 0.0), np.diag(K_WORKING))
+
+
+def test_the_floor_keeps_the_rate_limit(projector):
+    """With the floor the damping rates still stay below d_max (the series damper), and above
+    d_min d_max / (d_min + d_max)."""
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        d = projector.compute(rng.uniform(-2.0, 2.0, 7), np.zeros(7))
+        if d.is_damped:
+            continue
+        rates = _joint_space_damping_rates(d, bounded_rate_task_damping(K_WORKING, d.Lambda_x, 1000.0, 100.0))
+        assert rates.max() <= 1000.0 * (1 + 1e-6)
+        assert np.sort(rates)[1:].min() >= 100.0 * 1000.0 / 1100.0 * (1 - 1e-6)  # the null direction has rate 0
+
+
+def test_with_the_floor_every_joint_mode_decays_at_least_at_the_floor(projector):
+    """Without the floor the light wrist modes near q6 = 0 (joints 5 and 7 counter-rotating) decay at a small
+    fraction of k_n; with it no mode is slower than min(d_min d_max / (d_min + d_max), k_n), at every configuration where the projector's
+    inverse is exact (where it is damped, Jᵀ Lambda_x J + Zbarᵀ Zbar < M and the singularity guard takes over)."""
+    rng = np.random.default_rng(7)
+    floor, k_n = 100.0, 200.0
+    slowest_without = []
+    while len(slowest_without) < 12:
+        for q6 in (0.02, 0.2, 1.0):
+            q = rng.uniform(-2.0, 2.0, 7)
+            q[5] = q6 * rng.choice([-1.0, 1.0])
+            d = projector.compute(q, np.zeros(7))
+            if d.is_damped:
+                continue
+            with_floor = _closed_loop_damping_rates(d, bounded_rate_task_damping(K_WORKING, d.Lambda_x, 1000.0,
+                                                                                 floor), k_n)
+            without = _closed_loop_damping_rates(d, rate_limited_task_damping(K_WORKING, d.Lambda_x, 1000.0), k_n)
+            assert with_floor.min() >= min(floor * 1000.0 / (floor + 1000.0), k_n) * (1.0 - 1e-6)
+            slowest_without.append(without.min())
+    assert min(slowest_without) < 0.5 * floor  # the floor is what lifts them

@@ -158,13 +158,13 @@ def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_ref
 
 
 def _hand_damping(config, d):
-    """The law's K (7x7) at the Decomposition d: diag(k_d, k_n), with the task block the series combination
-    (K^-1 + (d_max Lambda_x)^-1)^-1 when config.damping_rate_limit d_max > 0 (the definition, not the code's
-    formula)."""
+    """The law's K (7x7) at the Decomposition d: diag(k_d, k_n), with the task block K_f = diag(k_d) + d_min Lambda_x
+    (d_min = config.damping_rate_floor), in series with d_max Lambda_x, (K_f^-1 + (d_max Lambda_x)^-1)^-1, when
+    config.damping_rate_limit d_max > 0 (the definition, not the code's formula)."""
     K = np.diag(np.concatenate([config.task_damping, [config.null_damping]]))
+    K[:6, :6] += config.damping_rate_floor * d.Lambda_x
     if config.damping_rate_limit > 0:
-        K[:6, :6] = np.linalg.inv(np.diag(1.0 / np.asarray(config.task_damping))
-                                  + np.linalg.inv(config.damping_rate_limit * d.Lambda_x))
+        K[:6, :6] = np.linalg.inv(np.linalg.inv(K[:6, :6]) + np.linalg.inv(config.damping_rate_limit * d.Lambda_x))
     return K
 
 
@@ -596,6 +596,10 @@ def test_d1_oracle_lyapunov_function_decreases_at_the_rate_s_k_s():
     _, handles, ts, _ = _run(FREE_SPACE, overrides, duration=1.0)
     V, P = _lyapunov(handles, ts)
     t = ts["state/t"]
+    # judged while V is above round-off (with the damping rate floor V falls 15 orders of magnitude within 1 s)
+    n = int(np.argmax(V < 1e-9 * V[0])) if np.any(V < 1e-9 * V[0]) else len(V)
+    assert n > 50
+    V, P, t = V[:n], P[:n], t[:n]
     assert np.all(V[1:] <= V[:-1] * (1 + 1e-6))
     dV = (V[2:] - V[:-2]) / (t[2:] - t[:-2])
     np.testing.assert_allclose(dV, P[1:-1], rtol=0.01)

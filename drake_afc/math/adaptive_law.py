@@ -74,6 +74,7 @@ __all__ = [
     "robust_term",
     "control_force",
     "rate_limited_task_damping",
+    "bounded_rate_task_damping",
     "weight_rates",
     "robust_gain_rate",
     "row_gains",
@@ -406,6 +407,31 @@ def rate_limited_task_damping(task_damping: np.ndarray, Lambda_x: np.ndarray, ra
     k = np.asarray(task_damping, dtype=float)
     scaled = rate_limit * np.asarray(Lambda_x, dtype=float)
     K_eff = k[:, None] * np.linalg.solve(np.diag(k) + scaled, scaled)
+    return 0.5 * (K_eff + K_eff.T)
+
+
+def bounded_rate_task_damping(task_damping: np.ndarray, Lambda_x: np.ndarray, rate_limit: float,
+                              rate_floor: float) -> np.ndarray:
+    """The task damping (6x6; N s/m and N m s/rad) with its joint-space damping rates bounded on both sides:
+    K_f = diag(``task_damping``) + d_min Lambda_x (``rate_floor`` d_min >= 0, 1/s) in series with the damper
+    d_max Lambda_x (``rate_limit`` d_max, 1/s; 0: no series damper, K_f itself), i.e.
+    K_eff = K_f (K_f + d_max Lambda_x)^-1 d_max Lambda_x, SPD.
+
+    K_eff <= d_max Lambda_x keeps :func:`rate_limited_task_damping`'s bound (no mode faster than d_max), and
+    K_eff >= d_min d_max / (d_min + d_max) Lambda_x (91 1/s for 100 and 1000) bounds it from below. Why the floor:
+    K alone damps a joint mode e at eᵀ Jᵀ K J e / eᵀ M e, which vanishes for the modes J hardly sees. Near a
+    singular direction (the wrist with q6 -> 0 on the iiwa: joints 5 and 7 counter-rotating) such a light mode
+    was left undamped while the estimators' errors, amplified by the large Lambda_x there, drove it: one task spun
+    joints 5 and 7 to 2.7-3.6x their limits. With the floor, since Jᵀ Lambda_x J + Zbarᵀ Lambda_v Zbar = M where
+    the decomposition is exact, every joint mode decays at least at min(d_min d_max / (d_min + d_max), k_n) (k_n
+    with the mass-normalised Z, Lambda_v = 1)."""
+    k = np.asarray(task_damping, dtype=float)
+    Lambda_x = 0.5 * (np.asarray(Lambda_x, dtype=float) + np.asarray(Lambda_x, dtype=float).T)
+    K_floor = np.diag(k) + rate_floor * Lambda_x
+    if rate_limit <= 0.0:
+        return K_floor
+    scaled = rate_limit * Lambda_x
+    K_eff = K_floor @ np.linalg.solve(K_floor + scaled, scaled)
     return 0.5 * (K_eff + K_eff.T)
 
 

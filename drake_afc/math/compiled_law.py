@@ -72,11 +72,13 @@ OUT_U, OUT_S, OUT_NU_R, OUT_NUDOT_R, OUT_E, OUT_E_DOT, OUT_R_E, OUT_ETA = 0, 7, 
 OUT_SIZE = 50
 
 # the law's constant parameters: [Lambda (6); K (7); lambda_q (7); q_ref (7); q_min (7); q_max (7);
-#  q_2,ref; lambda_2; min |Z_2|; k_jl; boundary layer phi; damping rate limit d_max (0: off)]
+#  q_2,ref; lambda_2; min |Z_2|; k_jl; boundary layer phi; damping rate limit d_max (0: off);
+#  speed weights (7); damping rate floor d_min (0: off)]
 _P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = 0, 6, 13, 20, 27, 34
 _P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI, _P_RATE_LIMIT = 41, 42, 43, 44, 45, 46
 _P_SPEED_WEIGHTS = 47  # 7 weights 1 / L^2 of the speed-weighted self-motion before N2; all 0: N1 before N2
-PARAM_SIZE = 54
+_P_RATE_FLOOR = 54
+PARAM_SIZE = 55
 
 
 
@@ -105,7 +107,8 @@ _TASK_ROWS_FROM_DRAKE = (3, 4, 5, 0, 1, 2)  # Drake's spatial rows are [w; v], t
 
 def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, joint2_reference: float,
                     joint2_gain: float, joint2_min_abs_z: float, joint_limit_gain: float,
-                    boundary_layer: float, damping_rate_limit: float, speed_weights=None) -> np.ndarray:
+                    boundary_layer: float, damping_rate_limit: float, speed_weights=None,
+                    damping_rate_floor: float = 0.0) -> np.ndarray:
     """The law's constants as law_step's parameter vector (units as in drake_afc.systems.fuzzy_adaptive_controller_config)."""
     p = np.zeros(PARAM_SIZE)
     p[_P_SLOPE:_P_SLOPE + 6] = sliding_slope
@@ -118,6 +121,7 @@ def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, j
     p[_P_JLGAIN], p[_P_PHI], p[_P_RATE_LIMIT] = joint_limit_gain, boundary_layer, damping_rate_limit
     if speed_weights is not None:
         p[_P_SPEED_WEIGHTS:_P_SPEED_WEIGHTS + 7] = speed_weights
+    p[_P_RATE_FLOOR] = damping_rate_floor
     return p
 
 
@@ -192,17 +196,19 @@ def _cholesky(A, L):
 
 
 @njit(cache=True, error_model="numpy")
-def _rate_limited_damping_force(damping, rate_limit, Lambda_x, s, force):
-    """force = K_eff s on the 6 task rows, K_eff = K (K + d Lambda_x)^-1 d Lambda_x (the series combination of
-    adaptive_law.rate_limited_task_damping; K = diag(damping[:6]), d = rate_limit), by a Cholesky solve. False if
-    K + d Lambda_x is not positive definite."""
+def _rate_limited_damping_force(damping, rate_limit, rate_floor, Lambda_x, s, force):
+    """force = K_eff s on the 6 task rows, K_eff = K_f (K_f + d Lambda_x)^-1 d Lambda_x with K_f = K + d_min Lambda_x
+    (adaptive_law.bounded_rate_task_damping; K = diag(damping[:6]), d = rate_limit > 0, d_min = rate_floor), by a
+    Cholesky solve of (K + (d + d_min) Lambda_x) y = d Lambda_x s, then force = K y + d_min Lambda_x y. False if
+    that matrix is not positive definite."""
     A = np.empty((6, 6))
     b = np.empty(6)
     for i in range(6):
         v = 0.0
         for j in range(6):
-            A[i, j] = rate_limit * Lambda_x[i, j]
-            v += Lambda_x[i, j] * s[j]
+            sym = 0.5 * (Lambda_x[i, j] + Lambda_x[j, i])
+            A[i, j] = (rate_limit + rate_floor) * sym
+            v += sym * s[j]
         A[i, i] += damping[i]
         b[i] = rate_limit * v
     L = np.zeros((6, 6))
@@ -220,7 +226,11 @@ def _rate_limited_damping_force(damping, rate_limit, Lambda_x, s, force):
             v -= L[k, i] * y[k]
         y[i] = v / L[i, i]
     for i in range(6):
-        force[i] = damping[i] * y[i]
+        v = damping[i] * y[i]
+        if rate_floor > 0.0:
+            for j in range(6):
+                v += rate_floor * 0.5 * (Lambda_x[i, j] + Lambda_x[j, i]) * y[j]
+        force[i] = v
     return True
 
 
@@ -768,6 +778,7 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
     o_delta = _CONSEQUENTS_PER_RULE * R
     finite = True
     rate_limit = params[_P_RATE_LIMIT]
+    rate_floor = params[_P_RATE_FLOOR]
     for i in range(7):
         ff = 0.0
         for j in range(7):
@@ -800,11 +811,17 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
             out[OUT_U + i] = ff - params[_P_DAMPING + i] * out[OUT_S + i]
     if rate_limit > 0.0:
         force = np.empty(6)
-        if not _rate_limited_damping_force(params[_P_DAMPING:_P_DAMPING + 6], rate_limit, Lambda_x,
+        if not _rate_limited_damping_force(params[_P_DAMPING:_P_DAMPING + 6], rate_limit, rate_floor, Lambda_x,
                                            out[OUT_S:OUT_S + 6], force):
             return STATUS_FORCE_NOT_FINITE
         for i in range(6):
             out[OUT_U + i] -= force[i]
+    elif rate_floor > 0.0:  # no series damper: K s + d_min Lambda_x s (adaptive_law.bounded_rate_task_damping)
+        for i in range(6):
+            v = 0.0
+            for j in range(6):
+                v += 0.5 * (Lambda_x[i, j] + Lambda_x[j, i]) * out[OUT_S + j]
+            out[OUT_U + i] -= rate_floor * v
     if use_wrench:
         ok = True
         for i in range(6):

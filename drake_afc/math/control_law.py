@@ -26,7 +26,7 @@ from drake_afc.math.adaptive_law import (
     null_reference_n1,
     null_reference_n2,
     null_reference_speed_weighted,
-    rate_limited_task_damping,
+    bounded_rate_task_damping,
     sliding_vector,
     task_reference,
 )
@@ -57,6 +57,7 @@ class ControlLaw:
         self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
         self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [float(config.null_damping)]])
         self.damping_rate_limit = float(config.damping_rate_limit)  # 1/s; 0: the constant K
+        self.damping_rate_floor = float(config.damping_rate_floor)  # 1/s; 0: none
         self.null_reference = config.null_reference
         self.posture_gain = np.asarray(config.null_posture_gain, dtype=float)
         self.joint2_gain = float(config.null_joint2_gain)
@@ -100,11 +101,12 @@ class ControlLaw:
             self.speed_band = (math.inf, math.inf)
 
     def task_damping_matrix(self, d) -> np.ndarray | None:
-        """K_eff of the task rows at the Decomposition ``d`` (adaptive_law.rate_limited_task_damping with the
-        nominal Lambda_x), or None when the rate limit is off (then diag(k_d) acts)."""
-        if self.damping_rate_limit <= 0.0:
+        """K_eff of the task rows at the Decomposition ``d`` (adaptive_law.bounded_rate_task_damping with the
+        projector's Lambda_x), or None when neither the rate limit nor the floor is on (then diag(k_d) acts)."""
+        if self.damping_rate_limit <= 0.0 and self.damping_rate_floor <= 0.0:
             return None
-        return rate_limited_task_damping(self.damping[:6], d.Lambda_x, self.damping_rate_limit)
+        return bounded_rate_task_damping(self.damping[:6], d.Lambda_x, self.damping_rate_limit,
+                                         self.damping_rate_floor)
 
     @property
     def yields_hold(self) -> bool:

@@ -48,6 +48,9 @@ WORKING_JOINT2_REFERENCE = "initial"
 # No damping mode faster than 1000 1/s (AdaptiveFuzzy.damping_rate_limit): the iiwa's light wrist under a constant
 # rotational damping makes a ~4000 1/s mode (tests/test_damping_rate_limit.py).
 WORKING_DAMPING_RATE_LIMIT = 1000.0
+# No joint mode decays slower than min(100, k_n) 1/s (AdaptiveFuzzy.damping_rate_floor): near a singular direction
+# (generalisation task_05, q6 through 0) k_d alone left joints 5 and 7 counter-rotating at 3.6x their limits.
+WORKING_DAMPING_RATE_FLOOR = 100.0
 # N2 returns joint 2 to its hold target at lambda_2: a slow drift of the still-learning null-space estimate
 # becomes a small position offset instead of a steady joint-2 speed. The target yields wherever something other
 # than the hold moves joint 2 (the speed limits, a vanishing Z_2, the correction; adaptive_law.hold_target_rate),
@@ -139,6 +142,10 @@ class TaskNullLawConfig:
     # rotational K acting on the iiwa's light wrist (link 7 ~3e-4 kg m^2) makes a ~4000 1/s mode, damping no
     # actuator realises, which caps explicit integration at ~0.5 ms steps. K_eff = K wherever K / Lambda_x << d_max.
     damping_rate_limit: float = WORKING_DAMPING_RATE_LIMIT
+    # Damping rate floor d_min (1/s, >= 0; 0: off, the paper's K): + d_min Lambda_x(q) on the task rows
+    # (adaptive_law.bounded_rate_task_damping), so that with k_n every joint mode is damped at >= min(d_min, k_n),
+    # also the light modes near a singular direction that K hardly reaches.
+    damping_rate_floor: float = WORKING_DAMPING_RATE_FLOOR
     compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (paper 16) (measured wrench)
 
     def validate(self, path: str = "controller") -> None:
@@ -168,6 +175,7 @@ class TaskNullLawConfig:
                 f"must be [w_full, w_off] with 0 <= w_full < w_off (manipulability; [.inf, .inf]: at every "
                 f"manipulability), got {band}")
         _number(self, "damping_rate_limit", path)
+        _number(self, "damping_rate_floor", path)
         require_bool(self.compensate_contact_wrench, f"{path}.compensate_contact_wrench")
 
 
@@ -298,7 +306,8 @@ def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
         # the paper's structure without the working set's additions: N1 posture hold, adaptation from t = 0
         null_reference="N1", null_joint2_activation=[0.0, 0.0], null_joint2_reference="initial",
         null_joint2_gain=0.0, correction_null_motion="none",
-        adaptation_ramp=[0.0, 0.0], ik_gain=20.0, reference_speed_fraction=0.0, damping_rate_limit=0.0)
+        adaptation_ramp=[0.0, 0.0], ik_gain=20.0, reference_speed_fraction=0.0, damping_rate_limit=0.0,
+        damping_rate_floor=0.0)
     for key, value in overrides.items():
         if not hasattr(config, key):
             raise ValueError(f"controller.{key} is not a field of AdaptiveFuzzy")

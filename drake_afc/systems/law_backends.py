@@ -208,7 +208,7 @@ class CompiledLaw:
         self._params = k.pack_parameters(law.sliding_slope, law.damping, law.posture_gain, law.q_ref, q_min, q_max,
                                          law.joint2_reference, law.joint2_gain, law.joint2_min_abs_z,
                                          law.joint_limit_gain, config.boundary_layer, law.damping_rate_limit,
-                                         law.speed_weights)
+                                         law.speed_weights, law.damping_rate_floor)
         self._robust_shape = int(RobustShape[config.robust_shape.upper()])
         if isinstance(premise, TimePremise):
             self._premise_kind = int(k.PremiseKind.TIME)
