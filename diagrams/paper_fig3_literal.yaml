@@ -55,3 +55,4 @@ controller: !AdaptiveFuzzy
   reference_speed_fraction: 0.0  # no reference speed governor (the paper has none)
   damping_rate_limit: 0.0  # the constant damping K of the paper (no rate limit)
   damping_rate_floor: 0.0  # and no rate floor
+  contact_wrench_filter_time_constant: 0.0  # the raw wrench samples in the -F_ext feed-forward

@@ -73,6 +73,7 @@ from drake_afc.systems.reference_controller_config import ReferenceImpedance
 from drake_afc.systems.singularity_guard import SingularityGuard
 from drake_afc.systems.stiffness_estimator import StiffnessEstimator
 from drake_afc.systems.trajectory_adapter import TrajectoryAdapter
+from drake_afc.systems.wrench_filter import WrenchFilter
 from drake_afc.task_view import (
     ForceDisplay,
     TaskView,
@@ -214,13 +215,15 @@ def add_reference_impedance_controller(builder: DiagramBuilder, config: Referenc
 
 def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_port, wrench_port, *,
                                   contact_time: float, duration: float, name: str = "controller",
-                                  sample_period: float | None = None):
+                                  sample_period: float | None = None, wrench_sample_period: float = 1e-3):
     """Adds the paper's controller (an ``AdaptiveFuzzy`` config) or its exact-model variant (an ``Oracle``
     config) to ``builder`` as ``name`` and wires it in a loop with ``projector``:
 
     projector.kinematics -> controller.kinematics, ``desired_port`` (a DesiredTaskState vector, e.g. the
     nominal trajectory or the force loop's adapter) -> desired_task_state, ``wrench_port`` (the measured
-    contact wrench) -> contact_wrench, controller.task_force -> projector.task_force.
+    contact wrench) -> contact_wrench, controller.task_force -> projector.task_force. With
+    ``config.contact_wrench_filter_time_constant`` > 0 the wrench passes a WrenchFilter (``name``_wrench_filter)
+    at ``wrench_sample_period`` (s, the sensor's) first.
 
     ``plan`` (a NominalPlan) and ``q0`` (rad) feed the pre-pass that places the rule centres and the nominal
     prior; ``contact_time`` (s) ends the trajectory-tube premise, ``duration`` (s) is the time premise's default
@@ -257,6 +260,11 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     builder.AddNamedSystem(name, controller)
     builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
     builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
+    if config.contact_wrench_filter_time_constant > 0.0:
+        wrench_filter = builder.AddNamedSystem(f"{name}_wrench_filter", WrenchFilter(
+            wrench_sample_period, config.contact_wrench_filter_time_constant))
+        builder.Connect(wrench_port, wrench_filter.GetInputPort("contact_wrench"))
+        wrench_port = wrench_filter.GetOutputPort("filtered_wrench")
     builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
     builder.Connect(controller.GetOutputPort("task_force"), projector.GetInputPort("task_force"))
     if controller.law.yields_hold:
@@ -614,7 +622,7 @@ def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desire
         controller = add_fuzzy_adaptive_controller(
             builder, config, projector, handles.plan, handles.q0, desired_port, wrench_port,
             contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration,
-            sample_period=scenario.control_period)
+            sample_period=scenario.control_period, wrench_sample_period=scenario.force_sensor.sample_period)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, JointInverseDynamics):
         controller = add_joint_inverse_dynamics(builder, config, projector, handles.plan, handles.q0,

@@ -51,6 +51,7 @@ WORKING_DAMPING_RATE_LIMIT = 1000.0
 # No joint mode decays slower than min(100, k_n) 1/s (AdaptiveFuzzy.damping_rate_floor): near a singular direction
 # (generalisation task_05, q6 through 0) k_d alone left joints 5 and 7 counter-rotating at 3.6x their limits.
 WORKING_DAMPING_RATE_FLOOR = 100.0
+WORKING_WRENCH_FILTER_TIME_CONSTANT = 0.05  # s
 # N2 returns joint 2 to its hold target at lambda_2: a slow drift of the still-learning null-space estimate
 # becomes a small position offset instead of a steady joint-2 speed. The target yields wherever something other
 # than the hold moves joint 2 (the speed limits, a vanishing Z_2, the correction; adaptive_law.hold_target_rate),
@@ -147,6 +148,11 @@ class TaskNullLawConfig:
     # also the light modes near a singular direction that K hardly reaches.
     damping_rate_floor: float = WORKING_DAMPING_RATE_FLOOR
     compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (paper 16) (measured wrench)
+    # tau (s, >= 0; 0: the raw samples, the paper's): the feed-forward reads the sensor's wrench through a
+    # first-order low-pass filter at the sensor's sample period (drake_afc.systems.wrench_filter). Unfiltered, each
+    # noisy sample is a torque step whose wrist transient the integrator resolves with extra steps (2.8x the steps
+    # at sigma = 0.05 N; benchmarks/bench_noise_steps.py); the contact force itself changes slowly next to 50 ms.
+    contact_wrench_filter_time_constant: float = WORKING_WRENCH_FILTER_TIME_CONSTANT
 
     def validate(self, path: str = "controller") -> None:
         _positive_list(self, "sliding_slope", 6, path)
@@ -177,6 +183,7 @@ class TaskNullLawConfig:
         _number(self, "damping_rate_limit", path)
         _number(self, "damping_rate_floor", path)
         require_bool(self.compensate_contact_wrench, f"{path}.compensate_contact_wrench")
+        _number(self, "contact_wrench_filter_time_constant", path)
 
 
 @dataclass
@@ -307,7 +314,7 @@ def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
         null_reference="N1", null_joint2_activation=[0.0, 0.0], null_joint2_reference="initial",
         null_joint2_gain=0.0, correction_null_motion="none",
         adaptation_ramp=[0.0, 0.0], ik_gain=20.0, reference_speed_fraction=0.0, damping_rate_limit=0.0,
-        damping_rate_floor=0.0)
+        damping_rate_floor=0.0, contact_wrench_filter_time_constant=0.0)
     for key, value in overrides.items():
         if not hasattr(config, key):
             raise ValueError(f"controller.{key} is not a field of AdaptiveFuzzy")
