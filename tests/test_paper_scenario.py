@@ -157,3 +157,24 @@ def test_the_yielding_hold_target_keeps_joint_2_still_while_the_null_estimate_le
     velocity_hold = simulate(load_scenario("diagrams/paper_fig3.yaml",
                                            [*SLOW_NULL_LEARNING, "controller.null_joint2_gain=0"])).metrics
     assert velocity_hold["joint2_velocity_max_after_1s_rad_per_s"] > 0.02
+
+
+# A passage through the wrist's q6 = 0 (task_05 of the generalisation sample: joints 5 and 7 counter-rotate, a
+# light mode that J hardly sees; link-mass errors unknown to the controller, a tilted surface).
+WRIST_PASSAGE = ["robot.initial_joint_positions_deg=[-26.654, 68.714, 38.711, 99.161, -39.962, 11.364, 29.586]",
+                 "surface.stiffness=650.2", "force_loop.desired_force=18.38", "robot.payload_mass=0.129",
+                 "robot.link_mass_scale=[1.194, 0.949, 1.198, 0.706, 0.919, 0.747, 1.092]",
+                 "surface.normal=[0.17816, 0.231099, -0.956479]", "force_loop.normalized_step=0.5",
+                 "trajectory.contact_time=2.0", "simulation_duration=3.5", "output.record_replay=false"]
+
+
+def test_the_damping_rate_floor_keeps_a_wrist_singular_passage_within_the_velocity_limits():
+    """The task rows' damping floor d_min Lambda_x (adaptive_law.bounded_rate_task_damping): without it
+    (damping_rate_floor = 0) the model-free start spins joints 5 and 7 past twice their limits where q6 passes 0;
+    with it every joint stays within its limit and the force settles within 0.5 s."""
+    m = simulate(load_scenario("diagrams/paper_fig3.yaml", WRIST_PASSAGE)).metrics
+    assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0
+    assert m["force_settling_time_s"] <= 0.5
+    unfloored = simulate(load_scenario("diagrams/paper_fig3.yaml",
+                                       [*WRIST_PASSAGE, "controller.damping_rate_floor=0"])).metrics
+    assert unfloored["max_joint_velocity_ratio"] > 2.0
