@@ -48,7 +48,7 @@ WORKING_JOINT2_REFERENCE = "initial"
 # No damping mode faster than 1000 1/s (AdaptiveFuzzy.damping_rate_limit): the iiwa's light wrist under a constant
 # rotational damping makes a ~4000 1/s mode (tests/test_damping_rate_limit.py).
 WORKING_DAMPING_RATE_LIMIT = 1000.0
-# No joint mode decays slower than min(100, k_n) 1/s (AdaptiveFuzzy.damping_rate_floor): near a singular direction
+# No joint mode decays slower than min(91, k_n) 1/s (AdaptiveFuzzy.damping_rate_floor): near a singular direction
 # (generalisation task_05, q6 through 0) k_d alone left joints 5 and 7 counter-rotating at 3.6x their limits.
 WORKING_DAMPING_RATE_FLOOR = 100.0
 WORKING_WRENCH_FILTER_TIME_CONSTANT = 0.05  # s
@@ -143,9 +143,10 @@ class TaskNullLawConfig:
     # rotational K acting on the iiwa's light wrist (link 7 ~3e-4 kg m^2) makes a ~4000 1/s mode, damping no
     # actuator realises, which caps explicit integration at ~0.5 ms steps. K_eff = K wherever K / Lambda_x << d_max.
     damping_rate_limit: float = WORKING_DAMPING_RATE_LIMIT
-    # Damping rate floor d_min (1/s, >= 0; 0: off, the paper's K): + d_min Lambda_x(q) on the task rows
-    # (adaptive_law.bounded_rate_task_damping), so that with k_n every joint mode is damped at >= min(d_min, k_n),
-    # also the light modes near a singular direction that K hardly reaches.
+    # Damping rate floor d_min (1/s, >= 0; 0: off, the paper's K): K + d_min Lambda_x(q) in series with the rate
+    # limit's d_max Lambda_x (adaptive_law.bounded_rate_task_damping), so that with k_n every joint mode is damped
+    # at >= min(d_min d_max / (d_min + d_max), k_n), also the light modes near a singular direction that K hardly
+    # reaches.
     damping_rate_floor: float = WORKING_DAMPING_RATE_FLOOR
     compensate_contact_wrench: bool = True  # the -F_ext feed-forward of (paper 16) (measured wrench)
     # tau (s, >= 0; 0: the raw samples, the paper's): the feed-forward reads the sensor's wrench through a

@@ -47,7 +47,10 @@ class WrenchFilter(LeafSystem):
         self._memory = self.DeclareDiscreteState(CONTACT_WRENCH_SIZE)  # the output for the last finite sample
         self.DeclareInitializationDiscreteUpdateEvent(self._start)
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._advance)
-        self.DeclareVectorOutputPort("filtered_wrench", BasicVector(CONTACT_WRENCH_SIZE), self._calc_output)
+        # Cached until the sensor's sample or the memory changes (once per sample), not at every derivative step.
+        self.DeclareVectorOutputPort("filtered_wrench", BasicVector(CONTACT_WRENCH_SIZE), self._calc_output,
+                                     prerequisites_of_calc={self._input.ticket(),
+                                                            self.discrete_state_ticket(self._memory)})
 
     @property
     def alpha(self) -> float:
