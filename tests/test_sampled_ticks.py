@@ -23,6 +23,7 @@ from drake_afc.systems.projector import TaskNullSpaceProjector
 from drake_afc.systems.singularity_guard import SingularityGuard
 from drake_afc.systems.stiffness_estimator import StiffnessEstimator
 from drake_afc.systems.trajectory_adapter import TrajectoryAdapter
+from drake_afc.systems.wrench_filter import WrenchFilter
 
 SAMPLED = "diagrams/paper_fig3_sampled_1khz.yaml"
 TICK = 1e-3  # s, the file's control_period
@@ -32,7 +33,7 @@ NORMAL = np.array([0.0, 0.0, -1.0])  # the file's surface normal
 PYTHON_SYSTEMS = {
     TaskNullSpaceProjector: (), FuzzyAdaptiveController: ("_advance_weights",), NominalTrajectorySource: (),
     StiffnessEstimator: ("_update",), TrajectoryAdapter: ("_tick", "_check_activation"), SingularityGuard: (),
-    ForceSensor: ("_take_sample",),
+    ForceSensor: ("_take_sample",), WrenchFilter: ("_advance",),
 }
 
 

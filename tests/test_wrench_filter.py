@@ -85,3 +85,21 @@ def test_the_default_controller_reads_the_filtered_wrench_and_the_paper_literal_
 def test_config_rejects_a_negative_time_constant():
     with pytest.raises(ValueError, match=r"controller\.contact_wrench_filter_time_constant"):
         load_scenario("diagrams/paper_fig3.yaml", ["controller.contact_wrench_filter_time_constant=-0.01"])
+
+
+def test_in_the_continuous_loop_the_filter_computes_once_per_sample_not_per_derivative(monkeypatch):
+    """Its output is cached on the sensor's sample and its memory: over 50 samples the integrator evaluates the
+    loop's derivatives far more often than the filter computes."""
+    calls = []
+    original = WrenchFilter._calc_output
+    monkeypatch.setattr(WrenchFilter, "_calc_output", lambda self, context, output: (
+        calls.append(context.get_time()), original(self, context, output)))
+    scenario = load_scenario("diagrams/paper_fig3.yaml", ["output.record_replay=false", "simulation_duration=0.05"])
+    diagram, _ = build_diagram(scenario)
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    calls.clear()
+    simulator.AdvanceTo(0.05)
+    evaluations = simulator.get_integrator().get_num_derivative_evaluations()
+    assert len(calls) <= 52  # 50 samples, the initial one and the last publish
+    assert evaluations >= 2 * len(calls)
