@@ -160,7 +160,8 @@ def _closed_loop_damping_rates(d, K6, null_damping):
 def test_the_floor_off_is_the_rate_limited_damping(projector):
     d = projector.compute(Q0, np.zeros(7))
     np.testing.assert_allclose(bounded_rate_task_damping(K_WORKING, d.Lambda_x, 1000.0, 0.0),
-                               rate_limited_task_damping(K_WORKING, d.Lambda_x, 1000.0), rtol=1e-9, atol=1e-9)
+                               np.linalg.inv(np.diag(1.0 / K_WORKING) + np.linalg.inv(1000.0 * d.Lambda_x)),
+                               rtol=1e-6, atol=1e-9 * K_WORKING.max())
     np.testing.assert_array_equal(bounded_rate_task_damping(K_WORKING, d.Lambda_x, 0.0, 0.0), np.diag(K_WORKING))
 
 

@@ -404,10 +404,7 @@ def rate_limited_task_damping(task_damping: np.ndarray, Lambda_x: np.ndarray, ra
     (M^-1 J^T Lambda_x J is a projection). Where K << d Lambda_x it is K. Computed as K (K + d Lambda_x)^-1 d
     Lambda_x, which needs no inverse of the (ill-conditioned) Lambda_x.
     """
-    k = np.asarray(task_damping, dtype=float)
-    scaled = rate_limit * np.asarray(Lambda_x, dtype=float)
-    K_eff = k[:, None] * np.linalg.solve(np.diag(k) + scaled, scaled)
-    return 0.5 * (K_eff + K_eff.T)
+    return bounded_rate_task_damping(task_damping, Lambda_x, rate_limit, 0.0)
 
 
 def bounded_rate_task_damping(task_damping: np.ndarray, Lambda_x: np.ndarray, rate_limit: float,
