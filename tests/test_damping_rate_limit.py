@@ -11,7 +11,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_afc.diagram import build_diagram
 from drake_afc.math import compiled_law
-from drake_afc.math.adaptive_law import bounded_rate_task_damping, control_force, rate_limited_task_damping
+from drake_afc.math.adaptive_law import bounded_rate_task_damping, control_force
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.scenario import load_scenario
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
@@ -42,7 +42,7 @@ def _joint_space_damping_rates(d, K6):
 
 def test_far_below_the_limit_it_is_the_constant_damping(projector):
     d = projector.compute(Q0, np.zeros(7))
-    np.testing.assert_allclose(rate_limited_task_damping(K_WORKING, d.Lambda_x, 1e12), np.diag(K_WORKING),
+    np.testing.assert_allclose(bounded_rate_task_damping(K_WORKING, d.Lambda_x, 1e12, 0.0), np.diag(K_WORKING),
                                rtol=1e-5, atol=1e-6)
 
 
@@ -51,7 +51,7 @@ def test_it_is_the_series_combination_spd_and_below_both_dampers():
     for condition in (1.0, 1e3, 1e6):
         Lambda = _random_spd(rng, condition)
         k, limit = rng.uniform(0.5, 600.0, 6), rng.uniform(10.0, 2000.0)
-        K_eff = rate_limited_task_damping(k, Lambda, limit)
+        K_eff = bounded_rate_task_damping(k, Lambda, limit, 0.0)
         np.testing.assert_array_equal(K_eff, K_eff.T)
         np.testing.assert_allclose(K_eff, np.linalg.inv(np.diag(1 / k) + np.linalg.inv(limit * Lambda)),
                                    rtol=1e-6 * condition, atol=1e-9 * k.max())
@@ -67,11 +67,11 @@ def test_no_joint_space_damping_mode_is_faster_than_the_limit(projector):
     constant = _joint_space_damping_rates(d, np.diag(K_WORKING))
     assert constant.max() > 3000.0
     for limit in (1000.0, 200.0):
-        limited = _joint_space_damping_rates(d, rate_limited_task_damping(K_WORKING, d.Lambda_x, limit))
+        limited = _joint_space_damping_rates(d, bounded_rate_task_damping(K_WORKING, d.Lambda_x, limit, 0.0))
         assert limited.max() <= limit * (1 + 1e-9)
         assert limited.min() > -1e-9
     # where the constant damping is slow (the heavy directions) the limit leaves it almost unchanged
-    slow = _joint_space_damping_rates(d, rate_limited_task_damping(K_WORKING, d.Lambda_x, 1000.0))
+    slow = _joint_space_damping_rates(d, bounded_rate_task_damping(K_WORKING, d.Lambda_x, 1000.0, 0.0))
     np.testing.assert_allclose(np.sort(slow)[:4], np.sort(constant)[:4], rtol=0.2, atol=1e-6)
 
 
@@ -91,7 +91,7 @@ def test_the_kernel_solve_matches_and_refuses_an_indefinite_inertia():
     Lambda = _random_spd(rng, 1e4)
     force = np.empty(6)
     assert compiled_law._rate_limited_damping_force(k, 1000.0, 0.0, Lambda, s, force)
-    np.testing.assert_allclose(force, rate_limited_task_damping(k, Lambda, 1000.0) @ s, rtol=1e-9,
+    np.testing.assert_allclose(force, bounded_rate_task_damping(k, Lambda, 1000.0, 0.0) @ s, rtol=1e-9,
                                atol=1e-12 * np.abs(force).max())
     assert compiled_law._rate_limited_damping_force(k, 1000.0, 100.0, Lambda, s, force)  # with the floor
     np.testing.assert_allclose(force, bounded_rate_task_damping(k, Lambda, 1000.0, 100.0) @ s, rtol=1e-9,
@@ -180,8 +180,9 @@ def test_the_floor_keeps_the_rate_limit(projector):
 
 def test_with_the_floor_every_joint_mode_decays_at_least_at_the_floor(projector):
     """Without the floor the light wrist modes near q6 = 0 (joints 5 and 7 counter-rotating) decay at a small
-    fraction of k_n; with it no mode is slower than min(d_min d_max / (d_min + d_max), k_n), at every configuration where the projector's
-    inverse is exact (where it is damped, Jᵀ Lambda_x J + Zbarᵀ Zbar < M and the singularity guard takes over)."""
+    fraction of k_n; with it no mode is slower than min(d_min d_max / (d_min + d_max), k_n), at every configuration
+    where the projector's inverse is exact (where it is damped, Jᵀ Lambda_x J + Zbarᵀ Zbar < M and the singularity
+    guard takes over)."""
     rng = np.random.default_rng(7)
     floor, k_n = 100.0, 200.0
     slowest_without = []
@@ -194,7 +195,7 @@ def test_with_the_floor_every_joint_mode_decays_at_least_at_the_floor(projector)
                 continue
             with_floor = _closed_loop_damping_rates(d, bounded_rate_task_damping(K_WORKING, d.Lambda_x, 1000.0,
                                                                                  floor), k_n)
-            without = _closed_loop_damping_rates(d, rate_limited_task_damping(K_WORKING, d.Lambda_x, 1000.0), k_n)
+            without = _closed_loop_damping_rates(d, bounded_rate_task_damping(K_WORKING, d.Lambda_x, 1000.0, 0.0), k_n)
             assert with_floor.min() >= min(floor * 1000.0 / (floor + 1000.0), k_n) * (1.0 - 1e-6)
             slowest_without.append(without.min())
     assert min(slowest_without) < 0.5 * floor  # the floor is what lifts them

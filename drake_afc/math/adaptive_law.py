@@ -11,7 +11,7 @@ Pieces (each a pure function, tested alone):
   :func:`joint_limit_cost`, :func:`null_reference_joint_limits` — the joint-limit avoidance reference (Liégeois);
 * :func:`fuzzy_estimates` — A_t, B_tx, B_tv, G_x, G_v from the consequents and the firing strengths (docs/method.md (Control law));
 * :func:`robust_term`, :func:`control_force` — (paper 16)–(paper 18) with the boundary layer of D1;
-  :func:`rate_limited_task_damping` — the task damping K with its fastest modes capped (a working-set addition);
+  :func:`bounded_rate_task_damping` — the task damping K with its joint-space rates bounded (a working-set addition);
 * :func:`weight_rates`, :func:`robust_gain_rate` — the update laws (paper 20) (element form, via
   :func:`drake_afc.math.fuzzy.weight_rate`, optional sigma-modification) and (paper 19) with D1's dead zone;
   :class:`UpdateLaw` — the same into a caller-owned buffer (the numpy backend's);
@@ -73,7 +73,6 @@ __all__ = [
     "model_feedforward",
     "robust_term",
     "control_force",
-    "rate_limited_task_damping",
     "bounded_rate_task_damping",
     "weight_rates",
     "robust_gain_rate",
@@ -395,26 +394,17 @@ def robust_term(delta_hat: np.ndarray, s: np.ndarray, boundary_layer: float, sha
     return -delta_hat * switching
 
 
-def rate_limited_task_damping(task_damping: np.ndarray, Lambda_x: np.ndarray, rate_limit: float) -> np.ndarray:
-    """K_eff = (K^-1 + (d Lambda_x)^-1)^-1 (6x6; N s/m and N m s/rad) for K = diag(``task_damping``), the task
-    inertia ``Lambda_x`` (6x6 SPD; kg, kg m^2) and d = ``rate_limit`` (1/s, > 0).
-
-    The series combination of the damper K with the damper d Lambda_x: symmetric positive definite, K_eff <= K
-    and K_eff <= d Lambda_x, so the joint-space damping rates (eigenvalues of M^-1 J^T K_eff J, 1/s) stay below d
-    (M^-1 J^T Lambda_x J is a projection). Where K << d Lambda_x it is K. Computed as K (K + d Lambda_x)^-1 d
-    Lambda_x, which needs no inverse of the (ill-conditioned) Lambda_x.
-    """
-    return bounded_rate_task_damping(task_damping, Lambda_x, rate_limit, 0.0)
-
-
 def bounded_rate_task_damping(task_damping: np.ndarray, Lambda_x: np.ndarray, rate_limit: float,
                               rate_floor: float) -> np.ndarray:
     """The task damping (6x6; N s/m and N m s/rad) with its joint-space damping rates bounded on both sides:
     K_f = diag(``task_damping``) + d_min Lambda_x (``rate_floor`` d_min >= 0, 1/s) in series with the damper
     d_max Lambda_x (``rate_limit`` d_max, 1/s; 0: no series damper, K_f itself), i.e.
-    K_eff = K_f (K_f + d_max Lambda_x)^-1 d_max Lambda_x, SPD.
+    K_eff = K_f (K_f + d_max Lambda_x)^-1 d_max Lambda_x, SPD; computed so, it needs no inverse of the
+    (ill-conditioned) Lambda_x. Without the floor it is (K^-1 + (d_max Lambda_x)^-1)^-1, <= K, and K where
+    K << d_max Lambda_x.
 
-    K_eff <= d_max Lambda_x keeps :func:`rate_limited_task_damping`'s bound (no mode faster than d_max), and
+    K_eff <= d_max Lambda_x keeps every joint-space damping rate (eigenvalue of M^-1 J^T K_eff J; M^-1 J^T
+    Lambda_x J is a projection) below d_max, and
     K_eff >= d_min d_max / (d_min + d_max) Lambda_x (91 1/s for 100 and 1000) bounds it from below. Why the floor:
     K alone damps a joint mode e at eᵀ Jᵀ K J e / eᵀ M e, which vanishes for the modes J hardly sees. Near a
     singular direction (the wrist with q6 -> 0 on the iiwa: joints 5 and 7 counter-rotating) such a light mode
@@ -437,7 +427,7 @@ def control_force(feedforward: np.ndarray, s: np.ndarray, damping: np.ndarray, c
     """[F_x; F_n] of (paper 16)–(paper 17): feedforward - K s - [F_ext; 0] + robust (7).
 
     ``feedforward`` from :func:`model_feedforward`; ``damping`` K = diag(k_d, k_n) as 7 numbers;
-    ``task_damping_matrix`` (6x6 or None) replaces diag(k_d) on the task rows (:func:`rate_limited_task_damping`);
+    ``task_damping_matrix`` (6x6 or None) replaces diag(k_d) on the task rows (:func:`bounded_rate_task_damping`);
     ``contact_wrench`` the measured wrench of the environment on the robot [force; moment] (6) or None.
     A non-finite wrench (sensor dropout) is no measurement: the -F_ext term is dropped for that instant (the
     sliding-mode loop it wraps stays), never a NaN torque.

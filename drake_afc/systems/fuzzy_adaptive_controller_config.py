@@ -138,7 +138,7 @@ class TaskNullLawConfig:
     reference_speed_fraction: float = WORKING_SPEED_FRACTION
     reference_speed_band: list[float] = field(default_factory=lambda: list(WORKING_SPEED_BAND))
     # Damping rate limit d_max (1/s, >= 0; 0: off, the paper's constant K). The task damping becomes
-    # K_eff(q) = (K^-1 + (d_max Lambda_x(q))^-1)^-1 (adaptive_law.rate_limited_task_damping): SPD, <= K, and no
+    # K_eff(q) = (K^-1 + (d_max Lambda_x(q))^-1)^-1 (adaptive_law.bounded_rate_task_damping): SPD, <= K, and no
     # damping mode of the closed loop (eigenvalue of M^-1 J^T K_eff J) is faster than d_max. Why: the constant
     # rotational K acting on the iiwa's light wrist (link 7 ~3e-4 kg m^2) makes a ~4000 1/s mode, damping no
     # actuator realises, which caps explicit integration at ~0.5 ms steps. K_eff = K wherever K / Lambda_x << d_max.

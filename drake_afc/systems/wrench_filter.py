@@ -4,8 +4,8 @@ feed-forward (math in drake_afc.math.wrench_filter).
 Why: the feed-forward puts every sample of the sensor into the joint torque. With sensor noise each sample is a
 step of the torque that excites the light wrist's fast modes, and the error-controlled integrator then resolves
 each transient with extra steps (benchmarks/bench_noise_steps.py: 2.80x the steps of the noise-free run at
-sigma = 0.05 N; 1.26x filtered with tau = 50 ms). Filtered over a few samples the steps shrink by alpha while the contact force, which changes
-slowly next to the sample rate, passes with a lag of about tau.
+sigma = 0.05 N; 1.26x filtered with tau = 50 ms). Filtered over a few samples the steps shrink by alpha while the
+contact force, which changes slowly next to the sample rate, passes with a lag of about tau.
 """
 
 from __future__ import annotations
