@@ -110,6 +110,27 @@ def _stop(signum, frame):
     raise _Stopped()
 
 
+def _interrupted(interrupt: KeyboardInterrupt) -> int:
+    """Reports Ctrl-C or SIGTERM as one line; the exit status is 128 + the signal, as a shell's."""
+    terminated = isinstance(interrupt, _Stopped)
+    print(f"drake-afc: {'terminated (SIGTERM)' if terminated else 'interrupted'}", file=sys.stderr)
+    return 128 + (signal.SIGTERM if terminated else signal.SIGINT)
+
+
+def _interrupt_behind(error: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt (Ctrl-C or SIGTERM) that ``error`` was raised while handling, if any: a signal that
+    lands inside a library's clean-up can surface as that library's error instead (numpy.savez interrupted
+    mid-file raises zipfile's "Can't close the ZIP file while there is an open writing handle"), and the run was
+    still interrupted, not broken."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, KeyboardInterrupt):
+            return error
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+    return None
+
+
 class _Parser(argparse.ArgumentParser):
     """Reports a bad command line as one line, as every other error (exit status 2)."""
 
@@ -161,13 +182,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as interrupt:
         if args.debug:
             raise
-        terminated = isinstance(interrupt, _Stopped)
-        print(f"drake-afc: {'terminated (SIGTERM)' if terminated else 'interrupted'}", file=sys.stderr)
-        return 128 + (signal.SIGTERM if terminated else signal.SIGINT)
+        return _interrupted(interrupt)
     except Exception as error:  # noqa: BLE001 -- the CLI's one place that turns every error into one line
         if args.debug:
             raise
-        return _report(error)
+        interrupt = _interrupt_behind(error)
+        return _report(error) if interrupt is None else _interrupted(interrupt)
     finally:
         signal.signal(signal.SIGTERM, previous)
     return 1

@@ -19,6 +19,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -398,6 +399,26 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
                   replay_html=replay_html)
 
 
+@contextlib.contextmanager
+def signals_deferred():
+    """SIGINT and SIGTERM received inside the block take effect when it ends (their handlers then run, in the
+    order received), so that what the block writes is whole. Only in the main thread, where Python runs its
+    signal handlers; elsewhere (a sweep's worker thread) the block runs as is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = {signum: signal.signal(signum, lambda signum, frame: received.append(signum))
+                for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in received:
+            signal.raise_signal(signum)
+
+
 def write_outputs(result: Result, out_dir: Path) -> dict:
     """Writes the run's files into the folder ``out_dir`` (which must exist), complete.json last (with status
     "ok"); returns the written files by name (without the marker)."""
@@ -407,7 +428,8 @@ def write_outputs(result: Result, out_dir: Path) -> dict:
     files["metrics"] = out_dir / "metrics.json"
     files["metrics"].write_text(json.dumps(result.metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
     files["timeseries"] = out_dir / "timeseries.npz"
-    np.savez_compressed(files["timeseries"], **result.timeseries)
+    with signals_deferred():  # an archive cut short by Ctrl-C makes zipfile print a traceback at exit
+        np.savez_compressed(files["timeseries"], **result.timeseries)
     files["scenario"] = out_dir / "scenario.yaml"
     files["scenario"].write_text(yaml_dump_typed(result.scenario))
     if result.replay_html is not None:

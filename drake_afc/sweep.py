@@ -442,6 +442,11 @@ def _run_cases(sweep: Sweep, out: Path, workers: int, scheduler: str | None, qui
     else:
         client = Client(scheduler)
     futures = {}
+    # Interrupted, the shut-down logs tracebacks of nothing wrong on stderr: the cancelled futures and the workers
+    # stopped mid-case (distributed's CancelledError), and distributed's sync() whose wait the KeyboardInterrupt
+    # cut short (its cancel callback's NameError, logged by tornado). Muted from the interrupt until the cluster
+    # is closed, then restored.
+    muted = {name: logging.getLogger(name).level for name in ("distributed", "tornado.application")}
     try:
         futures = {client.submit(run_case, base, overrides, str(case_dir), key=f"case-{case.name}", pure=False): case
                    for case, overrides, case_dir in pending}
@@ -453,15 +458,17 @@ def _run_cases(sweep: Sweep, out: Path, workers: int, scheduler: str | None, qui
                 outcomes[case.name] = {"status": "failed", "error": f"{type(error).__name__}: {error}", "metrics": {}}
             progress.step(f"{case.name} {outcomes[case.name]['status']}")
     except BaseException:
-        # Interrupted: the cancelled futures and the workers shut down mid-case would log CancelledError
-        # tracebacks; a case a worker had begun leaves only a hidden partial folder (removed by the next run).
-        logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+        # Interrupted: a case a worker had begun leaves only a hidden partial folder (removed by the next run).
+        for name in muted:
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
         client.cancel(list(futures))
         raise
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+        for name, level in muted.items():
+            logging.getLogger(name).setLevel(level)
     return outcomes
 
 

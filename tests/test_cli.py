@@ -123,3 +123,30 @@ def test_every_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, caps
         main(["--debug"] + argv)
     with pytest.raises(type(error)):
         main(argv + ["--debug"])
+
+
+def test_an_interrupt_that_surfaces_as_a_library_error_is_still_an_interrupt(monkeypatch, capsys, tmp_path):
+    # Ctrl-C inside numpy.savez, while a member's write handle closes: the archive's own clean-up then raises a
+    # ValueError while handling the KeyboardInterrupt (seen when SIGINT landed as the timeseries was written).
+    import zipfile
+
+    import drake_afc.simulation
+
+    handles = []
+
+    def interrupted_write(*args, **kwargs):
+        with zipfile.ZipFile(tmp_path / f"{len(handles)}.npz", "w") as archive:
+            handles.append(archive.open("x", "w"))  # still open when the signal lands
+            raise KeyboardInterrupt
+
+    try:
+        with pytest.raises(ValueError) as raised:
+            interrupted_write()
+        assert isinstance(raised.value.__context__, KeyboardInterrupt)  # what the CLI sees
+        monkeypatch.setattr(drake_afc.simulation, "simulate", interrupted_write)
+        argv = ["run", "diagrams/paper_fig3.yaml", "--out", str(tmp_path / "out"), "--quiet"]
+        assert main(argv) == 130
+        assert _one_error_line(capsys) == "drake-afc: interrupted"
+    finally:
+        for handle in handles:
+            handle.close()

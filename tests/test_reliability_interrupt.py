@@ -16,11 +16,6 @@ import pytest
 
 from drake_afc.simulation import verified_marker
 
-# Slow set for now: in the full default suite on a clean clone (2026-12-18) the interrupted runs completed before
-# their signal in 7 of these 10 tests, while the module passes alone in the same clone; until that is understood the
-# module runs with `-m slow` (.venv/bin/python -m pytest -m slow tests/test_reliability_interrupt.py).
-pytestmark = pytest.mark.slow
-
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "diagrams/paper_fig3.yaml")
 SHORT = ["controller=!ReferenceImpedance {}", "simulation_duration=0.2"]

@@ -7,6 +7,7 @@ import logging
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -119,3 +120,18 @@ def test_the_probe_is_a_valid_rigid_body_at_every_tool_length(length, caplog):
     np.testing.assert_allclose(sorted(inertia.get_moments()),
                                sorted([1e-5 * stretch, *[0.5e-5 * stretch + 3.5e-5 * stretch ** 3] * 2]), rtol=1e-9)
     assert inertia.CouldBePhysicallyValid()
+
+
+def test_a_signal_inside_signals_deferred_takes_effect_when_the_block_ends():
+    import signal
+
+    from drake_afc.simulation import signals_deferred
+
+    finished = []
+    with pytest.raises(KeyboardInterrupt):
+        with signals_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # the handler would have run by now
+            finished.append(True)
+    assert finished == [True]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
