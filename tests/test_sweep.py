@@ -15,7 +15,8 @@ from drake_afc.sweep import (
 
 SWEEP = """
 base: {base}
-overrides: ["output.record_replay=false", "simulation_duration=0.05"]
+# The reference controller: the cheapest case that runs the whole sweep path (the controller is not what is tested)
+overrides: ["output.record_replay=false", "simulation_duration=0.05", "controller=!ReferenceImpedance {{}}"]
 grid:
   surface.stiffness: [300, 1000]
   robot.payload_mass: [0.0]
@@ -61,32 +62,32 @@ def test_four_cases_on_two_workers_failure_recorded_and_resume(sweep_file, tmp_p
     assert 0.0 <= float(table[2]["robot.payload_mass"]) <= 3.0
     first_walls = {r["case"]: r["wall_time_s"] for r in rows}
 
-    # Re-run: finished cases are skipped (same metrics, untouched files); the failed one is retried.
-    metrics_file = out / "cases" / sweep.cases[0].name / "metrics.json"
-    stamp = metrics_file.stat().st_mtime_ns
-    again = run_sweep(sweep, out, workers=2, quiet=True)
-    assert metrics_file.stat().st_mtime_ns == stamp
-    for row in again:
-        if row["status"] == "ok":
-            assert row["wall_time_s"] == first_walls[row["case"]]
-    assert len(_read(out / "results.csv")) == 4
-
-    # A result from other defaults (here: a stored resolved scenario that differs) is re-run, not reused.
-    record_file = out / "cases" / sweep.cases[0].name / "case.json"
+    # One re-run checks every resume rule, a case each (the checks ran as three re-runs before):
+    # - a result from other defaults (here: a stored resolved scenario that differs) is re-run, not reused;
+    scenario_changed, code_changed, finished = (out / "cases" / case.name for case in sweep.cases[:3])
+    record_file = scenario_changed / "case.json"
     record = json.loads(record_file.read_text())
     assert "surface:" in record["scenario"]
     record["scenario"] = record["scenario"].replace("surface:", "surface:\n  # older defaults", 1)
     record_file.write_text(json.dumps(record))
-    run_sweep(sweep, out, workers=2, quiet=True)
-    assert metrics_file.stat().st_mtime_ns != stamp
-    # ... and so is a result from other code (another fingerprint of the sources and models)
-    stamp = metrics_file.stat().st_mtime_ns
+    # - and so is a result from other code (another fingerprint of the sources and models);
+    record_file = code_changed / "case.json"
     record = json.loads(record_file.read_text())
     assert record["code"] == code_fingerprint() and len(record["code"]) == 64
     record["code"] = "0" * 64
     record_file.write_text(json.dumps(record))
-    run_sweep(sweep, out, workers=2, quiet=True)
-    assert metrics_file.stat().st_mtime_ns != stamp
+    # - a finished case with the same inputs is skipped (same metrics, untouched files); the failed one is retried.
+    stamps = {case: (case / "metrics.json").stat().st_mtime_ns for case in (scenario_changed, code_changed, finished)}
+    error_stamp = (out / "cases" / "broken_integrator" / "error.txt").stat().st_mtime_ns
+    again = run_sweep(sweep, out, workers=2, quiet=True)
+    assert (finished / "metrics.json").stat().st_mtime_ns == stamps[finished]
+    assert again[2]["case"] == finished.name and again[2]["wall_time_s"] == first_walls[finished.name]
+    for case in (scenario_changed, code_changed):
+        assert (case / "metrics.json").stat().st_mtime_ns != stamps[case]
+        assert json.loads((case / "case.json").read_text())["code"] == code_fingerprint()
+    assert (out / "cases" / "broken_integrator" / "error.txt").stat().st_mtime_ns != error_stamp
+    assert [r["status"] for r in again] == ["ok", "ok", "ok", "failed"]
+    assert len(_read(out / "results.csv")) == 4
 
 
 def test_malformed_sweeps_are_rejected(tmp_path, sweep_file):
