@@ -137,12 +137,14 @@ def _run(overrides, duration=1.0):
 
 
 def test_limit_and_scale_together_let_rk3_take_the_sensor_steps():
-    """Step counts, not timings: 1 s of paper_fig3 at accuracy 1e-5. Neither change alone gets past ~0.5 ms
-    steps (the wrist's mode, then the weights' absolute error); together ~1 ms, and the run is the same."""
-    baseline = _run(CONSTANT_DAMPING + ["controller.damping_rate_limit=0", "controller.weight_state_scale=1"])
-    limit_only = _run(CONSTANT_DAMPING + ["controller.weight_state_scale=1"])
-    both = _run(CONSTANT_DAMPING)
-    print(f"RK3 steps in 1 s: {baseline[0]} (neither), {limit_only[0]} (limit), {both[0]} (limit and scale)")
+    """Step counts, not timings: 0.5 s of paper_fig3 at accuracy 1e-5. Neither change alone gets past ~0.5 ms
+    steps (the wrist's mode, then the weights' absolute error); together ~1 ms, and the run is the same.
+    Steps (neither / limit / both): 2570 / 2731 / 1468 in 0.5 s (1.06x, 0.57x), as in 1 s: 4083 / 4284 / 2497
+    (1.05x, 0.61x)."""
+    baseline = _run(CONSTANT_DAMPING + ["controller.damping_rate_limit=0", "controller.weight_state_scale=1"], 0.5)
+    limit_only = _run(CONSTANT_DAMPING + ["controller.weight_state_scale=1"], 0.5)
+    both = _run(CONSTANT_DAMPING, 0.5)
+    print(f"RK3 steps in 0.5 s: {baseline[0]} (neither), {limit_only[0]} (limit), {both[0]} (limit and scale)")
     assert limit_only[0] > 0.8 * baseline[0]
     assert both[0] < 0.7 * baseline[0], f"steps: {both[0]} vs {baseline[0]} without the limit and the scale"
     # the scale changes the error control, not the run: joints to ~1e-5 rad, weights to ~1e-4 relative
