@@ -28,8 +28,8 @@ def run(stiffness: float, desired_force: float, eta_delta2: float, duration: flo
 @pytest.mark.parametrize("stiffness, desired_force", [(300.0, 5.0), (1000.0, 8.0)])
 def test_force_and_stiffness_converge(stiffness, desired_force):
     """Issue 5: K_e(0) = 500 N/m, eta Delta*^2 = 1.5: |f - F_d| < 5 % F_d within 0.5 s of first contact,
-    |K_hat - K_e| < 1 % K_e at the end."""
-    m = run(stiffness, desired_force, 1.5, 4.5).metrics
+    |K_hat - K_e| < 1 % K_e at the end (1 s after contact)."""
+    m = run(stiffness, desired_force, 1.5, 4.0).metrics
     assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
     assert m["force_settling_time_s"] is not None and m["force_settling_time_s"] < 0.5
     assert abs(m["stiffness_estimate_final_n_per_m"] - stiffness) < 0.01 * stiffness
@@ -38,12 +38,15 @@ def test_force_and_stiffness_converge(stiffness, desired_force):
 
 def test_e2_stiffness_within_one_percent_within_one_second_of_contact():
     for eta_delta2 in (0.1, 1.5):
-        m = run(300.0, 5.0, eta_delta2, 4.5).metrics
+        m = run(300.0, 5.0, eta_delta2, 4.0).metrics
         assert m["stiffness_settling_time_s"] is not None and m["stiffness_settling_time_s"] < 1.0, eta_delta2
 
 
 def test_e3_settling_time_decreases_with_eta_and_diverges_above_the_bound():
-    times = [run(300.0, 5.0, x, 4.5).metrics["stiffness_settling_time_s"] for x in (0.02, 0.1, 0.5)]
+    # Contact at 3.02 s; the runs end 1 s after it, 0.5 s for eta Delta*^2 = 0.5 (settled 0.26 s after contact,
+    # as in a 1.5 s run); 0.02 has not settled 1.5 s after contact either (inf).
+    horizons = {0.02: 4.0, 0.1: 4.0, 0.5: 3.5}
+    times = [run(300.0, 5.0, x, horizon).metrics["stiffness_settling_time_s"] for x, horizon in horizons.items()]
     times = [np.inf if t is None else t for t in times]
     assert times[0] > times[1] > times[2]
     unstable = run(300.0, 5.0, 2.5, 4.0).metrics
@@ -57,7 +60,7 @@ def test_e3_strict_policy_stops_the_run_above_the_bound():
 
 
 def test_e4_steady_state_penetration_and_impedance_deviation():
-    result = run(300.0, 5.0, 1.5, 4.5)
+    result = run(300.0, 5.0, 1.5, 4.0)
     ts, handles = result.timeseries, result.handles
     depth = (ts["task_pose"][-1, :3] - handles.surface_point) @ handles.surface_normal
     assert depth == pytest.approx(5.0 / 300.0, rel=1e-3)
@@ -73,20 +76,21 @@ def _scenario_run(*overrides):
 
 
 def test_a_second_material_is_re_estimated():
-    """A step of K_e from 300 to 1000 N/m during contact: the loop re-converges to the new stiffness."""
-    result = _scenario_run("surface.stiffness_step_time=4.5", "surface.stiffness_after_step=1000",
-                           "force_loop.eta=5400")
+    """A step of K_e from 300 to 1000 N/m during contact (1 s after it, K_hat settled): the loop re-converges to
+    the new stiffness within 1 s."""
+    result = _scenario_run("surface.stiffness_step_time=4.0", "surface.stiffness_after_step=1000",
+                           "force_loop.eta=5400", "simulation_duration=5.0")
     ts = result.timeseries
     k_hat = ts["stiffness_estimate"][:, 0]
     t = ts["stiffness_estimate/t"]
-    assert abs(k_hat[np.searchsorted(t, 4.45)] - 300.0) < 3.0
+    assert abs(k_hat[np.searchsorted(t, 3.95)] - 300.0) < 3.0
     assert abs(k_hat[-1] - 1000.0) < 10.0
     assert abs(result.metrics["contact_force_final_n"] - 5.0) < 0.05
 
 
 def test_a_fixed_stiffness_guess_misses_the_force_by_the_stiffness_ratio():
     """No estimation, K_e guessed 500 N/m against a true 300 N/m: the steady force is F_d * 300 / 500."""
-    m = _scenario_run("force_loop.estimate_stiffness=false", "simulation_duration=4.5").metrics
+    m = _scenario_run("force_loop.estimate_stiffness=false", "simulation_duration=4.0").metrics
     assert m["stiffness_estimate_final_n_per_m"] == 500.0 and m["stiffness_updates"] == 0
     assert m["contact_force_final_n"] == pytest.approx(5.0 * 300.0 / 500.0, rel=0.01)
 
@@ -94,7 +98,7 @@ def test_a_fixed_stiffness_guess_misses_the_force_by_the_stiffness_ratio():
 def test_force_control_along_a_tilted_surface_normal():
     """A surface tilted 15 deg from horizontal: the plan descends along its normal and the loop holds F_d."""
     tilt = np.deg2rad(15.0)
-    m = _scenario_run(f"surface.normal=[0, {np.sin(tilt)}, {-np.cos(tilt)}]", "simulation_duration=4.5").metrics
+    m = _scenario_run(f"surface.normal=[0, {np.sin(tilt)}, {-np.cos(tilt)}]", "simulation_duration=4.0").metrics
     assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
     assert abs(m["contact_force_final_n"] - 5.0) < 0.05
     assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0
@@ -102,10 +106,10 @@ def test_force_control_along_a_tilted_surface_normal():
 
 def test_normalized_update_converges_on_a_soft_surface_where_the_fixed_eta_breaks_the_bound():
     """K_e = 100 N/m: Delta* = 5 cm, so eta = 5400 m^-2 gives eta Delta*^2 = 13.5 > 2; the normalised step holds."""
-    fixed = _scenario_run("surface.stiffness=100", "simulation_duration=3.5").metrics
+    fixed = _scenario_run("surface.stiffness=100", "simulation_duration=3.3").metrics  # violated from 3.2 s on
     assert fixed["theorem2_bound_violations"] > 0
     normalized = _scenario_run("surface.stiffness=100", "force_loop.normalized_step=0.5",
-                               "simulation_duration=4.0").metrics
+                               "simulation_duration=3.7").metrics
     assert normalized["theorem2_bound_violations"] == 0
     assert abs(normalized["stiffness_estimate_final_n_per_m"] - 100.0) < 1.0
     assert abs(normalized["contact_force_final_n"] - 5.0) < 0.05
