@@ -10,18 +10,23 @@ from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
 
 PAPER = "diagrams/paper_fig3.yaml"
+# The paper's approach (10 cm in 3 s) halved: 5 cm in T_C = 1.5 s, the same speed profile, reached once the 1.1 s
+# initial-error correction is over (contact at 1.52 s instead of 3.02 s). The checks below are on the contact; the
+# runs end a given time after it.
+T_C = 1.5
+APPROACH = [f"trajectory.contact_time={T_C}", "trajectory.descent=0.05"]
 
 
 @functools.lru_cache(maxsize=None)
 def run(stiffness: float, desired_force: float, eta_delta2: float, duration: float = 6.0, policy: str = "warn"):
-    """The paper scenario with the force loop on and the reference controller tracking its trajectory;
-    eta is set from eta * Delta*^2 with Delta* = F_d / K_e."""
+    """The paper scenario (approach shortened: APPROACH) with the force loop on and the reference controller
+    tracking its trajectory; eta is set from eta * Delta*^2 with Delta* = F_d / K_e."""
     delta_star = desired_force / stiffness
     scenario = load_scenario(PAPER, [
         "controller=!ReferenceImpedance {force_mode: track}", "force_loop.enabled=true",
         f"surface.stiffness={stiffness}", f"force_loop.desired_force={desired_force}",
         f"force_loop.eta={eta_delta2 / delta_star**2}", f"force_loop.bound_policy={policy}",
-        f"simulation_duration={duration}", "output.record_replay=false"])
+        f"simulation_duration={duration}", "output.record_replay=false", *APPROACH])
     return simulate(scenario)
 
 
@@ -29,8 +34,8 @@ def run(stiffness: float, desired_force: float, eta_delta2: float, duration: flo
 def test_force_and_stiffness_converge(stiffness, desired_force):
     """Issue 5: K_e(0) = 500 N/m, eta Delta*^2 = 1.5: |f - F_d| < 5 % F_d within 0.5 s of first contact,
     |K_hat - K_e| < 1 % K_e at the end (1 s after contact)."""
-    m = run(stiffness, desired_force, 1.5, 4.0).metrics
-    assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
+    m = run(stiffness, desired_force, 1.5, T_C + 1.0).metrics
+    assert m["first_contact_time_s"] == pytest.approx(T_C, abs=0.1)
     assert m["force_settling_time_s"] is not None and m["force_settling_time_s"] < 0.5
     assert abs(m["stiffness_estimate_final_n_per_m"] - stiffness) < 0.01 * stiffness
     assert m["theorem2_bound_violations"] == 0
@@ -38,29 +43,29 @@ def test_force_and_stiffness_converge(stiffness, desired_force):
 
 def test_e2_stiffness_within_one_percent_within_one_second_of_contact():
     for eta_delta2 in (0.1, 1.5):
-        m = run(300.0, 5.0, eta_delta2, 4.0).metrics
+        m = run(300.0, 5.0, eta_delta2, T_C + 1.0).metrics
         assert m["stiffness_settling_time_s"] is not None and m["stiffness_settling_time_s"] < 1.0, eta_delta2
 
 
 def test_e3_settling_time_decreases_with_eta_and_diverges_above_the_bound():
-    # Contact at 3.02 s; the runs end 1 s after it, 0.5 s for eta Delta*^2 = 0.5 (settled 0.26 s after contact,
-    # as in a 1.5 s run); 0.02 has not settled 1.5 s after contact either (inf).
-    horizons = {0.02: 4.0, 0.1: 4.0, 0.5: 3.5}
+    # The runs end 1 s after contact, 0.5 s for eta Delta*^2 = 0.5 (settled 0.25 s after contact, as in a 1.5 s
+    # run); 0.02 has not settled by the end (inf; nor 1.5 s after contact).
+    horizons = {0.02: T_C + 1.0, 0.1: T_C + 1.0, 0.5: T_C + 0.5}
     times = [run(300.0, 5.0, x, horizon).metrics["stiffness_settling_time_s"] for x, horizon in horizons.items()]
     times = [np.inf if t is None else t for t in times]
     assert times[0] > times[1] > times[2]
-    unstable = run(300.0, 5.0, 2.5, 4.0).metrics
+    unstable = run(300.0, 5.0, 2.5, T_C + 1.0).metrics
     assert unstable["stiffness_settling_time_s"] is None  # never settles: oscillates / hits the clamp
     assert unstable["theorem2_bound_violations"] > 0
 
 
 def test_e3_strict_policy_stops_the_run_above_the_bound():
     with pytest.raises(RuntimeError, match="2/"):
-        run(300.0, 5.0, 2.5, 4.5, "strict")
+        run(300.0, 5.0, 2.5, T_C + 1.0, "strict")
 
 
 def test_e4_steady_state_penetration_and_impedance_deviation():
-    result = run(300.0, 5.0, 1.5, 4.0)
+    result = run(300.0, 5.0, 1.5, T_C + 1.0)
     ts, handles = result.timeseries, result.handles
     depth = (ts["task_pose"][-1, :3] - handles.surface_point) @ handles.surface_normal
     assert depth == pytest.approx(5.0 / 300.0, rel=1e-3)
@@ -72,25 +77,25 @@ def test_e4_steady_state_penetration_and_impedance_deviation():
 def _scenario_run(*overrides):
     return simulate(load_scenario(PAPER, [
         "controller=!ReferenceImpedance {force_mode: track}", "force_loop.enabled=true",
-        "force_loop.eta=5400", "output.record_replay=false", *overrides]))
+        "force_loop.eta=5400", "output.record_replay=false", *APPROACH, *overrides]))
 
 
 def test_a_second_material_is_re_estimated():
     """A step of K_e from 300 to 1000 N/m during contact (1 s after it, K_hat settled): the loop re-converges to
     the new stiffness within 1 s."""
-    result = _scenario_run("surface.stiffness_step_time=4.0", "surface.stiffness_after_step=1000",
-                           "force_loop.eta=5400", "simulation_duration=5.0")
+    result = _scenario_run(f"surface.stiffness_step_time={T_C + 1.0}", "surface.stiffness_after_step=1000",
+                           "force_loop.eta=5400", f"simulation_duration={T_C + 2.0}")
     ts = result.timeseries
     k_hat = ts["stiffness_estimate"][:, 0]
     t = ts["stiffness_estimate/t"]
-    assert abs(k_hat[np.searchsorted(t, 3.95)] - 300.0) < 3.0
+    assert abs(k_hat[np.searchsorted(t, T_C + 0.95)] - 300.0) < 3.0
     assert abs(k_hat[-1] - 1000.0) < 10.0
     assert abs(result.metrics["contact_force_final_n"] - 5.0) < 0.05
 
 
 def test_a_fixed_stiffness_guess_misses_the_force_by_the_stiffness_ratio():
     """No estimation, K_e guessed 500 N/m against a true 300 N/m: the steady force is F_d * 300 / 500."""
-    m = _scenario_run("force_loop.estimate_stiffness=false", "simulation_duration=4.0").metrics
+    m = _scenario_run("force_loop.estimate_stiffness=false", f"simulation_duration={T_C + 1.0}").metrics
     assert m["stiffness_estimate_final_n_per_m"] == 500.0 and m["stiffness_updates"] == 0
     assert m["contact_force_final_n"] == pytest.approx(5.0 * 300.0 / 500.0, rel=0.01)
 
@@ -98,18 +103,20 @@ def test_a_fixed_stiffness_guess_misses_the_force_by_the_stiffness_ratio():
 def test_force_control_along_a_tilted_surface_normal():
     """A surface tilted 15 deg from horizontal: the plan descends along its normal and the loop holds F_d."""
     tilt = np.deg2rad(15.0)
-    m = _scenario_run(f"surface.normal=[0, {np.sin(tilt)}, {-np.cos(tilt)}]", "simulation_duration=4.0").metrics
-    assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
+    m = _scenario_run(f"surface.normal=[0, {np.sin(tilt)}, {-np.cos(tilt)}]",
+                      f"simulation_duration={T_C + 1.0}").metrics
+    assert m["first_contact_time_s"] == pytest.approx(T_C, abs=0.1)
     assert abs(m["contact_force_final_n"] - 5.0) < 0.05
     assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0
 
 
 def test_normalized_update_converges_on_a_soft_surface_where_the_fixed_eta_breaks_the_bound():
     """K_e = 100 N/m: Delta* = 5 cm, so eta = 5400 m^-2 gives eta Delta*^2 = 13.5 > 2; the normalised step holds."""
-    fixed = _scenario_run("surface.stiffness=100", "simulation_duration=3.3").metrics  # violated from 3.2 s on
+    # violated from 0.2 s after contact on
+    fixed = _scenario_run("surface.stiffness=100", f"simulation_duration={T_C + 0.3}").metrics
     assert fixed["theorem2_bound_violations"] > 0
     normalized = _scenario_run("surface.stiffness=100", "force_loop.normalized_step=0.5",
-                               "simulation_duration=3.7").metrics
+                               f"simulation_duration={T_C + 0.7}").metrics
     assert normalized["theorem2_bound_violations"] == 0
     assert abs(normalized["stiffness_estimate_final_n_per_m"] - 100.0) < 1.0
     assert abs(normalized["contact_force_final_n"] - 5.0) < 0.05
