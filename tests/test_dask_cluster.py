@@ -16,7 +16,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 SWEEP = """
 base: {base}
-overrides: ["output.record_replay=false", "simulation_duration=0.2"]
+# 0.05 s cases: what runs where is tested (the paper's controller: the suite's only sweep on it in a Dask worker)
+overrides: ["output.record_replay=false", "simulation_duration=0.05"]
 cases:
   - name: soft
     set: ["surface.stiffness=300"]
@@ -110,7 +111,7 @@ def test_sweep_through_a_scheduler_on_separate_processes(dask_cluster, tmp_path)
         rows = list(csv.DictReader(stream))
     assert [r["case"] for r in rows] == ["soft", "stiff"]
     assert [r["status"] for r in rows] == ["ok", "ok"], [r["error"] for r in rows]
-    assert all(float(r["simulation_duration_s"]) == 0.2 for r in rows)
+    assert all(float(r["simulation_duration_s"]) == 0.05 for r in rows)
     for name in ("soft", "stiff"):
         assert (out / "cases" / name / "metrics.json").is_file()
 
