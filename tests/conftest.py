@@ -33,42 +33,49 @@ def reference_paper_run():
 _FORCE_LOOP = "tests/test_force_loop_closed_loop.py::"
 _GUARD = "tests/test_singularity_guard.py::"
 # (node id or its prefix, group, seconds): the tests of one group share cached runs (test_force_loop_closed_loop's
-# lru_cache ``run``); the seconds order the groups (a group's are the sum of its tests').
+# lru_cache ``run``); the seconds order the groups (a group's are the sum of its tests'). Measured one module at a
+# time (``-n 0 --durations``) on the shared 2-core machine.
 _GROUPS = [
-    ("tests/test_sweep.py::test_four_cases_on_two_workers", "sweep_resume", 55),
-    (_FORCE_LOOP + "test_force_and_stiffness_converge[300.0-5.0]", "force_loop_eta", 8),
-    (_FORCE_LOOP + "test_e2_", "force_loop_eta", 16),
-    (_FORCE_LOOP + "test_e3_settling", "force_loop_eta", 25),
+    ("tests/test_sweep.py::test_four_cases_on_two_workers", "sweep_resume", 28),
+    (_FORCE_LOOP + "test_force_and_stiffness_converge[300.0-5.0]", "force_loop_eta", 6),
+    (_FORCE_LOOP + "test_e2_", "force_loop_eta", 5),
+    (_FORCE_LOOP + "test_e3_settling", "force_loop_eta", 17),
     (_FORCE_LOOP + "test_e3_strict", "force_loop_eta", 4),
     (_FORCE_LOOP + "test_e4_", "force_loop_eta", 0),
-    (_FORCE_LOOP + "test_normalized_update", "force_loop_soft_surface", 28),
-    (_FORCE_LOOP + "test_force_and_stiffness_converge[1000.0-8.0]", "force_loop_stiff", 7),
-    (_FORCE_LOOP + "test_force_control_along_a_tilted", "force_loop_tilted", 6),
-    (_FORCE_LOOP + "test_a_fixed_stiffness_guess", "force_loop_fixed_guess", 7),
+    (_FORCE_LOOP + "test_normalized_update", "force_loop_soft_surface", 9),
+    (_FORCE_LOOP + "test_force_and_stiffness_converge[1000.0-8.0]", "force_loop_stiff", 6),
+    (_FORCE_LOOP + "test_force_control_along_a_tilted", "force_loop_tilted", 7),
+    (_FORCE_LOOP + "test_a_fixed_stiffness_guess", "force_loop_fixed_guess", 6),
     (_FORCE_LOOP + "test_a_second_material", "force_loop_second_material", 9),
-    (_GUARD + "test_adaptive_controller_from_q_zero", "guard_adaptive", 14),
+    (_GUARD + "test_adaptive_controller_from_q_zero", "guard_adaptive", 18),
     (_GUARD + "test_reference_controller_from_q_zero_with_the_paper_error", "guard_reference", 11),
-    (_GUARD + "test_theorem1_law_with_the_exact_model", "guard_oracle", 7),
-    (_GUARD + "test_reference_controller_from_q_zero_without", "guard_reference_rest", 4),
-    ("tests/test_fuzzy_adaptive_controller.py::test_joint_limit_null_task", "joint_limit_null_task", 11),
-    ("tests/test_fuzzy_adaptive_controller.py::test_d1_", "oracle_lyapunov", 3),
+    (_GUARD + "test_theorem1_law_with_the_exact_model", "guard_oracle", 13),
+    (_GUARD + "test_reference_controller_from_q_zero_without", "guard_reference_rest", 5),
+    ("tests/test_fuzzy_adaptive_controller.py::test_joint_limit_null_task", "joint_limit_null_task", 13),
+    ("tests/test_fuzzy_adaptive_controller.py::test_d1_", "oracle_lyapunov", 6),
     ("tests/test_fuzzy_adaptive_controller.py::test_d3_", "oracle_zoh", 3),
-    ("tests/test_sampled_control.py::test_the_1khz_scenario", "sampled_1khz", 8),
-    ("tests/test_faults.py::test_contact_loss", "faults_contact_loss", 4),
-    ("tests/test_faults.py::test_frozen_sensor", "faults_frozen_sensor", 3),
-    ("tests/test_faults.py::test_nan_dropout_in_contact", "faults_nan_dropout", 3),
+    ("tests/test_sampled_control.py::test_the_1khz_scenario", "sampled_1khz", 10),
+    ("tests/test_faults.py::test_contact_loss", "faults_contact_loss", 16),
+    ("tests/test_faults.py::test_frozen_sensor", "faults_frozen_sensor", 12),
+    ("tests/test_faults.py::test_nan_dropout_in_contact", "faults_nan_dropout", 12),
+    # the interrupted sweeps (CLI subprocesses, a Dask worker each) do not use the module's earlier_run fixture
+    ("tests/test_reliability_interrupt.py::test_an_interrupted_sweep", "interrupted_sweeps", 48),
     # slow (CI's second step, `pytest -m slow tests/test_paper_scenario.py`): the Figure 4 sweep, the strict-policy
     # run and the 1 kHz run beside the module's 6 s paper run (its fixture, the module's group)
     ("tests/test_paper_scenario.py::test_fig4_sweep", "paper_fig4_sweep", 90),
     ("tests/test_paper_scenario.py::test_the_1khz_sampled", "paper_sampled_1khz", 20),
     ("tests/test_paper_scenario.py::test_strict_policy", "paper_strict_policy", 8),
 ]
-# Modules (their own group) with a long shared fixture or long tests, seconds as above.
+# Modules (their own group) with a long shared fixture or long tests, seconds as above (without the tests of
+# their own groups above).
 _MODULE_SECONDS = {
-    "tests/test_reference_controller.py": 8, "tests/test_damping_rate_limit.py": 7, "tests/test_cli.py": 5,
-    "tests/test_replay.py": 4, "tests/test_scenario_property.py": 4, "tests/test_projector.py": 4,
-    "tests/test_faults.py": 6, "tests/test_compose.py": 4, "tests/test_sampled_control.py": 3,
-    "tests/test_dask_cluster.py": 10, "tests/test_paper_scenario.py": 30,
+    "tests/test_reliability_outputs.py": 41, "tests/test_reliability_interrupt.py": 28,
+    "tests/test_dask_cluster.py": 21, "tests/test_damping_rate_limit.py": 20, "tests/test_reference_controller.py": 14,
+    "tests/test_replay.py": 13, "tests/test_compose.py": 13, "tests/test_sampled_control.py": 9,
+    "tests/test_faults.py": 8, "tests/test_compiled_law.py": 8, "tests/test_null_hold.py": 7,
+    "tests/test_fuzzy_adaptive_controller.py": 7, "tests/test_cli.py": 6, "tests/test_force_sensor.py": 6,
+    "tests/test_sampled_ticks.py": 6, "tests/test_scenario.py": 5, "tests/test_scenario_property.py": 4,
+    "tests/test_projector.py": 4, "tests/test_paper_scenario.py": 30,
 }
 
 
