@@ -1,8 +1,8 @@
-# Generalisation study: 24 seeded random tasks x 4 controllers (written by
+# Generalisation study: 24 seeded random tasks x 5 controllers (written by
 # tools/generalisation_cases.py --seed 0; edit that tool, not this file).
 #   .venv/bin/drake-afc sweep diagrams/generalisation.yaml --out results/generalisation --workers 2
 #   .venv/bin/python tools/generalisation_report.py results/generalisation --out docs/generalisation.md
-# draws rejected: 18 posture, 3 out of reach
+# draws rejected: 18 posture, 3 out of reach, 1 initial error not correctable in 1 s
 base: paper_fig3.yaml
 overrides:
   - "output.record_replay=false"
@@ -62,7 +62,7 @@ matrix:
     task_20: ["robot.initial_joint_positions_deg=[152.847, 59.623, 101.173, -51.938, -106.398, -64.951, -21.337]", "surface.stiffness=3629.9", "force_loop.desired_force=17.63", "robot.payload_mass=0.948", "robot.link_mass_scale=[1.005, 1.057, 1.133, 0.788, 0.869, 1.138, 1.041]", "surface.normal=[0.060646, 0.167162, -0.984062]"]
     # manipulability at q(0): 0.0421
     task_21: ["robot.initial_joint_positions_deg=[-127.064, 17.691, 72.193, 63.843, 27.091, -79.796, -131.122]", "surface.stiffness=881.5", "force_loop.desired_force=18.12", "robot.payload_mass=1.379", "robot.link_mass_scale=[1.153, 0.991, 1.125, 0.89, 1.234, 0.859, 0.704]", "surface.normal=[0.101072, -0.049468, -0.993649]"]
-    # manipulability at q(0): 0.0671
-    task_22: ["robot.initial_joint_positions_deg=[67.677, 38.147, 48.012, 40.482, 26.397, -83.1, 53.299]", "surface.stiffness=694.6", "force_loop.desired_force=8.81", "robot.payload_mass=0.357", "robot.link_mass_scale=[0.956, 1.074, 0.926, 1.125, 0.839, 0.786, 1.149]", "surface.normal=[0.000943, 0.002101, -0.999997]"]
     # manipulability at q(0): 0.0241
-    task_23: ["robot.initial_joint_positions_deg=[51.631, -15.256, -111.149, 35.356, 76.486, -72.589, 59.63]", "surface.stiffness=3184.8", "force_loop.desired_force=6.93", "robot.payload_mass=2.814", "robot.link_mass_scale=[0.715, 0.811, 0.845, 1.139, 1.016, 0.979, 0.834]", "surface.normal=[0.106626, -0.062951, -0.992304]"]
+    task_22: ["robot.initial_joint_positions_deg=[51.631, -15.256, -111.149, 35.356, 76.486, -72.589, 59.63]", "surface.stiffness=3184.8", "force_loop.desired_force=6.93", "robot.payload_mass=2.814", "robot.link_mass_scale=[0.715, 0.811, 0.845, 1.139, 1.016, 0.979, 0.834]", "surface.normal=[0.106626, -0.062951, -0.992304]"]
+    # manipulability at q(0): 0.1429
+    task_23: ["robot.initial_joint_positions_deg=[78.479, -82.705, -77.314, 66.174, -14.979, 81.393, 32.024]", "surface.stiffness=429.0", "force_loop.desired_force=8.78", "robot.payload_mass=1.483", "robot.link_mass_scale=[0.983, 1.193, 0.804, 1.211, 1.233, 0.745, 0.706]", "surface.normal=[0.104291, 0.25135, -0.962261]"]

@@ -89,12 +89,22 @@ def time_at_limit(times: np.ndarray, values: np.ndarray, limits: np.ndarray) -> 
     return np.diff(times) @ at_limit if len(times) > 1 else np.zeros(values.shape[1])
 
 
+def hold_speed_limit_fraction(controller) -> float:
+    """The fraction of the velocity limits within which ``controller`` (a scenario's controller config) keeps its
+    joint reference (reference_speed_fraction, the rest being headroom for the tracking error), 1 for a
+    controller without such a bound: F5's yardstick, the joint-2 speed no self-motion within that bound removes,
+    is measured against the speeds the controller allows itself, not against speeds it never commands."""
+    fraction = getattr(controller, "reference_speed_fraction", 0.0)
+    return float(fraction) if fraction > 0.0 else 1.0
+
+
 def joint2_hold_metrics(projector, times: np.ndarray, state: np.ndarray, velocity_limits: np.ndarray,
                         start: float = 1.0) -> dict:
     """F5 where the null space cannot hold joint 2: after ``start`` (s), the largest joint-2 speed that no
-    self-motion within the velocity limits could have removed (adaptive_law.unavoidable_joint_speed of the
-    measured task velocity, nominal kinematics) and the largest excess of abs(qdot_2) over it (rad/s). Both
-    None for a run shorter than ``start``."""
+    self-motion within ``velocity_limits`` (rad/s) could have removed (adaptive_law.unavoidable_joint_speed of
+    the measured task velocity, nominal kinematics) and the largest excess of abs(qdot_2) over it (rad/s). Both
+    None for a run shorter than ``start``. compute_metrics passes the bound the controller keeps its joint
+    reference within (hold_speed_limits)."""
     after = times >= start
     if not np.any(after):
         return {"joint2_unavoidable_velocity_max_after_1s_rad_per_s": None,
@@ -164,7 +174,9 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "torque_saturation_time_per_joint_s": [float(x) for x in time_at_limit(
             ts["commanded_torque/t"], commanded, effort_limits)],
     }
-    metrics.update(joint2_hold_metrics(handles.projector, t_state, ts["state"], velocity_limits))
+    metrics["joint2_hold_speed_limit_fraction"] = hold_speed_limit_fraction(scenario.controller)
+    metrics.update(joint2_hold_metrics(handles.projector, t_state, ts["state"],
+                                       metrics["joint2_hold_speed_limit_fraction"] * velocity_limits))
     if contact_time is not None:
         metrics["position_error_max_after_contact_m"] = float(np.max(position_error[t_pose >= contact_time]))
         after = t_wrench >= contact_time

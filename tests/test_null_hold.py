@@ -185,3 +185,33 @@ def test_the_fastest_correction_bounds_the_planned_one_from_below():
     start = dataclasses.replace(plan, start_position=handles.projector.compute(handles.q0, np.zeros(7)).position,
                                 rotation=handles.projector.compute(handles.q0, np.zeros(7)).rotation)
     assert fastest_correction_time(handles.projector, start, handles.q0) == 0.0
+
+
+def test_f5_is_judged_within_the_joint_speed_bound_the_controller_keeps():
+    from drake_afc.metrics import hold_speed_limit_fraction
+    from drake_afc.scenario import AdaptiveFuzzy, Oracle, ReferenceImpedance
+
+    assert hold_speed_limit_fraction(AdaptiveFuzzy()) == AdaptiveFuzzy().reference_speed_fraction == 0.8
+    assert hold_speed_limit_fraction(Oracle(reference_speed_fraction=0.6)) == 0.6
+    assert hold_speed_limit_fraction(AdaptiveFuzzy(reference_speed_fraction=0.0)) == 1.0  # no bound: the limits
+    assert hold_speed_limit_fraction(ReferenceImpedance()) == 1.0
+    # A tighter bound leaves more of joint 2's speed unavoidable (the example above: v >= -1.3 at 0.8).
+    a, Z = np.array([0.5, 0.2, 0.0]), np.array([1.0, 0.1, 0.0])
+    assert unavoidable_joint_speed(a, Z, 1, 0.8 * np.ones(3)) == pytest.approx(0.07)
+
+
+def test_the_generalisation_sample_leaves_out_starts_whose_error_no_controller_corrects_in_1_s():
+    import sys
+    from pathlib import Path
+
+    from drake_afc.plant_builder import build_nominal_plant
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+    from generalisation_cases import MAX_FASTEST_CORRECTION, fastest_correction
+
+    plant = build_nominal_plant()
+    scenario = load_scenario("diagrams/paper_fig3.yaml")
+    # The paper's start can be corrected in 0.73 s; seed 0's draw rejected by the rule cannot within 2 s.
+    assert fastest_correction(plant, np.deg2rad(scenario.robot.initial_joint_positions_deg), scenario) < MAX_FASTEST_CORRECTION
+    rejected = np.deg2rad([67.677, 38.147, 48.012, 40.482, 26.397, -83.1, 53.299])
+    assert fastest_correction(plant, rejected, scenario) > 2.0 > MAX_FASTEST_CORRECTION

@@ -3,7 +3,10 @@
 Each task is a start posture drawn uniformly from the joint ranges (rejected where the manipulability of the tool
 point is below 0.02 or the tool is lower than 0.3 m, and where the plan is out of the arm's reach: no joint
 configuration puts the tool at the plan's start pose (q(0)'s pose shifted by the paper's initial error), at its end or
-at the pressed point F_d / K_e inside the surface, found by Drake's InverseKinematics from q(0)), a surface stiffness K_e log-uniform in [100, 10 000] N/m, a
+at the pressed point F_d / K_e inside the surface, found by Drake's InverseKinematics from q(0)), and where the
+paper's initial error cannot be corrected within 1 s even with every joint at its full velocity limit
+(drake_afc.diagram.fastest_correction_time > 1 s: F1 is then out of every controller's reach), a surface
+stiffness K_e log-uniform in [100, 10 000] N/m, a
 desired force F_d in [2, 20] N, a payload in [0, 3] kg, per-link mass errors x[0.7, 1.3] (unknown to the
 controllers) and a surface tilted up to 20 deg about a random horizontal axis, all with the force loop's
 normalised step. The paper's initial error is kept; contact at 2 s, 3.5 s horizon. Every controller runs every task (a sweep matrix).
@@ -24,12 +27,14 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
-from drake_afc.diagram import plan_from_initial_pose
+from drake_afc.diagram import fastest_correction_time, nominal_plan_for, plan_from_initial_pose
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.scenario import load_scenario
+from drake_afc.systems.projector import TaskNullSpaceProjector
 
 MIN_MANIPULABILITY = 0.02
 MIN_TOOL_HEIGHT = 0.3  # m
+MAX_FASTEST_CORRECTION = 1.0  # s: F1 asks for the initial error to be gone at 1 s
 JOINT_RANGE_FRACTION = 0.9  # draw inside 90 % of each joint range (the continuous plant has no joint stops)
 
 CONTROLLERS = {
@@ -93,10 +98,18 @@ def plan_poses(plant, q: np.ndarray, task: dict, scenario) -> list[RigidTransfor
             RigidTransform(rotation, plan.end_position + depth * normal)]
 
 
+def fastest_correction(plant, q: np.ndarray, scenario) -> float:
+    """drake_afc.diagram.fastest_correction_time (s) of the paper's initial error from start posture ``q`` of the
+    nominal ``plant`` (the plan's position does not depend on the surface, only its end does)."""
+    c = scenario.projector
+    projector = TaskNullSpaceProjector(plant, TOOL_FRAME, c.null_scaling, c.singular_threshold, c.max_damping)
+    return fastest_correction_time(projector, nominal_plan_for(scenario, plant, q), q)
+
+
 def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict]:
     """``count`` tasks (overrides per task) from the seeded generator; ``rejected`` counts the draws rejected per
-    reason. A task out of reach is rejected after all its values are drawn, so the accepted tasks are those a
-    generator without that rule draws."""
+    reason. A task out of reach (or whose initial error the limits cannot correct in 1 s) is rejected after all
+    its values are drawn, so the accepted tasks are those a generator without that rule draws."""
     plant = build_nominal_plant()
     context = plant.CreateDefaultContext()
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
@@ -125,6 +138,9 @@ def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict
         }
         if not reachable(plant, q, plan_poses(plant, q, task, scenario)):
             rejected["out of reach"] = rejected.get("out of reach", 0) + 1
+            continue
+        if fastest_correction(plant, q, scenario) > MAX_FASTEST_CORRECTION:
+            rejected["initial error not correctable in 1 s"] = rejected.get("initial error not correctable in 1 s", 0) + 1
             continue
         tasks.append(task)
     return tasks

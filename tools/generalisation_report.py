@@ -75,8 +75,10 @@ CRITERIA = [
     ("F4", "K̂_e within 1 % of K_e at the end",
      lambda r, tc: _both(_number(r, "stiffness_estimate_final_n_per_m"), _number(r, "true_stiffness_n_per_m"),
                          lambda k, K: abs(k - K) <= 0.01 * K)),
-    ("F5", "abs(q̇₂) after 1 s within 0.02 rad/s of the least that a self-motion within the velocity limits "
-           "leaves (the paper's q̇₂ < 0.02 wherever the null space can hold joint 2)",
+    ("F5", "abs(q̇₂) after 1 s within 0.02 rad/s of the least that a self-motion within the controller's joint "
+           "speed bound leaves (the paper's q̇₂ < 0.02 wherever the null space can hold joint 2; the bound: "
+           "`reference_speed_fraction` × the velocity limits for the adaptive controllers and the oracle, the "
+           "limits themselves for the reference; `drake_afc.metrics.hold_speed_limit_fraction`)",
      lambda r, tc: _both(_number(r, "joint2_velocity_excess_max_after_1s_rad_per_s"), 0.0, lambda v, _: v < 0.02)),
     ("F6", "every joint within its velocity limit",
      lambda r, tc: _both(_number(r, "max_joint_velocity_ratio"), 0.0, lambda v, _: v <= 1.0)),
@@ -89,7 +91,8 @@ REPORTED = [("force_overshoot_n", "force overshoot (N)", "{:.2f}"),
             ("max_torque_ratio", "peak torque / limit", "{:.2f}"),
             ("joint2_velocity_max_after_1s_rad_per_s", "max abs(q̇₂) after 1 s (rad/s)", "{:.3f}"),
             ("joint2_unavoidable_velocity_max_after_1s_rad_per_s",
-             "max after 1 s of the joint-2 speed that no self-motion within the velocity limits removes (rad/s)",
+             "max after 1 s of the joint-2 speed that no self-motion within the controller's joint speed bound "
+             "removes (rad/s)",
              "{:.3f}"),
             ("orientation_error_at_1s_rad", "e_o(1 s) (rad)", "{:.4f}"),
             ("initial_error_correction_s", "T_c, the planned initial-error correction (s; F1 at 1 s needs T_c ≤ 1 s)",
