@@ -14,7 +14,7 @@ matrix:
   controller:
     model_free: ["controller=!AdaptiveFuzzy {}"]
     nominal_prior: ["controller=!AdaptiveFuzzy {weight_init: nominal_prior}"]
-    speed_weighted: ["controller=!AdaptiveFuzzy {correction_null_motion: speed_weighted}"]
+    fast_correction: ["controller=!AdaptiveFuzzy {correction_null_motion: hold}"]
     oracle: ["controller=!Oracle {}"]
     reference: ["controller=!ReferenceImpedance {force_mode: track}"]
   task:

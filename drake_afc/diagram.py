@@ -418,10 +418,13 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
     that the correction alone asks at most ``speed_fraction`` of the nominal plant's joint velocity limits.
 
     The duration follows from the motion: the correction's joint path is walked kinematically in ``steps``
-    steps (dq = Jbar dx, the projector's inertia-weighted inverse, plus for ``null_motion = "speed_weighted"``
-    the controller's limit-weighted self-motion, adaptive_law.null_reference_speed_weighted; "none": none). A smooth
-    trapezoid of duration T cruises at 1 / (T - ramp), so its joint speeds peak at the path's largest per-joint
-    slope max_i(|dq_i / dsigma| / v_i) over T - ramp, and T = ramp + slope / speed_fraction (at least 2 ramp).
+    steps (dq = Jbar dx, the projector's inertia-weighted inverse, plus the self-motion the controller makes:
+    ``null_motion = "hold"``, the limit-aware hold of joint 2, which where the limits bind takes the self-motion
+    that leaves the joint speeds lowest (adaptive_law.limit_null_reference), so the correction is timed on that
+    one, joint_motion.least_peak_speed_ratio; "speed_weighted", the controller's limit-weighted self-motion,
+    adaptive_law.null_reference_speed_weighted; "none": none). A smooth trapezoid of duration T cruises at
+    1 / (T - ramp), so its joint speeds peak at the path's largest per-joint slope max_i(|dq_i / dsigma| / v_i)
+    over T - ramp, and T = ramp + slope / speed_fraction (at least 2 ramp).
     Without an initial error (below 1e-9 m and rad) the plan is returned unchanged.
     """
     position, rotation = correction_error(projector, plan, q0)
@@ -434,6 +437,8 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
     def joint_rate(d, a):
         if null_motion == "speed_weighted":
             return a + d.Z * null_reference_speed_weighted(a, zero, d.Z, zero, weights).v_r
+        if null_motion == "hold":
+            return a + d.Z * least_peak_speed_ratio(a, d.Z, limits)[1]
         return a
 
     slope = peak_speed_ratio_along_correction(projector, -np.concatenate([position, rotation]), q0, joint_rate,
@@ -490,11 +495,14 @@ def fastest_correction_time(projector, plan: NominalPlan, q0, steps: int = 50) -
 
 
 def correction_null_motion(scenario: Scenario) -> str:
-    """The self-motion the scenario's controller makes during a planned correction: "speed_weighted" for a
-    Theorem-1 controller (AdaptiveFuzzy, Oracle) holding joint 2 (N2) with that correction_null_motion, else
-    "none" (the correction is then timed on Jbar alone)."""
+    """The self-motion the scenario's controller makes during a planned correction (what the correction is timed
+    on): a Theorem-1 controller (AdaptiveFuzzy, Oracle) holding joint 2 (N2) makes its correction_null_motion
+    ("hold" only with the limit-aware clamp, reference_speed_fraction > 0: without it the hold is not limited
+    and the correction is timed on Jbar alone); any other controller "none" (Jbar alone)."""
     config = scenario.controller
     if isinstance(config, (AdaptiveFuzzy, Oracle)) and config.null_reference == "N2":
+        if config.correction_null_motion == "hold" and config.reference_speed_fraction <= 0.0:
+            return "none"
         return config.correction_null_motion
     return "none"
 

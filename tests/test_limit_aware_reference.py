@@ -5,9 +5,16 @@ twin). Never above the limits where they can act, exact where the limits are not
 import numpy as np
 import pytest
 
-from drake_afc.diagram import plan_from_initial_pose, plan_initial_error_correction
+from drake_afc.diagram import fastest_correction_time, plan_from_initial_pose, plan_initial_error_correction
 from drake_afc.math import compiled_law
-from drake_afc.math.adaptive_law import NullReference, limit_null_reference
+from drake_afc.math.adaptive_law import (
+    LIMIT_MARGIN,
+    NullReference,
+    clamp_scale,
+    least_peak_ratio,
+    limit_null_reference,
+)
+from drake_afc.math.joint_motion import least_peak_speed_ratio
 from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.trajectory import smooth_trapezoid_profile
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
@@ -95,29 +102,85 @@ def _random_case(rng):
             rng.uniform(0.5, 2.5, 7))
 
 
-def test_the_clamped_null_reference_keeps_every_joint_it_can_within_the_limits():
+def test_the_clamped_null_reference_keeps_every_joint_within_the_limits_where_a_self_motion_can():
     rng = np.random.default_rng(3)
-    clamped = 0
-    for _ in range(2000):
+    clamped = opened = 0
+    for _ in range(3000):
         a, a_dot, Z, Z_dot, limits = _random_case(rng)
-        a *= 0.7  # most joints' task parts within their limits
+        a *= rng.uniform(0.3, 1.5)  # task parts within and beyond the limits
         null = NullReference(float(rng.normal(scale=3.0)), float(rng.normal()))
         out = limit_null_reference(null, a, a_dot, Z, Z_dot, limits)
         qdot = a + Z * out.v_r
-        helped = np.abs(a) <= limits
-        assert np.all(np.abs(qdot[helped]) <= limits[helped] * (1 + 1e-12))
-        if np.all(np.abs(a + Z * null.v_r)[helped] <= limits[helped]):
+        least = least_peak_speed_ratio(a, Z, limits)[0]
+        scale = 1.0 if least <= 1.0 else least + min(LIMIT_MARGIN, least - 1.0)  # where the clamp's limits lie
+        opened += scale > 1.0
+        assert np.all(np.abs(qdot) <= scale * limits * (1 + 1e-12))
+        if np.all(np.abs(a + Z * null.v_r) <= scale * limits):
             assert out == null  # exact where no bound is active
         else:
             clamped += 1
-            # on the bound of the joint that binds: |qdot_i| = L_i, and vdot_r is that bound's rate
-            binding = np.argmin(np.where(helped, limits - np.abs(qdot), np.inf))
-            assert abs(qdot[binding]) == pytest.approx(limits[binding], rel=1e-9)
-            sign = np.sign(qdot[binding])
-            rate = -(a_dot[binding] + out.v_r * Z_dot[binding]) / Z[binding]
-            assert out.vdot_r == pytest.approx(rate, rel=1e-9, abs=1e-12)
-            assert sign != 0
-    assert clamped > 100
+            # on the bound of the joint that binds: |qdot_i| = scale L_i, and vdot_r is that bound's rate
+            binding = np.argmin(scale * limits - np.abs(qdot))
+            assert abs(qdot[binding]) == pytest.approx(scale * limits[binding], rel=1e-9)
+            if scale == 1.0:
+                rate = -(a_dot[binding] + out.v_r * Z_dot[binding]) / Z[binding]
+                assert out.vdot_r == pytest.approx(rate, rel=1e-9, abs=1e-12)
+    assert clamped > 300 and opened > 300
+
+
+def test_without_a_margin_the_clamp_takes_the_least_peak_self_motion_where_no_motion_keeps_the_limits():
+    rng = np.random.default_rng(4)
+    infeasible = 0
+    for _ in range(2000):
+        a, a_dot, Z, Z_dot, limits = _random_case(rng)
+        a *= 1.5
+        out = limit_null_reference(NullReference(float(rng.normal(scale=3.0)), 0.0), a, a_dot, Z, Z_dot, limits,
+                                   margin=0.0)
+        least, v = least_peak_speed_ratio(a, Z, limits)
+        # brute force: the least ratio over a fine grid of self-motions around the optimum
+        grid = v + np.linspace(-1.0, 1.0, 4001)
+        brute = np.min(np.max(np.abs(a[None, :] + Z[None, :] * grid[:, None]) / limits, axis=1))
+        assert least <= brute + 1e-9 and least >= brute - 1e-3 * max(1.0, brute)
+        if least > 1.0:
+            infeasible += 1
+            assert np.max(np.abs(a + Z * out.v_r) / limits) == pytest.approx(least, rel=1e-6)
+    assert infeasible > 300
+
+
+def test_the_clamp_is_continuous_and_its_rate_is_its_derivative():
+    """Along smooth paths of (a, Z), also where the task part leaves what the self-motion can keep within the
+    limits (the clamp's limits then open past r_min) and where a Z_i passes through 0, v_r has no jumps,
+    and vdot_r (with r_min's rate) is the derivative of v_r wherever the binding pair does not switch."""
+    rng = np.random.default_rng(11)
+    checked = opened = 0
+    for _ in range(120):
+        a0, a1, Z0, Z1, limits = _random_case(rng)
+        a0 *= rng.uniform(0.5, 1.5)
+        null = NullReference(float(rng.normal(scale=3.0)), 0.0)
+
+        def at(t):
+            return limit_null_reference(null, a0 + t * a1, a1, Z0 + t * Z1, Z1, limits)
+
+        for t in np.linspace(0.0, 1.0, 11):
+            h = 1e-7
+            lo, mid, hi = at(t - h), at(t), at(t + h)
+            if abs((hi.v_r - mid.v_r) - (mid.v_r - lo.v_r)) > 1e-6 * max(1.0, abs(mid.v_r)):
+                continue  # a switch of the binding joint or pair between the samples
+            checked += 1
+            opened += least_peak_ratio(a0 + t * a1, a1, Z0 + t * Z1, Z1, limits)[0] > 1.0
+            assert mid.vdot_r == pytest.approx((hi.v_r - lo.v_r) / (2 * h), rel=1e-4, abs=1e-5)
+        # no jump: the largest step between samples shrinks as the samples are refined around it (a jump would not)
+        t_lo, t_hi, previous = 0.0, 1.0, None
+        for _ in range(3):
+            ts = np.linspace(t_lo, t_hi, 201)
+            step = np.abs(np.diff([at(t).v_r for t in ts]))
+            k = int(np.argmax(step))
+            if step[k] < 1e-9:
+                break
+            if previous is not None:
+                assert step[k] < 0.1 * previous
+            previous, t_lo, t_hi = step[k], ts[k], ts[k + 1]
+    assert checked > 500 and opened > 100
 
 
 def test_the_compiled_clamp_equals_the_numpy_reference():
@@ -127,13 +190,43 @@ def test_the_compiled_clamp_equals_the_numpy_reference():
         J_bar_lo = J_bar_hi - rng.normal(scale=1e-6, size=(7, 6))
         Z, Z_dot, limits = rng.normal(size=7), rng.normal(size=7), rng.uniform(0.5, 2.5, 7)
         out = np.zeros(compiled_law.OUT_SIZE)
-        xdot_r, xddot_r = rng.normal(scale=0.3, size=6), rng.normal(size=6)
+        xdot_r, xddot_r = rng.normal(scale=rng.uniform(0.1, 0.8), size=6), rng.normal(size=6)
         out[compiled_law.OUT_NU_R:compiled_law.OUT_NU_R + 6] = xdot_r
         out[compiled_law.OUT_NUDOT_R:compiled_law.OUT_NUDOT_R + 6] = xddot_r
         scale = 1e6
         v_r, vdot_r = float(rng.normal(scale=3.0)), float(rng.normal())
         got = compiled_law._limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, scale, limits,
-                                                 out)
+                                                 LIMIT_MARGIN, out)
         a_dot = (J_bar_hi - J_bar_lo) * scale @ xdot_r + J_bar @ xddot_r
         want = limit_null_reference(NullReference(v_r, vdot_r), J_bar @ xdot_r, a_dot, Z, Z_dot, limits)
         np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
+
+
+def test_the_held_correction_is_timed_for_the_self_motion_that_leaves_the_joints_slowest(projector):
+    """With the limit-aware hold (null_motion = "hold") the correction takes ramp + (the fastest straight
+    correction at the full limits) / fraction: the clamp's fallback makes that self-motion where the limits bind.
+    From this start (generalisation task_12's) Jbar alone needs more than twice as long."""
+    q0 = np.deg2rad([44.69, 24.049, -130.443, -54.776, 22.76, -22.856, 154.988])
+    plan = plan_from_initial_pose(projector, q0, [0, 0, -1], 0.1, 3.0, **OFFSETS)
+    held = plan_initial_error_correction(projector, plan, q0, 0.8, 0.2, null_motion="hold")
+    jbar = plan_initial_error_correction(projector, plan, q0, 0.8, 0.2, null_motion="none")
+    fastest = fastest_correction_time(projector, plan, q0)
+    assert held.correction.duration == pytest.approx(max(0.4, 0.2 + fastest / 0.8), rel=1e-12)
+    assert held.correction.duration < 0.5 * jbar.correction.duration
+
+
+def test_the_clamp_scale_opens_past_the_least_ratio_only_where_the_limits_cannot_hold():
+    assert clamp_scale(0.3, 5.0, LIMIT_MARGIN) == (1.0, 0.0)
+    assert clamp_scale(1.0, 5.0, LIMIT_MARGIN) == (1.0, 0.0)
+    for r in (1.0 + 1e-9, 1.0 + 0.5 * LIMIT_MARGIN, 1.0 + LIMIT_MARGIN, 2.0):
+        scale, rate = clamp_scale(r, 1.0, LIMIT_MARGIN)
+        assert r < scale <= r + LIMIT_MARGIN and rate >= 1.0  # open past r_min, by at most the margin
+        if r in (1.0 + 1e-9, 1.0 + LIMIT_MARGIN):
+            continue  # at a kink
+        h = 1e-7
+        assert rate == pytest.approx((clamp_scale(r + h, 0.0, LIMIT_MARGIN)[0]
+                                      - clamp_scale(r - h, 0.0, LIMIT_MARGIN)[0]) / (2 * h), rel=1e-5)
+    # continuous at both ends of the blend
+    for r in (1.0, 1.0 + LIMIT_MARGIN):
+        assert clamp_scale(r + 1e-12, 0.0, LIMIT_MARGIN)[0] == pytest.approx(clamp_scale(r - 1e-12, 0.0,
+                                                                                         LIMIT_MARGIN)[0], abs=1e-10)

@@ -40,8 +40,8 @@ JOINT_RANGE_FRACTION = 0.9  # draw inside 90 % of each joint range (the continuo
 CONTROLLERS = {
     "model_free": "controller=!AdaptiveFuzzy {}",
     "nominal_prior": "controller=!AdaptiveFuzzy {weight_init: nominal_prior}",
-    # the model-free start with the self-motion serving the initial-error correction's speed
-    "speed_weighted": "controller=!AdaptiveFuzzy {correction_null_motion: speed_weighted}",
+    # the model-free start with the initial-error correction as fast as the limits allow
+    "fast_correction": "controller=!AdaptiveFuzzy {correction_null_motion: hold}",
     "oracle": "controller=!Oracle {}",
     "reference": "controller=!ReferenceImpedance {force_mode: track}",
 }

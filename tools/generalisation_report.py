@@ -146,9 +146,10 @@ def report(out_dir: Path) -> str:
              f"draws rejected: {rejected_draws() or 'not recorded'}; K_e log-uniform in [100, 10 000] N/m, "
              "F_d in [2, 20] N, payload 0–3 kg, link masses ×0.7–1.3, the surface tilted up to 20°, the normalised "
              "step; contact at t_c = 2 s, 3.5 s horizon). `model_free` is the AdaptiveFuzzy defaults (zero initial "
-             "weights); `nominal_prior` starts the estimators at the nominal model; `speed_weighted` is `model_free` "
-             "with `correction_null_motion: speed_weighted` (during the initial-error correction the self-motion "
-             "spreads the joint speeds over the limits instead of holding joint 2); `oracle` is the same law with the "
+             "weights); `nominal_prior` starts the estimators at the nominal model; `fast_correction` is `model_free` "
+             "with `correction_null_motion: hold` (the initial-error correction timed for the self-motion that leaves "
+             "the joint speeds lowest, as fast as the limits allow, instead of on Jbar alone); `oracle` is the same "
+             "law with the "
              "exact nominal model; `reference` is Khatib's impedance controller with the nominal model. The nominal "
              "model never includes the payload or the mass errors.", "",
              "## Pass rate per criterion", "",

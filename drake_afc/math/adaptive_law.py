@@ -246,25 +246,41 @@ def n2_moving_target_term(J_bar_row: np.ndarray, xdot_r: np.ndarray, Z_j: float,
     return gain * target_rate * damped_inverse(Z_j, min_abs_z)[0]
 
 
-def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
-                         limits: np.ndarray) -> NullReference:
-    """The null reference clamped so that the joint reference velocity qdot_r = a + Z^T v_r (rad/s; a = Jbar
-    xdot_r, the task part) stays within +-``limits`` on every joint, where the null space can do it.
+# How far past the least achievable peak speed ratio the clamp's limits open where no self-motion keeps every joint
+# within them (limit_null_reference, clamp_scale): the interval stays open, so v_r stays continuous where the joint
+# beyond its limit is one the self-motion hardly moves (Z_i -> 0, where the least-peak point is ill-conditioned);
+# the governor then slows the reference by at most this much more than the least possible.
+LIMIT_MARGIN = 0.05
 
-    Each joint i with Z_i != 0 and |a_i| <= L_i bounds v_r to [(-L_i - a_i) / Z_i, (L_i - a_i) / Z_i] (ends
-    swapped for Z_i < 0), an interval that holds 0; v_r is clamped into their intersection (which holds 0 too).
-    A joint whose task part alone exceeds its limit is left to the reference speed governor (the null space
-    cannot bring it back without turning every other joint fast). Exact (unchanged) wherever no bound is active.
+
+def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
+                         limits: np.ndarray, margin: float = LIMIT_MARGIN) -> NullReference:
+    """The null reference clamped so that the joint reference velocity qdot_r = a + Z^T v_r (rad/s; a = Jbar
+    xdot_r, the task part, a_dot its rate) stays within +-``limits`` (rad/s) on every joint, where the null space
+    can do it, and as far within them as it can where it cannot.
+
+    Joint i with Z_i != 0 keeps |qdot_r,i| <= r L_i for v_r in [c_i - r w_i, c_i + r w_i], c_i = -a_i / Z_i (the
+    self-motion that stops joint i), w_i = L_i / |Z_i|. These intervals meet for r >= r_min (least_peak_ratio: the
+    least largest ratio |qdot_r,i| / L_i any self-motion leaves). v_r is clamped into their intersection at
+    r = clamp_scale(r_min): the limits themselves wherever r_min <= 1 (exact, unchanged, wherever no bound is
+    active), else just past the least achievable ratio, by at most ``margin`` (the reference speed governor then
+    scales the rest). r is continuous in a and Z, and so is v_r. Joints with Z_i = 0 (the self-motion cannot
+    move them) bound nothing; the governor handles them.
     Why: holding joint 2 (N2) where |Z_2| is small next to the other Z_i turns a joint-2 speed of 0.1 rad/s into
-    null speeds of several rad/s on the other joints; clamped, joint 2 moves as little as the limits allow.
-    vdot_r follows the active bound: d/dt (c - a_i) / Z_i = -(a_dot_i + bound Z_dot_i) / Z_i.
+    null speeds of several rad/s on the other joints; clamped, joint 2 moves as little as the limits allow. Where
+    the task part alone exceeds a limit (an initial-error correction at the speed the limits allow), the self-motion
+    brings that joint back instead of leaving the whole motion to be slowed by the governor.
+    vdot_r follows the active bound b = (sigma r L_i - a_i) / Z_i: -(a_dot_i + b Z_dot_i) / Z_i + sigma r_dot L_i / Z_i.
     """
+    r, r_dot = clamp_scale(*least_peak_ratio(a, a_dot, Z, Z_dot, limits)[:2], margin)
     lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
     for i in range(len(Z)):
-        if abs(Z[i]) < 1e-9 or abs(a[i]) > limits[i]:
+        if abs(Z[i]) < 1e-9:
             continue
-        b1, b2 = (-limits[i] - a[i]) / Z[i], (limits[i] - a[i]) / Z[i]
-        d1, d2 = -(a_dot[i] + b1 * Z_dot[i]) / Z[i], -(a_dot[i] + b2 * Z_dot[i]) / Z[i]
+        bound = r * limits[i]
+        b1, b2 = (-bound - a[i]) / Z[i], (bound - a[i]) / Z[i]
+        d1 = -(a_dot[i] + b1 * Z_dot[i] + r_dot * limits[i]) / Z[i]
+        d2 = -(a_dot[i] + b2 * Z_dot[i] - r_dot * limits[i]) / Z[i]
         if Z[i] < 0.0:
             b1, b2, d1, d2 = b2, b1, d2, d1
         if b1 > lo:
@@ -278,18 +294,59 @@ def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, 
     return null
 
 
+def clamp_scale(least_ratio: float, least_ratio_rate: float, margin: float) -> tuple[float, float]:
+    """(r, its rate): the factor on the limits that limit_null_reference clamps into, from the least peak ratio
+    r_min (and its rate) that a self-motion can leave: 1 where r_min <= 1 (a self-motion keeps every joint within
+    the limits), else r_min + min(``margin``, r_min - 1), open past r_min (so that the clamp stays continuous
+    where the joint beyond its limit is one the self-motion hardly moves) and continuous at r_min = 1."""
+    if least_ratio <= 1.0:
+        return 1.0, 0.0
+    if least_ratio - 1.0 < margin:
+        return 2.0 * least_ratio - 1.0, 2.0 * least_ratio_rate
+    return least_ratio + margin, least_ratio_rate
+
+
+def least_peak_ratio(a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
+                     limits: np.ndarray) -> tuple[float, float, float]:
+    """(r_min, its rate, the v that attains it): the least largest ratio max_i |a_i + Z_i v| / L_i over the joints
+    with Z_i != 0 that a self-motion v leaves (a, a_dot: the task part of the joint motion and its rate, rad/s
+    and rad/s^2; limits L in rad/s). With c_i = -a_i / Z_i (the v that stops joint i) and w_i = L_i / |Z_i|, joint
+    i keeps its ratio <= r on [c_i - r w_i, c_i + r w_i]; intervals on a line meet when every two do, so r_min =
+    max over pairs (c_i - c_k) / (w_i + w_k) (>= 0), attained at v = (c_i w_k + c_k w_i) / (w_i + w_k) of the
+    binding pair (exact; v = c_i when no pair binds). The rate follows from c_i' = -(a_dot_i + c_i Z_dot_i) / Z_i
+    and w_i' = -w_i Z_dot_i / Z_i."""
+    best, pair = 0.0, None
+    moving = [i for i in range(len(Z)) if abs(Z[i]) >= 1e-9]
+    for i in moving:
+        for k in moving:
+            if k != i:
+                r = (-a[i] / Z[i] + a[k] / Z[k]) / (limits[i] / abs(Z[i]) + limits[k] / abs(Z[k]))
+                if r > best:
+                    best, pair = r, (i, k)
+    if pair is None:
+        return 0.0, 0.0, (-float(a[moving[0]]) / float(Z[moving[0]]) if moving else 0.0)
+    i, k = pair
+    c_i, c_k = -a[i] / Z[i], -a[k] / Z[k]
+    w_i, w_k = limits[i] / abs(Z[i]), limits[k] / abs(Z[k])
+    c_i_dot, c_k_dot = -(a_dot[i] + c_i * Z_dot[i]) / Z[i], -(a_dot[k] + c_k * Z_dot[k]) / Z[k]
+    w_i_dot, w_k_dot = -w_i * Z_dot[i] / Z[i], -w_k * Z_dot[k] / Z[k]
+    width = w_i + w_k
+    rate = ((c_i_dot - c_k_dot) * width - (c_i - c_k) * (w_i_dot + w_k_dot)) / (width * width)
+    return float(best), float(rate), float((c_i * w_k + c_k * w_i) / width)
+
+
 def unavoidable_joint_speed(a: np.ndarray, Z: np.ndarray, j: int, limits: np.ndarray) -> float:
     """The smallest abs(qdot_j) (rad/s) that the self-motion can leave while every joint stays within
     ``limits`` (rad/s): min over v of abs(a_j + Z_j v) subject to abs(a_i + Z_i v) <= limits_i, where
     a = Jbar xdot (7, rad/s) is the joint motion a task velocity xdot asks without self-motion. The feasible
-    v form the interval of :func:`limit_null_reference` (a joint whose task part alone exceeds its limit
-    imposes nothing), so the optimum is v = -a_j / Z_j clamped into it. 0 where the null space can hold joint
-    j still; abs(a_j) where Z_j = 0 (it cannot move the joint at all)."""
+    v form the interval of :func:`limit_null_reference` (without its margin), so the optimum is v = -a_j / Z_j
+    clamped into it; where no v keeps every joint within the limits, the self-motion that exceeds them least. 0
+    where the null space can hold joint j still; abs(a_j) where Z_j = 0 (it cannot move the joint at all)."""
     if abs(Z[j]) < 1e-12:
         return abs(float(a[j]))
     hold = NullReference(-float(a[j]) / float(Z[j]), 0.0)
     zero = np.zeros(len(Z))
-    v = limit_null_reference(hold, a, zero, Z, zero, limits).v_r
+    v = limit_null_reference(hold, a, zero, Z, zero, limits, margin=0.0).v_r
     return abs(float(a[j]) + float(Z[j]) * v)
 
 

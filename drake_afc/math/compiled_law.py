@@ -42,6 +42,7 @@ from numba import njit
 
 from drake_afc.math.adaptive_law import (
     JOINT2,
+    LIMIT_MARGIN,
     AdaptiveStateLayout,
     NullMode,
     RobustShape,
@@ -73,12 +74,13 @@ OUT_SIZE = 50
 
 # the law's constant parameters: [Lambda (6); K (7); lambda_q (7); q_ref (7); q_min (7); q_max (7);
 #  q_2,ref; lambda_2; min |Z_2|; k_jl; boundary layer phi; damping rate limit d_max (0: off);
-#  speed weights (7); damping rate floor d_min (0: off)]
+#  speed weights (7); damping rate floor d_min (0: off); the limit clamp's margin]
 _P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = 0, 6, 13, 20, 27, 34
 _P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI, _P_RATE_LIMIT = 41, 42, 43, 44, 45, 46
 _P_SPEED_WEIGHTS = 47  # 7 weights 1 / L^2 of the speed-weighted self-motion before N2; all 0: N1 before N2
 _P_RATE_FLOOR = 54
-PARAM_SIZE = 55
+_P_LIMIT_MARGIN = 55  # adaptive_law.LIMIT_MARGIN (a parameter: numba's cache does not see other modules' constants)
+PARAM_SIZE = 56
 
 
 
@@ -108,7 +110,7 @@ _TASK_ROWS_FROM_DRAKE = (3, 4, 5, 0, 1, 2)  # Drake's spatial rows are [w; v], t
 def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, joint2_reference: float,
                     joint2_gain: float, joint2_min_abs_z: float, joint_limit_gain: float,
                     boundary_layer: float, damping_rate_limit: float, speed_weights=None,
-                    damping_rate_floor: float = 0.0) -> np.ndarray:
+                    damping_rate_floor: float = 0.0, limit_margin: float = LIMIT_MARGIN) -> np.ndarray:
     """The law's constants as law_step's parameter vector (units as in drake_afc.systems.fuzzy_adaptive_controller_config)."""
     p = np.zeros(PARAM_SIZE)
     p[_P_SLOPE:_P_SLOPE + 6] = sliding_slope
@@ -122,6 +124,7 @@ def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, j
     if speed_weights is not None:
         p[_P_SPEED_WEIGHTS:_P_SPEED_WEIGHTS + 7] = speed_weights
     p[_P_RATE_FLOOR] = damping_rate_floor
+    p[_P_LIMIT_MARGIN] = limit_margin
     return p
 
 
@@ -599,21 +602,31 @@ def _n2_moving_target_term(q, Z, J_bar, v_r, params, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale, limits, out):
-    """adaptive_law.limit_null_reference: (v_r, vdot_r) clamped so that Jbar xdot_r + Z v_r stays within
-    +-limits, with a = Jbar xdot_r and a_dot = Jbar_dot xdot_r + Jbar xddot_r (Jbar_dot a finite difference of
-    the Jbar's, as the null rates). Reads xdot_r, xddot_r from ``out``."""
+def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale, limits, margin, out):
+    """adaptive_law.limit_null_reference with its ``margin``: (v_r, vdot_r) clamped so that Jbar xdot_r +
+    Z v_r stays within +-limits, or just past the least peak ratio where no self-motion does, with a = Jbar xdot_r
+    and a_dot = Jbar_dot xdot_r + Jbar xddot_r (Jbar_dot a finite difference of the Jbar's, as the null rates).
+    Reads xdot_r, xddot_r from ``out``."""
+    a = np.empty(7)
+    a_dot = np.empty(7)
+    for i in range(7):
+        a[i], a_dot[i] = _task_part(i, J_bar, J_bar_hi, J_bar_lo, rate_scale, out)
+    r, r_dot = _least_peak_ratio(a, a_dot, Z, Z_dot, limits)
+    if r <= 1.0:  # adaptive_law.clamp_scale
+        r, r_dot = 1.0, 0.0
+    elif r - 1.0 < margin:
+        r, r_dot = 2.0 * r - 1.0, 2.0 * r_dot
+    else:
+        r += margin
     lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
     for i in range(7):
         if abs(Z[i]) < 1e-9:
             continue
-        a, a_dot = _task_part(i, J_bar, J_bar_hi, J_bar_lo, rate_scale, out)
-        if abs(a) > limits[i]:
-            continue  # left to the reference speed governor
-        b1 = (-limits[i] - a) / Z[i]
-        b2 = (limits[i] - a) / Z[i]
-        d1 = -(a_dot + b1 * Z_dot[i]) / Z[i]
-        d2 = -(a_dot + b2 * Z_dot[i]) / Z[i]
+        bound = r * limits[i]
+        b1 = (-bound - a[i]) / Z[i]
+        b2 = (bound - a[i]) / Z[i]
+        d1 = -(a_dot[i] + b1 * Z_dot[i] + r_dot * limits[i]) / Z[i]
+        d2 = -(a_dot[i] + b2 * Z_dot[i] - r_dot * limits[i]) / Z[i]
         if Z[i] < 0.0:
             b1, b2, d1, d2 = b2, b1, d2, d1
         if b1 > lo:
@@ -625,6 +638,30 @@ def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate
     if v_r > hi:
         return hi, hi_dot
     return v_r, vdot_r
+
+
+@njit(cache=True, error_model="numpy")
+def _least_peak_ratio(a, a_dot, Z, Z_dot, limits):
+    """adaptive_law.least_peak_ratio (the same pair search, in the same order)."""
+    best = 0.0
+    pi = pk = -1
+    for i in range(7):
+        if abs(Z[i]) < 1e-9:
+            continue
+        for k in range(7):
+            if k == i or abs(Z[k]) < 1e-9:
+                continue
+            r = (-a[i] / Z[i] + a[k] / Z[k]) / (limits[i] / abs(Z[i]) + limits[k] / abs(Z[k]))
+            if r > best:
+                best, pi, pk = r, i, k
+    if pi < 0:
+        return 0.0, 0.0
+    c_i, c_k = -a[pi] / Z[pi], -a[pk] / Z[pk]
+    w_i, w_k = limits[pi] / abs(Z[pi]), limits[pk] / abs(Z[pk])
+    c_i_dot, c_k_dot = -(a_dot[pi] + c_i * Z_dot[pi]) / Z[pi], -(a_dot[pk] + c_k * Z_dot[pk]) / Z[pk]
+    w_i_dot, w_k_dot = -w_i * Z_dot[pi] / Z[pi], -w_k * Z_dot[pk] / Z[pk]
+    width = w_i + w_k
+    return best, ((c_i_dot - c_k_dot) * width - (c_i - c_k) * (w_i_dot + w_k_dot)) / (width * width)
 
 
 @njit(cache=True, error_model="numpy")
@@ -720,7 +757,7 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
     if governed and null_mode == _N2 and (beta > 0.0 or speed_weighted):  # ControlLaw.references: limit-aware
         v_unlimited = v_r
         v_r, vdot_r = _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale,
-                                            speed_limits, out)
+                                            speed_limits, params[_P_LIMIT_MARGIN], out)
         limited = v_r != v_unlimited
     if null_mode == _N2 and beta > 0.0 and params[_P_J2GAIN] > 0.0 and not limited:
         vdot_r += beta * _n2_moving_target_term(q, Z, J_bar, v_r, params, out)

@@ -18,6 +18,7 @@ from drake_afc.math.adaptive_law import (
     activation_ramp,
     hold_target_rate,
     hold_window_after_correction,
+    least_peak_ratio,
     limit_null_reference,
     null_reference_joint_limits,
     null_reference_n2,
@@ -35,24 +36,12 @@ def velocity_limit_scale(qdot: np.ndarray, limits: np.ndarray) -> float:
 
 def least_peak_speed_ratio(a: np.ndarray, Z: np.ndarray, limits: np.ndarray) -> tuple[float, float]:
     """(min over v of max_i abs(a_i + Z_i v) / limits_i, the v that attains it): the self-motion v that makes the
-    joint motion a (rad/s) plus Z v slowest relative to the limits (rad/s). The function is convex and piecewise
-    linear in v, so its minimum lies at a kink of one term (a_i + Z_i v = 0) or where two terms cross; every such
-    candidate is evaluated (exact)."""
+    joint motion a (rad/s) plus Z v slowest relative to the limits (rad/s), adaptive_law.least_peak_ratio (exact).
+    Joints the self-motion cannot move (Z_i = 0) count in the ratio, not in v."""
     a, Z, limits = (np.asarray(x, dtype=float) for x in (a, Z, limits))
-    slopes, offsets = Z / limits, a / limits
-    candidates = [0.0]
-    for i in range(len(a)):
-        if slopes[i] != 0.0:
-            candidates.append(-offsets[i] / slopes[i])
-        for k in range(i):
-            for sign in (1.0, -1.0):  # (a_i + Z_i v)/L_i = +-(a_k + Z_k v)/L_k
-                denominator = slopes[i] - sign * slopes[k]
-                if denominator != 0.0:
-                    candidates.append((sign * offsets[k] - offsets[i]) / denominator)
-    values = np.asarray(candidates)
-    ratios = np.max(np.abs(offsets[None, :] + slopes[None, :] * values[:, None]), axis=1)
-    best = int(np.argmin(ratios))
-    return float(ratios[best]), float(values[best])
+    zero = np.zeros(len(a))
+    v = least_peak_ratio(a, zero, Z, zero, limits)[2]
+    return float(np.max(np.abs(a + Z * v) / limits)), v
 
 
 def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, step: float = 1e-3,

@@ -63,11 +63,15 @@ WORKING_WRENCH_FILTER_TIME_CONSTANT = 0.05  # s
 # manipulability (the rest is headroom for the tracking error).
 WORKING_JOINT2_GAIN = 2.5
 WORKING_SPEED_FRACTION = 0.8
-# During a planned initial-error correction N2 holds joint 2 as everywhere else ("none"). "speed_weighted" makes
-# the correction faster and avoids some singular passages, but it leaves joint 2 where the hold may be infeasible
-# later on: the generalisation study (docs/generalisation.md) compares the two.
+# During a planned initial-error correction N2 holds joint 2 as everywhere else, and the correction is timed on
+# Jbar alone ("none"). "hold" times it for the self-motion that leaves the joint speeds lowest, which the
+# limit-aware clamp falls back on where the limits bind: as fast as the limits allow (generalisation task_12:
+# 0.59 s instead of 1.45 s), but a fast pass near a wrist singularity (q_6 -> 0, where N2's Z_2 changes sign and
+# the hold's self-motion sweeps across the clamp's interval) then overshoots the velocity limits.
+# "speed_weighted" spreads the joint speeds over the limits throughout the correction, but it leaves joint 2 where
+# the hold may be infeasible later on. docs/generalisation.md compares the three.
 WORKING_CORRECTION_NULL_MOTION = "none"
-CORRECTION_NULL_MOTIONS = ("speed_weighted", "none")
+CORRECTION_NULL_MOTIONS = ("speed_weighted", "hold", "none")
 WORKING_SPEED_BAND = [math.inf, math.inf]
 
 
@@ -117,10 +121,13 @@ class TaskNullLawConfig:
     # (v_r ~ -9 at t = 0 on the paper's scenario); [0, 0] = N2 throughout.
     null_joint2_activation: list[float] = field(default_factory=lambda: list(WORKING_JOINT2_ACTIVATION))
     # The self-motion while a planned initial-error correction runs (trajectory.initial_error_correction =
-    # "planned"; without one this does nothing): "speed_weighted" spreads the joint speeds over the velocity
-    # limits (adaptive_law.null_reference_speed_weighted; the correction is timed for that motion) and N2 takes
-    # over during the correction's last speed ramp, [T_c - ramp, T_c], in place of null_joint2_activation (so the
-    # window follows from the run's own plan); "none": null_joint2_activation and N1 before it, as configured.
+    # "planned"; without one this does nothing), and what the correction is timed on: "hold", N2 (with
+    # null_joint2_activation) within the limit-aware clamp, the correction timed for the self-motion that leaves
+    # the joint speeds lowest (where the limits bind, the clamp's own fallback); "speed_weighted" spreads the joint
+    # speeds over the velocity limits (adaptive_law.null_reference_speed_weighted; the correction is timed for
+    # that motion) and N2 takes over during the correction's last speed ramp, [T_c - ramp, T_c], in place of
+    # null_joint2_activation (so the window follows from the run's own plan); "none": null_joint2_activation and
+    # N1 before it, as configured, the correction timed on Jbar alone.
     correction_null_motion: str = WORKING_CORRECTION_NULL_MOTION
     # The joint-2 position N2 holds: "initial" (q_2(0)) or "ideal_at_activation" (q_2 of the ideal closed-loop
     # motion, s = 0 from t = 0, at the end of the activation window: where N1 leaves joint 2 after correcting
