@@ -10,7 +10,7 @@ from drake_afc.math import compiled_law
 from drake_afc.math.adaptive_law import (
     LIMIT_MARGIN,
     NullReference,
-    clamp_scale,
+    _clamped,
     least_peak_ratio,
     limit_null_reference,
 )
@@ -102,9 +102,16 @@ def _random_case(rng):
             rng.uniform(0.5, 2.5, 7))
 
 
+def _within_rule(null, a, Z, limits):
+    """v_r clamped into the intervals of the joints whose task part is within its limit (the governor's rule)."""
+    keep = (np.abs(Z) >= 1e-9) & (np.abs(a) <= limits)
+    ends = np.sort(np.stack([(-limits - a)[keep] / Z[keep], (limits - a)[keep] / Z[keep]]), axis=0)
+    return float(np.clip(null.v_r, np.max(ends[0], initial=-np.inf), np.min(ends[1], initial=np.inf)))
+
+
 def test_the_clamped_null_reference_keeps_every_joint_within_the_limits_where_a_self_motion_can():
     rng = np.random.default_rng(3)
-    clamped = opened = 0
+    clamped = beyond = blended = 0
     for _ in range(3000):
         a, a_dot, Z, Z_dot, limits = _random_case(rng)
         a *= rng.uniform(0.3, 1.5)  # task parts within and beyond the limits
@@ -112,50 +119,66 @@ def test_the_clamped_null_reference_keeps_every_joint_within_the_limits_where_a_
         out = limit_null_reference(null, a, a_dot, Z, Z_dot, limits)
         qdot = a + Z * out.v_r
         least = least_peak_speed_ratio(a, Z, limits)[0]
-        scale = 1.0 if least <= 1.0 else least + min(LIMIT_MARGIN, least - 1.0)  # where the clamp's limits lie
-        opened += scale > 1.0
-        assert np.all(np.abs(qdot) <= scale * limits * (1 + 1e-12))
-        if np.all(np.abs(a + Z * null.v_r) <= scale * limits):
-            assert out == null  # exact where no bound is active
-        else:
-            clamped += 1
-            # on the bound of the joint that binds: |qdot_i| = scale L_i, and vdot_r is that bound's rate
-            binding = np.argmin(scale * limits - np.abs(qdot))
-            assert abs(qdot[binding]) == pytest.approx(scale * limits[binding], rel=1e-9)
-            if scale == 1.0:
+        if least <= 1.0:
+            assert np.all(np.abs(qdot) <= limits * (1 + 1e-12))  # every joint, also one whose task part exceeds
+            if np.all(np.abs(a + Z * null.v_r) <= limits):
+                assert out == null  # exact where no bound is active
+            else:
+                clamped += 1
+                # on the bound of the joint that binds: |qdot_i| = L_i, and vdot_r is that bound's rate
+                binding = np.argmin(limits - np.abs(qdot))
+                assert abs(qdot[binding]) == pytest.approx(limits[binding], rel=1e-9)
                 rate = -(a_dot[binding] + out.v_r * Z_dot[binding]) / Z[binding]
                 assert out.vdot_r == pytest.approx(rate, rel=1e-9, abs=1e-12)
-    assert clamped > 300 and opened > 300
+        elif least >= 1.0 + LIMIT_MARGIN:
+            # no self-motion helps enough: the joints beyond their limit are the governor's, the others within
+            beyond += 1
+            assert out.v_r == pytest.approx(_within_rule(null, a, Z, limits), rel=1e-12, abs=1e-12)
+            within = np.abs(a) <= limits
+            assert np.all(np.abs(qdot[within]) <= limits[within] * (1 + 1e-12))
+        else:  # between the two: from the every-joint clamp (opened to 2 r_min - 1) to the governor's rule
+            blended += 1
+            every = _clamped(null, a, a_dot, Z, Z_dot, limits, 2.0 * least - 1.0, 0.0, every_joint=True).v_r
+            within = _within_rule(null, a, Z, limits)
+            assert min(every, within) - 1e-12 <= out.v_r <= max(every, within) + 1e-12
+    assert clamped > 300 and beyond > 300 and blended > 10
 
 
-def test_without_a_margin_the_clamp_takes_the_least_peak_self_motion_where_no_motion_keeps_the_limits():
+def test_the_least_peak_ratio_is_the_minimum_over_every_self_motion():
     rng = np.random.default_rng(4)
     infeasible = 0
     for _ in range(2000):
-        a, a_dot, Z, Z_dot, limits = _random_case(rng)
+        a, _, Z, _, limits = _random_case(rng)
         a *= 1.5
-        out = limit_null_reference(NullReference(float(rng.normal(scale=3.0)), 0.0), a, a_dot, Z, Z_dot, limits,
-                                   margin=0.0)
         least, v = least_peak_speed_ratio(a, Z, limits)
         # brute force: the least ratio over a fine grid of self-motions around the optimum
         grid = v + np.linspace(-1.0, 1.0, 4001)
         brute = np.min(np.max(np.abs(a[None, :] + Z[None, :] * grid[:, None]) / limits, axis=1))
         assert least <= brute + 1e-9 and least >= brute - 1e-3 * max(1.0, brute)
-        if least > 1.0:
-            infeasible += 1
-            assert np.max(np.abs(a + Z * out.v_r) / limits) == pytest.approx(least, rel=1e-6)
+        assert np.max(np.abs(a + Z * v) / limits) == pytest.approx(least, rel=1e-9)
+        infeasible += least > 1.0
     assert infeasible > 300
 
 
 def test_the_clamp_is_continuous_and_its_rate_is_its_derivative():
-    """Along smooth paths of (a, Z), also where the task part leaves what the self-motion can keep within the
-    limits (the clamp's limits then open past r_min) and where a Z_i passes through 0, v_r has no jumps,
-    and vdot_r (with r_min's rate) is the derivative of v_r wherever the binding pair does not switch."""
+    """Along smooth paths of (a, Z) where a self-motion keeps the joints within 1 + LIMIT_MARGIN of the limits,
+    also across r_min = 1 (where the clamp begins to hand the joints beyond their limit to the governor) and
+    where a Z_i passes through 0, v_r has no jumps, and vdot_r (with r_min's rate and the blend's) is the
+    derivative of v_r wherever the binding pair does not switch. (The governor's rule, which the clamp blends
+    into past r_min = 1, jumps where a joint's task part crosses its limit, as the clamp always did there.)"""
     rng = np.random.default_rng(11)
     checked = opened = 0
     for _ in range(120):
         a0, a1, Z0, Z1, limits = _random_case(rng)
-        a0 *= rng.uniform(0.5, 1.5)
+        # r_min is proportional to a: scale the path so that its largest r_min lies in (1, 1 + LIMIT_MARGIN)
+        largest = max(least_peak_ratio(a0 + t * a1, a1, Z0 + t * Z1, Z1, limits)[0] for t in np.linspace(0, 1, 201))
+        scale = rng.uniform(1.0 + 0.1 * LIMIT_MARGIN, 1.0 + 0.9 * LIMIT_MARGIN) / largest
+        a0, a1 = scale * a0, scale * a1
+        ts = np.linspace(0, 1, 201)
+        beyond = np.array([np.abs(a0 + t * a1) > limits for t in ts])
+        opens = np.array([least_peak_ratio(a0 + t * a1, a1, Z0 + t * Z1, Z1, limits)[0] > 1.0 for t in ts])
+        if np.any((beyond[1:] != beyond[:-1]).any(axis=1) & (opens[1:] | opens[:-1])):
+            continue  # the governor's rule switches a joint out where the blend weighs it (its one jump, as ever)
         null = NullReference(float(rng.normal(scale=3.0)), 0.0)
 
         def at(t):
@@ -169,17 +192,15 @@ def test_the_clamp_is_continuous_and_its_rate_is_its_derivative():
             checked += 1
             opened += least_peak_ratio(a0 + t * a1, a1, Z0 + t * Z1, Z1, limits)[0] > 1.0
             assert mid.vdot_r == pytest.approx((hi.v_r - lo.v_r) / (2 * h), rel=1e-4, abs=1e-5)
-        # no jump: the largest step between samples shrinks as the samples are refined around it (a jump would not)
-        t_lo, t_hi, previous = 0.0, 1.0, None
-        for _ in range(3):
+        # no jump: refined around the largest step between samples, down to 200^-5 of the path, it vanishes (a
+        # jump would stay; where a Z_i passes near 0 beyond its limit, v_r is steep but continuous)
+        t_lo, t_hi = 0.0, 1.0
+        for _ in range(5):
             ts = np.linspace(t_lo, t_hi, 201)
             step = np.abs(np.diff([at(t).v_r for t in ts]))
             k = int(np.argmax(step))
-            if step[k] < 1e-9:
-                break
-            if previous is not None:
-                assert step[k] < 0.1 * previous
-            previous, t_lo, t_hi = step[k], ts[k], ts[k + 1]
+            t_lo, t_hi = ts[k], ts[k + 1]
+        assert step[k] < 1e-6
     assert checked > 500 and opened > 100
 
 
@@ -213,20 +234,3 @@ def test_the_held_correction_is_timed_for_the_self_motion_that_leaves_the_joints
     fastest = fastest_correction_time(projector, plan, q0)
     assert held.correction.duration == pytest.approx(max(0.4, 0.2 + fastest / 0.8), rel=1e-12)
     assert held.correction.duration < 0.5 * jbar.correction.duration
-
-
-def test_the_clamp_scale_opens_past_the_least_ratio_only_where_the_limits_cannot_hold():
-    assert clamp_scale(0.3, 5.0, LIMIT_MARGIN) == (1.0, 0.0)
-    assert clamp_scale(1.0, 5.0, LIMIT_MARGIN) == (1.0, 0.0)
-    for r in (1.0 + 1e-9, 1.0 + 0.5 * LIMIT_MARGIN, 1.0 + LIMIT_MARGIN, 2.0):
-        scale, rate = clamp_scale(r, 1.0, LIMIT_MARGIN)
-        assert r < scale <= r + LIMIT_MARGIN and rate >= 1.0  # open past r_min, by at most the margin
-        if r in (1.0 + 1e-9, 1.0 + LIMIT_MARGIN):
-            continue  # at a kink
-        h = 1e-7
-        assert rate == pytest.approx((clamp_scale(r + h, 0.0, LIMIT_MARGIN)[0]
-                                      - clamp_scale(r - h, 0.0, LIMIT_MARGIN)[0]) / (2 * h), rel=1e-5)
-    # continuous at both ends of the blend
-    for r in (1.0, 1.0 + LIMIT_MARGIN):
-        assert clamp_scale(r + 1e-12, 0.0, LIMIT_MARGIN)[0] == pytest.approx(clamp_scale(r - 1e-12, 0.0,
-                                                                                         LIMIT_MARGIN)[0], abs=1e-10)

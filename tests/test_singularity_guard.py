@@ -206,8 +206,9 @@ def test_reference_speed_governor_bounds_the_joint_reference_only_near_singulari
             assert np.max(np.abs(raw_qdot_r) / limits) > 2.0  # what the law asks for without it
             np.testing.assert_allclose(np.max(np.abs(qdot_r) / limits), 1.0, rtol=1e-9)  # scaled onto the limits
             scale = nu_r[2] / raw_nu_r[2]  # the z row (the error is along z)
-            np.testing.assert_allclose(nu_r, scale * raw_nu_r, rtol=1e-9)  # direction kept
-            np.testing.assert_allclose(nudot_r, scale * raw_nudot_r, rtol=1e-9)
+            np.testing.assert_allclose(nu_r[:6], scale * raw_nu_r[:6], rtol=1e-9)  # the task direction kept
+            np.testing.assert_allclose(nudot_r[:6], scale * raw_nudot_r[:6], rtol=1e-9)
+            # (the null row is the limit-aware N2's: a self-motion that brings a joint back within its limit)
             np.testing.assert_allclose(s, -nu_r, atol=1e-12)  # s from the governed reference (qdot = 0)
         else:
             assert d.manipulability > on_law.speed_band[1]

@@ -246,36 +246,58 @@ def n2_moving_target_term(J_bar_row: np.ndarray, xdot_r: np.ndarray, Z_j: float,
     return gain * target_rate * damped_inverse(Z_j, min_abs_z)[0]
 
 
-# How far past the least achievable peak speed ratio the clamp's limits open where no self-motion keeps every joint
-# within them (limit_null_reference, clamp_scale): the interval stays open, so v_r stays continuous where the joint
-# beyond its limit is one the self-motion hardly moves (Z_i -> 0, where the least-peak point is ill-conditioned);
-# the governor then slows the reference by at most this much more than the least possible.
+# How far past 1 the least achievable peak speed ratio r_min may go before the clamp hands the joints whose task
+# part exceeds their limit back to the reference speed governor (limit_null_reference): over r_min in [1, 1 +
+# margin] the clamp opens just past r_min and blends into the governor's rule, so that v_r stays
+# continuous; beyond it the task part itself is out of what a self-motion can bring within the limits (near a
+# singular configuration), and the governor slows the whole reference instead.
 LIMIT_MARGIN = 0.05
 
 
 def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
                          limits: np.ndarray, margin: float = LIMIT_MARGIN) -> NullReference:
     """The null reference clamped so that the joint reference velocity qdot_r = a + Z^T v_r (rad/s; a = Jbar
-    xdot_r, the task part, a_dot its rate) stays within +-``limits`` (rad/s) on every joint, where the null space
-    can do it, and as far within them as it can where it cannot.
+    xdot_r, the task part, a_dot its rate) stays within +-``limits`` (rad/s) on every joint, where a self-motion
+    can do it; elsewhere the joints that still exceed their limit are left to the reference speed governor.
 
     Joint i with Z_i != 0 keeps |qdot_r,i| <= r L_i for v_r in [c_i - r w_i, c_i + r w_i], c_i = -a_i / Z_i (the
     self-motion that stops joint i), w_i = L_i / |Z_i|. These intervals meet for r >= r_min (least_peak_ratio: the
-    least largest ratio |qdot_r,i| / L_i any self-motion leaves). v_r is clamped into their intersection at
-    r = clamp_scale(r_min): the limits themselves wherever r_min <= 1 (exact, unchanged, wherever no bound is
-    active), else just past the least achievable ratio, by at most ``margin`` (the reference speed governor then
-    scales the rest). r is continuous in a and Z, and so is v_r. Joints with Z_i = 0 (the self-motion cannot
-    move them) bound nothing; the governor handles them.
+    least largest ratio |qdot_r,i| / L_i any self-motion leaves).
+    - r_min <= 1: v_r is clamped into the intersection at r = 1, every joint bounding it (a joint whose task part
+      alone exceeds its limit, e.g. during an initial-error correction at the speed the limits allow, is brought
+      back by the self-motion instead of the whole motion being slowed). Exact wherever no bound is active.
+    - r_min >= 1 + ``margin``: no self-motion helps enough; the joints whose task part exceeds the limit bound
+      nothing, v_r is clamped into the others' intersection (which holds 0) and the governor scales the rest, so
+      near a singular configuration the reference keeps its direction.
+    - in between: a smoothstep in r_min from the first rule (its intersection opened to r = 2 r_min - 1, which
+      holds the least-peak point and is 1 at r_min = 1) to the second, so v_r is continuous in a and Z.
+    Joints with Z_i = 0 (the self-motion cannot move them) bound nothing; the governor handles them.
     Why: holding joint 2 (N2) where |Z_2| is small next to the other Z_i turns a joint-2 speed of 0.1 rad/s into
-    null speeds of several rad/s on the other joints; clamped, joint 2 moves as little as the limits allow. Where
-    the task part alone exceeds a limit (an initial-error correction at the speed the limits allow), the self-motion
-    brings that joint back instead of leaving the whole motion to be slowed by the governor.
-    vdot_r follows the active bound b = (sigma r L_i - a_i) / Z_i: -(a_dot_i + b Z_dot_i) / Z_i + sigma r_dot L_i / Z_i.
+    null speeds of several rad/s on the other joints; clamped, joint 2 moves as little as the limits allow.
+    vdot_r follows the active bound b = (sigma r L_i - a_i) / Z_i: -(a_dot_i + b Z_dot_i) / Z_i + sigma r_dot L_i / Z_i,
+    and the blend's rate.
     """
-    r, r_dot = clamp_scale(*least_peak_ratio(a, a_dot, Z, Z_dot, limits)[:2], margin)
+    r_min, r_min_dot = least_peak_ratio(a, a_dot, Z, Z_dot, limits)[:2]
+    if r_min <= 1.0:
+        return _clamped(null, a, a_dot, Z, Z_dot, limits, 1.0, 0.0, every_joint=True)
+    within = _clamped(null, a, a_dot, Z, Z_dot, limits, 1.0, 0.0, every_joint=False)
+    if r_min >= 1.0 + margin:
+        return within
+    every = _clamped(null, a, a_dot, Z, Z_dot, limits, 2.0 * r_min - 1.0, 2.0 * r_min_dot, every_joint=True)
+    x = (r_min - 1.0) / margin
+    beta, beta_dot = smoothstep(x), smoothstep_slope(x) * r_min_dot / margin
+    return NullReference(every.v_r + beta * (within.v_r - every.v_r),
+                         every.vdot_r + beta * (within.vdot_r - every.vdot_r) + beta_dot * (within.v_r - every.v_r))
+
+
+def _clamped(null: NullReference, a, a_dot, Z, Z_dot, limits, r: float, r_dot: float,
+             every_joint: bool) -> NullReference:
+    """``null`` clamped into the intersection of the joints' intervals [c_i - r w_i, c_i + r w_i] (see
+    limit_null_reference), over every joint with Z_i != 0, or (``every_joint`` False) only those whose task part
+    is within r L_i (their intervals hold 0)."""
     lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
     for i in range(len(Z)):
-        if abs(Z[i]) < 1e-9:
+        if abs(Z[i]) < 1e-9 or (not every_joint and abs(a[i]) > r * limits[i]):
             continue
         bound = r * limits[i]
         b1, b2 = (-bound - a[i]) / Z[i], (bound - a[i]) / Z[i]
@@ -292,18 +314,6 @@ def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, 
     if null.v_r > hi:
         return NullReference(hi, hi_dot)
     return null
-
-
-def clamp_scale(least_ratio: float, least_ratio_rate: float, margin: float) -> tuple[float, float]:
-    """(r, its rate): the factor on the limits that limit_null_reference clamps into, from the least peak ratio
-    r_min (and its rate) that a self-motion can leave: 1 where r_min <= 1 (a self-motion keeps every joint within
-    the limits), else r_min + min(``margin``, r_min - 1), open past r_min (so that the clamp stays continuous
-    where the joint beyond its limit is one the self-motion hardly moves) and continuous at r_min = 1."""
-    if least_ratio <= 1.0:
-        return 1.0, 0.0
-    if least_ratio - 1.0 < margin:
-        return 2.0 * least_ratio - 1.0, 2.0 * least_ratio_rate
-    return least_ratio + margin, least_ratio_rate
 
 
 def least_peak_ratio(a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
@@ -340,8 +350,9 @@ def unavoidable_joint_speed(a: np.ndarray, Z: np.ndarray, j: int, limits: np.nda
     ``limits`` (rad/s): min over v of abs(a_j + Z_j v) subject to abs(a_i + Z_i v) <= limits_i, where
     a = Jbar xdot (7, rad/s) is the joint motion a task velocity xdot asks without self-motion. The feasible
     v form the interval of :func:`limit_null_reference` (without its margin), so the optimum is v = -a_j / Z_j
-    clamped into it; where no v keeps every joint within the limits, the self-motion that exceeds them least. 0
-    where the null space can hold joint j still; abs(a_j) where Z_j = 0 (it cannot move the joint at all)."""
+    clamped into it; where no v keeps every joint within the limits, the joints whose task part alone exceeds its
+    limit impose nothing (as in the clamp, which leaves them to the governor there). 0 where the null space can
+    hold joint j still; abs(a_j) where Z_j = 0 (it cannot move the joint at all)."""
     if abs(Z[j]) < 1e-12:
         return abs(float(a[j]))
     hold = NullReference(-float(a[j]) / float(Z[j]), 0.0)

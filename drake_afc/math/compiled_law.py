@@ -604,23 +604,33 @@ def _n2_moving_target_term(q, Z, J_bar, v_r, params, out):
 @njit(cache=True, error_model="numpy")
 def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale, limits, margin, out):
     """adaptive_law.limit_null_reference with its ``margin``: (v_r, vdot_r) clamped so that Jbar xdot_r +
-    Z v_r stays within +-limits, or just past the least peak ratio where no self-motion does, with a = Jbar xdot_r
-    and a_dot = Jbar_dot xdot_r + Jbar xddot_r (Jbar_dot a finite difference of the Jbar's, as the null rates).
-    Reads xdot_r, xddot_r from ``out``."""
+    Z v_r stays within +-limits where a self-motion can do it, else the joints beyond their limit left to the
+    governor (blended over r_min in [1, 1 + margin]), with a = Jbar xdot_r and a_dot = Jbar_dot xdot_r + Jbar
+    xddot_r (Jbar_dot a finite difference of the Jbar's, as the null rates). Reads xdot_r, xddot_r from ``out``."""
     a = np.empty(7)
     a_dot = np.empty(7)
     for i in range(7):
         a[i], a_dot[i] = _task_part(i, J_bar, J_bar_hi, J_bar_lo, rate_scale, out)
-    r, r_dot = _least_peak_ratio(a, a_dot, Z, Z_dot, limits)
-    if r <= 1.0:  # adaptive_law.clamp_scale
-        r, r_dot = 1.0, 0.0
-    elif r - 1.0 < margin:
-        r, r_dot = 2.0 * r - 1.0, 2.0 * r_dot
-    else:
-        r += margin
+    r_min, r_min_dot = _least_peak_ratio(a, a_dot, Z, Z_dot, limits)
+    if r_min <= 1.0:
+        return _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, 1.0, 0.0, True)
+    within_v, within_vdot = _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, 1.0, 0.0, False)
+    if r_min >= 1.0 + margin:
+        return within_v, within_vdot
+    every_v, every_vdot = _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, 2.0 * r_min - 1.0, 2.0 * r_min_dot,
+                                   True)
+    x = (r_min - 1.0) / margin
+    beta, beta_dot = x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x) * r_min_dot / margin
+    return (every_v + beta * (within_v - every_v),
+            every_vdot + beta * (within_vdot - every_vdot) + beta_dot * (within_v - every_v))
+
+
+@njit(cache=True, error_model="numpy")
+def _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, r, r_dot, every_joint):
+    """adaptive_law._clamped: (v_r, vdot_r) clamped into the joints' intervals at r times the limits."""
     lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
     for i in range(7):
-        if abs(Z[i]) < 1e-9:
+        if abs(Z[i]) < 1e-9 or (not every_joint and abs(a[i]) > r * limits[i]):
             continue
         bound = r * limits[i]
         b1 = (-bound - a[i]) / Z[i]

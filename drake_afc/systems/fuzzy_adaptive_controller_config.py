@@ -64,12 +64,12 @@ WORKING_WRENCH_FILTER_TIME_CONSTANT = 0.05  # s
 WORKING_JOINT2_GAIN = 2.5
 WORKING_SPEED_FRACTION = 0.8
 # During a planned initial-error correction N2 holds joint 2 as everywhere else, and the correction is timed on
-# Jbar alone ("none"). "hold" times it for the self-motion that leaves the joint speeds lowest, which the
-# limit-aware clamp falls back on where the limits bind: as fast as the limits allow (generalisation task_12:
-# 0.59 s instead of 1.45 s), but a fast pass near a wrist singularity (q_6 -> 0, where N2's Z_2 changes sign and
-# the hold's self-motion sweeps across the clamp's interval) then overshoots the velocity limits.
-# "speed_weighted" spreads the joint speeds over the limits throughout the correction, but it leaves joint 2 where
-# the hold may be infeasible later on. docs/generalisation.md compares the three.
+# Jbar alone ("none"). "hold" times it for the self-motion that leaves the joint speeds lowest, so that the
+# limit-aware clamp always finds a self-motion within the bound and the correction is as fast as the limits
+# allow (generalisation task_12: 0.59 s instead of 1.45 s); near a wrist singularity (q_6 -> 0, where N2's Z_2
+# changes sign) that fast pass leaves less headroom. "speed_weighted" spreads the joint speeds over the limits
+# throughout the correction, but it leaves joint 2 where the hold may be infeasible later on.
+# docs/generalisation.md compares them.
 WORKING_CORRECTION_NULL_MOTION = "none"
 CORRECTION_NULL_MOTIONS = ("speed_weighted", "hold", "none")
 WORKING_SPEED_BAND = [math.inf, math.inf]
