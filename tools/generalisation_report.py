@@ -16,11 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_afc.diagram import fastest_correction_time, nominal_plan_for
+from drake_afc.diagram import nominal_plan_for
 from drake_afc.metrics import paper_errors_at
-from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import load_scenario
-from drake_afc.systems.projector import TaskNullSpaceProjector
+
+from generalisation_cases import fastest_correction as task_fastest_correction  # tools/, beside this script
 
 
 def _number(row: dict, key: str):
@@ -46,9 +47,7 @@ def fastest_correction(out_dir: Path, case: str) -> float:
         scenario = load_scenario(out_dir / "cases" / case / "scenario.yaml")
         q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
         plant = build_nominal_plant(scenario.robot.model, scenario.robot.tool_length)
-        c = scenario.projector
-        projector = TaskNullSpaceProjector(plant, TOOL_FRAME, c.null_scaling, c.singular_threshold, c.max_damping)
-        _FASTEST[task] = fastest_correction_time(projector, nominal_plan_for(scenario, plant, q0), q0)
+        _FASTEST[task] = task_fastest_correction(plant, q0, scenario)
     return _FASTEST[task]
 
 
