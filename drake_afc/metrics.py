@@ -104,7 +104,7 @@ def joint2_hold_metrics(projector, times: np.ndarray, state: np.ndarray, velocit
     self-motion within ``velocity_limits`` (rad/s) could have removed (adaptive_law.unavoidable_joint_speed of
     the measured task velocity, nominal kinematics) and the largest excess of abs(qdot_2) over it (rad/s). Both
     None for a run shorter than ``start``. compute_metrics passes the bound the controller keeps its joint
-    reference within (hold_speed_limits)."""
+    reference within (hold_speed_limit_fraction)."""
     after = times >= start
     if not np.any(after):
         return {"joint2_unavoidable_velocity_max_after_1s_rad_per_s": None,

@@ -240,22 +240,42 @@ def claimed_folder(out_dir, kind: str = "run", inputs=()):
 
 
 @contextlib.contextmanager
+def signals_deferred():
+    """SIGINT and SIGTERM received inside the block take effect when it ends (their handlers then run, in the
+    order received), so that what the block writes or renames is whole. Only in the main thread, where Python
+    runs its signal handlers; elsewhere (a sweep's worker thread) the block runs as is. (Masking the signals in
+    the main thread would not do: the kernel then hands them to another thread, e.g. Meshcat's, and Python still
+    raises the KeyboardInterrupt in the main thread at once.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = {signum: signal.signal(signum, lambda signum, frame: received.append(signum))
+                for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in received:
+            signal.raise_signal(signum)
+
+
+@contextlib.contextmanager
 def run_folder(out_dir, inputs=()):
     """Claims the run folder ``out_dir`` (claimed_folder) and yields an empty partial folder beside it to write
     into. On a normal exit the partial folder replaces ``out_dir`` whole; on an exception (or
     KeyboardInterrupt) it is removed, and an earlier ``out_dir`` is left as it was."""
     with claimed_folder(out_dir, "run", inputs) as out:
         partial = out.parent / f".{out.name}.partial-{os.getpid()}"
-        # SIGINT and SIGTERM wait from before the folder exists until the clean-up below covers it: a Ctrl-C
-        # landing as mkdir returns would otherwise leave the partial folder behind (seen under load).
-        held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
-            partial.mkdir()
-        except OSError as error:
-            signal.pthread_sigmask(signal.SIG_SETMASK, held)
-            raise OutputError(f"--out {out_dir}: cannot create {partial}: {error.strerror}") from None
-        try:
-            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+            # SIGINT and SIGTERM wait from before the folder exists until the clean-up below covers it: a Ctrl-C
+            # landing as mkdir returns would otherwise leave the partial folder behind (seen under load).
+            with signals_deferred():
+                try:
+                    partial.mkdir()
+                except OSError as error:
+                    raise OutputError(f"--out {out_dir}: cannot create {partial}: {error.strerror}") from None
             yield partial
         except BaseException:
             shutil.rmtree(partial, ignore_errors=True)
@@ -268,14 +288,11 @@ def _swap_into_place(partial: Path, out: Path) -> None:
     SIGTERM wait meanwhile (a SIGKILL between the renames leaves both hidden beside ``out``, removed by the next
     claim)."""
     old = out.parent / f".{out.name}.old-{os.getpid()}"
-    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-    try:
+    with signals_deferred():
         if out.exists():
             os.rename(out, old)
         os.rename(partial, out)
         shutil.rmtree(old, ignore_errors=True)
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
 
 def _sha256(path: Path) -> str:
@@ -397,26 +414,6 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
 
     return Result(scenario=scenario, metrics=metrics, timeseries=timeseries, handles=handles, diagram=diagram,
                   replay_html=replay_html)
-
-
-@contextlib.contextmanager
-def signals_deferred():
-    """SIGINT and SIGTERM received inside the block take effect when it ends (their handlers then run, in the
-    order received), so that what the block writes is whole. Only in the main thread, where Python runs its
-    signal handlers; elsewhere (a sweep's worker thread) the block runs as is."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    received = []
-    previous = {signum: signal.signal(signum, lambda signum, frame: received.append(signum))
-                for signum in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        for signum in received:
-            signal.raise_signal(signum)
 
 
 def write_outputs(result: Result, out_dir: Path) -> dict:
