@@ -12,6 +12,10 @@ values themselves are compared separately, and the two complete paths at the fin
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -350,8 +354,53 @@ def test_a_compile_failure_is_an_error_naming_the_way_out(monkeypatch):
         raise TypeError("no matching definition")
 
     monkeypatch.setattr(compiled_law, "law_step", broken)
-    with pytest.raises(RuntimeError, match="compiling the controller kernels failed.*backend='numpy'"):
+    with pytest.raises(RuntimeError, match="compiling the controller kernel law_step failed.*backend='numpy'"):
         compiled_law.compile_kernels()
+
+
+def test_a_failing_compile_ends_the_compile_helper(monkeypatch):
+    """The helper process of a cold compile does not outlive a compile that fails (or a Ctrl-C) in this one."""
+    helper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+
+    def broken(*args):
+        raise TypeError("no matching definition")
+
+    monkeypatch.setattr(compiled_law, "_is_cached", lambda dispatcher: False)
+    monkeypatch.setattr(compiled_law, "_start_compile_helper", lambda names: helper)
+    monkeypatch.setattr(compiled_law, "_compile_law_step_callees", lambda: None)
+    monkeypatch.setattr(compiled_law, "weight_rates", broken)
+    try:
+        with pytest.raises(RuntimeError, match="kernel weight_rates failed"):
+            compiled_law.compile_kernels()
+        assert helper.poll() is not None  # ended, not left running
+    finally:
+        helper.kill()
+        helper.wait()
+
+
+_COLD_COMPILE = """
+import json, sys
+from drake_afc.math import compiled_law
+compiled_law.compile_kernels()
+indexed = {name: len(getattr(compiled_law, name)._cache._cache_file._load_index())
+           for name in (*compiled_law._law_step_callee_signatures(), *compiled_law._KERNEL_CALLS)}
+stats = compiled_law.law_step.stats
+json.dump({"indexed": indexed, "law_step_loaded": sum(stats.cache_hits.values()),
+           "law_step_compiled_here": sum(stats.cache_misses.values())}, sys.stdout)
+"""
+
+
+def test_a_cold_compile_splits_over_two_processes_and_compiles_each_kernel_once(tmp_path):
+    """From an empty numba cache (the first run after an install) the helper process compiles law_step while this
+    one compiles the rest, law_step's last callees with them; this process then loads law_step from the cache.
+    Each kernel's cache holds one version: the callee types compile_kernels names are the ones law_step passes
+    (a mismatch would add a second version, compiled by the helper)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    done = subprocess.run([sys.executable, "-c", _COLD_COMPILE], env=env, capture_output=True, text=True,
+                          timeout=600, check=True)
+    report = json.loads(done.stdout)
+    assert report["law_step_loaded"] == 1 and report["law_step_compiled_here"] == 0, report
+    assert all(count == 1 for count in report["indexed"].values()), report
 
 
 @pytest.mark.parametrize("null_scaling", ["mass", "unit"])

@@ -22,7 +22,8 @@ Theta of A_t (7, 7, R), B_tx (7, 6, R), B_tv (7, 1, R), G_x (6, 1, R), G_v (1, 1
 delta_hat (7).
 
 Compiled on first use with ``cache=True`` (machine code in ``__pycache__``; a fresh environment compiles once,
-a few seconds, :func:`compile_kernels`). Each kernel compiles under a file lock beside numba's cache, so that
+:func:`compile_kernels`, over two processes). Kernels only other kernels call have no Python wrapper (less to
+compile); the two that tests call directly keep theirs. Each kernel compiles under a file lock beside numba's cache, so that
 processes starting together (pytest-xdist or Dask workers) compile it once and the others load it, instead of
 writing the same cache files concurrently.
 """
@@ -33,6 +34,8 @@ import contextlib
 import enum
 import math
 import os
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -137,7 +140,7 @@ def set_joint2_reference(params: np.ndarray, joint2_reference: float) -> None:
 # ---------------------------------------------------------------------------------------------------------
 # Small linear algebra (hand-written: LAPACK call overhead dominates at 6x6/7x7)
 # ---------------------------------------------------------------------------------------------------------
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _det_lu(A):
     """det(A) by LU with partial pivoting, destroying A (n x n scratch)."""
     n = A.shape[0]
@@ -164,7 +167,7 @@ def _det_lu(A):
     return det
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _cofactor_null_vector(J, z, scratch):
     """z_i = (-1)^i det(J without column i) (6x7 J; drake_afc.math.decomposition.cofactor_null_vector)."""
     for i in range(7):
@@ -178,7 +181,7 @@ def _cofactor_null_vector(J, z, scratch):
         z[i] = d if i % 2 == 0 else -d
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _cholesky(A, L):
     """A = L L^T into the lower triangle of L (zeros above), reading A's lower triangle. False if A is not
     positive definite."""
@@ -237,7 +240,7 @@ def _rate_limited_damping_force(damping, rate_limit, rate_floor, Lambda_x, s, fo
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _spd_inverse(A, out):
     """out = A^-1 for a symmetric positive-definite A (Cholesky A = L L^T, then L^-T L^-1). False if A is not
     positive definite. Reads the lower triangle of A only."""
@@ -265,7 +268,7 @@ def _spd_inverse(A, out):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _task_jacobian_and_null_vector(J_drake, J, z):
     """J (task rows [v; w]) from Drake's rows [w; v] and the cofactor vector z of J into the buffers; returns |z|."""
     for r in range(6):
@@ -279,7 +282,7 @@ def _task_jacobian_and_null_vector(J_drake, J, z):
     return w
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _null_basis(z, w, M_c, unit_scaling, Z, Z_bar):
     """Z (mass-normalised, or |Z| = 1 with ``unit_scaling``) and Zbar = Z M / Lambda_v into the buffers, from the
     cofactor vector z (|z| = w > 0) and the C-order inertia M_c (decomposition.mass_normalised_null_basis or
@@ -308,7 +311,7 @@ def _null_basis(z, w, M_c, unit_scaling, Z, Z_bar):
     return lambda_v
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _damped_task_inverse(J, M_c, w, singular_threshold, max_damping, M_inv, Lambda_x, J_bar):
     """M^-1, Lambda_x = (J M^-1 J^T + lambda^2 I)^-1 and Jbar = M^-1 J^T Lambda_x into the buffers (J 6x7 task rows,
     M_c the C-order inertia, w the manipulability for the damping schedule of
@@ -408,7 +411,7 @@ def decomposition_values(J_drake, M, unit_scaling, singular_threshold, max_dampi
 # ---------------------------------------------------------------------------------------------------------
 # The law (docs/method.md (References and sliding vector), (paper 15)-(paper 18))
 # ---------------------------------------------------------------------------------------------------------
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _quaternion_from_rotation(R, out):
     """Unit quaternion (w, x, y, z), w >= 0, of R (Shepperd; drake_afc.math.task_state.quaternion_wxyz_from_rotation)."""
     trace = R[0, 0] + R[1, 1] + R[2, 2]
@@ -440,7 +443,7 @@ def _quaternion_from_rotation(R, out):
             out[i] = -out[i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _rotation_from_quaternion(w, x, y, z, R):
     """R of a (not necessarily unit) quaternion (drake_afc.math.task_state.rotation_from_quaternion_wxyz)."""
     n = math.sqrt(w * w + x * x + y * y + z * z)
@@ -450,7 +453,7 @@ def _rotation_from_quaternion(w, x, y, z, R):
     R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _task_reference(position, rotation, task_velocity, desired, params, out):
     """adaptive_law.task_reference into ``out``: e, e_dot, R_e, eta, xdot_r (nu_r[:6]), xddot_r (nudot_r[:6]),
     s_x (s[:6]). ``desired`` is the 19-vector of drake_afc.math.task_state."""
@@ -493,7 +496,7 @@ def _task_reference(position, rotation, task_velocity, desired, params, out):
         out[OUT_S + i] = task_velocity[i] - out[OUT_NU_R + i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_dot, lambda_v, beta, beta_dot,
                     params, out, speed_weighted, v_sw, vdot_sw):
     """(v_r, vdot_r) of adaptive_law's N1, N2 (blended from N1, or with ``speed_weighted`` from the
@@ -555,7 +558,7 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
             (1.0 - beta) * vdot1 + beta * vdot2 + beta_dot * (v2 - v1))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _task_part(i, J_bar, J_bar_hi, J_bar_lo, rate_scale, out):
     """(a_i, a_dot_i): joint i's motion a = Jbar xdot_r and its rate Jbar_dot xdot_r + Jbar xddot_r (Jbar_dot a
     finite difference of the Jbar's, as the null rates). Reads xdot_r, xddot_r from ``out``."""
@@ -568,7 +571,7 @@ def _task_part(i, J_bar, J_bar_hi, J_bar_lo, rate_scale, out):
     return a, a_dot
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _speed_weighted_null_reference(Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale, params, out):
     """adaptive_law.null_reference_speed_weighted with a = Jbar xdot_r, a_dot = Jbar_dot xdot_r + Jbar xddot_r
     (Jbar_dot a finite difference, as the null rates). Reads xdot_r, xddot_r from ``out``."""
@@ -587,7 +590,7 @@ def _speed_weighted_null_reference(Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_sca
             -(numerator_dot * denominator - numerator * denominator_dot) / (denominator * denominator))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _n2_moving_target_term(q, Z, J_bar, v_r, params, out):
     """adaptive_law.n2_moving_target_term at the final null reference v_r (reads xdot_r from ``out``)."""
     j = JOINT2
@@ -625,7 +628,7 @@ def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate
             every_vdot + beta * (within_vdot - every_vdot) + beta_dot * (within_v - every_v))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, r, r_dot, every_joint):
     """adaptive_law._clamped: (v_r, vdot_r) clamped into the joints' intervals at r times the limits."""
     lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
@@ -650,7 +653,7 @@ def _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, r, r_dot, every_joint):
     return v_r, vdot_r
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _least_peak_ratio(a, a_dot, Z, Z_dot, limits):
     """adaptive_law.least_peak_ratio (the same pair search, in the same order)."""
     best = 0.0
@@ -674,7 +677,7 @@ def _least_peak_ratio(a, a_dot, Z, Z_dot, limits):
     return best, ((c_i_dot - c_k_dot) * width - (c_i - c_k) * (w_i_dot + w_k_dot)) / (width * width)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _numpy_sum(a, start, n):
     """a[start] + ... + a[start + n - 1] (n >= 1) in the order of numpy's add.reduce (the first element, then
     the pairwise sum of the rest, whose first block of 8 is summed as a tree), so that the firing strengths
@@ -701,7 +704,7 @@ def _numpy_sum(a, start, n):
     return res + tail
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _firing_strengths(u, centres, inv_widths, phi, scratch):
     """Normalised Gaussian firing strengths (paper 15) in the log domain (fuzzy.GaussianRuleBase.firing_strengths)
     into ``phi``. Returns the smallest squared distance (not finite: u not finite, or too far from every
@@ -958,7 +961,7 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
 # ---------------------------------------------------------------------------------------------------------
 # Compilation
 # ---------------------------------------------------------------------------------------------------------
-def compile_kernels() -> float:
+def compile_kernels(parallel: bool = True) -> float:
     """Compiles (or loads from the on-disk cache) every kernel for the argument types the controller uses, and
     returns the wall time (s). Raises RuntimeError naming the kernel on a compile failure (no silent fallback).
 
@@ -966,8 +969,26 @@ def compile_kernels() -> float:
     premise's rule centres) is another type than a writable one: the arrays below are read-only where the
     controller of the default scenario passes read-only ones, so that its run loads this version rather than
     compiling law_step (the largest kernel, ~60 % of the compile time) a second time.
+
+    With ``parallel`` and no cached law_step (the first run after an install), a helper process compiles
+    law_step into the cache while this one compiles the other kernels, then this one loads law_step: numba's
+    compiler holds a process-wide lock, so a second process is the only way to use a second core. The per-kernel
+    file locks make either order safe; if the helper fails, this process compiles law_step itself.
     """
     start = time.perf_counter()
+    helper = _start_compile_helper(("law_step",)) if parallel and not _is_cached(law_step) else None
+    try:
+        if helper is not None:  # law_step's last callees from this side, while the helper types its first ones
+            _compile_law_step_callees()
+        _compile_named(tuple(_KERNEL_CALLS))  # law_step last: by then the helper has it in the cache
+    finally:
+        if helper is not None:
+            _stop_compile_helper(helper)
+    return time.perf_counter() - start
+
+
+def _kernel_calls() -> dict:
+    """One call per kernel with the argument types the controller passes, law_step last."""
     R = 2
     J = np.asfortranarray(np.eye(6, 7))
     M = np.asfortranarray(np.eye(7))
@@ -983,22 +1004,89 @@ def compile_kernels() -> float:
     zeros7 = np.zeros(7)
     position, centres_b = _read_only(np.zeros(3)), _read_only(np.zeros((R, 14)))
     centres = _read_only(centres)
+    return {
+        "weight_rates": lambda: weight_rates(x, phis, np.zeros(7), zeros7, zeros7, np.ones((5, 7)), 0.0, zeros7,
+                                             0.0, 0.0, 1.0, np.zeros(x.size)),
+        "decomposition_values": lambda: decomposition_values(
+            J, M, False, 1e-3, 1e-4, np.zeros((6, 7)), np.zeros((7, 7)), np.zeros((6, 6)), np.zeros((7, 6)),
+            np.zeros(7), np.zeros(7), np.zeros(7)),
+        "null_space_values": lambda: null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar),
+        "law_step": lambda: law_step(
+            0.0, zeros7, zeros7, position, rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
+            Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7),
+            0.0, 0.0, False, params, 0, int(PremiseKind.TUBE), centres, inv_widths, centres_b, np.ones((R, 14)),
+            phis, out),
+    }
+
+
+_KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "law_step")
+
+
+def _law_step_callee_signatures() -> dict:
+    """The argument types law_step passes to its last three callees (a test checks them against a cold compile
+    of law_step: a wrong type here costs only one superfluous compile)."""
+    from numba import types
+
+    c1, c2 = types.float64[::1], types.float64[:, ::1]
+    c2_read_only = types.Array(types.float64, 2, "C", readonly=True)
+    f8 = types.float64
+    return {
+        "_rate_limited_damping_force": (c1, f8, f8, c2, c1, c1),
+        "_firing_strengths": (c1, c2_read_only, c2, c1, c1),
+        "_limit_null_reference": (f8, f8, c1, c1, c2, c2, c2, f8, c1, f8, c1),
+    }
+
+
+def _compile_law_step_callees() -> None:
+    for name, signature in _law_step_callee_signatures().items():
+        try:
+            globals()[name].compile(signature)
+        except Exception as error:
+            raise RuntimeError(f"drake_afc.math.compiled_law: compiling the controller kernel {name} failed "
+                               f"({type(error).__name__}: {error}); construct the controller with "
+                               "backend='numpy' to run the numpy reference instead") from error
+
+
+def _compile_named(names: tuple) -> None:
+    calls = _kernel_calls()
+    for name in names:
+        try:
+            calls[name]()
+        except Exception as error:  # numba's TypingError/LoweringError: say what failed and how to avoid it
+            raise RuntimeError(
+                f"drake_afc.math.compiled_law: compiling the controller kernel {name} failed "
+                f"({type(error).__name__}: {error}); construct the controller with backend='numpy' to run the "
+                "numpy reference instead") from error
+
+
+def _is_cached(dispatcher) -> bool:
+    """Whether numba's cache holds an index for ``dispatcher`` (True where that cannot be told: no helper)."""
     try:
-        null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar)
-        decomposition_values(J, M, False, 1e-3, 1e-4, np.zeros((6, 7)), np.zeros((7, 7)), np.zeros((6, 6)),
-                             np.zeros((7, 6)), np.zeros(7), np.zeros(7), np.zeros(7))
-        law_step(0.0, zeros7, zeros7, position, rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
-                 Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7),
-                 0.0, 0.0,
-                 False, params, 0, int(PremiseKind.TUBE),
-                 centres, inv_widths, centres_b, np.ones((R, 14)), phis, out)
-        weight_rates(x, phis, np.zeros(7), zeros7, zeros7, np.ones((5, 7)), 0.0, zeros7, 0.0, 0.0, 1.0,
-                     np.zeros(x.size))
-    except Exception as error:  # numba's TypingError/LoweringError: say what failed and how to avoid it
-        raise RuntimeError(
-            f"drake_afc.math.compiled_law: compiling the controller kernels failed ({type(error).__name__}: {error}); "
-            "construct the controller with backend='numpy' to run the numpy reference instead") from error
-    return time.perf_counter() - start
+        return os.path.exists(dispatcher._cache._cache_file._index_path)
+    except AttributeError:  # no cache (cache directory not writable) or another numba layout
+        return True
+
+
+def _start_compile_helper(names: tuple):
+    """A process that compiles ``names`` into numba's cache (output discarded: a failure only costs time, this
+    process then compiles them itself); None where it cannot start."""
+    package_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (package_parent,
+                                                                      os.environ.get("PYTHONPATH")))))
+    code = f"from drake_afc.math import compiled_law; compiled_law._compile_named({names!r})"
+    try:
+        return subprocess.Popen([sys.executable, "-c", code], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def _stop_compile_helper(helper) -> None:
+    """Waits for the helper (it is done once this process loaded law_step); ends it if this process is leaving
+    early (an error or Ctrl-C): an orphan would go on compiling."""
+    if helper.poll() is None:
+        helper.terminate()
+    helper.wait()
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
