@@ -38,7 +38,15 @@ PAPER_NULL_DAMPING = 25.0
 # contact transient on joint 2 from 0.021 to 0.015 rad/s on paper_fig3).
 WORKING_SLIDING_SLOPE = [12.0, 12.0, 12.0, 8.0, 8.0, 8.0]
 WORKING_TASK_DAMPING = [4800.0, 4800.0, 9600.0, 80.0, 24.0, 40.0]
-WORKING_NULL_DAMPING = 200.0
+# k_n: the null-space velocity error decays at k_n (1/s), below the damping rate limit (1000 1/s); 600 rather than
+# 200 lets a contact impulse's null-space transient decay before it shows on joint 2 (generalisation task_16: the
+# joint-2 speed after contact 0.020 -> 0.015 rad/s; paper_fig3 unchanged).
+WORKING_NULL_DAMPING = 600.0
+# N2 divides by Z_2; below z_min the division is damped (Z_2 / z_min^2, continuous through Z_2 = 0). The
+# limit-aware clamp already keeps the self-motion within the joint speed bound, so the damping only has to keep
+# the reference continuous near Z_2 = 0, not bounded: 0.03 lets N2 use the self-motion where Z_2 is small but not
+# zero (generalisation task_13, Z_2 -0.03 -> 0 at contact: joint-2 speed above the unavoidable 0.023 -> 0.006 rad/s).
+WORKING_JOINT2_MIN_ABS_Z = 0.03
 # The paper's second task, "hold joint 2 still" (N2), from t = 0: the initial error is removed by a planned
 # correction (trajectory.initial_error_correction) and the limit-aware clamp keeps the null motion within the
 # speed limits, so no activation window is needed.
@@ -110,7 +118,7 @@ class TaskNullLawConfig:
     null_reference: str = WORKING_NULL_REFERENCE
     null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)  # lambda_q per joint (1/s, >= 0), N1
     null_joint2_gain: float = WORKING_JOINT2_GAIN  # lambda_2 (1/s, >= 0), N2
-    null_joint2_min_abs_z: float = 0.1  # > 0: N2 divides by Z_2; below this |Z_2| the division is damped (Z_2 / z_min^2)
+    null_joint2_min_abs_z: float = WORKING_JOINT2_MIN_ABS_Z  # z_min > 0: below it N2's division by Z_2 is damped
     # k_jl (kg m^2 rad^2/s, > 0) of "joint_limits": v_r = -k_jl Zbar M^-1 grad H(q), H = 1/(2n) sum((q_i -
     # qbar_i)/(qmax_i - qmin_i))^2, qbar the mid-range, limits from the nominal plant
     # (adaptive_law.null_reference_joint_limits). 150: joint 7 started 8 deg from its limit stays >= 5.7 deg from
