@@ -1039,24 +1039,27 @@ def _law_step_callee_signatures() -> dict:
 
 def _compile_law_step_callees() -> None:
     for name, signature in _law_step_callee_signatures().items():
-        try:
+        with _naming_failures(name):
             globals()[name].compile(signature)
-        except Exception as error:
-            raise RuntimeError(f"drake_afc.math.compiled_law: compiling the controller kernel {name} failed "
-                               f"({type(error).__name__}: {error}); construct the controller with "
-                               "backend='numpy' to run the numpy reference instead") from error
 
 
 def _compile_named(names: tuple) -> None:
     calls = _kernel_calls()
     for name in names:
-        try:
+        with _naming_failures(name):
             calls[name]()
-        except Exception as error:  # numba's TypingError/LoweringError: say what failed and how to avoid it
-            raise RuntimeError(
-                f"drake_afc.math.compiled_law: compiling the controller kernel {name} failed "
-                f"({type(error).__name__}: {error}); construct the controller with backend='numpy' to run the "
-                "numpy reference instead") from error
+
+
+@contextlib.contextmanager
+def _naming_failures(name: str):
+    """numba's TypingError/LoweringError (or any other) as a RuntimeError that names the kernel and the way out."""
+    try:
+        yield
+    except Exception as error:
+        raise RuntimeError(
+            f"drake_afc.math.compiled_law: compiling the controller kernel {name} failed "
+            f"({type(error).__name__}: {error}); construct the controller with backend='numpy' to run the "
+            "numpy reference instead") from error
 
 
 def _is_cached(dispatcher) -> bool:
@@ -1082,8 +1085,9 @@ def _start_compile_helper(names: tuple):
 
 
 def _stop_compile_helper(helper) -> None:
-    """Waits for the helper (it is done once this process loaded law_step); ends it if this process is leaving
-    early (an error or Ctrl-C): an orphan would go on compiling."""
+    """Ends the helper if it still runs and reaps it. Once this process has loaded law_step the helper has at
+    most its exit left (it writes the cache under the kernel's lock, which this process waited for); if this
+    process leaves early (an error or Ctrl-C), an orphan would go on compiling."""
     if helper.poll() is None:
         helper.terminate()
     helper.wait()
