@@ -23,9 +23,9 @@ delta_hat (7).
 
 Compiled on first use with ``cache=True`` (machine code in ``__pycache__``; a fresh environment compiles once,
 :func:`compile_kernels`, over two processes). Kernels only other kernels call have no Python wrapper (less to
-compile); the two that tests call directly keep theirs. Each kernel compiles under a file lock beside numba's cache, so that
-processes starting together (pytest-xdist or Dask workers) compile it once and the others load it, instead of
-writing the same cache files concurrently.
+compile); the two that tests call directly keep theirs. Each kernel compiles under a file lock beside numba's
+cache, so that processes starting together (pytest-xdist or Dask workers, or compile_kernels' helper) compile it
+once and the others load it, instead of writing the same cache files concurrently.
 """
 
 from __future__ import annotations
