@@ -40,7 +40,7 @@ WORKING_SLIDING_SLOPE = [12.0, 12.0, 12.0, 8.0, 8.0, 8.0]
 WORKING_TASK_DAMPING = [4800.0, 4800.0, 9600.0, 80.0, 24.0, 40.0]
 # k_n: the null-space velocity error decays at k_n (1/s), below the damping rate limit (1000 1/s); 600 rather than
 # 200 lets a contact impulse's null-space transient decay before it shows on joint 2 (generalisation task_16: the
-# joint-2 speed after contact 0.020 -> 0.015 rad/s; paper_fig3 unchanged).
+# joint-2 speed after contact 0.020 -> 0.015 rad/s; paper_fig3 still meets F1-F6, q2dot 0.005 rad/s after 1 s).
 WORKING_NULL_DAMPING = 600.0
 # N2 divides by Z_2; below z_min the division is damped (Z_2 / z_min^2, continuous through Z_2 = 0). The
 # limit-aware clamp already keeps the self-motion within the joint speed bound, so the damping only has to keep
