@@ -1,4 +1,4 @@
-# Generalisation study: 24 seeded random tasks x 5 controllers (written by
+# Generalisation study: 24 seeded random tasks x 7 controllers (written by
 # tools/generalisation_cases.py --seed 0; edit that tool, not this file).
 #   .venv/bin/drake-afc sweep diagrams/generalisation.yaml --out results/generalisation --workers 2
 #   .venv/bin/python tools/generalisation_report.py results/generalisation --out docs/generalisation.md
@@ -14,6 +14,8 @@ matrix:
   controller:
     model_free: ["controller=!AdaptiveFuzzy {}"]
     nominal_prior: ["controller=!AdaptiveFuzzy {weight_init: nominal_prior}"]
+    held_correction: ["controller=!AdaptiveFuzzy {correction_null_motion: none}"]
+    weighted_correction: ["controller=!AdaptiveFuzzy {correction_null_motion: speed_weighted}"]
     fast_correction: ["controller=!AdaptiveFuzzy {correction_null_motion: hold}"]
     oracle: ["controller=!Oracle {}"]
     reference: ["controller=!ReferenceImpedance {force_mode: track}"]

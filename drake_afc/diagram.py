@@ -236,6 +236,10 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
         raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
     null_rates = null_space_rates_for(config, projector)
     correction = correction_timing(plan)
+    if config.correction_null_motion == "auto":
+        # the self-motion the plan's correction was timed for (build_diagram resolves "auto" when it plans it)
+        config = dataclasses.replace(config, correction_null_motion=plan.correction.null_motion
+                                     if correction is not None else "none")
     joint2_reference = None
     if config.null_reference == "N2":
         joint2_reference = joint2_hold_position(config, projector, plan, q0)
@@ -448,7 +452,7 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
         _log.warning("the initial error correction takes %.3g s at %g of the joint velocity limits: the straight "
                      "path from the tool pose at q(0) to the plan's start passes near a singularity or out of the "
                      "arm's reach", duration, speed_fraction)
-    return dataclasses.replace(plan, correction=InitialErrorCorrection(position, rotation, duration, ramp))
+    return dataclasses.replace(plan, correction=InitialErrorCorrection(position, rotation, duration, ramp, null_motion))
 
 
 def correction_error(projector, plan: NominalPlan, q0) -> tuple[np.ndarray, np.ndarray]:
@@ -498,13 +502,36 @@ def correction_null_motion(scenario: Scenario) -> str:
     """The self-motion the scenario's controller makes during a planned correction (what the correction is timed
     on): a Theorem-1 controller (AdaptiveFuzzy, Oracle) holding joint 2 (N2) makes its correction_null_motion
     ("hold" only with the limit-aware clamp, reference_speed_fraction > 0: without it the hold is not limited
-    and the correction is timed on Jbar alone); any other controller "none" (Jbar alone)."""
+    and the correction is timed on Jbar alone; "auto" still to be resolved, :func:`resolve_correction_null_motion`);
+    any other controller "none" (Jbar alone)."""
     config = scenario.controller
     if isinstance(config, (AdaptiveFuzzy, Oracle)) and config.null_reference == "N2":
         if config.correction_null_motion == "hold" and config.reference_speed_fraction <= 0.0:
             return "none"
         return config.correction_null_motion
     return "none"
+
+
+def correction_hold_slowdown(projector, plan: NominalPlan, q0, speed_fraction: float = 0.8,
+                             ramp: float = 0.2) -> float:
+    """How much longer the correction from the tool pose at ``q0`` to ``plan``'s start takes with joint 2 held
+    (timed on Jbar) than with the speed-weighted self-motion (:func:`plan_initial_error_correction`): the ratio of
+    the two durations, 1 without an initial error."""
+    held = plan_initial_error_correction(projector, plan, q0, speed_fraction, ramp, null_motion="none").correction
+    if held is None:
+        return 1.0
+    weighted = plan_initial_error_correction(projector, plan, q0, speed_fraction, ramp,
+                                             null_motion="speed_weighted").correction
+    return float(held.duration / weighted.duration)
+
+
+def resolve_correction_null_motion(projector, plan: NominalPlan, q0, slowdown: float, speed_fraction: float = 0.8,
+                                   ramp: float = 0.2) -> str:
+    """``correction_null_motion: auto`` for the correction from the tool pose at ``q0`` to ``plan``'s start:
+    "speed_weighted" where holding joint 2 makes it more than ``slowdown`` (>= 1) times longer
+    (:func:`correction_hold_slowdown`), else "none" (also without an initial error)."""
+    ratio = correction_hold_slowdown(projector, plan, q0, speed_fraction, ramp)
+    return "speed_weighted" if ratio > slowdown else "none"
 
 
 def nominal_plan_for(scenario: Scenario, nominal_plant, q0: np.ndarray) -> NominalPlan:
@@ -544,8 +571,13 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     wrench_port = station.GetOutputPort("contact_wrench")
     st = scenario.trajectory
     if st.initial_error_correction == "planned":
+        motion = correction_null_motion(scenario)
+        if motion == "auto":
+            motion = resolve_correction_null_motion(projector, plan, q0, scenario.controller.correction_hold_slowdown,
+                                                    st.correction_speed_fraction, st.correction_ramp_time)
+            _log.info("correction_null_motion auto: %s", motion)
         plan = plan_initial_error_correction(projector, plan, q0, st.correction_speed_fraction,
-                                             st.correction_ramp_time, null_motion=correction_null_motion(scenario))
+                                             st.correction_ramp_time, null_motion=motion)
     trajectory = add_nominal_trajectory(builder, plan)
     desired_port = trajectory.GetOutputPort("desired_task_state")
     handles = DiagramHandles(station=station, sim=station.sim, projector=projector, sensor=station.sensor,

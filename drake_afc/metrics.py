@@ -158,6 +158,9 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "orientation_error_at_1s_rad": float(errors_at_1s[1]) if reaches_1s else None,
         # T_c of the planned initial-error correction (0: none, a step or no error): F1 at 1 s needs T_c <= 1 s
         "initial_error_correction_s": float(handles.plan.correction.duration) if handles.plan.correction else 0.0,
+        # the self-motion it was timed for: "none" (joint 2 held, Jbar alone), "speed_weighted" or "hold"
+        "initial_error_correction_null_motion": handles.plan.correction.null_motion if handles.plan.correction
+        else "none",
         "position_error_max_m": float(np.max(position_error)),
         "position_error_max_after_1s_free_motion_m": float(np.max(position_error[free & (t_pose >= 1.0)]))
         if np.any(free & (t_pose >= 1.0)) else None,

@@ -466,6 +466,9 @@ def test_config_validation_names_the_field():
         Oracle(null_joint2_reference="final").validate()
     with pytest.raises(ValueError, match=r"controller\.correction_null_motion"):
         AdaptiveFuzzy(correction_null_motion="fastest").validate()
+    for bad in (0.9, float("nan"), -1.0):
+        with pytest.raises(ValueError, match=r"controller\.correction_hold_slowdown"):
+            Oracle(correction_hold_slowdown=bad).validate()
     scenario = load_scenario(FREE_SPACE, ["controller.gain_G_x=12", "controller.premise=time"])
     assert scenario.controller.gain_G_x == 12 and scenario.controller.premise == "time"
     assert load_scenario(PAPER_LITERAL).controller == paper_literal_adaptive_fuzzy()

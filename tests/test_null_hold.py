@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import DiscreteTimeIntegrator, Integrator
 
-from drake_afc.diagram import build_diagram, fastest_correction_time, nominal_plan_for
+from drake_afc.diagram import (
+    build_diagram,
+    correction_hold_slowdown,
+    fastest_correction_time,
+    nominal_plan_for,
+    resolve_correction_null_motion,
+)
 from drake_afc.math.adaptive_law import (
     JOINT2,
     damped_inverse,
@@ -20,6 +26,7 @@ from drake_afc.math.adaptive_law import (
     null_reference_speed_weighted,
     unavoidable_joint_speed,
 )
+from drake_afc.math.control_law import ControlLaw
 from drake_afc.math.joint_motion import least_peak_speed_ratio
 from drake_afc.scenario import load_scenario
 
@@ -143,13 +150,59 @@ def _built(overrides):
     return build_diagram(load_scenario("diagrams/paper_fig3.yaml", overrides))
 
 
+def _timed(plan):
+    return plan.correction.duration, plan.correction.null_motion
+
+
 def test_the_speed_weighted_correction_is_timed_for_its_self_motion_and_the_hold_follows_it():
-    _, default = _built(WRIST_BOUND_POSTURE)
+    _, held = _built([*WRIST_BOUND_POSTURE, "controller.correction_null_motion=none"])
     _, weighted = _built([*WRIST_BOUND_POSTURE, "controller.correction_null_motion=speed_weighted"])
-    t_default, t_weighted = default.plan.correction.duration, weighted.plan.correction.duration
-    assert t_weighted < 0.6 * t_default  # measured: 0.64 s against 1.45 s
-    assert default.controller.law.joint2_activation == (0.0, 0.0)  # N2 throughout
+    t_held, t_weighted = held.plan.correction.duration, weighted.plan.correction.duration
+    assert t_weighted < 0.6 * t_held  # measured: 0.64 s against 1.45 s
+    assert held.controller.law.joint2_activation == (0.0, 0.0)  # N2 throughout
     assert weighted.controller.law.joint2_activation == (t_weighted, pytest.approx(t_weighted + 0.2))
+    assert (held.plan.correction.null_motion, weighted.plan.correction.null_motion) == ("none", "speed_weighted")
+    plan = nominal_plan_for(load_scenario("diagrams/paper_fig3.yaml", WRIST_BOUND_POSTURE),
+                            held.projector.nominal_plant, held.q0)
+    assert correction_hold_slowdown(held.projector, plan, held.q0) == pytest.approx(t_held / t_weighted, rel=1e-12)
+
+
+def test_auto_gives_up_the_hold_during_the_correction_only_where_holding_makes_it_slow():
+    """correction_null_motion: auto (the default) holds joint 2 unless the speed-weighted correction is more than
+    correction_hold_slowdown times shorter: from the wrist-bound posture (1.45 s held, 0.64 s weighted) it takes
+    the speed-weighted one, from the paper's start (1.11 s either way) it keeps the hold; the plan, the controller
+    and the run's metrics say which."""
+    _, wrist = _built(WRIST_BOUND_POSTURE)
+    _, weighted = _built([*WRIST_BOUND_POSTURE, "controller.correction_null_motion=speed_weighted"])
+    assert _timed(wrist.plan) == _timed(weighted.plan) == (pytest.approx(0.64, abs=0.01), "speed_weighted")
+    assert wrist.controller.law.joint2_activation == weighted.controller.law.joint2_activation
+    _, paper = _built(["simulation_duration=0.01", "output.record_replay=false"])
+    _, paper_held = _built(["simulation_duration=0.01", "output.record_replay=false",
+                            "controller.correction_null_motion=none"])
+    assert _timed(paper.plan) == _timed(paper_held.plan) == (pytest.approx(1.11, abs=0.01), "none")
+    assert paper.controller.law.joint2_activation == (0.0, 0.0)
+    # the factor decides: at a slowdown above the wrist posture's ratio of durations the hold stays
+    ratio = 1.45 / 0.64
+    _, strict = _built([*WRIST_BOUND_POSTURE, f"controller.correction_hold_slowdown={ratio * 1.05:.3f}"])
+    assert strict.plan.correction.null_motion == "none" and strict.controller.law.joint2_activation == (0.0, 0.0)
+    for slowdown, expected in ((1.0, "speed_weighted"), (ratio * 1.05, "none")):
+        assert resolve_correction_null_motion(wrist.projector, nominal_plan_for(
+            load_scenario("diagrams/paper_fig3.yaml", WRIST_BOUND_POSTURE), wrist.projector.nominal_plant, wrist.q0),
+            wrist.q0, slowdown) == expected
+    # without an initial error there is nothing to choose
+    start = wrist.projector.compute(wrist.q0, np.zeros(7))
+    no_error = dataclasses.replace(wrist.plan, start_position=start.position, rotation=start.rotation, correction=None)
+    assert resolve_correction_null_motion(wrist.projector, no_error, wrist.q0, 1.0) == "none"
+
+
+def test_a_controller_given_auto_with_a_timed_correction_takes_the_plans_self_motion():
+    scenario = load_scenario("diagrams/paper_fig3.yaml", WRIST_BOUND_POSTURE)
+    _, handles = build_diagram(scenario)
+    assert scenario.controller.correction_null_motion == "auto"
+    assert handles.controller.law.speed_weights is not None  # the plan's speed_weighted, not auto
+    law_config = dataclasses.replace(scenario.controller)
+    with pytest.raises(ValueError, match="correction_null_motion 'auto'"):
+        ControlLaw(law_config, handles.q0, handles.controller.law.null_rates, correction=(0.6, 0.2))
 
 
 def test_the_hold_target_is_a_drake_integrator_continuous_or_sampled():

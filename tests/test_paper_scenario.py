@@ -166,7 +166,10 @@ WRIST_PASSAGE = ["robot.initial_joint_positions_deg=[-26.654, 68.714, 38.711, 99
                  "surface.stiffness=650.2", "force_loop.desired_force=18.38", "robot.payload_mass=0.129",
                  "robot.link_mass_scale=[1.194, 0.949, 1.198, 0.706, 0.919, 0.747, 1.092]",
                  "surface.normal=[0.17816, 0.231099, -0.956479]", "force_loop.normalized_step=0.5",
-                 "trajectory.contact_time=2.0", "simulation_duration=3.5", "output.record_replay=false"]
+                 "trajectory.contact_time=2.0", "simulation_duration=3.5", "output.record_replay=false",
+                 # the hold during the correction, which passes q6 = 0 (auto corrects with the speed-weighted
+                 # self-motion from here, which keeps the wrist away from it)
+                 "controller.correction_null_motion=none"]
 
 
 def test_the_damping_rate_floor_keeps_a_wrist_singular_passage_within_the_velocity_limits():
@@ -179,3 +182,28 @@ def test_the_damping_rate_floor_keeps_a_wrist_singular_passage_within_the_veloci
     unfloored = simulate(load_scenario("diagrams/paper_fig3.yaml",
                                        [*WRIST_PASSAGE, "controller.damping_rate_floor=0"])).metrics
     assert unfloored["max_joint_velocity_ratio"] > 2.0
+
+
+# A start posture from which Jbar's motion corrects the initial error slowly (task_12 of the generalisation
+# sample: 1.45 s with joint 2 held, 0.64 s with the speed-weighted self-motion, the limits allow 0.31 s).
+SLOW_HELD_CORRECTION = ["robot.initial_joint_positions_deg=[44.69, 24.049, -130.443, -54.776, 22.76, -22.856, 154.988]",
+                        "surface.stiffness=1513.3", "force_loop.desired_force=14.53", "robot.payload_mass=0.41",
+                        "robot.link_mass_scale=[0.888, 1.13, 1.241, 0.905, 0.843, 1.193, 1.051]",
+                        "surface.normal=[0.183014, 0.258698, -0.948463]", "force_loop.normalized_step=0.5",
+                        "trajectory.contact_time=2.0", "simulation_duration=3.5", "output.record_replay=false"]
+
+
+def test_auto_corrects_a_slow_held_correction_within_one_second_and_then_holds_joint_2():
+    """correction_null_motion: auto (the default) gives up the hold during a correction that holding makes slow:
+    the model-free start then meets F1 at 1 s, holds joint 2 afterwards (F5 against the unavoidable speed) and
+    stays within the velocity and torque limits; with the hold throughout ("none") e_o(1 s) misses F1."""
+    m = simulate(load_scenario("diagrams/paper_fig3.yaml", SLOW_HELD_CORRECTION)).metrics
+    assert m["initial_error_correction_null_motion"] == "speed_weighted"
+    assert m["position_error_at_1s_m"] < 1e-3 and m["orientation_error_at_1s_rad"] < 0.01  # measured 0.05 mm, 0.0012
+    assert m["joint2_velocity_excess_max_after_1s_rad_per_s"] < 0.02  # measured 0.008
+    assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # measured 0.89, 0.23
+    assert m["force_settling_time_s"] <= 0.5
+    held = simulate(load_scenario("diagrams/paper_fig3.yaml",
+                                  [*SLOW_HELD_CORRECTION, "controller.correction_null_motion=none"])).metrics
+    assert held["initial_error_correction_null_motion"] == "none"
+    assert held["orientation_error_at_1s_rad"] > 0.01  # measured 0.087: the correction still runs at 1 s

@@ -27,7 +27,12 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
-from drake_afc.diagram import fastest_correction_time, nominal_plan_for, plan_from_initial_pose
+from drake_afc.diagram import (
+    correction_hold_slowdown,
+    fastest_correction_time,
+    nominal_plan_for,
+    plan_from_initial_pose,
+)
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.scenario import load_scenario
 from drake_afc.systems.projector import TaskNullSpaceProjector
@@ -40,7 +45,11 @@ JOINT_RANGE_FRACTION = 0.9  # draw inside 90 % of each joint range (the continuo
 CONTROLLERS = {
     "model_free": "controller=!AdaptiveFuzzy {}",
     "nominal_prior": "controller=!AdaptiveFuzzy {weight_init: nominal_prior}",
-    # the model-free start with the initial-error correction as fast as the limits allow
+    # the model-free start with each fixed self-motion during the initial-error correction (the default, auto,
+    # chooses between the first two per task): joint 2 held, timed on Jbar; speed-weighted; joint 2 held, timed
+    # as fast as the limits allow
+    "held_correction": "controller=!AdaptiveFuzzy {correction_null_motion: none}",
+    "weighted_correction": "controller=!AdaptiveFuzzy {correction_null_motion: speed_weighted}",
     "fast_correction": "controller=!AdaptiveFuzzy {correction_null_motion: hold}",
     "oracle": "controller=!Oracle {}",
     "reference": "controller=!ReferenceImpedance {force_mode: track}",
@@ -104,6 +113,15 @@ def fastest_correction(plant, q: np.ndarray, scenario) -> float:
     c = scenario.projector
     projector = TaskNullSpaceProjector(plant, TOOL_FRAME, c.null_scaling, c.singular_threshold, c.max_damping)
     return fastest_correction_time(projector, nominal_plan_for(scenario, plant, q), q)
+
+
+def hold_slowdown(plant, q: np.ndarray, scenario) -> float:
+    """drake_afc.diagram.correction_hold_slowdown of the paper's initial error from start posture ``q`` (what
+    ``correction_null_motion: auto`` decides on), with the scenario's correction speed fraction and ramp."""
+    c, t = scenario.projector, scenario.trajectory
+    projector = TaskNullSpaceProjector(plant, TOOL_FRAME, c.null_scaling, c.singular_threshold, c.max_damping)
+    return correction_hold_slowdown(projector, nominal_plan_for(scenario, plant, q), q, t.correction_speed_fraction,
+                                    t.correction_ramp_time)
 
 
 def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict]:

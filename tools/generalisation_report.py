@@ -20,8 +20,10 @@ from drake_afc.diagram import nominal_plan_for
 from drake_afc.metrics import paper_errors_at
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import load_scenario
+from drake_afc.systems.fuzzy_adaptive_controller_config import WORKING_CORRECTION_HOLD_SLOWDOWN
 
 from generalisation_cases import fastest_correction as task_fastest_correction  # tools/, beside this script
+from generalisation_cases import hold_slowdown as task_hold_slowdown
 
 
 def _number(row: dict, key: str):
@@ -49,6 +51,20 @@ def fastest_correction(out_dir: Path, case: str) -> float:
         plant = build_nominal_plant(scenario.robot.model, scenario.robot.tool_length)
         _FASTEST[task] = task_fastest_correction(plant, q0, scenario)
     return _FASTEST[task]
+
+
+_SLOWDOWN = {}  # task -> correction_hold_slowdown
+
+
+def hold_slowdown(out_dir: Path, case: str) -> float:
+    """drake_afc.diagram.correction_hold_slowdown of the case's task, once per task."""
+    task = case.split("__", 1)[1]
+    if task not in _SLOWDOWN:
+        scenario = load_scenario(out_dir / "cases" / case / "scenario.yaml")
+        q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
+        plant = build_nominal_plant(scenario.robot.model, scenario.robot.tool_length)
+        _SLOWDOWN[task] = task_hold_slowdown(plant, q0, scenario)
+    return _SLOWDOWN[task]
 
 
 def paper_errors_at_1s(out_dir: Path, case: str) -> tuple[float, float]:
@@ -147,10 +163,11 @@ def report(out_dir: Path) -> str:
              f"draws rejected: {rejected_draws() or 'not recorded'}; K_e log-uniform in [100, 10 000] N/m, "
              "F_d in [2, 20] N, payload 0–3 kg, link masses ×0.7–1.3, the surface tilted up to 20°, the normalised "
              "step; contact at t_c = 2 s, 3.5 s horizon). `model_free` is the AdaptiveFuzzy defaults (zero initial "
-             "weights); `nominal_prior` starts the estimators at the nominal model; `fast_correction` is `model_free` "
-             "with `correction_null_motion: hold` (the initial-error correction timed for the self-motion that leaves "
-             "the joint speeds lowest, as fast as the limits allow, instead of on Jbar alone); `oracle` is the same "
-             "law with the "
+             "weights, `correction_null_motion: auto`); `nominal_prior` starts the estimators at the nominal model; "
+             "`held_correction`, `weighted_correction` and `fast_correction` are `model_free` with a fixed self-motion "
+             "during the initial-error correction: `correction_null_motion: none` (joint 2 held, the correction "
+             "timed on Jbar), `speed_weighted` and `hold` (joint 2 held, the correction timed for the self-motion "
+             "that leaves the joint speeds lowest, as fast as the limits allow); `oracle` is the same law with the "
              "exact nominal model; `reference` is Khatib's impedance controller with the nominal model. The nominal "
              "model never includes the payload or the mass errors.", "",
              "## Pass rate per criterion", "",
@@ -167,6 +184,7 @@ def report(out_dir: Path) -> str:
         results = [all(v for v in table[c, t][1].values()) for t in tasks if (c, t) in table]
         cells.append(f"{sum(results)}/{len(results)}")
     lines += ["| **every criterion** | " + " | ".join(cells) + " |", ""]
+    lines += correction_choices(out_dir, controllers, tasks, table)
     lines += ["## Per task", "", "Each cell: the criteria a case misses (✔: none; `failed`: the run stopped).", "",
               "| task | " + " | ".join(f"`{c}`" for c in controllers) + " |", "|---|" + "---|" * len(controllers)]
     for t in tasks:
@@ -200,6 +218,36 @@ def report(out_dir: Path) -> str:
         lines += ["## Runs that stopped", ""]
         lines += [f"- `{c}__{t}`: {row.get('error', '')[:300]}" for c, t, row in failures]
     return "\n".join(lines) + "\n"
+
+
+def correction_choices(out_dir: Path, controllers, tasks, table) -> list[str]:
+    """Per controller, which self-motion each task's initial-error correction was timed for (the metric
+    initial_error_correction_null_motion): where `correction_null_motion: auto` kept the hold and where not."""
+    lines = ["## The self-motion during the initial-error correction", "",
+             "`correction_null_motion: auto` holds joint 2 during the correction (`none`: timed on Jbar) unless the "
+             "speed-weighted self-motion corrects more than `correction_hold_slowdown` "
+             f"({WORKING_CORRECTION_HOLD_SLOWDOWN:g}) times faster "
+             "(`drake_afc.diagram.resolve_correction_null_motion`). Per controller, the self-motion each task's "
+             "correction was timed for (the metric `initial_error_correction_null_motion`; T_c in s):", ""]
+    for c in controllers:
+        groups: dict[str, list[str]] = {}
+        for t in tasks:
+            if (c, t) not in table or table[c, t][0]["status"] != "ok":
+                continue
+            row = table[c, t][0]
+            duration = _number(row, "initial_error_correction_s")
+            groups.setdefault(row.get("initial_error_correction_null_motion") or "—", []).append(
+                f"{t} ({duration:.2f})" if duration is not None else t)
+        parts = [f"`{motion}` in {'all ' if len(groups) == 1 else ''}{len(names)}"
+                 + (f": {', '.join(names)}" if len(names) <= 4 else "") for motion, names in sorted(groups.items())]
+        lines.append(f"- `{c}`: " + "; ".join(parts))
+    cases = {t: next(table[c, t][0]["case"] for c in controllers if (c, t) in table) for t in tasks}
+    ratios = sorted(((hold_slowdown(out_dir, case), t) for t, case in cases.items()), reverse=True)
+    lines += ["", "How much longer each task's correction takes with joint 2 held than speed-weighted "
+              "(`drake_afc.diagram.correction_hold_slowdown`, what `auto` compares with "
+              f"{WORKING_CORRECTION_HOLD_SLOWDOWN:g}), largest first: "
+              + ", ".join(f"{t} {ratio:.2f}" for ratio, t in ratios) + "."]
+    return lines + [""]
 
 
 def _case_signals(out_dir: Path, case: str):

@@ -81,6 +81,10 @@ class ControlLaw:
         # Before (and blended into) N2: N1, or with a planned correction ((T_c, ramp) in s) and
         # correction_null_motion = "speed_weighted" the limit-weighted self-motion, N2 over the last ramp.
         self.speed_weights = None  # 1 / L^2 (s^2/rad^2) of null_reference_speed_weighted; None: N1
+        if self.null_mode == NullMode.N2 and correction is not None and config.correction_null_motion == "auto":
+            raise ValueError("correction_null_motion 'auto' is resolved with the plan (drake_afc.diagram."
+                             "add_fuzzy_adaptive_controller uses the plan's correction.null_motion): pass the config "
+                             "with the self-motion the correction was timed for")
         if (self.null_mode == NullMode.N2 and correction is not None
                 and config.correction_null_motion == "speed_weighted"):
             self.joint2_activation = hold_window_after_correction(*correction)

@@ -96,6 +96,9 @@ class InitialErrorCorrection:
     rotation: np.ndarray  # rad, world-frame rotation vector
     duration: float  # s, >= 2 ramp
     ramp: float  # s, > 0: the speed rises and falls over this time (smooth_trapezoid_profile)
+    # the controller's self-motion the duration is timed for (its correction_null_motion: "none", Jbar alone with
+    # joint 2 held; "speed_weighted"; "hold")
+    null_motion: str = "none"
 
 
 def correction_timing(plan) -> tuple[float, float] | None:

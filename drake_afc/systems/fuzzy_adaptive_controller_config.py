@@ -71,15 +71,20 @@ WORKING_WRENCH_FILTER_TIME_CONSTANT = 0.05  # s
 # manipulability (the rest is headroom for the tracking error).
 WORKING_JOINT2_GAIN = 2.5
 WORKING_SPEED_FRACTION = 0.8
-# During a planned initial-error correction N2 holds joint 2 as everywhere else, and the correction is timed on
-# Jbar alone ("none"). "hold" times it for the self-motion that leaves the joint speeds lowest, so that the
-# limit-aware clamp always finds a self-motion within the bound and the correction is as fast as the limits
-# allow (generalisation task_12: 0.59 s instead of 1.45 s); near a wrist singularity (q_6 -> 0, where N2's Z_2
-# changes sign) that fast pass leaves less headroom. "speed_weighted" spreads the joint speeds over the limits
-# throughout the correction, but it leaves joint 2 where the hold may be infeasible later on.
-# docs/generalisation.md compares them.
-WORKING_CORRECTION_NULL_MOTION = "none"
-CORRECTION_NULL_MOTIONS = ("speed_weighted", "hold", "none")
+# During a planned initial-error correction N2 holds joint 2 as everywhere else and the correction is timed on
+# Jbar alone ("none"), unless holding joint 2 makes the correction slow: "auto" gives up the hold for the
+# speed-weighted self-motion ("speed_weighted") when that corrects more than WORKING_CORRECTION_HOLD_SLOWDOWN
+# times faster (drake_afc.diagram.resolve_correction_null_motion). Why a choice: the hold keeps joint 2 where the
+# later pressing motion finds it (a posture reached by a free self-motion may make the hold costly there:
+# generalisation task_19, whose force then settles in 1.3 s instead of 0.3 s), while from some postures Jbar's
+# motion is slow to correct (task_12: 1.45 s with the hold, 0.64 s speed-weighted). The factor is the price in
+# correction time the secondary task is worth: 1.5 keeps the hold wherever it costs less than half again.
+# "hold" times the correction for the self-motion that leaves the joint speeds lowest (as fast as the limits
+# allow); there the limit-aware clamp works at its bound and the joint speeds and torques peak (task_12: 3.4x a
+# torque limit). docs/generalisation.md compares them.
+WORKING_CORRECTION_NULL_MOTION = "auto"
+WORKING_CORRECTION_HOLD_SLOWDOWN = 1.5
+CORRECTION_NULL_MOTIONS = ("auto", "speed_weighted", "hold", "none")
 WORKING_SPEED_BAND = [math.inf, math.inf]
 
 
@@ -129,14 +134,16 @@ class TaskNullLawConfig:
     # (v_r ~ -9 at t = 0 on the paper's scenario); [0, 0] = N2 throughout.
     null_joint2_activation: list[float] = field(default_factory=lambda: list(WORKING_JOINT2_ACTIVATION))
     # The self-motion while a planned initial-error correction runs (trajectory.initial_error_correction =
-    # "planned"; without one this does nothing), and what the correction is timed on: "hold", N2 (with
-    # null_joint2_activation) within the limit-aware clamp, the correction timed for the self-motion that leaves
-    # the joint speeds lowest (where the limits bind, the clamp's own fallback); "speed_weighted" spreads the joint
-    # speeds over the velocity limits (adaptive_law.null_reference_speed_weighted; the correction is timed for
-    # that motion) and N2 takes over during the correction's last speed ramp, [T_c - ramp, T_c], in place of
-    # null_joint2_activation (so the window follows from the run's own plan); "none": null_joint2_activation and
-    # N1 before it, as configured, the correction timed on Jbar alone.
+    # "planned"; without one this does nothing), and what the correction is timed on: "none": N2 (with
+    # null_joint2_activation, N1 before it) within the limit-aware clamp, the correction timed on Jbar alone;
+    # "speed_weighted" spreads the joint speeds over the velocity limits (adaptive_law.null_reference_speed_weighted;
+    # the correction is timed for that motion) and N2 blends in over [T_c, T_c + ramp], once the correction is at
+    # rest, in place of null_joint2_activation; "hold": as "none", the correction timed for the self-motion that
+    # leaves the joint speeds lowest; "auto": "speed_weighted" where its correction is more than
+    # correction_hold_slowdown times shorter than the one timed on Jbar, else "none" (resolved when the diagram
+    # is built: drake_afc.diagram.resolve_correction_null_motion).
     correction_null_motion: str = WORKING_CORRECTION_NULL_MOTION
+    correction_hold_slowdown: float = WORKING_CORRECTION_HOLD_SLOWDOWN  # >= 1, for "auto" (see above)
     # The joint-2 position N2 holds: "initial" (q_2(0)) or "ideal_at_activation" (q_2 of the ideal closed-loop
     # motion, s = 0 from t = 0, at the end of the activation window: where N1 leaves joint 2 after correcting
     # the initial error, so that N2 holds it there instead of driving it back).
@@ -185,6 +192,7 @@ class TaskNullLawConfig:
                 f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {window}")
         _choice(self, "null_joint2_reference", JOINT2_REFERENCES, path)
         _choice(self, "correction_null_motion", CORRECTION_NULL_MOTIONS, path)
+        _number(self, "correction_hold_slowdown", path, minimum=1.0)
         _choice(self, "null_rate_scheme", NULL_RATE_SCHEMES, path)
         _number(self, "null_rate_step", path, strict=True)
         require(is_real(self.reference_speed_fraction) and 0.0 <= self.reference_speed_fraction <= 1.0,
