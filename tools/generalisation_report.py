@@ -39,32 +39,29 @@ def _contact_time(out_dir: Path, case: str) -> float:
     return float(load_scenario(out_dir / "cases" / case / "scenario.yaml").trajectory.contact_time)
 
 
-_FASTEST = {}  # task -> fastest_correction_time (s)
+_PER_TASK = {}  # (function, task) -> value
+
+
+def _per_task(out_dir: Path, case: str, function) -> float:
+    """``function(nominal plant, q(0), scenario)`` of the case's task (from tools/generalisation_cases), once per
+    task."""
+    task = case.split("__", 1)[1]
+    if (function, task) not in _PER_TASK:
+        scenario = load_scenario(out_dir / "cases" / case / "scenario.yaml")
+        q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
+        plant = build_nominal_plant(scenario.robot.model, scenario.robot.tool_length)
+        _PER_TASK[function, task] = function(plant, q0, scenario)
+    return _PER_TASK[function, task]
 
 
 def fastest_correction(out_dir: Path, case: str) -> float:
-    """drake_afc.diagram.fastest_correction_time of the case's task (s), once per task."""
-    task = case.split("__", 1)[1]
-    if task not in _FASTEST:
-        scenario = load_scenario(out_dir / "cases" / case / "scenario.yaml")
-        q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
-        plant = build_nominal_plant(scenario.robot.model, scenario.robot.tool_length)
-        _FASTEST[task] = task_fastest_correction(plant, q0, scenario)
-    return _FASTEST[task]
-
-
-_SLOWDOWN = {}  # task -> correction_hold_slowdown
+    """drake_afc.diagram.fastest_correction_time of the case's task (s)."""
+    return _per_task(out_dir, case, task_fastest_correction)
 
 
 def hold_slowdown(out_dir: Path, case: str) -> float:
-    """drake_afc.diagram.correction_hold_slowdown of the case's task, once per task."""
-    task = case.split("__", 1)[1]
-    if task not in _SLOWDOWN:
-        scenario = load_scenario(out_dir / "cases" / case / "scenario.yaml")
-        q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
-        plant = build_nominal_plant(scenario.robot.model, scenario.robot.tool_length)
-        _SLOWDOWN[task] = task_hold_slowdown(plant, q0, scenario)
-    return _SLOWDOWN[task]
+    """drake_afc.diagram.correction_hold_slowdown of the case's task."""
+    return _per_task(out_dir, case, task_hold_slowdown)
 
 
 def paper_errors_at_1s(out_dir: Path, case: str) -> tuple[float, float]:
