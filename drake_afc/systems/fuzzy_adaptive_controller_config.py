@@ -75,13 +75,13 @@ WORKING_SPEED_FRACTION = 0.8
 # Jbar alone ("none"), unless holding joint 2 makes the correction slow: "auto" gives up the hold for the
 # speed-weighted self-motion ("speed_weighted") when that corrects more than WORKING_CORRECTION_HOLD_SLOWDOWN
 # times faster (drake_afc.diagram.resolve_correction_null_motion). Why a choice: the hold keeps joint 2 where the
-# later pressing motion finds it (a posture reached by a free self-motion may make the hold costly there:
-# generalisation task_19, whose force then settles in 1.3 s instead of 0.3 s), while from some postures Jbar's
+# later pressing motion finds it (a posture reached by a free self-motion may make the hold costly there and
+# slow the press: generalisation task_04 and task_19 miss F3 speed-weighted), while from some postures Jbar's
 # motion is slow to correct (task_12: 1.45 s with the hold, 0.64 s speed-weighted). The factor is the price in
 # correction time the secondary task is worth: 1.5 keeps the hold wherever it costs less than half again.
 # "hold" times the correction for the self-motion that leaves the joint speeds lowest (as fast as the limits
-# allow); there the limit-aware clamp works at its bound and the joint speeds and torques peak (task_12: 3.4x a
-# torque limit). docs/generalisation.md compares them.
+# allow); there the limit-aware clamp works at its bound and the joint speeds and torques peak (task_12: over a
+# torque limit). docs/generalisation.md compares all of them.
 WORKING_CORRECTION_NULL_MOTION = "auto"
 WORKING_CORRECTION_HOLD_SLOWDOWN = 1.5
 CORRECTION_NULL_MOTIONS = ("auto", "speed_weighted", "hold", "none")
