@@ -429,7 +429,8 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
     adaptive_law.null_reference_speed_weighted; "none": none). A smooth trapezoid of duration T cruises at
     1 / (T - ramp), so its joint speeds peak at the path's largest per-joint slope max_i(|dq_i / dsigma| / v_i)
     over T - ramp, and T = ramp + slope / speed_fraction (at least 2 ramp).
-    Without an initial error (below 1e-9 m and rad) the plan is returned unchanged.
+    The correction records ``null_motion`` (what the controller must do during it). Without an initial error
+    (below 1e-9 m and rad) the plan is returned unchanged.
     """
     position, rotation = correction_error(projector, plan, q0)
     if np.linalg.norm(position) < 1e-9 and np.linalg.norm(rotation) < 1e-9:

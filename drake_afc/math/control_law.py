@@ -79,7 +79,8 @@ class ControlLaw:
         if self.null_mode == NullMode.N1 and not np.any(self.posture_gain):
             self.null_mode = NullMode.N0
         # Before (and blended into) N2: N1, or with a planned correction ((T_c, ramp) in s) and
-        # correction_null_motion = "speed_weighted" the limit-weighted self-motion, N2 over the last ramp.
+        # correction_null_motion = "speed_weighted" the limit-weighted self-motion, N2 blended in over
+        # [T_c, T_c + ramp] (adaptive_law.hold_window_after_correction).
         self.speed_weights = None  # 1 / L^2 (s^2/rad^2) of null_reference_speed_weighted; None: N1
         if self.null_mode == NullMode.N2 and correction is not None and config.correction_null_motion == "auto":
             raise ValueError("correction_null_motion 'auto' is resolved with the plan (drake_afc.diagram."
