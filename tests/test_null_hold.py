@@ -170,8 +170,8 @@ def test_the_speed_weighted_correction_is_timed_for_its_self_motion_and_the_hold
 def test_auto_gives_up_the_hold_during_the_correction_only_where_holding_makes_it_slow():
     """correction_null_motion: auto (the default) holds joint 2 unless the speed-weighted correction is more than
     correction_hold_slowdown times shorter: from the wrist-bound posture (1.45 s held, 0.64 s weighted) it takes
-    the speed-weighted one, from the paper's start (1.11 s either way) it keeps the hold; the plan, the controller
-    and the run's metrics say which."""
+    the speed-weighted one, from the paper's start (1.11 s either way) it keeps the hold; the plan and the
+    controller say which (the run's metric: tests/test_paper_scenario.py)."""
     _, wrist = _built(WRIST_BOUND_POSTURE)
     _, weighted = _built([*WRIST_BOUND_POSTURE, "controller.correction_null_motion=speed_weighted"])
     assert _timed(wrist.plan) == _timed(weighted.plan) == (pytest.approx(0.64, abs=0.01), "speed_weighted")
@@ -182,16 +182,16 @@ def test_auto_gives_up_the_hold_during_the_correction_only_where_holding_makes_i
     assert _timed(paper.plan) == _timed(paper_held.plan) == (pytest.approx(1.11, abs=0.01), "none")
     assert paper.controller.law.joint2_activation == (0.0, 0.0)
     # the factor decides: at a slowdown above the wrist posture's ratio of durations the hold stays
-    ratio = 1.45 / 0.64
+    plan = nominal_plan_for(load_scenario("diagrams/paper_fig3.yaml", WRIST_BOUND_POSTURE),
+                            wrist.projector.nominal_plant, wrist.q0)
+    ratio = correction_hold_slowdown(wrist.projector, plan, wrist.q0)  # measured 2.25
     _, strict = _built([*WRIST_BOUND_POSTURE, f"controller.correction_hold_slowdown={ratio * 1.05:.3f}"])
     assert strict.plan.correction.null_motion == "none" and strict.controller.law.joint2_activation == (0.0, 0.0)
     for slowdown, expected in ((1.0, "speed_weighted"), (ratio * 1.05, "none")):
-        assert resolve_correction_null_motion(wrist.projector, nominal_plan_for(
-            load_scenario("diagrams/paper_fig3.yaml", WRIST_BOUND_POSTURE), wrist.projector.nominal_plant, wrist.q0),
-            wrist.q0, slowdown) == expected
+        assert resolve_correction_null_motion(wrist.projector, plan, wrist.q0, slowdown) == expected
     # without an initial error there is nothing to choose
     start = wrist.projector.compute(wrist.q0, np.zeros(7))
-    no_error = dataclasses.replace(wrist.plan, start_position=start.position, rotation=start.rotation, correction=None)
+    no_error = dataclasses.replace(plan, start_position=start.position, rotation=start.rotation)
     assert resolve_correction_null_motion(wrist.projector, no_error, wrist.q0, 1.0) == "none"
 
 
@@ -200,9 +200,8 @@ def test_a_controller_given_auto_with_a_timed_correction_takes_the_plans_self_mo
     _, handles = build_diagram(scenario)
     assert scenario.controller.correction_null_motion == "auto"
     assert handles.controller.law.speed_weights is not None  # the plan's speed_weighted, not auto
-    law_config = dataclasses.replace(scenario.controller)
     with pytest.raises(ValueError, match="correction_null_motion 'auto'"):
-        ControlLaw(law_config, handles.q0, handles.controller.law.null_rates, correction=(0.6, 0.2))
+        ControlLaw(scenario.controller, handles.q0, handles.controller.law.null_rates, correction=(0.6, 0.2))
 
 
 def test_the_hold_target_is_a_drake_integrator_continuous_or_sampled():
