@@ -5,6 +5,11 @@ C++ `InverseDynamicsController` tracking the same motion (the nominal plan resol
 construction); it has no Python system and no logger. Every variant runs `--repeats` times, interleaved, and
 the medians are reported, with the ratio of each variant's wall time to the reference's.
 
+Floors run beside them (FLOORS): the reference with its torque held by a 1 kHz ZeroOrderHold (C++ only; the
+integrator stops at every tick), and the reference's torque passed through one Python system that only evaluates the
+nominal kinematics a task-space controller needs (pose, J, Jdot qdot, M), at every derivative evaluation or once per
+1 kHz tick. No Python task-space controller of that structure can be faster than its floor.
+
     .venv/bin/python benchmarks/bench_closed_loop.py [--duration 6] [--repeats 3] [--variants reference,adaptive]
     .venv/bin/python benchmarks/bench_closed_loop.py --scaling [--rules 9,25,49,81] [--horizons 3,6,12]
 
@@ -24,7 +29,9 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ZeroOrderHold
 from threadpoolctl import threadpool_limits
 
 from drake_afc.diagram import (
@@ -34,6 +41,7 @@ from drake_afc.diagram import (
 )
 from drake_afc.plant_builder import (
     TIP_RADIUS,
+    TOOL_FRAME,
     add_simulation_plant,
     build_nominal_plant,
 )
@@ -72,10 +80,58 @@ VARIANTS = {
     "reference_impedance_sampled_1khz": ["controller=!ReferenceImpedance {force_mode: track}", "control_period=0.001"],
     "joint_idc_in_project_diagram": ["controller=!JointInverseDynamics {}"],
 }
+# Floors, not scenarios (keyword arguments of cpp_reference): the C++ reference with its torque held at 1 kHz;
+# the reference's torque through a Python system that only evaluates the nominal kinematics, continuous and at 1 kHz
+FLOORS = {
+    "cpp_reference_sampled_1khz": dict(control_period=1e-3),
+    "python_kinematics_floor": dict(python_kinematics=True),
+    "python_kinematics_floor_sampled_1khz": dict(control_period=1e-3, python_kinematics=True),
+}
 
 
-def cpp_reference(scenario):
-    """Plant + C++ InverseDynamicsController + C++ trajectory sources; nothing else."""
+class KinematicsPassThrough(LeafSystem):
+    """The least a Python task-space controller computes per evaluation: it reads the arm's state, evaluates the
+    nominal kinematics the projector needs (pose, J, Jdot qdot, M of the nominal plant) and passes the C++
+    controller's torque through unchanged. Continuous: at every derivative evaluation; with ``period``: once per
+    tick in a periodic event, the torque held between ticks (a zero-order hold). A floor, not a controller."""
+
+    def __init__(self, nominal_plant, period: float | None = None):
+        super().__init__()
+        self._plant, self._context = nominal_plant, nominal_plant.CreateDefaultContext()
+        self._frame, self._world = nominal_plant.GetFrameByName(TOOL_FRAME), nominal_plant.world_frame()
+        self._origin = np.zeros(3)
+        self._state = self.DeclareVectorInputPort("estimated_state", 14)
+        self._torque = self.DeclareVectorInputPort("torque", 7)
+        if period is None:
+            self.DeclareVectorOutputPort("generalized_force", 7, self._calc_torque)
+        else:
+            held = self.DeclareDiscreteState(7)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._tick)
+            self.DeclareStateOutputPort("generalized_force", held)
+
+    def _torque_after_kinematics(self, context) -> np.ndarray:
+        plant, ctx, frame, world, origin = self._plant, self._context, self._frame, self._world, self._origin
+        plant.SetPositionsAndVelocities(ctx, self._state.Eval(context))
+        plant.CalcRelativeTransform(ctx, world, frame)
+        plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, origin, world, world)
+        plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, frame, origin, world, world)
+        plant.CalcMassMatrix(ctx)
+        return self._torque.Eval(context)
+
+    def _calc_torque(self, context, output):
+        output.SetFromVector(self._torque_after_kinematics(context))
+
+    def _tick(self, context, discrete_state):
+        discrete_state.get_mutable_vector(0).SetFromVector(self._torque_after_kinematics(context))
+
+
+def cpp_reference(scenario, control_period: float | None = None, python_kinematics: bool = False):
+    """Plant + C++ InverseDynamicsController + C++ trajectory sources; nothing else.
+
+    With ``control_period`` its torque is held by a ZeroOrderHold (the C++ floor of a sampled loop: an
+    integrator stop per tick); with ``python_kinematics`` it passes through a KinematicsPassThrough (at every
+    evaluation or, with ``control_period``, at every tick instead of the hold): the floor of any Python
+    task-space controller."""
     builder = DiagramBuilder()
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
     projector = TaskNullSpaceProjector(build_nominal_plant())  # IK pre-pass only, not in the diagram
@@ -86,7 +142,17 @@ def cpp_reference(scenario):
     controller = add_joint_inverse_dynamics(builder, JointInverseDynamics(), projector, plan, q0,
                                             sim.plant.get_state_output_port(sim.arm),
                                             duration=scenario.simulation_duration)
-    builder.Connect(controller.get_output_port_control(), sim.plant.get_actuation_input_port(sim.arm))
+    torque = controller.get_output_port_control()
+    if python_kinematics:
+        floor = builder.AddSystem(KinematicsPassThrough(projector.nominal_plant, control_period))
+        builder.Connect(sim.plant.get_state_output_port(sim.arm), floor.GetInputPort("estimated_state"))
+        builder.Connect(torque, floor.GetInputPort("torque"))
+        torque = floor.get_output_port()
+    elif control_period is not None:
+        hold = builder.AddSystem(ZeroOrderHold(control_period, torque.size()))
+        builder.Connect(torque, hold.get_input_port())
+        torque = hold.get_output_port()
+    builder.Connect(torque, sim.plant.get_actuation_input_port(sim.arm))
     return builder.Build()
 
 
@@ -138,11 +204,29 @@ def scaling(rules: list[int], horizons: list[float], out: Path) -> dict:
     return report
 
 
+def _controller_name(variant: str, scenarios: dict) -> str:
+    if variant == "cpp_reference":
+        return "InverseDynamicsController (C++ only)"
+    if variant in FLOORS:
+        floor = FLOORS[variant]
+        return ("InverseDynamicsController" + (" through Python kinematics" if floor.get("python_kinematics") else "")
+                + (", 1 kHz hold" if floor.get("control_period") else ""))
+    return type(scenarios[variant].controller).__name__
+
+
+def _control_period(variant: str, scenarios: dict) -> float | None:
+    if variant == "cpp_reference":
+        return None
+    if variant in FLOORS:
+        return FLOORS[variant].get("control_period")
+    return scenarios[variant].control_period
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=6.0)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--variants", default=",".join(VARIANTS))
+    parser.add_argument("--variants", default=",".join([*VARIANTS, *FLOORS]))
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--scaling", action="store_true", help="the R x horizon scaling study instead")
     parser.add_argument("--rules", default="9,25,49,81")
@@ -152,15 +236,19 @@ def main(argv=None):
         scaling([int(r) for r in args.rules.split(",")], [float(h) for h in args.horizons.split(",")], args.out)
         return
     names = [v for v in args.variants.split(",") if v]
+    unknown = sorted(set(names) - set(VARIANTS) - set(FLOORS))
+    if unknown:
+        parser.error(f"unknown variants {unknown}; known: {', '.join([*VARIANTS, *FLOORS])}")
     common = ["output.record_replay=false", f"simulation_duration={args.duration}"]
-    scenarios = {name: load_scenario(PAPER, common + VARIANTS[name]) for name in names}
     cpp_scenario = load_scenario(PAPER, common)
+    scenarios = {name: load_scenario(PAPER, common + VARIANTS[name]) if name in VARIANTS else cpp_scenario
+                 for name in names}
 
     runs = {"cpp_reference": []} | {name: [] for name in names}
     for _ in range(args.repeats):  # interleaved, so machine-load drifts hit every variant alike
         runs["cpp_reference"].append(timed_run(cpp_reference(cpp_scenario), cpp_scenario))
         for name in names:
-            diagram, _ = build_diagram(scenarios[name])
+            diagram = cpp_reference(cpp_scenario, **FLOORS[name]) if name in FLOORS else build_diagram(scenarios[name])[0]
             runs[name].append(timed_run(diagram, scenarios[name]))
 
     def median(values):
@@ -171,8 +259,7 @@ def main(argv=None):
     for name, results in runs.items():
         wall = median([r["wall_time_s"] for r in results])
         summary[name] = {
-            "controller": "InverseDynamicsController (C++ only)" if name == "cpp_reference"
-            else type(scenarios[name].controller).__name__,
+            "controller": _controller_name(name, scenarios),
             "wall_time_s_median": wall,
             "realtime_factor_median": args.duration / wall,
             "ratio_to_cpp_reference": wall / reference_wall,
@@ -181,6 +268,14 @@ def main(argv=None):
             "us_per_derivative_evaluation": 1e6 * wall / results[0]["derivative_evaluations"],
             "wall_times_s": [r["wall_time_s"] for r in results],
         }
+    # A sampled variant's Python time per tick: its wall time beyond the C++ reference held at the same rate (the
+    # plant's share of a tick), divided by the ticks; what a real 1 kHz loop would have to fit into its period
+    hold_floor = summary.get("cpp_reference_sampled_1khz")
+    for name, entry in summary.items():
+        period = _control_period(name, scenarios)
+        if hold_floor is not None and period == 1e-3 and name != "cpp_reference_sampled_1khz":
+            ticks = round(args.duration / period)
+            entry["python_us_per_tick"] = 1e6 * (entry["wall_time_s_median"] - hold_floor["wall_time_s_median"]) / ticks
     report = {"duration_s": args.duration, "repeats": args.repeats, "machine": platform.processor() or platform.machine(),
               "integrator": {"scheme": cpp_scenario.simulator.integration_scheme,
                              "accuracy": cpp_scenario.simulator.accuracy,
@@ -190,12 +285,14 @@ def main(argv=None):
     (args.out / "closed_loop.json").write_text(json.dumps(report, indent=2) + "\n")
     lines = [f"# Closed-loop speed ({args.duration} s simulated, median of {args.repeats})", "",
              f"Integrator: {report['integrator']}", "",
-             "| variant | controller | wall (s) | real-time factor | ratio to C++ reference | steps | derivative evals | µs / eval |",
-             "|---|---|---:|---:|---:|---:|---:|---:|"]
+             "| variant | controller | wall (s) | real-time factor | ratio to C++ reference | steps | derivative evals | "
+             "µs / eval | Python µs / 1 kHz tick |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, s in summary.items():
+        per_tick = f"{s['python_us_per_tick']:.0f}" if "python_us_per_tick" in s else "—"
         lines.append(f"| {name} | {s['controller']} | {s['wall_time_s_median']:.2f} | {s['realtime_factor_median']:.2f} | "
                      f"{s['ratio_to_cpp_reference']:.2f} | {s['steps']} | {s['derivative_evaluations']} | "
-                     f"{s['us_per_derivative_evaluation']:.0f} |")
+                     f"{s['us_per_derivative_evaluation']:.0f} | {per_tick} |")
     (args.out / "closed_loop.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -81,7 +81,7 @@ class ForceSensor(LeafSystem):
         if not sample_period > 0:
             raise ValueError(f"sample_period must be > 0, got {sample_period}")
         self._tip = tip_body_index
-        self._p_BE = np.asarray(p_BE, dtype=float)
+        self._p_BE1 = np.append(np.asarray(p_BE, dtype=float), 1.0)  # p_BE (m), homogeneous
         self._bias = np.zeros(CONTACT_WRENCH_SIZE) if bias is None else np.asarray(bias, dtype=float)
         self._noise_std = float(noise_std)
         self._seed = int(seed)
@@ -105,7 +105,7 @@ class ForceSensor(LeafSystem):
         """The noiseless, unbiased contact wrench at the current inputs."""
         results = self._contact_results.Eval(context)
         X_WB = self._body_poses.Eval(context)[int(self._tip)]
-        p_WE = X_WB.multiply(self._p_BE)
+        p_WE = X_WB.GetAsMatrix34() @ self._p_BE1  # X_WB.multiply(p_BE) costs ~2x this (overload resolution)
         contacts = []
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)

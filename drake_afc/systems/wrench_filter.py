@@ -48,9 +48,9 @@ class WrenchFilter(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._start)
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._advance)
         # Cached until the sensor's sample or the memory changes (once per sample), not at every derivative step.
-        self.DeclareVectorOutputPort("filtered_wrench", BasicVector(CONTACT_WRENCH_SIZE), self._calc_output,
-                                     prerequisites_of_calc={self._input.ticket(),
-                                                            self.discrete_state_ticket(self._memory)})
+        self._output = self.DeclareVectorOutputPort(
+            "filtered_wrench", BasicVector(CONTACT_WRENCH_SIZE), self._calc_output,
+            prerequisites_of_calc={self._input.ticket(), self.discrete_state_ticket(self._memory)})
 
     @property
     def alpha(self) -> float:
@@ -66,7 +66,7 @@ class WrenchFilter(LeafSystem):
                                self._alpha)
 
     def _advance(self, context, discrete_state):
-        output = self._filtered(context)
+        output = self._output.Eval(context)  # what the tick's consumers read (cached), not a second computation
         if np.all(np.isfinite(output)):
             discrete_state.get_mutable_vector(self._memory).SetFromVector(output)
 
