@@ -184,7 +184,7 @@ def test_every_leaf_system_documents_exactly_its_ports(controller):
         assert inputs == [system.get_input_port(i).get_name() for i in range(system.num_input_ports())], cls
         assert outputs == [system.get_output_port(i).get_name() for i in range(system.num_output_ports())], cls
         checked.add(cls.__name__)
-    assert {"TaskNullSpaceProjector", "ForceSensor", "NominalTrajectorySource", "StiffnessEstimator",
+    assert {"TaskNullSpaceProjector", "ForceSensor", "StiffnessEstimator",
             "TrajectoryAdapter"} <= checked
 
 

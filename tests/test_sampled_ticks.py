@@ -18,7 +18,6 @@ from drake_afc.scenario import load_scenario
 from drake_afc.systems.force_display import ForceDisplaySystem
 from drake_afc.systems.force_sensor import ForceSensor
 from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
-from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 from drake_afc.systems.projector import TaskNullSpaceProjector
 from drake_afc.systems.singularity_guard import SingularityGuard
 from drake_afc.systems.stiffness_estimator import StiffnessEstimator
@@ -31,7 +30,7 @@ HORIZON = 0.05  # s: 50 ticks
 NORMAL = np.array([0.0, 0.0, -1.0])  # the file's surface normal
 # Every Python LeafSystem of the sampled loop, with its event handlers (the calc callbacks are its "_calc*")
 PYTHON_SYSTEMS = {
-    TaskNullSpaceProjector: (), FuzzyAdaptiveController: ("_advance_weights",), NominalTrajectorySource: (),
+    TaskNullSpaceProjector: (), FuzzyAdaptiveController: ("_advance_weights",),
     StiffnessEstimator: ("_update",), TrajectoryAdapter: ("_tick", "_check_activation"), SingularityGuard: (),
     ForceSensor: ("_take_sample",), WrenchFilter: ("_advance",),
 }

@@ -1,22 +1,35 @@
-"""The nominal plan: rest-to-rest profiles, the initial-error offset, the LeafSystem."""
+"""The nominal plan: rest-to-rest profiles, the initial-error offset, its polynomial pieces, the source."""
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 from drake_afc.math.pose_error import orientation_error_angle
-from drake_afc.math.task_state import DesiredTaskState
+from drake_afc.math.task_state import (
+    DesiredTaskState,
+    quaternion_wxyz_from_rotation,
+    rotation_from_quaternion_wxyz,
+)
 from drake_afc.math.trajectory import (
+    InitialErrorCorrection,
     make_nominal_plan,
+    motion_pieces,
+    motion_sample,
+    quaternion_knots,
     rest_to_rest_profile,
     rotation_from_rotation_vector,
 )
+from drake_afc.nonfinite import leaf_systems
 from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 
 
 @pytest.mark.parametrize("kind", ["quintic", "cubic"])
 def test_profile_ends_and_derivatives(kind):
     T = 3.0
-    assert rest_to_rest_profile(0.0, T, kind) == (0.0, 0.0, 0.0)
+    assert rest_to_rest_profile(-1.0, T, kind) == (0.0, 0.0, 0.0)
+    # right-continuous at the start: the cubic's acceleration jumps to 6 / T^2 there
+    assert rest_to_rest_profile(0.0, T, kind) == (0.0, 0.0, 0.0 if kind == "quintic" else 6.0 / T**2)
     assert rest_to_rest_profile(T, T, kind) == (1.0, 0.0, 0.0)
     assert rest_to_rest_profile(5.0, T, kind) == (1.0, 0.0, 0.0)
     h = 1e-6
@@ -65,12 +78,75 @@ def test_source_outputs_the_plan_at_the_context_time():
     np.testing.assert_allclose(out.rotation, np.eye(3), atol=1e-15)
 
 
-def test_the_source_packs_exactly_what_the_plan_evaluates():
+def _plans() -> dict:
+    """The test's plan without a correction, with one (the paper's error over 1.11 s, 0.2 s ramps), the same with
+    the cubic descent, and with R_d a half turn (its quaternion's w = 0)."""
     plan = make_nominal_plan([0.2, 0.1, 1.2], rotation_from_rotation_vector([0.3, -0.2, 1.0]), [0, 0, -1], 0.1, 3.0,
                              "quintic", [0.0024, 0.0113, 0.0072], [0.2363, 0.0105, -0.2043])
+    corrected = dataclasses.replace(plan, correction=InitialErrorCorrection(
+        np.array([0.0024, 0.0113, 0.0072]), np.array([0.2363, 0.0105, -0.2043]), 1.11, 0.2))
+    return {"step": plan, "corrected": corrected, "cubic": dataclasses.replace(corrected, profile="cubic"),
+            "half_turn": dataclasses.replace(corrected, rotation=rotation_from_rotation_vector([np.pi, 0.0, 0.0]))}
+
+
+TIMES = np.concatenate([np.linspace(0.0, 5.0, 1001), [0.2, 0.91, 1.11, 2.999, 3.0, 1e3]])
+
+
+@pytest.mark.parametrize("name", ["step", "corrected", "cubic", "half_turn"])
+def test_the_source_plays_what_the_plan_evaluates_to_round_off(name):
+    plan = _plans()[name]
     source = NominalTrajectorySource(plan)
     context = source.CreateDefaultContext()
-    for t in (0.0, 0.7, 1.5, 2.999, 3.0, 5.0):
+    port = source.GetOutputPort("desired_task_state")
+    for t in TIMES:
         context.SetTime(t)
-        np.testing.assert_array_equal(source.GetOutputPort("desired_task_state").Eval(context),
-                                      plan.evaluate(t).pack())
+        out, expected = DesiredTaskState.unpack(port.Eval(context)), plan.evaluate(t)
+        np.testing.assert_allclose(out.position, expected.position, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(out.linear_velocity, expected.linear_velocity, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(out.linear_acceleration, expected.linear_acceleration, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(out.angular_velocity, expected.angular_velocity, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(out.angular_acceleration, expected.angular_acceleration, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(out.rotation, expected.rotation, rtol=0, atol=1e-10)
+        assert np.linalg.norm(port.Eval(context)[3:7]) == pytest.approx(1.0, abs=1e-10)
+
+
+def test_the_source_is_drakes_cpp_systems_only():
+    source = NominalTrajectorySource(_plans()["corrected"])
+    assert source.GetOutputPort("desired_task_state").size() == 19
+    assert all(type(system).__module__.startswith("pydrake") for system in leaf_systems(source))
+
+
+@pytest.mark.parametrize("name", ["step", "corrected", "cubic"])
+def test_the_motion_pieces_are_the_plan(name):
+    """Evaluated with numpy, each piece reproduces motion_sample: the position and the remaining rotation error."""
+    plan = _plans()[name]
+    breaks, coefficients = motion_pieces(plan)
+    assert coefficients.shape == (breaks.size - 1, 6, 7)
+    for t in TIMES:
+        i = min(int(np.searchsorted(breaks, t, side="right")) - 1, breaks.size - 2)
+        value = coefficients[i] @ (t - breaks[i]) ** np.arange(7)
+        np.testing.assert_allclose(value, motion_sample(plan, t), rtol=0, atol=1e-13)
+
+
+def test_the_motion_pieces_refuse_a_profile_that_is_not_a_polynomial(monkeypatch):
+    import drake_afc.math.trajectory as trajectory
+    plan = _plans()["step"]
+    monkeypatch.setattr(trajectory, "rest_to_rest_profile", lambda t, T, kind: (np.sin(min(max(t, 0.0), T)), 0, 0))
+    with pytest.raises(ValueError, match="not a polynomial"):
+        motion_pieces(plan)
+
+
+def test_quaternion_knots_follow_the_correction():
+    plan = _plans()["corrected"]
+    times, quaternions, rates = quaternion_knots(plan, 1e-3)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(1.11) and np.diff(times).max() <= 1e-3 + 1e-15
+    for t, q, qdot in zip(times[::100], quaternions[::100], rates[::100]):
+        desired = plan.evaluate(t)
+        np.testing.assert_allclose(rotation_from_quaternion_wxyz(q), desired.rotation, rtol=0, atol=1e-14)
+        h = 1e-7  # qdot against a central difference of the exact rotation (sign fixed by q)
+        ahead, behind = (quaternion_wxyz_from_rotation(plan.evaluate(t + s).rotation) for s in (h, -h))
+        ahead, behind = (x if x @ q > 0 else -x for x in (ahead, behind))
+        np.testing.assert_allclose(qdot, (ahead - behind) / (2 * h), atol=1e-7)
+    assert np.all(np.sum(quaternions[1:] * quaternions[:-1], axis=1) > 0.99)  # no sign flip between knots
+    with pytest.raises(ValueError):
+        quaternion_knots(plan, 0.0)

@@ -1,6 +1,7 @@
 """The nominal task-space plan (docs/method.md (Initial error and its correction)).
 
-drake_afc.systems.nominal_trajectory_source plays it as a LeafSystem.
+drake_afc.systems.nominal_trajectory_source plays it with Drake's trajectory sources (motion_pieces,
+quaternion_knots).
 
 A rest-to-rest descent of the tool point E along the surface normal n by ``descent`` metres, reaching the
 surface at ``contact_time`` and held afterwards, with constant orientation. The paper's initial error is
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_afc.math.task_state import DesiredTaskState
+from drake_afc.math.task_state import DesiredTaskState, quaternion_wxyz_from_rotation
 
 
 def rest_to_rest_profile(t: float, duration: float, kind: str = "quintic") -> tuple[float, float, float]:
@@ -22,9 +23,10 @@ def rest_to_rest_profile(t: float, duration: float, kind: str = "quintic") -> tu
 
     ``quintic``: 10 tau^3 - 15 tau^4 + 6 tau^5 (velocity and acceleration zero at both ends, C2).
     ``cubic``: 3 tau^2 - 2 tau^3 (the paper's spline; its acceleration jumps at the ends).
-    Constant (1, 0, 0) after ``duration`` and (0, 0, 0) before 0.
+    Constant (1, 0, 0) from ``duration`` on and (0, 0, 0) before 0: at each end the value after it (right-continuous,
+    like Drake's trajectories; it matters for the cubic's acceleration at t = 0).
     """
-    if t <= 0.0:
+    if t < 0.0:
         return 0.0, 0.0, 0.0
     if t >= duration:
         return 1.0, 0.0, 0.0
@@ -175,3 +177,96 @@ def make_nominal_plan(tool_position: np.ndarray, tool_rotation: np.ndarray, dire
         start_position=np.asarray(tool_position, dtype=float) - np.asarray(position_offset, dtype=float),
         rotation=rotation_from_rotation_vector(-np.asarray(rotation_offset, dtype=float)) @ tool_rotation,
         direction=direction, descent=float(descent), contact_time=float(contact_time), profile=profile)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The plan as polynomial pieces, for Drake's C++ trajectory sources (drake_afc.systems.nominal_trajectory_source)
+# ---------------------------------------------------------------------------------------------------------
+MOTION_ROWS = 6  # [p_d (3, m); r (3, rad)], r the rotation vector of the initial error still in R_d
+MOTION_DEGREE = 6  # the smooth trapezoid's ramps are degree 6 in t, the quintic descent degree 5
+HOLD_SPAN = 1e6  # s: the span of the constant last piece (a trajectory is evaluated within its breaks)
+
+
+def plan_breaks(plan: NominalPlan) -> np.ndarray:
+    """The instants (s) between which every part of ``plan`` is one polynomial in t: 0, the descent's end
+    (contact_time) and, with a correction, its ramps' ends and its end. Sorted, unique."""
+    breaks = {0.0, float(plan.contact_time)}
+    if plan.correction is not None:
+        c = plan.correction
+        breaks |= {float(c.ramp), float(c.duration - c.ramp), float(c.duration)}
+    return np.array(sorted(breaks))
+
+
+def motion_sample(plan: NominalPlan, t: float) -> np.ndarray:
+    """[p_d (m); r (rad)] of ``plan`` at t (s): the desired position and the rotation vector r = (1 - sigma_c) phi
+    of the initial error still in the desired rotation, R_d(t) = Exp(r(t)) R_d (zero without a correction). With a
+    fixed axis, the desired angular velocity and acceleration are exactly rdot and rddot."""
+    out = np.zeros(MOTION_ROWS)
+    out[:3] = plan.translation(t)[0]
+    if plan.correction is not None:
+        c = plan.correction
+        share = 1.0 - smooth_trapezoid_profile(t, c.duration, c.ramp)[0]
+        out[:3] += share * c.position
+        out[3:] = share * c.rotation
+    return out
+
+
+def motion_pieces(plan: NominalPlan) -> tuple[np.ndarray, np.ndarray]:
+    """``plan``'s [p_d; r] (:func:`motion_sample`) as polynomial pieces: (breaks (n + 1), coefficients (n, 6,
+    MOTION_DEGREE + 1)); piece i is sum_k coefficients[i, :, k] (t - breaks[i])^k on [breaks[i], breaks[i + 1]],
+    and the last piece (from the descent's or the correction's end on) is the constant end value.
+
+    Each piece is the interpolant of the plan's own profile functions at Chebyshev points of its interval, so it
+    is that polynomial (every profile is one of degree <= MOTION_DEGREE between two breaks) up to round-off.
+    Raises ValueError if a profile is not (the interpolant misses the plan at the midpoints by more than 1e-12
+    of its size)."""
+    breaks = plan_breaks(plan)
+    nodes = 0.5 * (1.0 - np.cos(np.pi * (np.arange(MOTION_DEGREE + 1) + 0.5) / (MOTION_DEGREE + 1)))  # in (0, 1)
+    powers = np.arange(MOTION_DEGREE + 1)
+    vandermonde = nodes[:, None] ** powers[None, :]
+    coefficients = np.zeros((len(breaks), MOTION_ROWS, MOTION_DEGREE + 1))
+    for i, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):
+        h = b - a
+        samples = np.array([motion_sample(plan, a + h * u) for u in nodes])  # (nodes, rows)
+        scaled = np.linalg.solve(vandermonde, samples)  # coefficients in u = (t - a) / h
+        check = np.array([motion_sample(plan, a + h * u) for u in (0.25, 0.5, 0.75)])
+        fitted = np.array([[0.25, 0.5, 0.75]]).T ** powers[None, :] @ scaled
+        size = max(1.0, float(np.abs(samples).max()))
+        if np.abs(fitted - check).max() > 1e-12 * size:
+            raise ValueError(f"the plan is not a polynomial of degree <= {MOTION_DEGREE} on [{a}, {b}] s")
+        coefficients[i] = (scaled / h ** powers[:, None]).T  # in t - a
+    coefficients[-1, :, 0] = motion_sample(plan, breaks[-1])  # held from the last break on
+    return np.append(breaks, breaks[-1] + HOLD_SPAN), coefficients
+
+
+
+def quaternion_knots(plan: NominalPlan, spacing: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(times (s), quaternions (k, 4) wxyz, their time derivatives (k, 4)) of R_d(t) = Exp(r(t)) R_d at knots at
+    most ``spacing`` apart over the correction [0, T_c] (one knot without a correction: R_d is then constant).
+
+    q(t) = (cos(theta/2), sin(theta/2) k) (x) q_d with r = theta k (:func:`motion_sample`; the axis k is fixed and
+    theta < pi, so the sign is continuous) and q_d R_d's quaternion with w >= 0; qdot = 1/2 (0, w) (x) q with the
+    world-frame angular velocity w = rdot. A cubic Hermite spline through them misses R_d(t) by O(spacing^4)
+    (~5e-12 rad at 1 ms on the paper's correction)."""
+    if not spacing > 0.0:
+        raise ValueError(f"spacing must be > 0 s, got {spacing!r}")
+    q_d = quaternion_wxyz_from_rotation(plan.rotation)
+    c = plan.correction
+    angle = 0.0 if c is None else float(np.linalg.norm(c.rotation))
+    if angle == 0.0:
+        return np.zeros(1), q_d[None, :], np.zeros((1, 4))
+    times = np.linspace(0.0, float(c.duration), int(np.ceil(c.duration / spacing)) + 1)
+    profile = np.array([smooth_trapezoid_profile(float(t), c.duration, c.ramp)[:2] for t in times])
+    half = 0.5 * (1.0 - profile[:, 0]) * angle  # theta / 2
+    axis = c.rotation / angle
+    error = np.column_stack([np.cos(half), np.sin(half)[:, None] * axis])  # Exp(r) as quaternions
+    quaternions = quaternion_products(error, q_d)
+    angular_velocity = np.column_stack([np.zeros(times.size), -profile[:, 1:2] * c.rotation])  # (0, rdot)
+    return times, quaternions, 0.5 * quaternion_products(angular_velocity, quaternions)
+
+
+def quaternion_products(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a (x) b of quaternions (w, x, y, z): a (k, 4) and b (k, 4) or (4,)."""
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    w1, v1, w2, v2 = a[:, :1], a[:, 1:], b[:, :1], b[:, 1:]
+    return np.column_stack([w1 * w2 - np.sum(v1 * v2, axis=1, keepdims=True), w1 * v2 + w2 * v1 + np.cross(v1, v2)])
