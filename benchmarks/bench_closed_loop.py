@@ -66,9 +66,9 @@ FILE_1KHZ = _file_overrides(SAMPLED_1KHZ)
 VARIANTS = {
     # name: overrides on diagrams/paper_fig3.yaml
     "paper_fig3": [],
-    # the same diagram with the paper's constant damping K and unscaled weight states (the loop before
-    # damping_rate_limit and weight_state_scale): RK3 is held at ~0.5 ms steps by the wrist's ~4000 1/s mode
-    "paper_fig3_constant_damping": ["controller.damping_rate_limit=0", "controller.weight_state_scale=1"],
+    # the same diagram without the damping rate limit and with unscaled weight states (the loop before
+    # damping_rate_limit and weight_state_scale): RK3 is then held at the light wrist's fast damping modes
+    "paper_fig3_no_damping_rate_limit": ["controller.damping_rate_limit=0", "controller.weight_state_scale=1"],
     # the same diagram with a looser error tolerance: fewer steps (the metrics barely move, see the note)
     "paper_fig3_accuracy_1e-4": ["simulator.accuracy=1e-4"],
     # sampled control: the torque held between ticks, the weights advanced per tick (a robot's control loop);

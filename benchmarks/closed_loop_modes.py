@@ -31,7 +31,7 @@ from drake_afc.scenario import load_scenario
 # the variants' overrides are bench_closed_loop's (same directory), so that both benchmarks study the same loops
 VARIANTS = {
     "working": CLOSED_LOOP_VARIANTS["paper_fig3"],
-    "constant_damping": CLOSED_LOOP_VARIANTS["paper_fig3_constant_damping"],
+    "constant_damping": CLOSED_LOOP_VARIANTS["paper_fig3_no_damping_rate_limit"],
     "file_1khz": FILE_1KHZ,  # continuous, with the 1 kHz file's controller
 }
 
