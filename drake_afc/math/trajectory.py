@@ -184,7 +184,7 @@ def make_nominal_plan(tool_position: np.ndarray, tool_rotation: np.ndarray, dire
 # ---------------------------------------------------------------------------------------------------------
 MOTION_ROWS = 6  # [p_d (3, m); r (3, rad)], r the rotation vector of the initial error still in R_d
 MOTION_DEGREE = 6  # the smooth trapezoid's ramps are degree 6 in t, the quintic descent degree 5
-HOLD_SPAN = 1e6  # s: the span of the constant last piece (a trajectory is evaluated within its breaks)
+HOLD_SPAN = 1e6  # s: the span of the constant last piece (beyond it a trajectory holds its end value)
 
 
 def plan_breaks(plan: NominalPlan) -> np.ndarray:
@@ -218,8 +218,8 @@ def motion_pieces(plan: NominalPlan) -> tuple[np.ndarray, np.ndarray]:
 
     Each piece is the interpolant of the plan's own profile functions at Chebyshev points of its interval, so it
     is that polynomial (every profile is one of degree <= MOTION_DEGREE between two breaks) up to round-off.
-    Raises ValueError if a profile is not (the interpolant misses the plan at the midpoints by more than 1e-12
-    of its size)."""
+    Raises ValueError if a profile is not (the interpolant misses the plan at three interior points by more than
+    1e-12 of its size)."""
     breaks = plan_breaks(plan)
     nodes = 0.5 * (1.0 - np.cos(np.pi * (np.arange(MOTION_DEGREE + 1) + 0.5) / (MOTION_DEGREE + 1)))  # in (0, 1)
     powers = np.arange(MOTION_DEGREE + 1)
@@ -239,13 +239,12 @@ def motion_pieces(plan: NominalPlan) -> tuple[np.ndarray, np.ndarray]:
     return np.append(breaks, breaks[-1] + HOLD_SPAN), coefficients
 
 
-
 def quaternion_knots(plan: NominalPlan, spacing: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(times (s), quaternions (k, 4) wxyz, their time derivatives (k, 4)) of R_d(t) = Exp(r(t)) R_d at knots at
     most ``spacing`` apart over the correction [0, T_c] (one knot without a correction: R_d is then constant).
 
-    q(t) = (cos(theta/2), sin(theta/2) k) (x) q_d with r = theta k (:func:`motion_sample`; the axis k is fixed and
-    theta < pi, so the sign is continuous) and q_d R_d's quaternion with w >= 0; qdot = 1/2 (0, w) (x) q with the
+    q(t) = (cos(theta/2), sin(theta/2) k) (x) q_d with r = theta k (:func:`motion_sample`, the axis k fixed: a
+    formula continuous in t, so no sign flips between knots) and q_d R_d's quaternion with w >= 0; qdot = 1/2 (0, w) (x) q with the
     world-frame angular velocity w = rdot. A cubic Hermite spline through them misses R_d(t) by O(spacing^4)
     (~5e-12 rad at 1 ms on the paper's correction)."""
     if not spacing > 0.0:
