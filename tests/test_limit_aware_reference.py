@@ -16,8 +16,10 @@ from drake_afc.math.adaptive_law import (
 )
 from drake_afc.math.joint_motion import least_peak_speed_ratio
 from drake_afc.math.pose_error import orientation_error
+from drake_afc.math.task_state import DesiredTaskState
 from drake_afc.math.trajectory import smooth_trapezoid_profile
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
 Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
@@ -67,8 +69,14 @@ def test_the_correction_starts_at_the_robot_and_ends_on_the_plan(projector):
     R_dot = (hi.rotation - lo.rotation) / (2 * h)
     w = R_dot @ mid.rotation.T
     np.testing.assert_allclose([w[2, 1], w[0, 2], w[1, 0]], mid.angular_velocity, rtol=1e-5, atol=1e-8)
-    packed = np.empty(19)
-    np.testing.assert_array_equal(corrected.packed(t, None, packed), mid.pack())
+    # and the trajectory source plays it (to round-off)
+    source = NominalTrajectorySource(corrected)
+    context = source.CreateDefaultContext()
+    context.SetTime(t)
+    played = DesiredTaskState.unpack(source.GetOutputPort("desired_task_state").Eval(context))
+    np.testing.assert_allclose(played.position, mid.position, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(played.rotation, mid.rotation, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(played.twist, mid.twist, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("fraction", [0.5, 0.8, 1.0])

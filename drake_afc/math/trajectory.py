@@ -135,18 +135,6 @@ class NominalPlan:
         """Whether the desired pose at t (s) still holds part of the initial error (before the correction ends)."""
         return self.correction is not None and t < self.correction.duration
 
-    def packed(self, t: float, quaternion_wxyz: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """evaluate(t).pack() written into ``out`` (19), given R_d's quaternion (w, x, y, z): the source's hot
-        path, without the per-call rotation-to-quaternion conversion of a constant rotation."""
-        if self.correcting(t):
-            out[:] = self.evaluate(t).pack()
-            return out
-        out[0:3], out[7:10], out[13:16] = self.translation(t)
-        out[3:7] = quaternion_wxyz
-        out[10:13] = 0.0
-        out[16:19] = 0.0
-        return out
-
     def evaluate(self, t: float) -> DesiredTaskState:
         position, velocity, acceleration = self.translation(t)
         rotation = self.rotation

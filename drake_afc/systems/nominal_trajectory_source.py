@@ -19,7 +19,7 @@ from drake_afc.math.task_state import (
 )
 from drake_afc.math.trajectory import MOTION_ROWS, NominalPlan, motion_pieces, quaternion_knots
 
-QUATERNION_KNOT_SPACING = 1e-3  # s: the rotation's cubic Hermite knots during the correction (error ~1e-13 rad)
+QUATERNION_KNOT_SPACING = 1e-3  # s: the rotation's cubic Hermite knots during the correction (error ~5e-12 rad)
 
 
 def motion_trajectory(plan: NominalPlan) -> PiecewisePolynomial:
