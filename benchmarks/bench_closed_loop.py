@@ -50,18 +50,7 @@ from drake_afc.systems.projector import TaskNullSpaceProjector
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PAPER = Path(__file__).resolve().parents[1] / "diagrams" / "paper_fig3.yaml"
-SAMPLED_1KHZ = PAPER.with_name("paper_fig3_sampled_1khz.yaml")
 
-
-def _file_overrides(path) -> list[str]:
-    """The 1 kHz file's controller and initial-error fields as overrides on paper_fig3 (one source: the file)."""
-    scenario = load_scenario(path)
-    fields = [f"controller.{name}={value}" for name, value in vars(scenario.controller).items()
-              if value != getattr(type(scenario.controller)(), name)]
-    return fields + [f"trajectory.initial_error_correction={scenario.trajectory.initial_error_correction}"]
-
-
-FILE_1KHZ = _file_overrides(SAMPLED_1KHZ)
 
 VARIANTS = {
     # name: overrides on diagrams/paper_fig3.yaml
@@ -74,8 +63,8 @@ VARIANTS = {
     # sampled control: the torque held between ticks, the weights advanced per tick (a robot's control loop);
     # 5 kHz: the working gains as they are (docs/performance.md)
     "paper_fig3_sampled_5khz": ["control_period=0.0002"],
-    # 1 kHz with diagrams/paper_fig3_sampled_1khz.yaml's controller (the model-free defaults diverge at 1 kHz)
-    "paper_fig3_sampled_1khz": ["control_period=0.001"] + FILE_1KHZ,
+    # 1 kHz: diagrams/paper_fig3_sampled_1khz.yaml (the same defaults, control_period = 1 ms)
+    "paper_fig3_sampled_1khz": ["control_period=0.001"],
     "reference_impedance": ["controller=!ReferenceImpedance {force_mode: track}"],
     "reference_impedance_sampled_1khz": ["controller=!ReferenceImpedance {force_mode: track}", "control_period=0.001"],
     "joint_idc_in_project_diagram": ["controller=!JointInverseDynamics {}"],

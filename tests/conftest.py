@@ -54,7 +54,7 @@ _GROUPS = [
     ("tests/test_fuzzy_adaptive_controller.py::test_joint_limit_null_task", "joint_limit_null_task", 13),
     ("tests/test_fuzzy_adaptive_controller.py::test_d1_", "oracle_lyapunov", 6),
     ("tests/test_fuzzy_adaptive_controller.py::test_d3_", "oracle_zoh", 3),
-    ("tests/test_sampled_control.py::test_the_1khz_scenario", "sampled_1khz", 10),
+    ("tests/test_sampled_control.py::test_the_model_free_defaults_converge_at_1khz", "sampled_1khz", 10),
     ("tests/test_faults.py::test_contact_loss", "faults_contact_loss", 16),
     ("tests/test_faults.py::test_frozen_sensor", "faults_frozen_sensor", 12),
     ("tests/test_faults.py::test_nan_dropout_in_contact", "faults_nan_dropout", 12),

@@ -99,8 +99,8 @@ def _assert_f1_to_f6(m: dict) -> None:
 
 
 def test_the_1khz_sampled_scenario_meets_f1_to_f6():
-    """diagrams/paper_fig3_sampled_1khz.yaml: the controller as a 1 kHz loop (torque held between ticks, the
-    weights advanced once per tick) meets the same claims as the continuous law."""
+    """diagrams/paper_fig3_sampled_1khz.yaml: the same model-free defaults as a 1 kHz loop (torque held between
+    ticks, the weights advanced once per tick by the normalised step) meet the same claims as the continuous law."""
     m = simulate(load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", ["output.record_replay=false"])).metrics
     _assert_f1_to_f6(m)
 

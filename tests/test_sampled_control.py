@@ -1,8 +1,11 @@
 """Sampled control (scenario ``control_period``): the torque is held between ticks and the adaptive weights are
 discrete state advanced by one forward-Euler step of the same update laws per tick."""
 
+import dataclasses
+
 import numpy as np
 import pytest
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.primitives import ZeroOrderHold
 
 from drake_afc.diagram import build_diagram
@@ -11,6 +14,7 @@ from drake_afc.simulation import simulate
 from drake_afc.validation import ScenarioError
 
 PAPER = "diagrams/paper_fig3.yaml"
+SAMPLED_1KHZ = "diagrams/paper_fig3_sampled_1khz.yaml"
 
 
 def test_the_sampled_weights_take_one_euler_step_of_the_continuous_update_law():
@@ -33,8 +37,13 @@ def test_the_sampled_weights_take_one_euler_step_of_the_continuous_update_law():
     assert controller_s.state_scale == 1.0 and controller_c.state_scale == 10.0
     rates = controller_c.state_scale * controller_c.EvalTimeDerivatives(c_context).CopyToVector()
     assert np.max(np.abs(rates)) > 0
+    # the step is normalised for the tick (adaptive_law.tick_normalisation): the rows of every consequent's rate
+    # mixed by P, which at this tick shortens the light rotational rows' step
+    P = controller_s.tick_normalisation(s_context)
+    assert np.all(np.diag(P)[:3] > 0.5) and np.min(np.diag(P)[3:6]) < 0.9
     next_state = controller_s.EvalUniquePeriodicDiscreteUpdate(s_context).get_vector(0).CopyToVector()
-    np.testing.assert_allclose(next_state, x0 + h * rates, rtol=1e-12, atol=1e-15)
+    normalised = controller_s.update_law.normalise(P, rates.copy())
+    np.testing.assert_allclose(next_state, x0 + h * normalised, rtol=1e-12, atol=1e-15)
     np.testing.assert_array_equal(controller_s.adaptive_state(s_context), x0)
 
 
@@ -66,17 +75,22 @@ def test_an_out_of_range_control_period_is_rejected(value):
         load_scenario(PAPER, [f"control_period={value}"]).validate()
 
 
-def test_the_1khz_scenario_is_stable_where_the_working_gains_at_1khz_diverge():
-    """The 1 kHz file (the working set, rotational adaptation rows 5x lower) converges as F1 and F5 ask; the
-    paper_fig3 rows diverge at 1 kHz, and so do the file's rows without the damping rate limit."""
+def test_the_1khz_scenario_is_paper_fig3_at_a_1ms_tick():
+    """One gain set for both loops: the 1 kHz file is paper_fig3 with control_period = 1 ms, nothing else."""
+    paper, sampled = load_scenario(PAPER), load_scenario(SAMPLED_1KHZ)
+    assert paper.control_period is None and sampled.control_period == 1e-3
+    assert yaml_dump_typed(dataclasses.replace(sampled, name=paper.name, control_period=None)) == yaml_dump_typed(paper)
+
+
+def test_the_model_free_defaults_converge_at_1khz_and_diverge_without_the_damping_rate_limit():
+    """Sampled at 1 kHz the model-free defaults converge as F1 and F5 ask (the tick normalisation keeps the
+    rotational rows' adaptation stable: tests/test_tick_normalisation.py); without the damping rate limit the
+    light wrist's damping mode (~4000 1/s) is faster than the tick, and the loop diverges."""
     overrides = ["simulation_duration=1.2", "output.record_replay=false"]
-    sampled = simulate(load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", overrides)).metrics
+    sampled = simulate(load_scenario(SAMPLED_1KHZ, overrides)).metrics
     assert sampled["max_joint_velocity_ratio"] < 1.0 and sampled["position_error_at_1s_m"] < 1e-3
     assert sampled["orientation_error_at_1s_rad"] < 0.01 and sampled["joint2_velocity_max_after_1s_rad_per_s"] < 0.02
-    working_at_1khz = simulate(load_scenario(PAPER, overrides + ["simulation_duration=0.8", "control_period=0.001",
+    unlimited = simulate(load_scenario(SAMPLED_1KHZ, overrides + ["simulation_duration=0.8",
+                                                                 "controller.damping_rate_limit=0",
                                                                  "max_wall_time=120"]))
-    assert working_at_1khz.metrics["max_joint_velocity_ratio"] > 10.0  # the instability the file's gains avoid
-    unlimited = simulate(load_scenario("diagrams/paper_fig3_sampled_1khz.yaml",
-                                       overrides + ["simulation_duration=0.8", "controller.damping_rate_limit=0",
-                                                    "max_wall_time=120"]))
     assert unlimited.metrics["max_joint_velocity_ratio"] > 10.0

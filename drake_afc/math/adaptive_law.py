@@ -541,6 +541,52 @@ def weight_rates(thetas, phis, s: np.ndarray, nudot_r: np.ndarray, xdot_r: np.nd
     )
 
 
+# The fraction of the tick's stability bound that a sampled law's adaptation may use (tick_normalisation).
+TICK_GAIN_MARGIN = 0.5
+
+
+def adaptation_row_gains(row_gains, phis, nu_r: np.ndarray, nudot_r: np.ndarray, specs=ESTIMATOR_SPECS) -> np.ndarray:
+    """c (7, [F]/([s] s)): how fast the update laws move the feed-forward of each row against s. With
+    dtheta_ijl/dt = -gamma_i s_i b_j phi_l (:func:`weight_rates`) the estimates change the feed-forward
+    sum_jl theta_ijl b_j phi_l at -c_i s_i, c_i = sum over the estimators of gamma_i |b|^2 |phi|^2, with the
+    regressors b = nudot_r (A_t), xdot_r (B_tx), v_r (B_tv), 1 (G_x, G_v). ``row_gains`` as :func:`row_gains`."""
+    regressors = (nudot_r, nu_r[:6], nu_r[6:7], 1.0, 1.0)
+    c = np.zeros(7)
+    for spec, gain, phi, b in zip(specs, row_gains, phis, regressors):
+        b2 = float(np.dot(b, b)) if np.ndim(b) else float(b) ** 2
+        c[list(spec.rows)] += np.asarray(gain, dtype=float).reshape(-1) * (b2 * float(phi @ phi))
+    return c
+
+
+def tick_normalisation(row_gains: np.ndarray, damping: np.ndarray, period: float,
+                       margin: float = TICK_GAIN_MARGIN) -> np.ndarray:
+    """P (7x7) that makes one forward-Euler tick of the update laws stable: the sampled law advances the
+    consequents of every row by P times their rates (:meth:`UpdateLaw.normalise`).
+
+    ``row_gains`` c (7, :func:`adaptation_row_gains`), ``damping`` K (7x7 SPD, the damping acting on s:
+    ControlLaw.damping_matrix), ``period`` h (s). P = K (K + (h / margin) C)^-1 with C = diag(c), so that the
+    feed-forward's change per unit s becomes P C = (C^-1 + (margin / h K)^-1)^-1: the laws' own gain C in
+    series with (margin / h) K. P ~ I wherever c_i << margin K_ii / h (the continuous law's Euler step), and
+    P C <= (margin / h) K always.
+
+    Why: the laws integrate s (a PI on s). One tick of that pair on Lambda sdot = F_hat - F - K s, with the force
+    held, is [s; e] <- [[I - h Lambda^-1 K, h Lambda^-1], [-h Gamma, I]] [s; e] (e = F_hat - F, Gamma the
+    feed-forward's gain). For Gamma = (b / h) K its eigenvalues solve z^2 - (2 - a) z + 1 - (1 - b) a = 0 per
+    eigenvalue a of h Lambda^-1 K: inside the unit circle for every b < 1 and a < 2 / (1 - b / 2), whatever the
+    task inertia Lambda is. The gains made for the continuous law can be far above it (paper_fig3's rotational
+    G-rows at 1 kHz: h gamma up to 1.7 K_ii, a spectral radius of 4.8), and the regressor laws' gains grow with
+    |nudot_r|^2. P keeps every law's direction and their ratios, and only shortens the step where it is too long:
+    the discrete-time normalised gradient, with the damping as the normaliser."""
+    h = float(period)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"period must be a finite number > 0 s, got {period}")
+    if not 0.0 < margin < 1.0:
+        raise ValueError(f"margin must be in (0, 1), got {margin}")
+    K = np.asarray(damping, dtype=float)
+    # P = K (K + a C)^-1, i.e. P^T solves (K + a C)^T P^T = K^T
+    return np.linalg.solve((K + (h / margin) * np.diag(np.asarray(row_gains, dtype=float))).T, K.T).T
+
+
 class UpdateLaw:
     """The update laws (paper 19)–(paper 20) for a fixed set of gains, writing d/dt of the controller's state into a
     caller-owned buffer: :func:`weight_rates` (the one numpy reference of the weight laws, which the compiled
@@ -566,6 +612,21 @@ class UpdateLaw:
             out[sl] = rate.ravel()
         out[layout.robust_slice] = robust_gain_rate(s, x[layout.robust_slice], self.robust_rates, self.dead_zone,
                                                     self.robust_leakage)
+        return out
+
+    def normalise(self, P: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The consequents' rates in ``out`` (a state vector's layout) with their rows mixed by P (7x7,
+        :func:`tick_normalisation`), in place: A_t, B_tx, B_tv on rows 0-6, [G_x; G_v] stacked as rows 0-6 (one
+        basis and regressor). The robust gains are left as they are."""
+        layout = self.layout
+        for sl in layout.theta_slices[:3]:
+            rates = out[sl].reshape(7, -1)
+            rates[:] = P @ rates
+        g_x, g_v = layout.theta_slices[3], layout.theta_slices[4]
+        stacked = np.vstack([out[g_x].reshape(6, -1), out[g_v].reshape(1, -1)])
+        stacked = P @ stacked
+        out[g_x] = stacked[:6].ravel()
+        out[g_v] = stacked[6]
         return out
 
 

@@ -113,6 +113,15 @@ class ControlLaw:
         return bounded_rate_task_damping(self.damping[:6], d.Lambda_x, self.damping_rate_limit,
                                          self.damping_rate_floor)
 
+    def damping_matrix(self, d) -> np.ndarray:
+        """The damping that acts on s at the Decomposition ``d`` (7x7): K_eff of the task rows
+        (:meth:`task_damping_matrix`, diag(k_d) without the rate limit and floor) and k_n on the null row."""
+        K = np.diag(self.damping)
+        task = self.task_damping_matrix(d)
+        if task is not None:
+            K[:6, :6] = task
+        return K
+
     @property
     def yields_hold(self) -> bool:
         """Whether N2's hold target moves (adaptive_law.hold_target_rate): N2 with a position gain lambda_2 > 0.

@@ -29,6 +29,8 @@ from drake_afc.math.adaptive_law import (
     AdaptiveStateLayout,
     UpdateLaw,
     activation_ramp,
+    adaptation_row_gains,
+    tick_normalisation,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.weight_init import initial_adaptive_state
@@ -95,6 +97,7 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
             layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
             config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
             config.robust_leakage)
+        self._update = update
         self._backend = make_law_backend(backend, config, law, premise, update, layout)
         super().__init__(self._backend.new_workspace())
         self._config = config
@@ -132,6 +135,11 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
     @property
     def premise(self):
         return self._premise
+
+    @property
+    def update_law(self) -> UpdateLaw:
+        """The update laws (paper 19)-(paper 20) with this controller's gains."""
+        return self._update
 
     @property
     def sample_period(self) -> float | None:
@@ -197,16 +205,20 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
     def _calc_sliding_vector(self, context, output):
         output.SetFromVector(self._backend.sliding_vector(self._cache.Eval(context)))
 
-    def _weight_rates(self, context, out: np.ndarray) -> np.ndarray:
-        """d/dt [Theta; delta_hat] at ``context`` into ``out``: the update laws, scaled by the adaptation ramp."""
+    def _adaptation_ramp(self, context, cached) -> float:
+        """The factor on every adaptation gain at ``context``: the adaptation ramp, 0 when not adapting."""
         ramp = activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
-        cached = self._cache.Eval(context)
         if ramp > 0.0 and cached.damped:
             # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
             # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
             # The weights are held until the decomposition is exact again.
             ramp = 0.0
-        self._backend.rates(cached, self._state_view(context), ramp, out)
+        return ramp
+
+    def _weight_rates(self, context, out: np.ndarray) -> np.ndarray:
+        """d/dt [Theta; delta_hat] at ``context`` into ``out``: the update laws, scaled by the adaptation ramp."""
+        cached = self._cache.Eval(context)
+        self._backend.rates(cached, self._state_view(context), self._adaptation_ramp(context, cached), out)
         return out
 
     def DoCalcTimeDerivatives(self, context, derivatives):
@@ -217,7 +229,18 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         if self._state_scale != 1.0:
             out /= self._state_scale
 
+    def tick_normalisation(self, context) -> np.ndarray:
+        """P (7x7) of this tick (adaptive_law.tick_normalisation): the laws' gains on s at ``context`` (with the
+        adaptation ramp) against the damping at the measured state."""
+        cached = self._cache.Eval(context)
+        ramp = self._adaptation_ramp(context, cached)
+        c = ramp * adaptation_row_gains(self._update.row_gains, *self._backend.regressors(cached))
+        return tick_normalisation(c, self._law.damping_matrix(self._kinematics.Eval(context)), self._sample_period)
+
     def _advance_weights(self, context, discrete_state):
+        # One forward-Euler step of the update laws, normalised so that the step is stable at this tick whatever
+        # the gains (adaptive_law.tick_normalisation; the identity where the continuous law's step is).
+        rates = self._weight_rates(context, self._rates)
+        self._update.normalise(self.tick_normalisation(context), rates)
         x = context.get_discrete_state(self._state_index).get_value()
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            x + self._sample_period * self._weight_rates(context, self._rates))
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(x + self._sample_period * rates)

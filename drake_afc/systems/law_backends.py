@@ -72,6 +72,10 @@ class LawBackend(Protocol):
     def rates(self, cached, x, ramp: float, out: np.ndarray) -> None:
         """d/dt of the adaptive state x times the adaptation ``ramp`` (0: the weights are held) into ``out``."""
 
+    def regressors(self, cached) -> tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray]:
+        """The five estimators' firing strengths (ESTIMATOR_SPECS order), nu_r (7) and nudot_r (7) of the
+        evaluation: what the update laws multiply s by (adaptive_law.adaptation_row_gains)."""
+
     def law_evaluation(self, cached, x) -> LawEvaluation:
         """The evaluation as a LawEvaluation (diagnostics)."""
 
@@ -134,6 +138,9 @@ class NumpyLaw:
                 out *= ramp
         else:
             out[:] = 0.0
+
+    def regressors(self, cached: LawEvaluation):
+        return cached.phis, cached.nu_r, cached.nudot_r
 
     def law_evaluation(self, cached: LawEvaluation, x) -> LawEvaluation:
         return cached
@@ -295,6 +302,10 @@ class CompiledLaw:
     def rates(self, ws: _LawWorkspace, x, ramp: float, out) -> None:
         self._k.weight_rates(x, ws.phis, ws.s, ws.nu_r, ws.nudot_r, self._gains, self._sigma, self._robust_rates,
                              self._dead_zone, self._leakage, ramp, out)
+
+    def regressors(self, ws: _LawWorkspace):
+        phi_a, phi_b = ws.phis[0], ws.phis[1]
+        return (phi_a, phi_b, phi_b, phi_a, phi_a), ws.nu_r, ws.nudot_r
 
     def law_evaluation(self, ws: _LawWorkspace, x) -> LawEvaluation:
         """The workspace as a LawEvaluation (copies; not the hot path)."""

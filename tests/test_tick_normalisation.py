@@ -1,0 +1,131 @@
+"""The sampled law's tick normalisation (drake_afc.math.adaptive_law.tick_normalisation): one forward-Euler tick of
+the update laws stays stable whatever the gains and the task inertia, and leaves small gains as they are."""
+
+import numpy as np
+import pytest
+
+from drake_afc.math.adaptive_law import (
+    AdaptiveStateLayout,
+    UpdateLaw,
+    adaptation_row_gains,
+    bounded_rate_task_damping,
+    row_gains,
+    tick_normalisation,
+)
+from drake_afc.math.fuzzy import ESTIMATOR_SPECS
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+
+H = 1e-3  # s, a robot's 1 kHz tick
+
+
+def _random_task_inertia(rng) -> np.ndarray:
+    """An SPD 6x6 with the spread of an arm's task inertia (~0.01 to ~200, strongly coupled)."""
+    Q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    return Q @ np.diag(10.0 ** rng.uniform(-2.0, 2.3, size=6)) @ Q.T
+
+
+def _tick_matrix(Lambda: np.ndarray, K: np.ndarray, feedforward_gain: np.ndarray, h: float) -> np.ndarray:
+    """One tick of s and the feed-forward error e = F_hat - F: Lambda sdot = e - K s with the force held, and
+    e <- e - h Gamma s (the update laws' effect on the feed-forward, Gamma its gain on s)."""
+    n = K.shape[0]
+    L_inv = np.linalg.inv(Lambda)
+    return np.block([[np.eye(n) - h * L_inv @ K, h * L_inv], [-h * feedforward_gain, np.eye(n)]])
+
+
+def _spectral_radius(A: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def test_the_normalised_tick_is_stable_for_any_gain_and_task_inertia_where_the_raw_one_is_not():
+    rng = np.random.default_rng(3)
+    raw_unstable = 0
+    for _ in range(300):
+        Lambda = _random_task_inertia(rng)
+        K = bounded_rate_task_damping(10.0 ** rng.uniform(0.5, 4.0, size=6), Lambda, 1.0 / H, 100.0)
+        assert np.max(np.linalg.eigvals(H * np.linalg.solve(Lambda, K)).real) <= 1.0 + 1e-9  # the rate limit at 1/h
+        c = 10.0 ** rng.uniform(1.0, 7.0, size=6)  # the laws' gains on s, up to far beyond the tick's bound
+        raw = _spectral_radius(_tick_matrix(Lambda, K, np.diag(c), H))
+        raw_unstable += raw > 1.0
+        P = tick_normalisation(np.concatenate([c, [1.0]]), np.block([[K, np.zeros((6, 1))], [np.zeros((1, 6)), 600.0]]),
+                               H)
+        assert _spectral_radius(_tick_matrix(Lambda, K, P[:6, :6] @ np.diag(c), H)) < 1.0
+        # the normalised gain is the laws' gain in series with (margin / h) K: SPD and below both
+        gain = P[:6, :6] @ np.diag(c)
+        np.testing.assert_allclose(gain, gain.T, rtol=1e-8, atol=1e-8 * np.max(np.abs(gain)))
+        assert np.min(np.linalg.eigvalsh(np.diag(c) - 0.5 * (gain + gain.T))) > -1e-6 * np.max(c)
+        assert np.min(np.linalg.eigvalsh(0.5 / H * K - 0.5 * (gain + gain.T))) > -1e-6 * np.max(c)
+    assert raw_unstable > 100  # the draws really test the normalisation
+
+
+def test_the_paper_start_posture_gains_diverge_raw_at_1khz_and_not_normalised():
+    """paper_fig3's q(0): the working set's G-rows alone (gain_G_x rho_i) give one 1 kHz tick a spectral radius
+    above 1 (the divergence within 5 ms that the sampled run had before the normalisation)."""
+    from drake_afc.plant_builder import build_nominal_plant
+    from drake_afc.systems.projector import TaskNullSpaceProjector
+
+    config = AdaptiveFuzzy()
+    projector = TaskNullSpaceProjector(build_nominal_plant())
+    d = projector.compute(np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0]), np.zeros(7))
+    K = bounded_rate_task_damping(np.array(config.task_damping), d.Lambda_x, config.damping_rate_limit,
+                                  config.damping_rate_floor)
+    c = config.gain_G_x * np.array(config.adaptation_row_scale[:6])
+    assert _spectral_radius(_tick_matrix(d.Lambda_x, K, np.diag(c), H)) > 2.0
+    K7 = np.block([[K, np.zeros((6, 1))], [np.zeros((1, 6)), config.null_damping]])
+    P = tick_normalisation(np.concatenate([c, [config.gain_G_v * config.adaptation_row_scale[6]]]), K7, H)
+    assert _spectral_radius(_tick_matrix(d.Lambda_x, K, P[:6, :6] @ np.diag(c), H)) < 1.0
+    # the cut falls on the light wrist's rotational rows; the translational rows keep most of their gain
+    assert np.all(np.diag(P)[:3] > 0.5) and np.all(np.diag(P)[4:6] < 0.5)
+
+
+def test_small_gains_are_left_as_they_are():
+    K = np.diag([3000.0, 3000.0, 20000.0, 400.0, 10.0, 40.0, 600.0])
+    P = tick_normalisation(np.full(7, 1e-3), K, H)
+    np.testing.assert_allclose(P, np.eye(7), atol=1e-6)
+    np.testing.assert_array_equal(tick_normalisation(np.zeros(7), K, H), np.eye(7))
+
+
+@pytest.mark.parametrize("period, margin", [(0.0, 0.5), (-1e-3, 0.5), (np.nan, 0.5), (1e-3, 0.0), (1e-3, 1.0)])
+def test_a_bad_period_or_margin_is_refused(period, margin):
+    with pytest.raises(ValueError):
+        tick_normalisation(np.ones(7), np.eye(7), period, margin)
+
+
+def test_the_row_gains_are_how_fast_the_laws_move_the_feedforward_against_s():
+    """c_i = d/dt(feed-forward_i) / (-s_i) for s along row i: checked against the update laws themselves."""
+    rng = np.random.default_rng(5)
+    num_rules = 4
+    layout = AdaptiveStateLayout(num_rules)
+    gains = row_gains([1.0, 2.0, 3.0, 50.0, 40.0], rng.uniform(0.5, 5.0, size=7))
+    update = UpdateLaw(layout, [1.0, 2.0, 3.0, 50.0, 40.0], np.ones(7))
+    update.row_gains = gains
+    phi_a, phi_b = rng.dirichlet(np.ones(num_rules)), rng.dirichlet(np.ones(num_rules))
+    phis = (phi_a, phi_b, phi_b, phi_a, phi_a)
+    nu_r, nudot_r = rng.normal(size=7), rng.normal(size=7) * 5.0
+    c = adaptation_row_gains(gains, phis, nu_r, nudot_r)
+    x = np.zeros(layout.size)
+    for i in range(7):
+        s = np.zeros(7)
+        s[i] = 1e-3
+        rates = update.rates(x, phis, s, nudot_r, nu_r, np.zeros(layout.size))
+        thetas = layout.thetas(rates)  # the consequents' rates, shaped per estimator
+        regressors = (nudot_r, nu_r[:6], nu_r[6:7], np.ones(1), np.ones(1))
+        feedforward_rate = np.zeros(7)
+        for spec, theta_rate, phi, b in zip(ESTIMATOR_SPECS, thetas, phis, regressors):
+            feedforward_rate[list(spec.rows)] += (theta_rate @ phi) @ b
+        np.testing.assert_allclose(feedforward_rate[i], -c[i] * s[i], rtol=1e-12)
+        assert np.all(np.abs(np.delete(feedforward_rate, i)) < 1e-12)  # each law acts on its own row's s
+
+
+def test_normalise_mixes_the_rows_of_every_consequent_and_leaves_the_robust_gains():
+    rng = np.random.default_rng(7)
+    layout = AdaptiveStateLayout(3)
+    update = UpdateLaw(layout, [1.0] * 5, np.ones(7))
+    rates = rng.normal(size=layout.size)
+    P = np.eye(7) + 0.1 * rng.normal(size=(7, 7))
+    out = update.normalise(P, rates.copy())
+    for before, after in zip(layout.thetas(rates)[:3], layout.thetas(out)[:3]):
+        np.testing.assert_allclose(after.reshape(7, -1), P @ before.reshape(7, -1), rtol=1e-12)
+    g_before = np.vstack([layout.thetas(rates)[3].reshape(6, -1), layout.thetas(rates)[4].reshape(1, -1)])
+    g_after = np.vstack([layout.thetas(out)[3].reshape(6, -1), layout.thetas(out)[4].reshape(1, -1)])
+    np.testing.assert_allclose(g_after, P @ g_before, rtol=1e-12)
+    np.testing.assert_array_equal(out[layout.robust_slice], rates[layout.robust_slice])
