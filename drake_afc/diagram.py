@@ -636,6 +636,13 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
             _log.warning("output.log_period = %g s is not a whole number of control periods (%g s): the loggers "
                          "evaluate the Python systems between ticks", scenario.output.log_period,
                          scenario.control_period)
+        rate_limit = getattr(scenario.controller, "damping_rate_limit", None)
+        if rate_limit is not None and scenario.control_period * rate_limit > 2.0:
+            # One tick of a damping mode at rate d multiplies it by 1 - h d: beyond h d = 2 it grows
+            # (docs/performance.md: the defaults diverge at 3 and 4 ms ticks, hold at 2 ms and faster).
+            _log.warning("control_period = %g s is longer than 2 / damping_rate_limit = %g s: the law's damping modes "
+                         "(up to %g 1/s) are unstable at this tick", scenario.control_period, 2.0 / rate_limit,
+                         rate_limit)
     handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
 
     if meshcat is not None:

@@ -64,6 +64,10 @@ _GROUPS = [
     # run and the 1 kHz run beside the module's 6 s paper run (its fixture, the module's group)
     ("tests/test_paper_scenario.py::test_fig4_sweep", "paper_fig4_sweep", 90),
     ("tests/test_paper_scenario.py::test_the_1khz_sampled", "paper_sampled_1khz", 20),
+    ("tests/test_paper_scenario.py::test_the_model_free_defaults_meet_f1_to_f6_at_other_ticks[0.0005]",
+     "paper_sampled_2khz", 25),
+    ("tests/test_paper_scenario.py::test_the_model_free_defaults_meet_f1_to_f6_at_other_ticks[0.002]",
+     "paper_sampled_500hz", 15),
     ("tests/test_paper_scenario.py::test_strict_policy", "paper_strict_policy", 8),
 ]
 # Modules (their own group) with a long shared fixture or long tests, seconds as above (without the tests of

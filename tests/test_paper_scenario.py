@@ -105,6 +105,15 @@ def test_the_1khz_sampled_scenario_meets_f1_to_f6():
     _assert_f1_to_f6(m)
 
 
+@pytest.mark.parametrize("period", [0.0005, 0.002])
+def test_the_model_free_defaults_meet_f1_to_f6_at_other_ticks(period):
+    """The tick normalisation is the tick's, not tuned to 1 ms: 2 kHz and 500 Hz meet the claims too (at 3 ms
+    the damping rate limit's 1000 1/s exceeds 2/h and the loop diverges; build_diagram warns)."""
+    m = simulate(load_scenario("diagrams/paper_fig3.yaml", [f"control_period={period}",
+                                                            "output.record_replay=false"])).metrics
+    _assert_f1_to_f6(m)
+
+
 # A start posture of the generalisation sample (task_03 of tools/generalisation_cases.py, manipulability 0.060),
 # with the paper's task: the same plan shape, initial error, surface and force.
 OTHER_POSTURE = "robot.initial_joint_positions_deg=[90.675, -58.181, -137.081, -20.617, -92.255, -88.398, 25.305]"

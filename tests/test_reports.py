@@ -66,3 +66,20 @@ def test_report_main_writes_tables_and_plots(report, tmp_path):
     text = out.read_text()
     assert "Where `adaptive_fuzzy` wins and loses" in text and "`oracle__Ke_100`: RuntimeError: boom" in text
     assert (out.parent / "robustness" / "max_torque_ratio.png").is_file()
+
+
+def test_the_1khz_generalisation_study_is_the_continuous_one_sampled(monkeypatch):
+    """diagrams/generalisation_1khz.yaml (tools/generalisation_cases.py --control-period 0.001) runs the same tasks
+    and controller settings as diagrams/generalisation.yaml, with control_period added and nothing else."""
+    from drake_afc.sweep import load_sweep
+
+    monkeypatch.syspath_prepend(str(TOOLS))  # the report imports its sibling generalisation_cases
+    diagrams = Path(__file__).resolve().parents[1] / "diagrams"
+    continuous, sampled = load_sweep(diagrams / "generalisation.yaml"), load_sweep(diagrams / "generalisation_1khz.yaml")
+    assert sampled.base == continuous.base
+    assert sampled.overrides == continuous.overrides + ["control_period=0.001"]
+    by_name = {case.name: case.overrides for case in continuous.cases}
+    assert len(sampled.cases) == 72 and all(by_name[case.name] == case.overrides for case in sampled.cases)
+    report = _load("generalisation_report")
+    assert report.control_period(diagrams / "generalisation_1khz.yaml") == 0.001
+    assert report.control_period(diagrams / "generalisation.yaml") is None

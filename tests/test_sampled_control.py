@@ -94,3 +94,13 @@ def test_the_model_free_defaults_converge_at_1khz_and_diverge_without_the_dampin
                                                                  "controller.damping_rate_limit=0",
                                                                  "max_wall_time=120"]))
     assert unlimited.metrics["max_joint_velocity_ratio"] > 10.0
+
+
+def test_a_tick_longer_than_the_damping_modes_allow_is_warned_about(caplog):
+    """h d > 2 (d = damping_rate_limit): one tick multiplies a damping mode at rate d by 1 - h d, which grows."""
+    with caplog.at_level("WARNING", logger="drake_afc.diagram"):
+        build_diagram(load_scenario(PAPER, ["control_period=0.002"]))
+    assert "damping_rate_limit" not in caplog.text
+    with caplog.at_level("WARNING", logger="drake_afc.diagram"):
+        build_diagram(load_scenario(PAPER, ["control_period=0.003", "output.log_period=0.003"]))
+    assert "control_period = 0.003 s is longer than 2 / damping_rate_limit = 0.002 s" in caplog.text

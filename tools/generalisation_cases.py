@@ -12,6 +12,8 @@ controllers) and a surface tilted up to 20 deg about a random horizontal axis, a
 normalised step. The paper's initial error is kept; contact at 2 s, 3.5 s horizon. Every controller runs every task (a sweep matrix).
 
     .venv/bin/python tools/generalisation_cases.py                 # rewrites diagrams/generalisation.yaml
+    .venv/bin/python tools/generalisation_cases.py --out diagrams/generalisation_1khz.yaml \
+        --controllers model_free,nominal_prior,reference --control-period 0.001   # the same tasks at a 1 ms tick
     .venv/bin/drake-afc sweep diagrams/generalisation.yaml --out results/generalisation --workers 2
     .venv/bin/python tools/generalisation_report.py results/generalisation --out docs/generalisation.md
 """
@@ -56,10 +58,10 @@ CONTROLLERS = {
 }
 
 HEADER = """\
-# Generalisation study: {count} seeded random tasks x {controllers} controllers (written by
-# tools/generalisation_cases.py --seed {seed}; edit that tool, not this file).
-#   .venv/bin/drake-afc sweep diagrams/generalisation.yaml --out results/generalisation --workers 2
-#   .venv/bin/python tools/generalisation_report.py results/generalisation --out docs/generalisation.md
+# Generalisation study{tick}: {count} seeded random tasks x {controllers} controllers (written by
+# tools/generalisation_cases.py {arguments}; edit that tool, not this file).
+#   .venv/bin/drake-afc sweep diagrams/{stem}.yaml --out results/{stem} --workers 2
+#   .venv/bin/python tools/generalisation_report.py results/{stem}{sweep} --out docs/{stem}.md
 """
 
 
@@ -164,19 +166,34 @@ def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict
     return tasks
 
 
-def sweep_yaml(tasks: list[dict], seed: int, rejected: dict) -> str:
+def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "generalisation",
+               controllers=tuple(CONTROLLERS), control_period: float | None = None) -> str:
+    """The sweep file ``diagrams/<stem>.yaml``: ``controllers`` (names of CONTROLLERS) x ``tasks``, every case
+    sampled at ``control_period`` (s; None: the continuous loop)."""
     counts = ", ".join(f"{number} {reason}" for reason, number in rejected.items()) or "none"
-    lines = [HEADER.format(count=len(tasks), controllers=len(CONTROLLERS), seed=seed) + f"# draws rejected: {counts}",
+    arguments = f"--seed {seed}"
+    if stem != "generalisation":
+        arguments += f" --out diagrams/{stem}.yaml"
+    if tuple(controllers) != tuple(CONTROLLERS):
+        arguments += f" --controllers {','.join(controllers)}"
+    if control_period is not None:
+        arguments += f" --control-period {control_period:g}"
+    tick = "" if control_period is None else f" at a {control_period * 1e3:g} ms control tick"
+    sweep = "" if stem == "generalisation" else f" --sweep diagrams/{stem}.yaml"
+    header = HEADER.format(tick=tick, count=len(tasks), controllers=len(controllers), arguments=arguments, stem=stem,
+                           sweep=sweep)
+    lines = [header + f"# draws rejected: {counts}",
              "base: paper_fig3.yaml",
              "overrides:",
              '  - "output.record_replay=false"',
              '  - "force_loop.normalized_step=0.5"',
              '  - "trajectory.contact_time=2.0"',
              '  - "simulation_duration=3.5"',
-             '  - "max_wall_time=900"',
-             "matrix:",
-             "  controller:"]
-    lines += [f'    {name}: ["{override}"]' for name, override in CONTROLLERS.items()]
+             '  - "max_wall_time=900"']
+    if control_period is not None:
+        lines.append(f'  - "control_period={control_period:g}"')
+    lines += ["matrix:", "  controller:"]
+    lines += [f'    {name}: ["{CONTROLLERS[name]}"]' for name in controllers]
     lines.append("  task:")
     for index, task in enumerate(tasks):
         overrides = ", ".join(f'"{key}={value}"' for key, value in task.items() if not key.startswith("_"))
@@ -190,10 +207,19 @@ def main(argv=None) -> None:
     parser.add_argument("--count", type=int, default=24)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "diagrams" / "generalisation.yaml"))
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS),
+                        help=f"comma-separated subset of {', '.join(CONTROLLERS)}")
+    parser.add_argument("--control-period", type=float, default=None,
+                        help="sample every case's controller at this tick (s); default: the continuous loop")
     args = parser.parse_args(argv)
+    controllers = [name for name in args.controllers.split(",") if name]
+    unknown = sorted(set(controllers) - set(CONTROLLERS))
+    if unknown or not controllers:
+        parser.error(f"unknown controllers {unknown}; known: {', '.join(CONTROLLERS)}")
     rejected = {}
     tasks = draw_tasks(args.count, args.seed, rejected)
-    Path(args.out).write_text(sweep_yaml(tasks, args.seed, rejected))
+    Path(args.out).write_text(sweep_yaml(tasks, args.seed, rejected, Path(args.out).stem, controllers,
+                                         args.control_period))
     print(f"wrote {args.out}")
 
 
