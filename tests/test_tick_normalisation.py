@@ -9,6 +9,7 @@ from drake_afc.math.adaptive_law import (
     UpdateLaw,
     adaptation_row_gains,
     bounded_rate_task_damping,
+    row_gain_table,
     row_gains,
     tick_normalisation,
 )
@@ -101,7 +102,7 @@ def test_the_row_gains_are_how_fast_the_laws_move_the_feedforward_against_s():
     phi_a, phi_b = rng.dirichlet(np.ones(num_rules)), rng.dirichlet(np.ones(num_rules))
     phis = (phi_a, phi_b, phi_b, phi_a, phi_a)
     nu_r, nudot_r = rng.normal(size=7), rng.normal(size=7) * 5.0
-    c = adaptation_row_gains(gains, phis, nu_r, nudot_r)
+    c = adaptation_row_gains(row_gain_table(gains), phis, nu_r, nudot_r)
     x = np.zeros(layout.size)
     for i in range(7):
         s = np.zeros(7)

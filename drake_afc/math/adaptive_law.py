@@ -480,9 +480,10 @@ def bounded_rate_task_damping(task_damping: np.ndarray, Lambda_x: np.ndarray, ra
     joints 5 and 7 to 2.7-3.6x their limits. With the floor, since Jᵀ Lambda_x J + Zbarᵀ Lambda_v Zbar = M where
     the decomposition is exact, every joint mode decays at least at min(d_min d_max / (d_min + d_max), k_n) (k_n
     with the mass-normalised Z, Lambda_v = 1)."""
-    k = np.asarray(task_damping, dtype=float)
-    Lambda_x = 0.5 * (np.asarray(Lambda_x, dtype=float) + np.asarray(Lambda_x, dtype=float).T)
-    K_floor = np.diag(k) + rate_floor * Lambda_x
+    Lambda_x = np.asarray(Lambda_x, dtype=float)
+    Lambda_x = 0.5 * (Lambda_x + Lambda_x.T)
+    K_floor = rate_floor * Lambda_x
+    K_floor.flat[::7] += np.asarray(task_damping, dtype=float)  # + diag(k_d)
     if rate_limit <= 0.0:
         return K_floor
     scaled = rate_limit * Lambda_x
@@ -545,17 +546,25 @@ def weight_rates(thetas, phis, s: np.ndarray, nudot_r: np.ndarray, xdot_r: np.nd
 TICK_GAIN_MARGIN = 0.5
 
 
-def adaptation_row_gains(row_gains, phis, nu_r: np.ndarray, nudot_r: np.ndarray, specs=ESTIMATOR_SPECS) -> np.ndarray:
+def row_gain_table(row_gains, specs=ESTIMATOR_SPECS) -> np.ndarray:
+    """The per-row gains of :func:`row_gains` as one (5, 7) table: estimator k's gain on row i, 0 where it has
+    no row i."""
+    table = np.zeros((len(specs), 7))
+    for row, spec, gain in zip(table, specs, row_gains):
+        row[list(spec.rows)] = np.asarray(gain, dtype=float).reshape(-1)
+    return table
+
+
+def adaptation_row_gains(gain_table: np.ndarray, phis, nu_r: np.ndarray, nudot_r: np.ndarray) -> np.ndarray:
     """c (7, [F]/([s] s)): how fast the update laws move the feed-forward of each row against s. With
     dtheta_ijl/dt = -gamma_i s_i b_j phi_l (:func:`weight_rates`) the estimates change the feed-forward
     sum_jl theta_ijl b_j phi_l at -c_i s_i, c_i = sum over the estimators of gamma_i |b|^2 |phi|^2, with the
-    regressors b = nudot_r (A_t), xdot_r (B_tx), v_r (B_tv), 1 (G_x, G_v). ``row_gains`` as :func:`row_gains`."""
-    regressors = (nudot_r, nu_r[:6], nu_r[6:7], 1.0, 1.0)
-    c = np.zeros(7)
-    for spec, gain, phi, b in zip(specs, row_gains, phis, regressors):
-        b2 = float(np.dot(b, b)) if np.ndim(b) else float(b) ** 2
-        c[list(spec.rows)] += np.asarray(gain, dtype=float).reshape(-1) * (b2 * float(phi @ phi))
-    return c
+    regressors b = nudot_r (A_t), xdot_r (B_tx), v_r (B_tv), 1 (G_x, G_v) and the strengths ``phis``
+    (ESTIMATOR_SPECS order). ``gain_table`` (5, 7): :func:`row_gain_table`."""
+    p_at, p_btx, p_btv, p_gx, p_gv = phis
+    weights = np.array([nudot_r @ nudot_r * (p_at @ p_at), nu_r[:6] @ nu_r[:6] * (p_btx @ p_btx),
+                        nu_r[6] * nu_r[6] * (p_btv @ p_btv), p_gx @ p_gx, p_gv @ p_gv])
+    return weights @ gain_table
 
 
 def tick_normalisation(row_gains: np.ndarray, damping: np.ndarray, period: float,
@@ -583,8 +592,10 @@ def tick_normalisation(row_gains: np.ndarray, damping: np.ndarray, period: float
     if not 0.0 < margin < 1.0:
         raise ValueError(f"margin must be in (0, 1), got {margin}")
     K = np.asarray(damping, dtype=float)
+    shifted = K.copy()
+    shifted.flat[::8] += (h / margin) * np.asarray(row_gains, dtype=float)
     # P = K (K + a C)^-1, i.e. P^T solves (K + a C)^T P^T = K^T
-    return np.linalg.solve((K + (h / margin) * np.diag(np.asarray(row_gains, dtype=float))).T, K.T).T
+    return np.linalg.solve(shifted.T, K.T).T
 
 
 class UpdateLaw:
@@ -597,6 +608,7 @@ class UpdateLaw:
                  robust_rate: float = 0.0, dead_zone: float = 0.0, robust_leakage: float = 0.0):
         self.layout = layout
         self.row_gains = row_gains(gains, row_scale, layout.specs)
+        self.gain_table = row_gain_table(self.row_gains, layout.specs)  # (5, 7), for adaptation_row_gains
         self.sigma = float(sigma)
         self.robust_rates = float(robust_rate) * np.asarray(row_scale, dtype=float)
         self.dead_zone = float(dead_zone)

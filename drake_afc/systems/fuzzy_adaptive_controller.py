@@ -234,7 +234,7 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         adaptation ramp) against the damping at the measured state."""
         cached = self._cache.Eval(context)
         ramp = self._adaptation_ramp(context, cached)
-        c = ramp * adaptation_row_gains(self._update.row_gains, *self._backend.regressors(cached))
+        c = ramp * adaptation_row_gains(self._update.gain_table, *self._backend.regressors(cached))
         return tick_normalisation(c, self._law.damping_matrix(self._kinematics.Eval(context)), self._sample_period)
 
     def _advance_weights(self, context, discrete_state):
