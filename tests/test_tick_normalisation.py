@@ -130,3 +130,43 @@ def test_normalise_mixes_the_rows_of_every_consequent_and_leaves_the_robust_gain
     g_after = np.vstack([layout.thetas(out)[3].reshape(6, -1), layout.thetas(out)[4].reshape(1, -1)])
     np.testing.assert_allclose(g_after, P @ g_before, rtol=1e-12)
     np.testing.assert_array_equal(out[layout.robust_slice], rates[layout.robust_slice])
+
+
+@pytest.mark.parametrize("rate_limit, rate_floor", [(1000.0, 100.0), (1000.0, 0.0), (0.0, 100.0), (0.0, 0.0)])
+def test_the_compiled_step_equals_the_reference(rate_limit, rate_floor):
+    """compiled_law.tick_normalise (the compiled backend's step) against tick_normalisation + UpdateLaw.normalise,
+    with the damping of bounded_rate_task_damping, on random inputs."""
+    from drake_afc.math import compiled_law
+
+    rng = np.random.default_rng(11)
+    num_rules = 5
+    layout = AdaptiveStateLayout(num_rules)
+    update = UpdateLaw(layout, [1.0, 2.0, 3.0, 640.0, 640.0], rng.uniform(1.0, 1000.0, size=7))
+    for _ in range(20):
+        Lambda = _random_task_inertia(rng)
+        damping = np.concatenate([10.0 ** rng.uniform(0.5, 4.0, size=6), [600.0]])
+        phi_a, phi_b = rng.dirichlet(np.ones(num_rules)), rng.dirichlet(np.ones(num_rules))
+        nu_r, nudot_r = rng.normal(size=7), rng.normal(size=7) * 10.0
+        ramp = float(rng.uniform(0.2, 1.0))
+        rates = rng.normal(size=layout.size)
+        c = ramp * adaptation_row_gains(update.gain_table, (phi_a, phi_b, phi_b, phi_a, phi_a), nu_r, nudot_r)
+        K = np.diag(damping)
+        K[:6, :6] = bounded_rate_task_damping(damping[:6], Lambda, rate_limit, rate_floor)
+        P_ref = tick_normalisation(c, K, H)
+        expected = update.normalise(P_ref, rates.copy())
+        P = np.zeros((7, 7))
+        ok = compiled_law.tick_normalise(damping, rate_limit, rate_floor, Lambda, update.gain_table,
+                                         np.vstack([phi_a, phi_b]), nu_r, nudot_r, ramp, H / 0.5, rates, P)
+        assert ok
+        np.testing.assert_allclose(P, P_ref, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(rates, expected, rtol=1e-9, atol=1e-12 * np.max(np.abs(expected)))
+
+
+def test_the_compiled_step_refuses_a_matrix_that_is_not_positive_definite():
+    from drake_afc.math import compiled_law
+
+    layout = AdaptiveStateLayout(3)
+    rates = np.ones(layout.size)
+    ok = compiled_law.tick_normalise(np.full(7, 10.0), 1000.0, 0.0, -np.eye(6), np.ones((5, 7)), np.ones((2, 3)) / 3,
+                                     np.zeros(7), np.zeros(7), 1.0, 2e-3, rates, np.zeros((7, 7)))
+    assert not ok and np.all(rates == 1.0)

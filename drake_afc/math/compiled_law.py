@@ -958,6 +958,117 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
         out[o_delta + i] = r * ramp
 
 
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _mix_rows(P, p_null, rates, offset, width):
+    """rates[offset + i * width + m] (7 rows of ``width``) <- P rows 0-5 mixed, row 6 times p_null."""
+    old = np.empty((6, width))
+    for i in range(6):
+        for m in range(width):
+            old[i, m] = rates[offset + i * width + m]
+    for i in range(6):
+        for m in range(width):
+            v = 0.0
+            for k in range(6):
+                v += P[i, k] * old[k, m]
+            rates[offset + i * width + m] = v
+    for m in range(width):
+        rates[offset + 6 * width + m] *= p_null
+
+
+@njit(cache=True, error_model="numpy")
+def tick_normalise(damping, rate_limit, rate_floor, Lambda_x, gain_table, phis, nu_r, nudot_r, ramp, step, rates,
+                   P):
+    """The sampled law's normalised weight step (adaptive_law.tick_normalisation and UpdateLaw.normalise): P
+    (7x7, into ``P``) from the damping K (K_eff of bounded_rate_task_damping from ``damping``[:6], ``rate_limit``,
+    ``rate_floor`` and ``Lambda_x``; k_n = ``damping``[6]) and c = ``ramp`` * adaptation_row_gains(``gain_table``,
+    ...) with ``step`` = h / margin; then the consequents' rows of ``rates`` (a state vector's layout) mixed by P in
+    place (the robust gains as they are). ``phis`` as law_step's. False if a matrix is not positive definite
+    (``rates`` then untouched)."""
+    R = phis.shape[1]
+    phi_a, phi_b = phis[0], phis[1]
+    a2 = 0.0
+    b2 = 0.0
+    for l in range(R):
+        a2 += phi_a[l] * phi_a[l]
+        b2 += phi_b[l] * phi_b[l]
+    nudot2 = 0.0
+    xdot2 = 0.0
+    for j in range(7):
+        nudot2 += nudot_r[j] * nudot_r[j]
+    for j in range(6):
+        xdot2 += nu_r[j] * nu_r[j]
+    weights = (ramp * nudot2 * a2, ramp * xdot2 * b2, ramp * (nu_r[6] * nu_r[6]) * b2, ramp * a2, ramp * a2)
+    c = np.zeros(7)
+    for k in range(5):
+        for i in range(7):
+            c[i] += weights[k] * gain_table[k, i]
+    # K_eff = K_f (K_f + d Lambda)^-1 d Lambda, K_f = diag(k_d) + d_min Lambda (symmetrised Lambda)
+    sym = np.empty((6, 6))
+    K_f = np.empty((6, 6))
+    for i in range(6):
+        for j in range(6):
+            sym[i, j] = 0.5 * (Lambda_x[i, j] + Lambda_x[j, i])
+            K_f[i, j] = rate_floor * sym[i, j]
+        K_f[i, i] += damping[i]
+    K = np.empty((6, 6))
+    if rate_limit > 0.0:
+        A = np.empty((6, 6))
+        for i in range(6):
+            for j in range(6):
+                A[i, j] = K_f[i, j] + rate_limit * sym[i, j]
+        A_inv = np.empty((6, 6))
+        if not _spd_inverse(A, A_inv):
+            return False
+        X = np.zeros((6, 6))  # A^-1 d Lambda
+        for i in range(6):
+            for j in range(6):
+                v = 0.0
+                for k in range(6):
+                    v += A_inv[i, k] * sym[k, j]
+                X[i, j] = rate_limit * v
+        for i in range(6):
+            for j in range(6):
+                v = 0.0
+                for k in range(6):
+                    v += K_f[i, k] * X[k, j]
+                K[i, j] = v
+        for i in range(6):
+            for j in range(i + 1, 6):
+                v = 0.5 * (K[i, j] + K[j, i])
+                K[i, j] = v
+                K[j, i] = v
+    else:
+        for i in range(6):
+            for j in range(6):
+                K[i, j] = K_f[i, j]
+    # P = K (K + step C)^-1: block-diagonal, the null row k_n / (k_n + step c_6)
+    B = np.empty((6, 6))
+    for i in range(6):
+        for j in range(6):
+            B[i, j] = K[i, j]
+        B[i, i] += step * c[i]
+    B_inv = np.empty((6, 6))
+    if not _spd_inverse(B, B_inv):
+        return False
+    for i in range(7):
+        for j in range(7):
+            P[i, j] = 0.0
+    for i in range(6):
+        for j in range(6):
+            v = 0.0
+            for k in range(6):
+                v += K[i, k] * B_inv[k, j]
+            P[i, j] = v
+    k_n = damping[6]
+    p_null = k_n / (k_n + step * c[6])
+    P[6, 6] = p_null
+    _mix_rows(P, p_null, rates, _O_A * R, 7 * R)
+    _mix_rows(P, p_null, rates, _O_BTX * R, 6 * R)
+    _mix_rows(P, p_null, rates, _O_BTV * R, R)
+    _mix_rows(P, p_null, rates, _O_GX * R, R)  # G_x's 6 rows, then G_v's (its block follows G_x's)
+    return True
+
+
 # ---------------------------------------------------------------------------------------------------------
 # Compilation
 # ---------------------------------------------------------------------------------------------------------
@@ -1011,6 +1122,8 @@ def _kernel_calls() -> dict:
             J, M, False, 1e-3, 1e-4, np.zeros((6, 7)), np.zeros((7, 7)), np.zeros((6, 6)), np.zeros((7, 6)),
             np.zeros(7), np.zeros(7), np.zeros(7)),
         "null_space_values": lambda: null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar),
+        "tick_normalise": lambda: tick_normalise(zeros7 + 1.0, 1000.0, 100.0, np.eye(6), np.zeros((5, 7)), phis,
+                                                 zeros7, zeros7, 1.0, 1e-3, np.zeros(x.size), np.zeros((7, 7))),
         "law_step": lambda: law_step(
             0.0, zeros7, zeros7, position, rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
             Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7),
@@ -1019,7 +1132,7 @@ def _kernel_calls() -> dict:
     }
 
 
-_KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "law_step")
+_KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "tick_normalise", "law_step")
 
 
 def _law_step_callee_signatures() -> dict:

@@ -230,8 +230,9 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
             out /= self._state_scale
 
     def tick_normalisation(self, context) -> np.ndarray:
-        """P (7x7) of this tick (adaptive_law.tick_normalisation): the laws' gains on s at ``context`` (with the
-        adaptation ramp) against the damping at the measured state."""
+        """P (7x7) of this tick (adaptive_law.tick_normalisation, the numpy reference; the discrete update applies
+        the backend's): the laws' gains on s at ``context`` (with the adaptation ramp) against the damping at the
+        measured state."""
         cached = self._cache.Eval(context)
         ramp = self._adaptation_ramp(context, cached)
         c = ramp * adaptation_row_gains(self._update.gain_table, *self._backend.regressors(cached))
@@ -240,7 +241,10 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
     def _advance_weights(self, context, discrete_state):
         # One forward-Euler step of the update laws, normalised so that the step is stable at this tick whatever
         # the gains (adaptive_law.tick_normalisation; the identity where the continuous law's step is).
-        rates = self._weight_rates(context, self._rates)
-        self._update.normalise(self.tick_normalisation(context), rates)
+        cached = self._cache.Eval(context)
+        ramp = self._adaptation_ramp(context, cached)
+        rates = self._rates
+        self._backend.rates(cached, self._state_view(context), ramp, rates)
+        self._backend.normalise_for_tick(cached, self._kinematics.Eval(context), ramp, self._sample_period, rates)
         x = context.get_discrete_state(self._state_index).get_value()
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(x + self._sample_period * rates)

@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from drake_afc.math.adaptive_law import (
+    TICK_GAIN_MARGIN,
     AdaptiveStateLayout,
     NullMode,
     NullReference,
@@ -28,10 +29,12 @@ from drake_afc.math.adaptive_law import (
     TaskReference,
     UpdateLaw,
     activation_ramp,
+    adaptation_row_gains,
     control_force,
     fuzzy_estimates,
     model_feedforward,
     robust_term,
+    tick_normalisation,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.fuzzy import GaussianRuleBase
@@ -72,6 +75,11 @@ class LawBackend(Protocol):
     def rates(self, cached, x, ramp: float, out: np.ndarray) -> None:
         """d/dt of the adaptive state x times the adaptation ``ramp`` (0: the weights are held) into ``out``."""
 
+    def normalise_for_tick(self, cached, d, ramp: float, period: float, rates: np.ndarray) -> None:
+        """The sampled law's step: the consequents' rows of ``rates`` mixed in place by the tick normalisation P
+        (adaptive_law.tick_normalisation with the damping at the Decomposition ``d`` and the laws' gains on s at
+        this evaluation times ``ramp``; ``period`` h, s)."""
+
     def regressors(self, cached) -> tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray]:
         """The five estimators' firing strengths (ESTIMATOR_SPECS order), nu_r (7) and nudot_r (7) of the
         evaluation: what the update laws multiply s by (adaptive_law.adaptation_row_gains)."""
@@ -94,6 +102,14 @@ def make_law_backend(name: str, config: AdaptiveFuzzy, law: ControlLaw, premise,
     if name == "compiled" and compiled_path_supports(premise, law.null_rates):
         return CompiledLaw(config, law, premise, update, layout)
     return NumpyLaw(config, law, premise, update, layout)
+
+
+def normalise_for_tick(law: ControlLaw, update: UpdateLaw, regressors, d, ramp: float, period: float,
+                       rates: np.ndarray) -> None:
+    """The reference of LawBackend.normalise_for_tick (numpy): P from adaptive_law.tick_normalisation, then
+    UpdateLaw.normalise."""
+    c = ramp * adaptation_row_gains(update.gain_table, *regressors)
+    update.normalise(tick_normalisation(c, law.damping_matrix(d), period), rates)
 
 
 class NumpyLaw:
@@ -141,6 +157,9 @@ class NumpyLaw:
 
     def regressors(self, cached: LawEvaluation):
         return cached.phis, cached.nu_r, cached.nudot_r
+
+    def normalise_for_tick(self, cached: LawEvaluation, d, ramp: float, period: float, rates: np.ndarray) -> None:
+        normalise_for_tick(self._law, self._update, self.regressors(cached), d, ramp, period, rates)
 
     def law_evaluation(self, cached: LawEvaluation, x) -> LawEvaluation:
         return cached
@@ -202,6 +221,8 @@ class CompiledLaw:
         self._k = k
         self._law = law
         self._premise = premise
+        self._update = update
+        self._tick_P = np.zeros((7, 7))  # tick_normalise's P (written, not read)
         self._layout = layout
         self._null_mode = int(law.null_mode)
         rates = law.null_rates
@@ -306,6 +327,14 @@ class CompiledLaw:
     def regressors(self, ws: _LawWorkspace):
         phi_a, phi_b = ws.phis[0], ws.phis[1]
         return (phi_a, phi_b, phi_b, phi_a, phi_a), ws.nu_r, ws.nudot_r
+
+    def normalise_for_tick(self, ws: _LawWorkspace, d, ramp: float, period: float, rates: np.ndarray) -> None:
+        law = self._law
+        if not self._k.tick_normalise(law.damping, law.damping_rate_limit, law.damping_rate_floor,
+                                      np.ascontiguousarray(d.Lambda_x), self._update.gain_table, ws.phis, ws.nu_r,
+                                      ws.nudot_r, ramp, period / TICK_GAIN_MARGIN, rates, self._tick_P):
+            # a matrix that is not positive definite: the reference raises numpy.linalg.LinAlgError naming it
+            normalise_for_tick(law, self._update, self.regressors(ws), d, ramp, period, rates)
 
     def law_evaluation(self, ws: _LawWorkspace, x) -> LawEvaluation:
         """The workspace as a LawEvaluation (copies; not the hot path)."""
