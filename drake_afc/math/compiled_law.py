@@ -959,6 +959,18 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
 
 
 @njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _square_product(A, B, out):
+    """out = A B for n x n matrices."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            v = 0.0
+            for k in range(n):
+                v += A[i, k] * B[k, j]
+            out[i, j] = v
+
+
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _mix_rows(P, p_null, rates, offset, width):
     """rates[offset + i * width + m] (7 rows of ``width``) <- P rows 0-5 mixed, row 6 times p_null."""
     old = np.empty((6, width))
@@ -1019,19 +1031,10 @@ def tick_normalise(damping, rate_limit, rate_floor, Lambda_x, gain_table, phis, 
         A_inv = np.empty((6, 6))
         if not _spd_inverse(A, A_inv):
             return False
-        X = np.zeros((6, 6))  # A^-1 d Lambda
-        for i in range(6):
-            for j in range(6):
-                v = 0.0
-                for k in range(6):
-                    v += A_inv[i, k] * sym[k, j]
-                X[i, j] = rate_limit * v
-        for i in range(6):
-            for j in range(6):
-                v = 0.0
-                for k in range(6):
-                    v += K_f[i, k] * X[k, j]
-                K[i, j] = v
+        X = np.empty((6, 6))  # A^-1 d Lambda
+        _square_product(A_inv, sym, X)
+        X *= rate_limit
+        _square_product(K_f, X, K)
         for i in range(6):
             for j in range(i + 1, 6):
                 v = 0.5 * (K[i, j] + K[j, i])
@@ -1050,15 +1053,11 @@ def tick_normalise(damping, rate_limit, rate_floor, Lambda_x, gain_table, phis, 
     B_inv = np.empty((6, 6))
     if not _spd_inverse(B, B_inv):
         return False
+    P_task = np.empty((6, 6))
+    _square_product(K, B_inv, P_task)
     for i in range(7):
         for j in range(7):
-            P[i, j] = 0.0
-    for i in range(6):
-        for j in range(6):
-            v = 0.0
-            for k in range(6):
-                v += K[i, k] * B_inv[k, j]
-            P[i, j] = v
+            P[i, j] = P_task[i, j] if i < 6 and j < 6 else 0.0
     k_n = damping[6]
     p_null = k_n / (k_n + step * c[6])
     P[6, 6] = p_null
