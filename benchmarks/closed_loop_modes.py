@@ -20,7 +20,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from bench_closed_loop import FILE_1KHZ, PAPER, RESULTS
+from bench_closed_loop import PAPER, RESULTS
 from bench_closed_loop import VARIANTS as CLOSED_LOOP_VARIANTS
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
@@ -32,7 +32,6 @@ from drake_afc.scenario import load_scenario
 VARIANTS = {
     "working": CLOSED_LOOP_VARIANTS["paper_fig3"],
     "constant_damping": CLOSED_LOOP_VARIANTS["paper_fig3_no_damping_rate_limit"],
-    "file_1khz": FILE_1KHZ,  # continuous, with the 1 kHz file's controller
 }
 
 
