@@ -29,13 +29,11 @@ from drake_afc.math.adaptive_law import (
     AdaptiveStateLayout,
     UpdateLaw,
     activation_ramp,
-    adaptation_row_gains,
-    tick_normalisation,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.weight_init import initial_adaptive_state
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
-from drake_afc.systems.law_backends import check_backend, make_law_backend
+from drake_afc.systems.law_backends import check_backend, make_law_backend, tick_normalisation_at
 from drake_afc.systems.null_space_rates import NullSpaceRates
 from drake_afc.systems.task_null_law_system import TaskNullLawSystem
 
@@ -69,7 +67,10 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
 
     Continuous state (:class:`drake_afc.math.adaptive_law.AdaptiveStateLayout`): Theta of A_t, B_tx, B_tv, G_x,
     G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (paper 20) (element form, optional
-    sigma-modification) and (paper 19) (dead zone); zero when ``config.adapt`` is false.
+    sigma-modification) and (paper 19) (dead zone); zero when ``config.adapt`` is false. With ``sample_period``
+    h the same state is discrete, advanced once per tick by h times those rates with the consequents' rows mixed by
+    the tick normalisation P (drake_afc.math.adaptive_law.tick_normalisation), which keeps the step stable at the
+    tick whatever the gains.
 
     One cache entry ("law") computes the references, firing strengths, estimates and the force once per
     context; the output and the derivatives both read it.
@@ -234,9 +235,9 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         the backend's): the laws' gains on s at ``context`` (with the adaptation ramp) against the damping at the
         measured state."""
         cached = self._cache.Eval(context)
-        ramp = self._adaptation_ramp(context, cached)
-        c = ramp * adaptation_row_gains(self._update.gain_table, *self._backend.regressors(cached))
-        return tick_normalisation(c, self._law.damping_matrix(self._kinematics.Eval(context)), self._sample_period)
+        return tick_normalisation_at(self._law, self._update, self._backend.regressors(cached),
+                                     self._kinematics.Eval(context), self._adaptation_ramp(context, cached),
+                                     self._sample_period)
 
     def _advance_weights(self, context, discrete_state):
         # One forward-Euler step of the update laws, normalised so that the step is stable at this tick whatever

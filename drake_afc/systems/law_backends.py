@@ -104,12 +104,19 @@ def make_law_backend(name: str, config: AdaptiveFuzzy, law: ControlLaw, premise,
     return NumpyLaw(config, law, premise, update, layout)
 
 
+def tick_normalisation_at(law: ControlLaw, update: UpdateLaw, regressors, d, ramp: float,
+                          period: float) -> np.ndarray:
+    """P (7x7) of adaptive_law.tick_normalisation at an evaluation: the laws' gains on s (``regressors`` as
+    LawBackend.regressors, times ``ramp``) against the damping at the Decomposition ``d``; ``period`` h (s)."""
+    c = ramp * adaptation_row_gains(update.gain_table, *regressors)
+    return tick_normalisation(c, law.damping_matrix(d), period)
+
+
 def normalise_for_tick(law: ControlLaw, update: UpdateLaw, regressors, d, ramp: float, period: float,
                        rates: np.ndarray) -> None:
-    """The reference of LawBackend.normalise_for_tick (numpy): P from adaptive_law.tick_normalisation, then
+    """The reference of LawBackend.normalise_for_tick (numpy): :func:`tick_normalisation_at`, then
     UpdateLaw.normalise."""
-    c = ramp * adaptation_row_gains(update.gain_table, *regressors)
-    update.normalise(tick_normalisation(c, law.damping_matrix(d), period), rates)
+    update.normalise(tick_normalisation_at(law, update, regressors, d, ramp, period), rates)
 
 
 class NumpyLaw:
