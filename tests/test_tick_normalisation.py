@@ -170,3 +170,15 @@ def test_the_compiled_step_refuses_a_matrix_that_is_not_positive_definite():
     ok = compiled_law.tick_normalise(np.full(7, 10.0), 1000.0, 0.0, -np.eye(6), np.ones((5, 7)), np.ones((2, 3)) / 3,
                                      np.zeros(7), np.zeros(7), 1.0, 2e-3, rates, np.zeros((7, 7)))
     assert not ok and np.all(rates == 1.0)
+
+
+def test_a_sampled_controller_readies_the_tick_kernel_and_the_continuous_path_does_not_compile_it():
+    """tick_normalise is compiled for sampled controllers only (a cold compile costs seconds the continuous paper
+    run does not need), at construction, so that a compile failure is a clear error there."""
+    from drake_afc.diagram import build_diagram
+    from drake_afc.math import compiled_law
+    from drake_afc.scenario import load_scenario
+
+    assert not set(compiled_law._TICK_KERNEL_CALLS) & set(compiled_law._KERNEL_CALLS)
+    build_diagram(load_scenario("diagrams/paper_fig3.yaml", ["control_period=0.001"]))
+    assert compiled_law._tick_kernels_ready

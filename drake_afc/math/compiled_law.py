@@ -1131,7 +1131,10 @@ def _kernel_calls() -> dict:
     }
 
 
-_KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "tick_normalise", "law_step")
+_KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "law_step")
+# Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
+# compile of tick_normalise costs ~2.4 s)
+_TICK_KERNEL_CALLS = ("tick_normalise",)
 
 
 def _law_step_callee_signatures() -> dict:
@@ -1267,6 +1270,7 @@ for _name, _value in list(globals().items()):
 
 
 _compile_seconds = None  # wall time of this process's compile_kernels(), once it ran
+_tick_kernels_ready = False
 
 
 def ensure_compiled() -> float:
@@ -1276,3 +1280,12 @@ def ensure_compiled() -> float:
     if _compile_seconds is None:
         _compile_seconds = compile_kernels()
     return _compile_seconds
+
+
+def ensure_compiled_for_ticks() -> None:
+    """The sampled law's kernels (tick_normalise) compiled or loaded from the cache, once per process; a compile
+    failure raises the RuntimeError of compile_kernels."""
+    global _tick_kernels_ready
+    if not _tick_kernels_ready:
+        _compile_named(_TICK_KERNEL_CALLS)
+        _tick_kernels_ready = True

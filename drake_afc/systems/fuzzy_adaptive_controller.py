@@ -100,6 +100,8 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
             config.robust_leakage)
         self._update = update
         self._backend = make_law_backend(backend, config, law, premise, update, layout)
+        if sample_period is not None:
+            self._backend.prepare_for_ticks()
         super().__init__(self._backend.new_workspace())
         self._config = config
         self._premise = premise

@@ -75,6 +75,9 @@ class LawBackend(Protocol):
     def rates(self, cached, x, ramp: float, out: np.ndarray) -> None:
         """d/dt of the adaptive state x times the adaptation ``ramp`` (0: the weights are held) into ``out``."""
 
+    def prepare_for_ticks(self) -> None:
+        """Readies what normalise_for_tick needs (the compiled backend: its kernel), at construction."""
+
     def normalise_for_tick(self, cached, d, ramp: float, period: float, rates: np.ndarray) -> None:
         """The sampled law's step: the consequents' rows of ``rates`` mixed in place by the tick normalisation P
         (adaptive_law.tick_normalisation with the damping at the Decomposition ``d`` and the laws' gains on s at
@@ -164,6 +167,9 @@ class NumpyLaw:
 
     def regressors(self, cached: LawEvaluation):
         return cached.phis, cached.nu_r, cached.nudot_r
+
+    def prepare_for_ticks(self) -> None:
+        pass
 
     def normalise_for_tick(self, cached: LawEvaluation, d, ramp: float, period: float, rates: np.ndarray) -> None:
         normalise_for_tick(self._law, self._update, self.regressors(cached), d, ramp, period, rates)
@@ -334,6 +340,9 @@ class CompiledLaw:
     def regressors(self, ws: _LawWorkspace):
         phi_a, phi_b = ws.phis[0], ws.phis[1]
         return (phi_a, phi_b, phi_b, phi_a, phi_a), ws.nu_r, ws.nudot_r
+
+    def prepare_for_ticks(self) -> None:
+        self._k.ensure_compiled_for_ticks()
 
     def normalise_for_tick(self, ws: _LawWorkspace, d, ramp: float, period: float, rates: np.ndarray) -> None:
         law = self._law
