@@ -181,8 +181,9 @@ class Scenario:
     # simulated time it reached (a sweep records it as a failed case and goes on). None: no limit.
     max_wall_time: typing.Optional[float] = None
     # Sampled control (s), e.g. 0.001 for a robot's 1 kHz loop: the joint torque is computed at each tick and
-    # held (zero-order hold), and the adaptive weights are discrete state advanced by forward Euler at the
-    # ticks, in [1e-5, 0.01] s. None: continuous-time control (the controller is evaluated at every integrator
+    # held (zero-order hold), and the adaptive weights are discrete state advanced by a normalised forward-Euler
+    # step at the ticks (adaptive_law.tick_normalisation), in [1e-5, 0.01] s; above 2 / damping_rate_limit the
+    # diagram warns (the damping modes are unstable at such a tick). None: continuous-time control (the controller is evaluated at every integrator
     # stage).
     control_period: typing.Optional[float] = None
     robot: RobotConfig = field(default_factory=RobotConfig)

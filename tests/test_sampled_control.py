@@ -1,5 +1,5 @@
 """Sampled control (scenario ``control_period``): the torque is held between ticks and the adaptive weights are
-discrete state advanced by one forward-Euler step of the same update laws per tick."""
+discrete state advanced by one forward-Euler step of the same update laws per tick, normalised for the tick."""
 
 import dataclasses
 

@@ -122,7 +122,8 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
             self.DeclareContinuousState(BasicVector(x0 / self._state_scale))
         else:
             # A sampled controller (a real robot's 1 kHz loop): the weights are discrete state, advanced by one
-            # forward-Euler step of the same update laws at each tick; nothing is integrated between ticks.
+            # normalised forward-Euler step of the same update laws at each tick (_advance_weights); nothing is
+            # integrated between ticks.
             self._state_index = self.DeclareDiscreteState(x0)
             self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._advance_weights)
 
