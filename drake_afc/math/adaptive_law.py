@@ -585,7 +585,9 @@ def tick_normalisation(row_gains: np.ndarray, damping: np.ndarray, period: float
     task inertia Lambda is. The gains made for the continuous law can be far above it (paper_fig3's rotational
     G-rows at 1 kHz: h gamma up to 1.7 K_ii, a spectral radius of 4.8), and the regressor laws' gains grow with
     |nudot_r|^2. P keeps every law's direction and their ratios, and only shortens the step where it is too long:
-    the discrete-time normalised gradient, with the damping as the normaliser."""
+    the discrete-time normalised gradient, with the damping as the normaliser. The eigenvalue argument covers
+    Gamma proportional to K; for the series form P C (SPD, <= (margin / h) K, not proportional to K) the stability
+    is checked numerically (tests/test_tick_normalisation.py: 300 random task inertias and gains)."""
     h = float(period)
     if not (math.isfinite(h) and h > 0.0):
         raise ValueError(f"period must be a finite number > 0 s, got {period}")
