@@ -2,6 +2,7 @@
 
     drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3 [--set a.b=value ...] [--quiet]
     drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/fig4 [--workers N] [--scheduler ADDRESS]
+        [--set KEY=VALUE ...]
     drake-afc replay results/paper_fig3 [--html replay.html] [--fps 30] [--duration S]
 
 An error prints one line ``drake-afc: <what>: <message>`` on stderr and exits with 2 (bad input: arguments,
@@ -52,7 +53,7 @@ def _run(args) -> int:
 def _sweep(args) -> int:
     from drake_afc.sweep import load_sweep, run_sweep
 
-    sweep = load_sweep(args.sweep)
+    sweep = load_sweep(args.sweep, args.overrides)
     if not args.quiet:
         print(f"drake-afc: sweep of {len(sweep.cases)} cases on {args.scheduler or f'{args.workers} local workers'}"
               f" -> {args.out}", file=sys.stderr)
@@ -154,6 +155,9 @@ def main(argv=None) -> int:
     sweep.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="address of an existing Dask scheduler (e.g. tcp://host:8786) instead of a local cluster")
+    sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scenario field in every case, after the file's common overrides (a case's "
+                            "own overrides still win), e.g. --set control_period=0.001 (repeatable)")
     sweep.add_argument("--quiet", action="store_true", help="no progress output")
     replay = sub.add_parser("replay", help="replay a saved run folder in Meshcat, without simulating again")
     replay.add_argument("run_dir", help="a run's output folder (holding scenario.yaml and timeseries.npz)")

@@ -208,9 +208,11 @@ def _matrix_cases(matrix, where: str) -> list[Case]:
     return cases
 
 
-def load_sweep(path: str | Path) -> Sweep:
+def load_sweep(path: str | Path, overrides=()) -> Sweep:
     """Reads a sweep file and expands it into cases (validated: every case's scenario must load). Raises SweepError
-    naming the key for a malformed file (the module docstring shows the structure)."""
+    naming the key for a malformed file (the module docstring shows the structure). ``overrides`` (e.g. the CLI's
+    ``--set``) join the file's common overrides, after them: every case gets them, and a case's own overrides
+    still come last, so a swept field keeps its values."""
     path = Path(path)
     try:
         data = yaml.load(read_input_file(path, "sweep file"), Loader=StrictLoader)
@@ -232,7 +234,7 @@ def load_sweep(path: str | Path) -> Sweep:
     _require(data.get("figures", "generic") in ("generic", "paper_fig4"), f"{where} figures",
              f"must be 'generic' or 'paper_fig4', got {shown(data.get('figures'))}")
     base = (path.parent / data["base"]).resolve()
-    common = _check_strings(data.get("overrides") or [], f"{where} overrides")
+    common = _check_strings(data.get("overrides") or [], f"{where} overrides") + list(overrides)
     cases: list[Case] = []
     for key, expand in (("grid", _grid_cases), ("random", _random_cases), ("cases", _listed_cases),
                         ("matrix", _matrix_cases)):

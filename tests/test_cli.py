@@ -93,6 +93,10 @@ def test_a_bad_sweep_is_one_line_and_status_2(capsys, tmp_path):
     bad.write_text("- a list\n")
     assert main(["sweep", str(bad), "--out", str(tmp_path / "out")]) == 2
     assert "must be a YAML mapping" in _one_error_line(capsys)
+    assert main(["sweep", "diagrams/paper_fig4_eta_sweep.yaml", "--out", str(tmp_path / "out"), "--set",
+                 "control_period=0.5"]) == 2  # a --set every case gets, out of range
+    line = _one_error_line(capsys)
+    assert line.startswith("drake-afc: invalid sweep: ") and "control_period" in line
 
 
 def test_a_failed_run_is_one_line_and_status_1(capsys, tmp_path):

@@ -145,3 +145,18 @@ def test_a_rerun_case_drops_the_outcome_of_the_run_before(tmp_path):
                                                     "max_wall_time=1e-4"], str(case_dir))  # fails at run time
     assert outcome["status"] == "failed"
     assert not (case_dir / "metrics.json").exists() and (case_dir / "error.txt").is_file()
+
+
+def test_set_overrides_join_the_common_ones_and_a_case_keeps_its_own(sweep_file):
+    """``drake-afc sweep --set``: every case gets the override, after the file's common ones; a case's own override
+    of the same field still wins (a swept field keeps its values)."""
+    from drake_afc.scenario import load_scenario
+
+    sweep = load_sweep(sweep_file, ["control_period=0.001", "surface.stiffness=5000"])
+    assert sweep.overrides[-2:] == ["control_period=0.001", "surface.stiffness=5000"]
+    scenarios = {case.name: load_scenario(sweep.base, sweep.overrides + list(case.overrides)) for case in sweep.cases}
+    assert all(s.control_period == 0.001 for s in scenarios.values())
+    stiffness = {name: s.surface.stiffness for name, s in scenarios.items()}
+    assert sorted(stiffness.values()) == [300.0, 1000.0, 5000.0, 5000.0]  # two grid cases keep theirs
+    with pytest.raises(SweepError, match="control_period"):
+        load_sweep(sweep_file, ["control_period=-1"])
