@@ -66,6 +66,14 @@ def test_report_main_writes_tables_and_plots(report, tmp_path):
     text = out.read_text()
     assert "Where `adaptive_fuzzy` wins and loses" in text and "`oracle__Ke_100`: RuntimeError: boom" in text
     assert (out.parent / "robustness" / "max_torque_ratio.png").is_file()
+    # the same study sampled (drake-afc sweep --set control_period=0.001): its own title, commands and figure folder
+    sampled = out.parent / "robustness_1khz.md"
+    report.main([str(tmp_path / "sweep"), "--set", "control_period=0.001", "--out", str(sampled)])
+    text = sampled.read_text()
+    assert text.startswith("# Robustness: the adaptive fuzzy controller against standard controllers, sampled at 1 ms")
+    assert "drake-afc sweep diagrams/robustness.yaml --set control_period=0.001 --out" in text
+    assert "(robustness_1khz/max_torque_ratio.png)" in text
+    assert (out.parent / "robustness_1khz" / "max_torque_ratio.png").is_file()
 
 
 def test_the_1khz_generalisation_study_is_the_continuous_one_sampled(monkeypatch):
