@@ -172,7 +172,7 @@ def test_the_compiled_step_refuses_a_matrix_that_is_not_positive_definite():
     assert not ok and np.all(rates == 1.0)
 
 
-def test_a_sampled_controller_readies_the_tick_kernel_and_the_continuous_path_does_not_compile_it():
+def test_a_sampled_controller_readies_the_tick_kernel_and_the_continuous_path_does_not_compile_it(monkeypatch):
     """tick_normalise is compiled for sampled controllers only (a cold compile costs seconds the continuous paper
     run does not need), at construction, so that a compile failure is a clear error there."""
     from drake_afc.diagram import build_diagram
@@ -180,5 +180,8 @@ def test_a_sampled_controller_readies_the_tick_kernel_and_the_continuous_path_do
     from drake_afc.scenario import load_scenario
 
     assert not set(compiled_law._TICK_KERNEL_CALLS) & set(compiled_law._KERNEL_CALLS)
+    monkeypatch.setattr(compiled_law, "_tick_kernels_ready", False)  # as in a new process
+    build_diagram(load_scenario("diagrams/paper_fig3.yaml"))
+    assert not compiled_law._tick_kernels_ready  # the continuous controller does not ready it
     build_diagram(load_scenario("diagrams/paper_fig3.yaml", ["control_period=0.001"]))
     assert compiled_law._tick_kernels_ready

@@ -903,7 +903,7 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
 
     dtheta_ijl/dt = -gamma_i (s_i b_j phi_l + sigma theta_ijl) with b = nudot_r (A_t), xdot_r (B_tx), v_r
     (B_tv), 1 (G_x, G_v); d delta_i/dt = rho_i gamma |s_i| outside the dead zone, minus leakage delta_i.
-    ``gains`` (5 x 7): row k holds gamma_k rho_i for estimator k's rows (G_v: entry 0). ``phis`` as law_step's.
+    ``gains`` (5 x 7): UpdateLaw.gain_table, row k holding gamma_k rho_i on estimator k's rows (G_v: row 6). ``phis`` as law_step's.
     ``ramp`` in [0, 1] scales every rate (0: all zero; the product with 1 is exact, as the reference's skip).
     """
     n = out.shape[0]
@@ -942,7 +942,7 @@ def weight_rates(x, phis, s, nu_r, nudot_r, gains, sigma, robust_rates, dead_zon
                 r *= g
                 out[base + l] = r * ramp
         # G_x (6x1), G_v (1x1): regressor 1, strengths a
-        g = gains[3, i] if i < 6 else gains[4, 0]
+        g = gains[3, i] if i < 6 else gains[4, 6]
         gs = -(g * s[i])
         base = o_gx + i * R if i < 6 else o_gv
         for l in range(R):

@@ -261,10 +261,7 @@ class CompiledLaw:
         self._inv_widths_a = _full_inverse_widths(rules_a)
         self._centres_b = np.ascontiguousarray(rules_b.centres)
         self._inv_widths_b = _full_inverse_widths(rules_b)
-        gains = np.zeros((5, 7))  # gamma_k rho_i per estimator row (UpdateLaw.row_gains)
-        for row, g in zip(gains, update.row_gains):
-            row[:g.shape[0]] = g[:, 0, 0]
-        self._gains = gains
+        self._gains = update.gain_table  # gamma_k rho_i per estimator row, (5, 7)
         self._sigma, self._robust_rates = update.sigma, update.robust_rates
         self._dead_zone, self._leakage = update.dead_zone, update.robust_leakage
         self._compensate = law.compensate_contact_wrench
@@ -347,7 +344,7 @@ class CompiledLaw:
     def normalise_for_tick(self, ws: _LawWorkspace, d, ramp: float, period: float, rates: np.ndarray) -> None:
         law = self._law
         if not self._k.tick_normalise(law.damping, law.damping_rate_limit, law.damping_rate_floor,
-                                      np.ascontiguousarray(d.Lambda_x), self._update.gain_table, ws.phis, ws.nu_r,
+                                      np.ascontiguousarray(d.Lambda_x), self._gains, ws.phis, ws.nu_r,
                                       ws.nudot_r, ramp, period / TICK_GAIN_MARGIN, rates, self._tick_P):
             # a matrix that is not positive definite: the reference raises numpy.linalg.LinAlgError naming it
             normalise_for_tick(law, self._update, self.regressors(ws), d, ramp, period, rates)
