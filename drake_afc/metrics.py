@@ -202,5 +202,6 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
             contact_time) if contact_time is not None else None
         metrics["stiffness_updates"] = int(status[0])
         metrics["theorem2_bound_violations"] = int(status[1])
+        metrics["stiffness_clamped_updates"] = int(status[2])  # updates cut by [stiffness_min, stiffness_max]
         metrics["stability_bound_final_per_m2"] = _finite_or_none(ts["stability_bound"][-1, 0])
     return metrics

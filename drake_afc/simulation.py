@@ -352,12 +352,22 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     return result
 
 
+def prepared_simulator(scenario: Scenario, diagram, handles: DiagramHandles) -> Simulator:
+    """A Simulator of ``diagram`` (build_diagram of ``scenario``) with the scenario's integrator settings and, for a
+    sampled loop, the control hold latched at t = 0; not yet initialised. What :func:`simulate` runs, before it
+    adds its monitor."""
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    if handles.control_hold is not None:
+        latch_initial_sample(handles.control_hold, simulator.get_mutable_context())
+    return simulator
+
+
 def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Result:
     record = scenario.output.record_replay if record_replay is None else record_replay
     meshcat = Meshcat() if record else None
     diagram, handles = build_diagram(scenario, meshcat=meshcat)
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator = prepared_simulator(scenario, diagram, handles)
     # Always monitored: a NaN/inf in a state stops the run naming the time and the system that produced it (a NaN
     # torque makes the plant throw; advance_to names its origin then). Not watching the actuation every step: it
     # would recompute the controller (~470 us/step, +20 % run time, benchmarks/bench_monitor.py).
@@ -375,8 +385,6 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
 
     wall_start = time.perf_counter()
     try:
-        if handles.control_hold is not None:
-            latch_initial_sample(handles.control_hold, simulator.get_mutable_context())
         simulator.Initialize()
         for edit_time, edit in timed_context_edits(scenario, handles):
             advance_to(simulator, edit_time, check)

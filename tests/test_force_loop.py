@@ -171,9 +171,9 @@ def test_default_config_is_valid_and_matches_design():
     ("target_damping", -0.1, r"force_loop\.target_damping must be >= 0"),
     ("contact_threshold", -0.1, r"force_loop\.contact_threshold must be >= 0"),
     ("eta", float("nan"), r"force_loop\.eta must be finite"),
-    ("stiffness_min", 2e4, r"force_loop\.stiffness_min must be < force_loop\.stiffness_max"),
+    ("stiffness_min", 2e6, r"force_loop\.stiffness_min must be < force_loop\.stiffness_max"),
     ("initial_stiffness", 5.0, r"force_loop\.initial_stiffness must lie in"),
-    ("initial_stiffness", 2e4, r"force_loop\.initial_stiffness must lie in"),
+    ("initial_stiffness", 2e6, r"force_loop\.initial_stiffness must lie in"),
     ("bound_policy", "ignore", r"force_loop\.bound_policy must be one of"),
 ])
 def test_config_validation_names_the_field(field, value, message):
@@ -244,10 +244,10 @@ def test_estimator_ports_and_initial_outputs():
     assert system.get_input_port(1).get_name() == "task_pose" and system.get_input_port(1).size() == 7
     sizes = {system.get_output_port(i).get_name(): system.get_output_port(i).size()
              for i in range(system.num_output_ports())}
-    assert sizes == {"stiffness_estimate": 1, "stability_bound": 1, "estimator_status": 2,
+    assert sizes == {"stiffness_estimate": 1, "stability_bound": 1, "estimator_status": 3,
                      "measurement_status": 2}
     K, bound, status = estimator_outputs(system, context)
-    assert K == 500.0 and bound == math.inf and list(status) == [0.0, 0.0]
+    assert K == 500.0 and bound == math.inf and list(status) == [0.0, 0.0, 0.0]
     assert not system.HasAnyDirectFeedthrough()
     period = system.GetUniquePeriodicDiscreteUpdateAttribute()
     assert period.period_sec() == 0.01 and period.offset_sec() == 0.0
@@ -264,21 +264,39 @@ def test_one_forced_discrete_update_equals_p37(n):
     for values in (forced, periodic):
         assert values.get_vector(0).GetAtIndex(0) == pytest.approx(expected, rel=1e-12)
         assert values.get_vector(1).GetAtIndex(0) == pytest.approx(2.0 / delta**2, rel=1e-9)
-        assert list(values.get_vector(2).value()) == [1.0, 0.0]
+        assert list(values.get_vector(2).value()) == [1.0, 0.0, 0.0]
     assert estimator_outputs(system, context)[0] == 500.0  # the context is not modified
     context.SetDiscreteState(forced)
     K, bound, status = estimator_outputs(system, context)
-    assert K == pytest.approx(expected, rel=1e-12) and bound == pytest.approx(2e4) and list(status) == [1, 0]
+    assert K == pytest.approx(expected, rel=1e-12) and bound == pytest.approx(2e4) and list(status) == [1, 0, 0]
 
 
-@pytest.mark.parametrize("f, eta, clamp", [(5000.0, 360.0, 1e4), (0.1, 1.9e4, 10.0)])
-def test_update_is_clamped(f, eta, clamp):
+@pytest.mark.parametrize("f, eta, clamp", [(5e5, 360.0, 1e6), (0.1, 1.9e4, 10.0)])
+def test_update_is_clamped_counted_and_warned_once(f, eta, clamp, caplog):
+    """An update the clamp cuts is counted in estimator_status[2]; the first one logs a warning naming the
+    range (the force will not settle at F_d), the later ones are only counted."""
     delta = 0.01
     system, context = make_estimator(f, delta, eta=eta)
     assert abs(stiffness_update(500.0, f, delta, eta) - clamp) > 100.0  # unclamped is far outside
     values = system.EvalUniquePeriodicDiscreteUpdate(context)
     assert values.get_vector(0).GetAtIndex(0) == clamp
-    assert list(values.get_vector(2).value()) == [1.0, 0.0]
+    assert list(values.get_vector(2).value()) == [1.0, 0.0, 1.0]
+    caplog.clear()  # that evaluation left the context as it was: the simulation's first update warns again
+    with caplog.at_level(logging.WARNING, logger="drake_afc.systems.stiffness_estimator"):
+        Simulator(system, context).AdvanceTo(0.045)  # 5 updates, each clamped
+    assert list(estimator_outputs(system, context)[2]) == [5.0, 0.0, 5.0]
+    warnings = [r.getMessage() for r in caplog.records if "clamped to" in r.getMessage()]
+    assert len(warnings) == 1 and "stiffness_min/stiffness_max = [10, 1e+06] N/m" in warnings[0]
+
+
+def test_a_stiff_surface_is_inside_the_default_range():
+    """K_e = 10^5 N/m (a hard rubber pad): the normalised step reaches it without touching the clamp (with the
+    former 10^4 N/m clamp the estimate stopped there and the loop pressed with 10x F_d)."""
+    K_e, delta = 1e5, 2e-4  # F = 20 N
+    system, context = make_estimator(K_e * delta, delta, normalized_step=0.5)
+    Simulator(system, context).AdvanceTo(0.195)  # 20 updates: K_tilde halves at each
+    K, _, status = estimator_outputs(system, context)
+    assert K == pytest.approx(K_e, rel=1e-5) and list(status) == [20.0, 0.0, 0.0]
 
 
 @pytest.mark.parametrize("f", [0.0, 0.03, 0.05, -2.0])
@@ -289,7 +307,7 @@ def test_e5_no_update_while_force_at_or_below_threshold(f):
     simulator = Simulator(system, context)
     simulator.AdvanceTo(0.2)
     K, bound, status = estimator_outputs(system, context)
-    assert K == 500.0 and bound == math.inf and list(status) == [0.0, 0.0]
+    assert K == 500.0 and bound == math.inf and list(status) == [0.0, 0.0, 0.0]
 
 
 @pytest.mark.parametrize("delta", [0.0, -0.0928])
@@ -300,13 +318,13 @@ def test_no_update_while_the_tool_is_not_below_the_surface(delta):
     system, context = make_estimator(0.3, delta, bound_policy="strict")
     Simulator(system, context).AdvanceTo(0.2)
     K, bound, status = estimator_outputs(system, context)
-    assert K == 500.0 and bound == math.inf and list(status) == [0.0, 0.0]
+    assert K == 500.0 and bound == math.inf and list(status) == [0.0, 0.0, 0.0]
 
 
 def test_e5_update_starts_just_above_threshold():
     system, context = make_estimator(0.0500001, 0.01)
     Simulator(system, context).AdvanceTo(0.095)
-    assert list(estimator_outputs(system, context)[2]) == [10.0, 0.0]  # t = 0, 0.01, ..., 0.09
+    assert list(estimator_outputs(system, context)[2]) == [10.0, 0.0, 0.0]  # t = 0, 0.01, ..., 0.09
 
 
 def test_e1_through_the_leaf_system_in_a_simulation():
@@ -316,7 +334,7 @@ def test_e1_through_the_leaf_system_in_a_simulation():
         system, context = make_estimator(K_E * delta, delta, eta=eta)
         Simulator(system, context).AdvanceTo(0.095)  # 10 updates
         K, _, status = estimator_outputs(system, context)
-        assert list(status) == [10.0, 0.0]
+        assert list(status) == [10.0, 0.0, 0.0]
         assert K_E - K == pytest.approx((1.0 - eta_delta2) ** 10 * (K_E - 500.0), rel=1e-9)
 
 
@@ -339,7 +357,7 @@ def test_warn_policy_counts_violations_and_warns_once(caplog):
     with caplog.at_level(logging.WARNING, logger="drake_afc.systems.stiffness_estimator"):
         Simulator(system, context).AdvanceTo(0.045)  # 5 updates, all violating
     K, bound, status = estimator_outputs(system, context)
-    assert list(status) == [5.0, 5.0]
+    assert list(status[:2]) == [5.0, 5.0]
     assert bound == pytest.approx(2e4)
     assert 10.0 <= K <= 1e4
     warnings = [r for r in caplog.records if "Theorem-2 bound violated" in r.getMessage()]
@@ -350,7 +368,7 @@ def test_warn_policy_counts_violations_and_warns_once(caplog):
 def test_warn_policy_does_not_count_within_the_bound():
     system, context = make_estimator(4.0, 0.01, eta=1.99e4, bound_policy="warn")
     Simulator(system, context).AdvanceTo(0.045)
-    assert list(estimator_outputs(system, context)[2]) == [5.0, 0.0]
+    assert list(estimator_outputs(system, context)[2]) == [5.0, 0.0, 0.0]
 
 
 def test_nan_task_pose_raises():

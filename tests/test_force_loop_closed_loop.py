@@ -120,3 +120,21 @@ def test_normalized_update_converges_on_a_soft_surface_where_the_fixed_eta_break
     assert normalized["theorem2_bound_violations"] == 0
     assert abs(normalized["stiffness_estimate_final_n_per_m"] - 100.0) < 1.0
     assert abs(normalized["contact_force_final_n"] - 5.0) < 0.05
+
+
+def test_a_surface_stiffer_than_the_estimators_old_clamp():
+    """K_e = 2 10^4 N/m, F_d = 10 N (Delta* = 0.5 mm) with the normalised step: inside the default range the
+    estimate and the force converge and no update is clamped; with the clamp at 10^4 N/m (the former default)
+    the estimate stops there, the run reports the clamped updates, and the loop presses ~1.9x F_d: the steady state
+    of x_d = x_e + F_d / K_hat + E with the target impedance's E = (F_d - f) / K_m."""
+    stiff = ["surface.stiffness=20000", "force_loop.desired_force=10", "force_loop.normalized_step=0.5",
+             f"simulation_duration={T_C + 1.0}"]
+    m = _scenario_run(*stiff).metrics
+    assert m["stiffness_clamped_updates"] == 0
+    assert abs(m["stiffness_estimate_final_n_per_m"] - 2e4) < 0.01 * 2e4
+    assert abs(m["contact_force_final_n"] - 10.0) < 0.05 * 10.0
+    clamped = _scenario_run(*stiff, "force_loop.stiffness_max=1e4").metrics
+    assert clamped["stiffness_clamped_updates"] > 0 and clamped["stiffness_estimate_final_n_per_m"] == 1e4
+    K_e, K_m, F_d = 2e4, 1.5e5, 10.0  # K_m: ForceLoopConfig.target_stiffness
+    steady = K_e * (F_d / 1e4 + F_d / K_m) / (1.0 + K_e / K_m)  # 18.8 N
+    assert clamped["contact_force_final_n"] == pytest.approx(steady, rel=0.03)

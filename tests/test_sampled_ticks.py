@@ -7,14 +7,15 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_afc.diagram import build_diagram, latch_initial_sample
+from drake_afc.diagram import build_diagram
 from drake_afc.math.force_loop import normal_components
 from drake_afc.nonfinite import leaf_systems
 from drake_afc.scenario import load_scenario
+from drake_afc.simulation import prepared_simulator
 from drake_afc.systems.force_display import ForceDisplaySystem
 from drake_afc.systems.force_sensor import ForceSensor
 from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
@@ -63,9 +64,7 @@ def _run(overrides) -> tuple:
     drake_afc.simulation does (the hold latched at t = 0), ready to AdvanceTo(HORIZON)."""
     scenario = load_scenario(SAMPLED, ["output.record_replay=false", f"simulation_duration={HORIZON}", *overrides])
     diagram, handles = build_diagram(scenario)
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
-    latch_initial_sample(handles.control_hold, simulator.get_mutable_context())
+    simulator = prepared_simulator(scenario, diagram, handles)
     simulator.Initialize()
     return diagram, simulator
 

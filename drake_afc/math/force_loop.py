@@ -75,8 +75,11 @@ class ForceLoopConfig:
     """f_on, contact-detection threshold on the normal force (N), >= 0."""
     stiffness_min: float = 10.0
     """Lower clamp of K_hat_e (N/m), > 0 and < stiffness_max."""
-    stiffness_max: float = 1e4
-    """Upper clamp of K_hat_e (N/m), finite."""
+    stiffness_max: float = 1e6
+    """Upper clamp of K_hat_e (N/m), finite. Why this high: on a surface stiffer than the clamp the estimate stops
+    there and x_hat* = x_e + F_d / K_hat lies too deep, so the loop presses with K_e / stiffness_max times F_d (with
+    10^4 N/m, 18.8 N instead of 10 N on K_e = 2 10^4 N/m); a large estimate is harmless (x_hat* tends to the
+    surface). The estimator counts the updates that the clamps cut (``estimator_status``) and warns at the first."""
     bound_policy: str = "warn"
     """What to do when eta >= 2/Delta^2 at an update: "warn" (count, log once) or "strict" (raise)."""
     target_inertia: float = 1.0

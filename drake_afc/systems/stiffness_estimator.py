@@ -55,7 +55,9 @@ class StiffnessEstimator(LeafSystem):
 
     and, only if f > f_on (``config.contact_threshold``), applies (paper 37)
     ``K_hat <- clamp(K_hat + eta (f - K_hat Delta) Delta, [K_min, K_max])`` with the penetration
-    Delta = n^T (p - p_e). At each such update it also checks Theorem 2, eta < 2/Delta^2 (paper 38):
+    Delta = n^T (p - p_e). An update that the clamp cuts is counted and the first one logs a warning: the
+    surface lies outside [K_min, K_max] (or the estimate is diverging) and the loop will not settle at F_d.
+    At each such update it also checks Theorem 2, eta < 2/Delta^2 (paper 38):
     ``bound_policy == "strict"`` raises RuntimeError (which stops a Simulator with the message);
     ``"warn"`` counts the violation and logs one warning (at the first violation of a run,
     decided from the state, so there is no hidden member state).
@@ -72,7 +74,8 @@ class StiffnessEstimator(LeafSystem):
     from p_e overstates the real one). The first contact of a run is not delayed.
 
     Discrete state (five groups): [K_hat_e] (N/m); [2/Delta^2 at the last update] (m^-2,
-    inf before any); [number of updates, number of bound violations]; [holding, number of updates
+    inf before any); [number of updates, number of bound violations, number of clamped updates]; [holding, number
+    of updates
     skipped for a non-finite wrench]; [in contact, lost, start of the current contact (s, inf if
     none), the last R estimates (N/m, oldest first; R = :func:`rollback_length`)].
 
@@ -80,7 +83,8 @@ class StiffnessEstimator(LeafSystem):
 
     - ``stiffness_estimate`` (1): K_hat_e (N/m);
     - ``stability_bound`` (1): 2/Delta^2 at the last update (m^-2), inf before any update;
-    - ``estimator_status`` (2): [num_updates, num_violations];
+    - ``estimator_status`` (3): [num_updates, num_violations, num_clamped] (num_clamped: updates whose result the
+      clamp to [K_min, K_max] changed);
     - ``measurement_status`` (2): [holding (1 while the last update found no finite wrench, else 0),
       number of such skipped updates].
 
@@ -105,7 +109,7 @@ class StiffnessEstimator(LeafSystem):
 
         self._k_index = self.DeclareDiscreteState(np.array([config.initial_stiffness]))
         self._bound_index = self.DeclareDiscreteState(np.array([np.inf]))
-        self._status_index = self.DeclareDiscreteState(np.zeros(2))
+        self._status_index = self.DeclareDiscreteState(np.zeros(3))
         self._measurement_index = self.DeclareDiscreteState(np.zeros(2))
         self._rollback = rollback_length(config)
         self._contact_index = self.DeclareDiscreteState(np.concatenate(
@@ -164,7 +168,7 @@ class StiffnessEstimator(LeafSystem):
         delta = penetration(p, self._p_e, self._n)
         if not delta > 0.0:
             return  # the tool is not below the surface plane: the measured force is noise or bias, not contact
-        num_updates, num_violations = context.get_discrete_state(self._status_index).value()
+        num_updates, num_violations, num_clamped = context.get_discrete_state(self._status_index).value()
         if cfg.normalized_step is not None and not delta >= cfg.min_penetration:
             return  # the normalised step divides by Delta^2
         eta = update_parameter(cfg, delta)
@@ -181,11 +185,19 @@ class StiffnessEstimator(LeafSystem):
                                "(further violations are only counted)", message)
             num_violations += 1
 
-        K_new = clamp_stiffness(stiffness_update(K_hat, f, delta, eta),
-                                cfg.stiffness_min, cfg.stiffness_max)
+        K_step = stiffness_update(K_hat, f, delta, eta)
+        K_new = clamp_stiffness(K_step, cfg.stiffness_min, cfg.stiffness_max)
         if not np.isfinite(K_new):  # Cannot happen with finite inputs; never emit a NaN.
             raise RuntimeError(f"StiffnessEstimator: non-finite estimate at t = {t} s")
+        if K_new != K_step:
+            if num_clamped == 0:
+                logger.warning(
+                    "StiffnessEstimator: at t = %.6g s the update gave K_hat = %.6g N/m, clamped to %.6g N/m "
+                    "(force_loop.stiffness_min/stiffness_max = [%g, %g] N/m): the surface's stiffness is outside "
+                    "that range or the estimate diverges, and the force will not settle at F_d (further clamped "
+                    "updates are only counted)", t, K_step, K_new, cfg.stiffness_min, cfg.stiffness_max)
+            num_clamped += 1
         discrete_state.get_mutable_vector(self._k_index).SetAtIndex(0, K_new)
         discrete_state.get_mutable_vector(self._bound_index).SetAtIndex(0, bound)
         discrete_state.get_mutable_vector(self._status_index).SetFromVector(
-            [num_updates + 1, num_violations])
+            [num_updates + 1, num_violations, num_clamped])
