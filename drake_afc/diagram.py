@@ -260,7 +260,8 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
                    premise.kind, config.num_rules, controller.layout.size, config.adapt)
     else:
         controller = OracleController(config, projector, null_rates, q0, joint2_reference=joint2_reference,
-                                      govern_throughout=throughout, correction=correction)
+                                      govern_throughout=throughout, correction=correction,
+                                      sample_period=sample_period)
     builder.AddNamedSystem(name, controller)
     builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
     builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
@@ -636,13 +637,16 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
             _log.warning("output.log_period = %g s is not a whole number of control periods (%g s): the loggers "
                          "evaluate the Python systems between ticks", scenario.output.log_period,
                          scenario.control_period)
-        rate_limit = getattr(scenario.controller, "damping_rate_limit", None)
-        if rate_limit is not None and scenario.control_period * rate_limit > 2.0:
-            # One tick of a damping mode at rate d multiplies it by 1 - h d: beyond h d = 2 it grows
-            # (docs/performance.md: the defaults diverge at 3 and 4 ms ticks, hold at 2 ms and faster).
-            _log.warning("control_period = %g s is longer than 2 / damping_rate_limit = %g s: the law's damping modes "
-                         "(up to %g 1/s) are unstable at this tick", scenario.control_period, 2.0 / rate_limit,
-                         rate_limit)
+        law = getattr(handles.controller, "law", None)
+        config = scenario.controller
+        if law is not None and (law.damping_rate_limit, law.damping[6]) != (config.damping_rate_limit,
+                                                                            config.null_damping):
+            # One tick of a damping mode at rate d multiplies it by 1 - h d: the sampled law caps d at 1 / h
+            # (adaptive_law.tick_damping), which slows the tracking at long ticks.
+            _log.info("control_period = %g s: the sampled law caps the damping rates at 1 / h = %g 1/s "
+                      "(damping_rate_limit %g -> %g, null_damping %g -> %g)", scenario.control_period,
+                      1.0 / scenario.control_period, config.damping_rate_limit, law.damping_rate_limit,
+                      config.null_damping, law.damping[6])
     handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
 
     if meshcat is not None:

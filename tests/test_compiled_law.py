@@ -22,7 +22,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 
 from drake_afc.math import compiled_law
-from drake_afc.math.adaptive_law import AdaptiveStateLayout
+from drake_afc.math.adaptive_law import AdaptiveStateLayout, robust_layer_weights, tick_boundary_layer
 from drake_afc.math.premises import TimePremise, TrajectoryTubePremise
 from drake_afc.math.task_state import DesiredTaskState, rotation_from_quaternion_wxyz
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
@@ -242,12 +242,18 @@ def test_damped_inverse_holds_the_weights_in_both(projector):
     np.testing.assert_array_equal(compiled[2], 0.0)
 
 
-def test_sampled_update_equals_the_numpy_reference(projector):
+@pytest.mark.parametrize("period", [1e-3, 4e-3])
+def test_sampled_update_equals_the_numpy_reference(projector, period):
+    """The sampled law in both backends: the tick's damping caps and the per-row boundary layer (with robust gains
+    up to 2, the layer is widened on some rows: the kernel's weights path is exercised)."""
     rng = np.random.default_rng(8)
     config = AdaptiveFuzzy(weight_init="zero")
     numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector,
-                                                  sample_period=1e-3)
+                                                  sample_period=period)
     d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
+    layer = tick_boundary_layer(config.boundary_layer, x[numpy_controller.layout.robust_slice],
+                                robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, period))
+    assert np.any(layer > config.boundary_layer)
     reference = _evaluate(numpy_controller, d, desired, wrench, x, 1.5)
     compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
     _assert_same(reference, compiled)

@@ -105,13 +105,27 @@ def test_the_1khz_sampled_scenario_meets_f1_to_f6():
     _assert_f1_to_f6(m)
 
 
-@pytest.mark.parametrize("period", [0.0005, 0.002])
+@pytest.mark.parametrize("period", [0.0005, 0.002, 0.003])
 def test_the_model_free_defaults_meet_f1_to_f6_at_other_ticks(period):
-    """The tick normalisation is the tick's, not tuned to 1 ms: 2 kHz and 500 Hz meet the claims too (at 3 ms
-    the damping rate limit's 1000 1/s exceeds 2/h and the loop diverges; build_diagram warns)."""
-    m = simulate(load_scenario("diagrams/paper_fig3.yaml", [f"control_period={period}",
+    """The sampled law is the tick's, not tuned to 1 ms: 2 kHz, 500 Hz and 333 Hz meet the claims too (the damping
+    rates capped at 1 / h, the robust term's slope bounded by the tick: docs/method.md, "Sampled law")."""
+    m = simulate(load_scenario("diagrams/paper_fig3.yaml", [f"control_period={period}", f"output.log_period={period}",
                                                             "output.record_replay=false"])).metrics
     _assert_f1_to_f6(m)
+
+
+@pytest.mark.parametrize("period", [0.004, 0.005])
+def test_longer_ticks_meet_f2_to_f6_and_track_slower(period):
+    """250 and 200 Hz: with the damping rates capped at 1 / h the tracking is slower, so F1's orientation error at
+    1 s is missed (0.0125 and 0.018 rad against 0.01), but nothing diverges and every other claim holds."""
+    m = simulate(load_scenario("diagrams/paper_fig3.yaml", [f"control_period={period}", f"output.log_period={period}",
+                                                            "output.record_replay=false"])).metrics
+    assert m["position_error_at_1s_m"] < 1e-3 and m["orientation_error_at_1s_rad"] < 0.025
+    assert abs(m["first_contact_time_s"] - 3.0) < 0.1  # F2
+    assert m["first_contact_time_s"] + m["force_settling_time_s"] <= 3.5  # F3
+    assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0  # F4
+    assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.02  # F5
+    assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # F6
 
 
 # A start posture of the generalisation sample (task_03 of tools/generalisation_cases.py, manipulability 0.060),

@@ -11,6 +11,7 @@ from pydrake.systems.primitives import ZeroOrderHold
 from drake_afc.diagram import build_diagram
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
+from drake_afc.systems import law_backends
 from drake_afc.validation import ScenarioError
 
 PAPER = "diagrams/paper_fig3.yaml"
@@ -96,11 +97,31 @@ def test_the_model_free_defaults_converge_at_1khz_and_diverge_without_the_dampin
     assert unlimited.metrics["max_joint_velocity_ratio"] > 10.0
 
 
-def test_a_tick_longer_than_the_damping_modes_allow_is_warned_about(caplog):
-    """h d > 2 (d = damping_rate_limit): one tick multiplies a damping mode at rate d by 1 - h d, which grows."""
-    with caplog.at_level("WARNING", logger="drake_afc.diagram"):
-        build_diagram(load_scenario(PAPER, ["control_period=0.002"]))
-    assert "damping_rate_limit" not in caplog.text
-    with caplog.at_level("WARNING", logger="drake_afc.diagram"):
-        build_diagram(load_scenario(PAPER, ["control_period=0.003", "output.log_period=0.003"]))
-    assert "control_period = 0.003 s is longer than 2 / damping_rate_limit = 0.002 s" in caplog.text
+def test_a_4ms_tick_holds_and_diverges_without_the_robust_slope_bound(monkeypatch):
+    """At 4 ms the defaults hold over 2 s (the damping capped at 250 1/s, the boundary layer widened per row where
+    delta_hat / phi would exceed the tick's share); with the layer left at phi the robust term's slope grows with
+    delta_hat until the wrist rows pass the tick's bound and the loop diverges (at 1.7 s on paper_fig3)."""
+    overrides = ["control_period=0.004", "output.log_period=0.004", "simulation_duration=2.0",
+                 "output.record_replay=false", "max_wall_time=120"]
+    held = simulate(load_scenario(PAPER, overrides)).metrics
+    assert held["max_joint_velocity_ratio"] < 1.0
+    monkeypatch.setattr(law_backends, "robust_layer_weights", lambda *args: np.zeros(7))
+    unbounded = simulate(load_scenario(PAPER, overrides)).metrics
+    assert unbounded["max_joint_velocity_ratio"] > 3.0
+
+
+def test_the_sampled_law_caps_the_damping_rates_at_one_over_the_tick(caplog):
+    """h d > 2 would grow a damping mode at rate d by 1 - h d per tick: the sampled law caps d_max and k_n at 1 / h
+    (adaptive_law.tick_damping) and says so; at 1 kHz the defaults (1000 and 600 1/s) are left as they are."""
+    with caplog.at_level("INFO", logger="drake_afc.diagram"):
+        _, handles = build_diagram(load_scenario(PAPER, ["control_period=0.001"]))
+    law = handles.controller.law
+    assert (law.damping_rate_limit, law.damping[6]) == (1000.0, 600.0) and "caps the damping" not in caplog.text
+    with caplog.at_level("INFO", logger="drake_afc.diagram"):
+        _, handles = build_diagram(load_scenario(PAPER, ["control_period=0.004", "output.log_period=0.004"]))
+    law = handles.controller.law
+    assert (law.damping_rate_limit, law.damping[6]) == (250.0, 250.0)
+    assert "caps the damping rates at 1 / h = 250 1/s (damping_rate_limit 1000 -> 250" in caplog.text
+    _, handles = build_diagram(load_scenario(PAPER, ["control_period=0.004", "output.log_period=0.004",
+                                                     "controller=!Oracle {}"]))
+    assert handles.controller.law.damping_rate_limit == 250.0  # the same law without the estimates

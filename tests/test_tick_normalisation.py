@@ -1,16 +1,21 @@
-"""The sampled law's tick normalisation (drake_afc.math.adaptive_law.tick_normalisation): one forward-Euler tick of
-the update laws stays stable whatever the gains and the task inertia, and leaves small gains as they are."""
+"""The sampled law at its tick (drake_afc.math.adaptive_law): the tick normalisation keeps one forward-Euler tick of
+the update laws stable whatever the gains and the task inertia and leaves small gains as they are; the damping rates
+are capped at 1 / h and the robust term's boundary layer widened where its slope would exceed the tick's share."""
 
 import numpy as np
 import pytest
 
 from drake_afc.math.adaptive_law import (
+    ROBUST_TICK_MARGIN,
     AdaptiveStateLayout,
     UpdateLaw,
     adaptation_row_gains,
     bounded_rate_task_damping,
     row_gain_table,
     row_gains,
+    robust_layer_weights,
+    tick_boundary_layer,
+    tick_damping,
     tick_normalisation,
 )
 from drake_afc.math.fuzzy import ESTIMATOR_SPECS
@@ -185,3 +190,55 @@ def test_a_sampled_controller_readies_the_tick_kernel_and_the_continuous_path_do
     assert not compiled_law._tick_kernels_ready  # the continuous controller does not ready it
     build_diagram(load_scenario("diagrams/paper_fig3.yaml", ["control_period=0.001"]))
     assert compiled_law._tick_kernels_ready
+
+
+# --- the damping and the robust term at the tick (adaptive_law.tick_damping, robust_layer_weights) -----------------
+
+
+def test_the_damping_rates_are_capped_at_one_over_the_tick():
+    assert tick_damping(1000.0, 600.0, 1e-3) == (1000.0, 600.0)  # 1 kHz: the defaults as they are
+    assert tick_damping(1000.0, 600.0, 4e-3) == (250.0, 250.0)
+    assert tick_damping(0.0, 600.0, 4e-3) == (0.0, 250.0)  # no rate limit (the constant K): left off
+    with pytest.raises(ValueError, match="period"):
+        tick_damping(1000.0, 600.0, 0.0)
+
+
+def _random_arm(rng):
+    """(J 6x7, M^-1 7x7) with an arm's spread: a random SPD M (eigenvalues 0.01-10 kg m^2) and a random J."""
+    Q, _ = np.linalg.qr(rng.normal(size=(7, 7)))
+    M = Q @ np.diag(10.0 ** rng.uniform(-2.0, 1.0, size=7)) @ Q.T
+    return rng.normal(size=(6, 7)) * 10.0 ** rng.uniform(-1.0, 0.5), np.linalg.inv(M)
+
+
+def test_the_widened_boundary_layer_keeps_the_robust_slope_inside_the_tick_share():
+    """300 random arms, robust gains (log-uniform 1e-3..100) and ticks (0.1..10 ms): with the per-row layers
+    h lambda_max(Lambda^-1 diag(delta_hat / phi_i)) <= ROBUST_TICK_MARGIN, the task/null inertia
+    Lambda = diag(Lambda_x, Lambda_v) with Lambda_x^-1 = J M^-1 J^T + lambda^2 I; with the plain phi it exceeds
+    the tick's whole bound (2) in many draws."""
+    rng = np.random.default_rng(5)
+    beyond = 0
+    for _ in range(300):
+        J, M_inv = _random_arm(rng)
+        damping, Lambda_v = rng.choice([0.0, 1e-4]), 10.0 ** rng.uniform(-1.0, 1.0)
+        h, phi = 10.0 ** rng.uniform(-4.0, -2.0), 0.05
+        delta_hat = 10.0 ** rng.uniform(-3.0, 2.0, size=7)
+        inverse_inertia = np.zeros((7, 7))
+        inverse_inertia[:6, :6] = J @ M_inv @ J.T + damping * np.eye(6)
+        inverse_inertia[6, 6] = 1.0 / Lambda_v
+        layer = tick_boundary_layer(phi, delta_hat, robust_layer_weights(J, M_inv, damping, Lambda_v, h))
+        assert np.all(layer >= phi)
+        widened = h * np.max(np.linalg.eigvals(inverse_inertia @ np.diag(delta_hat / layer)).real)
+        assert widened <= ROBUST_TICK_MARGIN * (1.0 + 1e-9)
+        beyond += h * np.max(np.linalg.eigvals(inverse_inertia @ np.diag(delta_hat / phi)).real) > 2.0
+    assert beyond > 100
+
+
+def test_small_robust_gains_keep_the_boundary_layer():
+    rng = np.random.default_rng(6)
+    J, M_inv = _random_arm(rng)
+    weights = robust_layer_weights(J, M_inv, 0.0, 1.0, 1e-3)
+    delta_hat = 0.5 * 0.05 / weights  # half the slope the tick allows on every row
+    np.testing.assert_array_equal(tick_boundary_layer(0.05, delta_hat, weights), np.full(7, 0.05))
+    np.testing.assert_allclose(tick_boundary_layer(0.05, 4.0 * delta_hat, weights), np.full(7, 0.1))
+    with pytest.raises(ValueError, match="period"):
+        robust_layer_weights(J, M_inv, 0.0, 1.0, float("nan"))

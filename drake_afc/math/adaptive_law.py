@@ -446,8 +446,9 @@ def model_feedforward(A_t, B_tx, B_tv, G_x, G_v, nu_r: np.ndarray, nudot_r: np.n
     return u
 
 
-def robust_term(delta_hat: np.ndarray, s: np.ndarray, boundary_layer: float, shape: str = "tanh") -> np.ndarray:
-    """[F_x,robust; F_n,robust] = -delta_hat * sgn(s) with D1's boundary layer (7).
+def robust_term(delta_hat: np.ndarray, s: np.ndarray, boundary_layer, shape: str = "tanh") -> np.ndarray:
+    """[F_x,robust; F_n,robust] = -delta_hat * sgn(s) with D1's boundary layer (7): one phi, or one per row (7,
+    the sampled law's :func:`tick_boundary_layer`).
 
     ``shape``: "tanh" -> tanh(s/phi), "sat" -> clip(s/phi, -1, 1), "sign" -> sgn(s) (the literal law).
     """
@@ -598,6 +599,53 @@ def tick_normalisation(row_gains: np.ndarray, damping: np.ndarray, period: float
     shifted.flat[::8] += (h / margin) * np.asarray(row_gains, dtype=float)
     # P = K (K + a C)^-1, i.e. P^T solves (K + a C)^T P^T = K^T
     return np.linalg.solve(shifted.T, K.T).T
+
+
+# The share of one tick's stability bound that the robust term's slope may take in a sampled law
+# (robust_layer_weights), beside the damping (up to h d = 1, tick_damping) and the adaptation (TICK_GAIN_MARGIN).
+ROBUST_TICK_MARGIN = 0.25
+
+
+def tick_damping(damping_rate_limit: float, null_damping: float, period: float) -> tuple[float, float]:
+    """(d_max, k_n) of a law sampled every ``period`` h (s): each capped at 1 / h (1/s), so that one tick of the
+    fastest damping mode, s <- (1 - h d) s, is at most dead-beat instead of growing beyond h d = 2. A rate limit of
+    0 (the constant K, no series damper) is left as it is. At 1 kHz the defaults (1000 and 600 1/s) are unchanged."""
+    h = float(period)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"period must be a finite number > 0 s, got {period}")
+    limit = min(damping_rate_limit, 1.0 / h) if damping_rate_limit > 0.0 else damping_rate_limit
+    return float(limit), float(min(null_damping, 1.0 / h))
+
+
+def robust_layer_weights(J: np.ndarray, M_inv: np.ndarray, damping: float, Lambda_v: float, period: float,
+                         margin: float = ROBUST_TICK_MARGIN) -> np.ndarray:
+    """w (7, 1 per unit of F_i) such that the boundary layers phi_i = max(phi, w_i delta_hat_i)
+    (:func:`tick_boundary_layer`) keep one tick of the robust term stable: h lambda_max(Lambda^-1 D) <= ``margin``
+    for its slope D = diag(delta_hat_i / phi_i).
+
+    Why: inside its boundary layer the robust term -delta_hat tanh(s / phi) is a damping of slope delta_hat / phi
+    per row, added to K; delta_hat only grows (paper 19), and the light wrist's rotational rows have an inverse
+    inertia (Lambda^-1)_ii of a few hundred, so with a 4 ms tick the slope took those rows past the tick's bound
+    and the loop diverged at 1.7 s. The task/null inertia is block-diagonal, Lambda = diag(Lambda_x, Lambda_v),
+    with Lambda_x^-1 = J M^-1 J^T + ``damping`` I (the projector's damped inverse), and
+    lambda_max(Lambda^-1 D) <= trace(D^1/2 Lambda^-1 D^1/2) = sum_i D_ii (Lambda^-1)_ii; each row may take
+    1/7 of the margin: w_i = 7 h (Lambda^-1)_ii / margin. ``J`` (6x7, rows [v; w]), ``M_inv`` (7x7)."""
+    h = float(period)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"period must be a finite number > 0 s, got {period}")
+    if not margin > 0.0:
+        raise ValueError(f"margin must be > 0, got {margin}")
+    J = np.asarray(J, dtype=float)
+    inverse_inertia = np.empty(7)
+    inverse_inertia[:6] = np.einsum("ij,jk,ik->i", J, np.asarray(M_inv, dtype=float), J) + damping
+    inverse_inertia[6] = 1.0 / float(Lambda_v)
+    return (7.0 * h / margin) * inverse_inertia
+
+
+def tick_boundary_layer(boundary_layer: float, delta_hat: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """phi_i = max(phi, w_i delta_hat_i) (7): the boundary layer of each row, widened where the robust gain's slope
+    would exceed the tick's share (:func:`robust_layer_weights`); phi itself while delta_hat is small."""
+    return np.maximum(float(boundary_layer), np.asarray(weights, dtype=float) * np.asarray(delta_hat, dtype=float))
 
 
 class UpdateLaw:

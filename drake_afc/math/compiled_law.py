@@ -63,7 +63,7 @@ __all__ = [
     "PARAM_SIZE", "PremiseKind",
     "STATUS_OK", "STATUS_PREMISE_NOT_FINITE", "STATUS_FORCE_NOT_FINITE",
     "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
-    "pack_parameters", "set_joint2_reference", "null_space_values", "decomposition_values", "law_step",
+    "pack_parameters", "set_joint2_reference", "set_layer_weights", "null_space_values", "decomposition_values", "law_step",
     "weight_rates", "compile_kernels",
     "ensure_compiled",
 ]
@@ -77,13 +77,15 @@ OUT_SIZE = 50
 
 # the law's constant parameters: [Lambda (6); K (7); lambda_q (7); q_ref (7); q_min (7); q_max (7);
 #  q_2,ref; lambda_2; min |Z_2|; k_jl; boundary layer phi; damping rate limit d_max (0: off);
-#  speed weights (7); damping rate floor d_min (0: off); the limit clamp's margin]
+#  speed weights (7); damping rate floor d_min (0: off); the limit clamp's margin; the boundary layer's weights
+#  w (7; phi_i = max(phi, w_i delta_hat_i), adaptive_law.tick_boundary_layer; all 0: phi, the continuous law)]
 _P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = 0, 6, 13, 20, 27, 34
 _P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI, _P_RATE_LIMIT = 41, 42, 43, 44, 45, 46
 _P_SPEED_WEIGHTS = 47  # 7 weights 1 / L^2 of the speed-weighted self-motion before N2; all 0: N1 before N2
 _P_RATE_FLOOR = 54
 _P_LIMIT_MARGIN = 55  # adaptive_law.LIMIT_MARGIN (a parameter: numba's cache does not see other modules' constants)
-PARAM_SIZE = 56
+_P_LAYER_WEIGHTS = 56  # 7, written per tick by set_layer_weights
+PARAM_SIZE = 63
 
 
 
@@ -129,6 +131,12 @@ def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, j
     p[_P_RATE_FLOOR] = damping_rate_floor
     p[_P_LIMIT_MARGIN] = limit_margin
     return p
+
+
+def set_layer_weights(params: np.ndarray, weights: np.ndarray) -> None:
+    """Writes the boundary layer's per-row weights w (7, adaptive_law.robust_layer_weights) into law_step's
+    parameter vector: the sampled law's phi_i = max(phi, w_i delta_hat_i)."""
+    params[_P_LAYER_WEIGHTS:_P_LAYER_WEIGHTS + 7] = weights
 
 
 def set_joint2_reference(params: np.ndarray, joint2_reference: float) -> None:
@@ -882,13 +890,15 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
                 out[OUT_U + i] -= wrench[i]
     for i in range(7):
         s_i = out[OUT_S + i]
+        delta_i = x[o_delta + i]
+        phi_i = max(params[_P_PHI], params[_P_LAYER_WEIGHTS + i] * delta_i)  # adaptive_law.tick_boundary_layer
         if robust_shape == _TANH:
-            switching = math.tanh(s_i / params[_P_PHI])
+            switching = math.tanh(s_i / phi_i)
         elif robust_shape == _SAT:
-            switching = min(max(s_i / params[_P_PHI], -1.0), 1.0)
+            switching = min(max(s_i / phi_i, -1.0), 1.0)
         else:
             switching = 1.0 if s_i > 0.0 else (-1.0 if s_i < 0.0 else 0.0)
-        out[OUT_U + i] += -x[o_delta + i] * switching
+        out[OUT_U + i] += -delta_i * switching
         if not math.isfinite(out[OUT_U + i]):
             finite = False
     return STATUS_OK if finite else STATUS_FORCE_NOT_FINITE

@@ -29,6 +29,7 @@ from drake_afc.math.adaptive_law import (
     bounded_rate_task_damping,
     sliding_vector,
     task_reference,
+    tick_damping,
 )
 from drake_afc.math.joint_motion import velocity_limit_scale
 from drake_afc.math.smoothstep import singular_blend
@@ -53,10 +54,16 @@ class ControlLaw:
     """Sliding slope, damping and null reference of the law (the part shared by both controllers)."""
 
     def __init__(self, config, q_ref: np.ndarray, null_rates, joint2_reference: float | None = None,
-                 govern_throughout: bool = False, correction: tuple[float, float] | None = None):
+                 govern_throughout: bool = False, correction: tuple[float, float] | None = None,
+                 sample_period: float | None = None):
         self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
-        self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [float(config.null_damping)]])
-        self.damping_rate_limit = float(config.damping_rate_limit)  # 1/s; 0: the constant K
+        self.sample_period = sample_period  # s: the tick of a sampled law, None: continuous
+        rate_limit, null_damping = float(config.damping_rate_limit), float(config.null_damping)
+        if sample_period is not None:
+            # no damping mode faster than the tick allows (adaptive_law.tick_damping; at 1 kHz no change)
+            rate_limit, null_damping = tick_damping(rate_limit, null_damping, sample_period)
+        self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [null_damping]])
+        self.damping_rate_limit = rate_limit  # 1/s; 0: the constant K
         self.damping_rate_floor = float(config.damping_rate_floor)  # 1/s; 0: none
         self.null_reference = config.null_reference
         self.posture_gain = np.asarray(config.null_posture_gain, dtype=float)

@@ -92,7 +92,7 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
             raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
         check_backend(backend)
         config.validate()
-        law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction)
+        law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction, sample_period)
         layout = AdaptiveStateLayout(config.num_rules)
         update = UpdateLaw(
             layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],

@@ -33,7 +33,9 @@ from drake_afc.math.adaptive_law import (
     control_force,
     fuzzy_estimates,
     model_feedforward,
+    robust_layer_weights,
     robust_term,
+    tick_boundary_layer,
     tick_normalisation,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
@@ -122,6 +124,16 @@ def normalise_for_tick(law: ControlLaw, update: UpdateLaw, regressors, d, ramp: 
     update.normalise(tick_normalisation_at(law, update, regressors, d, ramp, period), rates)
 
 
+def boundary_layer_at(law: ControlLaw, boundary_layer: float, d, delta_hat: np.ndarray):
+    """The robust term's boundary layer at the Decomposition ``d``: phi for the continuous law; for a sampled one
+    (``law.sample_period``) per row, widened where the slope delta_hat / phi would exceed the tick's share
+    (adaptive_law.tick_boundary_layer, robust_layer_weights)."""
+    if law.sample_period is None:
+        return boundary_layer
+    return tick_boundary_layer(boundary_layer, delta_hat,
+                               robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, law.sample_period))
+
+
 class NumpyLaw:
     """The law from the numpy reference functions (the cache value is a LawEvaluation)."""
 
@@ -143,7 +155,8 @@ class NumpyLaw:
         phis = self._premise.strengths(t, d.q, d.qdot)
         estimates = fuzzy_estimates(thetas, phis)
         u = control_force(model_feedforward(*estimates, nu_r, nudot_r), s, law.damping, wrench,
-                          robust_term(delta_hat, s, self._boundary_layer, self._robust_shape),
+                          robust_term(delta_hat, s, boundary_layer_at(law, self._boundary_layer, d, delta_hat),
+                                      self._robust_shape),
                           law.task_damping_matrix(d))
         value.set_value(LawEvaluation(task, null, nu_r, nudot_r, s, u, phis, x, delta_hat, estimates, d.is_damped))
 
@@ -285,6 +298,9 @@ class CompiledLaw:
     def evaluate(self, d, desired, wrench, t: float, x, value, hold_offset: float = 0.0) -> None:
         ws = value.get_mutable_value()
         law, mode = self._law, self._null_mode
+        if law.sample_period is not None:
+            self._k.set_layer_weights(self._params, robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v,
+                                                                         law.sample_period))
         if law.yields_hold:
             self._k.set_joint2_reference(self._params, law.joint2_reference + hold_offset)
         beta = beta_dot = 0.0

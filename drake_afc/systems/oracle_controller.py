@@ -36,13 +36,15 @@ class OracleController(TaskNullLawSystem):
 
     def __init__(self, config: Oracle, projector, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
                  model=None, joint2_reference: float | None = None, govern_throughout: bool = False,
-                 correction: tuple[float, float] | None = None):
+                 correction: tuple[float, float] | None = None, sample_period: float | None = None):
         super().__init__()
         config.validate()
         self._config = config
         self._projector = projector
         self._model = combined_model if model is None else model
-        self._law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction)
+        # sample_period (s): the tick its output is held for (the damping capped at 1 / h, ControlLaw), or None
+        self._law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction,
+                               sample_period)
 
     @property
     def config(self) -> Oracle:
