@@ -63,8 +63,8 @@ __all__ = [
     "PARAM_SIZE", "PremiseKind",
     "STATUS_OK", "STATUS_PREMISE_NOT_FINITE", "STATUS_FORCE_NOT_FINITE",
     "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
-    "pack_parameters", "set_joint2_reference", "set_layer_weights", "null_space_values", "decomposition_values", "law_step",
-    "weight_rates", "compile_kernels",
+    "pack_parameters", "set_joint2_reference", "set_layer_weights", "null_space_values", "decomposition_values",
+    "law_step", "weight_rates", "compile_kernels",
     "ensure_compiled",
 ]
 

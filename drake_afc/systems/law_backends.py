@@ -124,14 +124,19 @@ def normalise_for_tick(law: ControlLaw, update: UpdateLaw, regressors, d, ramp: 
     update.normalise(tick_normalisation_at(law, update, regressors, d, ramp, period), rates)
 
 
+def layer_weights_at(law: ControlLaw, d) -> np.ndarray:
+    """A sampled law's boundary-layer weights w (7) at the Decomposition ``d`` (adaptive_law.robust_layer_weights):
+    what both backends widen the robust term's layer by."""
+    return robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, law.sample_period)
+
+
 def boundary_layer_at(law: ControlLaw, boundary_layer: float, d, delta_hat: np.ndarray):
     """The robust term's boundary layer at the Decomposition ``d``: phi for the continuous law; for a sampled one
     (``law.sample_period``) per row, widened where the slope delta_hat / phi would exceed the tick's share
-    (adaptive_law.tick_boundary_layer, robust_layer_weights)."""
+    (adaptive_law.tick_boundary_layer, :func:`layer_weights_at`)."""
     if law.sample_period is None:
         return boundary_layer
-    return tick_boundary_layer(boundary_layer, delta_hat,
-                               robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, law.sample_period))
+    return tick_boundary_layer(boundary_layer, delta_hat, layer_weights_at(law, d))
 
 
 class NumpyLaw:
@@ -299,8 +304,7 @@ class CompiledLaw:
         ws = value.get_mutable_value()
         law, mode = self._law, self._null_mode
         if law.sample_period is not None:
-            self._k.set_layer_weights(self._params, robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v,
-                                                                         law.sample_period))
+            self._k.set_layer_weights(self._params, layer_weights_at(law, d))
         if law.yields_hold:
             self._k.set_joint2_reference(self._params, law.joint2_reference + hold_offset)
         beta = beta_dot = 0.0

@@ -74,10 +74,9 @@ class StiffnessEstimator(LeafSystem):
     from p_e overstates the real one). The first contact of a run is not delayed.
 
     Discrete state (five groups): [K_hat_e] (N/m); [2/Delta^2 at the last update] (m^-2,
-    inf before any); [number of updates, number of bound violations, number of clamped updates]; [holding, number
-    of updates
-    skipped for a non-finite wrench]; [in contact, lost, start of the current contact (s, inf if
-    none), the last R estimates (N/m, oldest first; R = :func:`rollback_length`)].
+    inf before any); [number of updates, number of bound violations, number of clamped updates]; [holding,
+    number of updates skipped for a non-finite wrench]; [in contact, lost, start of the current contact (s, inf
+    if none), the last R estimates (N/m, oldest first; R = :func:`rollback_length`)].
 
     Outputs (all state outputs, so no direct feedthrough):
 
