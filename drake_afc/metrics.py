@@ -177,6 +177,12 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "torque_saturation_time_per_joint_s": [float(x) for x in time_at_limit(
             ts["commanded_torque/t"], commanded, effort_limits)],
     }
+    # How close the run came to a singularity: the projector's smallest manipulability and, with the guard, the time
+    # its blend was on (the guard slows the tracking there: a task whose path runs through it may not reach F_d).
+    metrics["manipulability_min"] = float(np.min(ts["manipulability"][:, 0]))
+    if "singular_blend" in ts:
+        metrics["singular_region_time_s"] = float(time_at_limit(
+            ts["singular_blend/t"], ts["singular_blend"], np.array([np.finfo(float).tiny]))[0])
     metrics["joint2_hold_speed_limit_fraction"] = hold_speed_limit_fraction(scenario.controller)
     metrics.update(joint2_hold_metrics(handles.projector, t_state, ts["state"],
                                        metrics["joint2_hold_speed_limit_fraction"] * velocity_limits))

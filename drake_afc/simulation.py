@@ -352,6 +352,23 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     return result
 
 
+def warn_of_singular_passage(scenario: Scenario, metrics: dict) -> bool:
+    """Logs a warning (and returns True) when the run spent time in the singularity guard's region: the guard
+    slows the tracking there, so a task whose path runs through it may miss its plan and its force (from the
+    paper's start posture, a plan along +x stretches the elbow: 0.33 N of 5 N at 6 s)."""
+    time_in_region = metrics.get("singular_region_time_s") or 0.0
+    if time_in_region <= 0.0:
+        return False
+    guard = scenario.singularity_guard
+    settled = metrics.get("force_settling_time_s") is not None
+    _log.warning("%s: %.3g s in the singular region (manipulability down to %.3g; the guard acts below %g): the "
+                 "tracking is slowed there%s; a start posture or a plan farther from the singularity avoids it",
+                 scenario.name, time_in_region, metrics["manipulability_min"], guard.leave_manipulability,
+                 "" if settled or not scenario.force_loop.enabled else
+                 f", and the force did not settle at F_d (final {metrics['contact_force_final_n']:.3g} N)")
+    return True
+
+
 def prepared_simulator(scenario: Scenario, diagram, handles: DiagramHandles) -> Simulator:
     """A Simulator of ``diagram`` (build_diagram of ``scenario``) with the scenario's integrator settings and, for a
     sampled loop, the control hold latched at t = 0; not yet initialised. What :func:`simulate` runs, before it
@@ -409,6 +426,7 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
         "largest_step_s": float(integrator.get_largest_step_size_taken()),
     }
     metrics = compute_metrics(scenario, handles, timeseries)
+    warn_of_singular_passage(scenario, metrics)
     metrics["wall_time_s"] = wall_time
     metrics["realtime_factor"] = scenario.simulation_duration / wall_time
     metrics["integrator"] = integrator_stats

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from drake_afc.scenario import load_scenario
-from drake_afc.simulation import simulate
+from drake_afc.simulation import simulate, warn_of_singular_passage
 
 PAPER = "diagrams/paper_fig3.yaml"
 # The paper's approach (10 cm in 3 s) halved: 5 cm in T_C = 1.5 s, the same speed profile, reached once the 1.1 s
@@ -138,3 +138,19 @@ def test_a_surface_stiffer_than_the_estimators_old_clamp():
     K_e, K_m, F_d = 2e4, 1.5e5, 10.0  # K_m: ForceLoopConfig.target_stiffness
     steady = K_e * (F_d / 1e4 + F_d / K_m) / (1.0 + K_e / K_m)  # 18.8 N
     assert clamped["contact_force_final_n"] == pytest.approx(steady, rel=0.03)
+
+
+def test_a_passage_through_the_singular_region_is_reported(caplog):
+    """The run's metrics give the smallest manipulability and the time in the singularity guard's region; a run
+    with time there logs a warning naming it and, when the force did not settle, the force it ended at (from the
+    paper's start posture a plan along +x stretches the elbow: 0.33 N of 5 N at 6 s, measured)."""
+    m = _scenario_run(f"simulation_duration={T_C + 0.5}").metrics
+    assert m["manipulability_min"] > 2e-3 and m["singular_region_time_s"] == 0.0
+    scenario = load_scenario(PAPER, [])
+    assert not warn_of_singular_passage(scenario, m)
+    stuck = dict(m, singular_region_time_s=2.9, manipulability_min=6e-4, force_settling_time_s=None,
+                 contact_force_final_n=0.33)
+    with caplog.at_level("WARNING", logger="drake_afc.simulation"):
+        assert warn_of_singular_passage(scenario, stuck)
+    assert "2.9 s in the singular region (manipulability down to 0.0006" in caplog.text
+    assert "the force did not settle at F_d (final 0.33 N)" in caplog.text

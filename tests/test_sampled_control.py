@@ -9,9 +9,9 @@ from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.primitives import ZeroOrderHold
 
 from drake_afc.diagram import build_diagram
+from drake_afc.math import compiled_law
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
-from drake_afc.systems import law_backends
 from drake_afc.validation import ScenarioError
 
 PAPER = "diagrams/paper_fig3.yaml"
@@ -105,7 +105,7 @@ def test_a_4ms_tick_holds_and_diverges_without_the_robust_slope_bound(monkeypatc
                  "output.record_replay=false", "max_wall_time=120"]
     held = simulate(load_scenario(PAPER, overrides)).metrics
     assert held["max_joint_velocity_ratio"] < 1.0
-    monkeypatch.setattr(law_backends, "robust_layer_weights", lambda *args: np.zeros(7))
+    monkeypatch.setattr(compiled_law, "set_layer_weights", lambda *args: None)  # the weights stay 0: phi
     unbounded = simulate(load_scenario(PAPER, overrides)).metrics
     assert unbounded["max_joint_velocity_ratio"] > 3.0
 

@@ -242,3 +242,18 @@ def test_small_robust_gains_keep_the_boundary_layer():
     np.testing.assert_allclose(tick_boundary_layer(0.05, 4.0 * delta_hat, weights), np.full(7, 0.1))
     with pytest.raises(ValueError, match="period"):
         robust_layer_weights(J, M_inv, 0.0, 1.0, float("nan"))
+
+
+def test_the_compiled_layer_weights_equal_the_reference():
+    """compiled_law.set_layer_weights (the compiled backend writes w into law_step's parameters) against
+    robust_layer_weights, on random arms, damped and exact inverses, and ticks."""
+    from drake_afc.math import compiled_law
+
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        J, M_inv = _random_arm(rng)
+        damping, Lambda_v, h = rng.choice([0.0, 1e-4]), 10.0 ** rng.uniform(-1.0, 1.0), 10.0 ** rng.uniform(-4, -2)
+        params = np.zeros(compiled_law.PARAM_SIZE)
+        compiled_law.set_layer_weights(J, M_inv, damping, Lambda_v, 7.0 * h / ROBUST_TICK_MARGIN, params)
+        np.testing.assert_allclose(params[-7:], robust_layer_weights(J, M_inv, damping, Lambda_v, h), rtol=1e-12)
+        assert not params[:-7].any()  # nothing else written

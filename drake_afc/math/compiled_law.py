@@ -133,10 +133,21 @@ def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, j
     return p
 
 
-def set_layer_weights(params: np.ndarray, weights: np.ndarray) -> None:
-    """Writes the boundary layer's per-row weights w (7, adaptive_law.robust_layer_weights) into law_step's
-    parameter vector: the sampled law's phi_i = max(phi, w_i delta_hat_i)."""
-    params[_P_LAYER_WEIGHTS:_P_LAYER_WEIGHTS + 7] = weights
+@njit(cache=True, error_model="numpy")
+def set_layer_weights(J, M_inv, damping, lambda_v, factor, params):
+    """Writes the sampled law's boundary-layer weights into law_step's parameter vector (adaptive_law.
+    robust_layer_weights, the numpy reference): w_i = ``factor`` (Lambda^-1)_ii with (Lambda_x^-1)_ii =
+    (J M^-1 J^T)_ii + ``damping`` for the task rows and 1 / ``lambda_v`` for the null row; ``factor`` = 7 h / margin.
+    law_step then uses phi_i = max(phi, w_i delta_hat_i)."""
+    for i in range(6):
+        v = 0.0
+        for j in range(7):
+            row = 0.0
+            for k in range(7):
+                row += M_inv[j, k] * J[i, k]
+            v += J[i, j] * row
+        params[_P_LAYER_WEIGHTS + i] = factor * (v + damping)
+    params[_P_LAYER_WEIGHTS + 6] = factor / lambda_v
 
 
 def set_joint2_reference(params: np.ndarray, joint2_reference: float) -> None:
@@ -1131,6 +1142,8 @@ def _kernel_calls() -> dict:
             J, M, False, 1e-3, 1e-4, np.zeros((6, 7)), np.zeros((7, 7)), np.zeros((6, 6)), np.zeros((7, 6)),
             np.zeros(7), np.zeros(7), np.zeros(7)),
         "null_space_values": lambda: null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar),
+        "set_layer_weights": lambda: set_layer_weights(np.zeros((6, 7)), np.eye(7), 0.0, 1.0, 1.0,
+                                                       np.zeros(PARAM_SIZE)),
         "tick_normalise": lambda: tick_normalise(zeros7 + 1.0, 1000.0, 100.0, np.eye(6), np.zeros((5, 7)), phis,
                                                  zeros7, zeros7, 1.0, 1e-3, np.zeros(x.size), np.zeros((7, 7))),
         "law_step": lambda: law_step(
@@ -1144,7 +1157,7 @@ def _kernel_calls() -> dict:
 _KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "law_step")
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
 # compile of tick_normalise costs ~2.4 s)
-_TICK_KERNEL_CALLS = ("tick_normalise",)
+_TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights")
 
 
 def _law_step_callee_signatures() -> dict:
@@ -1293,7 +1306,8 @@ def ensure_compiled() -> float:
 
 
 def ensure_compiled_for_ticks() -> None:
-    """The sampled law's kernels (tick_normalise) compiled or loaded from the cache, once per process; a compile
+    """The sampled law's kernels (tick_normalise, set_layer_weights) compiled or loaded from the cache, once per
+    process; a compile
     failure raises the RuntimeError of compile_kernels."""
     global _tick_kernels_ready
     if not _tick_kernels_ready:

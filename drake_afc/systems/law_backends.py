@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from drake_afc.math.adaptive_law import (
+    ROBUST_TICK_MARGIN,
     TICK_GAIN_MARGIN,
     AdaptiveStateLayout,
     NullMode,
@@ -124,19 +125,14 @@ def normalise_for_tick(law: ControlLaw, update: UpdateLaw, regressors, d, ramp: 
     update.normalise(tick_normalisation_at(law, update, regressors, d, ramp, period), rates)
 
 
-def layer_weights_at(law: ControlLaw, d) -> np.ndarray:
-    """A sampled law's boundary-layer weights w (7) at the Decomposition ``d`` (adaptive_law.robust_layer_weights):
-    what both backends widen the robust term's layer by."""
-    return robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, law.sample_period)
-
-
 def boundary_layer_at(law: ControlLaw, boundary_layer: float, d, delta_hat: np.ndarray):
     """The robust term's boundary layer at the Decomposition ``d``: phi for the continuous law; for a sampled one
     (``law.sample_period``) per row, widened where the slope delta_hat / phi would exceed the tick's share
-    (adaptive_law.tick_boundary_layer, :func:`layer_weights_at`)."""
+    (adaptive_law.tick_boundary_layer, robust_layer_weights; the compiled backend: compiled_law.set_layer_weights)."""
     if law.sample_period is None:
         return boundary_layer
-    return tick_boundary_layer(boundary_layer, delta_hat, layer_weights_at(law, d))
+    return tick_boundary_layer(boundary_layer, delta_hat,
+                               robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, law.sample_period))
 
 
 class NumpyLaw:
@@ -303,8 +299,9 @@ class CompiledLaw:
     def evaluate(self, d, desired, wrench, t: float, x, value, hold_offset: float = 0.0) -> None:
         ws = value.get_mutable_value()
         law, mode = self._law, self._null_mode
-        if law.sample_period is not None:
-            self._k.set_layer_weights(self._params, layer_weights_at(law, d))
+        if law.sample_period is not None:  # the robust term's per-row boundary layer (boundary_layer_at)
+            self._k.set_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v,
+                                      7.0 * law.sample_period / ROBUST_TICK_MARGIN, self._params)
         if law.yields_hold:
             self._k.set_joint2_reference(self._params, law.joint2_reference + hold_offset)
         beta = beta_dot = 0.0
