@@ -13,6 +13,7 @@ from drake_afc.math.adaptive_law import (
     bounded_rate_task_damping,
     row_gain_table,
     row_gains,
+    robust_layer_factor,
     robust_layer_weights,
     tick_boundary_layer,
     tick_damping,
@@ -254,6 +255,6 @@ def test_the_compiled_layer_weights_equal_the_reference():
         J, M_inv = _random_arm(rng)
         damping, Lambda_v, h = rng.choice([0.0, 1e-4]), 10.0 ** rng.uniform(-1.0, 1.0), 10.0 ** rng.uniform(-4, -2)
         params = np.zeros(compiled_law.PARAM_SIZE)
-        compiled_law.set_layer_weights(J, M_inv, damping, Lambda_v, 7.0 * h / ROBUST_TICK_MARGIN, params)
+        compiled_law.set_layer_weights(J, M_inv, damping, Lambda_v, robust_layer_factor(h), params)
         np.testing.assert_allclose(params[-7:], robust_layer_weights(J, M_inv, damping, Lambda_v, h), rtol=1e-12)
         assert not params[:-7].any()  # nothing else written

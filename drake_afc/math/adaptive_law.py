@@ -617,6 +617,17 @@ def tick_damping(damping_rate_limit: float, null_damping: float, period: float) 
     return float(limit), float(min(null_damping, 1.0 / h))
 
 
+def robust_layer_factor(period: float, margin: float = ROBUST_TICK_MARGIN) -> float:
+    """7 h / ``margin``: the factor of :func:`robust_layer_weights` on each row's inverse inertia (each of the 7 rows
+    may take 1/7 of the margin)."""
+    h = float(period)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"period must be a finite number > 0 s, got {period}")
+    if not margin > 0.0:
+        raise ValueError(f"margin must be > 0, got {margin}")
+    return 7.0 * h / margin
+
+
 def robust_layer_weights(J: np.ndarray, M_inv: np.ndarray, damping: float, Lambda_v: float, period: float,
                          margin: float = ROBUST_TICK_MARGIN) -> np.ndarray:
     """w (7, 1 per unit of F_i) such that the boundary layers phi_i = max(phi, w_i delta_hat_i)
@@ -629,17 +640,14 @@ def robust_layer_weights(J: np.ndarray, M_inv: np.ndarray, damping: float, Lambd
     and the loop diverged at 1.7 s. The task/null inertia is block-diagonal, Lambda = diag(Lambda_x, Lambda_v),
     with Lambda_x^-1 = J M^-1 J^T + ``damping`` I (the projector's damped inverse), and
     lambda_max(Lambda^-1 D) <= trace(D^1/2 Lambda^-1 D^1/2) = sum_i D_ii (Lambda^-1)_ii; each row may take
-    1/7 of the margin: w_i = 7 h (Lambda^-1)_ii / margin. ``J`` (6x7, rows [v; w]), ``M_inv`` (7x7)."""
-    h = float(period)
-    if not (math.isfinite(h) and h > 0.0):
-        raise ValueError(f"period must be a finite number > 0 s, got {period}")
-    if not margin > 0.0:
-        raise ValueError(f"margin must be > 0, got {margin}")
+    1/7 of the margin: w_i = 7 h (Lambda^-1)_ii / margin (:func:`robust_layer_factor`). ``J`` (6x7, rows [v; w]),
+    ``M_inv`` (7x7)."""
+    factor = robust_layer_factor(period, margin)
     J = np.asarray(J, dtype=float)
     inverse_inertia = np.empty(7)
     inverse_inertia[:6] = np.einsum("ij,jk,ik->i", J, np.asarray(M_inv, dtype=float), J) + damping
     inverse_inertia[6] = 1.0 / float(Lambda_v)
-    return (7.0 * h / margin) * inverse_inertia
+    return factor * inverse_inertia
 
 
 def tick_boundary_layer(boundary_layer: float, delta_hat: np.ndarray, weights: np.ndarray) -> np.ndarray:

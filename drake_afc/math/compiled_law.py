@@ -1307,8 +1307,7 @@ def ensure_compiled() -> float:
 
 def ensure_compiled_for_ticks() -> None:
     """The sampled law's kernels (tick_normalise, set_layer_weights) compiled or loaded from the cache, once per
-    process; a compile
-    failure raises the RuntimeError of compile_kernels."""
+    process; a compile failure raises the RuntimeError of compile_kernels."""
     global _tick_kernels_ready
     if not _tick_kernels_ready:
         _compile_named(_TICK_KERNEL_CALLS)

@@ -21,7 +21,6 @@ from typing import Protocol
 import numpy as np
 
 from drake_afc.math.adaptive_law import (
-    ROBUST_TICK_MARGIN,
     TICK_GAIN_MARGIN,
     AdaptiveStateLayout,
     NullMode,
@@ -34,6 +33,7 @@ from drake_afc.math.adaptive_law import (
     control_force,
     fuzzy_estimates,
     model_feedforward,
+    robust_layer_factor,
     robust_layer_weights,
     robust_term,
     tick_boundary_layer,
@@ -265,6 +265,8 @@ class CompiledLaw:
                                          law.joint_limit_gain, config.boundary_layer, law.damping_rate_limit,
                                          law.speed_weights, law.damping_rate_floor)
         self._robust_shape = int(RobustShape[config.robust_shape.upper()])
+        # the sampled law's boundary-layer weights are this factor times each row's inverse inertia (per tick)
+        self._layer_factor = robust_layer_factor(law.sample_period) if law.sample_period is not None else 0.0
         if isinstance(premise, TimePremise):
             self._premise_kind = int(k.PremiseKind.TIME)
             rules_a = rules_b = premise.rule_base
@@ -300,8 +302,7 @@ class CompiledLaw:
         ws = value.get_mutable_value()
         law, mode = self._law, self._null_mode
         if law.sample_period is not None:  # the robust term's per-row boundary layer (boundary_layer_at)
-            self._k.set_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v,
-                                      7.0 * law.sample_period / ROBUST_TICK_MARGIN, self._params)
+            self._k.set_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, self._layer_factor, self._params)
         if law.yields_hold:
             self._k.set_joint2_reference(self._params, law.joint2_reference + hold_offset)
         beta = beta_dot = 0.0
