@@ -22,7 +22,14 @@ import pytest
 from pydrake.common.value import AbstractValue
 
 from drake_afc.math import compiled_law
-from drake_afc.math.adaptive_law import AdaptiveStateLayout, robust_layer_weights, tick_boundary_layer
+from drake_afc.math.adaptive_law import (
+    JOINT2,
+    AdaptiveStateLayout,
+    n2_numerator,
+    robust_layer_weights,
+    tick_boundary_layer,
+    tick_joint2_min_abs_z,
+)
 from drake_afc.math.premises import TimePremise, TrajectoryTubePremise
 from drake_afc.math.task_state import DesiredTaskState, rotation_from_quaternion_wxyz
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
@@ -258,6 +265,58 @@ def test_sampled_update_equals_the_numpy_reference(projector, period):
     compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
     _assert_same(reference, compiled)
     assert np.any(compiled[2] != x)
+
+
+def _where_z2_is(projector, target: float) -> np.ndarray:
+    """A configuration near Q0 where the self-motion moves joint 2 at Z_2 = ``target`` (to 1e-9), by bisection along
+    joint 3 (Z_2 changes sign there)."""
+    def z2(angle):
+        q = Q0.copy()
+        q[2] = angle
+        return float(projector.compute(q, np.zeros(7)).Z[JOINT2]) - target, q
+
+    angles = np.linspace(-np.pi, np.pi, 37)
+    values = [z2(a)[0] for a in angles]
+    i = next(i for i in range(len(angles) - 1) if values[i] * values[i + 1] < 0.0)
+    lo, hi = angles[i], angles[i + 1]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if (z2(mid)[0] < 0.0) == (values[i] < 0.0):
+            lo = mid
+        else:
+            hi = mid
+    value, q = z2(0.5 * (lo + hi))
+    assert abs(value) < 1e-9
+    return q
+
+
+def test_the_sampled_n2_damping_equals_the_numpy_reference(projector):
+    """Where Z_2 is small while the task moves joint 2 (Z_2 passes zero on a start posture of the generalisation
+    sample), the sampled law damps N2's division by Z_2 more than the continuous law's z
+    (adaptive_law.tick_joint2_min_abs_z); both backends compute the same law."""
+    rng = np.random.default_rng(11)
+    config = AdaptiveFuzzy(weight_init="zero", reference_speed_fraction=0.0)  # no speed clamp on v_r
+    period = 4e-3
+    numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector,
+                                                  sample_period=period)
+    d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout, q=_where_z2_is(projector, 0.01))
+    # on the plan, the tool moving the way that drives joint 2 at 0.5 rad/s (Jbar row 2: dq_2 per [v; w])
+    row = d.J_bar[JOINT2, :3]
+    desired = DesiredTaskState(d.position, d.rotation, -0.5 * row / (row @ row), np.zeros(3), np.zeros(3),
+                               np.zeros(3)).pack()
+    reference = _evaluate(numpy_controller, d, desired, wrench, x, 1.5)
+    law = numpy_controller.law
+    numerator = n2_numerator(d.J_bar[JOINT2], reference[3].nu_r[:6], float(d.q[JOINT2]),
+                             law.joint2_reference + HOLD_OFFSET, law.joint2_gain)
+    z = tick_joint2_min_abs_z(config.null_joint2_min_abs_z, numerator, law.joint2_slope_along_self_motion(d),
+                              period)
+    assert z > 1.5 * config.null_joint2_min_abs_z  # the tick's bound binds here
+    compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
+    _assert_same(reference, compiled)
+    continuous = _evaluate(FuzzyAdaptiveController(config, numpy_controller.premise, law.null_rates, Q0,
+                                                   joint2_reference=Q0[1] + 0.05, backend="numpy"),
+                           d, desired, wrench, x, 1.5)
+    assert abs(continuous[3].nu_r[6] - reference[3].nu_r[6]) > 1e-3 * abs(continuous[3].nu_r[6])
 
 
 def test_law_evaluation_diagnostics_agree(projector):

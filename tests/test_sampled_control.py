@@ -110,6 +110,29 @@ def test_a_4ms_tick_holds_and_diverges_without_the_robust_slope_bound(monkeypatc
     assert unbounded["max_joint_velocity_ratio"] > 3.0
 
 
+# A task of the generalisation sample (tools/generalisation_cases.py --seed 23, task_07): a 17 cm dive into a soft
+# surface (K_e = 113 N/m, F_d = 19.7 N) from a posture where the self-motion hardly moves joint 2 (Z_2 ~ -1e-4)
+# while the dive drives joint 2 at ~1 rad/s.
+SOFT_DIVE = ["output.record_replay=false", "force_loop.normalized_step=0.5", "trajectory.contact_time=2.0",
+             "robot.initial_joint_positions_deg=[-103.196, -26.435, 16.46, 102.072, -69.337, 77.549, 89.951]",
+             "surface.stiffness=113.1", "force_loop.desired_force=19.66", "robot.payload_mass=1.478",
+             "robot.link_mass_scale=[0.792, 1.176, 1.223, 1.142, 1.29, 0.866, 1.032]",
+             "surface.normal=[-0.113607, -0.05858, -0.991797]", "max_wall_time=120"]
+
+
+def test_a_2ms_dive_past_z2_zero_holds_and_diverges_with_the_continuous_n2_damping(monkeypatch):
+    """N2's v_r = -n / Z_2 (damped below z = 0.03) is a stiffness along the self-motion of sensitivity up to
+    |n| |dZ_2/dxi| / z^2 ~ 2000 1/s on that dive: past the tick's bound h G < 2 at 2 ms. The sampled law widens z per
+    tick (adaptive_law.tick_joint2_min_abs_z) and the run stays within the limits; with the continuous z the null
+    row and the wrist diverge 0.2 s after contact."""
+    overrides = SOFT_DIVE + ["control_period=0.002", "output.log_period=0.002", "simulation_duration=2.6"]
+    held = simulate(load_scenario(PAPER, overrides)).metrics
+    assert held["max_joint_velocity_ratio"] < 1.0
+    monkeypatch.setattr(compiled_law, "set_joint2_slope", lambda *args: None)  # the slope stays 0: z = 0.03
+    unbounded = simulate(load_scenario(PAPER, overrides)).metrics
+    assert unbounded["max_joint_velocity_ratio"] > 3.0
+
+
 def test_the_sampled_law_caps_the_damping_rates_at_one_over_the_tick(caplog):
     """h d > 2 would grow a damping mode at rate d by 1 - h d per tick: the sampled law caps d_max and k_n at 1 / h
     (adaptive_law.tick_damping) and says so; at 1 kHz the defaults (1000 and 600 1/s) are left as they are."""

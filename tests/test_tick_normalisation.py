@@ -1,11 +1,13 @@
 """The sampled law at its tick (drake_afc.math.adaptive_law): the tick normalisation keeps one forward-Euler tick of
 the update laws stable whatever the gains and the task inertia and leaves small gains as they are; the damping rates
-are capped at 1 / h and the robust term's boundary layer widened where its slope would exceed the tick's share."""
+are capped at 1 / h, the robust term's boundary layer widened where its slope would exceed the tick's share, and N2's
+division by Z_2 damped where its sensitivity to the self-motion would."""
 
 import numpy as np
 import pytest
 
 from drake_afc.math.adaptive_law import (
+    N2_TICK_MARGIN,
     ROBUST_TICK_MARGIN,
     AdaptiveStateLayout,
     UpdateLaw,
@@ -16,7 +18,9 @@ from drake_afc.math.adaptive_law import (
     robust_layer_factor,
     robust_layer_weights,
     tick_boundary_layer,
+    damped_inverse,
     tick_damping,
+    tick_joint2_min_abs_z,
     tick_normalisation,
 )
 from drake_afc.math.fuzzy import ESTIMATOR_SPECS
@@ -256,5 +260,49 @@ def test_the_compiled_layer_weights_equal_the_reference():
         damping, Lambda_v, h = rng.choice([0.0, 1e-4]), 10.0 ** rng.uniform(-1.0, 1.0), 10.0 ** rng.uniform(-4, -2)
         params = np.zeros(compiled_law.PARAM_SIZE)
         compiled_law.set_layer_weights(J, M_inv, damping, Lambda_v, robust_layer_factor(h), params)
-        np.testing.assert_allclose(params[-7:], robust_layer_weights(J, M_inv, damping, Lambda_v, h), rtol=1e-12)
-        assert not params[:-7].any()  # nothing else written
+        slots = np.arange(compiled_law._P_LAYER_WEIGHTS, compiled_law._P_LAYER_WEIGHTS + 7)
+        np.testing.assert_allclose(params[slots], robust_layer_weights(J, M_inv, damping, Lambda_v, h), rtol=1e-12)
+        assert not np.delete(params, slots).any()  # nothing else written
+
+
+def _null_tick_matrix(a: float, b: float) -> np.ndarray:
+    """One tick of the self-motion xi with the held null force -k_n (v - v_r(xi)), linearised, in [xi; h v]:
+    a = h k_n r, b = a h G (G = -dv_r/dxi > 0, r the true over the nominal null inertia)."""
+    return np.array([[1.0 - b / 2.0, 1.0 - a / 2.0], [-b, 1.0 - a]])
+
+
+def test_the_self_motion_tick_is_stable_exactly_where_h_g_is_below_2():
+    """adaptive_law.tick_joint2_min_abs_z's argument: for any damping share a < 2, the tick of the null row with a
+    null reference of sensitivity G is stable where h G < 2 and unstable beyond, whatever k_n and r are."""
+    rng = np.random.default_rng(21)
+    for _ in range(500):
+        a, hG = rng.uniform(0.01, 1.99), rng.uniform(0.0, 4.0)
+        if abs(hG - 2.0) < 1e-3:
+            continue
+        radius = _spectral_radius(_null_tick_matrix(a, a * hG))
+        assert (radius < 1.0) == (hG < 2.0), (a, hG, radius)
+
+
+def test_the_sampled_n2_damping_keeps_its_sensitivity_inside_the_tick_share():
+    """With z from tick_joint2_min_abs_z, h |n| |dZ_2/dxi| |d(1/Z)/dZ| <= the margin at every Z_2 (the damped
+    division's slope, damped_inverse); with the continuous law's z the same draws exceed the whole bound 2."""
+    rng = np.random.default_rng(22)
+    z_min, beyond = 0.03, 0
+    for _ in range(2000):
+        h = 10.0 ** rng.uniform(-3.7, -2.3)
+        numerator, slope = rng.uniform(-3.0, 3.0), rng.uniform(-5.0, 5.0)
+        Z_j = rng.uniform(-0.3, 0.3)
+        z = tick_joint2_min_abs_z(z_min, numerator, slope, h)
+        assert z >= z_min
+        sensitivity = abs(numerator * slope * damped_inverse(Z_j, z)[1])
+        assert h * sensitivity <= N2_TICK_MARGIN * (1 + 1e-12)
+        beyond += h * abs(numerator * slope * damped_inverse(Z_j, z_min)[1]) > 2.0
+    assert beyond > 100
+
+
+def test_the_sampled_n2_damping_is_the_continuous_one_where_the_task_hardly_moves_joint_2():
+    assert tick_joint2_min_abs_z(0.03, 0.1, 1.8, 1e-3) == 0.03  # h |n| |dZ| = 1.8e-4 < 0.03^2
+    # the soft-surface dive of the generalisation sample: n = 1.04 rad/s, dZ_2/dxi = -1.8
+    assert tick_joint2_min_abs_z(0.03, 1.04, -1.8, 2e-3) == pytest.approx(np.sqrt(2e-3 * 1.04 * 1.8))
+    with pytest.raises(ValueError, match="period"):
+        tick_joint2_min_abs_z(0.03, 1.0, 1.0, 0.0)

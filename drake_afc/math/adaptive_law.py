@@ -199,6 +199,38 @@ def damped_inverse(Z_j: float, min_abs_z: float) -> tuple[float, float]:
     return Z_j / (min_abs_z * min_abs_z), 1.0 / (min_abs_z * min_abs_z)
 
 
+# The bound h G <= N2_TICK_MARGIN that a sampled N2 keeps on the sensitivity G of its null reference to the
+# self-motion (tick_joint2_min_abs_z): half of the tick's stability bound h G < 2.
+N2_TICK_MARGIN = 1.0
+
+
+def n2_numerator(J_bar_row: np.ndarray, xdot_r: np.ndarray, q_j: float, q_j_ref: float, gain: float) -> float:
+    """Jbar[j] xdot_r + gain (q_j - q_j_ref) (rad/s): what N2 divides by Z_j (:func:`null_reference_n2`)."""
+    return float(J_bar_row @ xdot_r) + gain * (q_j - q_j_ref)
+
+
+def tick_joint2_min_abs_z(min_abs_z: float, numerator: float, Z_j_slope: float, period: float,
+                          margin: float = N2_TICK_MARGIN) -> float:
+    """N2's damping z (> 0) of the division by Z_j in a law sampled every ``period`` h (s):
+    max(``min_abs_z``, sqrt(h |n| |dZ_j/dxi| / margin)), with n the N2 numerator (:func:`n2_numerator`, rad/s) and
+    ``Z_j_slope`` = dZ_j/dxi, the rate of Z_j along the self-motion (q moving along Z: dq = Z dxi).
+
+    Why: N2's v_r = -n / Z_j depends on the configuration through Z_j, with the sensitivity
+    G = |dv_r/dxi| <= |n| |dZ_j/dxi| / max(Z_j^2, z^2) (the damped division's slope is 1/z^2 below z). Along the
+    self-motion that is a stiffness: linearised, the held null force -k_n (v - v_r(xi)) gives
+    [xi; h v] <- [[1 - b/2, 1 - a/2], [-b, 1 - a]] [xi; h v] per tick, a = h k_n r, b = a h G (r the true over the
+    nominal null inertia), whose eigenvalues lie inside the unit circle for a < 2 exactly where h G < 2, whatever
+    k_n and r. Where the task drives joint j fast while Z_j passes zero the continuous law's z (0.03) gives G ~
+    2000 1/s (a soft-surface dive measured at 1.04 rad/s on joint 2, dZ_2/dxi = -1.8): stable at 1 ms, the wrist
+    and null rows diverging at 2 ms. With this z, h G <= ``margin``; unchanged where h |n| |dZ_j/dxi| <= margin z^2."""
+    h = float(period)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"period must be a finite number > 0 s, got {period}")
+    if not margin > 0.0:
+        raise ValueError(f"margin must be > 0, got {margin}")
+    return max(float(min_abs_z), math.sqrt(h * abs(numerator) * abs(Z_j_slope) / margin))
+
+
 def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: float, Z_j_dot: float,
                       xdot_r: np.ndarray, xddot_r: np.ndarray, q_j: float, qdot_j: float, q_j_ref: float,
                       gain: float, min_abs_z: float) -> NullReference:
@@ -214,7 +246,7 @@ def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: flo
     +1/min_abs_z to -1/min_abs_z when Z_j changes sign; from the stretched arm q = 0 that jump spun joint 1 to 10x
     its velocity limit.) Unchanged wherever |Z_j| >= ``min_abs_z``.
     """
-    numerator = float(J_bar_row @ xdot_r) + gain * (q_j - q_j_ref)
+    numerator = n2_numerator(J_bar_row, xdot_r, q_j, q_j_ref, gain)
     numerator_dot = float(J_bar_row_dot @ xdot_r + J_bar_row @ xddot_r) + gain * qdot_j
     inverse, inverse_rate = damped_inverse(Z_j, min_abs_z)
     return NullReference(-numerator * inverse, -numerator_dot * inverse - numerator * inverse_rate * Z_j_dot)

@@ -63,7 +63,8 @@ __all__ = [
     "PARAM_SIZE", "PremiseKind",
     "STATUS_OK", "STATUS_PREMISE_NOT_FINITE", "STATUS_FORCE_NOT_FINITE",
     "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
-    "pack_parameters", "set_joint2_reference", "set_layer_weights", "null_space_values", "decomposition_values",
+    "pack_parameters", "set_joint2_reference", "set_joint2_slope", "set_layer_weights", "null_space_values",
+    "decomposition_values",
     "law_step", "weight_rates", "compile_kernels",
     "ensure_compiled",
 ]
@@ -85,7 +86,10 @@ _P_SPEED_WEIGHTS = 47  # 7 weights 1 / L^2 of the speed-weighted self-motion bef
 _P_RATE_FLOOR = 54
 _P_LIMIT_MARGIN = 55  # adaptive_law.LIMIT_MARGIN (a parameter: numba's cache does not see other modules' constants)
 _P_LAYER_WEIGHTS = 56  # 7, written per tick by set_layer_weights
-PARAM_SIZE = 63
+# h |dZ_2/dxi| / margin, written per tick by set_joint2_slope (adaptive_law.tick_joint2_min_abs_z; 0: the
+# continuous law's z)
+_P_MINZ_SLOPE = 63
+PARAM_SIZE = 64
 
 
 
@@ -148,6 +152,18 @@ def set_layer_weights(J, M_inv, damping, lambda_v, factor, params):
             v += J[i, j] * row
         params[_P_LAYER_WEIGHTS + i] = factor * (v + damping)
     params[_P_LAYER_WEIGHTS + 6] = factor / lambda_v
+
+
+def set_joint2_slope(params: np.ndarray, scaled_slope: float) -> None:
+    """Writes h |dZ_2/dxi| / margin (adaptive_law.tick_joint2_min_abs_z) into law_step's parameter vector: N2 then
+    damps its division by Z_2 with z = max(min |Z_2|, sqrt(that |n|)), n its numerator."""
+    params[_P_MINZ_SLOPE] = scaled_slope
+
+
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _n2_min_abs_z(numerator, params):
+    """adaptive_law.tick_joint2_min_abs_z with the slope factor from ``params`` (0: min |Z_2| itself)."""
+    return max(params[_P_MINZ], math.sqrt(params[_P_MINZ_SLOPE] * abs(numerator)))
 
 
 def set_joint2_reference(params: np.ndarray, joint2_reference: float) -> None:
@@ -564,7 +580,7 @@ def _null_reference(mode, q, qdot, Z, Z_bar, J_bar, Z_dot, Z_bar_dot, J_bar_row_
     num += gain2 * (q[j] - params[_P_J2REF])
     num_dot = (num_dot_a + num_dot_b) + gain2 * qdot[j]
     Z_j, Z_j_dot = Z[j], Z_dot[j]
-    min_abs_z = params[_P_MINZ]
+    min_abs_z = _n2_min_abs_z(num, params)
     if abs(Z_j) >= min_abs_z:
         inverse, inverse_rate = 1.0 / Z_j, -1.0 / (Z_j * Z_j)
     else:  # damped division below min |Z_j| (adaptive_law.null_reference_n2)
@@ -615,10 +631,12 @@ def _n2_moving_target_term(q, Z, J_bar, v_r, params, out):
     j = JOINT2
     gain2 = params[_P_J2GAIN]
     target_rate = Z[j] * v_r + gain2 * (q[j] - params[_P_J2REF])
+    num = gain2 * (q[j] - params[_P_J2REF])  # N2's numerator, for the sampled law's z
     for c in range(6):
         target_rate += J_bar[j, c] * out[OUT_NU_R + c]
+        num += J_bar[j, c] * out[OUT_NU_R + c]
     Z_j = Z[j]
-    min_abs_z = params[_P_MINZ]
+    min_abs_z = _n2_min_abs_z(num, params)
     inverse = 1.0 / Z_j if abs(Z_j) >= min_abs_z else Z_j / (min_abs_z * min_abs_z)
     return gain2 * target_rate * inverse
 

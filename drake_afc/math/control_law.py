@@ -21,6 +21,7 @@ from drake_afc.math.adaptive_law import (
     hold_window_after_correction,
     limit_null_reference,
     n2_moving_target_term,
+    n2_numerator,
     null_reference_joint_limits,
     null_reference_n0,
     null_reference_n1,
@@ -30,6 +31,7 @@ from drake_afc.math.adaptive_law import (
     sliding_vector,
     task_reference,
     tick_damping,
+    tick_joint2_min_abs_z,
 )
 from drake_afc.math.joint_motion import velocity_limit_scale
 from drake_afc.math.smoothstep import singular_blend
@@ -146,6 +148,11 @@ class ControlLaw:
         return hold_target_rate(joint_reference_velocity, float(d.q[j]), self.joint2_reference + hold_offset,
                                 self.joint2_gain)
 
+    def joint2_slope_along_self_motion(self, d) -> float:
+        """dZ_2/dxi at the Decomposition ``d``: the rate of Z_2 as q moves along the self-motion Z (dq = Z dxi), a
+        forward difference of the null rates (one more evaluation of the nominal model)."""
+        return float(self.null_rates.rates(d.q, d.Z, at_q=(d.Z, d.Z_bar, None))[0][JOINT2])
+
     def references(self, d, desired: DesiredTaskState, t: float = math.inf, hold_offset: float = 0.0):
         """(task reference, null reference, nu_r, nudot_r, s) at the Decomposition ``d`` and time ``t`` (s; it
         only matters inside the N2 activation window); N2 holds joint 2 at joint2_reference + ``hold_offset``
@@ -173,13 +180,18 @@ class ControlLaw:
                 before = null_reference_speed_weighted(d.J_bar @ task.xdot_r,
                                                        J_bar_dot @ task.xdot_r + d.J_bar @ task.xddot_r, d.Z,
                                                        Z_dot, self.speed_weights)
+            min_abs_z = self.joint2_min_abs_z
             if beta == 0.0:
                 null = before
             else:
+                if self.sample_period is not None:  # N2's sensitivity to the self-motion within the tick's bound
+                    min_abs_z = tick_joint2_min_abs_z(
+                        min_abs_z, n2_numerator(d.J_bar[j], task.xdot_r, float(d.q[j]),
+                                                self.joint2_reference + hold_offset, self.joint2_gain),
+                        self.joint2_slope_along_self_motion(d), self.sample_period)
                 null = null_reference_n2(d.J_bar[j], J_bar_dot[j], float(d.Z[j]), float(Z_dot[j]), task.xdot_r,
                                          task.xddot_r, float(d.q[j]), float(d.qdot[j]),
-                                         self.joint2_reference + hold_offset, self.joint2_gain,
-                                         self.joint2_min_abs_z)
+                                         self.joint2_reference + hold_offset, self.joint2_gain, min_abs_z)
                 if before is not None:
                     null = blend_null_references(before, null, beta, beta_dot)
             unlimited = null
@@ -189,8 +201,7 @@ class ControlLaw:
                                             self.speed_limits)
             if self.yields_hold and null is unlimited:  # (a clamped vdot_r follows its bound instead)
                 term = n2_moving_target_term(d.J_bar[j], task.xdot_r, float(d.Z[j]), null.v_r, float(d.q[j]),
-                                             self.joint2_reference + hold_offset, self.joint2_gain,
-                                             self.joint2_min_abs_z)
+                                             self.joint2_reference + hold_offset, self.joint2_gain, min_abs_z)
                 null = NullReference(null.v_r, null.vdot_r + beta * term)
         nu_r = np.empty(7)
         nu_r[:6] = task.xdot_r

@@ -21,6 +21,8 @@ from typing import Protocol
 import numpy as np
 
 from drake_afc.math.adaptive_law import (
+    JOINT2,
+    N2_TICK_MARGIN,
     TICK_GAIN_MARGIN,
     AdaptiveStateLayout,
     NullMode,
@@ -230,6 +232,7 @@ class _LawWorkspace:
         self.phis = np.zeros((2, num_rules))
         self.Z_hi, self.Z_bar_hi, self.J_bar_hi = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.Z_lo, self.Z_bar_lo, self.J_bar_lo = np.zeros(7), np.zeros(7), np.zeros((7, 6))
+        self.Z_xi, self.Z_bar_xi, self.J_bar_xi = np.zeros(7), np.zeros(7), np.zeros((7, 6))  # along Z
         self.status = 0  # compiled_law.STATUS_*
         self.damped = False  # whether the projector's inverse was damped at the evaluation (LawEvaluation.damped)
 
@@ -267,6 +270,8 @@ class CompiledLaw:
         self._robust_shape = int(RobustShape[config.robust_shape.upper()])
         # the sampled law's boundary-layer weights are this factor times each row's inverse inertia (per tick)
         self._layer_factor = robust_layer_factor(law.sample_period) if law.sample_period is not None else 0.0
+        # ... and N2's damping of its division by Z_2 this factor times |dZ_2/dxi| (adaptive_law.tick_joint2_min_abs_z)
+        self._joint2_slope_factor = law.sample_period / N2_TICK_MARGIN if law.sample_period is not None else 0.0
         if isinstance(premise, TimePremise):
             self._premise_kind = int(k.PremiseKind.TIME)
             rules_a = rules_b = premise.rule_base
@@ -298,6 +303,15 @@ class CompiledLaw:
             if with_jbar:
                 J_bar[:] = values[2]
 
+    def _joint2_slope(self, d, ws: _LawWorkspace) -> float:
+        """dZ_2/dxi (ControlLaw.joint2_slope_along_self_motion): the forward difference of Z_2 along Z."""
+        length = math.sqrt(d.Z.dot(d.Z))
+        if length < 1e-12:
+            return 0.0
+        h = self._step / length
+        self._null_space_at(d.q + h * d.Z, False, ws.Z_xi, ws.Z_bar_xi, ws.J_bar_xi)
+        return (ws.Z_xi[JOINT2] - d.Z[JOINT2]) * (1.0 / h)
+
     def evaluate(self, d, desired, wrench, t: float, x, value, hold_offset: float = 0.0) -> None:
         ws = value.get_mutable_value()
         law, mode = self._law, self._null_mode
@@ -309,6 +323,8 @@ class CompiledLaw:
         if mode == _N2:  # blended in from N1 over the activation window
             beta, beta_dot = activation_ramp(t, *law.joint2_activation)
         q, qdot, Z, Z_bar, J_bar = d.q, d.qdot, d.Z, d.Z_bar, d.J_bar
+        if beta > 0.0 and law.sample_period is not None:
+            self._k.set_joint2_slope(self._params, self._joint2_slope_factor * abs(self._joint2_slope(d, ws)))
         Z_hi, Z_bar_hi, J_bar_hi = Z_lo, Z_bar_lo, J_bar_lo = Z, Z_bar, J_bar
         scale = 0.0
         if mode != _N0:
