@@ -91,3 +91,22 @@ def test_the_1khz_generalisation_study_is_the_continuous_one_sampled(monkeypatch
     report = _load("generalisation_report")
     assert report.control_period(diagrams / "generalisation_1khz.yaml") == 0.001
     assert report.control_period(diagrams / "generalisation.yaml") is None
+
+
+@pytest.mark.parametrize("milliseconds", [2, 4])
+def test_the_longer_tick_generalisation_studies_are_the_continuous_one_sampled(monkeypatch, milliseconds):
+    """diagrams/generalisation_{2,4}ms.yaml: the same tasks with the two adaptive controllers, control_period added
+    and the log sampled no faster than the tick (no log sample between two ticks)."""
+    from drake_afc.sweep import load_sweep
+
+    monkeypatch.syspath_prepend(str(TOOLS))
+    diagrams = Path(__file__).resolve().parents[1] / "diagrams"
+    name = f"generalisation_{milliseconds}ms.yaml"
+    continuous, sampled = load_sweep(diagrams / "generalisation.yaml"), load_sweep(diagrams / name)
+    period = f"{milliseconds * 1e-3:g}"
+    log = [f"output.log_period={period}"] if milliseconds > 2 else []  # the default log period is 2 ms
+    assert sampled.overrides == continuous.overrides + [f"control_period={period}"] + log
+    by_name = {case.name: case.overrides for case in continuous.cases}
+    assert len(sampled.cases) == 48 and all(by_name[case.name] == case.overrides for case in sampled.cases)
+    assert {case.name.split("__")[0] for case in sampled.cases} == {"model_free", "nominal_prior"}
+    assert _load("generalisation_report").control_period(diagrams / name) == milliseconds * 1e-3

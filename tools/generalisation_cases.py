@@ -36,12 +36,13 @@ from drake_afc.diagram import (
     plan_from_initial_pose,
 )
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
-from drake_afc.scenario import load_scenario
+from drake_afc.scenario import OutputConfig, load_scenario
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
 MIN_MANIPULABILITY = 0.02
 MIN_TOOL_HEIGHT = 0.3  # m
 MAX_FASTEST_CORRECTION = 1.0  # s: F1 asks for the initial error to be gone at 1 s
+LOG_PERIOD = OutputConfig().log_period  # s, the scenario's default log sampling
 JOINT_RANGE_FRACTION = 0.9  # draw inside 90 % of each joint range (the continuous plant has no joint stops)
 
 CONTROLLERS = {
@@ -192,6 +193,8 @@ def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "genera
              '  - "max_wall_time=900"']
     if control_period is not None:
         lines.append(f'  - "control_period={control_period:g}"')
+        if control_period > LOG_PERIOD:  # no log sample between two ticks (each would end an integrator step)
+            lines.append(f'  - "output.log_period={control_period:g}"')
     lines += ["matrix:", "  controller:"]
     lines += [f'    {name}: ["{CONTROLLERS[name]}"]' for name in controllers]
     lines.append("  task:")
