@@ -89,6 +89,17 @@ def time_at_limit(times: np.ndarray, values: np.ndarray, limits: np.ndarray) -> 
     return np.diff(times) @ at_limit if len(times) > 1 else np.zeros(values.shape[1])
 
 
+def first_limit_violation(times: np.ndarray, values: np.ndarray, limits: np.ndarray) -> tuple[float, int] | None:
+    """(time (s), column) of the first sample where abs(value) > limit in some column (the column furthest past its
+    limit at that sample), or None if no sample is. Resolved to the log's sampling."""
+    beyond = np.abs(values) > limits
+    rows = np.flatnonzero(beyond.any(axis=1))
+    if rows.size == 0:
+        return None
+    row = int(rows[0])
+    return float(times[row]), int(np.argmax(np.abs(values[row]) / limits))
+
+
 def hold_speed_limit_fraction(controller) -> float:
     """The fraction of the velocity limits within which ``controller`` (a scenario's controller config) keeps its
     joint reference (reference_speed_fraction, the rest being headroom for the tracking error), 1 for a
@@ -171,12 +182,19 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         "joint2_velocity_max_after_1s_rad_per_s": float(np.max(np.abs(qdot[t_state >= 1.0, 1])))
         if np.any(t_state >= 1.0) else None,
         "max_joint_velocity_ratio": float(np.max(np.abs(qdot) / velocity_limits)),
+        # where a robot that stops at its first velocity-limit violation would have stopped (null: never)
+        "first_velocity_limit_violation_s": None,
+        "first_velocity_limit_violation_joint": None,
         "max_torque_ratio": float(np.max(np.abs(commanded) / effort_limits)),
         "torque_saturated_fraction": float(np.mean(np.any(np.abs(commanded) >= effort_limits, axis=1))),
         # The commanded torque is saturated at the effort limits before the plant (station.add_torque_saturation).
         "torque_saturation_time_per_joint_s": [float(x) for x in time_at_limit(
             ts["commanded_torque/t"], commanded, effort_limits)],
     }
+    violation = first_limit_violation(t_state, qdot, velocity_limits)
+    if violation is not None:
+        metrics["first_velocity_limit_violation_s"] = violation[0]
+        metrics["first_velocity_limit_violation_joint"] = violation[1] + 1  # joints numbered 1-7, as the paper's
     # How close the run came to a singularity: the projector's smallest manipulability and, with the guard, the time
     # its blend was on (the guard slows the tracking there: a task whose path runs through it may not reach F_d).
     metrics["manipulability_min"] = float(np.min(ts["manipulability"][:, 0]))

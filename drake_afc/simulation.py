@@ -369,6 +369,18 @@ def warn_of_singular_passage(scenario: Scenario, metrics: dict) -> bool:
     return True
 
 
+def warn_of_velocity_limit_violation(scenario: Scenario, metrics: dict) -> bool:
+    """Logs a warning (and returns True) when a joint left its velocity limit: the simulated plant goes on, a real
+    robot would have stopped at the first violation (the metrics keep the whole run; their time and joint name it)."""
+    when = metrics.get("first_velocity_limit_violation_s")
+    if when is None:
+        return False
+    _log.warning("%s: joint %d exceeded its velocity limit at t = %.3f s (peak over the run %.3g x the limit): a robot "
+                 "that stops at its first velocity-limit violation would have stopped there", scenario.name,
+                 metrics["first_velocity_limit_violation_joint"], when, metrics["max_joint_velocity_ratio"])
+    return True
+
+
 def prepared_simulator(scenario: Scenario, diagram, handles: DiagramHandles) -> Simulator:
     """A Simulator of ``diagram`` (build_diagram of ``scenario``) with the scenario's integrator settings and, for a
     sampled loop, the control hold latched at t = 0; not yet initialised. What :func:`simulate` runs, before it
@@ -426,6 +438,7 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
         "largest_step_s": float(integrator.get_largest_step_size_taken()),
     }
     metrics = compute_metrics(scenario, handles, timeseries)
+    warn_of_velocity_limit_violation(scenario, metrics)
     warn_of_singular_passage(scenario, metrics)
     metrics["wall_time_s"] = wall_time
     metrics["realtime_factor"] = scenario.simulation_duration / wall_time

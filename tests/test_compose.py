@@ -24,7 +24,7 @@ from drake_afc.diagram import (
     plan_initial_error_correction,
     surface_top_face,
 )
-from drake_afc.metrics import time_at_limit
+from drake_afc.metrics import first_limit_violation, time_at_limit
 from drake_afc.nonfinite import leaf_systems
 from drake_afc.plant_builder import add_simulation_plant, build_nominal_plant, probe_sdf
 from drake_afc.scenario import load_scenario
@@ -156,6 +156,14 @@ def test_time_at_limit_counts_each_sample_until_the_next():
     t = np.array([0.0, 0.1, 0.3, 0.6])
     values = np.array([[1.0, 0.0], [2.0, -3.0], [0.5, -3.0], [2.0, 0.0]])
     assert np.allclose(time_at_limit(t, values, np.array([2.0, 3.0])), [0.2, 0.5])
+
+
+def test_the_first_limit_violation_is_the_first_sample_past_a_limit_and_its_worst_column():
+    t = np.array([0.0, 0.1, 0.3, 0.6])
+    values = np.array([[1.0, 0.0], [2.0, -3.0], [2.5, -4.0], [0.0, 9.0]])
+    limits = np.array([2.0, 3.0])
+    assert first_limit_violation(t, values, limits) == (0.3, 1)  # at the limit is not past it; -4/3 > 2.5/2
+    assert first_limit_violation(t, values[:2], limits) is None
 
 
 # ---------------------------------------------------------------------------------------------------------

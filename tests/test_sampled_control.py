@@ -120,17 +120,22 @@ SOFT_DIVE = ["output.record_replay=false", "force_loop.normalized_step=0.5", "tr
              "surface.normal=[-0.113607, -0.05858, -0.991797]", "max_wall_time=120"]
 
 
-def test_a_2ms_dive_past_z2_zero_holds_and_diverges_with_the_continuous_n2_damping(monkeypatch):
+def test_a_2ms_dive_past_z2_zero_holds_and_diverges_with_the_continuous_n2_damping(monkeypatch, caplog):
     """N2's v_r = -n / Z_2 (damped below z = 0.03) is a stiffness along the self-motion of sensitivity up to
     |n| |dZ_2/dxi| / z^2 ~ 2000 1/s on that dive: past the tick's bound h G < 2 at 2 ms. The sampled law widens z per
     tick (adaptive_law.tick_joint2_min_abs_z) and the run stays within the limits; with the continuous z the null
     row and the wrist diverge 0.2 s after contact."""
     overrides = SOFT_DIVE + ["control_period=0.002", "output.log_period=0.002", "simulation_duration=2.6"]
     held = simulate(load_scenario(PAPER, overrides)).metrics
-    assert held["max_joint_velocity_ratio"] < 1.0
+    assert held["max_joint_velocity_ratio"] < 1.0 and held["first_velocity_limit_violation_s"] is None
     monkeypatch.setattr(compiled_law, "set_joint2_slope", lambda *args: None)  # the slope stays 0: z = 0.03
-    unbounded = simulate(load_scenario(PAPER, overrides)).metrics
+    with caplog.at_level("WARNING", logger="drake_afc.simulation"):
+        unbounded = simulate(load_scenario(PAPER, overrides)).metrics
     assert unbounded["max_joint_velocity_ratio"] > 3.0
+    # the run says where a robot that stops at its first violation would have stopped
+    when, joint = unbounded["first_velocity_limit_violation_s"], unbounded["first_velocity_limit_violation_joint"]
+    assert 2.0 < when < 2.6 and joint in range(1, 8)
+    assert f"joint {joint} exceeded its velocity limit at t = {when:.3f} s" in caplog.text
 
 
 def test_the_sampled_law_caps_the_damping_rates_at_one_over_the_tick(caplog):
