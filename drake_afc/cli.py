@@ -27,10 +27,11 @@ from drake_afc.validation import ScenarioError
 
 def _summary(metrics: dict) -> str:
     keys = ["first_contact_time_s", "contact_force_final_n", "force_settling_time_s", "position_error_at_1s_m",
-            "orientation_error_at_1s_rad", "stiffness_estimate_final_n_per_m", "wall_time_s", "realtime_factor"]
+            "orientation_error_at_1s_rad", "stiffness_estimate_final_n_per_m", "slide_force_error_max_n",
+            "slide_tangential_error_max_m", "max_joint_velocity_ratio", "wall_time_s", "realtime_factor"]
     lines = []
     for key in keys:
-        if key in metrics:
+        if metrics.get(key) is not None or key in ("first_contact_time_s", "force_settling_time_s"):
             value = metrics[key]
             lines.append(f"  {key:38s} {value:.6g}" if isinstance(value, float) else f"  {key:38s} {value}")
     return "\n".join(lines)

@@ -226,8 +226,8 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     at ``wrench_sample_period`` (s, the sensor's) first.
 
     ``plan`` (a NominalPlan) and ``q0`` (rad) feed the pre-pass that places the rule centres and the nominal
-    prior; ``contact_time`` (s) ends the trajectory-tube premise, ``duration`` (s) is the time premise's default
-    horizon. The joint torques are the projector's ``generalized_force`` output: connect it to the plant (or
+    prior; the trajectory-tube premise covers it until ``contact_time`` (s) or its end (a slide), ``duration`` (s)
+    is the time premise's default horizon. The joint torques are the projector's ``generalized_force`` output: connect it to the plant (or
     through :func:`add_torque_saturation`). ``sample_period`` (s): the adaptive weights are
     discrete state advanced at that tick (pair it with a zero-order hold on the torque,
     :func:`add_zero_order_hold`); None: continuous. Returns the controller.
@@ -249,7 +249,9 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
         _log.info("%s: singular start (manipulability %.3g): reference speed governor on throughout", name,
                   start.manipulability)
     if isinstance(config, AdaptiveFuzzy):
-        premise = make_premise(config, projector, plan, q0, contact_time, duration, joint2_reference)
+        # the tube's rules cover the plan until it comes to rest (a slide after the contact too)
+        premise = make_premise(config, projector, plan, q0, max(contact_time, plan.end_time), duration,
+                               joint2_reference)
         initial_state = None
         if config.weight_init == "nominal_prior":
             models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
@@ -396,18 +398,21 @@ def scenario_task_view(scenario: Scenario, nominal_plant, plan: NominalPlan, q0)
 
 def plan_from_initial_pose(nominal_plant, q0, surface_normal, descent: float, contact_time: float,
                            profile: str = "quintic", position_offset=(0.0, 0.0, 0.0),
-                           rotation_offset=(0.0, 0.0, 0.0), frame_name: str = TOOL_FRAME) -> NominalPlan:
+                           rotation_offset=(0.0, 0.0, 0.0), frame_name: str = TOOL_FRAME,
+                           slide=(0.0, 0.0, 0.0), slide_delay: float = 0.0,
+                           slide_duration: float = 0.0) -> NominalPlan:
     """The plan from the pose of ``frame_name`` at ``q0`` (rad; the nominal kinematics), shifted by the initial
     error (``position_offset`` m, ``rotation_offset`` rad as a rotation vector: x(0) - x_d(0)), moving
-    ``descent`` m along ``surface_normal`` to reach the surface at ``contact_time`` s. ``nominal_plant`` may
-    also be a TaskNullSpaceProjector (its nominal plant is used)."""
+    ``descent`` m along ``surface_normal`` to reach the surface at ``contact_time`` s, then sliding by ``slide``
+    (m, in the surface plane) from ``slide_delay`` s after the contact over ``slide_duration`` s. ``nominal_plant``
+    may also be a TaskNullSpaceProjector (its nominal plant is used)."""
     nominal_plant = getattr(nominal_plant, "nominal_plant", nominal_plant)
     context = nominal_plant.CreateDefaultContext()
     nominal_plant.SetPositions(context, np.asarray(q0, dtype=float))
     X_WE = nominal_plant.CalcRelativeTransform(context, nominal_plant.world_frame(),
                                                nominal_plant.GetFrameByName(frame_name))
     return make_nominal_plan(X_WE.translation(), X_WE.rotation().matrix(), surface_normal, descent, contact_time,
-                             profile, position_offset, rotation_offset)
+                             profile, position_offset, rotation_offset, slide, slide_delay, slide_duration)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -540,7 +545,8 @@ def nominal_plan_for(scenario: Scenario, nominal_plant, q0: np.ndarray) -> Nomin
     """The scenario's plan, starting from the tool pose at q(0) (nominal kinematics) with the initial error."""
     t = scenario.trajectory
     return plan_from_initial_pose(nominal_plant, q0, scenario.surface.unit_normal(), t.descent, t.contact_time,
-                                  t.profile, t.initial_position_offset, t.initial_rotation_offset)
+                                  t.profile, t.initial_position_offset, t.initial_rotation_offset,
+                                  slide=t.slide, slide_delay=t.slide_delay, slide_duration=t.slide_duration)
 
 
 def surface_top_face(scenario: Scenario, plan: NominalPlan) -> np.ndarray:

@@ -100,6 +100,26 @@ def first_limit_violation(times: np.ndarray, values: np.ndarray, limits: np.ndar
     return float(times[row]), int(np.argmax(np.abs(values[row]) / limits))
 
 
+def slide_metrics(plan, normal: np.ndarray, t_pose: np.ndarray, task_pose: np.ndarray, desired: np.ndarray,
+                  t_wrench: np.ndarray, force: np.ndarray, desired_force: float) -> dict:
+    """While the plan slides along the surface (plan.slide_start to its end): the largest tracking error in the
+    surface plane (m; the force loop moves the desired pose only along ``normal``) and the largest force error
+    (N, |f - F_d|). Both None without a slide or without samples in its window."""
+    out = {"slide_tangential_error_max_m": None, "slide_force_error_max_n": None}
+    if plan.slide is None:
+        return out
+    start, end = plan.slide_start, plan.slide_start + plan.slide_duration
+    in_pose = (t_pose >= start) & (t_pose <= end)
+    if np.any(in_pose):
+        error = task_pose[in_pose, :3] - desired[in_pose, :3]
+        out["slide_tangential_error_max_m"] = float(np.max(np.linalg.norm(
+            error - np.outer(error @ normal, normal), axis=1)))
+    in_wrench = (t_wrench >= start) & (t_wrench <= end)
+    if np.any(in_wrench):
+        out["slide_force_error_max_n"] = _nan_reduce(np.nanmax, np.abs(force[in_wrench] - desired_force))
+    return out
+
+
 def hold_speed_limit_fraction(controller) -> float:
     """The fraction of the velocity limits within which ``controller`` (a scenario's controller config) keeps its
     joint reference (reference_speed_fraction, the rest being headroom for the tracking error), 1 for a
@@ -214,6 +234,8 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         metrics["force_settling_time_s"] = None
         metrics["force_overshoot_n"] = None
         metrics["position_error_max_after_contact_m"] = None
+    metrics.update(slide_metrics(handles.plan, n, t_pose, ts["task_pose"], ts["desired_task_state"], t_wrench,
+                                 force, desired_force))
     if "stiffness_estimate" in ts:
         k_hat = ts["stiffness_estimate"][:, 0]
         status = ts["estimator_status"][-1]

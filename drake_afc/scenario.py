@@ -23,6 +23,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from drake_afc.math.faults import FaultsConfig
 from drake_afc.math.force_loop import ForceLoopConfig
+from drake_afc.math.trajectory import tangential_slide
 from drake_afc.station_config import RobotConfig, SurfaceConfig
 from drake_afc.systems.force_sensor_config import ForceSensorConfig
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
@@ -70,6 +71,13 @@ class TrajectoryConfig:
     initial_error_correction: str = "planned"
     correction_speed_fraction: float = 0.8  # in (0, 1]
     correction_ramp_time: float = 0.2  # s, > 0
+    # A slide along the surface after the contact (a pressing task that also moves, e.g. polishing): E moves by
+    # ``slide`` (m, world, 3 numbers in [-1, 1], in the surface plane: a component along surface.normal of up to 1 %
+    # of its length is removed, more is an error) on a quintic rest-to-rest profile, starting ``slide_delay`` s
+    # after contact_time and lasting ``slide_duration`` s, while the force loop keeps pressing. All zero: none.
+    slide: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    slide_delay: float = 0.5  # s, >= 0
+    slide_duration: float = 2.0  # s, > 0
 
     def validate(self, path: str = "trajectory") -> None:
         # Bounded so that the plan's polynomial coefficients (~ descent / contact_time^5) stay finite.
@@ -83,6 +91,9 @@ class TrajectoryConfig:
         require_choice(self.initial_error_correction, ("planned", "step"), f"{path}.initial_error_correction")
         require_range(self.correction_speed_fraction, f"{path}.correction_speed_fraction", 0.0, 1.0, open_low=True)
         require_positive(self.correction_ramp_time, f"{path}.correction_ramp_time", "s")
+        require_finite_vector(self.slide, 3, f"{path}.slide", 1.0, "m")
+        require_range(self.slide_delay, f"{path}.slide_delay", 0.0, 1e4, unit="s")
+        require_range(self.slide_duration, f"{path}.slide_duration", 1e-3, 1e4, unit="s")
 
 
 @dataclass
@@ -233,6 +244,10 @@ class Scenario:
                     "force_loop.contact_threshold",
                     f"must exceed |force_sensor.bias force| + 5 force_sensor.noise_std = {floor:.4g} N (else noise or "
                     f"bias trigger the contact detection in free space), got {self.force_loop.contact_threshold}")
+        try:
+            tangential_slide(self.trajectory.slide, self.surface.unit_normal())
+        except ValueError as error:
+            raise ScenarioError(str(error)) from None
         _validate_plant_config(self.plant)
         _validate_simulator_config(self.simulator)
         return self

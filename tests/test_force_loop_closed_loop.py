@@ -1,11 +1,13 @@
 """The force loop (Theorem 2) closed with the reference controller on the simulated iiwa14 (issue 5,
 docs/method.md (Claims))."""
 
+import dataclasses
 import functools
 
 import numpy as np
 import pytest
 
+from drake_afc.metrics import slide_metrics
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate, warn_of_singular_passage
 
@@ -154,3 +156,31 @@ def test_a_passage_through_the_singular_region_is_reported(caplog):
         assert warn_of_singular_passage(scenario, stuck)
     assert "2.9 s in the singular region (manipulability down to 0.0006" in caplog.text
     assert "the force did not settle at F_d (final 0.33 N)" in caplog.text
+
+
+def test_the_adaptive_loop_slides_along_a_tilted_surface_while_pressing():
+    """A slide of 8 cm down a surface tilted 15 deg, from the default 0.5 s after the contact over 1 s: the
+    AdaptiveFuzzy defaults at 1 kHz hold F_d within 1 % and the tool within 1 mm of the plan in the surface plane
+    while it slides (measured: 0.027 N, 0.04 mm); the trajectory tube's rules are placed along the slide too (its
+    last centre is the slide's end posture)."""
+    tilt = np.deg2rad(15.0)
+    slide = 0.08 * np.array([0.0, np.cos(tilt), np.sin(tilt)])  # in the plane of the normal below
+    overrides = ["control_period=0.001", "output.record_replay=false", "force_loop.normalized_step=0.5",
+                 f"surface.normal=[0, {np.sin(tilt)}, {-np.cos(tilt)}]", f"trajectory.slide={slide.tolist()}",
+                 "trajectory.slide_duration=1.0", f"simulation_duration={T_C + 1.8}",
+                 *APPROACH]
+    result = simulate(load_scenario(PAPER, overrides))
+    m = result.metrics
+    assert m["first_contact_time_s"] == pytest.approx(T_C, abs=0.1)
+    assert m["slide_force_error_max_n"] < 0.05 and m["slide_tangential_error_max_m"] < 1e-3
+    assert m["max_joint_velocity_ratio"] < 1.0 and abs(m["contact_force_final_n"] - 5.0) < 0.01
+    plan, projector = result.handles.plan, result.handles.projector
+    np.testing.assert_allclose(plan.evaluate(plan.end_time).position, plan.end_position + slide, atol=1e-12)
+    last_centre = result.handles.controller.premise.position_rules.centres[-1]
+    reached = projector.compute(last_centre, np.zeros(7)).position
+    assert np.linalg.norm(reached - plan.end_position) > 0.07  # the tube reaches along the slide
+    ts = result.timeseries
+    still = slide_metrics(dataclasses.replace(plan, slide=None), result.handles.surface_normal, ts["task_pose/t"],
+                          ts["task_pose"], ts["desired_task_state"], ts["contact_wrench/t"],
+                          -ts["contact_wrench"][:, :3] @ result.handles.surface_normal, 5.0)
+    assert still == {"slide_tangential_error_max_m": None, "slide_force_error_max_n": None}  # no slide, no metric

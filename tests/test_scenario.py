@@ -210,3 +210,15 @@ def test_a_tagged_document_is_a_scenario_error(text):
     """A top-level tag names no variant: a ScenarioError, not PyYAML's ConstructorError (found by hypothesis)."""
     with pytest.raises(ScenarioError, match="untagged YAML mapping"):
         load_scenario(text=text)
+
+
+def test_the_press_and_slide_scenario_is_the_paper_scenario_with_a_slide():
+    import dataclasses
+
+    from pydrake.common.yaml import yaml_dump_typed
+
+    paper, slide = load_scenario(PAPER), load_scenario("diagrams/press_and_slide.yaml")
+    assert slide.trajectory.slide == [0.0, 0.1, 0.0] and slide.simulation_duration == 7.0
+    same = dataclasses.replace(slide, name=paper.name, simulation_duration=paper.simulation_duration,
+                               trajectory=dataclasses.replace(slide.trajectory, slide=[0.0, 0.0, 0.0]))
+    assert yaml_dump_typed(same) == yaml_dump_typed(paper)

@@ -19,6 +19,7 @@ from drake_afc.math.trajectory import (
     quaternion_knots,
     rest_to_rest_profile,
     rotation_from_rotation_vector,
+    tangential_slide,
 )
 from drake_afc.nonfinite import leaf_systems
 from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
@@ -86,13 +87,45 @@ def _plans() -> dict:
     corrected = dataclasses.replace(plan, correction=InitialErrorCorrection(
         np.array([0.0024, 0.0113, 0.0072]), np.array([0.2363, 0.0105, -0.2043]), 1.11, 0.2))
     return {"step": plan, "corrected": corrected, "cubic": dataclasses.replace(corrected, profile="cubic"),
-            "half_turn": dataclasses.replace(corrected, rotation=rotation_from_rotation_vector([np.pi, 0.0, 0.0]))}
+            "half_turn": dataclasses.replace(corrected, rotation=rotation_from_rotation_vector([np.pi, 0.0, 0.0])),
+            "slide": dataclasses.replace(corrected, slide=np.array([0.0, 0.1, 0.05]), slide_start=3.5,
+                                         slide_duration=1.5)}
 
 
-TIMES = np.concatenate([np.linspace(0.0, 5.0, 1001), [0.2, 0.91, 1.11, 2.999, 3.0, 1e3]])
+TIMES = np.concatenate([np.linspace(0.0, 5.5, 1101), [0.2, 0.91, 1.11, 2.999, 3.0, 3.5, 5.0, 1e3]])
 
 
-@pytest.mark.parametrize("name", ["step", "corrected", "cubic", "half_turn"])
+def test_a_slide_moves_along_the_surface_after_the_contact_and_rests_smoothly():
+    plan = make_nominal_plan([0.2, 0.1, 1.2], np.eye(3), [0, 0, -1], 0.1, 3.0, "quintic", slide=[0.1, -0.05, 0.0],
+                             slide_delay=0.5, slide_duration=2.0)
+    assert (plan.slide_start, plan.end_time) == (3.5, 5.5)
+    np.testing.assert_allclose(plan.evaluate(3.5).position, plan.end_position)  # pressing still until 3.5 s
+    np.testing.assert_allclose(plan.evaluate(5.5).position, plan.end_position + [0.1, -0.05, 0.0])
+    np.testing.assert_allclose(plan.evaluate(4.5).linear_velocity, np.array([0.1, -0.05, 0.0]) * 1.875 / 2.0)
+    for t in (3.5, 5.5):  # C2 at both ends of the slide: velocity and acceleration continuous
+        before, after = plan.evaluate(t - 1e-7), plan.evaluate(t + 1e-7)
+        np.testing.assert_allclose(after.linear_velocity, before.linear_velocity, atol=1e-9)
+        np.testing.assert_allclose(after.linear_acceleration, before.linear_acceleration, atol=1e-5)
+    still = make_nominal_plan([0.2, 0.1, 1.2], np.eye(3), [0, 0, -1], 0.1, 3.0, "quintic")
+    assert still.slide is None and still.end_time == 3.0
+
+
+def test_a_slide_must_lie_in_the_surface_plane():
+    n = np.array([0.0, 0.6, -0.8])
+    assert tangential_slide([0, 0, 0], n) is None
+    nearly = np.array([0.1, 0.0, 0.0]) + 5e-4 * n  # 0.5 % of its length along n: removed
+    np.testing.assert_allclose(tangential_slide(nearly, n), [0.1, 0.0, 0.0], atol=1e-15)
+    with pytest.raises(ValueError, match="must lie in the surface plane: its component along surface.normal is"):
+        tangential_slide([0.1, 0.0, 0.01], [0, 0, -1])
+    from drake_afc.scenario import load_scenario
+    from drake_afc.validation import ScenarioError
+    with pytest.raises(ScenarioError, match="trajectory.slide must lie in the surface plane"):
+        load_scenario("diagrams/paper_fig3.yaml", ["trajectory.slide=[0, 0.1, 0.1]"]).validate()
+    with pytest.raises(ScenarioError, match="trajectory.slide_duration"):
+        load_scenario("diagrams/paper_fig3.yaml", ["trajectory.slide_duration=0"]).validate()
+
+
+@pytest.mark.parametrize("name", ["step", "corrected", "cubic", "half_turn", "slide"])
 def test_the_source_plays_what_the_plan_evaluates_to_round_off(name):
     plan = _plans()[name]
     source = NominalTrajectorySource(plan)
@@ -116,7 +149,7 @@ def test_the_source_is_drakes_cpp_systems_only():
     assert all(type(system).__module__.startswith("pydrake") for system in leaf_systems(source))
 
 
-@pytest.mark.parametrize("name", ["step", "corrected", "cubic"])
+@pytest.mark.parametrize("name", ["step", "corrected", "cubic", "slide"])
 def test_the_motion_pieces_are_the_plan(name):
     """Evaluated with numpy, each piece reproduces motion_sample: the position and the remaining rotation error."""
     plan = _plans()[name]

@@ -4,7 +4,8 @@ drake_afc.systems.nominal_trajectory_source plays it with Drake's trajectory sou
 quaternion_knots).
 
 A rest-to-rest descent of the tool point E along the surface normal n by ``descent`` metres, reaching the
-surface at ``contact_time`` and held afterwards, with constant orientation. The paper's initial error is
+surface at ``contact_time``, then optionally a rest-to-rest slide along the surface (a displacement in its plane,
+from ``slide_start`` over ``slide_duration``), and held afterwards, with constant orientation. The paper's initial error is
 reproduced by shifting the whole plan: p_d(t) = p_path(t) - p_off and R_d = Exp(-phi_off) R_path, so that
 the robot, at rest at q(0), starts with e_p(0) = p_off and a rotation error of |phi_off|.
 """
@@ -111,7 +112,8 @@ def correction_timing(plan) -> tuple[float, float] | None:
 
 @dataclass(frozen=True)
 class NominalPlan:
-    """Straight-line rest-to-rest motion of E from ``start_position`` by ``descent`` along ``direction``."""
+    """Straight-line rest-to-rest motion of E from ``start_position`` by ``descent`` along ``direction``, then (with
+    a ``slide``) a quintic rest-to-rest displacement by ``slide`` from ``slide_start`` over ``slide_duration``."""
 
     start_position: np.ndarray  # p_d(0), world (m)
     rotation: np.ndarray  # R_d, constant
@@ -120,16 +122,31 @@ class NominalPlan:
     contact_time: float  # s
     profile: str = "quintic"
     correction: InitialErrorCorrection | None = None  # None: the initial error is a step (the paper's law)
+    slide: np.ndarray | None = None  # m, world, orthogonal to direction; None: no slide
+    slide_start: float = 0.0  # s, >= contact_time
+    slide_duration: float = 0.0  # s, > 0 with a slide
 
     @property
     def end_position(self) -> np.ndarray:
+        """Where the descent ends: the contact point of the plan (m, world)."""
         return self.start_position + self.descent * self.direction
+
+    @property
+    def end_time(self) -> float:
+        """When the plan comes to rest for good (s): the contact time, or the slide's end."""
+        return self.contact_time if self.slide is None else self.slide_start + self.slide_duration
 
     def translation(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(p_d (m), pdot_d (m/s), pddot_d (m/s^2)) of E at time t (s); the rotation is constant."""
         sigma, sigma_dot, sigma_ddot = rest_to_rest_profile(t, self.contact_time, self.profile)
         step = self.descent * self.direction
-        return self.start_position + sigma * step, sigma_dot * step, sigma_ddot * step
+        position, velocity, acceleration = self.start_position + sigma * step, sigma_dot * step, sigma_ddot * step
+        if self.slide is not None:
+            sigma, sigma_dot, sigma_ddot = rest_to_rest_profile(t - self.slide_start, self.slide_duration)
+            position = position + sigma * self.slide
+            velocity = velocity + sigma_dot * self.slide
+            acceleration = acceleration + sigma_ddot * self.slide
+        return position, velocity, acceleration
 
     def correcting(self, t: float) -> bool:
         """Whether the desired pose at t (s) still holds part of the initial error (before the correction ends)."""
@@ -155,16 +172,40 @@ class NominalPlan:
             linear_acceleration=acceleration, angular_acceleration=angular_acceleration)
 
 
+def tangential_slide(slide, direction) -> np.ndarray | None:
+    """``slide`` (m, 3) without its component along the unit ``direction`` (the surface normal), or None for no
+    slide (all zero). Raises ValueError if that component is more than 1 % of the slide's length: such a slide is
+    not a motion along the surface."""
+    slide, direction = np.asarray(slide, dtype=float), np.asarray(direction, dtype=float)
+    length = float(np.linalg.norm(slide))
+    if length == 0.0:
+        return None
+    normal_part = float(slide @ direction)
+    if abs(normal_part) > 0.01 * length:
+        raise ValueError(f"trajectory.slide must lie in the surface plane: its component along surface.normal is "
+                         f"{normal_part:.4g} m of {length:.4g} m (in the plane: "
+                         f"{np.round(slide - normal_part * direction, 6).tolist()})")
+    return slide - normal_part * direction
+
+
 def make_nominal_plan(tool_position: np.ndarray, tool_rotation: np.ndarray, direction: np.ndarray,
                       descent: float, contact_time: float, profile: str,
-                      position_offset=(0.0, 0.0, 0.0), rotation_offset=(0.0, 0.0, 0.0)) -> NominalPlan:
-    """The plan that starts at the tool pose at q(0) shifted by the initial error (x(0) - x_d(0))."""
+                      position_offset=(0.0, 0.0, 0.0), rotation_offset=(0.0, 0.0, 0.0),
+                      slide=(0.0, 0.0, 0.0), slide_delay: float = 0.0, slide_duration: float = 0.0) -> NominalPlan:
+    """The plan that starts at the tool pose at q(0) shifted by the initial error (x(0) - x_d(0)), descends, and
+    slides by ``slide`` (m, in the surface plane: :func:`tangential_slide`) from ``slide_delay`` s after the contact
+    time over ``slide_duration`` s."""
     direction = np.asarray(direction, dtype=float)
     direction = direction / np.linalg.norm(direction)
+    slide = tangential_slide(slide, direction)
+    if slide is not None and not (slide_delay >= 0.0 and slide_duration > 0.0):
+        raise ValueError(f"a slide needs slide_delay >= 0 and slide_duration > 0 s, got {slide_delay}, {slide_duration}")
     return NominalPlan(
         start_position=np.asarray(tool_position, dtype=float) - np.asarray(position_offset, dtype=float),
         rotation=rotation_from_rotation_vector(-np.asarray(rotation_offset, dtype=float)) @ tool_rotation,
-        direction=direction, descent=float(descent), contact_time=float(contact_time), profile=profile)
+        direction=direction, descent=float(descent), contact_time=float(contact_time), profile=profile,
+        slide=slide, slide_start=float(contact_time) + float(slide_delay) if slide is not None else 0.0,
+        slide_duration=float(slide_duration) if slide is not None else 0.0)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -177,8 +218,11 @@ HOLD_SPAN = 1e6  # s: the span of the constant last piece (beyond it a trajector
 
 def plan_breaks(plan: NominalPlan) -> np.ndarray:
     """The instants (s) between which every part of ``plan`` is one polynomial in t: 0, the descent's end
-    (contact_time) and, with a correction, its ramps' ends and its end. Sorted, unique."""
+    (contact_time), with a slide its start and end, and with a correction its ramps' ends and its end. Sorted,
+    unique."""
     breaks = {0.0, float(plan.contact_time)}
+    if plan.slide is not None:
+        breaks |= {float(plan.slide_start), float(plan.slide_start + plan.slide_duration)}
     if plan.correction is not None:
         c = plan.correction
         breaks |= {float(c.ramp), float(c.duration - c.ramp), float(c.duration)}
@@ -202,7 +246,7 @@ def motion_sample(plan: NominalPlan, t: float) -> np.ndarray:
 def motion_pieces(plan: NominalPlan) -> tuple[np.ndarray, np.ndarray]:
     """``plan``'s [p_d; r] (:func:`motion_sample`) as polynomial pieces: (breaks (n + 1), coefficients (n, 6,
     MOTION_DEGREE + 1)); piece i is sum_k coefficients[i, :, k] (t - breaks[i])^k on [breaks[i], breaks[i + 1]],
-    and the last piece (from the descent's or the correction's end on) is the constant end value.
+    and the last piece (from the last break on) is the constant end value.
 
     Each piece is the interpolant of the plan's own profile functions at Chebyshev points of its interval, so it
     is that polynomial (every profile is one of degree <= MOTION_DEGREE between two breaks) up to round-off.
