@@ -43,6 +43,10 @@ MIN_MANIPULABILITY = 0.02
 MIN_TOOL_HEIGHT = 0.3  # m
 MAX_FASTEST_CORRECTION = 1.0  # s: F1 asks for the initial error to be gone at 1 s
 LOG_PERIOD = OutputConfig().log_period  # s, the scenario's default log sampling
+# --slide: the tool slides along the surface from SLIDE_DELAY after the contact over SLIDE_DURATION, and the run
+# goes on SLIDE_REST after the slide's end
+SLIDE_DELAY, SLIDE_DURATION, SLIDE_REST = 0.5, 1.5, 0.5  # s
+CONTACT_TIME, HORIZON = 2.0, 3.5  # s
 JOINT_RANGE_FRACTION = 0.9  # draw inside 90 % of each joint range (the continuous plant has no joint stops)
 
 CONTROLLERS = {
@@ -167,10 +171,24 @@ def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict
     return tasks
 
 
+def slide_along(normal, length: float, seed: int, index: int) -> list[float]:
+    """A displacement of ``length`` m in the plane of ``normal``, in a direction drawn uniformly from a generator of
+    its own (seeded by the study's seed and the task's index, so that the tasks are those of the study without
+    slides)."""
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    angle = np.random.default_rng([seed, index, 1]).uniform(0.0, 2.0 * np.pi)
+    u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    return [round(float(x), 6) for x in length * (np.cos(angle) * u + np.sin(angle) * v)]
+
+
 def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "generalisation",
-               controllers=tuple(CONTROLLERS), control_period: float | None = None) -> str:
+               controllers=tuple(CONTROLLERS), control_period: float | None = None, slide: float | None = None) -> str:
     """The sweep file ``diagrams/<stem>.yaml``: ``controllers`` (names of CONTROLLERS) x ``tasks``, every case
-    sampled at ``control_period`` (s; None: the continuous loop)."""
+    sampled at ``control_period`` (s; None: the continuous loop); with ``slide`` (m) each task's tool also slides
+    that far along the surface (:func:`slide_along`) from SLIDE_DELAY after the contact over SLIDE_DURATION."""
     counts = ", ".join(f"{number} {reason}" for reason, number in rejected.items()) or "none"
     arguments = f"--seed {seed}"
     if stem != "generalisation":
@@ -179,18 +197,26 @@ def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "genera
         arguments += f" --controllers {','.join(controllers)}"
     if control_period is not None:
         arguments += f" --control-period {control_period:g}"
+    if slide is not None:
+        arguments += f" --slide {slide:g}"
     tick = "" if control_period is None else f" at a {control_period * 1e3:g} ms control tick"
+    if slide is not None:
+        tick += f" with a {slide * 100:g} cm slide along the surface"
     sweep = "" if stem == "generalisation" else f" --sweep diagrams/{stem}.yaml"
     header = HEADER.format(tick=tick, count=len(tasks), controllers=len(controllers), arguments=arguments, stem=stem,
                            sweep=sweep)
+    horizon = HORIZON if slide is None else CONTACT_TIME + SLIDE_DELAY + SLIDE_DURATION + SLIDE_REST
     lines = [header + f"# draws rejected: {counts}",
              "base: paper_fig3.yaml",
              "overrides:",
              '  - "output.record_replay=false"',
              '  - "force_loop.normalized_step=0.5"',
-             '  - "trajectory.contact_time=2.0"',
-             '  - "simulation_duration=3.5"',
+             f'  - "trajectory.contact_time={CONTACT_TIME}"',
+             f'  - "simulation_duration={horizon}"',
              '  - "max_wall_time=900"']
+    if slide is not None:
+        lines += [f'  - "trajectory.slide_delay={SLIDE_DELAY:g}"',
+                  f'  - "trajectory.slide_duration={SLIDE_DURATION:g}"']
     if control_period is not None:
         lines.append(f'  - "control_period={control_period:g}"')
         if control_period > LOG_PERIOD:  # no log sample between two ticks (each would end an integrator step)
@@ -199,6 +225,8 @@ def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "genera
     lines += [f'    {name}: ["{CONTROLLERS[name]}"]' for name in controllers]
     lines.append("  task:")
     for index, task in enumerate(tasks):
+        if slide is not None:
+            task = dict(task, **{"trajectory.slide": slide_along(task["surface.normal"], slide, seed, index)})
         overrides = ", ".join(f'"{key}={value}"' for key, value in task.items() if not key.startswith("_"))
         lines.append(f"    # manipulability at q(0): {task['_manipulability']:.4f}")
         lines.append(f"    task_{index:02d}: [{overrides}]")
@@ -214,6 +242,9 @@ def main(argv=None) -> None:
                         help=f"comma-separated subset of {', '.join(CONTROLLERS)}")
     parser.add_argument("--control-period", type=float, default=None,
                         help="sample every case's controller at this tick (s); default: the continuous loop")
+    parser.add_argument("--slide", type=float, default=None,
+                        help="each task's tool also slides this far (m) along the surface in a random direction "
+                             f"after the contact ({SLIDE_DELAY:g} s after it, over {SLIDE_DURATION:g} s)")
     args = parser.parse_args(argv)
     controllers = [name for name in args.controllers.split(",") if name]
     unknown = sorted(set(controllers) - set(CONTROLLERS))
@@ -222,7 +253,7 @@ def main(argv=None) -> None:
     rejected = {}
     tasks = draw_tasks(args.count, args.seed, rejected)
     Path(args.out).write_text(sweep_yaml(tasks, args.seed, rejected, Path(args.out).stem, controllers,
-                                         args.control_period))
+                                         args.control_period, args.slide))
     print(f"wrote {args.out}")
 
 
