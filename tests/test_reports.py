@@ -2,8 +2,10 @@
 
 import csv
 import importlib.util
+import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 TOOLS = Path(__file__).resolve().parents[1] / "tools"
@@ -110,3 +112,28 @@ def test_the_longer_tick_generalisation_studies_are_the_continuous_one_sampled(m
     assert len(sampled.cases) == 48 and all(by_name[case.name] == case.overrides for case in sampled.cases)
     assert {case.name.split("__")[0] for case in sampled.cases} == {"model_free", "nominal_prior"}
     assert _load("generalisation_report").control_period(diagrams / name) == milliseconds * 1e-3
+
+
+def test_the_slide_generalisation_study_is_the_continuous_one_with_a_slide_per_task(monkeypatch):
+    """diagrams/generalisation_slide_1khz.yaml: the same tasks, each with an 8 cm slide in its surface plane, the
+    slide's timing and a longer horizon in common, sampled at 1 kHz; the report reads the slide from the file."""
+    from drake_afc.sweep import load_sweep
+
+    monkeypatch.syspath_prepend(str(TOOLS))
+    diagrams = Path(__file__).resolve().parents[1] / "diagrams"
+    continuous = load_sweep(diagrams / "generalisation.yaml")
+    slide = load_sweep(diagrams / "generalisation_slide_1khz.yaml")
+    expected = [o if not o.startswith("simulation_duration=") else "simulation_duration=4.5"
+                for o in continuous.overrides]
+    assert slide.overrides == expected + ["trajectory.slide_delay=0.5", "trajectory.slide_duration=1.5",
+                                          "control_period=0.001"]
+    by_name = {case.name: case.overrides for case in continuous.cases}
+    assert len(slide.cases) == 48
+    for case in slide.cases:
+        *rest, last = case.overrides
+        assert tuple(rest) == tuple(by_name[case.name]) and last.startswith("trajectory.slide=")
+        vector = np.array(json.loads(last.split("=", 1)[1]))
+        normal = np.array(json.loads(next(o for o in rest if o.startswith("surface.normal=")).split("=", 1)[1]))
+        assert np.linalg.norm(vector) == pytest.approx(0.08, abs=1e-5) and abs(vector @ normal) < 1e-5
+    report = _load("generalisation_report")
+    assert report.common_override(diagrams / "generalisation_slide_1khz.yaml", "trajectory.slide_duration") == "1.5"
