@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
-from pydrake.math import RotationMatrix
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder, OutputPort
@@ -57,6 +57,7 @@ from drake_afc.plant_builder import (
     SimulationPlant,
     build_nominal_plant,
 )
+from drake_afc.reach import reachable
 from drake_afc.scenario import JointInverseDynamics, Scenario
 from drake_afc.station import Station, add_station
 from drake_afc.systems.force_display import ForceDisplaySystem
@@ -549,6 +550,25 @@ def nominal_plan_for(scenario: Scenario, nominal_plant, q0: np.ndarray) -> Nomin
                                   slide=t.slide, slide_delay=t.slide_delay, slide_duration=t.slide_duration)
 
 
+def warn_of_a_plan_out_of_reach(nominal_plant, plan: NominalPlan, q0) -> list[str]:
+    """Logs a warning for each end of ``plan``'s motions (the descent's, and the slide's with one) that no joint
+    configuration within the limits reaches from ``q0`` (Drake's InverseKinematics, drake_afc.reach.reachable):
+    the tool will stop short of it, where the arm stretches into the singularity guard's region. Returns their
+    names."""
+    rotation = RotationMatrix(plan.rotation)
+    ends = [("descent", plan.end_position)]
+    if plan.slide is not None:
+        ends.append(("slide", plan.end_position + plan.slide))
+    out = []
+    for name, position in ends:
+        if not reachable(nominal_plant, q0, [RigidTransform(rotation, position)]):
+            out.append(name)
+            _log.warning("the plan's %s ends at %s m, out of the arm's reach from q(0) (no configuration within the "
+                         "joint limits puts the tool there with the plan's orientation): the tool will stop short of "
+                         "it", name, np.round(position, 4).tolist())
+    return out
+
+
 def surface_top_face(scenario: Scenario, plan: NominalPlan) -> np.ndarray:
     """A point (m, world) of the surface's top face: ``surface.position``, or else where the plan's end point
     puts the tip sphere just touching it (the tool point E is a tip radius above the face)."""
@@ -570,6 +590,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     nominal_plant = build_nominal_plant(scenario.robot.model, tool_length=scenario.robot.tool_length)
     # The plan (and so the surface position) comes from the nominal kinematics, before the plant exists.
     plan = nominal_plan_for(scenario, nominal_plant, q0)
+    warn_of_a_plan_out_of_reach(nominal_plant, plan, q0)
     top_face = surface_top_face(scenario, plan)
     surface_point = top_face - TIP_RADIUS * n
 

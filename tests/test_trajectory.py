@@ -183,3 +183,20 @@ def test_quaternion_knots_follow_the_correction():
     assert np.all(np.sum(quaternions[1:] * quaternions[:-1], axis=1) > 0.99)  # no sign flip between knots
     with pytest.raises(ValueError):
         quaternion_knots(plan, 0.0)
+
+
+def test_a_plan_that_ends_out_of_reach_is_reported(caplog):
+    """Before the run: an end of the plan's motions that no configuration within the joint limits reaches (Drake's
+    InverseKinematics from q(0)) is named in a warning; the shipped press-and-slide plan is within reach."""
+    from drake_afc.diagram import nominal_plan_for, warn_of_a_plan_out_of_reach
+    from drake_afc.plant_builder import build_nominal_plant
+    from drake_afc.scenario import load_scenario
+
+    scenario = load_scenario("diagrams/press_and_slide.yaml")
+    plant = build_nominal_plant(scenario.robot.model, tool_length=scenario.robot.tool_length)
+    q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
+    assert warn_of_a_plan_out_of_reach(plant, nominal_plan_for(scenario, plant, q0), q0) == []
+    far = dataclasses.replace(scenario, trajectory=dataclasses.replace(scenario.trajectory, slide=[0.0, 1.0, 0.0]))
+    with caplog.at_level("WARNING", logger="drake_afc.diagram"):
+        assert warn_of_a_plan_out_of_reach(plant, nominal_plan_for(far, plant, q0), q0) == ["slide"]
+    assert "the plan's slide ends at" in caplog.text and "out of the arm's reach from q(0)" in caplog.text

@@ -25,9 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.solvers import Solve
 
 from drake_afc.diagram import (
     correction_hold_slowdown,
@@ -36,6 +34,7 @@ from drake_afc.diagram import (
     plan_from_initial_pose,
 )
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+from drake_afc.reach import reachable
 from drake_afc.scenario import OutputConfig, load_scenario
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
@@ -78,27 +77,6 @@ def tool_kinematics(plant, context, q: np.ndarray) -> tuple[float, float]:
                                           plant.world_frame(), plant.world_frame())
     height = plant.CalcRelativeTransform(context, plant.world_frame(), frame).translation()[2]
     return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0))), float(height)
-
-
-REACH_TOLERANCE = 1e-4  # m and rad: the pose an IK solution reaches
-
-
-def reachable(plant, q_start: np.ndarray, poses: list[RigidTransform]) -> bool:
-    """Whether the tool reaches every pose of ``poses`` (in order, each IK seeded with the last solution, the first
-    with ``q_start``) within REACH_TOLERANCE, inside the joint limits."""
-    frame = plant.GetFrameByName(TOOL_FRAME)
-    q = np.asarray(q_start, dtype=float)
-    for pose in poses:
-        ik = InverseKinematics(plant)
-        ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), pose.translation() - REACH_TOLERANCE,
-                                 pose.translation() + REACH_TOLERANCE)
-        ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(), pose.rotation(), REACH_TOLERANCE)
-        ik.prog().AddQuadraticErrorCost(np.eye(len(q)), q, ik.q())
-        result = Solve(ik.prog(), q)
-        if not result.is_success():
-            return False
-        q = result.GetSolution(ik.q())
-    return True
 
 
 def plan_poses(plant, q: np.ndarray, task: dict, scenario) -> list[RigidTransform]:
