@@ -290,14 +290,16 @@ def _where_z2_is(projector, target: float) -> np.ndarray:
     return q
 
 
-def test_the_sampled_n2_damping_equals_the_numpy_reference(projector):
+@pytest.mark.parametrize("scheme", ["forward", "central"])
+def test_the_sampled_n2_damping_equals_the_numpy_reference(projector, scheme):
     """Where Z_2 is small while the task moves joint 2 (Z_2 passes zero on a start posture of the generalisation
     sample), the sampled law damps N2's division by Z_2 more than the continuous law's z
     (adaptive_law.tick_joint2_min_abs_z); both backends compute the same law."""
     rng = np.random.default_rng(11)
-    config = AdaptiveFuzzy(weight_init="zero", reference_speed_fraction=0.0)  # no speed clamp on v_r
+    config = AdaptiveFuzzy(weight_init="zero", reference_speed_fraction=0.0,  # no speed clamp on v_r
+                           null_rate_scheme=scheme)
     period = 4e-3
-    numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector,
+    numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector, scheme,
                                                   sample_period=period)
     d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout, q=_where_z2_is(projector, 0.01))
     # on the plan, the tool moving the way that drives joint 2 at 0.5 rad/s (Jbar row 2: dq_2 per [v; w])

@@ -304,13 +304,18 @@ class CompiledLaw:
                 J_bar[:] = values[2]
 
     def _joint2_slope(self, d, ws: _LawWorkspace) -> float:
-        """dZ_2/dxi (ControlLaw.joint2_slope_along_self_motion): the forward difference of Z_2 along Z."""
+        """dZ_2/dxi (ControlLaw.joint2_slope_along_self_motion): the null rates' difference of Z_2 along Z (forward,
+        or central with the central scheme)."""
         length = math.sqrt(d.Z.dot(d.Z))
         if length < 1e-12:
             return 0.0
         h = self._step / length
         self._null_space_at(d.q + h * d.Z, False, ws.Z_xi, ws.Z_bar_xi, ws.J_bar_xi)
-        return (ws.Z_xi[JOINT2] - d.Z[JOINT2]) * (1.0 / h)
+        plus = ws.Z_xi[JOINT2]
+        if self._central:
+            self._null_space_at(d.q - h * d.Z, False, ws.Z_xi, ws.Z_bar_xi, ws.J_bar_xi)
+            return (plus - ws.Z_xi[JOINT2]) * (0.5 / h)
+        return (plus - d.Z[JOINT2]) * (1.0 / h)
 
     def evaluate(self, d, desired, wrench, t: float, x, value, hold_offset: float = 0.0) -> None:
         ws = value.get_mutable_value()
