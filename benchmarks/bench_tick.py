@@ -87,22 +87,32 @@ def _one_step_per_tick(simulator, duration: float) -> None:
         raise RuntimeError(f"{steps} integrator steps for {ticks} ticks: the per-step times are not per tick")
 
 
+def _per_tick_summary(loop: list, reference_tick: float) -> tuple[dict, list]:
+    """(medians over the runs of the median, p99 and max Python work per tick (µs), the runs' own figures)."""
+    excess = [1e6 * (r - reference_tick) for r in loop]  # µs per tick
+    runs = [{"median_us": float(np.median(e)), "p99_us": float(np.percentile(e, 99)), "max_us": float(np.max(e)),
+             "ticks": int(e.size)} for e in excess]
+    return {key: statistics.median(run[key] for run in runs) for key in ("median_us", "p99_us", "max_us")}, runs
+
+
 def budget(duration: float, repeats: int) -> dict:
-    """Per-tick wall times of the sampled loop and of the held C++ reference, interleaved ``repeats`` times."""
-    loop, reference = [], []
+    """Per-tick wall times of the sampled loop, of the same loop logging once per run instead of every
+    ``output.log_period`` (what the loggers' reads cost: a robot logs off the control thread), and of the held C++
+    reference, interleaved ``repeats`` times."""
+    loop, quiet, reference = [], [], []
     for _ in range(repeats):
         simulator = _reference_simulator(duration)
         reference.append(tick_wall_times(simulator, duration))
         _one_step_per_tick(simulator, duration)
-        _, simulator = _sampled_simulator(duration)
-        loop.append(tick_wall_times(simulator, duration))
-        _one_step_per_tick(simulator, duration)
+        for times, overrides in ((loop, ()), (quiet, (f"output.log_period={min(duration, 10.0)}",))):
+            _, simulator = _sampled_simulator(duration, overrides)
+            times.append(tick_wall_times(simulator, duration))
+            _one_step_per_tick(simulator, duration)
     reference_tick = statistics.median(float(np.median(r)) for r in reference)
-    excess = [1e6 * (r - reference_tick) for r in loop]  # µs per tick
-    runs = [{"median_us": float(np.median(e)), "p99_us": float(np.percentile(e, 99)), "max_us": float(np.max(e)),
-             "ticks": int(e.size)} for e in excess]
-    summary = {key: statistics.median(run[key] for run in runs) for key in ("median_us", "p99_us", "max_us")}
-    return {"reference_tick_us": 1e6 * reference_tick, "python_per_tick": summary, "runs": runs}
+    summary, runs = _per_tick_summary(loop, reference_tick)
+    without_logs, _ = _per_tick_summary(quiet, reference_tick)
+    return {"reference_tick_us": 1e6 * reference_tick, "python_per_tick": summary, "runs": runs,
+            "python_per_tick_without_logging": without_logs}
 
 
 def _timed(key, method, totals, stack):
@@ -155,7 +165,7 @@ def main(argv=None) -> None:
               "machine": platform.processor() or platform.machine(), **budget(args.duration, args.repeats)}
     if args.breakdown:
         report["breakdown_us_per_tick"] = breakdown(args.duration)
-    p = report["python_per_tick"]
+    p, q = report["python_per_tick"], report["python_per_tick_without_logging"]
     lines = [f"# The 1 kHz tick's Python work ({args.duration:g} s of paper_fig3_sampled_1khz, median of "
              f"{args.repeats} runs)", "",
              "Each tick's wall time minus the median tick of Drake's C++ reference held at 1 kHz (the plant's share), "
@@ -163,7 +173,9 @@ def main(argv=None) -> None:
              "| | median | p99 | max |", "|---|---:|---:|---:|",
              f"| Python work per tick (µs) | {p['median_us']:.0f} | {p['p99_us']:.0f} | {p['max_us']:.0f} |",
              f"| share of the 1 ms period | {p['median_us'] / 10:.0f} % | {p['p99_us'] / 10:.0f} % | "
-             f"{p['max_us'] / 10:.0f} % |", "",
+             f"{p['max_us'] / 10:.0f} % |",
+             f"| the same, logging once per run instead of every 2 ms (µs) | {q['median_us']:.0f} | "
+             f"{q['p99_us']:.0f} | {q['max_us']:.0f} |", "",
              f"The reference's median tick: {report['reference_tick_us']:.0f} µs (plant, RK3 step, hold)."]
     if args.breakdown:
         lines += ["", "Where it goes (one run, each callback's own time, timers included):", "",
