@@ -383,15 +383,17 @@ def add_meshcat_visualization(builder: DiagramBuilder, station: Station, meshcat
 
 
 def scenario_task_view(scenario: Scenario, nominal_plant, plan: NominalPlan, q0) -> TaskView:
-    """The replay's camera and plate for ``scenario``: the contact point (the plan's end projected on the surface),
-    the tool's axis and the arm's link origins at ``q0`` (rad, the nominal kinematics), and room for the force
-    arrow at 1.5 times the desired force."""
+    """The replay's camera and plate for ``scenario``: the contact point (the middle of the pressed path, the plan's
+    end or the middle of its slide, projected on the surface), the tool's axis and the arm's link origins at ``q0``
+    (rad, the nominal kinematics), and room for the force arrow at 1.5 times the desired force."""
     context = nominal_plant.CreateDefaultContext()
     nominal_plant.SetPositions(context, np.asarray(q0, dtype=float))
     arm_points = [nominal_plant.GetBodyByName(name).EvalPoseInWorld(context).translation() for name in ARM_LINKS]
     tool_axis = nominal_plant.GetFrameByName(TOOL_FRAME).CalcPoseInWorld(context).rotation().col(2)
     outward = -scenario.surface.unit_normal()
     end = np.asarray(plan.end_position, dtype=float)
+    if plan.slide is not None:
+        end = end + 0.5 * plan.slide
     contact_point = end - np.dot(end - surface_top_face(scenario, plan), outward) * outward  # on the plane
     return task_view(contact_point, outward, tool_axis, arm_points,
                      arrow_length=1.5 * TaskViewConfig().arrow_length_at_desired_force)

@@ -293,3 +293,17 @@ def test_the_camera_holds_the_arm_the_contact_and_the_arrow():
         offset = point - view.camera
         depth = offset @ look
         assert abs(offset @ right) < tan_half_fov * depth and abs(offset @ up) < tan_half_fov * depth, point
+
+
+def test_the_replay_frames_the_middle_of_a_slide():
+    """With a slide the plate and the camera's target move to the middle of the pressed path (the plan's end plus half
+    the slide), so that the whole slide lies on the plate."""
+    from drake_afc.diagram import nominal_plan_for, scenario_task_view
+
+    slide = load_scenario("diagrams/press_and_slide.yaml")
+    still = load_scenario("diagrams/press_and_slide.yaml", ["trajectory.slide=[0, 0, 0]"])
+    plant = build_nominal_plant(slide.robot.model, tool_length=slide.robot.tool_length)
+    q0 = np.deg2rad(slide.robot.initial_joint_positions_deg)
+    views = [scenario_task_view(s, plant, nominal_plan_for(s, plant, q0), q0) for s in (slide, still)]
+    shift = views[0].X_WPlate.translation() - views[1].X_WPlate.translation()
+    np.testing.assert_allclose(shift, 0.5 * np.asarray(slide.trajectory.slide), atol=1e-12)
