@@ -1,6 +1,7 @@
 """The report generators in tools/: robustness comparison (docs/robustness.md) on a small synthetic sweep."""
 
 import csv
+import functools
 import importlib.util
 import json
 from pathlib import Path
@@ -78,6 +79,15 @@ def test_report_main_writes_tables_and_plots(report, tmp_path):
     assert (out.parent / "robustness_1khz" / "max_torque_ratio.png").is_file()
 
 
+@functools.lru_cache(maxsize=1)
+def _continuous_study():
+    """diagrams/generalisation.yaml, loaded once (every case is validated: a few seconds) for the tests below that
+    compare the other studies with it."""
+    from drake_afc.sweep import load_sweep
+
+    return load_sweep(Path(__file__).resolve().parents[1] / "diagrams" / "generalisation.yaml")
+
+
 def test_the_1khz_generalisation_study_is_the_continuous_one_sampled(monkeypatch):
     """diagrams/generalisation_1khz.yaml (tools/generalisation_cases.py --control-period 0.001) runs the same tasks
     and controller settings as diagrams/generalisation.yaml, with control_period added and nothing else."""
@@ -85,7 +95,7 @@ def test_the_1khz_generalisation_study_is_the_continuous_one_sampled(monkeypatch
 
     monkeypatch.syspath_prepend(str(TOOLS))  # the report imports its sibling generalisation_cases
     diagrams = Path(__file__).resolve().parents[1] / "diagrams"
-    continuous, sampled = load_sweep(diagrams / "generalisation.yaml"), load_sweep(diagrams / "generalisation_1khz.yaml")
+    continuous, sampled = _continuous_study(), load_sweep(diagrams / "generalisation_1khz.yaml")
     assert sampled.base == continuous.base
     assert sampled.overrides == continuous.overrides + ["control_period=0.001"]
     by_name = {case.name: case.overrides for case in continuous.cases}
@@ -104,7 +114,7 @@ def test_the_longer_tick_generalisation_studies_are_the_continuous_one_sampled(m
     monkeypatch.syspath_prepend(str(TOOLS))
     diagrams = Path(__file__).resolve().parents[1] / "diagrams"
     name = f"generalisation_{milliseconds}ms.yaml"
-    continuous, sampled = load_sweep(diagrams / "generalisation.yaml"), load_sweep(diagrams / name)
+    continuous, sampled = _continuous_study(), load_sweep(diagrams / name)
     period = f"{milliseconds * 1e-3:g}"
     log = [f"output.log_period={period}"] if milliseconds > 2 else []  # the default log period is 2 ms
     assert sampled.overrides == continuous.overrides + [f"control_period={period}"] + log
@@ -121,7 +131,7 @@ def test_the_slide_generalisation_study_is_the_continuous_one_with_a_slide_per_t
 
     monkeypatch.syspath_prepend(str(TOOLS))
     diagrams = Path(__file__).resolve().parents[1] / "diagrams"
-    continuous = load_sweep(diagrams / "generalisation.yaml")
+    continuous = _continuous_study()
     slide = load_sweep(diagrams / "generalisation_slide_1khz.yaml")
     expected = [o if not o.startswith("simulation_duration=") else "simulation_duration=4.5"
                 for o in continuous.overrides]
