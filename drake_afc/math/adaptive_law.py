@@ -209,6 +209,16 @@ def n2_numerator(J_bar_row: np.ndarray, xdot_r: np.ndarray, q_j: float, q_j_ref:
     return float(J_bar_row @ xdot_r) + gain * (q_j - q_j_ref)
 
 
+def joint2_slope_factor(period: float, margin: float = N2_TICK_MARGIN) -> float:
+    """h / ``margin`` (s): :func:`tick_joint2_min_abs_z`'s z^2 per unit of |n| |dZ_j/dxi|."""
+    h = float(period)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"period must be a finite number > 0 s, got {period}")
+    if not margin > 0.0:
+        raise ValueError(f"margin must be > 0, got {margin}")
+    return h / margin
+
+
 def tick_joint2_min_abs_z(min_abs_z: float, numerator: float, Z_j_slope: float, period: float,
                           margin: float = N2_TICK_MARGIN) -> float:
     """N2's damping z (> 0) of the division by Z_j in a law sampled every ``period`` h (s):
@@ -223,12 +233,7 @@ def tick_joint2_min_abs_z(min_abs_z: float, numerator: float, Z_j_slope: float, 
     k_n and r. Where the task drives joint j fast while Z_j passes zero the continuous law's z (0.03) gives G ~
     2000 1/s (a soft-surface dive measured at 1.04 rad/s on joint 2, dZ_2/dxi = -1.8): stable at 1 ms, the wrist
     and null rows diverging at 2 ms. With this z, h G <= ``margin``; unchanged where h |n| |dZ_j/dxi| <= margin z^2."""
-    h = float(period)
-    if not (math.isfinite(h) and h > 0.0):
-        raise ValueError(f"period must be a finite number > 0 s, got {period}")
-    if not margin > 0.0:
-        raise ValueError(f"margin must be > 0, got {margin}")
-    return max(float(min_abs_z), math.sqrt(h * abs(numerator) * abs(Z_j_slope) / margin))
+    return max(float(min_abs_z), math.sqrt(joint2_slope_factor(period, margin) * abs(numerator) * abs(Z_j_slope)))
 
 
 def null_reference_n2(J_bar_row: np.ndarray, J_bar_row_dot: np.ndarray, Z_j: float, Z_j_dot: float,

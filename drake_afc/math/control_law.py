@@ -149,8 +149,8 @@ class ControlLaw:
                                 self.joint2_gain)
 
     def joint2_slope_along_self_motion(self, d) -> float:
-        """dZ_2/dxi at the Decomposition ``d``: the rate of Z_2 as q moves along the self-motion Z (dq = Z dxi), a
-        forward difference of the null rates (one more evaluation of the nominal model)."""
+        """dZ_2/dxi at the Decomposition ``d``: the rate of Z_2 as q moves along the self-motion Z (dq = Z dxi), the
+        null rates' difference, forward or central by their scheme (one or two more nominal-model evaluations)."""
         return float(self.null_rates.rates(d.q, d.Z, at_q=(d.Z, d.Z_bar, None))[0][JOINT2])
 
     def references(self, d, desired: DesiredTaskState, t: float = math.inf, hold_offset: float = 0.0):

@@ -22,7 +22,6 @@ import numpy as np
 
 from drake_afc.math.adaptive_law import (
     JOINT2,
-    N2_TICK_MARGIN,
     TICK_GAIN_MARGIN,
     AdaptiveStateLayout,
     NullMode,
@@ -34,6 +33,7 @@ from drake_afc.math.adaptive_law import (
     adaptation_row_gains,
     control_force,
     fuzzy_estimates,
+    joint2_slope_factor,
     model_feedforward,
     robust_layer_factor,
     robust_layer_weights,
@@ -271,7 +271,7 @@ class CompiledLaw:
         # the sampled law's boundary-layer weights are this factor times each row's inverse inertia (per tick)
         self._layer_factor = robust_layer_factor(law.sample_period) if law.sample_period is not None else 0.0
         # ... and N2's damping of its division by Z_2 this factor times |dZ_2/dxi| (adaptive_law.tick_joint2_min_abs_z)
-        self._joint2_slope_factor = law.sample_period / N2_TICK_MARGIN if law.sample_period is not None else 0.0
+        self._joint2_slope_factor = joint2_slope_factor(law.sample_period) if law.sample_period is not None else 0.0
         if isinstance(premise, TimePremise):
             self._premise_kind = int(k.PremiseKind.TIME)
             rules_a = rules_b = premise.rule_base
