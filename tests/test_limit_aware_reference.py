@@ -19,6 +19,8 @@ from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.task_state import DesiredTaskState
 from drake_afc.math.trajectory import smooth_trapezoid_profile
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
+from drake_afc.scenario import load_scenario
+from drake_afc.simulation import simulate
 from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
@@ -111,9 +113,11 @@ def _random_case(rng):
 
 
 def _within_rule(null, a, Z, limits):
-    """v_r clamped into the intervals of the joints whose task part is within its limit (the governor's rule)."""
-    keep = (np.abs(Z) >= 1e-9) & (np.abs(a) <= limits)
-    ends = np.sort(np.stack([(-limits - a)[keep] / Z[keep], (limits - a)[keep] / Z[keep]]), axis=0)
+    """v_r clamped into the joints' intervals |a_i + Z_i v| <= B_i (the rule beyond r_min = 1 + margin): B_i = L_i
+    for a joint whose task part is within its limit, 2 |a_i| - L_i for one beyond (no faster than its excess)."""
+    keep = np.abs(Z) >= 1e-9
+    bound = np.where(np.abs(a) <= limits, limits, 2.0 * np.abs(a) - limits)[keep]
+    ends = np.sort(np.stack([(-bound - a[keep]) / Z[keep], (bound - a[keep]) / Z[keep]]), axis=0)
     return float(np.clip(null.v_r, np.max(ends[0], initial=-np.inf), np.min(ends[1], initial=np.inf)))
 
 
@@ -139,11 +143,14 @@ def test_the_clamped_null_reference_keeps_every_joint_within_the_limits_where_a_
                 rate = -(a_dot[binding] + out.v_r * Z_dot[binding]) / Z[binding]
                 assert out.vdot_r == pytest.approx(rate, rel=1e-9, abs=1e-12)
         elif least >= 1.0 + LIMIT_MARGIN:
-            # no self-motion helps enough: the joints beyond their limit are the governor's, the others within
+            # no self-motion helps enough: the joints within their limit stay there, those beyond are left no
+            # faster than their excess (the governor scales the rest)
             beyond += 1
             assert out.v_r == pytest.approx(_within_rule(null, a, Z, limits), rel=1e-12, abs=1e-12)
             within = np.abs(a) <= limits
             assert np.all(np.abs(qdot[within]) <= limits[within] * (1 + 1e-12))
+            excess = ~within
+            assert np.all(np.abs(qdot[excess]) <= (2.0 * np.abs(a) - limits)[excess] * (1 + 1e-12))
         else:  # between the two: from the every-joint clamp (opened to 2 r_min - 1) to the governor's rule
             blended += 1
             every = _clamped(null, a, a_dot, Z, Z_dot, limits, 2.0 * least - 1.0, 0.0, every_joint=True).v_r
@@ -169,24 +176,26 @@ def test_the_least_peak_ratio_is_the_minimum_over_every_self_motion():
 
 
 def test_the_clamp_is_continuous_and_its_rate_is_its_derivative():
-    """Along smooth paths of (a, Z) where a self-motion keeps the joints within 1 + LIMIT_MARGIN of the limits,
-    also across r_min = 1 (where the clamp begins to hand the joints beyond their limit to the governor) and
-    where a Z_i passes through 0, v_r has no jumps, and vdot_r (with r_min's rate and the blend's) is the
-    derivative of v_r wherever the binding pair does not switch. (The governor's rule, which the clamp blends
-    into past r_min = 1, jumps where a joint's task part crosses its limit, as the clamp always did there.)"""
+    """Along smooth paths of (a, Z) whose r_min peaks within 1 + LIMIT_MARGIN or well past it, also across r_min =
+    1 (where the clamp begins to blend into the rule for joints beyond their limit), where a joint's task part
+    crosses its limit under that rule (the bound 2 |a_i| - L_i meets L_i there; a dropped bound made v_r jump,
+    and a loop near the wrist singularity chattered on it) and where a Z_i passes through 0, v_r has no jumps,
+    and vdot_r (with r_min's rate and the blend's) is the derivative of v_r wherever the binding pair does not
+    switch."""
     rng = np.random.default_rng(11)
-    checked = opened = 0
-    for _ in range(120):
+    checked = opened = crossings = 0
+    for case in range(180):
         a0, a1, Z0, Z1, limits = _random_case(rng)
         # r_min is proportional to a: scale the path so that its largest r_min lies in (1, 1 + LIMIT_MARGIN)
         largest = max(least_peak_ratio(a0 + t * a1, a1, Z0 + t * Z1, Z1, limits)[0] for t in np.linspace(0, 1, 201))
-        scale = rng.uniform(1.0 + 0.1 * LIMIT_MARGIN, 1.0 + 0.9 * LIMIT_MARGIN) / largest
-        a0, a1 = scale * a0, scale * a1
+        # (every third path peaks at 1.5-3: the rule beyond the blend, with task parts crossing their limits)
+        peak = (rng.uniform(1.0 + 0.1 * LIMIT_MARGIN, 1.0 + 0.9 * LIMIT_MARGIN) if case % 3 != 2
+                else rng.uniform(1.5, 3.0))
+        a0, a1 = peak / largest * a0, peak / largest * a1
         ts = np.linspace(0, 1, 201)
         beyond = np.array([np.abs(a0 + t * a1) > limits for t in ts])
         opens = np.array([least_peak_ratio(a0 + t * a1, a1, Z0 + t * Z1, Z1, limits)[0] > 1.0 for t in ts])
-        if np.any((beyond[1:] != beyond[:-1]).any(axis=1) & (opens[1:] | opens[:-1])):
-            continue  # the governor's rule switches a joint out where the blend weighs it (its one jump, as ever)
+        crossings += bool(np.any((beyond[1:] != beyond[:-1]).any(axis=1) & (opens[1:] | opens[:-1])))
         null = NullReference(float(rng.normal(scale=3.0)), 0.0)
 
         def at(t):
@@ -200,16 +209,16 @@ def test_the_clamp_is_continuous_and_its_rate_is_its_derivative():
             checked += 1
             opened += least_peak_ratio(a0 + t * a1, a1, Z0 + t * Z1, Z1, limits)[0] > 1.0
             assert mid.vdot_r == pytest.approx((hi.v_r - lo.v_r) / (2 * h), rel=1e-4, abs=1e-5)
-        # no jump: refined around the largest step between samples, down to 200^-5 of the path, it vanishes (a
+        # no jump: refined around the largest step between samples, down to 100^-6 of the path, it vanishes (a
         # jump would stay; where a Z_i passes near 0 beyond its limit, v_r is steep but continuous)
         t_lo, t_hi = 0.0, 1.0
-        for _ in range(5):
-            ts = np.linspace(t_lo, t_hi, 201)
+        for _ in range(6):
+            ts = np.linspace(t_lo, t_hi, 101)
             step = np.abs(np.diff([at(t).v_r for t in ts]))
             k = int(np.argmax(step))
             t_lo, t_hi = ts[k], ts[k + 1]
         assert step[k] < 1e-6
-    assert checked > 500 and opened > 100
+    assert checked > 1500 and opened > 600 and crossings > 40
 
 
 def test_the_compiled_clamp_equals_the_numpy_reference():
@@ -242,3 +251,20 @@ def test_the_held_correction_is_timed_for_the_self_motion_that_leaves_the_joints
     fastest = fastest_correction_time(projector, plan, q0)
     assert held.correction.duration == pytest.approx(max(0.4, 0.2 + fastest / 0.8), rel=1e-12)
     assert held.correction.duration < 0.5 * jbar.correction.duration
+
+
+# A task beyond the generalisation study's filters (tools/generalisation_cases.py: manipulability 0.014 < 0.02 and
+# an initial error the limits cannot correct within 1 s): the correction drives the wrist toward q_6 = 0, joints 5
+# and 7 ask 11x and 9x their limits and joint 2's task part sits at its limit. With the bound of a joint beyond its
+# limit dropped there, v_r jumped as a_2 crossed L_2, the loop slid along that switch and RK3 took > 100 000 steps
+# in 0.1 s (a sweep case stopped by its 900 s budget at t = 0.67 s); continuous, 0.7 s take ~2 200 steps.
+WRIST_PASSAGE = ["robot.initial_joint_positions_deg=[-151.081, -64.81, 139.992, 33.166, 100.272, 7.301, -144.519]",
+                 "robot.payload_mass=2.828", "robot.link_mass_scale=[0.737, 0.728, 0.762, 1.109, 1.236, 0.794, 1.207]",
+                 "surface.normal=[-0.127542, -0.135504, -0.982533]", "trajectory.contact_time=2.0",
+                 "output.record_replay=false", "simulation_duration=0.7", "max_wall_time=120"]
+
+
+def test_a_pass_by_the_wrist_singularity_integrates_at_ordinary_steps():
+    metrics = simulate(load_scenario("diagrams/paper_fig3.yaml", WRIST_PASSAGE)).metrics
+    assert metrics["manipulability_min"] < 2e-3  # it does pass through the guard's region
+    assert metrics["integrator"]["steps"] < 5000

@@ -14,6 +14,8 @@ normalised step. The paper's initial error is kept; contact at 2 s, 3.5 s horizo
     .venv/bin/python tools/generalisation_cases.py                 # rewrites diagrams/generalisation.yaml
     .venv/bin/python tools/generalisation_cases.py --out diagrams/generalisation_1khz.yaml \
         --controllers model_free,nominal_prior,reference --control-period 0.001   # the same tasks at a 1 ms tick
+    .venv/bin/python tools/generalisation_cases.py --out diagrams/generalisation_beyond.yaml --count 12 \
+        --controllers model_free --beyond-filters     # starts the filters reject: is the run still safe?
     .venv/bin/drake-afc sweep diagrams/generalisation.yaml --out results/generalisation --workers 2
     .venv/bin/python tools/generalisation_report.py results/generalisation --out docs/generalisation.md
 """
@@ -39,6 +41,9 @@ from drake_afc.scenario import OutputConfig, load_scenario
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
 MIN_MANIPULABILITY = 0.02
+# --beyond-filters: the tasks the study rejects for a near-singular start or a slow correction (the posture still at
+# least this manipulable, the plan within reach), to check that a run there stays safe and says what it misses
+BEYOND_MIN_MANIPULABILITY = 0.005
 MIN_TOOL_HEIGHT = 0.3  # m
 MAX_FASTEST_CORRECTION = 1.0  # s: F1 asks for the initial error to be gone at 1 s
 LOG_PERIOD = OutputConfig().log_period  # s, the scenario's default log sampling
@@ -109,10 +114,13 @@ def hold_slowdown(plant, q: np.ndarray, scenario) -> float:
                                     t.correction_ramp_time)
 
 
-def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict]:
+def draw_tasks(count: int, seed: int, rejected: dict | None = None, beyond_filters: bool = False) -> list[dict]:
     """``count`` tasks (overrides per task) from the seeded generator; ``rejected`` counts the draws rejected per
     reason. A task out of reach (or whose initial error the limits cannot correct in 1 s) is rejected after all
-    its values are drawn, so the accepted tasks are those a generator without that rule draws."""
+    its values are drawn, so the accepted tasks are those a generator without that rule draws. ``beyond_filters``:
+    instead, only the tasks within reach that the study rejects for a start less manipulable than
+    MIN_MANIPULABILITY (down to BEYOND_MIN_MANIPULABILITY) or a correction slower than MAX_FASTEST_CORRECTION."""
+    least = BEYOND_MIN_MANIPULABILITY if beyond_filters else MIN_MANIPULABILITY
     plant = build_nominal_plant()
     context = plant.CreateDefaultContext()
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
@@ -124,7 +132,7 @@ def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict
     while len(tasks) < count:
         q = rng.uniform(mid - half, mid + half)
         manipulability, height = tool_kinematics(plant, context, q)
-        if manipulability < MIN_MANIPULABILITY or height < MIN_TOOL_HEIGHT:
+        if manipulability < least or height < MIN_TOOL_HEIGHT:
             rejected["posture"] = rejected.get("posture", 0) + 1
             continue
         tilt = np.deg2rad(rng.uniform(0.0, 20.0))
@@ -142,7 +150,11 @@ def draw_tasks(count: int, seed: int, rejected: dict | None = None) -> list[dict
         if not reachable(plant, q, plan_poses(plant, q, task, scenario)):
             rejected["out of reach"] = rejected.get("out of reach", 0) + 1
             continue
-        if fastest_correction(plant, q, scenario) > MAX_FASTEST_CORRECTION:
+        slow = fastest_correction(plant, q, scenario) > MAX_FASTEST_CORRECTION
+        if beyond_filters and not (slow or manipulability < MIN_MANIPULABILITY):
+            rejected["within the study's filters"] = rejected.get("within the study's filters", 0) + 1
+            continue
+        if slow and not beyond_filters:
             rejected["initial error not correctable in 1 s"] = rejected.get("initial error not correctable in 1 s", 0) + 1
             continue
         tasks.append(task)
@@ -163,7 +175,8 @@ def slide_along(normal, length: float, seed: int, index: int) -> list[float]:
 
 
 def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "generalisation",
-               controllers=tuple(CONTROLLERS), control_period: float | None = None, slide: float | None = None) -> str:
+               controllers=tuple(CONTROLLERS), control_period: float | None = None, slide: float | None = None,
+               beyond_filters: bool = False) -> str:
     """The sweep file ``diagrams/<stem>.yaml``: ``controllers`` (names of CONTROLLERS) x ``tasks``, every case
     sampled at ``control_period`` (s; None: the continuous loop); with ``slide`` (m) each task's tool also slides
     that far along the surface (:func:`slide_along`) from SLIDE_DELAY after the contact over SLIDE_DURATION."""
@@ -177,9 +190,13 @@ def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "genera
         arguments += f" --control-period {control_period:g}"
     if slide is not None:
         arguments += f" --slide {slide:g}"
+    if beyond_filters:
+        arguments += " --beyond-filters"
     tick = "" if control_period is None else f" at a {control_period * 1e3:g} ms control tick"
     if slide is not None:
         tick += f" with a {slide * 100:g} cm slide along the surface"
+    if beyond_filters:
+        tick += " beyond its filters (near-singular starts, slow corrections)"
     sweep = "" if stem == "generalisation" else f" --sweep diagrams/{stem}.yaml"
     header = HEADER.format(tick=tick, count=len(tasks), controllers=len(controllers), arguments=arguments, stem=stem,
                            sweep=sweep)
@@ -223,15 +240,19 @@ def main(argv=None) -> None:
     parser.add_argument("--slide", type=float, default=None,
                         help="each task's tool also slides this far (m) along the surface in a random direction "
                              f"after the contact ({SLIDE_DELAY:g} s after it, over {SLIDE_DURATION:g} s)")
+    parser.add_argument("--beyond-filters", action="store_true",
+                        help="draw only tasks the study rejects for a start with manipulability in "
+                             f"[{BEYOND_MIN_MANIPULABILITY:g}, {MIN_MANIPULABILITY:g}) or an initial error the limits "
+                             f"cannot correct within {MAX_FASTEST_CORRECTION:g} s (the plan within reach)")
     args = parser.parse_args(argv)
     controllers = [name for name in args.controllers.split(",") if name]
     unknown = sorted(set(controllers) - set(CONTROLLERS))
     if unknown or not controllers:
         parser.error(f"unknown controllers {unknown}; known: {', '.join(CONTROLLERS)}")
     rejected = {}
-    tasks = draw_tasks(args.count, args.seed, rejected)
+    tasks = draw_tasks(args.count, args.seed, rejected, args.beyond_filters)
     Path(args.out).write_text(sweep_yaml(tasks, args.seed, rejected, Path(args.out).stem, controllers,
-                                         args.control_period, args.slide))
+                                         args.control_period, args.slide, args.beyond_filters))
     print(f"wrote {args.out}")
 
 

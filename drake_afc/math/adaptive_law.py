@@ -303,14 +303,19 @@ def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, 
     - r_min <= 1: v_r is clamped into the intersection at r = 1, every joint bounding it (a joint whose task part
       alone exceeds its limit, e.g. during an initial-error correction at the speed the limits allow, is brought
       back by the self-motion instead of the whole motion being slowed). Exact wherever no bound is active.
-    - r_min >= 1 + ``margin``: no self-motion helps enough; the joints whose task part exceeds the limit bound
-      nothing, v_r is clamped into the others' intersection (which holds 0) and the governor scales the rest, so
-      near a singular configuration the reference keeps its direction.
+    - r_min >= 1 + ``margin``: no self-motion helps enough; a joint whose task part exceeds its limit keeps only
+      |qdot_r,i| <= 2 |a_i| - L_i (the self-motion may leave it faster by no more than its excess; at |a_i| = L_i
+      this is its own bound, so v_r stays continuous where a task part crosses its limit), the others their limit;
+      every interval holds 0, and the governor scales the rest, so near a singular configuration the reference
+      keeps its direction.
     - in between: a smoothstep in r_min from the first rule (its intersection opened to r = 2 r_min - 1, which
       holds the least-peak point and is 1 at r_min = 1) to the second, so v_r is continuous in a and Z.
     Joints with Z_i = 0 (the self-motion cannot move them) bound nothing; the governor handles them.
     Why: holding joint 2 (N2) where |Z_2| is small next to the other Z_i turns a joint-2 speed of 0.1 rad/s into
-    null speeds of several rad/s on the other joints; clamped, joint 2 moves as little as the limits allow.
+    null speeds of several rad/s on the other joints; clamped, joint 2 moves as little as the limits allow. Why the
+    excess bound rather than dropping such a joint: dropped, its bound vanished at |a_i| = L_i and v_r jumped
+    there; near the wrist singularity (q_6 -> 0) the loop then slid along |a_2| = L_2, chattering between the
+    two, and the integrator's steps shrank below a microsecond (docs/faults.md, "A passage by the wrist singularity").
     vdot_r follows the active bound b = (sigma r L_i - a_i) / Z_i: -(a_dot_i + b Z_dot_i) / Z_i + sigma r_dot L_i / Z_i,
     and the blend's rate.
     """
@@ -327,19 +332,33 @@ def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, 
                          every.vdot_r + beta * (within.vdot_r - every.vdot_r) + beta_dot * (within.v_r - every.v_r))
 
 
+def excess_speed_bound(a_i: float, a_i_dot: float, bound: float, bound_dot: float) -> tuple[float, float]:
+    """(B, B_dot): the speed bound (rad/s) of limit_null_reference's second rule for a joint whose task part a_i
+    (rad/s, rate a_i_dot) may exceed its ``bound`` (rad/s, rate ``bound_dot``): the bound itself while |a_i| <=
+    bound, else 2 |a_i| - bound, which holds |a_i| (v = 0 is allowed) and meets the bound at |a_i| = bound
+    (continuous in a_i). Its excess over |a_i| also keeps the interval's near end at (|a_i| - bound) / |Z_i|, so a
+    joint that the self-motion hardly moves (Z_i -> 0) bounds nothing, as at Z_i = 0."""
+    if abs(a_i) <= bound:
+        return bound, bound_dot
+    sign = 1.0 if a_i > 0.0 else -1.0
+    return 2.0 * abs(a_i) - bound, 2.0 * sign * a_i_dot - bound_dot
+
+
 def _clamped(null: NullReference, a, a_dot, Z, Z_dot, limits, r: float, r_dot: float,
              every_joint: bool) -> NullReference:
-    """``null`` clamped into the intersection of the joints' intervals [c_i - r w_i, c_i + r w_i] (see
-    limit_null_reference), over every joint with Z_i != 0, or (``every_joint`` False) only those whose task part
-    is within r L_i (their intervals hold 0)."""
+    """``null`` clamped into the intersection of the joints' intervals {v: |a_i + Z_i v| <= B_i} over every joint
+    with Z_i != 0 (see limit_null_reference): B_i = r L_i, or (``every_joint`` False) for a joint whose task part
+    exceeds r L_i, B_i = excess_speed_bound (its interval then holds 0, as the others' do)."""
     lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
     for i in range(len(Z)):
-        if abs(Z[i]) < 1e-9 or (not every_joint and abs(a[i]) > r * limits[i]):
+        if abs(Z[i]) < 1e-9:
             continue
-        bound = r * limits[i]
+        bound, bound_dot = r * limits[i], r_dot * limits[i]
+        if not every_joint:
+            bound, bound_dot = excess_speed_bound(float(a[i]), float(a_dot[i]), bound, bound_dot)
         b1, b2 = (-bound - a[i]) / Z[i], (bound - a[i]) / Z[i]
-        d1 = -(a_dot[i] + b1 * Z_dot[i] + r_dot * limits[i]) / Z[i]
-        d2 = -(a_dot[i] + b2 * Z_dot[i] - r_dot * limits[i]) / Z[i]
+        d1 = -(a_dot[i] + b1 * Z_dot[i] + bound_dot) / Z[i]
+        d2 = -(a_dot[i] + b2 * Z_dot[i] - bound_dot) / Z[i]
         if Z[i] < 0.0:
             b1, b2, d1, d2 = b2, b1, d2, d1
         if b1 > lo:
@@ -388,7 +407,7 @@ def unavoidable_joint_speed(a: np.ndarray, Z: np.ndarray, j: int, limits: np.nda
     a = Jbar xdot (7, rad/s) is the joint motion a task velocity xdot asks without self-motion. The feasible
     v form the interval of :func:`limit_null_reference` (without its margin), so the optimum is v = -a_j / Z_j
     clamped into it; where no v keeps every joint within the limits, the joints whose task part alone exceeds its
-    limit impose nothing (as in the clamp, which leaves them to the governor there). 0 where the null space can
+    limit bound it only by adaptive_law.excess_speed_bound (as in the clamp). 0 where the null space can
     hold joint j still; abs(a_j) where Z_j = 0 (it cannot move the joint at all)."""
     if abs(Z[j]) < 1e-12:
         return abs(float(a[j]))

@@ -667,16 +667,21 @@ def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate
 
 @njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, r, r_dot, every_joint):
-    """adaptive_law._clamped: (v_r, vdot_r) clamped into the joints' intervals at r times the limits."""
+    """adaptive_law._clamped: (v_r, vdot_r) clamped into the joints' intervals at r times the limits (with
+    ``every_joint`` False, a joint whose task part exceeds them at adaptive_law.excess_speed_bound)."""
     lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
     for i in range(7):
-        if abs(Z[i]) < 1e-9 or (not every_joint and abs(a[i]) > r * limits[i]):
+        if abs(Z[i]) < 1e-9:
             continue
         bound = r * limits[i]
+        bound_dot = r_dot * limits[i]
+        if not every_joint and abs(a[i]) > bound:
+            sign = 1.0 if a[i] > 0.0 else -1.0
+            bound, bound_dot = 2.0 * abs(a[i]) - bound, 2.0 * sign * a_dot[i] - bound_dot
         b1 = (-bound - a[i]) / Z[i]
         b2 = (bound - a[i]) / Z[i]
-        d1 = -(a_dot[i] + b1 * Z_dot[i] + r_dot * limits[i]) / Z[i]
-        d2 = -(a_dot[i] + b2 * Z_dot[i] - r_dot * limits[i]) / Z[i]
+        d1 = -(a_dot[i] + b1 * Z_dot[i] + bound_dot) / Z[i]
+        d2 = -(a_dot[i] + b2 * Z_dot[i] - bound_dot) / Z[i]
         if Z[i] < 0.0:
             b1, b2, d1, d2 = b2, b1, d2, d1
         if b1 > lo:
