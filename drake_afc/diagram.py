@@ -216,7 +216,8 @@ def add_reference_impedance_controller(builder: DiagramBuilder, config: Referenc
 
 def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_port, wrench_port, *,
                                   contact_time: float, duration: float, name: str = "controller",
-                                  sample_period: float | None = None, wrench_sample_period: float = 1e-3):
+                                  sample_period: float | None = None, wrench_sample_period: float = 1e-3,
+                                  override_band: tuple[float, float] | None = None):
     """Adds the paper's controller (an ``AdaptiveFuzzy`` config) or its exact-model variant (an ``Oracle``
     config) to ``builder`` as ``name`` and wires it in a loop with ``projector``:
 
@@ -231,7 +232,10 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     is the time premise's default horizon. The joint torques are the projector's ``generalized_force`` output: connect it to the plant (or
     through :func:`add_torque_saturation`). ``sample_period`` (s): the adaptive weights are
     discrete state advanced at that tick (pair it with a zero-order hold on the torque,
-    :func:`add_zero_order_hold`); None: continuous. Returns the controller.
+    :func:`add_zero_order_hold`); None: continuous. ``override_band`` (w_enter, w_leave): the manipulability band
+    over which a fallback after the controller (:func:`add_singularity_guard` with those thresholds) blends its
+    own torque in; the adaptive weights are held there in the same proportion (FuzzyAdaptiveController).
+    Returns the controller.
     """
     if not isinstance(config, (AdaptiveFuzzy, Oracle)):
         raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
@@ -258,7 +262,8 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
             models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
             initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
         controller = FuzzyAdaptiveController(config, premise, null_rates, q0, initial_state, joint2_reference,
-                                             sample_period, govern_throughout=throughout, correction=correction)
+                                             sample_period, govern_throughout=throughout, correction=correction,
+                                             override_band=override_band)
         _log.debug("adaptive fuzzy controller: %s premise, R = %d, %d continuous states, adapt = %s",
                    premise.kind, config.num_rules, controller.layout.size, config.adapt)
     else:
@@ -700,10 +705,12 @@ def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desire
             desired_force=scenario.force_loop.desired_force, contact_time=scenario.trajectory.contact_time)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, (AdaptiveFuzzy, Oracle)):
+        guard = scenario.singularity_guard
         controller = add_fuzzy_adaptive_controller(
             builder, config, projector, handles.plan, handles.q0, desired_port, wrench_port,
             contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration,
-            sample_period=scenario.control_period, wrench_sample_period=scenario.force_sensor.sample_period)
+            sample_period=scenario.control_period, wrench_sample_period=scenario.force_sensor.sample_period,
+            override_band=(guard.enter_manipulability, guard.leave_manipulability) if guard.enabled else None)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, JointInverseDynamics):
         controller = add_joint_inverse_dynamics(builder, config, projector, handles.plan, handles.q0,

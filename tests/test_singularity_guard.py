@@ -226,3 +226,24 @@ def test_a_singular_start_keeps_the_governor_on_throughout():
         _, handles = build_diagram(scenario)
         assert (handles.controller.law.speed_band == (np.inf, np.inf)) == throughout
         assert handles.singularity_guard is not None
+
+
+# generalisation_beyond task_09 (tools/generalisation_cases.py --beyond-filters): the wrist starts at q_6 = -0.6 deg and
+# the path holds the arm at the guard's entry (w ~ 1e-3, beta ~ 1) from 1.15 s on
+WINDUP_TASK = ["robot.initial_joint_positions_deg=[49.611, -9.807, -119.407, -44.009, 3.354, -0.612, -80.747]",
+               "surface.stiffness=4908.1", "force_loop.desired_force=6.78", "robot.payload_mass=2.826",
+               "robot.link_mass_scale=[0.767, 1.162, 0.712, 0.842, 1.222, 0.91, 1.259]",
+               "surface.normal=[-0.259539, 0.115593, -0.95879]", "force_loop.normalized_step=0.5",
+               "trajectory.contact_time=2.0", "output.record_replay=false", "simulation_duration=1.5",
+               "max_wall_time=120"]
+
+
+def test_the_weights_are_held_in_proportion_to_the_guards_share_of_the_torque():
+    """While the guard commands the torque, adapting on the errors of its motion winds the weights up: with the
+    update laws at full gain in the guard's band the task force grew to 2.5e4 N within 0.1 s at w ~ 1e-3, and on
+    leaving the band the arm spun to 54x its velocity limits by 1.5 s (a 3.5 s run exceeded its 900 s budget).
+    Scaled by 1 - beta(w), the run stays within the limits and the task force bounded."""
+    result = simulate(load_scenario(PAPER_FIG3, WINDUP_TASK))
+    assert result.metrics["singular_region_time_s"] > 0.05  # it does sit in the guard's band
+    assert result.metrics["max_joint_velocity_ratio"] < 1.0
+    assert np.max(np.abs(result.timeseries["task_force"][:, :6])) < 2e3

@@ -31,6 +31,7 @@ from drake_afc.math.adaptive_law import (
     activation_ramp,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
+from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.weight_init import initial_adaptive_state
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 from drake_afc.systems.law_backends import check_backend, make_law_backend, tick_normalisation_at
@@ -82,12 +83,20 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
 
     ``govern_throughout``: the reference speed governor acts at every manipulability (for a start inside the
     singular region, drake_afc.math.control_law.governs_throughout); fixed at construction, like every option.
+
+    ``override_band`` (w_enter, w_leave), dimensionless manipulabilities: where a fallback after this controller
+    (drake_afc.systems.singularity_guard with those thresholds) replaces a share beta(w) of its torque, the update
+    laws are scaled by 1 - beta(w), so the weights learn only in proportion to the torque they command. Without it
+    the weights went on integrating the errors of the fallback's motion: held at w just above w_enter (beta ~ 1),
+    the task force grew to 2.5e4 N in 0.1 s, and once blended back in it spun the arm past 50x its velocity limits
+    (docs/faults.md, "Windup behind the guard"). None: no fallback, the weights are held only where the
+    projector's inverse is damped.
     """
 
     def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
                  initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
                  sample_period: float | None = None, backend: str = "compiled", govern_throughout: bool = False,
-                 correction: tuple[float, float] | None = None):
+                 correction: tuple[float, float] | None = None, override_band: tuple[float, float] | None = None):
         if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
             raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
         check_backend(backend)
@@ -103,6 +112,10 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         if sample_period is not None:
             self._backend.prepare_for_ticks()
         super().__init__(self._backend.new_workspace())
+        if override_band is not None and not (0.0 <= override_band[0] < override_band[1]):
+            raise ValueError(f"override_band must be (w_enter, w_leave) with 0 <= w_enter < w_leave, got "
+                             f"{override_band}")
+        self._override_band = override_band
         self._config = config
         self._premise = premise
         self._law = law
@@ -217,6 +230,9 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
             # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
             # The weights are held until the decomposition is exact again.
             ramp = 0.0
+        if ramp > 0.0 and self._override_band is not None:
+            # anti-windup: the fallback downstream commands the share beta of the torque
+            ramp *= 1.0 - singular_blend(self._kinematics.Eval(context).manipulability, *self._override_band)
         return ramp
 
     def _weight_rates(self, context, out: np.ndarray) -> np.ndarray:
