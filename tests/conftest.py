@@ -51,6 +51,7 @@ _GROUPS = [
     (_GUARD + "test_reference_controller_from_q_zero_with_the_paper_error", "guard_reference", 11),
     (_GUARD + "test_theorem1_law_with_the_exact_model", "guard_oracle", 13),
     (_GUARD + "test_reference_controller_from_q_zero_without", "guard_reference_rest", 5),
+    (_GUARD + "test_the_weights_are_held_in_proportion", "guard_windup", 9),
     ("tests/test_fuzzy_adaptive_controller.py::test_joint_limit_null_task", "joint_limit_null_task", 13),
     ("tests/test_fuzzy_adaptive_controller.py::test_d1_", "oracle_lyapunov", 6),
     ("tests/test_fuzzy_adaptive_controller.py::test_d3_", "oracle_zoh", 3),
@@ -79,7 +80,7 @@ _MODULE_SECONDS = {
     "tests/test_faults.py": 8, "tests/test_compiled_law.py": 8, "tests/test_null_hold.py": 7,
     "tests/test_fuzzy_adaptive_controller.py": 7, "tests/test_cli.py": 6, "tests/test_force_sensor.py": 6,
     "tests/test_sampled_ticks.py": 6, "tests/test_scenario.py": 5, "tests/test_scenario_property.py": 4,
-    "tests/test_projector.py": 4, "tests/test_paper_scenario.py": 30,
+    "tests/test_projector.py": 4, "tests/test_paper_scenario.py": 30, "tests/test_limit_aware_reference.py": 30,
 }
 
 
