@@ -162,13 +162,14 @@ def test_theorem1_law_with_the_exact_model_from_q_zero_stays_within_the_limits()
 
 def test_adaptive_controller_from_q_zero_is_damped_and_within_the_limits_with_the_brake():
     """Before the guard, the N2 fix and the governor it diverged (10-18x the velocity limits, torques ~1e6 N m,
-    > 400 s of wall time for 2 s). 2.5 s: it leaves the guard's region at 2.12 s (1.99 s with N2's z_min = 0.1
-    instead of the default 0.03)."""
+    > 400 s of wall time for 2 s). 2.5 s: it leaves the guard's region at 1.50 s. With the weights adapting at full
+    gain across the guard's blend (no override_band) it left at 2.12 s and peaked at 1.04x the limits (1.18x with
+    the brake)."""
     torque_ratio, velocity_ratio, ts = _peak_ratios(["simulation_duration=2.5"])
-    assert torque_ratio <= 1.0 and velocity_ratio <= 2.5  # measured 0.027 / 1.04
+    assert torque_ratio <= 1.0 and velocity_ratio <= 1.0  # measured 0.067 / 0.91
     assert ts["singular_blend"][-1, 0] == 0.0
     torque_ratio, velocity_ratio, _ = _peak_ratios(["singularity_guard.speed_brake_gain=200"])
-    assert torque_ratio <= 1.0 and velocity_ratio <= 1.5  # measured 1.18
+    assert torque_ratio <= 1.0 and velocity_ratio <= 1.0  # measured 0.059 / 0.91
 
 
 def test_reference_controller_from_q_zero_without_initial_error_rests_there():
