@@ -11,6 +11,7 @@ from drake_afc.math.adaptive_law import (
     LIMIT_MARGIN,
     NullReference,
     _clamped,
+    excess_speed_bound,
     least_peak_ratio,
     limit_null_reference,
 )
@@ -157,6 +158,24 @@ def test_the_clamped_null_reference_keeps_every_joint_within_the_limits_where_a_
             within = _within_rule(null, a, Z, limits)
             assert min(every, within) - 1e-12 <= out.v_r <= max(every, within) + 1e-12
     assert clamped > 300 and beyond > 300 and blended > 10
+
+
+def test_the_excess_bound_holds_the_task_part_meets_the_limit_and_its_rate_is_its_derivative():
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        bound, bound_dot = rng.uniform(0.5, 2.5), rng.normal()
+        a, a_dot = rng.normal(scale=3.0), rng.normal()
+        B, B_dot = excess_speed_bound(a, a_dot, bound, bound_dot)
+        assert B >= max(bound, abs(a))  # the limit, or the task part itself (v = 0 allowed)
+        assert B == (bound if abs(a) <= bound else 2.0 * abs(a) - bound)
+        h = 1e-7
+        numeric = (excess_speed_bound(a + h * a_dot, a_dot, bound + h * bound_dot, bound_dot)[0]
+                   - excess_speed_bound(a - h * a_dot, a_dot, bound - h * bound_dot, bound_dot)[0]) / (2 * h)
+        if abs(abs(a) - bound) > 1e-5:  # away from the kink at |a| = bound
+            assert B_dot == pytest.approx(numeric, rel=1e-6, abs=1e-6)
+        for side in (-1.0, 1.0):  # continuous across |a| = bound
+            edge = excess_speed_bound(side * bound * (1 + 1e-12), 0.0, bound, 0.0)[0]
+            assert edge == pytest.approx(bound, rel=1e-9)
 
 
 def test_the_least_peak_ratio_is_the_minimum_over_every_self_motion():

@@ -99,6 +99,9 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
                  correction: tuple[float, float] | None = None, override_band: tuple[float, float] | None = None):
         if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
             raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
+        if override_band is not None and not (0.0 <= override_band[0] < override_band[1]):
+            raise ValueError(f"override_band must be (w_enter, w_leave) with 0 <= w_enter < w_leave, got "
+                             f"{override_band}")
         check_backend(backend)
         config.validate()
         law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction, sample_period)
@@ -112,9 +115,6 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         if sample_period is not None:
             self._backend.prepare_for_ticks()
         super().__init__(self._backend.new_workspace())
-        if override_band is not None and not (0.0 <= override_band[0] < override_band[1]):
-            raise ValueError(f"override_band must be (w_enter, w_leave) with 0 <= w_enter < w_leave, got "
-                             f"{override_band}")
         self._override_band = override_band
         self._config = config
         self._premise = premise
