@@ -276,7 +276,7 @@ def test_the_held_correction_is_timed_for_the_self_motion_that_leaves_the_joints
 # an initial error the limits cannot correct within 1 s): the correction drives the wrist toward q_6 = 0, joints 5
 # and 7 ask 11x and 9x their limits and joint 2's task part sits at its limit. With the bound of a joint beyond its
 # limit dropped there, v_r jumped as a_2 crossed L_2, the loop slid along that switch and RK3 took > 100 000 steps
-# in 0.1 s (a sweep case stopped by its 900 s budget at t = 0.67 s); continuous, 0.7 s take ~2 200 steps.
+# in 0.1 s (a sweep case stopped by its 900 s budget at t = 0.67 s); continuous, 0.7 s take ~2 100 steps.
 WRIST_PASSAGE = ["robot.initial_joint_positions_deg=[-151.081, -64.81, 139.992, 33.166, 100.272, 7.301, -144.519]",
                  "robot.payload_mass=2.828", "robot.link_mass_scale=[0.737, 0.728, 0.762, 1.109, 1.236, 0.794, 1.207]",
                  "surface.normal=[-0.127542, -0.135504, -0.982533]", "trajectory.contact_time=2.0",
