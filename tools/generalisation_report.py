@@ -23,6 +23,7 @@ from drake_afc.scenario import load_scenario
 from drake_afc.sweep import load_sweep
 from drake_afc.systems.fuzzy_adaptive_controller_config import WORKING_CORRECTION_HOLD_SLOWDOWN
 
+from generalisation_cases import BEYOND_MIN_MANIPULABILITY, MAX_FASTEST_CORRECTION, MIN_MANIPULABILITY
 from generalisation_cases import fastest_correction as task_fastest_correction  # tools/, beside this script
 from generalisation_cases import hold_slowdown as task_hold_slowdown
 
@@ -199,8 +200,10 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
     if beyond_filters(sweep_file):
         title += " beyond its filters"
         postures = ("joint ranges that the study's filters reject (`--beyond-filters`): a start with manipulability in "
-                    "[0.005, 0.02) or an initial error that the velocity limits cannot correct within 1 s "
-                    "(`drake_afc.diagram.fastest_correction_time` > 1 s: F1 is then out of every controller's reach, "
+                    f"[{BEYOND_MIN_MANIPULABILITY:g}, {MIN_MANIPULABILITY:g}) or an initial error that the velocity "
+                    f"limits cannot correct within {MAX_FASTEST_CORRECTION:g} s "
+                    f"(`drake_afc.diagram.fastest_correction_time` > {MAX_FASTEST_CORRECTION:g} s: F1 is then out of "
+                    "every controller's reach, "
                     "and F2 with it where the correction outlasts t_c), the tool ≥ 0.3 m high and the plan within "
                     "the arm's reach; ")
     lines = [title, "",
