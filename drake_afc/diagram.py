@@ -584,10 +584,15 @@ def surface_top_face(scenario: Scenario, plan: NominalPlan) -> np.ndarray:
     return plan.end_position + TIP_RADIUS * scenario.surface.unit_normal()
 
 
-def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
+def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station_builder=None):
     """Builds the closed loop of ``scenario``. Returns (diagram, handles).
 
     With ``meshcat`` the scene and the contact forces are drawn there (and can be recorded).
+    ``station_builder(builder, scenario, top_face)`` (optional) adds the station instead of the simulated one
+    (:func:`drake_afc.station.add_station`): any system with the same ``actuation`` input and ``state``,
+    ``contact_wrench`` and ``applied_torque`` outputs, e.g. a hardware station talking to a robot; ``top_face``
+    (m, world) is a point of the surface's top face the plan was made for. ``handles.sim`` is then the
+    returned system's ``sim`` attribute, if it has one (None: no simulated plant, no surface faults).
     """
     scenario.validate()
     builder = DiagramBuilder()
@@ -601,8 +606,11 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
     top_face = surface_top_face(scenario, plan)
     surface_point = top_face - TIP_RADIUS * n
 
-    station = add_station(builder, scenario.plant, scenario.robot, scenario.surface, top_face,
-                          scenario.force_sensor, scenario.faults)
+    if station_builder is None:
+        station = add_station(builder, scenario.plant, scenario.robot, scenario.surface, top_face,
+                              scenario.force_sensor, scenario.faults)
+    else:
+        station = station_builder(builder, scenario, top_face)
     projector = add_projector(builder, nominal_plant, station.GetOutputPort("state"), TOOL_FRAME, scenario.projector)
     wrench_port = station.GetOutputPort("contact_wrench")
     st = scenario.trajectory
@@ -616,7 +624,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
                                              st.correction_ramp_time, null_motion=motion)
     trajectory = add_nominal_trajectory(builder, plan)
     desired_port = trajectory.GetOutputPort("desired_task_state")
-    handles = DiagramHandles(station=station, sim=station.sim, projector=projector, sensor=station.sensor,
+    handles = DiagramHandles(station=station, sim=getattr(station, "sim", None), projector=projector,
+                             sensor=getattr(station, "sensor", None),
                              trajectory=trajectory,
                              controller=None, plan=plan, q0=q0, surface_normal=n, surface_point=surface_point)
 
@@ -637,7 +646,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None):
         handles.control_hold = add_zero_order_hold(builder, torque_port, scenario.control_period)
         torque_port = handles.control_hold.get_output_port()
     builder.Connect(torque_port, station.GetInputPort("actuation"))
-    handles.saturation = station.saturation
+    handles.saturation = getattr(station, "saturation", None)
 
     loggers = {
         "state": station.GetOutputPort("state"),

@@ -164,7 +164,7 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
     last_second = t_wrench >= end - 1.0
     final_window = t_wrench >= end - 0.1
 
-    plant = handles.sim.plant
+    plant = handles.projector.nominal_plant  # the arm's limits, as the robot's model file gives them
     velocity_limits = plant.GetVelocityUpperLimits()[:7]
     effort_limits = plant.GetEffortUpperLimits()[:7]
     qdot = ts["state"][:, 7:14]
