@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,7 +30,6 @@ from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
-    DiscreteTimeIntegrator,
     Integrator,
     LogVectorOutput,
     Saturation,
@@ -62,18 +62,19 @@ from drake_afc.scenario import JointInverseDynamics, Scenario
 from drake_afc.station import Station, add_station
 from drake_afc.systems.force_display import ForceDisplaySystem
 from drake_afc.systems.force_sensor import ForceSensor
-from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
+from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController, FuzzyAdaptiveLaw
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
 from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 from drake_afc.systems.null_space_rates import null_space_rates_for
-from drake_afc.systems.oracle_controller import OracleController
+from drake_afc.systems.oracle_controller import OracleController, OracleLaw
 from drake_afc.systems.projector import TaskNullSpaceProjector
 from drake_afc.systems.projector_config import ProjectorConfig
-from drake_afc.systems.reference_controller import ReferenceImpedanceController
+from drake_afc.systems.reference_controller import ReferenceImpedanceController, ReferenceImpedanceLaw
 from drake_afc.systems.reference_controller_config import ReferenceImpedance
-from drake_afc.systems.singularity_guard import SingularityGuard
-from drake_afc.systems.stiffness_estimator import StiffnessEstimator
-from drake_afc.systems.trajectory_adapter import TrajectoryAdapter
+from drake_afc.systems.sampled_loop import SampledLoop
+from drake_afc.systems.singularity_guard import SingularityGuard, SingularityGuardConfig
+from drake_afc.systems.stiffness_estimator import StiffnessEstimation, StiffnessEstimator
+from drake_afc.systems.trajectory_adapter import TrajectoryAdaptation, TrajectoryAdapter
 from drake_afc.systems.wrench_filter import WrenchFilter
 from drake_afc.task_view import (
     ForceDisplay,
@@ -143,11 +144,18 @@ def add_projector(builder: DiagramBuilder, nominal_plant, state_port, frame_name
     arm's 14-vector [q; qdot], rad and rad/s) to its ``estimated_state``. Raises ValueError if the plant has no
     such frame. Its ``task_force`` input is left for a controller; ``generalized_force`` (N m) is the joint torque.
     """
-    config = ProjectorConfig() if config is None else config
-    projector = builder.AddNamedSystem(name, TaskNullSpaceProjector(
-        nominal_plant, frame_name, config.null_scaling, config.singular_threshold, config.max_damping))
+    projector = builder.AddNamedSystem(name, make_projector(nominal_plant, frame_name, config))
     builder.Connect(state_port, projector.GetInputPort("estimated_state"))
     return projector
+
+
+def make_projector(nominal_plant, frame_name: str = TOOL_FRAME,
+                   config: ProjectorConfig | None = None) -> TaskNullSpaceProjector:
+    """The projector of :func:`add_projector`, not added to any diagram (a sampled loop's decomposition,
+    pre-passes)."""
+    config = ProjectorConfig() if config is None else config
+    return TaskNullSpaceProjector(nominal_plant, frame_name, config.null_scaling, config.singular_threshold,
+                                  config.max_damping)
 
 
 def add_nominal_trajectory(builder: DiagramBuilder, plan: NominalPlan,
@@ -158,8 +166,8 @@ def add_nominal_trajectory(builder: DiagramBuilder, plan: NominalPlan,
 
 
 def _held_joint(controller) -> dict:
-    """The TrajectoryAdapter's ``held_joint`` and ``min_abs_z`` for ``controller`` (its config): N2 holds joint 2
-    still with its |Z_2| threshold; any other controller holds no joint (empty)."""
+    """The trajectory adaptation's ``held_joint`` and ``min_abs_z`` for ``controller`` (its config): N2 holds joint
+    2 still with its |Z_2| threshold; any other controller holds no joint (empty)."""
     if isinstance(controller, (AdaptiveFuzzy, Oracle)) and controller.null_reference == "N2":
         return {"held_joint": JOINT2, "min_abs_z": controller.null_joint2_min_abs_z}
     return {}
@@ -167,8 +175,7 @@ def _held_joint(controller) -> dict:
 
 def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_normal, surface_point,
                    contact_time: float, wrench_port, projector: TaskNullSpaceProjector, nominal_task_state_port,
-                   controller=None, *,
-                   sample_period: float | None = None) -> tuple[StiffnessEstimator, TrajectoryAdapter]:
+                   controller=None) -> tuple[StiffnessEstimator, TrajectoryAdapter]:
     """Adds the stiffness estimator and the trajectory adapter (the outer force loop, docs/method.md (Stiffness estimation and trajectory adaptation)).
 
     ``surface_normal`` (unit, into the surface) and ``surface_point`` (m, world; on the plane the tool point
@@ -176,16 +183,15 @@ def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_nor
     pose and the kinematics, and ``nominal_task_state_port`` is the trajectory to shift. The adapter bounds its
     approach speed by the robot's joint velocity limits (``config.approach_speed_fraction``), keeping still the
     joint that the null task of ``controller`` (its config: AdaptiveFuzzy or Oracle with N2) holds. The
-    controller's desired input is then ``adapter.GetOutputPort("desired_task_state")``. ``sample_period`` (s): the
-    adapter's filter is discrete state advanced at that tick (a sampled controller's, :func:`add_zero_order_hold`);
-    None: continuous. Returns (estimator, adapter).
+    controller's desired input is then ``adapter.GetOutputPort("desired_task_state")``. Continuous (a sampled
+    controller's force loop is part of :func:`add_sampled_loop`). Returns (estimator, adapter).
     """
     config.validate("force_loop")
     estimator = builder.AddNamedSystem("stiffness_estimator", StiffnessEstimator(config, surface_normal,
                                                                                  surface_point))
     adapter = builder.AddNamedSystem("trajectory_adapter", TrajectoryAdapter(
         config, surface_normal, surface_point, contact_time,
-        velocity_limits=projector.nominal_plant.GetVelocityUpperLimits(), sample_period=sample_period,
+        velocity_limits=projector.nominal_plant.GetVelocityUpperLimits(),
         **_held_joint(controller)))
     if config.approach_speed_fraction is not None:
         builder.Connect(projector.GetOutputPort("kinematics"), adapter.GetInputPort("kinematics"))
@@ -214,31 +220,19 @@ def add_reference_impedance_controller(builder: DiagramBuilder, config: Referenc
     return controller
 
 
-def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_port, wrench_port, *,
-                                  contact_time: float, duration: float, name: str = "controller",
-                                  sample_period: float | None = None, wrench_sample_period: float = 1e-3,
-                                  override_band: tuple[float, float] | None = None):
-    """Adds the paper's controller (an ``AdaptiveFuzzy`` config) or its exact-model variant (an ``Oracle``
-    config) to ``builder`` as ``name`` and wires it in a loop with ``projector``:
-
-    projector.kinematics -> controller.kinematics, ``desired_port`` (a DesiredTaskState vector, e.g. the
-    nominal trajectory or the force loop's adapter) -> desired_task_state, ``wrench_port`` (the measured
-    contact wrench) -> contact_wrench, controller.task_force -> projector.task_force. With
-    ``config.contact_wrench_filter_time_constant`` > 0 the wrench passes a WrenchFilter (``name``_wrench_filter)
-    at ``wrench_sample_period`` (s, the sensor's) first.
-
-    ``plan`` (a NominalPlan) and ``q0`` (rad) feed the pre-pass that places the rule centres and the nominal
-    prior; the trajectory-tube premise covers it until ``contact_time`` (s) or its end (a slide), ``duration`` (s)
-    is the time premise's default horizon. The joint torques are the projector's ``generalized_force`` output: connect it to the plant (or
-    through :func:`add_torque_saturation`). ``sample_period`` (s): the adaptive weights are
-    discrete state advanced at that tick (pair it with a zero-order hold on the torque,
-    :func:`add_zero_order_hold`); None: continuous. ``override_band`` (w_enter, w_leave): the manipulability band
-    over which a fallback after the controller (:func:`add_singularity_guard` with those thresholds) blends its
-    own torque in; the adaptive weights are held there in the same proportion (FuzzyAdaptiveController).
-    Returns the controller.
-    """
+def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: float,
+                 sample_period: float | None = None, override_band: tuple[float, float] | None = None,
+                 name: str = "controller"):
+    """The Theorem-1 law of an ``AdaptiveFuzzy`` config (a FuzzyAdaptiveLaw) or an ``Oracle`` config (an
+    OracleLaw) for ``projector``'s nominal model, after the pre-pass that places the rule centres and the nominal
+    prior: ``plan`` (a NominalPlan) and ``q0`` (rad); the trajectory-tube premise covers the plan until
+    ``contact_time`` (s) or its end (a slide), ``duration`` (s) is the time premise's default horizon.
+    ``sample_period`` (s): the sampled law of that tick (what :class:`drake_afc.systems.sampled_loop.SampledLoop`
+    runs); None: continuous. ``override_band`` (w_enter, w_leave): the manipulability band over which a fallback
+    after the controller (:func:`add_singularity_guard` with those thresholds) blends its own torque in; the
+    adaptive weights are held there in the same proportion. ``name`` labels the log lines."""
     if not isinstance(config, (AdaptiveFuzzy, Oracle)):
-        raise TypeError(f"add_fuzzy_adaptive_controller: not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
+        raise TypeError(f"not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
     null_rates = null_space_rates_for(config, projector)
     correction = correction_timing(plan)
     if config.correction_null_motion == "auto":
@@ -253,40 +247,91 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     if throughout:
         _log.info("%s: singular start (manipulability %.3g): reference speed governor on throughout", name,
                   start.manipulability)
-    if isinstance(config, AdaptiveFuzzy):
-        # the tube's rules cover the plan until it comes to rest (a slide after the contact too)
-        premise = make_premise(config, projector, plan, q0, max(contact_time, plan.end_time), duration,
-                               joint2_reference)
-        initial_state = None
-        if config.weight_init == "nominal_prior":
-            models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
-            initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
-        controller = FuzzyAdaptiveController(config, premise, null_rates, q0, initial_state, joint2_reference,
-                                             sample_period, govern_throughout=throughout, correction=correction,
-                                             override_band=override_band)
-        _log.debug("adaptive fuzzy controller: %s premise, R = %d, %d continuous states, adapt = %s",
-                   premise.kind, config.num_rules, controller.layout.size, config.adapt)
-    else:
-        controller = OracleController(config, projector, null_rates, q0, joint2_reference=joint2_reference,
-                                      govern_throughout=throughout, correction=correction,
-                                      sample_period=sample_period)
+    if isinstance(config, Oracle):
+        return OracleLaw(config, projector, null_rates, q0, joint2_reference=joint2_reference,
+                         govern_throughout=throughout, correction=correction, sample_period=sample_period)
+    # the tube's rules cover the plan until it comes to rest (a slide after the contact too)
+    premise = make_premise(config, projector, plan, q0, max(contact_time, plan.end_time), duration, joint2_reference)
+    initial_state = None
+    if config.weight_init == "nominal_prior":
+        models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
+        initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
+    law = FuzzyAdaptiveLaw(config, premise, null_rates, q0, initial_state, joint2_reference, sample_period,
+                           govern_throughout=throughout, correction=correction, override_band=override_band)
+    _log.debug("adaptive fuzzy law: %s premise, R = %d, %d states, adapt = %s", premise.kind, config.num_rules,
+               law.layout.size, config.adapt)
+    return law
+
+
+def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_port, wrench_port, *,
+                                  contact_time: float, duration: float, name: str = "controller",
+                                  wrench_sample_period: float = 1e-3,
+                                  override_band: tuple[float, float] | None = None):
+    """Adds the paper's controller (an ``AdaptiveFuzzy`` config) or its exact-model variant (an ``Oracle``
+    config), continuous, to ``builder`` as ``name`` and wires it in a loop with ``projector``:
+
+    projector.kinematics -> controller.kinematics, ``desired_port`` (a DesiredTaskState vector, e.g. the
+    nominal trajectory or the force loop's adapter) -> desired_task_state, ``wrench_port`` (the measured
+    contact wrench) -> contact_wrench, controller.task_force -> projector.task_force. With
+    ``config.contact_wrench_filter_time_constant`` > 0 the wrench passes a WrenchFilter (``name``_wrench_filter)
+    at ``wrench_sample_period`` (s, the sensor's) first. The law and its pre-pass: :func:`theorem1_law`
+    (``plan``, ``q0``, ``contact_time``, ``duration``, ``override_band``). The joint torques are the projector's
+    ``generalized_force`` output: connect it to the plant (or through :func:`add_torque_saturation`). A sampled
+    controller is :func:`add_sampled_loop`. Returns the controller.
+    """
+    core = theorem1_law(config, projector, plan, q0, contact_time=contact_time, duration=duration,
+                        override_band=override_band, name=name)
+    controller = (FuzzyAdaptiveController(core) if isinstance(core, FuzzyAdaptiveLaw) else OracleController(core))
     builder.AddNamedSystem(name, controller)
     builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
     builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
-    if config.contact_wrench_filter_time_constant > 0.0:
+    if core.config.contact_wrench_filter_time_constant > 0.0:
         wrench_filter = builder.AddNamedSystem(f"{name}_wrench_filter", WrenchFilter(
-            wrench_sample_period, config.contact_wrench_filter_time_constant))
+            wrench_sample_period, core.config.contact_wrench_filter_time_constant))
         builder.Connect(wrench_port, wrench_filter.GetInputPort("contact_wrench"))
         wrench_port = wrench_filter.GetOutputPort("filtered_wrench")
     builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
     builder.Connect(controller.GetOutputPort("task_force"), projector.GetInputPort("task_force"))
     if controller.law.yields_hold:
         # N2's hold target: joint2_reference + the integral of hold_offset_rate (adaptive_law.hold_target_rate)
-        hold = Integrator(1) if sample_period is None else DiscreteTimeIntegrator(1, sample_period)
-        builder.AddNamedSystem(f"{name}_hold_target", hold)
+        hold = builder.AddNamedSystem(f"{name}_hold_target", Integrator(1))
         builder.Connect(controller.GetOutputPort("hold_offset_rate"), hold.get_input_port())
         builder.Connect(hold.get_output_port(), controller.GetInputPort("hold_offset"))
     return controller
+
+
+def add_sampled_loop(builder: DiagramBuilder, law, projector, period: float, state_port, wrench_port,
+                     nominal_task_state_port, *, force_loop: ForceLoopConfig | None = None, surface_normal=None,
+                     surface_point=None, contact_time: float = math.inf, guard: SingularityGuardConfig | None = None,
+                     name: str = "controller") -> SampledLoop:
+    """Adds a sampled task-space controller as one system (:class:`drake_afc.systems.sampled_loop.SampledLoop`, its
+    whole tick one discrete update of period ``period`` s) and connects its inputs: ``state_port`` (the arm's
+    [q; qdot], e.g. the station's ``state``), ``wrench_port`` (the sensor's ``contact_wrench``) and
+    ``nominal_task_state_port`` (the plan, :func:`add_nominal_trajectory`). Connect its ``actuation`` output to
+    the station's ``actuation``.
+
+    ``law``: :func:`theorem1_law` with ``sample_period=period``, or a ReferenceImpedanceLaw. ``projector``: the
+    nominal model's TaskNullSpaceProjector (it need not be in the diagram). ``force_loop`` (enabled) with
+    ``surface_normal`` (unit, into the surface), ``surface_point`` (m, world, on the plane the tool point touches)
+    and ``contact_time`` (s): the stiffness estimator and the trajectory adaptation, whose approach speed is
+    bounded by the joint velocity limits keeping still the joint the law's null task holds; ``guard`` (enabled):
+    the singularity guard after the law. Returns the system.
+    """
+    adaptation = estimation = None
+    limits = projector.nominal_plant.GetVelocityUpperLimits()
+    if force_loop is not None and force_loop.enabled:
+        force_loop.validate("force_loop")
+        estimation = StiffnessEstimation(force_loop, surface_normal, surface_point)
+        adaptation = TrajectoryAdaptation(force_loop, surface_normal, surface_point, contact_time,
+                                          velocity_limits=limits, **_held_joint(law.config))
+    filter_time_constant = getattr(law.config, "contact_wrench_filter_time_constant", 0.0)
+    loop = builder.AddNamedSystem(name, SampledLoop(
+        period, projector, law, wrench_filter_time_constant=filter_time_constant, adaptation=adaptation,
+        estimation=estimation, guard=(guard, limits) if guard is not None and guard.enabled else None))
+    builder.Connect(state_port, loop.GetInputPort("state"))
+    builder.Connect(wrench_port, loop.GetInputPort("contact_wrench"))
+    builder.Connect(nominal_task_state_port, loop.GetInputPort("nominal_task_state"))
+    return loop
 
 
 def add_joint_inverse_dynamics(builder, config: JointInverseDynamics, projector, plan: NominalPlan, q0: np.ndarray,
@@ -611,7 +656,13 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
                               scenario.force_sensor, scenario.faults)
     else:
         station = station_builder(builder, scenario, top_face)
-    projector = add_projector(builder, nominal_plant, station.GetOutputPort("state"), TOOL_FRAME, scenario.projector)
+    # A sampled task-space controller is one system (add_sampled_loop); its projector is not in the diagram.
+    sampled = scenario.control_period is not None and not isinstance(scenario.controller, JointInverseDynamics)
+    if sampled:
+        projector = make_projector(nominal_plant, TOOL_FRAME, scenario.projector)
+    else:
+        projector = add_projector(builder, nominal_plant, station.GetOutputPort("state"), TOOL_FRAME,
+                                  scenario.projector)
     wrench_port = station.GetOutputPort("contact_wrench")
     st = scenario.trajectory
     if st.initial_error_correction == "planned":
@@ -623,28 +674,15 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
         plan = plan_initial_error_correction(projector, plan, q0, st.correction_speed_fraction,
                                              st.correction_ramp_time, null_motion=motion)
     trajectory = add_nominal_trajectory(builder, plan)
-    desired_port = trajectory.GetOutputPort("desired_task_state")
+    nominal_port = trajectory.GetOutputPort("desired_task_state")
     handles = DiagramHandles(station=station, sim=getattr(station, "sim", None), projector=projector,
                              sensor=getattr(station, "sensor", None),
                              trajectory=trajectory,
                              controller=None, plan=plan, q0=q0, surface_normal=n, surface_point=surface_point)
-
-    if scenario.force_loop.enabled:
-        handles.estimator, handles.adapter = add_force_loop(
-            builder, scenario.force_loop, n, surface_point, scenario.trajectory.contact_time, wrench_port,
-            projector, desired_port, scenario.controller, sample_period=scenario.control_period)
-        desired_port = handles.adapter.GetOutputPort("desired_task_state")
-
-    handles.controller, torque_port, task_force_port = _add_controller(
-        builder, scenario, handles, desired_port, wrench_port)
-    if scenario.singularity_guard.enabled and not isinstance(scenario.controller, JointInverseDynamics):
-        # task-space controllers only: the joint-space one needs no inverse of J
-        handles.singularity_guard = add_singularity_guard(builder, scenario.singularity_guard, projector,
-                                                          desired_port, torque_port)
-        torque_port = handles.singularity_guard.GetOutputPort("generalized_force")
-    if scenario.control_period is not None:
-        handles.control_hold = add_zero_order_hold(builder, torque_port, scenario.control_period)
-        torque_port = handles.control_hold.get_output_port()
+    if sampled:
+        torque_port, signals = _add_sampled_controller(builder, scenario, handles, nominal_port)
+    else:
+        torque_port, signals = _add_continuous_controller(builder, scenario, handles, nominal_port)
     builder.Connect(torque_port, station.GetInputPort("actuation"))
     handles.saturation = getattr(station, "saturation", None)
 
@@ -653,25 +691,10 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
         "commanded_torque": torque_port,
         "applied_torque": station.GetOutputPort("applied_torque"),
         "contact_wrench": wrench_port,
-        "desired_task_state": desired_port,
-        "nominal_task_state": trajectory.GetOutputPort("desired_task_state"),
-        "task_pose": projector.GetOutputPort("task_pose"),
-        "task_velocity": projector.GetOutputPort("task_velocity"),
-        "null_velocity": projector.GetOutputPort("null_velocity"),
-        "manipulability": projector.GetOutputPort("manipulability"),
+        "desired_task_state": signals["desired_task_state"],
+        "nominal_task_state": nominal_port,
+        **{name: port for name, port in signals.items() if name != "desired_task_state"},
     }
-    if handles.singularity_guard is not None:
-        loggers["singular_blend"] = handles.singularity_guard.GetOutputPort("singular_blend")
-    if task_force_port is not None:
-        loggers["task_force"] = task_force_port
-    if getattr(handles.controller, "law", None) is not None and handles.controller.law.yields_hold:
-        loggers["hold_offset"] = builder.GetSubsystemByName("controller_hold_target").get_output_port()
-    if handles.estimator is not None:
-        loggers["stiffness_estimate"] = handles.estimator.GetOutputPort("stiffness_estimate")
-        loggers["stability_bound"] = handles.estimator.GetOutputPort("stability_bound")
-        loggers["estimator_status"] = handles.estimator.GetOutputPort("estimator_status")
-        loggers["measurement_status"] = handles.estimator.GetOutputPort("measurement_status")
-        loggers["force_loop_state"] = handles.adapter.GetOutputPort("force_loop_state")
     if scenario.control_period is not None:
         # At a tick the simulator publishes the loggers before it applies the tick's updates: they read what the
         # tick's events compute (the same cache). Between ticks they would evaluate the Python systems again.
@@ -698,10 +721,73 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
             builder, station, meshcat, scenario.output.replay_frames_per_second,
             view=scenario_task_view(scenario, nominal_plant, plan, q0),
             desired_force=scenario.force_loop.desired_force, contact_wrench_port=wrench_port,
-            task_pose_port=projector.GetOutputPort("task_pose"), tick=scenario.control_period)
+            task_pose_port=signals["task_pose"], tick=scenario.control_period)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
     return diagram, handles
+
+
+# The signals a run logs besides the station's and the plan: name -> the port that gives them.
+_LOOP_SIGNALS = ("desired_task_state", "task_pose", "task_velocity", "null_velocity", "manipulability",
+                 "singular_blend", "task_force", "hold_offset", "stiffness_estimate", "stability_bound",
+                 "estimator_status", "measurement_status", "force_loop_state")
+
+
+def _add_sampled_controller(builder, scenario: Scenario, handles: DiagramHandles, nominal_port):
+    """The sampled task-space controller (add_sampled_loop) of ``scenario``. Returns (torque port, signals)."""
+    config, h = scenario.controller, scenario.control_period
+    guard = scenario.singularity_guard
+    if isinstance(config, ReferenceImpedance):
+        law = ReferenceImpedanceLaw(config, handles.q0, handles.surface_normal, scenario.force_loop.desired_force,
+                                    scenario.trajectory.contact_time)
+    else:
+        law = theorem1_law(config, handles.projector, handles.plan, handles.q0,
+                           contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration,
+                           sample_period=h, override_band=(guard.enter_manipulability, guard.leave_manipulability)
+                           if guard.enabled else None)
+    loop = add_sampled_loop(builder, law, handles.projector, h, handles.station.GetOutputPort("state"),
+                            handles.station.GetOutputPort("contact_wrench"), nominal_port,
+                            force_loop=scenario.force_loop, surface_normal=handles.surface_normal,
+                            surface_point=handles.surface_point, contact_time=scenario.trajectory.contact_time,
+                            guard=guard)
+    handles.controller = loop
+    signals = {name: loop.GetOutputPort(name) for name in _LOOP_SIGNALS if loop.HasOutputPort(name)}
+    return loop.GetOutputPort("actuation"), signals
+
+
+def _add_continuous_controller(builder, scenario: Scenario, handles: DiagramHandles, nominal_port):
+    """The separate systems of ``scenario``'s loop (projector, force loop, controller, guard; a zero-order hold on
+    the torque of a sampled JointInverseDynamics). Returns (torque port, signals)."""
+    projector, wrench_port, desired_port = handles.projector, handles.station.GetOutputPort("contact_wrench"), nominal_port
+    signals = {}
+    if scenario.force_loop.enabled:
+        handles.estimator, handles.adapter = add_force_loop(
+            builder, scenario.force_loop, handles.surface_normal, handles.surface_point,
+            scenario.trajectory.contact_time, wrench_port, projector, nominal_port, scenario.controller)
+        desired_port = handles.adapter.GetOutputPort("desired_task_state")
+    handles.controller, torque_port, task_force_port = _add_controller(
+        builder, scenario, handles, desired_port, wrench_port)
+    signals["desired_task_state"] = desired_port
+    for name in ("task_pose", "task_velocity", "null_velocity", "manipulability"):
+        signals[name] = projector.GetOutputPort(name)
+    if scenario.singularity_guard.enabled and not isinstance(scenario.controller, JointInverseDynamics):
+        # task-space controllers only: the joint-space one needs no inverse of J
+        handles.singularity_guard = add_singularity_guard(builder, scenario.singularity_guard, projector,
+                                                          desired_port, torque_port)
+        torque_port = handles.singularity_guard.GetOutputPort("generalized_force")
+        signals["singular_blend"] = handles.singularity_guard.GetOutputPort("singular_blend")
+    if task_force_port is not None:
+        signals["task_force"] = task_force_port
+    if getattr(handles.controller, "law", None) is not None and handles.controller.law.yields_hold:
+        signals["hold_offset"] = builder.GetSubsystemByName("controller_hold_target").get_output_port()
+    if handles.estimator is not None:
+        for name in ("stiffness_estimate", "stability_bound", "estimator_status", "measurement_status"):
+            signals[name] = handles.estimator.GetOutputPort(name)
+        signals["force_loop_state"] = handles.adapter.GetOutputPort("force_loop_state")
+    if scenario.control_period is not None:
+        handles.control_hold = add_zero_order_hold(builder, torque_port, scenario.control_period)
+        torque_port = handles.control_hold.get_output_port()
+    return torque_port, signals
 
 
 def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desired_port, wrench_port):
@@ -718,7 +804,7 @@ def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desire
         controller = add_fuzzy_adaptive_controller(
             builder, config, projector, handles.plan, handles.q0, desired_port, wrench_port,
             contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration,
-            sample_period=scenario.control_period, wrench_sample_period=scenario.force_sensor.sample_period,
+            wrench_sample_period=scenario.force_sensor.sample_period,
             override_band=(guard.enter_manipulability, guard.leave_manipulability) if guard.enabled else None)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, JointInverseDynamics):

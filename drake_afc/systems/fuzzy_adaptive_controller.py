@@ -39,6 +39,110 @@ from drake_afc.systems.null_space_rates import NullSpaceRates
 from drake_afc.systems.task_null_law_system import TaskNullLawSystem
 
 
+class LawValue:
+    """Holds a backend's law evaluation outside a Drake cache (the interface of the AbstractValue a backend's
+    ``evaluate`` writes into): the sampled loop's per-tick workspace."""
+
+    __slots__ = ("_value",)
+
+    def __init__(self, value=None):
+        self._value = value
+
+    def get_value(self):
+        return self._value
+
+    def get_mutable_value(self):
+        return self._value
+
+    def set_value(self, value) -> None:
+        self._value = value
+
+
+class FuzzyAdaptiveLaw:
+    """Theorem 1 with the fuzzy estimates as a plain object (no Drake context): the law, its update laws and the
+    backend that evaluates them (drake_afc.systems.law_backends), built once. :class:`FuzzyAdaptiveController` is
+    its continuous LeafSystem; the sampled loop (drake_afc.systems.sampled_loop) runs :meth:`advance` once per
+    tick. Arguments as FuzzyAdaptiveController's; ``sample_period`` (s) makes the law the sampled one (the tick's
+    damping caps, per-row boundary layer and N2 damping, docs/method.md "Sampled law") and enables :meth:`advance`.
+    """
+
+    def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
+                 initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
+                 sample_period: float | None = None, backend: str = "compiled", govern_throughout: bool = False,
+                 correction: tuple[float, float] | None = None, override_band: tuple[float, float] | None = None):
+        if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
+            raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
+        if override_band is not None and not (0.0 <= override_band[0] < override_band[1]):
+            raise ValueError(f"override_band must be (w_enter, w_leave) with 0 <= w_enter < w_leave, got "
+                             f"{override_band}")
+        check_backend(backend)
+        config.validate()
+        self.config = config
+        self.premise = premise
+        self.sample_period = sample_period
+        self.override_band = override_band
+        self.law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction,
+                              sample_period)
+        self.layout = AdaptiveStateLayout(config.num_rules)
+        self.update_law = UpdateLaw(
+            self.layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
+            config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
+            config.robust_leakage)
+        self.backend = make_law_backend(backend, config, self.law, premise, self.update_law, self.layout)
+        if sample_period is not None:
+            self.backend.prepare_for_ticks()
+        x0 = initial_adaptive_state(config, self.layout) if initial_state is None else np.array(
+            initial_state, dtype=float)
+        if x0.shape != (self.layout.size,):
+            raise ValueError(f"initial_state must have {self.layout.size} entries, got {x0.shape}")
+        self.x0 = x0
+        self._rates = np.zeros(self.layout.size)  # the tick's rates, reused
+
+    def evaluate(self, value, d, desired, wrench, t: float, x, hold_offset: float = 0.0) -> None:
+        """The law at the Decomposition ``d``, the desired 19-vector, the wrench for the -F_ext feed-forward (6, or
+        None), time t (s), the adaptive state x and N2's hold offset (rad), into ``value`` (an AbstractValue or a
+        :class:`LawValue` holding :meth:`new_workspace`)."""
+        if not self.law.compensate_contact_wrench:
+            wrench = None
+        self.backend.evaluate(d, desired, wrench, t, x, value, hold_offset)
+
+    def new_workspace(self):
+        return self.backend.new_workspace()
+
+    def adaptation_ramp(self, t: float, cached, manipulability: float) -> float:
+        """The factor on every adaptation gain at time t (s): the adaptation ramp, 0 when not adapting or while the
+        projector's inverse is damped, times 1 - beta(manipulability) over the override band."""
+        config = self.config
+        ramp = activation_ramp(t, *config.adaptation_ramp)[0] if config.adapt else 0.0
+        if ramp > 0.0 and cached.damped:
+            # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
+            # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
+            # The weights are held until the decomposition is exact again.
+            ramp = 0.0
+        if ramp > 0.0 and self.override_band is not None:
+            # anti-windup: the fallback downstream commands the share beta of the torque
+            ramp *= 1.0 - singular_blend(manipulability, *self.override_band)
+        return ramp
+
+    def tick_normalisation(self, cached, d, t: float) -> np.ndarray:
+        """P (7x7) of the tick at an evaluation (adaptive_law.tick_normalisation, the numpy reference; the tick
+        applies the backend's): the laws' gains on s (with the adaptation ramp) against the damping at ``d``."""
+        ramp = self.adaptation_ramp(t, cached, d.manipulability)
+        return tick_normalisation_at(self.law, self.update_law, self.backend.regressors(cached), d, ramp,
+                                     self.sample_period)
+
+    def advance(self, cached, d, x, t: float, out: np.ndarray) -> np.ndarray:
+        """[Theta; delta_hat] one tick after ``x`` into ``out``: one forward-Euler step of the update laws at the
+        evaluation ``cached`` (at ``d``, time t), normalised so that the step is stable at this tick whatever the
+        gains (adaptive_law.tick_normalisation; the identity where the continuous law's step is)."""
+        ramp = self.adaptation_ramp(t, cached, d.manipulability)
+        rates = self._rates
+        self.backend.rates(cached, x, ramp, rates)
+        self.backend.normalise_for_tick(cached, d, ramp, self.sample_period, rates)
+        np.add(x, self.sample_period * rates, out=out)
+        return out
+
+
 class FuzzyAdaptiveController(TaskNullLawSystem):
     """Theorem 1: fuzzy estimates of the task/null-space model, robust terms and their update laws.
 
@@ -68,10 +172,8 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
 
     Continuous state (:class:`drake_afc.math.adaptive_law.AdaptiveStateLayout`): Theta of A_t, B_tx, B_tv, G_x,
     G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (paper 20) (element form, optional
-    sigma-modification) and (paper 19) (dead zone); zero when ``config.adapt`` is false. With ``sample_period``
-    h the same state is discrete, advanced once per tick by h times those rates with the consequents' rows mixed by
-    the tick normalisation P (drake_afc.math.adaptive_law.tick_normalisation), which keeps the step stable at the
-    tick whatever the gains.
+    sigma-modification) and (paper 19) (dead zone); zero when ``config.adapt`` is false. A sampled loop
+    (drake_afc.systems.sampled_loop) advances the same laws once per tick (:meth:`FuzzyAdaptiveLaw.advance`).
 
     One cache entry ("law") computes the references, firing strengths, estimates and the force once per
     context; the output and the derivatives both read it.
@@ -93,178 +195,105 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
     projector's inverse is damped.
     """
 
-    def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
-                 initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
-                 sample_period: float | None = None, backend: str = "compiled", govern_throughout: bool = False,
-                 correction: tuple[float, float] | None = None, override_band: tuple[float, float] | None = None):
-        if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
-            raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
-        if override_band is not None and not (0.0 <= override_band[0] < override_band[1]):
-            raise ValueError(f"override_band must be (w_enter, w_leave) with 0 <= w_enter < w_leave, got "
-                             f"{override_band}")
-        check_backend(backend)
-        config.validate()
-        law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction, sample_period)
-        layout = AdaptiveStateLayout(config.num_rules)
-        update = UpdateLaw(
-            layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
-            config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
-            config.robust_leakage)
-        self._update = update
-        self._backend = make_law_backend(backend, config, law, premise, update, layout)
-        if sample_period is not None:
-            self._backend.prepare_for_ticks()
-        super().__init__(self._backend.new_workspace())
-        self._override_band = override_band
-        self._config = config
-        self._premise = premise
-        self._law = law
-        self._layout = layout
-        x0 = initial_adaptive_state(config, self._layout) if initial_state is None else np.array(
-            initial_state, dtype=float)
-        if x0.shape != (self._layout.size,):
-            raise ValueError(f"initial_state must have {self._layout.size} entries, got {x0.shape}")
-        self._x0 = x0
-        self._rates = np.zeros(self._layout.size)  # reused derivative buffer
-        self._sample_period = sample_period
+    def __init__(self, core: FuzzyAdaptiveLaw):
+        if not isinstance(core, FuzzyAdaptiveLaw) or core.sample_period is not None:
+            raise TypeError("FuzzyAdaptiveController wraps a continuous FuzzyAdaptiveLaw (sample_period None; a "
+                            "sampled law runs in drake_afc.systems.sampled_loop.SampledLoop)")
+        self._core = core
+        super().__init__(core.new_workspace())
+        self._law = core.law
+        self._rates = np.zeros(core.layout.size)  # reused derivative buffer
         # The continuous state is x / scale, so that the integrator's absolute error control allows scale x its
-        # accuracy on the weights (AdaptiveFuzzy.weight_state_scale); the discrete state is x itself.
-        self._state_scale = float(config.weight_state_scale) if sample_period is None else 1.0
-        self._scaled_state = np.empty(x0.size)  # x = scale * (continuous state), reused
-        if sample_period is None:
-            self.DeclareContinuousState(BasicVector(x0 / self._state_scale))
-        else:
-            # A sampled controller (a real robot's 1 kHz loop): the weights are discrete state, advanced by one
-            # normalised forward-Euler step of the same update laws at each tick (_advance_weights); nothing is
-            # integrated between ticks.
-            self._state_index = self.DeclareDiscreteState(x0)
-            self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._advance_weights)
+        # accuracy on the weights (AdaptiveFuzzy.weight_state_scale).
+        self._state_scale = float(config.weight_state_scale)
+        self._scaled_state = np.empty(core.x0.size)  # x = scale * (continuous state), reused
+        self.DeclareContinuousState(BasicVector(core.x0 / self._state_scale))
 
     # --- accessors ---------------------------------------------------------------------------------------
     @property
+    def core(self) -> FuzzyAdaptiveLaw:
+        """The law as a plain object (what the sampled loop runs)."""
+        return self._core
+
+    @property
     def config(self) -> AdaptiveFuzzy:
-        return self._config
+        return self._core.config
 
     @property
     def layout(self) -> AdaptiveStateLayout:
-        return self._layout
+        return self._core.layout
 
     @property
     def premise(self):
-        return self._premise
+        return self._core.premise
 
     @property
     def update_law(self) -> UpdateLaw:
         """The update laws (paper 19)-(paper 20) with this controller's gains."""
-        return self._update
+        return self._core.update_law
 
     @property
-    def sample_period(self) -> float | None:
-        """None for the continuous-time law; else the tick (s) of the sampled law's discrete weights."""
-        return self._sample_period
+    def sample_period(self) -> None:
+        """None: this system is the continuous-time law (a sampled loop runs FuzzyAdaptiveLaw.advance)."""
+        return None
 
     @property
     def backend(self) -> str:
         """"compiled" when the numba kernels evaluate the law, else "numpy"."""
-        return self._backend.name
+        return self._core.backend.name
 
     def initial_state(self) -> np.ndarray:
-        return self._x0.copy()
+        return self._core.x0.copy()
 
     @property
     def state_scale(self) -> float:
-        """The continuous state is [Theta; delta_hat] / state_scale (1 when sampled); see weight_state_scale."""
+        """The continuous state is [Theta; delta_hat] / state_scale; see weight_state_scale."""
         return self._state_scale
 
     def adaptive_state(self, context) -> np.ndarray:
-        """[Theta; delta_hat] in ``context`` (continuous state times state_scale or, when sampled, discrete)."""
-        if self._sample_period is None:
-            return self._state_scale * context.get_continuous_state_vector().CopyToVector()
-        return context.get_discrete_state(self._state_index).CopyToVector()
+        """[Theta; delta_hat] in ``context`` (the continuous state times state_scale)."""
+        return self._state_scale * context.get_continuous_state_vector().CopyToVector()
 
     def set_adaptive_state(self, context, x) -> None:
         """Sets [Theta; delta_hat] = ``x`` in this system's ``context`` (the inverse of adaptive_state)."""
         x = np.asarray(x, dtype=float)
-        if x.shape != (self._layout.size,):
-            raise ValueError(f"x must have {self._layout.size} entries, got {x.shape}")
-        if self._sample_period is None:
-            context.SetContinuousState(x / self._state_scale)
-        else:
-            context.SetDiscreteState(self._state_index, x)
+        if x.shape != (self.layout.size,):
+            raise ValueError(f"x must have {self.layout.size} entries, got {x.shape}")
+        context.SetContinuousState(x / self._state_scale)
 
     def evaluate_law(self, context) -> LawEvaluation:
-        return self._backend.law_evaluation(self._cache.Eval(context), self.adaptive_state(context))
+        return self._core.backend.law_evaluation(self._cache.Eval(context), self.adaptive_state(context))
 
     # --- calculations ------------------------------------------------------------------------------------
     def _state_view(self, context) -> np.ndarray:
         """[Theta; delta_hat] in ``context``, read only: a view of the state, or of a reused buffer when scaled."""
-        if self._sample_period is None:
-            stored = context.get_continuous_state_vector().get_value()
-            if self._state_scale == 1.0:
-                return stored
-            return np.multiply(stored, self._state_scale, out=self._scaled_state)
-        return context.get_discrete_state(self._state_index).get_value()
+        stored = context.get_continuous_state_vector().get_value()
+        if self._state_scale == 1.0:
+            return stored
+        return np.multiply(stored, self._state_scale, out=self._scaled_state)
 
     def _calc_law(self, context, value):
-        self._backend.evaluate(self._kinematics.Eval(context), self._desired.Eval(context),
-                               self._measured_wrench(context), context.get_time(), self._state_view(context), value,
-                               self.hold_offset(context))
+        self._core.evaluate(value, self._kinematics.Eval(context), self._desired.Eval(context),
+                            self._wrench.Eval(context), context.get_time(), self._state_view(context),
+                            self.hold_offset(context))
 
     def _reference_velocity(self, cached) -> np.ndarray:
-        return self._backend.reference_velocity(cached)
+        return self._core.backend.reference_velocity(cached)
 
     def _calc_task_force(self, context, output):
-        u, finite = self._backend.task_force(self._cache.Eval(context))
+        u, finite = self._core.backend.task_force(self._cache.Eval(context))
         if not finite:
             raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
         output.SetFromVector(u)
 
     def _calc_sliding_vector(self, context, output):
-        output.SetFromVector(self._backend.sliding_vector(self._cache.Eval(context)))
-
-    def _adaptation_ramp(self, context, cached) -> float:
-        """The factor on every adaptation gain at ``context``: the adaptation ramp, 0 when not adapting."""
-        ramp = activation_ramp(context.get_time(), *self._config.adaptation_ramp)[0] if self._config.adapt else 0.0
-        if ramp > 0.0 and cached.damped:
-            # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
-            # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
-            # The weights are held until the decomposition is exact again.
-            ramp = 0.0
-        if ramp > 0.0 and self._override_band is not None:
-            # anti-windup: the fallback downstream commands the share beta of the torque
-            ramp *= 1.0 - singular_blend(self._kinematics.Eval(context).manipulability, *self._override_band)
-        return ramp
-
-    def _weight_rates(self, context, out: np.ndarray) -> np.ndarray:
-        """d/dt [Theta; delta_hat] at ``context`` into ``out``: the update laws, scaled by the adaptation ramp."""
-        cached = self._cache.Eval(context)
-        self._backend.rates(cached, self._state_view(context), self._adaptation_ramp(context, cached), out)
-        return out
+        output.SetFromVector(self._core.backend.sliding_vector(self._cache.Eval(context)))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        if self._sample_period is not None:
-            return  # no continuous state
-        out = derivatives.get_mutable_vector().get_mutable_value()  # written in place
-        self._weight_rates(context, out)
+        # d/dt [Theta; delta_hat]: the update laws, scaled by the adaptation ramp, written in place
+        out = derivatives.get_mutable_vector().get_mutable_value()
+        cached = self._cache.Eval(context)
+        ramp = self._core.adaptation_ramp(context.get_time(), cached, self._kinematics.Eval(context).manipulability)
+        self._core.backend.rates(cached, self._state_view(context), ramp, out)
         if self._state_scale != 1.0:
             out /= self._state_scale
-
-    def tick_normalisation(self, context) -> np.ndarray:
-        """P (7x7) of this tick (adaptive_law.tick_normalisation, the numpy reference; the discrete update applies
-        the backend's): the laws' gains on s at ``context`` (with the adaptation ramp) against the damping at the
-        measured state."""
-        cached = self._cache.Eval(context)
-        return tick_normalisation_at(self._law, self._update, self._backend.regressors(cached),
-                                     self._kinematics.Eval(context), self._adaptation_ramp(context, cached),
-                                     self._sample_period)
-
-    def _advance_weights(self, context, discrete_state):
-        # One forward-Euler step of the update laws, normalised so that the step is stable at this tick whatever
-        # the gains (adaptive_law.tick_normalisation; the identity where the continuous law's step is).
-        cached = self._cache.Eval(context)
-        ramp = self._adaptation_ramp(context, cached)
-        rates = self._rates
-        self._backend.rates(cached, self._state_view(context), ramp, rates)
-        self._backend.normalise_for_tick(cached, self._kinematics.Eval(context), ramp, self._sample_period, rates)
-        x = context.get_discrete_state(self._state_index).get_value()
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(x + self._sample_period * rates)

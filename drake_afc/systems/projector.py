@@ -255,9 +255,13 @@ class TaskNullSpaceProjector(LeafSystem):
     def _calc_damping(self, context, output):
         output.SetAtIndex(0, self._decomposition(context).damping)
 
+    def generalized_force(self, d: Decomposition, task_force: np.ndarray, t: float) -> np.ndarray:
+        """tau (N m) of the ``generalized_force`` output for the Decomposition ``d`` and ``task_force`` at time t
+        (s); ValueError for a non-finite task force."""
+        if not np.isfinite(task_force).all():
+            raise ValueError(f"TaskNullSpaceProjector: non-finite task_force {task_force} at t={t}")
+        return d.torque(task_force) + singularity_damping_torque(d, self._residual_damping)
+
     def _calc_generalized_force(self, context, output):
-        force = self._task_force_port.Eval(context)
-        if not np.isfinite(force).all():
-            raise ValueError(f"TaskNullSpaceProjector: non-finite task_force {force} at t={context.get_time()}")
-        d = self._decomposition(context)
-        output.SetFromVector(d.torque(force) + singularity_damping_torque(d, self._residual_damping))
+        output.SetFromVector(self.generalized_force(self._decomposition(context), self._task_force_port.Eval(context),
+                                                    context.get_time()))

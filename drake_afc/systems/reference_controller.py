@@ -55,6 +55,47 @@ def operational_space_task_force(d: Decomposition, desired: DesiredTaskState, *,
     return np.concatenate([F_x, [F_n]])
 
 
+class ReferenceImpedanceLaw:
+    """The operational-space impedance law as a plain object (no Drake context): what
+    :class:`ReferenceImpedanceController` evaluates and the sampled loop (drake_afc.systems.sampled_loop) runs at
+    each tick. Arguments as the controller's."""
+
+    def __init__(self, config, q_ref: np.ndarray, normal: np.ndarray, desired_force: float, contact_time: float):
+        self.config = config
+        self._q_ref = np.asarray(q_ref, dtype=float)
+        self._normal = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+        self._desired_force = float(desired_force)
+        self._contact_time = float(contact_time)
+        kp_p, kp_o = config.position_stiffness, config.orientation_stiffness
+        self._gains = dict(
+            kp_position=kp_p, kp_orientation=kp_o,
+            kd_position=2.0 * config.damping_ratio * np.sqrt(kp_p),
+            kd_orientation=2.0 * config.damping_ratio * np.sqrt(kp_o),
+            null_stiffness=config.null_stiffness, null_damping=config.null_damping,
+            normal_damping=config.contact_normal_damping)
+
+    @property
+    def reads_wrench(self) -> bool:
+        """Whether the law cancels the measured wrench (``force_mode="track"``)."""
+        return self.config.force_mode == "track"
+
+    def press_weight(self, t: float) -> float:
+        """0 before the contact time, 1 after contact_time + blend_time, C2-smooth in between."""
+        if self.config.force_mode != "feedforward":
+            return 0.0
+        if self.config.blend_time <= 0.0:
+            return 1.0 if t >= self._contact_time else 0.0
+        return rest_to_rest_profile(t - self._contact_time, self.config.blend_time)[0]
+
+    def task_force(self, d: Decomposition, desired, wrench, t: float) -> np.ndarray:
+        """[F_x; F_n] at the Decomposition ``d``, the desired 19-vector and the measured wrench (6; read only with
+        ``force_mode="track"``) at time t (s)."""
+        return operational_space_task_force(
+            d, DesiredTaskState.unpack(desired), q_ref=self._q_ref, normal=self._normal,
+            press_weight=self.press_weight(t), press_force=self._desired_force,
+            contact_wrench=wrench if self.reads_wrench else None, **self._gains)
+
+
 class ReferenceImpedanceController(LeafSystem):
     """Operational-space impedance control with the exact nominal model, pressing by force feed-forward.
 
@@ -84,36 +125,22 @@ class ReferenceImpedanceController(LeafSystem):
     def __init__(self, config, q_ref: np.ndarray, normal: np.ndarray, desired_force: float,
                  contact_time: float):
         super().__init__()
+        self._core = ReferenceImpedanceLaw(config, q_ref, normal, desired_force, contact_time)
         self._config = config
-        self._q_ref = np.asarray(q_ref, dtype=float)
-        self._normal = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
-        self._desired_force = float(desired_force)
-        self._contact_time = float(contact_time)
-        kp_p, kp_o = config.position_stiffness, config.orientation_stiffness
-        self._gains = dict(
-            kp_position=kp_p, kp_orientation=kp_o,
-            kd_position=2.0 * config.damping_ratio * np.sqrt(kp_p),
-            kd_orientation=2.0 * config.damping_ratio * np.sqrt(kp_o),
-            null_stiffness=config.null_stiffness, null_damping=config.null_damping,
-            normal_damping=config.contact_normal_damping)
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
         self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
         self.DeclareVectorOutputPort("task_force", BasicVector(7), self._calc_task_force)
 
+    @property
+    def core(self) -> ReferenceImpedanceLaw:
+        return self._core
+
     def press_weight(self, t: float) -> float:
         """0 before the contact time, 1 after contact_time + blend_time, C2-smooth in between."""
-        if self._config.force_mode != "feedforward":
-            return 0.0
-        if self._config.blend_time <= 0.0:
-            return 1.0 if t >= self._contact_time else 0.0
-        return rest_to_rest_profile(t - self._contact_time, self._config.blend_time)[0]
+        return self._core.press_weight(t)
 
     def _calc_task_force(self, context, output):
-        d = self._kinematics.Eval(context)
-        desired = DesiredTaskState.unpack(self._desired.Eval(context))
-        track = self._config.force_mode == "track"
-        wrench = self._wrench.Eval(context) if track else None
-        output.SetFromVector(operational_space_task_force(
-            d, desired, q_ref=self._q_ref, normal=self._normal, press_weight=self.press_weight(context.get_time()),
-            press_force=self._desired_force, contact_wrench=wrench, **self._gains))
+        wrench = self._wrench.Eval(context) if self._core.reads_wrench else None
+        output.SetFromVector(self._core.task_force(self._kinematics.Eval(context), self._desired.Eval(context),
+                                                   wrench, context.get_time()))

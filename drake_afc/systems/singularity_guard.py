@@ -35,7 +35,7 @@ from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 from drake_afc.validation import is_real, require, require_bool
 
-__all__ = ["SingularityGuardConfig", "transpose_impedance_torque", "SingularityGuard"]
+__all__ = ["SingularityGuardConfig", "guarded_torque", "transpose_impedance_torque", "SingularityGuard"]
 
 
 @dataclass
@@ -107,6 +107,30 @@ def speed_brake_torque(qdot: np.ndarray, M: np.ndarray, speed_limits: np.ndarray
     return -gain * (M @ np.where(excess > 0.0, excess * np.sign(qdot), 0.0))
 
 
+def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: Decomposition, desired, law_torque,
+                   t: float) -> np.ndarray:
+    """(1 - beta) tau_controller + beta tau_guard (N m; the module docstring) at the Decomposition ``d``, the desired
+    19-vector and the controller's torque (a 7-vector, or a function returning it: evaluated only while beta < 1)
+    at time t (s), plus the opt-in speed brake; ValueError for a non-finite controller torque blended in."""
+    beta = singular_blend(d.manipulability, config.enter_manipulability, config.leave_manipulability)
+    if beta == 0.0:
+        tau = law_torque() if callable(law_torque) else law_torque
+    else:
+        tau = transpose_impedance_torque(
+            d, DesiredTaskState.unpack(desired), position_stiffness=config.position_stiffness,
+            orientation_stiffness=config.orientation_stiffness, position_damping=config.position_damping,
+            orientation_damping=config.orientation_damping, joint_damping=config.joint_damping,
+            max_force=config.max_force)
+        if beta < 1.0:
+            law = law_torque() if callable(law_torque) else law_torque
+            if not np.isfinite(law).all():
+                raise ValueError(f"SingularityGuard: non-finite controller_torque {law} at t={t}")
+            tau = (1.0 - beta) * law + beta * tau
+    if config.speed_brake_gain > 0.0:
+        tau = tau + speed_brake_torque(d.qdot, d.M, speed_limits, config.speed_fraction, config.speed_brake_gain)
+    return tau
+
+
 class SingularityGuard(LeafSystem):
     """Blends a controller's joint torque with the Jacobian-transpose fallback near singularities.
 
@@ -136,10 +160,6 @@ class SingularityGuard(LeafSystem):
         config.validate()
         self._speed_limits = np.asarray(speed_limits, dtype=float)
         self._config = config
-        self._gains = dict(position_stiffness=config.position_stiffness,
-                           orientation_stiffness=config.orientation_stiffness,
-                           position_damping=config.position_damping, orientation_damping=config.orientation_damping,
-                           joint_damping=config.joint_damping, max_force=config.max_force)
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
         self._torque = self.DeclareVectorInputPort("controller_torque", 7)
@@ -158,20 +178,6 @@ class SingularityGuard(LeafSystem):
         output.SetAtIndex(0, self.blend(self._kinematics.Eval(context)))
 
     def _calc_generalized_force(self, context, output):
-        d = self._kinematics.Eval(context)
-        beta = self.blend(d)
-        cfg = self._config
-        if beta == 0.0:
-            tau = self._torque.Eval(context)
-        else:
-            tau = transpose_impedance_torque(d, DesiredTaskState.unpack(self._desired.Eval(context)), **self._gains)
-            if beta < 1.0:
-                law = self._torque.Eval(context)
-                if not np.isfinite(law).all():
-                    raise ValueError(f"SingularityGuard: non-finite controller_torque {law} at t={context.get_time()}")
-                tau = (1.0 - beta) * law + beta * tau
-        if cfg.speed_brake_gain > 0.0:
-            tau = tau + speed_brake_torque(d.qdot, d.M, self._speed_limits, cfg.speed_fraction,
-                                           cfg.speed_brake_gain)
-        output.SetFromVector(tau)
-
+        output.SetFromVector(guarded_torque(self._config, self._speed_limits, self._kinematics.Eval(context),
+                                            self._desired.Eval(context), lambda: self._torque.Eval(context),
+                                            context.get_time()))

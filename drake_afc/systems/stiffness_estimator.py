@@ -32,6 +32,103 @@ from drake_afc.math.task_state import (
 logger = logging.getLogger(__name__)
 
 
+ESTIMATOR_GROUPS = ("stiffness_estimate", "stability_bound", "estimator_status", "measurement_status", "contact")
+"""The estimator's state groups, in order (:meth:`StiffnessEstimation.initial_groups`)."""
+
+
+class StiffnessEstimation:
+    """The estimator's update as a plain object (no Drake context): what :class:`StiffnessEstimator` runs at each
+    update event and the sampled loop (drake_afc.systems.sampled_loop) at its ticks. The state is five arrays,
+    :data:`ESTIMATOR_GROUPS` (the StiffnessEstimator's docstring gives their layout)."""
+
+    def __init__(self, config: ForceLoopConfig, surface_normal, surface_point):
+        config.validate()
+        self.config = config
+        self.normal, self.surface_point = validate_surface(surface_normal, surface_point)
+        self.rollback = rollback_length(config)
+
+    @property
+    def updates(self) -> bool:
+        """Whether the estimate is updated at all (force loop on and estimate_stiffness)."""
+        return self.config.enabled and self.config.estimate_stiffness
+
+    def initial_groups(self) -> list[np.ndarray]:
+        cfg = self.config
+        return [np.array([cfg.initial_stiffness]), np.array([np.inf]), np.zeros(3), np.zeros(2),
+                np.concatenate([[0.0, 0.0, np.inf], np.full(self.rollback, cfg.initial_stiffness)])]
+
+    def update(self, groups, wrench: np.ndarray, pose: np.ndarray, t: float) -> list[np.ndarray]:
+        """The five groups after one update at time t (s) from ``groups`` (read only), the measured ``wrench``
+        (6, W, on the robot at E) and the tool ``pose`` (7: [p (m); quaternion wxyz]). Raises RuntimeError on a
+        non-finite position or (strict bound policy) a Theorem-2 violation."""
+        cfg = self.config
+        k_group, bound_group, status_group, measurement_group, contact_group = (np.array(g, dtype=float)
+                                                                                 for g in groups)
+        out = [k_group, bound_group, status_group, measurement_group, contact_group]
+        holding, num_skipped = measurement_group
+        if finite_wrench(wrench) is None:
+            # Sensor dropout: no measurement, so no gradient step; K_hat_e holds its last value.
+            measurement_group[:] = [1.0, num_skipped + 1]
+            return out
+        if holding:
+            measurement_group[:] = [0.0, num_skipped]
+        with np.errstate(all="ignore"):  # only p is used; the rotation may be degenerate
+            p, _ = unpack_task_pose(pose)
+        if not np.isfinite(p).all():
+            raise RuntimeError(f"StiffnessEstimator: non-finite task_pose position {p} at t = {t} s")
+
+        f = normal_force(wrench, self.normal)
+        K_hat = float(k_group[0])
+        history = contact_group[3:]
+        sup = supervise_contact(f, t, cfg.contact_threshold, bool(contact_group[0]), bool(contact_group[1]),
+                                contact_group[2], cfg.recontact_delay)
+        if sup.rollback and self.rollback > 0:
+            K_hat = float(history[0])
+            k_group[0] = K_hat
+        if self.rollback > 0:  # the estimate before this update joins the history (held ones too)
+            history = np.append(history[1:], K_hat)
+        out[4] = np.concatenate([[sup.in_contact, sup.lost, sup.contact_since], history])
+        if not sup.update:
+            return out  # E5: no update without contact (or before a re-contact has settled); K_hat is held.
+
+        delta = penetration(p, self.surface_point, self.normal)
+        if not delta > 0.0:
+            return out  # the tool is not below the surface plane: the measured force is noise or bias, not contact
+        num_updates, num_violations, num_clamped = status_group
+        if cfg.normalized_step is not None and not delta >= cfg.min_penetration:
+            return out  # the normalised step divides by Delta^2
+        eta = update_parameter(cfg, delta)
+        bound = stability_bound(delta)
+        if not eta < bound:
+            message = (
+                f"StiffnessEstimator: Theorem-2 bound violated at t = {t:.6g} s: "
+                f"eta = {eta:.6g} m^-2 >= 2/Delta^2 = {bound:.6g} m^-2 "
+                f"(Delta = {delta:.6g} m, eta*Delta^2 = {eta * delta * delta:.4g} >= 2)")
+            if cfg.bound_policy == "strict":
+                raise RuntimeError(message + "; bound_policy is 'strict'")
+            if num_violations == 0:
+                logger.warning("%s; bound_policy is 'warn', the estimate may diverge "
+                               "(further violations are only counted)", message)
+            num_violations += 1
+
+        K_step = stiffness_update(K_hat, f, delta, eta)
+        K_new = clamp_stiffness(K_step, cfg.stiffness_min, cfg.stiffness_max)
+        if not np.isfinite(K_new):  # Cannot happen with finite inputs; never emit a NaN.
+            raise RuntimeError(f"StiffnessEstimator: non-finite estimate at t = {t} s")
+        if K_new != K_step:
+            if num_clamped == 0:
+                logger.warning(
+                    "StiffnessEstimator: at t = %.6g s the update gave K_hat = %.6g N/m, clamped to %.6g N/m "
+                    "(force_loop.stiffness_min/stiffness_max = [%g, %g] N/m): the surface's stiffness is outside "
+                    "that range or the estimate diverges, and the force will not settle at F_d (further clamped "
+                    "updates are only counted)", t, K_step, K_new, cfg.stiffness_min, cfg.stiffness_max)
+            num_clamped += 1
+        k_group[0] = K_new
+        bound_group[0] = bound
+        status_group[:] = [num_updates + 1, num_violations, num_clamped]
+        return out
+
+
 class StiffnessEstimator(LeafSystem):
     r"""Periodic estimate K_hat_e of the environment stiffness from the measured contact force.
 
@@ -99,104 +196,35 @@ class StiffnessEstimator(LeafSystem):
 
     def __init__(self, config: ForceLoopConfig, surface_normal, surface_point):
         super().__init__()
-        config.validate()
+        self._estimation = StiffnessEstimation(config, surface_normal, surface_point)
         self._config = config
-        self._n, self._p_e = validate_surface(surface_normal, surface_point)
 
         self._wrench_port = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
         self._pose_port = self.DeclareVectorInputPort("task_pose", TASK_POSE_SIZE)
 
-        self._k_index = self.DeclareDiscreteState(np.array([config.initial_stiffness]))
-        self._bound_index = self.DeclareDiscreteState(np.array([np.inf]))
-        self._status_index = self.DeclareDiscreteState(np.zeros(3))
-        self._measurement_index = self.DeclareDiscreteState(np.zeros(2))
-        self._rollback = rollback_length(config)
-        self._contact_index = self.DeclareDiscreteState(np.concatenate(
-            [[0.0, 0.0, np.inf], np.full(self._rollback, config.initial_stiffness)]))
-
-        if config.enabled and config.estimate_stiffness:
+        self._groups = [self.DeclareDiscreteState(value) for value in self._estimation.initial_groups()]
+        if self._estimation.updates:
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=config.update_period, offset_sec=0.0, update=self._update)
             # The same handler as a forced event, so tests and tools can trigger one update.
             self.DeclareForcedDiscreteUpdateEvent(self._update)
 
-        self._estimate_port = self.DeclareStateOutputPort("stiffness_estimate", self._k_index)
-        self._bound_port = self.DeclareStateOutputPort("stability_bound", self._bound_index)
-        self._status_port = self.DeclareStateOutputPort("estimator_status", self._status_index)
-        self._measurement_port = self.DeclareStateOutputPort("measurement_status", self._measurement_index)
+        for name, index in zip(ESTIMATOR_GROUPS[:4], self._groups):
+            self.DeclareStateOutputPort(name, index)
 
     @property
     def config(self) -> ForceLoopConfig:
         return self._config
 
-    # Context helpers ----------------------------------------------------------------------
+    @property
+    def estimation(self) -> StiffnessEstimation:
+        """The update as a plain object (what the sampled loop runs)."""
+        return self._estimation
+
     # Event handler ------------------------------------------------------------------------
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        cfg = self._config
-        wrench = self._wrench_port.Eval(context)
-        pose = self._pose_port.Eval(context)
-        t = context.get_time()
-        holding, num_skipped = context.get_discrete_state(self._measurement_index).value()
-        if finite_wrench(wrench) is None:
-            # Sensor dropout: no measurement, so no gradient step; K_hat_e holds its last value.
-            discrete_state.get_mutable_vector(self._measurement_index).SetFromVector([1.0, num_skipped + 1])
-            return
-        if holding:
-            discrete_state.get_mutable_vector(self._measurement_index).SetFromVector([0.0, num_skipped])
-        with np.errstate(all="ignore"):  # only p is used; the rotation may be degenerate
-            p, _ = unpack_task_pose(pose)
-        if not np.isfinite(p).all():
-            raise RuntimeError(f"StiffnessEstimator: non-finite task_pose position {p} at t = {t} s")
-
-        f = normal_force(wrench, self._n)
-        K_hat = float(context.get_discrete_state(self._k_index).GetAtIndex(0))
-        contact = context.get_discrete_state(self._contact_index).value()
-        history = contact[3:]
-        sup = supervise_contact(f, t, cfg.contact_threshold, bool(contact[0]), bool(contact[1]), contact[2],
-                                cfg.recontact_delay)
-        if sup.rollback and self._rollback > 0:
-            K_hat = float(history[0])
-            discrete_state.get_mutable_vector(self._k_index).SetAtIndex(0, K_hat)
-        if self._rollback > 0:  # the estimate before this update joins the history (held ones too)
-            history = np.append(history[1:], K_hat)
-        discrete_state.get_mutable_vector(self._contact_index).SetFromVector(
-            np.concatenate([[sup.in_contact, sup.lost, sup.contact_since], history]))
-        if not sup.update:
-            return  # E5: no update without contact (or before a re-contact has settled); K_hat is held.
-
-        delta = penetration(p, self._p_e, self._n)
-        if not delta > 0.0:
-            return  # the tool is not below the surface plane: the measured force is noise or bias, not contact
-        num_updates, num_violations, num_clamped = context.get_discrete_state(self._status_index).value()
-        if cfg.normalized_step is not None and not delta >= cfg.min_penetration:
-            return  # the normalised step divides by Delta^2
-        eta = update_parameter(cfg, delta)
-        bound = stability_bound(delta)
-        if not eta < bound:
-            message = (
-                f"StiffnessEstimator: Theorem-2 bound violated at t = {t:.6g} s: "
-                f"eta = {eta:.6g} m^-2 >= 2/Delta^2 = {bound:.6g} m^-2 "
-                f"(Delta = {delta:.6g} m, eta*Delta^2 = {eta * delta * delta:.4g} >= 2)")
-            if cfg.bound_policy == "strict":
-                raise RuntimeError(message + "; bound_policy is 'strict'")
-            if num_violations == 0:
-                logger.warning("%s; bound_policy is 'warn', the estimate may diverge "
-                               "(further violations are only counted)", message)
-            num_violations += 1
-
-        K_step = stiffness_update(K_hat, f, delta, eta)
-        K_new = clamp_stiffness(K_step, cfg.stiffness_min, cfg.stiffness_max)
-        if not np.isfinite(K_new):  # Cannot happen with finite inputs; never emit a NaN.
-            raise RuntimeError(f"StiffnessEstimator: non-finite estimate at t = {t} s")
-        if K_new != K_step:
-            if num_clamped == 0:
-                logger.warning(
-                    "StiffnessEstimator: at t = %.6g s the update gave K_hat = %.6g N/m, clamped to %.6g N/m "
-                    "(force_loop.stiffness_min/stiffness_max = [%g, %g] N/m): the surface's stiffness is outside "
-                    "that range or the estimate diverges, and the force will not settle at F_d (further clamped "
-                    "updates are only counted)", t, K_step, K_new, cfg.stiffness_min, cfg.stiffness_max)
-            num_clamped += 1
-        discrete_state.get_mutable_vector(self._k_index).SetAtIndex(0, K_new)
-        discrete_state.get_mutable_vector(self._bound_index).SetAtIndex(0, bound)
-        discrete_state.get_mutable_vector(self._status_index).SetFromVector(
-            [num_updates + 1, num_violations, num_clamped])
+        groups = self._estimation.update([context.get_discrete_state(i).get_value() for i in self._groups],
+                                         self._wrench_port.Eval(context), self._pose_port.Eval(context),
+                                         context.get_time())
+        for index, values in zip(self._groups, groups):
+            discrete_state.get_mutable_vector(index).SetFromVector(values)

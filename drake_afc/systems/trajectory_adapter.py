@@ -6,6 +6,7 @@ The method: docs/method.md, "Stiffness estimation and trajectory adaptation".
 from __future__ import annotations
 
 import math
+import typing
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -20,10 +21,10 @@ from pydrake.systems.framework import (
 from drake_afc.math.faults import finite_wrench
 from drake_afc.math.force_loop import (
     ForceLoopConfig,
+    ForceLoopStep,
     adapt_desired_task_state,
     advance_normal_motion,
     approach_speed_bound,
-    force_loop_step,
     ideal_normal_position,
     impedance_force,
     joint_rates_along_normal,
@@ -41,6 +42,141 @@ from drake_afc.math.task_state import (
 
 FORCE_LOOP_STATE_SIZE = 5
 """``force_loop_state`` layout: [active (0/1), x_hat* (m), x_c (m), E (m), f (N)]."""
+
+
+class NormalMotion(typing.NamedTuple):
+    """The adaptation's values at one state while active (:meth:`TrajectoryAdaptation.normal_motion`)."""
+
+    x_star: float  # x_hat* (m)
+    force: float | None  # the measured normal force f (N), None without a finite measurement
+    state: tuple  # (x_c, xdot_c, E, Edot) (m, m/s, m, m/s)
+    rates: tuple  # (xdot_c, xddot_c, Edot, Eddot)
+    speed_bound: float  # the filter's speed bound (m/s), inf without one
+
+
+class TrajectoryAdaptation:
+    """The adaptation of the nominal trajectory as a plain object (no Drake context): what
+    :class:`TrajectoryAdapter` computes at its state and the sampled loop (drake_afc.systems.sampled_loop) at each
+    tick. Arguments as TrajectoryAdapter's. The activation state is [active (0/1), t_a (s), |xdot_c(t_a)| (m/s)]."""
+
+    def __init__(self, config: ForceLoopConfig, surface_normal, surface_point, activation_time: float,
+                 velocity_limits=None, held_joint: int | None = None, min_abs_z: float = 0.1):
+        config.validate()
+        self.config = config
+        self.normal, p_e = validate_surface(surface_normal, surface_point)
+        self.x_e = float(np.dot(self.normal, p_e))
+        activation_time = float(activation_time)
+        if math.isnan(activation_time):
+            raise ValueError("activation_time must be a time in s (or inf), got nan")
+        self.activation_time = activation_time
+        # Periodic event times k*h are not exact in floating point; accept a check that lands
+        # a hair before activation_time.
+        self._time_tolerance = 1e-9 * max(1.0, abs(activation_time)) if math.isfinite(activation_time) else 0.0
+        self.velocity_limits = None
+        if velocity_limits is not None and config.approach_speed_fraction is not None:
+            self.velocity_limits = np.asarray(velocity_limits, dtype=float)
+            if self.velocity_limits.shape != (7,) or not np.all(self.velocity_limits > 0.0):
+                raise ValueError(f"velocity_limits must be 7 values > 0 rad/s, got {velocity_limits!r}")
+        self.held_joint = held_joint
+        self.min_abs_z = float(min_abs_z)
+
+    @property
+    def needs_kinematics(self) -> bool:
+        """Whether the speed bound reads the projector's Decomposition."""
+        return self.velocity_limits is not None
+
+    @staticmethod
+    def initial_activation() -> np.ndarray:
+        return np.array([0.0, np.inf, 0.0])
+
+    def force(self, wrench) -> float | None:
+        """The measured normal force f (N), or None without a finite measurement (sensor dropout)."""
+        wrench = finite_wrench(wrench)
+        return None if wrench is None else normal_force(wrench, self.normal)
+
+    def x_star(self, K_hat: float, t: float) -> float:
+        """x_hat* (m) for the estimate K_hat (N/m, finite and > 0, else RuntimeError)."""
+        K_hat = float(K_hat)
+        if not (math.isfinite(K_hat) and K_hat > 0.0):
+            raise RuntimeError(f"TrajectoryAdapter: stiffness_estimate must be finite and > 0, got {K_hat} "
+                               f"at t = {t} s")
+        return ideal_normal_position(self.x_e, self.config.desired_force, K_hat)
+
+    def speed_bound(self, d, t: float, t_a: float, initial_speed: float) -> float:
+        """The ramped speed bound (m/s) at time t (s) and the Decomposition ``d`` for an activation at t_a (s) at
+        ``initial_speed`` (m/s); inf without velocity limits."""
+        if self.velocity_limits is None:
+            return math.inf
+        rates = joint_rates_along_normal(d.J_bar, d.Z, self.normal, self.held_joint, self.min_abs_z)
+        full = approach_speed_bound(rates, self.velocity_limits, self.config.approach_speed_fraction)
+        return ramped_speed_bound(full, initial_speed, t - t_a, self.config.approach_ramp_time)
+
+    def normal_motion(self, filter_state, activation, K_hat: float, wrench, d, t: float) -> NormalMotion:
+        """The values while active at the filter state [x_c, xdot_c, E, Edot] and ``activation``."""
+        cfg = self.config
+        x_c, xdot_c, E, Edot = (float(v) for v in filter_state)
+        x_star = self.x_star(K_hat, t)
+        f = self.force(wrench)
+        bound = math.inf
+        if self.velocity_limits is not None and activation[0] > 0.5:
+            bound = self.speed_bound(d, t, float(activation[1]), float(activation[2]))
+        _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency, bound)
+        _, Eddot = target_impedance_derivatives(E, Edot, cfg.desired_force, impedance_force(f, cfg.desired_force),
+                                                cfg.target_inertia, cfg.target_damping, cfg.target_stiffness)
+        return NormalMotion(x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot), bound)
+
+    def activation(self, active: bool, nominal, wrench, t: float) -> tuple[float, float, float] | None:
+        """(t, n^T p_d0(t), n^T pdot_d0(t)) if the loop activates at this check (inactive, and f > f_on or
+        t >= activation_time), else None."""
+        if active:
+            return None
+        f = self.force(wrench)
+        by_force = f is not None and f > self.config.contact_threshold  # no measurement: no switch
+        by_time = t >= self.activation_time - self._time_tolerance
+        if not (by_force or by_time):
+            return None
+        x0, xdot0, _ = normal_components(nominal, self.normal)
+        return t, x0, xdot0
+
+    def desired_task_state(self, nominal, motion: NormalMotion | None) -> np.ndarray:
+        """The ``desired_task_state`` output: ``nominal`` (inactive: ``motion`` None) or its normal part replaced."""
+        if motion is None:
+            return np.array(nominal, dtype=float)
+        (x_c, xdot_c, E, Edot), (_, xddot_c, _, Eddot) = motion.state, motion.rates
+        return adapt_desired_task_state(nominal, self.normal, x_c + E, xdot_c + Edot, xddot_c + Eddot)
+
+    def force_loop_state(self, active: bool, filter_state, nominal, K_hat: float, wrench, t: float) -> np.ndarray:
+        """The ``force_loop_state`` output [active, x_hat*, x_c, E, f] (f NaN without a measurement)."""
+        x_star = self.x_star(K_hat, t)
+        f = self.force(wrench)
+        f = math.nan if f is None else f  # logged as is: NaN while there is no measurement
+        if active:
+            return np.array([1.0, x_star, filter_state[0], filter_state[2], f])
+        x0, _, _ = normal_components(nominal, self.normal)
+        return np.array([0.0, x_star, x0, 0.0, f])
+
+    def tick(self, filter_state, activation, nominal, K_hat: float, wrench, d, t: float, step: ForceLoopStep,
+             motion: NormalMotion | None = None):
+        """One tick of the sampled adaptation: (filter state, activation state) after it, or None if nothing
+        changes (inactive and not activating). ``motion``: :meth:`normal_motion` at this tick when active (what
+        the outputs computed), else computed here."""
+        if activation[0] > 0.5:
+            if motion is None:
+                motion = self.normal_motion(filter_state, activation, K_hat, wrench, d, t)
+            x_star, f, state, bound = motion.x_star, motion.force, motion.state, motion.speed_bound
+            activation_next = activation
+        else:
+            start = self.activation(False, nominal, wrench, t)
+            if start is None:
+                return None
+            t_a, x0, xdot0 = start
+            state, initial_speed = (x0, xdot0, 0.0, 0.0), abs(xdot0)
+            activation_next = np.array([1.0, t_a, initial_speed])
+            x_star, f = self.x_star(K_hat, t), self.force(wrench)
+            bound = self.speed_bound(d, t, t_a, initial_speed)
+        cfg = self.config
+        return (advance_normal_motion(state, x_star, impedance_force(f, cfg.desired_force), bound, cfg, step),
+                activation_next)
 
 
 class TrajectoryAdapter(LeafSystem):
@@ -70,8 +206,7 @@ class TrajectoryAdapter(LeafSystem):
     - ``kinematics`` (abstract :class:`drake_afc.math.decomposition.Decomposition`, the projector's), declared
       only with ``velocity_limits``: Jbar and Z at the current state, for the speed bound below.
 
-    Continuous state (4): [x_c (m), xdot_c (m/s), E (m), Edot (m/s)], all along n (discrete with
-    ``sample_period``, see below). Once active,
+    Continuous state (4): [x_c (m), xdot_c (m/s), E (m), Edot (m/s)], all along n. Once active,
 
         x_hat* = x_e + F_d / K_hat_e                                  (paper 33), x_e = n^T p_e
         xddot_c = omega_f^2 (x_hat* - x_c) - 2 omega_f xdot_c        (critically damped filter)
@@ -92,13 +227,9 @@ class TrajectoryAdapter(LeafSystem):
     bumplessly, x_c = n^T p_d0(t_a), xdot_c = n^T pdot_d0(t_a), E = Edot = 0. It never
     deactivates. With ``config.enabled == False`` the event is not declared (pass-through).
 
-    Sampled (``sample_period`` h, s, a sampled controller's tick): the four filter values are a discrete state
-    instead, advanced once per tick (offset 0, like every tick of the loop) by a periodic discrete update that also
-    checks the activation (``check_period`` is then h): x_hat*, f and the speed bound are held over the tick and
-    the filter and the impedance are stepped exactly for that held input
-    (:func:`drake_afc.math.force_loop.advance_normal_motion`); at the activating tick the state is initialised as
-    above and stepped once. The outputs are the same functions of that state, so between ticks the adapter is
-    never evaluated (no continuous state, no time derivatives).
+    A sampled loop (scenario ``control_period``) runs the same adaptation once per tick inside
+    drake_afc.systems.sampled_loop, stepped exactly for the inputs held over the tick
+    (:meth:`TrajectoryAdaptation.tick`); this system is the continuous one.
 
     Outputs:
 
@@ -122,67 +253,32 @@ class TrajectoryAdapter(LeafSystem):
             declared and the approach speed is bounded.
         held_joint: the joint index the controller's null task holds still (N2: 1), or None.
         min_abs_z: the controller's N2 threshold on |Z_j| (its damped division below it).
-        sample_period: the tick (s, > 0) of a sampled force loop (discrete state, see above), or None: continuous.
     """
 
     def __init__(self, config: ForceLoopConfig, surface_normal, surface_point,
                  activation_time: float, check_period: float = 1e-3, velocity_limits=None,
-                 held_joint: int | None = None, min_abs_z: float = 0.1, sample_period: float | None = None):
+                 held_joint: int | None = None, min_abs_z: float = 0.1):
         super().__init__()
-        config.validate()
+        self._adaptation = TrajectoryAdaptation(config, surface_normal, surface_point, activation_time,
+                                                velocity_limits, held_joint, min_abs_z)
         self._config = config
-        self._n, p_e = validate_surface(surface_normal, surface_point)
-        self._x_e = float(np.dot(self._n, p_e))
-        activation_time = float(activation_time)
-        if math.isnan(activation_time):
-            raise ValueError("activation_time must be a time in s (or inf), got nan")
-        if sample_period is not None:
-            sample_period = float(sample_period)
-            if not (math.isfinite(sample_period) and sample_period > 0.0):
-                raise ValueError(f"sample_period must be finite and > 0 s or None, got {sample_period}")
-            check_period = sample_period  # one tick: the activation check is part of it
-        self._sample_period = sample_period
         check_period = float(check_period)
         if not (math.isfinite(check_period) and check_period > 0.0):
             raise ValueError(f"check_period must be finite and > 0, got {check_period}")
-        self._activation_time = activation_time
-        # Periodic event times k*h are not exact in floating point; accept a check that lands
-        # a hair before activation_time.
-        self._time_tolerance = 1e-9 * max(1.0, abs(activation_time)) if math.isfinite(
-            activation_time) else 0.0
 
         self._nominal_port = self.DeclareVectorInputPort("nominal_task_state",
                                                          DESIRED_TASK_STATE_SIZE)
         self._stiffness_port = self.DeclareVectorInputPort("stiffness_estimate", 1)
         self._wrench_port = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
-
-        self._velocity_limits = None
-        if velocity_limits is not None and config.approach_speed_fraction is not None:
-            self._velocity_limits = np.asarray(velocity_limits, dtype=float)
-            if self._velocity_limits.shape != (7,) or not np.all(self._velocity_limits > 0.0):
-                raise ValueError(f"velocity_limits must be 7 values > 0 rad/s, got {velocity_limits!r}")
+        if self._adaptation.needs_kinematics:
             self._kinematics_port = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
-        self._held_joint = held_joint
-        self._min_abs_z = float(min_abs_z)
 
-        if sample_period is None:
-            self.DeclareContinuousState(4)
-            filter_ticket = self.xc_ticket()
-        else:
-            self._filter_index = self.DeclareDiscreteState(4)
-            self._step = force_loop_step(config, sample_period)
-            filter_ticket = self.discrete_state_ticket(self._filter_index)
-        # [active (0/1), t_a (s), |xdot_c(t_a)| (m/s): where the speed bound's ramp starts]
-        self._activation_index = self.DeclareDiscreteState(np.array([0.0, np.inf, 0.0]))
+        self.DeclareContinuousState(4)
+        self._activation_index = self.DeclareDiscreteState(TrajectoryAdaptation.initial_activation())
 
-        if config.enabled and sample_period is not None:
-            # A discrete update, so that the controller's tick at the same time reads the state before it
-            # (an unrestricted update would be applied first).
-            self.DeclarePeriodicDiscreteUpdateEvent(period_sec=sample_period, offset_sec=0.0, update=self._tick)
-        elif config.enabled:
+        if config.enabled:
             self.DeclarePeriodicUnrestrictedUpdateEvent(
                 period_sec=check_period, offset_sec=0.0, update=self._check_activation)
-        if config.enabled:
             # Same handler as a forced event, so tests and tools can trigger one check.
             self.DeclareForcedUnrestrictedUpdateEvent(self._check_activation)
 
@@ -190,10 +286,10 @@ class TrajectoryAdapter(LeafSystem):
             self.input_port_ticket(self._nominal_port.get_index()),
             self.input_port_ticket(self._stiffness_port.get_index()),
             self.input_port_ticket(self._wrench_port.get_index()),
-            filter_ticket,
+            self.xc_ticket(),
             self.discrete_state_ticket(self._activation_index),
         }
-        if self._velocity_limits is not None:
+        if self._adaptation.needs_kinematics:
             # the speed bound reads the kinematics, and its ramp the time
             prerequisites |= {self.input_port_ticket(self._kinematics_port.get_index()), self.time_ticket()}
         # The normal motion once per state: the derivatives and the desired_task_state output both need it.
@@ -212,14 +308,14 @@ class TrajectoryAdapter(LeafSystem):
         return self._config
 
     @property
-    def sample_period(self) -> float | None:
-        """The tick (s) of a sampled adapter (discrete filter state), or None (continuous)."""
-        return self._sample_period
+    def adaptation(self) -> TrajectoryAdaptation:
+        """The adaptation as a plain object (what the sampled loop runs)."""
+        return self._adaptation
 
     @property
     def x_e(self) -> float:
         """n^T p_e (m)."""
-        return self._x_e
+        return self._adaptation.x_e
 
     # Context helpers ----------------------------------------------------------------------
     def is_active(self, context: Context) -> bool:
@@ -229,126 +325,44 @@ class TrajectoryAdapter(LeafSystem):
         """t_a (s), inf while inactive."""
         return float(context.get_discrete_state(self._activation_index).GetAtIndex(1))
 
-    # Internals ----------------------------------------------------------------------------
-    def _force(self, context: Context) -> float | None:
-        """The measured normal force f (N), or None without a finite measurement (sensor dropout)."""
-        wrench = finite_wrench(self._wrench_port.Eval(context))
-        return None if wrench is None else normal_force(wrench, self._n)
-
-    def _x_star(self, context: Context) -> float:
-        K_hat = float(self._stiffness_port.Eval(context)[0])
-        if not (math.isfinite(K_hat) and K_hat > 0.0):
-            raise RuntimeError(
-                f"TrajectoryAdapter: stiffness_estimate must be finite and > 0, got {K_hat} "
-                f"at t = {context.get_time()} s")
-        return ideal_normal_position(self._x_e, self._config.desired_force, K_hat)
-
     def approach_speed_bound(self, context: Context) -> float:
         """The filter's speed bound (m/s) now: inf without velocity limits or before the activation."""
-        if self._velocity_limits is None or not self.is_active(context):
+        if not self._adaptation.needs_kinematics or not self.is_active(context):
             return math.inf
         _, t_a, initial_speed = context.get_discrete_state(self._activation_index).CopyToVector()
-        return self._speed_bound(context, t_a, initial_speed)
+        return self._adaptation.speed_bound(self._kinematics_port.Eval(context), context.get_time(), t_a,
+                                            initial_speed)
 
-    def _speed_bound(self, context: Context, t_a: float, initial_speed: float) -> float:
-        """The ramped speed bound (m/s) at ``context`` for an activation at t_a (s) at ``initial_speed`` (m/s)."""
-        d = self._kinematics_port.Eval(context)
-        rates = joint_rates_along_normal(d.J_bar, d.Z, self._n, self._held_joint, self._min_abs_z)
-        full = approach_speed_bound(rates, self._velocity_limits, self._config.approach_speed_fraction)
-        return ramped_speed_bound(full, initial_speed, context.get_time() - t_a, self._config.approach_ramp_time)
-
-    def _filter_state(self, context: Context) -> np.ndarray:
-        """[x_c, xdot_c, E, Edot] (continuous state, or discrete when sampled)."""
-        if self._sample_period is None:
-            return context.get_continuous_state_vector().CopyToVector()
-        return context.get_discrete_state(self._filter_index).CopyToVector()
-
-    def _normal_motion(self, context: Context):
-        """(x_star, f, [x_c, xdot_c, E, Edot], [xdot_c, xddot_c, Edot, Eddot], speed bound) while active
-        (cached)."""
-        return self._motion_cache.Eval(context)
-
+    # Internals ----------------------------------------------------------------------------
     def _calc_normal_motion(self, context: Context, value) -> None:
-        cfg = self._config
-        x_c, xdot_c, E, Edot = self._filter_state(context)
-        x_star = self._x_star(context)
-        f = self._force(context)
-        bound = self.approach_speed_bound(context)
-        _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency, bound)
-        _, Eddot = target_impedance_derivatives(E, Edot, cfg.desired_force,
-                                                impedance_force(f, cfg.desired_force), cfg.target_inertia,
-                                                cfg.target_damping, cfg.target_stiffness)
-        value.set_value((x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot), bound))
-
-    def _activation(self, context: Context) -> tuple[float, float, float] | None:
-        """(t, n^T p_d0(t), n^T pdot_d0(t)) if the loop activates at this check (inactive, and f > f_on or
-        t >= activation_time), else None."""
-        if self.is_active(context):
-            return None
-        t = context.get_time()
-        f = self._force(context)
-        by_force = f is not None and f > self._config.contact_threshold  # no measurement: no switch
-        by_time = t >= self._activation_time - self._time_tolerance
-        if not (by_force or by_time):
-            return None
-        x0, xdot0, _ = normal_components(self._nominal_port.Eval(context), self._n)
-        return t, x0, xdot0
+        d = self._kinematics_port.Eval(context) if self._adaptation.needs_kinematics else None
+        value.set_value(self._adaptation.normal_motion(
+            context.get_continuous_state_vector().CopyToVector(),
+            context.get_discrete_state(self._activation_index).get_value(),
+            self._stiffness_port.Eval(context)[0], self._wrench_port.Eval(context), d, context.get_time()))
 
     def _check_activation(self, context: Context, state: State):
-        activation = self._activation(context)
+        activation = self._adaptation.activation(self.is_active(context), self._nominal_port.Eval(context),
+                                                 self._wrench_port.Eval(context), context.get_time())
         if activation is None:
             return EventStatus.DidNothing()
         t, x0, xdot0 = activation
         state.get_mutable_discrete_state(self._activation_index).SetFromVector([1.0, t, abs(xdot0)])
-        if self._sample_period is None:
-            state.get_mutable_continuous_state().SetFromVector([x0, xdot0, 0.0, 0.0])
-        else:
-            state.get_mutable_discrete_state(self._filter_index).SetFromVector([x0, xdot0, 0.0, 0.0])
-        return EventStatus.Succeeded()
-
-    def _tick(self, context: Context, discrete_state) -> EventStatus:
-        """The sampled loop's tick: the activation check, then (active) one step of the filter and the impedance."""
-        if self.is_active(context):
-            # what the outputs computed at this tick (the same context): no second evaluation
-            x_star, f, state, _, bound = self._normal_motion(context)
-        else:
-            activation = self._activation(context)
-            if activation is None:
-                return EventStatus.DidNothing()
-            t_a, x0, xdot0 = activation
-            state, initial_speed = (x0, xdot0, 0.0, 0.0), abs(xdot0)
-            discrete_state.get_mutable_vector(self._activation_index).SetFromVector([1.0, t_a, initial_speed])
-            x_star, f = self._x_star(context), self._force(context)
-            bound = math.inf if self._velocity_limits is None else self._speed_bound(context, t_a, initial_speed)
-        cfg = self._config
-        discrete_state.get_mutable_vector(self._filter_index).SetFromVector(advance_normal_motion(
-            state, x_star, impedance_force(f, cfg.desired_force), bound, cfg, self._step))
+        state.get_mutable_continuous_state().SetFromVector([x0, xdot0, 0.0, 0.0])
         return EventStatus.Succeeded()
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives) -> None:
-        if self._sample_period is not None:
-            return  # no continuous state
         if not self.is_active(context):
             derivatives.get_mutable_vector().SetZero()
             return
-        derivatives.get_mutable_vector().SetFromVector(self._normal_motion(context)[3])
+        derivatives.get_mutable_vector().SetFromVector(self._motion_cache.Eval(context).rates)
 
     def _calc_desired_task_state(self, context: Context, output) -> None:
-        nominal = self._nominal_port.Eval(context)
-        if not self.is_active(context):
-            output.SetFromVector(nominal)
-            return
-        _, _, (x_c, xdot_c, E, Edot), (_, xddot_c, _, Eddot), _ = self._normal_motion(context)
-        output.SetFromVector(adapt_desired_task_state(
-            nominal, self._n, x_c + E, xdot_c + Edot, xddot_c + Eddot))
+        motion = self._motion_cache.Eval(context) if self.is_active(context) else None
+        output.SetFromVector(self._adaptation.desired_task_state(self._nominal_port.Eval(context), motion))
 
     def _calc_force_loop_state(self, context: Context, output) -> None:
-        x_star = self._x_star(context)
-        f = self._force(context)
-        f = math.nan if f is None else f  # logged as is: NaN while there is no measurement
-        if self.is_active(context):
-            x_c, _, E, _ = self._filter_state(context)
-            output.SetFromVector([1.0, x_star, x_c, E, f])
-        else:
-            x0, _, _ = normal_components(self._nominal_port.Eval(context), self._n)
-            output.SetFromVector([0.0, x_star, x0, 0.0, f])
+        output.SetFromVector(self._adaptation.force_loop_state(
+            self.is_active(context), context.get_continuous_state_vector().CopyToVector(),
+            self._nominal_port.Eval(context), self._stiffness_port.Eval(context)[0], self._wrench_port.Eval(context),
+            context.get_time()))

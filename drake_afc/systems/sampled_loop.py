@@ -1,0 +1,323 @@
+"""SampledLoop: a sampled task-space controller's whole tick as one LeafSystem (scenario ``control_period``).
+
+A real robot's controller runs once per period h: it reads the joint encoders and the force sensor, computes one
+torque and holds it until the next tick. This system is that controller, for the task-space controllers of the
+project (AdaptiveFuzzy, Oracle, ReferenceImpedance) with the force loop and the singularity guard:
+
+    station.state ──────────┐
+    station.contact_wrench ─┼─► SampledLoop ──actuation (held)──► station.actuation
+    nominal_task_state ─────┘
+
+Everything a tick computes happens in one periodic discrete update (period h, offset 0), read from one cache
+entry ("tick") that one kinematics query of the nominal model feeds: the decomposition (the projector's
+:meth:`~drake_afc.systems.projector.TaskNullSpaceProjector.compute`), the wrench filter
+(drake_afc.math.wrench_filter), the trajectory adaptation (:class:`~drake_afc.systems.trajectory_adapter.
+TrajectoryAdaptation`), the law (:class:`~drake_afc.systems.fuzzy_adaptive_controller.FuzzyAdaptiveLaw`,
+:class:`~drake_afc.systems.oracle_controller.OracleLaw` or :class:`~drake_afc.systems.reference_controller.
+ReferenceImpedanceLaw`), the projection to joint torques, the guard (drake_afc.systems.singularity_guard.
+guarded_torque), then the next states: the weights' normalised step, N2's hold target, the adaptation's exact
+step and the stiffness estimate (:class:`~drake_afc.systems.stiffness_estimator.StiffnessEstimation`, at the first
+tick of each update period T_u). These are the same objects the continuous diagram's separate LeafSystems wrap,
+so the sampled loop computes what they compute, held over each tick.
+
+Timing (as a real controller's): the torque commanded over [t_k, t_k + h) is computed from the state at t_k and
+the sensor's sample it holds then; it is the ``actuation`` output, a state of this system (so the plant's
+integrator never calls into Python between ticks). The diagnostic outputs are computed from the same cache: a
+logger published at a tick (before the tick's update) reads the tick's own computation.
+
+Ports:
+
+* ``state`` (14): [q (rad); qdot (rad/s)] of the arm; ``contact_wrench`` (6): the sensor's wrench on the robot at
+  the tool point E, W, [N; N m] (NaN during a dropout); ``nominal_task_state`` (19): the plan
+  (drake_afc.math.task_state layout).
+* ``actuation`` (7, N m): the held joint torque. ``desired_task_state`` (19), ``task_pose`` (7), ``task_velocity``
+  (6), ``null_velocity`` (1), ``manipulability`` (1), ``task_force`` (7) and, with their parts, ``singular_blend``
+  (1), ``hold_offset`` (1, rad), ``force_loop_state`` (5), ``stiffness_estimate`` (1, N/m), ``stability_bound``
+  (1, m^-2), ``estimator_status`` (3), ``measurement_status`` (2): as the continuous diagram's systems of the same
+  names.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
+
+from drake_afc.math.force_loop import force_loop_step
+from drake_afc.math.smoothstep import singular_blend
+from drake_afc.math.task_state import (
+    CONTACT_WRENCH_SIZE,
+    DESIRED_TASK_STATE_SIZE,
+    TASK_POSE_SIZE,
+    pack_task_pose,
+)
+from drake_afc.math.wrench_filter import filter_gain, filtered_sample
+from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveLaw, LawValue
+from drake_afc.systems.oracle_controller import OracleLaw
+from drake_afc.systems.reference_controller import ReferenceImpedanceLaw
+from drake_afc.systems.singularity_guard import guarded_torque
+from drake_afc.systems.stiffness_estimator import ESTIMATOR_GROUPS, StiffnessEstimation
+from drake_afc.systems.trajectory_adapter import FORCE_LOOP_STATE_SIZE, TrajectoryAdaptation
+
+__all__ = ["SampledLoop"]
+
+_UPDATE_TOLERANCE = 1e-9  # of an update period: a tick an ulp before k T_u is the tick at k T_u
+
+
+class _Tick:
+    """The cache value: what one tick computes at a context (buffers made once per context)."""
+
+    def __init__(self, law_workspace):
+        self.law = LawValue(law_workspace)  # the adaptive law's workspace (or the Oracle's LawEvaluation)
+        self.d = None  # the Decomposition
+        self.desired = np.zeros(DESIRED_TASK_STATE_SIZE)
+        self.task_pose = np.zeros(TASK_POSE_SIZE)
+        self.wrench = np.zeros(CONTACT_WRENCH_SIZE)  # what the law's -F_ext feed-forward reads (filtered)
+        self.task_force = np.zeros(7)
+        self.hold_rate = 0.0  # rad/s
+        self.torque = np.zeros(7)
+        self.blend = 0.0
+        self.motion = None  # the adaptation's NormalMotion while active
+        self.force_loop_state = np.zeros(FORCE_LOOP_STATE_SIZE)
+
+    def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers
+        workspace = self.law.get_value()
+        return _Tick(workspace.__deepcopy__(memo) if hasattr(workspace, "__deepcopy__") else None)
+
+
+class SampledLoop(LeafSystem):
+    """The sampled controller's tick (module docstring).
+
+    Args:
+        period: the tick h (s, > 0).
+        projector: the TaskNullSpaceProjector of the nominal model (used for its decomposition; it need not be in
+            any diagram).
+        law: a FuzzyAdaptiveLaw or OracleLaw built with ``sample_period=period``, or a ReferenceImpedanceLaw.
+        wrench_filter_time_constant: tau (s) of the low-pass filter on the wrench the Theorem-1 laws' -F_ext
+            feed-forward reads, stepped once per tick (0: the sample itself).
+        adaptation: the force loop's TrajectoryAdaptation, or None (no force loop: the plan is the reference).
+        estimation: the force loop's StiffnessEstimation (with ``adaptation``), or None.
+        guard: (SingularityGuardConfig, joint velocity limits in rad/s) of the fallback, or None.
+    """
+
+    def __init__(self, period: float, projector, law, *, wrench_filter_time_constant: float = 0.0,
+                 adaptation: TrajectoryAdaptation | None = None, estimation: StiffnessEstimation | None = None,
+                 guard=None):
+        super().__init__()
+        period = float(period)
+        if not (math.isfinite(period) and period > 0.0):
+            raise ValueError(f"SampledLoop: the period must be a finite number > 0 s, got {period!r}")
+        if isinstance(law, (FuzzyAdaptiveLaw, OracleLaw)) and law.sample_period != period:
+            raise ValueError(f"SampledLoop: the law was built for a tick of {law.sample_period} s, not {period} s")
+        if not isinstance(law, (FuzzyAdaptiveLaw, OracleLaw, ReferenceImpedanceLaw)):
+            raise TypeError(f"SampledLoop: not a task-space law: {type(law).__name__}")
+        if (adaptation is None) != (estimation is None):
+            raise ValueError("SampledLoop: the force loop needs both its adaptation and its estimation")
+        self._period = period
+        self._projector = projector
+        self._law = law
+        self._adaptive = isinstance(law, FuzzyAdaptiveLaw)
+        self._theorem1 = isinstance(law, (FuzzyAdaptiveLaw, OracleLaw))
+        self._alpha = None  # the wrench filter's gain, None: no filter
+        if self._theorem1 and wrench_filter_time_constant > 0.0:
+            self._alpha = filter_gain(period, wrench_filter_time_constant)
+        self._adaptation, self._estimation = adaptation, estimation
+        self._guard = guard
+        self._step = force_loop_step(adaptation.config, period) if adaptation is not None else None
+
+        self._state_port = self.DeclareVectorInputPort("state", 14)
+        self._wrench_port = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+        self._nominal_port = self.DeclareVectorInputPort("nominal_task_state", DESIRED_TASK_STATE_SIZE)
+
+        # Discrete state: what a controller keeps from one tick to the next.
+        self._torque = self.DeclareDiscreteState(7)
+        self._hold = self.DeclareDiscreteState(1)
+        self._weights = self.DeclareDiscreteState(law.x0) if self._adaptive else None
+        self._memory = self.DeclareDiscreteState(CONTACT_WRENCH_SIZE) if self._alpha is not None else None
+        self._filter = self._activation = None
+        self._estimator = []
+        if adaptation is not None:
+            self._filter = self.DeclareDiscreteState(4)
+            self._activation = self.DeclareDiscreteState(TrajectoryAdaptation.initial_activation())
+            self._estimator = [self.DeclareDiscreteState(value) for value in estimation.initial_groups()]
+
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialise)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._advance)
+
+        workspace = law.new_workspace() if self._adaptive else None
+        self._cache = self.DeclareCacheEntry(
+            "tick", ValueProducer(allocate=AbstractValue.Make(_Tick(workspace)).Clone, calc=self._calc_tick),
+            prerequisites_of_calc={self.all_sources_ticket()})
+        ticket = {self._cache.ticket()}
+
+        def output(name, size, read):
+            self.DeclareVectorOutputPort(name, BasicVector(size),
+                                         lambda context, out: out.SetFromVector(read(self._cache.Eval(context))),
+                                         prerequisites_of_calc=ticket)
+
+        self.DeclareStateOutputPort("actuation", self._torque)
+        output("desired_task_state", DESIRED_TASK_STATE_SIZE, lambda tick: tick.desired)
+        output("task_pose", TASK_POSE_SIZE, lambda tick: tick.task_pose)
+        output("task_velocity", 6, lambda tick: tick.d.task_velocity)
+        output("null_velocity", 1, lambda tick: [tick.d.null_velocity])
+        output("manipulability", 1, lambda tick: [tick.d.manipulability])
+        output("task_force", 7, lambda tick: tick.task_force)
+        if guard is not None:
+            output("singular_blend", 1, lambda tick: [tick.blend])
+        if self.yields_hold:
+            self.DeclareStateOutputPort("hold_offset", self._hold)
+        if adaptation is not None:
+            output("force_loop_state", FORCE_LOOP_STATE_SIZE, lambda tick: tick.force_loop_state)
+            for name, index in zip(ESTIMATOR_GROUPS[:4], self._estimator):
+                self.DeclareStateOutputPort(name, index)
+
+    # --- accessors ---------------------------------------------------------------------------------------
+    @property
+    def period(self) -> float:
+        """The tick h (s)."""
+        return self._period
+
+    @property
+    def core(self):
+        """The law the tick runs (FuzzyAdaptiveLaw, OracleLaw or ReferenceImpedanceLaw)."""
+        return self._law
+
+    @property
+    def law(self):
+        """The Theorem-1 laws' ControlLaw (references, damping, null reference); None for ReferenceImpedance."""
+        return self._law.law if self._theorem1 else None
+
+    @property
+    def config(self):
+        """The controller's config."""
+        return self._law.config
+
+    @property
+    def premise(self):
+        """The adaptive law's premise (None for the others)."""
+        return getattr(self._law, "premise", None)
+
+    @property
+    def sample_period(self) -> float:
+        """The tick h (s)."""
+        return self._period
+
+    @property
+    def yields_hold(self) -> bool:
+        """Whether N2's hold target moves (ControlLaw.yields_hold): then ``hold_offset`` is an output."""
+        return self._theorem1 and self._law.law.yields_hold
+
+    def adaptive_state(self, context) -> np.ndarray:
+        """[Theta; delta_hat] in this system's ``context`` (the adaptive law's weights)."""
+        if self._weights is None:
+            raise ValueError(f"SampledLoop: a {type(self._law).__name__} has no adaptive state")
+        return context.get_discrete_state(self._weights).CopyToVector()
+
+    # --- the tick ----------------------------------------------------------------------------------------
+    def _calc_tick(self, context, value) -> None:
+        tick = value.get_mutable_value()
+        t = context.get_time()
+        x = self._state_port.Eval(context)
+        d = self._projector.compute(x[:7], x[7:])
+        tick.d = d
+        tick.task_pose[:] = pack_task_pose(d.position, d.rotation)
+        wrench = self._wrench_port.Eval(context)
+        nominal = self._nominal_port.Eval(context)
+        if self._adaptation is None:
+            tick.desired[:] = nominal
+        else:
+            adaptation = self._adaptation
+            activation = context.get_discrete_state(self._activation).get_value()
+            filter_state = context.get_discrete_state(self._filter).get_value()
+            K_hat = context.get_discrete_state(self._estimator[0]).get_value()[0]
+            active = activation[0] > 0.5
+            tick.motion = adaptation.normal_motion(filter_state, activation, K_hat, wrench, d, t) if active else None
+            tick.desired[:] = adaptation.desired_task_state(nominal, tick.motion)
+            tick.force_loop_state[:] = adaptation.force_loop_state(active, filter_state, nominal, K_hat, wrench, t)
+        if self._alpha is not None:
+            tick.wrench[:] = filtered_sample(context.get_discrete_state(self._memory).get_value(), wrench,
+                                             self._alpha)
+        else:
+            tick.wrench[:] = wrench
+        tick.task_force[:] = self._task_force(context, tick, t)
+        tau = self._projector.generalized_force(d, tick.task_force, t)
+        if self._guard is not None:
+            config, speed_limits = self._guard
+            tau = guarded_torque(config, speed_limits, d, tick.desired, tau, t)
+            tick.blend = singular_blend(d.manipulability, config.enter_manipulability, config.leave_manipulability)
+        tick.torque[:] = tau
+
+    def _task_force(self, context, tick: _Tick, t: float) -> np.ndarray:
+        """[F_x; F_n] of the law at the tick (and N2's hold-target rate into ``tick.hold_rate``)."""
+        law, d = self._law, tick.d
+        if isinstance(law, ReferenceImpedanceLaw):
+            return law.task_force(d, tick.desired, tick.wrench, t)
+        hold = context.get_discrete_state(self._hold).get_value()[0]
+        if self._adaptive:
+            law.evaluate(tick.law, d, tick.desired, tick.wrench, t,
+                         context.get_discrete_state(self._weights).get_value(), hold)
+            cached = tick.law.get_value()
+            u, finite = law.backend.task_force(cached)
+            nu_r = law.backend.reference_velocity(cached)
+        else:
+            evaluation = law.evaluate(d, tick.desired, tick.wrench, t, hold)
+            tick.law.set_value(evaluation)
+            u, nu_r = evaluation.task_force, evaluation.nu_r
+            finite = bool(np.isfinite(u).all())
+        if not finite:
+            raise RuntimeError(f"SampledLoop: non-finite task_force {u} at t={t}")
+        tick.hold_rate = law.law.hold_offset_rate(d, nu_r, hold)
+        return u
+
+    def _initialise(self, context, discrete_state):
+        """At t = 0 (before the first tick's update): the torque of the initial state, held from the start, and the
+        wrench filter's memory at the first sample (zero where it is not finite)."""
+        tick = self._cache.Eval(context)
+        discrete_state.get_mutable_vector(self._torque).SetFromVector(tick.torque)
+        if self._memory is not None:
+            sample = self._wrench_port.Eval(context)
+            discrete_state.get_mutable_vector(self._memory).SetFromVector(
+                sample if np.all(np.isfinite(sample)) else np.zeros(CONTACT_WRENCH_SIZE))
+
+    def _advance(self, context, discrete_state):
+        """The tick's update: the held torque, and every state one tick on."""
+        tick = self._cache.Eval(context)
+        t, h = context.get_time(), self._period
+        discrete_state.get_mutable_vector(self._torque).SetFromVector(tick.torque)
+        hold = context.get_discrete_state(self._hold).get_value()[0]
+        discrete_state.get_mutable_vector(self._hold).SetAtIndex(0, hold + h * tick.hold_rate)
+        if self._adaptive:
+            x = context.get_discrete_state(self._weights).get_value()
+            self._law.advance(tick.law.get_value(), tick.d, x, t,
+                              discrete_state.get_mutable_vector(self._weights).get_mutable_value())
+        if self._memory is not None and np.all(np.isfinite(tick.wrench)):
+            discrete_state.get_mutable_vector(self._memory).SetFromVector(tick.wrench)
+        if self._adaptation is not None:
+            self._advance_force_loop(context, discrete_state, tick, t)
+        return EventStatus.Succeeded()
+
+    def _advance_force_loop(self, context, discrete_state, tick: _Tick, t: float) -> None:
+        """The adaptation's step and, at the first tick of an update period T_u, the estimator's update (both
+        from the state before this tick, as the continuous diagram's simultaneous events)."""
+        wrench = self._wrench_port.Eval(context)
+        groups = [context.get_discrete_state(index).get_value() for index in self._estimator]
+        stepped = self._adaptation.tick(context.get_discrete_state(self._filter).get_value(),
+                                        context.get_discrete_state(self._activation).get_value(),
+                                        self._nominal_port.Eval(context), groups[0][0], wrench, tick.d, t,
+                                        self._step, tick.motion)
+        if stepped is not None:
+            discrete_state.get_mutable_vector(self._filter).SetFromVector(stepped[0])
+            discrete_state.get_mutable_vector(self._activation).SetFromVector(stepped[1])
+        if self._estimation.updates and self._starts_update_period(t):
+            updated = self._estimation.update(groups, wrench, tick.task_pose, t)
+            for index, values in zip(self._estimator, updated):
+                discrete_state.get_mutable_vector(index).SetFromVector(values)
+
+    def _starts_update_period(self, t: float) -> bool:
+        """Whether the tick at t (s) is the first at or after a multiple of the estimator's update period."""
+        k = math.floor(t / self._estimation.config.update_period + _UPDATE_TOLERANCE)
+        before = math.floor((t - self._period) / self._estimation.config.update_period + _UPDATE_TOLERANCE)
+        return t <= 0.0 or k > before
+
