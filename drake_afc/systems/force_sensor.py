@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from drake_afc.math.faults import SensorDropout, dropout_sample
 from drake_afc.math.task_state import CONTACT_WRENCH_SIZE
@@ -90,16 +90,17 @@ class ForceSensor(LeafSystem):
             "contact_results", AbstractValue.Make(ContactResults()))
         self._body_poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()]))
-        # [sample index; held wrench (6)]
-        self._sample = self.DeclareDiscreteState(np.zeros(1 + CONTACT_WRENCH_SIZE))
+        # The sample index and the held wrench, two groups: the wrench is a state output (read in C++).
+        self._index = self.DeclareDiscreteState(1)
+        self._sample = self.DeclareDiscreteState(CONTACT_WRENCH_SIZE)
         self.DeclareInitializationDiscreteUpdateEvent(self._take_sample)
         # Offset 0, like every periodic event of the project's diagram: Drake times a periodic event at
         # offset + k * period, and offset = period put the samples an ulp away from the 1 kHz activation checks
         # at k * period in 1770 of 6000 ticks. Each such pair cost an extra integrator step of ~1e-18 s
         # (3 derivative evaluations; 21 % of the paper run's steps). The sample at t = 0 repeats the initial one.
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._take_sample)
-        self.DeclareVectorOutputPort("contact_wrench", BasicVector(CONTACT_WRENCH_SIZE), self._calc_wrench,
-                                     prerequisites_of_calc={self.discrete_state_ticket(self._sample)})
+        self.DeclareStateOutputPort("contact_wrench", self._sample)
+        self._clean = not np.any(self._bias) and self._noise_std == 0.0 and dropout is None
 
     def measure(self, context) -> np.ndarray:
         """The noiseless, unbiased contact wrench at the current inputs."""
@@ -113,13 +114,15 @@ class ForceSensor(LeafSystem):
         return tip_wrench_from_contacts(contacts, self._tip, p_WE)
 
     def _take_sample(self, context, discrete_state):
-        held = context.get_discrete_state(self._sample).get_value()
-        index = held[0] + 1.0 if context.get_time() > 0.0 else 0.0
-        wrench = self.measure(context) + self._bias
-        if self._noise_std > 0:
-            wrench = wrench + sensor_noise_sample(self._seed, int(index), self._noise_std)
-        wrench = dropout_sample(wrench, held[1:], context.get_time(), self._dropout)
-        discrete_state.get_mutable_vector(self._sample).SetFromVector(np.concatenate([[index], wrench]))
-
-    def _calc_wrench(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._sample).get_value()[1:])
+        t = context.get_time()
+        index = context.get_discrete_state(self._index).get_value()[0] + 1.0 if t > 0.0 else 0.0
+        results = self._contact_results.Eval(context)
+        if self._clean and results.num_point_pair_contacts() == 0:
+            wrench = np.zeros(CONTACT_WRENCH_SIZE)  # no contact, no noise: nothing to compute
+        else:
+            wrench = self.measure(context) + self._bias
+            if self._noise_std > 0:
+                wrench = wrench + sensor_noise_sample(self._seed, int(index), self._noise_std)
+            wrench = dropout_sample(wrench, context.get_discrete_state(self._sample).get_value(), t, self._dropout)
+        discrete_state.get_mutable_vector(self._index).SetAtIndex(0, index)
+        discrete_state.get_mutable_vector(self._sample).SetFromVector(wrench)

@@ -72,8 +72,8 @@ class _Tick:
     def __init__(self, law_workspace):
         self.law = LawValue(law_workspace)  # the adaptive law's workspace (or the Oracle's LawEvaluation)
         self.d = None  # the Decomposition
+        self.measured_wrench = self.nominal = None  # the inputs (read only)
         self.desired = np.zeros(DESIRED_TASK_STATE_SIZE)
-        self.task_pose = np.zeros(TASK_POSE_SIZE)
         self.wrench = np.zeros(CONTACT_WRENCH_SIZE)  # what the law's -F_ext feed-forward reads (filtered)
         self.task_force = np.zeros(7)
         self.hold_rate = 0.0  # rad/s
@@ -81,6 +81,16 @@ class _Tick:
         self.blend = 0.0
         self.motion = None  # the adaptation's NormalMotion while active
         self.force_loop_state = np.zeros(FORCE_LOOP_STATE_SIZE)
+        self._pose = np.zeros(TASK_POSE_SIZE)
+        self.pose_ready = False
+
+    def pose(self) -> np.ndarray:
+        """[p (m); quaternion wxyz] of the tool at the tick, computed when first asked for (the loggers, the
+        estimator's updates), not at every tick."""
+        if not self.pose_ready:
+            self._pose[:] = pack_task_pose(self.d.position, self.d.rotation)
+            self.pose_ready = True
+        return self._pose
 
     def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers
         workspace = self.law.get_value()
@@ -131,17 +141,24 @@ class SampledLoop(LeafSystem):
         self._wrench_port = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
         self._nominal_port = self.DeclareVectorInputPort("nominal_task_state", DESIRED_TASK_STATE_SIZE)
 
-        # Discrete state: what a controller keeps from one tick to the next.
+        # Discrete state: the held torque (read by the plant between ticks: a state output, no Python), and one
+        # packed vector of everything else a controller keeps from one tick to the next (one read and one write per
+        # tick; its parts are the slices of self._slots).
         self._torque = self.DeclareDiscreteState(7)
-        self._hold = self.DeclareDiscreteState(1)
-        self._weights = self.DeclareDiscreteState(law.x0) if self._adaptive else None
-        self._memory = self.DeclareDiscreteState(CONTACT_WRENCH_SIZE) if self._alpha is not None else None
-        self._filter = self._activation = None
-        self._estimator = []
+        parts = [("hold", np.zeros(1))]
+        if self._adaptive:
+            parts.append(("weights", law.x0))
+        if self._alpha is not None:
+            parts.append(("wrench_memory", np.zeros(CONTACT_WRENCH_SIZE)))
         if adaptation is not None:
-            self._filter = self.DeclareDiscreteState(4)
-            self._activation = self.DeclareDiscreteState(TrajectoryAdaptation.initial_activation())
-            self._estimator = [self.DeclareDiscreteState(value) for value in estimation.initial_groups()]
+            parts += [("filter", np.zeros(4)), ("activation", TrajectoryAdaptation.initial_activation())]
+            parts += list(zip(ESTIMATOR_GROUPS, estimation.initial_groups()))
+        self._slots, start = {}, 0
+        for name, value in parts:
+            self._slots[name] = slice(start, start + value.size)
+            start += value.size
+        self._memory = self.DeclareDiscreteState(np.concatenate([value for _, value in parts]))
+        self._estimator_slots = [self._slots[name] for name in ESTIMATOR_GROUPS] if adaptation is not None else []
 
         self.DeclareInitializationDiscreteUpdateEvent(self._initialise)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._advance)
@@ -151,15 +168,23 @@ class SampledLoop(LeafSystem):
             "tick", ValueProducer(allocate=AbstractValue.Make(_Tick(workspace)).Clone, calc=self._calc_tick),
             prerequisites_of_calc={self.all_sources_ticket()})
         ticket = {self._cache.ticket()}
+        memory_ticket = {self.discrete_state_ticket(self._memory)}
 
         def output(name, size, read):
             self.DeclareVectorOutputPort(name, BasicVector(size),
                                          lambda context, out: out.SetFromVector(read(self._cache.Eval(context))),
                                          prerequisites_of_calc=ticket)
 
+        def memory_output(name, slot=None):
+            part = self._slots[slot or name]
+            self.DeclareVectorOutputPort(
+                name, BasicVector(part.stop - part.start),
+                lambda context, out: out.SetFromVector(context.get_discrete_state(self._memory).get_value()[part]),
+                prerequisites_of_calc=memory_ticket)
+
         self.DeclareStateOutputPort("actuation", self._torque)
         output("desired_task_state", DESIRED_TASK_STATE_SIZE, lambda tick: tick.desired)
-        output("task_pose", TASK_POSE_SIZE, lambda tick: tick.task_pose)
+        output("task_pose", TASK_POSE_SIZE, _Tick.pose)
         output("task_velocity", 6, lambda tick: tick.d.task_velocity)
         output("null_velocity", 1, lambda tick: [tick.d.null_velocity])
         output("manipulability", 1, lambda tick: [tick.d.manipulability])
@@ -167,11 +192,11 @@ class SampledLoop(LeafSystem):
         if guard is not None:
             output("singular_blend", 1, lambda tick: [tick.blend])
         if self.yields_hold:
-            self.DeclareStateOutputPort("hold_offset", self._hold)
+            memory_output("hold_offset", "hold")
         if adaptation is not None:
             output("force_loop_state", FORCE_LOOP_STATE_SIZE, lambda tick: tick.force_loop_state)
-            for name, index in zip(ESTIMATOR_GROUPS[:4], self._estimator):
-                self.DeclareStateOutputPort(name, index)
+            for name in ESTIMATOR_GROUPS[:4]:
+                memory_output(name)
 
     # --- accessors ---------------------------------------------------------------------------------------
     @property
@@ -211,37 +236,37 @@ class SampledLoop(LeafSystem):
 
     def adaptive_state(self, context) -> np.ndarray:
         """[Theta; delta_hat] in this system's ``context`` (the adaptive law's weights)."""
-        if self._weights is None:
+        if not self._adaptive:
             raise ValueError(f"SampledLoop: a {type(self._law).__name__} has no adaptive state")
-        return context.get_discrete_state(self._weights).CopyToVector()
+        return context.get_discrete_state(self._memory).get_value()[self._slots["weights"]].copy()
 
     # --- the tick ----------------------------------------------------------------------------------------
     def _calc_tick(self, context, value) -> None:
         tick = value.get_mutable_value()
+        slots = self._slots
         t = context.get_time()
+        memory = context.get_discrete_state(self._memory).get_value()
         x = self._state_port.Eval(context)
         d = self._projector.compute(x[:7], x[7:])
         tick.d = d
-        tick.task_pose[:] = pack_task_pose(d.position, d.rotation)
-        wrench = self._wrench_port.Eval(context)
-        nominal = self._nominal_port.Eval(context)
+        tick.pose_ready = False
+        wrench = tick.measured_wrench = self._wrench_port.Eval(context)
+        nominal = tick.nominal = self._nominal_port.Eval(context)
         if self._adaptation is None:
             tick.desired[:] = nominal
         else:
             adaptation = self._adaptation
-            activation = context.get_discrete_state(self._activation).get_value()
-            filter_state = context.get_discrete_state(self._filter).get_value()
-            K_hat = context.get_discrete_state(self._estimator[0]).get_value()[0]
+            activation, filter_state = memory[slots["activation"]], memory[slots["filter"]]
+            K_hat = memory[slots["stiffness_estimate"]][0]
             active = activation[0] > 0.5
             tick.motion = adaptation.normal_motion(filter_state, activation, K_hat, wrench, d, t) if active else None
             tick.desired[:] = adaptation.desired_task_state(nominal, tick.motion)
             tick.force_loop_state[:] = adaptation.force_loop_state(active, filter_state, nominal, K_hat, wrench, t)
         if self._alpha is not None:
-            tick.wrench[:] = filtered_sample(context.get_discrete_state(self._memory).get_value(), wrench,
-                                             self._alpha)
+            tick.wrench[:] = filtered_sample(memory[slots["wrench_memory"]], wrench, self._alpha)
         else:
             tick.wrench[:] = wrench
-        tick.task_force[:] = self._task_force(context, tick, t)
+        tick.task_force[:] = self._task_force(tick, memory, t)
         tau = self._projector.generalized_force(d, tick.task_force, t)
         if self._guard is not None:
             config, speed_limits = self._guard
@@ -249,15 +274,14 @@ class SampledLoop(LeafSystem):
             tick.blend = singular_blend(d.manipulability, config.enter_manipulability, config.leave_manipulability)
         tick.torque[:] = tau
 
-    def _task_force(self, context, tick: _Tick, t: float) -> np.ndarray:
+    def _task_force(self, tick: _Tick, memory: np.ndarray, t: float) -> np.ndarray:
         """[F_x; F_n] of the law at the tick (and N2's hold-target rate into ``tick.hold_rate``)."""
         law, d = self._law, tick.d
         if isinstance(law, ReferenceImpedanceLaw):
             return law.task_force(d, tick.desired, tick.wrench, t)
-        hold = context.get_discrete_state(self._hold).get_value()[0]
+        hold = memory[0]
         if self._adaptive:
-            law.evaluate(tick.law, d, tick.desired, tick.wrench, t,
-                         context.get_discrete_state(self._weights).get_value(), hold)
+            law.evaluate(tick.law, d, tick.desired, tick.wrench, t, memory[self._slots["weights"]], hold)
             cached = tick.law.get_value()
             u, finite = law.backend.task_force(cached)
             nu_r = law.backend.reference_velocity(cached)
@@ -276,44 +300,42 @@ class SampledLoop(LeafSystem):
         wrench filter's memory at the first sample (zero where it is not finite)."""
         tick = self._cache.Eval(context)
         discrete_state.get_mutable_vector(self._torque).SetFromVector(tick.torque)
-        if self._memory is not None:
-            sample = self._wrench_port.Eval(context)
-            discrete_state.get_mutable_vector(self._memory).SetFromVector(
+        if self._alpha is not None:
+            sample = tick.measured_wrench
+            discrete_state.get_mutable_vector(self._memory).get_mutable_value()[self._slots["wrench_memory"]] = (
                 sample if np.all(np.isfinite(sample)) else np.zeros(CONTACT_WRENCH_SIZE))
 
     def _advance(self, context, discrete_state):
         """The tick's update: the held torque, and every state one tick on."""
         tick = self._cache.Eval(context)
-        t, h = context.get_time(), self._period
+        slots, t = self._slots, context.get_time()
+        memory = context.get_discrete_state(self._memory).get_value()
+        after = discrete_state.get_mutable_vector(self._memory).get_mutable_value()  # starts as a copy of memory
         discrete_state.get_mutable_vector(self._torque).SetFromVector(tick.torque)
-        hold = context.get_discrete_state(self._hold).get_value()[0]
-        discrete_state.get_mutable_vector(self._hold).SetAtIndex(0, hold + h * tick.hold_rate)
+        after[0] = memory[0] + self._period * tick.hold_rate
         if self._adaptive:
-            x = context.get_discrete_state(self._weights).get_value()
-            self._law.advance(tick.law.get_value(), tick.d, x, t,
-                              discrete_state.get_mutable_vector(self._weights).get_mutable_value())
-        if self._memory is not None and np.all(np.isfinite(tick.wrench)):
-            discrete_state.get_mutable_vector(self._memory).SetFromVector(tick.wrench)
+            weights = slots["weights"]
+            self._law.advance(tick.law.get_value(), tick.d, memory[weights], t, after[weights])
+        if self._alpha is not None and np.all(np.isfinite(tick.wrench)):
+            after[slots["wrench_memory"]] = tick.wrench
         if self._adaptation is not None:
-            self._advance_force_loop(context, discrete_state, tick, t)
+            self._advance_force_loop(memory, after, tick, t)
         return EventStatus.Succeeded()
 
-    def _advance_force_loop(self, context, discrete_state, tick: _Tick, t: float) -> None:
+    def _advance_force_loop(self, memory: np.ndarray, after: np.ndarray, tick: _Tick, t: float) -> None:
         """The adaptation's step and, at the first tick of an update period T_u, the estimator's update (both
         from the state before this tick, as the continuous diagram's simultaneous events)."""
-        wrench = self._wrench_port.Eval(context)
-        groups = [context.get_discrete_state(index).get_value() for index in self._estimator]
-        stepped = self._adaptation.tick(context.get_discrete_state(self._filter).get_value(),
-                                        context.get_discrete_state(self._activation).get_value(),
-                                        self._nominal_port.Eval(context), groups[0][0], wrench, tick.d, t,
+        slots = self._slots
+        stepped = self._adaptation.tick(memory[slots["filter"]], memory[slots["activation"]], tick.nominal,
+                                        memory[slots["stiffness_estimate"]][0], tick.measured_wrench, tick.d, t,
                                         self._step, tick.motion)
         if stepped is not None:
-            discrete_state.get_mutable_vector(self._filter).SetFromVector(stepped[0])
-            discrete_state.get_mutable_vector(self._activation).SetFromVector(stepped[1])
+            after[slots["filter"]], after[slots["activation"]] = stepped
         if self._estimation.updates and self._starts_update_period(t):
-            updated = self._estimation.update(groups, wrench, tick.task_pose, t)
-            for index, values in zip(self._estimator, updated):
-                discrete_state.get_mutable_vector(index).SetFromVector(values)
+            groups = [memory[part] for part in self._estimator_slots]
+            updated = self._estimation.update(groups, tick.measured_wrench, tick.pose(), t)
+            for part, values in zip(self._estimator_slots, updated):
+                after[part] = values
 
     def _starts_update_period(self, t: float) -> bool:
         """Whether the tick at t (s) is the first at or after a multiple of the estimator's update period."""
