@@ -112,12 +112,12 @@ def profile_breakdown(function) -> dict:
 
 def numpy_backend_twin(controller):
     """The same controller (config, premise, null rates, initial state) on the numpy reference path."""
-    from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
+    from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController, FuzzyAdaptiveLaw
 
     law = controller.law
-    return FuzzyAdaptiveController(controller.config, controller.premise, law.null_rates, law.q_ref,
-                                   controller.initial_state(), law.joint2_reference, controller.sample_period,
-                                   backend="numpy")
+    return FuzzyAdaptiveController(FuzzyAdaptiveLaw(controller.config, controller.premise, law.null_rates, law.q_ref,
+                                                    controller.initial_state(), law.joint2_reference,
+                                                    backend="numpy"))
 
 
 def jit_compile_seconds() -> dict:

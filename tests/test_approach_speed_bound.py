@@ -152,13 +152,19 @@ def test_config_accepts_no_bound_and_rejects_a_negative_ramp():
         ForceLoopConfig(approach_ramp_time=-0.1).validate()
 
 
-@pytest.mark.parametrize("sample_period", [None, 1e-3])
-def test_adapter_bounds_its_filter_speed_by_the_joint_limits(sample_period):
-    """An activated adapter far from x_hat* (a soft surface): the filter state's speed never passes the bound of
-    the kinematics it is given, and that bound keeps every joint within the fraction of its limit. Sampled (1 ms
-    ticks): the same, with the filter a discrete state and no continuous state left."""
+def _soft_surface_adaptation():
+    """(config, surface normal, J_bar, Z, kinematics) of an activated adaptation far from x_hat* (a soft surface)."""
     from types import SimpleNamespace
 
+    rng = np.random.default_rng(4)
+    J_bar, Z, _ = _random_decomposition(rng)
+    config = ForceLoopConfig(desired_force=20.0, initial_stiffness=100.0, approach_ramp_time=0.05)
+    return config, np.array([0.0, 0.0, -1.0]), J_bar, Z, SimpleNamespace(J_bar=J_bar, Z=Z)
+
+
+def test_adapter_bounds_its_filter_speed_by_the_joint_limits():
+    """An activated adapter far from x_hat* (a soft surface): the filter state's speed never passes the bound of
+    the kinematics it is given, and that bound keeps every joint within the fraction of its limit."""
     from pydrake.common.value import AbstractValue
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -166,14 +172,10 @@ def test_adapter_bounds_its_filter_speed_by_the_joint_limits(sample_period):
 
     from drake_afc.systems.trajectory_adapter import TrajectoryAdapter
 
-    rng = np.random.default_rng(4)
-    J_bar, Z, _ = _random_decomposition(rng)
-    n = np.array([0.0, 0.0, -1.0])
-    config = ForceLoopConfig(desired_force=20.0, initial_stiffness=100.0, approach_ramp_time=0.05)
+    config, n, J_bar, Z, d = _soft_surface_adaptation()
     builder = DiagramBuilder()
     adapter = builder.AddSystem(TrajectoryAdapter(config, n, np.zeros(3), activation_time=0.0,
-                                                  velocity_limits=LIMITS, held_joint=1, min_abs_z=0.1,
-                                                  sample_period=sample_period))
+                                                  velocity_limits=LIMITS, held_joint=1, min_abs_z=0.1))
     nominal = np.zeros(19)
     nominal[3] = 1.0  # identity quaternion
     sources = [ConstantVectorSource(nominal), ConstantVectorSource([100.0]), ConstantVectorSource(np.zeros(6))]
@@ -181,22 +183,41 @@ def test_adapter_bounds_its_filter_speed_by_the_joint_limits(sample_period):
                                       adapter.GetInputPort("stiffness_estimate"),
                                       adapter.GetInputPort("contact_wrench"))):
         builder.Connect(builder.AddSystem(source).get_output_port(), port)
-    kinematics = builder.AddSystem(ConstantValueSource(AbstractValue.Make(SimpleNamespace(J_bar=J_bar, Z=Z))))
+    kinematics = builder.AddSystem(ConstantValueSource(AbstractValue.Make(d)))
     builder.Connect(kinematics.get_output_port(), adapter.GetInputPort("kinematics"))
     simulator = Simulator(builder.Build())
     context = adapter.GetMyContextFromRoot(simulator.get_context())
-    assert context.num_continuous_states() == (4 if sample_period is None else 0)
-
-    def speed():
-        if sample_period is None:
-            return context.get_continuous_state_vector()[1]
-        return context.get_discrete_state(0).get_value()[1]
+    assert context.num_continuous_states() == 4
 
     bound = approach_speed_bound(joint_rates_along_normal(J_bar, Z, n, 1, 0.1), LIMITS, config.approach_speed_fraction)
     peak = 0.0
     for t in np.linspace(0.01, 1.0, 100):
         simulator.AdvanceTo(t)
-        peak = max(peak, abs(speed()))
+        peak = max(peak, abs(context.get_continuous_state_vector()[1]))
         assert adapter.approach_speed_bound(context) <= bound * (1 + 1e-12)
     assert peak <= bound * (1 + 1e-6)
     assert peak >= 0.9 * bound  # the bound is used, not just respected (x_hat* is 0.2 m away)
+
+
+def test_the_sampled_adaptation_bounds_its_filter_speed_by_the_joint_limits():
+    """The same adaptation stepped at 1 ms ticks (what the sampled loop runs): activated at the first tick, its
+    filter's speed never passes the bound and reaches it."""
+    from drake_afc.systems.trajectory_adapter import TrajectoryAdaptation
+
+    config, n, J_bar, Z, d = _soft_surface_adaptation()
+    h = 1e-3
+    adaptation = TrajectoryAdaptation(config, n, np.zeros(3), 0.0, velocity_limits=LIMITS, held_joint=1,
+                                      min_abs_z=0.1)
+    nominal = np.zeros(19)
+    nominal[3] = 1.0
+    filter_state, activation = np.zeros(4), TrajectoryAdaptation.initial_activation()
+    step = force_loop_step(config, h)
+    bound = approach_speed_bound(joint_rates_along_normal(J_bar, Z, n, 1, 0.1), LIMITS, config.approach_speed_fraction)
+    peak = 0.0
+    for k in range(1000):
+        filter_state, activation = adaptation.tick(filter_state, activation, nominal, 100.0, np.zeros(6), d, k * h,
+                                                   step)
+        assert activation[0] == 1.0 and activation[1] == 0.0  # activated at t = 0 (activation_time), once
+        peak = max(peak, abs(filter_state[1]))
+    assert peak <= bound * (1 + 1e-9)
+    assert peak >= 0.9 * bound

@@ -33,7 +33,7 @@ from drake_afc.math.adaptive_law import (
 from drake_afc.math.premises import TimePremise, TrajectoryTubePremise
 from drake_afc.math.task_state import DesiredTaskState, rotation_from_quaternion_wxyz
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
-from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
+from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController, FuzzyAdaptiveLaw, LawValue
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 from drake_afc.systems.null_space_rates import NullSpaceRates
 from drake_afc.systems.projector import TaskNullSpaceProjector
@@ -83,20 +83,31 @@ def _desired(d, rng) -> np.ndarray:
                             0.3 * rng.normal(size=3)).pack()
 
 
+def _evaluate_sampled(law, d, desired, wrench, x, t):
+    """(task_force, sliding_vector, the tick's update, evaluation, hold_offset_rate) of a sampled FuzzyAdaptiveLaw
+    at the given inputs, as the sampled loop evaluates it."""
+    value = LawValue(law.new_workspace())
+    law.evaluate(value, d, desired, wrench, t, x, HOLD_OFFSET)
+    cached = value.get_value()
+    u, _ = law.backend.task_force(cached)
+    nu_r = law.backend.reference_velocity(cached)
+    return (u.copy(), law.backend.sliding_vector(cached).copy(), law.advance(cached, d, x, t, np.empty(x.size)),
+            law.backend.law_evaluation(cached, x), np.array([law.law.hold_offset_rate(d, nu_r, HOLD_OFFSET)]))
+
+
 def _evaluate(controller, d, desired, wrench, x, t):
-    """(task_force, sliding_vector, derivatives or the sampled update) of ``controller`` at the given inputs."""
+    """(task_force, sliding_vector, derivatives or the sampled update) of ``controller`` (a continuous
+    FuzzyAdaptiveController, or a sampled FuzzyAdaptiveLaw) at the given inputs."""
+    if isinstance(controller, FuzzyAdaptiveLaw):
+        return _evaluate_sampled(controller, d, desired, wrench, x, t)
     context = controller.CreateDefaultContext()
     context.SetTime(t)
     controller.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(d))
     controller.GetInputPort("desired_task_state").FixValue(context, desired)
     controller.GetInputPort("contact_wrench").FixValue(context, wrench)
     controller.GetInputPort("hold_offset").FixValue(context, [HOLD_OFFSET])
-    if controller.sample_period is None:
-        context.SetContinuousState(x)
-        rates = controller.EvalTimeDerivatives(context).CopyToVector()
-    else:
-        context.SetDiscreteState(0, x)
-        rates = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
+    context.SetContinuousState(x)
+    rates = controller.EvalTimeDerivatives(context).CopyToVector()
     return (controller.GetOutputPort("task_force").Eval(context).copy(),
             controller.GetOutputPort("sliding_vector").Eval(context).copy(), rates, controller.evaluate_law(context),
             controller.GetOutputPort("hold_offset_rate").Eval(context).copy())
@@ -107,14 +118,16 @@ def _pair(config, premise, projector, scheme="forward", kernel_rates=True, sampl
     timing (T_c, ramp), for correction_null_motion)."""
     rates_type = _KernelNullRates if kernel_rates else NullSpaceRates
     make = dict(null_scaling=projector.null_scaling, step=config.null_rate_step, scheme=scheme)
-    numpy_controller = FuzzyAdaptiveController(
+    numpy_law = FuzzyAdaptiveLaw(
         config, premise, rates_type(projector.nominal_plant, TOOL_FRAME, **make), Q0,
         joint2_reference=Q0[1] + 0.05, sample_period=sample_period, backend="numpy", correction=correction)
-    compiled_controller = FuzzyAdaptiveController(
+    compiled_law = FuzzyAdaptiveLaw(
         config, premise, NullSpaceRates(projector.nominal_plant, TOOL_FRAME, **make), Q0,
         joint2_reference=Q0[1] + 0.05, sample_period=sample_period, correction=correction)
-    assert numpy_controller.backend == "numpy" and compiled_controller.backend == "compiled"
-    return numpy_controller, compiled_controller
+    assert numpy_law.backend.name == "numpy" and compiled_law.backend.name == "compiled"
+    if sample_period is not None:  # the sampled law runs in the sampled loop: compare the laws themselves
+        return numpy_law, compiled_law
+    return FuzzyAdaptiveController(numpy_law), FuzzyAdaptiveController(compiled_law)
 
 
 def _random_inputs(projector, rng, layout, q=None, wrench=None):
@@ -315,8 +328,8 @@ def test_the_sampled_n2_damping_equals_the_numpy_reference(projector, scheme):
     assert z > 1.5 * config.null_joint2_min_abs_z  # the tick's bound binds here
     compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
     _assert_same(reference, compiled)
-    continuous = _evaluate(FuzzyAdaptiveController(config, numpy_controller.premise, law.null_rates, Q0,
-                                                   joint2_reference=Q0[1] + 0.05, backend="numpy"),
+    continuous = _evaluate(FuzzyAdaptiveController(FuzzyAdaptiveLaw(config, numpy_controller.premise, law.null_rates, Q0,
+                                                   joint2_reference=Q0[1] + 0.05, backend="numpy")),
                            d, desired, wrench, x, 1.5)
     assert abs(continuous[3].nu_r[6] - reference[3].nu_r[6]) > 1e-3 * abs(continuous[3].nu_r[6])
 
@@ -409,11 +422,11 @@ def test_other_premises_run_the_numpy_path(projector):
         def strengths(self, t, q, qdot):
             return super().strengths(t + 0.1, q, qdot)
 
-    controller = FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero", premise="time"), ShiftedTime(3.0),
-                                         NullSpaceRates(projector.nominal_plant, TOOL_FRAME), Q0)
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero", premise="time"), ShiftedTime(3.0),
+                                         NullSpaceRates(projector.nominal_plant, TOOL_FRAME), Q0))
     assert controller.backend == "numpy"
     with pytest.raises(ValueError, match="backend"):
-        FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero"), ShiftedTime(3.0), None, Q0, backend="fast")
+        FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero"), ShiftedTime(3.0), None, Q0, backend="fast"))
 
 
 def test_a_compile_failure_is_an_error_naming_the_way_out(monkeypatch):

@@ -36,7 +36,7 @@ from drake_afc.plant_builder import (
     build_nominal_plant,
 )
 from drake_afc.scenario import load_scenario
-from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
+from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController, FuzzyAdaptiveLaw
 from drake_afc.systems.fuzzy_adaptive_controller_config import (
     AdaptiveFuzzy,
     Oracle,
@@ -44,7 +44,7 @@ from drake_afc.systems.fuzzy_adaptive_controller_config import (
 )
 from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 from drake_afc.systems.null_space_rates import NullSpaceRates
-from drake_afc.systems.oracle_controller import OracleController
+from drake_afc.systems.oracle_controller import OracleController, OracleLaw
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
 FREE_SPACE = "diagrams/adaptive_free_space.yaml"
@@ -191,7 +191,7 @@ def _null_rates(projector, scheme="forward"):
 # ---------------------------------------------------------------------------------------------------------
 def test_ports_and_state_size(projector, rng):
     config = AdaptiveFuzzy(weight_init="zero")
-    controller = FuzzyAdaptiveController(config, _tube_premise(rng), _null_rates(projector), Q0)
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(config, _tube_premise(rng), _null_rates(projector), Q0))
     assert [controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())] == [
         "kinematics", "desired_task_state", "contact_wrench", "hold_offset"]
     assert controller.GetOutputPort("task_force").size() == 7
@@ -201,7 +201,7 @@ def test_ports_and_state_size(projector, rng):
     assert context.num_continuous_states() == 945 + 7
     np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(), np.zeros(952))
     small = dataclasses.replace(config, num_rules=4, premise="time")
-    controller4 = FuzzyAdaptiveController(small, TimePremise(3.0, 4), _null_rates(projector), Q0)
+    controller4 = FuzzyAdaptiveController(FuzzyAdaptiveLaw(small, TimePremise(3.0, 4), _null_rates(projector), Q0))
     assert controller4.CreateDefaultContext().num_continuous_states() == 105 * 4 + 7
 
 
@@ -247,7 +247,7 @@ def test_nominal_prior_sets_every_rule_to_the_nominal_model_at_its_centre(projec
     with pytest.raises(ValueError, match="nominal models"):
         initial_adaptive_state(config, layout)
     with pytest.raises(ValueError, match="nominal models"):
-        FuzzyAdaptiveController(config, premise, _null_rates(projector), Q0)
+        FuzzyAdaptiveController(FuzzyAdaptiveLaw(config, premise, _null_rates(projector), Q0))
 
 
 def test_null_space_rates_match_the_projector(projector, rng):
@@ -320,8 +320,8 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
                            weight_init="zero", reference_speed_fraction=0.0)  # the paper's law (governor: below)
     premise = _tube_premise(rng, 2.0) if premise_kind == "trajectory_tube" else TimePremise(3.0, 9, 2.0)
     joint2_reference = Q0[1] + 0.05
-    controller = FuzzyAdaptiveController(config, premise, _null_rates(projector), Q0,
-                                         joint2_reference=joint2_reference)
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(config, premise, _null_rates(projector), Q0,
+                                         joint2_reference=joint2_reference))
     q, qdot = _state(rng)
     d = projector.compute(q, qdot)
     desired = _desired(plan, t, rng)
@@ -374,11 +374,11 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
 @pytest.mark.parametrize("backend", ["numpy", "compiled"])
 def test_output_and_derivatives_share_one_evaluation(projector, plan, rng, backend):
     premise = _tube_premise(rng)
-    controller = FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero"), premise, _null_rates(projector), Q0,
-                                         backend=backend)
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero"), premise,
+                                                          _null_rates(projector), Q0, backend=backend))
     calls = []
     # the numpy law evaluates the premise once per evaluation, the compiled one calls its kernels once
-    owner, name = (premise, "strengths") if backend == "numpy" else (controller._backend, "evaluate")
+    owner, name = (premise, "strengths") if backend == "numpy" else (controller.core.backend, "evaluate")
     original = getattr(owner, name)
 
     def counting(*args):
@@ -399,7 +399,7 @@ def test_output_and_derivatives_share_one_evaluation(projector, plan, rng, backe
 
 
 def test_frozen_adaptation_has_zero_derivatives(projector, plan, rng):
-    controller = FuzzyAdaptiveController(AdaptiveFuzzy(adapt=False, weight_init="zero"), _tube_premise(rng), _null_rates(projector), Q0)
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(adapt=False, weight_init="zero"), _tube_premise(rng), _null_rates(projector), Q0))
     q, qdot = _state(rng)
     context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
     context.SetContinuousState(rng.normal(size=952))
@@ -410,7 +410,7 @@ def test_frozen_adaptation_has_zero_derivatives(projector, plan, rng):
 @pytest.mark.parametrize("null_reference", ["N0", "N1", "N2", "joint_limits"])
 def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, null_reference):
     config = Oracle(null_reference=null_reference, reference_speed_fraction=0.0)  # the paper's law
-    controller = OracleController(config, projector, _null_rates(projector, "central"), Q0)
+    controller = OracleController(OracleLaw(config, projector, _null_rates(projector, "central"), Q0))
     q, qdot = _state(rng)
     d = projector.compute(q, qdot)
     desired = _desired(plan, 1.2, rng)
@@ -648,7 +648,7 @@ def _zoh_oracle_run(null_scaling, null_damping, duration=0.3):
                                np.array([0.25, 0.16, 1.09]))
     sim.plant.SetDefaultPositions(sim.arm, Q0)
     rates = NullSpaceRates(projector.nominal_plant, TOOL_FRAME, null_scaling)
-    oracle = builder.AddSystem(OracleController(config, projector, rates, Q0))
+    oracle = builder.AddSystem(OracleController(OracleLaw(config, projector, rates, Q0)))
     source = builder.AddSystem(NominalTrajectorySource(plan))
     hold = builder.AddSystem(ZeroOrderHold(1e-3, 7))
     zero = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
@@ -740,8 +740,8 @@ def test_evaluation_cost_is_reported(projector, plan, rng):
     rewriting the state), default working set with the trajectory tube. Reported, loosely bounded."""
     import time
 
-    controller = FuzzyAdaptiveController(AdaptiveFuzzy(weight_init="zero"), _tube_premise(rng, 3.0),
-                                         _null_rates(projector), Q0)
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero"), _tube_premise(rng, 3.0),
+                                         _null_rates(projector), Q0))
     q, qdot = _state(rng)
     context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
     x = rng.normal(size=952)

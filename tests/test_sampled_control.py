@@ -22,30 +22,31 @@ def test_the_sampled_weights_take_one_euler_step_of_the_continuous_update_law():
     h = 2e-4
     continuous, c_handles = build_diagram(load_scenario(PAPER))
     sampled, s_handles = build_diagram(load_scenario(PAPER, [f"control_period={h}"]))
-    assert any(isinstance(system, ZeroOrderHold) for system in sampled.GetSystems())
+    assert not any(isinstance(system, ZeroOrderHold) for system in sampled.GetSystems())  # the loop holds it
     c_root, s_root = continuous.CreateDefaultContext(), sampled.CreateDefaultContext()
-    controller_c, controller_s = c_handles.controller, s_handles.controller
-    assert controller_s.sample_period == h
-    assert controller_s.CreateDefaultContext().num_continuous_states() == 0
-    assert controller_s.CreateDefaultContext().num_discrete_state_groups() == 1
+    controller_c, loop = c_handles.controller, s_handles.controller
+    assert loop.sample_period == h
+    assert loop.CreateDefaultContext().num_continuous_states() == 0
+    assert loop.CreateDefaultContext().num_discrete_state_groups() == 2  # the held torque, the packed memory
     # The same state at t = 1.5 s (adaptation fully on): the Euler step is h times the continuous rates.
     for root in (c_root, s_root):
         root.SetTime(1.5)
     x0 = controller_c.initial_state()
     c_context = controller_c.GetMyContextFromRoot(c_root)
-    s_context = controller_s.GetMyMutableContextFromRoot(s_root)
+    s_context = loop.GetMyMutableContextFromRoot(s_root)
     # the continuous state is x / state_scale (its rates too); the discrete state is x
-    assert controller_s.state_scale == 1.0 and controller_c.state_scale == 10.0
+    assert controller_c.state_scale == 10.0
     rates = controller_c.state_scale * controller_c.EvalTimeDerivatives(c_context).CopyToVector()
     assert np.max(np.abs(rates)) > 0
     # the step is normalised for the tick (adaptive_law.tick_normalisation): the rows of every consequent's rate
     # mixed by P, which at this tick shortens the light rotational rows' step
-    P = controller_s.tick_normalisation(s_context)
+    tick = loop.evaluate_tick(s_context)
+    P = loop.core.tick_normalisation(tick.law.get_value(), tick.d, 1.5)
     assert np.all(np.diag(P)[:3] > 0.5) and np.min(np.diag(P)[3:6]) < 0.9
-    next_state = controller_s.EvalUniquePeriodicDiscreteUpdate(s_context).get_vector(0).CopyToVector()
-    normalised = controller_s.update_law.normalise(P, rates.copy())
-    np.testing.assert_allclose(next_state, x0 + h * normalised, rtol=1e-12, atol=1e-15)
-    np.testing.assert_array_equal(controller_s.adaptive_state(s_context), x0)
+    memory = loop.EvalUniquePeriodicDiscreteUpdate(s_context).get_vector(loop.memory_index).CopyToVector()
+    normalised = loop.core.update_law.normalise(P, rates.copy())
+    np.testing.assert_allclose(memory[loop.memory_layout["weights"]], x0 + h * normalised, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(loop.adaptive_state(s_context), x0)
 
 
 def test_a_fast_sampled_loop_follows_the_continuous_one():

@@ -1,5 +1,6 @@
-"""Sampled control (scenario ``control_period``): every Python system of the loop computes at the ticks only and
-holds its result; between ticks the integrator evaluates the plant and Drake's C++ systems alone."""
+"""Sampled control (scenario ``control_period``): the controller is one system (SampledLoop) whose whole tick is one
+discrete update; it and the force sensor compute at the ticks only and hold their results; between ticks the
+integrator evaluates the plant and Drake's C++ systems alone."""
 
 import collections
 import functools
@@ -18,23 +19,14 @@ from drake_afc.scenario import load_scenario
 from drake_afc.simulation import prepared_simulator
 from drake_afc.systems.force_display import ForceDisplaySystem
 from drake_afc.systems.force_sensor import ForceSensor
-from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController
-from drake_afc.systems.projector import TaskNullSpaceProjector
-from drake_afc.systems.singularity_guard import SingularityGuard
-from drake_afc.systems.stiffness_estimator import StiffnessEstimator
-from drake_afc.systems.trajectory_adapter import TrajectoryAdapter
-from drake_afc.systems.wrench_filter import WrenchFilter
+from drake_afc.systems.sampled_loop import SampledLoop
 
 SAMPLED = "diagrams/paper_fig3_sampled_1khz.yaml"
 TICK = 1e-3  # s, the file's control_period
 HORIZON = 0.05  # s: 50 ticks
 NORMAL = np.array([0.0, 0.0, -1.0])  # the file's surface normal
 # Every Python LeafSystem of the sampled loop, with its event handlers (the calc callbacks are its "_calc*")
-PYTHON_SYSTEMS = {
-    TaskNullSpaceProjector: (), FuzzyAdaptiveController: ("_advance_weights",),
-    StiffnessEstimator: ("_update",), TrajectoryAdapter: ("_tick", "_check_activation"), SingularityGuard: (),
-    ForceSensor: ("_take_sample",), WrenchFilter: ("_advance",),
-}
+PYTHON_SYSTEMS = {SampledLoop: ("_advance", "_initialise"), ForceSensor: ("_take_sample",)}
 
 
 def _count_calls(monkeypatch) -> collections.Counter:
@@ -69,21 +61,26 @@ def _run(overrides) -> tuple:
     return diagram, simulator
 
 
-def _activate_force_loop(diagram, simulator) -> TrajectoryAdapter:
-    """Activates the trajectory adapter at t = 0 as its activation check does at a contact (the loop's contact
-    phase from the start: the filter then reads the projector, the estimate and the wrench at every tick)."""
-    adapter = next(s for s in leaf_systems(diagram) if isinstance(s, TrajectoryAdapter))
-    context = adapter.GetMyMutableContextFromRoot(simulator.get_mutable_context())
-    x0, xdot0, _ = normal_components(adapter.GetInputPort("nominal_task_state").Eval(context), NORMAL)
-    context.SetDiscreteState(1, [1.0, 0.0, abs(xdot0)])  # [active, t_a, |xdot_c(t_a)|]
-    context.SetDiscreteState(0, [x0, xdot0, 0.0, 0.0])  # the filter, initialised as the activation does
-    assert adapter.is_active(context)
-    return adapter
+def _activate_force_loop(diagram, simulator) -> SampledLoop:
+    """Activates the loop's trajectory adaptation at t = 0 as its activation check does at a contact (the loop's
+    contact phase from the start: the filter then reads the kinematics, the estimate and the wrench at every
+    tick)."""
+    loop = next(s for s in leaf_systems(diagram) if isinstance(s, SampledLoop))
+    context = loop.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    x0, xdot0, _ = normal_components(loop.GetInputPort("nominal_task_state").Eval(context), NORMAL)
+    memory = context.get_discrete_state(loop.memory_index).CopyToVector()
+    layout = loop.memory_layout
+    memory[layout["activation"]] = [1.0, 0.0, abs(xdot0)]  # [active, t_a, |xdot_c(t_a)|]
+    memory[layout["filter"]] = [x0, xdot0, 0.0, 0.0]  # the filter, initialised as the activation does
+    context.SetDiscreteState(loop.memory_index, memory)
+    assert loop.GetOutputPort("force_loop_state").Eval(context)[0] == 1.0
+    return loop
 
 
 def test_only_the_plant_has_a_continuous_state_when_sampled():
     diagram, handles = build_diagram(load_scenario(SAMPLED, ["output.record_replay=false"]))
-    assert handles.adapter.sample_period == TICK and handles.controller.sample_period == TICK
+    assert handles.adapter is None and handles.controller.sample_period == TICK
+    assert isinstance(handles.controller, SampledLoop)
     stateful = {system.get_name(): system.num_continuous_states() for system in leaf_systems(diagram)
                 if system.num_continuous_states()}
     assert stateful == {"plant": 14}
@@ -120,25 +117,26 @@ def test_every_python_system_computes_once_per_tick_whatever_the_integrator_step
     # of the adapter's state came after the initialisation's computation)
     too_often = {key: calls for key, calls in coarse.items() if calls > ticks + 1}
     assert not too_often, f"more than once per tick over {ticks} ticks: {too_often}"
-    assert coarse["TaskNullSpaceProjector._calc_decomposition"] == ticks
-    assert coarse["FuzzyAdaptiveController._advance_weights"] == ticks
-    assert coarse["TrajectoryAdapter._tick"] == ticks
+    assert coarse["SampledLoop._calc_tick"] == ticks
+    assert coarse["SampledLoop._advance"] == ticks
+    assert coarse["ForceSensor._take_sample"] == ticks
 
 
-def test_the_sampled_adapter_steps_once_per_tick_and_never_between(counts):
-    """Active from t = 0: the filter advances at each tick (a discrete update), its normal motion is computed
+def test_the_sampled_adaptation_steps_once_per_tick_and_never_between(counts):
+    """Active from t = 0: the filter advances at each tick (the loop's one discrete update), the tick is computed
     once per tick, and the filter moves toward x_hat*."""
     diagram, simulator = _run([])
-    adapter = _activate_force_loop(diagram, simulator)
-    context = adapter.GetMyContextFromRoot(simulator.get_context())
-    x_c0 = context.get_discrete_state(0).GetAtIndex(0)
+    loop = _activate_force_loop(diagram, simulator)
+    context = loop.GetMyContextFromRoot(simulator.get_context())
+    layout = loop.memory_layout
+    x_c0 = context.get_discrete_state(loop.memory_index).get_value()[layout["filter"]][0]
     counts.clear()
     simulator.AdvanceTo(HORIZON)
     ticks = round(HORIZON / TICK)
-    assert counts["TrajectoryAdapter._tick"] == ticks
-    assert counts["TrajectoryAdapter._calc_normal_motion"] <= ticks + 1  # and the loggers' publish at 50 ms
-    x_c, xdot_c, _, _ = context.get_discrete_state(0).CopyToVector()
-    x_star = adapter.GetOutputPort("force_loop_state").Eval(context)[1]
+    assert counts["SampledLoop._advance"] == ticks
+    assert counts["SampledLoop._calc_tick"] <= ticks + 1  # and the loggers' publish at 50 ms
+    x_c, xdot_c, _, _ = context.get_discrete_state(loop.memory_index).get_value()[layout["filter"]]
+    x_star = loop.GetOutputPort("force_loop_state").Eval(context)[1]
     assert abs(x_star - x_c) < abs(x_star - x_c0) and xdot_c * (x_star - x_c) > 0
 
 

@@ -199,13 +199,13 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         if not isinstance(core, FuzzyAdaptiveLaw) or core.sample_period is not None:
             raise TypeError("FuzzyAdaptiveController wraps a continuous FuzzyAdaptiveLaw (sample_period None; a "
                             "sampled law runs in drake_afc.systems.sampled_loop.SampledLoop)")
-        self._core = core
         super().__init__(core.new_workspace())
+        self._core = core
         self._law = core.law
         self._rates = np.zeros(core.layout.size)  # reused derivative buffer
         # The continuous state is x / scale, so that the integrator's absolute error control allows scale x its
         # accuracy on the weights (AdaptiveFuzzy.weight_state_scale).
-        self._state_scale = float(config.weight_state_scale)
+        self._state_scale = float(core.config.weight_state_scale)
         self._scaled_state = np.empty(core.x0.size)  # x = scale * (continuous state), reused
         self.DeclareContinuousState(BasicVector(core.x0 / self._state_scale))
 

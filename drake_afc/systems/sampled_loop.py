@@ -234,6 +234,27 @@ class SampledLoop(LeafSystem):
         """Whether N2's hold target moves (ControlLaw.yields_hold): then ``hold_offset`` is an output."""
         return self._theorem1 and self._law.law.yields_hold
 
+    @property
+    def memory_layout(self) -> dict:
+        """name -> slice of the packed memory state (the discrete state group ``memory_index``): "hold" (N2's hold
+        offset, rad), "weights" ([Theta; delta_hat]), "wrench_memory", "filter" ([x_c, xdot_c, E, Edot]),
+        "activation" ([active, t_a, |xdot_c(t_a)|]) and the estimator's groups (StiffnessEstimation), as present."""
+        return dict(self._slots)
+
+    @property
+    def memory_index(self):
+        """The discrete state group of the packed memory (``torque_index`` is the held torque's)."""
+        return self._memory
+
+    @property
+    def torque_index(self):
+        return self._torque
+
+    def evaluate_tick(self, context):
+        """What the tick computes at this system's ``context`` (the cache value: the Decomposition ``d``, ``desired``,
+        ``task_force``, ``torque``, the law's evaluation ``law.get_value()``, ...)."""
+        return self._cache.Eval(context)
+
     def adaptive_state(self, context) -> np.ndarray:
         """[Theta; delta_hat] in this system's ``context`` (the adaptive law's weights)."""
         if not self._adaptive:

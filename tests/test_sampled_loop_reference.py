@@ -1,0 +1,70 @@
+"""The sampled loop as one system (drake_afc.systems.sampled_loop) computes what the separate sampled systems
+computed: every metric and every logged array of 1 kHz runs equal, to 1e-9 relative, the reference outputs in
+tests/data, written by `drake-afc run` on the code before the loop was fused (the separate LeafSystems, each with
+its own sampled mode, and a zero-order hold on the torque).
+
+The references (all `diagrams/paper_fig3_sampled_1khz.yaml`, `output.record_replay=false`):
+- paper_fig3_sampled_1khz_*: the file as it is (AdaptiveFuzzy, 6 s, logged every 2 ms);
+- sampled_1khz_oracle_*: `controller=!Oracle {}`, logged every 10 ms;
+- sampled_1khz_impedance_*: `controller=!ReferenceImpedance {force_mode: track}`,
+  `force_loop.estimate_stiffness=false`, logged every 10 ms;
+- sampled_1khz_noise_*: `force_sensor.noise_std=0.1`, `force_loop.contact_threshold=0.55`,
+  `controller.weight_init=nominal_prior`, `robot.payload_mass=1`, logged every 10 ms.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_afc.scenario import load_scenario
+from drake_afc.simulation import simulate
+
+DATA = Path(__file__).resolve().parent / "data"
+SAMPLED = "diagrams/paper_fig3_sampled_1khz.yaml"
+TOLERANCE = 1e-9  # relative to each array's largest magnitude
+_COARSE = ["output.log_period=0.01"]
+CASES = {
+    "paper_fig3_sampled_1khz": [],
+    "sampled_1khz_oracle": [*_COARSE, "controller=!Oracle {}"],
+    "sampled_1khz_impedance": [*_COARSE, "controller=!ReferenceImpedance {force_mode: track}",
+                               "force_loop.estimate_stiffness=false"],
+    "sampled_1khz_noise": [*_COARSE, "force_sensor.noise_std=0.1", "force_loop.contact_threshold=0.55",
+                           "controller.weight_init=nominal_prior", "robot.payload_mass=1"],
+}
+# What the run measures about itself, not about the loop.
+_NOT_COMPARED = {"wall_time_s", "realtime_factor"}
+
+
+def _relative_difference(reference: np.ndarray, value: np.ndarray) -> float:
+    """max |value - reference| / max |reference| over the finite entries (NaN and inf must sit in the same places)."""
+    finite = np.isfinite(reference)
+    np.testing.assert_array_equal(np.isfinite(value), finite)
+    np.testing.assert_array_equal(value[~finite], reference[~finite])
+    if not finite.any():
+        return 0.0
+    scale = max(float(np.max(np.abs(reference[finite]))), 1e-300)
+    return float(np.max(np.abs(value[finite] - reference[finite]))) / scale
+
+
+def _assert_metrics_equal(reference, value, path="metrics"):
+    if isinstance(reference, dict):
+        assert set(value) == set(reference), path
+        for key in reference:
+            if key not in _NOT_COMPARED:
+                _assert_metrics_equal(reference[key], value[key], f"{path}.{key}")
+    elif isinstance(reference, float) and isinstance(value, float) and np.isfinite(reference):
+        assert value == pytest.approx(reference, rel=TOLERANCE, abs=TOLERANCE * 1e-3), path
+    else:
+        assert value == reference, path
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_the_fused_loop_reproduces_the_separate_sampled_systems(name):
+    result = simulate(load_scenario(SAMPLED, ["output.record_replay=false", *CASES[name]]))
+    reference = np.load(DATA / f"{name}_timeseries.npz")
+    assert set(result.timeseries) == set(reference.files)
+    worst = {key: _relative_difference(reference[key], np.asarray(result.timeseries[key])) for key in reference.files}
+    assert max(worst.values()) <= TOLERANCE, {key: value for key, value in worst.items() if value > TOLERANCE}
+    _assert_metrics_equal(json.loads((DATA / f"{name}_metrics.json").read_text()), result.metrics)
