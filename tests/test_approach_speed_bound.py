@@ -215,8 +215,9 @@ def test_the_sampled_adaptation_bounds_its_filter_speed_by_the_joint_limits():
     bound = approach_speed_bound(joint_rates_along_normal(J_bar, Z, n, 1, 0.1), LIMITS, config.approach_speed_fraction)
     peak = 0.0
     for k in range(1000):
-        filter_state, activation = adaptation.tick(filter_state, activation, nominal, 100.0, np.zeros(6), d, k * h,
-                                                   step)
+        t = k * h
+        filter_state, activation = adaptation.tick(filter_state, activation, nominal, adaptation.x_star(100.0, t),
+                                                   adaptation.force(np.zeros(6)), d, t, step)
         assert activation[0] == 1.0 and activation[1] == 0.0  # activated at t = 0 (activation_time), once
         peak = max(peak, abs(filter_state[1]))
     assert peak <= bound * (1 + 1e-9)

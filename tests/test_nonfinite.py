@@ -120,34 +120,41 @@ def test_a_nan_in_the_closed_loop_is_reported_with_its_system(monkeypatch, sampl
     measure = ForceSensor.measure
     monkeypatch.setattr(ForceSensor, "measure", lambda self, context: (
         np.full(6, math.nan) if context.get_time() > 0.01 else measure(self, context)))
+    # a bias (of 1 mN) so that the sensor measures before the contact too (without one it skips the empty contacts)
     scenario = load_scenario("diagrams/paper_fig3.yaml", ["controller=!ReferenceImpedance {}",
                                                          "output.record_replay=false", "simulation_duration=0.1",
-                                                         *sampled])
+                                                         "force_sensor.bias=[0.001, 0, 0, 0, 0, 0]", *sampled])
     with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.01[12] s in force_sensor: the discrete state "
                                            r"group \d of force_sensor is non-finite"):
         simulate(scenario)
 
 
-@pytest.mark.parametrize("path", ["diagrams/paper_fig3.yaml", "diagrams/paper_fig3_sampled_1khz.yaml"])
-def test_a_nan_torque_is_traced_to_the_system_that_computed_it(monkeypatch, path):
-    """MultibodyPlant throws on a NaN actuation before it reaches a state; advance_to names the producer (sampled:
-    the torque's hold took the NaN at the tick of 21 ms, and the plant throws in the step after it)."""
+@pytest.mark.parametrize("path, producer", [
+    ("diagrams/paper_fig3.yaml", r"in projector: output projector\.generalized_force is non-finite while the inputs "
+                                 r"and the state of projector are finite"),
+    ("diagrams/paper_fig3_sampled_1khz.yaml", r"in controller: the discrete state group 0 of controller is non-finite "
+                                              r"\(entry 3 = nan\)")], ids=["continuous", "sampled_1khz"])
+def test_a_nan_torque_is_traced_to_the_system_that_computed_it(monkeypatch, path, producer):
+    """MultibodyPlant throws on a NaN actuation before it reaches a state; advance_to names the producer: the
+    projector's output, or (sampled) the loop whose held torque took the NaN at the tick of 21 ms, the plant
+    throwing in the step after it."""
     from drake_afc.scenario import load_scenario
     from drake_afc.simulation import simulate
     from drake_afc.systems.projector import TaskNullSpaceProjector
 
-    calc = TaskNullSpaceProjector._calc_generalized_force
+    generalized_force = TaskNullSpaceProjector.generalized_force
 
-    def nan_after_20_ms(self, context, output):
-        calc(self, context, output)
-        if context.get_time() > 0.02:
-            output.SetAtIndex(3, math.nan)
+    def nan_after_20_ms(self, d, task_force, t):
+        tau = generalized_force(self, d, task_force, t)
+        if t > 0.02:
+            tau = tau.copy()
+            tau[3] = math.nan
+        return tau
 
-    monkeypatch.setattr(TaskNullSpaceProjector, "_calc_generalized_force", nan_after_20_ms)
+    monkeypatch.setattr(TaskNullSpaceProjector, "generalized_force", nan_after_20_ms)
     scenario = load_scenario(path, ["output.record_replay=false", "simulation_duration=0.1"])
-    with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.02\d* s in projector: output "
-                                           r"projector\.generalized_force is non-finite while the inputs and the state "
-                                           r"of projector are finite \(the simulator stopped with: Actuation input port"):
+    with pytest.raises(RuntimeError, match=r"non-finite value at t = 0\.02\d* s " + producer +
+                                           r" \(the simulator stopped with: Actuation input port"):
         simulate(scenario)
 
 

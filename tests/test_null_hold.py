@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from pydrake.systems.primitives import DiscreteTimeIntegrator, Integrator
+from pydrake.systems.primitives import Integrator
 
 from drake_afc.diagram import (
     build_diagram,
@@ -204,12 +204,13 @@ def test_a_controller_given_auto_with_a_timed_correction_takes_the_plans_self_mo
         ControlLaw(scenario.controller, handles.q0, handles.controller.law.null_rates, correction=(0.6, 0.2))
 
 
-def test_the_hold_target_is_a_drake_integrator_continuous_or_sampled():
+def test_the_hold_target_is_a_drake_integrator_continuous_and_a_state_of_the_sampled_loop():
     diagram, handles = _built(WRIST_BOUND_POSTURE)
     assert handles.controller.law.yields_hold
     assert isinstance(diagram.GetSubsystemByName("controller_hold_target"), Integrator)
-    sampled, _ = _built([*WRIST_BOUND_POSTURE, "control_period=0.001"])
-    assert isinstance(sampled.GetSubsystemByName("controller_hold_target"), DiscreteTimeIntegrator)
+    sampled, handles = _built([*WRIST_BOUND_POSTURE, "control_period=0.001"])
+    assert not sampled.HasSubsystemNamed("controller_hold_target") and handles.controller.HasOutputPort("hold_offset")
+    assert "hold" in handles.controller.memory_layout
     fixed, handles = _built([*WRIST_BOUND_POSTURE, "controller.null_joint2_gain=0"])
     assert not handles.controller.law.yields_hold and not fixed.HasSubsystemNamed("controller_hold_target")
 

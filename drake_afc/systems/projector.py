@@ -107,6 +107,7 @@ class TaskNullSpaceProjector(LeafSystem):
         self._jacobian_and_mass = JacobianAndMass(nominal_plant, frame_name)
         self._frame_name = frame_name
         self._world = nominal_plant.world_frame()
+        self._origin = np.zeros(3)  # the point of E at its frame's origin
         self._options = dict(null_scaling=null_scaling, singular_threshold=singular_threshold,
                              max_damping=max_damping)
         self._was_damped = False
@@ -184,15 +185,19 @@ class TaskNullSpaceProjector(LeafSystem):
 
     def compute(self, q: np.ndarray, qdot: np.ndarray) -> Decomposition:
         """The decomposition at (q, qdot), outside a diagram (tests, pre-passes)."""
-        x = np.concatenate([q, qdot])
+        return self.compute_at(np.concatenate([q, qdot]))
+
+    def compute_at(self, x: np.ndarray) -> Decomposition:
+        """The decomposition at the state x = [q; qdot] (14; rad, rad/s); ValueError if it is not finite."""
         if not np.isfinite(x).all():
             raise ValueError(f"TaskNullSpaceProjector: non-finite estimated_state {x}")
+        q, qdot = x[:7], x[7:]
         plant, ctx = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(ctx, x)
         X_WE = plant.CalcRelativeTransform(ctx, self._world, self._frame)
-        J_drake = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3),
+        J_drake = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
                                                     self._world, self._world)
-        A = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3),
+        A = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
                                               self._world, self._world)
         Jdot_qdot = np.concatenate([A.translational(), A.rotational()])
         M = plant.CalcMassMatrix(ctx)
@@ -225,8 +230,7 @@ class TaskNullSpaceProjector(LeafSystem):
             damping=damping)
 
     def _calc_decomposition(self, context, value):
-        x = self._state_port.Eval(context)
-        result = self.compute(x[:7], x[7:])
+        result = self.compute_at(self._state_port.Eval(context))
         if result.is_damped != self._was_damped:
             self._was_damped = result.is_damped
             _log.debug("projector: %s damped inverse at t=%.3f s (manipulability %.3g)",
@@ -260,7 +264,10 @@ class TaskNullSpaceProjector(LeafSystem):
         (s); ValueError for a non-finite task force."""
         if not np.isfinite(task_force).all():
             raise ValueError(f"TaskNullSpaceProjector: non-finite task_force {task_force} at t={t}")
-        return d.torque(task_force) + singularity_damping_torque(d, self._residual_damping)
+        tau = d.torque(task_force)
+        if d.is_damped:
+            tau = tau + singularity_damping_torque(d, self._residual_damping)
+        return tau
 
     def _calc_generalized_force(self, context, output):
         output.SetFromVector(self.generalized_force(self._decomposition(context), self._task_force_port.Eval(context),

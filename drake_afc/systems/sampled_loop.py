@@ -80,6 +80,7 @@ class _Tick:
         self.torque = np.zeros(7)
         self.blend = 0.0
         self.motion = None  # the adaptation's NormalMotion while active
+        self.x_star, self.force = 0.0, None  # the adaptation's x_hat* (m) and measured normal force (N, or None)
         self.force_loop_state = np.zeros(FORCE_LOOP_STATE_SIZE)
         self._pose = np.zeros(TASK_POSE_SIZE)
         self.pose_ready = False
@@ -267,8 +268,7 @@ class SampledLoop(LeafSystem):
         slots = self._slots
         t = context.get_time()
         memory = context.get_discrete_state(self._memory).get_value()
-        x = self._state_port.Eval(context)
-        d = self._projector.compute(x[:7], x[7:])
+        d = self._projector.compute_at(self._state_port.Eval(context))
         tick.d = d
         tick.pose_ready = False
         wrench = tick.measured_wrench = self._wrench_port.Eval(context)
@@ -278,11 +278,14 @@ class SampledLoop(LeafSystem):
         else:
             adaptation = self._adaptation
             activation, filter_state = memory[slots["activation"]], memory[slots["filter"]]
-            K_hat = memory[slots["stiffness_estimate"]][0]
+            tick.x_star = adaptation.x_star(memory[slots["stiffness_estimate"]][0], t)
+            tick.force = adaptation.force(wrench)
             active = activation[0] > 0.5
-            tick.motion = adaptation.normal_motion(filter_state, activation, K_hat, wrench, d, t) if active else None
+            tick.motion = (adaptation.normal_motion(filter_state, activation, tick.x_star, tick.force, d, t) if active
+                           else None)
             tick.desired[:] = adaptation.desired_task_state(nominal, tick.motion)
-            tick.force_loop_state[:] = adaptation.force_loop_state(active, filter_state, nominal, K_hat, wrench, t)
+            tick.force_loop_state[:] = adaptation.force_loop_state(active, filter_state, nominal, tick.x_star,
+                                                                   tick.force)
         if self._alpha is not None:
             tick.wrench[:] = filtered_sample(memory[slots["wrench_memory"]], wrench, self._alpha)
         else:
@@ -348,8 +351,7 @@ class SampledLoop(LeafSystem):
         from the state before this tick, as the continuous diagram's simultaneous events)."""
         slots = self._slots
         stepped = self._adaptation.tick(memory[slots["filter"]], memory[slots["activation"]], tick.nominal,
-                                        memory[slots["stiffness_estimate"]][0], tick.measured_wrench, tick.d, t,
-                                        self._step, tick.motion)
+                                        tick.x_star, tick.force, tick.d, t, self._step, tick.motion)
         if stepped is not None:
             after[slots["filter"]], after[slots["activation"]] = stepped
         if self._estimation.updates and self._starts_update_period(t):

@@ -111,12 +111,11 @@ class TrajectoryAdaptation:
         full = approach_speed_bound(rates, self.velocity_limits, self.config.approach_speed_fraction)
         return ramped_speed_bound(full, initial_speed, t - t_a, self.config.approach_ramp_time)
 
-    def normal_motion(self, filter_state, activation, K_hat: float, wrench, d, t: float) -> NormalMotion:
-        """The values while active at the filter state [x_c, xdot_c, E, Edot] and ``activation``."""
+    def normal_motion(self, filter_state, activation, x_star: float, f: float | None, d, t: float) -> NormalMotion:
+        """The values while active at the filter state [x_c, xdot_c, E, Edot] and ``activation``, for x_hat* (m,
+        :meth:`x_star`) and the measured normal force f (N, :meth:`force`; None: no measurement)."""
         cfg = self.config
-        x_c, xdot_c, E, Edot = (float(v) for v in filter_state)
-        x_star = self.x_star(K_hat, t)
-        f = self.force(wrench)
+        x_c, xdot_c, E, Edot = filter_state.tolist()
         bound = math.inf
         if self.velocity_limits is not None and activation[0] > 0.5:
             bound = self.speed_bound(d, t, float(activation[1]), float(activation[2]))
@@ -125,12 +124,9 @@ class TrajectoryAdaptation:
                                                 cfg.target_inertia, cfg.target_damping, cfg.target_stiffness)
         return NormalMotion(x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot), bound)
 
-    def activation(self, active: bool, nominal, wrench, t: float) -> tuple[float, float, float] | None:
-        """(t, n^T p_d0(t), n^T pdot_d0(t)) if the loop activates at this check (inactive, and f > f_on or
-        t >= activation_time), else None."""
-        if active:
-            return None
-        f = self.force(wrench)
+    def activation_at(self, f: float | None, nominal, t: float) -> tuple[float, float, float] | None:
+        """(t, n^T p_d0(t), n^T pdot_d0(t)) if an inactive loop activates at this check (f > f_on, f the measured
+        normal force in N or None without a measurement, or t >= activation_time), else None."""
         by_force = f is not None and f > self.config.contact_threshold  # no measurement: no switch
         by_time = t >= self.activation_time - self._time_tolerance
         if not (by_force or by_time):
@@ -145,34 +141,31 @@ class TrajectoryAdaptation:
         (x_c, xdot_c, E, Edot), (_, xddot_c, _, Eddot) = motion.state, motion.rates
         return adapt_desired_task_state(nominal, self.normal, x_c + E, xdot_c + Edot, xddot_c + Eddot)
 
-    def force_loop_state(self, active: bool, filter_state, nominal, K_hat: float, wrench, t: float) -> np.ndarray:
+    def force_loop_state(self, active: bool, filter_state, nominal, x_star: float, f: float | None) -> np.ndarray:
         """The ``force_loop_state`` output [active, x_hat*, x_c, E, f] (f NaN without a measurement)."""
-        x_star = self.x_star(K_hat, t)
-        f = self.force(wrench)
         f = math.nan if f is None else f  # logged as is: NaN while there is no measurement
         if active:
             return np.array([1.0, x_star, filter_state[0], filter_state[2], f])
         x0, _, _ = normal_components(nominal, self.normal)
         return np.array([0.0, x_star, x0, 0.0, f])
 
-    def tick(self, filter_state, activation, nominal, K_hat: float, wrench, d, t: float, step: ForceLoopStep,
-             motion: NormalMotion | None = None):
+    def tick(self, filter_state, activation, nominal, x_star: float, f: float | None, d, t: float,
+             step: ForceLoopStep, motion: NormalMotion | None = None):
         """One tick of the sampled adaptation: (filter state, activation state) after it, or None if nothing
-        changes (inactive and not activating). ``motion``: :meth:`normal_motion` at this tick when active (what
-        the outputs computed), else computed here."""
+        changes (inactive and not activating). ``x_star`` and ``f`` as for :meth:`normal_motion`; ``motion``: its
+        result at this tick when active (what the outputs computed), else computed here."""
         if activation[0] > 0.5:
             if motion is None:
-                motion = self.normal_motion(filter_state, activation, K_hat, wrench, d, t)
-            x_star, f, state, bound = motion.x_star, motion.force, motion.state, motion.speed_bound
+                motion = self.normal_motion(filter_state, activation, x_star, f, d, t)
+            state, bound = motion.state, motion.speed_bound
             activation_next = activation
         else:
-            start = self.activation(False, nominal, wrench, t)
+            start = self.activation_at(f, nominal, t)
             if start is None:
                 return None
             t_a, x0, xdot0 = start
             state, initial_speed = (x0, xdot0, 0.0, 0.0), abs(xdot0)
             activation_next = np.array([1.0, t_a, initial_speed])
-            x_star, f = self.x_star(K_hat, t), self.force(wrench)
             bound = self.speed_bound(d, t, t_a, initial_speed)
         cfg = self.config
         return (advance_normal_motion(state, x_star, impedance_force(f, cfg.desired_force), bound, cfg, step),
@@ -334,16 +327,24 @@ class TrajectoryAdapter(LeafSystem):
                                             initial_speed)
 
     # Internals ----------------------------------------------------------------------------
+    def _inputs(self, context: Context) -> tuple[float, float | None]:
+        """(x_hat* (m), the measured normal force f (N) or None) at the inputs."""
+        t = context.get_time()
+        return (self._adaptation.x_star(self._stiffness_port.Eval(context)[0], t),
+                self._adaptation.force(self._wrench_port.Eval(context)))
+
     def _calc_normal_motion(self, context: Context, value) -> None:
         d = self._kinematics_port.Eval(context) if self._adaptation.needs_kinematics else None
         value.set_value(self._adaptation.normal_motion(
             context.get_continuous_state_vector().CopyToVector(),
-            context.get_discrete_state(self._activation_index).get_value(),
-            self._stiffness_port.Eval(context)[0], self._wrench_port.Eval(context), d, context.get_time()))
+            context.get_discrete_state(self._activation_index).get_value(), *self._inputs(context), d,
+            context.get_time()))
 
     def _check_activation(self, context: Context, state: State):
-        activation = self._adaptation.activation(self.is_active(context), self._nominal_port.Eval(context),
-                                                 self._wrench_port.Eval(context), context.get_time())
+        if self.is_active(context):
+            return EventStatus.DidNothing()
+        activation = self._adaptation.activation_at(self._adaptation.force(self._wrench_port.Eval(context)),
+                                                    self._nominal_port.Eval(context), context.get_time())
         if activation is None:
             return EventStatus.DidNothing()
         t, x0, xdot0 = activation
@@ -364,5 +365,4 @@ class TrajectoryAdapter(LeafSystem):
     def _calc_force_loop_state(self, context: Context, output) -> None:
         output.SetFromVector(self._adaptation.force_loop_state(
             self.is_active(context), context.get_continuous_state_vector().CopyToVector(),
-            self._nominal_port.Eval(context), self._stiffness_port.Eval(context)[0], self._wrench_port.Eval(context),
-            context.get_time()))
+            self._nominal_port.Eval(context), *self._inputs(context)))
