@@ -394,10 +394,38 @@ def latch_initial_sample(hold: ZeroOrderHold, root_context) -> None:
     hold.SetVectorState(context, hold.get_input_port().Eval(context))
 
 
-def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float) -> dict:
-    """Adds a VectorLogSink sampling every ``period`` s to each output port of ``ports`` (name -> port).
-    Returns name -> logger (read them with ``logger.FindLog(root_context)``)."""
-    return {name: LogVectorOutput(port, builder, period) for name, port in ports.items()}
+def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float, record=None) -> dict:
+    """Adds a VectorLogSink sampling every ``period`` s to each output port of ``ports`` (name -> port) and, with
+    ``record`` (a port and its layout, name -> slice: e.g. SampledLoop's ``record`` and ``record_layout``), one
+    more for all the record's signals. Returns name -> logger (read each with ``logger.FindLog(root_context)``,
+    which gives ``data()`` and ``sample_times()``)."""
+    loggers = {name: LogVectorOutput(port, builder, period) for name, port in ports.items()}
+    if record is not None:
+        port, layout = record
+        sink = LogVectorOutput(port, builder, period)
+        loggers.update({name: RecordLogger(sink, part) for name, part in layout.items()})
+    return loggers
+
+
+class RecordLogger:
+    """One signal of a logged record vector (:func:`add_signal_loggers`): its rows of the record's log."""
+
+    def __init__(self, sink, rows: slice):
+        self._sink, self._rows = sink, rows
+
+    def FindLog(self, root_context) -> "_RecordLog":  # noqa: N802 -- VectorLogSink's name
+        return _RecordLog(self._sink.FindLog(root_context), self._rows)
+
+
+class _RecordLog:
+    def __init__(self, log, rows: slice):
+        self._log, self._rows = log, rows
+
+    def data(self) -> np.ndarray:
+        return self._log.data()[self._rows]
+
+    def sample_times(self) -> np.ndarray:
+        return self._log.sample_times()
 
 
 def add_meshcat_visualization(builder: DiagramBuilder, station: Station, meshcat: Meshcat,
@@ -691,10 +719,13 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
         "commanded_torque": torque_port,
         "applied_torque": station.GetOutputPort("applied_torque"),
         "contact_wrench": wrench_port,
-        "desired_task_state": signals["desired_task_state"],
         "nominal_task_state": nominal_port,
-        **{name: port for name, port in signals.items() if name != "desired_task_state"},
     }
+    record = None
+    if sampled:  # the loop's signals in one logged vector (one Python call per log instant, not 13)
+        record = (handles.controller.GetOutputPort("record"), handles.controller.record_layout)
+    else:
+        loggers.update(signals)
     if scenario.control_period is not None:
         # At a tick the simulator publishes the loggers before it applies the tick's updates: they read what the
         # tick's events compute (the same cache). Between ticks they would evaluate the Python systems again.
@@ -713,7 +744,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
                       "(damping_rate_limit %g -> %g, null_damping %g -> %g)", scenario.control_period,
                       1.0 / scenario.control_period, config.damping_rate_limit, law.damping_rate_limit,
                       config.null_damping, law.damping[6])
-    handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period)
+    handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period, record)
 
     if meshcat is not None:
         handles.meshcat = meshcat

@@ -276,10 +276,11 @@ def joint_rates_along_normal(J_bar: np.ndarray, Z: np.ndarray, n: np.ndarray, he
 def approach_speed_bound(joint_rates: np.ndarray, velocity_limits: np.ndarray, fraction: float) -> float:
     """The largest speed (m/s) along n at which no joint exceeds ``fraction`` of its velocity limit (rad/s), for
     the joint velocity per unit speed ``joint_rates``: fraction min_i L_i / |r_i| (inf if no joint moves)."""
-    moving = np.abs(joint_rates) > 0.0
-    if not np.any(moving):
-        return math.inf
-    return float(fraction * np.min(velocity_limits[moving] / np.abs(joint_rates[moving])))
+    # plain floats: the same divisions as numpy's, at a fifth of the cost on seven joints
+    ratios = [limit / abs(rate) for limit, rate in zip(np.asarray(velocity_limits, dtype=float).tolist(),
+                                                        np.asarray(joint_rates, dtype=float).tolist())
+              if abs(rate) > 0.0]
+    return float(fraction * min(ratios)) if ratios else math.inf
 
 
 def ramped_speed_bound(full_bound: float, initial_speed: float, elapsed: float, ramp_time: float) -> float:
@@ -381,11 +382,16 @@ def replace_normal_component(p0, x_n: float, n) -> np.ndarray:
     return p0 + (x_n - float(np.dot(n, p0))) * n
 
 
-def _translational_slots() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Indices of (p_d, pdot_d, pddot_d) in ``desired_task_state``, read from task_state's unpack."""
+def _translational_slots() -> tuple[slice, slice, slice]:
+    """The slices of (p_d, pdot_d, pddot_d) in ``desired_task_state``, read from task_state's unpack (each three
+    consecutive entries: basic slices, not index arrays, so that reading and writing them makes no copies)."""
     probe = DesiredTaskState.unpack(np.arange(DESIRED_TASK_STATE_SIZE, dtype=float))
-    return (probe.position.astype(int), probe.linear_velocity.astype(int),
-            probe.linear_acceleration.astype(int))
+    slots = []
+    for part in (probe.position, probe.linear_velocity, probe.linear_acceleration):
+        start = int(part[0])
+        assert np.array_equal(part, np.arange(start, start + 3)), "task_state's translational parts are contiguous"
+        slots.append(slice(start, start + 3))
+    return tuple(slots)
 
 
 _P_SLOT, _V_SLOT, _A_SLOT = _translational_slots()
@@ -410,7 +416,8 @@ def adapt_desired_task_state(nominal, n, x_d: float, xdot_d: float,
     if out.shape != (DESIRED_TASK_STATE_SIZE,):
         raise ValueError(
             f"desired_task_state must have {DESIRED_TASK_STATE_SIZE} entries, got {out.shape}")
-    out[_P_SLOT] = replace_normal_component(out[_P_SLOT], x_d, n)
-    out[_V_SLOT] = replace_normal_component(out[_V_SLOT], xdot_d, n)
-    out[_A_SLOT] = replace_normal_component(out[_A_SLOT], xddot_d, n)
+    n = np.asarray(n, dtype=float)
+    for slot, value in ((_P_SLOT, x_d), (_V_SLOT, xdot_d), (_A_SLOT, xddot_d)):
+        part = out[slot]  # a view: replace_normal_component's arithmetic, in place
+        part += (value - float(np.dot(n, part))) * n
     return out

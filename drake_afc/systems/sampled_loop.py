@@ -171,10 +171,16 @@ class SampledLoop(LeafSystem):
         ticket = {self._cache.ticket()}
         memory_ticket = {self.discrete_state_ticket(self._memory)}
 
+        self.DeclareStateOutputPort("actuation", self._torque)
+        self._record_layout, self._record_reads = {}, []  # the "record" output: every signal below, one vector
+        self._record_size = 0
+        memory_reads = []
+
         def output(name, size, read):
             self.DeclareVectorOutputPort(name, BasicVector(size),
                                          lambda context, out: out.SetFromVector(read(self._cache.Eval(context))),
                                          prerequisites_of_calc=ticket)
+            self._add_to_record(name, size, read)
 
         def memory_output(name, slot=None):
             part = self._slots[slot or name]
@@ -182,8 +188,9 @@ class SampledLoop(LeafSystem):
                 name, BasicVector(part.stop - part.start),
                 lambda context, out: out.SetFromVector(context.get_discrete_state(self._memory).get_value()[part]),
                 prerequisites_of_calc=memory_ticket)
+            self._add_to_record(name, part.stop - part.start, None)
+            memory_reads.append((self._record_layout[name], part))
 
-        self.DeclareStateOutputPort("actuation", self._torque)
         output("desired_task_state", DESIRED_TASK_STATE_SIZE, lambda tick: tick.desired)
         output("task_pose", TASK_POSE_SIZE, _Tick.pose)
         output("task_velocity", 6, lambda tick: tick.d.task_velocity)
@@ -198,6 +205,27 @@ class SampledLoop(LeafSystem):
             output("force_loop_state", FORCE_LOOP_STATE_SIZE, lambda tick: tick.force_loop_state)
             for name in ESTIMATOR_GROUPS[:4]:
                 memory_output(name)
+        self._memory_reads = memory_reads
+        self._record = np.zeros(self._record_size)
+        self.DeclareVectorOutputPort("record", BasicVector(self._record.size), self._calc_record,
+                                     prerequisites_of_calc=ticket | memory_ticket)
+
+    def _add_to_record(self, name: str, size: int, read) -> None:
+        start = self._record_size
+        self._record_layout[name] = slice(start, start + size)
+        self._record_size += size
+        if read is not None:
+            self._record_reads.append((self._record_layout[name], read))
+
+    def _calc_record(self, context, output) -> None:
+        # one output for a logger: the signals of the named ports, read in one call per log instant
+        tick, record = self._cache.Eval(context), self._record
+        for part, read in self._record_reads:
+            record[part] = read(tick)
+        memory = context.get_discrete_state(self._memory).get_value()
+        for part, slot in self._memory_reads:
+            record[part] = memory[slot]
+        output.SetFromVector(record)
 
     # --- accessors ---------------------------------------------------------------------------------------
     @property
@@ -241,6 +269,12 @@ class SampledLoop(LeafSystem):
         offset, rad), "weights" ([Theta; delta_hat]), "wrench_memory", "filter" ([x_c, xdot_c, E, Edot]),
         "activation" ([active, t_a, |xdot_c(t_a)|]) and the estimator's groups (StiffnessEstimation), as present."""
         return dict(self._slots)
+
+    @property
+    def record_layout(self) -> dict:
+        """name -> slice of the ``record`` output: the signals of the named diagnostic outputs (every one but
+        ``actuation``), in one vector so that a logger reads them with one call per log instant."""
+        return dict(self._record_layout)
 
     @property
     def memory_index(self):
