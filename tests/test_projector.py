@@ -122,13 +122,13 @@ def test_generalized_force_is_the_torque_map(projector):
 def test_one_decomposition_per_state(projector, monkeypatch):
     calls = []
 
-    compute = projector.compute
+    compute_at = projector.compute_at
 
-    def counting_compute(q, qdot):  # the whole decomposition, whichever backend computes its matrices
-        calls.append(np.array(q, dtype=float))
-        return compute(q, qdot)
+    def counting_compute(x):  # the whole decomposition, whichever backend computes its matrices
+        calls.append(np.array(x, dtype=float))
+        return compute_at(x)
 
-    monkeypatch.setattr(projector, "compute", counting_compute)
+    monkeypatch.setattr(projector, "compute_at", counting_compute)
     context = _context(projector, Q0, QDOT)
     for name in OUTPUTS:
         _eval(projector, context, name)
