@@ -145,7 +145,7 @@ def test_one_decomposition_per_state(projector, monkeypatch):
     for name in OUTPUTS:
         _eval(projector, context, name)
     assert len(calls) == 2
-    np.testing.assert_array_equal(calls[-1], q)
+    np.testing.assert_array_equal(calls[-1], np.concatenate([q, QDOT]))
     np.testing.assert_allclose(_eval(projector, context, "kinematics").q, q)
 
 
