@@ -14,6 +14,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from drake_afc.correction import plan_initial_error_correction
 from drake_afc.diagram import (
     add_force_loop,
     add_nominal_trajectory,
@@ -21,7 +22,6 @@ from drake_afc.diagram import (
     add_reference_impedance_controller,
     build_diagram,
     nominal_plan_for,
-    plan_initial_error_correction,
     surface_top_face,
 )
 from drake_afc.metrics import first_limit_violation, time_at_limit

@@ -9,13 +9,8 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import Integrator
 
-from drake_afc.diagram import (
-    build_diagram,
-    correction_hold_slowdown,
-    fastest_correction_time,
-    nominal_plan_for,
-    resolve_correction_null_motion,
-)
+from drake_afc.correction import correction_hold_slowdown, fastest_correction_time, resolve_correction_null_motion
+from drake_afc.diagram import build_diagram, nominal_plan_for
 from drake_afc.math.adaptive_law import (
     JOINT2,
     damped_inverse,

@@ -5,7 +5,7 @@ point is below 0.02 or the tool is lower than 0.3 m, and where the plan is out o
 configuration puts the tool at the plan's start pose (q(0)'s pose shifted by the paper's initial error), at its end or
 at the pressed point F_d / K_e inside the surface, found by Drake's InverseKinematics from q(0)), and where the
 paper's initial error cannot be corrected within 1 s even with every joint at its full velocity limit
-(drake_afc.diagram.fastest_correction_time > 1 s: F1 is then out of every controller's reach), a surface
+(drake_afc.correction.fastest_correction_time > 1 s: F1 is then out of every controller's reach), a surface
 stiffness K_e log-uniform in [100, 10 000] N/m, a
 desired force F_d in [2, 20] N, a payload in [0, 3] kg, per-link mass errors x[0.7, 1.3] (unknown to the
 controllers) and a surface tilted up to 20 deg about a random horizontal axis, all with the force loop's
@@ -29,12 +29,8 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from drake_afc.diagram import (
-    correction_hold_slowdown,
-    fastest_correction_time,
-    nominal_plan_for,
-    plan_from_initial_pose,
-)
+from drake_afc.correction import correction_hold_slowdown, fastest_correction_time
+from drake_afc.diagram import nominal_plan_for, plan_from_initial_pose
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.reach import reachable
 from drake_afc.scenario import OutputConfig, load_scenario
@@ -98,7 +94,7 @@ def plan_poses(plant, q: np.ndarray, task: dict, scenario) -> list[RigidTransfor
 
 
 def fastest_correction(plant, q: np.ndarray, scenario) -> float:
-    """drake_afc.diagram.fastest_correction_time (s) of the paper's initial error from start posture ``q`` of the
+    """drake_afc.correction.fastest_correction_time (s) of the paper's initial error from start posture ``q`` of the
     nominal ``plant`` (the plan's position does not depend on the surface, only its end does)."""
     c = scenario.projector
     projector = TaskNullSpaceProjector(plant, TOOL_FRAME, c.null_scaling, c.singular_threshold, c.max_damping)
@@ -106,7 +102,7 @@ def fastest_correction(plant, q: np.ndarray, scenario) -> float:
 
 
 def hold_slowdown(plant, q: np.ndarray, scenario) -> float:
-    """drake_afc.diagram.correction_hold_slowdown of the paper's initial error from start posture ``q`` (what
+    """drake_afc.correction.correction_hold_slowdown of the paper's initial error from start posture ``q`` (what
     ``correction_null_motion: auto`` decides on), with the scenario's correction speed fraction and ramp."""
     c, t = scenario.projector, scenario.trajectory
     projector = TaskNullSpaceProjector(plant, TOOL_FRAME, c.null_scaling, c.singular_threshold, c.max_damping)

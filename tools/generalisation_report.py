@@ -57,12 +57,12 @@ def _per_task(out_dir: Path, case: str, function) -> float:
 
 
 def fastest_correction(out_dir: Path, case: str) -> float:
-    """drake_afc.diagram.fastest_correction_time of the case's task (s)."""
+    """drake_afc.correction.fastest_correction_time of the case's task (s)."""
     return _per_task(out_dir, case, task_fastest_correction)
 
 
 def hold_slowdown(out_dir: Path, case: str) -> float:
-    """drake_afc.diagram.correction_hold_slowdown of the case's task."""
+    """drake_afc.correction.correction_hold_slowdown of the case's task."""
     return _per_task(out_dir, case, task_hold_slowdown)
 
 
@@ -112,7 +112,7 @@ REPORTED = [("force_overshoot_n", "force overshoot (N)", "{:.2f}"),
             ("initial_error_correction_s", "T_c, the planned initial-error correction (s; F1 at 1 s needs T_c ≤ 1 s)",
              "{:.2f}"),
             ("fastest_correction_s", "the fastest the straight correction can be: every joint at its full limit, the "
-             "self-motion as slow as it can make them, no ramps (s; `drake_afc.diagram.fastest_correction_time`; "
+             "self-motion as slow as it can make them, no ramps (s; `drake_afc.correction.fastest_correction_time`; "
              "above 1 s F1 is out of reach on this path)", "{:.2f}")]
 SWEEP_FILE = Path(__file__).resolve().parents[1] / "diagrams" / "generalisation.yaml"
 
@@ -196,13 +196,13 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
     postures = ("joint ranges with manipulability ≥ 0.02, the tool ≥ 0.3 m high and the plan within the arm's reach "
                 "(Drake's InverseKinematics reaches its start, its end and the pressed point F_d / K_e beyond it) and "
                 "an initial error that the velocity limits allow to be corrected within 1 s "
-                "(`drake_afc.diagram.fastest_correction_time` ≤ 1 s: beyond it no controller can meet F1), ")
+                "(`drake_afc.correction.fastest_correction_time` ≤ 1 s: beyond it no controller can meet F1), ")
     if beyond_filters(sweep_file):
         title += " beyond its filters"
         postures = ("joint ranges that the study's filters reject (`--beyond-filters`): a start with manipulability in "
                     f"[{BEYOND_MIN_MANIPULABILITY:g}, {MIN_MANIPULABILITY:g}) or an initial error that the velocity "
                     f"limits cannot correct within {MAX_FASTEST_CORRECTION:g} s "
-                    f"(`drake_afc.diagram.fastest_correction_time` > {MAX_FASTEST_CORRECTION:g} s: F1 is then out of "
+                    f"(`drake_afc.correction.fastest_correction_time` > {MAX_FASTEST_CORRECTION:g} s: F1 is then out of "
                     "every controller's reach, "
                     "and F2 with it where the correction outlasts t_c), the tool ≥ 0.3 m high and the plan within "
                     "the arm's reach; ")
@@ -279,7 +279,7 @@ def correction_choices(out_dir: Path, controllers, tasks, table) -> list[str]:
              "`correction_null_motion: auto` holds joint 2 during the correction (`none`: timed on Jbar) unless the "
              "speed-weighted self-motion corrects more than `correction_hold_slowdown` "
              f"({WORKING_CORRECTION_HOLD_SLOWDOWN:g}) times faster "
-             "(`drake_afc.diagram.resolve_correction_null_motion`). Per controller, the self-motion each task's "
+             "(`drake_afc.correction.resolve_correction_null_motion`). Per controller, the self-motion each task's "
              "correction was timed for (the metric `initial_error_correction_null_motion`; T_c in s):", ""]
     for c in controllers:
         groups: dict[str, list[str]] = {}
@@ -296,7 +296,7 @@ def correction_choices(out_dir: Path, controllers, tasks, table) -> list[str]:
     cases = {t: next(table[c, t][0]["case"] for c in controllers if (c, t) in table) for t in tasks}
     ratios = sorted(((hold_slowdown(out_dir, case), t) for t, case in cases.items()), reverse=True)
     lines += ["", "How much longer each task's correction takes with joint 2 held than speed-weighted "
-              "(`drake_afc.diagram.correction_hold_slowdown`, what `auto` compares with "
+              "(`drake_afc.correction.correction_hold_slowdown`, what `auto` compares with "
               f"{WORKING_CORRECTION_HOLD_SLOWDOWN:g}), largest first: "
               + ", ".join(f"{t} {ratio:.2f}" for ratio, t in ratios) + "."]
     return lines + [""]

@@ -74,7 +74,7 @@ WORKING_SPEED_FRACTION = 0.8
 # During a planned initial-error correction N2 holds joint 2 as everywhere else and the correction is timed on
 # Jbar alone ("none"), unless holding joint 2 makes the correction slow: "auto" gives up the hold for the
 # speed-weighted self-motion ("speed_weighted") when that corrects more than WORKING_CORRECTION_HOLD_SLOWDOWN
-# times faster (drake_afc.diagram.resolve_correction_null_motion). Why a choice: the hold keeps joint 2 where the
+# times faster (drake_afc.correction.resolve_correction_null_motion). Why a choice: the hold keeps joint 2 where the
 # later pressing motion finds it (a posture reached by a free self-motion may make the hold costly there and
 # slow the press: generalisation task_04 and task_19 miss F3 speed-weighted), while from some postures Jbar's
 # motion is slow to correct (task_12: 1.45 s with the hold, 0.64 s speed-weighted). The factor is the price in
@@ -141,7 +141,7 @@ class TaskNullLawConfig:
     # rest, in place of null_joint2_activation; "hold": as "none", the correction timed for the self-motion that
     # leaves the joint speeds lowest; "auto": "speed_weighted" where its correction is more than
     # correction_hold_slowdown times shorter than the one timed on Jbar, else "none" (resolved when the diagram
-    # is built: drake_afc.diagram.resolve_correction_null_motion).
+    # is built: drake_afc.correction.resolve_correction_null_motion).
     correction_null_motion: str = WORKING_CORRECTION_NULL_MOTION
     correction_hold_slowdown: float = WORKING_CORRECTION_HOLD_SLOWDOWN  # >= 1, for "auto" (see above)
     # The joint-2 position N2 holds: "initial" (q_2(0)) or "ideal_at_activation" (q_2 of the ideal closed-loop
