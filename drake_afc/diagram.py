@@ -31,7 +31,6 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
     Integrator,
-    LogVectorOutput,
     Saturation,
     TrajectorySource,
     ZeroOrderHold,
@@ -63,6 +62,7 @@ from drake_afc.correction import (
 )
 from drake_afc.reach import reachable
 from drake_afc.scenario import JointInverseDynamics, Scenario
+from drake_afc.signal_logs import add_signal_loggers
 from drake_afc.station import Station, add_station
 from drake_afc.systems.force_display import ForceDisplaySystem
 from drake_afc.systems.force_sensor import ForceSensor
@@ -395,40 +395,6 @@ def latch_initial_sample(hold: ZeroOrderHold, root_context) -> None:
     first publish, so that loggers see the torque the arm gets from t = 0 on (instead of the hold's zeros)."""
     context = hold.GetMyMutableContextFromRoot(root_context)
     hold.SetVectorState(context, hold.get_input_port().Eval(context))
-
-
-def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float, record=None) -> dict:
-    """Adds a VectorLogSink sampling every ``period`` s to each output port of ``ports`` (name -> port) and, with
-    ``record`` (a port and its layout, name -> slice: e.g. SampledLoop's ``record`` and ``record_layout``), one
-    more for all the record's signals. Returns name -> logger (read each with ``logger.FindLog(root_context)``,
-    which gives ``data()`` and ``sample_times()``)."""
-    loggers = {name: LogVectorOutput(port, builder, period) for name, port in ports.items()}
-    if record is not None:
-        port, layout = record
-        sink = LogVectorOutput(port, builder, period)
-        loggers.update({name: RecordLogger(sink, part) for name, part in layout.items()})
-    return loggers
-
-
-class RecordLogger:
-    """One signal of a logged record vector (:func:`add_signal_loggers`): its rows of the record's log."""
-
-    def __init__(self, sink, rows: slice):
-        self._sink, self._rows = sink, rows
-
-    def FindLog(self, root_context) -> "_RecordLog":  # noqa: N802 -- VectorLogSink's name
-        return _RecordLog(self._sink.FindLog(root_context), self._rows)
-
-
-class _RecordLog:
-    def __init__(self, log, rows: slice):
-        self._log, self._rows = log, rows
-
-    def data(self) -> np.ndarray:
-        return self._log.data()[self._rows]
-
-    def sample_times(self) -> np.ndarray:
-        return self._log.sample_times()
 
 
 def add_meshcat_visualization(builder: DiagramBuilder, station: Station, meshcat: Meshcat,
