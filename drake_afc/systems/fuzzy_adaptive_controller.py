@@ -179,7 +179,7 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
     context; the output and the derivatives both read it.
 
     ``backend``: "compiled" (default) evaluates the law with the fused numba kernels of
-    drake_afc.math.compiled_law (~10x faster; a premise other than TimePremise/TrajectoryTubePremise runs the
+    drake_afc.math.compiled_law (benchmarks/bench_controller.py times both; a premise other than TimePremise/TrajectoryTubePremise runs the
     numpy path); "numpy" with the reference functions of drake_afc.math.adaptive_law. Both give the same numbers
     (tests/test_compiled_law.py).
 

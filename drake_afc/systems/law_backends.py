@@ -4,9 +4,8 @@ Both backends have one interface (:class:`LawBackend`): ``evaluate`` the law at 
 read its ``task_force`` and ``sliding_vector``, write the update-law ``rates`` and give a ``law_evaluation``.
 
 * :class:`NumpyLaw`: the reference functions of drake_afc.math (control_law, adaptive_law, premises); any premise.
-* :class:`CompiledLaw`: the fused numba kernels of drake_afc.math.compiled_law (~40 instead of ~220 us per output +
-  derivative evaluation with R = 9), for the built-in premises and NullSpaceRates: the controller's constants
-  are packed once, the kernels write the law into a per-context workspace and the update-law rates straight into
+* :class:`CompiledLaw`: the fused numba kernels of drake_afc.math.compiled_law (benchmarks/bench_controller.py times
+  them against the numpy path), for the built-in premises and NullSpaceRates: the controller's constants are packed once, the kernels write the law into a per-context workspace and the update-law rates straight into
   Drake's derivative buffer; the Python glue computes Drake's J and M at the finite-difference configurations.
 
 The two agree to rounding (tests/test_compiled_law.py). :func:`make_law_backend` picks one.

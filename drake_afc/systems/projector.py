@@ -74,7 +74,7 @@ class TaskNullSpaceProjector(LeafSystem):
 
     One cache entry computes the plant-context update and the decomposition once per state; every output
     reads it. ``backend="compiled"`` (default) computes the decomposition's matrices with one numba kernel
-    (drake_afc.math.compiled_law.decomposition_values: ~35 instead of ~60 us per state), ``"numpy"`` with
+    (drake_afc.math.compiled_law.decomposition_values; benchmarks/bench_projector.py times both), ``"numpy"`` with
     drake_afc.math.decomposition.decompose, the reference; both use the same formulas (tests/test_compiled_law.py).
     """
 
@@ -86,8 +86,8 @@ class TaskNullSpaceProjector(LeafSystem):
             raise ValueError(f"backend must be 'compiled' or 'numpy', got {backend!r}")
         if null_scaling not in ("mass", "unit"):
             raise ValueError(f"null_scaling must be 'mass' or 'unit', got {null_scaling!r}")
-        # "compiled": decompose's matrices from one numba kernel (drake_afc.math.compiled_law.decomposition_values,
-        # ~50 us less per evaluation); "numpy": drake_afc.math.decomposition.decompose, the reference.
+        # "compiled": decompose's matrices from one numba kernel (drake_afc.math.compiled_law.decomposition_values);
+        # "numpy": drake_afc.math.decomposition.decompose, the reference.
         self._kernels = None
         if backend == "compiled":
             from drake_afc.math import compiled_law
