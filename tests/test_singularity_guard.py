@@ -248,3 +248,19 @@ def test_the_weights_are_held_in_proportion_to_the_guards_share_of_the_torque():
     assert result.metrics["singular_region_time_s"] > 0.05  # it does sit in the guard's band
     assert result.metrics["max_joint_velocity_ratio"] < 1.0
     assert np.max(np.abs(result.timeseries["task_force"][:, :6])) < 2e3
+
+
+def test_the_sampled_loop_hands_the_torque_to_the_guard_at_a_singular_start():
+    """Sampled (control_period), the guard is part of the loop's tick: at q = 0 its blend is 1 and the held torque
+    is the Jacobian-transpose fallback's (the tick's own law torque is not used), and the loop logs the blend."""
+    from drake_afc.diagram import build_diagram
+
+    diagram, handles = build_diagram(load_scenario(PAPER_FIG3, SINGULAR_2S + ["control_period=0.001"]))
+    loop = handles.controller
+    context = loop.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    tick = loop.evaluate_tick(context)
+    assert tick.blend == 1.0 and loop.GetOutputPort("singular_blend").Eval(context)[0] == 1.0
+    config = load_scenario(PAPER_FIG3).singularity_guard
+    expected = transpose_impedance_torque(tick.d, DesiredTaskState.unpack(tick.desired), **_gains(config))
+    np.testing.assert_allclose(tick.torque, expected, rtol=1e-12, atol=1e-12)
+    assert not np.allclose(tick.torque, handles.projector.generalized_force(tick.d, tick.task_force, 0.0))

@@ -46,7 +46,6 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from drake_afc.math.force_loop import force_loop_step
-from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import (
     CONTACT_WRENCH_SIZE,
     DESIRED_TASK_STATE_SIZE,
@@ -57,7 +56,7 @@ from drake_afc.math.wrench_filter import filter_gain, filtered_sample
 from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveLaw, LawValue
 from drake_afc.systems.oracle_controller import OracleLaw
 from drake_afc.systems.reference_controller import ReferenceImpedanceLaw
-from drake_afc.systems.singularity_guard import guarded_torque
+from drake_afc.systems.singularity_guard import guard_blend, guarded_torque
 from drake_afc.systems.stiffness_estimator import ESTIMATOR_GROUPS, StiffnessEstimation
 from drake_afc.systems.trajectory_adapter import FORCE_LOOP_STATE_SIZE, TrajectoryAdaptation
 
@@ -328,8 +327,8 @@ class SampledLoop(LeafSystem):
         tau = self._projector.generalized_force(d, tick.task_force, t)
         if self._guard is not None:
             config, speed_limits = self._guard
-            tau = guarded_torque(config, speed_limits, d, tick.desired, tau, t)
-            tick.blend = singular_blend(d.manipulability, config.enter_manipulability, config.leave_manipulability)
+            tick.blend = guard_blend(config, d.manipulability)
+            tau = guarded_torque(config, speed_limits, d, tick.desired, tau, t, tick.blend)
         tick.torque[:] = tau
 
     def _task_force(self, tick: _Tick, memory: np.ndarray, t: float) -> np.ndarray:

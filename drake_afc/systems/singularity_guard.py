@@ -35,7 +35,7 @@ from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 from drake_afc.validation import is_real, require, require_bool
 
-__all__ = ["SingularityGuardConfig", "guarded_torque", "transpose_impedance_torque", "SingularityGuard"]
+__all__ = ["SingularityGuardConfig", "guard_blend", "guarded_torque", "transpose_impedance_torque", "SingularityGuard"]
 
 
 @dataclass
@@ -107,12 +107,17 @@ def speed_brake_torque(qdot: np.ndarray, M: np.ndarray, speed_limits: np.ndarray
     return -gain * (M @ np.where(excess > 0.0, excess * np.sign(qdot), 0.0))
 
 
+def guard_blend(config: SingularityGuardConfig, manipulability: float) -> float:
+    """beta in [0, 1] of the configured band at the (dimensionless) ``manipulability``."""
+    return singular_blend(manipulability, config.enter_manipulability, config.leave_manipulability)
+
+
 def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: Decomposition, desired, law_torque,
-                   t: float) -> np.ndarray:
+                   t: float, beta: float) -> np.ndarray:
     """(1 - beta) tau_controller + beta tau_guard (N m; the module docstring) at the Decomposition ``d``, the desired
-    19-vector and the controller's torque (a 7-vector, or a function returning it: evaluated only while beta < 1)
-    at time t (s), plus the opt-in speed brake; ValueError for a non-finite controller torque blended in."""
-    beta = singular_blend(d.manipulability, config.enter_manipulability, config.leave_manipulability)
+    19-vector, the controller's torque (a 7-vector, or a function returning it: evaluated only while beta < 1) and
+    the blend ``beta`` (:func:`guard_blend`) at time t (s), plus the opt-in speed brake; ValueError for a non-finite
+    controller torque blended in."""
     if beta == 0.0:
         tau = law_torque() if callable(law_torque) else law_torque
     else:
@@ -172,12 +177,12 @@ class SingularityGuard(LeafSystem):
         return self._config
 
     def blend(self, d: Decomposition) -> float:
-        return singular_blend(d.manipulability, self._config.enter_manipulability, self._config.leave_manipulability)
+        return guard_blend(self._config, d.manipulability)
 
     def _calc_blend(self, context, output):
         output.SetAtIndex(0, self.blend(self._kinematics.Eval(context)))
 
     def _calc_generalized_force(self, context, output):
-        output.SetFromVector(guarded_torque(self._config, self._speed_limits, self._kinematics.Eval(context),
-                                            self._desired.Eval(context), lambda: self._torque.Eval(context),
-                                            context.get_time()))
+        d = self._kinematics.Eval(context)
+        output.SetFromVector(guarded_torque(self._config, self._speed_limits, d, self._desired.Eval(context),
+                                            lambda: self._torque.Eval(context), context.get_time(), self.blend(d)))
