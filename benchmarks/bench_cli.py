@@ -16,7 +16,7 @@ the diagram, the nominal prior, writing the figures, replay and diagram).
 
     .venv/bin/python benchmarks/bench_cli.py [--repeats 3] [--scenario diagrams/paper_fig3.yaml]
 
-Writes benchmarks/results/cli.json and cli.md. Times on a shared 2-core machine vary 2x between hours: compare
+Writes benchmarks/results/cli.json and cli.md (another ``--scenario``: cli_<its name>.json and .md). Times on a shared 2-core machine vary 2x between hours: compare
 the cold-minus-warm difference and ratios within one run, not absolute times across runs.
 """
 
@@ -148,7 +148,8 @@ def _each(runs) -> str:
 
 def write_report(report: dict, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "cli.json").write_text(json.dumps(report, indent=2) + "\n")
+    stem = "cli" if Path(args.scenario).name == "paper_fig3.yaml" else f"cli_{Path(args.scenario).stem}"
+    (out / f"{stem}.json").write_text(json.dumps(report, indent=2) + "\n")
     cold, warm = report["cold"], report["warm"]
     lines = [f"# `drake-afc run {report['scenario']}` end to end", "",
              f"Medians of {report['repeats']} runs each, each a new process timed from start to exit "
@@ -182,7 +183,7 @@ def write_report(report: dict, out: Path) -> None:
     lines += ["", "Cold: a fresh copy of `drake_afc/` (no `__pycache__`), `models/` and `diagrams/`, an empty "
               "`NUMBA_CACHE_DIR` and `MPLCONFIGDIR`; the dependencies keep the bytecode pip wrote at install "
               "time and the OS page cache is not dropped."]
-    (out / "cli.md").write_text("\n".join(lines) + "\n")
+    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
