@@ -148,7 +148,8 @@ def _each(runs) -> str:
 
 def write_report(report: dict, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    stem = "cli" if Path(args.scenario).name == "paper_fig3.yaml" else f"cli_{Path(args.scenario).stem}"
+    scenario = Path(report["scenario"])
+    stem = "cli" if scenario.name == "paper_fig3.yaml" else f"cli_{scenario.stem}"
     (out / f"{stem}.json").write_text(json.dumps(report, indent=2) + "\n")
     cold, warm = report["cold"], report["warm"]
     lines = [f"# `drake-afc run {report['scenario']}` end to end", "",
