@@ -8,7 +8,8 @@
 An error prints one line ``drake-afc: <what>: <message>`` on stderr and exits with 2 (bad input: arguments,
 scenario, sweep, output folder, missing file) or 1 (the run failed); ``drake-afc --debug ...`` shows the traceback
 instead. SIGINT (Ctrl-C) and SIGTERM stop a run or a sweep with one line and exit 130 or 143, leaving no partial
-output (docs/reliability.md).
+output, from the moment the command starts (docs/reliability.md); a stop that comes when a run's folder is already
+in place says so and exits 0. A sweep whose every case failed exits 1.
 """
 
 from __future__ import annotations
@@ -18,11 +19,9 @@ import logging
 import signal
 import sys
 
-from drake_afc.replay import ReplayError
-from drake_afc.scenario import load_scenario
-from drake_afc.simulation import OutputError
-from drake_afc.sweep import SweepError
-from drake_afc.validation import ScenarioError
+# Standard library only until main() defers SIGINT and SIGTERM: the package's modules import pydrake and Dask
+# (about a second), and a Ctrl-C inside those imports would surface as their tracebacks.
+from drake_afc.run_folder import OutputError, signals_deferred
 
 
 def _summary(metrics: dict) -> str:
@@ -38,13 +37,22 @@ def _summary(metrics: dict) -> str:
 
 
 def _run(args) -> int:
+    from drake_afc.scenario import load_scenario
     from drake_afc.simulation import simulate
 
     scenario = load_scenario(args.scenario, args.overrides)
     if not args.quiet:
         print(f"drake-afc: running {scenario.name} ({scenario.simulation_duration} s simulated) -> {args.out}",
               file=sys.stderr)
-    result = simulate(scenario, args.out, quiet=args.quiet, inputs=[args.scenario])
+    try:
+        result = simulate(scenario, args.out, quiet=args.quiet, inputs=[args.scenario])
+    except KeyboardInterrupt as stop:
+        if getattr(stop, "committed", None) is None:
+            raise
+        # The stop came as the folder was put in place (run_folder.commit): the run is complete.
+        print(f"drake-afc: {_signal_name(stop)} came after the run was complete: outputs in {stop.committed}",
+              file=sys.stderr)
+        return 0
     if not args.quiet:
         print(_summary(result.metrics))
         print(f"  outputs in {result.out_dir}")
@@ -64,6 +72,10 @@ def _sweep(args) -> int:
         print(f"  {len(rows) - len(failed)} ok, {len(failed)} failed; table in {args.out}/results.csv")
         for row in failed:
             print(f"  FAILED {row['case']}: {row['error']}")
+    if len(failed) == len(rows):
+        print(f"drake-afc: sweep failed: every case failed ({len(rows)} of {len(rows)}; the first: "
+              f"{_one_line(failed[0]['error'])[:300]}); table in {args.out}/results.csv", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -76,7 +88,12 @@ def _replay(args) -> int:
         if not args.quiet:
             print(f"drake-afc: wrote {path}", file=sys.stderr)
         return 0
-    serve_replay(args.run_dir, duration=args.duration, stream=None if args.quiet else sys.stderr, **options)
+    try:
+        serve_replay(args.run_dir, duration=args.duration, stream=None if args.quiet else sys.stderr, **options)
+    except KeyboardInterrupt as stop:
+        if isinstance(stop, _Stopped):
+            raise
+        return 0  # Ctrl-C is how a served replay ends ("Ctrl-C to stop")
     return 0
 
 
@@ -87,15 +104,21 @@ def _one_line(message) -> str:
     return text.encode(encoding, "backslashreplace").decode(encoding, "replace")
 
 
-# (exception type, what it is called on stderr, exit status): bad input 2, a failed run 1; the first match wins.
-_ERRORS = ((ScenarioError, "invalid scenario", 2), (SweepError, "invalid sweep", 2),
-           (OutputError, "invalid output folder", 2), (ReplayError, "cannot replay", 2),
-           (FileNotFoundError, "file not found", 2), (RuntimeError, "run failed", 1), (OSError, "I/O error", 1))
+def _errors() -> tuple:
+    """(exception type, what it is called on stderr, exit status): bad input 2, a failed run 1; the first match
+    wins. Imported when an error is reported (the modules import pydrake)."""
+    from drake_afc.replay import ReplayError
+    from drake_afc.sweep import SweepError
+    from drake_afc.validation import ScenarioError
+
+    return ((ScenarioError, "invalid scenario", 2), (SweepError, "invalid sweep", 2),
+            (OutputError, "invalid output folder", 2), (ReplayError, "cannot replay", 2),
+            (FileNotFoundError, "file not found", 2), (RuntimeError, "run failed", 1), (OSError, "I/O error", 1))
 
 
 def _report(error: BaseException) -> int:
     """Prints ``drake-afc: <what>: <message>`` (one line) and returns the exit status."""
-    for kind, what, status in _ERRORS:
+    for kind, what, status in _errors():
         if isinstance(error, kind):
             print(f"drake-afc: {what}: {_one_line(error)}", file=sys.stderr)
             return status
@@ -110,6 +133,10 @@ class _Stopped(KeyboardInterrupt):
 
 def _stop(signum, frame):
     raise _Stopped()
+
+
+def _signal_name(interrupt: KeyboardInterrupt) -> str:
+    return "SIGTERM" if isinstance(interrupt, _Stopped) else "SIGINT"
 
 
 def _interrupted(interrupt: KeyboardInterrupt) -> int:
@@ -140,7 +167,25 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"drake-afc: invalid arguments: {_one_line(message)} (see {self.prog} --help)\n")
 
 
+def _import_commands() -> None:
+    """Imports what the commands run (pydrake, Dask, the package), with SIGINT and SIGTERM deferred to its end."""
+    with signals_deferred():
+        import drake_afc.replay  # noqa: F401
+        import drake_afc.simulation  # noqa: F401
+        import drake_afc.sweep  # noqa: F401
+
+
 def main(argv=None) -> int:
+    previous = signal.signal(signal.SIGTERM, _stop)
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as interrupt:  # before the arguments are read (--debug does not show it)
+        return _interrupted(interrupt)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv) -> int:
     parser = _Parser(prog="drake-afc", description=__doc__.splitlines()[0])
     parser.add_argument("--debug", action="store_true", help="on an error, show the traceback instead of one line")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -172,12 +217,12 @@ def main(argv=None) -> int:
     for command in sub.choices.values():  # --debug also after the subcommand, without overriding the global one
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    level = logging.WARNING if args.quiet else logging.INFO
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
-    logging.getLogger("distributed").setLevel(logging.WARNING)
-    logging.getLogger("drake").setLevel(level)  # pydrake sets INFO on it (e.g. "Meshcat listening ...")
-    previous = signal.signal(signal.SIGTERM, _stop)
     try:
+        _import_commands()
+        level = logging.WARNING if args.quiet else logging.INFO
+        logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+        logging.getLogger("drake").setLevel(level)  # pydrake sets INFO on it (e.g. "Meshcat listening ...")
         if args.command == "run":
             return _run(args)
         if args.command == "sweep":
@@ -193,8 +238,6 @@ def main(argv=None) -> int:
             raise
         interrupt = _interrupt_behind(error)
         return _report(error) if interrupt is None else _interrupted(interrupt)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     return 1
 
 

@@ -7,9 +7,11 @@ frame per 1/fps s of simulated time (so it plays at real-time speed), frames the
 (drake_afc.task_view: the camera on the tool and the surface plate, the measured contact force as an arrow and
 a label in N), and loops.
 
-A folder that cannot be replayed faithfully is a :class:`ReplayError` (the CLI's "cannot replay", exit 2): a
-missing or damaged file, a logged state that is not finite, or a scenario.yaml whose q(0) or tool does not match
-the log (it would replay the wrong geometry).
+A folder that cannot be replayed faithfully is a :class:`ReplayError` (the CLI's "cannot replay", exit 2): one
+without a complete.json that verifies its files (drake_afc.run_folder.verified_marker: an interrupted run, or a
+file changed since, e.g. another scenario.yaml) or of a failed run, a missing or damaged file, a logged state
+that is not finite, or a scenario.yaml whose q(0) or tool does not match the log (it would replay the wrong
+geometry).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import os
 import tempfile
 import time
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +40,7 @@ from drake_afc.plant_builder import (
     add_simulation_plant,
     build_nominal_plant,
 )
+from drake_afc.run_folder import COMPLETE_MARKER, verified_marker
 from drake_afc.scenario import Scenario, load_scenario
 from drake_afc.task_view import ForceDisplay, force_drawn, show_task
 from drake_afc.validation import ScenarioError
@@ -79,7 +83,7 @@ def read_timeseries(path: Path) -> dict:
     try:
         with np.load(path, allow_pickle=False) as data:
             return {key: data[key] for key in data.files}
-    except (zipfile.BadZipFile, EOFError, ValueError, OSError, KeyError) as error:
+    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError, KeyError) as error:
         raise ReplayError(f"{path} is damaged or truncated ({type(error).__name__}: {error}); "
                           f"re-run the scenario to write it again") from None
 
@@ -127,9 +131,24 @@ def check_matches_scenario(run: SavedRun) -> None:
                           f"{error * 1e3:.3g} mm from the log's at t = 0: not the scenario of this log")
 
 
+def check_complete(directory: Path) -> dict:
+    """``directory``'s verified completion marker; raises ReplayError for a folder without one (an interrupted
+    run, or not a drake-afc run folder), with a file that is not as the run wrote it, or of a failed run."""
+    marker = verified_marker(directory)
+    if marker is None:
+        if not (directory / COMPLETE_MARKER).is_file():
+            raise ReplayError(f"run folder {directory} has no {COMPLETE_MARKER}: not a finished drake-afc run "
+                              "(interrupted, or not written by drake-afc)")
+        raise ReplayError(f"run folder {directory}: its files are not those its {COMPLETE_MARKER} lists (changed "
+                          "or damaged since the run, e.g. another scenario.yaml): re-run the scenario")
+    if marker["kind"] != "run" or marker["status"] != "ok":
+        raise ReplayError(f"run folder {directory} is a {marker['status']} {marker['kind']}, not a run to replay")
+    return marker
+
+
 def load_run(directory) -> SavedRun:
-    """Reads ``directory``/scenario.yaml and timeseries.npz and checks that they belong together. Raises
-    ReplayError naming what is missing, damaged or mismatched."""
+    """Reads ``directory``/scenario.yaml and timeseries.npz, checks that they are the run's (check_complete) and
+    belong together. Raises ReplayError naming what is missing, damaged or mismatched."""
     directory = Path(directory)
     if not directory.is_dir():
         raise ReplayError(f"run folder {directory} does not exist (write one with: drake-afc run SCENARIO --out "
@@ -137,6 +156,7 @@ def load_run(directory) -> SavedRun:
     for name in ("scenario.yaml", "timeseries.npz"):
         if not (directory / name).is_file():
             raise ReplayError(f"run folder {directory} has no {name}: not a drake-afc run folder")
+    check_complete(directory)
     try:
         scenario = load_scenario(directory / "scenario.yaml")
     except ScenarioError as error:
@@ -243,14 +263,16 @@ def show_still(run: SavedRun, meshcat: Meshcat, time_s: float) -> None:
 
 def check_html_target(run_dir: Path, html_path: Path) -> None:
     """Raises ReplayError unless ``html_path`` may be written: its folder exists, and it is not a directory, not
-    one of the run's inputs (RUN_INPUTS) and, when it exists, an .html file (a previous replay)."""
+    one of the run's inputs (RUN_INPUTS) or files (those its complete.json lists: the run's own replay.html) and,
+    when it exists, an .html file (a previous replay)."""
     if not html_path.parent.is_dir():
         raise ReplayError(f"cannot write {html_path}: folder {html_path.parent} does not exist")
     if html_path.is_dir():
         raise ReplayError(f"cannot write {html_path}: it is a folder")
-    inputs = {(Path(run_dir) / name).resolve() for name in RUN_INPUTS}
+    marker = verified_marker(Path(run_dir)) or {"files": {}}
+    inputs = {(Path(run_dir) / name).resolve() for name in (*RUN_INPUTS, *marker["files"], COMPLETE_MARKER)}
     if html_path.resolve() in inputs:
-        raise ReplayError(f"refusing to write the replay over {html_path}: it is an input of the run")
+        raise ReplayError(f"refusing to write the replay over {html_path}: it is one of the run's files")
     if html_path.exists() and html_path.suffix.lower() not in (".html", ".htm"):
         raise ReplayError(f"refusing to overwrite {html_path}: not an .html file")
 
@@ -280,7 +302,8 @@ def write_replay_html(run_dir, html_path, **options) -> Path:
 
 
 def serve_replay(run_dir, *, duration: float | None = None, stream=None, **options) -> None:
-    """Serves the run in ``run_dir`` in a local Meshcat (looping) until interrupted, or for ``duration`` s."""
+    """Serves the run in ``run_dir`` in a local Meshcat (looping) for ``duration`` s, or until interrupted (the
+    KeyboardInterrupt propagates: the CLI ends a Ctrl-C as a normal stop, a SIGTERM as a termination)."""
     if duration is not None and not (np.isfinite(duration) and duration >= 0):
         raise ReplayError(f"--duration must be a finite number of seconds >= 0, got {duration}")
     run = load_run(run_dir)
@@ -290,8 +313,5 @@ def serve_replay(run_dir, *, duration: float | None = None, stream=None, **optio
         print(f"drake-afc: replaying {run.directory} ({run.duration:.2f} s, {frames} frames, looping) at "
               f"{meshcat.web_url()} -- Ctrl-C to stop", file=stream, flush=True)
     start = time.monotonic()
-    try:
-        while duration is None or time.monotonic() - start < duration:
-            time.sleep(0.1 if duration is None else min(0.1, max(0.0, duration - (time.monotonic() - start))))
-    except KeyboardInterrupt:
-        pass
+    while duration is None or time.monotonic() - start < duration:
+        time.sleep(0.1 if duration is None else min(0.1, max(0.0, duration - (time.monotonic() - start))))

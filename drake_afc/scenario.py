@@ -96,6 +96,12 @@ class TrajectoryConfig:
         require_range(self.slide_duration, f"{path}.slide_duration", 1e-3, 1e4, unit="s")
 
 
+# The smallest step (s) of a controller's closed-loop IK pre-pass (JointInverseDynamics, and AdaptiveFuzzy's and
+# Oracle's tube centres): the pre-pass runs before the simulation, uninterrupted by max_wall_time, and takes
+# ~3 s at 1e-4 s on paper_fig3 (its time grows as 1 / ik_step).
+MIN_IK_STEP = 1e-4
+
+
 @dataclass
 class JointInverseDynamics:
     """Drake's C++ ``InverseDynamicsController`` (joint PID + inverse dynamics of the nominal model) tracking
@@ -108,14 +114,14 @@ class JointInverseDynamics:
     # m (in [0, 1]) beyond the surface plane after contact time (a stiffness guess: F_d/K_guess)
     press_depth: float = 0.01
     ik_gain: float = 20.0  # 1/s (in (0, MAX_GAIN]), closed-loop IK pre-pass
-    ik_step: float = 1e-3  # s, in [1e-5, 0.1] (the pre-pass takes duration / ik_step steps)
+    ik_step: float = 1e-3  # s, in [MIN_IK_STEP, 0.1] (the pre-pass takes duration / ik_step steps)
 
     def validate(self, path: str = "controller") -> None:
         for name in ("kp", "kd", "ik_gain"):
             require_range(getattr(self, name), f"{path}.{name}", 0.0, MAX_GAIN, open_low=True)
         require_range(self.ki, f"{path}.ki", 0.0, MAX_GAIN)
         require_range(self.press_depth, f"{path}.press_depth", 0.0, 1.0, unit="m")
-        require_range(self.ik_step, f"{path}.ik_step", 1e-5, 0.1, unit="s")
+        require_range(self.ik_step, f"{path}.ik_step", MIN_IK_STEP, 0.1, unit="s")
 
 
 ControllerConfig = typing.Union[ReferenceImpedance, JointInverseDynamics, AdaptiveFuzzy, Oracle]
@@ -155,15 +161,25 @@ def _validate_plant_config(plant: MultibodyPlantConfig, path: str = "plant") -> 
                    f"{path}.contact_surface_representation")
 
 
+# The longest Drake's pacing (simulator.target_realtime_rate) may sleep before one step (s): Ctrl-C, SIGTERM and
+# max_wall_time take effect between steps, so they wait this long at most.
+MAX_PACED_STEP_SLEEP = 1.0
+
+
 def _validate_simulator_config(simulator: SimulatorConfig, path: str = "simulator") -> None:
     """Ranges: integration_scheme one of Drake's GetIntegrationSchemes(), max_step_size in [1e-6, 1] s, accuracy in
-    (0, 1], start_time = 0 (the scenario's times count from 0), target_realtime_rate >= 0."""
+    (0, 1], start_time = 0 (the scenario's times count from 0), target_realtime_rate 0 (as fast as possible) or
+    at least max_step_size / MAX_PACED_STEP_SLEEP (a paced step sleeps up to max_step_size / rate)."""
     require_choice(simulator.integration_scheme, tuple(GetIntegrationSchemes()), f"{path}.integration_scheme")
     require_range(simulator.max_step_size, f"{path}.max_step_size", 1e-6, 1.0, unit="s")
     require_range(simulator.accuracy, f"{path}.accuracy", 0.0, 1.0, open_low=True)
     require(simulator.start_time == 0.0, f"{path}.start_time",
             f"must be 0 s (the scenario's times count from 0), got {simulator.start_time}")
-    require_non_negative(simulator.target_realtime_rate, f"{path}.target_realtime_rate")
+    rate = require_non_negative(simulator.target_realtime_rate, f"{path}.target_realtime_rate")
+    slowest = simulator.max_step_size / MAX_PACED_STEP_SLEEP
+    require(rate == 0.0 or rate >= slowest, f"{path}.target_realtime_rate",
+            f"must be 0 (as fast as possible) or at least {path}.max_step_size / {MAX_PACED_STEP_SLEEP:g} s = "
+            f"{slowest:.3g} (slower, one step's pacing sleep would hold off Ctrl-C and max_wall_time), got {rate:g}")
 
 
 @dataclass
@@ -216,6 +232,10 @@ class Scenario:
         """Checks every field's range; raises ScenarioError "<dotted.field> must be <range>, got <value>"."""
         require(isinstance(self.name, str) and 0 < len(self.name) <= MAX_NAME_LENGTH and self.name.isprintable(),
                 "name", f"must be 1 to {MAX_NAME_LENGTH} printable characters, got {shown(self.name)}")
+        # scenario.yaml writes "1e5" unquoted (a string in YAML 1.1), which EXPONENT_FLOAT reads back as a number
+        require(EXPONENT_FLOAT.match(self.name) is None, "name",
+                f"must not be a number in exponent form (scenario.yaml would read it back as a number), got "
+                f"{shown(self.name)}")
         require_range(self.simulation_duration, "simulation_duration", 0.0, 1e4, open_low=True, unit="s")
         if self.max_wall_time is not None:
             require_range(self.max_wall_time, "max_wall_time", 0.0, open_low=True, unit="s or null")
@@ -230,6 +250,8 @@ class Scenario:
                 f"must be one of {', '.join('!' + c.__name__ for c in typing.get_args(ControllerConfig))}, "
                 f"got {type(self.controller).__name__}")
         self.controller.validate()
+        if hasattr(self.controller, "ik_step"):  # the pre-pass's cost (MIN_IK_STEP); the config checks only > 0
+            require_range(self.controller.ik_step, "controller.ik_step", MIN_IK_STEP, 0.1, unit="s")
         self.projector.validate()
         self.output.validate()
         self.singularity_guard.validate("singularity_guard")
@@ -258,8 +280,11 @@ class Scenario:
 
 
 class StrictLoader(yaml.SafeLoader):
-    """PyYAML's safe loader without two YAML 1.1 surprises, which it reports as errors: a mapping that repeats a
-    key (PyYAML keeps the last value silently) and a base-60 number (``1:30``, which YAML 1.1 reads as 90)."""
+    """PyYAML's safe loader without the YAML 1.1 surprises, which it reports as errors: a mapping that repeats a
+    key (PyYAML keeps the last value silently) and a number that is not plain decimal: base 60 (``1:30``, read as
+    90), a leading zero (``010``, octal: 8), ``0x10`` (16), ``0b11`` (3) and underscores (``1_000``). A number in
+    exponent form without a dot (``1e-4``), a string in YAML 1.1, is read as the number (as YAML 1.2 and Drake's
+    C++ parser do)."""
 
     def construct_mapping(self, node, deep=False):
         seen = set()
@@ -272,23 +297,35 @@ class StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
     def construct_yaml_int(self, node):
-        self._refuse_base_60(node)
+        self._refuse_not_decimal(node)
         return super().construct_yaml_int(node)
 
     def construct_yaml_float(self, node):
-        self._refuse_base_60(node)
+        self._refuse_not_decimal(node)
         return super().construct_yaml_float(node)
 
     @staticmethod
-    def _refuse_base_60(node):
-        if ":" in node.value:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"{shown(node.value)} is a YAML 1.1 base-60 number, which is not accepted (write the "
-                "value in plain decimal)", node.start_mark)
+    def _refuse_not_decimal(node):
+        text = node.value.lstrip("+-")
+        if ":" in text:
+            kind = "base-60 number"
+        elif "_" in text:
+            kind = "number with underscores"
+        elif re.match(r"0[0-9bBxXoO]", text):
+            kind = {"b": "binary", "x": "hexadecimal"}.get(text[1].lower(), "octal") + " number"
+        else:
+            return
+        raise yaml.constructor.ConstructorError(
+            None, None, f"{shown(node.value)} is a YAML 1.1 {kind}, which is not accepted (write the value in plain "
+            "decimal, without leading zeros)", node.start_mark)
 
 
 StrictLoader.add_constructor("tag:yaml.org,2002:int", StrictLoader.construct_yaml_int)
 StrictLoader.add_constructor("tag:yaml.org,2002:float", StrictLoader.construct_yaml_float)
+# YAML 1.2 floats without a dot (1e-4, 2E5), which PyYAML's YAML 1.1 reads as strings but Drake's parser as numbers:
+# read them as numbers in scenario and sweep files alike, so the type check below agrees with yaml_load_typed.
+EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", EXPONENT_FLOAT, list("-+0123456789"))
 
 
 def read_input_file(path, what: str) -> str:
@@ -297,8 +334,10 @@ def read_input_file(path, what: str) -> str:
     path = Path(path)
     if path.is_dir():
         raise ScenarioError(f"{what} {path} is a folder, not a file")
-    if not path.is_file():
+    if not path.exists():
         raise ScenarioError(f"{what} {path} does not exist")
+    if not path.is_file():  # not opened: a FIFO would block the read until someone writes into it
+        raise ScenarioError(f"{what} {path} is not a regular file (a FIFO, a socket or a device): write it to a file")
     if path.stat().st_size > MAX_INPUT_FILE_BYTES:
         raise ScenarioError(f"{what} {path} is larger than {MAX_INPUT_FILE_BYTES} bytes")
     data = path.read_bytes()
@@ -320,11 +359,6 @@ def _construct_tagged(loader, tag_suffix, node):
 
 
 _TagTolerantLoader.add_multi_constructor("!", _construct_tagged)
-# YAML 1.2 floats without a dot (1e-4, 2E5), which PyYAML's YAML 1.1 reads as strings but Drake's parser as numbers:
-# read them as numbers here too, so the type check below agrees with yaml_load_typed.
-_TagTolerantLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"))
 
 
 def _schema_fields(annotation) -> typing.Optional[dict]:
@@ -360,10 +394,10 @@ def _check_value(annotation, value, where: str) -> None:
         if value is None and len(options) < len(typing.get_args(annotation)):
             return  # Optional: null is allowed
         variants = [a for a in options if _schema_fields(a) is not None]
-        if variants:
+        if len(variants) > 1:
             _check_variant(variants, value, where)
             return
-        annotation = options[0]
+        annotation = options[0]  # e.g. Optional[SensorDropout]: one type, which takes no tag (as Drake reads it)
     fields = _schema_fields(annotation)
     if fields is not None:
         if isinstance(value, dict) and "_tag" in value:  # a tag chooses a variant; this field has none
@@ -429,9 +463,13 @@ def _parse_yaml_text(text: str, origin: str) -> dict:
 
 
 def _load_typed(text: str, origin: str, defaults: Scenario) -> Scenario:
-    _check_document(Scenario, _parse_yaml_text(text, origin), "")
     try:
+        _check_document(Scenario, _parse_yaml_text(text, origin), "")
         return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
+    except RecursionError:  # PyYAML recurses once per nesting level (5000 "[" exhaust the stack)
+        raise ScenarioError(f"{origin}: not valid YAML: nested too deeply") from None
+    except ScenarioError:
+        raise
     except (RuntimeError, ValueError, TypeError, yaml.YAMLError) as error:
         raise ScenarioError(f"{origin}: {' '.join(str(error).split())}") from None
 

@@ -1,25 +1,13 @@
-"""Runs a scenario: builds the diagram, simulates, computes the metrics and writes the run's outputs.
-
-A run folder is written atomically (:func:`run_folder`): into a hidden partial folder beside it, completed by the
-marker ``complete.json`` (every file's size and SHA-256, written last) and renamed into place, replacing an
-earlier run folder whole. A lock beside the folder refuses a second run into it; the folder is checked
-(:func:`check_out_dir`) before anything is simulated. docs/reliability.md describes the rules.
-"""
+"""Runs a scenario: builds the diagram, simulates, computes the metrics and writes the run's outputs (into a run
+folder, written atomically: drake_afc.run_folder)."""
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
-import glob
-import hashlib
 import json
 import logging
-import os
 import shutil
-import signal
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +23,7 @@ from drake_afc.diagram import DiagramHandles, build_diagram, latch_initial_sampl
 from drake_afc.metrics import compute_metrics, json_ready
 from drake_afc.nonfinite import NonFiniteCheck
 from drake_afc.plant_builder import set_surface_offset, set_surface_stiffness
+from drake_afc.run_folder import run_folder, signals_deferred, write_marker
 from drake_afc.scenario import Scenario
 
 _log = logging.getLogger(__name__)
@@ -62,13 +51,14 @@ class _Monitor:
     and real-time factor about once a second (wall) on ``stream`` (None: silent)."""
 
     def __init__(self, system, duration: float, stream=sys.stderr, max_wall_time: float | None = None,
-                 check: NonFiniteCheck | None = None):
+                 check: NonFiniteCheck | None = None, start: float | None = None):
         self._system = system
         self._duration = duration
         self._stream = stream
         self._max_wall_time = max_wall_time
         self._check = check
         self._start = time.perf_counter()
+        self._budget_start = self._start if start is None else start  # perf_counter() when the budget began
         self._last = self._start
 
     def __call__(self, context):
@@ -79,7 +69,7 @@ class _Monitor:
                 # Python-built diagram as the failing system crashed pydrake 1.51 here (segfault).
                 return EventStatus.Failed(self._system, failure[1])
         now = time.perf_counter()
-        if self._max_wall_time is not None and now - self._start > self._max_wall_time:
+        if self._max_wall_time is not None and now - self._budget_start > self._max_wall_time:
             return EventStatus.Failed(self._system, f"wall-time budget max_wall_time = {self._max_wall_time} s "
                                                     f"exceeded at t = {context.get_time():.4f} s of "
                                                     f"{self._duration} s")
@@ -137,194 +127,6 @@ def timed_context_edits(scenario: Scenario, handles: DiagramHandles) -> list:
                       lambda context: set_surface_offset(handles.sim, context, retraction.distance)))
         edits.append((retraction.return_time(), lambda context: set_surface_offset(handles.sim, context, 0.0)))
     return sorted((e for e in edits if e[0] < scenario.simulation_duration), key=lambda e: e[0])
-
-
-COMPLETE_MARKER = "complete.json"
-# What an output folder of each kind may hold (name -> what it is): anything else is someone else's, and the
-# folder is refused rather than replaced. "figures" holds PNGs only, "cases" one run folder per case.
-RUN_ENTRIES = {"metrics.json": "file", "timeseries.npz": "file", "scenario.yaml": "file", "replay.html": "file",
-               "diagram.svg": "file", "diagram.dot": "file", "figures": "figures", "case.json": "file",
-               "error.txt": "file", COMPLETE_MARKER: "file"}
-SWEEP_ENTRIES = {"results.csv": "file", "cases": "cases", "figures": "figures"}
-# The partial folder's and the lock's names add up to 25 bytes to the folder's name (NAME_MAX is 255).
-MAX_FOLDER_NAME_BYTES = 200
-
-
-class OutputError(ValueError):
-    """An output folder that cannot be used (bad input: the CLI exits with 2); the message names it."""
-
-
-def _is_expected(entry: Path, what: str | None) -> bool:
-    """Whether ``entry`` is ``what`` (a RUN_ENTRIES or SWEEP_ENTRIES value; None: a name neither has)."""
-    if what is None or entry.is_symlink():
-        return False
-    if what == "file":
-        return entry.is_file()
-    if not entry.is_dir():
-        return False
-    if what == "figures":
-        return all(p.suffix == ".png" and p.is_file() for p in entry.iterdir())
-    # "cases": case folders, and the hidden locks and partial folders beside them
-    return all(p.is_dir() or p.name.startswith(".") for p in entry.iterdir())
-
-
-def check_out_dir(out_dir, kind: str = "run", inputs=()) -> Path:
-    """``out_dir`` as an absolute path, if a ``kind`` ("run" or "sweep") may write there; else raises OutputError:
-    for an empty path, the current directory or a folder above it, a folder holding one of ``inputs`` (the files
-    the run reads), a file or a path under one, a name longer than MAX_FOLDER_NAME_BYTES, or a folder holding
-    anything a ``kind`` folder does not (RUN_ENTRIES, SWEEP_ENTRIES)."""
-    text = os.fspath(out_dir)
-    if not text.strip():
-        raise OutputError("--out must name a folder, got an empty path")
-    out = Path(text).resolve()
-    if Path.cwd().resolve().is_relative_to(out):
-        raise OutputError(f"--out {text} is the current directory or holds it (its contents would be replaced)")
-    for source in inputs:
-        if Path(source).resolve().is_relative_to(out):
-            raise OutputError(f"--out {text} holds the input {source} (its contents would be replaced)")
-    if len(out.name.encode()) > MAX_FOLDER_NAME_BYTES:
-        raise OutputError(f"--out {text[:200]}: the folder name must be at most {MAX_FOLDER_NAME_BYTES} bytes, got "
-                          f"{len(out.name.encode())}")
-    above = next(p for p in out.parents if p.exists())
-    if not above.is_dir():
-        raise OutputError(f"--out {text}: {above} is a file, not a folder")
-    if out.exists():
-        if not out.is_dir():
-            raise OutputError(f"--out {text} is a file, not a folder")
-        allowed = RUN_ENTRIES if kind == "run" else SWEEP_ENTRIES
-        foreign = sorted(e.name for e in out.iterdir() if not _is_expected(e, allowed.get(e.name)))
-        if foreign:
-            raise OutputError(f"--out {text} holds files that are not a drake-afc {kind}'s ({', '.join(foreign[:5])}"
-                              f"{', ...' if len(foreign) > 5 else ''}): choose another folder")
-    return out
-
-
-@contextlib.contextmanager
-def folder_lock(out: Path):
-    """Holds an exclusive lock on the output folder ``out`` (absolute): a hidden ``.<name>.lock`` beside it, locked
-    with flock (the kernel releases it however the process ends). Raises OutputError when another process holds
-    it. While held, removes the partial folders that runs killed before left beside ``out``."""
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        while True:
-            path = out.parent / f".{out.name}.lock"
-            descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-            try:
-                fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(descriptor)
-                raise OutputError(f"--out {out}: another drake-afc run is writing into it (it holds {path}); wait "
-                                  "for it to end or choose another folder") from None
-            with contextlib.suppress(FileNotFoundError):
-                if os.stat(path).st_ino == os.fstat(descriptor).st_ino:
-                    break
-            os.close(descriptor)  # the holder before unlinked the file between our open and flock: lock anew
-    except OSError as error:
-        raise OutputError(f"--out {out}: cannot create or lock it: {error.strerror or error}") from None
-    try:
-        for pattern in ("partial-*", "old-*"):
-            for stale in glob.glob(glob.escape(str(out.parent / f".{out.name}.")) + pattern):
-                shutil.rmtree(stale, ignore_errors=True)
-        yield
-    finally:
-        path.unlink(missing_ok=True)
-        os.close(descriptor)
-
-
-@contextlib.contextmanager
-def claimed_folder(out_dir, kind: str = "run", inputs=()):
-    """Yields ``out_dir`` as an absolute path, checked (check_out_dir) and locked (folder_lock) while the block runs."""
-    out = check_out_dir(out_dir, kind, inputs)
-    with folder_lock(out):
-        yield check_out_dir(out_dir, kind, inputs)  # again: what it holds may have changed before we held the lock
-
-
-@contextlib.contextmanager
-def signals_deferred():
-    """SIGINT and SIGTERM received inside the block take effect when it ends (their handlers then run, in the
-    order received), so that what the block writes or renames is whole. Only in the main thread, where Python
-    runs its signal handlers; elsewhere (a sweep's worker thread) the block runs as is. (Masking the signals in
-    the main thread would not do: the kernel then hands them to another thread, e.g. Meshcat's, and Python still
-    raises the KeyboardInterrupt in the main thread at once.)"""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    received = []
-    previous = {signum: signal.signal(signum, lambda signum, frame: received.append(signum))
-                for signum in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        for signum in received:
-            signal.raise_signal(signum)
-
-
-@contextlib.contextmanager
-def run_folder(out_dir, inputs=()):
-    """Claims the run folder ``out_dir`` (claimed_folder) and yields an empty partial folder beside it to write
-    into. On a normal exit the partial folder replaces ``out_dir`` whole; on an exception (or
-    KeyboardInterrupt) it is removed, and an earlier ``out_dir`` is left as it was."""
-    with claimed_folder(out_dir, "run", inputs) as out:
-        partial = out.parent / f".{out.name}.partial-{os.getpid()}"
-        try:
-            # SIGINT and SIGTERM wait from before the folder exists until the clean-up below covers it: a Ctrl-C
-            # landing as mkdir returns would otherwise leave the partial folder behind (seen under load).
-            with signals_deferred():
-                try:
-                    partial.mkdir()
-                except OSError as error:
-                    raise OutputError(f"--out {out_dir}: cannot create {partial}: {error.strerror}") from None
-            yield partial
-        except BaseException:
-            shutil.rmtree(partial, ignore_errors=True)
-            raise
-        _swap_into_place(partial, out)
-
-
-def _swap_into_place(partial: Path, out: Path) -> None:
-    """Renames ``partial`` to ``out``, moving an existing ``out`` aside first and removing it after. SIGINT and
-    SIGTERM wait meanwhile (a SIGKILL between the renames leaves both hidden beside ``out``, removed by the next
-    claim)."""
-    old = out.parent / f".{out.name}.old-{os.getpid()}"
-    with signals_deferred():
-        if out.exists():
-            os.rename(out, old)
-        os.rename(partial, out)
-        shutil.rmtree(old, ignore_errors=True)
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def write_marker(folder: Path, status: str) -> Path:
-    """Writes ``folder``/complete.json, the completion marker, after everything else: ``status`` ("ok" or "failed")
-    and the size (bytes) and SHA-256 of every file in the folder."""
-    files = {str(p.relative_to(folder)): {"bytes": p.stat().st_size, "sha256": _sha256(p)}
-             for p in sorted(folder.rglob("*")) if p.is_file()}
-    path = folder / COMPLETE_MARKER
-    path.write_text(json.dumps({"status": status, "files": files}, indent=2) + "\n")
-    return path
-
-
-def verified_marker(folder: Path) -> dict | None:
-    """``folder``'s completion marker (status, files) when every file it lists has its recorded size and SHA-256;
-    None for a folder without one (interrupted, or written before markers existed) or with a damaged file."""
-    try:
-        marker = json.loads((folder / COMPLETE_MARKER).read_text())
-        for name, expected in marker["files"].items():
-            path = folder / name
-            if path.stat().st_size != expected["bytes"] or _sha256(path) != expected["sha256"]:
-                return None
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return None
-    return marker
 
 
 def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bool = True,
@@ -393,6 +195,7 @@ def prepared_simulator(scenario: Scenario, diagram, handles: DiagramHandles) -> 
 
 
 def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Result:
+    build_start = time.perf_counter()  # max_wall_time counts the diagram's pre-passes too
     record = scenario.output.record_replay if record_replay is None else record_replay
     meshcat = Meshcat() if record else None
     diagram, handles = build_diagram(scenario, meshcat=meshcat)
@@ -406,7 +209,7 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
     check = NonFiniteCheck(diagram, nan_allowed=[handles.sensor] if dropout is not None and dropout.mode == "nan"
                            else (), tick=scenario.control_period)
     monitor = _Monitor(diagram, scenario.simulation_duration, None if quiet else sys.stderr,
-                       scenario.max_wall_time, check)
+                       scenario.max_wall_time, check, start=build_start)
     simulator.set_monitor(monitor)
     if meshcat is not None:
         # Record at the Meshcat level so the contact-force arrows are recorded with the bodies.

@@ -98,6 +98,9 @@ def _require(condition: bool, where: str, message: str) -> None:
 
 
 def _format_value(value) -> str:
+    """``value`` as YAML for an override (``null``, ``true``, ``[1, 2]``)."""
+    if value is None:
+        return "null"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (list, tuple)):
@@ -105,9 +108,16 @@ def _format_value(value) -> str:
     return str(value)
 
 
+def _name_value(value) -> str:
+    """``value`` for a case name: a list's entries joined by ``_`` (``[0, 1.5, 2]`` -> ``0_1.5_2``)."""
+    if isinstance(value, (list, tuple)):
+        return "_".join(_name_value(v) for v in value)
+    return _format_value(value)
+
+
 def _case_name(pairs) -> str:
     """A safe folder name from a case's (field, value) pairs; a long one is cut and ends in a hash of the whole."""
-    text = "__".join(f"{key.split('.')[-1]}={value}" for key, value in pairs)
+    text = "__".join(f"{key.split('.')[-1]}={_name_value(value)}" for key, value in pairs)
     name = re.sub(r"[^A-Za-z0-9_.=+-]", "", text.replace(" ", "")).lstrip(".") or "case"
     if len(name) > MAX_CASE_NAME:
         name = name[:MAX_CASE_NAME - 9] + "-" + hashlib.sha256(text.encode()).hexdigest()[:8]
@@ -146,17 +156,37 @@ def _random_value(spec, rng, where: str):
     return float(math.exp(rng.uniform(math.log(arg[0]), math.log(arg[1]))))
 
 
+def _same_value_key(value):
+    """A hashable key equal for values a scenario reads the same (1 and 1.0, 1e-5 and 0.00001)."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return (type(value).__name__, value)
+    if isinstance(value, (int, float)):
+        return ("number", float(value))
+    if isinstance(value, (list, tuple)):
+        return ("list", tuple(_same_value_key(v) for v in value))
+    if isinstance(value, dict):
+        return ("mapping", tuple(sorted((str(k), _same_value_key(v)) for k, v in value.items())))
+    return ("other", repr(value))
+
+
 def _grid_cases(grid, where: str) -> list[Case]:
     _require(isinstance(grid, dict), where, f"must map field names to lists of values, got {shown(grid)}")
     for key, values in grid.items():
         _require(isinstance(values, list) and len(values) > 0, f"{where}.{key}",
                  f"must be a non-empty list of values, got {shown(values)}")
+        seen = {}
+        for value in values:
+            same = _same_value_key(value)
+            _require(same not in seen, f"{where}.{key}", f"lists the same value twice ({shown(seen.get(same))} and "
+                     f"{shown(value)}): both would run the same case")
+            seen[same] = value
     count = math.prod(len(values) for values in grid.values())
     _require(count <= MAX_CASES, where, f"expands to {count} cases, more than {MAX_CASES}")
     cases = []
     for values in itertools.product(*grid.values()):
-        pairs = tuple((k, _format_value(v)) for k, v in zip(grid, values))
-        cases.append(Case(_case_name(pairs), tuple(f"{k}={v}" for k, v in pairs), pairs))
+        overrides = tuple(f"{k}={_format_value(v)}" for k, v in zip(grid, values))
+        cases.append(Case(_case_name(tuple(zip(grid, values))), overrides,
+                          tuple((k, _format_value(v)) for k, v in zip(grid, values))))
     return cases
 
 
@@ -220,6 +250,8 @@ def load_sweep(path: str | Path, overrides=()) -> Sweep:
         raise SweepError(str(error)) from None
     except yaml.YAMLError as error:
         raise SweepError(" ".join(f"{path}: not valid YAML: {error}".split())) from None
+    except RecursionError:
+        raise SweepError(f"{path}: not valid YAML: nested too deeply") from None
     if not isinstance(data, dict):
         raise SweepError(f"{path}: a sweep file must be a YAML mapping, got {type(data).__name__}")
     known = {"base", "overrides", "grid", "random", "cases", "matrix", "figures"}
@@ -269,20 +301,16 @@ def _flatten(metrics: dict, prefix: str = "") -> dict:
 
 
 def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
-    """Runs one case in the calling process and writes its run folder atomically (simulation.run_folder): the
+    """Runs one case in the calling process and writes its run folder ``case_dir`` (``OUT/cases/<name>`` of the
+    sweep folder OUT, whose lock the sweep holds) atomically (drake_afc.run_folder.run_folder): the
     outputs, or for a failed case case.json (when it loaded) and error.txt, its complete.json saying "failed".
     Never raises for a failed case: its error is returned."""
-    from drake_afc.simulation import (
-        OutputError,
-        run_folder,
-        simulate,
-        write_marker,
-        write_outputs,
-    )
+    from drake_afc.run_folder import OutputError, run_folder, write_marker
+    from drake_afc.simulation import simulate, write_outputs
 
     start = time.perf_counter()
     try:
-        with run_folder(case_dir) as partial:
+        with run_folder(case_dir, within=Path(case_dir).parents[1]) as partial:  # OUT/cases/<name> in OUT
             try:
                 scenario = load_scenario(base, overrides)
                 (partial / "case.json").write_text(json.dumps(_case_record(base, overrides, scenario), indent=2))
@@ -293,7 +321,7 @@ def run_case(base: str, overrides: list[str], case_dir: str) -> dict:
                 message = f"{type(error).__name__}: {error}"
                 (partial / "error.txt").write_text(message + "\n\n" + traceback.format_exc())
                 write_marker(partial, "failed")
-    except OutputError as error:  # the case folder is locked by another sweep or holds foreign files
+    except OutputError as error:  # the case folder is locked by another run or is not an earlier case's
         message = f"OutputError: {error}"
     return {"status": "failed", "error": message, "metrics": {"wall_time_s": time.perf_counter() - start}}
 
@@ -324,11 +352,12 @@ def _case_record(base: str, overrides: list[str], scenario=None) -> dict:
 
 def _finished(case_dir: Path, base: str, overrides: list[str]):
     """The stored outcome of a case run before with the same inputs (_case_record) whose folder is complete and
-    intact (simulation.verified_marker), else None: failed, interrupted and damaged cases are run again."""
-    from drake_afc.simulation import verified_marker
+    intact (run_folder.verified_marker), else None: failed and interrupted cases are run again, damaged ones
+    refused (run_folder.refusal: a changed file may be someone's)."""
+    from drake_afc.run_folder import verified_marker
 
     marker = verified_marker(case_dir)
-    if marker is None or marker["status"] != "ok":
+    if marker is None or marker["kind"] != "run" or marker["status"] != "ok":
         return None
     try:
         stored = json.loads((case_dir / "case.json").read_text())
@@ -357,63 +386,144 @@ class _ProgressBar:
 
 
 MAX_WORKERS = 64
+# Seconds a Dask scheduler (--scheduler) has to answer before the sweep gives up on it.
+SCHEDULER_TIMEOUT = 10.0
 
 
 def _check_cluster(workers: int, scheduler: str | None) -> None:
-    """Raises SweepError for a number of local workers outside [1, MAX_WORKERS] or a malformed scheduler address."""
+    """Raises SweepError for a number of local workers outside [1, MAX_WORKERS] or a malformed scheduler address
+    (a known Dask scheme, a host and a port in [1, 65535])."""
     from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+    from distributed.comm.registry import get_backend
 
     _require(isinstance(workers, int) and not isinstance(workers, bool) and 1 <= workers <= MAX_WORKERS, "--workers",
              f"must be an integer in [1, {MAX_WORKERS}], got {shown(workers)}")
     if scheduler is not None:
         try:
-            ok = bool(parse_address(scheduler, strict=True)[1])
+            scheme, location = parse_address(scheduler, strict=True)
+            get_backend(scheme)
+            host, port = parse_host_port(location)
+            ok = bool(host) and 1 <= int(port) <= 65535
         except (TypeError, ValueError):
             ok = False
         _require(ok, "--scheduler", f"must be a Dask scheduler address like tcp://host:8786, got {shown(scheduler)}")
+
+
+def _check_scheduler_answers(scheduler: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
+    """Raises SweepError unless a Dask scheduler at ``scheduler`` answers an identity request within ``timeout``
+    seconds (distributed's own connect timeout does not cover a listener that accepts and then never speaks)."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def identity():
+        comm = await connect(scheduler, timeout=timeout)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        reply = asyncio.run(asyncio.wait_for(identity(), timeout))
+    except Exception as error:  # noqa: BLE001 -- whatever the listener did, it is not a scheduler to use
+        raise SweepError(f"--scheduler {scheduler}: no Dask scheduler answered within {timeout:g} s "
+                         f"({' '.join(str(error).split()) or type(error).__name__})") from None
+    _require(isinstance(reply, dict) and reply.get("type") == "Scheduler", f"--scheduler {scheduler}",
+             f"answered, but not as a Dask scheduler (got {shown(reply)})")
 
 
 def run_sweep(sweep: Sweep, out_dir: str | Path, workers: int = 2, scheduler: str | None = None,
               quiet: bool = False) -> list[dict]:
     """Runs every case not finished yet on Dask; writes results.csv and the comparison figures.
 
-    ``out_dir`` is checked and locked first (simulation.claimed_folder: a sweep folder holds results.csv, cases/
-    and figures/ only). Each case writes its folder OUT/cases/<name> atomically (run_case). On KeyboardInterrupt
-    the pending cases are cancelled and the workers stopped before it propagates. Returns one row (dict) per
-    case, in the sweep's order.
+    ``out_dir`` is checked and locked first (run_folder.claimed_folder: a sweep folder holds results.csv, cases/,
+    figures/ and its complete.json only), and the scheduler (``scheduler``, else a local cluster of ``workers``)
+    reached. Each case writes its folder OUT/cases/<name> atomically (run_case). On KeyboardInterrupt the pending
+    cases are cancelled and the workers stopped before it propagates. The table, the figures and last the sweep's
+    complete.json (run_folder.write_marker: results.csv and figures/, not the cases) are written with SIGINT and
+    SIGTERM deferred. Returns one row (dict) per case, in the sweep's order.
     """
-    from drake_afc.simulation import claimed_folder
+    from drake_afc.run_folder import claimed_folder, made_folders, signals_deferred, write_marker
 
     _check_cluster(workers, scheduler)
     with claimed_folder(out_dir, "sweep", [p for p in (sweep.source, sweep.base) if p is not None]) as out:
-        (out / "cases").mkdir(parents=True, exist_ok=True)
-        outcomes = _run_cases(sweep, out, workers, scheduler, quiet)
-        rows = [result_row(case, outcomes[case.name]) for case in sweep.cases]
-        write_results_csv(rows, out / "results.csv")
-        from drake_afc.plotting import write_sweep_figures
+        if scheduler is not None:
+            _check_scheduler_answers(scheduler)
+        with made_folders(out / "cases"):
+            outcomes = _run_cases(sweep, out, workers, scheduler, quiet)
+            rows = [result_row(case, outcomes[case.name]) for case in sweep.cases]
+            from drake_afc.plotting import write_sweep_figures
 
-        write_sweep_figures(sweep, rows, out)
+            with signals_deferred():
+                write_results_csv(rows, out / "results.csv")
+                write_sweep_figures(sweep, rows, out)
+                write_marker(out, "ok" if all(row["status"] == "ok" for row in rows) else "failed", "sweep")
     return rows
 
 
-@contextlib.contextmanager
-def _workers_ignore_sigint():
-    """SIGINT ignored while the local workers start, so that they inherit that (Python installs its KeyboardInterrupt
-    handler only where SIGINT is not ignored): Ctrl-C reaches the terminal's whole process group, and the sweep
-    process stops the workers itself (else each prints its KeyboardInterrupt traceback)."""
+def _forkserver_ignoring_sigint():
+    """Starts multiprocessing's fork server (if it is not running) with SIGINT ignored, the local workers' parent:
+    they inherit that (Python installs its KeyboardInterrupt handler only where SIGINT is not ignored). Ctrl-C
+    reaches the terminal's whole process group, and the sweep process stops the workers itself (else each prints
+    its KeyboardInterrupt traceback). Only the fork server's start (milliseconds) ignores SIGINT here, not the
+    cluster's (seconds), so a Ctrl-C then still stops the sweep."""
+    import multiprocessing.forkserver
+
     if threading.current_thread() is not threading.main_thread():
-        yield
+        multiprocessing.forkserver.ensure_running()
         return
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        yield
+        multiprocessing.forkserver.ensure_running()
     finally:
         signal.signal(signal.SIGINT, previous)
 
 
+@contextlib.contextmanager
+def _client(workers: int, scheduler: str | None):
+    """Yields a Dask Client of the scheduler at ``scheduler``, else of a LocalCluster of ``workers`` processes forked
+    from a fork server that ignores SIGINT, and closes both at the end. SIGINT and SIGTERM received while the
+    cluster starts take effect once it has started (an interrupt inside distributed's start prints its
+    tracebacks); the cluster is then closed as after any interrupt."""
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    from drake_afc.run_folder import signals_deferred
+
+    # Interrupted, the shut-down logs tracebacks of nothing wrong on stderr: the cancelled futures and the workers
+    # stopped mid-case (distributed's CancelledError), and distributed's sync() whose wait the KeyboardInterrupt
+    # cut short (its cancel callback's NameError, logged by tornado). Muted from the interrupt until the cluster
+    # is closed, then restored.
+    muted = {name: logging.getLogger(name).level for name in ("distributed", "tornado.application")}
+    cluster = client = None
+    try:
+        if scheduler is None:
+            _forkserver_ignoring_sigint()
+            with signals_deferred(), dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+                # ":0": the scheduler's HTTP server on a free port (with None it still tries 8787 and warns on
+                # stderr when another cluster holds it)
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=":0", silence_logs=logging.ERROR)
+        client = Client(cluster if cluster is not None else scheduler, timeout=SCHEDULER_TIMEOUT)
+        yield client
+    except BaseException:
+        for name in muted:
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+        raise
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+        for name, level in muted.items():
+            logging.getLogger(name).setLevel(level)
+
+
 def _run_cases(sweep: Sweep, out: Path, workers: int, scheduler: str | None, quiet: bool) -> dict[str, dict]:
     """The outcome of every case by name: the finished ones read back, the others run on Dask."""
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
 
     # Dask configures its loggers at import time at INFO; keep the sweep's own progress readable.
     logging.getLogger("distributed").setLevel(logging.WARNING)
@@ -433,44 +543,23 @@ def _run_cases(sweep: Sweep, out: Path, workers: int, scheduler: str | None, qui
         progress.step(f"{name} (done before)")
     if not pending:
         return outcomes
-    cluster = None
-    if scheduler is None:
-        with _workers_ignore_sigint():
-            # ":0": the scheduler's HTTP server on a free port (with None it still tries 8787 and warns on stderr
-            # when another cluster holds it)
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   silence_logs=logging.ERROR)
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
-    futures = {}
-    # Interrupted, the shut-down logs tracebacks of nothing wrong on stderr: the cancelled futures and the workers
-    # stopped mid-case (distributed's CancelledError), and distributed's sync() whose wait the KeyboardInterrupt
-    # cut short (its cancel callback's NameError, logged by tornado). Muted from the interrupt until the cluster
-    # is closed, then restored.
-    muted = {name: logging.getLogger(name).level for name in ("distributed", "tornado.application")}
-    try:
-        futures = {client.submit(run_case, base, overrides, str(case_dir), key=f"case-{case.name}", pure=False): case
-                   for case, overrides, case_dir in pending}
-        for future in as_completed(futures):
-            case = futures[future]
-            try:
-                outcomes[case.name] = future.result()
-            except Exception as error:  # the worker itself died
-                outcomes[case.name] = {"status": "failed", "error": f"{type(error).__name__}: {error}", "metrics": {}}
-            progress.step(f"{case.name} {outcomes[case.name]['status']}")
-    except BaseException:
-        # Interrupted: a case a worker had begun leaves only a hidden partial folder (removed by the next run).
-        for name in muted:
-            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
-        client.cancel(list(futures))
-        raise
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-        for name, level in muted.items():
-            logging.getLogger(name).setLevel(level)
+    with _client(workers, scheduler) as client:
+        futures = {}
+        try:
+            futures = {client.submit(run_case, base, overrides, str(case_dir), key=f"case-{case.name}",
+                                     pure=False): case for case, overrides, case_dir in pending}
+            for future in as_completed(futures):
+                case = futures[future]
+                try:
+                    outcomes[case.name] = future.result()
+                except Exception as error:  # the worker itself died
+                    outcomes[case.name] = {"status": "failed", "error": f"{type(error).__name__}: {error}",
+                                           "metrics": {}}
+                progress.step(f"{case.name} {outcomes[case.name]['status']}")
+        except BaseException:
+            # Interrupted: a case a worker had begun leaves only a hidden partial folder (removed by the next run).
+            client.cancel(list(futures))
+            raise
     return outcomes
 
 

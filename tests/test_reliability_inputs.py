@@ -64,7 +64,7 @@ CASES = [
     ("huge gain", {}, _run("controller=!ReferenceImpedance {position_stiffness: 1e308}"),
      r"controller\.position_stiffness must be in \(0, 1e\+06\]"),
     ("tiny IK step", {}, _run("controller=!JointInverseDynamics {ik_step: 1e-300}"),
-     r"controller\.ik_step must be in \[1e-05, 0\.1\] s"),
+     r"controller\.ik_step must be in \[0\.0001, 0\.1\] s"),
     # sweep files
     ("sweep: binary", {"sweep.yaml": b"\x00\xff" * 50}, ["sweep", "{tmp}/sweep.yaml", "--out", "{tmp}/out"],
      r"invalid sweep: sweep file .* is not a text file"),
@@ -81,7 +81,8 @@ CASES = [
     ("sweep: negative loguniform", *_sweep_file("random: {samples: 2, fields: {surface.stiffness: "
                                                 "{loguniform: [-1, 10]}}}\n"),
      r"random\.fields\.surface\.stiffness\.loguniform must be \[lo, hi\], finite numbers with 0 < lo"),
-    ("sweep: huge grid", *_sweep_file("grid: {a: [" + ",".join("1" * 101) + "], b: [" + ",".join("1" * 101) + "]}\n"),
+    ("sweep: huge grid", *_sweep_file("grid: {a: [" + ",".join(map(str, range(101))) + "], b: ["
+                                      + ",".join(map(str, range(101))) + "]}\n"),
      r"grid expands to 10201 cases, more than 10000"),
     ("sweep: duplicate key", *_sweep_file(_GRID + "grid: {surface.stiffness: [1000]}\n"), r"duplicate key 'grid'"),
     # case names are folder names

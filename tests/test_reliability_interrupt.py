@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_afc.simulation import verified_marker
+from drake_afc.run_folder import verified_marker
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "diagrams/paper_fig3.yaml")

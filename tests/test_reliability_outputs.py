@@ -15,7 +15,8 @@ import pytest
 
 from drake_afc.cli import main
 from drake_afc.scenario import load_scenario
-from drake_afc.simulation import COMPLETE_MARKER, folder_lock, simulate, verified_marker
+from drake_afc.run_folder import COMPLETE_MARKER, folder_lock, verified_marker, write_marker
+from drake_afc.simulation import simulate
 from drake_afc.sweep import load_sweep, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,14 +68,19 @@ def test_a_failed_run_leaves_nothing_new(tmp_path, capsys):
     failing = ["run", PAPER, "--out", str(out), "--quiet", *_sets(SHORT + ["max_wall_time=0.01"])]
     assert main(failing) == 1 and "wall-time budget" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
-    earlier = out / "metrics.json"  # a run folder written before markers existed: replaced only by a success
+    earlier = out / "metrics.json"  # an earlier run's folder (verified): replaced only by a success
     out.mkdir()
     earlier.write_text("{}")
+    write_marker(out, "ok")
     assert main(failing) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and earlier.read_text() == "{}"
+    assert verified_marker(out) is not None
 
 
-def test_the_resume_runs_damaged_cases_again(tmp_path):
+def test_the_resume_runs_changed_cases_again_and_refuses_damaged_ones(tmp_path):
+    """A case whose inputs changed (its case.json, rewritten with its marker, as other code would have written it)
+    is run again; a case folder whose files no longer match its complete.json may hold someone's edits: it is
+    recorded as failed, naming why, and left as it is."""
     path = tmp_path / "sweep.yaml"
     path.write_text(f"base: {PAPER}\noverrides: {SHORT + ['output.record_replay=false', 'simulation_duration=0.05']}\n"
                     "grid: {surface.stiffness: [300, 1000, 3000]}\n")
@@ -85,14 +91,15 @@ def test_the_resume_runs_damaged_cases_again(tmp_path):
     data = (truncated / "timeseries.npz").read_bytes()
     (truncated / "timeseries.npz").write_bytes(data[:len(data) // 2])
     (garbled / "case.json").write_text("{not json")
+    write_marker(garbled, "ok")  # consistent, but not this case's inputs
     stamps = {case: (case / COMPLETE_MARKER).stat().st_mtime_ns for case in (truncated, garbled, intact)}
     rows = run_sweep(sweep, out, workers=1, quiet=True)  # the code before issue 21 stopped with BadZipFile here
-    assert [row["status"] for row in rows] == ["ok"] * 3
+    assert [row["status"] for row in rows] == ["failed", "ok", "ok"]
+    assert "no complete.json that verifies them" in rows[0]["error"]
+    assert (truncated / "timeseries.npz").read_bytes() == data[:len(data) // 2]  # left as it was
     assert (intact / COMPLETE_MARKER).stat().st_mtime_ns == stamps[intact]  # skipped
-    for case in (truncated, garbled):
-        assert (case / COMPLETE_MARKER).stat().st_mtime_ns != stamps[case] and verified_marker(case) is not None
-    with np.load(truncated / "timeseries.npz") as series:
-        assert "state" in series.files
+    assert (garbled / COMPLETE_MARKER).stat().st_mtime_ns != stamps[garbled] and verified_marker(garbled) is not None
+    assert json.loads((garbled / "case.json").read_text())["overrides"]
 
 
 def test_a_diverging_fixed_step_run_ends_in_the_non_finite_stop():
@@ -125,7 +132,7 @@ def test_the_probe_is_a_valid_rigid_body_at_every_tool_length(length, caplog):
 def test_a_signal_inside_signals_deferred_takes_effect_when_the_block_ends():
     import signal
 
-    from drake_afc.simulation import signals_deferred
+    from drake_afc.run_folder import signals_deferred
 
     finished = []
     with pytest.raises(KeyboardInterrupt):

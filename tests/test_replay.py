@@ -24,6 +24,7 @@ from drake_afc.replay import (
     sample_signal,
     serve_replay,
 )
+from drake_afc.run_folder import write_marker
 from drake_afc.scenario import load_scenario
 from drake_afc.task_view import (
     FORCE_ARROW_PATH,
@@ -55,8 +56,8 @@ def saved_run(tmp_path_factory):
 
 
 def write_synthetic_run(folder: Path, overrides=(), force=5.0, samples=5) -> Path:
-    """A run folder without a simulation: the paper scenario's arm at rest at q(0) for 0.2 s, pressing with
-    ``force`` N along the outward normal (+z) from the second sample on."""
+    """A run folder without a simulation (complete: its complete.json verifies): the paper scenario's arm at rest
+    at q(0) for 0.2 s, pressing with ``force`` N along the outward normal (+z) from the second sample on."""
     scenario = load_scenario(PAPER, ["simulation_duration=0.2", *overrides])
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "scenario.yaml").write_text(yaml_dump_typed(scenario))
@@ -72,6 +73,7 @@ def write_synthetic_run(folder: Path, overrides=(), force=5.0, samples=5) -> Pat
     series = {"state": np.tile(np.hstack([q0, np.zeros(7)]), (samples, 1)), "contact_wrench": wrench,
               "task_pose": np.tile(pose, (samples, 1))}
     np.savez_compressed(folder / "timeseries.npz", **series, **{f"{name}/t": t for name in series})
+    write_marker(folder, "ok")
     return folder
 
 
@@ -177,7 +179,9 @@ def _edit_scenario(old: str, new: str):
     return edit
 
 
-# (what is damaged, the file it edits, the edit, the message) -- each is "cannot replay", exit 2, one line.
+# (what is damaged, the file it edits, the edit, the message) -- each is "cannot replay", exit 2, one line. The
+# folder's complete.json is written again after the edit (as a run writing such files would have), so that the
+# checks behind it are reached.
 DAMAGED_RUNS = [
     ("truncated npz", "timeseries.npz", _truncate, "damaged or truncated"),
     ("not an npz", "timeseries.npz", lambda p: p.write_bytes(b"\x00" * 100), "damaged or truncated"),
@@ -195,6 +199,7 @@ DAMAGED_RUNS = [
 def test_a_run_folder_that_cannot_be_replayed_faithfully_is_bad_input(synthetic_run, tmp_path, capsys, name,
                                                                       file, damage, message):
     damage(synthetic_run / file)
+    write_marker(synthetic_run, "ok")
     assert main(["replay", str(synthetic_run), "--html", str(tmp_path / "r.html")]) == 2
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.startswith("drake-afc:")]
@@ -234,6 +239,7 @@ def test_a_force_that_is_not_finite_hides_the_arrow(tmp_path):
     series["contact_wrench"][2, 0] = np.inf
     series["contact_wrench"][3:, :] = np.nan  # a NaN-mode dropout from 0.15 s on: a reading that is not there
     np.savez_compressed(run_dir / "timeseries.npz", **series)
+    write_marker(run_dir, "ok")
     frames = replay_frames(load_run(run_dir), 20.0)
     assert frames.arrow_visible[1] and not np.any(frames.arrow_visible[frames.times > 0.06])
     record_run(load_run(run_dir), Meshcat(), frames_per_second=20)

@@ -5,6 +5,7 @@ import json
 
 import pytest
 
+from drake_afc.run_folder import write_marker
 from drake_afc.sweep import (
     SweepError,
     code_fingerprint,
@@ -76,6 +77,8 @@ def test_four_cases_on_two_workers_failure_recorded_and_resume(sweep_file, tmp_p
     assert record["code"] == code_fingerprint() and len(record["code"]) == 64
     record["code"] = "0" * 64
     record_file.write_text(json.dumps(record))
+    for case in (scenario_changed, code_changed):  # as that code would have written them: complete and intact
+        write_marker(case, "ok")
     # - a finished case with the same inputs is skipped (same metrics, untouched files); the failed one is retried.
     stamps = {case: (case / "metrics.json").stat().st_mtime_ns for case in (scenario_changed, code_changed, finished)}
     error_stamp = (out / "cases" / "broken_integrator" / "error.txt").stat().st_mtime_ns
@@ -136,11 +139,12 @@ def test_result_row_keeps_the_matrix_labels_over_metrics_of_the_same_name():
 
 
 def test_a_rerun_case_drops_the_outcome_of_the_run_before(tmp_path):
-    """An interrupted re-run (case.json rewritten, no new outcome yet) must not leave the old metrics.json, which
-    the resume check would take for this run's result."""
-    case_dir = tmp_path / "case"
-    case_dir.mkdir()
+    """A failed re-run replaces the case's earlier folder whole: the old metrics.json, which the resume check would
+    take for this run's result, is not left beside its error."""
+    case_dir = tmp_path / "out" / "cases" / "case"
+    case_dir.mkdir(parents=True)
     (case_dir / "metrics.json").write_text("{}")
+    write_marker(case_dir, "ok")
     outcome = run_case("diagrams/paper_fig3.yaml", ["simulation_duration=0.05", "output.record_replay=false",
                                                     "max_wall_time=1e-4"], str(case_dir))  # fails at run time
     assert outcome["status"] == "failed"
