@@ -47,8 +47,9 @@ class Result:
 class _Monitor:
     """Simulator monitor, called after every step: stops the run with a failed status at the first non-finite
     state, watched input or output (``check``, a :class:`drake_afc.nonfinite.NonFiniteCheck`; Drake's integrators
-    accept NaN derivatives), or once ``max_wall_time`` seconds of wall time have passed; prints simulated time
-    and real-time factor about once a second (wall) on ``stream`` (None: silent)."""
+    accept NaN derivatives), or once ``max_wall_time`` seconds of wall time have passed since ``start`` (a
+    perf_counter() time; default: now); prints simulated time and real-time factor about once a second (wall) on
+    ``stream`` (None: silent)."""
 
     def __init__(self, system, duration: float, stream=sys.stderr, max_wall_time: float | None = None,
                  check: NonFiniteCheck | None = None, start: float | None = None):

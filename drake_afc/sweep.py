@@ -410,12 +410,15 @@ def _check_cluster(workers: int, scheduler: str | None) -> None:
         _require(ok, "--scheduler", f"must be a Dask scheduler address like tcp://host:8786, got {shown(scheduler)}")
 
 
-def _check_scheduler_answers(scheduler: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
-    """Raises SweepError unless a Dask scheduler at ``scheduler`` answers an identity request within ``timeout``
-    seconds (distributed's own connect timeout does not cover a listener that accepts and then never speaks)."""
+def _check_scheduler_answers(scheduler: str) -> None:
+    """Raises SweepError unless a Dask scheduler at ``scheduler`` answers an identity request within
+    SCHEDULER_TIMEOUT seconds (distributed's own connect timeout does not cover a listener that accepts and then
+    never speaks)."""
     import asyncio
 
     from distributed.comm import connect
+
+    timeout = SCHEDULER_TIMEOUT
 
     async def identity():
         comm = await connect(scheduler, timeout=timeout)

@@ -74,7 +74,7 @@ _GROUPS = [
 # Modules (their own group) with a long shared fixture or long tests, seconds as above (without the tests of
 # their own groups above).
 _MODULE_SECONDS = {
-    "tests/test_reliability_outputs.py": 41, "tests/test_reliability_interrupt.py": 28,
+    "tests/test_reliability_outputs.py": 56, "tests/test_reliability_interrupt.py": 33,
     "tests/test_dask_cluster.py": 21, "tests/test_damping_rate_limit.py": 20, "tests/test_reference_controller.py": 14,
     "tests/test_replay.py": 13, "tests/test_compose.py": 13, "tests/test_sampled_control.py": 9,
     "tests/test_faults.py": 8, "tests/test_compiled_law.py": 8, "tests/test_null_hold.py": 7,

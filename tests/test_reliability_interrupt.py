@@ -147,3 +147,32 @@ def test_an_interrupted_sweep_leaves_only_complete_cases_and_resumes(tmp_path, s
     assert all(m is not None and m["status"] == "ok" for m in _case_folders(out).values())
     assert len(_case_folders(out)) == 3 and _hidden_leftovers(out / "cases") == []
     assert (out / "results.csv").read_text().count(",ok,") == 3
+
+
+@pytest.mark.parametrize("delay", [0.3, 0.8])
+def test_a_stop_while_the_command_starts_is_one_line(tmp_path, delay):
+    """SIGINT 0.2-1.5 s after the launch, while Python imports pydrake and Dask (issue 38: a traceback, or pydrake's
+    CRITICAL line and an ImportError, exit 1): one line, 130, nothing written."""
+    process = _start(*_run_argv(tmp_path / "out"))
+    time.sleep(delay)
+    _stopped(process, signal.SIGINT)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_served_replay_ends_on_sigterm_as_terminated_and_on_ctrl_c_as_done(tmp_path):
+    """``drake-afc replay DIR`` serves until stopped: SIGTERM is a termination (one line, 143; issue 38: exit 0,
+    silent), Ctrl-C the way to end it (exit 0)."""
+    from test_replay import write_synthetic_run
+
+    folder = write_synthetic_run(tmp_path / "run")
+    for signum, status in ((signal.SIGTERM, 143), (signal.SIGINT, 0)):
+        process = subprocess.Popen([*CLI, "replay", str(folder), "--fps", "10"], stderr=subprocess.PIPE, text=True,
+                                   env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT, start_new_session=True)
+        line = process.stderr.readline()
+        while "replaying" not in line:  # serving from here on
+            assert line, "the replay ended before serving"
+            line = process.stderr.readline()
+        os.killpg(process.pid, signum)
+        _, err = process.communicate(timeout=60)
+        assert process.returncode == status and err.splitlines() == (
+            ["drake-afc: terminated (SIGTERM)"] if signum == signal.SIGTERM else []), err

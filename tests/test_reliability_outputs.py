@@ -2,9 +2,12 @@
 second run, nothing new after a failure, a sweep resume that re-runs damaged cases; clean stops and a valid
 probe at every tool length."""
 
+import errno
 import json
 import logging
 import os
+import re
+import signal
 import subprocess
 import sys
 import time
@@ -15,7 +18,7 @@ import pytest
 
 from drake_afc.cli import main
 from drake_afc.scenario import load_scenario
-from drake_afc.run_folder import COMPLETE_MARKER, folder_lock, verified_marker, write_marker
+from drake_afc.run_folder import COMPLETE_MARKER, PARTIAL_OWNER, folder_lock, verified_marker, write_marker
 from drake_afc.simulation import simulate
 from drake_afc.sweep import load_sweep, run_sweep
 
@@ -75,6 +78,9 @@ def test_a_failed_run_leaves_nothing_new(tmp_path, capsys):
     assert main(failing) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and earlier.read_text() == "{}"
     assert verified_marker(out) is not None
+    deep = ["run", PAPER, "--out", str(tmp_path / "deep1/deep2/deep3"), "--quiet", *_sets(SHORT + ["max_wall_time=0.01"])]
+    assert main(deep) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # not the empty folders made for it (issue 38)
 
 
 def test_the_resume_runs_changed_cases_again_and_refuses_damaged_ones(tmp_path):
@@ -142,3 +148,148 @@ def test_a_signal_inside_signals_deferred_takes_effect_when_the_block_ends():
             finished.append(True)
     assert finished == [True]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+def _short_run(out: Path) -> list[str]:
+    return ["run", PAPER, "--out", str(out), "--quiet", *_sets(SHORT + ["output.record_replay=false"])]
+
+
+def test_a_file_put_into_the_folder_during_the_run_is_kept(tmp_path, monkeypatch, capsys):
+    """The folder is checked again once it is moved aside at the commit (issue 38): a file someone put there
+    meanwhile is not removed; the run's outputs are discarded, saying why."""
+    import drake_afc.simulation
+
+    out = tmp_path / "race"
+    real = drake_afc.simulation.write_outputs
+
+    def write_outputs_while_someone_writes(result, folder):
+        out.mkdir()
+        (out / "notes.txt").write_text("important\n")
+        return real(result, folder)
+
+    monkeypatch.setattr(drake_afc.simulation, "write_outputs", write_outputs_while_someone_writes)
+    assert main(_short_run(out)) == 2
+    assert re.match(r"drake-afc: invalid output folder: --out .*race holds files that are not a drake-afc run's "
+                    r"\(notes\.txt\) by the end of the run, so it was not replaced", capsys.readouterr().err)
+    assert (out / "notes.txt").read_text() == "important\n" and sorted(p.name for p in tmp_path.iterdir()) == ["race"]
+
+
+def test_only_a_dead_runs_partial_folders_are_removed(tmp_path):
+    """A killed run's partial folder (its owner file, its process gone) is removed by the next run into the folder;
+    a user's folder of a similar name stays (issue 38)."""
+    mine = tmp_path / ".out.partial-mybackup"
+    mine.mkdir()
+    (mine / "data.txt").write_text("mine\n")
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    killed = tmp_path / f".out.partial-{int(gone.stdout)}"
+    killed.mkdir()
+    (killed / PARTIAL_OWNER).write_text("1\n")
+    assert main(_short_run(tmp_path / "out")) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.partial-mybackup", "out"]
+    assert (mine / "data.txt").read_text() == "mine\n"
+
+
+def test_a_stop_that_comes_as_the_folder_is_put_in_place_reports_the_complete_run(tmp_path, monkeypatch, capsys):
+    """SIGINT right after the new folder replaced the old one: the run is complete, and says so (exit 0)."""
+    out = tmp_path / "out"
+    real = os.rename
+
+    def rename_then_ctrl_c(source, target):
+        real(source, target)
+        if ".out.partial-" in str(source):
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(os, "rename", rename_then_ctrl_c)
+    assert main(_short_run(out)) == 0
+    assert capsys.readouterr().err == f"drake-afc: SIGINT came after the run was complete: outputs in {out}\n"
+    assert verified_marker(out) is not None and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_a_folder_that_cannot_be_replaced_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
+    """A mount point or an immutable folder cannot be renamed: refused (exit 2) before anything is simulated,
+    nothing left beside it (issue 38)."""
+    import drake_afc.simulation
+
+    out = tmp_path / "out"
+    assert main(_short_run(out)) == 0
+    marker = verified_marker(out)
+    real = os.rename
+
+    def busy(source, target):
+        if Path(source) == out:
+            raise OSError(errno.EBUSY, os.strerror(errno.EBUSY))
+        real(source, target)
+
+    def not_simulated(*args):
+        raise AssertionError("simulated")
+
+    monkeypatch.setattr(os, "rename", busy)
+    monkeypatch.setattr(drake_afc.simulation, "_simulate", not_simulated)
+    assert main(_short_run(out)) == 2
+    assert re.match(r"drake-afc: invalid output folder: --out .*out cannot be replaced \(Device or resource busy\)",
+                    capsys.readouterr().err)
+    assert verified_marker(out) == marker and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def _sweep_file(tmp_path: Path, overrides=()) -> Path:
+    path = tmp_path / "sweep.yaml"
+    path.write_text(f"base: {PAPER}\noverrides: {SHORT + ['output.record_replay=false', 'simulation_duration=0.05']}"
+                    f"\ngrid: {{surface.stiffness: [300, 1000]}}\n")
+    return path
+
+
+def test_a_sweep_whose_every_case_failed_exits_1(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["sweep", str(_sweep_file(tmp_path)), "--out", str(out), "--workers", "1", "--quiet",
+            "--set", "max_wall_time=1e-4"]
+    assert main(argv) == 1
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("drake-afc: sweep failed: every case failed (2 of 2; the first: "
+                                                   "RuntimeError: "), lines
+    assert "wall-time budget" in lines[0] and (out / "results.csv").read_text().count(",failed,") == 2
+
+
+def test_a_scheduler_that_never_answers_is_refused_in_seconds(tmp_path, monkeypatch, capsys):
+    """A TCP listener that accepts and never speaks Dask (issue 38: silent for > 300 s): refused within
+    SCHEDULER_TIMEOUT, leaving neither the sweep folder nor its cases/."""
+    import socket
+    import threading
+
+    import drake_afc.sweep
+
+    monkeypatch.setattr(drake_afc.sweep, "SCHEDULER_TIMEOUT", 1.0)
+    listener = socket.create_server(("127.0.0.1", 0))
+    accepted = []
+    threading.Thread(target=lambda: accepted.append(listener.accept()), daemon=True).start()
+    out = tmp_path / "new" / "out"
+    start = time.monotonic()
+    argv = ["sweep", str(_sweep_file(tmp_path)), "--out", str(out), "--quiet",
+            "--scheduler", f"tcp://127.0.0.1:{listener.getsockname()[1]}"]
+    try:
+        assert main(argv) == 2
+    finally:
+        listener.close()
+    assert time.monotonic() - start < 10.0
+    assert re.match(r"drake-afc: invalid sweep: --scheduler tcp://127\.0\.0\.1:\d+: no Dask scheduler answered "
+                    r"within 1 s", capsys.readouterr().err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep.yaml"]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_a_stop_while_the_local_cluster_starts_ends_the_sweep(tmp_path, monkeypatch, capfd, signum):
+    """Ctrl-C (or SIGTERM) while the local workers start (issue 38: SIGINT was lost there, and every case ran; a
+    SIGTERM printed distributed's tracebacks): one line, 130 (143), no case run."""
+    import dask.distributed
+
+    class StoppedWhileStarting(dask.distributed.LocalCluster):
+        def __init__(self, *args, **kwargs):
+            os.kill(os.getpid(), signum)
+            time.sleep(0.05)  # the handler would have run by now
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(dask.distributed, "LocalCluster", StoppedWhileStarting)
+    out = tmp_path / "out"
+    assert main(["sweep", str(_sweep_file(tmp_path)), "--out", str(out), "--workers", "1", "--quiet"]) == 128 + signum
+    assert capfd.readouterr().err.splitlines() == [
+        "drake-afc: interrupted" if signum == signal.SIGINT else "drake-afc: terminated (SIGTERM)"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep.yaml"]  # no case, no empty folder made for one
