@@ -116,7 +116,8 @@ def _name_value(value) -> str:
 
 
 def _case_name(pairs) -> str:
-    """A safe folder name from a case's (field, value) pairs; a long one is cut and ends in a hash of the whole."""
+    """A safe folder name from a case's (field, value) pairs (the values as read from the sweep file); a long one
+    is cut and ends in a hash of the whole."""
     text = "__".join(f"{key.split('.')[-1]}={_name_value(value)}" for key, value in pairs)
     name = re.sub(r"[^A-Za-z0-9_.=+-]", "", text.replace(" ", "")).lstrip(".") or "case"
     if len(name) > MAX_CASE_NAME:
@@ -184,9 +185,8 @@ def _grid_cases(grid, where: str) -> list[Case]:
     _require(count <= MAX_CASES, where, f"expands to {count} cases, more than {MAX_CASES}")
     cases = []
     for values in itertools.product(*grid.values()):
-        overrides = tuple(f"{k}={_format_value(v)}" for k, v in zip(grid, values))
-        cases.append(Case(_case_name(tuple(zip(grid, values))), overrides,
-                          tuple((k, _format_value(v)) for k, v in zip(grid, values))))
+        pairs = tuple((k, _format_value(v)) for k, v in zip(grid, values))
+        cases.append(Case(_case_name(zip(grid, values)), tuple(f"{k}={v}" for k, v in pairs), pairs))
     return cases
 
 
