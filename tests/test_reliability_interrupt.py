@@ -149,7 +149,7 @@ def test_an_interrupted_sweep_leaves_only_complete_cases_and_resumes(tmp_path, s
     assert (out / "results.csv").read_text().count(",ok,") == 3
 
 
-@pytest.mark.parametrize("delay", [0.3, 0.8])
+@pytest.mark.parametrize("delay", [0.5, 1.0])
 def test_a_stop_while_the_command_starts_is_one_line(tmp_path, delay):
     """SIGINT 0.2-1.5 s after the launch, while Python imports pydrake and Dask (issue 38: a traceback, or pydrake's
     CRITICAL line and an ImportError, exit 1): one line, 130, nothing written."""
