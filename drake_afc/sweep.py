@@ -506,9 +506,11 @@ def _client(workers: int, scheduler: str | None):
             _forkserver_ignoring_sigint()
             with signals_deferred(), dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
                 # ":0": the scheduler's HTTP server on a free port (with None it still tries 8787 and warns on
-                # stderr when another cluster holds it)
+                # stderr when another cluster holds it). The workers log only what is CRITICAL: a case's error
+                # comes back as its outcome, and an interrupted transfer ("failed during get data", a worker
+                # sending a result as the cluster closes) is no error of the sweep.
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", silence_logs=logging.ERROR)
+                                       dashboard_address=":0", silence_logs=logging.CRITICAL)
         client = Client(cluster if cluster is not None else scheduler, timeout=SCHEDULER_TIMEOUT)
         yield client
     except BaseException:
