@@ -176,16 +176,16 @@ def _import_commands() -> None:
 
 
 def main(argv=None) -> int:
+    """Runs the command line ``argv`` (default: ``sys.argv[1:]``) and returns its exit status; SIGTERM stops it as
+    Ctrl-C does from the start."""
     previous = signal.signal(signal.SIGTERM, _stop)
     try:
         return _main(argv)
-    except KeyboardInterrupt as interrupt:  # before the arguments are read (--debug does not show it)
-        return _interrupted(interrupt)
     finally:
         signal.signal(signal.SIGTERM, previous)
 
 
-def _main(argv) -> int:
+def _parser() -> _Parser:
     parser = _Parser(prog="drake-afc", description=__doc__.splitlines()[0])
     parser.add_argument("--debug", action="store_true", help="on an error, show the traceback instead of one line")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -216,7 +216,14 @@ def _main(argv) -> int:
     replay.add_argument("--quiet", action="store_true", help="no progress output")
     for command in sub.choices.values():  # --debug also after the subcommand, without overriding the global one
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _main(argv) -> int:
+    try:
+        args = _parser().parse_args(argv)
+    except KeyboardInterrupt as interrupt:  # before --debug is read
+        return _interrupted(interrupt)
     try:
         _import_commands()
         level = logging.WARNING if args.quiet else logging.INFO
