@@ -1,0 +1,117 @@
+"""drake-iiwa-driver's torque-only logic on the simulated robot's side (kuka-driver/kuka_driver.cc, --torque_only):
+the FRI torque of each step from the latest lcmt_iiwa_command, or a position hold when there is none or it is
+stale; the start guard and the external-torque safety stop. The robot's gravity compensation is added after it
+(drake_afc.sim_iiwa_lcm)."""
+
+from __future__ import annotations
+
+import numpy as np
+from drake import lcmt_iiwa_command
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+NUM_JOINTS = 7
+# The discrete state's layout: [has_command, holding, last utime (us), receipt time (s), q_hold (7), hold torque (7)]
+_HAS, _HOLD, _UTIME, _RECEIPT, _Q_HOLD, _TAU_HOLD = 0, 1, 2, 3, slice(4, 11), slice(11, 18)
+
+
+def hold_torque(q: np.ndarray, qdot: np.ndarray, q_hold: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> np.ndarray:
+    """The driver's holding torque (N m): -kp (q - q_hold) - kd qdot."""
+    return -kp * (q - q_hold) - kd * qdot
+
+
+def is_new_command(message, last_utime: float) -> bool:
+    """Whether ``message`` (an lcmt_iiwa_command) is a torque command the driver has not seen (by its utime)."""
+    return message.num_torques >= NUM_JOINTS and float(message.utime) != last_utime
+
+
+def external_torque_violation(tau_external: np.ndarray, limits: np.ndarray) -> str | None:
+    """A message naming the joints whose |external torque| exceeds ``limits`` (N m), or None."""
+    over = np.flatnonzero(np.abs(tau_external) > limits)
+    if over.size == 0:
+        return None
+    return ", ".join(f"joint {i + 1}: {tau_external[i]:.3g} N m (limit {limits[i]:g})" for i in over)
+
+
+class TorqueOnlyDriver(LeafSystem):
+    """The torque-only driver's FRI step.
+
+    .. pydrake_system::
+
+        name: TorqueOnlyDriver
+        input_ports:
+        - lcmt_iiwa_command
+        - state
+        - torque_external
+        output_ports:
+        - torque
+
+    ``lcmt_iiwa_command`` (abstract, Python message): the latest command; ``state`` (14): [q; qdot] (rad, rad/s);
+    ``torque_external`` (7, N m): what the safety check reads. ``torque`` (7, N m): the newest command's torque as
+    soon as it arrives; until the first one, and from ``command_expire`` s after the last one on, the holding PD
+    torque (:func:`hold_torque` about the position where the hold began, recomputed every ``period``).
+
+    Every ``period`` s (the FRI step) it records a new command's arrival, enters or leaves the hold, and fails the
+    simulation (the driver aborts) on a first command within ``start_command_guard`` s of the start or an external
+    torque above ``external_torque_limits``.
+    """
+
+    def __init__(self, period: float, command_expire: float = 0.05, start_command_guard: float = 0.25,
+                 external_torque_limits=None, kp=None, kd=None):
+        super().__init__()
+        from drake_afc.sim_iiwa_lcm_config import DRIVER_EXTERNAL_TORQUE_LIMITS, DRIVER_HOLD_KD, DRIVER_HOLD_KP
+
+        self._expire = float(command_expire)
+        self._guard = float(start_command_guard)
+        self._limits = np.asarray(DRIVER_EXTERNAL_TORQUE_LIMITS if external_torque_limits is None
+                                  else external_torque_limits, dtype=float)
+        self._kp = np.asarray(DRIVER_HOLD_KP if kp is None else kp, dtype=float)
+        self._kd = np.asarray(DRIVER_HOLD_KD if kd is None else kd, dtype=float)
+        self._command = self.DeclareAbstractInputPort("lcmt_iiwa_command", AbstractValue.Make(lcmt_iiwa_command()))
+        self._state = self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
+        self._external = self.DeclareVectorInputPort("torque_external", NUM_JOINTS)
+        initial = np.zeros(18)
+        initial[_HOLD], initial[_UTIME] = 1.0, -1.0
+        self._xd = self.DeclareDiscreteState(initial)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._step)
+        self.DeclareVectorOutputPort("torque", BasicVector(NUM_JOINTS), self._calc_torque,
+                                     prerequisites_of_calc={self.xd_ticket(),
+                                                            self.input_port_ticket(self._command.get_index())})
+
+    def _initialize(self, context, discrete_state):
+        x = np.array(context.get_discrete_state(self._xd).get_value())
+        state = self._state.Eval(context)
+        x[_Q_HOLD] = state[:NUM_JOINTS]
+        x[_TAU_HOLD] = hold_torque(state[:NUM_JOINTS], state[NUM_JOINTS:], x[_Q_HOLD], self._kp, self._kd)
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(x)
+
+    def _step(self, context, discrete_state):
+        t = context.get_time()
+        x = np.array(context.get_discrete_state(self._xd).get_value())
+        message = self._command.Eval(context)
+        violation = external_torque_violation(self._external.Eval(context), self._limits)
+        if violation is not None:
+            return EventStatus.Failed(self, f"the robot is in an unsafe state at t = {t:.3f} s: external torque "
+                                            f"above the driver's limits ({violation})")
+        if is_new_command(message, x[_UTIME]):
+            if x[_HAS] == 0.0 and t < self._guard:
+                return EventStatus.Failed(self, f"first command received within the driver's start guard "
+                                                f"({t:.3f} s < start_command_guard = {self._guard} s): aborting")
+            x[_HAS], x[_HOLD], x[_UTIME], x[_RECEIPT] = 1.0, 0.0, float(message.utime), t
+        state = self._state.Eval(context)
+        q, qdot = state[:NUM_JOINTS], state[NUM_JOINTS:]
+        if x[_HAS] == 1.0 and x[_HOLD] == 0.0 and t - x[_RECEIPT] > self._expire:
+            x[_HOLD], x[_Q_HOLD] = 1.0, q  # torque command expired: hold where the arm is
+        if x[_HOLD] == 1.0:
+            x[_TAU_HOLD] = hold_torque(q, qdot, x[_Q_HOLD], self._kp, self._kd)
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(x)
+        return EventStatus.Succeeded()
+
+    def _calc_torque(self, context, output):
+        x = context.get_discrete_state(self._xd).get_value()
+        message = self._command.Eval(context)
+        if is_new_command(message, x[_UTIME]) or (x[_HAS] == 1.0 and x[_HOLD] == 0.0):
+            output.SetFromVector(np.asarray(message.joint_torque[:NUM_JOINTS], dtype=float))
+        else:
+            output.SetFromVector(x[_TAU_HOLD])
