@@ -4,6 +4,7 @@
     drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/fig4 [--workers N] [--scheduler ADDRESS]
         [--set KEY=VALUE ...]
     drake-afc replay results/paper_fig3 [--html replay.html] [--fps 30] [--duration S]
+    drake-afc robot sim|run SCENARIO ...  (an LCM robot: drake_afc.robot_cli, docs/hardware.md)
 
 An error prints one line ``drake-afc: <what>: <message>`` on stderr and exits with 2 (bad input: arguments,
 scenario, sweep, output folder, missing file) or 1 (the run failed); ``drake-afc --debug ...`` shows the traceback
@@ -169,6 +170,9 @@ def main(argv=None) -> int:
     replay.add_argument("--duration", type=float, default=None, metavar="S",
                         help="serve for S seconds of wall time, then exit (default: until Ctrl-C)")
     replay.add_argument("--quiet", action="store_true", help="no progress output")
+    # drake-afc robot sim|run: the controller on an LCM robot (drake_afc.robot_cli, docs/hardware.md)
+    from drake_afc import robot_cli
+    robot_cli.add_commands(sub)
     for command in sub.choices.values():  # --debug also after the subcommand, without overriding the global one
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -184,6 +188,8 @@ def main(argv=None) -> int:
             return _sweep(args)
         if args.command == "replay":
             return _replay(args)
+        if args.command == "robot":
+            return robot_cli.run_command(args)
     except KeyboardInterrupt as interrupt:
         if args.debug:
             raise

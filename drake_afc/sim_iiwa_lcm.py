@@ -41,9 +41,9 @@ from pydrake.systems.primitives import (
 from drake_afc.plant_builder import SimulationPlant, add_simulation_plant, build_nominal_plant
 from drake_afc.robot_wrench import ForceTorqueMessageEncoder
 from drake_afc.scenario import Scenario
-from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
+from drake_afc.sim_iiwa_lcm_config import DRIVER_HOLD_KD, DRIVER_HOLD_KP, SimIiwaConfig
 from drake_afc.station import add_force_sensor, add_torque_saturation
-from drake_afc.torque_only_driver import TorqueOnlyDriver
+from drake_afc.torque_only_driver import TorqueOnlyDriver, stable_hold_gains
 
 __all__ = ["SimIiwa", "build_sim_iiwa", "friction_torque", "JointTorqueNoise"]
 
@@ -123,6 +123,12 @@ def _add_friction(builder: DiagramBuilder, sim: SimulationPlant, config: SimIiwa
     return total.get_output_port()
 
 
+def _joint_inertia(sim: SimulationPlant) -> np.ndarray:
+    """The diagonal of the arm's mass matrix (kg m^2, reflected inertia included) at its default q."""
+    context = sim.plant.CreateDefaultContext()
+    return np.diag(sim.plant.CalcMassMatrix(context))[:NUM_JOINTS].copy()
+
+
 def _plus(builder: DiagramBuilder, name: str, a, b):
     adder = builder.AddNamedSystem(name, Adder(2, a.size()))
     builder.Connect(a, adder.get_input_port(0))
@@ -171,8 +177,10 @@ def build_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, lcm, top_face) -> 
         split = builder.AddNamedSystem("torque_noise_split", Demultiplexer(2 * NUM_JOINTS, NUM_JOINTS))
         builder.Connect(noise.get_output_port(), split.get_input_port())
         external = _plus(builder, "external_torque_noise", external, split.get_output_port(1))
+    kp, kd = stable_hold_gains(np.asarray(DRIVER_HOLD_KP), np.asarray(DRIVER_HOLD_KD), _joint_inertia(sim),
+                               config.period)
     driver = builder.AddNamedSystem("driver", TorqueOnlyDriver(
-        config.period, config.command_expire, config.start_command_guard, config.external_torque_limits))
+        config.period, config.command_expire, config.start_command_guard, config.external_torque_limits, kp, kd))
     builder.Connect(command, driver.GetInputPort("lcmt_iiwa_command"))
     builder.Connect(state, driver.GetInputPort("state"))
     builder.Connect(external, driver.GetInputPort("torque_external"))

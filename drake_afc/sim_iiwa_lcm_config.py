@@ -94,3 +94,22 @@ class SimIiwaConfig:
 
     def has_friction(self) -> bool:
         return bool(np.any(np.asarray(self.viscous_friction) > 0) or np.any(np.asarray(self.coulomb_friction) > 0))
+
+
+# A realistic arm for the model-free study (docs/hardware.md, "What a real arm adds"): joint friction, the gears'
+# reflected inertia and joint-torque noise of the magnitudes that published LBR iiwa identifications report
+# (assumed values, not one robot's identified ones; replace them with your arm's).
+REALISTIC_VISCOUS_FRICTION = [0.5, 0.5, 0.4, 0.4, 0.2, 0.2, 0.1]  # N m s/rad
+REALISTIC_COULOMB_FRICTION = [1.0, 1.0, 0.7, 0.7, 0.4, 0.4, 0.2]  # N m
+REALISTIC_REFLECTED_INERTIA = [0.4, 0.4, 0.2, 0.2, 0.05, 0.05, 0.05]  # kg m^2
+REALISTIC_TORQUE_NOISE_STD = 0.05  # N m
+
+
+def realistic_arm(config: SimIiwaConfig) -> SimIiwaConfig:
+    """``config`` with the REALISTIC_* friction, reflected inertia and torque noise."""
+    import dataclasses
+
+    return dataclasses.replace(config, viscous_friction=list(REALISTIC_VISCOUS_FRICTION),
+                               coulomb_friction=list(REALISTIC_COULOMB_FRICTION),
+                               reflected_inertia=list(REALISTIC_REFLECTED_INERTIA),
+                               torque_noise_std=REALISTIC_TORQUE_NOISE_STD)
