@@ -8,11 +8,16 @@ from __future__ import annotations
 import numpy as np
 from drake import lcmt_iiwa_command
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 NUM_JOINTS = 7
 # The discrete state's layout: [has_command, holding, last utime (us), receipt time (s), q_hold (7), hold torque (7)]
 _HAS, _HOLD, _UTIME, _RECEIPT, _Q_HOLD, _TAU_HOLD = 0, 1, 2, 3, slice(4, 11), slice(11, 18)
+
+
+class DriverAbort(RuntimeError):
+    """The driver stops, as drake-iiwa-driver does (it throws): an unsafe external torque, an early command. Raised
+    (not an EventStatus.Failed naming this subsystem: that crashed pydrake 1.51, drake_afc.simulation._Monitor)."""
 
 
 def hold_torque(q: np.ndarray, qdot: np.ndarray, q_hold: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> np.ndarray:
@@ -60,9 +65,9 @@ class TorqueOnlyDriver(LeafSystem):
     soon as it arrives; until the first one, and from ``command_expire`` s after the last one on, the holding PD
     torque (:func:`hold_torque` about the position where the hold began, recomputed every ``period``).
 
-    Every ``period`` s (the FRI step) it records a new command's arrival, enters or leaves the hold, and fails the
+    Every ``period`` s (the FRI step) it records a new command's arrival, enters or leaves the hold, and stops the
     simulation (the driver aborts) on a first command within ``start_command_guard`` s of the start or an external
-    torque above ``external_torque_limits``.
+    torque above ``external_torque_limits`` (a DriverAbort, a RuntimeError, out of the Simulator).
     """
 
     def __init__(self, period: float, command_expire: float = 0.05, start_command_guard: float = 0.25,
@@ -101,12 +106,12 @@ class TorqueOnlyDriver(LeafSystem):
         message = self._command.Eval(context)
         violation = external_torque_violation(self._external.Eval(context), self._limits)
         if violation is not None:
-            return EventStatus.Failed(self, f"the robot is in an unsafe state at t = {t:.3f} s: external torque "
-                                            f"above the driver's limits ({violation})")
+            raise DriverAbort(f"the robot is in an unsafe state at t = {t:.3f} s: external torque above the "
+                              f"driver's limits ({violation})")
         if is_new_command(message, x[_UTIME]):
             if x[_HAS] == 0.0 and t < self._guard:
-                return EventStatus.Failed(self, f"first command received within the driver's start guard "
-                                                f"({t:.3f} s < start_command_guard = {self._guard} s): aborting")
+                raise DriverAbort(f"first command received within the driver's start guard ({t:.3f} s < "
+                                  f"start_command_guard = {self._guard} s): aborting")
             x[_HAS], x[_HOLD], x[_UTIME], x[_RECEIPT] = 1.0, 0.0, float(message.utime), t
         state = self._state.Eval(context)
         q, qdot = state[:NUM_JOINTS], state[NUM_JOINTS:]
@@ -115,7 +120,6 @@ class TorqueOnlyDriver(LeafSystem):
         if x[_HOLD] == 1.0:
             x[_TAU_HOLD] = hold_torque(q, qdot, x[_Q_HOLD], self._kp, self._kd)
         discrete_state.get_mutable_vector(self._xd).SetFromVector(x)
-        return EventStatus.Succeeded()
 
     def _calc_torque(self, context, output):
         x = context.get_discrete_state(self._xd).get_value()

@@ -1,0 +1,248 @@
+"""The hardware station and the simulated LCM iiwa, each piece alone and the two on one memq bus in lockstep:
+the wrench conversions, the configs' validation, gravity counted once, the torque limits, the start-up wait, the
+driver's guards, and the wrench estimated from the external joint torques against the simulated sensor."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from drake_afc.hardware_station import add_hardware_station, effort_limits
+from drake_afc.hardware_station_config import HardwareStationConfig
+from drake_afc.plant_builder import build_nominal_plant
+from drake_afc.robot_loop import ControllerRun, RobotLost, SimIiwaRun, run_lockstep, wait_for_messages
+from drake_afc.robot_wrench import (
+    force_first_jacobian,
+    force_torque_message,
+    message_wrench,
+    tool_to_world_wrench,
+    wrench_from_external_torques,
+)
+from drake_afc.scenario import load_scenario
+from drake_afc.sim_iiwa_lcm import friction_torque, torque_noise_sample
+from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig, realistic_arm
+from drake_afc.torque_only_driver import external_torque_violation, hold_torque, is_new_command, stable_hold_gains
+from drake_afc.validation import ScenarioError
+
+SAMPLED = "diagrams/paper_fig3_sampled_1khz.yaml"
+Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
+# A short press: no initial error, 2 cm of descent reaching the surface at 0.3 s, then the force loop.
+SHORT_PRESS = ["simulation_duration=0.8", "trajectory.contact_time=0.3", "trajectory.descent=0.02",
+               "trajectory.initial_position_offset=[0, 0, 0]", "trajectory.initial_rotation_offset=[0, 0, 0]",
+               "output.record_replay=false"]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The pure functions
+
+
+def test_the_wrench_from_external_torques_inverts_jacobian_transpose():
+    rng = np.random.default_rng(3)
+    J = rng.standard_normal((6, 7))
+    wrench = rng.standard_normal(6)
+    np.testing.assert_allclose(wrench_from_external_torques(J, J.T @ wrench), wrench, rtol=1e-10, atol=1e-12)
+    damped = wrench_from_external_torques(J, J.T @ wrench, damping=10.0)
+    assert np.linalg.norm(damped) < np.linalg.norm(wrench)  # damping shrinks it
+
+
+def test_the_jacobian_is_reordered_force_first():
+    J = np.arange(42.0).reshape(6, 7)
+    np.testing.assert_array_equal(force_first_jacobian(J)[:3], J[3:])
+    np.testing.assert_array_equal(force_first_jacobian(J)[3:], J[:3])
+
+
+def test_a_tool_frame_wrench_is_rotated_into_the_world():
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z
+    np.testing.assert_allclose(tool_to_world_wrench(R, [1, 0, 0, 0, 2, 0]), [0, 1, 0, -2, 0, 0], atol=1e-15)
+
+
+def test_a_force_torque_message_round_trips():
+    message = force_torque_message(1.2345, [1, 2, 3, 4, 5, 6])
+    assert message.timestamp == 1234 or message.timestamp == 1235
+    np.testing.assert_array_equal(message_wrench(message), [1, 2, 3, 4, 5, 6])
+    assert type(message).decode(message.encode()).fz == 3.0
+
+
+def test_friction_opposes_the_motion_and_saturates():
+    viscous, coulomb = np.full(7, 0.5), np.full(7, 1.0)
+    qdot = np.array([-1.0, -0.01, 0.0, 0.01, 0.02, 1.0, 2.0])
+    tau = friction_torque(qdot, viscous, coulomb, 0.02)
+    assert np.all(tau * qdot <= 0)
+    np.testing.assert_allclose(tau[[0, 5, 6]], [1.5, -1.5, -2.0])
+    np.testing.assert_allclose(tau[[1, 2, 3]], [0.505, 0.0, -0.505])
+
+
+def test_the_torque_noise_is_a_function_of_seed_and_step():
+    np.testing.assert_array_equal(torque_noise_sample(1, 5, 0.1), torque_noise_sample(1, 5, 0.1))
+    assert not np.allclose(torque_noise_sample(1, 5, 0.1), torque_noise_sample(1, 6, 0.1))
+    assert np.std(np.concatenate([torque_noise_sample(0, i, 0.1) for i in range(300)])) == pytest.approx(0.1, 0.1)
+
+
+def test_the_drivers_pieces():
+    kp, kd = stable_hold_gains(np.full(7, 1000.0), np.full(7, 50.0), np.array([10, 10, 1, 1, 0.01, 0.01, 0.01]),
+                               1e-3)
+    np.testing.assert_allclose(kd, [50, 50, 50, 50, 5, 5, 5])
+    np.testing.assert_allclose(kp, [62.5, 62.5, 625, 625, 625, 625, 625])
+    np.testing.assert_allclose(hold_torque(np.ones(7), np.ones(7), np.zeros(7), kp, kd), -(kp + kd))
+    message = force_torque_message(0, np.zeros(6))  # not a command
+    from drake import lcmt_iiwa_command
+
+    command = lcmt_iiwa_command()
+    assert not is_new_command(command, -1.0)  # no torques
+    command.utime, command.num_torques, command.joint_torque = 7, 7, [0.0] * 7
+    assert is_new_command(command, -1.0) and not is_new_command(command, 7.0)
+    assert message is not None
+    assert external_torque_violation(np.array([0, 0, 0, 0, 0, 0, 5.9]), np.array([60, 60, 60, 30, 12, 12, 6])) is None
+    assert "joint 7" in external_torque_violation(np.array([0, 0, 0, 0, 0, 0, -6.1]),
+                                                  np.array([60, 60, 60, 30, 12, 12, 6]))
+
+
+def test_the_configs_name_the_bad_field():
+    with pytest.raises(ScenarioError, match="hardware.wrench_source"):
+        HardwareStationConfig(wrench_source="magic").validate()
+    with pytest.raises(ScenarioError, match="hardware.torque_limits"):
+        HardwareStationConfig(torque_limits=[1, 2, 3]).validate()
+    with pytest.raises(ScenarioError, match="hardware.lcm_url"):
+        HardwareStationConfig(lcm_url="tcp://x").validate()
+    with pytest.raises(ScenarioError, match="robot_sim.coulomb_friction"):
+        SimIiwaConfig(coulomb_friction=[-1.0] * 7).validate()
+    with pytest.raises(ScenarioError, match="robot_sim.command_delay_steps"):
+        SimIiwaConfig(command_delay_steps=1.5).validate()
+    realistic_arm(SimIiwaConfig()).validate()
+    HardwareStationConfig().validate()
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The station against the simulated robot, with a stand-in controller
+
+
+def _station_loop(actuation: str, duration: float = 0.2, period: float = 1e-3, robot_config=None):
+    """The simulated robot and a hardware station whose actuation input is the nominal g(q) ("gravity"), zero
+    ("zero") or 1e4 N m ("huge"), in lockstep on memq. Returns (q0, q(duration), station outputs at the end)."""
+    scenario = load_scenario(SAMPLED, ["output.record_replay=false"])
+    lcm = DrakeLcm("memq://")
+    robot_config = SimIiwaConfig() if robot_config is None else robot_config
+    robot = SimIiwaRun(scenario, dataclasses.replace(robot_config, lcm_url="memq://", period=period,
+                                                     start_command_guard=0.0), lcm, realtime=False)
+    builder = DiagramBuilder()
+    nominal = build_nominal_plant()
+    station = add_hardware_station(builder, HardwareStationConfig(lcm_url="memq://"), lcm, period, nominal)
+    if actuation == "gravity":
+        source = builder.AddSystem(InverseDynamics(nominal, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+        builder.Connect(station.GetOutputPort("state"), source.GetInputPort("estimated_state"))
+        builder.Connect(source.get_output_port(), station.GetInputPort("actuation"))
+    else:
+        value = np.zeros(7) if actuation == "zero" else np.full(7, 1e4)
+        builder.Connect(builder.AddSystem(ConstantVectorSource(value)).get_output_port(),
+                        station.GetInputPort("actuation"))
+    diagram = builder.Build()
+    robot.initialize()
+    wait_for_messages(lcm, "IIWA_STATUS", 1.0, "the simulated robot")
+    simulator = Simulator(diagram)
+    station.status_subscriber.ExecuteInitializationEvents(
+        station.status_subscriber.GetMyMutableContextFromRoot(simulator.get_mutable_context()))
+    simulator.Initialize()
+    simulator.AdvanceTo(1e-5)
+    for k in range(1, int(round(duration / period)) + 1):
+        robot.advance_to(k * period)
+        simulator.AdvanceTo(k * period + 1e-5)
+    station_context = station.GetMyContextFromRoot(simulator.get_context())
+    outputs = {name: station.GetOutputPort(name).Eval(station_context).copy()
+               for name in ("state", "applied_torque", "torque_command", "contact_wrench")}
+    q_end = robot.simulator.get_context().get_continuous_state_vector().CopyToVector()[:7]
+    return q_end, outputs, nominal
+
+
+def test_gravity_is_counted_once():
+    """A controller commanding exactly the nominal g(q) holds the arm still (the station subtracts it, the robot
+    adds it back): counted twice, the arm would be pushed up by g(q); not subtracted, it would too."""
+    q_end, outputs, nominal = _station_loop("gravity")
+    np.testing.assert_allclose(q_end, Q0, atol=1e-9)
+    np.testing.assert_allclose(outputs["torque_command"], 0.0, atol=1e-9)  # nothing left to send
+    context = nominal.CreateDefaultContext()
+    nominal.SetPositions(context, Q0)
+    gravity = -nominal.CalcGravityGeneralizedForces(context)
+    # the measured joint torque, back in Drake's sign, is the arm's gravity torque
+    np.testing.assert_allclose(outputs["applied_torque"], gravity, atol=1e-6)
+    assert np.linalg.norm(gravity) > 10.0
+    # A zero command is -g(q) on the robot's gravity compensation: the arm falls.
+    q_fall, _, _ = _station_loop("zero", duration=0.05)
+    assert np.max(np.abs(q_fall - Q0)) > 1e-3
+
+
+def test_the_command_never_exceeds_the_torque_limits():
+    _, outputs, nominal = _station_loop("huge", duration=0.003)
+    np.testing.assert_array_equal(outputs["torque_command"], effort_limits(nominal))
+
+
+def test_the_start_up_wait_ends_with_a_clear_error_without_a_robot():
+    scenario = load_scenario(SAMPLED, ["simulation_duration=0.1", "output.record_replay=false"])
+    run = ControllerRun(scenario, HardwareStationConfig(lcm_url="memq://", startup_timeout=0.2), DrakeLcm("memq://"))
+    with pytest.raises(RobotLost, match=r"no IIWA_STATUS message on memq://.* within 0.2 s"):
+        run.wait_for_robot()
+
+
+def test_stale_status_stops_the_controller():
+    """The robot stops answering at 0.1 s: the controller stops within its status_timeout (50 ms) plus a tick,
+    naming the channel."""
+    scenario = load_scenario(SAMPLED, ["simulation_duration=0.3", "output.record_replay=false"])
+    with pytest.raises(RobotLost, match=r"robot lost: no new IIWA_STATUS status for 5\d ms .* at t = 0.15\d s"):
+        run_lockstep(scenario, robot_stops_at=0.1)
+
+
+def test_the_driver_aborts_a_command_within_its_start_guard():
+    scenario = load_scenario(SAMPLED, ["simulation_duration=0.1", "output.record_replay=false"])
+    lcm = DrakeLcm("memq://")
+    robot = SimIiwaRun(scenario, SimIiwaConfig(lcm_url="memq://", start_command_guard=0.25), lcm, realtime=False)
+    controller = ControllerRun(scenario, HardwareStationConfig(lcm_url="memq://", start_command_guard=0.0), lcm,
+                               realtime=False)
+    robot.initialize()
+    controller.wait_for_robot()
+    controller.initialize()
+    controller.advance_to(1e-5)
+    with pytest.raises(RuntimeError, match="first command received within the driver's start guard"):
+        robot.advance_to(0.002)
+
+
+def test_a_stale_command_makes_the_robot_hold():
+    """Commands stop at 0.05 s: 50 ms later the driver holds where the arm is (no exception), and the arm comes
+    to rest there."""
+    scenario = load_scenario(SAMPLED, ["simulation_duration=0.05", "output.record_replay=false"])
+    controller, robot = run_lockstep(scenario)
+    robot.advance_to(0.4)
+    v = robot.simulator.get_context().get_continuous_state_vector().CopyToVector()[7:14]
+    assert np.max(np.abs(v)) < 1e-3
+
+
+def test_the_wrench_estimated_from_joint_torques_matches_the_sensor():
+    """Pressing on the surface (short press, F/T sensor in the loop): at each 20 ms the station's wrench (the
+    sensor's, sampled a tick earlier) against pinv(J^T) tau_ext from the same status (the plant's generalized
+    contact forces): within 2 % of |F| + 0.02 N."""
+    scenario = load_scenario(SAMPLED, SHORT_PRESS)
+    controller, robot = run_lockstep(scenario, duration=0.3)
+    station = controller.station
+    receiver = station.GetSubsystemByName("status_receiver")
+    from drake_afc.robot_wrench import _KinematicsAtE
+
+    kinematics = _KinematicsAtE(build_nominal_plant(), "tool_tip")
+    compared = 0
+    for k in range(301, 801):
+        robot.advance_to(k * 1e-3)
+        controller.advance_to(k * 1e-3 + 1e-5)
+        if k % 20:
+            continue
+        root = controller.simulator.get_context()
+        context = station.GetMyContextFromRoot(root)
+        sensor = station.GetOutputPort("contact_wrench").Eval(context)
+        q = station.GetOutputPort("state").Eval(context)[:7]
+        tau = receiver.GetOutputPort("torque_external").Eval(receiver.GetMyContextFromRoot(root))
+        estimate = wrench_from_external_torques(kinematics.jacobian(q), tau)
+        if np.linalg.norm(sensor[:3]) > 1.0:
+            compared += 1
+            np.testing.assert_allclose(estimate[:3], sensor[:3], atol=0.02 * np.linalg.norm(sensor[:3]) + 0.02)
+    assert compared >= 5
