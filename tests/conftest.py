@@ -70,6 +70,10 @@ _GROUPS = [
     ("tests/test_paper_scenario.py::test_the_model_free_defaults_meet_f1_to_f6_at_other_ticks[0.002]",
      "paper_sampled_500hz", 15),
     ("tests/test_paper_scenario.py::test_strict_policy", "paper_strict_policy", 8),
+    # the LCM loop (tests/test_lcm_loop.py): the 6 s lockstep beside the direct run (slow), and the two-process
+    # runs, each with a robot process of its own on its own udpm port
+    ("tests/test_lcm_loop.py::test_the_lcm_loop_reproduces_the_whole_paper", "lcm_paper_run", 31),
+    ("tests/test_lcm_loop.py::test_an_interrupted_controller", "lcm_interrupted_controller", 19),
 ]
 # Modules (their own group) with a long shared fixture or long tests, seconds as above (without the tests of
 # their own groups above).
@@ -81,6 +85,7 @@ _MODULE_SECONDS = {
     "tests/test_fuzzy_adaptive_controller.py": 7, "tests/test_cli.py": 6, "tests/test_force_sensor.py": 6,
     "tests/test_sampled_ticks.py": 6, "tests/test_scenario.py": 5, "tests/test_scenario_property.py": 4,
     "tests/test_projector.py": 4, "tests/test_paper_scenario.py": 30, "tests/test_limit_aware_reference.py": 30,
+    "tests/test_lcm_loop.py": 13, "tests/test_hardware_station.py": 6,
 }
 
 
