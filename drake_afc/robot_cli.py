@@ -73,6 +73,8 @@ def add_commands(sub) -> None:
                      help="a SimIiwaConfig field, e.g. --robot torque_noise_std=0.05 (repeatable)")
     sim.add_argument("--duration", type=float, default=None, metavar="S", help="simulated seconds (default: until "
                                                                                "Ctrl-C)")
+    sim.add_argument("--stats", default=None, metavar="FILE",
+                     help="write the status deadlines (JSON) there when the robot stops, however it stops")
     sim.add_argument("--realistic", action="store_true",
                      help="joint friction, reflected inertia and torque noise on (sim_iiwa_lcm_config.realistic_arm)")
     run.add_argument("--out", required=True, help="output directory")
@@ -98,7 +100,7 @@ def run_command(args) -> int:
         if not args.quiet:
             print(f"drake-afc: simulated iiwa for {scenario.name} on {config.lcm_url} (status every "
                   f"{1e3 * config.period:g} ms); Ctrl-C stops it", file=sys.stderr)
-        stats = run_sim_iiwa(scenario, config, quiet=args.quiet).summary()
+        stats = run_sim_iiwa(scenario, config, quiet=args.quiet, stats_path=args.stats).summary()
         if not args.quiet:
             print(f"  {stats['ticks']} status periods, {stats['deadline_misses']} late "
                   f"(worst by {1e3 * stats['worst_miss_s']:.2f} ms)", file=sys.stderr)

@@ -20,6 +20,7 @@ meanwhile is counted.
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -307,18 +308,36 @@ def _run_controller(scenario, config, lcm, stream) -> Result:
     return run.result()
 
 
-def run_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, *, lcm=None, quiet: bool = True) -> DeadlineStats:
+def run_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, *, lcm=None, quiet: bool = True,
+                 stats_path=None) -> DeadlineStats:
     """Runs the simulated robot in real time for ``config.duration`` s (None: until Ctrl-C or SIGTERM, which end
-    it as a KeyboardInterrupt). Returns its status deadlines."""
+    it as a KeyboardInterrupt). Returns its status deadlines (a status is late when it leaves more than a period
+    after its time); with ``stats_path`` they are also written there as JSON, however the run ends."""
     run = SimIiwaRun(scenario, config, lcm, realtime=True, stream=None if quiet else sys.stderr)
-    with threadpool_limits(limits=1, user_api="blas"):
-        run.initialize()
-        end = np.inf if config.duration is None else config.duration
-        t = 0.0
-        while t < end:
-            t = min(end, t + 1.0)
-            run.advance_to(t)
+    try:
+        with threadpool_limits(limits=1, user_api="blas"):
+            run.initialize()
+            end = np.inf if config.duration is None else config.duration
+            t = 0.0
+            while t < end:
+                t = min(end, t + 0.1)
+                run.advance_to(t)
+    finally:
+        if stats_path is not None:
+            write_json_atomically(Path(stats_path), run.deadline_stats().summary())
     return run.deadline_stats()
+
+
+def write_json_atomically(path: Path, data: dict) -> None:
+    """``data`` as JSON at ``path``, written beside it and renamed into place (SIGINT and SIGTERM wait)."""
+    import json
+
+    from drake_afc.simulation import signals_deferred
+
+    partial = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    with signals_deferred():
+        partial.write_text(json.dumps(json_ready(data), indent=2, sort_keys=True) + "\n")
+        os.replace(partial, path)
 
 
 def run_lockstep(scenario: Scenario, robot_config: SimIiwaConfig | None = None,

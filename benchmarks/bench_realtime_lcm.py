@@ -1,0 +1,138 @@
+"""The controller on a robot in real time: paper_fig3 against the simulated iiwa process over LCM.
+
+For each control tick (1, 2 and 4 ms) the simulated robot (``drake-afc robot sim``: FRI step 1 ms, status and
+F/T every step, real-time paced) runs in its own process and diagrams/paper_fig3_sampled_1khz.yaml's controller
+runs here against it through the hardware station (udpm, ttl=0: nothing leaves the machine), in real time for
+the whole scenario (6 s: approach, contact at 3 s, force regulation). Reported per tick:
+
+* the controller's deadlines: tick k is due at k h (wall clock since the controller's start); its latency is the
+  wall time from then until its command is published; a deadline is missed when the command leaves after the
+  next tick was due (latency > h). Count, worst miss (latency - h), latency median, p99, max.
+* the robot's: a status is late when it leaves more than 1 ms after its time (the robot's own real-time budget).
+* what the run did: the final contact force and the 1 s tracking errors (the loop's quality at that tick).
+
+The goal (issue 39): no missed deadline at 1 kHz over 6 s; until the tick allows it, the fastest tick with none.
+The tick's cost is the controller's (benchmarks/bench_tick.py); when it drops, only these numbers change.
+
+    .venv/bin/python benchmarks/bench_realtime_lcm.py [--ticks 0.001 0.002 0.004] [--duration 6] [--wrench sensor]
+
+Writes benchmarks/results/realtime_lcm.json and .md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from threadpoolctl import threadpool_limits
+
+from drake_afc.hardware_station_config import HardwareStationConfig
+from drake_afc.robot_cli import WRENCH_CHOICES
+from drake_afc.robot_loop import ControllerRun
+from drake_afc.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = Path(__file__).resolve().parent / "results"
+SAMPLED = ROOT / "diagrams" / "paper_fig3_sampled_1khz.yaml"
+URL = "udpm://239.241.129.92:20187?ttl=0"
+
+
+def run_tick(tick: float, duration: float, wrench: str) -> dict:
+    """One real-time run at ``tick`` (s) against a fresh robot process. Returns its row."""
+    with tempfile.TemporaryDirectory() as folder:
+        stats_path = Path(folder) / "robot.json"
+        robot = subprocess.Popen([sys.executable, "-m", "drake_afc.cli", "robot", "sim", str(SAMPLED), "--quiet",
+                                  "--lcm-url", URL, "--stats", str(stats_path)], cwd=ROOT,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            scenario = load_scenario(SAMPLED, [f"simulation_duration={duration}", f"control_period={tick}",
+                                               f"output.log_period={max(tick, 0.002)}",
+                                               "output.record_replay=false"])
+            config = HardwareStationConfig(lcm_url=URL, wrench_source=WRENCH_CHOICES[wrench], status_timeout=0.5)
+            with threadpool_limits(limits=1, user_api="blas"):
+                run = ControllerRun(scenario, config)
+                run.wait_for_robot()
+                run.initialize()
+                run.run()
+                result = run.result()
+        finally:
+            robot.send_signal(signal.SIGINT)
+            robot.communicate(timeout=30)
+        robot_stats = json.loads(stats_path.read_text()) if stats_path.exists() else None
+    metrics = result.metrics
+    loop = metrics["robot_loop"]
+    return {"tick_s": tick, "controller": {k: loop[k] for k in ("ticks", "deadline_misses", "worst_miss_s",
+                                                                 "latency_median_s", "latency_p99_s",
+                                                                 "latency_max_s")},
+            "robot": robot_stats,
+            "wall_time_s": metrics["wall_time_s"],
+            "contact_force_final_n": metrics.get("contact_force_final_n"),
+            "position_error_at_1s_m": metrics.get("position_error_at_1s_m"),
+            "orientation_error_at_1s_rad": metrics.get("orientation_error_at_1s_rad")}
+
+
+def _ms(x) -> str:
+    return "–" if x is None else f"{1e3 * x:.2f}"
+
+
+def write_markdown(report: dict, path: Path) -> None:
+    lines = [f"# Real time over LCM: paper_fig3 against the simulated iiwa process ({report['duration_s']:g} s)",
+             "", f"`benchmarks/bench_realtime_lcm.py`, {report['date']}, {report['machine']}; wrench from the "
+             f"{report['wrench']}; LCM `{URL}`.", "",
+             "| tick (ms) | ticks | missed deadlines | worst miss (ms) | latency median / p99 / max (ms) | "
+             "robot: late status (worst, ms) | force final (N) | position error at 1 s (mm) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for row in report["rows"]:
+        c, r = row["controller"], row["robot"] or {}
+        force = row["contact_force_final_n"]
+        position = row["position_error_at_1s_m"]
+        lines.append(f"| {1e3 * row['tick_s']:g} | {c['ticks']} | {c['deadline_misses']} | {_ms(c['worst_miss_s'])} | "
+                     f"{_ms(c['latency_median_s'])} / {_ms(c['latency_p99_s'])} / {_ms(c['latency_max_s'])} | "
+                     f"{r.get('deadline_misses', '–')} of {r.get('ticks', '–')} ({_ms(r.get('worst_miss_s'))}) | "
+                     f"{'–' if force is None else f'{force:.3f}'} | "
+                     f"{'–' if position is None else f'{1e3 * position:.3f}'} |")
+    none = [row["tick_s"] for row in report["rows"] if row["controller"]["deadline_misses"] == 0]
+    lines += ["", f"Fastest tick without a missed deadline: {_ms(min(none)) + ' ms' if none else 'none of these'}.",
+              "", "A tick's latency is the wall time from its due time (k h since the controller's start) until its "
+              "command is published; a miss is a command that left after the next tick was due. The robot's "
+              "column counts its own status messages that left more than its 1 ms FRI step late (the simulated "
+              "robot's budget, not the controller's).", ""]
+    path.write_text("\n".join(lines))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=float, nargs="+", default=[0.001, 0.002, 0.004])
+    parser.add_argument("--duration", type=float, default=6.0)
+    parser.add_argument("--wrench", choices=sorted(WRENCH_CHOICES), default="sensor")
+    parser.add_argument("--out", default=str(RESULTS / "realtime_lcm"), help="results path without suffix")
+    args = parser.parse_args(argv)
+    os.chdir(ROOT)
+    rows = []
+    for tick in args.ticks:
+        start = time.perf_counter()
+        rows.append(run_tick(tick, args.duration, args.wrench))
+        c = rows[-1]["controller"]
+        print(f"tick {1e3 * tick:g} ms: {c['deadline_misses']} of {c['ticks']} missed (worst {_ms(c['worst_miss_s'])}"
+              f" ms); robot {rows[-1]['robot']}; {time.perf_counter() - start:.1f} s", file=sys.stderr)
+    report = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": f"{platform.node()} "
+              f"({os.cpu_count()} cores, load {os.getloadavg()[0]:.2f})", "duration_s": args.duration,
+              "wrench": WRENCH_CHOICES[args.wrench], "rows": rows}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
+    write_markdown(report, out.with_suffix(".md"))
+    print(out.with_suffix(".md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
