@@ -34,15 +34,21 @@ from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, IiwaStatusR
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
-from pydrake.systems.primitives import Adder, Gain, Multiplexer, Saturation
+from pydrake.systems.primitives import Adder, Gain, LinearSystem, Multiplexer, Saturation
 
 from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.robot_wrench import ExternalTorqueWrench, ForceTorqueMessageWrench
 
-__all__ = ["HardwareStation", "add_hardware_station", "hardware_station_builder", "effort_limits"]
+__all__ = ["HardwareStation", "add_hardware_station", "hardware_station_builder", "effort_limits", "low_pass_pole"]
 
 NUM_JOINTS = 7
+
+
+def low_pass_pole(time_constant: float, period: float) -> float:
+    """The pole a of the discrete first-order low-pass y_{k+1} = a y_k + (1 - a) u_k sampled every ``period`` s
+    that matches a continuous one of ``time_constant`` s: exp(-period / time_constant)."""
+    return float(np.exp(-period / time_constant))
 
 
 def effort_limits(plant) -> np.ndarray:
@@ -125,7 +131,15 @@ def add_hardware_station(builder: DiagramBuilder, config: HardwareStationConfig,
     if config.wrench_source == "external_torques":
         wrench = inner.AddNamedSystem("wrench_estimate", ExternalTorqueWrench(
             nominal_plant, frame_name, config.external_torque_damping))
-        inner.Connect(receiver.GetOutputPort("torque_external"), wrench.GetInputPort("torque_external"))
+        external = receiver.GetOutputPort("torque_external")
+        if config.external_torque_filter_time_constant > 0:
+            a = low_pass_pole(config.external_torque_filter_time_constant, control_period)
+            low_pass = inner.AddNamedSystem("external_torque_filter", LinearSystem(
+                a * np.eye(NUM_JOINTS), (1 - a) * np.eye(NUM_JOINTS), np.eye(NUM_JOINTS),
+                np.zeros((NUM_JOINTS, NUM_JOINTS)), control_period))
+            inner.Connect(external, low_pass.get_input_port())
+            external = low_pass.get_output_port()
+        inner.Connect(external, wrench.GetInputPort("torque_external"))
     else:
         wrench_subscriber = inner.AddNamedSystem("force_torque_subscriber", LcmSubscriberSystem.Make(
             config.force_torque_channel, lcmt_force_torque, bus))

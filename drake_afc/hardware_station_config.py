@@ -44,6 +44,10 @@ class HardwareStationConfig:
     # Damping (m or N m / N, >= 0) of the external-torque estimate's least squares: (J J^T + damping^2 I)^-1 J tau;
     # 0: the pseudoinverse.
     external_torque_damping: float = 0.0
+    # A first-order low-pass filter (time constant, s, >= 0; 0: none) on the external joint torques before the
+    # estimate, discrete at the control period (Drake's SimIiwaDriver filters them too): the estimate's noise is
+    # the torques' amplified by pinv(J^T).
+    external_torque_filter_time_constant: float = 0.0
     # The torque command (gravity already subtracted) is saturated at these (N m, 7 positive numbers); None: the
     # model's effort limits.
     torque_limits: typing.Optional[typing.List[float]] = None
@@ -68,6 +72,8 @@ class HardwareStationConfig:
         require_choice(self.wrench_source, WRENCH_SOURCES, f"{path}.wrench_source")
         require_choice(self.force_torque_frame, FORCE_TORQUE_FRAMES, f"{path}.force_torque_frame")
         require_non_negative(self.external_torque_damping, f"{path}.external_torque_damping")
+        require_range(self.external_torque_filter_time_constant, f"{path}.external_torque_filter_time_constant",
+                      0.0, 10.0, unit="s")
         if self.torque_limits is not None:
             limits = require_finite_vector(self.torque_limits, 7, f"{path}.torque_limits", unit="N m")
             require(bool(all(limits > 0)), f"{path}.torque_limits", f"must be positive, got {self.torque_limits}")

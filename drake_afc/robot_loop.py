@@ -182,8 +182,9 @@ class ControllerRun:
             if status != last["status"]:
                 last["status"], last["at"] = status, t
             elif t - last["at"] > timeout:
-                return EventStatus.Failed(diagram, f"robot lost: no new {channel} status for {1e3 * (t - last['at']):.0f}"
-                                                   f" ms (status_timeout {1e3 * timeout:g} ms) at t = {t:.3f} s; "
+                silence = 1e3 * (t - last["at"])
+                return EventStatus.Failed(diagram, f"robot lost: no new {channel} status for {silence:.0f} ms "
+                                                   f"(status_timeout {1e3 * timeout:g} ms) at t = {t:.3f} s; "
                                                    "stopped commanding")
             if realtime:
                 clock.record(t)

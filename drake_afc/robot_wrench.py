@@ -38,6 +38,16 @@ def wrench_from_external_torques(J: np.ndarray, tau_external: np.ndarray, dampin
     return np.linalg.solve(A, J @ np.asarray(tau_external, dtype=float))
 
 
+def estimated_force_noise_std(J: np.ndarray, torque_std: float, direction, damping: float = 0.0) -> float:
+    """The standard deviation (N) of the estimated force along ``direction`` (unit, world) when each external
+    joint torque carries independent noise of ``torque_std`` (N m): torque_std ||A^T n|| with A the force rows of
+    :func:`wrench_from_external_torques`'s map. A contact threshold on the estimate must lie well above it."""
+    J = np.asarray(J, dtype=float)
+    A = J @ J.T + (damping ** 2 * np.eye(6) if damping > 0.0 else 0.0)
+    rows = np.linalg.solve(A, J)[:3]
+    return float(torque_std * np.linalg.norm(rows.T @ np.asarray(direction, dtype=float)))
+
+
 def tool_to_world_wrench(R_WE: np.ndarray, wrench_E: np.ndarray) -> np.ndarray:
     """A wrench whose force and moment (about E) are expressed along E's axes, re-expressed in the world frame."""
     wrench_E = np.asarray(wrench_E, dtype=float)
@@ -57,7 +67,7 @@ def force_torque_message(time: float, wrench: np.ndarray):
     return message
 
 
-class _KinematicsAtE:
+class KinematicsAtE:
     """A reused context of the nominal plant answering pose and Jacobian of E at a configuration q."""
 
     def __init__(self, nominal_plant, frame_name: str):
@@ -97,7 +107,7 @@ class ExternalTorqueWrench(LeafSystem):
 
     def __init__(self, nominal_plant, frame_name: str, damping: float = 0.0):
         super().__init__()
-        self._kinematics = _KinematicsAtE(nominal_plant, frame_name)
+        self._kinematics = KinematicsAtE(nominal_plant, frame_name)
         self._damping = float(damping)
         nq = nominal_plant.num_positions()
         self._nq = nq
@@ -135,7 +145,7 @@ class ForceTorqueMessageWrench(LeafSystem):
         if frame not in ("world", "tool"):
             raise ValueError(f"frame must be 'world' or 'tool', got {frame!r}")
         self._tool = frame == "tool"
-        self._kinematics = _KinematicsAtE(nominal_plant, frame_name)
+        self._kinematics = KinematicsAtE(nominal_plant, frame_name)
         self._nq = nominal_plant.num_positions()
         self._message = self.DeclareAbstractInputPort("lcmt_force_torque", AbstractValue.Make(lcmt_force_torque()))
         self._state = self.DeclareVectorInputPort("state", 2 * self._nq)

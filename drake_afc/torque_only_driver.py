@@ -25,7 +25,8 @@ def hold_torque(q: np.ndarray, qdot: np.ndarray, q_hold: np.ndarray, kp: np.ndar
     return -kp * (q - q_hold) - kd * qdot
 
 
-def stable_hold_gains(kp: np.ndarray, kd: np.ndarray, inertia: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
+def stable_hold_gains(kp: np.ndarray, kd: np.ndarray, inertia: np.ndarray,
+                      period: float) -> tuple[np.ndarray, np.ndarray]:
     """The hold's gains capped so that the PD, computed once per ``period`` s and held, is stable on joints of
     (diagonal) inertia ``inertia`` (kg m^2): kd <= 0.5 I / h, kp <= kd^2 / (4 I) (critically damped). The real
     driver's gains (DRIVER_HOLD_KP/KD) assume the motors' reflected inertia; a simulated wrist without it (a few

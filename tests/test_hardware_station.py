@@ -12,11 +12,13 @@ from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_afc.hardware_station import add_hardware_station, effort_limits
+from drake_afc.hardware_station import add_hardware_station, effort_limits, low_pass_pole
 from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.robot_loop import ControllerRun, RobotLost, SimIiwaRun, run_lockstep, wait_for_messages
 from drake_afc.robot_wrench import (
+    KinematicsAtE,
+    estimated_force_noise_std,
     force_first_jacobian,
     force_torque_message,
     message_wrench,
@@ -48,6 +50,23 @@ def test_the_wrench_from_external_torques_inverts_jacobian_transpose():
     np.testing.assert_allclose(wrench_from_external_torques(J, J.T @ wrench), wrench, rtol=1e-10, atol=1e-12)
     damped = wrench_from_external_torques(J, J.T @ wrench, damping=10.0)
     assert np.linalg.norm(damped) < np.linalg.norm(wrench)  # damping shrinks it
+
+
+def test_the_estimates_noise_is_what_the_torque_noise_makes_of_it():
+    rng = np.random.default_rng(4)
+    J = rng.standard_normal((6, 7))
+    normal = np.array([0.0, 0.0, -1.0])
+    samples = [normal @ wrench_from_external_torques(J, 0.1 * rng.standard_normal(7))[:3] for _ in range(4000)]
+    assert estimated_force_noise_std(J, 0.1, normal) == pytest.approx(np.std(samples), rel=0.05)
+
+
+def test_the_low_pass_pole_matches_the_time_constant():
+    assert low_pass_pole(0.02, 0.001) == pytest.approx(np.exp(-0.05))
+    a = low_pass_pole(0.01, 0.001)
+    y = 0.0
+    for _ in range(10):  # ten steps of a unit step: 1 - exp(-1)
+        y = a * y + (1 - a)
+    assert y == pytest.approx(1 - np.exp(-1.0))
 
 
 def test_the_jacobian_is_reordered_force_first():
@@ -227,9 +246,7 @@ def test_the_wrench_estimated_from_joint_torques_matches_the_sensor():
     controller, robot = run_lockstep(scenario, duration=0.3)
     station = controller.station
     receiver = station.GetSubsystemByName("status_receiver")
-    from drake_afc.robot_wrench import _KinematicsAtE
-
-    kinematics = _KinematicsAtE(build_nominal_plant(), "tool_tip")
+    kinematics = KinematicsAtE(build_nominal_plant(), "tool_tip")
     compared = 0
     for k in range(301, 801):
         robot.advance_to(k * 1e-3)

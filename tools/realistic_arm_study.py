@@ -13,10 +13,13 @@ Writes the report (Markdown) and, beside it, the runs' metrics as JSON.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from generalisation_report import CRITERIA  # noqa: E402
@@ -37,10 +40,36 @@ from drake_afc.sweep import load_sweep  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 SWEEP = ROOT / "diagrams" / "generalisation_1khz.yaml"
 PAPER = ROOT / "diagrams" / "paper_fig3_sampled_1khz.yaml"
-VARIANTS = [("nominal arm, F/T sensor", False, "force_torque_sensor"),
-            ("realistic arm, F/T sensor", True, "force_torque_sensor"),
-            ("nominal arm, wrench from joint torques", False, "external_torques"),
-            ("realistic arm, wrench from joint torques", True, "external_torques")]
+# (label, realistic arm, wrench source, contact threshold raised above the estimate's noise, the external
+# torques' low-pass filter time constant (s))
+VARIANTS = [("nominal arm, F/T sensor", False, "force_torque_sensor", False, 0.0),
+            ("realistic arm, F/T sensor", True, "force_torque_sensor", False, 0.0),
+            ("nominal arm, wrench from joint torques", False, "external_torques", False, 0.0),
+            ("realistic arm, wrench from joint torques", True, "external_torques", False, 0.0),
+            ("realistic arm, wrench from joint torques, f_on above its noise", True, "external_torques", True, 0.0),
+            ("realistic arm, wrench from joint torques filtered (20 ms), f_on above its noise", True,
+             "external_torques", True, 0.02)]
+# f_on with the estimate: this many standard deviations of its noise along the normal at q(0)
+NOISE_SIGMAS = 6.0
+
+
+def contact_threshold_above_noise(scenario, filter_time_constant: float = 0.0) -> float:
+    """NOISE_SIGMAS x the estimated normal force's noise at q(0) (nominal kinematics), for the realistic arm's
+    joint-torque noise (robot_wrench.estimated_force_noise_std), white at the control period and, with a
+    ``filter_time_constant`` (s), through the station's first-order filter (its variance times (1 - a) / (1 + a))."""
+    from drake_afc.hardware_station import low_pass_pole
+
+    a = low_pass_pole(filter_time_constant, scenario.control_period) if filter_time_constant > 0 else 0.0
+    return float(np.sqrt((1 - a) / (1 + a))) * _unfiltered_threshold(scenario)
+
+
+def _unfiltered_threshold(scenario) -> float:
+    from drake_afc.plant_builder import build_nominal_plant
+    from drake_afc.robot_wrench import KinematicsAtE, estimated_force_noise_std
+
+    kinematics = KinematicsAtE(build_nominal_plant(scenario.robot.model, scenario.robot.tool_length), "tool_tip")
+    J = kinematics.jacobian(np.deg2rad(scenario.robot.initial_joint_positions_deg))
+    return NOISE_SIGMAS * estimated_force_noise_std(J, REALISTIC_TORQUE_NOISE_STD, scenario.surface.unit_normal())
 
 
 def task_scenarios(tasks) -> list[tuple[str, object, float]]:
@@ -71,11 +100,19 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     rows = []
     for name, scenario, contact_time in task_scenarios(args.tasks):
-        for label, realistic, source in VARIANTS:
+        for label, realistic, source, raised, filter_time_constant in VARIANTS:
             start = time.perf_counter()
             robot = realistic_arm(SimIiwaConfig()) if realistic else SimIiwaConfig()
+            case = scenario
+            if raised:
+                threshold = contact_threshold_above_noise(scenario, filter_time_constant)
+                case = dataclasses.replace(scenario, force_loop=dataclasses.replace(
+                    scenario.force_loop, contact_threshold=round(threshold, 3)))
+                label = f"{label} ({case.force_loop.contact_threshold:g} N)"
             try:
-                controller, _ = run_lockstep(scenario, robot, HardwareStationConfig(wrench_source=source))
+                station = HardwareStationConfig(wrench_source=source,
+                                                external_torque_filter_time_constant=filter_time_constant)
+                controller, _ = run_lockstep(case, robot, station)
                 metrics = controller.result().metrics
                 error = None
             except RuntimeError as failure:  # e.g. the driver's safety stop
@@ -101,8 +138,14 @@ def report(rows: list, tasks) -> str:
              f"{REALISTIC_VISCOUS_FRICTION} N m s/rad, Coulomb friction {REALISTIC_COULOMB_FRICTION} N m, reflected "
              f"rotor inertia {REALISTIC_REFLECTED_INERTIA} kg m², joint-torque noise {REALISTIC_TORQUE_NOISE_STD} "
              "N m (σ, on the measured and the external torques). These are assumed values of the magnitude LBR iiwa "
-             "identifications report (docs/hardware.md, \"What a real arm adds\"), not one robot's.", "",
-             "| task | arm, wrench | " + " | ".join(keys) + " | force final (N) | e_p at 1 s (mm) | K̂_e final (N/m) |",
+             "identifications report (docs/hardware.md, \"What a real arm adds\"), not one robot's. The fifth "
+             "variant raises the force loop's contact threshold f_on (0.05 N) to "
+             f"{NOISE_SIGMAS:g} standard deviations of the estimated normal force's noise at q(0) "
+             "(`robot_wrench.estimated_force_noise_std`); the sixth also filters the external torques "
+             "(`hardware.external_torque_filter_time_constant` = 20 ms) and sets f_on to "
+             f"{NOISE_SIGMAS:g} standard deviations of the filtered noise.", "",
+             "| task | arm, wrench | " + " | ".join(keys)
+             + " | force final (N) | e_p at 1 s (mm) | K̂_e final (N/m) |",
              "|---|---|" + "---|" * (len(keys) + 3)]
     for row in rows:
         m = row["metrics"]
