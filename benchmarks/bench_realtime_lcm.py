@@ -52,6 +52,7 @@ def run_tick(tick: float, duration: float, wrench: str) -> dict:
         robot = subprocess.Popen([sys.executable, "-m", "drake_afc.cli", "robot", "sim", str(SAMPLED), "--quiet",
                                   "--lcm-url", URL, "--stats", str(stats_path)], cwd=ROOT,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        error = None
         try:
             scenario = load_scenario(SAMPLED, [f"simulation_duration={duration}", f"control_period={tick}",
                                                f"output.log_period={max(tick, 0.002)}",
@@ -61,19 +62,24 @@ def run_tick(tick: float, duration: float, wrench: str) -> dict:
                 run = ControllerRun(scenario, config)
                 run.wait_for_robot()
                 run.initialize()
-                run.run()
+                try:
+                    run.run()
+                except RuntimeError as failure:  # the robot lost (e.g. its driver stopped): a result too
+                    error = " ".join(str(failure).split())[:300]
                 result = run.result()
         finally:
             robot.send_signal(signal.SIGINT)
-            robot.communicate(timeout=30)
+            _, robot_stderr = robot.communicate(timeout=30)
         robot_stats = json.loads(stats_path.read_text()) if stats_path.exists() else None
+    robot_said = [line for line in robot_stderr.splitlines() if line.startswith("drake-afc:")]
     metrics = result.metrics
     loop = metrics["robot_loop"]
-    return {"tick_s": tick, "controller": {k: loop[k] for k in ("ticks", "deadline_misses", "worst_miss_s",
+    return {"tick_s": tick, "error": error, "robot_said": robot_said[-1] if robot_said else None,
+            "controller": {k: loop[k] for k in ("ticks", "deadline_misses", "worst_miss_s",
                                                                  "latency_median_s", "latency_p99_s",
                                                                  "latency_max_s")},
             "robot": robot_stats,
-            "wall_time_s": metrics["wall_time_s"],
+            "simulated_s": float(result.timeseries["state/t"][-1]), "wall_time_s": metrics["wall_time_s"],
             "contact_force_final_n": metrics.get("contact_force_final_n"),
             "position_error_at_1s_m": metrics.get("position_error_at_1s_m"),
             "orientation_error_at_1s_rad": metrics.get("orientation_error_at_1s_rad")}
@@ -99,6 +105,9 @@ def write_markdown(report: dict, path: Path) -> None:
                      f"{r.get('deadline_misses', '–')} of {r.get('ticks', '–')} ({_ms(r.get('worst_miss_s'))}) | "
                      f"{'–' if force is None else f'{force:.3f}'} | "
                      f"{'–' if position is None else f'{1e3 * position:.3f}'} |")
+        if row["error"]:
+            lines.append(f"|  | stopped at {row['simulated_s']:.2f} s: {row['error']}"
+                         + (f" (robot: {row['robot_said']})" if row["robot_said"] else "") + " | | | | | | |")
     none = [row["tick_s"] for row in report["rows"] if row["controller"]["deadline_misses"] == 0]
     lines += ["", f"Fastest tick without a missed deadline: {_ms(min(none)) + ' ms' if none else 'none of these'}.",
               "", "A tick's latency is the wall time from its due time (k h since the controller's start) until its "

@@ -182,7 +182,8 @@ def test_an_interrupted_controller_ends_cleanly(tmp_path, signum, status):
     try:
         controller = subprocess.Popen(
             [sys.executable, "-m", "drake_afc.cli", "robot", "run", SAMPLED, "--out", str(out), "--quiet",
-             "--lcm-url", url, "--set", "control_period=0.004", "--set", "output.log_period=0.004",
+             "--lcm-url", url, "--hardware", "status_timeout=0.5", "--set", "control_period=0.004",
+             "--set", "output.log_period=0.004",
              "--set", "output.record_replay=false"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         _after_first_command(url, 0.5, lambda: controller.send_signal(signum))
         _, stderr = controller.communicate(timeout=60)
