@@ -47,26 +47,24 @@ URL = "udpm://239.241.129.92:20187?ttl=0"
 
 def run_tick(tick: float, duration: float, wrench: str) -> dict:
     """One real-time run at ``tick`` (s) against a fresh robot process. Returns its row."""
-    with tempfile.TemporaryDirectory() as folder:
+    scenario = load_scenario(SAMPLED, [f"simulation_duration={duration}", f"control_period={tick}",
+                                       f"output.log_period={max(tick, 0.002)}", "output.record_replay=false"])
+    config = HardwareStationConfig(lcm_url=URL, wrench_source=WRENCH_CHOICES[wrench], status_timeout=0.5)
+    error = None
+    with tempfile.TemporaryDirectory() as folder, threadpool_limits(limits=1, user_api="blas"):
+        run = ControllerRun(scenario, config)  # built before the robot starts: its pre-passes take a core a while
         stats_path = Path(folder) / "robot.json"
         robot = subprocess.Popen([sys.executable, "-m", "drake_afc.cli", "robot", "sim", str(SAMPLED), "--quiet",
                                   "--lcm-url", URL, "--stats", str(stats_path)], cwd=ROOT,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        error = None
         try:
-            scenario = load_scenario(SAMPLED, [f"simulation_duration={duration}", f"control_period={tick}",
-                                               f"output.log_period={max(tick, 0.002)}",
-                                               "output.record_replay=false"])
-            config = HardwareStationConfig(lcm_url=URL, wrench_source=WRENCH_CHOICES[wrench], status_timeout=0.5)
-            with threadpool_limits(limits=1, user_api="blas"):
-                run = ControllerRun(scenario, config)
-                run.wait_for_robot()
-                run.initialize()
-                try:
-                    run.run()
-                except RuntimeError as failure:  # the robot lost (e.g. its driver stopped): a result too
-                    error = " ".join(str(failure).split())[:300]
-                result = run.result()
+            run.wait_for_robot()
+            run.initialize()
+            try:
+                run.run()
+            except RuntimeError as failure:  # the robot lost (e.g. its driver stopped): a result too
+                error = " ".join(str(failure).split())[:300]
+            result = run.result()
         finally:
             robot.send_signal(signal.SIGINT)
             _, robot_stderr = robot.communicate(timeout=30)
@@ -92,7 +90,8 @@ def _ms(x) -> str:
 def write_markdown(report: dict, path: Path) -> None:
     lines = [f"# Real time over LCM: paper_fig3 against the simulated iiwa process ({report['duration_s']:g} s)",
              "", f"`benchmarks/bench_realtime_lcm.py`, {report['date']}, {report['machine']}; wrench from the "
-             f"{report['wrench']}; LCM `{URL}`.", "",
+             f"{report['wrench']}; LCM `{URL}`; both processes at nice {report['nice']:+d} (the "
+             "machine's other jobs at 0).", "",
              "| tick (ms) | ticks | missed deadlines | worst miss (ms) | latency median / p99 / max (ms) | "
              "robot: late status (worst, ms) | force final (N) | position error at 1 s (mm) |",
              "|---|---|---|---|---|---|---|---|"]
@@ -123,8 +122,13 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=6.0)
     parser.add_argument("--wrench", choices=sorted(WRENCH_CHOICES), default="sensor")
     parser.add_argument("--out", default=str(RESULTS / "realtime_lcm"), help="results path without suffix")
+    parser.add_argument("--nice", type=int, default=-10,
+                        help="the priority change of the robot and the controller processes (default -10: a robot's "
+                             "driver and a real-time controller run with raised priority; 0: as the other jobs)")
     args = parser.parse_args(argv)
     os.chdir(ROOT)
+    if args.nice:
+        os.nice(args.nice)  # the robot processes inherit it
     rows = []
     for tick in args.ticks:
         start = time.perf_counter()
@@ -134,7 +138,7 @@ def main(argv=None) -> int:
               f" ms); robot {rows[-1]['robot']}; {time.perf_counter() - start:.1f} s", file=sys.stderr)
     report = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": f"{platform.node()} "
               f"({os.cpu_count()} cores, load {os.getloadavg()[0]:.2f})", "duration_s": args.duration,
-              "wrench": WRENCH_CHOICES[args.wrench], "rows": rows}
+              "wrench": WRENCH_CHOICES[args.wrench], "nice": args.nice, "rows": rows}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")

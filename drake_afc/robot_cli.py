@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 
 import yaml
@@ -73,6 +74,9 @@ def add_commands(sub) -> None:
                      help="a SimIiwaConfig field, e.g. --robot torque_noise_std=0.05 (repeatable)")
     sim.add_argument("--duration", type=float, default=None, metavar="S", help="simulated seconds (default: until "
                                                                                "Ctrl-C)")
+    sim.add_argument("--nice", type=int, default=0, metavar="N",
+                     help="change the process's scheduling priority by N (negative: higher; needs the privilege), "
+                          "as a robot's driver runs with real-time priority")
     sim.add_argument("--stats", default=None, metavar="FILE",
                      help="write the status deadlines (JSON) there when the robot stops, however it stops")
     sim.add_argument("--realistic", action="store_true",
@@ -97,6 +101,8 @@ def run_command(args) -> int:
         if args.duration is not None:
             changes["duration"] = args.duration
         config = dataclasses.replace(config, **changes).validate("robot")
+        if args.nice:
+            os.nice(args.nice)  # PermissionError (an OSError): "I/O error", exit 1
         if not args.quiet:
             print(f"drake-afc: simulated iiwa for {scenario.name} on {config.lcm_url} (status every "
                   f"{1e3 * config.period:g} ms); Ctrl-C stops it", file=sys.stderr)

@@ -68,6 +68,9 @@ class DeadlineStats:
             "latency_median_s": float(np.median(self.latencies)) if n else None,
             "latency_p99_s": float(np.percentile(self.latencies, 99)) if n else None,
             "latency_max_s": float(np.max(self.latencies)) if n else None,
+            # the largest latency in each second of the run (when the misses happen: the contact, a stall)
+            "latency_max_per_second_s": [float(np.max(chunk)) for chunk in np.array_split(
+                self.latencies, max(1, int(np.ceil(n * self.period))))] if n else [],
         }
 
 
@@ -166,9 +169,9 @@ class ControllerRun:
             raise RobotLost("the controller started without a status message (wait_for_robot first)")
         simulator.set_monitor(self._monitor(status_port, station_context))
         self.simulator = simulator
-        self._clock.start()
         self._wall_start = time.perf_counter()
         simulator.Initialize()
+        self._clock.start()  # the Simulator paces against the wall clock from here on
 
     def _monitor(self, status_port, station_context):
         timeout, channel, diagram = self.config.status_timeout, self.config.status_channel, self.diagram
@@ -273,8 +276,8 @@ class SimIiwaRun:
 
             simulator.set_monitor(monitor)
         self.simulator = simulator
-        self._clock.start()
         simulator.Initialize()
+        self._clock.start()  # the Simulator paces against the wall clock from here on
 
     def advance_to(self, t: float) -> None:
         self.simulator.AdvanceTo(t)

@@ -164,9 +164,15 @@ def build_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, lcm, top_face) -> 
     command_subscriber = builder.AddNamedSystem("command_subscriber", LcmSubscriberSystem.Make(
         config.command_channel, lcmt_iiwa_command, bus))
     command = command_subscriber.get_output_port()
-    if config.command_delay_steps > 0:
+    if config.command_delay_steps == 1:
+        # sampled at each step (before a command arriving in that step), held over it: one step late
+        delay = builder.AddNamedSystem("command_delay", ZeroOrderHold(
+            config.period, AbstractValue.Make(lcmt_iiwa_command())))
+    elif config.command_delay_steps > 1:
+        # its samples (taken the same way) come out delay - 1 updates later
         delay = builder.AddNamedSystem("command_delay", DiscreteTimeDelay(
-            config.period, config.command_delay_steps, AbstractValue.Make(lcmt_iiwa_command())))
+            config.period, config.command_delay_steps - 1, AbstractValue.Make(lcmt_iiwa_command())))
+    if config.command_delay_steps > 0:
         builder.Connect(command, delay.get_input_port())
         command = delay.get_output_port()
     external = sim.plant.get_generalized_contact_forces_output_port(sim.arm)

@@ -48,7 +48,8 @@ class SimIiwaConfig:
     # Gaussian noise (N m, >= 0) on the measured and the external joint torques of the status; seeded.
     torque_noise_std: float = 0.0
     noise_seed: int = 0
-    # The command acts this many periods after it arrives (0: at once, as FRI's next step).
+    # The command computed from the status of step k acts from step k + command_delay_steps (0: from step k, the
+    # lockstep ideal and the direct sampled run's; 1: from the next FRI step, what a real loop gets at the least).
     command_delay_steps: int = 0
     # The robot's gravity compensation g(q) (KUKA's own, from its model and the load data: here the nominal arm and
     # probe) is continuous (None: KUKA's servo loop is much faster than FRI) or sampled and held at this period (s).
