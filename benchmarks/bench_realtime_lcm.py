@@ -45,10 +45,11 @@ SAMPLED = ROOT / "diagrams" / "paper_fig3_sampled_1khz.yaml"
 URL = "udpm://239.241.129.92:20187?ttl=0"
 
 
-def run_tick(tick: float, duration: float, wrench: str) -> dict:
+def run_tick(tick: float, duration: float, wrench: str, overrides=()) -> dict:
     """One real-time run at ``tick`` (s) against a fresh robot process. Returns its row."""
     scenario = load_scenario(SAMPLED, [f"simulation_duration={duration}", f"control_period={tick}",
-                                       f"output.log_period={max(tick, 0.002)}", "output.record_replay=false"])
+                                       f"output.log_period={max(tick, 0.002)}", "output.record_replay=false",
+                                       *overrides])
     config = HardwareStationConfig(lcm_url=URL, wrench_source=WRENCH_CHOICES[wrench], status_timeout=0.5)
     error = None
     with tempfile.TemporaryDirectory() as folder, threadpool_limits(limits=1, user_api="blas"):
@@ -91,7 +92,8 @@ def write_markdown(report: dict, path: Path) -> None:
     lines = [f"# Real time over LCM: paper_fig3 against the simulated iiwa process ({report['duration_s']:g} s)",
              "", f"`benchmarks/bench_realtime_lcm.py`, {report['date']}, {report['machine']}; wrench from the "
              f"{report['wrench']}; LCM `{URL}`; both processes at nice {report['nice']:+d} (the "
-             "machine's other jobs at 0).", "",
+             "machine's other jobs at 0)" + (f"; overrides {', '.join(f'`{o}`' for o in report['overrides'])}"
+             if report["overrides"] else "") + ".", "",
              "| tick (ms) | ticks | missed deadlines | worst miss (ms) | latency median / p99 / max (ms) | "
              "robot: late status (worst, ms) | force final (N) | position error at 1 s (mm) |",
              "|---|---|---|---|---|---|---|---|"]
@@ -122,6 +124,8 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=6.0)
     parser.add_argument("--wrench", choices=sorted(WRENCH_CHOICES), default="sensor")
     parser.add_argument("--out", default=str(RESULTS / "realtime_lcm"), help="results path without suffix")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="a scenario override for every run (repeatable)")
     parser.add_argument("--nice", type=int, default=-10,
                         help="the priority change of the robot and the controller processes (default -10: a robot's "
                              "driver and a real-time controller run with raised priority; 0: as the other jobs)")
@@ -132,13 +136,13 @@ def main(argv=None) -> int:
     rows = []
     for tick in args.ticks:
         start = time.perf_counter()
-        rows.append(run_tick(tick, args.duration, args.wrench))
+        rows.append(run_tick(tick, args.duration, args.wrench, args.overrides))
         c = rows[-1]["controller"]
         print(f"tick {1e3 * tick:g} ms: {c['deadline_misses']} of {c['ticks']} missed (worst {_ms(c['worst_miss_s'])}"
               f" ms); robot {rows[-1]['robot']}; {time.perf_counter() - start:.1f} s", file=sys.stderr)
     report = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": f"{platform.node()} "
               f"({os.cpu_count()} cores, load {os.getloadavg()[0]:.2f})", "duration_s": args.duration,
-              "wrench": WRENCH_CHOICES[args.wrench], "nice": args.nice, "rows": rows}
+              "wrench": WRENCH_CHOICES[args.wrench], "nice": args.nice, "overrides": args.overrides, "rows": rows}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")

@@ -171,7 +171,9 @@ class ControllerRun:
         self.simulator = simulator
         self._wall_start = time.perf_counter()
         simulator.Initialize()
-        self._clock.start()  # the Simulator paces against the wall clock from here on
+        # The Simulator paces against the wall clock from its statistics' reset: the ticks' due times from here on.
+        simulator.ResetStatistics()
+        self._clock.start()
 
     def _monitor(self, status_port, station_context):
         timeout, channel, diagram = self.config.status_timeout, self.config.status_channel, self.diagram
@@ -277,7 +279,9 @@ class SimIiwaRun:
             simulator.set_monitor(monitor)
         self.simulator = simulator
         simulator.Initialize()
-        self._clock.start()  # the Simulator paces against the wall clock from here on
+        # The Simulator paces against the wall clock from its statistics' reset: the ticks' due times from here on.
+        simulator.ResetStatistics()
+        self._clock.start()
 
     def advance_to(self, t: float) -> None:
         self.simulator.AdvanceTo(t)
