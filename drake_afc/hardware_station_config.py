@@ -22,6 +22,17 @@ WRENCH_SOURCES = ("force_torque_sensor", "external_torques")
 FORCE_TORQUE_FRAMES = ("world", "tool")
 
 
+def require_lcm_bus(config, path: str, channels=("status_channel", "command_channel", "force_torque_channel")):
+    """Checks ``config.lcm_url`` (a udpm:// or memq:// URL) and its ``channels`` (non-empty names)."""
+    url = config.lcm_url
+    require(isinstance(url, str) and "://" in url and url.split("://")[0] in ("udpm", "memq"), f"{path}.lcm_url",
+            f"must be a udpm:// or memq:// URL, got {url!r}")
+    for name in channels:
+        value = getattr(config, name)
+        require(isinstance(value, str) and value.strip() == value and value != "", f"{path}.{name}",
+                f"must be a non-empty channel name, got {value!r}")
+
+
 @dataclass
 class HardwareStationConfig:
     """The controller side of an LCM robot. Times are wall-clock seconds in a real-time run and simulated seconds
@@ -61,12 +72,7 @@ class HardwareStationConfig:
     status_timeout: float = 0.05
 
     def validate(self, path: str = "hardware") -> "HardwareStationConfig":
-        require(isinstance(self.lcm_url, str) and self.lcm_url.split("://")[0] in ("udpm", "memq")
-                and "://" in self.lcm_url, f"{path}.lcm_url", f"must be a udpm:// or memq:// URL, got {self.lcm_url!r}")
-        for name in ("status_channel", "command_channel", "force_torque_channel"):
-            value = getattr(self, name)
-            require(isinstance(value, str) and value.strip() == value and value != "", f"{path}.{name}",
-                    f"must be a non-empty channel name, got {value!r}")
+        require_lcm_bus(self, path)
         require_range(self.command_publish_offset, f"{path}.command_publish_offset", 0.0, 0.1, open_low=True,
                       unit="s")
         require_choice(self.wrench_source, WRENCH_SOURCES, f"{path}.wrench_source")

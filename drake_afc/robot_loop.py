@@ -20,6 +20,7 @@ meanwhile is counted.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import sys
 import time
@@ -359,9 +360,9 @@ def run_lockstep(scenario: Scenario, robot_config: SimIiwaConfig | None = None,
     lcm = DrakeLcm("memq://")
     period = scenario.control_period
     robot_config = SimIiwaConfig() if robot_config is None else robot_config
-    robot_config = _replaced(robot_config, lcm_url="memq://", period=period, start_command_guard=0.0)
+    robot_config = dataclasses.replace(robot_config, lcm_url="memq://", period=period, start_command_guard=0.0)
     station_config = HardwareStationConfig() if station_config is None else station_config
-    station_config = _replaced(station_config, lcm_url="memq://", start_command_guard=0.0)
+    station_config = dataclasses.replace(station_config, lcm_url="memq://", start_command_guard=0.0)
     with threadpool_limits(limits=1, user_api="blas"):
         robot = SimIiwaRun(scenario, robot_config, lcm, realtime=False)
         controller = ControllerRun(scenario, station_config, lcm, realtime=False)
@@ -380,7 +381,3 @@ def run_lockstep(scenario: Scenario, robot_config: SimIiwaConfig | None = None,
     return controller, robot
 
 
-def _replaced(config, **changes):
-    import dataclasses
-
-    return dataclasses.replace(config, **changes)

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_afc.hardware_station_config import DEFAULT_LCM_URL
+from drake_afc.hardware_station_config import DEFAULT_LCM_URL, require_lcm_bus
 from drake_afc.validation import (
     is_real,
     require,
@@ -63,13 +63,7 @@ class SimIiwaConfig:
     duration: typing.Optional[float] = None
 
     def validate(self, path: str = "robot_sim") -> "SimIiwaConfig":
-        require(isinstance(self.lcm_url, str) and "://" in self.lcm_url
-                and self.lcm_url.split("://")[0] in ("udpm", "memq"), f"{path}.lcm_url",
-                f"must be a udpm:// or memq:// URL, got {self.lcm_url!r}")
-        for name in ("status_channel", "command_channel", "force_torque_channel"):
-            value = getattr(self, name)
-            require(isinstance(value, str) and value.strip() == value and value != "", f"{path}.{name}",
-                    f"must be a non-empty channel name, got {value!r}")
+        require_lcm_bus(self, path)
         require_range(self.period, f"{path}.period", 1e-4, 0.1, unit="s")
         for name in ("viscous_friction", "coulomb_friction", "reflected_inertia", "external_torque_limits"):
             values = require_finite_vector(getattr(self, name), 7, f"{path}.{name}", 1e4)
