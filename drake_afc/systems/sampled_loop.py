@@ -1,0 +1,402 @@
+"""SampledLoop: a sampled task-space controller's whole tick as one LeafSystem (scenario ``control_period``).
+
+A real robot's controller runs once per period h: it reads the joint encoders and the force sensor, computes one
+torque and holds it until the next tick. This system is that controller, for the task-space controllers of the
+project (AdaptiveFuzzy, Oracle, ReferenceImpedance) with the force loop and the singularity guard:
+
+    station.state ──────────┐
+    station.contact_wrench ─┼─► SampledLoop ──actuation (held)──► station.actuation
+    nominal_task_state ─────┘
+
+Everything a tick computes happens in one periodic discrete update (period h, offset 0), read from one cache
+entry ("tick") that one kinematics query of the nominal model feeds: the decomposition (the projector's
+:meth:`~drake_afc.systems.projector.TaskNullSpaceProjector.compute`), the wrench filter
+(drake_afc.math.wrench_filter), the trajectory adaptation (:class:`~drake_afc.systems.trajectory_adapter.
+TrajectoryAdaptation`), the law (:class:`~drake_afc.systems.fuzzy_adaptive_controller.FuzzyAdaptiveLaw`,
+:class:`~drake_afc.systems.oracle_controller.OracleLaw` or :class:`~drake_afc.systems.reference_controller.
+ReferenceImpedanceLaw`), the projection to joint torques, the guard (drake_afc.systems.singularity_guard.
+guarded_torque), then the next states: the weights' normalised step, N2's hold target, the adaptation's exact
+step and the stiffness estimate (:class:`~drake_afc.systems.stiffness_estimator.StiffnessEstimation`, at the first
+tick of each update period T_u). These are the same objects the continuous diagram's separate LeafSystems wrap,
+so the sampled loop computes what they compute, held over each tick.
+
+Timing (as a real controller's): the torque commanded over [t_k, t_k + h) is computed from the state at t_k and
+the sensor's sample it holds then; it is the ``actuation`` output, a state of this system (so the plant's
+integrator never calls into Python between ticks). The diagnostic outputs are computed from the same cache: a
+logger published at a tick (before the tick's update) reads the tick's own computation.
+
+Ports:
+
+* ``state`` (14): [q (rad); qdot (rad/s)] of the arm; ``contact_wrench`` (6): the sensor's wrench on the robot at
+  the tool point E, W, [N; N m] (NaN during a dropout); ``nominal_task_state`` (19): the plan
+  (drake_afc.math.task_state layout).
+* ``actuation`` (7, N m): the held joint torque. ``desired_task_state`` (19), ``task_pose`` (7), ``task_velocity``
+  (6), ``null_velocity`` (1), ``manipulability`` (1), ``task_force`` (7) and, with their parts, ``singular_blend``
+  (1), ``hold_offset`` (1, rad), ``force_loop_state`` (5), ``stiffness_estimate`` (1, N/m), ``stability_bound``
+  (1, m^-2), ``estimator_status`` (3), ``measurement_status`` (2): as the continuous diagram's systems of the same
+  names.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
+
+from drake_afc.math.force_loop import force_loop_step
+from drake_afc.math.smoothstep import singular_blend
+from drake_afc.math.task_state import (
+    CONTACT_WRENCH_SIZE,
+    DESIRED_TASK_STATE_SIZE,
+    TASK_POSE_SIZE,
+    pack_task_pose,
+)
+from drake_afc.math.wrench_filter import filter_gain, filtered_sample
+from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveLaw, LawValue
+from drake_afc.systems.oracle_controller import OracleLaw
+from drake_afc.systems.reference_controller import ReferenceImpedanceLaw
+from drake_afc.systems.singularity_guard import guarded_torque
+from drake_afc.systems.stiffness_estimator import ESTIMATOR_GROUPS, StiffnessEstimation
+from drake_afc.systems.trajectory_adapter import FORCE_LOOP_STATE_SIZE, TrajectoryAdaptation
+
+__all__ = ["SampledLoop"]
+
+_UPDATE_TOLERANCE = 1e-9  # of an update period: a tick an ulp before k T_u is the tick at k T_u
+
+
+class _Tick:
+    """The cache value: what one tick computes at a context (buffers made once per context)."""
+
+    def __init__(self, law_workspace):
+        self.law = LawValue(law_workspace)  # the adaptive law's workspace (or the Oracle's LawEvaluation)
+        self.d = None  # the Decomposition
+        self.measured_wrench = self.nominal = None  # the inputs (read only)
+        self.desired = np.zeros(DESIRED_TASK_STATE_SIZE)
+        self.wrench = np.zeros(CONTACT_WRENCH_SIZE)  # what the law's -F_ext feed-forward reads (filtered)
+        self.task_force = np.zeros(7)
+        self.hold_rate = 0.0  # rad/s
+        self.torque = np.zeros(7)
+        self.blend = 0.0
+        self.motion = None  # the adaptation's NormalMotion while active
+        self.x_star, self.force = 0.0, None  # the adaptation's x_hat* (m) and measured normal force (N, or None)
+        self.force_loop_state = np.zeros(FORCE_LOOP_STATE_SIZE)
+        self._pose = np.zeros(TASK_POSE_SIZE)
+        self.pose_ready = False
+
+    def pose(self) -> np.ndarray:
+        """[p (m); quaternion wxyz] of the tool at the tick, computed when first asked for (the loggers, the
+        estimator's updates), not at every tick."""
+        if not self.pose_ready:
+            self._pose[:] = pack_task_pose(self.d.position, self.d.rotation)
+            self.pose_ready = True
+        return self._pose
+
+    def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers
+        workspace = self.law.get_value()
+        return _Tick(workspace.__deepcopy__(memo) if hasattr(workspace, "__deepcopy__") else None)
+
+
+class SampledLoop(LeafSystem):
+    """The sampled controller's tick (module docstring).
+
+    Args:
+        period: the tick h (s, > 0).
+        projector: the TaskNullSpaceProjector of the nominal model (used for its decomposition; it need not be in
+            any diagram).
+        law: a FuzzyAdaptiveLaw or OracleLaw built with ``sample_period=period``, or a ReferenceImpedanceLaw.
+        wrench_filter_time_constant: tau (s) of the low-pass filter on the wrench the Theorem-1 laws' -F_ext
+            feed-forward reads, stepped once per tick (0: the sample itself).
+        adaptation: the force loop's TrajectoryAdaptation, or None (no force loop: the plan is the reference).
+        estimation: the force loop's StiffnessEstimation (with ``adaptation``), or None.
+        guard: (SingularityGuardConfig, joint velocity limits in rad/s) of the fallback, or None.
+    """
+
+    def __init__(self, period: float, projector, law, *, wrench_filter_time_constant: float = 0.0,
+                 adaptation: TrajectoryAdaptation | None = None, estimation: StiffnessEstimation | None = None,
+                 guard=None):
+        super().__init__()
+        period = float(period)
+        if not (math.isfinite(period) and period > 0.0):
+            raise ValueError(f"SampledLoop: the period must be a finite number > 0 s, got {period!r}")
+        if isinstance(law, (FuzzyAdaptiveLaw, OracleLaw)) and law.sample_period != period:
+            raise ValueError(f"SampledLoop: the law was built for a tick of {law.sample_period} s, not {period} s")
+        if not isinstance(law, (FuzzyAdaptiveLaw, OracleLaw, ReferenceImpedanceLaw)):
+            raise TypeError(f"SampledLoop: not a task-space law: {type(law).__name__}")
+        if (adaptation is None) != (estimation is None):
+            raise ValueError("SampledLoop: the force loop needs both its adaptation and its estimation")
+        self._period = period
+        self._projector = projector
+        self._law = law
+        self._adaptive = isinstance(law, FuzzyAdaptiveLaw)
+        self._theorem1 = isinstance(law, (FuzzyAdaptiveLaw, OracleLaw))
+        self._alpha = None  # the wrench filter's gain, None: no filter
+        if self._theorem1 and wrench_filter_time_constant > 0.0:
+            self._alpha = filter_gain(period, wrench_filter_time_constant)
+        self._adaptation, self._estimation = adaptation, estimation
+        self._guard = guard
+        self._step = force_loop_step(adaptation.config, period) if adaptation is not None else None
+
+        self._state_port = self.DeclareVectorInputPort("state", 14)
+        self._wrench_port = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
+        self._nominal_port = self.DeclareVectorInputPort("nominal_task_state", DESIRED_TASK_STATE_SIZE)
+
+        # Discrete state: the held torque (read by the plant between ticks: a state output, no Python), and one
+        # packed vector of everything else a controller keeps from one tick to the next (one read and one write per
+        # tick; its parts are the slices of self._slots).
+        self._torque = self.DeclareDiscreteState(7)
+        parts = [("hold", np.zeros(1))]
+        if self._adaptive:
+            parts.append(("weights", law.x0))
+        if self._alpha is not None:
+            parts.append(("wrench_memory", np.zeros(CONTACT_WRENCH_SIZE)))
+        if adaptation is not None:
+            parts += [("filter", np.zeros(4)), ("activation", TrajectoryAdaptation.initial_activation())]
+            parts += list(zip(ESTIMATOR_GROUPS, estimation.initial_groups()))
+        self._slots, start = {}, 0
+        for name, value in parts:
+            self._slots[name] = slice(start, start + value.size)
+            start += value.size
+        self._memory = self.DeclareDiscreteState(np.concatenate([value for _, value in parts]))
+        self._estimator_slots = [self._slots[name] for name in ESTIMATOR_GROUPS] if adaptation is not None else []
+
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialise)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._advance)
+
+        workspace = law.new_workspace() if self._adaptive else None
+        self._cache = self.DeclareCacheEntry(
+            "tick", ValueProducer(allocate=AbstractValue.Make(_Tick(workspace)).Clone, calc=self._calc_tick),
+            prerequisites_of_calc={self.all_sources_ticket()})
+        ticket = {self._cache.ticket()}
+        memory_ticket = {self.discrete_state_ticket(self._memory)}
+
+        self.DeclareStateOutputPort("actuation", self._torque)
+        self._record_layout, self._record_reads = {}, []  # the "record" output: every signal below, one vector
+        self._record_size = 0
+        memory_reads = []
+
+        def output(name, size, read):
+            self.DeclareVectorOutputPort(name, BasicVector(size),
+                                         lambda context, out: out.SetFromVector(read(self._cache.Eval(context))),
+                                         prerequisites_of_calc=ticket)
+            self._add_to_record(name, size, read)
+
+        def memory_output(name, slot=None):
+            part = self._slots[slot or name]
+            self.DeclareVectorOutputPort(
+                name, BasicVector(part.stop - part.start),
+                lambda context, out: out.SetFromVector(context.get_discrete_state(self._memory).get_value()[part]),
+                prerequisites_of_calc=memory_ticket)
+            self._add_to_record(name, part.stop - part.start, None)
+            memory_reads.append((self._record_layout[name], part))
+
+        output("desired_task_state", DESIRED_TASK_STATE_SIZE, lambda tick: tick.desired)
+        output("task_pose", TASK_POSE_SIZE, _Tick.pose)
+        output("task_velocity", 6, lambda tick: tick.d.task_velocity)
+        output("null_velocity", 1, lambda tick: [tick.d.null_velocity])
+        output("manipulability", 1, lambda tick: [tick.d.manipulability])
+        output("task_force", 7, lambda tick: tick.task_force)
+        if guard is not None:
+            output("singular_blend", 1, lambda tick: [tick.blend])
+        if self.yields_hold:
+            memory_output("hold_offset", "hold")
+        if adaptation is not None:
+            output("force_loop_state", FORCE_LOOP_STATE_SIZE, lambda tick: tick.force_loop_state)
+            for name in ESTIMATOR_GROUPS[:4]:
+                memory_output(name)
+        self._memory_reads = memory_reads
+        self._record = np.zeros(self._record_size)
+        self.DeclareVectorOutputPort("record", BasicVector(self._record.size), self._calc_record,
+                                     prerequisites_of_calc=ticket | memory_ticket)
+
+    def _add_to_record(self, name: str, size: int, read) -> None:
+        start = self._record_size
+        self._record_layout[name] = slice(start, start + size)
+        self._record_size += size
+        if read is not None:
+            self._record_reads.append((self._record_layout[name], read))
+
+    def _calc_record(self, context, output) -> None:
+        # one output for a logger: the signals of the named ports, read in one call per log instant
+        tick, record = self._cache.Eval(context), self._record
+        for part, read in self._record_reads:
+            record[part] = read(tick)
+        memory = context.get_discrete_state(self._memory).get_value()
+        for part, slot in self._memory_reads:
+            record[part] = memory[slot]
+        output.SetFromVector(record)
+
+    # --- accessors ---------------------------------------------------------------------------------------
+    @property
+    def period(self) -> float:
+        """The tick h (s)."""
+        return self._period
+
+    @property
+    def core(self):
+        """The law the tick runs (FuzzyAdaptiveLaw, OracleLaw or ReferenceImpedanceLaw)."""
+        return self._law
+
+    @property
+    def law(self):
+        """The Theorem-1 laws' ControlLaw (references, damping, null reference); None for ReferenceImpedance."""
+        return self._law.law if self._theorem1 else None
+
+    @property
+    def config(self):
+        """The controller's config."""
+        return self._law.config
+
+    @property
+    def premise(self):
+        """The adaptive law's premise (None for the others)."""
+        return getattr(self._law, "premise", None)
+
+    @property
+    def sample_period(self) -> float:
+        """The tick h (s)."""
+        return self._period
+
+    @property
+    def yields_hold(self) -> bool:
+        """Whether N2's hold target moves (ControlLaw.yields_hold): then ``hold_offset`` is an output."""
+        return self._theorem1 and self._law.law.yields_hold
+
+    @property
+    def memory_layout(self) -> dict:
+        """name -> slice of the packed memory state (the discrete state group ``memory_index``): "hold" (N2's hold
+        offset, rad), "weights" ([Theta; delta_hat]), "wrench_memory", "filter" ([x_c, xdot_c, E, Edot]),
+        "activation" ([active, t_a, |xdot_c(t_a)|]) and the estimator's groups (StiffnessEstimation), as present."""
+        return dict(self._slots)
+
+    @property
+    def record_layout(self) -> dict:
+        """name -> slice of the ``record`` output: the signals of the named diagnostic outputs (every one but
+        ``actuation``), in one vector so that a logger reads them with one call per log instant."""
+        return dict(self._record_layout)
+
+    @property
+    def memory_index(self):
+        """The discrete state group of the packed memory (``torque_index`` is the held torque's)."""
+        return self._memory
+
+    @property
+    def torque_index(self):
+        return self._torque
+
+    def evaluate_tick(self, context):
+        """What the tick computes at this system's ``context`` (the cache value: the Decomposition ``d``, ``desired``,
+        ``task_force``, ``torque``, the law's evaluation ``law.get_value()``, ...)."""
+        return self._cache.Eval(context)
+
+    def adaptive_state(self, context) -> np.ndarray:
+        """[Theta; delta_hat] in this system's ``context`` (the adaptive law's weights)."""
+        if not self._adaptive:
+            raise ValueError(f"SampledLoop: a {type(self._law).__name__} has no adaptive state")
+        return context.get_discrete_state(self._memory).get_value()[self._slots["weights"]].copy()
+
+    # --- the tick ----------------------------------------------------------------------------------------
+    def _calc_tick(self, context, value) -> None:
+        tick = value.get_mutable_value()
+        slots = self._slots
+        t = context.get_time()
+        memory = context.get_discrete_state(self._memory).get_value()
+        d = self._projector.compute_at(self._state_port.Eval(context))
+        tick.d = d
+        tick.pose_ready = False
+        wrench = tick.measured_wrench = self._wrench_port.Eval(context)
+        nominal = tick.nominal = self._nominal_port.Eval(context)
+        if self._adaptation is None:
+            tick.desired[:] = nominal
+        else:
+            adaptation = self._adaptation
+            activation, filter_state = memory[slots["activation"]], memory[slots["filter"]]
+            tick.x_star = adaptation.x_star(memory[slots["stiffness_estimate"]][0], t)
+            tick.force = adaptation.force(wrench)
+            active = activation[0] > 0.5
+            tick.motion = (adaptation.normal_motion(filter_state, activation, tick.x_star, tick.force, d, t) if active
+                           else None)
+            tick.desired[:] = adaptation.desired_task_state(nominal, tick.motion)
+            tick.force_loop_state[:] = adaptation.force_loop_state(active, filter_state, nominal, tick.x_star,
+                                                                   tick.force)
+        if self._alpha is not None:
+            tick.wrench[:] = filtered_sample(memory[slots["wrench_memory"]], wrench, self._alpha)
+        else:
+            tick.wrench[:] = wrench
+        tick.task_force[:] = self._task_force(tick, memory, t)
+        tau = self._projector.generalized_force(d, tick.task_force, t)
+        if self._guard is not None:
+            config, speed_limits = self._guard
+            tau = guarded_torque(config, speed_limits, d, tick.desired, tau, t)
+            tick.blend = singular_blend(d.manipulability, config.enter_manipulability, config.leave_manipulability)
+        tick.torque[:] = tau
+
+    def _task_force(self, tick: _Tick, memory: np.ndarray, t: float) -> np.ndarray:
+        """[F_x; F_n] of the law at the tick (and N2's hold-target rate into ``tick.hold_rate``)."""
+        law, d = self._law, tick.d
+        if isinstance(law, ReferenceImpedanceLaw):
+            return law.task_force(d, tick.desired, tick.wrench, t)
+        hold = memory[0]
+        if self._adaptive:
+            law.evaluate(tick.law, d, tick.desired, tick.wrench, t, memory[self._slots["weights"]], hold)
+            cached = tick.law.get_value()
+            u, finite = law.backend.task_force(cached)
+            nu_r = law.backend.reference_velocity(cached)
+        else:
+            evaluation = law.evaluate(d, tick.desired, tick.wrench, t, hold)
+            tick.law.set_value(evaluation)
+            u, nu_r = evaluation.task_force, evaluation.nu_r
+            finite = bool(np.isfinite(u).all())
+        if not finite:
+            raise RuntimeError(f"SampledLoop: non-finite task_force {u} at t={t}")
+        tick.hold_rate = law.law.hold_offset_rate(d, nu_r, hold)
+        return u
+
+    def _initialise(self, context, discrete_state):
+        """At t = 0 (before the first tick's update): the torque of the initial state, held from the start, and the
+        wrench filter's memory at the first sample (zero where it is not finite)."""
+        tick = self._cache.Eval(context)
+        discrete_state.get_mutable_vector(self._torque).SetFromVector(tick.torque)
+        if self._alpha is not None:
+            sample = tick.measured_wrench
+            discrete_state.get_mutable_vector(self._memory).get_mutable_value()[self._slots["wrench_memory"]] = (
+                sample if np.all(np.isfinite(sample)) else np.zeros(CONTACT_WRENCH_SIZE))
+
+    def _advance(self, context, discrete_state):
+        """The tick's update: the held torque, and every state one tick on."""
+        tick = self._cache.Eval(context)
+        slots, t = self._slots, context.get_time()
+        memory = context.get_discrete_state(self._memory).get_value()
+        after = discrete_state.get_mutable_vector(self._memory).get_mutable_value()  # starts as a copy of memory
+        discrete_state.get_mutable_vector(self._torque).SetFromVector(tick.torque)
+        after[0] = memory[0] + self._period * tick.hold_rate
+        if self._adaptive:
+            weights = slots["weights"]
+            self._law.advance(tick.law.get_value(), tick.d, memory[weights], t, after[weights])
+        if self._alpha is not None and np.all(np.isfinite(tick.wrench)):
+            after[slots["wrench_memory"]] = tick.wrench
+        if self._adaptation is not None:
+            self._advance_force_loop(memory, after, tick, t)
+        return EventStatus.Succeeded()
+
+    def _advance_force_loop(self, memory: np.ndarray, after: np.ndarray, tick: _Tick, t: float) -> None:
+        """The adaptation's step and, at the first tick of an update period T_u, the estimator's update (both
+        from the state before this tick, as the continuous diagram's simultaneous events)."""
+        slots = self._slots
+        stepped = self._adaptation.tick(memory[slots["filter"]], memory[slots["activation"]], tick.nominal,
+                                        tick.x_star, tick.force, tick.d, t, self._step, tick.motion)
+        if stepped is not None:
+            after[slots["filter"]], after[slots["activation"]] = stepped
+        if self._estimation.updates and self._starts_update_period(t):
+            groups = [memory[part] for part in self._estimator_slots]
+            updated = self._estimation.update(groups, tick.measured_wrench, tick.pose(), t)
+            for part, values in zip(self._estimator_slots, updated):
+                after[part] = values
+
+    def _starts_update_period(self, t: float) -> bool:
+        """Whether the tick at t (s) is the first at or after a multiple of the estimator's update period."""
+        k = math.floor(t / self._estimation.config.update_period + _UPDATE_TOLERANCE)
+        before = math.floor((t - self._period) / self._estimation.config.update_period + _UPDATE_TOLERANCE)
+        return t <= 0.0 or k > before
+
