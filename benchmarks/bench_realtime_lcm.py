@@ -50,7 +50,10 @@ def run_tick(tick: float, duration: float, wrench: str, overrides=()) -> dict:
     scenario = load_scenario(SAMPLED, [f"simulation_duration={duration}", f"control_period={tick}",
                                        f"output.log_period={max(tick, 0.002)}", "output.record_replay=false",
                                        *overrides])
-    config = HardwareStationConfig(lcm_url=URL, wrench_source=WRENCH_CHOICES[wrench], status_timeout=0.5)
+    # The robot's first second runs behind real time (its start-up) and catches up: commanding it then would give the
+    # loop a delay it does not have in steady state. A robot is started before its controller; here it gets 2 s.
+    config = HardwareStationConfig(lcm_url=URL, wrench_source=WRENCH_CHOICES[wrench], status_timeout=0.5,
+                                   start_command_guard=2.0)
     error = None
     with tempfile.TemporaryDirectory() as folder, threadpool_limits(limits=1, user_api="blas"):
         run = ControllerRun(scenario, config)  # built before the robot starts: its pre-passes take a core a while
