@@ -158,6 +158,7 @@ def add_hardware_station(builder: DiagramBuilder, config: HardwareStationConfig,
     inner.ExportOutput(saturation.get_output_port(), "torque_command")
     inner.ExportOutput(receiver.GetOutputPort("time_measured"), "status_time")
     station = HardwareStation(config, status_subscriber, command_publisher, wrench_subscriber, control_period)
+    station.nominal_plant = nominal_plant  # InverseDynamics holds a pointer to it
     inner.BuildInto(station)
     station.set_name(name)
     return builder.AddSystem(station)

@@ -166,8 +166,6 @@ class ControllerRun:
             latch_initial_sample(self.handles.control_hold, root)
         status_port = self.station.GetOutputPort("status_time")
         station_context = self.station.GetMyContextFromRoot(root)
-        if status_port.Eval(station_context)[0] == 0.0 and self.realtime:
-            raise RobotLost("the controller started without a status message (wait_for_robot first)")
         simulator.set_monitor(self._monitor(status_port, station_context))
         self.simulator = simulator
         self._wall_start = time.perf_counter()
