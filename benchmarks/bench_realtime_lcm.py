@@ -59,7 +59,8 @@ def run_tick(tick: float, duration: float, wrench: str, overrides=()) -> dict:
         run = ControllerRun(scenario, config)  # built before the robot starts: its pre-passes take a core a while
         stats_path = Path(folder) / "robot.json"
         robot = subprocess.Popen([sys.executable, "-m", "drake_afc.cli", "robot", "sim", str(SAMPLED), "--quiet",
-                                  "--lcm-url", URL, "--stats", str(stats_path)], cwd=ROOT,
+                                  "--lcm-url", URL, "--stats", str(stats_path),
+                                  *[arg for override in overrides for arg in ("--set", override)]], cwd=ROOT,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         try:
             run.wait_for_robot()

@@ -21,6 +21,12 @@ from drake_afc.simulation import simulate
 
 SAMPLED = "diagrams/paper_fig3_sampled_1khz.yaml"
 GROUP = "239.241.129.92"
+# The two-process runs start without the paper's initial error and with the surface 0.3 m below the ground plane:
+# in real time (a loop delay of a tick or more) the paper-default gains make the loop unstable (docs/hardware.md,
+# "Loop delay"), and a flailing tool that hits the surface trips the driver's external-torque stop; these tests are
+# about the processes and the bus, not that.
+CALM = ["trajectory.initial_position_offset=[0, 0, 0]", "trajectory.initial_rotation_offset=[0, 0, 0]",
+        "surface.position=[0.5, 0.0, -0.3]"]
 # Metrics that measure the run, not what it did (wall time; the LCM loop's own record).
 NOT_COMPARED = {"wall_time_s", "realtime_factor", "integrator", "robot_loop"}
 
@@ -96,8 +102,10 @@ def _multicast_or_skip(url: str) -> None:
 
 
 def _start_robot(url: str, duration: float = 30.0) -> subprocess.Popen:
+    """The simulated robot for SAMPLED with the CALM scene, in its own process."""
     return subprocess.Popen([sys.executable, "-m", "drake_afc.cli", "robot", "sim", SAMPLED, "--quiet",
-                             "--lcm-url", url, "--duration", str(duration)],
+                             "--lcm-url", url, "--duration", str(duration),
+                             *[arg for override in CALM for arg in ("--set", override)]],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -128,7 +136,7 @@ def test_two_processes_on_udpm():
     robot = _start_robot(url)
     try:
         scenario = load_scenario(SAMPLED, ["simulation_duration=0.6", "control_period=0.004",
-                                           "output.log_period=0.004", "output.record_replay=false"])
+                                           "output.log_period=0.004", "output.record_replay=false", *CALM])
         config = HardwareStationConfig(lcm_url=url, status_timeout=0.2)
         run = ControllerRun(scenario, config)
         run.wait_for_robot()
@@ -157,7 +165,7 @@ def test_a_killed_robot_ends_the_run_cleanly(tmp_path):
     robot = _start_robot(url)
     _after_first_command(url, 0.4, robot.kill)
     scenario = load_scenario(SAMPLED, ["simulation_duration=5", "control_period=0.004", "output.log_period=0.004",
-                                       "output.record_replay=false"])
+                                       "output.record_replay=false", *CALM])
     out = tmp_path / "run"
     start = time.perf_counter()
     try:
@@ -184,14 +192,17 @@ def test_an_interrupted_controller_ends_cleanly(tmp_path, signum, status):
             [sys.executable, "-m", "drake_afc.cli", "robot", "run", SAMPLED, "--out", str(out), "--quiet",
              "--lcm-url", url, "--hardware", "status_timeout=0.5", "--set", "control_period=0.004",
              "--set", "output.log_period=0.004",
-             "--set", "output.record_replay=false"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             "--set", "output.record_replay=false", *[arg for o in CALM for arg in ("--set", o)]],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         _after_first_command(url, 0.5, lambda: controller.send_signal(signum))
         _, stderr = controller.communicate(timeout=60)
-        assert robot.poll() is None  # the robot outlives its controller
+        time.sleep(0.3)
+        assert robot.poll() is None  # the robot outlives its controller (it holds)
     finally:
         robot.kill()
         robot.wait(timeout=20)
     assert controller.returncode == status
-    assert stderr.strip().splitlines()[-1].startswith("drake-afc: ")
-    assert len(stderr.strip().splitlines()) == 1
+    assert stderr.strip().splitlines()[-1] == ("drake-afc: interrupted" if signum == signal.SIGINT
+                                               else "drake-afc: terminated (SIGTERM)")
+    assert "Traceback" not in stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == []
