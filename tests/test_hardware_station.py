@@ -263,3 +263,29 @@ def test_the_wrench_estimated_from_joint_torques_matches_the_sensor():
             compared += 1
             np.testing.assert_allclose(estimate[:3], sensor[:3], atol=0.02 * np.linalg.norm(sensor[:3]) + 0.02)
     assert compared >= 5
+
+
+@pytest.mark.parametrize("delay", [0, 1, 3])
+def test_the_command_delay_is_what_it_says(delay):
+    """Commands published one per FRI step (torque k at step k, the controller's side of the lockstep): with
+    command_delay_steps n the arm gets, over step k, the command of step k - n (0 before the first one: the hold
+    at rest)."""
+    from drake import lcmt_iiwa_command
+
+    scenario = load_scenario(SAMPLED, ["output.record_replay=false"])
+    lcm = DrakeLcm("memq://")
+    robot = SimIiwaRun(scenario, SimIiwaConfig(lcm_url="memq://", start_command_guard=0.0,
+                                               command_delay_steps=delay), lcm, realtime=False)
+    robot.initialize()
+    driver = robot.robot.driver
+    applied = []
+    for k in range(8):
+        command = lcmt_iiwa_command()
+        command.utime, command.num_joints, command.num_torques = k + 1, 0, 7
+        command.joint_torque = [0.01 * k] * 7
+        lcm.Publish("IIWA_COMMAND", command.encode())
+        robot.advance_to((k + 1) * 1e-3)
+        context = driver.GetMyContextFromRoot(robot.simulator.get_context())
+        applied.append(driver.GetOutputPort("torque").Eval(context)[0])
+    expected = [0.01 * (k - delay) if k >= delay else 0.0 for k in range(8)]
+    np.testing.assert_allclose(applied, expected, atol=1e-12)
