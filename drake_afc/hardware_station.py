@@ -29,7 +29,7 @@ stop when the status goes stale, count missed deadlines -- the run does (drake_a
 from __future__ import annotations
 
 import numpy as np
-from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status
+from drake import lcmt_iiwa_command, lcmt_iiwa_status
 from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, IiwaStatusReceiver
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -37,6 +37,7 @@ from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubsc
 from pydrake.systems.primitives import Adder, Gain, LinearSystem, Multiplexer, Saturation
 
 from drake_afc.hardware_station_config import HardwareStationConfig
+from drake_afc.lcm_vectors import force_torque_serializer
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.robot_wrench import ExternalTorqueWrench, ForceTorqueMessageWrench
 
@@ -141,8 +142,8 @@ def add_hardware_station(builder: DiagramBuilder, config: HardwareStationConfig,
             external = low_pass.get_output_port()
         inner.Connect(external, wrench.GetInputPort("torque_external"))
     else:
-        wrench_subscriber = inner.AddNamedSystem("force_torque_subscriber", LcmSubscriberSystem.Make(
-            config.force_torque_channel, lcmt_force_torque, bus))
+        wrench_subscriber = inner.AddNamedSystem("force_torque_subscriber", LcmSubscriberSystem(
+            config.force_torque_channel, force_torque_serializer(), bus))
         wrench = inner.AddNamedSystem("force_torque", ForceTorqueMessageWrench(
             nominal_plant, frame_name, config.force_torque_frame))
         inner.Connect(wrench_subscriber.get_output_port(), wrench.GetInputPort("lcmt_force_torque"))

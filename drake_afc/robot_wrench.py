@@ -6,17 +6,17 @@ conversions (pure functions) and the two LeafSystems of the hardware station tha
 * :class:`ForceTorqueMessageWrench`: an F/T sensor's ``lcmt_force_torque`` message, in the world frame or along
   the tool frame E's axes (moments about E either way).
 
-The robot side's encoder (wrench -> lcmt_force_torque) is :func:`force_torque_message`.
+The robot side's encoder (wrench -> lcmt_force_torque) is :class:`ForceTorqueMessageEncoder`; the messages travel
+in the diagram as vectors (drake_afc.lcm_vectors).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from drake import lcmt_force_torque
-from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from drake_afc.lcm_vectors import FORCE_TORQUE_SIZE, vector_value
 from drake_afc.math.task_state import CONTACT_WRENCH_SIZE
 
 
@@ -52,19 +52,6 @@ def tool_to_world_wrench(R_WE: np.ndarray, wrench_E: np.ndarray) -> np.ndarray:
     """A wrench whose force and moment (about E) are expressed along E's axes, re-expressed in the world frame."""
     wrench_E = np.asarray(wrench_E, dtype=float)
     return np.concatenate([R_WE @ wrench_E[:3], R_WE @ wrench_E[3:]])
-
-
-def message_wrench(message) -> np.ndarray:
-    """[fx, fy, fz, tx, ty, tz] of an lcmt_force_torque message."""
-    return np.array([message.fx, message.fy, message.fz, message.tx, message.ty, message.tz])
-
-
-def force_torque_message(time: float, wrench: np.ndarray):
-    """An lcmt_force_torque message carrying ``wrench`` (6) at ``time`` (s; the message's timestamp is in ms)."""
-    message = lcmt_force_torque()
-    message.timestamp = int(round(time * 1e3))
-    message.fx, message.fy, message.fz, message.tx, message.ty, message.tz = (float(x) for x in wrench)
-    return message
 
 
 class KinematicsAtE:
@@ -134,7 +121,8 @@ class ForceTorqueMessageWrench(LeafSystem):
         output_ports:
         - contact_wrench
 
-    ``lcmt_force_torque`` (abstract): the latest message, [force (N); moment about E (N m)] expressed in the world
+    ``lcmt_force_torque`` (abstract: the message as a BasicVector [timestamp (ms), wrench (6)],
+    drake_afc.lcm_vectors.force_torque_serializer): the latest message, [force (N); moment about E (N m)] in the world
     frame (``frame`` = "world") or along the tool frame E's axes (``frame`` = "tool", rotated into the world with
     the pose of E at ``state``'s q, nominal kinematics); ``contact_wrench`` (6): world frame. Zero before the
     first message.
@@ -147,27 +135,29 @@ class ForceTorqueMessageWrench(LeafSystem):
         self._tool = frame == "tool"
         self._kinematics = KinematicsAtE(nominal_plant, frame_name)
         self._nq = nominal_plant.num_positions()
-        self._message = self.DeclareAbstractInputPort("lcmt_force_torque", AbstractValue.Make(lcmt_force_torque()))
+        self._message = self.DeclareAbstractInputPort("lcmt_force_torque", vector_value(FORCE_TORQUE_SIZE))
         self._state = self.DeclareVectorInputPort("state", 2 * self._nq)
         self.DeclareVectorOutputPort("contact_wrench", BasicVector(CONTACT_WRENCH_SIZE), self._calc,
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, output):
-        wrench = message_wrench(self._message.Eval(context))
+        wrench = self._message.Eval(context).get_value()[1:]
         if self._tool:
             wrench = tool_to_world_wrench(self._kinematics.rotation(self._state.Eval(context)[:self._nq]), wrench)
         output.SetFromVector(wrench)
 
 
 class ForceTorqueMessageEncoder(LeafSystem):
-    """The robot side of an F/T sensor on LCM: ``contact_wrench`` (6, world frame at E, [N; N m]) in, an
-    ``lcmt_force_torque`` message out (timestamp: the context time in ms)."""
+    """The robot side of an F/T sensor on LCM: ``contact_wrench`` (6, world frame at E, [N; N m]) in, the
+    ``lcmt_force_torque`` message out as a BasicVector [timestamp (ms): the context time; wrench] for a publisher
+    with drake_afc.lcm_vectors.force_torque_serializer."""
 
     def __init__(self):
         super().__init__()
         self._wrench = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
-        self.DeclareAbstractOutputPort("lcmt_force_torque", lambda: AbstractValue.Make(lcmt_force_torque()),
-                                       self._calc)
+        self.DeclareAbstractOutputPort("lcmt_force_torque", lambda: vector_value(FORCE_TORQUE_SIZE), self._calc)
 
     def _calc(self, context, output):
-        output.set_value(force_torque_message(context.get_time(), self._wrench.Eval(context)))
+        vector = output.get_mutable_value()
+        vector.SetAtIndex(0, round(context.get_time() * 1e3))
+        vector.get_mutable_value()[1:] = self._wrench.Eval(context)

@@ -22,8 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status
-from pydrake.common.value import AbstractValue
+from drake import lcmt_iiwa_status
 from pydrake.manipulation import IiwaStatusSender
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
@@ -38,6 +37,7 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
+from drake_afc.lcm_vectors import IIWA_COMMAND_SIZE, force_torque_serializer, iiwa_command_serializer, vector_value
 from drake_afc.plant_builder import SimulationPlant, add_simulation_plant, build_nominal_plant
 from drake_afc.robot_wrench import ForceTorqueMessageEncoder
 from drake_afc.scenario import Scenario
@@ -161,17 +161,16 @@ def build_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, lcm, top_face) -> 
     sensor = add_force_sensor(builder, sim, scenario.force_sensor)
     state = sim.plant.get_state_output_port(sim.arm)
 
-    command_subscriber = builder.AddNamedSystem("command_subscriber", LcmSubscriberSystem.Make(
-        config.command_channel, lcmt_iiwa_command, bus))
+    command_subscriber = builder.AddNamedSystem("command_subscriber", LcmSubscriberSystem(
+        config.command_channel, iiwa_command_serializer(), bus))
     command = command_subscriber.get_output_port()
     if config.command_delay_steps == 1:
         # sampled at each step (before a command arriving in that step), held over it: one step late
-        delay = builder.AddNamedSystem("command_delay", ZeroOrderHold(
-            config.period, AbstractValue.Make(lcmt_iiwa_command())))
+        delay = builder.AddNamedSystem("command_delay", ZeroOrderHold(config.period, vector_value(IIWA_COMMAND_SIZE)))
     elif config.command_delay_steps > 1:
         # its samples (taken the same way) come out delay - 1 updates later
         delay = builder.AddNamedSystem("command_delay", DiscreteTimeDelay(
-            config.period, config.command_delay_steps - 1, AbstractValue.Make(lcmt_iiwa_command())))
+            config.period, config.command_delay_steps - 1, vector_value(IIWA_COMMAND_SIZE)))
     if config.command_delay_steps > 0:
         builder.Connect(command, delay.get_input_port())
         command = delay.get_output_port()
@@ -225,8 +224,8 @@ def build_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, lcm, top_face) -> 
     if config.publish_force_torque:
         encoder = builder.AddNamedSystem("force_torque_encoder", ForceTorqueMessageEncoder())
         builder.Connect(sensor.GetOutputPort("contact_wrench"), encoder.get_input_port())
-        publisher = builder.AddNamedSystem("force_torque_publisher", LcmPublisherSystem.Make(
-            config.force_torque_channel, lcmt_force_torque, bus, publish_period=config.period))
+        publisher = builder.AddNamedSystem("force_torque_publisher", LcmPublisherSystem(
+            config.force_torque_channel, force_torque_serializer(), bus, publish_period=config.period))
         builder.Connect(encoder.get_output_port(), publisher.get_input_port())
     diagram = builder.Build()
     diagram.set_name("sim_iiwa_lcm")

@@ -6,9 +6,9 @@ stale; the start guard and the external-torque safety stop. The robot's gravity 
 from __future__ import annotations
 
 import numpy as np
-from drake import lcmt_iiwa_command
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_afc.lcm_vectors import IIWA_COMMAND_SIZE, vector_value
 
 NUM_JOINTS = 7
 # The discrete state's layout: [has_command, holding, last utime (us), receipt time (s), q_hold (7), hold torque (7)]
@@ -35,9 +35,10 @@ def stable_hold_gains(kp: np.ndarray, kd: np.ndarray, inertia: np.ndarray,
     return np.minimum(kp, kd ** 2 / (4.0 * inertia)), kd
 
 
-def is_new_command(message, last_utime: float) -> bool:
-    """Whether ``message`` (an lcmt_iiwa_command) is a torque command the driver has not seen (by its utime)."""
-    return message.num_torques >= NUM_JOINTS and float(message.utime) != last_utime
+def is_new_command(command: np.ndarray, last_utime: float) -> bool:
+    """Whether ``command`` (an lcmt_iiwa_command as drake_afc.lcm_vectors.iiwa_command_vector: [utime,
+    num_torques, torques]) is a torque command the driver has not seen (by its utime)."""
+    return command[1] >= NUM_JOINTS and command[0] != last_utime
 
 
 def external_torque_violation(tau_external: np.ndarray, limits: np.ndarray) -> str | None:
@@ -61,7 +62,8 @@ class TorqueOnlyDriver(LeafSystem):
         output_ports:
         - torque
 
-    ``lcmt_iiwa_command`` (abstract, Python message): the latest command; ``state`` (14): [q; qdot] (rad, rad/s);
+    ``lcmt_iiwa_command`` (abstract: the latest command as a BasicVector [utime, num_torques, torques (7)],
+    drake_afc.lcm_vectors.iiwa_command_serializer); ``state`` (14): [q; qdot] (rad, rad/s);
     ``torque_external`` (7, N m): what the safety check reads. ``torque`` (7, N m): the newest command's torque as
     soon as it arrives; until the first one, and from ``command_expire`` s after the last one on, the holding PD
     torque (:func:`hold_torque` about the position where the hold began, recomputed every ``period``).
@@ -82,7 +84,7 @@ class TorqueOnlyDriver(LeafSystem):
                                   else external_torque_limits, dtype=float)
         self._kp = np.asarray(DRIVER_HOLD_KP if kp is None else kp, dtype=float)
         self._kd = np.asarray(DRIVER_HOLD_KD if kd is None else kd, dtype=float)
-        self._command = self.DeclareAbstractInputPort("lcmt_iiwa_command", AbstractValue.Make(lcmt_iiwa_command()))
+        self._command = self.DeclareAbstractInputPort("lcmt_iiwa_command", vector_value(IIWA_COMMAND_SIZE))
         self._state = self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
         self._external = self.DeclareVectorInputPort("torque_external", NUM_JOINTS)
         initial = np.zeros(18)
@@ -104,7 +106,7 @@ class TorqueOnlyDriver(LeafSystem):
     def _step(self, context, discrete_state):
         t = context.get_time()
         x = np.array(context.get_discrete_state(self._xd).get_value())
-        message = self._command.Eval(context)
+        message = self._command.Eval(context).get_value()
         violation = external_torque_violation(self._external.Eval(context), self._limits)
         if violation is not None:
             raise DriverAbort(f"the robot is in an unsafe state at t = {t:.3f} s: external torque above the "
@@ -113,7 +115,7 @@ class TorqueOnlyDriver(LeafSystem):
             if x[_HAS] == 0.0 and t < self._guard:
                 raise DriverAbort(f"first command received within the driver's start guard ({t:.3f} s < "
                                   f"start_command_guard = {self._guard} s): aborting")
-            x[_HAS], x[_HOLD], x[_UTIME], x[_RECEIPT] = 1.0, 0.0, float(message.utime), t
+            x[_HAS], x[_HOLD], x[_UTIME], x[_RECEIPT] = 1.0, 0.0, message[0], t
         state = self._state.Eval(context)
         q, qdot = state[:NUM_JOINTS], state[NUM_JOINTS:]
         if x[_HAS] == 1.0 and x[_HOLD] == 0.0 and t - x[_RECEIPT] > self._expire:
@@ -124,8 +126,8 @@ class TorqueOnlyDriver(LeafSystem):
 
     def _calc_torque(self, context, output):
         x = context.get_discrete_state(self._xd).get_value()
-        message = self._command.Eval(context)
+        message = self._command.Eval(context).get_value()
         if is_new_command(message, x[_UTIME]) or (x[_HAS] == 1.0 and x[_HOLD] == 0.0):
-            output.SetFromVector(np.asarray(message.joint_torque[:NUM_JOINTS], dtype=float))
+            output.SetFromVector(message[2:])
         else:
             output.SetFromVector(x[_TAU_HOLD])

@@ -14,14 +14,18 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_afc.hardware_station import add_hardware_station, effort_limits, low_pass_pole
 from drake_afc.hardware_station_config import HardwareStationConfig
+from drake_afc.lcm_vectors import (
+    force_torque_from_vector,
+    force_torque_vector,
+    iiwa_command_from_vector,
+    iiwa_command_vector,
+)
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.robot_loop import ControllerRun, RobotLost, SimIiwaRun, run_lockstep, wait_for_messages
 from drake_afc.robot_wrench import (
     KinematicsAtE,
     estimated_force_noise_std,
     force_first_jacobian,
-    force_torque_message,
-    message_wrench,
     tool_to_world_wrench,
     wrench_from_external_torques,
 )
@@ -81,10 +85,10 @@ def test_a_tool_frame_wrench_is_rotated_into_the_world():
 
 
 def test_a_force_torque_message_round_trips():
-    message = force_torque_message(1.2345, [1, 2, 3, 4, 5, 6])
-    assert message.timestamp == 1234 or message.timestamp == 1235
-    np.testing.assert_array_equal(message_wrench(message), [1, 2, 3, 4, 5, 6])
-    assert type(message).decode(message.encode()).fz == 3.0
+    message = force_torque_from_vector([1234.0, 1, 2, 3, 4, 5, 6])
+    assert message.timestamp == 1234
+    np.testing.assert_array_equal(force_torque_vector(type(message).decode(message.encode())),
+                                  [1234, 1, 2, 3, 4, 5, 6])
 
 
 def test_friction_opposes_the_motion_and_saturates():
@@ -108,14 +112,15 @@ def test_the_drivers_pieces():
     np.testing.assert_allclose(kd, [50, 50, 50, 50, 5, 5, 5])
     np.testing.assert_allclose(kp, [62.5, 62.5, 625, 625, 625, 625, 625])
     np.testing.assert_allclose(hold_torque(np.ones(7), np.ones(7), np.zeros(7), kp, kd), -(kp + kd))
-    message = force_torque_message(0, np.zeros(6))  # not a command
     from drake import lcmt_iiwa_command
 
     command = lcmt_iiwa_command()
-    assert not is_new_command(command, -1.0)  # no torques
-    command.utime, command.num_torques, command.joint_torque = 7, 7, [0.0] * 7
-    assert is_new_command(command, -1.0) and not is_new_command(command, 7.0)
-    assert message is not None
+    assert not is_new_command(iiwa_command_vector(command), -1.0)  # no torques
+    command.utime, command.num_torques, command.joint_torque = 7, 7, [0.5] * 7
+    assert is_new_command(iiwa_command_vector(command), -1.0) and not is_new_command(iiwa_command_vector(command), 7.0)
+    back = iiwa_command_from_vector(iiwa_command_vector(command))
+    assert (back.utime, back.num_torques, list(back.joint_torque)) == (7, 7, [0.5] * 7)
+
     assert external_torque_violation(np.array([0, 0, 0, 0, 0, 0, 5.9]), np.array([60, 60, 60, 30, 12, 12, 6])) is None
     assert "joint 7" in external_torque_violation(np.array([0, 0, 0, 0, 0, 0, -6.1]),
                                                   np.array([60, 60, 60, 30, 12, 12, 6]))
