@@ -22,6 +22,7 @@ import sys
 
 # Standard library only until main() defers SIGINT and SIGTERM: the package's modules import pydrake and Dask
 # (about a second), and a Ctrl-C inside those imports would surface as their tracebacks.
+from drake_afc import robot_cli
 from drake_afc.run_folder import OutputError, signals_deferred
 
 
@@ -168,12 +169,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"drake-afc: invalid arguments: {_one_line(message)} (see {self.prog} --help)\n")
 
 
-def _import_commands() -> None:
-    """Imports what the commands run (pydrake, Dask, the package), with SIGINT and SIGTERM deferred to its end."""
+def _import_commands(command: str) -> None:
+    """Imports what ``command`` runs (pydrake, Dask, the package), with SIGINT and SIGTERM deferred to its end."""
     with signals_deferred():
         import drake_afc.replay  # noqa: F401
         import drake_afc.simulation  # noqa: F401
         import drake_afc.sweep  # noqa: F401
+        if command == "robot":
+            import drake_afc.robot_loop  # noqa: F401
 
 
 def main(argv=None) -> int:
@@ -215,9 +218,7 @@ def _parser() -> _Parser:
     replay.add_argument("--duration", type=float, default=None, metavar="S",
                         help="serve for S seconds of wall time, then exit (default: until Ctrl-C)")
     replay.add_argument("--quiet", action="store_true", help="no progress output")
-    # drake-afc robot sim|run: the controller on an LCM robot (drake_afc.robot_cli, docs/hardware.md)
-    from drake_afc import robot_cli
-    robot_cli.add_commands(sub)
+    robot_cli.add_commands(sub)  # drake-afc robot sim|run: the controller on an LCM robot (docs/hardware.md)
     for command in sub.choices.values():  # --debug also after the subcommand, without overriding the global one
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     return parser
@@ -229,7 +230,7 @@ def _main(argv) -> int:
     except KeyboardInterrupt as interrupt:  # before --debug is read
         return _interrupted(interrupt)
     try:
-        _import_commands()
+        _import_commands(args.command)
         level = logging.WARNING if args.quiet else logging.INFO
         logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
         logging.getLogger("distributed").setLevel(logging.WARNING)

@@ -19,13 +19,8 @@ import dataclasses
 import os
 import sys
 
-import yaml
-from pydrake.common.yaml import yaml_load_typed
-
-from drake_afc.hardware_station_config import HardwareStationConfig
-from drake_afc.scenario import load_scenario, read_input_file
-from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig, realistic_arm
-from drake_afc.validation import ScenarioError, shown
+# The standard library only at import: the CLI registers these commands before it imports pydrake (with the stops
+# deferred, drake_afc.cli._import_commands); run_command and load_config import what they run.
 
 WRENCH_CHOICES = {"sensor": "force_torque_sensor", "estimate": "external_torques"}
 
@@ -33,6 +28,12 @@ WRENCH_CHOICES = {"sensor": "force_torque_sensor", "estimate": "external_torques
 def load_config(schema, path=None, overrides=(), what: str = "config"):
     """A ``schema`` dataclass from the YAML file ``path`` (None: the defaults) and ``key=value`` overrides of its
     fields; validated. Errors are ScenarioError naming the file or the override."""
+    import yaml
+    from pydrake.common.yaml import yaml_load_typed
+
+    from drake_afc.scenario import read_input_file
+    from drake_afc.validation import ScenarioError, shown
+
     config = schema()
     texts = [] if path is None else [(read_input_file(path, f"{what} file"), str(path))]
     for override in overrides:
@@ -90,6 +91,10 @@ def add_commands(sub) -> None:
 
 def run_command(args) -> int:
     """Runs a parsed ``robot`` command. Errors propagate to the CLI's one-line reporting."""
+    from drake_afc.hardware_station_config import HardwareStationConfig
+    from drake_afc.scenario import load_scenario
+    from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig, realistic_arm
+
     scenario = load_scenario(args.scenario, args.overrides)
     if args.robot_command == "sim":
         from drake_afc.robot_loop import run_sim_iiwa

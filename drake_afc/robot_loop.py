@@ -41,7 +41,7 @@ from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import Scenario
 from drake_afc.sim_iiwa_lcm import build_sim_iiwa
 from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
-from drake_afc.simulation import Result, _collect_timeseries, run_folder, write_outputs
+from drake_afc.simulation import Result, collect_timeseries, run_folder, write_outputs
 
 __all__ = ["ControllerRun", "DeadlineStats", "SimIiwaRun", "run_lockstep", "run_on_robot", "run_sim_iiwa",
            "wait_for_messages"]
@@ -228,7 +228,7 @@ class ControllerRun:
         ``metrics["robot_loop"]``: the bus, the wrench source and (real time) the deadlines."""
         if self._wall_time is None:
             self._wall_time = time.perf_counter() - self._wall_start
-        timeseries = _collect_timeseries(self.handles, self.simulator.get_context())
+        timeseries = collect_timeseries(self.handles, self.simulator.get_context())
         metrics = compute_metrics(self.scenario, self.handles, timeseries)
         metrics["wall_time_s"] = self._wall_time
         metrics["realtime_factor"] = self.simulator.get_context().get_time() / self._wall_time

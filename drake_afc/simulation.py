@@ -105,7 +105,8 @@ def advance_to(simulator, t_final: float, check: NonFiniteCheck) -> None:
         raise RuntimeError(f"{failure[1]} (the simulator stopped with: {' '.join(str(error).split())})") from error
 
 
-def _collect_timeseries(handles: DiagramHandles, root_context) -> dict:
+def collect_timeseries(handles: DiagramHandles, root_context) -> dict:
+    """The run's logs at ``root_context``: name -> samples (one row per sample time) and name + "/t" -> the times."""
     series = {}
     for name, logger in handles.loggers.items():
         log = logger.FindLog(root_context)
@@ -228,7 +229,7 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
     wall_time = time.perf_counter() - wall_start
 
     root_context = simulator.get_context()
-    timeseries = _collect_timeseries(handles, root_context)
+    timeseries = collect_timeseries(handles, root_context)
     integrator = simulator.get_integrator()
     integrator_stats = {
         "scheme": scenario.simulator.integration_scheme,
