@@ -41,7 +41,8 @@ from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import Scenario
 from drake_afc.sim_iiwa_lcm import build_sim_iiwa
 from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
-from drake_afc.simulation import Result, collect_timeseries, run_folder, write_outputs
+from drake_afc.run_folder import run_folder
+from drake_afc.simulation import Result, collect_timeseries, write_outputs
 
 __all__ = ["ControllerRun", "DeadlineStats", "SimIiwaRun", "run_lockstep", "run_on_robot", "run_sim_iiwa",
            "wait_for_messages"]
