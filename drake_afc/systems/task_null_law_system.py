@@ -10,14 +10,13 @@ from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.task_state import (
     CONTACT_WRENCH_SIZE,
     DESIRED_TASK_STATE_SIZE,
-    DesiredTaskState,
 )
 
 
 class TaskNullLawSystem(LeafSystem):
     """What the adaptive and the oracle controller share: the ports, the per-context "law" cache entry that
     both outputs read (the law is evaluated once per context; it depends on all sources: inputs, time,
-    state), the references at the inputs, and the outputs. Subclasses set ``_law`` (a ControlLaw) and
+    state), and the outputs. Subclasses set ``_law`` (a ControlLaw) and
     implement ``_calc_law(context, value)``. ``cache_prototype``: the cache value each context clones (None:
     ``_calc_law`` sets a new value each time).
 
@@ -51,12 +50,6 @@ class TaskNullLawSystem(LeafSystem):
         """The cached evaluation at ``context`` (this system's context)."""
         return self._cache.Eval(context)
 
-    def _references(self, context):
-        """(Decomposition, task reference, null reference, nu_r, nudot_r, s) at the inputs of ``context``."""
-        d = self._kinematics.Eval(context)
-        desired = DesiredTaskState.unpack(self._desired.Eval(context))
-        return (d, *self._law.references(d, desired, context.get_time(), self.hold_offset(context)))
-
     def hold_offset(self, context) -> float:
         """The N2 hold target's offset (rad) at the ``hold_offset`` input; 0 when it is unconnected."""
         return float(self._hold_offset.Eval(context)[0]) if self._hold_offset.HasValue(context) else 0.0
@@ -69,10 +62,6 @@ class TaskNullLawSystem(LeafSystem):
         cached = self._cache.Eval(context)
         output.SetAtIndex(0, self._law.hold_offset_rate(self._kinematics.Eval(context),
                                                         self._reference_velocity(cached), self.hold_offset(context)))
-
-    def _measured_wrench(self, context):
-        """The contact wrench for the -F_ext feed-forward of (paper 16), or None when it is off."""
-        return self._wrench.Eval(context) if self._law.compensate_contact_wrench else None
 
     def _calc_task_force(self, context, output):
         u = self._cache.Eval(context).task_force
