@@ -20,16 +20,19 @@ from drake_afc.diagram import (
     add_nominal_trajectory,
     add_projector,
     add_reference_impedance_controller,
+    add_sampled_loop,
     build_diagram,
+    make_projector,
     nominal_plan_for,
     surface_top_face,
+    theorem1_law,
 )
 from drake_afc.metrics import first_limit_violation, time_at_limit
 from drake_afc.nonfinite import leaf_systems
-from drake_afc.plant_builder import add_simulation_plant, build_nominal_plant, probe_sdf
+from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant, build_nominal_plant, probe_sdf
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
-from drake_afc.station import Station, add_force_sensor, add_torque_saturation
+from drake_afc.station import Station, add_force_sensor, add_station, add_torque_saturation
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT_CONTACT = ["controller=!ReferenceImpedance {}", "trajectory.contact_time=0.3", "trajectory.descent=0.01",
@@ -106,6 +109,45 @@ def test_the_composition_api_and_the_scenario_file_give_the_same_trajectory():
     assert np.max(np.abs(composed[:, 7:] - by_file[:, 7:])) < 1e-3
 
 
+def test_the_sampled_loop_composes_by_hand_as_the_scenario_file_builds_it():
+    """add_sampled_loop in a diagram written by hand (station, plan, the Theorem-1 law at 1 kHz, the loop): the same
+    arm motion as the scenario file's sampled run (the guard off in both; the same systems, only the loggers
+    differ)."""
+    overrides = ["controller=!AdaptiveFuzzy {}", "simulation_duration=0.3", "output.record_replay=false",
+                 "control_period=0.001", "singularity_guard.enabled=false"]
+    scenario = load_scenario("diagrams/paper_fig3.yaml", overrides)
+    from_file = simulate(scenario)
+    builder = DiagramBuilder()
+    q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
+    n = scenario.surface.unit_normal()
+    plan = nominal_plan_for(scenario, build_nominal_plant(), q0)
+    top_face = surface_top_face(scenario, plan)
+    station = add_station(builder, scenario.plant, scenario.robot, scenario.surface, top_face,
+                          scenario.force_sensor)
+    projector = make_projector(build_nominal_plant())
+    t = scenario.trajectory
+    plan = plan_initial_error_correction(projector, plan, q0, t.correction_speed_fraction, t.correction_ramp_time,
+                                         null_motion=from_file.handles.plan.correction.null_motion)
+    source = add_nominal_trajectory(builder, plan)
+    law = theorem1_law(scenario.controller, projector, plan, q0, contact_time=t.contact_time,
+                       duration=scenario.simulation_duration, sample_period=0.001)
+    loop = add_sampled_loop(builder, law, projector, 0.001, station.GetOutputPort("state"),
+                            station.GetOutputPort("contact_wrench"), source.GetOutputPort("desired_task_state"),
+                            force_loop=scenario.force_loop, surface_normal=n, surface_point=top_face - TIP_RADIUS * n,
+                            contact_time=t.contact_time)
+    builder.Connect(loop.GetOutputPort("actuation"), station.GetInputPort("actuation"))
+    state_log = LogVectorOutput(station.GetOutputPort("state"), builder, scenario.output.log_period)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator.AdvanceTo(scenario.simulation_duration)
+    composed = state_log.FindLog(simulator.get_context()).data().T
+    by_file = from_file.timeseries["state"]
+    assert composed.shape == by_file.shape
+    np.testing.assert_allclose(composed, by_file, rtol=0, atol=1e-9)
+    assert np.max(np.abs(by_file[-1, 7:])) > 1e-3  # the arm moved
+
+
 def test_a_frame_the_plant_lacks_fails_clearly():
     builder = DiagramBuilder()
     state = builder.AddSystem(ConstantVectorSource(np.zeros(14)))
@@ -179,9 +221,12 @@ def _docstring_ports(system_class) -> tuple[list[str], list[str]]:
     return block.get("input_ports", []) or [], block.get("output_ports", []) or []
 
 
-@pytest.mark.parametrize("controller", ["!AdaptiveFuzzy {}", "!Oracle {}", "!ReferenceImpedance {}"])
-def test_every_leaf_system_documents_exactly_its_ports(controller):
-    scenario = load_scenario("diagrams/paper_fig3.yaml", [f"controller={controller}", "simulation_duration=0.1"])
+@pytest.mark.parametrize("controller, sampled", [("!AdaptiveFuzzy {}", False), ("!Oracle {}", False),
+                                                 ("!ReferenceImpedance {}", False), ("!AdaptiveFuzzy {}", True)],
+                         ids=["AdaptiveFuzzy", "Oracle", "ReferenceImpedance", "sampled_1khz"])
+def test_every_leaf_system_documents_exactly_its_ports(controller, sampled):
+    scenario = load_scenario("diagrams/paper_fig3.yaml", [f"controller={controller}", "simulation_duration=0.1",
+                                                         *(["control_period=0.001"] if sampled else [])])
     diagram, _ = build_diagram(scenario)
     checked = set()
     for system in leaf_systems(diagram):  # the station's too
@@ -192,8 +237,8 @@ def test_every_leaf_system_documents_exactly_its_ports(controller):
         assert inputs == [system.get_input_port(i).get_name() for i in range(system.num_input_ports())], cls
         assert outputs == [system.get_output_port(i).get_name() for i in range(system.num_output_ports())], cls
         checked.add(cls.__name__)
-    assert {"TaskNullSpaceProjector", "ForceSensor", "StiffnessEstimator",
-            "TrajectoryAdapter"} <= checked
+    assert ({"SampledLoop", "ForceSensor"} if sampled else {"TaskNullSpaceProjector", "ForceSensor",
+                                                            "StiffnessEstimator", "TrajectoryAdapter"}) <= checked
 
 
 def test_a_saturating_run_reports_the_time_at_the_limit_per_joint():

@@ -100,6 +100,34 @@ class _Tick:
 class SampledLoop(LeafSystem):
     """The sampled controller's tick (module docstring).
 
+    .. pydrake_system::
+
+        name: SampledLoop
+        input_ports:
+        - state
+        - contact_wrench
+        - nominal_task_state
+        output_ports:
+        - actuation
+        - desired_task_state
+        - task_pose
+        - task_velocity
+        - null_velocity
+        - manipulability
+        - task_force
+        - singular_blend
+        - hold_offset
+        - force_loop_state
+        - stiffness_estimate
+        - stability_bound
+        - estimator_status
+        - measurement_status
+        - record
+
+    ``singular_blend`` exists with a guard, ``hold_offset`` with N2's moving hold target, ``force_loop_state`` and
+    the estimator's four with the force loop; ``record`` carries every diagnostic output's signal in one vector
+    (:attr:`record_layout`).
+
     Args:
         period: the tick h (s, > 0).
         projector: the TaskNullSpaceProjector of the nominal model (used for its decomposition; it need not be in
