@@ -9,9 +9,10 @@ project (AdaptiveFuzzy, Oracle, ReferenceImpedance) with the force loop and the 
     nominal_task_state ─────┘
 
 Everything a tick computes happens in one periodic discrete update (period h, offset 0), read from one cache
-entry ("tick") that one kinematics query of the nominal model feeds: the decomposition (the projector's
-:meth:`~drake_afc.systems.projector.TaskNullSpaceProjector.compute`), the wrench filter
-(drake_afc.math.wrench_filter), the trajectory adaptation (:class:`~drake_afc.systems.trajectory_adapter.
+entry ("tick"): the decomposition of the nominal model at the measured state (the projector's
+:meth:`~drake_afc.systems.projector.TaskNullSpaceProjector.compute_at`; the law's null-space rates query the model
+at two displaced configurations too), the wrench filter (stepped at the tick,
+drake_afc.math.wrench_filter), the trajectory adaptation (:class:`~drake_afc.systems.trajectory_adapter.
 TrajectoryAdaptation`), the law (:class:`~drake_afc.systems.fuzzy_adaptive_controller.FuzzyAdaptiveLaw`,
 :class:`~drake_afc.systems.oracle_controller.OracleLaw` or :class:`~drake_afc.systems.reference_controller.
 ReferenceImpedanceLaw`), the projection to joint torques, the guard (drake_afc.systems.singularity_guard.
@@ -34,7 +35,7 @@ Ports:
   (6), ``null_velocity`` (1), ``manipulability`` (1), ``task_force`` (7) and, with their parts, ``singular_blend``
   (1), ``hold_offset`` (1, rad), ``force_loop_state`` (5), ``stiffness_estimate`` (1, N/m), ``stability_bound``
   (1, m^-2), ``estimator_status`` (3), ``measurement_status`` (2): as the continuous diagram's systems of the same
-  names.
+  names; ``record``: all of them in one vector, for one logger (:attr:`SampledLoop.record_layout`).
 """
 
 from __future__ import annotations
