@@ -33,6 +33,7 @@ from drake_afc.systems.singularity_guard import SingularityGuardConfig
 from drake_afc.validation import (
     MAX_GAIN,
     MAX_SHOWN_VALUE,
+    MIN_IK_STEP,
     ScenarioError,
     require,
     require_choice,
@@ -95,11 +96,6 @@ class TrajectoryConfig:
         require_range(self.slide_delay, f"{path}.slide_delay", 0.0, 1e4, unit="s")
         require_range(self.slide_duration, f"{path}.slide_duration", 1e-3, 1e4, unit="s")
 
-
-# The smallest step (s) of a controller's closed-loop IK pre-pass (JointInverseDynamics, and AdaptiveFuzzy's and
-# Oracle's tube centres): the pre-pass runs before the simulation, uninterrupted by max_wall_time, and takes
-# ~3 s at 1e-4 s on paper_fig3 (its time grows as 1 / ik_step).
-MIN_IK_STEP = 1e-4
 
 
 @dataclass
@@ -250,8 +246,6 @@ class Scenario:
                 f"must be one of {', '.join('!' + c.__name__ for c in typing.get_args(ControllerConfig))}, "
                 f"got {type(self.controller).__name__}")
         self.controller.validate()
-        if hasattr(self.controller, "ik_step"):  # the pre-pass's cost (MIN_IK_STEP); the config checks only > 0
-            require_range(self.controller.ik_step, "controller.ik_step", MIN_IK_STEP, 0.1, unit="s")
         self.projector.validate()
         self.output.validate()
         self.singularity_guard.validate("singularity_guard")

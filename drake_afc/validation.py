@@ -14,6 +14,10 @@ import numpy as np
 # bounded so that the loop's modes leave the integrator a step (at 1e308 an error-controlled run shrinks its step
 # without end).
 MAX_GAIN = 1e6
+# The smallest step (s) of a controller's closed-loop IK pre-pass (JointInverseDynamics, and AdaptiveFuzzy's and
+# Oracle's tube centres): the pre-pass runs before the simulation, uninterrupted by max_wall_time, and takes
+# ~3 s at 1e-4 s on paper_fig3 (its time grows as 1 / ik_step).
+MIN_IK_STEP = 1e-4
 # At most this many characters of an offending value are shown in a message.
 MAX_SHOWN_VALUE = 200
 _SHORT_REPR = reprlib.Repr()

@@ -18,7 +18,7 @@ import math
 import typing
 from dataclasses import dataclass, field
 
-from drake_afc.validation import is_real, require, require_bool
+from drake_afc.validation import MIN_IK_STEP, is_real, require, require_bool, require_range
 
 PREMISES = ("trajectory_tube", "time")
 WEIGHT_INITS = ("zero", "scaled_uniform", "literal_uniform", "nominal_prior")
@@ -232,7 +232,7 @@ class AdaptiveFuzzy(TaskNullLawConfig):
     # K_ik (1/s, > 0) of the closed-loop IK pre-pass that places the tube's centres. None: the sliding slope Lambda
     # (per task row), so that the pre-pass is the ideal closed-loop motion (s = 0 from t = 0).
     ik_gain: typing.Optional[float] = None
-    ik_step: float = 1e-3  # s (> 0), explicit-Euler step of that pre-pass
+    ik_step: float = 1e-3  # s, in [MIN_IK_STEP, 0.1]: explicit-Euler step of that pre-pass
 
     # --- initial consequents (docs/method.md (Control law)) -----------------------------------------------------------
     # "zero", "scaled_uniform" (U[0,1] * row scale), "literal_uniform" (U[0,1]), or "nominal_prior": rule l's
@@ -291,7 +291,7 @@ class AdaptiveFuzzy(TaskNullLawConfig):
             _number(self, "time_basis_horizon", path, strict=True)
         if self.ik_gain is not None:
             _number(self, "ik_gain", path, strict=True)
-        _number(self, "ik_step", path, strict=True)
+        require_range(self.ik_step, f"{path}.ik_step", MIN_IK_STEP, 0.1, unit="s")  # the pre-pass's cost
         _choice(self, "weight_init", WEIGHT_INITS, path)
         require(isinstance(self.weight_init_seed, int) and not isinstance(self.weight_init_seed, bool)
                 and self.weight_init_seed >= 0, f"{path}.weight_init_seed",
