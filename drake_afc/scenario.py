@@ -44,6 +44,8 @@ from drake_afc.validation import (
     shown,
 )
 
+# The most steps JointInverseDynamics' IK pre-pass takes (simulation_duration / ik_step; ~50 us a step here).
+MAX_IK_STEPS = 1e6
 # A scenario or sweep file is read whole: larger ones are refused.
 MAX_INPUT_FILE_BYTES = 1 << 20
 
@@ -246,6 +248,11 @@ class Scenario:
                 f"must be one of {', '.join('!' + c.__name__ for c in typing.get_args(ControllerConfig))}, "
                 f"got {type(self.controller).__name__}")
         self.controller.validate()
+        if isinstance(self.controller, JointInverseDynamics):  # its pre-pass resolves the whole run, step by step
+            steps = self.simulation_duration / self.controller.ik_step
+            require(steps <= MAX_IK_STEPS, "controller.ik_step",
+                    f"gives {steps:.3g} pre-pass steps over simulation_duration = {self.simulation_duration:g} s, more "
+                    f"than {MAX_IK_STEPS:g} (about a minute before the run starts): a larger ik_step or a shorter run")
         self.projector.validate()
         self.output.validate()
         self.singularity_guard.validate("singularity_guard")

@@ -73,6 +73,9 @@ CASES = [
      r"controller\.position_stiffness must be in \(0, 1e\+06\]"),
     ("tiny IK step", {}, _run("controller=!JointInverseDynamics {ik_step: 1e-300}"),
      r"controller\.ik_step must be in \[0\.0001, 0\.1\] s"),
+    ("IK pre-pass over a long run", {}, _run("controller=!JointInverseDynamics {ik_step: 1e-4}",
+                                             "simulation_duration=1000"),
+     r"controller\.ik_step gives 1e\+07 pre-pass steps over simulation_duration = 1000 s"),
     # issue 38: what ran too long or was read as something else
     ("tiny IK step of the fuzzy tube", {}, _run("controller.ik_step=1e-9", "max_wall_time=10"),
      r"controller\.ik_step must be in \[0\.0001, 0\.1\] s"),
