@@ -255,5 +255,17 @@ def _main(argv) -> int:
     return 1
 
 
+def run() -> None:
+    """The console script: :func:`main`, then the process's exit. Once a stop has been reported (130, 143), the
+    process ignores further SIGINT and SIGTERM while it exits: a second Ctrl-C (or one delivered late) would
+    otherwise end the interpreter's teardown by the signal itself, after the one line was printed, and the exit
+    status would be the signal's instead of 130."""
+    status = main()
+    if status in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
