@@ -31,7 +31,7 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
     The duration follows from the motion: the correction's joint path is walked kinematically in ``steps``
     steps (dq = Jbar dx, the projector's inertia-weighted inverse, plus the self-motion the controller makes:
     ``null_motion = "hold"``, the limit-aware hold of joint 2, timed on the self-motion that leaves the joint
-    speeds lowest (joint_motion.least_peak_speed_ratio), so that the clamp (adaptive_law.limit_null_reference)
+    speeds lowest (joint_motion.least_peak_speed_ratio), so that the clamp (null_clamp.limit_null_reference)
     always finds one within its bound; "speed_weighted", the controller's limit-weighted self-motion,
     adaptive_law.null_reference_speed_weighted; "none": none). A smooth trapezoid of duration T cruises at
     1 / (T - ramp), so its joint speeds peak at the path's largest per-joint slope max_i(|dq_i / dsigma| / v_i)

@@ -7,7 +7,8 @@ import math
 
 import numpy as np
 
-from drake_afc.math.adaptive_law import JOINT2, unavoidable_joint_speed
+from drake_afc.math.adaptive_law import JOINT2
+from drake_afc.math.null_clamp import unavoidable_joint_speed
 from drake_afc.math.pose_error import orientation_error_angle
 from drake_afc.math.task_state import rotation_from_quaternion_wxyz
 
@@ -132,7 +133,7 @@ def hold_speed_limit_fraction(controller) -> float:
 def joint2_hold_metrics(projector, times: np.ndarray, state: np.ndarray, velocity_limits: np.ndarray,
                         start: float = 1.0) -> dict:
     """F5 where the null space cannot hold joint 2: after ``start`` (s), the largest joint-2 speed that no
-    self-motion within ``velocity_limits`` (rad/s) could have removed (adaptive_law.unavoidable_joint_speed of
+    self-motion within ``velocity_limits`` (rad/s) could have removed (null_clamp.unavoidable_joint_speed of
     the measured task velocity, nominal kinematics) and the largest excess of abs(qdot_2) over it (rad/s). Both
     None for a run shorter than ``start``. compute_metrics passes the bound the controller keeps its joint
     reference within (hold_speed_limit_fraction)."""

@@ -1,5 +1,5 @@
 """The limit-aware reference: the planned initial-error correction (trajectory.InitialErrorCorrection, timed by
-correction.plan_initial_error_correction) and the limit-aware N2 (adaptive_law.limit_null_reference and its numba
+correction.plan_initial_error_correction) and the limit-aware N2 (null_clamp.limit_null_reference and its numba
 twin). Never above the limits where they can act, exact where the limits are not active."""
 
 import numpy as np
@@ -8,9 +8,9 @@ import pytest
 from drake_afc.correction import fastest_correction_time, plan_initial_error_correction
 from drake_afc.diagram import plan_from_initial_pose
 from drake_afc.math import compiled_law
-from drake_afc.math.adaptive_law import (
+from drake_afc.math.adaptive_law import NullReference
+from drake_afc.math.null_clamp import (
     LIMIT_MARGIN,
-    NullReference,
     _clamped,
     excess_speed_bound,
     least_peak_ratio,

@@ -19,8 +19,8 @@ from drake_afc.math.adaptive_law import (
     n2_moving_target_term,
     null_reference_n2,
     null_reference_speed_weighted,
-    unavoidable_joint_speed,
 )
+from drake_afc.math.null_clamp import unavoidable_joint_speed
 from drake_afc.math.control_law import ControlLaw
 from drake_afc.math.joint_motion import least_peak_speed_ratio
 from drake_afc.scenario import load_scenario

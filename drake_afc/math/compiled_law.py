@@ -43,13 +43,8 @@ import time
 import numpy as np
 from numba import njit
 
-from drake_afc.math.adaptive_law import (
-    JOINT2,
-    LIMIT_MARGIN,
-    AdaptiveStateLayout,
-    NullMode,
-    RobustShape,
-)
+from drake_afc.math.adaptive_law import JOINT2, AdaptiveStateLayout, NullMode, RobustShape
+from drake_afc.math.null_clamp import LIMIT_MARGIN
 from drake_afc.math.task_state import (
     DESIRED_ANGULAR_ACCELERATION,
     DESIRED_ANGULAR_VELOCITY,
@@ -84,7 +79,7 @@ _P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = 0, 6, 13, 20, 27, 
 _P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI, _P_RATE_LIMIT = 41, 42, 43, 44, 45, 46
 _P_SPEED_WEIGHTS = 47  # 7 weights 1 / L^2 of the speed-weighted self-motion before N2; all 0: N1 before N2
 _P_RATE_FLOOR = 54
-_P_LIMIT_MARGIN = 55  # adaptive_law.LIMIT_MARGIN (a parameter: numba's cache does not see other modules' constants)
+_P_LIMIT_MARGIN = 55  # null_clamp.LIMIT_MARGIN (a parameter: numba's cache does not see other modules' constants)
 _P_LAYER_WEIGHTS = 56  # 7, written per tick by set_layer_weights
 # h |dZ_2/dxi| / margin, written per tick by set_joint2_slope (adaptive_law.tick_joint2_min_abs_z; 0: the
 # continuous law's z)
@@ -643,7 +638,7 @@ def _n2_moving_target_term(q, Z, J_bar, v_r, params, out):
 
 @njit(cache=True, error_model="numpy")
 def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale, limits, margin, out):
-    """adaptive_law.limit_null_reference with its ``margin``: (v_r, vdot_r) clamped so that Jbar xdot_r +
+    """null_clamp.limit_null_reference with its ``margin``: (v_r, vdot_r) clamped so that Jbar xdot_r +
     Z v_r stays within +-limits where a self-motion can do it, else the joints beyond their limit left to the
     governor (blended over r_min in [1, 1 + margin]), with a = Jbar xdot_r and a_dot = Jbar_dot xdot_r + Jbar
     xddot_r (Jbar_dot a finite difference of the Jbar's, as the null rates). Reads xdot_r, xddot_r from ``out``."""
@@ -667,8 +662,8 @@ def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate
 
 @njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, r, r_dot, every_joint):
-    """adaptive_law._clamped: (v_r, vdot_r) clamped into the joints' intervals at r times the limits (with
-    ``every_joint`` False, a joint whose task part exceeds them at adaptive_law.excess_speed_bound)."""
+    """null_clamp._clamped: (v_r, vdot_r) clamped into the joints' intervals at r times the limits (with
+    ``every_joint`` False, a joint whose task part exceeds them at null_clamp.excess_speed_bound)."""
     lo, lo_dot, hi, hi_dot = -math.inf, 0.0, math.inf, 0.0
     for i in range(7):
         if abs(Z[i]) < 1e-9:
@@ -697,7 +692,7 @@ def _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, r, r_dot, every_joint):
 
 @njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _least_peak_ratio(a, a_dot, Z, Z_dot, limits):
-    """adaptive_law.least_peak_ratio (the same pair search, in the same order)."""
+    """null_clamp.least_peak_ratio (the same pair search, in the same order)."""
     best = 0.0
     pi = pk = -1
     for i in range(7):

@@ -19,7 +19,6 @@ from drake_afc.math.adaptive_law import (
     blend_null_references,
     hold_target_rate,
     hold_window_after_correction,
-    limit_null_reference,
     n2_moving_target_term,
     n2_numerator,
     null_reference_joint_limits,
@@ -33,6 +32,7 @@ from drake_afc.math.adaptive_law import (
     tick_damping,
     tick_joint2_min_abs_z,
 )
+from drake_afc.math.null_clamp import limit_null_reference
 from drake_afc.math.joint_motion import velocity_limit_scale
 from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DesiredTaskState

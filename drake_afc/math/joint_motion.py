@@ -18,12 +18,11 @@ from drake_afc.math.adaptive_law import (
     activation_ramp,
     hold_target_rate,
     hold_window_after_correction,
-    least_peak_ratio,
-    limit_null_reference,
     null_reference_joint_limits,
     null_reference_n2,
     null_reference_speed_weighted,
 )
+from drake_afc.math.null_clamp import least_peak_ratio, limit_null_reference
 from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.trajectory import correction_timing, rest_to_rest_profile
 
@@ -36,7 +35,7 @@ def velocity_limit_scale(qdot: np.ndarray, limits: np.ndarray) -> float:
 
 def least_peak_speed_ratio(a: np.ndarray, Z: np.ndarray, limits: np.ndarray) -> tuple[float, float]:
     """(min over v of max_i abs(a_i + Z_i v) / limits_i, the v that attains it): the self-motion v that makes the
-    joint motion a (rad/s) plus Z v slowest relative to the limits (rad/s), adaptive_law.least_peak_ratio (exact).
+    joint motion a (rad/s) plus Z v slowest relative to the limits (rad/s), null_clamp.least_peak_ratio (exact).
     Joints the self-motion cannot move (Z_i = 0) count in the ratio, not in v."""
     a, Z, limits = (np.asarray(x, dtype=float) for x in (a, Z, limits))
     zero = np.zeros(len(a))

@@ -202,7 +202,6 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         super().__init__(core.new_workspace())
         self._core = core
         self._law = core.law
-        self._rates = np.zeros(core.layout.size)  # reused derivative buffer
         # The continuous state is x / scale, so that the integrator's absolute error control allows scale x its
         # accuracy on the weights (AdaptiveFuzzy.weight_state_scale).
         self._state_scale = float(core.config.weight_state_scale)
