@@ -355,8 +355,7 @@ def test_unit_and_mass_scaling(i):
     assert unit.Lambda_v * unit.null_velocity ** 2 == pytest.approx(mass.Lambda_v * mass.null_velocity ** 2, rel=1e-9)
     np.testing.assert_array_equal(unit.Lambda_x, mass.Lambda_x)
     with pytest.raises(ValueError, match="null_scaling"):
-        decompose(q, qdot, mass.position, mass.rotation, mass.J, mass.Jdot_qdot, mass.M, mass.bias, mass.gravity,
-                  null_scaling="svd")
+        decompose(q, qdot, mass.position, mass.rotation, mass.J, mass.M, mass.model_terms, null_scaling="svd")
 
 
 def test_damping_schedule():

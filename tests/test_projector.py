@@ -23,6 +23,7 @@ from pydrake.systems.primitives import Adder
 from drake_afc.diagram import build_diagram
 from drake_afc.math.decomposition import (
     Decomposition,
+    ModelTerms,
     decompose,
     permute_drake_jacobian,
 )
@@ -66,9 +67,9 @@ def _reference(q, qdot):
                                                                  world, world))
     V_WE = frame.CalcSpatialVelocityInWorld(ctx)
     A = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)
-    d = decompose(q, qdot, X_WE.translation(), X_WE.rotation().matrix(), J,
-                  np.concatenate([A.translational(), A.rotational()]), plant.CalcMassMatrix(ctx),
-                  plant.CalcBiasTerm(ctx), -plant.CalcGravityGeneralizedForces(ctx))
+    terms = ModelTerms(Jdot_qdot=np.concatenate([A.translational(), A.rotational()]), bias=plant.CalcBiasTerm(ctx),
+                       gravity=-plant.CalcGravityGeneralizedForces(ctx))
+    d = decompose(q, qdot, X_WE.translation(), X_WE.rotation().matrix(), J, plant.CalcMassMatrix(ctx), terms)
     return d, X_WE, np.concatenate([V_WE.translational(), V_WE.rotational()])
 
 

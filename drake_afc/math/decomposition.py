@@ -15,8 +15,9 @@ finite at them (Nakamura-Hanafusa / Chiaverini damped least squares with a manip
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 from scipy.linalg import lapack
@@ -109,12 +110,21 @@ def torque_from_task_force(J: np.ndarray, Zbar: np.ndarray, task_force: np.ndarr
     return J.T @ task_force[:6] + Zbar * task_force[6]
 
 
+class ModelTerms(NamedTuple):
+    """The dynamics terms at one state that only model-based controllers read (the adaptive law does not)."""
+
+    Jdot_qdot: np.ndarray  # 6, Jdot qdot (m/s^2; rad/s^2), task rows [v; w]
+    bias: np.ndarray  # 7, C(q, qdot) qdot (N m)
+    gravity: np.ndarray  # 7, g(q): the torque that holds the arm against gravity (N m)
+
+
 @dataclass(frozen=True)
 class Decomposition:
     """Everything the controllers need about one configuration, computed once per state.
 
-    Frames: world W, tool point E. Task rows [v; w]. ``gravity`` is g(q) (the torque that holds the arm
-    against gravity, N m); ``bias`` is C(q, qdot) qdot (N m); ``Jdot_qdot`` is Jdot qdot (m/s^2; rad/s^2).
+    Frames: world W, tool point E. Task rows [v; w]. ``model_terms``: the :class:`ModelTerms` at this state, or a
+    function that computes them, called once when one of ``Jdot_qdot``, ``bias``, ``gravity`` is first read (the
+    model-free law never reads them: its tick does not pay for three more model queries).
     """
 
     q: np.ndarray
@@ -122,11 +132,8 @@ class Decomposition:
     position: np.ndarray  # p_WE (m)
     rotation: np.ndarray  # R_WE
     J: np.ndarray  # 6x7
-    Jdot_qdot: np.ndarray  # 6
     M: np.ndarray  # 7x7 nominal inertia
     M_inv: np.ndarray  # 7x7
-    bias: np.ndarray  # 7
-    gravity: np.ndarray  # 7
     Lambda_x: np.ndarray  # 6x6
     J_bar: np.ndarray  # 7x6, M^-1 J^T Lambda_x
     z: np.ndarray  # 7, cofactor vector (unscaled)
@@ -137,6 +144,26 @@ class Decomposition:
     null_velocity: float  # Zbar qdot
     manipulability: float  # |z| = sqrt(det J J^T)
     damping: float  # lambda^2 used in Lambda_x (0 away from singularities)
+    model_terms: ModelTerms | Callable[[], ModelTerms]
+
+    @functools.cached_property
+    def _terms(self) -> ModelTerms:
+        return self.model_terms() if callable(self.model_terms) else self.model_terms
+
+    @property
+    def Jdot_qdot(self) -> np.ndarray:  # noqa: N802 -- the method's symbol
+        """Jdot qdot (6; m/s^2, rad/s^2), task rows [v; w]."""
+        return self._terms.Jdot_qdot
+
+    @property
+    def bias(self) -> np.ndarray:
+        """C(q, qdot) qdot (7, N m)."""
+        return self._terms.bias
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """g(q) (7, N m): the torque that holds the arm against gravity."""
+        return self._terms.gravity
 
     @property
     def is_damped(self) -> bool:
@@ -204,13 +231,13 @@ def null_space(J: np.ndarray, M: np.ndarray, null_scaling: str = "mass", singula
     return NullSpace(z, manipulability, damping, Z, Z_bar, Lambda_v, M_inv, Lambda_x, J_bar)
 
 
-def decompose(q, qdot, position, rotation, J, Jdot_qdot, M, bias, gravity, *, null_scaling: str = "mass",
+def decompose(q, qdot, position, rotation, J, M, model_terms, *, null_scaling: str = "mass",
               singular_threshold: float = 1e-3, max_damping: float = 1e-4) -> Decomposition:
-    """Builds the Decomposition from the model quantities at one state (docs/method.md (Robot model and decomposition))."""
+    """Builds the Decomposition from the model quantities at one state (docs/method.md (Robot model and
+    decomposition)); ``model_terms`` as Decomposition's."""
     z, manipulability, damping, Z, Z_bar, Lambda_v, M_inv, Lambda_x, J_bar = null_space(
         J, M, null_scaling, singular_threshold, max_damping)
     return Decomposition(
-        q=q, qdot=qdot, position=position, rotation=rotation, J=J, Jdot_qdot=Jdot_qdot, M=M, M_inv=M_inv,
-        bias=bias, gravity=gravity, Lambda_x=Lambda_x, J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar, Lambda_v=Lambda_v,
-        task_velocity=J @ qdot, null_velocity=float(Z_bar @ qdot), manipulability=manipulability,
-        damping=damping)
+        q=q, qdot=qdot, position=position, rotation=rotation, J=J, M=M, M_inv=M_inv, Lambda_x=Lambda_x,
+        J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar, Lambda_v=Lambda_v, task_velocity=J @ qdot,
+        null_velocity=float(Z_bar @ qdot), manipulability=manipulability, damping=damping, model_terms=model_terms)

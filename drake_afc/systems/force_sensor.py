@@ -90,7 +90,8 @@ class ForceSensor(LeafSystem):
             "contact_results", AbstractValue.Make(ContactResults()))
         self._body_poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()]))
-        # The sample index and the held wrench, two groups: the wrench is a state output (read in C++).
+        # The sample index (the noise's draw; counted only by a sensor with noise, bias or a dropout) and the held
+        # wrench, two groups: the wrench is a state output (read in C++).
         self._index = self.DeclareDiscreteState(1)
         self._sample = self.DeclareDiscreteState(CONTACT_WRENCH_SIZE)
         self.DeclareInitializationDiscreteUpdateEvent(self._take_sample)
@@ -101,28 +102,30 @@ class ForceSensor(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._take_sample)
         self.DeclareStateOutputPort("contact_wrench", self._sample)
         self._clean = not np.any(self._bias) and self._noise_std == 0.0 and dropout is None
+        self._tip_index = int(tip_body_index)
+        self._no_wrench = np.zeros(CONTACT_WRENCH_SIZE)
 
     def measure(self, context) -> np.ndarray:
         """The noiseless, unbiased contact wrench at the current inputs."""
         results = self._contact_results.Eval(context)
-        X_WB = self._body_poses.Eval(context)[int(self._tip)]
+        X_WB = self._body_poses.Eval(context)[self._tip_index]
         p_WE = X_WB.GetAsMatrix34() @ self._p_BE1  # X_WB.multiply(p_BE) costs ~2x this (overload resolution)
-        contacts = []
-        for i in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(i)
-            contacts.append((info.bodyA_index(), info.bodyB_index(), info.contact_force(), info.contact_point()))
+        contacts = ((info.bodyA_index(), info.bodyB_index(), info.contact_force(), info.contact_point())
+                    for info in map(results.point_pair_contact_info, range(results.num_point_pair_contacts())))
         return tip_wrench_from_contacts(contacts, self._tip, p_WE)
 
     def _take_sample(self, context, discrete_state):
+        if self._clean:
+            results = self._contact_results.Eval(context)
+            # no noise, bias or dropout: the sample is the measurement (zero without a contact), nothing to index
+            wrench = self.measure(context) if results.num_point_pair_contacts() else self._no_wrench
+            discrete_state.get_mutable_vector(self._sample).SetFromVector(wrench)
+            return
         t = context.get_time()
         index = context.get_discrete_state(self._index).get_value()[0] + 1.0 if t > 0.0 else 0.0
-        results = self._contact_results.Eval(context)
-        if self._clean and results.num_point_pair_contacts() == 0:
-            wrench = np.zeros(CONTACT_WRENCH_SIZE)  # no contact, no noise: nothing to compute
-        else:
-            wrench = self.measure(context) + self._bias
-            if self._noise_std > 0:
-                wrench = wrench + sensor_noise_sample(self._seed, int(index), self._noise_std)
-            wrench = dropout_sample(wrench, context.get_discrete_state(self._sample).get_value(), t, self._dropout)
+        wrench = self.measure(context) + self._bias
+        if self._noise_std > 0:
+            wrench = wrench + sensor_noise_sample(self._seed, int(index), self._noise_std)
+        wrench = dropout_sample(wrench, context.get_discrete_state(self._sample).get_value(), t, self._dropout)
         discrete_state.get_mutable_vector(self._index).SetAtIndex(0, index)
         discrete_state.get_mutable_vector(self._sample).SetFromVector(wrench)

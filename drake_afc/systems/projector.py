@@ -11,6 +11,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_afc.math.decomposition import (
     Decomposition,
+    ModelTerms,
     decompose,
     permute_drake_jacobian,
     singularity_damping_torque,
@@ -39,6 +40,22 @@ class JacobianAndMass:
         return (plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, self._frame, self._zero3,
                                                   self._world, self._world),
                 plant.CalcMassMatrix(context))
+
+
+class _ModelTermsAt:
+    """The projector's model terms at one state, computed when called (a Decomposition's ``model_terms``); a copy
+    of a context's cache value shares the projector (a System is not copied)."""
+
+    __slots__ = ("_projector", "_q", "_qdot")
+
+    def __init__(self, projector, q: np.ndarray, qdot: np.ndarray):
+        self._projector, self._q, self._qdot = projector, q, qdot
+
+    def __call__(self) -> ModelTerms:
+        return self._projector.model_terms_at(self._q, self._qdot)
+
+    def __deepcopy__(self, memo):
+        return _ModelTermsAt(self._projector, self._q.copy(), self._qdot.copy())
 
 
 class TaskNullSpaceProjector(LeafSystem):
@@ -100,6 +117,7 @@ class TaskNullSpaceProjector(LeafSystem):
         self._plant = nominal_plant
         # One scratch context reused for every evaluation: creating one per call costs ~60-110 us.
         self._plant_context = nominal_plant.CreateDefaultContext()
+        self._terms_context = nominal_plant.CreateDefaultContext()  # model_terms_at's
         if not nominal_plant.HasFrameNamed(frame_name):
             frames = sorted({nominal_plant.get_frame(FrameIndex(i)).name() for i in range(nominal_plant.num_frames())})
             raise ValueError(f"the nominal plant has no frame named {frame_name!r} (its frames: {', '.join(frames)})")
@@ -110,6 +128,7 @@ class TaskNullSpaceProjector(LeafSystem):
         self._origin = np.zeros(3)  # the point of E at its frame's origin
         self._options = dict(null_scaling=null_scaling, singular_threshold=singular_threshold,
                              max_damping=max_damping)
+        self._unit_scaling, self._threshold, self._max_damping = null_scaling == "unit", singular_threshold, max_damping
         self._was_damped = False
         if not (np.isfinite(residual_damping) and residual_damping >= 0.0):
             raise ValueError(f"residual_damping must be >= 0 1/s, got {residual_damping}")
@@ -188,46 +207,56 @@ class TaskNullSpaceProjector(LeafSystem):
         return self.compute_at(np.concatenate([q, qdot]))
 
     def compute_at(self, x: np.ndarray) -> Decomposition:
-        """The decomposition at the state x = [q; qdot] (14; rad, rad/s); ValueError if it is not finite."""
+        """The decomposition at the state x = [q; qdot] (14; rad, rad/s); ValueError if it is not finite.
+
+        Its model terms (Jdot qdot, C qdot, g: what only model-based controllers read) are computed when first
+        read (:meth:`model_terms_at`)."""
         if not np.isfinite(x).all():
             raise ValueError(f"TaskNullSpaceProjector: non-finite estimated_state {x}")
-        q, qdot = x[:7], x[7:]
         plant, ctx = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(ctx, x)
         X_WE = plant.CalcRelativeTransform(ctx, self._world, self._frame)
         J_drake = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
                                                     self._world, self._world)
-        A = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
-                                              self._world, self._world)
-        Jdot_qdot = np.concatenate([A.translational(), A.rotational()])
         M = plant.CalcMassMatrix(ctx)
-        bias = plant.CalcBiasTerm(ctx)
-        gravity = -plant.CalcGravityGeneralizedForces(ctx)  # Drake returns -g(q)
-        q, qdot = np.array(q, dtype=float), np.array(qdot, dtype=float)
+        q, qdot = np.array(x[:7], dtype=float), np.array(x[7:], dtype=float)
+        terms = _ModelTermsAt(self, q, qdot)
         if self._kernels is not None:
-            d = self._compiled_decomposition(q, qdot, X_WE, J_drake, Jdot_qdot, M, bias, gravity)
+            d = self._compiled_decomposition(q, qdot, X_WE, J_drake, M, terms)
             if d is not None:
                 return d
-        return decompose(q, qdot, X_WE.translation(), X_WE.rotation().matrix(), permute_drake_jacobian(J_drake),
-                         Jdot_qdot, M, bias, gravity, **self._options)
+        return decompose(q, qdot, X_WE.translation(), X_WE.rotation().matrix(), permute_drake_jacobian(J_drake), M,
+                         terms, **self._options)
 
-    def _compiled_decomposition(self, q, qdot, X_WE, J_drake, Jdot_qdot, M, bias, gravity) -> Decomposition | None:
+    def model_terms_at(self, q: np.ndarray, qdot: np.ndarray) -> ModelTerms:
+        """Jdot qdot, C(q, qdot) qdot and g(q) of the nominal plant at (q, qdot), from a context of their own."""
+        plant, ctx = self._plant, self._terms_context
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, qdot)
+        A = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
+                                              self._world, self._world)
+        return ModelTerms(Jdot_qdot=np.concatenate([A.translational(), A.rotational()]),
+                          bias=plant.CalcBiasTerm(ctx),
+                          gravity=-plant.CalcGravityGeneralizedForces(ctx))  # Drake returns -g(q)
+
+    def _compiled_decomposition(self, q, qdot, X_WE, J_drake, M, terms) -> Decomposition | None:
         """decompose() through the kernel; None at |z| < 1e-12 or a matrix that is not positive definite (then
         decompose gives the SVD null vector, or raises)."""
         k = self._kernels
         J, M_inv, Lambda_x, J_bar = np.empty((6, 7)), np.empty((7, 7)), np.empty((6, 6)), np.empty((7, 6))
         z, Z, Z_bar = np.empty(7), np.empty(7), np.empty(7)
-        options = self._options
-        w, damping, lambda_v, status = k.decomposition_values(
-            J_drake, M, options["null_scaling"] == "unit", options["singular_threshold"], options["max_damping"],
-            J, M_inv, Lambda_x, J_bar, z, Z, Z_bar)
+        w, damping, lambda_v, status = k.decomposition_values(J_drake, M, self._unit_scaling, self._threshold,
+                                                              self._max_damping, J, M_inv, Lambda_x, J_bar, z, Z,
+                                                              Z_bar)
         if status != k.DECOMPOSITION_OK:
             return None
+        pose = X_WE.GetAsMatrix34()  # one conversion for p_WE and R_WE
+        position = pose[:, 3]
+        position.flags.writeable = False  # the kernels' argument type (RigidTransform.translation() is read-only)
         return Decomposition(
-            q=q, qdot=qdot, position=X_WE.translation(), rotation=X_WE.rotation().matrix(), J=J, Jdot_qdot=Jdot_qdot,
-            M=M, M_inv=M_inv, bias=bias, gravity=gravity, Lambda_x=Lambda_x, J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar,
-            Lambda_v=lambda_v, task_velocity=J @ qdot, null_velocity=float(Z_bar @ qdot), manipulability=w,
-            damping=damping)
+            q=q, qdot=qdot, position=position, rotation=pose[:, :3], J=J, M=M, M_inv=M_inv, Lambda_x=Lambda_x,
+            J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar, Lambda_v=lambda_v, task_velocity=J @ qdot,
+            null_velocity=float(Z_bar @ qdot), manipulability=w, damping=damping, model_terms=terms)
 
     def _calc_decomposition(self, context, value):
         result = self.compute_at(self._state_port.Eval(context))
