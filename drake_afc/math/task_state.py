@@ -12,6 +12,7 @@ All quantities are expressed in the world frame W and refer to the tool point E
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,29 +25,38 @@ DESIRED_POSITION, DESIRED_QUATERNION, DESIRED_LINEAR_VELOCITY = 0, 3, 7
 DESIRED_ANGULAR_VELOCITY, DESIRED_LINEAR_ACCELERATION, DESIRED_ANGULAR_ACCELERATION = 10, 13, 16
 
 
+def _sqrt(value: float) -> float:
+    """numpy's sqrt of a Python float: NaN below 0 (math.sqrt raises)."""
+    return math.sqrt(value) if value >= 0.0 else math.nan
+
+
 def quaternion_wxyz_from_rotation(R: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (Shepperd's method)."""
-    R = np.asarray(R, dtype=float)
-    trace = R[0, 0] + R[1, 1] + R[2, 2]
-    diag = (trace, R[0, 0], R[1, 1], R[2, 2])
-    k = int(np.argmax(diag))
+    # on Python floats: the same IEEE operations as on numpy scalars, at a fraction of their call cost
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R, dtype=float).tolist()
+    trace = r00 + r11 + r22
+    diag = (trace, r00, r11, r22)
+    k = 0  # np.argmax(diag): the first largest, or the first NaN
+    for i in (1, 2, 3):
+        if diag[i] > diag[k] or (diag[i] != diag[i] and diag[k] == diag[k]):
+            k = i
     if k == 0:
-        w = 0.5 * np.sqrt(1.0 + trace)
+        w = 0.5 * _sqrt(1.0 + trace)
         f = 0.25 / w
-        q = np.array([w, (R[2, 1] - R[1, 2]) * f, (R[0, 2] - R[2, 0]) * f, (R[1, 0] - R[0, 1]) * f])
+        q = (w, (r21 - r12) * f, (r02 - r20) * f, (r10 - r01) * f)
     elif k == 1:
-        x = 0.5 * np.sqrt(1.0 + 2.0 * R[0, 0] - trace)
+        x = 0.5 * _sqrt(1.0 + 2.0 * r00 - trace)
         f = 0.25 / x
-        q = np.array([(R[2, 1] - R[1, 2]) * f, x, (R[0, 1] + R[1, 0]) * f, (R[0, 2] + R[2, 0]) * f])
+        q = ((r21 - r12) * f, x, (r01 + r10) * f, (r02 + r20) * f)
     elif k == 2:
-        y = 0.5 * np.sqrt(1.0 + 2.0 * R[1, 1] - trace)
+        y = 0.5 * _sqrt(1.0 + 2.0 * r11 - trace)
         f = 0.25 / y
-        q = np.array([(R[0, 2] - R[2, 0]) * f, (R[0, 1] + R[1, 0]) * f, y, (R[1, 2] + R[2, 1]) * f])
+        q = ((r02 - r20) * f, (r01 + r10) * f, y, (r12 + r21) * f)
     else:
-        z = 0.5 * np.sqrt(1.0 + 2.0 * R[2, 2] - trace)
+        z = 0.5 * _sqrt(1.0 + 2.0 * r22 - trace)
         f = 0.25 / z
-        q = np.array([(R[1, 0] - R[0, 1]) * f, (R[0, 2] + R[2, 0]) * f, (R[1, 2] + R[2, 1]) * f, z])
-    return q if q[0] >= 0.0 else -q
+        q = ((r10 - r01) * f, (r02 + r20) * f, (r12 + r21) * f, z)
+    return np.array(q) if q[0] >= 0.0 else -np.array(q)
 
 
 def rotation_from_quaternion_wxyz(quat: np.ndarray) -> np.ndarray:

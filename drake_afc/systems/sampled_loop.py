@@ -51,7 +51,7 @@ from drake_afc.math.task_state import (
     CONTACT_WRENCH_SIZE,
     DESIRED_TASK_STATE_SIZE,
     TASK_POSE_SIZE,
-    pack_task_pose,
+    quaternion_wxyz_from_rotation,
 )
 from drake_afc.math.wrench_filter import filter_gain, filtered_sample
 from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveLaw, LawValue
@@ -67,35 +67,41 @@ _UPDATE_TOLERANCE = 1e-9  # of an update period: a tick an ulp before k T_u is t
 
 
 class _Tick:
-    """The cache value: what one tick computes at a context (buffers made once per context)."""
+    """The cache value: what one tick computes at a context (buffers made once per context). The signals the
+    ``record`` output carries are views of one vector, so that the tick writes them where the record reads them."""
 
-    def __init__(self, law_workspace):
+    def __init__(self, law_workspace, record_layout: dict, record_size: int):
+        self._layout, self._size = record_layout, record_size
         self.law = LawValue(law_workspace)  # the adaptive law's workspace (or the Oracle's LawEvaluation)
         self.d = None  # the Decomposition
         self.measured_wrench = self.nominal = None  # the inputs (read only)
-        self.desired = np.zeros(DESIRED_TASK_STATE_SIZE)
+        self.record = np.zeros(record_size)
+        view = {name: self.record[part] for name, part in record_layout.items()}
+        self.desired = view["desired_task_state"]
+        self.task_force = view["task_force"]
+        self.force_loop_state = view.get("force_loop_state", np.zeros(FORCE_LOOP_STATE_SIZE))
+        self._pose = view["task_pose"]
         self.wrench = np.zeros(CONTACT_WRENCH_SIZE)  # what the law's -F_ext feed-forward reads (filtered)
-        self.task_force = np.zeros(7)
         self.hold_rate = 0.0  # rad/s
         self.torque = np.zeros(7)
         self.blend = 0.0
         self.motion = None  # the adaptation's NormalMotion while active
         self.x_star, self.force = 0.0, None  # the adaptation's x_hat* (m) and measured normal force (N, or None)
-        self.force_loop_state = np.zeros(FORCE_LOOP_STATE_SIZE)
-        self._pose = np.zeros(TASK_POSE_SIZE)
         self.pose_ready = False
 
     def pose(self) -> np.ndarray:
         """[p (m); quaternion wxyz] of the tool at the tick, computed when first asked for (the loggers, the
         estimator's updates), not at every tick."""
         if not self.pose_ready:
-            self._pose[:] = pack_task_pose(self.d.position, self.d.rotation)
+            self._pose[:3] = self.d.position
+            self._pose[3:] = quaternion_wxyz_from_rotation(self.d.rotation)
             self.pose_ready = True
         return self._pose
 
     def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers
         workspace = self.law.get_value()
-        return _Tick(workspace.__deepcopy__(memo) if hasattr(workspace, "__deepcopy__") else None)
+        return _Tick(workspace.__deepcopy__(memo) if hasattr(workspace, "__deepcopy__") else None, self._layout,
+                     self._size)
 
 
 class SampledLoop(LeafSystem):
@@ -192,68 +198,72 @@ class SampledLoop(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._initialise)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._advance)
 
+        # The diagnostic outputs, each a part of the "record" output (one vector for one logger): the tick's own
+        # signals, then those held in the memory state.
+        signals = [("desired_task_state", DESIRED_TASK_STATE_SIZE), ("task_pose", TASK_POSE_SIZE),
+                   ("task_velocity", 6), ("null_velocity", 1), ("manipulability", 1), ("task_force", 7)]
+        if guard is not None:
+            signals.append(("singular_blend", 1))
+        if adaptation is not None:
+            signals.append(("force_loop_state", FORCE_LOOP_STATE_SIZE))
+        held = (["hold_offset"] if self.yields_hold else []) + (list(ESTIMATOR_GROUPS[:4]) if adaptation else [])
+        memory_slot = {name: self._slots["hold" if name == "hold_offset" else name] for name in held}
+        signals += [(name, memory_slot[name].stop - memory_slot[name].start) for name in held]
+        self._record_layout, size = {}, 0
+        for name, width in signals:
+            self._record_layout[name] = slice(size, size + width)
+            size += width
+        self._memory_reads = [(self._record_layout[name], memory_slot[name]) for name in held]
+        layout = self._record_layout
+        self._task_velocity_rows = layout["task_velocity"]
+        self._null_velocity_row, self._manipulability_row = layout["null_velocity"].start, layout["manipulability"].start
+        self._blend_row = layout["singular_blend"].start if guard is not None else None
+
         workspace = law.new_workspace() if self._adaptive else None
         self._cache = self.DeclareCacheEntry(
-            "tick", ValueProducer(allocate=AbstractValue.Make(_Tick(workspace)).Clone, calc=self._calc_tick),
+            "tick", ValueProducer(allocate=AbstractValue.Make(_Tick(workspace, layout, size)).Clone,
+                                  calc=self._calc_tick),
             prerequisites_of_calc={self.all_sources_ticket()})
         ticket = {self._cache.ticket()}
         memory_ticket = {self.discrete_state_ticket(self._memory)}
 
         self.DeclareStateOutputPort("actuation", self._torque)
-        self._record_layout, self._record_reads = {}, []  # the "record" output: every signal below, one vector
-        self._record_size = 0
-        memory_reads = []
-
-        def output(name, size, read):
-            self.DeclareVectorOutputPort(name, BasicVector(size),
-                                         lambda context, out: out.SetFromVector(read(self._cache.Eval(context))),
-                                         prerequisites_of_calc=ticket)
-            self._add_to_record(name, size, read)
-
-        def memory_output(name, slot=None):
-            part = self._slots[slot or name]
-            self.DeclareVectorOutputPort(
-                name, BasicVector(part.stop - part.start),
-                lambda context, out: out.SetFromVector(context.get_discrete_state(self._memory).get_value()[part]),
-                prerequisites_of_calc=memory_ticket)
-            self._add_to_record(name, part.stop - part.start, None)
-            memory_reads.append((self._record_layout[name], part))
-
-        output("desired_task_state", DESIRED_TASK_STATE_SIZE, lambda tick: tick.desired)
-        output("task_pose", TASK_POSE_SIZE, _Tick.pose)
-        output("task_velocity", 6, lambda tick: tick.d.task_velocity)
-        output("null_velocity", 1, lambda tick: [tick.d.null_velocity])
-        output("manipulability", 1, lambda tick: [tick.d.manipulability])
-        output("task_force", 7, lambda tick: tick.task_force)
-        if guard is not None:
-            output("singular_blend", 1, lambda tick: [tick.blend])
-        if self.yields_hold:
-            memory_output("hold_offset", "hold")
-        if adaptation is not None:
-            output("force_loop_state", FORCE_LOOP_STATE_SIZE, lambda tick: tick.force_loop_state)
-            for name in ESTIMATOR_GROUPS[:4]:
-                memory_output(name)
-        self._memory_reads = memory_reads
-        self._record = np.zeros(self._record_size)
-        self.DeclareVectorOutputPort("record", BasicVector(self._record.size), self._calc_record,
+        port_order = ["desired_task_state", "task_pose", "task_velocity", "null_velocity", "manipulability",
+                      "task_force", "singular_blend", "hold_offset", "force_loop_state", *ESTIMATOR_GROUPS[:4]]
+        for name in (name for name in port_order if name in layout):
+            if name in memory_slot:
+                part = memory_slot[name]
+                self.DeclareVectorOutputPort(
+                    name, BasicVector(part.stop - part.start),
+                    lambda context, out, part=part: out.SetFromVector(
+                        context.get_discrete_state(self._memory).get_value()[part]),
+                    prerequisites_of_calc=memory_ticket)
+            else:
+                part = layout[name]
+                self.DeclareVectorOutputPort(
+                    name, BasicVector(part.stop - part.start),
+                    lambda context, out, part=part: out.SetFromVector(self._record_of(context)[part]),
+                    prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("record", BasicVector(size),
+                                     lambda context, out: out.SetFromVector(self._record_of(context)),
                                      prerequisites_of_calc=ticket | memory_ticket)
 
-    def _add_to_record(self, name: str, size: int, read) -> None:
-        start = self._record_size
-        self._record_layout[name] = slice(start, start + size)
-        self._record_size += size
-        if read is not None:
-            self._record_reads.append((self._record_layout[name], read))
-
-    def _calc_record(self, context, output) -> None:
-        # one output for a logger: the signals of the named ports, read in one call per log instant
-        tick, record = self._cache.Eval(context), self._record
-        for part, read in self._record_reads:
-            record[part] = read(tick)
-        memory = context.get_discrete_state(self._memory).get_value()
-        for part, slot in self._memory_reads:
-            record[part] = memory[slot]
-        output.SetFromVector(record)
+    def _record_of(self, context) -> np.ndarray:
+        """The record vector at ``context``: the tick's signals (written by the tick where they are views of it, the
+        rest here) and the memory's."""
+        tick = self._cache.Eval(context)
+        record, d = tick.record, tick.d
+        tick.pose()
+        record[self._task_velocity_rows] = d.task_velocity
+        record[self._null_velocity_row] = d.null_velocity
+        record[self._manipulability_row] = d.manipulability
+        if self._blend_row is not None:
+            record[self._blend_row] = tick.blend
+        if self._memory_reads:
+            memory = context.get_discrete_state(self._memory).get_value()
+            for part, slot in self._memory_reads:
+                record[part] = memory[slot]
+        return record
 
     # --- accessors ---------------------------------------------------------------------------------------
     @property
