@@ -256,7 +256,10 @@ class CompiledLaw:
         self._null_mode = int(law.null_mode)
         rates = law.null_rates
         self._rates = rates
+        self._sampled, self._yields_hold = law.sample_period is not None, law.yields_hold
+        self._activation = tuple(law.joint2_activation) if self._null_mode == _N2 else None
         if rates is not None:
+            self._jacobian_and_mass = rates.drake_jacobian_and_mass
             self._step, self._central = rates.step, rates.scheme == "central"
             self._unit = rates.null_scaling == "unit"
             self._threshold, self._max_damping = rates.singular_threshold, rates.max_damping
@@ -293,7 +296,7 @@ class CompiledLaw:
 
     def _null_space_at(self, q, with_jbar, Z, Z_bar, J_bar):
         """Z, Zbar (, Jbar) of the nominal model at q into the buffers (NullSpaceRates.evaluate)."""
-        J_drake, M = self._rates.drake_jacobian_and_mass(q)
+        J_drake, M = self._jacobian_and_mass(q)
         w = self._k.null_space_values(J_drake, M, self._unit, self._threshold, self._max_damping, with_jbar,
                                       Z, Z_bar, J_bar)
         if w < 1e-12:  # singular J (SVD null vector) or a matrix that is not positive definite: the reference
@@ -318,17 +321,17 @@ class CompiledLaw:
 
     def evaluate(self, d, desired, wrench, t: float, x, value, hold_offset: float = 0.0) -> None:
         ws = value.get_mutable_value()
-        law, mode = self._law, self._null_mode
-        if law.sample_period is not None:  # the robust term's per-row boundary layer (boundary_layer_at)
-            self._k.set_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, self._layer_factor, self._params)
-        if law.yields_hold:
-            self._k.set_joint2_reference(self._params, law.joint2_reference + hold_offset)
+        law, mode, params = self._law, self._null_mode, self._params
+        if self._sampled:  # the robust term's per-row boundary layer (boundary_layer_at)
+            self._k.set_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, self._layer_factor, params)
+        if self._yields_hold:
+            self._k.set_joint2_reference(params, law.joint2_reference + hold_offset)
         beta = beta_dot = 0.0
         if mode == _N2:  # blended in from N1 over the activation window
-            beta, beta_dot = activation_ramp(t, *law.joint2_activation)
+            beta, beta_dot = activation_ramp(t, *self._activation)
         q, qdot, Z, Z_bar, J_bar = d.q, d.qdot, d.Z, d.Z_bar, d.J_bar
-        if beta > 0.0 and law.sample_period is not None:
-            self._k.set_joint2_slope(self._params, self._joint2_slope_factor * abs(self._joint2_slope(d, ws)))
+        if beta > 0.0 and self._sampled:
+            self._k.set_joint2_slope(params, self._joint2_slope_factor * abs(self._joint2_slope(d, ws)))
         Z_hi, Z_bar_hi, J_bar_hi = Z_lo, Z_bar_lo, J_bar_lo = Z, Z_bar, J_bar
         scale = 0.0
         if mode != _N0:

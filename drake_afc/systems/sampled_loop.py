@@ -194,6 +194,10 @@ class SampledLoop(LeafSystem):
             start += value.size
         self._memory = self.DeclareDiscreteState(np.concatenate([value for _, value in parts]))
         self._estimator_slots = [self._slots[name] for name in ESTIMATOR_GROUPS] if adaptation is not None else []
+        slot = self._slots.get  # the parts the tick reads, named once
+        self._weights_slot, self._wrench_slot = slot("weights"), slot("wrench_memory")
+        self._filter_slot, self._activation_slot = slot("filter"), slot("activation")
+        self._estimate_row = self._slots["stiffness_estimate"].start if adaptation is not None else None
 
         self.DeclareInitializationDiscreteUpdateEvent(self._initialise)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._advance)
@@ -337,20 +341,18 @@ class SampledLoop(LeafSystem):
     # --- the tick ----------------------------------------------------------------------------------------
     def _calc_tick(self, context, value) -> None:
         tick = value.get_mutable_value()
-        slots = self._slots
         t = context.get_time()
         memory = context.get_discrete_state(self._memory).get_value()
-        d = self._projector.compute_at(self._state_port.Eval(context))
-        tick.d = d
+        d = tick.d = self._projector.compute_at(self._state_port.Eval(context))
         tick.pose_ready = False
         wrench = tick.measured_wrench = self._wrench_port.Eval(context)
         nominal = tick.nominal = self._nominal_port.Eval(context)
-        if self._adaptation is None:
+        adaptation = self._adaptation
+        if adaptation is None:
             tick.desired[:] = nominal
         else:
-            adaptation = self._adaptation
-            activation, filter_state = memory[slots["activation"]], memory[slots["filter"]]
-            tick.x_star = adaptation.x_star(memory[slots["stiffness_estimate"]][0], t)
+            activation, filter_state = memory[self._activation_slot], memory[self._filter_slot]
+            tick.x_star = adaptation.x_star(memory[self._estimate_row], t)
             tick.force = adaptation.force(wrench)
             active = activation[0] > 0.5
             tick.motion = (adaptation.normal_motion(filter_state, activation, tick.x_star, tick.force, d, t) if active
@@ -359,7 +361,7 @@ class SampledLoop(LeafSystem):
             tick.force_loop_state[:] = adaptation.force_loop_state(active, filter_state, nominal, tick.x_star,
                                                                    tick.force)
         if self._alpha is not None:
-            tick.wrench[:] = filtered_sample(memory[slots["wrench_memory"]], wrench, self._alpha)
+            tick.wrench[:] = filtered_sample(memory[self._wrench_slot], wrench, self._alpha)
         else:
             tick.wrench[:] = wrench
         tick.task_force[:] = self._task_force(tick, memory, t)
@@ -377,7 +379,7 @@ class SampledLoop(LeafSystem):
             return law.task_force(d, tick.desired, tick.wrench, t)
         hold = memory[0]
         if self._adaptive:
-            law.evaluate(tick.law, d, tick.desired, tick.wrench, t, memory[self._slots["weights"]], hold)
+            law.evaluate(tick.law, d, tick.desired, tick.wrench, t, memory[self._weights_slot], hold)
             cached = tick.law.get_value()
             u, finite = law.backend.task_force(cached)
             nu_r = law.backend.reference_velocity(cached)
@@ -404,16 +406,16 @@ class SampledLoop(LeafSystem):
     def _advance(self, context, discrete_state):
         """The tick's update: the held torque, and every state one tick on."""
         tick = self._cache.Eval(context)
-        slots, t = self._slots, context.get_time()
+        t = context.get_time()
         memory = context.get_discrete_state(self._memory).get_value()
         after = discrete_state.get_mutable_vector(self._memory).get_mutable_value()  # starts as a copy of memory
         discrete_state.get_mutable_vector(self._torque).SetFromVector(tick.torque)
         after[0] = memory[0] + self._period * tick.hold_rate
         if self._adaptive:
-            weights = slots["weights"]
+            weights = self._weights_slot
             self._law.advance(tick.law.get_value(), tick.d, memory[weights], t, after[weights])
-        if self._alpha is not None and np.all(np.isfinite(tick.wrench)):
-            after[slots["wrench_memory"]] = tick.wrench
+        if self._alpha is not None and np.isfinite(tick.wrench).all():
+            after[self._wrench_slot] = tick.wrench
         if self._adaptation is not None:
             self._advance_force_loop(memory, after, tick, t)
         return EventStatus.Succeeded()
@@ -421,11 +423,10 @@ class SampledLoop(LeafSystem):
     def _advance_force_loop(self, memory: np.ndarray, after: np.ndarray, tick: _Tick, t: float) -> None:
         """The adaptation's step and, at the first tick of an update period T_u, the estimator's update (both
         from the state before this tick, as the continuous diagram's simultaneous events)."""
-        slots = self._slots
-        stepped = self._adaptation.tick(memory[slots["filter"]], memory[slots["activation"]], tick.nominal,
+        stepped = self._adaptation.tick(memory[self._filter_slot], memory[self._activation_slot], tick.nominal,
                                         tick.x_star, tick.force, tick.d, t, self._step, tick.motion)
         if stepped is not None:
-            after[slots["filter"]], after[slots["activation"]] = stepped
+            after[self._filter_slot], after[self._activation_slot] = stepped
         if self._estimation.updates and self._starts_update_period(t):
             groups = [memory[part] for part in self._estimator_slots]
             updated = self._estimation.update(groups, tick.measured_wrench, tick.pose(), t)
