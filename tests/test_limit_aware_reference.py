@@ -136,9 +136,10 @@ def test_the_clamped_null_reference_keeps_every_joint_within_the_limits_where_a_
         if least <= 1.0:
             assert np.all(np.abs(qdot) <= limits * (1 + 1e-12))  # every joint, also one whose task part exceeds
             if np.all(np.abs(a + Z * null.v_r) <= limits):
-                assert out == null  # exact where no bound is active
+                assert out[:2] == null and not out.bounded  # exact where no bound is active
             else:
                 clamped += 1
+                assert out.bounded
                 # on the bound of the joint that binds: |qdot_i| = L_i, and vdot_r is that bound's rate
                 binding = np.argmin(limits - np.abs(qdot))
                 assert abs(qdot[binding]) == pytest.approx(limits[binding], rel=1e-9)
@@ -159,6 +160,44 @@ def test_the_clamped_null_reference_keeps_every_joint_within_the_limits_where_a_
             within = _within_rule(null, a, Z, limits)
             assert min(every, within) - 1e-12 <= out.v_r <= max(every, within) + 1e-12
     assert clamped > 300 and beyond > 300 and blended > 10
+
+
+def test_in_the_blend_band_a_reference_no_bound_reaches_is_not_marked_clamped():
+    """The flag, not the result's identity or value, says whether a bound is active: inside the blend band (1 < r_min
+    < 1 + margin) a v_r that lies within both rules' intervals comes back with its value and ``bounded`` False (the
+    law then adds N2's moving-target term, as the compiled law does), one beyond them with ``bounded`` True."""
+    rng = np.random.default_rng(11)
+    free = held = 0
+    for _ in range(4000):
+        a, a_dot, Z, Z_dot, limits = _random_case(rng)
+        least = least_peak_speed_ratio(a, Z, limits)[0]
+        a *= rng.uniform(1.0, 1.0 + LIMIT_MARGIN) / least  # into the band: r_min scales with a
+        least = least_peak_speed_ratio(a, Z, limits)[0]
+        if not 1.0 < least < 1.0 + LIMIT_MARGIN:
+            continue
+        null = NullReference(float(rng.normal(scale=0.5)), float(rng.normal()))
+        out = limit_null_reference(null, a, a_dot, Z, Z_dot, limits)
+        every = _clamped(null, a, a_dot, Z, Z_dot, limits, 2.0 * least - 1.0, 0.0, every_joint=True)
+        within = _clamped(null, a, a_dot, Z, Z_dot, limits, 1.0, 0.0, every_joint=False)
+        if not (every.bounded or within.bounded):
+            free += 1
+            assert not out.bounded and out.v_r == null.v_r and out.vdot_r == null.vdot_r
+        else:
+            held += 1
+            assert out.bounded
+        J_bar = np.zeros((7, 6))
+        J_bar[:, 0] = a  # a = Jbar xdot_r with xdot_r = e_1; a_dot = 0 (the flag does not depend on it)
+        _, _, bounded = compiled_law._limit_null_reference(null.v_r, null.vdot_r, Z, Z_dot, J_bar, J_bar, J_bar, 0.0,
+                                                           limits, LIMIT_MARGIN, _clamp_buffer())
+        assert bounded == out.bounded
+    assert free > 100 and held > 100
+
+
+def _clamp_buffer() -> np.ndarray:
+    """law_step's buffer as _limit_null_reference reads it, with xdot_r = e_1 and xddot_r = 0."""
+    out = np.zeros(compiled_law.OUT_SIZE)
+    out[compiled_law.OUT_NU_R] = 1.0
+    return out
 
 
 def test_the_excess_bound_holds_the_task_part_meets_the_limit_and_its_rate_is_its_derivative():

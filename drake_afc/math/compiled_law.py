@@ -641,7 +641,8 @@ def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate
     """null_clamp.limit_null_reference with its ``margin``: (v_r, vdot_r) clamped so that Jbar xdot_r +
     Z v_r stays within +-limits where a self-motion can do it, else the joints beyond their limit left to the
     governor (blended over r_min in [1, 1 + margin]), with a = Jbar xdot_r and a_dot = Jbar_dot xdot_r + Jbar
-    xddot_r (Jbar_dot a finite difference of the Jbar's, as the null rates). Reads xdot_r, xddot_r from ``out``."""
+    xddot_r (Jbar_dot a finite difference of the Jbar's, as the null rates). Reads xdot_r, xddot_r from ``out``.
+    Returns (v_r, vdot_r, bounded): ``bounded`` as null_clamp.ClampedNullReference's."""
     a = np.empty(7)
     a_dot = np.empty(7)
     for i in range(7):
@@ -649,15 +650,16 @@ def _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate
     r_min, r_min_dot = _least_peak_ratio(a, a_dot, Z, Z_dot, limits)
     if r_min <= 1.0:
         return _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, 1.0, 0.0, True)
-    within_v, within_vdot = _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, 1.0, 0.0, False)
+    within_v, within_vdot, within_bounded = _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, 1.0, 0.0, False)
     if r_min >= 1.0 + margin:
-        return within_v, within_vdot
-    every_v, every_vdot = _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, 2.0 * r_min - 1.0, 2.0 * r_min_dot,
-                                   True)
+        return within_v, within_vdot, within_bounded
+    every_v, every_vdot, every_bounded = _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, 2.0 * r_min - 1.0,
+                                                  2.0 * r_min_dot, True)
     x = (r_min - 1.0) / margin
     beta, beta_dot = x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x) * r_min_dot / margin
     return (every_v + beta * (within_v - every_v),
-            every_vdot + beta * (within_vdot - every_vdot) + beta_dot * (within_v - every_v))
+            every_vdot + beta * (within_vdot - every_vdot) + beta_dot * (within_v - every_v),
+            (every_bounded and beta < 1.0) or (within_bounded and beta > 0.0))
 
 
 @njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
@@ -684,10 +686,10 @@ def _clamped(v_r, vdot_r, a, a_dot, Z, Z_dot, limits, r, r_dot, every_joint):
         if b2 < hi:
             hi, hi_dot = b2, d2
     if v_r < lo:
-        return lo, lo_dot
+        return lo, lo_dot, True
     if v_r > hi:
-        return hi, hi_dot
-    return v_r, vdot_r
+        return hi, hi_dot, True
+    return v_r, vdot_r, False
 
 
 @njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
@@ -805,10 +807,8 @@ def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desir
                                   beta, beta_dot, params, out, speed_weighted, v_sw, vdot_sw)
     limited = False
     if governed and null_mode == _N2 and (beta > 0.0 or speed_weighted):  # ControlLaw.references: limit-aware
-        v_unlimited = v_r
-        v_r, vdot_r = _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale,
-                                            speed_limits, params[_P_LIMIT_MARGIN], out)
-        limited = v_r != v_unlimited
+        v_r, vdot_r, limited = _limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, rate_scale,
+                                                     speed_limits, params[_P_LIMIT_MARGIN], out)
     if null_mode == _N2 and beta > 0.0 and params[_P_J2GAIN] > 0.0 and not limited:
         vdot_r += beta * _n2_moving_target_term(q, Z, J_bar, v_r, params, out)
     out[OUT_NU_R + 6] = v_r

@@ -194,12 +194,13 @@ class ControlLaw:
                                          self.joint2_reference + hold_offset, self.joint2_gain, min_abs_z)
                 if before is not None:
                     null = blend_null_references(before, null, beta, beta_dot)
-            unlimited = null
+            bounded = False
             if self.speed_limits is not None:
-                null = limit_null_reference(null, d.J_bar @ task.xdot_r,
-                                            J_bar_dot @ task.xdot_r + d.J_bar @ task.xddot_r, d.Z, Z_dot,
-                                            self.speed_limits)
-            if self.yields_hold and null is unlimited:  # (a clamped vdot_r follows its bound instead)
+                clamped = limit_null_reference(null, d.J_bar @ task.xdot_r,
+                                               J_bar_dot @ task.xdot_r + d.J_bar @ task.xddot_r, d.Z, Z_dot,
+                                               self.speed_limits)
+                null, bounded = NullReference(clamped.v_r, clamped.vdot_r), clamped.bounded
+            if self.yields_hold and not bounded:  # (a clamped vdot_r follows its bound instead)
                 term = n2_moving_target_term(d.J_bar[j], task.xdot_r, float(d.Z[j]), null.v_r, float(d.q[j]),
                                              self.joint2_reference + hold_offset, self.joint2_gain, min_abs_z)
                 null = NullReference(null.v_r, null.vdot_r + beta * term)

@@ -6,6 +6,7 @@ kernels (drake_afc.math.compiled_law._limit_null_reference)."""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -21,8 +22,18 @@ from drake_afc.math.smoothstep import smoothstep, smoothstep_slope
 LIMIT_MARGIN = 0.05
 
 
+class ClampedNullReference(NamedTuple):
+    """A null reference after :func:`limit_null_reference`: (v_r (m/s-like null speed), vdot_r) and whether a joint's
+    bound is active, i.e. whether v_r and vdot_r follow a bound (in part, inside the blend band) rather than the
+    reference that came in. The law reads the flag, never the identity or the value of the result."""
+
+    v_r: float
+    vdot_r: float
+    bounded: bool
+
+
 def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
-                         limits: np.ndarray, margin: float = LIMIT_MARGIN) -> NullReference:
+                         limits: np.ndarray, margin: float = LIMIT_MARGIN) -> ClampedNullReference:
     """The null reference clamped so that the joint reference velocity qdot_r = a + Z^T v_r (rad/s; a = Jbar
     xdot_r, the task part, a_dot its rate) stays within +-``limits`` (rad/s) on every joint, where a self-motion
     can do it; elsewhere the joints that still exceed their limit are left to the reference speed governor.
@@ -47,7 +58,8 @@ def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, 
     there; near the wrist singularity (q_6 -> 0) the loop then slid along |a_2| = L_2, chattering between the
     two, and the integrator's steps shrank below a microsecond (docs/faults.md, "A passage by the wrist singularity").
     vdot_r follows the active bound b = (sigma r L_i - a_i) / Z_i: -(a_dot_i + b Z_dot_i) / Z_i + sigma r_dot L_i / Z_i,
-    and the blend's rate.
+    and the blend's rate. ``bounded``: whether a bound is active in a rule that carries weight (the first with
+    weight 1 - beta, the second with beta).
     """
     r_min, r_min_dot = least_peak_ratio(a, a_dot, Z, Z_dot, limits)[:2]
     if r_min <= 1.0:
@@ -58,8 +70,10 @@ def limit_null_reference(null: NullReference, a: np.ndarray, a_dot: np.ndarray, 
     every = _clamped(null, a, a_dot, Z, Z_dot, limits, 2.0 * r_min - 1.0, 2.0 * r_min_dot, every_joint=True)
     x = (r_min - 1.0) / margin
     beta, beta_dot = smoothstep(x), smoothstep_slope(x) * r_min_dot / margin
-    return NullReference(every.v_r + beta * (within.v_r - every.v_r),
-                         every.vdot_r + beta * (within.vdot_r - every.vdot_r) + beta_dot * (within.v_r - every.v_r))
+    return ClampedNullReference(
+        every.v_r + beta * (within.v_r - every.v_r),
+        every.vdot_r + beta * (within.vdot_r - every.vdot_r) + beta_dot * (within.v_r - every.v_r),
+        (every.bounded and beta < 1.0) or (within.bounded and beta > 0.0))
 
 
 def excess_speed_bound(a_i: float, a_i_dot: float, bound: float, bound_dot: float) -> tuple[float, float]:
@@ -75,7 +89,7 @@ def excess_speed_bound(a_i: float, a_i_dot: float, bound: float, bound_dot: floa
 
 
 def _clamped(null: NullReference, a, a_dot, Z, Z_dot, limits, r: float, r_dot: float,
-             every_joint: bool) -> NullReference:
+             every_joint: bool) -> ClampedNullReference:
     """``null`` clamped into the intersection of the joints' intervals {v: |a_i + Z_i v| <= B_i} over every joint
     with Z_i != 0 (see limit_null_reference): B_i = r L_i, or (``every_joint`` False) for a joint whose task part
     exceeds r L_i, B_i = excess_speed_bound (its interval then holds 0, as the others' do)."""
@@ -96,10 +110,10 @@ def _clamped(null: NullReference, a, a_dot, Z, Z_dot, limits, r: float, r_dot: f
         if b2 < hi:
             hi, hi_dot = b2, d2
     if null.v_r < lo:
-        return NullReference(lo, lo_dot)
+        return ClampedNullReference(lo, lo_dot, True)
     if null.v_r > hi:
-        return NullReference(hi, hi_dot)
-    return null
+        return ClampedNullReference(hi, hi_dot, True)
+    return ClampedNullReference(null.v_r, null.vdot_r, False)
 
 
 def least_peak_ratio(a: np.ndarray, a_dot: np.ndarray, Z: np.ndarray, Z_dot: np.ndarray,
