@@ -75,6 +75,9 @@ FLOORS = {
     "cpp_reference_sampled_1khz": dict(control_period=1e-3),
     "python_kinematics_floor": dict(python_kinematics=True),
     "python_kinematics_floor_sampled_1khz": dict(control_period=1e-3, python_kinematics=True),
+    # the model queries of the sampled adaptive law's tick and nothing else: the state's pose, J and M, and J and M
+    # at the two displaced configurations of its finite differences (along qdot, and along Z for N2's damping)
+    "python_law_queries_floor_sampled_1khz": dict(control_period=1e-3, python_kinematics="law"),
 }
 
 
@@ -84,9 +87,12 @@ class KinematicsPassThrough(LeafSystem):
     controller's torque through unchanged. Continuous: at every derivative evaluation; with ``period``: once per
     tick in a periodic event, the torque held between ticks (a zero-order hold). A floor, not a controller."""
 
-    def __init__(self, nominal_plant, period: float | None = None):
+    def __init__(self, nominal_plant, period: float | None = None, queries: str = "kinematics"):
         super().__init__()
         self._plant, self._context = nominal_plant, nominal_plant.CreateDefaultContext()
+        self._law_queries = queries == "law"  # the sampled law's: pose, J, M, then J and M at two displaced q
+        self._displaced = nominal_plant.CreateDefaultContext()
+        self._directions = np.eye(7)[:2] * 1e-6
         self._frame, self._world = nominal_plant.GetFrameByName(TOOL_FRAME), nominal_plant.world_frame()
         self._origin = np.zeros(3)
         self._state = self.DeclareVectorInputPort("estimated_state", 14)
@@ -100,11 +106,18 @@ class KinematicsPassThrough(LeafSystem):
 
     def _torque_after_kinematics(self, context) -> np.ndarray:
         plant, ctx, frame, world, origin = self._plant, self._context, self._frame, self._world, self._origin
-        plant.SetPositionsAndVelocities(ctx, self._state.Eval(context))
+        x = self._state.Eval(context)
+        plant.SetPositionsAndVelocities(ctx, x)
         plant.CalcRelativeTransform(ctx, world, frame)
         plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, origin, world, world)
-        plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, frame, origin, world, world)
+        if not self._law_queries:
+            plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, frame, origin, world, world)
         plant.CalcMassMatrix(ctx)
+        if self._law_queries:
+            for direction in self._directions:
+                plant.SetPositions(self._displaced, x[:7] + direction)
+                plant.CalcJacobianSpatialVelocity(self._displaced, JacobianWrtVariable.kV, frame, origin, world, world)
+                plant.CalcMassMatrix(self._displaced)
         return self._torque.Eval(context)
 
     def _calc_torque(self, context, output):
@@ -114,13 +127,13 @@ class KinematicsPassThrough(LeafSystem):
         discrete_state.get_mutable_vector(0).SetFromVector(self._torque_after_kinematics(context))
 
 
-def cpp_reference(scenario, control_period: float | None = None, python_kinematics: bool = False):
+def cpp_reference(scenario, control_period: float | None = None, python_kinematics: bool | str = False):
     """Plant + C++ InverseDynamicsController + C++ trajectory sources; nothing else.
 
     With ``control_period`` its torque is held by a ZeroOrderHold (the C++ floor of a sampled loop: an
     integrator stop per tick); with ``python_kinematics`` it passes through a KinematicsPassThrough (at every
     evaluation or, with ``control_period``, at every tick instead of the hold): the floor of any Python
-    task-space controller."""
+    task-space controller (``python_kinematics="law"``: the sampled adaptive law's queries instead)."""
     builder = DiagramBuilder()
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
     projector = TaskNullSpaceProjector(build_nominal_plant())  # IK pre-pass only, not in the diagram
@@ -133,7 +146,8 @@ def cpp_reference(scenario, control_period: float | None = None, python_kinemati
                                             duration=scenario.simulation_duration)
     torque = controller.get_output_port_control()
     if python_kinematics:
-        floor = builder.AddSystem(KinematicsPassThrough(projector.nominal_plant, control_period))
+        queries = "law" if python_kinematics == "law" else "kinematics"
+        floor = builder.AddSystem(KinematicsPassThrough(projector.nominal_plant, control_period, queries))
         builder.Connect(sim.plant.get_state_output_port(sim.arm), floor.GetInputPort("estimated_state"))
         builder.Connect(torque, floor.GetInputPort("torque"))
         torque = floor.get_output_port()
@@ -198,7 +212,8 @@ def _controller_name(variant: str, scenarios: dict) -> str:
         return "InverseDynamicsController (C++ only)"
     if variant in FLOORS:
         floor = FLOORS[variant]
-        return ("InverseDynamicsController" + (" through Python kinematics" if floor.get("python_kinematics") else "")
+        through = {True: " through Python kinematics", "law": " through the sampled law's Python model queries"}
+        return ("InverseDynamicsController" + through.get(floor.get("python_kinematics"), "")
                 + (", 1 kHz hold" if floor.get("control_period") else ""))
     return type(scenarios[variant].controller).__name__
 
