@@ -108,6 +108,23 @@ def test_outputs_match_drake_and_decompose(projector):
     assert np.linalg.norm(d.gravity) > 1.0 and d.gravity @ ref.gravity > 0
 
 
+def test_model_terms_are_computed_when_read_and_belong_to_their_state(projector):
+    """Jdot qdot, C qdot and g of a Decomposition are the ones of its own state, read before or after the projector
+    has moved on to other states (its context, or the terms' own), and computed once."""
+    ref, _, _ = _reference(Q0, QDOT)
+    x0, x1 = np.concatenate([Q0, QDOT]), np.concatenate([Q0 + 0.1, -QDOT])
+    read_at_once = projector.compute_at(x0)
+    read_at_once.gravity  # noqa: B018 -- read on the projector's context, still at x0
+    read_later = projector.compute_at(x0)
+    projector.compute_at(x1)
+    projector.bias_terms(Q0 - 0.2, np.ones((1, 7)))  # read on the terms' own context
+    for d in (read_at_once, read_later):
+        for name in ("Jdot_qdot", "bias", "gravity"):
+            np.testing.assert_allclose(getattr(d, name), getattr(ref, name), rtol=1e-12, atol=1e-12, err_msg=name)
+        assert d.bias is d.bias  # computed once
+    assert not np.allclose(projector.compute_at(x1).bias, ref.bias)
+
+
 def test_generalized_force_is_the_torque_map(projector):
     context = _context(projector, Q0, QDOT)
     d = _eval(projector, context, "kinematics")

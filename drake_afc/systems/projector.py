@@ -43,19 +43,20 @@ class JacobianAndMass:
 
 
 class _ModelTermsAt:
-    """The projector's model terms at one state, computed when called (a Decomposition's ``model_terms``); a copy
-    of a context's cache value shares the projector (a System is not copied)."""
+    """The projector's model terms at one state, computed when called (a Decomposition's ``model_terms``): on the
+    projector's own context while it still holds that state (its kinematics then computed already), else on a
+    context of their own. A copy of a context's cache value shares the projector (a System is not copied)."""
 
-    __slots__ = ("_projector", "_q", "_qdot")
+    __slots__ = ("_projector", "_q", "_qdot", "_evaluation")
 
-    def __init__(self, projector, q: np.ndarray, qdot: np.ndarray):
-        self._projector, self._q, self._qdot = projector, q, qdot
+    def __init__(self, projector, q: np.ndarray, qdot: np.ndarray, evaluation: int):
+        self._projector, self._q, self._qdot, self._evaluation = projector, q, qdot, evaluation
 
     def __call__(self) -> ModelTerms:
-        return self._projector.model_terms_at(self._q, self._qdot)
+        return self._projector.model_terms_at(self._q, self._qdot, self._evaluation)
 
     def __deepcopy__(self, memo):
-        return _ModelTermsAt(self._projector, self._q.copy(), self._qdot.copy())
+        return _ModelTermsAt(self._projector, self._q.copy(), self._qdot.copy(), -1)
 
 
 class TaskNullSpaceProjector(LeafSystem):
@@ -118,6 +119,7 @@ class TaskNullSpaceProjector(LeafSystem):
         # One scratch context reused for every evaluation: creating one per call costs ~60-110 us.
         self._plant_context = nominal_plant.CreateDefaultContext()
         self._terms_context = nominal_plant.CreateDefaultContext()  # model_terms_at's
+        self._evaluations = 0  # compute_at's calls (which state the projector's context holds)
         if not nominal_plant.HasFrameNamed(frame_name):
             frames = sorted({nominal_plant.get_frame(FrameIndex(i)).name() for i in range(nominal_plant.num_frames())})
             raise ValueError(f"the nominal plant has no frame named {frame_name!r} (its frames: {', '.join(frames)})")
@@ -195,6 +197,7 @@ class TaskNullSpaceProjector(LeafSystem):
         """C(q, w) w of the nominal plant for each row w of ``velocities`` (k x 7), at one q: k x 7."""
         plant, ctx = self._plant, self._plant_context
         plant.SetPositions(ctx, q)
+        self._evaluations += 1  # the context no longer holds the last compute_at's state
         velocities = np.atleast_2d(velocities)
         out = np.empty(velocities.shape)
         for k, w in enumerate(velocities):
@@ -215,12 +218,13 @@ class TaskNullSpaceProjector(LeafSystem):
             raise ValueError(f"TaskNullSpaceProjector: non-finite estimated_state {x}")
         plant, ctx = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(ctx, x)
+        self._evaluations += 1  # the state the projector's context holds (model_terms_at)
         X_WE = plant.CalcRelativeTransform(ctx, self._world, self._frame)
         J_drake = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
                                                     self._world, self._world)
         M = plant.CalcMassMatrix(ctx)
         q, qdot = np.array(x[:7], dtype=float), np.array(x[7:], dtype=float)
-        terms = _ModelTermsAt(self, q, qdot)
+        terms = _ModelTermsAt(self, q, qdot, self._evaluations)
         if self._kernels is not None:
             d = self._compiled_decomposition(q, qdot, X_WE, J_drake, M, terms)
             if d is not None:
@@ -228,11 +232,17 @@ class TaskNullSpaceProjector(LeafSystem):
         return decompose(q, qdot, X_WE.translation(), X_WE.rotation().matrix(), permute_drake_jacobian(J_drake), M,
                          terms, **self._options)
 
-    def model_terms_at(self, q: np.ndarray, qdot: np.ndarray) -> ModelTerms:
-        """Jdot qdot, C(q, qdot) qdot and g(q) of the nominal plant at (q, qdot), from a context of their own."""
-        plant, ctx = self._plant, self._terms_context
-        plant.SetPositions(ctx, q)
-        plant.SetVelocities(ctx, qdot)
+    def model_terms_at(self, q: np.ndarray, qdot: np.ndarray, evaluation: int = -1) -> ModelTerms:
+        """Jdot qdot, C(q, qdot) qdot and g(q) of the nominal plant at (q, qdot). ``evaluation``: the count of
+        :meth:`compute_at` calls when (q, qdot) was set on the projector's context; while it is the latest, that
+        context (its kinematics computed) answers, else a context of the terms' own."""
+        plant = self._plant
+        if evaluation == self._evaluations:
+            ctx = self._plant_context
+        else:
+            ctx = self._terms_context
+            plant.SetPositions(ctx, q)
+            plant.SetVelocities(ctx, qdot)
         A = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
                                               self._world, self._world)
         return ModelTerms(Jdot_qdot=np.concatenate([A.translational(), A.rotational()]),
