@@ -103,3 +103,14 @@ def test_in_the_continuous_loop_the_filter_computes_once_per_sample_not_per_deri
     evaluations = simulator.get_integrator().get_num_derivative_evaluations()
     assert len(calls) <= 52  # 50 samples, the initial one and the last publish
     assert evaluations >= 2 * len(calls)
+
+
+def test_all_finite_is_numpys_answer():
+    from drake_afc.math.finite import all_finite
+
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        v = rng.normal(size=int(rng.integers(0, 15)))
+        if v.size and rng.random() < 0.5:
+            v[rng.integers(v.size)] = rng.choice([np.nan, np.inf, -np.inf])
+        assert all_finite(v) == bool(np.isfinite(v).all())

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_afc.math.finite import all_finite
 from drake_afc.validation import is_real, require
 
 DROPOUT_MODES = ("nan", "freeze")
@@ -106,4 +107,4 @@ def finite_wrench(wrench) -> typing.Optional[np.ndarray]:
     evaluate (e.g. the -F_ext feed-forward), which leaves the motion loop it wraps intact.
     """
     w = np.asarray(wrench, dtype=float)
-    return w if np.isfinite(w).all() else None
+    return w if all_finite(w) else None

@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from drake_afc.math.finite import all_finite
+
 __all__ = ["filter_gain", "filtered_sample"]
 
 
@@ -31,7 +33,7 @@ def filtered_sample(memory: np.ndarray, sample: np.ndarray, alpha: float) -> np.
     sample): memory + alpha (sample - memory); the sample itself where it is not finite (all six entries: a
     dropout makes the whole wrench unknown)."""
     sample = np.asarray(sample, dtype=float)
-    if not np.all(np.isfinite(sample)):
+    if not all_finite(sample):
         return sample.copy()
     memory = np.asarray(memory, dtype=float)
     return memory + alpha * (sample - memory)

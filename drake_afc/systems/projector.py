@@ -16,6 +16,7 @@ from drake_afc.math.decomposition import (
     permute_drake_jacobian,
     singularity_damping_torque,
 )
+from drake_afc.math.finite import all_finite
 from drake_afc.math.task_state import TASK_POSE_SIZE, pack_task_pose
 
 _log = logging.getLogger(__name__)
@@ -214,7 +215,7 @@ class TaskNullSpaceProjector(LeafSystem):
 
         Its model terms (Jdot qdot, C qdot, g: what only model-based controllers read) are computed when first
         read (:meth:`model_terms_at`)."""
-        if not np.isfinite(x).all():
+        if not all_finite(np.asarray(x)):
             raise ValueError(f"TaskNullSpaceProjector: non-finite estimated_state {x}")
         plant, ctx = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(ctx, x)
@@ -301,7 +302,7 @@ class TaskNullSpaceProjector(LeafSystem):
     def generalized_force(self, d: Decomposition, task_force: np.ndarray, t: float) -> np.ndarray:
         """tau (N m) of the ``generalized_force`` output for the Decomposition ``d`` and ``task_force`` at time t
         (s); ValueError for a non-finite task force."""
-        if not np.isfinite(task_force).all():
+        if not all_finite(np.asarray(task_force)):
             raise ValueError(f"TaskNullSpaceProjector: non-finite task_force {task_force} at t={t}")
         tau = d.torque(task_force)
         if d.is_damped:

@@ -46,6 +46,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
+from drake_afc.math.finite import all_finite
 from drake_afc.math.force_loop import force_loop_step
 from drake_afc.math.task_state import (
     CONTACT_WRENCH_SIZE,
@@ -414,7 +415,7 @@ class SampledLoop(LeafSystem):
         if self._adaptive:
             weights = self._weights_slot
             self._law.advance(tick.law.get_value(), tick.d, memory[weights], t, after[weights])
-        if self._alpha is not None and np.isfinite(tick.wrench).all():
+        if self._alpha is not None and all_finite(tick.wrench):
             after[self._wrench_slot] = tick.wrench
         if self._adaptation is not None:
             self._advance_force_loop(memory, after, tick, t)
