@@ -462,7 +462,7 @@ _COLD_COMPILE = """
 import json, sys
 from drake_afc.math import compiled_law
 compiled_law.compile_kernels()
-indexed = {name: len(getattr(compiled_law, name)._cache._cache_file._load_index())
+indexed = {name: len(compiled_law._kernel(name)._cache._cache_file._load_index())
            for name in (*compiled_law._law_step_callee_signatures(), *compiled_law._KERNEL_CALLS)}
 stats = compiled_law.law_step.stats
 json.dump({"indexed": indexed, "law_step_loaded": sum(stats.cache_hits.values()),
@@ -537,3 +537,44 @@ def test_the_speed_weighted_correction_changes_the_null_reference_only_before_th
     assert values["speed_weighted"][0] == pytest.approx(expected, rel=1e-9)
     assert values["none"][0] != pytest.approx(expected, rel=1e-3)  # N1 there
     assert values["speed_weighted"][1] == pytest.approx(values["none"][1], rel=1e-12)  # N2 in both
+
+
+def test_the_kernel_sources_cover_every_module_the_kernels_import():
+    """A kernel's cached machine code is dropped when a file in compiled_layout.KERNEL_SOURCES changes: the list must
+    name every drake_afc.math module a kernel module imports (a constant read from another is frozen into it)."""
+    import ast
+    from pathlib import Path
+
+    from drake_afc.math import compiled_layout
+
+    math_dir = Path(compiled_layout.__file__).parent
+    sources = set(compiled_layout.KERNEL_SOURCES)
+    for name in ("compiled_layout", "compiled_linalg", "compiled_law_step", "compiled_update"):
+        assert name in sources
+        for node in ast.walk(ast.parse((math_dir / f"{name}.py").read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module.startswith("drake_afc.math."):
+                assert node.module.split(".")[2] in sources, f"{name} imports {node.module}"
+
+
+def test_stale_kernel_caches_are_dropped_when_a_source_changes(tmp_path):
+    from types import SimpleNamespace
+
+    from drake_afc.kernel_cache import drop_stale_caches
+
+    source = tmp_path / "kernels.py"
+    source.write_text("A = 1\n")
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    dispatcher = SimpleNamespace(_cache=SimpleNamespace(cache_path=str(cache)))
+    files = ["compiled_x.f-1.py311.nbi", "compiled_x.f-1.py311.1.nbc", "other.g-2.py311.nbi"]
+    for name in files:
+        (cache / name).write_text("")
+    assert drop_stale_caches(dispatcher, [source], "compiled_")  # no stamp yet: dropped
+    assert sorted(p.name for p in cache.iterdir() if not p.name.endswith(".lock")) == ["compiled_.sources",
+                                                                                          "other.g-2.py311.nbi"]
+    (cache / files[0]).write_text("")
+    assert not drop_stale_caches(dispatcher, [source], "compiled_")  # the same sources: kept
+    assert (cache / files[0]).exists()
+    source.write_text("A = 2\n")
+    assert drop_stale_caches(dispatcher, [source], "compiled_")  # a changed source: dropped
+    assert not (cache / files[0]).exists()

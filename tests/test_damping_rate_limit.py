@@ -10,7 +10,7 @@ import scipy.linalg
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_afc.diagram import build_diagram
-from drake_afc.math import compiled_law
+from drake_afc.math import compiled_linalg
 from drake_afc.math.adaptive_law import bounded_rate_task_damping, control_force
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.scenario import load_scenario
@@ -90,14 +90,14 @@ def test_the_kernel_solve_matches_and_refuses_an_indefinite_inertia():
     k, s = rng.uniform(1.0, 600.0, 6), rng.normal(size=6)
     Lambda = _random_spd(rng, 1e4)
     force = np.empty(6)
-    assert compiled_law._rate_limited_damping_force(k, 1000.0, 0.0, Lambda, s, force)
+    assert compiled_linalg._rate_limited_damping_force(k, 1000.0, 0.0, Lambda, s, force)
     np.testing.assert_allclose(force, bounded_rate_task_damping(k, Lambda, 1000.0, 0.0) @ s, rtol=1e-9,
                                atol=1e-12 * np.abs(force).max())
-    assert compiled_law._rate_limited_damping_force(k, 1000.0, 100.0, Lambda, s, force)  # with the floor
+    assert compiled_linalg._rate_limited_damping_force(k, 1000.0, 100.0, Lambda, s, force)  # with the floor
     np.testing.assert_allclose(force, bounded_rate_task_damping(k, Lambda, 1000.0, 100.0) @ s, rtol=1e-9,
                                atol=1e-12 * np.abs(force).max())
     indefinite = Lambda - 2.0 * np.linalg.eigvalsh(Lambda).max() * np.eye(6)
-    assert not compiled_law._rate_limited_damping_force(k, 1000.0, 0.0, indefinite, s, force)
+    assert not compiled_linalg._rate_limited_damping_force(k, 1000.0, 0.0, indefinite, s, force)
 
 
 def test_config_rejects_a_bad_limit_or_scale():

@@ -1,8 +1,8 @@
 """The package's layers: math (no pydrake) <- systems <- the application (composition, station, simulation, CLI).
 
-drake_afc/validation.py is the bottom layer (imports nothing of the package); drake_afc/math/** imports neither
-pydrake nor drake_afc.systems nor the application; drake_afc/systems/** imports nothing of the application.
-Imports inside functions count too.
+drake_afc/validation.py and drake_afc/kernel_cache.py (the numba cache's plumbing) are the bottom layer (they import
+nothing of the package, nor pydrake); drake_afc/math/** imports neither pydrake nor drake_afc.systems nor the
+application; drake_afc/systems/** imports nothing of the application. Imports inside functions count too.
 """
 
 import ast
@@ -14,7 +14,8 @@ import pytest
 from pydrake.systems.framework import LeafSystem
 
 PACKAGE = Path(__file__).resolve().parents[1] / "drake_afc"
-APPLICATION = sorted(p.stem for p in PACKAGE.glob("*.py") if p.stem not in ("__init__", "validation"))
+BOTTOM = ("validation", "kernel_cache")
+APPLICATION = sorted(p.stem for p in PACKAGE.glob("*.py") if p.stem not in ("__init__", *BOTTOM))
 
 
 def _imports(path: Path) -> set[str]:
@@ -56,9 +57,10 @@ def test_systems_import_no_application_module(path):
     assert not bad, f"{path.name} imports {bad}"
 
 
-def test_validation_is_the_bottom_layer():
-    bad = sorted(n for n in _imports(PACKAGE / "validation.py") if n.split(".")[0] in ("drake_afc", "pydrake"))
-    assert not bad, f"validation.py imports {bad}"
+@pytest.mark.parametrize("name", BOTTOM)
+def test_the_bottom_layer_imports_nothing_of_the_package(name):
+    bad = sorted(n for n in _imports(PACKAGE / f"{name}.py") if n.split(".")[0] in ("drake_afc", "pydrake"))
+    assert not bad, f"{name}.py imports {bad}"
 
 
 @pytest.mark.parametrize("path", _modules("systems"), ids=lambda p: p.name)

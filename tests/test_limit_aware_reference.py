@@ -7,7 +7,7 @@ import pytest
 
 from drake_afc.correction import fastest_correction_time, plan_initial_error_correction
 from drake_afc.diagram import plan_from_initial_pose
-from drake_afc.math import compiled_law
+from drake_afc.math import compiled_law, compiled_law_step
 from drake_afc.math.adaptive_law import NullReference
 from drake_afc.math.null_clamp import (
     LIMIT_MARGIN,
@@ -187,7 +187,7 @@ def test_in_the_blend_band_a_reference_no_bound_reaches_is_not_marked_clamped():
             assert out.bounded
         J_bar = np.zeros((7, 6))
         J_bar[:, 0] = a  # a = Jbar xdot_r with xdot_r = e_1; a_dot = 0 (the flag does not depend on it)
-        _, _, bounded = compiled_law._limit_null_reference(null.v_r, null.vdot_r, Z, Z_dot, J_bar, J_bar, J_bar, 0.0,
+        _, _, bounded = compiled_law_step._limit_null_reference(null.v_r, null.vdot_r, Z, Z_dot, J_bar, J_bar, J_bar, 0.0,
                                                            limits, LIMIT_MARGIN, _clamp_buffer())
         assert bounded == out.bounded
     assert free > 100 and held > 100
@@ -292,7 +292,7 @@ def test_the_compiled_clamp_equals_the_numpy_reference():
         out[compiled_law.OUT_NUDOT_R:compiled_law.OUT_NUDOT_R + 6] = xddot_r
         scale = 1e6
         v_r, vdot_r = float(rng.normal(scale=3.0)), float(rng.normal())
-        got = compiled_law._limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, scale, limits,
+        got = compiled_law_step._limit_null_reference(v_r, vdot_r, Z, Z_dot, J_bar, J_bar_hi, J_bar_lo, scale, limits,
                                                  LIMIT_MARGIN, out)
         a_dot = (J_bar_hi - J_bar_lo) * scale @ xdot_r + J_bar @ xddot_r
         want = limit_null_reference(NullReference(v_r, vdot_r), J_bar @ xdot_r, a_dot, Z, Z_dot, limits)

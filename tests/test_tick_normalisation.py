@@ -252,7 +252,7 @@ def test_small_robust_gains_keep_the_boundary_layer():
 def test_the_compiled_layer_weights_equal_the_reference():
     """compiled_law.set_layer_weights (the compiled backend writes w into law_step's parameters) against
     robust_layer_weights, on random arms, damped and exact inverses, and ticks."""
-    from drake_afc.math import compiled_law
+    from drake_afc.math import compiled_law, compiled_layout
 
     rng = np.random.default_rng(12)
     for _ in range(20):
@@ -260,7 +260,7 @@ def test_the_compiled_layer_weights_equal_the_reference():
         damping, Lambda_v, h = rng.choice([0.0, 1e-4]), 10.0 ** rng.uniform(-1.0, 1.0), 10.0 ** rng.uniform(-4, -2)
         params = np.zeros(compiled_law.PARAM_SIZE)
         compiled_law.set_layer_weights(J, M_inv, damping, Lambda_v, robust_layer_factor(h), params)
-        slots = np.arange(compiled_law._P_LAYER_WEIGHTS, compiled_law._P_LAYER_WEIGHTS + 7)
+        slots = np.arange(compiled_layout._P_LAYER_WEIGHTS, compiled_layout._P_LAYER_WEIGHTS + 7)
         np.testing.assert_allclose(params[slots], robust_layer_weights(J, M_inv, damping, Lambda_v, h), rtol=1e-12)
         assert not np.delete(params, slots).any()  # nothing else written
 

@@ -1,7 +1,7 @@
 """The limit-aware clamp of the null reference (docs/method.md, "References and sliding vector"): v_r kept where
 the joint reference velocity a + Z^T v_r stays within the velocity limits, with the least achievable peak speed
 ratio and the speed bound of a joint whose task part exceeds its limit. Plain numpy, the reference of the compiled
-kernels (drake_afc.math.compiled_law._limit_null_reference)."""
+kernels (drake_afc.math.compiled_law_step._limit_null_reference)."""
 
 from __future__ import annotations
 
