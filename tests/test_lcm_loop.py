@@ -137,7 +137,8 @@ def test_two_processes_on_udpm():
     try:
         scenario = load_scenario(SAMPLED, ["simulation_duration=0.6", "control_period=0.004",
                                            "output.log_period=0.004", "output.record_replay=false", *CALM])
-        config = HardwareStationConfig(lcm_url=url, status_timeout=0.5)  # real time on a shared machine: a late status is not the point here
+        # real time on a shared machine: a late status is not what this test is about (test_hardware_station.py: test_stale_status_stops_the_controller)
+        config = HardwareStationConfig(lcm_url=url, status_timeout=0.5)
         run = ControllerRun(scenario, config)
         run.wait_for_robot()
         run.initialize()
