@@ -142,8 +142,11 @@ def _kernel_calls() -> dict:
     x = np.zeros(_CONSEQUENTS_PER_RULE * R + 7)
     centres, inv_widths = np.zeros((R, 7)), np.ones((R, 7))
     phis, out = np.zeros((2, R)), np.zeros(OUT_SIZE)
-    params = pack_parameters(np.ones(6), np.ones(7), np.ones(7), np.zeros(7), -np.ones(7), np.ones(7),
-                             0.0, 1.0, 0.1, 1.0, 0.05, 1000.0)
+    params = pack_parameters(sliding_slope=np.ones(6), damping=np.ones(7), posture_gain=np.ones(7), q_ref=np.zeros(7),
+                             q_min=-np.ones(7), q_max=np.ones(7), joint2_reference=0.0, joint2_gain=1.0,
+                             joint2_min_abs_z=0.1, joint_limit_gain=1.0, boundary_layer=0.05,
+                             damping_rate_limit=1000.0, null_mode=0, robust_shape=0,
+                             premise_kind=int(PremiseKind.TUBE))
     zeros7 = np.zeros(7)
     position, centres_b = _read_only(np.zeros(3)), _read_only(np.zeros((R, 14)))
     centres = _read_only(centres)
@@ -160,9 +163,8 @@ def _kernel_calls() -> dict:
                                                  zeros7, zeros7, 1.0, 1e-3, np.zeros(x.size), np.zeros((7, 7))),
         "law_step": lambda: law_step(
             0.0, zeros7, zeros7, position, rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
-            Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0, 0.0, 0.0, 1.0, np.ones(7),
-            0.0, 0.0, False, params, 0, int(PremiseKind.TUBE), centres, inv_widths, centres_b, np.ones((R, 14)),
-            phis, out),
+            Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0.0, 0.0, 1.0, params, centres,
+            inv_widths, centres_b, np.ones((R, 14)), phis, out),
     }
 
 

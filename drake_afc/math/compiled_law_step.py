@@ -37,19 +37,25 @@ from drake_afc.math.compiled_layout import (
     _O_GX,
     _PREMISE_TIME,
     _P_DAMPING,
+    _P_GOVERNED,
     _P_J2GAIN,
     _P_J2REF,
     _P_JLGAIN,
     _P_LAYER_WEIGHTS,
     _P_LIMIT_MARGIN,
+    _P_NULL_MODE,
     _P_PHI,
+    _P_PREMISE_KIND,
     _P_POSTURE,
     _P_QMAX,
     _P_QMIN,
     _P_QREF,
     _P_RATE_FLOOR,
     _P_RATE_LIMIT,
+    _P_ROBUST_SHAPE,
     _P_SLOPE,
+    _P_SPEED_BAND,
+    _P_SPEED_LIMITS,
     _P_SPEED_WEIGHTS,
     _SAT,
     STATUS_FORCE_NOT_FINITE,
@@ -392,24 +398,28 @@ def _firing_strengths(u, centres, inv_widths, phi, scratch):
 @njit(cache=True, error_model="numpy")
 def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desired, wrench, use_wrench, x,
              Z, Z_bar, J_bar, lambda_v, Lambda_x, Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, rate_scale,
-             null_mode,
-             beta, beta_dot, manipulability, speed_limits, band_full, band_off, governed,
-             params, robust_shape, premise_kind, centres_a, inv_widths_a, centres_b, inv_widths_b, phis, out):
-    """One evaluation of the adaptive law into ``out`` (layout OUT_*) and ``phis`` (2 x R: the rule bases' firing
+             beta, beta_dot, manipulability, params, centres_a, inv_widths_a, centres_b, inv_widths_b, phis, out):
+    """One evaluation of the adaptive law into ``out`` (layout OUTPUT) and ``phis`` (2 x R: the rule bases' firing
     strengths; row 0 drives A_t, G_x, G_v; row 1 B_tx, B_tv). Returns a STATUS_* code.
 
     Inputs: time t (s), the projector's decomposition at (q, qdot) (position (m), rotation R_WE, J qdot,
     Zbar qdot, Z, Zbar, Jbar, Lambda_v, Lambda_x (the task inertia the damping rate limit uses)), the desired
-    state (19), the measured wrench [N; N m] (used when
-    ``use_wrench`` and finite), the adaptive state x. The null-space rates along qdot are finite differences
-    (Z_hi - Z_lo) * rate_scale, etc.: forward, hi at q + h qdot, lo at q, rate_scale = 1/h; central, hi/lo at
-    q +- h qdot, rate_scale = 1/2h (NullSpaceRates.rates); only the joint-2 rows of the Jbar's are read.
-    ``null_mode`` (adaptive_law.NullMode), ``beta``/``beta_dot`` the N2 activation; with ``governed``, the reference speed
-    governor (ControlLaw.references) at the ``manipulability``: ``speed_limits`` (rad/s, the fraction applied),
-    fully below ``band_full``, blended out up to ``band_off``; ``params`` (pack_parameters);
-    ``robust_shape`` (adaptive_law.RobustShape); ``premise_kind`` PremiseKind.TIME (rule base a on u = t) or .TUBE
-    (a on q, b on [q; qdot]).
+    state (19), the measured wrench [N; N m] (used when ``use_wrench`` and finite), the adaptive state x. The
+    null-space rates along qdot are finite differences (Z_hi - Z_lo) * rate_scale, etc.: forward, hi at q + h qdot,
+    lo at q, rate_scale = 1/h; central, hi/lo at q +- h qdot, rate_scale = 1/2h (NullSpaceRates.rates); only the
+    joint-2 rows of the Jbar's are read. ``beta``/``beta_dot`` the N2 activation, ``manipulability`` where the
+    reference speed governor (ControlLaw.references) applies. ``params`` (layout PARAMETERS, pack_parameters): the
+    law's constants, among them its null mode (adaptive_law.NullMode), robust shape (adaptive_law.RobustShape),
+    premise (PremiseKind.TIME: rule base a on u = t; TUBE: a on q, b on [q; qdot]) and, when governed, the
+    governor's speed limits (rad/s, the fraction applied), applied fully below the first manipulability of its band
+    and blended out up to the second.
     """
+    null_mode = int(params[_P_NULL_MODE])
+    robust_shape = int(params[_P_ROBUST_SHAPE])
+    premise_kind = int(params[_P_PREMISE_KIND])
+    governed = params[_P_GOVERNED] > 0.5
+    speed_limits = params[_P_SPEED_LIMITS:_P_SPEED_LIMITS + 7]
+    band_full, band_off = params[_P_SPEED_BAND], params[_P_SPEED_BAND + 1]
     _task_reference(position, rotation, task_velocity, desired, params, out)
     # null-space rates along qdot (finite differences, NullSpaceRates.rates)
     Z_dot = np.empty(7)

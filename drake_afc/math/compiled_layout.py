@@ -5,7 +5,9 @@ Part of the compiled law (drake_afc.math.compiled_law: the kernels' entry points
 
 from __future__ import annotations
 
+import enum
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -21,31 +23,70 @@ from drake_afc.math.task_state import (
     DESIRED_QUATERNION,
 )
 
-import enum
-from pathlib import Path
+
+class FlatLayout:
+    """The named parts of a flat float64 buffer, in the order given as (name, size): the kernels read a part at its
+    offset (module constants taken from here, never written by hand), Python packs and reads it by name."""
+
+    def __init__(self, parts):
+        self._parts, start = {}, 0
+        for name, size in parts:
+            self._parts[name] = slice(start, start + int(size))
+            start += int(size)
+        self.size = start
+
+    def offset(self, name: str) -> int:
+        return self._parts[name].start
+
+    def part(self, name: str) -> slice:
+        return self._parts[name]
+
+    @property
+    def names(self) -> tuple:
+        return tuple(self._parts)
+
 
 # ---------------------------------------------------------------------------------------------------------
 # Buffer layouts (offsets into flat float64 arrays, so that a call passes a few arrays, not dozens)
 # ---------------------------------------------------------------------------------------------------------
-# law_step's output buffer: [u (7); s (7); nu_r (7); nudot_r (7); e (6); e_dot (6); R_e (9, row-major); eta]
-OUT_U, OUT_S, OUT_NU_R, OUT_NUDOT_R, OUT_E, OUT_E_DOT, OUT_R_E, OUT_ETA = 0, 7, 14, 21, 28, 34, 40, 49
-OUT_SIZE = 50
+OUTPUT = FlatLayout([("u", 7), ("s", 7), ("nu_r", 7), ("nudot_r", 7), ("e", 6), ("e_dot", 6),
+                     ("R_e", 9),  # row-major
+                     ("eta", 1)])
+"""law_step's output buffer: [F_x; F_n], s, nu_r, nudot_r, the pose error e and its rate, R_e and the quaternion's
+scalar part."""
+OUT_U, OUT_S, OUT_NU_R, OUT_NUDOT_R, OUT_E, OUT_E_DOT, OUT_R_E, OUT_ETA = (OUTPUT.offset(name) for name in OUTPUT.names)
+OUT_SIZE = OUTPUT.size
 
-# the law's constant parameters: [Lambda (6); K (7); lambda_q (7); q_ref (7); q_min (7); q_max (7);
-#  q_2,ref; lambda_2; min |Z_2|; k_jl; boundary layer phi; damping rate limit d_max (0: off);
-#  speed weights (7); damping rate floor d_min (0: off); the limit clamp's margin; the boundary layer's weights
-#  w (7; phi_i = max(phi, w_i delta_hat_i), adaptive_law.tick_boundary_layer; all 0: phi, the continuous law)]
-_P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = 0, 6, 13, 20, 27, 34
-_P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI, _P_RATE_LIMIT = 41, 42, 43, 44, 45, 46
-_P_SPEED_WEIGHTS = 47  # 7 weights 1 / L^2 of the speed-weighted self-motion before N2; all 0: N1 before N2
-_P_RATE_FLOOR = 54
-_P_LIMIT_MARGIN = 55  # null_clamp.LIMIT_MARGIN (a parameter: numba's cache does not see other modules' constants)
-_P_LAYER_WEIGHTS = 56  # 7, written per tick by set_layer_weights
-# h |dZ_2/dxi| / margin, written per tick by set_joint2_slope (adaptive_law.tick_joint2_min_abs_z; 0: the
-# continuous law's z)
-_P_MINZ_SLOPE = 63
-PARAM_SIZE = 64
-
+PARAMETERS = FlatLayout([
+    ("sliding_slope", 6), ("damping", 7), ("posture_gain", 7), ("q_ref", 7), ("q_min", 7), ("q_max", 7),
+    ("joint2_reference", 1), ("joint2_gain", 1), ("joint2_min_abs_z", 1), ("joint_limit_gain", 1),
+    ("boundary_layer", 1), ("damping_rate_limit", 1),  # d_max, 0: off
+    ("speed_weights", 7),  # 1 / L^2 of the speed-weighted self-motion before N2; all 0: N1 before N2
+    ("damping_rate_floor", 1),  # d_min, 0: off
+    ("limit_margin", 1),  # null_clamp.LIMIT_MARGIN (a parameter: a kernel freezes the constants it reads)
+    ("layer_weights", 7),  # w, written per tick by set_layer_weights (phi_i = max(phi, w_i delta_hat_i); 0: phi)
+    ("joint2_slope", 1),  # h |dZ_2/dxi| / margin, written per tick by set_joint2_slope (0: the continuous law's z)
+    ("speed_limits", 7),  # the reference speed governor's joint speed limits (rad/s, the fraction applied)
+    ("speed_band", 2),  # the governor applies fully below the first manipulability, blended out up to the second
+    ("governed", 1),  # 1: the governor and the limit-aware clamp are on
+    ("null_mode", 1),  # adaptive_law.NullMode
+    ("robust_shape", 1),  # adaptive_law.RobustShape
+    ("premise_kind", 1),  # PremiseKind
+])
+"""law_step's parameter vector: the law's constants (units as in drake_afc.systems.fuzzy_adaptive_controller_config)
+and the two per-tick parameters of the sampled law."""
+_P_SLOPE, _P_DAMPING, _P_POSTURE, _P_QREF, _P_QMIN, _P_QMAX = (
+    PARAMETERS.offset(name) for name in ("sliding_slope", "damping", "posture_gain", "q_ref", "q_min", "q_max"))
+_P_J2REF, _P_J2GAIN, _P_MINZ, _P_JLGAIN, _P_PHI, _P_RATE_LIMIT = (
+    PARAMETERS.offset(name) for name in ("joint2_reference", "joint2_gain", "joint2_min_abs_z", "joint_limit_gain",
+                                         "boundary_layer", "damping_rate_limit"))
+_P_SPEED_WEIGHTS, _P_RATE_FLOOR, _P_LIMIT_MARGIN, _P_LAYER_WEIGHTS, _P_MINZ_SLOPE = (
+    PARAMETERS.offset(name) for name in ("speed_weights", "damping_rate_floor", "limit_margin", "layer_weights",
+                                         "joint2_slope"))
+_P_SPEED_LIMITS, _P_SPEED_BAND, _P_GOVERNED, _P_NULL_MODE, _P_ROBUST_SHAPE, _P_PREMISE_KIND = (
+    PARAMETERS.offset(name) for name in ("speed_limits", "speed_band", "governed", "null_mode", "robust_shape",
+                                         "premise_kind"))
+PARAM_SIZE = PARAMETERS.size
 
 
 class PremiseKind(enum.IntEnum):
@@ -71,24 +112,21 @@ STATUS_OK, STATUS_PREMISE_NOT_FINITE, STATUS_FORCE_NOT_FINITE = 0, 1, 2
 _TASK_ROWS_FROM_DRAKE = (3, 4, 5, 0, 1, 2)  # Drake's spatial rows are [w; v], task rows [v; w]
 
 
-def pack_parameters(sliding_slope, damping, posture_gain, q_ref, q_min, q_max, joint2_reference: float,
-                    joint2_gain: float, joint2_min_abs_z: float, joint_limit_gain: float,
-                    boundary_layer: float, damping_rate_limit: float, speed_weights=None,
-                    damping_rate_floor: float = 0.0, limit_margin: float = LIMIT_MARGIN) -> np.ndarray:
-    """The law's constants as law_step's parameter vector (units as in drake_afc.systems.fuzzy_adaptive_controller_config)."""
+_PER_TICK = ("layer_weights", "joint2_slope")  # written by the writers below, not packed
+_OPTIONAL = {"speed_weights": 0.0, "damping_rate_floor": 0.0, "limit_margin": LIMIT_MARGIN, "speed_limits": 1.0,
+             "speed_band": math.inf, "governed": 0.0}
+
+
+def pack_parameters(**values) -> np.ndarray:
+    """The law's constants as law_step's parameter vector, by the names of :data:`PARAMETERS` (booleans and the
+    enums as numbers); the per-tick parameters start at 0. ValueError for a name that is missing or unknown."""
+    unknown = sorted(set(values) - set(PARAMETERS.names))
+    missing = sorted(set(PARAMETERS.names) - set(values) - set(_OPTIONAL) - set(_PER_TICK))
+    if unknown or missing:
+        raise ValueError(f"pack_parameters: unknown {unknown}, missing {missing}")
     p = np.zeros(PARAM_SIZE)
-    p[_P_SLOPE:_P_SLOPE + 6] = sliding_slope
-    p[_P_DAMPING:_P_DAMPING + 7] = damping
-    p[_P_POSTURE:_P_POSTURE + 7] = posture_gain
-    p[_P_QREF:_P_QREF + 7] = q_ref
-    p[_P_QMIN:_P_QMIN + 7] = q_min
-    p[_P_QMAX:_P_QMAX + 7] = q_max
-    p[_P_J2REF], p[_P_J2GAIN], p[_P_MINZ] = joint2_reference, joint2_gain, joint2_min_abs_z
-    p[_P_JLGAIN], p[_P_PHI], p[_P_RATE_LIMIT] = joint_limit_gain, boundary_layer, damping_rate_limit
-    if speed_weights is not None:
-        p[_P_SPEED_WEIGHTS:_P_SPEED_WEIGHTS + 7] = speed_weights
-    p[_P_RATE_FLOOR] = damping_rate_floor
-    p[_P_LIMIT_MARGIN] = limit_margin
+    for name, value in {**_OPTIONAL, **values}.items():
+        p[PARAMETERS.part(name)] = 0.0 if value is None else value
     return p
 
 

@@ -265,21 +265,26 @@ class CompiledLaw:
             self._threshold, self._max_damping = rates.singular_threshold, rates.max_damping
         q_min = law.q_min if law.q_min is not None else np.zeros(7)  # read by the joint-limit reference only
         q_max = law.q_max if law.q_max is not None else np.ones(7)
-        self._params = k.pack_parameters(law.sliding_slope, law.damping, law.posture_gain, law.q_ref, q_min, q_max,
-                                         law.joint2_reference, law.joint2_gain, law.joint2_min_abs_z,
-                                         law.joint_limit_gain, config.boundary_layer, law.damping_rate_limit,
-                                         law.speed_weights, law.damping_rate_floor)
-        self._robust_shape = int(RobustShape[config.robust_shape.upper()])
         # the sampled law's boundary-layer weights are this factor times each row's inverse inertia (per tick)
         self._layer_factor = robust_layer_factor(law.sample_period) if law.sample_period is not None else 0.0
         # ... and N2's damping of its division by Z_2 this factor times |dZ_2/dxi| (adaptive_law.tick_joint2_min_abs_z)
         self._joint2_slope_factor = joint2_slope_factor(law.sample_period) if law.sample_period is not None else 0.0
         if isinstance(premise, TimePremise):
-            self._premise_kind = int(k.PremiseKind.TIME)
+            premise_kind = k.PremiseKind.TIME
             rules_a = rules_b = premise.rule_base
         else:
-            self._premise_kind = int(k.PremiseKind.TUBE)
+            premise_kind = k.PremiseKind.TUBE
             rules_a, rules_b = premise.position_rules, premise.state_rules
+        governed = law.speed_limits is not None
+        self._params = k.pack_parameters(
+            sliding_slope=law.sliding_slope, damping=law.damping, posture_gain=law.posture_gain, q_ref=law.q_ref,
+            q_min=q_min, q_max=q_max, joint2_reference=law.joint2_reference, joint2_gain=law.joint2_gain,
+            joint2_min_abs_z=law.joint2_min_abs_z, joint_limit_gain=law.joint_limit_gain,
+            boundary_layer=config.boundary_layer, damping_rate_limit=law.damping_rate_limit,
+            speed_weights=law.speed_weights, damping_rate_floor=law.damping_rate_floor,
+            speed_limits=law.speed_limits if governed else 1.0, speed_band=law.speed_band, governed=governed,
+            null_mode=self._null_mode, robust_shape=int(RobustShape[config.robust_shape.upper()]),
+            premise_kind=int(premise_kind))
         self._centres_a = np.ascontiguousarray(rules_a.centres)
         self._inv_widths_a = _full_inverse_widths(rules_a)
         self._centres_b = np.ascontiguousarray(rules_b.centres)
@@ -289,7 +294,6 @@ class CompiledLaw:
         self._dead_zone, self._leakage = update.dead_zone, update.robust_leakage
         self._compensate = law.compensate_contact_wrench
         self._no_wrench = np.zeros(6)
-        self._speed_limits = law.speed_limits if law.speed_limits is not None else np.ones(7)
 
     def new_workspace(self) -> _LawWorkspace:
         return _LawWorkspace(self._layout.num_rules, self._k.OUT_SIZE)
@@ -352,10 +356,8 @@ class CompiledLaw:
         ws.status = self._k.law_step(
             t, q, qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
             wrench if use_wrench else self._no_wrench, use_wrench, x, Z, Z_bar, J_bar, d.Lambda_v,
-            np.ascontiguousarray(d.Lambda_x),
-            Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, mode, beta, beta_dot, d.manipulability,
-            self._speed_limits, law.speed_band[0], law.speed_band[1], law.speed_limits is not None, self._params,
-            self._robust_shape, self._premise_kind, self._centres_a, self._inv_widths_a, self._centres_b,
+            np.ascontiguousarray(d.Lambda_x), Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, beta,
+            beta_dot, d.manipulability, self._params, self._centres_a, self._inv_widths_a, self._centres_b,
             self._inv_widths_b, ws.phis, ws.out)
         ws.damped = d.damping > 0.0
         if ws.status == self._k.STATUS_PREMISE_NOT_FINITE:
