@@ -3,6 +3,7 @@ folder, written atomically: drake_afc.run_folder)."""
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import shutil
@@ -218,6 +219,10 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
         meshcat.StartRecording(scenario.output.replay_frames_per_second, False)
 
     wall_start = time.perf_counter()
+    # What exists now (the diagram, pydrake, numba: ~1.5e5 objects) leaves the collector's generations for the run:
+    # a full collection otherwise scans all of it (tens of ms, in the middle of the run); afterwards it is
+    # collectable again.
+    gc.freeze()
     try:
         simulator.Initialize()
         for edit_time, edit in timed_context_edits(scenario, handles):
@@ -225,6 +230,7 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
             edit(simulator.get_mutable_context())
         advance_to(simulator, scenario.simulation_duration, check)
     finally:
+        gc.unfreeze()
         monitor.close()
     wall_time = time.perf_counter() - wall_start
 
