@@ -199,7 +199,42 @@ CASES = {
     "weight_state_scale_one": (dict(weight_state_scale=1.0), "trajectory_tube", "forward", 1.5),
     "paper_literal_gains": (dict(sliding_slope=[25.0, 25.0, 45.0, 30.0, 140.0, 40.0], gain_G_x=1000.0,
                                  premise_width_scale=1.0, boundary_layer=0.01), "trajectory_tube", "forward", 0.8),
+    # the remaining gains of the law and its update laws, each away from its default
+    "other_gains": (dict(task_damping=[30.0, 40.0, 50.0, 20.0, 25.0, 35.0], null_damping=45.0, gain_A_t=3.0,
+                         gain_B_tx=0.5, gain_B_tv=2.0, gain_G_v=300.0, null_rate_step=3e-6,
+                         adaptation_row_scale=[300.0, 500.0, 900.0, 80.0, 40.0, 60.0, 10.0]),
+                    "trajectory_tube", "forward", 1.5),
+    "joint_limit_gain": (dict(null_reference="joint_limits", joint_limit_gain=40.0), "time", "forward", 0.8),
 }
+
+# The fields of AdaptiveFuzzy that do not enter the law's arithmetic (what they build is an input of both laws),
+# or are varied by every case, with why: test_every_field_of_the_law_has_a_case.
+NOT_IN_THE_CASES = {
+    "premise": "every case names its premise ('time' or 'trajectory_tube')",
+    "null_rate_scheme": "every case names its scheme",
+    "num_rules": "test_unit_null_scaling_and_a_more_rules (R = 25)",
+    "premise_min_width_position": "the premise's rule base, built before the law (the premise is its input)",
+    "premise_min_width_velocity": "the premise's rule base, built before the law",
+    "time_basis_horizon": "the time premise's rule base, built before the law",
+    "correction_hold_slowdown": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
+    "null_joint2_reference": "chooses N2's hold target, which the law gets as joint2_reference",
+    "contact_wrench_filter_time_constant": "the wrench filter ahead of the law (drake_afc.math.wrench_filter)",
+    "ik_gain": "JointInverseDynamics' IK pre-pass",
+    "ik_step": "JointInverseDynamics' IK pre-pass",
+    "weight_init": "the initial adaptive state, an input of the law",
+    "weight_init_seed": "the initial adaptive state",
+    "weight_init_row_scale": "the initial adaptive state",
+}
+
+
+def test_every_field_of_the_law_has_a_case():
+    """A field added to AdaptiveFuzzy fails here until a case of CASES varies it (or NOT_IN_THE_CASES says why
+    none can): the numpy reference and the compiled law are then compared where it acts."""
+    fields = {f.name for f in dataclasses.fields(AdaptiveFuzzy)}
+    varied = set().union(*(overrides for overrides, *_ in CASES.values()))
+    missing = fields - varied - set(NOT_IN_THE_CASES)
+    assert not missing, f"no case varies {sorted(missing)}"
+    assert set(NOT_IN_THE_CASES) <= fields, f"stale entries: {sorted(set(NOT_IN_THE_CASES) - fields)}"
 
 
 @pytest.mark.parametrize("case", list(CASES))
