@@ -17,6 +17,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlan
 
 from drake_afc.math import task_space_dynamics as tsd
 from drake_afc.math.decomposition import (
+    Decomposition,
     cofactor_null_vector,
     damping_for_manipulability,
     decompose,
@@ -414,3 +415,17 @@ def test_damped_inverse_near_the_singularity_is_continuous():
     assert np.max(lambda_max) < 1e5  # bounded along the whole approach (peak ~2e4 kg at the threshold)
     # no jump across the threshold: neighbouring steps change the largest task inertia by a bounded ratio
     assert np.max(np.abs(np.diff(np.log(lambda_max)))) < 0.5
+
+
+def test_assemble_is_the_dataclass_without_its_per_field_setattr():
+    import dataclasses
+
+    values = {field.name: float(i) for i, field in enumerate(dataclasses.fields(Decomposition))}
+    assembled, built = Decomposition.assemble(**values), Decomposition(**values)
+    assert all(getattr(assembled, name) == getattr(built, name) for name in values)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        assembled.q = 1.0
+    with pytest.raises(ValueError, match="differ"):
+        Decomposition.assemble(**{name: v for name, v in values.items() if name != "Z"})
+    with pytest.raises(ValueError, match="differ"):
+        Decomposition.assemble(**values, extra=1.0)

@@ -15,6 +15,7 @@ finite at them (Nakamura-Hanafusa / Chiaverini damped least squares with a manip
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from typing import Callable, NamedTuple
@@ -146,6 +147,16 @@ class Decomposition:
     damping: float  # lambda^2 used in Lambda_x (0 away from singularities)
     model_terms: ModelTerms | Callable[[], ModelTerms]
 
+    @classmethod
+    def assemble(cls, **fields) -> "Decomposition":
+        """``Decomposition(**fields)`` without the frozen dataclass's one object.__setattr__ per field (a third of
+        the cost, on every tick); the same names are required (ValueError otherwise)."""
+        if fields.keys() != _DECOMPOSITION_FIELDS:
+            raise ValueError(f"Decomposition.assemble: fields {sorted(set(fields) ^ _DECOMPOSITION_FIELDS)} differ")
+        decomposition = object.__new__(cls)
+        decomposition.__dict__.update(fields)
+        return decomposition
+
     @functools.cached_property
     def _terms(self) -> ModelTerms:
         return self.model_terms() if callable(self.model_terms) else self.model_terms
@@ -171,6 +182,9 @@ class Decomposition:
 
     def torque(self, task_force: np.ndarray) -> np.ndarray:
         return torque_from_task_force(self.J, self.Z_bar, task_force)
+
+
+_DECOMPOSITION_FIELDS = frozenset(field.name for field in dataclasses.fields(Decomposition))
 
 
 def residual_velocity(d: Decomposition) -> np.ndarray:

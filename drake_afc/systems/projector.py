@@ -264,7 +264,7 @@ class TaskNullSpaceProjector(LeafSystem):
         pose = X_WE.GetAsMatrix34()  # one conversion for p_WE and R_WE
         position = pose[:, 3]
         position.flags.writeable = False  # the kernels' argument type (RigidTransform.translation() is read-only)
-        return Decomposition(
+        return Decomposition.assemble(
             q=q, qdot=qdot, position=position, rotation=pose[:, :3], J=J, M=M, M_inv=M_inv, Lambda_x=Lambda_x,
             J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar, Lambda_v=lambda_v, task_velocity=J @ qdot,
             null_velocity=float(Z_bar @ qdot), manipulability=w, damping=damping, model_terms=terms)
