@@ -90,9 +90,10 @@ def _one_step_per_tick(simulator, duration: float) -> None:
 def _per_tick_summary(loop: list, reference_tick: float) -> tuple[dict, list]:
     """(medians over the runs of the median, p99 and max Python work per tick (µs), the runs' own figures)."""
     excess = [1e6 * (r - reference_tick) for r in loop]  # µs per tick
-    runs = [{"median_us": float(np.median(e)), "p99_us": float(np.percentile(e, 99)), "max_us": float(np.max(e)),
-             "ticks": int(e.size)} for e in excess]
-    return {key: statistics.median(run[key] for run in runs) for key in ("median_us", "p99_us", "max_us")}, runs
+    runs = [{"median_us": float(np.median(e)), "mean_us": float(np.mean(e)), "p99_us": float(np.percentile(e, 99)),
+             "max_us": float(np.max(e)), "ticks": int(e.size)} for e in excess]
+    keys = ("median_us", "mean_us", "p99_us", "max_us")
+    return {key: statistics.median(run[key] for run in runs) for key in keys}, runs
 
 
 def budget(duration: float, repeats: int) -> dict:
@@ -170,12 +171,15 @@ def main(argv=None) -> None:
              f"{args.repeats} runs)", "",
              "Each tick's wall time minus the median tick of Drake's C++ reference held at 1 kHz (the plant's share), "
              "`benchmarks/bench_tick.py`.", "",
-             "| | median | p99 | max |", "|---|---:|---:|---:|",
-             f"| Python work per tick (µs) | {p['median_us']:.0f} | {p['p99_us']:.0f} | {p['max_us']:.0f} |",
-             f"| share of the 1 ms period | {p['median_us'] / 10:.0f} % | {p['p99_us'] / 10:.0f} % | "
-             f"{p['max_us'] / 10:.0f} % |",
+             "| | median | mean | p99 | max |", "|---|---:|---:|---:|---:|",
+             f"| Python work per tick (µs) | {p['median_us']:.0f} | {p['mean_us']:.0f} | {p['p99_us']:.0f} | "
+             f"{p['max_us']:.0f} |",
+             f"| share of the 1 ms period | {p['median_us'] / 10:.0f} % | {p['mean_us'] / 10:.0f} % | "
+             f"{p['p99_us'] / 10:.0f} % | {p['max_us'] / 10:.0f} % |",
              f"| the same, logging once per run instead of every 2 ms (µs) | {q['median_us']:.0f} | "
-             f"{q['p99_us']:.0f} | {q['max_us']:.0f} |", "",
+             f"{q['mean_us']:.0f} | {q['p99_us']:.0f} | {q['max_us']:.0f} |", "",
+             "The loggers read every second tick, so the median falls between the ticks with a log and those without; "
+             "the mean is what the run's wall time sees.", "",
              f"The reference's median tick: {report['reference_tick_us']:.0f} µs (plant, RK3 step, hold)."]
     if args.breakdown:
         lines += ["", "Where it goes (one run, each callback's own time, timers included):", "",
