@@ -225,15 +225,16 @@ def add_reference_impedance_controller(builder: DiagramBuilder, config: Referenc
 
 def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: float,
                  sample_period: float | None = None, override_band: tuple[float, float] | None = None,
-                 name: str = "controller"):
+                 name: str = "controller", control_delay: float = 0.0):
     """The Theorem-1 law of an ``AdaptiveFuzzy`` config (a FuzzyAdaptiveLaw) or an ``Oracle`` config (an
     OracleLaw) for ``projector``'s nominal model, after the pre-pass that places the rule centres and the nominal
     prior: ``plan`` (a NominalPlan) and ``q0`` (rad); the trajectory-tube premise covers the plan until
     ``contact_time`` (s) or its end (a slide), ``duration`` (s) is the time premise's default horizon.
     ``sample_period`` (s): the sampled law of that tick (what :class:`drake_afc.systems.sampled_loop.SampledLoop`
-    runs); None: continuous. ``override_band`` (w_enter, w_leave): the manipulability band over which a fallback
-    after the controller (:func:`add_singularity_guard` with those thresholds) blends its own torque in; the
-    adaptive weights are held there in the same proportion. ``name`` labels the log lines."""
+    runs); None: continuous. ``control_delay`` (s): the loop delay the sampled law is designed for (ControlLaw's
+    tick_design; docs/method.md, "A loop delay"). ``override_band`` (w_enter, w_leave): the manipulability band over
+    which a fallback after the controller (:func:`add_singularity_guard` with those thresholds) blends its own torque
+    in; the adaptive weights are held there in the same proportion. ``name`` labels the log lines."""
     if not isinstance(config, (AdaptiveFuzzy, Oracle)):
         raise TypeError(f"not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
     null_rates = null_space_rates_for(config, projector)
@@ -252,7 +253,8 @@ def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: 
                   start.manipulability)
     if isinstance(config, Oracle):
         return OracleLaw(config, projector, null_rates, q0, joint2_reference=joint2_reference,
-                         govern_throughout=throughout, correction=correction, sample_period=sample_period)
+                         govern_throughout=throughout, correction=correction, sample_period=sample_period,
+                         control_delay=control_delay)
     # the tube's rules cover the plan until it comes to rest (a slide after the contact too)
     premise = make_premise(config, projector, plan, q0, max(contact_time, plan.end_time), duration, joint2_reference)
     initial_state = None
@@ -260,7 +262,8 @@ def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: 
         models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
         initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
     law = FuzzyAdaptiveLaw(config, premise, null_rates, q0, initial_state, joint2_reference, sample_period,
-                           govern_throughout=throughout, correction=correction, override_band=override_band)
+                           govern_throughout=throughout, correction=correction, override_band=override_band,
+                           control_delay=control_delay)
     _log.debug("adaptive fuzzy law: %s premise, R = %d, %d states, adapt = %s", premise.kind, config.num_rules,
                law.layout.size, config.adapt)
     return law
@@ -583,8 +586,17 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
                          scenario.control_period)
         law = getattr(handles.controller, "law", None)
         config = scenario.controller
-        if law is not None and (law.damping_rate_limit, law.damping[6]) != (config.damping_rate_limit,
-                                                                            config.null_damping):
+        if law is not None and law.control_delay > 0.0:
+            # A loop delay: the shares of the tick that keep the delayed row's gain margin (math.delayed_tick)
+            design = law.tick_design
+            _log.info("control_period = %g s, control_delay = %g s (%.3g ticks): the sampled law is designed for "
+                      "the delay: damping rates capped at %.4g / h = %.4g 1/s (damping_rate_limit %g -> %.4g, "
+                      "null_damping %g -> %.4g), weight-step margin %.4g", scenario.control_period,
+                      scenario.control_delay, design.delay_ticks, design.damping,
+                      design.damping / scenario.control_period, config.damping_rate_limit, law.damping_rate_limit,
+                      config.null_damping, law.damping[6], law.adaptation_tick_margin)
+        elif law is not None and (law.damping_rate_limit, law.damping[6]) != (config.damping_rate_limit,
+                                                                              config.null_damping):
             # One tick of a damping mode at rate d multiplies it by 1 - h d: the sampled law caps d at 1 / h
             # (adaptive_law.tick_damping), which slows the tracking at long ticks.
             _log.info("control_period = %g s: the sampled law caps the damping rates at 1 / h = %g 1/s "
@@ -622,7 +634,7 @@ def _add_sampled_controller(builder, scenario: Scenario, handles: DiagramHandles
         law = theorem1_law(config, handles.projector, handles.plan, handles.q0,
                            contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration,
                            sample_period=h, override_band=(guard.enter_manipulability, guard.leave_manipulability)
-                           if guard.enabled else None)
+                           if guard.enabled else None, control_delay=scenario.control_delay)
     loop = add_sampled_loop(builder, law, handles.projector, h, handles.station.GetOutputPort("state"),
                             handles.station.GetOutputPort("contact_wrench"), nominal_port,
                             force_loop=scenario.force_loop, surface_normal=handles.surface_normal,

@@ -70,6 +70,10 @@ class HardwareStationConfig:
     # The run stops (and stops commanding) when no new status came for this long (s): the driver itself holds
     # after 50 ms without a command.
     status_timeout: float = 0.05
+    # The robot driver's step (s; drake-iiwa-driver: FRI at 1 ms): a command computed from a status acts at the
+    # driver's next step at the earliest, so drake-afc robot run designs the sampled law for a loop delay of at
+    # least this (the scenario's control_delay, raised to it; drake_afc.robot_loop.designed_for_loop_delay).
+    robot_period: float = 0.001
 
     def validate(self, path: str = "hardware") -> "HardwareStationConfig":
         require_lcm_bus(self, path)
@@ -86,4 +90,5 @@ class HardwareStationConfig:
         require_positive(self.startup_timeout, f"{path}.startup_timeout", "s")
         require_non_negative(self.start_command_guard, f"{path}.start_command_guard", "s")
         require_positive(self.status_timeout, f"{path}.status_timeout", "s")
+        require_range(self.robot_period, f"{path}.robot_period", 0.0, 0.1, open_low=True, unit="s")
         return self

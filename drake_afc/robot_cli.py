@@ -8,8 +8,10 @@
 ``sim`` starts the simulated iiwa (drake_afc.sim_iiwa_lcm) for the scenario's scene, real-time paced, until its
 duration or Ctrl-C; ``run`` runs the scenario's controller against whatever robot answers on the bus (that one,
 or drake-iiwa-driver's torque-only app on an LBR iiwa) and writes what ``drake-afc run`` writes, with the
-missed deadlines in metrics.json's ``robot_loop``. Both end on Ctrl-C (130), SIGTERM (143) or a lost robot (1)
-with one line, leaving no partial output. cli.py registers these (:func:`add_commands`, :func:`run_command`).
+missed deadlines in metrics.json's ``robot_loop``; its sampled law is designed for the scenario's control_delay,
+at least one robot step (``--hardware robot_period``; a longer measured delay: ``--set control_delay=...``). Both
+end on Ctrl-C (130), SIGTERM (143) or a lost robot (1) with one line, leaving no partial output. cli.py registers
+these (:func:`add_commands`, :func:`run_command`).
 """
 
 from __future__ import annotations
@@ -116,7 +118,7 @@ def run_command(args) -> int:
             print(f"  {stats['ticks']} status periods, {stats['deadline_misses']} late "
                   f"(worst by {1e3 * stats['worst_miss_s']:.2f} ms)", file=sys.stderr)
         return 0
-    from drake_afc.robot_loop import run_on_robot
+    from drake_afc.robot_loop import designed_for_loop_delay, run_on_robot
 
     config = load_config(HardwareStationConfig, args.config, args.fields, "hardware")
     changes = {"lcm_url": args.lcm_url} if args.lcm_url else {}
@@ -124,8 +126,10 @@ def run_command(args) -> int:
         changes["wrench_source"] = WRENCH_CHOICES[args.wrench]
     config = dataclasses.replace(config, **changes).validate("hardware")
     if not args.quiet:
+        delay = designed_for_loop_delay(scenario, config.robot_period).control_delay
         print(f"drake-afc: {scenario.name}'s controller on the robot at {config.lcm_url} "
-              f"({scenario.simulation_duration} s) -> {args.out}", file=sys.stderr)
+              f"({scenario.simulation_duration} s, designed for a loop delay of {1e3 * delay:g} ms) -> {args.out}",
+              file=sys.stderr)
     result = run_on_robot(scenario, config, args.out, quiet=args.quiet, inputs=[args.scenario])
     loop = result.metrics["robot_loop"]
     if not args.quiet:

@@ -9,6 +9,9 @@
   advanced by the caller.
 * :func:`run_lockstep`: both on one ``memq://`` bus in one process, advanced one control period at a time: the
   LCM loop, deterministic, as fast as the machine computes it (the tests' and the studies' way).
+* :func:`designed_for_loop_delay`: the scenario with its sampled law designed for the robot interface's loop delay
+  (Scenario.control_delay raised to it): what a real-time :class:`ControllerRun` (one robot step at least) and
+  :func:`run_lockstep` (the simulated robot's command delay) run.
 
 Deadlines (real time): tick k is due at t_k = k h on the controller's clock (wall seconds since its start); its
 command is published at t_k + command_publish_offset. Its latency is the wall time from t_k until that publish;
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import logging
 import os
 import sys
 import time
@@ -39,13 +43,31 @@ from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.metrics import compute_metrics, json_ready
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import Scenario
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
 from drake_afc.sim_iiwa_lcm import build_sim_iiwa
 from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
 from drake_afc.run_folder import run_folder
 from drake_afc.simulation import Result, collect_timeseries, write_outputs
 
-__all__ = ["ControllerRun", "DeadlineStats", "SimIiwaRun", "run_lockstep", "run_on_robot", "run_sim_iiwa",
-           "wait_for_messages"]
+__all__ = ["ControllerRun", "DeadlineStats", "SimIiwaRun", "designed_for_loop_delay", "run_lockstep", "run_on_robot",
+           "run_sim_iiwa", "wait_for_messages"]
+
+_log = logging.getLogger(__name__)
+
+
+def designed_for_loop_delay(scenario: Scenario, delay: float) -> Scenario:
+    """``scenario`` with its sampled law designed for a loop delay of at least ``delay`` (s): control_delay raised to
+    it (a larger one, the user's measured delay, is kept). A controller without a delay design (ReferenceImpedance,
+    JointInverseDynamics, damping_rate_limit 0) is left as it is, with a warning: it runs undesigned for the delay."""
+    if delay <= scenario.control_delay:
+        return scenario
+    controller = scenario.controller
+    if not (isinstance(controller, (AdaptiveFuzzy, Oracle)) and controller.damping_rate_limit > 0.0):
+        _log.warning("%s: the robot loop has a delay of %g s, which %s (damping_rate_limit %s) has no design for",
+                     scenario.name, delay, type(controller).__name__,
+                     getattr(controller, "damping_rate_limit", "-"))
+        return scenario
+    return dataclasses.replace(scenario, control_delay=float(delay)).validate()
 
 
 class RobotLost(RuntimeError):
@@ -128,8 +150,11 @@ def wait_for_messages(lcm, channel: str, timeout: float, what: str, then_wait: f
 
 class ControllerRun:
     """The scenario's controller against the LCM robot on ``lcm`` (a DrakeLcm; None: ``config.lcm_url``).
-    ``realtime``: paced by the wall clock (and deadlines counted); else advanced as fast as it computes, by the
-    caller (lockstep with a simulated robot on the same memq bus)."""
+    ``realtime``: paced by the wall clock (and deadlines counted), the sampled law designed for a loop delay of at
+    least one robot step (``config.robot_period``: a command acts at the driver's next step;
+    :func:`designed_for_loop_delay`); else advanced as fast as it computes, by the caller (lockstep with a
+    simulated robot on the same memq bus, :func:`run_lockstep`), the law designed for the scenario's
+    control_delay."""
 
     def __init__(self, scenario: Scenario, config: HardwareStationConfig, lcm=None, *, realtime: bool = True,
                  stream=None):
@@ -137,6 +162,8 @@ class ControllerRun:
         config.validate()
         if scenario.control_period is None:
             raise ValueError("a robot is driven at a control period: set the scenario's control_period")
+        if realtime:
+            scenario = designed_for_loop_delay(scenario, config.robot_period)
         self.scenario, self.config, self.realtime, self._stream = scenario, config, realtime, stream
         self.lcm = DrakeLcm(config.lcm_url) if lcm is None else lcm
         self.diagram, self.handles = build_diagram(scenario, station_builder=hardware_station_builder(config,
@@ -234,7 +261,8 @@ class ControllerRun:
         metrics["wall_time_s"] = self._wall_time
         metrics["realtime_factor"] = self.simulator.get_context().get_time() / self._wall_time
         loop = {"lcm_url": self.lcm.get_lcm_url(), "wrench_source": self.config.wrench_source,
-                "realtime": self.realtime, "control_period_s": self.scenario.control_period}
+                "realtime": self.realtime, "control_period_s": self.scenario.control_period,
+                "control_delay_s": self.scenario.control_delay}
         if self.realtime:
             loop.update(self.deadline_stats().summary())
         metrics["robot_loop"] = loop
@@ -295,7 +323,8 @@ def run_on_robot(scenario: Scenario, config: HardwareStationConfig, out_dir=None
     """Runs ``scenario``'s controller against the LCM robot in real time (:class:`ControllerRun`) and, with
     ``out_dir``, writes what ``drake-afc run`` writes (metrics.json with ``robot_loop``, timeseries.npz, figures,
     scenario.yaml, the diagram, complete.json last) atomically: a run that fails (the robot lost, Ctrl-C) leaves
-    nothing new."""
+    nothing new. The sampled law is designed for a loop delay of at least ``config.robot_period``
+    (:class:`ControllerRun`): set the scenario's control_delay for a longer one."""
     stream = None if quiet else sys.stderr
     with threadpool_limits(limits=1, user_api="blas"):
         if out_dir is None:
@@ -350,15 +379,19 @@ def write_json_atomically(path: Path, data: dict) -> None:
 
 def run_lockstep(scenario: Scenario, robot_config: SimIiwaConfig | None = None,
                  station_config: HardwareStationConfig | None = None, *, duration: float | None = None,
-                 robot_stops_at: float | None = None):
+                 robot_stops_at: float | None = None, design_for_robot_delay: bool = True):
     """The LCM loop in one process: the simulated robot and the controller on one ``memq://`` bus, advanced one
     control period at a time (robot to t_k, then the controller to t_k + command_publish_offset), so that the
-    command of tick k acts on the arm from t_k, as in the direct sampled run. The start guards are off.
-    ``robot_stops_at`` (s): the robot is no longer advanced from then on (a killed robot). Returns
-    (ControllerRun, SimIiwaRun); the controller's ``result()`` has the metrics."""
+    command of tick k acts on the arm from t_k + the robot's command delay (command_delay_steps periods; 0: from
+    t_k, as in the direct sampled run). The start guards are off. ``design_for_robot_delay``: the sampled law is
+    designed for that delay (:func:`designed_for_loop_delay`); False: for the scenario's control_delay as it is (a
+    design that does not know the robot's delay). ``robot_stops_at`` (s): the robot is no longer advanced from then
+    on (a killed robot). Returns (ControllerRun, SimIiwaRun); the controller's ``result()`` has the metrics."""
     lcm = DrakeLcm("memq://")
     period = scenario.control_period
     robot_config = SimIiwaConfig() if robot_config is None else robot_config
+    if design_for_robot_delay and robot_config.command_delay_steps and period is not None:
+        scenario = designed_for_loop_delay(scenario, robot_config.command_delay_steps * period)
     robot_config = dataclasses.replace(robot_config, lcm_url="memq://", period=period, start_command_guard=0.0)
     station_config = HardwareStationConfig() if station_config is None else station_config
     station_config = dataclasses.replace(station_config, lcm_url="memq://", start_command_guard=0.0)

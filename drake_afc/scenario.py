@@ -21,6 +21,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from drake_afc.math.delayed_tick import MAX_DELAY_TICKS
 from drake_afc.math.faults import FaultsConfig
 from drake_afc.math.force_loop import ForceLoopConfig
 from drake_afc.math.trajectory import tangential_slide
@@ -211,6 +212,14 @@ class Scenario:
     # diagram warns (the damping modes are unstable at such a tick). None: continuous-time control (the controller is evaluated at every integrator
     # stage).
     control_period: typing.Optional[float] = None
+    # The loop delay (s, >= 0) the sampled law is designed for: the torque computed from the state at t_k acts on
+    # the arm from t_k + control_delay (on a robot: at least one FRI step, plus transport and compute; drake-afc
+    # robot run designs for at least the robot's step, HardwareStationConfig.robot_period). With a delay the law caps
+    # its damping rates and its weight step at the shares that keep the delayed tick's gain margin of 2
+    # (drake_afc.math.delayed_tick; docs/method.md, "A loop delay"). It designs the law, it does not delay this
+    # simulation's loop. Needs control_period and an AdaptiveFuzzy or Oracle controller with damping_rate_limit > 0;
+    # at most 100 control periods. 0: the undelayed law.
+    control_delay: float = 0.0
     robot: RobotConfig = field(default_factory=RobotConfig)
     surface: SurfaceConfig = field(default_factory=SurfaceConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
@@ -239,6 +248,7 @@ class Scenario:
             require_range(self.max_wall_time, "max_wall_time", 0.0, open_low=True, unit="s or null")
         if self.control_period is not None:
             require_range(self.control_period, "control_period", 1e-5, 0.01, unit="s or null")
+        require_range(self.control_delay, "control_delay", 0.0, 1.0, unit="s")
         self.robot.validate()
         self.surface.validate()
         self.trajectory.validate()
@@ -248,6 +258,19 @@ class Scenario:
                 f"must be one of {', '.join('!' + c.__name__ for c in typing.get_args(ControllerConfig))}, "
                 f"got {type(self.controller).__name__}")
         self.controller.validate()
+        if self.control_delay > 0.0:
+            require(self.control_period is not None, "control_delay",
+                    f"is designed for by the sampled law: set control_period, got {self.control_delay:g} s with a "
+                    "continuous controller")
+            require(isinstance(self.controller, (AdaptiveFuzzy, Oracle)), "control_delay",
+                    f"is designed for by the Theorem-1 law (AdaptiveFuzzy, Oracle); {type(self.controller).__name__} "
+                    f"has no delay design, got {self.control_delay:g} s")
+            require(self.controller.damping_rate_limit > 0.0, "control_delay",
+                    "is designed for through the damping rate limit: controller.damping_rate_limit must be > 0, got "
+                    f"{self.controller.damping_rate_limit:g}")
+            require(self.control_delay <= MAX_DELAY_TICKS * self.control_period, "control_delay",
+                    f"must be at most {MAX_DELAY_TICKS:g} control periods "
+                    f"({MAX_DELAY_TICKS * self.control_period:g} s), got {self.control_delay:g} s")
         if isinstance(self.controller, JointInverseDynamics):  # its pre-pass resolves the whole run, step by step
             steps = self.simulation_duration / self.controller.ik_step
             require(steps <= MAX_IK_STEPS, "controller.ik_step",

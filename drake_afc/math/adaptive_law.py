@@ -528,15 +528,32 @@ def tick_normalisation(row_gains: np.ndarray, damping: np.ndarray, period: float
 ROBUST_TICK_MARGIN = 0.25
 
 
-def tick_damping(damping_rate_limit: float, null_damping: float, period: float) -> tuple[float, float]:
-    """(d_max, k_n) of a law sampled every ``period`` h (s): each capped at 1 / h (1/s), so that one tick of the
-    fastest damping mode, s <- (1 - h d) s, is at most dead-beat instead of growing beyond h d = 2. A rate limit of
-    0 (the constant K, no series damper) is left as it is. At 1 kHz the defaults (1000 and 600 1/s) are unchanged."""
+def tick_damping(damping_rate_limit: float, null_damping: float, period: float,
+                 share: float = 1.0) -> tuple[float, float]:
+    """(d_max, k_n) of a law sampled every ``period`` h (s): each capped at ``share`` / h (1/s), so that one tick of
+    the fastest damping mode, s <- (1 - h d) s, is at most dead-beat (share 1) instead of growing beyond h d = 2. A
+    rate limit of 0 (the constant K, no series damper) is left as it is. At 1 kHz the defaults (1000 and 600 1/s)
+    are unchanged. ``share`` < 1: the damping share a* of a loop delay (drake_afc.math.delayed_tick.design)."""
     h = float(period)
     if not (math.isfinite(h) and h > 0.0):
         raise ValueError(f"period must be a finite number > 0 s, got {period}")
-    limit = min(damping_rate_limit, 1.0 / h) if damping_rate_limit > 0.0 else damping_rate_limit
-    return float(limit), float(min(null_damping, 1.0 / h))
+    if not 0.0 < share <= 1.0:
+        raise ValueError(f"share must be in (0, 1], got {share}")
+    cap = 1.0 / h if share == 1.0 else share / h
+    limit = min(damping_rate_limit, cap) if damping_rate_limit > 0.0 else damping_rate_limit
+    return float(limit), float(min(null_damping, cap))
+
+
+def normalisation_period(period: float, margin: float) -> float:
+    """The period to give a law backend's ``normalise_for_tick`` (which normalises with period / TICK_GAIN_MARGIN,
+    drake_afc.systems.law_backends) for a tick of ``period`` h (s) normalised with ``margin`` beta instead:
+    h TICK_GAIN_MARGIN / beta, h itself for beta = TICK_GAIN_MARGIN."""
+    h = float(period)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"period must be a finite number > 0 s, got {period}")
+    if not 0.0 < margin < 1.0:
+        raise ValueError(f"margin must be in (0, 1), got {margin}")
+    return h if margin == TICK_GAIN_MARGIN else h * TICK_GAIN_MARGIN / margin
 
 
 def robust_layer_factor(period: float, margin: float = ROBUST_TICK_MARGIN) -> float:

@@ -32,6 +32,7 @@ from drake_afc.math.adaptive_law import (
     tick_damping,
     tick_joint2_min_abs_z,
 )
+from drake_afc.math.delayed_tick import UNDELAYED, design
 from drake_afc.math.null_clamp import limit_null_reference
 from drake_afc.math.joint_motion import velocity_limit_scale
 from drake_afc.math.smoothstep import singular_blend
@@ -57,13 +58,25 @@ class ControlLaw:
 
     def __init__(self, config, q_ref: np.ndarray, null_rates, joint2_reference: float | None = None,
                  govern_throughout: bool = False, correction: tuple[float, float] | None = None,
-                 sample_period: float | None = None):
+                 sample_period: float | None = None, control_delay: float = 0.0):
         self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
         self.sample_period = sample_period  # s: the tick of a sampled law, None: continuous
+        # s: the loop delay the sampled law is designed for (the torque computed at t_k acts from t_k + delay)
+        self.control_delay = float(control_delay)
+        if self.control_delay != 0.0 and sample_period is None:
+            raise ValueError("a loop delay is designed for by a sampled law: give its sample_period")
+        # The tick's shares (drake_afc.math.delayed_tick.design): the damping caps and the weight step's
+        # normalisation margin (adaptation_tick_margin) are applied here; the robust and N2 shares are the backends'
+        # module constants (law_backends), their undelayed values.
+        self.tick_design = UNDELAYED if sample_period is None else design(self.control_delay, sample_period,
+                                                                           self.sliding_slope)
+        self.adaptation_tick_margin = self.tick_design.adaptation  # beta of adaptive_law.tick_normalisation
         rate_limit, null_damping = float(config.damping_rate_limit), float(config.null_damping)
         if sample_period is not None:
-            # no damping mode faster than the tick allows (adaptive_law.tick_damping; at 1 kHz no change)
-            rate_limit, null_damping = tick_damping(rate_limit, null_damping, sample_period)
+            # no damping mode faster than the tick and the delay allow (adaptive_law.tick_damping; at 1 kHz without
+            # a delay no change)
+            rate_limit, null_damping = tick_damping(rate_limit, null_damping, sample_period,
+                                                    self.tick_design.damping)
         self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [null_damping]])
         self.damping_rate_limit = rate_limit  # 1/s; 0: the constant K
         self.damping_rate_floor = float(config.damping_rate_floor)  # 1/s; 0: none

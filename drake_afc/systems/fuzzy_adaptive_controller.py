@@ -29,6 +29,7 @@ from drake_afc.math.adaptive_law import (
     AdaptiveStateLayout,
     UpdateLaw,
     activation_ramp,
+    normalisation_period,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.smoothstep import singular_blend
@@ -63,13 +64,15 @@ class FuzzyAdaptiveLaw:
     backend that evaluates them (drake_afc.systems.law_backends), built once. :class:`FuzzyAdaptiveController` is
     its continuous LeafSystem; the sampled loop (drake_afc.systems.sampled_loop) runs :meth:`advance` once per
     tick. Arguments as FuzzyAdaptiveController's; ``sample_period`` (s) makes the law the sampled one (the tick's
-    damping caps, per-row boundary layer and N2 damping, docs/method.md "Sampled law") and enables :meth:`advance`.
+    damping caps, per-row boundary layer and N2 damping, docs/method.md "Sampled law") and enables :meth:`advance`;
+    ``control_delay`` (s) designs it for that loop delay (ControlLaw.tick_design).
     """
 
     def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
                  initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
                  sample_period: float | None = None, backend: str = "compiled", govern_throughout: bool = False,
-                 correction: tuple[float, float] | None = None, override_band: tuple[float, float] | None = None):
+                 correction: tuple[float, float] | None = None, override_band: tuple[float, float] | None = None,
+                 control_delay: float = 0.0):
         if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
             raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
         if override_band is not None and not (0.0 <= override_band[0] < override_band[1]):
@@ -82,7 +85,11 @@ class FuzzyAdaptiveLaw:
         self.sample_period = sample_period
         self.override_band = override_band
         self.law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction,
-                              sample_period)
+                              sample_period, control_delay)
+        # the period the backend normalises the weight step with (its period / TICK_GAIN_MARGIN): h, or for a loop
+        # delay the one that gives the delayed design's margin (adaptive_law.normalisation_period)
+        self._normalisation_period = None if sample_period is None else normalisation_period(
+            sample_period, self.law.adaptation_tick_margin)
         self.layout = AdaptiveStateLayout(config.num_rules)
         self.update_law = UpdateLaw(
             self.layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
@@ -129,7 +136,7 @@ class FuzzyAdaptiveLaw:
         applies the backend's): the laws' gains on s (with the adaptation ramp) against the damping at ``d``."""
         ramp = self.adaptation_ramp(t, cached, d.manipulability)
         return tick_normalisation_at(self.law, self.update_law, self.backend.regressors(cached), d, ramp,
-                                     self.sample_period)
+                                     self._normalisation_period)
 
     def advance(self, cached, d, x, t: float, out: np.ndarray) -> np.ndarray:
         """[Theta; delta_hat] one tick after ``x`` into ``out``: one forward-Euler step of the update laws at the
@@ -138,7 +145,7 @@ class FuzzyAdaptiveLaw:
         ramp = self.adaptation_ramp(t, cached, d.manipulability)
         rates = self._rates
         self.backend.rates(cached, x, ramp, rates)
-        self.backend.normalise_for_tick(cached, d, ramp, self.sample_period, rates)
+        self.backend.normalise_for_tick(cached, d, ramp, self._normalisation_period, rates)
         np.add(x, self.sample_period * rates, out=out)
         return out
 

@@ -17,18 +17,20 @@ class OracleLaw:
     """The Theorem-1 law with the exact nominal model as a plain object (no Drake context): what
     :class:`OracleController` evaluates and the sampled loop (drake_afc.systems.sampled_loop) runs at each tick.
     Arguments as OracleController's; ``sample_period`` (s): the tick the law's output is held for (the damping
-    capped at 1 / h, ControlLaw), None: continuous."""
+    capped at 1 / h, ControlLaw), None: continuous; ``control_delay`` (s): the loop delay it is designed for
+    (ControlLaw.tick_design)."""
 
     def __init__(self, config: Oracle, projector, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
                  model=None, joint2_reference: float | None = None, govern_throughout: bool = False,
-                 correction: tuple[float, float] | None = None, sample_period: float | None = None):
+                 correction: tuple[float, float] | None = None, sample_period: float | None = None,
+                 control_delay: float = 0.0):
         config.validate()
         self.config = config
         self.sample_period = sample_period
         self._projector = projector
         self._model = combined_model if model is None else model
         self.law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction,
-                              sample_period)
+                              sample_period, control_delay)
 
     def evaluate(self, d, desired, wrench, t: float, hold_offset: float = 0.0) -> LawEvaluation:
         """The law at the Decomposition ``d``, the desired 19-vector, the wrench for the -F_ext feed-forward (6, or
