@@ -74,6 +74,9 @@ _GROUPS = [
     # runs, each with a robot process of its own on its own udpm port
     ("tests/test_lcm_loop.py::test_the_lcm_loop_reproduces_the_whole_paper", "lcm_paper_run", 31),
     ("tests/test_lcm_loop.py::test_an_interrupted_controller", "lcm_interrupted_controller", 19),
+    # slow: the delay-aware 1 kHz loop in lockstep with 1 and 2 FRI steps of delay, and the undelayed law's run
+    ("tests/test_delayed_tick.py::test_the_delay_aware_1khz_loop_tracks_paper_fig3[1]", "delay_aware_1", 17),
+    ("tests/test_delayed_tick.py::test_the_delay_aware_1khz_loop_tracks_paper_fig3[2]", "delay_aware_2", 16),
 ]
 # Modules (their own group) with a long shared fixture or long tests, seconds as above (without the tests of
 # their own groups above).
@@ -85,7 +88,7 @@ _MODULE_SECONDS = {
     "tests/test_fuzzy_adaptive_controller.py": 7, "tests/test_cli.py": 6, "tests/test_force_sensor.py": 6,
     "tests/test_sampled_ticks.py": 6, "tests/test_scenario.py": 5, "tests/test_scenario_property.py": 4,
     "tests/test_projector.py": 4, "tests/test_paper_scenario.py": 30, "tests/test_limit_aware_reference.py": 30,
-    "tests/test_lcm_loop.py": 13, "tests/test_hardware_station.py": 6,
+    "tests/test_lcm_loop.py": 13, "tests/test_hardware_station.py": 6, "tests/test_delayed_tick.py": 4,
 }
 
 

@@ -10,6 +10,8 @@ import pytest
 
 from drake_afc.math import delayed_tick as dt
 from drake_afc.math.adaptive_law import (
+    N2_TICK_MARGIN,
+    ROBUST_TICK_MARGIN,
     TICK_GAIN_MARGIN,
     normalisation_period,
     tick_damping,
@@ -88,7 +90,7 @@ def test_without_a_delay_the_margins_are_the_undelayed_rules():
         assert dt.spectral_radius(0.0, a, 0.0, 1.99) < 1.0 < dt.spectral_radius(0.0, a, 0.0, 2.01)
     assert dt.gain_margins(0.0, 1.0) == (0.0, pytest.approx(2.0))
     assert dt.design(0.0, H, SLOPE) == dt.UNDELAYED
-    assert dt.UNDELAYED.adaptation == TICK_GAIN_MARGIN and dt.UNDELAYED.damping == 1.0
+    assert dt.UNDELAYED == (0.0, 1.0, TICK_GAIN_MARGIN, ROBUST_TICK_MARGIN, N2_TICK_MARGIN) == (0.0, 1.0, 0.5, 0.25, 1.0)
 
 
 def test_the_undelayed_adaptation_share_has_no_delay_margin():

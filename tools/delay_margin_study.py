@@ -50,12 +50,17 @@ def run(delay: int, designed_for: float | None = None, rate: float | None = None
         when = re.search(r"at t = ([0-9.]+) s", text)
         what = "the driver's external-torque stop" if "unsafe state" in text else text[:80]
         return f"stopped at t = {when.group(1) if when else '?'} s: {what}"
-    m = controller.result().metrics
+    result = controller.result()
+    m = result.metrics
     settle = m.get("force_settling_time_s")
+    # where the peak joint speed is (metrics.json has its size): the joint and the time
+    limits = result.handles.projector.nominal_plant.GetVelocityUpperLimits()[:7]
+    ratio = np.abs(result.timeseries["state"][:, 7:14]) / limits
+    when, joint = np.unravel_index(np.argmax(ratio), ratio.shape)
     return (f"e_p(1 s) {1e3 * m['position_error_at_1s_m']:.2f} mm, e_o(1 s) {m['orientation_error_at_1s_rad']:.4f} "
-            f"rad, peak speed {m['max_joint_velocity_ratio']:.2f}× the limit, force "
-            f"{m['contact_force_final_n']:.2f} N" + (f", settled in {settle:.2f} s" if settle is not None
-                                                     else ", not settled"))
+            f"rad, peak speed {m['max_joint_velocity_ratio']:.2f}× the limit (joint {joint + 1} at "
+            f"{result.timeseries['state/t'][when]:.2f} s), force {m['contact_force_final_n']:.2f} N"
+            + (f", settled in {settle:.2f} s" if settle is not None else ", not settled"))
 
 
 def predicted(designed_for: float, delay: float, rate: float | None = None, period: float = 1e-3) -> str:
@@ -114,5 +119,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    np.set_printoptions(precision=4)
     sys.exit(main())

@@ -37,14 +37,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from drake_afc.math.adaptive_law import N2_TICK_MARGIN, ROBUST_TICK_MARGIN, TICK_GAIN_MARGIN
+
 # The gain margin the delayed tick is designed for (the undelayed cap's: h d <= 1 of the bound 2).
 GAIN_MARGIN = 2.0
 # The adaptation's share c of the tick, relative to the damping's a (c <= a / 2): at tau = 0, a = 1, the undelayed
-# normalisation's margin beta = 1/2 (adaptive_law.TICK_GAIN_MARGIN).
-ADAPTATION_TO_DAMPING = 0.5
-# The robust term's slope relative to the damping's share (r <= a / 4): at tau = 0 the undelayed share
-# adaptive_law.ROBUST_TICK_MARGIN = 1/4.
-ROBUST_TO_DAMPING = 0.25
+# normalisation's margin beta = 1/2.
+ADAPTATION_TO_DAMPING = TICK_GAIN_MARGIN
+# The robust term's slope relative to the damping's share (r <= a / 4): at tau = 0 the undelayed share 1/4.
+ROBUST_TO_DAMPING = ROBUST_TICK_MARGIN
 # The largest loop delay the law is designed for, in ticks (the polynomial's degree grows with it).
 MAX_DELAY_TICKS = 100.0
 
@@ -212,9 +213,9 @@ def damping_share(ticks: float, kinematic: float = 0.0, margin: float = GAIN_MAR
 def joint2_share(ticks: float, damping: float) -> float:
     """Half of the largest kinematic share g at which N2's row alone (damping share ``damping``, no adaptation) is
     stable with a loop delay of ``ticks``: the delayed counterpart of adaptive_law.N2_TICK_MARGIN (h G <= 1, half
-    of h G < 2; 1 without a delay). Bisection to 1e-9."""
+    of h G < 2; that without a delay). Bisection to 1e-9."""
     if ticks == 0.0:
-        return 1.0
+        return N2_TICK_MARGIN
     if spectral_radius(ticks, damping, 0.0, 1e-9) >= 1.0:
         return 0.0
     lo, hi = 0.0, 2.0
@@ -234,7 +235,8 @@ class TickDesign(NamedTuple):
     joint2: float  # N2's h G bound (adaptive_law.tick_joint2_min_abs_z's margin): joint2_share at a*
 
 
-UNDELAYED = TickDesign(0.0, 1.0, ADAPTATION_TO_DAMPING, ROBUST_TO_DAMPING, 1.0)
+# The undelayed rule's shares (adaptive_law's tick_damping, TICK_GAIN_MARGIN, ROBUST_TICK_MARGIN, N2_TICK_MARGIN).
+UNDELAYED = TickDesign(0.0, 1.0, ADAPTATION_TO_DAMPING, ROBUST_TO_DAMPING, N2_TICK_MARGIN)
 
 
 def design(delay: float, period: float, sliding_slope) -> TickDesign:
