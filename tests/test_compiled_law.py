@@ -113,17 +113,20 @@ def _evaluate(controller, d, desired, wrench, x, t):
             controller.GetOutputPort("hold_offset_rate").Eval(context).copy())
 
 
-def _pair(config, premise, projector, scheme="forward", kernel_rates=True, sample_period=None, correction=None):
+def _pair(config, premise, projector, scheme="forward", kernel_rates=True, sample_period=None, correction=None,
+          control_delay=0.0):
     """(numpy controller, compiled controller) with the same config and premise (and planned correction
     timing (T_c, ramp), for correction_null_motion)."""
     rates_type = _KernelNullRates if kernel_rates else NullSpaceRates
     make = dict(null_scaling=projector.null_scaling, step=config.null_rate_step, scheme=scheme)
     numpy_law = FuzzyAdaptiveLaw(
         config, premise, rates_type(projector.nominal_plant, TOOL_FRAME, **make), Q0,
-        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, backend="numpy", correction=correction)
+        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, backend="numpy", correction=correction,
+        control_delay=control_delay)
     compiled_law = FuzzyAdaptiveLaw(
         config, premise, NullSpaceRates(projector.nominal_plant, TOOL_FRAME, **make), Q0,
-        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, correction=correction)
+        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, correction=correction,
+        control_delay=control_delay)
     assert numpy_law.backend.name == "numpy" and compiled_law.backend.name == "compiled"
     if sample_period is not None:  # the sampled law runs in the sampled loop: compare the laws themselves
         return numpy_law, compiled_law
@@ -297,17 +300,19 @@ def test_damped_inverse_holds_the_weights_in_both(projector):
     np.testing.assert_array_equal(compiled[2], 0.0)
 
 
-@pytest.mark.parametrize("period", [1e-3, 4e-3])
-def test_sampled_update_equals_the_numpy_reference(projector, period):
+@pytest.mark.parametrize("period, delay", [(1e-3, 0.0), (4e-3, 0.0), (1e-3, 2e-3)])
+def test_sampled_update_equals_the_numpy_reference(projector, period, delay):
     """The sampled law in both backends: the tick's damping caps and the per-row boundary layer (with robust gains
-    up to 2, the layer is widened on some rows: the kernel's weights path is exercised)."""
+    up to 2, the layer is widened on some rows: the kernel's weights path is exercised), also designed for a loop
+    delay (its margins on both sides)."""
     rng = np.random.default_rng(8)
     config = AdaptiveFuzzy(weight_init="zero")
     numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector,
-                                                  sample_period=period)
+                                                  sample_period=period, control_delay=delay)
     d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
     layer = tick_boundary_layer(config.boundary_layer, x[numpy_controller.layout.robust_slice],
-                                robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, period))
+                                robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, period,
+                                                     numpy_controller.law.tick_design.robust))
     assert np.any(layer > config.boundary_layer)
     reference = _evaluate(numpy_controller, d, desired, wrench, x, 1.5)
     compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)

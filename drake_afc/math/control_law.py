@@ -66,8 +66,8 @@ class ControlLaw:
         if self.control_delay != 0.0 and sample_period is None:
             raise ValueError("a loop delay is designed for by a sampled law: give its sample_period")
         # The tick's shares (drake_afc.math.delayed_tick.design): the damping caps and the weight step's
-        # normalisation margin (adaptation_tick_margin) are applied here; the robust and N2 shares are the backends'
-        # module constants (law_backends), their undelayed values.
+        # normalisation margin (adaptation_tick_margin) are applied here, the robust term's and N2's margins where
+        # the references and the boundary layer are computed (both backends read tick_design).
         self.tick_design = UNDELAYED if sample_period is None else design(self.control_delay, sample_period,
                                                                            self.sliding_slope)
         self.adaptation_tick_margin = self.tick_design.adaptation  # beta of adaptive_law.tick_normalisation
@@ -201,7 +201,7 @@ class ControlLaw:
                     min_abs_z = tick_joint2_min_abs_z(
                         min_abs_z, n2_numerator(d.J_bar[j], task.xdot_r, float(d.q[j]),
                                                 self.joint2_reference + hold_offset, self.joint2_gain),
-                        self.joint2_slope_along_self_motion(d), self.sample_period)
+                        self.joint2_slope_along_self_motion(d), self.sample_period, self.tick_design.joint2)
                 null = null_reference_n2(d.J_bar[j], J_bar_dot[j], float(d.Z[j]), float(Z_dot[j]), task.xdot_r,
                                          task.xddot_r, float(d.q[j]), float(d.qdot[j]),
                                          self.joint2_reference + hold_offset, self.joint2_gain, min_abs_z)

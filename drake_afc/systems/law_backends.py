@@ -133,7 +133,8 @@ def boundary_layer_at(law: ControlLaw, boundary_layer: float, d, delta_hat: np.n
     if law.sample_period is None:
         return boundary_layer
     return tick_boundary_layer(boundary_layer, delta_hat,
-                               robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, law.sample_period))
+                               robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, law.sample_period,
+                                                    law.tick_design.robust))
 
 
 class NumpyLaw:
@@ -266,9 +267,11 @@ class CompiledLaw:
         q_min = law.q_min if law.q_min is not None else np.zeros(7)  # read by the joint-limit reference only
         q_max = law.q_max if law.q_max is not None else np.ones(7)
         # the sampled law's boundary-layer weights are this factor times each row's inverse inertia (per tick)
-        self._layer_factor = robust_layer_factor(law.sample_period) if law.sample_period is not None else 0.0
+        self._layer_factor = (robust_layer_factor(law.sample_period, law.tick_design.robust)
+                              if law.sample_period is not None else 0.0)
         # ... and N2's damping of its division by Z_2 this factor times |dZ_2/dxi| (adaptive_law.tick_joint2_min_abs_z)
-        self._joint2_slope_factor = joint2_slope_factor(law.sample_period) if law.sample_period is not None else 0.0
+        self._joint2_slope_factor = (joint2_slope_factor(law.sample_period, law.tick_design.joint2)
+                                     if law.sample_period is not None else 0.0)
         if isinstance(premise, TimePremise):
             premise_kind = k.PremiseKind.TIME
             rules_a = rules_b = premise.rule_base
