@@ -47,7 +47,7 @@ from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Or
 from drake_afc.sim_iiwa_lcm import build_sim_iiwa
 from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
 from drake_afc.run_folder import run_folder
-from drake_afc.simulation import Result, collect_timeseries, write_outputs
+from drake_afc.simulation import Result, collect_timeseries, frozen_heap, write_outputs
 
 __all__ = ["ControllerRun", "DeadlineStats", "SimIiwaRun", "designed_for_loop_delay", "run_lockstep", "run_on_robot",
            "run_sim_iiwa", "wait_for_messages"]
@@ -242,7 +242,8 @@ class ControllerRun:
     def run(self) -> None:
         """Real time: advances to the scenario's end (the robot's clock drives nothing here)."""
         try:
-            self.advance_to(self.scenario.simulation_duration)
+            with frozen_heap():
+                self.advance_to(self.scenario.simulation_duration)
         finally:
             self._wall_time = time.perf_counter() - self._wall_start
             if self._stream is not None:
@@ -352,7 +353,7 @@ def run_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, *, lcm=None, quiet: 
     after its time); with ``stats_path`` they are also written there as JSON, however the run ends."""
     run = SimIiwaRun(scenario, config, lcm, realtime=True, stream=None if quiet else sys.stderr)
     try:
-        with threadpool_limits(limits=1, user_api="blas"):
+        with threadpool_limits(limits=1, user_api="blas"), frozen_heap():
             run.initialize()
             end = np.inf if config.duration is None else config.duration
             t = 0.0

@@ -3,6 +3,7 @@ folder, written atomically: drake_afc.run_folder)."""
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import logging
@@ -85,6 +86,18 @@ class _Monitor:
     def close(self):
         if self._stream is not None:
             self._stream.write("\n")
+
+
+@contextlib.contextmanager
+def frozen_heap():
+    """The objects that exist on entry (a built diagram, pydrake, numba: ~1.5e5) out of the garbage collector's
+    generations until exit: a full collection otherwise scans all of them (40-80 ms here) in the middle of a run,
+    a missed deadline of that size in real time; on exit they are collectable again."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def advance_to(simulator, t_final: float, check: NonFiniteCheck) -> None:
@@ -219,18 +232,14 @@ def _simulate(scenario: Scenario, quiet: bool, record_replay: bool | None) -> Re
         meshcat.StartRecording(scenario.output.replay_frames_per_second, False)
 
     wall_start = time.perf_counter()
-    # What exists now (the diagram, pydrake, numba: ~1.5e5 objects) leaves the collector's generations for the run:
-    # a full collection otherwise scans all of it (tens of ms, in the middle of the run); afterwards it is
-    # collectable again.
-    gc.freeze()
     try:
-        simulator.Initialize()
-        for edit_time, edit in timed_context_edits(scenario, handles):
-            advance_to(simulator, edit_time, check)
-            edit(simulator.get_mutable_context())
-        advance_to(simulator, scenario.simulation_duration, check)
+        with frozen_heap():
+            simulator.Initialize()
+            for edit_time, edit in timed_context_edits(scenario, handles):
+                advance_to(simulator, edit_time, check)
+                edit(simulator.get_mutable_context())
+            advance_to(simulator, scenario.simulation_duration, check)
     finally:
-        gc.unfreeze()
         monitor.close()
     wall_time = time.perf_counter() - wall_start
 
