@@ -70,10 +70,17 @@ class HardwareStationConfig:
     # The run stops (and stops commanding) when no new status came for this long (s): the driver itself holds
     # after 50 ms without a command.
     status_timeout: float = 0.05
-    # The robot driver's step (s; drake-iiwa-driver: FRI at 1 ms): a command computed from a status acts at the
-    # driver's next step at the earliest, so drake-afc robot run designs the sampled law for a loop delay of at
-    # least this (the scenario's control_delay, raised to it; drake_afc.robot_loop.designed_for_loop_delay).
+    # The robot driver's step (s; drake-iiwa-driver: FRI at 1 ms). drake-afc robot run designs the sampled law for
+    # a loop delay of at least two of them (loop_delay; the scenario's control_delay, raised to it:
+    # drake_afc.robot_loop.designed_for_loop_delay).
     robot_period: float = 0.001
+
+    @property
+    def loop_delay(self) -> float:
+        """The least loop delay (s) of a real-time run: from the state a tick reads to the driver's step that applies
+        its command, up to two robot steps. The controller's ticks run on its own clock, so the status it reads is
+        up to one step old, and its command acts at the first step after it arrives: up to one more."""
+        return 2.0 * self.robot_period
 
     def validate(self, path: str = "hardware") -> "HardwareStationConfig":
         require_lcm_bus(self, path)

@@ -10,7 +10,7 @@
 * :func:`run_lockstep`: both on one ``memq://`` bus in one process, advanced one control period at a time: the
   LCM loop, deterministic, as fast as the machine computes it (the tests' and the studies' way).
 * :func:`designed_for_loop_delay`: the scenario with its sampled law designed for the robot interface's loop delay
-  (Scenario.control_delay raised to it): what a real-time :class:`ControllerRun` (one robot step at least) and
+  (Scenario.control_delay raised to it): what a real-time :class:`ControllerRun` (two robot steps at least) and
   :func:`run_lockstep` (the simulated robot's command delay) run.
 
 Deadlines (real time): tick k is due at t_k = k h on the controller's clock (wall seconds since its start); its
@@ -151,8 +151,8 @@ def wait_for_messages(lcm, channel: str, timeout: float, what: str, then_wait: f
 class ControllerRun:
     """The scenario's controller against the LCM robot on ``lcm`` (a DrakeLcm; None: ``config.lcm_url``).
     ``realtime``: paced by the wall clock (and deadlines counted), the sampled law designed for a loop delay of at
-    least one robot step (``config.robot_period``: a command acts at the driver's next step;
-    :func:`designed_for_loop_delay`); else advanced as fast as it computes, by the caller (lockstep with a
+    least two robot steps (``config.loop_delay``: a status up to a step old, a command acting at the driver's next
+    step; :func:`designed_for_loop_delay`); else advanced as fast as it computes, by the caller (lockstep with a
     simulated robot on the same memq bus, :func:`run_lockstep`), the law designed for the scenario's
     control_delay."""
 
@@ -163,7 +163,7 @@ class ControllerRun:
         if scenario.control_period is None:
             raise ValueError("a robot is driven at a control period: set the scenario's control_period")
         if realtime:
-            scenario = designed_for_loop_delay(scenario, config.robot_period)
+            scenario = designed_for_loop_delay(scenario, config.loop_delay)
         self.scenario, self.config, self.realtime, self._stream = scenario, config, realtime, stream
         self.lcm = DrakeLcm(config.lcm_url) if lcm is None else lcm
         self.diagram, self.handles = build_diagram(scenario, station_builder=hardware_station_builder(config,
@@ -324,7 +324,7 @@ def run_on_robot(scenario: Scenario, config: HardwareStationConfig, out_dir=None
     """Runs ``scenario``'s controller against the LCM robot in real time (:class:`ControllerRun`) and, with
     ``out_dir``, writes what ``drake-afc run`` writes (metrics.json with ``robot_loop``, timeseries.npz, figures,
     scenario.yaml, the diagram, complete.json last) atomically: a run that fails (the robot lost, Ctrl-C) leaves
-    nothing new. The sampled law is designed for a loop delay of at least ``config.robot_period``
+    nothing new. The sampled law is designed for a loop delay of at least ``config.loop_delay``
     (:class:`ControllerRun`): set the scenario's control_delay for a longer one."""
     stream = None if quiet else sys.stderr
     with threadpool_limits(limits=1, user_api="blas"):

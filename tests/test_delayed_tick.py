@@ -231,13 +231,14 @@ def test_the_robot_path_designs_for_its_delay():
     from drake_afc.robot_loop import designed_for_loop_delay
 
     scenario = load_scenario("diagrams/paper_fig3_sampled_1khz.yaml")
-    robot_step = HardwareStationConfig().robot_period
-    assert robot_step == 0.001
-    assert designed_for_loop_delay(scenario, robot_step).control_delay == robot_step
+    config = HardwareStationConfig()
+    assert config.robot_period == 0.001 and config.loop_delay == 0.002  # a status a step old, the next step
+    robot_delay = config.loop_delay
+    assert designed_for_loop_delay(scenario, robot_delay).control_delay == robot_delay
     longer = load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", ["control_delay=0.003"])
-    assert designed_for_loop_delay(longer, robot_step) is longer
+    assert designed_for_loop_delay(longer, robot_delay) is longer
     reference = load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", ["controller=!ReferenceImpedance {}"])
-    assert designed_for_loop_delay(reference, robot_step).control_delay == 0.0
+    assert designed_for_loop_delay(reference, robot_delay).control_delay == 0.0
 
 
 def _lockstep(delay_steps: int, designed: bool):
