@@ -113,8 +113,11 @@ def write_markdown(report: dict, path: Path) -> None:
         if row["error"]:
             lines.append(f"|  | stopped at {row['simulated_s']:.2f} s: {row['error']}"
                          + (f" (robot: {row['robot_said']})" if row["robot_said"] else "") + " | | | | | | |")
-    none = [row["tick_s"] for row in report["rows"] if row["controller"]["deadline_misses"] == 0]
-    lines += ["", f"Fastest tick without a missed deadline: {_ms(min(none)) + ' ms' if none else 'none of these'}.",
+    none = [row["tick_s"] for row in report["rows"] if row["controller"]["deadline_misses"] == 0 and not row["error"]]
+    completed = [row["tick_s"] for row in report["rows"] if not row["error"]]
+    lines += ["", f"Fastest tick that ran the whole scenario without a missed deadline: "
+              f"{_ms(min(none)) + ' ms' if none else 'none of these'}; that ran it whole: "
+              f"{', '.join(_ms(t) + ' ms' for t in completed) if completed else 'none'}.",
               "", "A tick's latency is the wall time from its due time (k h since the controller's start) until its "
               "command is published; a miss is a command that left after the next tick was due. The robot's "
               "column counts its own status messages that left more than its 1 ms FRI step late (the simulated "
