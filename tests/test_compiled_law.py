@@ -16,6 +16,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -521,6 +522,31 @@ def test_a_cold_compile_splits_over_two_processes_and_compiles_each_kernel_once(
     report = json.loads(done.stdout)
     assert report["law_step_loaded"] == 1 and report["law_step_compiled_here"] == 0, report
     assert all(count == 1 for count in report["indexed"].values()), report
+
+
+_RUNS_ON_THE_COMPILED_VERSIONS = """
+import json, sys
+from drake_afc.math import compiled_law
+from drake_afc.scenario import load_scenario
+from drake_afc.simulation import simulate
+compiled_law.compile_kernels()
+kernels = {name: compiled_law._kernel(name) for name in compiled_law._KERNEL_CALLS}
+before = {name: len(k.signatures) for name, k in kernels.items()}
+for path in sys.argv[1:]:
+    simulate(load_scenario(path, ["simulation_duration=0.02", "output.record_replay=false"]))
+json.dump({"before": before, "after": {name: len(k.signatures) for name, k in kernels.items()}}, sys.stdout)
+"""
+
+
+def test_the_runs_call_the_kernels_with_the_types_compile_kernels_compiled():
+    """A continuous and a 1 kHz run call every kernel with the argument types compile_kernels compiled them for: a
+    new type (a read-only array where the kernel was compiled for a writable one) compiles a second version in the
+    run, seconds on the first run after an install (law_step: ~3 s)."""
+    done = subprocess.run([sys.executable, "-c", _RUNS_ON_THE_COMPILED_VERSIONS, "diagrams/paper_fig3.yaml", "diagrams/paper_fig3_sampled_1khz.yaml"],
+                          cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["after"] == report["before"], report
 
 
 @pytest.mark.parametrize("null_scaling", ["mass", "unit"])

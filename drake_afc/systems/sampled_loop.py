@@ -71,9 +71,13 @@ class _Tick:
     """The cache value: what one tick computes at a context (buffers made once per context). The signals the
     ``record`` output carries are views of one vector, so that the tick writes them where the record reads them."""
 
-    def __init__(self, law_workspace, record_layout: dict, record_size: int):
-        self._layout, self._size = record_layout, record_size
+    def __init__(self, law_workspace, record_layout: dict, record_size: int, weights_size: int):
+        self._layout, self._size, self._weights_size = record_layout, record_size, weights_size
         self.law = LawValue(law_workspace)  # the adaptive law's workspace (or the Oracle's LawEvaluation)
+        # [Theta; delta_hat] of the tick, copied from the memory state: Drake's view of a state is read-only, and a
+        # read-only array is another argument type to numba, whose kernels are compiled for writable ones (a second
+        # version of law_step would be compiled on the first run, ~3 s)
+        self.weights = np.zeros(weights_size)
         self.d = None  # the Decomposition
         self.measured_wrench = self.nominal = None  # the inputs (read only)
         self.record = np.zeros(record_size)
@@ -102,7 +106,7 @@ class _Tick:
     def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers
         workspace = self.law.get_value()
         return _Tick(workspace.__deepcopy__(memo) if hasattr(workspace, "__deepcopy__") else None, self._layout,
-                     self._size)
+                     self._size, self._weights_size)
 
 
 class SampledLoop(LeafSystem):
@@ -226,7 +230,8 @@ class SampledLoop(LeafSystem):
 
         workspace = law.new_workspace() if self._adaptive else None
         self._cache = self.DeclareCacheEntry(
-            "tick", ValueProducer(allocate=AbstractValue.Make(_Tick(workspace, layout, size)).Clone,
+            "tick", ValueProducer(allocate=AbstractValue.Make(_Tick(
+                workspace, layout, size, law.x0.size if self._adaptive else 0)).Clone,
                                   calc=self._calc_tick),
             prerequisites_of_calc={self.all_sources_ticket()})
         ticket = {self._cache.ticket()}
@@ -380,7 +385,9 @@ class SampledLoop(LeafSystem):
             return law.task_force(d, tick.desired, tick.wrench, t)
         hold = memory[0]
         if self._adaptive:
-            law.evaluate(tick.law, d, tick.desired, tick.wrench, t, memory[self._weights_slot], hold)
+            weights = tick.weights
+            weights[:] = memory[self._weights_slot]
+            law.evaluate(tick.law, d, tick.desired, tick.wrench, t, weights, hold)
             cached = tick.law.get_value()
             u, finite = law.backend.task_force(cached)
             nu_r = law.backend.reference_velocity(cached)
@@ -413,8 +420,7 @@ class SampledLoop(LeafSystem):
         discrete_state.get_mutable_vector(self._torque).SetFromVector(tick.torque)
         after[0] = memory[0] + self._period * tick.hold_rate
         if self._adaptive:
-            weights = self._weights_slot
-            self._law.advance(tick.law.get_value(), tick.d, memory[weights], t, after[weights])
+            self._law.advance(tick.law.get_value(), tick.d, tick.weights, t, after[self._weights_slot])
         if self._alpha is not None and all_finite(tick.wrench):
             after[self._wrench_slot] = tick.wrench
         if self._adaptation is not None:
