@@ -34,7 +34,15 @@ from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, IiwaStatusR
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
-from pydrake.systems.primitives import Adder, Gain, LinearSystem, Multiplexer, Saturation
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Gain,
+    LinearSystem,
+    Multiplexer,
+    Saturation,
+    ZeroOrderHold,
+)
 
 from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.lcm_vectors import force_torque_serializer
@@ -44,6 +52,9 @@ from drake_afc.robot_wrench import ExternalTorqueWrench, ForceTorqueMessageWrenc
 __all__ = ["HardwareStation", "add_hardware_station", "hardware_station_builder", "effort_limits", "low_pass_pole"]
 
 NUM_JOINTS = 7
+# How long before each tick the station polls the bus when its ticks are slower than the robot's steps (s;
+# add_hardware_station's status_poll).
+STATUS_POLL_LEAD = 2e-4
 
 
 def low_pass_pole(time_constant: float, period: float) -> float:
@@ -103,6 +114,16 @@ def add_hardware_station(builder: DiagramBuilder, config: HardwareStationConfig,
     inner = DiagramBuilder()
     # First, so that within one event-time query the bus is drained before the subscribers look for news.
     bus = inner.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    # With ticks slower than the robot, a step boundary shortly before each tick (a C++ no-op hold): the LCM
+    # interface polls the bus at each of the simulator's steps, and the Simulator's real-time pacing sleeps between
+    # steps, so without it a tick reads only what had arrived by the previous tick's end: a status up to h + a robot
+    # step old (a 4 ms tick, designed for the 2-step loop delay, diverged within 0.1 s). With it, at most
+    # STATUS_POLL_LEAD + a robot step. At a tick of one robot step the previous tick's end is that poll already.
+    if control_period > config.robot_period:
+        lead = min(STATUS_POLL_LEAD, 0.5 * control_period)
+        poll = inner.AddNamedSystem("status_poll", ZeroOrderHold(control_period, 1, control_period - lead))
+        inner.Connect(inner.AddNamedSystem("status_poll_input", ConstantVectorSource([0.0])).get_output_port(),
+                      poll.get_input_port())
     status_subscriber = inner.AddNamedSystem("status_subscriber", LcmSubscriberSystem.Make(
         config.status_channel, lcmt_iiwa_status, bus, use_cpp_serializer=True))
     receiver = inner.AddNamedSystem("status_receiver", IiwaStatusReceiver(NUM_JOINTS))

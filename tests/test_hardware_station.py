@@ -294,3 +294,76 @@ def test_the_command_delay_is_what_it_says(delay):
         applied.append(driver.GetOutputPort("torque").Eval(context)[0])
     expected = [0.01 * (k - delay) if k >= delay else 0.0 for k in range(8)]
     np.testing.assert_allclose(applied, expected, atol=1e-12)
+
+
+def _status_ages_at_the_ticks(control_period: float, robot_period: float = 1e-3, duration: float = 0.3) -> np.ndarray:
+    """Real time, one process: a thread publishes IIWA_STATUS every ``robot_period`` (its utime: the wall clock,
+    perf_counter in µs) while a Simulator paced at real time runs a hardware station at ``control_period``; a
+    zero-order hold samples the station's status time at each tick, as the controller's tick reads the state.
+    Returns each tick's status age (s): the wall time of the tick minus the sampled status's time."""
+    import threading
+    import time
+
+    from drake import lcmt_iiwa_status
+    from pydrake.systems.framework import EventStatus
+    from pydrake.systems.primitives import ZeroOrderHold
+
+    lcm = DrakeLcm("memq://")
+    stop = threading.Event()
+
+    def robot():
+        message = lcmt_iiwa_status()
+        message.num_joints = 7
+        for name in ("joint_position_measured", "joint_velocity_estimated", "joint_position_commanded",
+                     "joint_position_ipo", "joint_torque_measured", "joint_torque_commanded", "joint_torque_external"):
+            setattr(message, name, [0.0] * 7)
+        next_step = time.perf_counter()
+        while not stop.is_set():
+            message.utime = int(1e6 * time.perf_counter())
+            lcm.Publish("IIWA_STATUS", message.encode())
+            next_step += robot_period
+            time.sleep(max(0.0, next_step - time.perf_counter()))
+
+    thread = threading.Thread(target=robot, daemon=True)
+    thread.start()
+    try:
+        builder = DiagramBuilder()
+        config = HardwareStationConfig(lcm_url="memq://", robot_period=robot_period)
+        station = add_hardware_station(builder, config, lcm, control_period)
+        builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(7))).get_output_port(),
+                        station.GetInputPort("actuation"))
+        tick = builder.AddSystem(ZeroOrderHold(control_period, 1))
+        builder.Connect(station.GetOutputPort("status_time"), tick.get_input_port())
+        diagram = builder.Build()
+        wait_for_messages(lcm, "IIWA_STATUS", 1.0, "the status thread")
+        simulator = Simulator(diagram)
+        simulator.set_target_realtime_rate(1.0)
+        context = simulator.get_mutable_context()
+        tick_context = tick.GetMyContextFromRoot(context)
+        samples = []
+
+        def monitor(root):  # at the step that ends at t_k + command_publish_offset: the tick's sample and the wall time
+            t = root.get_time()
+            k = round((t - config.command_publish_offset) / control_period)
+            if k >= 1 and abs(t - (k * control_period + config.command_publish_offset)) < 1e-9:
+                samples.append((time.perf_counter(), tick_context.get_discrete_state(0).GetAtIndex(0)))
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
+        simulator.Initialize()
+        simulator.AdvanceTo(duration)
+    finally:
+        stop.set()
+        thread.join()
+    # the sample's wall time is taken a publish offset after the tick (negligible: 10 µs)
+    return np.array([wall - status for wall, status in samples[5:]])
+
+
+def test_a_tick_slower_than_the_robot_reads_a_status_at_most_about_a_robot_step_old():
+    """The Simulator's real-time pacing sleeps between its steps, and the LCM interface polls the bus only at them:
+    a tick 10 robot steps after the previous one would read a status up to those 10 ms old (median ~5 ms), which
+    the loop's delay design does not cover. The station polls just before each tick (status_poll): the median
+    status a tick reads is well under two robot steps old."""
+    ages = _status_ages_at_the_ticks(control_period=0.01)
+    assert ages.size > 20
+    assert np.median(ages) < 2e-3, np.round(1e3 * ages, 2)
