@@ -70,6 +70,11 @@ class HardwareStationConfig:
     # The run stops (and stops commanding) when no new status came for this long (s): the driver itself holds
     # after 50 ms without a command.
     status_timeout: float = 0.05
+    # A real-time run stops (and stops commanding) when a tick's command leaves more than this after the tick was
+    # due (s): a controller that far behind the wall clock would command from states the arm has long left, and
+    # catching up tick by tick does not shorten that delay. A single late tick (a page fault, the OS) is in the
+    # deadline counts; a lag this long is no real-time control.
+    max_lateness: float = 0.05
     # The robot driver's step (s; drake-iiwa-driver: FRI at 1 ms). drake-afc robot run designs the sampled law for
     # a loop delay of at least two of them (loop_delay; the scenario's control_delay, raised to it:
     # drake_afc.robot_loop.designed_for_loop_delay).
@@ -97,5 +102,6 @@ class HardwareStationConfig:
         require_positive(self.startup_timeout, f"{path}.startup_timeout", "s")
         require_non_negative(self.start_command_guard, f"{path}.start_command_guard", "s")
         require_positive(self.status_timeout, f"{path}.status_timeout", "s")
+        require_positive(self.max_lateness, f"{path}.max_lateness", "s")
         require_range(self.robot_period, f"{path}.robot_period", 0.0, 0.1, open_low=True, unit="s")
         return self

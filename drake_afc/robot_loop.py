@@ -49,7 +49,7 @@ from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
 from drake_afc.run_folder import run_folder
 from drake_afc.simulation import Result, collect_timeseries, frozen_heap, write_outputs
 
-__all__ = ["ControllerRun", "DeadlineStats", "SimIiwaRun", "designed_for_loop_delay", "run_lockstep", "run_on_robot",
+__all__ = ["BehindRealTime", "ControllerRun", "DeadlineStats", "SimIiwaRun", "designed_for_loop_delay", "run_lockstep", "run_on_robot",
            "run_sim_iiwa", "wait_for_messages"]
 
 _log = logging.getLogger(__name__)
@@ -72,6 +72,10 @@ def designed_for_loop_delay(scenario: Scenario, delay: float) -> Scenario:
 
 class RobotLost(RuntimeError):
     """The robot stopped answering (no status), or never answered."""
+
+
+class BehindRealTime(RuntimeError):
+    """A real-time controller fell further behind the wall clock than HardwareStationConfig.max_lateness."""
 
 
 @dataclass
@@ -112,16 +116,19 @@ class _TickClock:
     def start(self):
         self._wall0 = time.perf_counter()
 
-    def record(self, t: float):
+    def record(self, t: float) -> tuple[float, float] | None:
+        """At a step ending at sim time t (s): (the tick's time, its latency) (s) if the step ends a tick, else
+        None."""
         tick_time = self._next * self.period
         if t + 1e-12 < tick_time + self.offset or self._wall0 is None:
-            return
+            return None
         # the steps between ticks (messages arriving) end elsewhere; a skipped tick cannot happen (events stop)
         latency = time.perf_counter() - self._wall0 - tick_time
         if self._count < len(self._latencies):
             self._latencies[self._count] = latency
             self._count += 1
         self._next = int(np.floor((t - self.offset) / self.period + 1e-9)) + 1
+        return tick_time, latency
 
     def stats(self) -> DeadlineStats:
         return DeadlineStats(self.period, self._latencies[:self._count].copy())
@@ -204,6 +211,7 @@ class ControllerRun:
 
     def _monitor(self, status_port, station_context):
         timeout, channel, diagram = self.config.status_timeout, self.config.status_channel, self.diagram
+        max_lateness = self.config.max_lateness
         last = {"status": status_port.Eval(station_context)[0], "at": 0.0, "shown": time.perf_counter()}
         clock, stream, duration = self._clock, self._stream, self.scenario.simulation_duration
         realtime = self.realtime
@@ -219,7 +227,12 @@ class ControllerRun:
                                                    f"(status_timeout {1e3 * timeout:g} ms) at t = {t:.3f} s; "
                                                    "stopped commanding")
             if realtime:
-                clock.record(t)
+                tick = clock.record(t)
+                if tick is not None and tick[1] > max_lateness:
+                    return EventStatus.Failed(diagram, f"behind real time: the command of the tick at t = "
+                                                       f"{tick[0]:.3f} s left {1e3 * tick[1]:.1f} ms after it was "
+                                                       f"due (max_lateness {1e3 * max_lateness:g} ms); stopped "
+                                                       "commanding")
             if stream is not None:
                 now = time.perf_counter()
                 if now - last["shown"] >= 1.0:
@@ -237,6 +250,8 @@ class ControllerRun:
             message = " ".join(str(error).split())
             if "robot lost" in message:
                 raise RobotLost(message[message.index("robot lost"):]) from None
+            if "behind real time" in message:
+                raise BehindRealTime(message[message.index("behind real time"):]) from None
             raise
 
     def run(self) -> None:

@@ -2,6 +2,7 @@
 the wrench conversions, the configs' validation, gravity counted once, the torque limits, the start-up wait, the
 driver's guards, and the wrench estimated from the external joint torques against the simulated sensor."""
 
+import contextlib
 import dataclasses
 
 import numpy as np
@@ -21,7 +22,7 @@ from drake_afc.lcm_vectors import (
     iiwa_command_vector,
 )
 from drake_afc.plant_builder import build_nominal_plant
-from drake_afc.robot_loop import ControllerRun, RobotLost, SimIiwaRun, run_lockstep, wait_for_messages
+from drake_afc.robot_loop import BehindRealTime, ControllerRun, RobotLost, SimIiwaRun, run_lockstep, wait_for_messages
 from drake_afc.robot_wrench import (
     KinematicsAtE,
     estimated_force_noise_std,
@@ -296,27 +297,25 @@ def test_the_command_delay_is_what_it_says(delay):
     np.testing.assert_allclose(applied, expected, atol=1e-12)
 
 
-def _status_ages_at_the_ticks(control_period: float, robot_period: float = 1e-3, duration: float = 0.3) -> np.ndarray:
-    """Real time, one process: a thread publishes IIWA_STATUS every ``robot_period`` (its utime: the wall clock,
-    perf_counter in µs) while a Simulator paced at real time runs a hardware station at ``control_period``; a
-    zero-order hold samples the station's status time at each tick, as the controller's tick reads the state.
-    Returns each tick's status age (s): the wall time of the tick minus the sampled status's time."""
+@contextlib.contextmanager
+def _status_stream(lcm, robot_period: float = 1e-3, q=None):
+    """A thread publishing IIWA_STATUS on ``lcm`` every ``robot_period`` (s) at rest at ``q`` (rad; default 0),
+    its utime the wall clock (perf_counter, µs): a robot stand-in for real-time tests."""
     import threading
     import time
 
     from drake import lcmt_iiwa_status
-    from pydrake.systems.framework import EventStatus
-    from pydrake.systems.primitives import ZeroOrderHold
 
-    lcm = DrakeLcm("memq://")
     stop = threading.Event()
+    message = lcmt_iiwa_status()
+    message.num_joints = 7
+    for name in ("joint_position_measured", "joint_velocity_estimated", "joint_position_commanded",
+                 "joint_position_ipo", "joint_torque_measured", "joint_torque_commanded", "joint_torque_external"):
+        setattr(message, name, [0.0] * 7)
+    if q is not None:
+        message.joint_position_measured = [float(v) for v in q]
 
     def robot():
-        message = lcmt_iiwa_status()
-        message.num_joints = 7
-        for name in ("joint_position_measured", "joint_velocity_estimated", "joint_position_commanded",
-                     "joint_position_ipo", "joint_torque_measured", "joint_torque_commanded", "joint_torque_external"):
-            setattr(message, name, [0.0] * 7)
         next_step = time.perf_counter()
         while not stop.is_set():
             message.utime = int(1e6 * time.perf_counter())
@@ -327,6 +326,24 @@ def _status_ages_at_the_ticks(control_period: float, robot_period: float = 1e-3,
     thread = threading.Thread(target=robot, daemon=True)
     thread.start()
     try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
+def _status_ages_at_the_ticks(control_period: float, robot_period: float = 1e-3, duration: float = 0.3) -> np.ndarray:
+    """Real time, one process: a thread publishes IIWA_STATUS every ``robot_period`` while a Simulator paced at real
+    time runs a hardware station at ``control_period``; a zero-order hold samples the station's status time at each
+    tick, as the controller's tick reads the state. Returns each tick's status age (s): the wall time of the tick
+    minus the sampled status's time."""
+    import time
+
+    from pydrake.systems.framework import EventStatus
+    from pydrake.systems.primitives import ZeroOrderHold
+
+    lcm = DrakeLcm("memq://")
+    with _status_stream(lcm, robot_period):
         builder = DiagramBuilder()
         config = HardwareStationConfig(lcm_url="memq://", robot_period=robot_period)
         station = add_hardware_station(builder, config, lcm, control_period)
@@ -352,9 +369,6 @@ def _status_ages_at_the_ticks(control_period: float, robot_period: float = 1e-3,
         simulator.set_monitor(monitor)
         simulator.Initialize()
         simulator.AdvanceTo(duration)
-    finally:
-        stop.set()
-        thread.join()
     # the sample's wall time is taken a publish offset after the tick (negligible: 10 µs)
     return np.array([wall - status for wall, status in samples[5:]])
 
@@ -367,3 +381,34 @@ def test_a_tick_slower_than_the_robot_reads_a_status_at_most_about_a_robot_step_
     ages = _status_ages_at_the_ticks(control_period=0.01)
     assert ages.size > 20
     assert np.median(ages) < 2e-3, np.round(1e3 * ages, 2)
+
+
+def test_a_controller_behind_real_time_stops_commanding(monkeypatch):
+    """A controller that falls more than max_lateness behind the wall clock (here: stalled 80 ms at t = 0.05 s)
+    stops with a clear error instead of catching up on ticks whose states the arm has left."""
+    import time
+
+    scenario = load_scenario(SAMPLED, ["simulation_duration=0.3", "output.record_replay=false"])
+    lcm = DrakeLcm("memq://")
+    config = HardwareStationConfig(lcm_url="memq://", start_command_guard=0.0, max_lateness=0.02)
+    monitor_of = ControllerRun._monitor
+
+    def stalling_monitor(self, *args):
+        monitor, stalled = monitor_of(self, *args), []
+
+        def stall_once(context):
+            if context.get_time() >= 0.05 and not stalled:
+                stalled.append(True)
+                time.sleep(0.08)
+            return monitor(context)
+
+        return stall_once
+
+    monkeypatch.setattr(ControllerRun, "_monitor", stalling_monitor)
+    with _status_stream(lcm, q=np.deg2rad(scenario.robot.initial_joint_positions_deg)):
+        run = ControllerRun(scenario, config, lcm)
+        run.wait_for_robot("the status thread")
+        run.initialize()
+        with pytest.raises(BehindRealTime, match=r"behind real time: the command of the tick at t = 0.05\d s left "
+                                                 r"\d+\.\d ms after it was due \(max_lateness 20 ms\)"):
+            run.run()
