@@ -43,6 +43,7 @@ from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.metrics import compute_metrics, json_ready
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import Scenario
+from drake_afc.signal_logs import reserve_logs
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
 from drake_afc.sim_iiwa_lcm import build_sim_iiwa
 from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
@@ -199,6 +200,7 @@ class ControllerRun:
                 subscriber.ExecuteInitializationEvents(subscriber.GetMyMutableContextFromRoot(root))
         if self.handles.control_hold is not None:
             latch_initial_sample(self.handles.control_hold, root)
+        reserve_logs(self.diagram, root, self.scenario.simulation_duration, self.scenario.output.log_period)
         status_port = self.station.GetOutputPort("status_time")
         station_context = self.station.GetMyContextFromRoot(root)
         simulator.set_monitor(self._monitor(status_port, station_context))

@@ -3,11 +3,16 @@ carrying many signals, one sink, split by name when read)."""
 
 from __future__ import annotations
 
-import numpy as np
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+import math
 
-__all__ = ["RecordLogger", "add_signal_loggers"]
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+
+__all__ = ["RecordLogger", "add_signal_loggers", "reserve_logs"]
+
+# The most samples reserve_logs reserves per log (100 s at a 2 ms log period; ~40 MB for a sampled run's logs).
+MAX_RESERVED_SAMPLES = 50_000
 
 
 def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float, record=None) -> dict:
@@ -21,6 +26,26 @@ def add_signal_loggers(builder: DiagramBuilder, ports: dict, period: float, reco
         sink = LogVectorOutput(port, builder, period)
         loggers.update({name: RecordLogger(sink, part) for name, part in layout.items()})
     return loggers
+
+
+def reserve_logs(diagram, root_context, duration: float, period: float) -> int:
+    """Gives every VectorLogSink of ``diagram`` (nested ones too) room in ``root_context`` for the samples of
+    ``duration`` s at ``period`` s (at most MAX_RESERVED_SAMPLES), so that logging does not reallocate during the run:
+    a log that grows copies all it holds (a sampled run's ~50 rows: about a megabyte, a tick's worth of time on this
+    machine), a real-time loop's late tick. Returns the samples reserved per log."""
+    if not (math.isfinite(duration) and duration >= 0.0 and period > 0.0):
+        raise ValueError(f"reserve_logs: duration {duration!r} s must be >= 0 and period {period!r} s > 0")
+    samples = min(MAX_RESERVED_SAMPLES, int(math.ceil(duration / period)) + 2)
+
+    def reserve(system):
+        if isinstance(system, Diagram):
+            for child in system.GetSystems():
+                reserve(child)
+        elif isinstance(system, VectorLogSink):
+            system.GetMutableLog(system.GetMyMutableContextFromRoot(root_context)).Reserve(samples)
+
+    reserve(diagram)
+    return samples
 
 
 class RecordLogger:

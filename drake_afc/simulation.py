@@ -27,6 +27,7 @@ from drake_afc.nonfinite import NonFiniteCheck
 from drake_afc.plant_builder import set_surface_offset, set_surface_stiffness
 from drake_afc.run_folder import run_folder, signals_deferred, write_marker
 from drake_afc.scenario import Scenario
+from drake_afc.signal_logs import reserve_logs
 
 _log = logging.getLogger(__name__)
 
@@ -200,13 +201,15 @@ def warn_of_velocity_limit_violation(scenario: Scenario, metrics: dict) -> bool:
 
 
 def prepared_simulator(scenario: Scenario, diagram, handles: DiagramHandles) -> Simulator:
-    """A Simulator of ``diagram`` (build_diagram of ``scenario``) with the scenario's integrator settings and, for a
-    sampled loop, the control hold latched at t = 0; not yet initialised. What :func:`simulate` runs, before it
+    """A Simulator of ``diagram`` (build_diagram of ``scenario``) with the scenario's integrator settings, its logs
+    reserved for the run (signal_logs.reserve_logs) and, for a sampled loop, the control hold latched at t = 0; not
+    yet initialised. What :func:`simulate` runs, before it
     adds its monitor."""
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     if handles.control_hold is not None:
         latch_initial_sample(handles.control_hold, simulator.get_mutable_context())
+    reserve_logs(diagram, simulator.get_mutable_context(), scenario.simulation_duration, scenario.output.log_period)
     return simulator
 
 

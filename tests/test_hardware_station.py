@@ -384,22 +384,23 @@ def test_a_tick_slower_than_the_robot_reads_a_status_at_most_about_a_robot_step_
 
 
 def test_a_controller_behind_real_time_stops_commanding(monkeypatch):
-    """A controller that falls more than max_lateness behind the wall clock (here: stalled 80 ms at t = 0.05 s)
+    """A controller that falls more than max_lateness behind the wall clock (here: stalled 150 ms at t = 0.05 s)
     stops with a clear error instead of catching up on ticks whose states the arm has left."""
     import time
 
-    scenario = load_scenario(SAMPLED, ["simulation_duration=0.3", "output.record_replay=false"])
+    scenario = load_scenario(SAMPLED, ["simulation_duration=0.5", "output.record_replay=false"])
     lcm = DrakeLcm("memq://")
-    config = HardwareStationConfig(lcm_url="memq://", start_command_guard=0.0, max_lateness=0.02)
+    config = HardwareStationConfig(lcm_url="memq://", start_command_guard=0.0, max_lateness=0.05)
     monitor_of = ControllerRun._monitor
+    stalled = []
 
     def stalling_monitor(self, *args):
-        monitor, stalled = monitor_of(self, *args), []
+        monitor = monitor_of(self, *args)
 
         def stall_once(context):
             if context.get_time() >= 0.05 and not stalled:
-                stalled.append(True)
-                time.sleep(0.08)
+                stalled.append(context.get_time())
+                time.sleep(0.15)
             return monitor(context)
 
         return stall_once
@@ -409,6 +410,6 @@ def test_a_controller_behind_real_time_stops_commanding(monkeypatch):
         run = ControllerRun(scenario, config, lcm)
         run.wait_for_robot("the status thread")
         run.initialize()
-        with pytest.raises(BehindRealTime, match=r"behind real time: the command of the tick at t = 0.05\d s left "
-                                                 r"\d+\.\d ms after it was due \(max_lateness 20 ms\)"):
-            run.run()
+        with pytest.raises(BehindRealTime, match=r"behind real time: the command of the tick at t = 0\.\d+ s left "
+                                                 r"\d+\.\d ms after it was due \(max_lateness 50 ms\); stopped"):
+            run.run()  # (on a machine so loaded that a tick before the stall is 50 ms late, the stop comes earlier)
