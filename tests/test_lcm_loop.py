@@ -27,6 +27,10 @@ GROUP = "239.241.129.92"
 # about the processes and the bus, not that.
 CALM = ["trajectory.initial_position_offset=[0, 0, 0]", "trajectory.initial_rotation_offset=[0, 0, 0]",
         "surface.position=[0.5, 0.0, -0.3]"]
+# The machine running the tests is shared: the real-time runs here allow the controller a second behind the wall
+# clock before its lateness stop (HardwareStationConfig.max_lateness, 50 ms by default; that stop is tested in
+# test_hardware_station.py), so that a loaded moment does not end a test about something else.
+LOADED_MACHINE_LATENESS = 1.0
 # Metrics that measure the run, not what it did (wall time; the LCM loop's own record).
 NOT_COMPARED = {"wall_time_s", "realtime_factor", "integrator", "robot_loop"}
 
@@ -138,7 +142,7 @@ def test_two_processes_on_udpm():
         scenario = load_scenario(SAMPLED, ["simulation_duration=0.6", "control_period=0.004",
                                            "output.log_period=0.004", "output.record_replay=false", *CALM])
         # real time on a shared machine: a late status is not what this test is about (test_hardware_station.py: test_stale_status_stops_the_controller)
-        config = HardwareStationConfig(lcm_url=url, status_timeout=0.5)
+        config = HardwareStationConfig(lcm_url=url, status_timeout=0.5, max_lateness=LOADED_MACHINE_LATENESS)
         run = ControllerRun(scenario, config)
         run.wait_for_robot()
         run.initialize()
@@ -171,7 +175,8 @@ def test_a_killed_robot_ends_the_run_cleanly(tmp_path):
     start = time.perf_counter()
     try:
         with pytest.raises(RobotLost, match="robot lost: no new IIWA_STATUS status for"):
-            run_on_robot(scenario, HardwareStationConfig(lcm_url=url, status_timeout=0.1), out)
+            run_on_robot(scenario, HardwareStationConfig(lcm_url=url, status_timeout=0.1,
+                                                         max_lateness=LOADED_MACHINE_LATENESS), out)
     finally:
         robot.kill()
         robot.wait(timeout=20)
@@ -191,7 +196,8 @@ def test_an_interrupted_controller_ends_cleanly(tmp_path, signum, status):
     try:
         controller = subprocess.Popen(
             [sys.executable, "-m", "drake_afc.cli", "robot", "run", SAMPLED, "--out", str(out), "--quiet",
-             "--lcm-url", url, "--hardware", "status_timeout=0.5", "--set", "control_period=0.004",
+             "--lcm-url", url, "--hardware", "status_timeout=0.5", "--hardware", f"max_lateness={LOADED_MACHINE_LATENESS}",
+             "--set", "control_period=0.004",
              "--set", "output.log_period=0.004",
              "--set", "output.record_replay=false", *[arg for o in CALM for arg in ("--set", o)]],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
