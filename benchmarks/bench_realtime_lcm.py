@@ -9,7 +9,8 @@ the whole scenario (6 s: approach, contact at 3 s, force regulation). Reported p
   wall time from then until its command is published; a deadline is missed when the command leaves after the
   next tick was due (latency > h). Count, worst miss (latency - h), latency median, p99, max.
 * the robot's: a status is late when it leaves more than 1 ms after its time (the robot's own real-time budget).
-* what the run did: the final contact force and the 1 s tracking errors (the loop's quality at that tick).
+* what the run did: the final contact force, the 1 s tracking errors (the loop's quality at that tick) and the peak
+  joint speed over its limit (a real iiwa stops at the first joint past its limit).
 
 The goal (issue 39): no missed deadline at 1 kHz over 6 s; until the tick allows it, the fastest tick with none.
 The tick's cost is the controller's (benchmarks/bench_tick.py); when it drops, only these numbers change.
@@ -85,7 +86,17 @@ def run_tick(tick: float, duration: float, wrench: str, overrides=()) -> dict:
             "simulated_s": float(result.timeseries["state/t"][-1]), "wall_time_s": metrics["wall_time_s"],
             "contact_force_final_n": metrics.get("contact_force_final_n"),
             "position_error_at_1s_m": metrics.get("position_error_at_1s_m"),
+            "max_joint_velocity_ratio": metrics.get("max_joint_velocity_ratio"),
+            "first_velocity_limit_violation_s": metrics.get("first_velocity_limit_violation_s"),
             "orientation_error_at_1s_rad": metrics.get("orientation_error_at_1s_rad")}
+
+
+def _speed(row) -> str:
+    """The peak joint speed over its limit, and when the first joint passed its limit (a real iiwa stops there)."""
+    ratio, first = row.get("max_joint_velocity_ratio"), row.get("first_velocity_limit_violation_s")
+    if ratio is None:
+        return "–"
+    return f"{ratio:.2f}×" + (f", past a limit at {first:.3f} s" if first is not None else "")
 
 
 def _ms(x) -> str:
@@ -99,8 +110,9 @@ def write_markdown(report: dict, path: Path) -> None:
              "machine's other jobs at 0)" + (f"; overrides {', '.join(f'`{o}`' for o in report['overrides'])}"
              if report["overrides"] else "") + ".", "",
              "| tick (ms) | ticks | missed deadlines | worst miss (ms) | latency median / p99 / max (ms) | "
-             "robot: late status (worst, ms) | force final (N) | position error at 1 s (mm) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "robot: late status (worst, ms) | force final (N) | position error at 1 s (mm) | peak joint speed "
+             "(/ limit) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for row in report["rows"]:
         c, r = row["controller"], row["robot"] or {}
         force = row["contact_force_final_n"]
@@ -109,14 +121,17 @@ def write_markdown(report: dict, path: Path) -> None:
                      f"{_ms(c['latency_median_s'])} / {_ms(c['latency_p99_s'])} / {_ms(c['latency_max_s'])} | "
                      f"{r.get('deadline_misses', '–')} of {r.get('ticks', '–')} ({_ms(r.get('worst_miss_s'))}) | "
                      f"{'–' if force is None else f'{force:.3f}'} | "
-                     f"{'–' if position is None else f'{1e3 * position:.3f}'} |")
+                     f"{'–' if position is None else f'{1e3 * position:.3f}'} | {_speed(row)} |")
         if row["error"]:
             lines.append(f"|  | stopped at {row['simulated_s']:.2f} s: {row['error']}"
-                         + (f" (robot: {row['robot_said']})" if row["robot_said"] else "") + " | | | | | | |")
-    none = [row["tick_s"] for row in report["rows"] if row["controller"]["deadline_misses"] == 0 and not row["error"]]
-    completed = [row["tick_s"] for row in report["rows"] if not row["error"]]
-    lines += ["", f"Fastest tick that ran the whole scenario without a missed deadline: "
-              f"{_ms(min(none)) + ' ms' if none else 'none of these'}; that ran it whole: "
+                         + (f" (robot: {row['robot_said']})" if row["robot_said"] else "") + " | | | | | | | |")
+    # whole: the run reached its end, and no joint passed its velocity limit (where a real iiwa would have stopped)
+    completed = [row["tick_s"] for row in report["rows"]
+                 if not row["error"] and row.get("first_velocity_limit_violation_s") is None]
+    none = [row["tick_s"] for row in report["rows"]
+            if row["tick_s"] in completed and row["controller"]["deadline_misses"] == 0]
+    lines += ["", f"Fastest tick that ran the whole scenario within the velocity limits without a missed deadline: "
+              f"{_ms(min(none)) + ' ms' if none else 'none of these'}; that ran it whole within the limits: "
               f"{', '.join(_ms(t) + ' ms' for t in completed) if completed else 'none'}.",
               "", "A tick's latency is the wall time from its due time (k h since the controller's start) until its "
               "command is published; a miss is a command that left after the next tick was due. The robot's "
