@@ -84,7 +84,9 @@ class HardwareStationConfig:
     def loop_delay(self) -> float:
         """The least loop delay (s) of a real-time run: from the state a tick reads to the driver's step that applies
         its command, up to two robot steps. The controller's ticks run on its own clock, so the status it reads is
-        up to one step old, and its command acts at the first step after it arrives: up to one more."""
+        up to one step old (ticks slower than the robot's steps poll the bus just before each tick,
+        drake_afc.hardware_station's status_poll; at a tick of one robot step the status can be up to that tick
+        older), and its command acts at the first step after it arrives: up to one more."""
         return 2.0 * self.robot_period
 
     def validate(self, path: str = "hardware") -> "HardwareStationConfig":
