@@ -8,9 +8,14 @@ import math
 import numpy as np
 
 from drake_afc.math.adaptive_law import JOINT2
+from drake_afc.math.force_loop import approach_speed_bound, joint_rates_along_normal
 from drake_afc.math.null_clamp import unavoidable_joint_speed
 from drake_afc.math.pose_error import orientation_error_angle
-from drake_afc.math.task_state import rotation_from_quaternion_wxyz
+from drake_afc.math.task_state import (
+    DESIRED_ANGULAR_VELOCITY,
+    DESIRED_LINEAR_VELOCITY,
+    rotation_from_quaternion_wxyz,
+)
 
 
 def value_at(times: np.ndarray, values: np.ndarray, t: float):
@@ -121,6 +126,33 @@ def slide_metrics(plan, normal: np.ndarray, t_pose: np.ndarray, task_pose: np.nd
     return out
 
 
+OVERSHOOT_FRACTION, OVERSHOOT_FLOOR = 0.10, 0.2  # of F_d, N: the overshoot criterion's allowance
+
+
+def overshoot_allowance(desired_force: float) -> float:
+    """How far (N) the contact force may rise above F_d (N) after contact: max(10 % F_d, 0.2 N), the floor for
+    small forces (a sensor's noise, the contact's first impact)."""
+    return max(OVERSHOOT_FRACTION * float(desired_force), OVERSHOOT_FLOOR)
+
+
+def within_overshoot(overshoot: float | None, desired_force: float) -> bool | None:
+    """The overshoot criterion: the peak force after contact at most F_d + :func:`overshoot_allowance`, given the
+    overshoot max(0, peak - F_d) (N; None without a contact: nothing to judge)."""
+    return None if overshoot is None else bool(overshoot <= overshoot_allowance(desired_force))
+
+
+def planned_task_velocity(desired_velocity: np.ndarray, normal: np.ndarray, speed_bound: float) -> np.ndarray:
+    """The task velocity [v; w] (m/s, rad/s, W) the plan asks: the desired one (the plan, its normal part moved by
+    the force loop) with its component along the unit ``normal`` clipped to +-``speed_bound`` (m/s), the force
+    loop's approach speed bound (force_loop.approach_speed_bound; inf: no clip). What a controller's force loop may
+    ask along n by design, whatever its filter did."""
+    velocity = np.array(desired_velocity, dtype=float)
+    along = float(velocity[:3] @ normal)
+    clipped = min(max(along, -speed_bound), speed_bound)
+    velocity[:3] += (clipped - along) * normal
+    return velocity
+
+
 def hold_speed_limit_fraction(controller) -> float:
     """The fraction of the velocity limits within which ``controller`` (a scenario's controller config) keeps its
     joint reference (reference_speed_fraction, the rest being headroom for the tracking error), 1 for a
@@ -130,25 +162,67 @@ def hold_speed_limit_fraction(controller) -> float:
     return float(fraction) if fraction > 0.0 else 1.0
 
 
+_JOINT2_KEYS = ("joint2_unavoidable_velocity_max_after_1s_rad_per_s", "joint2_velocity_excess_max_after_1s_rad_per_s",
+                "joint2_planned_unavoidable_velocity_max_after_1s_rad_per_s",
+                "joint2_velocity_excess_over_plan_max_after_1s_rad_per_s")
+
+
+def approach_bound_of(scenario, velocity_limits: np.ndarray):
+    """The ``approach`` argument of :func:`joint2_hold_metrics` for ``scenario``: (velocity limits (rad/s), the force
+    loop's approach_speed_fraction, the joint its controller's null task holds (N2: joint 2) or None, N2's min |Z_2|),
+    as drake_afc.diagram gives its adaptation; None without a force loop or without the bound."""
+    loop, controller = scenario.force_loop, scenario.controller
+    if not loop.enabled or loop.approach_speed_fraction is None:
+        return None
+    holds = getattr(controller, "null_reference", None) == "N2"
+    return (np.asarray(velocity_limits, dtype=float), float(loop.approach_speed_fraction), JOINT2 if holds else None,
+            float(controller.null_joint2_min_abs_z) if holds else 0.1)
+
+
 def joint2_hold_metrics(projector, times: np.ndarray, state: np.ndarray, velocity_limits: np.ndarray,
-                        start: float = 1.0) -> dict:
+                        start: float = 1.0, desired_velocity: np.ndarray | None = None, normal=None,
+                        approach=None) -> dict:
     """F5 where the null space cannot hold joint 2: after ``start`` (s), the largest joint-2 speed that no
-    self-motion within ``velocity_limits`` (rad/s) could have removed (null_clamp.unavoidable_joint_speed of
-    the measured task velocity, nominal kinematics) and the largest excess of abs(qdot_2) over it (rad/s). Both
-    None for a run shorter than ``start``. compute_metrics passes the bound the controller keeps its joint
-    reference within (hold_speed_limit_fraction)."""
-    after = times >= start
-    if not np.any(after):
-        return {"joint2_unavoidable_velocity_max_after_1s_rad_per_s": None,
-                "joint2_velocity_excess_max_after_1s_rad_per_s": None}
-    floor, excess = [], []
-    for x in state[after]:
+    self-motion within ``velocity_limits`` (rad/s) could have removed (null_clamp.unavoidable_joint_speed at the
+    measured configuration, nominal kinematics) and the largest excess of abs(qdot_2) over it (rad/s), for two task
+    motions:
+
+    - the measured one (``joint2_unavoidable_...``, ``joint2_velocity_excess_...``): it moves with the controller,
+      so a force loop that dives faster than it should makes its own joint-2 speed look unavoidable;
+    - the planned one (``joint2_planned_unavoidable_...``, ``joint2_velocity_excess_over_plan_...``), from
+      ``desired_velocity`` (rows [v; w] per sample of ``times``, the logged desired task velocity) clipped along
+      ``normal`` to the force loop's speed bound (:func:`planned_task_velocity`; ``approach`` = (velocity limits
+      (rad/s), fraction, held joint or None, its min |Z|) of force_loop.approach_speed_bound, None: no clip).
+      F5's yardstick: what the plan asks, not what the controller did.
+
+    None for a run shorter than ``start`` (the planned pair also without ``desired_velocity``).
+    compute_metrics passes the bound the controller keeps its joint reference within (hold_speed_limit_fraction)."""
+    out = dict.fromkeys(_JOINT2_KEYS)
+    after = np.flatnonzero(times >= start)
+    if not after.size:
+        return out
+    floor, excess, planned_floor, planned_excess = [], [], [], []
+    for k in after:
+        x = state[k]
         d = projector.compute(x[:7], x[7:14])
         speed = unavoidable_joint_speed(d.J_bar @ d.task_velocity, d.Z, JOINT2, velocity_limits)
         floor.append(speed)
         excess.append(abs(x[7 + JOINT2]) - speed)
-    return {"joint2_unavoidable_velocity_max_after_1s_rad_per_s": float(max(floor)),
-            "joint2_velocity_excess_max_after_1s_rad_per_s": float(max(excess))}
+        if desired_velocity is None:
+            continue
+        bound = np.inf
+        if approach is not None:
+            limits, fraction, held, min_abs_z = approach
+            bound = approach_speed_bound(joint_rates_along_normal(d.J_bar, d.Z, normal, held, min_abs_z), limits,
+                                         fraction)
+        planned = planned_task_velocity(desired_velocity[k], normal, bound)
+        speed = unavoidable_joint_speed(d.J_bar @ planned, d.Z, JOINT2, velocity_limits)
+        planned_floor.append(speed)
+        planned_excess.append(abs(x[7 + JOINT2]) - speed)
+    out.update(zip(_JOINT2_KEYS[:2], (float(max(floor)), float(max(excess)))))
+    if planned_floor:
+        out.update(zip(_JOINT2_KEYS[2:], (float(max(planned_floor)), float(max(planned_excess)))))
+    return out
 
 
 def compute_metrics(scenario, handles, ts: dict) -> dict:
@@ -223,16 +297,23 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         metrics["singular_region_time_s"] = float(time_at_limit(
             ts["singular_blend/t"], ts["singular_blend"], np.array([np.finfo(float).tiny]))[0])
     metrics["joint2_hold_speed_limit_fraction"] = hold_speed_limit_fraction(scenario.controller)
+    desired_at_state = ts["desired_task_state"][np.clip(np.searchsorted(ts["desired_task_state/t"], t_state - 1e-12),
+                                                        0, len(ts["desired_task_state/t"]) - 1)]
     metrics.update(joint2_hold_metrics(handles.projector, t_state, ts["state"],
-                                       metrics["joint2_hold_speed_limit_fraction"] * velocity_limits))
+                                       metrics["joint2_hold_speed_limit_fraction"] * velocity_limits,
+                                       desired_velocity=desired_at_state[:, DESIRED_LINEAR_VELOCITY:
+                                                                         DESIRED_ANGULAR_VELOCITY + 3],
+                                       normal=n, approach=approach_bound_of(scenario, velocity_limits)))
     if contact_time is not None:
         metrics["position_error_max_after_contact_m"] = float(np.max(position_error[t_pose >= contact_time]))
         after = t_wrench >= contact_time
         metrics["force_settling_time_s"] = settling_time(t_wrench, force, desired_force, 0.05 * desired_force,
                                                          contact_time)
+        metrics["force_peak_after_contact_n"] = _nan_reduce(np.nanmax, force[after])
         metrics["force_overshoot_n"] = float(max(0.0, np.nanmax(force[after]) - desired_force))
     else:
         metrics["force_settling_time_s"] = None
+        metrics["force_peak_after_contact_n"] = None
         metrics["force_overshoot_n"] = None
         metrics["position_error_max_after_contact_m"] = None
     metrics.update(slide_metrics(handles.plan, n, t_pose, ts["task_pose"], ts["desired_task_state"], t_wrench,

@@ -147,3 +147,38 @@ def test_the_slide_generalisation_study_is_the_continuous_one_with_a_slide_per_t
         assert np.linalg.norm(vector) == pytest.approx(0.08, abs=1e-5) and abs(vector @ normal) < 1e-5
     report = _load("generalisation_report")
     assert report.common_override(diagrams / "generalisation_slide_1khz.yaml", "trajectory.slide_duration") == "1.5"
+
+
+def test_the_robustness_report_judges_every_contact_by_f3_and_the_overshoot(report):
+    contact = {"first_contact_time_s": "3.0", "desired_force_n": "5.0"}
+    rows = [_row("adaptive_fuzzy", "nominal", force_settling_time_s="0.3", force_overshoot_n="0.5", **contact),
+            _row("oracle", "nominal", force_settling_time_s="0.3", force_overshoot_n="0.6", **contact),
+            _row("adaptive_fuzzy", "payload", force_settling_time_s="0.6", force_overshoot_n="0.6", **contact),
+            _row("oracle", "payload", status="failed"),
+            _row("adaptive_fuzzy", "no_contact", first_contact_time_s="", desired_force_n="5.0")]
+    table = {(r["controller"], r["condition"]): r for r in rows}
+    lines = report.contact_criteria(table, ["adaptive_fuzzy", "oracle"], ["nominal", "payload", "no_contact"])
+    assert "| nominal | ✔ | F7 |" in lines and "| payload | F3 F7 | failed |" in lines
+    assert "| no_contact | — | — |" in lines
+    assert "Both met: `adaptive_fuzzy` 1 of 3, `oracle` 0 of 3." in lines
+
+
+def test_the_generalisation_report_judges_f5_against_the_plan_and_the_overshoot(monkeypatch):
+    monkeypatch.syspath_prepend(str(TOOLS))
+    criteria = {key: check for key, _, check in _load("generalisation_report").CRITERIA}
+    # F5: the excess over the planned yardstick, whatever the measured one excuses
+    excused = {"joint2_velocity_excess_max_after_1s_rad_per_s": "0.0",
+               "joint2_velocity_excess_over_plan_max_after_1s_rad_per_s": "0.05"}
+    assert criteria["F5"](excused, 2.0) is False
+    assert criteria["F5"]({**excused, "joint2_velocity_excess_over_plan_max_after_1s_rad_per_s": "0.01"}, 2.0)
+    # F7: F_d + max(10 % F_d, 0.2 N)
+    for overshoot, desired, ok in (("0.5", "5.0", True), ("0.6", "5.0", False), ("0.2", "1.0", True),
+                                   ("0.25", "1.0", False)):
+        assert criteria["F7"]({"force_overshoot_n": overshoot, "desired_force_n": desired}, 2.0) is ok
+    assert criteria["F7"]({"force_overshoot_n": "", "desired_force_n": "5.0"}, 2.0) is False  # no contact
+
+
+def test_the_paper_table_marks_the_overshoot():
+    claims = _load("paper_report").claims({"force_overshoot_n": 0.0, "desired_force_n": 5.0})
+    assert claims[-1] == "0.00 N over F_d (allowed 0.50 N) ✔"
+    assert _load("paper_report").claims({"force_overshoot_n": 0.7, "desired_force_n": 5.0})[-1].endswith("✘")

@@ -50,7 +50,8 @@ def _relative_difference(reference: np.ndarray, value: np.ndarray) -> float:
 
 def _assert_metrics_equal(reference, value, path="metrics"):
     if isinstance(reference, dict):
-        assert set(value) == set(reference), path
+        # every metric the reference has (a metric added since is not part of the loop's result)
+        assert set(value) >= set(reference), path
         for key in reference:
             if key not in _NOT_COMPARED:
                 _assert_metrics_equal(reference[key], value[key], f"{path}.{key}")

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_afc.diagram import nominal_plan_for
-from drake_afc.metrics import paper_errors_at
+from drake_afc.metrics import paper_errors_at, within_overshoot
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import load_scenario
 from drake_afc.sweep import load_sweep
@@ -90,12 +90,18 @@ CRITERIA = [
      lambda r, tc: _both(_number(r, "stiffness_estimate_final_n_per_m"), _number(r, "true_stiffness_n_per_m"),
                          lambda k, K: abs(k - K) <= 0.01 * K)),
     ("F5", "abs(q̇₂) after 1 s within 0.02 rad/s of the least that a self-motion within the controller's joint "
-           "speed bound leaves (the paper's q̇₂ < 0.02 wherever the null space can hold joint 2; the bound: "
+           "speed bound leaves of the planned task motion (the paper's q̇₂ < 0.02 wherever the null space can hold "
+           "joint 2; the planned motion: the desired task velocity with its normal part clipped to the force loop's "
+           "approach speed bound, `drake_afc.metrics.planned_task_velocity`; the bound: "
            "`reference_speed_fraction` × the velocity limits for the adaptive controllers and the oracle, the "
            "limits themselves for the reference; `drake_afc.metrics.hold_speed_limit_fraction`)",
-     lambda r, tc: _both(_number(r, "joint2_velocity_excess_max_after_1s_rad_per_s"), 0.0, lambda v, _: v < 0.02)),
+     lambda r, tc: _both(_number(r, "joint2_velocity_excess_over_plan_max_after_1s_rad_per_s"), 0.0,
+                         lambda v, _: v < 0.02)),
     ("F6", "every joint within its velocity limit",
      lambda r, tc: _both(_number(r, "max_joint_velocity_ratio"), 0.0, lambda v, _: v <= 1.0)),
+    ("F7", "no force overshoot: the peak force after contact at most F_d + max(10 % F_d, 0.2 N) "
+           "(`drake_afc.metrics.within_overshoot`)",
+     lambda r, tc: bool(within_overshoot(_number(r, "force_overshoot_n"), _number(r, "desired_force_n")))),
     ("τ", "no commanded torque above its effort limit",
      lambda r, tc: _both(_number(r, "max_torque_ratio"), 0.0, lambda v, _: v <= 1.0)),
 ]
@@ -104,9 +110,13 @@ REPORTED = [("force_overshoot_n", "force overshoot (N)", "{:.2f}"),
             ("max_joint_velocity_ratio", "peak joint speed / limit", "{:.2f}"),
             ("max_torque_ratio", "peak torque / limit", "{:.2f}"),
             ("joint2_velocity_max_after_1s_rad_per_s", "max abs(q̇₂) after 1 s (rad/s)", "{:.3f}"),
+            ("joint2_planned_unavoidable_velocity_max_after_1s_rad_per_s",
+             "max after 1 s of the joint-2 speed that no self-motion within the controller's joint speed bound "
+             "removes from the planned task motion (rad/s; F5's yardstick)",
+             "{:.3f}"),
             ("joint2_unavoidable_velocity_max_after_1s_rad_per_s",
              "max after 1 s of the joint-2 speed that no self-motion within the controller's joint speed bound "
-             "removes (rad/s)",
+             "removes from the measured task motion (rad/s; it moves with what the controller did)",
              "{:.3f}"),
             ("orientation_error_at_1s_rad", "e_o(1 s) (rad)", "{:.4f}"),
             ("initial_error_correction_s", "T_c, the planned initial-error correction (s; F1 at 1 s needs T_c ≤ 1 s)",

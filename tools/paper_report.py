@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_afc.metrics import overshoot_allowance, within_overshoot
 from drake_afc.scenario import load_scenario
 
 START, END = "<!-- paper-table:start -->", "<!-- paper-table:end -->"
@@ -46,7 +47,7 @@ def path_deviation(run_dir: Path):
 
 
 def claims(m: dict) -> list[tuple[str, str]]:
-    """(criterion, measured) cells of one run, with a pass mark against the claims F1-F6 (docs/method.md, Claims)."""
+    """(criterion, measured) cells of one run, with a pass mark against the claims F1-F7 (docs/method.md, Claims)."""
     def get(key):
         return m.get(key) if m else None
 
@@ -58,6 +59,7 @@ def claims(m: dict) -> list[tuple[str, str]]:
     ratio = get("max_joint_velocity_ratio")
     after = get("position_error_max_after_contact_m")
     deviation = get("path_deviation_m")
+    overshoot, desired_force = get("force_overshoot_n"), get("desired_force_n")
     return [
         (f"{_fmt(e_p, '{:.3f} mm', 1e3)}, {_fmt(e_o, '{:.2g} rad')}"
          + _verdict(None if e_p is None or e_o is None else (e_p < 1e-3 and e_o < 0.01))),
@@ -67,6 +69,9 @@ def claims(m: dict) -> list[tuple[str, str]]:
         _fmt(k_hat, "{:.2f} N/m") + _verdict(None if k_hat is None else abs(k_hat - 300.0) < 3.0),
         _fmt(q2, "{:.3f} rad/s") + _verdict(None if q2 is None else q2 < 0.02),
         _fmt(ratio, "{:.2f}× the limit") + _verdict(None if ratio is None else ratio <= 1.0),
+        (_fmt(overshoot, "{:.2f} N over F_d") + (f" (allowed {overshoot_allowance(desired_force):.2f} N)"
+                                                 if desired_force is not None and overshoot is not None else "")
+         + _verdict(None if desired_force is None else within_overshoot(overshoot, desired_force))),
     ]
 
 
@@ -79,6 +84,7 @@ CLAIMS = [
     "K̂_e converges to K_e = 300 N/m (F4: within 3 N/m at 6 s)",
     "joint-2 velocity held at zero by the null space (F5: max abs(q̇₂) after 1 s < 0.02 rad/s)",
     "joint velocities stay inside the limits (F6: peak abs(q̇_i) / limit_i)",
+    "no force overshoot after contact (F7, this project's: peak force ≤ F_d + max(10 % F_d, 0.2 N))",
 ]
 
 

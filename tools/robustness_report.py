@@ -93,6 +93,39 @@ def comparison(table, controllers, conditions, subject="adaptive_fuzzy") -> list
     return lines
 
 
+def contact_criteria(table, controllers, conditions) -> list[str]:
+    """Per condition and controller, the contact criteria a case misses: F3 (the force within 5 % of F_d by 0.5 s
+    after contact) and F7 (no overshoot: the peak force after contact at most F_d + max(10 % F_d, 0.2 N),
+    drake_afc.metrics.within_overshoot); ✔ for none, `failed` for a run that stopped, — without a contact."""
+    from drake_afc.metrics import within_overshoot
+
+    lines = ["## Contact criteria", "",
+             "Each cell: the contact criteria a case misses, F3 (the force within 5 % of F_d by 0.5 s after contact) "
+             "and F7 (the peak force after contact at most F_d + max(10 % F_d, 0.2 N), "
+             "`drake_afc.metrics.within_overshoot`); ✔ = none, — = no contact.", "",
+             "| condition | " + " | ".join(controllers) + " |", "|---|" + "---|" * len(controllers)]
+    passed = dict.fromkeys(controllers, 0)
+    for condition in conditions:
+        cells = []
+        for controller in controllers:
+            row = table.get((controller, condition), {})
+            if row.get("status") != "ok":
+                cells.append("failed" if row else "—")
+                continue
+            settle, overshoot = _value(row, "force_settling_time_s"), _value(row, "force_overshoot_n")
+            if _value(row, "first_contact_time_s") is None:
+                cells.append("—")
+                continue
+            missed = [name for name, ok in (("F3", settle is not None and settle <= 0.5),
+                                            ("F7", within_overshoot(overshoot, float(row["desired_force_n"]))))
+                      if not ok]
+            passed[controller] += not missed
+            cells.append(" ".join(missed) or "✔")
+        lines.append(f"| {condition} | " + " | ".join(cells) + " |")
+    lines += ["", "Both met: " + ", ".join(f"`{c}` {n} of {len(conditions)}" for c, n in passed.items()) + ".", ""]
+    return lines
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("results", type=Path, help="the sweep's --out directory")
@@ -126,6 +159,7 @@ def main(argv=None):
     if failed:
         lines += ["Failed cases:", ""] + [f"- `{r['case']}`: {r['error']}" for r in failed] + [""]
     lines += comparison(table, controllers, conditions)
+    lines += contact_criteria(table, controllers, conditions)
     for key, title, fmt in METRICS:
         lines += [f"## {title}", "", "| condition | " + " | ".join(controllers) + " |",
                   "|---|" + "---:|" * len(controllers)]
