@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
+import typing
 
 import numpy as np
 from pydrake.math import RotationMatrix
@@ -24,7 +26,8 @@ LONG_CORRECTION = 5.0  # s: a correction this slow means a near-singular or unre
 
 
 def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fraction: float = 0.8,
-                                  ramp: float = 0.2, steps: int = 50, null_motion: str = "none") -> NominalPlan:
+                                  ramp: float = 0.2, steps: int = 50, null_motion: str = "none",
+                                  reason: str = "") -> NominalPlan:
     """``plan`` with an InitialErrorCorrection from the tool pose at ``q0`` (rad) to the plan's start, timed so
     that the correction alone asks at most ``speed_fraction`` of the nominal plant's joint velocity limits.
 
@@ -36,7 +39,8 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
     adaptive_law.null_reference_speed_weighted; "none": none). A smooth trapezoid of duration T cruises at
     1 / (T - ramp), so its joint speeds peak at the path's largest per-joint slope max_i(|dq_i / dsigma| / v_i)
     over T - ramp, and T = ramp + slope / speed_fraction (at least 2 ramp).
-    The correction records ``null_motion`` (what the controller must do during it). Without an initial error
+    The correction records ``null_motion`` (what the controller must do during it) and ``reason`` (why that one,
+    e.g. :class:`CorrectionChoice`'s). Without an initial error
     (below 1e-9 m and rad) the plan is returned unchanged.
     """
     position, rotation = correction_error(projector, plan, q0)
@@ -60,7 +64,8 @@ def plan_initial_error_correction(projector, plan: NominalPlan, q0, speed_fracti
         _log.warning("the initial error correction takes %.3g s at %g of the joint velocity limits: the straight "
                      "path from the tool pose at q(0) to the plan's start passes near a singularity or out of the "
                      "arm's reach", duration, speed_fraction)
-    return dataclasses.replace(plan, correction=InitialErrorCorrection(position, rotation, duration, ramp, null_motion))
+    return dataclasses.replace(plan, correction=InitialErrorCorrection(position, rotation, duration, ramp, null_motion,
+                                                                         reason))
 
 
 def correction_error(projector, plan: NominalPlan, q0) -> tuple[np.ndarray, np.ndarray]:
@@ -120,23 +125,64 @@ def correction_null_motion(scenario: Scenario) -> str:
     return "none"
 
 
+def correction_durations(projector, plan: NominalPlan, q0, speed_fraction: float = 0.8,
+                         ramp: float = 0.2) -> tuple[float, float]:
+    """(T_c with joint 2 held, timed on Jbar; T_c speed-weighted) in s of the correction from the tool pose at
+    ``q0`` to ``plan``'s start (:func:`plan_initial_error_correction`); (0, 0) without an initial error."""
+    held = plan_initial_error_correction(projector, plan, q0, speed_fraction, ramp, null_motion="none").correction
+    if held is None:
+        return 0.0, 0.0
+    weighted = plan_initial_error_correction(projector, plan, q0, speed_fraction, ramp,
+                                             null_motion="speed_weighted").correction
+    return float(held.duration), float(weighted.duration)
+
+
 def correction_hold_slowdown(projector, plan: NominalPlan, q0, speed_fraction: float = 0.8,
                              ramp: float = 0.2) -> float:
     """How much longer the correction from the tool pose at ``q0`` to ``plan``'s start takes with joint 2 held
     (timed on Jbar) than with the speed-weighted self-motion (:func:`plan_initial_error_correction`): the ratio of
     the two durations, 1 without an initial error."""
-    held = plan_initial_error_correction(projector, plan, q0, speed_fraction, ramp, null_motion="none").correction
-    if held is None:
-        return 1.0
-    weighted = plan_initial_error_correction(projector, plan, q0, speed_fraction, ramp,
-                                             null_motion="speed_weighted").correction
-    return float(held.duration / weighted.duration)
+    held, weighted = correction_durations(projector, plan, q0, speed_fraction, ramp)
+    return 1.0 if held == 0.0 else held / weighted
+
+
+class CorrectionChoice(typing.NamedTuple):
+    """What ``correction_null_motion: auto`` chose (:func:`choose_correction_null_motion`)."""
+
+    null_motion: str  # "none" (joint 2 held, timed on Jbar) or "speed_weighted"
+    reason: str  # why, in a sentence (recorded in the plan's InitialErrorCorrection and metrics.json)
+
+
+def choose_correction_null_motion(held: float, weighted: float, slowdown: float,
+                                  deadline: float = math.inf) -> CorrectionChoice:
+    """``correction_null_motion: auto`` from the correction's durations (s) with joint 2 held (``held``) and
+    speed-weighted (``weighted``):
+
+    1. "speed_weighted" if the held correction ends after ``deadline`` (s; F1 asks for the initial error to be
+       gone at 1 s) and the speed-weighted one is shorter: the hold is not worth missing the deadline;
+    2. "speed_weighted" if holding makes the correction more than ``slowdown`` (>= 1) times longer;
+    3. else "none", and where the held correction ends after the deadline the reason says why the hold is kept
+       (the speed-weighted one is no shorter: the joint that limits it is one the self-motion cannot help, e.g.
+       the elbow of an SRS arm, Z_4 = 0)."""
+    if held > deadline and weighted < held:
+        return CorrectionChoice("speed_weighted", f"held {held:.3g} s ends after the {deadline:g} s deadline, "
+                                f"speed-weighted {weighted:.3g} s")
+    if held > slowdown * weighted:
+        return CorrectionChoice("speed_weighted", f"held {held:.3g} s, more than {slowdown:g} times the "
+                                f"speed-weighted {weighted:.3g} s")
+    if held > deadline:
+        return CorrectionChoice("none", f"held {held:.3g} s ends after the {deadline:g} s deadline, but the "
+                                f"speed-weighted one is no shorter ({weighted:.3g} s): the self-motion cannot "
+                                "relieve the joint that limits it")
+    return CorrectionChoice("none", f"held {held:.3g} s, within the {deadline:g} s deadline and {slowdown:g} times "
+                            f"the speed-weighted {weighted:.3g} s")
 
 
 def resolve_correction_null_motion(projector, plan: NominalPlan, q0, slowdown: float, speed_fraction: float = 0.8,
-                                   ramp: float = 0.2) -> str:
-    """``correction_null_motion: auto`` for the correction from the tool pose at ``q0`` to ``plan``'s start:
-    "speed_weighted" where holding joint 2 makes it more than ``slowdown`` (>= 1) times longer
-    (:func:`correction_hold_slowdown`), else "none" (also without an initial error)."""
-    ratio = correction_hold_slowdown(projector, plan, q0, speed_fraction, ramp)
-    return "speed_weighted" if ratio > slowdown else "none"
+                                   ramp: float = 0.2, deadline: float = math.inf) -> CorrectionChoice:
+    """``correction_null_motion: auto`` for the correction from the tool pose at ``q0`` to ``plan``'s start
+    (:func:`choose_correction_null_motion` of :func:`correction_durations`); "none" without an initial error."""
+    held, weighted = correction_durations(projector, plan, q0, speed_fraction, ramp)
+    if held == 0.0:
+        return CorrectionChoice("none", "no initial error")
+    return choose_correction_null_motion(held, weighted, slowdown, deadline)

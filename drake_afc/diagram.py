@@ -541,13 +541,15 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
     wrench_port = station.GetOutputPort("contact_wrench")
     st = scenario.trajectory
     if st.initial_error_correction == "planned":
-        motion = correction_null_motion(scenario)
+        motion, reason = correction_null_motion(scenario), ""
         if motion == "auto":
-            motion = resolve_correction_null_motion(projector, plan, q0, scenario.controller.correction_hold_slowdown,
-                                                    st.correction_speed_fraction, st.correction_ramp_time)
-            _log.info("correction_null_motion auto: %s", motion)
+            controller = scenario.controller
+            motion, reason = resolve_correction_null_motion(
+                projector, plan, q0, controller.correction_hold_slowdown, st.correction_speed_fraction,
+                st.correction_ramp_time, controller.correction_deadline)
+            _log.info("correction_null_motion auto: %s (%s)", motion, reason)
         plan = plan_initial_error_correction(projector, plan, q0, st.correction_speed_fraction,
-                                             st.correction_ramp_time, null_motion=motion)
+                                             st.correction_ramp_time, null_motion=motion, reason=reason)
     trajectory = add_nominal_trajectory(builder, plan)
     nominal_port = trajectory.GetOutputPort("desired_task_state")
     handles = DiagramHandles(station=station, sim=getattr(station, "sim", None), projector=projector,

@@ -267,6 +267,8 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         # the self-motion it was timed for: "none" (joint 2 held, Jbar alone), "speed_weighted" or "hold"
         "initial_error_correction_null_motion": handles.plan.correction.null_motion if handles.plan.correction
         else "none",
+        # why that one (correction_null_motion: auto's choice; "" for a fixed choice)
+        "initial_error_correction_reason": handles.plan.correction.reason if handles.plan.correction else "",
         "position_error_max_m": float(np.max(position_error)),
         "position_error_max_after_1s_free_motion_m": float(np.max(position_error[free & (t_pose >= 1.0)]))
         if np.any(free & (t_pose >= 1.0)) else None,

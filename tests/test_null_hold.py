@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import Integrator
 
-from drake_afc.correction import correction_hold_slowdown, fastest_correction_time, resolve_correction_null_motion
+from drake_afc.correction import (
+    choose_correction_null_motion,
+    correction_hold_slowdown,
+    fastest_correction_time,
+    resolve_correction_null_motion,
+)
 from drake_afc.diagram import build_diagram, nominal_plan_for
 from drake_afc.math.adaptive_law import (
     JOINT2,
@@ -176,18 +181,39 @@ def test_auto_gives_up_the_hold_during_the_correction_only_where_holding_makes_i
                             "controller.correction_null_motion=none"])
     assert _timed(paper.plan) == _timed(paper_held.plan) == (pytest.approx(1.11, abs=0.01), "none")
     assert paper.controller.law.joint2_activation == (0.0, 0.0)
-    # the factor decides: at a slowdown above the wrist posture's ratio of durations the hold stays
+    # the paper's held correction ends after 1 s, but the speed-weighted one is no shorter: the plan says so
+    assert "no shorter" in paper.plan.correction.reason
+    # at a slowdown above the wrist posture's ratio of durations the hold stays only where it meets the deadline:
+    # the held 1.45 s misses 1 s, so the faster one is taken
     plan = nominal_plan_for(load_scenario("diagrams/paper_fig3.yaml", WRIST_BOUND_POSTURE),
                             wrist.projector.nominal_plant, wrist.q0)
     ratio = correction_hold_slowdown(wrist.projector, plan, wrist.q0)  # measured 2.25
-    _, strict = _built([*WRIST_BOUND_POSTURE, f"controller.correction_hold_slowdown={ratio * 1.05:.3f}"])
+    slow = f"controller.correction_hold_slowdown={ratio * 1.05:.3f}"
+    _, deadline = _built([*WRIST_BOUND_POSTURE, slow])
+    assert deadline.plan.correction.null_motion == "speed_weighted"
+    assert "deadline" in deadline.plan.correction.reason
+    _, strict = _built([*WRIST_BOUND_POSTURE, slow, "controller.correction_deadline=2.0"])
     assert strict.plan.correction.null_motion == "none" and strict.controller.law.joint2_activation == (0.0, 0.0)
-    for slowdown, expected in ((1.0, "speed_weighted"), (ratio * 1.05, "none")):
-        assert resolve_correction_null_motion(wrist.projector, plan, wrist.q0, slowdown) == expected
+    for slowdown, time, expected in ((1.0, 2.0, "speed_weighted"), (ratio * 1.05, 2.0, "none"),
+                                     (ratio * 1.05, 1.0, "speed_weighted")):
+        choice = resolve_correction_null_motion(wrist.projector, plan, wrist.q0, slowdown, deadline=time)
+        assert choice.null_motion == expected
     # without an initial error there is nothing to choose
     start = wrist.projector.compute(wrist.q0, np.zeros(7))
     no_error = dataclasses.replace(plan, start_position=start.position, rotation=start.rotation)
-    assert resolve_correction_null_motion(wrist.projector, no_error, wrist.q0, 1.0) == "none"
+    assert resolve_correction_null_motion(wrist.projector, no_error, wrist.q0, 1.0).null_motion == "none"
+
+
+@pytest.mark.parametrize("held, weighted, expected, says", [
+    (1.46, 1.2, "speed_weighted", "deadline"),  # the hold misses 1 s, the speed-weighted one is faster
+    (1.46, 0.9, "speed_weighted", "deadline"),
+    (0.9, 0.5, "speed_weighted", "times"),  # within the deadline, but holding is more than 1.5 times slower
+    (0.9, 0.7, "none", "within"),  # within both
+    (1.11, 1.11, "none", "no shorter"),  # paper_fig3: the elbow limits both
+])
+def test_auto_takes_the_faster_correction_where_the_held_one_misses_the_deadline(held, weighted, expected, says):
+    choice = choose_correction_null_motion(held, weighted, slowdown=1.5, deadline=1.0)
+    assert choice.null_motion == expected and says in choice.reason
 
 
 def test_a_controller_given_auto_with_a_timed_correction_takes_the_plans_self_motion():

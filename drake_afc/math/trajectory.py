@@ -102,6 +102,7 @@ class InitialErrorCorrection:
     # the controller's self-motion the duration is timed for (its correction_null_motion: "none", Jbar alone with
     # joint 2 held; "speed_weighted"; "hold")
     null_motion: str = "none"
+    reason: str = ""  # why that self-motion (correction_null_motion: auto's choice, drake_afc.correction)
 
 
 def correction_timing(plan) -> tuple[float, float] | None:

@@ -84,6 +84,7 @@ WORKING_SPEED_FRACTION = 0.8
 # torque limit). docs/generalisation.md compares all of them.
 WORKING_CORRECTION_NULL_MOTION = "auto"
 WORKING_CORRECTION_HOLD_SLOWDOWN = 1.5
+WORKING_CORRECTION_DEADLINE = 1.0  # s: F1's time (docs/method.md, "Claims")
 CORRECTION_NULL_MOTIONS = ("auto", "speed_weighted", "hold", "none")
 WORKING_SPEED_BAND = [math.inf, math.inf]
 
@@ -144,6 +145,10 @@ class TaskNullLawConfig:
     # is built: drake_afc.correction.resolve_correction_null_motion).
     correction_null_motion: str = WORKING_CORRECTION_NULL_MOTION
     correction_hold_slowdown: float = WORKING_CORRECTION_HOLD_SLOWDOWN  # >= 1, for "auto" (see above)
+    # s, > 0, for "auto": where the held correction ends later and the speed-weighted one is shorter, "auto" takes
+    # the speed-weighted one whatever the slowdown (F1 asks for the initial error to be gone at 1 s); where it
+    # keeps the hold past the deadline, the plan says why (drake_afc.correction.choose_correction_null_motion)
+    correction_deadline: float = WORKING_CORRECTION_DEADLINE
     # The joint-2 position N2 holds: "initial" (q_2(0)) or "ideal_at_activation" (q_2 of the ideal closed-loop
     # motion, s = 0 from t = 0, at the end of the activation window: where N1 leaves joint 2 after correcting
     # the initial error, so that N2 holds it there instead of driving it back).
@@ -193,6 +198,7 @@ class TaskNullLawConfig:
         _choice(self, "null_joint2_reference", JOINT2_REFERENCES, path)
         _choice(self, "correction_null_motion", CORRECTION_NULL_MOTIONS, path)
         _number(self, "correction_hold_slowdown", path, minimum=1.0)
+        _number(self, "correction_deadline", path, strict=True)
         _choice(self, "null_rate_scheme", NULL_RATE_SCHEMES, path)
         _number(self, "null_rate_step", path, strict=True)
         require(is_real(self.reference_speed_fraction) and 0.0 <= self.reference_speed_fraction <= 1.0,
