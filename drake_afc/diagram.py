@@ -196,7 +196,7 @@ def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_nor
         config, surface_normal, surface_point, contact_time,
         velocity_limits=projector.nominal_plant.GetVelocityUpperLimits(),
         **_held_joint(controller)))
-    if config.approach_speed_fraction is not None:
+    if adapter.adaptation.needs_kinematics:
         builder.Connect(projector.GetOutputPort("kinematics"), adapter.GetInputPort("kinematics"))
     builder.Connect(wrench_port, estimator.GetInputPort("contact_wrench"))
     builder.Connect(projector.GetOutputPort("task_pose"), estimator.GetInputPort("task_pose"))

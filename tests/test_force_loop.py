@@ -175,6 +175,7 @@ def test_default_config_is_valid_and_matches_design():
     ("initial_stiffness", 5.0, r"force_loop\.initial_stiffness must lie in"),
     ("initial_stiffness", 2e6, r"force_loop\.initial_stiffness must lie in"),
     ("bound_policy", "ignore", r"force_loop\.bound_policy must be one of"),
+    ("measured_depth_margin", -0.01, r"force_loop\.measured_depth_margin must be >= 0"),
 ])
 def test_config_validation_names_the_field(field, value, message):
     cfg = dataclasses.replace(ForceLoopConfig(), **{field: value})
@@ -591,3 +592,51 @@ class TestNormalizedUpdate:
 
         with pytest.raises(ValueError, match="normalized_step"):
             ForceLoopConfig(normalized_step=step).validate()
+
+
+class TestMeasuredDepth:
+    """The filter's target never lies deeper than the measured contact supports (measured_depth_margin)."""
+
+    @pytest.mark.parametrize("K_e", [100.0, 800.0, 1e4, 5e5])
+    @pytest.mark.parametrize("delta", [5e-6, 1e-4, 3e-3])
+    def test_a_linear_spring_gives_the_true_depth_whatever_the_penetration(self, K_e, delta):
+        from drake_afc.math.force_loop import secant_depth_bound
+
+        assert secant_depth_bound(K_e * delta, delta, 6.0, 0.05, 0.0) == pytest.approx(1.05 * 6.0 / K_e, rel=1e-12)
+
+    @pytest.mark.parametrize("f, delta", [(0.05, 1e-3), (0.01, 1e-3), (2.0, 0.0), (2.0, -1e-4)])
+    def test_no_bound_out_of_contact_or_above_the_plane(self, f, delta):
+        from drake_afc.math.force_loop import secant_depth_bound
+
+        assert secant_depth_bound(f, delta, 6.0, 0.05, 0.05) == math.inf
+
+    @staticmethod
+    def _adaptation(**overrides):
+        from drake_afc.systems.trajectory_adapter import TrajectoryAdaptation
+
+        return TrajectoryAdaptation(ForceLoopConfig(desired_force=6.0, **overrides), N_TILTED, P_E, 2.0,
+                                    velocity_limits=np.ones(7))
+
+    def test_the_target_is_the_shallower_of_the_estimate_and_the_measured_depth(self):
+        from types import SimpleNamespace
+
+        adaptation, K_e, delta = self._adaptation(), 800.0, 2e-3
+        at = SimpleNamespace(position=P_E + delta * N_TILTED)
+        f = K_e * delta
+        # K_hat = 500 < K_e: x_hat* lies 12 mm deep, the measured contact supports 1.05 * 7.5 mm
+        deep = adaptation.x_star(500.0, 2.1)
+        assert adaptation.target(deep, f, at) - adaptation.x_e == pytest.approx(1.05 * 6.0 / K_e, rel=1e-12)
+        # within the margin of the secant (converged, or converging from above) the estimate alone: the same bits
+        for K_hat in (K_e / 1.05, K_e * 0.99, K_e, 3.0 * K_e):
+            x_star = adaptation.x_star(K_hat, 2.1)
+            assert adaptation.target(x_star, f, at) == x_star
+        # no measurement, or the bound off: x_hat*
+        assert adaptation.target(deep, None, at) == deep
+        assert self._adaptation(measured_depth_margin=None).target(deep, f, at) == deep
+
+    def test_an_adaptation_without_a_robot_has_no_measured_depth(self):
+        from drake_afc.systems.trajectory_adapter import TrajectoryAdaptation
+
+        bare = TrajectoryAdaptation(ForceLoopConfig(), N_DOWN, P_E, 2.0)
+        assert not bare.needs_kinematics and bare.target(0.1, 5.0, None) == 0.1
+        assert self._adaptation(approach_speed_fraction=None).needs_kinematics

@@ -30,8 +30,11 @@ CASES = {
     "sampled_1khz_oracle": [*_COARSE, "controller=!Oracle {}"],
     "sampled_1khz_impedance": [*_COARSE, "controller=!ReferenceImpedance {force_mode: track}",
                                "force_loop.estimate_stiffness=false"],
+    # the reference predates the measured depth bound (force_loop.measured_depth_margin), which the sensor's noise
+    # (0.1 N at F_d = 5 N) triggers now and then: off, so that the case still compares the loop with the reference
     "sampled_1khz_noise": [*_COARSE, "force_sensor.noise_std=0.1", "force_loop.contact_threshold=0.55",
-                           "controller.weight_init=nominal_prior", "robot.payload_mass=1"],
+                           "controller.weight_init=nominal_prior", "robot.payload_mass=1",
+                           "force_loop.measured_depth_margin=null"],
 }
 # What the run measures about itself, not about the loop.
 _NOT_COMPARED = {"wall_time_s", "realtime_factor"}

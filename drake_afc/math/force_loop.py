@@ -98,6 +98,14 @@ class ForceLoopConfig:
     and joint 2 to 0.4 rad/s. 0.7 lets the approach use most of what the reference speed governor allows (0.8 of
     the limits), the rest left for the tangential tracking and the hold. ``None``: no bound (the paper's linear
     filter)."""
+    measured_depth_margin: typing.Optional[float] = 0.05
+    """m (>= 0): the filter's target never lies deeper than (1 + m) F_d Delta / f, the depth at which the
+    measured secant stiffness f / Delta of the contact reaches F_d (:func:`secant_depth_bound`; while in contact:
+    f > f_on and Delta > 0). x_hat* = x_e + F_d / K_hat lies too deep while K_hat is below K_e, and a stiff
+    surface is pressed past F_d before the estimate has converged (K_e = 6771 N/m from K_hat(0) = 500 N/m: 57 %
+    over F_d); the measured secant gives the depth from the first samples of the contact. The margin keeps the
+    bound inactive while K_hat is within it of the secant (a converged estimate, or one converging from above, as
+    on paper_fig3), so the estimate alone (paper 33) sets the target there. ``None``: x_hat* alone (the paper)."""
     approach_ramp_time: float = 0.1
     """T_r (s, >= 0): after the activation the speed bound rises linearly from the filter's speed at the activation
     to its full value over T_r, so the reference acceleration along n is continuous at the switch-on (a step in it
@@ -130,6 +138,9 @@ class ForceLoopConfig:
             step = self.normalized_step
             require(not isinstance(step, bool) and isinstance(step, (int, float)) and 0.0 < step < 2.0,
                     name("normalized_step"), f"must lie in (0, 2) (Theorem 2), got {step!r}")
+        if self.measured_depth_margin is not None:
+            require(finite("measured_depth_margin") >= 0.0, name("measured_depth_margin"),
+                    f"must be >= 0 (or null), got {self.measured_depth_margin}")
         if self.approach_speed_fraction is not None:
             require(0.0 < finite("approach_speed_fraction") <= 1.0, name("approach_speed_fraction"),
                     f"must lie in (0, 1] (or be null), got {self.approach_speed_fraction}")
@@ -238,6 +249,17 @@ def clamp_stiffness(K_hat: float, stiffness_min: float, stiffness_max: float) ->
 def ideal_normal_position(x_e: float, F_d: float, K_hat: float) -> float:
     """x_hat* = x_e + F_d / K_hat (paper 33), in m along n."""
     return x_e + F_d / K_hat
+
+
+def secant_depth_bound(f: float, delta: float, F_d: float, margin: float, f_on: float) -> float:
+    """The deepest target depth (m, along n from the surface plane) that the measured contact supports: (1 +
+    ``margin``) F_d Delta / f, where the secant stiffness f / Delta (N/m) of the force f (N) at the penetration
+    ``delta`` (m) reaches F_d (N). For a linear spring f = K_e Delta it is (1 + margin) F_d / K_e whatever K_hat
+    is. inf where the measurement says nothing: out of contact (f <= ``f_on``, N) or the tool not below the plane
+    (Delta <= 0: the force is noise or bias, as for the estimator)."""
+    if not (f > f_on and delta > 0.0):
+        return math.inf
+    return (1.0 + margin) * F_d * delta / f
 
 
 # ---------------------------------------------------------------------------------------------

@@ -30,7 +30,9 @@ from drake_afc.math.force_loop import (
     joint_rates_along_normal,
     normal_components,
     ramped_speed_bound,
+    penetration,
     reference_filter_derivatives,
+    secant_depth_bound,
     target_impedance_derivatives,
     validate_surface,
 )
@@ -47,11 +49,12 @@ FORCE_LOOP_STATE_SIZE = 5
 class NormalMotion(typing.NamedTuple):
     """The adaptation's values at one state while active (:meth:`TrajectoryAdaptation.normal_motion`)."""
 
-    x_star: float  # x_hat* (m)
+    x_star: float  # x_hat* (m), paper 33
     force: float | None  # the measured normal force f (N), None without a finite measurement
     state: tuple  # (x_c, xdot_c, E, Edot) (m, m/s, m, m/s)
     rates: tuple  # (xdot_c, xddot_c, Edot, Eddot)
     speed_bound: float  # the filter's speed bound (m/s), inf without one
+    target: float  # the filter's target (m): x_hat* or, deeper than the measured contact supports, that depth
 
 
 class TrajectoryAdaptation:
@@ -79,11 +82,14 @@ class TrajectoryAdaptation:
                 raise ValueError(f"velocity_limits must be 7 values > 0 rad/s, got {velocity_limits!r}")
         self.held_joint = held_joint
         self.min_abs_z = float(min_abs_z)
+        self.surface_point = p_e
+        # the measured depth needs the tool position: an adaptation of a robot (velocity_limits given) has it
+        self.measures_depth = velocity_limits is not None and config.measured_depth_margin is not None
 
     @property
     def needs_kinematics(self) -> bool:
-        """Whether the speed bound reads the projector's Decomposition."""
-        return self.velocity_limits is not None
+        """Whether the adaptation reads the projector's Decomposition (the speed bound, the measured depth)."""
+        return self.velocity_limits is not None or self.measures_depth
 
     @staticmethod
     def initial_activation() -> np.ndarray:
@@ -102,6 +108,17 @@ class TrajectoryAdaptation:
                                f"at t = {t} s")
         return ideal_normal_position(self.x_e, self.config.desired_force, K_hat)
 
+    def target(self, x_star: float, f: float | None, d) -> float:
+        """The filter's target (m along n): x_hat* (paper 33), or the depth that the measured contact supports
+        where x_hat* lies deeper (``measured_depth_margin``, :func:`drake_afc.math.force_loop.secant_depth_bound`
+        at the tool position of the Decomposition ``d`` and the measured normal force f, N or None)."""
+        cfg = self.config
+        if not (self.measures_depth and f is not None and f > cfg.contact_threshold):
+            return x_star  # no measurement of the contact (secant_depth_bound would say nothing)
+        depth = secant_depth_bound(f, penetration(d.position, self.surface_point, self.normal), cfg.desired_force,
+                                   cfg.measured_depth_margin, cfg.contact_threshold)
+        return min(x_star, self.x_e + depth)
+
     def speed_bound(self, d, t: float, t_a: float, initial_speed: float) -> float:
         """The ramped speed bound (m/s) at time t (s) and the Decomposition ``d`` for an activation at t_a (s) at
         ``initial_speed`` (m/s); inf without velocity limits."""
@@ -119,10 +136,11 @@ class TrajectoryAdaptation:
         bound = math.inf
         if self.velocity_limits is not None and activation[0] > 0.5:
             bound = self.speed_bound(d, t, float(activation[1]), float(activation[2]))
-        _, xddot_c = reference_filter_derivatives(x_c, xdot_c, x_star, cfg.filter_frequency, bound)
+        target = self.target(x_star, f, d)
+        _, xddot_c = reference_filter_derivatives(x_c, xdot_c, target, cfg.filter_frequency, bound)
         _, Eddot = target_impedance_derivatives(E, Edot, cfg.desired_force, impedance_force(f, cfg.desired_force),
                                                 cfg.target_inertia, cfg.target_damping, cfg.target_stiffness)
-        return NormalMotion(x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot), bound)
+        return NormalMotion(x_star, f, (x_c, xdot_c, E, Edot), (xdot_c, xddot_c, Edot, Eddot), bound, target)
 
     def activation_at(self, f: float | None, nominal, t: float) -> tuple[float, float, float] | None:
         """(t, n^T p_d0(t), n^T pdot_d0(t)) if an inactive loop activates at this check (f > f_on, f the measured
@@ -157,7 +175,7 @@ class TrajectoryAdaptation:
         if activation[0] > 0.5:
             if motion is None:
                 motion = self.normal_motion(filter_state, activation, x_star, f, d, t)
-            state, bound = motion.state, motion.speed_bound
+            state, bound, target = motion.state, motion.speed_bound, motion.target
             activation_next = activation
         else:
             start = self.activation_at(f, nominal, t)
@@ -167,8 +185,9 @@ class TrajectoryAdaptation:
             state, initial_speed = (x0, xdot0, 0.0, 0.0), abs(xdot0)
             activation_next = np.array([1.0, t_a, initial_speed])
             bound = self.speed_bound(d, t, t_a, initial_speed)
+            target = self.target(x_star, f, d)
         cfg = self.config
-        return (advance_normal_motion(state, x_star, impedance_force(f, cfg.desired_force), bound, cfg, step),
+        return (advance_normal_motion(state, target, impedance_force(f, cfg.desired_force), bound, cfg, step),
                 activation_next)
 
 
