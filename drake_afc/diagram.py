@@ -76,7 +76,12 @@ from drake_afc.systems.projector_config import ProjectorConfig
 from drake_afc.systems.reference_controller import ReferenceImpedanceController, ReferenceImpedanceLaw
 from drake_afc.systems.reference_controller_config import ReferenceImpedance
 from drake_afc.systems.sampled_loop import SampledLoop
-from drake_afc.systems.singularity_guard import SingularityGuard, SingularityGuardConfig
+from drake_afc.systems.singularity_guard import (
+    SingularityGuard,
+    SingularityGuardConfig,
+    speed_brake_for,
+    tick_speed_brake,
+)
 from drake_afc.systems.stiffness_estimator import StiffnessEstimation, StiffnessEstimator
 from drake_afc.systems.trajectory_adapter import TrajectoryAdaptation, TrajectoryAdapter
 from drake_afc.systems.wrench_filter import WrenchFilter
@@ -327,6 +332,8 @@ def add_sampled_loop(builder: DiagramBuilder, law, projector, period: float, sta
         estimation = StiffnessEstimation(force_loop, surface_normal, surface_point)
         adaptation = TrajectoryAdaptation(force_loop, surface_normal, surface_point, contact_time,
                                           velocity_limits=limits, **_held_joint(law.config))
+    if guard is not None:
+        guard = tick_speed_brake(speed_brake_for(guard, law.config), period)
     filter_time_constant = getattr(law.config, "contact_wrench_filter_time_constant", 0.0)
     loop = builder.AddNamedSystem(name, SampledLoop(
         period, projector, law, wrench_filter_time_constant=filter_time_constant, adaptation=adaptation,
@@ -367,11 +374,13 @@ def add_joint_inverse_dynamics(builder, config: JointInverseDynamics, projector,
 
 
 def add_singularity_guard(builder: DiagramBuilder, config, projector, desired_port, torque_port,
-                          name: str = "singularity_guard"):
+                          name: str = "singularity_guard", controller=None):
     """Adds a :class:`drake_afc.systems.singularity_guard.SingularityGuard` (``config``: a SingularityGuardConfig) after a
     task-space controller's ``torque_port`` (e.g. ``projector``'s generalized_force): it reads the projector's
-    kinematics and ``desired_port`` (the controller's DesiredTaskState). Connect its ``generalized_force`` output
-    where ``torque_port`` went. Returns the guard."""
+    kinematics and ``desired_port`` (the controller's DesiredTaskState). Its speed brake is resolved for
+    ``controller`` (that controller's config; singularity_guard.speed_brake_for). Connect its ``generalized_force``
+    output where ``torque_port`` went. Returns the guard."""
+    config = speed_brake_for(config, controller)
     guard = builder.AddNamedSystem(name, SingularityGuard(config, projector.nominal_plant.GetVelocityUpperLimits()))
     builder.Connect(projector.GetOutputPort("kinematics"), guard.GetInputPort("kinematics"))
     builder.Connect(desired_port, guard.GetInputPort("desired_task_state"))
@@ -653,7 +662,7 @@ def _add_continuous_controller(builder, scenario: Scenario, handles: DiagramHand
     if scenario.singularity_guard.enabled and not isinstance(scenario.controller, JointInverseDynamics):
         # task-space controllers only: the joint-space one needs no inverse of J
         handles.singularity_guard = add_singularity_guard(builder, scenario.singularity_guard, projector,
-                                                          desired_port, torque_port)
+                                                          desired_port, torque_port, controller=scenario.controller)
         torque_port = handles.singularity_guard.GetOutputPort("generalized_force")
         signals["singular_blend"] = handles.singularity_guard.GetOutputPort("singular_blend")
     if task_force_port is not None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from drake_afc.systems.projector import TaskNullSpaceProjector
 from drake_afc.systems.singularity_guard import (
     SingularityGuard,
     SingularityGuardConfig,
+    guarded_torque,
     speed_brake_torque,
     transpose_impedance_torque,
 )
@@ -80,10 +83,36 @@ def test_speed_brake_acts_only_above_the_fraction_and_opposes_the_excess():
     np.testing.assert_allclose(tau, -200.0 * M @ np.array([0.2, -0.7, 0, 0, 0, 0, 0]))
 
 
+def test_the_brake_is_on_behind_a_governed_controller_and_capped_at_the_tick():
+    from drake_afc.scenario import AdaptiveFuzzy, Oracle, ReferenceImpedance
+    from drake_afc.systems.singularity_guard import WORKING_SPEED_BRAKE_GAIN, speed_brake_for, tick_speed_brake
+
+    auto = SingularityGuardConfig()
+    assert auto.speed_brake_gain is None
+    for controller, gain in ((AdaptiveFuzzy(), WORKING_SPEED_BRAKE_GAIN), (Oracle(), WORKING_SPEED_BRAKE_GAIN),
+                             (AdaptiveFuzzy(reference_speed_fraction=0.0), 0.0),  # ungoverned: it would brake the law
+                             (AdaptiveFuzzy(reference_speed_fraction=0.95), 0.0),  # governed above the brake
+                             (ReferenceImpedance(), 0.0), (None, 0.0)):
+        assert speed_brake_for(auto, controller).speed_brake_gain == gain
+    assert speed_brake_for(SingularityGuardConfig(speed_brake_gain=200.0), ReferenceImpedance()).speed_brake_gain == 200.0
+    on = speed_brake_for(auto, AdaptiveFuzzy())
+    assert tick_speed_brake(on, 1e-3).speed_brake_gain == 1000.0
+    assert tick_speed_brake(on, 4e-3).speed_brake_gain == 250.0  # one tick: 1 - h gain = 0, dead-beat
+    assert tick_speed_brake(auto, 4e-3) is auto  # unresolved stays unresolved
+    # unresolved, guarded_torque leaves it off
+    limits = np.full(7, 1.0)
+    d = SimpleNamespace(qdot=np.full(7, 2.0), M=np.eye(7))
+    tau = guarded_torque(auto, limits, d, np.zeros(19), np.ones(7), 0.0, 0.0)
+    np.testing.assert_array_equal(tau, np.ones(7))
+    tau = guarded_torque(on, limits, d, np.zeros(19), np.ones(7), 0.0, 0.0)
+    np.testing.assert_allclose(tau, np.ones(7) - 1000.0 * np.full(7, 1.1))
+
+
 @pytest.mark.parametrize("override, field", [
     ("singularity_guard.leave_manipulability=0.0001", "singularity_guard.leave_manipulability"),
     ("singularity_guard.joint_damping=0", "singularity_guard.joint_damping"),
     ("singularity_guard.speed_fraction=1.5", "singularity_guard.speed_fraction"),
+    ("singularity_guard.speed_brake_gain=-1", "singularity_guard.speed_brake_gain"),
     ("singularity_guard.position_stiffness=-1", "singularity_guard.position_stiffness"),
     ("singularity_guard.enabled=3", "singularity_guard.enabled"),
 ])
@@ -236,7 +265,10 @@ WINDUP_TASK = ["robot.initial_joint_positions_deg=[49.611, -9.807, -119.407, -44
                "robot.link_mass_scale=[0.767, 1.162, 0.712, 0.842, 1.222, 0.91, 1.259]",
                "surface.normal=[-0.259539, 0.115593, -0.95879]", "force_loop.normalized_step=0.5",
                "trajectory.contact_time=2.0", "output.record_replay=false", "simulation_duration=1.5",
-               "max_wall_time=120"]
+               "max_wall_time=120",
+               # the hold during the correction, whose path runs into the band (auto takes the speed-weighted
+               # correction from here, 1.66 s against 1.68 s held, which keeps w >= 2.2e-3)
+               "controller.correction_null_motion=none"]
 
 
 def test_the_weights_are_held_in_proportion_to_the_guards_share_of_the_torque():
@@ -264,3 +296,27 @@ def test_the_sampled_loop_hands_the_torque_to_the_guard_at_a_singular_start():
     expected = transpose_impedance_torque(tick.d, DesiredTaskState.unpack(tick.desired), **_gains(config))
     np.testing.assert_allclose(tick.torque, expected, rtol=1e-12, atol=1e-12)
     assert not np.allclose(tick.torque, handles.projector.generalized_force(tick.d, tick.task_force, 0.0))
+
+
+# A start by the wrist singularity (tests/test_limit_aware_reference.py, WRIST_PASSAGE: q_6 = 7.3 deg, manipulability
+# 0.014 at q(0), beyond the generalisation study's filters); its path passes w = 1.3e-3 at 0.55 s.
+WRIST_PASSAGE = ["robot.initial_joint_positions_deg=[-151.081, -64.81, 139.992, 33.166, 100.272, 7.301, -144.519]",
+                 "robot.payload_mass=2.828", "robot.link_mass_scale=[0.737, 0.728, 0.762, 1.109, 1.236, 0.794, 1.207]",
+                 "surface.normal=[-0.127542, -0.135504, -0.982533]", "trajectory.contact_time=2.0",
+                 "force_loop.normalized_step=0.5", "output.record_replay=false", "simulation_duration=1.0",
+                 "max_wall_time=300"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tick", [None, 0.001])
+def test_the_speed_brake_holds_the_joint_limits_through_a_wrist_passage(tick):
+    """Near q_6 = 0 a small task-space tracking error is a large joint one: without the brake joint 5 leaves its
+    limit at 0.55 s (measured 1.15x, 1.15x at 1 kHz); braked above 0.9 of the limits at 1000 1/s (1/h sampled), every
+    joint stays within its limit (measured 0.93x), and the run passes the same manipulability."""
+    sampled = [] if tick is None else [f"control_period={tick}"]
+    braked = simulate(load_scenario(PAPER_FIG3, WRIST_PASSAGE + sampled)).metrics
+    free = simulate(load_scenario(PAPER_FIG3, WRIST_PASSAGE + sampled + ["singularity_guard.speed_brake_gain=0"])).metrics
+    assert free["manipulability_min"] < 2e-3 and braked["manipulability_min"] < 2e-3
+    assert free["max_joint_velocity_ratio"] > 1.05 and free["first_velocity_limit_violation_joint"] == 5
+    assert braked["max_joint_velocity_ratio"] <= 1.0 and braked["first_velocity_limit_violation_s"] is None
+    assert braked["max_torque_ratio"] <= 1.0

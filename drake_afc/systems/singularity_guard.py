@@ -23,6 +23,8 @@ bounds the catch-up after (drake_afc.systems.fuzzy_adaptive_controller).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads SingularityGuardConfig's field types at run time.
+import dataclasses
+import typing
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +37,8 @@ from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 from drake_afc.validation import is_real, require, require_bool
 
-__all__ = ["SingularityGuardConfig", "guard_blend", "guarded_torque", "transpose_impedance_torque", "SingularityGuard"]
+__all__ = ["SingularityGuardConfig", "guard_blend", "guarded_torque", "speed_brake_for", "tick_speed_brake",
+           "transpose_impedance_torque", "SingularityGuard"]
 
 
 @dataclass
@@ -53,11 +56,18 @@ class SingularityGuardConfig:
     orientation_damping: float = 2.0  # K_d rotational (N m s/rad), >= 0
     joint_damping: float = 10.0  # k_q (1/s), > 0: the joint damping k_q M qdot
     max_force: float = 20.0  # |F_lin| cap (N), > 0
-    # Joint speed brake (any q, any controller behind the guard): above speed_fraction x the velocity limit the
-    # excess is braked, -speed_brake_gain M x (speed_brake_torque). 0 gain: off, the default: it changes every run
-    # that goes past the fraction (the reference controller's paper run peaks at 1.5x), so it is an opt-in.
+    # Joint speed brake: above speed_fraction x the velocity limit the excess x of a joint's speed is braked,
+    # -speed_brake_gain M x (speed_brake_torque): in joint space the excess alone decays at that rate. null: on
+    # (WORKING_SPEED_BRAKE_GAIN) behind a controller whose joint reference is governed below the fraction
+    # (reference_speed_fraction in (0, speed_fraction): the adaptive law and the oracle, 0.8), off behind any other
+    # (speed_brake_for); a number: that gain behind any controller (0: off). Why the premise: where the reference
+    # never asks more than the governor's fraction, a joint above speed_fraction of its limit is there by its
+    # tracking error, in the excess's direction, so the brake removes error and never works against what the law
+    # asks (the update laws do not integrate against it). Behind an ungoverned controller it would brake the
+    # reference itself (the reference impedance's paper run peaks at 1.5x). A sampled loop caps it at 1/h
+    # (tick_speed_brake).
     speed_fraction: float = 0.9  # in (0, 1]
-    speed_brake_gain: float = 0.0  # 1/s, >= 0
+    speed_brake_gain: typing.Optional[float] = None  # 1/s, >= 0, or null (see above)
 
     def validate(self, path: str = "singularity_guard") -> None:
         def check(name, ok, text):
@@ -74,7 +84,8 @@ class SingularityGuardConfig:
         check("joint_damping", lambda v: v > 0.0, "> 0 1/s")
         check("max_force", lambda v: v > 0.0, "> 0 N")
         check("speed_fraction", lambda v: 0.0 < v <= 1.0, "in (0, 1]")
-        check("speed_brake_gain", lambda v: v >= 0.0, ">= 0 1/s")
+        if self.speed_brake_gain is not None:
+            check("speed_brake_gain", lambda v: v >= 0.0, ">= 0 1/s (or null)")
 
 
 def transpose_impedance_torque(d: Decomposition, desired: DesiredTaskState, *, position_stiffness: float,
@@ -107,6 +118,32 @@ def speed_brake_torque(qdot: np.ndarray, M: np.ndarray, speed_limits: np.ndarray
     return -gain * (M @ np.where(excess > 0.0, excess * np.sign(qdot), 0.0))
 
 
+# The brake's gain where it is on by default: the adaptive law's damping rate limit (damping_rate_limit, 1000 1/s),
+# its fastest damping mode, so the brake adds no faster mode than the law's own.
+WORKING_SPEED_BRAKE_GAIN = 1000.0
+
+
+def speed_brake_for(config: SingularityGuardConfig, controller) -> SingularityGuardConfig:
+    """``config`` with its speed brake resolved for ``controller`` (a scenario's controller config): a null
+    speed_brake_gain becomes WORKING_SPEED_BRAKE_GAIN behind a controller whose reference_speed_fraction lies in
+    (0, speed_fraction), else 0 (off); a number is kept."""
+    if config.speed_brake_gain is not None:
+        return config
+    fraction = getattr(controller, "reference_speed_fraction", 0.0)
+    governed = 0.0 < fraction < config.speed_fraction
+    return dataclasses.replace(config, speed_brake_gain=WORKING_SPEED_BRAKE_GAIN if governed else 0.0)
+
+
+def tick_speed_brake(config: SingularityGuardConfig, period: float) -> SingularityGuardConfig:
+    """``config`` for a loop sampled at ``period`` h (s): the speed brake's gain capped at 1/h. One tick of the
+    held brake multiplies the excess by 1 - h gain (stable for h gain < 2); at the cap it is dead-beat, as the
+    sampled law's damping (drake_afc.math.adaptive_law.tick_damping)."""
+    cap = 1.0 / float(period)
+    if config.speed_brake_gain is None or config.speed_brake_gain <= cap:
+        return config
+    return dataclasses.replace(config, speed_brake_gain=cap)
+
+
 def guard_blend(config: SingularityGuardConfig, manipulability: float) -> float:
     """beta in [0, 1] of the configured band at the (dimensionless) ``manipulability``."""
     return singular_blend(manipulability, config.enter_manipulability, config.leave_manipulability)
@@ -116,7 +153,8 @@ def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: 
                    t: float, beta: float) -> np.ndarray:
     """(1 - beta) tau_controller + beta tau_guard (N m; the module docstring) at the Decomposition ``d``, the desired
     19-vector, the controller's torque (a 7-vector, or a function returning it: evaluated only while beta < 1) and
-    the blend ``beta`` (:func:`guard_blend`) at time t (s), plus the opt-in speed brake; ValueError for a non-finite
+    the blend ``beta`` (:func:`guard_blend`) at time t (s), plus the speed brake (a null gain, not resolved by
+    :func:`speed_brake_for`: off); ValueError for a non-finite
     controller torque blended in."""
     if beta == 0.0:
         tau = law_torque() if callable(law_torque) else law_torque
@@ -131,7 +169,7 @@ def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: 
             if not np.isfinite(law).all():
                 raise ValueError(f"SingularityGuard: non-finite controller_torque {law} at t={t}")
             tau = (1.0 - beta) * law + beta * tau
-    if config.speed_brake_gain > 0.0:
+    if config.speed_brake_gain and np.any(np.abs(d.qdot) > config.speed_fraction * speed_limits):
         tau = tau + speed_brake_torque(d.qdot, d.M, speed_limits, config.speed_fraction, config.speed_brake_gain)
     return tau
 
