@@ -6,6 +6,9 @@ base: paper_fig3.yaml
 # The full paper diagram (fuzzy adaptive controller, working set); only eta changes.
 overrides:
   - "output.record_replay=false"
+  # The paper's estimator alone: the filter's target is x_hat* = x_e + F_d / K_hat, not bounded by the depth the
+  # measured contact supports (force_loop.measured_depth_margin), which would hide what eta does to the force.
+  - "force_loop.measured_depth_margin=null"
 cases:
   - name: eta_0.02
     set: ["force_loop.eta=72"]

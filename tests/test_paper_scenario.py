@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drake_afc.cli import main
+from drake_afc.metrics import overshoot_allowance, within_overshoot
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
 from drake_afc.sweep import load_sweep, run_sweep
@@ -36,6 +37,7 @@ def test_f2_f3_f4_contact_force_and_stiffness(paper_metrics):
     assert m["first_contact_time_s"] + m["force_settling_time_s"] <= 3.5
     assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0  # F4
     assert m["max_torque_ratio"] <= 1.0  # D4: torques within the effort limits
+    assert within_overshoot(m["force_overshoot_n"], m["desired_force_n"])  # F7 (measured 0.00 N)
 
 
 def test_f5_joint_two_held_after_one_second(paper_metrics):
@@ -89,13 +91,14 @@ def test_strict_policy_stops_the_above_bound_case_with_the_bound_error():
 
 
 def _assert_f1_to_f6(m: dict) -> None:
-    """The claims F1-F6 of docs/method.md ("Claims") on a paper_fig3-like run's metrics (contact at 3 s, K_e 300)."""
+    """The claims F1-F7 of docs/method.md ("Claims") on a paper_fig3-like run's metrics (contact at 3 s, K_e 300)."""
     assert m["position_error_at_1s_m"] < 1e-3 and m["orientation_error_at_1s_rad"] < 0.01  # F1
     assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)  # F2
     assert m["first_contact_time_s"] + m["force_settling_time_s"] <= 3.5  # F3
     assert abs(m["stiffness_estimate_final_n_per_m"] - 300.0) < 3.0  # F4
     assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.02  # F5
     assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # F6
+    assert within_overshoot(m["force_overshoot_n"], m["desired_force_n"])  # F7
 
 
 def test_the_1khz_sampled_scenario_meets_f1_to_f6():
@@ -183,6 +186,19 @@ def test_the_yielding_hold_target_keeps_joint_2_still_while_the_null_estimate_le
     assert velocity_hold["joint2_velocity_max_after_1s_rad_per_s"] > 2.0 * m["joint2_velocity_max_after_1s_rad_per_s"]
 
 
+def test_a_stiff_surface_is_pressed_without_overshoot_from_an_estimate_below_it():
+    """K_hat(0) = 500 N/m below K_e = 6771 N/m (task_09 of the generalisation sample): x_hat* lies 8.6 mm deep where
+    0.63 mm give F_d. The filter's target is bounded by the depth the measured contact supports
+    (force_loop.measured_depth_margin), so the force stays within F7's allowance and settles in the band; without
+    the bound it peaks 57 % over F_d (measured 2.47 N over 4.29 N)."""
+    m = simulate(load_scenario("diagrams/paper_fig3.yaml", SLOW_NULL_LEARNING)).metrics
+    assert m["stiffness_estimate_min_n_per_m"] == 500.0  # from below: K_hat rises to K_e
+    assert within_overshoot(m["force_overshoot_n"], 4.29) and m["force_settling_time_s"] <= 0.5
+    unbounded = simulate(load_scenario("diagrams/paper_fig3.yaml",
+                                       [*SLOW_NULL_LEARNING, "force_loop.measured_depth_margin=null"])).metrics
+    assert unbounded["force_overshoot_n"] > 2.0 * overshoot_allowance(4.29)
+
+
 # A passage through the wrist's q6 = 0 (task_05 of the generalisation sample: joints 5 and 7 counter-rotate, a
 # light mode that J hardly sees; link-mass errors unknown to the controller, a tilted surface).
 WRIST_PASSAGE = ["robot.initial_joint_positions_deg=[-26.654, 68.714, 38.711, 99.161, -39.962, 11.364, 29.586]",
@@ -223,7 +239,7 @@ def test_auto_corrects_a_slow_held_correction_within_one_second_and_then_holds_j
     m = simulate(load_scenario("diagrams/paper_fig3.yaml", SLOW_HELD_CORRECTION)).metrics
     assert m["initial_error_correction_null_motion"] == "speed_weighted"
     assert m["position_error_at_1s_m"] < 1e-3 and m["orientation_error_at_1s_rad"] < 0.01  # measured 0.05 mm, 0.0012
-    assert m["joint2_velocity_excess_max_after_1s_rad_per_s"] < 0.02  # measured 0.008
+    assert m["joint2_velocity_excess_over_plan_max_after_1s_rad_per_s"] < 0.02  # F5 against the plan
     assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # measured 0.89, 0.23
     assert m["force_settling_time_s"] <= 0.5
     held = simulate(load_scenario("diagrams/paper_fig3.yaml",
