@@ -182,3 +182,30 @@ def test_the_paper_table_marks_the_overshoot():
     claims = _load("paper_report").claims({"force_overshoot_n": 0.0, "desired_force_n": 5.0})
     assert claims[-1] == "0.00 N over F_d (allowed 0.50 N) ✔"
     assert _load("paper_report").claims({"force_overshoot_n": 0.7, "desired_force_n": 5.0})[-1].endswith("✘")
+
+
+def test_the_wrist_passage_sample_is_drawn_by_the_wrist_and_walked_below_the_guards_band(monkeypatch):
+    """diagrams/generalisation_passages.yaml (tools/generalisation_cases.py --singular-passages): every start has
+    q6 within WRIST_BAND of 0 and a walked path below SINGULAR_PASSAGE (the generator's comments record it); the
+    report lists the runs that passed below it."""
+    from drake_afc.sweep import load_sweep
+
+    monkeypatch.syspath_prepend(str(TOOLS))
+    cases = _load("generalisation_cases")
+    path = Path(__file__).resolve().parents[1] / "diagrams" / "generalisation_passages.yaml"
+    sweep = load_sweep(path)
+    walked = [float(line.rsplit(":", 1)[1]) for line in path.read_text().splitlines()
+              if "along the walked path" in line]
+    assert len(walked) == 24 and max(walked) < cases.SINGULAR_PASSAGE
+    for case in sweep.cases:
+        q = json.loads(next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg=")).split(
+            "=", 1)[1])
+        assert abs(q[cases.WRIST]) <= cases.WRIST_BAND
+    report = _load("generalisation_report")
+    assert report.singular_passages(path) and not report.singular_passages(
+        path.parent / "generalisation.yaml")
+    row = {"status": "ok", "manipulability_min": "0.0012", "max_joint_velocity_ratio": "0.93"}
+    lines = report.passages(["model_free"], ["task_00", "task_01"],
+                            {("model_free", "task_00"): (row, {"F6": True, "F1": False}),
+                             ("model_free", "task_01"): ({**row, "manipulability_min": "0.01"}, {"F6": True})})
+    assert "- `model_free`: 1 run, 1 within the velocity limits: task_00 (w 0.00120, peak 0.93× the limits: F1)" in lines

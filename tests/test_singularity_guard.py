@@ -94,7 +94,8 @@ def test_the_brake_is_on_behind_a_governed_controller_and_capped_at_the_tick():
                              (AdaptiveFuzzy(reference_speed_fraction=0.95), 0.0),  # governed above the brake
                              (ReferenceImpedance(), 0.0), (None, 0.0)):
         assert speed_brake_for(auto, controller).speed_brake_gain == gain
-    assert speed_brake_for(SingularityGuardConfig(speed_brake_gain=200.0), ReferenceImpedance()).speed_brake_gain == 200.0
+    fixed = SingularityGuardConfig(speed_brake_gain=200.0)
+    assert speed_brake_for(fixed, ReferenceImpedance()).speed_brake_gain == 200.0
     on = speed_brake_for(auto, AdaptiveFuzzy())
     assert tick_speed_brake(on, 1e-3).speed_brake_gain == 1000.0
     assert tick_speed_brake(on, 4e-3).speed_brake_gain == 250.0  # one tick: 1 - h gain = 0, dead-beat
@@ -315,7 +316,7 @@ def test_the_speed_brake_holds_the_joint_limits_through_a_wrist_passage(tick):
     joint stays within its limit (measured 0.93x), and the run passes the same manipulability."""
     sampled = [] if tick is None else [f"control_period={tick}"]
     braked = simulate(load_scenario(PAPER_FIG3, WRIST_PASSAGE + sampled)).metrics
-    free = simulate(load_scenario(PAPER_FIG3, WRIST_PASSAGE + sampled + ["singularity_guard.speed_brake_gain=0"])).metrics
+    free = simulate(load_scenario(PAPER_FIG3, [*WRIST_PASSAGE, *sampled, "singularity_guard.speed_brake_gain=0"])).metrics
     assert free["manipulability_min"] < 2e-3 and braked["manipulability_min"] < 2e-3
     assert free["max_joint_velocity_ratio"] > 1.05 and free["first_velocity_limit_violation_joint"] == 5
     assert braked["max_joint_velocity_ratio"] <= 1.0 and braked["first_velocity_limit_violation_s"] is None

@@ -23,23 +23,32 @@ normalised step. The paper's initial error is kept; contact at 2 s, 3.5 s horizo
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from drake_afc.correction import correction_hold_slowdown, fastest_correction_time
+from drake_afc.correction import correction_hold_slowdown, fastest_correction_time, plan_initial_error_correction
 from drake_afc.diagram import nominal_plan_for, plan_from_initial_pose
+from drake_afc.math.adaptive_law import JOINT2, NullReference, damped_inverse
+from drake_afc.math.null_clamp import limit_null_reference
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.reach import reachable
 from drake_afc.scenario import OutputConfig, load_scenario
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
 MIN_MANIPULABILITY = 0.02
 # --beyond-filters: the tasks the study rejects for a near-singular start or a slow correction (the posture still at
 # least this manipulable, the plan within reach), to check that a run there stays safe and says what it misses
 BEYOND_MIN_MANIPULABILITY = 0.005
+# --singular-passages: the tasks within the study's filters whose plan, walked kinematically, passes a manipulability
+# below this (the singularity guard's band ends at 2e-3: its w_leave)
+SINGULAR_PASSAGE = 2e-3
+WRIST, WRIST_BAND = 5, 15.0  # q_6 (index 5), whose 0 is the wrist singularity; deg
 MIN_TOOL_HEIGHT = 0.3  # m
 MAX_FASTEST_CORRECTION = 1.0  # s: F1 asks for the initial error to be gone at 1 s
 LOG_PERIOD = OutputConfig().log_period  # s, the scenario's default log sampling
@@ -110,13 +119,51 @@ def hold_slowdown(plant, q: np.ndarray, scenario) -> float:
                                     t.correction_ramp_time)
 
 
-def draw_tasks(count: int, seed: int, rejected: dict | None = None, beyond_filters: bool = False) -> list[dict]:
+def path_manipulability(plant, q: np.ndarray, scenario, step: float = 1e-3) -> float:
+    """The smallest manipulability (sqrt(det(J J^T))) along the plan from start posture ``q`` (rad) of the nominal
+    ``plant``, walked as the defaults' reference moves: the planned initial-error correction and the descent to the
+    study's contact at CONTACT_TIME, in steps of ``step`` s, at the joint velocity a + Z^T v_r of the reference
+    task velocity xdot_d + Lambda e (a = Jbar of it; e the pose error, Lambda the default sliding slopes), v_r
+    N2's hold of joint 2 (its damped division) clamped by the limit-aware clamp and the whole motion scaled by the
+    governor (the default reference_speed_fraction of the velocity limits). A prediction of the path the controller
+    takes, to find starts whose path passes near a singularity."""
+    scenario = dataclasses.replace(scenario, trajectory=dataclasses.replace(scenario.trajectory,
+                                                                            contact_time=CONTACT_TIME))
+    c, t = scenario.projector, scenario.trajectory
+    projector = TaskNullSpaceProjector(plant, TOOL_FRAME, c.null_scaling, c.singular_threshold, c.max_damping)
+    plan = plan_initial_error_correction(projector, nominal_plan_for(scenario, plant, q), q,
+                                         t.correction_speed_fraction, t.correction_ramp_time)
+    defaults = AdaptiveFuzzy()
+    slope = np.asarray(defaults.sliding_slope, dtype=float)
+    limits = defaults.reference_speed_fraction * np.asarray(plant.GetVelocityUpperLimits(), dtype=float)
+    zero = np.zeros(7)
+    q = np.array(q, dtype=float)
+    least = math.inf
+    for time in np.arange(0.0, CONTACT_TIME, step):
+        d = projector.compute(q, zero)
+        least = min(least, float(d.manipulability))
+        desired = plan.evaluate(float(time))
+        angle_axis = RotationMatrix(desired.rotation @ d.rotation.T).ToAngleAxis()
+        error = np.concatenate([desired.position - d.position, angle_axis.angle() * angle_axis.axis()])
+        a = d.J_bar @ (np.concatenate([desired.linear_velocity, desired.angular_velocity]) + slope * error)
+        hold = NullReference(-a[JOINT2] * damped_inverse(float(d.Z[JOINT2]), defaults.null_joint2_min_abs_z)[0], 0.0)
+        qdot = a + d.Z * limit_null_reference(hold, a, zero, d.Z, zero, limits).v_r
+        q = q + step * min(1.0, float(np.min(limits / np.maximum(np.abs(qdot), 1e-300)))) * qdot
+    return min(least, float(projector.compute(q, zero).manipulability))
+
+
+def draw_tasks(count: int, seed: int, rejected: dict | None = None, beyond_filters: bool = False,
+               singular_passages: bool = False) -> list[dict]:
     """``count`` tasks (overrides per task) from the seeded generator; ``rejected`` counts the draws rejected per
     reason. A task out of reach (or whose initial error the limits cannot correct in 1 s) is rejected after all
     its values are drawn, so the accepted tasks are those a generator without that rule draws. ``beyond_filters``:
     instead, only the tasks within reach that the study rejects for a start less manipulable than
-    MIN_MANIPULABILITY (down to BEYOND_MIN_MANIPULABILITY) or a correction slower than MAX_FASTEST_CORRECTION."""
-    least = BEYOND_MIN_MANIPULABILITY if beyond_filters else MIN_MANIPULABILITY
+    MIN_MANIPULABILITY (down to BEYOND_MIN_MANIPULABILITY) or a correction slower than MAX_FASTEST_CORRECTION.
+    ``singular_passages``: tasks whose wrist starts within WRIST_BAND of its singularity (q_6 drawn uniformly in
+    [-WRIST_BAND, WRIST_BAND], the start at least BEYOND_MIN_MANIPULABILITY manipulable, the study's other rules)
+    and whose plan, walked kinematically (:func:`path_manipulability`), passes a manipulability below
+    SINGULAR_PASSAGE: wrist passages, which the study's own sample hardly holds."""
+    least = BEYOND_MIN_MANIPULABILITY if beyond_filters or singular_passages else MIN_MANIPULABILITY
     plant = build_nominal_plant()
     context = plant.CreateDefaultContext()
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
@@ -127,6 +174,8 @@ def draw_tasks(count: int, seed: int, rejected: dict | None = None, beyond_filte
     tasks = []
     while len(tasks) < count:
         q = rng.uniform(mid - half, mid + half)
+        if singular_passages:
+            q[WRIST] = np.deg2rad(rng.uniform(-WRIST_BAND, WRIST_BAND))
         manipulability, height = tool_kinematics(plant, context, q)
         if manipulability < least or height < MIN_TOOL_HEIGHT:
             rejected["posture"] = rejected.get("posture", 0) + 1
@@ -153,6 +202,11 @@ def draw_tasks(count: int, seed: int, rejected: dict | None = None, beyond_filte
         if slow and not beyond_filters:
             rejected["initial error not correctable in 1 s"] = rejected.get("initial error not correctable in 1 s", 0) + 1
             continue
+        if singular_passages:
+            task["_path_manipulability"] = path_manipulability(plant, q, scenario)
+            if task["_path_manipulability"] >= SINGULAR_PASSAGE:
+                rejected["no singular passage"] = rejected.get("no singular passage", 0) + 1
+                continue
         tasks.append(task)
     return tasks
 
@@ -172,7 +226,7 @@ def slide_along(normal, length: float, seed: int, index: int) -> list[float]:
 
 def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "generalisation",
                controllers=tuple(CONTROLLERS), control_period: float | None = None, slide: float | None = None,
-               beyond_filters: bool = False) -> str:
+               beyond_filters: bool = False, singular_passages: bool = False, count: int | None = None) -> str:
     """The sweep file ``diagrams/<stem>.yaml``: ``controllers`` (names of CONTROLLERS) x ``tasks``, every case
     sampled at ``control_period`` (s; None: the continuous loop); with ``slide`` (m) each task's tool also slides
     that far along the surface (:func:`slide_along`) from SLIDE_DELAY after the contact over SLIDE_DURATION."""
@@ -188,11 +242,18 @@ def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "genera
         arguments += f" --slide {slide:g}"
     if beyond_filters:
         arguments += " --beyond-filters"
+    if singular_passages:
+        arguments += " --singular-passages"
+    if count is not None and count != 24:
+        arguments += f" --count {count}"
     tick = "" if control_period is None else f" at a {control_period * 1e3:g} ms control tick"
     if slide is not None:
         tick += f" with a {slide * 100:g} cm slide along the surface"
     if beyond_filters:
         tick += " beyond its filters (near-singular starts, slow corrections)"
+    if singular_passages:
+        tick += (f" through wrist passages (q6(0) within {WRIST_BAND:g} deg of 0, the walked path below w = "
+                 f"{SINGULAR_PASSAGE:g})")
     sweep = "" if stem == "generalisation" else f" --sweep diagrams/{stem}.yaml"
     header = HEADER.format(tick=tick, count=len(tasks), controllers=len(controllers), arguments=arguments, stem=stem,
                            sweep=sweep)
@@ -219,7 +280,9 @@ def sweep_yaml(tasks: list[dict], seed: int, rejected: dict, stem: str = "genera
         if slide is not None:
             task = dict(task, **{"trajectory.slide": slide_along(task["surface.normal"], slide, seed, index)})
         overrides = ", ".join(f'"{key}={value}"' for key, value in task.items() if not key.startswith("_"))
-        lines.append(f"    # manipulability at q(0): {task['_manipulability']:.4f}")
+        walked = (f"; along the walked path: {task['_path_manipulability']:.5f}" if "_path_manipulability" in task
+                  else "")
+        lines.append(f"    # manipulability at q(0): {task['_manipulability']:.4f}{walked}")
         lines.append(f"    task_{index:02d}: [{overrides}]")
     return "\n".join(lines) + "\n"
 
@@ -240,15 +303,22 @@ def main(argv=None) -> None:
                         help="draw only tasks the study rejects for a start with manipulability in "
                              f"[{BEYOND_MIN_MANIPULABILITY:g}, {MIN_MANIPULABILITY:g}) or an initial error the limits "
                              f"cannot correct within {MAX_FASTEST_CORRECTION:g} s (the plan within reach)")
+    parser.add_argument("--singular-passages", action="store_true",
+                        help=f"draw wrist passages: q6(0) within {WRIST_BAND:g} deg of 0 (the start at least "
+                             f"{BEYOND_MIN_MANIPULABILITY:g} manipulable) and the plan, walked kinematically, passing "
+                             f"a manipulability below {SINGULAR_PASSAGE:g}")
     args = parser.parse_args(argv)
+    if args.beyond_filters and args.singular_passages:
+        parser.error("--beyond-filters and --singular-passages draw different samples: give one")
     controllers = [name for name in args.controllers.split(",") if name]
     unknown = sorted(set(controllers) - set(CONTROLLERS))
     if unknown or not controllers:
         parser.error(f"unknown controllers {unknown}; known: {', '.join(CONTROLLERS)}")
     rejected = {}
-    tasks = draw_tasks(args.count, args.seed, rejected, args.beyond_filters)
+    tasks = draw_tasks(args.count, args.seed, rejected, args.beyond_filters, args.singular_passages)
     Path(args.out).write_text(sweep_yaml(tasks, args.seed, rejected, Path(args.out).stem, controllers,
-                                         args.control_period, args.slide, args.beyond_filters))
+                                         args.control_period, args.slide, args.beyond_filters,
+                                         args.singular_passages, args.count))
     print(f"wrote {args.out}")
 
 

@@ -74,8 +74,9 @@ WORKING_SPEED_FRACTION = 0.8
 # During a planned initial-error correction N2 holds joint 2 as everywhere else and the correction is timed on
 # Jbar alone ("none"), unless holding joint 2 makes the correction slow: "auto" gives up the hold for the
 # speed-weighted self-motion ("speed_weighted") when that corrects more than WORKING_CORRECTION_HOLD_SLOWDOWN
-# times faster (drake_afc.correction.resolve_correction_null_motion). Why a choice: the hold keeps joint 2 where the
-# later pressing motion finds it (a posture reached by a free self-motion may make the hold costly there and
+# times faster, or when the held correction ends after WORKING_CORRECTION_DEADLINE (F1's 1 s) and the
+# speed-weighted one is shorter (drake_afc.correction.choose_correction_null_motion). Why a choice: the hold
+# keeps joint 2 where the later pressing motion finds it (a posture reached by a free self-motion may make the hold costly there and
 # slow the press: generalisation task_04 and task_19 miss F3 speed-weighted), while from some postures Jbar's
 # motion is slow to correct (task_12: 1.45 s with the hold, 0.64 s speed-weighted). The factor is the price in
 # correction time the secondary task is worth: 1.5 keeps the hold wherever it costs less than half again.
@@ -141,8 +142,9 @@ class TaskNullLawConfig:
     # the correction is timed for that motion) and N2 blends in over [T_c, T_c + ramp], once the correction is at
     # rest, in place of null_joint2_activation; "hold": as "none", the correction timed for the self-motion that
     # leaves the joint speeds lowest; "auto": "speed_weighted" where its correction is more than
-    # correction_hold_slowdown times shorter than the one timed on Jbar, else "none" (resolved when the diagram
-    # is built: drake_afc.correction.resolve_correction_null_motion).
+    # correction_hold_slowdown times shorter than the one timed on Jbar or where the held one ends after
+    # correction_deadline and the speed-weighted one is shorter, else "none" (resolved when the diagram is built:
+    # drake_afc.correction.resolve_correction_null_motion).
     correction_null_motion: str = WORKING_CORRECTION_NULL_MOTION
     correction_hold_slowdown: float = WORKING_CORRECTION_HOLD_SLOWDOWN  # >= 1, for "auto" (see above)
     # s, > 0, for "auto": where the held correction ends later and the speed-weighted one is shorter, "auto" takes
