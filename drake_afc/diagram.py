@@ -79,8 +79,8 @@ from drake_afc.systems.sampled_loop import SampledLoop
 from drake_afc.systems.singularity_guard import (
     SingularityGuard,
     SingularityGuardConfig,
-    speed_brake_for,
-    tick_speed_brake,
+    speed_barrier_for,
+    tick_speed_barrier,
 )
 from drake_afc.systems.stiffness_estimator import StiffnessEstimation, StiffnessEstimator
 from drake_afc.systems.trajectory_adapter import TrajectoryAdaptation, TrajectoryAdapter
@@ -333,7 +333,7 @@ def add_sampled_loop(builder: DiagramBuilder, law, projector, period: float, sta
         adaptation = TrajectoryAdaptation(force_loop, surface_normal, surface_point, contact_time,
                                           velocity_limits=limits, **_held_joint(law.config))
     if guard is not None:
-        guard = tick_speed_brake(speed_brake_for(guard, law.config), period)
+        guard = tick_speed_barrier(speed_barrier_for(guard, law.config), period)
     filter_time_constant = getattr(law.config, "contact_wrench_filter_time_constant", 0.0)
     loop = builder.AddNamedSystem(name, SampledLoop(
         period, projector, law, wrench_filter_time_constant=filter_time_constant, adaptation=adaptation,
@@ -377,10 +377,10 @@ def add_singularity_guard(builder: DiagramBuilder, config, projector, desired_po
                           name: str = "singularity_guard", controller=None):
     """Adds a :class:`drake_afc.systems.singularity_guard.SingularityGuard` (``config``: a SingularityGuardConfig) after a
     task-space controller's ``torque_port`` (e.g. ``projector``'s generalized_force): it reads the projector's
-    kinematics and ``desired_port`` (the controller's DesiredTaskState). Its speed brake is resolved for
-    ``controller`` (that controller's config; singularity_guard.speed_brake_for). Connect its ``generalized_force``
+    kinematics and ``desired_port`` (the controller's DesiredTaskState). Its speed barrier is resolved for
+    ``controller`` (that controller's config; singularity_guard.speed_barrier_for). Connect its ``generalized_force``
     output where ``torque_port`` went. Returns the guard."""
-    config = speed_brake_for(config, controller)
+    config = speed_barrier_for(config, controller)
     guard = builder.AddNamedSystem(name, SingularityGuard(config, projector.nominal_plant.GetVelocityUpperLimits()))
     builder.Connect(projector.GetOutputPort("kinematics"), guard.GetInputPort("kinematics"))
     builder.Connect(desired_port, guard.GetInputPort("desired_task_state"))

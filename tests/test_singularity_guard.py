@@ -83,30 +83,65 @@ def test_speed_brake_acts_only_above_the_fraction_and_opposes_the_excess():
     np.testing.assert_allclose(tau, -200.0 * M @ np.array([0.2, -0.7, 0, 0, 0, 0, 0]))
 
 
-def test_the_brake_is_on_behind_a_governed_controller_and_capped_at_the_tick():
+def _rigid_arm(qdot, M=None):
+    """A stand-in Decomposition: inertia M (default: a coupled SPD matrix), no bias or gravity."""
+    M = np.eye(7) + 0.3 * np.ones((7, 7)) if M is None else M
+    return SimpleNamespace(qdot=np.asarray(qdot, dtype=float), M=M, M_inv=np.linalg.inv(M), bias=np.zeros(7),
+                           gravity=np.zeros(7))
+
+
+def test_the_speed_barrier_cuts_only_the_accelerations_that_would_pass_the_bound():
+    from drake_afc.systems.singularity_guard import speed_barrier_torque
+
+    limits, fraction, rate = np.full(7, 2.0), 0.95, 1000.0
+    d = _rigid_arm([0.5, -1.8, 1.85, 0.0, 0.0, 0.0, 2.5])
+    calm = d.M @ np.array([10.0, -10.0, 5.0, 0.0, 0.0, 0.0, -900.0])  # all within their intervals
+    assert speed_barrier_torque(d, calm, limits, fraction, rate) is calm
+    jolt = d.M @ np.array([10.0, -800.0, 800.0, 3.0, -4.0, 0.0, 0.0])
+    qddot = d.M_inv @ speed_barrier_torque(d, jolt, limits, fraction, rate)
+    bound = fraction * limits
+    np.testing.assert_allclose(qddot[[1, 2]], [-rate * (bound[1] + d.qdot[1]), rate * (bound[2] - d.qdot[2])])
+    np.testing.assert_allclose(qddot[[0, 3, 4, 5]], [10.0, 3.0, -4.0, 0.0])  # the others keep their accelerations
+    # a joint already past the bound decays toward it at the rate, whatever the torque asks
+    assert qddot[6] == pytest.approx(-rate * (d.qdot[6] - bound[6]))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_no_joint_passes_the_barrier_over_a_tick_at_the_capped_rate(seed):
+    from drake_afc.systems.singularity_guard import speed_barrier_torque
+
+    rng = np.random.default_rng(seed)
+    limits, fraction, h = rng.uniform(1.4, 2.4, 7), 0.95, 1e-3
+    A = rng.normal(size=(7, 7))
+    d = _rigid_arm(rng.uniform(-0.95, 0.95, 7) * limits, A @ A.T + 0.05 * np.eye(7))
+    tau = rng.normal(scale=500.0, size=7)  # a torque that asks thousands of rad/s^2
+    qdot = d.qdot + h * (d.M_inv @ speed_barrier_torque(d, tau, limits, fraction, 1.0 / h))
+    assert np.all(np.abs(qdot) <= fraction * limits * (1 + 1e-12))
+
+
+def test_the_barrier_is_on_behind_a_governed_controller_and_capped_at_the_tick():
     from drake_afc.scenario import AdaptiveFuzzy, Oracle, ReferenceImpedance
-    from drake_afc.systems.singularity_guard import WORKING_SPEED_BRAKE_GAIN, speed_brake_for, tick_speed_brake
+    from drake_afc.systems.singularity_guard import WORKING_SPEED_BARRIER_RATE, speed_barrier_for, tick_speed_barrier
 
     auto = SingularityGuardConfig()
-    assert auto.speed_brake_gain is None
-    for controller, gain in ((AdaptiveFuzzy(), WORKING_SPEED_BRAKE_GAIN), (Oracle(), WORKING_SPEED_BRAKE_GAIN),
-                             (AdaptiveFuzzy(reference_speed_fraction=0.0), 0.0),  # ungoverned: it would brake the law
-                             (AdaptiveFuzzy(reference_speed_fraction=0.95), 0.0),  # governed above the brake
+    assert auto.speed_barrier_rate is None and auto.speed_brake_gain == 0.0
+    for controller, rate in ((AdaptiveFuzzy(), WORKING_SPEED_BARRIER_RATE), (Oracle(), WORKING_SPEED_BARRIER_RATE),
+                             (AdaptiveFuzzy(reference_speed_fraction=0.0), 0.0),  # ungoverned: it would cut the law
+                             (AdaptiveFuzzy(reference_speed_fraction=0.96), 0.0),  # governed above the barrier
                              (ReferenceImpedance(), 0.0), (None, 0.0)):
-        assert speed_brake_for(auto, controller).speed_brake_gain == gain
-    fixed = SingularityGuardConfig(speed_brake_gain=200.0)
-    assert speed_brake_for(fixed, ReferenceImpedance()).speed_brake_gain == 200.0
-    on = speed_brake_for(auto, AdaptiveFuzzy())
-    assert tick_speed_brake(on, 1e-3).speed_brake_gain == 1000.0
-    assert tick_speed_brake(on, 4e-3).speed_brake_gain == 250.0  # one tick: 1 - h gain = 0, dead-beat
-    assert tick_speed_brake(auto, 4e-3) is auto  # unresolved stays unresolved
-    # unresolved, guarded_torque leaves it off
-    limits = np.full(7, 1.0)
-    d = SimpleNamespace(qdot=np.full(7, 2.0), M=np.eye(7))
-    tau = guarded_torque(auto, limits, d, np.zeros(19), np.ones(7), 0.0, 0.0)
-    np.testing.assert_array_equal(tau, np.ones(7))
-    tau = guarded_torque(on, limits, d, np.zeros(19), np.ones(7), 0.0, 0.0)
-    np.testing.assert_allclose(tau, np.ones(7) - 1000.0 * np.full(7, 1.1))
+        assert speed_barrier_for(auto, controller).speed_barrier_rate == rate
+    fixed = SingularityGuardConfig(speed_barrier_rate=200.0)
+    assert speed_barrier_for(fixed, ReferenceImpedance()).speed_barrier_rate == 200.0
+    on = speed_barrier_for(auto, AdaptiveFuzzy())
+    assert tick_speed_barrier(on, 1e-3).speed_barrier_rate == 1000.0
+    assert tick_speed_barrier(on, 4e-3).speed_barrier_rate == 250.0
+    assert tick_speed_barrier(auto, 4e-3) is auto  # unresolved stays unresolved
+    # unresolved, guarded_torque leaves it off; resolved, it cuts
+    limits, d = np.full(7, 1.0), _rigid_arm(np.full(7, 0.9))
+    law = d.M @ np.full(7, 500.0)
+    np.testing.assert_array_equal(guarded_torque(auto, limits, d, np.zeros(19), law, 0.0, 0.0), law)
+    cut = d.M_inv @ guarded_torque(on, limits, d, np.zeros(19), law, 0.0, 0.0)
+    np.testing.assert_allclose(cut, np.full(7, 1000.0 * 0.05))
 
 
 @pytest.mark.parametrize("override, field", [
@@ -114,6 +149,8 @@ def test_the_brake_is_on_behind_a_governed_controller_and_capped_at_the_tick():
     ("singularity_guard.joint_damping=0", "singularity_guard.joint_damping"),
     ("singularity_guard.speed_fraction=1.5", "singularity_guard.speed_fraction"),
     ("singularity_guard.speed_brake_gain=-1", "singularity_guard.speed_brake_gain"),
+    ("singularity_guard.speed_barrier_rate=-1", "singularity_guard.speed_barrier_rate"),
+    ("singularity_guard.speed_barrier_fraction=0", "singularity_guard.speed_barrier_fraction"),
     ("singularity_guard.position_stiffness=-1", "singularity_guard.position_stiffness"),
     ("singularity_guard.enabled=3", "singularity_guard.enabled"),
 ])
@@ -285,8 +322,10 @@ def test_the_weights_are_held_in_proportion_to_the_guards_share_of_the_torque():
 
 def test_the_sampled_loop_hands_the_torque_to_the_guard_at_a_singular_start():
     """Sampled (control_period), the guard is part of the loop's tick: at q = 0 its blend is 1 and the held torque
-    is the Jacobian-transpose fallback's (the tick's own law torque is not used), and the loop logs the blend."""
+    is the Jacobian-transpose fallback's (the tick's own law torque is not used) through the speed barrier, which at
+    the stretched arm cuts what the fallback asks of the coaxial joints 1, 3, 5, 7; the loop logs the blend."""
     from drake_afc.diagram import build_diagram
+    from drake_afc.systems.singularity_guard import speed_barrier_torque
 
     diagram, handles = build_diagram(load_scenario(PAPER_FIG3, SINGULAR_2S + ["control_period=0.001"]))
     loop = handles.controller
@@ -294,7 +333,10 @@ def test_the_sampled_loop_hands_the_torque_to_the_guard_at_a_singular_start():
     tick = loop.evaluate_tick(context)
     assert tick.blend == 1.0 and loop.GetOutputPort("singular_blend").Eval(context)[0] == 1.0
     config = load_scenario(PAPER_FIG3).singularity_guard
-    expected = transpose_impedance_torque(tick.d, DesiredTaskState.unpack(tick.desired), **_gains(config))
+    fallback = transpose_impedance_torque(tick.d, DesiredTaskState.unpack(tick.desired), **_gains(config))
+    limits = handles.projector.nominal_plant.GetVelocityUpperLimits()
+    expected = speed_barrier_torque(tick.d, fallback, limits, config.speed_barrier_fraction, 1e3)  # 1/h at 1 kHz
+    assert not np.allclose(expected, fallback)
     np.testing.assert_allclose(tick.torque, expected, rtol=1e-12, atol=1e-12)
     assert not np.allclose(tick.torque, handles.projector.generalized_force(tick.d, tick.task_force, 0.0))
 
@@ -310,14 +352,15 @@ WRIST_PASSAGE = ["robot.initial_joint_positions_deg=[-151.081, -64.81, 139.992, 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("tick", [None, 0.001])
-def test_the_speed_brake_holds_the_joint_limits_through_a_wrist_passage(tick):
-    """Near q_6 = 0 a small task-space tracking error is a large joint one: without the brake joint 5 leaves its
-    limit at 0.55 s (measured 1.15x, 1.15x at 1 kHz); braked above 0.9 of the limits at 1000 1/s (1/h sampled), every
-    joint stays within its limit (measured 0.93x), and the run passes the same manipulability."""
+def test_the_speed_barrier_holds_the_joint_limits_through_a_wrist_passage(tick):
+    """Near q_6 = 0 a small task-space tracking error is a large joint one: without the barrier joint 5 leaves its
+    limit at 0.55 s (measured 1.15x, 1.15x at 1 kHz); with it (0.95 of the limits, 1000 1/s, 1/h sampled) every
+    joint stays within its limit (measured 0.95x), and the run passes the same manipulability."""
     sampled = [] if tick is None else [f"control_period={tick}"]
-    braked = simulate(load_scenario(PAPER_FIG3, WRIST_PASSAGE + sampled)).metrics
-    free = simulate(load_scenario(PAPER_FIG3, [*WRIST_PASSAGE, *sampled, "singularity_guard.speed_brake_gain=0"])).metrics
-    assert free["manipulability_min"] < 2e-3 and braked["manipulability_min"] < 2e-3
+    barred = simulate(load_scenario(PAPER_FIG3, WRIST_PASSAGE + sampled)).metrics
+    free = simulate(load_scenario(PAPER_FIG3, [*WRIST_PASSAGE, *sampled, "singularity_guard.speed_barrier_rate=0"]))
+    free = free.metrics
+    assert free["manipulability_min"] < 2e-3 and barred["manipulability_min"] < 2e-3
     assert free["max_joint_velocity_ratio"] > 1.05 and free["first_velocity_limit_violation_joint"] == 5
-    assert braked["max_joint_velocity_ratio"] <= 1.0 and braked["first_velocity_limit_violation_s"] is None
-    assert braked["max_torque_ratio"] <= 1.0
+    assert barred["max_joint_velocity_ratio"] <= 1.0 and barred["first_velocity_limit_violation_s"] is None
+    assert barred["max_torque_ratio"] <= 1.0

@@ -37,8 +37,8 @@ from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 from drake_afc.validation import is_real, require, require_bool
 
-__all__ = ["SingularityGuardConfig", "guard_blend", "guarded_torque", "speed_brake_for", "tick_speed_brake",
-           "transpose_impedance_torque", "SingularityGuard"]
+__all__ = ["SingularityGuardConfig", "guard_blend", "guarded_torque", "speed_barrier_for", "speed_barrier_torque",
+           "tick_speed_barrier", "transpose_impedance_torque", "SingularityGuard"]
 
 
 @dataclass
@@ -56,18 +56,23 @@ class SingularityGuardConfig:
     orientation_damping: float = 2.0  # K_d rotational (N m s/rad), >= 0
     joint_damping: float = 10.0  # k_q (1/s), > 0: the joint damping k_q M qdot
     max_force: float = 20.0  # |F_lin| cap (N), > 0
-    # Joint speed brake: above speed_fraction x the velocity limit the excess x of a joint's speed is braked,
-    # -speed_brake_gain M x (speed_brake_torque): in joint space the excess alone decays at that rate. null: on
-    # (WORKING_SPEED_BRAKE_GAIN) behind a controller whose joint reference is governed below the fraction
-    # (reference_speed_fraction in (0, speed_fraction): the adaptive law and the oracle, 0.8), off behind any other
-    # (speed_brake_for); a number: that gain behind any controller (0: off). Why the premise: where the reference
-    # never asks more than the governor's fraction, a joint above speed_fraction of its limit is there by its
-    # tracking error, in the excess's direction, so the brake removes error and never works against what the law
-    # asks (the update laws do not integrate against it). Behind an ungoverned controller it would brake the
-    # reference itself (the reference impedance's paper run peaks at 1.5x). A sampled loop caps it at 1/h
-    # (tick_speed_brake).
+    # Joint speed barrier: the torque is changed where, on the nominal model, it would accelerate a joint faster
+    # than -speed_barrier_rate (qdot_i -+ speed_barrier_fraction x its limit) allows (speed_barrier_torque), so no
+    # joint's speed passes the fraction of its limit, and one past it decays at that rate. null: on
+    # (WORKING_SPEED_BARRIER_RATE) behind a controller whose joint reference is governed below the fraction
+    # (reference_speed_fraction in (0, speed_barrier_fraction): the adaptive law and the oracle, 0.8), off behind any
+    # other (speed_barrier_for); a number: that rate behind any controller (0: off). Why the premise: the reference
+    # never asks a joint for more than the governor's fraction, so the barrier cuts only accelerations the law's
+    # tracking error asks beyond it (a jolt of the law's torque near a singularity took joint 7 from 0.53 to 1.22x
+    # its limit within 2 ms), not what the law's reference asks; behind an ungoverned controller it would cut the
+    # reference itself (the reference impedance's paper run peaks at 1.5x). A sampled loop caps the rate at 1/h
+    # (tick_speed_barrier).
+    speed_barrier_fraction: float = 0.95  # in (0, 1]
+    speed_barrier_rate: typing.Optional[float] = None  # 1/s, >= 0, or null (see above)
+    # Joint speed brake (opt-in): above speed_fraction x the velocity limit the excess x is braked,
+    # -speed_brake_gain M x (speed_brake_torque). 0 gain: off, the default: the barrier above bounds the speeds.
     speed_fraction: float = 0.9  # in (0, 1]
-    speed_brake_gain: typing.Optional[float] = None  # 1/s, >= 0, or null (see above)
+    speed_brake_gain: float = 0.0  # 1/s, >= 0
 
     def validate(self, path: str = "singularity_guard") -> None:
         def check(name, ok, text):
@@ -84,8 +89,10 @@ class SingularityGuardConfig:
         check("joint_damping", lambda v: v > 0.0, "> 0 1/s")
         check("max_force", lambda v: v > 0.0, "> 0 N")
         check("speed_fraction", lambda v: 0.0 < v <= 1.0, "in (0, 1]")
-        if self.speed_brake_gain is not None:
-            check("speed_brake_gain", lambda v: v >= 0.0, ">= 0 1/s (or null)")
+        check("speed_brake_gain", lambda v: v >= 0.0, ">= 0 1/s")
+        check("speed_barrier_fraction", lambda v: 0.0 < v <= 1.0, "in (0, 1]")
+        if self.speed_barrier_rate is not None:
+            check("speed_barrier_rate", lambda v: v >= 0.0, ">= 0 1/s (or null)")
 
 
 def transpose_impedance_torque(d: Decomposition, desired: DesiredTaskState, *, position_stiffness: float,
@@ -118,30 +125,46 @@ def speed_brake_torque(qdot: np.ndarray, M: np.ndarray, speed_limits: np.ndarray
     return -gain * (M @ np.where(excess > 0.0, excess * np.sign(qdot), 0.0))
 
 
-# The brake's gain where it is on by default: the adaptive law's damping rate limit (damping_rate_limit, 1000 1/s),
-# its fastest damping mode, so the brake adds no faster mode than the law's own.
-WORKING_SPEED_BRAKE_GAIN = 1000.0
+def speed_barrier_torque(d: Decomposition, tau: np.ndarray, speed_limits: np.ndarray, fraction: float,
+                         rate: float) -> np.ndarray:
+    """``tau`` (N m) changed so that, on the nominal model of the Decomposition ``d``, no joint's speed passes
+    ``fraction`` of its limit ``speed_limits`` (rad/s): the joint acceleration tau asks, qddot = M^-1 (tau - C qdot
+    - g) (without the contact force), is cut per joint into [-rate (L_i + qdot_i), rate (L_i - qdot_i)] with
+    L_i = fraction x the limit, and tau gets M (cut - qddot) added (the joints within their interval keep their
+    accelerations). Then d|qdot_i|/dt <= rate (L_i - |qdot_i|): the interval |qdot_i| <= L_i is invariant, and a joint
+    past it decays toward it at ``rate`` (1/s). ``tau`` itself (the same array) where nothing is cut."""
+    bound = fraction * speed_limits
+    qddot = d.M_inv @ (tau - d.bias - d.gravity)
+    cut = np.clip(qddot, -rate * (bound + d.qdot), rate * (bound - d.qdot))
+    if np.array_equal(cut, qddot):
+        return tau
+    return tau + d.M @ (cut - qddot)
 
 
-def speed_brake_for(config: SingularityGuardConfig, controller) -> SingularityGuardConfig:
-    """``config`` with its speed brake resolved for ``controller`` (a scenario's controller config): a null
-    speed_brake_gain becomes WORKING_SPEED_BRAKE_GAIN behind a controller whose reference_speed_fraction lies in
-    (0, speed_fraction), else 0 (off); a number is kept."""
-    if config.speed_brake_gain is not None:
+# The barrier's rate where it is on by default: the adaptive law's damping rate limit (damping_rate_limit, 1000 1/s),
+# its fastest damping mode, so the barrier adds no faster mode than the law's own.
+WORKING_SPEED_BARRIER_RATE = 1000.0
+
+
+def speed_barrier_for(config: SingularityGuardConfig, controller) -> SingularityGuardConfig:
+    """``config`` with its speed barrier resolved for ``controller`` (a scenario's controller config): a null
+    speed_barrier_rate becomes WORKING_SPEED_BARRIER_RATE behind a controller whose reference_speed_fraction lies
+    in (0, speed_barrier_fraction), else 0 (off); a number is kept."""
+    if config.speed_barrier_rate is not None:
         return config
     fraction = getattr(controller, "reference_speed_fraction", 0.0)
-    governed = 0.0 < fraction < config.speed_fraction
-    return dataclasses.replace(config, speed_brake_gain=WORKING_SPEED_BRAKE_GAIN if governed else 0.0)
+    governed = 0.0 < fraction < config.speed_barrier_fraction
+    return dataclasses.replace(config, speed_barrier_rate=WORKING_SPEED_BARRIER_RATE if governed else 0.0)
 
 
-def tick_speed_brake(config: SingularityGuardConfig, period: float) -> SingularityGuardConfig:
-    """``config`` for a loop sampled at ``period`` h (s): the speed brake's gain capped at 1/h. One tick of the
-    held brake multiplies the excess by 1 - h gain (stable for h gain < 2); at the cap it is dead-beat, as the
-    sampled law's damping (drake_afc.math.adaptive_law.tick_damping)."""
+def tick_speed_barrier(config: SingularityGuardConfig, period: float) -> SingularityGuardConfig:
+    """``config`` for a loop sampled at ``period`` h (s): the speed barrier's rate capped at 1/h. Over one tick
+    qdot_i then moves by at most h rate (L_i - qdot_i) <= L_i - qdot_i toward the bound: it cannot pass it (the
+    sampled law's damping is capped alike, drake_afc.math.adaptive_law.tick_damping)."""
     cap = 1.0 / float(period)
-    if config.speed_brake_gain is None or config.speed_brake_gain <= cap:
+    if config.speed_barrier_rate is None or config.speed_barrier_rate <= cap:
         return config
-    return dataclasses.replace(config, speed_brake_gain=cap)
+    return dataclasses.replace(config, speed_barrier_rate=cap)
 
 
 def guard_blend(config: SingularityGuardConfig, manipulability: float) -> float:
@@ -153,9 +176,9 @@ def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: 
                    t: float, beta: float) -> np.ndarray:
     """(1 - beta) tau_controller + beta tau_guard (N m; the module docstring) at the Decomposition ``d``, the desired
     19-vector, the controller's torque (a 7-vector, or a function returning it: evaluated only while beta < 1) and
-    the blend ``beta`` (:func:`guard_blend`) at time t (s), plus the speed brake (a null gain, not resolved by
-    :func:`speed_brake_for`: off); ValueError for a non-finite
-    controller torque blended in."""
+    the blend ``beta`` (:func:`guard_blend`) at time t (s), plus the opt-in speed brake and the speed barrier
+    (:func:`speed_barrier_torque`; a null rate, not resolved by :func:`speed_barrier_for`: off); ValueError for a
+    non-finite controller torque blended in."""
     if beta == 0.0:
         tau = law_torque() if callable(law_torque) else law_torque
     else:
@@ -169,8 +192,10 @@ def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: 
             if not np.isfinite(law).all():
                 raise ValueError(f"SingularityGuard: non-finite controller_torque {law} at t={t}")
             tau = (1.0 - beta) * law + beta * tau
-    if config.speed_brake_gain and np.any(np.abs(d.qdot) > config.speed_fraction * speed_limits):
+    if config.speed_brake_gain > 0.0 and np.any(np.abs(d.qdot) > config.speed_fraction * speed_limits):
         tau = tau + speed_brake_torque(d.qdot, d.M, speed_limits, config.speed_fraction, config.speed_brake_gain)
+    if config.speed_barrier_rate:
+        tau = speed_barrier_torque(d, tau, speed_limits, config.speed_barrier_fraction, config.speed_barrier_rate)
     return tau
 
 
