@@ -113,17 +113,20 @@ def _evaluate(controller, d, desired, wrench, x, t):
             controller.GetOutputPort("hold_offset_rate").Eval(context).copy())
 
 
-def _pair(config, premise, projector, scheme="forward", kernel_rates=True, sample_period=None, correction=None):
+def _pair(config, premise, projector, scheme="forward", kernel_rates=True, sample_period=None, correction=None,
+          control_delay=0.0):
     """(numpy controller, compiled controller) with the same config and premise (and planned correction
     timing (T_c, ramp), for correction_null_motion)."""
     rates_type = _KernelNullRates if kernel_rates else NullSpaceRates
     make = dict(null_scaling=projector.null_scaling, step=config.null_rate_step, scheme=scheme)
     numpy_law = FuzzyAdaptiveLaw(
         config, premise, rates_type(projector.nominal_plant, TOOL_FRAME, **make), Q0,
-        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, backend="numpy", correction=correction)
+        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, backend="numpy", correction=correction,
+        control_delay=control_delay)
     compiled_law = FuzzyAdaptiveLaw(
         config, premise, NullSpaceRates(projector.nominal_plant, TOOL_FRAME, **make), Q0,
-        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, correction=correction)
+        joint2_reference=Q0[1] + 0.05, sample_period=sample_period, correction=correction,
+        control_delay=control_delay)
     assert numpy_law.backend.name == "numpy" and compiled_law.backend.name == "compiled"
     if sample_period is not None:  # the sampled law runs in the sampled loop: compare the laws themselves
         return numpy_law, compiled_law
@@ -199,7 +202,42 @@ CASES = {
     "weight_state_scale_one": (dict(weight_state_scale=1.0), "trajectory_tube", "forward", 1.5),
     "paper_literal_gains": (dict(sliding_slope=[25.0, 25.0, 45.0, 30.0, 140.0, 40.0], gain_G_x=1000.0,
                                  premise_width_scale=1.0, boundary_layer=0.01), "trajectory_tube", "forward", 0.8),
+    # the remaining gains of the law and its update laws, each away from its default
+    "other_gains": (dict(task_damping=[30.0, 40.0, 50.0, 20.0, 25.0, 35.0], null_damping=45.0, gain_A_t=3.0,
+                         gain_B_tx=0.5, gain_B_tv=2.0, gain_G_v=300.0, null_rate_step=3e-6,
+                         adaptation_row_scale=[300.0, 500.0, 900.0, 80.0, 40.0, 60.0, 10.0]),
+                    "trajectory_tube", "forward", 1.5),
+    "joint_limit_gain": (dict(null_reference="joint_limits", joint_limit_gain=40.0), "time", "forward", 0.8),
 }
+
+# The fields of AdaptiveFuzzy that do not enter the law's arithmetic (what they build is an input of both laws),
+# or are varied by every case, with why: test_every_field_of_the_law_has_a_case.
+NOT_IN_THE_CASES = {
+    "premise": "every case names its premise ('time' or 'trajectory_tube')",
+    "null_rate_scheme": "every case names its scheme",
+    "num_rules": "test_unit_null_scaling_and_a_more_rules (R = 25)",
+    "premise_min_width_position": "the premise's rule base, built before the law (the premise is its input)",
+    "premise_min_width_velocity": "the premise's rule base, built before the law",
+    "time_basis_horizon": "the time premise's rule base, built before the law",
+    "correction_hold_slowdown": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
+    "null_joint2_reference": "chooses N2's hold target, which the law gets as joint2_reference",
+    "contact_wrench_filter_time_constant": "the wrench filter ahead of the law (drake_afc.math.wrench_filter)",
+    "ik_gain": "JointInverseDynamics' IK pre-pass",
+    "ik_step": "JointInverseDynamics' IK pre-pass",
+    "weight_init": "the initial adaptive state, an input of the law",
+    "weight_init_seed": "the initial adaptive state",
+    "weight_init_row_scale": "the initial adaptive state",
+}
+
+
+def test_every_field_of_the_law_has_a_case():
+    """A field added to AdaptiveFuzzy fails here until a case of CASES varies it (or NOT_IN_THE_CASES says why
+    none can): the numpy reference and the compiled law are then compared where it acts."""
+    fields = {f.name for f in dataclasses.fields(AdaptiveFuzzy)}
+    varied = set().union(*(overrides for overrides, *_ in CASES.values()))
+    missing = fields - varied - set(NOT_IN_THE_CASES)
+    assert not missing, f"no case varies {sorted(missing)}"
+    assert set(NOT_IN_THE_CASES) <= fields, f"stale entries: {sorted(set(NOT_IN_THE_CASES) - fields)}"
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -262,17 +300,19 @@ def test_damped_inverse_holds_the_weights_in_both(projector):
     np.testing.assert_array_equal(compiled[2], 0.0)
 
 
-@pytest.mark.parametrize("period", [1e-3, 4e-3])
-def test_sampled_update_equals_the_numpy_reference(projector, period):
+@pytest.mark.parametrize("period, delay", [(1e-3, 0.0), (4e-3, 0.0), (1e-3, 2e-3)])
+def test_sampled_update_equals_the_numpy_reference(projector, period, delay):
     """The sampled law in both backends: the tick's damping caps and the per-row boundary layer (with robust gains
-    up to 2, the layer is widened on some rows: the kernel's weights path is exercised)."""
+    up to 2, the layer is widened on some rows: the kernel's weights path is exercised), also designed for a loop
+    delay (its margins on both sides)."""
     rng = np.random.default_rng(8)
     config = AdaptiveFuzzy(weight_init="zero")
     numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector,
-                                                  sample_period=period)
+                                                  sample_period=period, control_delay=delay)
     d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
     layer = tick_boundary_layer(config.boundary_layer, x[numpy_controller.layout.robust_slice],
-                                robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, period))
+                                robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, period,
+                                                     numpy_controller.law.tick_design.robust))
     assert np.any(layer > config.boundary_layer)
     reference = _evaluate(numpy_controller, d, desired, wrench, x, 1.5)
     compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
@@ -462,7 +502,7 @@ _COLD_COMPILE = """
 import json, sys
 from drake_afc.math import compiled_law
 compiled_law.compile_kernels()
-indexed = {name: len(getattr(compiled_law, name)._cache._cache_file._load_index())
+indexed = {name: len(compiled_law._kernel(name)._cache._cache_file._load_index())
            for name in (*compiled_law._law_step_callee_signatures(), *compiled_law._KERNEL_CALLS)}
 stats = compiled_law.law_step.stats
 json.dump({"indexed": indexed, "law_step_loaded": sum(stats.cache_hits.values()),
@@ -537,3 +577,44 @@ def test_the_speed_weighted_correction_changes_the_null_reference_only_before_th
     assert values["speed_weighted"][0] == pytest.approx(expected, rel=1e-9)
     assert values["none"][0] != pytest.approx(expected, rel=1e-3)  # N1 there
     assert values["speed_weighted"][1] == pytest.approx(values["none"][1], rel=1e-12)  # N2 in both
+
+
+def test_the_kernel_sources_cover_every_module_the_kernels_import():
+    """A kernel's cached machine code is dropped when a file in compiled_layout.KERNEL_SOURCES changes: the list must
+    name every drake_afc.math module a kernel module imports (a constant read from another is frozen into it)."""
+    import ast
+    from pathlib import Path
+
+    from drake_afc.math import compiled_layout
+
+    math_dir = Path(compiled_layout.__file__).parent
+    sources = set(compiled_layout.KERNEL_SOURCES)
+    for name in ("compiled_layout", "compiled_linalg", "compiled_law_step", "compiled_update"):
+        assert name in sources
+        for node in ast.walk(ast.parse((math_dir / f"{name}.py").read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module.startswith("drake_afc.math."):
+                assert node.module.split(".")[2] in sources, f"{name} imports {node.module}"
+
+
+def test_stale_kernel_caches_are_dropped_when_a_source_changes(tmp_path):
+    from types import SimpleNamespace
+
+    from drake_afc.kernel_cache import drop_stale_caches
+
+    source = tmp_path / "kernels.py"
+    source.write_text("A = 1\n")
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    dispatcher = SimpleNamespace(_cache=SimpleNamespace(cache_path=str(cache)))
+    files = ["compiled_x.f-1.py311.nbi", "compiled_x.f-1.py311.1.nbc", "other.g-2.py311.nbi"]
+    for name in files:
+        (cache / name).write_text("")
+    assert drop_stale_caches(dispatcher, [source], "compiled_")  # no stamp yet: dropped
+    assert sorted(p.name for p in cache.iterdir() if not p.name.endswith(".lock")) == ["compiled_.sources",
+                                                                                          "other.g-2.py311.nbi"]
+    (cache / files[0]).write_text("")
+    assert not drop_stale_caches(dispatcher, [source], "compiled_")  # the same sources: kept
+    assert (cache / files[0]).exists()
+    source.write_text("A = 2\n")
+    assert drop_stale_caches(dispatcher, [source], "compiled_")  # a changed source: dropped
+    assert not (cache / files[0]).exists()

@@ -17,6 +17,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlan
 
 from drake_afc.math import task_space_dynamics as tsd
 from drake_afc.math.decomposition import (
+    Decomposition,
     cofactor_null_vector,
     damping_for_manipulability,
     decompose,
@@ -355,8 +356,7 @@ def test_unit_and_mass_scaling(i):
     assert unit.Lambda_v * unit.null_velocity ** 2 == pytest.approx(mass.Lambda_v * mass.null_velocity ** 2, rel=1e-9)
     np.testing.assert_array_equal(unit.Lambda_x, mass.Lambda_x)
     with pytest.raises(ValueError, match="null_scaling"):
-        decompose(q, qdot, mass.position, mass.rotation, mass.J, mass.Jdot_qdot, mass.M, mass.bias, mass.gravity,
-                  null_scaling="svd")
+        decompose(q, qdot, mass.position, mass.rotation, mass.J, mass.M, mass.model_terms, null_scaling="svd")
 
 
 def test_damping_schedule():
@@ -415,3 +415,17 @@ def test_damped_inverse_near_the_singularity_is_continuous():
     assert np.max(lambda_max) < 1e5  # bounded along the whole approach (peak ~2e4 kg at the threshold)
     # no jump across the threshold: neighbouring steps change the largest task inertia by a bounded ratio
     assert np.max(np.abs(np.diff(np.log(lambda_max)))) < 0.5
+
+
+def test_assemble_is_the_dataclass_without_its_per_field_setattr():
+    import dataclasses
+
+    values = {field.name: float(i) for i, field in enumerate(dataclasses.fields(Decomposition))}
+    assembled, built = Decomposition.assemble(**values), Decomposition(**values)
+    assert all(getattr(assembled, name) == getattr(built, name) for name in values)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        assembled.q = 1.0
+    with pytest.raises(ValueError, match="differ"):
+        Decomposition.assemble(**{name: v for name, v in values.items() if name != "Z"})
+    with pytest.raises(ValueError, match="differ"):
+        Decomposition.assemble(**values, extra=1.0)

@@ -32,6 +32,7 @@ from drake_afc.math.adaptive_law import (
     tick_damping,
     tick_joint2_min_abs_z,
 )
+from drake_afc.math.delayed_tick import UNDELAYED, design
 from drake_afc.math.null_clamp import limit_null_reference
 from drake_afc.math.joint_motion import velocity_limit_scale
 from drake_afc.math.smoothstep import singular_blend
@@ -57,13 +58,25 @@ class ControlLaw:
 
     def __init__(self, config, q_ref: np.ndarray, null_rates, joint2_reference: float | None = None,
                  govern_throughout: bool = False, correction: tuple[float, float] | None = None,
-                 sample_period: float | None = None):
+                 sample_period: float | None = None, control_delay: float = 0.0):
         self.sliding_slope = np.asarray(config.sliding_slope, dtype=float)
         self.sample_period = sample_period  # s: the tick of a sampled law, None: continuous
+        # s: the loop delay the sampled law is designed for (the torque computed at t_k acts from t_k + delay)
+        self.control_delay = float(control_delay)
+        if self.control_delay != 0.0 and sample_period is None:
+            raise ValueError("a loop delay is designed for by a sampled law: give its sample_period")
+        # The tick's shares (drake_afc.math.delayed_tick.design): the damping caps and the weight step's
+        # normalisation margin (adaptation_tick_margin) are applied here, the robust term's and N2's margins where
+        # the references and the boundary layer are computed (both backends read tick_design).
+        self.tick_design = UNDELAYED if sample_period is None else design(self.control_delay, sample_period,
+                                                                           self.sliding_slope)
+        self.adaptation_tick_margin = self.tick_design.adaptation  # beta of adaptive_law.tick_normalisation
         rate_limit, null_damping = float(config.damping_rate_limit), float(config.null_damping)
         if sample_period is not None:
-            # no damping mode faster than the tick allows (adaptive_law.tick_damping; at 1 kHz no change)
-            rate_limit, null_damping = tick_damping(rate_limit, null_damping, sample_period)
+            # no damping mode faster than the tick and the delay allow (adaptive_law.tick_damping; at 1 kHz without
+            # a delay no change)
+            rate_limit, null_damping = tick_damping(rate_limit, null_damping, sample_period,
+                                                    self.tick_design.damping)
         self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [null_damping]])
         self.damping_rate_limit = rate_limit  # 1/s; 0: the constant K
         self.damping_rate_floor = float(config.damping_rate_floor)  # 1/s; 0: none
@@ -188,18 +201,19 @@ class ControlLaw:
                     min_abs_z = tick_joint2_min_abs_z(
                         min_abs_z, n2_numerator(d.J_bar[j], task.xdot_r, float(d.q[j]),
                                                 self.joint2_reference + hold_offset, self.joint2_gain),
-                        self.joint2_slope_along_self_motion(d), self.sample_period)
+                        self.joint2_slope_along_self_motion(d), self.sample_period, self.tick_design.joint2)
                 null = null_reference_n2(d.J_bar[j], J_bar_dot[j], float(d.Z[j]), float(Z_dot[j]), task.xdot_r,
                                          task.xddot_r, float(d.q[j]), float(d.qdot[j]),
                                          self.joint2_reference + hold_offset, self.joint2_gain, min_abs_z)
                 if before is not None:
                     null = blend_null_references(before, null, beta, beta_dot)
-            unlimited = null
+            bounded = False
             if self.speed_limits is not None:
-                null = limit_null_reference(null, d.J_bar @ task.xdot_r,
-                                            J_bar_dot @ task.xdot_r + d.J_bar @ task.xddot_r, d.Z, Z_dot,
-                                            self.speed_limits)
-            if self.yields_hold and null is unlimited:  # (a clamped vdot_r follows its bound instead)
+                clamped = limit_null_reference(null, d.J_bar @ task.xdot_r,
+                                               J_bar_dot @ task.xdot_r + d.J_bar @ task.xddot_r, d.Z, Z_dot,
+                                               self.speed_limits)
+                null, bounded = NullReference(clamped.v_r, clamped.vdot_r), clamped.bounded
+            if self.yields_hold and not bounded:  # (a clamped vdot_r follows its bound instead)
                 term = n2_moving_target_term(d.J_bar[j], task.xdot_r, float(d.Z[j]), null.v_r, float(d.q[j]),
                                              self.joint2_reference + hold_offset, self.joint2_gain, min_abs_z)
                 null = NullReference(null.v_r, null.vdot_r + beta * term)
