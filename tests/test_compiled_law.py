@@ -220,6 +220,7 @@ NOT_IN_THE_CASES = {
     "premise_min_width_velocity": "the premise's rule base, built before the law",
     "time_basis_horizon": "the time premise's rule base, built before the law",
     "correction_hold_slowdown": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
+    "correction_deadline": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
     "null_joint2_reference": "chooses N2's hold target, which the law gets as joint2_reference",
     "contact_wrench_filter_time_constant": "the wrench filter ahead of the law (drake_afc.math.wrench_filter)",
     "ik_gain": "JointInverseDynamics' IK pre-pass",
