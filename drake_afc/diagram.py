@@ -55,6 +55,7 @@ from drake_afc.plant_builder import (
     SimulationPlant,
     build_nominal_plant,
 )
+from drake_afc.dynamics_bounds import free_acceleration_bound
 from drake_afc.correction import (
     correction_null_motion,
     plan_initial_error_correction,
@@ -77,6 +78,7 @@ from drake_afc.systems.reference_controller import ReferenceImpedanceController,
 from drake_afc.systems.reference_controller_config import ReferenceImpedance
 from drake_afc.systems.sampled_loop import SampledLoop
 from drake_afc.systems.singularity_guard import (
+    JointSpeedLimits,
     SingularityGuard,
     SingularityGuardConfig,
     speed_barrier_for,
@@ -340,7 +342,9 @@ def add_sampled_loop(builder: DiagramBuilder, law, projector, period: float, sta
     filter_time_constant = getattr(law.config, "contact_wrench_filter_time_constant", 0.0)
     loop = builder.AddNamedSystem(name, SampledLoop(
         period, projector, law, wrench_filter_time_constant=filter_time_constant, adaptation=adaptation,
-        estimation=estimation, guard=(guard, limits) if guard is not None and guard.enabled else None))
+        estimation=estimation,
+        guard=(guard, JointSpeedLimits(limits, free_acceleration_bound(projector.nominal_plant)))
+        if guard is not None and guard.enabled else None))
     builder.Connect(state_port, loop.GetInputPort("state"))
     builder.Connect(wrench_port, loop.GetInputPort("contact_wrench"))
     builder.Connect(nominal_task_state_port, loop.GetInputPort("nominal_task_state"))
@@ -384,7 +388,9 @@ def add_singularity_guard(builder: DiagramBuilder, config, projector, desired_po
     ``controller`` (that controller's config; singularity_guard.speed_barrier_for). Connect its ``generalized_force``
     output where ``torque_port`` went. Returns the guard."""
     config = speed_barrier_for(config, controller)
-    guard = builder.AddNamedSystem(name, SingularityGuard(config, projector.nominal_plant.GetVelocityUpperLimits()))
+    plant = projector.nominal_plant
+    guard = builder.AddNamedSystem(name, SingularityGuard(config, JointSpeedLimits(
+        plant.GetVelocityUpperLimits(), free_acceleration_bound(plant))))
     builder.Connect(projector.GetOutputPort("kinematics"), guard.GetInputPort("kinematics"))
     builder.Connect(desired_port, guard.GetInputPort("desired_task_state"))
     builder.Connect(torque_port, guard.GetInputPort("controller_torque"))

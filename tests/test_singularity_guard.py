@@ -119,6 +119,60 @@ def test_no_joint_passes_the_barrier_over_a_tick_at_the_capped_rate(seed):
     assert np.all(np.abs(qdot) <= fraction * limits * (1 + 1e-12))
 
 
+class _TermsRead(Exception):
+    pass
+
+
+def _decomposition_of(plant, context, q, qdot, *, terms=True):
+    """A stand-in Decomposition of the nominal plant at (q, qdot); reading bias or gravity raises _TermsRead
+    unless ``terms``."""
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, qdot)
+    M = plant.CalcMassMatrix(context)
+    bias, gravity = plant.CalcBiasTerm(context), -plant.CalcGravityGeneralizedForces(context)
+
+    class Arm:
+        def __getattr__(self, name):
+            if name in ("bias", "gravity"):
+                if not terms:
+                    raise _TermsRead(name)
+                return bias if name == "bias" else gravity
+            raise AttributeError(name)
+
+    arm = Arm()
+    arm.qdot, arm.M, arm.M_inv = np.asarray(qdot, dtype=float), M, np.linalg.inv(M)
+    return arm
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_barriers_pre_check_skips_the_model_terms_only_where_nothing_is_cut(seed):
+    """With the free-acceleration bound the barrier returns the same torque, bit for bit, as without; where the
+    pre-check passes it reads neither bias nor gravity, and where it reads them the torque may be cut."""
+    from drake_afc.dynamics_bounds import free_acceleration_bound
+    from drake_afc.systems.singularity_guard import speed_barrier_torque
+
+    plant = build_nominal_plant()
+    context, bound = plant.CreateDefaultContext(), free_acceleration_bound(plant)
+    limits, rng = plant.GetVelocityUpperLimits(), np.random.default_rng(seed)
+    skipped = cut = 0
+    for _ in range(200):
+        q, qdot = rng.uniform(-np.pi, np.pi, 7), rng.uniform(-1.0, 1.0, 7) * limits * rng.uniform(0.0, 0.9)
+        d = _decomposition_of(plant, context, q, qdot)
+        asked = rng.normal(scale=rng.choice([1.0, 100.0, 2000.0]), size=7)  # rad/s^2 beyond holding the arm
+        tau = d.M @ asked - plant.CalcGravityGeneralizedForces(context)
+        full = speed_barrier_torque(d, tau, limits, 0.95, 1000.0)
+        try:
+            checked = speed_barrier_torque(_decomposition_of(plant, context, q, qdot, terms=False), tau, limits,
+                                           0.95, 1000.0, bound)
+            skipped += 1
+            assert full is tau  # skipped: nothing was to be cut
+        except _TermsRead:
+            checked = speed_barrier_torque(d, tau, limits, 0.95, 1000.0, bound)
+            cut += full is not tau
+        np.testing.assert_array_equal(checked, full)
+    assert skipped > 20 and cut > 20  # both branches taken
+
+
 def test_the_barrier_is_on_behind_a_governed_controller_and_capped_at_the_tick():
     from drake_afc.scenario import AdaptiveFuzzy, Oracle, ReferenceImpedance
     from drake_afc.systems.singularity_guard import WORKING_SPEED_BARRIER_RATE, speed_barrier_for, tick_speed_barrier

@@ -31,14 +31,15 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from drake_afc.math.free_acceleration import FreeAccelerationBound, free_acceleration_limit
 from drake_afc.math.decomposition import Decomposition
 from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 from drake_afc.validation import is_real, require, require_bool
 
-__all__ = ["SingularityGuardConfig", "guard_blend", "guarded_torque", "speed_barrier_for", "speed_barrier_torque",
-           "tick_speed_barrier", "transpose_impedance_torque", "SingularityGuard"]
+__all__ = ["JointSpeedLimits", "SingularityGuardConfig", "guard_blend", "guarded_torque", "speed_barrier_for",
+           "speed_barrier_torque", "tick_speed_barrier", "transpose_impedance_torque", "SingularityGuard"]
 
 
 @dataclass
@@ -125,15 +126,33 @@ def speed_brake_torque(qdot: np.ndarray, M: np.ndarray, speed_limits: np.ndarray
     return -gain * (M @ np.where(excess > 0.0, excess * np.sign(qdot), 0.0))
 
 
+class JointSpeedLimits(typing.NamedTuple):
+    """The joint velocity limits (rad/s) with the nominal model's free-acceleration bound
+    (drake_afc.dynamics_bounds.free_acceleration_bound), which lets the speed barrier skip the model terms where
+    no joint can reach its bound (:func:`speed_barrier_torque`)."""
+
+    limits: np.ndarray
+    free_acceleration: FreeAccelerationBound
+
+
 def speed_barrier_torque(d: Decomposition, tau: np.ndarray, speed_limits: np.ndarray, fraction: float,
-                         rate: float) -> np.ndarray:
+                         rate: float, free_acceleration: FreeAccelerationBound | None = None) -> np.ndarray:
     """``tau`` (N m) changed so that, on the nominal model of the Decomposition ``d``, no joint's speed passes
     ``fraction`` of its limit ``speed_limits`` (rad/s): the joint acceleration tau asks, qddot = M^-1 (tau - C qdot
     - g) (without the contact force), is cut per joint into [-rate (L_i + qdot_i), rate (L_i - qdot_i)] with
     L_i = fraction x the limit, and tau gets M (cut - qddot) added (the joints within their interval keep their
     accelerations). Then d|qdot_i|/dt <= rate (L_i - |qdot_i|): the interval |qdot_i| <= L_i is invariant, and a joint
-    past it decays toward it at ``rate`` (1/s). ``tau`` itself (the same array) where nothing is cut."""
+    past it decays toward it at ``rate`` (1/s). ``tau`` itself (the same array) where nothing is cut.
+
+    With the model's ``free_acceleration`` bound B (|M^-1 (C qdot + g)|_i <= B_i), first the pre-check
+    |M^-1 tau|_i + B_i <= rate (L_i - |qdot_i|) for every joint: then every qddot_i lies in its interval, nothing is
+    cut, and ``tau`` is returned without reading ``d.bias`` and ``d.gravity`` (the same result, bit for bit)."""
     bound = fraction * speed_limits
+    if free_acceleration is not None:
+        room = rate * (bound - np.abs(d.qdot))
+        asked = np.abs(d.M_inv @ tau) + free_acceleration_limit(free_acceleration, d.M_inv, d.qdot)
+        if np.all((1.0 + 1e-9) * asked <= room):  # the margin covers the round-off of qddot below
+            return tau
     qddot = d.M_inv @ (tau - d.bias - d.gravity)
     cut = np.clip(qddot, -rate * (bound + d.qdot), rate * (bound - d.qdot))
     if np.array_equal(cut, qddot):
@@ -172,13 +191,17 @@ def guard_blend(config: SingularityGuardConfig, manipulability: float) -> float:
     return singular_blend(manipulability, config.enter_manipulability, config.leave_manipulability)
 
 
-def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: Decomposition, desired, law_torque,
-                   t: float, beta: float) -> np.ndarray:
+def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray | JointSpeedLimits, d: Decomposition,
+                   desired, law_torque, t: float, beta: float) -> np.ndarray:
     """(1 - beta) tau_controller + beta tau_guard (N m; the module docstring) at the Decomposition ``d``, the desired
     19-vector, the controller's torque (a 7-vector, or a function returning it: evaluated only while beta < 1) and
     the blend ``beta`` (:func:`guard_blend`) at time t (s), plus the opt-in speed brake and the speed barrier
-    (:func:`speed_barrier_torque`; a null rate, not resolved by :func:`speed_barrier_for`: off); ValueError for a
-    non-finite controller torque blended in."""
+    (:func:`speed_barrier_torque`; a null rate, not resolved by :func:`speed_barrier_for`: off). ``speed_limits``:
+    the joint velocity limits (rad/s), or a :class:`JointSpeedLimits` (the barrier's pre-check on). ValueError for
+    a non-finite controller torque blended in."""
+    free_acceleration = None
+    if isinstance(speed_limits, JointSpeedLimits):
+        speed_limits, free_acceleration = speed_limits
     if beta == 0.0:
         tau = law_torque() if callable(law_torque) else law_torque
     else:
@@ -195,7 +218,8 @@ def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: 
     if config.speed_brake_gain > 0.0 and np.any(np.abs(d.qdot) > config.speed_fraction * speed_limits):
         tau = tau + speed_brake_torque(d.qdot, d.M, speed_limits, config.speed_fraction, config.speed_brake_gain)
     if config.speed_barrier_rate:
-        tau = speed_barrier_torque(d, tau, speed_limits, config.speed_barrier_fraction, config.speed_barrier_rate)
+        tau = speed_barrier_torque(d, tau, speed_limits, config.speed_barrier_fraction, config.speed_barrier_rate,
+                                   free_acceleration)
     return tau
 
 
@@ -223,10 +247,13 @@ class SingularityGuard(LeafSystem):
     ``config``: a drake_afc.scenario.SingularityGuardConfig (band and gains).
     """
 
-    def __init__(self, config, speed_limits: np.ndarray):
+    def __init__(self, config, speed_limits: np.ndarray | JointSpeedLimits):
         super().__init__()
         config.validate()
-        self._speed_limits = np.asarray(speed_limits, dtype=float)
+        if isinstance(speed_limits, JointSpeedLimits):
+            self._speed_limits = speed_limits._replace(limits=np.asarray(speed_limits.limits, dtype=float))
+        else:
+            self._speed_limits = np.asarray(speed_limits, dtype=float)
         self._config = config
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)

@@ -1,0 +1,46 @@
+"""The bound of the nominal model's free joint acceleration |M^-1 (C qdot + g)| (drake_afc.math.free_acceleration)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drake_afc.dynamics_bounds import free_acceleration_bound
+from drake_afc.math.free_acceleration import free_acceleration_limit
+from drake_afc.plant_builder import build_nominal_plant
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return build_nominal_plant()
+
+
+def test_the_model_constants_are_the_moving_bodies(plant):
+    bound = free_acceleration_bound(plant)
+    # iiwa links 1-7 and the probe (link 0 is welded to the world); each path holds the joints up to the body's own
+    assert bound.paths.shape == (8, 7) and bound.gravity_term == pytest.approx(9.81 ** 2 * 25.76)
+    np.testing.assert_array_equal(bound.paths.sum(axis=1), [1, 2, 3, 4, 5, 6, 7, 7])
+    reach = bound.cross_term / 4.0 / 9.81 / np.array(
+        [5.76, 6.35, 3.5, 3.5, 3.5, 1.8, 1.2, 0.15])  # R_j grows outward: each path holds the last one's
+    assert np.all(np.diff(reach) > 0.0)
+
+
+@pytest.mark.parametrize("speed_scale, tightest", [(0.0, 0.5), (0.5, 0.25), (1.0, 0.25), (3.0, 0.05)])
+def test_the_bound_holds_at_random_states(plant, speed_scale, tightest):
+    """|M^-1 (C qdot + g)|_i <= the bound at any q and qdot (up to ``speed_scale`` x the limits), measured against
+    Drake's own terms; and it is not vacuous: the largest ratio over the draws is above ``tightest`` (the
+    velocity products' bound, for any direction of qdot, is the looser part)."""
+    bound, context = free_acceleration_bound(plant), plant.CreateDefaultContext()
+    rng = np.random.default_rng(int(10 * speed_scale))
+    limits = plant.GetVelocityUpperLimits()
+    worst = 0.0
+    for _ in range(300):
+        qdot = rng.uniform(-1.0, 1.0, 7) * limits * speed_scale
+        plant.SetPositions(context, rng.uniform(-np.pi, np.pi, 7))
+        plant.SetVelocities(context, qdot)
+        M_inv = np.linalg.inv(plant.CalcMassMatrix(context))
+        free = M_inv @ (plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context))
+        ratio = np.abs(free) / free_acceleration_limit(bound, M_inv, qdot)
+        assert np.all(ratio <= 1.0)
+        worst = max(worst, ratio.max())
+    assert worst > tightest
