@@ -110,10 +110,12 @@ def test_the_resume_runs_changed_cases_again_and_refuses_damaged_ones(tmp_path):
 
 def test_a_diverging_fixed_step_run_ends_in_the_non_finite_stop():
     """Explicit Euler on a 1e7 N/m contact: |qdot| overflows inside a step, and the adaptive law's finite-difference
-    step |qdot|^-1 becomes 0 (a ZeroDivisionError before issue 21)."""
+    step |qdot|^-1 becomes 0 (a ZeroDivisionError before issue 21). Without the guard's speed barrier, which keeps
+    this run finite for 0.4 s (joint 7 at 24x its limit, not overflowing)."""
     scenario = load_scenario(PAPER, ["simulation_duration=0.4", "simulator.integration_scheme=explicit_euler",
                                      "simulator.use_error_control=false", "output.record_replay=false",
-                                     "surface.stiffness=1e7", "trajectory.contact_time=0.2", "trajectory.descent=0.01"])
+                                     "surface.stiffness=1e7", "trajectory.contact_time=0.2", "trajectory.descent=0.01",
+                                     "singularity_guard.speed_barrier_rate=0"])
     with np.errstate(over="ignore", invalid="ignore"), pytest.raises(
             RuntimeError, match=r"non-finite value at t = 0\.\d+ s in controller: controller raised ZeroDivisionError"):
         simulate(scenario)
