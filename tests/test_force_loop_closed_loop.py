@@ -127,19 +127,26 @@ def test_normalized_update_converges_on_a_soft_surface_where_the_fixed_eta_break
 def test_a_surface_stiffer_than_the_estimators_old_clamp():
     """K_e = 2 10^4 N/m, F_d = 10 N (Delta* = 0.5 mm) with the normalised step: inside the default range the
     estimate and the force converge and no update is clamped; with the clamp at 10^4 N/m (the former default)
-    the estimate stops there, the run reports the clamped updates, and the loop presses ~1.9x F_d: the steady state
-    of x_d = x_e + F_d / K_hat + E with the target impedance's E = (F_d - f) / K_m."""
+    the estimate stops there and the run reports the clamped updates. The paper's estimator alone
+    (measured_depth_margin null) then presses ~1.9x F_d: the steady state of x_d = x_e + F_d / K_hat + E with the
+    target impedance's E = (F_d - f) / K_m; the default bounds the target by the depth the measured contact
+    supports, x_e + (1 + m) F_d Delta / f, whose steady state lies 4 % over F_d."""
     stiff = ["surface.stiffness=20000", "force_loop.desired_force=10", "force_loop.normalized_step=0.5",
              f"simulation_duration={T_C + 1.0}"]
     m = _scenario_run(*stiff).metrics
     assert m["stiffness_clamped_updates"] == 0
     assert abs(m["stiffness_estimate_final_n_per_m"] - 2e4) < 0.01 * 2e4
     assert abs(m["contact_force_final_n"] - 10.0) < 0.05 * 10.0
-    clamped = _scenario_run(*stiff, "force_loop.stiffness_max=1e4").metrics
+    clamped = _scenario_run(*stiff, "force_loop.stiffness_max=1e4", "force_loop.measured_depth_margin=null").metrics
     assert clamped["stiffness_clamped_updates"] > 0 and clamped["stiffness_estimate_final_n_per_m"] == 1e4
     K_e, K_m, F_d = 2e4, 1.5e5, 10.0  # K_m: ForceLoopConfig.target_stiffness
     steady = K_e * (F_d / 1e4 + F_d / K_m) / (1.0 + K_e / K_m)  # 18.8 N
     assert clamped["contact_force_final_n"] == pytest.approx(steady, rel=0.03)
+    bounded = _scenario_run(*stiff, "force_loop.stiffness_max=1e4").metrics
+    m = 0.05  # ForceLoopConfig.measured_depth_margin
+    steady = F_d * (1.0 + m + K_e / K_m) / (1.0 + K_e / K_m)  # 10.4 N
+    assert bounded["stiffness_estimate_final_n_per_m"] == 1e4
+    assert bounded["contact_force_final_n"] == pytest.approx(steady, rel=0.03)  # measured 10.34 N
 
 
 def test_a_passage_through_the_singular_region_is_reported(caplog):

@@ -87,13 +87,15 @@ def test_the_1khz_scenario_is_paper_fig3_at_a_1ms_tick():
 def test_the_model_free_defaults_converge_at_1khz_and_diverge_without_the_damping_rate_limit():
     """Sampled at 1 kHz the model-free defaults converge as F1 and F5 ask (the tick normalisation keeps the
     rotational rows' adaptation stable: tests/test_tick_normalisation.py); without the damping rate limit the
-    light wrist's damping mode (~4000 1/s) is faster than the tick, and the loop diverges."""
+    light wrist's damping mode (~4000 1/s) is faster than the tick, and the loop diverges (the guard's speed barrier
+    off: it holds that run to 6.7x the limits)."""
     overrides = ["simulation_duration=1.2", "output.record_replay=false"]
     sampled = simulate(load_scenario(SAMPLED_1KHZ, overrides)).metrics
     assert sampled["max_joint_velocity_ratio"] < 1.0 and sampled["position_error_at_1s_m"] < 1e-3
     assert sampled["orientation_error_at_1s_rad"] < 0.01 and sampled["joint2_velocity_max_after_1s_rad_per_s"] < 0.02
     unlimited = simulate(load_scenario(SAMPLED_1KHZ, overrides + ["simulation_duration=0.8",
                                                                  "controller.damping_rate_limit=0",
+                                                                 "singularity_guard.speed_barrier_rate=0",
                                                                  "max_wall_time=120"]))
     assert unlimited.metrics["max_joint_velocity_ratio"] > 10.0
 
@@ -101,13 +103,14 @@ def test_the_model_free_defaults_converge_at_1khz_and_diverge_without_the_dampin
 def test_a_4ms_tick_holds_and_diverges_without_the_robust_slope_bound(monkeypatch):
     """At 4 ms the defaults hold over 2 s (the damping capped at 250 1/s, the boundary layer widened per row where
     delta_hat / phi would exceed the tick's share); with the layer left at phi the robust term's slope grows with
-    delta_hat until the wrist rows pass the tick's bound and the loop diverges (at 1.7 s on paper_fig3)."""
+    delta_hat until the wrist rows pass the tick's bound and the loop diverges (at 1.7 s on paper_fig3; the guard's
+    speed barrier off, which holds that run at 0.95x the limits)."""
     overrides = ["control_period=0.004", "output.log_period=0.004", "simulation_duration=2.0",
                  "output.record_replay=false", "max_wall_time=120"]
     held = simulate(load_scenario(PAPER, overrides)).metrics
     assert held["max_joint_velocity_ratio"] < 1.0
     monkeypatch.setattr(compiled_law, "set_layer_weights", lambda *args: None)  # the weights stay 0: phi
-    unbounded = simulate(load_scenario(PAPER, overrides)).metrics
+    unbounded = simulate(load_scenario(PAPER, overrides + ["singularity_guard.speed_barrier_rate=0"])).metrics
     assert unbounded["max_joint_velocity_ratio"] > 3.0
 
 
@@ -125,13 +128,14 @@ def test_a_2ms_dive_past_z2_zero_holds_and_diverges_with_the_continuous_n2_dampi
     """N2's v_r = -n / Z_2 (damped below z = 0.03) is a stiffness along the self-motion of sensitivity up to
     |n| |dZ_2/dxi| / z^2 ~ 2000 1/s on that dive: past the tick's bound h G < 2 at 2 ms. The sampled law widens z per
     tick (adaptive_law.tick_joint2_min_abs_z) and the run stays within the limits; with the continuous z the null
-    row and the wrist diverge 0.2 s after contact."""
+    row and the wrist diverge 0.2 s after contact (the guard's speed barrier off, which holds that run to 1.4x the
+    limits)."""
     overrides = SOFT_DIVE + ["control_period=0.002", "output.log_period=0.002", "simulation_duration=2.6"]
     held = simulate(load_scenario(PAPER, overrides)).metrics
     assert held["max_joint_velocity_ratio"] < 1.0 and held["first_velocity_limit_violation_s"] is None
     monkeypatch.setattr(compiled_law, "set_joint2_slope", lambda *args: None)  # the slope stays 0: z = 0.03
     with caplog.at_level("WARNING", logger="drake_afc.simulation"):
-        unbounded = simulate(load_scenario(PAPER, overrides)).metrics
+        unbounded = simulate(load_scenario(PAPER, overrides + ["singularity_guard.speed_barrier_rate=0"])).metrics
     assert unbounded["max_joint_velocity_ratio"] > 3.0
     # the run says where a robot that stops at its first violation would have stopped
     when, joint = unbounded["first_velocity_limit_violation_s"], unbounded["first_velocity_limit_violation_joint"]

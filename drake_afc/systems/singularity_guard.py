@@ -142,7 +142,8 @@ def speed_barrier_torque(d: Decomposition, tau: np.ndarray, speed_limits: np.nda
     - g) (without the contact force), is cut per joint into [-rate (L_i + qdot_i), rate (L_i - qdot_i)] with
     L_i = fraction x the limit, and tau gets M (cut - qddot) added (the joints within their interval keep their
     accelerations). Then d|qdot_i|/dt <= rate (L_i - |qdot_i|): the interval |qdot_i| <= L_i is invariant, and a joint
-    past it decays toward it at ``rate`` (1/s). ``tau`` itself (the same array) where nothing is cut.
+    past it decays toward it at ``rate`` (1/s). ``tau`` itself (the same array) where nothing is cut, and where
+    the acceleration is not finite (a non-finite torque stays where it arose, for drake_afc.nonfinite to trace).
 
     With the model's ``free_acceleration`` bound B (|M^-1 (C qdot + g)|_i <= B_i), first the pre-check
     |M^-1 tau|_i + B_i <= rate (L_i - |qdot_i|) for every joint: then every qddot_i lies in its interval, nothing is
@@ -154,6 +155,8 @@ def speed_barrier_torque(d: Decomposition, tau: np.ndarray, speed_limits: np.nda
         if np.all((1.0 + 1e-9) * asked <= room):  # the margin covers the round-off of qddot below
             return tau
     qddot = d.M_inv @ (tau - d.bias - d.gravity)
+    if not np.isfinite(qddot).all():  # left to the loop's non-finite stop, which names the entry and its source
+        return tau
     cut = np.clip(qddot, -rate * (bound + d.qdot), rate * (bound - d.qdot))
     if np.array_equal(cut, qddot):
         return tau
