@@ -209,3 +209,23 @@ def test_the_wrist_passage_sample_is_drawn_by_the_wrist_and_walked_below_the_gua
                             {("model_free", "task_00"): (row, {"F6": True, "F1": False}),
                              ("model_free", "task_01"): ({**row, "manipulability_min": "0.01"}, {"F6": True})})
     assert "- `model_free`: 1 run, 1 within the velocity limits: task_00 (w 0.00120, peak 0.93× the limits: F1)" in lines
+
+
+def test_the_test_sample_is_the_studys_distribution_with_a_seed_no_default_was_set_on(monkeypatch):
+    """diagrams/generalisation_test.yaml: the training study's draw (its filters, its horizon, the model-free
+    defaults) with another seed and 48 tasks; the report names it a test sample, the others not."""
+    from drake_afc.sweep import load_sweep
+
+    monkeypatch.syspath_prepend(str(TOOLS))
+    diagrams = Path(__file__).resolve().parents[1] / "diagrams"
+    report = _load("generalisation_report")
+    test, training = diagrams / "generalisation_test.yaml", diagrams / "generalisation.yaml"
+    assert report.sample_seed(training) == report.TRAINING_SEED and report.sample_seed(test) != report.TRAINING_SEED
+    assert report.is_test_sample(test) and not report.is_test_sample(training)
+    assert not report.is_test_sample(diagrams / "generalisation_passages.yaml")
+    sample, study = load_sweep(test), load_sweep(training)
+    assert len(sample.cases) >= 48 and sample.overrides == study.overrides
+    starts = {next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg=")) for case in
+              study.cases}
+    assert not starts & {next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg="))
+                         for case in sample.cases}

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -155,8 +156,14 @@ def sample_seed(sweep_file: Path = SWEEP_FILE) -> int | None:
     """The generator's seed of the sample (its header's ``--seed N``), or None if not recorded."""
     if not sweep_file.is_file():
         return None
-    words = sweep_file.read_text().split("\nbase:", 1)[0].split()
-    return int(words[words.index("--seed") + 1]) if "--seed" in words else None
+    found = re.search(r"--seed (\d+)", sweep_file.read_text().split("\nbase:", 1)[0])
+    return int(found.group(1)) if found else None
+
+
+def is_test_sample(sweep_file: Path = SWEEP_FILE) -> bool:
+    """Whether the sample is drawn from the study's distribution with a seed other than the training sample's."""
+    return (sample_seed(sweep_file) not in (None, TRAINING_SEED) and not beyond_filters(sweep_file)
+            and not singular_passages(sweep_file))
 
 
 def singular_passages(sweep_file: Path = SWEEP_FILE) -> bool:
@@ -254,6 +261,8 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
                     "every controller's reach, "
                     "and F2 with it where the correction outlasts t_c), the tool ≥ 0.3 m high and the plan within "
                     "the arm's reach; ")
+    if is_test_sample(sweep_file):
+        title += f": a test sample (seed {sample_seed(sweep_file)}), no default set on it"
     if singular_passages(sweep_file):
         title += " through wrist passages"
         postures = ("joint ranges with the wrist joint q₆ drawn within "
@@ -292,7 +301,7 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
         cells.append(f"{sum(results)}/{len(results)}")
     lines += ["| **every criterion** | " + " | ".join(cells) + " |", ""]
     seed = sample_seed(sweep_file)
-    if seed not in (None, TRAINING_SEED) and not beyond_filters(sweep_file) and not singular_passages(sweep_file):
+    if is_test_sample(sweep_file):
         lines += [f"This sample's seed ({seed}) is not the training sample's ({TRAINING_SEED}, "
                   "docs/generalisation.md): none of its tasks was used to set a default; it measures how the "
                   "defaults generalise.", ""]
