@@ -55,6 +55,7 @@ from drake_afc.plant_builder import (
     SimulationPlant,
     build_nominal_plant,
 )
+from drake_afc.dynamics_bounds import free_acceleration_bound
 from drake_afc.correction import (
     correction_null_motion,
     plan_initial_error_correction,
@@ -76,7 +77,13 @@ from drake_afc.systems.projector_config import ProjectorConfig
 from drake_afc.systems.reference_controller import ReferenceImpedanceController, ReferenceImpedanceLaw
 from drake_afc.systems.reference_controller_config import ReferenceImpedance
 from drake_afc.systems.sampled_loop import SampledLoop
-from drake_afc.systems.singularity_guard import SingularityGuard, SingularityGuardConfig
+from drake_afc.systems.singularity_guard import (
+    JointSpeedLimits,
+    SingularityGuard,
+    SingularityGuardConfig,
+    speed_barrier_for,
+    tick_speed_barrier,
+)
 from drake_afc.systems.stiffness_estimator import StiffnessEstimation, StiffnessEstimator
 from drake_afc.systems.trajectory_adapter import TrajectoryAdaptation, TrajectoryAdapter
 from drake_afc.systems.wrench_filter import WrenchFilter
@@ -196,7 +203,7 @@ def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_nor
         config, surface_normal, surface_point, contact_time,
         velocity_limits=projector.nominal_plant.GetVelocityUpperLimits(),
         **_held_joint(controller)))
-    if config.approach_speed_fraction is not None:
+    if adapter.adaptation.needs_kinematics:
         builder.Connect(projector.GetOutputPort("kinematics"), adapter.GetInputPort("kinematics"))
     builder.Connect(wrench_port, estimator.GetInputPort("contact_wrench"))
     builder.Connect(projector.GetOutputPort("task_pose"), estimator.GetInputPort("task_pose"))
@@ -330,10 +337,14 @@ def add_sampled_loop(builder: DiagramBuilder, law, projector, period: float, sta
         estimation = StiffnessEstimation(force_loop, surface_normal, surface_point)
         adaptation = TrajectoryAdaptation(force_loop, surface_normal, surface_point, contact_time,
                                           velocity_limits=limits, **_held_joint(law.config))
+    if guard is not None:
+        guard = tick_speed_barrier(speed_barrier_for(guard, law.config), period)
     filter_time_constant = getattr(law.config, "contact_wrench_filter_time_constant", 0.0)
     loop = builder.AddNamedSystem(name, SampledLoop(
         period, projector, law, wrench_filter_time_constant=filter_time_constant, adaptation=adaptation,
-        estimation=estimation, guard=(guard, limits) if guard is not None and guard.enabled else None))
+        estimation=estimation,
+        guard=(guard, JointSpeedLimits(limits, free_acceleration_bound(projector.nominal_plant)))
+        if guard is not None and guard.enabled else None))
     builder.Connect(state_port, loop.GetInputPort("state"))
     builder.Connect(wrench_port, loop.GetInputPort("contact_wrench"))
     builder.Connect(nominal_task_state_port, loop.GetInputPort("nominal_task_state"))
@@ -370,12 +381,16 @@ def add_joint_inverse_dynamics(builder, config: JointInverseDynamics, projector,
 
 
 def add_singularity_guard(builder: DiagramBuilder, config, projector, desired_port, torque_port,
-                          name: str = "singularity_guard"):
+                          name: str = "singularity_guard", controller=None):
     """Adds a :class:`drake_afc.systems.singularity_guard.SingularityGuard` (``config``: a SingularityGuardConfig) after a
     task-space controller's ``torque_port`` (e.g. ``projector``'s generalized_force): it reads the projector's
-    kinematics and ``desired_port`` (the controller's DesiredTaskState). Connect its ``generalized_force`` output
-    where ``torque_port`` went. Returns the guard."""
-    guard = builder.AddNamedSystem(name, SingularityGuard(config, projector.nominal_plant.GetVelocityUpperLimits()))
+    kinematics and ``desired_port`` (the controller's DesiredTaskState). Its speed barrier is resolved for
+    ``controller`` (that controller's config; singularity_guard.speed_barrier_for). Connect its ``generalized_force``
+    output where ``torque_port`` went. Returns the guard."""
+    config = speed_barrier_for(config, controller)
+    plant = projector.nominal_plant
+    guard = builder.AddNamedSystem(name, SingularityGuard(config, JointSpeedLimits(
+        plant.GetVelocityUpperLimits(), free_acceleration_bound(plant))))
     builder.Connect(projector.GetOutputPort("kinematics"), guard.GetInputPort("kinematics"))
     builder.Connect(desired_port, guard.GetInputPort("desired_task_state"))
     builder.Connect(torque_port, guard.GetInputPort("controller_torque"))
@@ -544,13 +559,15 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
     wrench_port = station.GetOutputPort("contact_wrench")
     st = scenario.trajectory
     if st.initial_error_correction == "planned":
-        motion = correction_null_motion(scenario)
+        motion, reason = correction_null_motion(scenario), ""
         if motion == "auto":
-            motion = resolve_correction_null_motion(projector, plan, q0, scenario.controller.correction_hold_slowdown,
-                                                    st.correction_speed_fraction, st.correction_ramp_time)
-            _log.info("correction_null_motion auto: %s", motion)
+            controller = scenario.controller
+            motion, reason = resolve_correction_null_motion(
+                projector, plan, q0, controller.correction_hold_slowdown, st.correction_speed_fraction,
+                st.correction_ramp_time, controller.correction_deadline)
+            _log.info("correction_null_motion auto: %s (%s)", motion, reason)
         plan = plan_initial_error_correction(projector, plan, q0, st.correction_speed_fraction,
-                                             st.correction_ramp_time, null_motion=motion)
+                                             st.correction_ramp_time, null_motion=motion, reason=reason)
     trajectory = add_nominal_trajectory(builder, plan)
     nominal_port = trajectory.GetOutputPort("desired_task_state")
     handles = DiagramHandles(station=station, sim=getattr(station, "sim", None), projector=projector,
@@ -663,7 +680,7 @@ def _add_continuous_controller(builder, scenario: Scenario, handles: DiagramHand
     if scenario.singularity_guard.enabled and not isinstance(scenario.controller, JointInverseDynamics):
         # task-space controllers only: the joint-space one needs no inverse of J
         handles.singularity_guard = add_singularity_guard(builder, scenario.singularity_guard, projector,
-                                                          desired_port, torque_port)
+                                                          desired_port, torque_port, controller=scenario.controller)
         torque_port = handles.singularity_guard.GetOutputPort("generalized_force")
         signals["singular_blend"] = handles.singularity_guard.GetOutputPort("singular_blend")
     if task_force_port is not None:

@@ -147,3 +147,85 @@ def test_the_slide_generalisation_study_is_the_continuous_one_with_a_slide_per_t
         assert np.linalg.norm(vector) == pytest.approx(0.08, abs=1e-5) and abs(vector @ normal) < 1e-5
     report = _load("generalisation_report")
     assert report.common_override(diagrams / "generalisation_slide_1khz.yaml", "trajectory.slide_duration") == "1.5"
+
+
+def test_the_robustness_report_judges_every_contact_by_f3_and_the_overshoot(report):
+    contact = {"first_contact_time_s": "3.0", "desired_force_n": "5.0"}
+    rows = [_row("adaptive_fuzzy", "nominal", force_settling_time_s="0.3", force_overshoot_n="0.5", **contact),
+            _row("oracle", "nominal", force_settling_time_s="0.3", force_overshoot_n="0.6", **contact),
+            _row("adaptive_fuzzy", "payload", force_settling_time_s="0.6", force_overshoot_n="0.6", **contact),
+            _row("oracle", "payload", status="failed"),
+            _row("adaptive_fuzzy", "no_contact", first_contact_time_s="", desired_force_n="5.0")]
+    table = {(r["controller"], r["condition"]): r for r in rows}
+    lines = report.contact_criteria(table, ["adaptive_fuzzy", "oracle"], ["nominal", "payload", "no_contact"])
+    assert "| nominal | ✔ | F7 |" in lines and "| payload | F3 F7 | failed |" in lines
+    assert "| no_contact | — | — |" in lines
+    assert "Both met: `adaptive_fuzzy` 1 of 3, `oracle` 0 of 3." in lines
+
+
+def test_the_generalisation_report_judges_f5_against_the_plan_and_the_overshoot(monkeypatch):
+    monkeypatch.syspath_prepend(str(TOOLS))
+    criteria = {key: check for key, _, check in _load("generalisation_report").CRITERIA}
+    # F5: the excess over the planned yardstick, whatever the measured one excuses
+    excused = {"joint2_velocity_excess_max_after_1s_rad_per_s": "0.0",
+               "joint2_velocity_excess_over_plan_max_after_1s_rad_per_s": "0.05"}
+    assert criteria["F5"](excused, 2.0) is False
+    assert criteria["F5"]({**excused, "joint2_velocity_excess_over_plan_max_after_1s_rad_per_s": "0.01"}, 2.0)
+    # F7: F_d + max(10 % F_d, 0.2 N)
+    for overshoot, desired, ok in (("0.5", "5.0", True), ("0.6", "5.0", False), ("0.2", "1.0", True),
+                                   ("0.25", "1.0", False)):
+        assert criteria["F7"]({"force_overshoot_n": overshoot, "desired_force_n": desired}, 2.0) is ok
+    assert criteria["F7"]({"force_overshoot_n": "", "desired_force_n": "5.0"}, 2.0) is False  # no contact
+
+
+def test_the_paper_table_marks_the_overshoot():
+    claims = _load("paper_report").claims({"force_overshoot_n": 0.0, "desired_force_n": 5.0})
+    assert claims[-1] == "0.00 N over F_d (allowed 0.50 N) ✔"
+    assert _load("paper_report").claims({"force_overshoot_n": 0.7, "desired_force_n": 5.0})[-1].endswith("✘")
+
+
+def test_the_wrist_passage_sample_is_drawn_by_the_wrist_and_walked_below_the_guards_band(monkeypatch):
+    """diagrams/generalisation_passages.yaml (tools/generalisation_cases.py --singular-passages): every start has
+    q6 within WRIST_BAND of 0 and a walked path below SINGULAR_PASSAGE (the generator's comments record it); the
+    report lists the runs that passed below it."""
+    from drake_afc.sweep import load_sweep
+
+    monkeypatch.syspath_prepend(str(TOOLS))
+    cases = _load("generalisation_cases")
+    path = Path(__file__).resolve().parents[1] / "diagrams" / "generalisation_passages.yaml"
+    sweep = load_sweep(path)
+    walked = [float(line.rsplit(":", 1)[1]) for line in path.read_text().splitlines()
+              if "along the walked path" in line]
+    assert len(walked) == 24 and max(walked) < cases.SINGULAR_PASSAGE
+    for case in sweep.cases:
+        q = json.loads(next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg=")).split(
+            "=", 1)[1])
+        assert abs(q[cases.WRIST]) <= cases.WRIST_BAND
+    report = _load("generalisation_report")
+    assert report.singular_passages(path) and not report.singular_passages(
+        path.parent / "generalisation.yaml")
+    row = {"status": "ok", "manipulability_min": "0.0012", "max_joint_velocity_ratio": "0.93"}
+    lines = report.passages(["model_free"], ["task_00", "task_01"],
+                            {("model_free", "task_00"): (row, {"F6": True, "F1": False}),
+                             ("model_free", "task_01"): ({**row, "manipulability_min": "0.01"}, {"F6": True})})
+    assert "- `model_free`: 1 run, 1 within the velocity limits: task_00 (w 0.00120, peak 0.93× the limits: F1)" in lines
+
+
+def test_the_test_sample_is_the_studys_distribution_with_a_seed_no_default_was_set_on(monkeypatch):
+    """diagrams/generalisation_test.yaml: the training study's draw (its filters, its horizon, the model-free
+    defaults) with another seed and 48 tasks; the report names it a test sample, the others not."""
+    from drake_afc.sweep import load_sweep
+
+    monkeypatch.syspath_prepend(str(TOOLS))
+    diagrams = Path(__file__).resolve().parents[1] / "diagrams"
+    report = _load("generalisation_report")
+    test, training = diagrams / "generalisation_test.yaml", diagrams / "generalisation.yaml"
+    assert report.sample_seed(training) == report.TRAINING_SEED and report.sample_seed(test) != report.TRAINING_SEED
+    assert report.is_test_sample(test) and not report.is_test_sample(training)
+    assert not report.is_test_sample(diagrams / "generalisation_passages.yaml")
+    sample, study = load_sweep(test), load_sweep(training)
+    assert len(sample.cases) >= 48 and sample.overrides == study.overrides
+    starts = {next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg=")) for case in
+              study.cases}
+    assert not starts & {next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg="))
+                         for case in sample.cases}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from drake_afc.systems.projector import TaskNullSpaceProjector
 from drake_afc.systems.singularity_guard import (
     SingularityGuard,
     SingularityGuardConfig,
+    guarded_torque,
     speed_brake_torque,
     transpose_impedance_torque,
 )
@@ -80,10 +83,128 @@ def test_speed_brake_acts_only_above_the_fraction_and_opposes_the_excess():
     np.testing.assert_allclose(tau, -200.0 * M @ np.array([0.2, -0.7, 0, 0, 0, 0, 0]))
 
 
+def _rigid_arm(qdot, M=None):
+    """A stand-in Decomposition: inertia M (default: a coupled SPD matrix), no bias or gravity."""
+    M = np.eye(7) + 0.3 * np.ones((7, 7)) if M is None else M
+    return SimpleNamespace(qdot=np.asarray(qdot, dtype=float), M=M, M_inv=np.linalg.inv(M), bias=np.zeros(7),
+                           gravity=np.zeros(7))
+
+
+def test_the_speed_barrier_cuts_only_the_accelerations_that_would_pass_the_bound():
+    from drake_afc.systems.singularity_guard import speed_barrier_torque
+
+    limits, fraction, rate = np.full(7, 2.0), 0.95, 1000.0
+    d = _rigid_arm([0.5, -1.8, 1.85, 0.0, 0.0, 0.0, 2.5])
+    calm = d.M @ np.array([10.0, -10.0, 5.0, 0.0, 0.0, 0.0, -900.0])  # all within their intervals
+    assert speed_barrier_torque(d, calm, limits, fraction, rate) is calm
+    jolt = d.M @ np.array([10.0, -800.0, 800.0, 3.0, -4.0, 0.0, 0.0])
+    qddot = d.M_inv @ speed_barrier_torque(d, jolt, limits, fraction, rate)
+    bound = fraction * limits
+    np.testing.assert_allclose(qddot[[1, 2]], [-rate * (bound[1] + d.qdot[1]), rate * (bound[2] - d.qdot[2])])
+    np.testing.assert_allclose(qddot[[0, 3, 4, 5]], [10.0, 3.0, -4.0, 0.0])  # the others keep their accelerations
+    # a joint already past the bound decays toward it at the rate, whatever the torque asks
+    assert qddot[6] == pytest.approx(-rate * (d.qdot[6] - bound[6]))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_no_joint_passes_the_barrier_over_a_tick_at_the_capped_rate(seed):
+    from drake_afc.systems.singularity_guard import speed_barrier_torque
+
+    rng = np.random.default_rng(seed)
+    limits, fraction, h = rng.uniform(1.4, 2.4, 7), 0.95, 1e-3
+    A = rng.normal(size=(7, 7))
+    d = _rigid_arm(rng.uniform(-0.95, 0.95, 7) * limits, A @ A.T + 0.05 * np.eye(7))
+    tau = rng.normal(scale=500.0, size=7)  # a torque that asks thousands of rad/s^2
+    qdot = d.qdot + h * (d.M_inv @ speed_barrier_torque(d, tau, limits, fraction, 1.0 / h))
+    assert np.all(np.abs(qdot) <= fraction * limits * (1 + 1e-12))
+
+
+class _TermsRead(Exception):
+    pass
+
+
+def _decomposition_of(plant, context, q, qdot, *, terms=True):
+    """A stand-in Decomposition of the nominal plant at (q, qdot); reading bias or gravity raises _TermsRead
+    unless ``terms``."""
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, qdot)
+    M = plant.CalcMassMatrix(context)
+    bias, gravity = plant.CalcBiasTerm(context), -plant.CalcGravityGeneralizedForces(context)
+
+    class Arm:
+        def __getattr__(self, name):
+            if name in ("bias", "gravity"):
+                if not terms:
+                    raise _TermsRead(name)
+                return bias if name == "bias" else gravity
+            raise AttributeError(name)
+
+    arm = Arm()
+    arm.qdot, arm.M, arm.M_inv = np.asarray(qdot, dtype=float), M, np.linalg.inv(M)
+    return arm
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_barriers_pre_check_skips_the_model_terms_only_where_nothing_is_cut(seed):
+    """With the free-acceleration bound the barrier returns the same torque, bit for bit, as without; where the
+    pre-check passes it reads neither bias nor gravity, and where it reads them the torque may be cut."""
+    from drake_afc.dynamics_bounds import free_acceleration_bound
+    from drake_afc.systems.singularity_guard import speed_barrier_torque
+
+    plant = build_nominal_plant()
+    context, bound = plant.CreateDefaultContext(), free_acceleration_bound(plant)
+    limits, rng = plant.GetVelocityUpperLimits(), np.random.default_rng(seed)
+    skipped = cut = 0
+    for _ in range(200):
+        q, qdot = rng.uniform(-np.pi, np.pi, 7), rng.uniform(-1.0, 1.0, 7) * limits * rng.uniform(0.0, 0.9)
+        d = _decomposition_of(plant, context, q, qdot)
+        asked = rng.normal(scale=rng.choice([1.0, 100.0, 2000.0]), size=7)  # rad/s^2 beyond holding the arm
+        tau = d.M @ asked - plant.CalcGravityGeneralizedForces(context)
+        full = speed_barrier_torque(d, tau, limits, 0.95, 1000.0)
+        try:
+            checked = speed_barrier_torque(_decomposition_of(plant, context, q, qdot, terms=False), tau, limits,
+                                           0.95, 1000.0, bound)
+            skipped += 1
+            assert full is tau  # skipped: nothing was to be cut
+        except _TermsRead:
+            checked = speed_barrier_torque(d, tau, limits, 0.95, 1000.0, bound)
+            cut += full is not tau
+        np.testing.assert_array_equal(checked, full)
+    assert skipped > 20 and cut > 20  # both branches taken
+
+
+def test_the_barrier_is_on_behind_a_governed_controller_and_capped_at_the_tick():
+    from drake_afc.scenario import AdaptiveFuzzy, Oracle, ReferenceImpedance
+    from drake_afc.systems.singularity_guard import WORKING_SPEED_BARRIER_RATE, speed_barrier_for, tick_speed_barrier
+
+    auto = SingularityGuardConfig()
+    assert auto.speed_barrier_rate is None and auto.speed_brake_gain == 0.0
+    for controller, rate in ((AdaptiveFuzzy(), WORKING_SPEED_BARRIER_RATE), (Oracle(), WORKING_SPEED_BARRIER_RATE),
+                             (AdaptiveFuzzy(reference_speed_fraction=0.0), 0.0),  # ungoverned: it would cut the law
+                             (AdaptiveFuzzy(reference_speed_fraction=0.96), 0.0),  # governed above the barrier
+                             (ReferenceImpedance(), 0.0), (None, 0.0)):
+        assert speed_barrier_for(auto, controller).speed_barrier_rate == rate
+    fixed = SingularityGuardConfig(speed_barrier_rate=200.0)
+    assert speed_barrier_for(fixed, ReferenceImpedance()).speed_barrier_rate == 200.0
+    on = speed_barrier_for(auto, AdaptiveFuzzy())
+    assert tick_speed_barrier(on, 1e-3).speed_barrier_rate == 1000.0
+    assert tick_speed_barrier(on, 4e-3).speed_barrier_rate == 250.0
+    assert tick_speed_barrier(auto, 4e-3) is auto  # unresolved stays unresolved
+    # unresolved, guarded_torque leaves it off; resolved, it cuts
+    limits, d = np.full(7, 1.0), _rigid_arm(np.full(7, 0.9))
+    law = d.M @ np.full(7, 500.0)
+    np.testing.assert_array_equal(guarded_torque(auto, limits, d, np.zeros(19), law, 0.0, 0.0), law)
+    cut = d.M_inv @ guarded_torque(on, limits, d, np.zeros(19), law, 0.0, 0.0)
+    np.testing.assert_allclose(cut, np.full(7, 1000.0 * 0.05))
+
+
 @pytest.mark.parametrize("override, field", [
     ("singularity_guard.leave_manipulability=0.0001", "singularity_guard.leave_manipulability"),
     ("singularity_guard.joint_damping=0", "singularity_guard.joint_damping"),
     ("singularity_guard.speed_fraction=1.5", "singularity_guard.speed_fraction"),
+    ("singularity_guard.speed_brake_gain=-1", "singularity_guard.speed_brake_gain"),
+    ("singularity_guard.speed_barrier_rate=-1", "singularity_guard.speed_barrier_rate"),
+    ("singularity_guard.speed_barrier_fraction=0", "singularity_guard.speed_barrier_fraction"),
     ("singularity_guard.position_stiffness=-1", "singularity_guard.position_stiffness"),
     ("singularity_guard.enabled=3", "singularity_guard.enabled"),
 ])
@@ -236,7 +357,10 @@ WINDUP_TASK = ["robot.initial_joint_positions_deg=[49.611, -9.807, -119.407, -44
                "robot.link_mass_scale=[0.767, 1.162, 0.712, 0.842, 1.222, 0.91, 1.259]",
                "surface.normal=[-0.259539, 0.115593, -0.95879]", "force_loop.normalized_step=0.5",
                "trajectory.contact_time=2.0", "output.record_replay=false", "simulation_duration=1.5",
-               "max_wall_time=120"]
+               "max_wall_time=120",
+               # the hold during the correction, whose path runs into the band (auto takes the speed-weighted
+               # correction from here, 1.66 s against 1.68 s held, which keeps w >= 2.2e-3)
+               "controller.correction_null_motion=none"]
 
 
 def test_the_weights_are_held_in_proportion_to_the_guards_share_of_the_torque():
@@ -252,8 +376,10 @@ def test_the_weights_are_held_in_proportion_to_the_guards_share_of_the_torque():
 
 def test_the_sampled_loop_hands_the_torque_to_the_guard_at_a_singular_start():
     """Sampled (control_period), the guard is part of the loop's tick: at q = 0 its blend is 1 and the held torque
-    is the Jacobian-transpose fallback's (the tick's own law torque is not used), and the loop logs the blend."""
+    is the Jacobian-transpose fallback's (the tick's own law torque is not used) through the speed barrier, which at
+    the stretched arm cuts what the fallback asks of the coaxial joints 1, 3, 5, 7; the loop logs the blend."""
     from drake_afc.diagram import build_diagram
+    from drake_afc.systems.singularity_guard import speed_barrier_torque
 
     diagram, handles = build_diagram(load_scenario(PAPER_FIG3, SINGULAR_2S + ["control_period=0.001"]))
     loop = handles.controller
@@ -261,6 +387,34 @@ def test_the_sampled_loop_hands_the_torque_to_the_guard_at_a_singular_start():
     tick = loop.evaluate_tick(context)
     assert tick.blend == 1.0 and loop.GetOutputPort("singular_blend").Eval(context)[0] == 1.0
     config = load_scenario(PAPER_FIG3).singularity_guard
-    expected = transpose_impedance_torque(tick.d, DesiredTaskState.unpack(tick.desired), **_gains(config))
+    fallback = transpose_impedance_torque(tick.d, DesiredTaskState.unpack(tick.desired), **_gains(config))
+    limits = handles.projector.nominal_plant.GetVelocityUpperLimits()
+    expected = speed_barrier_torque(tick.d, fallback, limits, config.speed_barrier_fraction, 1e3)  # 1/h at 1 kHz
+    assert not np.allclose(expected, fallback)
     np.testing.assert_allclose(tick.torque, expected, rtol=1e-12, atol=1e-12)
     assert not np.allclose(tick.torque, handles.projector.generalized_force(tick.d, tick.task_force, 0.0))
+
+
+# A start by the wrist singularity (tests/test_limit_aware_reference.py, WRIST_PASSAGE: q_6 = 7.3 deg, manipulability
+# 0.014 at q(0), beyond the generalisation study's filters); its path passes w = 1.3e-3 at 0.55 s.
+WRIST_PASSAGE = ["robot.initial_joint_positions_deg=[-151.081, -64.81, 139.992, 33.166, 100.272, 7.301, -144.519]",
+                 "robot.payload_mass=2.828", "robot.link_mass_scale=[0.737, 0.728, 0.762, 1.109, 1.236, 0.794, 1.207]",
+                 "surface.normal=[-0.127542, -0.135504, -0.982533]", "trajectory.contact_time=2.0",
+                 "force_loop.normalized_step=0.5", "output.record_replay=false", "simulation_duration=1.0",
+                 "max_wall_time=300"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tick", [None, 0.001])
+def test_the_speed_barrier_holds_the_joint_limits_through_a_wrist_passage(tick):
+    """Near q_6 = 0 a small task-space tracking error is a large joint one: without the barrier joint 5 leaves its
+    limit at 0.55 s (measured 1.15x, 1.15x at 1 kHz); with it (0.95 of the limits, 1000 1/s, 1/h sampled) every
+    joint stays within its limit (measured 0.95x), and the run passes the same manipulability."""
+    sampled = [] if tick is None else [f"control_period={tick}"]
+    barred = simulate(load_scenario(PAPER_FIG3, WRIST_PASSAGE + sampled)).metrics
+    free = simulate(load_scenario(PAPER_FIG3, [*WRIST_PASSAGE, *sampled, "singularity_guard.speed_barrier_rate=0"]))
+    free = free.metrics
+    assert free["manipulability_min"] < 2e-3 and barred["manipulability_min"] < 2e-3
+    assert free["max_joint_velocity_ratio"] > 1.05 and free["first_velocity_limit_violation_joint"] == 5
+    assert barred["max_joint_velocity_ratio"] <= 1.0 and barred["first_velocity_limit_violation_s"] is None
+    assert barred["max_torque_ratio"] <= 1.0

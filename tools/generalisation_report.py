@@ -12,18 +12,25 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
 from drake_afc.diagram import nominal_plan_for
-from drake_afc.metrics import paper_errors_at
+from drake_afc.metrics import paper_errors_at, within_overshoot
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import load_scenario
 from drake_afc.sweep import load_sweep
 from drake_afc.systems.fuzzy_adaptive_controller_config import WORKING_CORRECTION_HOLD_SLOWDOWN
 
-from generalisation_cases import BEYOND_MIN_MANIPULABILITY, MAX_FASTEST_CORRECTION, MIN_MANIPULABILITY
+from generalisation_cases import (
+    BEYOND_MIN_MANIPULABILITY,
+    MAX_FASTEST_CORRECTION,
+    MIN_MANIPULABILITY,
+    SINGULAR_PASSAGE,
+    WRIST_BAND,
+)
 from generalisation_cases import fastest_correction as task_fastest_correction  # tools/, beside this script
 from generalisation_cases import hold_slowdown as task_hold_slowdown
 
@@ -90,12 +97,18 @@ CRITERIA = [
      lambda r, tc: _both(_number(r, "stiffness_estimate_final_n_per_m"), _number(r, "true_stiffness_n_per_m"),
                          lambda k, K: abs(k - K) <= 0.01 * K)),
     ("F5", "abs(q̇₂) after 1 s within 0.02 rad/s of the least that a self-motion within the controller's joint "
-           "speed bound leaves (the paper's q̇₂ < 0.02 wherever the null space can hold joint 2; the bound: "
+           "speed bound leaves of the planned task motion (the paper's q̇₂ < 0.02 wherever the null space can hold "
+           "joint 2; the planned motion: the desired task velocity with its normal part clipped to the force loop's "
+           "approach speed bound, `drake_afc.metrics.planned_task_velocity`; the bound: "
            "`reference_speed_fraction` × the velocity limits for the adaptive controllers and the oracle, the "
            "limits themselves for the reference; `drake_afc.metrics.hold_speed_limit_fraction`)",
-     lambda r, tc: _both(_number(r, "joint2_velocity_excess_max_after_1s_rad_per_s"), 0.0, lambda v, _: v < 0.02)),
+     lambda r, tc: _both(_number(r, "joint2_velocity_excess_over_plan_max_after_1s_rad_per_s"), 0.0,
+                         lambda v, _: v < 0.02)),
     ("F6", "every joint within its velocity limit",
      lambda r, tc: _both(_number(r, "max_joint_velocity_ratio"), 0.0, lambda v, _: v <= 1.0)),
+    ("F7", "no force overshoot: the peak force after contact at most F_d + max(10 % F_d, 0.2 N) "
+           "(`drake_afc.metrics.within_overshoot`)",
+     lambda r, tc: bool(within_overshoot(_number(r, "force_overshoot_n"), _number(r, "desired_force_n")))),
     ("τ", "no commanded torque above its effort limit",
      lambda r, tc: _both(_number(r, "max_torque_ratio"), 0.0, lambda v, _: v <= 1.0)),
 ]
@@ -104,17 +117,23 @@ REPORTED = [("force_overshoot_n", "force overshoot (N)", "{:.2f}"),
             ("max_joint_velocity_ratio", "peak joint speed / limit", "{:.2f}"),
             ("max_torque_ratio", "peak torque / limit", "{:.2f}"),
             ("joint2_velocity_max_after_1s_rad_per_s", "max abs(q̇₂) after 1 s (rad/s)", "{:.3f}"),
+            ("joint2_planned_unavoidable_velocity_max_after_1s_rad_per_s",
+             "max after 1 s of the joint-2 speed that no self-motion within the controller's joint speed bound "
+             "removes from the planned task motion (rad/s; F5's yardstick)",
+             "{:.3f}"),
             ("joint2_unavoidable_velocity_max_after_1s_rad_per_s",
              "max after 1 s of the joint-2 speed that no self-motion within the controller's joint speed bound "
-             "removes (rad/s)",
+             "removes from the measured task motion (rad/s; it moves with what the controller did)",
              "{:.3f}"),
             ("orientation_error_at_1s_rad", "e_o(1 s) (rad)", "{:.4f}"),
+            ("manipulability_min", "the smallest manipulability of the run", "{:.4f}"),
             ("initial_error_correction_s", "T_c, the planned initial-error correction (s; F1 at 1 s needs T_c ≤ 1 s)",
              "{:.2f}"),
             ("fastest_correction_s", "the fastest the straight correction can be: every joint at its full limit, the "
              "self-motion as slow as it can make them, no ramps (s; `drake_afc.correction.fastest_correction_time`; "
              "above 1 s F1 is out of reach on this path)", "{:.2f}")]
 SWEEP_FILE = Path(__file__).resolve().parents[1] / "diagrams" / "generalisation.yaml"
+TRAINING_SEED = 0  # the seed of diagrams/generalisation.yaml, the tasks the defaults were set on
 
 
 def rejected_draws(sweep_file: Path = SWEEP_FILE) -> str:
@@ -131,6 +150,42 @@ def beyond_filters(sweep_file: Path = SWEEP_FILE) -> bool:
     """Whether the sample holds only tasks the study's filters reject (tools/generalisation_cases.py
     --beyond-filters, as the file's header records)."""
     return sweep_file.is_file() and "--beyond-filters" in sweep_file.read_text().split("\nbase:", 1)[0]
+
+
+def sample_seed(sweep_file: Path = SWEEP_FILE) -> int | None:
+    """The generator's seed of the sample (its header's ``--seed N``), or None if not recorded."""
+    if not sweep_file.is_file():
+        return None
+    found = re.search(r"--seed (\d+)", sweep_file.read_text().split("\nbase:", 1)[0])
+    return int(found.group(1)) if found else None
+
+
+def is_test_sample(sweep_file: Path = SWEEP_FILE) -> bool:
+    """Whether the sample is drawn from the study's distribution with a seed other than the training sample's."""
+    return (sample_seed(sweep_file) not in (None, TRAINING_SEED) and not beyond_filters(sweep_file)
+            and not singular_passages(sweep_file))
+
+
+def singular_passages(sweep_file: Path = SWEEP_FILE) -> bool:
+    """Whether the sample holds wrist passages (tools/generalisation_cases.py --singular-passages)."""
+    return sweep_file.is_file() and "--singular-passages" in sweep_file.read_text().split("\nbase:", 1)[0]
+
+
+def passages(controllers, tasks, table) -> list[str]:
+    """Per controller, the runs whose path passed a manipulability below SINGULAR_PASSAGE (the metric
+    manipulability_min) and the criteria they miss: what the joint limits do through singular passages."""
+    lines = ["## Singular passages", "",
+             f"Per controller, the runs whose smallest manipulability fell below {SINGULAR_PASSAGE:g} (the metric "
+             "`manipulability_min`; the singularity guard's band ends there) and what they miss (✔: nothing):", ""]
+    for c in controllers:
+        rows = [(t, table[c, t]) for t in tasks if (c, t) in table and table[c, t][0]["status"] == "ok"
+                and (_number(table[c, t][0], "manipulability_min") or 1.0) < SINGULAR_PASSAGE]
+        within = sum(1 for _, (_, checks) in rows if checks.get("F6"))
+        cells = [f"{t} (w {_number(row, 'manipulability_min'):.5f}, peak {_number(row, 'max_joint_velocity_ratio'):.2f}"
+                 f"× the limits: {' '.join(k for k, v in checks.items() if not v) or '✔'})" for t, (row, checks) in rows]
+        lines.append(f"- `{c}`: {len(rows)} run{'s' if len(rows) != 1 else ''}, {within} within the velocity limits"
+                     + (": " + "; ".join(cells) if cells else ""))
+    return lines + [""]
 
 
 def _both(a, b, check):
@@ -206,10 +261,20 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
                     "every controller's reach, "
                     "and F2 with it where the correction outlasts t_c), the tool ≥ 0.3 m high and the plan within "
                     "the arm's reach; ")
+    if is_test_sample(sweep_file):
+        title += f": a test sample (seed {sample_seed(sweep_file)}), no default set on it"
+    if singular_passages(sweep_file):
+        title += " through wrist passages"
+        postures = ("joint ranges with the wrist joint q₆ drawn within "
+                    f"{WRIST_BAND:g}° of its singularity q₆ = 0 (`--singular-passages`), manipulability ≥ "
+                    f"{BEYOND_MIN_MANIPULABILITY:g} at q(0), the study's other filters, and a plan whose path, "
+                    "walked as the defaults' reference moves (`generalisation_cases.path_manipulability`), passes a "
+                    f"manipulability below {SINGULAR_PASSAGE:g}; ")
     lines = [title, "",
              tick + "Generated by `tools/generalisation_report.py` from `drake-afc sweep "
              f"diagrams/{sweep_file.name}` "
-             f"({len(tasks)} seeded random tasks, written by `tools/generalisation_cases.py`: start postures from the "
+             f"({len(tasks)} seeded random tasks, seed {sample_seed(sweep_file)}, written by "
+             "`tools/generalisation_cases.py`: start postures from the "
              + postures +
              f"draws rejected: {rejected_draws(sweep_file) or 'not recorded'}; K_e log-uniform in [100, 10 000] N/m, "
              "F_d in [2, 20] N, payload 0–3 kg, link masses ×0.7–1.3, the surface tilted up to 20°, the normalised "
@@ -235,7 +300,13 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
         results = [all(v for v in table[c, t][1].values()) for t in tasks if (c, t) in table]
         cells.append(f"{sum(results)}/{len(results)}")
     lines += ["| **every criterion** | " + " | ".join(cells) + " |", ""]
+    seed = sample_seed(sweep_file)
+    if is_test_sample(sweep_file):
+        lines += [f"This sample's seed ({seed}) is not the training sample's ({TRAINING_SEED}, "
+                  "docs/generalisation.md): none of its tasks was used to set a default; it measures how the "
+                  "defaults generalise.", ""]
     lines += correction_choices(out_dir, controllers, tasks, table)
+    lines += passages(controllers, tasks, table)
     lines += ["## Per task", "", "Each cell: the criteria a case misses (✔: none; `failed`: the run stopped).", "",
               "| task | " + " | ".join(f"`{c}`" for c in controllers) + " |", "|---|" + "---|" * len(controllers)]
     for t in tasks:

@@ -23,19 +23,23 @@ bounds the catch-up after (drake_afc.systems.fuzzy_adaptive_controller).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads SingularityGuardConfig's field types at run time.
+import dataclasses
+import typing
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from drake_afc.math.free_acceleration import FreeAccelerationBound, free_acceleration_limit
 from drake_afc.math.decomposition import Decomposition
 from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 from drake_afc.validation import is_real, require, require_bool
 
-__all__ = ["SingularityGuardConfig", "guard_blend", "guarded_torque", "transpose_impedance_torque", "SingularityGuard"]
+__all__ = ["JointSpeedLimits", "SingularityGuardConfig", "guard_blend", "guarded_torque", "speed_barrier_for",
+           "speed_barrier_torque", "tick_speed_barrier", "transpose_impedance_torque", "SingularityGuard"]
 
 
 @dataclass
@@ -53,9 +57,21 @@ class SingularityGuardConfig:
     orientation_damping: float = 2.0  # K_d rotational (N m s/rad), >= 0
     joint_damping: float = 10.0  # k_q (1/s), > 0: the joint damping k_q M qdot
     max_force: float = 20.0  # |F_lin| cap (N), > 0
-    # Joint speed brake (any q, any controller behind the guard): above speed_fraction x the velocity limit the
-    # excess is braked, -speed_brake_gain M x (speed_brake_torque). 0 gain: off, the default: it changes every run
-    # that goes past the fraction (the reference controller's paper run peaks at 1.5x), so it is an opt-in.
+    # Joint speed barrier: the torque is changed where, on the nominal model, it would accelerate a joint faster
+    # than -speed_barrier_rate (qdot_i -+ speed_barrier_fraction x its limit) allows (speed_barrier_torque), so no
+    # joint's speed passes the fraction of its limit, and one past it decays at that rate. null: on
+    # (WORKING_SPEED_BARRIER_RATE) behind a controller whose joint reference is governed below the fraction
+    # (reference_speed_fraction in (0, speed_barrier_fraction): the adaptive law and the oracle, 0.8), off behind any
+    # other (speed_barrier_for); a number: that rate behind any controller (0: off). Why the premise: the reference
+    # never asks a joint for more than the governor's fraction, so the barrier cuts only accelerations the law's
+    # tracking error asks beyond it (a jolt of the law's torque near a singularity took joint 7 from 0.53 to 1.22x
+    # its limit within 2 ms), not what the law's reference asks; behind an ungoverned controller it would cut the
+    # reference itself (the reference impedance's paper run peaks at 1.5x). A sampled loop caps the rate at 1/h
+    # (tick_speed_barrier).
+    speed_barrier_fraction: float = 0.95  # in (0, 1]
+    speed_barrier_rate: typing.Optional[float] = None  # 1/s, >= 0, or null (see above)
+    # Joint speed brake (opt-in): above speed_fraction x the velocity limit the excess x is braked,
+    # -speed_brake_gain M x (speed_brake_torque). 0 gain: off, the default: the barrier above bounds the speeds.
     speed_fraction: float = 0.9  # in (0, 1]
     speed_brake_gain: float = 0.0  # 1/s, >= 0
 
@@ -75,6 +91,9 @@ class SingularityGuardConfig:
         check("max_force", lambda v: v > 0.0, "> 0 N")
         check("speed_fraction", lambda v: 0.0 < v <= 1.0, "in (0, 1]")
         check("speed_brake_gain", lambda v: v >= 0.0, ">= 0 1/s")
+        check("speed_barrier_fraction", lambda v: 0.0 < v <= 1.0, "in (0, 1]")
+        if self.speed_barrier_rate is not None:
+            check("speed_barrier_rate", lambda v: v >= 0.0, ">= 0 1/s (or null)")
 
 
 def transpose_impedance_torque(d: Decomposition, desired: DesiredTaskState, *, position_stiffness: float,
@@ -107,17 +126,85 @@ def speed_brake_torque(qdot: np.ndarray, M: np.ndarray, speed_limits: np.ndarray
     return -gain * (M @ np.where(excess > 0.0, excess * np.sign(qdot), 0.0))
 
 
+class JointSpeedLimits(typing.NamedTuple):
+    """The joint velocity limits (rad/s) with the nominal model's free-acceleration bound
+    (drake_afc.dynamics_bounds.free_acceleration_bound), which lets the speed barrier skip the model terms where
+    no joint can reach its bound (:func:`speed_barrier_torque`)."""
+
+    limits: np.ndarray
+    free_acceleration: FreeAccelerationBound
+
+
+def speed_barrier_torque(d: Decomposition, tau: np.ndarray, speed_limits: np.ndarray, fraction: float,
+                         rate: float, free_acceleration: FreeAccelerationBound | None = None) -> np.ndarray:
+    """``tau`` (N m) changed so that, on the nominal model of the Decomposition ``d``, no joint's speed passes
+    ``fraction`` of its limit ``speed_limits`` (rad/s): the joint acceleration tau asks, qddot = M^-1 (tau - C qdot
+    - g) (without the contact force), is cut per joint into [-rate (L_i + qdot_i), rate (L_i - qdot_i)] with
+    L_i = fraction x the limit, and tau gets M (cut - qddot) added (the joints within their interval keep their
+    accelerations). Then d|qdot_i|/dt <= rate (L_i - |qdot_i|): the interval |qdot_i| <= L_i is invariant, and a joint
+    past it decays toward it at ``rate`` (1/s). ``tau`` itself (the same array) where nothing is cut, and where
+    the acceleration is not finite (a non-finite torque stays where it arose, for drake_afc.nonfinite to trace).
+
+    With the model's ``free_acceleration`` bound B (|M^-1 (C qdot + g)|_i <= B_i), first the pre-check
+    |M^-1 tau|_i + B_i <= rate (L_i - |qdot_i|) for every joint: then every qddot_i lies in its interval, nothing is
+    cut, and ``tau`` is returned without reading ``d.bias`` and ``d.gravity`` (the same result, bit for bit)."""
+    bound = fraction * speed_limits
+    if free_acceleration is not None:
+        room = rate * (bound - np.abs(d.qdot))
+        asked = np.abs(d.M_inv @ tau) + free_acceleration_limit(free_acceleration, d.M_inv, d.qdot)
+        if np.all((1.0 + 1e-9) * asked <= room):  # the margin covers the round-off of qddot below
+            return tau
+    qddot = d.M_inv @ (tau - d.bias - d.gravity)
+    if not np.isfinite(qddot).all():  # left to the loop's non-finite stop, which names the entry and its source
+        return tau
+    cut = np.clip(qddot, -rate * (bound + d.qdot), rate * (bound - d.qdot))
+    if np.array_equal(cut, qddot):
+        return tau
+    return tau + d.M @ (cut - qddot)
+
+
+# The barrier's rate where it is on by default: the adaptive law's damping rate limit (damping_rate_limit, 1000 1/s),
+# its fastest damping mode, so the barrier adds no faster mode than the law's own.
+WORKING_SPEED_BARRIER_RATE = 1000.0
+
+
+def speed_barrier_for(config: SingularityGuardConfig, controller) -> SingularityGuardConfig:
+    """``config`` with its speed barrier resolved for ``controller`` (a scenario's controller config): a null
+    speed_barrier_rate becomes WORKING_SPEED_BARRIER_RATE behind a controller whose reference_speed_fraction lies
+    in (0, speed_barrier_fraction), else 0 (off); a number is kept."""
+    if config.speed_barrier_rate is not None:
+        return config
+    fraction = getattr(controller, "reference_speed_fraction", 0.0)
+    governed = 0.0 < fraction < config.speed_barrier_fraction
+    return dataclasses.replace(config, speed_barrier_rate=WORKING_SPEED_BARRIER_RATE if governed else 0.0)
+
+
+def tick_speed_barrier(config: SingularityGuardConfig, period: float) -> SingularityGuardConfig:
+    """``config`` for a loop sampled at ``period`` h (s): the speed barrier's rate capped at 1/h. Over one tick
+    qdot_i then moves by at most h rate (L_i - qdot_i) <= L_i - qdot_i toward the bound: it cannot pass it (the
+    sampled law's damping is capped alike, drake_afc.math.adaptive_law.tick_damping)."""
+    cap = 1.0 / float(period)
+    if config.speed_barrier_rate is None or config.speed_barrier_rate <= cap:
+        return config
+    return dataclasses.replace(config, speed_barrier_rate=cap)
+
+
 def guard_blend(config: SingularityGuardConfig, manipulability: float) -> float:
     """beta in [0, 1] of the configured band at the (dimensionless) ``manipulability``."""
     return singular_blend(manipulability, config.enter_manipulability, config.leave_manipulability)
 
 
-def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: Decomposition, desired, law_torque,
-                   t: float, beta: float) -> np.ndarray:
+def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray | JointSpeedLimits, d: Decomposition,
+                   desired, law_torque, t: float, beta: float) -> np.ndarray:
     """(1 - beta) tau_controller + beta tau_guard (N m; the module docstring) at the Decomposition ``d``, the desired
     19-vector, the controller's torque (a 7-vector, or a function returning it: evaluated only while beta < 1) and
-    the blend ``beta`` (:func:`guard_blend`) at time t (s), plus the opt-in speed brake; ValueError for a non-finite
-    controller torque blended in."""
+    the blend ``beta`` (:func:`guard_blend`) at time t (s), plus the opt-in speed brake and the speed barrier
+    (:func:`speed_barrier_torque`; a null rate, not resolved by :func:`speed_barrier_for`: off). ``speed_limits``:
+    the joint velocity limits (rad/s), or a :class:`JointSpeedLimits` (the barrier's pre-check on). ValueError for
+    a non-finite controller torque blended in."""
+    free_acceleration = None
+    if isinstance(speed_limits, JointSpeedLimits):
+        speed_limits, free_acceleration = speed_limits
     if beta == 0.0:
         tau = law_torque() if callable(law_torque) else law_torque
     else:
@@ -131,8 +218,11 @@ def guarded_torque(config: SingularityGuardConfig, speed_limits: np.ndarray, d: 
             if not np.isfinite(law).all():
                 raise ValueError(f"SingularityGuard: non-finite controller_torque {law} at t={t}")
             tau = (1.0 - beta) * law + beta * tau
-    if config.speed_brake_gain > 0.0:
+    if config.speed_brake_gain > 0.0 and np.any(np.abs(d.qdot) > config.speed_fraction * speed_limits):
         tau = tau + speed_brake_torque(d.qdot, d.M, speed_limits, config.speed_fraction, config.speed_brake_gain)
+    if config.speed_barrier_rate:
+        tau = speed_barrier_torque(d, tau, speed_limits, config.speed_barrier_fraction, config.speed_barrier_rate,
+                                   free_acceleration)
     return tau
 
 
@@ -160,10 +250,13 @@ class SingularityGuard(LeafSystem):
     ``config``: a drake_afc.scenario.SingularityGuardConfig (band and gains).
     """
 
-    def __init__(self, config, speed_limits: np.ndarray):
+    def __init__(self, config, speed_limits: np.ndarray | JointSpeedLimits):
         super().__init__()
         config.validate()
-        self._speed_limits = np.asarray(speed_limits, dtype=float)
+        if isinstance(speed_limits, JointSpeedLimits):
+            self._speed_limits = speed_limits._replace(limits=np.asarray(speed_limits.limits, dtype=float))
+        else:
+            self._speed_limits = np.asarray(speed_limits, dtype=float)
         self._config = config
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._desired = self.DeclareVectorInputPort("desired_task_state", DESIRED_TASK_STATE_SIZE)
