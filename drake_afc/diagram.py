@@ -337,8 +337,9 @@ def add_sampled_loop(builder: DiagramBuilder, law, projector, period: float, sta
         estimation = StiffnessEstimation(force_loop, surface_normal, surface_point)
         adaptation = TrajectoryAdaptation(force_loop, surface_normal, surface_point, contact_time,
                                           velocity_limits=limits, **_held_joint(law.config))
-    if guard is not None:
-        guard = tick_speed_barrier(speed_barrier_for(guard, law.config), period)
+    if guard is not None:  # the barrier's rate at the law's (delayed) damping share of the tick
+        share = law.law.tick_design.damping if getattr(law, "law", None) is not None else 1.0
+        guard = tick_speed_barrier(speed_barrier_for(guard, law.config), period, share)
     filter_time_constant = getattr(law.config, "contact_wrench_filter_time_constant", 0.0)
     loop = builder.AddNamedSystem(name, SampledLoop(
         period, projector, law, wrench_filter_time_constant=filter_time_constant, adaptation=adaptation,

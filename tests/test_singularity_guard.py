@@ -190,6 +190,9 @@ def test_the_barrier_is_on_behind_a_governed_controller_and_capped_at_the_tick()
     assert tick_speed_barrier(on, 1e-3).speed_barrier_rate == 1000.0
     assert tick_speed_barrier(on, 4e-3).speed_barrier_rate == 250.0
     assert tick_speed_barrier(auto, 4e-3) is auto  # unresolved stays unresolved
+    assert tick_speed_barrier(on, 4e-3, share=0.4).speed_barrier_rate == pytest.approx(100.0)  # a delayed share
+    with pytest.raises(ValueError, match="share"):
+        tick_speed_barrier(on, 1e-3, share=0.0)
     # unresolved, guarded_torque leaves it off; resolved, it cuts
     limits, d = np.full(7, 1.0), _rigid_arm(np.full(7, 0.9))
     law = d.M @ np.full(7, 500.0)
@@ -418,3 +421,20 @@ def test_the_speed_barrier_holds_the_joint_limits_through_a_wrist_passage(tick):
     assert free["max_joint_velocity_ratio"] > 1.05 and free["first_velocity_limit_violation_joint"] == 5
     assert barred["max_joint_velocity_ratio"] <= 1.0 and barred["first_velocity_limit_violation_s"] is None
     assert barred["max_torque_ratio"] <= 1.0
+
+
+def test_a_loop_designed_for_a_delay_caps_the_barrier_at_its_damping_share():
+    """With control_delay the sampled loop's barrier rate is the law's delayed damping share a* per tick (a*/h), the
+    share its own damping is capped at, not the dead-beat 1/h: a dead-beat barrier has no margin for the delay."""
+    from drake_afc.diagram import build_diagram
+    from drake_afc.scenario import load_scenario
+
+    for delay in (0.0, 0.002):
+        scenario = load_scenario("diagrams/paper_fig3_sampled_1khz.yaml",
+                                 ["control_period=0.004", f"control_delay={delay}", "output.record_replay=false"])
+        _, handles = build_diagram(scenario)
+        loop = handles.controller
+        config, _ = loop._guard
+        share = loop.law.tick_design.damping
+        assert (share == 1.0) == (delay == 0.0)
+        assert config.speed_barrier_rate == pytest.approx(share / 0.004)

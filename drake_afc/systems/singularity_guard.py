@@ -179,11 +179,16 @@ def speed_barrier_for(config: SingularityGuardConfig, controller) -> Singularity
     return dataclasses.replace(config, speed_barrier_rate=WORKING_SPEED_BARRIER_RATE if governed else 0.0)
 
 
-def tick_speed_barrier(config: SingularityGuardConfig, period: float) -> SingularityGuardConfig:
-    """``config`` for a loop sampled at ``period`` h (s): the speed barrier's rate capped at 1/h. Over one tick
-    qdot_i then moves by at most h rate (L_i - qdot_i) <= L_i - qdot_i toward the bound: it cannot pass it (the
-    sampled law's damping is capped alike, drake_afc.math.adaptive_law.tick_damping)."""
-    cap = 1.0 / float(period)
+def tick_speed_barrier(config: SingularityGuardConfig, period: float, share: float = 1.0) -> SingularityGuardConfig:
+    """``config`` for a loop sampled at ``period`` h (s): the speed barrier's rate capped at ``share`` / h. Over one
+    tick qdot_i then moves by at most h rate (L_i - qdot_i) <= L_i - qdot_i toward the bound: it cannot pass it (the
+    sampled law's damping is capped alike, drake_afc.math.adaptive_law.tick_damping). With a loop delay the cap is
+    the law's delayed damping share a* (``share`` < 1, drake_afc.math.delayed_tick.design): the barrier on a joint's
+    excess is a damping mode of that joint, and the dead-beat cap 1/h has no margin for a delay (against the
+    simulated robot in real time a 4 ms tick designed for a 2 ms delay left the limits 60-fold within 0.03 s)."""
+    if not 0.0 < share <= 1.0:
+        raise ValueError(f"share must be in (0, 1], got {share}")
+    cap = share / float(period)
     if config.speed_barrier_rate is None or config.speed_barrier_rate <= cap:
         return config
     return dataclasses.replace(config, speed_barrier_rate=cap)
