@@ -76,18 +76,21 @@ class HardwareStationConfig:
     # deadline counts; a lag this long is no real-time control.
     max_lateness: float = 0.05
     # The robot driver's step (s; drake-iiwa-driver: FRI at 1 ms). drake-afc robot run designs the sampled law for
-    # a loop delay of at least two of them (loop_delay; the scenario's control_delay, raised to it:
+    # a loop delay of at least two of them and a tick (loop_delay; the scenario's control_delay, raised to it:
     # drake_afc.robot_loop.designed_for_loop_delay).
     robot_period: float = 0.001
 
-    @property
-    def loop_delay(self) -> float:
-        """The least loop delay (s) of a real-time run: from the state a tick reads to the driver's step that applies
-        its command, up to two robot steps. The controller's ticks run on its own clock, so the status it reads is
-        up to one step old (ticks slower than the robot's steps poll the bus just before each tick,
-        drake_afc.hardware_station's status_poll; at a tick of one robot step the status can be up to that tick
-        older), and its command acts at the first step after it arrives: up to one more."""
-        return 2.0 * self.robot_period
+    def loop_delay(self, control_period: float) -> float:
+        """The least loop delay (s) a real-time run at ``control_period`` (s) is designed for: from the state a tick
+        reads to the driver's step that applies its command, at least two robot steps and at least one tick. The
+        controller's ticks run on its own clock, so the status it reads is up to one step old (ticks slower than
+        the robot's steps poll the bus just before each tick, drake_afc.hardware_station's status_poll; at a tick of
+        one robot step the status can be up to that tick older), and its command acts at the first step after it
+        arrives: up to one more. A tick's command leaves after its latency, which grows with the tick (the status
+        messages a tick handles): against the simulated robot in real time a 4 ms tick designed for the two steps
+        (2 ms) left the velocity limits within 0.03 s where its median latency was 1.8 ms, and held designed for
+        the tick (docs/hardware.md, "Real time, measured")."""
+        return max(2.0 * self.robot_period, float(control_period))
 
     def validate(self, path: str = "hardware") -> "HardwareStationConfig":
         require_lcm_bus(self, path)

@@ -9,8 +9,8 @@
 duration or Ctrl-C; ``run`` runs the scenario's controller against whatever robot answers on the bus (that one,
 or drake-iiwa-driver's torque-only app on an LBR iiwa) and writes what ``drake-afc run`` writes, with the
 missed deadlines in metrics.json's ``robot_loop``; its sampled law is designed for the scenario's control_delay,
-at least two robot steps (HardwareStationConfig.loop_delay, from ``--hardware robot_period``; a longer measured delay:
-``--set control_delay=...``). Both
+at least two robot steps and a tick (HardwareStationConfig.loop_delay, from ``--hardware robot_period``; a longer
+measured delay: ``--set control_delay=...``). Both
 end on Ctrl-C (130), SIGTERM (143) or a lost robot (1) with one line, leaving no partial output. cli.py registers
 these (:func:`add_commands`, :func:`run_command`).
 """
@@ -127,7 +127,7 @@ def run_command(args) -> int:
         changes["wrench_source"] = WRENCH_CHOICES[args.wrench]
     config = dataclasses.replace(config, **changes).validate("hardware")
     if not args.quiet:
-        delay = designed_for_loop_delay(scenario, config.loop_delay).control_delay
+        delay = designed_for_loop_delay(scenario, config.loop_delay(scenario.control_period)).control_delay
         print(f"drake-afc: {scenario.name}'s controller on the robot at {config.lcm_url} "
               f"({scenario.simulation_duration} s, designed for a loop delay of {1e3 * delay:g} ms) -> {args.out}",
               file=sys.stderr)

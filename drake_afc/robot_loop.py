@@ -50,8 +50,8 @@ from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
 from drake_afc.run_folder import run_folder
 from drake_afc.simulation import Result, collect_timeseries, frozen_heap, write_outputs
 
-__all__ = ["BehindRealTime", "ControllerRun", "DeadlineStats", "SimIiwaRun", "designed_for_loop_delay", "run_lockstep", "run_on_robot",
-           "run_sim_iiwa", "wait_for_messages"]
+__all__ = ["BehindRealTime", "ControllerRun", "DeadlineStats", "SimIiwaRun", "designed_for_loop_delay", "run_lockstep",
+           "run_on_robot", "run_sim_iiwa", "wait_for_messages"]
 
 _log = logging.getLogger(__name__)
 
@@ -159,10 +159,10 @@ def wait_for_messages(lcm, channel: str, timeout: float, what: str, then_wait: f
 class ControllerRun:
     """The scenario's controller against the LCM robot on ``lcm`` (a DrakeLcm; None: ``config.lcm_url``).
     ``realtime``: paced by the wall clock (and deadlines counted), the sampled law designed for a loop delay of at
-    least two robot steps (``config.loop_delay``: a status up to a step old, a command acting at the driver's next
-    step; :func:`designed_for_loop_delay`); else advanced as fast as it computes, by the caller (lockstep with a
-    simulated robot on the same memq bus, :func:`run_lockstep`), the law designed for the scenario's
-    control_delay."""
+    least two robot steps and a tick (``config.loop_delay``: a status up to a step old, a command acting at the
+    driver's next step, the tick's latency; :func:`designed_for_loop_delay`); else advanced as fast as it computes,
+    by the caller (lockstep with a simulated robot on the same memq bus, :func:`run_lockstep`), the law designed
+    for the scenario's control_delay."""
 
     def __init__(self, scenario: Scenario, config: HardwareStationConfig, lcm=None, *, realtime: bool = True,
                  stream=None):
@@ -171,7 +171,7 @@ class ControllerRun:
         if scenario.control_period is None:
             raise ValueError("a robot is driven at a control period: set the scenario's control_period")
         if realtime:
-            scenario = designed_for_loop_delay(scenario, config.loop_delay)
+            scenario = designed_for_loop_delay(scenario, config.loop_delay(scenario.control_period))
         self.scenario, self.config, self.realtime, self._stream = scenario, config, realtime, stream
         self.lcm = DrakeLcm(config.lcm_url) if lcm is None else lcm
         self.diagram, self.handles = build_diagram(scenario, station_builder=hardware_station_builder(config,
@@ -341,7 +341,7 @@ def run_on_robot(scenario: Scenario, config: HardwareStationConfig, out_dir=None
     """Runs ``scenario``'s controller against the LCM robot in real time (:class:`ControllerRun`) and, with
     ``out_dir``, writes what ``drake-afc run`` writes (metrics.json with ``robot_loop``, timeseries.npz, figures,
     scenario.yaml, the diagram, complete.json last) atomically: a run that fails (the robot lost, Ctrl-C) leaves
-    nothing new. The sampled law is designed for a loop delay of at least ``config.loop_delay``
+    nothing new. The sampled law is designed for a loop delay of at least ``config.loop_delay(control_period)``
     (:class:`ControllerRun`): set the scenario's control_delay for a longer one."""
     stream = None if quiet else sys.stderr
     with threadpool_limits(limits=1, user_api="blas"):

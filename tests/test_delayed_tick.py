@@ -232,8 +232,9 @@ def test_the_robot_path_designs_for_its_delay():
 
     scenario = load_scenario("diagrams/paper_fig3_sampled_1khz.yaml")
     config = HardwareStationConfig()
-    assert config.robot_period == 0.001 and config.loop_delay == 0.002  # a status a step old, the next step
-    robot_delay = config.loop_delay
+    assert config.robot_period == 0.001 and config.loop_delay(0.001) == 0.002  # a status a step old, the next step
+    assert config.loop_delay(0.002) == 0.002 and config.loop_delay(0.004) == 0.004  # and at least a tick
+    robot_delay = config.loop_delay(0.001)
     assert designed_for_loop_delay(scenario, robot_delay).control_delay == robot_delay
     longer = load_scenario("diagrams/paper_fig3_sampled_1khz.yaml", ["control_delay=0.003"])
     assert designed_for_loop_delay(longer, robot_delay) is longer
