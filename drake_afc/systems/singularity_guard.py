@@ -64,10 +64,10 @@ class SingularityGuardConfig:
     # (reference_speed_fraction in (0, speed_barrier_fraction): the adaptive law and the oracle, 0.8), off behind any
     # other (speed_barrier_for); a number: that rate behind any controller (0: off). Why the premise: the reference
     # never asks a joint for more than the governor's fraction, so the barrier cuts only accelerations the law's
-    # tracking error asks beyond it (a jolt of the law's torque near a singularity took joint 7 from 0.53 to 1.22x
-    # its limit within 2 ms), not what the law's reference asks; behind an ungoverned controller it would cut the
-    # reference itself (the reference impedance's paper run peaks at 1.5x). A sampled loop caps the rate at 1/h
-    # (tick_speed_barrier).
+    # tracking error asks beyond it (by a wrist singularity a jolt of the law's torque took joint 7, braked, from
+    # 0.53 to 1.22x its limit within 4 ms), not what the law's reference asks; behind an ungoverned controller it
+    # would cut the reference itself (the reference impedance's paper run peaks at 1.5x). A sampled loop caps the
+    # rate at 1/h (tick_speed_barrier).
     speed_barrier_fraction: float = 0.95  # in (0, 1]
     speed_barrier_rate: typing.Optional[float] = None  # 1/s, >= 0, or null (see above)
     # Joint speed brake (opt-in): above speed_fraction x the velocity limit the excess x is braked,
