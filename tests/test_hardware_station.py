@@ -2,6 +2,7 @@
 the wrench conversions, the configs' validation, gravity counted once, the torque limits, the start-up wait, the
 driver's guards, and the wrench estimated from the external joint torques against the simulated sensor."""
 
+import contextlib
 import dataclasses
 
 import numpy as np
@@ -21,7 +22,7 @@ from drake_afc.lcm_vectors import (
     iiwa_command_vector,
 )
 from drake_afc.plant_builder import build_nominal_plant
-from drake_afc.robot_loop import ControllerRun, RobotLost, SimIiwaRun, run_lockstep, wait_for_messages
+from drake_afc.robot_loop import BehindRealTime, ControllerRun, RobotLost, SimIiwaRun, run_lockstep, wait_for_messages
 from drake_afc.robot_wrench import (
     KinematicsAtE,
     estimated_force_noise_std,
@@ -294,3 +295,121 @@ def test_the_command_delay_is_what_it_says(delay):
         applied.append(driver.GetOutputPort("torque").Eval(context)[0])
     expected = [0.01 * (k - delay) if k >= delay else 0.0 for k in range(8)]
     np.testing.assert_allclose(applied, expected, atol=1e-12)
+
+
+@contextlib.contextmanager
+def _status_stream(lcm, robot_period: float = 1e-3, q=None):
+    """A thread publishing IIWA_STATUS on ``lcm`` every ``robot_period`` (s) at rest at ``q`` (rad; default 0),
+    its utime the wall clock (perf_counter, µs): a robot stand-in for real-time tests."""
+    import threading
+    import time
+
+    from drake import lcmt_iiwa_status
+
+    stop = threading.Event()
+    message = lcmt_iiwa_status()
+    message.num_joints = 7
+    for name in ("joint_position_measured", "joint_velocity_estimated", "joint_position_commanded",
+                 "joint_position_ipo", "joint_torque_measured", "joint_torque_commanded", "joint_torque_external"):
+        setattr(message, name, [0.0] * 7)
+    if q is not None:
+        message.joint_position_measured = [float(v) for v in q]
+
+    def robot():
+        next_step = time.perf_counter()
+        while not stop.is_set():
+            message.utime = int(1e6 * time.perf_counter())
+            lcm.Publish("IIWA_STATUS", message.encode())
+            next_step += robot_period
+            time.sleep(max(0.0, next_step - time.perf_counter()))
+
+    thread = threading.Thread(target=robot, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
+def _status_ages_at_the_ticks(control_period: float, robot_period: float = 1e-3, duration: float = 0.3) -> np.ndarray:
+    """Real time, one process: a thread publishes IIWA_STATUS every ``robot_period`` while a Simulator paced at real
+    time runs a hardware station at ``control_period``; a zero-order hold samples the station's status time at each
+    tick, as the controller's tick reads the state. Returns each tick's status age (s): the wall time of the tick
+    minus the sampled status's time."""
+    import time
+
+    from pydrake.systems.framework import EventStatus
+    from pydrake.systems.primitives import ZeroOrderHold
+
+    lcm = DrakeLcm("memq://")
+    with _status_stream(lcm, robot_period):
+        builder = DiagramBuilder()
+        config = HardwareStationConfig(lcm_url="memq://", robot_period=robot_period)
+        station = add_hardware_station(builder, config, lcm, control_period)
+        builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(7))).get_output_port(),
+                        station.GetInputPort("actuation"))
+        tick = builder.AddSystem(ZeroOrderHold(control_period, 1))
+        builder.Connect(station.GetOutputPort("status_time"), tick.get_input_port())
+        diagram = builder.Build()
+        wait_for_messages(lcm, "IIWA_STATUS", 1.0, "the status thread")
+        simulator = Simulator(diagram)
+        simulator.set_target_realtime_rate(1.0)
+        context = simulator.get_mutable_context()
+        tick_context = tick.GetMyContextFromRoot(context)
+        samples = []
+
+        def monitor(root):  # at the step that ends at t_k + command_publish_offset: the tick's sample and the wall time
+            t = root.get_time()
+            k = round((t - config.command_publish_offset) / control_period)
+            if k >= 1 and abs(t - (k * control_period + config.command_publish_offset)) < 1e-9:
+                samples.append((time.perf_counter(), tick_context.get_discrete_state(0).GetAtIndex(0)))
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
+        simulator.Initialize()
+        simulator.AdvanceTo(duration)
+    # the sample's wall time is taken a publish offset after the tick (negligible: 10 µs)
+    return np.array([wall - status for wall, status in samples[5:]])
+
+
+def test_a_tick_slower_than_the_robot_reads_a_status_at_most_about_a_robot_step_old():
+    """The Simulator's real-time pacing sleeps between its steps, and the LCM interface polls the bus only at them:
+    a tick 10 robot steps after the previous one would read a status up to those 10 ms old (median ~5 ms), which
+    the loop's delay design does not cover. The station polls just before each tick (status_poll): the median
+    status a tick reads is well under two robot steps old."""
+    ages = _status_ages_at_the_ticks(control_period=0.01)
+    assert ages.size > 20
+    assert np.median(ages) < 2e-3, np.round(1e3 * ages, 2)
+
+
+def test_a_controller_behind_real_time_stops_commanding(monkeypatch):
+    """A controller that falls more than max_lateness behind the wall clock (here: stalled 150 ms at t = 0.05 s)
+    stops with a clear error instead of catching up on ticks whose states the arm has left."""
+    import time
+
+    scenario = load_scenario(SAMPLED, ["simulation_duration=0.5", "output.record_replay=false"])
+    lcm = DrakeLcm("memq://")
+    config = HardwareStationConfig(lcm_url="memq://", start_command_guard=0.0, max_lateness=0.05)
+    monitor_of = ControllerRun._monitor
+    stalled = []
+
+    def stalling_monitor(self, *args):
+        monitor = monitor_of(self, *args)
+
+        def stall_once(context):
+            if context.get_time() >= 0.05 and not stalled:
+                stalled.append(context.get_time())
+                time.sleep(0.15)
+            return monitor(context)
+
+        return stall_once
+
+    monkeypatch.setattr(ControllerRun, "_monitor", stalling_monitor)
+    with _status_stream(lcm, q=np.deg2rad(scenario.robot.initial_joint_positions_deg)):
+        run = ControllerRun(scenario, config, lcm)
+        run.wait_for_robot("the status thread")
+        run.initialize()
+        with pytest.raises(BehindRealTime, match=r"behind real time: the command of the tick at t = 0\.\d+ s left "
+                                                 r"\d+\.\d ms after it was due \(max_lateness 50 ms\); stopped"):
+            run.run()  # (on a machine so loaded that a tick before the stall is 50 ms late, the stop comes earlier)
