@@ -213,8 +213,8 @@ class Scenario:
     # stage).
     control_period: typing.Optional[float] = None
     # The loop delay (s, >= 0) the sampled law is designed for: the torque computed from the state at t_k acts on
-    # the arm from t_k + control_delay (on a robot: up to two FRI steps, plus compute; drake-afc robot run designs
-    # for at least that, HardwareStationConfig.loop_delay). With a delay the law caps
+    # the arm from t_k + control_delay (on a robot: up to two FRI steps, plus the tick's latency; drake-afc robot run
+    # designs for at least two steps and a tick, HardwareStationConfig.loop_delay). With a delay the law caps
     # its damping rates and its weight step at the shares that keep the delayed tick's gain margin of 2
     # (drake_afc.math.delayed_tick; docs/method.md, "A loop delay"). It designs the law, it does not delay this
     # simulation's loop. Needs control_period and an AdaptiveFuzzy or Oracle controller with damping_rate_limit > 0;
