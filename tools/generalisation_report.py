@@ -22,7 +22,10 @@ from drake_afc.metrics import paper_errors_at, within_overshoot
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import load_scenario
 from drake_afc.sweep import load_sweep
-from drake_afc.systems.fuzzy_adaptive_controller_config import WORKING_CORRECTION_HOLD_SLOWDOWN
+from drake_afc.systems.fuzzy_adaptive_controller_config import (
+    WORKING_CORRECTION_DEADLINE,
+    WORKING_CORRECTION_HOLD_SLOWDOWN,
+)
 
 from generalisation_cases import (
     BEYOND_MIN_MANIPULABILITY,
@@ -303,7 +306,7 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
     seed = sample_seed(sweep_file)
     if is_test_sample(sweep_file):
         lines += [f"This sample's seed ({seed}) is not the training sample's ({TRAINING_SEED}, "
-                  "docs/generalisation.md): none of its tasks was used to set a default; it measures how the "
+                  "docs/generalisation.md): no default is set on its tasks, so it measures how the "
                   "defaults generalise.", ""]
     lines += correction_choices(out_dir, controllers, tasks, table)
     lines += passages(controllers, tasks, table)
@@ -344,14 +347,15 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
 
 
 def correction_choices(out_dir: Path, controllers, tasks, table) -> list[str]:
-    """Per controller, which self-motion each task's initial-error correction was timed for (the metric
+    """Per controller, which self-motion each task's initial-error correction is timed for (the metric
     initial_error_correction_null_motion): where `correction_null_motion: auto` kept the hold and where not."""
     lines = ["## The self-motion during the initial-error correction", "",
              "`correction_null_motion: auto` holds joint 2 during the correction (`none`: timed on Jbar) unless the "
              "speed-weighted self-motion corrects more than `correction_hold_slowdown` "
-             f"({WORKING_CORRECTION_HOLD_SLOWDOWN:g}) times faster "
+             f"({WORKING_CORRECTION_HOLD_SLOWDOWN:g}) times faster, or the held one ends after `correction_deadline` "
+             f"({WORKING_CORRECTION_DEADLINE:g} s) and the speed-weighted one is shorter "
              "(`drake_afc.correction.resolve_correction_null_motion`). Per controller, the self-motion each task's "
-             "correction was timed for (the metric `initial_error_correction_null_motion`; T_c in s):", ""]
+             "correction is timed for (the metric `initial_error_correction_null_motion`; T_c in s):", ""]
     for c in controllers:
         groups: dict[str, list[str]] = {}
         for t in tasks:
