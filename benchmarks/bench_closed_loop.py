@@ -34,11 +34,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ZeroOrderHold
 from threadpoolctl import threadpool_limits
 
-from drake_afc.diagram import (
-    add_joint_inverse_dynamics,
-    build_diagram,
-    nominal_plan_for,
-)
+from drake_afc.diagram import add_joint_inverse_dynamics, build_diagram
 from drake_afc.plant_builder import (
     TIP_RADIUS,
     TOOL_FRAME,
@@ -46,6 +42,7 @@ from drake_afc.plant_builder import (
     build_nominal_plant,
 )
 from drake_afc.scenario import JointInverseDynamics, load_scenario
+from drake_afc.scenario_plan import nominal_plan_for
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
 RESULTS = Path(__file__).resolve().parent / "results"

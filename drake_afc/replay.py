@@ -34,7 +34,7 @@ from pydrake.geometry import (
 )
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_afc.diagram import nominal_plan_for, scenario_task_view, surface_top_face
+from drake_afc.scenario_plan import nominal_plan_for, scenario_task_view, surface_top_face
 from drake_afc.plant_builder import (
     TOOL_FRAME,
     add_simulation_plant,

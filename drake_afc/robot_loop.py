@@ -37,7 +37,9 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 from threadpoolctl import threadpool_limits
 
-from drake_afc.diagram import build_diagram, latch_initial_sample, nominal_plan_for, surface_top_face
+from drake_afc.diagram import build_diagram, latch_initial_sample
+
+from drake_afc.scenario_plan import nominal_plan_for, surface_top_face
 from drake_afc.hardware_station import hardware_station_builder
 from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.metrics import compute_metrics, json_ready

@@ -144,7 +144,7 @@ def _negated(builder: DiagramBuilder, name: str, port):
 
 def build_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, lcm, top_face) -> SimIiwa:
     """The simulated robot for ``scenario`` (its robot, surface at ``top_face`` (m, world: where its plan puts
-    the surface, drake_afc.diagram.surface_top_face), plant and force_sensor sections) on the LCM bus ``lcm``."""
+    the surface, drake_afc.scenario_plan.surface_top_face), plant and force_sensor sections) on the LCM bus ``lcm``."""
     config.validate()
     if scenario.faults.surface_retraction is not None or scenario.faults.sensor_dropout is not None \
             or scenario.surface.stiffness_step_time is not None:

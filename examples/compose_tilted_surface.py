@@ -23,10 +23,10 @@ from drake_afc.diagram import (  # noqa: E402
     add_fuzzy_adaptive_controller,
     add_nominal_trajectory,
     add_projector,
-    plan_from_initial_pose,
 )
 from drake_afc.math.force_loop import ForceLoopConfig  # noqa: E402
 from drake_afc.plant_builder import TIP_RADIUS, build_nominal_plant  # noqa: E402
+from drake_afc.scenario_plan import plan_from_initial_pose  # noqa: E402
 from drake_afc.station import add_station  # noqa: E402
 from drake_afc.station_config import RobotConfig, SurfaceConfig  # noqa: E402
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy  # noqa: E402

@@ -23,14 +23,13 @@ from drake_afc.diagram import (
     add_sampled_loop,
     build_diagram,
     make_projector,
-    nominal_plan_for,
-    surface_top_face,
     theorem1_law,
 )
 from drake_afc.metrics import first_limit_violation, time_at_limit
 from drake_afc.nonfinite import leaf_systems
 from drake_afc.plant_builder import TIP_RADIUS, add_simulation_plant, build_nominal_plant, probe_sdf
 from drake_afc.scenario import load_scenario
+from drake_afc.scenario_plan import nominal_plan_for, surface_top_face
 from drake_afc.simulation import simulate
 from drake_afc.station import Station, add_force_sensor, add_station, add_torque_saturation
 

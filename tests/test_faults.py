@@ -15,7 +15,9 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_afc.diagram import build_diagram, nominal_plan_for
+from drake_afc.diagram import build_diagram
+
+from drake_afc.scenario_plan import nominal_plan_for
 from drake_afc.math.adaptive_law import control_force
 from drake_afc.math.decomposition import residual_velocity, singularity_damping_torque
 from drake_afc.math.faults import (

@@ -21,7 +21,9 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
-from drake_afc.diagram import build_diagram, nominal_plan_for
+from drake_afc.diagram import build_diagram
+
+from drake_afc.scenario_plan import nominal_plan_for
 from drake_afc.math.adaptive_law import AdaptiveStateLayout
 from drake_afc.math.fuzzy import ESTIMATOR_SPECS
 from drake_afc.math.joint_motion import joint2_hold_position, plan_joint_motion

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from drake_afc.correction import fastest_correction_time, plan_initial_error_correction
-from drake_afc.diagram import plan_from_initial_pose
+from drake_afc.scenario_plan import plan_from_initial_pose
 from drake_afc.math import compiled_law, compiled_law_step
 from drake_afc.math.adaptive_law import NullReference
 from drake_afc.math.null_clamp import (

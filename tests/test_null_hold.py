@@ -15,7 +15,8 @@ from drake_afc.correction import (
     fastest_correction_time,
     resolve_correction_null_motion,
 )
-from drake_afc.diagram import build_diagram, nominal_plan_for
+from drake_afc.diagram import build_diagram
+from drake_afc.scenario_plan import nominal_plan_for
 from drake_afc.math.adaptive_law import (
     JOINT2,
     damped_inverse,

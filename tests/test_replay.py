@@ -304,7 +304,7 @@ def test_the_camera_holds_the_arm_the_contact_and_the_arrow():
 def test_the_replay_frames_the_middle_of_a_slide():
     """With a slide the plate and the camera's target move to the middle of the pressed path (the plan's end plus half
     the slide), so that the whole slide lies on the plate."""
-    from drake_afc.diagram import nominal_plan_for, scenario_task_view
+    from drake_afc.scenario_plan import nominal_plan_for, scenario_task_view
 
     slide = load_scenario("diagrams/press_and_slide.yaml")
     still = load_scenario("diagrams/press_and_slide.yaml", ["trajectory.slide=[0, 0, 0]"])

@@ -188,7 +188,7 @@ def test_quaternion_knots_follow_the_correction():
 def test_a_plan_that_ends_out_of_reach_is_reported(caplog):
     """Before the run: an end of the plan's motions that no configuration within the joint limits reaches (Drake's
     InverseKinematics from q(0)) is named in a warning; the shipped press-and-slide plan is within reach."""
-    from drake_afc.diagram import nominal_plan_for, warn_of_a_plan_out_of_reach
+    from drake_afc.scenario_plan import nominal_plan_for, warn_of_a_plan_out_of_reach
     from drake_afc.plant_builder import build_nominal_plant
     from drake_afc.scenario import load_scenario
 

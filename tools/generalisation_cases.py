@@ -32,7 +32,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from drake_afc.correction import correction_hold_slowdown, fastest_correction_time, plan_initial_error_correction
-from drake_afc.diagram import nominal_plan_for, plan_from_initial_pose
+from drake_afc.scenario_plan import nominal_plan_for, plan_from_initial_pose
 from drake_afc.math.adaptive_law import JOINT2, NullReference, damped_inverse
 from drake_afc.math.null_clamp import limit_null_reference
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant

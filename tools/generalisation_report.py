@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_afc.diagram import nominal_plan_for
+from drake_afc.scenario_plan import nominal_plan_for
 from drake_afc.metrics import paper_errors_at, within_overshoot
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.scenario import load_scenario
