@@ -6,8 +6,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+
+from drake_afc.nonfinite import leaf_systems
 
 __all__ = ["RecordLogger", "add_signal_loggers", "reserve_logs"]
 
@@ -36,15 +38,9 @@ def reserve_logs(diagram, root_context, duration: float, period: float) -> int:
     if not (math.isfinite(duration) and duration >= 0.0 and period > 0.0):
         raise ValueError(f"reserve_logs: duration {duration!r} s must be >= 0 and period {period!r} s > 0")
     samples = min(MAX_RESERVED_SAMPLES, int(math.ceil(duration / period)) + 2)
-
-    def reserve(system):
-        if isinstance(system, Diagram):
-            for child in system.GetSystems():
-                reserve(child)
-        elif isinstance(system, VectorLogSink):
+    for system in leaf_systems(diagram):
+        if isinstance(system, VectorLogSink):
             system.GetMutableLog(system.GetMyMutableContextFromRoot(root_context)).Reserve(samples)
-
-    reserve(diagram)
     return samples
 
 
