@@ -6,13 +6,36 @@ By default a group is a test module (its module- and session-scoped fixtures, it
 runs). The long closed-loop tests below are groups of their own (or share one with the tests that read the same
 cached run), and the groups are handed out longest first, so that the two workers finish together. The seconds
 are measured wall times (``pytest --durations``); a renamed test falls back to its module's group.
+
+The suite pins OpenBLAS's kernel to its AVX2 one (Haswell) on x86-64 machines that have AVX2: OpenBLAS picks its
+kernels by CPU, and kernels differ in the order they sum in, so the last bits of a 7x7 product differ between, e.g.,
+an AVX2 and an AVX-512 machine. The closed loop amplifies such bits (the null-space rates are finite differences:
+1e-16 in J becomes 1e-10 in its rate), and the stored-reference comparisons (tests/test_sampled_loop_reference.py,
+1e-9) would then measure the machine, not the code: on an AVX-512 machine the Oracle case's torque differed by
+1.4e-9 with the native kernel and by < 1e-9 with this one. Set before numpy is imported here, and inherited by the
+xdist workers, which import it after.
 """
 
-import pytest
-from threadpoolctl import threadpool_limits
+import os
+import platform
+from pathlib import Path
 
-from drake_afc.scenario import load_scenario
-from drake_afc.simulation import simulate
+
+def _has_avx2() -> bool:
+    try:
+        return "avx2" in Path("/proc/cpuinfo").read_text().split()
+    except OSError:
+        return False
+
+
+if platform.machine() in ("x86_64", "AMD64") and _has_avx2():
+    os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")
+
+import pytest  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+from drake_afc.scenario import load_scenario  # noqa: E402
+from drake_afc.simulation import simulate  # noqa: E402
 
 # One BLAS thread in every test process, for the whole session: simulate() limits the pools itself, and the tests
 # that drive a Simulator directly get the same (multithreaded BLAS only spins on the controllers' 7x7 matrices).

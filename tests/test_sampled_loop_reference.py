@@ -13,10 +13,12 @@ The references (all `diagrams/paper_fig3_sampled_1khz.yaml`, `output.record_repl
 """
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_info
 
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
@@ -62,6 +64,20 @@ def _assert_metrics_equal(reference, value, path="metrics"):
         assert value == pytest.approx(reference, rel=TOLERANCE, abs=TOLERANCE * 1e-3), path
     else:
         assert value == reference, path
+
+
+def _blas_kernel() -> str:
+    return next((pool.get("architecture", "") for pool in threadpool_info() if pool["user_api"] == "blas"), "")
+
+
+@pytest.fixture(autouse=True)
+def _the_kernel_of_the_references():
+    """The references were written with OpenBLAS's AVX2 kernel, which tests/conftest.py pins where the CPU has
+    AVX2 (another kernel sums in another order, and the loop amplifies the last bits beyond 1e-9)."""
+    if os.environ.get("OPENBLAS_CORETYPE") != "Haswell":
+        pytest.skip("OpenBLAS's AVX2 kernel is not available here (no AVX2): the references' bits are not comparable")
+    assert _blas_kernel() == "Haswell", (f"OpenBLAS runs its {_blas_kernel()!r} kernel although OPENBLAS_CORETYPE "
+                                         "is Haswell: numpy was loaded before tests/conftest.py set it")
 
 
 @pytest.mark.parametrize("name", CASES)
