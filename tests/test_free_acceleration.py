@@ -44,3 +44,25 @@ def test_the_bound_holds_at_random_states(plant, speed_scale, tightest):
         assert np.all(ratio <= 1.0)
         worst = max(worst, ratio.max())
     assert worst > tightest
+
+
+def test_the_compiled_pre_check_decides_as_the_bound_does(plant):
+    """compiled_law.barrier_leaves_torque (the speed barrier's pre-check) is the numpy formula
+    |M^-1 tau| + free_acceleration_limit <= rate (bound - |qdot|) with its 1e-9 margin: the same decision at random
+    states, torques and speeds on both sides of the bound (both outcomes drawn)."""
+    from drake_afc.math import compiled_law
+
+    bound, context = free_acceleration_bound(plant), plant.CreateDefaultContext()
+    rng = np.random.default_rng(7)
+    limits = 0.95 * plant.GetVelocityUpperLimits()
+    decisions = []
+    for _ in range(400):
+        qdot = rng.uniform(-1.0, 1.0, 7) * limits * rng.uniform(0.0, 0.6)
+        plant.SetPositions(context, rng.uniform(-np.pi, np.pi, 7))
+        M_inv = np.linalg.inv(plant.CalcMassMatrix(context))
+        tau, rate = rng.normal(0.0, rng.uniform(0.01, 5.0), 7), rng.uniform(100.0, 20000.0)
+        expected = bool(np.all((1.0 + 1e-9) * (np.abs(M_inv @ tau) + free_acceleration_limit(bound, M_inv, qdot))
+                               <= rate * (limits - np.abs(qdot))))
+        assert compiled_law.barrier_leaves_torque(M_inv, tau, qdot, limits, rate, *bound) == expected
+        decisions.append(expected)
+    assert 0.1 < np.mean(decisions) < 0.9

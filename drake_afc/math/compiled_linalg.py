@@ -281,3 +281,36 @@ def decomposition_values(J_drake, M, unit_scaling, singular_threshold, max_dampi
         return w, damping, 0.0, DECOMPOSITION_SINGULAR
     lambda_v = _null_basis(z, w, M_c, unit_scaling, Z, Z_bar)
     return w, damping, lambda_v, DECOMPOSITION_OK
+
+
+@njit(cache=True, error_model="numpy")
+def barrier_leaves_torque(M_inv, tau, qdot, bound, rate, paths, gravity_term, cross_term, square_term, rotational):
+    """The speed barrier's pre-check (drake_afc.systems.singularity_guard.speed_barrier_torque): whether
+    (1 + 1e-9) (|M^-1 tau|_i + B_i) <= rate (bound_i - |qdot_i|) for every joint i, with B the free-acceleration
+    bound of drake_afc.math.free_acceleration.free_acceleration_limit (its constants ``paths`` .. ``rotational``,
+    the fields of a FreeAccelerationBound). True: no joint's acceleration can leave its interval, the barrier
+    leaves ``tau`` as it is. Only a decision: a round-off here can change which path finds that, not the torque."""
+    n, bodies = qdot.shape[0], paths.shape[0]
+    s2 = np.empty(bodies)
+    cross = gravity_term
+    for j in range(bodies):
+        total = 0.0
+        for k in range(n):
+            total += paths[j, k] * abs(qdot[k])
+        s2[j] = total * total
+        cross += cross_term[j] * s2[j] + square_term[j] * (s2[j] * s2[j])
+    scale = math.sqrt(cross)
+    rotational_sum = 0.0
+    for k in range(n):
+        row = 0.0
+        for j in range(bodies):
+            row += rotational[k, j] * s2[j]
+        rotational_sum += math.sqrt(M_inv[k, k]) * row
+    for i in range(n):
+        acceleration = 0.0
+        for j in range(n):
+            acceleration += M_inv[i, j] * tau[j]
+        asked = abs(acceleration) + math.sqrt(M_inv[i, i]) * (scale + rotational_sum)
+        if not (1.0 + 1e-9) * asked <= rate * (bound[i] - abs(qdot[i])):
+            return False
+    return True

@@ -16,9 +16,8 @@ finite at them (Nakamura-Hanafusa / Chiaverini damped least squares with a manip
 from __future__ import annotations
 
 import dataclasses
-import functools
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import lapack
@@ -123,9 +122,9 @@ class ModelTerms(NamedTuple):
 class Decomposition:
     """Everything the controllers need about one configuration, computed once per state.
 
-    Frames: world W, tool point E. Task rows [v; w]. ``model_terms``: the :class:`ModelTerms` at this state, or a
-    function that computes them, called once when one of ``Jdot_qdot``, ``bias``, ``gravity`` is first read (the
-    model-free law never reads them: its tick does not pay for three more model queries).
+    Frames: world W, tool point E. Task rows [v; w]. ``model_terms``: the :class:`ModelTerms` at this state, or an
+    object with the same attributes that computes each when first read (the model-free law reads none of them: its
+    tick does not pay for three more model queries; the speed barrier reads ``bias`` and ``gravity`` only).
     """
 
     q: np.ndarray
@@ -145,7 +144,7 @@ class Decomposition:
     null_velocity: float  # Zbar qdot
     manipulability: float  # |z| = sqrt(det J J^T)
     damping: float  # lambda^2 used in Lambda_x (0 away from singularities)
-    model_terms: ModelTerms | Callable[[], ModelTerms]
+    model_terms: ModelTerms  # or a lazy object with its attributes
 
     @classmethod
     def assemble(cls, **fields) -> "Decomposition":
@@ -157,24 +156,20 @@ class Decomposition:
         decomposition.__dict__.update(fields)
         return decomposition
 
-    @functools.cached_property
-    def _terms(self) -> ModelTerms:
-        return self.model_terms() if callable(self.model_terms) else self.model_terms
-
     @property
     def Jdot_qdot(self) -> np.ndarray:  # noqa: N802 -- the method's symbol
         """Jdot qdot (6; m/s^2, rad/s^2), task rows [v; w]."""
-        return self._terms.Jdot_qdot
+        return self.model_terms.Jdot_qdot
 
     @property
     def bias(self) -> np.ndarray:
         """C(q, qdot) qdot (7, N m)."""
-        return self._terms.bias
+        return self.model_terms.bias
 
     @property
     def gravity(self) -> np.ndarray:
         """g(q) (7, N m): the torque that holds the arm against gravity."""
-        return self._terms.gravity
+        return self.model_terms.gravity
 
     @property
     def is_damped(self) -> bool:

@@ -44,17 +44,34 @@ class JacobianAndMass:
 
 
 class _ModelTermsAt:
-    """The projector's model terms at one state, computed when called (a Decomposition's ``model_terms``): on the
-    projector's own context while it still holds that state (its kinematics then computed already), else on a
-    context of their own. A copy of a context's cache value shares the projector (a System is not copied)."""
+    """The projector's model terms at one state (a Decomposition's ``model_terms``), each computed when first read:
+    ``Jdot_qdot`` by itself, ``bias`` and ``gravity`` together (the speed barrier reads only those two). On the
+    projector's own context while it still holds that state (its kinematics computed already), else on a context of
+    their own. A copy of a context's cache value shares the projector (a System is not copied)."""
 
-    __slots__ = ("_projector", "_q", "_qdot", "_evaluation")
+    __slots__ = ("_projector", "_q", "_qdot", "_evaluation", "_Jdot_qdot", "_dynamics")
 
     def __init__(self, projector, q: np.ndarray, qdot: np.ndarray, evaluation: int):
         self._projector, self._q, self._qdot, self._evaluation = projector, q, qdot, evaluation
+        self._Jdot_qdot = self._dynamics = None
 
-    def __call__(self) -> ModelTerms:
-        return self._projector.model_terms_at(self._q, self._qdot, self._evaluation)
+    @property
+    def Jdot_qdot(self) -> np.ndarray:  # noqa: N802 -- the method's symbol
+        if self._Jdot_qdot is None:
+            self._Jdot_qdot = self._projector.jdot_qdot_at(self._q, self._qdot, self._evaluation)
+        return self._Jdot_qdot
+
+    @property
+    def bias(self) -> np.ndarray:
+        if self._dynamics is None:
+            self._dynamics = self._projector.dynamics_terms_at(self._q, self._qdot, self._evaluation)
+        return self._dynamics[0]
+
+    @property
+    def gravity(self) -> np.ndarray:
+        if self._dynamics is None:
+            self._dynamics = self._projector.dynamics_terms_at(self._q, self._qdot, self._evaluation)
+        return self._dynamics[1]
 
     def __deepcopy__(self, memo):
         return _ModelTermsAt(self._projector, self._q.copy(), self._qdot.copy(), -1)
@@ -237,18 +254,30 @@ class TaskNullSpaceProjector(LeafSystem):
         """Jdot qdot, C(q, qdot) qdot and g(q) of the nominal plant at (q, qdot). ``evaluation``: the count of
         :meth:`compute_at` calls when (q, qdot) was set on the projector's context; while it is the latest, that
         context (its kinematics computed) answers, else a context of the terms' own."""
-        plant = self._plant
-        if evaluation == self._evaluations:
-            ctx = self._plant_context
-        else:
-            ctx = self._terms_context
-            plant.SetPositions(ctx, q)
-            plant.SetVelocities(ctx, qdot)
+        bias, gravity = self.dynamics_terms_at(q, qdot, evaluation)
+        return ModelTerms(Jdot_qdot=self.jdot_qdot_at(q, qdot, evaluation), bias=bias, gravity=gravity)
+
+    def jdot_qdot_at(self, q: np.ndarray, qdot: np.ndarray, evaluation: int = -1) -> np.ndarray:
+        """Jdot qdot (6, task rows [v; w]) of :meth:`model_terms_at`."""
+        plant, ctx = self._plant, self._context_at(q, qdot, evaluation)
         A = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
                                               self._world, self._world)
-        return ModelTerms(Jdot_qdot=np.concatenate([A.translational(), A.rotational()]),
-                          bias=plant.CalcBiasTerm(ctx),
-                          gravity=-plant.CalcGravityGeneralizedForces(ctx))  # Drake returns -g(q)
+        return np.concatenate([A.translational(), A.rotational()])
+
+    def dynamics_terms_at(self, q: np.ndarray, qdot: np.ndarray,
+                          evaluation: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """(C(q, qdot) qdot, g(q)) (N m) of :meth:`model_terms_at`."""
+        plant, ctx = self._plant, self._context_at(q, qdot, evaluation)
+        return plant.CalcBiasTerm(ctx), -plant.CalcGravityGeneralizedForces(ctx)  # Drake returns -g(q)
+
+    def _context_at(self, q: np.ndarray, qdot: np.ndarray, evaluation: int):
+        """A context of the nominal plant holding (q, qdot): the projector's while ``evaluation`` is its latest
+        state, else the terms' own (set here)."""
+        if evaluation == self._evaluations:
+            return self._plant_context
+        self._plant.SetPositions(self._terms_context, q)
+        self._plant.SetVelocities(self._terms_context, qdot)
+        return self._terms_context
 
     def _compiled_decomposition(self, q, qdot, X_WE, J_drake, M, terms) -> Decomposition | None:
         """decompose() through the kernel; None at |z| < 1e-12 or a matrix that is not positive definite (then

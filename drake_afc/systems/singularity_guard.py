@@ -31,8 +31,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_afc.math.free_acceleration import FreeAccelerationBound, free_acceleration_limit
+from drake_afc.math import compiled_law
 from drake_afc.math.decomposition import Decomposition
+from drake_afc.math.free_acceleration import FreeAccelerationBound
 from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
@@ -149,11 +150,11 @@ def speed_barrier_torque(d: Decomposition, tau: np.ndarray, speed_limits: np.nda
     |M^-1 tau|_i + B_i <= rate (L_i - |qdot_i|) for every joint: then every qddot_i lies in its interval, nothing is
     cut, and ``tau`` is returned without reading ``d.bias`` and ``d.gravity`` (the same result, bit for bit)."""
     bound = fraction * speed_limits
-    if free_acceleration is not None:
-        room = rate * (bound - np.abs(d.qdot))
-        asked = np.abs(d.M_inv @ tau) + free_acceleration_limit(free_acceleration, d.M_inv, d.qdot)
-        if np.all((1.0 + 1e-9) * asked <= room):  # the margin covers the round-off of qddot below
-            return tau
+    # the pre-check, compiled (compiled_law.barrier_leaves_torque; free_acceleration_limit's bound): its margin
+    # 1e-9 covers the round-off of qddot below
+    if free_acceleration is not None and compiled_law.barrier_leaves_torque(d.M_inv, tau, d.qdot, bound, rate,
+                                                                            *free_acceleration):
+        return tau
     qddot = d.M_inv @ (tau - d.bias - d.gravity)
     if not np.isfinite(qddot).all():  # left to the loop's non-finite stop, which names the entry and its source
         return tau
