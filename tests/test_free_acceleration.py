@@ -66,3 +66,42 @@ def test_the_compiled_pre_check_decides_as_the_bound_does(plant):
         assert compiled_law.barrier_leaves_torque(M_inv, tau, qdot, limits, rate, *bound) == expected
         decisions.append(expected)
     assert 0.1 < np.mean(decisions) < 0.9
+
+
+def test_the_compiled_second_check_keeps_only_what_the_clip_keeps(plant):
+    """compiled_law.barrier_keeps_acceleration (the speed barrier's check with the model terms): where it says the
+    acceleration is inside, numpy's clip of qddot = M^-1 (tau - C qdot - g) changes nothing; it says so for the
+    states well inside, and not for those the clip cuts or that lie within its margin of a bound."""
+    from drake_afc.math import compiled_law
+
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(11)
+    limits = 0.95 * plant.GetVelocityUpperLimits()
+    kept, cut_seen = 0, 0
+    for _ in range(400):
+        q, qdot = rng.uniform(-np.pi, np.pi, 7), rng.uniform(-1.0, 1.0, 7) * limits * rng.uniform(0.0, 0.8)
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, qdot)
+        M_inv = np.linalg.inv(plant.CalcMassMatrix(context))
+        bias, gravity = plant.CalcBiasTerm(context), -plant.CalcGravityGeneralizedForces(context)
+        tau, rate = gravity + rng.normal(0.0, rng.uniform(0.01, 20.0), 7), rng.uniform(10.0, 2000.0)
+        qddot = M_inv @ (tau - bias - gravity)
+        low, high = -rate * (limits + qdot), rate * (limits - qdot)
+        clip_keeps = np.array_equal(np.clip(qddot, low, high), qddot)
+        decision = compiled_law.barrier_keeps_acceleration(M_inv, tau, bias, gravity, qdot, limits, rate)
+        if decision:
+            assert clip_keeps
+            kept += 1
+        else:
+            # not inside by its margin: cut by the clip, or within 1e-9 of the terms' size of a bound
+            size = np.abs(M_inv * (tau - bias - gravity)).sum(axis=1)
+            assert not clip_keeps or np.any(np.minimum(qddot - low, high - qddot) <= 1e-9 * size + 1e-12)
+            cut_seen += not clip_keeps
+        # at a bound exactly, it leaves the decision to numpy
+    edge = np.full(7, 0.5)
+    M_inv = np.eye(7)
+    assert not compiled_law.barrier_keeps_acceleration(M_inv, edge, np.zeros(7), np.zeros(7), np.zeros(7),
+                                                        np.full(7, 0.5), 1.0)
+    assert not compiled_law.barrier_keeps_acceleration(M_inv, np.full(7, np.nan), np.zeros(7), np.zeros(7),
+                                                        np.zeros(7), np.ones(7), 1.0)
+    assert kept > 50 and cut_seen > 50

@@ -11,7 +11,7 @@ controller uses) and their compilation; the kernels live in:
 * drake_afc.math.compiled_linalg — small linear algebra and :func:`null_space_values` (Z, Zbar and Jbar of the
   nominal model from Drake's J, rows [w; v], and M at one configuration), :func:`decomposition_values` (the
   projector's decomposition, drake_afc.math.decomposition.decompose, at one state) and
-  :func:`barrier_leaves_torque` (the speed barrier's pre-check);
+  :func:`barrier_leaves_torque` and :func:`barrier_keeps_acceleration` (the speed barrier's checks);
 * drake_afc.math.compiled_law_step — :func:`law_step`: task reference and quaternion error (docs/method.md
   (References and sliding vector)), the null reference (N0, N1, N2 with its activation blend, joint limits) from
   finite-difference rates, s, the firing strengths of the premise (paper 15), the fuzzy estimates, feed-forward,
@@ -66,6 +66,7 @@ from drake_afc.math.compiled_linalg import (
     DECOMPOSITION_NOT_SPD,
     DECOMPOSITION_OK,
     DECOMPOSITION_SINGULAR,
+    barrier_keeps_acceleration,
     barrier_leaves_torque,
     decomposition_values,
     null_space_values,
@@ -78,7 +79,8 @@ __all__ = [
     "STATUS_OK", "STATUS_PREMISE_NOT_FINITE", "STATUS_FORCE_NOT_FINITE",
     "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
     "pack_parameters", "set_joint2_reference", "set_joint2_slope", "set_layer_weights", "null_space_values",
-    "decomposition_values", "barrier_leaves_torque", "law_step", "weight_rates", "tick_normalise",
+    "decomposition_values", "barrier_leaves_torque", "barrier_keeps_acceleration", "law_step", "weight_rates",
+    "tick_normalise",
     "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks",
 ]
 
@@ -161,6 +163,8 @@ def _kernel_calls() -> dict:
         "null_space_values": lambda: null_space_values(J, M, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar),
         "barrier_leaves_torque": lambda: barrier_leaves_torque(np.eye(7), zeros7, zeros7, zeros7 + 1.0, 1.0,
                                                                np.ones((7, 7)), 0.0, zeros7, zeros7, np.ones((7, 7))),
+        "barrier_keeps_acceleration": lambda: barrier_keeps_acceleration(np.eye(7), zeros7, zeros7, zeros7, zeros7,
+                                                                         zeros7 + 1.0, 1.0),
         "set_layer_weights": lambda: set_layer_weights(np.zeros((6, 7)), np.eye(7), 0.0, 1.0, 1.0,
                                                        np.zeros(PARAM_SIZE)),
         "tick_normalise": lambda: tick_normalise(zeros7 + 1.0, 1000.0, 100.0, np.eye(6), np.zeros((5, 7)), phis,
@@ -172,7 +176,8 @@ def _kernel_calls() -> dict:
     }
 
 
-_KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "barrier_leaves_torque", "law_step")
+_KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "barrier_leaves_torque",
+                 "barrier_keeps_acceleration", "law_step")
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
 # compile of tick_normalise costs ~2.4 s)
 _TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights")

@@ -314,3 +314,26 @@ def barrier_leaves_torque(M_inv, tau, qdot, bound, rate, paths, gravity_term, cr
         if not (1.0 + 1e-9) * asked <= rate * (bound[i] - abs(qdot[i])):
             return False
     return True
+
+
+@njit(cache=True, error_model="numpy")
+def barrier_keeps_acceleration(M_inv, tau, bias, gravity, qdot, bound, rate):
+    """The speed barrier's second check, with the model terms: whether qddot = M^-1 (tau - bias - gravity) lies
+    in [-rate (bound_i + qdot_i), rate (bound_i - qdot_i)] for every joint i with a margin of 1e-9 of
+    sum_j |M^-1_ij (tau - bias - gravity)_j| (the round-off of numpy's product, whose summation order differs).
+    True: numpy's qddot lies inside too and the barrier leaves ``tau`` as it is; False (also for a non-finite
+    qddot): the numpy path decides. Only a decision, as :func:`barrier_leaves_torque`."""
+    n = qdot.shape[0]
+    for i in range(n):
+        acceleration = 0.0
+        size = 0.0
+        for j in range(n):
+            term = M_inv[i, j] * (tau[j] - bias[j] - gravity[j])
+            acceleration += term
+            size += abs(term)
+        margin = 1e-9 * size
+        if not (-rate * (bound[i] + qdot[i]) <= acceleration - margin
+                and acceleration + margin <= rate * (bound[i] - qdot[i])):
+            return False
+    return True
+

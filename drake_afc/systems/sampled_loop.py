@@ -436,7 +436,7 @@ class SampledLoop(LeafSystem):
             after[self._filter_slot], after[self._activation_slot] = stepped
         if self._estimation.updates and self._starts_update_period(t):
             groups = [memory[part] for part in self._estimator_slots]
-            updated = self._estimation.update(groups, tick.measured_wrench, tick.pose(), t)
+            updated = self._estimation.update(groups, tick.measured_wrench, tick.d.position, t)
             for part, values in zip(self._estimator_slots, updated):
                 after[part] = values
 

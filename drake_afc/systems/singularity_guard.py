@@ -155,7 +155,10 @@ def speed_barrier_torque(d: Decomposition, tau: np.ndarray, speed_limits: np.nda
     if free_acceleration is not None and compiled_law.barrier_leaves_torque(d.M_inv, tau, d.qdot, bound, rate,
                                                                             *free_acceleration):
         return tau
-    qddot = d.M_inv @ (tau - d.bias - d.gravity)
+    bias, gravity = d.bias, d.gravity
+    if compiled_law.barrier_keeps_acceleration(d.M_inv, tau, bias, gravity, d.qdot, bound, rate):
+        return tau  # the same decision as the clip below, compiled (its margin covers the product's round-off)
+    qddot = d.M_inv @ (tau - bias - gravity)
     if not np.isfinite(qddot).all():  # left to the loop's non-finite stop, which names the entry and its source
         return tau
     cut = np.clip(qddot, -rate * (bound + d.qdot), rate * (bound - d.qdot))

@@ -11,6 +11,7 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from drake_afc.math.faults import finite_wrench
+from drake_afc.math.finite import all_finite
 from drake_afc.math.force_loop import (
     ForceLoopConfig,
     clamp_stiffness,
@@ -26,7 +27,6 @@ from drake_afc.math.task_state import (
     CONTACT_WRENCH_SIZE,
     TASK_POSE_SIZE,
     normal_force,
-    unpack_task_pose,
 )
 
 logger = logging.getLogger(__name__)
@@ -57,24 +57,23 @@ class StiffnessEstimation:
         return [np.array([cfg.initial_stiffness]), np.array([np.inf]), np.zeros(3), np.zeros(2),
                 np.concatenate([[0.0, 0.0, np.inf], np.full(self.rollback, cfg.initial_stiffness)])]
 
-    def update(self, groups, wrench: np.ndarray, pose: np.ndarray, t: float) -> list[np.ndarray]:
+    def update(self, groups, wrench: np.ndarray, position: np.ndarray, t: float) -> list[np.ndarray]:
         """The five groups after one update at time t (s) from ``groups`` (read only), the measured ``wrench``
-        (6, W, on the robot at E) and the tool ``pose`` (7: [p (m); quaternion wxyz]). Raises RuntimeError on a
-        non-finite position or (strict bound policy) a Theorem-2 violation."""
+        (6, W, on the robot at E) and the tool ``position`` p (3, m, W; the first three entries of a ``task_pose``).
+        Raises RuntimeError on a non-finite position or (strict bound policy) a Theorem-2 violation."""
         cfg = self.config
         k_group, bound_group, status_group, measurement_group, contact_group = (np.array(g, dtype=float)
                                                                                  for g in groups)
         out = [k_group, bound_group, status_group, measurement_group, contact_group]
-        holding, num_skipped = measurement_group
+        holding, num_skipped = measurement_group.tolist()
         if finite_wrench(wrench) is None:
             # Sensor dropout: no measurement, so no gradient step; K_hat_e holds its last value.
             measurement_group[:] = [1.0, num_skipped + 1]
             return out
         if holding:
             measurement_group[:] = [0.0, num_skipped]
-        with np.errstate(all="ignore"):  # only p is used; the rotation may be degenerate
-            p, _ = unpack_task_pose(pose)
-        if not np.isfinite(p).all():
+        p = np.asarray(position, dtype=float)[:3]
+        if not all_finite(p):
             raise RuntimeError(f"StiffnessEstimator: non-finite task_pose position {p} at t = {t} s")
 
         f = normal_force(wrench, self.normal)
@@ -85,9 +84,10 @@ class StiffnessEstimation:
         if sup.rollback and self.rollback > 0:
             K_hat = float(history[0])
             k_group[0] = K_hat
-        if self.rollback > 0:  # the estimate before this update joins the history (held ones too)
-            history = np.append(history[1:], K_hat)
-        out[4] = np.concatenate([[sup.in_contact, sup.lost, sup.contact_since], history])
+        if self.rollback > 0:  # the estimate before this update joins the history (held ones too): shifted in place
+            history[:-1] = history[1:].copy()
+            history[-1] = K_hat
+        contact_group[:3] = (sup.in_contact, sup.lost, sup.contact_since)
         if not sup.update:
             return out  # E5: no update without contact (or before a re-contact has settled); K_hat is held.
 
@@ -224,7 +224,7 @@ class StiffnessEstimator(LeafSystem):
     # Event handler ------------------------------------------------------------------------
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         groups = self._estimation.update([context.get_discrete_state(i).get_value() for i in self._groups],
-                                         self._wrench_port.Eval(context), self._pose_port.Eval(context),
+                                         self._wrench_port.Eval(context), self._pose_port.Eval(context)[:3],
                                          context.get_time())
         for index, values in zip(self._groups, groups):
             discrete_state.get_mutable_vector(index).SetFromVector(values)
