@@ -15,7 +15,11 @@ the whole scenario (6 s: approach, contact at 3 s, force regulation). Reported p
 The goal (issue 39): no missed deadline at 1 kHz over 6 s; until the tick allows it, the fastest tick with none.
 The tick's cost is the controller's (benchmarks/bench_tick.py); when it drops, only these numbers change.
 
+Both processes' loops run under SCHED_FIFO (``--realtime-priority``, default 50; 0: the default scheduler, under
+which a waking loop waited up to ~18 ms for a busy core here: drake_afc.realtime_scheduling).
+
     .venv/bin/python benchmarks/bench_realtime_lcm.py [--ticks 0.001 0.002 0.004] [--duration 6] [--wrench sensor]
+        [--realtime-priority 50]
 
 Writes benchmarks/results/realtime_lcm.json and .md.
 """
@@ -46,21 +50,23 @@ SAMPLED = ROOT / "diagrams" / "paper_fig3_sampled_1khz.yaml"
 URL = "udpm://239.241.129.92:20187?ttl=0"
 
 
-def run_tick(tick: float, duration: float, wrench: str, overrides=()) -> dict:
-    """One real-time run at ``tick`` (s) against a fresh robot process. Returns its row."""
+def run_tick(tick: float, duration: float, wrench: str, overrides=(), priority: int | None = None) -> dict:
+    """One real-time run at ``tick`` (s) against a fresh robot process, both under SCHED_FIFO at ``priority`` (None:
+    the default scheduler). Returns its row."""
     scenario = load_scenario(SAMPLED, [f"simulation_duration={duration}", f"control_period={tick}",
                                        f"output.log_period={max(tick, 0.002)}", "output.record_replay=false",
                                        *overrides])
     # The robot's first second runs behind real time (its start-up) and catches up: commanding it then would give the
     # loop a delay it does not have in steady state. A robot is started before its controller; here it gets 2 s.
     config = HardwareStationConfig(lcm_url=URL, wrench_source=WRENCH_CHOICES[wrench], status_timeout=0.5,
-                                   start_command_guard=2.0)
+                                   start_command_guard=2.0, realtime_priority=priority)
     error = None
     with tempfile.TemporaryDirectory() as folder, threadpool_limits(limits=1, user_api="blas"):
         run = ControllerRun(scenario, config)  # built before the robot starts: its pre-passes take a core a while
         stats_path = Path(folder) / "robot.json"
         robot = subprocess.Popen([sys.executable, "-m", "drake_afc.cli", "robot", "sim", str(SAMPLED), "--quiet",
                                   "--lcm-url", URL, "--stats", str(stats_path),
+                                  *(["--robot", f"realtime_priority={priority}"] if priority else []),
                                   *[arg for override in overrides for arg in ("--set", override)]], cwd=ROOT,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         try:
@@ -107,7 +113,10 @@ def write_markdown(report: dict, path: Path) -> None:
     lines = [f"# Real time over LCM: paper_fig3 against the simulated iiwa process ({report['duration_s']:g} s)",
              "", f"`benchmarks/bench_realtime_lcm.py`, {report['date']}, {report['machine']}; wrench from the "
              f"{report['wrench']}; LCM `{URL}`; both processes at nice {report['nice']:+d} (the "
-             "machine's other jobs at 0)" + (f"; overrides {', '.join(f'`{o}`' for o in report['overrides'])}"
+             "machine's other jobs at 0)"
+             + (f", their loops under SCHED_FIFO at priority {report['realtime_priority']}"
+                if report.get("realtime_priority") else ", the default scheduler")
+             + (f"; overrides {', '.join(f'`{o}`' for o in report['overrides'])}"
              if report["overrides"] else "") + ".", "",
              "| tick (ms) | ticks | missed deadlines | worst miss (ms) | latency median / p99 / max (ms) | "
              "robot: late status (worst, ms) | force final (N) | position error at 1 s (mm) | peak joint speed "
@@ -151,6 +160,9 @@ def main(argv=None) -> int:
     parser.add_argument("--nice", type=int, default=-10,
                         help="the priority change of the robot and the controller processes (default -10: a robot's "
                              "driver and a real-time controller run with raised priority; 0: as the other jobs)")
+    parser.add_argument("--realtime-priority", type=int, default=50, metavar="P",
+                        help="both processes' loops under SCHED_FIFO at priority P (default 50, as a robot's driver "
+                             "and a real-time controller run; 0: the default scheduler)")
     args = parser.parse_args(argv)
     os.chdir(ROOT)
     if args.nice:
@@ -158,13 +170,14 @@ def main(argv=None) -> int:
     rows = []
     for tick in args.ticks:
         start = time.perf_counter()
-        rows.append(run_tick(tick, args.duration, args.wrench, args.overrides))
+        rows.append(run_tick(tick, args.duration, args.wrench, args.overrides, args.realtime_priority or None))
         c = rows[-1]["controller"]
         print(f"tick {1e3 * tick:g} ms: {c['deadline_misses']} of {c['ticks']} missed (worst {_ms(c['worst_miss_s'])}"
               f" ms); robot {rows[-1]['robot']}; {time.perf_counter() - start:.1f} s", file=sys.stderr)
     report = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": f"{platform.node()} "
               f"({os.cpu_count()} cores, load {os.getloadavg()[0]:.2f})", "duration_s": args.duration,
-              "wrench": WRENCH_CHOICES[args.wrench], "nice": args.nice, "overrides": args.overrides, "rows": rows}
+              "wrench": WRENCH_CHOICES[args.wrench], "nice": args.nice,
+              "realtime_priority": args.realtime_priority or None, "overrides": args.overrides, "rows": rows}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")

@@ -6,6 +6,7 @@ app, or the simulated robot of drake_afc.sim_iiwa_lcm)."""
 import typing
 from dataclasses import dataclass
 
+from drake_afc.realtime_scheduling import require_realtime_priority
 from drake_afc.validation import (
     require,
     require_choice,
@@ -79,6 +80,10 @@ class HardwareStationConfig:
     # a loop delay of at least two of them and a tick (loop_delay; the scenario's control_delay, raised to it:
     # drake_afc.robot_loop.designed_for_loop_delay).
     robot_period: float = 0.001
+    # A real-time run's scheduling: None, the OS default; 1..99, SCHED_FIFO at that priority while it runs (the
+    # privilege needed; drake_afc.realtime_scheduling: under the default scheduler a waking loop can wait several
+    # milliseconds for a busy core).
+    realtime_priority: typing.Optional[int] = None
 
     def loop_delay(self, control_period: float) -> float:
         """The least loop delay (s) a real-time run at ``control_period`` (s) is designed for: from the state a tick
@@ -109,4 +114,5 @@ class HardwareStationConfig:
         require_positive(self.status_timeout, f"{path}.status_timeout", "s")
         require_positive(self.max_lateness, f"{path}.max_lateness", "s")
         require_range(self.robot_period, f"{path}.robot_period", 0.0, 0.1, open_low=True, unit="s")
+        require_realtime_priority(self.realtime_priority, f"{path}.realtime_priority")
         return self

@@ -44,6 +44,7 @@ from drake_afc.hardware_station import hardware_station_builder
 from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.metrics import compute_metrics, json_ready
 from drake_afc.plant_builder import build_nominal_plant
+from drake_afc.realtime_scheduling import realtime_scheduling
 from drake_afc.scenario import Scenario
 from drake_afc.signal_logs import reserve_logs
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
@@ -261,7 +262,7 @@ class ControllerRun:
     def run(self) -> None:
         """Real time: advances to the scenario's end (the robot's clock drives nothing here)."""
         try:
-            with frozen_heap():
+            with frozen_heap(), realtime_scheduling(self.config.realtime_priority, "drake-afc robot run"):
                 self.advance_to(self.scenario.simulation_duration)
         finally:
             self._wall_time = time.perf_counter() - self._wall_start
@@ -372,7 +373,8 @@ def run_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, *, lcm=None, quiet: 
     after its time); with ``stats_path`` they are also written there as JSON, however the run ends."""
     run = SimIiwaRun(scenario, config, lcm, realtime=True, stream=None if quiet else sys.stderr)
     try:
-        with threadpool_limits(limits=1, user_api="blas"), frozen_heap():
+        with threadpool_limits(limits=1, user_api="blas"), frozen_heap(), realtime_scheduling(
+                config.realtime_priority, "drake-afc robot sim"):
             run.initialize()
             end = np.inf if config.duration is None else config.duration
             t = 0.0

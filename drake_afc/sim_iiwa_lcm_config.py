@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_afc.hardware_station_config import DEFAULT_LCM_URL, require_lcm_bus
+from drake_afc.realtime_scheduling import require_realtime_priority
 from drake_afc.validation import (
     is_real,
     require,
@@ -61,6 +62,9 @@ class SimIiwaConfig:
     external_torque_limits: typing.List[float] = field(default_factory=lambda: list(DRIVER_EXTERNAL_TORQUE_LIMITS))
     # Simulated seconds to run (None: until stopped, Ctrl-C or SIGTERM).
     duration: typing.Optional[float] = None
+    # The real-time run's scheduling: None, the OS default; 1..99, SCHED_FIFO at that priority (a robot's driver
+    # runs so; drake_afc.realtime_scheduling).
+    realtime_priority: typing.Optional[int] = None
 
     def validate(self, path: str = "robot_sim") -> "SimIiwaConfig":
         require_lcm_bus(self, path)
@@ -85,6 +89,7 @@ class SimIiwaConfig:
         if self.duration is not None:
             require(is_real(self.duration) and self.duration > 0, f"{path}.duration",
                     f"must be > 0 s or null, got {self.duration!r}")
+        require_realtime_priority(self.realtime_priority, f"{path}.realtime_priority")
         return self
 
     def has_friction(self) -> bool:

@@ -2,6 +2,7 @@
 and the two-process run on this machine (udpm, ttl=0) works and ends as designed when the robot is killed or the
 controller interrupted."""
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -13,11 +14,13 @@ import numpy as np
 import pytest
 from pydrake.lcm import DrakeLcm
 
+from drake_afc import robot_loop
 from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.robot_loop import ControllerRun, RobotLost, run_lockstep, run_on_robot
 from drake_afc.scenario import load_scenario
 from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
 from drake_afc.simulation import simulate
+from test_realtime_scheduling import fifo_allowed
 
 SAMPLED = "diagrams/paper_fig3_sampled_1khz.yaml"
 GROUP = "239.241.129.92"
@@ -105,10 +108,12 @@ def _multicast_or_skip(url: str) -> None:
         pytest.skip(f"this machine refuses UDP multicast on {url} (a message published there did not arrive)")
 
 
-def _start_robot(url: str, duration: float = 30.0) -> subprocess.Popen:
-    """The simulated robot for SAMPLED with the CALM scene, in its own process."""
+def _start_robot(url: str, duration: float = 30.0, priority: int | None = None) -> subprocess.Popen:
+    """The simulated robot for SAMPLED with the CALM scene, in its own process (its loop under SCHED_FIFO at
+    ``priority``, or the default scheduler)."""
     return subprocess.Popen([sys.executable, "-m", "drake_afc.cli", "robot", "sim", SAMPLED, "--quiet",
                              "--lcm-url", url, "--duration", str(duration),
+                             *(["--robot", f"realtime_priority={priority}"] if priority else []),
                              *[arg for override in CALM for arg in ("--set", override)]],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -131,23 +136,39 @@ def _after_first_command(url: str, delay: float, action) -> threading.Thread:
     return thread
 
 
-def test_two_processes_on_udpm():
+def test_two_processes_on_udpm(monkeypatch):
     """The simulated robot in its own process, the controller here, real time at a 4 ms tick for 0.6 s: status
     messages arrive (the run starts from them and ticks), the arm tracks; SIGINT ends the robot with one line and
-    130."""
+    130. Where this process may take SCHED_FIFO, both loops run under it (realtime_priority) while they run."""
     url = _url()
     _multicast_or_skip(url)
-    robot = _start_robot(url)
+    priority = 5 if fifo_allowed() else None
+    policies = []  # the controller's scheduling policy inside its run's block
+    entered = robot_loop.realtime_scheduling
+
+    @contextlib.contextmanager
+    def observed(level, what):
+        with entered(level, what):
+            policies.append((level, os.sched_getscheduler(0)))
+            yield
+
+    monkeypatch.setattr(robot_loop, "realtime_scheduling", observed)
+    robot = _start_robot(url, priority=priority)
     try:
         scenario = load_scenario(SAMPLED, ["simulation_duration=0.6", "control_period=0.004",
                                            "output.log_period=0.004", "output.record_replay=false", *CALM])
         # real time on a shared machine: a late status is not what this test is about (test_hardware_station.py: test_stale_status_stops_the_controller)
-        config = HardwareStationConfig(lcm_url=url, status_timeout=0.5, max_lateness=LOADED_MACHINE_LATENESS)
+        config = HardwareStationConfig(lcm_url=url, status_timeout=0.5, max_lateness=LOADED_MACHINE_LATENESS,
+                                       realtime_priority=priority)
         run = ControllerRun(scenario, config)
         run.wait_for_robot()
         run.initialize()
+        if priority is not None:  # the robot is running: its loop's thread is the process's main one
+            assert os.sched_getscheduler(robot.pid) == os.SCHED_FIFO
         run.run()
         result = run.result()
+        assert policies == [(priority, os.SCHED_FIFO if priority else os.sched_getscheduler(0))]
+        assert os.sched_getscheduler(0) != os.SCHED_FIFO  # restored
     finally:
         robot.send_signal(signal.SIGINT)
         _, stderr = robot.communicate(timeout=20)
