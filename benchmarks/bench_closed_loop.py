@@ -43,6 +43,7 @@ from drake_afc.plant_builder import (
 )
 from drake_afc.scenario import JointInverseDynamics, load_scenario
 from drake_afc.scenario_plan import nominal_plan_for
+from drake_afc.simulation import frozen_heap
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -162,7 +163,8 @@ def timed_run(diagram, scenario) -> dict:
     with threadpool_limits(limits=1, user_api="blas"):
         simulator.Initialize()
         start = time.perf_counter()
-        simulator.AdvanceTo(scenario.simulation_duration)
+        with frozen_heap():  # as drake_afc.simulation runs a scenario
+            simulator.AdvanceTo(scenario.simulation_duration)
         wall = time.perf_counter() - start
     integrator = simulator.get_integrator()
     return {"wall_time_s": wall, "realtime_factor": scenario.simulation_duration / wall,

@@ -40,7 +40,7 @@ from bench_closed_loop import cpp_reference  # noqa: E402
 from drake_afc.diagram import build_diagram  # noqa: E402
 from drake_afc.nonfinite import leaf_systems  # noqa: E402
 from drake_afc.scenario import load_scenario  # noqa: E402
-from drake_afc.simulation import prepared_simulator  # noqa: E402
+from drake_afc.simulation import frozen_heap, prepared_simulator  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -58,7 +58,7 @@ def tick_wall_times(simulator, duration: float) -> np.ndarray:
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
-    with threadpool_limits(limits=1, user_api="blas"):
+    with threadpool_limits(limits=1, user_api="blas"), frozen_heap():  # as drake_afc.simulation runs a scenario
         simulator.AdvanceTo(duration)
     simulator.clear_monitor()
     return np.diff(np.asarray(stamps))
@@ -97,15 +97,20 @@ def _per_tick_summary(loop: list, reference_tick: float) -> tuple[dict, list]:
 
 
 def budget(duration: float, repeats: int) -> dict:
-    """Per-tick wall times of the sampled loop, of the same loop logging once per run instead of every
-    ``output.log_period`` (what the loggers' reads cost: a robot logs off the control thread), and of the held C++
-    reference, interleaved ``repeats`` times."""
+    """Per-tick wall times of the sampled loop logging at every tick, of the same loop logging once per run (what
+    the loggers' reads cost: a robot logs off the control thread), and of the held C++ reference, interleaved
+    ``repeats`` times.
+
+    Why every tick: a logger's publish at t_k ends the step before the tick's update at t_k and reads the tick's
+    outputs, so it computes the tick there; at the scenario's 2 ms every second step would hold two ticks' work and
+    the next one none. Logging at every tick puts each tick's work in its own step (and reads twice as often)."""
     loop, quiet, reference = [], [], []
     for _ in range(repeats):
         simulator = _reference_simulator(duration)
         reference.append(tick_wall_times(simulator, duration))
         _one_step_per_tick(simulator, duration)
-        for times, overrides in ((loop, ()), (quiet, (f"output.log_period={min(duration, 10.0)}",))):
+        for times, overrides in ((loop, (f"output.log_period={TICK}",)),
+                                 (quiet, (f"output.log_period={min(duration, 10.0)}",))):
             _, simulator = _sampled_simulator(duration, overrides)
             times.append(tick_wall_times(simulator, duration))
             _one_step_per_tick(simulator, duration)
@@ -176,10 +181,11 @@ def main(argv=None) -> None:
              f"{p['max_us']:.0f} |",
              f"| share of the 1 ms period | {p['median_us'] / 10:.0f} % | {p['mean_us'] / 10:.0f} % | "
              f"{p['p99_us'] / 10:.0f} % | {p['max_us'] / 10:.0f} % |",
-             f"| the same, logging once per run instead of every 2 ms (µs) | {q['median_us']:.0f} | "
+             f"| the same, logging once per run instead of every tick (µs) | {q['median_us']:.0f} | "
              f"{q['mean_us']:.0f} | {q['p99_us']:.0f} | {q['max_us']:.0f} |", "",
-             "The loggers read every second tick, so the median falls between the ticks with a log and those without; "
-             "the mean is what the run's wall time sees.", "",
+             "The loggers read at every tick (not every 2 ms as the scenario: a log at t_k computes the tick in the "
+             "step before its update, so every second step would hold two ticks' work), so each step holds one "
+             "tick's work.", "",
              f"The reference's median tick: {report['reference_tick_us']:.0f} µs (plant, RK3 step, hold)."]
     if args.breakdown:
         lines += ["", "Where it goes (one run, each callback's own time, timers included):", "",
