@@ -15,11 +15,12 @@ the whole scenario (6 s: approach, contact at 3 s, force regulation). Reported p
 The goal (issue 39): no missed deadline at 1 kHz over 6 s; until the tick allows it, the fastest tick with none.
 The tick's cost is the controller's (benchmarks/bench_tick.py); when it drops, only these numbers change.
 
-Both processes' loops run under SCHED_FIFO (``--realtime-priority``, default 50; 0: the default scheduler, under
-which a waking loop waited up to ~18 ms for a busy core here: drake_afc.realtime_scheduling).
+``--realtime-priority P`` and ``--robot-realtime-priority P`` run the controller's and the robot's loops under
+SCHED_FIFO (drake_afc.realtime_scheduling; default 0: the default scheduler; on this 2-core machine, which the two
+processes share, FIFO made the runs erratic: docs/hardware.md, "Real time, measured").
 
     .venv/bin/python benchmarks/bench_realtime_lcm.py [--ticks 0.001 0.002 0.004] [--duration 6] [--wrench sensor]
-        [--realtime-priority 50]
+        [--realtime-priority 50] [--robot-realtime-priority 50]
 
 Writes benchmarks/results/realtime_lcm.json and .md.
 """
@@ -50,9 +51,10 @@ SAMPLED = ROOT / "diagrams" / "paper_fig3_sampled_1khz.yaml"
 URL = "udpm://239.241.129.92:20187?ttl=0"
 
 
-def run_tick(tick: float, duration: float, wrench: str, overrides=(), priority: int | None = None) -> dict:
-    """One real-time run at ``tick`` (s) against a fresh robot process, both under SCHED_FIFO at ``priority`` (None:
-    the default scheduler). Returns its row."""
+def run_tick(tick: float, duration: float, wrench: str, overrides=(), priority: int | None = None,
+             robot_priority: int | None = None) -> dict:
+    """One real-time run at ``tick`` (s) against a fresh robot process, the controller's loop under SCHED_FIFO at
+    ``priority`` and the robot's at ``robot_priority`` (None: the default scheduler). Returns its row."""
     scenario = load_scenario(SAMPLED, [f"simulation_duration={duration}", f"control_period={tick}",
                                        f"output.log_period={max(tick, 0.002)}", "output.record_replay=false",
                                        *overrides])
@@ -66,7 +68,7 @@ def run_tick(tick: float, duration: float, wrench: str, overrides=(), priority: 
         stats_path = Path(folder) / "robot.json"
         robot = subprocess.Popen([sys.executable, "-m", "drake_afc.cli", "robot", "sim", str(SAMPLED), "--quiet",
                                   "--lcm-url", URL, "--stats", str(stats_path),
-                                  *(["--robot", f"realtime_priority={priority}"] if priority else []),
+                                  *(["--robot", f"realtime_priority={robot_priority}"] if robot_priority else []),
                                   *[arg for override in overrides for arg in ("--set", override)]], cwd=ROOT,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         try:
@@ -105,6 +107,10 @@ def _speed(row) -> str:
     return f"{ratio:.2f}×" + (f", past a limit at {first:.3f} s" if first is not None else "")
 
 
+def _scheduling(priority) -> str:
+    return f"under SCHED_FIFO at priority {priority}" if priority else "under the default scheduler"
+
+
 def _ms(x) -> str:
     return "–" if x is None else f"{1e3 * x:.2f}"
 
@@ -114,8 +120,8 @@ def write_markdown(report: dict, path: Path) -> None:
              "", f"`benchmarks/bench_realtime_lcm.py`, {report['date']}, {report['machine']}; wrench from the "
              f"{report['wrench']}; LCM `{URL}`; both processes at nice {report['nice']:+d} (the "
              "machine's other jobs at 0)"
-             + (f", their loops under SCHED_FIFO at priority {report['realtime_priority']}"
-                if report.get("realtime_priority") else ", the default scheduler")
+             + f"; the controller's loop {_scheduling(report.get('realtime_priority'))}, the robot's "
+               f"{_scheduling(report.get('robot_realtime_priority'))}"
              + (f"; overrides {', '.join(f'`{o}`' for o in report['overrides'])}"
              if report["overrides"] else "") + ".", "",
              "| tick (ms) | ticks | missed deadlines | worst miss (ms) | latency median / p99 / max (ms) | "
@@ -160,9 +166,12 @@ def main(argv=None) -> int:
     parser.add_argument("--nice", type=int, default=-10,
                         help="the priority change of the robot and the controller processes (default -10: a robot's "
                              "driver and a real-time controller run with raised priority; 0: as the other jobs)")
-    parser.add_argument("--realtime-priority", type=int, default=50, metavar="P",
-                        help="both processes' loops under SCHED_FIFO at priority P (default 50, as a robot's driver "
-                             "and a real-time controller run; 0: the default scheduler)")
+    parser.add_argument("--realtime-priority", type=int, default=0, metavar="P",
+                        help="the controller's loop under SCHED_FIFO at priority P (0, the default: the default "
+                             "scheduler)")
+    parser.add_argument("--robot-realtime-priority", type=int, default=0, metavar="P",
+                        help="the simulated robot's loop under SCHED_FIFO at priority P (0, the default: the default "
+                             "scheduler)")
     args = parser.parse_args(argv)
     os.chdir(ROOT)
     if args.nice:
@@ -170,14 +179,16 @@ def main(argv=None) -> int:
     rows = []
     for tick in args.ticks:
         start = time.perf_counter()
-        rows.append(run_tick(tick, args.duration, args.wrench, args.overrides, args.realtime_priority or None))
+        rows.append(run_tick(tick, args.duration, args.wrench, args.overrides, args.realtime_priority or None,
+                             args.robot_realtime_priority or None))
         c = rows[-1]["controller"]
         print(f"tick {1e3 * tick:g} ms: {c['deadline_misses']} of {c['ticks']} missed (worst {_ms(c['worst_miss_s'])}"
               f" ms); robot {rows[-1]['robot']}; {time.perf_counter() - start:.1f} s", file=sys.stderr)
     report = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": f"{platform.node()} "
               f"({os.cpu_count()} cores, load {os.getloadavg()[0]:.2f})", "duration_s": args.duration,
               "wrench": WRENCH_CHOICES[args.wrench], "nice": args.nice,
-              "realtime_priority": args.realtime_priority or None, "overrides": args.overrides, "rows": rows}
+              "realtime_priority": args.realtime_priority or None,
+              "robot_realtime_priority": args.robot_realtime_priority or None, "overrides": args.overrides, "rows": rows}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")

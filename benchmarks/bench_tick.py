@@ -50,7 +50,8 @@ TICK = 1e-3  # s
 
 
 def tick_wall_times(simulator, duration: float) -> np.ndarray:
-    """Wall time (s) of every integrator step of ``simulator`` over ``duration``, from a monitor's timestamps."""
+    """Wall time (s) of every integrator step of ``simulator`` over ``duration``, from a monitor's timestamps, run as
+    drake_afc.simulation runs a scenario (in frozen_heap)."""
     stamps = []
 
     def monitor(context):
@@ -58,7 +59,7 @@ def tick_wall_times(simulator, duration: float) -> np.ndarray:
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
-    with threadpool_limits(limits=1, user_api="blas"), frozen_heap():  # as drake_afc.simulation runs a scenario
+    with threadpool_limits(limits=1, user_api="blas"), frozen_heap():
         simulator.AdvanceTo(duration)
     simulator.clear_monitor()
     return np.diff(np.asarray(stamps))

@@ -1,17 +1,17 @@
 """Real-time scheduling for a loop paced by the wall clock (the controller against a robot, the simulated robot).
 
-Under Linux's default scheduler (CFS, SCHED_OTHER) a process that sleeps until its next tick and wakes while the
-machine's cores are busy waits for a time slice of several milliseconds: measured here, a 1 kHz controller against
-the simulated robot on two cores missed 300-450 of 6000 deadlines by up to 12-18 ms, with both processes at nice
--10 and the cores 30-40 % idle on average. Under SCHED_FIFO a waking process preempts every SCHED_OTHER one at
-once, which is how robot drivers run (drake-iiwa-driver's FRI thread, ros2_control); the worst miss fell to ~2 ms
-(``benchmarks/bench_realtime_lcm.py`` measures it).
+Under Linux's default scheduler (CFS, SCHED_OTHER) a loop that sleeps until its next tick and wakes while the cores
+are busy can wait for a time slice of several milliseconds; under SCHED_FIFO a waking thread preempts every
+SCHED_OTHER one at once, which is how robot drivers run (drake-iiwa-driver's FRI thread, ros2_control's loops).
+The other side of it: a FIFO loop that has fallen behind runs back to back (Drake's Simulator catches up without
+sleeping) and starves the SCHED_OTHER work of its core, the kernel's network processing included, unless the
+kernel throttles real-time threads (``/proc/sys/kernel/sched_rt_runtime_us`` below its period). It is for a
+controller with a core of its own; docs/hardware.md, "Real time, measured", has what it did on this machine, where
+the simulated robot shares the two cores (``benchmarks/bench_realtime_lcm.py --realtime-priority``).
 
 :func:`realtime_scheduling` sets SCHED_FIFO at a priority for the calling thread while a run lasts and restores
 the thread's policy after. SCHED_FIFO needs the privilege (root, CAP_SYS_NICE, or an ``rtprio`` limit in
-/etc/security/limits.conf); without it the error says so, before anything is commanded. Linux bounds what
-real-time threads may take (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % of each second by default), so a loop
-that falls behind cannot lock the machine up; the loops here stop anyway once a tick is ``max_lateness`` late.
+/etc/security/limits.conf); without it the error says so, before anything is commanded.
 """
 
 from __future__ import annotations

@@ -91,28 +91,14 @@ class _Monitor:
 
 @contextlib.contextmanager
 def frozen_heap():
-    """The garbage collector out of a run's way: the objects that exist on entry (a built diagram, pydrake, numba:
-    ~1.5e5) frozen out of its generations, and its automatic collections off, until exit.
-
-    Why: a full collection scans every tracked object (40-80 ms here) and even the youngest generation's, every few
-    ticks, lengthen the ticks they land in (at 1 kHz the p99 of the Python work per tick fell by about a quarter with
-    the collector off: benchmarks/bench_tick.py). The project's loops make no reference cycles (tested:
-    ``test_a_run_makes_no_reference_cycles``), so the collector would find nothing; their garbage goes by reference
-    counting as before. On exit the objects the run made are collected once (the frozen ones are not scanned) and
-    any cycles among them are freed and logged: a diagram whose systems make cycles grows by them during a run."""
-    enabled = gc.isenabled()
+    """The objects that exist on entry (a built diagram, pydrake, numba: ~1.5e5) out of the garbage collector's
+    generations until exit: a full collection otherwise scans all of them (40-80 ms here) in the middle of a run,
+    a missed deadline of that size in real time; on exit they are collectable again."""
     gc.freeze()
-    gc.disable()
     try:
         yield
     finally:
-        cycles = gc.collect()
-        if enabled:
-            gc.enable()
         gc.unfreeze()
-        if cycles:
-            _log.info("the run left %d objects in reference cycles (freed now; the collector was off during it)",
-                      cycles)
 
 
 def advance_to(simulator, t_final: float, check: NonFiniteCheck) -> None:
