@@ -81,7 +81,12 @@ def run_tick(tick: float, duration: float, wrench: str, overrides=(), priority: 
             result = run.result()
         finally:
             robot.send_signal(signal.SIGINT)
-            _, robot_stderr = robot.communicate(timeout=30)
+            try:
+                _, robot_stderr = robot.communicate(timeout=30)
+            except subprocess.TimeoutExpired:  # not left running (it would load the next runs' cores)
+                robot.kill()
+                _, robot_stderr = robot.communicate()
+                robot_stderr += "\ndrake-afc: the robot did not stop within 30 s of SIGINT: killed (benchmark)"
         robot_stats = json.loads(stats_path.read_text()) if stats_path.exists() else None
     robot_said = [line for line in robot_stderr.splitlines() if line.startswith("drake-afc:")]
     metrics = result.metrics

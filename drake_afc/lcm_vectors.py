@@ -4,13 +4,14 @@ deep-copied at every copy (~8 µs each, several per tick). The serializers decod
 lcm-generated Python classes.
 
 * :func:`force_torque_serializer`: lcmt_force_torque <-> [timestamp (ms), fx, fy, fz, tx, ty, tz] (7).
-* :func:`iiwa_command_serializer`: lcmt_iiwa_command <-> [utime (us), num_torques, joint_torque (7)] (9).
+* :func:`iiwa_command_vector`: lcmt_iiwa_command -> [utime (us), num_torques, joint_torque (7)] (9), what the
+  simulated robot's command latch holds (drake_afc.lcm_command_latch).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from drake import lcmt_force_torque, lcmt_iiwa_command
+from drake import lcmt_force_torque
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector
 from pydrake.systems.lcm import SerializerInterface
@@ -40,14 +41,6 @@ def iiwa_command_vector(message) -> np.ndarray:
     return np.concatenate([[float(message.utime), float(message.num_torques)], torques])
 
 
-def iiwa_command_from_vector(vector):
-    """A torque-only lcmt_iiwa_command from [utime, num_torques, torques (7)]."""
-    message = lcmt_iiwa_command()
-    message.utime, message.num_joints, message.num_torques = int(vector[0]), 0, int(vector[1])
-    message.joint_torque = [float(x) for x in vector[2:2 + message.num_torques]]
-    return message
-
-
 class VectorSerializer(SerializerInterface):
     """An LCM message type <-> a BasicVector of ``size``, by ``to_vector(message)`` and ``from_vector(vector)``
     on the lcm-generated class ``lcm_type``. Before the first message the vector is zero."""
@@ -69,10 +62,6 @@ class VectorSerializer(SerializerInterface):
 
 def force_torque_serializer() -> VectorSerializer:
     return VectorSerializer(lcmt_force_torque, FORCE_TORQUE_SIZE, force_torque_vector, force_torque_from_vector)
-
-
-def iiwa_command_serializer() -> VectorSerializer:
-    return VectorSerializer(lcmt_iiwa_command, IIWA_COMMAND_SIZE, iiwa_command_vector, iiwa_command_from_vector)
 
 
 def vector_value(size: int) -> AbstractValue:

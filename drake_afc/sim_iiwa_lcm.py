@@ -26,7 +26,7 @@ from drake import lcmt_iiwa_status
 from pydrake.manipulation import IiwaStatusSender
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import (
     Adder,
     Demultiplexer,
@@ -37,7 +37,8 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
-from drake_afc.lcm_vectors import IIWA_COMMAND_SIZE, force_torque_serializer, iiwa_command_serializer, vector_value
+from drake_afc.lcm_command_latch import LcmCommandLatch
+from drake_afc.lcm_vectors import IIWA_COMMAND_SIZE, force_torque_serializer, vector_value
 from drake_afc.plant_builder import SimulationPlant, add_simulation_plant, build_nominal_plant
 from drake_afc.robot_wrench import ForceTorqueMessageEncoder
 from drake_afc.scenario import Scenario
@@ -89,7 +90,7 @@ class SimIiwa:
     sensor: object
     driver: TorqueOnlyDriver
     status_publisher: object
-    command_subscriber: object
+    command_latch: LcmCommandLatch
     config: SimIiwaConfig
     kuka_model: object  # the plant g_KUKA comes from (kept alive: InverseDynamics holds a pointer to it)
 
@@ -151,7 +152,6 @@ def build_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, lcm, top_face) -> 
         raise ValueError("the LCM robot does not replay a scenario's faults or surface steps (its clock is not the "
                          "controller's): remove faults.* and surface.stiffness_step_time")
     builder = DiagramBuilder()
-    bus = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))  # first: drained before the subscribers look
     sim = add_simulation_plant(builder, scenario.plant, scenario.robot, scenario.surface, top_face)
     sim.plant.SetDefaultPositions(sim.arm, np.deg2rad(scenario.robot.initial_joint_positions_deg))
     for index, inertia in zip(sim.plant.GetJointActuatorIndices(sim.arm), config.reflected_inertia):
@@ -161,9 +161,10 @@ def build_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, lcm, top_face) -> 
     sensor = add_force_sensor(builder, sim, scenario.force_sensor)
     state = sim.plant.get_state_output_port(sim.arm)
 
-    command_subscriber = builder.AddNamedSystem("command_subscriber", LcmSubscriberSystem(
-        config.command_channel, iiwa_command_serializer(), bus))
-    command = command_subscriber.get_output_port()
+    # the newest command, taken from the bus at each FRI step (drake_afc.lcm_command_latch: no extra steps)
+    command_latch = builder.AddNamedSystem("command_latch", LcmCommandLatch(lcm, config.command_channel,
+                                                                            config.period))
+    command = command_latch.get_output_port()
     if config.command_delay_steps == 1:
         # sampled at each step (before a command arriving in that step), held over it: one step late
         delay = builder.AddNamedSystem("command_delay", ZeroOrderHold(config.period, vector_value(IIWA_COMMAND_SIZE)))
@@ -219,15 +220,15 @@ def build_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, lcm, top_face) -> 
     builder.Connect(_negated(builder, "kuka_sign_measured", measured), status.GetInputPort("torque_measured"))
     builder.Connect(external, status.GetInputPort("torque_external"))
     status_publisher = builder.AddNamedSystem("status_publisher", LcmPublisherSystem.Make(
-        config.status_channel, lcmt_iiwa_status, bus, publish_period=config.period, use_cpp_serializer=True))
+        config.status_channel, lcmt_iiwa_status, lcm, publish_period=config.period, use_cpp_serializer=True))
     builder.Connect(status.get_output_port(), status_publisher.get_input_port())
     if config.publish_force_torque:
         encoder = builder.AddNamedSystem("force_torque_encoder", ForceTorqueMessageEncoder())
         builder.Connect(sensor.GetOutputPort("contact_wrench"), encoder.get_input_port())
         publisher = builder.AddNamedSystem("force_torque_publisher", LcmPublisherSystem(
-            config.force_torque_channel, force_torque_serializer(), bus, publish_period=config.period))
+            config.force_torque_channel, force_torque_serializer(), lcm, publish_period=config.period))
         builder.Connect(encoder.get_output_port(), publisher.get_input_port())
     diagram = builder.Build()
     diagram.set_name("sim_iiwa_lcm")
     return SimIiwa(diagram=diagram, sim=sim, sensor=sensor, driver=driver, status_publisher=status_publisher,
-                   command_subscriber=command_subscriber, config=config, kuka_model=kuka_model)
+                   command_latch=command_latch, config=config, kuka_model=kuka_model)

@@ -63,7 +63,7 @@ class TorqueOnlyDriver(LeafSystem):
         - torque
 
     ``lcmt_iiwa_command`` (abstract: the latest command as a BasicVector [utime, num_torques, torques (7)],
-    drake_afc.lcm_vectors.iiwa_command_serializer); ``state`` (14): [q; qdot] (rad, rad/s);
+    drake_afc.lcm_command_latch.LcmCommandLatch); ``state`` (14): [q; qdot] (rad, rad/s);
     ``torque_external`` (7, N m): what the safety check reads. ``torque`` (7, N m): the newest command's torque as
     soon as it arrives; until the first one, and from ``command_expire`` s after the last one on, the holding PD
     torque (:func:`hold_torque` about the position where the hold began, recomputed every ``period``).

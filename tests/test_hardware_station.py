@@ -18,7 +18,6 @@ from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.lcm_vectors import (
     force_torque_from_vector,
     force_torque_vector,
-    iiwa_command_from_vector,
     iiwa_command_vector,
 )
 from drake_afc.plant_builder import build_nominal_plant
@@ -119,12 +118,52 @@ def test_the_drivers_pieces():
     assert not is_new_command(iiwa_command_vector(command), -1.0)  # no torques
     command.utime, command.num_torques, command.joint_torque = 7, 7, [0.5] * 7
     assert is_new_command(iiwa_command_vector(command), -1.0) and not is_new_command(iiwa_command_vector(command), 7.0)
-    back = iiwa_command_from_vector(iiwa_command_vector(command))
-    assert (back.utime, back.num_torques, list(back.joint_torque)) == (7, 7, [0.5] * 7)
+    np.testing.assert_array_equal(iiwa_command_vector(command), [7, 7] + [0.5] * 7)
 
     assert external_torque_violation(np.array([0, 0, 0, 0, 0, 0, 5.9]), np.array([60, 60, 60, 30, 12, 12, 6])) is None
     assert "joint 7" in external_torque_violation(np.array([0, 0, 0, 0, 0, 0, -6.1]),
                                                   np.array([60, 60, 60, 30, 12, 12, 6]))
+
+
+def test_the_command_latch_holds_the_newest_command_of_each_step():
+    """LcmCommandLatch: zero before any message; at each step (1 ms here) the newest command received since the
+    last one, held until the next step; a step without a message keeps the last command."""
+    from drake import lcmt_iiwa_command
+    from pydrake.lcm import DrakeLcm
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_afc.lcm_command_latch import LcmCommandLatch
+
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    latch = builder.AddSystem(LcmCommandLatch(lcm, "COMMAND", 1e-3))
+    simulator = Simulator(builder.Build())
+    root = simulator.get_mutable_context()
+
+    def held():
+        return latch.get_output_port().Eval(latch.GetMyContextFromRoot(root)).get_value().copy()
+
+    def publish(utime):
+        command = lcmt_iiwa_command()
+        command.utime, command.num_torques, command.joint_torque = utime, 7, [0.1 * utime] * 7
+        lcm.Publish("COMMAND", command.encode())
+
+    simulator.Initialize()
+    np.testing.assert_array_equal(held(), np.zeros(9))
+    publish(1)
+    publish(2)
+    simulator.AdvanceTo(0.0005)  # the step at t = 0 takes the newest
+    np.testing.assert_array_equal(held(), [2, 7] + [0.2] * 7)
+    publish(3)
+    simulator.AdvanceTo(0.0009)  # no step in between: held
+    assert held()[0] == 2
+    simulator.AdvanceTo(0.0015)
+    assert held()[0] == 3
+    simulator.AdvanceTo(0.0025)  # a step without a message keeps it
+    np.testing.assert_array_equal(held(), [3, 7] + [0.1 * 3] * 7)
+    with pytest.raises(ValueError, match="period must be > 0"):
+        LcmCommandLatch(lcm, "COMMAND", 0.0)
 
 
 def test_the_configs_name_the_bad_field():

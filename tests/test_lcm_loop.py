@@ -77,6 +77,20 @@ def test_the_lcm_loop_reproduces_the_direct_sampled_run():
     assert np.max(np.abs(continuous.timeseries["task_pose"] - direct.timeseries["task_pose"])) > 1e-12  # it differs
 
 
+def test_the_robot_integrates_one_step_per_fri_step():
+    """In lockstep the simulated robot's integrator takes one step per FRI step, each of three plant evaluations
+    (RK3): the command is taken from the bus at the driver's step (drake_afc.lcm_command_latch). Drake's
+    LcmSubscriberSystem schedules an update at each message's arrival instead, which the Simulator took as a second
+    step of zero length, with three more evaluations: 2 steps and 6 evaluations per millisecond."""
+    scenario = load_scenario(SAMPLED, ["simulation_duration=0.2", "output.record_replay=false"])
+    controller, robot = run_lockstep(scenario)
+    integrator = robot.simulator.get_integrator()
+    assert robot.simulator.get_context().get_time() == pytest.approx(0.2)
+    assert integrator.get_num_steps_taken() <= 202
+    assert integrator.get_num_derivative_evaluations() <= 3 * 202
+    assert controller.result().metrics["robot_loop"]["lcm_url"] == "memq://"
+
+
 @pytest.mark.slow
 def test_the_lcm_loop_reproduces_the_whole_paper_run():
     """The 6 s paper run (contact at 3 s, the force loop): pose within 1e-6 m, wrench 1e-4 N, every metric 1e-3
