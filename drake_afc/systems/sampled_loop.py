@@ -95,8 +95,8 @@ class _Tick:
         self.pose_ready = False
 
     def pose(self) -> np.ndarray:
-        """[p (m); quaternion wxyz] of the tool at the tick, computed when first asked for (the loggers, the
-        estimator's updates), not at every tick."""
+        """[p (m); quaternion wxyz] of the tool at the tick, computed when first asked for (the loggers), not at
+        every tick."""
         if not self.pose_ready:
             self._pose[:3] = self.d.position
             self._pose[3:] = quaternion_wxyz_from_rotation(self.d.rotation)
