@@ -153,7 +153,8 @@ def _after_first_command(url: str, delay: float, action) -> threading.Thread:
 def test_two_processes_on_udpm(monkeypatch):
     """The simulated robot in its own process, the controller here, real time at a 4 ms tick for 0.6 s: status
     messages arrive (the run starts from them and ticks), the arm tracks; SIGINT ends the robot with one line and
-    130. Where this process may take SCHED_FIFO, both loops run under it (realtime_priority) while they run."""
+    130. Where this process may take SCHED_FIFO, the controller's loop runs under it (realtime_priority) while it
+    runs (the robot's: test_the_simulated_robot_runs_under_its_realtime_priority)."""
     url = _url()
     _multicast_or_skip(url)
     priority = 5 if fifo_allowed() else None
@@ -167,7 +168,7 @@ def test_two_processes_on_udpm(monkeypatch):
             yield
 
     monkeypatch.setattr(robot_loop, "realtime_scheduling", observed)
-    robot = _start_robot(url, priority=priority)
+    robot = _start_robot(url)
     try:
         scenario = load_scenario(SAMPLED, ["simulation_duration=0.6", "control_period=0.004",
                                            "output.log_period=0.004", "output.record_replay=false", *CALM])
@@ -177,8 +178,6 @@ def test_two_processes_on_udpm(monkeypatch):
         run = ControllerRun(scenario, config)
         run.wait_for_robot()
         run.initialize()
-        if priority is not None:  # the robot is running: its loop's thread is the process's main one
-            assert os.sched_getscheduler(robot.pid) == os.SCHED_FIFO
         run.run()
         result = run.result()
         assert policies == [(priority, os.SCHED_FIFO if priority else os.sched_getscheduler(0))]
@@ -195,6 +194,26 @@ def test_two_processes_on_udpm(monkeypatch):
     np.testing.assert_allclose(q[0], np.deg2rad([10, 20, 30, 10, 50, 60, 70]), atol=1e-3)
     assert np.max(np.abs(q[-1] - q[0])) > 1e-3
     assert robot.returncode == 130 and stderr.strip().splitlines()[-1] == "drake-afc: interrupted"
+
+
+def test_the_simulated_robot_runs_under_its_realtime_priority():
+    """``drake-afc robot sim --robot realtime_priority=5``: its loop (the process's main thread) is under SCHED_FIFO
+    while it runs, and it ends as usual (its duration reached: 0)."""
+    if not fifo_allowed():
+        pytest.skip("this process may not take SCHED_FIFO")
+    robot = _start_robot(_url(), duration=1.5, priority=5)
+    policies = set()
+    try:
+        end = time.perf_counter() + 60
+        while robot.poll() is None and time.perf_counter() < end and os.SCHED_FIFO not in policies:
+            with contextlib.suppress(ProcessLookupError):  # it may have ended since the poll
+                policies.add(os.sched_getscheduler(robot.pid))
+            time.sleep(0.01)
+        _, stderr = robot.communicate(timeout=60)
+    finally:
+        robot.kill()
+    assert os.SCHED_FIFO in policies, (policies, stderr[-2000:])
+    assert robot.returncode == 0, stderr[-2000:]
 
 
 def test_a_killed_robot_ends_the_run_cleanly(tmp_path):
