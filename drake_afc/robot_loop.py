@@ -38,20 +38,19 @@ from pydrake.systems.framework import EventStatus
 from threadpoolctl import threadpool_limits
 
 from drake_afc.diagram import build_diagram, latch_initial_sample
-
-from drake_afc.scenario_plan import nominal_plan_for, surface_top_face
 from drake_afc.hardware_station import hardware_station_builder
 from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.metrics import compute_metrics, json_ready
 from drake_afc.plant_builder import build_nominal_plant
 from drake_afc.realtime_scheduling import realtime_scheduling
+from drake_afc.run_folder import run_folder
 from drake_afc.scenario import Scenario
+from drake_afc.scenario_plan import nominal_plan_for, surface_top_face
 from drake_afc.signal_logs import reserve_logs
-from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
 from drake_afc.sim_iiwa_lcm import build_sim_iiwa
 from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
-from drake_afc.run_folder import run_folder
 from drake_afc.simulation import Result, collect_timeseries, frozen_heap, write_outputs
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
 
 __all__ = ["BehindRealTime", "ControllerRun", "DeadlineStats", "SimIiwaRun", "designed_for_loop_delay", "run_lockstep",
            "run_on_robot", "run_sim_iiwa", "wait_for_messages"]

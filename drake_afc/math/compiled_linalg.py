@@ -336,4 +336,3 @@ def barrier_keeps_acceleration(M_inv, tau, bias, gravity, qdot, bound, rate):
                 and acceleration + margin <= rate * (bound[i] - qdot[i])):
             return False
     return True
-
