@@ -44,7 +44,7 @@ from drake_afc.plant_builder import (
 from drake_afc.scenario import JointInverseDynamics, load_scenario
 from drake_afc.scenario_plan import nominal_plan_for
 from drake_afc.simulation import frozen_heap
-from drake_afc.systems.projector import TaskNullSpaceProjector
+from drake_afc.systems.projector import JacobianAndMass, TaskNullSpaceProjector
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PAPER = Path(__file__).resolve().parents[1] / "diagrams" / "paper_fig3.yaml"
@@ -73,8 +73,8 @@ FLOORS = {
     "cpp_reference_sampled_1khz": dict(control_period=1e-3),
     "python_kinematics_floor": dict(python_kinematics=True),
     "python_kinematics_floor_sampled_1khz": dict(control_period=1e-3, python_kinematics=True),
-    # the model queries of the sampled adaptive law's tick and nothing else: the state's pose, J and M, and J and M
-    # at the two displaced configurations of its finite differences (along qdot, and along Z for N2's damping)
+    # the model queries of the sampled adaptive law's tick and nothing else: the state's pose, J and M (pydrake), and
+    # J and M at the two displaced configurations of its finite differences (the compiled chain's)
     "python_law_queries_floor_sampled_1khz": dict(control_period=1e-3, python_kinematics="law"),
 }
 
@@ -89,7 +89,7 @@ class KinematicsPassThrough(LeafSystem):
         super().__init__()
         self._plant, self._context = nominal_plant, nominal_plant.CreateDefaultContext()
         self._law_queries = queries == "law"  # the sampled law's: pose, J, M, then J and M at two displaced q
-        self._displaced = nominal_plant.CreateDefaultContext()
+        self._displaced = JacobianAndMass(nominal_plant, TOOL_FRAME)
         self._directions = np.eye(7)[:2] * 1e-6
         self._frame, self._world = nominal_plant.GetFrameByName(TOOL_FRAME), nominal_plant.world_frame()
         self._origin = np.zeros(3)
@@ -113,9 +113,7 @@ class KinematicsPassThrough(LeafSystem):
         plant.CalcMassMatrix(ctx)
         if self._law_queries:
             for direction in self._directions:
-                plant.SetPositions(self._displaced, x[:7] + direction)
-                plant.CalcJacobianSpatialVelocity(self._displaced, JacobianWrtVariable.kV, frame, origin, world, world)
-                plant.CalcMassMatrix(self._displaced)
+                self._displaced(x[:7] + direction)
         return self._torque.Eval(context)
 
     def _calc_torque(self, context, output):

@@ -12,6 +12,8 @@ controller uses) and their compilation; the kernels live in:
   nominal model from Drake's J, rows [w; v], and M at one configuration), :func:`decomposition_values` (the
   projector's decomposition, drake_afc.math.decomposition.decompose, at one state) and
   :func:`barrier_leaves_torque` and :func:`barrier_keeps_acceleration` (the speed barrier's checks);
+* drake_afc.math.compiled_chain — :func:`chain_jacobian_and_mass` (J and M of a serial chain of revolute joints)
+  and :func:`displaced_null_spaces` (Z, Zbar and Jbar at the null-space rates' displaced configurations);
 * drake_afc.math.compiled_law_step — :func:`law_step`: task reference and quaternion error (docs/method.md
   (References and sliding vector)), the null reference (N0, N1, N2 with its activation blend, joint limits) from
   finite-difference rates, s, the firing strengths of the premise (paper 15), the fuzzy estimates, feed-forward,
@@ -39,7 +41,7 @@ import time
 import numpy as np
 
 from drake_afc.kernel_cache import cache_directory, is_cached, locked, start_helper, stop_helper
-from drake_afc.math import compiled_law_step, compiled_layout, compiled_linalg, compiled_update
+from drake_afc.math import compiled_chain, compiled_law_step, compiled_layout, compiled_linalg, compiled_update
 from drake_afc.math.compiled_layout import (
     _CONSEQUENTS_PER_RULE,
     OUT_E,
@@ -61,6 +63,7 @@ from drake_afc.math.compiled_layout import (
     set_joint2_slope,
     set_layer_weights,
 )
+from drake_afc.math.compiled_chain import chain_jacobian_and_mass, displaced_null_spaces
 from drake_afc.math.compiled_law_step import law_step
 from drake_afc.math.compiled_linalg import (
     DECOMPOSITION_NOT_SPD,
@@ -80,11 +83,11 @@ __all__ = [
     "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
     "pack_parameters", "set_joint2_reference", "set_joint2_slope", "set_layer_weights", "null_space_values",
     "decomposition_values", "barrier_leaves_torque", "barrier_keeps_acceleration", "law_step", "weight_rates",
-    "tick_normalise",
+    "tick_normalise", "chain_jacobian_and_mass", "displaced_null_spaces",
     "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks",
 ]
 
-_KERNEL_MODULES = (compiled_layout, compiled_linalg, compiled_law_step, compiled_update)
+_KERNEL_MODULES = (compiled_layout, compiled_linalg, compiled_chain, compiled_law_step, compiled_update)
 _CACHE_DIRECTORY = cache_directory(law_step)  # where the kernels' locks are (beside numba's cache)
 # the cache's plumbing, named here so that a test can replace it
 _is_cached = is_cached
@@ -123,7 +126,7 @@ def compile_kernels(parallel: bool = True) -> float:
     file locks make either order safe; if the helper fails, this process compiles law_step itself.
     """
     start = time.perf_counter()
-    helper = _start_compile_helper(("law_step",)) if parallel and not _is_cached(law_step) else None
+    helper = _start_compile_helper(_HELPER_KERNELS) if parallel and not _is_cached(law_step) else None
     try:
         if helper is not None:  # law_step's last callees from this side, while the helper types its first ones
             _compile_law_step_callees()
@@ -154,6 +157,12 @@ def _kernel_calls() -> dict:
     zeros7 = np.zeros(7)
     position, centres_b = _read_only(np.zeros(3)), _read_only(np.zeros((R, 14)))
     centres = _read_only(centres)
+    frames = np.zeros((7, 2, 3, 4))
+    frames[:, :, :, :3] = np.eye(3)
+    axes = np.zeros((7, 3))
+    axes[:, 2] = 1.0
+    tool = np.ascontiguousarray(np.eye(3, 4))
+    chain = (frames, axes, tool, np.zeros((7, 6, 6)), np.ones(7))  # a SerialChain's arrays (M = I here)
     return {
         "weight_rates": lambda: weight_rates(x, phis, np.zeros(7), zeros7, zeros7, np.ones((5, 7)), 0.0, zeros7,
                                              0.0, 0.0, 1.0, np.zeros(x.size)),
@@ -169,6 +178,11 @@ def _kernel_calls() -> dict:
                                                        np.zeros(PARAM_SIZE)),
         "tick_normalise": lambda: tick_normalise(zeros7 + 1.0, 1000.0, 100.0, np.eye(6), np.zeros((5, 7)), phis,
                                                  zeros7, zeros7, 1.0, 1e-3, np.zeros(x.size), np.zeros((7, 7))),
+        "chain_jacobian_and_mass": lambda: chain_jacobian_and_mass(
+            zeros7, *chain, np.empty((6, 7), order="F"), np.empty((7, 7), order="F"), np.empty((3, 4), order="F")),
+        "displaced_null_spaces": lambda: displaced_null_spaces(
+            zeros7, zeros7, 1e-6, True, *chain, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar, np.zeros(7), np.zeros(7),
+            np.zeros((7, 6))),
         "law_step": lambda: law_step(
             0.0, zeros7, zeros7, position, rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
             Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0.0, 0.0, 1.0, params, centres,
@@ -177,7 +191,10 @@ def _kernel_calls() -> dict:
 
 
 _KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "barrier_leaves_torque",
-                 "barrier_keeps_acceleration", "law_step")
+                 "barrier_keeps_acceleration", "chain_jacobian_and_mass", "displaced_null_spaces", "law_step")
+# What the compile helper compiles, in this order, while this process compiles the others (the two sides' compile
+# times about equal on a cold cache): the chain's kernels, then law_step (the largest, ~60 % of the time)
+_HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "law_step")
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
 # compile of tick_normalise costs ~2.4 s)
 _TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights")

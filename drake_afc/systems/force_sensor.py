@@ -12,29 +12,27 @@ from drake_afc.math.faults import SensorDropout, dropout_sample
 from drake_afc.math.task_state import CONTACT_WRENCH_SIZE
 
 
-def tip_wrench_from_contacts(contacts, tip_body_index, p_WE: np.ndarray) -> np.ndarray:
+def tip_wrench_from_contacts(contacts, tip_body_index, p_WE) -> np.ndarray:
     """Sum of point-contact forces on the tip body, as [force (N); moment about E (N m)] in the world frame.
 
     ``contacts`` is an iterable of (bodyA_index, bodyB_index, force_on_B_W, contact_point_W); a pair whose
-    body A is the tip contributes the opposite force.
+    body A is the tip contributes the opposite force. In Python floats (a 3-vector's numpy operations cost ~1 us
+    each, ~10 a contact): the same operations as the sums and np.cross on arrays, so the same bits.
     """
-    wrench = np.zeros(CONTACT_WRENCH_SIZE)
+    f0 = f1 = f2 = m0 = m1 = m2 = 0.0
+    e0, e1, e2 = np.asarray(p_WE, dtype=float).tolist()
     for body_a, body_b, force_on_b, point in contacts:
         if body_b == tip_body_index:
-            force = np.asarray(force_on_b)
+            a0, a1, a2 = np.asarray(force_on_b, dtype=float).tolist()
         elif body_a == tip_body_index:
-            force = -np.asarray(force_on_b)
+            a0, a1, a2 = (-x for x in np.asarray(force_on_b, dtype=float).tolist())
         else:
             continue
-        wrench[:3] += force
-        wrench[3:] += _cross(np.asarray(point) - p_WE, force)
-    return wrench
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b of two 3-vectors, the same operations as np.cross (so the same bits) without its general-shape
-    overhead (~15 us a call, once per contact and sample)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+        p0, p1, p2 = np.asarray(point, dtype=float).tolist()
+        d0, d1, d2 = p0 - e0, p1 - e1, p2 - e2
+        f0, f1, f2 = f0 + a0, f1 + a1, f2 + a2
+        m0, m1, m2 = m0 + (d1 * a2 - d2 * a1), m1 + (d2 * a0 - d0 * a2), m2 + (d0 * a1 - d1 * a0)
+    return np.array([f0, f1, f2, m0, m1, m2])
 
 
 def sensor_noise_sample(seed: int, sample_index: int, force_std: float) -> np.ndarray:

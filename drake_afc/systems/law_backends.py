@@ -233,6 +233,7 @@ class _LawWorkspace:
         self.Z_hi, self.Z_bar_hi, self.J_bar_hi = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.Z_lo, self.Z_bar_lo, self.J_bar_lo = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.Z_xi, self.Z_bar_xi, self.J_bar_xi = np.zeros(7), np.zeros(7), np.zeros((7, 6))  # along Z
+        self.Z_xi_lo, self.Z_bar_xi_lo, self.J_bar_xi_lo = np.zeros(7), np.zeros(7), np.zeros((7, 6))
         self.status = 0  # compiled_law.STATUS_*
         self.damped = False  # whether the projector's inverse was damped at the evaluation (LawEvaluation.damped)
 
@@ -257,10 +258,12 @@ class CompiledLaw:
         self._null_mode = int(law.null_mode)
         rates = law.null_rates
         self._rates = rates
+        self._chain = None
         self._sampled, self._yields_hold = law.sample_period is not None, law.yields_hold
         self._activation = tuple(law.joint2_activation) if self._null_mode == _N2 else None
         if rates is not None:
             self._jacobian_and_mass = rates.drake_jacobian_and_mass
+            self._chain = rates.chain  # the displaced evaluations in one kernel call where it is a serial chain
             self._step, self._central = rates.step, rates.scheme == "central"
             self._unit = rates.null_scaling == "unit"
             self._threshold, self._max_damping = rates.singular_threshold, rates.max_damping
@@ -307,10 +310,30 @@ class CompiledLaw:
         w = self._k.null_space_values(J_drake, M, self._unit, self._threshold, self._max_damping, with_jbar,
                                       Z, Z_bar, J_bar)
         if w < 1e-12:  # singular J (SVD null vector) or a matrix that is not positive definite: the reference
-            values = self._rates.evaluate(q, with_jbar)  # raises numpy.linalg.LinAlgError for the latter
-            Z[:], Z_bar[:] = values[0], values[1]
-            if with_jbar:
-                J_bar[:] = values[2]
+            self._reference_null_space(q, with_jbar, Z, Z_bar, J_bar)
+
+    def _reference_null_space(self, q, with_jbar, Z, Z_bar, J_bar):
+        values = self._rates.evaluate(q, with_jbar)  # raises numpy.linalg.LinAlgError for a matrix not SPD
+        Z[:], Z_bar[:] = values[0], values[1]
+        if with_jbar:
+            J_bar[:] = values[2]
+
+    def _displaced(self, q, direction, h, central, with_jbar, hi, lo):
+        """(Z, Zbar, Jbar) of the nominal model at q + h ``direction`` into the buffers ``hi`` and, with
+        ``central``, at q - h ``direction`` into ``lo``: one kernel call where the model is a serial chain."""
+        chain = self._chain
+        if chain is None:
+            self._null_space_at(q + h * direction, with_jbar, *hi)
+            if central:
+                self._null_space_at(q - h * direction, with_jbar, *lo)
+            return
+        w_hi, w_lo = self._k.displaced_null_spaces(
+            q, direction, h, central, chain.frames, chain.axes, chain.tool, chain.inertias, chain.reflected,
+            self._unit, self._threshold, self._max_damping, with_jbar, *hi, *lo)
+        if w_hi < 1e-12:
+            self._reference_null_space(q + h * direction, with_jbar, *hi)
+        if central and w_lo < 1e-12:
+            self._reference_null_space(q - h * direction, with_jbar, *lo)
 
     def _joint2_slope(self, d, ws: _LawWorkspace) -> float:
         """dZ_2/dxi (ControlLaw.joint2_slope_along_self_motion): the null rates' difference of Z_2 along Z (forward,
@@ -319,11 +342,11 @@ class CompiledLaw:
         if length < 1e-12:
             return 0.0
         h = self._step / length
-        self._null_space_at(d.q + h * d.Z, False, ws.Z_xi, ws.Z_bar_xi, ws.J_bar_xi)
+        self._displaced(d.q, d.Z, h, self._central, False, (ws.Z_xi, ws.Z_bar_xi, ws.J_bar_xi),
+                        (ws.Z_xi_lo, ws.Z_bar_xi_lo, ws.J_bar_xi_lo))
         plus = ws.Z_xi[JOINT2]
         if self._central:
-            self._null_space_at(d.q - h * d.Z, False, ws.Z_xi, ws.Z_bar_xi, ws.J_bar_xi)
-            return (plus - ws.Z_xi[JOINT2]) * (0.5 / h)
+            return (plus - ws.Z_xi_lo[JOINT2]) * (0.5 / h)
         return (plus - d.Z[JOINT2]) * (1.0 / h)
 
     def evaluate(self, d, desired, wrench, t: float, x, value, hold_offset: float = 0.0) -> None:
@@ -348,10 +371,10 @@ class CompiledLaw:
                 with_jbar = mode == _N2 and (beta > 0.0 or law.speed_weights is not None)
                 h = self._step / speed
                 Z_hi, Z_bar_hi, J_bar_hi = ws.Z_hi, ws.Z_bar_hi, ws.J_bar_hi
-                self._null_space_at(q + h * qdot, with_jbar, Z_hi, Z_bar_hi, J_bar_hi)
+                lo = ws.Z_lo, ws.Z_bar_lo, ws.J_bar_lo
+                self._displaced(q, qdot, h, self._central, with_jbar, (Z_hi, Z_bar_hi, J_bar_hi), lo)
                 if self._central:
-                    Z_lo, Z_bar_lo, J_bar_lo = ws.Z_lo, ws.Z_bar_lo, ws.J_bar_lo
-                    self._null_space_at(q - h * qdot, with_jbar, Z_lo, Z_bar_lo, J_bar_lo)
+                    Z_lo, Z_bar_lo, J_bar_lo = lo
                     scale = 0.5 / h
                 else:
                     scale = 1.0 / h

@@ -43,6 +43,11 @@ class NullSpaceRates:
         self.step = float(step)
         self.scheme = scheme
 
+    @property
+    def chain(self):
+        """The nominal plant as a drake_afc.systems.serial_chain.SerialChain (its J and M compiled), or None."""
+        return self._jacobian_and_mass.chain
+
     def velocity_limits(self) -> np.ndarray:
         """The nominal plant's joint velocity limits (rad/s), for the reference speed governor."""
         return np.asarray(self._plant.GetVelocityUpperLimits(), dtype=float)

@@ -18,14 +18,16 @@ from drake_afc.math.decomposition import (
 )
 from drake_afc.math.finite import all_finite
 from drake_afc.math.task_state import TASK_POSE_SIZE, pack_task_pose
+from drake_afc.systems.serial_chain import serial_chain_of
 
 _log = logging.getLogger(__name__)
 
 
 class JacobianAndMass:
-    """J and M of ``plant`` at any q, for the point of the frame ``frame_name`` at its origin, in W, from a scratch
-    context of its own (only its positions are set): what the projector's out-of-cache evaluations and the
-    null-space rates' finite differences share."""
+    """J and M of ``plant`` at any q, for the point of the frame ``frame_name`` at its origin, in W: what the
+    projector's out-of-cache evaluations and the null-space rates' finite differences share. Compiled
+    (drake_afc.math.compiled_chain) where the plant is a serial chain of revolute joints (:attr:`chain`), else
+    from a scratch context of its own (only its positions are set)."""
 
     def __init__(self, plant, frame_name: str):
         self._plant = plant
@@ -33,14 +35,33 @@ class JacobianAndMass:
         self._frame = plant.GetFrameByName(frame_name)
         self._world = plant.world_frame()
         self._zero3 = np.zeros(3)
+        self.chain = serial_chain_of(plant, frame_name, self._context)
+        if self.chain is not None:
+            from drake_afc.math.compiled_law import chain_jacobian_and_mass  # (compiled under its file lock)
+
+            self._chain_kernel = chain_jacobian_and_mass
 
     def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(J 6x7 in Drake's row order [w; v], M 7x7) at q."""
+        """(J 6x7 in Drake's row order [w; v], M 7x7) at q, both in Fortran order (as pydrake returns them)."""
+        if self.chain is not None:
+            return self.with_pose(q)[:2]
         plant, context = self._plant, self._context
         plant.SetPositions(context, q)
         return (plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, self._frame, self._zero3,
                                                   self._world, self._world),
                 plant.CalcMassMatrix(context))
+
+    def with_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(J, M, X_WE as a 3x4 [R | p], m) at q."""
+        chain = self.chain
+        if chain is not None:
+            n = chain.size
+            J, M, X_WE = np.empty((6, n), order="F"), np.empty((n, n), order="F"), np.empty((3, 4), order="F")
+            self._chain_kernel(np.ascontiguousarray(q, dtype=float), chain.frames, chain.axes, chain.tool,
+                               chain.inertias, chain.reflected, J, M, X_WE)
+            return J, M, X_WE
+        J, M = self(q)
+        return J, M, self._plant.CalcRelativeTransform(self._context, self._world, self._frame).GetAsMatrix34()
 
 
 class _ModelTermsAt:
@@ -234,21 +255,26 @@ class TaskNullSpaceProjector(LeafSystem):
         read (:meth:`model_terms_at`)."""
         if not all_finite(np.asarray(x)):
             raise ValueError(f"TaskNullSpaceProjector: non-finite estimated_state {x}")
-        plant, ctx = self._plant, self._plant_context
-        plant.SetPositionsAndVelocities(ctx, x)
-        self._evaluations += 1  # the state the projector's context holds (model_terms_at)
-        X_WE = plant.CalcRelativeTransform(ctx, self._world, self._frame)
-        J_drake = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
-                                                    self._world, self._world)
-        M = plant.CalcMassMatrix(ctx)
         q, qdot = np.array(x[:7], dtype=float), np.array(x[7:], dtype=float)
-        terms = _ModelTermsAt(self, q, qdot, self._evaluations)
+        if self._jacobian_and_mass.chain is not None:  # compiled; the model terms from a context when first read
+            J_drake, M, pose = self._jacobian_and_mass.with_pose(q)
+            terms = _ModelTermsAt(self, q, qdot, -1)
+        else:
+            plant, ctx = self._plant, self._plant_context
+            plant.SetPositionsAndVelocities(ctx, x)
+            self._evaluations += 1  # the state the projector's context holds (model_terms_at)
+            pose = plant.CalcRelativeTransform(ctx, self._world, self._frame).GetAsMatrix34()
+            J_drake = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, self._origin,
+                                                        self._world, self._world)
+            M = plant.CalcMassMatrix(ctx)
+            terms = _ModelTermsAt(self, q, qdot, self._evaluations)
+        position = pose[:, 3]
+        position.flags.writeable = False  # the kernels' argument type (read-only, as RigidTransform.translation())
         if self._kernels is not None:
-            d = self._compiled_decomposition(q, qdot, X_WE, J_drake, M, terms)
+            d = self._compiled_decomposition(q, qdot, position, pose[:, :3], J_drake, M, terms)
             if d is not None:
                 return d
-        return decompose(q, qdot, X_WE.translation(), X_WE.rotation().matrix(), permute_drake_jacobian(J_drake), M,
-                         terms, **self._options)
+        return decompose(q, qdot, position, pose[:, :3], permute_drake_jacobian(J_drake), M, terms, **self._options)
 
     def model_terms_at(self, q: np.ndarray, qdot: np.ndarray, evaluation: int = -1) -> ModelTerms:
         """Jdot qdot, C(q, qdot) qdot and g(q) of the nominal plant at (q, qdot). ``evaluation``: the count of
@@ -279,7 +305,7 @@ class TaskNullSpaceProjector(LeafSystem):
         self._plant.SetVelocities(self._terms_context, qdot)
         return self._terms_context
 
-    def _compiled_decomposition(self, q, qdot, X_WE, J_drake, M, terms) -> Decomposition | None:
+    def _compiled_decomposition(self, q, qdot, position, rotation, J_drake, M, terms) -> Decomposition | None:
         """decompose() through the kernel; None at |z| < 1e-12 or a matrix that is not positive definite (then
         decompose gives the SVD null vector, or raises)."""
         k = self._kernels
@@ -290,11 +316,8 @@ class TaskNullSpaceProjector(LeafSystem):
                                                               Z_bar)
         if status != k.DECOMPOSITION_OK:
             return None
-        pose = X_WE.GetAsMatrix34()  # one conversion for p_WE and R_WE
-        position = pose[:, 3]
-        position.flags.writeable = False  # the kernels' argument type (RigidTransform.translation() is read-only)
         return Decomposition.assemble(
-            q=q, qdot=qdot, position=position, rotation=pose[:, :3], J=J, M=M, M_inv=M_inv, Lambda_x=Lambda_x,
+            q=q, qdot=qdot, position=position, rotation=rotation, J=J, M=M, M_inv=M_inv, Lambda_x=Lambda_x,
             J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar, Lambda_v=lambda_v, task_velocity=J @ qdot,
             null_velocity=float(Z_bar @ qdot), manipulability=w, damping=damping, model_terms=terms)
 
