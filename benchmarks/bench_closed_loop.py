@@ -73,8 +73,8 @@ FLOORS = {
     "cpp_reference_sampled_1khz": dict(control_period=1e-3),
     "python_kinematics_floor": dict(python_kinematics=True),
     "python_kinematics_floor_sampled_1khz": dict(control_period=1e-3, python_kinematics=True),
-    # the model queries of the sampled adaptive law's tick and nothing else: the state's pose, J and M (pydrake), and
-    # J and M at the two displaced configurations of its finite differences (the compiled chain's)
+    # the model queries of the sampled adaptive law's tick and nothing else: the pose, J and M at the state and J and
+    # M at the two displaced configurations of its finite differences (the compiled chain's, as the law's)
     "python_law_queries_floor_sampled_1khz": dict(control_period=1e-3, python_kinematics="law"),
 }
 
@@ -105,15 +105,16 @@ class KinematicsPassThrough(LeafSystem):
     def _torque_after_kinematics(self, context) -> np.ndarray:
         plant, ctx, frame, world, origin = self._plant, self._context, self._frame, self._world, self._origin
         x = self._state.Eval(context)
+        if self._law_queries:
+            self._displaced.with_pose(x[:7])
+            for direction in self._directions:
+                self._displaced(x[:7] + direction)
+            return self._torque.Eval(context)
         plant.SetPositionsAndVelocities(ctx, x)
         plant.CalcRelativeTransform(ctx, world, frame)
         plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, origin, world, world)
-        if not self._law_queries:
-            plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, frame, origin, world, world)
+        plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, frame, origin, world, world)
         plant.CalcMassMatrix(ctx)
-        if self._law_queries:
-            for direction in self._directions:
-                self._displaced(x[:7] + direction)
         return self._torque.Eval(context)
 
     def _calc_torque(self, context, output):
@@ -209,7 +210,7 @@ def _controller_name(variant: str, scenarios: dict) -> str:
         return "InverseDynamicsController (C++ only)"
     if variant in FLOORS:
         floor = FLOORS[variant]
-        through = {True: " through Python kinematics", "law": " through the sampled law's Python model queries"}
+        through = {True: " through Python kinematics", "law": " through the sampled law's model queries (compiled)"}
         return ("InverseDynamicsController" + through.get(floor.get("python_kinematics"), "")
                 + (", 1 kHz hold" if floor.get("control_period") else ""))
     return type(scenarios[variant].controller).__name__

@@ -56,13 +56,16 @@ def _plant_with_payload():
     return plant, context
 
 
-@pytest.mark.parametrize("which", ["nominal", "payload_and_rotors"])
-def test_the_chain_computes_drakes_jacobian_and_mass_matrix(which):
+def _plant_and_context(which):
     if which == "nominal":
         plant = build_nominal_plant()
-        context = plant.CreateDefaultContext()
-    else:
-        plant, context = _plant_with_payload()
+        return plant, plant.CreateDefaultContext()
+    return _plant_with_payload()
+
+
+@pytest.mark.parametrize("which", ["nominal", "payload_and_rotors"])
+def test_the_chain_computes_drakes_jacobian_and_mass_matrix(which):
+    plant, context = _plant_and_context(which)
     chain = serial_chain_of(plant, TOOL_FRAME, context)
     assert chain is not None and chain.size == 7
     assert (which == "nominal") == (not chain.reflected.any())
@@ -108,3 +111,19 @@ def test_the_displaced_null_spaces_are_null_space_values_at_the_displaced_config
         assert w == pytest.approx(w_ref, rel=1e-12)
         for value, expected in zip(values[:3] if with_jbar else values[:2], reference):
             _assert_close(value, expected)
+
+
+@pytest.mark.parametrize("which", ["nominal", "payload_and_rotors"])
+def test_the_chain_computes_drakes_bias_and_gravity_terms(which):
+    plant, context = _plant_and_context(which)
+    chain = serial_chain_of(plant, TOOL_FRAME, context)
+    np.testing.assert_array_equal(chain.gravity, plant.gravity_field().gravity_vector())
+    rng = np.random.default_rng(11)
+    bias, gravity = np.empty(7), np.empty(7)
+    for q, qdot in zip(rng.uniform(-2.9, 2.9, (30, 7)), rng.uniform(-2.0, 2.0, (30, 7))):
+        compiled_law.chain_bias_and_gravity(q, qdot, chain.frames, chain.axes, chain.tool, chain.inertias,
+                                            chain.gravity, bias, gravity)
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, qdot)
+        _assert_close(bias, plant.CalcBiasTerm(context))
+        _assert_close(gravity, -plant.CalcGravityGeneralizedForces(context))  # Drake's is the generalized force

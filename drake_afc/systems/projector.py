@@ -37,9 +37,10 @@ class JacobianAndMass:
         self._zero3 = np.zeros(3)
         self.chain = serial_chain_of(plant, frame_name, self._context)
         if self.chain is not None:
-            from drake_afc.math.compiled_law import chain_jacobian_and_mass  # (compiled under its file lock)
+            from drake_afc.math import compiled_law  # (its kernels compile under their file locks)
 
-            self._chain_kernel = chain_jacobian_and_mass
+            self._chain_kernel = compiled_law.chain_jacobian_and_mass
+            self._dynamics_kernel = compiled_law.chain_bias_and_gravity
 
     def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(J 6x7 in Drake's row order [w; v], M 7x7) at q, both in Fortran order (as pydrake returns them)."""
@@ -62,6 +63,16 @@ class JacobianAndMass:
             return J, M, X_WE
         J, M = self(q)
         return J, M, self._plant.CalcRelativeTransform(self._context, self._world, self._frame).GetAsMatrix34()
+
+    def bias_and_gravity(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(C(q, qdot) qdot, g(q)) (N m) from the compiled chain; None where the plant is not a chain."""
+        chain = self.chain
+        if chain is None:
+            return None
+        bias, gravity = np.empty(chain.size), np.empty(chain.size)
+        self._dynamics_kernel(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qdot, dtype=float),
+                              chain.frames, chain.axes, chain.tool, chain.inertias, chain.gravity, bias, gravity)
+        return bias, gravity
 
 
 class _ModelTermsAt:
@@ -234,11 +245,15 @@ class TaskNullSpaceProjector(LeafSystem):
 
     def bias_terms(self, q: np.ndarray, velocities: np.ndarray) -> np.ndarray:
         """C(q, w) w of the nominal plant for each row w of ``velocities`` (k x 7), at one q: k x 7."""
+        velocities = np.atleast_2d(velocities)
+        out = np.empty(velocities.shape)
+        if self._jacobian_and_mass.chain is not None:
+            for k, w in enumerate(velocities):
+                out[k] = self._jacobian_and_mass.bias_and_gravity(q, w)[0]
+            return out
         plant, ctx = self._plant, self._plant_context
         plant.SetPositions(ctx, q)
         self._evaluations += 1  # the context no longer holds the last compute_at's state
-        velocities = np.atleast_2d(velocities)
-        out = np.empty(velocities.shape)
         for k, w in enumerate(velocities):
             plant.SetVelocities(ctx, w)
             out[k] = plant.CalcBiasTerm(ctx)
@@ -256,7 +271,13 @@ class TaskNullSpaceProjector(LeafSystem):
         if not all_finite(np.asarray(x)):
             raise ValueError(f"TaskNullSpaceProjector: non-finite estimated_state {x}")
         q, qdot = np.array(x[:7], dtype=float), np.array(x[7:], dtype=float)
-        if self._jacobian_and_mass.chain is not None:  # compiled; the model terms from a context when first read
+        chain = self._jacobian_and_mass.chain
+        if chain is not None and self._kernels is not None:
+            d = self._chain_decomposition(chain, q, qdot)
+            if not isinstance(d, tuple):
+                return d
+            J_drake, M, pose, terms = d
+        elif chain is not None:  # compiled; the model terms from a context when first read
             J_drake, M, pose = self._jacobian_and_mass.with_pose(q)
             terms = _ModelTermsAt(self, q, qdot, -1)
         else:
@@ -292,7 +313,10 @@ class TaskNullSpaceProjector(LeafSystem):
 
     def dynamics_terms_at(self, q: np.ndarray, qdot: np.ndarray,
                           evaluation: int = -1) -> tuple[np.ndarray, np.ndarray]:
-        """(C(q, qdot) qdot, g(q)) (N m) of :meth:`model_terms_at`."""
+        """(C(q, qdot) qdot, g(q)) (N m) of :meth:`model_terms_at` (the compiled chain's where the plant is one)."""
+        compiled = self._jacobian_and_mass.bias_and_gravity(q, qdot)
+        if compiled is not None:
+            return compiled
         plant, ctx = self._plant, self._context_at(q, qdot, evaluation)
         return plant.CalcBiasTerm(ctx), -plant.CalcGravityGeneralizedForces(ctx)  # Drake returns -g(q)
 
@@ -304,6 +328,27 @@ class TaskNullSpaceProjector(LeafSystem):
         self._plant.SetPositions(self._terms_context, q)
         self._plant.SetVelocities(self._terms_context, qdot)
         return self._terms_context
+
+    def _chain_decomposition(self, chain, q, qdot):
+        """The decomposition at (q, qdot) from the compiled chain and the decomposition kernel in one call; at
+        |z| < 1e-12 or a matrix that is not positive definite (J_drake, M, pose, the model terms) for decompose."""
+        k = self._kernels
+        J_drake, M, pose = np.empty((6, 7), order="F"), np.empty((7, 7), order="F"), np.empty((3, 4), order="F")
+        J, M_inv, Lambda_x, J_bar = np.empty((6, 7)), np.empty((7, 7)), np.empty((6, 6)), np.empty((7, 6))
+        z, Z, Z_bar, task_velocity = np.empty(7), np.empty(7), np.empty(7), np.empty(6)
+        w, damping, lambda_v, null_velocity, status = k.chain_decomposition(
+            q, qdot, chain.frames, chain.axes, chain.tool, chain.inertias, chain.reflected, self._unit_scaling,
+            self._threshold, self._max_damping, J_drake, M, pose, J, M_inv, Lambda_x, J_bar, z, Z, Z_bar,
+            task_velocity)
+        terms = _ModelTermsAt(self, q, qdot, -1)  # from a context of their own, when first read
+        if status != k.DECOMPOSITION_OK:
+            return J_drake, M, pose, terms
+        position = pose[:, 3]
+        position.flags.writeable = False  # the kernels' argument type (read-only, as RigidTransform.translation())
+        return Decomposition.assemble(
+            q=q, qdot=qdot, position=position, rotation=pose[:, :3], J=J, M=M, M_inv=M_inv, Lambda_x=Lambda_x,
+            J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar, Lambda_v=lambda_v, task_velocity=task_velocity,
+            null_velocity=null_velocity, manipulability=w, damping=damping, model_terms=terms)
 
     def _compiled_decomposition(self, q, qdot, position, rotation, J_drake, M, terms) -> Decomposition | None:
         """decompose() through the kernel; None at |z| < 1e-12 or a matrix that is not positive definite (then

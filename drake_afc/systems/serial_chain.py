@@ -18,15 +18,17 @@ __all__ = ["SerialChain", "serial_chain_of"]
 
 @dataclasses.dataclass(frozen=True)
 class SerialChain:
-    """The constant arrays of drake_afc.math.compiled_chain.chain_jacobian_and_mass (their meaning there): the
+    """The constant arrays of drake_afc.math.compiled_chain's kernels (their meaning there): the
     joints' frames ``frames`` (n, 2, 3, 4), ``axes`` (n, 3), the tool frame ``tool`` (3, 4), the bodies' spatial
-    inertias ``inertias`` (n, 6, 6; kg, kg m, kg m^2) and the joints' reflected inertias ``reflected`` (n; kg m^2)."""
+    inertias ``inertias`` (n, 6, 6; kg, kg m, kg m^2), the joints' reflected inertias ``reflected`` (n; kg m^2) and
+    the plant's gravity ``gravity`` (3, m/s^2, W; chain_bias_and_gravity's)."""
 
     frames: np.ndarray
     axes: np.ndarray
     tool: np.ndarray
     inertias: np.ndarray
     reflected: np.ndarray
+    gravity: np.ndarray
 
     @property
     def size(self) -> int:
@@ -110,4 +112,5 @@ def serial_chain_of(plant, frame_name: str, context=None) -> SerialChain | None:
         if i is not None:
             reflected[i] = actuator.calc_reflected_inertia(context)
     return SerialChain(frames=np.ascontiguousarray(frames), axes=np.ascontiguousarray(axes),
-                       tool=np.ascontiguousarray(tool_in_body[:3]), inertias=inertias, reflected=reflected)
+                       tool=np.ascontiguousarray(tool_in_body[:3]), inertias=inertias, reflected=reflected,
+                       gravity=np.array(plant.gravity_field().gravity_vector(), dtype=float))
