@@ -5,8 +5,9 @@ input's value is changed in place, which invalidates the cache entry), then Eval
 ``generalized_force`` outputs (the decomposition is computed once, in the cache entry).
 
 Timed for both backends (the compiled decomposition, the default, and ``backend="numpy"``). Also reported, for
-the numpy backend: the breakdown of ``TaskNullSpaceProjector.compute`` into the Drake calls (each timed alone
-on the nominal plant, in compute's order) and the numpy ``decompose``, and the cost of
+the numpy backend: the breakdown of ``TaskNullSpaceProjector.compute`` into the numpy ``decompose`` and the rest,
+the Drake calls of the same model terms (each timed alone on the nominal plant) and the compiled chain's calls that
+compute them instead (drake_afc.systems.projector.JacobianAndMass), and the cost of
 ``drake_afc.math.task_space_dynamics.combined_model`` (the oracle's ground-truth model).
 
     .venv/bin/python benchmarks/bench_projector.py [--calls 10000] [--out benchmarks/results]
@@ -33,7 +34,7 @@ import drake_afc.systems.projector as projector_module
 from drake_afc.math.decomposition import decompose, permute_drake_jacobian
 from drake_afc.math.task_space_dynamics import combined_model
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
-from drake_afc.systems.projector import TaskNullSpaceProjector
+from drake_afc.systems.projector import JacobianAndMass, TaskNullSpaceProjector
 
 Q0 = np.deg2rad([10, 20, 30, 10, 50, 60, 70])
 
@@ -75,8 +76,9 @@ def bench_evaluation(projector: TaskNullSpaceProjector, states: np.ndarray, warm
 
 
 def bench_compute_breakdown(projector: TaskNullSpaceProjector, states: np.ndarray) -> dict:
-    """compute() split into the Drake calls (timed one by one, in compute's order, on a fresh context of the
-    same nominal plant) and the numpy decompose() (timed inside the real compute())."""
+    """compute() split into the numpy decompose() (timed inside the real compute()) and the rest; beside it the
+    Drake calls of the model terms (timed one by one on a fresh context of the same nominal plant) and the compiled
+    chain's calls that compute() makes instead."""
     plant = build_nominal_plant()
     ctx = plant.CreateDefaultContext()
     frame, world = plant.GetFrameByName(TOOL_FRAME), plant.world_frame()
@@ -92,13 +94,23 @@ def bench_compute_breakdown(projector: TaskNullSpaceProjector, states: np.ndarra
         "CalcBiasTerm": lambda x: plant.CalcBiasTerm(ctx),
         "CalcGravityGeneralizedForces": lambda x: plant.CalcGravityGeneralizedForces(ctx),
     }
+    model = JacobianAndMass(plant, TOOL_FRAME)  # the compiled chain, what compute() calls instead
+    chain_calls = {
+        "JacobianAndMass.with_pose (J, M, X_WE)": lambda x: model.with_pose(x[:7]),
+        "JacobianAndMass.bias_and_gravity (C qdot, g)": lambda x: model.bias_and_gravity(x[:7], x[7:]),
+    }
     clock = time.perf_counter_ns
     drake = {name: np.empty(len(states), dtype=np.int64) for name in calls}
+    chain = {name: np.empty(len(states), dtype=np.int64) for name in chain_calls}
     for k, x in enumerate(states):
         for name, call in calls.items():
             start = clock()
             call(x)
             drake[name][k] = clock() - start
+        for name, call in chain_calls.items():
+            start = clock()
+            call(x)
+            chain[name][k] = clock() - start
 
     decompose_ns = []
 
@@ -127,6 +139,7 @@ def bench_compute_breakdown(projector: TaskNullSpaceProjector, states: np.ndarra
         "decompose_numpy": numpy_part,
         "drake_calls": drake_summaries,
         "drake_calls_total": drake_total,
+        "chain_calls": {name: _summary(v) for name, v in chain.items()},
         "compute_minus_decompose": _summary(compute_ns - np.asarray(decompose_ns)),
     }
 
@@ -183,12 +196,15 @@ def _markdown(result: dict) -> str:
         f"{b['compute']['mean_us']:.1f} |",
         f"| ├ numpy `decompose` | {b['decompose_numpy']['median_us']:.1f} | {b['decompose_numpy']['p99_us']:.1f} | "
         f"{b['decompose_numpy']['mean_us']:.1f} |",
-        f"| ├ rest of `compute` (Drake calls + glue) | {b['compute_minus_decompose']['median_us']:.1f} | "
+        f"| ├ rest of `compute` (the compiled chain's J, M and pose + glue) | {b['compute_minus_decompose']['median_us']:.1f} | "
         f"{b['compute_minus_decompose']['p99_us']:.1f} | {b['compute_minus_decompose']['mean_us']:.1f} |",
-        f"| └ Drake calls alone (sum) | {b['drake_calls_total']['median_us']:.1f} | "
+        f"| └ Drake's calls for the same terms (sum, each alone) | {b['drake_calls_total']['median_us']:.1f} | "
         f"{b['drake_calls_total']['p99_us']:.1f} | {b['drake_calls_total']['mean_us']:.1f} |",
     ]
     for name, s in b["drake_calls"].items():
+        lines.append(f"| &nbsp;&nbsp;&nbsp;`{name}` | {s['median_us']:.1f} | {s['p99_us']:.1f} | {s['mean_us']:.1f} |")
+    lines.append("| *the compiled chain's calls that replace them (drake_afc.math.compiled_chain):* | | | |")
+    for name, s in b["chain_calls"].items():
         lines.append(f"| &nbsp;&nbsp;&nbsp;`{name}` | {s['median_us']:.1f} | {s['p99_us']:.1f} | {s['mean_us']:.1f} |")
     c = result["combined_model"]
     lines += [

@@ -18,8 +18,8 @@ MultibodyPlant.CalcRelativeTransform(world, E). All equal Drake's to round-off (
 for bit (another summation order).
 
 :func:`displaced_null_spaces` is what the null-space rates' finite differences need of the model in one call: Z,
-Zbar (and Jbar) at q + h d and, for the central scheme, at q - h d; :func:`chain_decomposition` is the projector's
-decomposition at one state in one call.
+Zbar (and Jbar) at q + h d and, for the central scheme, at q - h d; :func:`chain_bias_and_gravity` gives C(q, qdot)
+qdot and g(q) by recursive Newton-Euler.
 """
 
 from __future__ import annotations
@@ -29,9 +29,9 @@ import math
 import numpy as np
 from numba import njit
 
-from drake_afc.math.compiled_linalg import DECOMPOSITION_OK, decomposition_values, null_space_values
+from drake_afc.math.compiled_linalg import null_space_values
 
-__all__ = ["chain_jacobian_and_mass", "displaced_null_spaces", "chain_decomposition"]
+__all__ = ["chain_jacobian_and_mass", "displaced_null_spaces", "chain_bias_and_gravity"]
 
 
 @njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
@@ -64,7 +64,9 @@ def _poses(q, frames, axes, tool, axes_W, joints_W, bodies):
                 X_WB[r, c] = X_WM[r, 0] * frames[i, 1, 0, c] + X_WM[r, 1] * frames[i, 1, 1, c] + (
                     X_WM[r, 2] * frames[i, 1, 2, c])
             X_WB[r, 3] += X_WM[r, 3]
-        bodies[i] = X_WB
+        for r in range(3):
+            for c in range(4):
+                bodies[i, r, c] = X_WB[r, c]
     for r in range(3):
         for c in range(4):
             bodies[n, r, c] = X_WB[r, 0] * tool[0, c] + X_WB[r, 1] * tool[1, c] + X_WB[r, 2] * tool[2, c]
@@ -155,29 +157,6 @@ def displaced_null_spaces(q, direction, h, central, frames, axes, tool, inertias
         w_lo = null_space_values(J, M, unit_scaling, singular_threshold, max_damping, with_jbar, Z_lo, Z_bar_lo,
                                  J_bar_lo)
     return w_hi, w_lo
-
-
-@njit(cache=True, error_model="numpy")
-def chain_decomposition(q, qdot, frames, axes, tool, inertias, reflected, unit_scaling, singular_threshold,
-                        max_damping, J_drake, M, X_WE, J, M_inv, Lambda_x, J_bar, z, Z, Z_bar, task_velocity):
-    """The projector's decomposition at (q, qdot) in one call: the chain's J (``J_drake``, rows [w; v]), M and X_WE
-    (Fortran order, :func:`chain_jacobian_and_mass`), then drake_afc.math.compiled_linalg.decomposition_values into
-    the other buffers, and the task velocity J qdot (rows [v; w]). Returns (manipulability, lambda^2, Lambda_v,
-    null velocity Zbar qdot, status): with a status other than DECOMPOSITION_OK only J_drake, M and X_WE are set."""
-    chain_jacobian_and_mass(q, frames, axes, tool, inertias, reflected, J_drake, M, X_WE)
-    w, damping, lambda_v, status = decomposition_values(J_drake, M, unit_scaling, singular_threshold, max_damping, J,
-                                                        M_inv, Lambda_x, J_bar, z, Z, Z_bar)
-    null_velocity = 0.0
-    if status == DECOMPOSITION_OK:
-        n = q.shape[0]
-        for r in range(6):
-            total = 0.0
-            for j in range(n):
-                total += J[r, j] * qdot[j]
-            task_velocity[r] = total
-        for j in range(n):
-            null_velocity += Z_bar[j] * qdot[j]
-    return w, damping, lambda_v, null_velocity, status
 
 
 @njit(cache=True, error_model="numpy")

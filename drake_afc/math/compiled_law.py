@@ -14,8 +14,7 @@ controller uses) and their compilation; the kernels live in:
   :func:`barrier_leaves_torque` and :func:`barrier_keeps_acceleration` (the speed barrier's checks);
 * drake_afc.math.compiled_chain — :func:`chain_jacobian_and_mass` (J, M and the tool pose of a serial chain of
   revolute joints), :func:`displaced_null_spaces` (Z, Zbar and Jbar at the null-space rates' displaced
-  configurations), :func:`chain_decomposition` (the projector's decomposition from the chain) and
-  :func:`chain_bias_and_gravity` (C(q, qdot) qdot and g(q) by recursive Newton-Euler);
+  configurations) and :func:`chain_bias_and_gravity` (C(q, qdot) qdot and g(q) by recursive Newton-Euler);
 * drake_afc.math.compiled_law_step — :func:`law_step`: task reference and quaternion error (docs/method.md
   (References and sliding vector)), the null reference (N0, N1, N2 with its activation blend, joint limits) from
   finite-difference rates, s, the firing strengths of the premise (paper 15), the fuzzy estimates, feed-forward,
@@ -67,7 +66,6 @@ from drake_afc.math.compiled_layout import (
 )
 from drake_afc.math.compiled_chain import (
     chain_bias_and_gravity,
-    chain_decomposition,
     chain_jacobian_and_mass,
     displaced_null_spaces,
 )
@@ -90,8 +88,7 @@ __all__ = [
     "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
     "pack_parameters", "set_joint2_reference", "set_joint2_slope", "set_layer_weights", "null_space_values",
     "decomposition_values", "barrier_leaves_torque", "barrier_keeps_acceleration", "law_step", "weight_rates",
-    "tick_normalise", "chain_jacobian_and_mass", "displaced_null_spaces", "chain_decomposition",
-    "chain_bias_and_gravity",
+    "tick_normalise", "chain_jacobian_and_mass", "displaced_null_spaces", "chain_bias_and_gravity",
     "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks",
 ]
 
@@ -191,10 +188,6 @@ def _kernel_calls() -> dict:
         "displaced_null_spaces": lambda: displaced_null_spaces(
             zeros7, zeros7, 1e-6, True, *chain, False, 1e-3, 1e-4, True, Z, Z_bar, J_bar, np.zeros(7), np.zeros(7),
             np.zeros((7, 6))),
-        "chain_decomposition": lambda: chain_decomposition(
-            zeros7, zeros7, *chain, False, 1e-3, 1e-4, np.empty((6, 7), order="F"), np.empty((7, 7), order="F"),
-            np.empty((3, 4), order="F"), np.zeros((6, 7)), np.zeros((7, 7)), np.zeros((6, 6)), np.zeros((7, 6)),
-            np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(6)),
         "chain_bias_and_gravity": lambda: chain_bias_and_gravity(zeros7, zeros7, *chain[:4],
                                                                  np.array([0.0, 0.0, -9.81]), np.zeros(7),
                                                                  np.zeros(7)),
@@ -206,11 +199,11 @@ def _kernel_calls() -> dict:
 
 
 _KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "barrier_leaves_torque",
-                 "barrier_keeps_acceleration", "chain_jacobian_and_mass", "displaced_null_spaces",
-                 "chain_decomposition", "chain_bias_and_gravity", "law_step")
+                 "barrier_keeps_acceleration", "chain_bias_and_gravity", "chain_jacobian_and_mass",
+                 "displaced_null_spaces", "law_step")
 # What the compile helper compiles, in this order, while this process compiles the others (the two sides' compile
 # times about equal on a cold cache): the chain's kernels, then law_step (the largest, ~60 % of the time)
-_HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "chain_decomposition", "law_step")
+_HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "law_step")
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
 # compile of tick_normalise costs ~2.4 s)
 _TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights")

@@ -271,13 +271,7 @@ class TaskNullSpaceProjector(LeafSystem):
         if not all_finite(np.asarray(x)):
             raise ValueError(f"TaskNullSpaceProjector: non-finite estimated_state {x}")
         q, qdot = np.array(x[:7], dtype=float), np.array(x[7:], dtype=float)
-        chain = self._jacobian_and_mass.chain
-        if chain is not None and self._kernels is not None:
-            d = self._chain_decomposition(chain, q, qdot)
-            if not isinstance(d, tuple):
-                return d
-            J_drake, M, pose, terms = d
-        elif chain is not None:  # compiled; the model terms from a context when first read
+        if self._jacobian_and_mass.chain is not None:  # compiled; the model terms from a context when first read
             J_drake, M, pose = self._jacobian_and_mass.with_pose(q)
             terms = _ModelTermsAt(self, q, qdot, -1)
         else:
@@ -328,27 +322,6 @@ class TaskNullSpaceProjector(LeafSystem):
         self._plant.SetPositions(self._terms_context, q)
         self._plant.SetVelocities(self._terms_context, qdot)
         return self._terms_context
-
-    def _chain_decomposition(self, chain, q, qdot):
-        """The decomposition at (q, qdot) from the compiled chain and the decomposition kernel in one call; at
-        |z| < 1e-12 or a matrix that is not positive definite (J_drake, M, pose, the model terms) for decompose."""
-        k = self._kernels
-        J_drake, M, pose = np.empty((6, 7), order="F"), np.empty((7, 7), order="F"), np.empty((3, 4), order="F")
-        J, M_inv, Lambda_x, J_bar = np.empty((6, 7)), np.empty((7, 7)), np.empty((6, 6)), np.empty((7, 6))
-        z, Z, Z_bar, task_velocity = np.empty(7), np.empty(7), np.empty(7), np.empty(6)
-        w, damping, lambda_v, null_velocity, status = k.chain_decomposition(
-            q, qdot, chain.frames, chain.axes, chain.tool, chain.inertias, chain.reflected, self._unit_scaling,
-            self._threshold, self._max_damping, J_drake, M, pose, J, M_inv, Lambda_x, J_bar, z, Z, Z_bar,
-            task_velocity)
-        terms = _ModelTermsAt(self, q, qdot, -1)  # from a context of their own, when first read
-        if status != k.DECOMPOSITION_OK:
-            return J_drake, M, pose, terms
-        position = pose[:, 3]
-        position.flags.writeable = False  # the kernels' argument type (read-only, as RigidTransform.translation())
-        return Decomposition.assemble(
-            q=q, qdot=qdot, position=position, rotation=pose[:, :3], J=J, M=M, M_inv=M_inv, Lambda_x=Lambda_x,
-            J_bar=J_bar, z=z, Z=Z, Z_bar=Z_bar, Lambda_v=lambda_v, task_velocity=task_velocity,
-            null_velocity=null_velocity, manipulability=w, damping=damping, model_terms=terms)
 
     def _compiled_decomposition(self, q, qdot, position, rotation, J_drake, M, terms) -> Decomposition | None:
         """decompose() through the kernel; None at |z| < 1e-12 or a matrix that is not positive definite (then
