@@ -80,13 +80,15 @@ def run_tick(tick: float, duration: float, wrench: str, overrides=(), priority: 
                 error = " ".join(str(failure).split())[:300]
             result = run.result()
         finally:
-            robot.send_signal(signal.SIGINT)
+            # SIGTERM, not SIGINT: a process started from a background job of a non-interactive shell (this
+            # benchmark under nohup or `&`) inherits SIGINT ignored, and the robot would run on until killed
+            robot.send_signal(signal.SIGTERM)
             try:
                 _, robot_stderr = robot.communicate(timeout=30)
             except subprocess.TimeoutExpired:  # not left running (it would load the next runs' cores)
                 robot.kill()
                 _, robot_stderr = robot.communicate()
-                robot_stderr += "\ndrake-afc: the robot did not stop within 30 s of SIGINT: killed (benchmark)"
+                robot_stderr += "\ndrake-afc: the robot did not stop within 30 s of SIGTERM: killed (benchmark)"
         robot_stats = json.loads(stats_path.read_text()) if stats_path.exists() else None
     robot_said = [line for line in robot_stderr.splitlines() if line.startswith("drake-afc:")]
     metrics = result.metrics

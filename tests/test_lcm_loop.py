@@ -122,6 +122,12 @@ def _multicast_or_skip(url: str) -> None:
         pytest.skip(f"this machine refuses UDP multicast on {url} (a message published there did not arrive)")
 
 
+def _sigint_as_in_a_terminal() -> None:
+    """In the child before it starts: SIGINT's default action, as a terminal's foreground job has it (a suite run
+    as a background job of a non-interactive shell passes SIGINT on ignored, and Python then keeps it ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_robot(url: str, duration: float = 30.0, priority: int | None = None) -> subprocess.Popen:
     """The simulated robot for SAMPLED with the CALM scene, in its own process (its loop under SCHED_FIFO at
     ``priority``, or the default scheduler)."""
@@ -129,7 +135,8 @@ def _start_robot(url: str, duration: float = 30.0, priority: int | None = None) 
                              "--lcm-url", url, "--duration", str(duration),
                              *(["--robot", f"realtime_priority={priority}"] if priority else []),
                              *[arg for override in CALM for arg in ("--set", override)]],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_sigint_as_in_a_terminal)
 
 
 def _after_first_command(url: str, delay: float, action) -> threading.Thread:
@@ -254,7 +261,7 @@ def test_an_interrupted_controller_ends_cleanly(tmp_path, signum, status):
              "--set", "control_period=0.004",
              "--set", "output.log_period=0.004",
              "--set", "output.record_replay=false", *[arg for o in CALM for arg in ("--set", o)]],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_as_in_a_terminal)
         _after_first_command(url, 0.5, lambda: controller.send_signal(signum))
         _, stderr = controller.communicate(timeout=60)
         time.sleep(0.3)

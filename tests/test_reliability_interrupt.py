@@ -22,10 +22,17 @@ SHORT = ["controller=!ReferenceImpedance {}", "simulation_duration=0.2"]
 CLI = [sys.executable, "-m", "drake_afc.cli"]
 
 
+def _sigint_as_in_a_terminal() -> None:
+    """In the child before it starts: SIGINT's default action, as a terminal's foreground job has it (a suite run
+    as a background job of a non-interactive shell passes SIGINT on ignored, and Python then keeps it ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(*args) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.Popen([*CLI, *args, "--quiet"], stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT,
-                            start_new_session=True)  # its own process group, as a terminal's foreground job
+                            start_new_session=True,  # its own process group, as a terminal's foreground job
+                            preexec_fn=_sigint_as_in_a_terminal)
 
 
 def _run_argv(out: Path) -> list[str]:
@@ -167,7 +174,8 @@ def test_a_served_replay_ends_on_sigterm_as_terminated_and_on_ctrl_c_as_done(tmp
     folder = write_synthetic_run(tmp_path / "run")
     for signum, status in ((signal.SIGTERM, 143), (signal.SIGINT, 0)):
         process = subprocess.Popen([*CLI, "replay", str(folder), "--fps", "10"], stderr=subprocess.PIPE, text=True,
-                                   env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT, start_new_session=True)
+                                   env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT, start_new_session=True,
+                                   preexec_fn=_sigint_as_in_a_terminal)
         line = process.stderr.readline()
         while "replaying" not in line:  # serving from here on
             assert line, "the replay ended before serving"
