@@ -1,6 +1,7 @@
-"""Kinematics and joint inertia of a serial chain of revolute joints, compiled: what the null-space rates need of
-the nominal model at a displaced configuration (the tool frame's Jacobian J and the mass matrix M), without a
-round trip through pydrake (drake_afc.systems.serial_chain builds the chain's constants from a MultibodyPlant).
+"""Kinematics and dynamics terms of a serial chain of revolute joints, compiled: what the controllers need of the
+nominal model at a configuration (the tool frame's pose and Jacobian J, the mass matrix M, C(q, qdot) qdot and g(q))
+without a round trip through pydrake (drake_afc.systems.serial_chain builds the chain's constants from a
+MultibodyPlant).
 
 The chain: joint i (0 .. n-1) rotates its child body B_i relative to its parent body B_(i-1) (B_(-1) = the world)
 by q_i about ``axes[i]`` (a unit vector in the joint's frames F = M). Poses are 3x4 [R | p]:

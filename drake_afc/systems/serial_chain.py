@@ -60,8 +60,8 @@ def serial_chain_of(plant, frame_name: str, context=None) -> SerialChain | None:
                 return None  # a free body
             if not isinstance(joint, WeldJoint):
                 return body_index, X
-            X_PC = (joint.frame_on_parent().GetFixedPoseInBodyFrame() @ joint.X_FM()
-                    @ joint.frame_on_child().GetFixedPoseInBodyFrame().inverse())
+            X_PC = (joint.frame_on_parent().CalcPoseInBodyFrame(context) @ joint.X_FM()
+                    @ joint.frame_on_child().CalcPoseInBodyFrame(context).inverse())
             X = X_PC.GetAsMatrix4() @ X
             body_index = joint.parent_body().index()
         return world, X
@@ -70,7 +70,7 @@ def serial_chain_of(plant, frame_name: str, context=None) -> SerialChain | None:
     body = mobile_ancestor(frame.body().index())
     if body is None:
         return None
-    tool_in_body = body[1] @ frame.GetFixedPoseInBodyFrame().GetAsMatrix4()
+    tool_in_body = body[1] @ frame.CalcPoseInBodyFrame(context).GetAsMatrix4()
     while body is not None and body[0] != world:
         joint = by_child[body[0]]
         if not isinstance(joint, RevoluteJoint):
