@@ -103,13 +103,13 @@ class KinematicsPassThrough(LeafSystem):
             self.DeclareStateOutputPort("generalized_force", held)
 
     def _torque_after_kinematics(self, context) -> np.ndarray:
-        plant, ctx, frame, world, origin = self._plant, self._context, self._frame, self._world, self._origin
         x = self._state.Eval(context)
         if self._law_queries:
             self._displaced.with_pose(x[:7])
             for direction in self._directions:
                 self._displaced(x[:7] + direction)
             return self._torque.Eval(context)
+        plant, ctx, frame, world, origin = self._plant, self._context, self._frame, self._world, self._origin
         plant.SetPositionsAndVelocities(ctx, x)
         plant.CalcRelativeTransform(ctx, world, frame)
         plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, origin, world, world)

@@ -30,6 +30,22 @@ def test_wrench_sums_forces_on_the_tip_with_the_pair_sign():
     np.testing.assert_allclose(wrench[3:], np.cross([0.005, 0.0, 0.0], [0.0, 1.0, 0.0]))
 
 
+def test_the_wrench_has_the_bits_of_the_array_sums():
+    """The Python-float sums give the bits of the array form they replaced: zeros plus each force and each
+    (point - p_E) x force, the cross product written out as np.cross computes it."""
+    rng = np.random.default_rng(5)
+    p_E = rng.normal(size=3)
+    contacts = [(OTHER, TIP, rng.normal(size=3), rng.normal(size=3)), (TIP, OTHER, rng.normal(size=3),
+                                                                       rng.normal(size=3))]
+    expected = np.zeros(6)
+    for body_a, _, force, point in contacts:
+        f = -force if body_a == TIP else force
+        d = point - p_E
+        expected[:3] += f
+        expected[3:] += np.array([d[1] * f[2] - d[2] * f[1], d[2] * f[0] - d[0] * f[2], d[0] * f[1] - d[1] * f[0]])
+    np.testing.assert_array_equal(tip_wrench_from_contacts(contacts, TIP, p_E), expected)
+
+
 def test_noise_is_deterministic_per_seed_and_sample():
     a = sensor_noise_sample(3, 10, 0.5)
     np.testing.assert_array_equal(a, sensor_noise_sample(3, 10, 0.5))
