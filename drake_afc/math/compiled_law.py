@@ -128,14 +128,23 @@ def compile_kernels(parallel: bool = True) -> float:
     With ``parallel`` and no cached law_step (the first run after an install), a helper process compiles
     law_step into the cache while this one compiles the other kernels, then this one loads law_step: numba's
     compiler holds a process-wide lock, so a second process is the only way to use a second core. The per-kernel
-    file locks make either order safe; if the helper fails, this process compiles law_step itself.
+    file locks make either order safe; if the helper fails, this process compiles law_step itself. If the helper is
+    still at work when this side is done, this side compiles the sampled law's kernels (ensure_compiled_for_ticks)
+    in the time it would wait.
     """
+    global _tick_kernels_ready
     start = time.perf_counter()
     helper = _start_compile_helper(_HELPER_KERNELS) if parallel and not _is_cached(law_step) else None
     try:
-        if helper is not None:  # law_step's last callees from this side, while the helper types its first ones
+        if helper is None:
+            _compile_named(tuple(_KERNEL_CALLS))
+        else:  # law_step's last callees from this side, while the helper types its first ones
             _compile_law_step_callees()
-        _compile_named(tuple(_KERNEL_CALLS))  # law_step last: by then the helper has it in the cache
+            _compile_named(tuple(name for name in _KERNEL_CALLS if name not in _HELPER_KERNELS))
+            if helper.poll() is None:  # this side would wait for the helper: the sampled law's kernels meanwhile
+                _compile_named(_TICK_KERNEL_CALLS)
+                _tick_kernels_ready = True
+            _compile_named(_HELPER_KERNELS)  # law_step last: by then the helper has it in the cache
     finally:
         if helper is not None:
             _stop_compile_helper(helper)
