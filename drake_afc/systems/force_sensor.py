@@ -103,9 +103,11 @@ class ForceSensor(LeafSystem):
         self._tip_index = int(tip_body_index)
         self._no_wrench = np.zeros(CONTACT_WRENCH_SIZE)
 
-    def measure(self, context) -> np.ndarray:
-        """The noiseless, unbiased contact wrench at the current inputs."""
-        results = self._contact_results.Eval(context)
+    def measure(self, context, results=None) -> np.ndarray:
+        """The noiseless, unbiased contact wrench at the current inputs (``results``: the contact_results input's
+        value, when the caller has it)."""
+        if results is None:
+            results = self._contact_results.Eval(context)
         X_WB = self._body_poses.Eval(context)[self._tip_index]
         p_WE = X_WB.GetAsMatrix34() @ self._p_BE1  # X_WB.multiply(p_BE) costs ~2x this (overload resolution)
         contacts = ((info.bodyA_index(), info.bodyB_index(), info.contact_force(), info.contact_point())
@@ -116,8 +118,8 @@ class ForceSensor(LeafSystem):
         if self._clean:
             results = self._contact_results.Eval(context)
             # no noise, bias or dropout: the sample is the measurement (zero without a contact), nothing to index
-            wrench = self.measure(context) if results.num_point_pair_contacts() else self._no_wrench
-            discrete_state.get_mutable_vector(self._sample).SetFromVector(wrench)
+            wrench = self.measure(context, results) if results.num_point_pair_contacts() else self._no_wrench
+            discrete_state.set_value(self._sample, wrench)
             return
         t = context.get_time()
         index = context.get_discrete_state(self._index).get_value()[0] + 1.0 if t > 0.0 else 0.0

@@ -416,8 +416,8 @@ class SampledLoop(LeafSystem):
         tick = self._cache.Eval(context)
         t = context.get_time()
         memory = context.get_discrete_state(self._memory).get_value()
-        after = discrete_state.get_mutable_vector(self._memory).get_mutable_value()  # starts as a copy of memory
-        discrete_state.get_mutable_vector(self._torque).SetFromVector(tick.torque)
+        after = discrete_state.get_mutable_value(self._memory)  # starts as a copy of memory
+        discrete_state.set_value(self._torque, tick.torque)
         after[0] = memory[0] + self._period * tick.hold_rate
         if self._adaptive:
             self._law.advance(tick.law.get_value(), tick.d, tick.weights, t, after[self._weights_slot])
@@ -435,10 +435,9 @@ class SampledLoop(LeafSystem):
         if stepped is not None:
             after[self._filter_slot], after[self._activation_slot] = stepped
         if self._estimation.updates and self._starts_update_period(t):
-            groups = [memory[part] for part in self._estimator_slots]
-            updated = self._estimation.update(groups, tick.measured_wrench, tick.d.position, t)
-            for part, values in zip(self._estimator_slots, updated):
-                after[part] = values
+            # in place on the next state's views (they start as the state before the update)
+            self._estimation.update_in_place([after[part] for part in self._estimator_slots], tick.measured_wrench,
+                                             tick.d.position, t)
 
     def _starts_update_period(self, t: float) -> bool:
         """Whether the tick at t (s) is the first at or after a multiple of the estimator's update period."""

@@ -61,15 +61,20 @@ class StiffnessEstimation:
         """The five groups after one update at time t (s) from ``groups`` (read only), the measured ``wrench``
         (6, W, on the robot at E) and the tool ``position`` p (3, m, W; the first three entries of a ``task_pose``).
         Raises RuntimeError on a non-finite position or (strict bound policy) a Theorem-2 violation."""
+        out = [np.array(g, dtype=float) for g in groups]
+        self.update_in_place(out, wrench, position, t)
+        return out
+
+    def update_in_place(self, groups, wrench: np.ndarray, position: np.ndarray, t: float) -> None:
+        """:meth:`update` into ``groups`` (the five float arrays, written in place: the sampled loop passes views of
+        its next state, which starts as a copy of the state before the update)."""
         cfg = self.config
-        k_group, bound_group, status_group, measurement_group, contact_group = (np.array(g, dtype=float)
-                                                                                 for g in groups)
-        out = [k_group, bound_group, status_group, measurement_group, contact_group]
+        k_group, bound_group, status_group, measurement_group, contact_group = groups
         holding, num_skipped = measurement_group.tolist()
         if finite_wrench(wrench) is None:
             # Sensor dropout: no measurement, so no gradient step; K_hat_e holds its last value.
             measurement_group[:] = [1.0, num_skipped + 1]
-            return out
+            return
         if holding:
             measurement_group[:] = [0.0, num_skipped]
         p = np.asarray(position, dtype=float)[:3]
@@ -89,14 +94,14 @@ class StiffnessEstimation:
             history[-1] = K_hat
         contact_group[:3] = (sup.in_contact, sup.lost, sup.contact_since)
         if not sup.update:
-            return out  # E5: no update without contact (or before a re-contact has settled); K_hat is held.
+            return  # E5: no update without contact (or before a re-contact has settled); K_hat is held.
 
         delta = penetration(p, self.surface_point, self.normal)
         if not delta > 0.0:
-            return out  # the tool is not below the surface plane: the measured force is noise or bias, not contact
+            return  # the tool is not below the surface plane: the measured force is noise or bias, not contact
         num_updates, num_violations, num_clamped = status_group
         if cfg.normalized_step is not None and not delta >= cfg.min_penetration:
-            return out  # the normalised step divides by Delta^2
+            return  # the normalised step divides by Delta^2
         eta = update_parameter(cfg, delta)
         bound = stability_bound(delta)
         if not eta < bound:
@@ -126,7 +131,6 @@ class StiffnessEstimation:
         k_group[0] = K_new
         bound_group[0] = bound
         status_group[:] = [num_updates + 1, num_violations, num_clamped]
-        return out
 
 
 class StiffnessEstimator(LeafSystem):
