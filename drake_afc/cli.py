@@ -172,6 +172,10 @@ class _Parser(argparse.ArgumentParser):
 def _import_commands(command: str) -> None:
     """Imports what ``command`` runs (pydrake, Dask, the package), with SIGINT and SIGTERM deferred to its end."""
     with signals_deferred():
+        if command == "run":  # on a cold numba cache its compile helper starts now, working while these import
+            from drake_afc.math import compiled_law
+
+            compiled_law.start_compiling()
         import drake_afc.replay  # noqa: F401
         import drake_afc.simulation  # noqa: F401
         import drake_afc.sweep  # noqa: F401

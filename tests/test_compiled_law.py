@@ -525,6 +525,51 @@ def test_a_cold_compile_takes_the_sampled_kernels_while_the_helper_works(monkeyp
     assert compiled[-1] == "law_step"  # the helper's kernels last
 
 
+def test_start_compiling_hands_its_helper_to_compile_kernels(monkeypatch):
+    """On a cold cache start_compiling starts the helper at once (drake-afc run, before its imports); compile_kernels
+    takes that helper over instead of starting a second one, and ends it."""
+    helper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    started = []
+    monkeypatch.setattr(compiled_law, "_is_cached", lambda dispatcher: False)
+    monkeypatch.setattr(compiled_law, "_start_compile_helper", lambda names: started.append(names) or helper)
+    monkeypatch.setattr(compiled_law, "_compile_seconds", None)
+    monkeypatch.setattr(compiled_law, "_early_helper", None)
+    try:
+        compiled_law.start_compiling()
+        compiled_law.start_compiling()  # once
+        assert started == [compiled_law._HELPER_KERNELS] and helper.poll() is None
+        compiled_law.compile_kernels()
+        assert len(started) == 1 and helper.poll() is not None and compiled_law._early_helper is None
+    finally:
+        helper.kill()
+        helper.wait()
+
+
+def test_start_compiling_does_nothing_on_a_warm_cache(monkeypatch):
+    monkeypatch.setattr(compiled_law, "_is_cached", lambda dispatcher: True)
+    monkeypatch.setattr(compiled_law, "_early_helper", None)
+    monkeypatch.setattr(compiled_law, "_compile_seconds", None)
+    monkeypatch.setattr(compiled_law, "_start_compile_helper", lambda names: pytest.fail("no helper on a warm cache"))
+    compiled_law.start_compiling()
+    assert compiled_law._early_helper is None
+
+
+def test_a_process_that_never_compiles_ends_the_early_helper():
+    """A run that stops before compile_kernels (a bad scenario, Ctrl-C) leaves no helper compiling behind it."""
+    code = (
+        "import subprocess, sys\n"
+        "from drake_afc.math import compiled_law\n"
+        "helper = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])\n"
+        "compiled_law._is_cached = lambda dispatcher: False\n"
+        "compiled_law._start_compile_helper = lambda names: helper\n"
+        "compiled_law.start_compiling()\n"
+        "print(helper.pid)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    pid = int(done.stdout.split()[-1])
+    with pytest.raises(ProcessLookupError):  # terminated and reaped at the exit
+        os.kill(pid, 0)
+
+
 _COLD_COMPILE = """
 import json, sys
 from drake_afc.math import compiled_law

@@ -36,6 +36,7 @@ itself only checks a function's own file, and these kernels span several).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import time
 
@@ -89,7 +90,7 @@ __all__ = [
     "pack_parameters", "set_joint2_reference", "set_joint2_slope", "set_layer_weights", "null_space_values",
     "decomposition_values", "barrier_leaves_torque", "barrier_keeps_acceleration", "law_step", "weight_rates",
     "tick_normalise", "chain_jacobian_and_mass", "displaced_null_spaces", "chain_bias_and_gravity",
-    "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks",
+    "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks", "start_compiling",
 ]
 
 _KERNEL_MODULES = (compiled_layout, compiled_linalg, compiled_chain, compiled_law_step, compiled_update)
@@ -132,9 +133,11 @@ def compile_kernels(parallel: bool = True) -> float:
     still at work when this side is done, this side compiles the sampled law's kernels (ensure_compiled_for_ticks)
     in the time it would wait.
     """
-    global _tick_kernels_ready
+    global _tick_kernels_ready, _early_helper
     start = time.perf_counter()
-    helper = _start_compile_helper(_HELPER_KERNELS) if parallel and not _is_cached(law_step) else None
+    helper, _early_helper = _early_helper, None  # start_compiling's, if it started one
+    if helper is None and parallel and not _is_cached(law_step):
+        helper = _start_compile_helper(_HELPER_KERNELS)
     try:
         if helper is None:
             _compile_named(tuple(_KERNEL_CALLS))
@@ -274,6 +277,27 @@ for _module in _KERNEL_MODULES:  # every @njit dispatcher's compile under its fi
 
 
 _compile_seconds = None  # wall time of this process's compile_kernels(), once it ran
+_early_helper = None  # the helper start_compiling started, until compile_kernels takes it over
+
+
+def start_compiling() -> None:
+    """Starts compile_kernels' helper process now if the cache is cold (the first run after an install), so that it
+    compiles while this process imports pydrake and builds its diagram; compile_kernels then takes it over. A no-op
+    on a warm cache, after compile_kernels ran or once started. A process that ends without compile_kernels ends the
+    helper at exit."""
+    global _early_helper
+    if _early_helper is not None or _compile_seconds is not None or _is_cached(law_step):
+        return
+    _early_helper = _start_compile_helper(_HELPER_KERNELS)
+    if _early_helper is not None:
+        atexit.register(_stop_early_helper)
+
+
+def _stop_early_helper() -> None:
+    global _early_helper
+    if _early_helper is not None:
+        _stop_compile_helper(_early_helper)
+        _early_helper = None
 _tick_kernels_ready = False
 
 
