@@ -70,7 +70,7 @@ from drake_afc.math.compiled_chain import (
     chain_jacobian_and_mass,
     displaced_null_spaces,
 )
-from drake_afc.math.compiled_law_step import law_step
+from drake_afc.math.compiled_law_step import LawKinematics, NullSpaceDifferences, RuleBases, law_step
 from drake_afc.math.compiled_linalg import (
     DECOMPOSITION_NOT_SPD,
     DECOMPOSITION_OK,
@@ -88,7 +88,8 @@ __all__ = [
     "STATUS_OK", "STATUS_PREMISE_NOT_FINITE", "STATUS_FORCE_NOT_FINITE",
     "DECOMPOSITION_OK", "DECOMPOSITION_SINGULAR", "DECOMPOSITION_NOT_SPD",
     "pack_parameters", "set_joint2_reference", "set_joint2_slope", "set_layer_weights", "null_space_values",
-    "decomposition_values", "barrier_leaves_torque", "barrier_keeps_acceleration", "law_step", "weight_rates",
+    "decomposition_values", "barrier_leaves_torque", "barrier_keeps_acceleration", "law_step", "LawKinematics",
+    "NullSpaceDifferences", "RuleBases", "weight_rates",
     "tick_normalise", "chain_jacobian_and_mass", "displaced_null_spaces", "chain_bias_and_gravity",
     "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks", "start_compiling",
 ]
@@ -204,9 +205,10 @@ def _kernel_calls() -> dict:
                                                                  np.array([0.0, 0.0, -9.81]), np.zeros(7),
                                                                  np.zeros(7)),
         "law_step": lambda: law_step(
-            0.0, zeros7, zeros7, position, rotation, np.zeros(6), 0.0, desired, np.zeros(6), True, x,
-            Z, Z_bar, J_bar, 1.0, np.eye(6), Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0, 0.0, 0.0, 1.0, params, centres,
-            inv_widths, centres_b, np.ones((R, 14)), phis, out),
+            0.0, LawKinematics(zeros7, zeros7, position, rotation, np.zeros(6), 0.0, Z, Z_bar, J_bar, 1.0, np.eye(6),
+                               1.0),
+            NullSpaceDifferences(Z, Z_bar, J_bar, Z, Z_bar, J_bar, 0.0), desired, np.zeros(6), True, x, 0.0, 0.0,
+            params, RuleBases(centres, inv_widths, centres_b, np.ones((R, 14))), phis, out),
     }
 
 

@@ -6,6 +6,7 @@ Part of the compiled law (drake_afc.math.compiled_law: the kernels' entry points
 from __future__ import annotations
 
 import math
+import typing
 
 import numpy as np
 from numba import njit
@@ -395,25 +396,70 @@ def _firing_strengths(u, centres, inv_widths, phi, scratch):
     return m
 
 
+class LawKinematics(typing.NamedTuple):
+    """What law_step reads of the projector's decomposition at (q, qdot): the fields of these names of
+    drake_afc.math.decomposition.Decomposition (W, E, task rows [v; w])."""
+
+    q: np.ndarray  # 7, rad
+    qdot: np.ndarray  # 7, rad/s
+    position: np.ndarray  # 3, p_WE (m)
+    rotation: np.ndarray  # 3x3, R_WE
+    task_velocity: np.ndarray  # 6, J qdot
+    null_velocity: float  # Zbar qdot
+    Z: np.ndarray  # 7, the null basis
+    Z_bar: np.ndarray  # 7
+    J_bar: np.ndarray  # 7x6, M^-1 J^T Lambda_x
+    Lambda_v: float  # Z M Z^T
+    Lambda_x: np.ndarray  # 6x6, C order: the task inertia the damping rate limit uses
+    manipulability: float  # where the reference speed governor applies
+
+
+class NullSpaceDifferences(typing.NamedTuple):
+    """The null-space rates along qdot as finite differences (NullSpaceRates.rates): Zdot = (Z_hi - Z_lo) *
+    rate_scale, etc.: forward, hi at q + h qdot, lo at q, rate_scale = 1/h; central, hi/lo at q +- h qdot, rate_scale =
+    1/2h (law_step reads only the joint-2 rows of the Jbar's)."""
+
+    Z_hi: np.ndarray
+    Z_bar_hi: np.ndarray
+    J_bar_hi: np.ndarray
+    Z_lo: np.ndarray
+    Z_bar_lo: np.ndarray
+    J_bar_lo: np.ndarray
+    rate_scale: float  # 1/s
+
+
+class RuleBases(typing.NamedTuple):
+    """The premise's two Gaussian rule bases as law_step evaluates them (PremiseKind.TIME: a on u = t, b = a;
+    TUBE: a on q, b on [q; qdot]): centres (R x n) and inverse widths (R x n) of each."""
+
+    centres_a: np.ndarray
+    inv_widths_a: np.ndarray
+    centres_b: np.ndarray
+    inv_widths_b: np.ndarray
+
+
 @njit(cache=True, error_model="numpy")
-def law_step(t, q, qdot, position, rotation, task_velocity, null_velocity, desired, wrench, use_wrench, x,
-             Z, Z_bar, J_bar, lambda_v, Lambda_x, Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, rate_scale,
-             beta, beta_dot, manipulability, params, centres_a, inv_widths_a, centres_b, inv_widths_b, phis, out):
+def law_step(t, kinematics, differences, desired, wrench, use_wrench, x, beta, beta_dot, params, rules, phis, out):
     """One evaluation of the adaptive law into ``out`` (layout OUTPUT) and ``phis`` (2 x R: the rule bases' firing
     strengths; row 0 drives A_t, G_x, G_v; row 1 B_tx, B_tv). Returns a STATUS_* code.
 
-    Inputs: time t (s), the projector's decomposition at (q, qdot) (position (m), rotation R_WE, J qdot,
-    Zbar qdot, Z, Zbar, Jbar, Lambda_v, Lambda_x (the task inertia the damping rate limit uses)), the desired
-    state (19), the measured wrench [N; N m] (used when ``use_wrench`` and finite), the adaptive state x. The
-    null-space rates along qdot are finite differences (Z_hi - Z_lo) * rate_scale, etc.: forward, hi at q + h qdot,
-    lo at q, rate_scale = 1/h; central, hi/lo at q +- h qdot, rate_scale = 1/2h (NullSpaceRates.rates); only the
-    joint-2 rows of the Jbar's are read. ``beta``/``beta_dot`` the N2 activation, ``manipulability`` where the
-    reference speed governor (ControlLaw.references) applies. ``params`` (layout PARAMETERS, pack_parameters): the
-    law's constants, among them its null mode (adaptive_law.NullMode), robust shape (adaptive_law.RobustShape),
-    premise (PremiseKind.TIME: rule base a on u = t; TUBE: a on q, b on [q; qdot]) and, when governed, the
-    governor's speed limits (rad/s, the fraction applied), applied fully below the first manipulability of its band
-    and blended out up to the second.
+    Inputs: time t (s), the projector's decomposition (:class:`LawKinematics`), the null-space rates along qdot
+    (:class:`NullSpaceDifferences`), the desired state (19), the measured wrench [N; N m] (used when
+    ``use_wrench`` and finite), the adaptive state x, ``beta``/``beta_dot`` the N2 activation, the premise's
+    :class:`RuleBases`. ``params`` (layout PARAMETERS, pack_parameters): the law's constants, among them its null
+    mode (adaptive_law.NullMode), robust shape (adaptive_law.RobustShape), premise kind (PremiseKind) and, when
+    governed, the governor's speed limits (rad/s, the fraction applied), applied fully below the first
+    manipulability of its band and blended out up to the second.
     """
+    q, qdot, position, rotation = kinematics.q, kinematics.qdot, kinematics.position, kinematics.rotation
+    task_velocity, null_velocity = kinematics.task_velocity, kinematics.null_velocity
+    Z, Z_bar, J_bar, lambda_v = kinematics.Z, kinematics.Z_bar, kinematics.J_bar, kinematics.Lambda_v
+    Lambda_x, manipulability = kinematics.Lambda_x, kinematics.manipulability
+    Z_hi, Z_bar_hi, J_bar_hi = differences.Z_hi, differences.Z_bar_hi, differences.J_bar_hi
+    Z_lo, Z_bar_lo, J_bar_lo = differences.Z_lo, differences.Z_bar_lo, differences.J_bar_lo
+    rate_scale = differences.rate_scale
+    centres_a, inv_widths_a = rules.centres_a, rules.inv_widths_a
+    centres_b, inv_widths_b = rules.centres_b, rules.inv_widths_b
     null_mode = int(params[_P_NULL_MODE])
     robust_shape = int(params[_P_ROBUST_SHAPE])
     premise_kind = int(params[_P_PREMISE_KIND])

@@ -291,10 +291,8 @@ class CompiledLaw:
             speed_limits=law.speed_limits if governed else 1.0, speed_band=law.speed_band, governed=governed,
             null_mode=self._null_mode, robust_shape=int(RobustShape[config.robust_shape.upper()]),
             premise_kind=int(premise_kind))
-        self._centres_a = np.ascontiguousarray(rules_a.centres)
-        self._inv_widths_a = _full_inverse_widths(rules_a)
-        self._centres_b = np.ascontiguousarray(rules_b.centres)
-        self._inv_widths_b = _full_inverse_widths(rules_b)
+        self._rules = k.RuleBases(np.ascontiguousarray(rules_a.centres), _full_inverse_widths(rules_a),
+                                  np.ascontiguousarray(rules_b.centres), _full_inverse_widths(rules_b))
         self._gains = update.gain_table  # gamma_k rho_i per estimator row, (5, 7)
         self._sigma, self._robust_rates = update.sigma, update.robust_rates
         self._dead_zone, self._leakage = update.dead_zone, update.robust_leakage
@@ -379,12 +377,13 @@ class CompiledLaw:
                 else:
                     scale = 1.0 / h
         use_wrench = self._compensate and wrench is not None
-        ws.status = self._k.law_step(
-            t, q, qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, desired,
-            wrench if use_wrench else self._no_wrench, use_wrench, x, Z, Z_bar, J_bar, d.Lambda_v,
-            np.ascontiguousarray(d.Lambda_x), Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale, beta,
-            beta_dot, d.manipulability, self._params, self._centres_a, self._inv_widths_a, self._centres_b,
-            self._inv_widths_b, ws.phis, ws.out)
+        k = self._k
+        ws.status = k.law_step(
+            t, k.LawKinematics(q, qdot, d.position, d.rotation, d.task_velocity, d.null_velocity, Z, Z_bar, J_bar,
+                               d.Lambda_v, np.ascontiguousarray(d.Lambda_x), d.manipulability),
+            k.NullSpaceDifferences(Z_hi, Z_bar_hi, J_bar_hi, Z_lo, Z_bar_lo, J_bar_lo, scale), desired,
+            wrench if use_wrench else self._no_wrench, use_wrench, x, beta, beta_dot, params, self._rules, ws.phis,
+            ws.out)
         ws.damped = d.damping > 0.0
         if ws.status == self._k.STATUS_PREMISE_NOT_FINITE:
             self._premise.strengths(t, d.q, d.qdot)  # raises the reference's ValueError naming the input
