@@ -36,6 +36,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_afc.math import compiled_law
 from drake_afc.math.adaptive_law import JOINT2, AdaptiveStateLayout
 from drake_afc.math.control_law import governs_throughout
 from drake_afc.math.force_loop import ForceLoopConfig
@@ -471,6 +472,9 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
         station = station_builder(builder, scenario, top_face)
     # A sampled task-space controller is one system (add_sampled_loop); its projector is not in the diagram.
     sampled = scenario.control_period is not None and not isinstance(scenario.controller, JointInverseDynamics)
+    if sampled and isinstance(scenario.controller, AdaptiveFuzzy):
+        # the sampled law's kernels with the projector's: on a cold cache, while the helper compiles law_step
+        compiled_law.ensure_compiled(ticks=True)
     if sampled:
         projector = make_projector(nominal_plant, TOOL_FRAME, scenario.projector)
     else:

@@ -500,10 +500,11 @@ def test_a_failing_compile_ends_the_compile_helper(monkeypatch):
         helper.wait()
 
 
-@pytest.mark.parametrize("helper_running", [True, False])
-def test_a_cold_compile_takes_the_sampled_kernels_while_the_helper_works(monkeypatch, helper_running):
-    """On a cold cache this process compiles the sampled law's kernels in the time it would wait for the helper
-    (and only then: a helper already done leaves them to ensure_compiled_for_ticks)."""
+@pytest.mark.parametrize("helper_running, ticks", [(True, True), (False, True), (True, False)])
+def test_a_cold_compile_takes_the_sampled_kernels_while_the_helper_works(monkeypatch, helper_running, ticks):
+    """On a cold cache, asked for them (``ticks``: a sampled adaptive law will run), this process compiles the
+    sampled law's kernels in the time it would wait for the helper (and only then: a helper already done, or a
+    continuous run, leaves them to ensure_compiled_for_ticks)."""
     code = "import time; time.sleep(60)" if helper_running else "pass"
     helper = subprocess.Popen([sys.executable, "-c", code])
     if not helper_running:
@@ -515,12 +516,13 @@ def test_a_cold_compile_takes_the_sampled_kernels_while_the_helper_works(monkeyp
     monkeypatch.setattr(compiled_law, "_tick_kernels_ready", False)
     monkeypatch.setattr(compiled_law, "_compile_named", lambda names: (compiled.extend(names), compile_named(names)))
     try:
-        compiled_law.compile_kernels()
+        compiled_law.compile_kernels(ticks=ticks)
     finally:
         helper.kill()
         helper.wait()
-    assert compiled_law._tick_kernels_ready is helper_running
-    assert set(compiled_law._TICK_KERNEL_CALLS) <= set(compiled) if helper_running else not (
+    expected = helper_running and ticks
+    assert compiled_law._tick_kernels_ready is expected
+    assert set(compiled_law._TICK_KERNEL_CALLS) <= set(compiled) if expected else not (
         set(compiled_law._TICK_KERNEL_CALLS) & set(compiled))
     assert compiled[-1] == "law_step"  # the helper's kernels last
 

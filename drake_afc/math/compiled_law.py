@@ -118,7 +118,7 @@ def _start_compile_helper(names: tuple):
 # ---------------------------------------------------------------------------------------------------------
 # Compilation
 # ---------------------------------------------------------------------------------------------------------
-def compile_kernels(parallel: bool = True) -> float:
+def compile_kernels(parallel: bool = True, ticks: bool = False) -> float:
     """Compiles (or loads from the on-disk cache) every kernel for the argument types the controller uses, and
     returns the wall time (s). Raises RuntimeError naming the kernel on a compile failure (no silent fallback).
 
@@ -130,9 +130,9 @@ def compile_kernels(parallel: bool = True) -> float:
     With ``parallel`` and no cached law_step (the first run after an install), a helper process compiles
     law_step into the cache while this one compiles the other kernels, then this one loads law_step: numba's
     compiler holds a process-wide lock, so a second process is the only way to use a second core. The per-kernel
-    file locks make either order safe; if the helper fails, this process compiles law_step itself. If the helper is
-    still at work when this side is done, this side compiles the sampled law's kernels (ensure_compiled_for_ticks)
-    in the time it would wait.
+    file locks make either order safe; if the helper fails, this process compiles law_step itself. With ``ticks`` (a
+    sampled adaptive law will run) and the helper still at work when this side is done, this side compiles the
+    sampled law's kernels (ensure_compiled_for_ticks) in the time it would wait.
     """
     global _tick_kernels_ready, _early_helper
     start = time.perf_counter()
@@ -145,7 +145,7 @@ def compile_kernels(parallel: bool = True) -> float:
         else:  # law_step's last callees from this side, while the helper types its first ones
             _compile_law_step_callees()
             _compile_named(tuple(name for name in _KERNEL_CALLS if name not in _HELPER_KERNELS))
-            if helper.poll() is None:  # this side would wait for the helper: the sampled law's kernels meanwhile
+            if ticks and helper.poll() is None:  # this side would wait for the helper: the sampled law's meanwhile
                 _compile_named(_TICK_KERNEL_CALLS)
                 _tick_kernels_ready = True
             _compile_named(_HELPER_KERNELS)  # law_step last: by then the helper has it in the cache
@@ -303,12 +303,14 @@ def _stop_early_helper() -> None:
 _tick_kernels_ready = False
 
 
-def ensure_compiled() -> float:
-    """compile_kernels() once per process (the controller and the projector share the kernels); returns the time
-    that first call took (s)."""
+def ensure_compiled(ticks: bool = False) -> float:
+    """compile_kernels() once per process (the controller and the projector share the kernels), with ``ticks`` the
+    sampled law's kernels too (ensure_compiled_for_ticks); returns the time that first call took (s)."""
     global _compile_seconds
     if _compile_seconds is None:
-        _compile_seconds = compile_kernels()
+        _compile_seconds = compile_kernels(ticks=ticks)
+    if ticks:
+        ensure_compiled_for_ticks()
     return _compile_seconds
 
 
