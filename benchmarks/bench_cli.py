@@ -11,8 +11,8 @@ other jobs on a shared machine), so the cold figure leaves out reading pydrake's
 Each run is the ``drake-afc`` console script next to this Python (``python -m drake_afc.cli`` without it), in a
 new process, timed from start to exit; the medians of ``--repeats`` runs each are reported. One more cold and
 warm run, instrumented in-process, splits the time into imports, kernel compilation
-(drake_afc.math.compiled_law.compile_kernels), the simulation (metrics.json's ``wall_time_s``) and the rest (building
-the diagram, the nominal prior, writing the figures, replay and diagram).
+(drake_afc.math.compiled_law.compile_kernels and ensure_compiled_for_ticks), the simulation (metrics.json's
+``wall_time_s``) and the rest (building the diagram, the nominal prior, writing the figures, replay and diagram).
 
     .venv/bin/python benchmarks/bench_cli.py [--repeats 3] [--scenario diagrams/paper_fig3.yaml]
 
@@ -45,12 +45,17 @@ import drake_afc.simulation
 t_import = time.perf_counter() - t0
 from drake_afc.math import compiled_law
 spent = {"kernels_s": 0.0}
-_compile = compiled_law.compile_kernels
-def _timed():
-    seconds = _compile()
-    spent["kernels_s"] += seconds
-    return seconds
-compiled_law.compile_kernels = _timed
+def _timed(function):
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            spent["kernels_s"] += time.perf_counter() - start
+    return timed
+compiled_law.compile_kernels = _timed(compiled_law.compile_kernels)
+# the sampled law's kernels, where they are not compiled inside compile_kernels
+compiled_law.ensure_compiled_for_ticks = _timed(compiled_law.ensure_compiled_for_ticks)
 status = cli.main(sys.argv[2:])
 spent.update(imports_s=t_import, main_s=time.perf_counter() - t0 - t_import, status=status)
 with open(sys.argv[1], "w") as stream:
