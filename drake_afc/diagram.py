@@ -222,17 +222,14 @@ def add_reference_impedance_controller(builder: DiagramBuilder, config: Referenc
 
 
 def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: float,
-                 sample_period: float | None = None, override_band: tuple[float, float] | None = None,
-                 name: str = "controller", control_delay: float = 0.0):
+                 sample_period: float | None = None, name: str = "controller", control_delay: float = 0.0):
     """The Theorem-1 law of an ``AdaptiveFuzzy`` config (a FuzzyAdaptiveLaw) or an ``Oracle`` config (an
     OracleLaw) for ``projector``'s nominal model, after the pre-pass that places the rule centres and the nominal
     prior: ``plan`` (a NominalPlan) and ``q0`` (rad); the trajectory-tube premise covers the plan until
     ``contact_time`` (s) or its end (a slide), ``duration`` (s) is the time premise's default horizon.
     ``sample_period`` (s): the sampled law of that tick (what :class:`drake_afc.systems.sampled_loop.SampledLoop`
     runs); None: continuous. ``control_delay`` (s): the loop delay the sampled law is designed for (ControlLaw's
-    tick_design; docs/method.md, "A loop delay"). ``override_band`` (w_enter, w_leave): the manipulability band over
-    which a fallback after the controller (:func:`add_singularity_guard` with those thresholds) blends its own torque
-    in; the adaptive weights are held there in the same proportion. ``name`` labels the log lines."""
+    tick_design; docs/method.md, "A loop delay"). ``name`` labels the log lines."""
     if not isinstance(config, (AdaptiveFuzzy, Oracle)):
         raise TypeError(f"not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
     null_rates = null_space_rates_for(config, projector)
@@ -260,8 +257,7 @@ def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: 
         models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
         initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
     law = FuzzyAdaptiveLaw(config, premise, null_rates, q0, initial_state, joint2_reference, sample_period,
-                           govern_throughout=throughout, correction=correction, override_band=override_band,
-                           control_delay=control_delay)
+                           govern_throughout=throughout, correction=correction, control_delay=control_delay)
     _log.debug("adaptive fuzzy law: %s premise, R = %d, %d states, adapt = %s", premise.kind, config.num_rules,
                law.layout.size, config.adapt)
     return law
@@ -269,8 +265,7 @@ def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: 
 
 def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_port, wrench_port, *,
                                   contact_time: float, duration: float, name: str = "controller",
-                                  wrench_sample_period: float = 1e-3,
-                                  override_band: tuple[float, float] | None = None):
+                                  wrench_sample_period: float = 1e-3):
     """Adds the paper's controller (an ``AdaptiveFuzzy`` config) or its exact-model variant (an ``Oracle``
     config), continuous, to ``builder`` as ``name`` and wires it in a loop with ``projector``:
 
@@ -279,12 +274,14 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     contact wrench) -> contact_wrench, controller.task_force -> projector.task_force. With
     ``config.contact_wrench_filter_time_constant`` > 0 the wrench passes a WrenchFilter (``name``_wrench_filter)
     at ``wrench_sample_period`` (s, the sensor's) first. The law and its pre-pass: :func:`theorem1_law`
-    (``plan``, ``q0``, ``contact_time``, ``duration``, ``override_band``). The joint torques are the projector's
+    (``plan``, ``q0``, ``contact_time``, ``duration``). Behind a singularity guard, connect its ``singular_blend``
+    to the controller's (the weights then adapt only on the share of the torque the law commands). The joint torques
+    are the projector's
     ``generalized_force`` output: connect it to the plant (or through :func:`add_torque_saturation`). A sampled
     controller is :func:`add_sampled_loop`. Returns the controller.
     """
     core = theorem1_law(config, projector, plan, q0, contact_time=contact_time, duration=duration,
-                        override_band=override_band, name=name)
+                        name=name)
     controller = (FuzzyAdaptiveController(core) if isinstance(core, FuzzyAdaptiveLaw) else OracleController(core))
     builder.AddNamedSystem(name, controller)
     builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
@@ -574,8 +571,7 @@ def _add_sampled_controller(builder, scenario: Scenario, handles: DiagramHandles
     else:
         law = theorem1_law(config, handles.projector, handles.plan, handles.q0,
                            contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration,
-                           sample_period=h, override_band=(guard.enter_manipulability, guard.leave_manipulability)
-                           if guard.enabled else None, control_delay=scenario.control_delay)
+                           sample_period=h, control_delay=scenario.control_delay)
     loop = add_sampled_loop(builder, law, handles.projector, h, handles.station.GetOutputPort("state"),
                             handles.station.GetOutputPort("contact_wrench"), nominal_port,
                             force_loop=scenario.force_loop, surface_normal=handles.surface_normal,
@@ -607,6 +603,8 @@ def _add_continuous_controller(builder, scenario: Scenario, handles: DiagramHand
                                                           desired_port, torque_port, controller=scenario.controller)
         torque_port = handles.singularity_guard.GetOutputPort("generalized_force")
         signals["singular_blend"] = handles.singularity_guard.GetOutputPort("singular_blend")
+        if isinstance(handles.controller, FuzzyAdaptiveController):  # its weights adapt on the law's share only
+            builder.Connect(signals["singular_blend"], handles.controller.GetInputPort("singular_blend"))
     if task_force_port is not None:
         signals["task_force"] = task_force_port
     if getattr(handles.controller, "law", None) is not None and handles.controller.law.yields_hold:
@@ -631,12 +629,10 @@ def _add_controller(builder, scenario: Scenario, handles: DiagramHandles, desire
             desired_force=scenario.force_loop.desired_force, contact_time=scenario.trajectory.contact_time)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, (AdaptiveFuzzy, Oracle)):
-        guard = scenario.singularity_guard
         controller = add_fuzzy_adaptive_controller(
             builder, config, projector, handles.plan, handles.q0, desired_port, wrench_port,
             contact_time=scenario.trajectory.contact_time, duration=scenario.simulation_duration,
-            wrench_sample_period=scenario.force_sensor.sample_period,
-            override_band=(guard.enter_manipulability, guard.leave_manipulability) if guard.enabled else None)
+            wrench_sample_period=scenario.force_sensor.sample_period)
         return controller, projector.GetOutputPort("generalized_force"), controller.GetOutputPort("task_force")
     if isinstance(config, JointInverseDynamics):
         controller = add_joint_inverse_dynamics(builder, config, projector, handles.plan, handles.q0,

@@ -195,7 +195,7 @@ def test_ports_and_state_size(projector, rng):
     config = AdaptiveFuzzy(weight_init="zero")
     controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(config, _tube_premise(rng), _null_rates(projector), Q0))
     assert [controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())] == [
-        "kinematics", "desired_task_state", "contact_wrench", "hold_offset"]
+        "kinematics", "desired_task_state", "contact_wrench", "hold_offset", "singular_blend"]
     assert controller.GetOutputPort("task_force").size() == 7
     assert controller.GetOutputPort("sliding_vector").size() == 7
     assert controller.GetOutputPort("hold_offset_rate").size() == 1
@@ -398,6 +398,24 @@ def test_output_and_derivatives_share_one_evaluation(projector, plan, rng, backe
     controller.EvalTimeDerivatives(context)
     controller.GetOutputPort("task_force").Eval(context)
     assert len(calls) == 2
+
+
+def test_the_weights_adapt_on_the_share_of_the_torque_the_guard_leaves(projector, plan, rng):
+    """The singular_blend input beta (a guard's share of the torque) scales the update laws by 1 - beta; unconnected
+    it is 0, and the task force does not read it."""
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero"), _tube_premise(rng),
+                                                          _null_rates(projector), Q0))
+    q, qdot = _state(rng)
+    context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
+    context.SetContinuousState(rng.normal(size=952))
+    free = controller.EvalTimeDerivatives(context).CopyToVector()
+    force = controller.GetOutputPort("task_force").Eval(context).copy()
+    assert np.any(free != 0)
+    for beta in (0.0, 0.25, 1.0):
+        controller.GetInputPort("singular_blend").FixValue(context, [beta])
+        np.testing.assert_allclose(controller.EvalTimeDerivatives(context).CopyToVector(), free * (1.0 - beta),
+                                   rtol=1e-14, atol=0.0)
+        np.testing.assert_array_equal(controller.GetOutputPort("task_force").Eval(context), force)
 
 
 def test_frozen_adaptation_has_zero_derivatives(projector, plan, rng):

@@ -287,7 +287,7 @@ def test_theorem1_law_with_the_exact_model_from_q_zero_stays_within_the_limits()
 def test_adaptive_controller_from_q_zero_is_damped_and_within_the_limits_with_the_brake():
     """Before the guard, the N2 fix and the governor it diverged (10-18x the velocity limits, torques ~1e6 N m,
     > 400 s of wall time for 2 s). 2.5 s: it leaves the guard's region at 1.50 s. With the weights adapting at full
-    gain across the guard's blend (no override_band) it left at 2.12 s and peaked at 1.04x the limits (1.18x with
+    gain across the guard's blend (its singular_blend not read) it left at 2.12 s and peaked at 1.04x the limits (1.18x with
     the brake)."""
     torque_ratio, velocity_ratio, ts = _peak_ratios(["simulation_duration=2.5"])
     assert torque_ratio <= 1.0 and velocity_ratio <= 1.0  # measured 0.067 / 0.91

@@ -32,7 +32,6 @@ from drake_afc.math.adaptive_law import (
     normalisation_period,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
-from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.weight_init import initial_adaptive_state
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 from drake_afc.systems.law_backends import check_backend, make_law_backend, tick_normalisation_at
@@ -71,19 +70,14 @@ class FuzzyAdaptiveLaw:
     def __init__(self, config: AdaptiveFuzzy, premise, null_rates: NullSpaceRates | None, q_ref: np.ndarray,
                  initial_state: np.ndarray | None = None, joint2_reference: float | None = None,
                  sample_period: float | None = None, backend: str = "compiled", govern_throughout: bool = False,
-                 correction: tuple[float, float] | None = None, override_band: tuple[float, float] | None = None,
-                 control_delay: float = 0.0):
+                 correction: tuple[float, float] | None = None, control_delay: float = 0.0):
         if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
             raise ValueError(f"sample_period must be > 0 s or None, got {sample_period}")
-        if override_band is not None and not (0.0 <= override_band[0] < override_band[1]):
-            raise ValueError(f"override_band must be (w_enter, w_leave) with 0 <= w_enter < w_leave, got "
-                             f"{override_band}")
         check_backend(backend)
         config.validate()
         self.config = config
         self.premise = premise
         self.sample_period = sample_period
-        self.override_band = override_band
         self.law = ControlLaw(config, q_ref, null_rates, joint2_reference, govern_throughout, correction,
                               sample_period, control_delay)
         # the period the backend normalises the weight step with (its period / TICK_GAIN_MARGIN): h, or for a loop
@@ -116,9 +110,10 @@ class FuzzyAdaptiveLaw:
     def new_workspace(self):
         return self.backend.new_workspace()
 
-    def adaptation_ramp(self, t: float, cached, manipulability: float) -> float:
+    def adaptation_ramp(self, t: float, cached, guard_share: float = 0.0) -> float:
         """The factor on every adaptation gain at time t (s): the adaptation ramp, 0 when not adapting or while the
-        projector's inverse is damped, times 1 - beta(manipulability) over the override band."""
+        projector's inverse is damped, times 1 - ``guard_share`` (the share beta in [0, 1] of the torque that a
+        fallback downstream commands: the singularity guard's ``singular_blend``; 0 without one)."""
         config = self.config
         ramp = activation_ramp(t, *config.adaptation_ramp)[0] if config.adapt else 0.0
         if ramp > 0.0 and cached.damped:
@@ -126,23 +121,24 @@ class FuzzyAdaptiveLaw:
             # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
             # The weights are held until the decomposition is exact again.
             ramp = 0.0
-        if ramp > 0.0 and self.override_band is not None:
+        if ramp > 0.0 and guard_share > 0.0:
             # anti-windup: the fallback downstream commands the share beta of the torque
-            ramp *= 1.0 - singular_blend(manipulability, *self.override_band)
+            ramp *= 1.0 - guard_share
         return ramp
 
-    def tick_normalisation(self, cached, d, t: float) -> np.ndarray:
+    def tick_normalisation(self, cached, d, t: float, guard_share: float = 0.0) -> np.ndarray:
         """P (7x7) of the tick at an evaluation (adaptive_law.tick_normalisation, the numpy reference; the tick
         applies the backend's): the laws' gains on s (with the adaptation ramp) against the damping at ``d``."""
-        ramp = self.adaptation_ramp(t, cached, d.manipulability)
+        ramp = self.adaptation_ramp(t, cached, guard_share)
         return tick_normalisation_at(self.law, self.update_law, self.backend.regressors(cached), d, ramp,
                                      self._normalisation_period)
 
-    def advance(self, cached, d, x, t: float, out: np.ndarray) -> np.ndarray:
+    def advance(self, cached, d, x, t: float, out: np.ndarray, guard_share: float = 0.0) -> np.ndarray:
         """[Theta; delta_hat] one tick after ``x`` into ``out``: one forward-Euler step of the update laws at the
         evaluation ``cached`` (at ``d``, time t), normalised so that the step is stable at this tick whatever the
-        gains (adaptive_law.tick_normalisation; the identity where the continuous law's step is)."""
-        ramp = self.adaptation_ramp(t, cached, d.manipulability)
+        gains (adaptive_law.tick_normalisation; the identity where the continuous law's step is); ``guard_share``
+        as for :meth:`adaptation_ramp`."""
+        ramp = self.adaptation_ramp(t, cached, guard_share)
         rates = self._rates
         self.backend.rates(cached, x, ramp, rates)
         self.backend.normalise_for_tick(cached, d, ramp, self._normalisation_period, rates)
@@ -161,6 +157,7 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         - desired_task_state
         - contact_wrench
         - hold_offset
+        - singular_blend
         output_ports:
         - task_force
         - sliding_vector
@@ -176,6 +173,8 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
       (diagnostics).
     * ``hold_offset`` (1, rad) in and ``hold_offset_rate`` (1, rad/s) out: N2's moving hold target
       (:class:`drake_afc.systems.task_null_law_system.TaskNullLawSystem`).
+    * ``singular_blend`` (1, optional): the share beta in [0, 1] of this controller's torque that a fallback after
+      it replaces (the singularity guard's output of that name); unconnected: 0 (no fallback).
 
     Continuous state (:class:`drake_afc.math.adaptive_law.AdaptiveStateLayout`): Theta of A_t, B_tx, B_tv, G_x,
     G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (paper 20) (element form, optional
@@ -193,13 +192,12 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
     ``govern_throughout``: the reference speed governor acts at every manipulability (for a start inside the
     singular region, drake_afc.math.control_law.governs_throughout); fixed at construction, like every option.
 
-    ``override_band`` (w_enter, w_leave), dimensionless manipulabilities: where a fallback after this controller
-    (drake_afc.systems.singularity_guard with those thresholds) replaces a share beta(w) of its torque, the update
-    laws are scaled by 1 - beta(w), so the weights learn only in proportion to the torque they command. Without it
-    the weights went on integrating the errors of the fallback's motion: held at w just above w_enter (beta ~ 1),
-    the task force grew to 2.5e4 N in 0.1 s, and once blended back in it spun the arm past 50x its velocity limits
-    (docs/faults.md, "Windup behind the guard"). None: no fallback, the weights are held only where the
-    projector's inverse is damped.
+    Behind a fallback (``singular_blend`` connected to drake_afc.systems.singularity_guard's) the update laws are
+    scaled by 1 - beta, so the weights learn only in proportion to the torque they command. Without it the weights
+    went on integrating the errors of the fallback's motion: held just above the guard's w_enter (beta ~ 1), the
+    task force grew to 2.5e4 N in 0.1 s, and once blended back in it spun the arm past 50x its velocity limits
+    (docs/faults.md, "Windup behind the guard"). Unconnected: the weights are held only where the projector's
+    inverse is damped.
     """
 
     def __init__(self, core: FuzzyAdaptiveLaw):
@@ -214,6 +212,7 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         self._state_scale = float(core.config.weight_state_scale)
         self._scaled_state = np.empty(core.x0.size)  # x = scale * (continuous state), reused
         self.DeclareContinuousState(BasicVector(core.x0 / self._state_scale))
+        self._guard_share = self.DeclareVectorInputPort("singular_blend", 1)
 
     # --- accessors ---------------------------------------------------------------------------------------
     @property
@@ -299,7 +298,8 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         # d/dt [Theta; delta_hat]: the update laws, scaled by the adaptation ramp, written in place
         out = derivatives.get_mutable_vector().get_mutable_value()
         cached = self._cache.Eval(context)
-        ramp = self._core.adaptation_ramp(context.get_time(), cached, self._kinematics.Eval(context).manipulability)
+        share = self._guard_share.Eval(context)[0] if self._guard_share.HasValue(context) else 0.0
+        ramp = self._core.adaptation_ramp(context.get_time(), cached, share)
         self._core.backend.rates(cached, self._state_view(context), ramp, out)
         if self._state_scale != 1.0:
             out /= self._state_scale

@@ -420,7 +420,8 @@ class SampledLoop(LeafSystem):
         discrete_state.set_value(self._torque, tick.torque)
         after[0] = memory[0] + self._period * tick.hold_rate
         if self._adaptive:
-            self._law.advance(tick.law.get_value(), tick.d, tick.weights, t, after[self._weights_slot])
+            # the guard's blend is the share of the torque it commands: the weights adapt on the rest
+            self._law.advance(tick.law.get_value(), tick.d, tick.weights, t, after[self._weights_slot], tick.blend)
         if self._alpha is not None and all_finite(tick.wrench):
             after[self._wrench_slot] = tick.wrench
         if self._adaptation is not None:

@@ -17,9 +17,9 @@ and blends the two with a C1 weight of the manipulability w = sqrt(det J J^T):
 With the target at rest, V = 1/2 qdot^T M qdot + 1/2 e^T K_p e does not increase under tau_guard (the joint damping
 and K_d dissipate), so the motion in the region is damped; it moves the arm along the task directions J still
 has, and the joint damping brakes the rest. The task along the lost directions is not tracked until w rises
-past w_leave. The adaptive controller, built with this band (its ``override_band``), scales its update laws by
-1 - beta, so its weights do not wind up on the errors of the guard's motion, and its reference speed governor
-bounds the catch-up after (drake_afc.systems.fuzzy_adaptive_controller).
+past w_leave. The adaptive controller reads beta (``singular_blend``: its input of that name, or the sampled loop's
+tick) and scales its update laws by 1 - beta, so its weights do not wind up on the errors of the guard's motion,
+and its reference speed governor bounds the catch-up after (drake_afc.systems.fuzzy_adaptive_controller).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads SingularityGuardConfig's field types at run time.
