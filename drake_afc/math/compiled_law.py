@@ -300,6 +300,8 @@ def _stop_early_helper() -> None:
     if _early_helper is not None:
         _stop_compile_helper(_early_helper)
         _early_helper = None
+
+
 _tick_kernels_ready = False
 
 
