@@ -37,7 +37,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_afc.math import compiled_law
-from drake_afc.math.adaptive_law import JOINT2, AdaptiveStateLayout
+from drake_afc.math.adaptive_law import AdaptiveStateLayout
 from drake_afc.math.control_law import governs_throughout
 from drake_afc.math.force_loop import ForceLoopConfig
 from drake_afc.math.joint_motion import joint2_hold_position, plan_joint_motion
@@ -63,7 +63,7 @@ from drake_afc.station import Station, add_station
 from drake_afc.systems.force_display import ForceDisplaySystem
 from drake_afc.systems.force_sensor import ForceSensor
 from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController, FuzzyAdaptiveLaw
-from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle, TaskNullLawConfig
 from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 from drake_afc.systems.null_space_rates import null_space_rates_for
 from drake_afc.systems.oracle_controller import OracleController, OracleLaw
@@ -167,10 +167,10 @@ def add_nominal_trajectory(builder: DiagramBuilder, plan: NominalPlan,
 
 
 def _held_joint(controller) -> dict:
-    """The trajectory adaptation's ``held_joint`` and ``min_abs_z`` for ``controller`` (its config): N2 holds joint
-    2 still with its |Z_2| threshold; any other controller holds no joint (empty)."""
-    if isinstance(controller, (AdaptiveFuzzy, Oracle)) and controller.null_reference == "N2":
-        return {"held_joint": JOINT2, "min_abs_z": controller.null_joint2_min_abs_z}
+    """The trajectory adaptation's ``held_joint`` and ``min_abs_z`` for ``controller`` (its config): the joint its
+    null task holds still (TaskNullLawConfig.held_joint) with its |Z_j| threshold; none for any other (empty)."""
+    if isinstance(controller, TaskNullLawConfig) and controller.held_joint is not None:
+        return {"held_joint": controller.held_joint, "min_abs_z": controller.null_joint2_min_abs_z}
     return {}
 
 

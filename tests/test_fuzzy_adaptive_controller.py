@@ -400,6 +400,15 @@ def test_output_and_derivatives_share_one_evaluation(projector, plan, rng, backe
     assert len(calls) == 2
 
 
+@pytest.mark.parametrize("config_class", [AdaptiveFuzzy, Oracle])
+def test_the_null_task_names_the_joint_it_holds(config_class):
+    """N2 holds joint 2 (index 1) still, what the force loop's approach bound keeps still too; the other null
+    references hold none."""
+    assert config_class(null_reference="N2").held_joint == 1
+    for other in ("N0", "N1", "joint_limits"):
+        assert config_class(null_reference=other).held_joint is None
+
+
 def test_the_weights_adapt_on_the_share_of_the_torque_the_guard_leaves(projector, plan, rng):
     """The singular_blend input beta (a guard's share of the torque) scales the update laws by 1 - beta; unconnected
     it is 0, and the task force does not read it."""

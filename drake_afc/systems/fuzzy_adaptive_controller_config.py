@@ -18,6 +18,7 @@ import math
 import typing
 from dataclasses import dataclass, field
 
+from drake_afc.math.adaptive_law import JOINT2
 from drake_afc.validation import MIN_IK_STEP, is_real, require, require_bool, require_range
 
 PREMISES = ("trajectory_tube", "time")
@@ -183,6 +184,12 @@ class TaskNullLawConfig:
     # noisy sample is a torque step whose wrist transient the integrator resolves with extra steps (2.8x the steps
     # at sigma = 0.05 N; benchmarks/bench_noise_steps.py); the contact force itself changes slowly next to 50 ms.
     contact_wrench_filter_time_constant: float = WORKING_WRENCH_FILTER_TIME_CONSTANT
+
+    @property
+    def held_joint(self) -> typing.Optional[int]:
+        """The joint (0-based) the null task holds still: N2 holds the paper's joint 2; None for the other null
+        references. What the force loop's approach speed bound keeps still too (with null_joint2_min_abs_z)."""
+        return JOINT2 if self.null_reference == "N2" else None
 
     def validate(self, path: str = "controller") -> None:
         _positive_list(self, "sliding_slope", 6, path)
