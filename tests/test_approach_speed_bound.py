@@ -200,24 +200,28 @@ def test_adapter_bounds_its_filter_speed_by_the_joint_limits():
 
 
 def test_the_sampled_adaptation_bounds_its_filter_speed_by_the_joint_limits():
-    """The same adaptation stepped at 1 ms ticks (what the sampled loop runs): activated at the first tick, its
+    """The same adaptation stepped at 1 ms ticks by the sampled loop's kernel: activated at the first tick, its
     filter's speed never passes the bound and reaches it."""
+    from drake_afc.math.compiled_force_loop import TICK_STEPPED, force_loop_tick
     from drake_afc.systems.trajectory_adapter import TrajectoryAdaptation
 
-    config, n, J_bar, Z, d = _soft_surface_adaptation()
+    config, n, J_bar, Z, _ = _soft_surface_adaptation()
     h = 1e-3
     adaptation = TrajectoryAdaptation(config, n, np.zeros(3), 0.0, velocity_limits=LIMITS, held_joint=1,
                                       min_abs_z=0.1)
     nominal = np.zeros(19)
     nominal[3] = 1.0
     filter_state, activation = np.zeros(4), TrajectoryAdaptation.initial_activation()
-    step = force_loop_step(config, h)
+    parameters = adaptation.tick_parameters(force_loop_step(config, h))
     bound = approach_speed_bound(joint_rates_along_normal(J_bar, Z, n, 1, 0.1), LIMITS, config.approach_speed_fraction)
     peak = 0.0
+    desired, loop_state, position = np.zeros(19), np.zeros(5), np.zeros(3)
     for k in range(1000):
         t = k * h
-        filter_state, activation = adaptation.tick(filter_state, activation, nominal, adaptation.x_star(100.0, t),
-                                                   adaptation.force(np.zeros(6)), d, t, step)
+        after, activated = filter_state.copy(), activation.copy()
+        assert force_loop_tick(t, filter_state, activation, 100.0, np.zeros(6), nominal, position, J_bar, Z,
+                               parameters, desired, loop_state, after, activated) == TICK_STEPPED
+        filter_state, activation = after, activated
         assert activation[0] == 1.0 and activation[1] == 0.0  # activated at t = 0 (activation_time), once
         peak = max(peak, abs(filter_state[1]))
     assert peak <= bound * (1 + 1e-9)

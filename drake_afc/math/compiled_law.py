@@ -20,7 +20,9 @@ controller uses) and their compilation; the kernels live in:
   finite-difference rates, s, the firing strengths of the premise (paper 15), the fuzzy estimates, feed-forward,
   damping, -F_ext and the robust term: [F_x; F_n] of (paper 16)-(paper 18);
 * drake_afc.math.compiled_update — :func:`weight_rates`, the update laws (paper 19)-(paper 20) (sigma-modification,
-  dead zone, leakage, ramp), and :func:`tick_normalise`, the sampled law's normalised step.
+  dead zone, leakage, ramp), and :func:`tick_normalise`, the sampled law's normalised step;
+* drake_afc.math.compiled_force_loop — :func:`force_loop_tick`, a sampled loop's trajectory adaptation at one tick
+  (drake_afc.systems.trajectory_adapter.TrajectoryAdaptation, whatever the controller).
 
 All write into caller-owned buffers. Frames and units as in drake_afc.math.adaptive_law: world frame W, tool point
 E, task rows [lin; rot], 7-vectors [F_x (6); F_n (1)]. The controller's state layout is
@@ -43,7 +45,14 @@ import time
 import numpy as np
 
 from drake_afc.kernel_cache import cache_directory, is_cached, locked, start_helper, stop_helper
-from drake_afc.math import compiled_chain, compiled_law_step, compiled_layout, compiled_linalg, compiled_update
+from drake_afc.math import (
+    compiled_chain,
+    compiled_force_loop,
+    compiled_law_step,
+    compiled_layout,
+    compiled_linalg,
+    compiled_update,
+)
 from drake_afc.math.compiled_layout import (
     _CONSEQUENTS_PER_RULE,
     OUT_E,
@@ -80,6 +89,7 @@ from drake_afc.math.compiled_linalg import (
     decomposition_values,
     null_space_values,
 )
+from drake_afc.math.compiled_force_loop import force_loop_tick
 from drake_afc.math.compiled_update import tick_normalise, weight_rates
 
 __all__ = [
@@ -91,10 +101,12 @@ __all__ = [
     "decomposition_values", "barrier_leaves_torque", "barrier_keeps_acceleration", "law_step", "LawKinematics",
     "NullSpaceDifferences", "RuleBases", "weight_rates",
     "tick_normalise", "chain_jacobian_and_mass", "displaced_null_spaces", "chain_bias_and_gravity",
-    "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks", "start_compiling",
+    "force_loop_tick", "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks",
+    "ensure_force_loop_compiled", "start_compiling",
 ]
 
-_KERNEL_MODULES = (compiled_layout, compiled_linalg, compiled_chain, compiled_law_step, compiled_update)
+_KERNEL_MODULES = (compiled_layout, compiled_linalg, compiled_chain, compiled_law_step, compiled_update,
+                   compiled_force_loop)
 _CACHE_DIRECTORY = cache_directory(law_step)  # where the kernels' locks are (beside numba's cache)
 # the cache's plumbing, named here so that a test can replace it
 _is_cached = is_cached
@@ -204,6 +216,10 @@ def _kernel_calls() -> dict:
         "chain_bias_and_gravity": lambda: chain_bias_and_gravity(zeros7, zeros7, *chain[:4],
                                                                  np.array([0.0, 0.0, -9.81]), np.zeros(7),
                                                                  np.zeros(7)),
+        "force_loop_tick": lambda: force_loop_tick(
+            0.0, _read_only(np.zeros(4)), _read_only(np.zeros(3)), 1.0, np.zeros(6), desired.copy(), np.zeros(3),
+            np.zeros((7, 6)), np.zeros(7), np.zeros(1, dtype=compiled_force_loop.FORCE_LOOP_PARAMETERS), np.zeros(19),
+            np.zeros(5), np.zeros(4), np.zeros(3)),
         "law_step": lambda: law_step(
             0.0, LawKinematics(zeros7, zeros7, position, rotation, np.zeros(6), 0.0, Z, Z_bar, J_bar, 1.0, np.eye(6),
                                1.0),
@@ -219,8 +235,8 @@ _KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "b
 # times about equal on a cold cache): the chain's kernels, then law_step (the largest, ~60 % of the time)
 _HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "law_step")
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
-# compile of tick_normalise costs ~2.4 s)
-_TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights")
+# compile of tick_normalise costs ~2.4 s); a sampled force loop's kernel (ensure_force_loop_compiled) among them
+_TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights", "force_loop_tick")
 
 
 def _law_step_callee_signatures() -> dict:
@@ -314,6 +330,18 @@ def ensure_compiled(ticks: bool = False) -> float:
     if ticks:
         ensure_compiled_for_ticks()
     return _compile_seconds
+
+
+def ensure_force_loop_compiled() -> None:
+    """The sampled force loop's kernel (force_loop_tick) compiled or loaded from the cache, once per process (a
+    sampled loop with any controller); a compile failure raises the RuntimeError of compile_kernels."""
+    global _force_loop_ready
+    if not (_force_loop_ready or _tick_kernels_ready):
+        _compile_named(("force_loop_tick",))
+        _force_loop_ready = True
+
+
+_force_loop_ready = False
 
 
 def ensure_compiled_for_ticks() -> None:

@@ -13,7 +13,8 @@ entry ("tick"): the decomposition of the nominal model at the measured state (th
 :meth:`~drake_afc.systems.projector.TaskNullSpaceProjector.compute_at`; the law's null-space rates query the model
 at two displaced configurations too), the wrench filter (stepped at the tick,
 drake_afc.math.wrench_filter), the trajectory adaptation (:class:`~drake_afc.systems.trajectory_adapter.
-TrajectoryAdaptation`), the law (:class:`~drake_afc.systems.fuzzy_adaptive_controller.FuzzyAdaptiveLaw`,
+TrajectoryAdaptation`'s tick, compiled: drake_afc.math.compiled_force_loop), the law
+(:class:`~drake_afc.systems.fuzzy_adaptive_controller.FuzzyAdaptiveLaw`,
 :class:`~drake_afc.systems.oracle_controller.OracleLaw` or :class:`~drake_afc.systems.reference_controller.
 ReferenceImpedanceLaw`), the projection to joint torques, the guard (drake_afc.systems.singularity_guard.
 guarded_torque), then the next states: the weights' normalised step, N2's hold target, the adaptation's exact
@@ -46,6 +47,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
+from drake_afc.math import compiled_law
+from drake_afc.math.compiled_force_loop import TICK_STEPPED, TICK_STIFFNESS_INVALID, force_loop_tick
 from drake_afc.math.delayed_tick import inflight_weights
 from drake_afc.math.finite import all_finite
 from drake_afc.math.force_loop import force_loop_step
@@ -91,8 +94,9 @@ class _Tick:
         self.hold_rate = 0.0  # rad/s
         self.torque = np.zeros(7)
         self.blend = 0.0
-        self.motion = None  # the adaptation's NormalMotion while active
-        self.x_star, self.force = 0.0, None  # the adaptation's x_hat* (m) and measured normal force (N, or None)
+        # the force loop's next states, written by the tick (force_loop_tick) when ``stepped``, and its tool position
+        self.filter_next, self.activation_next, self.stepped = np.zeros(4), np.zeros(3), False
+        self.position = np.zeros(3)
         self.pose_ready = False
 
     def pose(self) -> np.ndarray:
@@ -176,7 +180,10 @@ class SampledLoop(LeafSystem):
             self._alpha = filter_gain(period, wrench_filter_time_constant)
         self._adaptation, self._estimation = adaptation, estimation
         self._guard = guard
-        self._step = force_loop_step(adaptation.config, period) if adaptation is not None else None
+        self._force_loop = None  # the parameter record of the force loop's tick (compiled_force_loop)
+        if adaptation is not None:
+            self._force_loop = adaptation.tick_parameters(force_loop_step(adaptation.config, period))
+            compiled_law.ensure_force_loop_compiled()
 
         self._state_port = self.DeclareVectorInputPort("state", 14)
         self._wrench_port = self.DeclareVectorInputPort("contact_wrench", CONTACT_WRENCH_SIZE)
@@ -359,19 +366,17 @@ class SampledLoop(LeafSystem):
         tick.pose_ready = False
         wrench = tick.measured_wrench = self._wrench_port.Eval(context)
         nominal = tick.nominal = self._nominal_port.Eval(context)
-        adaptation = self._adaptation
-        if adaptation is None:
+        if self._adaptation is None:
             tick.desired[:] = nominal
-        else:
-            activation, filter_state = memory[self._activation_slot], memory[self._filter_slot]
-            tick.x_star = adaptation.x_star(memory[self._estimate_row], t)
-            tick.force = adaptation.force(wrench)
-            active = activation[0] > 0.5
-            tick.motion = (adaptation.normal_motion(filter_state, activation, tick.x_star, tick.force, d, t) if active
-                           else None)
-            tick.desired[:] = adaptation.desired_task_state(nominal, tick.motion)
-            tick.force_loop_state[:] = adaptation.force_loop_state(active, filter_state, nominal, tick.x_star,
-                                                                   tick.force)
+        else:  # the adaptation's outputs at the tick and its states after it (TrajectoryAdaptation, compiled)
+            tick.position[:] = d.position
+            status = force_loop_tick(t, memory[self._filter_slot], memory[self._activation_slot],
+                                     memory[self._estimate_row], wrench, nominal, tick.position, d.J_bar, d.Z,
+                                     self._force_loop, tick.desired, tick.force_loop_state, tick.filter_next,
+                                     tick.activation_next)
+            if status == TICK_STIFFNESS_INVALID:
+                self._adaptation.x_star(memory[self._estimate_row], t)  # raises the RuntimeError naming it
+            tick.stepped = status == TICK_STEPPED
         if self._alpha is not None:
             tick.wrench[:] = filtered_sample(memory[self._wrench_slot], wrench, self._alpha)
         else:
@@ -444,10 +449,8 @@ class SampledLoop(LeafSystem):
     def _advance_force_loop(self, memory: np.ndarray, after: np.ndarray, tick: _Tick, t: float) -> None:
         """The adaptation's step and, at the first tick of an update period T_u, the estimator's update (both
         from the state before this tick, as the continuous diagram's simultaneous events)."""
-        stepped = self._adaptation.tick(memory[self._filter_slot], memory[self._activation_slot], tick.nominal,
-                                        tick.x_star, tick.force, tick.d, t, self._step, tick.motion)
-        if stepped is not None:
-            after[self._filter_slot], after[self._activation_slot] = stepped
+        if tick.stepped:
+            after[self._filter_slot], after[self._activation_slot] = tick.filter_next, tick.activation_next
         if self._estimation.updates and self._starts_update_period(t):
             # in place on the next state's views (they start as the state before the update)
             self._estimation.update_in_place([after[part] for part in self._estimator_slots], tick.measured_wrench,

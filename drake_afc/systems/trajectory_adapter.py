@@ -18,6 +18,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
+from drake_afc.math.compiled_force_loop import pack_force_loop_parameters
 from drake_afc.math.faults import finite_wrench
 from drake_afc.math.force_loop import (
     ForceLoopConfig,
@@ -59,8 +60,9 @@ class NormalMotion(typing.NamedTuple):
 
 class TrajectoryAdaptation:
     """The adaptation of the nominal trajectory as a plain object (no Drake context): what
-    :class:`TrajectoryAdapter` computes at its state and the sampled loop (drake_afc.systems.sampled_loop) at each
-    tick. Arguments as TrajectoryAdapter's. The activation state is [active (0/1), t_a (s), |xdot_c(t_a)| (m/s)]."""
+    :class:`TrajectoryAdapter` computes at its state, and the reference of what the sampled loop
+    (drake_afc.systems.sampled_loop) computes at each tick with the compiled :meth:`tick_parameters` kernel.
+    Arguments as TrajectoryAdapter's. The activation state is [active (0/1), t_a (s), |xdot_c(t_a)| (m/s)]."""
 
     def __init__(self, config: ForceLoopConfig, surface_normal, surface_point, activation_time: float,
                  velocity_limits=None, held_joint: int | None = None, min_abs_z: float = 0.1):
@@ -85,6 +87,15 @@ class TrajectoryAdaptation:
         self.surface_point = p_e
         # the measured depth needs the tool position: an adaptation of a robot (velocity_limits given) has it
         self.measures_depth = velocity_limits is not None and config.measured_depth_margin is not None
+
+    def tick_parameters(self, step: ForceLoopStep) -> np.ndarray:
+        """The parameter record of drake_afc.math.compiled_force_loop.force_loop_tick (what a sampled loop runs for
+        :meth:`tick` and the tick's outputs) for the exact steps ``step`` of its tick."""
+        return pack_force_loop_parameters(
+            normal=self.normal, surface_point=self.surface_point, x_e=self.x_e, config=self.config,
+            activation_time=self.activation_time, time_tolerance=self._time_tolerance,
+            velocity_limits=self.velocity_limits, held_joint=self.held_joint, min_abs_z=self.min_abs_z,
+            measures_depth=self.measures_depth, step=step)
 
     @property
     def needs_kinematics(self) -> bool:
@@ -170,8 +181,10 @@ class TrajectoryAdaptation:
     def tick(self, filter_state, activation, nominal, x_star: float, f: float | None, d, t: float,
              step: ForceLoopStep, motion: NormalMotion | None = None):
         """One tick of the sampled adaptation: (filter state, activation state) after it, or None if nothing
-        changes (inactive and not activating). ``x_star`` and ``f`` as for :meth:`normal_motion`; ``motion``: its
-        result at this tick when active (what the outputs computed), else computed here."""
+        changes (inactive and not activating). The reference of the compiled tick a sampled loop runs
+        (drake_afc.math.compiled_force_loop.force_loop_tick, tests/test_compiled_force_loop.py). ``x_star`` and
+        ``f`` as for :meth:`normal_motion`; ``motion``: its result at this tick when active (what the outputs
+        computed), else computed here."""
         if activation[0] > 0.5:
             if motion is None:
                 motion = self.normal_motion(filter_state, activation, x_star, f, d, t)
@@ -241,7 +254,8 @@ class TrajectoryAdapter(LeafSystem):
 
     A sampled loop (scenario ``control_period``) runs the same adaptation once per tick inside
     drake_afc.systems.sampled_loop, stepped exactly for the inputs held over the tick
-    (:meth:`TrajectoryAdaptation.tick`); this system is the continuous one.
+    (:meth:`TrajectoryAdaptation.tick`, compiled: drake_afc.math.compiled_force_loop); this system is the continuous
+    one.
 
     Outputs:
 

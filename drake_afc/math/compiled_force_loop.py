@@ -1,0 +1,213 @@
+"""The sampled force loop's tick as one compiled kernel: the trajectory adaptation of a sampled controller.
+
+What drake_afc.systems.trajectory_adapter.TrajectoryAdaptation computes at one tick of a sampled loop (its
+``x_star``, ``force``, ``normal_motion``, ``desired_task_state``, ``force_loop_state`` and ``tick``, the
+functions of drake_afc.math.force_loop they call) with the same formulas in the same order, in one call: x_hat*
+(paper 33), the measured normal force, the approach speed bound along n and its ramp, the filter's target (x_hat*
+or the measured contact's secant depth), the filter and target-impedance rates (paper 39), the adapted
+``desired_task_state`` (paper 40) and the exact held-input step of the filter and the impedance over the tick
+(or, while inactive, the activation check). ``tests/test_compiled_force_loop.py`` compares it with that reference
+over the adaptation's options and branches.
+
+The parameters are one record (:data:`FORCE_LOOP_PARAMETERS`, built by :func:`pack_force_loop_parameters`): the
+surface, the config's gains, the robot's velocity limits and the tick's exact steps (drake_afc.math.force_loop.
+ForceLoopStep). Frames and units as the reference: world frame W, n the surface normal into the environment, m,
+m/s, N; the ``desired_task_state`` layout of drake_afc.math.task_state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from drake_afc.math.task_state import DesiredTaskState, DESIRED_TASK_STATE_SIZE
+
+__all__ = ["FORCE_LOOP_PARAMETERS", "TICK_INACTIVE", "TICK_STEPPED", "TICK_STIFFNESS_INVALID",
+           "pack_force_loop_parameters", "force_loop_tick"]
+
+FORCE_LOOP_PARAMETERS = np.dtype([
+    ("normal", "f8", (3,)),  # n (unit, W)
+    ("surface_point", "f8", (3,)),  # p_e (m, W)
+    ("x_e", "f8"),  # n^T p_e (m)
+    ("desired_force", "f8"),  # F_d (N)
+    ("contact_threshold", "f8"),  # f_on (N)
+    ("filter_frequency", "f8"),  # omega_f (rad/s)
+    ("target_inertia", "f8"), ("target_damping", "f8"), ("target_stiffness", "f8"),  # M_m, B_m, K_m
+    ("activation_time", "f8"), ("time_tolerance", "f8"),  # t_c (s, inf: on contact only) and its tolerance (s)
+    ("limited", "?"),  # whether the approach speed is bounded (the robot's velocity limits are known)
+    ("velocity_limits", "f8", (7,)),  # rad/s
+    ("approach_speed_fraction", "f8"), ("approach_ramp_time", "f8"),
+    ("held_joint", "i8"), ("min_abs_z", "f8"),  # the joint N2 holds still (-1: none) and its |Z_j| threshold
+    ("measures_depth", "?"), ("measured_depth_margin", "f8"),
+    ("filter_linear", "f8", (2, 3)), ("filter_clipped", "f8", (2, 3)), ("impedance", "f8", (2, 3)),  # [Phi Gamma]
+], align=True)
+"""The record of :func:`force_loop_tick`'s parameters (one element of an array of this dtype)."""
+
+TICK_INACTIVE = 0  # inactive and not activating: the next states are the current ones
+TICK_STEPPED = 1  # the next filter and activation states are written
+TICK_STIFFNESS_INVALID = -1  # K_hat not finite or not > 0 (the reference raises RuntimeError)
+
+
+def _slot_starts() -> tuple[int, int, int]:
+    """The first entries of p_d, pdot_d and pddot_d in ``desired_task_state`` (three consecutive entries each)."""
+    probe = DesiredTaskState.unpack(np.arange(DESIRED_TASK_STATE_SIZE, dtype=float))
+    starts = []
+    for part in (probe.position, probe.linear_velocity, probe.linear_acceleration):
+        start = int(part[0])
+        assert np.array_equal(part, np.arange(start, start + 3)), "task_state's translational parts are contiguous"
+        starts.append(start)
+    return tuple(starts)
+
+
+_P, _V, _A = _slot_starts()
+
+
+def pack_force_loop_parameters(*, normal, surface_point, x_e: float, config, activation_time: float,
+                               time_tolerance: float, velocity_limits, held_joint, min_abs_z: float,
+                               measures_depth: bool, step) -> np.ndarray:
+    """The parameter record (an array of one :data:`FORCE_LOOP_PARAMETERS`) of a TrajectoryAdaptation's values:
+    ``config`` its ForceLoopConfig, ``velocity_limits`` (rad/s, 7) or None (no speed bound), ``held_joint`` an
+    index or None, ``step`` the ForceLoopStep of the tick."""
+    p = np.zeros(1, dtype=FORCE_LOOP_PARAMETERS)
+    r = p[0]
+    r["normal"], r["surface_point"], r["x_e"] = normal, surface_point, x_e
+    r["desired_force"], r["contact_threshold"] = config.desired_force, config.contact_threshold
+    r["filter_frequency"] = config.filter_frequency
+    r["target_inertia"], r["target_damping"] = config.target_inertia, config.target_damping
+    r["target_stiffness"] = config.target_stiffness
+    r["activation_time"], r["time_tolerance"] = activation_time, time_tolerance
+    r["limited"] = velocity_limits is not None
+    if velocity_limits is not None:
+        r["velocity_limits"] = velocity_limits
+        r["approach_speed_fraction"] = config.approach_speed_fraction
+    r["approach_ramp_time"] = config.approach_ramp_time
+    r["held_joint"] = -1 if held_joint is None else int(held_joint)
+    r["min_abs_z"] = min_abs_z
+    r["measures_depth"] = bool(measures_depth)
+    if measures_depth:
+        r["measured_depth_margin"] = config.measured_depth_margin
+    for name in ("filter_linear", "filter_clipped", "impedance"):
+        Phi, Gamma = getattr(step, name)
+        r[name][:, :2], r[name][:, 2] = Phi, Gamma[:, 0]
+    return p
+
+
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _speed_bound(p, J_bar, Z, elapsed, initial_speed):
+    """TrajectoryAdaptation.speed_bound: the ramped approach speed bound (m/s) ``elapsed`` s after the activation
+    (joint_rates_along_normal, approach_speed_bound, ramped_speed_bound); inf without velocity limits."""
+    if not p.limited:
+        return math.inf
+    n = p.normal
+    rates = np.empty(7)
+    for i in range(7):
+        rates[i] = J_bar[i, 0] * n[0] + J_bar[i, 1] * n[1] + J_bar[i, 2] * n[2]
+    j = p.held_joint
+    if j >= 0:
+        z_j = Z[j]
+        if abs(z_j) >= p.min_abs_z:
+            inverse = 1.0 / z_j
+        else:
+            inverse = z_j / (p.min_abs_z * p.min_abs_z)
+        c = rates[j] * inverse
+        for i in range(7):
+            rates[i] = rates[i] - Z[i] * c
+    least = math.inf
+    for i in range(7):
+        if abs(rates[i]) > 0.0:
+            least = min(least, p.velocity_limits[i] / abs(rates[i]))
+    full = p.approach_speed_fraction * least if least < math.inf else math.inf
+    if elapsed >= p.approach_ramp_time or not math.isfinite(full):
+        return full
+    fraction = max(elapsed, 0.0) / p.approach_ramp_time
+    return initial_speed + (full - initial_speed) * fraction
+
+
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _target(p, x_star, has_force, f, position):
+    """TrajectoryAdaptation.target: x_hat*, or the depth the measured contact supports where x_hat* is deeper."""
+    if not (p.measures_depth and has_force and f > p.contact_threshold):
+        return x_star
+    n, p_e = p.normal, p.surface_point
+    delta = n[0] * (position[0] - p_e[0]) + n[1] * (position[1] - p_e[1]) + n[2] * (position[2] - p_e[2])
+    if not (f > p.contact_threshold and delta > 0.0):
+        return x_star  # min(x_star, x_e + inf)
+    depth = (1.0 + p.measured_depth_margin) * p.desired_force * delta / f
+    return min(x_star, p.x_e + depth)
+
+
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _step(phi_gamma, a, b, u):
+    """[Phi Gamma] [a; b; u]: one exact held-input step of a 2-state linear system."""
+    return (phi_gamma[0, 0] * a + phi_gamma[0, 1] * b + phi_gamma[0, 2] * u,
+            phi_gamma[1, 0] * a + phi_gamma[1, 1] * b + phi_gamma[1, 2] * u)
+
+
+@njit(cache=True, error_model="numpy")
+def force_loop_tick(t, filter_state, activation, K_hat, wrench, nominal, position, J_bar, Z, params, desired,
+                    loop_state, filter_next, activation_next):
+    """One tick of the sampled adaptation at time t (s) from the filter state [x_c, xdot_c, E, Edot], the activation
+    state [active, t_a, |xdot_c(t_a)|], the estimate K_hat (N/m), the sensor's ``wrench`` (6, NaN: none), the plan
+    ``nominal`` (19) and the tool position and Jbar, Z of the nominal model at the tick.
+
+    Writes the tick's ``desired`` task state (19) and ``force_loop_state`` (5, [active, x_hat*, x_c, E, f]) and, on
+    TICK_STEPPED, the states after the tick into ``filter_next`` (4) and ``activation_next`` (3). Returns
+    TICK_STEPPED, TICK_INACTIVE (nothing changes; the outputs are the plan's) or TICK_STIFFNESS_INVALID (nothing
+    written)."""
+    p = params[0]
+    if not (math.isfinite(K_hat) and K_hat > 0.0):
+        return TICK_STIFFNESS_INVALID
+    n = p.normal
+    F_d = p.desired_force
+    x_star = p.x_e + F_d / K_hat
+    has_force = True
+    for i in range(6):
+        if not math.isfinite(wrench[i]):
+            has_force = False
+    f = -(n[0] * wrench[0] + n[1] * wrench[1] + n[2] * wrench[2]) if has_force else math.nan
+    f_impedance = f if has_force else F_d
+    for i in range(DESIRED_TASK_STATE_SIZE):
+        desired[i] = nominal[i]
+    loop_state[1], loop_state[4] = x_star, f
+    active = activation[0] > 0.5
+    if active:
+        x_c, xdot_c, E, Edot = filter_state[0], filter_state[1], filter_state[2], filter_state[3]
+        bound = _speed_bound(p, J_bar, Z, t - activation[1], activation[2])
+        target = _target(p, x_star, has_force, f, position)
+        # the rates at the tick (reference_filter_derivatives, target_impedance_derivatives)
+        w = p.filter_frequency
+        if 0.5 * w * abs(target - x_c) <= bound:
+            xddot_c = w * w * (target - x_c) - 2.0 * w * xdot_c
+        else:
+            xddot_c = 2.0 * w * (math.copysign(bound, target - x_c) - xdot_c)
+        Eddot = (F_d - f_impedance - p.target_damping * Edot - p.target_stiffness * E) / p.target_inertia
+        # paper 40: the normal components replaced by x_d = x_c + E and its rates
+        for start, value in ((_P, x_c + E), (_V, xdot_c + Edot), (_A, xddot_c + Eddot)):
+            along = n[0] * desired[start] + n[1] * desired[start + 1] + n[2] * desired[start + 2]
+            shift = value - along
+            for k in range(3):
+                desired[start + k] += shift * n[k]
+        loop_state[0], loop_state[2], loop_state[3] = 1.0, x_c, E
+        for k in range(3):
+            activation_next[k] = activation[k]
+    else:
+        x0 = n[0] * nominal[_P] + n[1] * nominal[_P + 1] + n[2] * nominal[_P + 2]
+        loop_state[0], loop_state[2], loop_state[3] = 0.0, x0, 0.0
+        by_force = has_force and f > p.contact_threshold
+        by_time = t >= p.activation_time - p.time_tolerance
+        if not (by_force or by_time):
+            return TICK_INACTIVE
+        xdot0 = n[0] * nominal[_V] + n[1] * nominal[_V + 1] + n[2] * nominal[_V + 2]
+        x_c, xdot_c, E, Edot = x0, xdot0, 0.0, 0.0
+        activation_next[0], activation_next[1], activation_next[2] = 1.0, t, abs(xdot0)
+        bound = _speed_bound(p, J_bar, Z, 0.0, abs(xdot0))
+        target = _target(p, x_star, has_force, f, position)
+    # advance_normal_motion: the filter's regime at the tick's start, each part stepped exactly
+    if 0.5 * p.filter_frequency * abs(target - x_c) <= bound:
+        filter_next[0], filter_next[1] = _step(p.filter_linear, x_c, xdot_c, target)
+    else:
+        filter_next[0], filter_next[1] = _step(p.filter_clipped, x_c, xdot_c, math.copysign(bound, target - x_c))
+    filter_next[2], filter_next[3] = _step(p.impedance, E, Edot, F_d - f_impedance)
+    return TICK_STEPPED
