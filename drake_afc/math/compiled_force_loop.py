@@ -94,57 +94,6 @@ def pack_force_loop_parameters(*, normal, surface_point, x_e: float, config, act
     return p
 
 
-@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
-def _speed_bound(p, J_bar, Z, elapsed, initial_speed):
-    """TrajectoryAdaptation.speed_bound: the ramped approach speed bound (m/s) ``elapsed`` s after the activation
-    (joint_rates_along_normal, approach_speed_bound, ramped_speed_bound); inf without velocity limits."""
-    if not p.limited:
-        return math.inf
-    n = p.normal
-    rates = np.empty(7)
-    for i in range(7):
-        rates[i] = J_bar[i, 0] * n[0] + J_bar[i, 1] * n[1] + J_bar[i, 2] * n[2]
-    j = p.held_joint
-    if j >= 0:
-        z_j = Z[j]
-        if abs(z_j) >= p.min_abs_z:
-            inverse = 1.0 / z_j
-        else:
-            inverse = z_j / (p.min_abs_z * p.min_abs_z)
-        c = rates[j] * inverse
-        for i in range(7):
-            rates[i] = rates[i] - Z[i] * c
-    least = math.inf
-    for i in range(7):
-        if abs(rates[i]) > 0.0:
-            least = min(least, p.velocity_limits[i] / abs(rates[i]))
-    full = p.approach_speed_fraction * least if least < math.inf else math.inf
-    if elapsed >= p.approach_ramp_time or not math.isfinite(full):
-        return full
-    fraction = max(elapsed, 0.0) / p.approach_ramp_time
-    return initial_speed + (full - initial_speed) * fraction
-
-
-@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
-def _target(p, x_star, has_force, f, position):
-    """TrajectoryAdaptation.target: x_hat*, or the depth the measured contact supports where x_hat* is deeper."""
-    if not (p.measures_depth and has_force and f > p.contact_threshold):
-        return x_star
-    n, p_e = p.normal, p.surface_point
-    delta = n[0] * (position[0] - p_e[0]) + n[1] * (position[1] - p_e[1]) + n[2] * (position[2] - p_e[2])
-    if not (f > p.contact_threshold and delta > 0.0):
-        return x_star  # min(x_star, x_e + inf)
-    depth = (1.0 + p.measured_depth_margin) * p.desired_force * delta / f
-    return min(x_star, p.x_e + depth)
-
-
-@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
-def _step(phi_gamma, a, b, u):
-    """[Phi Gamma] [a; b; u]: one exact held-input step of a 2-state linear system."""
-    return (phi_gamma[0, 0] * a + phi_gamma[0, 1] * b + phi_gamma[0, 2] * u,
-            phi_gamma[1, 0] * a + phi_gamma[1, 1] * b + phi_gamma[1, 2] * u)
-
-
 @njit(cache=True, error_model="numpy")
 def force_loop_tick(t, filter_state, activation, K_hat, wrench, nominal, position, J_bar, Z, params, desired,
                     loop_state, filter_next, activation_next):
@@ -174,22 +123,7 @@ def force_loop_tick(t, filter_state, activation, K_hat, wrench, nominal, positio
     active = activation[0] > 0.5
     if active:
         x_c, xdot_c, E, Edot = filter_state[0], filter_state[1], filter_state[2], filter_state[3]
-        bound = _speed_bound(p, J_bar, Z, t - activation[1], activation[2])
-        target = _target(p, x_star, has_force, f, position)
-        # the rates at the tick (reference_filter_derivatives, target_impedance_derivatives)
-        w = p.filter_frequency
-        if 0.5 * w * abs(target - x_c) <= bound:
-            xddot_c = w * w * (target - x_c) - 2.0 * w * xdot_c
-        else:
-            xddot_c = 2.0 * w * (math.copysign(bound, target - x_c) - xdot_c)
-        Eddot = (F_d - f_impedance - p.target_damping * Edot - p.target_stiffness * E) / p.target_inertia
-        # paper 40: the normal components replaced by x_d = x_c + E and its rates
-        for start, value in ((_P, x_c + E), (_V, xdot_c + Edot), (_A, xddot_c + Eddot)):
-            along = n[0] * desired[start] + n[1] * desired[start + 1] + n[2] * desired[start + 2]
-            shift = value - along
-            for k in range(3):
-                desired[start + k] += shift * n[k]
-        loop_state[0], loop_state[2], loop_state[3] = 1.0, x_c, E
+        elapsed, initial_speed = t - activation[1], activation[2]
         for k in range(3):
             activation_next[k] = activation[k]
     else:
@@ -201,13 +135,61 @@ def force_loop_tick(t, filter_state, activation, K_hat, wrench, nominal, positio
             return TICK_INACTIVE
         xdot0 = n[0] * nominal[_V] + n[1] * nominal[_V + 1] + n[2] * nominal[_V + 2]
         x_c, xdot_c, E, Edot = x0, xdot0, 0.0, 0.0
-        activation_next[0], activation_next[1], activation_next[2] = 1.0, t, abs(xdot0)
-        bound = _speed_bound(p, J_bar, Z, 0.0, abs(xdot0))
-        target = _target(p, x_star, has_force, f, position)
-    # advance_normal_motion: the filter's regime at the tick's start, each part stepped exactly
-    if 0.5 * p.filter_frequency * abs(target - x_c) <= bound:
-        filter_next[0], filter_next[1] = _step(p.filter_linear, x_c, xdot_c, target)
-    else:
-        filter_next[0], filter_next[1] = _step(p.filter_clipped, x_c, xdot_c, math.copysign(bound, target - x_c))
-    filter_next[2], filter_next[3] = _step(p.impedance, E, Edot, F_d - f_impedance)
+        elapsed, initial_speed = 0.0, abs(xdot0)  # activated at this tick
+        activation_next[0], activation_next[1], activation_next[2] = 1.0, t, initial_speed
+
+    # TrajectoryAdaptation.speed_bound: joint_rates_along_normal, approach_speed_bound, ramped_speed_bound
+    bound = math.inf
+    if p.limited:
+        rates = np.empty(7)
+        for i in range(7):
+            rates[i] = J_bar[i, 0] * n[0] + J_bar[i, 1] * n[1] + J_bar[i, 2] * n[2]
+        j = p.held_joint
+        if j >= 0:  # with N2's null motion that keeps joint j still (its damped division below min_abs_z)
+            z_j = Z[j]
+            inverse = 1.0 / z_j if abs(z_j) >= p.min_abs_z else z_j / (p.min_abs_z * p.min_abs_z)
+            c = rates[j] * inverse
+            for i in range(7):
+                rates[i] = rates[i] - Z[i] * c
+        least = math.inf
+        for i in range(7):
+            if abs(rates[i]) > 0.0:
+                least = min(least, p.velocity_limits[i] / abs(rates[i]))
+        bound = p.approach_speed_fraction * least if least < math.inf else math.inf
+        if elapsed < p.approach_ramp_time and math.isfinite(bound):
+            bound = initial_speed + (bound - initial_speed) * (max(elapsed, 0.0) / p.approach_ramp_time)
+
+    # TrajectoryAdaptation.target: x_hat*, or the depth the measured contact supports where x_hat* is deeper
+    target = x_star
+    if p.measures_depth and has_force and f > p.contact_threshold:
+        p_e = p.surface_point
+        delta = n[0] * (position[0] - p_e[0]) + n[1] * (position[1] - p_e[1]) + n[2] * (position[2] - p_e[2])
+        if delta > 0.0:  # (else the secant says nothing: min(x_hat*, x_e + inf))
+            target = min(x_star, p.x_e + (1.0 + p.measured_depth_margin) * F_d * delta / f)
+
+    w = p.filter_frequency
+    linear = 0.5 * w * abs(target - x_c) <= bound  # the filter's regime at the tick's start
+    if active:
+        # the rates at the tick (reference_filter_derivatives, target_impedance_derivatives)
+        if linear:
+            xddot_c = w * w * (target - x_c) - 2.0 * w * xdot_c
+        else:
+            xddot_c = 2.0 * w * (math.copysign(bound, target - x_c) - xdot_c)
+        Eddot = (F_d - f_impedance - p.target_damping * Edot - p.target_stiffness * E) / p.target_inertia
+        # paper 40: the normal components replaced by x_d = x_c + E and its rates
+        for start, value in ((_P, x_c + E), (_V, xdot_c + Edot), (_A, xddot_c + Eddot)):
+            shift = value - (n[0] * desired[start] + n[1] * desired[start + 1] + n[2] * desired[start + 2])
+            for k in range(3):
+                desired[start + k] += shift * n[k]
+        loop_state[0], loop_state[2], loop_state[3] = 1.0, x_c, E
+
+    # advance_normal_motion: each part's exact step over the tick, [Phi Gamma] [state; held input]
+    m = p.filter_linear if linear else p.filter_clipped
+    u = target if linear else math.copysign(bound, target - x_c)
+    filter_next[0] = m[0, 0] * x_c + m[0, 1] * xdot_c + m[0, 2] * u
+    filter_next[1] = m[1, 0] * x_c + m[1, 1] * xdot_c + m[1, 2] * u
+    m = p.impedance
+    u = F_d - f_impedance
+    filter_next[2] = m[0, 0] * E + m[0, 1] * Edot + m[0, 2] * u
+    filter_next[3] = m[1, 0] * E + m[1, 1] * Edot + m[1, 2] * u
     return TICK_STEPPED

@@ -235,7 +235,7 @@ _KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "b
 # times about equal on a cold cache): the chain's kernels, then law_step (the largest, ~60 % of the time)
 _HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "law_step")
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
-# compile of tick_normalise costs ~2.4 s); a sampled force loop's kernel (ensure_force_loop_compiled) among them
+# compile of tick_normalise costs ~2.2 s); a sampled force loop's kernel (ensure_force_loop_compiled) among them
 _TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights", "force_loop_tick")
 
 
