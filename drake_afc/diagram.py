@@ -301,17 +301,17 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     return controller
 
 
-def add_sampled_loop(builder: DiagramBuilder, law, projector, period: float, state_port, wrench_port,
+def add_sampled_loop(builder: DiagramBuilder, law, projector, control_period: float, state_port, wrench_port,
                      nominal_task_state_port, *, force_loop: ForceLoopConfig | None = None, surface_normal=None,
                      surface_point=None, contact_time: float = math.inf, guard: SingularityGuardConfig | None = None,
                      name: str = "controller") -> SampledLoop:
     """Adds a sampled task-space controller as one system (:class:`drake_afc.systems.sampled_loop.SampledLoop`, its
-    whole tick one discrete update of period ``period`` s) and connects its inputs: ``state_port`` (the arm's
+    whole tick one discrete update every ``control_period`` s) and connects its inputs: ``state_port`` (the arm's
     [q; qdot], e.g. the station's ``state``), ``wrench_port`` (the sensor's ``contact_wrench``) and
     ``nominal_task_state_port`` (the plan, :func:`add_nominal_trajectory`). Connect its ``actuation`` output to
     the station's ``actuation``.
 
-    ``law``: :func:`theorem1_law` with ``control_period=period``, or a ReferenceImpedanceLaw. ``projector``: the
+    ``law``: :func:`theorem1_law` with the same ``control_period``, or a ReferenceImpedanceLaw. ``projector``: the
     nominal model's TaskNullSpaceProjector (it need not be in the diagram). ``force_loop`` (enabled) with
     ``surface_normal`` (unit, into the surface), ``surface_point`` (m, world, on the plane the tool point touches)
     and ``contact_time`` (s): the stiffness estimator and the trajectory adaptation, whose approach speed is
@@ -327,10 +327,10 @@ def add_sampled_loop(builder: DiagramBuilder, law, projector, period: float, sta
                                           velocity_limits=limits, **_held_joint(law.config))
     if guard is not None:  # the barrier's rate at the law's (delayed) damping share of the tick
         share = law.law.tick_design.damping if getattr(law, "law", None) is not None else 1.0
-        guard = tick_speed_barrier(speed_barrier_for(guard, law.config), period, share)
+        guard = tick_speed_barrier(speed_barrier_for(guard, law.config), control_period, share)
     filter_time_constant = getattr(law.config, "contact_wrench_filter_time_constant", 0.0)
     loop = builder.AddNamedSystem(name, SampledLoop(
-        period, projector, law, wrench_filter_time_constant=filter_time_constant, adaptation=adaptation,
+        control_period, projector, law, wrench_filter_time_constant=filter_time_constant, adaptation=adaptation,
         estimation=estimation,
         guard=(guard, JointSpeedLimits(limits, free_acceleration_bound(projector.nominal_plant)))
         if guard is not None and guard.enabled else None))

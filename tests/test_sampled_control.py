@@ -25,7 +25,7 @@ def test_the_sampled_weights_take_one_euler_step_of_the_continuous_update_law():
     assert not any(isinstance(system, ZeroOrderHold) for system in sampled.GetSystems())  # the loop holds it
     c_root, s_root = continuous.CreateDefaultContext(), sampled.CreateDefaultContext()
     controller_c, loop = c_handles.controller, s_handles.controller
-    assert loop.period == h
+    assert loop.control_period == h
     assert loop.CreateDefaultContext().num_continuous_states() == 0
     assert loop.CreateDefaultContext().num_discrete_state_groups() == 2  # the held torque, the packed memory
     # The same state at t = 1.5 s (adaptation fully on): the Euler step is h times the continuous rates.

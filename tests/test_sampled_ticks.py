@@ -79,7 +79,7 @@ def _activate_force_loop(diagram, simulator) -> SampledLoop:
 
 def test_only_the_plant_has_a_continuous_state_when_sampled():
     diagram, handles = build_diagram(load_scenario(SAMPLED, ["output.record_replay=false"]))
-    assert handles.adapter is None and handles.controller.period == TICK
+    assert handles.adapter is None and handles.controller.control_period == TICK
     assert isinstance(handles.controller, SampledLoop)
     stateful = {system.get_name(): system.num_continuous_states() for system in leaf_systems(diagram)
                 if system.num_continuous_states()}

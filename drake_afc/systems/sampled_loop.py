@@ -146,10 +146,10 @@ class SampledLoop(LeafSystem):
     (:attr:`record_layout`).
 
     Args:
-        period: the tick h (s, > 0).
+        control_period: the tick h (s, > 0).
         projector: the TaskNullSpaceProjector of the nominal model (used for its decomposition; it need not be in
             any diagram).
-        law: a FuzzyAdaptiveLaw or OracleLaw built with ``control_period=period``, or a ReferenceImpedanceLaw.
+        law: a FuzzyAdaptiveLaw or OracleLaw built with the same ``control_period``, or a ReferenceImpedanceLaw.
         wrench_filter_time_constant: tau (s) of the low-pass filter on the wrench the Theorem-1 laws' -F_ext
             feed-forward reads, stepped once per tick (0: the sample itself).
         adaptation: the force loop's TrajectoryAdaptation, or None (no force loop: the plan is the reference).
@@ -157,13 +157,13 @@ class SampledLoop(LeafSystem):
         guard: (SingularityGuardConfig, joint velocity limits in rad/s) of the fallback, or None.
     """
 
-    def __init__(self, period: float, projector, law, *, wrench_filter_time_constant: float = 0.0,
+    def __init__(self, control_period: float, projector, law, *, wrench_filter_time_constant: float = 0.0,
                  adaptation: TrajectoryAdaptation | None = None, estimation: StiffnessEstimation | None = None,
                  guard=None):
         super().__init__()
-        period = float(period)
+        period = float(control_period)
         if not (math.isfinite(period) and period > 0.0):
-            raise ValueError(f"SampledLoop: the period must be a finite number > 0 s, got {period!r}")
+            raise ValueError(f"SampledLoop: the control period must be a finite number > 0 s, got {control_period!r}")
         if isinstance(law, (FuzzyAdaptiveLaw, OracleLaw)) and law.control_period != period:
             raise ValueError(f"SampledLoop: the law was built for a tick of {law.control_period} s, not {period} s")
         if not isinstance(law, (FuzzyAdaptiveLaw, OracleLaw, ReferenceImpedanceLaw)):
@@ -293,7 +293,7 @@ class SampledLoop(LeafSystem):
 
     # --- accessors ---------------------------------------------------------------------------------------
     @property
-    def period(self) -> float:
+    def control_period(self) -> float:
         """The tick h (s)."""
         return self._period
 
