@@ -159,7 +159,7 @@ def _soft_surface_adaptation():
     rng = np.random.default_rng(4)
     J_bar, Z, _ = _random_decomposition(rng)
     config = ForceLoopConfig(desired_force=20.0, initial_stiffness=100.0, approach_ramp_time=0.05)
-    return config, np.array([0.0, 0.0, -1.0]), J_bar, Z, SimpleNamespace(J_bar=J_bar, Z=Z)
+    return config, np.array([0.0, 0.0, -1.0]), J_bar, Z, SimpleNamespace(J_bar=J_bar, Z=Z, position=np.zeros(3))
 
 
 def test_adapter_bounds_its_filter_speed_by_the_joint_limits():

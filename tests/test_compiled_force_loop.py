@@ -1,5 +1,6 @@
-"""The sampled force loop's compiled tick (drake_afc.math.compiled_force_loop.force_loop_tick) against its reference,
-TrajectoryAdaptation's methods, over the adaptation's options and branches and over the config's fields."""
+"""The force loop's compiled kernels (drake_afc.math.compiled_force_loop: the sampled loop's force_loop_tick, the
+continuous adapter's normal_motion_rates) against their reference, TrajectoryAdaptation's methods, over the
+adaptation's options and branches and over the config's fields."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from drake_afc.math.compiled_force_loop import (
     TICK_STEPPED,
     TICK_STIFFNESS_INVALID,
     force_loop_tick,
+    normal_motion_rates,
 )
 from drake_afc.math.force_loop import ForceLoopConfig, force_loop_step
 from drake_afc.math.task_state import DesiredTaskState
@@ -53,6 +55,24 @@ def _compiled(adaptation, step, filter_state, activation, K_hat, wrench, nominal
     status = force_loop_tick(t, filter_state, activation, K_hat, wrench, nominal, d.position.copy(), d.J_bar, d.Z,
                              adaptation.tick_parameters(step), desired, loop_state, filter_next, activation_next)
     return status, desired, loop_state, filter_next, activation_next
+
+
+def _reference_rates(adaptation, filter_state, activation, K_hat, wrench, nominal, d, t):
+    """What the continuous TrajectoryAdapter computed at a state before the kernel: (status, desired,
+    force_loop_state, the filter state's derivative or None while inactive)."""
+    x_star, f = adaptation.x_star(K_hat, t), adaptation.force(wrench)
+    active = activation[0] > 0.5
+    motion = adaptation.normal_motion(filter_state, activation, x_star, f, d, t) if active else None
+    return (TICK_STEPPED if active else TICK_INACTIVE, adaptation.desired_task_state(nominal, motion),
+            adaptation.force_loop_state(active, filter_state, nominal, x_star, f),
+            np.asarray(motion.rates) if active else None)
+
+
+def _compiled_rates(adaptation, filter_state, activation, K_hat, wrench, nominal, d, t):
+    desired, loop_state, rates = np.zeros(19), np.zeros(5), np.full(4, np.nan)
+    status = normal_motion_rates(t, filter_state, activation, K_hat, wrench, nominal, d.position.copy(), d.J_bar, d.Z,
+                                 adaptation.tick_parameters(), desired, loop_state, rates)
+    return status, desired, loop_state, rates if status == TICK_STEPPED else None
 
 
 def _case(rng, *, active: bool, force: str, clipped: bool, elapsed: float, held_z: float):
@@ -113,6 +133,27 @@ def test_the_compiled_tick_computes_what_the_adaptation_computes(limits, held_jo
         _assert_same(_reference(adaptation, step, *case), _compiled(adaptation, step, *case))
 
 
+@pytest.mark.parametrize("limits, held_joint, measured_depth", [
+    (True, 1, 0.05), (True, None, None), (False, None, None)])
+@pytest.mark.parametrize("active, force, clipped, elapsed, held_z", [
+    (True, "contact", False, 0.5, 0.4), (True, "contact", True, 0.05, 0.03), (True, "nan", True, 0.5, 0.4),
+    (False, "contact", False, 0.0, 0.4), (False, "nan", False, 0.0, 0.4)])
+def test_the_continuous_kernel_computes_what_the_adapter_computes(limits, held_joint, measured_depth, active, force,
+                                                                  clipped, elapsed, held_z):
+    config = dataclasses.replace(ForceLoopConfig(), measured_depth_margin=measured_depth)
+    adaptation = _adaptation(config, limits=limits, held_joint=held_joint)
+    rng = np.random.default_rng(zlib.crc32(repr((limits, held_joint, active, force, clipped, held_z)).encode()))
+    for _ in range(20):
+        case = _case(rng, active=active, force=force, clipped=clipped, elapsed=elapsed, held_z=held_z)
+        reference, compiled = _reference_rates(adaptation, *case), _compiled_rates(adaptation, *case)
+        assert compiled[0] == reference[0]
+        for expected, got in zip(reference[1:], compiled[1:]):
+            if expected is None:
+                assert got is None
+            else:
+                np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
+
+
 def test_the_activation_by_time_and_its_tolerance():
     adaptation, step = _adaptation(activation_time=2.5), force_loop_step(ForceLoopConfig(), H)
     rng = np.random.default_rng(7)
@@ -132,11 +173,12 @@ def test_an_invalid_estimate_is_reported_not_used():
         with pytest.raises(RuntimeError, match="stiffness_estimate"):
             adaptation.x_star(K_hat, 1.0)
         assert _compiled(adaptation, step, *case)[0] == TICK_STIFFNESS_INVALID
+        assert _compiled_rates(adaptation, *case)[0] == TICK_STIFFNESS_INVALID
 
 
 @pytest.mark.parametrize("field", TICK_FIELDS)
 def test_each_field_the_tick_reads_has_a_case(field):
-    """Changing the field changes the tick's result on these cases, and the kernel follows the reference."""
+    """Changing the field changes the tick's result on these cases, and both kernels follow the reference."""
     base = ForceLoopConfig()
     # a threshold within the cases' contact forces (1-8 N), a fraction within (0, 1], the others 1.7 times theirs
     value = {"contact_threshold": 4.0, "approach_speed_fraction": 0.4}.get(field, getattr(base, field) * 1.7)
@@ -151,6 +193,9 @@ def test_each_field_the_tick_reads_has_a_case(field):
             adaptation, step = _adaptation(config), force_loop_step(config, H)
             reference, compiled = _reference(adaptation, step, *case), _compiled(adaptation, step, *case)
             _assert_same(reference, compiled)
+            continuous, compiled_rates = _reference_rates(adaptation, *case), _compiled_rates(adaptation, *case)
+            if continuous[0] == TICK_STEPPED:  # the continuous kernel's rates too
+                np.testing.assert_allclose(compiled_rates[3], continuous[3], rtol=1e-12, atol=1e-15)
             results.append(np.concatenate([np.ravel(value) for value in compiled[1:]]))
         moved |= not np.array_equal(*results)
     assert moved, f"no case depends on force_loop.{field}"

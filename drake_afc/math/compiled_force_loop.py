@@ -1,16 +1,19 @@
-"""The sampled force loop's tick as one compiled kernel: the trajectory adaptation of a sampled controller.
+"""The force loop's trajectory adaptation as compiled kernels: a sampled loop's tick and the continuous adapter's
+values at one state.
 
-What drake_afc.systems.trajectory_adapter.TrajectoryAdaptation computes at one tick of a sampled loop (its
-``x_star``, ``force``, ``normal_motion``, ``desired_task_state``, ``force_loop_state`` and ``tick``, the
-functions of drake_afc.math.force_loop they call) with the same formulas in the same order, in one call: x_hat*
-(paper 33), the measured normal force, the approach speed bound along n and its ramp, the filter's target (x_hat*
-or the measured contact's secant depth), the filter and target-impedance rates (paper 39), the adapted
-``desired_task_state`` (paper 40) and the exact held-input step of the filter and the impedance over the tick
-(or, while inactive, the activation check). ``tests/test_compiled_force_loop.py`` compares it with that reference
-over the adaptation's options and branches.
+What drake_afc.systems.trajectory_adapter.TrajectoryAdaptation computes (its ``x_star``, ``force``,
+``normal_motion``, ``desired_task_state``, ``force_loop_state`` and ``tick``, the functions of
+drake_afc.math.force_loop they call) with the same formulas in the same order: x_hat* (paper 33), the measured
+normal force, the approach speed bound along n and its ramp, the filter's target (x_hat* or the measured contact's
+secant depth), the filter and target-impedance rates (paper 39) and the adapted ``desired_task_state`` (paper 40);
+then :func:`normal_motion_rates` returns the state's time derivative (the continuous TrajectoryAdapter) and
+:func:`force_loop_tick` the exact held-input step of the filter and the impedance over a tick or, while inactive,
+the activation check (the sampled loop). TrajectoryAdaptation's methods are the readable reference;
+``tests/test_compiled_force_loop.py`` compares both kernels with it over the adaptation's options and branches and
+the config's fields.
 
 The parameters are one record (:data:`FORCE_LOOP_PARAMETERS`, built by :func:`pack_force_loop_parameters`): the
-surface, the config's gains, the robot's velocity limits and the tick's exact steps (drake_afc.math.force_loop.
+surface, the config's gains, the robot's velocity limits and a tick's exact steps (drake_afc.math.force_loop.
 ForceLoopStep). Frames and units as the reference: world frame W, n the surface normal into the environment, m,
 m/s, N; the ``desired_task_state`` layout of drake_afc.math.task_state.
 """
@@ -25,7 +28,7 @@ from numba import njit
 from drake_afc.math.task_state import DesiredTaskState, DESIRED_TASK_STATE_SIZE
 
 __all__ = ["FORCE_LOOP_PARAMETERS", "TICK_INACTIVE", "TICK_STEPPED", "TICK_STIFFNESS_INVALID",
-           "pack_force_loop_parameters", "force_loop_tick"]
+           "pack_force_loop_parameters", "force_loop_tick", "normal_motion_rates"]
 
 FORCE_LOOP_PARAMETERS = np.dtype([
     ("normal", "f8", (3,)),  # n (unit, W)
@@ -45,8 +48,8 @@ FORCE_LOOP_PARAMETERS = np.dtype([
 ], align=True)
 """The record of :func:`force_loop_tick`'s parameters (one element of an array of this dtype)."""
 
-TICK_INACTIVE = 0  # inactive and not activating: the next states are the current ones
-TICK_STEPPED = 1  # the next filter and activation states are written
+TICK_INACTIVE = 0  # inactive (and, at a tick, not activating: the next states are the current ones)
+TICK_STEPPED = 1  # active: the rates (continuous) or the next filter and activation states (a tick) are written
 TICK_STIFFNESS_INVALID = -1  # K_hat not finite or not > 0 (the reference raises RuntimeError)
 
 
@@ -66,10 +69,11 @@ _P, _V, _A = _slot_starts()
 
 def pack_force_loop_parameters(*, normal, surface_point, x_e: float, config, activation_time: float,
                                time_tolerance: float, velocity_limits, held_joint, min_abs_z: float,
-                               measures_depth: bool, step) -> np.ndarray:
+                               measures_depth: bool, step=None) -> np.ndarray:
     """The parameter record (an array of one :data:`FORCE_LOOP_PARAMETERS`) of a TrajectoryAdaptation's values:
     ``config`` its ForceLoopConfig, ``velocity_limits`` (rad/s, 7) or None (no speed bound), ``held_joint`` an
-    index or None, ``step`` the ForceLoopStep of the tick."""
+    index or None, ``step`` the ForceLoopStep of a sampled loop's tick (None for the continuous adapter: the steps
+    stay zero, :func:`normal_motion_rates` does not read them)."""
     p = np.zeros(1, dtype=FORCE_LOOP_PARAMETERS)
     r = p[0]
     r["normal"], r["surface_point"], r["x_e"] = normal, surface_point, x_e
@@ -88,56 +92,35 @@ def pack_force_loop_parameters(*, normal, surface_point, x_e: float, config, act
     r["measures_depth"] = bool(measures_depth)
     if measures_depth:
         r["measured_depth_margin"] = config.measured_depth_margin
-    for name in ("filter_linear", "filter_clipped", "impedance"):
+    for name in ("filter_linear", "filter_clipped", "impedance") if step is not None else ():
         Phi, Gamma = getattr(step, name)
         r[name][:, :2], r[name][:, 2] = Phi, Gamma[:, 0]
     return p
 
 
-@njit(cache=True, error_model="numpy")
-def force_loop_tick(t, filter_state, activation, K_hat, wrench, nominal, position, J_bar, Z, params, desired,
-                    loop_state, filter_next, activation_next):
-    """One tick of the sampled adaptation at time t (s) from the filter state [x_c, xdot_c, E, Edot], the activation
-    state [active, t_a, |xdot_c(t_a)|], the estimate K_hat (N/m), the sensor's ``wrench`` (6, NaN: none), the plan
-    ``nominal`` (19) and the tool position and Jbar, Z of the nominal model at the tick.
-
-    Writes the tick's ``desired`` task state (19) and ``force_loop_state`` (5, [active, x_hat*, x_c, E, f]) and, on
-    TICK_STEPPED, the states after the tick into ``filter_next`` (4) and ``activation_next`` (3). Returns
-    TICK_STEPPED, TICK_INACTIVE (nothing changes; the outputs are the plan's) or TICK_STIFFNESS_INVALID (nothing
-    written)."""
-    p = params[0]
-    if not (math.isfinite(K_hat) and K_hat > 0.0):
-        return TICK_STIFFNESS_INVALID
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _measurement(p, K_hat, wrench, nominal, desired, loop_state):
+    """(x_hat* (m), whether the wrench is finite, f (N, NaN without one), the impedance's force (N)) at K_hat and the
+    sensor's ``wrench``: TrajectoryAdaptation.x_star, force and impedance_force. Copies the plan into ``desired`` and
+    writes x_hat* and f into ``loop_state``."""
     n = p.normal
-    F_d = p.desired_force
-    x_star = p.x_e + F_d / K_hat
+    x_star = p.x_e + p.desired_force / K_hat
     has_force = True
     for i in range(6):
         if not math.isfinite(wrench[i]):
             has_force = False
     f = -(n[0] * wrench[0] + n[1] * wrench[1] + n[2] * wrench[2]) if has_force else math.nan
-    f_impedance = f if has_force else F_d
     for i in range(DESIRED_TASK_STATE_SIZE):
         desired[i] = nominal[i]
     loop_state[1], loop_state[4] = x_star, f
-    active = activation[0] > 0.5
-    if active:
-        x_c, xdot_c, E, Edot = filter_state[0], filter_state[1], filter_state[2], filter_state[3]
-        elapsed, initial_speed = t - activation[1], activation[2]
-        for k in range(3):
-            activation_next[k] = activation[k]
-    else:
-        x0 = n[0] * nominal[_P] + n[1] * nominal[_P + 1] + n[2] * nominal[_P + 2]
-        loop_state[0], loop_state[2], loop_state[3] = 0.0, x0, 0.0
-        by_force = has_force and f > p.contact_threshold
-        by_time = t >= p.activation_time - p.time_tolerance
-        if not (by_force or by_time):
-            return TICK_INACTIVE
-        xdot0 = n[0] * nominal[_V] + n[1] * nominal[_V + 1] + n[2] * nominal[_V + 2]
-        x_c, xdot_c, E, Edot = x0, xdot0, 0.0, 0.0
-        elapsed, initial_speed = 0.0, abs(xdot0)  # activated at this tick
-        activation_next[0], activation_next[1], activation_next[2] = 1.0, t, initial_speed
+    return x_star, has_force, f, f if has_force else p.desired_force
 
+
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _motion(p, x_c, xdot_c, E, Edot, elapsed, initial_speed, x_star, has_force, f, f_impedance, position, J_bar, Z):
+    """(speed bound (m/s), target (m), whether the filter is linear, xddot_c, Eddot) at the filter state:
+    TrajectoryAdaptation.normal_motion's values for an activation ``elapsed`` s ago at ``initial_speed`` (m/s)."""
+    n = p.normal
     # TrajectoryAdaptation.speed_bound: joint_rates_along_normal, approach_speed_bound, ramped_speed_bound
     bound = math.inf
     if p.limited:
@@ -158,38 +141,113 @@ def force_loop_tick(t, filter_state, activation, K_hat, wrench, nominal, positio
         bound = p.approach_speed_fraction * least if least < math.inf else math.inf
         if elapsed < p.approach_ramp_time and math.isfinite(bound):
             bound = initial_speed + (bound - initial_speed) * (max(elapsed, 0.0) / p.approach_ramp_time)
-
     # TrajectoryAdaptation.target: x_hat*, or the depth the measured contact supports where x_hat* is deeper
     target = x_star
     if p.measures_depth and has_force and f > p.contact_threshold:
         p_e = p.surface_point
         delta = n[0] * (position[0] - p_e[0]) + n[1] * (position[1] - p_e[1]) + n[2] * (position[2] - p_e[2])
         if delta > 0.0:  # (else the secant says nothing: min(x_hat*, x_e + inf))
-            target = min(x_star, p.x_e + (1.0 + p.measured_depth_margin) * F_d * delta / f)
-
+            target = min(x_star, p.x_e + (1.0 + p.measured_depth_margin) * p.desired_force * delta / f)
+    # reference_filter_derivatives (its regime) and target_impedance_derivatives
     w = p.filter_frequency
-    linear = 0.5 * w * abs(target - x_c) <= bound  # the filter's regime at the tick's start
-    if active:
-        # the rates at the tick (reference_filter_derivatives, target_impedance_derivatives)
-        if linear:
-            xddot_c = w * w * (target - x_c) - 2.0 * w * xdot_c
-        else:
-            xddot_c = 2.0 * w * (math.copysign(bound, target - x_c) - xdot_c)
-        Eddot = (F_d - f_impedance - p.target_damping * Edot - p.target_stiffness * E) / p.target_inertia
-        # paper 40: the normal components replaced by x_d = x_c + E and its rates
-        for start, value in ((_P, x_c + E), (_V, xdot_c + Edot), (_A, xddot_c + Eddot)):
-            shift = value - (n[0] * desired[start] + n[1] * desired[start + 1] + n[2] * desired[start + 2])
-            for k in range(3):
-                desired[start + k] += shift * n[k]
-        loop_state[0], loop_state[2], loop_state[3] = 1.0, x_c, E
+    linear = 0.5 * w * abs(target - x_c) <= bound
+    if linear:
+        xddot_c = w * w * (target - x_c) - 2.0 * w * xdot_c
+    else:
+        xddot_c = 2.0 * w * (math.copysign(bound, target - x_c) - xdot_c)
+    Eddot = (p.desired_force - f_impedance - p.target_damping * Edot - p.target_stiffness * E) / p.target_inertia
+    return bound, target, linear, xddot_c, Eddot
 
+
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _adapt(p, desired, loop_state, x_c, xdot_c, E, Edot, xddot_c, Eddot):
+    """paper 40 into ``desired`` (the plan): the normal components replaced by x_d = x_c + E and its rates
+    (adapt_desired_task_state); the active ``loop_state``."""
+    n = p.normal
+    for start, value in ((_P, x_c + E), (_V, xdot_c + Edot), (_A, xddot_c + Eddot)):
+        shift = value - (n[0] * desired[start] + n[1] * desired[start + 1] + n[2] * desired[start + 2])
+        for k in range(3):
+            desired[start + k] += shift * n[k]
+    loop_state[0], loop_state[2], loop_state[3] = 1.0, x_c, E
+
+
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _inactive(p, nominal, loop_state):
+    """n^T p_d0 (m), the inactive ``loop_state`` written."""
+    n = p.normal
+    x0 = n[0] * nominal[_P] + n[1] * nominal[_P + 1] + n[2] * nominal[_P + 2]
+    loop_state[0], loop_state[2], loop_state[3] = 0.0, x0, 0.0
+    return x0
+
+
+@njit(cache=True, error_model="numpy")
+def normal_motion_rates(t, filter_state, activation, K_hat, wrench, nominal, position, J_bar, Z, params, desired,
+                        loop_state, rates):
+    """The continuous adapter's values at one state (TrajectoryAdapter) at time t (s): the filter state [x_c, xdot_c,
+    E, Edot], the activation state [active, t_a, |xdot_c(t_a)|], K_hat (N/m), the sensor's ``wrench`` (6, NaN: none),
+    the plan ``nominal`` (19) and the tool position and Jbar, Z of the nominal model (read only with velocity limits
+    or the measured depth).
+
+    Writes ``desired`` (19), ``force_loop_state`` (5) and, active, the state's time derivative [xdot_c, xddot_c, Edot,
+    Eddot] into ``rates``. Returns TICK_STEPPED (active), TICK_INACTIVE (the plan; ``rates`` not written) or
+    TICK_STIFFNESS_INVALID (nothing written)."""
+    p = params[0]
+    if not (math.isfinite(K_hat) and K_hat > 0.0):
+        return TICK_STIFFNESS_INVALID
+    x_star, has_force, f, f_impedance = _measurement(p, K_hat, wrench, nominal, desired, loop_state)
+    if not activation[0] > 0.5:
+        _inactive(p, nominal, loop_state)
+        return TICK_INACTIVE
+    x_c, xdot_c, E, Edot = filter_state[0], filter_state[1], filter_state[2], filter_state[3]
+    _, _, _, xddot_c, Eddot = _motion(p, x_c, xdot_c, E, Edot, t - activation[1], activation[2], x_star, has_force, f,
+                                      f_impedance, position, J_bar, Z)
+    _adapt(p, desired, loop_state, x_c, xdot_c, E, Edot, xddot_c, Eddot)
+    rates[0], rates[1], rates[2], rates[3] = xdot_c, xddot_c, Edot, Eddot
+    return TICK_STEPPED
+
+
+@njit(cache=True, error_model="numpy")
+def force_loop_tick(t, filter_state, activation, K_hat, wrench, nominal, position, J_bar, Z, params, desired,
+                    loop_state, filter_next, activation_next):
+    """One tick of the sampled adaptation at time t (s) from the filter state [x_c, xdot_c, E, Edot], the activation
+    state [active, t_a, |xdot_c(t_a)|], the estimate K_hat (N/m), the sensor's ``wrench`` (6, NaN: none), the plan
+    ``nominal`` (19) and the tool position and Jbar, Z of the nominal model at the tick.
+
+    Writes the tick's ``desired`` task state (19) and ``force_loop_state`` (5, [active, x_hat*, x_c, E, f]) and, on
+    TICK_STEPPED, the states after the tick into ``filter_next`` (4) and ``activation_next`` (3). Returns
+    TICK_STEPPED, TICK_INACTIVE (nothing changes; the outputs are the plan's) or TICK_STIFFNESS_INVALID (nothing
+    written)."""
+    p = params[0]
+    if not (math.isfinite(K_hat) and K_hat > 0.0):
+        return TICK_STIFFNESS_INVALID
+    x_star, has_force, f, f_impedance = _measurement(p, K_hat, wrench, nominal, desired, loop_state)
+    active = activation[0] > 0.5
+    if active:
+        x_c, xdot_c, E, Edot = filter_state[0], filter_state[1], filter_state[2], filter_state[3]
+        elapsed, initial_speed = t - activation[1], activation[2]
+        for k in range(3):
+            activation_next[k] = activation[k]
+    else:
+        x0 = _inactive(p, nominal, loop_state)
+        by_force = has_force and f > p.contact_threshold
+        by_time = t >= p.activation_time - p.time_tolerance
+        if not (by_force or by_time):
+            return TICK_INACTIVE
+        xdot0 = p.normal[0] * nominal[_V] + p.normal[1] * nominal[_V + 1] + p.normal[2] * nominal[_V + 2]
+        x_c, xdot_c, E, Edot = x0, xdot0, 0.0, 0.0
+        elapsed, initial_speed = 0.0, abs(xdot0)  # activated at this tick
+        activation_next[0], activation_next[1], activation_next[2] = 1.0, t, initial_speed
+    bound, target, linear, xddot_c, Eddot = _motion(p, x_c, xdot_c, E, Edot, elapsed, initial_speed, x_star,
+                                                    has_force, f, f_impedance, position, J_bar, Z)
+    if active:
+        _adapt(p, desired, loop_state, x_c, xdot_c, E, Edot, xddot_c, Eddot)
     # advance_normal_motion: each part's exact step over the tick, [Phi Gamma] [state; held input]
     m = p.filter_linear if linear else p.filter_clipped
     u = target if linear else math.copysign(bound, target - x_c)
     filter_next[0] = m[0, 0] * x_c + m[0, 1] * xdot_c + m[0, 2] * u
     filter_next[1] = m[1, 0] * x_c + m[1, 1] * xdot_c + m[1, 2] * u
     m = p.impedance
-    u = F_d - f_impedance
+    u = p.desired_force - f_impedance
     filter_next[2] = m[0, 0] * E + m[0, 1] * Edot + m[0, 2] * u
     filter_next[3] = m[1, 0] * E + m[1, 1] * Edot + m[1, 2] * u
     return TICK_STEPPED

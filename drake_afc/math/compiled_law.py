@@ -89,7 +89,7 @@ from drake_afc.math.compiled_linalg import (
     decomposition_values,
     null_space_values,
 )
-from drake_afc.math.compiled_force_loop import force_loop_tick
+from drake_afc.math.compiled_force_loop import force_loop_tick, normal_motion_rates
 from drake_afc.math.compiled_update import tick_normalise, weight_rates
 
 __all__ = [
@@ -101,7 +101,7 @@ __all__ = [
     "decomposition_values", "barrier_leaves_torque", "barrier_keeps_acceleration", "law_step", "LawKinematics",
     "NullSpaceDifferences", "RuleBases", "weight_rates",
     "tick_normalise", "chain_jacobian_and_mass", "displaced_null_spaces", "chain_bias_and_gravity",
-    "force_loop_tick", "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks",
+    "force_loop_tick", "normal_motion_rates", "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks",
     "ensure_force_loop_compiled", "start_compiling",
 ]
 
@@ -216,6 +216,10 @@ def _kernel_calls() -> dict:
         "chain_bias_and_gravity": lambda: chain_bias_and_gravity(zeros7, zeros7, *chain[:4],
                                                                  np.array([0.0, 0.0, -9.81]), np.zeros(7),
                                                                  np.zeros(7)),
+        "normal_motion_rates": lambda: normal_motion_rates(
+            0.0, np.zeros(4), _read_only(np.zeros(3)), 1.0, np.zeros(6), desired.copy(), np.zeros(3),
+            np.zeros((7, 6)), np.zeros(7), np.zeros(1, dtype=compiled_force_loop.FORCE_LOOP_PARAMETERS), np.zeros(19),
+            np.zeros(5), np.zeros(4)),
         "force_loop_tick": lambda: force_loop_tick(
             0.0, _read_only(np.zeros(4)), _read_only(np.zeros(3)), 1.0, np.zeros(6), desired.copy(), np.zeros(3),
             np.zeros((7, 6)), np.zeros(7), np.zeros(1, dtype=compiled_force_loop.FORCE_LOOP_PARAMETERS), np.zeros(19),
@@ -230,10 +234,11 @@ def _kernel_calls() -> dict:
 
 _KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "barrier_leaves_torque",
                  "barrier_keeps_acceleration", "chain_bias_and_gravity", "chain_jacobian_and_mass",
-                 "displaced_null_spaces", "law_step")
-# What the compile helper compiles, in this order, while this process compiles the others (the two sides' compile
-# times about equal on a cold cache): the chain's kernels, then law_step (the largest, ~60 % of the time)
-_HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "law_step")
+                 "displaced_null_spaces", "normal_motion_rates", "law_step")
+# What the compile helper compiles, in this order, while this process compiles the others (the helper is the shorter
+# side on a cold cache, benchmarks/bench_compile.py): the chain's kernels, the continuous adapter's, then law_step
+# (the largest). This process loads them at the end of compile_kernels, which ends the helper.
+_HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "normal_motion_rates", "law_step")
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
 # compile of tick_normalise costs ~2.2 s); a sampled force loop's kernel (ensure_force_loop_compiled) among them
 _TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights", "force_loop_tick")

@@ -18,7 +18,12 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from drake_afc.math.compiled_force_loop import pack_force_loop_parameters
+from drake_afc.math.compiled_force_loop import (
+    TICK_STEPPED,
+    TICK_STIFFNESS_INVALID,
+    normal_motion_rates,
+    pack_force_loop_parameters,
+)
 from drake_afc.math.faults import finite_wrench
 from drake_afc.math.force_loop import (
     ForceLoopConfig,
@@ -58,6 +63,23 @@ class NormalMotion(typing.NamedTuple):
     target: float  # the filter's target (m): x_hat* or, deeper than the measured contact supports, that depth
 
 
+class _AdapterValues:
+    """The continuous adapter's values at one state (its cache entry; buffers made once per context): the outputs
+    and the filter state's time derivative (compiled_force_loop.normal_motion_rates)."""
+
+    def __init__(self):
+        self.desired, self.loop_state = np.zeros(DESIRED_TASK_STATE_SIZE), np.zeros(FORCE_LOOP_STATE_SIZE)
+        self.rates, self.position, self.status = np.zeros(4), np.zeros(3), 0
+
+    def __deepcopy__(self, memo):  # Drake clones the cache value per context: fresh buffers
+        return _AdapterValues()
+
+
+# What an adapter without kinematics passes for them (the kernel reads them only with velocity limits or the
+# measured depth)
+_NO_KINEMATICS = (np.zeros(3), np.zeros((7, 6)), np.zeros(7))
+
+
 class TrajectoryAdaptation:
     """The adaptation of the nominal trajectory as a plain object (no Drake context): what
     :class:`TrajectoryAdapter` computes at its state, and the reference of what the sampled loop
@@ -88,9 +110,10 @@ class TrajectoryAdaptation:
         # the measured depth needs the tool position: an adaptation of a robot (velocity_limits given) has it
         self.measures_depth = velocity_limits is not None and config.measured_depth_margin is not None
 
-    def tick_parameters(self, step: ForceLoopStep) -> np.ndarray:
-        """The parameter record of drake_afc.math.compiled_force_loop.force_loop_tick (what a sampled loop runs for
-        :meth:`tick` and the tick's outputs) for the exact steps ``step`` of its tick."""
+    def tick_parameters(self, step: ForceLoopStep | None = None) -> np.ndarray:
+        """The parameter record of the compiled kernels (drake_afc.math.compiled_force_loop): what a sampled loop
+        runs for :meth:`tick` and the tick's outputs with the exact steps ``step`` of its tick, and the continuous
+        adapter for :meth:`normal_motion` and the outputs (``step`` None)."""
         return pack_force_loop_parameters(
             normal=self.normal, surface_point=self.surface_point, x_e=self.x_e, config=self.config,
             activation_time=self.activation_time, time_tolerance=self._time_tolerance,
@@ -254,8 +277,9 @@ class TrajectoryAdapter(LeafSystem):
 
     A sampled loop (scenario ``control_period``) runs the same adaptation once per tick inside
     drake_afc.systems.sampled_loop, stepped exactly for the inputs held over the tick
-    (:meth:`TrajectoryAdaptation.tick`, compiled: drake_afc.math.compiled_force_loop); this system is the continuous
-    one.
+    (:meth:`TrajectoryAdaptation.tick`); this system is the continuous one. Both compute with the kernels of
+    drake_afc.math.compiled_force_loop (here ``normal_motion_rates``, once per state for the derivatives and both
+    outputs), whose reference TrajectoryAdaptation's methods are.
 
     Outputs:
 
@@ -318,16 +342,20 @@ class TrajectoryAdapter(LeafSystem):
         if self._adaptation.needs_kinematics:
             # the speed bound reads the kinematics, and its ramp the time
             prerequisites |= {self.input_port_ticket(self._kinematics_port.get_index()), self.time_ticket()}
-        # The normal motion once per state: the derivatives and the desired_task_state output both need it.
+        # The adaptation's values once per state (one compiled call): the derivatives and both outputs read them.
+        self._parameters = self._adaptation.tick_parameters()  # (its kernel: compiled_law.compile_kernels')
         self._motion_cache = self.DeclareCacheEntry(
-            "normal_motion", ValueProducer(allocate=AbstractValue.Make(None).Clone, calc=self._calc_normal_motion),
+            "normal_motion", ValueProducer(allocate=AbstractValue.Make(_AdapterValues()).Clone,
+                                           calc=self._calc_normal_motion),
             prerequisites_of_calc=prerequisites)
         self._desired_port = self.DeclareVectorOutputPort(
-            "desired_task_state", DESIRED_TASK_STATE_SIZE, self._calc_desired_task_state,
-            prerequisites_of_calc=prerequisites)
+            "desired_task_state", DESIRED_TASK_STATE_SIZE,
+            lambda context, output: output.SetFromVector(self._motion_cache.Eval(context).desired),
+            prerequisites_of_calc={self._motion_cache.ticket()})
         self._force_loop_state_port = self.DeclareVectorOutputPort(
-            "force_loop_state", FORCE_LOOP_STATE_SIZE, self._calc_force_loop_state,
-            prerequisites_of_calc=prerequisites)
+            "force_loop_state", FORCE_LOOP_STATE_SIZE,
+            lambda context, output: output.SetFromVector(self._motion_cache.Eval(context).loop_state),
+            prerequisites_of_calc={self._motion_cache.ticket()})
 
     @property
     def config(self) -> ForceLoopConfig:
@@ -360,18 +388,22 @@ class TrajectoryAdapter(LeafSystem):
                                             initial_speed)
 
     # Internals ----------------------------------------------------------------------------
-    def _inputs(self, context: Context) -> tuple[float, float | None]:
-        """(x_hat* (m), the measured normal force f (N) or None) at the inputs."""
-        t = context.get_time()
-        return (self._adaptation.x_star(self._stiffness_port.Eval(context)[0], t),
-                self._adaptation.force(self._wrench_port.Eval(context)))
-
     def _calc_normal_motion(self, context: Context, value) -> None:
-        d = self._kinematics_port.Eval(context) if self._adaptation.needs_kinematics else None
-        value.set_value(self._adaptation.normal_motion(
-            context.get_continuous_state_vector().CopyToVector(),
-            context.get_discrete_state(self._activation_index).get_value(), *self._inputs(context), d,
-            context.get_time()))
+        values = value.get_mutable_value()
+        if self._adaptation.needs_kinematics:
+            d = self._kinematics_port.Eval(context)
+            values.position[:] = d.position  # one argument type for the kernel, whichever the pose's layout
+            position, J_bar, Z = values.position, np.ascontiguousarray(d.J_bar), np.ascontiguousarray(d.Z)
+        else:
+            position, J_bar, Z = _NO_KINEMATICS
+        K_hat = self._stiffness_port.Eval(context)[0]
+        values.status = normal_motion_rates(
+            context.get_time(), context.get_continuous_state_vector().CopyToVector(),
+            context.get_discrete_state(self._activation_index).get_value(), K_hat, self._wrench_port.Eval(context),
+            self._nominal_port.Eval(context), position, J_bar, Z, self._parameters, values.desired, values.loop_state,
+            values.rates)
+        if values.status == TICK_STIFFNESS_INVALID:
+            self._adaptation.x_star(K_hat, context.get_time())  # raises the RuntimeError naming it
 
     def _check_activation(self, context: Context, state: State):
         if self.is_active(context):
@@ -389,13 +421,6 @@ class TrajectoryAdapter(LeafSystem):
         if not self.is_active(context):
             derivatives.get_mutable_vector().SetZero()
             return
-        derivatives.get_mutable_vector().SetFromVector(self._motion_cache.Eval(context).rates)
-
-    def _calc_desired_task_state(self, context: Context, output) -> None:
-        motion = self._motion_cache.Eval(context) if self.is_active(context) else None
-        output.SetFromVector(self._adaptation.desired_task_state(self._nominal_port.Eval(context), motion))
-
-    def _calc_force_loop_state(self, context: Context, output) -> None:
-        output.SetFromVector(self._adaptation.force_loop_state(
-            self.is_active(context), context.get_continuous_state_vector().CopyToVector(),
-            self._nominal_port.Eval(context), *self._inputs(context)))
+        values = self._motion_cache.Eval(context)
+        assert values.status == TICK_STEPPED
+        derivatives.get_mutable_vector().SetFromVector(values.rates)
