@@ -83,7 +83,7 @@ class _Tick:
         # version of law_step would be compiled on the first run, ~3 s)
         self.weights = np.zeros(weights_size)
         self.d = None  # the Decomposition
-        self.measured_wrench = self.nominal = None  # the inputs (read only)
+        self.measured_wrench = None  # the sensor's sample the tick read (read only)
         self.record = np.zeros(record_size)
         view = {name: self.record[part] for name, part in record_layout.items()}
         self.desired = view["desired_task_state"]
@@ -365,7 +365,7 @@ class SampledLoop(LeafSystem):
         d = tick.d = self._projector.compute_at(self._state_port.Eval(context))
         tick.pose_ready = False
         wrench = tick.measured_wrench = self._wrench_port.Eval(context)
-        nominal = tick.nominal = self._nominal_port.Eval(context)
+        nominal = self._nominal_port.Eval(context)
         if self._adaptation is None:
             tick.desired[:] = nominal
         else:  # the adaptation's outputs at the tick and its states after it (TrajectoryAdaptation, compiled)

@@ -18,12 +18,10 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from drake_afc.math.compiled_force_loop import (
-    TICK_STEPPED,
-    TICK_STIFFNESS_INVALID,
-    normal_motion_rates,
-    pack_force_loop_parameters,
-)
+from drake_afc.math.compiled_force_loop import TICK_STEPPED, TICK_STIFFNESS_INVALID, pack_force_loop_parameters
+
+# (through compiled_law: its import puts the kernels' compiles under their file locks and drops stale caches)
+from drake_afc.math.compiled_law import normal_motion_rates
 from drake_afc.math.faults import finite_wrench
 from drake_afc.math.force_loop import (
     ForceLoopConfig,
@@ -343,7 +341,7 @@ class TrajectoryAdapter(LeafSystem):
             # the speed bound reads the kinematics, and its ramp the time
             prerequisites |= {self.input_port_ticket(self._kinematics_port.get_index()), self.time_ticket()}
         # The adaptation's values once per state (one compiled call): the derivatives and both outputs read them.
-        self._parameters = self._adaptation.tick_parameters()  # (its kernel: compiled_law.compile_kernels')
+        self._parameters = self._adaptation.tick_parameters()  # (compile_kernels compiles the kernel)
         self._motion_cache = self.DeclareCacheEntry(
             "normal_motion", ValueProducer(allocate=AbstractValue.Make(_AdapterValues()).Clone,
                                            calc=self._calc_normal_motion),
