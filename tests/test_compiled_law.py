@@ -688,7 +688,8 @@ def test_the_kernel_sources_cover_every_module_the_kernels_import():
 
     math_dir = Path(compiled_layout.__file__).parent
     sources = set(compiled_layout.KERNEL_SOURCES)
-    for name in ("compiled_layout", "compiled_linalg", "compiled_law_step", "compiled_update"):
+    for name in ("compiled_layout", "compiled_linalg", "compiled_chain", "compiled_law_step", "compiled_update",
+                 "compiled_force_loop"):
         assert name in sources
         for node in ast.walk(ast.parse((math_dir / f"{name}.py").read_text())):
             if isinstance(node, ast.ImportFrom) and node.module.startswith("drake_afc.math."):

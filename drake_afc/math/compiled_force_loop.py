@@ -25,7 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
-from drake_afc.math.task_state import DesiredTaskState, DESIRED_TASK_STATE_SIZE
+from drake_afc.math import compiled_layout  # noqa: F401 -- imported first: it drops stale cached kernels
+from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 
 __all__ = ["FORCE_LOOP_PARAMETERS", "TICK_INACTIVE", "TICK_STEPPED", "TICK_STIFFNESS_INVALID",
            "pack_force_loop_parameters", "force_loop_tick", "normal_motion_rates"]

@@ -21,7 +21,8 @@ controller uses) and their compilation; the kernels live in:
   damping, -F_ext and the robust term: [F_x; F_n] of (paper 16)-(paper 18);
 * drake_afc.math.compiled_update — :func:`weight_rates`, the update laws (paper 19)-(paper 20) (sigma-modification,
   dead zone, leakage, ramp), and :func:`tick_normalise`, the sampled law's normalised step;
-* drake_afc.math.compiled_force_loop — :func:`force_loop_tick`, a sampled loop's trajectory adaptation at one tick
+* drake_afc.math.compiled_force_loop — :func:`force_loop_tick`, a sampled loop's trajectory adaptation at one tick,
+  and :func:`normal_motion_rates`, the continuous adapter's values at one state
   (drake_afc.systems.trajectory_adapter.TrajectoryAdaptation, whatever the controller).
 
 All write into caller-owned buffers. Frames and units as in drake_afc.math.adaptive_law: world frame W, tool point
@@ -350,8 +351,8 @@ _force_loop_ready = False
 
 
 def ensure_compiled_for_ticks() -> None:
-    """The sampled law's kernels (tick_normalise, set_layer_weights) compiled or loaded from the cache, once per
-    process; a compile failure raises the RuntimeError of compile_kernels."""
+    """The sampled law's kernels (tick_normalise, set_layer_weights, force_loop_tick) compiled or loaded from the
+    cache, once per process; a compile failure raises the RuntimeError of compile_kernels."""
     global _tick_kernels_ready
     if not _tick_kernels_ready:
         _compile_named(_TICK_KERNEL_CALLS)
