@@ -212,3 +212,14 @@ def test_the_record_holds_the_adaptations_values():
     np.testing.assert_array_equal(record["filter_clipped"][:, 2], step.filter_clipped[1][:, 0])
     assert record["x_e"] == adaptation.x_e and record["measures_depth"] == adaptation.measures_depth
 
+
+
+def test_a_failed_compile_of_the_force_loop_kernel_offers_no_numpy_backend():
+    from drake_afc.math import compiled_law
+
+    with pytest.raises(RuntimeError, match="force_loop_tick failed .*no other implementation"):
+        with compiled_law._naming_failures("force_loop_tick"):
+            raise TypeError("a typing error")
+    with pytest.raises(RuntimeError, match="law_step failed .*backend='numpy'"):
+        with compiled_law._naming_failures("law_step"):
+            raise TypeError("a typing error")

@@ -243,6 +243,7 @@ _HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "normal_m
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
 # compile of tick_normalise costs ~2.2 s); a sampled force loop's kernel (ensure_force_loop_compiled) among them
 _TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights", "force_loop_tick")
+_FORCE_LOOP_KERNELS = ("force_loop_tick", "normal_motion_rates")  # (no numpy backend behind them)
 
 
 def _law_step_callee_signatures() -> dict:
@@ -280,10 +281,10 @@ def _naming_failures(name: str):
     try:
         yield
     except Exception as error:
-        raise RuntimeError(
-            f"drake_afc.math.compiled_law: compiling the controller kernel {name} failed "
-            f"({type(error).__name__}: {error}); construct the controller with backend='numpy' to run the "
-            "numpy reference instead") from error
+        way_out = ("the force loop has no other implementation at run time" if name in _FORCE_LOOP_KERNELS else
+                   "construct the controller with backend='numpy' to run the numpy reference instead")
+        raise RuntimeError(f"drake_afc.math.compiled_law: compiling the controller kernel {name} failed "
+                           f"({type(error).__name__}: {error}); {way_out}") from error
 
 
 

@@ -80,8 +80,8 @@ _NO_KINEMATICS = (np.zeros(3), np.zeros((7, 6)), np.zeros(7))
 
 class TrajectoryAdaptation:
     """The adaptation of the nominal trajectory as a plain object (no Drake context): what
-    :class:`TrajectoryAdapter` computes at its state, and the reference of what the sampled loop
-    (drake_afc.systems.sampled_loop) computes at each tick with the compiled :meth:`tick_parameters` kernel.
+    the kernels of drake_afc.math.compiled_force_loop compute for :class:`TrajectoryAdapter` at its state and for
+    the sampled loop (drake_afc.systems.sampled_loop) at each tick (their parameters: :meth:`tick_parameters`).
     Arguments as TrajectoryAdapter's. The activation state is [active (0/1), t_a (s), |xdot_c(t_a)| (m/s)]."""
 
     def __init__(self, config: ForceLoopConfig, surface_normal, surface_point, activation_time: float,
