@@ -33,7 +33,7 @@ times = {}
 start = time.perf_counter()
 k._compile_law_step_callees()
 times["law_step's last callees"] = time.perf_counter() - start
-for name in k._KERNEL_CALLS + k._TICK_KERNEL_CALLS:
+for name in k._KERNEL_CALLS + k._ADAPTER_KERNEL_CALLS + k._TICK_KERNEL_CALLS:
     start = time.perf_counter()
     k._compile_named((name,))
     times[name] = time.perf_counter() - start

@@ -514,6 +514,7 @@ def test_a_cold_compile_takes_the_sampled_kernels_while_the_helper_works(monkeyp
     monkeypatch.setattr(compiled_law, "_is_cached", lambda dispatcher: False)
     monkeypatch.setattr(compiled_law, "_start_compile_helper", lambda names: helper)
     monkeypatch.setattr(compiled_law, "_tick_kernels_ready", False)
+    monkeypatch.setattr(compiled_law, "_adapter_ready", False)
     monkeypatch.setattr(compiled_law, "_compile_named", lambda names: (compiled.extend(names), compile_named(names)))
     try:
         compiled_law.compile_kernels(ticks=ticks)
@@ -524,6 +525,8 @@ def test_a_cold_compile_takes_the_sampled_kernels_while_the_helper_works(monkeyp
     assert compiled_law._tick_kernels_ready is expected
     assert set(compiled_law._TICK_KERNEL_CALLS) <= set(compiled) if expected else not (
         set(compiled_law._TICK_KERNEL_CALLS) & set(compiled))
+    # the continuous force loop's kernel only for a continuous run (a sampled one never calls it)
+    assert ("normal_motion_rates" in compiled) is (not ticks)
     assert compiled[-1] == "law_step"  # the helper's kernels last
 
 
@@ -603,7 +606,7 @@ from drake_afc.math import compiled_law
 from drake_afc.scenario import load_scenario
 from drake_afc.simulation import simulate
 compiled_law.compile_kernels()
-kernels = {name: compiled_law._kernel(name) for name in compiled_law._KERNEL_CALLS}
+kernels = {name: compiled_law._kernel(name) for name in compiled_law._KERNEL_CALLS + compiled_law._ADAPTER_KERNEL_CALLS}
 before = {name: len(k.signatures) for name, k in kernels.items()}
 for path in sys.argv[1:]:
     simulate(load_scenario(path, ["simulation_duration=0.02", "output.record_replay=false"]))

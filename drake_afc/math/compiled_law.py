@@ -1,9 +1,9 @@
 """Compiled (numba) kernels of the adaptive controller's hot path: Theorem 1 fused into a few calls.
 
-The numpy functions of drake_afc.math.adaptive_law, drake_afc.math.fuzzy and drake_afc.math.decomposition are the reference
-(tested one by one against independent formulas); the kernels compute the same numbers with the same formulas,
-fused so that one controller step costs a few microseconds of arithmetic instead of ~200 us of numpy calls on
-7-vectors. ``tests/test_compiled_law.py`` compares both paths. This module is their entry point (the names the
+The numpy functions of drake_afc.math.adaptive_law, drake_afc.math.fuzzy and drake_afc.math.decomposition are the
+reference (tested one by one against independent formulas); the kernels compute the same numbers with the same
+formulas, fused so that one controller step costs a few microseconds of arithmetic instead of ~200 us of numpy calls
+on 7-vectors. ``tests/test_compiled_law.py`` compares both paths. This module is their entry point (the names the
 controller uses) and their compilation; the kernels live in:
 
 * drake_afc.math.compiled_layout — the flat buffers' and the parameter vector's offsets, and the writers of the
@@ -102,8 +102,8 @@ __all__ = [
     "decomposition_values", "barrier_leaves_torque", "barrier_keeps_acceleration", "law_step", "LawKinematics",
     "NullSpaceDifferences", "RuleBases", "weight_rates",
     "tick_normalise", "chain_jacobian_and_mass", "displaced_null_spaces", "chain_bias_and_gravity",
-    "force_loop_tick", "normal_motion_rates", "compile_kernels", "ensure_compiled", "ensure_compiled_for_ticks",
-    "ensure_force_loop_compiled", "start_compiling",
+    "force_loop_tick", "normal_motion_rates", "compile_kernels", "ensure_adapter_compiled", "ensure_compiled",
+    "ensure_compiled_for_ticks", "ensure_force_loop_compiled", "start_compiling",
 ]
 
 _KERNEL_MODULES = (compiled_layout, compiled_linalg, compiled_chain, compiled_law_step, compiled_update,
@@ -143,9 +143,11 @@ def compile_kernels(parallel: bool = True, ticks: bool = False) -> float:
     With ``parallel`` and no cached law_step (the first run after an install), a helper process compiles
     law_step into the cache while this one compiles the other kernels, then this one loads law_step: numba's
     compiler holds a process-wide lock, so a second process is the only way to use a second core. The per-kernel
-    file locks make either order safe; if the helper fails, this process compiles law_step itself. With ``ticks`` (a
-    sampled adaptive law will run) and the helper still at work when this side is done, this side compiles the
-    sampled law's kernels (ensure_compiled_for_ticks) in the time it would wait.
+    file locks make either order safe; if the helper fails, this process compiles law_step itself. Without
+    ``ticks`` (a continuous run) this side compiles the continuous force loop's kernel too
+    (ensure_adapter_compiled); with ``ticks`` (a sampled adaptive law will run, which never calls it) and the helper
+    still at work when this side is done, it compiles the sampled law's kernels (ensure_compiled_for_ticks) in the
+    time it would wait.
     """
     global _tick_kernels_ready, _early_helper
     start = time.perf_counter()
@@ -155,10 +157,14 @@ def compile_kernels(parallel: bool = True, ticks: bool = False) -> float:
     try:
         if helper is None:
             _compile_named(tuple(_KERNEL_CALLS))
+            if not ticks:
+                ensure_adapter_compiled()
         else:  # law_step's last callees from this side, while the helper types its first ones
             _compile_law_step_callees()
             _compile_named(tuple(name for name in _KERNEL_CALLS if name not in _HELPER_KERNELS))
-            if ticks and helper.poll() is None:  # this side would wait for the helper: the sampled law's meanwhile
+            if not ticks:
+                ensure_adapter_compiled()
+            elif helper.poll() is None:  # this side would wait for the helper: the sampled law's meanwhile
                 _compile_named(_TICK_KERNEL_CALLS)
                 _tick_kernels_ready = True
             _compile_named(_HELPER_KERNELS)  # law_step last: by then the helper has it in the cache
@@ -233,15 +239,20 @@ def _kernel_calls() -> dict:
     }
 
 
+# The law's and the projector's kernels, which continuous and sampled runs both call
 _KERNEL_CALLS = ("weight_rates", "decomposition_values", "null_space_values", "barrier_leaves_torque",
                  "barrier_keeps_acceleration", "chain_bias_and_gravity", "chain_jacobian_and_mass",
-                 "displaced_null_spaces", "normal_motion_rates", "law_step")
-# What the compile helper compiles, in this order, while this process compiles the others (the helper is the shorter
-# side on a cold cache, benchmarks/bench_compile.py): the chain's kernels, the continuous adapter's, then law_step
-# (the largest). This process loads them at the end of compile_kernels, which ends the helper.
-_HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "normal_motion_rates", "law_step")
+                 "displaced_null_spaces", "law_step")
+# What the compile helper compiles, in this order, while this process compiles the others: the chain's kernels, then
+# law_step (the largest). Both sides take about as long on a cold cache whichever kind of run follows (the
+# continuous adapter's or the sampled law's kernels are this side's; benchmarks/bench_compile.py has each one's
+# cost). This process loads the helper's at the end of compile_kernels, which ends the helper.
+_HELPER_KERNELS = ("chain_jacobian_and_mass", "displaced_null_spaces", "law_step")
+# The continuous force loop's kernel (TrajectoryAdapter), compiled by ensure_adapter_compiled: a sampled run never
+# calls it (its force loop is force_loop_tick)
+_ADAPTER_KERNEL_CALLS = ("normal_motion_rates",)
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
-# compile of tick_normalise costs ~2.2 s); a sampled force loop's kernel (ensure_force_loop_compiled) among them
+# compile of tick_normalise costs ~2 s); a sampled force loop's kernel (ensure_force_loop_compiled) among them
 _TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights", "force_loop_tick")
 _FORCE_LOOP_KERNELS = ("force_loop_tick", "normal_motion_rates")  # (no numpy backend behind them)
 
@@ -349,6 +360,19 @@ def ensure_force_loop_compiled() -> None:
 
 
 _force_loop_ready = False
+
+
+def ensure_adapter_compiled() -> None:
+    """The continuous force loop's kernel (normal_motion_rates, TrajectoryAdapter's) compiled or loaded from the
+    cache, once per process; compile_kernels does it for a continuous run, a TrajectoryAdapter's construction in any
+    other process. A compile failure raises the RuntimeError of compile_kernels."""
+    global _adapter_ready
+    if not _adapter_ready:
+        _compile_named(_ADAPTER_KERNEL_CALLS)
+        _adapter_ready = True
+
+
+_adapter_ready = False
 
 
 def ensure_compiled_for_ticks() -> None:

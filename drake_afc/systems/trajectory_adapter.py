@@ -21,6 +21,7 @@ from pydrake.systems.framework import (
 from drake_afc.math.compiled_force_loop import TICK_STEPPED, TICK_STIFFNESS_INVALID, pack_force_loop_parameters
 
 # (through compiled_law: its import puts the kernels' compiles under their file locks and drops stale caches)
+from drake_afc.math import compiled_law
 from drake_afc.math.compiled_law import normal_motion_rates
 from drake_afc.math.faults import finite_wrench
 from drake_afc.math.force_loop import (
@@ -310,6 +311,7 @@ class TrajectoryAdapter(LeafSystem):
         self._adaptation = TrajectoryAdaptation(config, surface_normal, surface_point, activation_time,
                                                 velocity_limits, held_joint, min_abs_z)
         self._config = config
+        compiled_law.ensure_adapter_compiled()  # (a no-op after a continuous run's compile_kernels)
         check_period = float(check_period)
         if not (math.isfinite(check_period) and check_period > 0.0):
             raise ValueError(f"check_period must be finite and > 0, got {check_period}")
