@@ -46,11 +46,8 @@ controller: !AdaptiveFuzzy
   dead_zone: 0.01
   # the paper's structure without the working set's additions (see paper_literal_adaptive_fuzzy)
   null_reference: N1
-  null_joint2_activation: [0.0, 0.0]
-  null_joint2_reference: initial
   null_joint2_gain: 0.0
   correction_null_motion: none
-  adaptation_ramp: [0.0, 0.0]
   ik_gain: 20.0
   reference_speed_fraction: 0.0  # no reference speed governor (the paper has none)
   damping_rate_limit: 0.0  # the constant damping K of the paper (no rate limit)

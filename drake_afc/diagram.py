@@ -40,7 +40,7 @@ from drake_afc.math import compiled_law
 from drake_afc.math.adaptive_law import AdaptiveStateLayout
 from drake_afc.math.control_law import governs_throughout
 from drake_afc.math.force_loop import ForceLoopConfig
-from drake_afc.math.joint_motion import joint2_hold_position, plan_joint_motion
+from drake_afc.math.joint_motion import plan_joint_motion
 from drake_afc.math.premises import make_premise
 from drake_afc.math.trajectory import NominalPlan, correction_timing
 from drake_afc.math.weight_init import initial_adaptive_state, nominal_prior_models
@@ -238,25 +238,22 @@ def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: 
         # the self-motion the plan's correction was timed for (build_diagram resolves "auto" when it plans it)
         config = dataclasses.replace(config, correction_null_motion=plan.correction.null_motion
                                      if correction is not None else "none")
-    joint2_reference = None
-    if config.null_reference == "N2":
-        joint2_reference = joint2_hold_position(config, projector, plan, q0)
     start = projector.compute(np.asarray(q0, dtype=float), np.zeros(7))
     throughout = governs_throughout(config, start.manipulability)
     if throughout:
         _log.info("%s: singular start (manipulability %.3g): reference speed governor on throughout", name,
                   start.manipulability)
     if isinstance(config, Oracle):
-        return OracleLaw(config, projector, null_rates, q0, joint2_reference=joint2_reference,
+        return OracleLaw(config, projector, null_rates, q0,
                          govern_throughout=throughout, correction=correction, control_period=control_period,
                          control_delay=control_delay)
     # the tube's rules cover the plan until it comes to rest (a slide after the contact too)
-    premise = make_premise(config, projector, plan, q0, max(contact_time, plan.end_time), duration, joint2_reference)
+    premise = make_premise(config, projector, plan, q0, max(contact_time, plan.end_time), duration)
     initial_state = None
     if config.weight_init == "nominal_prior":
-        models = nominal_prior_models(premise, projector, plan, q0, config, joint2_reference)
+        models = nominal_prior_models(premise, projector, plan, q0, config)
         initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
-    law = FuzzyAdaptiveLaw(config, premise, null_rates, q0, initial_state, joint2_reference, control_period,
+    law = FuzzyAdaptiveLaw(config, premise, null_rates, q0, initial_state, control_period=control_period,
                            govern_throughout=throughout, correction=correction, control_delay=control_delay)
     _log.debug("adaptive fuzzy law: %s premise, R = %d, %d states, adapt = %s", premise.kind, config.num_rules,
                law.layout.size, config.adapt)

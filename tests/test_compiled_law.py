@@ -92,11 +92,11 @@ def _evaluate_sampled(law, d, desired, wrench, x, t):
     cached = value.get_value()
     u, _ = law.backend.task_force(cached)
     nu_r = law.backend.reference_velocity(cached)
-    return (u.copy(), law.backend.sliding_vector(cached).copy(), law.advance(cached, d, x, t, np.empty(x.size)),
+    return (u.copy(), law.backend.sliding_vector(cached).copy(), law.advance(cached, d, x, np.empty(x.size)),
             law.backend.law_evaluation(cached, x), np.array([law.law.hold_offset_rate(d, nu_r, HOLD_OFFSET)]))
 
 
-def _evaluate(controller, d, desired, wrench, x, t):
+def _evaluate(controller, d, desired, wrench, x, t, guard_share=0.0):
     """(task_force, sliding_vector, derivatives or the sampled update) of ``controller`` (a continuous
     FuzzyAdaptiveController, or a sampled FuzzyAdaptiveLaw) at the given inputs."""
     if isinstance(controller, FuzzyAdaptiveLaw):
@@ -107,6 +107,8 @@ def _evaluate(controller, d, desired, wrench, x, t):
     controller.GetInputPort("desired_task_state").FixValue(context, desired)
     controller.GetInputPort("contact_wrench").FixValue(context, wrench)
     controller.GetInputPort("hold_offset").FixValue(context, [HOLD_OFFSET])
+    if guard_share:  # the guard's blend: the share of the torque it commands (the weights adapt on the rest)
+        controller.GetInputPort("singular_blend").FixValue(context, [guard_share])
     context.SetContinuousState(x)
     rates = controller.EvalTimeDerivatives(context).CopyToVector()
     return (controller.GetOutputPort("task_force").Eval(context).copy(),
@@ -153,14 +155,14 @@ def _assert_same(reference, compiled, rtol=RTOL):
 
 # Every option of the controller that changes the law's arithmetic: (config overrides, premise, scheme, t)
 CASES = {
-    "working_set_tube_N2_blend": (dict(), "trajectory_tube", "forward", 0.4),
-    "N2_full_after_window": (dict(), "trajectory_tube", "forward", 1.5),
-    "N2_before_window_is_N1": (dict(), "trajectory_tube", "forward", 0.1),
-    "N2_from_t0_central": (dict(null_joint2_activation=[0.0, 0.0]), "trajectory_tube", "central", 0.3),
+    "working_set_tube": (dict(), "trajectory_tube", "forward", 0.4),
+    "working_set_tube_late": (dict(), "trajectory_tube", "forward", 1.5),
+    "working_set_tube_early": (dict(), "trajectory_tube", "forward", 0.1),
+    "N2_central": (dict(), "trajectory_tube", "central", 0.3),
     "N2_damped_Z2_division": (dict(null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
     # the moving hold target (lambda_2 > 0): in the blend, clamped by the speed limits, and damped
-    "N2_moving_target_blend": (dict(null_joint2_gain=5.0, null_joint2_activation=[0.2, 0.6]), "trajectory_tube",
-                               "forward", 0.4),
+    "N2_moving_target_blend": (dict(null_joint2_gain=5.0, correction_null_motion="speed_weighted",
+                                    correction=(0.2, 0.2)), "trajectory_tube", "forward", 0.3),
     "N2_moving_target_limited": (dict(null_joint2_gain=5.0, reference_speed_fraction=0.05), "trajectory_tube",
                                  "central", 1.5),
     "N2_moving_target_damped": (dict(null_joint2_gain=5.0, null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
@@ -188,9 +190,8 @@ CASES = {
     "dead_zone_wide": (dict(dead_zone=0.5, robust_gain_rate=0.7), "trajectory_tube", "forward", 1.5),
     "robust_sat": (dict(robust_shape="sat", boundary_layer=0.3, robust_initial_gain=1.0), "time", "forward", 1.5),
     "robust_sign": (dict(robust_shape="sign"), "trajectory_tube", "forward", 1.5),
-    "ramp_partial": (dict(adaptation_ramp=[0.2, 1.0]), "trajectory_tube", "forward", 0.5),
-    "ramp_not_started": (dict(adaptation_ramp=[0.2, 1.0]), "trajectory_tube", "forward", 0.1),
-    "ramp_off": (dict(adaptation_ramp=[0.0, 0.0]), "time", "forward", 0.05),
+    # the guard commands 40 % of the torque: the weights adapt at 60 % of their rates
+    "guard_share_partial": (dict(guard_share=0.4), "trajectory_tube", "forward", 0.5),
     "adaptation_off": (dict(adapt=False), "trajectory_tube", "forward", 1.5),
     "no_wrench_feedforward": (dict(compensate_contact_wrench=False), "trajectory_tube", "forward", 1.5),
     # the damping rate limit: off (constant K), and binding on most task rows (50 1/s)
@@ -217,12 +218,8 @@ NOT_IN_THE_CASES = {
     "premise": "every case names its premise ('time' or 'trajectory_tube')",
     "null_rate_scheme": "every case names its scheme",
     "num_rules": "test_unit_null_scaling_and_a_more_rules (R = 25)",
-    "premise_min_width_position": "the premise's rule base, built before the law (the premise is its input)",
-    "premise_min_width_velocity": "the premise's rule base, built before the law",
-    "time_basis_horizon": "the time premise's rule base, built before the law",
     "correction_hold_slowdown": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
     "correction_deadline": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
-    "null_joint2_reference": "chooses N2's hold target, which the law gets as joint2_reference",
     "contact_wrench_filter_time_constant": "the wrench filter ahead of the law (drake_afc.math.wrench_filter)",
     "ik_gain": "JointInverseDynamics' IK pre-pass",
     "ik_step": "JointInverseDynamics' IK pre-pass",
@@ -248,18 +245,22 @@ def test_compiled_law_equals_the_numpy_reference(projector, case):
     rng = np.random.default_rng(sorted(CASES).index(case))
     overrides = dict(overrides)
     correction = overrides.pop("correction", None)
+    guard_share = overrides.pop("guard_share", 0.0)
     config = AdaptiveFuzzy(weight_init="zero", premise=premise_kind, null_rate_scheme=scheme, **overrides)
     numpy_controller, compiled_controller = _pair(config, _premise(premise_kind, rng), projector, scheme,
                                                   correction=correction)
     if correction is not None:  # N2 takes over once the correction is at rest
-        assert numpy_controller.law.joint2_activation == (0.6, pytest.approx(0.8))
+        assert numpy_controller.law.joint2_activation == (correction[0], pytest.approx(sum(correction)))
     for _ in range(4):
         d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
-        reference = _evaluate(numpy_controller, d, desired, wrench, x, t)
-        compiled = _evaluate(compiled_controller, d, desired, wrench, x, t)
+        reference = _evaluate(numpy_controller, d, desired, wrench, x, t, guard_share)
+        compiled = _evaluate(compiled_controller, d, desired, wrench, x, t, guard_share)
         _assert_same(reference, compiled)
-        if config.adapt and t > config.adaptation_ramp[0]:
+        if config.adapt:
             assert np.any(compiled[2] != 0.0)
+        if guard_share:  # the rates scale with 1 - the guard's share
+            alone = _evaluate(compiled_controller, d, desired, wrench, x, t)
+            np.testing.assert_allclose(compiled[2], (1.0 - guard_share) * alone[2], rtol=1e-12, atol=1e-300)
         if case.startswith("N2_moving_target"):  # the target moves where the hold is blended, clamped or damped
             assert abs(compiled[4][0]) > 1e-6
         if case == "speed_governor_on":  # it acted: the joint reference sits on 0.05 of the limits
@@ -396,7 +397,7 @@ def test_law_evaluation_diagnostics_agree(projector):
         np.testing.assert_allclose(est_b, est_a, rtol=RTOL, atol=1e-12)
 
 
-@pytest.mark.parametrize("case", ["working_set_tube_N2_blend", "N1_central", "joint_limits"])
+@pytest.mark.parametrize("case", ["working_set_tube", "N1_central", "joint_limits"])
 def test_the_two_complete_paths_agree_to_the_finite_difference_noise(projector, case):
     """With Drake's null-space values on both sides: equal to the rounding noise of the finite-difference
     rates (see the module docstring), far below their truncation error (~1e-6 relative)."""
@@ -669,15 +670,14 @@ def test_the_speed_weighted_correction_changes_the_null_reference_only_before_th
     d, desired, wrench, x = _random_inputs(projector, rng, AdaptiveStateLayout(9))
     values = {}
     for motion in ("speed_weighted", "none"):
-        config = AdaptiveFuzzy(weight_init="zero", correction_null_motion=motion, null_joint2_activation=[0.6, 0.8],
-                               reference_speed_fraction=0.0)
+        config = AdaptiveFuzzy(weight_init="zero", correction_null_motion=motion, reference_speed_fraction=0.0)
         _, compiled = _pair(config, premise, projector, correction=(0.6, 0.2))
         values[motion] = [_evaluate(compiled, d, desired, wrench, x, t)[3].nu_r[6] for t in (0.3, 1.0)]
     a = d.J_bar @ _evaluate(compiled, d, desired, wrench, x, 0.3)[3].nu_r[:6]
     weights = 1.0 / projector.nominal_plant.GetVelocityUpperLimits() ** 2
     expected = -np.sum(weights * a * d.Z) / np.sum(weights * d.Z ** 2)
     assert values["speed_weighted"][0] == pytest.approx(expected, rel=1e-9)
-    assert values["none"][0] != pytest.approx(expected, rel=1e-3)  # N1 there
+    assert values["none"][0] != pytest.approx(expected, rel=1e-3)  # N2 there
     assert values["speed_weighted"][1] == pytest.approx(values["none"][1], rel=1e-12)  # N2 in both
 
 

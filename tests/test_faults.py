@@ -445,9 +445,9 @@ def test_velocity_limit_scale_keeps_the_direction():
 
 
 def test_pre_pass_at_the_singular_start_stays_within_the_velocity_limits():
-    # N2 blended in over [0.2, 0.6] s toward a joint-2 position: the null motion that asks most of the damped inverse
-    scheduled_n2 = ["controller.null_joint2_activation=[0.2, 0.6]", "controller.null_joint2_gain=5"]
-    scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false"] + SINGULAR_START + scheduled_n2)
+    # N1's posture hold: a null motion that asks much of the damped inverse at the stretched arm
+    posture_hold = ["controller.null_reference=N1"]
+    scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false"] + SINGULAR_START + posture_hold)
     projector = TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, **_projector_options(scenario))
     plan = nominal_plan_for(scenario, projector, np.zeros(7))
     limits = projector.nominal_plant.GetVelocityUpperLimits()
@@ -457,7 +457,7 @@ def test_pre_pass_at_the_singular_start_stays_within_the_velocity_limits():
     assert np.all(np.abs(qdot) <= limits * (1 + 1e-9))
     options["null_speed_fraction"] = 0.0  # without the limit-aware N2 either
     _, unlimited = plan_joint_motion(projector, plan, np.zeros(7), times, limit_velocity=False, **options)
-    # what the damped inverse alone asks for: measured 2.26x (> 5x before N2's damped division of Z_2)
+    # what the damped inverse alone asks for: measured 2.28x
     assert np.max(np.abs(unlimited) / limits) > 2.0
 
 

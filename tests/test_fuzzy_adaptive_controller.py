@@ -26,7 +26,7 @@ from drake_afc.diagram import build_diagram
 from drake_afc.scenario_plan import nominal_plan_for
 from drake_afc.math.adaptive_law import AdaptiveStateLayout
 from drake_afc.math.fuzzy import ESTIMATOR_SPECS
-from drake_afc.math.joint_motion import joint2_hold_position, plan_joint_motion
+from drake_afc.math.joint_motion import plan_joint_motion
 from drake_afc.math.premises import TimePremise, TrajectoryTubePremise, make_premise
 from drake_afc.math.task_space_dynamics import combined_model
 from drake_afc.math.task_state import DesiredTaskState
@@ -101,18 +101,9 @@ def _direct_strengths(rule_base, u):
     return prod / prod.sum()
 
 
-def _smoothstep(t, t_on, t_full):
-    if t >= t_full:
-        return 1.0, 0.0
-    if t < t_on:
-        return 0.0, 0.0
-    x = (t - t_on) / (t_full - t_on)
-    return 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / (t_full - t_on)
-
-
 def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_reference=None):
     """References, s and the model-free part of the law (docs/method.md (References and sliding vector)) written out independently.
-    The null reference: N1, N2 or (inside config.null_joint2_activation) their smoothstep blend."""
+    The null reference: N1 or N2 (from t = 0: no correction)."""
     lam = np.asarray(config.sliding_slope)
     e_p = d.position - desired.position
     e_o, eta = _quaternion_error(d.rotation, desired.rotation)
@@ -147,12 +138,10 @@ def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_ref
         else:
             v2, vdot2 = -num / z2, -numdot / z2 + num * z2dot / z2**2
             inverse = 1.0 / z2
-        beta, beta_dot = _smoothstep(t, *config.null_joint2_activation)
-        v_r = (1 - beta) * v1 + beta * v2
-        vdot_r = (1 - beta) * vdot1 + beta * vdot2 + beta_dot * (v2 - v1)
+        v_r, vdot_r = v2, vdot2
         # the hold target moves at qdot_2,r + lambda_2 (q_2 - target) = num + z2 v_r; num's rate loses lambda_2
         # times that
-        vdot_r += beta * lam2 * (num + z2 * v_r) * inverse
+        vdot_r += lam2 * (num + z2 * v_r) * inverse
     nu_r = np.concatenate([xdot_r, [v_r]])
     nudot_r = np.concatenate([xddot_r, [vdot_r]])
     s = np.concatenate([d.task_velocity, [d.null_velocity]]) - nu_r
@@ -228,9 +217,8 @@ def test_initial_weights_modes():
 def test_nominal_prior_sets_every_rule_to_the_nominal_model_at_its_centre(projector, plan):
     assert AdaptiveFuzzy().weight_init == "zero"  # the working set starts without a model
     config = AdaptiveFuzzy(weight_init="nominal_prior")
-    hold = joint2_hold_position(config, projector, plan, Q0)
-    premise = make_premise(config, projector, plan, Q0, 3.0, joint2_reference=hold)
-    models = nominal_prior_models(premise, projector, plan, Q0, config, hold)
+    premise = make_premise(config, projector, plan, Q0, 3.0)
+    models = nominal_prior_models(premise, projector, plan, Q0, config)
     layout = AdaptiveStateLayout(9)
     thetas, delta = layout.unpack(initial_adaptive_state(config, layout, models))
     assert np.all(delta == 0)
@@ -274,16 +262,14 @@ def test_null_space_rates_match_the_projector(projector, rng):
 
 
 def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
-    # N2 blended in after the initial error (the pre-pass machinery of a scheduled joint-2 hold)
-    config = AdaptiveFuzzy(null_joint2_activation=[0.2, 0.6], null_joint2_reference="ideal_at_activation",
-                           null_joint2_gain=5.0)
+    # N2 from t = 0 while the pre-pass absorbs the initial error (the limit-aware clamp keeps its self-motion within
+    # the speed bound), with a moving hold target
+    config = AdaptiveFuzzy(null_joint2_gain=5.0)
     times = np.linspace(0.0, 3.0, 9)
     q_n1, _ = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.ik_step)
-    hold = joint2_hold_position(config, projector, plan, Q0)
     q_s, qdot_s = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.ik_step,
                                     config.null_posture_gain, "N2", config.null_joint2_gain,
-                                    config.null_joint2_activation, config.null_joint2_min_abs_z, hold,
-                                    null_speed_fraction=config.reference_speed_fraction)
+                                    config.null_joint2_min_abs_z, null_speed_fraction=config.reference_speed_fraction)
     np.testing.assert_array_equal(q_s[0], Q0)
     for samples in (q_n1, q_s):
         for t, q in zip(times[4:], samples[4:]):  # after the ideal motion has absorbed the initial error
@@ -291,11 +277,10 @@ def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
             desired = plan.evaluate(t)
             assert np.linalg.norm(d.position - desired.position) < 1e-3
             assert np.linalg.norm(_quaternion_error(d.rotation, desired.rotation)[0]) < 2e-3
-    # N1 moves joint 2 while correcting the initial error; N2 (the working set) then holds it near there
-    assert abs(hold - Q0[1]) > 0.05
-    assert np.all(np.abs(qdot_s[times >= 1.0, 1]) < 0.01) and abs(q_s[-1, 1] - hold) < 0.02
-    assert np.max(np.abs(q_n1[4:, 1] - q_n1[4, 1])) > 0.02  # N1 does not hold it
-    premise = make_premise(config, projector, plan, Q0, 3.0, joint2_reference=hold)
+    # N2 (the working set) holds joint 2 once the initial error is gone; N1 does not
+    assert np.all(np.abs(qdot_s[times >= 1.0, 1]) < 0.01)
+    assert np.max(np.abs(q_n1[4:, 1] - q_n1[4, 1])) > 0.02
+    premise = make_premise(config, projector, plan, Q0, 3.0)
     assert isinstance(premise, TrajectoryTubePremise)
     np.testing.assert_allclose(premise.q_samples, q_s)
     spread = (q_s.max(0) - q_s.min(0)) / 8
@@ -312,7 +297,7 @@ def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
 # ---------------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("premise_kind, null_reference, t", [
     ("trajectory_tube", "N1", 0.8), ("time", "N1", 0.8),
-    # working set: N1 -> N2 over [0.2, 0.6] s, adaptation ramped in over [0.2, 1.0] s
+    # the working set's N2 (from t = 0) at three times
     ("trajectory_tube", "N2", 0.1), ("trajectory_tube", "N2", 0.4), ("trajectory_tube", "N2", 0.8),
     ("time", "N2", 1.5)])
 def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan, rng, premise_kind,
@@ -366,7 +351,6 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
     delta_rate = config.robust_gain_rate * rho * np.abs(s) * (np.abs(s) > config.dead_zone) \
         - config.robust_leakage * delta
     expected[layout.robust_slice] = delta_rate
-    expected *= _smoothstep(t, *config.adaptation_ramp)[0]
     # the continuous state is x / weight_state_scale: so are its derivatives
     derivatives = config.weight_state_scale * controller.EvalTimeDerivatives(context).CopyToVector()
     # The controller's Zbar_dot is a forward difference (~1e-6 relative), the hand one a central difference.
@@ -487,12 +471,6 @@ def test_config_validation_names_the_field():
         Oracle(null_reference="N3").validate()
     with pytest.raises(ValueError, match=r"controller\.boundary_layer"):
         AdaptiveFuzzy(boundary_layer=0.0).validate()
-    for field_name, bad in [("adaptation_ramp", [0.5, 0.2]), ("adaptation_ramp", [-1.0, 0.0]),
-                            ("null_joint2_activation", [0.6]), ("null_joint2_activation", [0.3, float("nan")])]:
-        with pytest.raises(ValueError, match=rf"controller\.{field_name}"):
-            AdaptiveFuzzy(**{field_name: bad}).validate()
-    with pytest.raises(ValueError, match=r"controller\.null_joint2_reference"):
-        Oracle(null_joint2_reference="final").validate()
     with pytest.raises(ValueError, match=r"controller\.correction_null_motion"):
         AdaptiveFuzzy(correction_null_motion="fastest").validate()
     for bad in (0.9, float("nan"), -1.0):
@@ -622,9 +600,8 @@ def test_d1_oracle_lyapunov_function_decreases_at_the_rate_s_k_s():
                  # the theorem's law alone (the governor's scale and the guard's torques are outside it)
                  "controller.reference_speed_fraction=0", "singularity_guard.enabled=false",
                  "trajectory.initial_error_correction=step",  # s(0) = Lambda e(0): V(0) > 0
-                 # N2 blended in after the step's transient (from t = 0 it asks v_r ~ -9 and saturates the torque)
-                 "controller.null_joint2_activation=[0.2, 0.6]", "controller.null_joint2_gain=5",
-                 "controller.null_joint2_reference=ideal_at_activation"]
+                 # N1 (N2 from t = 0 would ask v_r ~ -9 of the step and saturate the torque)
+                 "controller.null_reference=N1"]
     _, handles, ts, _ = _run(FREE_SPACE, overrides, duration=1.0)
     V, P = _lyapunov(handles, ts)
     t = ts["state/t"]
@@ -739,12 +716,11 @@ def test_d5_null_space_references():
     |Z_2| >= 0.1 along the path) |qdot_2| < 0.01 rad/s after the transient (t >= 2 s: until s_x has decayed,
     qdot_2 + lambda_2 (q_2 - q_2(0)) = Jbar[2] s_x + Z_2 s_v is not small near the singularity).
 
-    N2 from t = 0 with the adaptive controller is unusable: at t = 0 it asks for v_r = -Jbar[2] xdot_r / Z_2 = -9.2
-    (the initial error's xdot_r), and the resulting nudot_r drives the A_t laws to ~1e4 N within 6 ms; the working
-    set therefore blends N2 in over [0.2, 0.6] s (tests/test_paper_scenario.py checks F5 with it)."""
+    With the initial error as a step, N2 from t = 0 asks for v_r = -Jbar[2] xdot_r / Z_2 = -9.2 at t = 0 (the error's
+    xdot_r); the working set removes the error by a planned correction that starts at s = 0 instead, and holds
+    joint 2 from t = 0 (tests/test_paper_scenario.py checks F5 with it)."""
     results = {}
-    n2_from_start = ["controller.null_reference=N2", "controller.null_joint2_activation=[0, 0]",
-                     "controller.null_joint2_reference=initial"]
+    n2_from_start = ["controller.null_reference=N2"]
     for name, overrides in [("N1 adaptive", ["controller.null_reference=N1"]),
                             ("N2 oracle", ["controller=!Oracle {}"] + n2_from_start)]:
         _, handles, ts, _ = _run(FREE_SPACE, overrides)

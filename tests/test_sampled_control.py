@@ -41,7 +41,7 @@ def test_the_sampled_weights_take_one_euler_step_of_the_continuous_update_law():
     # the step is normalised for the tick (adaptive_law.tick_normalisation): the rows of every consequent's rate
     # mixed by P, which at this tick shortens the light rotational rows' step
     tick = loop.evaluate_tick(s_context)
-    P = loop.core.tick_normalisation(tick.law.get_value(), tick.d, 1.5)
+    P = loop.core.tick_normalisation(tick.law.get_value(), tick.d)
     assert np.all(np.diag(P)[:3] > 0.5) and np.min(np.diag(P)[3:6]) < 0.9
     memory = loop.EvalUniquePeriodicDiscreteUpdate(s_context).get_vector(loop.memory_index).CopyToVector()
     normalised = loop.core.update_law.normalise(P, rates.copy())

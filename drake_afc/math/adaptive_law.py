@@ -42,7 +42,7 @@ class NullMode(enum.IntEnum):
     N0 = 0  # v_r = 0
     JOINT_LIMITS = 1  # descend the joint-limit cost in the null space
     N1 = 2  # projected posture hold
-    N2 = 3  # joint-2 velocity zero (blended in from N1 over the activation window)
+    N2 = 3  # joint-2 velocity zero (after a speed-weighted correction, blended in over its activation window)
 
     @classmethod
     def named(cls, name: str) -> "NullMode":

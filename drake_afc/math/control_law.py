@@ -84,11 +84,11 @@ class ControlLaw:
         self.posture_gain = np.asarray(config.null_posture_gain, dtype=float)
         self.joint2_gain = float(config.null_joint2_gain)
         self.joint2_min_abs_z = float(config.null_joint2_min_abs_z)
-        self.joint2_activation = tuple(float(v) for v in config.null_joint2_activation)
+        self.joint2_activation = (0.0, 0.0)  # N2 throughout, but after a speed-weighted correction (below)
         self.joint_limit_gain = float(config.joint_limit_gain)
         self.compensate_contact_wrench = bool(config.compensate_contact_wrench)
         self.q_ref = np.array(q_ref, dtype=float)
-        # the joint-2 position N2 holds (rad); default q_ref[2] (joint2_hold_position computes the others)
+        # the joint-2 position N2 holds (rad); default q_ref[2], the start's
         self.joint2_reference = float(self.q_ref[JOINT2] if joint2_reference is None else joint2_reference)
         self.null_rates = null_rates
         if self.null_reference in ("N1", "N2", "joint_limits") and null_rates is None:

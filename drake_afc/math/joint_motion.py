@@ -45,7 +45,7 @@ def least_peak_speed_ratio(a: np.ndarray, Z: np.ndarray, limits: np.ndarray) -> 
 
 def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, step: float = 1e-3,
                       posture_gain=5.0, null_reference: str = "N1", joint2_gain: float = 0.0,
-                      joint2_activation=(0.0, 0.0), joint2_min_abs_z: float = 0.1,
+                      joint2_min_abs_z: float = 0.1,
                       joint2_reference: float | None = None, joint_limit_gain: float = 0.0,
                       limit_velocity: bool = True, null_speed_fraction: float = 0.0, press_depth: float = 0.0,
                       gain_ramp_time: float = 0.0,
@@ -57,8 +57,8 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     (explicit Euler, ``step``), sampled at ``sample_times`` (increasing, from 0). ``gain`` K_ik (1/s) is a
     scalar or 6 values per task row (the sliding slope: the ideal closed-loop motion). Returns (q, qdot) at
     the samples, shapes (R, 7). ``projector.compute`` supplies the kinematics; ``plan.evaluate(t)`` the desired
-    state. With ``null_reference = "N2"`` the null velocity follows the controller's N2 reference (blended in
-    over ``joint2_activation``): v_r = -(Jbar[2] xdot + lambda_2 (q_2 - q_2,ref)) / Z_2, i.e. qdot_2 -> 0, so
+    state. With ``null_reference = "N2"`` the null velocity follows the controller's N2 reference:
+    v_r = -(Jbar[2] xdot + lambda_2 (q_2 - q_2,ref)) / Z_2, i.e. qdot_2 -> 0, so
     that the rules sit on the motion the controller will produce (q_2,ref = ``joint2_reference``, default
     q_2(0)); with lambda_2 > 0 that target yields as the controller's does (adaptive_law.hold_target_rate,
     integrated with the same Euler steps). With ``null_reference = "joint_limits"``: v_r = -k_jl Zbar grad H(q)
@@ -102,6 +102,7 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
     yields = null_reference == "N2" and joint2_gain > 0.0
     timing = correction_timing(plan)
     speed_weights = None
+    joint2_activation = (0.0, 0.0)  # N2 throughout, but after a speed-weighted correction
     if null_reference == "N2" and correction_null_motion == "speed_weighted" and timing is not None:
         joint2_activation = hold_window_after_correction(*timing)
         speed_weights = 1.0 / velocity_limits ** 2
@@ -166,22 +167,9 @@ def pre_pass_options(config, joint2_reference: float | None = None) -> dict:
     return {"gain": gain, "step": getattr(config, "ik_step", 1e-3),
             "posture_gain": np.asarray(config.null_posture_gain, dtype=float),
             "null_reference": config.null_reference, "joint2_gain": config.null_joint2_gain,
-            "joint2_activation": tuple(config.null_joint2_activation),
             "joint2_min_abs_z": config.null_joint2_min_abs_z, "joint2_reference": joint2_reference,
             "joint_limit_gain": config.joint_limit_gain, "null_speed_fraction": config.reference_speed_fraction,
             "correction_null_motion": config.correction_null_motion}
-
-
-def joint2_hold_position(config, projector, plan, q0: np.ndarray) -> float:
-    """The joint-2 position (rad) the N2 reference holds: q_2(0) for ``null_joint2_reference = "initial"``;
-    for "ideal_at_activation" q_2 at the end of the activation window of the ideal closed-loop motion under
-    N1 (the pre-pass with K_ik = Lambda), i.e. where correcting the initial error leaves joint 2."""
-    if config.null_joint2_reference == "initial":
-        return float(q0[JOINT2])
-    options = pre_pass_options(config)
-    options["null_reference"] = "N1"
-    q_s, _ = plan_joint_motion(projector, plan, q0, [float(config.null_joint2_activation[1])], **options)
-    return float(q_s[0][JOINT2])
 
 
 def pressing_offset(t: float, contact_time: float, press_depth: float, ramp: float = 0.5) -> tuple[float, float]:

@@ -28,7 +28,6 @@ from pydrake.systems.framework import BasicVector
 from drake_afc.math.adaptive_law import (
     AdaptiveStateLayout,
     UpdateLaw,
-    activation_ramp,
     normalisation_period,
 )
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
@@ -110,12 +109,11 @@ class FuzzyAdaptiveLaw:
     def new_workspace(self):
         return self.backend.new_workspace()
 
-    def adaptation_ramp(self, t: float, cached, guard_share: float = 0.0) -> float:
-        """The factor on every adaptation gain at time t (s): the adaptation ramp, 0 when not adapting or while the
-        projector's inverse is damped, times 1 - ``guard_share`` (the share beta in [0, 1] of the torque that a
-        fallback downstream commands: the singularity guard's ``singular_blend``; 0 without one)."""
-        config = self.config
-        ramp = activation_ramp(t, *config.adaptation_ramp)[0] if config.adapt else 0.0
+    def adaptation_factor(self, cached, guard_share: float = 0.0) -> float:
+        """The factor on every adaptation gain at an evaluation: 1, 0 when not adapting or while the projector's
+        inverse is damped, times 1 - ``guard_share`` (the share beta in [0, 1] of the torque that a fallback
+        downstream commands: the singularity guard's ``singular_blend``; 0 without one)."""
+        ramp = 1.0 if self.config.adapt else 0.0
         if ramp > 0.0 and cached.damped:
             # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
             # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
@@ -126,19 +124,20 @@ class FuzzyAdaptiveLaw:
             ramp *= 1.0 - guard_share
         return ramp
 
-    def tick_normalisation(self, cached, d, t: float, guard_share: float = 0.0) -> np.ndarray:
+    def tick_normalisation(self, cached, d, guard_share: float = 0.0) -> np.ndarray:
         """P (7x7) of the tick at an evaluation (adaptive_law.tick_normalisation, the numpy reference; the tick
-        applies the backend's): the laws' gains on s (with the adaptation ramp) against the damping at ``d``."""
-        ramp = self.adaptation_ramp(t, cached, guard_share)
+        applies the backend's): the laws' gains on s (times :meth:`adaptation_factor`) against the damping at
+        ``d``."""
+        ramp = self.adaptation_factor(cached, guard_share)
         return tick_normalisation_at(self.law, self.update_law, self.backend.regressors(cached), d, ramp,
                                      self._normalisation_period)
 
-    def advance(self, cached, d, x, t: float, out: np.ndarray, guard_share: float = 0.0) -> np.ndarray:
+    def advance(self, cached, d, x, out: np.ndarray, guard_share: float = 0.0) -> np.ndarray:
         """[Theta; delta_hat] one tick after ``x`` into ``out``: one forward-Euler step of the update laws at the
-        evaluation ``cached`` (at ``d``, time t), normalised so that the step is stable at this tick whatever the
+        evaluation ``cached`` (at ``d``), normalised so that the step is stable at this tick whatever the
         gains (adaptive_law.tick_normalisation; the identity where the continuous law's step is); ``guard_share``
-        as for :meth:`adaptation_ramp`."""
-        ramp = self.adaptation_ramp(t, cached, guard_share)
+        as for :meth:`adaptation_factor`."""
+        ramp = self.adaptation_factor(cached, guard_share)
         rates = self._rates
         self.backend.rates(cached, x, ramp, rates)
         self.backend.normalise_for_tick(cached, d, ramp, self._normalisation_period, rates)
@@ -295,11 +294,11 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         output.SetFromVector(self._core.backend.sliding_vector(self._cache.Eval(context)))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        # d/dt [Theta; delta_hat]: the update laws, scaled by the adaptation ramp, written in place
+        # d/dt [Theta; delta_hat]: the update laws, scaled by adaptation_factor, written in place
         out = derivatives.get_mutable_vector().get_mutable_value()
         cached = self._cache.Eval(context)
         share = self._guard_share.Eval(context)[0] if self._guard_share.HasValue(context) else 0.0
-        ramp = self._core.adaptation_ramp(context.get_time(), cached, share)
+        ramp = self._core.adaptation_factor(cached, share)
         self._core.backend.rates(cached, self._state_view(context), ramp, out)
         if self._state_scale != 1.0:
             out /= self._state_scale

@@ -27,7 +27,6 @@ NULL_REFERENCES = ("N0", "N1", "N2", "joint_limits")
 ROBUST_SHAPES = ("tanh", "sat", "sign")
 NULL_RATE_SCHEMES = ("central", "forward")
 MAX_RULES = 400
-JOINT2_REFERENCES = ("initial", "ideal_at_activation")
 
 PAPER_SLIDING_SLOPE = [25.0, 25.0, 45.0, 30.0, 140.0, 40.0]
 PAPER_TASK_DAMPING = [80.0, 80.0, 80.0, 1e-5, 1e-4, 1e-4]
@@ -48,12 +47,10 @@ WORKING_NULL_DAMPING = 600.0
 # the reference continuous near Z_2 = 0, not bounded: 0.03 lets N2 use the self-motion where Z_2 is small but not
 # zero (generalisation task_13, Z_2 -0.03 -> 0 at contact: joint-2 speed above the unavoidable 0.023 -> 0.006 rad/s).
 WORKING_JOINT2_MIN_ABS_Z = 0.03
-# The paper's second task, "hold joint 2 still" (N2), from t = 0: the initial error is removed by a planned
-# correction (trajectory.initial_error_correction) and the limit-aware clamp keeps the null motion within the
-# speed limits, so no activation window is needed.
+# The paper's second task, "hold joint 2 still" (N2), from t = 0, at q_2(0): the initial error is removed by a
+# planned correction (trajectory.initial_error_correction) and the limit-aware clamp keeps the null motion within
+# the speed limits, so N2 needs no activation window (the speed-weighted correction has one of its own).
 WORKING_NULL_REFERENCE = "N2"
-WORKING_JOINT2_ACTIVATION = [0.0, 0.0]
-WORKING_JOINT2_REFERENCE = "initial"
 # No damping mode faster than 1000 1/s (AdaptiveFuzzy.damping_rate_limit): the iiwa's light wrist under a constant
 # rotational damping makes a ~4000 1/s mode (tests/test_damping_rate_limit.py).
 WORKING_DAMPING_RATE_LIMIT = 1000.0
@@ -121,8 +118,9 @@ class TaskNullLawConfig:
     null_damping: float = WORKING_NULL_DAMPING  # k_n (1/s with the mass-normalised Z), > 0
 
     # --- null-space reference (docs/method.md (References and sliding vector)) ----------------------------------------
-    # "N0" (v_r = 0), "N1" (projected posture hold), "N2" (joint-2 velocity zero, the paper's second task),
-    # "joint_limits" (descend the joint-limit cost H(q) in the null space: the paper's motivation for redundancy)
+    # "N0" (v_r = 0), "N1" (projected posture hold), "N2" (joint-2 velocity zero at q_2(0), the paper's second
+    # task), "joint_limits" (descend the joint-limit cost H(q) in the null space: the paper's motivation for
+    # redundancy)
     null_reference: str = WORKING_NULL_REFERENCE
     null_posture_gain: list[float] = field(default_factory=lambda: [5.0] * 7)  # lambda_q per joint (1/s, >= 0), N1
     null_joint2_gain: float = WORKING_JOINT2_GAIN  # lambda_2 (1/s, >= 0), N2
@@ -132,16 +130,12 @@ class TaskNullLawConfig:
     # (adaptive_law.null_reference_joint_limits). 150: joint 7 started 8 deg from its limit stays >= 5.7 deg from
     # it on the paper's descent (N1: 20 deg past it), peak joint speed 2.8 rad/s (tests/test_fuzzy_adaptive_controller).
     joint_limit_gain: float = 150.0
-    # N2 activation window [t_on, t_full] (s): N1 before t_on, N2 after t_full, a smoothstep blend of the two
-    # references between. N2 from t = 0 asks for huge null velocities while the initial error is corrected
-    # (v_r ~ -9 at t = 0 on the paper's scenario); [0, 0] = N2 throughout.
-    null_joint2_activation: list[float] = field(default_factory=lambda: list(WORKING_JOINT2_ACTIVATION))
     # The self-motion while a planned initial-error correction runs (trajectory.initial_error_correction =
-    # "planned"; without one this does nothing), and what the correction is timed on: "none": N2 (with
-    # null_joint2_activation, N1 before it) within the limit-aware clamp, the correction timed on Jbar alone;
-    # "speed_weighted" spreads the joint speeds over the velocity limits (adaptive_law.null_reference_speed_weighted;
-    # the correction is timed for that motion) and N2 blends in over [T_c, T_c + ramp], once the correction is at
-    # rest, in place of null_joint2_activation; "hold": as "none", the correction timed for the self-motion that
+    # "planned"; without one this does nothing), and what the correction is timed on: "none": N2 within the
+    # limit-aware clamp, the correction timed on Jbar alone; "speed_weighted" spreads the joint speeds over the
+    # velocity limits (adaptive_law.null_reference_speed_weighted; the correction is timed for that motion) and N2
+    # blends in over [T_c, T_c + ramp], once the correction is at rest (a smoothstep from the speed-weighted
+    # reference); "hold": as "none", the correction timed for the self-motion that
     # leaves the joint speeds lowest; "auto": "speed_weighted" where its correction is more than
     # correction_hold_slowdown times shorter than the one timed on Jbar or where the held one ends after
     # correction_deadline and the speed-weighted one is shorter, else "none" (resolved when the diagram is built:
@@ -152,10 +146,6 @@ class TaskNullLawConfig:
     # the speed-weighted one whatever the slowdown (F1 asks for the initial error to be gone at 1 s); where it
     # keeps the hold past the deadline, the plan says why (drake_afc.correction.choose_correction_null_motion)
     correction_deadline: float = WORKING_CORRECTION_DEADLINE
-    # The joint-2 position N2 holds: "initial" (q_2(0)) or "ideal_at_activation" (q_2 of the ideal closed-loop
-    # motion, s = 0 from t = 0, at the end of the activation window: where N1 leaves joint 2 after correcting
-    # the initial error, so that N2 holds it there instead of driving it back).
-    null_joint2_reference: str = WORKING_JOINT2_REFERENCE
     # Finite difference for Zbar_dot (and Jbar_dot, Z_dot for N2) along qdot: "forward" reuses the projector's
     # values at q (one extra Jacobian + mass-matrix evaluation, ~20 us), "central" needs two.
     null_rate_scheme: str = "forward"
@@ -200,11 +190,6 @@ class TaskNullLawConfig:
         _number(self, "null_joint2_gain", path)
         _number(self, "null_joint2_min_abs_z", path, strict=True)
         _number(self, "joint_limit_gain", path, strict=True)
-        window = self.null_joint2_activation
-        require(isinstance(window, (list, tuple)) and len(window) == 2 and all(is_real(v) for v in window)
-                and 0.0 <= window[0] <= window[1], f"{path}.null_joint2_activation",
-                f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {window}")
-        _choice(self, "null_joint2_reference", JOINT2_REFERENCES, path)
         _choice(self, "correction_null_motion", CORRECTION_NULL_MOTIONS, path)
         _number(self, "correction_hold_slowdown", path, minimum=1.0)
         _number(self, "correction_deadline", path, strict=True)
@@ -236,14 +221,10 @@ class AdaptiveFuzzy(TaskNullLawConfig):
     # --- fuzzy premises and rules (docs/method.md (Control law)) ------------------------------------------------------
     premise: str = "trajectory_tube"  # "trajectory_tube" (A: q and [q; qdot]) or "time" (C: u = t)
     num_rules: int = 9  # R, an integer in [2, MAX_RULES] (the time basis spaces its centres T/(R-1) apart)
-    premise_min_width_position: float = 0.05  # sigma_min for joint positions (rad, > 0), trajectory tube
-    premise_min_width_velocity: float = 0.1  # sigma_min for joint velocities (rad/s, > 0), trajectory tube
     # Factor on every width of docs/method.md (Control law) (1 = the note's rule). With p inputs, neighbouring tube centres one width
     # apart per input are sqrt(p) widths apart in the rule's metric, so the rules hardly overlap and each one
     # must relearn gravity as the arm reaches it; 3 (working set) makes neighbouring rules share what they learn.
-    premise_width_scale: float = 3.0  # > 0
-    # Time basis horizon T (s, > 0): centres (j-1) T/(R-1). None: the scenario's simulation_duration.
-    time_basis_horizon: typing.Optional[float] = None
+    premise_width_scale: float = 3.0  # > 0 (the time basis spans the scenario's simulation_duration)
     # K_ik (1/s, > 0) of the closed-loop IK pre-pass that places the tube's centres. None: the sliding slope Lambda
     # (per task row), so that the pre-pass is the ideal closed-loop motion (s = 0 from t = 0).
     ik_gain: typing.Optional[float] = None
@@ -268,12 +249,6 @@ class AdaptiveFuzzy(TaskNullLawConfig):
     gain_G_v: float = 640.0
     adaptation_row_scale: list[float] = field(default_factory=lambda: [600.0, 600.0, 1200.0, 100.0, 30.0, 50.0, 20.0])  # 7 > 0
     sigma_modification: float = 0.0  # sigma (>= 0) of "-sigma W_hat" in the weight laws; 0 = off
-    # Adaptation ramp [t_on, t_full] (s): every adaptation gain is scaled by a smoothstep from 0 (before t_on)
-    # to 1 (from t_full on), for a run whose initial error enters as a step (trajectory.initial_error_correction:
-    # step), where s(0) is large and full-gain adaptation integrates it; gains that never decrease keep
-    # Theorem 1's argument (d/dt Gamma^-1 <= 0 only adds a non-positive term to dV/dt). [0, 0] = off (the
-    # working set: the planned correction starts at s = 0). Range: 0 <= t_on <= t_full.
-    adaptation_ramp: list[float] = field(default_factory=lambda: [0.0, 0.0])
 
     # --- robust terms (paper 18)-(paper 19) with boundary layer and dead zone -------------------------------------
     robust_gain_rate: float = 0.02  # gamma (>= 0) of (paper 19); row i uses gamma * adaptation_row_scale[i]
@@ -299,11 +274,7 @@ class AdaptiveFuzzy(TaskNullLawConfig):
         require(isinstance(self.num_rules, int) and not isinstance(self.num_rules, bool)
                 and 2 <= self.num_rules <= MAX_RULES,
                 f"{path}.num_rules", f"must be an integer in [2, {MAX_RULES}], got {self.num_rules!r}")
-        _number(self, "premise_min_width_position", path, strict=True)
-        _number(self, "premise_min_width_velocity", path, strict=True)
         _number(self, "premise_width_scale", path, strict=True)
-        if self.time_basis_horizon is not None:
-            _number(self, "time_basis_horizon", path, strict=True)
         if self.ik_gain is not None:
             _number(self, "ik_gain", path, strict=True)
         require_range(self.ik_step, f"{path}.ik_step", MIN_IK_STEP, 0.1, unit="s")  # the pre-pass's cost
@@ -316,10 +287,6 @@ class AdaptiveFuzzy(TaskNullLawConfig):
             _number(self, name, path)
         _positive_list(self, "adaptation_row_scale", 7, path)
         _number(self, "sigma_modification", path)
-        ramp = self.adaptation_ramp
-        require(isinstance(ramp, (list, tuple)) and len(ramp) == 2 and all(is_real(v) for v in ramp)
-                and 0.0 <= ramp[0] <= ramp[1], f"{path}.adaptation_ramp",
-                f"must be [t_on, t_full] with 0 <= t_on <= t_full (s), got {ramp}")
         _number(self, "robust_gain_rate", path)
         _number(self, "robust_initial_gain", path)
         _number(self, "boundary_layer", path, strict=True)
@@ -339,7 +306,7 @@ class Oracle(TaskNullLawConfig):
 
 def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
     """The paper's literal gain set (docs/method.md (Deviations)): Lambda = diag(25,25,45,30,140,40),
-    k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1], N1, no adaptation ramp. The stripped update-law gains are
+    k_d = diag(80,80,80,1e-5,1e-4,1e-4), k_n = 25, consequents U[0,1], N1. The stripped update-law gains are
     the docs/method.md (Deviations) prototype values (gamma_A = 5 for A_t, B_tx, B_tv, 1000 for G_x, G_v, gamma = 5, phi = 0.01,
     rho = 1 (translation), 1.7e-3 (rotation), 1/3 (null row, mass-normalised Z)), the note's premise widths
     (scale 1). ``overrides`` set further fields."""
@@ -350,9 +317,8 @@ def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
         adaptation_row_scale=[1.0, 1.0, 1.0, 1.7e-3, 1.7e-3, 1.7e-3, 1.0 / 3.0],
         robust_gain_rate=5.0, boundary_layer=0.01, dead_zone=0.01,
         # the paper's structure without the working set's additions: N1 posture hold, adaptation from t = 0
-        null_reference="N1", null_joint2_activation=[0.0, 0.0], null_joint2_reference="initial",
-        null_joint2_gain=0.0, correction_null_motion="none",
-        adaptation_ramp=[0.0, 0.0], ik_gain=20.0, reference_speed_fraction=0.0, damping_rate_limit=0.0,
+        null_reference="N1", null_joint2_gain=0.0, correction_null_motion="none",
+        ik_gain=20.0, reference_speed_fraction=0.0, damping_rate_limit=0.0,
         damping_rate_floor=0.0, contact_wrench_filter_time_constant=0.0)
     for key, value in overrides.items():
         if not hasattr(config, key):

@@ -435,7 +435,7 @@ class SampledLoop(LeafSystem):
         after[0] = memory[0] + self._period * tick.hold_rate
         if self._adaptive:
             # the guard's blend is the share of the torque it commands: the weights adapt on the rest
-            self._law.advance(tick.law.get_value(), tick.d, tick.weights, t, after[self._weights_slot], tick.blend)
+            self._law.advance(tick.law.get_value(), tick.d, tick.weights, after[self._weights_slot], tick.blend)
         if self._alpha is not None and all_finite(tick.wrench):
             after[self._wrench_slot] = tick.wrench
         if self._inflight_slot is not None:  # this tick's command, beyond the gravity hold, joins those in flight
