@@ -83,6 +83,16 @@ def require_bool(value, path: str) -> None:
     require(isinstance(value, bool), path, f"must be true or false, got {value!r}")
 
 
+def require_vector_range(values, size: int, path: str, low: float = -math.inf, *, open_low: bool = False,
+                         unit: str = "") -> np.ndarray:
+    """Checks ``size`` finite numbers, each >= ``low`` (> with ``open_low``)."""
+    ok = (isinstance(values, (list, tuple)) and len(values) == size
+          and all(is_real(v) and (v > low if open_low else v >= low) for v in values))
+    bound = f" {'>' if open_low else '>='} {low:g}{' ' + unit if unit else ''}" if low > -math.inf else ""
+    require(ok, path, f"must be {size} finite numbers{bound}, got {shown(values)}")
+    return np.asarray(values, dtype=float)
+
+
 def require_finite_vector(values, size: int, path: str, limit: float = math.inf, unit: str = "") -> np.ndarray:
     """Checks ``size`` finite numbers, each in [-limit, limit]."""
     ok = (isinstance(values, (list, tuple)) and len(values) == size

@@ -214,12 +214,10 @@ def test_the_record_holds_the_adaptations_values():
 
 
 
-def test_a_failed_compile_of_the_force_loop_kernel_offers_no_numpy_backend():
+def test_a_failed_compile_names_the_kernel_and_offers_no_other_implementation():
     from drake_afc.math import compiled_law
 
-    with pytest.raises(RuntimeError, match="force_loop_tick failed .*no other implementation"):
-        with compiled_law._naming_failures("force_loop_tick"):
-            raise TypeError("a typing error")
-    with pytest.raises(RuntimeError, match="law_step failed .*backend='numpy'"):
-        with compiled_law._naming_failures("law_step"):
-            raise TypeError("a typing error")
+    for name in ("force_loop_tick", "law_step"):
+        with pytest.raises(RuntimeError, match=f"{name} failed .*no other implementation"):
+            with compiled_law._naming_failures(name):
+                raise TypeError("a typing error")

@@ -460,14 +460,18 @@ def test_non_finite_inputs_raise_as_the_reference_does(projector):
             _evaluate(controller, d, desired, wrench, x_inf, 1.5)
 
 
-def test_other_premises_run_the_numpy_path(projector):
+def test_a_premise_the_kernels_do_not_cover_is_an_error_not_the_reference(projector):
+    """One law runs: a premise other than the built-in ones is refused, not run on the numpy reference (which only
+    ``backend="numpy"``, the tests' oracle, builds)."""
     class ShiftedTime(TimePremise):
         def strengths(self, t, q, qdot):
             return super().strengths(t + 0.1, q, qdot)
 
-    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero", premise="time"), ShiftedTime(3.0),
-                                         NullSpaceRates(projector.nominal_plant, TOOL_FRAME), Q0))
-    assert controller.backend == "numpy"
+    config = AdaptiveFuzzy(weight_init="zero", premise="time")
+    rates = NullSpaceRates(projector.nominal_plant, TOOL_FRAME)
+    with pytest.raises(TypeError, match="kernels cover a TimePremise or a TrajectoryTubePremise.*not a ShiftedTime"):
+        FuzzyAdaptiveLaw(config, ShiftedTime(3.0), rates, Q0)
+    assert FuzzyAdaptiveLaw(config, ShiftedTime(3.0), rates, Q0, backend="numpy").backend.name == "numpy"
     with pytest.raises(ValueError, match="backend"):
         FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero"), ShiftedTime(3.0), None, Q0, backend="fast"))
 
@@ -477,7 +481,7 @@ def test_a_compile_failure_is_an_error_naming_the_way_out(monkeypatch):
         raise TypeError("no matching definition")
 
     monkeypatch.setattr(compiled_law, "law_step", broken)
-    with pytest.raises(RuntimeError, match="compiling the controller kernel law_step failed.*backend='numpy'"):
+    with pytest.raises(RuntimeError, match="compiling the controller kernel law_step failed.*no other implementation"):
         compiled_law.compile_kernels()
 
 

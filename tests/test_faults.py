@@ -93,11 +93,11 @@ def test_defaults_have_no_fault_and_load_from_yaml():
 @pytest.mark.parametrize("override, message", [
     ("faults.sensor_dropout={start_time: 0.0}", "faults.sensor_dropout.start_time must be > 0 s, got 0.0"),
     ("faults.sensor_dropout={duration: -1.0}", "faults.sensor_dropout.duration must be > 0 s, got -1.0"),
-    ("faults.sensor_dropout={mode: zero}", "faults.sensor_dropout.mode must be one of ('nan', 'freeze'), got 'zero'"),
+    ("faults.sensor_dropout={mode: zero}", "faults.sensor_dropout.mode must be one of 'nan', 'freeze', got 'zero'"),
     ("faults.surface_retraction={distance: 0.0}", "faults.surface_retraction.distance must be in (0, 1] m, got 0.0"),
     ("faults.surface_retraction={distance: 2.0}", "faults.surface_retraction.distance must be in (0, 1] m, got 2.0"),
     ("faults.surface_retraction={duration: 0.0}", "faults.surface_retraction.duration must be > 0 s, got 0.0"),
-    ("faults.surface_retraction={start_time: .nan}", "faults.surface_retraction.start_time must be a finite number"),
+    ("faults.surface_retraction={start_time: .nan}", "faults.surface_retraction.start_time must be > 0 s, got nan"),
 ])
 def test_invalid_fault_fields_are_named(override, message):
     with pytest.raises(ScenarioError) as error:

@@ -170,7 +170,7 @@ def test_default_config_is_valid_and_matches_design():
     ("filter_frequency", 0.0, r"force_loop\.filter_frequency must be > 0"),
     ("target_damping", -0.1, r"force_loop\.target_damping must be >= 0"),
     ("contact_threshold", -0.1, r"force_loop\.contact_threshold must be >= 0"),
-    ("eta", float("nan"), r"force_loop\.eta must be finite"),
+    ("eta", float("nan"), r"force_loop\.eta must be > 0, got nan"),
     ("stiffness_min", 2e6, r"force_loop\.stiffness_min must be < force_loop\.stiffness_max"),
     ("initial_stiffness", 5.0, r"force_loop\.initial_stiffness must lie in"),
     ("initial_stiffness", 2e6, r"force_loop\.initial_stiffness must lie in"),

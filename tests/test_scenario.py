@@ -157,7 +157,7 @@ def test_every_case_of_every_shipped_sweep_loads(path):
      r"deg, got 200"),
     ("robot.tool_length=0.001", r"robot\.tool_length must be in \[0\.02, 1\] m, got 0\.001"),
     ("control_period=0", r"control_period must be in \[1e-05, 0\.01\] s or null, got 0"),
-    ("controller=!AdaptiveFuzzy {joint_limit_gain: 0}", r"controller\.joint_limit_gain must be a finite number > 0"),
+    ("controller=!AdaptiveFuzzy {joint_limit_gain: 0}", r"controller\.joint_limit_gain must be > 0, got 0"),
     ("surface.normal=[0, 0, 0]", r"surface\.normal must have a nonzero length, got \[0\.0, 0\.0, 0\.0\]"),
     ("surface.normal=[0, 0]", r"surface\.normal must be 3 finite numbers"),
     ("force_sensor.seed=-1", r"force_sensor\.seed must be an integer >= 0, got -1"),

@@ -254,7 +254,6 @@ _ADAPTER_KERNEL_CALLS = ("normal_motion_rates",)
 # Kernels only a sampled controller calls, compiled by ensure_compiled_for_ticks (not on the continuous path: a cold
 # compile of tick_normalise costs ~2 s); a sampled force loop's kernel (ensure_force_loop_compiled) among them
 _TICK_KERNEL_CALLS = ("tick_normalise", "set_layer_weights", "force_loop_tick")
-_FORCE_LOOP_KERNELS = ("force_loop_tick", "normal_motion_rates")  # (no numpy backend behind them)
 
 
 def _law_step_callee_signatures() -> dict:
@@ -288,14 +287,13 @@ def _compile_named(names: tuple) -> None:
 
 @contextlib.contextmanager
 def _naming_failures(name: str):
-    """numba's TypingError/LoweringError (or any other) as a RuntimeError that names the kernel and the way out."""
+    """numba's TypingError/LoweringError (or any other) as a RuntimeError that names the kernel."""
     try:
         yield
-    except Exception as error:
-        way_out = ("the force loop has no other implementation at run time" if name in _FORCE_LOOP_KERNELS else
-                   "construct the controller with backend='numpy' to run the numpy reference instead")
+    except Exception as error:  # (the numpy reference is the tests' oracle, not a way to run the controller)
         raise RuntimeError(f"drake_afc.math.compiled_law: compiling the controller kernel {name} failed "
-                           f"({type(error).__name__}: {error}); {way_out}") from error
+                           f"({type(error).__name__}: {error}); the controller has no other implementation at run "
+                           f"time: check the numba version against pyproject.toml") from error
 
 
 

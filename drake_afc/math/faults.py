@@ -19,14 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_afc.math.finite import all_finite
-from drake_afc.validation import is_real, require
+from drake_afc.validation import require_choice, require_positive, require_range
 
 DROPOUT_MODES = ("nan", "freeze")
-
-
-def _number(value, path: str) -> float:
-    require(is_real(value), path, f"must be a finite number, got {value!r}")
-    return float(value)
 
 
 @dataclass
@@ -38,11 +33,9 @@ class SensorDropout:
     mode: str = "nan"  # "nan": the sensor outputs NaN; "freeze": it repeats the last sample before the window
 
     def validate(self, path: str = "faults.sensor_dropout") -> None:
-        require(_number(self.start_time, f"{path}.start_time") > 0.0, f"{path}.start_time",
-                f"must be > 0 s, got {self.start_time}")
-        require(_number(self.duration, f"{path}.duration") > 0.0, f"{path}.duration",
-                f"must be > 0 s, got {self.duration}")
-        require(self.mode in DROPOUT_MODES, f"{path}.mode", f"must be one of {DROPOUT_MODES}, got {self.mode!r}")
+        require_positive(self.start_time, f"{path}.start_time", "s")
+        require_positive(self.duration, f"{path}.duration", "s")
+        require_choice(self.mode, DROPOUT_MODES, f"{path}.mode")
 
 
 @dataclass
@@ -54,12 +47,9 @@ class SurfaceRetraction:
     duration: float = 0.3  # s the surface's rest position stays retracted, > 0
 
     def validate(self, path: str = "faults.surface_retraction") -> None:
-        require(_number(self.start_time, f"{path}.start_time") > 0.0, f"{path}.start_time",
-                f"must be > 0 s, got {self.start_time}")
-        require(0.0 < _number(self.distance, f"{path}.distance") <= 1.0, f"{path}.distance",
-                f"must be in (0, 1] m, got {self.distance}")
-        require(_number(self.duration, f"{path}.duration") > 0.0, f"{path}.duration",
-                f"must be > 0 s, got {self.duration}")
+        require_positive(self.start_time, f"{path}.start_time", "s")
+        require_range(self.distance, f"{path}.distance", 0.0, 1.0, open_low=True, unit="m")
+        require_positive(self.duration, f"{path}.duration", "s")
 
     def return_time(self) -> float:
         return self.start_time + self.duration

@@ -32,7 +32,16 @@ import scipy.linalg
 
 from drake_afc.math.adaptive_law import damped_inverse
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
-from drake_afc.validation import require, require_bool
+from drake_afc.validation import (
+    is_real,
+    require,
+    require_bool,
+    require_choice,
+    require_non_negative,
+    require_positive,
+    require_range,
+    shown,
+)
 
 BOUND_POLICIES = ("warn", "strict")
 
@@ -117,39 +126,27 @@ class ForceLoopConfig:
         def name(field: str) -> str:
             return f"{prefix}.{field}" if prefix else field
 
-        def finite(field: str) -> float:
-            value = getattr(self, field)
-            require(not isinstance(value, bool) and isinstance(value, (int, float)), name(field),
-                    f"must be a number, got {value!r}")
-            require(math.isfinite(value), name(field), f"must be finite, got {value}")
-            return float(value)
-
         for field in ("eta", "update_period", "initial_stiffness", "stiffness_min",
-                      "stiffness_max", "target_inertia", "target_stiffness", "filter_frequency"):
-            require(finite(field) > 0.0, name(field), f"must be > 0, got {getattr(self, field)}")
+                      "stiffness_max", "target_inertia", "target_stiffness", "filter_frequency", "min_penetration"):
+            require_positive(getattr(self, field), name(field))
         for field in ("target_damping", "contact_threshold", "desired_force"):
-            require(finite(field) >= 0.0, name(field), f"must be >= 0, got {getattr(self, field)}")
+            require_non_negative(getattr(self, field), name(field))
         require(self.stiffness_min < self.stiffness_max, name("stiffness_min"),
                 f"must be < {name('stiffness_max')}, got {self.stiffness_min} >= {self.stiffness_max}")
         require(self.stiffness_min <= self.initial_stiffness <= self.stiffness_max, name("initial_stiffness"),
                 f"must lie in [{name('stiffness_min')}, {name('stiffness_max')}] = "
                 f"[{self.stiffness_min}, {self.stiffness_max}], got {self.initial_stiffness}")
-        if self.normalized_step is not None:
+        if self.normalized_step is not None:  # (null: the paper's eta)
             step = self.normalized_step
-            require(not isinstance(step, bool) and isinstance(step, (int, float)) and 0.0 < step < 2.0,
-                    name("normalized_step"), f"must lie in (0, 2) (Theorem 2), got {step!r}")
-        if self.measured_depth_margin is not None:
-            require(finite("measured_depth_margin") >= 0.0, name("measured_depth_margin"),
-                    f"must be >= 0 (or null), got {self.measured_depth_margin}")
-        if self.approach_speed_fraction is not None:
-            require(0.0 < finite("approach_speed_fraction") <= 1.0, name("approach_speed_fraction"),
-                    f"must lie in (0, 1] (or be null), got {self.approach_speed_fraction}")
+            require(is_real(step) and 0.0 < step < 2.0, name("normalized_step"),
+                    f"must lie in (0, 2) (Theorem 2), got {shown(step)}")
+        if self.measured_depth_margin is not None:  # (null: x_hat* alone)
+            require_non_negative(self.measured_depth_margin, name("measured_depth_margin"))
+        if self.approach_speed_fraction is not None:  # (null: no speed bound)
+            require_range(self.approach_speed_fraction, name("approach_speed_fraction"), 0.0, 1.0, open_low=True)
         for field in ("contact_loss_rollback", "recontact_delay", "approach_ramp_time"):
-            require(finite(field) >= 0.0, name(field), f"must be >= 0 s, got {getattr(self, field)}")
-        require(finite("min_penetration") > 0.0, name("min_penetration"),
-                f"must be > 0, got {self.min_penetration}")
-        require(self.bound_policy in BOUND_POLICIES, name("bound_policy"),
-                f"must be one of {BOUND_POLICIES}, got {self.bound_policy!r}")
+            require_non_negative(getattr(self, field), name(field), "s")
+        require_choice(self.bound_policy, BOUND_POLICIES, name("bound_policy"))
         for field in ("enabled", "estimate_stiffness"):
             require_bool(getattr(self, field), name(field))
 

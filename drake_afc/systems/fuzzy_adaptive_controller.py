@@ -10,12 +10,10 @@ are its time derivatives); ``OracleController`` with the exact nominal model of
 :func:`drake_afc.math.task_space_dynamics.combined_model` and no adaptation (and no robust term).
 
 The null reference's rates along qdot come from :class:`drake_afc.systems.null_space_rates.NullSpaceRates`.
-``FuzzyAdaptiveController`` evaluates its law through a backend chosen once at construction
-(drake_afc.systems.law_backends): by default the fused numba kernels of :mod:`drake_afc.math.compiled_law`
-(``backend="compiled"``); ``backend="numpy"`` runs the reference functions of drake_afc.math; a premise other than
-the two built-in ones runs them too. The two agree to rounding (tests/test_compiled_law.py). The kernels compile
-on the first controller of a process (~5-10 s in a fresh environment, then loaded from numba's cache in
-__pycache__ in ~0.3 s).
+``FuzzyAdaptiveController`` evaluates its law with the fused numba kernels of :mod:`drake_afc.math.compiled_law`
+(drake_afc.systems.law_backends); ``backend="numpy"`` builds it on the reference functions of drake_afc.math
+instead, the oracle tests/test_compiled_law.py compares the kernels with. The kernels compile once after an install
+(numba's on-disk cache keeps them; benchmarks/results/compile.md has what each costs).
 """
 
 from __future__ import annotations

@@ -19,7 +19,15 @@ import typing
 from dataclasses import dataclass, field
 
 from drake_afc.math.adaptive_law import JOINT2
-from drake_afc.validation import MIN_IK_STEP, is_real, require, require_bool, require_range
+from drake_afc.validation import (
+    MIN_IK_STEP,
+    is_real,
+    require,
+    require_bool,
+    require_choice,
+    require_range,
+    require_vector_range,
+)
 
 PREMISES = ("trajectory_tube", "time")
 WEIGHT_INITS = ("zero", "scaled_uniform", "literal_uniform", "nominal_prior")
@@ -86,25 +94,6 @@ WORKING_CORRECTION_HOLD_SLOWDOWN = 1.5
 WORKING_CORRECTION_DEADLINE = 1.0  # s: F1's time (docs/method.md, "Claims")
 CORRECTION_NULL_MOTIONS = ("auto", "speed_weighted", "hold", "none")
 WORKING_SPEED_BAND = [math.inf, math.inf]
-
-
-def _positive_list(obj, name: str, size: int, path: str, allow_zero: bool = False) -> None:
-    values = getattr(obj, name)
-    ok = (isinstance(values, (list, tuple)) and len(values) == size and all(is_real(v) for v in values)
-          and all((v >= 0) if allow_zero else (v > 0) for v in values))
-    require(ok, f"{path}.{name}", f"must be {size} {'non-negative' if allow_zero else 'positive'} finite numbers, "
-                                  f"got {values}")
-
-
-def _number(obj, name: str, path: str, minimum: float = 0.0, strict: bool = False) -> None:
-    value = getattr(obj, name)
-    ok = is_real(value) and (value > minimum if strict else value >= minimum)
-    require(ok, f"{path}.{name}", f"must be a finite number {'>' if strict else '>='} {minimum}, got {value!r}")
-
-
-def _choice(obj, name: str, choices, path: str) -> None:
-    value = getattr(obj, name)
-    require(value in choices, f"{path}.{name}", f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
 
 
 @dataclass
@@ -182,21 +171,20 @@ class TaskNullLawConfig:
         return JOINT2 if self.null_reference == "N2" else None
 
     def validate(self, path: str = "controller") -> None:
-        _positive_list(self, "sliding_slope", 6, path)
-        _positive_list(self, "task_damping", 6, path)
-        _number(self, "null_damping", path, strict=True)
-        _choice(self, "null_reference", NULL_REFERENCES, path)
-        _positive_list(self, "null_posture_gain", 7, path, allow_zero=True)
-        _number(self, "null_joint2_gain", path)
-        _number(self, "null_joint2_min_abs_z", path, strict=True)
-        _number(self, "joint_limit_gain", path, strict=True)
-        _choice(self, "correction_null_motion", CORRECTION_NULL_MOTIONS, path)
-        _number(self, "correction_hold_slowdown", path, minimum=1.0)
-        _number(self, "correction_deadline", path, strict=True)
-        _choice(self, "null_rate_scheme", NULL_RATE_SCHEMES, path)
-        _number(self, "null_rate_step", path, strict=True)
-        require(is_real(self.reference_speed_fraction) and 0.0 <= self.reference_speed_fraction <= 1.0,
-                f"{path}.reference_speed_fraction", f"must be in [0, 1] (0: off), got {self.reference_speed_fraction!r}")
+        require_vector_range(self.sliding_slope, 6, f"{path}.sliding_slope", 0.0, open_low=True)
+        require_vector_range(self.task_damping, 6, f"{path}.task_damping", 0.0, open_low=True)
+        require_range(self.null_damping, f"{path}.null_damping", 0.0, open_low=True)
+        require_choice(self.null_reference, NULL_REFERENCES, f"{path}.null_reference")
+        require_vector_range(self.null_posture_gain, 7, f"{path}.null_posture_gain", 0.0)
+        require_range(self.null_joint2_gain, f"{path}.null_joint2_gain", 0.0)
+        require_range(self.null_joint2_min_abs_z, f"{path}.null_joint2_min_abs_z", 0.0, open_low=True)
+        require_range(self.joint_limit_gain, f"{path}.joint_limit_gain", 0.0, open_low=True)
+        require_choice(self.correction_null_motion, CORRECTION_NULL_MOTIONS, f"{path}.correction_null_motion")
+        require_range(self.correction_hold_slowdown, f"{path}.correction_hold_slowdown", 1.0)
+        require_range(self.correction_deadline, f"{path}.correction_deadline", 0.0, open_low=True)
+        require_choice(self.null_rate_scheme, NULL_RATE_SCHEMES, f"{path}.null_rate_scheme")
+        require_range(self.null_rate_step, f"{path}.null_rate_step", 0.0, open_low=True)
+        require_range(self.reference_speed_fraction, f"{path}.reference_speed_fraction", 0.0, 1.0)  # (0: off)
         band = self.reference_speed_band
         require(isinstance(band, (list, tuple)) and len(band) == 2
                 and all(is_real(v) or v == math.inf for v in band)
@@ -204,10 +192,10 @@ class TaskNullLawConfig:
                 f"{path}.reference_speed_band",
                 f"must be [w_full, w_off] with 0 <= w_full < w_off (manipulability; [.inf, .inf]: at every "
                 f"manipulability), got {band}")
-        _number(self, "damping_rate_limit", path)
-        _number(self, "damping_rate_floor", path)
+        require_range(self.damping_rate_limit, f"{path}.damping_rate_limit", 0.0)
+        require_range(self.damping_rate_floor, f"{path}.damping_rate_floor", 0.0)
         require_bool(self.compensate_contact_wrench, f"{path}.compensate_contact_wrench")
-        _number(self, "contact_wrench_filter_time_constant", path)
+        require_range(self.contact_wrench_filter_time_constant, f"{path}.contact_wrench_filter_time_constant", 0.0)
 
 
 @dataclass
@@ -268,33 +256,33 @@ class AdaptiveFuzzy(TaskNullLawConfig):
 
     def validate(self, path: str = "controller") -> None:
         super().validate(path)
-        _choice(self, "premise", PREMISES, path)
+        require_choice(self.premise, PREMISES, f"{path}.premise")
         # Upper bound: 105 R + 7 continuous states and a pre-pass per rule; 400 rules (42 007 states) is far past
         # any measured use (R <= 81 in benchmarks) and keeps a typo from allocating millions of states.
         require(isinstance(self.num_rules, int) and not isinstance(self.num_rules, bool)
                 and 2 <= self.num_rules <= MAX_RULES,
                 f"{path}.num_rules", f"must be an integer in [2, {MAX_RULES}], got {self.num_rules!r}")
-        _number(self, "premise_width_scale", path, strict=True)
+        require_range(self.premise_width_scale, f"{path}.premise_width_scale", 0.0, open_low=True)
         if self.ik_gain is not None:
-            _number(self, "ik_gain", path, strict=True)
+            require_range(self.ik_gain, f"{path}.ik_gain", 0.0, open_low=True)
         require_range(self.ik_step, f"{path}.ik_step", MIN_IK_STEP, 0.1, unit="s")  # the pre-pass's cost
-        _choice(self, "weight_init", WEIGHT_INITS, path)
+        require_choice(self.weight_init, WEIGHT_INITS, f"{path}.weight_init")
         require(isinstance(self.weight_init_seed, int) and not isinstance(self.weight_init_seed, bool)
                 and self.weight_init_seed >= 0, f"{path}.weight_init_seed",
                 f"must be a non-negative integer, got {self.weight_init_seed!r}")
-        _positive_list(self, "weight_init_row_scale", 7, path, allow_zero=True)
+        require_vector_range(self.weight_init_row_scale, 7, f"{path}.weight_init_row_scale", 0.0)
         for name in ("gain_A_t", "gain_B_tx", "gain_B_tv", "gain_G_x", "gain_G_v"):
-            _number(self, name, path)
-        _positive_list(self, "adaptation_row_scale", 7, path)
-        _number(self, "sigma_modification", path)
-        _number(self, "robust_gain_rate", path)
-        _number(self, "robust_initial_gain", path)
-        _number(self, "boundary_layer", path, strict=True)
-        _choice(self, "robust_shape", ROBUST_SHAPES, path)
-        _number(self, "dead_zone", path)
-        _number(self, "robust_leakage", path)
+            require_range(getattr(self, name), f"{path}.{name}", 0.0)
+        require_vector_range(self.adaptation_row_scale, 7, f"{path}.adaptation_row_scale", 0.0, open_low=True)
+        require_range(self.sigma_modification, f"{path}.sigma_modification", 0.0)
+        require_range(self.robust_gain_rate, f"{path}.robust_gain_rate", 0.0)
+        require_range(self.robust_initial_gain, f"{path}.robust_initial_gain", 0.0)
+        require_range(self.boundary_layer, f"{path}.boundary_layer", 0.0, open_low=True)
+        require_choice(self.robust_shape, ROBUST_SHAPES, f"{path}.robust_shape")
+        require_range(self.dead_zone, f"{path}.dead_zone", 0.0)
+        require_range(self.robust_leakage, f"{path}.robust_leakage", 0.0)
         require_bool(self.adapt, f"{path}.adapt")
-        _number(self, "weight_state_scale", path, strict=True)
+        require_range(self.weight_state_scale, f"{path}.weight_state_scale", 0.0, open_low=True)
 
 
 @dataclass

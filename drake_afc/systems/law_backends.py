@@ -3,12 +3,15 @@
 Both backends have one interface (:class:`LawBackend`): ``evaluate`` the law at the inputs into the cache value,
 read its ``task_force`` and ``sliding_vector``, write the update-law ``rates`` and give a ``law_evaluation``.
 
-* :class:`NumpyLaw`: the reference functions of drake_afc.math (control_law, adaptive_law, premises); any premise.
-* :class:`CompiledLaw`: the fused numba kernels of drake_afc.math.compiled_law (benchmarks/bench_controller.py times
-  them against the numpy path), for the built-in premises and NullSpaceRates: the controller's constants are packed once, the kernels write the law into a per-context workspace and the update-law rates straight into
-  Drake's derivative buffer; the Python glue computes Drake's J and M at the finite-difference configurations.
+* :class:`CompiledLaw`: the law that runs, the fused numba kernels of drake_afc.math.compiled_law, for the built-in
+  premises and NullSpaceRates: the controller's constants are packed once, the kernels write the law into a
+  per-context workspace and the update-law rates straight into Drake's derivative buffer.
+* :class:`NumpyLaw`: the reference, the readable functions of drake_afc.math (control_law, adaptive_law, premises),
+  which tests/test_compiled_law.py compares the kernels with (they agree to rounding) and
+  benchmarks/bench_controller.py times them against; ``backend="numpy"`` builds it.
 
-The two agree to rounding (tests/test_compiled_law.py). :func:`make_law_backend` picks one.
+:func:`make_law_backend` builds one; a premise or null-rate model the kernels do not cover is a TypeError, not a
+silent switch to the reference.
 """
 
 from __future__ import annotations
@@ -103,12 +106,16 @@ def check_backend(name: str) -> None:
 
 def make_law_backend(name: str, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
                      layout: AdaptiveStateLayout) -> LawBackend:
-    """The backend ``name`` ("compiled" or "numpy"); "compiled" falls back to numpy for a premise or null-rate model
-    the kernels do not cover (:func:`compiled_path_supports`)."""
+    """The backend ``name``: "compiled" (the law that runs; TypeError for a premise or null-rate model the kernels do
+    not cover, :func:`compiled_path_supports`) or "numpy" (the reference the tests compare it with)."""
     check_backend(name)
-    if name == "compiled" and compiled_path_supports(premise, law.null_rates):
-        return CompiledLaw(config, law, premise, update, layout)
-    return NumpyLaw(config, law, premise, update, layout)
+    if name == "numpy":
+        return NumpyLaw(config, law, premise, update, layout)
+    if not compiled_path_supports(premise, law.null_rates):
+        raise TypeError(f"the adaptive law's kernels cover a TimePremise or a TrajectoryTubePremise on 7 joints "
+                        f"(7 and 14 inputs) with a NullSpaceRates or none, not a {type(premise).__name__} with a "
+                        f"{type(law.null_rates).__name__}")
+    return CompiledLaw(config, law, premise, update, layout)
 
 
 def tick_normalisation_at(law: ControlLaw, update: UpdateLaw, regressors, d, ramp: float,
@@ -205,7 +212,7 @@ def _compiled_kernels():
 
 def compiled_path_supports(premise, null_rates) -> bool:
     """Whether the compiled kernels cover this premise and null-rate model (the built-in premises of
-    docs/method.md (Control law) and NullSpaceRates; any other premise object runs the numpy law)."""
+    docs/method.md (Control law) and NullSpaceRates)."""
     premise_ok = type(premise) in (TimePremise, TrajectoryTubePremise)
     if premise_ok and type(premise) is TrajectoryTubePremise:
         premise_ok = premise.position_rules.num_inputs == 7 and premise.state_rules.num_inputs == 14

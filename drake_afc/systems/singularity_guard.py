@@ -37,7 +37,7 @@ from drake_afc.math.free_acceleration import FreeAccelerationBound
 from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
-from drake_afc.validation import is_real, require, require_bool
+from drake_afc.validation import require_bool, require_non_negative, require_positive, require_range
 
 __all__ = ["JointSpeedLimits", "SingularityGuardConfig", "guard_blend", "guarded_torque", "landing_joint_speed",
            "speed_barrier_for", "speed_barrier_torque", "tick_speed_barrier", "transpose_impedance_torque",
@@ -78,24 +78,19 @@ class SingularityGuardConfig:
     speed_brake_gain: float = 0.0  # 1/s, >= 0
 
     def validate(self, path: str = "singularity_guard") -> None:
-        def check(name, ok, text):
-            value = getattr(self, name)
-            require(is_real(value) and ok(value), f"{path}.{name}", f"must be {text}, got {value!r}")
-
         require_bool(self.enabled, f"{path}.enabled")
-        check("enter_manipulability", lambda v: v >= 0.0, ">= 0")
-        check("leave_manipulability", lambda v: v > self.enter_manipulability,
-              f"> enter_manipulability = {self.enter_manipulability:g}")
+        enter = require_non_negative(self.enter_manipulability, f"{path}.enter_manipulability")
+        require_range(self.leave_manipulability, f"{path}.leave_manipulability", enter, open_low=True)
         for name, unit in (("position_stiffness", "N/m"), ("orientation_stiffness", "N m/rad"),
-                           ("position_damping", "N s/m"), ("orientation_damping", "N m s/rad")):
-            check(name, lambda v: v >= 0.0, f">= 0 {unit}")
-        check("joint_damping", lambda v: v > 0.0, "> 0 1/s")
-        check("max_force", lambda v: v > 0.0, "> 0 N")
-        check("speed_fraction", lambda v: 0.0 < v <= 1.0, "in (0, 1]")
-        check("speed_brake_gain", lambda v: v >= 0.0, ">= 0 1/s")
-        check("speed_barrier_fraction", lambda v: 0.0 < v <= 1.0, "in (0, 1]")
-        if self.speed_barrier_rate is not None:
-            check("speed_barrier_rate", lambda v: v >= 0.0, ">= 0 1/s (or null)")
+                           ("position_damping", "N s/m"), ("orientation_damping", "N m s/rad"),
+                           ("speed_brake_gain", "1/s")):
+            require_non_negative(getattr(self, name), f"{path}.{name}", unit)
+        require_positive(self.joint_damping, f"{path}.joint_damping", "1/s")
+        require_positive(self.max_force, f"{path}.max_force", "N")
+        for name in ("speed_fraction", "speed_barrier_fraction"):
+            require_range(getattr(self, name), f"{path}.{name}", 0.0, 1.0, open_low=True)
+        if self.speed_barrier_rate is not None:  # (null: resolved by speed_barrier_for)
+            require_non_negative(self.speed_barrier_rate, f"{path}.speed_barrier_rate", "1/s")
 
 
 def transpose_impedance_torque(d: Decomposition, desired: DesiredTaskState, *, position_stiffness: float,
