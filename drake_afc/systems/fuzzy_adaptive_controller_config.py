@@ -136,7 +136,7 @@ class TaskNullLawConfig:
     # keeps the hold past the deadline, the plan says why (drake_afc.correction.choose_correction_null_motion)
     correction_deadline: float = WORKING_CORRECTION_DEADLINE
     # Finite difference for Zbar_dot (and Jbar_dot, Z_dot for N2) along qdot: "forward" reuses the projector's
-    # values at q (one extra Jacobian + mass-matrix evaluation, ~20 us), "central" needs two.
+    # values at q (one extra Jacobian + mass-matrix evaluation), "central" needs two.
     null_rate_scheme: str = "forward"
     null_rate_step: float = 1e-6  # rad (> 0), length of the finite-difference step in joint space
     # Reference speed governor near singularities, where Jbar amplifies the pose correction: while the joint

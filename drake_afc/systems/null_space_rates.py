@@ -3,7 +3,7 @@
 The null reference N1 (and N2) needs the time derivative of Zbar (and Jbar, Z) along qdot. It is a finite
 difference of the nominal model along qdot, step h with h |qdot| = ``null_rate_step`` (1e-6 rad): by default
 "forward", [f(q + h qdot) - f(q)] / h reusing the projector's f(q) (one extra Jacobian + mass-matrix + cofactor
-evaluation of the nominal plant, ~15-20 us); "central", [f(q + h qdot) - f(q - h qdot)] / 2h, costs two.
+evaluation of the nominal plant); "central", [f(q + h qdot) - f(q - h qdot)] / 2h, costs two.
 Truncation error O(h |qdot|) relative (forward, ~1e-6) or O((h |qdot|)^2) (central), rounding ~1e-10: both far
 below the model error the controller tolerates.
 """
