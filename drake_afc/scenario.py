@@ -9,6 +9,7 @@ Units are SI (m, s, N, kg, rad) unless a field name says otherwise (``_deg``).
 
 # No `from __future__ import annotations`: yaml_load_typed reads the field types at run time.
 import dataclasses
+import logging
 import math
 import re
 import typing
@@ -49,6 +50,8 @@ from drake_afc.validation import (
 MAX_IK_STEPS = 1e6
 # A scenario or sweep file is read whole: larger ones are refused.
 MAX_INPUT_FILE_BYTES = 1 << 20
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -460,13 +463,24 @@ def _check_variant(schemas: list, value, where: str) -> None:
 
 
 def _check_document(schema, data: dict, path: str) -> None:
-    """Rejects unknown keys, unknown variant tags and wrong types with the full dotted path of the field."""
+    """Rejects unknown keys, unknown variant tags and wrong types with the full dotted path of the field. A retired
+    field (the schema's ``RETIRED_FIELDS``) at the one value it ran at is ignored with a warning (yaml_load_typed is
+    told to skip keys without a field: only those reach it); at any other value it is an error saying why."""
     hints = _schema_fields(schema)
+    retired = getattr(schema, "RETIRED_FIELDS", {})
     for key, value in data.items():
         if key == "_tag":
             continue
         where = f"{path}.{key}" if path else str(key)
         where = where if len(where) <= MAX_SHOWN_VALUE else shown(where)
+        if key in retired and key not in hints:
+            only, now = retired[key]
+            if value != only:
+                raise ScenarioError(f"{where} was removed ({now}); only its former value {only!r} is still accepted, "
+                                    f"got {shown(value)}")
+            _log.warning("%s was removed (%s): its value %r is what the controller does, remove the line", where, now,
+                         only)
+            continue
         if key not in hints:
             raise ScenarioError(f"{where} is not a known field (known fields here: {', '.join(hints)})")
         _check_value(hints[key], value, where)
@@ -489,7 +503,8 @@ def _parse_yaml_text(text: str, origin: str) -> dict:
 def _load_typed(text: str, origin: str, defaults: Scenario) -> Scenario:
     try:
         _check_document(Scenario, _parse_yaml_text(text, origin), "")
-        return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
+        # (a key without a field is a retired one at its former value: _check_document rejects every other)
+        return yaml_load_typed(schema=Scenario, data=text, defaults=defaults, allow_yaml_with_no_schema=True)
     except RecursionError:  # PyYAML recurses once per nesting level (5000 "[" exhaust the stack)
         raise ScenarioError(f"{origin}: not valid YAML: nested too deeply") from None
     except ScenarioError:

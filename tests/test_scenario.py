@@ -222,3 +222,25 @@ def test_the_press_and_slide_scenario_is_the_paper_scenario_with_a_slide():
     same = dataclasses.replace(slide, name=paper.name, simulation_duration=paper.simulation_duration,
                                trajectory=dataclasses.replace(slide.trajectory, slide=[0.0, 0.0, 0.0]))
     assert yaml_dump_typed(same) == yaml_dump_typed(paper)
+
+
+def test_a_retired_controller_field_at_its_former_value_loads_with_a_warning(tmp_path, caplog):
+    """An older scenario file that still sets a removed knob at the one value it ran at gives the scenario without it
+    (and says so); any other value is an error naming the field and what the controller does now."""
+    import dataclasses
+
+    from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+
+    retired = AdaptiveFuzzy.RETIRED_FIELDS
+    assert not set(retired) & {f.name for f in dataclasses.fields(AdaptiveFuzzy)}
+    old = tmp_path / "old.yaml"
+    old.write_text("controller: !AdaptiveFuzzy\n  null_reference: N1\n" + "".join(
+        f"  {name}: {'null' if value is None else value}\n" for name, (value, _) in retired.items()))
+    with caplog.at_level("WARNING", logger="drake_afc.scenario"):
+        scenario = load_scenario(old)
+    assert scenario.controller == load_scenario(text="controller: !AdaptiveFuzzy {null_reference: N1}").controller
+    assert all(f"controller.{name} was removed" in caplog.text for name in retired)
+    with pytest.raises(ScenarioError, match=r"controller\.adaptation_ramp was removed \(the weights .*got \[0\.2, 1\]"):
+        load_scenario(old, overrides=["controller.adaptation_ramp=[0.2, 1]"])
+    with pytest.raises(ScenarioError, match=r"controller\.null_joint2_reference was removed"):
+        load_scenario(overrides=["controller=!Oracle {null_joint2_reference: ideal_at_activation}"])

@@ -164,6 +164,14 @@ class TaskNullLawConfig:
     # at sigma = 0.05 N; benchmarks/bench_noise_steps.py); the contact force itself changes slowly next to 50 ms.
     contact_wrench_filter_time_constant: float = WORKING_WRENCH_FILTER_TIME_CONSTANT
 
+    # Fields an older scenario file may still set: accepted only at the one value they ran at (name -> (value,
+    # what does it now), with a warning; any other value is an error (drake_afc.scenario). Not fields.
+    RETIRED_FIELDS = {
+        "null_joint2_activation": ([0.0, 0.0], "N2 holds joint 2 from t = 0 (a speed-weighted correction blends it "
+                                               "in over a window of its own)"),
+        "null_joint2_reference": ("initial", "N2 holds joint 2 at q_2(0)"),
+    }
+
     @property
     def held_joint(self) -> typing.Optional[int]:
         """The joint (0-based) the null task holds still: N2 holds the paper's joint 2; None for the other null
@@ -253,6 +261,14 @@ class AdaptiveFuzzy(TaskNullLawConfig):
     # weights (magnitudes ~1-200): with 1, they alone held RK3 at ~0.6 ms steps on paper_fig3. A sampled
     # controller's discrete weights are not scaled.
     weight_state_scale: float = 10.0
+
+    RETIRED_FIELDS = {  # (as TaskNullLawConfig's)
+        **TaskNullLawConfig.RETIRED_FIELDS,
+        "adaptation_ramp": ([0.0, 0.0], "the weights adapt at full gain from t = 0"),
+        "premise_min_width_position": (0.05, "the trajectory tube's widths are at least 0.05 rad"),
+        "premise_min_width_velocity": (0.1, "the trajectory tube's widths are at least 0.1 rad/s"),
+        "time_basis_horizon": (None, "the time basis spans simulation_duration"),
+    }
 
     def validate(self, path: str = "controller") -> None:
         super().validate(path)
