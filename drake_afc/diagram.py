@@ -187,7 +187,7 @@ def add_force_loop(builder: DiagramBuilder, config: ForceLoopConfig, surface_nor
     controller's desired input is then ``adapter.GetOutputPort("desired_task_state")``. Continuous (a sampled
     controller's force loop is part of :func:`add_sampled_loop`). Returns (estimator, adapter).
     """
-    config.validate("force_loop")
+    # (the estimator and the adapter validate config, naming its fields force_loop.*)
     estimator = builder.AddNamedSystem("stiffness_estimator", StiffnessEstimator(config, surface_normal,
                                                                                  surface_point))
     adapter = builder.AddNamedSystem("trajectory_adapter", TrajectoryAdapter(
@@ -318,8 +318,7 @@ def add_sampled_loop(builder: DiagramBuilder, law, projector, control_period: fl
     adaptation = estimation = None
     limits = projector.nominal_plant.GetVelocityUpperLimits()
     if force_loop is not None and force_loop.enabled:
-        force_loop.validate("force_loop")
-        estimation = StiffnessEstimation(force_loop, surface_normal, surface_point)
+        estimation = StiffnessEstimation(force_loop, surface_normal, surface_point)  # (it validates force_loop)
         adaptation = TrajectoryAdaptation(force_loop, surface_normal, surface_point, contact_time,
                                           velocity_limits=limits, **_held_joint(law.config))
     if guard is not None:  # the barrier's rate at the law's (delayed) damping share of the tick
