@@ -64,7 +64,7 @@ def _run(args) -> int:
 def _sweep(args) -> int:
     from drake_afc.sweep import load_sweep, run_sweep
 
-    sweep = load_sweep(args.sweep, args.overrides)
+    sweep = load_sweep(args.sweep, args.overrides, args.cases)
     if not args.quiet:
         print(f"drake-afc: sweep of {len(sweep.cases)} cases on {args.scheduler or f'{args.workers} local workers'}"
               f" -> {args.out}", file=sys.stderr)
@@ -212,6 +212,8 @@ def _parser() -> _Parser:
     sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                        help="override a scenario field in every case, after the file's common overrides (a case's "
                             "own overrides still win), e.g. --set control_period=0.001 (repeatable)")
+    sweep.add_argument("--case", dest="cases", action="append", default=[], metavar="PATTERN",
+                       help="run only the cases whose name matches (shell-style, e.g. '*task_14'; repeatable)")
     sweep.add_argument("--quiet", action="store_true", help="no progress output")
     replay = sub.add_parser("replay", help="replay a saved run folder in Meshcat, without simulating again")
     replay.add_argument("run_dir", help="a run's output folder (holding scenario.yaml and timeseries.npz)")

@@ -41,6 +41,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import csv
+import fnmatch
 import functools
 import hashlib
 import itertools
@@ -238,11 +239,13 @@ def _matrix_cases(matrix, where: str) -> list[Case]:
     return cases
 
 
-def load_sweep(path: str | Path, overrides=()) -> Sweep:
+def load_sweep(path: str | Path, overrides=(), case_patterns=()) -> Sweep:
     """Reads a sweep file and expands it into cases (validated: every case's scenario must load). Raises SweepError
     naming the key for a malformed file (the module docstring shows the structure). ``overrides`` (e.g. the CLI's
     ``--set``) join the file's common overrides, after them: every case gets them, and a case's own overrides
-    still come last, so a swept field keeps its values."""
+    still come last, so a swept field keeps its values. ``case_patterns`` (the CLI's ``--case``): shell-style
+    patterns of case names (``fnmatch``, case-sensitive); given, the sweep keeps only the cases that match one (each
+    pattern must match some case), e.g. one task of a study to look at again."""
     path = Path(path)
     try:
         data = yaml.load(read_input_file(path, "sweep file"), Loader=StrictLoader)
@@ -276,6 +279,8 @@ def load_sweep(path: str | Path, overrides=()) -> Sweep:
         raise SweepError(f"{path}: no cases (give a grid, a random sample, cases or a matrix)")
     if len(cases) > MAX_CASES:
         raise SweepError(f"{path}: {len(cases)} cases, more than {MAX_CASES}")
+    if case_patterns:
+        cases = _selected_cases(cases, list(case_patterns), path)
     # Folder names must differ on a case-insensitive file system too.
     folded = collections.Counter(c.name.casefold() for c in cases)
     if len(folded) != len(cases):
@@ -287,6 +292,16 @@ def load_sweep(path: str | Path, overrides=()) -> Sweep:
         except ScenarioError as error:
             raise SweepError(f"{path}: case {case.name}: {error}") from None
     return Sweep(base=base, overrides=common, cases=cases, figures=str(data.get("figures", "generic")), source=path)
+
+
+def _selected_cases(cases: list[Case], patterns: list[str], path) -> list[Case]:
+    """The cases whose name matches one of ``patterns`` (fnmatch, case-sensitive), in the sweep's order; SweepError
+    for a pattern that matches none."""
+    for pattern in patterns:
+        if not any(fnmatch.fnmatchcase(case.name, pattern) for case in cases):
+            raise SweepError(f"{path}: --case {shown(pattern)} matches none of its {len(cases)} cases (e.g. "
+                             f"{', '.join(case.name for case in cases[:3])})")
+    return [case for case in cases if any(fnmatch.fnmatchcase(case.name, pattern) for pattern in patterns)]
 
 
 def _flatten(metrics: dict, prefix: str = "") -> dict:

@@ -97,6 +97,9 @@ def test_a_bad_sweep_is_one_line_and_status_2(capsys, tmp_path):
                  "control_period=0.5"]) == 2  # a --set every case gets, out of range
     line = _one_error_line(capsys)
     assert line.startswith("drake-afc: invalid sweep: ") and "control_period" in line
+    assert main(["sweep", "diagrams/paper_fig4_eta_sweep.yaml", "--out", str(tmp_path / "out"), "--case",
+                 "eta_9*"]) == 2  # a --case that matches no case
+    assert "--case 'eta_9*' matches none" in _one_error_line(capsys)
 
 
 def test_a_failed_run_is_one_line_and_status_1(capsys, tmp_path):

@@ -164,3 +164,16 @@ def test_set_overrides_join_the_common_ones_and_a_case_keeps_its_own(sweep_file)
     assert sorted(stiffness.values()) == [300.0, 1000.0, 5000.0, 5000.0]  # two grid cases keep theirs
     with pytest.raises(SweepError, match="control_period"):
         load_sweep(sweep_file, ["control_period=-1"])
+
+
+def test_case_patterns_keep_only_the_matching_cases_in_the_sweeps_order(sweep_file):
+    """``drake-afc sweep --case``: the cases whose name matches a pattern (shell-style), in the file's order; a
+    pattern that matches none is an error naming it (a typo must not run an empty or a whole sweep)."""
+    names = [case.name for case in load_sweep(sweep_file).cases]
+    picked = load_sweep(sweep_file, case_patterns=[names[-1], names[0]]).cases
+    assert [case.name for case in picked] == [names[0], names[-1]]
+    assert [case.name for case in load_sweep(sweep_file, case_patterns=["*"]).cases] == names
+    with pytest.raises(SweepError, match=r"--case 'no_such_case' matches none of its 4 cases"):
+        load_sweep(sweep_file, case_patterns=["no_such_case"])
+    study = load_sweep("diagrams/generalisation_test.yaml", case_patterns=["*task_14"])
+    assert [case.name for case in study.cases] == ["model_free__task_14"]
