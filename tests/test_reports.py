@@ -229,3 +229,22 @@ def test_the_test_sample_is_the_studys_distribution_with_a_seed_no_default_was_s
               study.cases}
     assert not starts & {next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg="))
                          for case in sample.cases}
+
+
+def test_the_contact_profile_finds_the_runs_own_f5_excess_and_contact(tmp_path):
+    """tools/contact_profile.py on a short paper run: its first contact is the run's, its largest joint-2 excess over
+    the plan's yardstick (F5's) the metric's where the window holds the metric's maximum, and every column one
+    value per logged sample of the window."""
+    from drake_afc.scenario import load_scenario
+    from drake_afc.simulation import simulate
+
+    profile_tool = _load("contact_profile")
+    scenario = load_scenario("diagrams/paper_fig3.yaml", ["simulation_duration=3.4", "output.record_replay=false"])
+    result = simulate(scenario, out_dir=tmp_path / "run", quiet=True)
+    profile = profile_tool.contact_profile(tmp_path / "run", start=1.0, end=3.4)
+    summary = profile["summary"]
+    assert summary["first_contact_s"] == pytest.approx(result.metrics["first_contact_time_s"], abs=3e-3)
+    assert summary["excess_max_rad_per_s"] == pytest.approx(
+        result.metrics["joint2_velocity_excess_over_plan_max_after_1s_rad_per_s"], rel=1e-9, abs=1e-12)
+    sizes = {name: values.size for name, values in profile.items() if name != "summary"}
+    assert len(set(sizes.values())) == 1 and sizes["t"] > 100
