@@ -3,8 +3,8 @@
 For a run folder written by ``drake-afc run`` (or a sweep's ``cases/<name>``: its scenario.yaml and timeseries.npz),
 prints from ``--start`` to ``--end`` (s; default: 50 ms before the first contact to 0.7 s after it) every
 ``--stride``-th logged sample: the normal force f (N), K̂ (N/m), the force loop's x̂* and x_c (m, along the surface
-normal n), the desired and the measured tool speed along n (m/s), the force loop's approach speed bound (m/s),
-abs(q̇₂) (rad/s), the joint-2 speed that no self-motion within the controller's joint speed bound removes from the
+normal n), the desired and the measured tool speed along n (m/s), the force loop's approach speed bound (m/s), Z_2
+(the null space's joint-2 component, mass-normalised), abs(q̇₂) (rad/s), the joint-2 speed that no self-motion within the controller's joint speed bound removes from the
 planned task motion (F5's yardstick, drake_afc.metrics.joint2_hold_metrics) and abs(q̇₂)'s excess over it. Then the
 largest excess and when, and when the force entered F3's band (5 % of F_d) for good.
 
@@ -52,8 +52,8 @@ def contact_profile(run: Path, start: float | None = None, end: float | None = N
     nominal = _rows_at(ts, "nominal_task_state", t)[:, _TWIST] if "nominal_task_state" in ts else desired
     loop = _rows_at(ts, "force_loop_state", t) if "force_loop_state" in ts else np.full((t.size, 5), math.nan)
     stiffness = _rows_at(ts, "stiffness_estimate", t)[:, 0] if "stiffness_estimate" in ts else np.full(t.size, math.nan)
-    columns = {name: [] for name in ("t", "f", "K_hat", "x_star", "x_c", "desired_speed", "speed", "bound", "qdot2",
-                                     "planned_qdot2", "excess")}
+    columns = {name: [] for name in ("t", "f", "K_hat", "x_star", "x_c", "desired_speed", "speed", "bound", "Z2",
+                                     "qdot2", "planned_qdot2", "excess")}
     for k in rows:
         x = ts["state"][k]
         d = handles.projector.compute(x[:7], x[7:14])
@@ -67,7 +67,8 @@ def contact_profile(run: Path, start: float | None = None, end: float | None = N
         qdot2 = abs(float(x[7 + JOINT2]))
         for name, value in (("t", t[k]), ("f", f[k]), ("K_hat", stiffness[k]), ("x_star", loop[k, 1]),
                             ("x_c", loop[k, 2]), ("desired_speed", float(desired[k][:3] @ n)),
-                            ("speed", float(d.task_velocity[:3] @ n)), ("bound", bound), ("qdot2", qdot2),
+                            ("speed", float(d.task_velocity[:3] @ n)), ("bound", bound), ("Z2", d.Z[JOINT2]),
+                            ("qdot2", qdot2),
                             ("planned_qdot2", floor), ("excess", qdot2 - floor)):
             columns[name].append(float(value))
     profile = {name: np.array(values) for name, values in columns.items()}
@@ -89,11 +90,12 @@ def main(argv=None) -> None:
     parser.add_argument("--stride", type=int, default=3)
     args = parser.parse_args(argv)
     profile = contact_profile(args.run, args.start, args.end)
-    print("t (s)   f (N)   K_hat   x_star   x_c      v_d,n   v_n     bound   |qd2|   plan    excess")
+    print("t (s)   f (N)   K_hat   x_star   x_c      v_d,n   v_n     bound   Z_2     |qd2|   plan    excess")
     for k in range(0, profile["t"].size, max(1, args.stride)):
         print(f"{profile['t'][k]:6.3f} {profile['f'][k]:7.2f} {profile['K_hat'][k]:7.1f} {profile['x_star'][k]:8.4f} "
               f"{profile['x_c'][k]:8.4f} {profile['desired_speed'][k]:7.4f} {profile['speed'][k]:7.4f} "
-              f"{profile['bound'][k]:7.4f} {profile['qdot2'][k]:7.3f} {profile['planned_qdot2'][k]:7.3f} "
+              f"{profile['bound'][k]:7.4f} {profile['Z2'][k]:7.4f} {profile['qdot2'][k]:7.3f} "
+              f"{profile['planned_qdot2'][k]:7.3f} "
               f"{profile['excess'][k]:+7.3f}")
     summary = profile["summary"]
     print(f"first contact {summary['first_contact_s']:.3f} s; the force within 5 % of F_d from "
