@@ -4,9 +4,10 @@ For a run folder written by ``drake-afc run`` (or a sweep's ``cases/<name>``: it
 prints from ``--start`` to ``--end`` (s; default: 50 ms before the first contact to 0.7 s after it) every
 ``--stride``-th logged sample: the normal force f (N), K̂ (N/m), the force loop's x̂* and x_c (m, along the surface
 normal n), the desired and the measured tool speed along n (m/s), the force loop's approach speed bound (m/s), Z_2
-(the null space's joint-2 component, mass-normalised), abs(q̇₂) (rad/s), the joint-2 speed that no self-motion within the controller's joint speed bound removes from the
-planned task motion (F5's yardstick, drake_afc.metrics.joint2_hold_metrics) and abs(q̇₂)'s excess over it. Then the
-largest excess and when, and when the force entered F3's band (5 % of F_d) for good.
+(the null space's joint-2 component, mass-normalised), abs(q̇₂) (rad/s), the joint-2 speed that no self-motion
+within the controller's joint speed bound removes from the planned task motion (F5's yardstick,
+drake_afc.metrics.joint2_hold_metrics) and abs(q̇₂)'s excess over it. Then the largest excess and when, and when
+the force entered F3's band (5 % of F_d) for good.
 
     .venv/bin/drake-afc sweep diagrams/generalisation_test.yaml --out results/one --case '*task_14'
     .venv/bin/python tools/contact_profile.py results/one/cases/model_free__task_14

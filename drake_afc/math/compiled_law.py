@@ -3,8 +3,8 @@
 The numpy functions of drake_afc.math.adaptive_law, drake_afc.math.fuzzy and drake_afc.math.decomposition are the
 reference (tested one by one against independent formulas); the kernels compute the same numbers with the same
 formulas, fused into a few calls per controller step instead of hundreds of numpy calls on 7-vectors
-(benchmarks/results/controller_step.md times both). ``tests/test_compiled_law.py`` compares both paths. This module is their entry point (the names the
-controller uses) and their compilation; the kernels live in:
+(benchmarks/results/controller_step.md times both). ``tests/test_compiled_law.py`` compares both paths. This module
+is their entry point (the names the controller uses) and their compilation; the kernels live in:
 
 * drake_afc.math.compiled_layout — the flat buffers' and the parameter vector's offsets, and the writers of the
   per-tick parameters (:func:`set_layer_weights`, :func:`set_joint2_slope`, :func:`set_joint2_reference`);
