@@ -181,6 +181,19 @@ def approach_bound_of(scenario, velocity_limits: np.ndarray):
             float(controller.null_joint2_min_abs_z) if holds else 0.1)
 
 
+def planned_joint2_floor(d, desired_velocity: np.ndarray, nominal_velocity: np.ndarray, normal, approach,
+                         velocity_limits: np.ndarray) -> tuple[float, float]:
+    """(F5's yardstick at one sample: the joint-2 speed (rad/s) that no self-motion within ``velocity_limits`` removes
+    from the planned task motion (:func:`planned_task_velocity`), the force loop's approach speed bound (m/s) it
+    was clipped to) at the Decomposition ``d``; ``approach`` as :func:`joint2_hold_metrics`' (None: no bound)."""
+    bound = np.inf
+    if approach is not None:
+        limits, fraction, held, min_abs_z = approach
+        bound = approach_speed_bound(joint_rates_along_normal(d.J_bar, d.Z, normal, held, min_abs_z), limits, fraction)
+    planned = planned_task_velocity(desired_velocity, nominal_velocity, normal, bound)
+    return unavoidable_joint_speed(d.J_bar @ planned, d.Z, JOINT2, velocity_limits), bound
+
+
 def joint2_hold_metrics(projector, times: np.ndarray, state: np.ndarray, velocity_limits: np.ndarray,
                         start: float = 1.0, desired_velocity: np.ndarray | None = None,
                         nominal_velocity: np.ndarray | None = None, normal=None, approach=None) -> dict:
@@ -213,14 +226,8 @@ def joint2_hold_metrics(projector, times: np.ndarray, state: np.ndarray, velocit
         excess.append(abs(x[7 + JOINT2]) - speed)
         if desired_velocity is None:
             continue
-        bound = np.inf
-        if approach is not None:
-            limits, fraction, held, min_abs_z = approach
-            bound = approach_speed_bound(joint_rates_along_normal(d.J_bar, d.Z, normal, held, min_abs_z), limits,
-                                         fraction)
         nominal = desired_velocity[k] if nominal_velocity is None else nominal_velocity[k]
-        planned = planned_task_velocity(desired_velocity[k], nominal, normal, bound)
-        speed = unavoidable_joint_speed(d.J_bar @ planned, d.Z, JOINT2, velocity_limits)
+        speed, _ = planned_joint2_floor(d, desired_velocity[k], nominal, normal, approach, velocity_limits)
         planned_floor.append(speed)
         planned_excess.append(abs(x[7 + JOINT2]) - speed)
     out.update(zip(_JOINT2_KEYS[:2], (float(max(floor)), float(max(excess)))))

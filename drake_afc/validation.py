@@ -56,15 +56,23 @@ def require(condition: bool, path: str, message: str) -> None:
 def require_range(value, path: str, low: float = -math.inf, high: float = math.inf, *, open_low: bool = False,
                   unit: str = "") -> float:
     """Checks a finite number in [low, high] ((low, high] with ``open_low``); the message names the range."""
-    if low == -math.inf and high == math.inf:
-        text = "a finite number"
-    elif high == math.inf:
-        text = f"{'>' if open_low else '>='} {low:g}"
-    else:
-        text = f"in {'(' if open_low else '['}{low:g}, {high:g}]"
-    ok = is_real(value) and (value > low if open_low else value >= low) and value <= high
-    require(ok, path, f"must be {text}{' ' + unit if unit else ''}, got {shown(value)}")
+    text = _range_text(low, high, open_low) or "a finite number"
+    require(_in_range(value, low, high, open_low), path,
+            f"must be {text}{' ' + unit if unit else ''}, got {shown(value)}")
     return float(value)
+
+
+def _range_text(low: float, high: float, open_low: bool) -> str:
+    """"> low", ">= low", "in [low, high]" or "in (low, high]"; "" for no bound."""
+    if low == -math.inf and high == math.inf:
+        return ""
+    if high == math.inf:
+        return f"{'>' if open_low else '>='} {low:g}"
+    return f"in {'(' if open_low else '['}{low:g}, {high:g}]"
+
+
+def _in_range(value, low: float, high: float, open_low: bool) -> bool:
+    return is_real(value) and (value > low if open_low else value >= low) and value <= high
 
 
 def require_positive(value, path: str, unit: str = "") -> float:
@@ -83,20 +91,17 @@ def require_bool(value, path: str) -> None:
     require(isinstance(value, bool), path, f"must be true or false, got {value!r}")
 
 
-def require_vector_range(values, size: int, path: str, low: float = -math.inf, *, open_low: bool = False,
-                         unit: str = "") -> np.ndarray:
-    """Checks ``size`` finite numbers, each >= ``low`` (> with ``open_low``)."""
+def require_vector_range(values, size: int, path: str, low: float = -math.inf, high: float = math.inf, *,
+                         open_low: bool = False, unit: str = "") -> np.ndarray:
+    """Checks ``size`` finite numbers, each in [low, high] ((low, high] with ``open_low``)."""
     ok = (isinstance(values, (list, tuple)) and len(values) == size
-          and all(is_real(v) and (v > low if open_low else v >= low) for v in values))
-    bound = f" {'>' if open_low else '>='} {low:g}{' ' + unit if unit else ''}" if low > -math.inf else ""
+          and all(_in_range(v, low, high, open_low) for v in values))
+    text = _range_text(low, high, open_low)
+    bound = f" {text}{' ' + unit if unit else ''}" if text else ""
     require(ok, path, f"must be {size} finite numbers{bound}, got {shown(values)}")
     return np.asarray(values, dtype=float)
 
 
 def require_finite_vector(values, size: int, path: str, limit: float = math.inf, unit: str = "") -> np.ndarray:
     """Checks ``size`` finite numbers, each in [-limit, limit]."""
-    ok = (isinstance(values, (list, tuple)) and len(values) == size
-          and all(is_real(v) and abs(v) <= limit for v in values))
-    bound = f" in [-{limit:g}, {limit:g}]{' ' + unit if unit else ''}" if limit < math.inf else ""
-    require(ok, path, f"must be {size} finite numbers{bound}, got {shown(values)}")
-    return np.asarray(values, dtype=float)
+    return require_vector_range(values, size, path, -limit, limit, unit=unit)

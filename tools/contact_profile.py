@@ -23,10 +23,8 @@ import numpy as np
 
 from drake_afc.diagram import build_diagram
 from drake_afc.math.adaptive_law import JOINT2
-from drake_afc.math.force_loop import approach_speed_bound, joint_rates_along_normal
-from drake_afc.math.null_clamp import unavoidable_joint_speed
 from drake_afc.math.task_state import DESIRED_ANGULAR_VELOCITY, DESIRED_LINEAR_VELOCITY
-from drake_afc.metrics import _rows_at, approach_bound_of, hold_speed_limit_fraction, planned_task_velocity
+from drake_afc.metrics import _rows_at, approach_bound_of, hold_speed_limit_fraction, planned_joint2_floor
 from drake_afc.scenario import load_scenario
 
 _TWIST = slice(DESIRED_LINEAR_VELOCITY, DESIRED_ANGULAR_VELOCITY + 3)
@@ -58,13 +56,7 @@ def contact_profile(run: Path, start: float | None = None, end: float | None = N
     for k in rows:
         x = ts["state"][k]
         d = handles.projector.compute(x[:7], x[7:14])
-        bound = math.inf
-        if approach is not None:
-            bound_limits, fraction, held, min_abs_z = approach
-            bound = approach_speed_bound(joint_rates_along_normal(d.J_bar, d.Z, n, held, min_abs_z), bound_limits,
-                                         fraction)
-        planned = planned_task_velocity(desired[k], nominal[k], n, bound)
-        floor = unavoidable_joint_speed(d.J_bar @ planned, d.Z, JOINT2, hold_limits)
+        floor, bound = planned_joint2_floor(d, desired[k], nominal[k], n, approach, hold_limits)
         qdot2 = abs(float(x[7 + JOINT2]))
         for name, value in (("t", t[k]), ("f", f[k]), ("K_hat", stiffness[k]), ("x_star", loop[k, 1]),
                             ("x_c", loop[k, 2]), ("desired_speed", float(desired[k][:3] @ n)),
