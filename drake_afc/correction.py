@@ -113,15 +113,15 @@ def fastest_correction_time(projector, plan: NominalPlan, q0, steps: int = 50) -
 
 def correction_null_motion(scenario: Scenario) -> str:
     """The self-motion the scenario's controller makes during a planned correction (what the correction is timed
-    on): a Theorem-1 controller (AdaptiveFuzzy, Oracle) holding joint 2 (N2) makes its correction_null_motion
-    ("hold" only with the limit-aware clamp, reference_speed_fraction > 0: without it the hold is not limited
+    on): a Theorem-1 controller (AdaptiveFuzzy, Oracle) holding joint 2 (N2) makes its correction.null_motion
+    ("hold" only with the limit-aware clamp, speed_governor.fraction > 0: without it the hold is not limited
     and the correction is timed on Jbar alone; "auto" still to be resolved, :func:`resolve_correction_null_motion`);
     any other controller "none" (Jbar alone)."""
     config = scenario.controller
-    if isinstance(config, (AdaptiveFuzzy, Oracle)) and config.null_reference == "N2":
-        if config.correction_null_motion == "hold" and config.reference_speed_fraction <= 0.0:
+    if isinstance(config, (AdaptiveFuzzy, Oracle)) and config.null_task.reference == "N2":
+        if config.correction.null_motion == "hold" and config.speed_governor.fraction <= 0.0:
             return "none"
-        return config.correction_null_motion
+        return config.correction.null_motion
     return "none"
 
 
@@ -147,7 +147,7 @@ def correction_hold_slowdown(projector, plan: NominalPlan, q0, speed_fraction: f
 
 
 class CorrectionChoice(typing.NamedTuple):
-    """What ``correction_null_motion: auto`` chose (:func:`choose_correction_null_motion`)."""
+    """What ``correction.null_motion: auto`` chose (:func:`choose_correction_null_motion`)."""
 
     null_motion: str  # "none" (joint 2 held, timed on Jbar) or "speed_weighted"
     reason: str  # why, in a sentence (recorded in the plan's InitialErrorCorrection and metrics.json)
@@ -155,7 +155,7 @@ class CorrectionChoice(typing.NamedTuple):
 
 def choose_correction_null_motion(held: float, weighted: float, slowdown: float,
                                   deadline: float = math.inf) -> CorrectionChoice:
-    """``correction_null_motion: auto`` from the correction's durations (s) with joint 2 held (``held``) and
+    """``correction.null_motion: auto`` from the correction's durations (s) with joint 2 held (``held``) and
     speed-weighted (``weighted``):
 
     1. "speed_weighted" if the held correction ends after ``deadline`` (s; F1 asks for the initial error to be
@@ -180,7 +180,7 @@ def choose_correction_null_motion(held: float, weighted: float, slowdown: float,
 
 def resolve_correction_null_motion(projector, plan: NominalPlan, q0, slowdown: float, speed_fraction: float = 0.8,
                                    ramp: float = 0.2, deadline: float = math.inf) -> CorrectionChoice:
-    """``correction_null_motion: auto`` for the correction from the tool pose at ``q0`` to ``plan``'s start
+    """``correction.null_motion: auto`` for the correction from the tool pose at ``q0`` to ``plan``'s start
     (:func:`choose_correction_null_motion` of :func:`correction_durations`); "none" without an initial error."""
     held, weighted = correction_durations(projector, plan, q0, speed_fraction, ramp)
     if held == 0.0:

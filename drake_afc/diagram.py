@@ -170,7 +170,7 @@ def _held_joint(controller) -> dict:
     """The trajectory adaptation's ``held_joint`` and ``min_abs_z`` for ``controller`` (its config): the joint its
     null task holds still (TaskNullLawConfig.held_joint) with its |Z_j| threshold; none for any other (empty)."""
     if isinstance(controller, TaskNullLawConfig) and controller.held_joint is not None:
-        return {"held_joint": controller.held_joint, "min_abs_z": controller.null_joint2_min_abs_z}
+        return {"held_joint": controller.held_joint, "min_abs_z": controller.null_task.joint2_min_abs_z}
     return {}
 
 
@@ -234,10 +234,10 @@ def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: 
         raise TypeError(f"not an AdaptiveFuzzy/Oracle config: {type(config).__name__}")
     null_rates = null_space_rates_for(config, projector)
     correction = correction_timing(plan)
-    if config.correction_null_motion == "auto":
+    if config.correction.null_motion == "auto":
         # the self-motion the plan's correction was timed for (build_diagram resolves "auto" when it plans it)
-        config = dataclasses.replace(config, correction_null_motion=plan.correction.null_motion
-                                     if correction is not None else "none")
+        config = dataclasses.replace(config, correction=dataclasses.replace(
+            config.correction, null_motion=plan.correction.null_motion if correction is not None else "none"))
     start = projector.compute(np.asarray(q0, dtype=float), np.zeros(7))
     throughout = governs_throughout(config, start.manipulability)
     if throughout:
@@ -250,13 +250,13 @@ def theorem1_law(config, projector, plan, q0, *, contact_time: float, duration: 
     # the tube's rules cover the plan until it comes to rest (a slide after the contact too)
     premise = make_premise(config, projector, plan, q0, max(contact_time, plan.end_time), duration)
     initial_state = None
-    if config.weight_init == "nominal_prior":
+    if config.initial_weights.kind == "nominal_prior":
         models = nominal_prior_models(premise, projector, plan, q0, config)
-        initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.num_rules), models)
+        initial_state = initial_adaptive_state(config, AdaptiveStateLayout(config.premise.num_rules), models)
     law = FuzzyAdaptiveLaw(config, premise, null_rates, q0, initial_state, control_period=control_period,
                            govern_throughout=throughout, correction=correction, control_delay=control_delay)
-    _log.debug("adaptive fuzzy law: %s premise, R = %d, %d states, adapt = %s", premise.kind, config.num_rules,
-               law.layout.size, config.adapt)
+    _log.debug("adaptive fuzzy law: %s premise, R = %d, %d states, adapt = %s", premise.kind,
+               config.premise.num_rules, law.layout.size, config.adaptation.enabled)
     return law
 
 
@@ -269,7 +269,7 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     projector.kinematics -> controller.kinematics, ``desired_port`` (a DesiredTaskState vector, e.g. the
     nominal trajectory or the force loop's adapter) -> desired_task_state, ``wrench_port`` (the measured
     contact wrench) -> contact_wrench, controller.task_force -> projector.task_force. With
-    ``config.contact_wrench_filter_time_constant`` > 0 the wrench passes a WrenchFilter (``name``_wrench_filter)
+    ``config.contact_wrench.filter_time_constant`` > 0 the wrench passes a WrenchFilter (``name``_wrench_filter)
     at ``wrench_sample_period`` (s, the sensor's) first. The law and its pre-pass: :func:`theorem1_law`
     (``plan``, ``q0``, ``contact_time``, ``duration``). Behind a singularity guard, connect its ``singular_blend``
     to the controller's (the weights then adapt only on the share of the torque the law commands). The joint torques
@@ -283,9 +283,9 @@ def add_fuzzy_adaptive_controller(builder, config, projector, plan, q0, desired_
     builder.AddNamedSystem(name, controller)
     builder.Connect(projector.GetOutputPort("kinematics"), controller.GetInputPort("kinematics"))
     builder.Connect(desired_port, controller.GetInputPort("desired_task_state"))
-    if core.config.contact_wrench_filter_time_constant > 0.0:
+    if core.config.contact_wrench.filter_time_constant > 0.0:
         wrench_filter = builder.AddNamedSystem(f"{name}_wrench_filter", WrenchFilter(
-            wrench_sample_period, core.config.contact_wrench_filter_time_constant))
+            wrench_sample_period, core.config.contact_wrench.filter_time_constant))
         builder.Connect(wrench_port, wrench_filter.GetInputPort("contact_wrench"))
         wrench_port = wrench_filter.GetOutputPort("filtered_wrench")
     builder.Connect(wrench_port, controller.GetInputPort("contact_wrench"))
@@ -324,7 +324,8 @@ def add_sampled_loop(builder: DiagramBuilder, law, projector, control_period: fl
     if guard is not None:  # the barrier's rate at the law's (delayed) damping share of the tick
         share = law.law.tick_design.damping if getattr(law, "law", None) is not None else 1.0
         guard = tick_speed_barrier(speed_barrier_for(guard, law.config), control_period, share)
-    filter_time_constant = getattr(law.config, "contact_wrench_filter_time_constant", 0.0)
+    filter_time_constant = (law.config.contact_wrench.filter_time_constant
+                            if isinstance(law.config, TaskNullLawConfig) else 0.0)
     loop = builder.AddNamedSystem(name, SampledLoop(
         control_period, projector, law, wrench_filter_time_constant=filter_time_constant, adaptation=adaptation,
         estimation=estimation,
@@ -480,9 +481,9 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
         if motion == "auto":
             controller = scenario.controller
             motion, reason = resolve_correction_null_motion(
-                projector, plan, q0, controller.correction_hold_slowdown, st.correction_speed_fraction,
-                st.correction_ramp_time, controller.correction_deadline)
-            _log.info("correction_null_motion auto: %s (%s)", motion, reason)
+                projector, plan, q0, controller.correction.hold_slowdown, st.correction_speed_fraction,
+                st.correction_ramp_time, controller.correction.deadline)
+            _log.info("correction.null_motion auto: %s (%s)", motion, reason)
         plan = plan_initial_error_correction(projector, plan, q0, st.correction_speed_fraction,
                                              st.correction_ramp_time, null_motion=motion, reason=reason)
     trajectory = add_nominal_trajectory(builder, plan)
@@ -524,19 +525,19 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
             # A loop delay: the shares of the tick that keep the delayed row's gain margin (math.delayed_tick)
             design = law.tick_design
             _log.info("control_period = %g s, control_delay = %g s (%.3g ticks): the sampled law is designed for "
-                      "the delay: damping rates capped at %.4g / h = %.4g 1/s (damping_rate_limit %g -> %.4g, "
-                      "null_damping %g -> %.4g), weight-step margin %.4g", scenario.control_period,
+                      "the delay: damping rates capped at %.4g / h = %.4g 1/s (damping.rate_limit %g -> %.4g, "
+                      "damping.null_space %g -> %.4g), weight-step margin %.4g", scenario.control_period,
                       scenario.control_delay, design.delay_ticks, design.damping,
-                      design.damping / scenario.control_period, config.damping_rate_limit, law.damping_rate_limit,
-                      config.null_damping, law.damping[6], law.adaptation_tick_margin)
-        elif law is not None and (law.damping_rate_limit, law.damping[6]) != (config.damping_rate_limit,
-                                                                              config.null_damping):
+                      design.damping / scenario.control_period, config.damping.rate_limit, law.damping_rate_limit,
+                      config.damping.null_space, law.damping[6], law.adaptation_tick_margin)
+        elif law is not None and (law.damping_rate_limit, law.damping[6]) != (config.damping.rate_limit,
+                                                                              config.damping.null_space):
             # One tick of a damping mode at rate d multiplies it by 1 - h d: the sampled law caps d at 1 / h
             # (adaptive_law.tick_damping), which slows the tracking at long ticks.
             _log.info("control_period = %g s: the sampled law caps the damping rates at 1 / h = %g 1/s "
-                      "(damping_rate_limit %g -> %g, null_damping %g -> %g)", scenario.control_period,
-                      1.0 / scenario.control_period, config.damping_rate_limit, law.damping_rate_limit,
-                      config.null_damping, law.damping[6])
+                      "(damping.rate_limit %g -> %g, damping.null_space %g -> %g)", scenario.control_period,
+                      1.0 / scenario.control_period, config.damping.rate_limit, law.damping_rate_limit,
+                      config.damping.null_space, law.damping[6])
     handles.loggers = add_signal_loggers(builder, loggers, scenario.output.log_period, record)
 
     if meshcat is not None:

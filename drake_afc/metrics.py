@@ -16,6 +16,7 @@ from drake_afc.math.task_state import (
     DESIRED_LINEAR_VELOCITY,
     rotation_from_quaternion_wxyz,
 )
+from drake_afc.systems.fuzzy_adaptive_controller_config import TaskNullLawConfig
 
 
 def value_at(times: np.ndarray, values: np.ndarray, t: float):
@@ -157,10 +158,10 @@ def planned_task_velocity(desired_velocity: np.ndarray, nominal_velocity: np.nda
 
 def hold_speed_limit_fraction(controller) -> float:
     """The fraction of the velocity limits within which ``controller`` (a scenario's controller config) keeps its
-    joint reference (reference_speed_fraction, the rest being headroom for the tracking error), 1 for a
+    joint reference (speed_governor.fraction, the rest being headroom for the tracking error), 1 for a
     controller without such a bound: F5's yardstick, the joint-2 speed no self-motion within that bound removes,
     is measured against the speeds the controller allows itself, not against speeds it never commands."""
-    fraction = getattr(controller, "reference_speed_fraction", 0.0)
+    fraction = controller.speed_governor.fraction if isinstance(controller, TaskNullLawConfig) else 0.0
     return float(fraction) if fraction > 0.0 else 1.0
 
 
@@ -176,9 +177,9 @@ def approach_bound_of(scenario, velocity_limits: np.ndarray):
     loop, controller = scenario.force_loop, scenario.controller
     if not loop.enabled or loop.approach_speed_fraction is None:
         return None
-    holds = getattr(controller, "null_reference", None) == "N2"
+    holds = isinstance(controller, TaskNullLawConfig) and controller.null_task.reference == "N2"
     return (np.asarray(velocity_limits, dtype=float), float(loop.approach_speed_fraction), JOINT2 if holds else None,
-            float(controller.null_joint2_min_abs_z) if holds else 0.1)
+            float(controller.null_task.joint2_min_abs_z) if holds else 0.1)
 
 
 def planned_joint2_floor(d, desired_velocity: np.ndarray, nominal_velocity: np.ndarray, normal, approach,
@@ -284,7 +285,7 @@ def compute_metrics(scenario, handles, ts: dict) -> dict:
         # the self-motion it was timed for: "none" (joint 2 held, Jbar alone), "speed_weighted" or "hold"
         "initial_error_correction_null_motion": handles.plan.correction.null_motion if handles.plan.correction
         else "none",
-        # why that one (correction_null_motion: auto's choice; "" for a fixed choice)
+        # why that one (correction.null_motion: auto's choice; "" for a fixed choice)
         "initial_error_correction_reason": handles.plan.correction.reason if handles.plan.correction else "",
         "position_error_max_m": float(np.max(position_error)),
         "position_error_max_after_1s_free_motion_m": float(np.max(position_error[free & (t_pose >= 1.0)]))

@@ -61,14 +61,14 @@ _log = logging.getLogger(__name__)
 def designed_for_loop_delay(scenario: Scenario, delay: float) -> Scenario:
     """``scenario`` with its sampled law designed for a loop delay of at least ``delay`` (s): control_delay raised to
     it (a larger one, the user's measured delay, is kept). A controller without a delay design (ReferenceImpedance,
-    JointInverseDynamics, damping_rate_limit 0) is left as it is, with a warning: it runs undesigned for the delay."""
+    JointInverseDynamics, damping.rate_limit 0) is left as it is, with a warning: it runs undesigned for the delay."""
     if delay <= scenario.control_delay:
         return scenario
     controller = scenario.controller
-    if not (isinstance(controller, (AdaptiveFuzzy, Oracle)) and controller.damping_rate_limit > 0.0):
-        _log.warning("%s: the robot loop has a delay of %g s, which %s (damping_rate_limit %s) has no design for",
+    if not (isinstance(controller, (AdaptiveFuzzy, Oracle)) and controller.damping.rate_limit > 0.0):
+        _log.warning("%s: the robot loop has a delay of %g s, which %s (damping.rate_limit %s) has no design for",
                      scenario.name, delay, type(controller).__name__,
-                     getattr(controller, "damping_rate_limit", "-"))
+                     controller.damping.rate_limit if isinstance(controller, (AdaptiveFuzzy, Oracle)) else "-")
         return scenario
     return dataclasses.replace(scenario, control_delay=float(delay)).validate()
 

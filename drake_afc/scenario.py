@@ -211,7 +211,7 @@ class Scenario:
     max_wall_time: typing.Optional[float] = None
     # Sampled control (s), e.g. 0.001 for a robot's 1 kHz loop: the joint torque is computed at each tick and
     # held (zero-order hold), and the adaptive weights are discrete state advanced by a normalised forward-Euler
-    # step at the ticks (adaptive_law.tick_normalisation), in [1e-5, 0.01] s; above 2 / damping_rate_limit the
+    # step at the ticks (adaptive_law.tick_normalisation), in [1e-5, 0.01] s; above 2 / damping.rate_limit the
     # diagram warns (the damping modes are unstable at such a tick). None: continuous-time control (the controller is evaluated at every integrator
     # stage).
     control_period: typing.Optional[float] = None
@@ -220,7 +220,7 @@ class Scenario:
     # designs for at least two steps and a tick, HardwareStationConfig.loop_delay). With a delay the law caps
     # its damping rates and its weight step at the shares that keep the delayed tick's gain margin of 2
     # (drake_afc.math.delayed_tick; docs/method.md, "A loop delay"). It designs the law, it does not delay this
-    # simulation's loop. Needs control_period and an AdaptiveFuzzy or Oracle controller with damping_rate_limit > 0;
+    # simulation's loop. Needs control_period and an AdaptiveFuzzy or Oracle controller with damping.rate_limit > 0;
     # at most 100 control periods. 0: the undelayed law.
     control_delay: float = 0.0
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -268,9 +268,9 @@ class Scenario:
             require(isinstance(self.controller, (AdaptiveFuzzy, Oracle)), "control_delay",
                     f"is designed for by the Theorem-1 law (AdaptiveFuzzy, Oracle); {type(self.controller).__name__} "
                     f"has no delay design, got {self.control_delay:g} s")
-            require(self.controller.damping_rate_limit > 0.0, "control_delay",
-                    "is designed for through the damping rate limit: controller.damping_rate_limit must be > 0, got "
-                    f"{self.controller.damping_rate_limit:g}")
+            require(self.controller.damping.rate_limit > 0.0, "control_delay",
+                    "is designed for through the damping rate limit: controller.damping.rate_limit must be > 0, got "
+                    f"{self.controller.damping.rate_limit:g}")
             require(self.control_delay <= MAX_DELAY_TICKS * self.control_period, "control_delay",
                     f"must be at most {MAX_DELAY_TICKS:g} control periods "
                     f"({MAX_DELAY_TICKS * self.control_period:g} s), got {self.control_delay:g} s")
@@ -465,9 +465,12 @@ def _check_variant(schemas: list, value, where: str) -> None:
 def _check_document(schema, data: dict, path: str) -> None:
     """Rejects unknown keys, unknown variant tags and wrong types with the full dotted path of the field. A retired
     field (the schema's ``RETIRED_FIELDS``) at the one value it ran at is ignored with a warning (yaml_load_typed is
-    told to skip keys without a field: only those reach it); at any other value it is an error saying why."""
+    told to skip keys without a field: only those reach it); at any other value it is an error saying why. A moved
+    field (the schema's ``MOVED_FIELDS``: old name -> dotted path now) is an error naming its new place, also where
+    the old name is now a group's (e.g. ``premise: time``, now ``premise: {kind: time}``)."""
     hints = _schema_fields(schema)
     retired = getattr(schema, "RETIRED_FIELDS", {})
+    moved = getattr(schema, "MOVED_FIELDS", {})
     for key, value in data.items():
         if key == "_tag":
             continue
@@ -481,9 +484,21 @@ def _check_document(schema, data: dict, path: str) -> None:
             _log.warning("%s was removed (%s): its value %r is what the controller does, remove the line", where, now,
                          only)
             continue
+        if key in moved and (key not in hints or not isinstance(value, dict)):
+            new_place = f"{path}.{moved[key]}" if path else moved[key]
+            raise ScenarioError(f"{where} moved to {new_place} (in a file: {_nested_key(moved[key])})")
         if key not in hints:
             raise ScenarioError(f"{where} is not a known field (known fields here: {', '.join(hints)})")
         _check_value(hints[key], value, where)
+
+
+def _nested_key(dotted: str) -> str:
+    """``a.b.c`` as a flow-style YAML mapping: ``a: {b: {c: ...}}``."""
+    *groups, name = dotted.split(".")
+    text = f"{name}: ..."
+    for group in reversed(groups):
+        text = f"{group}: {{{text}}}"
+    return text
 
 
 def _parse_yaml_text(text: str, origin: str) -> dict:

@@ -71,22 +71,22 @@ class ControlLaw:
         self.tick_design = UNDELAYED if control_period is None else design(self.control_delay, control_period,
                                                                            self.sliding_slope)
         self.adaptation_tick_margin = self.tick_design.adaptation  # beta of adaptive_law.tick_normalisation
-        rate_limit, null_damping = float(config.damping_rate_limit), float(config.null_damping)
+        rate_limit, null_damping = float(config.damping.rate_limit), float(config.damping.null_space)
         if control_period is not None:
             # no damping mode faster than the tick and the delay allow (adaptive_law.tick_damping; at 1 kHz without
             # a delay no change)
             rate_limit, null_damping = tick_damping(rate_limit, null_damping, control_period,
                                                     self.tick_design.damping)
-        self.damping = np.concatenate([np.asarray(config.task_damping, dtype=float), [null_damping]])
+        self.damping = np.concatenate([np.asarray(config.damping.task, dtype=float), [null_damping]])
         self.damping_rate_limit = rate_limit  # 1/s; 0: the constant K
-        self.damping_rate_floor = float(config.damping_rate_floor)  # 1/s; 0: none
-        self.null_reference = config.null_reference
-        self.posture_gain = np.asarray(config.null_posture_gain, dtype=float)
-        self.joint2_gain = float(config.null_joint2_gain)
-        self.joint2_min_abs_z = float(config.null_joint2_min_abs_z)
+        self.damping_rate_floor = float(config.damping.rate_floor)  # 1/s; 0: none
+        self.null_reference = config.null_task.reference
+        self.posture_gain = np.asarray(config.null_task.posture_gain, dtype=float)
+        self.joint2_gain = float(config.null_task.joint2_gain)
+        self.joint2_min_abs_z = float(config.null_task.joint2_min_abs_z)
         self.joint2_activation = (0.0, 0.0)  # N2 throughout, but after a speed-weighted correction (below)
-        self.joint_limit_gain = float(config.joint_limit_gain)
-        self.compensate_contact_wrench = bool(config.compensate_contact_wrench)
+        self.joint_limit_gain = float(config.null_task.joint_limit_gain)
+        self.compensate_contact_wrench = bool(config.contact_wrench.compensate)
         self.q_ref = np.array(q_ref, dtype=float)
         # the joint-2 position N2 holds (rad); default q_ref[2], the start's
         self.joint2_reference = float(self.q_ref[JOINT2] if joint2_reference is None else joint2_reference)
@@ -101,30 +101,30 @@ class ControlLaw:
         if self.null_mode == NullMode.N1 and not np.any(self.posture_gain):
             self.null_mode = NullMode.N0
         # Before (and blended into) N2: N1, or with a planned correction ((T_c, ramp) in s) and
-        # correction_null_motion = "speed_weighted" the limit-weighted self-motion, N2 blended in over
+        # correction.null_motion = "speed_weighted" the limit-weighted self-motion, N2 blended in over
         # [T_c, T_c + ramp] (adaptive_law.hold_window_after_correction).
         self.speed_weights = None  # 1 / L^2 (s^2/rad^2) of null_reference_speed_weighted; None: N1
-        if self.null_mode == NullMode.N2 and correction is not None and config.correction_null_motion == "auto":
-            raise ValueError("correction_null_motion 'auto' is resolved with the plan (drake_afc.diagram."
+        if self.null_mode == NullMode.N2 and correction is not None and config.correction.null_motion == "auto":
+            raise ValueError("correction.null_motion 'auto' is resolved with the plan (drake_afc.diagram."
                              "add_fuzzy_adaptive_controller uses the plan's correction.null_motion): pass the config "
                              "with the self-motion the correction was timed for")
         if (self.null_mode == NullMode.N2 and correction is not None
-                and config.correction_null_motion == "speed_weighted"):
+                and config.correction.null_motion == "speed_weighted"):
             self.joint2_activation = hold_window_after_correction(*correction)
             self.speed_weights = 1.0 / null_rates.velocity_limits() ** 2
-        fraction = float(config.reference_speed_fraction)
+        fraction = float(config.speed_governor.fraction)
         self.speed_limits = None  # the governor's limits (rad/s, the fraction applied); None: off
         self.speed_band = (0.0, 0.0)  # manipulability: governed fully below [0], not at all above [1]
         if fraction > 0.0:
             if null_rates is None:
                 raise ValueError("the reference speed governor needs a NullSpaceRates (for the velocity limits)")
             self.speed_limits = fraction * null_rates.velocity_limits()
-            self.speed_band = tuple(float(v) for v in config.reference_speed_band)
+            self.speed_band = tuple(float(v) for v in config.speed_governor.band)
         if govern_throughout:
             # For a run that starts in the singular region: leaving it, the law has a plan to catch up on, which it
             # would do at many times the speed limits (see governs_throughout).
             if self.speed_limits is None:
-                raise ValueError("the reference speed governor is off (reference_speed_fraction = 0)")
+                raise ValueError("the reference speed governor is off (speed_governor.fraction = 0)")
             self.speed_band = (math.inf, math.inf)
 
     def task_damping_matrix(self, d) -> np.ndarray | None:
@@ -262,4 +262,5 @@ def governs_throughout(config, start_manipulability: float) -> bool:
     governor on at every manipulability (``govern_throughout`` of ControlLaw): a start inside the governed band
     (e.g. q = 0). Measured from q = 0 with the paper's error, the adaptive law peaked at 10.7x the velocity limits
     with the governor on in the band only, 1.2x with it throughout."""
-    return config.reference_speed_fraction > 0.0 and start_manipulability < config.reference_speed_band[1]
+    governor = config.speed_governor
+    return governor.fraction > 0.0 and start_manipulability < governor.band[1]

@@ -160,16 +160,18 @@ def plan_joint_motion(projector, plan, q0: np.ndarray, sample_times, gain=20.0, 
 
 
 def pre_pass_options(config, joint2_reference: float | None = None) -> dict:
-    """plan_joint_motion's options from a controller config's IK and null-reference fields (the Oracle config
-    has no IK fields: K_ik = Lambda, 1 ms)."""
-    ik_gain = getattr(config, "ik_gain", None)
+    """plan_joint_motion's options from a controller config's IK (premise) and null-task fields (the Oracle config
+    has no premise: K_ik = Lambda, 1 ms)."""
+    premise = getattr(config, "premise", None)
+    ik_gain = None if premise is None else premise.ik_gain
     gain = np.asarray(config.sliding_slope, dtype=float) if ik_gain is None else ik_gain
-    return {"gain": gain, "step": getattr(config, "ik_step", 1e-3),
-            "posture_gain": np.asarray(config.null_posture_gain, dtype=float),
-            "null_reference": config.null_reference, "joint2_gain": config.null_joint2_gain,
-            "joint2_min_abs_z": config.null_joint2_min_abs_z, "joint2_reference": joint2_reference,
-            "joint_limit_gain": config.joint_limit_gain, "null_speed_fraction": config.reference_speed_fraction,
-            "correction_null_motion": config.correction_null_motion}
+    null = config.null_task
+    return {"gain": gain, "step": 1e-3 if premise is None else premise.ik_step,
+            "posture_gain": np.asarray(null.posture_gain, dtype=float),
+            "null_reference": null.reference, "joint2_gain": null.joint2_gain,
+            "joint2_min_abs_z": null.joint2_min_abs_z, "joint2_reference": joint2_reference,
+            "joint_limit_gain": null.joint_limit_gain, "null_speed_fraction": config.speed_governor.fraction,
+            "correction_null_motion": config.correction.null_motion}
 
 
 def pressing_offset(t: float, contact_time: float, press_depth: float, ramp: float = 0.5) -> tuple[float, float]:

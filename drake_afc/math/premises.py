@@ -73,14 +73,15 @@ def make_premise(config, projector=None, plan=None, q0=None, contact_time: float
     """The premise of ``config``: the time basis over ``horizon`` (s: the scenario's simulation_duration), or the
     trajectory tube from a pre-pass over ``plan`` on [0, contact_time] (R samples; the widths' floors are
     TrajectoryTubePremise's, 0.05 rad and 0.1 rad/s)."""
-    if config.premise == "time":
+    premise = config.premise
+    if premise.kind == "time":
         if horizon is None:
             raise ValueError("the time premise needs a horizon (the scenario's simulation_duration)")
-        return TimePremise(horizon, config.num_rules, config.premise_width_scale)
-    if config.premise == "trajectory_tube":
+        return TimePremise(horizon, premise.num_rules, premise.width_scale)
+    if premise.kind == "trajectory_tube":
         if projector is None or plan is None or q0 is None or contact_time is None:
             raise ValueError("the trajectory-tube premise needs the projector, the plan, q(0) and the contact time")
-        times = np.linspace(0.0, contact_time, config.num_rules)
+        times = np.linspace(0.0, contact_time, premise.num_rules)
         q_s, qdot_s = plan_joint_motion(projector, plan, q0, times, **pre_pass_options(config, joint2_reference))
-        return TrajectoryTubePremise(q_s, qdot_s, width_scale=config.premise_width_scale)
-    raise ValueError(f"controller.premise must be 'trajectory_tube' or 'time', got {config.premise!r}")
+        return TrajectoryTubePremise(q_s, qdot_s, width_scale=premise.width_scale)
+    raise ValueError(f"controller.premise.kind must be 'trajectory_tube' or 'time', got {premise.kind!r}")

@@ -99,10 +99,10 @@ class InitialErrorCorrection:
     rotation: np.ndarray  # rad, world-frame rotation vector
     duration: float  # s, >= 2 ramp
     ramp: float  # s, > 0: the speed rises and falls over this time (smooth_trapezoid_profile)
-    # the controller's self-motion the duration is timed for (its correction_null_motion: "none", Jbar alone with
+    # the controller's self-motion the duration is timed for (its correction.null_motion: "none", Jbar alone with
     # joint 2 held; "speed_weighted"; "hold")
     null_motion: str = "none"
-    reason: str = ""  # why that self-motion (correction_null_motion: auto's choice, drake_afc.correction)
+    reason: str = ""  # why that self-motion (correction.null_motion: auto's choice, drake_afc.correction)
 
 
 def correction_timing(plan) -> tuple[float, float] | None:

@@ -1,4 +1,4 @@
-"""The adaptive state's initial value: Theta(0) by ``weight_init`` and delta_hat(0)."""
+"""The adaptive state's initial value: Theta(0) by ``initial_weights.kind`` and delta_hat(0)."""
 
 from __future__ import annotations
 
@@ -12,26 +12,28 @@ from drake_afc.math.task_space_dynamics import combined_model
 
 def initial_adaptive_state(config, layout: AdaptiveStateLayout | None = None,
                            nominal_models=None) -> np.ndarray:
-    """Theta(0) (config.weight_init, seeded, per-row scale of each estimator's rows) and delta_hat(0).
+    """Theta(0) (config.initial_weights: kind, seed, per-row scale of each estimator's rows) and delta_hat(0)
+    (config.robust.initial_gain).
 
-    ``weight_init = "nominal_prior"`` needs ``nominal_models``: R CombinedModels (A_t, B_tx, B_tv, G_x, G_v),
+    ``initial_weights.kind = "nominal_prior"`` needs ``nominal_models``: R CombinedModels (A_t, B_tx, B_tv, G_x, G_v),
     model l evaluated at rule l's centre (:func:`nominal_prior_models`); rule l's consequents are set to it.
     """
-    layout = layout or AdaptiveStateLayout(config.num_rules)
-    delta0 = np.full(7, float(config.robust_initial_gain))
-    if config.weight_init == "nominal_prior":
+    layout = layout or AdaptiveStateLayout(config.premise.num_rules)
+    delta0 = np.full(7, float(config.robust.initial_gain))
+    weights = config.initial_weights
+    if weights.kind == "nominal_prior":
         if nominal_models is None or len(nominal_models) != layout.num_rules:
-            raise ValueError(f"weight_init 'nominal_prior' needs {layout.num_rules} nominal models, one per rule "
-                             "(nominal_prior_models(premise, projector, plan, q0, config)); build the controller "
+            raise ValueError(f"initial_weights.kind 'nominal_prior' needs {layout.num_rules} nominal models, one per "
+                             "rule (nominal_prior_models(premise, projector, plan, q0, config)); build the controller "
                              "with add_fuzzy_adaptive_controller or pass its initial_state")
         thetas = []
         for spec, shape in zip(layout.specs, layout.theta_shapes):
             thetas.append(np.stack([np.asarray(getattr(m, spec.name), dtype=float).reshape(shape[:2])
                                     for m in nominal_models], axis=2))
         return layout.pack(thetas, delta0)
-    rng = np.random.default_rng(config.weight_init_seed)
-    scale = np.asarray(config.weight_init_row_scale, dtype=float)
-    thetas = [initial_weights(shape, config.weight_init, scale[list(spec.rows)], rng)
+    rng = np.random.default_rng(weights.seed)
+    scale = np.asarray(weights.row_scale, dtype=float)
+    thetas = [initial_weights(shape, weights.kind, scale[list(spec.rows)], rng)
               for spec, shape in zip(layout.specs, layout.theta_shapes)]
     return layout.pack(thetas, delta0)
 

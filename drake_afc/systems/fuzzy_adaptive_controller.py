@@ -81,11 +81,11 @@ class FuzzyAdaptiveLaw:
         # delay the one that gives the delayed design's margin (adaptive_law.normalisation_period)
         self._normalisation_period = None if control_period is None else normalisation_period(
             control_period, self.law.adaptation_tick_margin)
-        self.layout = AdaptiveStateLayout(config.num_rules)
+        self.layout = AdaptiveStateLayout(config.premise.num_rules)
+        gains, robust = config.adaptation, config.robust
         self.update_law = UpdateLaw(
-            self.layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
-            config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
-            config.robust_leakage)
+            self.layout, [gains.gain_A_t, gains.gain_B_tx, gains.gain_B_tv, gains.gain_G_x, gains.gain_G_v],
+            gains.row_scale, gains.sigma_modification, robust.gain_rate, robust.dead_zone, robust.leakage)
         self.backend = make_law_backend(backend, config, self.law, premise, self.update_law, self.layout)
         if control_period is not None:
             self.backend.prepare_for_ticks()
@@ -111,7 +111,7 @@ class FuzzyAdaptiveLaw:
         """The factor on every adaptation gain at an evaluation: 1, 0 when not adapting or while the projector's
         inverse is damped, times 1 - ``guard_share`` (the share beta in [0, 1] of the torque that a fallback
         downstream commands: the singularity guard's ``singular_blend``; 0 without one)."""
-        ramp = 1.0 if self.config.adapt else 0.0
+        ramp = 1.0 if self.config.adaptation.enabled else 0.0
         if ramp > 0.0 and cached.damped:
             # Near a singularity the projector's inverse is damped: the task coordinates of Theorem 1 (J of full
             # rank) do not exist, and adapting on that data diverges (q = 0: torques ~1e6 N m within 0.7 s).
@@ -175,7 +175,7 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
 
     Continuous state (:class:`drake_afc.math.adaptive_law.AdaptiveStateLayout`): Theta of A_t, B_tx, B_tv, G_x,
     G_v (945 with R = 9) then delta_hat (7). Its time derivatives are (paper 20) (element form, optional
-    sigma-modification) and (paper 19) (dead zone); zero when ``config.adapt`` is false. A sampled loop
+    sigma-modification) and (paper 19) (dead zone); zero when ``config.adaptation.enabled`` is false. A sampled loop
     (drake_afc.systems.sampled_loop) advances the same laws once per tick (:meth:`FuzzyAdaptiveLaw.advance`).
 
     One cache entry ("law") computes the references, firing strengths, estimates and the force once per
@@ -205,8 +205,8 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         self._core = core
         self._law = core.law
         # The continuous state is x / scale, so that the integrator's absolute error control allows scale x its
-        # accuracy on the weights (AdaptiveFuzzy.weight_state_scale).
-        self._state_scale = float(core.config.weight_state_scale)
+        # accuracy on the weights (AdaptiveFuzzy.adaptation.state_scale).
+        self._state_scale = float(core.config.adaptation.state_scale)
         self._scaled_state = np.empty(core.x0.size)  # x = scale * (continuous state), reused
         self.DeclareContinuousState(BasicVector(core.x0 / self._state_scale))
         self._guard_share = self.DeclareVectorInputPort("singular_blend", 1)
@@ -249,7 +249,7 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
 
     @property
     def state_scale(self) -> float:
-        """The continuous state is [Theta; delta_hat] / state_scale; see weight_state_scale."""
+        """The continuous state is [Theta; delta_hat] / state_scale; see AdaptiveFuzzy.adaptation.state_scale."""
         return self._state_scale
 
     def adaptive_state(self, context) -> np.ndarray:

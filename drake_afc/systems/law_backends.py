@@ -152,7 +152,7 @@ class NumpyLaw:
     def __init__(self, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
                  layout: AdaptiveStateLayout):
         self._law, self._premise, self._update, self._layout = law, premise, update, layout
-        self._boundary_layer, self._robust_shape = config.boundary_layer, config.robust_shape
+        self._boundary_layer, self._robust_shape = config.robust.boundary_layer, config.robust.shape
 
     def new_workspace(self):
         return None
@@ -293,10 +293,10 @@ class CompiledLaw:
             sliding_slope=law.sliding_slope, damping=law.damping, posture_gain=law.posture_gain, q_ref=law.q_ref,
             q_min=q_min, q_max=q_max, joint2_reference=law.joint2_reference, joint2_gain=law.joint2_gain,
             joint2_min_abs_z=law.joint2_min_abs_z, joint_limit_gain=law.joint_limit_gain,
-            boundary_layer=config.boundary_layer, damping_rate_limit=law.damping_rate_limit,
+            boundary_layer=config.robust.boundary_layer, damping_rate_limit=law.damping_rate_limit,
             speed_weights=law.speed_weights, damping_rate_floor=law.damping_rate_floor,
             speed_limits=law.speed_limits if governed else 1.0, speed_band=law.speed_band, governed=governed,
-            null_mode=self._null_mode, robust_shape=int(RobustShape[config.robust_shape.upper()]),
+            null_mode=self._null_mode, robust_shape=int(RobustShape[config.robust.shape.upper()]),
             premise_kind=int(premise_kind))
         self._rules = k.RuleBases(np.ascontiguousarray(rules_a.centres), _full_inverse_widths(rules_a),
                                   np.ascontiguousarray(rules_b.centres), _full_inverse_widths(rules_b))

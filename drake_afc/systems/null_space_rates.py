@@ -1,7 +1,7 @@
 """NullSpaceRates: the time derivatives of the null-space objects Z, Zbar (and Jbar) along qdot.
 
 The null reference N1 (and N2) needs the time derivative of Zbar (and Jbar, Z) along qdot. It is a finite
-difference of the nominal model along qdot, step h with h |qdot| = ``null_rate_step`` (1e-6 rad): by default
+difference of the nominal model along qdot, step h with h |qdot| = ``null_task.rate_step`` (1e-6 rad): by default
 "forward", [f(q + h qdot) - f(q)] / h reusing the projector's f(q) (one extra Jacobian + mass-matrix + cofactor
 evaluation of the nominal plant); "central", [f(q + h qdot) - f(q - h qdot)] / 2h, costs two.
 Truncation error O(h |qdot|) relative (forward, ~1e-6) or O((h |qdot|)^2) (central), rounding ~1e-10: both far
@@ -107,7 +107,7 @@ class NullSpaceRates:
 
 def null_space_rates_for(config, projector) -> NullSpaceRates:
     """The NullSpaceRates matching ``projector``'s frame and options and a controller config's rate settings
-    (``null_rate_step``, ``null_rate_scheme``)."""
+    (``null_task.rate_step``, ``null_task.rate_scheme``)."""
     return NullSpaceRates(projector.nominal_plant, projector.frame_name, projector.null_scaling,
-                          projector.singular_threshold, projector.max_damping, config.null_rate_step,
-                          config.null_rate_scheme)
+                          projector.singular_threshold, projector.max_damping, config.null_task.rate_step,
+                          config.null_task.rate_scheme)

@@ -37,6 +37,7 @@ from drake_afc.math.free_acceleration import FreeAccelerationBound
 from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
+from drake_afc.systems.fuzzy_adaptive_controller_config import TaskNullLawConfig
 from drake_afc.validation import require_bool, require_non_negative, require_positive, require_range
 
 __all__ = ["JointSpeedLimits", "SingularityGuardConfig", "guard_blend", "guarded_torque", "landing_joint_speed",
@@ -63,7 +64,7 @@ class SingularityGuardConfig:
     # than -speed_barrier_rate (qdot_i -+ speed_barrier_fraction x its limit) allows (speed_barrier_torque), so no
     # joint's speed passes the fraction of its limit, and one past it decays at that rate. null: on
     # (WORKING_SPEED_BARRIER_RATE) behind a controller whose joint reference is governed below the fraction
-    # (reference_speed_fraction in (0, speed_barrier_fraction): the adaptive law and the oracle, 0.8), off behind any
+    # (speed_governor.fraction in (0, speed_barrier_fraction): the adaptive law and the oracle, 0.8), off behind any
     # other (speed_barrier_for); a number: that rate behind any controller (0: off). Why the premise: the reference
     # never asks a joint for more than the governor's fraction, so the barrier cuts only accelerations the law's
     # tracking error asks beyond it (by a wrist singularity a jolt of the law's torque took joint 7, braked, from
@@ -182,18 +183,18 @@ def landing_joint_speed(d: Decomposition, inflight: np.ndarray, weights: np.ndar
     return d.qdot + d.M_inv @ (weights @ inflight - weights.sum() * d.bias)
 
 
-# The barrier's rate where it is on by default: the adaptive law's damping rate limit (damping_rate_limit, 1000 1/s),
+# The barrier's rate where it is on by default: the adaptive law's damping rate limit (damping.rate_limit, 1000 1/s),
 # its fastest damping mode, so the barrier adds no faster mode than the law's own.
 WORKING_SPEED_BARRIER_RATE = 1000.0
 
 
 def speed_barrier_for(config: SingularityGuardConfig, controller) -> SingularityGuardConfig:
     """``config`` with its speed barrier resolved for ``controller`` (a scenario's controller config): a null
-    speed_barrier_rate becomes WORKING_SPEED_BARRIER_RATE behind a controller whose reference_speed_fraction lies
+    speed_barrier_rate becomes WORKING_SPEED_BARRIER_RATE behind a controller whose speed_governor.fraction lies
     in (0, speed_barrier_fraction), else 0 (off); a number is kept."""
     if config.speed_barrier_rate is not None:
         return config
-    fraction = getattr(controller, "reference_speed_fraction", 0.0)
+    fraction = controller.speed_governor.fraction if isinstance(controller, TaskNullLawConfig) else 0.0
     governed = 0.0 < fraction < config.speed_barrier_fraction
     return dataclasses.replace(config, speed_barrier_rate=WORKING_SPEED_BARRIER_RATE if governed else 0.0)
 
