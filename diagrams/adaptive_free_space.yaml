@@ -3,7 +3,7 @@
 # the initial error of trajectory.initial_*_offset (1.4 cm, 0.31 rad) and follows the 10 cm descent to the
 # contact time; the surface is moved 5 cm below the end of the descent and the force loop is off, so nothing
 # touches. Swap in the oracle with --set 'controller=!Oracle {}', freeze adaptation with
-# --set controller.adapt=false, add model error with --set robot.payload_mass=2
+# --set controller.adaptation.enabled=false, add model error with --set robot.payload_mass=2
 # --set 'robot.link_mass_scale=[1.2,1.2,1.2,1.2,1.2,1.2,1.2]'.
 name: adaptive_free_space
 simulation_duration: 3.0

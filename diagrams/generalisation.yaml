@@ -13,10 +13,10 @@ overrides:
 matrix:
   controller:
     model_free: ["controller=!AdaptiveFuzzy {}"]
-    nominal_prior: ["controller=!AdaptiveFuzzy {weight_init: nominal_prior}"]
-    held_correction: ["controller=!AdaptiveFuzzy {correction_null_motion: none}"]
-    weighted_correction: ["controller=!AdaptiveFuzzy {correction_null_motion: speed_weighted}"]
-    fast_correction: ["controller=!AdaptiveFuzzy {correction_null_motion: hold}"]
+    nominal_prior: ["controller=!AdaptiveFuzzy {initial_weights: {kind: nominal_prior}}"]
+    held_correction: ["controller=!AdaptiveFuzzy {correction: {null_motion: none}}"]
+    weighted_correction: ["controller=!AdaptiveFuzzy {correction: {null_motion: speed_weighted}}"]
+    fast_correction: ["controller=!AdaptiveFuzzy {correction: {null_motion: hold}}"]
     oracle: ["controller=!Oracle {}"]
     reference: ["controller=!ReferenceImpedance {force_mode: track}"]
   task:

@@ -14,7 +14,7 @@ overrides:
 matrix:
   controller:
     model_free: ["controller=!AdaptiveFuzzy {}"]
-    nominal_prior: ["controller=!AdaptiveFuzzy {weight_init: nominal_prior}"]
+    nominal_prior: ["controller=!AdaptiveFuzzy {initial_weights: {kind: nominal_prior}}"]
     reference: ["controller=!ReferenceImpedance {force_mode: track}"]
   task:
     # manipulability at q(0): 0.1107

@@ -14,7 +14,7 @@ overrides:
 matrix:
   controller:
     model_free: ["controller=!AdaptiveFuzzy {}"]
-    nominal_prior: ["controller=!AdaptiveFuzzy {weight_init: nominal_prior}"]
+    nominal_prior: ["controller=!AdaptiveFuzzy {initial_weights: {kind: nominal_prior}}"]
   task:
     # manipulability at q(0): 0.1107
     task_00: ["robot.initial_joint_positions_deg=[41.91, -49.726, -140.462, -104.43, 95.861, 89.155, 33.59]", "surface.stiffness=7415.6", "force_loop.desired_force=16.69", "robot.payload_mass=0.008", "robot.link_mass_scale=[1.214, 0.72, 1.138, 0.805, 1.218, 1.025, 0.88]", "surface.normal=[-0.242495, -0.068185, -0.967753]"]

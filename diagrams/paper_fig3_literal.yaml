@@ -30,26 +30,35 @@ singularity_guard:
   enabled: false
 controller: !AdaptiveFuzzy
   sliding_slope: [25, 25, 45, 30, 140, 40]
-  task_damping: [80, 80, 80, 1.0e-5, 1.0e-4, 1.0e-4]
-  null_damping: 25.0
-  weight_init: literal_uniform
-  weight_init_seed: 0
-  premise_width_scale: 1.0
-  gain_A_t: 5.0
-  gain_B_tx: 5.0
-  gain_B_tv: 5.0
-  gain_G_x: 1000.0
-  gain_G_v: 1000.0
-  adaptation_row_scale: [1.0, 1.0, 1.0, 1.7e-3, 1.7e-3, 1.7e-3, 0.3333333333333333]
-  robust_gain_rate: 5.0
-  boundary_layer: 0.01
-  dead_zone: 0.01
+  damping:
+    task: [80, 80, 80, 1.0e-5, 1.0e-4, 1.0e-4]
+    null_space: 25.0
+    rate_limit: 0.0  # the constant damping K of the paper (no rate limit)
+    rate_floor: 0.0  # and no rate floor
+  initial_weights:
+    kind: literal_uniform
+    seed: 0
+  premise:
+    width_scale: 1.0
+    ik_gain: 20.0
+  adaptation:
+    gain_A_t: 5.0
+    gain_B_tx: 5.0
+    gain_B_tv: 5.0
+    gain_G_x: 1000.0
+    gain_G_v: 1000.0
+    row_scale: [1.0, 1.0, 1.0, 1.7e-3, 1.7e-3, 1.7e-3, 0.3333333333333333]
+  robust:
+    gain_rate: 5.0
+    boundary_layer: 0.01
+    dead_zone: 0.01
   # the paper's structure without the working set's additions (see paper_literal_adaptive_fuzzy)
-  null_reference: N1
-  null_joint2_gain: 0.0
-  correction_null_motion: none
-  ik_gain: 20.0
-  reference_speed_fraction: 0.0  # no reference speed governor (the paper has none)
-  damping_rate_limit: 0.0  # the constant damping K of the paper (no rate limit)
-  damping_rate_floor: 0.0  # and no rate floor
-  contact_wrench_filter_time_constant: 0.0  # the raw wrench samples in the -F_ext feed-forward
+  null_task:
+    reference: N1
+    joint2_gain: 0.0
+  correction:
+    null_motion: none
+  speed_governor:
+    fraction: 0.0  # no reference speed governor (the paper has none)
+  contact_wrench:
+    filter_time_constant: 0.0  # the raw wrench samples in the -F_ext feed-forward

@@ -12,10 +12,10 @@ overrides:
 matrix:
   controller:
     adaptive_fuzzy: ["controller=!AdaptiveFuzzy {}"]
-    # the same law started from the nominal model (weight_init: nominal_prior) instead of zero weights
-    adaptive_fuzzy_prior: ["controller=!AdaptiveFuzzy {weight_init: nominal_prior}"]
+    # the same law started from the nominal model (initial_weights.kind: nominal_prior) instead of zero weights
+    adaptive_fuzzy_prior: ["controller=!AdaptiveFuzzy {initial_weights: {kind: nominal_prior}}"]
     # the working set with the N1 posture hold instead of N2's joint-2 hold: what the second task costs
-    adaptive_fuzzy_n1: ["controller=!AdaptiveFuzzy {null_reference: N1}"]
+    adaptive_fuzzy_n1: ["controller=!AdaptiveFuzzy {null_task: {reference: N1}}"]
     oracle: ["controller=!Oracle {}"]
     reference_fixed_guess: ["controller=!ReferenceImpedance {force_mode: track}", "force_loop.estimate_stiffness=false"]
     joint_idc: ["controller=!JointInverseDynamics {}"]

@@ -35,7 +35,7 @@ from drake_afc.math.premises import TimePremise, TrajectoryTubePremise
 from drake_afc.math.task_state import DesiredTaskState, rotation_from_quaternion_wxyz
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.systems.fuzzy_adaptive_controller import FuzzyAdaptiveController, FuzzyAdaptiveLaw, LawValue
-from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, with_fields
 from drake_afc.systems.null_space_rates import NullSpaceRates
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
@@ -119,9 +119,9 @@ def _evaluate(controller, d, desired, wrench, x, t, guard_share=0.0):
 def _pair(config, premise, projector, scheme="forward", kernel_rates=True, control_period=None, correction=None,
           control_delay=0.0):
     """(numpy controller, compiled controller) with the same config and premise (and planned correction
-    timing (T_c, ramp), for correction_null_motion)."""
+    timing (T_c, ramp), for correction.null_motion)."""
     rates_type = _KernelNullRates if kernel_rates else NullSpaceRates
-    make = dict(null_scaling=projector.null_scaling, step=config.null_rate_step, scheme=scheme)
+    make = dict(null_scaling=projector.null_scaling, step=config.null_task.rate_step, scheme=scheme)
     numpy_law = FuzzyAdaptiveLaw(
         config, premise, rates_type(projector.nominal_plant, TOOL_FRAME, **make), Q0,
         joint2_reference=Q0[1] + 0.05, control_period=control_period, backend="numpy", correction=correction,
@@ -155,84 +155,105 @@ def _assert_same(reference, compiled, rtol=RTOL):
 
 # Every option of the controller that changes the law's arithmetic: (config overrides, premise, scheme, t)
 CASES = {
-    "working_set_tube": (dict(), "trajectory_tube", "forward", 0.4),
-    "working_set_tube_late": (dict(), "trajectory_tube", "forward", 1.5),
-    "working_set_tube_early": (dict(), "trajectory_tube", "forward", 0.1),
-    "N2_central": (dict(), "trajectory_tube", "central", 0.3),
-    "N2_damped_Z2_division": (dict(null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
+    "working_set_tube": ({}, "trajectory_tube", "forward", 0.4),
+    "working_set_tube_late": ({}, "trajectory_tube", "forward", 1.5),
+    "working_set_tube_early": ({}, "trajectory_tube", "forward", 0.1),
+    "N2_central": ({}, "trajectory_tube", "central", 0.3),
+    "N2_damped_Z2_division": ({"null_task.joint2_min_abs_z": 5.0}, "time", "forward", 1.5),
     # the moving hold target (lambda_2 > 0): in the blend, clamped by the speed limits, and damped
-    "N2_moving_target_blend": (dict(null_joint2_gain=5.0, correction_null_motion="speed_weighted",
-                                    correction=(0.2, 0.2)), "trajectory_tube", "forward", 0.3),
-    "N2_moving_target_limited": (dict(null_joint2_gain=5.0, reference_speed_fraction=0.05), "trajectory_tube",
+    "N2_moving_target_blend": ({"null_task.joint2_gain": 5.0, "correction.null_motion": "speed_weighted",
+                                "correction": (0.2, 0.2)}, "trajectory_tube", "forward", 0.3),
+    "N2_moving_target_limited": ({"null_task.joint2_gain": 5.0, "speed_governor.fraction": 0.05}, "trajectory_tube",
                                  "central", 1.5),
-    "N2_moving_target_damped": (dict(null_joint2_gain=5.0, null_joint2_min_abs_z=5.0), "time", "forward", 1.5),
+    "N2_moving_target_damped": ({"null_task.joint2_gain": 5.0, "null_task.joint2_min_abs_z": 5.0}, "time",
+                                "forward", 1.5),
     # the speed-weighted self-motion of a planned correction (T_c = 0.6 s, ramp 0.2 s: N2 over [0.6, 0.8] s):
     # alone, clamped by the limits, and blended into N2
-    "speed_weighted_correction": (dict(correction_null_motion="speed_weighted", correction=(0.6, 0.2)),
+    "speed_weighted_correction": ({"correction.null_motion": "speed_weighted", "correction": (0.6, 0.2)},
                                   "trajectory_tube", "forward", 0.3),
-    "speed_weighted_clamped": (dict(correction_null_motion="speed_weighted", correction=(0.6, 0.2),
-                                    reference_speed_fraction=0.05), "time", "central", 0.3),
-    "speed_weighted_blend": (dict(correction_null_motion="speed_weighted", correction=(0.6, 0.2)),
+    "speed_weighted_clamped": ({"correction.null_motion": "speed_weighted", "correction": (0.6, 0.2),
+                                "speed_governor.fraction": 0.05}, "time", "central", 0.3),
+    "speed_weighted_blend": ({"correction.null_motion": "speed_weighted", "correction": (0.6, 0.2)},
                              "trajectory_tube", "central", 0.7),
-    "N1_time_premise": (dict(null_reference="N1"), "time", "forward", 0.8),
+    "N1_time_premise": ({"null_task.reference": "N1"}, "time", "forward", 0.8),
     # the reference speed governor: fully on (every random state has w < 1), and blended (0 < w < 0.05)
-    "speed_governor_on": (dict(reference_speed_fraction=0.05, reference_speed_band=[1.0, 2.0]), "trajectory_tube",
+    "speed_governor_on": ({"speed_governor.fraction": 0.05, "speed_governor.band": [1.0, 2.0]}, "trajectory_tube",
                           "forward", 1.5),
-    "speed_governor_blend": (dict(reference_speed_fraction=0.05, reference_speed_band=[0.0, 0.05]), "time",
+    "speed_governor_blend": ({"speed_governor.fraction": 0.05, "speed_governor.band": [0.0, 0.05]}, "time",
                              "forward", 0.8),
-    "N1_central": (dict(null_reference="N1"), "trajectory_tube", "central", 0.8),
-    "N1_static_posture": (dict(null_reference="N1", null_posture_gain=[0.0] * 7), "trajectory_tube", "forward", 0.8),
-    "N0": (dict(null_reference="N0"), "time", "forward", 0.8),
-    "joint_limits": (dict(null_reference="joint_limits"), "trajectory_tube", "forward", 0.8),
-    "joint_limits_central": (dict(null_reference="joint_limits"), "time", "central", 0.8),
-    "sigma_modification_leakage": (dict(sigma_modification=0.05, robust_leakage=0.2), "trajectory_tube", "forward",
-                                   1.5),
-    "dead_zone_wide": (dict(dead_zone=0.5, robust_gain_rate=0.7), "trajectory_tube", "forward", 1.5),
-    "robust_sat": (dict(robust_shape="sat", boundary_layer=0.3, robust_initial_gain=1.0), "time", "forward", 1.5),
-    "robust_sign": (dict(robust_shape="sign"), "trajectory_tube", "forward", 1.5),
+    "N1_central": ({"null_task.reference": "N1"}, "trajectory_tube", "central", 0.8),
+    "N1_static_posture": ({"null_task.reference": "N1", "null_task.posture_gain": [0.0] * 7}, "trajectory_tube",
+                          "forward", 0.8),
+    "N0": ({"null_task.reference": "N0"}, "time", "forward", 0.8),
+    "joint_limits": ({"null_task.reference": "joint_limits"}, "trajectory_tube", "forward", 0.8),
+    "joint_limits_central": ({"null_task.reference": "joint_limits"}, "time", "central", 0.8),
+    "sigma_modification_leakage": ({"adaptation.sigma_modification": 0.05, "robust.leakage": 0.2}, "trajectory_tube",
+                                   "forward", 1.5),
+    "dead_zone_wide": ({"robust.dead_zone": 0.5, "robust.gain_rate": 0.7}, "trajectory_tube", "forward", 1.5),
+    "robust_sat": ({"robust.shape": "sat", "robust.boundary_layer": 0.3, "robust.initial_gain": 1.0}, "time",
+                   "forward", 1.5),
+    "robust_sign": ({"robust.shape": "sign"}, "trajectory_tube", "forward", 1.5),
     # the guard commands 40 % of the torque: the weights adapt at 60 % of their rates
-    "guard_share_partial": (dict(guard_share=0.4), "trajectory_tube", "forward", 0.5),
-    "adaptation_off": (dict(adapt=False), "trajectory_tube", "forward", 1.5),
-    "no_wrench_feedforward": (dict(compensate_contact_wrench=False), "trajectory_tube", "forward", 1.5),
+    "guard_share_partial": ({"guard_share": 0.4}, "trajectory_tube", "forward", 0.5),
+    "adaptation_off": ({"adaptation.enabled": False}, "trajectory_tube", "forward", 1.5),
+    "no_wrench_feedforward": ({"contact_wrench.compensate": False}, "trajectory_tube", "forward", 1.5),
     # the damping rate limit: off (constant K), and binding on most task rows (50 1/s)
-    "damping_rate_limit_off": (dict(damping_rate_limit=0.0), "trajectory_tube", "forward", 1.5),
-    "damping_rate_limit_binding": (dict(damping_rate_limit=50.0), "time", "forward", 0.8),
+    "damping_rate_limit_off": ({"damping.rate_limit": 0.0}, "trajectory_tube", "forward", 1.5),
+    "damping_rate_limit_binding": ({"damping.rate_limit": 50.0}, "time", "forward", 0.8),
     # the damping rate floor on its own and with the limit
-    "damping_rate_floor": (dict(damping_rate_floor=150.0), "trajectory_tube", "forward", 1.5),
-    "damping_rate_floor_without_limit": (dict(damping_rate_floor=40.0, damping_rate_limit=0.0), "time", "forward",
+    "damping_rate_floor": ({"damping.rate_floor": 150.0}, "trajectory_tube", "forward", 1.5),
+    "damping_rate_floor_without_limit": ({"damping.rate_floor": 40.0, "damping.rate_limit": 0.0}, "time", "forward",
                                          0.8),
-    "weight_state_scale_one": (dict(weight_state_scale=1.0), "trajectory_tube", "forward", 1.5),
-    "paper_literal_gains": (dict(sliding_slope=[25.0, 25.0, 45.0, 30.0, 140.0, 40.0], gain_G_x=1000.0,
-                                 premise_width_scale=1.0, boundary_layer=0.01), "trajectory_tube", "forward", 0.8),
+    "weight_state_scale_one": ({"adaptation.state_scale": 1.0}, "trajectory_tube", "forward", 1.5),
+    "paper_literal_gains": ({"sliding_slope": [25.0, 25.0, 45.0, 30.0, 140.0, 40.0], "adaptation.gain_G_x": 1000.0,
+                             "premise.width_scale": 1.0, "robust.boundary_layer": 0.01}, "trajectory_tube", "forward",
+                            0.8),
     # the remaining gains of the law and its update laws, each away from its default
-    "other_gains": (dict(task_damping=[30.0, 40.0, 50.0, 20.0, 25.0, 35.0], null_damping=45.0, gain_A_t=3.0,
-                         gain_B_tx=0.5, gain_B_tv=2.0, gain_G_v=300.0, null_rate_step=3e-6,
-                         adaptation_row_scale=[300.0, 500.0, 900.0, 80.0, 40.0, 60.0, 10.0]),
+    "other_gains": ({"damping.task": [30.0, 40.0, 50.0, 20.0, 25.0, 35.0], "damping.null_space": 45.0,
+                     "adaptation.gain_A_t": 3.0, "adaptation.gain_B_tx": 0.5, "adaptation.gain_B_tv": 2.0,
+                     "adaptation.gain_G_v": 300.0, "null_task.rate_step": 3e-6,
+                     "adaptation.row_scale": [300.0, 500.0, 900.0, 80.0, 40.0, 60.0, 10.0]},
                     "trajectory_tube", "forward", 1.5),
-    "joint_limit_gain": (dict(null_reference="joint_limits", joint_limit_gain=40.0), "time", "forward", 0.8),
+    "joint_limit_gain": ({"null_task.reference": "joint_limits", "null_task.joint_limit_gain": 40.0}, "time",
+                         "forward", 0.8),
 }
 
 # The fields of AdaptiveFuzzy that do not enter the law's arithmetic (what they build is an input of both laws),
 # or are varied by every case, with why: test_every_field_of_the_law_has_a_case.
 NOT_IN_THE_CASES = {
-    "premise": "every case names its premise ('time' or 'trajectory_tube')",
-    "null_rate_scheme": "every case names its scheme",
-    "num_rules": "test_unit_null_scaling_and_a_more_rules (R = 25)",
-    "correction_hold_slowdown": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
-    "correction_deadline": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
-    "contact_wrench_filter_time_constant": "the wrench filter ahead of the law (drake_afc.math.wrench_filter)",
-    "ik_gain": "JointInverseDynamics' IK pre-pass",
-    "ik_step": "JointInverseDynamics' IK pre-pass",
-    "weight_init": "the initial adaptive state, an input of the law",
-    "weight_init_seed": "the initial adaptive state",
-    "weight_init_row_scale": "the initial adaptive state",
+    "premise.kind": "every case names its premise ('time' or 'trajectory_tube')",
+    "null_task.rate_scheme": "every case names its scheme",
+    "premise.num_rules": "test_unit_null_scaling_and_a_more_rules (R = 25)",
+    "correction.hold_slowdown": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
+    "correction.deadline": "chooses the planned correction (drake_afc.correction), whose timing the law gets",
+    "contact_wrench.filter_time_constant": "the wrench filter ahead of the law (drake_afc.math.wrench_filter)",
+    "premise.ik_gain": "the tube's IK pre-pass (the rule centres, an input of the law)",
+    "premise.ik_step": "the tube's IK pre-pass (the rule centres, an input of the law)",
+    "initial_weights.kind": "the initial adaptive state, an input of the law",
+    "initial_weights.seed": "the initial adaptive state",
+    "initial_weights.row_scale": "the initial adaptive state",
 }
+
+
+def _field_paths(config, prefix: str = "") -> set:
+    """The dotted paths of every field of ``config`` inside its groups (``damping.rate_limit``, ``sliding_slope``)."""
+    paths = set()
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        paths |= _field_paths(value, f"{prefix}{f.name}.") if dataclasses.is_dataclass(value) else {prefix + f.name}
+    return paths
+
+
+def _config(overrides=None, premise_kind: str = "trajectory_tube", scheme: str = "forward") -> AdaptiveFuzzy:
+    """The working set from zero weights with ``overrides`` (dotted paths), ``premise_kind`` and ``scheme``."""
+    return with_fields(AdaptiveFuzzy(), {"initial_weights.kind": "zero", "premise.kind": premise_kind,
+                                         "null_task.rate_scheme": scheme, **(overrides or {})})
 
 
 def test_every_field_of_the_law_has_a_case():
     """A field added to AdaptiveFuzzy fails here until a case of CASES varies it (or NOT_IN_THE_CASES says why
     none can): the numpy reference and the compiled law are then compared where it acts."""
-    fields = {f.name for f in dataclasses.fields(AdaptiveFuzzy)}
+    fields = _field_paths(AdaptiveFuzzy())
     varied = set().union(*(overrides for overrides, *_ in CASES.values()))
     missing = fields - varied - set(NOT_IN_THE_CASES)
     assert not missing, f"no case varies {sorted(missing)}"
@@ -246,7 +267,7 @@ def test_compiled_law_equals_the_numpy_reference(projector, case):
     overrides = dict(overrides)
     correction = overrides.pop("correction", None)
     guard_share = overrides.pop("guard_share", 0.0)
-    config = AdaptiveFuzzy(weight_init="zero", premise=premise_kind, null_rate_scheme=scheme, **overrides)
+    config = _config(overrides, premise_kind, scheme)
     numpy_controller, compiled_controller = _pair(config, _premise(premise_kind, rng), projector, scheme,
                                                   correction=correction)
     if correction is not None:  # N2 takes over once the correction is at rest
@@ -256,7 +277,7 @@ def test_compiled_law_equals_the_numpy_reference(projector, case):
         reference = _evaluate(numpy_controller, d, desired, wrench, x, t, guard_share)
         compiled = _evaluate(compiled_controller, d, desired, wrench, x, t, guard_share)
         _assert_same(reference, compiled)
-        if config.adapt:
+        if config.adaptation.enabled:
             assert np.any(compiled[2] != 0.0)
         if guard_share:  # the rates scale with 1 - the guard's share
             alone = _evaluate(compiled_controller, d, desired, wrench, x, t)
@@ -271,7 +292,7 @@ def test_compiled_law_equals_the_numpy_reference(projector, case):
 
 def test_unit_null_scaling_and_a_more_rules(unit_projector):
     rng = np.random.default_rng(5)
-    config = AdaptiveFuzzy(weight_init="zero", premise="time", num_rules=25)
+    config = _config({"premise.num_rules": 25}, "time")
     numpy_controller, compiled_controller = _pair(config, TimePremise(3.0, 25, 1.0), unit_projector)
     d, desired, wrench, x = _random_inputs(unit_projector, rng, numpy_controller.layout)
     _assert_same(_evaluate(numpy_controller, d, desired, wrench, x, 1.5),
@@ -280,7 +301,7 @@ def test_unit_null_scaling_and_a_more_rules(unit_projector):
 
 def test_a_dropped_wrench_sample_drops_the_feedforward_in_both(projector):
     rng = np.random.default_rng(6)
-    config = AdaptiveFuzzy(weight_init="zero")
+    config = _config()
     numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector)
     d, desired, _, x = _random_inputs(projector, rng, numpy_controller.layout)
     wrench = np.full(6, np.nan)
@@ -292,7 +313,7 @@ def test_a_dropped_wrench_sample_drops_the_feedforward_in_both(projector):
 
 def test_damped_inverse_holds_the_weights_in_both(projector):
     rng = np.random.default_rng(7)
-    config = AdaptiveFuzzy(weight_init="zero")
+    config = _config()
     numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector)
     q = np.array([0.3, 0.1, 0.2, 0.1, 0.3, 0.1, 0.0])  # manipulability 1.4e-4 < 1e-3: the inverse is damped
     d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout, q=q)
@@ -309,14 +330,14 @@ def test_sampled_update_equals_the_numpy_reference(projector, period, delay):
     up to 2, the layer is widened on some rows: the kernel's weights path is exercised), also designed for a loop
     delay (its margins on both sides)."""
     rng = np.random.default_rng(8)
-    config = AdaptiveFuzzy(weight_init="zero")
+    config = _config()
     numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector,
                                                   control_period=period, control_delay=delay)
     d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
-    layer = tick_boundary_layer(config.boundary_layer, x[numpy_controller.layout.robust_slice],
+    layer = tick_boundary_layer(config.robust.boundary_layer, x[numpy_controller.layout.robust_slice],
                                 robust_layer_weights(d.J, d.M_inv, d.damping, d.Lambda_v, period,
                                                      numpy_controller.law.tick_design.robust))
-    assert np.any(layer > config.boundary_layer)
+    assert np.any(layer > config.robust.boundary_layer)
     reference = _evaluate(numpy_controller, d, desired, wrench, x, 1.5)
     compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
     _assert_same(reference, compiled)
@@ -352,8 +373,7 @@ def test_the_sampled_n2_damping_equals_the_numpy_reference(projector, scheme):
     sample), the sampled law damps N2's division by Z_2 more than the continuous law's z
     (adaptive_law.tick_joint2_min_abs_z); both backends compute the same law."""
     rng = np.random.default_rng(11)
-    config = AdaptiveFuzzy(weight_init="zero", reference_speed_fraction=0.0,  # no speed clamp on v_r
-                           null_rate_scheme=scheme)
+    config = _config({"speed_governor.fraction": 0.0}, scheme=scheme)  # no speed clamp on v_r
     period = 4e-3
     numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector, scheme,
                                                   control_period=period)
@@ -366,9 +386,9 @@ def test_the_sampled_n2_damping_equals_the_numpy_reference(projector, scheme):
     law = numpy_controller.law
     numerator = n2_numerator(d.J_bar[JOINT2], reference[3].nu_r[:6], float(d.q[JOINT2]),
                              law.joint2_reference + HOLD_OFFSET, law.joint2_gain)
-    z = tick_joint2_min_abs_z(config.null_joint2_min_abs_z, numerator, law.joint2_slope_along_self_motion(d),
+    z = tick_joint2_min_abs_z(config.null_task.joint2_min_abs_z, numerator, law.joint2_slope_along_self_motion(d),
                               period)
-    assert z > 1.5 * config.null_joint2_min_abs_z  # the tick's bound binds here
+    assert z > 1.5 * config.null_task.joint2_min_abs_z  # the tick's bound binds here
     compiled = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)
     _assert_same(reference, compiled)
     continuous = _evaluate(FuzzyAdaptiveController(FuzzyAdaptiveLaw(config, numpy_controller.premise, law.null_rates, Q0,
@@ -379,8 +399,7 @@ def test_the_sampled_n2_damping_equals_the_numpy_reference(projector, scheme):
 
 def test_law_evaluation_diagnostics_agree(projector):
     rng = np.random.default_rng(9)
-    numpy_controller, compiled_controller = _pair(AdaptiveFuzzy(weight_init="zero"), _premise("trajectory_tube", rng),
-                                                  projector)
+    numpy_controller, compiled_controller = _pair(_config(), _premise("trajectory_tube", rng), projector)
     d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
     a = _evaluate(numpy_controller, d, desired, wrench, x, 1.5)[3]
     b = _evaluate(compiled_controller, d, desired, wrench, x, 1.5)[3]
@@ -403,7 +422,7 @@ def test_the_two_complete_paths_agree_to_the_finite_difference_noise(projector, 
     rates (see the module docstring), far below their truncation error (~1e-6 relative)."""
     overrides, premise_kind, scheme, t = CASES[case]
     rng = np.random.default_rng(10)
-    config = AdaptiveFuzzy(weight_init="zero", premise=premise_kind, null_rate_scheme=scheme, **overrides)
+    config = _config(overrides, premise_kind, scheme)
     numpy_controller, compiled_controller = _pair(config, _premise(premise_kind, rng), projector, scheme,
                                                   kernel_rates=False)
     for _ in range(4):
@@ -436,7 +455,7 @@ def test_singular_configuration_uses_the_reference_svd_vector(projector):
     buffers = np.zeros(7), np.zeros(7), np.zeros((7, 6))
     assert compiled_law.null_space_values(J_drake, M, False, 1e-3, 1e-4, True, *buffers) < 1e-12
     rng = np.random.default_rng(12)
-    config = AdaptiveFuzzy(weight_init="zero", null_reference="N1")
+    config = _config({"null_task.reference": "N1"})
     numpy_controller, compiled_controller = _pair(config, _premise("time", rng), projector, kernel_rates=False)
     # q + h qdot lands within ~1e-6 rad of q = 0: the cofactor vector there is ~1e-36
     d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout, q=np.full(7, 1e-12))
@@ -446,7 +465,7 @@ def test_singular_configuration_uses_the_reference_svd_vector(projector):
 
 def test_non_finite_inputs_raise_as_the_reference_does(projector):
     rng = np.random.default_rng(13)
-    config = AdaptiveFuzzy(weight_init="zero", null_reference="N0")
+    config = _config({"null_task.reference": "N0"})
     numpy_controller, compiled_controller = _pair(config, _premise("trajectory_tube", rng), projector)
     d, desired, wrench, x = _random_inputs(projector, rng, numpy_controller.layout)
     bad_q = dataclasses.replace(d, q=np.full(7, np.nan))
@@ -467,13 +486,13 @@ def test_a_premise_the_kernels_do_not_cover_is_an_error_not_the_reference(projec
         def strengths(self, t, q, qdot):
             return super().strengths(t + 0.1, q, qdot)
 
-    config = AdaptiveFuzzy(weight_init="zero", premise="time")
+    config = _config(premise_kind="time")
     rates = NullSpaceRates(projector.nominal_plant, TOOL_FRAME)
     with pytest.raises(TypeError, match="kernels cover a TimePremise or a TrajectoryTubePremise.*not a ShiftedTime"):
         FuzzyAdaptiveLaw(config, ShiftedTime(3.0), rates, Q0)
     assert FuzzyAdaptiveLaw(config, ShiftedTime(3.0), rates, Q0, backend="numpy").backend.name == "numpy"
     with pytest.raises(ValueError, match="backend"):
-        FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero"), ShiftedTime(3.0), None, Q0, backend="fast"))
+        FuzzyAdaptiveController(FuzzyAdaptiveLaw(_config(), ShiftedTime(3.0), None, Q0, backend="fast"))
 
 
 def test_a_compile_failure_is_an_error_naming_the_way_out(monkeypatch):
@@ -674,7 +693,7 @@ def test_the_speed_weighted_correction_changes_the_null_reference_only_before_th
     d, desired, wrench, x = _random_inputs(projector, rng, AdaptiveStateLayout(9))
     values = {}
     for motion in ("speed_weighted", "none"):
-        config = AdaptiveFuzzy(weight_init="zero", correction_null_motion=motion, reference_speed_fraction=0.0)
+        config = _config({"correction.null_motion": motion, "speed_governor.fraction": 0.0})
         _, compiled = _pair(config, premise, projector, correction=(0.6, 0.2))
         values[motion] = [_evaluate(compiled, d, desired, wrench, x, t)[3].nu_r[6] for t in (0.3, 1.0)]
     a = d.J_bar @ _evaluate(compiled, d, desired, wrench, x, 0.3)[3].nu_r[:6]

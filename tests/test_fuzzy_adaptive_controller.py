@@ -8,6 +8,7 @@ central differences of the projector's decomposition). Closed-loop runs longer t
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -43,6 +44,7 @@ from drake_afc.systems.fuzzy_adaptive_controller_config import (
     AdaptiveFuzzy,
     Oracle,
     paper_literal_adaptive_fuzzy,
+    with_fields,
 )
 from drake_afc.systems.nominal_trajectory_source import NominalTrajectorySource
 from drake_afc.systems.null_space_rates import NullSpaceRates
@@ -55,6 +57,11 @@ FIG3 = "diagrams/adaptive_fig3.yaml"
 EFFORT_LIMITS = np.array([320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0])  # iiwa14, N m
 MODEL_ERROR = ["robot.payload_mass=2", "robot.link_mass_scale=[1.2,1.2,1.2,1.2,1.2,1.2,1.2]"]
 Q0 = np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0])
+
+
+def _zero_start() -> AdaptiveFuzzy:
+    """The working set from zero weights."""
+    return with_fields(AdaptiveFuzzy(), {"initial_weights.kind": "zero"})
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -121,18 +128,18 @@ def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_ref
     Z_bar_dot = (plus.Z_bar - minus.Z_bar) / (2 * h)
     Z_dot = (plus.Z - minus.Z) / (2 * h)
     J_bar_dot = (plus.J_bar - minus.J_bar) / (2 * h)
-    gain = np.asarray(config.null_posture_gain)
+    gain = np.asarray(config.null_task.posture_gain)
     v1 = d.Z_bar @ (-gain * (d.q - q_ref))
     vdot1 = Z_bar_dot @ (-gain * (d.q - q_ref)) + d.Z_bar @ (-gain * d.qdot)
-    if config.null_reference == "N1":
+    if config.null_task.reference == "N1":
         v_r, vdot_r = v1, vdot1
     else:
         q2_ref = q_ref[1] if joint2_reference is None else joint2_reference
-        lam2, z2, z2dot = config.null_joint2_gain, d.Z[1], Z_dot[1]
+        lam2, z2, z2dot = config.null_task.joint2_gain, d.Z[1], Z_dot[1]
         num = d.J_bar[1] @ xdot_r + lam2 * (d.q[1] - q2_ref)
         numdot = J_bar_dot[1] @ xdot_r + d.J_bar[1] @ xddot_r + lam2 * d.qdot[1]
-        if abs(z2) < config.null_joint2_min_abs_z:  # damped division: v = -num z2 / z_min^2
-            z_min2 = config.null_joint2_min_abs_z**2
+        if abs(z2) < config.null_task.joint2_min_abs_z:  # damped division: v = -num z2 / z_min^2
+            z_min2 = config.null_task.joint2_min_abs_z**2
             v2, vdot2 = -num * z2 / z_min2, -(numdot * z2 + num * z2dot) / z_min2
             inverse = z2 / z_min2
         else:
@@ -150,12 +157,13 @@ def _hand_law(projector, d, desired, wrench, config, q_ref, t=np.inf, joint2_ref
 
 def _hand_damping(config, d):
     """The law's K (7x7) at the Decomposition d: diag(k_d, k_n), with the task block K_f = diag(k_d) + d_min Lambda_x
-    (d_min = config.damping_rate_floor), in series with d_max Lambda_x, (K_f^-1 + (d_max Lambda_x)^-1)^-1, when
-    config.damping_rate_limit d_max > 0 (the definition, not the code's formula)."""
-    K = np.diag(np.concatenate([config.task_damping, [config.null_damping]]))
-    K[:6, :6] += config.damping_rate_floor * d.Lambda_x
-    if config.damping_rate_limit > 0:
-        K[:6, :6] = np.linalg.inv(np.linalg.inv(K[:6, :6]) + np.linalg.inv(config.damping_rate_limit * d.Lambda_x))
+    (d_min = config.damping.rate_floor), in series with d_max Lambda_x, (K_f^-1 + (d_max Lambda_x)^-1)^-1, when
+    config.damping.rate_limit d_max > 0 (the definition, not the code's formula)."""
+    damping = config.damping
+    K = np.diag(np.concatenate([damping.task, [damping.null_space]]))
+    K[:6, :6] += damping.rate_floor * d.Lambda_x
+    if damping.rate_limit > 0:
+        K[:6, :6] = np.linalg.inv(np.linalg.inv(K[:6, :6]) + np.linalg.inv(damping.rate_limit * d.Lambda_x))
     return K
 
 
@@ -181,7 +189,7 @@ def _null_rates(projector, scheme="forward"):
 # Construction, state and ports
 # ---------------------------------------------------------------------------------------------------------
 def test_ports_and_state_size(projector, rng):
-    config = AdaptiveFuzzy(weight_init="zero")
+    config = _zero_start()
     controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(config, _tube_premise(rng), _null_rates(projector), Q0))
     assert [controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())] == [
         "kinematics", "desired_task_state", "contact_wrench", "hold_offset", "singular_blend"]
@@ -191,21 +199,23 @@ def test_ports_and_state_size(projector, rng):
     context = controller.CreateDefaultContext()
     assert context.num_continuous_states() == 945 + 7
     np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(), np.zeros(952))
-    small = dataclasses.replace(config, num_rules=4, premise="time")
+    small = with_fields(config, {"premise.num_rules": 4, "premise.kind": "time"})
     controller4 = FuzzyAdaptiveController(FuzzyAdaptiveLaw(small, TimePremise(3.0, 4), _null_rates(projector), Q0))
     assert controller4.CreateDefaultContext().num_continuous_states() == 105 * 4 + 7
 
 
 def test_initial_weights_modes():
     layout = AdaptiveStateLayout(9)
-    literal = initial_adaptive_state(paper_literal_adaptive_fuzzy(weight_init_seed=3), layout)
+    seed_3, seed_4 = ({"initial_weights.seed": seed} for seed in (3, 4))
+    literal = initial_adaptive_state(paper_literal_adaptive_fuzzy(**seed_3), layout)
     thetas, delta = layout.unpack(literal)
     assert all(np.all((t >= 0) & (t < 1)) for t in thetas) and np.all(delta == 0)
-    np.testing.assert_array_equal(literal, initial_adaptive_state(paper_literal_adaptive_fuzzy(weight_init_seed=3)))
-    assert not np.array_equal(literal, initial_adaptive_state(paper_literal_adaptive_fuzzy(weight_init_seed=4)))
+    np.testing.assert_array_equal(literal, initial_adaptive_state(paper_literal_adaptive_fuzzy(**seed_3)))
+    assert not np.array_equal(literal, initial_adaptive_state(paper_literal_adaptive_fuzzy(**seed_4)))
     scale = [1.0, 2.0, 3.0, 1e-3, 1e-3, 1e-3, 5e-3]
-    scaled = initial_adaptive_state(AdaptiveFuzzy(weight_init="scaled_uniform", weight_init_row_scale=scale,
-                                                  robust_initial_gain=0.5), layout)
+    scaled = initial_adaptive_state(with_fields(AdaptiveFuzzy(), {
+        "initial_weights.kind": "scaled_uniform", "initial_weights.row_scale": scale, "robust.initial_gain": 0.5}),
+        layout)
     thetas, delta = layout.unpack(scaled)
     np.testing.assert_array_equal(delta, np.full(7, 0.5))
     for spec, theta in zip(ESTIMATOR_SPECS, thetas):
@@ -215,8 +225,8 @@ def test_initial_weights_modes():
 
 
 def test_nominal_prior_sets_every_rule_to_the_nominal_model_at_its_centre(projector, plan):
-    assert AdaptiveFuzzy().weight_init == "zero"  # the working set starts without a model
-    config = AdaptiveFuzzy(weight_init="nominal_prior")
+    assert AdaptiveFuzzy().initial_weights.kind == "zero"  # the working set starts without a model
+    config = with_fields(AdaptiveFuzzy(), {"initial_weights.kind": "nominal_prior"})
     premise = make_premise(config, projector, plan, Q0, 3.0)
     models = nominal_prior_models(premise, projector, plan, Q0, config)
     layout = AdaptiveStateLayout(9)
@@ -231,7 +241,7 @@ def test_nominal_prior_sets_every_rule_to_the_nominal_model_at_its_centre(projec
     exact0 = combined_model(projector, Q0, np.zeros(7))
     G = np.concatenate([(thetas[3] @ phis[3])[:, 0], (thetas[4] @ phis[4])[:, 0]])
     np.testing.assert_allclose(G, np.concatenate([exact0.G_x, exact0.G_v]), rtol=0.05, atol=0.5)
-    time_config = dataclasses.replace(config, premise="time", null_reference="N1")
+    time_config = with_fields(config, {"premise.kind": "time", "null_task.reference": "N1"})
     time_premise = make_premise(time_config, horizon=6.0)
     assert len(nominal_prior_models(time_premise, projector, plan, Q0, time_config)) == 9
     with pytest.raises(ValueError, match="nominal models"):
@@ -264,12 +274,13 @@ def test_null_space_rates_match_the_projector(projector, rng):
 def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
     # N2 from t = 0 while the pre-pass absorbs the initial error (the limit-aware clamp keeps its self-motion within
     # the speed bound), with a moving hold target
-    config = AdaptiveFuzzy(null_joint2_gain=5.0)
+    config = with_fields(AdaptiveFuzzy(), {"null_task.joint2_gain": 5.0})
+    null = config.null_task
     times = np.linspace(0.0, 3.0, 9)
-    q_n1, _ = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.ik_step)
-    q_s, qdot_s = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.ik_step,
-                                    config.null_posture_gain, "N2", config.null_joint2_gain,
-                                    config.null_joint2_min_abs_z, null_speed_fraction=config.reference_speed_fraction)
+    q_n1, _ = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.premise.ik_step)
+    q_s, qdot_s = plan_joint_motion(projector, plan, Q0, times, config.sliding_slope, config.premise.ik_step,
+                                    null.posture_gain, "N2", null.joint2_gain, null.joint2_min_abs_z,
+                                    null_speed_fraction=config.speed_governor.fraction)
     np.testing.assert_array_equal(q_s[0], Q0)
     for samples in (q_n1, q_s):
         for t, q in zip(times[4:], samples[4:]):  # after the ideal motion has absorbed the initial error
@@ -284,12 +295,12 @@ def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
     assert isinstance(premise, TrajectoryTubePremise)
     np.testing.assert_allclose(premise.q_samples, q_s)
     spread = (q_s.max(0) - q_s.min(0)) / 8
-    np.testing.assert_allclose(premise.position_rules.widths, config.premise_width_scale * np.maximum(spread, 0.05))
+    np.testing.assert_allclose(premise.position_rules.widths, config.premise.width_scale * np.maximum(spread, 0.05))
     phis = premise.strengths(0.0, Q0, np.zeros(7))
     assert len(phis) == 5 and phis[0] is phis[3] and phis[1] is phis[2]
-    time_premise = make_premise(dataclasses.replace(config, premise="time"), horizon=6.0)
+    time_premise = make_premise(with_fields(config, {"premise.kind": "time"}), horizon=6.0)
     np.testing.assert_allclose(time_premise.rule_base.centres[:, 0], np.linspace(0, 6, 9))
-    np.testing.assert_allclose(time_premise.rule_base.widths, [config.premise_width_scale * 0.75])
+    np.testing.assert_allclose(time_premise.rule_base.widths, [config.premise.width_scale * 0.75])
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -302,9 +313,10 @@ def test_trajectory_tube_prepass_follows_the_plan(projector, plan):
     ("time", "N2", 1.5)])
 def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan, rng, premise_kind,
                                                                 null_reference, t):
-    config = AdaptiveFuzzy(premise=premise_kind, sigma_modification=0.05, robust_gain_rate=0.7,
-                           dead_zone=0.05, boundary_layer=0.03, robust_leakage=0.2, null_reference=null_reference,
-                           weight_init="zero", reference_speed_fraction=0.0)  # the paper's law (governor: below)
+    config = with_fields(AdaptiveFuzzy(), {  # the paper's law (governor: below)
+        "premise.kind": premise_kind, "adaptation.sigma_modification": 0.05, "robust.gain_rate": 0.7,
+        "robust.dead_zone": 0.05, "robust.boundary_layer": 0.03, "robust.leakage": 0.2,
+        "null_task.reference": null_reference, "initial_weights.kind": "zero", "speed_governor.fraction": 0.0})
     premise = _tube_premise(rng, 2.0) if premise_kind == "trajectory_tube" else TimePremise(3.0, 9, 2.0)
     joint2_reference = Q0[1] + 0.05
     controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(config, premise, _null_rates(projector), Q0,
@@ -319,7 +331,7 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
     x = rng.normal(size=layout.size)
     x[layout.robust_slice] = rng.uniform(0.0, 2.0, 7)
     controller.set_adaptive_state(context, x)
-    np.testing.assert_allclose(context.get_continuous_state_vector().CopyToVector(), x / config.weight_state_scale,
+    np.testing.assert_allclose(context.get_continuous_state_vector().CopyToVector(), x / config.adaptation.state_scale,
                                rtol=1e-15)
 
     nu_r, nudot_r, s, K = _hand_law(projector, d, desired, wrench, config, Q0, t, joint2_reference)
@@ -334,25 +346,25 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
     A, Btx, Btv, Gx, Gv = (np.einsum("ijl,l->ij", th, ph) for th, ph in zip(thetas, phis))
     u = A @ nudot_r + Btx @ nu_r[:6] + Btv[:, 0] * nu_r[6] + np.concatenate([Gx[:, 0], Gv[0]]) - K @ s
     u[:6] -= wrench
-    u -= delta * np.tanh(s / config.boundary_layer)
+    u -= delta * np.tanh(s / config.robust.boundary_layer)
     # (the controller's Zbar_dot, Jbar_dot are forward differences, ~1e-6 relative; the hand ones central)
     np.testing.assert_allclose(controller.GetOutputPort("task_force").Eval(context), u, rtol=1e-5, atol=1e-8)
     np.testing.assert_allclose(controller.GetOutputPort("sliding_vector").Eval(context), s, rtol=1e-9, atol=1e-12)
 
-    rho = np.asarray(config.adaptation_row_scale)
-    gains = [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v]
+    adaptation, robust = config.adaptation, config.robust
+    rho = np.asarray(adaptation.row_scale)
+    gains = [adaptation.gain_A_t, adaptation.gain_B_tx, adaptation.gain_B_tv, adaptation.gain_G_x, adaptation.gain_G_v]
     regressors = [nudot_r, nu_r[:6], nu_r[6:], np.ones(1), np.ones(1)]
     expected = np.empty(layout.size)
     for spec, g, theta, ph, b, sl in zip(ESTIMATOR_SPECS, gains, thetas, phis, regressors, layout.theta_slices):
         rows = list(spec.rows)
         gamma = (g * rho[rows])[:, None, None]
-        rate = -gamma * (np.einsum("i,j,l->ijl", s[rows], b, ph) + config.sigma_modification * theta)
+        rate = -gamma * (np.einsum("i,j,l->ijl", s[rows], b, ph) + adaptation.sigma_modification * theta)
         expected[sl] = rate.ravel()
-    delta_rate = config.robust_gain_rate * rho * np.abs(s) * (np.abs(s) > config.dead_zone) \
-        - config.robust_leakage * delta
+    delta_rate = robust.gain_rate * rho * np.abs(s) * (np.abs(s) > robust.dead_zone) - robust.leakage * delta
     expected[layout.robust_slice] = delta_rate
-    # the continuous state is x / weight_state_scale: so are its derivatives
-    derivatives = config.weight_state_scale * controller.EvalTimeDerivatives(context).CopyToVector()
+    # the continuous state is x / adaptation.state_scale: so are its derivatives
+    derivatives = adaptation.state_scale * controller.EvalTimeDerivatives(context).CopyToVector()
     # The controller's Zbar_dot is a forward difference (~1e-6 relative), the hand one a central difference.
     np.testing.assert_allclose(derivatives, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
 
@@ -360,7 +372,7 @@ def test_output_and_time_derivatives_equal_hand_computed_update(projector, plan,
 @pytest.mark.parametrize("backend", ["numpy", "compiled"])
 def test_output_and_derivatives_share_one_evaluation(projector, plan, rng, backend):
     premise = _tube_premise(rng)
-    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero"), premise,
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(_zero_start(), premise,
                                                           _null_rates(projector), Q0, backend=backend))
     calls = []
     # the numpy law evaluates the premise once per evaluation, the compiled one calls its kernels once
@@ -388,15 +400,15 @@ def test_output_and_derivatives_share_one_evaluation(projector, plan, rng, backe
 def test_the_null_task_names_the_joint_it_holds(config_class):
     """N2 holds joint 2 (index 1) still, what the force loop's approach bound keeps still too; the other null
     references hold none."""
-    assert config_class(null_reference="N2").held_joint == 1
+    assert with_fields(config_class(), {"null_task.reference": "N2"}).held_joint == 1
     for other in ("N0", "N1", "joint_limits"):
-        assert config_class(null_reference=other).held_joint is None
+        assert with_fields(config_class(), {"null_task.reference": other}).held_joint is None
 
 
 def test_the_weights_adapt_on_the_share_of_the_torque_the_guard_leaves(projector, plan, rng):
     """The singular_blend input beta (a guard's share of the torque) scales the update laws by 1 - beta; unconnected
     it is 0, and the task force does not read it."""
-    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero"), _tube_premise(rng),
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(_zero_start(), _tube_premise(rng),
                                                           _null_rates(projector), Q0))
     q, qdot = _state(rng)
     context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
@@ -412,7 +424,8 @@ def test_the_weights_adapt_on_the_share_of_the_torque_the_guard_leaves(projector
 
 
 def test_frozen_adaptation_has_zero_derivatives(projector, plan, rng):
-    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(adapt=False, weight_init="zero"), _tube_premise(rng), _null_rates(projector), Q0))
+    frozen = with_fields(_zero_start(), {"adaptation.enabled": False})
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(frozen, _tube_premise(rng), _null_rates(projector), Q0))
     q, qdot = _state(rng)
     context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
     context.SetContinuousState(rng.normal(size=952))
@@ -422,7 +435,8 @@ def test_frozen_adaptation_has_zero_derivatives(projector, plan, rng):
 
 @pytest.mark.parametrize("null_reference", ["N0", "N1", "N2", "joint_limits"])
 def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, null_reference):
-    config = Oracle(null_reference=null_reference, reference_speed_fraction=0.0)  # the paper's law
+    config = with_fields(Oracle(), {"null_task.reference": null_reference,
+                                    "speed_governor.fraction": 0.0})  # the paper's law
     controller = OracleController(OracleLaw(config, projector, _null_rates(projector, "central"), Q0))
     q, qdot = _state(rng)
     d = projector.compute(q, qdot)
@@ -441,7 +455,7 @@ def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, nul
         assert null.v_r == 0 and null.vdot_r == 0
     if null_reference == "N2":  # s = 0 would give qdot_2 = -lambda_2 (q_2 - q_2(0))
         qdot_ideal = d.J_bar @ nu_r[:6] + d.Z * nu_r[6]
-        np.testing.assert_allclose(qdot_ideal[1], -config.null_joint2_gain * (q[1] - Q0[1]), rtol=1e-9)
+        np.testing.assert_allclose(qdot_ideal[1], -config.null_task.joint2_gain * (q[1] - Q0[1]), rtol=1e-9)
     if null_reference == "joint_limits":  # v_r = -(k / Lambda_v) Z grad H; vdot_r its rate along qdot
         plant = projector.nominal_plant
         lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
@@ -449,7 +463,7 @@ def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, nul
         def v_r_at(q_):
             d_ = projector.compute(q_, qdot)
             gradient = (q_ - 0.5 * (lower + upper)) / (7 * (upper - lower) ** 2)
-            return -config.joint_limit_gain / d_.Lambda_v * float(d_.Z @ gradient)
+            return -config.null_task.joint_limit_gain / d_.Lambda_v * float(d_.Z @ gradient)
 
         h = 1e-6 / np.linalg.norm(qdot)
         assert null.v_r == pytest.approx(v_r_at(q), rel=1e-9)
@@ -461,23 +475,17 @@ def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, nul
 
 
 def test_config_validation_names_the_field():
-    with pytest.raises(ValueError, match=r"controller\.premise"):
-        AdaptiveFuzzy(premise="grid").validate()
-    with pytest.raises(ValueError, match=r"controller\.task_damping"):
-        AdaptiveFuzzy(task_damping=[1.0] * 5).validate()
-    with pytest.raises(ValueError, match=r"controller\.weight_init"):
-        AdaptiveFuzzy(weight_init="ones").validate()
-    with pytest.raises(ValueError, match=r"controller\.null_reference"):
-        Oracle(null_reference="N3").validate()
-    with pytest.raises(ValueError, match=r"controller\.boundary_layer"):
-        AdaptiveFuzzy(boundary_layer=0.0).validate()
-    with pytest.raises(ValueError, match=r"controller\.correction_null_motion"):
-        AdaptiveFuzzy(correction_null_motion="fastest").validate()
+    for config, path, bad in [(AdaptiveFuzzy, "premise.kind", "grid"), (AdaptiveFuzzy, "damping.task", [1.0] * 5),
+                              (AdaptiveFuzzy, "initial_weights.kind", "ones"), (Oracle, "null_task.reference", "N3"),
+                              (AdaptiveFuzzy, "robust.boundary_layer", 0.0),
+                              (AdaptiveFuzzy, "correction.null_motion", "fastest")]:
+        with pytest.raises(ValueError, match=rf"controller\.{re.escape(path)} "):
+            with_fields(config(), {path: bad}).validate()
     for bad in (0.9, float("nan"), -1.0):
-        with pytest.raises(ValueError, match=r"controller\.correction_hold_slowdown"):
-            Oracle(correction_hold_slowdown=bad).validate()
-    scenario = load_scenario(FREE_SPACE, ["controller.gain_G_x=12", "controller.premise=time"])
-    assert scenario.controller.gain_G_x == 12 and scenario.controller.premise == "time"
+        with pytest.raises(ValueError, match=r"controller\.correction\.hold_slowdown"):
+            with_fields(Oracle(), {"correction.hold_slowdown": bad}).validate()
+    scenario = load_scenario(FREE_SPACE, ["controller.adaptation.gain_G_x=12", "controller.premise.kind=time"])
+    assert scenario.controller.adaptation.gain_G_x == 12 and scenario.controller.premise.kind == "time"
     assert load_scenario(PAPER_LITERAL).controller == paper_literal_adaptive_fuzzy()
 
 
@@ -568,7 +576,8 @@ def test_model_error_adaptive_beats_the_oracle_by_three():
     """Issue 4: simulated payload +2 kg and link masses x1.2 (nominal model unchanged): RMS ||e_p|| over the
     last second before contact, adaptive vs oracle (wrong nominal model) vs adaptation frozen."""
     rms = {}
-    for name, extra in [("adaptive", []), ("oracle", ["controller=!Oracle {}"]), ("frozen", ["controller.adapt=false"])]:
+    for name, extra in [("adaptive", []), ("oracle", ["controller=!Oracle {}"]),
+                        ("frozen", ["controller.adaptation.enabled=false"])]:
         _, _, ts, _ = _run(FREE_SPACE, MODEL_ERROR + extra)
         t, e_p, _ = _errors(ts)
         last = (t >= 2.0) & (t <= 3.0)
@@ -595,13 +604,13 @@ def test_d1_oracle_lyapunov_function_decreases_at_the_rate_s_k_s():
     """D1: exact model, no robust term, continuous control (error-controlled RK3): V = 1/2 s^T A_t s is
     non-increasing and dV/dt = -s^T K s within 1 %."""
     overrides = ["controller=!Oracle {}", "controller.sliding_slope=[25,25,45,30,140,40]",
-                 "controller.task_damping=[80,80,80,0.05,0.05,0.05]", "controller.null_damping=25",
+                 "controller.damping.task=[80,80,80,0.05,0.05,0.05]", "controller.damping.null_space=25",
                  "output.log_period=0.001",
                  # the theorem's law alone (the governor's scale and the guard's torques are outside it)
-                 "controller.reference_speed_fraction=0", "singularity_guard.enabled=false",
+                 "controller.speed_governor.fraction=0", "singularity_guard.enabled=false",
                  "trajectory.initial_error_correction=step",  # s(0) = Lambda e(0): V(0) > 0
                  # N1 (N2 from t = 0 would ask v_r ~ -9 of the step and saturate the torque)
-                 "controller.null_reference=N1"]
+                 "controller.null_task.reference=N1"]
     _, handles, ts, _ = _run(FREE_SPACE, overrides, duration=1.0)
     V, P = _lyapunov(handles, ts)
     t = ts["state/t"]
@@ -625,8 +634,8 @@ def test_d2_oracle_full_scenario(rotational_damping):
     converging at 6 s (measured 0.28 rad, V only /4); with the literal 1e-4 it does not converge at all."""
     kr = rotational_damping
     overrides = ["controller=!Oracle {}", "controller.sliding_slope=[25,25,45,30,140,40]",
-                 f"controller.task_damping=[80,80,80,{kr},{kr},{kr}]", "controller.null_damping=25",
-                 "controller.null_reference=N1"]  # the note's D2 setting (measured numbers above)
+                 f"controller.damping.task=[80,80,80,{kr},{kr},{kr}]", "controller.damping.null_space=25",
+                 "controller.null_task.reference=N1"]  # the note's D2 setting (measured numbers above)
     _, handles, ts, _ = _run(FIG3, overrides)
     t, e_p, e_o = _errors(ts)
     V, _ = _lyapunov(handles, {k: ts[k][[0, -1]] for k in ("state", "state/t", "desired_task_state")})
@@ -645,8 +654,9 @@ def _zoh_oracle_run(null_scaling, null_damping, duration=0.3):
 
     Returns (max |s_v| overall, max |s_v| over the last 0.1 s) of the null row."""
     scenario = load_scenario(FREE_SPACE, [f"projector.null_scaling={null_scaling}"])
-    config = Oracle(sliding_slope=[25.0, 25.0, 45.0, 30.0, 140.0, 40.0],
-                    task_damping=[80.0, 80.0, 80.0, 0.05, 0.05, 0.05], null_damping=null_damping, null_reference="N1")
+    config = with_fields(Oracle(), {"sliding_slope": [25.0, 25.0, 45.0, 30.0, 140.0, 40.0],
+                                    "damping.task": [80.0, 80.0, 80.0, 0.05, 0.05, 0.05],
+                                    "damping.null_space": null_damping, "null_task.reference": "N1"})
     builder = DiagramBuilder()
     projector = builder.AddSystem(TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, null_scaling))
     plan = nominal_plan_for(scenario, projector.nominal_plant, Q0)
@@ -720,8 +730,8 @@ def test_d5_null_space_references():
     xdot_r); the working set removes the error by a planned correction that starts at s = 0 instead, and holds
     joint 2 from t = 0 (tests/test_paper_scenario.py checks F5 with it)."""
     results = {}
-    n2_from_start = ["controller.null_reference=N2"]
-    for name, overrides in [("N1 adaptive", ["controller.null_reference=N1"]),
+    n2_from_start = ["controller.null_task.reference=N2"]
+    for name, overrides in [("N1 adaptive", ["controller.null_task.reference=N1"]),
                             ("N2 oracle", ["controller=!Oracle {}"] + n2_from_start)]:
         _, handles, ts, _ = _run(FREE_SPACE, overrides)
         t = ts["state/t"]
@@ -745,7 +755,7 @@ def test_evaluation_cost_is_reported(projector, plan, rng):
     rewriting the state), default working set with the trajectory tube. Reported, loosely bounded."""
     import time
 
-    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(AdaptiveFuzzy(weight_init="zero"), _tube_premise(rng, 3.0),
+    controller = FuzzyAdaptiveController(FuzzyAdaptiveLaw(_zero_start(), _tube_premise(rng, 3.0),
                                          _null_rates(projector), Q0))
     q, qdot = _state(rng)
     context = _fixed_context(controller, projector.compute(q, qdot), _desired(plan, 0.5, rng), np.zeros(6))
@@ -769,7 +779,7 @@ def _min_joint_limit_distance(null_reference: str) -> tuple[float, float]:
     error (m)) on the paper's descent in free space from q(0) with joint 7 at 167 deg, 8 deg from its limit."""
     scenario = load_scenario("diagrams/paper_fig3.yaml", [
         "robot.initial_joint_positions_deg=[10, 20, 30, 10, 50, 60, 167]", "force_loop.enabled=false",
-        f"controller=!Oracle {{null_reference: {null_reference}}}", "output.record_replay=false",
+        f"controller=!Oracle {{null_task: {{reference: {null_reference}}}}}", "output.record_replay=false",
         "simulation_duration=1.0"])
     from drake_afc.simulation import simulate
 

@@ -60,13 +60,13 @@ JOINT_RANGE_FRACTION = 0.9  # draw inside 90 % of each joint range (the continuo
 
 CONTROLLERS = {
     "model_free": "controller=!AdaptiveFuzzy {}",
-    "nominal_prior": "controller=!AdaptiveFuzzy {weight_init: nominal_prior}",
+    "nominal_prior": "controller=!AdaptiveFuzzy {initial_weights: {kind: nominal_prior}}",
     # the model-free start with each fixed self-motion during the initial-error correction (the default, auto,
     # chooses between the first two per task): joint 2 held, timed on Jbar; speed-weighted; joint 2 held, timed
     # as fast as the limits allow
-    "held_correction": "controller=!AdaptiveFuzzy {correction_null_motion: none}",
-    "weighted_correction": "controller=!AdaptiveFuzzy {correction_null_motion: speed_weighted}",
-    "fast_correction": "controller=!AdaptiveFuzzy {correction_null_motion: hold}",
+    "held_correction": "controller=!AdaptiveFuzzy {correction: {null_motion: none}}",
+    "weighted_correction": "controller=!AdaptiveFuzzy {correction: {null_motion: speed_weighted}}",
+    "fast_correction": "controller=!AdaptiveFuzzy {correction: {null_motion: hold}}",
     "oracle": "controller=!Oracle {}",
     "reference": "controller=!ReferenceImpedance {force_mode: track}",
 }
@@ -112,7 +112,7 @@ def fastest_correction(plant, q: np.ndarray, scenario) -> float:
 
 def hold_slowdown(plant, q: np.ndarray, scenario) -> float:
     """drake_afc.correction.correction_hold_slowdown of the paper's initial error from start posture ``q`` (what
-    ``correction_null_motion: auto`` decides on), with the scenario's correction speed fraction and ramp."""
+    ``correction.null_motion: auto`` decides on), with the scenario's correction speed fraction and ramp."""
     c, t = scenario.projector, scenario.trajectory
     projector = TaskNullSpaceProjector(plant, TOOL_FRAME, c.null_scaling, c.singular_threshold, c.max_damping)
     return correction_hold_slowdown(projector, nominal_plan_for(scenario, plant, q), q, t.correction_speed_fraction,
@@ -125,7 +125,7 @@ def path_manipulability(plant, q: np.ndarray, scenario, step: float = 1e-3) -> f
     study's contact at CONTACT_TIME, in steps of ``step`` s, at the joint velocity a + Z^T v_r of the reference
     task velocity xdot_d + Lambda e (a = Jbar of it; e the pose error, Lambda the default sliding slopes), v_r
     N2's hold of joint 2 (its damped division) clamped by the limit-aware clamp and the whole motion scaled by the
-    governor (the default reference_speed_fraction of the velocity limits). A prediction of the path the controller
+    governor (the default speed_governor.fraction of the velocity limits). A prediction of the path the controller
     takes, to find starts whose path passes near a singularity."""
     scenario = dataclasses.replace(scenario, trajectory=dataclasses.replace(scenario.trajectory,
                                                                             contact_time=CONTACT_TIME))
@@ -135,7 +135,7 @@ def path_manipulability(plant, q: np.ndarray, scenario, step: float = 1e-3) -> f
                                          t.correction_speed_fraction, t.correction_ramp_time)
     defaults = AdaptiveFuzzy()
     slope = np.asarray(defaults.sliding_slope, dtype=float)
-    limits = defaults.reference_speed_fraction * np.asarray(plant.GetVelocityUpperLimits(), dtype=float)
+    limits = defaults.speed_governor.fraction * np.asarray(plant.GetVelocityUpperLimits(), dtype=float)
     zero = np.zeros(7)
     q = np.array(q, dtype=float)
     least = math.inf
@@ -146,7 +146,8 @@ def path_manipulability(plant, q: np.ndarray, scenario, step: float = 1e-3) -> f
         angle_axis = RotationMatrix(desired.rotation @ d.rotation.T).ToAngleAxis()
         error = np.concatenate([desired.position - d.position, angle_axis.angle() * angle_axis.axis()])
         a = d.J_bar @ (np.concatenate([desired.linear_velocity, desired.angular_velocity]) + slope * error)
-        hold = NullReference(-a[JOINT2] * damped_inverse(float(d.Z[JOINT2]), defaults.null_joint2_min_abs_z)[0], 0.0)
+        z_min = defaults.null_task.joint2_min_abs_z
+        hold = NullReference(-a[JOINT2] * damped_inverse(float(d.Z[JOINT2]), z_min)[0], 0.0)
         qdot = a + d.Z * limit_null_reference(hold, a, zero, d.Z, zero, limits).v_r
         q = q + step * min(1.0, float(np.min(limits / np.maximum(np.abs(qdot), 1e-300)))) * qdot
     return min(least, float(projector.compute(q, zero).manipulability))

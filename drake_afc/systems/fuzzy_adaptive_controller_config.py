@@ -14,6 +14,7 @@ Units: Lambda in 1/s; k_d in N s/m (translation) and N m s/rad (rotation); k_n i
 Z (projector.null_scaling = "mass"); adaptation gains gamma_A are in [A]/([s][b] s) per unit row scale.
 """
 
+import copy
 import dataclasses
 import math
 import typing
@@ -455,12 +456,19 @@ def paper_literal_adaptive_fuzzy(**overrides) -> AdaptiveFuzzy:
         # the paper's structure without the working set's additions: N1 posture hold, adaptation from t = 0
         null_task=NullTask(reference="N1", joint2_gain=0.0), correction=CorrectionMotion(null_motion="none"),
         speed_governor=SpeedGovernor(fraction=0.0), contact_wrench=WrenchFeedforward(filter_time_constant=0.0))
-    for key, value in overrides.items():
+    return with_fields(config, overrides)
+
+
+def with_fields(config: TaskNullLawConfig, fields: dict) -> TaskNullLawConfig:
+    """A copy of ``config`` with ``fields`` set, each by its dotted path (``{"damping.rate_limit": 0.0}``); a path
+    that names no field is a ValueError."""
+    config = copy.deepcopy(config)
+    for key, value in fields.items():
         *groups, name = key.split(".")
         target = config
         for part in groups:
             target = getattr(target, part, None)
         if not dataclasses.is_dataclass(target) or name not in {f.name for f in dataclasses.fields(target)}:
-            raise ValueError(f"controller.{key} is not a field of AdaptiveFuzzy")
+            raise ValueError(f"controller.{key} is not a field of {type(config).__name__}")
         setattr(target, name, value)
     return config
