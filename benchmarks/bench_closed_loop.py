@@ -55,7 +55,7 @@ VARIANTS = {
     "paper_fig3": [],
     # the same diagram without the damping rate limit and with unscaled weight states (the loop before
     # damping_rate_limit and weight_state_scale): RK3 is then held at the light wrist's fast damping modes
-    "paper_fig3_no_damping_rate_limit": ["controller.damping_rate_limit=0", "controller.weight_state_scale=1"],
+    "paper_fig3_no_damping_rate_limit": ["controller.damping.rate_limit=0", "controller.adaptation.state_scale=1"],
     # the same diagram with a looser error tolerance: fewer steps (the metrics barely move, see the note)
     "paper_fig3_accuracy_1e-4": ["simulator.accuracy=1e-4"],
     # sampled control: the torque held between ticks, the weights advanced per tick (a robot's control loop);
@@ -180,7 +180,7 @@ def scaling(rules: list[int], horizons: list[float], out: Path) -> dict:
         cpp_scenario = load_scenario(PAPER, common)
         reference = timed_run(cpp_reference(cpp_scenario), cpp_scenario)
         for r in rules:
-            scenario = load_scenario(PAPER, common + [f"controller.num_rules={r}"])
+            scenario = load_scenario(PAPER, common + [f"controller.premise.num_rules={r}"])
             diagram, handles = build_diagram(scenario)
             run = timed_run(diagram, scenario)
             rows.append({"rules": r, "horizon_s": horizon, "continuous_states": handles.controller.num_continuous_states(),

@@ -154,7 +154,7 @@ def main(argv=None):
         for rules in [int(r) for r in args.rules.split(",")]:
             overrides = ["output.record_replay=false", f"controller={args.controller}"]
             if "AdaptiveFuzzy" in args.controller:
-                overrides.append(f"controller.num_rules={rules}")
+                overrides.append(f"controller.premise.num_rules={rules}")
             scenario = load_scenario(PAPER, overrides)
             _, handles = build_diagram(scenario)
             controller_step_times(handles.controller, handles, 500, rng)  # warm-up

@@ -3,7 +3,7 @@
 Runs ``--duration`` s of diagrams/paper_fig3.yaml (continuous) and diagrams/paper_fig3_sampled_1khz.yaml (the
 controller sampled at 1 kHz), each noise-free and with sensor noise (``force_sensor.noise_std`` N, the contact
 threshold above it), with the defaults (the -F_ext feed-forward reads the wrench through its 50 ms filter,
-``controller.contact_wrench_filter_time_constant``), and on paper_fig3 two diagnostic variants: the raw samples
+``controller.contact_wrench.filter_time_constant``), and on paper_fig3 two diagnostic variants: the raw samples
 in the feed-forward (filter off) and no feed-forward at all. Prints the RK3 steps, the step shrinkages from
 error control, the wall time, the final force and the force settling time of each, with the steps as a ratio to
 the noise-free twin of the same scenario (one process pool, so the ratios compare runs of one machine state).
@@ -46,9 +46,9 @@ def main(argv=None) -> None:
         variants[scenario, "noise-free"] = (scenario_file, base, "noise-free")
         variants[scenario, "noise"] = (scenario_file, base + noise, "noise-free")
     variants["continuous", "noise, raw samples in the feed-forward"] = (
-        "paper_fig3.yaml", base + noise + ["controller.contact_wrench_filter_time_constant=0"], "noise-free")
+        "paper_fig3.yaml", base + noise + ["controller.contact_wrench.filter_time_constant=0"], "noise-free")
     variants["continuous", "noise, no feed-forward"] = (
-        "paper_fig3.yaml", base + noise + ["controller.compensate_contact_wrench=false"], "noise-free")
+        "paper_fig3.yaml", base + noise + ["controller.contact_wrench.compensate=false"], "noise-free")
     with ProcessPoolExecutor(args.workers) as pool:
         results = dict(zip(variants, pool.map(run, [(f, o) for f, o, _ in variants.values()])))
     print("| scenario | variant | RK3 steps | / noise-free twin | shrinkages (error control) | wall time (s) | "

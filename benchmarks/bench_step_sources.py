@@ -30,9 +30,9 @@ VARIANTS = {
     # name: overrides on diagrams/paper_fig3.yaml
     "defaults": [],
     "accuracy_1e-4": ["simulator.accuracy=1e-4"],  # if accuracy set the step, a 10x looser one would take fewer
-    "no_adaptation": ["controller.adapt=false"],  # the weights held at their initial values
-    "rotational_rows_5x_lower": ["controller.adaptation_row_scale=[600, 600, 1200, 20, 6, 10, 20]"],
-    "translational_rows_5x_lower": ["controller.adaptation_row_scale=[120, 120, 240, 100, 30, 50, 20]"],
+    "no_adaptation": ["controller.adaptation.enabled=false"],  # the weights held at their initial values
+    "rotational_rows_5x_lower": ["controller.adaptation.row_scale=[600, 600, 1200, 20, 6, 10, 20]"],
+    "translational_rows_5x_lower": ["controller.adaptation.row_scale=[120, 120, 240, 100, 30, 50, 20]"],
 }
 
 

@@ -1,8 +1,10 @@
-"""The damping rate limit (AdaptiveFuzzy/Oracle.damping_rate_limit) and the scaled weight state
-(AdaptiveFuzzy.weight_state_scale): what they compute, and that together they let RK3 take the sensor's 1 ms
+"""The damping rate limit (AdaptiveFuzzy/Oracle.damping.rate_limit) and the scaled weight state
+(AdaptiveFuzzy.adaptation.state_scale): what they compute, and that together they let RK3 take the sensor's 1 ms
 steps on the paper scenario instead of ~0.5 ms (benchmarks/results/closed_loop.md has the wall times)."""
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 import pytest
@@ -14,7 +16,7 @@ from drake_afc.math import compiled_linalg
 from drake_afc.math.adaptive_law import bounded_rate_task_damping, control_force
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.scenario import load_scenario
-from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, with_fields
 from drake_afc.systems.projector import TaskNullSpaceProjector
 
 PAPER = "diagrams/paper_fig3.yaml"
@@ -22,7 +24,7 @@ Q0 = np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0])
 # A constant task damping of the size whose wrist mode the limit exists for (the working set's K is 8x larger and
 # acts almost everywhere as d Lambda_x: the tests below show the limit on a K it leaves unchanged in heavy rows).
 K_WORKING = np.array([300.0, 300.0, 600.0, 10.0, 3.0, 5.0])
-CONSTANT_DAMPING = ["controller.task_damping=[300, 300, 600, 10, 3, 5]", "controller.null_damping=20"]
+CONSTANT_DAMPING = ["controller.damping.task=[300, 300, 600, 10, 3, 5]", "controller.damping.null_space=20"]
 
 
 @pytest.fixture(scope="module")
@@ -101,17 +103,17 @@ def test_the_kernel_solve_matches_and_refuses_an_indefinite_inertia():
 
 
 def test_config_rejects_a_bad_limit_or_scale():
-    for field_name, bad in [("damping_rate_limit", -1.0), ("damping_rate_limit", float("nan")),
-                            ("weight_state_scale", 0.0), ("weight_state_scale", float("inf"))]:
-        with pytest.raises(ValueError, match=rf"controller\.{field_name}"):
-            AdaptiveFuzzy(**{field_name: bad}).validate()
+    for path, bad in [("damping.rate_limit", -1.0), ("damping.rate_limit", float("nan")),
+                      ("adaptation.state_scale", 0.0), ("adaptation.state_scale", float("inf"))]:
+        with pytest.raises(ValueError, match=rf"controller\.{re.escape(path)} "):
+            with_fields(AdaptiveFuzzy(), {path: bad}).validate()
 
 
 def test_the_continuous_state_holds_the_scaled_weights():
     scenario = load_scenario(PAPER, ["output.record_replay=false"])
     diagram, handles = build_diagram(scenario)
     controller = handles.controller
-    assert controller.state_scale == scenario.controller.weight_state_scale == 10.0
+    assert controller.state_scale == scenario.controller.adaptation.state_scale == 10.0
     context = controller.CreateDefaultContext()
     x0 = controller.initial_state()
     np.testing.assert_array_equal(controller.adaptive_state(context), 10.0 * (x0 / 10.0))
@@ -141,8 +143,8 @@ def test_limit_and_scale_together_let_rk3_take_the_sensor_steps():
     steps (the wrist's mode, then the weights' absolute error); together ~1 ms, and the run is the same.
     Steps (neither / limit / both): 2570 / 2731 / 1468 in 0.5 s (1.06x, 0.57x), as in 1 s: 4083 / 4284 / 2497
     (1.05x, 0.61x)."""
-    baseline = _run(CONSTANT_DAMPING + ["controller.damping_rate_limit=0", "controller.weight_state_scale=1"], 0.5)
-    limit_only = _run(CONSTANT_DAMPING + ["controller.weight_state_scale=1"], 0.5)
+    baseline = _run(CONSTANT_DAMPING + ["controller.damping.rate_limit=0", "controller.adaptation.state_scale=1"], 0.5)
+    limit_only = _run(CONSTANT_DAMPING + ["controller.adaptation.state_scale=1"], 0.5)
     both = _run(CONSTANT_DAMPING, 0.5)
     print(f"RK3 steps in 0.5 s: {baseline[0]} (neither), {limit_only[0]} (limit), {both[0]} (limit and scale)")
     assert limit_only[0] > 0.8 * baseline[0]

@@ -19,7 +19,7 @@ from drake_afc.math.adaptive_law import (
 )
 from drake_afc.math.control_law import ControlLaw
 from drake_afc.scenario import Scenario, load_scenario
-from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, with_fields
 from drake_afc.validation import ScenarioError
 
 SLOPE = [12.0, 12.0, 12.0, 8.0, 8.0, 8.0]  # the AdaptiveFuzzy default sliding slope (1/s)
@@ -193,7 +193,7 @@ def test_the_tick_damping_share_and_the_normalisation_period():
 def test_the_control_law_takes_the_design():
     """ControlLaw with a loop delay: damping rates capped at a* / h, the weight step's margin a* / 2; without one
     the undelayed law, the same numbers as before."""
-    config = AdaptiveFuzzy(null_reference="N0", reference_speed_fraction=0.0)
+    config = with_fields(AdaptiveFuzzy(), {"null_task.reference": "N0", "speed_governor.fraction": 0.0})
     q = np.zeros(7)
     undelayed = ControlLaw(config, q, None, control_period=H)
     assert (undelayed.damping_rate_limit, undelayed.damping[6]) == (1000.0, 600.0)
@@ -223,7 +223,7 @@ def test_the_scenario_field():
     cases = [
         (["control_period=null", "control_delay=0.001"], "set control_period"),
         (["control_delay=0.001", "controller=!ReferenceImpedance {}"], "no delay design"),
-        (["control_delay=0.001", "controller=!AdaptiveFuzzy {damping_rate_limit: 0}"], "damping_rate_limit"),
+        (["control_delay=0.001", "controller=!AdaptiveFuzzy {damping: {rate_limit: 0}}"], r"damping\.rate_limit"),
         (["control_delay=0.2"], "at most 100 control periods"),
         (["control_delay=-0.001"], "control_delay must be in"),
     ]

@@ -446,7 +446,7 @@ def test_velocity_limit_scale_keeps_the_direction():
 
 def test_pre_pass_at_the_singular_start_stays_within_the_velocity_limits():
     # N1's posture hold: a null motion that asks much of the damped inverse at the stretched arm
-    posture_hold = ["controller.null_reference=N1"]
+    posture_hold = ["controller.null_task.reference=N1"]
     scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false"] + SINGULAR_START + posture_hold)
     projector = TaskNullSpaceProjector(build_nominal_plant(), TOOL_FRAME, **_projector_options(scenario))
     plan = nominal_plan_for(scenario, projector, np.zeros(7))

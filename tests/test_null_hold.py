@@ -156,8 +156,8 @@ def _timed(plan):
 
 
 def test_the_speed_weighted_correction_is_timed_for_its_self_motion_and_the_hold_follows_it():
-    _, held = _built([*WRIST_BOUND_POSTURE, "controller.correction_null_motion=none"])
-    _, weighted = _built([*WRIST_BOUND_POSTURE, "controller.correction_null_motion=speed_weighted"])
+    _, held = _built([*WRIST_BOUND_POSTURE, "controller.correction.null_motion=none"])
+    _, weighted = _built([*WRIST_BOUND_POSTURE, "controller.correction.null_motion=speed_weighted"])
     t_held, t_weighted = held.plan.correction.duration, weighted.plan.correction.duration
     assert t_weighted < 0.6 * t_held  # measured: 0.64 s against 1.45 s
     assert held.controller.law.joint2_activation == (0.0, 0.0)  # N2 throughout
@@ -169,17 +169,17 @@ def test_the_speed_weighted_correction_is_timed_for_its_self_motion_and_the_hold
 
 
 def test_auto_gives_up_the_hold_during_the_correction_only_where_holding_makes_it_slow():
-    """correction_null_motion: auto (the default) holds joint 2 unless the speed-weighted correction is more than
-    correction_hold_slowdown times shorter: from the wrist-bound posture (1.45 s held, 0.64 s weighted) it takes
+    """correction.null_motion: auto (the default) holds joint 2 unless the speed-weighted correction is more than
+    correction.hold_slowdown times shorter: from the wrist-bound posture (1.45 s held, 0.64 s weighted) it takes
     the speed-weighted one, from the paper's start (1.11 s either way) it keeps the hold; the plan and the
     controller say which (the run's metric: tests/test_paper_scenario.py)."""
     _, wrist = _built(WRIST_BOUND_POSTURE)
-    _, weighted = _built([*WRIST_BOUND_POSTURE, "controller.correction_null_motion=speed_weighted"])
+    _, weighted = _built([*WRIST_BOUND_POSTURE, "controller.correction.null_motion=speed_weighted"])
     assert _timed(wrist.plan) == _timed(weighted.plan) == (pytest.approx(0.64, abs=0.01), "speed_weighted")
     assert wrist.controller.law.joint2_activation == weighted.controller.law.joint2_activation
     _, paper = _built(["simulation_duration=0.01", "output.record_replay=false"])
     _, paper_held = _built(["simulation_duration=0.01", "output.record_replay=false",
-                            "controller.correction_null_motion=none"])
+                            "controller.correction.null_motion=none"])
     assert _timed(paper.plan) == _timed(paper_held.plan) == (pytest.approx(1.11, abs=0.01), "none")
     assert paper.controller.law.joint2_activation == (0.0, 0.0)
     # the paper's held correction ends after 1 s, but the speed-weighted one is no shorter: the plan says so
@@ -189,11 +189,11 @@ def test_auto_gives_up_the_hold_during_the_correction_only_where_holding_makes_i
     plan = nominal_plan_for(load_scenario("diagrams/paper_fig3.yaml", WRIST_BOUND_POSTURE),
                             wrist.projector.nominal_plant, wrist.q0)
     ratio = correction_hold_slowdown(wrist.projector, plan, wrist.q0)  # measured 2.25
-    slow = f"controller.correction_hold_slowdown={ratio * 1.05:.3f}"
+    slow = f"controller.correction.hold_slowdown={ratio * 1.05:.3f}"
     _, deadline = _built([*WRIST_BOUND_POSTURE, slow])
     assert deadline.plan.correction.null_motion == "speed_weighted"
     assert "deadline" in deadline.plan.correction.reason
-    _, strict = _built([*WRIST_BOUND_POSTURE, slow, "controller.correction_deadline=2.0"])
+    _, strict = _built([*WRIST_BOUND_POSTURE, slow, "controller.correction.deadline=2.0"])
     assert strict.plan.correction.null_motion == "none" and strict.controller.law.joint2_activation == (0.0, 0.0)
     for slowdown, time, expected in ((1.0, 2.0, "speed_weighted"), (ratio * 1.05, 2.0, "none"),
                                      (ratio * 1.05, 1.0, "speed_weighted")):
@@ -220,9 +220,9 @@ def test_auto_takes_the_faster_correction_where_the_held_one_misses_the_deadline
 def test_a_controller_given_auto_with_a_timed_correction_takes_the_plans_self_motion():
     scenario = load_scenario("diagrams/paper_fig3.yaml", WRIST_BOUND_POSTURE)
     _, handles = build_diagram(scenario)
-    assert scenario.controller.correction_null_motion == "auto"
+    assert scenario.controller.correction.null_motion == "auto"
     assert handles.controller.law.speed_weights is not None  # the plan's speed_weighted, not auto
-    with pytest.raises(ValueError, match="correction_null_motion 'auto'"):
+    with pytest.raises(ValueError, match=r"correction\.null_motion 'auto'"):
         ControlLaw(scenario.controller, handles.q0, handles.controller.law.null_rates, correction=(0.6, 0.2))
 
 
@@ -233,7 +233,7 @@ def test_the_hold_target_is_a_drake_integrator_continuous_and_a_state_of_the_sam
     sampled, handles = _built([*WRIST_BOUND_POSTURE, "control_period=0.001"])
     assert not sampled.HasSubsystemNamed("controller_hold_target") and handles.controller.HasOutputPort("hold_offset")
     assert "hold" in handles.controller.memory_layout
-    fixed, handles = _built([*WRIST_BOUND_POSTURE, "controller.null_joint2_gain=0"])
+    fixed, handles = _built([*WRIST_BOUND_POSTURE, "controller.null_task.joint2_gain=0"])
     assert not handles.controller.law.yields_hold and not fixed.HasSubsystemNamed("controller_hold_target")
 
 
@@ -250,7 +250,7 @@ def test_the_least_peak_speed_ratio_is_the_minimum_over_every_self_motion(seed):
 def test_the_fastest_correction_bounds_the_planned_one_from_below():
     """The yardstick of F1: full limits, the speed-optimal self-motion and no ramps cannot be slower than the
     planned correction (0.8 of the limits, Jbar or the speed-weighted self-motion, ramps)."""
-    for overrides in (WRIST_BOUND_POSTURE, [*WRIST_BOUND_POSTURE, "controller.correction_null_motion=speed_weighted"]):
+    for overrides in (WRIST_BOUND_POSTURE, [*WRIST_BOUND_POSTURE, "controller.correction.null_motion=speed_weighted"]):
         scenario = load_scenario("diagrams/paper_fig3.yaml", overrides)
         _, handles = build_diagram(scenario)
         plan = nominal_plan_for(scenario, handles.projector.nominal_plant, handles.q0)
@@ -265,10 +265,12 @@ def test_the_fastest_correction_bounds_the_planned_one_from_below():
 def test_f5_is_judged_within_the_joint_speed_bound_the_controller_keeps():
     from drake_afc.metrics import hold_speed_limit_fraction
     from drake_afc.scenario import AdaptiveFuzzy, Oracle, ReferenceImpedance
+    from drake_afc.systems.fuzzy_adaptive_controller_config import SpeedGovernor
 
-    assert hold_speed_limit_fraction(AdaptiveFuzzy()) == AdaptiveFuzzy().reference_speed_fraction == 0.8
-    assert hold_speed_limit_fraction(Oracle(reference_speed_fraction=0.6)) == 0.6
-    assert hold_speed_limit_fraction(AdaptiveFuzzy(reference_speed_fraction=0.0)) == 1.0  # no bound: the limits
+    assert hold_speed_limit_fraction(AdaptiveFuzzy()) == AdaptiveFuzzy().speed_governor.fraction == 0.8
+    assert hold_speed_limit_fraction(Oracle(speed_governor=SpeedGovernor(fraction=0.6))) == 0.6
+    no_bound = AdaptiveFuzzy(speed_governor=SpeedGovernor(fraction=0.0))
+    assert hold_speed_limit_fraction(no_bound) == 1.0  # no bound: the limits
     assert hold_speed_limit_fraction(ReferenceImpedance()) == 1.0
     # A tighter bound leaves more of joint 2's speed unavoidable (the example above: v >= -1.3 at 0.8).
     a, Z = np.array([0.5, 0.2, 0.0]), np.array([1.0, 0.1, 0.0])

@@ -175,14 +175,14 @@ SLOW_NULL_LEARNING = ["robot.initial_joint_positions_deg=[-34.252, -94.415, 69.1
 
 def test_the_yielding_hold_target_keeps_joint_2_still_while_the_null_estimate_learns():
     """N2's position term (lambda_2 > 0, the target yielding to what the limits force): without it
-    (null_joint2_gain = 0, a velocity hold) joint 2 drifts during the descent while the model-free estimate of
+    (null_task.joint2_gain = 0, a velocity hold) joint 2 drifts during the descent while the model-free estimate of
     the null-space dynamics learns (measured 0.019 rad/s after 1 s); with it the drift becomes a small position
     offset (0.007 rad/s)."""
     m = simulate(load_scenario("diagrams/paper_fig3.yaml", SLOW_NULL_LEARNING)).metrics
     assert m["joint2_velocity_max_after_1s_rad_per_s"] < 0.01
     assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0
     velocity_hold = simulate(load_scenario("diagrams/paper_fig3.yaml",
-                                           [*SLOW_NULL_LEARNING, "controller.null_joint2_gain=0"])).metrics
+                                           [*SLOW_NULL_LEARNING, "controller.null_task.joint2_gain=0"])).metrics
     assert velocity_hold["joint2_velocity_max_after_1s_rad_per_s"] > 2.0 * m["joint2_velocity_max_after_1s_rad_per_s"]
 
 
@@ -208,19 +208,19 @@ WRIST_PASSAGE = ["robot.initial_joint_positions_deg=[-26.654, 68.714, 38.711, 99
                  "trajectory.contact_time=2.0", "simulation_duration=3.5", "output.record_replay=false",
                  # the hold during the correction, which passes q6 = 0 (auto corrects with the speed-weighted
                  # self-motion from here, which keeps the wrist away from it)
-                 "controller.correction_null_motion=none"]
+                 "controller.correction.null_motion=none"]
 
 
 def test_the_damping_rate_floor_keeps_a_wrist_singular_passage_within_the_velocity_limits():
     """The task rows' damping floor d_min Lambda_x (adaptive_law.bounded_rate_task_damping): without it
-    (damping_rate_floor = 0) the model-free start spins joints 5 and 7 past twice their limits where q6 passes 0
+    (damping.rate_floor = 0) the model-free start spins joints 5 and 7 past twice their limits where q6 passes 0
     (the guard's speed barrier off: it holds that run at 0.95x the limits); with it every joint stays within its limit
     and the force settles within 0.5 s."""
     m = simulate(load_scenario("diagrams/paper_fig3.yaml", WRIST_PASSAGE)).metrics
     assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0
     assert m["force_settling_time_s"] <= 0.5
     unfloored = simulate(load_scenario("diagrams/paper_fig3.yaml",
-                                       [*WRIST_PASSAGE, "controller.damping_rate_floor=0",
+                                       [*WRIST_PASSAGE, "controller.damping.rate_floor=0",
                                         "singularity_guard.speed_barrier_rate=0"])).metrics
     assert unfloored["max_joint_velocity_ratio"] > 2.0
 
@@ -235,7 +235,7 @@ SLOW_HELD_CORRECTION = ["robot.initial_joint_positions_deg=[44.69, 24.049, -130.
 
 
 def test_auto_corrects_a_slow_held_correction_within_one_second_and_then_holds_joint_2():
-    """correction_null_motion: auto (the default) gives up the hold during a correction that holding makes slow:
+    """correction.null_motion: auto (the default) gives up the hold during a correction that holding makes slow:
     the model-free start then meets F1 at 1 s and stays within the velocity and torque limits; with the hold
     throughout ("none") e_o(1 s) misses F1. After 1 s joint 2 moves only as fast as the task motion makes
     unavoidable, the measured one and the plan's (F5: the plan's own approach to the surface counted as the plan's,
@@ -248,6 +248,6 @@ def test_auto_corrects_a_slow_held_correction_within_one_second_and_then_holds_j
     assert m["max_joint_velocity_ratio"] <= 1.0 and m["max_torque_ratio"] <= 1.0  # measured 0.89, 0.23
     assert m["force_settling_time_s"] <= 0.5
     held = simulate(load_scenario("diagrams/paper_fig3.yaml",
-                                  [*SLOW_HELD_CORRECTION, "controller.correction_null_motion=none"])).metrics
+                                  [*SLOW_HELD_CORRECTION, "controller.correction.null_motion=none"])).metrics
     assert held["initial_error_correction_null_motion"] == "none"
     assert held["orientation_error_at_1s_rad"] > 0.01  # measured 0.087: the correction still runs at 1 s

@@ -94,7 +94,7 @@ def test_the_model_free_defaults_converge_at_1khz_and_diverge_without_the_dampin
     assert sampled["max_joint_velocity_ratio"] < 1.0 and sampled["position_error_at_1s_m"] < 1e-3
     assert sampled["orientation_error_at_1s_rad"] < 0.01 and sampled["joint2_velocity_max_after_1s_rad_per_s"] < 0.02
     unlimited = simulate(load_scenario(SAMPLED_1KHZ, overrides + ["simulation_duration=0.8",
-                                                                 "controller.damping_rate_limit=0",
+                                                                 "controller.damping.rate_limit=0",
                                                                  "singularity_guard.speed_barrier_rate=0",
                                                                  "max_wall_time=120"]))
     assert unlimited.metrics["max_joint_velocity_ratio"] > 10.0

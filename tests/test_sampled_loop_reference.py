@@ -9,7 +9,7 @@ The references (all `diagrams/paper_fig3_sampled_1khz.yaml`, `output.record_repl
 - sampled_1khz_impedance_*: `controller=!ReferenceImpedance {force_mode: track}`,
   `force_loop.estimate_stiffness=false`, logged every 10 ms;
 - sampled_1khz_noise_*: `force_sensor.noise_std=0.1`, `force_loop.contact_threshold=0.55`,
-  `controller.weight_init=nominal_prior`, `robot.payload_mass=1`, logged every 10 ms.
+  `controller.initial_weights.kind=nominal_prior`, `robot.payload_mass=1`, logged every 10 ms.
 """
 
 import json
@@ -42,7 +42,7 @@ CASES = {
     # the reference predates the measured depth bound (force_loop.measured_depth_margin), which the sensor's noise
     # (0.1 N at F_d = 5 N) triggers now and then: off, so that the case still compares the loop with the reference
     "sampled_1khz_noise": [*_COARSE, "force_sensor.noise_std=0.1", "force_loop.contact_threshold=0.55",
-                           "controller.weight_init=nominal_prior", "robot.payload_mass=1",
+                           "controller.initial_weights.kind=nominal_prior", "robot.payload_mass=1",
                            "force_loop.measured_depth_margin=null"],
 }
 # What the run measures about itself, not about the loop.

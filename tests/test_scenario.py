@@ -1,5 +1,6 @@
 """The scenario schema: files, overrides, and clear errors naming the field."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -138,7 +139,8 @@ def test_every_case_of_every_shipped_sweep_loads(path):
     ("robot.link_mass_scale=[1, 1, a, 1, 1, 1, 1]", r"robot\.link_mass_scale\[2\] must be a number, got 'a'"),
     ("name=5", r"name must be a string, got 5"),
     ("output.record_replay=1", r"output\.record_replay must be true or false, got 1"),
-    ("controller=!AdaptiveFuzzy {num_rules: 2.5}", r"controller\.num_rules must be an integer, got 2\.5"),
+    ("controller=!AdaptiveFuzzy {premise: {num_rules: 2.5}}",
+     r"controller\.premise\.num_rules must be an integer, got 2\.5"),
     ("force_sensor.seed=1.0", r"force_sensor\.seed must be an integer"),
     ("robot=!Foo {}", r"robot takes no !Foo tag"),
     # non-finite and out-of-range values: the field and its range
@@ -150,14 +152,17 @@ def test_every_case_of_every_shipped_sweep_loads(path):
     ("force_loop.eta=0", r"force_loop\.eta must be > 0, got 0"),
     ("force_loop.desired_force=-5", r"force_loop\.desired_force must be >= 0, got -5"),
     ("force_loop.estimate_stiffness=1", r"force_loop\.estimate_stiffness must be true or false"),
-    ("controller=!AdaptiveFuzzy {num_rules: 1}", r"controller\.num_rules must be an integer in \[2, 400\], got 1"),
-    ("controller=!AdaptiveFuzzy {num_rules: 100000}", r"controller\.num_rules must be an integer in \[2, 400\]"),
+    ("controller=!AdaptiveFuzzy {premise: {num_rules: 1}}",
+     r"controller\.premise\.num_rules must be an integer in \[2, 400\], got 1"),
+    ("controller=!AdaptiveFuzzy {premise: {num_rules: 100000}}",
+     r"controller\.premise\.num_rules must be an integer in \[2, 400\]"),
     ("robot.initial_joint_positions_deg=[10, 20, 30, 10, 50, 200, 70]",
      r"robot\.initial_joint_positions_deg must lie within the joint limits of iiwa14: joint 6 in \[-120\.0, 120\.0\] "
      r"deg, got 200"),
     ("robot.tool_length=0.001", r"robot\.tool_length must be in \[0\.02, 1\] m, got 0\.001"),
     ("control_period=0", r"control_period must be in \[1e-05, 0\.01\] s or null, got 0"),
-    ("controller=!AdaptiveFuzzy {joint_limit_gain: 0}", r"controller\.joint_limit_gain must be > 0, got 0"),
+    ("controller=!AdaptiveFuzzy {null_task: {joint_limit_gain: 0}}",
+     r"controller\.null_task\.joint_limit_gain must be > 0, got 0"),
     ("surface.normal=[0, 0, 0]", r"surface\.normal must have a nonzero length, got \[0\.0, 0\.0, 0\.0\]"),
     ("surface.normal=[0, 0]", r"surface\.normal must be 3 finite numbers"),
     ("force_sensor.seed=-1", r"force_sensor\.seed must be an integer >= 0, got -1"),
@@ -191,10 +196,10 @@ def test_integers_nulls_and_tags_keep_loading():
     assert load_scenario(PAPER, ["max_wall_time=1e-4"]).max_wall_time == 1e-4  # YAML 1.2 float, no dot
     assert load_scenario(PAPER, ["surface.stiffness=3E2"]).surface.stiffness == 300.0
     scenario = load_scenario(PAPER, ["surface.stiffness=1000", "surface.position=null", "max_wall_time=null",
-                                     "controller=!Oracle {null_damping: 3}", "robot.model=iiwa14"])
+                                     "controller=!Oracle {damping: {null_space: 3}}", "robot.model=iiwa14"])
     assert scenario.surface.stiffness == 1000.0 and isinstance(scenario.surface.stiffness, float)
     assert scenario.surface.position is None and scenario.max_wall_time is None
-    assert isinstance(scenario.controller, Oracle) and scenario.controller.null_damping == 3.0
+    assert isinstance(scenario.controller, Oracle) and scenario.controller.damping.null_space == 3.0
 
 
 def test_a_malformed_yaml_message_is_one_line(tmp_path):
@@ -234,13 +239,75 @@ def test_a_retired_controller_field_at_its_former_value_loads_with_a_warning(tmp
     retired = AdaptiveFuzzy.RETIRED_FIELDS
     assert not set(retired) & {f.name for f in dataclasses.fields(AdaptiveFuzzy)}
     old = tmp_path / "old.yaml"
-    old.write_text("controller: !AdaptiveFuzzy\n  null_reference: N1\n" + "".join(
+    old.write_text("controller: !AdaptiveFuzzy\n  null_task: {reference: N1}\n" + "".join(
         f"  {name}: {'null' if value is None else value}\n" for name, (value, _) in retired.items()))
     with caplog.at_level("WARNING", logger="drake_afc.scenario"):
         scenario = load_scenario(old)
-    assert scenario.controller == load_scenario(text="controller: !AdaptiveFuzzy {null_reference: N1}").controller
+    assert scenario.controller == load_scenario(text="controller: !AdaptiveFuzzy {null_task: {reference: N1}}").controller
     assert all(f"controller.{name} was removed" in caplog.text for name in retired)
     with pytest.raises(ScenarioError, match=r"controller\.adaptation_ramp was removed \(the weights .*got \[0\.2, 1\]"):
         load_scenario(old, overrides=["controller.adaptation_ramp=[0.2, 1]"])
     with pytest.raises(ScenarioError, match=r"controller\.null_joint2_reference was removed"):
         load_scenario(overrides=["controller=!Oracle {null_joint2_reference: ideal_at_activation}"])
+
+
+def test_a_partial_group_keeps_the_other_fields_of_the_group():
+    """A controller group given in part, in a file or by a dotted override, keeps its other fields (and the other
+    groups) at their defaults; a second override into the same group keeps the first."""
+    from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Damping
+
+    defaults = AdaptiveFuzzy()
+    scenario = load_scenario(text="controller: !AdaptiveFuzzy {damping: {rate_limit: 0}}")
+    assert scenario.controller.damping == Damping(rate_limit=0.0)
+    assert scenario.controller.damping.task == defaults.damping.task
+    assert scenario.controller.null_task == defaults.null_task
+    overridden = load_scenario(PAPER, ["controller.damping.rate_limit=0", "controller.damping.rate_floor=5"])
+    assert overridden.controller.damping == Damping(rate_limit=0.0, rate_floor=5.0)
+    assert overridden.controller.adaptation == defaults.adaptation
+    oracle = load_scenario(PAPER, ["controller=!Oracle {}", "controller.null_task.reference=N1"])
+    assert isinstance(oracle.controller, Oracle) and oracle.controller.null_task.reference == "N1"
+    assert oracle.controller.null_task.joint2_gain == defaults.null_task.joint2_gain
+
+
+def _moved_cases():
+    from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, TaskNullLawConfig
+
+    shared = TaskNullLawConfig.MOVED_FIELDS
+    return ([("AdaptiveFuzzy", old, new) for old, new in AdaptiveFuzzy.MOVED_FIELDS.items()]
+            + [("Oracle", old, new) for old, new in shared.items()])
+
+
+@pytest.mark.parametrize("tag, old, new", _moved_cases())
+def test_a_moved_controller_field_is_an_error_naming_its_new_place(tag, old, new):
+    """The flat fields of before the grouping, in a file or in an override, name where they are now."""
+    message = re.escape(f"controller.{old} moved to controller.{new} (in a file: ")
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(text=f"controller: !{tag} {{{old}: 0}}")
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(PAPER, [f"controller=!{tag} {{}}", f"controller.{old}=0"])
+
+
+def test_moved_fields_name_fields_that_exist():
+    """Every MOVED_FIELDS entry leads to a field of its class, and no old name is a field still (but "premise",
+    the kind's string before, a group now)."""
+    import dataclasses
+
+    from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle, TaskNullLawConfig
+
+    assert TaskNullLawConfig.MOVED_FIELDS.items() <= AdaptiveFuzzy.MOVED_FIELDS.items()
+    assert Oracle.MOVED_FIELDS == TaskNullLawConfig.MOVED_FIELDS
+    for schema in (AdaptiveFuzzy, Oracle):
+        config = schema()
+        assert not (set(schema.MOVED_FIELDS) & {f.name for f in dataclasses.fields(schema)}) - {"premise"}
+        assert not set(schema.MOVED_FIELDS) & set(schema.RETIRED_FIELDS)
+        for new in schema.MOVED_FIELDS.values():
+            *groups, name = new.split(".")
+            group = config
+            for part in groups:
+                group = getattr(group, part)
+            assert dataclasses.is_dataclass(group) and name in {f.name for f in dataclasses.fields(group)}, new
+    with pytest.raises(ScenarioError, match=r"controller\.premise moved to controller\.premise\.kind"):
+        load_scenario(PAPER, ["controller.premise=time"])
+    assert load_scenario(PAPER, ["controller.premise.kind=time"]).controller.premise.kind == "time"
+    with pytest.raises(ScenarioError, match=r"controller\.num_rules is not a known field"):  # never an Oracle's
+        load_scenario(text="controller: !Oracle {num_rules: 9}")

@@ -390,7 +390,7 @@ def test_reference_speed_governor_bounds_the_joint_reference_only_near_singulari
 def test_a_singular_start_keeps_the_governor_on_throughout():
     from drake_afc.diagram import build_diagram
 
-    banded = "controller.reference_speed_band=[2e-3, 6e-3]"  # the default governs at every manipulability
+    banded = "controller.speed_governor.band=[2e-3, 6e-3]"  # the default governs at every manipulability
     for q0, throughout in (("[0, 0, 0, 0, 0, 0, 0]", True), ("[10, 20, 30, 10, 50, 60, 70]", False)):
         scenario = load_scenario(PAPER_FIG3, ["output.record_replay=false", f"robot.initial_joint_positions_deg={q0}",
                                               banded])
@@ -409,7 +409,7 @@ WINDUP_TASK = ["robot.initial_joint_positions_deg=[49.611, -9.807, -119.407, -44
                "max_wall_time=120",
                # the hold during the correction, whose path runs into the band (auto takes the speed-weighted
                # correction from here, 1.66 s against 1.68 s held, which keeps w >= 2.2e-3)
-               "controller.correction_null_motion=none"]
+               "controller.correction.null_motion=none"]
 
 
 def test_the_weights_are_held_in_proportion_to_the_guards_share_of_the_torque():

@@ -78,13 +78,13 @@ def test_the_default_controller_reads_the_filtered_wrench_and_the_paper_literal_
     names = [system.get_name() for system in diagram.GetSystems()]
     assert "controller_wrench_filter" in names
     diagram, _ = build_diagram(load_scenario("diagrams/paper_fig3.yaml", [
-        "output.record_replay=false", "controller.contact_wrench_filter_time_constant=0"]))
+        "output.record_replay=false", "controller.contact_wrench.filter_time_constant=0"]))
     assert "controller_wrench_filter" not in [system.get_name() for system in diagram.GetSystems()]
 
 
 def test_config_rejects_a_negative_time_constant():
     with pytest.raises(ValueError, match=r"controller\.contact_wrench_filter_time_constant"):
-        load_scenario("diagrams/paper_fig3.yaml", ["controller.contact_wrench_filter_time_constant=-0.01"])
+        load_scenario("diagrams/paper_fig3.yaml", ["controller.contact_wrench.filter_time_constant=-0.01"])
 
 
 def test_in_the_continuous_loop_the_filter_computes_once_per_sample_not_per_derivative(monkeypatch):
