@@ -77,8 +77,8 @@ CASES = [
                                              "simulation_duration=1000"),
      r"controller\.ik_step gives 1e\+07 pre-pass steps over simulation_duration = 1000 s"),
     # issue 38: what ran too long or was read as something else
-    ("tiny IK step of the fuzzy tube", {}, _run("controller.ik_step=1e-9", "max_wall_time=10"),
-     r"controller\.ik_step must be in \[0\.0001, 0\.1\] s"),
+    ("tiny IK step of the fuzzy tube", {}, _run("controller.premise.ik_step=1e-9", "max_wall_time=10"),
+     r"controller\.premise\.ik_step must be in \[0\.0001, 0\.1\] s"),
     ("tiny real-time rate", {}, _run("simulator.target_realtime_rate=1e-9", "max_wall_time=5"),
      r"simulator\.target_realtime_rate must be 0 \(as fast as possible\) or at least simulator\.max_step_size / 1 s "
      r"= 0\.002 .*got 1e-09"),

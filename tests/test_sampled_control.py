@@ -154,7 +154,7 @@ def test_the_sampled_law_caps_the_damping_rates_at_one_over_the_tick(caplog):
         _, handles = build_diagram(load_scenario(PAPER, ["control_period=0.004", "output.log_period=0.004"]))
     law = handles.controller.law
     assert (law.damping_rate_limit, law.damping[6]) == (250.0, 250.0)
-    assert "caps the damping rates at 1 / h = 250 1/s (damping_rate_limit 1000 -> 250" in caplog.text
+    assert "caps the damping rates at 1 / h = 250 1/s (damping.rate_limit 1000 -> 250" in caplog.text
     _, handles = build_diagram(load_scenario(PAPER, ["control_period=0.004", "output.log_period=0.004",
                                                      "controller=!Oracle {}"]))
     assert handles.controller.law.damping_rate_limit == 250.0  # the same law without the estimates

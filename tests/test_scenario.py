@@ -243,7 +243,8 @@ def test_a_retired_controller_field_at_its_former_value_loads_with_a_warning(tmp
         f"  {name}: {'null' if value is None else value}\n" for name, (value, _) in retired.items()))
     with caplog.at_level("WARNING", logger="drake_afc.scenario"):
         scenario = load_scenario(old)
-    assert scenario.controller == load_scenario(text="controller: !AdaptiveFuzzy {null_task: {reference: N1}}").controller
+    n1 = load_scenario(text="controller: !AdaptiveFuzzy {null_task: {reference: N1}}")
+    assert scenario.controller == n1.controller
     assert all(f"controller.{name} was removed" in caplog.text for name in retired)
     with pytest.raises(ScenarioError, match=r"controller\.adaptation_ramp was removed \(the weights .*got \[0\.2, 1\]"):
         load_scenario(old, overrides=["controller.adaptation_ramp=[0.2, 1]"])

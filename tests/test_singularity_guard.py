@@ -221,13 +221,15 @@ def test_the_barriers_pre_check_skips_the_model_terms_only_where_nothing_is_cut(
 
 def test_the_barrier_is_on_behind_a_governed_controller_and_capped_at_the_tick():
     from drake_afc.scenario import AdaptiveFuzzy, Oracle, ReferenceImpedance
+    from drake_afc.systems.fuzzy_adaptive_controller_config import SpeedGovernor
     from drake_afc.systems.singularity_guard import WORKING_SPEED_BARRIER_RATE, speed_barrier_for, tick_speed_barrier
 
     auto = SingularityGuardConfig()
     assert auto.speed_barrier_rate is None and auto.speed_brake_gain == 0.0
+    ungoverned, above = (AdaptiveFuzzy(speed_governor=SpeedGovernor(fraction=f)) for f in (0.0, 0.96))
     for controller, rate in ((AdaptiveFuzzy(), WORKING_SPEED_BARRIER_RATE), (Oracle(), WORKING_SPEED_BARRIER_RATE),
-                             (AdaptiveFuzzy(reference_speed_fraction=0.0), 0.0),  # ungoverned: it would cut the law
-                             (AdaptiveFuzzy(reference_speed_fraction=0.96), 0.0),  # governed above the barrier
+                             (ungoverned, 0.0),  # ungoverned: it would cut the law
+                             (above, 0.0),  # governed above the barrier
                              (ReferenceImpedance(), 0.0), (None, 0.0)):
         assert speed_barrier_for(auto, controller).speed_barrier_rate == rate
     fixed = SingularityGuardConfig(speed_barrier_rate=200.0)
@@ -360,17 +362,17 @@ def _law_references(projector, config, q, qdot, desired, q_ref):
 
 
 def test_reference_speed_governor_bounds_the_joint_reference_only_near_singularities(projector):
-    from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
+    from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, SpeedGovernor
 
     limits = projector.nominal_plant.GetVelocityUpperLimits()
     q_near = np.array([0.0, 0.02, 0.0, -0.04, 0.0, 0.02, 0.0])  # bent 1-2 deg: w ~ 1e-6
     for q, governed in ((q_near, True), (Q_PAPER, False)):
         d = projector.compute(q, np.zeros(7))
         desired = _desired_at(d, np.array([0.0, 0.0, -0.03]))  # 3 cm behind the plan
-        banded = AdaptiveFuzzy(reference_speed_fraction=1.0, reference_speed_band=[2e-3, 6e-3])
+        banded = AdaptiveFuzzy(speed_governor=SpeedGovernor(fraction=1.0, band=[2e-3, 6e-3]))
         on_law, (_, _, nu_r, nudot_r, s) = _law_references(projector, banded, q, np.zeros(7), desired, q)
         _, (_, _, raw_nu_r, raw_nudot_r, _) = _law_references(
-            projector, AdaptiveFuzzy(reference_speed_fraction=0.0), q, np.zeros(7), desired, q)
+            projector, AdaptiveFuzzy(speed_governor=SpeedGovernor(fraction=0.0)), q, np.zeros(7), desired, q)
         qdot_r = d.J_bar @ nu_r[:6] + d.Z * nu_r[6]
         raw_qdot_r = d.J_bar @ raw_nu_r[:6] + d.Z * raw_nu_r[6]
         if governed:

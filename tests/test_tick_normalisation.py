@@ -69,20 +69,20 @@ def test_the_normalised_tick_is_stable_for_any_gain_and_task_inertia_where_the_r
 
 
 def test_the_paper_start_posture_gains_diverge_raw_at_1khz_and_not_normalised():
-    """paper_fig3's q(0): the working set's G-rows alone (gain_G_x rho_i) give one 1 kHz tick a spectral radius
-    above 1 (the divergence within 5 ms that the sampled run had before the normalisation)."""
+    """paper_fig3's q(0): the working set's G-rows alone (adaptation.gain_G_x rho_i) give one 1 kHz tick a spectral
+    radius above 1 (the divergence within 5 ms that the sampled run had before the normalisation)."""
     from drake_afc.plant_builder import build_nominal_plant
     from drake_afc.systems.projector import TaskNullSpaceProjector
 
     config = AdaptiveFuzzy()
     projector = TaskNullSpaceProjector(build_nominal_plant())
     d = projector.compute(np.deg2rad([10.0, 20.0, 30.0, 10.0, 50.0, 60.0, 70.0]), np.zeros(7))
-    K = bounded_rate_task_damping(np.array(config.task_damping), d.Lambda_x, config.damping_rate_limit,
-                                  config.damping_rate_floor)
-    c = config.gain_G_x * np.array(config.adaptation_row_scale[:6])
+    damping, adaptation = config.damping, config.adaptation
+    K = bounded_rate_task_damping(np.array(damping.task), d.Lambda_x, damping.rate_limit, damping.rate_floor)
+    c = adaptation.gain_G_x * np.array(adaptation.row_scale[:6])
     assert _spectral_radius(_tick_matrix(d.Lambda_x, K, np.diag(c), H)) > 2.0
-    K7 = np.block([[K, np.zeros((6, 1))], [np.zeros((1, 6)), config.null_damping]])
-    P = tick_normalisation(np.concatenate([c, [config.gain_G_v * config.adaptation_row_scale[6]]]), K7, H)
+    K7 = np.block([[K, np.zeros((6, 1))], [np.zeros((1, 6)), damping.null_space]])
+    P = tick_normalisation(np.concatenate([c, [adaptation.gain_G_v * adaptation.row_scale[6]]]), K7, H)
     assert _spectral_radius(_tick_matrix(d.Lambda_x, K, P[:6, :6] @ np.diag(c), H)) < 1.0
     # the cut falls on the light wrist's rotational rows; the translational rows keep most of their gain
     assert np.all(np.diag(P)[:3] > 0.5) and np.all(np.diag(P)[4:6] < 0.5)

@@ -72,8 +72,8 @@ def test_a_dropout_yields_nan_and_the_filter_resumes_where_it_was():
 def test_the_default_controller_reads_the_filtered_wrench_and_the_paper_literal_one_the_raw():
     default = load_scenario("diagrams/paper_fig3.yaml").controller
     literal = load_scenario("diagrams/paper_fig3_literal.yaml").controller
-    assert default.contact_wrench_filter_time_constant == TAU
-    assert literal.contact_wrench_filter_time_constant == 0.0
+    assert default.contact_wrench.filter_time_constant == TAU
+    assert literal.contact_wrench.filter_time_constant == 0.0
     diagram, _ = build_diagram(load_scenario("diagrams/paper_fig3.yaml", ["output.record_replay=false"]))
     names = [system.get_name() for system in diagram.GetSystems()]
     assert "controller_wrench_filter" in names
@@ -83,7 +83,7 @@ def test_the_default_controller_reads_the_filtered_wrench_and_the_paper_literal_
 
 
 def test_config_rejects_a_negative_time_constant():
-    with pytest.raises(ValueError, match=r"controller\.contact_wrench_filter_time_constant"):
+    with pytest.raises(ValueError, match=r"controller\.contact_wrench\.filter_time_constant"):
         load_scenario("diagrams/paper_fig3.yaml", ["controller.contact_wrench.filter_time_constant=-0.01"])
 
 

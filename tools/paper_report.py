@@ -1,8 +1,10 @@
 """Regenerates the README's table of the paper's claims (one column per start of the estimators) from run outputs.
 
     .venv/bin/drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3
-    .venv/bin/drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3_uniform --set controller.initial_weights.kind=literal_uniform
-    .venv/bin/drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3_prior --set controller.initial_weights.kind=nominal_prior
+    .venv/bin/drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3_uniform \\
+        --set controller.initial_weights.kind=literal_uniform
+    .venv/bin/drake-afc run diagrams/paper_fig3.yaml --out results/paper_fig3_prior \\
+        --set controller.initial_weights.kind=nominal_prior
     .venv/bin/drake-afc run diagrams/paper_fig3_literal.yaml --out results/paper_fig3_literal
     .venv/bin/drake-afc sweep diagrams/paper_fig4_eta_sweep.yaml --out results/paper_fig4
     .venv/bin/python tools/paper_report.py --readme README.md
