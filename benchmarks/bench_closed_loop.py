@@ -54,7 +54,7 @@ VARIANTS = {
     # name: overrides on diagrams/paper_fig3.yaml
     "paper_fig3": [],
     # the same diagram without the damping rate limit and with unscaled weight states (the loop before
-    # damping_rate_limit and weight_state_scale): RK3 is then held at the light wrist's fast damping modes
+    # damping.rate_limit and adaptation.state_scale): RK3 is then held at the light wrist's fast damping modes
     "paper_fig3_no_damping_rate_limit": ["controller.damping.rate_limit=0", "controller.adaptation.state_scale=1"],
     # the same diagram with a looser error tolerance: fewer steps (the metrics barely move, see the note)
     "paper_fig3_accuracy_1e-4": ["simulator.accuracy=1e-4"],

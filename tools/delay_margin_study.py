@@ -2,8 +2,8 @@
 lockstep with the simulated iiwa, the command acting 0, 1, 2 or 4 FRI steps after the status it was computed from
 (SimIiwaConfig.command_delay_steps; a real loop has at least 1: FRI applies a command at its next step).
 
-Columns: the sampled law's defaults, designed for no delay (control_delay 0: damping_rate_limit 1000 1/s,
-null_damping 600 1/s, weight-step margin 1/2); the law designed for the run's delay (control_delay = the delay,
+Columns: the sampled law's defaults, designed for no delay (control_delay 0: damping.rate_limit 1000 1/s,
+damping.null_space 600 1/s, weight-step margin 1/2); the law designed for the run's delay (control_delay = the delay,
 docs/method.md "A loop delay"); and, with --rates, the defaults with both damping rates lowered by hand. Then the
 runs whose design was told another delay than the robot has (--mismatch DESIGNED:RUN, in steps), and the model's
 prediction for every run (drake_afc.math.delayed_tick: the worst-case row's spectral radius at the run's delay).
@@ -36,8 +36,8 @@ def run(delay: int, designed_for: float | None = None, rate: float | None = None
     steps (None: the robot's delay), or undelayed with both damping rates at ``rate`` (1/s)."""
     overrides = [f"simulation_duration={duration}", "output.record_replay=false"]
     if rate is not None:
-        overrides.append(f"controller=!AdaptiveFuzzy {{damping_rate_limit: {rate:g}, "
-                         f"null_damping: {min(rate, PAPER_NULL_DAMPING):g}}}")
+        overrides.append(f"controller=!AdaptiveFuzzy {{damping: {{rate_limit: {rate:g}, "
+                         f"null_space: {min(rate, PAPER_NULL_DAMPING):g}}}}}")
     scenario = load_scenario(PAPER, overrides)
     if designed_for is not None:
         overrides.append(f"control_delay={designed_for * scenario.control_period:g}")
@@ -88,9 +88,9 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=6.0)
     args = parser.parse_args(argv)
     mismatches = [tuple(int(v) for v in pair.split(":")) for pair in args.mismatch]
-    columns = ["defaults: designed for no delay (damping_rate_limit 1000 1/s, null_damping 600)",
+    columns = ["defaults: designed for no delay (damping.rate_limit 1000 1/s, damping.null_space 600)",
                "designed for the delay (control_delay = the delay)"]
-    columns += [f"undelayed, damping_rate_limit {rate:g} 1/s (null_damping {min(rate, PAPER_NULL_DAMPING):g})"
+    columns += [f"undelayed, damping.rate_limit {rate:g} 1/s (damping.null_space {min(rate, PAPER_NULL_DAMPING):g})"
                 for rate in args.rates]
     print("| command delay (FRI steps of 1 ms) | " + " | ".join(columns) + " |")
     print("|---|" + "---|" * len(columns))

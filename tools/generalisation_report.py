@@ -103,7 +103,7 @@ CRITERIA = [
            "speed bound leaves of the planned task motion (the paper's q̇₂ < 0.02 wherever the null space can hold "
            "joint 2; the planned motion: the nominal plan's task velocity plus the force loop's shift of it along the "
            "normal clipped to its approach speed bound, `drake_afc.metrics.planned_task_velocity`; the bound: "
-           "`reference_speed_fraction` × the velocity limits for the adaptive controllers and the oracle, the "
+           "`speed_governor.fraction` × the velocity limits for the adaptive controllers and the oracle, the "
            "limits themselves for the reference; `drake_afc.metrics.hold_speed_limit_fraction`)",
      lambda r, tc: _both(_number(r, "joint2_velocity_excess_over_plan_max_after_1s_rad_per_s"), 0.0,
                          lambda v, _: v < 0.02)),
@@ -282,9 +282,9 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
              f"draws rejected: {rejected_draws(sweep_file) or 'not recorded'}; K_e log-uniform in [100, 10 000] N/m, "
              "F_d in [2, 20] N, payload 0–3 kg, link masses ×0.7–1.3, the surface tilted up to 20°, the normalised "
              f"step; contact at t_c = 2 s, {horizon} s horizon). `model_free` is the AdaptiveFuzzy defaults (zero initial "
-             "weights, `correction_null_motion: auto`); `nominal_prior` starts the estimators at the nominal model; "
+             "weights, `correction.null_motion: auto`); `nominal_prior` starts the estimators at the nominal model; "
              "`held_correction`, `weighted_correction` and `fast_correction` are `model_free` with a fixed self-motion "
-             "during the initial-error correction: `correction_null_motion: none` (joint 2 held, the correction "
+             "during the initial-error correction: `correction.null_motion: none` (joint 2 held, the correction "
              "timed on Jbar), `speed_weighted` and `hold` (joint 2 held, the correction timed for the self-motion "
              "that leaves the joint speeds lowest, as fast as the limits allow); `oracle` is the same law with the "
              "exact nominal model; `reference` is Khatib's impedance controller with the nominal model. The nominal "
@@ -348,11 +348,11 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
 
 def correction_choices(out_dir: Path, controllers, tasks, table) -> list[str]:
     """Per controller, which self-motion each task's initial-error correction is timed for (the metric
-    initial_error_correction_null_motion): where `correction_null_motion: auto` kept the hold and where not."""
+    initial_error_correction_null_motion): where `correction.null_motion: auto` kept the hold and where not."""
     lines = ["## The self-motion during the initial-error correction", "",
-             "`correction_null_motion: auto` holds joint 2 during the correction (`none`: timed on Jbar) unless the "
-             "speed-weighted self-motion corrects more than `correction_hold_slowdown` "
-             f"({WORKING_CORRECTION_HOLD_SLOWDOWN:g}) times faster, or the held one ends after `correction_deadline` "
+             "`correction.null_motion: auto` holds joint 2 during the correction (`none`: timed on Jbar) unless the "
+             "speed-weighted self-motion corrects more than `correction.hold_slowdown` "
+             f"({WORKING_CORRECTION_HOLD_SLOWDOWN:g}) times faster, or the held one ends after `correction.deadline` "
              f"({WORKING_CORRECTION_DEADLINE:g} s) and the speed-weighted one is shorter "
              "(`drake_afc.correction.resolve_correction_null_motion`). Per controller, the self-motion each task's "
              "correction is timed for (the metric `initial_error_correction_null_motion`; T_c in s):", ""]
