@@ -46,12 +46,12 @@ class NullMode(enum.IntEnum):
 
     @classmethod
     def named(cls, name: str) -> "NullMode":
-        """The mode of a config's ``null_reference`` ("N0", "N1", "N2", "joint_limits")."""
+        """The mode of a config's ``null_task.reference`` ("N0", "N1", "N2", "joint_limits")."""
         return cls.JOINT_LIMITS if name == "joint_limits" else cls[name]
 
 
 class RobustShape(enum.IntEnum):
-    """The robust term's shape (AdaptiveFuzzy.robust_shape; the values are the compiled kernels' codes)."""
+    """The robust term's shape (AdaptiveFuzzy.robust.shape; the values are the compiled kernels' codes)."""
 
     TANH = 0
     SAT = 1
