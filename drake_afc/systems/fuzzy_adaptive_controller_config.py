@@ -10,6 +10,11 @@ Two gain sets matter:
 * :func:`paper_literal_adaptive_fuzzy` (and ``diagrams/adaptive_paper_literal.yaml``) is the paper's LITERAL
   set: k_d,rot = 1e-5/1e-4/1e-4, U[0,1] initial consequents. It is expected not to work.
 
+The fields come in groups (Damping, NullTask, CorrectionMotion, SpeedGovernor, WrenchFeedforward; Premise,
+InitialWeights, Adaptation, RobustTerm): a scenario sets a group as a mapping (``damping: {rate_limit: 0}``, the rest
+of the group at its defaults) or field by field (``--set controller.damping.rate_limit=0``); a flat name of before the
+grouping is an error naming its new place (``MOVED_FIELDS``).
+
 Units: Lambda in 1/s; k_d in N s/m (translation) and N m s/rad (rotation); k_n in 1/s with the mass-normalised
 Z (projector.null_scaling = "mass"); adaptation gains gamma_A are in [A]/([s][b] s) per unit row scale.
 """
@@ -227,7 +232,7 @@ class TaskNullLawConfig:
     # --- sliding vector and damping (docs/method.md (References and sliding vector, Control law, Deviations)) ---------
     sliding_slope: list[float] = field(default_factory=lambda: list(WORKING_SLIDING_SLOPE))  # Lambda (1/s), 6 > 0
     damping: Damping = field(default_factory=Damping)
-    # --- null-space reference (docs/method.md (References and sliding vector)) ----------------------------------------
+    # --- null task, the correction's self-motion, reference speed governor, wrench feed-forward -----------------------
     null_task: NullTask = field(default_factory=NullTask)
     correction: CorrectionMotion = field(default_factory=CorrectionMotion)
     speed_governor: SpeedGovernor = field(default_factory=SpeedGovernor)
