@@ -460,6 +460,30 @@ def test_oracle_output_is_the_law_with_the_exact_model(projector, plan, rng, nul
     assert controller.num_continuous_states() == 0
 
 
+def test_the_oracle_runs_the_adaptive_law_with_the_model_as_its_one_rule(projector, plan, rng):
+    """One implementation of the law: the oracle is the adaptive law's compiled evaluation with one rule that fires
+    at strength 1 and holds the nominal model (its estimates are the model, no robust term); the numpy reference
+    of the same law gives the same force and the same reference velocity."""
+    q, qdot = _state(rng)
+    d = projector.compute(q, qdot)
+    desired, wrench = _desired(plan, 1.2, rng).pack(), rng.normal(size=6)
+    values = {}
+    for backend in ("compiled", "numpy"):
+        law = OracleLaw(Oracle(), projector, _null_rates(projector), Q0, backend=backend)
+        assert law.backend.name == backend
+        value = AbstractValue.Make(law.new_workspace())
+        law.evaluate(value, d, desired, wrench, 1.2)
+        cached = value.get_value()
+        values[backend] = law.backend.task_force(cached)[0].copy(), law.backend.reference_velocity(cached).copy()
+        evaluation = law.law_evaluation(cached, d)
+        m = combined_model(projector, q, qdot, d)
+        for estimate, exact in zip(evaluation.estimates, (m.A_t, m.B_tx, m.B_tv, m.G_x, m.G_v)):
+            np.testing.assert_allclose(estimate.ravel(), np.ravel(exact), rtol=1e-15, atol=1e-15)
+        np.testing.assert_array_equal(evaluation.delta_hat, np.zeros(7))
+    for compiled, reference in zip(values["compiled"], values["numpy"]):
+        np.testing.assert_allclose(compiled, reference, rtol=1e-10, atol=1e-10)
+
+
 def test_config_validation_names_the_field():
     with pytest.raises(ValueError, match=r"controller\.premise"):
         AdaptiveFuzzy(premise="grid").validate()
@@ -621,12 +645,16 @@ def test_d2_oracle_full_scenario(rotational_damping):
 
     The note's k_d,rot = 0.05 was sized for the LWR's placeholder wrist (rotational task inertia ~0.01-0.05
     kg m^2); the iiwa14's is ~0.1-0.3 kg m^2 along the plan, so it needs ~10x: with 0.5, V falls by more than
-    two orders of magnitude and ||e_p(6 s)|| < 0.5 mm, ||e_o(6 s)|| < 0.02 rad. With 0.05 the orientation is still
-    converging at 6 s (measured 0.28 rad, V only /4); with the literal 1e-4 it does not converge at all."""
+    two orders of magnitude and ||e_p(6 s)|| < 0.5 mm, ||e_o(6 s)|| < 0.02 rad (measured: V/500, 0.04 mm,
+    0.002 rad). With 0.05 and the literal 1e-4 the orientation error has not converged at 6 s (measured 0.34 and
+    0.58 rad). The paper's constant K (no damping rate floor) and its initial error as a step (no planned
+    correction), so that V(0) > 0."""
     kr = rotational_damping
     overrides = ["controller=!Oracle {}", "controller.sliding_slope=[25,25,45,30,140,40]",
                  f"controller.task_damping=[80,80,80,{kr},{kr},{kr}]", "controller.null_damping=25",
-                 "controller.null_reference=N1"]  # the note's D2 setting (measured numbers above)
+                 "controller.null_reference=N1",  # the note's D2 setting (measured numbers above)
+                 "trajectory.initial_error_correction=step",  # s(0) = Lambda e(0): V(0) > 0
+                 "controller.damping_rate_floor=0"]  # the paper's constant K (no rate floor)
     _, handles, ts, _ = _run(FIG3, overrides)
     t, e_p, e_o = _errors(ts)
     V, _ = _lyapunov(handles, {k: ts[k][[0, -1]] for k in ("state", "state/t", "desired_task_state")})
@@ -634,10 +662,8 @@ def test_d2_oracle_full_scenario(rotational_damping):
     if kr == 0.5:
         assert V[1] < 1e-2 * V[0]
         assert e_p[-1] < 5e-4 and e_o[-1] < 0.02
-    elif kr == 0.05:
-        assert V[1] < V[0] and e_o[-1] < np.max(e_o)  # decreasing, but slowly
     else:
-        assert V[1] > 0.5 * V[0] and e_o[-1] > 0.3  # V stays almost constant, e_o grows
+        assert e_o[-1] > 0.3 and V[1] > 0.5 * V[0]  # the orientation error not converged, V not decreased
 
 
 def _zoh_oracle_run(null_scaling, null_damping, duration=0.3):

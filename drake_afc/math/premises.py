@@ -35,6 +35,14 @@ class TimePremise:
     def __init__(self, horizon: float, num_rules: int = 9, width_scale: float = 1.0):
         self.rule_base = _scaled(time_basis_rule_base(horizon, num_rules), width_scale)
 
+    @classmethod
+    def single_rule(cls) -> "TimePremise":
+        """One rule, which fires at strength 1 at every t (the normalised strength of a single rule): the five
+        estimates are its consequents themselves (the oracle's exact model, drake_afc.systems.oracle_controller)."""
+        premise = cls.__new__(cls)
+        premise.rule_base = GaussianRuleBase(np.zeros((1, 1)), np.ones(1))
+        return premise
+
     def strengths(self, t: float, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, ...]:
         phi = self.rule_base.firing_strengths(np.array([t]))
         return (phi, phi, phi, phi, phi)

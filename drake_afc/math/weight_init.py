@@ -24,16 +24,19 @@ def initial_adaptive_state(config, layout: AdaptiveStateLayout | None = None,
             raise ValueError(f"weight_init 'nominal_prior' needs {layout.num_rules} nominal models, one per rule "
                              "(nominal_prior_models(premise, projector, plan, q0, config)); build the controller "
                              "with add_fuzzy_adaptive_controller or pass its initial_state")
-        thetas = []
-        for spec, shape in zip(layout.specs, layout.theta_shapes):
-            thetas.append(np.stack([np.asarray(getattr(m, spec.name), dtype=float).reshape(shape[:2])
-                                    for m in nominal_models], axis=2))
-        return layout.pack(thetas, delta0)
+        return layout.pack(model_consequents(layout, nominal_models), delta0)
     rng = np.random.default_rng(config.weight_init_seed)
     scale = np.asarray(config.weight_init_row_scale, dtype=float)
     thetas = [initial_weights(shape, config.weight_init, scale[list(spec.rows)], rng)
               for spec, shape in zip(layout.specs, layout.theta_shapes)]
     return layout.pack(thetas, delta0)
+
+
+def model_consequents(layout: AdaptiveStateLayout, models) -> list[np.ndarray]:
+    """The five Theta's (``layout``'s shapes) whose rule l's consequents are ``models[l]``, a CombinedModel (A_t,
+    B_tx, B_tv, G_x, G_v): with these, rule l's estimates are that model."""
+    return [np.stack([np.asarray(getattr(m, spec.name), dtype=float).reshape(shape[:2]) for m in models], axis=2)
+            for spec, shape in zip(layout.specs, layout.theta_shapes)]
 
 
 def nominal_prior_models(premise, projector, plan=None, q0=None, config=None,

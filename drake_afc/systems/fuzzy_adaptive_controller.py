@@ -7,7 +7,8 @@ Both implement the same task/null-space law (docs/method.md (References and slid
 ``FuzzyAdaptiveController`` with the fuzzy estimates (docs/method.md (Control law)) whose consequents Theta and robust gains delta_hat are
 its continuous state (integrated with the plant by the error-controlled integrator; the update laws (paper 19)–(paper 20)
 are its time derivatives); ``OracleController`` with the exact nominal model of
-:func:`drake_afc.math.task_space_dynamics.combined_model` and no adaptation (and no robust term).
+:func:`drake_afc.math.task_space_dynamics.combined_model` and no adaptation (and no robust term), evaluated by the
+same backend (the model as its one rule's consequents).
 
 The null reference's rates along qdot come from :class:`drake_afc.systems.null_space_rates.NullSpaceRates`.
 ``FuzzyAdaptiveController`` evaluates its law with the fused numba kernels of :mod:`drake_afc.math.compiled_law`
@@ -31,7 +32,7 @@ from drake_afc.math.adaptive_law import (
 from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.weight_init import initial_adaptive_state
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
-from drake_afc.systems.law_backends import check_backend, make_law_backend, tick_normalisation_at
+from drake_afc.systems.law_backends import RobustLayer, check_backend, make_law_backend, tick_normalisation_at
 from drake_afc.systems.null_space_rates import NullSpaceRates
 from drake_afc.systems.task_null_law_system import TaskNullLawSystem
 
@@ -86,7 +87,8 @@ class FuzzyAdaptiveLaw:
             self.layout, [config.gain_A_t, config.gain_B_tx, config.gain_B_tv, config.gain_G_x, config.gain_G_v],
             config.adaptation_row_scale, config.sigma_modification, config.robust_gain_rate, config.dead_zone,
             config.robust_leakage)
-        self.backend = make_law_backend(backend, config, self.law, premise, self.update_law, self.layout)
+        self.backend = make_law_backend(backend, self.law, premise, self.update_law, self.layout,
+                                        RobustLayer(config.boundary_layer, config.robust_shape))
         if control_period is not None:
             self.backend.prepare_for_ticks()
         x0 = initial_adaptive_state(config, self.layout) if initial_state is None else np.array(
@@ -201,9 +203,7 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         if not isinstance(core, FuzzyAdaptiveLaw) or core.control_period is not None:
             raise TypeError("FuzzyAdaptiveController wraps a continuous FuzzyAdaptiveLaw (control_period None; a "
                             "sampled law runs in drake_afc.systems.sampled_loop.SampledLoop)")
-        super().__init__(core.new_workspace())
-        self._core = core
-        self._law = core.law
+        super().__init__(core)
         # The continuous state is x / scale, so that the integrator's absolute error control allows scale x its
         # accuracy on the weights (AdaptiveFuzzy.weight_state_scale).
         self._state_scale = float(core.config.weight_state_scale)
@@ -212,15 +212,6 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         self._guard_share = self.DeclareVectorInputPort("singular_blend", 1)
 
     # --- accessors ---------------------------------------------------------------------------------------
-    @property
-    def core(self) -> FuzzyAdaptiveLaw:
-        """The law as a plain object (what the sampled loop runs)."""
-        return self._core
-
-    @property
-    def config(self) -> AdaptiveFuzzy:
-        return self._core.config
-
     @property
     def layout(self) -> AdaptiveStateLayout:
         return self._core.layout
@@ -278,18 +269,6 @@ class FuzzyAdaptiveController(TaskNullLawSystem):
         self._core.evaluate(value, self._kinematics.Eval(context), self._desired.Eval(context),
                             self._wrench.Eval(context), context.get_time(), self._state_view(context),
                             self.hold_offset(context))
-
-    def _reference_velocity(self, cached) -> np.ndarray:
-        return self._core.backend.reference_velocity(cached)
-
-    def _calc_task_force(self, context, output):
-        u, finite = self._core.backend.task_force(self._cache.Eval(context))
-        if not finite:
-            raise RuntimeError(f"{type(self).__name__}: non-finite task_force {u} at t={context.get_time()}")
-        output.SetFromVector(u)
-
-    def _calc_sliding_vector(self, context, output):
-        output.SetFromVector(self._core.backend.sliding_vector(self._cache.Eval(context)))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         # d/dt [Theta; delta_hat]: the update laws, scaled by adaptation_factor, written in place

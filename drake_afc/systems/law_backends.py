@@ -1,4 +1,5 @@
-"""How the adaptive controller evaluates its law: a backend, chosen once when the controller is built.
+"""How the Theorem-1 controllers evaluate their law: a backend, chosen once when the law is built (the adaptive
+controller's, and the oracle's with the model as its one rule: drake_afc.systems.oracle_controller).
 
 Both backends have one interface (:class:`LawBackend`): ``evaluate`` the law at the inputs into the cache value,
 read its ``task_force`` and ``sliding_vector``, write the update-law ``rates`` and give a ``law_evaluation``.
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -47,13 +48,21 @@ from drake_afc.math.control_law import ControlLaw, LawEvaluation
 from drake_afc.math.fuzzy import GaussianRuleBase
 from drake_afc.math.premises import TimePremise, TrajectoryTubePremise
 from drake_afc.math.task_state import DesiredTaskState
-from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 from drake_afc.systems.null_space_rates import NullSpaceRates
 
 _log = logging.getLogger(__name__)
 _N0, _N2 = int(NullMode.N0), int(NullMode.N2)  # the compiled glue compares plain ints on the hot path
 
 BACKENDS = ("compiled", "numpy")
+
+
+class RobustLayer(NamedTuple):
+    """The robust term's boundary layer phi (> 0, in the units of the sliding vector s) and shape ("tanh", "sat"
+    or "sign"; adaptive_law.robust_term): the adaptive config's; any valid pair for a law whose robust gains are
+    zero (the oracle)."""
+
+    boundary_layer: float
+    shape: str
 
 
 class LawBackend(Protocol):
@@ -104,18 +113,18 @@ def check_backend(name: str) -> None:
         raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {name!r}")
 
 
-def make_law_backend(name: str, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
-                     layout: AdaptiveStateLayout) -> LawBackend:
+def make_law_backend(name: str, law: ControlLaw, premise, update: UpdateLaw, layout: AdaptiveStateLayout,
+                     robust: RobustLayer) -> LawBackend:
     """The backend ``name``: "compiled" (the law that runs; TypeError for a premise or null-rate model the kernels do
     not cover, :func:`compiled_path_supports`) or "numpy" (the reference the tests compare it with)."""
     check_backend(name)
     if name == "numpy":
-        return NumpyLaw(config, law, premise, update, layout)
+        return NumpyLaw(law, premise, update, layout, robust)
     if not compiled_path_supports(premise, law.null_rates):
         raise TypeError(f"the adaptive law's kernels cover a TimePremise or a TrajectoryTubePremise on 7 joints "
                         f"(7 and 14 inputs) with a NullSpaceRates or none, not a {type(premise).__name__} with a "
                         f"{type(law.null_rates).__name__}")
-    return CompiledLaw(config, law, premise, update, layout)
+    return CompiledLaw(law, premise, update, layout, robust)
 
 
 def tick_normalisation_at(law: ControlLaw, update: UpdateLaw, regressors, d, ramp: float,
@@ -149,10 +158,10 @@ class NumpyLaw:
 
     name = "numpy"
 
-    def __init__(self, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
-                 layout: AdaptiveStateLayout):
+    def __init__(self, law: ControlLaw, premise, update: UpdateLaw, layout: AdaptiveStateLayout,
+                 robust: RobustLayer):
         self._law, self._premise, self._update, self._layout = law, premise, update, layout
-        self._boundary_layer, self._robust_shape = config.boundary_layer, config.robust_shape
+        self._boundary_layer, self._robust_shape = robust.boundary_layer, robust.shape
 
     def new_workspace(self):
         return None
@@ -253,8 +262,8 @@ class CompiledLaw:
 
     name = "compiled"
 
-    def __init__(self, config: AdaptiveFuzzy, law: ControlLaw, premise, update: UpdateLaw,
-                 layout: AdaptiveStateLayout):
+    def __init__(self, law: ControlLaw, premise, update: UpdateLaw, layout: AdaptiveStateLayout,
+                 robust: RobustLayer):
         k = _compiled_kernels()
         self._k = k
         self._law = law
@@ -293,10 +302,10 @@ class CompiledLaw:
             sliding_slope=law.sliding_slope, damping=law.damping, posture_gain=law.posture_gain, q_ref=law.q_ref,
             q_min=q_min, q_max=q_max, joint2_reference=law.joint2_reference, joint2_gain=law.joint2_gain,
             joint2_min_abs_z=law.joint2_min_abs_z, joint_limit_gain=law.joint_limit_gain,
-            boundary_layer=config.boundary_layer, damping_rate_limit=law.damping_rate_limit,
+            boundary_layer=robust.boundary_layer, damping_rate_limit=law.damping_rate_limit,
             speed_weights=law.speed_weights, damping_rate_floor=law.damping_rate_floor,
             speed_limits=law.speed_limits if governed else 1.0, speed_band=law.speed_band, governed=governed,
-            null_mode=self._null_mode, robust_shape=int(RobustShape[config.robust_shape.upper()]),
+            null_mode=self._null_mode, robust_shape=int(RobustShape[robust.shape.upper()]),
             premise_kind=int(premise_kind))
         self._rules = k.RuleBases(np.ascontiguousarray(rules_a.centres), _full_inverse_widths(rules_a),
                                   np.ascontiguousarray(rules_b.centres), _full_inverse_widths(rules_b))

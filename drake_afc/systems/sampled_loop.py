@@ -77,7 +77,7 @@ class _Tick:
 
     def __init__(self, law_workspace, record_layout: dict, record_size: int, weights_size: int):
         self._layout, self._size, self._weights_size = record_layout, record_size, weights_size
-        self.law = LawValue(law_workspace)  # the adaptive law's workspace (or the Oracle's LawEvaluation)
+        self.law = LawValue(law_workspace)  # the Theorem-1 law's workspace (drake_afc.systems.law_backends)
         # [Theta; delta_hat] of the tick, copied from the memory state: Drake's view of a state is read-only, and a
         # read-only array is another argument type to numba, whose kernels are compiled for writable ones (a second
         # version of law_step would be compiled on the first run, ~3 s)
@@ -244,7 +244,7 @@ class SampledLoop(LeafSystem):
         self._null_velocity_row, self._manipulability_row = layout["null_velocity"].start, layout["manipulability"].start
         self._blend_row = layout["singular_blend"].start if guard is not None else None
 
-        workspace = law.new_workspace() if self._adaptive else None
+        workspace = law.new_workspace() if self._theorem1 else None
         self._cache = self.DeclareCacheEntry(
             "tick", ValueProducer(allocate=AbstractValue.Make(_Tick(
                 workspace, layout, size, law.x0.size if self._adaptive else 0)).Clone,
@@ -402,14 +402,11 @@ class SampledLoop(LeafSystem):
             weights = tick.weights
             weights[:] = memory[self._weights_slot]
             law.evaluate(tick.law, d, tick.desired, tick.wrench, t, weights, hold)
-            cached = tick.law.get_value()
-            u, finite = law.backend.task_force(cached)
-            nu_r = law.backend.reference_velocity(cached)
         else:
-            evaluation = law.evaluate(d, tick.desired, tick.wrench, t, hold)
-            tick.law.set_value(evaluation)
-            u, nu_r = evaluation.task_force, evaluation.nu_r
-            finite = bool(np.isfinite(u).all())
+            law.evaluate(tick.law, d, tick.desired, tick.wrench, t, hold)
+        cached = tick.law.get_value()
+        u, finite = law.backend.task_force(cached)
+        nu_r = law.backend.reference_velocity(cached)
         if not finite:
             raise RuntimeError(f"SampledLoop: non-finite task_force {u} at t={t}")
         tick.hold_rate = law.law.hold_offset_rate(d, nu_r, hold)
