@@ -87,6 +87,7 @@ from drake_afc.task_view import (
     TaskView,
     show_task,
 )
+from drake_afc.validation import validated
 
 __all__ = [
     "DiagramHandles",
@@ -446,7 +447,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, station
     (m, world) is a point of the surface's top face the plan was made for. ``handles.sim`` is then the
     returned system's ``sim`` attribute, if it has one (None: no simulated plant, no surface faults).
     """
-    scenario.validate()
+    validated(scenario)
     builder = DiagramBuilder()
     q0 = np.deg2rad(scenario.robot.initial_joint_positions_deg)
     n = scenario.surface.unit_normal()

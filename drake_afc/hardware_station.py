@@ -48,6 +48,7 @@ from drake_afc.hardware_station_config import HardwareStationConfig
 from drake_afc.lcm_vectors import force_torque_serializer
 from drake_afc.plant_builder import TOOL_FRAME, build_nominal_plant
 from drake_afc.robot_wrench import ExternalTorqueWrench, ForceTorqueMessageWrench
+from drake_afc.validation import validated
 
 __all__ = ["HardwareStation", "add_hardware_station", "hardware_station_builder", "effort_limits", "low_pass_pole"]
 
@@ -103,7 +104,7 @@ def add_hardware_station(builder: DiagramBuilder, config: HardwareStationConfig,
     everything on one memq bus) and adds it to ``builder`` as ``name``. ``control_period`` (s): the command's
     publish period; ``nominal_plant``: the controllers' model (drake_afc.plant_builder.build_nominal_plant,
     whose g(q) is subtracted and whose frame ``frame_name`` is E); None: the iiwa14 with the 5 cm probe."""
-    config.validate()
+    validated(config)
     if not (np.isfinite(control_period) and control_period > 0):
         raise ValueError(f"the control period must be > 0 s, got {control_period}")
     if config.command_publish_offset >= control_period:

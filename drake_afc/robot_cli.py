@@ -35,7 +35,7 @@ def load_config(schema, path=None, overrides=(), what: str = "config"):
     from pydrake.common.yaml import yaml_load_typed
 
     from drake_afc.scenario import read_input_file
-    from drake_afc.validation import ScenarioError, shown
+    from drake_afc.validation import ScenarioError, shown, validated
 
     config = schema()
     texts = [] if path is None else [(read_input_file(path, f"{what} file"), str(path))]
@@ -56,7 +56,7 @@ def load_config(schema, path=None, overrides=(), what: str = "config"):
             if isinstance(error, ScenarioError):
                 raise
             raise ScenarioError(f"{origin}: {' '.join(str(error).split())}") from None
-    return config.validate(what)
+    return validated(config, what)
 
 
 def add_commands(sub) -> None:
@@ -97,6 +97,7 @@ def run_command(args) -> int:
     from drake_afc.hardware_station_config import HardwareStationConfig
     from drake_afc.scenario import load_scenario
     from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig, realistic_arm
+    from drake_afc.validation import validated
 
     scenario = load_scenario(args.scenario, args.overrides)
     if args.robot_command == "sim":
@@ -108,7 +109,7 @@ def run_command(args) -> int:
         changes = {"lcm_url": args.lcm_url} if args.lcm_url else {}
         if args.duration is not None:
             changes["duration"] = args.duration
-        config = dataclasses.replace(config, **changes).validate("robot")
+        config = validated(dataclasses.replace(config, **changes), "robot")
         if args.nice:
             os.nice(args.nice)  # PermissionError (an OSError): "I/O error", exit 1
         if not args.quiet:
@@ -125,7 +126,7 @@ def run_command(args) -> int:
     changes = {"lcm_url": args.lcm_url} if args.lcm_url else {}
     if args.wrench is not None:
         changes["wrench_source"] = WRENCH_CHOICES[args.wrench]
-    config = dataclasses.replace(config, **changes).validate("hardware")
+    config = validated(dataclasses.replace(config, **changes), "hardware")
     if not args.quiet:
         delay = designed_for_loop_delay(scenario, config.loop_delay(scenario.control_period)).control_delay
         print(f"drake-afc: {scenario.name}'s controller on the robot at {config.lcm_url} "

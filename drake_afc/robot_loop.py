@@ -51,6 +51,7 @@ from drake_afc.sim_iiwa_lcm import build_sim_iiwa
 from drake_afc.sim_iiwa_lcm_config import SimIiwaConfig
 from drake_afc.simulation import Result, collect_timeseries, frozen_heap, write_outputs
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
+from drake_afc.validation import validated
 
 __all__ = ["BehindRealTime", "ControllerRun", "DeadlineStats", "SimIiwaRun", "designed_for_loop_delay", "run_lockstep",
            "run_on_robot", "run_sim_iiwa", "wait_for_messages"]
@@ -70,7 +71,7 @@ def designed_for_loop_delay(scenario: Scenario, delay: float) -> Scenario:
                      scenario.name, delay, type(controller).__name__,
                      getattr(controller, "damping_rate_limit", "-"))
         return scenario
-    return dataclasses.replace(scenario, control_delay=float(delay)).validate()
+    return validated(dataclasses.replace(scenario, control_delay=float(delay)))
 
 
 class RobotLost(RuntimeError):
@@ -168,8 +169,8 @@ class ControllerRun:
 
     def __init__(self, scenario: Scenario, config: HardwareStationConfig, lcm=None, *, realtime: bool = True,
                  stream=None):
-        scenario.validate()
-        config.validate()
+        validated(scenario)
+        validated(config)
         if scenario.control_period is None:
             raise ValueError("a robot is driven at a control period: set the scenario's control_period")
         if realtime:
@@ -296,8 +297,8 @@ class SimIiwaRun:
 
     def __init__(self, scenario: Scenario, config: SimIiwaConfig, lcm=None, *, realtime: bool = True,
                  stream=None):
-        scenario.validate()
-        config.validate()
+        validated(scenario)
+        validated(config)
         self.scenario, self.config, self.realtime, self._stream = scenario, config, realtime, stream
         self.lcm = DrakeLcm(config.lcm_url) if lcm is None else lcm
         nominal = build_nominal_plant(scenario.robot.model, tool_length=scenario.robot.tool_length)

@@ -44,6 +44,7 @@ from drake_afc.validation import (
     require_positive,
     require_range,
     shown,
+    validated,
 )
 
 # The most steps JointInverseDynamics' IK pre-pass takes (simulation_duration / ik_step; ~50 us a step here).
@@ -252,15 +253,15 @@ class Scenario:
         if self.control_period is not None:
             require_range(self.control_period, "control_period", 1e-5, 0.01, unit="s or null")
         require_range(self.control_delay, "control_delay", 0.0, 1.0, unit="s")
-        self.robot.validate()
-        self.surface.validate()
-        self.trajectory.validate()
-        self.force_sensor.validate()
-        self.force_loop.validate("force_loop")
+        validated(self.robot)
+        validated(self.surface)
+        validated(self.trajectory)
+        validated(self.force_sensor)
+        validated(self.force_loop, "force_loop")
         require(isinstance(self.controller, typing.get_args(ControllerConfig)), "controller",
                 f"must be one of {', '.join('!' + c.__name__ for c in typing.get_args(ControllerConfig))}, "
                 f"got {type(self.controller).__name__}")
-        self.controller.validate()
+        validated(self.controller)
         if self.control_delay > 0.0:
             require(self.control_period is not None, "control_delay",
                     f"is designed for by the sampled law: set control_period, got {self.control_delay:g} s with a "
@@ -279,10 +280,10 @@ class Scenario:
             require(steps <= MAX_IK_STEPS, "controller.ik_step",
                     f"gives {steps:.3g} pre-pass steps over simulation_duration = {self.simulation_duration:g} s, more "
                     f"than {MAX_IK_STEPS:g} (about a minute before the run starts): a larger ik_step or a shorter run")
-        self.projector.validate()
-        self.output.validate()
-        self.singularity_guard.validate("singularity_guard")
-        self.faults.validate("faults")
+        validated(self.projector)
+        validated(self.output)
+        validated(self.singularity_guard, "singularity_guard")
+        validated(self.faults, "faults")
         if self.force_loop.enabled:
             # Contact is detected by f > f_on: a threshold inside the sensor's noise (or below its bias) "detects"
             # contact in free space, switching the force loop on at t = 0. 5 sigma: ~3e-7 false triggers/sample.
@@ -549,4 +550,4 @@ def load_scenario(path: typing.Union[str, Path, None] = None, overrides: typing.
         scenario = _load_typed(text, "<text>", scenario)
     for override in overrides:
         scenario = _load_typed(_override_to_yaml(override, scenario), f"override {shown(override)}", scenario)
-    return scenario.validate()
+    return validated(scenario)

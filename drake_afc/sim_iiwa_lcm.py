@@ -45,6 +45,7 @@ from drake_afc.scenario import Scenario
 from drake_afc.sim_iiwa_lcm_config import DRIVER_HOLD_KD, DRIVER_HOLD_KP, SimIiwaConfig
 from drake_afc.station import add_force_sensor, add_torque_saturation
 from drake_afc.torque_only_driver import TorqueOnlyDriver, stable_hold_gains
+from drake_afc.validation import validated
 
 __all__ = ["SimIiwa", "build_sim_iiwa", "friction_torque", "JointTorqueNoise"]
 
@@ -146,7 +147,7 @@ def _negated(builder: DiagramBuilder, name: str, port):
 def build_sim_iiwa(scenario: Scenario, config: SimIiwaConfig, lcm, top_face) -> SimIiwa:
     """The simulated robot for ``scenario`` (its robot, surface at ``top_face`` (m, world: where its plan puts
     the surface, drake_afc.scenario_plan.surface_top_face), plant and force_sensor sections) on the LCM bus ``lcm``."""
-    config.validate()
+    validated(config)
     if scenario.faults.surface_retraction is not None or scenario.faults.sensor_dropout is not None \
             or scenario.surface.stiffness_step_time is not None:
         raise ValueError("the LCM robot does not replay a scenario's faults or surface steps (its clock is not the "

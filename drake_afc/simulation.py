@@ -28,6 +28,7 @@ from drake_afc.plant_builder import set_surface_offset, set_surface_stiffness
 from drake_afc.run_folder import run_folder, signals_deferred, write_marker
 from drake_afc.scenario import Scenario
 from drake_afc.signal_logs import reserve_logs
+from drake_afc.validation import validated
 
 _log = logging.getLogger(__name__)
 
@@ -156,7 +157,7 @@ def simulate(scenario: Scenario, out_dir: str | Path | None = None, *, quiet: bo
     files the run reads, e.g. its scenario file) must not lie in it. A run that fails (it raises) or is
     interrupted leaves an earlier folder as it was and nothing new.
     """
-    scenario.validate()
+    validated(scenario)
     # The controllers' linear algebra is on 6x6/7x7 matrices: multithreaded BLAS only spins and contends there (on
     # a loaded 2-core machine OpenBLAS's threads made a 3 s closed-loop run take 4-28 s instead of 2.9 s). One BLAS
     # thread while the diagram is built (the pre-passes) and simulated.

@@ -2,11 +2,14 @@
 
 Every config of the package (the scenario's sections, the controllers', the force loop's, the faults', the
 singularity guard's) validates with these, so every bad value fails the same way: one line,
-``<dotted.field> must be <range>, got <value>``. The bottom layer of the package: it imports nothing of it.
+``<dotted.field> must be <range>, got <value>``. Each config's ``validate(path)`` checks its own fields with them;
+an entry point that is handed a config checks it with :func:`validated`, which runs those checks once per set of
+values. The bottom layer of the package: it imports nothing of it.
 """
 
 import math
 import reprlib
+import sys
 
 import numpy as np
 
@@ -33,6 +36,23 @@ class ScenarioError(ValueError):
 
     def __init__(self, message: str):
         super().__init__(" ".join(str(message).split()))
+
+
+def validated(config, *args):
+    """``config`` once ``config.validate(*args)`` has passed for the values it holds now.
+
+    A config reaches several entry points (a scenario: load_scenario, simulate, build_diagram; a controller's,
+    force loop's or guard's config: the scenario's check and the system it configures), each of which must refuse a
+    bad value whoever calls it. The checks run once per set of values: the config remembers the values that passed
+    (its repr, every field and nested config, floats exactly: 0.1 ms against 0.5 ms for the scenario's checks) and
+    checks again only when they differ, so a value changed after a check is checked again."""
+    with np.printoptions(precision=17, floatmode="unique", threshold=sys.maxsize):
+        values = repr(config)
+        if config.__dict__.get("_passed_values") == values:
+            return config
+        config.validate(*args)
+        config.__dict__["_passed_values"] = repr(config)
+    return config
 
 
 def shown(value) -> str:

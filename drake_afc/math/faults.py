@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_afc.math.finite import all_finite
-from drake_afc.validation import require_choice, require_positive, require_range
+from drake_afc.validation import require_choice, require_positive, require_range, validated
 
 DROPOUT_MODES = ("nan", "freeze")
 
@@ -65,9 +65,9 @@ class FaultsConfig:
     def validate(self, path: str = "faults") -> None:
         """Raises ScenarioError naming the offending field as ``<path>.<field>.<sub-field>``."""
         if self.sensor_dropout is not None:
-            self.sensor_dropout.validate(f"{path}.sensor_dropout")
+            validated(self.sensor_dropout, f"{path}.sensor_dropout")
         if self.surface_retraction is not None:
-            self.surface_retraction.validate(f"{path}.surface_retraction")
+            validated(self.surface_retraction, f"{path}.surface_retraction")
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -10,6 +10,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_afc.math.faults import SensorDropout, dropout_sample
 from drake_afc.math.task_state import CONTACT_WRENCH_SIZE
+from drake_afc.validation import validated
 
 
 def tip_wrench_from_contacts(contacts, tip_body_index, p_WE) -> np.ndarray:
@@ -73,7 +74,7 @@ class ForceSensor(LeafSystem):
                  sample_period: float = 1e-3, dropout: SensorDropout | None = None):
         super().__init__()
         if dropout is not None:
-            dropout.validate("dropout")
+            validated(dropout, "dropout")
         if noise_std < 0 or not np.isfinite(noise_std):
             raise ValueError(f"noise_std must be >= 0, got {noise_std}")
         if not sample_period > 0:

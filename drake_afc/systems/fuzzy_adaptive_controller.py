@@ -35,6 +35,7 @@ from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy
 from drake_afc.systems.law_backends import RobustLayer, check_backend, make_law_backend, tick_normalisation_at
 from drake_afc.systems.null_space_rates import NullSpaceRates
 from drake_afc.systems.task_null_law_system import TaskNullLawSystem
+from drake_afc.validation import validated
 
 
 class LawValue:
@@ -72,7 +73,7 @@ class FuzzyAdaptiveLaw:
         if control_period is not None and not (math.isfinite(control_period) and control_period > 0):
             raise ValueError(f"control_period must be > 0 s or None, got {control_period}")
         check_backend(backend)
-        config.validate()
+        validated(config)
         self.config = config
         self.premise = premise
         self.control_period = control_period

@@ -13,6 +13,7 @@ from drake_afc.systems.fuzzy_adaptive_controller_config import Oracle
 from drake_afc.systems.law_backends import RobustLayer, check_backend, make_law_backend
 from drake_afc.systems.null_space_rates import NullSpaceRates
 from drake_afc.systems.task_null_law_system import TaskNullLawSystem
+from drake_afc.validation import validated
 
 # The oracle has no robust term (its robust gains are 0), so the layer is any valid one.
 _NO_ROBUST_TERM = RobustLayer(boundary_layer=1.0, shape="tanh")
@@ -35,7 +36,7 @@ class OracleLaw:
                  correction: tuple[float, float] | None = None, control_period: float | None = None,
                  control_delay: float = 0.0, backend: str = "compiled"):
         check_backend(backend)
-        config.validate()
+        validated(config)
         self.config = config
         self.control_period = control_period
         self._projector = projector

@@ -37,7 +37,7 @@ from drake_afc.math.free_acceleration import FreeAccelerationBound
 from drake_afc.math.pose_error import orientation_error
 from drake_afc.math.smoothstep import singular_blend
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
-from drake_afc.validation import require_bool, require_non_negative, require_positive, require_range
+from drake_afc.validation import require_bool, require_non_negative, require_positive, require_range, validated
 
 __all__ = ["JointSpeedLimits", "SingularityGuardConfig", "guard_blend", "guarded_torque", "landing_joint_speed",
            "speed_barrier_for", "speed_barrier_torque", "tick_speed_barrier", "transpose_impedance_torque",
@@ -277,7 +277,7 @@ class SingularityGuard(LeafSystem):
 
     def __init__(self, config, speed_limits: np.ndarray | JointSpeedLimits):
         super().__init__()
-        config.validate()
+        validated(config)
         if isinstance(speed_limits, JointSpeedLimits):
             self._speed_limits = speed_limits._replace(limits=np.asarray(speed_limits.limits, dtype=float))
         else:

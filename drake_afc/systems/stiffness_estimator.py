@@ -28,6 +28,7 @@ from drake_afc.math.task_state import (
     TASK_POSE_SIZE,
     normal_force,
 )
+from drake_afc.validation import validated
 
 logger = logging.getLogger(__name__)
 
@@ -42,7 +43,7 @@ class StiffnessEstimation:
     :data:`ESTIMATOR_GROUPS` (the StiffnessEstimator's docstring gives their layout)."""
 
     def __init__(self, config: ForceLoopConfig, surface_normal, surface_point):
-        config.validate()
+        validated(config)
         self.config = config
         self.normal, self.surface_point = validate_surface(surface_normal, surface_point)
         self.rollback = rollback_length(config)

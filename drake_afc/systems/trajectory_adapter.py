@@ -46,6 +46,7 @@ from drake_afc.math.task_state import (
     DESIRED_TASK_STATE_SIZE,
     normal_force,
 )
+from drake_afc.validation import validated
 
 FORCE_LOOP_STATE_SIZE = 5
 """``force_loop_state`` layout: [active (0/1), x_hat* (m), x_c (m), E (m), f (N)]."""
@@ -87,7 +88,7 @@ class TrajectoryAdaptation:
 
     def __init__(self, config: ForceLoopConfig, surface_normal, surface_point, activation_time: float,
                  velocity_limits=None, held_joint: int | None = None, min_abs_z: float = 0.1):
-        config.validate()
+        validated(config)
         self.config = config
         self.normal, p_e = validate_surface(surface_normal, surface_point)
         self.x_e = float(np.dot(self.normal, p_e))
