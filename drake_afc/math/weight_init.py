@@ -15,8 +15,8 @@ def initial_adaptive_state(config, layout: AdaptiveStateLayout | None = None,
     """Theta(0) (config.initial_weights: kind, seed, per-row scale of each estimator's rows) and delta_hat(0)
     (config.robust.initial_gain).
 
-    ``initial_weights.kind = "nominal_prior"`` needs ``nominal_models``: R CombinedModels (A_t, B_tx, B_tv, G_x, G_v),
-    model l evaluated at rule l's centre (:func:`nominal_prior_models`); rule l's consequents are set to it.
+    ``initial_weights.kind = "nominal_prior"`` needs ``nominal_models``: R CombinedModels (A_t, B_tx, B_tv, G_x,
+    G_v), model l evaluated at rule l's centre (:func:`nominal_prior_models`); rule l's consequents are set to it.
     """
     layout = layout or AdaptiveStateLayout(config.premise.num_rules)
     delta0 = np.full(7, float(config.robust.initial_gain))
@@ -26,16 +26,19 @@ def initial_adaptive_state(config, layout: AdaptiveStateLayout | None = None,
             raise ValueError(f"initial_weights.kind 'nominal_prior' needs {layout.num_rules} nominal models, one per "
                              "rule (nominal_prior_models(premise, projector, plan, q0, config)); build the controller "
                              "with add_fuzzy_adaptive_controller or pass its initial_state")
-        thetas = []
-        for spec, shape in zip(layout.specs, layout.theta_shapes):
-            thetas.append(np.stack([np.asarray(getattr(m, spec.name), dtype=float).reshape(shape[:2])
-                                    for m in nominal_models], axis=2))
-        return layout.pack(thetas, delta0)
+        return layout.pack(model_consequents(layout, nominal_models), delta0)
     rng = np.random.default_rng(weights.seed)
     scale = np.asarray(weights.row_scale, dtype=float)
     thetas = [initial_weights(shape, weights.kind, scale[list(spec.rows)], rng)
               for spec, shape in zip(layout.specs, layout.theta_shapes)]
     return layout.pack(thetas, delta0)
+
+
+def model_consequents(layout: AdaptiveStateLayout, models) -> list[np.ndarray]:
+    """The five Theta's (``layout``'s shapes) whose rule l's consequents are ``models[l]``, a CombinedModel (A_t,
+    B_tx, B_tv, G_x, G_v): with these, rule l's estimates are that model."""
+    return [np.stack([np.asarray(getattr(m, spec.name), dtype=float).reshape(shape[:2]) for m in models], axis=2)
+            for spec, shape in zip(layout.specs, layout.theta_shapes)]
 
 
 def nominal_prior_models(premise, projector, plan=None, q0=None, config=None,
