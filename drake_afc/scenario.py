@@ -466,12 +466,10 @@ def _check_variant(schemas: list, value, where: str) -> None:
 def _check_document(schema, data: dict, path: str) -> None:
     """Rejects unknown keys, unknown variant tags and wrong types with the full dotted path of the field. A retired
     field (the schema's ``RETIRED_FIELDS``) at the one value it ran at is ignored with a warning (yaml_load_typed is
-    told to skip keys without a field: only those reach it); at any other value it is an error saying why. A moved
-    field (the schema's ``MOVED_FIELDS``: old name -> dotted path now) is an error naming its new place, also where
-    the old name is now a group's (e.g. ``premise: time``, now ``premise: {kind: time}``)."""
+    told to skip keys without a field: only those reach it); at any other value it is an error saying why. (A
+    moved field is at its new place by now: :func:`_move_fields`.)"""
     hints = _schema_fields(schema)
     retired = getattr(schema, "RETIRED_FIELDS", {})
-    moved = getattr(schema, "MOVED_FIELDS", {})
     for key, value in data.items():
         if key == "_tag":
             continue
@@ -485,21 +483,61 @@ def _check_document(schema, data: dict, path: str) -> None:
             _log.warning("%s was removed (%s): its value %r is what the controller does, remove the line", where, now,
                          only)
             continue
-        if key in moved and (key not in hints or not isinstance(value, dict)):
-            new_place = f"{path}.{moved[key]}" if path else moved[key]
-            raise ScenarioError(f"{where} moved to {new_place} (in a file: {_nested_key(moved[key])})")
         if key not in hints:
             raise ScenarioError(f"{where} is not a known field (known fields here: {', '.join(hints)})")
         _check_value(hints[key], value, where)
 
 
-def _nested_key(dotted: str) -> str:
-    """``a.b.c`` as a flow-style YAML mapping: ``a: {b: {c: ...}}``."""
-    *groups, name = dotted.split(".")
-    text = f"{name}: ..."
-    for group in reversed(groups):
-        text = f"{group}: {{{text}}}"
-    return text
+def _variant_schema(annotation, value):
+    """The config schema a parsed mapping ``value`` of a field typed ``annotation`` is read as (its ``!Tag``'s
+    variant, untagged the first: Drake's rule), or None where the field is no config or the tag names none."""
+    if typing.get_origin(annotation) is typing.Union:
+        options = [a for a in typing.get_args(annotation) if _schema_fields(a) is not None]
+    else:
+        options = [annotation] if _schema_fields(annotation) is not None else []
+    if not options or not isinstance(value, dict):
+        return None
+    tag = value.get("_tag")
+    return next((a for a in options if a.__name__ == tag), None) if tag is not None else options[0]
+
+
+def _move_fields(schema, data: dict, path: str) -> bool:
+    """Moves, in place, each key of ``data`` that the schema's ``MOVED_FIELDS`` (old name -> dotted path now) names
+    to its place, with a warning naming it, and the same in every field that is a config; returns whether a key
+    moved. An older file (or run folder) thus loads as it ran; a value given at both places is an error."""
+    moved_any = False
+    moved = getattr(schema, "MOVED_FIELDS", {})
+    hints = _schema_fields(schema) or {}
+    # the old keys first, all of them: an old name may be a group's now (premise: time -> premise: {kind: time})
+    old = {key: data.pop(key) for key in list(data) if key in moved and not (key in hints
+                                                                              and isinstance(data[key], dict))}
+    for key, value in old.items():
+        *groups, name = moved[key].split(".")
+        node = data
+        for group in groups:
+            node = node.setdefault(group, {})
+            require(isinstance(node, dict), f"{path}.{group}" if path else group,
+                    f"must be a mapping of fields (the group {key} moved into), got {shown(node)}")
+        where, now = (f"{path}.{key}", f"{path}.{moved[key]}") if path else (key, moved[key])
+        require(name not in node, where, f"moved to {now}, which is set too: keep one")
+        node[name] = value
+        _log.warning("%s moved to %s: read there (write it there to silence this)", where, now)
+        moved_any = True
+    for key, value in data.items():
+        if key != "_tag" and key in hints:
+            inner = _variant_schema(hints[key], value)
+            if inner is not None:
+                moved_any |= _move_fields(inner, value, f"{path}.{key}" if path else str(key))
+    return moved_any
+
+
+class _TaggedDumper(yaml.SafeDumper):
+    """Writes the ``{"_tag": name, ...}`` mappings of _TagTolerantLoader back in Drake's ``!Tag`` variant syntax."""
+
+
+_TaggedDumper.add_representer(dict, lambda dumper, data: dumper.represent_mapping(
+    f"!{data['_tag']}" if "_tag" in data else "tag:yaml.org,2002:map",
+    {key: value for key, value in data.items() if key != "_tag"}))
 
 
 def _parse_yaml_text(text: str, origin: str) -> dict:
@@ -518,7 +556,10 @@ def _parse_yaml_text(text: str, origin: str) -> dict:
 
 def _load_typed(text: str, origin: str, defaults: Scenario) -> Scenario:
     try:
-        _check_document(Scenario, _parse_yaml_text(text, origin), "")
+        data = _parse_yaml_text(text, origin)
+        if _move_fields(Scenario, data, ""):  # the document as it reads now
+            text = yaml.dump(data, Dumper=_TaggedDumper)
+        _check_document(Scenario, data, "")
         # (a key without a field is a retired one at its former value: _check_document rejects every other)
         return yaml_load_typed(schema=Scenario, data=text, defaults=defaults, allow_yaml_with_no_schema=True)
     except RecursionError:  # PyYAML recurses once per nesting level (5000 "[" exhaust the stack)

@@ -1,5 +1,6 @@
 """The scenario schema: files, overrides, and clear errors naming the field."""
 
+import logging
 import re
 from pathlib import Path
 
@@ -7,7 +8,7 @@ import pytest
 
 from drake_afc.scenario import JointInverseDynamics, Scenario, load_scenario
 from drake_afc.sweep import load_sweep
-from drake_afc.systems.fuzzy_adaptive_controller_config import Oracle
+from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
 from drake_afc.systems.reference_controller_config import ReferenceImpedance
 from drake_afc.validation import ScenarioError
 
@@ -278,14 +279,41 @@ def _moved_cases():
             + [("Oracle", old, new) for old, new in shared.items()])
 
 
+def _at(config, dotted: str):
+    for part in dotted.split("."):
+        config = getattr(config, part)
+    return config
+
+
 @pytest.mark.parametrize("tag, old, new", _moved_cases())
-def test_a_moved_controller_field_is_an_error_naming_its_new_place(tag, old, new):
-    """The flat fields of before the grouping, in a file or in an override, name where they are now."""
-    message = re.escape(f"controller.{old} moved to controller.{new} (in a file: ")
-    with pytest.raises(ScenarioError, match=message):
-        load_scenario(text=f"controller: !{tag} {{{old}: 0}}")
-    with pytest.raises(ScenarioError, match=message):
-        load_scenario(PAPER, [f"controller=!{tag} {{}}", f"controller.{old}=0"])
+def test_a_moved_controller_field_loads_at_its_new_place_with_a_warning(tag, old, new, caplog):
+    """The flat fields of before the grouping, in a file or in an override, are read at their new place (an older
+    scenario file or run folder loads as it ran) and the warning names it."""
+    import yaml
+
+    value = _at(AdaptiveFuzzy() if tag == "AdaptiveFuzzy" else Oracle(), new)
+    text = yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
+    with caplog.at_level(logging.WARNING, logger="drake_afc.scenario"):
+        scenario = load_scenario(text=f"controller: !{tag} {{{old}: {text}}}")
+    assert _at(scenario.controller, new) == value
+    assert f"controller.{old} moved to controller.{new}" in caplog.text
+    assert _at(load_scenario(PAPER, [f"controller=!{tag} {{}}", f"controller.{old}={text}"]).controller, new) == value
+
+
+def test_an_older_controller_section_loads_as_the_grouped_one():
+    """A controller section written with the flat names gives the same config as the grouped one; a value given at
+    both places is an error."""
+    old = load_scenario(text="controller: !AdaptiveFuzzy {premise: time, num_rules: 5, task_damping: [1, 2, 3, 4, 5, "
+                             "6], null_damping: 30, adapt: false, damping_rate_limit: 0, weight_init: nominal_prior}")
+    new = load_scenario(text="controller: !AdaptiveFuzzy {premise: {kind: time, num_rules: 5}, adaptation: {enabled: "
+                             "false}, damping: {task: [1, 2, 3, 4, 5, 6], null_space: 30, rate_limit: 0}, "
+                             "initial_weights: {kind: nominal_prior}}")
+    assert old.controller == new.controller
+    assert old.controller != AdaptiveFuzzy()
+    with pytest.raises(ScenarioError, match=r"controller\.task_damping moved to controller\.damping\.task, which is "
+                                            r"set too"):
+        load_scenario(text="controller: !AdaptiveFuzzy {task_damping: [1, 2, 3, 4, 5, 6], damping: {task: [1, 1, 1, "
+                           "1, 1, 1]}}")
 
 
 def test_moved_fields_name_fields_that_exist():
@@ -307,8 +335,7 @@ def test_moved_fields_name_fields_that_exist():
             for part in groups:
                 group = getattr(group, part)
             assert dataclasses.is_dataclass(group) and name in {f.name for f in dataclasses.fields(group)}, new
-    with pytest.raises(ScenarioError, match=r"controller\.premise moved to controller\.premise\.kind"):
-        load_scenario(PAPER, ["controller.premise=time"])
+    assert load_scenario(PAPER, ["controller.premise=time"]).controller.premise.kind == "time"  # moved, read there
     assert load_scenario(PAPER, ["controller.premise.kind=time"]).controller.premise.kind == "time"
     with pytest.raises(ScenarioError, match=r"controller\.num_rules is not a known field"):  # never an Oracle's
         load_scenario(text="controller: !Oracle {num_rules: 9}")

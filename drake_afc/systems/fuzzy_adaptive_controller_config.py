@@ -13,7 +13,7 @@ Two gain sets matter:
 The fields come in groups (Damping, NullTask, CorrectionMotion, SpeedGovernor, WrenchFeedforward; Premise,
 InitialWeights, Adaptation, RobustTerm): a scenario sets a group as a mapping (``damping: {rate_limit: 0}``, the rest
 of the group at its defaults) or field by field (``--set controller.damping.rate_limit=0``); a flat name of before the
-grouping is an error naming its new place (``MOVED_FIELDS``).
+grouping is read at its new place with a warning naming it (``MOVED_FIELDS``), so older files and run folders load.
 
 Units: Lambda in 1/s; k_d in N s/m (translation) and N m s/rad (rotation); k_n in 1/s with the mass-normalised
 Z (projector.null_scaling = "mass"); adaptation gains gamma_A are in [A]/([s][b] s) per unit row scale.
@@ -246,7 +246,7 @@ class TaskNullLawConfig:
         "null_joint2_reference": ("initial", "N2 holds joint 2 at q_2(0)"),
     }
     # Fields that moved into a group: old name -> its dotted path now. A scenario file or override that still sets
-    # the old name is an error naming the new place (drake_afc.scenario). Not fields.
+    # the old name is read there, with a warning naming the new place (drake_afc.scenario). Not fields.
     MOVED_FIELDS = {
         "task_damping": "damping.task",
         "null_damping": "damping.null_space",
