@@ -32,7 +32,7 @@ from drake_afc.math.premises import TimePremise, TrajectoryTubePremise, make_pre
 from drake_afc.math.task_space_dynamics import combined_model
 from drake_afc.math.task_state import DesiredTaskState
 from drake_afc.math.weight_init import initial_adaptive_state, nominal_prior_models
-from drake_afc.metrics import tracking_errors
+from drake_afc.metrics import paper_errors_at, tracking_errors
 from drake_afc.plant_builder import (
     TOOL_FRAME,
     add_simulation_plant,
@@ -582,13 +582,15 @@ def _lyapunov(handles, ts):
 
 @pytest.mark.slow
 def test_free_space_working_set_converges_within_one_second():
-    """Issue 4: from the initial error, ||e_p|| < 1 mm and ||e_o|| < 0.01 rad by t = 1 s, commanded torques
-    within the iiwa14 effort limits (working gain set)."""
+    """From the initial error, ||e_p|| < 1 mm and ||e_o|| < 0.01 rad by t = 1 s against the plan without its
+    correction (F1's yardstick, metrics.paper_errors_at), commanded torques within the iiwa14 effort limits."""
     scenario, handles, ts, _ = _run(FREE_SPACE)
     t, e_p, e_o = _errors(ts)
-    assert e_p[0] > 0.01 and e_o[0] > 0.3  # the initial error is there
-    assert _at(t, e_p, 1.0) < 1e-3, f"||e_p(1 s)|| = {_at(t, e_p, 1.0)} m"
-    assert _at(t, e_o, 1.0) < 0.01, f"||e_o(1 s)|| = {_at(t, e_o, 1.0)} rad"
+    e_p0, e_o0 = paper_errors_at(handles.plan, ts["task_pose/t"], ts["task_pose"], 0.0)
+    assert e_p0 > 0.01 and e_o0 > 0.3  # the initial error is there
+    e_p1, e_o1 = paper_errors_at(handles.plan, ts["task_pose/t"], ts["task_pose"], 1.0)
+    assert e_p1 < 1e-3, f"||e_p(1 s)|| = {e_p1} m"
+    assert e_o1 < 0.01, f"||e_o(1 s)|| = {e_o1} rad"
     assert np.max(e_p[t >= 1.0]) < 1e-3 and np.max(e_o[t >= 1.0]) < 0.01
     torque_ratio = np.max(np.abs(ts["commanded_torque"]) / EFFORT_LIMITS)
     assert torque_ratio < 1.0, f"max |tau_i| / limit_i = {torque_ratio}"
@@ -767,13 +769,17 @@ def test_d5_null_space_references():
                              q2_final_offset=float(q2[-1] - q2[0]),
                              qdot2_max_after_1s=float(np.max(np.abs(qdot2[t >= 1.0]))),
                              qdot2_max_after_2s=float(np.max(np.abs(qdot2[t >= 2.0]))),
-                             min_abs_z2=float(np.min(np.abs(z2))))
+                             min_abs_z2=float(np.min(np.abs(z2))),
+                             # N2 holds joint 2 at its target q_2(0) + offset, which yields while the planned
+                             # correction moves joint 2 (adaptive_law.hold_target_rate)
+                             q2_from_target=float(q2[-1] - q2[0] - ts["hold_offset"][-1, 0])
+                             if "hold_offset" in ts else None)
     print(results)
     assert np.isfinite(results["N1 adaptive"]["q2_drift"])
     n2 = results["N2 oracle"]
     assert n2["min_abs_z2"] >= 0.1
     assert n2["qdot2_max_after_2s"] < 0.01
-    assert abs(n2["q2_final_offset"]) < 1e-3
+    assert abs(n2["q2_from_target"]) < 1e-3
 
 
 def test_evaluation_cost_is_reported(projector, plan, rng):
