@@ -1,4 +1,4 @@
-"""Integrator steps with force-sensor noise (issue 20, point 3): a noisy run against its noise-free twin.
+"""Integrator steps with force-sensor noise: a noisy run against its noise-free twin.
 
 Runs ``--duration`` s of diagrams/paper_fig3.yaml (continuous) and diagrams/paper_fig3_sampled_1khz.yaml (the
 controller sampled at 1 kHz), each noise-free and with sensor noise (``force_sensor.noise_std`` N, the contact

@@ -1,4 +1,4 @@
-"""Evaluation time of the TaskNullSpaceProjector (issue 3).
+"""Evaluation time of the TaskNullSpaceProjector.
 
 One evaluation = what a controller step costs the projector: a new estimated_state on a context (the fixed
 input's value is changed in place, which invalidates the cache entry), then Eval of the ``kinematics`` and

@@ -12,7 +12,7 @@ the whole scenario (6 s: approach, contact at 3 s, force regulation). Reported p
 * what the run did: the final contact force, the 1 s tracking errors (the loop's quality at that tick) and the peak
   joint speed over its limit (a real iiwa stops at the first joint past its limit).
 
-The goal (issue 39): no missed deadline at 1 kHz over 6 s; until the tick allows it, the fastest tick with none.
+The goal: no missed deadline at 1 kHz over 6 s; until the tick allows it, the fastest tick with none.
 The tick's cost is the controller's (benchmarks/bench_tick.py); when it drops, only these numbers change.
 
 ``--realtime-priority P`` and ``--robot-realtime-priority P`` run the controller's and the robot's loops under

@@ -1,5 +1,5 @@
-"""The force loop (Theorem 2) closed with the reference controller on the simulated iiwa14 (issue 5,
-docs/method.md (Claims))."""
+"""The force loop (Theorem 2) closed with the reference controller on the simulated iiwa14
+(docs/method.md (Claims))."""
 
 import dataclasses
 import functools
@@ -34,7 +34,7 @@ def run(stiffness: float, desired_force: float, eta_delta2: float, duration: flo
 
 @pytest.mark.parametrize("stiffness, desired_force", [(300.0, 5.0), (1000.0, 8.0)])
 def test_force_and_stiffness_converge(stiffness, desired_force):
-    """Issue 5: K_e(0) = 500 N/m, eta Delta*^2 = 1.5: |f - F_d| < 5 % F_d within 0.5 s of first contact,
+    """K_e(0) = 500 N/m, eta Delta*^2 = 1.5: |f - F_d| < 5 % F_d within 0.5 s of first contact,
     |K_hat - K_e| < 1 % K_e at the end (1 s after contact)."""
     m = run(stiffness, desired_force, 1.5, T_C + 1.0).metrics
     assert m["first_contact_time_s"] == pytest.approx(T_C, abs=0.1)

@@ -1,4 +1,5 @@
-"""Tests of FuzzyAdaptiveController / OracleController (docs/method.md (Control law), acceptance docs/method.md (Claims), issue 4).
+"""Tests of FuzzyAdaptiveController / OracleController (docs/method.md (Control law), acceptance: docs/method.md
+(Claims)).
 
 Unit tests fix the input ports and the state of a lone controller and compare outputs and time derivatives
 with hand-computed values (independent formulas: pydrake quaternions, the literal product-of-Gaussians (paper 15),
@@ -599,7 +600,7 @@ def test_free_space_working_set_converges_within_one_second():
 
 @pytest.mark.slow
 def test_model_error_adaptive_beats_the_oracle_by_three():
-    """Issue 4: simulated payload +2 kg and link masses x1.2 (nominal model unchanged): RMS ||e_p|| over the
+    """Simulated payload +2 kg and link masses x1.2 (nominal model unchanged): RMS ||e_p|| over the
     last second before contact, adaptive vs oracle (wrong nominal model) vs adaptation frozen."""
     rms = {}
     for name, extra in [("adaptive", []), ("oracle", ["controller=!Oracle {}"]),
@@ -615,7 +616,7 @@ def test_model_error_adaptive_beats_the_oracle_by_three():
 
 @pytest.mark.slow
 def test_paper_literal_gain_set_runs_and_does_not_converge_in_orientation():
-    """Issue 4 / D3: the literal set (k_d,rot = 1e-4, U[0,1] consequents) runs to the contact time; its
+    """D3: the literal set (k_d,rot = 1e-4, U[0,1] consequents) runs to the contact time; its
     orientation error does not reach the paper's 0.01 rad (measured values in the issue note)."""
     _, _, ts, _ = _run(PAPER_LITERAL)
     t, e_p, e_o = _errors(ts)

@@ -1,4 +1,4 @@
-"""The paper's scenario end to end (issue 6, docs/method.md (Claims)): `drake-afc run diagrams/paper_fig3.yaml`,
+"""The paper's scenario end to end (docs/method.md (Claims)): `drake-afc run diagrams/paper_fig3.yaml`,
 read back from metrics.json (the defaults: a model-free start), plus the eta sweep of Figure 4 and a start from
 another posture. Slow: CI runs this file with `-m slow`."""
 

@@ -85,7 +85,7 @@ def test_press_weight_blends_from_the_contact_time():
 
 
 def test_paper_scenario_reaches_the_surface_on_time_and_holds_the_force(reference_paper_run):
-    """Issue 2 acceptance: contact at t_c +- 0.1 s, force within 10 % of F_d over the last second."""
+    """Acceptance: contact at t_c +- 0.1 s, force within 10 % of F_d over the last second."""
     m = reference_paper_run.metrics
     assert m["first_contact_time_s"] == pytest.approx(3.0, abs=0.1)
     assert m["force_max_abs_error_last_second_n"] < 0.1 * m["desired_force_n"]

@@ -1,4 +1,4 @@
-"""Bad input, careless or hostile, is exit status 2 with one line naming the field (issue 21), before anything runs.
+"""Bad input, careless or hostile, is exit status 2 with one line naming the field, before anything runs.
 
 One table: each row writes its files into a fresh folder and runs ``drake-afc`` in this process. No row
 simulates: every check comes before the diagram is built.
@@ -76,7 +76,7 @@ CASES = [
     ("IK pre-pass over a long run", {}, _run("controller=!JointInverseDynamics {ik_step: 1e-4}",
                                              "simulation_duration=1000"),
      r"controller\.ik_step gives 1e\+07 pre-pass steps over simulation_duration = 1000 s"),
-    # issue 38: what ran too long or was read as something else
+    # what ran too long or was read as something else
     ("tiny IK step of the fuzzy tube", {}, _run("controller.premise.ik_step=1e-9", "max_wall_time=10"),
      r"controller\.premise\.ik_step must be in \[0\.0001, 0\.1\] s"),
     ("tiny real-time rate", {}, _run("simulator.target_realtime_rate=1e-9", "max_wall_time=5"),
@@ -149,7 +149,7 @@ CASES = [
     ("sweep out is a run folder", {"sweep.yaml": SWEEP_BASE + _GRID, "out/metrics.json": "{}"},
      ["sweep", "{tmp}/sweep.yaml", "--out", "{tmp}/out"],
      r"holds files that are not a drake-afc sweep's \(metrics\.json"),
-    # issue 38: only a verified earlier run is replaced; a folder of a run's file names is someone's
+    # only a verified earlier run is replaced; a folder of a run's file names is someone's
     ("out holds a user's files of a run's names", {"out/metrics.json": "{}", "out/scenario.yaml": "name: mine\n",
                                                    "out/figures/final_plot_v7.png": b"\x89PNG"},
      ["run", PAPER, "--out", "{tmp}/out"], r"--out .*out holds files but no complete\.json that verifies them"),
@@ -232,7 +232,7 @@ def _random_bytes_in_the_npz(folder: Path) -> None:
     write_marker(folder, "ok")
 
 
-# issue 38: a replay shows only what the run wrote. (id, the edit of a complete synthetic run folder, the message)
+# a replay shows only what the run wrote. (id, the edit of a complete synthetic run folder, the message)
 REPLAY_CASES = [
     ("scenario swapped", _swap_scenario, r"its files are not those its complete\.json lists"),
     ("no complete.json", lambda folder: (folder / "complete.json").unlink(), r"has no complete\.json"),

@@ -1,5 +1,5 @@
-"""Killing a run or a sweep (SIGINT, SIGTERM, SIGKILL) at several points leaves nothing that looks finished
-(issue 21): an earlier run folder stays as it was, partial output stays hidden beside its folder, and the next
+"""Killing a run or a sweep (SIGINT, SIGTERM, SIGKILL) at several points leaves nothing that looks finished:
+an earlier run folder stays as it was, partial output stays hidden beside its folder, and the next
 run (or the sweep's resume) cleans up and completes.
 
 Each kill runs ``drake-afc`` in a subprocess on a short horizon with the reference controller (~5 s each).
@@ -73,7 +73,7 @@ def _hidden_leftovers(folder: Path) -> list[str]:
 
 
 # Kill points: while it simulates (its partial folder exists), and while it writes (the timeseries exists, the
-# figures not yet). The second pattern is where the code before issue 21 wrote, so this test fails on it.
+# figures not yet). The second pattern is where the code before the fix wrote, so this test fails on it.
 RUN_POINTS = {"simulating": [".out.partial-*"],
               "writing": [".out.partial-*/timeseries.npz", "out/timeseries.npz"]}
 
@@ -158,7 +158,7 @@ def test_an_interrupted_sweep_leaves_only_complete_cases_and_resumes(tmp_path, s
 
 @pytest.mark.parametrize("delay", [0.5, 1.0])
 def test_a_stop_while_the_command_starts_is_one_line(tmp_path, delay):
-    """SIGINT 0.2-1.5 s after the launch, while Python imports pydrake and Dask (issue 38: a traceback, or pydrake's
+    """SIGINT 0.2-1.5 s after the launch, while Python imports pydrake and Dask (a traceback, or pydrake's
     CRITICAL line and an ImportError, exit 1): one line, 130, nothing written."""
     process = _start(*_run_argv(tmp_path / "out"))
     time.sleep(delay)
@@ -167,7 +167,7 @@ def test_a_stop_while_the_command_starts_is_one_line(tmp_path, delay):
 
 
 def test_a_served_replay_ends_on_sigterm_as_terminated_and_on_ctrl_c_as_done(tmp_path):
-    """``drake-afc replay DIR`` serves until stopped: SIGTERM is a termination (one line, 143; issue 38: exit 0,
+    """``drake-afc replay DIR`` serves until stopped: SIGTERM is a termination (one line, 143; exit 0,
     silent), Ctrl-C the way to end it (exit 0)."""
     from test_replay import write_synthetic_run
 

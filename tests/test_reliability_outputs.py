@@ -1,4 +1,4 @@
-"""What a run leaves (issue 21): strict JSON, a completion marker, nothing beside its folder, a lock against a
+"""What a run leaves: strict JSON, a completion marker, nothing beside its folder, a lock against a
 second run, nothing new after a failure, a sweep resume that re-runs damaged cases; clean stops and a valid
 probe at every tool length."""
 
@@ -80,7 +80,7 @@ def test_a_failed_run_leaves_nothing_new(tmp_path, capsys):
     assert verified_marker(out) is not None
     deep = ["run", PAPER, "--out", str(tmp_path / "deep1/deep2/deep3"), "--quiet", *_sets(SHORT + ["max_wall_time=0.01"])]
     assert main(deep) == 1
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # not the empty folders made for it (issue 38)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # not the empty folders made for it
 
 
 def test_the_resume_runs_changed_cases_again_and_refuses_damaged_ones(tmp_path):
@@ -99,7 +99,7 @@ def test_the_resume_runs_changed_cases_again_and_refuses_damaged_ones(tmp_path):
     (garbled / "case.json").write_text("{not json")
     write_marker(garbled, "ok")  # consistent, but not this case's inputs
     stamps = {case: (case / COMPLETE_MARKER).stat().st_mtime_ns for case in (truncated, garbled, intact)}
-    rows = run_sweep(sweep, out, workers=1, quiet=True)  # the code before issue 21 stopped with BadZipFile here
+    rows = run_sweep(sweep, out, workers=1, quiet=True)  # the code before the fix stopped with BadZipFile here
     assert [row["status"] for row in rows] == ["failed", "ok", "ok"]
     assert "no complete.json that verifies them" in rows[0]["error"]
     assert (truncated / "timeseries.npz").read_bytes() == data[:len(data) // 2]  # left as it was
@@ -110,7 +110,7 @@ def test_the_resume_runs_changed_cases_again_and_refuses_damaged_ones(tmp_path):
 
 def test_a_diverging_fixed_step_run_ends_in_the_non_finite_stop():
     """Explicit Euler on a 1e7 N/m contact: |qdot| overflows inside a step, and the adaptive law's finite-difference
-    step |qdot|^-1 becomes 0 (a ZeroDivisionError before issue 21). Without the guard's speed barrier, which keeps
+    step |qdot|^-1 becomes 0 (a ZeroDivisionError before the fix). Without the guard's speed barrier, which keeps
     this run finite for 0.4 s (joint 7 at 24x its limit, not overflowing)."""
     scenario = load_scenario(PAPER, ["simulation_duration=0.4", "simulator.integration_scheme=explicit_euler",
                                      "simulator.use_error_control=false", "output.record_replay=false",
@@ -127,7 +127,7 @@ def test_the_probe_is_a_valid_rigid_body_at_every_tool_length(length, caplog):
 
     with caplog.at_level(logging.WARNING, logger="drake"):
         plant = build_nominal_plant(tool_length=length)
-    assert "invalid inertia" not in caplog.text  # Drake replaced the probe's inertia before issue 21
+    assert "invalid inertia" not in caplog.text  # Drake replaced the probe's inertia before the fix
     probe = plant.GetBodyByName("probe")
     stretch = (length - 0.01) / 0.04  # the rod from the 10 mm mount to the tip, against the 50 mm probe
     inertia = probe.default_spatial_inertia().Shift(probe.default_com()).CalcRotationalInertia()
@@ -157,7 +157,7 @@ def _short_run(out: Path) -> list[str]:
 
 
 def test_a_file_put_into_the_folder_during_the_run_is_kept(tmp_path, monkeypatch, capsys):
-    """The folder is checked again once it is moved aside at the commit (issue 38): a file someone put there
+    """The folder is checked again once it is moved aside at the commit: a file someone put there
     meanwhile is not removed; the run's outputs are discarded, saying why."""
     import drake_afc.simulation
 
@@ -178,7 +178,7 @@ def test_a_file_put_into_the_folder_during_the_run_is_kept(tmp_path, monkeypatch
 
 def test_only_a_dead_runs_partial_folders_are_removed(tmp_path):
     """A killed run's partial folder (its owner file, its process gone) is removed by the next run into the folder;
-    a user's folder of a similar name stays (issue 38)."""
+    a user's folder of a similar name stays."""
     mine = tmp_path / ".out.partial-mybackup"
     mine.mkdir()
     (mine / "data.txt").write_text("mine\n")
@@ -209,7 +209,7 @@ def test_a_stop_that_comes_as_the_folder_is_put_in_place_reports_the_complete_ru
 
 def test_a_folder_that_cannot_be_replaced_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
     """A mount point or an immutable folder cannot be renamed: refused (exit 2) before anything is simulated,
-    nothing left beside it (issue 38)."""
+    nothing left beside it."""
     import drake_afc.simulation
 
     out = tmp_path / "out"
@@ -252,7 +252,7 @@ def test_a_sweep_whose_every_case_failed_exits_1(tmp_path, capsys):
 
 
 def test_a_scheduler_that_never_answers_is_refused_in_seconds(tmp_path, monkeypatch, capsys):
-    """A TCP listener that accepts and never speaks Dask (issue 38: silent for > 300 s): refused within
+    """A TCP listener that accepts and never speaks Dask (silent for > 300 s): refused within
     SCHEDULER_TIMEOUT, leaving neither the sweep folder nor its cases/."""
     import socket
     import threading
@@ -279,7 +279,7 @@ def test_a_scheduler_that_never_answers_is_refused_in_seconds(tmp_path, monkeypa
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_a_stop_while_the_local_cluster_starts_ends_the_sweep(tmp_path, monkeypatch, capfd, signum):
-    """Ctrl-C (or SIGTERM) while the local workers start (issue 38: SIGINT was lost there, and every case ran; a
+    """Ctrl-C (or SIGTERM) while the local workers start (SIGINT was lost there, and every case ran; a
     SIGTERM printed distributed's tracebacks): one line, 130 (143), no case run."""
     import dask.distributed
 
