@@ -451,16 +451,19 @@ def _check_variant(schemas: list, value, where: str) -> None:
     """A mapping for one of ``schemas``: chosen by its ``!Tag``, or untagged the first one (Drake's rule)."""
     names = [s.__name__ for s in schemas]
     require(isinstance(value, dict), where, f"must be a mapping of fields{' (!' + ', !'.join(names) + ')' if len(names) > 1 else ''}, got {shown(value)}")
-    tag = value.get("_tag")
-    if tag is None:
-        schema = schemas[0]
-    elif tag in names:
-        schema = schemas[names.index(tag)]
-    elif len(schemas) > 1:
+    schema, tag = _chosen_variant(schemas, value), value.get("_tag")
+    if schema is None and len(schemas) > 1:
         raise ScenarioError(f"{where} has unknown type !{tag} (choose one of: {', '.join('!' + n for n in names)})")
-    else:
+    if schema is None:
         raise ScenarioError(f"{where} takes no !{tag} tag (it is a {names[0]})")
     _check_document(schema, value, where)
+
+
+def _chosen_variant(schemas: list, value: dict):
+    """The one of ``schemas`` a parsed mapping is read as: the one its ``!Tag`` names, untagged the first (Drake's
+    rule); None for a tag that names none."""
+    tag = value.get("_tag")
+    return schemas[0] if tag is None else next((s for s in schemas if s.__name__ == tag), None)
 
 
 def _check_document(schema, data: dict, path: str) -> None:
@@ -491,14 +494,9 @@ def _check_document(schema, data: dict, path: str) -> None:
 def _variant_schema(annotation, value):
     """The config schema a parsed mapping ``value`` of a field typed ``annotation`` is read as (its ``!Tag``'s
     variant, untagged the first: Drake's rule), or None where the field is no config or the tag names none."""
-    if typing.get_origin(annotation) is typing.Union:
-        options = [a for a in typing.get_args(annotation) if _schema_fields(a) is not None]
-    else:
-        options = [annotation] if _schema_fields(annotation) is not None else []
-    if not options or not isinstance(value, dict):
-        return None
-    tag = value.get("_tag")
-    return next((a for a in options if a.__name__ == tag), None) if tag is not None else options[0]
+    candidates = typing.get_args(annotation) if typing.get_origin(annotation) is typing.Union else (annotation,)
+    options = [a for a in candidates if _schema_fields(a) is not None]
+    return _chosen_variant(options, value) if options and isinstance(value, dict) else None
 
 
 def _move_fields(schema, data: dict, path: str) -> bool:

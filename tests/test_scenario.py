@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_afc.scenario import JointInverseDynamics, Scenario, load_scenario
+from drake_afc.scenario import JointInverseDynamics, Scenario, _move_fields, load_scenario
 from drake_afc.sweep import load_sweep
 from drake_afc.systems.fuzzy_adaptive_controller_config import AdaptiveFuzzy, Oracle
 from drake_afc.systems.reference_controller_config import ReferenceImpedance
@@ -298,6 +298,14 @@ def test_a_moved_controller_field_loads_at_its_new_place_with_a_warning(tag, old
     assert _at(scenario.controller, new) == value
     assert f"controller.{old} moved to controller.{new}" in caplog.text
     assert _at(load_scenario(PAPER, [f"controller=!{tag} {{}}", f"controller.{old}={text}"]).controller, new) == value
+    # where it lands, with a value no default has (the load above reads the default, which alone cannot tell)
+    document = {"controller": {"_tag": tag, old: "sentinel"}}
+    assert _move_fields(Scenario, document, "")
+    node = document["controller"]
+    for part in new.split("."):
+        node = node[part]
+    assert node == "sentinel"
+    assert old not in document["controller"] or old == new.split(".")[0]  # (premise: the old name is a group's)
 
 
 def test_an_older_controller_section_loads_as_the_grouped_one():
