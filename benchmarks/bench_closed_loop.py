@@ -3,7 +3,7 @@
 The reference is the same simulated plant (`add_simulation_plant`), the same integrator settings, and Drake's
 C++ `InverseDynamicsController` tracking the same motion (the nominal plan resolved to joints by IK at
 construction); it has no Python system and no logger. Every variant runs `--repeats` times, interleaved, and
-the medians are reported, with the ratio of each variant's wall time to the reference's.
+each variant's ratio to the reference is the median of its runs' ratios to a reference run just before each.
 
 Floors run beside them (FLOORS): the reference with its torque held by a 1 kHz ZeroOrderHold (C++ only; the
 integrator stops at every tick), and the reference's torque passed through one Python system that only evaluates the
@@ -246,17 +246,22 @@ def main(argv=None):
     scenarios = {name: load_scenario(PAPER, common + VARIANTS[name]) if name in VARIANTS else cpp_scenario
                  for name in names}
 
+    # Each variant right after a run of the reference, and its ratio to that run: this machine's speed changes by up to
+    # ~1.5x from one second to the next (every variant alike), so a ratio of medians taken at different moments
+    # compares machine states; the median of the adjacent pairs' ratios compares the loops.
     runs = {"cpp_reference": []} | {name: [] for name in names}
-    for _ in range(args.repeats):  # interleaved, so machine-load drifts hit every variant alike
-        runs["cpp_reference"].append(timed_run(cpp_reference(cpp_scenario), cpp_scenario))
+    ratios = {name: [] for name in names}
+    for _ in range(args.repeats):
         for name in names:
+            reference = timed_run(cpp_reference(cpp_scenario), cpp_scenario)
+            runs["cpp_reference"].append(reference)
             diagram = cpp_reference(cpp_scenario, **FLOORS[name]) if name in FLOORS else build_diagram(scenarios[name])[0]
             runs[name].append(timed_run(diagram, scenarios[name]))
+            ratios[name].append(runs[name][-1]["wall_time_s"] / reference["wall_time_s"])
 
     def median(values):
         return statistics.median(values)
 
-    reference_wall = median([r["wall_time_s"] for r in runs["cpp_reference"]])
     summary = {}
     for name, results in runs.items():
         wall = median([r["wall_time_s"] for r in results])
@@ -264,7 +269,8 @@ def main(argv=None):
             "controller": _controller_name(name, scenarios),
             "wall_time_s_median": wall,
             "realtime_factor_median": args.duration / wall,
-            "ratio_to_cpp_reference": wall / reference_wall,
+            "ratio_to_cpp_reference": median(ratios[name]) if name in ratios else 1.0,
+            "ratios_to_the_reference_before": ratios.get(name, []),
             "steps": results[0]["steps"], "derivative_evaluations": results[0]["derivative_evaluations"],
             "step_shrinkages": results[0]["step_shrinkages"],
             "us_per_derivative_evaluation": 1e6 * wall / results[0]["derivative_evaluations"],
@@ -272,12 +278,15 @@ def main(argv=None):
         }
     # A sampled variant's Python time per tick: its wall time beyond the C++ reference held at the same rate (the
     # plant's share of a tick), divided by the ticks; what a real 1 kHz loop would have to fit into its period
+    # (in the reference's time: the two ratios times the reference's median wall time, so that both come from pairs)
     hold_floor = summary.get("cpp_reference_sampled_1khz")
+    reference_wall = summary["cpp_reference"]["wall_time_s_median"]
     for name, entry in summary.items():
         period = _control_period(name, scenarios)
         if hold_floor is not None and period == 1e-3 and name != "cpp_reference_sampled_1khz":
             ticks = round(args.duration / period)
-            entry["python_us_per_tick"] = 1e6 * (entry["wall_time_s_median"] - hold_floor["wall_time_s_median"]) / ticks
+            excess = entry["ratio_to_cpp_reference"] - hold_floor["ratio_to_cpp_reference"]
+            entry["python_us_per_tick"] = 1e6 * excess * reference_wall / ticks
     report = {"duration_s": args.duration, "repeats": args.repeats, "machine": platform.processor() or platform.machine(),
               "integrator": {"scheme": cpp_scenario.simulator.integration_scheme,
                              "accuracy": cpp_scenario.simulator.accuracy,
@@ -287,6 +296,10 @@ def main(argv=None):
     (args.out / "closed_loop.json").write_text(json.dumps(report, indent=2) + "\n")
     lines = [f"# Closed-loop speed ({args.duration} s simulated, median of {args.repeats})", "",
              f"Integrator: {report['integrator']}", "",
+             "Each variant's ratio is the median of its runs' ratios to the reference's run just before each (the "
+             "machine's speed drifts between runs); the wall times are the medians of all runs; a 1 kHz variant's "
+             "Python per tick is its ratio beyond the held reference's, times the reference's median wall time, per "
+             "tick.", "",
              "| variant | controller | wall (s) | real-time factor | ratio to C++ reference | steps | derivative evals | "
              "µs / eval | Python µs / 1 kHz tick |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]

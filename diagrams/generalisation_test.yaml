@@ -1,8 +1,8 @@
 # Generalisation study: 48 seeded random tasks x 1 controllers (written by
-# tools/generalisation_cases.py --seed 52052 --out diagrams/generalisation_test.yaml --controllers model_free --count 48; edit that tool, not this file).
+# tools/generalisation_cases.py --seed 20261225 --out diagrams/generalisation_test.yaml --controllers model_free --count 48; edit that tool, not this file).
 #   .venv/bin/drake-afc sweep diagrams/generalisation_test.yaml --out results/generalisation_test --workers 2
 #   .venv/bin/python tools/generalisation_report.py results/generalisation_test --sweep diagrams/generalisation_test.yaml --out docs/generalisation_test.md
-# draws rejected: 13 out of reach, 37 posture
+# draws rejected: 39 posture, 7 out of reach, 2 initial error not correctable in 1 s
 base: paper_fig3.yaml
 overrides:
   - "output.record_replay=false"
@@ -14,99 +14,99 @@ matrix:
   controller:
     model_free: ["controller=!AdaptiveFuzzy {}"]
   task:
-    # manipulability at q(0): 0.1004
-    task_00: ["robot.initial_joint_positions_deg=[30.115, -83.39, -62.743, -59.556, -1.989, -51.137, 84.893]", "surface.stiffness=1019.7", "force_loop.desired_force=3.8", "robot.payload_mass=0.185", "robot.link_mass_scale=[1.016, 1.166, 1.143, 1.05, 1.253, 1.06, 1.169]", "surface.normal=[0.143204, -0.206515, -0.967907]"]
-    # manipulability at q(0): 0.1392
-    task_01: ["robot.initial_joint_positions_deg=[125.963, 82.573, -65.148, -89.804, 148.145, -89.289, 134.224]", "surface.stiffness=694.5", "force_loop.desired_force=17.1", "robot.payload_mass=0.695", "robot.link_mass_scale=[0.784, 0.885, 0.778, 1.059, 1.02, 1.151, 1.266]", "surface.normal=[-0.061694, -0.307506, -0.949544]"]
-    # manipulability at q(0): 0.0312
-    task_02: ["robot.initial_joint_positions_deg=[75.628, -3.524, -122.132, 62.316, -12.312, 59.014, 139.092]", "surface.stiffness=350.5", "force_loop.desired_force=6.49", "robot.payload_mass=1.916", "robot.link_mass_scale=[0.841, 0.859, 1.259, 0.853, 1.119, 1.017, 0.989]", "surface.normal=[-0.038224, 0.020419, -0.999061]"]
-    # manipulability at q(0): 0.0686
-    task_03: ["robot.initial_joint_positions_deg=[94.03, -16.42, -139.35, -66.47, -143.077, -49.878, 11.594]", "surface.stiffness=113.1", "force_loop.desired_force=8.73", "robot.payload_mass=2.894", "robot.link_mass_scale=[0.855, 1.231, 1.031, 0.761, 0.711, 0.879, 0.933]", "surface.normal=[0.069343, -0.177709, -0.981637]"]
-    # manipulability at q(0): 0.0717
-    task_04: ["robot.initial_joint_positions_deg=[-100.903, 25.405, -19.678, 74.857, 115.625, -72.484, -100.306]", "surface.stiffness=166.8", "force_loop.desired_force=16.22", "robot.payload_mass=2.317", "robot.link_mass_scale=[1.215, 1.19, 0.975, 0.962, 1.271, 0.765, 1.179]", "surface.normal=[0.134979, 0.12958, -0.982339]"]
-    # manipulability at q(0): 0.0739
-    task_05: ["robot.initial_joint_positions_deg=[145.255, 61.113, -115.24, -39.904, -152.295, 54.713, -68.973]", "surface.stiffness=3191.2", "force_loop.desired_force=13.14", "robot.payload_mass=0.628", "robot.link_mass_scale=[1.152, 0.797, 1.288, 1.255, 0.786, 1.258, 1.282]", "surface.normal=[0.071169, 0.219703, -0.972967]"]
-    # manipulability at q(0): 0.0276
-    task_06: ["robot.initial_joint_positions_deg=[61.655, -19.336, -72.52, -86.931, -47.814, 14.627, -25.043]", "surface.stiffness=6926.9", "force_loop.desired_force=2.87", "robot.payload_mass=0.032", "robot.link_mass_scale=[0.757, 1.004, 1.01, 1.292, 1.234, 0.979, 0.728]", "surface.normal=[-0.171479, -0.058903, -0.983425]"]
-    # manipulability at q(0): 0.0939
-    task_07: ["robot.initial_joint_positions_deg=[83.171, 39.641, -122.268, 103.902, -147.232, 83.486, 156.951]", "surface.stiffness=8502.8", "force_loop.desired_force=8.25", "robot.payload_mass=1.478", "robot.link_mass_scale=[0.875, 0.775, 0.787, 1.202, 0.9, 1.279, 0.856]", "surface.normal=[0.023987, -0.036481, -0.999046]"]
-    # manipulability at q(0): 0.0274
-    task_08: ["robot.initial_joint_positions_deg=[88.657, 56.411, -65.589, -10.137, 42.024, 69.801, 49.044]", "surface.stiffness=339.5", "force_loop.desired_force=14.67", "robot.payload_mass=0.274", "robot.link_mass_scale=[0.901, 0.793, 1.18, 0.872, 1.277, 1.174, 1.031]", "surface.normal=[0.305636, 0.050167, -0.950826]"]
-    # manipulability at q(0): 0.0890
-    task_09: ["robot.initial_joint_positions_deg=[-74.036, 41.216, -28.909, 61.573, -128.487, 77.444, 82.611]", "surface.stiffness=6315.8", "force_loop.desired_force=11.26", "robot.payload_mass=2.327", "robot.link_mass_scale=[0.777, 1.285, 1.157, 1.134, 0.813, 0.792, 1.24]", "surface.normal=[-0.191287, -0.210252, -0.958751]"]
-    # manipulability at q(0): 0.0221
-    task_10: ["robot.initial_joint_positions_deg=[135.863, 30.689, 140.357, 25.344, -46.717, -23.15, 35.843]", "surface.stiffness=277.2", "force_loop.desired_force=17.01", "robot.payload_mass=0.599", "robot.link_mass_scale=[0.955, 1.266, 0.752, 0.984, 1.021, 0.909, 0.889]", "surface.normal=[-0.110528, -0.281394, -0.953206]"]
-    # manipulability at q(0): 0.0946
-    task_11: ["robot.initial_joint_positions_deg=[140.097, -23.68, -41.438, 82.001, 13.551, -60.593, -135.733]", "surface.stiffness=1057.7", "force_loop.desired_force=12.83", "robot.payload_mass=1.014", "robot.link_mass_scale=[1.281, 1.173, 1.3, 0.802, 0.941, 1.032, 0.903]", "surface.normal=[0.222355, -0.145617, -0.96403]"]
-    # manipulability at q(0): 0.1164
-    task_12: ["robot.initial_joint_positions_deg=[103.646, 84.962, -10.859, 104.927, -149.069, 70.926, -1.865]", "surface.stiffness=845.5", "force_loop.desired_force=2.87", "robot.payload_mass=1.531", "robot.link_mass_scale=[0.763, 1.216, 1.182, 1.12, 1.029, 0.987, 0.925]", "surface.normal=[-0.01202, 0.0328, -0.99939]"]
-    # manipulability at q(0): 0.0515
-    task_13: ["robot.initial_joint_positions_deg=[109.075, 50.321, 85.672, -60.237, 151.031, 26.075, 152.183]", "surface.stiffness=635.2", "force_loop.desired_force=13.26", "robot.payload_mass=2.167", "robot.link_mass_scale=[0.944, 0.961, 0.797, 0.957, 0.947, 1.093, 1.127]", "surface.normal=[-0.287987, 0.048884, -0.956386]"]
-    # manipulability at q(0): 0.0744
-    task_14: ["robot.initial_joint_positions_deg=[86.107, 12.168, -15.85, -99.053, -86.149, 48.595, 111.739]", "surface.stiffness=268.6", "force_loop.desired_force=11.63", "robot.payload_mass=0.994", "robot.link_mass_scale=[0.857, 0.762, 1.13, 0.704, 0.982, 0.9, 1.196]", "surface.normal=[0.026129, 0.197918, -0.97987]"]
-    # manipulability at q(0): 0.0244
-    task_15: ["robot.initial_joint_positions_deg=[36.684, -6.285, -101.786, -89.384, -36.795, -60.571, 96.775]", "surface.stiffness=187.3", "force_loop.desired_force=18.69", "robot.payload_mass=0.022", "robot.link_mass_scale=[0.709, 1.15, 0.794, 0.753, 1.29, 1.141, 0.742]", "surface.normal=[-0.075496, -0.226408, -0.971102]"]
-    # manipulability at q(0): 0.0811
-    task_16: ["robot.initial_joint_positions_deg=[114.428, -15.789, -139.472, -63.014, 76.585, -90.352, 106.057]", "surface.stiffness=8762.8", "force_loop.desired_force=10.38", "robot.payload_mass=1.352", "robot.link_mass_scale=[0.919, 1.066, 1.159, 1.295, 0.736, 0.729, 0.758]", "surface.normal=[-0.023504, 0.019802, -0.999528]"]
-    # manipulability at q(0): 0.1127
-    task_17: ["robot.initial_joint_positions_deg=[42.457, -61.285, -108.293, 47.622, 47.458, 103.561, 32.617]", "surface.stiffness=641.7", "force_loop.desired_force=16.37", "robot.payload_mass=1.095", "robot.link_mass_scale=[1.106, 1.011, 0.915, 1.271, 1.205, 1.283, 1.06]", "surface.normal=[-0.240294, 0.062593, -0.96868]"]
-    # manipulability at q(0): 0.0598
-    task_18: ["robot.initial_joint_positions_deg=[82.61, -14.76, -141.05, 100.038, 51.027, -62.161, -73.115]", "surface.stiffness=235.1", "force_loop.desired_force=3.84", "robot.payload_mass=0.229", "robot.link_mass_scale=[0.955, 1.264, 1.215, 1.292, 1.265, 0.935, 1.115]", "surface.normal=[0.16046, 0.037166, -0.986342]"]
-    # manipulability at q(0): 0.0502
-    task_19: ["robot.initial_joint_positions_deg=[132.761, -64.01, 122.213, 68.824, -89.329, -22.944, -136.738]", "surface.stiffness=458.4", "force_loop.desired_force=7.14", "robot.payload_mass=2.703", "robot.link_mass_scale=[1.228, 1.214, 1.18, 0.958, 1.22, 0.724, 1.229]", "surface.normal=[-0.177928, 0.021677, -0.983805]"]
-    # manipulability at q(0): 0.0266
-    task_20: ["robot.initial_joint_positions_deg=[-61.456, -19.053, -42.273, -30.475, -35.639, -82.055, -12.623]", "surface.stiffness=816.5", "force_loop.desired_force=5.23", "robot.payload_mass=1.062", "robot.link_mass_scale=[1.184, 0.79, 1.241, 1.033, 0.96, 0.968, 0.812]", "surface.normal=[0.056601, 0.197982, -0.97857]"]
-    # manipulability at q(0): 0.0953
-    task_21: ["robot.initial_joint_positions_deg=[52.77, 65.884, 113.461, 33.339, -88.522, 83.546, -49.139]", "surface.stiffness=3431.0", "force_loop.desired_force=18.3", "robot.payload_mass=0.732", "robot.link_mass_scale=[0.983, 1.182, 1.194, 1.096, 1.268, 0.814, 0.966]", "surface.normal=[-0.039276, 0.002698, -0.999225]"]
-    # manipulability at q(0): 0.0605
-    task_22: ["robot.initial_joint_positions_deg=[-141.607, -66.847, 117.394, -70.196, -110.902, -17.8, -38.218]", "surface.stiffness=115.3", "force_loop.desired_force=3.12", "robot.payload_mass=0.246", "robot.link_mass_scale=[0.904, 0.91, 0.851, 0.909, 0.86, 0.748, 0.783]", "surface.normal=[-0.201848, -0.009414, -0.979372]"]
-    # manipulability at q(0): 0.0250
-    task_23: ["robot.initial_joint_positions_deg=[-10.922, 10.73, -87.208, 61.39, 118.169, 100.906, -12.692]", "surface.stiffness=135.4", "force_loop.desired_force=3.74", "robot.payload_mass=1.467", "robot.link_mass_scale=[1.238, 1.087, 1.033, 1.166, 0.714, 0.88, 0.852]", "surface.normal=[0.092493, 0.091259, -0.991522]"]
-    # manipulability at q(0): 0.0696
-    task_24: ["robot.initial_joint_positions_deg=[-16.828, 57.984, 109.185, -26.785, -134.995, -73.005, 156.866]", "surface.stiffness=282.7", "force_loop.desired_force=6.15", "robot.payload_mass=2.39", "robot.link_mass_scale=[1.078, 1.003, 1.133, 0.855, 0.814, 0.925, 1.02]", "surface.normal=[-0.029052, -0.026059, -0.999238]"]
-    # manipulability at q(0): 0.1325
-    task_25: ["robot.initial_joint_positions_deg=[-43.353, -69.579, 61.775, -58.667, 51.913, -95.141, 13.932]", "surface.stiffness=2566.8", "force_loop.desired_force=7.33", "robot.payload_mass=1.296", "robot.link_mass_scale=[1.105, 0.978, 0.938, 1.027, 0.759, 1.218, 0.822]", "surface.normal=[0.106972, -0.09861, -0.98936]"]
-    # manipulability at q(0): 0.0818
-    task_26: ["robot.initial_joint_positions_deg=[-150.798, -65.153, 96.94, 63.128, 74.897, -33.827, -30.743]", "surface.stiffness=8925.9", "force_loop.desired_force=19.39", "robot.payload_mass=1.626", "robot.link_mass_scale=[1.192, 1.163, 1.185, 0.912, 0.899, 1.103, 1.024]", "surface.normal=[0.170646, -0.03315, -0.984775]"]
-    # manipulability at q(0): 0.0937
-    task_27: ["robot.initial_joint_positions_deg=[-0.91, 62.91, -31.594, 91.393, 23.991, -15.697, 92.199]", "surface.stiffness=7467.3", "force_loop.desired_force=12.86", "robot.payload_mass=2.193", "robot.link_mass_scale=[1.271, 1.242, 1.135, 1.017, 1.031, 0.859, 1.222]", "surface.normal=[0.034857, 0.108445, -0.993491]"]
-    # manipulability at q(0): 0.0750
-    task_28: ["robot.initial_joint_positions_deg=[144.671, 35.915, -60.557, 70.981, -35.361, -44.807, -70.212]", "surface.stiffness=236.7", "force_loop.desired_force=2.75", "robot.payload_mass=2.166", "robot.link_mass_scale=[1.233, 0.863, 0.822, 0.705, 1.071, 0.871, 1.08]", "surface.normal=[-0.035238, -0.0475, -0.99825]"]
-    # manipulability at q(0): 0.0661
-    task_29: ["robot.initial_joint_positions_deg=[37.345, -28.247, 98.761, 70.618, 102.184, 76.179, -112.006]", "surface.stiffness=6595.0", "force_loop.desired_force=2.73", "robot.payload_mass=0.566", "robot.link_mass_scale=[0.953, 0.913, 0.883, 0.914, 1.277, 0.74, 0.773]", "surface.normal=[0.270268, -0.126002, -0.954504]"]
-    # manipulability at q(0): 0.1335
-    task_30: ["robot.initial_joint_positions_deg=[-28.812, -71.411, -104.493, -82.794, -75.907, -74.741, -107.694]", "surface.stiffness=2011.5", "force_loop.desired_force=13.92", "robot.payload_mass=1.082", "robot.link_mass_scale=[1.23, 1.127, 1.017, 0.776, 0.852, 1.003, 0.891]", "surface.normal=[-0.004143, 0.272977, -0.962012]"]
-    # manipulability at q(0): 0.0317
-    task_31: ["robot.initial_joint_positions_deg=[6.672, -56.554, 36.052, 23.104, 129.096, -31.392, -152.528]", "surface.stiffness=879.5", "force_loop.desired_force=19.9", "robot.payload_mass=0.543", "robot.link_mass_scale=[1.125, 0.966, 0.852, 0.925, 0.808, 0.805, 1.053]", "surface.normal=[0.02145, -0.101005, -0.994655]"]
-    # manipulability at q(0): 0.0618
-    task_32: ["robot.initial_joint_positions_deg=[-129.801, 39.83, 150.482, -54.562, -74.895, 45.402, 11.601]", "surface.stiffness=6318.4", "force_loop.desired_force=7.86", "robot.payload_mass=1.881", "robot.link_mass_scale=[1.139, 1.216, 1.26, 1.066, 1.188, 0.962, 1.093]", "surface.normal=[0.042709, -0.188632, -0.981119]"]
-    # manipulability at q(0): 0.0998
-    task_33: ["robot.initial_joint_positions_deg=[-53.691, -54.143, 85.773, 43.881, -93.649, -77.429, 105.501]", "surface.stiffness=101.8", "force_loop.desired_force=14.48", "robot.payload_mass=2.717", "robot.link_mass_scale=[0.856, 1.255, 1.145, 0.851, 0.734, 0.973, 1.117]", "surface.normal=[0.010026, 0.337456, -0.941288]"]
-    # manipulability at q(0): 0.0856
-    task_34: ["robot.initial_joint_positions_deg=[73.56, 29.718, 2.991, 77.652, 10.305, 100.875, 105.233]", "surface.stiffness=236.0", "force_loop.desired_force=17.26", "robot.payload_mass=0.101", "robot.link_mass_scale=[1.294, 1.124, 1.24, 1.019, 1.063, 1.224, 1.282]", "surface.normal=[-0.179827, -0.18238, -0.966644]"]
-    # manipulability at q(0): 0.0949
-    task_35: ["robot.initial_joint_positions_deg=[44.544, 79.118, 70.304, 39.596, 87.184, 57.089, -29.776]", "surface.stiffness=404.1", "force_loop.desired_force=8.13", "robot.payload_mass=1.123", "robot.link_mass_scale=[0.873, 1.205, 0.764, 0.785, 0.981, 0.817, 1.107]", "surface.normal=[-0.155432, 0.063402, -0.98581]"]
-    # manipulability at q(0): 0.0999
-    task_36: ["robot.initial_joint_positions_deg=[21.135, 17.474, 151.234, 93.491, 82.229, 96.679, -32.004]", "surface.stiffness=8408.9", "force_loop.desired_force=15.77", "robot.payload_mass=2.059", "robot.link_mass_scale=[1.18, 1.285, 1.005, 0.833, 1.015, 1.135, 0.949]", "surface.normal=[-0.078812, 0.080678, -0.993619]"]
-    # manipulability at q(0): 0.0930
-    task_37: ["robot.initial_joint_positions_deg=[-129.969, 93.696, -139.62, -34.56, 130.096, 65.732, -64.214]", "surface.stiffness=1858.7", "force_loop.desired_force=12.33", "robot.payload_mass=1.582", "robot.link_mass_scale=[0.816, 1.23, 0.985, 1.02, 1.261, 1.067, 0.723]", "surface.normal=[0.278573, 0.00976, -0.960366]"]
-    # manipulability at q(0): 0.1110
-    task_38: ["robot.initial_joint_positions_deg=[-46.383, 77.015, 94.82, 56.422, -92.28, -52.934, 27.415]", "surface.stiffness=5766.7", "force_loop.desired_force=18.96", "robot.payload_mass=2.602", "robot.link_mass_scale=[1.066, 1.014, 0.872, 0.988, 0.776, 0.778, 0.835]", "surface.normal=[-0.133827, -0.069086, -0.988594]"]
-    # manipulability at q(0): 0.0356
-    task_39: ["robot.initial_joint_positions_deg=[124.11, 37.655, -3.819, 46.155, -43.508, -15.479, -42.259]", "surface.stiffness=228.9", "force_loop.desired_force=19.12", "robot.payload_mass=2.897", "robot.link_mass_scale=[1.14, 0.748, 1.272, 0.971, 1.128, 1.25, 1.039]", "surface.normal=[0.145883, 0.132494, -0.980389]"]
-    # manipulability at q(0): 0.0717
-    task_40: ["robot.initial_joint_positions_deg=[53.293, -54.296, -116.45, -82.547, 11.82, -20.101, 10.197]", "surface.stiffness=462.3", "force_loop.desired_force=3.18", "robot.payload_mass=1.306", "robot.link_mass_scale=[0.826, 0.71, 1.04, 1.07, 0.982, 1.188, 1.261]", "surface.normal=[-9.4e-05, -0.000921, -1.0]"]
-    # manipulability at q(0): 0.0589
-    task_41: ["robot.initial_joint_positions_deg=[75.929, -8.552, -55.903, 71.613, 94.738, 101.505, 36.481]", "surface.stiffness=150.1", "force_loop.desired_force=15.87", "robot.payload_mass=0.957", "robot.link_mass_scale=[0.938, 0.855, 1.254, 0.77, 0.863, 1.07, 0.943]", "surface.normal=[-0.05256, -0.02013, -0.998415]"]
-    # manipulability at q(0): 0.0404
-    task_42: ["robot.initial_joint_positions_deg=[-152.334, 60.197, 77.434, 14.155, -85.514, -82.11, 117.918]", "surface.stiffness=2617.2", "force_loop.desired_force=17.28", "robot.payload_mass=2.841", "robot.link_mass_scale=[1.13, 0.862, 1.29, 0.967, 1.239, 1.171, 0.782]", "surface.normal=[0.007191, 0.029205, -0.999548]"]
-    # manipulability at q(0): 0.0449
-    task_43: ["robot.initial_joint_positions_deg=[-32.136, -29.903, 55.616, -99.287, 35.578, 13.059, 117.613]", "surface.stiffness=3858.7", "force_loop.desired_force=4.85", "robot.payload_mass=1.683", "robot.link_mass_scale=[0.912, 1.277, 0.994, 0.76, 1.211, 1.129, 0.957]", "surface.normal=[-0.064822, -0.044777, -0.996892]"]
-    # manipulability at q(0): 0.1148
-    task_44: ["robot.initial_joint_positions_deg=[-21.856, 87.285, 104.408, -72.178, -134.301, -33.924, -151.257]", "surface.stiffness=4571.6", "force_loop.desired_force=8.3", "robot.payload_mass=1.515", "robot.link_mass_scale=[1.057, 0.841, 0.732, 0.979, 1.095, 1.045, 0.872]", "surface.normal=[-0.035016, 0.01291, -0.999303]"]
-    # manipulability at q(0): 0.1134
-    task_45: ["robot.initial_joint_positions_deg=[-89.195, -29.13, 5.118, 100.268, -60.209, 82.703, -77.287]", "surface.stiffness=2409.7", "force_loop.desired_force=19.87", "robot.payload_mass=2.984", "robot.link_mass_scale=[0.718, 0.926, 1.065, 0.931, 0.901, 1.08, 0.786]", "surface.normal=[-0.005901, 0.066849, -0.997746]"]
-    # manipulability at q(0): 0.1240
-    task_46: ["robot.initial_joint_positions_deg=[75.887, 83.221, 101.697, -100.16, 137.643, 99.687, -14.274]", "surface.stiffness=499.3", "force_loop.desired_force=12.43", "robot.payload_mass=2.568", "robot.link_mass_scale=[1.236, 0.733, 1.117, 1.112, 1.111, 0.824, 1.182]", "surface.normal=[0.04692, 0.006716, -0.998876]"]
-    # manipulability at q(0): 0.0441
-    task_47: ["robot.initial_joint_positions_deg=[47.654, -7.243, -123.359, -61.63, 98.612, 59.977, 86.159]", "surface.stiffness=310.5", "force_loop.desired_force=6.82", "robot.payload_mass=0.811", "robot.link_mass_scale=[1.296, 1.038, 1.048, 0.939, 0.982, 0.714, 0.855]", "surface.normal=[-0.060089, 0.044745, -0.99719]"]
+    # manipulability at q(0): 0.1088
+    task_00: ["robot.initial_joint_positions_deg=[150.55, 58.716, -30.378, 52.349, -118.038, -89.491, 72.528]", "surface.stiffness=7543.2", "force_loop.desired_force=13.77", "robot.payload_mass=1.539", "robot.link_mass_scale=[1.004, 1.17, 0.964, 1.182, 1.114, 1.008, 1.148]", "surface.normal=[-0.18375, 0.033692, -0.982395]"]
+    # manipulability at q(0): 0.0700
+    task_01: ["robot.initial_joint_positions_deg=[41.631, 33.805, -152.057, -54.164, -57.988, 93.943, 107.456]", "surface.stiffness=282.9", "force_loop.desired_force=11.99", "robot.payload_mass=1.451", "robot.link_mass_scale=[0.774, 1.103, 0.854, 1.027, 1.086, 0.746, 1.221]", "surface.normal=[0.091466, -0.05034, -0.994535]"]
+    # manipulability at q(0): 0.0527
+    task_02: ["robot.initial_joint_positions_deg=[-85.853, 32.339, -125.203, 27.658, 45.499, -85.904, -79.237]", "surface.stiffness=133.7", "force_loop.desired_force=5.09", "robot.payload_mass=1.944", "robot.link_mass_scale=[0.719, 0.861, 1.287, 0.762, 1.025, 1.204, 1.134]", "surface.normal=[-0.124315, 0.064528, -0.990142]"]
+    # manipulability at q(0): 0.0658
+    task_03: ["robot.initial_joint_positions_deg=[-126.703, -38.482, -27.431, 41.707, -24.407, -36.773, 143.929]", "surface.stiffness=138.7", "force_loop.desired_force=9.27", "robot.payload_mass=2.86", "robot.link_mass_scale=[1.174, 0.999, 1.078, 1.128, 1.119, 0.92, 1.216]", "surface.normal=[0.049796, -0.238205, -0.969938]"]
+    # manipulability at q(0): 0.0926
+    task_04: ["robot.initial_joint_positions_deg=[36.417, -69.804, 34.87, -52.651, 12.317, 27.263, -87.766]", "surface.stiffness=2708.5", "force_loop.desired_force=7.37", "robot.payload_mass=0.074", "robot.link_mass_scale=[0.923, 0.83, 1.151, 1.249, 0.909, 0.722, 0.872]", "surface.normal=[0.039567, -0.162301, -0.985948]"]
+    # manipulability at q(0): 0.0571
+    task_05: ["robot.initial_joint_positions_deg=[-140.275, -35.249, 54.594, -58.613, 137.323, -31.735, 93.615]", "surface.stiffness=1479.3", "force_loop.desired_force=6.96", "robot.payload_mass=0.435", "robot.link_mass_scale=[1.19, 1.163, 0.732, 1.277, 1.059, 1.086, 1.141]", "surface.normal=[-0.055715, -0.005555, -0.998431]"]
+    # manipulability at q(0): 0.0268
+    task_06: ["robot.initial_joint_positions_deg=[-4.456, 67.456, -53.538, 12.909, 132.436, 40.28, -8.257]", "surface.stiffness=1145.3", "force_loop.desired_force=17.17", "robot.payload_mass=0.628", "robot.link_mass_scale=[0.904, 1.185, 1.152, 0.822, 0.765, 1.15, 1.047]", "surface.normal=[-0.005193, -0.250685, -0.968055]"]
+    # manipulability at q(0): 0.1068
+    task_07: ["robot.initial_joint_positions_deg=[-61.101, 56.143, -33.211, -39.491, -124.651, 95.376, 112.214]", "surface.stiffness=3924.7", "force_loop.desired_force=18.49", "robot.payload_mass=1.706", "robot.link_mass_scale=[0.767, 0.712, 0.878, 0.809, 1.005, 0.814, 1.13]", "surface.normal=[0.119578, 0.034831, -0.992214]"]
+    # manipulability at q(0): 0.1202
+    task_08: ["robot.initial_joint_positions_deg=[-60.424, 91.124, 148.239, -84.411, -16.434, -63.325, 124.898]", "surface.stiffness=2974.0", "force_loop.desired_force=16.98", "robot.payload_mass=0.047", "robot.link_mass_scale=[0.984, 1.01, 1.247, 0.889, 0.746, 1.082, 1.061]", "surface.normal=[0.3246, 0.058323, -0.944051]"]
+    # manipulability at q(0): 0.0844
+    task_09: ["robot.initial_joint_positions_deg=[-83.435, 33.442, -134.849, 103.256, 114.449, 57.751, -104.7]", "surface.stiffness=1417.8", "force_loop.desired_force=12.96", "robot.payload_mass=2.919", "robot.link_mass_scale=[0.813, 0.718, 1.023, 0.781, 0.922, 0.928, 0.811]", "surface.normal=[0.102534, -0.21433, -0.971365]"]
+    # manipulability at q(0): 0.0567
+    task_10: ["robot.initial_joint_positions_deg=[68.157, 54.255, -35.682, -21.425, 152.287, 74.739, -55.713]", "surface.stiffness=1513.7", "force_loop.desired_force=11.9", "robot.payload_mass=0.27", "robot.link_mass_scale=[0.804, 1.177, 1.113, 0.852, 1.035, 1.256, 1.162]", "surface.normal=[-0.15362, -0.049078, -0.98691]"]
+    # manipulability at q(0): 0.0771
+    task_11: ["robot.initial_joint_positions_deg=[48.453, -77.084, -63.918, 53.301, -81.597, -31.881, -132.962]", "surface.stiffness=737.9", "force_loop.desired_force=12.73", "robot.payload_mass=1.89", "robot.link_mass_scale=[0.81, 1.206, 0.836, 0.741, 0.821, 1.014, 0.74]", "surface.normal=[-0.337042, 0.018839, -0.941301]"]
+    # manipulability at q(0): 0.0205
+    task_12: ["robot.initial_joint_positions_deg=[18.775, -27.76, -5.591, -34.033, 24.259, 14.098, -117.605]", "surface.stiffness=5048.2", "force_loop.desired_force=8.25", "robot.payload_mass=0.697", "robot.link_mass_scale=[1.082, 1.017, 0.708, 1.082, 0.755, 0.754, 1.134]", "surface.normal=[0.10987, -0.112984, -0.987503]"]
+    # manipulability at q(0): 0.0414
+    task_13: ["robot.initial_joint_positions_deg=[-13.264, -27.982, 107.597, 80.848, -138.298, 13.485, 146.119]", "surface.stiffness=3080.9", "force_loop.desired_force=11.34", "robot.payload_mass=2.668", "robot.link_mass_scale=[0.944, 0.959, 1.006, 0.903, 1.112, 1.289, 1.224]", "surface.normal=[-0.15277, -0.181926, -0.971372]"]
+    # manipulability at q(0): 0.1386
+    task_14: ["robot.initial_joint_positions_deg=[55.294, 103.764, 117.242, -62.355, -17.93, 101.782, -33.229]", "surface.stiffness=2567.5", "force_loop.desired_force=2.71", "robot.payload_mass=2.349", "robot.link_mass_scale=[1.124, 1.179, 1.144, 1.113, 1.043, 1.118, 0.882]", "surface.normal=[0.060214, -0.146471, -0.987381]"]
+    # manipulability at q(0): 0.0637
+    task_15: ["robot.initial_joint_positions_deg=[84.855, -42.728, -44.91, -92.317, -6.336, -6.908, 148.841]", "surface.stiffness=1688.1", "force_loop.desired_force=14.75", "robot.payload_mass=0.968", "robot.link_mass_scale=[1.298, 0.84, 0.994, 1.081, 0.739, 0.884, 1.238]", "surface.normal=[-0.170879, 0.171549, -0.970243]"]
+    # manipulability at q(0): 0.0458
+    task_16: ["robot.initial_joint_positions_deg=[7.683, -35.148, -12.597, 35.709, 144.389, 29.825, -48.029]", "surface.stiffness=229.6", "force_loop.desired_force=9.67", "robot.payload_mass=1.388", "robot.link_mass_scale=[1.102, 1.169, 1.103, 0.907, 1.16, 0.886, 1.151]", "surface.normal=[-0.097672, 0.006331, -0.995199]"]
+    # manipulability at q(0): 0.0662
+    task_17: ["robot.initial_joint_positions_deg=[-7.059, -28.1, 61.617, -69.502, 36.473, 80.558, 95.636]", "surface.stiffness=2171.2", "force_loop.desired_force=4.36", "robot.payload_mass=0.439", "robot.link_mass_scale=[0.763, 0.979, 0.806, 1.259, 1.296, 1.114, 0.897]", "surface.normal=[-0.217604, 0.175924, -0.960052]"]
+    # manipulability at q(0): 0.0765
+    task_18: ["robot.initial_joint_positions_deg=[-18.911, -58.668, -87.49, 40.479, -81.375, -47.234, 55.358]", "surface.stiffness=6417.6", "force_loop.desired_force=13.3", "robot.payload_mass=0.841", "robot.link_mass_scale=[0.926, 1.2, 1.256, 1.283, 0.915, 0.872, 1.104]", "surface.normal=[0.15563, -0.01263, -0.987735]"]
+    # manipulability at q(0): 0.0304
+    task_19: ["robot.initial_joint_positions_deg=[-144.879, 3.255, 8.304, -36.37, 99.424, 56.804, 143.33]", "surface.stiffness=735.6", "force_loop.desired_force=10.08", "robot.payload_mass=1.49", "robot.link_mass_scale=[0.98, 0.811, 1.106, 1.227, 1.214, 0.934, 1.163]", "surface.normal=[-0.022968, -0.056499, -0.998138]"]
+    # manipulability at q(0): 0.0227
+    task_20: ["robot.initial_joint_positions_deg=[78.737, -27.868, -88.432, 29.379, 51.115, -25.899, -151.86]", "surface.stiffness=4832.3", "force_loop.desired_force=13.14", "robot.payload_mass=1.482", "robot.link_mass_scale=[1.259, 1.142, 0.949, 1.213, 0.853, 1.21, 1.161]", "surface.normal=[0.084534, 0.230204, -0.969464]"]
+    # manipulability at q(0): 0.1349
+    task_21: ["robot.initial_joint_positions_deg=[32.866, -82.351, -45.378, -53.244, 88.758, -83.662, -98.779]", "surface.stiffness=5538.5", "force_loop.desired_force=3.89", "robot.payload_mass=2.539", "robot.link_mass_scale=[1.015, 1.05, 1.022, 0.978, 1.171, 0.963, 0.727]", "surface.normal=[-0.151313, -0.22195, -0.963246]"]
+    # manipulability at q(0): 0.1383
+    task_22: ["robot.initial_joint_positions_deg=[8.571, 94.501, 21.466, 61.447, -137.554, -74.823, -35.383]", "surface.stiffness=191.6", "force_loop.desired_force=14.93", "robot.payload_mass=1.889", "robot.link_mass_scale=[0.793, 1.207, 0.876, 0.917, 1.246, 0.782, 1.06]", "surface.normal=[-0.161571, 0.203793, -0.96559]"]
+    # manipulability at q(0): 0.1173
+    task_23: ["robot.initial_joint_positions_deg=[-56.79, 56.186, -98.935, -81.215, -50.804, -86.647, -3.947]", "surface.stiffness=8867.6", "force_loop.desired_force=17.04", "robot.payload_mass=2.441", "robot.link_mass_scale=[1.198, 1.107, 1.029, 0.88, 0.898, 0.969, 0.813]", "surface.normal=[0.226224, 0.165503, -0.959912]"]
+    # manipulability at q(0): 0.0712
+    task_24: ["robot.initial_joint_positions_deg=[131.068, 37.003, -45.452, 71.866, 90.357, 58.871, -103.695]", "surface.stiffness=7598.5", "force_loop.desired_force=17.5", "robot.payload_mass=1.746", "robot.link_mass_scale=[0.972, 0.813, 1.16, 1.02, 1.069, 0.779, 0.966]", "surface.normal=[-0.120446, 0.031268, -0.992227]"]
+    # manipulability at q(0): 0.0437
+    task_25: ["robot.initial_joint_positions_deg=[39.495, -16.659, -68.126, -87.585, -7.047, 70.182, -120.081]", "surface.stiffness=4481.2", "force_loop.desired_force=5.61", "robot.payload_mass=0.915", "robot.link_mass_scale=[1.294, 1.21, 0.987, 1.268, 1.253, 0.854, 0.971]", "surface.normal=[-0.164156, -0.049557, -0.985189]"]
+    # manipulability at q(0): 0.1283
+    task_26: ["robot.initial_joint_positions_deg=[145.237, 102.76, 47.24, 55.281, -4.791, 71.723, 105.453]", "surface.stiffness=946.8", "force_loop.desired_force=6.12", "robot.payload_mass=0.852", "robot.link_mass_scale=[0.853, 1.125, 0.703, 1.28, 0.982, 1.166, 1.176]", "surface.normal=[0.018828, 0.117929, -0.992843]"]
+    # manipulability at q(0): 0.1434
+    task_27: ["robot.initial_joint_positions_deg=[30.287, -105.061, -143.497, 87.077, -78.321, 84.279, 49.922]", "surface.stiffness=178.1", "force_loop.desired_force=16.18", "robot.payload_mass=1.621", "robot.link_mass_scale=[1.198, 1.179, 0.813, 0.736, 0.744, 0.904, 1.128]", "surface.normal=[0.102261, -0.192469, -0.97596]"]
+    # manipulability at q(0): 0.0442
+    task_28: ["robot.initial_joint_positions_deg=[96.184, -28.729, -49.568, 25.028, 56.06, 91.069, 152.324]", "surface.stiffness=407.7", "force_loop.desired_force=15.31", "robot.payload_mass=2.912", "robot.link_mass_scale=[0.963, 1.139, 1.261, 0.957, 1.252, 1.244, 1.269]", "surface.normal=[-0.144515, 0.130624, -0.980843]"]
+    # manipulability at q(0): 0.0367
+    task_29: ["robot.initial_joint_positions_deg=[6.29, 2.685, -130.287, 82.476, 108.914, -35.485, 40.743]", "surface.stiffness=509.3", "force_loop.desired_force=19.39", "robot.payload_mass=0.094", "robot.link_mass_scale=[1.277, 1.051, 1.234, 1.126, 0.752, 1.285, 1.242]", "surface.normal=[0.049557, 0.105436, -0.99319]"]
+    # manipulability at q(0): 0.1252
+    task_30: ["robot.initial_joint_positions_deg=[78.717, 59.624, -45.346, -54.392, 150.963, -57.207, -66.93]", "surface.stiffness=378.0", "force_loop.desired_force=14.43", "robot.payload_mass=1.232", "robot.link_mass_scale=[0.765, 1.076, 0.959, 0.895, 0.933, 0.815, 0.947]", "surface.normal=[-0.118146, 0.108979, -0.986998]"]
+    # manipulability at q(0): 0.0208
+    task_31: ["robot.initial_joint_positions_deg=[-124.885, 33.931, 146.968, 29.64, -35.827, -13.125, 93.284]", "surface.stiffness=100.6", "force_loop.desired_force=2.91", "robot.payload_mass=2.086", "robot.link_mass_scale=[0.891, 1.131, 1.23, 0.937, 0.949, 1.026, 1.147]", "surface.normal=[0.107592, 0.009695, -0.994148]"]
+    # manipulability at q(0): 0.1456
+    task_32: ["robot.initial_joint_positions_deg=[-27.342, 89.958, 138.079, -82.028, 88.802, -91.251, -69.562]", "surface.stiffness=1002.4", "force_loop.desired_force=18.9", "robot.payload_mass=2.208", "robot.link_mass_scale=[0.964, 0.879, 0.804, 1.08, 0.864, 0.704, 0.952]", "surface.normal=[-0.297247, -0.121308, -0.947063]"]
+    # manipulability at q(0): 0.1181
+    task_33: ["robot.initial_joint_positions_deg=[112.41, 92.206, -129.379, -75.163, -112.045, -45.112, 92.517]", "surface.stiffness=399.2", "force_loop.desired_force=8.25", "robot.payload_mass=2.987", "robot.link_mass_scale=[1.093, 0.81, 0.719, 1.042, 1.002, 0.941, 0.878]", "surface.normal=[0.182044, 0.030432, -0.982819]"]
+    # manipulability at q(0): 0.0723
+    task_34: ["robot.initial_joint_positions_deg=[-120.796, 58.601, 8.807, 30.103, 120.147, 68.581, -35.153]", "surface.stiffness=655.0", "force_loop.desired_force=18.18", "robot.payload_mass=0.965", "robot.link_mass_scale=[0.779, 1.228, 1.25, 0.938, 1.073, 1.079, 1.213]", "surface.normal=[0.12584, 0.090042, -0.987956]"]
+    # manipulability at q(0): 0.0387
+    task_35: ["robot.initial_joint_positions_deg=[-104.503, 42.088, -107.614, -23.877, 99.615, -49.494, 134.007]", "surface.stiffness=163.5", "force_loop.desired_force=14.67", "robot.payload_mass=2.243", "robot.link_mass_scale=[1.05, 0.78, 1.201, 1.28, 0.975, 1.051, 0.824]", "surface.normal=[-0.104899, -0.210239, -0.972006]"]
+    # manipulability at q(0): 0.0233
+    task_36: ["robot.initial_joint_positions_deg=[-119.046, -19.274, 136.719, 59.55, 101.082, 24.468, -60.601]", "surface.stiffness=178.8", "force_loop.desired_force=13.11", "robot.payload_mass=0.39", "robot.link_mass_scale=[1.181, 0.97, 0.893, 1.018, 0.95, 0.91, 1.216]", "surface.normal=[0.003719, -0.023805, -0.99971]"]
+    # manipulability at q(0): 0.0892
+    task_37: ["robot.initial_joint_positions_deg=[-138.932, 34.577, -81.433, -72.8, 67.651, 76.298, -128.175]", "surface.stiffness=642.7", "force_loop.desired_force=9.97", "robot.payload_mass=0.722", "robot.link_mass_scale=[1.007, 1.0, 1.083, 1.116, 0.9, 0.727, 1.223]", "surface.normal=[0.079929, 0.101537, -0.991616]"]
+    # manipulability at q(0): 0.0331
+    task_38: ["robot.initial_joint_positions_deg=[116.605, -6.323, 129.581, 89.654, 36.567, -34.05, -65.014]", "surface.stiffness=1849.4", "force_loop.desired_force=2.03", "robot.payload_mass=1.626", "robot.link_mass_scale=[0.779, 1.29, 1.055, 0.904, 0.709, 0.874, 1.014]", "surface.normal=[0.03948, -0.006724, -0.999198]"]
+    # manipulability at q(0): 0.0505
+    task_39: ["robot.initial_joint_positions_deg=[-25.1, -31.712, 108.855, 34.733, -40.578, -65.989, 119.309]", "surface.stiffness=143.4", "force_loop.desired_force=5.57", "robot.payload_mass=2.008", "robot.link_mass_scale=[0.968, 0.853, 1.243, 0.707, 1.229, 0.795, 1.288]", "surface.normal=[-0.302072, -0.050343, -0.951955]"]
+    # manipulability at q(0): 0.0781
+    task_40: ["robot.initial_joint_positions_deg=[-122.789, -60.552, 51.895, -100.71, 6.775, -49.433, 104.492]", "surface.stiffness=5126.5", "force_loop.desired_force=4.25", "robot.payload_mass=2.528", "robot.link_mass_scale=[1.196, 0.851, 1.122, 1.107, 0.992, 0.762, 1.213]", "surface.normal=[-0.186525, 0.081997, -0.979022]"]
+    # manipulability at q(0): 0.0738
+    task_41: ["robot.initial_joint_positions_deg=[-46.841, -69.173, 2.014, -54.915, -6.117, 10.049, -143.901]", "surface.stiffness=275.5", "force_loop.desired_force=17.86", "robot.payload_mass=1.158", "robot.link_mass_scale=[1.013, 1.135, 1.078, 0.913, 1.139, 0.944, 0.725]", "surface.normal=[-0.192371, -0.035341, -0.980686]"]
+    # manipulability at q(0): 0.0431
+    task_42: ["robot.initial_joint_positions_deg=[41.809, -36.137, 133.122, -25.448, -38.893, -56.961, 74.569]", "surface.stiffness=332.4", "force_loop.desired_force=12.56", "robot.payload_mass=2.521", "robot.link_mass_scale=[1.198, 0.727, 0.815, 0.805, 1.182, 1.113, 0.758]", "surface.normal=[0.090163, -0.306374, -0.947632]"]
+    # manipulability at q(0): 0.0331
+    task_43: ["robot.initial_joint_positions_deg=[98.334, -55.591, -5.491, -62.234, -94.546, 18.519, -95.851]", "surface.stiffness=215.8", "force_loop.desired_force=6.03", "robot.payload_mass=1.39", "robot.link_mass_scale=[1.007, 0.855, 1.19, 0.82, 1.237, 1.23, 1.118]", "surface.normal=[0.009415, 0.052179, -0.998593]"]
+    # manipulability at q(0): 0.0678
+    task_44: ["robot.initial_joint_positions_deg=[-33.148, 52.642, -7.1, -60.398, -148.057, -13.089, 76.029]", "surface.stiffness=561.3", "force_loop.desired_force=16.29", "robot.payload_mass=2.922", "robot.link_mass_scale=[1.005, 1.176, 0.914, 1.277, 0.92, 0.921, 1.088]", "surface.normal=[-0.082454, 0.0075, -0.996567]"]
+    # manipulability at q(0): 0.0712
+    task_45: ["robot.initial_joint_positions_deg=[67.594, 30.11, -109.661, 54.228, 112.841, 58.219, 59.676]", "surface.stiffness=5643.1", "force_loop.desired_force=14.2", "robot.payload_mass=1.449", "robot.link_mass_scale=[1.155, 0.724, 0.849, 0.754, 1.08, 1.282, 0.823]", "surface.normal=[0.077736, -0.076988, -0.993997]"]
+    # manipulability at q(0): 0.1058
+    task_46: ["robot.initial_joint_positions_deg=[-37.058, -43.087, 61.892, 54.392, -77.764, 81.044, -146.651]", "surface.stiffness=8305.0", "force_loop.desired_force=10.05", "robot.payload_mass=0.351", "robot.link_mass_scale=[0.827, 1.266, 0.774, 0.955, 0.997, 0.705, 1.086]", "surface.normal=[-0.136742, 0.013564, -0.990514]"]
+    # manipulability at q(0): 0.0411
+    task_47: ["robot.initial_joint_positions_deg=[-88.516, 20.91, 52.992, 55.737, 38.294, -43.585, 120.848]", "surface.stiffness=623.8", "force_loop.desired_force=13.24", "robot.payload_mass=1.382", "robot.link_mass_scale=[0.876, 1.009, 0.774, 1.035, 0.926, 0.848, 1.132]", "surface.normal=[0.081927, 0.150204, -0.985255]"]

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from drake_afc.math.adaptive_law import JOINT2
-from drake_afc.math.force_loop import approach_speed_bound, joint_rates_along_normal
+from drake_afc.math.force_loop import approach_speed_bound_at
 from drake_afc.math.null_clamp import unavoidable_joint_speed
 from drake_afc.math.pose_error import orientation_error_angle
 from drake_afc.math.task_state import (
@@ -147,7 +147,7 @@ def planned_task_velocity(desired_velocity: np.ndarray, nominal_velocity: np.nda
     """The task velocity [v; w] (m/s, rad/s, W) the plan asks: the nominal plan's own (``nominal_velocity``, the
     approach toward the surface included) plus the force loop's shift of it along the unit ``normal`` (the desired
     minus the nominal, along n) clipped to +-``speed_bound`` (m/s), the force loop's approach speed bound
-    (force_loop.approach_speed_bound; inf: no clip). What the plan and the force loop may ask by design, whatever
+    (force_loop.approach_speed_bound_at; inf: no clip). What the plan and the force loop may ask by design, whatever
     the loop's filter did. The bound is on the force loop's shift: the plan's own motion along n is the plan."""
     velocity = np.array(desired_velocity, dtype=float)
     shift = float((velocity[:3] - np.asarray(nominal_velocity, dtype=float)[:3]) @ normal)
@@ -172,14 +172,15 @@ _JOINT2_KEYS = ("joint2_unavoidable_velocity_max_after_1s_rad_per_s", "joint2_ve
 
 def approach_bound_of(scenario, velocity_limits: np.ndarray):
     """The ``approach`` argument of :func:`joint2_hold_metrics` for ``scenario``: (velocity limits (rad/s), the force
-    loop's approach_speed_fraction, the joint its controller's null task holds (N2: joint 2) or None, N2's min |Z_2|),
-    as drake_afc.diagram gives its adaptation; None without a force loop or without the bound."""
+    loop's approach_speed_fraction, the joint its controller's null task holds (N2: joint 2) or None, N2's min |Z_2|,
+    the force loop's approach_held_joint_speed), as drake_afc.diagram gives its adaptation; None without a force
+    loop or without the bound."""
     loop, controller = scenario.force_loop, scenario.controller
     if not loop.enabled or loop.approach_speed_fraction is None:
         return None
     holds = isinstance(controller, TaskNullLawConfig) and controller.null_task.reference == "N2"
     return (np.asarray(velocity_limits, dtype=float), float(loop.approach_speed_fraction), JOINT2 if holds else None,
-            float(controller.null_task.joint2_min_abs_z) if holds else 0.1)
+            float(controller.null_task.joint2_min_abs_z) if holds else 0.1, loop.approach_held_joint_speed)
 
 
 def planned_joint2_floor(d, desired_velocity: np.ndarray, nominal_velocity: np.ndarray, normal, approach,
@@ -189,8 +190,8 @@ def planned_joint2_floor(d, desired_velocity: np.ndarray, nominal_velocity: np.n
     was clipped to) at the Decomposition ``d``; ``approach`` as :func:`joint2_hold_metrics`' (None: no bound)."""
     bound = np.inf
     if approach is not None:
-        limits, fraction, held, min_abs_z = approach
-        bound = approach_speed_bound(joint_rates_along_normal(d.J_bar, d.Z, normal, held, min_abs_z), limits, fraction)
+        limits, fraction, held, min_abs_z, held_speed = approach
+        bound = approach_speed_bound_at(d.J_bar, d.Z, normal, limits, fraction, held, min_abs_z, held_speed)
     planned = planned_task_velocity(desired_velocity, nominal_velocity, normal, bound)
     return unavoidable_joint_speed(d.J_bar @ planned, d.Z, JOINT2, velocity_limits), bound
 
@@ -209,8 +210,9 @@ def joint2_hold_metrics(projector, times: np.ndarray, state: np.ndarray, velocit
       ``desired_velocity`` (rows [v; w] per sample of ``times``, the logged desired task velocity) whose force-loop
       shift from ``nominal_velocity`` (the same rows of the nominal plan; None: the desired is the plan) is clipped
       along ``normal`` to the force loop's speed bound (:func:`planned_task_velocity`; ``approach`` = (velocity
-      limits (rad/s), fraction, held joint or None, its min |Z|) of force_loop.approach_speed_bound, None: no
-      clip). F5's yardstick: what the plan asks, not what the controller did.
+      limits (rad/s), fraction, held joint or None, its min |Z|, the held joint's speed cap or None) of
+      force_loop.approach_speed_bound_at, None: no clip). F5's yardstick: what the plan asks, not what the controller
+      did.
 
     None for a run shorter than ``start`` (the planned pair also without ``desired_velocity``).
     compute_metrics passes the bound the controller keeps its joint reference within (hold_speed_limit_fraction)."""

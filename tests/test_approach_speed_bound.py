@@ -10,6 +10,8 @@ from drake_afc.math.force_loop import (
     ForceLoopConfig,
     advance_normal_motion,
     approach_speed_bound,
+    HOLD_RELEASE,
+    approach_speed_bound_at,
     force_loop_step,
     joint_rates_along_normal,
     ramped_speed_bound,
@@ -226,3 +228,66 @@ def test_the_sampled_adaptation_bounds_its_filter_speed_by_the_joint_limits():
         peak = max(peak, abs(filter_state[1]))
     assert peak <= bound * (1 + 1e-9)
     assert peak >= 0.9 * bound
+
+
+def _joint_speeds(J_bar, Z, n, bound, held_joint, min_abs_z):
+    """Both resolutions of the motion along n at ``bound`` (m/s): with the held joint's self-motion, and without."""
+    return (joint_rates_along_normal(J_bar, Z, n, held_joint, min_abs_z) * bound, J_bar[:, :3] @ n * bound)
+
+
+def test_the_bound_is_the_faster_resolution_within_the_limits_and_the_held_joint_speed():
+    """approach_speed_bound_at: at its bound one of the two resolutions (holding the joint, or not, the latter at
+    HOLD_RELEASE of its own bound) keeps every joint within the fraction of its limit and the held joint within its
+    speed, and no faster speed does."""
+    rng = np.random.default_rng(4)
+    fraction, cap, checked = 0.7, 0.2, 0
+    for _ in range(200):
+        J_bar, Z, n = _random_decomposition(rng)
+        Z[1] *= rng.choice([1.0, 0.1, 0.01, 0.0])  # a hold that costs little, much, or is impossible
+        bound = approach_speed_bound_at(J_bar, Z, n, LIMITS, fraction, 1, 0.03, cap)
+
+        def fits(rates, speed, share=1.0):
+            return (np.all(np.abs(rates) * speed <= share * fraction * LIMITS * (1 + 1e-12))
+                    and abs(rates[1]) * speed <= share * cap * (1 + 1e-12))
+
+        held, free = _joint_speeds(J_bar, Z, n, 1.0, 1, 0.03)
+        assert fits(held, bound) or fits(free, bound, HOLD_RELEASE)
+        faster = bound * 1.001
+        assert not (fits(held, faster, 1 / (1 + 1e-12)) or fits(free, faster, HOLD_RELEASE / (1 + 1e-12)))
+        checked += 1
+    assert checked == 200
+
+
+def test_where_the_hold_is_cheap_the_bound_is_the_holds():
+    """Away from Z_2 = 0 the hold keeps joint 2 exactly still: the bound is the hold's unless moving joint 2 at its
+    cap is faster; without a cap (None) it is the hold's alone, as without a held joint it is Jbar n's."""
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        J_bar, Z, n = _random_decomposition(rng)
+        Z[1] = math.copysign(max(abs(Z[1]), 0.5), Z[1])
+        hold = approach_speed_bound(joint_rates_along_normal(J_bar, Z, n, 1, 0.03), LIMITS, 0.7)
+        free = J_bar[:, :3] @ n
+        moving = HOLD_RELEASE * min(approach_speed_bound(free, LIMITS, 0.7), 0.2 / abs(free[1]))
+        assert approach_speed_bound_at(J_bar, Z, n, LIMITS, 0.7, 1, 0.03, 0.2) == max(hold, moving)
+        assert approach_speed_bound_at(J_bar, Z, n, LIMITS, 0.7, 1, 0.03, None) == hold
+        assert approach_speed_bound_at(J_bar, Z, n, LIMITS, 0.7) == approach_speed_bound(free, LIMITS, 0.7)
+
+
+def test_where_no_self_motion_moves_the_held_joint_its_speed_bounds_the_approach():
+    """Z_2 = 0: the dive's own speed sets joint 2's, so the cap bounds the approach (the hold's bound alone would let
+    the dive move joint 2 as fast as the other joints' limits allow)."""
+    rng = np.random.default_rng(6)
+    J_bar, Z, n = _random_decomposition(rng)
+    Z[1], J_bar[1, :3] = 0.0, 1.5 * n  # the dive moves joint 2 at 1.5 rad/s per m/s
+    rate = abs(float((J_bar[:, :3] @ n)[1]))
+    bound = approach_speed_bound_at(J_bar, Z, n, LIMITS, 0.7, 1, 0.03, 0.2)
+    assert bound == min(0.2 / rate, approach_speed_bound(J_bar[:, :3] @ n, LIMITS, 0.7))
+    assert bound * rate <= 0.2 * (1 + 1e-12)
+    assert approach_speed_bound_at(J_bar, Z, n, LIMITS, 0.7, 1, 0.03, None) * rate > 0.2  # uncapped, joint 2 faster
+
+
+@pytest.mark.parametrize("value", [0.0, -0.1, math.nan, math.inf])
+def test_config_rejects_a_held_joint_speed_that_is_not_a_positive_number(value):
+    with pytest.raises(ValueError, match="approach_held_joint_speed"):
+        ForceLoopConfig(approach_held_joint_speed=value).validate()
+    ForceLoopConfig(approach_held_joint_speed=None).validate()

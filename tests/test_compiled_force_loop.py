@@ -31,7 +31,8 @@ NORMAL = np.array([0.0, 0.6, -0.8])
 SURFACE_POINT = np.array([0.5, 0.1, 0.3])
 # The ForceLoopConfig fields the tick reads (the others are the estimator's): each must change some case's result
 TICK_FIELDS = ("desired_force", "contact_threshold", "filter_frequency", "target_inertia", "target_damping",
-               "target_stiffness", "approach_speed_fraction", "approach_ramp_time", "measured_depth_margin")
+               "target_stiffness", "approach_speed_fraction", "approach_ramp_time", "approach_held_joint_speed",
+               "measured_depth_margin")
 
 
 def _reference(adaptation, step, filter_state, activation, K_hat, wrench, nominal, d, t):
@@ -117,6 +118,8 @@ def _assert_same(reference, compiled):
     (True, "contact", False, 0.5, 0.4),  # active, linear filter, the ramp done
     (True, "contact", True, 0.05, 0.4),  # clipped filter during the ramp
     (True, "contact", True, 0.5, 0.03),  # N2's damped division (|Z_2| < min_abs_z)
+    (True, "contact", True, 0.5, 0.0),  # no self-motion moves joint 2: the cap on its speed bounds the dive
+    (True, "contact", True, 0.5, 2.0),  # a cheap hold: its bound, or moving joint 2 where that is faster
     (True, "nan", False, 0.5, 0.4),  # a dropout: the impedance driven by F_d
     (True, "none", True, 0.2, -0.5),
     (False, "none", False, 0.0, 0.4),  # inactive, no contact: nothing changes (before the activation time)
@@ -136,7 +139,8 @@ def test_the_compiled_tick_computes_what_the_adaptation_computes(limits, held_jo
 @pytest.mark.parametrize("limits, held_joint, measured_depth", [
     (True, 1, 0.05), (True, None, None), (False, None, None)])
 @pytest.mark.parametrize("active, force, clipped, elapsed, held_z", [
-    (True, "contact", False, 0.5, 0.4), (True, "contact", True, 0.05, 0.03), (True, "nan", True, 0.5, 0.4),
+    (True, "contact", False, 0.5, 0.4), (True, "contact", True, 0.05, 0.03), (True, "contact", True, 0.5, 0.0),
+    (True, "nan", True, 0.5, 0.4),
     (False, "contact", False, 0.0, 0.4), (False, "nan", False, 0.0, 0.4)])
 def test_the_continuous_kernel_computes_what_the_adapter_computes(limits, held_joint, measured_depth, active, force,
                                                                   clipped, elapsed, held_z):
@@ -184,7 +188,8 @@ def test_each_field_the_tick_reads_has_a_case(field):
     value = {"contact_threshold": 4.0, "approach_speed_fraction": 0.4}.get(field, getattr(base, field) * 1.7)
     changed = dataclasses.replace(base, **{field: value})
     rng = np.random.default_rng(11)
-    cases = [_case(rng, active=active, force="contact", clipped=clipped, elapsed=elapsed, held_z=0.4)
+    held_z = 0.0 if field == "approach_held_joint_speed" else 0.4  # (the cap binds where Z_2 cannot hold joint 2)
+    cases = [_case(rng, active=active, force="contact", clipped=clipped, elapsed=elapsed, held_z=held_z)
              for active, clipped, elapsed in itertools.product((True, False), (True, False), (0.02, 0.5))]
     moved = False
     for case in cases:

@@ -115,7 +115,10 @@ def test_a_diverging_fixed_step_run_ends_in_the_non_finite_stop():
     scenario = load_scenario(PAPER, ["simulation_duration=0.4", "simulator.integration_scheme=explicit_euler",
                                      "simulator.use_error_control=false", "output.record_replay=false",
                                      "surface.stiffness=1e7", "trajectory.contact_time=0.2", "trajectory.descent=0.01",
-                                     "singularity_guard.speed_barrier_rate=0"])
+                                     "singularity_guard.speed_barrier_rate=0",
+                                     # the approach bound of the hold alone: with the cap on joint 2 the diverging
+                                     # states reach the plant's division by zero first (also a named stop)
+                                     "force_loop.approach_held_joint_speed=null"])
     with np.errstate(over="ignore", invalid="ignore"), pytest.raises(
             RuntimeError, match=r"non-finite value at t = 0\.\d+ s in controller: controller raised ZeroDivisionError"):
         simulate(scenario)

@@ -223,12 +223,17 @@ def test_the_test_sample_is_the_studys_distribution_with_a_seed_no_default_was_s
     assert report.sample_seed(training) == report.TRAINING_SEED and report.sample_seed(test) != report.TRAINING_SEED
     assert report.is_test_sample(test) and not report.is_test_sample(training)
     assert not report.is_test_sample(diagrams / "generalisation_passages.yaml")
+    retired = diagrams / "generalisation_test_52052.yaml"  # a former test sample, a training score since
+    assert report.sample_seed(retired) in report.RETIRED_TEST_SEEDS and not report.is_test_sample(retired)
+    assert report.sample_seed(test) not in report.RETIRED_TEST_SEEDS
     sample, study = load_sweep(test), load_sweep(training)
     assert len(sample.cases) >= 48 and sample.overrides == study.overrides
-    starts = {next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg=")) for case in
-              study.cases}
-    assert not starts & {next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg="))
-                         for case in sample.cases}
+
+    def starts(sweep):
+        return {next(o for o in case.overrides if o.startswith("robot.initial_joint_positions_deg="))
+                for case in sweep.cases}
+
+    assert not starts(study) & starts(sample) and not starts(load_sweep(retired)) & starts(sample)
 
 
 def test_the_contact_profile_finds_the_runs_own_f5_excess_and_contact(tmp_path):

@@ -121,7 +121,10 @@ SOFT_DIVE = ["output.record_replay=false", "force_loop.normalized_step=0.5", "tr
              "robot.initial_joint_positions_deg=[-103.196, -26.435, 16.46, 102.072, -69.337, 77.549, 89.951]",
              "surface.stiffness=113.1", "force_loop.desired_force=19.66", "robot.payload_mass=1.478",
              "robot.link_mass_scale=[0.792, 1.176, 1.223, 1.142, 1.29, 0.866, 1.032]",
-             "surface.normal=[-0.113607, -0.05858, -0.991797]", "max_wall_time=120"]
+             "surface.normal=[-0.113607, -0.05858, -0.991797]", "max_wall_time=120",
+             # the dive as fast as the joint limits allow (the approach bound of the hold alone): capped at 0.2 rad/s
+             # of joint 2 (force_loop.approach_held_joint_speed) it no longer drives N2's division past the tick
+             "force_loop.approach_held_joint_speed=null"]
 
 
 def test_a_2ms_dive_past_z2_zero_holds_and_diverges_with_the_continuous_n2_damping(monkeypatch, caplog):

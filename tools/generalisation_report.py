@@ -137,6 +137,11 @@ REPORTED = [("force_overshoot_n", "force overshoot (N)", "{:.2f}"),
              "above 1 s F1 is out of reach on this path)", "{:.2f}")]
 SWEEP_FILE = Path(__file__).resolve().parents[1] / "diagrams" / "generalisation.yaml"
 TRAINING_SEED = 0  # the seed of diagrams/generalisation.yaml, the tasks the defaults were set on
+# Samples drawn as test samples and scored once, whose misses a later change of the defaults was then designed on:
+# training scores since (seed -> what was designed on them). A test sample's seed is none of these.
+RETIRED_TEST_SEEDS = {
+    52052: "the approach speed bound's cap on the held joint (`force_loop.approach_held_joint_speed`)",
+}
 
 
 def rejected_draws(sweep_file: Path = SWEEP_FILE) -> str:
@@ -164,9 +169,10 @@ def sample_seed(sweep_file: Path = SWEEP_FILE) -> int | None:
 
 
 def is_test_sample(sweep_file: Path = SWEEP_FILE) -> bool:
-    """Whether the sample is drawn from the study's distribution with a seed other than the training sample's."""
-    return (sample_seed(sweep_file) not in (None, TRAINING_SEED) and not beyond_filters(sweep_file)
-            and not singular_passages(sweep_file))
+    """Whether the sample is drawn from the study's distribution with a seed other than the training sample's and
+    the retired test samples' (RETIRED_TEST_SEEDS)."""
+    return (sample_seed(sweep_file) not in (None, TRAINING_SEED, *RETIRED_TEST_SEEDS)
+            and not beyond_filters(sweep_file) and not singular_passages(sweep_file))
 
 
 def singular_passages(sweep_file: Path = SWEEP_FILE) -> bool:
@@ -266,6 +272,8 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
                     "the arm's reach; ")
     if is_test_sample(sweep_file):
         title += f": a test sample (seed {sample_seed(sweep_file)}), no default set on it"
+    if sample_seed(sweep_file) in RETIRED_TEST_SEEDS:
+        title += f": a former test sample (seed {sample_seed(sweep_file)}), a training score since"
     if singular_passages(sweep_file):
         title += " through wrist passages"
         postures = ("joint ranges with the wrist joint q₆ drawn within "
@@ -308,6 +316,10 @@ def report(out_dir: Path, sweep_file: Path = SWEEP_FILE) -> str:
         lines += [f"This sample's seed ({seed}) is not the training sample's ({TRAINING_SEED}, "
                   "docs/generalisation.md): no default is set on its tasks, so it measures how the "
                   "defaults generalise.", ""]
+    elif seed in RETIRED_TEST_SEEDS:
+        lines += [f"This sample (seed {seed}) was a test sample, scored once; {RETIRED_TEST_SEEDS[seed]} was then "
+                  "designed on its misses, so it is a training score now: the test sample is "
+                  "docs/generalisation_test.md.", ""]
     lines += correction_choices(out_dir, controllers, tasks, table)
     lines += passages(controllers, tasks, table)
     lines += ["## Per task", "", "Each cell: the criteria a case misses (✔: none; `failed`: the run stopped).", "",

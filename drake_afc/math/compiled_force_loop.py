@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from drake_afc.math import compiled_layout  # noqa: F401 -- imported first: it drops stale cached kernels
+from drake_afc.math.force_loop import HOLD_RELEASE
 from drake_afc.math.task_state import DESIRED_TASK_STATE_SIZE, DesiredTaskState
 
 __all__ = ["FORCE_LOOP_PARAMETERS", "TICK_INACTIVE", "TICK_STEPPED", "TICK_STIFFNESS_INVALID",
@@ -44,6 +45,7 @@ FORCE_LOOP_PARAMETERS = np.dtype([
     ("velocity_limits", "f8", (7,)),  # rad/s
     ("approach_speed_fraction", "f8"), ("approach_ramp_time", "f8"),
     ("held_joint", "i8"), ("min_abs_z", "f8"),  # the joint N2 holds still (-1: none) and its |Z_j| threshold
+    ("held_joint_speed", "f8"),  # rad/s, the most the approach moves the held joint (inf: uncapped, the hold alone)
     ("measures_depth", "?"), ("measured_depth_margin", "f8"),
     ("filter_linear", "f8", (2, 3)), ("filter_clipped", "f8", (2, 3)), ("impedance", "f8", (2, 3)),  # [Phi Gamma]
 ], align=True)
@@ -90,6 +92,8 @@ def pack_force_loop_parameters(*, normal, surface_point, x_e: float, config, act
     r["approach_ramp_time"] = config.approach_ramp_time
     r["held_joint"] = -1 if held_joint is None else int(held_joint)
     r["min_abs_z"] = min_abs_z
+    speed = config.approach_held_joint_speed
+    r["held_joint_speed"] = math.inf if speed is None else speed
     r["measures_depth"] = bool(measures_depth)
     if measures_depth:
         r["measured_depth_margin"] = config.measured_depth_margin
@@ -118,28 +122,43 @@ def _measurement(p, K_hat, wrench, nominal, desired, loop_state):
 
 
 @njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
+def _approach_bound(rates, velocity_limits, fraction, held_joint, held_joint_speed):
+    """force_loop.approach_speed_bound of the joint ``rates`` per unit speed, capped where the ``held_joint`` (-1:
+    none) would move faster than ``held_joint_speed`` (rad/s; inf: uncapped): approach_speed_bound_at's two terms."""
+    least = math.inf
+    for i in range(7):
+        if abs(rates[i]) > 0.0:
+            least = min(least, velocity_limits[i] / abs(rates[i]))
+    bound = fraction * least if least < math.inf else math.inf
+    if held_joint >= 0 and math.isfinite(held_joint_speed) and abs(rates[held_joint]) > 0.0:
+        bound = min(bound, held_joint_speed / abs(rates[held_joint]))
+    return bound
+
+
+@njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
 def _motion(p, x_c, xdot_c, E, Edot, elapsed, initial_speed, x_star, has_force, f, f_impedance, position, J_bar, Z):
     """(speed bound (m/s), target (m), whether the filter is linear, xddot_c, Eddot) at the filter state:
     TrajectoryAdaptation.normal_motion's values for an activation ``elapsed`` s ago at ``initial_speed`` (m/s)."""
     n = p.normal
-    # TrajectoryAdaptation.speed_bound: joint_rates_along_normal, approach_speed_bound, ramped_speed_bound
+    # TrajectoryAdaptation.speed_bound: approach_speed_bound_at, ramped_speed_bound
     bound = math.inf
     if p.limited:
-        rates = np.empty(7)
+        free, held = np.empty(7), np.empty(7)
         for i in range(7):
-            rates[i] = J_bar[i, 0] * n[0] + J_bar[i, 1] * n[1] + J_bar[i, 2] * n[2]
+            free[i] = J_bar[i, 0] * n[0] + J_bar[i, 1] * n[1] + J_bar[i, 2] * n[2]
         j = p.held_joint
-        if j >= 0:  # with N2's null motion that keeps joint j still (its damped division below min_abs_z)
+        if j < 0:
+            bound = _approach_bound(free, p.velocity_limits, p.approach_speed_fraction, -1, math.inf)
+        else:  # with N2's null motion that keeps joint j still (its damped division below min_abs_z), or without
             z_j = Z[j]
             inverse = 1.0 / z_j if abs(z_j) >= p.min_abs_z else z_j / (p.min_abs_z * p.min_abs_z)
-            c = rates[j] * inverse
+            c = free[j] * inverse
             for i in range(7):
-                rates[i] = rates[i] - Z[i] * c
-        least = math.inf
-        for i in range(7):
-            if abs(rates[i]) > 0.0:
-                least = min(least, p.velocity_limits[i] / abs(rates[i]))
-        bound = p.approach_speed_fraction * least if least < math.inf else math.inf
+                held[i] = free[i] - Z[i] * c
+            bound = _approach_bound(held, p.velocity_limits, p.approach_speed_fraction, j, p.held_joint_speed)
+            if math.isfinite(p.held_joint_speed):
+                bound = max(bound, HOLD_RELEASE * _approach_bound(free, p.velocity_limits, p.approach_speed_fraction,
+                                                                  j, p.held_joint_speed))
         if elapsed < p.approach_ramp_time and math.isfinite(bound):
             bound = initial_speed + (bound - initial_speed) * (max(elapsed, 0.0) / p.approach_ramp_time)
     # TrajectoryAdaptation.target: x_hat*, or the depth the measured contact supports where x_hat* is deeper

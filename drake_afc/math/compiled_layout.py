@@ -170,5 +170,5 @@ def set_joint2_reference(params: np.ndarray, joint2_reference: float) -> None:
 # dropped when any of these differs from the one they were compiled from; this module is imported before any kernel
 # is first called (every kernel module imports it).
 KERNEL_SOURCES = ("compiled_layout", "compiled_linalg", "compiled_chain", "compiled_law_step", "compiled_update",
-                  "compiled_force_loop", "adaptive_law", "null_clamp", "task_state")
+                  "compiled_force_loop", "adaptive_law", "force_loop", "null_clamp", "task_state")
 drop_stale_caches(set_layer_weights, [Path(__file__).with_name(f"{name}.py") for name in KERNEL_SOURCES], "compiled_")

@@ -101,12 +101,24 @@ class ForceLoopConfig:
     """omega_f, natural frequency of the critically damped reference filter (rad/s), > 0."""
     approach_speed_fraction: typing.Optional[float] = 0.7
     """The share, in (0, 1], of each joint's velocity limit that the filter's motion along n may ask: its speed is
-    bounded by :func:`approach_speed_bound` at the current configuration, with the null task's held joint kept still
-    (:func:`joint_rates_along_normal`). Why: on a soft surface x_hat* lies centimetres inside it and the linear
+    bounded by :func:`approach_speed_bound_at` at the current configuration, with the null task's held joint kept
+    still (:func:`joint_rates_along_normal`) or, where that costs the approach its speed, moving at most
+    ``approach_held_joint_speed``. Why: on a soft surface x_hat* lies centimetres inside it and the linear
     filter reaches 0.7 m/s there (K_e = 205 N/m, F_d = 14.8 N: 72 mm); that speed took the joints to their limits
     and joint 2 to 0.4 rad/s. 0.7 lets the approach use most of what the reference speed governor allows (0.8 of
     the limits), the rest left for the tangential tracking and the hold. ``None``: no bound (the paper's linear
     filter)."""
+    approach_held_joint_speed: typing.Optional[float] = 0.2
+    """rad/s (> 0): how fast the approach may move the joint the null task holds still (N2: joint 2) where holding it
+    costs the approach its speed. The bound is the larger of two ways to resolve the motion along n, each within
+    ``approach_speed_fraction`` of the limits (:func:`approach_speed_bound_at`): with the self-motion that holds the
+    joint, whose damped division (|Z_j| below N2's threshold) leaves it this fast at most; or without that
+    self-motion, the joint then this fast at most. Why: where Z_j nears 0 the hold takes ever more self-motion per
+    unit of pressing and the bound collapses (a press stalled at 45 % of F_d), and where Z_j is 0 no self-motion
+    holds the joint, so the dive's own speed sets the joint's, and a dive tracked a few per cent ahead of its
+    reference moves it that much faster than the plan. 0.2 rad/s, ten times the hold's tolerance of 0.02 rad/s: a dive
+    tracked within 10 % of its speed keeps the joint within that tolerance of the planned motion. ``None``: the hold
+    alone bounds the speed (no cap on the joint's motion)."""
     measured_depth_margin: typing.Optional[float] = 0.05
     """m (>= 0): the filter's target never lies deeper than (1 + m) F_d Delta / f, the depth at which the
     measured secant stiffness f / Delta of the contact reaches F_d (:func:`secant_depth_bound`; while in contact:
@@ -144,6 +156,8 @@ class ForceLoopConfig:
             require_non_negative(self.measured_depth_margin, name("measured_depth_margin"))
         if self.approach_speed_fraction is not None:  # (null: no speed bound)
             require_range(self.approach_speed_fraction, name("approach_speed_fraction"), 0.0, 1.0, open_low=True)
+        if self.approach_held_joint_speed is not None:  # (null: the hold alone)
+            require_positive(self.approach_held_joint_speed, name("approach_held_joint_speed"), "rad/s")
         for field in ("contact_loss_rollback", "recontact_delay", "approach_ramp_time"):
             require_non_negative(getattr(self, field), name(field), "s")
         require_choice(self.bound_policy, BOUND_POLICIES, name("bound_policy"))
@@ -300,6 +314,37 @@ def approach_speed_bound(joint_rates: np.ndarray, velocity_limits: np.ndarray, f
                                                         np.asarray(joint_rates, dtype=float).tolist())
               if abs(rate) > 0.0]
     return float(fraction * min(ratios)) if ratios else math.inf
+
+
+# The approach gives up the hold only where holding would cost it more than a tenth of the speed that moving the
+# held joint (at most approach_held_joint_speed) allows: where both resolutions allow about the same speed (on
+# paper_fig3 they differ by 1-5 %, either way) the hold stays, and the bound does not switch between them.
+HOLD_RELEASE = 0.9
+
+
+def approach_speed_bound_at(J_bar: np.ndarray, Z: np.ndarray, n: np.ndarray, velocity_limits: np.ndarray,
+                            fraction: float, held_joint: int | None = None, min_abs_z: float = 0.1,
+                            held_joint_speed: float | None = None) -> float:
+    """The force loop's approach speed bound (m/s) at a configuration (Jbar 7x6, rows [v; w], and Z of the nominal
+    model; n the unit normal): the largest speed along n at which no joint exceeds ``fraction`` of its velocity limit
+    (rad/s). With a ``held_joint`` (the joint the null task holds still) the larger of two resolutions of the motion
+    (ForceLoopConfig.approach_held_joint_speed says why): Jbar n with the self-motion that holds the joint
+    (:func:`joint_rates_along_normal`), the joint's motion its damped division leaves at most ``held_joint_speed``
+    (rad/s); and Jbar n alone, the held joint then moving at most ``held_joint_speed``, at :data:`HOLD_RELEASE` of
+    its bound. ``held_joint_speed`` None: the first alone, uncapped."""
+    free = J_bar[:, :3] @ n
+    if held_joint is None:
+        return approach_speed_bound(free, velocity_limits, fraction)
+    held = joint_rates_along_normal(J_bar, Z, n, held_joint, min_abs_z)
+    if held_joint_speed is None:
+        return approach_speed_bound(held, velocity_limits, fraction)
+
+    def capped(rates: np.ndarray) -> float:
+        rate = abs(float(rates[held_joint]))
+        bound = approach_speed_bound(rates, velocity_limits, fraction)
+        return min(bound, held_joint_speed / rate) if rate > 0.0 else bound
+
+    return max(capped(held), HOLD_RELEASE * capped(free))
 
 
 def ramped_speed_bound(full_bound: float, initial_speed: float, elapsed: float, ramp_time: float) -> float:

@@ -29,10 +29,9 @@ from drake_afc.math.force_loop import (
     ForceLoopStep,
     adapt_desired_task_state,
     advance_normal_motion,
-    approach_speed_bound,
+    approach_speed_bound_at,
     ideal_normal_position,
     impedance_force,
-    joint_rates_along_normal,
     normal_components,
     ramped_speed_bound,
     penetration,
@@ -158,9 +157,10 @@ class TrajectoryAdaptation:
         ``initial_speed`` (m/s); inf without velocity limits."""
         if self.velocity_limits is None:
             return math.inf
-        rates = joint_rates_along_normal(d.J_bar, d.Z, self.normal, self.held_joint, self.min_abs_z)
-        full = approach_speed_bound(rates, self.velocity_limits, self.config.approach_speed_fraction)
-        return ramped_speed_bound(full, initial_speed, t - t_a, self.config.approach_ramp_time)
+        cfg = self.config
+        full = approach_speed_bound_at(d.J_bar, d.Z, self.normal, self.velocity_limits, cfg.approach_speed_fraction,
+                                       self.held_joint, self.min_abs_z, cfg.approach_held_joint_speed)
+        return ramped_speed_bound(full, initial_speed, t - t_a, cfg.approach_ramp_time)
 
     def normal_motion(self, filter_state, activation, x_star: float, f: float | None, d, t: float) -> NormalMotion:
         """The values while active at the filter state [x_c, xdot_c, E, Edot] and ``activation``, for x_hat* (m,
@@ -265,7 +265,7 @@ class TrajectoryAdapter(LeafSystem):
 
     Approach speed bound (with ``velocity_limits`` and ``config.approach_speed_fraction``): the filter moves x_c
     at most at the speed along n at which no joint asks more than that fraction of its limit, the null task's
-    ``held_joint`` kept still (:func:`drake_afc.force_loop.approach_speed_bound`), evaluated at every state;
+    ``held_joint`` kept still (:func:`drake_afc.math.force_loop.approach_speed_bound_at`), evaluated at every state;
     the bound ramps up from the activation speed over ``config.approach_ramp_time``. Without
     ``velocity_limits`` (a standalone adapter that knows no robot) the filter is the linear one.
 
