@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 
 import numpy as np
 
@@ -170,17 +171,27 @@ _JOINT2_KEYS = ("joint2_unavoidable_velocity_max_after_1s_rad_per_s", "joint2_ve
                 "joint2_velocity_excess_over_plan_max_after_1s_rad_per_s")
 
 
-def approach_bound_of(scenario, velocity_limits: np.ndarray):
-    """The ``approach`` argument of :func:`joint2_hold_metrics` for ``scenario``: (velocity limits (rad/s), the force
-    loop's approach_speed_fraction, the joint its controller's null task holds (N2: joint 2) or None, N2's min |Z_2|,
-    the force loop's approach_held_joint_speed), as drake_afc.diagram gives its adaptation; None without a force
-    loop or without the bound."""
+class ApproachBound(typing.NamedTuple):
+    """The force loop's approach speed bound as a run's scenario configures it: the arguments of
+    force_loop.approach_speed_bound_at after the configuration (Jbar, Z, n), in its order."""
+
+    velocity_limits: np.ndarray  # rad/s
+    fraction: float  # force_loop.approach_speed_fraction
+    held_joint: int | None  # the joint the controller's null task holds still (N2: joint 2), or None
+    min_abs_z: float  # N2's |Z_j| threshold
+    held_joint_speed: float | None  # force_loop.approach_held_joint_speed (rad/s), None: the hold alone
+
+
+def approach_bound_of(scenario, velocity_limits: np.ndarray) -> ApproachBound | None:
+    """The ``approach`` argument of :func:`joint2_hold_metrics` for ``scenario``, as drake_afc.diagram gives its
+    adaptation; None without a force loop or without the bound."""
     loop, controller = scenario.force_loop, scenario.controller
     if not loop.enabled or loop.approach_speed_fraction is None:
         return None
     holds = isinstance(controller, TaskNullLawConfig) and controller.null_task.reference == "N2"
-    return (np.asarray(velocity_limits, dtype=float), float(loop.approach_speed_fraction), JOINT2 if holds else None,
-            float(controller.null_task.joint2_min_abs_z) if holds else 0.1, loop.approach_held_joint_speed)
+    return ApproachBound(np.asarray(velocity_limits, dtype=float), float(loop.approach_speed_fraction),
+                         JOINT2 if holds else None, float(controller.null_task.joint2_min_abs_z) if holds else 0.1,
+                         loop.approach_held_joint_speed)
 
 
 def planned_joint2_floor(d, desired_velocity: np.ndarray, nominal_velocity: np.ndarray, normal, approach,
@@ -190,8 +201,7 @@ def planned_joint2_floor(d, desired_velocity: np.ndarray, nominal_velocity: np.n
     was clipped to) at the Decomposition ``d``; ``approach`` as :func:`joint2_hold_metrics`' (None: no bound)."""
     bound = np.inf
     if approach is not None:
-        limits, fraction, held, min_abs_z, held_speed = approach
-        bound = approach_speed_bound_at(d.J_bar, d.Z, normal, limits, fraction, held, min_abs_z, held_speed)
+        bound = approach_speed_bound_at(d.J_bar, d.Z, normal, *approach)
     planned = planned_task_velocity(desired_velocity, nominal_velocity, normal, bound)
     return unavoidable_joint_speed(d.J_bar @ planned, d.Z, JOINT2, velocity_limits), bound
 
@@ -209,9 +219,8 @@ def joint2_hold_metrics(projector, times: np.ndarray, state: np.ndarray, velocit
     - the planned one (``joint2_planned_unavoidable_...``, ``joint2_velocity_excess_over_plan_...``), from
       ``desired_velocity`` (rows [v; w] per sample of ``times``, the logged desired task velocity) whose force-loop
       shift from ``nominal_velocity`` (the same rows of the nominal plan; None: the desired is the plan) is clipped
-      along ``normal`` to the force loop's speed bound (:func:`planned_task_velocity`; ``approach`` = (velocity
-      limits (rad/s), fraction, held joint or None, its min |Z|, the held joint's speed cap or None) of
-      force_loop.approach_speed_bound_at, None: no clip). F5's yardstick: what the plan asks, not what the controller
+      along ``normal`` to the force loop's speed bound (:func:`planned_task_velocity`; ``approach`` an
+      :class:`ApproachBound`, None: no clip). F5's yardstick: what the plan asks, not what the controller
       did.
 
     None for a run shorter than ``start`` (the planned pair also without ``desired_velocity``).

@@ -6,7 +6,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from drake_afc.metrics import joint2_hold_metrics, overshoot_allowance, planned_task_velocity, within_overshoot
+from drake_afc.metrics import (
+    ApproachBound,
+    joint2_hold_metrics,
+    overshoot_allowance,
+    planned_task_velocity,
+    within_overshoot,
+)
 
 
 @pytest.mark.parametrize("desired_force, allowance", [(5.0, 0.5), (20.0, 2.0), (2.0, 0.2), (1.0, 0.2), (0.0, 0.2)])
@@ -66,7 +72,7 @@ def test_f5_against_the_plan_does_not_excuse_a_motion_faster_than_the_plan_asks(
     nominal = np.zeros((3, 6))  # from a plan at rest
     # approach bound 0.25 * min(1 / 0.5, 1 / 0.2) = 0.5 m/s with no joint held
     metrics = joint2_hold_metrics(_projector(1.0), times, state, limits, desired_velocity=desired,
-                                  nominal_velocity=nominal, normal=normal, approach=(limits, 0.25, None, 0.1, None))
+                                  nominal_velocity=nominal, normal=normal, approach=ApproachBound(limits, 0.25, None, 0.1, None))
     assert metrics["joint2_unavoidable_velocity_max_after_1s_rad_per_s"] == pytest.approx(0.05)
     assert metrics["joint2_velocity_excess_max_after_1s_rad_per_s"] == pytest.approx(0.0, abs=1e-12)
     assert metrics["joint2_planned_unavoidable_velocity_max_after_1s_rad_per_s"] == pytest.approx(0.0, abs=1e-12)
@@ -77,7 +83,7 @@ def test_f5_against_the_plan_does_not_excuse_a_motion_faster_than_the_plan_asks(
     assert unbounded["joint2_planned_unavoidable_velocity_max_after_1s_rad_per_s"] == pytest.approx(0.05)
     # the same 1 m/s as the plan's own motion (no force-loop shift) is not clipped: unavoidable too
     planned = joint2_hold_metrics(_projector(1.0), times, state, limits, desired_velocity=desired,
-                                  nominal_velocity=desired, normal=normal, approach=(limits, 0.25, None, 0.1, None))
+                                  nominal_velocity=desired, normal=normal, approach=ApproachBound(limits, 0.25, None, 0.1, None))
     assert planned["joint2_planned_unavoidable_velocity_max_after_1s_rad_per_s"] == pytest.approx(0.05)
     # a run shorter than 1 s, or without a logged plan: None
     assert set(joint2_hold_metrics(_projector(1.0), times[:1], state[:1], limits).values()) == {None}
