@@ -18,7 +18,8 @@ samples at initialisation: the same while the tool starts free, as here):
   over contact (t >= 2.1 s).
 
 The variants run interleaved in one process, ``--repeats`` rounds, one integrator step per tick; reported: the
-median over the rounds of each variant's median tick wall time (µs) and its excess over ``station``.
+median over the rounds of each variant's median tick wall time (µs) and the median over the rounds of its excess
+over ``station`` in the same round.
 
     .venv/bin/python benchmarks/bench_sensor.py [--repeats 4] [--duration 3]
 
@@ -140,17 +141,24 @@ def measure(repeats: int, duration: float) -> dict:
                 runs[variant][phase].append(1e6 * float(np.median(times[part])))
     medians = {variant: {phase: statistics.median(values) for phase, values in by_phase.items() if values}
                for variant, by_phase in runs.items()}
-    return {"repeats": repeats, "duration_s": duration, "runs_us": runs, "median_tick_us": medians}
+    # each round's difference to the station's sensor in the same round: the machine's speed changes between rounds
+    # (by up to ~1.5x), so a difference of medians over rounds compares machine states; paired it compares sensors
+    differences = {variant: {phase: statistics.median(a - b for a, b in zip(values, runs["station"][phase]))
+                             for phase, values in by_phase.items() if values}
+                   for variant, by_phase in runs.items() if variant != "station"}
+    return {"repeats": repeats, "duration_s": duration, "runs_us": runs, "median_tick_us": medians,
+            "median_difference_to_station_us": differences}
 
 
 def write_report(report: dict, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "sensor.json").write_text(json.dumps(report, indent=2) + "\n")
-    medians, base = report["median_tick_us"], report["median_tick_us"]["station"]
+    medians, paired = report["median_tick_us"], report["median_difference_to_station_us"]
     lines = [f"# The force sensor's cost per 1 kHz tick (median of {report['repeats']} interleaved rounds)", "",
              "`benchmarks/bench_sensor.py`: diagrams/paper_fig3_sampled_1khz.yaml with the station's sensor replaced "
-             "by each variant (the module docstring says what each is); each cell the median tick wall time (µs) "
-             "and, in brackets, its difference to the station's sensor.", "",
+             "by each variant (the module docstring says what each is); each cell the median over the rounds of the "
+             "run's median tick wall time (µs) and, in brackets, the median over the rounds of its difference to the "
+             "station's sensor in the same round (the machine's speed changes between rounds).", "",
              "| sensor | approach (t < 1.9 s) | in contact (t ≥ 2.1 s) |", "|---|---:|---:|"]
     for variant, by_phase in medians.items():
         cells = []
@@ -160,7 +168,7 @@ def write_report(report: dict, out: Path) -> None:
             elif variant == "station":
                 cells.append(f"{by_phase[phase]:.0f}")
             else:
-                cells.append(f"{by_phase[phase]:.0f} ({by_phase[phase] - base[phase]:+.0f})")
+                cells.append(f"{by_phase[phase]:.0f} ({paired[variant][phase]:+.0f})")
         lines.append(f"| `{variant}` | {' | '.join(cells)} |")
     (out / "sensor.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
